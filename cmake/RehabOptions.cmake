@@ -11,6 +11,19 @@ if(REHAB_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# The prefix that runs a DDS test in a network namespace of its own.
+set(REHAB_NETNS_FRESH ${PROJECT_SOURCE_DIR}/deploy/netns-exec --fresh)
+
+# rehab_hot_path(<target>): numeric code (Eigen) that the tests run for many
+# simulated seconds. The sanitizer build is otherwise -O0, where Eigen runs
+# some 20x slower and the control-mode tests alone took 160 s; -O1 keeps
+# ASan/UBSan exact (no checks are removed) and costs little compile time.
+function(rehab_hot_path target)
+  if(REHAB_SANITIZE)
+    target_compile_options(${target} PRIVATE -O1)
+  endif()
+endfunction()
+
 # rehab_target_defaults(<target>): warnings and the project include root.
 function(rehab_target_defaults target)
   get_target_property(type ${target} TYPE)
@@ -57,9 +70,15 @@ function(rehab_test name)
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main GTest::gmock)
   rehab_target_defaults(${name})
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
-  add_test(NAME ${name} COMMAND ${name} --gtest_brief=1)
   if(NOT ARG_LABELS)
     set(ARG_LABELS unit)
+  endif()
+  if("dds" IN_LIST ARG_LABELS)
+    # Each DDS test gets a network namespace of its own: tests cannot see
+    # each other's participants and run in parallel.
+    add_test(NAME ${name} COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:${name}> --gtest_brief=1)
+  else()
+    add_test(NAME ${name} COMMAND ${name} --gtest_brief=1)
   endif()
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 120)
@@ -76,10 +95,6 @@ function(rehab_test name)
       add_custom_target(rehab_unit_tests)
     endif()
     add_dependencies(rehab_unit_tests ${name})
-  endif()
-  # DDS tests share the namespace's domain 0: run them one at a time.
-  if("dds" IN_LIST ARG_LABELS)
-    set_tests_properties(${name} PROPERTIES RESOURCE_LOCK dds)
   endif()
 endfunction()
 

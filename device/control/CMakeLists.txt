@@ -9,3 +9,5 @@ rehab_library(task
 rehab_library(control
   SOURCES rt_loop.cpp safety.cpp controller.cpp plan.cpp
   PUBLIC rehab::task rehab::hardware rehab::config Threads::Threads)
+rehab_hot_path(rehab_control)
+rehab_hot_path(rehab_task)

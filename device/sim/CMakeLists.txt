@@ -4,3 +4,4 @@
 rehab_library(sim
   SOURCES sim_params.cpp patient.cpp plant.cpp sim_backend.cpp
   PUBLIC rehab::hardware rehab::task rehab::kinematics rehab::config)
+rehab_hot_path(rehab_sim)

@@ -9,18 +9,18 @@ if(REHAB_BUILD_TESTS)
   add_test(NAME deploy_test_pki COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_test_pki.sh ${REHAB_TEST_PKI})
   set_tests_properties(deploy_test_pki PROPERTIES FIXTURES_SETUP deploy_pki LABELS "security" TIMEOUT 120)
 
-  add_test(NAME test_deploy_security COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_security.sh)
+  add_test(NAME test_deploy_security COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_security.sh)
   set(refuse_args)
   foreach(svc rehab-recorder rehab-clinic rehab-device rehab-display)
     if(TARGET ${svc})
       list(APPEND refuse_args "${svc}=$<TARGET_FILE:${svc}>")
     endif()
   endforeach()
-  add_test(NAME test_deploy_refuse_open COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_refuse_open.sh ${refuse_args})
-  add_test(NAME test_deploy_discovery_server COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_discovery_server.sh)
+  add_test(NAME test_deploy_refuse_open COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_refuse_open.sh ${refuse_args})
+  add_test(NAME test_deploy_discovery_server COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_discovery_server.sh)
   foreach(t test_deploy_security test_deploy_refuse_open test_deploy_discovery_server)
-    # dds: one at a time in the namespace (RESOURCE_LOCK), like rehab_test's dds tests.
-    set_tests_properties(${t} PROPERTIES LABELS "dds;security" TIMEOUT 90 RESOURCE_LOCK dds
+    # dds: each in a network namespace of its own, like rehab_test's dds tests.
+    set_tests_properties(${t} PROPERTIES LABELS "dds;security" TIMEOUT 90
       FIXTURES_REQUIRED deploy_pki ENVIRONMENT "${deploy_env}")
   endforeach()
 endif()
@@ -28,14 +28,14 @@ endif()
 # The README's main job (deploy/run-demo), both robots, traffic checked to stay on loopback.
 if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device)
   foreach(model spindle ulrr)
-    add_test(NAME test_main_job_${model} COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_main_job.sh ${CMAKE_BINARY_DIR} ${model})
-    set_tests_properties(test_main_job_${model} PROPERTIES LABELS "dds;e2e" TIMEOUT 400 RESOURCE_LOCK dds)
+    add_test(NAME test_main_job_${model} COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_main_job.sh ${CMAKE_BINARY_DIR} ${model})
+    set_tests_properties(test_main_job_${model} PROPERTIES LABELS "dds;e2e" TIMEOUT 400 RESOURCE_LOCK heavy)
   endforeach()
 endif()
 
 # Link cut between home and clinic during an exercise (two namespaces, veth).
 if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device)
-  add_test(NAME test_deploy_link_cut COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_link_cut.sh ${CMAKE_BINARY_DIR}/bin)
-  set_tests_properties(test_deploy_link_cut PROPERTIES LABELS "dds;e2e" TIMEOUT 180 RESOURCE_LOCK dds
+  add_test(NAME test_deploy_link_cut COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_link_cut.sh ${CMAKE_BINARY_DIR}/bin)
+  set_tests_properties(test_deploy_link_cut PROPERTIES LABELS "dds;e2e" TIMEOUT 180
     FIXTURES_REQUIRED deploy_pki ENVIRONMENT "${deploy_env}")
 endif()

@@ -31,8 +31,8 @@ if(REHAB_BUILD_TESTS)
     COMMENT "installing playwright-core into ${REHAB_NPM_DIR} (npm)")
   add_test(NAME clinic_e2e_npm_setup COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/npm-setup.sh ${REHAB_NPM_DIR})
   set_tests_properties(clinic_e2e_npm_setup PROPERTIES FIXTURES_SETUP clinic_npm LABELS e2e TIMEOUT 300)
-  add_test(NAME clinic_e2e_browser COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/e2e/console.e2e.mjs)
+  add_test(NAME clinic_e2e_browser COMMAND ${REHAB_NETNS_FRESH} node ${CMAKE_CURRENT_SOURCE_DIR}/e2e/console.e2e.mjs)
   set_tests_properties(clinic_e2e_browser PROPERTIES
-    FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK dds TIMEOUT 120
+    FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 120
     ENVIRONMENT "REHAB_CLINIC=$<TARGET_FILE:rehab-clinic>;REHAB_FAKE_DEVICE=$<TARGET_FILE:rehab-fake-device>;REHAB_NPM_DIR=${REHAB_NPM_DIR};REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endif()

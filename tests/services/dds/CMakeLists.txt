@@ -2,6 +2,6 @@ rehab_test(test_dds SOURCES test_dds.cpp LIBS rehab::dds LABELS dds TIMEOUT 60)
 
 # The default profile is verified to keep every datagram on 127.0.0.1.
 add_test(NAME dds_default_profile_loopback_only
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_loopback_only.sh $<TARGET_FILE:test_dds>
+  COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/check_loopback_only.sh $<TARGET_FILE:test_dds>
           --gtest_filter=Dds.StateFlowsBetweenParticipantsInOrder:Dds.TransientLocalReachesLateJoiner)
-set_tests_properties(dds_default_profile_loopback_only PROPERTIES LABELS "dds" RESOURCE_LOCK dds TIMEOUT 60)
+set_tests_properties(dds_default_profile_loopback_only PROPERTIES LABELS "dds" TIMEOUT 60)

@@ -28,11 +28,11 @@ if(REHAB_BUILD_TESTS)
     "REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
   if(REHAB_NODE)
     add_test(NAME test_display_e2e
-      COMMAND ${REHAB_NODE} --test --test-reporter=spec ${CMAKE_CURRENT_SOURCE_DIR}/e2e.test.mjs)
+      COMMAND ${REHAB_NETNS_FRESH} ${REHAB_NODE} --test --test-reporter=spec ${CMAKE_CURRENT_SOURCE_DIR}/e2e.test.mjs)
   else()
     add_test(NAME test_display_e2e
       COMMAND sh -c "echo 'test_display_e2e: node was not found when CMake ran: the browser test cannot run' >&2; exit 1")
   endif()
   set_tests_properties(test_display_e2e PROPERTIES
-    LABELS "e2e;dds" RESOURCE_LOCK dds TIMEOUT 300 ENVIRONMENT "${e2e_env}")
+    LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 300 ENVIRONMENT "${e2e_env}")
 endif()
