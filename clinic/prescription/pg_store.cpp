@@ -1,0 +1,2 @@
+// PostgreSQL ClinicStore (in progress).
+#include "clinic/pgsql/uri.hpp"

@@ -1,0 +1,78 @@
+#pragma once
+// PostgreSQL implementation of SessionStore, for multi-site clinics: one
+// database holds every site; each row carries the site id of its store
+// (what one file per site is to SqliteStore). Tables live in the schema
+// rehab_recording (the prescription manager's in rehab_clinic, so both can
+// share one database).
+//
+// Same behaviour as SqliteStore (the conformance tests in
+// tests/clinic/recording/test_pg_store.cpp hold both to it):
+//  - write() is one transaction: all of the batch or nothing; samples go in
+//    with COPY inside that transaction. Writers of one site are serialised by
+//    a transaction-scoped advisory lock (SQLite's BEGIN IMMEDIATE).
+//  - the schema is created or migrated on open, one transaction per version
+//    (table rehab_recording.schema_version); a schema newer than this build,
+//    or a rehab_recording schema with tables but no version, is refused and
+//    left untouched.
+//  - indexes by patient, device, session id and start time (per site);
+//    samples by (session, time).
+//  - sample arrays are double precision[3], exact (NaN and infinities kept);
+//    undefined scalar metrics (NaN) are stored as NULL and read back as NaN.
+//
+// Target: a libpq URI, postgresql://user@host/db[?site=<id>&...] (see
+// clinic/pgsql/uri.hpp); errors name it with its password removed.
+//
+// Thread safety: one instance is one connection and is not thread-safe; use
+// one per thread (the recorder's writer and its summariser open their own).
+// Several instances and processes may share one database and one site.
+#include <memory>
+#include <string>
+
+#include "clinic/recording/store.hpp"
+
+namespace rehab::recording {
+
+inline constexpr int kPgSchemaVersion = 1;
+
+struct PgOptions {
+  bool read_only = false;  // review: never writes, never migrates
+};
+
+class PgStore final : public SessionStore {
+ public:
+  static Result<std::unique_ptr<PgStore>> open(const std::string& uri, const PgOptions& options = {});
+  ~PgStore() override;
+  PgStore(const PgStore&) = delete;
+  PgStore& operator=(const PgStore&) = delete;
+
+  Status write(const WriteBatch& batch) override;
+  Result<std::vector<SessionInfo>> sessions(const SessionFilter& filter) override;
+  Result<std::optional<SessionInfo>> session(const SessionKey& key) override;
+  Result<std::vector<SessionInfo>> sessions_with_id(const std::string& session_id) override;
+  Result<std::vector<BlockRecord>> blocks(const SessionKey& key) override;
+  Result<std::vector<SessionEventRecord>> events(const SessionKey& key) override;
+  Result<std::vector<FaultRecord>> faults(const SessionKey& key) override;
+  Result<std::vector<GapRecord>> gaps(const SessionKey& key) override;
+  Result<std::vector<SummaryRecord>> summaries(const SessionKey& key) override;
+  Result<std::optional<DeviceInfoRecord>> device(const std::string& device_id) override;
+  Result<std::optional<std::uint64_t>> last_sequence(const std::string& device_id) override;
+  Result<std::vector<RunRecord>> runs() override;
+  Status for_each_sample(const SessionKey& key, const TimeRange& range,
+                         const std::function<bool(const StateSample&)>& visit) override;
+
+  int schema_version() const noexcept { return schema_version_; }
+  const std::string& site() const noexcept { return site_; }
+  // The URI without its password.
+  const std::string& shown() const noexcept { return shown_; }
+
+ private:
+  struct Impl;  // the connection and the session-ref cache (keeps libpqxx out of this header)
+  PgStore();
+
+  std::unique_ptr<Impl> impl_;
+  std::string site_;
+  std::string shown_;
+  int schema_version_ = 0;
+};
+
+}  // namespace rehab::recording

@@ -1,0 +1,25 @@
+# Tests of the PostgreSQL stores against a real server (label pg, not unit:
+# the sanitizer stage runs only unit). The fixture pg_server starts a
+# throwaway cluster on a Unix socket (deploy/postgres/test-server, as root),
+# writes its URI to ${REHAB_PG_STATE}/uri for the tests, and removes it after.
+if(NOT REHAB_BUILD_TESTS)
+  return()
+endif()
+set(REHAB_PG_STATE ${PROJECT_BINARY_DIR}/pg-test-server)
+set(REHAB_PG_SERVER ${PROJECT_SOURCE_DIR}/deploy/postgres/test-server)
+add_test(NAME pg_server_start COMMAND ${REHAB_PG_SERVER} start ${REHAB_PG_STATE})
+set_tests_properties(pg_server_start PROPERTIES FIXTURES_SETUP pg_server LABELS pg TIMEOUT 120)
+add_test(NAME pg_server_stop COMMAND ${REHAB_PG_SERVER} stop ${REHAB_PG_STATE})
+set_tests_properties(pg_server_stop PROPERTIES FIXTURES_CLEANUP pg_server LABELS pg TIMEOUT 120)
+
+# rehab_pg_test(<name> ...): a rehab_test that needs the server.
+function(rehab_pg_test name)
+  rehab_test(${name} ${ARGN} LABELS pg)
+  set_tests_properties(${name} PROPERTIES FIXTURES_REQUIRED pg_server)
+  set_property(TEST ${name} APPEND PROPERTY ENVIRONMENT "REHAB_PG_URI_FILE=${REHAB_PG_STATE}/uri")
+endfunction()
+
+rehab_test(test_pg_uri SOURCES test_pg_uri.cpp LIBS rehab::pgsql LABELS unit TIMEOUT 30)
+rehab_pg_test(test_recording_pg_store
+  SOURCES ${PROJECT_SOURCE_DIR}/tests/clinic/recording/test_pg_store.cpp
+  LIBS rehab::recording_pg PkgConfig::PQXX TIMEOUT 180)
