@@ -300,18 +300,21 @@ class CanopenActuators final : public hw::ActuatorInterface {
       }
       a->fault_reset();
     }
-    const bool ok = bus_->run_until(
+    // Every reset pulse ends by itself (bounded in Cia402Axis: fault reaction
+    // 2 s, reset edge 100 cycles): wait for them, then judge the latches.
+    const bool done = bus_->run_until(
         [&] {
           for (auto& a : axes) {
-            if (a->fault() || a->state() == State::fault || a->state() == State::fault_reaction_active) return false;
+            if (a->resetting()) return false;
           }
           return true;
         },
-        std::chrono::milliseconds(1000));
+        std::chrono::milliseconds(3000));
     for (auto& a : axes) a->disable();
-    if (!ok) {
-      for (auto& a : axes) {
-        if (a->fault() || a->state() == State::fault) return rehab::error("canopen: recover failed, " + fault_text(*a));
+    for (auto& a : axes) {
+      if (a->fault() || a->state() == State::fault || a->state() == State::fault_reaction_active) {
+        return rehab::error("canopen: recover failed, " + fault_text(*a) + "; fault reset: " +
+                            (done ? std::string(to_string(a->last_reset())) : std::string("did not end within 3 s")));
       }
     }
     return {};

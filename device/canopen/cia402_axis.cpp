@@ -24,6 +24,22 @@ std::string_view to_string(AxisFaultKind k) noexcept {
   return "unknown";
 }
 
+std::string_view to_string(ResetOutcome r) noexcept {
+  switch (r) {
+    case ResetOutcome::none: return "not tried";
+    case ResetOutcome::in_progress: return "in progress";
+    case ResetOutcome::cleared: return "cleared";
+    case ResetOutcome::refused_node_silent: return "refused: the node is silent (heartbeat lost)";
+    case ResetOutcome::refused_node_rebooted: return "refused: the node rebooted and must be configured again";
+    case ResetOutcome::refused_bus_off: return "refused: the CAN controller is bus-off";
+    case ResetOutcome::drive_stayed_in_fault:
+      return "the drive stayed in fault after the fault reset (its cause is still present)";
+    case ResetOutcome::fault_reaction_timeout: return "the drive did not finish its fault reaction";
+    case ResetOutcome::emcy_not_withdrawn: return "the drive's EMCY is still active (no error-reset EMCY 0x0000)";
+  }
+  return "unknown";
+}
+
 Cia402Axis::Cia402Axis(Master& master, DriveConfig cfg)
     : master_(master), cfg_(std::move(cfg)), scale_(cfg_), mode_(cfg_.mode) {
   rpdo2_has_target_ = cfg_.mode == Mode::interpolated_position || cfg_.mode == Mode::cyclic_sync_torque;
@@ -181,8 +197,14 @@ void Cia402Axis::read(std::int64_t now_ns) noexcept {
     if (!drive_faulted && !st->emcy_active) {
       fault_ = {};
       resetting_ = false;
-    } else if (reset_phase_ == 0) {
-      resetting_ = false;  // the drive did not reset: the fault stays latched
+      reset_phase_ = ResetPhase::idle;
+      last_reset_ = ResetOutcome::cleared;
+    } else if (reset_phase_ == ResetPhase::idle) {
+      // The pulse ended (write()) and the drive did not reset: the fault stays latched.
+      resetting_ = false;
+      last_reset_ = state_ == State::fault                   ? ResetOutcome::drive_stayed_in_fault
+                    : state_ == State::fault_reaction_active ? ResetOutcome::fault_reaction_timeout
+                                                             : ResetOutcome::emcy_not_withdrawn;
     }
   }
   // Supervision, most specific cause first.
@@ -218,18 +240,43 @@ bool Cia402Axis::needs_configuration() const noexcept {
   return st && st->boot_count != configured_boot_count_;
 }
 
+int Cia402Axis::fault_reaction_cycles() const noexcept {
+  const std::int64_t us = std::max<std::int64_t>(cfg_.cycle_period.count(), 1);
+  return static_cast<int>(std::clamp<std::int64_t>(2'000'000 / us, kResetLagCycles, 100'000));
+}
+
 void Cia402Axis::fault_reset() noexcept {
   const NodeStatus* st = master_.status(cfg_.node);
   // A fault whose cause persists stays latched (e.g. the node is still silent).
-  if (st && (st->heartbeat_lost || st->boot_count != configured_boot_count_)) return;
-  if (master_.channel().bus_state() == can::BusState::bus_off) return;
-  resetting_ = true;
+  if (st && st->heartbeat_lost) {
+    last_reset_ = ResetOutcome::refused_node_silent;
+    return;
+  }
+  if (st && st->boot_count != configured_boot_count_) {
+    last_reset_ = ResetOutcome::refused_node_rebooted;
+    return;
+  }
+  if (master_.channel().bus_state() == can::BusState::bus_off) {
+    last_reset_ = ResetOutcome::refused_bus_off;
+    return;
+  }
   want_quick_stop_ = false;
-  reset_phase_ = (state_ == State::fault || state_ == State::fault_reaction_active) ? 1 : 0;
-  if (reset_phase_ == 0 && !(st && st->emcy_active)) {
+  if (resetting_ && reset_phase_ != ResetPhase::idle) return;  // a pulse is already running
+  const bool drive_faulted = state_ == State::fault || state_ == State::fault_reaction_active;
+  if (!drive_faulted && !(st && st->emcy_active)) {
     fault_ = {};  // nothing to reset on the drive (e.g. a PDO timeout that has ended)
     resetting_ = false;
+    reset_phase_ = ResetPhase::idle;
+    last_reset_ = ResetOutcome::cleared;
+    return;
   }
+  // The drive is in fault, still in fault reaction, or has sent an EMCY
+  // whose fault state our last statusword does not show yet: in every case
+  // the pulse starts with bit 7 low and raises it once the drive is in fault.
+  resetting_ = true;
+  reset_phase_ = ResetPhase::wait_fault;
+  reset_cycles_ = 0;
+  last_reset_ = ResetOutcome::in_progress;
 }
 
 void Cia402Axis::set_position_target(double joint) noexcept {
@@ -279,21 +326,43 @@ void Cia402Axis::write(std::int64_t /*now_ns*/) noexcept {
   // Power command.
   Command cmd = Command::none;
   std::uint16_t word = 0;
-  if (reset_phase_ > 0) {
-    // Fault reset is a rising edge of bit 7: one cycle low, then high until the fault clears.
-    if (state_ != State::fault && state_ != State::fault_reaction_active && reset_phase_ > 1) {
-      reset_phase_ = 0;
-    } else if (reset_phase_ == 1) {
-      // Bit 7 low first; raise it only once the drive is in fault (an edge
-      // during fault reaction active would be lost).
-      word = 0;
-      if (state_ == State::fault) reset_phase_ = 2;
-    } else {
-      word = cw::fault_reset;
-      if (++reset_phase_ > 100) reset_phase_ = 0;  // give up after 100 cycles; the fault stays visible
+  if (reset_phase_ != ResetPhase::idle) {
+    // Fault reset is a rising edge of bit 7 seen by the drive in fault. Every
+    // phase is bounded; when the pulse ends read() clears the latch or keeps
+    // it with the reason (last_reset()).
+    const bool in_fault = state_ == State::fault;
+    const bool in_reaction = state_ == State::fault_reaction_active;
+    auto next = [this](ResetPhase p) {
+      reset_phase_ = p;
+      reset_cycles_ = 0;
+    };
+    ++reset_cycles_;
+    word = 0;  // bit 7 low; the other bits: disable voltage (no power while resetting)
+    switch (reset_phase_) {
+      case ResetPhase::wait_fault:
+        // Raise bit 7 only once the drive is in fault: an edge during fault
+        // reaction active is lost. This cycle still sends it low.
+        if (in_fault) next(ResetPhase::edge);
+        else if (reset_cycles_ > (in_reaction ? fault_reaction_cycles() : kResetLagCycles)) next(ResetPhase::idle);
+        break;
+      case ResetPhase::edge:
+        if (!in_fault && !in_reaction) {
+          next(ResetPhase::wait_clear);  // reset accepted (transition 15)
+        } else if (reset_cycles_ > kResetEdgeCycles) {
+          next(ResetPhase::idle);  // the drive ignores the reset: its cause persists
+        } else {
+          word = cw::fault_reset;
+        }
+        break;
+      case ResetPhase::wait_clear:
+        // read() ends the pulse when the EMCY is withdrawn; some drives send the
+        // error-reset EMCY a little after the statusword.
+        if (in_fault || in_reaction || reset_cycles_ > kResetLagCycles) next(ResetPhase::idle);
+        break;
+      case ResetPhase::idle: break;
     }
   }
-  if (reset_phase_ == 0) {
+  if (reset_phase_ == ResetPhase::idle) {
     if (want_quick_stop_) {
       cmd = (state_ == State::operation_enabled || state_ == State::quick_stop_active) ? Command::quick_stop
                                                                                        : next_command(state_, false);

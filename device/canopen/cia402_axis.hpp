@@ -48,6 +48,20 @@ struct AxisFault {
   explicit operator bool() const noexcept { return kind != AxisFaultKind::none; }
 };
 
+// How the last fault_reset() ended (for the error text when a re-arm fails).
+enum class ResetOutcome : std::uint8_t {
+  none,                   // no reset asked for yet
+  in_progress,            // pulse running: bit 7 low until the drive reports fault, then high
+  cleared,                // the drive left fault and withdrew its EMCY: the latch is cleared
+  refused_node_silent,    // not tried: heartbeat lost
+  refused_node_rebooted,  // not tried: the node needs configure() first
+  refused_bus_off,        // not tried: our controller is bus-off
+  drive_stayed_in_fault,  // the drive saw the rising edge and stayed in fault: its cause persists
+  fault_reaction_timeout, // the drive never finished its fault reaction (transition 14)
+  emcy_not_withdrawn,     // no fault state (left), but no error-reset EMCY 0x0000 either
+};
+[[nodiscard]] std::string_view to_string(ResetOutcome r) noexcept;
+
 class Cia402Axis {
  public:
   // `cfg` must pass validate(cfg); add_to() and configure() check it again.
@@ -67,6 +81,12 @@ class Cia402Axis {
   void disable() noexcept;
   void quick_stop() noexcept;
   // Clears a latched fault whose cause is gone and pulses fault reset on the drive.
+  // Asynchronous: the pulse runs in write(); resetting() is true until it
+  // ends, then last_reset() tells why a fault is still latched. Works while
+  // the drive is still in fault reaction, or when its EMCY arrived before the
+  // statusword that shows the fault (the EMCY is sent at once, the
+  // statusword with the next SYNC): bit 7 stays low until the drive reports
+  // fault, so the drive sees a rising edge in fault.
   void fault_reset() noexcept;
   // The node rebooted since configure(): it lost its mapping and must be configured again.
   [[nodiscard]] bool needs_configuration() const noexcept;
@@ -93,6 +113,7 @@ class Cia402Axis {
   [[nodiscard]] const AxisFault& fault() const noexcept { return fault_; }
   // fault_reset() accepted and in progress (the latched fault is kept until the drive has left fault).
   [[nodiscard]] bool resetting() const noexcept { return resetting_; }
+  [[nodiscard]] ResetOutcome last_reset() const noexcept { return last_reset_; }
   [[nodiscard]] std::uint64_t limited_targets() const noexcept { return limited_; }  // clamped or slew-limited
   [[nodiscard]] bool has_feedback() const noexcept { return feedback_; }  // at least one TPDO1 decoded
   [[nodiscard]] const DriveConfig& config() const noexcept { return cfg_; }
@@ -124,8 +145,22 @@ class Cia402Axis {
   // Requests.
   bool want_enable_ = false;
   bool want_quick_stop_ = false;
+  // Fault reset pulse (controlword bit 7), run by write().
+  enum class ResetPhase : std::uint8_t {
+    idle,
+    wait_fault,  // bit 7 low until the drive reports fault (it may still be in fault reaction, or its
+                 // statusword may lag its EMCY by a SYNC)
+    edge,        // bit 7 high until the drive leaves fault
+    wait_clear,  // the drive left fault: bit 7 low, waiting for its error-reset EMCY
+  };
+  // Bounds of the phases, in cycles (write() calls).
+  static constexpr int kResetLagCycles = 10;    // statusword / EMCY arriving a few SYNCs late
+  static constexpr int kResetEdgeCycles = 100;  // a drive answers a reset edge within a few cycles
+  [[nodiscard]] int fault_reaction_cycles() const noexcept;  // 2 s of fault reaction at most
   bool resetting_ = false;  // fault_reset() in progress
-  int reset_phase_ = 0;  // fault reset pulse: 0 idle, 1 bit7 low, 2.. bit7 high
+  ResetPhase reset_phase_ = ResetPhase::idle;
+  int reset_cycles_ = 0;  // cycles in the current phase
+  ResetOutcome last_reset_ = ResetOutcome::none;
   cia402::Mode mode_;
   double target_ = 0;           // requested position [joint units]
   double commanded_ = 0;        // slew-limited position actually sent

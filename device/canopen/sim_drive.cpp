@@ -326,7 +326,8 @@ void SimDrive::run_state_machine(std::int64_t now_ns) {
     s = State::switch_on_disabled;  // 12 after the stop ramp (options 0..4)
   } else {
     const Command cmd = decode_controlword(word);
-    const State next = slave_transition(s, cmd, edge, qso);
+    State next = slave_transition(s, cmd, edge, qso);
+    if (s == State::fault && cause_present_.load()) next = State::fault;  // reset refused: the cause persists
     if (s == State::fault && next != State::fault) {
       od_.set<std::uint16_t>(obj::error_code, 0, 0);
       od_.set<std::uint8_t>(od::error_register, 0, 0);

@@ -73,6 +73,10 @@ class SimDrive {
   // Any thread.
   void inject(SimFault f) noexcept;
   void restore() noexcept;  // end a node loss: the node reboots (boot-up, defaults)
+  // The cause of a fault persists (e.g. a shorted motor phase): the drive
+  // ignores fault reset and stays in fault, as CiA 402 drives do, until this
+  // is set false again.
+  void set_fault_cause_present(bool on) noexcept { cause_present_ = on; }
   [[nodiscard]] cia402::State state() const noexcept { return state_.load(); }
   [[nodiscard]] NmtState nmt_state() const noexcept { return nmt_.load(); }
   [[nodiscard]] double position_counts() const noexcept { return pos_.load(); }
@@ -132,6 +136,7 @@ class SimDrive {
   std::atomic<double> pos_{0.0};
   std::atomic<bool> lost_{false};
   std::atomic<bool> want_restore_{false};
+  std::atomic<bool> cause_present_{false};
   std::atomic<std::uint32_t> pending_faults_{0};
   std::atomic<std::uint64_t> syncs_{0};
 

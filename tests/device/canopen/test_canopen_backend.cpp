@@ -131,12 +131,6 @@ TEST(CanopenBackend, NodeLossIsHeartbeatFaultAndRecovers) {
 }
 
 TEST(CanopenBackend, OverCurrentIsEmcyFaultAndResets) {
-  // Known failure since the re-arm fault reset (reset_faults) landed: the
-  // lifecycle recover() after an over-current leaves node 3 in fault (the
-  // reset edge is not seen). Re-arm through the controller works and is
-  // tested (CanopenDevice.DriveFaultMidExerciseIsProtectiveStopThenRearm).
-  // Open item in docs/canopen.md.
-  GTEST_SKIP() << "known failure: lifecycle recover() after an over-current EMCY (docs/canopen.md, open items)";
   auto sys = make(hw::DeviceModel::kUlrr);
   ASSERT_TRUE(sys && sys->configure() && sys->activate());
   Loop loop{*sys};
@@ -149,10 +143,53 @@ TEST(CanopenBackend, OverCurrentIsEmcyFaultAndResets) {
   EXPECT_EQ(f.detail, 0x2310u);
   EXPECT_EQ(f.axis, 2u);
   EXPECT_LE(k, 3);
+  // error() + recover() at once: the EMCY came before the statusword that
+  // shows the fault, and the drive is still in its fault reaction.
   ASSERT_TRUE(sys->error(f));
   auto r = sys->recover();
   ASSERT_TRUE(r) << r.error().message;
-  ASSERT_TRUE(sys->activate());
+  auto a = sys->activate();
+  ASSERT_TRUE(a) << a.error().message;
+  CanopenBus* bus = bus_of(*sys);
+  EXPECT_EQ(bus->axes()[2]->last_reset(), ResetOutcome::cleared);
+  for (auto& ax : bus->axes()) EXPECT_TRUE(ax->operation_enabled());
+  sys->command().position_si = sys->joint_state().position_si;
+  for (int n = 0; n < 10; ++n) ASSERT_TRUE(loop.cycle());
+  for (auto& ax : bus->axes()) EXPECT_TRUE(ax->operation_enabled());
+}
+
+TEST(CanopenBackend, RecoverWhileTheFaultCausePersistsFailsClearly) {
+  auto sys = make(hw::DeviceModel::kUlrr);
+  ASSERT_TRUE(sys && sys->configure() && sys->activate());
+  Loop loop{*sys};
+  sys->command().mode = hw::CommandMode::kPosition;
+  ASSERT_TRUE(loop.cycle());
+  sys->command().position_si = sys->joint_state().position_si;
+  SimDrive& lift = bus_of(*sys)->sim()->drive(2);
+  lift.set_fault_cause_present(true);
+  lift.inject(SimFault::over_current);
+  auto [f, k] = loop.until_fault(20);
+  EXPECT_EQ(f.code, hw::FaultCode::kDriveEmcy);
+  ASSERT_TRUE(sys->error(f));
+  auto r = sys->recover();
+  ASSERT_FALSE(r);
+  const std::string& m = r.error().message;
+  EXPECT_NE(m.find("drive 'lift' (node 3)"), std::string::npos) << m;
+  EXPECT_NE(m.find("0x2310"), std::string::npos) << m;
+  EXPECT_NE(m.find("stayed in fault after the fault reset"), std::string::npos) << m;
+  EXPECT_EQ(sys->lifecycle_state(), hw::LifecycleState::kError);
+  EXPECT_FALSE(sys->activate());
+  // The fault is still reported by read().
+  auto c = loop.cycle();
+  ASSERT_FALSE(c);
+  EXPECT_EQ(c.error().axis, 2u);
+  // Cause gone: recover and run again.
+  lift.set_fault_cause_present(false);
+  r = sys->recover();
+  ASSERT_TRUE(r) << r.error().message;
+  auto a = sys->activate();
+  ASSERT_TRUE(a) << a.error().message;
+  sys->command().position_si = sys->joint_state().position_si;
   for (int n = 0; n < 10; ++n) ASSERT_TRUE(loop.cycle());
 }
 

@@ -326,6 +326,80 @@ TEST(Stack, OverCurrentEmcyIsATypedFault) {
   EXPECT_FALSE(s.axes[0]->fault());
 }
 
+// The EMCY is sent at once, the statusword that shows the fault only with the
+// next SYNC: a fault reset asked for in between (the lifecycle's error() +
+// recover() right after the fault) must still produce the rising edge of
+// bit 7 in fault, not give up because the drive "is not in fault".
+TEST(Stack, FaultResetRightAfterEmcyResetsTheDrive) {
+  Stack s;
+  s.boot();
+  s.enable_all();
+  s.rack.drive(2).inject(SimFault::over_current);
+  ASSERT_LE(s.run_until([&] { return static_cast<bool>(s.axes[2]->fault()); }, 5), 5);
+  EXPECT_EQ(s.axes[2]->fault().kind, AxisFaultKind::emcy);
+  EXPECT_NE(s.axes[2]->state(), c4::State::fault) << "our statusword lags the EMCY: that is the case under test";
+  s.axes[2]->fault_reset();
+  EXPECT_TRUE(s.axes[2]->resetting());
+  EXPECT_EQ(s.axes[2]->last_reset(), ResetOutcome::in_progress);
+  s.axes[2]->fault_reset();  // asked again while the pulse runs: no restart, no harm
+  bool edge_in_fault = false;
+  const int n = s.run_until(
+      [&] {
+        edge_in_fault |= s.axes[2]->state() == c4::State::fault && (s.axes[2]->controlword() & 0x80) != 0;
+        return !s.axes[2]->resetting();
+      },
+      50);
+  EXPECT_LE(n, 20) << "fault reaction 5 ms, then the edge";
+  EXPECT_TRUE(edge_in_fault);
+  EXPECT_FALSE(s.axes[2]->fault());
+  EXPECT_EQ(s.axes[2]->last_reset(), ResetOutcome::cleared);
+  EXPECT_EQ(s.axes[2]->state(), c4::State::switch_on_disabled);
+  EXPECT_FALSE(s.master.status(3)->emcy_active);
+  s.axes[2]->enable();
+  EXPECT_LE(s.run_until([&] { return s.axes[2]->operation_enabled(); }, 20), 20);
+  EXPECT_TRUE(s.axes[0]->operation_enabled());
+}
+
+// A drive whose fault cause persists ignores the reset: the latch stays, the
+// axis is not re-enabled, and last_reset() says why. Once the cause is gone
+// the next reset works.
+TEST(Stack, FaultResetWhileTheCausePersistsStaysInFault) {
+  Stack s(2);
+  s.boot();
+  s.enable_all();
+  s.rack.drive(1).set_fault_cause_present(true);
+  s.rack.drive(1).inject(SimFault::over_current);
+  ASSERT_LE(s.run_until([&] { return s.axes[1]->state() == c4::State::fault; }, 20), 20);
+  s.axes[1]->fault_reset();
+  s.axes[1]->enable();  // accepted as a request, but no power while resetting
+  bool powered = false;
+  const int n = s.run_until(
+      [&] {
+        powered |= s.axes[1]->operation_enabled();
+        return !s.axes[1]->resetting();
+      },
+      200);
+  EXPECT_LE(n, 110) << "the reset edge is held 100 cycles at most";
+  EXPECT_FALSE(powered);
+  EXPECT_EQ(s.axes[1]->fault().kind, AxisFaultKind::emcy);
+  EXPECT_EQ(s.axes[1]->fault().emcy_code, 0x2310);
+  EXPECT_EQ(s.axes[1]->last_reset(), ResetOutcome::drive_stayed_in_fault);
+  EXPECT_NE(to_string(s.axes[1]->last_reset()).find("still present"), std::string_view::npos);
+  EXPECT_EQ(s.axes[1]->state(), c4::State::fault);
+  s.axes[1]->enable();
+  s.run(10);
+  EXPECT_EQ(s.axes[1]->state(), c4::State::fault) << "enable is refused while the fault is latched";
+  EXPECT_TRUE(s.axes[0]->operation_enabled()) << "the other drive kept running";
+  // The cause is gone: reset, then re-enable.
+  s.rack.drive(1).set_fault_cause_present(false);
+  s.axes[1]->fault_reset();
+  EXPECT_LE(s.run_until([&] { return !s.axes[1]->resetting(); }, 20), 20);
+  EXPECT_FALSE(s.axes[1]->fault());
+  EXPECT_EQ(s.axes[1]->last_reset(), ResetOutcome::cleared);
+  s.axes[1]->enable();
+  EXPECT_LE(s.run_until([&] { return s.axes[1]->operation_enabled(); }, 20), 20);
+}
+
 TEST(Stack, FollowingErrorFaults) {
   Stack s(2);
   s.boot();
