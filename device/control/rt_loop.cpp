@@ -123,6 +123,9 @@ Status RtLoop::start(std::int64_t period_ns, const RtOptions& opt, Callback cb) 
   if (period_ns < 50'000 || period_ns > 1'000'000'000)
     return error("control period must be between 50 us and 1 s");
   if (!cb) return error("control loop needs a cycle callback");
+  if (opt.spin_ns < 0 || opt.spin_ns >= period_ns)
+    return error("control loop spin margin must be between 0 and the period (" + std::to_string(period_ns / 1000) +
+                 " us), got " + std::to_string(opt.spin_ns / 1000) + " us");
   if (thread_.joinable()) thread_.join();
   cb_ = std::move(cb);
   opt_ = opt;
@@ -172,11 +175,18 @@ void RtLoop::run(std::int64_t period_ns) {
   std::uint32_t streak = 0;
   bool last_overran = false;
   std::uint64_t cycle = 0;
+  const std::int64_t spin = opt_.spin_ns;
   while (!stop_.load(std::memory_order_acquire)) {
-    timespec ts{static_cast<time_t>(next / 1'000'000'000), static_cast<long>(next % 1'000'000'000)};
+    const std::int64_t sleep_until = next - spin;
+    timespec ts{static_cast<time_t>(sleep_until / 1'000'000'000), static_cast<long>(sleep_until % 1'000'000'000)};
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
     }
-    const std::int64_t woke = mono_ns();
+    std::int64_t woke = mono_ns();
+    // Poll out the rest of the margin (no syscall: vDSO clock).
+    while (woke < next) {
+      __builtin_ia32_pause();
+      woke = mono_ns();
+    }
     info.cycle = cycle;
     info.scheduled_ns = next;
     info.woke_ns = woke;

@@ -41,6 +41,12 @@ struct RtOptions {
   int cpu = -1;                // pin to this CPU (-1: no affinity)
   bool lock_memory = true;     // mlockall(MCL_CURRENT | MCL_FUTURE)
   std::size_t prefault_stack_bytes = 256 * 1024;
+  // Hybrid wait: sleep until spin_ns before the wake-up time, then poll the
+  // clock. On a stock or virtualised kernel the sleep alone wakes late by
+  // 50-800 us (timer and vCPU wake-up latency); the poll absorbs whatever
+  // part of that lateness falls inside the margin, at a CPU cost of about
+  // spin_ns / period. 0: sleep only. Valid: 0 <= spin_ns < period.
+  std::int64_t spin_ns = 0;
 };
 
 // What rt_setup() managed to do (for the log and DeviceInfo).

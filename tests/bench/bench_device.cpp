@@ -2,7 +2,7 @@
 // 1 kHz over DDS to a subscriber in another process, against a baseline
 // with DDS publishing disabled, in the same run.
 //
-//   bench_device [--seconds 60] [--device spindle|ulrr]    (inside deploy/netns-exec)
+//   bench_device [--seconds 60] [--device spindle|ulrr] [--spin-us N]   (inside deploy/netns-exec)
 //   bench_device --role subscriber --seconds S             (spawned by the above)
 #include <signal.h>
 #include <sys/resource.h>
@@ -58,8 +58,9 @@ struct Result {
   double cpu_share, rt_cpu_share;
 };
 
-Result run(rehab::hardware::DeviceModel m, double seconds, bool dds) {
+Result run(rehab::hardware::DeviceModel m, double seconds, bool dds, std::int64_t spin_ns) {
   rehab::device::ServiceOptions o;
+  o.rt_spin_ns = spin_ns;
   o.model = m;
   o.id = dds ? "bench-dds" : "bench-base";
   o.rate_hz = 1000.0;
@@ -98,33 +99,56 @@ void print(const char* name, const Result& r) {
               100.0 * r.cpu_share, 100.0 * r.rt_cpu_share);
 }
 
+// One DDS run with a subscriber process alive for its whole length.
+Result run_dds(const char* argv0, rehab::hardware::DeviceModel m, double seconds, std::int64_t spin_ns) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const std::string s = std::to_string(seconds + 6.0);
+    execl("/proc/self/exe", argv0, "--role", "subscriber", "--seconds", s.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const Result r = run(m, seconds, true, spin_ns);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return r;
+}
+
+void cost(const Result& base, const Result& dds) {
+  std::printf("  p99 cost of publishing: %+.1f us (%+.1f %% of the baseline p99)\n", dds.p99_us - base.p99_us,
+              base.p99_us > 0 ? 100.0 * (dds.p99_us - base.p99_us) / base.p99_us : 0.0);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   double seconds = 60.0;
+  int spin_us = 0;
   std::string role = "main", device = "spindle";
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--seconds")) seconds = std::atof(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--role")) role = argv[i + 1];
     else if (!std::strcmp(argv[i], "--device")) device = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--spin-us")) spin_us = std::atoi(argv[i + 1]);
   }
   if (role == "subscriber") return subscriber(seconds);
   const auto model = device == "ulrr" ? rehab::hardware::DeviceModel::kUlrr : rehab::hardware::DeviceModel::kSpindle;
   std::printf("bench_device: %s, 1 kHz loop, full DeviceState at 1 kHz, %.0f s per run\n", device.c_str(), seconds);
-  const Result base = run(model, seconds, false);
+  const Result base = run(model, seconds, false, 0);
   print("baseline (no DDS)", base);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    const std::string s = std::to_string(seconds + 6.0);
-    execl("/proc/self/exe", argv[0], "--role", "subscriber", "--seconds", s.c_str(), static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  std::this_thread::sleep_for(std::chrono::seconds(2));
-  const Result dds = run(model, seconds, true);
+  const Result dds = run_dds(argv[0], model, seconds, 0);
   print("DDS to a subscriber", dds);
-  int status = 0;
-  waitpid(pid, &status, 0);
-  std::printf("p99 cost of publishing: %+.1f us (%+.1f %% of the baseline p99)\n", dds.p99_us - base.p99_us,
-              base.p99_us > 0 ? 100.0 * (dds.p99_us - base.p99_us) / base.p99_us : 0.0);
+  cost(base, dds);
+  if (spin_us > 0) {
+    // The same two runs with the hybrid wait (sleep, then poll the last
+    // spin_us of each period): rehab-device --rt-spin-us.
+    const std::int64_t spin_ns = static_cast<std::int64_t>(spin_us) * 1000;
+    std::printf("with --rt-spin-us %d:\n", spin_us);
+    const Result sbase = run(model, seconds, false, spin_ns);
+    print("baseline, spin", sbase);
+    const Result sdds = run_dds(argv[0], model, seconds, spin_ns);
+    print("DDS, spin", sdds);
+    cost(sbase, sdds);
+  }
   return 0;
 }

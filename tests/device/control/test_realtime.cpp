@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
+#include <limits>
 #include <new>
 #include <thread>
 
@@ -135,6 +136,26 @@ TEST(Realtime, LoopKeepsItsPeriodAndCountsOverruns) {
   EXPECT_GE(s.overruns, 12u);  // more if the shared machine preempted us
   EXPECT_GE(s.skipped_periods, 12u);
   EXPECT_GT(s.wake_error.count(), 0u);
+}
+
+TEST(Realtime, HybridWaitNeverWakesEarlyAndRejectsABadMargin) {
+  RtLoop loop;
+  RtOptions opt;
+  opt.policy = RtPolicy::kNone;
+  opt.spin_ns = 1'000'000;  // a whole period: nothing left to sleep
+  auto bad = loop.start(1'000'000, opt, [](const CycleInfo&) { return false; });
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("spin margin"), std::string::npos) << bad.error().message;
+  opt.spin_ns = 300'000;
+  std::int64_t min_error = std::numeric_limits<std::int64_t>::max();
+  ASSERT_TRUE(loop.start(1'000'000, opt, [&](const CycleInfo& ci) {
+    if (ci.period_error_ns < min_error) min_error = ci.period_error_ns;
+    return ci.cycle < 200;
+  }));
+  loop.join();
+  // The poll ends at the scheduled time, never before it.
+  EXPECT_GE(min_error, 0);
+  EXPECT_EQ(loop.stats().cycles, 201u);
 }
 
 TEST(Realtime, PolicyRequireFailsCleanlyWithoutPrivileges) {
