@@ -143,6 +143,7 @@ int main(int argc, char** argv) {
   srv->add_option("--device-id", device_id, "serve only this device (default: every device)");
   srv->add_option("--dds-profile", dds_profile, "participant profile")->capture_default_str();
   srv->add_option("--max-requests", max_requests, "exit after this many results (0: run until stopped)");
+  srv->add_option("--dump-dir", output, "also write each capture as a pose-level CSV into this directory");
   srv->add_flag("--quiet", quiet, "no log on stderr");
 
   auto* mcs = app.add_subcommand("mocap-sim", "simulated motion capture of one device (publishes MocapSample)");
@@ -176,6 +177,7 @@ int main(int argc, char** argv) {
     so.dds_profile = dds_profile;
     so.device_id = device_id;
     so.max_requests = max_requests;
+    so.dump_dir = output;
     so.quiet = quiet;
     return rehab::calibsvc::serve(so, g_stop);
   }
@@ -187,9 +189,8 @@ int main(int argc, char** argv) {
     if (!off) return die(off.error().message);
     auto fr = parse_list(frame_deg, 3, "--frame-deg");
     if (!fr) return die(fr.error().message);
-    // The device kind is learnt from DeviceInfo; the lift entry is mm only on the ULRR.
-    mo.offsets_si = Eigen::Vector3d(deg_to_rad((*off)[0]), deg_to_rad((*off)[1]), (*off)[2]);
-    mo.lift_offset_mm = (*off)[2];
+    // The device kind is learnt from DeviceInfo: mocap_sim converts (deg, deg, deg|mm) then.
+    mo.offsets_user = Eigen::Vector3d((*off)[0], (*off)[1], (*off)[2]);
     mo.frame_rotvec_rad = Eigen::Vector3d(deg_to_rad((*fr)[0]), deg_to_rad((*fr)[1]), deg_to_rad((*fr)[2]));
     if (noise_deg >= 0.0 && noise_mm >= 0.0) return die("give --noise-deg (SPINDLE) or --noise-mm (ULRR), not both");
     mo.noise_deg = std::max(0.0, noise_deg);

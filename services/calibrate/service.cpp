@@ -15,6 +15,7 @@
 
 #include "device/calibration/calibration.hpp"
 #include "device/calibration/markers.hpp"
+#include "device/calibration/recording.hpp"
 #include "device/core/clock.hpp"
 #include "device/core/units.hpp"
 #include "device/kinematics/spindle.hpp"
@@ -271,6 +272,13 @@ class Server {
             std::to_string(rec.mocap.size()) + " motion-capture samples (" + std::to_string(mocap_skipped) +
             " without the markers needed)");
 
+    if (!opt_.dump_dir.empty()) {
+      const std::string path = opt_.dump_dir + "/" + dev + "-" + q.request_id().to_string() + ".csv";
+      if (auto ok = calib::write_pose_csv_file(path, rec); !ok)
+        say(opt_.quiet, "serve", "capture not written: " + ok.error().message);
+      else
+        say(opt_.quiet, "serve", "capture written to " + path);
+    }
     calib::CalibrationOptions co;
     co.fit_time_offset = q.fit_time_offset();
     co.fit_geometry = q.fit_geometry();
@@ -327,6 +335,10 @@ int serve(const ServeOptions& opt, const std::atomic<bool>& stop) {
   return s.run();
 }
 
+Eigen::Vector3d true_offsets_si(const Eigen::Vector3d& u, bool ulrr) {
+  return {deg_to_rad(u[0]), deg_to_rad(u[1]), ulrr ? mm_to_m(u[2]) : deg_to_rad(u[2])};
+}
+
 int mocap_sim(const MocapSimOptions& opt, const std::atomic<bool>& stop) {
   auto po = dds::options_from_environment({});
   if (!po) {
@@ -378,8 +390,7 @@ int mocap_sim(const MocapSimOptions& opt, const std::atomic<bool>& stop) {
       if (!have_info || s.device_id().to_string() != opt.device_id) return;
       if (count++ % static_cast<std::uint64_t>(std::max(1, opt.every)) != 0) return;
       Eigen::Vector3d q;
-      Eigen::Vector3d truth = opt.offsets_si;
-      if (model == msg::DEVICE_MODEL_ULRR) truth[2] = mm_to_m(opt.lift_offset_mm);
+      const Eigen::Vector3d truth = true_offsets_si(opt.offsets_user, model == msg::DEVICE_MODEL_ULRR);
       for (int k = 0; k < 3; ++k) q[k] = s.joint_position_si()[static_cast<std::size_t>(k)] - applied[k] + truth[k];
       calib::DeviceKind dk = calib::DeviceKind::kSpindle;
       Eigen::Vector3d pose;

@@ -34,6 +34,10 @@ struct ServeOptions {
   double default_duration_s = 20;  // when a request gives none
   double max_duration_s = 600;
   int max_requests = 0;            // > 0: exit after that many results (tests)
+  // Non-empty: each capture is also written as a pose-level CSV
+  // <dump_dir>/<device>-<request>.csv (raw encoders), so that a live fit can be
+  // repeated offline with `rehab-calibrate fit`.
+  std::string dump_dir;
   bool quiet = false;
 };
 
@@ -41,10 +45,13 @@ struct MocapSimOptions {
   std::string dds_profile = "rehab_local";
   std::string device_id;
   std::string source_id = "mocap-sim";
-  // True offsets, known in SI once DeviceInfo names the model: the first two
-  // in rad; the third in rad (SPINDLE) or, from lift_offset_mm, m (ULRR).
-  Eigen::Vector3d offsets_si = Eigen::Vector3d::Zero();
-  double lift_offset_mm = 0.0;
+  // True offsets as the user gives them: A, B in deg; C in deg on SPINDLE
+  // (motor 3) or mm on the ULRR (lift). Which unit C has is known only once
+  // DeviceInfo names the model, so the conversion to SI happens there, in
+  // one place (true_offsets_si). (Session 2 converted A and B here and left
+  // C as given: on SPINDLE 2.5 "deg" became 2.5 rad = 143.2 deg, the fit's
+  // -36.7 deg is that angle minus 180 deg.)
+  Eigen::Vector3d offsets_user = Eigen::Vector3d::Zero();
   double noise_deg = 0.0;  // SPINDLE: rotation noise per axis
   double noise_mm = 0.0;   // ULRR: position noise per coordinate
   Eigen::Vector3d frame_rotvec_rad = Eigen::Vector3d::Zero();  // device frame <- mocap frame (SPINDLE)
@@ -59,6 +66,9 @@ struct MocapSimOptions {
 // Both return the process exit status (0 ok, 1 set-up error). They return
 // when `stop` becomes true (SIGINT / SIGTERM).
 int serve(const ServeOptions& opt, const std::atomic<bool>& stop);
+// The true offsets of MocapSimOptions::offsets_user in SI for a model:
+// (rad, rad, rad) for SPINDLE, (rad, rad, m) for the ULRR.
+Eigen::Vector3d true_offsets_si(const Eigen::Vector3d& offsets_user, bool ulrr);
 int mocap_sim(const MocapSimOptions& opt, const std::atomic<bool>& stop);
 
 }  // namespace rehab::calibsvc

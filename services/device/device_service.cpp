@@ -111,6 +111,35 @@ Result<Calibration> CalibrationStore::previous() const {
   return history_.size() >= 2 ? history_[history_.size() - 2] : Calibration{};
 }
 
+std::string calibration_refusal(hardware::DeviceModel model, const Calibration& current,
+                                const hardware::Axes& offsets, const hardware::Axes& stddev,
+                                const CalibrationLimits& limits) {
+  auto fmt = [](double v) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.3f", v);
+    return std::string(b);
+  };
+  for (std::size_t k = 0; k < 3; ++k) {
+    const bool lift = model == hardware::DeviceModel::kUlrr && k == 2;
+    const double scale = lift ? 1e3 : 180.0 / 3.14159265358979323846;  // to mm or deg
+    const char* unit = lift ? " mm" : " deg";
+    const std::string name = std::string(lift ? "lift offset" : "offset ") + (lift ? "" : std::to_string(k + 1));
+    if (!std::isfinite(offsets[k]) || !std::isfinite(stddev[k]))
+      return name + " or its standard deviation is not a finite number";
+    const double change = std::abs(offsets[k] - current.offsets[k]);
+    const double max_change = lift ? limits.max_change_m : limits.max_change_rad;
+    if (max_change > 0.0 && change > max_change)
+      return name + " would change by " + fmt(change * scale) + unit + " (from " + fmt(current.offsets[k] * scale) +
+             " to " + fmt(offsets[k] * scale) + "), more than the " + fmt(max_change * scale) + unit +
+             " the device accepts";
+    const double max_sd = lift ? limits.max_stddev_m : limits.max_stddev_rad;
+    if (max_sd > 0.0 && stddev[k] > max_sd)
+      return name + " has a standard deviation of " + fmt(stddev[k] * scale) + unit + ", more than the " +
+             fmt(max_sd * scale) + unit + " the device accepts";
+  }
+  return {};
+}
+
 // ---------------------------------------------------------------- service
 
 namespace {
@@ -358,13 +387,17 @@ struct DeviceService::Impl {
         if (kind == control::CommandKind::kAcceptCalibration) {
           std::lock_guard<std::mutex> g(mu);
           auto it = cal_results.find(c.calibration_version());
-          if (it == cal_results.end() || it->second.status() != msg::CALIBRATION_SUCCEEDED) {
-            log("ACCEPT_CALIBRATION " + std::to_string(c.calibration_version()) +
-                " refused: no successful calibration result with that version");
-            return;
-          }
+          if (it == cal_results.end() || it->second.status() != msg::CALIBRATION_SUCCEEDED)
+            return calibration_notice(c.calibration_version(), "no successful calibration result with that version");
           pc.cal.version = c.calibration_version();
-          for (std::size_t k = 0; k < 3; ++k) pc.cal.offsets[k] = it->second.offsets_si()[k];
+          hardware::Axes sd{};
+          for (std::size_t k = 0; k < 3; ++k) {
+            pc.cal.offsets[k] = it->second.offsets_si()[k];
+            sd[k] = it->second.offsets_stddev_si()[k];
+          }
+          const std::string why = calibration_refusal(opt.model, calib.current(), pc.cal.offsets, sd,
+                                                      opt.calibration_limits);
+          if (!why.empty()) return calibration_notice(c.calibration_version(), why);
         } else {
           pc.rollback = true;
         }
@@ -393,6 +426,25 @@ struct DeviceService::Impl {
     push(r);
   }
 
+  // A refused calibration change: logged and published as a FaultEvent
+  // notice (code NONE, severity WARNING, not active, fault_sequence 0: no
+  // controller fault transition), so the operator's display and the
+  // recorder see the reason. Called with `mu` held or not; takes no lock.
+  void calibration_notice(std::uint32_t version, const std::string& why) {
+    const std::string m = "calibration version " + std::to_string(version) + " refused: " + why;
+    log(m);
+    msg::FaultEvent ev;
+    ev.device_id(opt.id);
+    ev.fault_sequence(0);
+    ev.timestamp(stamp(utc_ns(), mono_ns()));
+    ev.code(msg::FAULT_NONE);
+    ev.severity(msg::FAULT_SEVERITY_WARNING);
+    ev.active(false);
+    ev.axis(0xFFFFFFFFu);
+    ev.message(m.substr(0, 255));
+    if (w_fault) (void)w_fault->write(ev);
+  }
+
   void on_ack(const control::CommandAck& a) {
     PendingCal pc;
     bool is_cal = false;
@@ -408,10 +460,8 @@ struct DeviceService::Impl {
       }
     }
     if (is_cal) {
-      if (!a.accepted) {
-        log("calibration change refused: the device is moving (stop the exercise first)");
-        return;
-      }
+      if (!a.accepted)
+        return calibration_notice(pc.cal.version, "the device is moving (stop the exercise first)");
       std::lock_guard<std::mutex> g(mu);
       Status s = pc.rollback ? Status(calib.rollback().map([](const Calibration&) {})) : calib.push(pc.cal);
       if (!s) log("calibration not persisted: " + s.error().message);

@@ -30,6 +30,20 @@
 
 namespace rehab::device {
 
+// Bounds on accepting a calibration. Why: a wrong fit (e.g. 39 deg on one
+// motor) applied while holding re-references the controller by that much
+// and trips kinematic_inconsistency, handle_force_limit and
+// joint_velocity_limit; a home-posture correction is a few degrees. A bound
+// <= 0 disables that check (the explicit override: rehab-device
+// --calibration-max-change-deg 0 ...). Rollback is not bounded: it returns
+// to a calibration that was accepted before.
+struct CalibrationLimits {
+  double max_change_rad = 0.17453292519943295;  // 10 deg per angle encoder, |new - applied|
+  double max_change_m = 0.010;                  // ULRR lift, |new - applied|
+  double max_stddev_rad = 0.008726646259971648; // 0.5 deg: the fit's reported standard deviation
+  double max_stddev_m = 0.002;                  // ULRR lift
+};
+
 struct ServiceOptions {
   hardware::DeviceModel model = hardware::DeviceModel::kSpindle;
   std::string hardware = "sim";
@@ -45,6 +59,7 @@ struct ServiceOptions {
   int rt_priority = 80;
   int rt_cpu = -1;
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
+  CalibrationLimits calibration_limits;
   std::uint64_t seed = 1;
   bool quiet = false;
 };
@@ -54,6 +69,15 @@ struct Calibration {
   std::uint32_t version = 0;
   hardware::Axes offsets{};
 };
+
+
+// Why `offsets` (with the fit's standard deviations `stddev`) may not
+// replace the applied calibration `current`; empty when it may. Names the
+// encoder, the value and the bound (deg or mm). Non-finite values are
+// always refused. Pure; thread-safe.
+std::string calibration_refusal(hardware::DeviceModel model, const Calibration& current,
+                                const hardware::Axes& offsets, const hardware::Axes& stddev,
+                                const CalibrationLimits& limits);
 
 // The persisted history; back() is the applied one. Not thread-safe.
 class CalibrationStore {

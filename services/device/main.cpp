@@ -1,6 +1,8 @@
 // rehab-device --device spindle|ulrr --hardware sim --id ID [--rate-hz N]
 //   [--state-rate-hz N] [--config FILE] [--dds-profile NAME] [--state-dir DIR]
 //   [--duration-s S] [--rt require|try|none] [--rt-priority P] [--rt-cpu C]
+//   [--calibration-max-change-deg D] [--calibration-max-change-mm M]
+//   [--calibration-max-stddev-deg D] [--calibration-max-stddev-mm M]
 // Any bad option or configuration value: one line on stderr, exit 2.
 #include <csignal>
 #include <cstdio>
@@ -40,6 +42,23 @@ int main(int argc, char** argv) {
   app.add_option("--rt-priority", prio, "SCHED_FIFO priority")->check(CLI::Range(1, 99));
   app.add_option("--rt-cpu", cpu, "pin the control thread to this CPU (-1: no)")->check(CLI::Range(-1, 1023));
   app.add_option("--seed", seed, "simulation seed");
+  rehab::device::CalibrationLimits cal_lim;
+  double cal_change_deg = cal_lim.max_change_rad * 180.0 / 3.14159265358979323846;
+  double cal_change_mm = cal_lim.max_change_m * 1e3;
+  double cal_sd_deg = cal_lim.max_stddev_rad * 180.0 / 3.14159265358979323846;
+  double cal_sd_mm = cal_lim.max_stddev_m * 1e3;
+  app.add_option("--calibration-max-change-deg", cal_change_deg,
+                 "refuse a calibration that changes an angle offset by more (0: no bound)")
+      ->capture_default_str()->check(CLI::Range(0.0, 360.0));
+  app.add_option("--calibration-max-change-mm", cal_change_mm,
+                 "refuse a calibration that changes the ULRR lift offset by more (0: no bound)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
+  app.add_option("--calibration-max-stddev-deg", cal_sd_deg,
+                 "refuse a calibration whose angle offsets are less certain (0: no bound)")
+      ->capture_default_str()->check(CLI::Range(0.0, 360.0));
+  app.add_option("--calibration-max-stddev-mm", cal_sd_mm,
+                 "refuse a calibration whose lift offset is less certain (0: no bound)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -71,6 +90,10 @@ int main(int argc, char** argv) {
   opt.rt_priority = prio;
   opt.rt_cpu = cpu;
   opt.seed = seed;
+  opt.calibration_limits.max_change_rad = cal_change_deg * 3.14159265358979323846 / 180.0;
+  opt.calibration_limits.max_change_m = cal_change_mm * 1e-3;
+  opt.calibration_limits.max_stddev_rad = cal_sd_deg * 3.14159265358979323846 / 180.0;
+  opt.calibration_limits.max_stddev_m = cal_sd_mm * 1e-3;
   auto svc = rehab::device::DeviceService::create(opt);
   if (!svc) {
     std::fprintf(stderr, "rehab-device: error: %s\n", svc.error().message.c_str());

@@ -1,9 +1,12 @@
-// End to end over DDS (run inside deploy/netns-exec): rehab-device (sim,
-// SPINDLE) + rehab-calibrate mocap-sim (true home-posture offsets injected)
-// + rehab-calibrate serve. A CalibrationRequest yields a CalibrationResult
-// that recovers the injected offsets; ACCEPT_CALIBRATION (rehab-cmd) makes
-// the device report the version and offsets in DeviceInfo; ROLLBACK returns
-// it to version 0.
+// End to end over DDS (run inside deploy/netns-exec), both robots at once:
+// rehab-device (sim SPINDLE and sim ULRR) + one rehab-calibrate mocap-sim per
+// device (true home-posture offsets injected) + one rehab-calibrate serve.
+// A CalibrationRequest per device yields a CalibrationResult that recovers
+// every injected offset; ACCEPT_CALIBRATION (rehab-cmd) makes the device
+// report the version and offsets in DeviceInfo; a result whose offsets move
+// too far is refused with the reason in a FaultEvent notice; ROLLBACK
+// returns to version 0. serve handles the two requests one after the other;
+// the test checks SPINDLE on the device while serve captures the ULRR.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -14,6 +17,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <thread>
 #include <vector>
@@ -64,14 +68,22 @@ struct Procs {
   }
 };
 
+struct Robot {
+  std::string id;
+  msg::DeviceModel model;
+  double truth[3];       // deg, deg, deg (SPINDLE) or mm (ULRR lift)
+  double tolerance[3];   // same units
+  double capture_s;
+};
+
 }  // namespace
 
-TEST(CalibrateDds, RequestFitAcceptRollback) {
-  const std::string id = "cal-e2e";
-  const std::string state_dir = testing::TempDir() + "calib-e2e-" + std::to_string(getpid());
-  std::filesystem::remove_all(state_dir);
-  // Injected home-posture offsets (deg) and the motion-capture frame (angle-axis, deg).
-  const double truth_deg[3] = {1.5, -2.0, 2.5};
+TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
+  const Robot sp{"cal-sp", msg::DEVICE_MODEL_SPINDLE, {1.5, -2.0, 2.5}, {0.1, 0.1, 0.1}, 12.0};
+  const Robot ul{"cal-ul", msg::DEVICE_MODEL_ULRR, {1.2, -0.8, 3.0}, {0.1, 0.1, 0.3}, 8.0};
+  const std::string dir = testing::TempDir() + "calib-e2e-" + std::to_string(getpid());
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
 
   rdds::ParticipantOptions po;
   po.profile = "rehab_local";
@@ -80,88 +92,131 @@ TEST(CalibrateDds, RequestFitAcceptRollback) {
   ASSERT_TRUE(p) << p.error().message;
   auto req_w = (*p)->writer<msg::CalibrationRequestPubSubType>(rdds::topic::kCalibrationRequest, "calibration_request");
   auto res_r = (*p)->reader<msg::CalibrationResultPubSubType>(rdds::topic::kCalibrationResult, "calibration_result");
+  auto res_w = (*p)->writer<msg::CalibrationResultPubSubType>(rdds::topic::kCalibrationResult, "calibration_result");
   auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info");
-  ASSERT_TRUE(req_w && res_r && info_r);
+  auto fault_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault");
+  ASSERT_TRUE(req_w && res_r && res_w && info_r && fault_r);
 
   Procs procs;
-  procs.pids.push_back(spawn({bin("rehab-device"), "--device", "spindle", "--hardware", "sim", "--id", id, "--rt",
-                              "none", "--state-dir", state_dir}));
-  procs.pids.push_back(spawn({bin("rehab-calibrate"), "mocap-sim", "--device-id", id, "--offsets", "1.5,-2,2.5",
+  for (const Robot* r : {&sp, &ul})
+    procs.pids.push_back(spawn({bin("rehab-device"), "--device", r == &sp ? "spindle" : "ulrr", "--hardware", "sim",
+                                "--id", r->id, "--rt", "none", "--state-dir", dir}));
+  procs.pids.push_back(spawn({bin("rehab-calibrate"), "mocap-sim", "--device-id", sp.id, "--offsets", "1.5,-2,2.5",
                               "--noise-deg", "0.1", "--frame-deg", "2,-1,4", "--dropout", "0.02", "--seed", "3"}));
-  procs.pids.push_back(spawn({bin("rehab-calibrate"), "serve", "--device-id", id}));
+  procs.pids.push_back(spawn({bin("rehab-calibrate"), "mocap-sim", "--device-id", ul.id, "--offsets", "1.2,-0.8,3",
+                              "--noise-mm", "0.5", "--dropout", "0.02", "--seed", "4"}));
+  // --dump-dir: each capture also lands in dir as a pose CSV (`rehab-calibrate fit` repeats the fit offline).
+  procs.pids.push_back(spawn({bin("rehab-calibrate"), "serve", "--dump-dir", dir}));
 
-  // DeviceInfo (transient local) of the uncalibrated device.
-  auto wait_info = [&](std::uint32_t version, std::chrono::seconds timeout, msg::DeviceInfo* out) {
+  // Latest DeviceInfo per device (transient local, keep-last 1).
+  std::map<std::string, msg::DeviceInfo> infos;
+  auto wait_info = [&](const std::string& id, std::uint32_t version, std::chrono::seconds timeout) {
     const auto end = std::chrono::steady_clock::now() + timeout;
     while (std::chrono::steady_clock::now() < end) {
+      (*info_r)->take([&](const msg::DeviceInfo& i, const auto&) { infos[i.device_id().to_string()] = i; });
+      if (infos.count(id) && infos[id].calibration_version() == version) return true;
       (*info_r)->wait(100ms);
-      bool hit = false;
-      (*info_r)->take([&](const msg::DeviceInfo& i, const auto&) {
-        if (i.device_id().to_string() == id && i.calibration_version() == version) {
-          *out = i;
-          hit = true;
-        }
-      });
-      if (hit) return true;
     }
     return false;
   };
-  msg::DeviceInfo info;
-  ASSERT_TRUE(wait_info(0, 15s, &info)) << "no DeviceInfo from " << id;
-  ASSERT_TRUE((*req_w)->wait_matched(1, 15s)) << "rehab-calibrate serve not discovered";
-  std::this_thread::sleep_for(1s);  // serve and mocap-sim see DeviceInfo and the state stream
-
-  msg::CalibrationRequest q;
-  q.device_id(id);
-  q.request_id("req-1");
-  q.requested_by("test");
-  q.model(msg::DEVICE_MODEL_SPINDLE);
-  q.capture_duration_s(14.0);
-  q.run_excitation(true);
-  ASSERT_TRUE((*req_w)->write(q));
-
-  msg::CalibrationResult res;
-  bool got = false;
-  const auto end = std::chrono::steady_clock::now() + 40s;
-  while (!got && std::chrono::steady_clock::now() < end) {
-    (*res_r)->wait(200ms);
-    (*res_r)->take([&](const msg::CalibrationResult& r, const auto&) {
-      if (r.device_id().to_string() == id && r.request_id().to_string() == "req-1") {
-        res = r;
-        got = true;
-      }
-    });
-  }
-  ASSERT_TRUE(got) << "no CalibrationResult";
-  ASSERT_EQ(res.status(), msg::CALIBRATION_SUCCEEDED) << res.message().to_string();
-  EXPECT_EQ(res.calibration_version(), 1u);
-  EXPECT_GT(res.samples(), 800u);
-  for (std::size_t k = 0; k < 3; ++k) {
-    const double err_deg = res.offsets_si()[k] / kDeg - truth_deg[k];
-    std::printf("offset %zu: %.4f deg (true %.2f, error %.4f, stddev %.4f), rms before %.3f after %.3f deg\n", k + 1,
-                res.offsets_si()[k] / kDeg, truth_deg[k], err_deg, res.offsets_stddev_si()[k] / kDeg,
-                res.rms_before_si()[k] / kDeg, res.rms_after_si()[k] / kDeg);
-    // 0.1 deg: about five reported standard deviations, and an order of
-    // magnitude below the errors it removes (the paper's 1.4-3.1 deg RMS).
-    EXPECT_LT(res.rms_after_si()[k], res.rms_before_si()[k]);
-    if (k == 2) {
-      // Known issue (docs/calibration.md): offset 3 comes out about 39 deg
-      // off with an RMS-before of about 37 deg, i.e. the live path sees motor
-      // 3 on another IK branch than mocap-sim; the offline fits recover it.
-      if (std::abs(err_deg) > 0.1) std::printf("KNOWN ISSUE: offset 3 error %.3f deg over DDS\n", err_deg);
-      continue;
+  std::map<std::string, msg::CalibrationResult> results;
+  auto wait_result = [&](const std::string& id, std::chrono::seconds timeout) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < end) {
+      (*res_r)->take([&](const msg::CalibrationResult& r, const auto&) {
+        if (r.request_id().to_string() == "req-" + r.device_id().to_string()) results[r.device_id().to_string()] = r;
+      });
+      if (results.count(id)) return true;
+      (*res_r)->wait(200ms);
     }
-    EXPECT_NEAR(err_deg, 0.0, 0.1) << "offset " << k + 1;
+    return false;
+  };
+  for (const Robot* r : {&sp, &ul}) ASSERT_TRUE(wait_info(r->id, 0, 15s)) << "no DeviceInfo from " << r->id;
+  ASSERT_TRUE((*req_w)->wait_matched(1, 15s)) << "rehab-calibrate serve not discovered";
+  std::this_thread::sleep_for(1s);  // serve and the mocap-sims see DeviceInfo and the state streams
+
+  for (const Robot* r : {&sp, &ul}) {
+    msg::CalibrationRequest q;
+    q.device_id(r->id);
+    q.request_id("req-" + r->id);
+    q.requested_by("test");
+    q.model(r->model);
+    q.capture_duration_s(r->capture_s);
+    q.run_excitation(true);
+    ASSERT_TRUE((*req_w)->write(q));
   }
 
-  const std::string ver = std::to_string(res.calibration_version());
-  ASSERT_EQ(run_cmd({bin("rehab-cmd"), "--device-id", id, "accept-calibration", "--version", ver}), 0);
-  ASSERT_TRUE(wait_info(res.calibration_version(), 15s, &info)) << "DeviceInfo does not report version " << ver;
-  for (std::size_t k = 0; k < 3; ++k) EXPECT_DOUBLE_EQ(info.calibration_offsets_si()[k], res.offsets_si()[k]);
-  EXPECT_TRUE(std::filesystem::exists(state_dir + "/calibration-" + id + ".txt"));
+  // Every offset within its tolerance: 0.1 deg is about five reported standard
+  // deviations and an order of magnitude below the errors it removes (the
+  // SPINDLE paper's 1.4-3.1 deg RMS); the lift within 0.3 mm.
+  auto check_result = [&](const Robot& r) {
+    const msg::CalibrationResult& res = results[r.id];
+    ASSERT_EQ(res.status(), msg::CALIBRATION_SUCCEEDED) << r.id << ": " << res.message().to_string();
+    EXPECT_EQ(res.calibration_version(), 1u);
+    EXPECT_GT(res.samples(), 500u);
+    for (std::size_t k = 0; k < 3; ++k) {
+      const bool lift = r.model == msg::DEVICE_MODEL_ULRR && k == 2;
+      const double scale = lift ? 1e-3 : kDeg;
+      const char* unit = lift ? "mm" : "deg";
+      const double v = res.offsets_si()[k] / scale, err = v - r.truth[k];
+      std::printf("%s offset %zu: %.4f %s (true %.2f, error %+.4f, stddev %.4f), rms before %.3f after %.3f %s\n",
+                  r.id.c_str(), k + 1, v, unit, r.truth[k], err, res.offsets_stddev_si()[k] / scale,
+                  res.rms_before_si()[k] / scale, res.rms_after_si()[k] / scale, unit);
+      EXPECT_NEAR(err, 0.0, r.tolerance[k]) << r.id << " offset " << k + 1;
+      if (!lift) {
+        EXPECT_LT(res.rms_after_si()[k], res.rms_before_si()[k]) << r.id << " offset " << k + 1;
+      }
+    }
+  };
+  auto accept = [&](const Robot& r) {
+    const msg::CalibrationResult& res = results[r.id];
+    const std::string ver = std::to_string(res.calibration_version());
+    ASSERT_EQ(run_cmd({bin("rehab-cmd"), "--device-id", r.id, "accept-calibration", "--version", ver}), 0);
+    ASSERT_TRUE(wait_info(r.id, res.calibration_version(), 15s)) << r.id << " does not report version " << ver;
+    for (std::size_t k = 0; k < 3; ++k)
+      EXPECT_DOUBLE_EQ(infos[r.id].calibration_offsets_si()[k], res.offsets_si()[k]) << r.id;
+    EXPECT_TRUE(std::filesystem::exists(dir + "/calibration-" + r.id + ".txt"));
+  };
+  auto rollback = [&](const Robot& r) {
+    ASSERT_EQ(run_cmd({bin("rehab-cmd"), "--device-id", r.id, "rollback-calibration"}), 0);
+    ASSERT_TRUE(wait_info(r.id, 0, 15s)) << r.id << " does not report version 0 after the rollback";
+    for (std::size_t k = 0; k < 3; ++k) EXPECT_EQ(infos[r.id].calibration_offsets_si()[k], 0.0) << r.id;
+  };
 
-  ASSERT_EQ(run_cmd({bin("rehab-cmd"), "--device-id", id, "rollback-calibration"}), 0);
-  ASSERT_TRUE(wait_info(0, 15s, &info)) << "DeviceInfo does not report version 0 after the rollback";
-  for (std::size_t k = 0; k < 3; ++k) EXPECT_EQ(info.calibration_offsets_si()[k], 0.0);
-  std::filesystem::remove_all(state_dir);
+  // SPINDLE (serve captures the ULRR meanwhile).
+  ASSERT_TRUE(wait_result(sp.id, 40s)) << "no CalibrationResult for " << sp.id;
+  check_result(sp);
+  accept(sp);
+
+  // A successful result that would move offset 3 by 40 deg is refused, with
+  // the reason in a FaultEvent notice, and the applied calibration stays.
+  {
+    msg::CalibrationResult bad = results[sp.id];
+    bad.request_id("req-bad");
+    bad.calibration_version(7);
+    bad.offsets_si()[2] = 42.5 * kDeg;
+    ASSERT_TRUE((*res_w)->write(bad));
+    std::this_thread::sleep_for(300ms);  // the device has the result before the command
+    ASSERT_EQ(run_cmd({bin("rehab-cmd"), "--device-id", sp.id, "accept-calibration", "--version", "7"}), 0);
+    std::string notice;
+    const auto end = std::chrono::steady_clock::now() + 10s;
+    while (notice.empty() && std::chrono::steady_clock::now() < end) {
+      (*fault_r)->wait(100ms);
+      (*fault_r)->take([&](const msg::FaultEvent& f, const auto&) {
+        if (f.device_id().to_string() == sp.id && f.code() == msg::FAULT_NONE) notice = f.message().to_string();
+      });
+    }
+    std::printf("refusal notice: %s\n", notice.c_str());
+    EXPECT_NE(notice.find("calibration version 7 refused: offset 3 would change by"), std::string::npos) << notice;
+    EXPECT_FALSE(wait_info(sp.id, 7, 1s)) << "the refused calibration was applied";
+    EXPECT_EQ(infos[sp.id].calibration_version(), 1u);
+  }
+  rollback(sp);
+
+  // ULRR.
+  ASSERT_TRUE(wait_result(ul.id, 40s)) << "no CalibrationResult for " << ul.id;
+  check_result(ul);
+  accept(ul);
+  rollback(ul);
+  std::filesystem::remove_all(dir);
 }

@@ -2,7 +2,9 @@
 // torque step, accepted versions persisted, rollback to the previous one.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
+#include <string>
 
 #include "services/device/device_service.hpp"
 #include "tests/device/control/rig.hpp"
@@ -93,4 +95,44 @@ TEST(Calibration, ControllerAppliesOffsetsWithoutATorqueStepAndRollsBack) {
   r.step();
   EXPECT_FALSE(r.last_ack()->accepted);
   EXPECT_EQ(r.last_ack()->reason, control::CommandAck::Reason::kBusy);
+}
+
+// The device refuses a calibration that moves an offset by more than a
+// bound, or whose fit is too uncertain, and names why (issue 7: a wrong
+// 39 deg offset was accepted and tripped three faults).
+TEST(Calibration, RefusesLargeChangesAndUncertainFitsWithAReason) {
+  using device::calibration_refusal;
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  const auto spindle = hardware::DeviceModel::kSpindle;
+  const auto ulrr = hardware::DeviceModel::kUlrr;
+  const device::CalibrationLimits lim;  // 10 deg, 10 mm, 0.5 deg, 2 mm
+  const Axes sd{0.01 * kDeg, 0.01 * kDeg, 0.01 * kDeg};
+  device::Calibration none;
+  EXPECT_EQ(calibration_refusal(spindle, none, {1.5 * kDeg, -2 * kDeg, 2.5 * kDeg}, sd, lim), "");
+
+  const std::string big = calibration_refusal(spindle, none, {1.5 * kDeg, -2 * kDeg, -36.7 * kDeg}, sd, lim);
+  EXPECT_NE(big.find("offset 3 would change by 36.700 deg"), std::string::npos) << big;
+  EXPECT_NE(big.find("10.000 deg"), std::string::npos) << big;
+
+  // The bound is on the change from the applied calibration, not the value.
+  device::Calibration applied{3, {8 * kDeg, 0.0, 0.0}};
+  EXPECT_EQ(calibration_refusal(spindle, applied, {15 * kDeg, 0.0, 0.0}, sd, lim), "");
+  EXPECT_NE(calibration_refusal(spindle, applied, {-3 * kDeg, 0.0, 0.0}, sd, lim).find("offset 1"), std::string::npos);
+
+  Axes wide = sd;
+  wide[1] = 0.8 * kDeg;
+  const std::string unsure = calibration_refusal(spindle, none, {0.0, 0.0, 0.0}, wide, lim);
+  EXPECT_NE(unsure.find("offset 2 has a standard deviation of 0.800 deg"), std::string::npos) << unsure;
+
+  // ULRR: the lift is in mm.
+  const std::string lift = calibration_refusal(ulrr, none, {0.0, 0.0, 0.015}, {0.0, 0.0, 0.0001}, lim);
+  EXPECT_NE(lift.find("lift offset would change by 15.000 mm"), std::string::npos) << lift;
+  EXPECT_EQ(calibration_refusal(ulrr, none, {2 * kDeg, -1 * kDeg, 0.004}, {1e-4, 1e-4, 1e-5}, lim), "");
+
+  // Bounds of 0 are the explicit override; non-finite values never pass.
+  device::CalibrationLimits off;
+  off.max_change_rad = off.max_change_m = off.max_stddev_rad = off.max_stddev_m = 0.0;
+  EXPECT_EQ(calibration_refusal(spindle, none, {0.0, 0.0, -36.7 * kDeg}, wide, off), "");
+  EXPECT_NE(calibration_refusal(spindle, none, {0.0, std::nan(""), 0.0}, sd, off).find("not a finite"),
+            std::string::npos);
 }
