@@ -19,17 +19,15 @@
 #include <type_traits>
 
 #include <ceres/ceres.h>
-#include <ceres/cubic_interpolation.h>
 #include <ceres/rotation.h>
 
+#include "device/calibration/fit_driver.hpp"
 #include "device/calibration/fit_model.hpp"
 #include "device/calibration/models.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::calib::detail {
 namespace {
-
-using Interp = ceres::CubicInterpolator<ceres::Grid1D<double, 3>>;
 
 struct Epoch {
   double d[9];      // R0 R_mocap v_i0, leg i at d + 3 i (device frame, before the increment)
@@ -114,7 +112,7 @@ struct FrameCache {
 struct Shared {
   model::SpindleLeg<double> legs[3];  // nominal geometry
   kin::SpindleGeometry nominal;
-  const Interp* interp = nullptr;
+  const EncoderInterp* interp = nullptr;
   double t0 = 0.0, dt = 1.0;
   FrameCache frame;
 };
@@ -237,7 +235,9 @@ class SpindleCost {
 class SpindleModel final : public FitModel, public ceres::EvaluationCallback {
  public:
   SpindleModel(const AlignedData& data, const CalibrationOptions& o)
-      : time_(o.fit_time_offset), geo_(o.fit_geometry) {
+      : time_(o.fit_time_offset),
+        geo_(o.fit_geometry),
+        drv_(o.fit_time_offset, o.fit_geometry, SpindleCost<true, false>::kTau, o.max_time_offset_s) {
     shared_.nominal = o.spindle;
     model::spindle_legs(o.spindle.alpha1_rad, o.spindle.alpha2_rad, o.spindle.gamma1_rad, o.spindle.gamma2_rad,
                         shared_.legs);
@@ -264,12 +264,10 @@ class SpindleModel final : public FitModel, public ceres::EvaluationCallback {
       poses_.push_back(s.mocap);
     }
     if (time_) {
-      grid_ = data.grid.values;
-      grid1d_ = std::make_unique<ceres::Grid1D<double, 3>>(grid_.data(), 0, static_cast<int>(data.grid.size()));
-      interp_ = std::make_unique<Interp>(*grid1d_);
-      shared_.interp = interp_.get();
-      shared_.t0 = data.grid.t0_s;
-      shared_.dt = data.grid.dt_s;
+      grid_.load(data.grid);
+      shared_.interp = grid_.interp.get();
+      shared_.t0 = grid_.t0_s;
+      shared_.dt = grid_.dt_s;
     }
 
     const double deg = 180.0 / kPi;
@@ -288,7 +286,6 @@ class SpindleModel final : public FitModel, public ceres::EvaluationCallback {
     }
     x.assign(params.size(), 0.0);
     frame_guess_ = o.spindle_frame_guess.normalized();
-    max_tau_ = o.max_time_offset_s;
   }
 
   Status check(const AlignedData&) const override {
@@ -306,50 +303,20 @@ class SpindleModel final : public FitModel, public ceres::EvaluationCallback {
   }
 
   void build(ceres::Problem& problem, ceres::LossFunction* loss, std::size_t stride) override {
-    for (std::size_t k = 0; k < epochs_.size(); k += stride) {
-      const Epoch& e = epochs_[k];
-      ceres::CostFunction* cost = nullptr;
-      if (time_ && geo_) {
-        cost = make<true, true>(e);
-      } else if (time_) {
-        cost = make<true, false>(e);
-      } else if (geo_) {
-        cost = make<false, true>(e);
-      } else {
-        cost = make<false, false>(e);
-      }
-      problem.AddResidualBlock(cost, loss, x.data());
-    }
-    if (time_) {
-      problem.SetParameterLowerBound(x.data(), 6, -max_tau_);
-      problem.SetParameterUpperBound(x.data(), 6, max_tau_);
-    }
+    drv_.build(problem, loss, stride, epochs_, &shared_, x.data());
   }
 
   int residual_dim(std::size_t) const override { return 3; }
 
-  bool residual(std::size_t k, double r[3]) const override {
-    const Epoch* e = &epochs_[k];
-    if (time_ && geo_) return SpindleCost<true, true>(e, &shared_)(x.data(), r);
-    if (time_) return SpindleCost<true, false>(e, &shared_)(x.data(), r);
-    if (geo_) return SpindleCost<false, true>(e, &shared_)(x.data(), r);
-    return SpindleCost<false, false>(e, &shared_)(x.data(), r);
-  }
+  bool residual(std::size_t k, double r[3]) const override { return drv_.residual(epochs_[k], &shared_, x.data(), r); }
 
   // The joint-angle error whose sine the residual is.
   Eigen::Vector3d joint_error(std::size_t k) const override {
     double r[3];
-    const Epoch* e = &epochs_[k];
-    bool ok = false;
-    if (time_ && geo_) {
-      ok = SpindleCost<true, true>(e, &shared_).exact(x.data(), r);
-    } else if (time_) {
-      ok = SpindleCost<true, false>(e, &shared_).exact(x.data(), r);
-    } else if (geo_) {
-      ok = SpindleCost<false, true>(e, &shared_).exact(x.data(), r);
-    } else {
-      ok = SpindleCost<false, false>(e, &shared_).exact(x.data(), r);
-    }
+    const bool ok = drv_.with_cost([&](auto tag) {
+      using C = typename decltype(tag)::type;
+      return C(&epochs_[k], &shared_).exact(x.data(), r);
+    });
     if (!ok) return Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
     return {r[0], r[1], r[2]};
   }
@@ -394,23 +361,15 @@ class SpindleModel final : public FitModel, public ceres::EvaluationCallback {
   }
 
  private:
-  template <bool kT, bool kG>
-  ceres::CostFunction* make(const Epoch& e) const {
-    using C = SpindleCost<kT, kG>;
-    return new ceres::AutoDiffCostFunction<C, 3, C::kSize>(new C(&e, &shared_));
-  }
-
   bool time_;
   bool geo_;
+  FitDriver<SpindleCost, Epoch, Shared> drv_;
   Shared shared_;
   std::vector<Epoch> epochs_;
   std::vector<std::size_t> lines_;
   std::vector<Eigen::Vector3d> poses_;
-  std::vector<double> grid_;
-  std::unique_ptr<ceres::Grid1D<double, 3>> grid1d_;
-  std::unique_ptr<Interp> interp_;
+  EncoderGrid grid_;
   Eigen::Quaterniond frame_guess_ = Eigen::Quaterniond::Identity();
-  double max_tau_ = 0.1;
 };
 
 }  // namespace

@@ -11,8 +11,8 @@
 #include <string>
 
 #include <ceres/ceres.h>
-#include <ceres/cubic_interpolation.h>
 
+#include "device/calibration/fit_driver.hpp"
 #include "device/calibration/fit_model.hpp"
 #include "device/calibration/models.hpp"
 #include "device/core/units.hpp"
@@ -20,7 +20,6 @@
 namespace rehab::calib::detail {
 namespace {
 
-using Interp = ceres::CubicInterpolator<ceres::Grid1D<double, 3>>;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 struct Epoch {
@@ -32,7 +31,7 @@ struct Epoch {
 
 struct Shared {
   UlrrLinks nominal;
-  const Interp* interp = nullptr;
+  const EncoderInterp* interp = nullptr;
   double t0 = 0.0, dt = 1.0;
 };
 
@@ -77,7 +76,9 @@ class UlrrCost {
 class UlrrModel final : public FitModel {
  public:
   UlrrModel(const AlignedData& data, const CalibrationOptions& o)
-      : time_(o.fit_time_offset), geo_(o.fit_geometry), max_tau_(o.max_time_offset_s) {
+      : time_(o.fit_time_offset),
+        geo_(o.fit_geometry),
+        drv_(o.fit_time_offset, o.fit_geometry, UlrrCost<true, false>::kTau, o.max_time_offset_s) {
     shared_.nominal = o.ulrr;
     for (const AlignedSample& s : data.samples) {
       Epoch e{};
@@ -92,12 +93,10 @@ class UlrrModel final : public FitModel {
       lines_.push_back(s.line);
     }
     if (time_) {
-      grid_ = data.grid.values;
-      grid1d_ = std::make_unique<ceres::Grid1D<double, 3>>(grid_.data(), 0, static_cast<int>(data.grid.size()));
-      interp_ = std::make_unique<Interp>(*grid1d_);
-      shared_.interp = interp_.get();
-      shared_.t0 = data.grid.t0_s;
-      shared_.dt = data.grid.dt_s;
+      grid_.load(data.grid);
+      shared_.interp = grid_.interp.get();
+      shared_.t0 = grid_.t0_s;
+      shared_.dt = grid_.dt_s;
     }
     const double deg = 180.0 / kPi;
     params.push_back({"offset1", "deg", deg, 0.0, o.max_offset_stddev_rad, ParamKind::kOffset, true, false, {}});
@@ -137,24 +136,7 @@ class UlrrModel final : public FitModel {
   }
 
   void build(ceres::Problem& problem, ceres::LossFunction* loss, std::size_t stride) override {
-    for (std::size_t k = 0; k < epochs_.size(); k += stride) {
-      const Epoch& e = epochs_[k];
-      ceres::CostFunction* cost = nullptr;
-      if (time_ && geo_) {
-        cost = make<true, true>(e);
-      } else if (time_) {
-        cost = make<true, false>(e);
-      } else if (geo_) {
-        cost = make<false, true>(e);
-      } else {
-        cost = make<false, false>(e);
-      }
-      problem.AddResidualBlock(cost, loss, x.data());
-    }
-    if (time_) {
-      problem.SetParameterLowerBound(x.data(), 6, -max_tau_);
-      problem.SetParameterUpperBound(x.data(), 6, max_tau_);
-    }
+    drv_.build(problem, loss, stride, epochs_, &shared_, x.data());
   }
 
   int residual_dim(std::size_t k) const override { return epochs_[k].height ? 3 : 2; }
@@ -236,28 +218,16 @@ class UlrrModel final : public FitModel {
       for (std::size_t i = 0; i < 4; ++i) l[i] += x[at + i];
     }
   }
-  bool eval(const Epoch& e, const double* xp, double r[3]) const {
-    if (time_ && geo_) return UlrrCost<true, true>(&e, &shared_)(xp, r);
-    if (time_) return UlrrCost<true, false>(&e, &shared_)(xp, r);
-    if (geo_) return UlrrCost<false, true>(&e, &shared_)(xp, r);
-    return UlrrCost<false, false>(&e, &shared_)(xp, r);
-  }
-  template <bool kT, bool kG>
-  ceres::CostFunction* make(const Epoch& e) const {
-    using C = UlrrCost<kT, kG>;
-    return new ceres::AutoDiffCostFunction<C, 3, C::kSize>(new C(&e, &shared_));
-  }
+  bool eval(const Epoch& e, const double* xp, double r[3]) const { return drv_.residual(e, &shared_, xp, r); }
 
   bool time_;
   bool geo_;
-  double max_tau_;
+  FitDriver<UlrrCost, Epoch, Shared> drv_;
   bool any_height_ = false;
   Shared shared_;
   std::vector<Epoch> epochs_;
   std::vector<std::size_t> lines_;
-  std::vector<double> grid_;
-  std::unique_ptr<ceres::Grid1D<double, 3>> grid1d_;
-  std::unique_ptr<Interp> interp_;
+  EncoderGrid grid_;
   double yaw_guess_ = 0.0;
 };
 
