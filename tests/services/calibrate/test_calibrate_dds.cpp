@@ -64,6 +64,9 @@ constexpr double kDeg = 3.14159265358979323846 / 180.0;
 struct Procs {
   std::vector<pid_t> pids;
   ~Procs() {
+    // SIGTERM to all first: the devices' shutdowns (hold, then idle) overlap.
+    for (pid_t pid : pids)
+      if (pid > 0) kill(pid, SIGTERM);
     for (auto it = pids.rbegin(); it != pids.rend(); ++it) finish(*it, 5s);
   }
 };
@@ -79,8 +82,8 @@ struct Robot {
 }  // namespace
 
 TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
-  const Robot sp{"cal-sp", msg::DEVICE_MODEL_SPINDLE, {1.5, -2.0, 2.5}, {0.1, 0.1, 0.1}, 12.0};
-  const Robot ul{"cal-ul", msg::DEVICE_MODEL_ULRR, {1.2, -0.8, 3.0}, {0.1, 0.1, 0.3}, 8.0};
+  const Robot sp{"cal-sp", msg::DEVICE_MODEL_SPINDLE, {1.5, -2.0, 2.5}, {0.1, 0.1, 0.1}, 10.0};
+  const Robot ul{"cal-ul", msg::DEVICE_MODEL_ULRR, {1.2, -0.8, 3.0}, {0.1, 0.1, 0.3}, 7.0};
   const std::string dir = testing::TempDir() + "calib-e2e-" + std::to_string(getpid());
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
@@ -218,5 +221,10 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
   check_result(ul);
   accept(ul);
   rollback(ul);
-  std::filesystem::remove_all(dir);
+  // Kept on failure (or with REHAB_TEST_KEEP=1): the captures there refit offline with
+  // `rehab-calibrate fit --device spindle|ulrr --input <dir>/<device>-req-<device>.csv`.
+  if (HasFailure() || std::getenv("REHAB_TEST_KEEP") != nullptr)
+    std::printf("captures kept in %s\n", dir.c_str());
+  else
+    std::filesystem::remove_all(dir);
 }
