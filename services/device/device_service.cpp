@@ -732,6 +732,7 @@ Status DeviceService::run() {
   ro.policy = im.opt.rt_policy;
   ro.priority = im.opt.rt_priority;
   ro.cpu = im.opt.rt_cpu;
+  ro.spin_ns = im.opt.rt_spin_ns;
   im.link.publish_state.store(true);
   im.publisher = std::thread([&] { im.publisher_loop(states_written_); });
   im.subscriber = std::thread([&] { im.subscriber_loop(); });

@@ -58,6 +58,7 @@ struct ServiceOptions {
   control::RtPolicy rt_policy = control::RtPolicy::kTry;
   int rt_priority = 80;
   int rt_cpu = -1;
+  std::int64_t rt_spin_ns = 0;  // hybrid wait margin (control::RtOptions::spin_ns)
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
   CalibrationLimits calibration_limits;
   std::uint64_t seed = 1;

@@ -1,6 +1,6 @@
 // rehab-device --device spindle|ulrr --hardware sim --id ID [--rate-hz N]
 //   [--state-rate-hz N] [--config FILE] [--dds-profile NAME] [--state-dir DIR]
-//   [--duration-s S] [--rt require|try|none] [--rt-priority P] [--rt-cpu C]
+//   [--duration-s S] [--rt require|try|none] [--rt-priority P] [--rt-cpu C] [--rt-spin-us N]
 //   [--calibration-max-change-deg D] [--calibration-max-change-mm M]
 //   [--calibration-max-stddev-deg D] [--calibration-max-stddev-mm M]
 // Any bad option or configuration value: one line on stderr, exit 2.
@@ -23,7 +23,7 @@ int main(int argc, char** argv) {
   CLI::App app{"rehab-device: owns one rehabilitation robot (simulated or real)"};
   std::string device, hardware = "sim", id, config, profile = "rehab_local", state_dir, rt = "try";
   double rate = 0.0, state_rate = 0.0, duration = 0.0;
-  int prio = 80, cpu = -1;
+  int prio = 80, cpu = -1, spin_us = 0;
   std::uint64_t seed = 1;
   app.add_option("--device", device, "spindle or ulrr")->required()->check(CLI::IsMember({"spindle", "ulrr"}));
   std::string can_if;
@@ -41,6 +41,10 @@ int main(int argc, char** argv) {
   app.add_option("--rt", rt, "real-time policy: require, try or none")->check(CLI::IsMember({"require", "try", "none"}));
   app.add_option("--rt-priority", prio, "SCHED_FIFO priority")->check(CLI::Range(1, 99));
   app.add_option("--rt-cpu", cpu, "pin the control thread to this CPU (-1: no)")->check(CLI::Range(-1, 1023));
+  app.add_option("--rt-spin-us", spin_us,
+                 "poll the clock for the last N us of each period instead of sleeping (cuts wake-up latency, "
+                 "costs about N/period of a CPU; 0: sleep only)")
+      ->check(CLI::Range(0, 900));
   app.add_option("--seed", seed, "simulation seed");
   rehab::device::CalibrationLimits cal_lim;
   double cal_change_deg = cal_lim.max_change_rad * 180.0 / 3.14159265358979323846;
@@ -89,6 +93,7 @@ int main(int argc, char** argv) {
                                   : (rt == "none" ? rehab::control::RtPolicy::kNone : rehab::control::RtPolicy::kTry);
   opt.rt_priority = prio;
   opt.rt_cpu = cpu;
+  opt.rt_spin_ns = static_cast<std::int64_t>(spin_us) * 1000;
   opt.seed = seed;
   opt.calibration_limits.max_change_rad = cal_change_deg * 3.14159265358979323846 / 180.0;
   opt.calibration_limits.max_change_m = cal_change_mm * 1e-3;
