@@ -27,13 +27,25 @@ class GapDetector {
   void resume_after(std::uint64_t last) noexcept {
     last_ = last;
     have_last_ = true;
+    soft_ = false;
+  }
+  // Expect `last + 1` next (a session's START event told where the stream
+  // stands before any sample arrived). Softer than resume_after: a sample at
+  // or before `last` (sent before the event, delivered after it) is taken as
+  // a first sample, not as a counter reset.
+  void anchor(std::uint64_t last) noexcept {
+    last_ = last;
+    have_last_ = true;
+    soft_ = true;
   }
   bool has_last() const noexcept { return have_last_; }
   std::uint64_t last() const noexcept { return last_; }
 
   Observation observe(std::uint64_t seq) noexcept {
     Observation o;
-    if (!have_last_) {
+    const bool soft = soft_;
+    soft_ = false;
+    if (!have_last_ || (soft && seq <= last_)) {
       o.kind = Kind::kFirst;
     } else if (seq == last_ + 1) {
       o.kind = Kind::kInOrder;
@@ -54,6 +66,7 @@ class GapDetector {
  private:
   std::uint64_t last_ = 0;
   bool have_last_ = false;
+  bool soft_ = false;
 };
 
 }  // namespace rehab::recording

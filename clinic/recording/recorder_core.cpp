@@ -82,6 +82,34 @@ void RecorderCore::note(const SessionKey& key, EventKind kind, std::int64_t t_ut
   batch_.events.push_back(std::move(e));
 }
 
+void RecorderCore::record_gap(const std::string& device_id, Session* ss, const std::string& session_id,
+                              std::uint64_t first_missing, std::uint64_t count, std::int64_t before_utc_ns,
+                              std::int64_t after_utc_ns) {
+  GapRecord g;
+  g.device_id = device_id;
+  g.session_id = session_id;
+  g.first_missing = first_missing;
+  g.count = count;
+  g.before_utc_ns = before_utc_ns;
+  g.after_utc_ns = after_utc_ns;
+  batch_.gaps.push_back(std::move(g));
+  ++counters_.gaps;
+  counters_.samples_lost += count;
+  if (ss) {
+    ss->record.samples_lost += count;
+    ++ss->record.gaps;
+    ss->dirty = true;
+  }
+}
+
+void RecorderCore::leading_gap(Session& s, const SessionKey& key) {
+  s.first_unanchored = false;
+  const std::uint64_t first = s.record.first_sequence;
+  if (first <= s.start_sequence + 1) return;
+  record_gap(key.device_id, &s, key.session_id, s.start_sequence + 1, first - s.start_sequence - 1, s.start_utc_ns,
+             s.first_sample_utc_ns);
+}
+
 void RecorderCore::on_sample(const StateSample& s) {
   ++counters_.samples_in;
   const std::string device_id = s.device_id.str();
@@ -99,21 +127,7 @@ void RecorderCore::on_sample(const StateSample& s) {
     ss = session(key, s.t_utc_ns, true);
   }
   if (obs.kind == GapDetector::Kind::kGap) {
-    GapRecord g;
-    g.device_id = device_id;
-    g.session_id = ss ? key.session_id : "";
-    g.first_missing = obs.first_missing;
-    g.count = obs.count;
-    g.before_utc_ns = dev.last_t_utc_ns;
-    g.after_utc_ns = s.t_utc_ns;
-    batch_.gaps.push_back(std::move(g));
-    ++counters_.gaps;
-    counters_.samples_lost += obs.count;
-    if (ss) {
-      ss->record.samples_lost += obs.count;
-      ++ss->record.gaps;
-      ss->dirty = true;
-    }
+    record_gap(device_id, ss, ss ? key.session_id : "", obs.first_missing, obs.count, dev.last_t_utc_ns, s.t_utc_ns);
   } else if (obs.kind == GapDetector::Kind::kReset) {
     ++counters_.sequence_resets;
     note(ss ? key : SessionKey{device_id, ""}, EventKind::kRecorderSequenceReset, s.t_utc_ns, s.sequence,
@@ -130,7 +144,16 @@ void RecorderCore::on_sample(const StateSample& s) {
     return;
   }
   auto& r = ss->record;
-  if (r.samples_recorded == 0 && r.first_sequence == 0) r.first_sequence = s.sequence;
+  if (r.samples_recorded == 0 && r.first_sequence == 0) {
+    r.first_sequence = s.sequence;
+    ss->first_sample_utc_ns = s.t_utc_ns;
+    // Nothing before this sample to compare with: what the session lost
+    // before it is known only from the START event's sequence.
+    if (obs.kind == GapDetector::Kind::kFirst || obs.kind == GapDetector::Kind::kReset) {
+      ss->first_unanchored = true;
+      if (ss->start_sequence != 0) leading_gap(*ss, key);
+    }
+  }
   ++r.samples_recorded;
   r.last_sequence = s.sequence;
   ss->dirty = true;
@@ -155,6 +178,18 @@ void RecorderCore::on_event(const SessionEventRecord& e) {
       r.prescription_id = e.prescription_id;
       r.prescription_version = e.prescription_version;
       dev.session_id = e.session_id;
+      if (e.state_sequence != 0 && s->start_sequence == 0) {
+        s->start_sequence = e.state_sequence;
+        s->start_utc_ns = e.t_utc_ns;
+        if (!dev.gaps.has_last()) {
+          // Nothing received from the device yet: its next sample should be
+          // the one after START, so anything missing before it is a gap.
+          dev.gaps.anchor(e.state_sequence);
+          dev.last_t_utc_ns = e.t_utc_ns;
+        } else if (s->first_unanchored) {
+          leading_gap(*s, key);  // START arrived after the session's first samples
+        }
+      }
       break;
     case EventKind::kBlockStart: {
       auto& b = block(*s, e.block_index, e.t_utc_ns, e.mode);

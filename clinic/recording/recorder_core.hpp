@@ -93,6 +93,13 @@ class RecorderCore {
     bool ended = false;
     bool block_closed = false;
     std::int64_t ended_seen_mono_ns = -1;  // first batch_written after the end
+    // Leading-gap check: the START event's state sequence (0: not known) and
+    // whether the session's first sample arrived with nothing before it to
+    // compare with (the device's first sample, or after a counter reset).
+    std::uint64_t start_sequence = 0;
+    bool first_unanchored = false;
+    std::int64_t start_utc_ns = 0;
+    std::int64_t first_sample_utc_ns = 0;
   };
   struct Device {
     GapDetector gaps;
@@ -106,6 +113,9 @@ class RecorderCore {
   Session* session(const SessionKey& key, std::int64_t t_utc_ns, bool create);
   BlockRecord& block(Session& s, std::uint32_t index, std::int64_t t_utc_ns, std::int32_t mode);
   void note(const SessionKey& key, EventKind kind, std::int64_t t_utc_ns, std::uint64_t seq, std::string detail);
+  void record_gap(const std::string& device_id, Session* ss, const std::string& session_id, std::uint64_t first_missing,
+                  std::uint64_t count, std::int64_t before_utc_ns, std::int64_t after_utc_ns);
+  void leading_gap(Session& s, const SessionKey& key);
 
   SessionStore& store_;
   std::int64_t grace_ns_ = 0;

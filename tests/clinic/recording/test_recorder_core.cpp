@@ -134,6 +134,60 @@ TEST(RecorderCore, RecordsEveryGapWithFirstMissingAndCount) {
   EXPECT_EQ(core.counters().duplicates, 1u);
 }
 
+// Samples lost before the session's first received one leave no jump to
+// detect; the START event's state sequence makes them a recorded gap.
+TEST(RecorderCore, LossBeforeTheFirstReceivedSampleIsAGapWhenStartComesFirst) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  auto start = event("d1", "S1", EventKind::kStart, 100);
+  start.state_sequence = 100;
+  core.on_event(start);
+  for (std::uint64_t i = 151; i <= 300; ++i) core.on_sample(sample("d1", "S1", i));
+  commit(core, *store);
+  auto gaps = store->gaps({"d1", "S1"});
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ((*gaps)[0].first_missing, 101u);
+  EXPECT_EQ((*gaps)[0].count, 50u);
+  auto s = (*store->session({"d1", "S1"}))->record;
+  EXPECT_EQ(s.samples_recorded, 150u);
+  EXPECT_EQ(s.samples_lost, 50u);
+}
+
+TEST(RecorderCore, LossBeforeTheFirstReceivedSampleIsAGapWhenStartComesLate) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  for (std::uint64_t i = 151; i <= 300; ++i) core.on_sample(sample("d1", "S1", i));
+  auto start = event("d1", "S1", EventKind::kStart, 100);
+  start.state_sequence = 100;
+  core.on_event(start);  // events travel on another topic: it may arrive after the samples
+  commit(core, *store);
+  auto gaps = store->gaps({"d1", "S1"});
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ((*gaps)[0].first_missing, 101u);
+  EXPECT_EQ((*gaps)[0].count, 50u);
+  EXPECT_EQ((*gaps)[0].after_utc_ns, sample("", "", 151).t_utc_ns);
+  EXPECT_EQ((*store->session({"d1", "S1"}))->record.samples_lost, 50u);
+}
+
+TEST(RecorderCore, ASampleSentBeforeStartAndDeliveredAfterItIsNotAReset) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  auto start = event("d1", "S1", EventKind::kStart, 100);
+  start.state_sequence = 100;
+  core.on_event(start);
+  core.on_sample(sample("d1", "", 99));  // idle samples, overtaken by the event
+  core.on_sample(sample("d1", "", 100));
+  for (std::uint64_t i = 101; i <= 200; ++i) core.on_sample(sample("d1", "S1", i));
+  commit(core, *store);
+  EXPECT_TRUE(store->gaps({"d1", "S1"})->empty());
+  EXPECT_EQ(core.counters().sequence_resets, 0u);
+  EXPECT_EQ(core.counters().gaps, 0u);
+  EXPECT_EQ((*store->session({"d1", "S1"}))->record.samples_recorded, 100u);
+}
+
 TEST(RecorderCore, SequenceResetIsLoggedNotSilent) {
   TempDir dir;
   auto store = open_store(dir.file("site.db"));

@@ -79,16 +79,34 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
   info.model(msg::DEVICE_MODEL_ULRR);
   ASSERT_TRUE((*info_w)->write(info));
   const long long t0 = 1'760'000'000'000'000'000LL;
+  // A device publishes idle state from start-up (sequence 1..1000 here) and
+  // its START event names the last sample before the session, so a loss
+  // at the session's head is a recorded gap too.
+  const int idle = 1000;
+  {
+    msg::DeviceState s;
+    s.device_id("ulrr-dds");
+    auto next = std::chrono::steady_clock::now();
+    for (int i = 1; i <= idle; ++i) {
+      s.sequence_number(static_cast<unsigned long long>(i));
+      s.timestamp().utc_ns(t0 - (idle - i + 1) * 1'000'000LL);
+      ASSERT_TRUE((*state_w)->write(s));
+      probed += (*probe_r)->take([](const msg::DeviceState&, const auto&) {});
+      next += 1ms;
+      std::this_thread::sleep_until(next);
+    }
+  }
   std::uint64_t ev = 1;
-  ASSERT_TRUE((*event_w)->write(event(msg::SESSION_EVENT_START, ev++, t0)));
+  auto start = event(msg::SESSION_EVENT_START, ev++, t0);
+  start.state_sequence_number(idle);
+  ASSERT_TRUE((*event_w)->write(start));
   auto bs = event(msg::SESSION_EVENT_BLOCK_START, ev++, t0);
   ASSERT_TRUE((*event_w)->write(bs));
   std::this_thread::sleep_for(100ms);
-  // Kept below 256 samples: between two processes the current DDS profile
-  // (deploy/dds/rehab_profiles.xml, rehab_local) stalls after the first 256
-  // samples of device_state (reader history depth) while an in-process reader
-  // gets them all; reported to the DDS owner. The recorder logic is not involved.
-  const int n = 240;
+  // 2 s at 1 kHz, well past the 256 samples at which this stream used to
+  // stall between two processes (writer history 256, heartbeat 3 s: see the
+  // device_state profile in deploy/dds/rehab_profiles.xml).
+  const int n = 2000;
   msg::DeviceState s;
   s.device_id("ulrr-dds");
   s.session_id("S-DDS");
@@ -97,7 +115,7 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
   for (int i = 1; i <= n; ++i) {
     if (i > 100 && i <= 110) continue;  // ten samples the "network" lost
     const double t = i * 1e-3, w = 2 * 3.141592653589793 / 0.24;
-    s.sequence_number(static_cast<unsigned long long>(i));
+    s.sequence_number(static_cast<unsigned long long>(idle + i));
     s.timestamp().utc_ns(t0 + i * 1'000'000LL);
     s.reference_task_si({0.1 * std::sin(w * t), 0.28 + 0.1 * std::cos(w * t), 0.0});
     s.position_m({0.1 * std::sin(w * t) + 0.002, 0.28 + 0.1 * std::cos(w * t), 0.0});
@@ -110,7 +128,7 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
   }
   std::this_thread::sleep_for(200ms);
   probed += (*probe_r)->take([](const msg::DeviceState&, const auto&) {});
-  EXPECT_EQ(probed, static_cast<std::size_t>(n - 10)) << "in-process reader";
+  EXPECT_EQ(probed, static_cast<std::size_t>(idle + n - 10)) << "in-process reader";
   ASSERT_TRUE((*event_w)->write(event(msg::SESSION_EVENT_BLOCK_END, ev++, t0 + n * 1'000'000LL)));
   ASSERT_TRUE((*event_w)->write(event(msg::SESSION_EVENT_STOP, ev++, t0 + n * 1'000'000LL)));
 
@@ -147,7 +165,7 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
   EXPECT_EQ((*sess)->model, recording::DeviceModel::kUlrr);
   auto gaps = (*store)->gaps({"ulrr-dds", "S-DDS"});
   ASSERT_EQ(gaps->size(), 1u);
-  EXPECT_EQ((*gaps)[0].first_missing, 101u);
+  EXPECT_EQ((*gaps)[0].first_missing, static_cast<std::uint64_t>(idle + 101));
   EXPECT_EQ((*gaps)[0].count, 10u);
   auto runs = (*store)->runs();
   ASSERT_EQ(runs->size(), 1u);
