@@ -38,4 +38,4 @@ rehab_library(clinic_http
 
 rehab_executable(rehab-clinic
   SOURCES main.cpp
-  LIBS rehab::clinic_http rehab::clinic_dds CLI11::CLI11 tomlplusplus::tomlplusplus)
+  LIBS rehab::clinic_http rehab::clinic_dds rehab::prescription_pg CLI11::CLI11 tomlplusplus::tomlplusplus)

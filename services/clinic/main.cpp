@@ -23,6 +23,8 @@
 #include <CLI/CLI.hpp>
 #include <toml++/toml.h>
 
+#include "clinic/pgsql/uri.hpp"
+#include "clinic/prescription/pg_store.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
 #include "services/clinic/api.hpp"
 #include "services/clinic/core.hpp"
@@ -142,7 +144,7 @@ int main(int argc, char** argv) {
                 "Exit codes: 0 normal stop, 2 bad option/config, 3 database, 4 HTTP port, 5 DDS, 6 bootstrap."};
   app2.set_version_flag("--version", "rehab-clinic 0.1.0");
   app2.add_option("--config", config_file, "TOML configuration file; options given here override it");
-  app2.add_option("--db", c.db, "clinic database (SQLite)")->capture_default_str();
+  app2.add_option("--db", c.db, "clinic database: a SQLite file, or postgresql://user@host/db[?site=ID] (PostgreSQL)")->capture_default_str();
   app2.add_option("--host", c.host, "address to listen on (loopback unless --allow-remote)")->capture_default_str();
   app2.add_option("--port", c.port, "HTTP port (0: any free port)")->check(CLI::Range(0, 65535))->capture_default_str();
   app2.add_flag("--allow-remote", c.allow_remote, "allow a non-loopback listen address (plain HTTP!)");
@@ -193,16 +195,26 @@ int main(int argc, char** argv) {
   sigaddset(&stop_signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
-  auto store = prescription::SqliteClinicStore::open(c.db);
-  if (!store) die(3, store.error().message);
-  if (!(*store)->backup_path().empty())
-    std::fprintf(stderr, "rehab-clinic: migrated %s to schema version %d (backup: %s)\n", c.db.c_str(),
-                 (*store)->schema_version(), (*store)->backup_path().c_str());
+  // --db postgresql://... selects the PostgreSQL store (multi-site clinics); anything else is a SQLite file.
+  const std::string db_shown = pgsql::is_postgres_uri(c.db) ? pgsql::redact_uri(c.db) : c.db;
+  std::unique_ptr<prescription::ClinicStore> clinic_store;
+  if (pgsql::is_postgres_uri(c.db)) {
+    auto pg = prescription::PgClinicStore::open(c.db);
+    if (!pg) die(3, pg.error().message);
+    clinic_store = std::move(*pg);
+  } else {
+    auto store = prescription::SqliteClinicStore::open(c.db);
+    if (!store) die(3, store.error().message);
+    if (!(*store)->backup_path().empty())
+      std::fprintf(stderr, "rehab-clinic: migrated %s to schema version %d (backup: %s)\n", c.db.c_str(),
+                   (*store)->schema_version(), (*store)->backup_path().c_str());
+    clinic_store = std::move(*store);
+  }
   CoreOptions co;
   co.hash_cost = cost;
   co.session_idle = std::chrono::minutes(c.session_idle_min);
   co.session_lifetime = std::chrono::hours(c.session_hours);
-  ClinicCore core(std::move(*store), co);
+  ClinicCore core(std::move(clinic_store), co);
 
   if (!c.bootstrap_admin.empty()) {
     std::string pw;
@@ -243,7 +255,7 @@ int main(int argc, char** argv) {
   auto http = HttpServer::start(router, ho);
   if (!http) die(4, http.error().message);
   std::printf("rehab-clinic: listening on http://%s:%d (database %s, schema v%d, DDS %s)\n", c.host.c_str(),
-              (*http)->port(), c.db.c_str(), core.schema_version(),
+              (*http)->port(), db_shown.c_str(), core.schema_version(),
               c.dds ? ("domain " + std::to_string(c.dds_domain) + " profile " + c.dds_profile).c_str() : "off");
   std::fflush(stdout);
 

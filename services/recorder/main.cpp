@@ -24,6 +24,8 @@
 #include <CLI/CLI.hpp>
 
 #include "clinic/recording/recorder.hpp"
+#include "clinic/pgsql/uri.hpp"
+#include "clinic/recording/pg_store.hpp"
 #include "clinic/recording/sqlite_store.hpp"
 #include "device/core/clock.hpp"
 #include "services/dds/dds.hpp"
@@ -90,7 +92,9 @@ int main(int argc, char** argv) {
   int flush_ms = 50;
   std::size_t queue = std::size_t{1} << 18;
   int stats_s = 10;
-  app.add_option("--db", db, "site database (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db)");
+  app.add_option("--db", db,
+                 "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
+                 "or postgresql://user@host/db[?site=ID] (PostgreSQL)");
   app.add_option("--domain", domain, "DDS domain id")->check(CLI::Range(0, 232));
   app.add_option("--profile", profile, "DDS participant profile (rehab_local, rehab_default, ...)");
   app.add_option("--flush-ms", flush_ms, "commit at least this often (1..100 ms)")->check(CLI::Range(1, 100));
@@ -104,9 +108,22 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  // Open once here so a bad file is reported before any DDS traffic.
+  // --db postgresql://... selects the PostgreSQL store (multi-site clinics); anything else is a SQLite file.
+  const bool use_pg = rehab::pgsql::is_postgres_uri(db);
+  auto open_store = [db, use_pg]() -> Result<std::unique_ptr<recording::SessionStore>> {
+    if (use_pg) {
+      auto s = recording::PgStore::open(db);
+      if (!s) return tl::unexpected(s.error());
+      return std::unique_ptr<recording::SessionStore>(std::move(*s));
+    }
+    auto s = recording::SqliteStore::open(db);
+    if (!s) return tl::unexpected(s.error());
+    return std::unique_ptr<recording::SessionStore>(std::move(*s));
+  };
+  const std::string db_shown = use_pg ? rehab::pgsql::redact_uri(db) : db;
+  // Open once here so a bad file or an unreachable server is reported before any DDS traffic.
   {
-    auto probe = recording::SqliteStore::open(db);
+    auto probe = open_store();
     if (!probe) {
       std::cerr << "rehab-recorder: " << probe.error().message << "\n";
       return 3;
@@ -151,11 +168,7 @@ int main(int argc, char** argv) {
   options.flush_interval = std::chrono::milliseconds(flush_ms);
   options.sample_capacity = queue;
   auto rec = recording::Recorder::start(
-      [db]() -> Result<std::unique_ptr<recording::SessionStore>> {
-        auto s = recording::SqliteStore::open(db);
-        if (!s) return tl::unexpected(s.error());
-        return std::unique_ptr<recording::SessionStore>(std::move(*s));
-      },
+      open_store,
       options, on_summary);
   if (!rec) {
     std::cerr << "rehab-recorder: " << rec.error().message << "\n";
@@ -195,7 +208,7 @@ int main(int argc, char** argv) {
     if (p.active()) devices.set_blocks(p.device_id().to_string(), static_cast<std::uint32_t>(p.blocks().size()));
     r.push(recorder::to_record(p, utc_ns()));
   }));
-  std::cerr << "rehab-recorder: recording to " << db << " (DDS domain " << domain << ", profile " << profile
+  std::cerr << "rehab-recorder: recording to " << db_shown << " (DDS domain " << domain << ", profile " << profile
             << ")\n";
 
   auto last_stats = std::chrono::steady_clock::now();

@@ -26,3 +26,14 @@ rehab_pg_test(test_recording_pg_store
 rehab_pg_test(test_prescription_pg_store
   SOURCES ${PROJECT_SOURCE_DIR}/tests/clinic/prescription/test_pg_store.cpp
   LIBS rehab::prescription_pg PkgConfig::PQXX TIMEOUT 180)
+
+# The services with --db postgresql://... (the recorder's test makes a DDS participant: label dds).
+rehab_pg_test(test_pg_clinic_service SOURCES test_pg_clinic_service.cpp
+  LIBS rehab::prescription_pg PkgConfig::PQXX TIMEOUT 120)
+rehab_pg_test(test_pg_recorder_service SOURCES test_pg_recorder_service.cpp
+  LIBS rehab::recording_pg PkgConfig::PQXX TIMEOUT 120)
+if(TARGET test_pg_recorder_service)
+  set_tests_properties(test_pg_recorder_service PROPERTIES LABELS "pg;dds" RESOURCE_LOCK dds)
+  add_dependencies(test_pg_clinic_service rehab-clinic rehab-recorder)
+  add_dependencies(test_pg_recorder_service rehab-recorder)
+endif()
