@@ -1,8 +1,8 @@
 #pragma once
 // ClinicStore: the prescription manager's storage interface.
 //
-// Implementations: SqliteClinicStore (sqlite_store.hpp, the default); a
-// PostgreSQL one follows (issue 8). Nothing here is SQL: dialect details
+// Implementations: SqliteClinicStore (sqlite_store.hpp, the default) and
+// PgClinicStore (pg_store.hpp, multi-site). Nothing here is SQL: dialect details
 // (upserts, types, locking) stay inside the implementations.
 //
 // Contract every implementation keeps:

@@ -4,8 +4,8 @@
 // One instance is one connection: not thread-safe, use one per thread (the
 // recorder's writer and its summariser each open their own). Writes go
 // through write(WriteBatch), which is atomic: all of the batch or none of it.
-// The interface has no SQL in it so a PostgreSQL implementation can follow
-// (ON CONFLICT upserts, BLOB -> bytea / double precision[]).
+// The interface has no SQL in it: SqliteStore and PgStore (pg_store.hpp)
+// implement it (the conformance tests hold both to the same behaviour).
 //
 // Keys: a session is identified by (device_id, session_id); session ids are
 // unique per device, not necessarily across devices.
