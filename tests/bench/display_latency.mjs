@@ -38,16 +38,19 @@ await page.waitForFunction(() => document.querySelector('#link-text')?.textConte
 const windows = [];
 const all = { page: [], bridge: [] };
 const end = Date.now() + Number(secondsMax) * 1000;
-let stopFile = outJson + '.stop';
+const stopFile = outJson + '.stop';
 while (Date.now() < end && !fs.existsSync(stopFile)) {
   await api('/api/latency/reset', 'POST');
   await sleep(5000);
   const l = await api('/api/latency');
   const block = await page.locator('#block-title').innerText().catch(() => '');
-  const w = { block, load: os.loadavg()[0], page: l.page_frame, bridge: l.bridge, render: l.page_render };
+  // A window in which the main job ended holds the shutdown (the device
+  // stops publishing): kept in the file, left out of the summary.
+  const partial = fs.existsSync(stopFile);
+  const w = { block, partial, load: os.loadavg()[0], page: l.page_frame, bridge: l.bridge, render: l.page_render };
   windows.push(w);
   console.log(`  ${block.padEnd(28).slice(0, 28)} page p50 ${w.page.p50_ms.toFixed(1)} p99 ${w.page.p99_ms.toFixed(1)} ` +
-    `max ${w.page.max_ms.toFixed(1)} ms (${(w.page.count / 5).toFixed(0)} frames/s) | bridge p99 ${w.bridge.p99_ms.toFixed(1)} ms | load ${w.load.toFixed(1)}`);
+    `max ${w.page.max_ms.toFixed(1)} ms (${(w.page.count / 5).toFixed(0)} frames/s) | bridge p99 ${w.bridge.p99_ms.toFixed(1)} ms | load ${w.load.toFixed(1)}${partial ? ' (main job ended: not in the summary)' : ''}`);
 }
 fs.writeFileSync(outJson, JSON.stringify({ device: deviceId, cores: os.cpus().length, windows }, null, 2));
 await browser.close();

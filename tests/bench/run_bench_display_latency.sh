@@ -27,7 +27,7 @@ wait "$meter"
 python3 - "$out" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
-w = [x for x in d["windows"] if x["page"]["count"] > 0]
+w = [x for x in d["windows"] if x["page"]["count"] > 0 and not x.get("partial")]
 def worst(key, q): return max(x[key][q] for x in w) if w else float("nan")
 frames = sum(x["page"]["count"] for x in w)
 print(f"windows {len(w)}, frames {frames}: page p99 worst window {worst('page','p99_ms'):.1f} ms, "
