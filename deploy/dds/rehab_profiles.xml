@@ -237,11 +237,12 @@
          every sample while it keeps up; the liveliness lease tells the clinic
          a device has gone. Memory is preallocated (fixed-size type). -->
     <!-- device_state: the writer keeps 1 s of samples at 1 kHz and announces
-         them every 50 ms, so a sample a starved reader dropped is still in
+         them every 250 ms, so a sample a starved reader dropped is still in
          the history when its NACK arrives (with 256 samples and the default
          3 s heartbeat, a drop was overwritten before it could be repaired,
          and a reader whose first samples were dropped never saw them as
-         missing). Samples older than 1 s are lost and recorded as gaps. -->
+         missing). Faster heartbeats made an overloaded reader worse (more
+         repair rounds). Samples older than 1 s are lost and recorded as gaps. -->
     <data_writer profile_name="device_state">
       <qos>
         <reliability><kind>RELIABLE</kind><max_blocking_time><sec>0</sec><nanosec>0</nanosec></max_blocking_time></reliability>
@@ -253,7 +254,7 @@
         <historyQos><kind>KEEP_LAST</kind><depth>1000</depth></historyQos>
         <resourceLimitsQos><max_samples>1000</max_samples><max_instances>1</max_instances><max_samples_per_instance>1000</max_samples_per_instance><allocated_samples>1000</allocated_samples></resourceLimitsQos>
       </topic>
-      <times><heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod></times>
+      <times><heartbeatPeriod><sec>0</sec><nanosec>250000000</nanosec></heartbeatPeriod></times>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="device_state">
@@ -263,10 +264,27 @@
         <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration><announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
       </qos>
       <topic>
-        <!-- 1 s per device, as the writer keeps: a reader stalled for less
-             than that loses nothing (a longer stall is a recorded gap). -->
-        <historyQos><kind>KEEP_LAST</kind><depth>1000</depth></historyQos>
-        <resourceLimitsQos><max_samples>256000</max_samples><max_instances>256</max_instances><max_samples_per_instance>1000</max_samples_per_instance><allocated_samples>4096</allocated_samples></resourceLimitsQos>
+        <historyQos><kind>KEEP_LAST</kind><depth>256</depth></historyQos>
+        <resourceLimitsQos><max_samples>65536</max_samples><max_instances>256</max_instances><max_samples_per_instance>256</max_samples_per_instance><allocated_samples>4096</allocated_samples></resourceLimitsQos>
+      </topic>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_reader>
+    <!-- The recorder's reader of every device's state. Shallow on purpose:
+         Fast DDS 2.9 searches the reader history linearly for each received
+         change, so a reader that falls behind with many devices collapses
+         (rehab-recorder, 25 devices x 1 kHz, 20 s: depth 256 stored 11 % of
+         the samples, 64 stored 97 %, 32 stored 99.9 %). It takes every 5 ms;
+         a burst beyond 32 samples per device is lost and recorded as a gap
+         (never silent). clinic/recording/README.md. -->
+    <data_reader profile_name="device_state_recorder">
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration><announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
+      </qos>
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>32</depth></historyQos>
+        <resourceLimitsQos><max_samples>65536</max_samples><max_instances>256</max_instances><max_samples_per_instance>32</max_samples_per_instance><allocated_samples>4096</allocated_samples></resourceLimitsQos>
       </topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
@@ -386,7 +404,7 @@
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
       </qos>
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos></topic>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>32</depth></historyQos></topic>
     </data_writer>
     <data_reader profile_name="mocap">
       <qos>

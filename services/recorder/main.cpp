@@ -68,15 +68,21 @@ class DeviceDirectory {
   std::map<std::string, std::uint32_t> blocks_;
 };
 
+// batch: after a take that found samples, let the next ones gather for this
+// long before waking again. For the state stream (1 kHz per device) waking
+// per sample cost more CPU in thread switches than storing the sample; the
+// reader's history holds 1 s per device, and the recorder commits every 50 ms.
 template <class PubSub, class F>
-std::thread reader_thread(std::unique_ptr<rehab::dds::Reader<PubSub>>& reader, F on_sample) {
-  return std::thread([&reader, on_sample]() mutable {
+std::thread reader_thread(std::unique_ptr<rehab::dds::Reader<PubSub>>& reader, F on_sample,
+                          std::chrono::milliseconds batch = 0ms) {
+  return std::thread([&reader, on_sample, batch]() mutable {
     while (!g_stop.load()) {
       // Take even when the wait timed out: a data-available trigger that races
       // with the previous take is not raised again, and a sample must never
       // sit in the reader's history until the next one arrives.
       reader->wait(20ms);
-      reader->take(on_sample);
+      const std::size_t n = reader->take(on_sample);
+      if (n > 0 && batch > 0ms) std::this_thread::sleep_for(batch);
     }
     reader->take(on_sample);  // what arrived before the stop
   });
@@ -139,7 +145,7 @@ int main(int argc, char** argv) {
     return 5;
   }
   auto summary_writer = (*part)->writer<msg::SessionSummaryPubSubType>(rehab::dds::topic::kSessionSummary, "session_summary");
-  auto state = (*part)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state");
+  auto state = (*part)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state_recorder");
   auto info = (*part)->reader<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info");
   auto fault = (*part)->reader<msg::FaultEventPubSubType>(rehab::dds::topic::kFault, "fault");
   auto command = (*part)->reader<msg::ExerciseCommandPubSubType>(rehab::dds::topic::kCommand, "command");
@@ -189,7 +195,7 @@ int main(int argc, char** argv) {
     } else {
       invalid.fetch_add(1);
     }
-  }));
+  }, 5ms));
   threads.push_back(reader_thread(*info, [&](const msg::DeviceInfo& d, const rehab::dds::fdds::SampleInfo&) {
     auto rd = recorder::to_record(d);
     devices.set_model(rd.device_id, rd.model);
