@@ -669,20 +669,7 @@ void DeviceController::mode_reference_passive(double dt) noexcept {
   const PreparedBlock* b = block_spec_;
   Axes q = anchor_, qd{};
   if (b != nullptr && b->repetition_s > 0.0) {
-    if (cfg_.model == DeviceModel::kSpindle) {
-      const auto s = sample(b->adl, t_run_);
-      const Axes home = model_->home_task();
-      for (std::size_t i = 0; i < 3; ++i) {
-        q[i] = home[i] + s.q[i];
-        qd[i] = s.qd[i];
-      }
-    } else if (b->path) {
-      const auto s = b->path->sample(std::min(t_rep_, b->repetition_s));
-      q[0] = s.p_m[0];
-      q[1] = s.p_m[1];
-      qd[0] = s.v_m_s[0];
-      qd[1] = s.v_m_s[1];
-    }
+    (void)sample_block_reference(*b, t_run_, std::min(t_rep_, b->repetition_s), q, qd);
     if (t_rep_ >= b->repetition_s) {
       t_rep_ -= b->repetition_s;
       if (block_active_) {
@@ -701,21 +688,34 @@ void DeviceController::mode_reference_passive(double dt) noexcept {
   track_metrics_ = true;
 }
 
+bool DeviceController::sample_block_reference(const PreparedBlock& b, double t_run_s, double t_path_s, Axes& q,
+                                              Axes& qd) const noexcept {
+  if (cfg_.model == DeviceModel::kSpindle) {
+    const auto s = sample(b.adl, t_run_s);
+    const Axes home = model_->home_task();
+    for (std::size_t i = 0; i < 3; ++i) {
+      q[i] = home[i] + s.q[i];
+      qd[i] = s.qd[i];
+    }
+    return true;
+  }
+  if (b.path) {
+    const auto s = b.path->sample(t_path_s);
+    q[0] = s.p_m[0];
+    q[1] = s.p_m[1];
+    qd[0] = s.v_m_s[0];
+    qd[1] = s.v_m_s[1];
+    return true;
+  }
+  return false;
+}
+
 void DeviceController::update_guide(double dt) noexcept {
   const PreparedBlock* b = block_spec_;
   if (b == nullptr || b->repetition_s <= 0.0) return;
   t_run_ += dt;
-  Axes target;
-  if (cfg_.model == DeviceModel::kSpindle) {
-    const auto s = sample(b->adl, t_run_);
-    const Axes home = model_->home_task();
-    for (std::size_t i = 0; i < 3; ++i) target[i] = home[i] + s.q[i];
-  } else if (b->path) {
-    const auto s = b->path->sample(std::fmod(t_run_, b->repetition_s));
-    target = Axes{s.p_m[0], s.p_m[1], ts_.q[2]};
-  } else {
-    return;
-  }
+  Axes target{0.0, 0.0, ts_.q[2]}, rate{};
+  if (!sample_block_reference(*b, t_run_, std::fmod(t_run_, b->repetition_s), target, rate)) return;
   // Blend from where the handle was when the mode began (smoothstep over
   // kGuideBlendS): a guide that jumps makes a cooperating patient jerk.
   constexpr double kGuideBlendS = 2.0;

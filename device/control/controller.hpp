@@ -171,6 +171,11 @@ class DeviceController final : private FaultSink {
   void update_mode(double dt) noexcept;
   void mode_reference_passive(double dt) noexcept;
   void update_guide(double dt) noexcept;
+  // The block's reference: SPINDLE's ADL profile (about home) at t_run_s,
+  // or the ULRR path at t_path_s (x and y only; z is left as given). False
+  // when the block has neither. Shared by the passive modes and the guide.
+  bool sample_block_reference(const PreparedBlock& b, double t_run_s, double t_path_s, Axes& q,
+                              Axes& qd) const noexcept;
   void mode_spring(double dt) noexcept;
   void mode_admittance(double dt) noexcept;
   void mode_assist(double dt) noexcept;
