@@ -66,6 +66,54 @@ bool solve_rows(const Vec3& r0, const Vec3& r1, const Vec3& r2, const Vec3& f, V
   return true;
 }
 
+// Newton on the three leg constraints f_i(R) = w_i . (R v0_i) - cos(alpha2),
+// rotating R by J_k^-1 f per step. Converged at max_i |f_i| <= tol; else it
+// stops after max_it steps (kNotConverged), on a singular J_k (kSingular) or
+// a non-finite residual (kNotFinite). damp caps a step at 0.5 rad (a cold
+// polish far from a solution); R is re-orthonormalised every ortho_every
+// steps. The real-time tracker (SpindleFkTracker) keeps its own unrolled
+// copy: it is the hot path, with a closed-form last-step residual.
+struct LegNewton {
+  bool converged = false;
+  FkFailure failure = FkFailure::kNotConverged;
+  double residual = 0.0;
+  int iterations = 0;
+};
+LegNewton leg_newton(const std::array<Vec3, 3>& wv, const std::array<Vec3, 3>& v0, double ca2, Mat3& R, double tol,
+                     int max_it, bool damp, int ortho_every) {
+  LegNewton o;
+  for (int it = 0;; ++it) {
+    std::array<Vec3, 3> vv;
+    Vec3 f;
+    for (std::size_t i = 0; i < 3; ++i) {
+      vv[i] = R * v0[i];
+      f[static_cast<Eigen::Index>(i)] = wv[i].dot(vv[i]) - ca2;
+    }
+    o.residual = f.cwiseAbs().maxCoeff();
+    o.iterations = it;
+    if (!std::isfinite(o.residual)) {
+      o.failure = FkFailure::kNotFinite;
+      return o;
+    }
+    if (o.residual <= tol) {
+      o.converged = true;
+      return o;
+    }
+    if (it >= max_it) return o;
+    Vec3 delta;
+    if (!solve_rows(wv[0].cross(vv[0]), wv[1].cross(vv[1]), wv[2].cross(vv[2]), f, delta)) {
+      o.failure = FkFailure::kSingular;
+      return o;
+    }
+    if (damp) {
+      const double n = delta.norm();
+      if (n > 0.5) delta *= 0.5 / n;
+    }
+    rotate_by(delta, R);
+    if ((it + 1) % ortho_every == 0) orthonormalize(R);
+  }
+}
+
 double rotation_angle_between(const Mat3& A, const Mat3& B) {
   const double c = std::clamp(((A.transpose() * B).trace() - 1.0) / 2.0, -1.0, 1.0);
   return std::acos(c);
@@ -288,30 +336,11 @@ Expected<FkSolution, FkError> SpindleKinematics::forward(const JointAngles& thet
   std::array<Vec3, 3> wv;
   for (int i = 0; i < 3; ++i) wv[static_cast<std::size_t>(i)] = w(i, theta[i]);
   Mat3 R = R_seed;
-  double res = 0.0;
-  for (int it = 0;; ++it) {
-    std::array<Vec3, 3> vv;
-    Vec3 f;
-    for (std::size_t i = 0; i < 3; ++i) {
-      vv[i] = R * v0_[i];
-      f[static_cast<Eigen::Index>(i)] = wv[i].dot(vv[i]) - ca2_;
-    }
-    res = f.cwiseAbs().maxCoeff();
-    if (!std::isfinite(res)) return fail(FkError{FkFailure::kNotFinite, res, it});
-    if (res <= opt.tolerance) {
-      if (R(2, 2) < -kHandleDownTolerance) return fail(FkError{FkFailure::kHandleDown, res, it});
-      return FkSolution{pose_from_rotation(R), R, res, it};
-    }
-    if (it >= opt.max_iterations) return fail(FkError{FkFailure::kNotConverged, res, it});
-    Vec3 delta;
-    if (!solve_rows(wv[0].cross(vv[0]), wv[1].cross(vv[1]), wv[2].cross(vv[2]), f, delta))
-      return fail(FkError{FkFailure::kSingular, res, it});
-    // Damp huge steps far from a solution (a cold polish); near one, the full step.
-    const double n = delta.norm();
-    if (n > 0.5) delta *= 0.5 / n;
-    rotate_by(delta, R);
-    if ((it & 7) == 7) orthonormalize(R);
-  }
+  // Damped steps (a seed may be far from the solution), re-orthonormalised every 8.
+  const LegNewton o = leg_newton(wv, v0_, ca2_, R, opt.tolerance, opt.max_iterations, true, 8);
+  if (!o.converged) return fail(FkError{o.failure, o.residual, o.iterations});
+  if (R(2, 2) < -kHandleDownTolerance) return fail(FkError{FkFailure::kHandleDown, o.residual, o.iterations});
+  return FkSolution{pose_from_rotation(R), R, o.residual, o.iterations};
 }
 
 std::vector<FkSolution> SpindleKinematics::forward_all(const JointAngles& theta,
@@ -414,7 +443,7 @@ std::vector<FkSolution> SpindleKinematics::forward_all(const JointAngles& theta,
 
   FkOptions polish = opt;
   polish.max_iterations = std::max(opt.max_iterations, 30);
-  const Vec3 wv[3] = {w1, w2, w3};
+  const std::array<Vec3, 3> wv = {w1, w2, w3};
   for (const Path& P : paths) {
     const double span = P.closed ? 1.0 : 2.0;
     const int n = std::max(16, static_cast<int>(span * (P.b - P.a) / step * 2.0));
@@ -440,33 +469,15 @@ std::vector<FkSolution> SpindleKinematics::forward_all(const JointAngles& theta,
           }
         }
         if (ok) {
-          // Newton polish on all three legs; z < 0 accepted: every mode is reported.
+          // Newton polish on all three legs (full steps from the bracketed
+          // root, re-orthonormalised each step); z < 0 accepted: every mode is reported.
           Mat3 Rs = Rm;
-          double res = 0.0;
-          int it = 0;
-          bool conv = false;
-          for (; it <= polish.max_iterations; ++it) {
-            Vec3 f;
-            Vec3 vv[3];
-            for (std::size_t i = 0; i < 3; ++i) {
-              vv[i] = Rs * v0_[i];
-              f[static_cast<Eigen::Index>(i)] = wv[i].dot(vv[i]) - ca2_;
-            }
-            res = f.cwiseAbs().maxCoeff();
-            if (res <= opt.tolerance) {
-              conv = true;
-              break;
-            }
-            Vec3 d;
-            if (!solve_rows(wv[0].cross(vv[0]), wv[1].cross(vv[1]), wv[2].cross(vv[2]), f, d)) break;
-            rotate_by(d, Rs);
-            orthonormalize(Rs);
-          }
-          if (conv) {
+          const LegNewton o = leg_newton(wv, v0_, ca2_, Rs, opt.tolerance, polish.max_iterations, false, 1);
+          if (o.converged) {
             const bool dup = std::any_of(out.begin(), out.end(), [&](const FkSolution& s) {
               return (s.rotation - Rs).norm() < 1e-7;
             });
-            if (!dup) out.push_back(FkSolution{pose_from_rotation(Rs), Rs, res, it});
+            if (!dup) out.push_back(FkSolution{pose_from_rotation(Rs), Rs, o.residual, o.iterations});
           }
         }
       }
