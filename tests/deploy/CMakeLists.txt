@@ -1,6 +1,8 @@
 # Deployment tests: DDS-Security, Discovery Server over TCP, restarts
 # (docs/deployment.md). Every test runs inside a private network namespace.
 rehab_executable(rehab-dds-probe SOURCES dds_probe.cpp LIBS rehab::dds CLI11::CLI11)
+# One CalibrationRequest -> its CalibrationResult (test_kill9.sh, operators).
+rehab_executable(rehab-cal-request SOURCES cal_request.cpp LIBS rehab::dds CLI11::CLI11 nlohmann_json::nlohmann_json)
 
 # The test PKI, generated at test time into the build tree (never committed).
 set(REHAB_TEST_PKI ${CMAKE_CURRENT_BINARY_DIR}/pki)
@@ -38,4 +40,11 @@ if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGE
   add_test(NAME test_deploy_link_cut COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_link_cut.sh ${CMAKE_BINARY_DIR}/bin)
   set_tests_properties(test_deploy_link_cut PROPERTIES LABELS "dds;e2e" TIMEOUT 180
     FIXTURES_REQUIRED deploy_pki ENVIRONMENT "${deploy_env}")
+endif()
+
+# kill -9 of each service in turn during a session (one namespace, SQLite):
+# the others keep running, the restarted one recovers, nothing stored is lost.
+if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device AND TARGET rehab-calibrate)
+  add_test(NAME test_deploy_kill9 COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_kill9.sh ${CMAKE_BINARY_DIR}/bin)
+  set_tests_properties(test_deploy_kill9 PROPERTIES LABELS "dds;e2e" TIMEOUT 240 ENVIRONMENT "${deploy_env}")
 endif()
