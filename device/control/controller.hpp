@@ -111,6 +111,15 @@ class DeviceController final : private FaultSink {
                    ControllerLink& link);
   ~DeviceController();
 
+  // The calibration in force at start-up (what the service persisted):
+  // offsets added to the encoder readings (rad; m for the ULRR lift). Set-up,
+  // not real-time: call before prepare(), so that the first reading, the
+  // kinematics and every reference already use it (no first cycles on the
+  // uncalibrated angles, then a shift).
+  void set_startup_calibration(const Axes& offsets, std::uint32_t version) noexcept {
+    offsets_ = offsets;
+    calibration_version_ = version;
+  }
   // Set-up, not real-time: configures and activates the hardware if needed,
   // reads it once, synchronises the kinematics (cold FK). Call before the
   // first cycle().

@@ -677,17 +677,12 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   }
 
   im.ctl = std::make_unique<control::DeviceController>(*im.hw, control::make_task_model(opt.model), im.ccfg, im.link);
+  // The persisted calibration is in force from the first reading on.
+  if (im.calib.current().version != 0) im.ctl->set_startup_calibration(im.calib.current().offsets, im.calib.current().version);
   if (auto p = im.ctl->prepare(); !p) return tl::unexpected(p.error());
   im.planner = control::make_task_model(opt.model);
   im.started_utc = utc_ns();
   im.started_mono = mono_ns();
-  if (im.calib.current().version != 0) {
-    control::ControlRequest r;
-    r.kind = control::ControlRequest::Kind::kCalibration;
-    r.offsets = im.calib.current().offsets;
-    r.calibration_version = im.calib.current().version;
-    im.push(r);
-  }
 
   // DDS entities: all created here, before any thread runs.
   dds::ParticipantOptions po;

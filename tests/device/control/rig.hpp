@@ -11,7 +11,9 @@
 namespace rehab::testing {
 
 struct Rig {
-  explicit Rig(hardware::DeviceModel m, sim::SimParams p, std::function<void(control::ControlConfig&)> tweak = {}) {
+  // before_prepare: called with the controller before prepare() (start-up set-up).
+  explicit Rig(hardware::DeviceModel m, sim::SimParams p, std::function<void(control::ControlConfig&)> tweak = {},
+               std::function<void(control::DeviceController&)> before_prepare = {}) {
     p.model = m;
     hardware::HardwareConfig hc;
     hc.model = m;
@@ -22,6 +24,7 @@ struct Rig {
     cfg.safety.clinic_link = control::ClinicLinkPolicy::kOff;
     if (tweak) tweak(cfg);
     ctl = std::make_unique<control::DeviceController>(*sys_, control::make_task_model(m), cfg, link);
+    if (before_prepare) before_prepare(*ctl);
     auto st = ctl->prepare();
     ok = st.has_value();
     if (!ok) message = st.error().message;

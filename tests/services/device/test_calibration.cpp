@@ -97,6 +97,28 @@ TEST(Calibration, ControllerAppliesOffsetsWithoutATorqueStepAndRollsBack) {
   EXPECT_EQ(r.last_ack()->reason, control::CommandAck::Reason::kBusy);
 }
 
+// A restarted device applies its persisted calibration before the first
+// reading, and holds still when a block arrives at once (the clinic
+// re-delivers the prescription at start-up).
+TEST(Calibration, StartupCalibrationIsInForceFromTheFirstCycle) {
+  auto p = sim::default_sim_params(hardware::DeviceModel::kSpindle);
+  p.patient.behaviour = sim::PatientBehaviour::kAbsent;
+  const Axes offsets{0.026, -0.035, 0.044};  // 1.5, -2, 2.5 deg
+  Rig plain(hardware::DeviceModel::kSpindle, p);
+  Rig cal(hardware::DeviceModel::kSpindle, p, {},
+          [&](control::DeviceController& c) { c.set_startup_calibration(offsets, 3); });
+  ASSERT_TRUE(plain.ok && cal.ok) << plain.message << cal.message;
+  control::BlockSpec hold;
+  hold.mode = control::Mode::kHold;
+  cal.set_mode(hold);  // in the very first cycles
+  plain.step();
+  cal.step();
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_NEAR(cal.ctl->theta()[i] - plain.ctl->theta()[i], offsets[i], 1e-6);
+  cal.run(1.0);
+  EXPECT_TRUE(cal.faults.empty()) << "first fault: " << hardware::to_string(cal.faults.front().code);
+  EXPECT_LT(cal.max_true_speed(), 0.01);  // the robot did not move
+}
+
 // The device refuses a calibration that moves an offset by more than a
 // bound, or whose fit is too uncertain, and names why (issue 7: a wrong
 // 39 deg offset was accepted and tripped three faults).
