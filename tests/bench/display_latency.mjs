@@ -11,6 +11,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import readline from 'node:readline';
+import { launchChromium } from '../services/display/browser.mjs';
 
 const [displayBin, deviceId, nodeModules, outJson, secondsMax] = process.argv.slice(2);
 const { chromium } = createRequire(path.join(nodeModules, 'noop.js'))('playwright-core');
@@ -26,11 +27,7 @@ const ready = await new Promise((resolve, reject) => {
 });
 const api = async (p, method = 'GET') => (await fetch(`http://127.0.0.1:${ready.http_port}${p}`, { method })).json();
 
-const browser = await chromium.launch({
-  executablePath: '/usr/bin/chromium', headless: true,
-  args: ['--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
-    '--disable-sync', '--no-first-run', '--enable-unsafe-swiftshader', '--use-angle=swiftshader'],
-});
+const browser = await launchChromium(chromium);
 const page = await (await browser.newContext({ viewport: { width: 1280, height: 800 } })).newPage();
 await page.goto(`http://127.0.0.1:${ready.http_port}/`);
 await page.waitForFunction(() => document.querySelector('#link-text')?.textContent === 'Live', null, { timeout: 60000 });

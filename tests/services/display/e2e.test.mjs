@@ -15,8 +15,8 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import readline from 'node:readline';
+import { CHROMIUM, launchChromium } from './browser.mjs';
 
-const CHROMIUM = '/usr/bin/chromium';
 const DEVICE_ID = 'e2e-device';
 
 function need(name) {
@@ -139,13 +139,7 @@ before(async () => {
   display = d.proc;
   ports = { http: d.http, ws: d.ws };
 
-  // launch() gives Chromium a new empty --user-data-dir of its own.
-  browser = await chromium.launch({
-    executablePath: CHROMIUM,
-    headless: true,
-    args: ['--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
-      '--disable-sync', '--no-first-run', '--enable-unsafe-swiftshader', '--use-angle=swiftshader'],
-  });
+  browser = await launchChromium(chromium);
   context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
   await context.route('**/*', (route) => {
     const u = new URL(route.request().url());
