@@ -69,6 +69,10 @@ function(rehab_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main GTest::gmock)
   rehab_target_defaults(${name})
+  # Test sources are compiled without optimisation: the code under test is in
+  # the libraries, built as shipped; gtest/gmock code at -O2 cost about a
+  # third more compile time for nothing (test_plan.cpp: 20 s against 13.5 s).
+  target_compile_options(${name} PRIVATE -O0)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   if(NOT ARG_LABELS)
     set(ARG_LABELS unit)
