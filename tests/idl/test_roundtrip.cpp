@@ -10,6 +10,7 @@
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "sessionPubSubTypes.h"
+#include "state_batchPubSubTypes.h"
 
 namespace rehab::msg {
 namespace {
@@ -98,6 +99,63 @@ TEST(IdlRoundTrip, DeviceStateKeyedByDevice) {
   EXPECT_EQ(key_of<DeviceStatePubSubType>(in), key_of<DeviceStatePubSubType>(other));
   other.device_id("ulrr-2");
   EXPECT_NE(key_of<DeviceStatePubSubType>(in), key_of<DeviceStatePubSubType>(other));
+}
+
+// A full batch (the IDL bound, 16 samples) with a distinct value in every
+// field of every sample, so a field the serializer dropped, swapped or
+// shifted between samples shows; keyed by the device like DeviceState.
+TEST(IdlRoundTrip, DeviceStateBatchFullAndKeyedByDevice) {
+  DeviceStateBatch in;
+  in.device_id("spindle-007");
+  in.model(DEVICE_MODEL_SPINDLE);
+  in.session_id("spindle-007-20261214T001500Z-3");
+  in.batch_sequence(1ull << 33);
+  for (int k = 0; k < 16; ++k) {
+    const double v = 0.001 * k;
+    StateBatchSample s;
+    s.sequence_number(1000 + static_cast<unsigned long long>(k));
+    s.cycle(2000 + static_cast<unsigned long long>(k));
+    s.timestamp(stamp(1'760'000'000'000'000'000 + k));
+    s.joint_position_si({0.1 + v, 0.2 + v, 0.3 + v});
+    s.joint_velocity_si({1.1 + v, 1.2 + v, 1.3 + v});
+    s.joint_effort_si({2.1 + v, 2.2 + v, 2.3 + v});
+    s.joint_reference_si({3.1 + v, 3.2 + v, 3.3 + v});
+    s.pose_x(0.01 + v);
+    s.pose_y(-0.02 - v);
+    s.pose_phi_rad(0.5 + v);
+    s.angular_velocity_rad_s({4.1 + v, 4.2 + v, 4.3 + v});
+    s.position_m({5.1 + v, 5.2 + v, 5.3 + v});
+    s.linear_velocity_m_s({6.1 + v, 6.2 + v, 6.3 + v});
+    s.reference_task_si({7.1 + v, 7.2 + v, 7.3 + v});
+    s.force_N({8.1 + v, 8.2 + v, 8.3 + v});
+    s.torque_Nm({9.1 + v, 9.2 + v, 9.3 + v});
+    s.mode(k % 2 ? EXERCISE_MODE_ADMITTANCE : EXERCISE_MODE_PROTECTIVE_STOP);
+    s.safety(k % 2 ? SAFETY_WARNING : SAFETY_FAULT);
+    s.active_fault(k % 2 ? FAULT_NONE : FAULT_HARDWARE_FAULT);
+    s.block_index(static_cast<unsigned long>(k));
+    s.repetition(static_cast<unsigned long>(100 + k));
+    s.condition_number(1.5 + v);
+    s.loop_overruns(static_cast<unsigned long long>(k) << 34);
+    in.samples().push_back(s);
+  }
+  const DeviceStateBatch out = round_trip<DeviceStateBatchPubSubType>(in);
+  EXPECT_EQ(out, in);
+  ASSERT_EQ(out.samples().size(), 16u);
+  EXPECT_EQ(out.samples()[15].sequence_number(), 1015u);
+  EXPECT_EQ(out.samples()[15].torque_Nm()[2], 9.3 + 0.015);
+  EXPECT_EQ(out.samples()[7].loop_overruns(), 7ull << 34);
+
+  DeviceStateBatch other;
+  other.device_id("spindle-007");
+  other.batch_sequence(3);
+  EXPECT_EQ(key_of<DeviceStateBatchPubSubType>(in), key_of<DeviceStateBatchPubSubType>(other));
+  other.device_id("spindle-008");
+  EXPECT_NE(key_of<DeviceStateBatchPubSubType>(in), key_of<DeviceStateBatchPubSubType>(other));
+  // The batch carries only what the recorder stores: fewer bytes than the same samples as DeviceState.
+  DeviceStateBatchPubSubType bt;
+  DeviceStatePubSubType st;
+  DeviceState one;
+  EXPECT_LT(bt.getSerializedSizeProvider(&in)(), 16 * st.getSerializedSizeProvider(&one)());
 }
 
 TEST(IdlRoundTrip, FaultEventAndCommandAndHeartbeat) {
