@@ -1,6 +1,10 @@
 # rehab-device: the device service (RT controller + DDS interface).
+# The recorder's batches of state samples (no DDS entities: unit-tested alone).
+rehab_library(state_batcher
+  SOURCES state_batcher.cpp
+  PUBLIC rehab::control rehab::idl)
 rehab_library(device_service
   SOURCES device_service.cpp
   PUBLIC rehab::control rehab::sim rehab::dds
-  PRIVATE rehab::canopen_backend)
+  PRIVATE rehab::canopen_backend rehab::state_batcher)
 rehab_executable(rehab-device SOURCES main.cpp LIBS rehab::device_service CLI11::CLI11)

@@ -1,0 +1,55 @@
+#include "services/device/state_batcher.hpp"
+
+namespace rehab::device {
+
+Status validate(const StateBatchOptions& o) {
+  if (o.max_samples < 1 || o.max_samples > kMaxStateBatchSamples)
+    return error("--state-batch " + std::to_string(o.max_samples) + " is outside 1.." +
+                 std::to_string(kMaxStateBatchSamples) + " samples per message");
+  if (o.max_age_ns < 1'000'000 || o.max_age_ns > 100'000'000)
+    return error("state batch age limit " + std::to_string(o.max_age_ns / 1'000'000) +
+                 " ms is outside 1..100 ms (a kill -9 may lose at most 200 ms)");
+  return {};
+}
+
+void to_batch_sample(const control::StateSample& s, msg::StateBatchSample& m) noexcept {
+  m.sequence_number(s.sequence_number);
+  m.cycle(s.cycle);
+  m.timestamp().utc_ns(s.stamp_utc_ns);
+  m.timestamp().mono_ns(s.stamp_mono_ns);
+  m.joint_position_si(s.joint_position_si);
+  m.joint_velocity_si(s.joint_velocity_si);
+  m.joint_effort_si(s.joint_effort_si);
+  m.joint_reference_si(s.joint_reference_si);
+  m.pose_x(s.pose_x);
+  m.pose_y(s.pose_y);
+  m.pose_phi_rad(s.pose_phi_rad);
+  m.angular_velocity_rad_s(s.angular_velocity_rad_s);
+  m.position_m(s.position_m);
+  m.linear_velocity_m_s(s.linear_velocity_m_s);
+  m.reference_task_si(s.reference_task_si);
+  m.force_N(s.force_N);
+  m.torque_Nm(s.torque_Nm);
+  m.mode(static_cast<msg::ExerciseMode>(s.mode));
+  m.safety(static_cast<msg::SafetyStatus>(s.safety));
+  m.active_fault(static_cast<msg::FaultCode>(s.active_fault));
+  m.block_index(s.block_index);
+  m.repetition(s.repetition);
+  m.condition_number(s.condition_number);
+  m.loop_overruns(s.loop_overruns);
+}
+
+Result<StateBatcher> StateBatcher::create(std::string_view device_id, msg::DeviceModel model, StateBatchOptions opt) {
+  if (auto v = validate(opt); !v) return tl::unexpected(v.error());
+  if (device_id.empty() || device_id.size() > 31)
+    return error("state batcher: device id '" + std::string(device_id) + "' must be 1..31 characters");
+  StateBatcher b;
+  b.opt_ = opt;
+  b.batch_.device_id(std::string(device_id));
+  b.batch_.model(model);
+  b.batch_.samples().reserve(kMaxStateBatchSamples);
+  b.session_id_.reserve(64);  // EntityId bound: assign() never allocates later
+  return b;
+}
+
+}  // namespace rehab::device
