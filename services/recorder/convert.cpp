@@ -88,6 +88,46 @@ std::optional<recording::StateSample> to_record(const msg::DeviceState& s, recor
   return r;
 }
 
+bool to_records(const msg::DeviceStateBatch& b, recording::DeviceModel fallback,
+                std::vector<recording::StateSample>& out) {
+  out.clear();
+  if (b.samples().size() > 16) return false;  // the IDL bound (a conforming writer cannot exceed it)
+  recording::StateSample r;  // the fields shared by every sample of the batch
+  if (!r.device_id.assign(b.device_id().to_string()) || !r.session_id.assign(b.session_id().to_string())) return false;
+  auto model = static_cast<recording::DeviceModel>(static_cast<std::int32_t>(b.model()));
+  if (model != recording::DeviceModel::kSpindle && model != recording::DeviceModel::kUlrr) model = fallback;
+  const bool spindle = model == recording::DeviceModel::kSpindle;
+  for (const auto& s : b.samples()) {
+    r.sequence = s.sequence_number();
+    r.cycle = s.cycle();
+    r.t_utc_ns = s.timestamp().utc_ns();
+    r.t_mono_ns = s.timestamp().mono_ns();
+    r.joint_position_si = axes(s.joint_position_si());
+    r.joint_velocity_si = axes(s.joint_velocity_si());
+    r.joint_effort_si = axes(s.joint_effort_si());
+    r.joint_reference_si = axes(s.joint_reference_si());
+    if (spindle) {  // as to_record(DeviceState): task coordinates (a_x, a_y, phi), as the reference
+      r.task_position_si = spindle_task_from_pose(s.pose_x(), s.pose_y(), s.pose_phi_rad());
+      r.task_velocity_si = axes(s.angular_velocity_rad_s());
+    } else {
+      r.task_position_si = axes(s.position_m());
+      r.task_velocity_si = axes(s.linear_velocity_m_s());
+    }
+    r.task_reference_si = axes(s.reference_task_si());
+    r.force_N = axes(s.force_N());
+    r.torque_Nm = axes(s.torque_Nm());
+    r.mode = static_cast<std::int32_t>(s.mode());
+    r.safety = static_cast<std::int32_t>(s.safety());
+    r.active_fault = static_cast<std::int32_t>(s.active_fault());
+    r.block_index = s.block_index();
+    r.repetition = s.repetition();
+    r.condition_number = s.condition_number();
+    r.loop_overruns = s.loop_overruns();
+    out.push_back(r);
+  }
+  return true;
+}
+
 recording::SessionEventRecord to_record(const msg::SessionEvent& e) {
   recording::SessionEventRecord r;
   r.device_id = e.device_id();

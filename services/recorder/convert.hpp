@@ -9,6 +9,7 @@
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "sessionPubSubTypes.h"
+#include "state_batchPubSubTypes.h"
 
 namespace rehab::recorder {
 
@@ -21,6 +22,15 @@ namespace rehab::recorder {
 // reference. Pure; x^2 + y^2 <= 1.
 recording::Axes spindle_task_from_pose(double x, double y, double phi_rad);
 std::optional<recording::StateSample> to_record(const msg::DeviceState& s, recording::DeviceModel model);
+// The samples of a DeviceStateBatch as records, in the batch's order,
+// appended to `out` (cleared first; a vector reused across calls keeps its
+// capacity, so unpacking allocates nothing once it has held 16 samples).
+// The task layout follows the batch's model, else `fallback` (the
+// DeviceInfo's); with neither known the ULRR fields (position_m) are stored.
+// false (nothing appended): an id or the sample count beyond its IDL bound;
+// counted by the caller, never truncated into another session's id.
+bool to_records(const msg::DeviceStateBatch& b, recording::DeviceModel fallback,
+                std::vector<recording::StateSample>& out);
 recording::SessionEventRecord to_record(const msg::SessionEvent& e);
 recording::FaultRecord to_record(const msg::FaultEvent& f);
 recording::CommandRecord to_record(const msg::ExerciseCommand& c);

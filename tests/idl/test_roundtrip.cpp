@@ -132,8 +132,8 @@ TEST(IdlRoundTrip, DeviceStateBatchFullAndKeyedByDevice) {
     s.mode(k % 2 ? EXERCISE_MODE_ADMITTANCE : EXERCISE_MODE_PROTECTIVE_STOP);
     s.safety(k % 2 ? SAFETY_WARNING : SAFETY_FAULT);
     s.active_fault(k % 2 ? FAULT_NONE : FAULT_HARDWARE_FAULT);
-    s.block_index(static_cast<unsigned long>(k));
-    s.repetition(static_cast<unsigned long>(100 + k));
+    s.block_index(static_cast<std::uint32_t>(k));
+    s.repetition(static_cast<std::uint32_t>(100 + k));
     s.condition_number(1.5 + v);
     s.loop_overruns(static_cast<unsigned long long>(k) << 34);
     in.samples().push_back(s);
