@@ -289,6 +289,46 @@
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
 
+    <!-- device_state_batch (idl/state_batch.idl): a device's state samples,
+         up to 16 per message (rehab-device sends 10 by default, at most
+         20 ms old), for the recorder. Why: a DDS message costs the receiver
+         ~50 us of CPU, so 100 devices x 1 kHz cannot be received one sample
+         per message on 2 cores. The writer keeps ~1 s (100 batches of 10 at
+         1 kHz) and announces it every 250 ms, as device_state, so a dropped
+         batch is still there when its NACK arrives. History and payloads are
+         preallocated (16 samples of ~330 bytes per message). -->
+    <data_writer profile_name="device_state_batch">
+      <qos>
+        <reliability><kind>RELIABLE</kind><max_blocking_time><sec>0</sec><nanosec>0</nanosec></max_blocking_time></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration><announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
+        <publishMode><kind>SYNCHRONOUS</kind></publishMode>
+      </qos>
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>100</depth></historyQos>
+        <resourceLimitsQos><max_samples>100</max_samples><max_instances>1</max_instances><max_samples_per_instance>100</max_samples_per_instance><allocated_samples>100</allocated_samples></resourceLimitsQos>
+      </topic>
+      <times><heartbeatPeriod><sec>0</sec><nanosec>250000000</nanosec></heartbeatPeriod></times>
+      <historyMemoryPolicy>PREALLOCATED</historyMemoryPolicy>
+    </data_writer>
+    <!-- The recorder's reader of every device's batches. Shallow per device
+         for the reason of device_state_recorder (Fast DDS 2.9's linear
+         history search): 32 batches = 320 ms of one device at 1 kHz, while
+         the recorder takes every 5 ms. 256 devices x 32 batches at most;
+         1024 payloads preallocated (~5.5 MB), the rest on demand. -->
+    <data_reader profile_name="device_state_batch_recorder">
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration><announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
+      </qos>
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>32</depth></historyQos>
+        <resourceLimitsQos><max_samples>8192</max_samples><max_instances>256</max_instances><max_samples_per_instance>32</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+      </topic>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_reader>
+
     <data_writer profile_name="fault">
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
