@@ -1334,7 +1334,9 @@ bool DeviceController::cycle(const CycleInfo& ci) noexcept {
     cmd.velocity_si = Axes{};
   }
   cmd.displayed_target_task_si = displayed_target();
-  cmd.displayed_target_valid = true;
+  // Only a reference or a guide is a target; in idle or hold the screen shows
+  // the cursor alone, which a patient does not chase.
+  cmd.displayed_target_valid = has_guide_ || has_task_ref_;
   if (auto wr = hw_.write(t, period); !wr) {
     hw_ok_ = false;
     hw_fault_ = wr.error();

@@ -64,7 +64,10 @@ struct JointCommand {
   // Not a drive command: real drives ignore it; the simulation's virtual
   // patient imitates it (intent "display").
   Axes displayed_target_task_si{};
-  bool displayed_target_valid = false;  // false: nothing displayed (tests driving a backend directly)
+  // A target is displayed (a reference or a guide). False in idle and hold,
+  // where the screen shows only the cursor, and for tests driving a backend
+  // directly.
+  bool displayed_target_valid = false;
 };
 
 // Named faults, 1:1 with rehab::msg::FaultCode (same order, same values).

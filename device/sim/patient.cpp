@@ -33,7 +33,11 @@ double VirtualPatient::strength(double t_s) const noexcept {
   return s;
 }
 
+void VirtualPatient::clear_display_target() noexcept { no_target_ = true; }
+
 void VirtualPatient::set_display_target(double t_s, const Axes& q) noexcept {
+  no_target_ = false;
+  rest_valid_ = false;
   display_head_ = (display_head_ + 1) % kHistory;
   display_q_[display_head_] = q;
   display_t_[display_head_] = t_s;
@@ -91,7 +95,18 @@ Axes VirtualPatient::wrench(double t_s, const Axes& q, const Axes& qd) noexcept 
       return p_.constant_force;
     case PatientBehaviour::kFollow:
     case PatientBehaviour::kResist: {
-      Axes h = p_.behaviour == PatientBehaviour::kResist ? grab_q_ : intended(t_s);
+      Axes h{};
+      if (p_.behaviour == PatientBehaviour::kResist) {
+        h = grab_q_;
+      } else if (p_.intent == PatientIntent::kDisplay && no_target_) {
+        if (!rest_valid_) {
+          rest_q_ = q;
+          rest_valid_ = true;
+        }
+        h = rest_q_;
+      } else {
+        h = intended(t_s);
+      }
       if (p_.tremor_amplitude_si > 0.0) {
         const double w = 6.283185307179586 * p_.tremor_frequency_hz * t_s;
         // SPINDLE trembles mostly about the tilt axes, the ULRR in the plane.

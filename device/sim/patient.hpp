@@ -38,6 +38,10 @@ class VirtualPatient {
 
   // What the display shows now (intent kDisplay). Same thread as wrench().
   void set_display_target(double t_s, const Axes& q) noexcept;
+  // The display shows no target (idle, hold): the hand rests where the
+  // handle is. Without this the patient chased the cursor itself, and any
+  // offset between displayed and true pose (a calibration) became a runaway.
+  void clear_display_target() noexcept;
 
   // Where the hand wants the handle (h) at t, without tremor.
   Axes intended(double t_s) const noexcept;
@@ -55,6 +59,9 @@ class VirtualPatient {
   control::AdlProfile adl_{};
   bool grabbed_ = false;
   Axes grab_q_{};
+  bool no_target_ = false;  // kDisplay: nothing displayed now
+  bool rest_valid_ = false;
+  Axes rest_q_{};           // where the hand rests while nothing is displayed
   std::array<double, 3> tremor_phase_{};
   // Display history, one entry per call, for the reaction lag.
   static constexpr std::size_t kHistory = 4096;

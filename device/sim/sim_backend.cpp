@@ -42,6 +42,8 @@ class SimActuators final : public hardware::ActuatorInterface {
     // The virtual patient watches the display (intent "display").
     if (cmd.displayed_target_valid)
       w_->plant.patient().set_display_target(w_->plant.time_s(), cmd.displayed_target_task_si);
+    else
+      w_->plant.patient().clear_display_target();
     w_->plant.step(cmd, seconds(period));
     return r;
   }

@@ -396,29 +396,19 @@ start_device
 cal_now() { read -r o c _ s st _ < <(clinic_dev); [[ "$o" == true && "$st" != "$started0" ]]; }
 wait_for 10 cal_now || fail "the clinic did not see the restarted device"
 sleep 0.3
-# Not moving and in no session: idle (mode 0, safety 0). Known issue (docs/deployment.md section 9):
-# restarted with a persisted calibration it trips joint_velocity_limit + kinematic_inconsistency at
-# start and holds in a protective stop (mode 7, safety 2): still not moving, cleared by REARM.
-still=1 stopped_at_start=0
-for _ in 1 2 3; do
+# Not moving and in no session: idle and safe (mode 0, safety 0) for 4 s. A
+# restarted device with a persisted calibration used to trip
+# joint_velocity_limit about 3 s after start: the simulated patient chased the
+# cursor, offset from the true pose by the calibration (fixed; unit test
+# Calibration.StartupCalibrationIdleStaysStillForSeconds).
+idle_ok=1
+for _ in 1 2 3 4 5 6 7 8; do
   read -r mode safety _ < <(state)
-  case "$mode $safety" in
-    "0 0") ;;
-    "7 2") stopped_at_start=1 ;;
-    *) still=0 ;;
-  esac
+  [[ "$mode $safety" == "0 0" ]] || idle_ok=0
   sleep 0.5
 done
-((still)) && ok "the restarted device does not move (mode $mode, safety $safety: idle or protective stop)" ||
-  fail "after the restart: mode $mode safety $safety"
-if ((stopped_at_start)); then
-  echo "note: KNOWN ISSUE - the restarted device holds in a protective stop: $(log_since device $n_dev | grep -o 'fault .* raised.*' | tr '\n' ';')"
-  "$bin/rehab-cmd" --device-id $DEV --issuer k9 rearm >/dev/null || fail "rearm not sent"
-  idle_safe() { read -r m s _ < <(state); [[ "$s" == 0 ]]; }
-  wait_for 5 idle_safe && ok "REARM clears the start-up stop (the cause is gone)" || fail "REARM does not clear the start-up stop"
-else
-  ok "the restarted device starts idle and safe (mode 0, safety 0)"
-fi
+((idle_ok)) && ok "the restarted device stays idle and safe for 4 s (mode 0, safety 0)" ||
+  fail "after the restart: mode $mode safety $safety; $(log_since device $n_dev | grep -o 'fault .* raised.*' | tr '\n' ';')"
 read -r online calv _ live_sid _ < <(clinic_dev)
 if [[ -x "$calreq" ]]; then
   expect_eq "the restarted device reports its persisted calibration (version)" "$calv" "1"

@@ -119,6 +119,20 @@ TEST(Calibration, StartupCalibrationIsInForceFromTheFirstCycle) {
   EXPECT_LT(cal.max_true_speed(), 0.01);  // the robot did not move
 }
 
+// The restarted device of the kill -9 test: persisted calibration, idle (no
+// mode set), the default virtual patient, a few seconds. It used to trip
+// joint_velocity_limit about 3.3 s after start.
+TEST(Calibration, StartupCalibrationIdleStaysStillForSeconds) {
+  const auto p = sim::default_sim_params(hardware::DeviceModel::kSpindle);
+  const Axes offsets{0.025785987260875862, -0.03473425456876824, 0.043662607998314645};
+  Rig cal(hardware::DeviceModel::kSpindle, p, {},
+          [&](control::DeviceController& c) { c.set_startup_calibration(offsets, 1); });
+  ASSERT_TRUE(cal.ok) << cal.message;
+  cal.run(5.0);
+  EXPECT_TRUE(cal.faults.empty()) << "first fault: " << hardware::to_string(cal.faults.front().code);
+  EXPECT_LT(cal.max_true_speed(), 0.05);
+}
+
 // The device refuses a calibration that moves an offset by more than a
 // bound, or whose fit is too uncertain, and names why (issue 7: a wrong
 // 39 deg offset was accepted and tripped three faults).
