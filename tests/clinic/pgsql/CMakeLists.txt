@@ -22,6 +22,7 @@ endfunction()
 rehab_test(test_pg_uri SOURCES test_pg_uri.cpp LIBS rehab::pgsql LABELS unit TIMEOUT 30)
 rehab_pg_test(test_recording_pg_store
   SOURCES ${PROJECT_SOURCE_DIR}/tests/clinic/recording/test_pg_store.cpp
+          ${PROJECT_SOURCE_DIR}/tests/clinic/recording/store_conformance.cpp
   LIBS rehab::recording_pg PkgConfig::PQXX TIMEOUT 180)
 rehab_pg_test(test_prescription_pg_store
   SOURCES ${PROJECT_SOURCE_DIR}/tests/clinic/prescription/test_pg_store.cpp

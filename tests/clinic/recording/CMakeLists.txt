@@ -1,4 +1,4 @@
 rehab_test(test_recording
-  SOURCES test_sqlite_store.cpp test_recorder_core.cpp test_recorder.cpp test_summaries.cpp
+  SOURCES test_sqlite_store.cpp store_conformance.cpp test_recorder_core.cpp test_recorder.cpp test_summaries.cpp
   LIBS rehab::recording SQLite::SQLite3
   LABELS unit TIMEOUT 180)
