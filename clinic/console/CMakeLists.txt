@@ -3,4 +3,4 @@
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 rehab_executable(rehab-console
   SOURCES main.cpp
-  LIBS rehab::clinic_core CLI11::CLI11 PkgConfig::HTTPLIB)
+  LIBS rehab::clinic_core rehab::stores CLI11::CLI11 PkgConfig::HTTPLIB)

@@ -33,7 +33,7 @@
 #include <nlohmann/json.hpp>
 
 #include "clinic/prescription/plan.hpp"
-#include "clinic/prescription/sqlite_store.hpp"
+#include "clinic/stores/open.hpp"
 #include "services/clinic/api.hpp"
 #include "services/clinic/core.hpp"
 
@@ -317,7 +317,9 @@ int main(int argc, char** argv) {
   if (const char* u = std::getenv("REHAB_USER")) g.user = u;
   if (const char* sv = std::getenv("REHAB_SERVER")) g.server = sv;
   app.add_option("--server", g.server, "rehab-clinic URL ($REHAB_SERVER)");
-  app.add_option("--db", g.db, "work on this clinic database directly instead of a server (acts as admin)");
+  app.add_option("--db", g.db,
+                 "work on this clinic database directly instead of a server (acts as admin): a SQLite file "
+                 "or postgresql://user@host/db[?site=ID]");
   app.add_flag("--json", g.json_out, "print the API's JSON");
   app.add_option("--user", g.user, "therapist login ($REHAB_USER)");
   app.add_option("--password-file", g.password_file, "read the password from this file's first line");
@@ -432,7 +434,7 @@ int main(int argc, char** argv) {
   }
 
   if (!g.db.empty()) {
-    auto store = prescription::SqliteClinicStore::open(g.db);
+    auto store = stores::open_clinic_store(g.db);  // a SQLite file or a postgresql:// URI
     if (!store) fail(kBadInput, store.error().message);
     clinic::Principal local;
     const char* who = std::getenv("USER");

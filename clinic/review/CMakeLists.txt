@@ -6,4 +6,4 @@ rehab_library(review
   SOURCES review.cpp export.cpp report.cpp mcap_writer.cpp
   PUBLIC rehab::recording nlohmann_json::nlohmann_json
   PRIVATE rehab::idl)
-rehab_executable(rehab-review SOURCES main.cpp LIBS rehab::review CLI11::CLI11)
+rehab_executable(rehab-review SOURCES main.cpp LIBS rehab::review rehab::stores CLI11::CLI11)

@@ -6,8 +6,8 @@
 //   rehab-review trend --patient P
 //   rehab-review export SESSION (--csv FILE | --mcap FILE)
 //   rehab-review report (SESSION | --patient P) --out FILE.html
-// Every command takes --db FILE (default $REHAB_DATA_DIR/site.db, else
-// /var/lib/rehablink/site.db) and --json. The database is opened read-only
+// Every command takes --db FILE-or-URI (a SQLite file, default $REHAB_DATA_DIR/site.db, else
+// /var/lib/rehablink/site.db; or postgresql://...) and --json. The database is opened read-only
 // and never modified. SESSION is a session id, or DEVICE/SESSION when the
 // same id exists on several devices.
 // Exit codes: 0 ok, 1 usage, 2 not found, 3 database cannot be read, 4 output cannot be written.
@@ -19,6 +19,7 @@
 #include <CLI/CLI.hpp>
 
 #include "clinic/recording/sqlite_store.hpp"
+#include "clinic/stores/open.hpp"
 #include "clinic/review/review.hpp"
 
 using namespace rehab;
@@ -32,7 +33,9 @@ struct Common {
 };
 
 void add_common(CLI::App* cmd, Common& c) {
-  cmd->add_option("--db", c.db, "site database (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db)");
+  cmd->add_option("--db", c.db,
+                  "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
+                  "or postgresql://user@host/db[?site=ID]");
   cmd->add_flag("--json", c.json, "print JSON (SI units) instead of text");
 }
 
@@ -117,10 +120,8 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  recording::SqliteOptions options;
-  options.read_only = true;
-  options.check = recording::IntegrityCheck::kQuick;
-  auto opened = recording::SqliteStore::open(common.db, options);
+  // A SQLite file or a postgresql:// URI; read-only either way.
+  auto opened = stores::open_session_store(common.db, {.read_only = true});
   if (!opened) {
     std::cerr << "rehab-review: " << opened.error().message << "\n";
     return static_cast<int>(ErrorKind::kDatabase);

@@ -39,3 +39,10 @@ if(TARGET test_pg_recorder_service)
   add_dependencies(test_pg_clinic_service rehab-clinic rehab-recorder)
   add_dependencies(test_pg_recorder_service rehab-recorder)
 endif()
+
+# rehab-review and rehab-console on a PostgreSQL site.
+rehab_pg_test(test_pg_tools SOURCES test_pg_tools.cpp
+  LIBS rehab::recording_pg rehab::prescription_pg rehab::review nlohmann_json::nlohmann_json TIMEOUT 120)
+if(TARGET test_pg_tools)
+  add_dependencies(test_pg_tools rehab-review rehab-console)
+endif()

@@ -143,12 +143,10 @@ inline void record_session(RecorderCore& core, const SessionSpec& sp) {
   ev(EventKind::kStop, t - dt, static_cast<std::uint32_t>(sp.blocks - 1));
 }
 
-// Builds the fixture database at path (with stored summaries for all but the
-// last P-001 session, so both the stored and the computed path are exercised).
-inline void build_fixture(const std::string& path) {
-  auto opened = SqliteStore::open(path);
-  if (!opened) throw std::runtime_error(opened.error().message);
-  auto& store = **opened;
+// Fills a store with the fixture sessions (with stored summaries for all but
+// the last P-001 session, so both the stored and the computed path are
+// exercised). Any backend: the PostgreSQL tool test fills a PgStore.
+inline void fill_fixture(SessionStore& store) {
   RecorderCore core(store);
   const SessionSpec specs[] = {
       {"ulrr-1", "S-100", "P-001", DeviceModel::kUlrr, kT0, 0.004},
@@ -171,6 +169,13 @@ inline void build_fixture(const std::string& path) {
     w.summaries = *rows;
     if (auto st = store.write(w); !st) throw std::runtime_error(st.error().message);
   }
+}
+
+// Builds the fixture database at path (SQLite).
+inline void build_fixture(const std::string& path) {
+  auto opened = SqliteStore::open(path);
+  if (!opened) throw std::runtime_error(opened.error().message);
+  fill_fixture(**opened);
 }
 
 }  // namespace rehab::review::test
