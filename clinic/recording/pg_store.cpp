@@ -361,7 +361,8 @@ constexpr Prepared kStatements[] = {
      "SELECT device_id, model, serial, software_version, hardware_backend, control_rate_hz, state_rate_hz, "
      "calibration_version, started_utc_ns, detail_json FROM devices WHERE site_id = $1 AND device_id = $2"},
     {"last_sequence",
-     "SELECT last_sequence FROM devices WHERE site_id = $1 AND device_id = $2 AND last_sequence IS NOT NULL"},
+     "SELECT last_sequence, last_seen_utc_ns FROM devices WHERE site_id = $1 AND device_id = $2 AND "
+     "last_sequence IS NOT NULL"},
     {"runs",
      "SELECT run_id, started_utc_ns, updated_utc_ns, COALESCE(stopped_utc_ns, 0), host, pid, samples_received, "
      "samples_stored, samples_dropped, records_dropped, samples_idle, duplicates FROM recorder_runs "
@@ -762,11 +763,11 @@ Result<std::optional<DeviceInfoRecord>> PgStore::device(const std::string& devic
   })
 }
 
-Result<std::optional<std::uint64_t>> PgStore::last_sequence(const std::string& device_id) {
+Result<std::optional<DeviceProgress>> PgStore::progress(const std::string& device_id) {
   REHAB_PG_READ({
     const auto r = tx.exec_prepared("last_sequence", site_, device_id);
-    if (r.empty()) return std::optional<std::uint64_t>();
-    return std::optional<std::uint64_t>(u64(r[0][0]));
+    if (r.empty()) return std::optional<DeviceProgress>();
+    return std::optional<DeviceProgress>(DeviceProgress{device_id, u64(r[0][0]), r[0][1].is_null() ? 0 : i64(r[0][1])});
   })
 }
 

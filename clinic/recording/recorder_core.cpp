@@ -12,10 +12,11 @@ RecorderCore::Device& RecorderCore::device(const std::string& id) {
     d.loaded = true;
     // Continue the device's numbering from what is stored, so samples lost
     // while the recorder was down show up as a gap.
-    if (auto last = store_.last_sequence(id); !last) {
+    if (auto last = store_.progress(id); !last) {
       ++counters_.store_errors;
     } else if (*last) {
-      d.gaps.resume_after(**last);
+      d.gaps.resume_after((*last)->last_sequence);
+      d.last_t_utc_ns = (*last)->last_seen_utc_ns;  // the outage's gap starts at the last stored sample
     }
   }
   return d;
@@ -130,6 +131,21 @@ void RecorderCore::on_sample(const StateSample& s) {
     record_gap(device_id, ss, ss ? key.session_id : "", obs.first_missing, obs.count, dev.last_t_utc_ns, s.t_utc_ns);
   } else if (obs.kind == GapDetector::Kind::kReset) {
     ++counters_.sequence_resets;
+    // The device restarted (its numbering began again). A session it had
+    // open and did not continue will never get its STOP or ABORT: close it
+    // at its last sample, so it does not stay open for ever.
+    if (!dev.session_id.empty() && dev.session_id != key.session_id) {
+      SessionEventRecord e;
+      e.device_id = device_id;
+      e.session_id = dev.session_id;
+      e.t_utc_ns = dev.last_t_utc_ns;
+      e.kind = EventKind::kAbort;
+      e.state_sequence = previous;
+      e.detail = "closed by the recorder: the device restarted (sequence " + std::to_string(previous) + " -> " +
+                 std::to_string(s.sequence) + ") without ending this session";
+      ++counters_.sessions_abandoned;
+      on_event(e);  // sessions_ is a std::map: ss stays valid
+    }
     note(ss ? key : SessionKey{device_id, ""}, EventKind::kRecorderSequenceReset, s.t_utc_ns, s.sequence,
          "device sequence number went back from " + std::to_string(previous) + " to " + std::to_string(s.sequence));
   }

@@ -41,6 +41,7 @@ struct CoreCounters {
   std::uint64_t gaps = 0;
   std::uint64_t samples_lost = 0;
   std::uint64_t sequence_resets = 0;
+  std::uint64_t sessions_abandoned = 0;  // closed by the recorder: the device restarted without ending them
   std::uint64_t sessions_resumed = 0;
   std::uint64_t store_errors = 0;  // failed look-ups of open sessions
 };

@@ -1116,13 +1116,13 @@ Result<std::optional<DeviceInfoRecord>> SqliteStore::device(const std::string& d
   return std::optional<DeviceInfoRecord>();
 }
 
-Result<std::optional<std::uint64_t>> SqliteStore::last_sequence(const std::string& device_id) {
-  REHAB_QUERY(q, "SELECT last_sequence FROM devices WHERE device_id = ? AND last_sequence IS NOT NULL");
+Result<std::optional<DeviceProgress>> SqliteStore::progress(const std::string& device_id) {
+  REHAB_QUERY(q, "SELECT last_sequence, last_seen_utc_ns FROM devices WHERE device_id = ? AND last_sequence IS NOT NULL");
   q.bind(device_id);
   const int rc = q.step();
-  if (rc == SQLITE_ROW) return std::optional<std::uint64_t>(q.u64(0));
+  if (rc == SQLITE_ROW) return std::optional<DeviceProgress>(DeviceProgress{device_id, q.u64(0), q.i64(1)});
   REHAB_STEP_ERROR(rc);
-  return std::optional<std::uint64_t>();
+  return std::optional<DeviceProgress>();
 }
 
 Result<std::vector<RunRecord>> SqliteStore::runs() {

@@ -58,7 +58,7 @@ class SqliteStore final : public SessionStore {
   Result<std::vector<GapRecord>> gaps(const SessionKey& key) override;
   Result<std::vector<SummaryRecord>> summaries(const SessionKey& key) override;
   Result<std::optional<DeviceInfoRecord>> device(const std::string& device_id) override;
-  Result<std::optional<std::uint64_t>> last_sequence(const std::string& device_id) override;
+  Result<std::optional<DeviceProgress>> progress(const std::string& device_id) override;
   Result<std::vector<RunRecord>> runs() override;
   Status for_each_sample(const SessionKey& key, const TimeRange& range,
                          const std::function<bool(const StateSample&)>& visit) override;

@@ -157,7 +157,9 @@ class SessionStore {
   virtual Result<std::vector<GapRecord>> gaps(const SessionKey& key) = 0;
   virtual Result<std::vector<SummaryRecord>> summaries(const SessionKey& key) = 0;
   virtual Result<std::optional<DeviceInfoRecord>> device(const std::string& device_id) = 0;
-  virtual Result<std::optional<std::uint64_t>> last_sequence(const std::string& device_id) = 0;
+  // The device's last stored sequence number and its sample time (what a
+  // restarted recorder continues from); none before its first sample.
+  virtual Result<std::optional<DeviceProgress>> progress(const std::string& device_id) = 0;
   virtual Result<std::vector<RunRecord>> runs() = 0;
   // Samples of a session with from <= t_utc_ns <= to, in time order, streamed
   // (sessions hold millions). visit returns false to stop early.

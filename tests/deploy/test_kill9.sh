@@ -414,6 +414,11 @@ if [[ -x "$calreq" ]]; then
   expect_eq "the restarted device reports its persisted calibration (version)" "$calv" "1"
 fi
 expect_eq "the restarted device is in no session" "$live_sid" "-"
+# The killed session never gets a STOP: the recorder closes it, aborted (2),
+# at its last sample once the restarted device's numbering begins again.
+s2_closed() { [[ "$(site "SELECT end_reason FROM sessions WHERE device_id='$DEV' AND session_id='$S2'")" == 2 ]]; }
+wait_for 10 s2_closed && ok "the recorder closed the killed device's session $S2 (aborted)" ||
+  fail "session $S2 is still open in the recorder (end_reason $(site "SELECT end_reason FROM sessions WHERE session_id='$S2'"))"
 redelivered() { log_since device $n_dev | grep -q "prescription .* accepted"; }
 wait_for 10 redelivered && ok "the clinic re-delivered the prescription; the device accepted it again" ||
   fail "no prescription accepted after the restart"

@@ -279,8 +279,11 @@ TEST_P(Conformance, EveryRecordKindRoundTripsAndSurvivesReopening) {
   EXPECT_EQ((*dev)->calibration_version, 4u);
   EXPECT_EQ((*dev)->detail_json, R"({"x":1})");
   EXPECT_FALSE(*store->device("nope"));
-  EXPECT_EQ(**store->last_sequence("d1"), 3u);
-  EXPECT_FALSE(*store->last_sequence("nope"));
+  auto progress = store->progress("d1");
+  ASSERT_TRUE(progress && *progress);
+  EXPECT_EQ((*progress)->last_sequence, 3u);
+  EXPECT_EQ((*progress)->last_seen_utc_ns, kT0 + 3);  // a restarted recorder's gap starts there
+  EXPECT_FALSE(*store->progress("nope"));
   auto runs = store->runs();
   ASSERT_EQ(runs->size(), 1u);
   EXPECT_EQ((*runs)[0].host, "clinic-1");

@@ -41,9 +41,7 @@ class FaultyStore final : public SessionStore {
   rehab::Result<std::vector<GapRecord>> gaps(const SessionKey& k) override { return inner_->gaps(k); }
   rehab::Result<std::vector<SummaryRecord>> summaries(const SessionKey& k) override { return inner_->summaries(k); }
   rehab::Result<std::optional<DeviceInfoRecord>> device(const std::string& d) override { return inner_->device(d); }
-  rehab::Result<std::optional<std::uint64_t>> last_sequence(const std::string& d) override {
-    return inner_->last_sequence(d);
-  }
+  rehab::Result<std::optional<DeviceProgress>> progress(const std::string& d) override { return inner_->progress(d); }
   rehab::Result<std::vector<RunRecord>> runs() override { return inner_->runs(); }
   rehab::Status for_each_sample(const SessionKey& k, const TimeRange& r,
                                 const std::function<bool(const StateSample&)>& v) override {

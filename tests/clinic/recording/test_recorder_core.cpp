@@ -203,6 +203,37 @@ TEST(RecorderCore, SequenceResetIsLoggedNotSilent) {
   EXPECT_EQ(core.counters().sequence_resets, 1u);
 }
 
+// kill -9 of the device mid-session: the restarted device numbers its samples
+// from 1 and knows nothing of its old session, which would never get a STOP
+// or ABORT. The recorder closes it, aborted, at its last sample.
+TEST(RecorderCore, ASessionTheRestartedDeviceAbandonedIsClosedAtItsLastSample) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  core.on_event(event("d1", "S1", EventKind::kStart, 1000));
+  for (std::uint64_t i = 1000; i < 1010; ++i) core.on_sample(sample("d1", "S1", i));
+  commit(core, *store);
+  EXPECT_EQ((*store->session({"d1", "S1"}))->record.ended_utc_ns, 0);  // open
+  for (std::uint64_t i = 1; i < 5; ++i) core.on_sample(sample("d1", "", i));  // restarted, idle
+  commit(core, *store);
+  const auto r = (*store->session({"d1", "S1"}))->record;
+  EXPECT_EQ(r.end_reason, EndReason::kAborted);
+  EXPECT_EQ(r.ended_utc_ns, sample("", "", 1009).t_utc_ns);
+  EXPECT_EQ(r.samples_recorded, 10u);  // the new device's idle samples are not its
+  EXPECT_EQ(core.counters().sessions_abandoned, 1u);
+  EXPECT_EQ(core.open_sessions(), 0u);
+  bool abort_event = false;
+  for (const auto& e : *store->events({"d1", "S1"}))
+    abort_event |= e.kind == EventKind::kAbort && e.detail.find("device restarted") != std::string::npos;
+  EXPECT_TRUE(abort_event);
+  // A new session after the restart is a session of its own.
+  core.on_event(event("d1", "S2", EventKind::kStart, 5));
+  for (std::uint64_t i = 5; i < 10; ++i) core.on_sample(sample("d1", "S2", i));
+  commit(core, *store);
+  EXPECT_EQ((*store->session({"d1", "S2"}))->record.samples_recorded, 5u);
+  EXPECT_EQ((*store->session({"d1", "S1"}))->record.samples_recorded, 10u);
+}
+
 TEST(RecorderCore, RestartContinuesTheOpenSessionAndRecordsTheOutageAsAGap) {
   TempDir dir;
   const auto path = dir.file("site.db");
@@ -237,6 +268,10 @@ TEST(RecorderCore, RestartContinuesTheOpenSessionAndRecordsTheOutageAsAGap) {
   ASSERT_EQ(gaps->size(), 1u);
   EXPECT_EQ((*gaps)[0].first_missing, 401u);
   EXPECT_EQ((*gaps)[0].count, 199u);
+  // The outage spans from the last stored sample (the restarted core reloads
+  // its time, not only its number) to the first one after the restart.
+  EXPECT_EQ((*gaps)[0].before_utc_ns, sample("", "", 400).t_utc_ns);
+  EXPECT_EQ((*gaps)[0].after_utc_ns, sample("", "", 600).t_utc_ns);
   EXPECT_EQ(gap_total(*gaps), r.samples_lost);
   auto blocks = store->blocks({"d1", "S1"});
   ASSERT_EQ(blocks->size(), 1u);
