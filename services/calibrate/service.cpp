@@ -83,21 +83,28 @@ class Server {
     auto p = dds::Participant::create(*po);
     if (!p) return fail(p.error().message);
     part_ = std::move(*p);
-    auto rq = part_->reader<msg::CalibrationRequestPubSubType>(dds::topic::kCalibrationRequest, "calibration_request");
-    auto st = part_->reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state");
-    auto in = part_->reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info");
-    auto mc = part_->reader<msg::MocapSamplePubSubType>(dds::topic::kMocap, "mocap");
-    auto res = part_->writer<msg::CalibrationResultPubSubType>(dds::topic::kCalibrationResult, "calibration_result");
-    auto cmd = part_->writer<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command");
+    // Permissions model (docs/deployment.md section 2, role calibrate), in
+    // every profile: it reads every device through "device/*" (one device
+    // when --device is given) and writes results and commands through one
+    // writer per device (device_writers), so nothing addressed to one
+    // device reaches another.
+    const dds::EndpointOptions where{
+        .partitions = {opt_.device_id.empty() ? std::string(dds::partition::kAllDevices)
+                                              : dds::partition::device(opt_.device_id)}};
+    if (!opt_.device_id.empty())
+      if (auto ok = dds::partition::check_device_id(opt_.device_id); !ok) return fail("--device-id: " + ok.error().message);
+    auto rq = part_->reader<msg::CalibrationRequestPubSubType>(dds::topic::kCalibrationRequest, "calibration_request",
+                                                               where);
+    auto st = part_->reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", where);
+    auto in = part_->reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", where);
+    auto mc = part_->reader<msg::MocapSamplePubSubType>(dds::topic::kMocap, "mocap", where);
     for (const Error* e : {rq ? nullptr : &rq.error(), st ? nullptr : &st.error(), in ? nullptr : &in.error(),
-                           mc ? nullptr : &mc.error(), res ? nullptr : &res.error(), cmd ? nullptr : &cmd.error()})
+                           mc ? nullptr : &mc.error()})
       if (e) return fail(e->message);
     r_req_ = std::move(*rq);
     r_state_ = std::move(*st);
     r_info_ = std::move(*in);
     r_mocap_ = std::move(*mc);
-    w_result_ = std::move(*res);
-    w_cmd_ = std::move(*cmd);
     say(opt_.quiet, "serve", "waiting for calibration requests" +
                                  (opt_.device_id.empty() ? std::string() : " for " + opt_.device_id));
     int done = 0;
@@ -126,19 +133,75 @@ class Server {
 
   bool ours(const std::string& dev) const { return opt_.device_id.empty() || dev == opt_.device_id; }
 
+  // The result and command writers of one device's partition, made on first
+  // use on this thread; null (said) when DDS refuses them.
+  struct DeviceWriters {
+    std::unique_ptr<dds::Writer<msg::CalibrationResultPubSubType>> result;
+    std::unique_ptr<dds::Writer<msg::ExerciseCommandPubSubType>> command;
+  };
+  DeviceWriters* device_writers(const std::string& dev, bool wait_for_readers = true) {
+    if (auto it = writers_.find(dev); it != writers_.end()) {
+      if (wait_for_readers) wait_matched(it->second);
+      return &it->second;
+    }
+    if (auto ok = dds::partition::check_device_id(dev); !ok) {
+      say(opt_.quiet, "serve", ok.error().message);
+      return nullptr;
+    }
+    const dds::EndpointOptions own{.partitions = {dds::partition::device(dev)}};
+    auto res = part_->writer<msg::CalibrationResultPubSubType>(dds::topic::kCalibrationResult, "calibration_result", own);
+    auto cmd = part_->writer<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", own);
+    if (!res || !cmd) {
+      say(opt_.quiet, "serve", "writers for " + dev + ": " + (!res ? res.error() : cmd.error()).message);
+      return nullptr;
+    }
+    DeviceWriters* w = &writers_.emplace(dev, DeviceWriters{std::move(*res), std::move(*cmd)}).first->second;
+    if (wait_for_readers) wait_matched(*w);
+    return w;
+  }
+  // A new writer needs its readers matched before the first sample, or a
+  // volatile command is lost (the device's reader is already there). Made
+  // when the device's DeviceInfo arrives, they have normally matched long
+  // before a request (over secure WAN a match takes about a second).
+  static void wait_matched(DeviceWriters& w) {
+    (void)w.command->wait_matched(1, 2s);
+    (void)w.result->wait_matched(1, 2s);
+  }
+
+  // Samples whose key is not their writer's device partition are dropped
+  // by take_from_devices; say how many, when it changes.
+  template <class R>
+  void report_foreign(const char* topic, const R& reader, std::uint64_t& seen) {
+    if (reader->dropped_foreign() == seen) return;
+    say(opt_.quiet, "serve",
+        "dropped " + std::to_string(reader->dropped_foreign() - seen) + " " + topic +
+            " sample(s) whose device id is not their writer's partition");
+    seen = reader->dropped_foreign();
+  }
+  template <class M>
+  static std::string key(const M& m) {
+    return m.device_id().to_string();
+  }
+
   void take_info() {
-    r_info_->take([&](const msg::DeviceInfo& i, const auto&) {
+    r_info_->take_from_devices(key<msg::DeviceInfo>, [&](const msg::DeviceInfo& i, const auto&, const std::string&) {
       InfoSnapshot s;
       s.model = i.model();
       s.version = i.calibration_version();
       for (int k = 0; k < 3; ++k) s.offsets[k] = i.calibration_offsets_si()[static_cast<std::size_t>(k)];
       info_[i.device_id().to_string()] = s;
+      // Writers made when the device appears have matched its readers
+      // by the time a request for it comes.
+      (void)device_writers(i.device_id().to_string(), false);
     });
   }
   void take_requests() {
-    r_req_->take([&](const msg::CalibrationRequest& q, const auto&) {
-      if (ours(q.device_id().to_string())) queue_.push_back(q);
-    });
+    r_req_->take_from_devices(key<msg::CalibrationRequest>,
+                              [&](const msg::CalibrationRequest& q, const auto&, const std::string& dev) {
+                                if (ours(dev)) queue_.push_back(q);
+                              });
+    report_foreign("calibration_request", r_req_, foreign_requests_);
+    report_foreign("device_info", r_info_, foreign_infos_);
   }
   // Outside a capture the streams are drained and dropped.
   void poll_idle() {
@@ -156,7 +219,8 @@ class Server {
     c.kind(msg::COMMAND_SET_MODE);
     c.issuer("rehab-calibrate");
     c.block(b);
-    if (!w_cmd_->write(c)) say(opt_.quiet, "serve", "command to " + dev + " not written");
+    DeviceWriters* w = device_writers(dev);
+    if (w == nullptr || !w->command->write(c)) say(opt_.quiet, "serve", "command to " + dev + " not written");
   }
 
   void publish(const msg::CalibrationRequest& q, msg::CalibrationResult r) {
@@ -167,7 +231,8 @@ class Server {
     const std::uint32_t base = std::max(info_.count(dev) ? info_[dev].version : 0u, last_version_[dev]);
     r.calibration_version(base + 1);
     last_version_[dev] = base + 1;
-    if (!w_result_->write(r)) say(opt_.quiet, "serve", "result for " + dev + " not written");
+    DeviceWriters* w = device_writers(dev);
+    if (w == nullptr || !w->result->write(r)) say(opt_.quiet, "serve", "result for " + dev + " not written");
     say(opt_.quiet, "serve",
         dev + ": result version " + std::to_string(r.calibration_version()) + " status " +
             std::to_string(static_cast<int>(r.status())) + ": " + r.message().to_string());
@@ -225,8 +290,8 @@ class Server {
       r_state_->wait(20ms);
       take_info();
       take_requests();
-      r_state_->take([&](const msg::DeviceState& s, const auto&) {
-        if (s.device_id().to_string() != dev) return;
+      r_state_->take_from_devices(key<msg::DeviceState>, [&](const msg::DeviceState& s, const auto&, const std::string& from) {
+        if (from != dev) return;
         const double t = rel(s.timestamp());
         if (!rec.encoders.empty() && !(t > rec.encoders.back().t_s)) return;
         Eigen::Vector3d raw;
@@ -234,8 +299,8 @@ class Server {
           raw[k] = s.joint_position_si()[static_cast<std::size_t>(k)] - info.offsets[k];
         rec.encoders.push_back({t, raw, 0});
       });
-      r_mocap_->take([&](const msg::MocapSample& m, const auto&) {
-        if (m.device_id().to_string() != dev) return;
+      r_mocap_->take_from_devices(key<msg::MocapSample>, [&](const msg::MocapSample& m, const auto&, const std::string& from) {
+        if (from != dev) return;
         const double t = rel(m.timestamp());
         if (!rec.mocap.empty() && !(t > rec.mocap.back().t_s)) return;
         Eigen::Vector3d v;
@@ -314,8 +379,8 @@ class Server {
   std::unique_ptr<dds::Reader<msg::DeviceStatePubSubType>> r_state_;
   std::unique_ptr<dds::Reader<msg::DeviceInfoPubSubType>> r_info_;
   std::unique_ptr<dds::Reader<msg::MocapSamplePubSubType>> r_mocap_;
-  std::unique_ptr<dds::Writer<msg::CalibrationResultPubSubType>> w_result_;
-  std::unique_ptr<dds::Writer<msg::ExerciseCommandPubSubType>> w_cmd_;
+  std::map<std::string, DeviceWriters> writers_;  // per device, see device_writers()
+  std::uint64_t foreign_requests_ = 0, foreign_infos_ = 0;
   std::map<std::string, InfoSnapshot> info_;
   std::map<std::string, std::uint32_t> last_version_;
   std::deque<msg::CalibrationRequest> queue_;
@@ -352,9 +417,15 @@ int mocap_sim(const MocapSimOptions& opt, const std::atomic<bool>& stop) {
     std::fprintf(stderr, "rehab-calibrate mocap-sim: %s\n", p.error().message.c_str());
     return 1;
   }
-  auto st = (*p)->reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state");
-  auto in = (*p)->reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info");
-  auto w = (*p)->writer<msg::MocapSamplePubSubType>(dds::topic::kMocap, "mocap");
+  if (auto ok = dds::partition::check_device_id(opt.device_id); !ok) {
+    std::fprintf(stderr, "rehab-calibrate mocap-sim: --device-id: %s\n", ok.error().message.c_str());
+    return 1;
+  }
+  // The simulated camera observes one device: all in that device's partition.
+  const dds::EndpointOptions own{.partitions = {dds::partition::device(opt.device_id)}};
+  auto st = (*p)->reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own);
+  auto in = (*p)->reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own);
+  auto w = (*p)->writer<msg::MocapSamplePubSubType>(dds::topic::kMocap, "mocap", own);
   if (!st || !in || !w) {
     std::fprintf(stderr, "rehab-calibrate mocap-sim: %s\n",
                  (!st ? st.error() : !in ? in.error() : w.error()).message.c_str());

@@ -12,7 +12,12 @@ struct DdsLink::Impl {
   ClinicCore& core;
   DdsLinkOptions options;
   std::unique_ptr<dds::Participant> participant;
-  std::unique_ptr<dds::Writer<msg::PrescriptionPubSubType>> prescriptions;
+  // One prescription writer per device, in that device's partition
+  // (docs/deployment.md section 2: a writer in several device partitions
+  // would deliver one patient's prescription to every listed device).
+  // Created by the link thread in reconcile(), never in a callback.
+  std::map<std::string, std::unique_ptr<dds::Writer<msg::PrescriptionPubSubType>>> prescriptions;
+  mutable std::mutex writers_mutex;  // guards adding to `prescriptions` against matched_devices()
   std::unique_ptr<dds::Writer<msg::HeartbeatPubSubType>> heartbeat;
   std::unique_ptr<dds::Reader<msg::PrescriptionAckPubSubType>> acks;
   std::unique_ptr<dds::Reader<msg::DeviceInfoPubSubType>> infos;
@@ -33,8 +38,14 @@ struct DdsLink::Impl {
       const auto key = std::make_tuple(v.id, v.version, v.active);
       auto it = written.find(v.device_id);
       if (it != written.end() && it->second == key) continue;
+      auto* writer = prescription_writer(v.device_id);
+      if (writer == nullptr) {
+        std::lock_guard<std::mutex> lock(stats_mutex);
+        ++stats.write_failures;
+        continue;
+      }
       const msg::Prescription sample = to_idl(v);
-      if (prescriptions->write(sample)) {
+      if (writer->write(sample)) {
         written[v.device_id] = key;
         core.mark_published(v, utc_ns());
         std::lock_guard<std::mutex> lock(stats_mutex);
@@ -48,17 +59,51 @@ struct DdsLink::Impl {
     }
   }
 
+  // The writer of one device's partition, made on first use; null (logged)
+  // when the id cannot name a partition or DDS refuses the writer.
+  dds::Writer<msg::PrescriptionPubSubType>* prescription_writer(const std::string& device_id) {
+    if (auto it = prescriptions.find(device_id); it != prescriptions.end()) return it->second.get();
+    if (auto ok = dds::partition::check_device_id(device_id); !ok) {
+      log("cannot publish to device: " + ok.error().message);
+      return nullptr;
+    }
+    auto w = participant->writer<msg::PrescriptionPubSubType>(
+        dds::topic::kPrescription, "prescription", {.partitions = {dds::partition::device(device_id)}});
+    if (!w) {
+      log("cannot create the prescription writer of " + device_id + ": " + w.error().message + " (will retry)");
+      return nullptr;
+    }
+    std::lock_guard<std::mutex> lock(writers_mutex);
+    return prescriptions.emplace(device_id, std::move(*w)).first->second.get();
+  }
+
+  // Samples read through device/* whose key is not their writer's device
+  // are dropped by take_from_devices; say so once per new batch of drops.
+  void report_foreign(const char* topic, std::uint64_t now, std::uint64_t& seen) const {
+    if (now == seen) return;
+    log(std::string("dropped ") + std::to_string(now - seen) + " " + topic +
+        " sample(s) whose device id is not their writer's partition");
+    seen = now;
+  }
+  std::uint64_t foreign_infos = 0, foreign_acks = 0, foreign_states = 0;
+
   void poll() {
     std::size_t n_acks = 0, n_infos = 0, n_states = 0, n_summaries = 0;
-    n_infos = infos->take([&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&) {
-      core.on_device_info(from_idl(m, utc_ns()));
-    });
-    n_acks = acks->take([&](const msg::PrescriptionAck& m, const dds::fdds::SampleInfo&) { core.on_ack(from_idl(m)); });
+    n_infos = infos->take_from_devices([](const msg::DeviceInfo& m) { return m.device_id().to_string(); },
+                                       [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&, const std::string&) {
+                                         core.on_device_info(from_idl(m, utc_ns()));
+                                       });
+    n_acks = acks->take_from_devices([](const msg::PrescriptionAck& m) { return m.device_id().to_string(); },
+                                     [&](const msg::PrescriptionAck& m, const dds::fdds::SampleInfo&,
+                                         const std::string&) { core.on_ack(from_idl(m)); });
     // Keep only the latest state per device of this batch (up to the loop rate).
     std::map<std::string, LiveState> latest;
-    n_states = states->take([&](const msg::DeviceState& m, const dds::fdds::SampleInfo&) {
-      latest[m.device_id().to_string()] = from_idl(m, utc_ns());
-    });
+    n_states = states->take_from_devices([](const msg::DeviceState& m) { return m.device_id().to_string(); },
+                                         [&](const msg::DeviceState& m, const dds::fdds::SampleInfo&,
+                                             const std::string& device) { latest[device] = from_idl(m, utc_ns()); });
+    report_foreign("device_info", infos->dropped_foreign(), foreign_infos);
+    report_foreign("prescription_ack", acks->dropped_foreign(), foreign_acks);
+    report_foreign("device_state", states->dropped_foreign(), foreign_states);
     for (const auto& [id, s] : latest) core.on_device_state(id, s);
     n_summaries = summaries->take([&](const msg::SessionSummary& m, const dds::fdds::SampleInfo&) {
       core.on_session(from_idl(m, utc_ns()));
@@ -95,22 +140,26 @@ Result<std::unique_ptr<DdsLink>> DdsLink::start(ClinicCore& core, const DdsLinkO
   if (!p) return tl::unexpected(p.error());
   impl->participant = std::move(*p);
   auto& part = *impl->participant;
-  auto pw = part.writer<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription");
-  if (!pw) return tl::unexpected(pw.error());
-  impl->prescriptions = std::move(*pw);
-  auto hw = part.writer<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat");
+  // Partitions of the permissions model (docs/deployment.md section 2), in
+  // every profile: prescriptions per device (prescription_writer), device
+  // data read through device/*, the heartbeat in "clinic", the recorder's
+  // summaries in "recorder".
+  const dds::EndpointOptions devices{.partitions = {dds::partition::kAllDevices}};
+  auto hw = part.writer<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat",
+                                                  {.partitions = {dds::partition::kClinic}});
   if (!hw) return tl::unexpected(hw.error());
   impl->heartbeat = std::move(*hw);
-  auto ar = part.reader<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack");
+  auto ar = part.reader<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", devices);
   if (!ar) return tl::unexpected(ar.error());
   impl->acks = std::move(*ar);
-  auto ir = part.reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info");
+  auto ir = part.reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", devices);
   if (!ir) return tl::unexpected(ir.error());
   impl->infos = std::move(*ir);
-  auto sr = part.reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state");
+  auto sr = part.reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", devices);
   if (!sr) return tl::unexpected(sr.error());
   impl->states = std::move(*sr);
-  auto mr = part.reader<msg::SessionSummaryPubSubType>(dds::topic::kSessionSummary, "session_summary");
+  auto mr = part.reader<msg::SessionSummaryPubSubType>(dds::topic::kSessionSummary, "session_summary",
+                                                       {.partitions = {dds::partition::kRecorder}});
   if (!mr) return tl::unexpected(mr.error());
   impl->summaries = std::move(*mr);
   std::unique_ptr<DdsLink> link(new DdsLink(std::move(impl)));
@@ -132,7 +181,7 @@ DdsLink::~DdsLink() {
   impl_->infos.reset();
   impl_->acks.reset();
   impl_->heartbeat.reset();
-  impl_->prescriptions.reset();
+  impl_->prescriptions.clear();
   impl_->participant.reset();
 }
 
@@ -141,7 +190,14 @@ DdsLinkStats DdsLink::stats() const {
   return impl_->stats;
 }
 
-int DdsLink::matched_devices() const { return impl_->prescriptions->matched(); }
+int DdsLink::matched_devices() const {
+  // Called from other threads (the HTTP API) while the link thread may add
+  // writers: read under the same lock reconcile() holds when adding.
+  std::lock_guard<std::mutex> lock(impl_->writers_mutex);
+  int n = 0;
+  for (const auto& [id, w] : impl_->prescriptions) n += w->matched();
+  return n;
+}
 
 void DdsLink::run() {
   using clock = std::chrono::steady_clock;

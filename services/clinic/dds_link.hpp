@@ -6,11 +6,15 @@
 //    per device comes from ClinicCore::publication_targets() and is
 //    re-checked whenever the core's generation moves and at least every
 //    reconcile_period (also after a restart: a new writer republishes all);
+//    one writer per device in its partition "device/<id>" (least privilege,
+//    docs/deployment.md section 2), made when the device first has a target;
 //  - consumes PrescriptionAck (accepted / rejected with reason), DeviceInfo
 //    (model, limits, calibration: the device record), DeviceState (live
-//    status, last seen) and SessionSummary (adherence);
-//  - publishes a Heartbeat (role "clinic") every heartbeat_period for the
-//    devices' clinic-link watchdog.
+//    status, last seen) through partition "device/*", dropping samples whose
+//    device id is not their writer's partition, and SessionSummary
+//    (adherence) from partition "recorder";
+//  - publishes a Heartbeat (role "clinic", partition "clinic") every
+//    heartbeat_period for the devices' clinic-link watchdog.
 // Nothing here runs in a listener callback: readers are polled.
 //
 // Thread safety: start() and the destructor from one thread; stats() from any.
@@ -53,7 +57,7 @@ class DdsLink {
   DdsLink& operator=(const DdsLink&) = delete;
 
   DdsLinkStats stats() const;
-  // Devices' prescription readers matched by the writer.
+  // Devices' prescription readers matched by the per-device writers.
   int matched_devices() const;
 
  private:

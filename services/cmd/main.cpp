@@ -86,9 +86,15 @@ int main(int argc, char** argv) {
     return 2;
   }
   const auto timeout = std::chrono::milliseconds(static_cast<long>(timeout_s * 1000.0));
+  if (auto ok = rehab::dds::partition::check_device_id(device_id); !ok) {
+    std::fprintf(stderr, "rehab-cmd: --device-id: %s\n", ok.error().message.c_str());
+    return 2;
+  }
+  // The device's own partition (permissions model, docs/deployment.md section 2).
+  const rehab::dds::EndpointOptions own{.partitions = {rehab::dds::partition::device(device_id)}};
 
   if (wait_state->parsed()) {
-    auto reader = (*participant)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state");
+    auto reader = (*participant)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state", own);
     if (!reader) {
       std::fprintf(stderr, "rehab-cmd: %s\n", reader.error().message.c_str());
       return 2;
@@ -110,7 +116,7 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  auto writer = (*participant)->writer<msg::ExerciseCommandPubSubType>(rehab::dds::topic::kCommand, "command");
+  auto writer = (*participant)->writer<msg::ExerciseCommandPubSubType>(rehab::dds::topic::kCommand, "command", own);
   if (!writer) {
     std::fprintf(stderr, "rehab-cmd: %s\n", writer.error().message.c_str());
     return 2;

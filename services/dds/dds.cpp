@@ -37,6 +37,61 @@ std::string default_profiles_file() {
 
 std::string partition::device(const std::string& device_id) { return "device/" + device_id; }
 
+std::string partition::device_of(const std::vector<std::string>& partitions) {
+  static const std::string prefix = "device/";
+  if (partitions.size() != 1) return {};
+  const std::string& p = partitions.front();
+  if (p.size() <= prefix.size() || p.compare(0, prefix.size(), prefix) != 0) return {};
+  std::string id = p.substr(prefix.size());
+  // A pattern names no single device (DDS partition wildcards).
+  if (id.find_first_of("*?[]\\") != std::string::npos) return {};
+  return id;
+}
+
+Status partition::check_device_id(const std::string& device_id) {
+  const bool ok = !device_id.empty() && device_id.size() <= 32 &&
+                  std::all_of(device_id.begin(), device_id.end(), [](unsigned char c) {
+                    return std::isalnum(c) != 0 || c == '.' || c == '_' || c == '-';
+                  });
+  if (!ok) return error("device id '" + device_id + "' must be 1-32 of [A-Za-z0-9._-] (it names the DDS partition device/<id>)");
+  return {};
+}
+
+namespace detail {
+void WriterDirectory::on_publisher_discovery(fdds::DomainParticipant* /*participant*/,
+                                             eprosima::fastrtps::rtps::WriterDiscoveryInfo&& info) {
+  using S = eprosima::fastrtps::rtps::WriterDiscoveryInfo;
+  if (info.status == S::REMOVED_WRITER) {
+    // Kept on purpose: samples of a writer that just left may still be in
+    // a reader's history. GUIDs are not reused, so the map only grows by
+    // one short entry per remote writer ever seen.
+    return;
+  }
+  learn(info.info.guid(), info.info.m_qos.m_partition.names());
+}
+
+void WriterDirectory::learn(const eprosima::fastrtps::rtps::GUID_t& writer, std::vector<std::string> partitions) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    device_[writer] = partition::device_of(partitions);
+  }
+  learned_.notify_all();
+}
+
+std::string WriterDirectory::device_of(const eprosima::fastrtps::rtps::InstanceHandle_t& writer,
+                                       std::chrono::milliseconds wait) {
+  eprosima::fastrtps::rtps::GUID_t guid;
+  eprosima::fastrtps::rtps::iHandle2GUID(guid, writer);
+  std::unique_lock<std::mutex> lock(mu_);
+  auto it = device_.find(guid);
+  if (it != device_.end()) return it->second;
+  if (given_up_.count(guid) != 0) return {};
+  if (learned_.wait_for(lock, wait, [&] { return device_.count(guid) != 0; })) return device_[guid];
+  given_up_.insert(guid);
+  return {};
+}
+}  // namespace detail
+
 namespace {
 
 std::string env(const char* name) {
@@ -503,7 +558,9 @@ Result<std::unique_ptr<Participant>> Participant::create(const ParticipantOption
   std::unique_ptr<Participant> p(new Participant());
   p->profiles_file_ = file;
   p->secure_ = plan->enabled;
-  p->participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(opt.domain_id), qos);
+  // The listener only records discovered writers' partitions (no status callbacks).
+  p->participant_ = factory->create_participant(static_cast<fdds::DomainId_t>(opt.domain_id), qos, p->writers_.get(),
+                                                fdds::StatusMask::none());
   if (p->participant_ == nullptr) {
     if (plan->enabled)
       return error("cannot create secure DDS participant (profile " + opt.profile + "): " +

@@ -29,9 +29,13 @@
 // partition "device/<id>" (partition::device), so endpoints of secure
 // participants pass EndpointOptions{.partitions = {...}}.
 #include <chrono>
+#include <condition_variable>
+#include <cstdint>
 #include <functional>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -39,6 +43,7 @@
 #include <fastdds/dds/core/condition/WaitSet.hpp>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
@@ -76,6 +81,12 @@ namespace partition {
 // and drop samples whose device_id differs (the access control binds the
 // partition, not the sample's key, to the device's identity).
 std::string device(const std::string& device_id);
+// The device id of a writer's partition list: <id> when it holds exactly one
+// name and that is "device/<id>" with a literal id (no wildcard); else empty.
+std::string device_of(const std::vector<std::string>& partitions);
+// A device id usable as a partition name: 1-32 of [A-Za-z0-9._-] (the
+// rule of deploy/security/rehab-pki; no wildcard can widen a partition).
+Status check_device_id(const std::string& device_id);
 inline constexpr const char* kAllDevices = "device/*";  // clinic-side readers of every device
 inline constexpr const char* kClinic = "clinic";        // heartbeats of the clinic-side services
 inline constexpr const char* kRecorder = "recorder";    // the recorder's session summaries
@@ -145,6 +156,32 @@ struct EndpointOptions {
 // The profiles file that ParticipantOptions{} resolves to.
 std::string default_profiles_file();
 
+namespace detail {
+// Partitions of the writers a participant knows, by writer GUID: remote ones
+// from discovery (a participant listener that only records, under a mutex,
+// and never touches entities), its own ones when they are created. Readers
+// use it to attribute a sample to the device partition its writer is in
+// (SampleInfo::publication_handle is the writer's GUID; Fast DDS 2.9 does
+// not implement DataReader::get_matched_publication_data).
+class WriterDirectory final : public fdds::DomainParticipantListener {
+ public:
+  void on_publisher_discovery(fdds::DomainParticipant* participant,
+                              eprosima::fastrtps::rtps::WriterDiscoveryInfo&& info) override;
+  void learn(const eprosima::fastrtps::rtps::GUID_t& writer, std::vector<std::string> partitions);
+  // Device id of the writer's partition (partition::device_of), empty when
+  // the writer is in no single device partition. A writer not yet known is
+  // waited for up to `wait` (its discovery callback may still be running on
+  // the discovery thread while its first sample is taken), once per writer.
+  std::string device_of(const eprosima::fastrtps::rtps::InstanceHandle_t& writer, std::chrono::milliseconds wait);
+
+ private:
+  std::mutex mu_;
+  std::condition_variable learned_;
+  std::map<eprosima::fastrtps::rtps::GUID_t, std::string> device_;  // writer -> device id ("" = none)
+  std::set<eprosima::fastrtps::rtps::GUID_t> given_up_;
+};
+}  // namespace detail
+
 template <class PubSub>
 class Writer;
 template <class PubSub>
@@ -186,6 +223,9 @@ class Participant {
   Result<fdds::Subscriber*> subscriber_for(const EndpointOptions& where);
   std::string refused_hint() const;
 
+  // Declared before participant_ use: it must outlive the participant
+  // (the destructor deletes the participant first).
+  std::shared_ptr<detail::WriterDirectory> writers_ = std::make_shared<detail::WriterDirectory>();
   fdds::DomainParticipant* participant_ = nullptr;
   fdds::Publisher* publisher_ = nullptr;
   fdds::Subscriber* subscriber_ = nullptr;
@@ -232,8 +272,9 @@ template <class PubSub>
 class Reader {
  public:
   using Sample = typename PubSub::type;
-  Reader(fdds::Subscriber* sub, fdds::DataReader* r, fdds::DomainParticipant* owner = nullptr)
-      : subscriber_(sub), reader_(r), owner_(owner) {
+  Reader(fdds::Subscriber* sub, fdds::DataReader* r, fdds::DomainParticipant* owner = nullptr,
+         std::shared_ptr<detail::WriterDirectory> writers = nullptr)
+      : subscriber_(sub), reader_(r), owner_(owner), writers_(std::move(writers)) {
     reader_->get_statuscondition().set_enabled_statuses(fdds::StatusMask::data_available());
     waitset_.attach_condition(reader_->get_statuscondition());
   }
@@ -268,6 +309,33 @@ class Reader {
     }
     return n;
   }
+  // Takes every available sample and attributes it to the device whose
+  // partition "device/<id>" its writer is in: f(const Sample&, const
+  // fdds::SampleInfo&, const std::string& device_id) is called only when
+  // key_of(sample) equals that id. DDS-Security binds the partition, not the
+  // sample's key, to an identity, so a sample claiming another device, or
+  // from a writer in no single device partition (or several), is dropped
+  // and counted in dropped_foreign(). Returns the number delivered to f.
+  template <class KeyOf, class F>
+  std::size_t take_from_devices(KeyOf&& key_of, F&& f) {
+    std::size_t n = 0;
+    fdds::SampleInfo info;
+    while (reader_->take_next_sample(&scratch_, &info) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      const std::string device =
+          writers_ ? writers_->device_of(info.publication_handle, std::chrono::milliseconds(200)) : std::string();
+      const Sample& sample = scratch_;
+      if (device.empty() || key_of(sample) != device) {
+        ++dropped_foreign_;
+        continue;
+      }
+      f(sample, static_cast<const fdds::SampleInfo&>(info), device);
+      ++n;
+    }
+    return n;
+  }
+  // Samples take_from_devices dropped (key not the writer's device, or no device partition).
+  std::uint64_t dropped_foreign() const { return dropped_foreign_; }
   int matched() const {
     fdds::SubscriptionMatchedStatus st;
     reader_->get_subscription_matched_status(st);
@@ -286,8 +354,10 @@ class Reader {
   fdds::Subscriber* subscriber_;
   fdds::DataReader* reader_;
   fdds::DomainParticipant* owner_;
+  std::shared_ptr<detail::WriterDirectory> writers_;
   fdds::WaitSet waitset_;
   Sample scratch_{};
+  std::uint64_t dropped_foreign_ = 0;
 };
 
 // ---- implementation of the templates ----
@@ -343,6 +413,9 @@ Result<std::unique_ptr<Writer<PubSub>>> Participant::writer(const std::string& t
     return error("cannot create DDS writer on " + topic_name + " with profile '" + endpoint_profile + "' (" +
                  refused_hint() + ")");
   }
+  // Our own writers are not reported by discovery: a reader of this
+  // participant attributes their samples from here.
+  writers_->learn(w->guid(), where.partitions);
   return std::make_unique<Writer<PubSub>>(*pub, w, *pub != publisher_ ? participant_ : nullptr);
 }
 
@@ -360,7 +433,7 @@ Result<std::unique_ptr<Reader<PubSub>>> Participant::reader(const std::string& t
     return error("cannot create DDS reader on " + topic_name + " with profile '" + endpoint_profile + "' (" +
                  refused_hint() + ")");
   }
-  return std::make_unique<Reader<PubSub>>(*sub, r, *sub != subscriber_ ? participant_ : nullptr);
+  return std::make_unique<Reader<PubSub>>(*sub, r, *sub != subscriber_ ? participant_ : nullptr, writers_);
 }
 
 }  // namespace rehab::dds

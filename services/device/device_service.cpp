@@ -629,6 +629,7 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   Impl& im = *s->impl_;
   im.opt = opt;
   if (opt.id.empty() || opt.id.size() > 31) return error("--id must be 1..31 characters");
+  if (auto ok = dds::partition::check_device_id(opt.id); !ok) return error("--id: " + ok.error().message);
   auto cf = hardware::ConfigFile::open(opt.config_file);
   if (!cf) return tl::unexpected(cf.error());
   im.config = std::move(*cf);
@@ -698,15 +699,21 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
     if (!x) return tl::unexpected(x.error());              \
     im.var = std::move(*x);                                \
   }
-  REHAB_MAKE(w_info, P.writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info"));
-  REHAB_MAKE(w_state, P.writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state"));
-  REHAB_MAKE(w_fault, P.writer<msg::FaultEventPubSubType>(dds::topic::kFault, "fault"));
-  REHAB_MAKE(w_session, P.writer<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event"));
-  REHAB_MAKE(w_ack, P.writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack"));
-  REHAB_MAKE(r_cmd, P.reader<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command"));
-  REHAB_MAKE(r_rx, P.reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription"));
-  REHAB_MAKE(r_hb, P.reader<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat"));
-  REHAB_MAKE(r_cal, P.reader<msg::CalibrationResultPubSubType>(dds::topic::kCalibrationResult, "calibration_result"));
+  // Permissions model (docs/deployment.md section 2): everything the device
+  // writes and everything addressed to it is in its own partition, in every
+  // profile, so open and secure deployments behave alike. Heartbeats also
+  // come from the clinic-side services (partition "clinic").
+  const dds::EndpointOptions own{.partitions = {dds::partition::device(opt.id)}};
+  const dds::EndpointOptions heartbeats{.partitions = {dds::partition::device(opt.id), dds::partition::kClinic}};
+  REHAB_MAKE(w_info, P.writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own));
+  REHAB_MAKE(w_state, P.writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own));
+  REHAB_MAKE(w_fault, P.writer<msg::FaultEventPubSubType>(dds::topic::kFault, "fault", own));
+  REHAB_MAKE(w_session, P.writer<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event", own));
+  REHAB_MAKE(w_ack, P.writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", own));
+  REHAB_MAKE(r_cmd, P.reader<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", own));
+  REHAB_MAKE(r_rx, P.reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription", own));
+  REHAB_MAKE(r_hb, P.reader<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat", heartbeats));
+  REHAB_MAKE(r_cal, P.reader<msg::CalibrationResultPubSubType>(dds::topic::kCalibrationResult, "calibration_result", own));
 #undef REHAB_MAKE
   im.publish_info();
   return s;

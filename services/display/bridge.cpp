@@ -72,22 +72,27 @@ Status Bridge::setup_dds() {
   if (!p) return tl::unexpected(p.error());
   participant_ = std::move(*p);
   auto fail = [](const Error& e) { return tl::unexpected<Error>(e); };
-  auto sr = participant_->reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state");
+  if (auto ok = dds::partition::check_device_id(opt_.device_id); !ok) return fail(ok.error());
+  // Permissions model (docs/deployment.md section 2, role display): the
+  // display sees and commands only its own device, partition "device/<id>",
+  // in every profile.
+  const dds::EndpointOptions own{.partitions = {dds::partition::device(opt_.device_id)}};
+  auto sr = participant_->reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own);
   if (!sr) return fail(sr.error());
   state_reader_ = std::move(*sr);
-  auto ir = participant_->reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info");
+  auto ir = participant_->reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own);
   if (!ir) return fail(ir.error());
   info_reader_ = std::move(*ir);
-  auto er = participant_->reader<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event");
+  auto er = participant_->reader<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event", own);
   if (!er) return fail(er.error());
   session_reader_ = std::move(*er);
-  auto fr = participant_->reader<msg::FaultEventPubSubType>(dds::topic::kFault, "fault");
+  auto fr = participant_->reader<msg::FaultEventPubSubType>(dds::topic::kFault, "fault", own);
   if (!fr) return fail(fr.error());
   fault_reader_ = std::move(*fr);
-  auto pr = participant_->reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription");
+  auto pr = participant_->reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription", own);
   if (!pr) return fail(pr.error());
   prescription_reader_ = std::move(*pr);
-  auto cw = participant_->writer<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command");
+  auto cw = participant_->writer<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", own);
   if (!cw) return fail(cw.error());
   command_writer_ = std::move(*cw);
   return {};

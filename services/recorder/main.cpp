@@ -4,7 +4,8 @@
 //                  [--queue N] [--stats-s S]
 //
 // Subscribes to device info, state, faults, commands, session events and
-// prescriptions of all devices; one thread per topic takes samples from its
+// prescriptions of all devices (partition "device/*", each sample checked
+// against its writer's device partition); one thread per topic takes samples from its
 // reader and pushes plain records into the Recorder (clinic/recording), which
 // groups, detects gaps, batches and writes. Publishes a SessionSummary per
 // session once its metrics are stored. SIGINT / SIGTERM: drain, commit, exit 0.
@@ -68,24 +69,48 @@ class DeviceDirectory {
   std::map<std::string, std::uint32_t> blocks_;
 };
 
+// One thread per reader of partition "device/*". A sample is recorded only
+// when its key is the device of its writer's partition (the permissions bind
+// the partition, not the key, to a device identity); others are dropped and
+// reported, at most once per second per topic.
 // batch: after a take that found samples, let the next ones gather for this
 // long before waking again. For the state stream (1 kHz per device) waking
 // per sample cost more CPU in thread switches than storing the sample; the
 // reader's history holds 1 s per device, and the recorder commits every 50 ms.
-template <class PubSub, class F>
-std::thread reader_thread(std::unique_ptr<rehab::dds::Reader<PubSub>>& reader, F on_sample,
-                          std::chrono::milliseconds batch = 0ms) {
-  return std::thread([&reader, on_sample, batch]() mutable {
+template <class PubSub, class KeyOf, class F>
+std::thread device_reader_thread(std::unique_ptr<rehab::dds::Reader<PubSub>>& reader, const char* topic, KeyOf key_of,
+                                 F on_sample, std::chrono::milliseconds batch = 0ms) {
+  return std::thread([&reader, topic, key_of, on_sample, batch]() mutable {
+    std::uint64_t reported = 0;
+    auto last_report = std::chrono::steady_clock::now() - 1s;
+    auto take = [&] {
+      const std::size_t n = reader->take_from_devices(key_of, [&](const auto& s, const auto& info, const std::string&) {
+        on_sample(s, info);
+      });
+      const std::uint64_t dropped = reader->dropped_foreign();
+      if (dropped != reported && std::chrono::steady_clock::now() - last_report >= 1s) {
+        std::fprintf(stderr, "rehab-recorder: dropped %llu %s sample(s) whose device id is not their writer's partition\n",
+                     static_cast<unsigned long long>(dropped - reported), topic);
+        reported = dropped;
+        last_report = std::chrono::steady_clock::now();
+      }
+      return n;
+    };
     while (!g_stop.load()) {
       // Take even when the wait timed out: a data-available trigger that races
       // with the previous take is not raised again, and a sample must never
       // sit in the reader's history until the next one arrives.
       reader->wait(20ms);
-      const std::size_t n = reader->take(on_sample);
+      const std::size_t n = take();
       if (n > 0 && batch > 0ms) std::this_thread::sleep_for(batch);
     }
-    reader->take(on_sample);  // what arrived before the stop
+    take();  // what arrived before the stop
   });
+}
+
+template <class Sample>
+std::string sample_device_id(const Sample& s) {
+  return s.device_id().to_string();
 }
 
 }  // namespace
@@ -144,13 +169,18 @@ int main(int argc, char** argv) {
     std::cerr << "rehab-recorder: " << part.error().message << "\n";
     return 5;
   }
-  auto summary_writer = (*part)->writer<msg::SessionSummaryPubSubType>(rehab::dds::topic::kSessionSummary, "session_summary");
-  auto state = (*part)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state_recorder");
-  auto info = (*part)->reader<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info");
-  auto fault = (*part)->reader<msg::FaultEventPubSubType>(rehab::dds::topic::kFault, "fault");
-  auto command = (*part)->reader<msg::ExerciseCommandPubSubType>(rehab::dds::topic::kCommand, "command");
-  auto event = (*part)->reader<msg::SessionEventPubSubType>(rehab::dds::topic::kSessionEvent, "session_event");
-  auto rx = (*part)->reader<msg::PrescriptionPubSubType>(rehab::dds::topic::kPrescription, "prescription");
+  // Permissions model (docs/deployment.md section 2), in every profile:
+  // everything of every device through "device/*"; the one output, the
+  // session summaries, in the recorder's own partition.
+  const rehab::dds::EndpointOptions all_devices{.partitions = {rehab::dds::partition::kAllDevices}};
+  auto summary_writer = (*part)->writer<msg::SessionSummaryPubSubType>(
+      rehab::dds::topic::kSessionSummary, "session_summary", {.partitions = {rehab::dds::partition::kRecorder}});
+  auto state = (*part)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state_recorder", all_devices);
+  auto info = (*part)->reader<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info", all_devices);
+  auto fault = (*part)->reader<msg::FaultEventPubSubType>(rehab::dds::topic::kFault, "fault", all_devices);
+  auto command = (*part)->reader<msg::ExerciseCommandPubSubType>(rehab::dds::topic::kCommand, "command", all_devices);
+  auto event = (*part)->reader<msg::SessionEventPubSubType>(rehab::dds::topic::kSessionEvent, "session_event", all_devices);
+  auto rx = (*part)->reader<msg::PrescriptionPubSubType>(rehab::dds::topic::kPrescription, "prescription", all_devices);
   for (const auto* err : {summary_writer ? nullptr : &summary_writer.error(), state ? nullptr : &state.error(),
                           info ? nullptr : &info.error(), fault ? nullptr : &fault.error(),
                           command ? nullptr : &command.error(), event ? nullptr : &event.error(),
@@ -189,28 +219,28 @@ int main(int argc, char** argv) {
 
   std::atomic<std::uint64_t> invalid{0};
   std::vector<std::thread> threads;
-  threads.push_back(reader_thread(*state, [&](const msg::DeviceState& s, const rehab::dds::fdds::SampleInfo&) {
+  threads.push_back(device_reader_thread(*state, "device_state", sample_device_id<msg::DeviceState>, [&](const msg::DeviceState& s, const rehab::dds::fdds::SampleInfo&) {
     if (auto rec_sample = recorder::to_record(s, devices.model(s.device_id().to_string()))) {
       r.push(*rec_sample);  // refused samples are counted by the recorder and become gaps
     } else {
       invalid.fetch_add(1);
     }
   }, 5ms));
-  threads.push_back(reader_thread(*info, [&](const msg::DeviceInfo& d, const rehab::dds::fdds::SampleInfo&) {
+  threads.push_back(device_reader_thread(*info, "device_info", sample_device_id<msg::DeviceInfo>, [&](const msg::DeviceInfo& d, const rehab::dds::fdds::SampleInfo&) {
     auto rd = recorder::to_record(d);
     devices.set_model(rd.device_id, rd.model);
     r.push(std::move(rd));
   }));
-  threads.push_back(reader_thread(*fault, [&](const msg::FaultEvent& f, const rehab::dds::fdds::SampleInfo&) {
+  threads.push_back(device_reader_thread(*fault, "fault", sample_device_id<msg::FaultEvent>, [&](const msg::FaultEvent& f, const rehab::dds::fdds::SampleInfo&) {
     r.push(recorder::to_record(f));
   }));
-  threads.push_back(reader_thread(*command, [&](const msg::ExerciseCommand& c, const rehab::dds::fdds::SampleInfo&) {
+  threads.push_back(device_reader_thread(*command, "command", sample_device_id<msg::ExerciseCommand>, [&](const msg::ExerciseCommand& c, const rehab::dds::fdds::SampleInfo&) {
     r.push(recorder::to_record(c));
   }));
-  threads.push_back(reader_thread(*event, [&](const msg::SessionEvent& e, const rehab::dds::fdds::SampleInfo&) {
+  threads.push_back(device_reader_thread(*event, "session_event", sample_device_id<msg::SessionEvent>, [&](const msg::SessionEvent& e, const rehab::dds::fdds::SampleInfo&) {
     r.push(recorder::to_record(e));
   }));
-  threads.push_back(reader_thread(*rx, [&](const msg::Prescription& p, const rehab::dds::fdds::SampleInfo&) {
+  threads.push_back(device_reader_thread(*rx, "prescription", sample_device_id<msg::Prescription>, [&](const msg::Prescription& p, const rehab::dds::fdds::SampleInfo&) {
     if (p.active()) devices.set_blocks(p.device_id().to_string(), static_cast<std::uint32_t>(p.blocks().size()));
     r.push(recorder::to_record(p, utc_ns()));
   }));

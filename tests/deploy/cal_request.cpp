@@ -71,10 +71,16 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "rehab-cal-request: %s\n", p.error().message.c_str());
     return 2;
   }
+  // In the device's partition, as the clinic sends requests (docs/deployment.md section 2).
+  if (auto ok = rehab::dds::partition::check_device_id(device_id); !ok) {
+    std::fprintf(stderr, "rehab-cal-request: --device-id: %s\n", ok.error().message.c_str());
+    return 2;
+  }
+  const rehab::dds::EndpointOptions own{.partitions = {rehab::dds::partition::device(device_id)}};
   auto w = (*p)->writer<msg::CalibrationRequestPubSubType>(rehab::dds::topic::kCalibrationRequest,
-                                                           "calibration_request");
+                                                           "calibration_request", own);
   auto r = (*p)->reader<msg::CalibrationResultPubSubType>(rehab::dds::topic::kCalibrationResult,
-                                                          "calibration_result");
+                                                          "calibration_result", own);
   if (!w || !r) {
     std::fprintf(stderr, "rehab-cal-request: %s\n", (!w ? w.error() : r.error()).message.c_str());
     return 2;

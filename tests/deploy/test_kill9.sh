@@ -295,7 +295,7 @@ read -r online _ assigned _ < <(clinic_dev)
 expect_eq "device $DEV still assigned to $PAT" "$assigned" "$PAT"
 is_online() { read -r o _ < <(clinic_dev); [[ "$o" == true ]]; }
 wait_for 10 is_online && ok "the restarted clinic sees the device online" || fail "the restarted clinic does not see $DEV online"
-"$PROBE" --profile rehab_local --sub rehab/prescription --print-keys --until-samples 1 --timeout 15 >"$LOGS/probe-rx.log" 2>&1 || true
+"$PROBE" --profile rehab_local --sub rehab/prescription@device/$DEV --print-keys --until-samples 1 --timeout 15 >"$LOGS/probe-rx.log" 2>&1 || true
 grep -q "sample rehab/prescription key=$DEV" "$LOGS/probe-rx.log" &&
   ok "the restarted clinic publishes the prescription again (a new reader gets it)" ||
   fail "no prescription for $DEV on the topic after the clinic restart: $(tail -3 "$LOGS/probe-rx.log")"

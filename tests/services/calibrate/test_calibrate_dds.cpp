@@ -93,12 +93,18 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
   po.name = "test-calibrate-dds";
   auto p = rdds::Participant::create(po);
   ASSERT_TRUE(p) << p.error().message;
-  auto req_w = (*p)->writer<msg::CalibrationRequestPubSubType>(rdds::topic::kCalibrationRequest, "calibration_request");
-  auto res_r = (*p)->reader<msg::CalibrationResultPubSubType>(rdds::topic::kCalibrationResult, "calibration_result");
-  auto res_w = (*p)->writer<msg::CalibrationResultPubSubType>(rdds::topic::kCalibrationResult, "calibration_result");
-  auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info");
-  auto fault_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault");
-  ASSERT_TRUE(req_w && res_r && res_w && info_r && fault_r);
+  // As the clinic: one writer per device partition (a writer in both would
+  // be attributed to neither), readers of every device (docs/deployment.md section 2).
+  const rdds::EndpointOptions all{.partitions = {rdds::partition::kAllDevices}};
+  const rdds::EndpointOptions to_sp{.partitions = {rdds::partition::device(sp.id)}};
+  const rdds::EndpointOptions to_ul{.partitions = {rdds::partition::device(ul.id)}};
+  auto req_sp = (*p)->writer<msg::CalibrationRequestPubSubType>(rdds::topic::kCalibrationRequest, "calibration_request", to_sp);
+  auto req_ul = (*p)->writer<msg::CalibrationRequestPubSubType>(rdds::topic::kCalibrationRequest, "calibration_request", to_ul);
+  auto res_r = (*p)->reader<msg::CalibrationResultPubSubType>(rdds::topic::kCalibrationResult, "calibration_result", all);
+  auto res_w = (*p)->writer<msg::CalibrationResultPubSubType>(rdds::topic::kCalibrationResult, "calibration_result", to_sp);
+  auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", all);
+  auto fault_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault", all);
+  ASSERT_TRUE(req_sp && req_ul && res_r && res_w && info_r && fault_r);
 
   Procs procs;
   for (const Robot* r : {&sp, &ul})
@@ -135,7 +141,7 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
     return false;
   };
   for (const Robot* r : {&sp, &ul}) ASSERT_TRUE(wait_info(r->id, 0, 15s)) << "no DeviceInfo from " << r->id;
-  ASSERT_TRUE((*req_w)->wait_matched(1, 15s)) << "rehab-calibrate serve not discovered";
+  ASSERT_TRUE((*req_sp)->wait_matched(1, 15s) && (*req_ul)->wait_matched(1, 15s)) << "rehab-calibrate serve not discovered";
   std::this_thread::sleep_for(1s);  // serve and the mocap-sims see DeviceInfo and the state streams
 
   for (const Robot* r : {&sp, &ul}) {
@@ -146,7 +152,7 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
     q.model(r->model);
     q.capture_duration_s(r->capture_s);
     q.run_excitation(true);
-    ASSERT_TRUE((*req_w)->write(q));
+    ASSERT_TRUE((r == &sp ? *req_sp : *req_ul)->write(q));
   }
 
   // Every offset within its tolerance: 0.1 deg is about five reported standard

@@ -12,10 +12,12 @@ Result<std::unique_ptr<FakeDevice>> FakeDevice::start(const std::string& id, msg
   auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "fake-" + id});
   if (!p) return tl::unexpected(p.error());
   d->participant_ = std::move(*p);
-  auto iw = d->participant_->writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info");
-  auto sw = d->participant_->writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state");
-  auto aw = d->participant_->writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack");
-  auto rr = d->participant_->reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription");
+  // In the device's partition, as rehab-device (docs/deployment.md section 2).
+  const dds::EndpointOptions own{.partitions = {dds::partition::device(id)}};
+  auto iw = d->participant_->writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own);
+  auto sw = d->participant_->writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own);
+  auto aw = d->participant_->writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", own);
+  auto rr = d->participant_->reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription", own);
   if (!iw) return tl::unexpected(iw.error());
   if (!sw) return tl::unexpected(sw.error());
   if (!aw) return tl::unexpected(aw.error());

@@ -192,8 +192,11 @@ TEST_F(ClinicDds, RestartLosesNothing) {
 TEST_F(ClinicDds, HeartbeatsAndSessionSummariesFlow) {
   auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "probe"});
   ASSERT_TRUE(p);
-  auto hb = (*p)->reader<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat");
-  auto sw = (*p)->writer<msg::SessionSummaryPubSubType>(dds::topic::kSessionSummary, "session_summary");
+  // The clinic's heartbeat is in "clinic", the recorder's summaries in "recorder".
+  auto hb = (*p)->reader<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat",
+                                                   {.partitions = {dds::partition::kClinic}});
+  auto sw = (*p)->writer<msg::SessionSummaryPubSubType>(dds::topic::kSessionSummary, "session_summary",
+                                                        {.partitions = {dds::partition::kRecorder}});
   ASSERT_TRUE(hb && sw);
   std::string role;
   ASSERT_TRUE(eventually([&] {

@@ -35,10 +35,12 @@ TEST(DeviceDds, StateAtTheConfiguredRateWithoutGapsAndPrescriptionAcked) {
   po.name = "test-device-dds";
   auto p = rdds::Participant::create(po);
   ASSERT_TRUE(p) << p.error().message;
-  auto rx_w = (*p)->writer<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription");
-  auto ack_r = (*p)->reader<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack");
-  auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state");
-  auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info");
+  // The device's partition (docs/deployment.md section 2), as the clinic and display use it.
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-test")}};
+  auto rx_w = (*p)->writer<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription", own);
+  auto ack_r = (*p)->reader<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack", own);
+  auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", own);
+  auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", own);
   ASSERT_TRUE(rx_w && ack_r && st_r && info_r);
 
   // A prescription published before the device exists (transient local).
@@ -136,12 +138,14 @@ TEST(DeviceDds, SessionEventsFaultEventsAndRearm) {
   po.name = "test-device-dds-events";
   auto p = rdds::Participant::create(po);
   ASSERT_TRUE(p) << p.error().message;
-  auto rx_w = (*p)->writer<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription");
-  auto cmd_w = (*p)->writer<msg::ExerciseCommandPubSubType>(rdds::topic::kCommand, "command");
-  auto ack_r = (*p)->reader<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack");
-  auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state");
-  auto ev_r = (*p)->reader<msg::SessionEventPubSubType>(rdds::topic::kSessionEvent, "session_event");
-  auto f_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault");
+  // The device's partition (docs/deployment.md section 2), as the clinic and display use it.
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-ev")}};
+  auto rx_w = (*p)->writer<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription", own);
+  auto cmd_w = (*p)->writer<msg::ExerciseCommandPubSubType>(rdds::topic::kCommand, "command", own);
+  auto ack_r = (*p)->reader<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack", own);
+  auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", own);
+  auto ev_r = (*p)->reader<msg::SessionEventPubSubType>(rdds::topic::kSessionEvent, "session_event", own);
+  auto f_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault", own);
   ASSERT_TRUE(rx_w && cmd_w && ack_r && st_r && ev_r && f_r);
 
   msg::Prescription rx;

@@ -130,12 +130,14 @@ class FakeDevice {
     auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "fake-device"});
     if (!p) return fail(p.error().message);
     participant_ = std::move(*p);
-    auto info = participant_->writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info");
-    auto state = participant_->writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state");
-    auto ev = participant_->writer<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event");
-    auto fault = participant_->writer<msg::FaultEventPubSubType>(dds::topic::kFault, "fault");
-    auto rx = participant_->writer<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription");
-    auto cmd = participant_->reader<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command");
+    // In the device's partition, as rehab-device (docs/deployment.md section 2).
+    const dds::EndpointOptions own{.partitions = {dds::partition::device(id_)}};
+    auto info = participant_->writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own);
+    auto state = participant_->writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own);
+    auto ev = participant_->writer<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event", own);
+    auto fault = participant_->writer<msg::FaultEventPubSubType>(dds::topic::kFault, "fault", own);
+    auto rx = participant_->writer<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription", own);
+    auto cmd = participant_->reader<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", own);
     if (!info || !state || !ev || !fault || !rx || !cmd) return fail("cannot create the DDS endpoints");
     info_w_ = std::move(*info);
     state_w_ = std::move(*state);

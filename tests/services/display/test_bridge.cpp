@@ -34,10 +34,12 @@ struct Device {
     auto part = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "dev"});
     EXPECT_TRUE(part);
     p = std::move(*part);
-    info = std::move(*p->writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info"));
-    state = std::move(*p->writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state"));
-    rx = std::move(*p->writer<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription"));
-    cmd = std::move(*p->reader<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command"));
+    // In the device's partition, as rehab-device and the clinic (docs/deployment.md section 2).
+    const dds::EndpointOptions own{.partitions = {dds::partition::device(kDevice)}};
+    info = std::move(*p->writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own));
+    state = std::move(*p->writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own));
+    rx = std::move(*p->writer<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription", own));
+    cmd = std::move(*p->reader<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", own));
     msg::DeviceInfo i;
     i.device_id(kDevice);
     i.model(msg::DEVICE_MODEL_ULRR);
