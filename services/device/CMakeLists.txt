@@ -7,4 +7,8 @@ rehab_library(device_service
   SOURCES device_service.cpp
   PUBLIC rehab::control rehab::sim rehab::dds
   PRIVATE rehab::canopen_backend rehab::state_batcher)
-rehab_executable(rehab-device SOURCES main.cpp LIBS rehab::device_service CLI11::CLI11)
+# Liveness of the DDS side for systemd (WatchdogSec=) and a stalled-publisher exit.
+rehab_library(device_watchdog
+  SOURCES watchdog.cpp
+  PUBLIC rehab::core Threads::Threads)
+rehab_executable(rehab-device SOURCES main.cpp LIBS rehab::device_service rehab::device_watchdog CLI11::CLI11)

@@ -2,15 +2,19 @@
 //   [--state-rate-hz N] [--config FILE] [--dds-profile NAME] [--state-dir DIR]
 //   [--duration-s S] [--rt require|try|none] [--rt-priority P] [--rt-cpu C] [--rt-spin-us N]
 //   [--calibration-max-change-deg D] [--calibration-max-change-mm M]
-//   [--calibration-max-stddev-deg D] [--calibration-max-stddev-mm M]
+//   [--calibration-max-stddev-deg D] [--calibration-max-stddev-mm M] [--publish-stall-s S]
 // Any bad option or configuration value: one line on stderr, exit 2.
+// A DDS side that stops publishing (watchdog.hpp): clean stop, exit 3.
+#include <algorithm>
 #include <csignal>
+#include <memory>
 #include <cstdio>
 #include <string>
 
 #include <CLI/CLI.hpp>
 
 #include "services/device/device_service.hpp"
+#include "services/device/watchdog.hpp"
 
 namespace {
 rehab::device::DeviceService* g_service = nullptr;
@@ -46,6 +50,11 @@ int main(int argc, char** argv) {
                  "costs about N/period of a CPU; 0: sleep only)")
       ->check(CLI::Range(0, 900));
   app.add_option("--seed", seed, "simulation seed");
+  double stall_s = 5.0;
+  app.add_option("--publish-stall-s", stall_s,
+                 "stop (exit 3) when no DeviceState was published for this long; at least 3 state periods "
+                 "(0: no watchdog)")
+      ->capture_default_str()->check(CLI::Range(0.0, 3600.0));
   rehab::device::CalibrationLimits cal_lim;
   double cal_change_deg = cal_lim.max_change_rad * 180.0 / 3.14159265358979323846;
   double cal_change_mm = cal_lim.max_change_m * 1e3;
@@ -107,11 +116,29 @@ int main(int argc, char** argv) {
   g_service = svc->get();
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
+  std::unique_ptr<rehab::device::PublishWatchdog> watchdog;
+  if (stall_s > 0.0) {
+    rehab::device::WatchdogOptions wo;
+    // A slow state rate must not look like a stall: at least 3 periods.
+    wo.stall_s = std::max(stall_s, state_rate > 0.0 ? 3.0 / state_rate : 0.0);
+    wo.check_period_s = std::min(0.5, wo.stall_s / 4.0);
+    rehab::device::DeviceService* s = svc->get();
+    watchdog = std::make_unique<rehab::device::PublishWatchdog>(
+        [s] { return s->states_written(); },
+        [s, t = wo.stall_s] {
+          std::fprintf(stderr,
+                       "rehab-device: error: no DeviceState published for %.1f s (DDS side stalled): stopping\n", t);
+          s->stop();
+        },
+        wo);
+  }
   auto r = (*svc)->run();
+  const bool stalled = watchdog && watchdog->stalled();
+  watchdog.reset();
   g_service = nullptr;
   if (!r) {
     std::fprintf(stderr, "rehab-device: error: %s\n", r.error().message.c_str());
     return 1;
   }
-  return 0;
+  return stalled ? rehab::device::kStalledExitCode : 0;
 }
