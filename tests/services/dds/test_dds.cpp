@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
@@ -77,6 +79,64 @@ TEST(Dds, TransientLocalReachesLateJoiner) {
     (*r)->take([&](const msg::Prescription& rx, const auto&) { got = rx.version(); });
   }
   EXPECT_EQ(got, 3u);
+}
+
+// A reader of "device/*" attributes each sample to its writer's device
+// partition and drops a sample whose key names another device, or whose
+// writer is in no single device partition (DDS-Security binds partitions,
+// not keys, to identities: docs/deployment.md section 2).
+TEST(Dds, TakeFromDevicesAttributesByWriterPartition) {
+  // One writer each: the device_state writer profile holds one instance.
+  auto dev1 = make("dev-1");
+  auto spoof = make("spoofer");
+  auto both = make("two-partitions");
+  auto clinic = make("clinic");
+  ASSERT_TRUE(dev1 && spoof && both && clinic);
+  auto w1 = dev1->writer<msg::DeviceStatePubSubType>(topic::kDeviceState, "device_state",
+                                                     {.partitions = {partition::device("dev-1")}});
+  auto ws = spoof->writer<msg::DeviceStatePubSubType>(topic::kDeviceState, "device_state",
+                                                      {.partitions = {partition::device("dev-1")}});
+  auto w2 = both->writer<msg::DeviceStatePubSubType>(
+      topic::kDeviceState, "device_state", {.partitions = {partition::device("dev-1"), partition::device("dev-2")}});
+  auto r = clinic->reader<msg::DeviceStatePubSubType>(topic::kDeviceState, "device_state",
+                                                      {.partitions = {partition::kAllDevices}});
+  ASSERT_TRUE(w1 && ws && w2 && r);
+  ASSERT_TRUE((*r)->wait_matched(3, 10s));
+  msg::DeviceState s;
+  s.device_id("dev-1");
+  s.sequence_number(1);
+  ASSERT_TRUE((*w1)->write(s));  // attributed
+  s.device_id("dev-2");
+  s.sequence_number(2);
+  ASSERT_TRUE((*ws)->write(s));  // key of another device than the partition's: dropped
+  s.device_id("dev-1");
+  s.sequence_number(3);
+  ASSERT_TRUE((*w2)->write(s));  // writer in two device partitions: dropped
+  std::vector<std::pair<std::string, unsigned long long>> got;
+  const auto end = std::chrono::steady_clock::now() + 10s;
+  while ((got.size() + (*r)->dropped_foreign() < 3) && std::chrono::steady_clock::now() < end) {
+    (*r)->wait(100ms);
+    (*r)->take_from_devices([](const msg::DeviceState& m) { return m.device_id().to_string(); },
+                            [&](const msg::DeviceState& m, const auto&, const std::string& device) {
+                              got.emplace_back(device, m.sequence_number());
+                            });
+  }
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_EQ(got[0].first, "dev-1");
+  EXPECT_EQ(got[0].second, 1u);
+  EXPECT_EQ((*r)->dropped_foreign(), 2u);
+}
+
+TEST(Dds, DeviceIdsNamePartitions) {
+  EXPECT_TRUE(partition::check_device_id("dev-1"));
+  EXPECT_TRUE(partition::check_device_id("A.b_c-9"));
+  for (const char* bad : {"", "dev*", "dev?", "dev/1", "dev 1", "[a]", "123456789012345678901234567890123"})
+    EXPECT_FALSE(partition::check_device_id(bad)) << bad;
+  EXPECT_EQ(partition::device_of({"device/dev-1"}), "dev-1");
+  EXPECT_EQ(partition::device_of({"device/*"}), "");
+  EXPECT_EQ(partition::device_of({"device/dev-1", "device/dev-2"}), "");
+  EXPECT_EQ(partition::device_of({"clinic"}), "");
+  EXPECT_EQ(partition::device_of({}), "");
 }
 
 TEST(Dds, ClearErrorsForBadConfiguration) {
