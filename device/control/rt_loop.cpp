@@ -72,6 +72,20 @@ Result<RtSetupReport> rt_setup(const RtOptions& opt) {
   return r;
 }
 
+Status reserve_cpu_for_control(int cpu) {
+  cpu_set_t now;
+  CPU_ZERO(&now);
+  if (sched_getaffinity(0, sizeof(now), &now) != 0)
+    return error(std::string("CPU affinity: ") + std::strerror(errno));
+  if (cpu < 0 || cpu >= CPU_SETSIZE || !CPU_ISSET(static_cast<unsigned>(cpu), &now))
+    return error("CPU " + std::to_string(cpu) + " is not available to this process");
+  if (CPU_COUNT(&now) < 2) return error("CPU " + std::to_string(cpu) + " is the only CPU of this process: nothing left for the other threads");
+  CPU_CLR(static_cast<unsigned>(cpu), &now);
+  if (sched_setaffinity(0, sizeof(now), &now) != 0)
+    return error("moving the process off CPU " + std::to_string(cpu) + ": " + std::strerror(errno));
+  return {};
+}
+
 // ---------------------------------------------------------------- histogram
 
 void LatencyHistogram::add(std::int64_t ns) noexcept {

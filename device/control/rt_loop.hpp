@@ -61,6 +61,14 @@ struct RtSetupReport {
 // asked for was refused. Not real-time itself (call at thread start).
 Result<RtSetupReport> rt_setup(const RtOptions& opt);
 
+// Keeps `cpu` for the control thread: the calling thread, and every thread it
+// creates afterwards (DDS, the service's publisher, ...), run on the other
+// CPUs. Call at process start, before any thread exists and before the loop's
+// rt_setup() pins itself to `cpu`. Without isolcpus the kernel still runs its
+// own threads and interrupts there; this only keeps the process's own work
+// off the control thread's CPU. An error names the CPU and the reason.
+Status reserve_cpu_for_control(int cpu);
+
 struct CycleInfo {
   std::uint64_t cycle = 0;            // 0, 1, 2 ... (skipped periods are not cycles)
   std::int64_t scheduled_ns = 0;      // CLOCK_MONOTONIC wake-up time of this cycle

@@ -2,7 +2,7 @@
 // 1 kHz over DDS to a subscriber in another process, against a baseline
 // with DDS publishing disabled, in the same run.
 //
-//   bench_device [--seconds 60] [--device spindle|ulrr] [--spin-us N]   (inside deploy/netns-exec)
+//   bench_device [--seconds 60] [--device spindle|ulrr] [--spin-us N] [--rt-cpu C]   (inside deploy/netns-exec)
 //   bench_device --role subscriber --seconds S             (spawned by the above)
 #include <signal.h>
 #include <sys/resource.h>
@@ -23,6 +23,8 @@
 
 namespace {
 
+int g_rt_cpu = -1;  // --rt-cpu: the control thread's CPU, the rest of the process elsewhere
+
 double cpu_s() {
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
@@ -35,7 +37,9 @@ int subscriber(double seconds) {
   po.name = "bench-device-subscriber";
   auto p = rehab::dds::Participant::create(po);
   if (!p) return 1;
-  auto r = (*p)->reader<rehab::msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state");
+  // The device publishes in its partition (permissions model), as a clinic reader sees it.
+  auto r = (*p)->reader<rehab::msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state",
+                                                           {.partitions = {rehab::dds::partition::kAllDevices}});
   if (!r) return 1;
   std::uint64_t n = 0, gaps = 0, last = 0;
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
@@ -61,6 +65,7 @@ struct Result {
 Result run(rehab::hardware::DeviceModel m, double seconds, bool dds, std::int64_t spin_ns) {
   rehab::device::ServiceOptions o;
   o.rt_spin_ns = spin_ns;
+  o.rt_cpu = g_rt_cpu;
   o.model = m;
   o.id = dds ? "bench-dds" : "bench-base";
   o.rate_hz = 1000.0;
@@ -123,13 +128,23 @@ void cost(const Result& base, const Result& dds) {
 
 int main(int argc, char** argv) {
   double seconds = 60.0;
-  int spin_us = 0;
+  int spin_us = 0, rt_cpu = -1;
   std::string role = "main", device = "spindle";
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--seconds")) seconds = std::atof(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--role")) role = argv[i + 1];
     else if (!std::strcmp(argv[i], "--device")) device = argv[i + 1];
     else if (!std::strcmp(argv[i], "--spin-us")) spin_us = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--rt-cpu")) rt_cpu = std::atoi(argv[i + 1]);
+  }
+  if (rt_cpu >= 0 && role == "main") {
+    // The control thread alone on rt_cpu; DDS, the publisher and the
+    // subscriber process (forked from here) on the others.
+    if (auto r = rehab::control::reserve_cpu_for_control(rt_cpu); !r) {
+      std::fprintf(stderr, "bench_device: %s\n", r.error().message.c_str());
+      return 1;
+    }
+    g_rt_cpu = rt_cpu;
   }
   if (role == "subscriber") return subscriber(seconds);
   const auto model = device == "ulrr" ? rehab::hardware::DeviceModel::kUlrr : rehab::hardware::DeviceModel::kSpindle;

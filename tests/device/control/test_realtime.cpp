@@ -1,6 +1,7 @@
 // The real-time loop: period, overrun accounting, and no allocation in the
 // steady state of the full controller + safety + simulation.
 #include <gtest/gtest.h>
+#include <sched.h>
 
 #include <atomic>
 #include <chrono>
@@ -206,4 +207,34 @@ TEST(Realtime, ControllerOnTheRealLoopAllocatesNothing) {
               static_cast<long long>(loop.stats().wake_error.quantile_ns(0.99) / 1000),
               static_cast<long long>(loop.stats().wake_error.max_ns() / 1000),
               static_cast<unsigned long long>(loop.stats().overruns));
+}
+
+// --rt-cpu: the control thread's CPU is kept free of the process's other
+// threads (they inherit the reduced mask); a CPU the process may not use,
+// or its only CPU, is an error naming it.
+TEST(Realtime, ReservingTheControlCpuMovesLaterThreadsOffIt) {
+  cpu_set_t all;
+  CPU_ZERO(&all);
+  ASSERT_EQ(sched_getaffinity(0, sizeof(all), &all), 0);
+  auto bad = rehab::control::reserve_cpu_for_control(CPU_SETSIZE - 1);
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("not available"), std::string::npos) << bad.error().message;
+  if (CPU_COUNT(&all) < 2) GTEST_SKIP() << "one CPU: nothing to reserve";
+  int first = 0;
+  while (!CPU_ISSET(static_cast<unsigned>(first), &all)) ++first;
+  // In a thread of its own, so the test process keeps its mask.
+  bool ok = false, child_off = false;
+  std::thread t([&] {
+    ok = rehab::control::reserve_cpu_for_control(first).has_value();
+    std::thread child([&] {
+      cpu_set_t m;
+      CPU_ZERO(&m);
+      child_off = sched_getaffinity(0, sizeof(m), &m) == 0 && !CPU_ISSET(static_cast<unsigned>(first), &m) &&
+                  CPU_COUNT(&m) == CPU_COUNT(&all) - 1;
+    });
+    child.join();
+  });
+  t.join();
+  EXPECT_TRUE(ok);
+  EXPECT_TRUE(child_off) << "a thread created afterwards still runs on CPU " << first;
 }
