@@ -48,3 +48,12 @@ if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGE
   add_test(NAME test_deploy_kill9 COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_kill9.sh ${CMAKE_BINARY_DIR}/bin)
   set_tests_properties(test_deploy_kill9 PROPERTIES LABELS "dds;e2e" TIMEOUT 240 ENVIRONMENT "${deploy_env}")
 endif()
+
+# The real services over rehab_wan_secure (TCP peers, DDS-Security, test PKI)
+# between a clinic and a home namespace: prescription delivered and acked,
+# session stored by the recorder, a device identity kept out of another's partition.
+if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device AND TARGET rehab-calibrate)
+  add_test(NAME test_deploy_secure_wan COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_secure_wan.sh ${CMAKE_BINARY_DIR}/bin)
+  set_tests_properties(test_deploy_secure_wan PROPERTIES LABELS "dds;security;e2e" TIMEOUT 120
+    FIXTURES_REQUIRED deploy_pki ENVIRONMENT "${deploy_env}")
+endif()

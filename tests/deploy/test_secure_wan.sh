@@ -1,0 +1,138 @@
+#!/usr/bin/env bash
+# The real services over the secure WAN profile (issue 8): rehab_wan_secure
+# (TCP, unicast discovery to the clinic's ports, DDS-Security with the test
+# PKI of make_test_pki.sh), two network namespaces joined by a veth pair:
+#   clinic 10.77.3.1: rehab-clinic (TCP 11812), rehab-recorder (11813),
+#                     rehab-calibrate serve (11814), rehab-cmd (11815, the
+#                     operator's tool, clinic identity)
+#   home   10.77.3.2 (own /dev/shm): rehab-device dev-1 (connects out)
+# Checks: a prescription made through the clinic API reaches the device and
+# is acknowledged; a session started from the clinic streams state that the
+# recorder stores; the dev-2 identity cannot create a writer in device/dev-1,
+# and what it writes into its own partition claiming to be dev-1 is dropped
+# by the recorder and the clinic. (Fast DDS 2.9.1 has no secure Discovery
+# Server, docs/deployment.md section 3: the secure WAN profile discovers by
+# TCP peers, which is what runs here.)
+#   test_secure_wan.sh BIN_DIR
+source "$(dirname "$0")/lib.sh"
+bin=$(cd "$1" && pwd)  # absolute: nsenter --mount starts in the namespace's root
+root=$(cd "$(dirname "$0")/../.." && pwd)
+export REHAB_DDS_PROFILES="$root/deploy/dds/rehab_profiles.xml"
+for b in rehab-clinic rehab-recorder rehab-calibrate rehab-device rehab-console rehab-cmd rehab-review; do
+  [[ -x "$bin/$b" ]] || { echo "missing $bin/$b (build it)"; exit 1; }
+done
+
+unshare --net sleep 300 & CL=$!; pids+=($CL)
+unshare --net --mount --propagation private sh -c 'mount -t tmpfs rehab-home-shm /dev/shm && exec sleep 300' & HO=$!; pids+=($HO)
+ns_anchors=($CL $HO)
+sleep 0.3
+ip link add rehab-sc type veth peer name rehab-sh
+ip link set rehab-sc netns $CL
+ip link set rehab-sh netns $HO
+clinic() { nsenter --net=/proc/$CL/ns/net "$@"; }
+home() { nsenter --net=/proc/$HO/ns/net --mount=/proc/$HO/ns/mnt "$@"; }
+clinic ip link set lo up; clinic ip addr add 10.77.3.1/24 dev rehab-sc; clinic ip link set rehab-sc up
+home ip link set lo up; home ip addr add 10.77.3.2/24 dev rehab-sh; home ip link set rehab-sh up
+ok "veth link home (10.77.3.2) - clinic (10.77.3.1)"
+
+C=10.77.3.1
+clinic_peers="$C:11812;$C:11813;$C:11814"
+# ids BUNDLE TCP_PORT PEERS: a service's DDS environment (as env(1) arguments,
+# so that nsenter execs the service itself and $! is its pid).
+ids() { echo "REHAB_DDS_SECURITY_DIR=$1 REHAB_DDS_TCP_PORT=${2#0} REHAB_DDS_PEERS=$3"; }  # port 0: none (connects out)
+in_clinic="nsenter --net=/proc/$CL/ns/net env"
+in_home="nsenter --net=/proc/$HO/ns/net --mount=/proc/$HO/ns/mnt env"
+D=$LOGS/data; mkdir -p $D/device
+pw=$D/pw; head -c 18 /dev/urandom | base64 >$pw; chmod 600 $pw
+export REHAB_SERVER=http://127.0.0.1:18472 REHAB_USER=sw-therapist REHAB_CONSOLE_TOKEN_FILE=$D/token
+$in_clinic $(ids $M/clinic 11812 "$C:11813;$C:11814") "$bin/rehab-clinic" --db $D/clinic.db --port 18472 \
+  --dds-profile rehab_wan_secure --bootstrap-admin $REHAB_USER --bootstrap-password-file $pw >$LOGS/clinic.log 2>&1 & pids+=($!)
+$in_clinic $(ids $M/recorder 11813 "$C:11812;$C:11814") "$bin/rehab-recorder" --db $D/site.db \
+  --profile rehab_wan_secure --stats-s 0 >$LOGS/recorder.log 2>&1 & pids+=($!)
+$in_clinic $(ids $M/calibrate 11814 "$C:11812;$C:11813") "$bin/rehab-calibrate" serve \
+  --dds-profile rehab_wan_secure >$LOGS/calibrate.log 2>&1 & pids+=($!)
+# The device listens on no port (home connects out); 11815 is the clinic's operator tool.
+$in_home $(ids $M/device-dev-1 0 "$clinic_peers;$C:11815") "$bin/rehab-device" --device spindle --hardware sim \
+  --id dev-1 --dds-profile rehab_wan_secure --state-dir $D/device --rt none --seed 5 >$LOGS/device.log 2>&1 & pids+=($!)
+cmd() { $in_clinic $(ids $M/clinic 11815 "$clinic_peers") "$bin/rehab-cmd" --dds-profile rehab_wan_secure \
+  --device-id dev-1 --issuer sw-test --timeout-s 15 "$@"; }
+
+console() { clinic "$bin/rehab-console" --password-file $pw "$@"; }
+for _ in $(seq 1 100); do clinic curl -fsS $REHAB_SERVER/api/health >/dev/null 2>&1 && break; sleep 0.2; done
+console login >/dev/null || { fail "console login"; finish; }
+online=0
+for _ in $(seq 1 150); do console --json devices list 2>/dev/null | grep -q '"dev-1"' && { online=1; break; }; sleep 0.2; done
+((online)) && ok "the clinic sees dev-1 (DeviceInfo over secure TCP)" || { fail "dev-1 never appeared at the clinic"; finish; }
+console patients add --id P-SW >/dev/null
+cat >$D/plan.toml <<'PLAN'
+plan_format = 1
+model = "spindle"
+[limits]
+rom_x_deg = [-60, 60]
+rom_y_deg = [-60, 60]
+rom_z_deg = [-90, 90]
+max_speed_deg_s = 120
+max_force_n = 40
+max_torque_nm = 4
+[schedule]
+sessions_per_day = 1
+sessions_per_week = 5
+[[blocks]]
+mode = "passive_trajectory"
+adl_task = "pitcher"
+repetitions = 10
+rest_s = 0
+PLAN
+console prescribe --patient P-SW --device dev-1 --file $D/plan.toml >/dev/null || fail "prescribe refused"
+acked=0
+for _ in $(seq 1 150); do
+  console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"' && { acked=1; break; }
+  sleep 0.2
+done
+((acked)) && ok "the prescription reached dev-1 and was acknowledged (accepted)" || fail "no acknowledgement of the prescription"
+grep -q "prescription" $LOGS/device.log && ok "the device logged the prescription" || fail "the device log names no prescription"
+
+# Key spoofing from a real device identity (dev-2), both ways.
+if home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name spoof-w \
+  --pub rehab/device_state@device/dev-1 --duration 1 >$LOGS/spoof-other-partition.log 2>&1; then
+  fail "dev-2 could create a writer in partition device/dev-1"
+else
+  grep -q "refused by this identity" $LOGS/spoof-other-partition.log &&
+    ok "dev-2 cannot create a writer in device/dev-1 (refused by its permissions)" ||
+    fail "dev-2's writer in device/dev-1 failed for another reason: $(tail -2 $LOGS/spoof-other-partition.log)"
+fi
+home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name spoof-k \
+  --pub rehab/device_state@device/dev-2 --id dev-1 --rate 20 --duration 8 \
+  >$LOGS/spoof-key.log 2>&1 & spoof=$!; pids+=($spoof)
+
+cmd start >/dev/null && ok "session started from the clinic (rehab-cmd, clinic identity)" || fail "start not delivered"
+sleep 6
+cmd stop >/dev/null || fail "stop not delivered"
+wait $spoof 2>/dev/null || true
+spoofed_matched=$(max_matched spoof-key pub rehab/device_state)
+expect_gt "the dev-2 spoofer matched clinic-side readers (so its samples did arrive)" "${spoofed_matched:-0}" 0
+sleep 2
+grep -qE "dropped [0-9]+ device_state sample\(s\) whose device id is not their writer's partition" $LOGS/recorder.log &&
+  ok "the recorder dropped dev-2's samples claiming dev-1" || fail "the recorder did not report dropping the spoofed samples"
+grep -qE "dropped [0-9]+ device_(state|info) sample\(s\)" $LOGS/clinic.log &&
+  ok "the clinic dropped dev-2's samples claiming dev-1" || fail "the clinic did not report dropping the spoofed samples"
+
+# Stop the services cleanly (SIGTERM; nsenter execs them), then read what the recorder stored.
+for p in "${pids[@]:2}"; do kill -TERM $p 2>/dev/null || true; done
+for p in "${pids[@]:2}"; do wait $p 2>/dev/null || true; done
+sessions=$("$bin/rehab-review" sessions --db $D/site.db --json --device dev-1 2>$LOGS/review.err || true)
+sid=$(python3 -c 'import json,sys
+s=json.loads(sys.argv[1] or "[]"); s=s.get("sessions", s) if isinstance(s, dict) else s; print(s[-1]["session_id"] if s else "")' "$sessions")
+[[ -n "$sid" ]] && ok "the recorder stored dev-1's session $sid" || { fail "no session of dev-1 in the recorder's database"; finish; }
+show=$("$bin/rehab-review" show "$sid" --db $D/site.db 2>&1 || true)
+echo "$show" | head -12 | sed 's/^/# /'
+python3 - "$D/site.db" "$sid" <<'PY' && ok "the session's state samples are stored under dev-1 only" || fail "no stored state for the session"
+import sqlite3, sys
+db = sqlite3.connect(sys.argv[1])
+rows = db.execute("select s.device_id, count(x.seq) from sessions s left join state_samples x on x.session_ref = s.id "
+                  "where s.session_id = ? group by s.device_id", (sys.argv[2],)).fetchall()
+devices = [r[0] for r in db.execute("select device_id from devices")]
+print(f"# session {sys.argv[2]}: {rows}; devices known to the recorder: {devices}")
+sys.exit(0 if len(rows) == 1 and rows[0][0] == "dev-1" and rows[0][1] > 100 and devices == ["dev-1"] else 1)
+PY
+finish
