@@ -19,7 +19,9 @@
 #include "rehab/msg/devicePubSubTypes.h"
 #include "rehab/msg/prescriptionPubSubTypes.h"
 #include "rehab/msg/sessionPubSubTypes.h"
+#include "rehab/msg/state_batchPubSubTypes.h"
 #include "services/dds/dds.hpp"
+#include "services/device/state_batcher.hpp"
 
 namespace rehab::device {
 
@@ -203,6 +205,9 @@ struct DeviceService::Impl {
   std::unique_ptr<dds::Participant> participant;
   std::unique_ptr<dds::Writer<msg::DeviceInfoPubSubType>> w_info;
   std::unique_ptr<dds::Writer<msg::DeviceStatePubSubType>> w_state;
+  std::unique_ptr<dds::Writer<msg::DeviceStateBatchPubSubType>> w_batch;  // the recorder's state stream
+  std::optional<StateBatcher> batcher;                                     // publisher thread only
+  std::uint64_t batch_write_failures = 0;                                  // publisher thread only
   std::unique_ptr<dds::Writer<msg::FaultEventPubSubType>> w_fault;
   std::unique_ptr<dds::Writer<msg::SessionEventPubSubType>> w_session;
   std::unique_ptr<dds::Writer<msg::PrescriptionAckPubSubType>> w_ack;
@@ -547,13 +552,24 @@ struct DeviceService::Impl {
     timespec next{};
     clock_gettime(CLOCK_MONOTONIC, &next);
     bool last = false;
+    // A batch that could not be written is lost to the recorder; it records
+    // the missing sequence numbers as a gap.
+    auto write_batch = [this](const msg::DeviceStateBatch& b) {
+      if (!w_batch->write(b)) ++batch_write_failures;
+    };
+    const bool batching = opt.dds_publish_state && w_batch && batcher;
     while (true) {
       while (link.state.try_pop(s)) {
         if (opt.dds_publish_state && w_state) {
           write_state(s, m, sid, sid_num);
           (void)w_state->write(m);
+          if (batching) batcher->add(s, sid, write_batch);
         }
         written.fetch_add(1, std::memory_order_relaxed);
+      }
+      if (batching) {
+        if (last) batcher->flush(write_batch);  // shutdown: the partial batch too
+        else (void)batcher->flush_due(mono_ns(), write_batch);
       }
       while (link.faults.try_pop(f)) {
         msg::FaultEvent ev;
@@ -682,6 +698,11 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   if (im.calib.current().version != 0) im.ctl->set_startup_calibration(im.calib.current().offsets, im.calib.current().version);
   if (auto p = im.ctl->prepare(); !p) return tl::unexpected(p.error());
   im.planner = control::make_task_model(opt.model);
+  {
+    auto b = StateBatcher::create(opt.id, static_cast<msg::DeviceModel>(opt.model), StateBatchOptions{opt.state_batch});
+    if (!b) return tl::unexpected(b.error());
+    im.batcher.emplace(std::move(*b));
+  }
   im.started_utc = utc_ns();
   im.started_mono = mono_ns();
 
@@ -707,6 +728,7 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   const dds::EndpointOptions heartbeats{.partitions = {dds::partition::device(opt.id), dds::partition::kClinic}};
   REHAB_MAKE(w_info, P.writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own));
   REHAB_MAKE(w_state, P.writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own));
+  REHAB_MAKE(w_batch, P.writer<msg::DeviceStateBatchPubSubType>(dds::topic::kDeviceStateBatch, "device_state_batch", own));
   REHAB_MAKE(w_fault, P.writer<msg::FaultEventPubSubType>(dds::topic::kFault, "fault", own));
   REHAB_MAKE(w_session, P.writer<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event", own));
   REHAB_MAKE(w_ack, P.writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", own));
@@ -775,7 +797,8 @@ Status DeviceService::run() {
   const auto ls = im.loop.stats();
   im.log("stopped after " + std::to_string(ls.cycles) + " cycles, " + std::to_string(ls.overruns) +
          " overruns, state samples written " + std::to_string(states_written_.load()) + ", dropped " +
-         std::to_string(im.link.state.dropped()));
+         std::to_string(im.link.state.dropped()) + "; state batches " + std::to_string(im.batcher->batches()) +
+         " (" + std::to_string(im.batch_write_failures) + " not written)");
   (void)im.hw->deactivate();
   return {};
 }

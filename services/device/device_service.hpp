@@ -4,7 +4,10 @@
 // Threads:
 //   control    RtLoop at rate_hz running DeviceController::cycle (RT);
 //   publisher  drains the controller's SPSC queues every millisecond and
-//              writes DeviceState / FaultEvent / SessionEvent (non-RT);
+//              writes DeviceState / FaultEvent / SessionEvent (non-RT), and
+//              the recorder's DeviceStateBatch of the same samples
+//              (StateBatcher: full at --state-batch samples, or at most
+//              20 ms after its oldest sample);
 //   subscriber waits on the readers (ExerciseCommand, Prescription,
 //              Heartbeat, CalibrationResult), validates, builds plans and
 //              pushes requests to the controller (non-RT).
@@ -60,6 +63,8 @@ struct ServiceOptions {
   int rt_cpu = -1;
   std::int64_t rt_spin_ns = 0;  // hybrid wait margin (control::RtOptions::spin_ns)
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
+  // Samples per DeviceStateBatch for the recorder (1..16; services/device/state_batcher.hpp).
+  std::size_t state_batch = 10;
   CalibrationLimits calibration_limits;
   std::uint64_t seed = 1;
   bool quiet = false;

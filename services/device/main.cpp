@@ -35,6 +35,11 @@ int main(int argc, char** argv) {
   app.add_option("--can-if", can_if, "CAN interface for --hardware canopen: virtual (simulated CiA 402 drives) or a SocketCAN name");
   app.add_option("--id", id, "device id (1..31 characters)")->required();
   app.add_option("--rate-hz", rate, "control-loop rate (default 1000, or [control] rate_hz)")->check(CLI::Range(10.0, 10000.0));
+  std::size_t state_batch = 10;
+  app.add_option("--state-batch", state_batch,
+                 "state samples per DeviceStateBatch message for the recorder (1..16; a partial batch goes out "
+                 "20 ms after its first sample)")
+      ->capture_default_str()->check(CLI::Range(1, 16));
   app.add_option("--state-rate-hz", state_rate, "DeviceState rate, up to the loop rate (default 100)")
       ->check(CLI::Range(0.1, 10000.0));
   app.add_option("--config", config, "TOML configuration file")->check(CLI::ExistingFile);
@@ -44,7 +49,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1e7));
   app.add_option("--rt", rt, "real-time policy: require, try or none")->check(CLI::IsMember({"require", "try", "none"}));
   app.add_option("--rt-priority", prio, "SCHED_FIFO priority")->check(CLI::Range(1, 99));
-  app.add_option("--rt-cpu", cpu, "pin the control thread to this CPU (-1: no)")->check(CLI::Range(-1, 1023));
+  app.add_option("--rt-cpu", cpu, "pin the control thread to this CPU and keep the process's other threads off it (-1: no)")
+      ->check(CLI::Range(-1, 1023));
   app.add_option("--rt-spin-us", spin_us,
                  "poll the clock for the last N us of each period instead of sleeping (cuts wake-up latency, "
                  "costs about N/period of a CPU; 0: sleep only)")
@@ -94,6 +100,7 @@ int main(int argc, char** argv) {
   opt.id = id;
   opt.rate_hz = rate;
   opt.state_rate_hz = state_rate;
+  opt.state_batch = state_batch;
   opt.config_file = config;
   opt.dds_profile = profile;
   opt.state_dir = state_dir;
@@ -108,6 +115,13 @@ int main(int argc, char** argv) {
   opt.calibration_limits.max_change_m = cal_change_mm * 1e-3;
   opt.calibration_limits.max_stddev_rad = cal_sd_deg * 3.14159265358979323846 / 180.0;
   opt.calibration_limits.max_stddev_m = cal_sd_mm * 1e-3;
+  if (cpu >= 0) {
+    // Before any thread exists: DDS and the publisher inherit "not this CPU".
+    if (auto r = rehab::control::reserve_cpu_for_control(cpu); !r) {
+      std::fprintf(stderr, "rehab-device: error: --rt-cpu %d: %s\n", cpu, r.error().message.c_str());
+      return 2;
+    }
+  }
   auto svc = rehab::device::DeviceService::create(opt);
   if (!svc) {
     std::fprintf(stderr, "rehab-device: error: %s\n", svc.error().message.c_str());
