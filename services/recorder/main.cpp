@@ -1,7 +1,7 @@
 // rehab-recorder: stores every session of every device to the site database.
 //
 //   rehab-recorder [--db FILE] [--domain N] [--profile NAME] [--flush-ms MS]
-//                  [--queue N] [--stats-s S]
+//                  [--queue N] [--stats-s S] [--per-sample-state]
 //
 // Subscribes to device info, state, faults, commands, session events and
 // prescriptions of all devices (partition "device/*", each sample checked
@@ -9,6 +9,20 @@
 // reader and pushes plain records into the Recorder (clinic/recording), which
 // groups, detects gaps, batches and writes. Publishes a SessionSummary per
 // session once its metrics are stored. SIGINT / SIGTERM: drain, commit, exit 0.
+//
+// State comes from rehab/device_state_batch (idl/state_batch.idl: ~10 samples
+// per message; rehab-device publishes it beside the per-sample DeviceState).
+// Why: a DDS message costs ~50 us of CPU to receive here, so 100 devices x
+// 1 kHz cannot be received one sample per message on 2 cores. The samples of
+// a batch go into the Recorder one by one, so gaps (per-sample sequence
+// numbers), sessions and storage are as for single samples.
+// Devices that publish no batches (older device software, third-party
+// devices) are not recorded by default: reading rehab/device_state at all
+// costs that per-message price for every device's every sample, batching or
+// not (the reader receives them all), which is what the batch topic removes.
+// --per-sample-state reads it too and records a device from it until its
+// first batch arrives (services/recorder/state_sources.hpp): for a few such
+// devices, or to compare with the old path (bench_recorder_ingest --batch 1).
 // A kill -9 loses at most the last ~100 ms; a restart continues open sessions.
 // Exit codes: 0 stopped cleanly, 1 bad usage, 3 database cannot be opened, 5 DDS set-up failed.
 #include <signal.h>
@@ -31,6 +45,7 @@
 #include "device/core/clock.hpp"
 #include "services/dds/dds.hpp"
 #include "services/recorder/convert.hpp"
+#include "services/recorder/state_sources.hpp"
 
 using namespace rehab;
 using namespace std::chrono_literals;
@@ -123,6 +138,7 @@ int main(int argc, char** argv) {
   int flush_ms = 50;
   std::size_t queue = std::size_t{1} << 18;
   int stats_s = 10;
+  bool per_sample_state = false;
   app.add_option("--db", db,
                  "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
                  "or postgresql://user@host/db[?site=ID] (PostgreSQL)");
@@ -131,6 +147,9 @@ int main(int argc, char** argv) {
   app.add_option("--flush-ms", flush_ms, "commit at least this often (1..100 ms)")->check(CLI::Range(1, 100));
   app.add_option("--queue", queue, "queued state samples before dropping")->check(CLI::Range(1024, 1 << 26));
   app.add_option("--stats-s", stats_s, "print counters every S seconds (0: never)")->check(CLI::Range(0, 3600));
+  app.add_flag("--per-sample-state", per_sample_state,
+               "also read rehab/device_state, for devices that publish no state batches (costs ~50 us of CPU per "
+               "sample of every device)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -175,13 +194,19 @@ int main(int argc, char** argv) {
   const rehab::dds::EndpointOptions all_devices{.partitions = {rehab::dds::partition::kAllDevices}};
   auto summary_writer = (*part)->writer<msg::SessionSummaryPubSubType>(
       rehab::dds::topic::kSessionSummary, "session_summary", {.partitions = {rehab::dds::partition::kRecorder}});
-  auto state = (*part)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state_recorder", all_devices);
+  auto state_batch = (*part)->reader<msg::DeviceStateBatchPubSubType>(rehab::dds::topic::kDeviceStateBatch,
+                                                                     "device_state_batch_recorder", all_devices);
+  // Only with --per-sample-state: an unused reader would still receive (and pay for) every sample.
+  Result<std::unique_ptr<rehab::dds::Reader<msg::DeviceStatePubSubType>>> state{nullptr};
+  if (per_sample_state)
+    state = (*part)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state_recorder", all_devices);
   auto info = (*part)->reader<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info", all_devices);
   auto fault = (*part)->reader<msg::FaultEventPubSubType>(rehab::dds::topic::kFault, "fault", all_devices);
   auto command = (*part)->reader<msg::ExerciseCommandPubSubType>(rehab::dds::topic::kCommand, "command", all_devices);
   auto event = (*part)->reader<msg::SessionEventPubSubType>(rehab::dds::topic::kSessionEvent, "session_event", all_devices);
   auto rx = (*part)->reader<msg::PrescriptionPubSubType>(rehab::dds::topic::kPrescription, "prescription", all_devices);
   for (const auto* err : {summary_writer ? nullptr : &summary_writer.error(), state ? nullptr : &state.error(),
+                          state_batch ? nullptr : &state_batch.error(),
                           info ? nullptr : &info.error(), fault ? nullptr : &fault.error(),
                           command ? nullptr : &command.error(), event ? nullptr : &event.error(),
                           rx ? nullptr : &rx.error()}) {
@@ -219,13 +244,40 @@ int main(int argc, char** argv) {
 
   std::atomic<std::uint64_t> invalid{0};
   std::vector<std::thread> threads;
-  threads.push_back(device_reader_thread(*state, "device_state", sample_device_id<msg::DeviceState>, [&](const msg::DeviceState& s, const rehab::dds::fdds::SampleInfo&) {
-    if (auto rec_sample = recorder::to_record(s, devices.model(s.device_id().to_string()))) {
-      r.push(*rec_sample);  // refused samples are counted by the recorder and become gaps
-    } else {
+  std::atomic<std::uint64_t> batches{0};
+  recorder::StateSources sources;  // --per-sample-state: which stream each device is recorded from
+  std::vector<recording::StateSample> unpacked;  // the batch thread's, reused: no allocation per batch
+  unpacked.reserve(16);
+  threads.push_back(device_reader_thread(*state_batch, "device_state_batch", sample_device_id<msg::DeviceStateBatch>,
+                                         [&](const msg::DeviceStateBatch& b, const rehab::dds::fdds::SampleInfo&) {
+    batches.fetch_add(1, std::memory_order_relaxed);
+    // DeviceInfo's model only when the batch names none (a map look-up per batch otherwise saved).
+    const auto fallback = b.model() == msg::DEVICE_MODEL_UNKNOWN ? devices.model(b.device_id().to_string())
+                                                                 : recording::DeviceModel::kUnknown;
+    if (!recorder::to_records(b, fallback, unpacked)) {
       invalid.fetch_add(1);
+      return;
     }
+    if (!per_sample_state) {
+      for (const auto& s : unpacked) r.push(s);  // refused samples are counted by the recorder and become gaps
+      return;
+    }
+    sources.batch(b.device_id().to_string(), [&](bool handover, std::uint64_t last_single) {
+      for (const auto& s : unpacked)
+        if (!handover || s.sequence > last_single) r.push(s);
+    });
   }, 5ms));
+  if (per_sample_state) {
+    threads.push_back(device_reader_thread(*state, "device_state", sample_device_id<msg::DeviceState>,
+                                           [&](const msg::DeviceState& s, const rehab::dds::fdds::SampleInfo&) {
+      auto rec_sample = recorder::to_record(s, devices.model(s.device_id().to_string()));
+      if (!rec_sample) {
+        invalid.fetch_add(1);
+        return;
+      }
+      sources.single(rec_sample->device_id.view(), rec_sample->sequence, [&] { r.push(*rec_sample); });
+    }, 5ms));
+  }
   threads.push_back(device_reader_thread(*info, "device_info", sample_device_id<msg::DeviceInfo>, [&](const msg::DeviceInfo& d, const rehab::dds::fdds::SampleInfo&) {
     auto rd = recorder::to_record(d);
     devices.set_model(rd.device_id, rd.model);
@@ -255,13 +307,14 @@ int main(int argc, char** argv) {
       const auto st = r.stats();
       std::fprintf(stderr,
                    "rehab-recorder: samples accepted %llu stored %llu dropped %llu lost %llu (gaps %llu) idle %llu; "
-                   "queue %zu (max %zu); write failures %llu%s%s\n",
+                   "queue %zu (max %zu); state batches %llu; write failures %llu%s%s\n",
                    static_cast<unsigned long long>(st.samples_accepted),
                    static_cast<unsigned long long>(st.core.samples_batched),
                    static_cast<unsigned long long>(st.samples_dropped),
                    static_cast<unsigned long long>(st.core.samples_lost),
                    static_cast<unsigned long long>(st.core.gaps), static_cast<unsigned long long>(st.core.samples_idle),
-                   st.queue_depth, st.queue_high_water, static_cast<unsigned long long>(st.write_failures),
+                   st.queue_depth, st.queue_high_water, static_cast<unsigned long long>(batches.load()),
+                   static_cast<unsigned long long>(st.write_failures),
                    st.last_error.empty() ? "" : "; last error: ", st.last_error.c_str());
     }
   }
@@ -272,11 +325,12 @@ int main(int argc, char** argv) {
   const auto st = r.stats();
   std::fprintf(stderr,
                "rehab-recorder: stopped; received %llu samples, stored %llu, idle %llu, duplicates %llu, dropped %llu, "
-               "lost %llu in %llu gaps, %llu invalid\n",
+               "lost %llu in %llu gaps, %llu invalid; %llu state batches; queue high water %zu\n",
                static_cast<unsigned long long>(st.samples_accepted + st.samples_dropped),
                static_cast<unsigned long long>(st.core.samples_batched),
                static_cast<unsigned long long>(st.core.samples_idle), static_cast<unsigned long long>(st.core.duplicates),
                static_cast<unsigned long long>(st.samples_dropped), static_cast<unsigned long long>(st.core.samples_lost),
-               static_cast<unsigned long long>(st.core.gaps), static_cast<unsigned long long>(invalid.load()));
+               static_cast<unsigned long long>(st.core.gaps), static_cast<unsigned long long>(invalid.load()),
+               static_cast<unsigned long long>(batches.load()), st.queue_high_water);
   return 0;
 }

@@ -8,6 +8,7 @@
 
 #include "clinic/recording/recorder_core.hpp"
 #include "services/recorder/convert.hpp"
+#include "services/recorder/state_sources.hpp"
 #include "tests/clinic/recording/test_util.hpp"
 
 using namespace rehab;
@@ -328,4 +329,39 @@ TEST(RecorderConvert, GapsInsideAndBetweenBatchesAreRecorded) {
   EXPECT_EQ((*s)->record.samples_lost, 11u);
   EXPECT_EQ((*s)->record.gaps, 2u);
   EXPECT_EQ(core.counters().duplicates, 1u);
+}
+
+// ---- StateSources (services/recorder/state_sources.hpp, --per-sample-state) ----
+
+TEST(RecorderStateSources, PerSampleUntilTheFirstBatchThenOnlyBatchesWithoutStoringTwice) {
+  StateSources src;
+  std::vector<std::uint64_t> stored;
+  auto single = [&](std::uint64_t q) { return src.single("d1", q, [&] { stored.push_back(q); }); };
+  auto batch = [&](std::initializer_list<std::uint64_t> seqs) {
+    src.batch("d1", [&](bool handover, std::uint64_t last_single) {
+      for (auto q : seqs)
+        if (!handover || q > last_single) stored.push_back(q);
+    });
+  };
+  EXPECT_TRUE(single(1));
+  EXPECT_TRUE(single(2));
+  EXPECT_TRUE(single(3));
+  EXPECT_FALSE(src.sends_batches("d1"));
+  batch({1, 2, 3, 4, 5});  // overlaps what came per sample: 1..3 skipped
+  EXPECT_TRUE(src.sends_batches("d1"));
+  EXPECT_FALSE(single(6));  // ignored from now on
+  batch({6, 7});
+  batch({1, 2});  // the device restarted its counter: no longer a hand-over, stored (the core records the reset)
+  EXPECT_EQ(stored, (std::vector<std::uint64_t>{1, 2, 3, 4, 5, 6, 7, 1, 2}));
+  // Another device only per sample: unaffected.
+  EXPECT_TRUE(src.single("d2", 9, [] {}));
+  EXPECT_FALSE(src.sends_batches("d2"));
+}
+
+TEST(RecorderStateSources, ABatchFirstDeviceNeverTakesPerSampleState) {
+  StateSources src;
+  bool handover = true;
+  src.batch("d1", [&](bool h, std::uint64_t) { handover = h; });
+  EXPECT_FALSE(handover);
+  EXPECT_FALSE(src.single("d1", 1, [] { ADD_FAILURE() << "stored a per-sample sample of a batch device"; }));
 }

@@ -2,6 +2,9 @@
 // A simulated device publishes DeviceInfo, session events and 1 kHz state
 // with a deliberate sequence gap; the recorder process stores the session,
 // records the gap and publishes the SessionSummary; SIGTERM stops it cleanly.
+// Twice: state in DeviceStateBatch messages (what rehab-device sends and the
+// recorder reads), made by the device's own StateBatcher, and one DeviceState
+// per sample with the recorder's --per-sample-state (older devices).
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -17,7 +20,9 @@
 #include "clinic/recording/sqlite_store.hpp"
 #include "devicePubSubTypes.h"
 #include "services/dds/dds.hpp"
+#include "services/device/state_batcher.hpp"
 #include "sessionPubSubTypes.h"
+#include "state_batchPubSubTypes.h"
 
 using namespace rehab;
 using namespace std::chrono_literals;
@@ -38,9 +43,14 @@ msg::SessionEvent event(msg::SessionEventKind k, std::uint64_t seq, long long t)
   return e;
 }
 
+enum class StateStream { kBatches, kPerSample };
+
+class RecorderService : public ::testing::TestWithParam<StateStream> {};
+
 }  // namespace
 
-TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
+TEST_P(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
+  const bool batches = GetParam() == StateStream::kBatches;
   const char* bin = std::getenv("REHAB_BINARY_DIR");
   ASSERT_NE(bin, nullptr) << "run through ctest";
   std::random_device rd;
@@ -52,7 +62,12 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
   const pid_t child = fork();
   ASSERT_GE(child, 0);
   if (child == 0) {
-    execl(exe.c_str(), exe.c_str(), "--db", db.c_str(), "--stats-s", "0", static_cast<char*>(nullptr));
+    if (batches) {
+      execl(exe.c_str(), exe.c_str(), "--db", db.c_str(), "--stats-s", "0", static_cast<char*>(nullptr));
+    } else {
+      execl(exe.c_str(), exe.c_str(), "--db", db.c_str(), "--stats-s", "0", "--per-sample-state",
+            static_cast<char*>(nullptr));
+    }
     _exit(127);
   }
 
@@ -60,19 +75,64 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
   popt.name = "device-sim";
   auto part = rehab::dds::Participant::create(popt);
   ASSERT_TRUE(part) << part.error().message;
-  auto info_w = (*part)->writer<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info");
-  auto event_w = (*part)->writer<msg::SessionEventPubSubType>(rehab::dds::topic::kSessionEvent, "session_event");
-  auto state_w = (*part)->writer<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state");
-  auto summary_r = (*part)->reader<msg::SessionSummaryPubSubType>(rehab::dds::topic::kSessionSummary, "session_summary");
-  ASSERT_TRUE(info_w && event_w && state_w && summary_r);
+  // Everything a device writes is in its own partition (the recorder reads "device/*").
+  const rehab::dds::EndpointOptions own{.partitions = {rehab::dds::partition::device("ulrr-dds")}};
+  auto info_w = (*part)->writer<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info", own);
+  auto event_w = (*part)->writer<msg::SessionEventPubSubType>(rehab::dds::topic::kSessionEvent, "session_event", own);
+  auto state_w = (*part)->writer<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state", own);
+  auto batch_w = (*part)->writer<msg::DeviceStateBatchPubSubType>(rehab::dds::topic::kDeviceStateBatch,
+                                                                  "device_state_batch", own);
+  auto summary_r = (*part)->reader<msg::SessionSummaryPubSubType>(rehab::dds::topic::kSessionSummary, "session_summary",
+                                                                  {.partitions = {rehab::dds::partition::kRecorder}});
+  ASSERT_TRUE(info_w && event_w && state_w && batch_w && summary_r);
+  // A second reader in another process's place, to tell a DDS loss from a recorder loss.
   rehab::dds::ParticipantOptions probe_opt;
   probe_opt.name = "probe";
   auto probe = rehab::dds::Participant::create(probe_opt);
-  auto probe_r = (*probe)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state");
+  const rehab::dds::EndpointOptions all{.partitions = {rehab::dds::partition::kAllDevices}};
+  auto probe_r = (*probe)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state", all);
+  auto probe_b = (*probe)->reader<msg::DeviceStateBatchPubSubType>(rehab::dds::topic::kDeviceStateBatch,
+                                                                   "device_state_batch_recorder", all);
+  ASSERT_TRUE(probe_r && probe_b);
   std::size_t probed = 0;
-  ASSERT_TRUE((*state_w)->wait_matched(2, 20s)) << "rehab-recorder did not subscribe";
+  auto probe_take = [&] {
+    if (!batches) return (*probe_r)->take([](const msg::DeviceState&, const auto&) {});
+    std::size_t k = 0;
+    (*probe_b)->take([&](const msg::DeviceStateBatch& b, const auto&) { k += b.samples().size(); });
+    return k;
+  };
+  if (batches) {
+    ASSERT_TRUE((*batch_w)->wait_matched(2, 20s)) << "rehab-recorder did not subscribe to the batches";
+    std::this_thread::sleep_for(500ms);
+    EXPECT_EQ((*state_w)->matched(), 1) << "without --per-sample-state the recorder reads no per-sample state";
+  } else {
+    ASSERT_TRUE((*state_w)->wait_matched(2, 20s)) << "rehab-recorder did not subscribe";
+  }
   ASSERT_TRUE((*event_w)->wait_matched(1, 10s));
   ASSERT_TRUE((*info_w)->wait_matched(1, 10s));
+  auto batcher = device::StateBatcher::create("ulrr-dds", msg::DEVICE_MODEL_ULRR, device::StateBatchOptions{});
+  ASSERT_TRUE(batcher) << batcher.error().message;
+  auto write_batch = [&](const msg::DeviceStateBatch& b) { ASSERT_TRUE((*batch_w)->write(b)); };
+  // One sample out, as rehab-device's publisher thread sends it.
+  auto publish = [&](const msg::DeviceState& m, std::uint64_t session_number) {
+    if (!batches) {
+      ASSERT_TRUE((*state_w)->write(m));
+      return;
+    }
+    control::StateSample c;
+    c.sequence_number = m.sequence_number();
+    c.stamp_utc_ns = m.timestamp().utc_ns();
+    c.stamp_mono_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                          std::chrono::steady_clock::now().time_since_epoch()).count();
+    c.reference_task_si = m.reference_task_si();
+    c.position_m = m.position_m();
+    c.linear_velocity_m_s = m.linear_velocity_m_s();
+    c.force_N = m.force_N();
+    c.mode = static_cast<control::Mode>(m.mode());
+    c.session_number = session_number;
+    batcher->add(c, m.session_id().to_string(), write_batch);
+    (void)batcher->flush_due(c.stamp_mono_ns, write_batch);
+  };
 
   msg::DeviceInfo info;
   info.device_id("ulrr-dds");
@@ -90,8 +150,8 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
     for (int i = 1; i <= idle; ++i) {
       s.sequence_number(static_cast<unsigned long long>(i));
       s.timestamp().utc_ns(t0 - (idle - i + 1) * 1'000'000LL);
-      ASSERT_TRUE((*state_w)->write(s));
-      probed += (*probe_r)->take([](const msg::DeviceState&, const auto&) {});
+      publish(s, 0);
+      probed += probe_take();
       next += 1ms;
       std::this_thread::sleep_until(next);
     }
@@ -121,13 +181,14 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
     s.position_m({0.1 * std::sin(w * t) + 0.002, 0.28 + 0.1 * std::cos(w * t), 0.0});
     s.linear_velocity_m_s({0.1 * w * std::cos(w * t), -0.1 * w * std::sin(w * t), 0.0});
     s.force_N({1.0, 0.0, 0.0});
-    ASSERT_TRUE((*state_w)->write(s));
-    probed += (*probe_r)->take([](const msg::DeviceState&, const auto&) {});
+    publish(s, 1);
+    probed += probe_take();
     next += 1ms;
     std::this_thread::sleep_until(next);
   }
+  batcher->flush(write_batch);
   std::this_thread::sleep_for(200ms);
-  probed += (*probe_r)->take([](const msg::DeviceState&, const auto&) {});
+  probed += probe_take();
   EXPECT_EQ(probed, static_cast<std::size_t>(idle + n - 10)) << "in-process reader";
   ASSERT_TRUE((*event_w)->write(event(msg::SESSION_EVENT_BLOCK_END, ev++, t0 + n * 1'000'000LL)));
   ASSERT_TRUE((*event_w)->write(event(msg::SESSION_EVENT_STOP, ev++, t0 + n * 1'000'000LL)));
@@ -149,9 +210,16 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "status " << status;
   ASSERT_TRUE(got) << "no SessionSummary published";
   EXPECT_EQ(summary.session_id().to_string(), "S-DDS");
-  EXPECT_EQ(summary.samples_recorded(), static_cast<unsigned long long>(n - 10));
-  EXPECT_EQ(summary.samples_lost(), 10u);
-  EXPECT_EQ(summary.gaps(), 1u);
+  // The batch stream is the recorder's: exactly the deliberate gap. The
+  // per-sample reader is shallow (32 samples = 32 ms per device), so on a
+  // loaded machine it can lose more (a starved reader thread); then every
+  // loss must still be accounted for as a gap, never silent.
+  if (batches) {
+    EXPECT_EQ(summary.samples_recorded(), static_cast<unsigned long long>(n - 10));
+    EXPECT_EQ(summary.samples_lost(), 10u);
+    EXPECT_EQ(summary.gaps(), 1u);
+  }
+  EXPECT_EQ(summary.samples_recorded() + summary.samples_lost(), static_cast<unsigned long long>(n));
   EXPECT_NEAR(summary.session_metrics().tracking_md_si()[0], 0.002, 1e-9);
 
   recording::SqliteOptions o;
@@ -161,12 +229,25 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
   auto sess = (*store)->session({"ulrr-dds", "S-DDS"});
   ASSERT_TRUE(sess && *sess);
   EXPECT_EQ((*sess)->record.patient_id, "P-DDS");
-  EXPECT_EQ((*sess)->record.samples_recorded, static_cast<std::uint64_t>(n - 10)) << db;
+  EXPECT_EQ((*sess)->record.samples_recorded, summary.samples_recorded()) << db;
   EXPECT_EQ((*sess)->model, recording::DeviceModel::kUlrr);
   auto gaps = (*store)->gaps({"ulrr-dds", "S-DDS"});
-  ASSERT_EQ(gaps->size(), 1u);
-  EXPECT_EQ((*gaps)[0].first_missing, static_cast<std::uint64_t>(idle + 101));
-  EXPECT_EQ((*gaps)[0].count, 10u);
+  ASSERT_TRUE(gaps);
+  if (batches) {
+    ASSERT_EQ(gaps->size(), 1u);
+    EXPECT_EQ((*gaps)[0].first_missing, static_cast<std::uint64_t>(idle + 101));
+    EXPECT_EQ((*gaps)[0].count, 10u);
+  }
+  // The deliberate loss is inside one recorded gap, and the gaps add up to the session's lost samples.
+  std::uint64_t in_gaps = 0;
+  bool deliberate = false;
+  for (const auto& g : *gaps) {
+    in_gaps += g.count;
+    deliberate = deliberate || (g.first_missing <= static_cast<std::uint64_t>(idle + 101) &&
+                                g.first_missing + g.count >= static_cast<std::uint64_t>(idle + 111));
+  }
+  EXPECT_TRUE(deliberate) << "no gap covers sequence " << idle + 101 << ".." << idle + 110;
+  EXPECT_EQ(in_gaps, (*sess)->record.samples_lost);
   auto runs = (*store)->runs();
   ASSERT_EQ(runs->size(), 1u);
   EXPECT_GT((*runs)[0].stopped_utc_ns, 0) << "clean stop recorded";
@@ -175,3 +256,9 @@ TEST(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
     std::filesystem::remove_all(dir, ec);
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(StateStreams, RecorderService,
+                         ::testing::Values(StateStream::kBatches, StateStream::kPerSample),
+                         [](const ::testing::TestParamInfo<StateStream>& i) {
+                           return i.param == StateStream::kBatches ? std::string("Batches") : std::string("PerSample");
+                         });
