@@ -546,6 +546,7 @@ double SpindleKinematics::singularity_margin(const JointAngles& theta, const Mat
 namespace {
 constexpr double kSmallStep = 1e-2;      // rad per cycle below which series are exact to rounding
 constexpr unsigned kResyncEvery = 1024;  // cycles between exact trigonometric re-synchronisations
+constexpr unsigned kOrthoEvery = 64;     // cycles between Gram-Schmidt passes (rounding drift only)
 
 // cos and sin of a small angle by their Taylor series (|d| < 1e-2: error < 1e-19).
 inline void small_sincos(double d, double& c, double& s) {
@@ -558,25 +559,111 @@ inline double small_atan(double t) {
   const double t2 = t * t;
   return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 / 7.0)));
 }
-// Applies exp([d]x) to R to second order: columns c += d x c + (d x (d x c)) / 2.
-// For the predictor increments (|d| ~ 1e-3 per cycle) the error is O(|d|^3),
-// which the Newton step then removes.
-inline void rotate_second_order(const Vec3& d, Mat3& R) {
-  for (int j = 0; j < 3; ++j) {
-    const Vec3 c = R.col(j);
-    const Vec3 dc = d.cross(c);
-    R.col(j) = c + dc + 0.5 * d.cross(dc);
+
+// The hot path is written in plain scalars on local arrays: on 3-vectors
+// Eigen's SSE2 kernels spend more instructions shuffling than computing,
+// and locals cannot alias the tracker's state (no reloads after stores).
+inline void cross3(const double* a, const double* b, double* out) {
+  out[0] = a[1] * b[2] - a[2] * b[1];
+  out[1] = a[2] * b[0] - a[0] * b[2];
+  out[2] = a[0] * b[1] - a[1] * b[0];
+}
+inline double dot3(const double* a, const double* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+// v = R x for R stored column-major (Eigen's layout).
+inline void matvec(const double* R, const double* x, double* v) {
+  v[0] = R[0] * x[0] + R[3] * x[1] + R[6] * x[2];
+  v[1] = R[1] * x[0] + R[4] * x[1] + R[7] * x[2];
+  v[2] = R[2] * x[0] + R[5] * x[1] + R[8] * x[2];
+}
+
+// The rotation M = I + D + b D^2, D = [d]x, b = (1 - sqrt(1 - |d|^2)) / |d|^2,
+// column-major: the exact rotation about d by asin(|d|)
+// (M^T M = I + (2b - 1 - b^2 |d|^2) D^2 = I). To first order M = I + D, so
+// Newton's step d is used as is; and unlike the truncated exponential
+// I + D + D^2 / 2 (off SO(3) by |d|^4 / 4, up to 1e-11 per cycle for the
+// predictor at this loop's speeds) it keeps R a rotation. b by its series
+// below |d|^2 = 1e-4 (next term 7/256 |d|^8 < 3e-18), by its closed form
+// above. Steps are capped at |d| = 0.5 (a damped step far from a solution);
+// d is updated to the step applied.
+inline void rotation_step(double* d, double* m) {
+  double t2 = dot3(d, d);
+  double b;
+  if (t2 < 1e-4) {
+    b = 0.5 + t2 * (0.125 + t2 * (0.0625 + t2 * (5.0 / 128.0)));
+  } else {
+    if (t2 > 0.25) {
+      const double k = 0.5 / std::sqrt(t2);
+      for (int j = 0; j < 3; ++j) d[j] *= k;
+      t2 = 0.25;
+    }
+    b = 1.0 / (1.0 + std::sqrt(1.0 - t2));
   }
+  // M = (1 - b |d|^2) I + D + b d d^T.
+  const double dg = 1.0 - b * t2;
+  const double bx = b * d[0], by = b * d[1], bz = b * d[2];
+  m[0] = dg + bx * d[0], m[3] = -d[2] + bx * d[1], m[6] = d[1] + bx * d[2];
+  m[1] = d[2] + by * d[0], m[4] = dg + by * d[1], m[7] = -d[0] + by * d[2];
+  m[2] = -d[1] + bz * d[0], m[5] = d[0] + bz * d[1], m[8] = dg + bz * d[2];
+}
+// Newton's correction is tiny once the predictor has done its work
+// (|d| ~ 1e-8 here): with b = 1/2, M = I + D + D^2 / 2 is off SO(3) by
+// |d|^4 / 4 < 2.5e-17 for |d| < 1e-4, below rounding, and its diagonal
+// 1 - (|d|^2 - d_j^2) / 2 needs no |d|^2 first (a shorter dependency chain
+// on the loop's critical path).
+inline void rotation_step_small(const double* d, double* m) {
+  const double hx = 0.5 * d[0], hy = 0.5 * d[1], hz = 0.5 * d[2];
+  m[0] = 1.0 - (hy * d[1] + hz * d[2]), m[3] = -d[2] + hx * d[1], m[6] = d[1] + hx * d[2];
+  m[1] = d[2] + hy * d[0], m[4] = 1.0 - (hx * d[0] + hz * d[2]), m[7] = -d[0] + hy * d[2];
+  m[2] = -d[1] + hz * d[0], m[5] = d[0] + hz * d[1], m[8] = 1.0 - (hx * d[0] + hy * d[1]);
+}
+// out = M A for column-major 3x3 M and A (out may not alias A).
+inline void matmul3(const double* M, const double* A, double* out) {
+  for (int j = 0; j < 3; ++j) matvec(M, A + 3 * j, out + 3 * j);
+}
+
+// phi of a rotation from the previous phi by a small rotation about Z' where
+// possible. (C, S) = (1 + z) (a . ex, b . ex), a and b the first columns of
+// Q1 (see pose_from_rotation): the factor 1 + z > 0 changes neither
+// atan2(S, C) nor tan(dphi) = ds / dc, so it is never divided out, and
+// rounding in the lengths of the pairs cannot accumulate into phi.
+inline double advance_phi(const double* R, bool exact, double& phi, double& cphi, double& sphi) {
+  const double x = R[6], y = R[7], zp = 1.0 + std::max(0.0, R[8]);
+  const double ex0 = R[0], ex1 = R[1], ex2 = R[2];
+  const double xy = x * y;
+  const double C = (zp - x * x) * ex0 - xy * ex1 - zp * x * ex2;
+  const double S = -xy * ex0 + (zp - y * y) * ex1 - zp * y * ex2;
+  const double ds = S * cphi - C * sphi;
+  const double dc = C * cphi + S * sphi;
+  if (!exact && dc > 0.0 && std::abs(ds) < kSmallStep * dc) {
+    phi += small_atan(ds / dc);
+    if (phi > kPi) phi -= kTwoPi;
+    if (phi <= -kPi) phi += kTwoPi;
+  } else {
+    phi = std::atan2(S, C);
+  }
+  cphi = C;
+  sphi = S;
+  return phi;
 }
 }  // namespace
 
 SpindleFkTracker::SpindleFkTracker(const SpindleKinematics& kin, const FkOptions& opt)
-    : kin_(&kin), opt_(opt) {}
+    : kin_(&kin), opt_(opt), ca2_(kin.ca2_) {
+  for (std::size_t i = 0; i < 3; ++i) {
+    for (std::size_t j = 0; j < 3; ++j) {
+      const auto jj = static_cast<Eigen::Index>(j);
+      u_[i][j] = kin.ca1_ * kin.u_[i][jj];
+      e1_[i][j] = kin.sa1_ * kin.e1_[i][jj];
+      e2_[i][j] = kin.sa1_ * kin.e2_[i][jj];
+      v0_[i][j] = kin.v0_[i][jj];
+    }
+  }
+}
 
 void SpindleFkTracker::reset(const Mat3& R) {
   R_ = R;
-  d1_.setZero();
-  d0_.setZero();
+  v_valid_ = false;
+  for (int j = 0; j < 3; ++j) d1_[j] = d0_[j] = 0.0;
   trig_valid_ = false;
   const SpindlePose p = pose_from_rotation(R);
   phi_ = p.phi_rad;
@@ -584,72 +671,23 @@ void SpindleFkTracker::reset(const Mat3& R) {
   sin_phi_ = std::sin(phi_);
 }
 
-void SpindleFkTracker::resync_trig(const JointAngles& theta) {
-  for (int i = 0; i < 3; ++i) {
-    cos_theta_[i] = std::cos(theta[i]);
-    sin_theta_[i] = std::sin(theta[i]);
+// The fast path's prediction did not lead to a converged pose: damped Newton
+// from the last accepted rotation (forward(): allocation-free, bounded). The
+// motion history is broken, so the predictor restarts from rest.
+Expected<FkSolution, FkError> SpindleFkTracker::fallback(const JointAngles& theta,
+                                                         int fast_iterations) noexcept {
+  auto sol = kin_->forward(theta, R_, opt_);
+  if (!sol) {
+    FkError e = sol.error();
+    e.iterations += fast_iterations;
+    return fail(e);
   }
-  since_sync_ = 0;
-  trig_valid_ = true;
-}
-
-// The hot path is written in plain scalars: on 3-vectors Eigen's SSE2
-// kernels spend more instructions shuffling than computing.
-namespace {
-inline void cross3(const double* a, const double* b, double* out) {
-  out[0] = a[1] * b[2] - a[2] * b[1];
-  out[1] = a[2] * b[0] - a[0] * b[2];
-  out[2] = a[0] * b[1] - a[1] * b[0];
-}
-inline double dot3(const double* a, const double* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-// Rout = (I + D + D^2 / 2) Rin with D = [d]x, i.e. exp(D) to second order:
-// M = (1 - |d|^2 / 2) I + D + d d^T / 2. Column-major 3x3 (Eigen's layout).
-inline void rotate_small(const double* d, const double* Rin, double* Rout) {
-  const double h = 0.5 * (1.0 - 0.5 * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]));
-  const double a = 0.5 * d[0], b = 0.5 * d[1], c = 0.5 * d[2];
-  const double m00 = 2.0 * h + a * d[0], m01 = -d[2] + a * d[1], m02 = d[1] + a * d[2];
-  const double m10 = d[2] + b * d[0], m11 = 2.0 * h + b * d[1], m12 = -d[0] + b * d[2];
-  const double m20 = -d[1] + c * d[0], m21 = d[0] + c * d[1], m22 = 2.0 * h + c * d[2];
-  for (int j = 0; j < 3; ++j) {
-    const double x = Rin[3 * j], y = Rin[3 * j + 1], z = Rin[3 * j + 2];
-    Rout[3 * j] = m00 * x + m01 * y + m02 * z;
-    Rout[3 * j + 1] = m10 * x + m11 * y + m12 * z;
-    Rout[3 * j + 2] = m20 * x + m21 * y + m22 * z;
-  }
-}
-// v = R x for R stored column-major (Eigen's layout).
-inline void matvec(const double* R, const double* x, double* v) {
-  v[0] = R[0] * x[0] + R[3] * x[1] + R[6] * x[2];
-  v[1] = R[1] * x[0] + R[4] * x[1] + R[7] * x[2];
-  v[2] = R[2] * x[0] + R[5] * x[1] + R[8] * x[2];
-}
-}  // namespace
-
-FkSolution SpindleFkTracker::accept(const double* R, const double* d_total, double res, int it) {
-  R_ = Eigen::Map<const Mat3>(R);
-  if ((since_sync_ & 63u) == 0) orthonormalize(R_);  // drift of the series updates, every 64 cycles
-  d0_ = d1_;
-  d1_ = Vec3(d_total[0], d_total[1], d_total[2]);
-  // phi from the previous phi by a small rotation about Z' where possible.
-  const double x = R_(0, 2), y = R_(1, 2), z = std::max(0.0, R_(2, 2));
-  const double kz = 1.0 / (1.0 + z);
-  const double ex0 = R_(0, 0), ex1 = R_(1, 0), ex2 = R_(2, 0);
-  const double C = (1.0 - x * x * kz) * ex0 - x * y * kz * ex1 - x * ex2;
-  const double S = -x * y * kz * ex0 + (1.0 - y * y * kz) * ex1 - y * ex2;
-  const double ds = S * cos_phi_ - C * sin_phi_;
-  const double dc = C * cos_phi_ + S * sin_phi_;
-  // tan(dphi) = ds / dc does not depend on the lengths of (C, S) and the
-  // previous pair, so rounding in them cannot accumulate into phi.
-  if (dc > 0.0 && std::abs(ds) < kSmallStep * dc && since_sync_ != 0) {
-    phi_ += small_atan(ds / dc);
-    if (phi_ > kPi) phi_ -= kTwoPi;
-    if (phi_ <= -kPi) phi_ += kTwoPi;
-  } else {
-    phi_ = std::atan2(S, C);
-  }
-  cos_phi_ = C;
-  sin_phi_ = S;
-  return FkSolution{SpindlePose{x, y, phi_}, R_, res, it};
+  R_ = sol->rotation;
+  v_valid_ = false;
+  for (int j = 0; j < 3; ++j) d1_[j] = d0_[j] = 0.0;
+  sol->pose.phi_rad = advance_phi(R_.data(), true, phi_, cos_phi_, sin_phi_);
+  sol->iterations += fast_iterations;
+  return sol;
 }
 
 // Cloned for x86-64-v3 (AVX2 + FMA) with a baseline fallback chosen at load
@@ -657,106 +695,116 @@ FkSolution SpindleFkTracker::accept(const double* R, const double* d_total, doub
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
 __attribute__((target_clones("arch=x86-64-v3", "default")))
 #endif
-Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta) {
-  const SpindleKinematics& k = *kin_;
-  if (!finite3(theta)) return fail(FkError{FkFailure::kNotFinite, 0.0, 0});
+Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta) noexcept {
+  const double t[3] = {theta[0], theta[1], theta[2]};
+  if (!(std::isfinite(t[0]) && std::isfinite(t[1]) && std::isfinite(t[2])))
+    return fail(FkError{FkFailure::kNotFinite, 0.0, 0});
 
   // Motor-angle trigonometry, incrementally where the step is small.
-  const double dt0 = theta[0] - theta_prev_[0];
-  const double dt1 = theta[1] - theta_prev_[1];
-  const double dt2 = theta[2] - theta_prev_[2];
-  if (!trig_valid_ || ++since_sync_ >= kResyncEvery ||
-      std::max({std::abs(dt0), std::abs(dt1), std::abs(dt2)}) >= kSmallStep) {
-    resync_trig(theta);
+  double c[3], s[3];
+  const double dt[3] = {t[0] - theta_prev_[0], t[1] - theta_prev_[1], t[2] - theta_prev_[2]};
+  const bool resync = !trig_valid_ || ++since_sync_ >= kResyncEvery ||
+                      !(std::max({std::abs(dt[0]), std::abs(dt[1]), std::abs(dt[2])}) < kSmallStep);
+  if (resync) {
+    for (int i = 0; i < 3; ++i) {
+      c[i] = std::cos(t[i]);
+      s[i] = std::sin(t[i]);
+    }
+    since_sync_ = 0;
+    trig_valid_ = true;
   } else {
-    const double d[3] = {dt0, dt1, dt2};
     for (int i = 0; i < 3; ++i) {
       double cd, sd;
-      small_sincos(d[i], cd, sd);
-      const double c = cos_theta_[i] * cd - sin_theta_[i] * sd;
-      sin_theta_[i] = sin_theta_[i] * cd + cos_theta_[i] * sd;
-      cos_theta_[i] = c;
+      small_sincos(dt[i], cd, sd);
+      c[i] = cos_theta_[i] * cd - sin_theta_[i] * sd;
+      s[i] = sin_theta_[i] * cd + cos_theta_[i] * sd;
     }
   }
-  theta_prev_ = theta;
+  for (int i = 0; i < 3; ++i) {
+    theta_prev_[i] = t[i];
+    cos_theta_[i] = c[i];
+    sin_theta_[i] = s[i];
+  }
   double w[3][3];
-  for (std::size_t i = 0; i < 3; ++i) {
-    const double* u = k.u_[i].data();
-    const double* e1 = k.e1_[i].data();
-    const double* e2 = k.e2_[i].data();
-    const double c = k.sa1_ * cos_theta_[static_cast<Eigen::Index>(i)];
-    const double sn = k.sa1_ * sin_theta_[static_cast<Eigen::Index>(i)];
-    for (int j = 0; j < 3; ++j) w[i][j] = k.ca1_ * u[j] + c * e1[j] + sn * e2[j];
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) w[i][j] = u_[i][j] + c[i] * e1_[i][j] + s[i] * e2_[i][j];
+
+  // Start: the last pose (re-orthonormalised now and then, before any
+  // residual is taken), turned by the predicted increment d = 2 d1 - d0
+  // (constant angular acceleration). The prediction turns v_i = R v_i0 of
+  // the last pose directly, so the first residual does not wait for R.
+  if (since_sync_ % kOrthoEvery == 0 || !v_valid_) {
+    orthonormalize(R_);
+    for (int i = 0; i < 3; ++i) matvec(R_.data(), v0_[i], v_[i]);
+    v_valid_ = true;
+  }
+  double d_total[3] = {2.0 * d1_[0] - d0_[0], 2.0 * d1_[1] - d0_[1], 2.0 * d1_[2] - d0_[2]};
+  double R[9], v[3][3];
+  {
+    double m[9];
+    rotation_step(d_total, m);
+    matmul3(m, R_.data(), R);
+    for (int i = 0; i < 3; ++i) matvec(m, v_[i], v[i]);
   }
 
-  // Predictor: constant angular acceleration, d = 2 d1 - d0, applied to
-  // second order (columns c += d x c + d x (d x c) / 2).
-  double dp[3] = {2.0 * d1_[0] - d0_[0], 2.0 * d1_[1] - d0_[1], 2.0 * d1_[2] - d0_[2]};
-  double R[9];
-  rotate_small(dp, R_.data(), R);
-  double d_total[3] = {dp[0], dp[1], dp[2]};
-
-  double res = 0.0;
+  const double tol = opt_.tolerance;
+  const int max_fast = std::min(kFastSteps, opt_.max_iterations);
   for (int it = 0;; ++it) {
-    double v[3][3];
     double f[3];
-    for (std::size_t i = 0; i < 3; ++i) {
-      matvec(R, k.v0_[i].data(), v[i]);
-      f[i] = dot3(w[i], v[i]) - k.ca2_;
+    for (int i = 0; i < 3; ++i) f[i] = dot3(w[i], v[i]) - ca2_;
+    double res = std::max({std::abs(f[0]), std::abs(f[1]), std::abs(f[2])});
+    if (res <= tol && it == 0) {
+      // Converged on the prediction itself: v was turned, not taken from R;
+      // measure the residual on R, as on every returned pose.
+      for (int i = 0; i < 3; ++i) {
+        matvec(R, v0_[i], v[i]);
+        f[i] = dot3(w[i], v[i]) - ca2_;
+      }
+      res = std::max({std::abs(f[0]), std::abs(f[1]), std::abs(f[2])});
     }
-    res = std::max({std::abs(f[0]), std::abs(f[1]), std::abs(f[2])});
-    if (!std::isfinite(res)) return fail(FkError{FkFailure::kNotFinite, res, it});
-    if (res <= opt_.tolerance) {
+    if (res <= tol) {
       if (R[8] < -kHandleDownTolerance) return fail(FkError{FkFailure::kHandleDown, res, it});
-      return accept(R, d_total, res, it);
+      Expected<FkSolution, FkError> out{tl::in_place};
+      std::copy(R, R + 9, R_.data());
+      std::copy(&v[0][0], &v[0][0] + 9, &v_[0][0]);
+      for (int j = 0; j < 3; ++j) {
+        d0_[j] = d1_[j];
+        d1_[j] = d_total[j];
+      }
+      out->pose.x = R[6];
+      out->pose.y = R[7];
+      out->pose.phi_rad = advance_phi(R, resync, phi_, cos_phi_, sin_phi_);
+      out->rotation = R_;
+      out->residual = res;
+      out->iterations = it;
+      return out;
     }
-    if (it >= opt_.max_iterations) return fail(FkError{FkFailure::kNotConverged, res, it});
-    // Newton step: J_k delta = f with rows (w_i x v_i), by Cramer's rule.
+    if (!std::isfinite(res) || it >= max_fast) return fallback(theta, it);
+    // Newton step: J_k delta = f with rows r_i = w_i x v_i, by Cramer's rule
+    // (the columns of J_k^-1 are r1 x r2, r2 x r0, r0 x r1 over det).
     double r0[3], r1[3], r2[3], c12[3], c20[3], c01[3];
     cross3(w[0], v[0], r0);
     cross3(w[1], v[1], r1);
     cross3(w[2], v[2], r2);
     cross3(r1, r2, c12);
     const double det = dot3(r0, c12);
-    if (!(det * det > 1e-24 * dot3(r0, r0) * dot3(r1, r1) * dot3(r2, r2)))
-      return fail(FkError{FkFailure::kSingular, res, it});
+    // |det| > 1e-12 |r0| |r1| |r2|, compared squared (no square roots on the hot path).
+    if (!(det * det > 1e-24 * dot3(r0, r0) * dot3(r1, r1) * dot3(r2, r2))) return fallback(theta, it);
     cross3(r2, r0, c20);
     cross3(r0, r1, c01);
     const double inv = 1.0 / det;
     double delta[3];
     for (int j = 0; j < 3; ++j) delta[j] = (c12[j] * f[0] + c20[j] * f[1] + c01[j] * f[2]) * inv;
-    const double dd = dot3(delta, delta);
-    if (dd < 1e-8) {
-      // Small correction, applied to second order: R' = (I + D + D^2 / 2) R
-      // with D = [delta]x. R' departs from a rotation by |delta|^4 / 4 only,
-      // and its residual is known in closed form (no re-evaluation):
-      //   f'_i = f_i - (w_i x v_i) . delta + ((w_i . delta)(delta . v_i) - (w_i . v_i) |delta|^2) / 2.
-      {
-        double Rn[9];
-        rotate_small(delta, R, Rn);
-        std::copy(Rn, Rn + 9, R);
-      }
-      for (int j = 0; j < 3; ++j) d_total[j] += delta[j];
-      const double* rows[3] = {r0, r1, r2};
-      double res_new = 0.0;
-      for (int i = 0; i < 3; ++i) {
-        const double wv_dot = f[i] + k.ca2_;
-        const double fn = f[i] - dot3(rows[i], delta) +
-                          0.5 * (dot3(w[i], delta) * dot3(delta, v[i]) - wv_dot * dd);
-        res_new = std::max(res_new, std::abs(fn));
-      }
-      if (res_new <= opt_.tolerance && 0.25 * dd * dd <= opt_.tolerance) {
-        if (R[8] < -kHandleDownTolerance) return fail(FkError{FkFailure::kHandleDown, res_new, it + 1});
-        return accept(R, d_total, res_new, it + 1);
-      }
-      continue;
-    } else {
-      Eigen::Map<Mat3> Rm(R);
-      Mat3 Rt = Rm;
-      rotate_by(Vec3(delta[0], delta[1], delta[2]), Rt);
-      orthonormalize(Rt);
-      Rm = Rt;
-    }
+    double m[9];
+    if (std::max({std::abs(delta[0]), std::abs(delta[1]), std::abs(delta[2])}) < 1e-4)
+      rotation_step_small(delta, m);
+    else
+      rotation_step(delta, m);
+    double Rn[9];
+    matmul3(m, R, Rn);
+    std::copy(Rn, Rn + 9, R);
+    // The next residual is measured on R itself: v from R, not turned.
+    for (int i = 0; i < 3; ++i) matvec(R, v0_[i], v[i]);
     for (int j = 0; j < 3; ++j) d_total[j] += delta[j];
   }
 }

@@ -188,33 +188,52 @@ class SpindleKinematics {
 //
 // Uses what the loop knows: the rotation increments of the last two cycles
 // predict this cycle's rotation (constant angular acceleration), so one
-// Newton step on SO(3) usually meets the tolerance; the residual is then
-// verified, and further steps are taken only when needed. Trigonometry is
-// avoided where the motion is small: sin/cos of the motor angles and the
-// output angle phi are updated incrementally from the previous cycle (exact
-// series below 1e-2 rad per cycle, re-synchronised periodically). Never
-// returns an unconverged pose as good. Allocation-free, no locks.
+// Newton step on SO(3) usually meets the tolerance. Every returned pose has
+// its residual evaluated on the returned rotation itself, after the last
+// change to it (no bound or extrapolation stands in for it). Rotations are
+// updated by exact rotations (no drift off SO(3) beyond rounding, which a
+// Gram-Schmidt pass every 64 cycles removes before the residual is taken).
+// Trigonometry is avoided where the motion is small: sin/cos of the motor
+// angles and the output angle phi are updated incrementally from the
+// previous cycle (series exact to rounding below 1e-2 rad per cycle,
+// re-synchronised exactly every 1024 cycles and after any larger step).
+// When the fast path does not converge within kFastSteps Newton steps, or
+// meets a singular J_k, it falls back to SpindleKinematics::forward (damped
+// Newton) from the last accepted rotation; iterations count both. Never
+// returns an unconverged pose as good: failures carry the residual and the
+// iteration count. After a failure the tracker keeps its last good rotation.
+// Allocation-free, no locks, no exceptions; one tracker per control loop.
 class SpindleFkTracker {
  public:
+  static constexpr int kFastSteps = 4;  // Newton steps from the prediction before the fallback
+
   explicit SpindleFkTracker(const SpindleKinematics& kin, const FkOptions& opt = {});
   // Start from a known rotation (e.g. after a cold solve or at home).
   void reset(const Mat3& R);
-  Expected<FkSolution, FkError> update(const JointAngles& theta);
+  Expected<FkSolution, FkError> update(const JointAngles& theta) noexcept;
   const Mat3& rotation() const { return R_; }
 
  private:
-  void resync_trig(const JointAngles& theta);
-  FkSolution accept(const double* R, const double* d_total, double res, int it);
+  Expected<FkSolution, FkError> fallback(const JointAngles& theta, int fast_iterations) noexcept;
 
   const SpindleKinematics* kin_;
   FkOptions opt_;
+  // Geometry in the layout the hot path reads (leg-major, scaled once here).
+  double u_[3][3] = {};   // cos(alpha1) u_i
+  double e1_[3][3] = {};  // sin(alpha1) e1_i
+  double e2_[3][3] = {};  // sin(alpha1) e2_i
+  double v0_[3][3] = {};  // v_i0
+  double ca2_ = 0.0;
+  // Per-loop state.
   Mat3 R_ = Mat3::Identity();
-  Vec3 d1_ = Vec3::Zero();  // rotation vector of the last increment R_k R_{k-1}^T
-  Vec3 d0_ = Vec3::Zero();  // and of the one before
-  JointAngles theta_prev_ = JointAngles::Zero();
-  Vec3 cos_theta_ = Vec3::Ones();
-  Vec3 sin_theta_ = Vec3::Zero();
-  double phi_ = 0.0, cos_phi_ = 1.0, sin_phi_ = 0.0;
+  double v_[3][3] = {};  // v_i = R_ v_i0, as measured with R_'s last residual
+  bool v_valid_ = false;
+  double d1_[3] = {};  // last increment of R (rotation R_k R_{k-1}^T, sine-scaled axis vector)
+  double d0_[3] = {};  // and the one before
+  double theta_prev_[3] = {};
+  double cos_theta_[3] = {1.0, 1.0, 1.0};
+  double sin_theta_[3] = {};
+  double phi_ = 0.0, cos_phi_ = 1.0, sin_phi_ = 0.0;  // (cos_phi_, sin_phi_) up to a positive factor
   unsigned since_sync_ = 0;
   bool trig_valid_ = false;
 };
