@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include <Eigen/Geometry>
@@ -548,12 +549,6 @@ constexpr double kSmallStep = 1e-2;      // rad per cycle below which series are
 constexpr unsigned kResyncEvery = 1024;  // cycles between exact trigonometric re-synchronisations
 constexpr unsigned kOrthoEvery = 64;     // cycles between Gram-Schmidt passes (rounding drift only)
 
-// cos and sin of a small angle by their Taylor series (|d| < 1e-2: error < 1e-19).
-inline void small_sincos(double d, double& c, double& s) {
-  const double d2 = d * d;
-  c = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 / 720.0));
-  s = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0)));
-}
 // atan of a small value (|t| < 1e-2: error < 1e-19).
 inline double small_atan(double t) {
   const double t2 = t * t;
@@ -650,12 +645,12 @@ inline double advance_phi(const double* R, bool exact, double& phi, double& cphi
 SpindleFkTracker::SpindleFkTracker(const SpindleKinematics& kin, const FkOptions& opt)
     : kin_(&kin), opt_(opt), ca2_(kin.ca2_) {
   for (std::size_t i = 0; i < 3; ++i) {
-    for (std::size_t j = 0; j < 3; ++j) {
-      const auto jj = static_cast<Eigen::Index>(j);
-      u_[i][j] = kin.ca1_ * kin.u_[i][jj];
-      e1_[i][j] = kin.sa1_ * kin.e1_[i][jj];
-      e2_[i][j] = kin.sa1_ * kin.e2_[i][jj];
-      v0_[i][j] = kin.v0_[i][jj];
+    for (std::size_t r = 0; r < 3; ++r) {
+      const auto rr = static_cast<Eigen::Index>(r);
+      u_[r][i] = kin.ca1_ * kin.u_[i][rr];
+      e1_[r][i] = kin.sa1_ * kin.e1_[i][rr];
+      e2_[r][i] = kin.sa1_ * kin.e2_[i][rr];
+      v0_[r][i] = kin.v0_[i][rr];
     }
   }
 }
@@ -690,83 +685,108 @@ Expected<FkSolution, FkError> SpindleFkTracker::fallback(const JointAngles& thet
   return sol;
 }
 
+// The Lanes helpers below have internal linkage and are inlined into
+// update(): their by-value vector arguments never cross an ABI boundary, so
+// GCC's note that the default clone would pass them differently is moot.
+// Off to the end of this file (the tracker is its last part): GCC issues
+// the note when it emits code, after the last line, so a pop would undo it.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
+namespace {
+// Four doubles, the three legs in lanes 0..2 (GCC/Clang vector extension:
+// AVX2 registers in the x86-64-v3 clone, SSE2 pairs otherwise). Loads and
+// stores go through memcpy, so the tracker's arrays need no alignment.
+using Lanes = double __attribute__((vector_size(32)));
+inline Lanes load(const double* p) {
+  Lanes v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store(double* p, Lanes v) { std::memcpy(p, &v, sizeof v); }
+inline Lanes next1(Lanes a) { return Lanes{a[1], a[2], a[0], a[3]}; }  // lane i <- leg i + 1
+inline Lanes next2(Lanes a) { return Lanes{a[2], a[0], a[1], a[3]}; }  // lane i <- leg i + 2
+inline double max3_abs(Lanes a) { return std::max({std::abs(a[0]), std::abs(a[1]), std::abs(a[2])}); }
+// v_i = M x_i for all legs at once: x and v as [component][leg], M column-major.
+inline void turn(const double* M, const Lanes* x, Lanes* v) {
+  for (int r = 0; r < 3; ++r) v[r] = M[r] * x[0] + M[r + 3] * x[1] + M[r + 6] * x[2];
+}
+}  // namespace
+
 // Cloned for x86-64-v3 (AVX2 + FMA) with a baseline fallback chosen at load
-// time: the loop's FK then uses fused multiply-adds where the CPU has them.
+// time: the loop's FK then uses fused multiply-adds and 4-wide registers
+// where the CPU has them.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
 __attribute__((target_clones("arch=x86-64-v3", "default")))
 #endif
 Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta) noexcept {
-  const double t[3] = {theta[0], theta[1], theta[2]};
+  const Lanes t = {theta[0], theta[1], theta[2], 0.0};
   if (!(std::isfinite(t[0]) && std::isfinite(t[1]) && std::isfinite(t[2])))
     return fail(FkError{FkFailure::kNotFinite, 0.0, 0});
 
   // Motor-angle trigonometry, incrementally where the step is small.
-  double c[3], s[3];
-  const double dt[3] = {t[0] - theta_prev_[0], t[1] - theta_prev_[1], t[2] - theta_prev_[2]};
-  const bool resync = !trig_valid_ || ++since_sync_ >= kResyncEvery ||
-                      !(std::max({std::abs(dt[0]), std::abs(dt[1]), std::abs(dt[2])}) < kSmallStep);
+  const Lanes dt = t - load(theta_prev_);
+  Lanes c, s;
+  const bool resync = !trig_valid_ || ++since_sync_ >= kResyncEvery || !(max3_abs(dt) < kSmallStep);
   if (resync) {
-    for (int i = 0; i < 3; ++i) {
-      c[i] = std::cos(t[i]);
-      s[i] = std::sin(t[i]);
-    }
+    c = Lanes{std::cos(t[0]), std::cos(t[1]), std::cos(t[2]), 1.0};
+    s = Lanes{std::sin(t[0]), std::sin(t[1]), std::sin(t[2]), 0.0};
     since_sync_ = 0;
     trig_valid_ = true;
   } else {
-    for (int i = 0; i < 3; ++i) {
-      double cd, sd;
-      small_sincos(dt[i], cd, sd);
-      c[i] = cos_theta_[i] * cd - sin_theta_[i] * sd;
-      s[i] = sin_theta_[i] * cd + cos_theta_[i] * sd;
-    }
+    // cos and sin of the step by their Taylor series (|d| < 1e-2: error < 1e-19).
+    const Lanes d2 = dt * dt;
+    const Lanes cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)));
+    const Lanes sd = dt * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0))));
+    const Lanes c0 = load(cos_theta_), s0 = load(sin_theta_);
+    c = c0 * cd - s0 * sd;
+    s = s0 * cd + c0 * sd;
   }
-  for (int i = 0; i < 3; ++i) {
-    theta_prev_[i] = t[i];
-    cos_theta_[i] = c[i];
-    sin_theta_[i] = s[i];
-  }
-  double w[3][3];
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) w[i][j] = u_[i][j] + c[i] * e1_[i][j] + s[i] * e2_[i][j];
+  store(theta_prev_, t);
+  store(cos_theta_, c);
+  store(sin_theta_, s);
+  Lanes w[3];
+  for (int r = 0; r < 3; ++r) w[r] = load(u_[r]) + c * load(e1_[r]) + s * load(e2_[r]);
+  const Lanes v0[3] = {load(v0_[0]), load(v0_[1]), load(v0_[2])};
 
   // Start: the last pose (re-orthonormalised now and then, before any
   // residual is taken), turned by the predicted increment d = 2 d1 - d0
   // (constant angular acceleration). The prediction turns v_i = R v_i0 of
   // the last pose directly, so the first residual does not wait for R.
+  Lanes v[3];
   if (since_sync_ % kOrthoEvery == 0 || !v_valid_) {
     orthonormalize(R_);
-    for (int i = 0; i < 3; ++i) matvec(R_.data(), v0_[i], v_[i]);
+    turn(R_.data(), v0, v);
+    for (int r = 0; r < 3; ++r) store(v_[r], v[r]);
     v_valid_ = true;
   }
   double d_total[3] = {2.0 * d1_[0] - d0_[0], 2.0 * d1_[1] - d0_[1], 2.0 * d1_[2] - d0_[2]};
-  double R[9], v[3][3];
+  double R[9];
   {
     double m[9];
     rotation_step(d_total, m);
     matmul3(m, R_.data(), R);
-    for (int i = 0; i < 3; ++i) matvec(m, v_[i], v[i]);
+    const Lanes vk[3] = {load(v_[0]), load(v_[1]), load(v_[2])};
+    turn(m, vk, v);
   }
 
   const double tol = opt_.tolerance;
   const int max_fast = std::min(kFastSteps, opt_.max_iterations);
   for (int it = 0;; ++it) {
-    double f[3];
-    for (int i = 0; i < 3; ++i) f[i] = dot3(w[i], v[i]) - ca2_;
-    double res = std::max({std::abs(f[0]), std::abs(f[1]), std::abs(f[2])});
+    Lanes f = w[0] * v[0] + w[1] * v[1] + w[2] * v[2] - ca2_;
+    double res = max3_abs(f);
     if (res <= tol && it == 0) {
       // Converged on the prediction itself: v was turned, not taken from R;
       // measure the residual on R, as on every returned pose.
-      for (int i = 0; i < 3; ++i) {
-        matvec(R, v0_[i], v[i]);
-        f[i] = dot3(w[i], v[i]) - ca2_;
-      }
-      res = std::max({std::abs(f[0]), std::abs(f[1]), std::abs(f[2])});
+      turn(R, v0, v);
+      f = w[0] * v[0] + w[1] * v[1] + w[2] * v[2] - ca2_;
+      res = max3_abs(f);
     }
     if (res <= tol) {
       if (R[8] < -kHandleDownTolerance) return fail(FkError{FkFailure::kHandleDown, res, it});
       Expected<FkSolution, FkError> out{tl::in_place};
       std::copy(R, R + 9, R_.data());
-      std::copy(&v[0][0], &v[0][0] + 9, &v_[0][0]);
+      for (int r = 0; r < 3; ++r) store(v_[r], v[r]);
       for (int j = 0; j < 3; ++j) {
         d0_[j] = d1_[j];
         d1_[j] = d_total[j];
@@ -780,21 +800,25 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
       return out;
     }
     if (!std::isfinite(res) || it >= max_fast) return fallback(theta, it);
-    // Newton step: J_k delta = f with rows r_i = w_i x v_i, by Cramer's rule
-    // (the columns of J_k^-1 are r1 x r2, r2 x r0, r0 x r1 over det).
-    double r0[3], r1[3], r2[3], c12[3], c20[3], c01[3];
-    cross3(w[0], v[0], r0);
-    cross3(w[1], v[1], r1);
-    cross3(w[2], v[2], r2);
-    cross3(r1, r2, c12);
-    const double det = dot3(r0, c12);
+    // Newton step: J_k delta = f with rows r_i = w_i x v_i, by Cramer's rule:
+    // the columns of J_k^-1 are r1 x r2, r2 x r0, r0 x r1 over det, i.e. in
+    // lane i the cross product of the rows of legs i + 1 and i + 2.
+    const Lanes rx = w[1] * v[2] - w[2] * v[1];
+    const Lanes ry = w[2] * v[0] - w[0] * v[2];
+    const Lanes rz = w[0] * v[1] - w[1] * v[0];
+    const Lanes ax = next1(rx), ay = next1(ry), az = next1(rz);
+    const Lanes bx = next2(rx), by = next2(ry), bz = next2(rz);
+    const Lanes cx = ay * bz - az * by;
+    const Lanes cy = az * bx - ax * bz;
+    const Lanes cz = ax * by - ay * bx;
+    const double det = (rx * cx + ry * cy + rz * cz)[0];  // r_i . (r_i+1 x r_i+2), every lane
+    const Lanes n2 = rx * rx + ry * ry + rz * rz;
     // |det| > 1e-12 |r0| |r1| |r2|, compared squared (no square roots on the hot path).
-    if (!(det * det > 1e-24 * dot3(r0, r0) * dot3(r1, r1) * dot3(r2, r2))) return fallback(theta, it);
-    cross3(r2, r0, c20);
-    cross3(r0, r1, c01);
+    if (!(det * det > 1e-24 * n2[0] * n2[1] * n2[2])) return fallback(theta, it);
     const double inv = 1.0 / det;
-    double delta[3];
-    for (int j = 0; j < 3; ++j) delta[j] = (c12[j] * f[0] + c20[j] * f[1] + c01[j] * f[2]) * inv;
+    const Lanes px = cx * f, py = cy * f, pz = cz * f;  // lane 3 is 0 in c
+    double delta[3] = {(px[0] + px[1] + px[2]) * inv, (py[0] + py[1] + py[2]) * inv,
+                       (pz[0] + pz[1] + pz[2]) * inv};
     double m[9];
     if (std::max({std::abs(delta[0]), std::abs(delta[1]), std::abs(delta[2])}) < 1e-4)
       rotation_step_small(delta, m);
@@ -804,7 +828,7 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
     matmul3(m, R, Rn);
     std::copy(Rn, Rn + 9, R);
     // The next residual is measured on R itself: v from R, not turned.
-    for (int i = 0; i < 3; ++i) matvec(R, v0_[i], v[i]);
+    turn(R, v0, v);
     for (int j = 0; j < 3; ++j) d_total[j] += delta[j];
   }
 }

@@ -218,21 +218,23 @@ class SpindleFkTracker {
 
   const SpindleKinematics* kin_;
   FkOptions opt_;
-  // Geometry in the layout the hot path reads (leg-major, scaled once here).
-  double u_[3][3] = {};   // cos(alpha1) u_i
-  double e1_[3][3] = {};  // sin(alpha1) e1_i
-  double e2_[3][3] = {};  // sin(alpha1) e2_i
-  double v0_[3][3] = {};  // v_i0
+  // Geometry in the layout the hot path reads, scaled once here: [component][leg],
+  // the three legs side by side in lanes 0..2 (lane 3 zero) so that one
+  // 4-wide operation serves all legs.
+  double u_[3][4] = {};   // cos(alpha1) u_i
+  double e1_[3][4] = {};  // sin(alpha1) e1_i
+  double e2_[3][4] = {};  // sin(alpha1) e2_i
+  double v0_[3][4] = {};  // v_i0
   double ca2_ = 0.0;
-  // Per-loop state.
+  // Per-loop state (same lane layout).
   Mat3 R_ = Mat3::Identity();
-  double v_[3][3] = {};  // v_i = R_ v_i0, as measured with R_'s last residual
+  double v_[3][4] = {};  // v_i = R_ v_i0, as measured with R_'s last residual
   bool v_valid_ = false;
   double d1_[3] = {};  // last increment of R (rotation R_k R_{k-1}^T, sine-scaled axis vector)
   double d0_[3] = {};  // and the one before
-  double theta_prev_[3] = {};
-  double cos_theta_[3] = {1.0, 1.0, 1.0};
-  double sin_theta_[3] = {};
+  double theta_prev_[4] = {};
+  double cos_theta_[4] = {1.0, 1.0, 1.0, 1.0};
+  double sin_theta_[4] = {};
   double phi_ = 0.0, cos_phi_ = 1.0, sin_phi_ = 0.0;  // (cos_phi_, sin_phi_) up to a positive factor
   unsigned since_sync_ = 0;
   bool trig_valid_ = false;
