@@ -753,20 +753,23 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
   // residual is taken), turned by the predicted increment d = 2 d1 - d0
   // (constant angular acceleration). The prediction turns v_i = R v_i0 of
   // the last pose directly, so the first residual does not wait for R.
-  Lanes v[3];
+  // Nothing of the state changes before a pose is accepted: a failure
+  // leaves the last good rotation exactly as it was.
+  Mat3 Rk = R_;
+  Lanes vk[3];
   if (since_sync_ % kOrthoEvery == 0 || !v_valid_) {
-    orthonormalize(R_);
-    turn(R_.data(), v0, v);
-    for (int r = 0; r < 3; ++r) store(v_[r], v[r]);
-    v_valid_ = true;
+    orthonormalize(Rk);
+    turn(Rk.data(), v0, vk);
+  } else {
+    for (int r = 0; r < 3; ++r) vk[r] = load(v_[r]);
   }
   double d_total[3] = {2.0 * d1_[0] - d0_[0], 2.0 * d1_[1] - d0_[1], 2.0 * d1_[2] - d0_[2]};
   double R[9];
+  Lanes v[3];
   {
     double m[9];
     rotation_step(d_total, m);
-    matmul3(m, R_.data(), R);
-    const Lanes vk[3] = {load(v_[0]), load(v_[1]), load(v_[2])};
+    matmul3(m, Rk.data(), R);
     turn(m, vk, v);
   }
 
@@ -783,10 +786,13 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
       res = max3_abs(f);
     }
     if (res <= tol) {
-      if (R[8] < -kHandleDownTolerance) return fail(FkError{FkFailure::kHandleDown, res, it});
+      // Z' below the base plane: another assembly mode, reachable only by a
+      // jump in the input; the damped solve from the last pose decides.
+      if (R[8] < -kHandleDownTolerance) return fallback(theta, it);
       Expected<FkSolution, FkError> out{tl::in_place};
       std::copy(R, R + 9, R_.data());
       for (int r = 0; r < 3; ++r) store(v_[r], v[r]);
+      v_valid_ = true;
       for (int j = 0; j < 3; ++j) {
         d0_[j] = d1_[j];
         d1_[j] = d_total[j];

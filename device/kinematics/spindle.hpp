@@ -197,11 +197,13 @@ class SpindleKinematics {
 // angles and the output angle phi are updated incrementally from the
 // previous cycle (series exact to rounding below 1e-2 rad per cycle,
 // re-synchronised exactly every 1024 cycles and after any larger step).
-// When the fast path does not converge within kFastSteps Newton steps, or
-// meets a singular J_k, it falls back to SpindleKinematics::forward (damped
-// Newton) from the last accepted rotation; iterations count both. Never
+// When the fast path does not converge within kFastSteps Newton steps,
+// meets a singular J_k, or lands on a mode with Z' below the base plane, it
+// falls back to SpindleKinematics::forward (damped Newton) from the last
+// accepted rotation; iterations count both. After a failure the caller
+// re-initialises (forward_cold, then reset), as after a jump in the input. Never
 // returns an unconverged pose as good: failures carry the residual and the
-// iteration count. After a failure the tracker keeps its last good rotation.
+// iteration count. A failure leaves the last good rotation in place.
 // Allocation-free, no locks, no exceptions; one tracker per control loop.
 class SpindleFkTracker {
  public:

@@ -8,6 +8,7 @@
 // each target against its baseline.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -24,6 +25,10 @@ namespace {
 using namespace rehab::kin;
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 constexpr int kPoses = 10000;
+
+// With --benchmark_repetitions: the least disturbed repetition, beside
+// Google Benchmark's mean, median and stddev.
+double min_of(const std::vector<double>& v) { return v.empty() ? 0.0 : *std::min_element(v.begin(), v.end()); }
 
 // A 10 s ADL-like motion sampled at 1 kHz: tilt up to 40 deg while the
 // handle axis circles twice and the handle turns +-60 deg.
@@ -86,7 +91,7 @@ void BM_SpindleFkWarmTracker(benchmark::State& st) {
   }
   st.counters["newton_steps"] = benchmark::Counter(iters, benchmark::Counter::kAvgIterations);
 }
-BENCHMARK(BM_SpindleFkWarmTracker);
+BENCHMARK(BM_SpindleFkWarmTracker)->ComputeStatistics("min", min_of);
 
 // Plain Newton: forward() seeded with the previous rotation, no predictor.
 void BM_SpindleFkPlainNewton(benchmark::State& st) {
@@ -105,7 +110,7 @@ void BM_SpindleFkPlainNewton(benchmark::State& st) {
     }
   }
 }
-BENCHMARK(BM_SpindleFkPlainNewton);
+BENCHMARK(BM_SpindleFkPlainNewton)->ComputeStatistics("min", min_of);
 
 // Baseline: hybrd1 on f(x, y, phi) = w_i . v_i - cos(alpha2).
 struct PoseFunctor {
@@ -152,7 +157,7 @@ void BM_SpindleFkHybrd1Baseline(benchmark::State& st) {
   }
   st.counters["restarted"] = benchmark::Counter(worse, benchmark::Counter::kAvgIterations);
 }
-BENCHMARK(BM_SpindleFkHybrd1Baseline);
+BENCHMARK(BM_SpindleFkHybrd1Baseline)->ComputeStatistics("min", min_of);
 
 void BM_SpindleFkColdStart(benchmark::State& st) {
   const SpindleKinematics k;
@@ -190,12 +195,14 @@ void BM_SpindleWorkspace6840(benchmark::State& st) {
 }
 BENCHMARK(BM_SpindleWorkspace6840)->Unit(benchmark::kMillisecond);
 
-// Keeps every run's real time per iteration for the comparison table.
+// Keeps every run's CPU time per iteration for the comparison table, under
+// its full name (with --benchmark_repetitions: "BM_x_median", "BM_x_min", ...).
 class Collector : public benchmark::ConsoleReporter {
  public:
   std::map<std::string, double> ns;
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& r : runs) {
+      if (r.aggregate_unit == benchmark::StatisticUnit::kPercentage) continue;  // cv
       const double mult = r.time_unit == benchmark::kMillisecond ? 1e6
                           : r.time_unit == benchmark::kMicrosecond ? 1e3 : 1.0;
       // CPU time: on a shared machine wall time includes preemption.
@@ -211,19 +218,32 @@ int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   Collector rep;
   benchmark::RunSpecifiedBenchmarks(&rep);
-  const auto get = [&](const char* n) { return rep.ns.count(n) ? rep.ns[n] : 0.0; };
-  const double hy = get("BM_SpindleFkHybrd1Baseline");
-  const double tr = get("BM_SpindleFkWarmTracker");
-  const double nw = get("BM_SpindleFkPlainNewton");
-  std::printf("\n== targets against the baseline of this run ==\n");
-  if (hy > 0 && tr > 0)
-    std::printf("FK warm (tracker)   %8.1f ns  vs hybrd1 %8.1f ns: %5.1fx faster (target 50x)\n", tr, hy, hy / tr);
-  if (hy > 0 && nw > 0)
-    std::printf("FK plain Newton     %8.1f ns  vs hybrd1 %8.1f ns: %5.1fx faster\n", nw, hy, hy / nw);
-  if (get("BM_SpindleIK") > 0)
-    std::printf("IK, all three legs  %8.1f ns  (target < 500 ns)\n", get("BM_SpindleIK"));
-  if (get("BM_SpindleWorkspace6840") > 0)
-    std::printf("workspace 6840 pts  %8.2f ms  (target < 20 ms)\n", get("BM_SpindleWorkspace6840") / 1e6);
+  // One run: the plain names; with repetitions: the median (and the min,
+  // the least disturbed repetition on a shared machine) of each.
+  const auto get = [&](const std::string& n, const char* stat) {
+    if (const auto it = rep.ns.find(n + "_" + stat); it != rep.ns.end()) return it->second;
+    const auto it = rep.ns.find(n);
+    return it != rep.ns.end() ? it->second : 0.0;
+  };
+  const bool repeated = rep.ns.count("BM_SpindleFkHybrd1Baseline_median") > 0;
+  std::printf("\n== targets against the baseline of this run (CPU time%s) ==\n",
+              repeated ? "; median of the repetitions, [min]" : "");
+  for (const char* stat : {"median", "min"}) {
+    if (std::string(stat) == "min" && !repeated) break;
+    const double hy = get("BM_SpindleFkHybrd1Baseline", stat);
+    const double tr = get("BM_SpindleFkWarmTracker", stat);
+    const double nw = get("BM_SpindleFkPlainNewton", stat);
+    const char* tag = std::string(stat) == "min" ? " [min]" : "";
+    if (hy > 0 && tr > 0)
+      std::printf("FK warm (tracker)   %8.1f ns  vs hybrd1 %8.1f ns: %5.1fx faster (target 50x)%s\n", tr, hy,
+                  hy / tr, tag);
+    if (hy > 0 && nw > 0)
+      std::printf("FK plain Newton     %8.1f ns  vs hybrd1 %8.1f ns: %5.1fx faster%s\n", nw, hy, hy / nw, tag);
+  }
+  if (get("BM_SpindleIK", "median") > 0)
+    std::printf("IK, all three legs  %8.1f ns  (target < 500 ns)\n", get("BM_SpindleIK", "median"));
+  if (get("BM_SpindleWorkspace6840", "median") > 0)
+    std::printf("workspace 6840 pts  %8.2f ms  (target < 20 ms)\n", get("BM_SpindleWorkspace6840", "median") / 1e6);
   benchmark::Shutdown();
   return 0;
 }

@@ -5,7 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
+#include <vector>
 
 #include <Eigen/Geometry>
 
@@ -246,6 +248,153 @@ TEST(SpindleFk, TrackerFollowsTrajectory) {
     max_it = std::max(max_it, fk->iterations);
   }
   EXPECT_LE(max_it, 3);
+}
+
+// The benchmark's path (10 s at 1 kHz, tilt to 40 deg, the axis circling
+// twice, phi +-60 deg) and its motor angles.
+struct Path {
+  std::vector<SpindlePose> pose;
+  std::vector<JointAngles> theta;
+};
+Path adl_path(const SpindleKinematics& k, int n) {
+  Path p;
+  JointAngles seed = JointAngles::Zero();
+  for (int i = 0; i < n; ++i) {
+    const double t = i / static_cast<double>(n);
+    const SpindlePose q = grid_pose(40.0 * std::sin(kPi * t), 720.0 * t, 60.0 * std::sin(6.0 * kPi * t));
+    const auto th = k.inverse(q, seed);
+    if (!th) break;
+    seed = *th;
+    p.pose.push_back(q);
+    p.theta.push_back(*th);
+  }
+  return p;
+}
+
+double orthonormality_error(const Mat3& R) { return (R.transpose() * R - Mat3::Identity()).cwiseAbs().maxCoeff(); }
+
+// What the fast path returns is what an independent solve returns: the pose
+// the motor angles came from, a rotation on SO(3), a residual that a fresh
+// evaluation (libm trigonometry, Eigen products) confirms, and every 50th
+// step the cold start (all assembly modes) agrees.
+TEST(SpindleFk, TrackerAgreesWithIndependentSolvesAlongPath) {
+  const SpindleKinematics k;
+  const Path path = adl_path(k, 10000);
+  ASSERT_EQ(path.theta.size(), 10000u);
+  SpindleFkTracker tr(k);
+  tr.reset(rotation_from_pose(path.pose[0]));
+  int steps = 0;
+  for (std::size_t i = 0; i < path.theta.size(); ++i) {
+    const auto fk = tr.update(path.theta[i]);
+    ASSERT_TRUE(fk) << describe(fk.error()) << " at step " << i;
+    ASSERT_LE(fk->residual, 1e-12) << i;
+    const double recomputed = k.residuals(path.theta[i], fk->rotation).cwiseAbs().maxCoeff();
+    ASSERT_LE(recomputed, 1e-12) << i;
+    ASSERT_NEAR(fk->residual, recomputed, 1e-14) << i;
+    ASSERT_LT(pose_error(fk->pose, path.pose[i]), 1e-10) << i;
+    ASSERT_LT(orthonormality_error(fk->rotation), 1e-14) << i;
+    // The pose is the rotation's (x, y from Z', phi by the conventions).
+    ASSERT_LT(pose_error(fk->pose, pose_from_rotation(fk->rotation)), 1e-13) << i;
+    ASSERT_TRUE(fk->rotation.isApprox(tr.rotation(), 0.0)) << i;
+    steps += fk->iterations;
+    if (i % 50 == 0) {
+      const auto cold = k.forward_cold(path.theta[i], path.pose[i]);
+      ASSERT_TRUE(cold) << i;
+      EXPECT_LT(rotation_distance(cold->rotation, fk->rotation), 1e-10) << i;
+    }
+  }
+  // One Newton step per cycle (a few more at the start, where the predictor has no history).
+  EXPECT_LE(steps, 10050);
+}
+
+// A jump in the motor angles (a dropped sample, a resumed stream): the
+// predictor is wrong, so the solve takes more steps or falls back to damped
+// Newton; what it returns is the pose of the new angles or an error, never
+// a wrong pose, and smooth tracking resumes after it.
+TEST(SpindleFk, TrackerJumpIsSolvedOrRefused) {
+  const SpindleKinematics k;
+  const Path path = adl_path(k, 2000);
+  ASSERT_EQ(path.theta.size(), 2000u);
+  for (const std::size_t jump : {std::size_t{20}, std::size_t{100}, std::size_t{400}, std::size_t{900}}) {
+    SpindleFkTracker tr(k);
+    tr.reset(rotation_from_pose(path.pose[0]));
+    for (std::size_t i = 0; i < 500; ++i) ASSERT_TRUE(tr.update(path.theta[i]));
+    // Skip `jump` samples at once.
+    const std::size_t j = 500 + jump;
+    const auto fk = tr.update(path.theta[j]);
+    if (fk) {
+      EXPECT_LE(fk->residual, 1e-12);
+      EXPECT_LE(k.residuals(path.theta[j], fk->rotation).cwiseAbs().maxCoeff(), 1e-12);
+      EXPECT_LT(pose_error(fk->pose, path.pose[j]), 1e-9) << "jump of " << jump << " samples";
+      EXPECT_GT(fk->iterations, 1) << "a jump cannot be solved by the predictor's single step";
+    } else {
+      // Refused: not converged (residual above tolerance) or only a mode
+      // with the handle down found. The caller re-initialises, as the
+      // control loop and rehab-kin do.
+      const FkError& e = fk.error();
+      EXPECT_TRUE(e.reason == FkFailure::kHandleDown || e.reason == FkFailure::kNotConverged ||
+                  e.reason == FkFailure::kSingular) << describe(e);
+      if (e.reason == FkFailure::kNotConverged) {
+        EXPECT_GT(e.residual, 1e-12);
+      }
+      // Seeded near the true pose: after a jump several modes have Z' up,
+      // and which one the device is in is for the caller to know.
+      const auto cold = k.forward_cold(path.theta[j], path.pose[j]);
+      ASSERT_TRUE(cold);
+      EXPECT_LT(pose_error(cold->pose, path.pose[j]), 1e-9);
+      tr.reset(cold->rotation);
+    }
+    for (std::size_t i = j + 1; i < j + 50; ++i) {
+      const auto next = tr.update(path.theta[i]);
+      ASSERT_TRUE(next) << describe(next.error());
+      EXPECT_LT(pose_error(next->pose, path.pose[i]), 1e-10);
+    }
+  }
+}
+
+// The fast path's steps exhausted: the damped fallback is taken, and when
+// it runs out of iterations too, the result is an error with the residual and
+// the steps taken, not a pose; the tracker keeps its last good rotation.
+TEST(SpindleFk, TrackerReportsUnconvergedAsError) {
+  const SpindleKinematics k;
+  const Path path = adl_path(k, 2000);
+  FkOptions three;
+  three.max_iterations = 3;  // enough for tracking (the first cycles, without history, take up to 3)
+  SpindleFkTracker tr(k, three);
+  tr.reset(rotation_from_pose(path.pose[0]));
+  for (std::size_t i = 0; i < 300; ++i) ASSERT_TRUE(tr.update(path.theta[i])) << i;
+  const Mat3 before = tr.rotation();
+  const auto fk = tr.update(path.theta[500]);  // 200 samples ahead: needs ~6 damped steps
+  ASSERT_FALSE(fk);
+  EXPECT_EQ(fk.error().reason, FkFailure::kNotConverged);
+  EXPECT_GT(fk.error().residual, 1e-12);
+  EXPECT_EQ(fk.error().iterations, 6);  // the fast steps and the fallback's
+  EXPECT_TRUE(tr.rotation().isApprox(before, 0.0));
+  // Non-finite input: refused, state kept.
+  JointAngles bad = path.theta[300];
+  bad[1] = std::numeric_limits<double>::quiet_NaN();
+  const auto nan = tr.update(bad);
+  ASSERT_FALSE(nan);
+  EXPECT_EQ(nan.error().reason, FkFailure::kNotFinite);
+  EXPECT_TRUE(tr.rotation().isApprox(before, 0.0));
+}
+
+// Motion too fast for the incremental trigonometry (> 1e-2 rad per cycle)
+// and a long run (re-synchronisations, re-orthonormalisations): still exact.
+TEST(SpindleFk, TrackerFastMotionAndLongRun) {
+  const SpindleKinematics k;
+  const Path coarse = adl_path(k, 400);  // 25x the benchmark's speed: ~0.06 rad per cycle
+  SpindleFkTracker tr(k);
+  tr.reset(rotation_from_pose(coarse.pose[0]));
+  for (int lap = 0; lap < 10; ++lap) {
+    for (std::size_t i = 0; i < coarse.theta.size(); ++i) {
+      const auto fk = tr.update(coarse.theta[i]);
+      ASSERT_TRUE(fk) << describe(fk.error()) << " at " << i;
+      ASSERT_LE(k.residuals(coarse.theta[i], fk->rotation).cwiseAbs().maxCoeff(), 1e-12);
+      ASSERT_LT(pose_error(fk->pose, coarse.pose[i]), 1e-10) << i;
+      ASSERT_LT(orthonormality_error(fk->rotation), 1e-14);
+    }
+  }
 }
 
 TEST(SpindleJacobian, MatchesFiniteDifferences) {
