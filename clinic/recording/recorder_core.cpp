@@ -111,6 +111,29 @@ void RecorderCore::leading_gap(Session& s, const SessionKey& key) {
              s.first_sample_utc_ns);
 }
 
+// Only when nothing after the session's last published sample arrived: if
+// the device's stream went past it, a loss showed as a jump and is recorded.
+bool RecorderCore::needs_trailing_gap(const Session& s, const std::string& device_id) const {
+  if (s.end_sequence == 0) return false;
+  auto it = devices_.find(device_id);
+  return it != devices_.end() && it->second.gaps.has_last() && it->second.gaps.last() < s.end_sequence;
+}
+
+// Counted from the device's last received number (the START anchor when the
+// whole session was lost) to the session's last published one.
+void RecorderCore::trailing_gap(Session& s, const SessionKey& key) {
+  s.trailed = true;
+  if (!needs_trailing_gap(s, key.device_id)) return;
+  Device& dev = device(key.device_id);
+  const std::uint64_t first = dev.gaps.last() + 1;
+  const std::int64_t before = s.last_sample_utc_ns != 0 ? s.last_sample_utc_ns : s.start_utc_ns;
+  record_gap(key.device_id, &s, key.session_id, first, s.end_sequence - first + 1, before, s.record.ended_utc_ns);
+  // The stream continues after the session: its next sample must not count
+  // the same numbers again. Soft: a sample of the session still arriving
+  // later is taken as a first sample, not as a counter reset.
+  dev.gaps.anchor(s.end_sequence);
+}
+
 void RecorderCore::on_sample(const StateSample& s) {
   ++counters_.samples_in;
   const std::string device_id = s.device_id.str();
@@ -145,6 +168,8 @@ void RecorderCore::on_sample(const StateSample& s) {
                  std::to_string(s.sequence) + ") without ending this session";
       ++counters_.sessions_abandoned;
       on_event(e);  // sessions_ is a std::map: ss stays valid
+      // Its end is the old numbering's: no trailing gap against the new one.
+      if (auto it = sessions_.find({device_id, e.session_id}); it != sessions_.end()) it->second.end_sequence = 0;
     }
     note(ss ? key : SessionKey{device_id, ""}, EventKind::kRecorderSequenceReset, s.t_utc_ns, s.sequence,
          "device sequence number went back from " + std::to_string(previous) + " to " + std::to_string(s.sequence));
@@ -172,6 +197,7 @@ void RecorderCore::on_sample(const StateSample& s) {
   }
   ++r.samples_recorded;
   r.last_sequence = s.sequence;
+  ss->last_sample_utc_ns = s.t_utc_ns;
   ss->dirty = true;
   if (!ss->known_blocks.count(s.block_index)) block(*ss, s.block_index, s.t_utc_ns, s.mode);
   batch_.samples.push_back(s);
@@ -237,6 +263,7 @@ void RecorderCore::on_event(const SessionEventRecord& e) {
       r.ended_utc_ns = e.t_utc_ns;
       r.end_reason = e.kind == EventKind::kStop ? EndReason::kStopped : EndReason::kAborted;
       s->ended = true;
+      if (e.state_sequence != 0) s->end_sequence = e.state_sequence;
       if (dev.session_id == e.session_id) dev.session_id.clear();
       break;
     default:
@@ -261,6 +288,11 @@ const WriteBatch& RecorderCore::prepare_batch() {
   batch_.sessions.clear();
   batch_.blocks.clear();
   batch_.device_progress.clear();
+  // Sessions closing with this batch: their trailing gap, computed now so
+  // that late samples which arrived since still count as received.
+  for (auto& [key, s] : sessions_) {
+    if (s.closing && !s.trailed) trailing_gap(s, key);
+  }
   for (auto& [key, s] : sessions_) {
     if (!s.dirty) continue;
     batch_.sessions.push_back(s.record);
@@ -278,7 +310,11 @@ std::vector<SummaryJob> RecorderCore::batch_written(std::int64_t now_mono_ns) {
   for (auto it = sessions_.begin(); it != sessions_.end();) {
     Session& s = it->second;
     if (s.ended && s.ended_seen_mono_ns < 0) s.ended_seen_mono_ns = now_mono_ns;
-    const bool forget = s.ended && now_mono_ns - s.ended_seen_mono_ns >= grace_ns_;
+    const bool due = s.ended && now_mono_ns - s.ended_seen_mono_ns >= grace_ns_;
+    // A session whose last samples have not arrived is kept for one more
+    // batch, which carries its trailing gap and its final counters.
+    const bool forget = s.trailed || (due && !needs_trailing_gap(s, it->first.device_id));
+    if (due && !forget) s.closing = true;
     if (forget) {
       jobs.push_back({it->first, true});
     } else if (s.block_closed) {

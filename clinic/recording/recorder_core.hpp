@@ -101,6 +101,15 @@ class RecorderCore {
     bool first_unanchored = false;
     std::int64_t start_utc_ns = 0;
     std::int64_t first_sample_utc_ns = 0;
+    // Trailing-gap check: the STOP / ABORT event's state sequence (the last
+    // sample the device published in the session; 0: not known). Samples
+    // after the last one received are lost with nothing behind them to show
+    // a jump, so they are recorded as a gap when the session is closed
+    // (after the late-sample grace), never left silent.
+    std::uint64_t end_sequence = 0;
+    std::int64_t last_sample_utc_ns = 0;
+    bool closing = false;   // grace over with its tail missing: closes with the next batch
+    bool trailed = false;   // that batch's trailing gap is recorded (once, also when it is retried)
   };
   struct Device {
     GapDetector gaps;
@@ -117,6 +126,8 @@ class RecorderCore {
   void record_gap(const std::string& device_id, Session* ss, const std::string& session_id, std::uint64_t first_missing,
                   std::uint64_t count, std::int64_t before_utc_ns, std::int64_t after_utc_ns);
   void leading_gap(Session& s, const SessionKey& key);
+  bool needs_trailing_gap(const Session& s, const std::string& device_id) const;
+  void trailing_gap(Session& s, const SessionKey& key);
 
   SessionStore& store_;
   std::int64_t grace_ns_ = 0;

@@ -291,7 +291,7 @@ TEST(RecorderCore, SamplesBeforeStartAndAfterStop) {
   // The state topic is faster than the event topic: samples come first.
   for (std::uint64_t i = 10; i < 20; ++i) core.on_sample(sample("d1", "S1", i));
   core.on_event(event("d1", "S1", EventKind::kStart, 12));
-  core.on_event(event("d1", "S1", EventKind::kStop, 20));
+  core.on_event(event("d1", "S1", EventKind::kStop, 19));  // its last sample: 19
   commit(core, *store);
   // Late samples of the closed session are not stored under it.
   for (std::uint64_t i = 20; i < 25; ++i) core.on_sample(sample("d1", "S1", i));
@@ -357,4 +357,96 @@ TEST(RecorderCore, LateSamplesOfAnEndedSessionAreKeptWithinTheGrace) {
   EXPECT_EQ(r.end_reason, EndReason::kStopped);
   EXPECT_EQ(core.counters().samples_idle, 10u);
   EXPECT_EQ(core.open_sessions(), 0u);
+}
+
+// Samples lost after a session's last received one have nothing behind them
+// to show a jump: the STOP event's state sequence (the device's last sample
+// in the session) closes them as a gap when the session closes.
+TEST(RecorderCore, LossAfterTheLastReceivedSampleIsAGapWhenTheSessionCloses) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  core.on_event(event("d1", "S1", EventKind::kStart, 10));
+  for (std::uint64_t i = 11; i <= 90; ++i) core.on_sample(sample("d1", "S1", i));
+  core.on_event(event("d1", "S1", EventKind::kStop, 100));  // 91..100 never arrive
+  ASSERT_TRUE(store->write(core.prepare_batch()));
+  EXPECT_TRUE(core.batch_written().empty()) << "kept one more batch for its trailing gap";
+  ASSERT_TRUE(store->write(core.prepare_batch()));  // carries the trailing gap
+  auto jobs = core.batch_written();
+  ASSERT_EQ(jobs.size(), 1u);
+  EXPECT_TRUE(jobs[0].session_ended);
+  auto gaps = store->gaps({"d1", "S1"});
+  ASSERT_TRUE(gaps);
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ((*gaps)[0].first_missing, 91u);
+  EXPECT_EQ((*gaps)[0].count, 10u);
+  EXPECT_EQ((*gaps)[0].before_utc_ns, sample("", "", 90).t_utc_ns);
+  auto s = (*store->session({"d1", "S1"}))->record;
+  EXPECT_EQ(s.samples_recorded, 80u);
+  EXPECT_EQ(s.samples_lost, 10u);
+  EXPECT_EQ(s.gaps, 1u);
+  EXPECT_EQ(core.open_sessions(), 0u);
+  // The device's idle stream continues after the session: no second gap for 91..100.
+  for (std::uint64_t i = 101; i <= 110; ++i) core.on_sample(sample("d1", "", i));
+  commit(core, *store);
+  EXPECT_EQ(core.counters().gaps, 1u);
+  EXPECT_EQ(core.counters().samples_lost, 10u);
+  EXPECT_EQ(core.counters().sequence_resets, 0u);
+}
+
+TEST(RecorderCore, ASessionWhoseEverySampleWasLostIsOneGap) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  core.on_event(event("d1", "S1", EventKind::kStart, 10));
+  core.on_event(event("d1", "S1", EventKind::kStop, 50));
+  commit(core, *store);
+  commit(core, *store);
+  auto gaps = store->gaps({"d1", "S1"});
+  ASSERT_TRUE(gaps);
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ((*gaps)[0].first_missing, 11u);
+  EXPECT_EQ((*gaps)[0].count, 40u);
+  EXPECT_EQ((*store->session({"d1", "S1"}))->record.samples_lost, 40u);
+}
+
+// A late sample that arrives while the session waits for its tail is
+// stored, and not counted as lost as well.
+TEST(RecorderCore, ALateTailSampleIsStoredNotCountedLost) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  core.on_event(event("d1", "S1", EventKind::kStart, 10));
+  for (std::uint64_t i = 11; i <= 95; ++i) core.on_sample(sample("d1", "S1", i));
+  core.on_event(event("d1", "S1", EventKind::kStop, 100));
+  commit(core, *store);
+  for (std::uint64_t i = 96; i <= 98; ++i) core.on_sample(sample("d1", "S1", i));  // 99, 100 never arrive
+  commit(core, *store);
+  auto gaps = store->gaps({"d1", "S1"});
+  ASSERT_TRUE(gaps);
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ((*gaps)[0].first_missing, 99u);
+  EXPECT_EQ((*gaps)[0].count, 2u);
+  auto s = (*store->session({"d1", "S1"}))->record;
+  EXPECT_EQ(s.samples_recorded, 88u);
+  EXPECT_EQ(s.samples_lost, 2u);
+  EXPECT_EQ(core.open_sessions(), 0u);
+}
+
+TEST(RecorderCore, NoTrailingGapWhenTheStreamWentPastTheEnd) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store, /*late_sample_grace_ns=*/1'000'000'000);
+  core.on_event(event("d1", "S1", EventKind::kStart, 10));
+  for (std::uint64_t i = 11; i <= 100; ++i) core.on_sample(sample("d1", "S1", i));
+  core.on_event(event("d1", "S1", EventKind::kStop, 100));
+  for (std::uint64_t i = 101; i <= 120; ++i) core.on_sample(sample("d1", "", i));  // idle, after the end
+  ASSERT_TRUE(store->write(core.prepare_batch()));
+  EXPECT_TRUE(core.batch_written(0).empty());
+  ASSERT_TRUE(store->write(core.prepare_batch()));
+  auto jobs = core.batch_written(1'000'000'000);  // grace over: closed at once (nothing missing at its end)
+  ASSERT_EQ(jobs.size(), 1u);
+  EXPECT_TRUE(jobs[0].session_ended);
+  EXPECT_EQ(core.counters().gaps, 0u);
+  EXPECT_EQ((*store->session({"d1", "S1"}))->record.samples_lost, 0u);
 }
