@@ -555,7 +555,8 @@ inline double small_atan(double t) {
   return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 / 7.0)));
 }
 
-// The hot path is written in plain scalars on local arrays: on 3-vectors
+// The hot path works on local arrays, in plain scalars for the 3x3 products
+// and in lanes (below) for what the three legs do alike: on 3-vectors
 // Eigen's SSE2 kernels spend more instructions shuffling than computing,
 // and locals cannot alias the tracker's state (no reloads after stores).
 inline void cross3(const double* a, const double* b, double* out) {
@@ -602,7 +603,7 @@ inline void rotation_step(double* d, double* m) {
 }
 // Newton's correction is tiny once the predictor has done its work
 // (|d| ~ 1e-8 here): with b = 1/2, M = I + D + D^2 / 2 is off SO(3) by
-// |d|^4 / 4 < 2.5e-17 for |d| < 1e-4, below rounding, and its diagonal
+// |d|^4 / 4 < 1.5e-17 for |d_j| < 5e-5, below rounding, and its diagonal
 // 1 - (|d|^2 - d_j^2) / 2 needs no |d|^2 first (a shorter dependency chain
 // on the loop's critical path).
 inline void rotation_step_small(const double* d, double* m) {
@@ -826,7 +827,7 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
     double delta[3] = {(px[0] + px[1] + px[2]) * inv, (py[0] + py[1] + py[2]) * inv,
                        (pz[0] + pz[1] + pz[2]) * inv};
     double m[9];
-    if (std::max({std::abs(delta[0]), std::abs(delta[1]), std::abs(delta[2])}) < 1e-4)
+    if (std::max({std::abs(delta[0]), std::abs(delta[1]), std::abs(delta[2])}) < 5e-5)
       rotation_step_small(delta, m);
     else
       rotation_step(delta, m);
