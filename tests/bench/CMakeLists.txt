@@ -5,7 +5,7 @@ rehab_benchmark(bench_recorder SOURCES bench_recorder.cpp LIBS rehab::recording 
 rehab_benchmark(bench_device SOURCES bench_device.cpp LIBS rehab::device_service)
 rehab_benchmark(bench_calibration SOURCES bench_calibration.cpp LIBS rehab::calibration)
 # DDS ingestion into rehab-recorder (run inside deploy/netns-exec: tests/bench/run_bench_recorder_ingest.sh).
-rehab_benchmark(bench_recorder_ingest SOURCES bench_recorder_ingest.cpp LIBS rehab::recording rehab::dds SQLite::SQLite3)
+rehab_benchmark(bench_recorder_ingest SOURCES bench_recorder_ingest.cpp LIBS rehab::recording rehab::dds rehab::state_batcher SQLite::SQLite3)
 if(TARGET bench_recorder_ingest AND TARGET rehab-recorder)
   add_dependencies(bench_recorder_ingest rehab-recorder)
 endif()

@@ -1,10 +1,19 @@
-// bench_recorder_ingest: N simulated devices publishing full DeviceState at
+// bench_recorder_ingest: N simulated devices publishing their full state at
 // 1 kHz over DDS into one rehab-recorder process (issue 6, "Performance").
 // DDS code: run only inside deploy/netns-exec (tests/bench/run_bench_recorder_ingest.sh).
 //
 //   bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]
-//                         [--recorder PATH] [--dir DIR] [--baseline-rows N] [--keep]
-//                         [--settle-s 3] [--require-zero-loss]
+//                         [--batch 10] [--recorder PATH] [--dir DIR] [--baseline-rows N]
+//                         [--keep] [--settle-s 3] [--require-zero-loss]
+//
+// --batch N (2..16, default 10): each device publishes DeviceStateBatch
+// messages of N samples on rehab/device_state_batch through the device
+// service's own StateBatcher (services/device/state_batcher.hpp), as
+// rehab-device does; the recorder reads that topic. --batch 1: the old
+// per-sample path, one DeviceState per sample on rehab/device_state, and the
+// recorder runs with --per-sample-state. (A real device publishes both
+// topics; the simulated ones publish only what the recorder reads, so the
+// generator's CPU on these 2 shared cores stays as small as it can.)
 //
 // 1. Baseline (the storage ceiling): the same state_samples rows, from memory,
 //    into a database created by SqliteStore (same schema, WAL,
@@ -53,7 +62,9 @@
 #include "clinic/recording/sqlite_store.hpp"
 #include "devicePubSubTypes.h"
 #include "services/dds/dds.hpp"
+#include "services/device/state_batcher.hpp"
 #include "sessionPubSubTypes.h"
+#include "state_batchPubSubTypes.h"
 
 using namespace rehab;
 using clk = std::chrono::steady_clock;
@@ -140,6 +151,31 @@ void fill_state(msg::DeviceState& s, std::uint64_t seq, int device) {
   s.loop_period_error_ns(1000);
 }
 
+// The same state as the controller hands it to the publisher thread (batch mode).
+void fill_sample(control::StateSample& c, const msg::DeviceState& s) {
+  c.sequence_number = s.sequence_number();
+  c.cycle = s.cycle();
+  c.stamp_utc_ns = s.timestamp().utc_ns();
+  c.stamp_mono_ns = s.timestamp().mono_ns();
+  c.joint_position_si = s.joint_position_si();
+  c.joint_velocity_si = s.joint_velocity_si();
+  c.joint_effort_si = s.joint_effort_si();
+  c.joint_reference_si = s.joint_reference_si();
+  c.pose_x = s.pose_x();
+  c.pose_y = s.pose_y();
+  c.pose_phi_rad = s.pose_phi_rad();
+  c.angular_velocity_rad_s = s.angular_velocity_rad_s();
+  c.position_m = s.position_m();
+  c.linear_velocity_m_s = s.linear_velocity_m_s();
+  c.reference_task_si = s.reference_task_si();
+  c.force_N = s.force_N();
+  c.torque_Nm = s.torque_Nm();
+  c.mode = control::Mode::kPassive;
+  c.safety = control::SafetyStatus::kOk;
+  c.session_number = 1;
+  c.condition_number = s.condition_number();
+}
+
 msg::SessionEvent session_event(int device, msg::SessionEventKind k, std::uint64_t ev_seq, std::uint64_t state_seq) {
   msg::SessionEvent e;
   e.device_id(device_name(device));
@@ -162,7 +198,7 @@ msg::SessionEvent session_event(int device, msg::SessionEventKind k, std::uint64
 // Child process: devices [first, first + count). Protocol on stdout/stdin:
 // prints "READY" once every writer matched the recorder, waits for one byte
 // on stdin, publishes for `seconds`, prints "RESULT ..." and exits.
-int publisher_main(int first, int count, double seconds) {
+int publisher_main(int first, int count, double seconds, int batch) {
   rehab::dds::ParticipantOptions po;
   po.name = "bench-publisher-" + std::to_string(first);
   auto part = rehab::dds::Participant::create(po);
@@ -170,30 +206,66 @@ int publisher_main(int first, int count, double seconds) {
     std::fprintf(stderr, "publisher: %s\n", part.error().message.c_str());
     return 5;
   }
-  auto info_w = (*part)->writer<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info");
-  auto event_w = (*part)->writer<msg::SessionEventPubSubType>(rehab::dds::topic::kSessionEvent, "session_event");
-  if (!info_w || !event_w) {
-    std::fprintf(stderr, "publisher: cannot create the info / event writers\n");
-    return 5;
-  }
-  std::vector<std::unique_ptr<rehab::dds::Writer<msg::DeviceStatePubSubType>>> state_w;
+  // As rehab-device: every writer of a device in its own partition
+  // "device/<id>" (the recorder reads "device/*" and keeps a sample only
+  // when its device id is its writer's partition), so each simulated device
+  // has its own info, event and state writers.
+  std::vector<std::unique_ptr<rehab::dds::Writer<msg::DeviceInfoPubSubType>>> info_w;
+  std::vector<std::unique_ptr<rehab::dds::Writer<msg::SessionEventPubSubType>>> event_w;
   for (int d = 0; d < count; ++d) {
-    auto w = (*part)->writer<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state");
-    if (!w) {
-      std::fprintf(stderr, "publisher: %s\n", w.error().message.c_str());
+    const rehab::dds::EndpointOptions own{.partitions = {rehab::dds::partition::device(device_name(first + d))}};
+    auto iw = (*part)->writer<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info", own);
+    auto ew = (*part)->writer<msg::SessionEventPubSubType>(rehab::dds::topic::kSessionEvent, "session_event", own);
+    if (!iw || !ew) {
+      std::fprintf(stderr, "publisher: %s\n", !iw ? iw.error().message.c_str() : ew.error().message.c_str());
       return 5;
     }
-    state_w.push_back(std::move(*w));
+    info_w.push_back(std::move(*iw));
+    event_w.push_back(std::move(*ew));
+  }
+  std::vector<std::unique_ptr<rehab::dds::Writer<msg::DeviceStatePubSubType>>> state_w;
+  std::vector<std::unique_ptr<rehab::dds::Writer<msg::DeviceStateBatchPubSubType>>> batch_w;
+  std::vector<device::StateBatcher> batchers;
+  for (int d = 0; d < count; ++d) {
+    const rehab::dds::EndpointOptions own{.partitions = {rehab::dds::partition::device(device_name(first + d))}};
+    if (batch == 1) {
+      auto w = (*part)->writer<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state", own);
+      if (!w) {
+        std::fprintf(stderr, "publisher: %s\n", w.error().message.c_str());
+        return 5;
+      }
+      state_w.push_back(std::move(*w));
+      continue;
+    }
+    auto w = (*part)->writer<msg::DeviceStateBatchPubSubType>(rehab::dds::topic::kDeviceStateBatch, "device_state_batch",
+                                                              own);
+    auto b = device::StateBatcher::create(device_name(first + d), msg::DEVICE_MODEL_SPINDLE,
+                                          device::StateBatchOptions{static_cast<std::size_t>(batch), 20'000'000});
+    if (!w || !b) {
+      std::fprintf(stderr, "publisher: %s\n", !w ? w.error().message.c_str() : b.error().message.c_str());
+      return 5;
+    }
+    batch_w.push_back(std::move(*w));
+    batchers.push_back(std::move(*b));
   }
   const auto match_deadline = clk::now() + 60s;
   auto remaining = [&] { return std::chrono::duration_cast<std::chrono::milliseconds>(match_deadline - clk::now()); };
-  if (!(*info_w)->wait_matched(1, remaining()) || !(*event_w)->wait_matched(1, remaining())) {
-    std::fprintf(stderr, "publisher: the recorder's info / event readers did not match in 60 s\n");
-    return 6;
+  for (int d = 0; d < count; ++d) {
+    const auto k = static_cast<std::size_t>(d);
+    if (!info_w[k]->wait_matched(1, remaining()) || !event_w[k]->wait_matched(1, remaining())) {
+      std::fprintf(stderr, "publisher: the recorder's info / event readers did not match in 60 s\n");
+      return 6;
+    }
   }
   for (auto& w : state_w) {
     if (!w->wait_matched(1, remaining())) {
       std::fprintf(stderr, "publisher: a device_state writer did not match the recorder in 60 s\n");
+      return 6;
+    }
+  }
+  for (auto& w : batch_w) {
+    if (!w->wait_matched(1, remaining())) {
+      std::fprintf(stderr, "publisher: a device_state_batch writer did not match the recorder in 60 s\n");
       return 6;
     }
   }
@@ -211,9 +283,10 @@ int publisher_main(int first, int count, double seconds) {
     info.hardware_backend("sim");
     info.control_rate_hz(1000.0);
     info.state_rate_hz(1000.0);
-    (*info_w)->write(info);
-    (*event_w)->write(session_event(first + d, msg::SESSION_EVENT_START, ev_seq++, 0));
-    (*event_w)->write(session_event(first + d, msg::SESSION_EVENT_BLOCK_START, ev_seq++, 1));
+    const auto k = static_cast<std::size_t>(d);
+    info_w[k]->write(info);
+    event_w[k]->write(session_event(first + d, msg::SESSION_EVENT_START, ev_seq++, 0));
+    event_w[k]->write(session_event(first + d, msg::SESSION_EVENT_BLOCK_START, ev_seq++, 1));
   }
   std::vector<msg::DeviceState> states(static_cast<std::size_t>(count));
   for (int d = 0; d < count; ++d) {
@@ -232,6 +305,20 @@ int publisher_main(int first, int count, double seconds) {
   const auto t0 = clk::now();
   auto next = t0;
   std::uint64_t seq = 0;
+  std::uint64_t messages = 0;
+  control::StateSample sample;
+  std::vector<std::string> sessions;
+  for (int d = 0; d < count; ++d) sessions.push_back(session_name(first + d));
+  // A batch counts as published sample by sample when write() accepted it.
+  std::size_t emitting = 0;  // the device whose batcher is emitting
+  auto emit = [&](const msg::DeviceStateBatch& b) {
+    ++messages;
+    if (batch_w[emitting]->write(b)) {
+      published += b.samples().size();
+    } else {
+      failed += b.samples().size();
+    }
+  };
   for (std::uint64_t tick = 0; tick < ticks; ++tick) {
     // Like a device's loop, a late tick is caught up (the samples are sent
     // in a burst) unless the publisher is more than 200 ms behind: then the
@@ -249,21 +336,34 @@ int publisher_main(int first, int count, double seconds) {
     }
     ++seq;  // one sequence number per tick and device: a skipped tick is not a lost sample
     for (int d = 0; d < count; ++d) {
-      auto& s = states[static_cast<std::size_t>(d)];
+      const auto k = static_cast<std::size_t>(d);
+      auto& s = states[k];
       fill_state(s, seq, first + d);
-      if (state_w[static_cast<std::size_t>(d)]->write(s)) {
-        ++published;
-      } else {
-        ++failed;
+      if (batch == 1) {
+        ++messages;
+        if (state_w[k]->write(s)) {
+          ++published;
+        } else {
+          ++failed;
+        }
+        continue;
       }
+      fill_sample(sample, s);
+      emitting = k;
+      batchers[k].add(sample, sessions[k], emit);
+      (void)batchers[k].flush_due(mono_now_ns(), emit);
     }
     next += 1ms;
     std::this_thread::sleep_until(next);
   }
+  for (std::size_t k = 0; k < batchers.size(); ++k) {  // the partial batches
+    emitting = k;
+    (void)batchers[k].flush(emit);
+  }
   const double wall = seconds_since(t0), cpu = self_cpu_s() - c0;
   for (int d = 0; d < count; ++d) {
-    (*event_w)->write(session_event(first + d, msg::SESSION_EVENT_BLOCK_END, ev_seq++, seq));
-    (*event_w)->write(session_event(first + d, msg::SESSION_EVENT_STOP, ev_seq++, seq));
+    event_w[static_cast<std::size_t>(d)]->write(session_event(first + d, msg::SESSION_EVENT_BLOCK_END, ev_seq++, seq));
+    event_w[static_cast<std::size_t>(d)]->write(session_event(first + d, msg::SESSION_EVENT_STOP, ev_seq++, seq));
   }
   // Reliable delivery of the tail before the writers go away.
   std::uint64_t unacked_writers = 0;
@@ -272,10 +372,16 @@ int publisher_main(int first, int count, double seconds) {
         eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK)
       ++unacked_writers;
   }
-  (*event_w)->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0));
-  std::printf("RESULT published=%llu failed=%llu skipped_ticks=%llu late_ticks=%llu max_late_ms=%.1f cpu_s=%.3f "
-              "wall_s=%.3f unacked_writers=%llu\n",
+  for (auto& w : batch_w) {
+    if (w->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
+        eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK)
+      ++unacked_writers;
+  }
+  for (auto& w : event_w) w->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0));
+  std::printf("RESULT published=%llu failed=%llu messages=%llu skipped_ticks=%llu late_ticks=%llu max_late_ms=%.1f "
+              "cpu_s=%.3f wall_s=%.3f unacked_writers=%llu\n",
               static_cast<unsigned long long>(published), static_cast<unsigned long long>(failed),
+              static_cast<unsigned long long>(messages),
               static_cast<unsigned long long>(skipped_ticks), static_cast<unsigned long long>(late_ticks), max_late_ms,
               cpu, wall, static_cast<unsigned long long>(unacked_writers));
   std::fflush(stdout);
@@ -487,11 +593,13 @@ struct RunResult {
   bool ok = false;
   std::string error;
   double window_s = 0;
-  unsigned long long offered = 0, published = 0, failed = 0, skipped = 0, late_ticks = 0;
+  unsigned long long offered = 0, published = 0, failed = 0, skipped = 0, late_ticks = 0, messages = 0;
   double max_late_ms = 0;
   unsigned long long received = 0, stored = 0, lost = 0, gaps = 0, dropped = 0, idle = 0, sessions = 0;
   long long unaccounted = 0;  // published - stored - lost: neither stored nor recorded as a gap
   double pub_cpu_s = 0, rec_cpu_s = 0, rec_total_cpu_s = 0;
+  long rec_peak_rss_kb = 0;              // getrusage ru_maxrss of the recorder process
+  unsigned long long queue_high_water = 0;  // the recorder's queue, from its last log line
   double bytes_per_device_hour = 0;
 };
 
@@ -504,8 +612,20 @@ long long query_int(sqlite3* db, const char* sql) {
   return v;
 }
 
+// The recorder's last "queue high water N" in its log (0 when absent).
+unsigned long long queue_high_water_from_log(const std::string& log) {
+  std::ifstream in(log);
+  std::string line;
+  unsigned long long v = 0;
+  while (std::getline(in, line)) {
+    const auto p = line.find("queue high water ");
+    if (p != std::string::npos) v = std::strtoull(line.c_str() + p + 17, nullptr, 10);
+  }
+  return v;
+}
+
 RunResult run_point(const std::string& self, const std::string& recorder, const std::string& dir, int devices,
-                    int max_publishers, double seconds, double settle_s, std::uint64_t empty_bytes) {
+                    int max_publishers, double seconds, double settle_s, std::uint64_t empty_bytes, int batch) {
   RunResult r;
   r.devices = devices;
   r.publishers = std::min(max_publishers, devices);
@@ -514,7 +634,9 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   std::filesystem::remove(db);
   std::filesystem::remove(db + "-wal");
   std::filesystem::remove(db + "-shm");
-  std::vector<Child> rec{spawn({recorder, "--db", db, "--stats-s", "5"}, log)};
+  std::vector<std::string> rec_args{recorder, "--db", db, "--stats-s", "5"};
+  if (batch == 1) rec_args.push_back("--per-sample-state");
+  std::vector<Child> rec{spawn(rec_args, log)};
   if (rec[0].pid < 0) {
     r.error = "cannot start " + recorder;
     return r;
@@ -525,7 +647,7 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
     char secs[32];
     std::snprintf(secs, sizeof secs, "%.3f", seconds);
     pubs.push_back(spawn({self, "--publish", "--first", std::to_string(first), "--count", std::to_string(last - first),
-                          "--seconds", secs},
+                          "--seconds", secs, "--batch", std::to_string(batch)},
                          log));
   }
   auto kill_all = [&] {
@@ -558,6 +680,7 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
     const auto line = c.out.substr(c.out.find("RESULT") == std::string::npos ? c.out.size() : c.out.find("RESULT"));
     r.published += field(line, "published");
     r.failed += field(line, "failed");
+    r.messages += field(line, "messages");
     r.skipped += field(line, "skipped_ticks") * 1;
     r.late_ticks += field(line, "late_ticks");
     r.max_late_ms = std::max(r.max_late_ms, field_d(line, "max_late_ms"));
@@ -585,6 +708,8 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   close(rec[0].from_child);
   r.rec_total_cpu_s = static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
                       1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+  r.rec_peak_rss_kb = ru.ru_maxrss;
+  r.queue_high_water = queue_high_water_from_log(log);
   if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) {
     r.error = "rehab-recorder exited with status " + std::to_string(st) + " (see " + log + ")";
     return r;
@@ -628,7 +753,7 @@ std::vector<int> parse_list(const std::string& s) {
 
 void usage() {
   std::fprintf(stderr,
-               "usage: bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]\n"
+               "usage: bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K] [--batch 1..16]\n"
                "                             [--recorder PATH] [--dir DIR] [--baseline-rows N] [--keep]\n"
                "                             [--settle-s S] [--require-zero-loss]   (exit 3 unless every published sample is stored)\n"
                "       (DDS: run inside deploy/netns-exec)\n");
@@ -639,18 +764,20 @@ void usage() {
 int main(int argc, char** argv) {
   std::vector<std::string> args(argv + 1, argv + argc);
   if (!args.empty() && args[0] == "--publish") {
-    int first = 0, count = 1;
+    int first = 0, count = 1, batch = 10;
     double seconds = 5;
     for (std::size_t i = 1; i + 1 < args.size(); i += 2) {
       if (args[i] == "--first") first = std::stoi(args[i + 1]);
       else if (args[i] == "--count") count = std::stoi(args[i + 1]);
       else if (args[i] == "--seconds") seconds = std::stod(args[i + 1]);
+      else if (args[i] == "--batch") batch = std::stoi(args[i + 1]);
     }
-    return publisher_main(first, count, seconds);
+    return publisher_main(first, count, seconds, batch);
   }
   std::string device_list = "1,10,25,50,100";
   double seconds = 60;
   int publishers = 2;
+  int batch = 10;
   std::string self = std::filesystem::canonical("/proc/self/exe").string();
   std::string recorder = (std::filesystem::path(self).parent_path().parent_path() / "bin" / "rehab-recorder").string();
   std::string dir = (std::filesystem::temp_directory_path() / ("bench-ingest-" + std::to_string(getpid()))).string();
@@ -667,6 +794,7 @@ int main(int argc, char** argv) {
       if (a == "--devices") device_list = next();
       else if (a == "--seconds") seconds = std::stod(next());
       else if (a == "--publishers") publishers = std::stoi(next());
+      else if (a == "--batch") batch = std::stoi(next());
       else if (a == "--recorder") recorder = next();
       else if (a == "--dir") dir = next();
       else if (a == "--baseline-rows") baseline_rows = std::stoull(next());
@@ -681,6 +809,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   const auto points = parse_list(device_list);
+  if (batch < 1 || batch > static_cast<int>(device::kMaxStateBatchSamples)) {
+    std::fprintf(stderr, "bench_recorder_ingest: --batch %d is outside 1..16 samples per message\n", batch);
+    return 1;
+  }
   if (points.empty() || seconds <= 0 || publishers < 1 ||
       std::any_of(points.begin(), points.end(), [](int n) { return n < 1 || n > 250; })) {
     std::fprintf(stderr, "bench_recorder_ingest: --devices must list 1..250 (reader resource limit 256 instances), "
@@ -698,9 +830,12 @@ int main(int argc, char** argv) {
   std::filesystem::create_directories(dir);
   double load[3] = {0, 0, 0};
   getloadavg(load, 3);
-  std::printf("bench_recorder_ingest: %s devices x 1 kHz for %.0f s, up to %d publisher processes, %ld CPUs, "
-              "load average %.1f, dir %s\n",
-              device_list.c_str(), seconds, publishers, sysconf(_SC_NPROCESSORS_ONLN), load[0], dir.c_str());
+  std::printf("bench_recorder_ingest: %s devices x 1 kHz for %.0f s, %s, up to %d publisher processes, %ld CPUs, "
+              "load average %.2f %.2f %.2f, dir %s\n",
+              device_list.c_str(), seconds,
+              batch == 1 ? "per-sample DeviceState (--batch 1)"
+                         : ("DeviceStateBatch of " + std::to_string(batch) + " samples").c_str(),
+              publishers, sysconf(_SC_NPROCESSORS_ONLN), load[0], load[1], load[2], dir.c_str());
 
   const std::uint64_t empty_bytes = empty_db_bytes(dir + "/empty.db");
   const auto base = plain_sqlite(dir + "/baseline.db", 100, baseline_rows, 5000);
@@ -711,37 +846,41 @@ int main(int argc, char** argv) {
 
   std::vector<RunResult> results;
   for (int n : points) {
-    auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes);
+    auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch);
     if (!r.ok) std::printf("N=%d: %s\n", n, r.error.c_str());
     else
       std::printf("N=%d: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
-                  "recorder dropped %llu, unaccounted %lld; CPU publishers %.1f s, recorder %.1f s in %.1f s\n",
-                  n, r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped, r.unaccounted,
-                  r.pub_cpu_s, r.rec_cpu_s, r.window_s);
+                  "recorder dropped %llu (queue high water %llu), unaccounted %lld; %llu messages; CPU publishers "
+                  "%.1f s, recorder %.1f s in %.1f s, recorder peak RSS %.0f MB\n",
+                  n, r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped,
+                  r.queue_high_water, r.unaccounted, r.messages, r.pub_cpu_s, r.rec_cpu_s, r.window_s,
+                  static_cast<double>(r.rec_peak_rss_kb) / 1024.0);
     std::fflush(stdout);
     results.push_back(r);
   }
 
-  std::printf("\n| devices | publishers | offered/s | published | stored | lost (gaps) | recorder dropped | "
-              "unaccounted | stored/s | %% of SQLite ceiling | CPU publishers | CPU recorder | recorder us/sample | "
-              "GB per device-hour |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("\n| devices | batch | publishers | offered/s | published | stored | lost (gaps) | recorder dropped "
+              "(queue max) | unaccounted | stored/s | %% of SQLite ceiling | CPU publishers | CPU recorder | recorder "
+              "us/sample | recorder peak RSS | GB per device-hour |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& r : results) {
     if (!r.ok) {
       std::printf("| %d | %d | failed: %s |\n", r.devices, r.publishers, r.error.c_str());
       continue;
     }
     const double stored_rate = static_cast<double>(r.stored) / seconds;
-    std::printf("| %d | %d | %d | %llu | %llu | %llu (%llu) | %llu | %lld | %.0f | %.1f %% | %.0f %% of a core | "
-                "%.0f %% of a core | %.1f | %.2f |\n",
-                r.devices, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
-                r.unaccounted, stored_rate, base.rows_per_s > 0 ? 100.0 * stored_rate / base.rows_per_s : 0.0,
+    std::printf("| %d | %d | %d | %d | %llu | %llu | %llu (%llu) | %llu (%llu) | %lld | %.0f | %.1f %% | %.0f %% of a "
+                "core | %.0f %% of a core | %.1f | %.0f MB | %.2f |\n",
+                r.devices, batch, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
+                r.queue_high_water, r.unaccounted, stored_rate, base.rows_per_s > 0 ? 100.0 * stored_rate / base.rows_per_s : 0.0,
                 100.0 * r.pub_cpu_s / seconds, 100.0 * r.rec_cpu_s / r.window_s,
-                r.stored ? r.rec_cpu_s / static_cast<double>(r.stored) * 1e6 : 0.0, r.bytes_per_device_hour / 1e9);
+                r.stored ? r.rec_cpu_s / static_cast<double>(r.stored) * 1e6 : 0.0,
+                static_cast<double>(r.rec_peak_rss_kb) / 1024.0, r.bytes_per_device_hour / 1e9);
   }
   std::printf("baseline (plain SQLite, same rows and schema, from memory): %.0f rows/s, %.2f us CPU/row\n",
               base.rows_per_s, base.cpu_us_per_row);
   getloadavg(load, 3);
-  std::printf("load average at the end: %.1f\n", load[0]);
+  std::printf("load average at the end: %.2f %.2f %.2f\n", load[0], load[1], load[2]);
   const bool all_ok = std::all_of(results.begin(), results.end(), [](const RunResult& r) { return r.ok; });
   if (!keep && all_ok) {  // a failed run keeps its logs and databases
     std::error_code ec;
