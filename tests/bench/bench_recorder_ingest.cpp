@@ -365,19 +365,20 @@ int publisher_main(int first, int count, double seconds, int batch) {
     event_w[static_cast<std::size_t>(d)]->write(session_event(first + d, msg::SESSION_EVENT_BLOCK_END, ev_seq++, seq));
     event_w[static_cast<std::size_t>(d)]->write(session_event(first + d, msg::SESSION_EVENT_STOP, ev_seq++, seq));
   }
-  // Reliable delivery of the tail before the writers go away.
+  // Reliable delivery of the tail before the writers go away: 10 s for all
+  // writers together (an overloaded reader would otherwise hold each for 10 s).
   std::uint64_t unacked_writers = 0;
-  for (auto& w : state_w) {
-    if (w->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
-        eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK)
-      ++unacked_writers;
-  }
-  for (auto& w : batch_w) {
-    if (w->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
-        eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK)
-      ++unacked_writers;
-  }
-  for (auto& w : event_w) w->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0));
+  const auto ack_deadline = clk::now() + 10s;
+  auto ack_wait = [&](auto& w) {
+    const auto left = std::max<long long>(
+        0, std::chrono::duration_cast<std::chrono::milliseconds>(ack_deadline - clk::now()).count());
+    return w->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(
+               static_cast<int32_t>(left / 1000), static_cast<uint32_t>((left % 1000) * 1'000'000))) ==
+           eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK;
+  };
+  for (auto& w : event_w) (void)ack_wait(w);  // the STOP events first: they close the sessions
+  for (auto& w : state_w) unacked_writers += ack_wait(w) ? 0 : 1;
+  for (auto& w : batch_w) unacked_writers += ack_wait(w) ? 0 : 1;
   std::printf("RESULT published=%llu failed=%llu messages=%llu skipped_ticks=%llu late_ticks=%llu max_late_ms=%.1f "
               "cpu_s=%.3f wall_s=%.3f unacked_writers=%llu\n",
               static_cast<unsigned long long>(published), static_cast<unsigned long long>(failed),
