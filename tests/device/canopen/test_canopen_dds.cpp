@@ -38,9 +38,11 @@ void run_robot(const std::string& robot) {
   po.name = "test-canopen-dds";
   auto p = rdds::Participant::create(po);
   ASSERT_TRUE(p) << p.error().message;
-  auto cmd_w = (*p)->writer<msg::ExerciseCommandPubSubType>(rdds::topic::kCommand, "command");
-  auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state");
-  auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info");
+  // The device's endpoints live in its partition (the permissions model), in every profile.
+  const rdds::EndpointOptions in_device{.partitions = {rdds::partition::device(id)}};
+  auto cmd_w = (*p)->writer<msg::ExerciseCommandPubSubType>(rdds::topic::kCommand, "command", in_device);
+  auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", in_device);
+  auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", in_device);
   ASSERT_TRUE(cmd_w && st_r && info_r);
 
   const pid_t pid = spawn({device_binary(), "--device", robot, "--hardware", "canopen", "--can-if", "virtual", "--id",
