@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <map>
 #include <string>
 #include <vector>
@@ -159,6 +160,65 @@ void BM_SpindleFkHybrd1Baseline(benchmark::State& st) {
 }
 BENCHMARK(BM_SpindleFkHybrd1Baseline)->ComputeStatistics("min", min_of);
 
+// The same two solvers paired in time: the tracker and the baseline (the
+// body of BM_SpindleFkHybrd1Baseline, unchanged) take turns over the same
+// 500-pose blocks of the path, each block's thread CPU time booked to its
+// solver. On a machine shared with builds the load changes within seconds;
+// two benchmarks run one after the other see different loads, a pair of
+// blocks 2 ms apart sees the same. Counter "speedup": baseline time over
+// tracker time, summed over the run.
+double thread_cpu_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e9 + static_cast<double>(ts.tv_nsec);
+}
+
+void BM_SpindleFkPairedSpeedup(benchmark::State& st) {
+  constexpr std::size_t kBlock = 500;
+  const SpindleKinematics k;
+  const auto& d = traj();
+  SpindleFkTracker tr(k);
+  tr.reset(rotation_from_pose(d.poses[0]));
+  Eigen::VectorXd x(3);
+  x << d.poses[0].x, d.poses[0].y, d.poses[0].phi_rad;
+  double ns_tracker = 0.0, ns_hybrd1 = 0.0;
+  std::size_t start = 0;
+  for (auto _ : st) {
+    const double t0 = thread_cpu_ns();
+    for (std::size_t i = start; i < start + kBlock; ++i) {
+      auto fk = tr.update(d.theta[i]);
+      if (!fk) st.SkipWithError("tracker failed");
+      benchmark::DoNotOptimize(fk);
+    }
+    const double t1 = thread_cpu_ns();
+    for (std::size_t i = start; i < start + kBlock; ++i) {
+      PoseFunctor f{&k, d.theta[i]};
+      Eigen::HybridNonLinearSolver<PoseFunctor> solver(f);
+      Eigen::VectorXd r(3);
+      for (int restart = 0; restart < 4; ++restart) {
+        solver.hybrd1(x, 1e-12);
+        f(x, r);
+        if (r.cwiseAbs().maxCoeff() <= 1e-12) break;
+      }
+      benchmark::DoNotOptimize(x);
+    }
+    const double t2 = thread_cpu_ns();
+    ns_tracker += t1 - t0;
+    ns_hybrd1 += t2 - t1;
+    start += kBlock;
+    if (start + kBlock > d.theta.size()) {
+      start = 0;
+      tr.reset(rotation_from_pose(d.poses[0]));
+      x << d.poses[0].x, d.poses[0].y, d.poses[0].phi_rad;
+    }
+  }
+  const double n = static_cast<double>(st.iterations()) * static_cast<double>(kBlock);
+  st.counters["tracker_ns"] = ns_tracker / n;
+  st.counters["hybrd1_ns"] = ns_hybrd1 / n;
+  st.counters["speedup"] = ns_tracker > 0.0 ? ns_hybrd1 / ns_tracker : 0.0;
+}
+BENCHMARK(BM_SpindleFkPairedSpeedup)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+
 void BM_SpindleFkColdStart(benchmark::State& st) {
   const SpindleKinematics k;
   const auto& d = traj();
@@ -200,6 +260,7 @@ BENCHMARK(BM_SpindleWorkspace6840)->Unit(benchmark::kMillisecond);
 class Collector : public benchmark::ConsoleReporter {
  public:
   std::map<std::string, double> ns;
+  std::map<std::string, double> speedup;  // BM_SpindleFkPairedSpeedup's counter
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& r : runs) {
       if (r.aggregate_unit == benchmark::StatisticUnit::kPercentage) continue;  // cv
@@ -207,6 +268,8 @@ class Collector : public benchmark::ConsoleReporter {
                           : r.time_unit == benchmark::kMicrosecond ? 1e3 : 1.0;
       // CPU time: on a shared machine wall time includes preemption.
       ns[r.benchmark_name()] = r.GetAdjustedCPUTime() * mult;
+      if (const auto it = r.counters.find("speedup"); it != r.counters.end())
+        speedup[r.benchmark_name()] = it->second.value;
     }
     ConsoleReporter::ReportRuns(runs);
   }
@@ -239,6 +302,14 @@ int main(int argc, char** argv) {
                   hy / tr, tag);
     if (hy > 0 && nw > 0)
       std::printf("FK plain Newton     %8.1f ns  vs hybrd1 %8.1f ns: %5.1fx faster%s\n", nw, hy, hy / nw, tag);
+  }
+  for (const char* stat : {"median", "min"}) {
+    const std::string n = "BM_SpindleFkPairedSpeedup";
+    auto it = rep.speedup.find(n + "_" + stat);
+    if (it == rep.speedup.end() && std::string(stat) == "median") it = rep.speedup.find(n);
+    if (it != rep.speedup.end())
+      std::printf("FK warm, paired     tracker and hybrd1 in alternate 500-pose blocks: %5.1fx faster (target 50x)%s\n",
+                  it->second, std::string(stat) == "min" ? " [min]" : "");
   }
   if (get("BM_SpindleIK", "median") > 0)
     std::printf("IK, all three legs  %8.1f ns  (target < 500 ns)\n", get("BM_SpindleIK", "median"));
