@@ -1,0 +1,414 @@
+// bench_fleet: N simulated home devices in one process for the load
+// benchmark of issue 8 (tests/bench/run_bench_load.sh). DDS code: run only
+// inside deploy/netns-exec.
+//
+//   bench_fleet --devices N --seconds S [--rate-hz 100] [--prefix fleet-] [--first 1]
+//               [--profile rehab_wan_secure] [--pki DIR] [--match-timeout-s 120] [--start-file F]
+//
+// run_bench_load.sh runs one process per device (--devices 1 --first i):
+// with Fast DDS 2.9.1, TCP participants without a listening port beyond the
+// first of a process never matched the clinic (seen with 5 per process), and
+// real homes are separate hosts anyway. Each device is its own DDS participant (with --pki: its own identity,
+// DIR/identities/device-<id>, so the clinic side authenticates and
+// access-controls N peers as it would N homes) and behaves on the wire like
+// rehab-device: in partition device/<id> it publishes DeviceInfo (transient
+// local), a session (SessionEvent START, BLOCK_START ... BLOCK_END, STOP)
+// and DeviceState at --rate-hz with consecutive sequence numbers; it reads
+// its Prescription and answers each new version with an accepted
+// PrescriptionAck; it reads the clinic's Heartbeat (partition "clinic") and
+// reports the longest silence (rehab-device trips clinic_link_lost after
+// 1 s). It publishes per-sample DeviceState only: rehab/device_state_batch
+// (the recorder's batched stream) is not in this tree yet.
+// DDS transport, discovery and security come from the profile and the usual
+// environment (REHAB_DDS_PEERS, REHAB_DISCOVERY_SERVER; docs/deployment.md).
+//
+// stdout, one line per event ("utc" = CLOCK_REALTIME ns, the same clock as
+// the clinic's database on this machine):
+//   READY devices=N setup_s=X            every device's endpoints matched the clinic side
+//   RX device=ID prescription=P version=V utc=T     first receipt of a version
+//   DEVICE device=ID published=N failed=F first_seq=A last_seq=B hb=H hb_max_gap_ms=G
+//   FLEET published=N failed=F skipped_ticks=K late_ticks=L max_late_ms=M cpu_s=C wall_s=W unacked=U maxrss_kb=R
+//     (cpu_s: the publishing window only; maxrss_kb: peak RSS of the whole run)
+// Exit: 0 done, 1 usage, 5 DDS set-up failed, 6 endpoints did not match in time.
+#include <signal.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "devicePubSubTypes.h"
+#include "prescriptionPubSubTypes.h"
+#include "services/dds/dds.hpp"
+#include "sessionPubSubTypes.h"
+
+using namespace rehab;
+namespace rdds = rehab::dds;
+using clk = std::chrono::steady_clock;
+using namespace std::chrono_literals;
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+void on_signal(int) { g_stop = true; }
+
+constexpr double kPi = 3.141592653589793;
+
+std::int64_t utc_now_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+std::int64_t mono_now_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+msg::Stamp now_stamp() {
+  msg::Stamp s;
+  s.utc_ns(utc_now_ns());
+  s.mono_ns(mono_now_ns());
+  return s;
+}
+double self_cpu_s() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+}
+
+// One simulated device: its participant and endpoints (RAII, made on the
+// main thread before any other thread runs, deleted after they joined).
+struct SimDevice {
+  std::string id;
+  std::string session;
+  std::unique_ptr<rdds::Participant> participant;
+  std::unique_ptr<rdds::Writer<msg::DeviceInfoPubSubType>> info;
+  std::unique_ptr<rdds::Writer<msg::DeviceStatePubSubType>> state;
+  std::unique_ptr<rdds::Writer<msg::SessionEventPubSubType>> events;
+  std::unique_ptr<rdds::Writer<msg::PrescriptionAckPubSubType>> acks;
+  std::unique_ptr<rdds::Reader<msg::PrescriptionPubSubType>> prescriptions;
+  std::unique_ptr<rdds::Reader<msg::HeartbeatPubSubType>> heartbeats;
+  // Publisher thread only.
+  msg::DeviceState sample{};
+  // As if kFirstSequence - 1 idle samples had gone before (0 would mean
+  // "no sequence" in a START event).
+  static constexpr std::uint64_t kFirstSequence = 1001;
+  std::uint64_t seq = kFirstSequence - 1, published = 0, failed = 0, event_seq = 0;
+  // Receiver thread only.
+  std::map<std::string, std::uint32_t> versions_seen;
+  std::int64_t last_hb_mono_ns = 0, max_hb_gap_ns = 0;
+  std::uint64_t heartbeats_seen = 0;
+
+  ~SimDevice() {
+    // Endpoints before their participant.
+    heartbeats.reset();
+    prescriptions.reset();
+    acks.reset();
+    events.reset();
+    state.reset();
+    info.reset();
+    participant.reset();
+  }
+};
+
+Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std::string& profile,
+                                               const std::string& pki, double rate_hz) {
+  if (auto ok = rdds::partition::check_device_id(id); !ok) return tl::unexpected(ok.error());
+  auto d = std::make_unique<SimDevice>();
+  d->id = id;
+  d->session = "S-" + id;
+  auto po = rdds::options_from_environment({});
+  if (!po) return tl::unexpected(po.error());
+  po->profile = profile;
+  po->name = "bench-fleet/" + id;
+  if (!pki.empty()) po->security.directory = pki + "/identities/device-" + id;
+  auto p = rdds::Participant::create(*po);
+  if (!p) return error(id + ": " + p.error().message);
+  d->participant = std::move(*p);
+  auto& P = *d->participant;
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device(id)}};
+  const rdds::EndpointOptions clinic{.partitions = {rdds::partition::device(id), rdds::partition::kClinic}};
+  auto iw = P.writer<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", own);
+  auto sw = P.writer<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", own);
+  auto ew = P.writer<msg::SessionEventPubSubType>(rdds::topic::kSessionEvent, "session_event", own);
+  auto aw = P.writer<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack", own);
+  auto rr = P.reader<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription", own);
+  auto hr = P.reader<msg::HeartbeatPubSubType>(rdds::topic::kHeartbeat, "heartbeat", clinic);
+  for (const Error* e : {iw ? nullptr : &iw.error(), sw ? nullptr : &sw.error(), ew ? nullptr : &ew.error(),
+                         aw ? nullptr : &aw.error(), rr ? nullptr : &rr.error(), hr ? nullptr : &hr.error()})
+    if (e) return error(id + ": " + e->message);
+  d->info = std::move(*iw);
+  d->state = std::move(*sw);
+  d->events = std::move(*ew);
+  d->acks = std::move(*aw);
+  d->prescriptions = std::move(*rr);
+  d->heartbeats = std::move(*hr);
+
+  msg::DeviceInfo info;
+  info.device_id(id);
+  info.model(msg::DEVICE_MODEL_SPINDLE);
+  info.serial("FLEET-" + id);
+  info.software_version("bench-fleet");
+  info.hardware_backend("sim");
+  info.max_handle_force_N(80.0);
+  info.max_handle_torque_Nm(7.0);
+  info.control_rate_hz(1000.0);
+  info.state_rate_hz(rate_hz);
+  info.calibration_version(1);
+  info.started(now_stamp());
+  d->info->write(info);
+
+  auto& s = d->sample;
+  s.device_id(id);
+  s.session_id(d->session);
+  s.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
+  s.safety(msg::SAFETY_OK);
+  s.active_fault(msg::FAULT_NONE);
+  return d;
+}
+
+// A state with every field set, so the serialized (and encrypted) size is a
+// real device's.
+void fill_state(msg::DeviceState& s, std::uint64_t seq, double rate_hz, int device) {
+  const double t = static_cast<double>(seq) / rate_hz, ph = 0.1 * device;
+  const double a = 0.3 * std::sin(2 * kPi * 0.25 * t + ph), da = 0.3 * 2 * kPi * 0.25 * std::cos(2 * kPi * 0.25 * t + ph);
+  s.sequence_number(seq);
+  s.cycle(seq * 10);
+  s.timestamp(now_stamp());
+  for (std::size_t i = 0; i < 3; ++i) {
+    const double k = 1.0 + 0.1 * static_cast<double>(i);
+    s.joint_position_si()[i] = k * a;
+    s.joint_velocity_si()[i] = k * da;
+    s.joint_effort_si()[i] = 0.5 * k * a;
+    s.joint_reference_si()[i] = k * a + 1e-4;
+    s.angular_velocity_rad_s()[i] = k * da;
+    s.position_m()[i] = 0.1 * k * a;
+    s.linear_velocity_m_s()[i] = 0.1 * k * da;
+    s.reference_task_si()[i] = k * a + 2e-4;
+    s.force_N()[i] = 2.0 * k * a;
+    s.torque_Nm()[i] = 0.1 * k * a;
+    s.tracking_md_si()[i] = 1e-4 * k;
+    s.tracking_rmsd_si()[i] = 2e-4 * k;
+  }
+  s.pose_x(std::sin(a));
+  s.pose_y(std::sin(0.5 * a));
+  s.pose_phi_rad(0.2 * a);
+  s.orientation_wxyz({std::cos(a / 2), std::sin(a / 2), 0.0, 0.0});
+  s.condition_number(1.5 + 0.1 * a);
+  s.fk_residual(1e-9);
+  s.loop_period_error_ns(1000);
+}
+
+void session_event(SimDevice& d, msg::SessionEventKind kind) {
+  msg::SessionEvent e;
+  e.device_id(d.id);
+  e.session_id(d.session);
+  e.event_sequence(++d.event_seq);
+  e.timestamp(now_stamp());
+  e.kind(kind);
+  e.patient_id("P-" + d.id);
+  e.block_index(0);
+  e.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
+  // START carries the last sequence number before the session (the
+  // recorder's gap detector expects START + 1 next), the others the current.
+  e.state_sequence_number(kind == msg::SESSION_EVENT_BLOCK_START ? d.seq + 1 : d.seq);
+  (void)d.events->write(e);
+}
+
+// Prescriptions and clinic heartbeats of every device, polled every 5 ms.
+void receive_loop(std::vector<std::unique_ptr<SimDevice>>& fleet, const std::atomic<bool>& stop,
+                  const std::atomic<bool>& measuring) {
+  while (!stop.load()) {
+    for (auto& dp : fleet) {
+      SimDevice& d = *dp;
+      d.prescriptions->take([&](const msg::Prescription& p, const rdds::fdds::SampleInfo&) {
+        if (p.device_id().to_string() != d.id) return;  // not addressed to this device
+        const std::string pid = p.prescription_id().to_string();
+        auto [it, fresh] = d.versions_seen.try_emplace(pid, p.version());
+        if (!fresh && it->second >= p.version()) return;  // re-delivery of a version it has
+        it->second = p.version();
+        const std::int64_t t = utc_now_ns();
+        msg::PrescriptionAck a;
+        a.device_id(d.id);
+        a.prescription_id(pid);
+        a.version(p.version());
+        a.status(msg::ACK_ACCEPTED);
+        a.timestamp(now_stamp());
+        const bool sent = d.acks->write(a);
+        std::printf("RX device=%s prescription=%s version=%u utc=%lld ack=%d\n", d.id.c_str(), pid.c_str(),
+                    p.version(), static_cast<long long>(t), sent ? 1 : 0);
+        std::fflush(stdout);
+      });
+      d.heartbeats->take([&](const msg::Heartbeat& h, const rdds::fdds::SampleInfo&) {
+        if (h.role().to_string() != "clinic") return;
+        const std::int64_t now = mono_now_ns();
+        if (measuring.load() && d.last_hb_mono_ns != 0) d.max_hb_gap_ns = std::max(d.max_hb_gap_ns, now - d.last_hb_mono_ns);
+        d.last_hb_mono_ns = now;
+        ++d.heartbeats_seen;
+      });
+    }
+    std::this_thread::sleep_for(5ms);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"bench_fleet: N simulated home devices for the load benchmark (run_bench_load.sh)"};
+  int devices = 50, first = 1;
+  std::string start_file;
+  double seconds = 300.0, rate_hz = 100.0, match_timeout_s = 120.0;
+  std::string prefix = "fleet-", profile = "rehab_wan_secure", pki;
+  app.add_option("--devices", devices, "simulated devices")->check(CLI::Range(1, 500))->capture_default_str();
+  app.add_option("--seconds", seconds, "publishing time")->check(CLI::Range(1.0, 86400.0))->capture_default_str();
+  app.add_option("--rate-hz", rate_hz, "DeviceState rate per device")->check(CLI::Range(1.0, 1000.0))->capture_default_str();
+  app.add_option("--prefix", prefix, "device ids are PREFIX001, PREFIX002, ...")->capture_default_str();
+  app.add_option("--first", first, "number of the first device")->check(CLI::Range(1, 999))->capture_default_str();
+  app.add_option("--start-file", start_file,
+                 "after READY, start publishing only once this file exists (several fleet processes start together)");
+  app.add_option("--profile", profile, "DDS participant profile")->capture_default_str();
+  app.add_option("--pki", pki, "rehab-pki directory: device identities in DIR/identities/device-<id> (security on)");
+  app.add_option("--match-timeout-s", match_timeout_s, "how long every device may take to match the clinic side")
+      ->check(CLI::Range(1.0, 3600.0))
+      ->capture_default_str();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 1;
+  }
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+
+  const auto t_setup = clk::now();
+  std::vector<std::unique_ptr<SimDevice>> fleet;
+  for (int i = first; i < first + devices; ++i) {
+    char id[40];
+    std::snprintf(id, sizeof id, "%s%03d", prefix.c_str(), i);
+    auto d = make_device(id, profile, pki, rate_hz);
+    if (!d) {
+      std::fprintf(stderr, "bench_fleet: %s\n", d.error().message.c_str());
+      return 5;
+    }
+    fleet.push_back(std::move(*d));
+  }
+  // Ready when the clinic side reads every device: state by the recorder and
+  // the clinic, acks by the clinic, prescriptions from the clinic's writer
+  // (made once the device is prescribed: not waited for).
+  const auto deadline = clk::now() + std::chrono::duration_cast<clk::duration>(std::chrono::duration<double>(match_timeout_s));
+  auto last_report = clk::now();
+  for (auto& d : fleet) {
+    // Polled in slices so a slow start is visible (secure matching over TCP takes seconds per peer).
+    auto matched = [&] { return d->state->matched() >= 2 && d->acks->matched() >= 1 && d->events->matched() >= 1; };
+    while (!matched() && clk::now() < deadline && !g_stop.load()) {
+      std::this_thread::sleep_for(100ms);
+      if (clk::now() - last_report >= 10s) {
+        last_report = clk::now();
+        std::fprintf(stderr, "bench_fleet: waiting for %s: state readers %d, ack %d, events %d\n", d->id.c_str(),
+                     d->state->matched(), d->acks->matched(), d->events->matched());
+      }
+    }
+    if (!matched()) {
+      std::fprintf(stderr, "bench_fleet: %s: the clinic side did not match within %.0f s (state readers %d, ack %d, "
+                   "events %d)\n", d->id.c_str(), match_timeout_s, d->state->matched(), d->acks->matched(),
+                   d->events->matched());
+      return 6;
+    }
+    if (g_stop.load()) return 0;
+  }
+  std::printf("READY devices=%d setup_s=%.1f\n", devices, std::chrono::duration<double>(clk::now() - t_setup).count());
+  std::fflush(stdout);
+
+  while (!start_file.empty() && !std::filesystem::exists(start_file) && !g_stop.load()) std::this_thread::sleep_for(20ms);
+  std::atomic<bool> stop_rx{false}, measuring{true};
+  std::thread rx([&] { receive_loop(fleet, stop_rx, measuring); });
+
+  for (auto& d : fleet) {
+    session_event(*d, msg::SESSION_EVENT_START);
+    session_event(*d, msg::SESSION_EVENT_BLOCK_START);
+  }
+  const auto period = std::chrono::duration_cast<clk::duration>(std::chrono::duration<double>(1.0 / rate_hz));
+  const auto ticks = static_cast<std::uint64_t>(std::llround(seconds * rate_hz));
+  std::uint64_t skipped = 0, late = 0;
+  double max_late_ms = 0;
+  const double cpu0 = self_cpu_s();
+  const auto t0 = clk::now();
+  auto next = t0;
+  for (std::uint64_t tick = 0; tick < ticks && !g_stop.load(); ++tick) {
+    // Like a device's publisher, a late tick is caught up in a burst unless
+    // it is more than 200 ms behind: then ticks are skipped and counted
+    // (this machine could not generate the load; not a loss on the wire).
+    const double late_ms = std::chrono::duration<double, std::milli>(clk::now() - next).count();
+    max_late_ms = std::max(max_late_ms, late_ms);
+    if (late_ms > 1000.0 / rate_hz) ++late;
+    if (late_ms > 200.0) {
+      const auto skip = static_cast<std::uint64_t>(late_ms * rate_hz / 1000.0);
+      skipped += std::min(skip, ticks - tick);
+      tick += skip;
+      next += skip * period;
+      if (tick >= ticks) break;
+    }
+    int k = 0;
+    for (auto& d : fleet) {
+      fill_state(d->sample, ++d->seq, rate_hz, k++);
+      if (d->state->write(d->sample)) {
+        ++d->published;
+      } else {
+        ++d->failed;
+      }
+    }
+    next += period;
+    std::this_thread::sleep_until(next);
+  }
+  const double wall = std::chrono::duration<double>(clk::now() - t0).count();
+  measuring = false;
+  for (auto& d : fleet) {
+    session_event(*d, msg::SESSION_EVENT_BLOCK_END);
+    session_event(*d, msg::SESSION_EVENT_STOP);
+  }
+  // Reliable delivery of the tail before the writers go away.
+  int unacked = 0;
+  for (auto& d : fleet) {
+    if (d->state->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
+            eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK ||
+        d->events->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
+            eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK)
+      ++unacked;
+  }
+  const double cpu = self_cpu_s() - cpu0;
+  stop_rx = true;
+  rx.join();
+  std::uint64_t published = 0, failed = 0;
+  for (auto& d : fleet) {
+    std::printf("DEVICE device=%s published=%llu failed=%llu first_seq=%llu last_seq=%llu hb=%llu hb_max_gap_ms=%.1f\n",
+                d->id.c_str(), static_cast<unsigned long long>(d->published),
+                static_cast<unsigned long long>(d->failed), static_cast<unsigned long long>(SimDevice::kFirstSequence),
+                static_cast<unsigned long long>(d->seq),
+                static_cast<unsigned long long>(d->heartbeats_seen), static_cast<double>(d->max_hb_gap_ns) * 1e-6);
+    published += d->published;
+    failed += d->failed;
+  }
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  std::printf("FLEET published=%llu failed=%llu skipped_ticks=%llu late_ticks=%llu max_late_ms=%.1f cpu_s=%.2f "
+              "wall_s=%.2f unacked=%d maxrss_kb=%ld\n",
+              static_cast<unsigned long long>(published), static_cast<unsigned long long>(failed),
+              static_cast<unsigned long long>(skipped), static_cast<unsigned long long>(late), max_late_ms, cpu, wall,
+              unacked, ru.ru_maxrss);
+  std::fflush(stdout);
+  return 0;
+}
