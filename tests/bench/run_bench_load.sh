@@ -19,7 +19,8 @@
 # The home participants use copies of those profiles without the shared-memory
 # transport ("bench_home_*", written into OUT/profiles.xml): on the real
 # network each home is its own host, and 50 participants of one process must
-# not find each other through /dev/shm.
+# not find each other through /dev/shm. BENCH_HOME_PROFILE=NAME overrides the
+# home profile of the secure mode (diagnosis: e.g. rehab_wan_secure itself).
 # Schedule: patients are added while the fleet starts; the fleet runs a
 # session per device for --seconds; every device is prescribed twice
 # through the clinic's HTTP API (rehab-console), at 25 % and 65 % of the run.
@@ -150,7 +151,7 @@ run_mode() {
   local prof home_prof sec_clinic="" sec_rec="" sec_cal="" fleet_pki=() ds_env=""
   local peers_c="$C:11813;$C:11814" peers_r="$C:11812;$C:11814" peers_k="$C:11812;$C:11813"
   if [[ $mode == secure ]]; then
-    prof=rehab_wan_secure home_prof=bench_home_wan_secure
+    prof=rehab_wan_secure home_prof=${BENCH_HOME_PROFILE:-bench_home_wan_secure}
     sec_clinic="REHAB_DDS_SECURITY_DIR=$pki/identities/clinic" sec_rec="REHAB_DDS_SECURITY_DIR=$pki/identities/recorder"
     sec_cal="REHAB_DDS_SECURITY_DIR=$pki/identities/calibrate"
     fleet_pki=(--pki "$pki")
