@@ -659,7 +659,8 @@ SpindleFkTracker::SpindleFkTracker(const SpindleKinematics& kin, const FkOptions
 void SpindleFkTracker::reset(const Mat3& R) {
   R_ = R;
   v_valid_ = false;
-  for (int j = 0; j < 3; ++j) d1_[j] = d0_[j] = 0.0;
+  history_ = 0;
+  jinv_age_ = kChordAge;
   trig_valid_ = false;
   const SpindlePose p = pose_from_rotation(R);
   phi_ = p.phi_rad;
@@ -680,7 +681,8 @@ Expected<FkSolution, FkError> SpindleFkTracker::fallback(const JointAngles& thet
   }
   R_ = sol->rotation;
   v_valid_ = false;
-  for (int j = 0; j < 3; ++j) d1_[j] = d0_[j] = 0.0;
+  history_ = 0;
+  jinv_age_ = kChordAge;
   sol->pose.phi_rad = advance_phi(R_.data(), true, phi_, cos_phi_, sin_phi_);
   sol->iterations += fast_iterations;
   return sol;
@@ -707,6 +709,13 @@ inline Lanes load(const double* p) {
 inline void store(double* p, Lanes v) { std::memcpy(p, &v, sizeof v); }
 inline Lanes next1(Lanes a) { return Lanes{a[1], a[2], a[0], a[3]}; }  // lane i <- leg i + 1
 inline Lanes next2(Lanes a) { return Lanes{a[2], a[0], a[1], a[3]}; }  // lane i <- leg i + 2
+// Nine doubles (a 3x3 matrix) in three fixed-size moves: std::copy of 72
+// bytes became a call to memmove.
+inline void copy9(const double* from, double* to) {
+  std::memcpy(to, from, 32);
+  std::memcpy(to + 4, from + 4, 32);
+  to[8] = from[8];
+}
 inline double max3_abs(Lanes a) { return std::max({std::abs(a[0]), std::abs(a[1]), std::abs(a[2])}); }
 // v_i = M x_i for all legs at once: x and v as [component][leg], M column-major.
 inline void turn(const double* M, const Lanes* x, Lanes* v) {
@@ -751,31 +760,43 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
   const Lanes v0[3] = {load(v0_[0]), load(v0_[1]), load(v0_[2])};
 
   // Start: the last pose (re-orthonormalised now and then, before any
-  // residual is taken), turned by the predicted increment d = 2 d1 - d0
-  // (constant angular acceleration). The prediction turns v_i = R v_i0 of
-  // the last pose directly, so the first residual does not wait for R.
+  // residual is taken), turned by the increment extrapolated from the last
+  // three, d = 3 d1 - 3 d0 + dm (constant angular jerk: on the benchmark's
+  // path the residual there is ~1e-11, against ~5e-9 at constant
+  // acceleration), from fewer after a reset. The prediction turns
+  // v_i = R v_i0 of the last pose directly, so the first residual does not
+  // wait for R.
   // Nothing of the state changes before a pose is accepted: a failure
   // leaves the last good rotation exactly as it was.
-  Mat3 Rk = R_;
+  double Rk[9];
   Lanes vk[3];
   if (since_sync_ % kOrthoEvery == 0 || !v_valid_) {
-    orthonormalize(Rk);
-    turn(Rk.data(), v0, vk);
+    Mat3 Ro = R_;
+    orthonormalize(Ro);
+    copy9(Ro.data(), Rk);
+    turn(Rk, v0, vk);
   } else {
+    copy9(R_.data(), Rk);
     for (int r = 0; r < 3; ++r) vk[r] = load(v_[r]);
   }
-  double d_total[3] = {2.0 * d1_[0] - d0_[0], 2.0 * d1_[1] - d0_[1], 2.0 * d1_[2] - d0_[2]};
+  double d_total[3];
+  for (int j = 0; j < 3; ++j)
+    d_total[j] = history_ >= 3 ? 3.0 * (d1_[j] - d0_[j]) + dm_[j]
+                 : history_ == 2 ? 2.0 * d1_[j] - d0_[j]
+                 : history_ == 1 ? d1_[j] : 0.0;
   double R[9];
   Lanes v[3];
   {
     double m[9];
     rotation_step(d_total, m);
-    matmul3(m, Rk.data(), R);
+    matmul3(m, Rk, R);
     turn(m, vk, v);
   }
 
   const double tol = opt_.tolerance;
   const int max_fast = std::min(kFastSteps, opt_.max_iterations);
+  Lanes jinv[3] = {};  // J_k^-1 of this cycle's Newton step, kept when the pose is accepted
+  bool fresh_inverse = false;
   for (int it = 0;; ++it) {
     Lanes f = w[0] * v[0] + w[1] * v[1] + w[2] * v[2] - ca2_;
     double res = max3_abs(f);
@@ -791,12 +812,20 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
       // jump in the input; the damped solve from the last pose decides.
       if (R[8] < -kHandleDownTolerance) return fallback(theta, it);
       Expected<FkSolution, FkError> out{tl::in_place};
-      std::copy(R, R + 9, R_.data());
+      copy9(R, R_.data());
       for (int r = 0; r < 3; ++r) store(v_[r], v[r]);
       v_valid_ = true;
       for (int j = 0; j < 3; ++j) {
+        dm_[j] = d0_[j];
         d0_[j] = d1_[j];
         d1_[j] = d_total[j];
+      }
+      if (history_ < 3) ++history_;
+      if (fresh_inverse) {
+        for (int r = 0; r < 3; ++r) store(jinv_[r], jinv[r]);
+        jinv_age_ = 0;
+      } else if (jinv_age_ < kChordAge) {
+        ++jinv_age_;
       }
       out->pose.x = R[6];
       out->pose.y = R[7];
@@ -807,25 +836,44 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
       return out;
     }
     if (!std::isfinite(res) || it >= max_fast) return fallback(theta, it);
-    // Newton step: J_k delta = f with rows r_i = w_i x v_i, by Cramer's rule:
-    // the columns of J_k^-1 are r1 x r2, r2 x r0, r0 x r1 over det, i.e. in
-    // lane i the cross product of the rows of legs i + 1 and i + 2.
-    const Lanes rx = w[1] * v[2] - w[2] * v[1];
-    const Lanes ry = w[2] * v[0] - w[0] * v[2];
-    const Lanes rz = w[0] * v[1] - w[1] * v[0];
-    const Lanes ax = next1(rx), ay = next1(ry), az = next1(rz);
-    const Lanes bx = next2(rx), by = next2(ry), bz = next2(rz);
-    const Lanes cx = ay * bz - az * by;
-    const Lanes cy = az * bx - ax * bz;
-    const Lanes cz = ax * by - ay * bx;
-    const double det = (rx * cx + ry * cy + rz * cz)[0];  // r_i . (r_i+1 x r_i+2), every lane
-    const Lanes n2 = rx * rx + ry * ry + rz * rz;
-    // |det| > 1e-12 |r0| |r1| |r2|, compared squared (no square roots on the hot path).
-    if (!(det * det > 1e-24 * n2[0] * n2[1] * n2[2])) return fallback(theta, it);
-    const double inv = 1.0 / det;
-    const Lanes px = cx * f, py = cy * f, pz = cz * f;  // lane 3 is 0 in c
-    double delta[3] = {(px[0] + px[1] + px[2]) * inv, (py[0] + py[1] + py[2]) * inv,
-                       (pz[0] + pz[1] + pz[2]) * inv};
+    double delta[3];
+    if (it == 0 && jinv_age_ < kChordAge && res < 1e-6) {
+      // Chord step: J_k^-1 of a Newton step at most kChordAge cycles ago.
+      // J_k moves by ~|d| (2e-3 here) per cycle, so the step leaves about
+      // age * 2e-3 of a residual already near 1e-11: below the tolerance,
+      // which is measured, not assumed; if not, a Newton step follows.
+      // Only close to the solution (residual < 1e-6): after a jump in the
+      // input an old J_k^-1 could send the iterate towards another mode.
+      const Lanes px = load(jinv_[0]) * f, py = load(jinv_[1]) * f, pz = load(jinv_[2]) * f;
+      delta[0] = px[0] + px[1] + px[2];
+      delta[1] = py[0] + py[1] + py[2];
+      delta[2] = pz[0] + pz[1] + pz[2];
+    } else {
+      // Newton step: J_k delta = f with rows r_i = w_i x v_i, by Cramer's rule:
+      // the columns of J_k^-1 are r1 x r2, r2 x r0, r0 x r1 over det, i.e. in
+      // lane i the cross product of the rows of legs i + 1 and i + 2.
+      const Lanes rx = w[1] * v[2] - w[2] * v[1];
+      const Lanes ry = w[2] * v[0] - w[0] * v[2];
+      const Lanes rz = w[0] * v[1] - w[1] * v[0];
+      const Lanes ax = next1(rx), ay = next1(ry), az = next1(rz);
+      const Lanes bx = next2(rx), by = next2(ry), bz = next2(rz);
+      const Lanes cx = ay * bz - az * by;
+      const Lanes cy = az * bx - ax * bz;
+      const Lanes cz = ax * by - ay * bx;
+      const double det = (rx * cx + ry * cy + rz * cz)[0];  // r_i . (r_i+1 x r_i+2), every lane
+      const Lanes n2 = rx * rx + ry * ry + rz * rz;
+      // |det| > 1e-12 |r0| |r1| |r2|, compared squared (no square roots on the hot path).
+      if (!(det * det > 1e-24 * n2[0] * n2[1] * n2[2])) return fallback(theta, it);
+      const double inv = 1.0 / det;
+      jinv[0] = cx * inv;  // row r of J_k^-1 in lanes: component r of the columns
+      jinv[1] = cy * inv;
+      jinv[2] = cz * inv;
+      fresh_inverse = true;
+      const Lanes px = jinv[0] * f, py = jinv[1] * f, pz = jinv[2] * f;  // lane 3 is 0 in c
+      delta[0] = px[0] + px[1] + px[2];
+      delta[1] = py[0] + py[1] + py[2];
+      delta[2] = pz[0] + pz[1] + pz[2];
+    }
     double m[9];
     if (std::max({std::abs(delta[0]), std::abs(delta[1]), std::abs(delta[2])}) < 5e-5)
       rotation_step_small(delta, m);
@@ -833,7 +881,7 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
       rotation_step(delta, m);
     double Rn[9];
     matmul3(m, R, Rn);
-    std::copy(Rn, Rn + 9, R);
+    copy9(Rn, R);
     // The next residual is measured on R itself: v from R, not turned.
     turn(R, v0, v);
     for (int j = 0; j < 3; ++j) d_total[j] += delta[j];

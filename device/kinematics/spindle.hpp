@@ -186,9 +186,11 @@ class SpindleKinematics {
 
 // Warm-started forward kinematics along a trajectory (the control loop's FK).
 //
-// Uses what the loop knows: the rotation increments of the last two cycles
-// predict this cycle's rotation (constant angular acceleration), so one
-// Newton step on SO(3) usually meets the tolerance. Every returned pose has
+// Uses what the loop knows: the rotation increments of the last three
+// cycles predict this cycle's rotation (constant angular jerk), and the
+// first step from there reuses J_k^-1 of a Newton step at most kChordAge
+// cycles old (a chord step: no Jacobian, no division); one such step
+// usually meets the tolerance, else Newton steps follow. Every returned pose has
 // its residual evaluated on the returned rotation itself, after the last
 // change to it (no bound or extrapolation stands in for it). Rotations are
 // updated by exact rotations (no drift off SO(3) beyond rounding, which a
@@ -208,6 +210,7 @@ class SpindleKinematics {
 class SpindleFkTracker {
  public:
   static constexpr int kFastSteps = 4;  // Newton steps from the prediction before the fallback
+  static constexpr int kChordAge = 8;   // cycles a J_k^-1 serves for the first step
 
   explicit SpindleFkTracker(const SpindleKinematics& kin, const FkOptions& opt = {});
   // Start from a known rotation (e.g. after a cold solve or at home).
@@ -233,7 +236,11 @@ class SpindleFkTracker {
   double v_[3][4] = {};  // v_i = R_ v_i0, as measured with R_'s last residual
   bool v_valid_ = false;
   double d1_[3] = {};  // last increment of R (rotation R_k R_{k-1}^T, sine-scaled axis vector)
-  double d0_[3] = {};  // and the one before
+  double d0_[3] = {};  // the one before
+  double dm_[3] = {};  // and the one before that
+  int history_ = 0;    // how many of d1_, d0_, dm_ are known (0..3)
+  double jinv_[3][4] = {};        // J_k^-1 of the last Newton step, row r in lanes
+  int jinv_age_ = kChordAge;      // cycles since; kChordAge: none to use
   double theta_prev_[4] = {};
   double cos_theta_[4] = {1.0, 1.0, 1.0, 1.0};
   double sin_theta_[4] = {};
