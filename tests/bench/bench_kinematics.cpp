@@ -309,7 +309,7 @@ int main(int argc, char** argv) {
     if (it == rep.speedup.end() && std::string(stat) == "median") it = rep.speedup.find(n);
     if (it != rep.speedup.end())
       std::printf("FK warm, paired     tracker and hybrd1 in alternate 500-pose blocks: %5.1fx faster (target 50x)%s\n",
-                  it->second, std::string(stat) == "min" ? " [min]" : "");
+                  it->second, std::string(stat) == "min" ? " [worst repetition]" : "");
   }
   if (get("BM_SpindleIK", "median") > 0)
     std::printf("IK, all three legs  %8.1f ns  (target < 500 ns)\n", get("BM_SpindleIK", "median"));
