@@ -165,8 +165,12 @@ run_mode() {
   $inC env $sec_clinic $ds_env REHAB_DDS_TCP_PORT=11812 REHAB_DDS_PEERS="$peers_c" "$bin/rehab-clinic" --db $d/clinic.db \
     --port 18473 --dds-profile $prof --bootstrap-admin $REHAB_USER --bootstrap-password-file $pw >$L/clinic.log 2>&1 &
   local P_CLINIC=$!
+  # bench_fleet sends per-sample DeviceState only (no rehab/device_state_batch
+  # yet): a recorder that reads batches needs --per-sample-state to record it.
+  local rec_state=()
+  "$bin/rehab-recorder" --help 2>/dev/null | grep -q -- --per-sample-state && rec_state=(--per-sample-state)
   $inC env $sec_rec $ds_env REHAB_DDS_TCP_PORT=11813 REHAB_DDS_PEERS="$peers_r" "$bin/rehab-recorder" --db $d/site.db \
-    --profile $prof --stats-s 30 >$L/recorder.log 2>&1 &
+    --profile $prof --stats-s 30 "${rec_state[@]}" >$L/recorder.log 2>&1 &
   local P_REC=$!
   $inC env $sec_cal $ds_env REHAB_DDS_TCP_PORT=11814 REHAB_DDS_PEERS="$peers_k" "$bin/rehab-calibrate" serve \
     --dds-profile $prof --quiet >$L/calibrate.log 2>&1 &
