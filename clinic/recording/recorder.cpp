@@ -159,6 +159,9 @@ bool Recorder::write_batch(bool final) {
     for (auto& j : jobs) jobs_.push_back(std::move(j));
     job_cv_.notify_one();
   }
+  // Sessions closed by the final batch whose tail never arrived: one more
+  // batch records their trailing gap (no loss left silent at a stop).
+  if (final && core_.closing_pending()) return write_batch(true);
   return true;
 }
 

@@ -1,6 +1,7 @@
 #include "clinic/recording/recorder_core.hpp"
 
 #include <algorithm>
+#include <limits>
 #include <utility>
 
 namespace rehab::recording {
@@ -132,6 +133,12 @@ void RecorderCore::trailing_gap(Session& s, const SessionKey& key) {
   // the same numbers again. Soft: a sample of the session still arriving
   // later is taken as a first sample, not as a counter reset.
   dev.gaps.anchor(s.end_sequence);
+}
+
+bool RecorderCore::closing_pending() const noexcept {
+  for (const auto& [key, s] : sessions_)
+    if (s.closing && !s.trailed) return true;
+  return false;
 }
 
 void RecorderCore::on_sample(const StateSample& s) {
@@ -310,7 +317,10 @@ std::vector<SummaryJob> RecorderCore::batch_written(std::int64_t now_mono_ns) {
   for (auto it = sessions_.begin(); it != sessions_.end();) {
     Session& s = it->second;
     if (s.ended && s.ended_seen_mono_ns < 0) s.ended_seen_mono_ns = now_mono_ns;
-    const bool due = s.ended && now_mono_ns - s.ended_seen_mono_ns >= grace_ns_;
+    // now_mono_ns = max: the recorder's final batch, which ends every grace
+    // (also of a session whose end was first seen in this very batch).
+    const bool due = s.ended && (now_mono_ns == std::numeric_limits<std::int64_t>::max() ||
+                                 now_mono_ns - s.ended_seen_mono_ns >= grace_ns_);
     // A session whose last samples have not arrived is kept for one more
     // batch, which carries its trailing gap and its final counters.
     const bool forget = s.trailed || (due && !needs_trailing_gap(s, it->first.device_id));

@@ -84,6 +84,8 @@ class RecorderCore {
 
   const CoreCounters& counters() const noexcept { return counters_; }
   std::size_t open_sessions() const noexcept { return sessions_.size(); }
+  // Sessions waiting for one more batch to carry their trailing gap.
+  bool closing_pending() const noexcept;
 
  private:
   struct Session {

@@ -117,6 +117,28 @@ TEST(Recorder, IngestsFromManyThreads) {
   EXPECT_EQ((*runs)[0].samples_stored, 20000u);
 }
 
+// A session stopped just before the recorder stops, its last samples never
+// received: the stop still records them as a gap.
+TEST(Recorder, ALostTailIsAGapEvenWhenTheRecorderStopsAtOnce) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  RecorderOptions o;
+  o.summaries = false;
+  auto rec = Recorder::start(sqlite_factory(path), o);
+  ASSERT_TRUE(rec) << rec.error().message;
+  (*rec)->push(event("d", "S", EventKind::kStart, 1));
+  for (std::uint64_t i = 2; i <= 90; ++i) ASSERT_TRUE((*rec)->push(sample("d", "S", i)));
+  (*rec)->push(event("d", "S", EventKind::kStop, 100));  // 91..100 never arrive
+  (*rec)->stop();
+  auto store = open_store(path, /*read_only=*/true);
+  auto gaps = store->gaps({"d", "S"});
+  ASSERT_TRUE(gaps);
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ((*gaps)[0].first_missing, 91u);
+  EXPECT_EQ((*gaps)[0].count, 10u);
+  EXPECT_EQ((*store->session({"d", "S"}))->record.samples_lost, 10u);
+}
+
 TEST(Recorder, CommitsWithinTheFlushIntervalWithoutBeingAsked) {
   TempDir dir;
   const auto path = dir.file("site.db");
