@@ -766,8 +766,9 @@ Expected<FkSolution, FkError> SpindleFkTracker::update(const JointAngles& theta)
   // acceleration), from fewer after a reset. The prediction turns
   // v_i = R v_i0 of the last pose directly, so the first residual does not
   // wait for R.
-  // Nothing of the state changes before a pose is accepted: a failure
-  // leaves the last good rotation exactly as it was.
+  // The pose state (R, v_i, increments, J_k^-1, phi) changes only when a
+  // pose is accepted: a failure leaves the last good rotation exactly as it
+  // was. (The motor trigonometry above follows the input regardless.)
   double Rk[9];
   Lanes vk[3];
   if (since_sync_ % kOrthoEvery == 0 || !v_valid_) {
