@@ -322,6 +322,7 @@ int main(int argc, char** argv) {
                      d->state->matched(), d->acks->matched(), d->events->matched());
       }
     }
+    if (g_stop.load()) return 0;  // stopped while waiting: not a timeout
     if (!matched()) {
       std::fprintf(stderr, "bench_fleet: %s: the clinic side did not match within %.0f s (state readers %d, ack %d, "
                    "events %d)\n", d->id.c_str(), match_timeout_s, d->state->matched(), d->acks->matched(),
