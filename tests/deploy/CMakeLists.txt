@@ -46,7 +46,8 @@ endif()
 # the others keep running, the restarted one recovers, nothing stored is lost.
 if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device AND TARGET rehab-calibrate)
   add_test(NAME test_deploy_kill9 COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_kill9.sh ${CMAKE_BINARY_DIR}/bin)
-  set_tests_properties(test_deploy_kill9 PROPERTIES LABELS "dds;e2e" TIMEOUT 240 ENVIRONMENT "${deploy_env}")
+  # heavy: five services; beside the main jobs it made their control loops overrun (loop_overrun_streak).
+  set_tests_properties(test_deploy_kill9 PROPERTIES LABELS "dds;e2e" TIMEOUT 240 RESOURCE_LOCK heavy ENVIRONMENT "${deploy_env}")
 endif()
 
 # The real services over rehab_wan_secure (TCP peers, DDS-Security, test PKI)
@@ -54,6 +55,6 @@ endif()
 # session stored by the recorder, a device identity kept out of another's partition.
 if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device AND TARGET rehab-calibrate)
   add_test(NAME test_deploy_secure_wan COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_secure_wan.sh ${CMAKE_BINARY_DIR}/bin)
-  set_tests_properties(test_deploy_secure_wan PROPERTIES LABELS "dds;security;e2e" TIMEOUT 120
+  set_tests_properties(test_deploy_secure_wan PROPERTIES LABELS "dds;security;e2e" TIMEOUT 120 RESOURCE_LOCK heavy
     FIXTURES_REQUIRED deploy_pki ENVIRONMENT "${deploy_env}")
 endif()
