@@ -223,7 +223,9 @@ TEST(RecorderCore, ASessionTheRestartedDeviceAbandonedIsClosedAtItsLastSample) {
   EXPECT_EQ(core.counters().sessions_abandoned, 1u);
   EXPECT_EQ(core.open_sessions(), 0u);
   bool abort_event = false;
-  for (const auto& e : *store->events({"d1", "S1"}))
+  const auto events = store->events({"d1", "S1"});  // kept: a range-for over *temporary would dangle
+  ASSERT_TRUE(events);
+  for (const auto& e : *events)
     abort_event |= e.kind == EventKind::kAbort && e.detail.find("device restarted") != std::string::npos;
   EXPECT_TRUE(abort_event);
   // A new session after the restart is a session of its own.
