@@ -1,7 +1,7 @@
 # rehab::dds: RAII wrappers over Fast DDS participants, writers and readers;
 # topic names; QoS from deploy/dds/rehab_profiles.xml.
 rehab_library(dds
-  SOURCES dds.cpp
+  SOURCES dds.cpp fastdds_log.cpp
   PUBLIC rehab::core rehab::idl fastrtps fastcdr)
 target_compile_definitions(rehab_dds PRIVATE
   REHAB_SOURCE_PROFILES="${PROJECT_SOURCE_DIR}/deploy/dds/rehab_profiles.xml")

@@ -1,5 +1,7 @@
 #include "services/dds/dds.hpp"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cstdlib>
@@ -17,6 +19,8 @@
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/config.h>
 #include <fastrtps/utils/IPLocator.h>
+
+#include "services/dds/fastdds_log.hpp"
 
 #ifndef REHAB_SOURCE_PROFILES
 #define REHAB_SOURCE_PROFILES ""
@@ -532,6 +536,7 @@ Result<ParticipantOptions> options_from_environment(ParticipantOptions base) {
 Result<std::unique_ptr<Participant>> Participant::create(const ParticipantOptions& opt) {
   if (opt.domain_id < 0 || opt.domain_id > 232)
     return error("DDS domain id must lie in 0..232, got " + std::to_string(opt.domain_id));
+  install_fastdds_log();  // bounded Fast DDS log, wedged-transport detection (fastdds_log.hpp)
   const std::string file = opt.profiles_file.empty() ? default_profiles_file() : opt.profiles_file;
   if (auto ok = load_profiles_once(file); !ok) return tl::unexpected(ok.error());
 
@@ -611,9 +616,16 @@ std::string Participant::refused_hint() const {
 
 Participant::~Participant() {
   if (participant_ == nullptr) return;
-  // Endpoints the caller forgot are deleted here too (they must not outlive us).
-  participant_->delete_contained_entities();
-  fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+  {
+    // Fast DDS joins its transport threads here; a wedged TCP receive thread
+    // (fastdds_log.hpp) never ends, so the teardown is bounded.
+    TeardownDeadline deadline(std::chrono::seconds(10), "DDS participant teardown", kExitTransportFault);
+    // Endpoints the caller forgot are deleted here too (they must not outlive us).
+    participant_->delete_contained_entities();
+    fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+  }
+  // A service stopped by a transport fault says so to its supervisor.
+  if (transport_wedged()) ::_exit(kExitTransportFault);
 }
 
 }  // namespace rehab::dds

@@ -149,7 +149,8 @@ run_mode() {
   $inH ip link set lo up; $inH ip addr add 10.77.4.2/24 dev rehab-bh; $inH ip link set rehab-bh up
 
   local prof home_prof sec_clinic="" sec_rec="" sec_cal="" fleet_pki=() ds_env=""
-  local peers_c="$C:11813;$C:11814" peers_r="$C:11812;$C:11814" peers_k="$C:11812;$C:11813"
+  # One direction only between listening participants (docs/deployment.md section 3).
+  local peers_c="$C:11813;$C:11814" peers_r="$C:11814" peers_k=""
   if [[ $mode == secure ]]; then
     prof=rehab_wan_secure home_prof=${BENCH_HOME_PROFILE:-bench_home_wan_secure}
     sec_clinic="REHAB_DDS_SECURITY_DIR=$pki/identities/clinic" sec_rec="REHAB_DDS_SECURITY_DIR=$pki/identities/recorder"

@@ -44,6 +44,41 @@ max_matched() { log "$1" | awk -v k="$2" -v t="$3" 'BEGIN{m=0}$2=="matched"&&$3=
 first_time() { log "$1" | awk -v e="$2" '$2==e{print $1; exit}'; }
 expect_eq() { if [[ "$2" == "$3" ]]; then ok "$1 ($2)"; else fail "$1: expected $3, got $2"; fi; }
 expect_gt() { if (( $2 > $3 )); then ok "$1 ($2)"; else fail "$1: expected > $3, got $2"; fi; }
+# Bounded stop of services started in the background (SIGTERM to all at
+# once, then up to LIMIT_S for each): stop_services LIMIT_S NAME=PID...
+# A service still running then is killed and fails the test; each exit
+# status lands in stopped_rc[NAME]. (kill -0 cannot tell: an exited child
+# stays a zombie until waited, hence /proc/PID/stat.)
+declare -A stopped_rc=()
+stop_services() {
+  local limit=$1 np name pid end state rc; shift
+  for np in "$@"; do kill -TERM "${np#*=}" 2>/dev/null || true; done
+  end=$(( $(date +%s) + limit ))
+  for np in "$@"; do
+    name=${np%%=*} pid=${np#*=}
+    while :; do
+      state=$(awk '{print $3}' "/proc/$pid/stat" 2>/dev/null || echo gone)
+      [[ "$state" == Z || "$state" == gone ]] && break
+      (( $(date +%s) >= end )) && break
+      sleep 0.1
+    done
+    if [[ "$state" != Z && "$state" != gone ]]; then
+      kill -9 "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true
+      fail "$name did not stop within $limit s of SIGTERM (killed)"; stopped_rc[$name]=killed; continue
+    fi
+    rc=0; wait "$pid" 2>/dev/null || rc=$?
+    stopped_rc[$name]=$rc
+  done
+}
+# Logs stay bounded (Fast DDS's log is rate limited, services/dds/fastdds_log.hpp):
+# expect_small_logs MAX_BYTES NAME...
+expect_small_logs() {
+  local max=$1 n size; shift
+  for n in "$@"; do
+    size=$(stat -c %s "$LOGS/$n.log" 2>/dev/null || echo 0)
+    ((size <= max)) && ok "$n.log stays bounded ($size bytes)" || fail "$n.log grew to $size bytes (> $max)"
+  done
+}
 finish() {
   if ((failures)); then echo "$failures check(s) failed; logs in $LOGS"; exit 1; fi
   rm -rf "$LOGS"; echo "all checks passed"

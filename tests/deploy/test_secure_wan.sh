@@ -37,6 +37,10 @@ ok "veth link home (10.77.3.2) - clinic (10.77.3.1)"
 
 C=10.77.3.1
 clinic_peers="$C:11812;$C:11813;$C:11814"
+# Listening participants name only those after them (clinic -> recorder ->
+# calibrate), never each other both ways: two that dial each other at once
+# made Fast DDS 2.9.1's TCP transport lose its framing in 7 of 8 runs here,
+# none in 6 with this order (docs/deployment.md section 3).
 # ids BUNDLE TCP_PORT PEERS: a service's DDS environment (as env(1) arguments,
 # so that nsenter execs the service itself and $! is its pid).
 ids() { echo "REHAB_DDS_SECURITY_DIR=$1 REHAB_DDS_TCP_PORT=${2#0} REHAB_DDS_PEERS=$3"; }  # port 0: none (connects out)
@@ -46,14 +50,14 @@ D=$LOGS/data; mkdir -p $D/device
 pw=$D/pw; head -c 18 /dev/urandom | base64 >$pw; chmod 600 $pw
 export REHAB_SERVER=http://127.0.0.1:18472 REHAB_USER=sw-therapist REHAB_CONSOLE_TOKEN_FILE=$D/token
 $in_clinic $(ids $M/clinic 11812 "$C:11813;$C:11814") "$bin/rehab-clinic" --db $D/clinic.db --port 18472 \
-  --dds-profile rehab_wan_secure --bootstrap-admin $REHAB_USER --bootstrap-password-file $pw >$LOGS/clinic.log 2>&1 & pids+=($!)
-$in_clinic $(ids $M/recorder 11813 "$C:11812;$C:11814") "$bin/rehab-recorder" --db $D/site.db \
-  --profile rehab_wan_secure --stats-s 0 --per-sample-state >$LOGS/recorder.log 2>&1 & pids+=($!)
-$in_clinic $(ids $M/calibrate 11814 "$C:11812;$C:11813") "$bin/rehab-calibrate" serve \
-  --dds-profile rehab_wan_secure >$LOGS/calibrate.log 2>&1 & pids+=($!)
+  --dds-profile rehab_wan_secure --bootstrap-admin $REHAB_USER --bootstrap-password-file $pw >$LOGS/clinic.log 2>&1 & pids+=($!); P_clinic=$!
+$in_clinic $(ids $M/recorder 11813 "$C:11814") "$bin/rehab-recorder" --db $D/site.db \
+  --profile rehab_wan_secure --stats-s 0 --per-sample-state >$LOGS/recorder.log 2>&1 & pids+=($!); P_recorder=$!
+$in_clinic $(ids $M/calibrate 11814 "") "$bin/rehab-calibrate" serve \
+  --dds-profile rehab_wan_secure >$LOGS/calibrate.log 2>&1 & pids+=($!); P_calibrate=$!
 # The device listens on no port (home connects out); 11815 is the clinic's operator tool.
 $in_home $(ids $M/device-dev-1 0 "$clinic_peers;$C:11815") "$bin/rehab-device" --device spindle --hardware sim \
-  --id dev-1 --dds-profile rehab_wan_secure --state-dir $D/device --rt none --seed 5 >$LOGS/device.log 2>&1 & pids+=($!)
+  --id dev-1 --dds-profile rehab_wan_secure --state-dir $D/device --rt none --seed 5 >$LOGS/device.log 2>&1 & pids+=($!); P_device=$!
 cmd() { $in_clinic $(ids $M/clinic 11815 "$clinic_peers") "$bin/rehab-cmd" --dds-profile rehab_wan_secure \
   --device-id dev-1 --issuer sw-test --timeout-s 15 "$@"; }
 
@@ -131,8 +135,21 @@ grep -qE "dropped [0-9]+ device_(state|info) sample\(s\)" $LOGS/clinic.log &&
   ok "the clinic dropped dev-2's samples claiming dev-1" || fail "the clinic did not report dropping the spoofed samples"
 
 # Stop the services cleanly (SIGTERM; nsenter execs them), then read what the recorder stored.
-for p in "${pids[@]:2}"; do kill -TERM $p 2>/dev/null || true; done
-for p in "${pids[@]:2}"; do wait $p 2>/dev/null || true; done
+# Each must be gone within 20 s: a participant's teardown is bounded (10 s)
+# even when Fast DDS's TCP transport wedged (services/dds/fastdds_log.hpp).
+stop_services 20 clinic=$P_clinic recorder=$P_recorder calibrate=$P_calibrate device=$P_device
+for n in clinic recorder calibrate device; do
+  rc=${stopped_rc[$n]}
+  if [[ "$rc" == 0 ]]; then ok "$n stopped cleanly on SIGTERM"
+  elif [[ "$rc" == 4 ]] && grep -q "Fast DDS TCP transport wedged\|DDS participant teardown did not finish" $LOGS/$n.log; then
+    # The Fast DDS 2.9.1 TCP bug (docs/deployment.md section 10) hit this
+    # service's links; it took the transport-fault exit its supervisor
+    # restarts on, as designed.
+    echo "note: KNOWN ISSUE - $n's Fast DDS TCP transport wedged; it exited with code 4 (transport fault) as designed"
+  elif [[ "$rc" != killed ]]; then fail "$n exited with status $rc on SIGTERM"
+  fi
+done
+expect_small_logs 5000000 clinic recorder calibrate device
 sessions=$("$bin/rehab-review" sessions --db $D/site.db --json --device dev-1 2>$LOGS/review.err || true)
 sid=$(python3 -c 'import json,sys
 s=json.loads(sys.argv[1] or "[]"); s=s.get("sessions", s) if isinstance(s, dict) else s; print(s[-1]["session_id"] if s else "")' "$sessions")

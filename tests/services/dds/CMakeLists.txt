@@ -5,3 +5,6 @@ add_test(NAME dds_default_profile_loopback_only
   COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/check_loopback_only.sh $<TARGET_FILE:test_dds>
           --gtest_filter=Dds.StateFlowsBetweenParticipantsInOrder:Dds.TransientLocalReachesLateJoiner)
 set_tests_properties(dds_default_profile_loopback_only PROPERTIES LABELS "dds" TIMEOUT 60)
+
+# The bounded Fast DDS log and the teardown deadline (no participants).
+rehab_test(test_fastdds_log SOURCES test_fastdds_log.cpp LIBS rehab::dds)

@@ -1,0 +1,138 @@
+#include "services/dds/fastdds_log.hpp"
+
+#include <signal.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstring>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include <fastdds/dds/log/Log.hpp>
+
+namespace rehab::dds {
+
+namespace fdds = eprosima::fastdds::dds;
+
+namespace {
+// The wedged receive thread's signature (TCPTransportInterface::read_body).
+constexpr const char* kEmptyReadPrefix = "Bad RTCP body size: 0 ";
+// How long the service's own shutdown may take once the transport is wedged.
+constexpr auto kHardExitAfter = std::chrono::seconds(30);
+
+std::atomic<bool> g_wedged{false};
+
+// Async-signal-safe enough for a last word: one write(2), no allocation.
+void say(const char* text) {
+  const auto n = std::strlen(text);
+  if (::write(STDERR_FILENO, text, n) < 0) { /* nothing left to tell */ }
+}
+
+void on_wedged() {
+  g_wedged.store(true);
+  say("rehab-dds: Fast DDS TCP transport wedged: a receive thread loops on a closed link after losing the "
+      "message framing (Fast DDS 2.9.1 bug, docs/deployment.md section 10); stopping this service (exit code 4) "
+      "for its supervisor to restart it\n");
+  // The service's own shutdown path (it flushes what it holds) ...
+  ::kill(::getpid(), SIGTERM);
+  // ... with a bound: the wedged thread may hold up more than the teardown.
+  std::thread([] {
+    std::this_thread::sleep_for(kHardExitAfter);
+    say("rehab-dds: the service did not stop within 30 s of the transport fault; exiting\n");
+    ::_exit(kExitTransportFault);
+  }).detach();
+}
+
+class BoundedConsumer final : public fdds::LogConsumer {
+ public:
+  void Consume(const fdds::Log::Entry& e) override {
+    const auto d = limiter_.consider(e.context.category != nullptr ? e.context.category : "", e.message,
+                                     LogLimiter::Clock::now());
+    if (!d.preface.empty() || d.print) {
+      std::ostringstream os;
+      if (!d.preface.empty()) os << d.preface << '\n';
+      if (d.print) {
+        print_timestamp(os, e, false);
+        print_header(os, e, false);
+        print_message(os, e, false);
+        print_context(os, e, false);
+        os << '\n';
+      }
+      std::cerr << os.str() << std::flush;
+    }
+    if (d.wedged_now) on_wedged();
+  }
+
+ private:
+  LogLimiter limiter_;
+};
+}  // namespace
+
+LogLimiter::Decision LogLimiter::consider(const std::string& category, const std::string& message,
+                                          Clock::time_point now) {
+  Decision d;
+  if (!wedged_ && message.rfind(kEmptyReadPrefix, 0) == 0) {
+    if (now - wedge_window_ >= std::chrono::seconds(1)) {
+      wedge_window_ = now;
+      wedge_count_ = 0;
+    }
+    if (++wedge_count_ >= kWedgeRate) {
+      wedged_ = true;
+      d.wedged_now = true;
+    }
+  }
+  auto& w = windows_[category];
+  if (w.printed == 0 && w.suppressed == 0) w.start = now;
+  if (now - w.start >= kWindow) {
+    if (w.suppressed > 0)
+      d.preface = "rehab-dds: " + std::to_string(w.suppressed) + " more Fast DDS log entries of category " +
+                  category + " suppressed in " + std::to_string(kWindow.count()) + " s";
+    w = Window{now, 0, 0};
+  }
+  if (w.printed < kBudget) {
+    ++w.printed;
+    d.print = true;
+    if (w.printed == kBudget)
+      d.preface += std::string(d.preface.empty() ? "" : "\n") + "rehab-dds: Fast DDS log category " + category +
+                   " reached " + std::to_string(kBudget) + " entries in " + std::to_string(kWindow.count()) +
+                   " s; further ones are counted, not printed";
+  } else {
+    ++w.suppressed;
+    ++suppressed_total_;
+  }
+  return d;
+}
+
+void install_fastdds_log() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    fdds::Log::ClearConsumers();
+    fdds::Log::RegisterConsumer(std::make_unique<BoundedConsumer>());
+  });
+}
+
+bool transport_wedged() { return g_wedged.load(); }
+
+TeardownDeadline::TeardownDeadline(std::chrono::milliseconds limit, std::string what, int exit_code) {
+  thread_ = std::thread([this, limit, what = std::move(what), exit_code] {
+    std::unique_lock<std::mutex> lock(m_);
+    if (cv_.wait_for(lock, limit, [this] { return done_; })) return;
+    const std::string line = "rehab-dds: " + what + " did not finish within " + std::to_string(limit.count()) +
+                             " ms" + (g_wedged.load() ? " (the TCP transport is wedged)" : "") +
+                             "; exiting with code " + std::to_string(exit_code) + "\n";
+    say(line.c_str());
+    ::_exit(exit_code);
+  });
+}
+
+TeardownDeadline::~TeardownDeadline() {
+  {
+    std::lock_guard<std::mutex> lock(m_);
+    done_ = true;
+  }
+  cv_.notify_all();
+  thread_.join();
+}
+
+}  // namespace rehab::dds
