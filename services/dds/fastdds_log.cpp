@@ -32,7 +32,7 @@ void say(const char* text) {
 void on_wedged() {
   g_wedged.store(true);
   say("rehab-dds: Fast DDS TCP transport wedged: a receive thread loops on a closed link after losing the "
-      "message framing (Fast DDS 2.9.1 bug, docs/deployment.md section 10); stopping this service (exit code 4) "
+      "message framing (Fast DDS 2.9.1 bug, docs/deployment.md section 7); stopping this service (exit code 75) "
       "for its supervisor to restart it\n");
   // The service's own shutdown path (it flushes what it holds) ...
   ::kill(::getpid(), SIGTERM);

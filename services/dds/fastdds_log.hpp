@@ -8,7 +8,7 @@
 // bytes and, once the peer has closed the socket, loops forever on empty
 // reads, logging "Bad RTCP body size: 0" each time: one core at 100 %, log
 // files of gigabytes within minutes, and a participant whose destructor
-// joins that thread and never returns (docs/deployment.md section 10).
+// joins that thread and never returns (docs/deployment.md section 7).
 //
 // install_fastdds_log() (called by Participant::create) replaces Fast DDS's
 // stdout consumer with one that
@@ -34,7 +34,7 @@ namespace rehab::dds {
 
 // Exit code of a service stopped because its DDS transport failed (wedged
 // receive thread, or a participant teardown that did not finish).
-inline constexpr int kExitTransportFault = 4;
+inline constexpr int kExitTransportFault = 75;  // EX_TEMPFAIL (sysexits.h): try again
 
 // The pure decision part of the bounded consumer (no Fast DDS types, so it
 // is unit-tested directly). Not thread safe: Fast DDS calls its consumers

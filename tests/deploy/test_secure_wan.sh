@@ -126,7 +126,7 @@ elif ((${spoofed_matched:-0} < 2)) && grep -qm1 "RTCP" $LOGS/recorder.log; then
   # the spoofer ("RTCP" errors: it read the "RTCP" magic as a length, then
   # empty bodies; millions of log lines): the spoofer never
   # reached the recorder, so there was nothing to drop. Seen in about half
-  # the runs here; docs/deployment.md section 10.
+  # the runs here; docs/deployment.md section 7.
   echo "note: KNOWN ISSUE - the recorder's TCP link to the spoofer broke (Fast DDS TCP framing error); recorder drop check not applicable in this run"
 else
   fail "the recorder did not report dropping the spoofed samples"
@@ -141,11 +141,11 @@ stop_services 20 clinic=$P_clinic recorder=$P_recorder calibrate=$P_calibrate de
 for n in clinic recorder calibrate device; do
   rc=${stopped_rc[$n]}
   if [[ "$rc" == 0 ]]; then ok "$n stopped cleanly on SIGTERM"
-  elif [[ "$rc" == 4 ]] && grep -q "Fast DDS TCP transport wedged\|DDS participant teardown did not finish" $LOGS/$n.log; then
-    # The Fast DDS 2.9.1 TCP bug (docs/deployment.md section 10) hit this
+  elif [[ "$rc" == 75 ]] && grep -q "Fast DDS TCP transport wedged\|DDS participant teardown did not finish" $LOGS/$n.log; then
+    # The Fast DDS 2.9.1 TCP bug (docs/deployment.md section 7) hit this
     # service's links; it took the transport-fault exit its supervisor
     # restarts on, as designed.
-    echo "note: KNOWN ISSUE - $n's Fast DDS TCP transport wedged; it exited with code 4 (transport fault) as designed"
+    echo "note: KNOWN ISSUE - $n's Fast DDS TCP transport wedged; it exited with code 75 (transport fault) as designed"
   elif [[ "$rc" != killed ]]; then fail "$n exited with status $rc on SIGTERM"
   fi
 done
@@ -156,7 +156,7 @@ s=json.loads(sys.argv[1] or "[]"); s=s.get("sessions", s) if isinstance(s, dict)
 if [[ -z "$sid" ]] && grep -qm1 "RTCP" $LOGS/recorder.log; then
   # Fast DDS 2.9.1's TCP transport lost its framing on the recorder's links
   # (RTCP errors, see above): nothing reached it. A Fast DDS bug, not ours;
-  # docs/deployment.md section 10. Said loudly, not passed silently.
+  # docs/deployment.md section 7. Said loudly, not passed silently.
   echo "note: KNOWN ISSUE - the recorder's secure TCP links broke (Fast DDS TCP framing error); recorder storage checks not applicable in this run"
   finish
 fi
