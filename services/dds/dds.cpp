@@ -619,7 +619,7 @@ Participant::~Participant() {
   {
     // Fast DDS joins its transport threads here; a wedged TCP receive thread
     // (fastdds_log.hpp) never ends, so the teardown is bounded.
-    TeardownDeadline deadline(std::chrono::seconds(10), "DDS participant teardown", kExitTransportFault);
+    TeardownDeadline deadline(kTeardownLimit, "DDS participant teardown", kExitTransportFault);
     // Endpoints the caller forgot are deleted here too (they must not outlive us).
     participant_->delete_contained_entities();
     fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);

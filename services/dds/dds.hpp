@@ -53,6 +53,7 @@
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
 #include "device/core/result.hpp"
+#include "services/dds/fastdds_log.hpp"
 
 namespace rehab::dds {
 
@@ -244,6 +245,9 @@ class Writer {
   Writer(fdds::Publisher* pub, fdds::DataWriter* w, fdds::DomainParticipant* owner = nullptr)
       : publisher_(pub), writer_(w), owner_(owner) {}
   ~Writer() {
+    // Bounded: Fast DDS 2.9.1 waits here for its event thread, which a TCP
+    // peer that stopped reading can block for ever (fastdds_log.hpp).
+    TeardownDeadline deadline(kTeardownLimit, "DDS writer teardown", kExitTransportFault);
     publisher_->delete_datawriter(writer_);
     if (owner_ != nullptr) owner_->delete_publisher(publisher_);
   }
@@ -280,6 +284,7 @@ class Reader {
     waitset_.attach_condition(reader_->get_statuscondition());
   }
   ~Reader() {
+    TeardownDeadline deadline(kTeardownLimit, "DDS reader teardown", kExitTransportFault);  // as ~Writer
     waitset_.detach_condition(reader_->get_statuscondition());
     subscriber_->delete_datareader(reader_);
     if (owner_ != nullptr) owner_->delete_subscriber(subscriber_);

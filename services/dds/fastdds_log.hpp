@@ -20,8 +20,10 @@
 //     itself (the service's normal, flushing shutdown), and exit code
 //     kExitTransportFault (systemd's Restart=on-failure restarts it). A
 //     process that is not gone kHardExitAfter later is ended with _exit.
-// Participant's destructor bounds its own teardown the same way
-// (TeardownDeadline).
+// The destructors of Participant, Writer and Reader bound their teardown the
+// same way (TeardownDeadline, kTeardownLimit): Fast DDS 2.9.1 waits there for
+// its event thread, which a blocking TCP send to a peer that stopped reading
+// can hold for ever (seen at the end of the 50-device load benchmark).
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -35,6 +37,8 @@ namespace rehab::dds {
 // Exit code of a service stopped because its DDS transport failed (wedged
 // receive thread, or a participant teardown that did not finish).
 inline constexpr int kExitTransportFault = 75;  // EX_TEMPFAIL (sysexits.h): try again
+// How long deleting one writer, reader or participant may take.
+inline constexpr std::chrono::seconds kTeardownLimit{10};
 
 // The pure decision part of the bounded consumer (no Fast DDS types, so it
 // is unit-tested directly). Not thread safe: Fast DDS calls its consumers

@@ -5,7 +5,8 @@
 # invocation, one comparison table at the end.
 #
 #   flock /tmp/rehab-bench.lock deploy/netns-exec tests/bench/run_bench_load.sh \
-#       [--devices 50] [--seconds 300] [--rate-hz 100] [--modes secure,open] \
+#       [--devices 50] [--seconds 300] [--rate-hz 100] [--modes secure,open] [--stagger-ms 1000] \
+#       [--match-timeout-s 120 (a device not matched by then is counted, not waited for)] \
 #       [--build DIR (default build)] [--out DIR] [--keep]
 #
 # Namespaces: "clinic" 10.77.4.1 (rehab-clinic TCP 11812 + HTTP, rehab-recorder
@@ -36,13 +37,15 @@
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
-devices=50 seconds=300 rate=100 modes=secure,open build=$root/build out="" keep=0
+devices=50 seconds=300 rate=100 modes=secure,open build=$root/build out="" keep=0 stagger_ms=1000 match_timeout=120
 while (($#)); do
   case "$1" in
     --devices) devices=$2; shift 2 ;;
     --seconds) seconds=$2; shift 2 ;;
     --rate-hz) rate=$2; shift 2 ;;
     --modes) modes=$2; shift 2 ;;
+    --stagger-ms) stagger_ms=$2; shift 2 ;;
+    --match-timeout-s) match_timeout=$2; shift 2 ;;
     --build) build=$(cd "$2" && pwd); shift 2 ;;
     --out) out=$2; shift 2 ;;
     --keep) keep=1; shift ;;
@@ -187,9 +190,15 @@ run_mode() {
   local fleet_pids=() go=$d/go
   for i in $(seq 1 "$devices"); do
     $inH env $ds_env REHAB_DDS_PEERS="$C:11812;$C:11813;$C:11814" "$fleet_bin" --devices 1 --first $i --seconds $seconds \
-      --rate-hz $rate --profile $home_prof "${fleet_pki[@]}" --match-timeout-s 600 --start-file $go \
+      --rate-hz $rate --profile $home_prof "${fleet_pki[@]}" --match-timeout-s $match_timeout --start-file $go \
       >$L/fleet-$i.out 2>$L/fleet-$i.err &
     fleet_pids+=($!)
+    # Homes come online over time (--stagger-ms). All 50 secure participants
+    # at once deadlocked Fast DDS 2.9.1's TCP transport here: every receive
+    # thread of the clinic services waited on the receiver's mutex held by a
+    # thread blocked in a full-socket sendmsg of a handshake resend, so no
+    # socket was read (docs/deployment.md section 10).
+    ((stagger_ms > 0)) && sleep "$(printf '%d.%03d' $((stagger_ms / 1000)) $((stagger_ms % 1000)))"
   done
   for i in $(seq 1 "$devices"); do console patients add --id "P-fleet-$(printf %03d "$i")" >/dev/null; done
   cat >$d/plan.toml <<'PLAN'
@@ -211,11 +220,14 @@ adl_task = "pitcher"
 repetitions = 10
 rest_s = 0
 PLAN
-  local ready=0
-  while ((ready < devices)); do
+  local ready=0 waited=0 unmatched=0
+  while ((ready + unmatched < devices)); do
     ready=$(cat $L/fleet-*.out 2>/dev/null | grep -c '^READY' || true)
+    # A device whose clinic-side endpoints did not all match in time exits 6 and is counted.
+    unmatched=$(grep -l "did not match within" $L/fleet-*.err 2>/dev/null | wc -l)
     local alive=0; for p in "${fleet_pids[@]}"; do kill -0 $p 2>/dev/null && alive=$((alive + 1)); done
-    ((alive == devices)) || { echo "# $mode: $((devices - alive)) fleet process(es) exited before READY: $(cat $L/fleet-*.err | grep -v '^$' | tail -2)"; kill_ns $CL; kill_ns $HO; return 1; }
+    ((alive + unmatched == devices)) || { echo "# $mode: $((devices - alive)) fleet process(es) exited before READY: $(cat $L/fleet-*.err | grep -v '^$' | tail -2)"; kill_ns $CL; kill_ns $HO; return 1; }
+    (( ++waited % 15 == 0 )) && echo "# $mode: $ready of $devices devices matched after $waited s"
     sleep 1
   done
   touch $go
@@ -292,6 +304,7 @@ for m in modes:
              "maxrss_kb": sum(int(f["maxrss_kb"]) for f in fl), "max_rss_one": max([int(f["maxrss_kb"]) for f in fl] or [0]),
              "max_late_ms": max([float(f["max_late_ms"]) for f in fl] or [0])}
     ready = {"setup_s": max([float(kv(l)["setup_s"]) for l in lines if l.startswith("READY ")] or [0])}
+    r["devices fully matched (others never published)"] = f"{sum(1 for l in lines if l.startswith('READY '))} of {n}"
     rx = {}
     for l in lines:
         if l.startswith("RX "):

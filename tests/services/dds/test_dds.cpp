@@ -1,5 +1,8 @@
 // DDS wrapper: runs inside a private network namespace (deploy/netns-exec).
 #include "services/dds/dds.hpp"
+#include <fastrtps/attributes/PublisherAttributes.h>
+#include <fastrtps/attributes/SubscriberAttributes.h>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
 
 #include <gtest/gtest.h>
 
@@ -153,6 +156,30 @@ TEST(Dds, ClearErrorsForBadConfiguration) {
   auto w = p->writer<msg::DeviceStatePubSubType>(topic::kDeviceState, "no_such_endpoint_profile");
   ASSERT_FALSE(w);
   EXPECT_NE(w.error().message.find("no_such_endpoint_profile"), std::string::npos);
+}
+
+
+// Fast DDS's default max_instances is 10: a keyed endpoint without limits of
+// its own held only 10 devices (the clinic knew 10 of 50 in the load
+// benchmark). Every endpoint profile of a topic keyed by device must hold
+// a clinic's fleet.
+TEST(DdsProfiles, KeyedEndpointsHoldMoreThanTenDevices) {
+  namespace xp = eprosima::fastrtps::xmlparser;
+  ASSERT_EQ(xp::XMLProfileManager::loadXMLFile(default_profiles_file()), xp::XMLP_ret::XML_OK) << default_profiles_file();
+  for (const char* name : {"device_info", "fault", "session_event", "command", "prescription", "prescription_ack",
+                           "session_summary", "calibration_request", "calibration_result", "heartbeat"}) {
+    eprosima::fastrtps::SubscriberAttributes sub;
+    ASSERT_EQ(xp::XMLProfileManager::fillSubscriberAttributes(name, sub, false), xp::XMLP_ret::XML_OK) << name;
+    EXPECT_GE(sub.topic.resourceLimitsQos.max_instances, 1024) << "reader profile " << name;
+    EXPECT_GE(sub.topic.resourceLimitsQos.max_samples_per_instance, sub.topic.historyQos.depth) << name;
+    eprosima::fastrtps::PublisherAttributes pub;
+    ASSERT_EQ(xp::XMLProfileManager::fillPublisherAttributes(name, pub, false), xp::XMLP_ret::XML_OK) << name;
+    EXPECT_GE(pub.topic.resourceLimitsQos.max_instances, 1024) << "writer profile " << name;
+  }
+  // The clinic's and the recorder's state readers keep their tuned limits (256 devices).
+  eprosima::fastrtps::SubscriberAttributes state;
+  ASSERT_EQ(xp::XMLProfileManager::fillSubscriberAttributes("device_state", state, false), xp::XMLP_ret::XML_OK);
+  EXPECT_GE(state.topic.resourceLimitsQos.max_instances, 256);
 }
 
 }  // namespace
