@@ -39,7 +39,9 @@ void on_wedged() {
   // ... with a bound: the wedged thread may hold up more than the teardown.
   std::thread([] {
     std::this_thread::sleep_for(kHardExitAfter);
-    say("rehab-dds: the service did not stop within 30 s of the transport fault; exiting\n");
+    const std::string line = "rehab-dds: the service did not stop within " + std::to_string(kHardExitAfter.count()) +
+                             " s of the transport fault; exiting\n";
+    say(line.c_str());
     ::_exit(kExitTransportFault);
   }).detach();
 }
