@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <tuple>
+#include <vector>
 
 #include "device/core/clock.hpp"
 #include "services/clinic/idl_convert.hpp"
@@ -15,7 +16,8 @@ struct DdsLink::Impl {
   // One prescription writer per device, in that device's partition
   // (docs/deployment.md section 2: a writer in several device partitions
   // would deliver one patient's prescription to every listed device).
-  // Created by the link thread in reconcile(), never in a callback.
+  // Created by the link thread when the device's DeviceInfo first arrives
+  // (poll) or at its first prescription (reconcile), never in a callback.
   std::map<std::string, std::unique_ptr<dds::Writer<msg::PrescriptionPubSubType>>> prescriptions;
   mutable std::mutex writers_mutex;  // guards adding to `prescriptions` against matched_devices()
   std::unique_ptr<dds::Writer<msg::HeartbeatPubSubType>> heartbeat;
@@ -89,10 +91,20 @@ struct DdsLink::Impl {
 
   void poll() {
     std::size_t n_acks = 0, n_infos = 0, n_states = 0, n_summaries = 0;
+    std::vector<std::string> announced;
     n_infos = infos->take_from_devices([](const msg::DeviceInfo& m) { return m.device_id().to_string(); },
-                                       [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&, const std::string&) {
+                                       [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&,
+                                           const std::string& device) {
                                          core.on_device_info(from_idl(m, utc_ns()));
+                                         if (prescriptions.find(device) == prescriptions.end())
+                                           announced.push_back(device);
                                        });
+    // A device's prescription writer is made when the device first appears,
+    // not at its first prescription: with DDS-Security over TCP a new
+    // endpoint takes seconds to match, which the first prescription of every
+    // device waited for (50-device load bench: 14 of 98 delivered in 120 s).
+    // Made here, on the link thread, after the take: never in a callback.
+    for (const std::string& device : announced) (void)prescription_writer(device);
     n_acks = acks->take_from_devices([](const msg::PrescriptionAck& m) { return m.device_id().to_string(); },
                                      [&](const msg::PrescriptionAck& m, const dds::fdds::SampleInfo&,
                                          const std::string&) { core.on_ack(from_idl(m)); });

@@ -508,35 +508,8 @@ struct DeviceService::Impl {
       sid = it == session_ids.end() ? "" : it->second;
       sid_num = s.session_number;
     }
-    m.sequence_number(s.sequence_number);
-    m.cycle(s.cycle);
-    m.timestamp(stamp(s.stamp_utc_ns, s.stamp_mono_ns));
-    m.joint_position_si(s.joint_position_si);
-    m.joint_velocity_si(s.joint_velocity_si);
-    m.joint_effort_si(s.joint_effort_si);
-    m.joint_reference_si(s.joint_reference_si);
-    m.pose_x(s.pose_x);
-    m.pose_y(s.pose_y);
-    m.pose_phi_rad(s.pose_phi_rad);
-    m.orientation_wxyz(s.orientation_wxyz);
-    m.angular_velocity_rad_s(s.angular_velocity_rad_s);
-    m.position_m(s.position_m);
-    m.linear_velocity_m_s(s.linear_velocity_m_s);
-    m.reference_task_si(s.reference_task_si);
-    m.force_N(s.force_N);
-    m.torque_Nm(s.torque_Nm);
-    m.mode(static_cast<msg::ExerciseMode>(s.mode));
-    m.safety(static_cast<msg::SafetyStatus>(s.safety));
-    m.active_fault(static_cast<msg::FaultCode>(s.active_fault));
+    device::to_device_state(s, m);
     m.session_id(sid);
-    m.block_index(s.block_index);
-    m.repetition(s.repetition);
-    m.tracking_md_si(s.tracking_md_si);
-    m.tracking_rmsd_si(s.tracking_rmsd_si);
-    m.condition_number(s.condition_number);
-    m.fk_residual(s.fk_residual);
-    m.loop_overruns(s.loop_overruns);
-    m.loop_period_error_ns(static_cast<int32_t>(std::clamp<std::int64_t>(s.loop_period_error_ns, INT32_MIN, INT32_MAX)));
   }
 
   void publisher_loop(std::atomic<std::uint64_t>& written) {

@@ -33,6 +33,7 @@
 
 #include "device/control/types.hpp"
 #include "device/core/result.hpp"
+#include "rehab/msg/device.h"
 #include "rehab/msg/state_batch.h"
 
 namespace rehab::device {
@@ -50,6 +51,11 @@ Status validate(const StateBatchOptions& o);
 
 // The stored fields of a controller state sample, in the IDL's units.
 void to_batch_sample(const control::StateSample& s, msg::StateBatchSample& out) noexcept;
+// Every field of the per-sample DeviceState (rehab/device_state) except
+// device_id and session_id, which the publisher owns. The same field names and
+// units as to_batch_sample; loop_period_error_ns is clamped to int32.
+// Allocation-free (fixed-size fields only).
+void to_device_state(const control::StateSample& s, msg::DeviceState& out) noexcept;
 
 class StateBatcher {
  public:

@@ -2,7 +2,7 @@
 // benchmark of issue 8 (tests/bench/run_bench_load.sh). DDS code: run only
 // inside deploy/netns-exec.
 //
-//   bench_fleet --devices N --seconds S [--rate-hz 100] [--prefix fleet-] [--first 1]
+//   bench_fleet --devices N --seconds S [--rate-hz 100] [--batch 10] [--prefix fleet-] [--first 1]
 //               [--profile rehab_wan_secure] [--pki DIR] [--match-timeout-s 120] [--start-file F]
 //
 // run_bench_load.sh runs one process per device (--devices 1 --first i):
@@ -17,14 +17,20 @@
 // its Prescription and answers each new version with an accepted
 // PrescriptionAck; it reads the clinic's Heartbeat (partition "clinic") and
 // reports the longest silence (rehab-device trips clinic_link_lost after
-// 1 s). It publishes per-sample DeviceState only: rehab/device_state_batch
-// (the recorder's batched stream) is not in this tree yet.
+// 1 s). Like rehab-device, each sample goes out twice: as DeviceState (the
+// clinic's live view) and, through the device's own StateBatcher
+// (services/device/state_batcher.hpp, --batch samples, 20 ms age limit), in a
+// DeviceStateBatch on rehab/device_state_batch, which the recorder stores.
+// --batch 0: per-sample DeviceState only (for a recorder run with
+// --per-sample-state).
 // DDS transport, discovery and security come from the profile and the usual
 // environment (REHAB_DDS_PEERS, REHAB_DISCOVERY_SERVER; docs/deployment.md).
 //
 // stdout, one line per event ("utc" = CLOCK_REALTIME ns, the same clock as
 // the clinic's database on this machine):
 //   READY devices=N setup_s=X            every device's endpoints matched the clinic side
+//                                        (the clinic's prescription writer included: the
+//                                        clinic makes it when the DeviceInfo arrives)
 //   RX device=ID prescription=P version=V utc=T     first receipt of a version
 //   DEVICE device=ID published=N failed=F first_seq=A last_seq=B hb=H hb_max_gap_ms=G
 //   FLEET published=N failed=F skipped_ticks=K late_ticks=L max_late_ms=M cpu_s=C wall_s=W unacked=U maxrss_kb=R
@@ -42,6 +48,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <utility>
@@ -52,7 +59,9 @@
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "services/dds/dds.hpp"
+#include "services/device/state_batcher.hpp"
 #include "sessionPubSubTypes.h"
+#include "state_batchPubSubTypes.h"
 
 using namespace rehab;
 namespace rdds = rehab::dds;
@@ -97,12 +106,16 @@ struct SimDevice {
   std::unique_ptr<rdds::Participant> participant;
   std::unique_ptr<rdds::Writer<msg::DeviceInfoPubSubType>> info;
   std::unique_ptr<rdds::Writer<msg::DeviceStatePubSubType>> state;
+  std::unique_ptr<rdds::Writer<msg::DeviceStateBatchPubSubType>> batch;  // null with --batch 0
   std::unique_ptr<rdds::Writer<msg::SessionEventPubSubType>> events;
   std::unique_ptr<rdds::Writer<msg::PrescriptionAckPubSubType>> acks;
   std::unique_ptr<rdds::Reader<msg::PrescriptionPubSubType>> prescriptions;
   std::unique_ptr<rdds::Reader<msg::HeartbeatPubSubType>> heartbeats;
   // Publisher thread only.
-  msg::DeviceState sample{};
+  control::StateSample sample{};
+  msg::DeviceState message{};
+  std::optional<device::StateBatcher> batcher;
+  std::uint64_t batch_failed = 0;
   // As if kFirstSequence - 1 idle samples had gone before (0 would mean
   // "no sequence" in a START event).
   static constexpr std::uint64_t kFirstSequence = 1001;
@@ -118,6 +131,7 @@ struct SimDevice {
     prescriptions.reset();
     acks.reset();
     events.reset();
+    batch.reset();
     state.reset();
     info.reset();
     participant.reset();
@@ -125,7 +139,7 @@ struct SimDevice {
 };
 
 Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std::string& profile,
-                                               const std::string& pki, double rate_hz) {
+                                               const std::string& pki, double rate_hz, std::size_t batch) {
   if (auto ok = rdds::partition::check_device_id(id); !ok) return tl::unexpected(ok.error());
   auto d = std::make_unique<SimDevice>();
   d->id = id;
@@ -156,6 +170,14 @@ Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std:
   d->acks = std::move(*aw);
   d->prescriptions = std::move(*rr);
   d->heartbeats = std::move(*hr);
+  if (batch > 0) {
+    auto b = device::StateBatcher::create(id, msg::DEVICE_MODEL_SPINDLE, {.max_samples = batch});
+    if (!b) return error(id + ": " + b.error().message);
+    d->batcher.emplace(std::move(*b));
+    auto bw = P.writer<msg::DeviceStateBatchPubSubType>(rdds::topic::kDeviceStateBatch, "device_state_batch", own);
+    if (!bw) return error(id + ": " + bw.error().message);
+    d->batch = std::move(*bw);
+  }
 
   msg::DeviceInfo info;
   info.device_id(id);
@@ -171,45 +193,69 @@ Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std:
   info.started(now_stamp());
   d->info->write(info);
 
+  d->message.device_id(id);
+  d->message.session_id(d->session);
   auto& s = d->sample;
-  s.device_id(id);
-  s.session_id(d->session);
-  s.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-  s.safety(msg::SAFETY_OK);
-  s.active_fault(msg::FAULT_NONE);
+  s.mode = control::Mode::kPassive;  // = EXERCISE_MODE_PASSIVE_TRAJECTORY
+  s.session_number = 1;
   return d;
 }
 
 // A state with every field set, so the serialized (and encrypted) size is a
 // real device's.
-void fill_state(msg::DeviceState& s, std::uint64_t seq, double rate_hz, int device) {
+void fill_state(control::StateSample& s, std::uint64_t seq, double rate_hz, int device) {
   const double t = static_cast<double>(seq) / rate_hz, ph = 0.1 * device;
   const double a = 0.3 * std::sin(2 * kPi * 0.25 * t + ph), da = 0.3 * 2 * kPi * 0.25 * std::cos(2 * kPi * 0.25 * t + ph);
-  s.sequence_number(seq);
-  s.cycle(seq * 10);
-  s.timestamp(now_stamp());
+  s.sequence_number = seq;
+  s.cycle = seq * 10;
+  s.stamp_utc_ns = utc_now_ns();
+  s.stamp_mono_ns = mono_now_ns();
   for (std::size_t i = 0; i < 3; ++i) {
     const double k = 1.0 + 0.1 * static_cast<double>(i);
-    s.joint_position_si()[i] = k * a;
-    s.joint_velocity_si()[i] = k * da;
-    s.joint_effort_si()[i] = 0.5 * k * a;
-    s.joint_reference_si()[i] = k * a + 1e-4;
-    s.angular_velocity_rad_s()[i] = k * da;
-    s.position_m()[i] = 0.1 * k * a;
-    s.linear_velocity_m_s()[i] = 0.1 * k * da;
-    s.reference_task_si()[i] = k * a + 2e-4;
-    s.force_N()[i] = 2.0 * k * a;
-    s.torque_Nm()[i] = 0.1 * k * a;
-    s.tracking_md_si()[i] = 1e-4 * k;
-    s.tracking_rmsd_si()[i] = 2e-4 * k;
+    s.joint_position_si[i] = k * a;
+    s.joint_velocity_si[i] = k * da;
+    s.joint_effort_si[i] = 0.5 * k * a;
+    s.joint_reference_si[i] = k * a + 1e-4;
+    s.angular_velocity_rad_s[i] = k * da;
+    s.position_m[i] = 0.1 * k * a;
+    s.linear_velocity_m_s[i] = 0.1 * k * da;
+    s.reference_task_si[i] = k * a + 2e-4;
+    s.force_N[i] = 2.0 * k * a;
+    s.torque_Nm[i] = 0.1 * k * a;
+    s.tracking_md_si[i] = 1e-4 * k;
+    s.tracking_rmsd_si[i] = 2e-4 * k;
   }
-  s.pose_x(std::sin(a));
-  s.pose_y(std::sin(0.5 * a));
-  s.pose_phi_rad(0.2 * a);
-  s.orientation_wxyz({std::cos(a / 2), std::sin(a / 2), 0.0, 0.0});
-  s.condition_number(1.5 + 0.1 * a);
-  s.fk_residual(1e-9);
-  s.loop_period_error_ns(1000);
+  s.pose_x = std::sin(a);
+  s.pose_y = std::sin(0.5 * a);
+  s.pose_phi_rad = 0.2 * a;
+  s.orientation_wxyz = {std::cos(a / 2), std::sin(a / 2), 0.0, 0.0};
+  s.condition_number = 1.5 + 0.1 * a;
+  s.fk_residual = 1e-9;
+  s.loop_period_error_ns = 1000;
+}
+
+// One sample on both topics, as rehab-device's publisher does.
+void publish(SimDevice& d) {
+  device::to_device_state(d.sample, d.message);
+  if (d.state->write(d.message)) {
+    ++d.published;
+  } else {
+    ++d.failed;
+  }
+  if (d.batcher) d.batcher->add(d.sample, d.session, [&d](const msg::DeviceStateBatch& b) {
+    if (!d.batch->write(b)) ++d.batch_failed;
+  });
+}
+void flush_due(SimDevice& d, bool all) {
+  if (!d.batcher) return;
+  auto emit = [&d](const msg::DeviceStateBatch& b) {
+    if (!d.batch->write(b)) ++d.batch_failed;
+  };
+  if (all) {
+    (void)d.batcher->flush(emit);
+  } else {
+    (void)d.batcher->flush_due(mono_now_ns(), emit);
+  }
 }
 
 void session_event(SimDevice& d, msg::SessionEventKind kind) {
@@ -269,12 +315,18 @@ void receive_loop(std::vector<std::unique_ptr<SimDevice>>& fleet, const std::ato
 int main(int argc, char** argv) {
   CLI::App app{"bench_fleet: N simulated home devices for the load benchmark (run_bench_load.sh)"};
   int devices = 50, first = 1;
+  std::size_t batch = 10;
   std::string start_file;
   double seconds = 300.0, rate_hz = 100.0, match_timeout_s = 120.0;
   std::string prefix = "fleet-", profile = "rehab_wan_secure", pki;
   app.add_option("--devices", devices, "simulated devices")->check(CLI::Range(1, 500))->capture_default_str();
   app.add_option("--seconds", seconds, "publishing time")->check(CLI::Range(1.0, 86400.0))->capture_default_str();
   app.add_option("--rate-hz", rate_hz, "DeviceState rate per device")->check(CLI::Range(1.0, 1000.0))->capture_default_str();
+  app.add_option("--batch", batch,
+                 "samples per DeviceStateBatch (the recorder's stream, as rehab-device --state-batch); 0: per-sample "
+                 "DeviceState only")
+      ->check(CLI::Range(std::size_t{0}, device::kMaxStateBatchSamples))
+      ->capture_default_str();
   app.add_option("--prefix", prefix, "device ids are PREFIX001, PREFIX002, ...")->capture_default_str();
   app.add_option("--first", first, "number of the first device")->check(CLI::Range(1, 999))->capture_default_str();
   app.add_option("--start-file", start_file,
@@ -299,34 +351,41 @@ int main(int argc, char** argv) {
   for (int i = first; i < first + devices; ++i) {
     char id[40];
     std::snprintf(id, sizeof id, "%s%03d", prefix.c_str(), i);
-    auto d = make_device(id, profile, pki, rate_hz);
+    auto d = make_device(id, profile, pki, rate_hz, batch);
     if (!d) {
       std::fprintf(stderr, "bench_fleet: %s\n", d.error().message.c_str());
       return 5;
     }
     fleet.push_back(std::move(*d));
   }
-  // Ready when the clinic side reads every device: state by the recorder and
-  // the clinic, acks by the clinic, prescriptions from the clinic's writer
-  // (made once the device is prescribed: not waited for).
+  // Ready when the clinic side reads every device: state by the clinic (and
+  // by the recorder with --batch 0), batches by the recorder, acks by the
+  // clinic, and the clinic's prescription writer of the device (made when
+  // the clinic reads its DeviceInfo).
   const auto deadline = clk::now() + std::chrono::duration_cast<clk::duration>(std::chrono::duration<double>(match_timeout_s));
   auto last_report = clk::now();
   for (auto& d : fleet) {
     // Polled in slices so a slow start is visible (secure matching over TCP takes seconds per peer).
-    auto matched = [&] { return d->state->matched() >= 2 && d->acks->matched() >= 1 && d->events->matched() >= 1; };
+    const int state_readers = d->batch ? 1 : 2;
+    auto batch_readers = [&] { return d->batch ? d->batch->matched() : 1; };
+    auto matched = [&] {
+      return d->state->matched() >= state_readers && batch_readers() >= 1 && d->acks->matched() >= 1 &&
+             d->events->matched() >= 1 && d->prescriptions->matched() >= 1;
+    };
     while (!matched() && clk::now() < deadline && !g_stop.load()) {
       std::this_thread::sleep_for(100ms);
       if (clk::now() - last_report >= 10s) {
         last_report = clk::now();
-        std::fprintf(stderr, "bench_fleet: waiting for %s: state readers %d, ack %d, events %d\n", d->id.c_str(),
-                     d->state->matched(), d->acks->matched(), d->events->matched());
+        std::fprintf(stderr, "bench_fleet: waiting for %s: state readers %d, batch %d, ack %d, events %d, "
+                     "prescription writer %d\n", d->id.c_str(), d->state->matched(), batch_readers(),
+                     d->acks->matched(), d->events->matched(), d->prescriptions->matched());
       }
     }
     if (g_stop.load()) return 0;  // stopped while waiting: not a timeout
     if (!matched()) {
-      std::fprintf(stderr, "bench_fleet: %s: the clinic side did not match within %.0f s (state readers %d, ack %d, "
-                   "events %d)\n", d->id.c_str(), match_timeout_s, d->state->matched(), d->acks->matched(),
-                   d->events->matched());
+      std::fprintf(stderr, "bench_fleet: %s: the clinic side did not match within %.0f s (state readers %d, batch %d, "
+                   "ack %d, events %d, prescription writer %d)\n", d->id.c_str(), match_timeout_s, d->state->matched(),
+                   batch_readers(), d->acks->matched(), d->events->matched(), d->prescriptions->matched());
       return 6;
     }
     if (g_stop.load()) return 0;
@@ -366,11 +425,8 @@ int main(int argc, char** argv) {
     int k = 0;
     for (auto& d : fleet) {
       fill_state(d->sample, ++d->seq, rate_hz, k++);
-      if (d->state->write(d->sample)) {
-        ++d->published;
-      } else {
-        ++d->failed;
-      }
+      publish(*d);
+      flush_due(*d, false);
     }
     next += period;
     std::this_thread::sleep_until(next);
@@ -378,6 +434,7 @@ int main(int argc, char** argv) {
   const double wall = std::chrono::duration<double>(clk::now() - t0).count();
   measuring = false;
   for (auto& d : fleet) {
+    flush_due(*d, true);  // the partial batch before the session ends
     session_event(*d, msg::SESSION_EVENT_BLOCK_END);
     session_event(*d, msg::SESSION_EVENT_STOP);
   }
@@ -386,6 +443,8 @@ int main(int argc, char** argv) {
   for (auto& d : fleet) {
     if (d->state->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
             eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK ||
+        (d->batch && d->batch->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
+                         eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) ||
         d->events->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
             eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK)
       ++unacked;
@@ -395,9 +454,13 @@ int main(int argc, char** argv) {
   rx.join();
   std::uint64_t published = 0, failed = 0;
   for (auto& d : fleet) {
-    std::printf("DEVICE device=%s published=%llu failed=%llu first_seq=%llu last_seq=%llu hb=%llu hb_max_gap_ms=%.1f\n",
+    std::printf("DEVICE device=%s published=%llu failed=%llu batches=%llu batch_failed=%llu first_seq=%llu last_seq=%llu "
+                "hb=%llu hb_max_gap_ms=%.1f\n",
                 d->id.c_str(), static_cast<unsigned long long>(d->published),
-                static_cast<unsigned long long>(d->failed), static_cast<unsigned long long>(SimDevice::kFirstSequence),
+                static_cast<unsigned long long>(d->failed),
+                static_cast<unsigned long long>(d->batcher ? d->batcher->batches() : 0),
+                static_cast<unsigned long long>(d->batch_failed),
+                static_cast<unsigned long long>(SimDevice::kFirstSequence),
                 static_cast<unsigned long long>(d->seq),
                 static_cast<unsigned long long>(d->heartbeats_seen), static_cast<double>(d->max_hb_gap_ns) * 1e-6);
     published += d->published;

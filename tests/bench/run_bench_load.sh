@@ -5,7 +5,7 @@
 # invocation, one comparison table at the end.
 #
 #   flock /tmp/rehab-bench.lock deploy/netns-exec tests/bench/run_bench_load.sh \
-#       [--devices 50] [--seconds 300] [--rate-hz 100] [--modes secure,open] [--stagger-ms 1000] \
+#       [--devices 50] [--seconds 300] [--rate-hz 100] [--batch 10] [--modes secure,open] [--stagger-ms 1000] \
 #       [--match-timeout-s 120 (a device not matched by then is counted, not waited for)] \
 #       [--build DIR (default build)] [--out DIR] [--keep]
 #
@@ -22,6 +22,10 @@
 # network each home is its own host, and 50 participants of one process must
 # not find each other through /dev/shm. BENCH_HOME_PROFILE=NAME overrides the
 # home profile of the secure mode (diagnosis: e.g. rehab_wan_secure itself).
+# State: like rehab-device, every sample goes out as DeviceState (the clinic's
+# live view, --rate-hz) and, --batch samples per message (20 ms age limit), as
+# DeviceStateBatch, the stream the recorder stores. --batch 0: per-sample
+# only, and the recorder runs with --per-sample-state.
 # Schedule: patients are added while the fleet starts; the fleet runs a
 # session per device for --seconds; every device is prescribed twice
 # through the clinic's HTTP API (rehab-console), at 25 % and 65 % of the run.
@@ -37,12 +41,13 @@
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
-devices=50 seconds=300 rate=100 modes=secure,open build=$root/build out="" keep=0 stagger_ms=1000 match_timeout=120
+devices=50 seconds=300 rate=100 batch=10 modes=secure,open build=$root/build out="" keep=0 stagger_ms=1000 match_timeout=120
 while (($#)); do
   case "$1" in
     --devices) devices=$2; shift 2 ;;
     --seconds) seconds=$2; shift 2 ;;
     --rate-hz) rate=$2; shift 2 ;;
+    --batch) batch=$2; shift 2 ;;
     --modes) modes=$2; shift 2 ;;
     --stagger-ms) stagger_ms=$2; shift 2 ;;
     --match-timeout-s) match_timeout=$2; shift 2 ;;
@@ -55,6 +60,7 @@ while (($#)); do
 done
 [[ "$devices" =~ ^[0-9]+$ ]] && ((devices >= 1 && devices <= 500)) || { echo "--devices must be 1..500" >&2; exit 1; }
 [[ "$seconds" =~ ^[0-9]+$ ]] && ((seconds >= 10)) || { echo "--seconds must be a whole number >= 10" >&2; exit 1; }
+[[ "$batch" =~ ^[0-9]+$ ]] && ((batch <= 16)) || { echo "--batch must be 0..16 samples" >&2; exit 1; }
 [[ "${REHAB_IN_NETNS:-}" == 1 ]] || { echo "run inside deploy/netns-exec (as root)" >&2; exit 1; }
 bin=$build/bin fleet_bin=$build/bench/bench_fleet
 for b in "$bin/rehab-clinic" "$bin/rehab-recorder" "$bin/rehab-calibrate" "$bin/rehab-console" "$fleet_bin"; do
@@ -65,7 +71,7 @@ out=${out:-$(mktemp -d -t rehab-bench-load.XXXXXX)}
 mkdir -p "$out"
 unset REHAB_DDS_SECURITY_DIR REHAB_DDS_REQUIRE_SECURITY REHAB_DISCOVERY_SERVER REHAB_DDS_PEERS REHAB_DDS_TCP_PORT \
   REHAB_DDS_PROFILE ROS_DISCOVERY_SERVER
-echo "# run_bench_load: $devices devices, ${seconds}s, state ${rate} Hz per device, modes $modes, output $out"
+echo "# run_bench_load: $devices devices, ${seconds}s, state ${rate} Hz per device, batches of $batch, modes $modes, output $out"
 echo "# $(date -u +%FT%TZ) $(uptime)"
 
 # ---- PKI (reused from an earlier run into the same --out)
@@ -169,10 +175,9 @@ run_mode() {
   $inC env $sec_clinic $ds_env REHAB_DDS_TCP_PORT=11812 REHAB_DDS_PEERS="$peers_c" "$bin/rehab-clinic" --db $d/clinic.db \
     --port 18473 --dds-profile $prof --bootstrap-admin $REHAB_USER --bootstrap-password-file $pw >$L/clinic.log 2>&1 &
   local P_CLINIC=$!
-  # bench_fleet sends per-sample DeviceState only (no rehab/device_state_batch
-  # yet): a recorder that reads batches needs --per-sample-state to record it.
+  # The recorder stores the batches; with --batch 0 the fleet sends per-sample state only.
   local rec_state=()
-  "$bin/rehab-recorder" --help 2>/dev/null | grep -q -- --per-sample-state && rec_state=(--per-sample-state)
+  ((batch > 0)) || rec_state=(--per-sample-state)
   $inC env $sec_rec $ds_env REHAB_DDS_TCP_PORT=11813 REHAB_DDS_PEERS="$peers_r" "$bin/rehab-recorder" --db $d/site.db \
     --profile $prof --stats-s 30 "${rec_state[@]}" >$L/recorder.log 2>&1 &
   local P_REC=$!
@@ -190,7 +195,7 @@ run_mode() {
   local fleet_pids=() go=$d/go
   for i in $(seq 1 "$devices"); do
     $inH env $ds_env REHAB_DDS_PEERS="$C:11812;$C:11813;$C:11814" "$fleet_bin" --devices 1 --first $i --seconds $seconds \
-      --rate-hz $rate --profile $home_prof "${fleet_pki[@]}" --match-timeout-s $match_timeout --start-file $go \
+      --rate-hz $rate --batch $batch --profile $home_prof "${fleet_pki[@]}" --match-timeout-s $match_timeout --start-file $go \
       >$L/fleet-$i.out 2>$L/fleet-$i.err &
     fleet_pids+=($!)
     # Homes come online over time (--stagger-ms). All 50 secure participants
@@ -269,8 +274,18 @@ PLAN
   for p in "${fleet_pids[@]}"; do wait $p || echo "# $mode: a fleet process exited with $?"; done
   cat $L/fleet-*.out >$L/fleet.out
   sleep 2  # the recorder's last commit of the session tail
+  # Bounded stop: a service still up 30 s after SIGTERM is reported and killed.
   for p in $P_CLINIC $P_CAL $P_REC ${DS_PID}; do kill -TERM $p 2>/dev/null || true; done
-  for p in $P_CLINIC $P_CAL $P_REC; do wait $p 2>/dev/null || true; done
+  local end=$(( $(date +%s) + 30 )) k rc
+  for k in 0 1 2; do
+    local p=${pids[$k]}
+    while [[ "$(awk '{print $3}' /proc/$p/stat 2>/dev/null || echo gone)" != @(Z|gone) ]] && (( $(date +%s) < end )); do sleep 0.2; done
+    if [[ "$(awk '{print $3}' /proc/$p/stat 2>/dev/null || echo gone)" != @(Z|gone) ]]; then
+      echo "# $mode: ${names[$k]} still running 30 s after SIGTERM: killed"; kill -9 $p 2>/dev/null || true
+    fi
+    rc=0; wait $p 2>/dev/null || rc=$?
+    echo "${names[$k]} $rc" >>$d/exit.txt
+  done
   kill_ns $CL; kill_ns $HO
   echo "# $mode: done"
 }
@@ -312,6 +327,7 @@ for m in modes:
     published = sum(int(v["published"]) for v in dev.values())
     r["published"] = published
     r["fleet failed writes"] = int(fleet.get("failed", 0))
+    r["fleet failed batch writes"] = sum(int(v.get("batch_failed", 0)) for v in dev.values())
     r["fleet skipped ticks"] = int(fleet.get("skipped_ticks", 0))
     stored = lost = gaps = 0; silent_devices = 0; worst = 0.0
     if os.path.exists(os.path.join(d, "site.db")):
@@ -365,12 +381,15 @@ for m in modes:
             r["fleet CPU % / peak RSS MB (all processes)"] = f"{100 * float(fleet['cpu_s']) / fw:.1f} / {int(fleet['maxrss_kb']) / 1024:.0f}"
             r["fleet peak RSS MB of one device"] = f"{int(fleet['max_rss_one']) / 1024:.0f}"
             r["fleet publisher max lateness ms"] = f"{fleet['max_late_ms']:.0f}"
+    ex = os.path.join(d, "exit.txt")
+    if os.path.exists(ex):
+        r["service exit codes (clinic, recorder, calibrate)"] = ", ".join(l.split()[1] for l in open(ex).read().splitlines())
     res[m] = r
 keys = []
 for r in res.values():
     for k in r:
         if k not in keys: keys.append(k)
-print(f"\n## Load benchmark: {n} devices, {secs} s, DeviceState {rate:g} Hz per device")
+print(f"\n## Load benchmark: {n} devices, {secs} s, DeviceState {rate:g} Hz per device (+ batches for the recorder)")
 print("| metric | " + " | ".join(res) + " |")
 print("|---|" + "---|" * len(res))
 for k in keys:

@@ -124,6 +124,22 @@ TEST_F(ClinicDds, DeviceStartingAfterIssueReceivesAndAcknowledges) {
   EXPECT_GT(link_->stats().heartbeats, 0u);
 }
 
+// The device's prescription writer exists (and matches) once the device has
+// announced itself, before any prescription: the first one is then not held
+// up by endpoint matching (seconds per endpoint with DDS-Security over TCP).
+TEST_F(ClinicDds, AnnouncedDeviceIsMatchedBeforeItsFirstPrescription) {
+  EXPECT_EQ(link_->matched_devices(), 0);
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(dev) << dev.error().message;
+  ASSERT_TRUE(eventually([&] { return link_->matched_devices() == 1; }))
+      << "no prescription writer matched the announced device";
+  EXPECT_EQ(link_->stats().prescriptions_written, 0u);
+  EXPECT_FALSE((*dev)->in_force().has_value());
+  const auto v1 = prescribe();
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force().has_value(); }));
+  EXPECT_EQ((*dev)->in_force()->version, v1.version);
+}
+
 TEST_F(ClinicDds, RejectedVersionLeavesThePreviousOneInForce) {
   auto policy = [](const msg::Prescription& p) -> std::optional<std::string> {
     if (p.notes().to_string().find("REJECT") != std::string::npos) return std::string("block 0 speed above the device's limit");

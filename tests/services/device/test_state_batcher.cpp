@@ -114,6 +114,40 @@ TEST(StateBatcher, FullBatchGoesOutWithEveryStoredField) {
   EXPECT_EQ(b.samples_sent(), 10u);
 }
 
+// The per-sample topic carries the same values as the batch, plus the fields
+// only displays use; the loop period error saturates instead of wrapping.
+TEST(StateBatcher, DeviceStateCarriesTheSampleAndClampsThePeriodError) {
+  control::StateSample s = state(7);
+  s.orientation_wxyz = {0.5, 0.5, -0.5, 0.5};
+  s.tracking_md_si = {1e-3, 2e-3, 3e-3};
+  s.tracking_rmsd_si = {4e-3, 5e-3, 6e-3};
+  s.fk_residual = 1e-10;
+  s.loop_period_error_ns = 5'000'000'000;  // 5 s: beyond int32 ns
+  msg::DeviceState m;
+  m.device_id("spindle-1");
+  m.session_id("S-1");
+  device::to_device_state(s, m);
+  EXPECT_EQ(m.device_id().to_string(), "spindle-1");  // left to the publisher
+  EXPECT_EQ(m.session_id().to_string(), "S-1");
+  EXPECT_EQ(m.sequence_number(), 7u);
+  EXPECT_EQ(m.cycle(), 14u);
+  EXPECT_EQ(m.timestamp().mono_ns(), 7 * kMs);
+  EXPECT_EQ(m.timestamp().utc_ns(), 1'760'000'000'000'000'000 + 7 * kMs);
+  EXPECT_EQ(m.joint_position_si(), (std::array<double, 3>{7.0, 7.1, 7.2}));
+  EXPECT_EQ(m.position_m(), (std::array<double, 3>{0.5, 0.25, -7.0}));
+  EXPECT_EQ(m.torque_Nm(), (std::array<double, 3>{0.0, -7.0, 0.0}));
+  EXPECT_EQ(m.orientation_wxyz(), (std::array<double, 4>{0.5, 0.5, -0.5, 0.5}));
+  EXPECT_EQ(m.tracking_rmsd_si(), (std::array<double, 3>{4e-3, 5e-3, 6e-3}));
+  EXPECT_DOUBLE_EQ(m.fk_residual(), 1e-10);
+  EXPECT_EQ(m.mode(), msg::EXERCISE_MODE_ADMITTANCE);
+  EXPECT_EQ(m.repetition(), 0u);
+  EXPECT_EQ(m.loop_overruns(), 1u);
+  EXPECT_EQ(m.loop_period_error_ns(), INT32_MAX);
+  s.loop_period_error_ns = -5'000'000'000;
+  device::to_device_state(s, m);
+  EXPECT_EQ(m.loop_period_error_ns(), INT32_MIN);
+}
+
 TEST(StateBatcher, PartialBatchGoesOutOnceItsOldestSampleReachesTheAgeLimit) {
   auto b = make(10, 20 * kMs);
   Sink sink;
