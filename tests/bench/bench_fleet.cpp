@@ -377,15 +377,16 @@ int main(int argc, char** argv) {
       if (clk::now() - last_report >= 10s) {
         last_report = clk::now();
         std::fprintf(stderr, "bench_fleet: waiting for %s: state readers %d, batch %d, ack %d, events %d, "
-                     "prescription writer %d\n", d->id.c_str(), d->state->matched(), batch_readers(),
-                     d->acks->matched(), d->events->matched(), d->prescriptions->matched());
+                     "prescription writer %d, info readers %d\n", d->id.c_str(), d->state->matched(), batch_readers(),
+                     d->acks->matched(), d->events->matched(), d->prescriptions->matched(), d->info->matched());
       }
     }
     if (g_stop.load()) return 0;  // stopped while waiting: not a timeout
     if (!matched()) {
       std::fprintf(stderr, "bench_fleet: %s: the clinic side did not match within %.0f s (state readers %d, batch %d, "
-                   "ack %d, events %d, prescription writer %d)\n", d->id.c_str(), match_timeout_s, d->state->matched(),
-                   batch_readers(), d->acks->matched(), d->events->matched(), d->prescriptions->matched());
+                   "ack %d, events %d, prescription writer %d, info readers %d)\n", d->id.c_str(), match_timeout_s,
+                   d->state->matched(), batch_readers(), d->acks->matched(), d->events->matched(),
+                   d->prescriptions->matched(), d->info->matched());
       return 6;
     }
     if (g_stop.load()) return 0;
