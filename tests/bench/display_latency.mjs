@@ -32,6 +32,9 @@ const page = await (await browser.newContext({ viewport: { width: 1280, height: 
 await page.goto(`http://127.0.0.1:${ready.http_port}/`);
 await page.waitForFunction(() => document.querySelector('#link-text')?.textContent === 'Live', null, { timeout: 60000 });
 
+// Which WebGL renderer drew the 3D view, at what share of the CSS size (null: the ULRR view).
+const render = await page.evaluate(() => window.__rehabDisplay.spindleRender);
+if (render) console.log(`  3D view: ${render.renderer} (software ${render.software}), rendered at ${(render.scale * 100).toFixed(0)} % of the CSS size`);
 const windows = [];
 const all = { page: [], bridge: [] };
 const end = Date.now() + Number(secondsMax) * 1000;
@@ -49,6 +52,6 @@ while (Date.now() < end && !fs.existsSync(stopFile)) {
   console.log(`  ${block.padEnd(28).slice(0, 28)} page p50 ${w.page.p50_ms.toFixed(1)} p99 ${w.page.p99_ms.toFixed(1)} ` +
     `max ${w.page.max_ms.toFixed(1)} ms (${(w.page.count / 5).toFixed(0)} frames/s) | bridge p99 ${w.bridge.p99_ms.toFixed(1)} ms | load ${w.load.toFixed(1)}${partial ? ' (main job ended: not in the summary)' : ''}`);
 }
-fs.writeFileSync(outJson, JSON.stringify({ device: deviceId, cores: os.cpus().length, windows }, null, 2));
+fs.writeFileSync(outJson, JSON.stringify({ device: deviceId, cores: os.cpus().length, render, windows }, null, 2));
 await browser.close();
 display.kill('SIGTERM');

@@ -121,9 +121,15 @@ grep -q '"online": *true' $D/devices.json && ok "the clinic sees the device onli
 console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"' && ok "the prescription is still accepted" || fail "prescription delivery state lost"
 
 # Stop the services cleanly (SIGTERM: pids 2.. are the services themselves,
-# nsenter execs them), then read what the recorder stored.
-for p in "${pids[@]:2}"; do kill -TERM $p 2>/dev/null || true; done
-for p in "${pids[@]:2}"; do wait $p 2>/dev/null || true; done
+# nsenter execs them; each must be gone within 20 s), then read what the
+# recorder stored.
+stop_services 20 clinic=${pids[2]} recorder=${pids[3]} device=${pids[4]}
+for n in clinic recorder device; do
+  rc=${stopped_rc[$n]}
+  if [[ "$rc" == 0 ]]; then ok "$n stopped cleanly on SIGTERM"
+  elif [[ "$rc" != killed ]]; then fail "$n exited with status $rc on SIGTERM"
+  fi
+done
 sid=$("$bin/rehab-review" sessions --db $D/site.db --json --device lc-dev | python3 -c 'import json,sys
 s=json.loads(sys.stdin.read()); s=s.get("sessions", s) if isinstance(s, dict) else s; print(s[-1]["session_id"] if s else "")')
 show=$("$bin/rehab-review" show "$sid" --db $D/site.db 2>&1 || true)

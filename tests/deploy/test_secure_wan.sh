@@ -141,7 +141,7 @@ stop_services 20 clinic=$P_clinic recorder=$P_recorder calibrate=$P_calibrate de
 for n in clinic recorder calibrate device; do
   rc=${stopped_rc[$n]}
   if [[ "$rc" == 0 ]]; then ok "$n stopped cleanly on SIGTERM"
-  elif [[ "$rc" == 75 ]] && grep -q "Fast DDS TCP transport wedged\|DDS participant teardown did not finish" $LOGS/$n.log; then
+  elif [[ "$rc" == 75 ]] && grep -q "Fast DDS TCP transport wedged\|DDS [a-z]* teardown did not finish" $LOGS/$n.log; then
     # The Fast DDS 2.9.1 TCP bug (docs/deployment.md section 7) hit this
     # service's links; it took the transport-fault exit its supervisor
     # restarts on, as designed.

@@ -6,6 +6,9 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <iterator>
+#include <regex>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -176,10 +179,22 @@ TEST(DdsProfiles, KeyedEndpointsHoldMoreThanTenDevices) {
     ASSERT_EQ(xp::XMLProfileManager::fillPublisherAttributes(name, pub, false), xp::XMLP_ret::XML_OK) << name;
     EXPECT_GE(pub.topic.resourceLimitsQos.max_instances, 1024) << "writer profile " << name;
   }
-  // The clinic's and the recorder's state readers keep their tuned limits (256 devices).
-  eprosima::fastrtps::SubscriberAttributes state;
-  ASSERT_EQ(xp::XMLProfileManager::fillSubscriberAttributes("device_state", state, false), xp::XMLP_ret::XML_OK);
-  EXPECT_GE(state.topic.resourceLimitsQos.max_instances, 256);
+  // Every reader profile in the file, the ones named above and any added
+  // later: a reader holds one instance per device (or participant), so none
+  // may fall back to Fast DDS's 10. The state readers keep their tuned
+  // limits (256 devices).
+  std::ifstream xml(default_profiles_file());
+  const std::string text((std::istreambuf_iterator<char>(xml)), std::istreambuf_iterator<char>());
+  const std::regex reader_profile(R"re(<data_reader\s+profile_name="([^"]+)")re");
+  int readers = 0;
+  for (std::sregex_iterator it(text.begin(), text.end(), reader_profile), end; it != end; ++it) {
+    const std::string name = (*it)[1];
+    eprosima::fastrtps::SubscriberAttributes sub;
+    ASSERT_EQ(xp::XMLProfileManager::fillSubscriberAttributes(name, sub, false), xp::XMLP_ret::XML_OK) << name;
+    EXPECT_GE(sub.topic.resourceLimitsQos.max_instances, 256) << "reader profile " << name;
+    ++readers;
+  }
+  EXPECT_GE(readers, 14) << "reader profiles found in " << default_profiles_file();
 }
 
 }  // namespace

@@ -275,6 +275,23 @@ test('SPINDLE: the handle in 3D with each ADL object', async () => {
     await shot(`spindle-${names[i]}`);
   }
   assert.equal(await page.evaluate(() => !!document.querySelector('#spindle-host canvas').getContext), true);
+  // On software WebGL the view renders fewer pixels than it shows (fill
+  // rate), still filling its box on the page.
+  const r = await page.evaluate(() => window.__rehabDisplay.spindleRender);
+  results.latency.spindle_render = r;
+  assert.ok(r && r.renderer, 'the 3D view names its WebGL renderer');
+  const c = await page.evaluate(() => {
+    const el = document.querySelector('#spindle-host canvas');
+    const b = el.getBoundingClientRect();
+    return { w: el.width, h: el.height, cssW: b.width, cssH: b.height };
+  });
+  if (r.software) {
+    assert.ok(r.scale < 1 && c.w * c.h <= 640 * 400 + 2000, `software renderer ${r.renderer}: ${c.w}x${c.h} pixels`);
+  } else {
+    assert.equal(r.scale, 1);
+  }
+  assert.ok(c.cssW > 600 && Math.abs(c.w - Math.round(c.cssW * r.scale)) <= 1,
+    `the canvas fills its box (${c.cssW} CSS px) at ${c.w} pixels, scale ${r.scale}`);
 });
 
 // The 50 ms bound is asserted for the ULRR view (2D canvas) on a machine

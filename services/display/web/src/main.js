@@ -108,6 +108,11 @@ window.__rehabDisplay = {
   get framesReceived() { return store.framesReceived; },
   get framesDrawn() { return store.framesDrawn; },
   get latencyMs() { return latency.recent.slice(); },
+  // The 3D view's WebGL renderer and the share of the CSS size it renders at.
+  get spindleRender() {
+    const v = store.spindleView;
+    return v ? { renderer: v.rendererName, software: v.software, scale: v.renderScale } : null;
+  },
 };
 
 link.start();

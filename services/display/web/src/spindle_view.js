@@ -9,12 +9,30 @@ import {
 } from 'three';
 import { buildAdlObject, ghostOf } from './adl_objects.js';
 
+// A software WebGL renderer (SwiftShader, llvmpipe: no GPU) is bound by fill
+// rate: a full-screen 1280x800 frame took 60-90 ms at the median here, over
+// the display's 50 ms budget. On one, the view renders at most this many
+// pixels and the browser scales the canvas up (a blurrier picture of a
+// smooth, unlit-detail scene, on time); a GPU renders every CSS pixel.
+const kSoftwarePixels = 640 * 400;
+
+function rendererName(gl) {
+  const ext = gl.getExtension('WEBGL_debug_renderer_info');
+  return String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER) ?? '');
+}
+export function isSoftwareRenderer(name) {
+  return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+}
+
 export class SpindleView {
   constructor(host) {
     this.host = host;
     this.renderer = new WebGLRenderer({ antialias: false, powerPreference: 'low-power' });
     // One device pixel per CSS pixel at most: fill rate is what a software renderer lacks.
     this.renderer.setPixelRatio(1);
+    this.rendererName = rendererName(this.renderer.getContext());
+    this.software = isSoftwareRenderer(this.rendererName);
+    this.renderScale = 1;
     this.renderer.domElement.className = 'view-canvas';
     this.renderer.domElement.setAttribute('aria-hidden', 'true');
     host.appendChild(this.renderer.domElement);
@@ -57,7 +75,9 @@ export class SpindleView {
     const r = this.host.parentElement.getBoundingClientRect();
     const w = Math.max(1, Math.floor(r.width));
     const h = Math.max(1, Math.floor(r.height));
-    this.renderer.setSize(w, h, false);
+    // The CSS size stays the host's (style.css: .view-canvas fills it).
+    this.renderScale = this.software ? Math.min(1, Math.sqrt(kSoftwarePixels / (w * h))) : 1;
+    this.renderer.setSize(Math.max(1, Math.round(w * this.renderScale)), Math.max(1, Math.round(h * this.renderScale)), false);
     this.camera.aspect = w / h;
     this.camera.updateProjectionMatrix();
     this.needsDraw = true;
