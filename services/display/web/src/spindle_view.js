@@ -14,7 +14,7 @@ import { buildAdlObject, ghostOf } from './adl_objects.js';
 // the display's 50 ms budget. On one, the view renders at most this many
 // pixels and the browser scales the canvas up (a blurrier picture of a
 // smooth, unlit-detail scene, on time); a GPU renders every CSS pixel.
-const kSoftwarePixels = 640 * 400;
+const kSoftwarePixels = 480 * 300;
 
 function rendererName(gl) {
   const ext = gl.getExtension('WEBGL_debug_renderer_info');
