@@ -32,7 +32,9 @@
 //                                        (the clinic's prescription writer included: the
 //                                        clinic makes it when the DeviceInfo arrives)
 //   RX device=ID prescription=P version=V utc=T     first receipt of a version
-//   DEVICE device=ID published=N failed=F first_seq=A last_seq=B hb=H hb_max_gap_ms=G
+//   DEVICE device=ID published=N failed=F batches=K batch_failed=E first_seq=A last_seq=B hb=H hb_max_gap_ms=G
+//     (hb_max_gap_ms: the longest silence of the clinic's heartbeat in the publishing
+//     window, the silence from the last heartbeat to the window's end included)
 //   FLEET published=N failed=F skipped_ticks=K late_ticks=L max_late_ms=M cpu_s=C wall_s=W unacked=U maxrss_kb=R
 //     (cpu_s: the publishing window only; maxrss_kb: peak RSS of the whole run)
 // Exit: 0 done, 1 usage, 5 DDS set-up failed, 6 endpoints did not match in time.
@@ -123,6 +125,7 @@ struct SimDevice {
   // Receiver thread only.
   std::map<std::string, std::uint32_t> versions_seen;
   std::int64_t last_hb_mono_ns = 0, max_hb_gap_ns = 0;
+  std::int64_t last_hb_in_window_ns = 0;  // the last heartbeat heard while measuring (0: none)
   std::uint64_t heartbeats_seen = 0;
 
   ~SimDevice() {
@@ -301,7 +304,10 @@ void receive_loop(std::vector<std::unique_ptr<SimDevice>>& fleet, const std::ato
       d.heartbeats->take([&](const msg::Heartbeat& h, const rdds::fdds::SampleInfo&) {
         if (h.role().to_string() != "clinic") return;
         const std::int64_t now = mono_now_ns();
-        if (measuring.load() && d.last_hb_mono_ns != 0) d.max_hb_gap_ns = std::max(d.max_hb_gap_ns, now - d.last_hb_mono_ns);
+        if (measuring.load()) {
+          if (d.last_hb_mono_ns != 0) d.max_hb_gap_ns = std::max(d.max_hb_gap_ns, now - d.last_hb_mono_ns);
+          d.last_hb_in_window_ns = now;
+        }
         d.last_hb_mono_ns = now;
         ++d.heartbeats_seen;
       });
@@ -434,6 +440,7 @@ int main(int argc, char** argv) {
   }
   const double wall = std::chrono::duration<double>(clk::now() - t0).count();
   measuring = false;
+  const std::int64_t window_end_ns = mono_now_ns();
   for (auto& d : fleet) {
     flush_due(*d, true);  // the partial batch before the session ends
     session_event(*d, msg::SESSION_EVENT_BLOCK_END);
@@ -453,6 +460,13 @@ int main(int argc, char** argv) {
   const double cpu = self_cpu_s() - cpu0;
   stop_rx = true;
   rx.join();
+  // A silence that lasts to the end of the window counts too: a device that
+  // heard the clinic once and then never again is the worst case, not a 0.
+  const std::int64_t window_start_ns = window_end_ns - static_cast<std::int64_t>(wall * 1e9);
+  for (auto& d : fleet) {
+    const std::int64_t last = d->last_hb_in_window_ns != 0 ? d->last_hb_in_window_ns : window_start_ns;
+    d->max_hb_gap_ns = std::max(d->max_hb_gap_ns, window_end_ns - last);
+  }
   std::uint64_t published = 0, failed = 0;
   for (auto& d : fleet) {
     std::printf("DEVICE device=%s published=%llu failed=%llu batches=%llu batch_failed=%llu first_seq=%llu last_seq=%llu "

@@ -367,6 +367,8 @@ for m in modes:
         r[name + " p50/p99/max"] = "/".join("-" if x is None else f"{x:.0f}" for x in (pct(v, 50), pct(v, 99), max(v) if v else None))
     hb = [float(v["hb_max_gap_ms"]) for v in dev.values()]
     r["clinic heartbeat max gap ms"] = f"{max(hb):.0f}" if hb else "-"
+    # rehab-device trips clinic_link_lost after 1 s without the clinic's heartbeat.
+    r["devices with a heartbeat silence > 1 s"] = sum(1 for g in hb if g > 1000.0)
     r["slowest device setup to matched s"] = ready.get("setup_s", "-")
     # CPU and memory
     cpu = os.path.join(d, "cpu.txt")

@@ -170,6 +170,8 @@ function plain() {
 }
 
 const BUILDERS = { jar, ladle, pitcher, book, cup, screwdriver };
+// The ADL tasks with an object of their own (the others get the plain grip).
+export const ADL_TASKS = Object.keys(BUILDERS);
 
 export function buildAdlObject(task) {
   return (BUILDERS[task] ?? plain)();

@@ -7,7 +7,7 @@ import {
   Color, DirectionalLight, Group, HemisphereLight, Mesh, MeshLambertMaterial, PerspectiveCamera,
   CircleGeometry, Scene, WebGLRenderer, TorusGeometry,
 } from 'three';
-import { buildAdlObject, ghostOf } from './adl_objects.js';
+import { ADL_TASKS, buildAdlObject, ghostOf } from './adl_objects.js';
 
 // A software WebGL renderer (SwiftShader, llvmpipe: no GPU) is bound by fill
 // rate: a full-screen 1280x800 frame took 60-90 ms at the median here, over
@@ -65,10 +65,36 @@ export class SpindleView {
     this.device.add(this.target);
     this.task = null;
     this.fixed = null;
+    // Every block's objects, built once (task -> {fixed, moving, ghost}).
+    this.objects = new Map();
 
     this.resizeObserver = new ResizeObserver(() => this.resize());
     this.resizeObserver.observe(host.parentElement);
     this.resize();
+    this.warmUp();
+  }
+
+  // Draws each ADL object once at start-up, so its buffers and shader
+  // programs exist before its block starts: built at the block change, they
+  // cost that block's first frames 50-70 ms on software WebGL (session 6).
+  warmUp() {
+    for (const task of [...ADL_TASKS, 'none']) {
+      this.setBlock({ adl: task });
+      this.target.visible = true;
+      this.renderer.render(this.scene, this.camera);
+    }
+    this.task = null;
+    this.needsDraw = true;
+  }
+
+  objectsFor(task) {
+    let o = this.objects.get(task);
+    if (!o) {
+      const { fixed, moving } = buildAdlObject(task);
+      o = { fixed, moving, ghost: ghostOf(moving) };
+      this.objects.set(task, o);
+    }
+    return o;
   }
 
   resize() {
@@ -90,11 +116,11 @@ export class SpindleView {
     if (this.fixed) this.device.remove(this.fixed);
     this.handle.clear();
     this.target.clear();
-    const { fixed, moving } = buildAdlObject(task);
+    const { fixed, moving, ghost } = this.objectsFor(task);
     this.fixed = fixed;
     this.device.add(fixed);
     this.handle.add(moving);
-    this.target.add(ghostOf(moving));
+    this.target.add(ghost);
     this.needsDraw = true;
   }
 
