@@ -34,7 +34,9 @@
 //   RX device=ID prescription=P version=V utc=T     first receipt of a version
 //   DEVICE device=ID published=N failed=F batches=K batch_failed=E first_seq=A last_seq=B hb=H hb_max_gap_ms=G
 //     (hb_max_gap_ms: the longest silence of the clinic's heartbeat in the publishing
-//     window, the silence from the last heartbeat to the window's end included)
+//     window, the silence from the last heartbeat to the window's end included;
+//     hb_writers, hb_alive, rx_writers: the clinic's heartbeat writers matched and
+//     alive, and its prescription writers matched, at the end)
 //   FLEET published=N failed=F skipped_ticks=K late_ticks=L max_late_ms=M cpu_s=C wall_s=W unacked=U maxrss_kb=R
 //     (cpu_s: the publishing window only; maxrss_kb: peak RSS of the whole run)
 // Exit: 0 done, 1 usage, 5 DDS set-up failed, 6 endpoints did not match in time.
@@ -323,7 +325,7 @@ int main(int argc, char** argv) {
   int devices = 50, first = 1;
   std::size_t batch = 10;
   std::string start_file;
-  double seconds = 300.0, rate_hz = 100.0, match_timeout_s = 120.0;
+  double seconds = 300.0, rate_hz = 100.0, match_timeout_s = 120.0, rejoin_after_s = 0.0;
   std::string prefix = "fleet-", profile = "rehab_wan_secure", pki;
   app.add_option("--devices", devices, "simulated devices")->check(CLI::Range(1, 500))->capture_default_str();
   app.add_option("--seconds", seconds, "publishing time")->check(CLI::Range(1.0, 86400.0))->capture_default_str();
@@ -332,6 +334,11 @@ int main(int argc, char** argv) {
                  "samples per DeviceStateBatch (the recorder's stream, as rehab-device --state-batch); 0: per-sample "
                  "DeviceState only")
       ->check(CLI::Range(std::size_t{0}, device::kMaxStateBatchSamples))
+      ->capture_default_str();
+  app.add_option("--rejoin-after-s", rejoin_after_s,
+                 "experiment: recreate a device's participant when the clinic's heartbeat writer is matched but not "
+                 "alive and silent this long (0: never, like rehab-device)")
+      ->check(CLI::Range(0.0, 3600.0))
       ->capture_default_str();
   app.add_option("--prefix", prefix, "device ids are PREFIX001, PREFIX002, ...")->capture_default_str();
   app.add_option("--first", first, "number of the first device")->check(CLI::Range(1, 999))->capture_default_str();
@@ -403,6 +410,49 @@ int main(int argc, char** argv) {
   while (!start_file.empty() && !std::filesystem::exists(start_file) && !g_stop.load()) std::this_thread::sleep_for(20ms);
   std::atomic<bool> stop_rx{false}, measuring{true};
   std::thread rx([&] { receive_loop(fleet, stop_rx, measuring); });
+  // --rejoin-after-s (experiment; rehab-device has no such recovery yet): a
+  // device whose clinic heartbeat writer is matched but not alive, with no
+  // heartbeat heard for that long, deletes and recreates its participant
+  // and endpoints (the "deaf home" of docs/deployment.md section 7). Its
+  // counters, sequence and session carry over.
+  std::uint64_t rejoins = 0;
+  std::vector<std::int64_t> last_rejoin_ns(fleet.size(), mono_now_ns());
+  auto check_rejoin = [&] {
+    for (std::size_t i = 0; i < fleet.size(); ++i) {
+      SimDevice& d = *fleet[i];
+      const std::int64_t now = mono_now_ns(), quiet_since = std::max(d.last_hb_mono_ns, last_rejoin_ns[i]);
+      if (d.heartbeats->matched() == 0 || d.heartbeats->alive_writers() > 0 ||
+          static_cast<double>(now - quiet_since) * 1e-9 < rejoin_after_s)
+        continue;
+      stop_rx = true;
+      rx.join();
+      auto fresh = make_device(d.id, profile, pki, rate_hz, batch);
+      if (!fresh) {
+        std::fprintf(stderr, "bench_fleet: %s: rejoin failed: %s\n", d.id.c_str(), fresh.error().message.c_str());
+      } else {
+        SimDevice& n = **fresh;
+        n.sample = d.sample;
+        n.seq = d.seq;
+        n.published = d.published;
+        n.failed = d.failed;
+        n.event_seq = d.event_seq;
+        n.batch_failed = d.batch_failed;
+        n.versions_seen = d.versions_seen;
+        n.heartbeats_seen = d.heartbeats_seen;
+        n.last_hb_mono_ns = d.last_hb_mono_ns;
+        n.max_hb_gap_ns = d.max_hb_gap_ns;
+        n.last_hb_in_window_ns = d.last_hb_in_window_ns;
+        std::printf("REJOIN device=%s silent_s=%.1f\n", d.id.c_str(), static_cast<double>(now - quiet_since) * 1e-9);
+        std::fflush(stdout);
+        fleet[i] = std::move(*fresh);
+        ++rejoins;
+      }
+      last_rejoin_ns[i] = mono_now_ns();
+      stop_rx = false;
+      rx = std::thread([&] { receive_loop(fleet, stop_rx, measuring); });
+    }
+  };
+  auto next_check = clk::now() + 1s;
 
   for (auto& d : fleet) {
     session_event(*d, msg::SESSION_EVENT_START);
@@ -434,6 +484,10 @@ int main(int argc, char** argv) {
       fill_state(d->sample, ++d->seq, rate_hz, k++);
       publish(*d);
       flush_due(*d, false);
+    }
+    if (rejoin_after_s > 0 && clk::now() >= next_check) {
+      next_check = clk::now() + 1s;
+      check_rejoin();
     }
     next += period;
     std::this_thread::sleep_until(next);
@@ -469,25 +523,29 @@ int main(int argc, char** argv) {
   }
   std::uint64_t published = 0, failed = 0;
   for (auto& d : fleet) {
+    // hb_writers / rx_writers: the clinic's heartbeat and prescription writers
+    // matched at the end (a "deaf" device with these matched heard nothing
+    // through a match that looked healthy).
     std::printf("DEVICE device=%s published=%llu failed=%llu batches=%llu batch_failed=%llu first_seq=%llu last_seq=%llu "
-                "hb=%llu hb_max_gap_ms=%.1f\n",
+                "hb=%llu hb_max_gap_ms=%.1f hb_writers=%d hb_alive=%d rx_writers=%d\n",
                 d->id.c_str(), static_cast<unsigned long long>(d->published),
                 static_cast<unsigned long long>(d->failed),
                 static_cast<unsigned long long>(d->batcher ? d->batcher->batches() : 0),
                 static_cast<unsigned long long>(d->batch_failed),
                 static_cast<unsigned long long>(SimDevice::kFirstSequence),
                 static_cast<unsigned long long>(d->seq),
-                static_cast<unsigned long long>(d->heartbeats_seen), static_cast<double>(d->max_hb_gap_ns) * 1e-6);
+                static_cast<unsigned long long>(d->heartbeats_seen), static_cast<double>(d->max_hb_gap_ns) * 1e-6,
+                d->heartbeats->matched(), d->heartbeats->alive_writers(), d->prescriptions->matched());
     published += d->published;
     failed += d->failed;
   }
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
   std::printf("FLEET published=%llu failed=%llu skipped_ticks=%llu late_ticks=%llu max_late_ms=%.1f cpu_s=%.2f "
-              "wall_s=%.2f unacked=%d maxrss_kb=%ld\n",
+              "wall_s=%.2f unacked=%d maxrss_kb=%ld rejoins=%llu\n",
               static_cast<unsigned long long>(published), static_cast<unsigned long long>(failed),
               static_cast<unsigned long long>(skipped), static_cast<unsigned long long>(late), max_late_ms, cpu, wall,
-              unacked, ru.ru_maxrss);
+              unacked, ru.ru_maxrss, static_cast<unsigned long long>(rejoins));
   std::fflush(stdout);
   return 0;
 }

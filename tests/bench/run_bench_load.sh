@@ -22,6 +22,10 @@
 # network each home is its own host, and 50 participants of one process must
 # not find each other through /dev/shm. BENCH_HOME_PROFILE=NAME overrides the
 # home profile of the secure mode (diagnosis: e.g. rehab_wan_secure itself).
+# BENCH_REJOIN_AFTER_S=S (experiment): each simulated device recreates its
+# participant when the clinic's heartbeat writer is matched but not alive and
+# silent for S seconds (bench_fleet --rejoin-after-s; rehab-device has no
+# such recovery yet).
 # State: like rehab-device, every sample goes out as DeviceState (the clinic's
 # live view, --rate-hz) and, --batch samples per message (20 ms age limit), as
 # DeviceStateBatch, the stream the recorder stores. --batch 0: per-sample
@@ -195,7 +199,7 @@ run_mode() {
   local fleet_pids=() go=$d/go
   for i in $(seq 1 "$devices"); do
     $inH env $ds_env REHAB_DDS_PEERS="$C:11812;$C:11813;$C:11814" "$fleet_bin" --devices 1 --first $i --seconds $seconds \
-      --rate-hz $rate --batch $batch --profile $home_prof "${fleet_pki[@]}" --match-timeout-s $match_timeout --start-file $go \
+      --rate-hz $rate --batch $batch --rejoin-after-s ${BENCH_REJOIN_AFTER_S:-0} --profile $home_prof "${fleet_pki[@]}" --match-timeout-s $match_timeout --start-file $go \
       >$L/fleet-$i.out 2>$L/fleet-$i.err &
     fleet_pids+=($!)
     # Homes come online over time (--stagger-ms). All 50 secure participants
@@ -328,6 +332,7 @@ for m in modes:
     r["published"] = published
     r["fleet failed writes"] = int(fleet.get("failed", 0))
     r["fleet failed batch writes"] = sum(int(v.get("batch_failed", 0)) for v in dev.values())
+    r["fleet rejoins (BENCH_REJOIN_AFTER_S)"] = sum(int(f.get("rejoins", 0)) for f in fl)
     r["fleet skipped ticks"] = int(fleet.get("skipped_ticks", 0))
     stored = lost = gaps = 0; silent_devices = 0; worst = 0.0
     if os.path.exists(os.path.join(d, "site.db")):
@@ -369,6 +374,11 @@ for m in modes:
     r["clinic heartbeat max gap ms"] = f"{max(hb):.0f}" if hb else "-"
     # rehab-device trips clinic_link_lost after 1 s without the clinic's heartbeat.
     r["devices with a heartbeat silence > 1 s"] = sum(1 for g in hb if g > 1000.0)
+    # "Deaf": at most one heartbeat heard in the whole run; with the clinic's writers still matched at the end?
+    deaf = [v for v in dev.values() if int(v.get("hb", 0)) <= 1]
+    r["deaf devices (<= 1 heartbeat): hb writer matched / alive / prescription writer matched"] = (
+        f"{len(deaf)}: " + "/".join(str(sum(1 for v in deaf if int(v.get(k, 0)) > 0)) for k in ("hb_writers", "hb_alive", "rx_writers"))
+        if deaf else "0")
     r["slowest device setup to matched s"] = ready.get("setup_s", "-")
     # CPU and memory
     cpu = os.path.join(d, "cpu.txt")
