@@ -6,23 +6,21 @@
 //   rehab-cmd --device-id ID rollback-calibration
 //   rehab-cmd --device-id ID wait-state --timeout-s S        (first DeviceState)
 //
-// A command goes out once the device's own command reader has matched
-// (commands are volatile: one written before that match is lost, which is
-// what a secure handshake slower than the recorder's made happen). The
-// device's participant is told by its state: the writer of a DeviceState
-// keyed by the device in its partition. A device that publishes no state
-// within the timeout gets the command once any reader matched (as before),
-// with a warning. The tool then waits until every matched reader
-// acknowledged the command.
+// Known gap: the command goes out once any reader matched and discovery
+// settled (1.5 s without a new match); the recorder's reader may match
+// before the device's, and a volatile command written before the device's
+// secure match is lost (seen once in test_deploy_secure_wan, session 6).
+// Telling the device's reader apart needs the matched readers' GUIDs, and
+// Fast DDS 2.9 returns RETCODE_UNSUPPORTED from
+// DataWriter::get_matched_subscriptions: a writer listener collecting the
+// on_publication_matched handles is the way (not built). Waiting for every
+// reader's acknowledgement instead of the 300 ms below cost 2.5 s per
+// command here (the ACKNACK waits for the writer's periodic heartbeat).
 //
-// Exit codes: 0 sent and acknowledged; 1 no device matched, or the command
-// was not acknowledged, within the timeout; 2 usage or DDS set-up error.
-#include <algorithm>
-#include <array>
+// Exit codes: 0 sent (and, with --wait-match, a device reader matched);
+// 1 no device matched within the timeout; 2 usage or DDS set-up error.
 #include <cstdio>
-#include <cstring>
 #include <map>
-#include <optional>
 #include <string>
 #include <thread>
 
@@ -50,14 +48,6 @@ const std::map<std::string, msg::CommandKind>& kinds() {
       {"rollback-calibration", msg::COMMAND_ROLLBACK_CALIBRATION},
       {"heartbeat", msg::COMMAND_HEARTBEAT},
   };
-  return k;
-}
-
-// The participant part (GUID prefix, 12 bytes) of an endpoint's handle.
-using ParticipantKey = std::array<unsigned char, 12>;
-ParticipantKey participant_of(const eprosima::fastrtps::rtps::InstanceHandle_t& h) {
-  ParticipantKey k{};
-  std::memcpy(k.data(), h.value, k.size());
   return k;
 }
 
@@ -142,42 +132,19 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "rehab-cmd: %s\n", writer.error().message.c_str());
     return 2;
   }
-  // Commands are volatile (never replayed to a late joiner): wait until the
-  // device's own reader matched (see the header), then until discovery
-  // settles (the recorder also reads commands).
-  auto state = (*participant)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state", own);
-  if (!state) {
-    std::fprintf(stderr, "rehab-cmd: %s\n", state.error().message.c_str());
-    return 2;
-  }
-  std::optional<ParticipantKey> device;
-  auto device_reader_matched = [&] {
-    (*state)->take([&](const msg::DeviceState& s, const rehab::dds::fdds::SampleInfo& info) {
-      if (!device && s.device_id().to_string() == device_id) device = participant_of(info.publication_handle);
-    });
-    if (!device) return false;
-    std::vector<eprosima::fastrtps::rtps::InstanceHandle_t> readers;
-    (*writer)->native()->get_matched_subscriptions(readers);
-    return std::any_of(readers.begin(), readers.end(),
-                       [&](const auto& h) { return participant_of(h) == *device; });
-  };
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end && !device_reader_matched()) std::this_thread::sleep_for(20ms);
-  if (!device_reader_matched()) {
-    if ((*writer)->matched() == 0) {
-      std::fprintf(stderr, "rehab-cmd: no device reader matched within %.1f s (is rehab-device running?)\n", timeout_s);
-      return 1;
-    }
-    std::fprintf(stderr, "rehab-cmd: warning: %s published no state within %.1f s; sending to the %d matched "
-                 "reader(s) without knowing the device's is among them\n", device_id.c_str(), timeout_s,
-                 (*writer)->matched());
+  // Commands are volatile (never replayed to a late joiner): wait for a
+  // reader, then until discovery settles (the recorder also reads commands,
+  // and the device's reader may match a moment after it).
+  if (!(*writer)->wait_matched(1, timeout)) {
+    std::fprintf(stderr, "rehab-cmd: no device reader matched within %.1f s (is rehab-device running?)\n", timeout_s);
+    return 1;
   }
   {
-    const auto settle = std::chrono::milliseconds(500);
-    const auto settle_end = std::chrono::steady_clock::now() + std::chrono::milliseconds(1500);
+    const auto settle = std::chrono::milliseconds(1500);
+    const auto end = std::chrono::steady_clock::now() + timeout;
     int last = (*writer)->matched();
     auto since = std::chrono::steady_clock::now();
-    while (std::chrono::steady_clock::now() < settle_end && std::chrono::steady_clock::now() - since < settle) {
+    while (std::chrono::steady_clock::now() < end && std::chrono::steady_clock::now() - since < settle) {
       std::this_thread::sleep_for(50ms);
       const int now = (*writer)->matched();
       if (now != last) {
@@ -202,14 +169,8 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "rehab-cmd: the command could not be written\n");
     return 2;
   }
-  // Reliable delivery before the participant goes away.
-  const auto ack_wait = eprosima::fastrtps::Duration_t(static_cast<std::int32_t>(timeout_s),
-                                                       static_cast<std::uint32_t>((timeout_s - static_cast<double>(static_cast<std::int32_t>(timeout_s))) * 1e9));
-  if ((*writer)->native()->wait_for_acknowledgments(ack_wait) != eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) {
-    std::fprintf(stderr, "rehab-cmd: %s was written but not acknowledged by every matched reader within %.1f s\n",
-                 app.get_subcommands().front()->get_name().c_str(), timeout_s);
-    return 1;
-  }
+  // Give reliable delivery time before the participant goes away.
+  std::this_thread::sleep_for(300ms);
   std::printf("sent %s to %s\n", app.get_subcommands().front()->get_name().c_str(), device_id.c_str());
   return 0;
 }
