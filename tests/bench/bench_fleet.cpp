@@ -102,11 +102,9 @@ double self_cpu_s() {
          1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
 }
 
-// One simulated device: its participant and endpoints (RAII, made on the
-// main thread before any other thread runs, deleted after they joined).
-struct SimDevice {
-  std::string id;
-  std::string session;
+// One simulated device's participant and endpoints (RAII, made on the main
+// thread while no other thread uses them, deleted after they joined).
+struct Connection {
   std::unique_ptr<rdds::Participant> participant;
   std::unique_ptr<rdds::Writer<msg::DeviceInfoPubSubType>> info;
   std::unique_ptr<rdds::Writer<msg::DeviceStatePubSubType>> state;
@@ -115,6 +113,41 @@ struct SimDevice {
   std::unique_ptr<rdds::Writer<msg::PrescriptionAckPubSubType>> acks;
   std::unique_ptr<rdds::Reader<msg::PrescriptionPubSubType>> prescriptions;
   std::unique_ptr<rdds::Reader<msg::HeartbeatPubSubType>> heartbeats;
+
+  Connection() = default;
+  Connection(Connection&&) = default;
+  Connection& operator=(Connection&& o) noexcept {
+    reset();
+    participant = std::move(o.participant);
+    info = std::move(o.info);
+    state = std::move(o.state);
+    batch = std::move(o.batch);
+    events = std::move(o.events);
+    acks = std::move(o.acks);
+    prescriptions = std::move(o.prescriptions);
+    heartbeats = std::move(o.heartbeats);
+    return *this;
+  }
+  ~Connection() { reset(); }
+  void reset() {
+    // Endpoints before their participant.
+    heartbeats.reset();
+    prescriptions.reset();
+    acks.reset();
+    events.reset();
+    batch.reset();
+    state.reset();
+    info.reset();
+    participant.reset();
+  }
+};
+
+// One simulated device: its connection and what it has sent and heard
+// (which outlives a reconnection, --rejoin-after-s).
+struct SimDevice {
+  std::string id;
+  std::string session;
+  Connection dds;
   // Publisher thread only.
   control::StateSample sample{};
   msg::DeviceState message{};
@@ -129,26 +162,13 @@ struct SimDevice {
   std::int64_t last_hb_mono_ns = 0, max_hb_gap_ns = 0;
   std::int64_t last_hb_in_window_ns = 0;  // the last heartbeat heard while measuring (0: none)
   std::uint64_t heartbeats_seen = 0;
-
-  ~SimDevice() {
-    // Endpoints before their participant.
-    heartbeats.reset();
-    prescriptions.reset();
-    acks.reset();
-    events.reset();
-    batch.reset();
-    state.reset();
-    info.reset();
-    participant.reset();
-  }
 };
 
-Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std::string& profile,
-                                               const std::string& pki, double rate_hz, std::size_t batch) {
-  if (auto ok = rdds::partition::check_device_id(id); !ok) return tl::unexpected(ok.error());
-  auto d = std::make_unique<SimDevice>();
-  d->id = id;
-  d->session = "S-" + id;
+// A participant with the device's endpoints (the batch writer when `batch`),
+// and its DeviceInfo written (transient local), as rehab-device at start.
+Result<Connection> connect(const std::string& id, const std::string& profile, const std::string& pki, double rate_hz,
+                           bool batch) {
+  Connection c;
   auto po = rdds::options_from_environment({});
   if (!po) return tl::unexpected(po.error());
   po->profile = profile;
@@ -156,8 +176,8 @@ Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std:
   if (!pki.empty()) po->security.directory = pki + "/identities/device-" + id;
   auto p = rdds::Participant::create(*po);
   if (!p) return error(id + ": " + p.error().message);
-  d->participant = std::move(*p);
-  auto& P = *d->participant;
+  c.participant = std::move(*p);
+  auto& P = *c.participant;
   const rdds::EndpointOptions own{.partitions = {rdds::partition::device(id)}};
   const rdds::EndpointOptions clinic{.partitions = {rdds::partition::device(id), rdds::partition::kClinic}};
   auto iw = P.writer<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", own);
@@ -169,19 +189,16 @@ Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std:
   for (const Error* e : {iw ? nullptr : &iw.error(), sw ? nullptr : &sw.error(), ew ? nullptr : &ew.error(),
                          aw ? nullptr : &aw.error(), rr ? nullptr : &rr.error(), hr ? nullptr : &hr.error()})
     if (e) return error(id + ": " + e->message);
-  d->info = std::move(*iw);
-  d->state = std::move(*sw);
-  d->events = std::move(*ew);
-  d->acks = std::move(*aw);
-  d->prescriptions = std::move(*rr);
-  d->heartbeats = std::move(*hr);
-  if (batch > 0) {
-    auto b = device::StateBatcher::create(id, msg::DEVICE_MODEL_SPINDLE, {.max_samples = batch});
-    if (!b) return error(id + ": " + b.error().message);
-    d->batcher.emplace(std::move(*b));
+  c.info = std::move(*iw);
+  c.state = std::move(*sw);
+  c.events = std::move(*ew);
+  c.acks = std::move(*aw);
+  c.prescriptions = std::move(*rr);
+  c.heartbeats = std::move(*hr);
+  if (batch) {
     auto bw = P.writer<msg::DeviceStateBatchPubSubType>(rdds::topic::kDeviceStateBatch, "device_state_batch", own);
     if (!bw) return error(id + ": " + bw.error().message);
-    d->batch = std::move(*bw);
+    c.batch = std::move(*bw);
   }
 
   msg::DeviceInfo info;
@@ -196,8 +213,24 @@ Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std:
   info.state_rate_hz(rate_hz);
   info.calibration_version(1);
   info.started(now_stamp());
-  d->info->write(info);
+  c.info->write(info);
+  return c;
+}
 
+Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std::string& profile,
+                                               const std::string& pki, double rate_hz, std::size_t batch) {
+  if (auto ok = rdds::partition::check_device_id(id); !ok) return tl::unexpected(ok.error());
+  auto d = std::make_unique<SimDevice>();
+  d->id = id;
+  d->session = "S-" + id;
+  if (batch > 0) {
+    auto b = device::StateBatcher::create(id, msg::DEVICE_MODEL_SPINDLE, {.max_samples = batch});
+    if (!b) return error(id + ": " + b.error().message);
+    d->batcher.emplace(std::move(*b));
+  }
+  auto c = connect(id, profile, pki, rate_hz, batch > 0);
+  if (!c) return tl::unexpected(c.error());
+  d->dds = std::move(*c);
   d->message.device_id(id);
   d->message.session_id(d->session);
   auto& s = d->sample;
@@ -239,23 +272,26 @@ void fill_state(control::StateSample& s, std::uint64_t seq, double rate_hz, int 
   s.loop_period_error_ns = 1000;
 }
 
+// The batcher's emit: a batch not written becomes a gap at the recorder.
+auto batch_writer(SimDevice& d) {
+  return [&d](const msg::DeviceStateBatch& b) {
+    if (!d.dds.batch->write(b)) ++d.batch_failed;
+  };
+}
+
 // One sample on both topics, as rehab-device's publisher does.
 void publish(SimDevice& d) {
   device::to_device_state(d.sample, d.message);
-  if (d.state->write(d.message)) {
+  if (d.dds.state->write(d.message)) {
     ++d.published;
   } else {
     ++d.failed;
   }
-  if (d.batcher) d.batcher->add(d.sample, d.session, [&d](const msg::DeviceStateBatch& b) {
-    if (!d.batch->write(b)) ++d.batch_failed;
-  });
+  if (d.batcher) d.batcher->add(d.sample, d.session, batch_writer(d));
 }
 void flush_due(SimDevice& d, bool all) {
   if (!d.batcher) return;
-  auto emit = [&d](const msg::DeviceStateBatch& b) {
-    if (!d.batch->write(b)) ++d.batch_failed;
-  };
+  const auto emit = batch_writer(d);
   if (all) {
     (void)d.batcher->flush(emit);
   } else {
@@ -276,7 +312,7 @@ void session_event(SimDevice& d, msg::SessionEventKind kind) {
   // START carries the last sequence number before the session (the
   // recorder's gap detector expects START + 1 next), the others the current.
   e.state_sequence_number(kind == msg::SESSION_EVENT_BLOCK_START ? d.seq + 1 : d.seq);
-  (void)d.events->write(e);
+  (void)d.dds.events->write(e);
 }
 
 // Prescriptions and clinic heartbeats of every device, polled every 5 ms.
@@ -285,7 +321,7 @@ void receive_loop(std::vector<std::unique_ptr<SimDevice>>& fleet, const std::ato
   while (!stop.load()) {
     for (auto& dp : fleet) {
       SimDevice& d = *dp;
-      d.prescriptions->take([&](const msg::Prescription& p, const rdds::fdds::SampleInfo&) {
+      d.dds.prescriptions->take([&](const msg::Prescription& p, const rdds::fdds::SampleInfo&) {
         if (p.device_id().to_string() != d.id) return;  // not addressed to this device
         const std::string pid = p.prescription_id().to_string();
         auto [it, fresh] = d.versions_seen.try_emplace(pid, p.version());
@@ -298,12 +334,12 @@ void receive_loop(std::vector<std::unique_ptr<SimDevice>>& fleet, const std::ato
         a.version(p.version());
         a.status(msg::ACK_ACCEPTED);
         a.timestamp(now_stamp());
-        const bool sent = d.acks->write(a);
+        const bool sent = d.dds.acks->write(a);
         std::printf("RX device=%s prescription=%s version=%u utc=%lld ack=%d\n", d.id.c_str(), pid.c_str(),
                     p.version(), static_cast<long long>(t), sent ? 1 : 0);
         std::fflush(stdout);
       });
-      d.heartbeats->take([&](const msg::Heartbeat& h, const rdds::fdds::SampleInfo&) {
+      d.dds.heartbeats->take([&](const msg::Heartbeat& h, const rdds::fdds::SampleInfo&) {
         if (h.role().to_string() != "clinic") return;
         const std::int64_t now = mono_now_ns();
         if (measuring.load()) {
@@ -379,27 +415,27 @@ int main(int argc, char** argv) {
   auto last_report = clk::now();
   for (auto& d : fleet) {
     // Polled in slices so a slow start is visible (secure matching over TCP takes seconds per peer).
-    const int state_readers = d->batch ? 1 : 2;
-    auto batch_readers = [&] { return d->batch ? d->batch->matched() : 1; };
+    const int state_readers = d->dds.batch ? 1 : 2;
+    auto batch_readers = [&] { return d->dds.batch ? d->dds.batch->matched() : 1; };
     auto matched = [&] {
-      return d->state->matched() >= state_readers && batch_readers() >= 1 && d->acks->matched() >= 1 &&
-             d->events->matched() >= 1 && d->prescriptions->matched() >= 1;
+      return d->dds.state->matched() >= state_readers && batch_readers() >= 1 && d->dds.acks->matched() >= 1 &&
+             d->dds.events->matched() >= 1 && d->dds.prescriptions->matched() >= 1;
     };
     while (!matched() && clk::now() < deadline && !g_stop.load()) {
       std::this_thread::sleep_for(100ms);
       if (clk::now() - last_report >= 10s) {
         last_report = clk::now();
         std::fprintf(stderr, "bench_fleet: waiting for %s: state readers %d, batch %d, ack %d, events %d, "
-                     "prescription writer %d, info readers %d\n", d->id.c_str(), d->state->matched(), batch_readers(),
-                     d->acks->matched(), d->events->matched(), d->prescriptions->matched(), d->info->matched());
+                     "prescription writer %d, info readers %d\n", d->id.c_str(), d->dds.state->matched(), batch_readers(),
+                     d->dds.acks->matched(), d->dds.events->matched(), d->dds.prescriptions->matched(), d->dds.info->matched());
       }
     }
     if (g_stop.load()) return 0;  // stopped while waiting: not a timeout
     if (!matched()) {
       std::fprintf(stderr, "bench_fleet: %s: the clinic side did not match within %.0f s (state readers %d, batch %d, "
                    "ack %d, events %d, prescription writer %d, info readers %d)\n", d->id.c_str(), match_timeout_s,
-                   d->state->matched(), batch_readers(), d->acks->matched(), d->events->matched(),
-                   d->prescriptions->matched(), d->info->matched());
+                   d->dds.state->matched(), batch_readers(), d->dds.acks->matched(), d->dds.events->matched(),
+                   d->dds.prescriptions->matched(), d->dds.info->matched());
       return 6;
     }
     if (g_stop.load()) return 0;
@@ -421,30 +457,20 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i < fleet.size(); ++i) {
       SimDevice& d = *fleet[i];
       const std::int64_t now = mono_now_ns(), quiet_since = std::max(d.last_hb_mono_ns, last_rejoin_ns[i]);
-      if (d.heartbeats->matched() == 0 || d.heartbeats->alive_writers() > 0 ||
+      if (d.dds.heartbeats->matched() == 0 || d.dds.heartbeats->alive_writers() > 0 ||
           static_cast<double>(now - quiet_since) * 1e-9 < rejoin_after_s)
         continue;
       stop_rx = true;
       rx.join();
-      auto fresh = make_device(d.id, profile, pki, rate_hz, batch);
+      // The new participant is made before the old one goes (a failed
+      // attempt keeps the old connection, retried after rejoin_after_s).
+      auto fresh = connect(d.id, profile, pki, rate_hz, d.batcher.has_value());
       if (!fresh) {
         std::fprintf(stderr, "bench_fleet: %s: rejoin failed: %s\n", d.id.c_str(), fresh.error().message.c_str());
       } else {
-        SimDevice& n = **fresh;
-        n.sample = d.sample;
-        n.seq = d.seq;
-        n.published = d.published;
-        n.failed = d.failed;
-        n.event_seq = d.event_seq;
-        n.batch_failed = d.batch_failed;
-        n.versions_seen = d.versions_seen;
-        n.heartbeats_seen = d.heartbeats_seen;
-        n.last_hb_mono_ns = d.last_hb_mono_ns;
-        n.max_hb_gap_ns = d.max_hb_gap_ns;
-        n.last_hb_in_window_ns = d.last_hb_in_window_ns;
         std::printf("REJOIN device=%s silent_s=%.1f\n", d.id.c_str(), static_cast<double>(now - quiet_since) * 1e-9);
         std::fflush(stdout);
-        fleet[i] = std::move(*fresh);
+        d.dds = std::move(*fresh);
         ++rejoins;
       }
       last_rejoin_ns[i] = mono_now_ns();
@@ -503,11 +529,11 @@ int main(int argc, char** argv) {
   // Reliable delivery of the tail before the writers go away.
   int unacked = 0;
   for (auto& d : fleet) {
-    if (d->state->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
+    if (d->dds.state->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
             eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK ||
-        (d->batch && d->batch->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
+        (d->dds.batch && d->dds.batch->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
                          eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) ||
-        d->events->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
+        d->dds.events->native()->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)) !=
             eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK)
       ++unacked;
   }
@@ -535,7 +561,7 @@ int main(int argc, char** argv) {
                 static_cast<unsigned long long>(SimDevice::kFirstSequence),
                 static_cast<unsigned long long>(d->seq),
                 static_cast<unsigned long long>(d->heartbeats_seen), static_cast<double>(d->max_hb_gap_ns) * 1e-6,
-                d->heartbeats->matched(), d->heartbeats->alive_writers(), d->prescriptions->matched());
+                d->dds.heartbeats->matched(), d->dds.heartbeats->alive_writers(), d->dds.prescriptions->matched());
     published += d->published;
     failed += d->failed;
   }
