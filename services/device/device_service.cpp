@@ -531,7 +531,14 @@ struct DeviceService::Impl {
       if (!w_batch->write(b)) ++batch_write_failures;
     };
     const bool batching = opt.dds_publish_state && w_batch && batcher;
+    const std::int64_t info_period_ns = static_cast<std::int64_t>(opt.info_period_s * 1e9);
+    std::int64_t next_info_ns = mono_ns() + info_period_ns;
     while (true) {
+      if (info_period_ns > 0 && mono_ns() >= next_info_ns) {
+        std::lock_guard<std::mutex> g(mu);  // the calibration store
+        publish_info();
+        next_info_ns += info_period_ns;
+      }
       while (link.state.try_pop(s)) {
         if (opt.dds_publish_state && w_state) {
           write_state(s, m, sid, sid_num);
@@ -618,6 +625,8 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   Impl& im = *s->impl_;
   im.opt = opt;
   if (opt.id.empty() || opt.id.size() > 31) return error("--id must be 1..31 characters");
+  if (!(opt.info_period_s >= 0.0 && opt.info_period_s <= 3600.0))
+    return error("--info-period-s must lie in 0..3600 s, got " + std::to_string(opt.info_period_s));
   if (auto ok = dds::partition::check_device_id(opt.id); !ok) return error("--id: " + ok.error().message);
   auto cf = hardware::ConfigFile::open(opt.config_file);
   if (!cf) return tl::unexpected(cf.error());

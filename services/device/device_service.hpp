@@ -65,6 +65,11 @@ struct ServiceOptions {
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
   // Samples per DeviceStateBatch for the recorder (1..16; services/device/state_batcher.hpp).
   std::size_t state_batch = 10;
+  // DeviceInfo is written at start, on a calibration change and again every
+  // info_period_s (0: never again). Transient-local durability gives it to a
+  // late reader; the repeat covers one that lost it (seen in the 50-device
+  // open-mode run: a clinic that never listed a device).
+  double info_period_s = 30.0;
   CalibrationLimits calibration_limits;
   std::uint64_t seed = 1;
   bool quiet = false;

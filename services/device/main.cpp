@@ -36,6 +36,12 @@ int main(int argc, char** argv) {
   app.add_option("--id", id, "device id (1..31 characters)")->required();
   app.add_option("--rate-hz", rate, "control-loop rate (default 1000, or [control] rate_hz)")->check(CLI::Range(10.0, 10000.0));
   std::size_t state_batch = 10;
+  double info_period = 30.0;
+  app.add_option("--info-period-s", info_period,
+                 "DeviceInfo again every this many seconds, for a clinic or recorder that lost it (0: at start and "
+                 "on a change only)")
+      ->default_val(30.0)
+      ->check(CLI::Range(0.0, 3600.0));
   app.add_option("--state-batch", state_batch,
                  "state samples per DeviceStateBatch message for the recorder (1..16; a partial batch goes out "
                  "20 ms after its first sample)")
@@ -101,6 +107,7 @@ int main(int argc, char** argv) {
   opt.rate_hz = rate;
   opt.state_rate_hz = state_rate;
   opt.state_batch = state_batch;
+  opt.info_period_s = info_period;
   opt.config_file = config;
   opt.dds_profile = profile;
   opt.state_dir = state_dir;

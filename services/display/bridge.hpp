@@ -45,7 +45,11 @@ struct BridgeOptions {
   std::string bind_address = "127.0.0.1";
   int http_port = 8710;   // 0: ephemeral
   int ws_port = 8711;     // 0: ephemeral
-  double frame_rate_hz = 60.0;
+  // Twice the screen's 60 Hz: the page draws the newest frame at each of its
+  // animation frames, so a frame waits at most half a screen frame here
+  // whatever the phase between this grid and the screen's (at 60 Hz, up to a
+  // whole one: 25 against 36 ms median latency between two runs, 22 Dec 2026).
+  double frame_rate_hz = 120.0;
   std::int64_t keepalive_ns = 250'000'000;  // a frame at least this often, stale or not
   dds::ParticipantOptions dds;
   ModelOptions model;     // device_id is copied from above

@@ -31,8 +31,10 @@ int main(int argc, char** argv) {
   app.add_option("--bind", opt.bind_address,
                  "address to listen on; keep the default loopback unless the screen is another host")
       ->default_val("127.0.0.1");
-  app.add_option("--frame-rate", opt.frame_rate_hz, "frames per second sent to the page")
-      ->default_val(60.0)
+  app.add_option("--frame-rate", opt.frame_rate_hz,
+                 "frames per second sent to the page at most (twice the screen's rate: a frame never waits for "
+                 "more than half a screen frame)")
+      ->default_val(120.0)
       ->check(CLI::Range(1.0, 240.0));
   app.add_option("--target-tolerance-mm", tolerance_mm, "ULRR: distance counted as on target (mm)")
       ->default_val(15.0)

@@ -129,6 +129,49 @@ TEST(DeviceDds, StateAtTheConfiguredRateWithoutGapsAndPrescriptionAcked) {
   EXPECT_EQ(wait_exit(pid, 10s), 0);
 }
 
+// DeviceInfo is announced again every --info-period-s: a reader that lost
+// the transient-local sample (or took it and forgot) still learns of the
+// device.
+TEST(DeviceDds, DeviceInfoIsAnnouncedAgain) {
+  rdds::ParticipantOptions po;
+  po.profile = "rehab_local";
+  po.name = "test-device-dds-info";
+  auto p = rdds::Participant::create(po);
+  ASSERT_TRUE(p) << p.error().message;
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-info")}};
+  auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", own);
+  ASSERT_TRUE(info_r);
+  const pid_t pid = spawn({device_binary(), "--device", "ulrr", "--hardware", "sim", "--id", "dev-info",
+                           "--info-period-s", "0.5", "--duration-s", "12", "--rt", "none"});
+  ASSERT_GT(pid, 0);
+  int announcements = 0;
+  std::int64_t started_ns = 0;
+  const auto t_end = std::chrono::steady_clock::now() + 10s;
+  while (announcements < 6 && std::chrono::steady_clock::now() < t_end) {
+    (*info_r)->wait(100ms);
+    (*info_r)->take([&](const msg::DeviceInfo& i, const auto&) {
+      EXPECT_EQ(i.device_id().to_string(), "dev-info");
+      EXPECT_EQ(i.model(), msg::DEVICE_MODEL_ULRR);
+      // The same device start each time: an announcement, not a restart.
+      if (announcements > 0) {
+        EXPECT_EQ(i.started().utc_ns(), started_ns);
+      }
+      started_ns = i.started().utc_ns();
+      ++announcements;
+    });
+  }
+  EXPECT_GE(announcements, 6) << "DeviceInfo every 0.5 s";
+  kill(pid, SIGTERM);
+  EXPECT_EQ(wait_exit(pid, 10s), 0);
+}
+
+TEST(DeviceDds, InfoPeriodOutOfRangeIsRefused) {
+  const pid_t pid = spawn({device_binary(), "--device", "ulrr", "--hardware", "sim", "--id", "dev-bad",
+                           "--info-period-s", "-1", "--duration-s", "1", "--rt", "none"});
+  ASSERT_GT(pid, 0);
+  EXPECT_NE(wait_exit(pid, 10s), 0);
+}
+
 // Commands, session events and fault events over DDS: a session started
 // without an id gets one from the device; an emergency stop is published as a
 // fault event and aborts the session; motion stays blocked until REARM.

@@ -9,6 +9,7 @@ export function launchChromium(chromium) {
     executablePath: CHROMIUM,
     headless: true,
     args: ['--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
-      '--disable-sync', '--no-first-run', '--enable-unsafe-swiftshader', '--use-angle=swiftshader'],
+      '--disable-sync', '--no-first-run', '--enable-unsafe-swiftshader', '--use-angle=swiftshader',
+      ...(process.env.REHAB_CHROMIUM_ARGS ?? '').split(' ').filter(Boolean)],
   });
 }

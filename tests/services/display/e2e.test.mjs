@@ -286,7 +286,7 @@ test('SPINDLE: the handle in 3D with each ADL object', async () => {
     return { w: el.width, h: el.height, cssW: b.width, cssH: b.height };
   });
   if (r.software) {
-    assert.ok(r.scale < 1 && c.w * c.h <= 480 * 300 + 2000, `software renderer ${r.renderer}: ${c.w}x${c.h} pixels`);
+    assert.ok(r.scale < 1 && c.w * c.h <= 400 * 250 + 2000 && r.w === c.w && r.h === c.h, `software renderer ${r.renderer}: ${c.w}x${c.h} pixels`);
   } else {
     assert.equal(r.scale, 1);
   }

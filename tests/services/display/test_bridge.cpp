@@ -128,7 +128,8 @@ TEST(DisplayBridge, StreamsDecimatedLatestFramesAndCarriesButtonsToDds) {
   std::uint64_t last_seq = 0;
   bool increasing = true;
   std::this_thread::sleep_for(300ms);
-  while (c.next(10ms)) {
+  // Drop what queued meanwhile (bounded: at 120 Hz a frame comes every 8 ms).
+  for (const auto d0 = std::chrono::steady_clock::now(); std::chrono::steady_clock::now() - d0 < 200ms && c.next(2ms);) {
   }
   const auto t0 = std::chrono::steady_clock::now();
   while (std::chrono::steady_clock::now() - t0 < 2s) {
@@ -145,7 +146,7 @@ TEST(DisplayBridge, StreamsDecimatedLatestFramesAndCarriesButtonsToDds) {
     EXPECT_NEAR(j["p"][0].get<double>(), static_cast<double>(seq) * 1e-3, 1e-6);
     max_age_ms = std::max(max_age_ms, j["age"].get<double>());
   }
-  EXPECT_NEAR(frames, 120, 12) << "60 frames per second from 500 Hz state";
+  EXPECT_NEAR(frames, 240, 24) << "120 frames per second (the default) from 500 Hz state";
   EXPECT_EQ(with_state, frames);
   EXPECT_TRUE(increasing) << "every frame is newer than the last";
   EXPECT_LT(max_age_ms, 20.0) << "the bridge sends the latest sample, not an old one";

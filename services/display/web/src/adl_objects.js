@@ -5,9 +5,10 @@
 // Z up, origin at the centre of rotation O, metres. The handle grip itself
 // is part of every moving part, with a stripe that makes its turn visible.
 import {
-  BoxGeometry, CylinderGeometry, DoubleSide, Group, LatheGeometry, Mesh,
+  BoxGeometry, CylinderGeometry, DoubleSide, Group, LatheGeometry, Matrix4, Mesh,
   SphereGeometry, TorusGeometry, Vector2, ConeGeometry, MeshLambertMaterial,
 } from 'three';
+import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 
 // Lambert shading: cheap enough for software WebGL on a device without a GPU.
 const mat = (color, extra = {}) => {
@@ -173,8 +174,37 @@ const BUILDERS = { jar, ladle, pitcher, book, cup, screwdriver };
 // The ADL tasks with an object of their own (the others get the plain grip).
 export const ADL_TASKS = Object.keys(BUILDERS);
 
+// One mesh per material, the parts' placements baked into the vertices. A
+// software WebGL renderer pays for every draw call (ANGLE and SwiftShader
+// set each one up on the CPU): the jar was 40 meshes, its ghost as many
+// again. The parts of a fixed or a moving group never move against each
+// other, so nothing is lost.
+export function mergeByMaterial(group) {
+  group.updateMatrixWorld(true);
+  const toGroup = new Matrix4().copy(group.matrixWorld).invert();
+  const parts = new Map();  // material -> geometries in the group's frame
+  group.traverse((o) => {
+    if (!o.isMesh) return;
+    const g = o.geometry.clone().applyMatrix4(new Matrix4().multiplyMatrices(toGroup, o.matrixWorld));
+    if (!parts.has(o.material)) parts.set(o.material, []);
+    parts.get(o.material).push(g);
+  });
+  const out = new Group();
+  out.position.copy(group.position);
+  out.quaternion.copy(group.quaternion);
+  out.scale.copy(group.scale);
+  for (const [material, geometries] of parts) {
+    const merged = mergeGeometries(geometries, false);
+    if (!merged) throw new Error('ADL object parts with different vertex attributes cannot be merged');
+    for (const g of geometries) g.dispose();
+    out.add(new Mesh(merged, material));
+  }
+  return out;
+}
+
 export function buildAdlObject(task) {
-  return (BUILDERS[task] ?? plain)();
+  const { fixed, moving } = (BUILDERS[task] ?? plain)();
+  return { fixed: mergeByMaterial(fixed), moving: mergeByMaterial(moving) };
 }
 
 // A see-through copy of the moving part: where the handle should be.
@@ -186,5 +216,5 @@ export function ghostOf(moving) {
   g.traverse((o) => {
     if (o.isMesh) o.material = ghostMat;
   });
-  return g;
+  return mergeByMaterial(g);
 }

@@ -13,11 +13,14 @@ export class LatencyMeter {
     this.renderMs = [];
     this.lastReport = 0;
     this.recent = [];      // last samples, for the page's own debug view and tests
+    // Where a frame's time went, for the latency benchmark: [ts, received,
+    // drawn, presented] in epoch ms (Date.now()), the last 2000 frames.
+    this.trace = [];
   }
 
   // A frame with this state timestamp was drawn, taking renderMs.
-  drew(tsMs, renderMs) {
-    if (typeof tsMs === 'number') this.drawn.push(tsMs);
+  drew(tsMs, renderMs, receivedMs, drawStartMs) {
+    if (typeof tsMs === 'number') this.drawn.push([tsMs, receivedMs, drawStartMs]);
     this.renderMs.push(Math.round(renderMs * 1000) / 1000);
   }
 
@@ -25,12 +28,14 @@ export class LatencyMeter {
   presented() {
     if (!this.drawn.length) return;
     const now = Date.now();
-    for (const ts of this.drawn) {
+    for (const [ts, received, drawStart] of this.drawn) {
       const ms = Math.round((now - ts) * 1000) / 1000;
       this.frameMs.push(ms);
       this.recent.push(ms);
+      this.trace.push([ts, received, drawStart, now]);
     }
     if (this.recent.length > 4000) this.recent.splice(0, this.recent.length - 4000);
+    if (this.trace.length > 2000) this.trace.splice(0, this.trace.length - 2000);
     this.drawn = [];
   }
 

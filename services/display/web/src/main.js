@@ -1,65 +1,38 @@
 // RehabLink patient display: entry point. One animation-frame loop draws
-// the latest frame from the bridge (never a backlog), updates the page and
-// measures the latency of what it drew.
+// the latest frame from the bridge (never a backlog, drawing.js), updates
+// the page around it (ui.js) and measures the latency of what it drew.
+//
+// The view is drawn on the main thread. Drawing it in a worker into an
+// OffscreenCanvas was tried and measured (22 Dec 2026): the worker received
+// frames sooner, but its animation frames were missed more often, and
+// its p99 came out no better (56.4 against 50.3 ms on this machine).
 import './style.css';
 import { Link } from './connection.js';
 import { LatencyMeter } from './latency.js';
-import { store, currentBlock, deviceModel } from './store.js';
+import { store, applyMessage, deviceModel } from './store.js';
 import { Ui } from './ui.js';
-import { UlrrView } from './ulrr_view.js';
-import { SpindleView } from './spindle_view.js';
+import { Drawing } from './drawing.js';
+import { softwarePixelBudget } from './spindle_view.js';
 
-const canvas = document.getElementById('ulrr-canvas');
+const params = new URLSearchParams(location.search);
+const viewBox = document.getElementById('view');
+const ulrrCanvas = document.getElementById('ulrr-canvas');
 const spindleHost = document.getElementById('spindle-host');
-let view = null;
-let viewModel = null;
-let viewBlockKey = null;
+const spindleCanvas = document.createElement('canvas');
+spindleCanvas.className = 'view-canvas';
+spindleCanvas.setAttribute('aria-hidden', 'true');
+spindleHost.appendChild(spindleCanvas);
+let noWebGL = false;
 
-function ensureView() {
-  const model = deviceModel();
-  if (model !== viewModel) {
-    viewModel = model;
-    viewBlockKey = null;
-    canvas.hidden = model !== 'ulrr';
-    spindleHost.hidden = model !== 'spindle';
-    if (model === 'ulrr') view = store.ulrrView ??= new UlrrView(canvas);
-    else if (model === 'spindle') {
-      try {
-        view = store.spindleView ??= new SpindleView(spindleHost);
-      } catch (err) {
-        // No WebGL: say so rather than show an empty box.
-        spindleHost.textContent = 'This screen cannot show the 3D view (WebGL is not available).';
-        view = null;
-      }
-    } else view = null;
-  }
-  const block = currentBlock();
-  const key = `${store.hello?.rev}:${store.frame?.s?.block}:${block?.mode}:${block?.trajectory}:${block?.adl}`;
-  if (view && key !== viewBlockKey) {
-    viewBlockKey = key;
-    view.setBlock(block, store.hello?.config?.tolerance_m);
-  }
-}
+const viewSize = () => {
+  const r = viewBox.getBoundingClientRect();
+  return { w: r.width, h: r.height, dpr: window.devicePixelRatio || 1 };
+};
 
 const link = new Link({
   onMessage(m) {
-    switch (m.t) {
-      case 'hello':
-        store.hello = m;
-        store.dirty = true;
-        break;
-      case 'frame':
-        store.frame = m;
-        store.frameAt = performance.now();
-        store.framesReceived += 1;
-        store.dirty = true;
-        break;
-      case 'fault':
-        if (m.active && m.severity !== 'info') ui.announce(`Device stopped: ${m.code.replaceAll('_', ' ')}.`);
-        break;
-      default:
-        break;
-    }
+    if (applyMessage(m)) return;
+    if (m.t === 'fault' && m.active && m.severity !== 'info') ui.announce(`Device stopped: ${m.code.replaceAll('_', ' ')}.`);
   },
   onStatus(s) {
     if (s === 'open') link.everOpen = true;
@@ -68,35 +41,26 @@ const link = new Link({
 });
 const ui = new Ui(link);
 const latency = new LatencyMeter(link);
-
-let lastDrawnSerial = 0;
+let render = null;  // the 3D view's renderer and resolution
+const drawing = new Drawing({
+  canvases: { ulrr: ulrrCanvas, spindle: spindleCanvas }, size: viewSize(), link, latency,
+  options: { softwarePixels: softwarePixelBudget(params.get('pixels')) },
+  onRender: (info) => { render = info; },
+  onNoWebGL: () => {
+    // No WebGL: say so rather than show an empty box.
+    noWebGL = true;
+    spindleHost.textContent = 'This screen cannot show the 3D view (WebGL is not available).';
+  },
+});
+new ResizeObserver(() => drawing.resize(viewSize())).observe(viewBox);
 
 function loop(nowPerf) {
-  latency.presented();
   link.watchdog(nowPerf);
-  const linkState = ui.linkState(nowPerf);
-  const stale = linkState !== 'up';
-  if (store.dirty || stale !== store.lastStale || view?.needsDraw) {
-    const t0 = performance.now();
-    ensureView();
-    if (view) {
-      view.draw(store.frame, { stale });
-      view.needsDraw = false;
-    }
-    // Latency counts each frame once, when it is first drawn.
-    const drewState = store.framesReceived !== lastDrawnSerial && store.frame?.state;
-    lastDrawnSerial = store.framesReceived;
-    store.dirty = false;
-    store.lastStale = stale;
-    ui.update(nowPerf, view);
-    if (drewState) {
-      store.framesDrawn += 1;
-      latency.drew(store.frame.ts, performance.now() - t0);
-    }
-  } else {
-    ui.update(nowPerf, view);
-  }
-  latency.maybeReport(nowPerf);
+  const model = deviceModel();
+  if (ulrrCanvas.hidden !== (model !== 'ulrr')) ulrrCanvas.hidden = model !== 'ulrr';
+  if (spindleHost.hidden !== (model !== 'spindle')) spindleHost.hidden = model !== 'spindle';
+  drawing.step(nowPerf);
+  ui.update(nowPerf, model === 'ulrr' || (model === 'spindle' && !noWebGL));
   requestAnimationFrame(loop);
 }
 
@@ -106,13 +70,14 @@ window.__rehabDisplay = {
   get hello() { return store.hello; },
   get linkOpen() { return link.open; },
   get framesReceived() { return store.framesReceived; },
-  get framesDrawn() { return store.framesDrawn; },
+  get framesDrawn() { return drawing.framesDrawn; },
   get latencyMs() { return latency.recent.slice(); },
-  // The 3D view's WebGL renderer and the share of the CSS size it renders at.
-  get spindleRender() {
-    const v = store.spindleView;
-    return v ? { renderer: v.rendererName, software: v.software, scale: v.renderScale } : null;
-  },
+  // [state sample, received, drawn, presented] (epoch ms) of the last frames drawn.
+  get latencyTrace() { return latency.trace.slice(); },
+  // The 3D view's last frame: {task, calls (WebGL draw calls), triangles}.
+  get drawStats() { return drawing.view?.stats ?? null; },
+  // The 3D view's WebGL renderer, the share of the CSS size it renders at, its pixels (w, h).
+  get spindleRender() { return render; },
 };
 
 link.start();

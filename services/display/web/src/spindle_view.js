@@ -14,7 +14,15 @@ import { ADL_TASKS, buildAdlObject, ghostOf } from './adl_objects.js';
 // the display's 50 ms budget. On one, the view renders at most this many
 // pixels and the browser scales the canvas up (a blurrier picture of a
 // smooth, unlit-detail scene, on time); a GPU renders every CSS pixel.
-const kSoftwarePixels = 480 * 300;
+// 400x250: p99 41.6 ms over every frame of two demo runs, against 50.7 ms
+// at 480x300 and 37.6 ms at 320x200 (tests/bench/run_bench_display_latency.sh,
+// 22 Dec 2026), where the picture still shows the objects' detail.
+const kSoftwarePixels = 400 * 250;
+// The page's `?pixels=N` sets another budget (a slower or faster CPU).
+export function softwarePixelBudget(value) {
+  const n = Number(value);
+  return Number.isFinite(n) && n >= 160 * 100 && n <= 3840 * 2160 ? Math.round(n) : kSoftwarePixels;
+}
 
 function rendererName(gl) {
   const ext = gl.getExtension('WEBGL_debug_renderer_info');
@@ -24,18 +32,17 @@ export function isSoftwareRenderer(name) {
   return /swiftshader|llvmpipe|softpipe|software/i.test(name);
 }
 
+// Draws into a canvas; the owner reports the view's CSS size with resize(). Throws when WebGL is
+// not available.
 export class SpindleView {
-  constructor(host) {
-    this.host = host;
-    this.renderer = new WebGLRenderer({ antialias: false, powerPreference: 'low-power' });
+  constructor(canvas, size, { softwarePixels = kSoftwarePixels } = {}) {
+    this.softwarePixels = softwarePixels;
+    this.renderer = new WebGLRenderer({ canvas, antialias: false, powerPreference: 'low-power' });
     // One device pixel per CSS pixel at most: fill rate is what a software renderer lacks.
     this.renderer.setPixelRatio(1);
     this.rendererName = rendererName(this.renderer.getContext());
     this.software = isSoftwareRenderer(this.rendererName);
     this.renderScale = 1;
-    this.renderer.domElement.className = 'view-canvas';
-    this.renderer.domElement.setAttribute('aria-hidden', 'true');
-    host.appendChild(this.renderer.domElement);
 
     this.scene = new Scene();
     this.scene.background = new Color(0x151c24);
@@ -68,9 +75,7 @@ export class SpindleView {
     // Every block's objects, built once (task -> {fixed, moving, ghost}).
     this.objects = new Map();
 
-    this.resizeObserver = new ResizeObserver(() => this.resize());
-    this.resizeObserver.observe(host.parentElement);
-    this.resize();
+    this.resize(size);
     this.warmUp();
   }
 
@@ -97,16 +102,22 @@ export class SpindleView {
     return o;
   }
 
-  resize() {
-    const r = this.host.parentElement.getBoundingClientRect();
-    const w = Math.max(1, Math.floor(r.width));
-    const h = Math.max(1, Math.floor(r.height));
-    // The CSS size stays the host's (style.css: .view-canvas fills it).
-    this.renderScale = this.software ? Math.min(1, Math.sqrt(kSoftwarePixels / (w * h))) : 1;
-    this.renderer.setSize(Math.max(1, Math.round(w * this.renderScale)), Math.max(1, Math.round(h * this.renderScale)), false);
-    this.camera.aspect = w / h;
+  // size: {w, h} in CSS pixels. The canvas's CSS size stays its box's
+  // (style.css: .view-canvas fills it); only its pixel count changes.
+  resize({ w, h }) {
+    const cw = Math.max(1, Math.floor(w));
+    const ch = Math.max(1, Math.floor(h));
+    this.renderScale = this.software ? Math.min(1, Math.sqrt(this.softwarePixels / (cw * ch))) : 1;
+    this.renderer.setSize(Math.max(1, Math.round(cw * this.renderScale)), Math.max(1, Math.round(ch * this.renderScale)), false);
+    this.camera.aspect = cw / ch;
     this.camera.updateProjectionMatrix();
     this.needsDraw = true;
+  }
+
+  // What the tests and support read (window.__rehabDisplay.spindleRender).
+  info() {
+    const c = this.renderer.domElement;
+    return { renderer: this.rendererName, software: this.software, scale: this.renderScale, w: c.width, h: c.height };
   }
 
   setBlock(block) {
@@ -136,11 +147,7 @@ export class SpindleView {
     }
     this.scene.background.setHex(stale ? 0x23272d : 0x151c24);
     this.renderer.render(this.scene, this.camera);
-  }
-
-  describe(frame) {
-    if (!frame?.state) return '3D view of the handle. Waiting for the device.';
-    const deg = frame.score?.active ? ` You are ${Math.round((frame.score.err * 180) / Math.PI)} degrees from the target.` : '';
-    return `3D view of the handle and the object you hold; the see-through copy shows the target.${deg}`;
+    const r = this.renderer.info.render;
+    this.stats = { task: this.task, calls: r.calls, triangles: r.triangles };
   }
 }

@@ -34,6 +34,10 @@ export function blockText(block, model) {
       }
       return { title: `${shape ?? 'Path'}: guided`, sub: 'The robot guides your arm along the blue path. Relax and follow it.' };
     case 'cooperative_spring':
+      // SPINDLE's spring is about the start orientation: no path to follow.
+      if (model === 'spindle') {
+        return { title: 'Turn the handle: you lead', sub: 'Move the handle yourself; the device pulls gently back to the start.' };
+      }
       return { title: `${shape ?? 'Path'}: you lead`, sub: 'Move the handle along the blue path yourself.' };
     case 'assist_as_needed':
       if (model === 'spindle') {
@@ -129,4 +133,16 @@ export function warningText(frame) {
 export function fmtClock(seconds) {
   const s = Math.max(0, Math.ceil(seconds));
   return `${Math.floor(s / 60)}:${String(s % 60).padStart(2, '0')}`;
+}
+
+// The exercise view's accessible description (aria-label), from the frame.
+export function describeView(model, frame) {
+  if (model === 'spindle') {
+    if (!frame?.state) return '3D view of the handle. Waiting for the device.';
+    const deg = frame.score?.active ? ` You are ${Math.round((frame.score.err * 180) / Math.PI)} degrees from the target.` : '';
+    return `3D view of the handle and the object you hold; the see-through copy shows the target.${deg}`;
+  }
+  if (!frame?.state) return 'Top view of the exercise. Waiting for the device.';
+  const err = frame.score?.active ? ` The handle is ${(frame.score.err * 1000).toFixed(0)} millimetres from the target.` : '';
+  return `Top view of the exercise: the blue line is the path, the round marker is your handle.${err}`;
 }

@@ -1,13 +1,11 @@
 // Everything on the page but the exercise view: the status bar, overlays,
 // banners, the Pause and Stop buttons (mouse, touch, keyboard) and the
 // screen-reader announcements. DOM writes happen only when a value changes.
-import { store, currentBlock, deviceModel } from './store.js';
-import { blockText, stopText, warningText, fmtClock } from './text.js';
+import { store, currentBlock, deviceModel, linkStateOf } from './store.js';
+import { blockText, describeView, stopText, warningText, fmtClock } from './text.js';
 
 const STOP_SAFETY = new Set(['protective_stop', 'emergency_stop', 'fault']);
 const ACTIVE_PHASES = new Set(['running', 'paused', 'rest']);
-const STALE_AGE_MS = 1000;   // a shown state older than this is not live
-const SILENT_MS = 1000;      // no message from the bridge for this long: not live
 
 const $ = (id) => document.getElementById(id);
 
@@ -92,15 +90,10 @@ export class Ui {
 
   // Live, stale (the device sends nothing new) or down (no bridge).
   linkState(nowPerf) {
-    const f = store.frame;
-    if (!this.link.open) return 'down';
-    if (nowPerf - this.link.lastMessageAt > SILENT_MS) return 'down';
-    if (!f || !f.state) return 'stale';
-    if (f.stale || !f.alive || Date.now() - f.ts > STALE_AGE_MS) return 'stale';
-    return 'up';
+    return linkStateOf(this.link, nowPerf);
   }
 
-  update(nowPerf, view) {
+  update(nowPerf, hasView) {
     const e = this.el;
     const f = store.frame;
     const model = deviceModel();
@@ -173,7 +166,14 @@ export class Ui {
     }
     setText(e.guidance, guide);
     setClass(e.guidance, cls);
-    if (view) e.view.setAttribute('aria-label', view.describe(f));
+    // Twice a second at most: a screen reader reads it on demand, and a
+    // changed label costs the page an accessibility update each frame.
+    if (hasView && (nowPerf - (this.labelAt ?? -Infinity) >= 500 || !f.state)) {
+      const label = describeView(model, f);
+      if (label !== this.lastLabel) e.view.setAttribute('aria-label', label);
+      this.lastLabel = label;
+      this.labelAt = nowPerf;
+    }
 
     // Overlays, most important first.
     const st = stopped ? stopText(f, model) : null;

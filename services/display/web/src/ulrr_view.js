@@ -18,8 +18,9 @@ const COLORS = {
 const TRAIL_FRAMES = 90;        // 1.5 s at 60 frames per second
 const MARGIN_M = 0.05;
 
+// Draws into a canvas; the owner reports the view's CSS size with resize().
 export class UlrrView {
-  constructor(canvas) {
+  constructor(canvas, size) {
     this.canvas = canvas;
     this.ctx = canvas.getContext('2d', { alpha: false });
     this.path = [];
@@ -29,16 +30,14 @@ export class UlrrView {
     this.cssW = 0;
     this.cssH = 0;
     this.dpr = 1;
-    this.resizeObserver = new ResizeObserver(() => this.resize());
-    this.resizeObserver.observe(canvas.parentElement);
-    this.resize();
+    this.resize(size);
   }
 
-  resize() {
-    const r = this.canvas.parentElement.getBoundingClientRect();
-    this.dpr = Math.min(window.devicePixelRatio || 1, 2);
-    this.cssW = Math.max(1, r.width);
-    this.cssH = Math.max(1, r.height);
+  // size: {w, h} in CSS pixels, dpr (device pixels per CSS pixel, at most 2).
+  resize({ w, h, dpr }) {
+    this.dpr = Math.min(dpr || 1, 2);
+    this.cssW = Math.max(1, w);
+    this.cssH = Math.max(1, h);
     this.canvas.width = Math.round(this.cssW * this.dpr);
     this.canvas.height = Math.round(this.cssH * this.dpr);
     this.needsDraw = true;
@@ -243,11 +242,5 @@ export class UlrrView {
       ctx.stroke();
       ctx.restore();
     }
-  }
-
-  describe(frame) {
-    if (!frame?.state) return 'Top view of the exercise. Waiting for the device.';
-    const err = frame.score?.active ? ` The handle is ${(frame.score.err * 1000).toFixed(0)} millimetres from the target.` : '';
-    return `Top view of the exercise: the blue line is the path, the round marker is your handle.${err}`;
   }
 }
