@@ -6,8 +6,9 @@
 #   tests/bench/run_bench_display_latency.sh [BUILD_DIR] [--ulrr] [--repeat N] [--variants SPEC]
 # SPEC: 'name|page query|rehab-display options;...', run in turn (ABAB...)
 # so that the machine's drift hits every variant alike. The default compares
-# the page as it is (render worker, frames sent at up to 120 Hz) with the
-# session 6 page (drawn on the main thread, 60 Hz), the baseline.
+# the page as it is (frames at up to 120 Hz, the 3D view at 400x250 pixels on
+# a software renderer) with the session 6 settings as the baseline (60 Hz,
+# 480x300; its 40 draw calls per ADL object are not reproduced).
 # As root (a private network namespace). Needs the build's npm packages
 # (build/npm/display, made by the build).
 set -euo pipefail
@@ -16,7 +17,7 @@ build=$(cd "${1:-$here/build}" && pwd)
 shift || true
 model=spindle
 repeat=1
-variants='current||;session 6 baseline: main thread, 60 Hz|?render=main|--frame-rate 60'
+variants='current||;session 6 baseline: 60 Hz, 480x300|?pixels=144000|--frame-rate 60'
 args=("$@")
 while (($#)); do
   case "$1" in
@@ -63,6 +64,7 @@ def q(a, p):
     return a[min(len(a) - 1, int(p * len(a)))] if a else float("nan")
 print("target: p99 <= 50 ms from the device's state sample to the screen")
 print(f"{'variant':44} windows frames  p50   p99 all frames  window p99: median worst  bridge p99  load")
+print("(p50 and p99 over every frame drawn in the kept windows; window p99 per 5 s window)")
 for (i, name), ds in sorted(by.items()):
     w = [x for d in ds for x in d["windows"] if x["page"]["count"] > 0 and not x.get("partial")]
     # Every frame drawn in the kept windows (the page's trace): pooled percentiles.
