@@ -6,23 +6,23 @@
 //   rehab-cmd --device-id ID rollback-calibration
 //   rehab-cmd --device-id ID wait-state --timeout-s S        (first DeviceState)
 //
-// Known gap: the command goes out once any reader matched and discovery
-// settled (1.5 s without a new match); the recorder's reader may match
-// before the device's, and a volatile command written before the device's
-// secure match is lost (seen once in test_deploy_secure_wan, session 6).
-// Telling the device's reader apart needs the matched readers' GUIDs, and
-// Fast DDS 2.9 returns RETCODE_UNSUPPORTED from
-// DataWriter::get_matched_subscriptions: a writer listener collecting the
-// on_publication_matched handles is the way (not built). Waiting for every
-// reader's acknowledgement instead of the 300 ms below cost 2.5 s per
-// command here (the ACKNACK waits for the writer's periodic heartbeat).
+// Commands are volatile: one written before the device's reader matched is
+// lost. The recorder also reads commands and its reader may match first (a
+// lost start in test_deploy_secure_wan, session 6), so the command waits
+// for the device's own reader: the device's participant is the writer of
+// its DeviceInfo (transient local), and the command writer's listener
+// knows which readers matched (dds::Writer::wait_matched_participant).
+// Waiting for every reader's acknowledgement instead of the 300 ms below
+// cost 2.5 s per command here (the ACKNACK waits for the writer's periodic
+// heartbeat).
 //
-// Exit codes: 0 sent (and, with --wait-match, a device reader matched);
-// 1 no device matched within the timeout; 2 usage or DDS set-up error.
+// Exit codes: 0 sent after the device's reader matched; 1 no DeviceInfo or
+// no device reader within the timeout; 2 usage or DDS set-up error.
 #include <cstdio>
 #include <map>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -132,16 +132,40 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "rehab-cmd: %s\n", writer.error().message.c_str());
     return 2;
   }
-  // Commands are volatile (never replayed to a late joiner): wait for a
-  // reader, then until discovery settles (the recorder also reads commands,
-  // and the device's reader may match a moment after it).
-  if (!(*writer)->wait_matched(1, timeout)) {
-    std::fprintf(stderr, "rehab-cmd: no device reader matched within %.1f s (is rehab-device running?)\n", timeout_s);
+  // The device's participant: the writer of its DeviceInfo. A restarted
+  // device may briefly have two; the command goes to whichever matches.
+  auto info = (*participant)->reader<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info", own);
+  if (!info) {
+    std::fprintf(stderr, "rehab-cmd: %s\n", info.error().message.c_str());
+    return 2;
+  }
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  std::vector<eprosima::fastrtps::rtps::GuidPrefix_t> device_participants;
+  while (device_participants.empty() && std::chrono::steady_clock::now() < end) {
+    (*info)->wait(100ms);
+    (*info)->take([&](const msg::DeviceInfo& i, const rehab::dds::fdds::SampleInfo& si) {
+      if (i.device_id().to_string() == device_id) device_participants.push_back(rehab::dds::participant_of(si));
+    });
+  }
+  if (device_participants.empty()) {
+    std::fprintf(stderr, "rehab-cmd: no DeviceInfo from %s within %.1f s (is rehab-device running?)\n",
+                 device_id.c_str(), timeout_s);
+    return 1;
+  }
+  bool device_matched = false;
+  while (!device_matched && std::chrono::steady_clock::now() < end) {
+    for (const auto& p : device_participants) device_matched = device_matched || (*writer)->wait_matched_participant(p, 0ms);
+    if (!device_matched) std::this_thread::sleep_for(20ms);
+  }
+  if (!device_matched) {
+    std::fprintf(stderr, "rehab-cmd: device %s is known but its command reader did not match within %.1f s\n",
+                 device_id.c_str(), timeout_s);
     return 1;
   }
   {
+    // Other readers (the recorder keeps every command) get until discovery
+    // settles: 1.5 s without a new match, within the timeout.
     const auto settle = std::chrono::milliseconds(1500);
-    const auto end = std::chrono::steady_clock::now() + timeout;
     int last = (*writer)->matched();
     auto since = std::chrono::steady_clock::now();
     while (std::chrono::steady_clock::now() < end && std::chrono::steady_clock::now() - since < settle) {

@@ -82,6 +82,31 @@ void WriterDirectory::learn(const eprosima::fastrtps::rtps::GUID_t& writer, std:
   learned_.notify_all();
 }
 
+void MatchedReaders::on_publication_matched(fdds::DataWriter*, const fdds::PublicationMatchedStatus& info) {
+  eprosima::fastrtps::rtps::GUID_t reader;
+  eprosima::fastrtps::rtps::iHandle2GUID(reader, info.last_subscription_handle);
+  std::lock_guard<std::mutex> lock(mu_);
+  // The change is 0 when get_publication_matched_status() ran between the
+  // match and this call (it resets the counts); the count still tells.
+  const bool matched = info.current_count_change != 0
+                           ? info.current_count_change > 0
+                           : static_cast<std::size_t>(info.current_count) > readers_.size();
+  if (matched) readers_.insert(reader);
+  else readers_.erase(reader);
+}
+
+bool MatchedReaders::has_participant(const eprosima::fastrtps::rtps::GuidPrefix_t& participant) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  for (const auto& r : readers_)
+    if (r.guidPrefix == participant) return true;
+  return false;
+}
+
+std::size_t MatchedReaders::size() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return readers_.size();
+}
+
 std::string WriterDirectory::device_of(const eprosima::fastrtps::rtps::InstanceHandle_t& writer,
                                        std::chrono::milliseconds wait) {
   eprosima::fastrtps::rtps::GUID_t guid;
@@ -95,6 +120,12 @@ std::string WriterDirectory::device_of(const eprosima::fastrtps::rtps::InstanceH
   return {};
 }
 }  // namespace detail
+
+eprosima::fastrtps::rtps::GuidPrefix_t participant_of(const fdds::SampleInfo& info) {
+  eprosima::fastrtps::rtps::GUID_t writer;
+  eprosima::fastrtps::rtps::iHandle2GUID(writer, info.publication_handle);
+  return writer.guidPrefix;
+}
 
 namespace {
 

@@ -45,6 +45,7 @@
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
@@ -182,7 +183,27 @@ class WriterDirectory final : public fdds::DomainParticipantListener {
   std::map<eprosima::fastrtps::rtps::GUID_t, std::string> device_;  // writer -> device id ("" = none)
   std::set<eprosima::fastrtps::rtps::GUID_t> given_up_;
 };
+
+// The readers a writer matched, by GUID, kept by its listener from
+// on_publication_matched (Fast DDS 2.9 returns RETCODE_UNSUPPORTED from
+// DataWriter::get_matched_subscriptions). The callback only records under a
+// mutex; it never touches entities. Attached when the writer is created, so
+// no match is missed.
+class MatchedReaders final : public fdds::DataWriterListener {
+ public:
+  void on_publication_matched(fdds::DataWriter* writer, const fdds::PublicationMatchedStatus& info) override;
+  // True when a reader of the participant with this GUID prefix is matched.
+  bool has_participant(const eprosima::fastrtps::rtps::GuidPrefix_t& participant) const;
+  std::size_t size() const;
+
+ private:
+  mutable std::mutex mu_;
+  std::set<eprosima::fastrtps::rtps::GUID_t> readers_;
+};
 }  // namespace detail
+
+// The GUID prefix of a sample's writer's participant (SampleInfo::publication_handle).
+eprosima::fastrtps::rtps::GuidPrefix_t participant_of(const fdds::SampleInfo& info);
 
 template <class PubSub>
 class Writer;
@@ -242,8 +263,9 @@ class Writer {
   using Sample = typename PubSub::type;
   // owner: non-null when the publisher was made for this writer (its
   // partitions) and is deleted with it.
-  Writer(fdds::Publisher* pub, fdds::DataWriter* w, fdds::DomainParticipant* owner = nullptr)
-      : publisher_(pub), writer_(w), owner_(owner) {}
+  Writer(fdds::Publisher* pub, fdds::DataWriter* w, fdds::DomainParticipant* owner,
+         std::unique_ptr<detail::MatchedReaders> matched)
+      : publisher_(pub), writer_(w), owner_(owner), matched_(std::move(matched)) {}
   ~Writer() {
     // Bounded: Fast DDS 2.9.1 waits here for its event thread, which a TCP
     // peer that stopped reading can block for ever (fastdds_log.hpp).
@@ -265,12 +287,19 @@ class Writer {
   }
   // Waits until at least n readers matched; false on timeout.
   bool wait_matched(int n, std::chrono::milliseconds timeout) const;
+  // Waits until a reader of the participant with this GUID prefix (a
+  // sample's participant_of) matched: the one reader a volatile sample
+  // must reach. False on timeout.
+  bool wait_matched_participant(const eprosima::fastrtps::rtps::GuidPrefix_t& participant,
+                                std::chrono::milliseconds timeout) const;
   fdds::DataWriter* native() const { return writer_; }
 
  private:
   fdds::Publisher* publisher_;
   fdds::DataWriter* writer_;
   fdds::DomainParticipant* owner_;
+  // Destroyed after the destructor has deleted the DataWriter that calls it.
+  std::unique_ptr<detail::MatchedReaders> matched_;
 };
 
 template <class PubSub>
@@ -377,6 +406,11 @@ bool Writer<PubSub>::wait_matched(int n, std::chrono::milliseconds timeout) cons
   return detail::wait_until([&] { return matched() >= n; }, timeout);
 }
 template <class PubSub>
+bool Writer<PubSub>::wait_matched_participant(const eprosima::fastrtps::rtps::GuidPrefix_t& participant,
+                                              std::chrono::milliseconds timeout) const {
+  return detail::wait_until([&] { return matched_->has_participant(participant); }, timeout);
+}
+template <class PubSub>
 bool Reader<PubSub>::wait_matched(int n, std::chrono::milliseconds timeout) const {
   return detail::wait_until([&] { return matched() >= n; }, timeout);
 }
@@ -413,7 +447,9 @@ Result<std::unique_ptr<Writer<PubSub>>> Participant::writer(const std::string& t
   if (!t) return tl::unexpected(t.error());
   auto pub = publisher_for(where);
   if (!pub) return tl::unexpected(pub.error());
-  fdds::DataWriter* w = (*pub)->create_datawriter_with_profile(*t, endpoint_profile);
+  auto matched = std::make_unique<detail::MatchedReaders>();
+  fdds::DataWriter* w = (*pub)->create_datawriter_with_profile(*t, endpoint_profile, matched.get(),
+                                                               fdds::StatusMask::publication_matched());
   if (w == nullptr) {
     if (*pub != publisher_) participant_->delete_publisher(*pub);
     return error("cannot create DDS writer on " + topic_name + " with profile '" + endpoint_profile + "' (" +
@@ -422,7 +458,7 @@ Result<std::unique_ptr<Writer<PubSub>>> Participant::writer(const std::string& t
   // Our own writers are not reported by discovery: a reader of this
   // participant attributes their samples from here.
   writers_->learn(w->guid(), where.partitions);
-  return std::make_unique<Writer<PubSub>>(*pub, w, *pub != publisher_ ? participant_ : nullptr);
+  return std::make_unique<Writer<PubSub>>(*pub, w, *pub != publisher_ ? participant_ : nullptr, std::move(matched));
 }
 
 template <class PubSub>

@@ -87,6 +87,53 @@ TEST(Dds, TransientLocalReachesLateJoiner) {
   EXPECT_EQ(got, 3u);
 }
 
+// A writer knows which participants' readers it matched: the command goes
+// out once the device's own reader matched (rehab-cmd), not merely any.
+// The participant is learned from a sample the device wrote.
+TEST(Dds, WriterTellsWhichParticipantsReadersMatched) {
+  auto device = make("device");
+  auto recorder = make("recorder");
+  auto cmd = make("cmd");
+  ASSERT_TRUE(device && recorder && cmd);
+  auto info_w = device->writer<msg::DeviceInfoPubSubType>(topic::kDeviceInfo, "device_info");
+  ASSERT_TRUE(info_w);
+  msg::DeviceInfo info;
+  info.device_id("dev-1");
+  ASSERT_TRUE((*info_w)->write(info));
+  auto info_r = cmd->reader<msg::DeviceInfoPubSubType>(topic::kDeviceInfo, "device_info");
+  ASSERT_TRUE(info_r);
+  eprosima::fastrtps::rtps::GuidPrefix_t writer_participant;
+  bool got = false;
+  const auto end = std::chrono::steady_clock::now() + 10s;
+  while (!got && std::chrono::steady_clock::now() < end) {
+    (*info_r)->wait(100ms);
+    (*info_r)->take([&](const msg::DeviceInfo&, const fdds::SampleInfo& si) {
+      writer_participant = participant_of(si);
+      got = true;
+    });
+  }
+  ASSERT_TRUE(got);
+  EXPECT_EQ(writer_participant, device->native()->guid().guidPrefix);
+
+  auto w = cmd->writer<msg::ExerciseCommandPubSubType>(topic::kCommand, "command");
+  ASSERT_TRUE(w);
+  // Only the recorder reads commands so far: matched, but not the device.
+  auto rec_r = recorder->reader<msg::ExerciseCommandPubSubType>(topic::kCommand, "command");
+  ASSERT_TRUE(rec_r);
+  ASSERT_TRUE((*w)->wait_matched(1, 10s));
+  (void)(*w)->matched();  // reading the status in between must not confuse the listener
+  EXPECT_TRUE((*w)->wait_matched_participant(recorder->native()->guid().guidPrefix, 1s));
+  EXPECT_FALSE((*w)->wait_matched_participant(writer_participant, 300ms));
+  {
+    auto dev_r = device->reader<msg::ExerciseCommandPubSubType>(topic::kCommand, "command");
+    ASSERT_TRUE(dev_r);
+    EXPECT_TRUE((*w)->wait_matched_participant(writer_participant, 10s));
+  }
+  // The device's reader is gone: unmatched again.
+  EXPECT_TRUE(detail::wait_until([&] { return !(*w)->wait_matched_participant(writer_participant, 0ms); }, 10s));
+  EXPECT_TRUE((*w)->wait_matched_participant(recorder->native()->guid().guidPrefix, 0ms));
+}
+
 // A reader of "device/*" attributes each sample to its writer's device
 // partition and drops a sample whose key names another device, or whose
 // writer is in no single device partition (DDS-Security binds partitions,
