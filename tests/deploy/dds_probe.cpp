@@ -17,6 +17,7 @@
 #include <functional>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -131,6 +132,7 @@ int main(int argc, char** argv) {
   std::string id = "dev-1", marker = "rehab-probe";
   double rate_hz = 20, duration_s = 0, timeout_s = 0;
   bool until_matched = false, print_keys = false;
+  int matched_at_least = 0;
   unsigned long long until_samples = 0;
   app.add_option("--profile", opt.profile, "participant profile")->capture_default_str();
   app.add_option("--profiles-file", opt.profiles_file, "XML profiles file");
@@ -149,6 +151,9 @@ int main(int argc, char** argv) {
   app.add_option("--duration", duration_s, "run time in s (0: until SIGTERM)");
   app.add_flag("--until-matched", until_matched, "exit 0 once every endpoint is matched");
   app.add_option("--until-samples", until_samples, "exit 0 once every reader has this many samples");
+  app.add_option("--matched-at-least", matched_at_least,
+                 "with --duration: run on until every endpoint matched this many (then 3 s more, for the samples "
+                 "to reach the last), within --timeout");
   app.add_option("--timeout", timeout_s, "exit 1 when the --until condition is not met in time (s)");
   app.add_flag("--print-keys", print_keys, "print the key of every sample received");
   CLI11_PARSE(app, argc, argv);
@@ -206,6 +211,7 @@ int main(int argc, char** argv) {
   auto next_stats = start + 1s;
   unsigned long long seq = 0;
   bool matched_reported = false, samples_reported = false;
+  std::optional<std::chrono::steady_clock::time_point> enough_matched;  // --matched-at-least reached
   int rc = 0;
   while (!g_stop) {
     const auto now = std::chrono::steady_clock::now();
@@ -216,7 +222,7 @@ int main(int argc, char** argv) {
         if (e.write) e.write(seq);
       next_write += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
     }
-    bool all_matched = !endpoints.empty(), all_samples = until_samples > 0;
+    bool all_matched = !endpoints.empty(), all_samples = until_samples > 0, enough = true;
     for (auto& e : endpoints) {
       const int m = e.matched();
       if (m != e.last_matched) {
@@ -225,6 +231,7 @@ int main(int argc, char** argv) {
         e.last_matched = m;
       }
       if (m == 0) all_matched = false;
+      if (m < matched_at_least) enough = false;
       if (e.take) {
         const std::size_t n = e.take();
         e.samples += n;
@@ -253,12 +260,14 @@ int main(int argc, char** argv) {
       emit(line);
       next_stats += 1s;
     }
-    if (timeout_s > 0 && elapsed > timeout_s && (until_matched || until_samples > 0)) {
+    if (enough && !enough_matched) enough_matched = now;
+    if (timeout_s > 0 && elapsed > timeout_s && (until_matched || until_samples > 0 || matched_at_least > 0)) {
       emit("error timeout");
       rc = 1;
       break;
     }
-    if (duration_s > 0 && elapsed > duration_s) break;
+    const bool lingered = matched_at_least <= 0 || (enough_matched && now - *enough_matched > 3s);
+    if (duration_s > 0 && elapsed > duration_s && lingered) break;
     std::this_thread::sleep_for(2ms);
   }
   std::string line = "summary";

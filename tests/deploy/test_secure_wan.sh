@@ -108,10 +108,11 @@ else
     ok "dev-2 cannot create a writer in device/dev-1 (refused by its permissions)" ||
     fail "dev-2's writer in device/dev-1 failed for another reason: $(tail -2 $LOGS/spoof-other-partition.log)"
 fi
-# 15 s: every clinic-side reader (clinic, recorder, calibrate) must match it
-# while it publishes; in a CI run with 8 s the clinic's had not (2 of 3).
+# Every clinic-side reader (clinic, recorder, calibrate) must match it while
+# it publishes: at least 15 s, and on until all three matched (a fixed 8 s,
+# then 15 s, left one of them unmatched in CI runs), at most 45 s.
 home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name spoof-k \
-  --pub rehab/device_state@device/dev-2 --id dev-1 --rate 20 --duration 15 \
+  --pub rehab/device_state@device/dev-2 --id dev-1 --rate 20 --duration 15 --matched-at-least 3 --timeout 45 \
   >$LOGS/spoof-key.log 2>&1 & spoof=$!; pids+=($spoof)
 
 cmd start >/dev/null && ok "session started from the clinic (rehab-cmd, clinic identity)" || fail "start not delivered"
