@@ -210,25 +210,6 @@ run_mode() {
     ((stagger_ms > 0)) && sleep "$(printf '%d.%03d' $((stagger_ms / 1000)) $((stagger_ms % 1000)))"
   done
   for i in $(seq 1 "$devices"); do console patients add --id "P-fleet-$(printf %03d "$i")" >/dev/null; done
-  cat >$d/plan.toml <<'PLAN'
-plan_format = 1
-model = "spindle"
-[limits]
-rom_x_deg = [-60, 60]
-rom_y_deg = [-60, 60]
-rom_z_deg = [-90, 90]
-max_speed_deg_s = 120
-max_force_n = 40
-max_torque_nm = 4
-[schedule]
-sessions_per_day = 1
-sessions_per_week = 5
-[[blocks]]
-mode = "passive_trajectory"
-adl_task = "pitcher"
-repetitions = 10
-rest_s = 0
-PLAN
   local ready=0 waited=0 unmatched=0
   while ((ready + unmatched < devices)); do
     ready=$(cat $L/fleet-*.out 2>/dev/null | grep -c '^READY' || true)
@@ -256,7 +237,7 @@ PLAN
     sleep $(( start_s + seconds * frac / 100 - $(date +%s) > 0 ? start_s + seconds * frac / 100 - $(date +%s) : 0 ))
     for i in $(seq 1 "$devices"); do
       local id; id=$(printf %03d "$i")
-      console prescribe --patient "P-fleet-$id" --device "fleet-$id" --file $d/plan.toml >>$L/prescribe.log 2>&1 ||
+      console prescribe --patient "P-fleet-$id" --device "fleet-$id" --file "$here/../deploy/plans/pitcher-10.toml" >>$L/prescribe.log 2>&1 ||
         echo "prescribe fleet-$id failed" >>$L/prescribe.log
     done
     echo "# $mode: prescribed round at ${frac} %"

@@ -49,26 +49,7 @@ for _ in $(seq 1 100); do clinic curl -fsS $REHAB_SERVER/api/health >/dev/null 2
 console login >/dev/null
 for _ in $(seq 1 150); do console --json devices list 2>/dev/null | grep -q '"lc-dev"' && break; sleep 0.2; done
 console patients add --id P-LC >/dev/null
-cat >$D/plan.toml <<'PLAN'
-plan_format = 1
-model = "spindle"
-[limits]
-rom_x_deg = [-60, 60]
-rom_y_deg = [-60, 60]
-rom_z_deg = [-90, 90]
-max_speed_deg_s = 120
-max_force_n = 40
-max_torque_nm = 4
-[schedule]
-sessions_per_day = 1
-sessions_per_week = 5
-[[blocks]]
-mode = "passive_trajectory"
-adl_task = "pitcher"
-repetitions = 10
-rest_s = 0
-PLAN
-console prescribe --patient P-LC --device lc-dev --file $D/plan.toml >/dev/null
+console prescribe --patient P-LC --device lc-dev --file "$root/tests/deploy/plans/pitcher-10.toml" >/dev/null
 acked=0
 for _ in $(seq 1 150); do console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"' && { acked=1; break; }; sleep 0.2; done
 ((acked)) && ok "the home device accepted the prescription over the link" || { fail "no acknowledgement"; finish; }

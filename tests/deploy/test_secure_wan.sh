@@ -68,26 +68,7 @@ online=0
 for _ in $(seq 1 150); do console --json devices list 2>/dev/null | grep -q '"dev-1"' && { online=1; break; }; sleep 0.2; done
 ((online)) && ok "the clinic sees dev-1 (DeviceInfo over secure TCP)" || { fail "dev-1 never appeared at the clinic"; finish; }
 console patients add --id P-SW >/dev/null
-cat >$D/plan.toml <<'PLAN'
-plan_format = 1
-model = "spindle"
-[limits]
-rom_x_deg = [-60, 60]
-rom_y_deg = [-60, 60]
-rom_z_deg = [-90, 90]
-max_speed_deg_s = 120
-max_force_n = 40
-max_torque_nm = 4
-[schedule]
-sessions_per_day = 1
-sessions_per_week = 5
-[[blocks]]
-mode = "passive_trajectory"
-adl_task = "pitcher"
-repetitions = 10
-rest_s = 0
-PLAN
-console prescribe --patient P-SW --device dev-1 --file $D/plan.toml >/dev/null || fail "prescribe refused"
+console prescribe --patient P-SW --device dev-1 --file "$root/tests/deploy/plans/pitcher-10.toml" >/dev/null || fail "prescribe refused"
 acked=0
 for _ in $(seq 1 150); do
   console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"' && { acked=1; break; }

@@ -7,38 +7,16 @@
 #include <chrono>
 #include <cstdlib>
 #include <limits>
+#include <memory>
 #include <new>
 #include <thread>
+#include <vector>
 
+#include "tests/support/alloc_counter.hpp"
 #include "device/core/clock.hpp"
 #include "tests/device/control/rig.hpp"
 
-namespace {
-std::atomic<std::uint64_t> g_allocs{0};
-}  // namespace
-
-// Count every allocation in this test binary.
-void* operator new(std::size_t n) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new(std::size_t n, std::align_val_t a) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::aligned_alloc(static_cast<std::size_t>(a), (n + static_cast<std::size_t>(a) - 1) & ~(static_cast<std::size_t>(a) - 1))) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+using rehab::testing::allocations;  // every operator new of this binary (tests/support/alloc_counter.hpp)
 
 using namespace rehab;
 using namespace rehab::control;
@@ -75,6 +53,16 @@ void run_quiet(Rig& r, int cycles) {
 }
 }  // namespace
 
+// The zero-allocation checks below mean something only if the counter sees
+// allocations at all.
+TEST(Realtime, AllocationCounterCounts) {
+  const std::uint64_t before = allocations();
+  auto p = std::make_unique<int>(1);
+  std::vector<double> v(16);
+  EXPECT_GE(allocations() - before, 2u);
+  EXPECT_EQ(*p + static_cast<int>(v.size()), 17);
+}
+
 TEST(Realtime, NoAllocationInSteadyStateOfEveryMode) {
   for (auto m : {DeviceModel::kSpindle, DeviceModel::kUlrr}) {
     auto p = sim::default_sim_params(m);
@@ -103,9 +91,9 @@ TEST(Realtime, NoAllocationInSteadyStateOfEveryMode) {
     r.prescribe(plan);
     r.command(CommandKind::kStartSession);
     run_quiet(r, 500);  // warm-up: the first cycles may touch lazily initialised state
-    const std::uint64_t before = g_allocs.load();
+    const std::uint64_t before = allocations();
     run_quiet(r, 20000);
-    const std::uint64_t after = g_allocs.load();
+    const std::uint64_t after = allocations();
     EXPECT_EQ(after - before, 0u) << "allocations in 20000 cycles, model " << static_cast<int>(m);
     EXPECT_GT(r.ctl->state_sequence(), 19000u);
     EXPECT_TRUE(r.ctl->in_session() || r.ctl->mode() == Mode::kHold);
@@ -188,9 +176,9 @@ TEST(Realtime, ControllerOnTheRealLoopAllocatesNothing) {
   opt.policy = RtPolicy::kTry;
   std::atomic<std::uint64_t> at_start{0}, at_end{0};
   ASSERT_TRUE(loop.start(1'000'000, opt, [&](const CycleInfo& ci) {
-    if (ci.cycle == 300) at_start.store(g_allocs.load());
+    if (ci.cycle == 300) at_start.store(allocations());
     const bool more = r.ctl->cycle(ci);
-    if (ci.cycle == 1800) at_end.store(g_allocs.load());
+    if (ci.cycle == 1800) at_end.store(allocations());
     return more && ci.cycle < 1800;
   }));
   // Drain the queues from this thread like the publisher does (no allocation either).

@@ -9,27 +9,10 @@
 #include <string>
 #include <vector>
 
+#include "tests/support/alloc_counter.hpp"
 #include "services/device/state_batcher.hpp"
 
-namespace {
-std::atomic<std::uint64_t> g_allocs{0};
-}  // namespace
-
-// Count every allocation in this test binary (as tests/device/control/test_realtime.cpp).
-void* operator new(std::size_t n) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+using rehab::testing::allocations;  // every operator new of this binary (tests/support/alloc_counter.hpp)
 
 using namespace rehab;
 using rehab::device::StateBatcher;
@@ -243,13 +226,13 @@ TEST(StateBatcher, BatchingAllocatesNothing) {
     samples += m.samples().size();
   };
   const std::string s1(63, 'a'), s2 = "S-2";  // the longest session id, then a short one
-  const auto before = g_allocs.load();
+  const auto before = allocations();
   for (std::uint64_t q = 1; q <= 5000; ++q) {
     b.add(state(q, q < 2500 ? 1 : 2), q < 2500 ? std::string_view(s1) : std::string_view(s2), count);
     (void)b.flush_due(static_cast<std::int64_t>(q) * kMs + (q % 3 == 0 ? 20 * kMs : 0), count);
   }
   (void)b.flush(count);
-  EXPECT_EQ(g_allocs.load() - before, 0u);
+  EXPECT_EQ(allocations() - before, 0u);
   EXPECT_EQ(samples, 5000u);
   EXPECT_GT(emitted, 500u);
 }
