@@ -102,11 +102,6 @@ bool MatchedReaders::has_participant(const eprosima::fastrtps::rtps::GuidPrefix_
   return false;
 }
 
-std::size_t MatchedReaders::size() const {
-  std::lock_guard<std::mutex> lock(mu_);
-  return readers_.size();
-}
-
 std::string WriterDirectory::device_of(const eprosima::fastrtps::rtps::InstanceHandle_t& writer,
                                        std::chrono::milliseconds wait) {
   eprosima::fastrtps::rtps::GUID_t guid;

@@ -194,7 +194,6 @@ class MatchedReaders final : public fdds::DataWriterListener {
   void on_publication_matched(fdds::DataWriter* writer, const fdds::PublicationMatchedStatus& info) override;
   // True when a reader of the participant with this GUID prefix is matched.
   bool has_participant(const eprosima::fastrtps::rtps::GuidPrefix_t& participant) const;
-  std::size_t size() const;
 
  private:
   mutable std::mutex mu_;

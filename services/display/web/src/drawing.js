@@ -1,7 +1,8 @@
 // The exercise view's drawing, one step per animation frame: picks the view
 // for the device model and the block, draws the latest frame (never a
-// backlog) and measures the latency of what it drew. Apart from the page's
-// DOM (ui.js), so that the view can be tested and measured on its own.
+// backlog) and measures the latency of what it drew. Kept apart from the
+// page's DOM (ui.js): the status bar and overlays never touch the view's
+// canvases, and the view never touches the DOM.
 import { store, currentBlock, deviceModel, linkStateOf } from './store.js';
 import { UlrrView } from './ulrr_view.js';
 import { SpindleView } from './spindle_view.js';
