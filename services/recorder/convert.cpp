@@ -38,20 +38,12 @@ json block_json(const msg::ExerciseBlock& b) {
 
 json range_json(const msg::AxisRange& r) { return {r.lower_si(), r.upper_si()}; }
 
-}  // namespace
-
-Axes spindle_task_from_pose(double x, double y, double phi_rad) {
-  // Z' = (x, y, z >= 0); tilt Psi = acos(z) about n = Z x Z' / |Z x Z'| =
-  // (-y, x, 0) / sin(Psi); (a_x, a_y) = Psi n (device/control/task_space.hpp).
-  const double s = std::hypot(x, y);
-  if (s < 1e-12) return {-y, x, phi_rad};  // Psi / sin(Psi) -> 1
-  const double psi = std::asin(std::min(1.0, s));
-  return {-y * psi / s, x * psi / s, phi_rad};
-}
-
-std::optional<recording::StateSample> to_record(const msg::DeviceState& s, recording::DeviceModel model) {
-  recording::StateSample r;
-  if (!r.device_id.assign(s.device_id().to_string()) || !r.session_id.assign(s.session_id().to_string())) return std::nullopt;
+// The fields a DeviceState and a DeviceStateBatch sample share (same names
+// in the IDL): one copy for both streams. SPINDLE's task position is in
+// task coordinates (a_x, a_y, phi), as its reference; the ULRR's is the
+// handle point.
+template <class Sample>
+void copy_shared_fields(const Sample& s, bool spindle, recording::StateSample& r) {
   r.sequence = s.sequence_number();
   r.cycle = s.cycle();
   r.t_utc_ns = s.timestamp().utc_ns();
@@ -60,15 +52,7 @@ std::optional<recording::StateSample> to_record(const msg::DeviceState& s, recor
   r.joint_velocity_si = axes(s.joint_velocity_si());
   r.joint_effort_si = axes(s.joint_effort_si());
   r.joint_reference_si = axes(s.joint_reference_si());
-  // One task layout per device: SPINDLE publishes its pose (x, y, phi), the
-  // ULRR its handle point.
-  const auto& q = s.orientation_wxyz();
-  const bool spindle =
-      model == recording::DeviceModel::kSpindle ||
-      (model == recording::DeviceModel::kUnknown &&
-       std::fabs(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0) < 1e-3);
   if (spindle) {
-    // The reference is in task coordinates (a_x, a_y, phi), so is the position.
     r.task_position_si = spindle_task_from_pose(s.pose_x(), s.pose_y(), s.pose_phi_rad());
     r.task_velocity_si = axes(s.angular_velocity_rad_s());
   } else {
@@ -85,6 +69,30 @@ std::optional<recording::StateSample> to_record(const msg::DeviceState& s, recor
   r.repetition = s.repetition();
   r.condition_number = s.condition_number();
   r.loop_overruns = s.loop_overruns();
+}
+
+}  // namespace
+
+Axes spindle_task_from_pose(double x, double y, double phi_rad) {
+  // Z' = (x, y, z >= 0); tilt Psi = acos(z) about n = Z x Z' / |Z x Z'| =
+  // (-y, x, 0) / sin(Psi); (a_x, a_y) = Psi n (device/control/task_space.hpp).
+  const double s = std::hypot(x, y);
+  if (s < 1e-12) return {-y, x, phi_rad};  // Psi / sin(Psi) -> 1
+  const double psi = std::asin(std::min(1.0, s));
+  return {-y * psi / s, x * psi / s, phi_rad};
+}
+
+std::optional<recording::StateSample> to_record(const msg::DeviceState& s, recording::DeviceModel model) {
+  recording::StateSample r;
+  if (!r.device_id.assign(s.device_id().to_string()) || !r.session_id.assign(s.session_id().to_string())) return std::nullopt;
+  // One task layout per device: SPINDLE publishes its pose (x, y, phi), the
+  // ULRR its handle point; a device of unknown model is told by its quaternion.
+  const auto& q = s.orientation_wxyz();
+  const bool spindle =
+      model == recording::DeviceModel::kSpindle ||
+      (model == recording::DeviceModel::kUnknown &&
+       std::fabs(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0) < 1e-3);
+  copy_shared_fields(s, spindle, r);
   return r;
 }
 
@@ -98,31 +106,7 @@ bool to_records(const msg::DeviceStateBatch& b, recording::DeviceModel fallback,
   if (model != recording::DeviceModel::kSpindle && model != recording::DeviceModel::kUlrr) model = fallback;
   const bool spindle = model == recording::DeviceModel::kSpindle;
   for (const auto& s : b.samples()) {
-    r.sequence = s.sequence_number();
-    r.cycle = s.cycle();
-    r.t_utc_ns = s.timestamp().utc_ns();
-    r.t_mono_ns = s.timestamp().mono_ns();
-    r.joint_position_si = axes(s.joint_position_si());
-    r.joint_velocity_si = axes(s.joint_velocity_si());
-    r.joint_effort_si = axes(s.joint_effort_si());
-    r.joint_reference_si = axes(s.joint_reference_si());
-    if (spindle) {  // as to_record(DeviceState): task coordinates (a_x, a_y, phi), as the reference
-      r.task_position_si = spindle_task_from_pose(s.pose_x(), s.pose_y(), s.pose_phi_rad());
-      r.task_velocity_si = axes(s.angular_velocity_rad_s());
-    } else {
-      r.task_position_si = axes(s.position_m());
-      r.task_velocity_si = axes(s.linear_velocity_m_s());
-    }
-    r.task_reference_si = axes(s.reference_task_si());
-    r.force_N = axes(s.force_N());
-    r.torque_Nm = axes(s.torque_Nm());
-    r.mode = static_cast<std::int32_t>(s.mode());
-    r.safety = static_cast<std::int32_t>(s.safety());
-    r.active_fault = static_cast<std::int32_t>(s.active_fault());
-    r.block_index = s.block_index();
-    r.repetition = s.repetition();
-    r.condition_number = s.condition_number();
-    r.loop_overruns = s.loop_overruns();
+    copy_shared_fields(s, spindle, r);
     out.push_back(r);
   }
   return true;
