@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
+#include "tests/support/temp_dir.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
 #include "tests/clinic/prescription/store_conformance.hpp"
@@ -21,22 +22,11 @@ namespace {
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 using namespace conformance;
-
-class TempDir {
- public:
-  TempDir() {
-    path_ = fs::temp_directory_path() / ("rehab-clinic-store-" + std::to_string(::getpid()) + "-" +
-                                         std::to_string(counter_++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  static inline int counter_ = 0;
-  fs::path path_;
+// tests/support/temp_dir.hpp, named for this test.
+struct TempDir : rehab::testing::TempDir {
+  TempDir() : rehab::testing::TempDir("rehab-clinic-store") {}
 };
+
 
 // A database file of its own per conformance case.
 class SqliteSite final : public Site {

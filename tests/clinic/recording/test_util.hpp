@@ -13,31 +13,16 @@
 
 #include "clinic/recording/records.hpp"
 #include "clinic/recording/sqlite_store.hpp"
+#include "tests/support/temp_dir.hpp"
 
 namespace rehab::recording::test {
 
-class TempDir {
- public:
-  TempDir() {
-    std::random_device rd;
-    path_ = std::filesystem::temp_directory_path() /
-            ("rehab-rec-" + std::to_string(getpid()) + "-" + std::to_string(rd()));
-    std::filesystem::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    std::filesystem::remove_all(path_, ec);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
 
- private:
-  std::filesystem::path path_;
+// tests/support/temp_dir.hpp, under the names these tests use.
+struct TempDir : rehab::testing::TempDir {
+  TempDir() : rehab::testing::TempDir("rehab-rec") {}
 };
-
-inline std::string read_all(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
+using rehab::testing::read_all;
 
 inline void write_all(const std::string& path, const std::string& data) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);

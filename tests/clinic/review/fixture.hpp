@@ -16,6 +16,7 @@
 #include "clinic/recording/recorder_core.hpp"
 #include "clinic/recording/sqlite_store.hpp"
 #include "clinic/recording/summaries.hpp"
+#include "tests/support/temp_dir.hpp"
 
 namespace rehab::review::test {
 
@@ -24,28 +25,12 @@ using namespace rehab::recording;
 inline constexpr std::int64_t kDay = 86'400'000'000'000;
 inline constexpr std::int64_t kT0 = 1'760'000'000'000'000'000;  // 2025-10-09T08:53:20Z
 
-class TempDir {
- public:
-  TempDir() {
-    std::random_device rd;
-    path_ = std::filesystem::temp_directory_path() /
-            ("rehab-review-" + std::to_string(getpid()) + "-" + std::to_string(rd()));
-    std::filesystem::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    std::filesystem::remove_all(path_, ec);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
 
- private:
-  std::filesystem::path path_;
+// tests/support/temp_dir.hpp, under the names these tests use.
+struct TempDir : rehab::testing::TempDir {
+  TempDir() : rehab::testing::TempDir("rehab-review") {}
 };
-
-inline std::string read_all(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
+using rehab::testing::read_all;
 
 struct SessionSpec {
   std::string device;
