@@ -65,7 +65,9 @@ console() { clinic "$bin/rehab-console" --password-file $pw "$@"; }
 for _ in $(seq 1 100); do clinic curl -fsS $REHAB_SERVER/api/health >/dev/null 2>&1 && break; sleep 0.2; done
 console login >/dev/null || { fail "console login"; finish; }
 online=0
-for _ in $(seq 1 150); do console --json devices list 2>/dev/null | grep -q '"dev-1"' && { online=1; break; }; sleep 0.2; done
+# 60 s: the device's first secure handshake with the clinic took over 30 s
+# in one CI run.
+for _ in $(seq 1 300); do console --json devices list 2>/dev/null | grep -q '"dev-1"' && { online=1; break; }; sleep 0.2; done
 ((online)) && ok "the clinic sees dev-1 (DeviceInfo over secure TCP)" || { fail "dev-1 never appeared at the clinic"; finish; }
 console patients add --id P-SW >/dev/null
 console prescribe --patient P-SW --device dev-1 --file "$root/tests/deploy/plans/pitcher-10.toml" >/dev/null || fail "prescribe refused"
@@ -90,17 +92,32 @@ else
     fail "dev-2's writer in device/dev-1 failed for another reason: $(tail -2 $LOGS/spoof-other-partition.log)"
 fi
 # Every clinic-side reader (clinic, recorder, calibrate) must match it while
-# it publishes: at least 15 s, and on until all three matched (a fixed 8 s,
-# then 15 s, left one of them unmatched in CI runs), at most 45 s.
-home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name spoof-k \
-  --pub rehab/device_state@device/dev-2 --id dev-1 --rate 20 --duration 15 --matched-at-least 3 --timeout 45 \
-  >$LOGS/spoof-key.log 2>&1 & spoof=$!; pids+=($spoof)
+# it publishes: at least 15 s, and on until all three matched, at most 25 s.
+# A fixed 8 s, then 15 s, left one of them unmatched in CI runs, and 45 s did
+# not help once: Fast DDS 2.9.1's secure TCP handshake between two
+# participants sometimes never completes (docs/deployment.md section 7). A
+# spoofer that did not match all three is started again as a new
+# participant (new handshakes), up to three times.
+spoof_attempt() {
+  home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name "spoof-k$1" \
+    --pub rehab/device_state@device/dev-2 --id dev-1 --rate 20 --duration 15 --matched-at-least 3 --timeout 25 \
+    >"$LOGS/spoof-key-$1.log" 2>&1
+}
+spoof_attempt 1 & spoof=$!; pids+=($spoof)
 
 cmd start >/dev/null && ok "session started from the clinic (rehab-cmd, clinic identity)" || fail "start not delivered"
 sleep 6
 cmd stop >/dev/null || fail "stop not delivered"
 wait $spoof 2>/dev/null || true
-spoofed_matched=$(max_matched spoof-key pub rehab/device_state)
+spoof_n=1
+spoofed_matched=$(max_matched spoof-key-1 pub rehab/device_state)
+while ((${spoofed_matched:-0} < 3 && spoof_n < 3)); do
+  echo "note: the spoofer matched ${spoofed_matched:-0} of 3 clinic-side readers; again as a new participant"
+  spoof_n=$((spoof_n + 1))
+  spoof_attempt $spoof_n || true
+  m=$(max_matched spoof-key-$spoof_n pub rehab/device_state)
+  ((${m:-0} > ${spoofed_matched:-0})) && spoofed_matched=$m
+done
 expect_gt "the dev-2 spoofer matched clinic-side readers (so its samples did arrive)" "${spoofed_matched:-0}" 0
 sleep 2
 if grep -qE "dropped [0-9]+ device_state sample\(s\) whose device id is not their writer's partition" $LOGS/recorder.log; then
