@@ -5,10 +5,9 @@ export const SILENT_MS = 1000;      // no message from the bridge for this long:
 export const store = {
   hello: null,          // device, plan, config (re-sent on change)
   frame: null,          // latest frame
-  frameAt: 0,           // performance.now() when it arrived
+  frameReceivedMs: 0,   // Date.now() when it arrived (latency trace)
   dirty: false,         // a frame arrived since the last draw
   framesReceived: 0,
-  framesDrawn: 0,
 };
 
 export function currentBlock() {
@@ -28,7 +27,6 @@ export function applyMessage(m) {
     store.hello = m;
   } else if (m.t === 'frame') {
     store.frame = m;
-    store.frameAt = performance.now();
     store.frameReceivedMs = Date.now();
     store.framesReceived += 1;
   } else {
