@@ -554,10 +554,13 @@ int main(int argc, char** argv) {
   }
   auto device_line = [](const json& d) {
     const json& rxj = d["prescription"];
-    std::printf("%-12s %-8s %-8s patient %-12s %s  %s\n", s(d, "id").c_str(), s(d, "model").c_str(),
+    // A session that does not reach the site database is said on the line.
+    const std::string rec = d["recording"].is_object() ? s(d["recording"], "state") : "";
+    std::printf("%-12s %-8s %-8s patient %-12s %s  %s%s\n", s(d, "id").c_str(), s(d, "model").c_str(),
                 d.value("online", false) ? "online" : "offline", s(d, "assigned_patient_id").c_str(),
                 rxj.is_object() ? (s(rxj, "id") + " v" + s(rxj, "version") + " " + s(rxj, "delivery")).c_str() : "no prescription",
-                d["live"].is_object() ? ("mode " + s(d["live"], "mode") + ", safety " + s(d["live"], "safety")).c_str() : "");
+                d["live"].is_object() ? ("mode " + s(d["live"], "mode") + ", safety " + s(d["live"], "safety")).c_str() : "",
+                rec == "recorded" ? ", recorded" : rec == "not_recorded" ? ", NOT RECORDED" : "");
   };
   if (*d_list) {
     print(api("GET", "/api/devices"), [&](const json& j) {

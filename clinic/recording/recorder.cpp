@@ -109,6 +109,14 @@ void Recorder::publish_stats() {
   stats_ = std::move(s);
 }
 
+std::vector<StoredProgress> Recorder::stored_progress() const {
+  std::lock_guard lock(stats_mu_);
+  std::vector<StoredProgress> out;
+  out.reserve(stored_.size());
+  for (const auto& [id, p] : stored_) out.push_back(p);
+  return out;
+}
+
 RecorderStats Recorder::stats() const {
   RecorderStats s;
   {
@@ -148,12 +156,15 @@ bool Recorder::write_batch(bool final) {
     stats_.last_error = st.error().message;
     return false;
   }
-  // The final batch ends every grace period: nothing is left unsummarised.
-  auto jobs = core_.batch_written(final ? std::numeric_limits<std::int64_t>::max() : mono_ns());
+  const std::int64_t committed_utc_ns = utc_ns();
   {
     std::lock_guard lock(stats_mu_);
     ++stats_.batches_written;
+    for (const auto& p : batch.device_progress)
+      stored_[p.device_id] = {p.device_id, p.last_sequence, p.last_seen_utc_ns, committed_utc_ns};
   }
+  // The final batch ends every grace period: nothing is left unsummarised.
+  auto jobs = core_.batch_written(final ? std::numeric_limits<std::int64_t>::max() : mono_ns());
   if (options_.summaries && !jobs.empty()) {
     std::lock_guard lock(job_mu_);
     for (auto& j : jobs) jobs_.push_back(std::move(j));

@@ -26,6 +26,7 @@
 #include <condition_variable>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -68,6 +69,15 @@ struct RecorderStats {
   std::string last_error;
 };
 
+// The newest sample of a device that the store holds: what the last
+// committed batch carried for it (WriteBatch::device_progress).
+struct StoredProgress {
+  std::string device_id;
+  std::uint64_t last_sequence = 0;    // the sample's sequence_number
+  std::int64_t last_sample_utc_ns = 0;  // its device time
+  std::int64_t stored_utc_ns = 0;     // when its batch was committed (this host's clock)
+};
+
 class Recorder {
  public:
   using StoreFactory = std::function<Result<std::unique_ptr<SessionStore>>()>;
@@ -97,6 +107,9 @@ class Recorder {
   void stop();
 
   RecorderStats stats() const;
+  // Every device stored since the start, one entry each (by device id).
+  // Thread-safe; copies under the stats lock (not for a real-time thread).
+  std::vector<StoredProgress> stored_progress() const;
 
  private:
   using Record = std::variant<StateSample, SessionEventRecord, FaultRecord, CommandRecord, PrescriptionRecord,
@@ -139,6 +152,7 @@ class Recorder {
 
   mutable std::mutex stats_mu_;
   RecorderStats stats_;
+  std::map<std::string, StoredProgress> stored_;  // under stats_mu_
 
   std::atomic<bool> stopping_{false};
   bool stopped_ = false;

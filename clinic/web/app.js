@@ -127,6 +127,21 @@ async function showPatient(id) {
 }
 
 // ------------------------------------------------------------ devices (live)
+// Whether the running session reaches the site database (the recorder's
+// reports, compared by the clinic with the state it receives itself).
+const RECORDING_TEXT = {
+  recorded: 'recorded', not_recorded: 'NOT RECORDED', pending: 'starting',
+  idle: '', offline: '',
+};
+function recordingCell(rec) {
+  const st = (rec && rec.state) || 'offline';
+  const attrs = { text: RECORDING_TEXT[st] ?? st, class: 'recording recording-' + st };
+  if (st === 'not_recorded') {
+    attrs.title = rec.stored_utc ? 'the recorder stored nothing new of this session since ' + rec.stored_utc
+      : 'no recorder reported storing this device';
+  }
+  return attrs;
+}
 async function refreshDevices() {
   if (!state.token) return;
   const r = await api('GET', '/api/devices');
@@ -140,6 +155,7 @@ async function refreshDevices() {
       el('td', { text: d.id }), el('td', { text: d.model }),
       el('td', { text: d.online ? 'online' : 'offline', class: d.online ? 'online' : 'offline' }),
       el('td', { text: live.mode || '' }), el('td', { text: live.safety || '' }),
+      el('td', recordingCell(d.recording)),
       el('td', { text: d.assigned_patient_id }),
       el('td', { text: rx ? rx.id + ' v' + rx.version + (rx.active ? '' : ' (revoked)') : 'none' }),
       el('td', { text: rx ? rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') : '', class: rx ? 'delivery delivery-' + rx.delivery : 'delivery' }),

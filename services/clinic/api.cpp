@@ -187,6 +187,17 @@ json status_json(const DeviceStatus& s) {
   }
   j["prescription"] = s.target ? version_brief(*s.target) : json(nullptr);
   j["in_force"] = s.in_force ? version_brief(*s.in_force) : json(nullptr);
+  // "recorded" / "not_recorded" / "pending" / "idle" / "offline": whether
+  // the running session reaches the site database (the recorder's reports).
+  json rec = {{"state", std::string(to_string(s.recording_state))}};
+  if (s.recording) {
+    rec["recorder_id"] = s.recording->recorder_id;
+    rec["last_sequence"] = s.recording->last_sequence;
+    rec["last_sample_utc"] = rx::format_utc(s.recording->last_sample_utc_ns);
+    rec["stored_utc"] = rx::format_utc(s.recording->stored_utc_ns);
+    rec["advanced_utc"] = rx::format_utc(s.recording->advanced_utc_ns);
+  }
+  j["recording"] = std::move(rec);
   return j;
 }
 

@@ -415,6 +415,8 @@ Result<std::vector<DeviceStatus>> ClinicCore::devices(const Principal&) {
                                      : s.device.last_seen_utc_ns;
     if (s.live) s.device.last_seen_utc_ns = seen;
     s.online = s.live && now - s.live->received_utc_ns < options_.offline_after.count() * 1'000'000;
+    if (auto r = recording_.find(s.device.id); r != recording_.end()) s.recording = r->second;
+    s.recording_state = recording_state_locked(s.device.id, s.online, s.live ? &*s.live : nullptr, now);
   }
   return out;
 }
@@ -760,8 +762,54 @@ void ClinicCore::on_device_info(const rx::DeviceInfoUpdate& u) {
 
 void ClinicCore::on_device_state(const std::string& device_id, const LiveState& s) {
   std::lock_guard<std::mutex> lock(live_mutex_);
+  auto it = live_.find(device_id);
+  if (it == live_.end() || it->second.session_id != s.session_id) session_since_[device_id] = s.received_utc_ns;
   live_[device_id] = s;
   seen_pending_[device_id] = s.received_utc_ns;
+}
+
+void ClinicCore::on_recording_progress(const std::string& device_id, RecordingView r) {
+  const std::int64_t now = clock_();
+  std::lock_guard<std::mutex> lock(live_mutex_);
+  r.received_utc_ns = now;
+  auto it = recording_.find(device_id);
+  // Several recorders (multi-site) may report one device: the newest stored sample counts.
+  if (it != recording_.end() && r.last_sequence <= it->second.last_sequence &&
+      it->second.last_sample_utc_ns >= r.last_sample_utc_ns) {
+    it->second.received_utc_ns = now;
+    return;
+  }
+  r.advanced_utc_ns = now;
+  recording_[device_id] = std::move(r);
+}
+
+RecordingState ClinicCore::recording_state_locked(const std::string& device_id, bool online, const LiveState* live,
+                                                  std::int64_t now) const {
+  const auto r = recording_.find(device_id);
+  const auto since = session_since_.find(device_id);
+  return recording_state(online, live, since == session_since_.end() ? now : since->second,
+                         r == recording_.end() ? nullptr : &r->second, now,
+                         options_.recording_stale_after.count() * 1'000'000);
+}
+
+std::string_view to_string(RecordingState s) {
+  switch (s) {
+    case RecordingState::kOffline: return "offline";
+    case RecordingState::kIdle: return "idle";
+    case RecordingState::kPending: return "pending";
+    case RecordingState::kRecorded: return "recorded";
+    case RecordingState::kNotRecorded: return "not_recorded";
+  }
+  return "unknown";
+}
+
+RecordingState recording_state(bool online, const LiveState* live, std::int64_t session_since_utc_ns,
+                               const RecordingView* r, std::int64_t now_utc_ns, std::int64_t stale_after_ns) {
+  if (!online || live == nullptr) return RecordingState::kOffline;
+  if (live->session_id.empty()) return RecordingState::kIdle;
+  if (r != nullptr && now_utc_ns - r->advanced_utc_ns < stale_after_ns) return RecordingState::kRecorded;
+  if (now_utc_ns - session_since_utc_ns < stale_after_ns) return RecordingState::kPending;
+  return RecordingState::kNotRecorded;
 }
 
 void ClinicCore::on_session(const rx::SessionRecord& s) {
@@ -793,14 +841,20 @@ void ClinicCore::set_link_state(bool up, const std::string& detail) {
 json ClinicCore::health() {
   const std::int64_t now = clock_();
   std::lock_guard<std::mutex> lock(live_mutex_);
-  int online = 0;
-  for (const auto& [id, l] : live_)
-    if (now - l.received_utc_ns < options_.offline_after.count() * 1'000'000) ++online;
+  int online = 0, not_recorded = 0;
+  for (const auto& [id, l] : live_) {
+    const bool on = now - l.received_utc_ns < options_.offline_after.count() * 1'000'000;
+    if (on) ++online;
+    if (recording_state_locked(id, on, &l, now) == RecordingState::kNotRecorded) ++not_recorded;
+  }
+  // devices_not_recorded > 0: a session is running whose samples the site
+  // database does not get (monitoring alerts on it).
   return {{"status", "ok"},
           {"service", "rehab-clinic"},
           {"time_utc", rx::format_utc(now)},
           {"dds", {{"up", link_up_}, {"detail", link_detail_}}},
-          {"devices_online", online}};
+          {"devices_online", online},
+          {"devices_not_recorded", not_recorded}};
 }
 
 }  // namespace rehab::clinic

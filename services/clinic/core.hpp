@@ -28,6 +28,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -70,6 +71,9 @@ struct CoreOptions {
   int max_failed_logins = 5;                         // per user, then locked for `lockout`
   std::chrono::seconds lockout{60};
   std::chrono::milliseconds offline_after{3000};  // no DeviceState for this long: offline
+  // An online device in a session whose stored samples (the recorder's
+  // RecordingProgress) have not advanced for this long is "not recorded".
+  std::chrono::milliseconds recording_stale_after{10000};
   std::chrono::seconds last_seen_flush{5};        // how often last-seen times are persisted
 };
 
@@ -117,10 +121,37 @@ struct LiveState {
   std::uint32_t repetition = 0;
 };
 
+// What the recorder last reported of a device (msg::RecordingProgress).
+struct RecordingView {
+  std::string recorder_id;
+  std::uint64_t last_sequence = 0;      // DeviceState sequence of the newest stored sample
+  std::int64_t last_sample_utc_ns = 0;  // its device time
+  std::int64_t stored_utc_ns = 0;       // when the recorder committed it (the recorder's clock)
+  std::int64_t received_utc_ns = 0;     // when this clinic received the report
+  std::int64_t advanced_utc_ns = 0;     // when last_sequence last grew (this clinic's clock)
+};
+
+// Whether a device's session reaches the site database, as far as this
+// clinic can tell from the state it receives and the recorder's reports.
+enum class RecordingState {
+  kOffline,      // no state from the device
+  kIdle,         // online, outside a session (nothing to store)
+  kPending,      // in a session for less than recording_stale_after, not reported stored yet
+  kRecorded,     // the recorder's stored samples advanced within recording_stale_after
+  kNotRecorded,  // in a session, and the stored samples did not advance for that long
+};
+std::string_view to_string(RecordingState s);
+// The rule, pure: `session_since_utc_ns` is when this clinic first saw the
+// device's current session id; `r` null when no recorder reported the device.
+RecordingState recording_state(bool online, const LiveState* live, std::int64_t session_since_utc_ns,
+                               const RecordingView* r, std::int64_t now_utc_ns, std::int64_t stale_after_ns);
+
 struct DeviceStatus {
   rx::Device device;
   bool online = false;
   std::optional<LiveState> live;
+  std::optional<RecordingView> recording;
+  RecordingState recording_state = RecordingState::kOffline;
   std::optional<rx::PrescriptionVersion> target;    // what the topic carries for the device
   std::optional<rx::PrescriptionVersion> in_force;  // the version the device accepted last
 };
@@ -198,6 +229,8 @@ class ClinicCore {
   // ---- the DDS link
   void on_device_info(const rx::DeviceInfoUpdate& u);
   void on_device_state(const std::string& device_id, const LiveState& s);
+  // A RecordingProgress report (received_utc_ns and advanced_utc_ns are set here).
+  void on_recording_progress(const std::string& device_id, RecordingView r);
   void on_ack(const Ack& a);
   void on_session(const rx::SessionRecord& s);
   // The version each device's prescription instance must carry now.
@@ -240,6 +273,11 @@ class ClinicCore {
 
   mutable std::mutex live_mutex_;
   std::map<std::string, LiveState> live_;
+  std::map<std::string, std::int64_t> session_since_;  // device -> when its current session id was first seen
+  std::map<std::string, RecordingView> recording_;
+  // recording_state() of one device from the maps above; live_mutex_ held.
+  RecordingState recording_state_locked(const std::string& device_id, bool online, const LiveState* live,
+                                        std::int64_t now) const;
   std::map<std::string, std::int64_t> seen_pending_;  // device -> last seen, not yet persisted
   std::int64_t last_flush_utc_ns_ = 0;
   bool link_up_ = false;

@@ -25,6 +25,7 @@ struct DdsLink::Impl {
   std::unique_ptr<dds::Reader<msg::DeviceInfoPubSubType>> infos;
   std::unique_ptr<dds::Reader<msg::DeviceStatePubSubType>> states;
   std::unique_ptr<dds::Reader<msg::SessionSummaryPubSubType>> summaries;
+  std::unique_ptr<dds::Reader<msg::RecordingProgressPubSubType>> progress;
   // What the topic carries per device: (id, version, active).
   std::map<std::string, std::tuple<std::string, std::uint32_t, bool>> written;
   std::uint64_t heartbeat_seq = 0;
@@ -90,7 +91,7 @@ struct DdsLink::Impl {
   std::uint64_t foreign_infos = 0, foreign_acks = 0, foreign_states = 0;
 
   void poll() {
-    std::size_t n_acks = 0, n_infos = 0, n_states = 0, n_summaries = 0;
+    std::size_t n_acks = 0, n_infos = 0, n_states = 0, n_summaries = 0, n_progress = 0;
     std::vector<std::string> announced;
     n_infos = infos->take_from_devices([](const msg::DeviceInfo& m) { return m.device_id().to_string(); },
                                        [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&,
@@ -120,11 +121,15 @@ struct DdsLink::Impl {
     n_summaries = summaries->take([&](const msg::SessionSummary& m, const dds::fdds::SampleInfo&) {
       core.on_session(from_idl(m, utc_ns()));
     });
+    n_progress = progress->take([&](const msg::RecordingProgress& m, const dds::fdds::SampleInfo&) {
+      core.on_recording_progress(m.device_id().to_string(), from_idl(m));
+    });
     std::lock_guard<std::mutex> lock(stats_mutex);
     stats.acks += n_acks;
     stats.device_infos += n_infos;
     stats.device_states += n_states;
     stats.session_summaries += n_summaries;
+    stats.recording_progress += n_progress;
   }
 
   void beat() {
@@ -155,7 +160,7 @@ Result<std::unique_ptr<DdsLink>> DdsLink::start(ClinicCore& core, const DdsLinkO
   // Partitions of the permissions model (docs/deployment.md section 2), in
   // every profile: prescriptions per device (prescription_writer), device
   // data read through device/*, the heartbeat in "clinic", the recorder's
-  // summaries in "recorder".
+  // summaries and progress in "recorder".
   const dds::EndpointOptions devices{.partitions = {dds::partition::kAllDevices}};
   auto hw = part.writer<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat",
                                                   {.partitions = {dds::partition::kClinic}});
@@ -174,6 +179,10 @@ Result<std::unique_ptr<DdsLink>> DdsLink::start(ClinicCore& core, const DdsLinkO
                                                        {.partitions = {dds::partition::kRecorder}});
   if (!mr) return tl::unexpected(mr.error());
   impl->summaries = std::move(*mr);
+  auto pr = part.reader<msg::RecordingProgressPubSubType>(dds::topic::kRecordingProgress, "recording_progress",
+                                                          {.partitions = {dds::partition::kRecorder}});
+  if (!pr) return tl::unexpected(pr.error());
+  impl->progress = std::move(*pr);
   std::unique_ptr<DdsLink> link(new DdsLink(std::move(impl)));
   core.set_link_state(true, "domain " + std::to_string(options.participant.domain_id) + ", profile " +
                                 options.participant.profile);
@@ -188,6 +197,7 @@ DdsLink::~DdsLink() {
   if (thread_.joinable()) thread_.join();
   impl_->core.set_link_state(false, "stopped");
   // Endpoints before their participant.
+  impl_->progress.reset();
   impl_->summaries.reset();
   impl_->states.reset();
   impl_->infos.reset();

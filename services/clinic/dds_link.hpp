@@ -12,7 +12,9 @@
 //    (model, limits, calibration: the device record), DeviceState (live
 //    status, last seen) through partition "device/*", dropping samples whose
 //    device id is not their writer's partition, and SessionSummary
-//    (adherence) from partition "recorder";
+//    (adherence) and RecordingProgress (what the site database holds of
+//    each device: ClinicCore flags a running session that is not recorded)
+//    from partition "recorder";
 //  - publishes a Heartbeat (role "clinic", partition "clinic") every
 //    heartbeat_period for the devices' clinic-link watchdog.
 // Nothing here runs in a listener callback: readers are polled.
@@ -47,6 +49,7 @@ struct DdsLinkStats {
   std::uint64_t device_infos = 0;
   std::uint64_t device_states = 0;
   std::uint64_t session_summaries = 0;
+  std::uint64_t recording_progress = 0;
 };
 
 class DdsLink {

@@ -190,4 +190,13 @@ rx::SessionRecord from_idl(const msg::SessionSummary& m, std::int64_t received_u
   return r;
 }
 
+RecordingView from_idl(const msg::RecordingProgress& m) {
+  RecordingView r;
+  r.recorder_id = m.recorder_id().to_string();
+  r.last_sequence = m.last_sequence();
+  r.last_sample_utc_ns = m.last_sample().utc_ns();
+  r.stored_utc_ns = m.stored().utc_ns();
+  return r;
+}
+
 }  // namespace rehab::clinic

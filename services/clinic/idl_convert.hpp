@@ -11,6 +11,7 @@
 #include "device/core/result.hpp"
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
+#include "recordingPubSubTypes.h"
 #include "services/clinic/core.hpp"
 #include "sessionPubSubTypes.h"
 
@@ -25,5 +26,7 @@ rx::DeviceInfoUpdate from_idl(const msg::DeviceInfo& m, std::int64_t received_ut
 LiveState from_idl(const msg::DeviceState& m, std::int64_t received_utc_ns);
 Ack from_idl(const msg::PrescriptionAck& m);
 rx::SessionRecord from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns);
+// received_utc_ns and advanced_utc_ns are left 0: ClinicCore sets them.
+RecordingView from_idl(const msg::RecordingProgress& m);
 
 }  // namespace rehab::clinic

@@ -72,6 +72,7 @@ inline constexpr const char* kPrescription = "rehab/prescription";          // m
 inline constexpr const char* kPrescriptionAck = "rehab/prescription_ack";   // msg::PrescriptionAck
 inline constexpr const char* kSessionEvent = "rehab/session_event";         // msg::SessionEvent
 inline constexpr const char* kSessionSummary = "rehab/session_summary";     // msg::SessionSummary
+inline constexpr const char* kRecordingProgress = "rehab/recording_progress";  // msg::RecordingProgress
 inline constexpr const char* kMocap = "rehab/mocap";                        // msg::MocapSample
 inline constexpr const char* kCalibrationRequest = "rehab/calibration_request";  // msg::CalibrationRequest
 inline constexpr const char* kCalibrationResult = "rehab/calibration_result";    // msg::CalibrationResult

@@ -4,10 +4,12 @@
 #include <optional>
 #include <vector>
 
+#include "clinic/recording/recorder.hpp"
 #include "clinic/recording/records.hpp"
 #include "clinic/recording/store.hpp"
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
+#include "recordingPubSubTypes.h"
 #include "sessionPubSubTypes.h"
 #include "state_batchPubSubTypes.h"
 
@@ -41,5 +43,12 @@ msg::MovementMetrics to_msg(const metrics::MovementMetrics& m);
 // The session summary published once a session's summaries are stored.
 msg::SessionSummary to_summary(const recording::SessionInfo& s, const std::vector<recording::SummaryRecord>& rows,
                                std::uint32_t blocks_prescribed);
+
+// What the store holds of a device, as published (idl/recording.idl).
+// recorder_id is cut to its 64-character bound; the device id fits (it
+// came from a DeviceId). Monotonic times are this host's (last_sample's and
+// stored's are not known: 0).
+msg::RecordingProgress to_progress(const recording::StoredProgress& p, const std::string& recorder_id,
+                                   std::int64_t now_utc_ns, std::int64_t now_mono_ns);
 
 }  // namespace rehab::recorder

@@ -8,7 +8,10 @@
 // against its writer's device partition); one thread per topic takes samples from its
 // reader and pushes plain records into the Recorder (clinic/recording), which
 // groups, detects gaps, batches and writes. Publishes a SessionSummary per
-// session once its metrics are stored. SIGINT / SIGTERM: drain, commit, exit 0.
+// session once its metrics are stored, and once a second per device what the
+// store holds of it (RecordingProgress: its newest stored sample), which the
+// clinic compares with the state it receives itself.
+// SIGINT / SIGTERM: drain, commit, exit 0.
 //
 // State comes from rehab/device_state_batch (idl/state_batch.idl: ~10 samples
 // per message; rehab-device publishes it beside the per-sample DeviceState).
@@ -26,6 +29,7 @@
 // A kill -9 loses at most the last ~100 ms; a restart continues open sessions.
 // Exit codes: 0 stopped cleanly, 1 bad usage, 3 database cannot be opened, 5 DDS set-up failed.
 #include <signal.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
@@ -123,6 +127,13 @@ std::thread device_reader_thread(std::unique_ptr<rehab::dds::Reader<PubSub>>& re
   });
 }
 
+// "host/pid": which recorder a progress report comes from.
+std::string recorder_identity() {
+  char host[256] = {};
+  if (gethostname(host, sizeof host - 1) != 0) host[0] = '\0';
+  return std::string(host[0] ? host : "unknown") + "/" + std::to_string(getpid());
+}
+
 template <class Sample>
 std::string sample_device_id(const Sample& s) {
   return s.device_id().to_string();
@@ -194,6 +205,8 @@ int main(int argc, char** argv) {
   const rehab::dds::EndpointOptions all_devices{.partitions = {rehab::dds::partition::kAllDevices}};
   auto summary_writer = (*part)->writer<msg::SessionSummaryPubSubType>(
       rehab::dds::topic::kSessionSummary, "session_summary", {.partitions = {rehab::dds::partition::kRecorder}});
+  auto progress_writer = (*part)->writer<msg::RecordingProgressPubSubType>(
+      rehab::dds::topic::kRecordingProgress, "recording_progress", {.partitions = {rehab::dds::partition::kRecorder}});
   auto state_batch = (*part)->reader<msg::DeviceStateBatchPubSubType>(rehab::dds::topic::kDeviceStateBatch,
                                                                      "device_state_batch_recorder", all_devices);
   // Only with --per-sample-state: an unused reader would still receive (and pay for) every sample.
@@ -205,7 +218,8 @@ int main(int argc, char** argv) {
   auto command = (*part)->reader<msg::ExerciseCommandPubSubType>(rehab::dds::topic::kCommand, "command", all_devices);
   auto event = (*part)->reader<msg::SessionEventPubSubType>(rehab::dds::topic::kSessionEvent, "session_event", all_devices);
   auto rx = (*part)->reader<msg::PrescriptionPubSubType>(rehab::dds::topic::kPrescription, "prescription", all_devices);
-  for (const auto* err : {summary_writer ? nullptr : &summary_writer.error(), state ? nullptr : &state.error(),
+  for (const auto* err : {summary_writer ? nullptr : &summary_writer.error(),
+                          progress_writer ? nullptr : &progress_writer.error(), state ? nullptr : &state.error(),
                           state_batch ? nullptr : &state_batch.error(),
                           info ? nullptr : &info.error(), fault ? nullptr : &fault.error(),
                           command ? nullptr : &command.error(), event ? nullptr : &event.error(),
@@ -299,9 +313,25 @@ int main(int argc, char** argv) {
   std::cerr << "rehab-recorder: recording to " << db_shown << " (DDS domain " << domain << ", profile " << profile
             << ")\n";
 
+  // What the store holds of each device, once a second, for the clinic to
+  // compare with the state it receives itself (idl/recording.idl). Devices
+  // not stored for five minutes are no longer reported.
+  const std::string recorder_id = recorder_identity();
+  auto publish_progress = [&] {
+    const std::int64_t now = utc_ns();
+    for (const auto& p : r.stored_progress()) {
+      if (now - p.stored_utc_ns > 300 * 1'000'000'000LL) continue;
+      (void)(*progress_writer)->write(recorder::to_progress(p, recorder_id, now, mono_ns()));
+    }
+  };
   auto last_stats = std::chrono::steady_clock::now();
+  auto last_progress = last_stats;
   while (!g_stop.load()) {
     std::this_thread::sleep_for(100ms);
+    if (std::chrono::steady_clock::now() - last_progress >= 1s) {
+      last_progress = std::chrono::steady_clock::now();
+      publish_progress();
+    }
     if (stats_s > 0 && std::chrono::steady_clock::now() - last_stats >= std::chrono::seconds(stats_s)) {
       last_stats = std::chrono::steady_clock::now();
       const auto st = r.stats();

@@ -9,6 +9,9 @@
 #      continues the same session row (recorder_resumed event), loses at most
 #      the 200 ms before the kill, marks the outage as a gap, the file passes
 #      PRAGMA integrity_check and rows + lost = the device's sequence range;
+#      while it is down the clinic flags the running session "not_recorded"
+#      (the recorder's progress reports stopped), and "recorded" once the
+#      restarted recorder stores again;
 #   2. the clinic is killed: by design the device trips clinic_link_lost
 #      (heartbeat deadline 1 s) and holds in a protective stop with the
 #      session paused, not ended; state keeps flowing to the recorder. The
@@ -133,6 +136,17 @@ state() {
     python3 -c 'import json,sys; s=json.loads(sys.stdin.read()); print(s["mode"], s["safety"], s["sequence_number"])' 2>/dev/null ||
     echo "- - -"
 }
+# The clinic's view of whether the device's session reaches the site
+# database ("recorded", "not_recorded", "pending", "idle", "offline").
+recording_of() {
+  console --json devices list 2>/dev/null | python3 -c '
+import json, sys
+j = json.loads(sys.stdin.read() or "{}")
+for d in j.get("devices", []) if isinstance(j, dict) else j:
+    if d.get("id") == sys.argv[1]:
+        print((d.get("recording") or {}).get("state", "none"))' "$DEV"
+}
+recording_is() { [[ "$(recording_of)" == "$1" ]]; }
 # The clinic's view of the device:
 #   "online calibration_version assigned_patient live_session started_utc_ns mode safety sequence"
 # (mode and safety as the idl numbers: idle 0, hold 1, passive 2, protective stop 7; ok 0, protective stop 2).
@@ -210,6 +224,8 @@ wait_for 15 rows_above $S1 200 || die "the recorder stores no samples of $S1"
 read -r mode safety _ < <(state)
 expect_eq "session $S1 runs (mode passive_trajectory=2, safety ok=0)" "$mode $safety" "2 0"
 ok "the recorder stores $S1 ($(rows $S1) samples so far)"
+wait_for 5 recording_is recorded && ok "the clinic sees $S1 recorded (the recorder's progress reports)" ||
+  fail "the clinic's recording state of $DEV is $(recording_of), not recorded"
 
 # ------------------------------------------------------------ 2. recorder
 step "2. kill -9 rehab-recorder mid-session"
@@ -229,11 +245,17 @@ read -r m1 _ q1 < <(state); sleep 0.3; read -r m2 _ q2 < <(state)
 curl -fsS "$REHAB_SERVER/api/health" -o /dev/null && ok "the clinic API answers" || fail "the clinic API does not answer"
 read -r online _ < <(clinic_dev)
 expect_eq "the clinic sees the device online" "$online" "true"
-sleep 1
+# The session runs on with no recorder: the clinic flags it within its
+# 10 s window (recording_stale_after), and clears the flag once stored again.
+wait_for 20 recording_is not_recorded &&
+  ok "the clinic flags $S1 not recorded ($(( ($(now_ns) - t_kill) / 1000000 )) ms after the kill)" ||
+  fail "the clinic does not flag $S1 (recording state $(recording_of))"
 start_recorder
 t_restart=$(now_ns)
 wait_for 20 rows_above $S1 $((rows_killed + 100)) || fail "the restarted recorder stores nothing more of $S1"
 echo "measured: recorder down $(( (t_restart - t_kill) / 1000000 )) ms; storing again $(( ($(now_ns) - t_restart) / 1000000 )) ms after the restart"
+wait_for 10 recording_is recorded && ok "the clinic sees $S1 recorded again after the restart" ||
+  fail "the clinic's recording state stays $(recording_of) after the restart"
 expect_eq "one session row for $S1 (continued, not duplicated)" "$(site "SELECT count(*) FROM sessions WHERE session_id='$S1'")" "1"
 ref1=$(sref $S1)
 resumed=$(site "SELECT count(*) FROM events WHERE session_ref=$ref1 AND kind=1001")

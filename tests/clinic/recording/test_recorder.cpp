@@ -220,6 +220,41 @@ TEST(Recorder, RetriesAFailedBatchWithoutLosingIt) {
   EXPECT_EQ(stored_samples(path, {"d", "S"}), 3000u);
 }
 
+// What the recorder reports to the clinic (RecordingProgress) is what the
+// store holds: nothing while every batch is refused, then the newest
+// committed sample of each device.
+TEST(Recorder, StoredProgressIsWhatTheStoreCommitted) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  std::atomic<int> fail{-1};  // refuse every batch until set to 0
+  RecorderOptions o;
+  o.summaries = false;
+  o.retry_backoff = 10ms;
+  auto rec = Recorder::start(faulty_factory(path, 0ms, &fail), o);
+  ASSERT_TRUE(rec);
+  for (std::uint64_t i = 1; i <= 200; ++i) ASSERT_TRUE((*rec)->push(sample("d", "S", i)));
+  ASSERT_TRUE((*rec)->push(sample("e", "", 7)));  // outside a session: not stored, but received
+  EXPECT_FALSE((*rec)->flush(300ms));
+  EXPECT_TRUE((*rec)->stored_progress().empty()) << "nothing committed yet";
+  fail = 0;
+  ASSERT_TRUE((*rec)->flush(10s));
+  auto p = (*rec)->stored_progress();
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_EQ(p[0].device_id, "d");
+  EXPECT_EQ(p[0].last_sequence, 200u);
+  EXPECT_EQ(p[0].last_sample_utc_ns, sample("d", "S", 200).t_utc_ns);
+  EXPECT_GT(p[0].stored_utc_ns, 0);
+  EXPECT_EQ(p[1].device_id, "e");
+  EXPECT_EQ(p[1].last_sequence, 7u);
+  const std::int64_t first_commit = p[0].stored_utc_ns;
+  ASSERT_TRUE((*rec)->push(sample("d", "S", 201)));
+  ASSERT_TRUE((*rec)->flush(10s));
+  p = (*rec)->stored_progress();
+  EXPECT_EQ(p[0].last_sequence, 201u);
+  EXPECT_GE(p[0].stored_utc_ns, first_commit);
+  EXPECT_EQ(p[1].last_sequence, 7u) << "a device without new samples keeps its last report";
+}
+
 TEST(Recorder, MemoryStaysBoundedWhileTheStoreIsDown) {
   TempDir dir;
   const auto path = dir.file("site.db");

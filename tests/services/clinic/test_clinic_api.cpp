@@ -231,5 +231,85 @@ TEST_F(Api, SchemaAndDryRun) {
   EXPECT_EQ(body(call("GET", "/api/prescriptions", nullptr, admin_))["prescriptions"].size(), 0u);
 }
 
+
+// The rule alone: a session is "recorded" while the recorder's stored
+// samples advance, "pending" at its start, "not_recorded" after the stale
+// window without progress.
+TEST(RecordingRule, StatesFollowTheLiveSessionAndTheRecordersProgress) {
+  constexpr std::int64_t s = 1'000'000'000, stale = 10 * s, t = 1000 * s;
+  LiveState live;
+  EXPECT_EQ(recording_state(false, &live, t, nullptr, t, stale), RecordingState::kOffline);
+  EXPECT_EQ(recording_state(true, nullptr, t, nullptr, t, stale), RecordingState::kOffline);
+  EXPECT_EQ(recording_state(true, &live, t, nullptr, t, stale), RecordingState::kIdle);
+  live.session_id = "S-1";
+  EXPECT_EQ(recording_state(true, &live, t, nullptr, t + 9 * s, stale), RecordingState::kPending);
+  EXPECT_EQ(recording_state(true, &live, t, nullptr, t + 10 * s, stale), RecordingState::kNotRecorded);
+  RecordingView r;
+  r.advanced_utc_ns = t + 5 * s;
+  EXPECT_EQ(recording_state(true, &live, t, &r, t + 14 * s, stale), RecordingState::kRecorded);
+  EXPECT_EQ(recording_state(true, &live, t, &r, t + 15 * s, stale), RecordingState::kNotRecorded);
+  EXPECT_EQ(to_string(RecordingState::kNotRecorded), "not_recorded");
+}
+
+// Through the core and the API: the device list and the health document say
+// when a running session stops reaching the site database.
+TEST_F(Api, ARunningSessionWhoseSamplesAreNotStoredIsFlagged) {
+  setup_device();
+  constexpr std::int64_t s = 1'000'000'000;
+  auto state = [&](const std::string& session, std::uint64_t seq) {
+    LiveState l;
+    l.received_utc_ns = now_;
+    l.sequence = seq;
+    l.session_id = session;
+    core_->on_device_state("ulrr-1", l);
+  };
+  auto recording_of = [&] {
+    auto r = call("GET", "/api/devices/ulrr-1", nullptr, admin_);
+    EXPECT_EQ(r.status, 200) << r.body;
+    return body(r)["recording"];
+  };
+  auto not_recorded = [&] { return core_->health()["devices_not_recorded"].get<int>(); };
+  EXPECT_EQ(recording_of()["state"], "offline");
+  state("", 1);
+  EXPECT_EQ(recording_of()["state"], "idle");
+  state("S-1", 2);
+  EXPECT_EQ(recording_of()["state"], "pending");
+  // The recorder stores the session's samples.
+  RecordingView r;
+  r.recorder_id = "site/1";
+  r.last_sequence = 2;
+  r.last_sample_utc_ns = now_;
+  r.stored_utc_ns = now_;
+  core_->on_recording_progress("ulrr-1", r);
+  EXPECT_EQ(recording_of()["state"], "recorded");
+  EXPECT_EQ(recording_of()["recorder_id"], "site/1");
+  EXPECT_EQ(recording_of()["last_sequence"], 2);
+  EXPECT_EQ(not_recorded(), 0);
+  // 11 s on: the device still streams, the recorder keeps reporting the
+  // same newest sample (it receives nothing new of the device).
+  for (int i = 0; i < 11; ++i) {
+    now_ += s;
+    state("S-1", 3 + static_cast<std::uint64_t>(i));
+    core_->on_recording_progress("ulrr-1", r);
+  }
+  EXPECT_EQ(recording_of()["state"], "not_recorded");
+  EXPECT_EQ(not_recorded(), 1);
+  // Samples reach the store again.
+  r.last_sequence = 13;
+  r.last_sample_utc_ns = now_;
+  core_->on_recording_progress("ulrr-1", r);
+  EXPECT_EQ(recording_of()["state"], "recorded");
+  EXPECT_EQ(not_recorded(), 0);
+  // An older report (a second recorder lagging behind) does not count as progress.
+  r.last_sequence = 5;
+  now_ += 11 * s;
+  state("S-1", 30);
+  core_->on_recording_progress("ulrr-1", r);
+  EXPECT_EQ(recording_of()["state"], "not_recorded");
+  // A new session starts "pending" again, not flagged at once.
+  state("S-2", 31);
+  EXPECT_EQ(recording_of()["state"], "pending");
+}
+
 }  // namespace
 }  // namespace rehab::clinic

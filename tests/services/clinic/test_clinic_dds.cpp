@@ -241,5 +241,37 @@ TEST_F(ClinicDds, HeartbeatsAndSessionSummariesFlow) {
   hb->reset();
 }
 
+// The recorder's progress reports (partition "recorder") reach the device
+// list: a session in progress reads "recorded" while they advance.
+TEST_F(ClinicDds, RecordingProgressReachesTheDeviceList) {
+  auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "probe"});
+  ASSERT_TRUE(p);
+  auto pw = (*p)->writer<msg::RecordingProgressPubSubType>(dds::topic::kRecordingProgress, "recording_progress",
+                                                           {.partitions = {dds::partition::kRecorder}});
+  ASSERT_TRUE(pw);
+  ASSERT_TRUE((*pw)->wait_matched(1, 10s));
+  LiveState live;
+  live.received_utc_ns = utc_ns();
+  live.sequence = 42;
+  live.session_id = "S-1";
+  core_->on_device_state("ulrr-t1", live);
+  msg::RecordingProgress m;
+  m.device_id("ulrr-t1");
+  m.recorder_id("site/7");
+  m.last_sequence(42);
+  m.last_sample().utc_ns(live.received_utc_ns);
+  m.stored().utc_ns(live.received_utc_ns);
+  ASSERT_TRUE((*pw)->write(m));
+  ASSERT_TRUE(eventually([&] {
+    auto d = core_->device(local_, "ulrr-t1");
+    return d && d->recording && d->recording->last_sequence == 42;
+  }));
+  auto d = core_->device(local_, "ulrr-t1");
+  EXPECT_EQ(d->recording->recorder_id, "site/7");
+  EXPECT_EQ(d->recording_state, RecordingState::kRecorded);
+  EXPECT_GE(link_->stats().recording_progress, 1u);
+  pw->reset();
+}
+
 }  // namespace
 }  // namespace rehab::clinic

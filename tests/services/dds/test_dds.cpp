@@ -217,7 +217,8 @@ TEST(DdsProfiles, KeyedEndpointsHoldMoreThanTenDevices) {
   namespace xp = eprosima::fastrtps::xmlparser;
   ASSERT_EQ(xp::XMLProfileManager::loadXMLFile(default_profiles_file()), xp::XMLP_ret::XML_OK) << default_profiles_file();
   for (const char* name : {"device_info", "fault", "session_event", "command", "prescription", "prescription_ack",
-                           "session_summary", "calibration_request", "calibration_result", "heartbeat"}) {
+                           "session_summary", "recording_progress", "calibration_request", "calibration_result",
+                           "heartbeat"}) {
     eprosima::fastrtps::SubscriberAttributes sub;
     ASSERT_EQ(xp::XMLProfileManager::fillSubscriberAttributes(name, sub, false), xp::XMLP_ret::XML_OK) << name;
     EXPECT_GE(sub.topic.resourceLimitsQos.max_instances, 1024) << "reader profile " << name;

@@ -19,6 +19,7 @@
 
 #include "clinic/recording/sqlite_store.hpp"
 #include "devicePubSubTypes.h"
+#include "recordingPubSubTypes.h"
 #include "services/dds/dds.hpp"
 #include "services/device/state_batcher.hpp"
 #include "sessionPubSubTypes.h"
@@ -84,7 +85,10 @@ TEST_P(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
                                                                   "device_state_batch", own);
   auto summary_r = (*part)->reader<msg::SessionSummaryPubSubType>(rehab::dds::topic::kSessionSummary, "session_summary",
                                                                   {.partitions = {rehab::dds::partition::kRecorder}});
-  ASSERT_TRUE(info_w && event_w && state_w && batch_w && summary_r);
+  // What the store holds of the device, for the clinic (idl/recording.idl).
+  auto progress_r = (*part)->reader<msg::RecordingProgressPubSubType>(
+      rehab::dds::topic::kRecordingProgress, "recording_progress", {.partitions = {rehab::dds::partition::kRecorder}});
+  ASSERT_TRUE(info_w && event_w && state_w && batch_w && summary_r && progress_r);
   // A second reader in another process's place, to tell a DDS loss from a recorder loss.
   rehab::dds::ParticipantOptions probe_opt;
   probe_opt.name = "probe";
@@ -204,11 +208,25 @@ TEST_P(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
       got = true;
     });
   }
+  // Once a second the recorder reports the newest stored sample: the session's last.
+  msg::RecordingProgress progress;
+  const auto progress_until = std::chrono::steady_clock::now() + 5s;
+  while (progress.last_sequence() != static_cast<unsigned long long>(idle + n) &&
+         std::chrono::steady_clock::now() < progress_until) {
+    (*progress_r)->wait(200ms);
+    (*progress_r)->take([&](const msg::RecordingProgress& m, const auto&) {
+      if (m.device_id().to_string() == "ulrr-dds") progress = m;
+    });
+  }
   kill(child, SIGTERM);
   int status = 0;
   ASSERT_EQ(waitpid(child, &status, 0), child);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "status " << status;
   ASSERT_TRUE(got) << "no SessionSummary published";
+  EXPECT_EQ(progress.last_sequence(), static_cast<unsigned long long>(idle + n)) << "RecordingProgress of ulrr-dds";
+  EXPECT_EQ(progress.last_sample().utc_ns(), t0 + n * 1'000'000LL);
+  EXPECT_GT(progress.stored().utc_ns(), 0);
+  EXPECT_NE(progress.recorder_id().to_string().find('/'), std::string::npos) << progress.recorder_id().to_string();
   EXPECT_EQ(summary.session_id().to_string(), "S-DDS");
   // The batch stream is the recorder's: exactly the deliberate gap. The
   // per-sample reader is shallow (32 samples = 32 ms per device), so on a
