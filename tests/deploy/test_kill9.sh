@@ -66,6 +66,22 @@ start_device() {
   "$bin/rehab-device" --device spindle --hardware sim --id $DEV --state-dir "$D/device" --rt try --seed 9 \
     >>"$LOGS/device.log" 2>&1 &
   PID[device]=$!
+  echo "${PID[device]}" >"$D/device.pid"
+}
+# Diagnosis of a rare failure (docs/session-notes.md, session 8): once in 15
+# runs the device's DDS publisher thread stalled after the clinic's restart
+# and its watchdog stopped the device. When the device says so, its threads'
+# stacks are taken with gdb (it exits 5 s later) into device-stall-stacks.txt.
+stall_watch() {
+  local taken=0
+  while sleep 0.2; do
+    if ((taken == 0)) && grep -q "DDS side stalled" "$LOGS/device.log" 2>/dev/null; then
+      taken=1
+      if command -v gdb >/dev/null; then
+        gdb -p "$(cat "$D/device.pid")" -batch -ex "thread apply all bt" >"$LOGS/device-stall-stacks.txt" 2>&1
+      else echo "gdb not installed: no stacks" >"$LOGS/device-stall-stacks.txt"; fi
+    fi
+  done
 }
 # kill -0, and not a zombie waiting to be reaped.
 running() {
@@ -111,6 +127,13 @@ on_exit() {
     running "${PID[$n]:-0}" && { echo "# $n did not stop within 15 s of SIGTERM: SIGKILL"; sig 9 "${PID[$n]}"; }
   done
   sig 9 "${MOCAP:-0}"
+  sig 9 "${STALL_WATCH:-0}"
+  if [[ -s "$LOGS/device-stall-stacks.txt" ]]; then
+    echo "note: KNOWN ISSUE - the device's DDS side stalled; its stacks at the stall: $LOGS/device-stall-stacks.txt"
+    echo "note: the publisher thread's frames:"
+    awk '/^Thread /{if (b ~ /publisher_loop/) print b; b=$0; next} {b=b "\n" $0} END{if (b ~ /publisher_loop/) print b}' \
+      "$LOGS/device-stall-stacks.txt" | head -40 || true
+  fi
   cleanup
 }
 trap on_exit EXIT
@@ -186,6 +209,7 @@ for b in rehab-clinic rehab-recorder rehab-calibrate rehab-device rehab-console 
 done
 command -v sqlite3 >/dev/null || die "sqlite3 is not installed"
 start_clinic; start_recorder; start_calibrate; start_device
+stall_watch & STALL_WATCH=$!
 "$bin/rehab-calibrate" mocap-sim --device-id $DEV --offsets 1.5,-2,2.5 --noise-deg 0.1 --frame-deg 2,-1,4 \
   --dropout 0.02 --seed 3 >"$LOGS/mocap.log" 2>&1 & MOCAP=$!
 wait_for 20 health || die "rehab-clinic did not come up"
