@@ -233,8 +233,14 @@ run_mode() {
 
   # Two prescription rounds, at 25 % and 65 % of the run.
   local start_s; start_s=$(date +%s)
-  for frac in 25 65; do
+  for frac in 25 50 65; do
     sleep $(( start_s + seconds * frac / 100 - $(date +%s) > 0 ? start_s + seconds * frac / 100 - $(date +%s) : 0 ))
+    if ((frac == 50)); then
+      # The clinic's view at mid-run: which devices it sees recorded (the
+      # recorder's progress reports against the state it receives itself).
+      console --json devices list >$d/devices-mid.json 2>>$L/prescribe.log || true
+      continue
+    fi
     for i in $(seq 1 "$devices"); do
       local id; id=$(printf %03d "$i")
       console prescribe --patient "P-fleet-$id" --device "fleet-$id" --file "$here/../deploy/plans/pitcher-10.toml" >>$L/prescribe.log 2>&1 ||
@@ -334,6 +340,20 @@ for m in modes:
     r["stored %"] = round(100.0 * stored / published, 3) if published else 0
     r["worst device not stored %"] = round(worst, 3)
     r["devices without a session"] = silent_devices
+    # The clinic's recording state of each fleet device at mid-run.
+    mid = os.path.join(d, "devices-mid.json")
+    if os.path.exists(mid):
+        import json
+        try:
+            ds = json.load(open(mid)).get("devices", [])
+            states = {}
+            for x in ds:
+                if x.get("id") in dev:
+                    st = (x.get("recording") or {}).get("state", "none")
+                    states[st] = states.get(st, 0) + 1
+            r["clinic recording state at mid-run"] = ", ".join(f"{k} {v}" for k, v in sorted(states.items())) or "-"
+        except ValueError:
+            r["clinic recording state at mid-run"] = "unreadable"
     # prescriptions
     lat_rx, lat_ack, issued_n, acked_n = [], [], 0, 0
     cdb = os.path.join(d, "clinic.db")
