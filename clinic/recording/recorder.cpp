@@ -161,7 +161,7 @@ bool Recorder::write_batch(bool final) {
     std::lock_guard lock(stats_mu_);
     ++stats_.batches_written;
     for (const auto& p : batch.device_progress)
-      stored_[p.device_id] = {p.device_id, p.last_sequence, p.last_seen_utc_ns, committed_utc_ns};
+      stored_[p.device_id] = {p, committed_utc_ns};
   }
   // The final batch ends every grace period: nothing is left unsummarised.
   auto jobs = core_.batch_written(final ? std::numeric_limits<std::int64_t>::max() : mono_ns());

@@ -70,12 +70,10 @@ struct RecorderStats {
 };
 
 // The newest sample of a device that the store holds: what the last
-// committed batch carried for it (WriteBatch::device_progress).
-struct StoredProgress {
-  std::string device_id;
-  std::uint64_t last_sequence = 0;    // the sample's sequence_number
-  std::int64_t last_sample_utc_ns = 0;  // its device time
-  std::int64_t stored_utc_ns = 0;     // when its batch was committed (this host's clock)
+// committed batch carried for it (WriteBatch::device_progress: sequence and
+// device time), and when that batch was committed (this host's clock).
+struct StoredProgress : DeviceProgress {
+  std::int64_t stored_utc_ns = 0;
 };
 
 class Recorder {

@@ -414,7 +414,7 @@ Result<std::vector<DeviceStatus>> ClinicCore::devices(const Principal&) {
     const std::int64_t seen = s.live ? std::max(s.live->received_utc_ns, s.device.last_seen_utc_ns)
                                      : s.device.last_seen_utc_ns;
     if (s.live) s.device.last_seen_utc_ns = seen;
-    s.online = s.live && now - s.live->received_utc_ns < options_.offline_after.count() * 1'000'000;
+    s.online = s.live && online_locked(*s.live, now);
     if (auto r = recording_.find(s.device.id); r != recording_.end()) s.recording = r->second;
     s.recording_state = recording_state_locked(s.device.id, s.online, s.live ? &*s.live : nullptr, now);
   }
@@ -771,16 +771,17 @@ void ClinicCore::on_device_state(const std::string& device_id, const LiveState& 
 void ClinicCore::on_recording_progress(const std::string& device_id, RecordingView r) {
   const std::int64_t now = clock_();
   std::lock_guard<std::mutex> lock(live_mutex_);
-  r.received_utc_ns = now;
   auto it = recording_.find(device_id);
   // Several recorders (multi-site) may report one device: the newest stored sample counts.
   if (it != recording_.end() && r.last_sequence <= it->second.last_sequence &&
-      it->second.last_sample_utc_ns >= r.last_sample_utc_ns) {
-    it->second.received_utc_ns = now;
+      it->second.last_sample_utc_ns >= r.last_sample_utc_ns)
     return;
-  }
   r.advanced_utc_ns = now;
   recording_[device_id] = std::move(r);
+}
+
+bool ClinicCore::online_locked(const LiveState& l, std::int64_t now) const {
+  return now - l.received_utc_ns < options_.offline_after.count() * 1'000'000;
 }
 
 RecordingState ClinicCore::recording_state_locked(const std::string& device_id, bool online, const LiveState* live,
@@ -843,7 +844,7 @@ json ClinicCore::health() {
   std::lock_guard<std::mutex> lock(live_mutex_);
   int online = 0, not_recorded = 0;
   for (const auto& [id, l] : live_) {
-    const bool on = now - l.received_utc_ns < options_.offline_after.count() * 1'000'000;
+    const bool on = online_locked(l, now);
     if (on) ++online;
     if (recording_state_locked(id, on, &l, now) == RecordingState::kNotRecorded) ++not_recorded;
   }

@@ -127,8 +127,7 @@ struct RecordingView {
   std::uint64_t last_sequence = 0;      // DeviceState sequence of the newest stored sample
   std::int64_t last_sample_utc_ns = 0;  // its device time
   std::int64_t stored_utc_ns = 0;       // when the recorder committed it (the recorder's clock)
-  std::int64_t received_utc_ns = 0;     // when this clinic received the report
-  std::int64_t advanced_utc_ns = 0;     // when last_sequence last grew (this clinic's clock)
+  std::int64_t advanced_utc_ns = 0;     // when the stored samples last advanced (this clinic's clock)
 };
 
 // Whether a device's session reaches the site database, as far as this
@@ -229,7 +228,7 @@ class ClinicCore {
   // ---- the DDS link
   void on_device_info(const rx::DeviceInfoUpdate& u);
   void on_device_state(const std::string& device_id, const LiveState& s);
-  // A RecordingProgress report (received_utc_ns and advanced_utc_ns are set here).
+  // A RecordingProgress report (advanced_utc_ns is set here).
   void on_recording_progress(const std::string& device_id, RecordingView r);
   void on_ack(const Ack& a);
   void on_session(const rx::SessionRecord& s);
@@ -275,6 +274,8 @@ class ClinicCore {
   std::map<std::string, LiveState> live_;
   std::map<std::string, std::int64_t> session_since_;  // device -> when its current session id was first seen
   std::map<std::string, RecordingView> recording_;
+  // Whether a device's last state is recent enough to call it online; live_mutex_ held.
+  bool online_locked(const LiveState& l, std::int64_t now) const;
   // recording_state() of one device from the maps above; live_mutex_ held.
   RecordingState recording_state_locked(const std::string& device_id, bool online, const LiveState* live,
                                         std::int64_t now) const;

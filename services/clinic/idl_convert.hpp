@@ -26,7 +26,7 @@ rx::DeviceInfoUpdate from_idl(const msg::DeviceInfo& m, std::int64_t received_ut
 LiveState from_idl(const msg::DeviceState& m, std::int64_t received_utc_ns);
 Ack from_idl(const msg::PrescriptionAck& m);
 rx::SessionRecord from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns);
-// received_utc_ns and advanced_utc_ns are left 0: ClinicCore sets them.
+// advanced_utc_ns is left 0: ClinicCore sets it.
 RecordingView from_idl(const msg::RecordingProgress& m);
 
 }  // namespace rehab::clinic

@@ -279,7 +279,7 @@ msg::RecordingProgress to_progress(const recording::StoredProgress& p, const std
   m.device_id(p.device_id);
   m.recorder_id(recorder_id.substr(0, 64));
   m.last_sequence(p.last_sequence);
-  m.last_sample().utc_ns(p.last_sample_utc_ns);
+  m.last_sample().utc_ns(p.last_seen_utc_ns);
   m.stored().utc_ns(p.stored_utc_ns);
   m.published().utc_ns(now_utc_ns);
   m.published().mono_ns(now_mono_ns);

@@ -162,16 +162,13 @@ state() {
 # The clinic's view of whether the device's session reaches the site
 # database ("recorded", "not_recorded", "pending", "idle", "offline").
 recording_of() {
-  console --json devices list 2>/dev/null | python3 -c '
-import json, sys
-j = json.loads(sys.stdin.read() or "{}")
-for d in j.get("devices", []) if isinstance(j, dict) else j:
-    if d.get("id") == sys.argv[1]:
-        print((d.get("recording") or {}).get("state", "none"))' "$DEV"
+  local f
+  read -r -a f < <(clinic_dev)
+  echo "${f[8]:--}"
 }
 recording_is() { [[ "$(recording_of)" == "$1" ]]; }
 # The clinic's view of the device:
-#   "online calibration_version assigned_patient live_session started_utc_ns mode safety sequence"
+#   "online calibration_version assigned_patient live_session started_utc_ns mode safety sequence recording"
 # (mode and safety as the idl numbers: idle 0, hold 1, passive 2, protective stop 7; ok 0, protective stop 2).
 clinic_dev() {
   console --json devices list 2>/dev/null | python3 -c '
@@ -189,10 +186,10 @@ for d in ds:
         print(str(d.get("online")).lower(), d.get("calibration_version", "-"), d.get("assigned_patient_id") or "-",
               live.get("session_id") or "-", rep.get("started_utc_ns", "-"),
               modes.index(m) if m in modes else "-", safeties.index(sf) if sf in safeties else "-",
-              live.get("sequence", "-"))
+              live.get("sequence", "-"), (d.get("recording") or {}).get("state", "-"))
         break
 else:
-    print("- - - - - - - -")' $DEV 2>/dev/null || echo "- - - - - - - -"
+    print("- - - - - - - - -")' $DEV 2>/dev/null || echo "- - - - - - - - -"
 }
 wait_for() {  # wait_for TIMEOUT_S CMD...: until CMD succeeds
   local end=$(( $(date +%s) + $1 )); shift

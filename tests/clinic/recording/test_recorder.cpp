@@ -71,6 +71,15 @@ Recorder::StoreFactory faulty_factory(const std::string& path, std::chrono::mill
   };
 }
 
+// A recorder without summaries whose store refuses writes while `fail` is
+// not 0 (fail > 0: that many more times), retrying every 10 ms.
+rehab::Result<std::unique_ptr<Recorder>> start_failing(const std::string& path, std::atomic<int>* fail) {
+  RecorderOptions o;
+  o.summaries = false;
+  o.retry_backoff = 10ms;
+  return Recorder::start(faulty_factory(path, 0ms, fail), o);
+}
+
 std::uint64_t stored_samples(const std::string& path, const SessionKey& k) {
   auto s = open_store(path, true);
   std::uint64_t n = 0;
@@ -206,10 +215,7 @@ TEST(Recorder, RetriesAFailedBatchWithoutLosingIt) {
   TempDir dir;
   const auto path = dir.file("site.db");
   std::atomic<int> fail{3};
-  RecorderOptions o;
-  o.summaries = false;
-  o.retry_backoff = 10ms;
-  auto rec = Recorder::start(faulty_factory(path, 0ms, &fail), o);
+  auto rec = start_failing(path, &fail);
   ASSERT_TRUE(rec);
   for (std::uint64_t i = 1; i <= 3000; ++i) ASSERT_TRUE((*rec)->push(sample("d", "S", i)));
   ASSERT_TRUE((*rec)->flush(10s));
@@ -227,10 +233,7 @@ TEST(Recorder, StoredProgressIsWhatTheStoreCommitted) {
   TempDir dir;
   const auto path = dir.file("site.db");
   std::atomic<int> fail{-1};  // refuse every batch until set to 0
-  RecorderOptions o;
-  o.summaries = false;
-  o.retry_backoff = 10ms;
-  auto rec = Recorder::start(faulty_factory(path, 0ms, &fail), o);
+  auto rec = start_failing(path, &fail);
   ASSERT_TRUE(rec);
   for (std::uint64_t i = 1; i <= 200; ++i) ASSERT_TRUE((*rec)->push(sample("d", "S", i)));
   ASSERT_TRUE((*rec)->push(sample("e", "", 7)));  // outside a session: not stored, but received
@@ -242,7 +245,7 @@ TEST(Recorder, StoredProgressIsWhatTheStoreCommitted) {
   ASSERT_EQ(p.size(), 2u);
   EXPECT_EQ(p[0].device_id, "d");
   EXPECT_EQ(p[0].last_sequence, 200u);
-  EXPECT_EQ(p[0].last_sample_utc_ns, sample("d", "S", 200).t_utc_ns);
+  EXPECT_EQ(p[0].last_seen_utc_ns, sample("d", "S", 200).t_utc_ns);
   EXPECT_GT(p[0].stored_utc_ns, 0);
   EXPECT_EQ(p[1].device_id, "e");
   EXPECT_EQ(p[1].last_sequence, 7u);
