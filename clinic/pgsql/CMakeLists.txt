@@ -1,4 +1,4 @@
-# PostgreSQL implementations of the clinic's storage interfaces (issue 8):
+# PostgreSQL implementations of the clinic's storage interfaces:
 # rehab::prescription_pg (ClinicStore) and rehab::recording_pg (SessionStore).
 # libpqxx is a private dependency: the stores' headers do not include it.
 # rehab::pgsql (URI helpers, no libpq) is what the services use to choose a store.

@@ -48,9 +48,8 @@ struct MocapSimOptions {
   // True offsets as the user gives them: A, B in deg; C in deg on SPINDLE
   // (motor 3) or mm on the ULRR (lift). Which unit C has is known only once
   // DeviceInfo names the model, so the conversion to SI happens there, in
-  // one place (true_offsets_si). (Session 2 converted A and B here and left
-  // C as given: on SPINDLE 2.5 "deg" became 2.5 rad = 143.2 deg, the fit's
-  // -36.7 deg is that angle minus 180 deg.)
+  // one place (true_offsets_si): converting only A and B turned a SPINDLE
+  // C of 2.5 "deg" into 2.5 rad = 143.2 deg.
   Eigen::Vector3d offsets_user = Eigen::Vector3d::Zero();
   double noise_deg = 0.0;  // SPINDLE: rotation noise per axis
   double noise_mm = 0.0;   // ULRR: position noise per coordinate

@@ -1,4 +1,4 @@
-# rehab-display: the patient display (issue 9). A bridge from one device's
+# rehab-display: the patient display. A bridge from one device's
 # DDS topics to a page served on the device host, live over a WebSocket.
 # The page (web/) is bundled at build time with esbuild and three.js from
 # npm (installed into the build tree) and embedded into the binary.

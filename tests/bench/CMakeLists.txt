@@ -11,6 +11,6 @@ if(TARGET bench_recorder_ingest AND TARGET rehab-recorder)
 endif()
 # No ctest smoke yet: `--devices 2 --seconds 3 --require-zero-loss` fails until the
 # device_state loss in clinic/recording/README.md ("DDS ingestion benchmark") is fixed.
-# Load benchmark of issue 8: N simulated home devices (one participant and identity each)
+# Load benchmark: N simulated home devices (one participant and identity each)
 # against the clinic stack (run inside deploy/netns-exec: tests/bench/run_bench_load.sh).
 rehab_benchmark(bench_fleet SOURCES bench_fleet.cpp LIBS rehab::dds rehab::state_batcher CLI11::CLI11)

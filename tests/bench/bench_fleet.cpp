@@ -1,5 +1,5 @@
 // bench_fleet: N simulated home devices in one process for the load
-// benchmark of issue 8 (tests/bench/run_bench_load.sh). DDS code: run only
+// load benchmark (tests/bench/run_bench_load.sh). DDS code: run only
 // inside deploy/netns-exec.
 //
 //   bench_fleet --devices N --seconds S [--rate-hz 100] [--batch 10] [--prefix fleet-] [--first 1]

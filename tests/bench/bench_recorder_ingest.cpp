@@ -1,5 +1,5 @@
 // bench_recorder_ingest: N simulated devices publishing their full state at
-// 1 kHz over DDS into one rehab-recorder process (issue 6, "Performance").
+// 1 kHz over DDS into one rehab-recorder process.
 // DDS code: run only inside deploy/netns-exec (tests/bench/run_bench_recorder_ingest.sh).
 //
 //   bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]

@@ -1,4 +1,4 @@
-// Display latency against the real device service (issue 9): rehab-display
+// Display latency against the real device service: rehab-display
 // bridges a real rehab-device (simulated robot, driven by the main job's plan
 // through the clinic) to headless Chromium. Prints, per window and overall,
 // the latency from DeviceState.timestamp to the browser frame after the one

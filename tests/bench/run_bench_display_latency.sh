@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Patient-display latency against the real device service (issue 9): the
+# Patient-display latency against the real device service: the
 # main job (deploy/run-demo: clinic, recorder, rehab-device on the simulated
 # robot, the demo plan) runs while rehab-display shows its device in headless
 # Chromium; latency is sampled in 5 s windows for the whole plan.

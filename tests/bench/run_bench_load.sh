@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Load benchmark of issue 8: N simulated home devices (bench_fleet, one DDS
+# Load benchmark: N simulated home devices (bench_fleet, one DDS
 # participant and identity each) against one clinic stack over a veth pair
 # between two network namespaces, with security on and off in the same
 # invocation, one comparison table at the end.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Recorder ingestion benchmark (issue 6): plain-SQLite baseline, then N
+# Recorder ingestion benchmark: plain-SQLite baseline, then N
 # simulated devices x 1 kHz DeviceState over DDS into rehab-recorder, inside a
 # private network namespace. Prints a comparison table (markdown).
 #   tests/bench/run_bench_recorder_ingest.sh [BUILD_DIR] [SECONDS] [DEVICES] [PUBLISHERS] [extra options]

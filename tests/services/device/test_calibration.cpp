@@ -134,8 +134,8 @@ TEST(Calibration, StartupCalibrationIdleStaysStillForSeconds) {
 }
 
 // The device refuses a calibration that moves an offset by more than a
-// bound, or whose fit is too uncertain, and names why (issue 7: a wrong
-// 39 deg offset was accepted and tripped three faults).
+// bound, or whose fit is too uncertain, and names why (a wrong 39 deg
+// offset, if accepted, trips three faults).
 TEST(Calibration, RefusesLargeChangesAndUncertainFitsWithAReason) {
   using device::calibration_refusal;
   constexpr double kDeg = 3.14159265358979323846 / 180.0;

@@ -81,7 +81,7 @@ export class SpindleView {
 
   // Draws each ADL object once at start-up, so its buffers and shader
   // programs exist before its block starts: built at the block change, they
-  // cost that block's first frames 50-70 ms on software WebGL (session 6).
+  // cost that block's first frames 50-70 ms on software WebGL.
   warmUp() {
     for (const task of [...ADL_TASKS, 'none']) {
       this.setBlock({ adl: task });
