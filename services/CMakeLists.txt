@@ -1,4 +1,5 @@
 add_subdirectory(dds)
+add_subdirectory(http)
 add_subdirectory(kin)
 add_subdirectory(device)
 add_subdirectory(clinic)

@@ -7,7 +7,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 rehab_library(clinic_core
   SOURCES auth.cpp core.cpp api.cpp
   PUBLIC rehab::prescription
-  PRIVATE PkgConfig::SODIUM rehab::idl)
+  PRIVATE PkgConfig::SODIUM rehab::idl rehab::http_boundary)
 
 # rehab::clinic_dds: the DDS link (prescriptions out; acks, device info and
 # state, session summaries in; heartbeat) and the IDL conversions.

@@ -2,12 +2,16 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cstdio>
+#include <exception>
+#include <new>
 #include <set>
 
 #include "clinic/prescription/json_codec.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
 #include "clinic/prescription/timefmt.hpp"
 #include "idl/names.hpp"
+#include "services/http/boundary.hpp"
 
 namespace rehab::clinic {
 
@@ -46,12 +50,19 @@ const char* error_code_name(Errc e) noexcept {
   return "internal_error";
 }
 
-HttpResponse error_response(Errc e, const std::string& message, const rx::FieldErrors& fields) {
-  json err = {{"status", http_status(e)}, {"code", error_code_name(e)}, {"message", message}};
+HttpResponse error_response(int status, const std::string& code, const std::string& message,
+                            const rx::FieldErrors& fields) {
+  json err = {{"status", status}, {"code", code}, {"message", message}};
   if (!fields.empty()) err["fields"] = rx::to_json(fields);
   HttpResponse r;
-  r.status = http_status(e);
-  r.body = json({{"error", err}}).dump();
+  r.status = status;
+  // Messages quote paths, queries and ids of the request: any bytes.
+  r.body = http::json_text(json({{"error", err}}));
+  return r;
+}
+
+HttpResponse error_response(Errc e, const std::string& message, const rx::FieldErrors& fields) {
+  HttpResponse r = error_response(http_status(e), error_code_name(e), message, fields);
   if (e == Errc::kUnauthorized) r.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"rehab-clinic\"");
   return r;
 }
@@ -61,7 +72,7 @@ namespace {
 HttpResponse ok(const json& j, int status = 200) {
   HttpResponse r;
   r.status = status;
-  r.body = j.dump();
+  r.body = http::json_text(j);  // stored text came in as UTF-8, but never trust that at the edge
   return r;
 }
 HttpResponse from_error(const Error& e) { return error_response(rx::kind(e), e.message); }
@@ -224,21 +235,52 @@ json identity_from(const json& j, rx::PatientIdentity& out, std::vector<std::str
 }
 
 HttpResponse method_not_allowed(const std::string& allow) {
-  HttpResponse r = error_response(Errc::kInvalid, "method not allowed here; allowed: " + allow);
-  r.status = 405;
-  json j = json::parse(r.body);
-  j["error"]["status"] = 405;
-  j["error"]["code"] = "method_not_allowed";
-  r.body = j.dump();
+  HttpResponse r = error_response(405, "method_not_allowed", "method not allowed here; allowed: " + allow);
   r.headers.emplace_back("Allow", allow);
   return r;
+}
+
+// One line on stderr for an exception that reached the boundary; the
+// request's bytes are shown printable only (no control characters or
+// escape sequences into a terminal or journal).
+void log_internal_error(const HttpRequest& req, const char* what) noexcept {
+  try {
+    std::string where = req.method + " " + req.path;
+    if (where.size() > 200) where.resize(200);
+    for (auto& ch : where)
+      if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) >= 0x7f) ch = '?';
+    std::fprintf(stderr, "rehab-clinic: internal error while handling %s: %s\n", where.c_str(), what);
+  } catch (...) {
+    std::fprintf(stderr, "rehab-clinic: internal error while handling a request: %s\n", what);
+  }
 }
 
 }  // namespace
 
 ApiRouter::ApiRouter(ClinicCore& core, std::optional<Principal> local) : core_(core), local_(std::move(local)) {}
 
-HttpResponse ApiRouter::handle(const HttpRequest& req) {
+HttpResponse ApiRouter::handle(const HttpRequest& req) noexcept {
+  // Nothing escapes a request: whatever a handler, the JSON library or the
+  // store throws is answered 500 (the client gets no internals) and logged.
+  try {
+    return route(req);
+  } catch (const std::bad_alloc&) {
+    log_internal_error(req, "out of memory");
+  } catch (const std::exception& e) {
+    log_internal_error(req, e.what());
+  } catch (...) {
+    log_internal_error(req, "unknown exception");
+  }
+  try {
+    return error_response(500, "internal_error", "internal error while handling the request");
+  } catch (...) {
+    HttpResponse r;  // no memory even for the message: an empty 500
+    r.status = 500;
+    return r;
+  }
+}
+
+HttpResponse ApiRouter::route(const HttpRequest& req) {
   const auto seg = segments(req.path);
   if (seg.empty() || seg[0] != "api") return error_response(Errc::kNotFound, "no such page: " + req.path);
   const std::string& m = req.method;

@@ -11,7 +11,7 @@
 // 403 not allowed, 404 unknown entity or route, 405 method not allowed,
 // 409 conflict (optimistic version, assignment), 413 body too large,
 // 415 body not JSON, 422 prescription validation failed, 429 too many failed
-// logins, 500 storage failure, 503 dependency down.
+// logins, 500 storage failure or internal error, 503 dependency down.
 // Endpoints: docs/ in deploy/clinic/README.md ("HTTP API").
 //
 // Thread safety: handle() is thread-safe (ClinicCore is).
@@ -47,17 +47,26 @@ inline constexpr std::size_t kMaxRequestBytes = 1024 * 1024;
 
 int http_status(rx::Errc e) noexcept;
 const char* error_code_name(rx::Errc e) noexcept;
-// {"error": {...}} for an error (and its field errors).
+// {"error": {...}} for an error (and its field errors). Every error body of
+// the API and of the HTTP server is made here: the message may hold any
+// bytes (those that are not UTF-8 become U+FFFD), it never throws for them.
 HttpResponse error_response(rx::Errc e, const std::string& message, const rx::FieldErrors& fields = {});
+// The same with an HTTP status and code of its own (405, 413, 415, 421, ...).
+HttpResponse error_response(int status, const std::string& code, const std::string& message,
+                            const rx::FieldErrors& fields = {});
 
 class ApiRouter {
  public:
   // local: every request acts as this principal without a token (a local
   // console with file access to the database).
   explicit ApiRouter(ClinicCore& core, std::optional<Principal> local = std::nullopt);
-  HttpResponse handle(const HttpRequest& request);
+  // Never throws: an exception from a handler, the store or the JSON library
+  // is answered 500 {"error": {"code": "internal_error"}} and logged on stderr.
+  HttpResponse handle(const HttpRequest& request) noexcept;
 
  private:
+  HttpResponse route(const HttpRequest& request);
+
   ClinicCore& core_;
   std::optional<Principal> local_;
 };

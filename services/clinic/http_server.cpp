@@ -36,6 +36,33 @@ std::string content_type_of(const std::string& path) {
   return "application/octet-stream";
 }
 
+const char* error_code_for(int status) {
+  switch (status) {
+    case 404: return "not_found";
+    case 405: return "method_not_allowed";
+    case 408: return "request_timeout";
+    case 413: return "payload_too_large";
+    case 414: return "uri_too_long";
+    case 415: return "unsupported_media_type";
+    case 421: return "misdirected_request";
+    case 503: return "unavailable";
+    default: return status >= 500 ? "internal_error" : "bad_request";
+  }
+}
+
+// Answers with the API's JSON error body; never throws (the last resort is
+// the status alone, with no body).
+void set_error(httplib::Response& res, int status, const std::string& message) noexcept {
+  try {
+    const HttpResponse e = error_response(status, error_code_for(status), message);
+    res.status = status;
+    res.set_content(e.body, e.content_type);
+  } catch (...) {
+    res.status = status;
+    res.body.clear();
+  }
+}
+
 }  // namespace
 
 bool is_loopback(const std::string& host) {
@@ -118,25 +145,21 @@ Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const H
   svr.Patch(R"(/api/.*)", api);
   svr.Delete(R"(/api/.*)", api);
   svr.Get(R"(/.*)", page);
+  // Both handlers run outside the router's catch: they must not throw
+  // (an exception there ends the process), whatever bytes the request held.
   svr.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
-    const HttpResponse e = error_response(rx::Errc::kStorage, "internal error while handling the request");
-    res.status = 500;
-    res.set_content(e.body, e.content_type);
+    set_error(res, 500, "internal error while handling the request");
   });
   svr.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;
-    rx::Errc code = rx::Errc::kInvalid;
-    std::string message = "the request was refused (HTTP " + std::to_string(res.status) + ")";
-    if (res.status == 404) {
-      code = rx::Errc::kNotFound;
+    const int status = res.status;
+    std::string message = "the request was refused (HTTP " + std::to_string(status) + ")";
+    if (status == 404) {
       message = "no such page: " + req.method + " " + req.path;
-    } else if (res.status == 413) {
+    } else if (status == 413) {
       message = "request body larger than " + std::to_string(kMaxRequestBytes) + " bytes";
     }
-    HttpResponse e = error_response(code, message);
-    const int status = res.status;
-    res.set_content(e.body, e.content_type);
-    res.status = status;
+    set_error(res, status, message);
   });
 
   if (o.port == 0) {

@@ -36,3 +36,8 @@ if(REHAB_BUILD_TESTS)
     FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 120
     ENVIRONMENT "REHAB_CLINIC=$<TARGET_FILE:rehab-clinic>;REHAB_FAKE_DEVICE=$<TARGET_FILE:rehab-fake-device>;REHAB_NPM_DIR=${REHAB_NPM_DIR};REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endif()
+
+# The HTTP request boundary against hostile input: a real loopback server
+# in-process (no DDS).
+rehab_test(test_http_boundary SOURCES test_http_boundary.cpp
+  LIBS rehab::clinic_http nlohmann_json::nlohmann_json LABELS unit TIMEOUT 120)
