@@ -352,7 +352,8 @@ class CanopenActuators final : public hw::ActuatorInterface {
 
 }  // namespace
 
-Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration period) {
+Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration period,
+                                                     const BusSimulationFactory& simulation) {
   const auto sync_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(cfg.sync_period);
   if (sync_ns != period) {
     return error("canopen: [bus] sync_period_ms = " + std::to_string(static_cast<double>(sync_ns.count()) * 1e-6) +
@@ -366,15 +367,13 @@ Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration
   std::shared_ptr<CanopenBus> bus(new CanopenBus());
   bus->cfg_ = std::move(cfg);
   if (bus->cfg_.interface == "virtual") {
-    bus->vbus_ = std::make_unique<can::VirtualCanBus>(4096);
-    bus->ch_ = bus->vbus_->open("master");
-    bus->rack_ = std::make_unique<SimDriveRack>(*bus->vbus_);
-    for (const auto& d : bus->cfg_.drives) {
-      // The simulated encoder reports where the simulated robot is, in counts.
-      const double init = std::isfinite(d.sim_initial_position) ? d.sim_initial_position : d.offset;
-      bus->rack_->add(SimDriveParams{.node = d.node,
-                                     .initial_position_counts = static_cast<double>(Scaling(d).position_counts(init))});
+    if (!simulation) {
+      return error("canopen: interface \"virtual\" needs simulated drives, and this program was built without them");
     }
+    auto sim = simulation(bus->cfg_);
+    if (!sim) return error(sim.error().code, "canopen: " + sim.error().message);
+    bus->sim_ = std::move(*sim);
+    bus->ch_ = bus->sim_->open_master_channel();
   } else {
     auto ch = can::SocketCanChannel::open(bus->cfg_.interface);
     if (!ch) return error(ch.error().code, "canopen: " + ch.error().message);
@@ -389,9 +388,9 @@ Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration
     bus->axes_.push_back(std::make_unique<Cia402Axis>(*bus->master_, d));
     if (auto ok = bus->axes_.back()->add_to_master(); !ok) return error("canopen: " + ok.error().message);
   }
-  if (bus->rack_) {
-    SimDriveRack* rack = bus->rack_.get();
-    bus->master_->set_idle_hook([rack] { rack->step(mono_ns()); });
+  if (bus->sim_) {
+    BusSimulation* sim = bus->sim_.get();
+    bus->master_->set_idle_hook([sim] { sim->step(mono_ns()); });
   }
   return bus;
 }
@@ -424,14 +423,14 @@ void CanopenBus::keepalive_loop() {
     if (!try_own(2, 1)) continue;
     master_->read(now);  // drains the heartbeats, supervises; no SYNC, no PDOs
     master_->keepalive(now);
-    if (rack_) rack_->step(now);
+    if (sim_) sim_->step(now);
     disown();
   }
 }
 
 Status CanopenBus::bring_up() {
   if (up_) return {};
-  if (rack_) rack_->power_on_all(mono_ns());
+  if (sim_) sim_->power_on(mono_ns());
   // Nodes that booted before we listened: a communication reset makes every
   // node send its boot-up message again (heartbeats may still be off).
   if (auto ec = master_->send_nmt(NmtCommand::reset_communication, 0)) {
@@ -475,12 +474,12 @@ constexpr int kCycleSpins = 20000;
 void CanopenBus::read(std::int64_t now_ns) noexcept {
   const bool mine = owner_.load(std::memory_order_relaxed) == 3;  // inside Exclusive (set-up)
   if (!mine && !try_own(1, kCycleSpins)) return;
-  if (rack_) {
+  if (sim_) {
     // Virtual bus: the simulated drives run on this thread, so a stalled
     // loop would stall them too and look like node loss. Real drives keep
     // running while we stall: catch them up to now before supervising.
     master_->keepalive(now_ns);
-    rack_->step(now_ns);
+    sim_->step(now_ns);
   }
   master_->read(now_ns);
   for (auto& a : axes_) a->read(now_ns);
@@ -492,7 +491,7 @@ void CanopenBus::write(std::int64_t now_ns) noexcept {
   if (!mine && !try_own(1, kCycleSpins)) return;
   for (auto& a : axes_) a->write(now_ns);
   master_->write(now_ns);
-  if (rack_) rack_->step(now_ns);
+  if (sim_) sim_->step(now_ns);
   const std::int64_t mono = mono_ns();
   last_cycle_ns_.store(mono, std::memory_order_relaxed);
   cycle_offset_ns_.store(now_ns - mono, std::memory_order_relaxed);
@@ -516,7 +515,7 @@ bool CanopenBus::run_until(P&& pred, std::chrono::milliseconds timeout) {
 }
 
 Result<hw::BackendParts> make_canopen_parts(BusConfig cfg, hw::Duration period, std::shared_ptr<CanopenBus>* bus_out,
-                                            hw::DeviceModel model) {
+                                            hw::DeviceModel model, const BusSimulationFactory& simulation) {
   if (model == hw::DeviceModel::kUlrr || model == hw::DeviceModel::kSpindle) {
     // Simulated drives start at the robot's home posture unless configured.
     const hw::Axes home = control::make_task_model(model)->home_joints();
@@ -524,7 +523,7 @@ Result<hw::BackendParts> make_canopen_parts(BusConfig cfg, hw::Duration period, 
       if (!std::isfinite(cfg.drives[i].sim_initial_position)) cfg.drives[i].sim_initial_position = home[i];
     }
   }
-  auto bus = CanopenBus::open(std::move(cfg), period);
+  auto bus = CanopenBus::open(std::move(cfg), period, simulation);
   if (!bus) return tl::unexpected(bus.error());
   if (bus_out) *bus_out = *bus;
   hw::BackendParts parts;
@@ -568,7 +567,7 @@ Status register_backend(hw::Registry& reg, BackendOptions opts) {
       return error("canopen backend: bus configuration is for '" + bus->robot + "', the device is '" + robot + "'");
     }
     if (!iface.empty()) bus->interface = iface;
-    return make_canopen_parts(std::move(*bus), cfg.period, nullptr, cfg.model);
+    return make_canopen_parts(std::move(*bus), cfg.period, nullptr, cfg.model, opts.simulation);
   });
 }
 

@@ -1,11 +1,16 @@
 #pragma once
 // The "canopen" hardware backend: CiA 402 drives on a CAN bus (SocketCAN,
-// or the simulated drives on a virtual bus) behind the ros2_control-style
+// or simulated drives on a virtual bus) behind the ros2_control-style
 // interfaces of device/hardware.
 //
 //   hardware::Registry reg;
-//   canopen::register_backend(reg, {.interface = "virtual"});  // --can-if virtual
+//   canopen::register_backend(reg, {.interface = "virtual",                  // --can-if virtual
+//                                   .simulation = canopen::simulated_drives()});  // sim_bus.hpp
 //   auto sys = reg.create("canopen", cfg);
+//
+// This target does not contain the simulator: the "virtual" interface is a
+// BusSimulation supplied by the caller (rehab::canopen_sim provides the
+// simulated CiA 402 drives), so a production build links no simulated node.
 //
 // Configuration: [canopen] in the device file (HardwareConfig::config):
 //   bus_config = "deploy/canopen/ulrr.toml"  # "" (default): the built-in copy for the model
@@ -22,8 +27,8 @@
 //     enabled), deactivate() disables them, error() quick-stops them,
 //     recover() resets drive faults (and re-configures rebooted nodes);
 //     write() turns the JointCommand into RPDO targets and runs
-//     Master::write (RPDOs, then SYNC). With the virtual bus the simulated
-//     drives are stepped at the end of write().
+//     Master::write (RPDOs, then SYNC). With a BusSimulation its nodes are
+//     stepped at the end of write().
 // Fault mapping: drive fault state -> kDriveFault (detail = EMCY code or
 //   statusword), EMCY -> kDriveEmcy (detail = EMCY code), heartbeat lost or
 //   missing TPDOs -> kDriveHeartbeatLost, node reboot -> kDriveFault
@@ -36,34 +41,36 @@
 #include <thread>
 #include <vector>
 
+#include "device/canopen/bus_simulation.hpp"
 #include "device/canopen/cia402_axis.hpp"
 #include "device/canopen/config.hpp"
 #include "device/canopen/master.hpp"
-#include "device/canopen/sim_drive.hpp"
-#include "device/canopen/virtual_can.hpp"
 #include "device/hardware/system.hpp"
 
 namespace rehab::canopen {
 
 struct BackendOptions {
-  std::string interface;   // "" = from [canopen] / the bus file; "virtual" = simulated drives
+  std::string interface;   // "" = from [canopen] / the bus file; "virtual" = the simulation below
   std::string bus_config;  // "" = from [canopen] / the built-in copy for the model
+  BusSimulationFactory simulation;  // what "virtual" means; unset: "virtual" is refused
 };
 
 Status register_backend(hardware::Registry& reg, BackendOptions opts = {});
 
-// The bus, its master, one axis per joint and (virtual bus) the simulated drives.
+// The bus, its master, one axis per joint and (virtual bus) the simulation.
 class CanopenBus {
  public:
-  // Opens the channel (set-up). `period` must equal the bus file's SYNC period.
-  [[nodiscard]] static Result<std::shared_ptr<CanopenBus>> open(BusConfig cfg, hardware::Duration period);
+  // Opens the channel (set-up). `period` must equal the bus file's SYNC
+  // period. Interface "virtual" needs `simulation`.
+  [[nodiscard]] static Result<std::shared_ptr<CanopenBus>> open(BusConfig cfg, hardware::Duration period,
+                                                                const BusSimulationFactory& simulation = {});
   ~CanopenBus();
 
   // Boot, SDO configuration and NMT start of every node (set-up, blocks).
   // Starts the keep-alive thread: whenever nobody has cycled the bus for
   // 5 ms (between lifecycle calls, e.g. while the service creates its DDS
   // entities before its loop runs), it sends the master's heartbeat, reads
-  // the bus and steps the simulated drives, so that neither side sees the
+  // the bus and steps the simulation, so that neither side sees the
   // other as lost. It never sends SYNC or process data.
   [[nodiscard]] Status bring_up();
   // Cycle path. Each call owns the bus for its duration (an atomic flag
@@ -89,19 +96,17 @@ class CanopenBus {
   [[nodiscard]] const BusConfig& config() const noexcept { return cfg_; }
   [[nodiscard]] Master& master() noexcept { return *master_; }
   [[nodiscard]] std::vector<std::unique_ptr<Cia402Axis>>& axes() noexcept { return axes_; }
-  [[nodiscard]] bool is_virtual() const noexcept { return vbus_ != nullptr; }
-  // Simulated drives (virtual bus only, else null): for tests and demos.
-  [[nodiscard]] SimDriveRack* sim() noexcept { return rack_.get(); }
-  [[nodiscard]] can::VirtualCanBus* virtual_bus() noexcept { return vbus_.get(); }
+  [[nodiscard]] bool is_virtual() const noexcept { return sim_ != nullptr; }
+  // The simulation behind a virtual bus, else null (tests, demos).
+  [[nodiscard]] BusSimulation* simulation() noexcept { return sim_.get(); }
   [[nodiscard]] bool brought_up() const noexcept { return up_; }
 
  private:
   CanopenBus() = default;
   BusConfig cfg_;
-  std::unique_ptr<can::VirtualCanBus> vbus_;
+  std::unique_ptr<BusSimulation> sim_;  // declared before ch_: the channel goes first
   std::unique_ptr<can::CanChannel> ch_;
   std::unique_ptr<Master> master_;
-  std::unique_ptr<SimDriveRack> rack_;
   std::vector<std::unique_ptr<Cia402Axis>> axes_;
   bool up_ = false;
   // Bus ownership: 0 free, 1 cycle (read/write), 2 keep-alive, 3 set-up (Exclusive).
@@ -121,7 +126,7 @@ class CanopenBus {
 // that is outside a drive's range or no assembly of the mechanism.
 [[nodiscard]] Result<hardware::BackendParts> make_canopen_parts(
     BusConfig cfg, hardware::Duration period, std::shared_ptr<CanopenBus>* bus_out = nullptr,
-    hardware::DeviceModel model = hardware::DeviceModel::kUnknown);
+    hardware::DeviceModel model = hardware::DeviceModel::kUnknown, const BusSimulationFactory& simulation = {});
 // Start-up plausibility (set-up): every axis inside its configured range and,
 // for SPINDLE / ULRR, the joint positions an assembly of the mechanism with a
 // defined forward kinematics. The error names the drive and the positions.

@@ -1,6 +1,7 @@
 #include "services/device/device_service.hpp"
 
 #include "device/canopen/canopen_backend.hpp"
+#include "device/canopen/sim_bus.hpp"
 
 #include <time.h>
 
@@ -638,6 +639,7 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   {
     canopen::BackendOptions co;
     co.interface = opt.can_interface;
+    co.simulation = canopen::simulated_drives();  // --can-if virtual
     if (auto r = canopen::register_backend(reg, co); !r) return tl::unexpected(r.error());
   }
   hardware::HardwareConfig hc;

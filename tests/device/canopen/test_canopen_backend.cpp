@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "device/canopen/canopen_backend.hpp"
+#include "device/canopen/sim_bus.hpp"
 #include "device/core/clock.hpp"
 
 using namespace rehab::canopen;
@@ -41,6 +42,7 @@ std::unique_ptr<hw::HardwareSystem> make(hw::DeviceModel model, const std::strin
   hw::Registry reg;
   BackendOptions opts;
   opts.interface = iface;
+  opts.simulation = simulated_drives();
   EXPECT_TRUE(register_backend(reg, opts));
   hw::HardwareConfig cfg;
   cfg.model = model;
@@ -49,6 +51,9 @@ std::unique_ptr<hw::HardwareSystem> make(hw::DeviceModel model, const std::strin
   EXPECT_TRUE(sys) << sys.error().message;
   return sys ? std::move(*sys) : nullptr;
 }
+
+// The simulated drives behind a system built on the virtual bus.
+SimulatedBus& sim_of(hw::HardwareSystem& sys) { return *as_simulated(bus_of(sys)->simulation()); }
 
 }  // namespace
 
@@ -109,7 +114,7 @@ TEST(CanopenBackend, NodeLossIsHeartbeatFaultAndRecovers) {
   sys->command().position_si = sys->joint_state().position_si;
   for (int k = 0; k < 20; ++k) ASSERT_TRUE(loop.cycle());
   CanopenBus* bus = bus_of(*sys);
-  bus->sim()->drive(1).inject(SimFault::node_loss);
+  as_simulated(bus->simulation())->rack().drive(1).inject(SimFault::node_loss);
   auto [f, k] = loop.until_fault(100);
   EXPECT_EQ(f.code, hw::FaultCode::kDriveHeartbeatLost);
   EXPECT_EQ(f.axis, 1u);
@@ -120,7 +125,7 @@ TEST(CanopenBackend, NodeLossIsHeartbeatFaultAndRecovers) {
   EXPECT_EQ(bus->axes()[0]->state(), cia402::State::quick_stop_active);
   // Recover fails while the node is silent, works once it is back (it reboots: re-configured).
   EXPECT_FALSE(sys->recover());
-  bus->sim()->drive(1).restore();
+  as_simulated(bus->simulation())->rack().drive(1).restore();
   for (int n = 0; n < 5; ++n) (void)loop.cycle();
   auto r = sys->recover();
   ASSERT_TRUE(r) << r.error().message;
@@ -137,7 +142,7 @@ TEST(CanopenBackend, OverCurrentIsEmcyFaultAndResets) {
   sys->command().mode = hw::CommandMode::kPosition;
   ASSERT_TRUE(loop.cycle());
   sys->command().position_si = sys->joint_state().position_si;
-  bus_of(*sys)->sim()->drive(2).inject(SimFault::over_current);
+  sim_of(*sys).rack().drive(2).inject(SimFault::over_current);
   auto [f, k] = loop.until_fault(20);
   EXPECT_EQ(f.code, hw::FaultCode::kDriveEmcy);
   EXPECT_EQ(f.detail, 0x2310u);
@@ -165,7 +170,7 @@ TEST(CanopenBackend, RecoverWhileTheFaultCausePersistsFailsClearly) {
   sys->command().mode = hw::CommandMode::kPosition;
   ASSERT_TRUE(loop.cycle());
   sys->command().position_si = sys->joint_state().position_si;
-  SimDrive& lift = bus_of(*sys)->sim()->drive(2);
+  SimDrive& lift = sim_of(*sys).rack().drive(2);
   lift.set_fault_cause_present(true);
   lift.inject(SimFault::over_current);
   auto [f, k] = loop.until_fault(20);
@@ -200,11 +205,11 @@ TEST(CanopenBackend, BusOffIsTyped) {
   sys->command().mode = hw::CommandMode::kPosition;
   ASSERT_TRUE(loop.cycle());
   sys->command().position_si = sys->joint_state().position_si;
-  bus_of(*sys)->virtual_bus()->set_bus_state(rehab::can::BusState::bus_off);
+  sim_of(*sys).bus().set_bus_state(rehab::can::BusState::bus_off);
   auto [f, k] = loop.until_fault(5);
   EXPECT_EQ(f.code, hw::FaultCode::kCanBusOff);
   EXPECT_LE(k, 1);
-  bus_of(*sys)->virtual_bus()->set_bus_state(rehab::can::BusState::error_active);
+  sim_of(*sys).bus().set_bus_state(rehab::can::BusState::error_active);
 }
 
 TEST(CanopenBackend, UnsupportedCommandModeIsAFault) {

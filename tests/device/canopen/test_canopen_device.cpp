@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "device/canopen/canopen_backend.hpp"
+#include "device/canopen/sim_bus.hpp"
 #include "device/canopen/embedded_configs.hpp"
 #include "device/control/controller.hpp"
 #include "device/control/plan.hpp"
@@ -38,7 +39,7 @@ Result<std::unique_ptr<hw::HardwareSystem>> make_system(DeviceModel m, co::BusCo
   hw::HardwareConfig hc;
   hc.model = m;
   hc.period = hw::Duration(kPeriodNs);
-  auto parts = co::make_canopen_parts(std::move(bus), hc.period, nullptr, m);
+  auto parts = co::make_canopen_parts(std::move(bus), hc.period, nullptr, m, co::simulated_drives());
   if (!parts) return tl::unexpected(parts.error());
   return std::make_unique<hw::HardwareSystem>("canopen", std::move(*parts), hc);
 }
@@ -75,7 +76,7 @@ struct CanRig {
     if (sys) sys->shutdown();
   }
   co::CanopenBus& bus() { return *co::bus_of(*sys); }
-  co::SimDrive& drive(std::size_t i) { return bus().sim()->drive(i); }
+  co::SimDrive& drive(std::size_t i) { return co::as_simulated(bus().simulation())->rack().drive(i); }
 
   // One control period, paced in real time (a late cycle is re-based, as the RT loop skips).
   bool step() {
