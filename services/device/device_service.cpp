@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "device/control/plan.hpp"
@@ -229,6 +230,14 @@ struct DeviceService::Impl {
     bool rollback = false;
   };
   std::vector<PendingCal> pending_cal;
+  // Prescriptions handed to the controller, acknowledged on the DDS side
+  // only when the controller's own CommandAck says it took the plan.
+  struct PendingRx {
+    std::uint64_t seq = 0;
+    std::string prescription_id;
+    std::uint32_t version = 0;
+  };
+  std::vector<PendingRx> pending_rx;
   std::string patient_id;
   std::pair<std::string, std::uint32_t> last_rx{"", 0};
   std::uint64_t plan_counter = 0;
@@ -298,39 +307,57 @@ struct DeviceService::Impl {
     (void)w_info->write(i);
   }
 
-  void ack_prescription(const msg::Prescription& p, bool ok, const std::string& reason) {
+  void ack_prescription(const std::string& prescription_id, std::uint32_t version, bool ok, const std::string& reason) {
     msg::PrescriptionAck a;
     a.device_id(opt.id);
-    a.prescription_id(p.prescription_id());
-    a.version(p.version());
+    a.prescription_id(prescription_id);
+    a.version(version);
     a.status(ok ? msg::ACK_ACCEPTED : msg::ACK_REJECTED);
     a.reject_reason(reason.substr(0, 255));
     a.timestamp(stamp(utc_ns(), mono_ns()));
     if (w_ack) (void)w_ack->write(a);
-    log(std::string("prescription ") + p.prescription_id().to_string() + " v" + std::to_string(p.version()) +
-        (ok ? " accepted" : " rejected: " + reason));
+    log("prescription " + prescription_id + " v" + std::to_string(version) + (ok ? " accepted" : " rejected: " + reason));
+  }
+
+  // Hands a prescription (plan, or null for a revocation) to the controller;
+  // the acknowledgement follows from the controller's answer (on_ack). A
+  // request the controller cannot take is rejected here, and its plan freed.
+  void hand_over(const std::pair<std::string, std::uint32_t>& key, const control::Plan* plan) {
+    control::ControlRequest r;
+    r.kind = control::ControlRequest::Kind::kSetPrescription;
+    r.plan = plan;
+    {
+      std::lock_guard<std::mutex> g(mu);
+      r.command_sequence = ++request_seq;
+      pending_rx.push_back({r.command_sequence, key.first, key.second});
+    }
+    if (push(r)) {
+      last_rx = key;
+      return;
+    }
+    {
+      std::lock_guard<std::mutex> g(mu);
+      std::erase_if(pending_rx, [&](const PendingRx& x) { return x.seq == r.command_sequence; });
+      if (plan) {
+        plan_rx.erase(plan->id);
+        plans.erase(plan);
+      }
+    }
+    ack_prescription(key.first, key.second, false, "the device's controller did not take the plan (request queue full)");
   }
 
   void on_prescription(const msg::Prescription& p) {
     if (p.device_id().to_string() != opt.id) return;
     const std::pair<std::string, std::uint32_t> key{p.prescription_id().to_string(), p.version()};
     if (key == last_rx) return;  // re-delivery of the one we have
-    if (!p.active()) {
-      control::ControlRequest r;
-      r.kind = control::ControlRequest::Kind::kSetPrescription;
-      r.plan = nullptr;
-      push(r);
-      last_rx = key;
-      ack_prescription(p, true, "");
-      return;
-    }
+    if (!p.active()) return hand_over(key, nullptr);
     control::PlanRequest rq;
     rq.limits = to_limits(p.limits());
     for (const auto& b : p.blocks()) rq.blocks.push_back(to_block(b));
     auto plan = control::build_plan(rq, ccfg, *planner, ++plan_counter);
     if (!plan) {
       // The previous prescription stays active.
-      ack_prescription(p, false, plan.error().message);
+      ack_prescription(key.first, key.second, false, plan.error().message);
       return;
     }
     const control::Plan* raw = own(std::move(*plan));
@@ -339,12 +366,7 @@ struct DeviceService::Impl {
       plan_rx[raw->id] = key;
       patient_id = p.patient_id().to_string();
     }
-    control::ControlRequest r;
-    r.kind = control::ControlRequest::Kind::kSetPrescription;
-    r.plan = raw;
-    push(r);
-    last_rx = key;
-    ack_prescription(p, true, "");
+    hand_over(key, raw);
   }
 
   void on_command(const msg::ExerciseCommand& c) {
@@ -454,8 +476,16 @@ struct DeviceService::Impl {
   void on_ack(const control::CommandAck& a) {
     PendingCal pc;
     bool is_cal = false;
+    std::optional<PendingRx> rx;
     {
       std::lock_guard<std::mutex> g(mu);
+      for (auto it = pending_rx.begin(); it != pending_rx.end(); ++it) {
+        if (it->seq == a.command_sequence) {
+          rx = *it;
+          pending_rx.erase(it);
+          break;
+        }
+      }
       for (auto it = pending_cal.begin(); it != pending_cal.end(); ++it) {
         if (it->seq == a.command_sequence) {
           pc = *it;
@@ -464,6 +494,11 @@ struct DeviceService::Impl {
           break;
         }
       }
+    }
+    if (rx) {
+      ack_prescription(rx->prescription_id, rx->version, a.accepted,
+                       a.accepted ? "" : "the device's controller refused the plan");
+      return;
     }
     if (is_cal) {
       if (!a.accepted)
