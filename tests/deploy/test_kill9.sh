@@ -68,10 +68,11 @@ start_device() {
   PID[device]=$!
   echo "${PID[device]}" >"$D/device.pid"
 }
-# Diagnosis of a rare failure (docs/session-notes.md, session 8): once in 15
-# runs the device's DDS publisher thread stalled after the clinic's restart
-# and its watchdog stopped the device. When the device says so, its threads'
-# stacks are taken with gdb (it exits 5 s later) into device-stall-stacks.txt.
+# Fast DDS 2.9.1's writer / flow-controller deadlock (docs/deployment.md,
+# known limits) can stall the device's DDS publisher thread after the
+# clinic's restart; its watchdog then stops the device. When the device says
+# so, its threads' stacks are taken with gdb (it exits 5 s later) into
+# device-stall-stacks.txt.
 stall_watch() {
   local taken=0
   while sleep 0.2; do
