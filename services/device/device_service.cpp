@@ -487,8 +487,10 @@ struct DeviceService::Impl {
       if (r_cmd) r_cmd->wait(std::chrono::milliseconds(5));
       if (r_hb)
         r_hb->take([&](const msg::Heartbeat& h, const auto&) {
-          if (h.role().to_string() == "clinic" || h.role().to_string().empty())
-            link.last_heartbeat_ns.store(mono_ns(), std::memory_order_relaxed);
+          // The reader is in partition "clinic" only, which on a secure
+          // domain only the clinic identity may write (roles/clinic.xml.in);
+          // the role field alone proves nothing (any writer can set it).
+          if (h.role().to_string() == "clinic") link.last_heartbeat_ns.store(mono_ns(), std::memory_order_relaxed);
         });
       if (r_cal)
         r_cal->take([&](const msg::CalibrationResult& c, const auto&) {
@@ -704,10 +706,12 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   }
   // Permissions model (docs/deployment.md section 2): everything the device
   // writes and everything addressed to it is in its own partition, in every
-  // profile, so open and secure deployments behave alike. Heartbeats also
-  // come from the clinic-side services (partition "clinic").
+  // profile, so open and secure deployments behave alike. The clinic's
+  // heartbeat is read from partition "clinic" only: the home's display may
+  // write into device/<id>, so a heartbeat from there would let it hide a
+  // lost clinic link.
   const dds::EndpointOptions own{.partitions = {dds::partition::device(opt.id)}};
-  const dds::EndpointOptions heartbeats{.partitions = {dds::partition::device(opt.id), dds::partition::kClinic}};
+  const dds::EndpointOptions heartbeats{.partitions = {dds::partition::kClinic}};
   REHAB_MAKE(w_info, P.writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own));
   REHAB_MAKE(w_state, P.writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own));
   REHAB_MAKE(w_batch, P.writer<msg::DeviceStateBatchPubSubType>(dds::topic::kDeviceStateBatch, "device_state_batch", own));

@@ -68,6 +68,16 @@ refused "the calibration service publishes a prescription" $M/calibrate --pub re
 allowed "the clinic publishes prescriptions and commands" $M/clinic --pub rehab/prescription@device/dev-2 --pub rehab/command@device/dev-2
 refused "the clinic publishes device state" $M/clinic --pub rehab/device_state@device/dev-1
 refused "the discovery identity publishes anything" $M/discovery --pub rehab/heartbeat@clinic
+# The clinic link: only the clinic writes heartbeats, in "clinic"; the device reads them only there.
+allowed "the clinic publishes its heartbeat" $M/clinic --pub rehab/heartbeat@clinic
+allowed "dev-1 reads the clinic's heartbeat" $D1 --sub rehab/heartbeat@clinic
+refused "dev-1 reads heartbeats in its own partition" $D1 --sub rehab/heartbeat@device/dev-1
+refused "dev-1 publishes a heartbeat in clinic" $D1 --pub rehab/heartbeat@clinic
+DISP=$M/display-dev-1
+allowed "the display commands its device" $DISP --pub rehab/command@device/dev-1
+refused "the display publishes a heartbeat in clinic" $DISP --pub rehab/heartbeat@clinic
+refused "the display publishes a heartbeat in its device's partition" $DISP --pub rehab/heartbeat@device/dev-1
+refused "the display commands another device" $DISP --pub rehab/command@device/dev-2
 
 echo "# 3. a device's key in the sample does not cross partitions"
 bg spoof $S --security-dir $D1 --pub rehab/device_state@device/dev-1 --id dev-2 --duration 5

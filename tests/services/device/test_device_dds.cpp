@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <string>
@@ -278,6 +279,123 @@ TEST(DeviceDds, SessionEventsFaultEventsAndRearm) {
   EXPECT_FALSE(state_until([](const msg::DeviceState& s) { return s.mode() == msg::EXERCISE_MODE_PASSIVE_TRAJECTORY; }, 1500ms));
   ASSERT_TRUE(send(msg::COMMAND_REARM));
   EXPECT_TRUE(state_until([](const msg::DeviceState& s) { return s.safety() == msg::SAFETY_OK; }, 5s))
+      << "safety " << static_cast<int>(last.safety());
+
+  kill(pid, SIGTERM);
+  EXPECT_EQ(wait_exit(pid, 10s), 0);
+}
+
+// The clinic link is the clinic's heartbeat in partition "clinic" only. The
+// home's display may write into the device's own partition (on a secure
+// domain too: roles/display.xml.in), so heartbeats from there, even with
+// role "clinic" or no role, must not keep the link up once the clinic's stop.
+TEST(DeviceDds, HeartbeatsFromTheDevicePartitionDoNotKeepTheClinicLinkUp) {
+  rdds::ParticipantOptions po;
+  po.profile = "rehab_local";
+  po.name = "test-device-dds-hb";
+  auto p = rdds::Participant::create(po);
+  ASSERT_TRUE(p) << p.error().message;
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-hb")}};
+  const rdds::EndpointOptions clinic{.partitions = {rdds::partition::kClinic}};
+  auto rx_w = (*p)->writer<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription", own);
+  auto cmd_w = (*p)->writer<msg::ExerciseCommandPubSubType>(rdds::topic::kCommand, "command", own);
+  auto ack_r = (*p)->reader<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack", own);
+  auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", own);
+  auto f_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault", own);
+  auto hb_clinic = (*p)->writer<msg::HeartbeatPubSubType>(rdds::topic::kHeartbeat, "heartbeat", clinic);
+  auto hb_display = (*p)->writer<msg::HeartbeatPubSubType>(rdds::topic::kHeartbeat, "heartbeat", own);
+  ASSERT_TRUE(rx_w && cmd_w && ack_r && st_r && f_r && hb_clinic && hb_display);
+
+  msg::Prescription rx;
+  rx.device_id("dev-hb");
+  rx.prescription_id("rx-hb");
+  rx.version(1);
+  rx.patient_id("patient-hb");
+  rx.active(true);
+  msg::ExerciseBlock b;
+  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
+  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
+  b.adl_task(msg::ADL_PITCHER);
+  b.repetitions(20);
+  rx.blocks().push_back(b);
+  ASSERT_TRUE((*rx_w)->write(rx));
+
+  const pid_t pid = spawn({device_binary(), "--device", "spindle", "--hardware", "sim", "--id", "dev-hb",
+                           "--state-rate-hz", "50", "--duration-s", "40", "--rt", "try"});
+  ASSERT_GT(pid, 0);
+
+  // Heartbeats every 100 ms: the clinic's while `clinic_beats`, the
+  // display's (role "clinic", then no role) all along.
+  std::atomic<bool> clinic_beats{true}, beating{true};
+  std::thread beater([&] {
+    std::uint64_t n = 0;
+    while (beating.load()) {
+      msg::Heartbeat h;
+      h.heartbeat_sequence(++n);
+      if (clinic_beats.load()) {
+        h.participant_id("clinic");
+        h.role("clinic");
+        (void)(*hb_clinic)->write(h);
+      }
+      h.participant_id("display-dev-hb");
+      h.role(n % 2 ? "clinic" : "");
+      (void)(*hb_display)->write(h);
+      std::this_thread::sleep_for(100ms);
+    }
+  });
+  struct Join {
+    std::atomic<bool>& flag;
+    std::thread& t;
+    ~Join() {
+      flag.store(false);
+      if (t.joinable()) t.join();
+    }
+  } join{beating, beater};
+
+  bool acked = false;
+  for (auto end = std::chrono::steady_clock::now() + 10s; !acked && std::chrono::steady_clock::now() < end;) {
+    (*ack_r)->wait(100ms);
+    (*ack_r)->take([&](const msg::PrescriptionAck& a, const auto&) { acked = a.status() == msg::ACK_ACCEPTED; });
+  }
+  ASSERT_TRUE(acked);
+
+  msg::ExerciseCommand c;
+  c.device_id("dev-hb");
+  c.kind(msg::COMMAND_START_SESSION);
+  c.command_sequence(1);
+  c.issuer("test");
+  ASSERT_TRUE((*cmd_w)->write(c));
+  msg::DeviceState last;
+  auto state_until = [&](auto pred, std::chrono::milliseconds timeout) {
+    for (auto end = std::chrono::steady_clock::now() + timeout; std::chrono::steady_clock::now() < end;) {
+      (*st_r)->wait(50ms);
+      bool hit = false;
+      (*st_r)->take([&](const msg::DeviceState& s, const auto&) {
+        last = s;
+        hit = hit || pred(s);
+      });
+      if (hit) return true;
+    }
+    return false;
+  };
+  ASSERT_TRUE(state_until([](const msg::DeviceState& s) { return s.mode() == msg::EXERCISE_MODE_PASSIVE_TRAJECTORY; }, 5s))
+      << "mode " << static_cast<int>(last.mode());
+  auto link_lost = [&](std::chrono::milliseconds timeout) {
+    bool seen = false;
+    for (auto end = std::chrono::steady_clock::now() + timeout; !seen && std::chrono::steady_clock::now() < end;) {
+      (*f_r)->wait(100ms);
+      (*f_r)->take([&](const msg::FaultEvent& f, const auto&) {
+        seen = seen || (f.code() == msg::FAULT_CLINIC_LINK_LOST && f.active());
+      });
+    }
+    return seen;
+  };
+  // Positive control: with the clinic's heartbeat the link holds (deadline 1 s).
+  EXPECT_FALSE(link_lost(2500ms)) << "clinic_link_lost while the clinic's heartbeat was arriving";
+
+  clinic_beats.store(false);
+  EXPECT_TRUE(link_lost(5s)) << "the display's heartbeats kept the clinic link up";
+  EXPECT_TRUE(state_until([](const msg::DeviceState& s) { return s.safety() != msg::SAFETY_OK; }, 3s))
       << "safety " << static_cast<int>(last.safety());
 
   kill(pid, SIGTERM);
