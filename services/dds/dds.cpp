@@ -19,6 +19,8 @@
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/config.h>
 #include <fastrtps/utils/IPLocator.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
 
 #include "services/dds/fastdds_log.hpp"
 
@@ -360,6 +362,45 @@ bool find_utc(const std::string& text, const std::string& tag, std::time_t& out,
   return true;
 }
 
+std::string utc_of(const ASN1_TIME* t) {
+  std::tm tm{};
+  if (t == nullptr || ASN1_TIME_to_tm(t, &tm) != 1) return "?";
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S", &tm);
+  return buf;
+}
+
+// The CRL that rehab-pki appends to the identity CA file: Fast DDS 2.9.1
+// then checks every certificate against it, its own included, and refuses
+// all of them once the CRL is past its nextUpdate.
+std::string diagnose_crl(const SecurityFiles& f) {
+  std::string hints;
+  BIO* in = BIO_new_file(f.identity_ca.c_str(), "r");
+  if (in == nullptr) return hints;
+  STACK_OF(X509_INFO)* infos = PEM_X509_INFO_read_bio(in, nullptr, nullptr, nullptr);
+  BIO_free(in);
+  if (infos == nullptr) return hints;
+  X509* cert = nullptr;
+  if (BIO* c = BIO_new_file(f.certificate.c_str(), "r")) {
+    cert = PEM_read_bio_X509(c, nullptr, nullptr, nullptr);
+    BIO_free(c);
+  }
+  for (int i = 0; i < sk_X509_INFO_num(infos); ++i) {
+    X509_CRL* crl = sk_X509_INFO_value(infos, i)->crl;
+    if (crl == nullptr) continue;
+    const ASN1_TIME* next = X509_CRL_get0_nextUpdate(crl);
+    if (next != nullptr && X509_cmp_current_time(next) <= 0)
+      hints += "; the CRL in " + f.identity_ca + " lapsed at " + utc_of(next) +
+               " UTC (renew it: rehab-pki crl --renew, then copy identity_ca.pem)";
+    X509_REVOKED* revoked = nullptr;
+    if (cert != nullptr && X509_CRL_get0_by_cert(crl, &revoked, cert) == 1)
+      hints += "; this certificate is revoked (CRL in " + f.identity_ca + ")";
+  }
+  X509_free(cert);
+  sk_X509_INFO_pop_free(infos, X509_INFO_free);
+  return hints;
+}
+
 // Why a secure participant may have been refused; Fast DDS logs the detail.
 std::string diagnose_security_failure(const SecurityPlan& plan) {
   std::string hints;
@@ -372,7 +413,9 @@ std::string diagnose_security_failure(const SecurityPlan& plan) {
   const std::time_t now = std::time(nullptr);
   if (find_utc(text, "not_after", na, ra) && na < now) hints += "; the permissions expired at " + ra + " UTC";
   if (find_utc(text, "not_before", nb, rb) && nb > now) hints += "; the permissions are not valid before " + rb + " UTC";
-  return "DDS-Security refused this identity (certificate not issued by the identity CA, permissions or governance "
+  hints += diagnose_crl(plan.files);
+  return "DDS-Security refused this identity (certificate not issued by the identity CA or revoked by its CRL, "
+         "the CRL lapsed, permissions or governance "
          "not signed by the permissions CA or modified after signing, permissions not valid now, or no grant for "
          "the certificate's subject; Fast DDS logs the detail)" +
          hints + ". Files: certificate " + plan.files.certificate + ", permissions " + plan.files.permissions +

@@ -20,7 +20,9 @@ if(REHAB_BUILD_TESTS)
   endforeach()
   add_test(NAME test_deploy_refuse_open COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_refuse_open.sh ${refuse_args})
   add_test(NAME test_deploy_discovery_server COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_discovery_server.sh)
-  foreach(t test_deploy_security test_deploy_refuse_open test_deploy_discovery_server)
+  # Revocation: a revoked device, a lapsed CRL at start and while running.
+  add_test(NAME test_deploy_crl COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_crl.sh)
+  foreach(t test_deploy_security test_deploy_refuse_open test_deploy_discovery_server test_deploy_crl)
     # dds: each in a network namespace of its own, like rehab_test's dds tests.
     set_tests_properties(${t} PROPERTIES LABELS "dds;security" TIMEOUT 90
       FIXTURES_REQUIRED deploy_pki ENVIRONMENT "${deploy_env}")

@@ -2,9 +2,11 @@
 # make_test_pki.sh OUT: the deployment tests' PKI, generated at test time into
 # the build tree with deploy/security/rehab-pki (never committed).
 #   OUT/main     the clinic PKI: clinic recorder calibrate discovery device-dev-1 device-dev-2
+#                display-dev-1
 #                device-dev-3 (permissions expired, certificate valid)
 #                device-dev-4 (permissions not yet valid)
 #                device-dev-5 (certificate expired, permissions valid)
+#                device-dev-6 (revoked: every bundle's identity_ca.pem carries the CRL)
 #   OUT/foreign  another CA pair issuing the same subject names
 #   OUT/bad/tampered-permissions  device-dev-1 whose signed permissions were edited
 #                                 to name device/dev-2 (one byte)
@@ -13,6 +15,11 @@
 #   OUT/bad/forged-permissions    device-dev-1's real key and certificate with
 #                                 clinic-like permissions signed by the foreign
 #                                 permissions CA (a stolen device key plus self-made rights)
+#   OUT/bad/stolen-dev-6          device-dev-6's bundle as issued, before its revocation
+#                                 (what a thief of the home's files holds)
+#   OUT/bad/clinic-before-revocation  the clinic's bundle before dev-6 was revoked (a
+#                                 host that never got the new CRL: the tests' control)
+#   OUT/lapsed   a copy of OUT/main whose CRL is past its nextUpdate
 set -euo pipefail
 out=${1:?usage: make_test_pki.sh OUT}
 here=$(cd "$(dirname "$0")" && pwd)
@@ -28,6 +35,15 @@ for r in clinic recorder calibrate discovery; do "$pki" identity --pki "$m" --ro
 "$pki" identity --pki "$m" --role device --id dev-3 --not-before "now - 10 days" --not-after "now - 1 day" --cert-days 30 >/dev/null
 "$pki" identity --pki "$m" --role device --id dev-4 --not-before "now + 2 days" --not-after "now + 30 days" >/dev/null
 "$pki" identity --pki "$m" --role device --id dev-5 --cert-not-after "now - 1 day" >/dev/null
+"$pki" identity --pki "$m" --role display --id dev-1 >/dev/null
+"$pki" identity --pki "$m" --role device --id dev-6 >/dev/null
+cp -r "$m/identities/device-dev-6" "$out/bad/stolen-dev-6"
+cp -r "$m/identities/clinic" "$out/bad/clinic-before-revocation"
+"$pki" revoke --pki "$m" device-dev-6 >/dev/null
+"$pki" verify --pki "$m" device-dev-6 >/dev/null 2>&1 && { echo "make_test_pki: device-dev-6 still verifies after its revocation" >&2; exit 1; }
+cp -r "$m" "$out/lapsed"
+"$pki" crl --pki "$out/lapsed" --renew --crl-next-update "now - 1 hour" >/dev/null 2>&1 || true
+openssl crl -in "$out/lapsed/ca/identity_ca.crl.pem" -noout -nextupdate >/dev/null
 "$pki" init --pki "$f" --org "RehabLink Clinic" >/dev/null
 "$pki" governance --pki "$f" >/dev/null
 "$pki" identity --pki "$f" --role clinic >/dev/null
