@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "clinic/prescription/json_codec.hpp"
+#include "device/core/file_mode.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/prescription/timefmt.hpp"
 
@@ -456,6 +457,10 @@ Result<std::unique_ptr<SqliteClinicStore>> SqliteClinicStore::open(const std::st
   }
   std::unique_ptr<SqliteClinicStore> st(new SqliteClinicStore());
   st->path_ = path;
+  // Patient data: 0600 when created, whatever the umask; never readable by every user.
+  auto modes = files::prepare_private_database(path);
+  if (!modes) return fail(Errc::kStorage, "clinic database " + path + ": " + modes.error().message);
+  st->restricted_modes_ = std::move(*modes);
   if (sqlite3_open_v2(path.c_str(), &st->db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX,
                       nullptr) != SQLITE_OK) {
     const std::string m = st->db_ ? sqlite3_errmsg(st->db_) : "out of memory";
@@ -512,6 +517,10 @@ Status SqliteClinicStore::migrate(const SqliteClinicOptions& options, bool had_d
     std::error_code ec;
     if (std::filesystem::exists(backup_path_, ec))
       backup_path_ += "." + std::to_string(std::chrono::system_clock::now().time_since_epoch().count());
+    // The backup is a full copy: as private as the database (VACUUM INTO takes an empty file).
+    if (auto made = files::create_private(backup_path_); !made || !*made)
+      return fail(Errc::kStorage, "cannot create the backup " + backup_path_ + " before migrating" +
+                                      (made ? std::string(": it already exists") : ": " + made.error().message));
     Stmt b(db_, "VACUUM INTO ?");
     b.text(1, backup_path_);
     if (auto ok = b.run("cannot back up the database before migrating it to " + backup_path_); !ok) return ok;

@@ -20,6 +20,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "clinic/prescription/store.hpp"
 
@@ -51,6 +52,9 @@ class SqliteClinicStore final : public ClinicStore {
   const std::string& path() const { return path_; }
   // The backup written before migrating, if any.
   const std::string& backup_path() const { return backup_path_; }
+  // Files whose "other" permissions open() removed (one line each; the
+  // database and its -wal/-shm are 0600 when created here).
+  const std::vector<std::string>& restricted_modes() const { return restricted_modes_; }
 
   int schema_version() const override { return schema_version_; }
 
@@ -110,6 +114,7 @@ class SqliteClinicStore final : public ClinicStore {
   sqlite3* db_ = nullptr;
   std::string path_;
   std::string backup_path_;
+  std::vector<std::string> restricted_modes_;
   int schema_version_ = 0;
 };
 

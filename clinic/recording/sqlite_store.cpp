@@ -14,6 +14,9 @@
 #include <map>
 #include <system_error>
 #include <utility>
+#include <vector>
+
+#include "device/core/file_mode.hpp"
 
 namespace rehab::recording {
 
@@ -759,17 +762,75 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
   return {};
 }
 
+namespace {
+
+// "file:" URI of a path (RFC 3986 escapes of what SQLite's URI parser treats specially).
+std::string file_uri(const std::string& path) {
+  std::string u = path.starts_with('/') ? "file://" : "file:";
+  for (const char c : path) {
+    if (c == '%' || c == '?' || c == '#') {
+      char buf[4];
+      std::snprintf(buf, sizeof buf, "%%%02X", static_cast<unsigned char>(c));
+      u += buf;
+    } else {
+      u += c;
+    }
+  }
+  return u;
+}
+
+// How a reader opens the file without writing anything beside it. SQLite
+// in WAL mode creates <db>-wal and <db>-shm for any connection that can
+// (even mode=ro), and cannot read without them in a read-only directory.
+// A running writer keeps both: share them (mode=ro). Without them no writer
+// holds the file and it contains every commit: read it as immutable (no
+// locks, no -shm); a writer starting meanwhile can make this read fail,
+// never damage the file. A non-empty -wal without its -shm holds commits
+// that only a writer can recover.
+Result<std::string> read_only_uri(const std::string& path) {
+  std::error_code ec;
+  const std::string wal = path + "-wal";
+  const bool has_wal = std::filesystem::exists(wal, ec);
+  const bool has_shm = std::filesystem::exists(path + "-shm", ec);
+  if (has_wal && has_shm) return file_uri(path) + "?mode=ro";
+  if (has_wal && std::filesystem::file_size(wal, ec) > 0 && !ec)
+    return error(path + ": " + wal + " holds transactions but " + path +
+                 "-shm is missing (a writer stopped uncleanly); open it once with rehab-recorder to recover them, "
+                 "then read it again");
+  return file_uri(path) + "?immutable=1";
+}
+
+}  // namespace
+
 Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, const SqliteOptions& o) {
   std::error_code ec;
   const bool exists = std::filesystem::exists(path, ec);
   if (ec) return error(ec, path + ": " + ec.message());
   if (!exists && (o.read_only || !o.create_if_missing)) return error(path + ": no database at this path");
+  std::vector<std::string> restricted;
+  // A reader opens a URI that creates nothing (read_only_uri); a writer a plain path.
+  std::string target = path;
+  int uri_flag = 0;
   if (exists) {
     if (std::filesystem::is_directory(path, ec)) return error(path + ": is a directory, not a database file");
     if (auto st = check_header(path); !st) return tl::unexpected(st.error());
+    if (o.read_only) {
+      auto uri = read_only_uri(path);
+      if (!uri) return tl::unexpected(uri.error());
+      target = *uri;
+      uri_flag = SQLITE_OPEN_URI;
+    }
+  }
+  if (!o.read_only) {
+    // Patient data: 0600 when created, whatever the umask; never readable by every user.
+    auto modes = files::prepare_private_database(path);
+    if (!modes) return tl::unexpected(modes.error());
+    restricted = std::move(*modes);
+  }
+  if (exists) {
     // Step 2: read-only inspection. Nothing is migrated before it passes.
     sqlite3* ro = nullptr;
-    const int rc = sqlite3_open_v2(path.c_str(), &ro, SQLITE_OPEN_READONLY, nullptr);
+    const int rc = sqlite3_open_v2(target.c_str(), &ro, SQLITE_OPEN_READONLY | uri_flag, nullptr);
     if (rc != SQLITE_OK) {
       std::string m = sqlite_message(ro);
       close_db(ro);
@@ -786,7 +847,7 @@ Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, 
 
   const int flags = o.read_only ? SQLITE_OPEN_READONLY : (SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
   sqlite3* db = nullptr;
-  if (sqlite3_open_v2(path.c_str(), &db, flags | SQLITE_OPEN_NOMUTEX, nullptr) != SQLITE_OK) {
+  if (sqlite3_open_v2(target.c_str(), &db, flags | uri_flag | SQLITE_OPEN_NOMUTEX, nullptr) != SQLITE_OK) {
     std::string m = sqlite_message(db);
     close_db(db);
     return error(path + ": cannot open (" + m + ")");
@@ -841,7 +902,9 @@ Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, 
       version = m + 1;
     }
   }
-  return std::unique_ptr<SqliteStore>(new SqliteStore(path, db, version));
+  std::unique_ptr<SqliteStore> store(new SqliteStore(path, db, version));
+  store->restricted_modes_ = std::move(restricted);
+  return store;
 }
 
 SqliteStore::SqliteStore(std::string path, sqlite3* db, int schema_version)

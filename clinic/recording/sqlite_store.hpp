@@ -15,6 +15,7 @@
 // foreign_keys=ON, busy_timeout so the writer and readers can share the file.
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "clinic/recording/store.hpp"
 
@@ -65,11 +66,15 @@ class SqliteStore final : public SessionStore {
 
   int schema_version() const noexcept { return schema_version_; }
   const std::string& path() const noexcept { return path_; }
+  // Files whose "other" permissions open() removed (writers only; one line
+  // each; the database and its -wal/-shm are 0600 when created here).
+  const std::vector<std::string>& restricted_modes() const noexcept { return restricted_modes_; }
 
  private:
   struct Impl;
   SqliteStore(std::string path, sqlite3* db, int schema_version);
   std::string path_;
+  std::vector<std::string> restricted_modes_;
   std::unique_ptr<Impl> impl_;
   int schema_version_ = 0;
 };

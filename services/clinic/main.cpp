@@ -26,6 +26,7 @@
 #include "clinic/pgsql/uri.hpp"
 #include "clinic/prescription/pg_store.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
+#include "device/core/file_mode.hpp"
 #include "services/clinic/api.hpp"
 #include "services/clinic/core.hpp"
 #include "services/clinic/dds_link.hpp"
@@ -121,6 +122,7 @@ void load_config(const std::string& path, Config& c) {
 std::string read_secret_file(const std::string& path) {
   std::ifstream f(path);
   if (!f) die(2, "cannot read " + path);
+  if (const auto w = files::readable_by_others(path); !w.empty()) std::fprintf(stderr, "rehab-clinic: warning: %s\n", w.c_str());
   std::string s;
   std::getline(f, s);
   return s;
@@ -208,6 +210,7 @@ int main(int argc, char** argv) {
     if (!(*store)->backup_path().empty())
       std::fprintf(stderr, "rehab-clinic: migrated %s to schema version %d (backup: %s)\n", c.db.c_str(),
                    (*store)->schema_version(), (*store)->backup_path().c_str());
+    for (const auto& m : (*store)->restricted_modes()) std::fprintf(stderr, "rehab-clinic: %s\n", m.c_str());
     clinic_store = std::move(*store);
   }
   CoreOptions co;

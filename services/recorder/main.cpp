@@ -179,6 +179,7 @@ int main(int argc, char** argv) {
     }
     auto s = recording::SqliteStore::open(db);
     if (!s) return tl::unexpected(s.error());
+    for (const auto& m : (*s)->restricted_modes()) std::cerr << "rehab-recorder: " << m << "\n";
     return std::unique_ptr<recording::SessionStore>(std::move(*s));
   };
   const std::string db_shown = use_pg ? rehab::pgsql::redact_uri(db) : db;

@@ -10,7 +10,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <sqlite3.h>
+#include <sys/stat.h>
 
+#include "tests/support/file_modes.hpp"
 #include "tests/support/temp_dir.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
@@ -221,6 +223,53 @@ TEST(SqliteStoreMigrations, StepwiseMigrationThroughTheRealCode) {
   auto s = SqliteClinicStore::open(path);
   ASSERT_TRUE(s);
   EXPECT_EQ((*s)->schema_version(), 3);
+  EXPECT_EQ((*s)->therapist("bob")->name, "Bob");
+}
+
+// Patient data and password hashes are private whatever the umask (a
+// clinic started from a shell has 022, here 0 to be sure): the database,
+// its -wal and -shm, and the backup written before a migration are 0600.
+TEST(SqliteStoreModes, DatabaseWalShmAndBackupAre0600UnderAPermissiveUmask) {
+  using rehab::testing::mode_of;
+  TempDir d;
+  const std::string path = d.file("clinic.db");
+  rehab::testing::ScopedUmask mask(0);
+  {
+    SqliteClinicOptions o;
+    o.migrate_to = 1;
+    auto s = SqliteClinicStore::open(path, o);
+    ASSERT_TRUE(s) << s.error().message;
+    ASSERT_TRUE((*s)->add_therapist({"bob", "Bob", Role::kTherapist, "$h"}, ctx("local:root")));
+    EXPECT_EQ(mode_of(path), 0600);
+    EXPECT_EQ(mode_of(path + "-wal"), 0600);
+    EXPECT_EQ(mode_of(path + "-shm"), 0600);
+    EXPECT_TRUE((*s)->restricted_modes().empty());
+  }
+  auto s = SqliteClinicStore::open(path);  // migrates, with a backup first
+  ASSERT_TRUE(s) << s.error().message;
+  ASSERT_FALSE((*s)->backup_path().empty());
+  EXPECT_EQ(mode_of((*s)->backup_path()), 0600);
+  EXPECT_EQ((*s)->therapist("bob")->name, "Bob");
+}
+
+// A database an earlier run left readable by every user loses the "other"
+// bits on open (group bits stay: a site may grant a group on purpose), with
+// a line saying so; its data is untouched.
+TEST(SqliteStoreModes, ExistingWorldReadableDatabaseLosesOtherPermissions) {
+  using rehab::testing::mode_of;
+  TempDir d;
+  const std::string path = d.file("clinic.db");
+  {
+    auto s = SqliteClinicStore::open(path);
+    ASSERT_TRUE(s);
+    ASSERT_TRUE((*s)->add_therapist({"bob", "Bob", Role::kTherapist, "$h"}, ctx("local:root")));
+  }
+  ASSERT_EQ(::chmod(path.c_str(), 0644), 0);
+  auto s = SqliteClinicStore::open(path);
+  ASSERT_TRUE(s) << s.error().message;
+  EXPECT_EQ(mode_of(path), 0640);
+  ASSERT_EQ((*s)->restricted_modes().size(), 1u);
+  EXPECT_THAT((*s)->restricted_modes()[0], HasSubstr("0644"));
   EXPECT_EQ((*s)->therapist("bob")->name, "Bob");
 }
 

@@ -3,10 +3,12 @@
 // schema and WAL, careful opening of what is already on disk.
 #include <gtest/gtest.h>
 #include <sqlite3.h>
+#include <sys/stat.h>
 
 #include <cmath>
 
 #include "clinic/recording/sqlite_store.hpp"
+#include "tests/support/file_modes.hpp"
 #include "tests/clinic/recording/store_conformance.hpp"
 #include "test_util.hpp"
 
@@ -161,4 +163,42 @@ TEST(SqliteStore, DefaultSitePathFollowsEnvironment) {
   EXPECT_EQ(default_site_database(), "/srv/rehab/site.db");
   ::unsetenv("REHAB_DATA_DIR");
   EXPECT_EQ(default_site_database(), "/var/lib/rehablink/site.db");
+}
+
+// Patient data is private whatever the umask (a recorder started from a
+// shell has 022, here 0 to be sure): the database and the -wal and -shm
+// SQLite creates beside it are 0600.
+TEST(SqliteStoreModes, NewDatabaseAndItsWalAndShmAre0600UnderAPermissiveUmask) {
+  using rehab::testing::mode_of;
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  rehab::testing::ScopedUmask mask(0);
+  auto store = open_store(path);
+  WriteBatch w;
+  SessionRecord r;
+  r.key = {"dev-1", "S1"};
+  r.started_utc_ns = kT0;
+  w.sessions.push_back(r);
+  ASSERT_TRUE(store->write(w));
+  EXPECT_EQ(mode_of(path), 0600);
+  EXPECT_EQ(mode_of(path + "-wal"), 0600);
+  EXPECT_EQ(mode_of(path + "-shm"), 0600);
+  EXPECT_TRUE(store->restricted_modes().empty());
+}
+
+// A database some earlier run left readable by every user loses the
+// "other" bits (group bits stay: a site may grant a group) when a writer
+// opens it; a reader changes nothing.
+TEST(SqliteStoreModes, ExistingWorldReadableDatabaseIsRestrictedByWritersOnly) {
+  using rehab::testing::mode_of;
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  { open_store(path); }
+  ASSERT_EQ(::chmod(path.c_str(), 0664), 0);
+  { open_store(path, /*read_only=*/true); }
+  EXPECT_EQ(mode_of(path), 0664);
+  auto store = open_store(path);
+  EXPECT_EQ(mode_of(path), 0660);
+  ASSERT_EQ(store->restricted_modes().size(), 1u);
+  EXPECT_NE(store->restricted_modes()[0].find("0664"), std::string::npos) << store->restricted_modes()[0];
 }

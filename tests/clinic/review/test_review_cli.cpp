@@ -1,10 +1,14 @@
 // rehab-review executable: commands, --json, --help, exit codes, error paths.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
+#include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -173,4 +177,72 @@ TEST_F(Cli, CorruptOrForeignDatabaseFileIsRefusedAndUntouched) {
   }
   expect_one_line_error(run("sessions --db " + quote(bad), dir_), 3, "corrupt");
   EXPECT_EQ(read_all(bad), bytes);
+}
+
+namespace {
+
+std::vector<std::string> listing(const std::filesystem::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+}  // namespace
+
+// rehab-review is read-only: a 0444 database in a 0555 directory (an
+// archive, a read-only mount) is read, and nothing is created beside it
+// (SQLite in WAL mode otherwise makes site.db-wal and site.db-shm, or
+// fails where it cannot). Root ignores the modes, so as root the same runs
+// again as an unprivileged user, for whom the directory is really read-only.
+TEST_F(Cli, ReadOnlyDatabaseInReadOnlyDirectoryIsReadAndNothingIsCreated) {
+  namespace fs = std::filesystem;
+  std::vector<std::string> users = {""};
+  if (::geteuid() == 0) users.push_back("setpriv --reuid=65534 --regid=65534 --clear-groups ");
+  int k = 0;
+  for (const auto& as : users) {
+    SCOPED_TRACE(as.empty() ? "as this user" : "as uid 65534");
+    // A directory of its own per user: what one run left must not help the next.
+    const fs::path ro = dir_.path() / ("archive-" + std::to_string(k++));
+    fs::create_directory(ro);
+    fs::copy_file(db_, ro / "site.db");
+    fs::permissions(ro / "site.db", fs::perms::owner_read | fs::perms::group_read | fs::perms::others_read);
+    fs::permissions(ro, fs::perms::owner_read | fs::perms::owner_exec | fs::perms::group_read |
+                            fs::perms::group_exec | fs::perms::others_read | fs::perms::others_exec);
+    const std::string before = read_all((ro / "site.db").string());
+    const std::string cmd = as + tool() + " sessions --json --db " + quote((ro / "site.db").string()) + " 2>" +
+                            quote(dir_.file("stderr.txt"));
+    FILE* p = popen(cmd.c_str(), "r");
+    ASSERT_NE(p, nullptr);
+    std::string out;
+    std::array<char, 4096> buf{};
+    std::size_t n;
+    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+    const int status = pclose(p);
+    ASSERT_TRUE(WIFEXITED(status));
+    EXPECT_EQ(WEXITSTATUS(status), 0) << read_all(dir_.file("stderr.txt"));
+    auto j = json::parse(out, nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << out;
+    EXPECT_FALSE(j.empty()) << out;
+    EXPECT_EQ(listing(ro), std::vector<std::string>{"site.db"});
+    EXPECT_EQ(read_all((ro / "site.db").string()), before);
+    fs::permissions(ro, fs::perms::owner_all, fs::perm_options::add);  // so that TempDir can remove it
+  }
+}
+
+// While the recorder holds the database (its -wal and -shm exist), review
+// shares them and still creates nothing else.
+TEST_F(Cli, ReviewBesideARunningWriterCreatesNothing) {
+  namespace fs = std::filesystem;
+  const fs::path live = dir_.path() / "live";
+  fs::create_directory(live);
+  fs::copy_file(db_, live / "site.db");
+  auto writer = rehab::recording::SqliteStore::open((live / "site.db").string());
+  ASSERT_TRUE(writer) << writer.error().message;
+  auto names = listing(live);
+  ASSERT_EQ(names, (std::vector<std::string>{"site.db", "site.db-shm", "site.db-wal"}));
+  auto r = run("sessions --json --db " + quote((live / "site.db").string()), dir_);
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_FALSE(json::parse(r.out, nullptr, false).empty());
+  EXPECT_EQ(listing(live), names);
 }

@@ -1,1 +1,2 @@
 rehab_test(test_core SOURCES test_spsc_queue.cpp LIBS rehab::core)
+rehab_test(test_file_mode SOURCES test_file_mode.cpp LIBS rehab::core LABELS unit TIMEOUT 30)
