@@ -202,3 +202,33 @@ TEST(SqliteStoreModes, ExistingWorldReadableDatabaseIsRestrictedByWritersOnly) {
   ASSERT_EQ(store->restricted_modes().size(), 1u);
   EXPECT_NE(store->restricted_modes()[0].find("0664"), std::string::npos) << store->restricted_modes()[0];
 }
+
+// A copy taken with its -wal but without its -shm holds commits only a
+// writer can recover: a reader says so and creates nothing; after a writer
+// opened it once, the reader sees every commit.
+TEST(SqliteStoreModes, ReaderRefusesAnOrphanWalAndCreatesNothing) {
+  TempDir dir;
+  const auto live = dir.file("site.db");
+  const auto copy = dir.file("copy.db");
+  auto writer = open_store(live);
+  WriteBatch w;
+  SessionRecord r;
+  r.key = {"dev-1", "S1"};
+  r.started_utc_ns = kT0;
+  w.sessions.push_back(r);
+  ASSERT_TRUE(writer->write(w));
+  std::filesystem::copy_file(live, copy);
+  std::filesystem::copy_file(live + "-wal", copy + "-wal");
+  ASSERT_GT(std::filesystem::file_size(copy + "-wal"), 0u);
+  SqliteOptions ro;
+  ro.read_only = true;
+  auto refused = SqliteStore::open(copy, ro);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message.find("-shm is missing"), std::string::npos) << refused.error().message;
+  EXPECT_FALSE(std::filesystem::exists(copy + "-shm"));
+  { open_store(copy); }  // the writer recovers and checkpoints the -wal
+  auto reader = SqliteStore::open(copy, ro);
+  ASSERT_TRUE(reader) << reader.error().message;
+  auto s = (*reader)->session({"dev-1", "S1"});
+  ASSERT_TRUE(s && s->has_value());
+}
