@@ -1,6 +1,5 @@
 # rehab-clinic: the clinic-side prescription manager (DDS + HTTP API + web console).
 find_package(tomlplusplus REQUIRED)
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 # rehab::clinic_core: login, validation, delivery logic and the HTTP-agnostic
 # JSON API (also used in-process by rehab-console --db).
@@ -34,8 +33,9 @@ add_custom_command(
 rehab_library(clinic_http
   SOURCES http_server.cpp ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp
   PUBLIC rehab::clinic_core
-  PRIVATE PkgConfig::HTTPLIB)
+  PRIVATE rehab::http_server rehab::http_boundary)
 
 rehab_executable(rehab-clinic
   SOURCES main.cpp
-  LIBS rehab::clinic_http rehab::clinic_dds rehab::prescription_pg CLI11::CLI11 tomlplusplus::tomlplusplus)
+  LIBS rehab::clinic_http rehab::clinic_dds rehab::prescription_pg rehab::http_boundary CLI11::CLI11
+       tomlplusplus::tomlplusplus)

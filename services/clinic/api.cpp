@@ -287,18 +287,18 @@ HttpResponse ApiRouter::route(const HttpRequest& req) {
   const bool has_body = m == "POST" || m == "PUT" || m == "PATCH";
   json body = json::object();
   if (has_body) {
-    if (req.body.size() > kMaxRequestBytes) {
-      HttpResponse r = error_response(Errc::kInvalid, "request body larger than " + std::to_string(kMaxRequestBytes) +
-                                                          " bytes");
-      r.status = 413;
-      return r;
-    }
+    if (req.body.size() > kMaxRequestBytes)
+      return error_response(413, "payload_too_large",
+                            "request body larger than " + std::to_string(kMaxRequestBytes) + " bytes");
+    // JSON only, and said so: a form or multipart body (a cross-site page
+    // can send those without asking) is refused even when it parses as
+    // nothing at all; a body-less request may name no type.
+    if ((!req.body.empty() || !req.content_type.empty()) && !http::is_json_media_type(req.content_type))
+      return error_response(415, "unsupported_media_type",
+                            "the request body must be JSON (Content-Type: application/json or application/json; "
+                            "charset=utf-8), got " +
+                                (req.content_type.empty() ? std::string("none") : "\"" + req.content_type + "\""));
     if (!req.body.empty()) {
-      if (req.content_type.rfind("application/json", 0) != 0) {
-        HttpResponse r = error_response(Errc::kInvalid, "the request body must be JSON (Content-Type: application/json)");
-        r.status = 415;
-        return r;
-      }
       body = json::parse(req.body, nullptr, false);
       if (body.is_discarded()) return bad_request("the request body is not valid JSON");
       if (!body.is_object()) return bad_request("the request body must be a JSON object");

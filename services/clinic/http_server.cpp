@@ -3,12 +3,15 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <thread>
 
 #include <httplib.h>
 
 #include "clinic/web/assets.hpp"
+#include "services/http/boundary.hpp"
+#include "services/http/bounded_server.hpp"
 
 namespace rehab::clinic {
 
@@ -70,7 +73,9 @@ bool is_loopback(const std::string& host) {
 }
 
 struct HttpServer::Impl {
-  httplib::Server server;
+  explicit Impl(const http::ServerLimits& limits) : server(limits) {}
+  http::BoundedServer server;
+  std::optional<http::HostAllowList> hosts;  // set once the port is bound, before the first request
   std::thread thread;
 };
 
@@ -80,24 +85,45 @@ Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const H
     return error("refusing to listen on " + o.host +
                  ": the API is plain HTTP; bind to 127.0.0.1 (the default) behind a TLS proxy, or pass "
                  "--allow-remote if this network is trusted");
-  if (o.threads < 1 || o.threads > 64) return error("HTTP threads must lie in 1..64");
+  if (o.threads < 1 || o.threads > 1024) return error("HTTP connections (threads) must lie in 1..1024");
+  for (const auto& h : o.allowed_hosts)
+    if (auto why = http::check_host_name(h); !why.empty()) return error("allowed host " + why);
   std::string web_dir;
   if (!o.web_dir.empty()) {
     std::error_code ec;
     if (!std::filesystem::is_regular_file(std::filesystem::path(o.web_dir) / "index.html", ec))
       return error("web directory " + o.web_dir + " has no index.html");
     web_dir = std::filesystem::canonical(o.web_dir, ec).string();
+    if (ec) return error("web directory " + o.web_dir + ": " + ec.message());
   }
+  http::ServerLimits limits;
+  limits.max_connections = static_cast<std::size_t>(o.threads);
+  limits.max_request_bytes = kMaxRequestBytes + 64 * 1024;  // the body and a generous head
   std::unique_ptr<HttpServer> s(new HttpServer());
-  s->impl_ = std::make_unique<Impl>();
-  httplib::Server& svr = s->impl_->server;
-  const int threads = o.threads;
-  svr.new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<std::size_t>(threads)); };
+  s->impl_ = std::make_unique<Impl>(limits);
+  Impl& impl = *s->impl_;
+  http::BoundedServer& svr = impl.server;
   svr.set_payload_max_length(kMaxRequestBytes + 1);
-  svr.set_read_timeout(10, 0);
-  svr.set_write_timeout(10, 0);
-  svr.set_keep_alive_max_count(100);
+  {
+    const HttpResponse busy = error_response(503, "unavailable", "the server is busy (too many connections): try again");
+    svr.set_busy_response(busy.content_type, busy.body);
+  }
 
+  // Every request, page or API: a Host of ours (DNS rebinding), else 421.
+  svr.set_pre_routing_handler([&impl](const httplib::Request& req, httplib::Response& res) {
+    if (!req.has_header("Host")) {
+      set_error(res, 400, "the request has no Host header");
+      return httplib::Server::HandlerResponse::Handled;
+    }
+    const std::string host = req.get_header_value("Host");
+    if (!impl.hosts || !impl.hosts->allows(host)) {
+      // The allowed names are not told: the page asking may be the attacker's.
+      set_error(res, 421,
+                "this server does not answer for Host \"" + host + "\" (the names it answers are set with --allowed-host)");
+      return httplib::Server::HandlerResponse::Handled;
+    }
+    return httplib::Server::HandlerResponse::Unhandled;
+  });
   auto api = [&router](const httplib::Request& req, httplib::Response& res) {
     HttpRequest r;
     r.method = req.method;
@@ -116,28 +142,29 @@ Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const H
   };
   auto page = [web_dir](const httplib::Request& req, httplib::Response& res) {
     common_headers(res);
-    std::string path = req.path == "/" ? "/index.html" : req.path;
-    if (path.find("..") != std::string::npos || path.find('\\') != std::string::npos) path = "/nothing";
     if (!web_dir.empty()) {
-      const std::filesystem::path file = std::filesystem::path(web_dir) / path.substr(1);
-      std::ifstream in(file, std::ios::binary);
-      if (in && std::filesystem::is_regular_file(file)) {
-        std::stringstream ss;
-        ss << in.rdbuf();
-        res.set_header("Content-Security-Policy", kCsp);
-        res.set_header("Cache-Control", "no-cache");
-        res.set_content(ss.str(), content_type_of(path));
+      const http::StaticFile f = http::resolve_static_file(web_dir, req.target, req.path);
+      if (f.status == 200) {
+        std::ifstream in(f.file, std::ios::binary);
+        if (in.is_open()) {
+          std::stringstream ss;
+          ss << in.rdbuf();
+          res.set_header("Content-Security-Policy", kCsp);
+          res.set_header("Cache-Control", "no-cache");
+          res.set_content(ss.str(), content_type_of(f.file.string()));
+          return;
+        }
+      } else if (f.status == 400) {
+        set_error(res, 400, "refused page path: " + f.reason);
         return;
       }
-    } else if (const auto* a = clinic_web::find_asset(path)) {
+    } else if (const auto* a = clinic_web::find_asset(req.path == "/" ? "/index.html" : req.path)) {
       res.set_header("Content-Security-Policy", kCsp);
       res.set_header("Cache-Control", "no-cache");
       res.set_content(std::string(a->data), std::string(a->content_type));
       return;
     }
-    const HttpResponse nf = error_response(rx::Errc::kNotFound, "no such page: " + req.path);
-    res.status = 404;
-    res.set_content(nf.body, nf.content_type);
+    set_error(res, 404, "no such page: " + req.path);
   };
   svr.Get(R"(/api/.*)", api);
   svr.Post(R"(/api/.*)", api);
@@ -162,21 +189,22 @@ Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const H
     set_error(res, status, message);
   });
 
-  if (o.port == 0) {
-    s->port_ = svr.bind_to_any_port(o.host);
-    if (s->port_ <= 0) return error("cannot listen on " + o.host + " (any port)");
-  } else {
-    if (!svr.bind_to_port(o.host, o.port))
-      return error("cannot listen on " + o.host + ":" + std::to_string(o.port) + " (in use, or no permission)");
-    s->port_ = o.port;
-  }
+  s->port_ = svr.bind(o.host, o.port);
+  if (s->port_ <= 0)
+    return error("cannot listen on " + o.host + ":" + (o.port == 0 ? std::string("(any port)") : std::to_string(o.port)) +
+                 " (in use, or no permission)");
   s->host_ = o.host;
+  impl.hosts.emplace(o.host, s->port_, o.allowed_hosts);
   s->impl_->thread = std::thread([&svr] { svr.listen_after_bind(); });
   // stop() is a no-op until the listen loop runs: wait for it, so that a
   // stop request right after start (a signal during start-up) cannot be lost.
   for (int i = 0; i < 500 && !svr.is_running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   if (!svr.is_running()) return error("the HTTP server did not start listening on " + o.host + ":" + std::to_string(s->port_));
   return s;
+}
+
+std::string HttpServer::allowed_hosts() const {
+  return impl_ && impl_->hosts ? impl_->hosts->describe() : std::string();
 }
 
 HttpServer::~HttpServer() {

@@ -9,10 +9,17 @@
 // explicitly (allow_remote), since the API is plain HTTP: put a TLS reverse
 // proxy in front of it for remote use.
 //
-// Thread safety: start() and the destructor from one thread; requests are
-// served by a pool of `threads` threads.
+// Hostile input: a request whose Host is not allowed is answered 421 (DNS
+// rebinding), one without Host 400; page paths stay inside web_dir
+// (resolve_static_file); connections are bounded (http::BoundedServer:
+// 5 s idle, 3 s without a byte, 10 s for a whole request, `threads`
+// connections at once, more answered 503); every error body is JSON.
+//
+// Thread safety: start() and the destructor from one thread; each
+// connection is served by a thread of its own (at most `threads`).
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "services/clinic/api.hpp"
 
@@ -23,7 +30,10 @@ struct HttpServerOptions {
   int port = 8470;  // 0: any free port (tests)
   bool allow_remote = false;
   std::string web_dir;  // empty: the embedded page
-  int threads = 4;
+  // Host header values answered besides the listen address (and the loopback
+  // names when it is loopback or a wildcard): "name" (any port) or "name:port".
+  std::vector<std::string> allowed_hosts;
+  int threads = 64;  // connections served at once, one thread each (1..1024)
 };
 
 class HttpServer {
@@ -34,6 +44,8 @@ class HttpServer {
   HttpServer& operator=(const HttpServer&) = delete;
   int port() const { return port_; }
   const std::string& host() const { return host_; }
+  // The Host header values answered, e.g. "127.0.0.1:8470, localhost:8470, ...".
+  std::string allowed_hosts() const;
 
  private:
   struct Impl;

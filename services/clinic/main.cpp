@@ -1,7 +1,7 @@
 // rehab-clinic: the clinic-side prescription manager.
 //
 //   rehab-clinic [--config FILE] [--db PATH] [--host H] [--port N] [--web-dir DIR]
-//                [--dds on|off] [--dds-domain N] [--dds-profile NAME] ...
+//                [--allowed-host NAME]... [--dds on|off] [--dds-domain N] [--dds-profile NAME] ...
 //
 // Serves the HTTP JSON API and the web console (127.0.0.1:8470 by default),
 // publishes active prescriptions over DDS and follows acknowledgements,
@@ -19,6 +19,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <toml++/toml.h>
@@ -30,6 +31,7 @@
 #include "services/clinic/core.hpp"
 #include "services/clinic/dds_link.hpp"
 #include "services/clinic/http_server.hpp"
+#include "services/http/boundary.hpp"
 
 namespace {
 
@@ -42,7 +44,8 @@ struct Config {
   int port = 8470;
   bool allow_remote = false;
   std::string web_dir;
-  int http_threads = 4;
+  std::vector<std::string> allowed_hosts;
+  int http_threads = 64;
   bool dds = true;
   int dds_domain = 0;
   std::string dds_profile = "rehab_local";
@@ -89,7 +92,7 @@ void load_config(const std::string& path, Config& c) {
   };
   const std::map<std::string, std::set<std::string>> known = {
       {"database", {"path"}},
-      {"http", {"host", "port", "allow_remote", "web_dir", "threads"}},
+      {"http", {"host", "port", "allow_remote", "web_dir", "threads", "allowed_hosts"}},
       {"dds", {"enabled", "domain", "profile", "profiles_file", "participant_id", "heartbeat_ms"}},
       {"sessions", {"idle_minutes", "lifetime_hours"}},
       {"security", {"password_cost"}}};
@@ -106,7 +109,15 @@ void load_config(const std::string& path, Config& c) {
   integer(t["http"]["port"], "http.port", c.port, 0, 65535);
   boolean(t["http"]["allow_remote"], "http.allow_remote", c.allow_remote);
   str(t["http"]["web_dir"], "http.web_dir", c.web_dir);
-  integer(t["http"]["threads"], "http.threads", c.http_threads, 1, 64);
+  integer(t["http"]["threads"], "http.threads", c.http_threads, 1, 1024);
+  if (auto n = t["http"]["allowed_hosts"]; n) {
+    const toml::array* a = n.as_array();
+    if (a == nullptr) bad("http.allowed_hosts", "must be an array of strings");
+    for (const auto& e : *a) {
+      if (!e.is_string()) bad("http.allowed_hosts", "must be an array of strings");
+      c.allowed_hosts.push_back(*e.value<std::string>());
+    }
+  }
   boolean(t["dds"]["enabled"], "dds.enabled", c.dds);
   integer(t["dds"]["domain"], "dds.domain", c.dds_domain, 0, 232);
   str(t["dds"]["profile"], "dds.profile", c.dds_profile);
@@ -149,7 +160,15 @@ int main(int argc, char** argv) {
   app2.add_option("--port", c.port, "HTTP port (0: any free port)")->check(CLI::Range(0, 65535))->capture_default_str();
   app2.add_flag("--allow-remote", c.allow_remote, "allow a non-loopback listen address (plain HTTP!)");
   app2.add_option("--web-dir", c.web_dir, "serve the web console from this directory instead of the embedded copy");
-  app2.add_option("--http-threads", c.http_threads, "HTTP worker threads")->check(CLI::Range(1, 64))->capture_default_str();
+  app2.add_option("--http-threads", c.http_threads,
+                  "HTTP connections served at once, one thread each (more are answered 503)")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  std::vector<std::string> allowed_hosts_cli;
+  app2.add_option("--allowed-host", allowed_hosts_cli,
+                  "a Host header value to answer besides the listen address (and localhost/127.0.0.1/[::1] when "
+                  "it is loopback): NAME (any port, e.g. behind a TLS proxy) or NAME:PORT; repeatable. Other "
+                  "Host values are answered 421 (DNS rebinding)");
   std::string dds_flag = c.dds ? "on" : "off";
   app2.add_option("--dds", dds_flag, "DDS link on or off (off: API and console only)")
       ->check(CLI::IsMember({"on", "off"}))
@@ -179,6 +198,9 @@ int main(int argc, char** argv) {
     return app2.exit(e) == 0 ? 0 : 2;
   }
   c.dds = dds_flag == "on";
+  c.allowed_hosts.insert(c.allowed_hosts.end(), allowed_hosts_cli.begin(), allowed_hosts_cli.end());
+  for (const auto& h : c.allowed_hosts)
+    if (auto why = http::check_host_name(h); !why.empty()) die(2, "--allowed-host " + why);
 
   HashCost cost = HashCost::kInteractive;
   if (c.password_cost == "moderate") cost = HashCost::kModerate;
@@ -251,12 +273,14 @@ int main(int argc, char** argv) {
   ho.port = c.port;
   ho.allow_remote = c.allow_remote;
   ho.web_dir = c.web_dir;
+  ho.allowed_hosts = c.allowed_hosts;
   ho.threads = c.http_threads;
   auto http = HttpServer::start(router, ho);
   if (!http) die(4, http.error().message);
   std::printf("rehab-clinic: listening on http://%s:%d (database %s, schema v%d, DDS %s)\n", c.host.c_str(),
               (*http)->port(), db_shown.c_str(), core.schema_version(),
               c.dds ? ("domain " + std::to_string(c.dds_domain) + " profile " + c.dds_profile).c_str() : "off");
+  std::fprintf(stderr, "rehab-clinic: answering HTTP requests for Host %s\n", (*http)->allowed_hosts().c_str());
   std::fflush(stdout);
 
   int sig = 0;
