@@ -9,7 +9,8 @@ pkg_check_modules(REHAB_DISPLAY_HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-http
 rehab_library(display
   SOURCES websocket.cpp ws_server.cpp path.cpp model.cpp commands.cpp latency.cpp bridge.cpp
   PUBLIC rehab::dds rehab::kinematics
-  PRIVATE OpenSSL::Crypto PkgConfig::REHAB_DISPLAY_HTTPLIB nlohmann_json::nlohmann_json)
+  PRIVATE OpenSSL::Crypto PkgConfig::REHAB_DISPLAY_HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary
+          rehab::http_server)
 
 # ---- the page ----
 find_program(REHAB_NODE node)

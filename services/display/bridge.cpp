@@ -10,6 +10,8 @@
 #include "device/core/clock.hpp"
 #include "services/display/names.hpp"
 #include "services/display/ws_server.hpp"
+#include "services/http/boundary.hpp"
+#include "services/http/bounded_server.hpp"
 
 namespace rehab::display {
 
@@ -29,6 +31,18 @@ bool is_wildcard(const std::string& addr) { return addr == "0.0.0.0" || addr == 
 std::string host_port(const std::string& host, int port) {
   const bool v6 = host.find(':') != std::string::npos;
   return (v6 ? "[" + host + "]" : host) + ":" + std::to_string(port);
+}
+
+// {"ok": false, "error": message} with `status`; never throws (the last
+// resort is the status alone), whatever bytes the message quotes.
+void set_error(httplib::Response& res, int status, const std::string& message) noexcept {
+  try {
+    res.status = status;
+    res.set_content(http::json_text(json{{"ok", false}, {"error", message}}), "application/json");
+  } catch (...) {
+    res.status = status;
+    res.body.clear();
+  }
 }
 
 }  // namespace
@@ -132,22 +146,20 @@ Status Bridge::setup_ws() {
 }
 
 Status Bridge::setup_http() {
-  http_ = std::make_unique<httplib::Server>();
-  // A kiosk has one page open: two workers are plenty and bound the threads.
-  http_->new_task_queue = [] { return new httplib::ThreadPool(2); };
-  http_->set_read_timeout(5, 0);
-  http_->set_write_timeout(5, 0);
-  http_->set_keep_alive_max_count(100);
-
-  if (opt_.http_port == 0) {
-    http_port_ = http_->bind_to_any_port(opt_.bind_address);
-    if (http_port_ <= 0) return error("cannot bind the HTTP server to " + opt_.bind_address);
-  } else {
-    if (!http_->bind_to_port(opt_.bind_address, opt_.http_port))
-      return error("cannot bind the HTTP server to " + host_port(opt_.bind_address, opt_.http_port) +
-                   " (port in use?)");
-    http_port_ = opt_.http_port;
-  }
+  // A kiosk has one page open; the rest of the connections are for tools and
+  // tests. Idle or slowly sending clients cannot hold the page's threads
+  // (http::BoundedServer: deadlines per request, more than 32 answered 503).
+  http::ServerLimits limits;
+  limits.max_connections = 32;
+  limits.max_request_bytes = 64 * 1024;  // commands and latency resets are a few bytes
+  auto server = std::make_unique<http::BoundedServer>(limits);
+  server->set_busy_response("application/json", R"({"ok":false,"error":"too many connections: try again"})");
+  const int bound = server->bind(opt_.bind_address, opt_.http_port);
+  if (bound <= 0)
+    return error("cannot bind the HTTP server to " + host_port(opt_.bind_address, opt_.http_port) +
+                 (opt_.http_port == 0 ? "" : " (port in use?)"));
+  http_port_ = bound;
+  http_ = std::move(server);
 
   std::string connect = "'self'";
   for (const char* h : {"127.0.0.1", "localhost"}) connect += " ws://" + host_port(h, ws_->port());
@@ -164,13 +176,11 @@ Status Bridge::setup_http() {
 
   http_->set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
     if (!host_allowed(req.get_header_value("Host"), http_port_)) {
-      res.status = 403;
-      res.set_content("Host not allowed\n", "text/plain");
+      set_error(res, 403, "Host not allowed");
       return httplib::Server::HandlerResponse::Handled;
     }
     if (req.method == "POST" && !origin_allowed(req.get_header_value("Origin"))) {
-      res.status = 403;
-      res.set_content("Origin not allowed\n", "text/plain");
+      set_error(res, 403, "Origin not allowed");
       return httplib::Server::HandlerResponse::Handled;
     }
     return httplib::Server::HandlerResponse::Unhandled;
@@ -205,10 +215,10 @@ Status Bridge::setup_http() {
     res.set_content("{\"ok\":true}", "application/json");
   });
   http_->Post("/api/command", [this](const httplib::Request& req, httplib::Response& res) {
-    // JSON only: a cross-site form cannot send it without a CORS preflight, which is never granted.
-    if (req.get_header_value("Content-Type").rfind("application/json", 0) != 0) {
-      res.status = 415;
-      res.set_content("{\"ok\":false,\"error\":\"Content-Type must be application/json\"}", "application/json");
+    // JSON only: a cross-site form cannot send it without a CORS preflight,
+    // which is never granted; nor can a look-alike (application/json-patch+json).
+    if (!http::is_json_media_type(req.get_header_value("Content-Type"))) {
+      set_error(res, 415, "Content-Type must be application/json (optionally ; charset=utf-8)");
       return;
     }
     const json j = json::parse(req.body, nullptr, false);
@@ -224,17 +234,28 @@ Status Bridge::setup_http() {
     res.set_content(press(*a, id), "application/json");
   });
 
+  // Neither may throw: they run outside cpp-httplib's catch of the routing.
+  http_->set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
+    set_error(res, 500, "internal error while handling the request");
+  });
+  http_->set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty()) return;
+    const int status = res.status;
+    set_error(res, status,
+              status == 404 ? "no such page: " + req.method + " " + req.path
+                            : "the request was refused (HTTP " + std::to_string(status) + ")");
+  });
+
   http_thread_ = std::thread([this] { http_->listen_after_bind(); });
   return {};
 }
 
 std::string Bridge::config_json() const {
-  return json{{"device_id", opt_.device_id},
-              {"ws_port", ws_port()},
-              {"ws_path", "/ws"},
-              {"frame_rate_hz", opt_.frame_rate_hz},
-              {"version", opt_.version}}
-      .dump();
+  return http::json_text(json{{"device_id", opt_.device_id},
+                              {"ws_port", ws_port()},
+                              {"ws_path", "/ws"},
+                              {"frame_rate_hz", opt_.frame_rate_hz},
+                              {"version", opt_.version}});
 }
 
 std::string Bridge::press(Action a, std::int64_t client_id) {
@@ -255,7 +276,7 @@ std::string Bridge::press(Action a, std::int64_t client_id) {
   auto j = json::parse(ack_json(client_id, a, seq, true));
   // No reader: nobody (no device) heard it. The page says so.
   j["readers"] = readers;
-  return j.dump();
+  return http::json_text(j);
 }
 
 void Bridge::on_open(std::uint64_t client) {
@@ -273,7 +294,7 @@ void Bridge::on_text(std::uint64_t client, std::string_view text) {
   auto m = parse_client_message(text);
   if (!m) {
     log_line("bad message from the page: " + m.error());
-    ws_->send(client, json{{"t", "error"}, {"error", m.error()}}.dump());
+    ws_->send(client, http::json_text(json{{"t", "error"}, {"error", m.error()}}));
     return;
   }
   if (const auto* c = std::get_if<CommandRequest>(&*m)) {

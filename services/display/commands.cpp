@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "services/display/names.hpp"
+#include "services/http/boundary.hpp"
 
 namespace rehab::display {
 
@@ -114,7 +115,7 @@ std::string ack_json(std::int64_t id, std::optional<Action> action, std::uint64_
   }
   if (ok) j["sequence"] = sequence;
   else j["error"] = std::string(error);
-  return j.dump();
+  return http::json_text(j);  // the error may quote what the page sent
 }
 
 }  // namespace rehab::display

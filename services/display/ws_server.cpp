@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
+#include <exception>
 #include <deque>
 
 #include <arpa/inet.h>
@@ -23,6 +25,21 @@ constexpr std::size_t kMaxHeadBytes = 8192;
 
 std::shared_ptr<const std::string> shared(std::string s) {
   return std::make_shared<const std::string>(std::move(s));
+}
+
+// Runs a handler; an exception out of it must not end the server thread
+// (and with it the process). False if it threw.
+template <class F>
+bool guarded(const char* which, F&& f) noexcept {
+  try {
+    f();
+    return true;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "rehab-display: WebSocket %s handler failed: %s\n", which, e.what());
+  } catch (...) {
+    std::fprintf(stderr, "rehab-display: WebSocket %s handler failed (unknown exception)\n", which);
+  }
+  return false;
 }
 }  // namespace
 
@@ -197,6 +214,21 @@ void WsServer::accept_clients() {
   for (;;) {
     const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
     if (fd < 0) return;  // EAGAIN, or an error the next turn will see again
+    // Connections that never finish their handshake (idle, or a flood of
+    // them) are bounded, each costs a descriptor until handshake_timeout:
+    // over the bound the oldest goes, so that a new client still gets in.
+    Client* oldest = nullptr;
+    std::size_t pending = 0;
+    for (auto& k : clients_) {
+      if (k->fd < 0 || k->state != Client::State::kHandshake) continue;
+      ++pending;
+      if (!oldest || k->created < oldest->created) oldest = k.get();
+    }
+    if (oldest && pending >= opt_.max_handshakes) {
+      drop_client(*oldest);
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      ++stats_.refused;
+    }
     const int one = 1;
     // Small frames must leave at once (Nagle would hold them for the ACK).
     ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
@@ -279,7 +311,10 @@ void WsServer::handle_head(Client& c) {
   }
   if (!rest.empty()) c.parser.feed(rest);
   write_client(c);
-  if (c.fd >= 0 && handlers_.on_open) handlers_.on_open(c.id);
+  if (c.fd >= 0 && handlers_.on_open && !guarded("open", [&] { handlers_.on_open(c.id); })) {
+    count_handler_error();
+    close_client(c, static_cast<std::uint16_t>(ws::CloseCode::kInternalError), "internal error");
+  }
 }
 
 void WsServer::handle_frames(Client& c) {
@@ -297,7 +332,12 @@ void WsServer::handle_frames(Client& c) {
     ws::Message& msg = **m;
     switch (msg.opcode) {
       case ws::Opcode::kText:
-        if (c.state == Client::State::kOpen && handlers_.on_text) handlers_.on_text(c.id, msg.payload);
+        if (c.state == Client::State::kOpen && handlers_.on_text &&
+            !guarded("text", [&] { handlers_.on_text(c.id, msg.payload); })) {
+          count_handler_error();
+          close_client(c, static_cast<std::uint16_t>(ws::CloseCode::kInternalError), "internal error");
+          return;
+        }
         break;
       case ws::Opcode::kBinary:
         close_client(c, static_cast<std::uint16_t>(ws::CloseCode::kUnsupportedData), "binary messages are not used");
@@ -337,9 +377,14 @@ void WsServer::close_client(Client& c, std::uint16_t code, std::string_view reas
   c.close_deadline = Clock::now() + std::chrono::seconds(1);
   if (was_open) {
     --open_clients_;
-    if (handlers_.on_close) handlers_.on_close(c.id);
+    if (handlers_.on_close && !guarded("close", [&] { handlers_.on_close(c.id); })) count_handler_error();
   }
   write_client(c);
+}
+
+void WsServer::count_handler_error() {
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  ++stats_.handler_errors;
 }
 
 void WsServer::drop_client(Client& c) {
@@ -348,7 +393,7 @@ void WsServer::drop_client(Client& c) {
   c.fd = -1;
   if (c.state == Client::State::kOpen) {
     --open_clients_;
-    if (handlers_.on_close) handlers_.on_close(c.id);
+    if (handlers_.on_close && !guarded("close", [&] { handlers_.on_close(c.id); })) count_handler_error();
   }
   c.state = Client::State::kClosing;
 }

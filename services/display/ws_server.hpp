@@ -17,8 +17,9 @@
 //
 // Thread safety: send, broadcast, publish_latest, clients and stats may be
 // called from any thread. Handlers run on the server thread; they may call
-// the methods above (the effect is applied on the next loop turn). Not
-// real-time code.
+// the methods above (the effect is applied on the next loop turn). A
+// handler that throws closes its client with 1011 (internal error), logged
+// on stderr; the server goes on. Not real-time code.
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -47,6 +48,7 @@ class WsServer {
     // accept, else the reason for a 403. Unset: every request is accepted.
     std::function<std::string(const std::string& host, const std::string& origin, int port)> admit;
     std::size_t max_clients = 8;
+    std::size_t max_handshakes = 64;         // connections still in their handshake; over it the oldest is closed
     std::size_t max_queued_bytes = 1U << 20;
     std::size_t max_message_bytes = 1U << 16;
     std::chrono::milliseconds handshake_timeout{5000};
@@ -67,6 +69,7 @@ class WsServer {
     std::uint64_t reliable_sent = 0;
     std::uint64_t dropped_slow = 0;      // clients closed for a full queue
     std::uint64_t protocol_errors = 0;
+    std::uint64_t handler_errors = 0;    // a handler threw: that client was closed (1011)
   };
 
   // Binds and listens, then starts the server thread.
@@ -102,6 +105,7 @@ class WsServer {
   void apply_ops();
   void close_client(Client& c, std::uint16_t code, std::string_view reason);
   void drop_client(Client& c);
+  void count_handler_error();
 
   Options opt_;
   Handlers handlers_;

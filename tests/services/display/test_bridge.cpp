@@ -5,13 +5,21 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <random>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
 #include "device/core/clock.hpp"
 #include "tests/services/display/ws_test_client.hpp"
+#include "tests/services/raw_http.hpp"
 
 namespace rehab::display {
 namespace {
@@ -265,6 +273,91 @@ TEST(DisplayBridge, HttpServesThePageAndChecksHostOriginAndContentType) {
   auto st = http.Get("/api/status");
   ASSERT_TRUE(st);
   EXPECT_TRUE(json::parse(st->body).contains("websocket"));
+}
+
+// Hostile HTTP input: bytes that are not UTF-8, JSON look-alikes, idle and
+// half-sent connections, a stream of malformed requests. Every answer is
+// JSON and the server keeps serving.
+TEST(DisplayBridge, HostileHttpRequestsAreAnsweredAndTheServerStaysUp) {
+  auto bridge = make_bridge();
+  ASSERT_TRUE(bridge);
+  const int port = bridge->http_port();
+  const std::string host = "127.0.0.1:" + std::to_string(port);
+  auto request = [&](const std::string& head, const std::string& body = "", const std::string& type = "") {
+    std::string r = head + " HTTP/1.1\r\nHost: " + host + "\r\nConnection: close\r\n";
+    if (!type.empty()) r += "Content-Type: " + type + "\r\n";
+    if (head.rfind("POST", 0) == 0) r += "Content-Length: " + std::to_string(body.size()) + "\r\n";
+    return r + "\r\n" + body;
+  };
+  auto is_json = [](const std::string& body) { return !json::parse(body, nullptr, false).is_discarded(); };
+  auto status_ok = [&] {
+    const auto r = rehab::testing::exchange(port, request("GET /api/status"));
+    return r.status == 200 && is_json(r.body);
+  };
+  for (const std::string target : {"/%FF", "/api/%FF%C3", "/api/command%FF", "/%C3"}) {
+    for (const std::string method : {"GET", "POST"}) {
+      SCOPED_TRACE(method + " " + target);
+      const auto r = rehab::testing::exchange(port, request(method + " " + target, "{}", "application/json"));
+      EXPECT_GE(r.status, 400);
+      EXPECT_LT(r.status, 500);
+      EXPECT_TRUE(is_json(r.body)) << r.raw;
+    }
+  }
+  const std::string stop = R"({"action":"stop"})";
+  const std::string multipart = "--x\r\nContent-Disposition: form-data; name=\"action\"\r\n\r\nstop\r\n--x--\r\n";
+  for (const std::string type : {"application/json-patch+json", "multipart/form-data; boundary=x", "application/jsonx",
+                                 "application/json; charset=latin1"}) {
+    SCOPED_TRACE(type);
+    const auto r = rehab::testing::exchange(
+        port, request("POST /api/command", type.rfind("multipart", 0) == 0 ? multipart : stop, type));
+    EXPECT_EQ(r.status, 415) << r.raw;
+    EXPECT_TRUE(is_json(r.body)) << r.raw;
+  }
+  EXPECT_EQ(rehab::testing::exchange(port, request("POST /api/command", R"({"action":"pause"})",
+                                                   "application/json; charset=utf-8"))
+                .status,
+            200);
+
+  {
+    std::vector<std::unique_ptr<rehab::testing::RawConnection>> slow;
+    for (int i = 0; i < 24; ++i) {
+      slow.push_back(std::make_unique<rehab::testing::RawConnection>(port));
+      ASSERT_TRUE(slow.back()->ok());
+      if (i % 3 == 0) slow.back()->send("POST /api/command HTTP/1.1\r\nHost: " + host + "\r\nContent-Length: 50\r\n\r\n{");
+    }
+    std::this_thread::sleep_for(200ms);
+    const auto t0 = std::chrono::steady_clock::now();
+    rehab::testing::RawConnection c(port);
+    ASSERT_TRUE(c.send(request("GET /api/status")));
+    const auto r = rehab::testing::parse_response(c.receive(3000ms));
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("display /api/status with 16 idle and 8 half-sent connections open: HTTP %d after %.1f ms\n", r.status, ms);
+    EXPECT_EQ(r.status, 200) << "no answer within 3 s";
+  }
+
+  std::mt19937 rng(20261224);
+  std::map<int, int> by_status;
+  // An action that is no command: the stream presses no button.
+  const std::vector<std::string> bases = {request("POST /api/command", R"({"action":"noop","id":1})", "application/json"),
+                                          request("GET /api/config"), request("GET /index.html")};
+  for (int i = 0; i < 1000; ++i) {
+    std::string req = bases[rng() % bases.size()];
+    for (int m = 0, n = 1 + static_cast<int>(rng() % 6); m < n && !req.empty(); ++m) {
+      const std::size_t at = rng() % req.size();
+      switch (rng() % 4) {
+        case 0: req[at] = static_cast<char>(rng()); break;
+        case 1: req.insert(at, std::string(1 + rng() % 3, static_cast<char>(0x80 | rng()))); break;
+        case 2: req.erase(at, 1 + rng() % 10); break;
+        default: req.insert(at, "%FF%00\r\n"); break;
+      }
+    }
+    ++by_status[rehab::testing::exchange(port, req, 2000ms, true).status];
+  }
+  std::printf("display: 1000 malformed requests, answers by HTTP status:");
+  for (const auto& [st, n] : by_status) std::printf(" %d:%d", st, n);
+  std::printf("\n");
+  for (const auto& [st, n] : by_status) EXPECT_LT(st, 500) << n << " answers " << st;
+  EXPECT_TRUE(status_ok());
 }
 
 }  // namespace

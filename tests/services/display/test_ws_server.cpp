@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <stdexcept>
 #include <thread>
+#include <vector>
 
 #include "tests/services/display/ws_test_client.hpp"
 
@@ -79,6 +81,59 @@ TEST(WsServer, AnswersPingsAndCloses) {
   EXPECT_EQ(close->close_code, 1000);
   for (int i = 0; i < 100 && f.closed.load() == 0; ++i) std::this_thread::sleep_for(10ms);
   EXPECT_EQ(f.closed.load(), 1);
+}
+
+TEST(WsServer, AHandlerThatThrowsClosesItsClientAndTheServerGoesOn) {
+  WsServer::Handlers h;
+  std::unique_ptr<WsServer> server;
+  h.on_open = [&](WsServer::ClientId id) { server->send(id, "hello"); };
+  h.on_text = [](WsServer::ClientId, std::string_view t) {
+    if (t == "boom") throw std::runtime_error("handler failure injected by the test");
+  };
+  WsServer::Options o;
+  o.port = 0;
+  auto s = WsServer::start(o, h);
+  ASSERT_TRUE(s) << s.error().message;
+  server = std::move(*s);
+  WsTestClient c;
+  c.open(server->port());
+  ASSERT_TRUE(c.next(2s));  // hello
+  c.send_text("boom");
+  auto close = c.next(2s);
+  ASSERT_TRUE(close);
+  EXPECT_EQ(close->opcode, ws::Opcode::kClose);
+  EXPECT_EQ(close->close_code, 1011);
+  EXPECT_EQ(server->stats().handler_errors, 1u);
+  WsTestClient again;  // the server still serves
+  EXPECT_NE(again.open(server->port()).find("101"), std::string::npos);
+  auto hello = again.next(2s);
+  ASSERT_TRUE(hello);
+  EXPECT_EQ(hello->payload, "hello");
+}
+
+TEST(WsServer, IdleConnectionsCannotKeepANewClientOut) {
+  WsServer::Options o;
+  o.max_handshakes = 8;
+  o.max_clients = 64;
+  Fixture f(o);
+  std::vector<std::unique_ptr<WsTestClient>> idle;
+  std::vector<int> fds;
+  for (int i = 0; i < 20; ++i) {
+    // TCP only: no handshake ever comes.
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<std::uint16_t>(f.server->port()));
+    ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+    fds.push_back(fd);
+  }
+  std::this_thread::sleep_for(200ms);
+  WsTestClient c;
+  EXPECT_NE(c.open(f.server->port()).find("101"), std::string::npos);
+  EXPECT_TRUE(c.next(2s));  // hello
+  EXPECT_GE(f.server->stats().refused, 12u);  // the oldest idle ones, closed to stay within 8
+  for (const int fd : fds) ::close(fd);
 }
 
 TEST(WsServer, UnmaskedClientFrameIsAProtocolError) {
