@@ -28,6 +28,7 @@
 #include "services/clinic/api.hpp"
 #include "services/clinic/http_server.hpp"
 #include "services/http/boundary.hpp"
+#include "services/http/bounded_server.hpp"
 #include "tests/services/raw_http.hpp"
 
 namespace rehab::clinic {
@@ -432,6 +433,29 @@ TEST_F(HttpBoundary, ConnectionsOverTheCapAreAnswered503AtOnce) {
     if (!served) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   EXPECT_TRUE(served);
+}
+
+// cpp-httplib calls the exception handler and the error handler outside its
+// own catch: even when they throw, only that connection ends.
+TEST(BoundedServer, AnExceptionOutOfAnyHandlerEndsOnlyItsConnection) {
+  http::BoundedServer svr;
+  svr.Get("/throw", [](const httplib::Request&, httplib::Response&) { throw std::runtime_error("handler"); });
+  svr.Get("/ok", [](const httplib::Request&, httplib::Response& res) { res.set_content("ok", "text/plain"); });
+  svr.set_exception_handler(
+      [](const httplib::Request&, httplib::Response&, std::exception_ptr) { throw std::logic_error("exception handler"); });
+  svr.set_error_handler([](const httplib::Request& req, httplib::Response&) {
+    if (req.path == "/err") throw std::logic_error("error handler");
+  });
+  const int port = svr.bind("127.0.0.1", 0);
+  ASSERT_GT(port, 0);
+  std::thread t([&] { svr.listen_after_bind(); });
+  for (int i = 0; i < 200 && !svr.is_running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  const std::string tail = " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
+  EXPECT_EQ(rehab::testing::exchange(port, "GET /throw" + tail).status, 0);  // closed without an answer
+  EXPECT_EQ(rehab::testing::exchange(port, "GET /err" + tail).status, 0);
+  EXPECT_EQ(rehab::testing::exchange(port, "GET /ok" + tail).status, 200);
+  svr.stop();
+  t.join();
 }
 
 // ---- a stream of malformed requests
