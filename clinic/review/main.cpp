@@ -10,7 +10,8 @@
 // /var/lib/rehablink/site.db; or postgresql://...) and --json. The database is opened read-only
 // and never modified. SESSION is a session id, or DEVICE/SESSION when the
 // same id exists on several devices.
-// Exit codes: 0 ok, 1 usage, 2 not found, 3 database cannot be read, 4 output cannot be written.
+// Exit codes: 0 ok, 1 usage, 2 not found, 3 database cannot be read, 4 output cannot be written,
+// 70 internal error (an exception, one line on stderr).
 #include <cstdio>
 #include <iostream>
 #include <optional>
@@ -21,6 +22,7 @@
 #include "clinic/recording/sqlite_store.hpp"
 #include "clinic/stores/open.hpp"
 #include "clinic/review/review.hpp"
+#include "device/core/main_guard.hpp"
 
 using namespace rehab;
 using namespace rehab::review;
@@ -46,7 +48,7 @@ int report_error(const ReviewError& e) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-review: review recorded rehabilitation sessions (read-only)"};
   app.require_subcommand(1);
   Common common;
@@ -209,4 +211,8 @@ int main(int argc, char** argv) {
     return 0;
   }
   return 1;
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-review", [&] { return run_main(argc, argv); });
 }

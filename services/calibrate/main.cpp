@@ -5,7 +5,7 @@
 //                   [--markers [--dropout P] [--encoders-output FILE]]
 //   rehab-calibrate serve [--device-id ID] [--dds-profile P]        (DDS service)
 //   rehab-calibrate mocap-sim --device-id ID --offsets A,B,C --noise-deg N  (simulated motion capture)
-// Errors: one line on stderr, exit status 1 (2 for usage errors).
+// Errors: one line on stderr, exit status 1 (2 for usage errors, 70 for an internal error).
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -24,6 +24,7 @@
 #include "device/calibration/simulate.hpp"
 #include "device/core/units.hpp"
 #include "services/calibrate/service.hpp"
+#include "device/core/main_guard.hpp"
 
 namespace {
 
@@ -107,7 +108,7 @@ Result<std::vector<double>> parse_list(const std::string& text, std::size_t n, c
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-calibrate: home-posture encoder offsets from motion capture"};
   app.require_subcommand(1);
 
@@ -263,4 +264,8 @@ int main(int argc, char** argv) {
   }
   if (auto ok = write_pose_csv_file(output, *rec); !ok) return die(ok.error().message);
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-calibrate", [&] { return run_main(argc, argv); });
 }

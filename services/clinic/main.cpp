@@ -8,7 +8,8 @@
 // device info and state, and session summaries. Stops cleanly on SIGINT or
 // SIGTERM. Exit codes: 0 stopped normally, 2 bad option or configuration,
 // 3 database cannot be opened or migrated, 4 HTTP port unavailable,
-// 5 DDS cannot start, 6 bootstrap failed.
+// 5 DDS cannot start, 6 bootstrap failed, 70 internal error (an exception,
+// one line on stderr).
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -32,6 +33,7 @@
 #include "services/clinic/dds_link.hpp"
 #include "services/clinic/http_server.hpp"
 #include "services/http/boundary.hpp"
+#include "device/core/main_guard.hpp"
 
 namespace {
 
@@ -139,7 +141,7 @@ std::string read_secret_file(const std::string& path) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   Config c;
   // The configuration file is read first; options given on the command line
   // override its values (CLI11 keeps a bound variable's value as default).
@@ -152,7 +154,8 @@ int main(int argc, char** argv) {
   if (!config_file.empty()) load_config(config_file, c);
 
   CLI::App app2{"rehab-clinic: RehabLink prescription manager (HTTP API, web console, DDS)\n"
-                "Exit codes: 0 normal stop, 2 bad option/config, 3 database, 4 HTTP port, 5 DDS, 6 bootstrap."};
+                "Exit codes: 0 normal stop, 2 bad option/config, 3 database, 4 HTTP port, 5 DDS, 6 bootstrap, "
+                "70 internal error."};
   app2.set_version_flag("--version", "rehab-clinic 0.1.0");
   app2.add_option("--config", config_file, "TOML configuration file; options given here override it");
   app2.add_option("--db", c.db, "clinic database: a SQLite file, or postgresql://user@host/db[?site=ID] (PostgreSQL)")->capture_default_str();
@@ -289,4 +292,8 @@ int main(int argc, char** argv) {
   http->reset();
   link.reset();
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-clinic", [&] { return run_main(argc, argv); });
 }

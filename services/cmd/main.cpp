@@ -17,7 +17,8 @@
 // heartbeat).
 //
 // Exit codes: 0 sent after the device's reader matched; 1 no DeviceInfo or
-// no device reader within the timeout; 2 usage or DDS set-up error.
+// no device reader within the timeout; 2 usage or DDS set-up error; 70 internal
+// error (an exception, one line on stderr).
 #include <cstdio>
 #include <map>
 #include <string>
@@ -29,6 +30,7 @@
 #include "device/core/clock.hpp"
 #include "devicePubSubTypes.h"
 #include "services/dds/dds.hpp"
+#include "device/core/main_guard.hpp"
 
 namespace {
 
@@ -53,7 +55,7 @@ const std::map<std::string, msg::CommandKind>& kinds() {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-cmd: send an exercise command to a RehabLink device over DDS"};
   app.require_subcommand(1);
   app.fallthrough();  // options of the tool may follow the subcommand
@@ -197,4 +199,8 @@ int main(int argc, char** argv) {
   std::this_thread::sleep_for(300ms);
   std::printf("sent %s to %s\n", app.get_subcommands().front()->get_name().c_str(), device_id.c_str());
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-cmd", [&] { return run_main(argc, argv); });
 }

@@ -5,6 +5,7 @@
 //   [--calibration-max-stddev-deg D] [--calibration-max-stddev-mm M] [--publish-stall-s S]
 // Any bad option or configuration value: one line on stderr, exit 2.
 // A DDS side that stops publishing (watchdog.hpp): clean stop, exit 3.
+// An exception out of main: one line on stderr, exit 70.
 #include <algorithm>
 #include <csignal>
 #include <memory>
@@ -15,6 +16,7 @@
 
 #include "services/device/device_service.hpp"
 #include "services/device/watchdog.hpp"
+#include "device/core/main_guard.hpp"
 
 namespace {
 rehab::device::DeviceService* g_service = nullptr;
@@ -23,7 +25,7 @@ extern "C" void on_signal(int) {
 }
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-device: owns one rehabilitation robot (simulated or real)"};
   std::string device, hardware = "sim", id, config, profile = "rehab_local", state_dir, rt = "try";
   double rate = 0.0, state_rate = 0.0, duration = 0.0;
@@ -162,4 +164,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   return stalled ? rehab::device::kStalledExitCode : 0;
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-device", [&] { return run_main(argc, argv); });
 }

@@ -1,5 +1,7 @@
 // rehab-display: the patient display of one device (docs/patient-display.md).
 //   rehab-display --device-id ulrr-01 [--port 8710] [--ws-port 8711] [--bind 127.0.0.1]
+// Exit codes: 0 stopped by a signal, 1 start-up failed, 2 usage, 70 internal error (an
+// exception, one line on stderr).
 #include <csignal>
 #include <cstdio>
 #include <string>
@@ -10,8 +12,9 @@
 
 #include "services/display/assets.hpp"
 #include "services/display/bridge.hpp"
+#include "device/core/main_guard.hpp"
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   using rehab::display::Bridge;
   using rehab::display::BridgeOptions;
 
@@ -88,4 +91,8 @@ int main(int argc, char** argv) {
   std::fprintf(stderr, "rehab-display: signal %d, stopping\n", sig);
   bridge->reset();
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-display", [&] { return run_main(argc, argv); });
 }

@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 
 #include "services/kin/cli.hpp"
+#include "device/core/main_guard.hpp"
 
 namespace {
 
@@ -29,7 +30,7 @@ Conventions: ../shared/docs/kinematics-conventions.md.)";
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   using namespace rehab::kincli;
   Io io{std::cin, std::cout, std::cerr};
   try {
@@ -80,4 +81,8 @@ int main(int argc, char** argv) {
     io.err << "rehab-kin: internal error: " << e.what() << '\n';
     return 3;
   }
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-kin", [&] { return run_main(argc, argv); }, 3);
 }

@@ -27,7 +27,8 @@
 // first batch arrives (services/recorder/state_sources.hpp): for a few such
 // devices, or to compare with the old path (bench_recorder_ingest --batch 1).
 // A kill -9 loses at most the last ~100 ms; a restart continues open sessions.
-// Exit codes: 0 stopped cleanly, 1 bad usage, 3 database cannot be opened, 5 DDS set-up failed.
+// Exit codes: 0 stopped cleanly, 1 bad usage, 3 database cannot be opened, 5 DDS set-up failed,
+// 70 internal error (an exception, one line on stderr).
 #include <signal.h>
 #include <unistd.h>
 
@@ -50,6 +51,7 @@
 #include "services/dds/dds.hpp"
 #include "services/recorder/convert.hpp"
 #include "services/recorder/state_sources.hpp"
+#include "device/core/main_guard.hpp"
 
 using namespace rehab;
 using namespace std::chrono_literals;
@@ -141,7 +143,7 @@ std::string sample_device_id(const Sample& s) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-recorder: stores every session of every device to the site database"};
   std::string db = recording::default_site_database();
   int domain = 0;
@@ -363,4 +365,8 @@ int main(int argc, char** argv) {
                static_cast<unsigned long long>(st.core.gaps), static_cast<unsigned long long>(invalid.load()),
                static_cast<unsigned long long>(batches.load()), st.queue_high_water);
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-recorder", [&] { return run_main(argc, argv); });
 }
