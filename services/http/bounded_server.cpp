@@ -22,6 +22,8 @@ constexpr std::chrono::milliseconds kSlice{100};
 // Threads beyond max_connections: they answer the connections over the cap
 // (a few microseconds each), so that refusing never waits for a slot.
 constexpr std::size_t kRefusingThreads = 2;
+// How long a refused connection is read (and discarded) before it is closed.
+constexpr std::chrono::milliseconds kRefuseDrain{100};
 
 void peer_or_local(socket_t sock, bool peer, std::string& ip, int& port) {
   sockaddr_storage a{};
@@ -180,6 +182,19 @@ void BoundedServer::refuse_busy(socket_t sock) {
                         "\r\nRetry-After: 1\r\nConnection: close\r\n\r\n" + busy_body_;
   // Best effort and without waiting: a fresh socket's buffer takes this.
   [[maybe_unused]] const ssize_t n = ::send(sock, r.data(), r.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+  // Closing with the client's request unread would reset the connection,
+  // and the client might never see the answer: end our side, then read
+  // what comes for a moment (bounded: this thread serves other refusals).
+  ::shutdown(sock, SHUT_WR);
+  const auto end = Clock::now() + kRefuseDrain;
+  std::array<char, 4096> sink{};
+  for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - Clock::now());
+    if (left.count() <= 0) break;
+    pollfd p{sock, POLLIN, 0};
+    if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) break;
+    if (::recv(sock, sink.data(), sink.size(), MSG_DONTWAIT) <= 0) break;
+  }
 }
 
 bool BoundedServer::process_and_close_socket(socket_t sock) {
