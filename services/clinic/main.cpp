@@ -1,14 +1,15 @@
 // rehab-clinic: the clinic-side prescription manager.
 //
 //   rehab-clinic [--config FILE] [--db PATH] [--host H] [--port N] [--web-dir DIR]
-//                [--dds on|off] [--dds-domain N] [--dds-profile NAME] ...
+//                [--allowed-host NAME]... [--dds on|off] [--dds-domain N] [--dds-profile NAME] ...
 //
 // Serves the HTTP JSON API and the web console (127.0.0.1:8470 by default),
 // publishes active prescriptions over DDS and follows acknowledgements,
 // device info and state, and session summaries. Stops cleanly on SIGINT or
 // SIGTERM. Exit codes: 0 stopped normally, 2 bad option or configuration,
 // 3 database cannot be opened or migrated, 4 HTTP port unavailable,
-// 5 DDS cannot start, 6 bootstrap failed.
+// 5 DDS cannot start, 6 bootstrap failed, 70 internal error (an exception,
+// one line on stderr).
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -19,6 +20,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <toml++/toml.h>
@@ -31,6 +33,8 @@
 #include "services/clinic/core.hpp"
 #include "services/clinic/dds_link.hpp"
 #include "services/clinic/http_server.hpp"
+#include "services/http/boundary.hpp"
+#include "device/core/main_guard.hpp"
 
 namespace {
 
@@ -43,7 +47,8 @@ struct Config {
   int port = 8470;
   bool allow_remote = false;
   std::string web_dir;
-  int http_threads = 4;
+  std::vector<std::string> allowed_hosts;
+  int http_threads = 64;
   bool dds = true;
   int dds_domain = 0;
   std::string dds_profile = "rehab_local";
@@ -90,7 +95,7 @@ void load_config(const std::string& path, Config& c) {
   };
   const std::map<std::string, std::set<std::string>> known = {
       {"database", {"path"}},
-      {"http", {"host", "port", "allow_remote", "web_dir", "threads"}},
+      {"http", {"host", "port", "allow_remote", "web_dir", "threads", "allowed_hosts"}},
       {"dds", {"enabled", "domain", "profile", "profiles_file", "participant_id", "heartbeat_ms"}},
       {"sessions", {"idle_minutes", "lifetime_hours"}},
       {"security", {"password_cost"}}};
@@ -107,7 +112,15 @@ void load_config(const std::string& path, Config& c) {
   integer(t["http"]["port"], "http.port", c.port, 0, 65535);
   boolean(t["http"]["allow_remote"], "http.allow_remote", c.allow_remote);
   str(t["http"]["web_dir"], "http.web_dir", c.web_dir);
-  integer(t["http"]["threads"], "http.threads", c.http_threads, 1, 64);
+  integer(t["http"]["threads"], "http.threads", c.http_threads, 1, 1024);
+  if (auto n = t["http"]["allowed_hosts"]; n) {
+    const toml::array* a = n.as_array();
+    if (a == nullptr) bad("http.allowed_hosts", "must be an array of strings");
+    for (const auto& e : *a) {
+      if (!e.is_string()) bad("http.allowed_hosts", "must be an array of strings");
+      c.allowed_hosts.push_back(*e.value<std::string>());
+    }
+  }
   boolean(t["dds"]["enabled"], "dds.enabled", c.dds);
   integer(t["dds"]["domain"], "dds.domain", c.dds_domain, 0, 232);
   str(t["dds"]["profile"], "dds.profile", c.dds_profile);
@@ -130,7 +143,7 @@ std::string read_secret_file(const std::string& path) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_main(int argc, char** argv) {
   Config c;
   // The configuration file is read first; options given on the command line
   // override its values (CLI11 keeps a bound variable's value as default).
@@ -143,7 +156,8 @@ int main(int argc, char** argv) {
   if (!config_file.empty()) load_config(config_file, c);
 
   CLI::App app2{"rehab-clinic: RehabLink prescription manager (HTTP API, web console, DDS)\n"
-                "Exit codes: 0 normal stop, 2 bad option/config, 3 database, 4 HTTP port, 5 DDS, 6 bootstrap."};
+                "Exit codes: 0 normal stop, 2 bad option/config, 3 database, 4 HTTP port, 5 DDS, 6 bootstrap, "
+                "70 internal error."};
   app2.set_version_flag("--version", "rehab-clinic 0.1.0");
   app2.add_option("--config", config_file, "TOML configuration file; options given here override it");
   app2.add_option("--db", c.db, "clinic database: a SQLite file, or postgresql://user@host/db[?site=ID] (PostgreSQL)")->capture_default_str();
@@ -151,7 +165,15 @@ int main(int argc, char** argv) {
   app2.add_option("--port", c.port, "HTTP port (0: any free port)")->check(CLI::Range(0, 65535))->capture_default_str();
   app2.add_flag("--allow-remote", c.allow_remote, "allow a non-loopback listen address (plain HTTP!)");
   app2.add_option("--web-dir", c.web_dir, "serve the web console from this directory instead of the embedded copy");
-  app2.add_option("--http-threads", c.http_threads, "HTTP worker threads")->check(CLI::Range(1, 64))->capture_default_str();
+  app2.add_option("--http-threads", c.http_threads,
+                  "HTTP connections served at once, one thread each (more are answered 503)")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  std::vector<std::string> allowed_hosts_cli;
+  app2.add_option("--allowed-host", allowed_hosts_cli,
+                  "a Host header value to answer besides the listen address (and localhost/127.0.0.1/[::1] when "
+                  "it is loopback): NAME (any port, e.g. behind a TLS proxy) or NAME:PORT; repeatable. Other "
+                  "Host values are answered 421 (DNS rebinding)");
   std::string dds_flag = c.dds ? "on" : "off";
   app2.add_option("--dds", dds_flag, "DDS link on or off (off: API and console only)")
       ->check(CLI::IsMember({"on", "off"}))
@@ -181,6 +203,9 @@ int main(int argc, char** argv) {
     return app2.exit(e) == 0 ? 0 : 2;
   }
   c.dds = dds_flag == "on";
+  c.allowed_hosts.insert(c.allowed_hosts.end(), allowed_hosts_cli.begin(), allowed_hosts_cli.end());
+  for (const auto& h : c.allowed_hosts)
+    if (auto why = http::check_host_name(h); !why.empty()) die(2, "--allowed-host " + why);
 
   HashCost cost = HashCost::kInteractive;
   if (c.password_cost == "moderate") cost = HashCost::kModerate;
@@ -254,12 +279,14 @@ int main(int argc, char** argv) {
   ho.port = c.port;
   ho.allow_remote = c.allow_remote;
   ho.web_dir = c.web_dir;
+  ho.allowed_hosts = c.allowed_hosts;
   ho.threads = c.http_threads;
   auto http = HttpServer::start(router, ho);
   if (!http) die(4, http.error().message);
   std::printf("rehab-clinic: listening on http://%s:%d (database %s, schema v%d, DDS %s)\n", c.host.c_str(),
               (*http)->port(), db_shown.c_str(), core.schema_version(),
               c.dds ? ("domain " + std::to_string(c.dds_domain) + " profile " + c.dds_profile).c_str() : "off");
+  std::fprintf(stderr, "rehab-clinic: answering HTTP requests for Host %s\n", (*http)->allowed_hosts().c_str());
   std::fflush(stdout);
 
   int sig = 0;
@@ -268,4 +295,8 @@ int main(int argc, char** argv) {
   http->reset();
   link.reset();
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return rehab::guarded_main("rehab-clinic", [&] { return run_main(argc, argv); });
 }
