@@ -2,11 +2,11 @@
 
 #include <cmath>
 #include <cstdio>
-#include <ctime>
 #include <sstream>
 
 #include "clinic/recording/summaries.hpp"
 #include "clinic/review/units.hpp"
+#include "device/core/civil_time.hpp"
 #include "idl/names.hpp"
 
 namespace rehab::review {
@@ -69,39 +69,33 @@ ReviewResult<SessionInfo> resolve_session(SessionStore& store, const std::string
 }
 
 ReviewResult<std::int64_t> parse_date(const std::string& text, bool end_of_day) {
-  int y = 0, mo = 0, d = 0, h = 0, mi = 0, s = 0;
-  char tail = 0;
-  bool date_only = false;
-  if (std::sscanf(text.c_str(), "%4d-%2d-%2dT%2d:%2d:%2d%c", &y, &mo, &d, &h, &mi, &s, &tail) == 7 && tail == 'Z' &&
-      text.size() == 20) {
-  } else if (std::sscanf(text.c_str(), "%4d-%2d-%2d%c", &y, &mo, &d, &tail) == 3 && text.size() == 10) {
-    date_only = true;
+  std::optional<std::int64_t> ns;
+  if (const auto day = parse_civil_date(text)) {
+    ns = utc_ns_of(*day);
+    if (ns && end_of_day) ns = utc_ns_of(std::chrono::year_month_day{std::chrono::sys_days{*day} + std::chrono::days{1}});
+  } else if (const auto t = parse_utc_seconds(text)) {
+    ns = utc_ns_of(*t);
   } else {
-    return fail(ErrorKind::kUsage, "bad date '" + text + "': use YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ (UTC)");
+    return fail(ErrorKind::kUsage, "bad date '" + text +
+                                       "': use YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ (UTC), a day that exists, "
+                                       "hours 00-23, minutes and seconds 00-59");
   }
-  if (mo < 1 || mo > 12 || d < 1 || d > 31 || h > 23 || mi > 59 || s > 60) {
-    return fail(ErrorKind::kUsage, "bad date '" + text + "': out of range");
-  }
-  std::tm tm{};
-  tm.tm_year = y - 1900;
-  tm.tm_mon = mo - 1;
-  tm.tm_mday = d;
-  tm.tm_hour = h;
-  tm.tm_min = mi;
-  tm.tm_sec = s;
-  const std::time_t t = timegm(&tm);
-  std::int64_t ns = static_cast<std::int64_t>(t) * 1'000'000'000;
-  if (date_only && end_of_day) ns += 86'400'000'000'000;
-  return ns;
+  if (!ns) return fail(ErrorKind::kUsage, "bad date '" + text + "': out of range (years 1678 to 2261)");
+  return *ns;
 }
 
 std::string format_utc(std::int64_t utc_ns) {
   if (utc_ns == 0) return "";
-  const std::time_t t = static_cast<std::time_t>(utc_ns / 1'000'000'000);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
+  namespace ch = std::chrono;
+  const auto day = utc_day_of(utc_ns);
+  const ch::year_month_day ymd{day};
+  const ch::hh_mm_ss<ch::seconds> tod{
+      ch::floor<ch::seconds>(ch::sys_time<ch::nanoseconds>{ch::nanoseconds{utc_ns}} - day)};
   char b[32];
-  std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  std::snprintf(b, sizeof b, "%04d-%02u-%02uT%02d:%02d:%02dZ", static_cast<int>(ymd.year()),
+                static_cast<unsigned>(ymd.month()), static_cast<unsigned>(ymd.day()),
+                static_cast<int>(tod.hours().count()), static_cast<int>(tod.minutes().count()),
+                static_cast<int>(tod.seconds().count()));
   return b;
 }
 

@@ -332,8 +332,8 @@ Result<rx::Patient> ClinicCore::add_patient(const Principal& p, const NewPatient
     for (const auto& [v, what] : {std::pair{&i.full_name, "full_name"}, std::pair{&i.record_number, "record_number"},
                                   std::pair{&i.contact, "contact"}})
       if (auto ok = check_text(*v, 256, what); !ok) return tl::unexpected(ok.error());
-    if (!i.birth_date.empty() && !rx::parse_date(i.birth_date))
-      return rx::fail(Errc::kInvalid, "birth_date '" + i.birth_date + "' is not a date (YYYY-MM-DD)");
+    if (!i.birth_date.empty())
+      if (auto problem = rx::birth_date_problem(i.birth_date, clock_())) return rx::fail(Errc::kInvalid, *problem);
   }
   rx::Patient pt;
   pt.alias = r.alias;
@@ -372,8 +372,8 @@ Status ClinicCore::set_identity(const Principal& p, const std::string& patient_i
   for (const auto& [v, what] : {std::pair{&i.full_name, "full_name"}, std::pair{&i.record_number, "record_number"},
                                 std::pair{&i.contact, "contact"}})
     if (auto ok = check_text(*v, 256, what); !ok) return ok;
-  if (!i.birth_date.empty() && !rx::parse_date(i.birth_date))
-    return rx::fail(Errc::kInvalid, "birth_date '" + i.birth_date + "' is not a date (YYYY-MM-DD)");
+  if (!i.birth_date.empty())
+    if (auto problem = rx::birth_date_problem(i.birth_date, clock_())) return rx::fail(Errc::kInvalid, *problem);
   std::lock_guard<std::mutex> lock(store_mutex_);
   return store_->set_identity(patient_id, i, ctx(p));
 }

@@ -1,4 +1,5 @@
 rehab_test(test_review SOURCES test_review.cpp LIBS rehab::review LABELS unit TIMEOUT 180)
+rehab_test(test_review_dates SOURCES test_review_dates.cpp LIBS rehab::review LABELS unit TIMEOUT 30)
 rehab_test(test_review_cli SOURCES test_review_cli.cpp LIBS rehab::review LABELS unit TIMEOUT 180)
 if(TARGET test_review_cli)
   add_dependencies(test_review_cli rehab-review)
