@@ -5,7 +5,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 # rehab::clinic_core: login, validation, delivery logic and the HTTP-agnostic
 # JSON API (also used in-process by rehab-console --db).
 rehab_library(clinic_core
-  SOURCES auth.cpp core.cpp api.cpp
+  SOURCES auth.cpp throttle.cpp core.cpp api.cpp
   PUBLIC rehab::prescription
   PRIVATE PkgConfig::SODIUM rehab::idl)
 

@@ -383,7 +383,7 @@ HttpResponse ApiRouter::handle(const HttpRequest& req) {
     auto pw = b.str("password", true);
     auto cur = b.str("current_password");
     if (!b.ok()) return bad_request(b.message());
-    auto t = core_.set_password(who, seg[2], cur.value_or(""), *pw);
+    auto t = core_.set_password(who, seg[2], cur.value_or(""), *pw, req.remote);
     if (!t) return from_error(t.error());
     return ok(rx::to_json(*t));
   }

@@ -80,7 +80,10 @@ Status check_text(const std::string& s, std::size_t max, const std::string& what
 }
 
 ClinicCore::ClinicCore(std::unique_ptr<rx::ClinicStore> store, CoreOptions options, Clock clock)
-    : store_(std::move(store)), options_(options), clock_(clock ? std::move(clock) : Clock(&utc_ns)) {
+    : store_(std::move(store)),
+      options_(options),
+      clock_(clock ? std::move(clock) : Clock(&utc_ns)),
+      throttle_(options.throttle) {
   if (!init_crypto()) log("libsodium failed to initialise: logins will fail");
 }
 
@@ -148,21 +151,45 @@ Result<bool> ClinicCore::bootstrap_admin(const std::string& id, const std::strin
 
 // ---------------------------------------------------------------- authentication
 
+namespace {
+std::string seconds_text(std::int64_t ns) { return std::to_string((ns + kNsPerS - 1) / kNsPerS) + " s"; }
+
+std::string wait_message(const LoginThrottle::Verdict& v, const std::string& account) {
+  switch (v.scope) {
+    case ThrottleScope::kSource:
+      return "too many failed password attempts from this address: try again in " + seconds_text(v.retry_after_ns);
+    case ThrottleScope::kAccount:
+      return "too many failed password attempts for '" + account +
+             "' from several addresses, and this address failed recently: try again in " +
+             seconds_text(v.retry_after_ns);
+    default:
+      return "too many failed password attempts for '" + account + "' from this address: try again in " +
+             seconds_text(v.retry_after_ns);
+  }
+}
+}  // namespace
+
+Error ClinicCore::throttled(const LoginThrottle::Verdict& v, const std::string& actor, const std::string& action,
+                            const std::string& account, const std::string& remote) {
+  if (v.audit) {
+    std::lock_guard<std::mutex> lock(store_mutex_);
+    (void)store_->append_audit({0, clock_(), actor, action, "therapist", account,
+                                json({{"remote", remote},
+                                      {"source", LoginThrottle::source_key(remote)},
+                                      {"limit", std::string(to_string(v.scope))},
+                                      {"retry_after_s", (v.retry_after_ns + kNsPerS - 1) / kNsPerS},
+                                      {"refused_unaudited_before", v.unaudited_before}})
+                                    .dump()});
+  }
+  return Error{rx::make_error_code(Errc::kThrottled), wait_message(v, account)};
+}
+
 Result<LoginResult> ClinicCore::login(const std::string& user, const std::string& password, const std::string& remote) {
   if (user.empty() || password.empty()) return rx::fail(Errc::kInvalid, "user and password are required");
   const std::string key = user.substr(0, 64);
-  const std::int64_t t0 = clock_();
-  {
-    std::lock_guard<std::mutex> lock(throttle_mutex_);
-    if (throttle_.size() > 10000) {
-      for (auto it = throttle_.begin(); it != throttle_.end();)
-        it = it->second.locked_until_utc_ns < t0 ? throttle_.erase(it) : std::next(it);
-    }
-    const Throttle& th = throttle_[key];
-    if (th.locked_until_utc_ns > t0)
-      return rx::fail(Errc::kThrottled, "too many failed logins for '" + key + "': try again in " +
-                                            std::to_string((th.locked_until_utc_ns - t0) / kNsPerS + 1) + " s");
-  }
+  // The throttle decides before the password is checked (no Argon2id for a refused guess).
+  if (auto v = throttle_.begin(key, remote, clock_()); !v.allowed)
+    return tl::unexpected(throttled(v, "anonymous", "login.throttled", key, remote));
   std::string hash;
   std::optional<rx::Therapist> who;
   {
@@ -173,39 +200,34 @@ Result<LoginResult> ClinicCore::login(const std::string& user, const std::string
       auto t = store_->therapist(key);
       if (t) who = *t;
     } else if (rx::kind(h.error()) != Errc::kNotFound) {
+      throttle_.finish(key, remote, LoginThrottle::Outcome::kAbandoned, clock_());
       return tl::unexpected(h.error());
     }
   }
   // Outside the lock: Argon2id takes its time by design.
   const bool ok = verify_password(who ? hash : dummy_hash(), password) && who.has_value();
   if (!ok) {
-    bool locked = false;
-    {
-      std::lock_guard<std::mutex> lock(throttle_mutex_);
-      Throttle& th = throttle_[key];
-      if (++th.failures >= options_.max_failed_logins) {
-        th.failures = 0;
-        th.locked_until_utc_ns = clock_() + options_.lockout.count() * kNsPerS;
-        locked = true;
-      }
+    const auto after = throttle_.finish(key, remote, LoginThrottle::Outcome::kFailure, clock_());
+    json detail = {{"remote", remote}, {"locked", !after.allowed}};
+    if (!after.allowed) {
+      detail["limit"] = std::string(to_string(after.scope));
+      detail["retry_after_s"] = (after.retry_after_ns + kNsPerS - 1) / kNsPerS;
     }
-    std::lock_guard<std::mutex> lock(store_mutex_);
-    (void)store_->append_audit({0, clock_(), "anonymous", "login.failed", "therapist", key,
-                                json({{"remote", remote}, {"locked", locked}}).dump()});
-    if (locked)
-      return rx::fail(Errc::kThrottled, "too many failed logins for '" + key + "': locked for " +
-                                            std::to_string(options_.lockout.count()) + " s");
+    if (after.unaudited_before > 0) detail["refused_unaudited_before"] = after.unaudited_before;
+    {
+      std::lock_guard<std::mutex> lock(store_mutex_);
+      (void)store_->append_audit({0, clock_(), "anonymous", "login.failed", "therapist", key, detail.dump()});
+    }
+    if (!after.allowed)
+      return rx::fail(Errc::kThrottled, "invalid user name or password; " + wait_message(after, key));
     return rx::fail(Errc::kUnauthorized, "invalid user name or password");
   }
+  throttle_.finish(key, remote, LoginThrottle::Outcome::kSuccess, clock_());
   if (!who->active) {
     std::lock_guard<std::mutex> lock(store_mutex_);
     (void)store_->append_audit({0, clock_(), "anonymous", "login.refused", "therapist", key,
                                 json({{"remote", remote}, {"reason", "disabled"}}).dump()});
     return rx::fail(Errc::kForbidden, "the account '" + key + "' is disabled");
-  }
-  {
-    std::lock_guard<std::mutex> lock(throttle_mutex_);
-    throttle_.erase(key);
   }
   LoginResult r;
   r.token = new_token();
@@ -295,19 +317,46 @@ Result<rx::Therapist> ClinicCore::update_therapist(const Principal& p, const rx:
 }
 
 Result<rx::Therapist> ClinicCore::set_password(const Principal& p, const std::string& id,
-                                               const std::string& current_password, const std::string& new_password) {
+                                               const std::string& current_password, const std::string& new_password,
+                                               const std::string& remote) {
   const bool self = !p.is_local() && p.therapist_id == id;
   if (!self && !p.is_admin()) return rx::fail(Errc::kForbidden, "only an admin may set another therapist's password");
   if (auto ok = check_password_rules(new_password); !ok) return rx::fail(Errc::kInvalid, ok.error().message);
+  // Guessing the current password with a borrowed session is guessing a
+  // login: the same throttle, the same counts.
+  if (self)
+    if (auto v = throttle_.begin(id, remote, clock_()); !v.allowed)
+      return tl::unexpected(throttled(v, p.actor(), "password.throttled", id, remote));
+  auto give_up = [&] {
+    if (self) throttle_.finish(id, remote, LoginThrottle::Outcome::kAbandoned, clock_());
+  };
   std::string old_hash;
   {
     std::lock_guard<std::mutex> lock(store_mutex_);
     auto h = store_->password_hash(id);
-    if (!h) return tl::unexpected(h.error());
+    if (!h) {
+      give_up();
+      return tl::unexpected(h.error());
+    }
     old_hash = *h;
   }
-  if (self && !verify_password(old_hash, current_password))
-    return rx::fail(Errc::kUnauthorized, "the current password is wrong");
+  if (self) {
+    if (current_password.empty() || !verify_password(old_hash, current_password)) {
+      const auto after = throttle_.finish(id, remote, LoginThrottle::Outcome::kFailure, clock_());
+      json detail = {{"remote", remote}, {"locked", !after.allowed}};
+      if (!after.allowed) {
+        detail["limit"] = std::string(to_string(after.scope));
+        detail["retry_after_s"] = (after.retry_after_ns + kNsPerS - 1) / kNsPerS;
+      }
+      {
+        std::lock_guard<std::mutex> lock(store_mutex_);
+        (void)store_->append_audit({0, clock_(), p.actor(), "password.failed", "therapist", id, detail.dump()});
+      }
+      if (!after.allowed) return rx::fail(Errc::kThrottled, "the current password is wrong; " + wait_message(after, id));
+      return rx::fail(Errc::kUnauthorized, "the current password is wrong");
+    }
+    throttle_.finish(id, remote, LoginThrottle::Outcome::kSuccess, clock_());
+  }
   auto h = hash_password(new_password, options_.hash_cost);
   if (!h) return tl::unexpected(h.error());
   std::lock_guard<std::mutex> lock(store_mutex_);

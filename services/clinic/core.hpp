@@ -37,6 +37,7 @@
 #include "clinic/prescription/plan.hpp"
 #include "clinic/prescription/store.hpp"
 #include "services/clinic/auth.hpp"
+#include "services/clinic/throttle.hpp"
 
 namespace rehab::clinic {
 
@@ -68,8 +69,7 @@ struct CoreOptions {
   HashCost hash_cost = HashCost::kInteractive;
   std::chrono::seconds session_idle{30 * 60};       // a session unused this long expires
   std::chrono::seconds session_lifetime{12 * 3600};  // and every session after this long
-  int max_failed_logins = 5;                         // per user, then locked for `lockout`
-  std::chrono::seconds lockout{60};
+  ThrottleOptions throttle;  // back-off for password guesses (services/clinic/throttle.hpp)
   std::chrono::milliseconds offline_after{3000};  // no DeviceState for this long: offline
   // An online device in a session whose stored samples (the recorder's
   // RecordingProgress) have not advanced for this long is "not recorded".
@@ -173,6 +173,7 @@ class ClinicCore {
   ClinicCore& operator=(const ClinicCore&) = delete;
 
   std::int64_t now() const { return clock_(); }
+  const LoginThrottle& login_throttle() const { return throttle_; }
   const CoreOptions& options() const { return options_; }
   int schema_version() const;
 
@@ -191,9 +192,10 @@ class ClinicCore {
   Result<std::vector<rx::Therapist>> therapists(const Principal& p);
   Result<rx::Therapist> therapist(const Principal& p, const std::string& id);
   Result<rx::Therapist> update_therapist(const Principal& p, const rx::TherapistUpdate& u, std::int64_t revision);
-  // Own password: current_password required; an admin may reset others'.
+  // Own password: current_password required, and its guesses throttled like
+  // logins (same counts, `remote` the source); an admin may reset others'.
   Result<rx::Therapist> set_password(const Principal& p, const std::string& id, const std::string& current_password,
-                                     const std::string& new_password);
+                                     const std::string& new_password, const std::string& remote = {});
 
   // ---- patients
   Result<rx::Patient> add_patient(const Principal& p, const NewPatientRequest& r);
@@ -263,12 +265,10 @@ class ClinicCore {
 
   mutable std::mutex store_mutex_;
 
-  struct Throttle {
-    int failures = 0;
-    std::int64_t locked_until_utc_ns = 0;
-  };
-  std::mutex throttle_mutex_;
-  std::map<std::string, Throttle> throttle_;
+  LoginThrottle throttle_;
+  // A refused guess: audited (once per wait) as `action`, answered kThrottled.
+  Error throttled(const LoginThrottle::Verdict& v, const std::string& actor, const std::string& action,
+                  const std::string& account, const std::string& remote);
 
   mutable std::mutex live_mutex_;
   std::map<std::string, LiveState> live_;

@@ -36,3 +36,4 @@ if(REHAB_BUILD_TESTS)
     FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 120
     ENVIRONMENT "REHAB_CLINIC=$<TARGET_FILE:rehab-clinic>;REHAB_FAKE_DEVICE=$<TARGET_FILE:rehab-fake-device>;REHAB_NPM_DIR=${REHAB_NPM_DIR};REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endif()
+rehab_test(test_login_throttle SOURCES test_login_throttle.cpp LIBS rehab::clinic_core LABELS unit TIMEOUT 60)

@@ -40,7 +40,7 @@ class Api : public ::testing::Test {
     CoreOptions o;
     o.hash_cost = HashCost::kMinimum;
     o.session_idle = std::chrono::seconds(60);
-    o.max_failed_logins = 3;
+    o.throttle.pair_free = 3;
     core_ = std::make_unique<ClinicCore>(std::move(*store), o, [this] { return now_; });
     router_ = std::make_unique<ApiRouter>(*core_);
     ASSERT_TRUE(*core_->bootstrap_admin("admin", "Admin", "admin password 1"));
