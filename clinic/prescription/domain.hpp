@@ -150,6 +150,8 @@ struct Therapist {
 
 // A patient is known to the platform by a pseudonymous id; nothing in this
 // record should identify the person (alias: e.g. "left hemiparesis, ward 3").
+// Who treats the patient: the responsible therapist and the care team
+// (services/clinic/core.hpp has the access rule built on them).
 struct Patient {
   std::string id;
   std::string alias;
@@ -157,6 +159,7 @@ struct Patient {
   std::int64_t created_utc_ns = 0;
   std::int64_t updated_utc_ns = 0;
   std::int64_t revision = 0;
+  std::vector<std::string> care_team;  // further treating therapists' ids, sorted, no duplicates
 };
 
 // Identifying details, optional, stored apart from the pseudonymous record

@@ -23,7 +23,11 @@ json to_json(const Therapist& t) {
 }
 
 json to_json(const Patient& p) {
-  json j = {{"id", p.id}, {"alias", p.alias}, {"therapist_id", p.therapist_id}, {"revision", p.revision}};
+  json j = {{"id", p.id},
+            {"alias", p.alias},
+            {"therapist_id", p.therapist_id},
+            {"care_team", p.care_team},
+            {"revision", p.revision}};
   stamp(j, "created", p.created_utc_ns);
   stamp(j, "updated", p.updated_utc_ns);
   return j;

@@ -1,6 +1,7 @@
 #include "clinic/prescription/pg_store.hpp"
 
 #include <algorithm>
+#include <unordered_map>
 #include <utility>
 
 #include <nlohmann/json.hpp>
@@ -180,6 +181,18 @@ CREATE TABLE exercise_sessions (
 );
 CREATE INDEX exercise_sessions_patient ON exercise_sessions (site_id, patient_id, started_utc_ns);
 )sql"},
+    {4, "care teams: further therapists treating a patient", R"sql(
+CREATE TABLE patient_care_team (
+  site_id TEXT NOT NULL,
+  patient_id TEXT NOT NULL,
+  therapist_id TEXT NOT NULL,
+  added_utc_ns BIGINT NOT NULL,
+  PRIMARY KEY (site_id, patient_id, therapist_id),
+  FOREIGN KEY (site_id, patient_id) REFERENCES patients (site_id, id),
+  FOREIGN KEY (site_id, therapist_id) REFERENCES therapists (site_id, id)
+);
+CREATE INDEX patient_care_team_therapist ON patient_care_team (site_id, therapist_id);
+)sql"},
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kPgClinicSchemaVersion));
 
@@ -236,6 +249,13 @@ const std::vector<Statement>& statements() {
        "WHERE site_id = $1 AND id = $2 AND revision = $6"},
       {"patient", std::string("SELECT ") + kPatientCols + " FROM patients WHERE site_id = $1 AND id = $2"},
       {"patients", std::string("SELECT ") + kPatientCols + " FROM patients WHERE site_id = $1 ORDER BY id"},
+      {"care_team",
+       "SELECT therapist_id FROM patient_care_team WHERE site_id = $1 AND patient_id = $2"},
+      {"care_teams",
+       "SELECT patient_id, therapist_id FROM patient_care_team WHERE site_id = $1"},
+      {"care_team_clear", "DELETE FROM patient_care_team WHERE site_id = $1 AND patient_id = $2"},
+      {"care_team_insert",
+       "INSERT INTO patient_care_team (site_id, patient_id, therapist_id, added_utc_ns) VALUES ($1,$2,$3,$4)"},
       {"identity_upsert",
        "INSERT INTO patient_identity (site_id, patient_id, full_name, birth_date, record_number, contact, "
        "updated_utc_ns) VALUES ($1,$2,$3,$4,$5,$6,$7) ON CONFLICT (site_id, patient_id) DO UPDATE SET "
@@ -333,7 +353,9 @@ const std::vector<Statement>& statements() {
       {"audit",
        "SELECT seq, t_utc_ns, actor, action, entity_type, entity_id, detail FROM audit_log WHERE site_id = $1 "
        "AND seq > $2 AND ($3::text IS NULL OR entity_type = $3) AND ($4::text IS NULL OR entity_id = $4) "
-       "AND ($5::text IS NULL OR actor = $5) ORDER BY seq DESC LIMIT $6"},
+       "AND ($5::text IS NULL OR actor = $5) AND ($7::jsonb IS NULL OR actor IN "
+       "(SELECT jsonb_array_elements_text($7::jsonb)) OR entity_type || chr(31) || entity_id IN "
+       "(SELECT jsonb_array_elements_text($8::jsonb))) ORDER BY seq DESC LIMIT $6"},
   };
   return s;
 }
@@ -464,7 +486,29 @@ Result<Therapist> get_therapist(Tx& t, const std::string& site, const std::strin
 Result<Patient> get_patient(Tx& t, const std::string& site, const std::string& id) {
   const auto r = t.exec_prepared("patient", site, id);
   if (r.empty()) return fail(Errc::kNotFound, "patient " + id + " does not exist");
-  return read_patient(r[0]);
+  Patient p = read_patient(r[0]);
+  for (const auto& row : t.exec_prepared("care_team", site, id)) p.care_team.push_back(txt(row[0]));
+  std::sort(p.care_team.begin(), p.care_team.end());  // byte order, whatever the collation
+  return p;
+}
+
+// A care team as given: sorted, without duplicates.
+std::vector<std::string> normalised(std::vector<std::string> team) {
+  std::sort(team.begin(), team.end());
+  team.erase(std::unique(team.begin(), team.end()), team.end());
+  return team;
+}
+
+// Replaces a patient's care team (inside the caller's transaction).
+Status store_care_team(Tx& t, const std::string& site, const std::string& patient_id,
+                       const std::vector<std::string>& team, std::int64_t t_utc_ns) {
+  t.exec_prepared("care_team_clear", site, patient_id);
+  for (const auto& th : team) {
+    if (!exists(t, "therapist_exists", site, th))
+      return fail(Errc::kInvalid, "care team of patient " + patient_id + ": therapist " + th + " does not exist");
+    t.exec_prepared("care_team_insert", site, patient_id, th, t_utc_ns);
+  }
+  return {};
 }
 
 Result<Device> get_device(Tx& t, const std::string& site, const std::string& id) {
@@ -647,12 +691,17 @@ Result<Patient> PgClinicStore::add_patient(const Patient& p, const std::optional
     if (!p.therapist_id.empty() && !exists(tx, "therapist_exists", site_, p.therapist_id))
       return fail(Errc::kInvalid, "therapist " + p.therapist_id + " does not exist");
     tx.exec_prepared("patient_insert", site_, p.id, p.alias, null_if_empty(p.therapist_id), ctx.t_utc_ns);
+    const auto team = normalised(p.care_team);
+    REHAB_TRY(store_care_team(tx, site_, p.id, team, ctx.t_utc_ns));
     if (identity) {
       tx.exec_prepared("identity_upsert", site_, p.id, identity->full_name, identity->birth_date,
                        identity->record_number, identity->contact, ctx.t_utc_ns);
     }
     audit_row(tx, site_, ctx, "patient.create", "patient", p.id,
-              {{"alias", p.alias}, {"therapist_id", p.therapist_id}, {"identity", identity.has_value()}});
+              {{"alias", p.alias},
+               {"therapist_id", p.therapist_id},
+               {"care_team", team},
+               {"identity", identity.has_value()}});
     auto out = get_patient(tx, site_, p.id);
     tx.commit();
     return out;
@@ -682,9 +731,15 @@ Result<Patient> PgClinicStore::update_patient(const PatientUpdate& u, std::int64
       changed["therapist_id"] = change(cur->therapist_id, *u.therapist_id);
       next.therapist_id = *u.therapist_id;
     }
+    std::optional<std::vector<std::string>> team;
+    if (u.care_team && normalised(*u.care_team) != cur->care_team) {
+      team = normalised(*u.care_team);
+      changed["care_team"] = {{"from", cur->care_team}, {"to", *team}};
+    }
     if (changed.empty()) return cur;
     tx.exec_prepared("patient_update", site_, u.id, next.alias, null_if_empty(next.therapist_id), ctx.t_utc_ns,
                      expected_revision);
+    if (team) REHAB_TRY(store_care_team(tx, site_, u.id, *team, ctx.t_utc_ns));
     audit_row(tx, site_, ctx, "patient.update", "patient", u.id, {{"changed", changed}});
     auto out = get_patient(tx, site_, u.id);
     tx.commit();
@@ -704,6 +759,12 @@ Result<std::vector<Patient>> PgClinicStore::patients() {
     REHAB_PG_READ;
     std::vector<Patient> out;
     for (const auto& r : tx.exec_prepared("patients", site_)) out.push_back(read_patient(r));
+    // Care teams in one query.
+    std::unordered_map<std::string, std::size_t> at;
+    for (std::size_t i = 0; i < out.size(); ++i) at.emplace(out[i].id, i);
+    for (const auto& r : tx.exec_prepared("care_teams", site_))
+      if (auto it = at.find(txt(r[0])); it != at.end()) out[it->second].care_team.push_back(txt(r[1]));
+    for (auto& p : out) std::sort(p.care_team.begin(), p.care_team.end());  // byte order, whatever the collation
     return out;
   })
 }
@@ -1124,7 +1185,16 @@ Result<std::vector<AuditEntry>> PgClinicStore::audit(const AuditFilter& f) {
     REHAB_PG_READ;
     std::vector<AuditEntry> out;
     const auto limit = static_cast<std::int64_t>(std::min<std::size_t>(f.limit, 10000));
-    for (const auto& q : tx.exec_prepared("audit", site_, f.after_seq, f.entity_type, f.entity_id, f.actor, limit))
+    Opt actors, entities;
+    if (f.scope) {
+      const auto h = json::error_handler_t::replace;
+      json keys = json::array();
+      for (const auto& [type, id] : f.scope->entities) keys.push_back(type + '\x1f' + id);
+      actors = json(f.scope->actors).dump(-1, ' ', false, h);
+      entities = keys.dump(-1, ' ', false, h);
+    }
+    for (const auto& q :
+         tx.exec_prepared("audit", site_, f.after_seq, f.entity_type, f.entity_id, f.actor, limit, actors, entities))
       out.push_back({i64(q[0]), i64(q[1]), txt(q[2]), txt(q[3]), txt(q[4]), txt(q[5]), txt(q[6])});
     return out;
   })

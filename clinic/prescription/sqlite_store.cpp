@@ -1,5 +1,6 @@
 #include "clinic/prescription/sqlite_store.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <iterator>
@@ -7,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <unordered_map>
 #include <utility>
 
 #include <sqlite3.h>
@@ -156,6 +158,15 @@ CREATE TABLE exercise_sessions (
   PRIMARY KEY (device_id, session_id)
 );
 CREATE INDEX exercise_sessions_patient ON exercise_sessions(patient_id, started_utc_ns);
+)sql"},
+    {4, "care teams: further therapists treating a patient", R"sql(
+CREATE TABLE patient_care_team (
+  patient_id TEXT NOT NULL REFERENCES patients(id),
+  therapist_id TEXT NOT NULL REFERENCES therapists(id),
+  added_utc_ns INTEGER NOT NULL,
+  PRIMARY KEY (patient_id, therapist_id)
+);
+CREATE INDEX patient_care_team_therapist ON patient_care_team(therapist_id);
 )sql"},
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kClinicSchemaVersion));
@@ -309,6 +320,42 @@ Patient read_patient(const Stmt& s) {
   p.updated_utc_ns = s.col_i64(4);
   p.revision = s.col_i64(5);
   return p;
+}
+
+// A care team as given: sorted, without duplicates.
+std::vector<std::string> normalised(std::vector<std::string> team) {
+  std::sort(team.begin(), team.end());
+  team.erase(std::unique(team.begin(), team.end()), team.end());
+  return team;
+}
+
+Result<std::vector<std::string>> care_team_of(sqlite3* db, const std::string& patient_id) {
+  Stmt s(db, "SELECT therapist_id FROM patient_care_team WHERE patient_id = ? ORDER BY therapist_id");
+  s.text(1, patient_id);
+  if (!s.prepared()) return db_fail(db, "cannot read the care team of patient " + patient_id);
+  std::vector<std::string> out;
+  int rc;
+  while ((rc = s.step()) == SQLITE_ROW) out.push_back(s.col_text(0));
+  if (rc != SQLITE_DONE) return db_fail(db, "cannot read the care team of patient " + patient_id);
+  return out;
+}
+
+// Replaces a patient's care team (inside the caller's transaction).
+Status store_care_team(sqlite3* db, const std::string& patient_id, const std::vector<std::string>& team,
+                       std::int64_t t_utc_ns) {
+  Stmt del(db, "DELETE FROM patient_care_team WHERE patient_id = ?");
+  del.text(1, patient_id);
+  if (auto ok = del.run("cannot change the care team of patient " + patient_id); !ok) return ok;
+  for (const auto& t : team) {
+    Stmt s(db, "SELECT 1 FROM therapists WHERE id = ?");
+    s.text(1, t);
+    if (!s.prepared() || s.step() != SQLITE_ROW)
+      return fail(Errc::kInvalid, "care team of patient " + patient_id + ": therapist " + t + " does not exist");
+    Stmt ins(db, "INSERT INTO patient_care_team (patient_id, therapist_id, added_utc_ns) VALUES (?,?,?)");
+    ins.text(1, patient_id).text(2, t).i64(3, t_utc_ns);
+    if (auto ok = ins.run("cannot change the care team of patient " + patient_id); !ok) return ok;
+  }
+  return {};
 }
 
 constexpr const char* kDeviceCols =
@@ -663,6 +710,8 @@ Result<Patient> SqliteClinicStore::add_patient(const Patient& p, const std::opti
          "INSERT INTO patients (id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision) VALUES (?,?,?,?,?,1)");
   s.text(1, p.id).text(2, p.alias).text_or_null(3, p.therapist_id).i64(4, ctx.t_utc_ns).i64(5, ctx.t_utc_ns);
   REHAB_TRY(s.run("cannot add patient " + p.id));
+  const auto team = normalised(p.care_team);
+  REHAB_TRY(store_care_team(db_, p.id, team, ctx.t_utc_ns));
   if (identity) {
     Stmt i(db_,
            "INSERT INTO patient_identity (patient_id, full_name, birth_date, record_number, contact, updated_utc_ns) "
@@ -672,7 +721,10 @@ Result<Patient> SqliteClinicStore::add_patient(const Patient& p, const std::opti
     REHAB_TRY(i.run("cannot store the patient's identifying details"));
   }
   REHAB_TRY(audit_row(db_, ctx, "patient.create", "patient", p.id,
-                      {{"alias", p.alias}, {"therapist_id", p.therapist_id}, {"identity", identity.has_value()}}));
+                      {{"alias", p.alias},
+                       {"therapist_id", p.therapist_id},
+                       {"care_team", team},
+                       {"identity", identity.has_value()}}));
   REHAB_TRY(tx.commit());
   return patient(p.id);
 }
@@ -700,12 +752,18 @@ Result<Patient> SqliteClinicStore::update_patient(const PatientUpdate& u, std::i
     changed["therapist_id"] = change(cur->therapist_id, *u.therapist_id);
     next.therapist_id = *u.therapist_id;
   }
+  std::optional<std::vector<std::string>> team;
+  if (u.care_team && normalised(*u.care_team) != cur->care_team) {
+    team = normalised(*u.care_team);
+    changed["care_team"] = {{"from", cur->care_team}, {"to", *team}};
+  }
   if (changed.empty()) return cur;
   Stmt s(db_,
          "UPDATE patients SET alias = ?, therapist_id = ?, updated_utc_ns = ?, revision = revision + 1 "
          "WHERE id = ? AND revision = ?");
   s.text(1, next.alias).text_or_null(2, next.therapist_id).i64(3, ctx.t_utc_ns).text(4, u.id).i64(5, expected_revision);
   REHAB_TRY(s.run("cannot update patient " + u.id));
+  if (team) REHAB_TRY(store_care_team(db_, u.id, *team, ctx.t_utc_ns));
   REHAB_TRY(audit_row(db_, ctx, "patient.update", "patient", u.id, {{"changed", changed}}));
   REHAB_TRY(tx.commit());
   return patient(u.id);
@@ -717,9 +775,13 @@ Result<Patient> SqliteClinicStore::patient(const std::string& id) {
   s.text(1, id);
   if (!s.prepared()) return db_fail(db_, "cannot read patients");
   const int rc = s.step();
-  if (rc == SQLITE_ROW) return read_patient(s);
-  if (rc != SQLITE_DONE) return db_fail(db_, "cannot read patient " + id);
-  return fail(Errc::kNotFound, "patient " + id + " does not exist");
+  if (rc != SQLITE_ROW && rc != SQLITE_DONE) return db_fail(db_, "cannot read patient " + id);
+  if (rc == SQLITE_DONE) return fail(Errc::kNotFound, "patient " + id + " does not exist");
+  Patient p = read_patient(s);
+  auto team = care_team_of(db_, id);
+  if (!team) return tl::unexpected(team.error());
+  p.care_team = std::move(*team);
+  return p;
 }
 
 Result<std::vector<Patient>> SqliteClinicStore::patients() {
@@ -730,6 +792,14 @@ Result<std::vector<Patient>> SqliteClinicStore::patients() {
   int rc;
   while ((rc = s.step()) == SQLITE_ROW) out.push_back(read_patient(s));
   if (rc != SQLITE_DONE) return db_fail(db_, "cannot read patients");
+  // Care teams in one query.
+  std::unordered_map<std::string, std::size_t> at;
+  for (std::size_t i = 0; i < out.size(); ++i) at.emplace(out[i].id, i);
+  Stmt t(db_, "SELECT patient_id, therapist_id FROM patient_care_team ORDER BY patient_id, therapist_id");
+  if (!t.prepared()) return db_fail(db_, "cannot read care teams");
+  while ((rc = t.step()) == SQLITE_ROW)
+    if (auto it = at.find(t.col_text(0)); it != at.end()) out[it->second].care_team.push_back(t.col_text(1));
+  if (rc != SQLITE_DONE) return db_fail(db_, "cannot read care teams");
   return out;
 }
 
@@ -1216,11 +1286,19 @@ Result<std::vector<AuditEntry>> SqliteClinicStore::audit(const AuditFilter& f) {
   Stmt s(db_,
          "SELECT seq, t_utc_ns, actor, action, entity_type, entity_id, detail FROM audit_log WHERE seq > ?1 "
          "AND (?2 IS NULL OR entity_type = ?2) AND (?3 IS NULL OR entity_id = ?3) AND (?4 IS NULL OR actor = ?4) "
+         "AND (?6 IS NULL OR actor IN (SELECT value FROM json_each(?6)) "
+         "OR entity_type || char(31) || entity_id IN (SELECT value FROM json_each(?7))) "
          "ORDER BY seq DESC LIMIT ?5");
   s.i64(1, f.after_seq);
   if (f.entity_type) s.text(2, *f.entity_type);
   if (f.entity_id) s.text(3, *f.entity_id);
   if (f.actor) s.text(4, *f.actor);
+  if (f.scope) {
+    json keys = json::array();
+    for (const auto& [type, id] : f.scope->entities) keys.push_back(type + '\x1f' + id);
+    const auto h = json::error_handler_t::replace;
+    s.text(6, json(f.scope->actors).dump(-1, ' ', false, h)).text(7, keys.dump(-1, ' ', false, h));
+  }
   s.i64(5, static_cast<std::int64_t>(std::min<std::size_t>(f.limit, 10000)));
   if (!s.prepared()) return db_fail(db_, "cannot read the audit log");
   std::vector<AuditEntry> out;

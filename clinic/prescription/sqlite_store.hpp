@@ -28,7 +28,7 @@ struct sqlite3;
 namespace rehab::prescription {
 
 inline constexpr std::int32_t kClinicApplicationId = 0x5248434C;  // "RHCL"
-inline constexpr int kClinicSchemaVersion = 3;
+inline constexpr int kClinicSchemaVersion = 4;
 
 struct SqliteClinicOptions {
   int busy_timeout_ms = 5000;

@@ -26,6 +26,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "clinic/prescription/domain.hpp"
@@ -57,7 +58,8 @@ struct TherapistUpdate {
 struct PatientUpdate {
   std::string id;
   std::optional<std::string> alias;
-  std::optional<std::string> therapist_id;  // "" clears it
+  std::optional<std::string> therapist_id;             // "" clears it
+  std::optional<std::vector<std::string>> care_team;  // replaces the care team (order and duplicates ignored)
 };
 
 struct DeviceRegistration {
@@ -97,12 +99,21 @@ struct PrescriptionFilter {
   std::optional<std::string> device_id;
 };
 
+// What one reader of the audit log may see (ClinicCore computes it from its
+// access rule): entries whose actor is one of `actors`, or whose
+// (entity_type, entity_id) is one of `entities`.
+struct AuditScope {
+  std::vector<std::string> actors;
+  std::vector<std::pair<std::string, std::string>> entities;
+};
+
 struct AuditFilter {
   std::optional<std::string> entity_type;
   std::optional<std::string> entity_id;
   std::optional<std::string> actor;
   std::int64_t after_seq = 0;  // entries with seq > after_seq
   std::size_t limit = 200;     // newest first
+  std::optional<AuditScope> scope;  // nullopt: every entry
 };
 
 class ClinicStore {
@@ -122,6 +133,8 @@ class ClinicStore {
   virtual Result<std::size_t> therapist_count() = 0;
 
   // --- patients
+  // Patient::care_team is stored (it must name existing therapists: else
+  // kInvalid); reads return it sorted without duplicates.
   virtual Result<Patient> add_patient(const Patient& p, const std::optional<PatientIdentity>& identity,
                                       const ChangeContext& ctx) = 0;
   virtual Result<Patient> update_patient(const PatientUpdate& u, std::int64_t expected_revision,

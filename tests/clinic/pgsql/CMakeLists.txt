@@ -27,6 +27,7 @@ rehab_pg_test(test_recording_pg_store
 rehab_pg_test(test_prescription_pg_store
   SOURCES ${PROJECT_SOURCE_DIR}/tests/clinic/prescription/test_pg_store.cpp
           ${PROJECT_SOURCE_DIR}/tests/clinic/prescription/store_conformance.cpp
+          ${PROJECT_SOURCE_DIR}/tests/clinic/prescription/store_conformance_care_team.cpp
   LIBS rehab::prescription_pg PkgConfig::PQXX TIMEOUT 180)
 
 # The services with --db postgresql://... (the recorder's test makes a DDS participant: label dds).

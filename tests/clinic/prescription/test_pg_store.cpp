@@ -48,7 +48,7 @@ TEST(PgClinicStore, FreshSchemaIsVersionedIndexedAndTheLogIsImmutable) {
   EXPECT_EQ(s->site(), "default");
   seed(*s);
   ASSERT_TRUE(s->issue(first_version(), ctx("therapist:alice", 5'000)));
-  EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM rehab_clinic.schema_version")[0][0].as<int>(), 3);
+  EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM rehab_clinic.schema_version")[0][0].as<int>(), kPgClinicSchemaVersion);
   for (const char* idx : {"prescriptions_device", "prescriptions_patient", "audit_entity", "audit_time",
                           "exercise_sessions_patient", "devices_patient"}) {
     EXPECT_EQ(pg_exec(uri, std::string("SELECT count(*) FROM pg_indexes WHERE schemaname = 'rehab_clinic' AND "
@@ -67,7 +67,7 @@ TEST(PgClinicStore, FreshSchemaIsVersionedIndexedAndTheLogIsImmutable) {
   EXPECT_EQ(s->audit({})->size(), 5u);
   // Reopening migrates nothing twice.
   auto again = open_pg(uri);
-  EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM rehab_clinic.schema_version")[0][0].as<int>(), 3);
+  EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM rehab_clinic.schema_version")[0][0].as<int>(), kPgClinicSchemaVersion);
 }
 
 TEST(PgClinicStore, StepwiseMigrationKeepsDataAndMarksOldVersionsPending) {
@@ -95,7 +95,7 @@ TEST(PgClinicStore, StepwiseMigrationKeepsDataAndMarksOldVersionsPending) {
     EXPECT_EQ(open_pg(uri, o)->schema_version(), 2);
   }
   auto s = open_pg(uri);
-  EXPECT_EQ(s->schema_version(), 3);
+  EXPECT_EQ(s->schema_version(), kPgClinicSchemaVersion);
   EXPECT_EQ(s->therapist("bob")->name, "Bob");
   auto v = s->prescription("rx-1", std::nullopt);
   ASSERT_TRUE(v) << v.error().message;

@@ -220,7 +220,7 @@ TEST(SqliteStoreMigrations, StepwiseMigrationThroughTheRealCode) {
   }
   auto s = SqliteClinicStore::open(path);
   ASSERT_TRUE(s);
-  EXPECT_EQ((*s)->schema_version(), 3);
+  EXPECT_EQ((*s)->schema_version(), kClinicSchemaVersion);
   EXPECT_EQ((*s)->therapist("bob")->name, "Bob");
 }
 
