@@ -440,13 +440,21 @@ HttpResponse ApiRouter::handle(const HttpRequest& req) {
     }
     if (m == "PATCH") {
       Body b(body);
-      b.only({"revision", "alias", "therapist_id"});
+      b.only({"revision", "alias", "therapist_id", "care_team"});
       auto rev = b.integer("revision", true);
       rx::PatientUpdate u;
       u.id = id;
       u.alias = b.str("alias");
       u.therapist_id = b.str("therapist_id");
       if (!b.ok()) return bad_request(b.message());
+      if (auto team = body.find("care_team"); team != body.end() && !team->is_null()) {
+        if (!team->is_array()) return bad_request("invalid request: care_team: must be an array of therapist ids");
+        u.care_team.emplace();
+        for (const auto& t : *team) {
+          if (!t.is_string()) return bad_request("invalid request: care_team: must be an array of therapist ids");
+          u.care_team->push_back(t.get<std::string>());
+        }
+      }
       auto p = core_.update_patient(who, u, *rev);
       if (!p) return from_error(p.error());
       return ok(rx::to_json(*p));

@@ -17,6 +17,7 @@ using rx::Errc;
 namespace {
 
 constexpr std::int64_t kNsPerS = 1'000'000'000;
+constexpr std::size_t kMaxCareTeam = 32;
 
 Failure failure(Error e) { return Failure{std::move(e), {}}; }
 tl::unexpected<Failure> fail_outcome(Errc c, std::string m, rx::FieldErrors f = {}) {
@@ -368,6 +369,85 @@ Result<rx::Therapist> ClinicCore::set_password(const Principal& p, const std::st
   return store_->update_therapist(u, cur->revision, ctx(p));
 }
 
+// ---------------------------------------------------------------- access
+
+bool ClinicCore::treats(const Principal& p, const rx::Patient& pt) {
+  if (p.is_admin()) return true;
+  if (p.therapist_id.empty()) return false;
+  return pt.therapist_id == p.therapist_id ||
+         std::find(pt.care_team.begin(), pt.care_team.end(), p.therapist_id) != pt.care_team.end();
+}
+
+Error ClinicCore::deny_locked(const Principal& p, const std::string& type, const std::string& id,
+                              const std::string& action, Errc code, const std::string& message) {
+  (void)store_->append_audit({0, clock_(), p.actor(), "access.denied", type, id,
+                              json({{"action", action}, {"status", code == Errc::kNotFound ? 404 : 403}}).dump()});
+  return Error{rx::make_error_code(code), message};
+}
+
+Result<rx::Patient> ClinicCore::patient_locked(const Principal& p, const std::string& id, const std::string& action) {
+  auto pt = store_->patient(id);
+  if (p.is_admin()) return pt;
+  if (!pt && rx::kind(pt.error()) != Errc::kNotFound) return pt;
+  if (pt && treats(p, *pt)) return pt;
+  const std::string message = "patient " + id + " does not exist or is not in your care";
+  // Nothing can exist under a malformed id: not worth an audit entry.
+  if (!check_id(id, 64, "patient id")) return rx::fail(Errc::kNotFound, message);
+  return tl::unexpected(deny_locked(p, "patient", id, action, Errc::kNotFound, message));
+}
+
+Result<rx::Device> ClinicCore::device_locked(const Principal& p, const std::string& id, const std::string& action) {
+  auto d = store_->device(id);
+  if (p.is_admin()) return d;
+  if (!d && rx::kind(d.error()) != Errc::kNotFound) return d;
+  if (d && d->assigned_patient_id.empty()) return d;
+  if (d) {
+    auto pt = store_->patient(d->assigned_patient_id);
+    if (!pt && rx::kind(pt.error()) != Errc::kNotFound) return tl::unexpected(pt.error());
+    if (pt && treats(p, *pt)) return d;
+  }
+  const std::string message = "device " + id + " does not exist or is assigned to a patient not in your care";
+  if (!check_id(id, 32, "device id")) return rx::fail(Errc::kNotFound, message);
+  return tl::unexpected(deny_locked(p, "device", id, action, Errc::kNotFound, message));
+}
+
+Result<rx::PrescriptionVersion> ClinicCore::prescription_locked(const Principal& p, const std::string& id,
+                                                                std::optional<std::uint32_t> version,
+                                                                const std::string& action) {
+  if (p.is_admin()) return store_->prescription(id, version);
+  const std::string message = "prescription " + id + " does not exist or is not for a patient in your care";
+  auto latest = store_->prescription(id, std::nullopt);
+  if (!latest && rx::kind(latest.error()) != Errc::kNotFound) return latest;
+  if (latest) {
+    auto pt = store_->patient(latest->patient_id);
+    if (!pt && rx::kind(pt.error()) != Errc::kNotFound) return tl::unexpected(pt.error());
+    if (pt && treats(p, *pt)) return version ? store_->prescription(id, version) : latest;
+  }
+  if (!check_id(id, 64, "prescription id")) return rx::fail(Errc::kNotFound, message);
+  return tl::unexpected(deny_locked(p, "prescription", id, action, Errc::kNotFound, message));
+}
+
+Result<std::optional<std::set<std::string>>> ClinicCore::treated_locked(const Principal& p) {
+  if (p.is_admin()) return std::optional<std::set<std::string>>();
+  auto all = store_->patients();
+  if (!all) return tl::unexpected(all.error());
+  std::set<std::string> mine;
+  for (const auto& pt : *all)
+    if (treats(p, pt)) mine.insert(pt.id);
+  return std::optional<std::set<std::string>>(std::move(mine));
+}
+
+Status ClinicCore::prescribe_access_locked(const Principal& p, const PrescribeRequest& r, const std::string& action) {
+  if (p.is_admin()) return {};
+  if (auto ok = check_id(r.patient_id, 64, "patient id"); !ok) return ok;
+  if (auto ok = check_id(r.device_id, 32, "device id"); !ok) return ok;
+  if (auto pt = patient_locked(p, r.patient_id, action); !pt) return tl::unexpected(pt.error());
+  if (auto d = device_locked(p, r.device_id, action); !d) return tl::unexpected(d.error());
+  if (!r.prescription_id.empty())
+    if (auto v = prescription_locked(p, r.prescription_id, std::nullopt, action); !v) return tl::unexpected(v.error());
+  return {};
+}
+
 // ---------------------------------------------------------------- patients
 
 Result<rx::Patient> ClinicCore::add_patient(const Principal& p, const NewPatientRequest& r) {
@@ -388,6 +468,14 @@ Result<rx::Patient> ClinicCore::add_patient(const Principal& p, const NewPatient
   pt.alias = r.alias;
   pt.therapist_id = r.therapist_id;
   std::lock_guard<std::mutex> lock(store_mutex_);
+  // A therapist registers patients into their own care.
+  if (!p.is_admin()) {
+    if (pt.therapist_id.empty()) pt.therapist_id = p.therapist_id;
+    if (pt.therapist_id != p.therapist_id)
+      return tl::unexpected(deny_locked(p, "therapist", pt.therapist_id, "patient.create", Errc::kForbidden,
+                                        "a therapist registers patients into their own care: therapist_id must be " +
+                                            p.therapist_id + " (or left out); an admin may name another therapist"));
+  }
   for (int attempt = 0;; ++attempt) {
     pt.id = r.id.empty() ? "P-" + random_code(8) : r.id;
     auto out = store_->add_patient(pt, r.identity, ctx(p));
@@ -395,26 +483,55 @@ Result<rx::Patient> ClinicCore::add_patient(const Principal& p, const NewPatient
   }
 }
 
-Result<std::vector<rx::Patient>> ClinicCore::patients(const Principal&) {
+Result<std::vector<rx::Patient>> ClinicCore::patients(const Principal& p) {
   std::lock_guard<std::mutex> lock(store_mutex_);
-  return store_->patients();
+  auto all = store_->patients();
+  if (!all || p.is_admin()) return all;
+  std::vector<rx::Patient> mine;
+  for (auto& pt : *all)
+    if (treats(p, pt)) mine.push_back(std::move(pt));
+  return mine;
 }
 
-Result<rx::Patient> ClinicCore::patient(const Principal&, const std::string& id) {
+Result<rx::Patient> ClinicCore::patient(const Principal& p, const std::string& id) {
   std::lock_guard<std::mutex> lock(store_mutex_);
-  return store_->patient(id);
+  return patient_locked(p, id, "patient.read");
 }
 
 Result<rx::Patient> ClinicCore::update_patient(const Principal& p, const rx::PatientUpdate& u, std::int64_t revision) {
   if (u.alias)
     if (auto ok = check_text(*u.alias, 128, "alias"); !ok) return tl::unexpected(ok.error());
+  if (u.therapist_id && !u.therapist_id->empty())
+    if (auto ok = check_id(*u.therapist_id, 64, "therapist id"); !ok) return tl::unexpected(ok.error());
+  std::optional<std::vector<std::string>> team;
+  if (u.care_team) {
+    if (u.care_team->size() > kMaxCareTeam)
+      return rx::fail(Errc::kInvalid, "a care team has at most " + std::to_string(kMaxCareTeam) + " therapists");
+    for (const auto& t : *u.care_team)
+      if (auto ok = check_id(t, 64, "care_team therapist id"); !ok) return tl::unexpected(ok.error());
+    team = *u.care_team;
+    std::sort(team->begin(), team->end());
+    team->erase(std::unique(team->begin(), team->end()), team->end());
+  }
   std::lock_guard<std::mutex> lock(store_mutex_);
+  auto cur = patient_locked(p, u.id, "patient.update");
+  if (!cur) return cur;
+  // Who treats the patient is changed by the responsible therapist or an admin.
+  const bool hands_over = u.therapist_id && *u.therapist_id != cur->therapist_id;
+  const bool changes_team = team && *team != cur->care_team;
+  if (!p.is_admin() && (hands_over || changes_team) && cur->therapist_id != p.therapist_id)
+    return tl::unexpected(deny_locked(p, "patient", u.id, hands_over ? "patient.handover" : "patient.care_team",
+                                      Errc::kForbidden,
+                                      "only patient " + u.id + "'s responsible therapist (" +
+                                          (cur->therapist_id.empty() ? std::string("none") : cur->therapist_id) +
+                                          ") or an admin may change who treats the patient"));
   return store_->update_patient(u, revision, ctx(p));
 }
 
 Result<std::optional<rx::PatientIdentity>> ClinicCore::identity(const Principal& p, const std::string& patient_id) {
   std::lock_guard<std::mutex> lock(store_mutex_);
-  return store_->read_identity(patient_id, ctx(p));
+  if (auto pt = patient_locked(p, patient_id, "patient.identity.read"); !pt) return tl::unexpected(pt.error());
+  return store_->read_identity(patient_id, ctx(p));  // audited by the store
 }
 
 Status ClinicCore::set_identity(const Principal& p, const std::string& patient_id, const rx::PatientIdentity& i) {
@@ -424,6 +541,7 @@ Status ClinicCore::set_identity(const Principal& p, const std::string& patient_i
   if (!i.birth_date.empty())
     if (auto problem = rx::birth_date_problem(i.birth_date, clock_())) return rx::fail(Errc::kInvalid, *problem);
   std::lock_guard<std::mutex> lock(store_mutex_);
+  if (auto pt = patient_locked(p, patient_id, "patient.identity.set"); !pt) return tl::unexpected(pt.error());
   return store_->set_identity(patient_id, i, ctx(p));
 }
 
@@ -440,18 +558,28 @@ Result<rx::Device> ClinicCore::register_device(const Principal& p, const std::st
   return d;
 }
 
-Result<std::vector<DeviceStatus>> ClinicCore::devices(const Principal&) {
+Result<std::vector<DeviceStatus>> ClinicCore::devices(const Principal& p) {
   std::vector<DeviceStatus> out;
   {
     std::lock_guard<std::mutex> lock(store_mutex_);
+    auto mine = treated_locked(p);
+    if (!mine) return tl::unexpected(mine.error());
+    // A therapist sees unassigned devices and those of patients in their care.
+    auto visible = [&](const std::string& patient_id) {
+      return !*mine || (*mine)->count(patient_id) > 0;
+    };
     auto ds = store_->devices();
     if (!ds) return tl::unexpected(ds.error());
     for (auto& d : *ds) {
+      if (!d.assigned_patient_id.empty() && !visible(d.assigned_patient_id)) continue;
       DeviceStatus s;
       auto versions = store_->device_versions(d.id);
       if (!versions) return tl::unexpected(versions.error());
       s.target = target_of(*versions);
       s.in_force = in_force_of(*versions);
+      // An unassigned device's last prescription may be another therapist's patient's.
+      if (s.target && !visible(s.target->patient_id)) s.target.reset();
+      if (s.in_force && !visible(s.in_force->patient_id)) s.in_force.reset();
       s.device = std::move(d);
       out.push_back(std::move(s));
     }
@@ -475,18 +603,25 @@ Result<DeviceStatus> ClinicCore::device(const Principal& p, const std::string& i
   if (!all) return tl::unexpected(all.error());
   for (auto& d : *all)
     if (d.device.id == id) return std::move(d);
-  return rx::fail(Errc::kNotFound, "device " + id + " does not exist");
+  std::lock_guard<std::mutex> lock(store_mutex_);
+  if (auto d = device_locked(p, id, "device.read"); !d) return tl::unexpected(d.error());
+  return rx::fail(Errc::kNotFound, "device " + id + " does not exist");  // removed meanwhile
 }
 
 Result<rx::Device> ClinicCore::assign_device(const Principal& p, const std::string& device_id,
                                              const std::string& patient_id, std::optional<std::int64_t> revision) {
   std::lock_guard<std::mutex> lock(store_mutex_);
+  if (!p.is_admin()) {
+    if (auto d = device_locked(p, device_id, "device.assign"); !d) return d;
+    if (!patient_id.empty())
+      if (auto pt = patient_locked(p, patient_id, "device.assign"); !pt) return tl::unexpected(pt.error());
+  }
   return store_->assign_device(device_id, patient_id, revision, ctx(p));
 }
 
-Result<rx::DeviceCaps> ClinicCore::device_caps(const Principal&, const std::string& device_id) {
+Result<rx::DeviceCaps> ClinicCore::device_caps(const Principal& p, const std::string& device_id) {
   std::lock_guard<std::mutex> lock(store_mutex_);
-  auto d = store_->device(device_id);
+  auto d = device_locked(p, device_id, "device.schema");
   if (!d) return tl::unexpected(d.error());
   return rx::device_caps(*d);
 }
@@ -541,8 +676,9 @@ Outcome<Validation> validate_locked(rx::ClinicStore& store, const PrescribeReque
 }
 }  // namespace
 
-Outcome<ValidatedPlan> ClinicCore::validate(const Principal&, const PrescribeRequest& r) {
+Outcome<ValidatedPlan> ClinicCore::validate(const Principal& p, const PrescribeRequest& r) {
   std::lock_guard<std::mutex> lock(store_mutex_);
+  if (auto ok = prescribe_access_locked(p, r, "prescription.validate"); !ok) return tl::unexpected(failure(ok.error()));
   auto v = validate_locked(*store_, r, clock_());
   if (!v) return tl::unexpected(v.error());
   return ValidatedPlan{std::move(v->plan), std::move(v->caps)};
@@ -554,6 +690,7 @@ Outcome<rx::PrescriptionVersion> ClinicCore::prescribe(const Principal& p, const
   if (r.plan_text.size() > rx::kMaxPlanBytes)
     return fail_outcome(Errc::kInvalid, "the plan file is larger than " + std::to_string(rx::kMaxPlanBytes) + " bytes");
   std::unique_lock<std::mutex> lock(store_mutex_);
+  if (auto ok = prescribe_access_locked(p, r, "prescription.issue"); !ok) return tl::unexpected(failure(ok.error()));
   // Validation and storing happen under one lock: nothing in this process
   // changes the device's capabilities in between.
   auto v = validate_locked(*store_, r, clock_());
@@ -598,30 +735,46 @@ Result<rx::PrescriptionVersion> ClinicCore::revoke(const Principal& p, const std
                                                    std::optional<std::uint32_t> base_version, const std::string& reason) {
   if (auto ok = check_text(reason, 255, "reason"); !ok) return tl::unexpected(ok.error());
   std::unique_lock<std::mutex> lock(store_mutex_);
+  if (auto v = prescription_locked(p, id, std::nullopt, "prescription.revoke"); !v) return v;
   auto out = store_->revoke(id, base_version, p.issuer(), reason, ctx(p));
   lock.unlock();
   if (out) bump();
   return out;
 }
 
-Result<rx::PrescriptionVersion> ClinicCore::prescription(const Principal&, const std::string& id,
+Result<rx::PrescriptionVersion> ClinicCore::prescription(const Principal& p, const std::string& id,
                                                          std::optional<std::uint32_t> version) {
   std::lock_guard<std::mutex> lock(store_mutex_);
-  return store_->prescription(id, version);
+  return prescription_locked(p, id, version, "prescription.read");
 }
 
-Result<std::vector<rx::PrescriptionVersion>> ClinicCore::history(const Principal&, const std::string& id) {
+Result<std::vector<rx::PrescriptionVersion>> ClinicCore::history(const Principal& p, const std::string& id) {
   std::lock_guard<std::mutex> lock(store_mutex_);
+  if (auto v = prescription_locked(p, id, std::nullopt, "prescription.read"); !v) return tl::unexpected(v.error());
   return store_->history(id);
 }
 
-Result<std::vector<rx::PrescriptionVersion>> ClinicCore::prescriptions(const Principal&,
+Result<std::vector<rx::PrescriptionVersion>> ClinicCore::prescriptions(const Principal& p,
                                                                        const rx::PrescriptionFilter& f) {
   std::lock_guard<std::mutex> lock(store_mutex_);
-  return store_->prescriptions(f);
+  auto mine = treated_locked(p);
+  if (!mine) return tl::unexpected(mine.error());
+  if (*mine && f.patient_id && (*mine)->count(*f.patient_id) == 0) {
+    // Listing another therapist's patient's prescriptions: nothing, as for a
+    // patient that does not exist, and the attempt is audited.
+    if (check_id(*f.patient_id, 64, "patient id"))
+      (void)deny_locked(p, "patient", *f.patient_id, "prescription.list", Errc::kNotFound, "");
+    return std::vector<rx::PrescriptionVersion>{};
+  }
+  auto all = store_->prescriptions(f);
+  if (!all || !*mine) return all;
+  std::vector<rx::PrescriptionVersion> out;
+  for (auto& v : *all)
+    if ((*mine)->count(v.patient_id) > 0) out.push_back(std::move(v));
+  return out;
 }
 
-Result<json> ClinicCore::adherence(const Principal&, const std::string& patient_id, int days) {
+Result<json> ClinicCore::adherence(const Principal& p, const std::string& patient_id, int days) {
   if (days < 1 || days > 366) return rx::fail(Errc::kInvalid, "days must lie in 1..366, got " + std::to_string(days));
   const std::int64_t now = clock_();
   const std::int64_t to = rx::day_start(now) + rx::kNsPerDay;
@@ -630,7 +783,7 @@ Result<json> ClinicCore::adherence(const Principal&, const std::string& patient_
   std::vector<rx::SessionRecord> sessions;
   {
     std::lock_guard<std::mutex> lock(store_mutex_);
-    auto pt = store_->patient(patient_id);
+    auto pt = patient_locked(p, patient_id, "patient.adherence");
     if (!pt) return tl::unexpected(pt.error());
     auto rxs = store_->prescriptions({patient_id, std::nullopt});
     if (!rxs) return tl::unexpected(rxs.error());
@@ -696,9 +849,26 @@ Result<json> ClinicCore::adherence(const Principal&, const std::string& patient_
   return out;
 }
 
-Result<std::vector<rx::AuditEntry>> ClinicCore::audit(const Principal&, const rx::AuditFilter& f) {
+Result<std::vector<rx::AuditEntry>> ClinicCore::audit(const Principal& p, const rx::AuditFilter& f) {
   std::lock_guard<std::mutex> lock(store_mutex_);
-  return store_->audit(f);
+  if (p.is_admin()) return store_->audit(f);
+  // A therapist reads their own actions, what happened to their own account,
+  // and the entries of the patients in their care and of those patients'
+  // prescriptions. Device entries are admins' (a device's history names the
+  // patients it served before).
+  auto mine = treated_locked(p);
+  if (!mine) return tl::unexpected(mine.error());
+  rx::AuditScope scope;
+  scope.actors.push_back(p.actor());
+  scope.entities.emplace_back("therapist", p.therapist_id);
+  for (const auto& id : **mine) scope.entities.emplace_back("patient", id);
+  auto rxs = store_->prescriptions({});
+  if (!rxs) return tl::unexpected(rxs.error());
+  for (const auto& v : *rxs)
+    if ((*mine)->count(v.patient_id) > 0) scope.entities.emplace_back("prescription", v.id);
+  rx::AuditFilter scoped = f;
+  scoped.scope = std::move(scope);
+  return store_->audit(scoped);
 }
 
 // ---------------------------------------------------------------- delivery

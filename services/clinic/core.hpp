@@ -3,10 +3,38 @@
 // HTTP API, a local console, the DDS link) and its ClinicStore.
 //
 //  - Authentication: therapist login (Argon2id), session tokens that expire
-//    (idle and absolute), throttling of failed logins.
+//    (idle and absolute), throttling of password guesses (LoginThrottle,
+//    services/clinic/throttle.hpp: by account and source, capped back-off).
 //  - Authorisation: every call takes the Principal it acts for; only
 //    authenticated therapists read or change data, only admins manage
 //    therapists; a local console (file access to the database) acts as admin.
+//
+// Access rule (also in deploy/clinic/README.md, "Who sees which patient"):
+//  - A patient is treated by its responsible therapist (Patient::therapist_id)
+//    and the therapists of its care team (Patient::care_team). Admins (and a
+//    local console) see and change everything.
+//  - A therapist sees and changes only the patients they treat: the patient
+//    list is filtered; the patient, its identity (each read audited by the
+//    store), adherence, prescriptions (list, read, history, validate,
+//    prescribe, revoke) and device assignments are refused for the others.
+//  - Who treats a patient (therapist_id, care_team) is changed by the
+//    responsible therapist or an admin; a care-team member gets 403. A
+//    therapist registers patients into their own care (therapist_id: self).
+//  - Devices: a therapist sees, assigns and prescribes on unassigned devices
+//    and devices assigned to patients they treat; a visible unassigned
+//    device's last prescription is shown only if it is for such a patient.
+//  - Audit log: a therapist reads entries of their own actions, of their own
+//    account, and of the patients they treat and those patients'
+//    prescriptions; device entries (which name former patients) are admins'.
+//  - A refused patient-, prescription- or device-scoped call is answered
+//    kNotFound (404) with the same message as for an id that does not exist
+//    ("... does not exist or is not in your care"): patient ids may be
+//    chosen at registration (e.g. a record number), so their existence is
+//    itself information; a list naming such a patient (prescriptions of
+//    patient_id) is empty. Calls on a patient the caller does see but may not
+//    make (changing who treats it) are kForbidden (403). Both are audited as
+//    "access.denied" (actor, entity, detail {action, status}), identically for
+//    an existing and a missing id.
 //  - Validation: a prescription is validated against the target device's
 //    capabilities (DeviceInfo or built-in defaults) and its own patient
 //    limits before anything is stored; failures list every offending field.
@@ -27,6 +55,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -248,6 +277,20 @@ class ClinicCore {
 
  private:
   Status require_admin(const Principal& p) const;
+  // ---- access, with store_mutex_ held (the rule: header comment above).
+  static bool treats(const Principal& p, const rx::Patient& pt);
+  // Audits a refused call ("access.denied", with `action`) and returns its error.
+  Error deny_locked(const Principal& p, const std::string& type, const std::string& id, const std::string& action,
+                    rx::Errc code, const std::string& message);
+  // The patient, device or prescription when p may see it; else kNotFound,
+  // one message for "missing" and "not yours", audited for non-admins.
+  Result<rx::Patient> patient_locked(const Principal& p, const std::string& id, const std::string& action);
+  Result<rx::Device> device_locked(const Principal& p, const std::string& id, const std::string& action);
+  Result<rx::PrescriptionVersion> prescription_locked(const Principal& p, const std::string& id,
+                                                      std::optional<std::uint32_t> version, const std::string& action);
+  // Ids of the patients p treats; nullopt for an admin (every patient).
+  Result<std::optional<std::set<std::string>>> treated_locked(const Principal& p);
+  Status prescribe_access_locked(const Principal& p, const PrescribeRequest& r, const std::string& action);
   rx::ChangeContext ctx(const Principal& p) const { return {p.actor(), clock_()}; }
   rx::ChangeContext system_ctx(const std::string& actor) const { return {actor, clock_()}; }
   void bump();

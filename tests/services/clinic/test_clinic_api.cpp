@@ -178,6 +178,7 @@ TEST_F(Api, ValidationFailuresNameEveryFieldAndStoreNothing) {
 TEST_F(Api, ConcurrentEditorsTheLoserGetsAConflictAndNothingIsLost) {
   setup_device();
   ASSERT_EQ(call("POST", "/api/therapists", {{"id", "bob"}, {"password", "bob password 1"}}, admin_).status, 201);
+  ASSERT_EQ(call("PATCH", "/api/patients/P-1", {{"revision", 1}, {"care_team", {"bob"}}}, admin_).status, 200);
   const std::string bob = login("bob", "bob password 1");
   auto r = call("POST", "/api/prescriptions", {{"patient_id", "P-1"}, {"device_id", "ulrr-1"}, {"plan", plan()}}, admin_);
   ASSERT_EQ(r.status, 201) << r.body;
