@@ -125,7 +125,7 @@ TEST_F(Api, SessionsExpireAndLogoutEndsThem) {
 TEST_F(Api, FailedLoginsAreThrottledAndAudited) {
   for (int i = 0; i < 2; ++i) EXPECT_EQ(call("POST", "/api/login", {{"user", "admin"}, {"password", "wrong"}}).status, 401);
   EXPECT_EQ(call("POST", "/api/login", {{"user", "admin"}, {"password", "wrong"}}).status, 429);
-  // Locked even with the right password until the lockout passes.
+  // This address waits even with the right password (refused before it is checked).
   EXPECT_EQ(call("POST", "/api/login", {{"user", "admin"}, {"password", "admin password 1"}}).status, 429);
   now_ += 61'000'000'000;
   const std::string fresh = login("admin", "admin password 1");  // the old session idled out meanwhile
