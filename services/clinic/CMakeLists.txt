@@ -4,7 +4,7 @@ find_package(tomlplusplus REQUIRED)
 # rehab::clinic_core: login, validation, delivery logic and the HTTP-agnostic
 # JSON API (also used in-process by rehab-console --db).
 rehab_library(clinic_core
-  SOURCES auth.cpp core.cpp api.cpp
+  SOURCES auth.cpp throttle.cpp core.cpp api.cpp
   PUBLIC rehab::prescription
   PRIVATE PkgConfig::SODIUM rehab::idl rehab::http_boundary)
 

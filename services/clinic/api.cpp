@@ -425,7 +425,7 @@ HttpResponse ApiRouter::route(const HttpRequest& req) {
     auto pw = b.str("password", true);
     auto cur = b.str("current_password");
     if (!b.ok()) return bad_request(b.message());
-    auto t = core_.set_password(who, seg[2], cur.value_or(""), *pw);
+    auto t = core_.set_password(who, seg[2], cur.value_or(""), *pw, req.remote);
     if (!t) return from_error(t.error());
     return ok(rx::to_json(*t));
   }
@@ -482,13 +482,21 @@ HttpResponse ApiRouter::route(const HttpRequest& req) {
     }
     if (m == "PATCH") {
       Body b(body);
-      b.only({"revision", "alias", "therapist_id"});
+      b.only({"revision", "alias", "therapist_id", "care_team"});
       auto rev = b.integer("revision", true);
       rx::PatientUpdate u;
       u.id = id;
       u.alias = b.str("alias");
       u.therapist_id = b.str("therapist_id");
       if (!b.ok()) return bad_request(b.message());
+      if (auto team = body.find("care_team"); team != body.end() && !team->is_null()) {
+        if (!team->is_array()) return bad_request("invalid request: care_team: must be an array of therapist ids");
+        u.care_team.emplace();
+        for (const auto& t : *team) {
+          if (!t.is_string()) return bad_request("invalid request: care_team: must be an array of therapist ids");
+          u.care_team->push_back(t.get<std::string>());
+        }
+      }
       auto p = core_.update_patient(who, u, *rev);
       if (!p) return from_error(p.error());
       return ok(rx::to_json(*p));

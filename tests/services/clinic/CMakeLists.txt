@@ -42,3 +42,8 @@ endif()
 rehab_test(test_http_boundary SOURCES test_http_boundary.cpp
   LIBS rehab::clinic_http rehab::http_boundary rehab::http_server nlohmann_json::nlohmann_json LABELS unit
   TIMEOUT 120)
+rehab_test(test_login_throttle SOURCES test_login_throttle.cpp LIBS rehab::clinic_core LABELS unit TIMEOUT 60)
+rehab_test(test_clinic_access SOURCES test_clinic_access.cpp LIBS rehab::clinic_core LABELS unit TIMEOUT 60)
+if(TARGET test_clinic_access)
+  target_compile_definitions(test_clinic_access PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

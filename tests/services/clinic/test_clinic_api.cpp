@@ -40,7 +40,7 @@ class Api : public ::testing::Test {
     CoreOptions o;
     o.hash_cost = HashCost::kMinimum;
     o.session_idle = std::chrono::seconds(60);
-    o.max_failed_logins = 3;
+    o.throttle.pair_free = 3;
     core_ = std::make_unique<ClinicCore>(std::move(*store), o, [this] { return now_; });
     router_ = std::make_unique<ApiRouter>(*core_);
     ASSERT_TRUE(*core_->bootstrap_admin("admin", "Admin", "admin password 1"));
@@ -125,7 +125,7 @@ TEST_F(Api, SessionsExpireAndLogoutEndsThem) {
 TEST_F(Api, FailedLoginsAreThrottledAndAudited) {
   for (int i = 0; i < 2; ++i) EXPECT_EQ(call("POST", "/api/login", {{"user", "admin"}, {"password", "wrong"}}).status, 401);
   EXPECT_EQ(call("POST", "/api/login", {{"user", "admin"}, {"password", "wrong"}}).status, 429);
-  // Locked even with the right password until the lockout passes.
+  // This address waits even with the right password (refused before it is checked).
   EXPECT_EQ(call("POST", "/api/login", {{"user", "admin"}, {"password", "admin password 1"}}).status, 429);
   now_ += 61'000'000'000;
   const std::string fresh = login("admin", "admin password 1");  // the old session idled out meanwhile
@@ -178,6 +178,7 @@ TEST_F(Api, ValidationFailuresNameEveryFieldAndStoreNothing) {
 TEST_F(Api, ConcurrentEditorsTheLoserGetsAConflictAndNothingIsLost) {
   setup_device();
   ASSERT_EQ(call("POST", "/api/therapists", {{"id", "bob"}, {"password", "bob password 1"}}, admin_).status, 201);
+  ASSERT_EQ(call("PATCH", "/api/patients/P-1", {{"revision", 1}, {"care_team", {"bob"}}}, admin_).status, 200);
   const std::string bob = login("bob", "bob password 1");
   auto r = call("POST", "/api/prescriptions", {{"patient_id", "P-1"}, {"device_id", "ulrr-1"}, {"plan", plan()}}, admin_);
   ASSERT_EQ(r.status, 201) << r.body;
