@@ -8,7 +8,7 @@
 //
 // Commands are volatile: one written before the device's reader matched is
 // lost. The recorder also reads commands and its reader may match first (a
-// lost start in test_deploy_secure_wan, session 6), so the command waits
+// lost start in test_deploy_secure_wan), so the command waits
 // for the device's own reader: the device's participant is the writer of
 // its DeviceInfo (transient local), and the command writer's listener
 // knows which readers matched (dds::Writer::wait_matched_participant).

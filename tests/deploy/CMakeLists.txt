@@ -41,7 +41,7 @@ endif()
 if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device)
   add_test(NAME test_deploy_link_cut COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_link_cut.sh ${CMAKE_BINARY_DIR}/bin)
   # heavy: device, clinic and recorder; beside test_main_job_spindle it made the
-  # demo's control loop overrun (loop_overrun_streak, CI run of session 5).
+  # demo's control loop overrun (loop_overrun_streak, seen in CI).
   set_tests_properties(test_deploy_link_cut PROPERTIES LABELS "dds;e2e" TIMEOUT 180 RESOURCE_LOCK heavy
     FIXTURES_REQUIRED deploy_pki ENVIRONMENT "${deploy_env}")
 endif()

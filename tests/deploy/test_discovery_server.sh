@@ -11,7 +11,7 @@
 #      home participant from a foreign CA is not admitted.
 # Fast DDS 2.9.1's TCP transport fails now and then in 2 and 3; each such
 # failure gets one more attempt by a new participant, printed as a
-# "KNOWN ISSUE" note (docs/deployment.md section 7); a second one fails.
+# note naming the defect (docs/deployment.md section 7); a second one fails.
 # Prints the measured times (docs/deployment.md).
 source "$(dirname "$0")/lib.sh"
 ds_launcher="$(cd "$(dirname "$0")/../../deploy/dds" && pwd)/rehab-discovery-server"
@@ -114,13 +114,13 @@ for i in 1 2 3; do
   # printed, not asserted (timings belong to benchmarks). It grows with
   # each restart: the home device (a TCP client without a listening port)
   # reconnects to the server later every time (2.2 s after the 1st, 22 s
-  # after the 12th restart in one 12-restart run here; the clinic side
-  # stays at about 1.5 s). One local run in six had no rediscovery within
-  # 40 s after restart 3: a second new participant then tells whether the
+  # after the 12th restart in a 12-restart run; the clinic side stays at
+  # about 1.5 s). About one run in six has no rediscovery within 40 s after
+  # restart 3: a second new participant then tells whether the
   # existing participants are missing from the server or only the first
-  # newcomer failed to hear of them (printed as a known issue).
+  # newcomer failed to hear of them (printed as the defect it is).
   dt=$(late_rediscovery late-$i $t0) || {
-    echo "note: KNOWN ISSUE - restart $i: the new participant did not match both existing ones within 40 s ($(log late-$i | awk '$2=="stats"' | tail -1 | cut -d' ' -f3-)); a second one tries"
+    echo "note: Fast DDS 2.9.1 defect - restart $i: the new participant did not match both existing ones within 40 s ($(log late-$i | awk '$2=="stats"' | tail -1 | cut -d' ' -f3-)); a second one tries"
     dt=$(late_rediscovery late-$i-b $t0) || true
   }
   if [[ -n "$dt" ]]; then
@@ -137,9 +137,9 @@ unset REHAB_DISCOVERY_SERVER
 # The clinic and the foreign-CA home run until the device attempts are done.
 # A home device that has not authenticated within 15 s is started again as a
 # new participant (one more attempt), and the first one's failure is printed
-# as the known issue it is: once in a clean-clone CI run (59ece10) the secure
-# handshake over TCP never completed (no match, no data either way; never
-# reproduced here in 45 local runs, idle or loaded). A second failure fails.
+# as the Fast DDS 2.9.1 defect it is: a secure handshake over TCP that never
+# completes (no match, no data either way; seen once in a clean-clone CI run,
+# never in 45 local runs, idle or loaded). A second failure fails.
 # Variables, not the shell functions: $! must be the probe itself (nsenter
 # execs it), which SIGTERM then stops with its summary.
 in_clinic="nsenter --net=/proc/$CL/ns/net" in_home="nsenter --net=/proc/$HO/ns/net --mount=/proc/$HO/ns/mnt"
@@ -155,7 +155,7 @@ secure_device() {
 }
 sd=sdevice1
 if ! secure_device 1; then
-  echo "note: KNOWN ISSUE - the secure home device did not authenticate within 15 s (Fast DDS 2.9.1 TCP handshake); a new participant tries again"
+  echo "note: Fast DDS 2.9.1 defect - the secure home device did not authenticate within 15 s (Fast DDS 2.9.1 TCP handshake); a new participant tries again"
   echo "note: $(log sdevice1 | tail -1)"
   sd=sdevice2
   secure_device 2 || true

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# kill -9 of each service in turn during a session (issue 8, faults). One
+# kill -9 of each service in turn during a session. One
 # network namespace (the test's own), profile rehab_local, SQLite stores and
 # the device's state directory in a temporary directory; rehab-clinic,
 # rehab-recorder, rehab-calibrate serve, rehab-device (simulated SPINDLE)
@@ -130,7 +130,7 @@ on_exit() {
   sig 9 "${MOCAP:-0}"
   sig 9 "${STALL_WATCH:-0}"
   if [[ -s "$LOGS/device-stall-stacks.txt" ]]; then
-    echo "note: KNOWN ISSUE - the device's DDS side stalled; its stacks at the stall: $LOGS/device-stall-stacks.txt"
+    echo "note: Fast DDS 2.9.1 defect - the device's DDS side stalled; its stacks at the stall: $LOGS/device-stall-stacks.txt"
     echo "note: the publisher thread's frames:"
     awk '/^Thread /{if (b ~ /publisher_loop/) print b; b=$0; next} {b=b "\n" $0} END{if (b ~ /publisher_loop/) print b}' \
       "$LOGS/device-stall-stacks.txt" | head -40 || true

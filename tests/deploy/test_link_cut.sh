@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Link cut between home and clinic during an exercise (issue 8), over a veth
+# Link cut between home and clinic during an exercise, over a veth
 # pair between two network namespaces, "clinic" (10.77.1.1: rehab-clinic,
 # rehab-recorder) and "home" (10.77.1.2, its own /dev/shm: rehab-device on the
 # simulated SPINDLE), profile rehab_lan (UDP, multicast discovery):

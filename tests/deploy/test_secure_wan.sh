@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The real services over the secure WAN profile (issue 8): rehab_wan_secure
+# The real services over the secure WAN profile: rehab_wan_secure
 # (TCP, unicast discovery to the clinic's ports, DDS-Security with the test
 # PKI of make_test_pki.sh), two network namespaces joined by a veth pair:
 #   clinic 10.77.3.1: rehab-clinic (TCP 11812), rehab-recorder (11813),
@@ -126,9 +126,9 @@ elif ((${spoofed_matched:-0} < 2)) && grep -qm1 "RTCP" $LOGS/recorder.log; then
   # Fast DDS 2.9.1's TCP transport lost its framing on the recorder's link to
   # the spoofer ("RTCP" errors: it read the "RTCP" magic as a length, then
   # empty bodies; millions of log lines): the spoofer never
-  # reached the recorder, so there was nothing to drop. Seen in about half
-  # the runs here; docs/deployment.md section 7.
-  echo "note: KNOWN ISSUE - the recorder's TCP link to the spoofer broke (Fast DDS TCP framing error); recorder drop check not applicable in this run"
+  # reached the recorder, so there was nothing to drop. It happens in about
+  # half the runs; docs/deployment.md section 7.
+  echo "note: Fast DDS 2.9.1 defect - the recorder's TCP link to the spoofer broke (Fast DDS TCP framing error); recorder drop check not applicable in this run"
 else
   fail "the recorder did not report dropping the spoofed samples"
 fi
@@ -146,7 +146,7 @@ for n in clinic recorder calibrate device; do
     # The Fast DDS 2.9.1 TCP bug (docs/deployment.md section 7) hit this
     # service's links; it took the transport-fault exit its supervisor
     # restarts on, as designed.
-    echo "note: KNOWN ISSUE - $n's Fast DDS TCP transport wedged; it exited with code 75 (transport fault) as designed"
+    echo "note: Fast DDS 2.9.1 defect - $n's Fast DDS TCP transport wedged; it exited with code 75 (transport fault) as designed"
   elif [[ "$rc" != killed ]]; then fail "$n exited with status $rc on SIGTERM"
   fi
 done
@@ -158,7 +158,7 @@ if [[ -z "$sid" ]] && grep -qm1 "RTCP" $LOGS/recorder.log; then
   # Fast DDS 2.9.1's TCP transport lost its framing on the recorder's links
   # (RTCP errors, see above): nothing reached it. A Fast DDS bug, not ours;
   # docs/deployment.md section 7. Said loudly, not passed silently.
-  echo "note: KNOWN ISSUE - the recorder's secure TCP links broke (Fast DDS TCP framing error); recorder storage checks not applicable in this run"
+  echo "note: Fast DDS 2.9.1 defect - the recorder's secure TCP links broke (Fast DDS TCP framing error); recorder storage checks not applicable in this run"
   finish
 fi
 [[ -n "$sid" ]] && ok "the recorder stored dev-1's session $sid" || { fail "no session of dev-1 in the recorder's database"; finish; }
