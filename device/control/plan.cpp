@@ -5,6 +5,7 @@
 
 #include <Eigen/LU>
 
+#include "device/control/modes/registry.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::control {
@@ -95,9 +96,9 @@ Result<std::unique_ptr<Plan>> build_plan(const PlanRequest& req, const ControlCo
   for (std::size_t bi = 0; bi < req.blocks.size(); ++bi) {
     const BlockSpec& s = req.blocks[bi];
     const std::string where = "block " + std::to_string(bi) + " (" + std::string(to_string(s.mode)) + "): ";
-    if (s.mode == Mode::kProtectiveStop) return error(where + "protective_stop is not an exercise mode");
-    if (static_cast<unsigned>(s.mode) > static_cast<unsigned>(Mode::kProtectiveStop))
-      return error(where + "unknown mode");
+    const ModeTraits* traits = find_mode(s.mode);
+    if (traits == nullptr) return error(where + "unknown mode");
+    if (traits->make == nullptr) return error(where + std::string(traits->name) + " is not an exercise mode");
     const double nums[] = {s.path_size_m, s.path_speed_m_s, s.rotation_amplitude_rad, s.rotation_speed_rad_s,
                            s.spring_stiffness_N_m, s.spring_stiffness_Nm_rad, s.admittance_mass_kg,
                            s.admittance_damping_Ns_m, s.admittance_stiffness_N_m, s.admittance_inertia_kgm2,
@@ -117,7 +118,7 @@ Result<std::unique_ptr<Plan>> build_plan(const PlanRequest& req, const ControlCo
 
     PreparedBlock pb;
     pb.spec = s;
-    const bool needs_ref = s.mode == Mode::kPassive || s.mode == Mode::kAssist;
+    const bool needs_ref = traits->needs_reference;
     if (spindle) {
       if (exercise_of(s.trajectory))
         return error(where + "the ULRR trajectories do not apply to SPINDLE (use an ADL profile)");

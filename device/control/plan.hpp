@@ -3,13 +3,14 @@
 // (non-real-time: allocates; the result is handed to the RT controller).
 //
 // Validation (a rejection names the block and what is wrong, one line):
-//  - the mode exists for this device and is not protective_stop;
+//  - the mode is registered (modes/registry.hpp) and selectable (not
+//    protective_stop);
 //  - a prescription block has repetitions > 0 or duration_s > 0;
-//  - passive / assist blocks have a reference for this device: SPINDLE an
-//    ADL task, the ULRR one of the section 4.1 trajectories;
+//  - blocks of a mode that needs a reference (passive, assist) have one for
+//    this device: SPINDLE an ADL task, the ULRR a section 4.1 trajectory;
 //  - parameters are finite and in range (gains 0..1, speeds, amplitudes);
 //  - the patient limits are consistent (lower < upper, non-negative);
-//  - the reference of every passive / assist block, sampled at 100 Hz, is
+//  - the reference of every such block, sampled at 100 Hz, is
 //    reachable (inverse kinematics), stays inside device ROM ∩ patient ROM,
 //    keeps the singularity margin at least twice the supervisor's limit,
 //    and its joint speeds within the device's limits.
@@ -17,7 +18,7 @@
 #include <string>
 #include <vector>
 
-#include "device/control/controller.hpp"
+#include "device/control/control_config.hpp"
 #include "device/control/task_space.hpp"
 #include "device/control/types.hpp"
 
