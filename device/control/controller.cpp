@@ -185,7 +185,7 @@ void DeviceController::update_mode(double dt) noexcept {
     const ModeEvents ev = active_->update(ctx_, sp_);
     if (ev.run_started) seq_.restart_tracking();
     if (ev.blend) output_.request_blend();
-    seq_.count_repetitions(ev.repetitions);
+    if (ev.repetitions) seq_.count_repetitions(ev.repetitions);
     if (ev.unreachable)
       sup_.raise(FaultCode::kRangeOfMotion, hardware::kNoAxis, ev.unreachable_value, 0.0, now_ns_, *this, 1);
   }

@@ -8,7 +8,7 @@
 namespace rehab::control {
 
 void OutputStage::shape(const Setpoint& sp, const SensedState& s, double dt) noexcept {
-  const JointVelocities vs = friction_velocity_scale(cfg_.model);
+  const JointVelocities& vs = vel_scale_;
   JointEfforts tau{};
   for (std::size_t i = 0; i < 3; ++i) {
     if (sp.servo && sp.servo_axis[i]) {

@@ -39,7 +39,8 @@ class OutputStage {
   static constexpr double kInf = std::numeric_limits<double>::infinity();
 
  public:
-  explicit OutputStage(const OutputConfig& c) noexcept : cfg_(c), stop_(c.stop) {}
+  explicit OutputStage(const OutputConfig& c) noexcept
+      : cfg_(c), vel_scale_(friction_velocity_scale(c.model)), stop_(c.stop) {}
   // Set-up: the drives' saturation per joint (infinite: none), known once
   // the hardware is configured.
   void set_effort_limits(const JointEfforts& max_effort) noexcept { max_effort_ = max_effort; }
@@ -67,6 +68,7 @@ class OutputStage {
 
  private:
   OutputConfig cfg_;
+  JointVelocities vel_scale_;
   StopGenerator stop_;
   JointEfforts demand_, command_;
   JointEfforts max_effort_{kInf, kInf, kInf};

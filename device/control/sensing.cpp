@@ -35,7 +35,9 @@ hardware::HwResult SensingStage::read(hardware::HardwareSystem& hw, TaskModel& m
   s_.theta_dot = JointVelocities(js.velocity_si);
   s_.effort = JointEfforts(js.effort_si);
   {
-    TaskState k = s_.task;
+    // Into a scratch state: on success forward() writes every field it ever
+    // writes, so the scratch need not start as a copy of the last state.
+    TaskState& k = scratch_;
     auto fr = model.forward(s_.theta.axes(), s_.theta_dot.axes(), k);
     if (fr) {
       s_.task = k;

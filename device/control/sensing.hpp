@@ -81,6 +81,7 @@ class SensingStage {
 
   SensingConfig cfg_;
   SensedState s_{};
+  TaskState scratch_{};  // forward kinematics' output before it is accepted
   JointPositions offsets_{};
   std::uint32_t calibration_version_ = 0;
   hardware::Wrench bias_{};

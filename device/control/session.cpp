@@ -7,42 +7,6 @@
 
 namespace rehab::control {
 
-// ---------------------------------------------------------------- metrics
-
-void BlockMetrics::observe_pose(const TaskPose& q) noexcept {
-  if (!range_init_) {
-    min_ = max_ = q;
-    range_init_ = true;
-  }
-  for (std::size_t i = 0; i < 3; ++i) {
-    min_[i] = std::min(min_[i], q[i]);
-    max_[i] = std::max(max_[i], q[i]);
-  }
-}
-
-void BlockMetrics::observe_error(const TaskPose& target, const TaskPose& q) noexcept {
-  for (std::size_t i = 0; i < 3; ++i) {
-    const double e = target[i] - q[i];
-    md_sum_[i] += std::abs(e);
-    ms_sum_[i] += e * e;
-  }
-  ++n_;
-}
-
-TaskPose BlockMetrics::md() const noexcept {
-  TaskPose r{};
-  if (n_ == 0) return r;
-  for (std::size_t i = 0; i < 3; ++i) r[i] = md_sum_[i] / static_cast<double>(n_);
-  return r;
-}
-
-TaskPose BlockMetrics::rmsd() const noexcept {
-  TaskPose r{};
-  if (n_ == 0) return r;
-  for (std::size_t i = 0; i < 3; ++i) r[i] = std::sqrt(ms_sum_[i] / static_cast<double>(n_));
-  return r;
-}
-
 // ---------------------------------------------------------------- sequencer
 
 void SessionSequencer::event(SessionEventKind kind, FaultCode cause) noexcept {
@@ -146,13 +110,6 @@ void SessionSequencer::count_repetitions(std::uint32_t n) noexcept {
     ++reps_;
     event(SessionEventKind::kRepetition);
   }
-}
-
-void SessionSequencer::observe(const SensedState& s, const Setpoint& sp) noexcept {
-  if (!block_active_) return;
-  if (s.fk_ok) metrics_.observe_pose(s.q);
-  // Against the guide where there is one: how closely the patient imitates the task.
-  if (sp.track_metrics && sp.has_task_ref) metrics_.observe_error(sp.has_guide ? sp.guide : sp.q_ref, s.q);
 }
 
 void SessionSequencer::set_prescription(const Plan* p) noexcept {

@@ -20,6 +20,8 @@
 // Units: time in s; task values in the task chart (values.hpp).
 // Threads and real-time safety: the control thread only; every member
 // function is allocation-free, bounded and noexcept.
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 
 #include "device/control/sensing.hpp"
@@ -55,11 +57,37 @@ class BlockMetrics {
     md_sum_ = ms_sum_ = TaskPose{};
     n_ = 0;
   }
-  void observe_pose(const TaskPose& q) noexcept;
-  void observe_error(const TaskPose& target, const TaskPose& q) noexcept;
+  void observe_pose(const TaskPose& q) noexcept {
+    if (!range_init_) {
+      min_ = max_ = q;
+      range_init_ = true;
+    }
+    for (std::size_t i = 0; i < 3; ++i) {
+      min_[i] = std::min(min_[i], q[i]);
+      max_[i] = std::max(max_[i], q[i]);
+    }
+  }
+  void observe_error(const TaskPose& target, const TaskPose& q) noexcept {
+    for (std::size_t i = 0; i < 3; ++i) {
+      const double e = target[i] - q[i];
+      md_sum_[i] += std::abs(e);
+      ms_sum_[i] += e * e;
+    }
+    ++n_;
+  }
   // Mean and root-mean-square distance per task axis (0 before any sample).
-  TaskPose md() const noexcept;
-  TaskPose rmsd() const noexcept;
+  TaskPose md() const noexcept {
+    TaskPose r{};
+    if (n_ == 0) return r;
+    for (std::size_t i = 0; i < 3; ++i) r[i] = md_sum_[i] / static_cast<double>(n_);
+    return r;
+  }
+  TaskPose rmsd() const noexcept {
+    TaskPose r{};
+    if (n_ == 0) return r;
+    for (std::size_t i = 0; i < 3; ++i) r[i] = std::sqrt(ms_sum_[i] / static_cast<double>(n_));
+    return r;
+  }
   const TaskPose& range_min() const noexcept { return min_; }
   const TaskPose& range_max() const noexcept { return max_; }
 
@@ -98,7 +126,12 @@ class SessionSequencer {
   void update(double dt) noexcept;
   void count_repetitions(std::uint32_t n) noexcept;
   void restart_tracking() noexcept { metrics_.reset_tracking(); }
-  void observe(const SensedState& s, const Setpoint& sp) noexcept;
+  void observe(const SensedState& s, const Setpoint& sp) noexcept {
+    if (!block_active_) return;
+    if (s.fk_ok) metrics_.observe_pose(s.q);
+    // Against the guide where there is one: how closely the patient imitates the task.
+    if (sp.track_metrics && sp.has_task_ref) metrics_.observe_error(sp.has_guide ? sp.guide : sp.q_ref, s.q);
+  }
 
   // ---- state
   bool in_session() const noexcept { return session_ != 0; }
