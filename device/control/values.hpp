@@ -22,6 +22,7 @@
 // constexpr, allocation-free and noexcept.
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <string_view>
 
 #include <Eigen/Core>
