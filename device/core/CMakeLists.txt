@@ -1,2 +1,5 @@
 # rehab::core: units, typed results, lock-free queue, clocks (header-only).
 rehab_library(core PUBLIC tl::expected Threads::Threads)
+# rehab::document_limits: the limits on every parsed document (plans, request
+# bodies, configurations, calibration CSVs) and the pre-scans that enforce them.
+rehab_library(document_limits SOURCES document_limits.cpp PUBLIC rehab::core)

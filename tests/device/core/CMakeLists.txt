@@ -1,1 +1,5 @@
 rehab_test(test_core SOURCES test_spsc_queue.cpp LIBS rehab::core)
+rehab_test(test_document_limits SOURCES test_document_limits.cpp LIBS rehab::document_limits nlohmann_json::nlohmann_json)
+if(TARGET test_document_limits)
+  target_compile_definitions(test_document_limits PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
