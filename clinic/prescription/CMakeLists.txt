@@ -4,5 +4,5 @@
 find_package(tomlplusplus REQUIRED)
 rehab_library(prescription
   SOURCES errors.cpp domain.cpp timefmt.cpp capabilities.cpp plan.cpp json_codec.cpp sqlite_store.cpp
-  PUBLIC rehab::core nlohmann_json::nlohmann_json
+  PUBLIC rehab::core rehab::document_limits nlohmann_json::nlohmann_json
   PRIVATE tomlplusplus::tomlplusplus SQLite::SQLite3)

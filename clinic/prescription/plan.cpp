@@ -11,6 +11,7 @@
 #include <toml++/toml.h>
 
 #include "clinic/prescription/timefmt.hpp"
+#include "device/core/document_limits.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::prescription {
@@ -821,10 +822,26 @@ std::optional<PlanFormat> plan_format_from_path(std::string_view path) noexcept 
   return std::nullopt;
 }
 
+namespace {
+// A limit's Problem as the plan's FieldError: its path, and where in the text.
+FieldErrors limit_error(const doc::Problem& p) {
+  std::string where;
+  if (p.line > 0) where = "line " + std::to_string(p.line) + ", column " + std::to_string(p.column) + ": ";
+  return FieldErrors{{p.path, where + p.message, ""}};
+}
+}  // namespace
+
 Expected<json, FieldErrors> read_plan_document(std::string_view text, PlanFormat format) {
   if (text.size() > kMaxPlanBytes)
     return tl::unexpected(FieldErrors{{"", "the plan document is " + std::to_string(text.size()) + " bytes",
                                        "at most " + std::to_string(kMaxPlanBytes) + " bytes"}});
+  // Limits first: the parsers and the trees they build recurse (copies,
+  // dumps, destructors), and their error messages quote bytes that may not be
+  // UTF-8; the checks do neither and name the line, column and field.
+  if (auto lim = format == PlanFormat::kToml ? doc::check_toml(text, doc::kPlanDocument)
+                                             : doc::check_json(text, doc::kPlanDocument);
+      !lim)
+    return tl::unexpected(limit_error(lim.error()));
   json doc;
   if (format == PlanFormat::kToml) {
     try {
@@ -862,6 +879,10 @@ Expected<json, FieldErrors> read_plan_document(std::string_view text, PlanFormat
       if (auto p = what.find("parse error"); p != std::string::npos) what = what.substr(p + 11);
       if (!what.empty() && what[0] == ' ') what.erase(0, 1);
       return tl::unexpected(FieldErrors{{"", "JSON syntax error " + what, ""}});
+    } catch (const json::exception& e) {
+      // Not expected after the checks above (e.g. out_of_range 406, a number
+      // beyond double range): refused all the same, never thrown at the caller.
+      return tl::unexpected(FieldErrors{{"", std::string("JSON error: ") + e.what(), ""}});
     }
     if (dups.duplicate)
       return tl::unexpected(FieldErrors{{"", "JSON key \"" + *dups.duplicate + "\" appears twice in one object", ""}});
@@ -874,6 +895,12 @@ Expected<json, FieldErrors> read_plan_document(std::string_view text, PlanFormat
 PlanCheck check_plan(const json& document, const DeviceCaps& caps, std::int64_t now_utc_ns) {
   PlanCheck out;
   Checker c(out.errors);
+  // A document built by the caller (the web editor's JSON in a request) gets
+  // the same limits as a plan text, before any field is looked at.
+  if (auto lim = doc::check_tree(document, doc::kPlanDocument); !lim) {
+    out.errors = limit_error(lim.error());
+    return out;
+  }
   if (!document.is_object()) {
     c.error("", "the plan must be a table/object, got " + std::string(type_name(document)));
     return out;

@@ -29,6 +29,7 @@
 
 #include "clinic/prescription/capabilities.hpp"
 #include "clinic/prescription/domain.hpp"
+#include "device/core/document_limits.hpp"
 #include "device/core/result.hpp"
 
 namespace rehab::prescription {
@@ -51,11 +52,15 @@ std::optional<PlanFormat> parse_plan_format(std::string_view s) noexcept;  // "t
 std::optional<PlanFormat> plan_format_from_path(std::string_view path) noexcept;  // by extension
 
 // Maximum plan document size accepted (bytes).
-inline constexpr std::size_t kMaxPlanBytes = 256 * 1024;
+inline constexpr std::size_t kMaxPlanBytes = doc::kPlanDocument.max_bytes;
 
 // Syntax only: the document as a JSON value (TOML tables become objects,
-// TOML dates "YYYY-MM-DD" strings). Errors: one entry with path "" and the
-// line and column of the problem; duplicate JSON keys are errors too.
+// TOML dates "YYYY-MM-DD" strings). Errors: one entry with the line and
+// column of the problem; duplicate JSON keys are errors too. The limits of
+// doc::kPlanDocument are checked on the text first (nesting depth, string
+// and array sizes, numbers beyond double range, UTF-8): their error names
+// the field's path too ("blocks[0].speed_mm_s") and the text is never parsed.
+// Never throws.
 Expected<nlohmann::json, FieldErrors> read_plan_document(std::string_view text, PlanFormat format);
 
 struct PlanCheck {
@@ -64,7 +69,9 @@ struct PlanCheck {
   bool ok() const noexcept { return errors.empty() && plan.has_value(); }
 };
 
-// Validates a document against a device and converts it to SI. now_utc_ns
+// Validates a document against a device and converts it to SI (a document
+// beyond doc::kPlanDocument's depth, string or array limits gets one error
+// naming where, checked without recursion). now_utc_ns
 // gives the default schedule start (today). Parameters the document leaves
 // out get their documented defaults (the paper's size and speed, the ADL
 // preset), so the Plan holds exactly what the device will run.

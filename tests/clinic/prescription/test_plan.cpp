@@ -557,6 +557,86 @@ TEST(PlanFiles, UnknownTopLevelFields) {
   EXPECT_THAT(paths(c), ::testing::UnorderedElementsAre("therapist", "plan_format"));
 }
 
+// ---- hostile documents: refused by the limits (device/core/document_limits.hpp)
+// with a named error, before anything recursive sees them.
+
+std::string deep_json_plan(std::size_t depth) {
+  return "{\"limits\": " + std::string(depth, '[') + std::string(depth, ']') + "}";
+}
+std::string deep_toml_plan(std::size_t parts) {
+  std::string s = "model = \"ulrr\"\n";
+  for (std::size_t i = 0; i < parts; ++i) s += i ? ".a" : "a";
+  return s + " = 1\n";
+}
+
+TEST(PlanHostile, DeepJsonIsRefusedWithItsPath) {
+  auto r = read_plan_document(deep_json_plan(100000), PlanFormat::kJson);
+  ASSERT_FALSE(r);
+  ASSERT_EQ(r.error().size(), 1u);
+  EXPECT_THAT(r.error()[0].message, HasSubstr("line 1, column 27: nested deeper than 16 levels"));
+  EXPECT_THAT(r.error()[0].path, ::testing::StartsWith("limits[0][0]"));
+}
+
+TEST(PlanHostile, DeepTomlDottedKeysAreRefusedWithTheirLine) {
+  auto r = read_plan_document(deep_toml_plan(100000), PlanFormat::kToml);  // crashed toml++ (stack)
+  ASSERT_FALSE(r);
+  ASSERT_EQ(r.error().size(), 1u);
+  EXPECT_THAT(r.error()[0].message, HasSubstr("line 2, column 1: nested deeper than 16 levels"));
+  EXPECT_TRUE(read_plan_document(deep_toml_plan(15), PlanFormat::kToml));
+}
+
+TEST(PlanHostile, NumberBeyondDoubleRangeNamesTheField) {
+  const std::string text = read("deploy/clinic/plans/ulrr-short.json");
+  const auto at = text.find("\"speed_mm_s\": 100");
+  ASSERT_NE(at, std::string::npos);
+  std::string bad = text;
+  bad.replace(at, 17, "\"speed_mm_s\": 1e400");
+  auto r = read_plan_document(bad, PlanFormat::kJson);  // threw json::out_of_range (not a parse_error)
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error()[0].path, "blocks[0].speed_mm_s");
+  EXPECT_THAT(r.error()[0].message, HasSubstr("the number 1e400 is outside the range of a double"));
+  EXPECT_THAT(r.error()[0].message, ::testing::StartsWith("line "));
+  // TOML: toml++ names the line itself.
+  auto t = read_plan_document("[limits]\nmax_force_n = 1e400\n", PlanFormat::kToml);
+  ASSERT_FALSE(t);
+  EXPECT_THAT(t.error()[0].message, HasSubstr("line 2"));
+}
+
+TEST(PlanHostile, InvalidUtf8IsNamedAndTheMessageIsUtf8) {
+  for (PlanFormat f : {PlanFormat::kJson, PlanFormat::kToml}) {
+    const std::string text = f == PlanFormat::kJson ? "{\"notes\": \"caf\xC3\"}" : "notes = \"caf\xC3\"\n";
+    auto r = read_plan_document(text, f);
+    ASSERT_FALSE(r);
+    EXPECT_EQ(r.error()[0].path, "notes") << to_string(f);
+    EXPECT_THAT(r.error()[0].message, HasSubstr("invalid UTF-8 (byte 0xC3)")) << to_string(f);
+    // The error goes into JSON responses: it must dump.
+    EXPECT_NO_THROW((void)to_json(r.error()).dump()) << to_string(f);
+  }
+}
+
+TEST(PlanHostile, LongStringsAndArraysAreRefused) {
+  auto r = read_plan_document("{\"notes\": \"" + std::string(20000, 'x') + "\"}", PlanFormat::kJson);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error()[0].path, "notes");
+  EXPECT_THAT(r.error()[0].message, HasSubstr("a string longer than 16384 bytes"));
+  std::string many = "blocks = [";
+  for (int i = 0; i < 1001; ++i) many += "1,";
+  r = read_plan_document(many + "]\n", PlanFormat::kToml);
+  ASSERT_FALSE(r);
+  EXPECT_THAT(r.error()[0].message, HasSubstr("more than 1000 elements"));
+}
+
+TEST(PlanHostile, CheckPlanRefusesADeepDocumentBuiltElsewhere) {
+  json d = ulrr_doc();
+  json* cur = &d["extra"];
+  for (int i = 0; i < 100000; ++i) cur = &((*cur)["a"] = json::object());
+  auto c = check_plan(d, kUlrr, kNow);
+  ASSERT_FALSE(c.ok());
+  ASSERT_EQ(c.errors.size(), 1u);
+  EXPECT_THAT(c.errors[0].path, ::testing::StartsWith("extra.a.a"));
+  EXPECT_THAT(c.errors[0].message, HasSubstr("nested deeper than 16 levels"));
+}
+
 TEST(PlanFormats, Names) {
   EXPECT_EQ(plan_format_from_path("a/b.toml"), PlanFormat::kToml);
   EXPECT_EQ(plan_format_from_path("b.json"), PlanFormat::kJson);

@@ -4,6 +4,11 @@ rehab_test(test_clinic_api SOURCES test_clinic_api.cpp LIBS rehab::clinic_core L
 if(TARGET test_clinic_api)
   target_compile_definitions(test_clinic_api PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+# Hostile plan texts through the API (device/core/document_limits.hpp).
+rehab_test(test_clinic_limits SOURCES test_clinic_limits.cpp LIBS rehab::clinic_core LABELS unit TIMEOUT 60)
+if(TARGET test_clinic_limits)
+  target_compile_definitions(test_clinic_limits PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
 
 if(REHAB_BUILD_TESTS)
   add_library(rehab_clinic_fake_device STATIC fake_device.cpp)
