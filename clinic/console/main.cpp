@@ -10,6 +10,9 @@
 //   3 server unreachable 8 bad input: unreadable or malformed request (400/413/415)
 //   4 not logged in, not allowed or locked out (401/403/429)
 //   9 server error (5xx)
+// A plan file is checked before it is sent (clinic/console/plan_file.hpp):
+// unreadable or too large exits 8, malformed (not UTF-8, too deep, a number
+// beyond double range, a syntax error) exits 6, naming line and column.
 // Credentials: --user or $REHAB_USER; password from $REHAB_PASSWORD,
 // --password-file or --password-stdin (never on the command line). The
 // session token is cached in $REHAB_CONSOLE_TOKEN_FILE (default
@@ -32,6 +35,7 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
+#include "clinic/console/plan_file.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/stores/open.hpp"
 #include "services/clinic/api.hpp"
@@ -297,17 +301,10 @@ std::string url_escape(const std::string& in) {
   return out;
 }
 
-std::string read_file(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  if (!f) fail(kBadInput, "cannot read plan file " + path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+int run(int argc, char** argv) {
   CLI::App app{
       "rehab-console: manage patients, therapists, devices and prescriptions of a RehabLink clinic.\n"
       "Exit codes: 0 ok, 1 internal, 2 usage, 3 server unreachable, 4 not logged in/not allowed, 5 not found,\n"
@@ -585,14 +582,15 @@ int main(int argc, char** argv) {
   }
 
   if (*c_prescribe || *c_validate) {
-    std::string fmt = rx_format;
-    if (fmt.empty()) {
-      auto f = prescription::plan_format_from_path(rx_file);
-      if (!f) fail(kUsage, "cannot tell the format of " + rx_file + " from its name: use --format toml|json");
-      fmt = std::string(prescription::to_string(*f));
-    }
-    json b = {{"patient_id", rx_patient}, {"device_id", rx_device}, {"plan_text", read_file(rx_file)},
-              {"plan_format", fmt}};
+    auto fmt = rx_format.empty() ? prescription::plan_format_from_path(rx_file) : prescription::parse_plan_format(rx_format);
+    if (!fmt) fail(kUsage, "cannot tell the format of " + rx_file + " from its name: use --format toml|json");
+    // Checked here first: a file the clinic would refuse (too large, not
+    // UTF-8, too deep, 1e400, a syntax error) is named with its line here.
+    auto plan = console::read_plan_file(rx_file, *fmt);
+    if (!plan)
+      fail(plan.error().kind == console::PlanFileError::Kind::kMalformed ? kValidation : kBadInput, plan.error().message);
+    json b = {{"patient_id", rx_patient}, {"device_id", rx_device}, {"plan_text", std::move(plan->text)},
+              {"plan_format", std::string(prescription::to_string(*fmt))}};
     if (!rx_id.empty()) b["prescription_id"] = rx_id;
     if (base_version) b["base_version"] = *base_version;
     if (*c_validate || dry_run) {
@@ -656,4 +654,18 @@ int main(int argc, char** argv) {
     return kOk;
   }
   return kUsage;
+}
+}  // namespace
+
+// Nothing may end the console with an uncaught exception (an abort and a
+// core dump): one line and the internal-error exit code instead.
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "rehab-console: internal error: %s\n", e.what());
+  } catch (...) {
+    std::fprintf(stderr, "rehab-console: internal error (unknown exception)\n");
+  }
+  return kInternal;
 }

@@ -444,9 +444,11 @@ class TomlScan {
         return k;  // malformed: the parser reports it
       }
       ++k.parts;
-      if (k.text.size() < 200) {
+      if (k.text.size() < 64) {  // paths in messages stay short
         if (!k.text.empty()) k.text += '.';
         k.text += shown_key(t_.substr(start, std::min<std::size_t>(i_ - start, 72)));
+      } else if (!k.text.ends_with("...")) {
+        k.text += "...";
       }
       skip_blank();
       if (i_ < n_ && t_[i_] == '.') {
