@@ -168,7 +168,7 @@ Result<MarkerRecording> read_marker_csv(std::istream& in, DeviceKind device, con
     auto f = r.number(c_frame);
     if (!f) return tl::unexpected(f.error());
     if (*f < 0.0 || *f != std::floor(*f))
-      return error(r.where() + ": column frame: '" + std::string(r.cell(c_frame)) + "' is not a frame number (integer >= 0)");
+      return error(r.where() + ": column frame: '" + csv::shown(r.cell(c_frame)) + "' is not a frame number (integer >= 0)");
     auto t = r.number(c_t);
     if (!t) return tl::unexpected(t.error());
     if (!have || *f != cur_frame) {
@@ -196,7 +196,7 @@ Result<MarkerRecording> read_marker_csv(std::istream& in, DeviceKind device, con
     int filled = 0;
     for (auto c : c_xyz) filled += r.empty(c) ? 0 : 1;
     if (filled == 0) continue;  // occluded
-    if (filled != 3) return error(r.where() + ": marker " + name + ": cells x_mm,y_mm,z_mm must be all filled or all empty");
+    if (filled != 3) return error(r.where() + ": marker " + csv::shown(name) + ": cells x_mm,y_mm,z_mm must be all filled or all empty");
     Eigen::Vector3d p;
     for (int i = 0; i < 3; ++i) {
       auto v = r.number(c_xyz[i]);
@@ -204,7 +204,7 @@ Result<MarkerRecording> read_marker_csv(std::istream& in, DeviceKind device, con
       p[i] = mm_to_m(*v);
     }
     for (const auto& o : cur)
-      if (o.name == name) return error(r.where() + ": marker " + name + " appears twice in frame " + fmt(cur_frame));
+      if (o.name == name) return error(r.where() + ": marker " + csv::shown(name) + " appears twice in frame " + fmt(cur_frame));
     cur.push_back({name, p});
   }
   if (r.failure()) return tl::unexpected(*r.failure());
@@ -248,6 +248,8 @@ std::string default_encoder_path(const std::string& marker_path) {
 
 Result<Recording> read_marker_recording(const std::string& marker_path, const std::string& encoder_path,
                                         DeviceKind device, MarkerStats* stats, const MarkerLayout& layout) {
+  for (const auto* p : {&marker_path, &encoder_path})
+    if (auto s = csv::check_file_size(*p); !s) return tl::unexpected(s.error());
   std::ifstream mf(marker_path);
   if (!mf) return error("cannot open '" + marker_path + "'");
   std::ifstream ef(encoder_path);

@@ -133,6 +133,7 @@ Result<Recording> read_pose_csv(std::istream& in, DeviceKind device, const std::
 }
 
 Result<Recording> read_pose_csv_file(const std::string& path, DeviceKind device) {
+  if (auto s = csv::check_file_size(path); !s) return tl::unexpected(s.error());
   std::ifstream f(path);
   if (!f) return error("cannot open '" + path + "'");
   return read_pose_csv(f, device, path);
