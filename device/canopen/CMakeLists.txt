@@ -21,7 +21,7 @@ rehab_library(canopen
     sim_drive.cpp
     config.cpp
   PUBLIC rehab::core
-  PRIVATE tomlplusplus::tomlplusplus)
+  PRIVATE rehab::document_limits tomlplusplus::tomlplusplus)
 
 # The example configurations, compiled in as the backend's defaults.
 file(READ ${PROJECT_SOURCE_DIR}/deploy/canopen/ulrr.toml REHAB_CANOPEN_ULRR_TOML)

@@ -7,6 +7,7 @@
 #include <set>
 #include <sstream>
 
+#include "device/core/document_limits.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::canopen {
@@ -190,6 +191,8 @@ double estimated_bus_load(const BusConfig& cfg) noexcept {
 
 Result<BusConfig> parse_bus_config(std::string_view text, std::string_view source) {
   const std::string src(source);
+  // Limits before toml++: its tables are built and destroyed by recursion.
+  if (auto lim = doc::check_toml(text, doc::kConfigFile); !lim) return error(src + ": " + lim.error().describe());
   toml::table root;
   try {
     root = toml::parse(text, src);
@@ -263,12 +266,10 @@ Result<BusConfig> parse_bus_config(std::string_view text, std::string_view sourc
 #undef REHAB_TRY
 
 Result<BusConfig> load_bus_config(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return error("cannot read CANopen configuration '" + path + "'");
-  std::stringstream ss;
-  ss << in.rdbuf();
+  auto text = doc::read_file(path, doc::kConfigFile.max_bytes, "CANopen configuration");
+  if (!text) return tl::unexpected(text.error());
   const auto slash = path.find_last_of('/');
-  return parse_bus_config(ss.str(), slash == std::string::npos ? path : path.substr(slash + 1));
+  return parse_bus_config(*text, slash == std::string::npos ? path : path.substr(slash + 1));
 }
 
 }  // namespace rehab::canopen

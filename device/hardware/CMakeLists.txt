@@ -3,7 +3,7 @@ find_package(tomlplusplus REQUIRED)
 rehab_library(config
   SOURCES config_reader.cpp
   PUBLIC rehab::core
-  PRIVATE tomlplusplus::tomlplusplus)
+  PRIVATE rehab::document_limits tomlplusplus::tomlplusplus)
 
 # rehab::hardware: ros2_control-style hardware abstraction (lifecycle,
 # read/write, typed joint/wrench values, named faults, backend registry).

@@ -5,6 +5,8 @@
 
 #include <toml++/toml.h>
 
+#include "device/core/document_limits.hpp"
+
 namespace rehab::hardware {
 
 struct ConfigFile::Root {
@@ -22,24 +24,23 @@ const toml::node* as_node(const void* p) { return static_cast<const toml::node*>
 }  // namespace
 
 Result<std::unique_ptr<ConfigFile>> ConfigFile::open(const std::string& path) {
-  std::unique_ptr<ConfigFile> f(new ConfigFile());
-  f->path_ = path.empty() ? "<defaults>" : path;
-  f->root_ = std::make_unique<Root>();
-  if (path.empty()) return f;
-  try {
-    f->root_->table = toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    std::ostringstream o;
-    o << path << ":" << e.source().begin.line << ": " << e.description();
-    return error(o.str());
+  if (path.empty()) {
+    std::unique_ptr<ConfigFile> f(new ConfigFile());
+    f->path_ = "<defaults>";
+    f->root_ = std::make_unique<Root>();
+    return f;
   }
-  return f;
+  auto text = doc::read_file(path, doc::kConfigFile.max_bytes, "configuration file");
+  if (!text) return tl::unexpected(text.error());
+  return parse(*text, path);
 }
 
 Result<std::unique_ptr<ConfigFile>> ConfigFile::parse(const std::string& text, const std::string& name) {
   std::unique_ptr<ConfigFile> f(new ConfigFile());
   f->path_ = name;
   f->root_ = std::make_unique<Root>();
+  // Limits before toml++: its tables are built and destroyed by recursion.
+  if (auto lim = doc::check_toml(text, doc::kConfigFile); !lim) return error(name + ": " + lim.error().describe());
   try {
     f->root_->table = toml::parse(text, name);
   } catch (const toml::parse_error& e) {

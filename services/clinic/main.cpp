@@ -26,6 +26,7 @@
 #include "clinic/pgsql/uri.hpp"
 #include "clinic/prescription/pg_store.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
+#include "device/core/document_limits.hpp"
 #include "services/clinic/api.hpp"
 #include "services/clinic/core.hpp"
 #include "services/clinic/dds_link.hpp"
@@ -63,9 +64,14 @@ struct Config {
 
 // Reads a TOML configuration; every key is checked (unknown ones are errors).
 void load_config(const std::string& path, Config& c) {
+  // Bounded and checked before toml++ sees it (doc::kConfigFile): its tables
+  // are built and destroyed by recursion.
+  auto text = doc::read_file(path, doc::kConfigFile.max_bytes, "config");
+  if (!text) die(2, text.error().message);
+  if (auto lim = doc::check_toml(*text, doc::kConfigFile); !lim) die(2, "config " + path + ": " + lim.error().describe());
   toml::table t;
   try {
-    t = toml::parse_file(path);
+    t = toml::parse(*text, path);
   } catch (const toml::parse_error& e) {
     die(2, "config " + path + " line " + std::to_string(e.source().begin.line) + ": " + std::string(e.description()));
   }

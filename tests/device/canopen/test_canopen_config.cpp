@@ -143,3 +143,14 @@ TEST(CanopenConfig, BusLoadIsChecked) {
   t.replace(t.find("sync_period_ms = 2"), 18, "sync_period_ms = 0.1");
   EXPECT_NE(err(t).find("estimated cyclic bus load"), std::string::npos) << err(t);
 }
+
+// An over-deep bus configuration is refused with its line (it overflowed
+// the stack in toml++ before the limits of device/core/document_limits.hpp).
+TEST(CanopenConfig, OverDeepTomlIsRefused) {
+  std::string text = kMinimal;
+  for (int i = 0; i < 100000; ++i) text += i ? ".a" : "\na";
+  auto r = parse_bus_config(text + " = 1\n", "t.toml");
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("t.toml: line "), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("nested deeper than 16 levels"), std::string::npos) << r.error().message;
+}

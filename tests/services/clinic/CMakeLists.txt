@@ -7,7 +7,9 @@ endif()
 # Hostile plan texts through the API (device/core/document_limits.hpp).
 rehab_test(test_clinic_limits SOURCES test_clinic_limits.cpp LIBS rehab::clinic_core LABELS unit TIMEOUT 60)
 if(TARGET test_clinic_limits)
-  target_compile_definitions(test_clinic_limits PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_compile_definitions(test_clinic_limits PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                             REHAB_CLINIC_BIN="$<TARGET_FILE:rehab-clinic>")
+  add_dependencies(test_clinic_limits rehab-clinic)
 endif()
 
 if(REHAB_BUILD_TESTS)

@@ -1,8 +1,13 @@
 // Hostile plan texts through the clinic's API (ApiRouter::handle, no HTTP):
 // nested 100000 levels deep, numbers beyond double range. Each is refused
 // with 422 and a field error naming where, the process survives, and the
-// prescription already stored is unchanged.
+// prescription already stored is unchanged. And rehab-clinic's own
+// configuration file, over-deep or not UTF-8.
+#include <sys/wait.h>
+
+#include <algorithm>
 #include <cstdlib>
+#include <fstream>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -115,6 +120,28 @@ TEST_F(ApiLimits, NumberBeyondDoubleRangeIsRefusedAndTheStoredVersionKept) {
   ASSERT_EQ(now.status, 200);
   EXPECT_EQ(parsed(now)["version"], 1);
   EXPECT_EQ(parsed(now)["source_text"], shipped_plan());
+}
+
+// rehab-clinic's own TOML configuration: over-deep (it overflowed the stack
+// in toml++ before) and not UTF-8, refused with exit 2 and one line.
+TEST(ClinicConfig, OverDeepAndNonUtf8ConfigurationsAreRefused) {
+  rehab::testing::TempDir dir("rehab-clinic-config");
+  std::string deep = "[http]\nport = 0\n";
+  for (int i = 0; i < 100000; ++i) deep += i ? ".a" : "a";
+  const std::string cases[][2] = {
+      {deep + " = 1\n", "line 3, column 1 (http.a.a.a."},
+      {"[database]\npath = \"c\xFF.db\"\n", "line 2, column 10 (database.path): invalid UTF-8 (byte 0xFF)"}};
+  for (const auto& [text, want] : cases) {
+    const std::string cfg = dir.file("clinic.toml");
+    { std::ofstream(cfg, std::ios::binary) << text; }
+    const std::string err = dir.file("err");
+    const int st = std::system((std::string(REHAB_CLINIC_BIN) + " --config " + cfg + " --dds off 2>" + err).c_str());
+    ASSERT_TRUE(WIFEXITED(st)) << want;
+    EXPECT_EQ(WEXITSTATUS(st), 2) << want;
+    const std::string out = rehab::testing::read_all(err);
+    EXPECT_THAT(out, ::testing::StartsWith("rehab-clinic: config " + cfg + ": " + want)) << out;
+    EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  }
 }
 
 }  // namespace
