@@ -850,7 +850,7 @@ Expected<json, FieldErrors> read_plan_document(std::string_view text, PlanFormat
     } catch (const toml::parse_error& e) {
       const auto& b = e.source().begin;
       return tl::unexpected(FieldErrors{{"", "TOML syntax error at line " + std::to_string(b.line) + ", column " +
-                                                 std::to_string(b.column) + ": " + std::string(e.description()),
+                                                 std::to_string(b.column) + ": " + doc::utf8_safe(e.description()),
                                          ""}});
     }
   } else {
@@ -878,11 +878,12 @@ Expected<json, FieldErrors> read_plan_document(std::string_view text, PlanFormat
       // "[json.exception.parse_error.101] parse error at line 3, column 5: ..." -> "JSON syntax error at line ..."
       if (auto p = what.find("parse error"); p != std::string::npos) what = what.substr(p + 11);
       if (!what.empty() && what[0] == ' ') what.erase(0, 1);
-      return tl::unexpected(FieldErrors{{"", "JSON syntax error " + what, ""}});
+      // The message quotes what was read, which may end inside a character.
+      return tl::unexpected(FieldErrors{{"", "JSON syntax error " + doc::utf8_safe(what), ""}});
     } catch (const json::exception& e) {
       // Not expected after the checks above (e.g. out_of_range 406, a number
       // beyond double range): refused all the same, never thrown at the caller.
-      return tl::unexpected(FieldErrors{{"", std::string("JSON error: ") + e.what(), ""}});
+      return tl::unexpected(FieldErrors{{"", "JSON error: " + doc::utf8_safe(e.what()), ""}});
     }
     if (dups.duplicate)
       return tl::unexpected(FieldErrors{{"", "JSON key \"" + *dups.duplicate + "\" appears twice in one object", ""}});

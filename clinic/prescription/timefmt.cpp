@@ -46,7 +46,7 @@ std::optional<std::int64_t> parse_date(std::string_view s) noexcept {
   if (s.size() != 10 || s[4] != '-' || s[7] != '-') return std::nullopt;
   unsigned y = 0, m = 0, d = 0;
   if (!digits(s, 0, 4, y) || !digits(s, 5, 2, m) || !digits(s, 8, 2, d)) return std::nullopt;
-  if (y < 1970 || m < 1 || m > 12 || d < 1) return std::nullopt;
+  if (y < 1970 || y > 2261 || m < 1 || m > 12 || d < 1) return std::nullopt;
   static constexpr unsigned kDays[] = {31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31};
   const bool leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
   const unsigned dim = kDays[m - 1] + (m == 2 && leap ? 1 : 0);

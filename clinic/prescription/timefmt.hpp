@@ -10,7 +10,8 @@ namespace rehab::prescription {
 inline constexpr std::int64_t kNsPerSecond = 1'000'000'000;
 inline constexpr std::int64_t kNsPerDay = 86'400 * kNsPerSecond;
 
-// "YYYY-MM-DD" (years 1970..9999, real calendar days) -> 00:00 UTC of that day.
+// "YYYY-MM-DD" (years 1970..2261, real calendar days) -> 00:00 UTC of that day.
+// Later years are refused: their nanoseconds overflow int64 (April 2262).
 std::optional<std::int64_t> parse_date(std::string_view s) noexcept;
 // 00:00 UTC of the day containing t -> "YYYY-MM-DD".
 std::string format_date(std::int64_t t_utc_ns);

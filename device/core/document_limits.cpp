@@ -610,6 +610,22 @@ Check check_toml(std::string_view text, const Limits& limits) {
   return TomlScan(text, limits).run();
 }
 
+std::string utf8_safe(std::string_view text) {
+  std::string out;
+  out.reserve(text.size());
+  while (!text.empty()) {
+    const std::size_t bad = first_invalid_utf8(text);
+    if (bad == npos) {
+      out.append(text);
+      break;
+    }
+    out.append(text.substr(0, bad));
+    out.push_back('?');
+    text.remove_prefix(bad + 1);
+  }
+  return out;
+}
+
 Result<std::string> read_file(const std::string& path, std::size_t max_bytes, std::string_view what) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return error("cannot read " + std::string(what) + " " + path);

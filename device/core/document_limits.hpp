@@ -79,6 +79,11 @@ Check check_json(std::string_view text, const Limits& limits);
 // Numbers out of range are left to toml++, which reports them with their line.
 Check check_toml(std::string_view text, const Limits& limits);
 
+// The text with every byte that is not part of valid UTF-8 replaced by '?':
+// for messages that quote input (a parser's "last read: ..." may cut a
+// character in two), which must stay valid in a JSON response.
+std::string utf8_safe(std::string_view text);
+
 // Reads a whole file, refusing one larger than max_bytes before reading it
 // all. Errors name the file: "cannot read plan file x.toml", "plan file
 // x.toml is larger than 262144 bytes". `what` is e.g. "plan file".

@@ -10,6 +10,7 @@
 
 #include "clinic/prescription/plan.hpp"
 #include "clinic/prescription/timefmt.hpp"
+#include "device/core/document_limits.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::prescription {
@@ -614,6 +615,16 @@ TEST(PlanHostile, InvalidUtf8IsNamedAndTheMessageIsUtf8) {
   }
 }
 
+// Found by fuzz_plan_reader: nlohmann's syntax error quotes the bytes it
+// read, and may stop inside a character: the message must stay UTF-8.
+TEST(PlanHostile, SyntaxErrorsAfterAMultibyteCharacterStayUtf8) {
+  auto r = read_plan_document("{\"notes\": \"x\",\n \xC3\x97}", PlanFormat::kJson);
+  ASSERT_FALSE(r);
+  EXPECT_THAT(r.error()[0].message, HasSubstr("JSON syntax error at line 2"));
+  EXPECT_TRUE(doc::check_utf8(r.error()[0].message)) << r.error()[0].message;
+  EXPECT_NO_THROW((void)to_json(r.error()).dump());
+}
+
 TEST(PlanHostile, LongStringsAndArraysAreRefused) {
   auto r = read_plan_document("{\"notes\": \"" + std::string(20000, 'x') + "\"}", PlanFormat::kJson);
   ASSERT_FALSE(r);
@@ -664,6 +675,18 @@ TEST(Dates, ParseAndFormat) {
   EXPECT_FALSE(parse_date("23-01-01"));
   EXPECT_EQ(format_utc(*parse_date("2025-03-03") + 3'723'004'000'000), "2025-03-03T01:02:03.004Z");
   EXPECT_EQ(format_utc(0), "");
+}
+
+// Found by fuzz_plan_reader (UBSan): years past 2261 overflowed int64 nanoseconds.
+TEST(Dates, YearsBeyondInt64NanosecondsAreRefused) {
+  EXPECT_EQ(format_date(*parse_date("2261-12-31")), "2261-12-31");
+  EXPECT_FALSE(parse_date("2262-01-01"));
+  EXPECT_FALSE(parse_date("9999-12-31"));
+  json d = ulrr_doc();
+  d["schedule"]["start_date"] = "7622-01-01";
+  auto c = check_plan(d, kUlrr, kNow);
+  ASSERT_EQ(c.errors.size(), 1u) << describe(c.errors);
+  EXPECT_EQ(c.errors[0].path, "schedule.start_date");
 }
 
 }  // namespace

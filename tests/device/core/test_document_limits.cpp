@@ -150,6 +150,13 @@ TEST(CheckToml, RefusesInvalidUtf8LongStringsAndBigInlineValues) {
   EXPECT_TRUE(check_toml("a = [1,2,3,4,5]\n", kSmall));
 }
 
+TEST(Utf8Safe, ReplacesEveryByteThatIsNotUtf8) {
+  EXPECT_EQ(utf8_safe("caf\xC3\xA9 ok"), "caf\xC3\xA9 ok");
+  EXPECT_EQ(utf8_safe("cut \xC3"), "cut ?");
+  EXPECT_EQ(utf8_safe("\xFF\xFEx\xED\xA0\x80"), "??x???");
+  EXPECT_EQ(utf8_safe(""), "");
+}
+
 std::string source_dir() {
   if (const char* s = std::getenv("REHAB_SOURCE_DIR")) return s;
   return REHAB_TEST_SOURCE_DIR;
