@@ -24,6 +24,8 @@ function(rehab_idl_library target)
     COMMENT "fastddsgen: generating DDS types from ${ARG_IDL_FILES}"
     VERBATIM)
   add_library(${target} STATIC ${generated})
+  # The generated headers alone (the fuzz build needs the enumerations, not the types' code).
+  add_custom_target(${target}_headers DEPENDS ${generated})
   # Generated headers include each other by bare name.
   target_include_directories(${target} SYSTEM PUBLIC ${out_dir} ${out_dir}/rehab/msg)
   target_link_libraries(${target} PUBLIC fastcdr fastrtps)

@@ -1,3 +1,10 @@
 rehab_test(test_calibration SOURCES test_calibration.cpp LIBS rehab::calibration)
 rehab_test(test_calibration_markers SOURCES test_markers.cpp LIBS rehab::calibration)
 rehab_test(test_calibration_csv SOURCES test_csv_limits.cpp LIBS rehab::calibration)
+# The CSV readers' fuzz corpus replayed in every build (fuzz/: the libFuzzer target).
+rehab_test(test_calibration_corpus SOURCES test_calibration_corpus.cpp LIBS rehab::calibration)
+if(TARGET test_calibration_corpus)
+  target_compile_definitions(test_calibration_corpus PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_include_directories(test_calibration_corpus PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endif()
+add_subdirectory(fuzz)

@@ -11,6 +11,13 @@ if(TARGET test_clinic_limits)
                              REHAB_CLINIC_BIN="$<TARGET_FILE:rehab-clinic>")
   add_dependencies(test_clinic_limits rehab-clinic)
 endif()
+# The router's fuzz corpus replayed in every build (fuzz/: the libFuzzer target).
+rehab_test(test_clinic_api_corpus SOURCES test_clinic_api_corpus.cpp LIBS rehab::clinic_core LABELS unit TIMEOUT 120)
+if(TARGET test_clinic_api_corpus)
+  target_compile_definitions(test_clinic_api_corpus PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_include_directories(test_clinic_api_corpus PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endif()
+add_subdirectory(fuzz)
 
 if(REHAB_BUILD_TESTS)
   add_library(rehab_clinic_fake_device STATIC fake_device.cpp)

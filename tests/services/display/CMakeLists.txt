@@ -5,6 +5,14 @@ rehab_test(test_display
   LIBS rehab::display nlohmann_json::nlohmann_json
   LABELS unit TIMEOUT 60)
 
+# The WebSocket fuzz corpus replayed in every build (fuzz/: the libFuzzer target).
+rehab_test(test_websocket_corpus SOURCES test_websocket_corpus.cpp LIBS rehab::display LABELS unit TIMEOUT 60)
+if(TARGET test_websocket_corpus)
+  target_compile_definitions(test_websocket_corpus PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_include_directories(test_websocket_corpus PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endif()
+add_subdirectory(fuzz)
+
 rehab_test(test_display_bridge
   SOURCES test_bridge.cpp
   LIBS rehab::display nlohmann_json::nlohmann_json PkgConfig::REHAB_DISPLAY_HTTPLIB
