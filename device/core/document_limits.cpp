@@ -16,6 +16,13 @@ std::string too_deep(std::size_t max_depth) {
 std::string too_long(bool key, std::size_t max_bytes) {
   return std::string(key ? "a key" : "a string") + " longer than " + std::to_string(max_bytes) + " bytes";
 }
+std::string short_path(std::string path) {
+  // Paths in messages stay readable: a deep one is cut (at a character boundary).
+  if (path.size() <= 100) return path;
+  std::size_t n = 97;
+  while (n > 0 && (static_cast<unsigned char>(path[n]) & 0xC0U) == 0x80U) --n;
+  return path.substr(0, n) + "...";
+}
 std::string too_many(bool object, std::size_t max_items) {
   return std::string(object ? "an object or table with more than " : "an array with more than ") +
          std::to_string(max_items) + (object ? " members" : " elements");
@@ -75,7 +82,7 @@ Problem at(std::string_view text, std::size_t offset, std::string path, std::str
       line_start = i + 1;
     }
   p.column = offset - line_start + 1;
-  p.path = std::move(path);
+  p.path = detail::short_path(std::move(path));
   p.message = std::move(message);
   return p;
 }

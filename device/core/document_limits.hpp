@@ -57,7 +57,7 @@ inline constexpr CsvLimits kCalibrationCsv{256u * 1024 * 1024, 4096};
 struct Problem {
   std::size_t line = 0;    // 1-based; 0 for the document as a whole
   std::size_t column = 0;  // 1-based, in bytes
-  std::string path;        // "blocks[2].speed_mm_s"; empty at the top level
+  std::string path;        // "blocks[2].speed_mm_s"; empty at the top level; cut to 100 bytes
   std::string message;     // what is wrong and the limit, one line
   // "line 3, column 17 (blocks[2].speed_mm_s): <message>"; parts that are
   // unknown are left out.
@@ -101,6 +101,7 @@ namespace detail {
 std::string too_deep(std::size_t max_depth);
 std::string too_long(bool key, std::size_t max_bytes);
 std::string too_many(bool object, std::size_t max_items);
+std::string short_path(std::string path);
 }  // namespace detail
 
 template <class Json>
@@ -131,7 +132,7 @@ Check check_tree(const Json& root, const Limits& limits) {
     return p;
   };
   auto problem = [&](std::size_t i, std::string message) {
-    return tl::unexpected<Problem>(Problem{0, 0, path_of(i), std::move(message)});
+    return tl::unexpected<Problem>(Problem{0, 0, detail::short_path(path_of(i)), std::move(message)});
   };
   while (!todo.empty()) {
     const std::size_t i = todo.back();

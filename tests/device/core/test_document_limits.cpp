@@ -34,6 +34,11 @@ TEST(CheckJson, RefusesDeepNestingWithoutRecursion) {
   for (int i = 0; i < 32; ++i) path += "[0]";
   EXPECT_EQ(r.error().path, path);
   EXPECT_TRUE(check_json(deep_json(32), kRequestBody));
+  // A deeper limit: the path in the message is cut to 100 bytes.
+  r = check_json(deep_json(100), Limits{4096, 64, 16, 5});
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().path.size(), 100u);
+  EXPECT_TRUE(r.error().path.ends_with("...")) << r.error().path;
 }
 
 TEST(CheckJson, NamesThePathOfADeepValue) {
