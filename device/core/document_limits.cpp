@@ -148,8 +148,8 @@ struct Frame {
   bool expect_key = false; // object: the next string is a key
 };
 
-std::string path_of(const std::vector<Frame>& frames, std::string_view prefix = {}) {
-  std::string p(prefix);
+std::string path_of(const std::vector<Frame>& frames) {
+  std::string p;
   for (const auto& f : frames) {
     if (f.object) {
       if (f.items == 0) continue;
@@ -379,8 +379,8 @@ class TomlScan {
   }
 
   // A string starting at i_ (one of the four kinds); advances past it.
-  // Returns its length, or a Problem (invalid UTF-8 inside is found by the
-  // general check at the string's end: the scan stops there).
+  // Returns its length, or a Problem (too long, or invalid UTF-8 inside,
+  // named with the string's path).
   Expected<std::size_t, Problem> string(bool key) {
     const std::size_t start = i_;
     const char q = t_[i_];
