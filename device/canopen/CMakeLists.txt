@@ -42,7 +42,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
 rehab_library(canopen_config
   SOURCES config.cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cpp
   PUBLIC rehab::cia402
-  PRIVATE tomlplusplus::tomlplusplus)
+  PRIVATE rehab::document_limits tomlplusplus::tomlplusplus)
 
 rehab_library(canopen_sim
   SOURCES sim_drive.cpp sim_bus.cpp
