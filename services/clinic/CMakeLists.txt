@@ -6,7 +6,7 @@ find_package(tomlplusplus REQUIRED)
 rehab_library(clinic_core
   SOURCES auth.cpp throttle.cpp core.cpp api.cpp
   PUBLIC rehab::prescription
-  PRIVATE PkgConfig::SODIUM rehab::idl rehab::http_boundary)
+  PRIVATE PkgConfig::SODIUM rehab::idl rehab::http_boundary rehab::document_limits)
 
 # rehab::clinic_dds: the DDS link (prescriptions out; acks, device info and
 # state, session summaries in; heartbeat) and the IDL conversions.

@@ -10,6 +10,7 @@
 #include "clinic/prescription/json_codec.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
 #include "clinic/prescription/timefmt.hpp"
+#include "device/core/document_limits.hpp"
 #include "idl/names.hpp"
 #include "services/http/boundary.hpp"
 
@@ -299,6 +300,10 @@ HttpResponse ApiRouter::route(const HttpRequest& req) {
                             "charset=utf-8), got " +
                                 (req.content_type.empty() ? std::string("none") : "\"" + req.content_type + "\""));
     if (!req.body.empty()) {
+      // Limits before the tree is built: nesting that the parser accepts
+      // would overflow the stack in any recursive copy or walk after it.
+      if (auto lim = doc::check_json(req.body, doc::kRequestBody); !lim)
+        return bad_request("the request body is refused: " + lim.error().describe());
       body = json::parse(req.body, nullptr, false);
       if (body.is_discarded()) return bad_request("the request body is not valid JSON");
       if (!body.is_object()) return bad_request("the request body must be a JSON object");

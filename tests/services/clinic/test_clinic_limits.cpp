@@ -94,6 +94,22 @@ TEST_F(ApiLimits, DeepTomlPlanTextIsRefusedByValidate) {
   }
 }
 
+// Before the body limit: a plan object nested 100000 deep in the request
+// body itself was copied by recursion (r.plan = *p) and the process died of
+// a stack overflow; the top-level depth check saw only the parsed tree.
+TEST_F(ApiLimits, DeepEmbeddedPlanObjectIsRefusedBeforeParsing) {
+  const std::string body = "{\"patient_id\": \"P-1\", \"device_id\": \"ulrr-1\", \"plan\": " + deep_json_plan(100000) + "}";
+  for (const char* route : {"/api/prescriptions/validate", "/api/prescriptions"}) {
+    auto r = call("POST", route, body);
+    ASSERT_EQ(r.status, 400) << route << ": " << r.body.substr(0, 300);
+    EXPECT_THAT(parsed(r)["error"]["message"].get<std::string>(), HasSubstr("nested deeper than 32 levels")) << route;
+  }
+  // Nothing was stored by the refused prescription.
+  auto list = call("GET", "/api/prescriptions", "");
+  ASSERT_EQ(list.status, 200);
+  EXPECT_TRUE(parsed(list)["prescriptions"].empty());
+}
+
 // Before: nlohmann threw out_of_range (not a parse_error) out of handle().
 TEST_F(ApiLimits, NumberBeyondDoubleRangeIsRefusedAndTheStoredVersionKept) {
   auto first = post("/api/prescriptions", plan_request(shipped_plan(), "json"));
