@@ -12,7 +12,8 @@ rehab_library(clinic_core
 # state, session summaries in; heartbeat) and the IDL conversions.
 rehab_library(clinic_dds
   SOURCES idl_convert.cpp dds_link.cpp
-  PUBLIC rehab::clinic_core rehab::dds rehab::idl)
+  PUBLIC rehab::clinic_core rehab::dds rehab::idl
+  PRIVATE rehab::document_limits)
 
 # The web console (clinic/web) embedded into the binary at build time.
 set(REHAB_WEB_FILES index.html app.js style.css)

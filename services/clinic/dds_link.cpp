@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "device/core/clock.hpp"
+#include "device/core/document_limits.hpp"
 #include "services/clinic/idl_convert.hpp"
 
 namespace rehab::clinic {
@@ -228,7 +229,13 @@ void DdsLink::run() {
   auto next_reconcile = clock::now();
   std::uint64_t seen_generation = s.core.generation() + 1;  // forces the first reconcile
   while (!stop_) {
-    s.poll();
+    try {
+      s.poll();
+    } catch (const std::exception& e) {
+      // A sample that breaks a conversion or the store must not end the
+      // clinic's link to every device: it is dropped, and said.
+      s.log(std::string("a received sample could not be handled and was dropped: ") + doc::utf8_safe(e.what()));
+    }
     const auto now = clock::now();
     if (now >= next_beat) {
       s.beat();

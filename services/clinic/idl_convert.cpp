@@ -1,6 +1,18 @@
 #include "services/clinic/idl_convert.hpp"
 
+#include "device/core/document_limits.hpp"
+
 namespace rehab::clinic {
+
+namespace {
+// Strings from the bus are whatever a peer wrote: bytes that are not UTF-8
+// would make every later JSON dump (the store's device report, the API's
+// answers) throw. They are replaced here, where they enter the clinic.
+template <class S>
+std::string text(const S& s) {
+  return doc::utf8_safe(s.to_string());
+}
+}  // namespace
 
 // The domain enumerations are the IDL's, value for value.
 static_assert(static_cast<int>(rx::DeviceModel::kSpindle) == msg::DEVICE_MODEL_SPINDLE);
@@ -94,7 +106,7 @@ Result<rx::Plan> plan_from_idl(const msg::Prescription& p, rx::DeviceModel model
   for (const auto& m : p.blocks()) {
     if (m.mode() > msg::EXERCISE_MODE_PROTECTIVE_STOP || m.trajectory() > msg::TRAJECTORY_ADL_PROFILE ||
         m.adl_task() > msg::ADL_SCREWDRIVER)
-      return error("prescription " + p.prescription_id().to_string() + " has a block with an unknown enumeration value");
+      return error("prescription " + text(p.prescription_id()) + " has a block with an unknown enumeration value");
     rx::Block b;
     b.mode = static_cast<rx::Mode>(m.mode());
     b.trajectory = static_cast<rx::Trajectory>(m.trajectory());
@@ -118,18 +130,18 @@ Result<rx::Plan> plan_from_idl(const msg::Prescription& p, rx::DeviceModel model
     b.rest_s = m.rest_s();
     plan.blocks.push_back(b);
   }
-  plan.notes = p.notes().to_string();
+  plan.notes = text(p.notes());
   return plan;
 }
 
 rx::DeviceInfoUpdate from_idl(const msg::DeviceInfo& m, std::int64_t received_utc_ns) {
   rx::DeviceInfoUpdate u;
-  u.id = m.device_id().to_string();
+  u.id = text(m.device_id());
   u.model = m.model() <= msg::DEVICE_MODEL_ULRR ? static_cast<rx::DeviceModel>(m.model()) : rx::DeviceModel::kUnknown;
-  u.serial = m.serial().to_string();
+  u.serial = text(m.serial());
   rx::DeviceReport& r = u.report;
-  r.software_version = m.software_version().to_string();
-  r.hardware_backend = m.hardware_backend().to_string();
+  r.software_version = text(m.software_version());
+  r.hardware_backend = text(m.hardware_backend());
   r.spindle_geometry_rad = {m.spindle().alpha1_rad(), m.spindle().alpha2_rad(), m.spindle().gamma1_rad(),
                             m.spindle().gamma2_rad()};
   r.ulrr_geometry_m = {m.ulrr().l1_m(), m.ulrr().l2_m(), m.ulrr().l3_m(), m.ulrr().l4_m(), m.ulrr().lift_min_m(),
@@ -157,7 +169,7 @@ LiveState from_idl(const msg::DeviceState& m, std::int64_t received_utc_ns) {
   s.mode = static_cast<std::int32_t>(m.mode());
   s.safety = static_cast<std::int32_t>(m.safety());
   s.fault = static_cast<std::int32_t>(m.active_fault());
-  s.session_id = m.session_id().to_string();
+  s.session_id = text(m.session_id());
   s.block_index = m.block_index();
   s.repetition = m.repetition();
   return s;
@@ -165,21 +177,21 @@ LiveState from_idl(const msg::DeviceState& m, std::int64_t received_utc_ns) {
 
 Ack from_idl(const msg::PrescriptionAck& m) {
   Ack a;
-  a.device_id = m.device_id().to_string();
-  a.prescription_id = m.prescription_id().to_string();
+  a.device_id = text(m.device_id());
+  a.prescription_id = text(m.prescription_id());
   a.version = m.version();
   a.accepted = m.status() == msg::ACK_ACCEPTED;
-  a.reason = m.reject_reason().to_string();
+  a.reason = text(m.reject_reason());
   a.t_utc_ns = m.timestamp().utc_ns();
   return a;
 }
 
 rx::SessionRecord from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns) {
   rx::SessionRecord r;
-  r.device_id = m.device_id().to_string();
-  r.session_id = m.session_id().to_string();
-  r.patient_id = m.patient_id().to_string();
-  r.prescription_id = m.prescription_id().to_string();
+  r.device_id = text(m.device_id());
+  r.session_id = text(m.session_id());
+  r.patient_id = text(m.patient_id());
+  r.prescription_id = text(m.prescription_id());
   r.prescription_version = m.prescription_version();
   r.started_utc_ns = m.started().utc_ns();
   r.ended_utc_ns = m.ended().utc_ns();
@@ -192,7 +204,7 @@ rx::SessionRecord from_idl(const msg::SessionSummary& m, std::int64_t received_u
 
 RecordingView from_idl(const msg::RecordingProgress& m) {
   RecordingView r;
-  r.recorder_id = m.recorder_id().to_string();
+  r.recorder_id = text(m.recorder_id());
   r.last_sequence = m.last_sequence();
   r.last_sample_utc_ns = m.last_sample().utc_ns();
   r.stored_utc_ns = m.stored().utc_ns();

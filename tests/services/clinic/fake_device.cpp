@@ -4,7 +4,8 @@
 
 namespace rehab::clinic::testing {
 
-Result<std::unique_ptr<FakeDevice>> FakeDevice::start(const std::string& id, msg::DeviceModel model, Policy policy) {
+Result<std::unique_ptr<FakeDevice>> FakeDevice::start(const std::string& id, msg::DeviceModel model, Policy policy,
+                                                   const std::string& serial, const std::string& software_version) {
   std::unique_ptr<FakeDevice> d(new FakeDevice());
   d->id_ = id;
   d->model_ = model;
@@ -29,8 +30,8 @@ Result<std::unique_ptr<FakeDevice>> FakeDevice::start(const std::string& id, msg
   msg::DeviceInfo info;
   info.device_id(id);
   info.model(model);
-  info.serial("FAKE-" + id);
-  info.software_version("fake-1");
+  info.serial(serial.empty() ? "FAKE-" + id : serial);
+  info.software_version(software_version.empty() ? std::string("fake-1") : software_version);
   info.hardware_backend("sim");
   if (model == msg::DEVICE_MODEL_ULRR) {
     info.ulrr().l1_m(0.315);

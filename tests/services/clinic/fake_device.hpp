@@ -30,7 +30,10 @@ class FakeDevice {
  public:
   // Returns a reject reason, or nullopt to accept.
   using Policy = std::function<std::optional<std::string>(const msg::Prescription&)>;
-  static Result<std::unique_ptr<FakeDevice>> start(const std::string& id, msg::DeviceModel model, Policy policy = {});
+  // serial / software_version: what its DeviceInfo announces (empty: "FAKE-<id>" / "fake-1").
+  static Result<std::unique_ptr<FakeDevice>> start(const std::string& id, msg::DeviceModel model, Policy policy = {},
+                                                   const std::string& serial = {},
+                                                   const std::string& software_version = {});
   ~FakeDevice();
   // The prescription in force on this device (the last accepted one).
   std::optional<Received> in_force() const;

@@ -11,6 +11,7 @@
 
 #include "clinic/prescription/sqlite_store.hpp"
 #include "device/core/clock.hpp"
+#include "services/clinic/api.hpp"
 #include "services/clinic/dds_link.hpp"
 #include "services/clinic/idl_convert.hpp"
 #include "sessionPubSubTypes.h"
@@ -135,6 +136,33 @@ TEST_F(ClinicDds, AnnouncedDeviceIsMatchedBeforeItsFirstPrescription) {
       << "no prescription writer matched the announced device";
   EXPECT_EQ(link_->stats().prescriptions_written, 0u);
   EXPECT_FALSE((*dev)->in_force().has_value());
+  const auto v1 = prescribe();
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force().has_value(); }));
+  EXPECT_EQ((*dev)->in_force()->version, v1.version);
+}
+
+// A peer's strings are not trusted to be UTF-8: a DeviceInfo with bytes
+// that are not made the store's JSON dump throw on the link thread, which
+// ended rehab-clinic. They arrive replaced ('?', doc::utf8_safe), and the
+// device is listed.
+TEST_F(ClinicDds, DeviceInfoWithBytesThatAreNotUtf8IsStoredReplaced) {
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR, {}, "SN-\xff\xfe", "v1\xc3");
+  ASSERT_TRUE(dev) << dev.error().message;
+  ASSERT_TRUE(eventually([&] {
+    auto d = core_->device(local_, "ulrr-t1");
+    return d && d->device.report.has_value();
+  })) << "the DeviceInfo never reached the store";
+  auto d = core_->device(local_, "ulrr-t1");
+  EXPECT_EQ(d->device.report->software_version, "v1?");
+  // The API's answer (a JSON dump of the device) holds.
+  ApiRouter api(*core_, local_);
+  HttpRequest r;
+  r.method = "GET";
+  r.path = "/api/devices/ulrr-t1";
+  const HttpResponse out = api.handle(r);
+  EXPECT_EQ(out.status, 200) << out.body;
+  EXPECT_NE(out.body.find("\"serial\":\"SN-??\""), std::string::npos) << out.body;
+  // The link still works: a prescription reaches the device.
   const auto v1 = prescribe();
   ASSERT_TRUE(eventually([&] { return (*dev)->in_force().has_value(); }));
   EXPECT_EQ((*dev)->in_force()->version, v1.version);
