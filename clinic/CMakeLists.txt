@@ -1,3 +1,4 @@
+add_subdirectory(sqlite)
 add_subdirectory(prescription)
 add_subdirectory(metrics)
 add_subdirectory(recording)
