@@ -1,8 +1,9 @@
 # rehab::prescription: the clinic's domain, plan files (TOML/JSON, human
-# units) with validation against device capabilities, and the ClinicStore
-# storage interface with its SQLite implementation.
+# units) with validation against device capabilities, the ClinicStore
+# storage interface, its rules over row-level storage (ClinicRules over
+# ClinicRows) and the SQLite rows.
 find_package(tomlplusplus REQUIRED)
 rehab_library(prescription
-  SOURCES errors.cpp domain.cpp timefmt.cpp capabilities.cpp plan.cpp json_codec.cpp sqlite_store.cpp
+  SOURCES errors.cpp domain.cpp timefmt.cpp capabilities.cpp plan.cpp json_codec.cpp rules.cpp sqlite_store.cpp
   PUBLIC rehab::core nlohmann_json::nlohmann_json
-  PRIVATE tomlplusplus::tomlplusplus SQLite::SQLite3)
+  PRIVATE tomlplusplus::tomlplusplus rehab::sqlite)
