@@ -1,24 +1,19 @@
 #include "clinic/prescription/pg_store.hpp"
 
-#include <algorithm>
-#include <unordered_map>
+#include <stdexcept>
+#include <tuple>
+#include <type_traits>
 #include <utility>
-
-#include <nlohmann/json.hpp>
+#include <vector>
 
 #include "clinic/pgsql/pg.hpp"
-#include "clinic/prescription/json_codec.hpp"
-#include "clinic/prescription/plan.hpp"
-#include "clinic/prescription/timefmt.hpp"
 
 namespace rehab::prescription {
-
-using nlohmann::json;
 
 namespace {
 
 using Opt = std::optional<std::string>;
-using Tx = pqxx::transaction_base;
+using Access = ClinicRows::Access;
 
 constexpr const char* kSchema = "rehab_clinic";
 
@@ -198,16 +193,18 @@ static_assert(std::size(kMigrations) == static_cast<std::size_t>(kPgClinicSchema
 
 // ------------------------------------------------------------ statements ($1 is the site id)
 
-constexpr const char* kTherapistCols = "id, name, role, active, created_utc_ns, updated_utc_ns, revision";
-constexpr const char* kPatientCols = "id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision";
-constexpr const char* kDeviceCols =
-    "id, model, serial, report_json, report_utc_ns, last_seen_utc_ns, assigned_patient_id, created_utc_ns, "
-    "updated_utc_ns, revision";
+constexpr const char* kTherapistSelect =
+    "SELECT id, name, role, active, created_utc_ns, updated_utc_ns, revision FROM therapists WHERE site_id = $1 ";
+constexpr const char* kPatientSelect =
+    "SELECT id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision FROM patients WHERE site_id = $1 ";
+constexpr const char* kDeviceSelect =
+    "SELECT id, model, serial, report_json, report_utc_ns, last_seen_utc_ns, assigned_patient_id, created_utc_ns, "
+    "updated_utc_ns, revision FROM devices WHERE site_id = $1 ";
 constexpr const char* kVersionSelect =
-    "SELECT v.prescription_id, v.version, v.issue_seq, p.patient_id, p.device_id, v.therapist_id, v.issued_utc_ns, "
-    "v.active, v.revoke_reason, v.plan_json, v.source_format, v.source_text, d.state, d.reason, d.published_utc_ns, "
-    "d.acked_utc_ns FROM prescription_versions v JOIN prescriptions p ON p.site_id = v.site_id AND "
-    "p.id = v.prescription_id JOIN delivery d ON d.site_id = v.site_id AND d.prescription_id = v.prescription_id "
+    "SELECT v.prescription_id, v.version, v.issue_seq, v.therapist_id, v.issued_utc_ns, v.active, v.revoke_reason, "
+    "v.plan_json, v.source_format, v.source_text, p.patient_id, p.device_id, d.state, d.reason, d.published_utc_ns, "
+    "d.acked_utc_ns, d.updated_utc_ns FROM prescription_versions v JOIN prescriptions p ON p.site_id = v.site_id "
+    "AND p.id = v.prescription_id JOIN delivery d ON d.site_id = v.site_id AND d.prescription_id = v.prescription_id "
     "AND d.version = v.version WHERE v.site_id = $1 ";
 
 struct Statement {
@@ -218,115 +215,93 @@ struct Statement {
 const std::vector<Statement>& statements() {
   static const std::vector<Statement> s = {
       {"lock", "SELECT pg_advisory_xact_lock(hashtext('rehablink-clinic:' || $1))"},
-      {"audit_insert",
-       "INSERT INTO audit_log (site_id, t_utc_ns, actor, action, entity_type, entity_id, detail) "
-       "VALUES ($1,$2,$3,$4,$5,$6,$7)"},
-      {"last_change",
-       "SELECT actor, t_utc_ns FROM audit_log WHERE site_id = $1 AND entity_type = $2 AND entity_id = $3 "
-       "ORDER BY seq DESC LIMIT 1"},
-      {"therapist_exists", "SELECT 1 FROM therapists WHERE site_id = $1 AND id = $2"},
-      {"patient_exists", "SELECT 1 FROM patients WHERE site_id = $1 AND id = $2"},
-      {"device_exists", "SELECT 1 FROM devices WHERE site_id = $1 AND id = $2"},
-      {"prescription_exists", "SELECT 1 FROM prescriptions WHERE site_id = $1 AND id = $2"},
       // therapists
+      {"therapist", std::string(kTherapistSelect) + "AND id = $2"},
+      {"therapists", std::string(kTherapistSelect) + "ORDER BY id"},
+      {"therapist_count", "SELECT count(*) FROM therapists WHERE site_id = $1"},
+      {"password_hash", "SELECT password_hash FROM therapists WHERE site_id = $1 AND id = $2"},
       {"therapist_insert",
        "INSERT INTO therapists (site_id, id, name, role, password_hash, active, created_utc_ns, updated_utc_ns, "
-       "revision) VALUES ($1,$2,$3,$4,$5,true,$6,$6,1)"},
+       "revision) VALUES ($1,$2,$3,$4,$5,$6,$7,$8,$9)"},
       {"therapist_update",
        "UPDATE therapists SET name = $3, role = $4, active = $5, password_hash = COALESCE($6, password_hash), "
-       "updated_utc_ns = $7, revision = revision + 1 WHERE site_id = $1 AND id = $2 AND revision = $8"},
-      {"therapist_end_sessions", "DELETE FROM auth_sessions WHERE site_id = $1 AND therapist_id = $2"},
-      {"therapist", std::string("SELECT ") + kTherapistCols + " FROM therapists WHERE site_id = $1 AND id = $2"},
-      {"therapists", std::string("SELECT ") + kTherapistCols + " FROM therapists WHERE site_id = $1 ORDER BY id"},
-      {"password_hash", "SELECT password_hash FROM therapists WHERE site_id = $1 AND id = $2"},
-      {"therapist_count", "SELECT count(*) FROM therapists WHERE site_id = $1"},
+       "updated_utc_ns = $7, revision = $8 WHERE site_id = $1 AND id = $2 AND revision = $9"},
       // patients
+      {"patient", std::string(kPatientSelect) + "AND id = $2"},
+      {"patients", std::string(kPatientSelect) + "ORDER BY id"},
       {"patient_insert",
        "INSERT INTO patients (site_id, id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision) "
-       "VALUES ($1,$2,$3,$4,$5,$5,1)"},
+       "VALUES ($1,$2,$3,$4,$5,$6,$7)"},
       {"patient_update",
-       "UPDATE patients SET alias = $3, therapist_id = $4, updated_utc_ns = $5, revision = revision + 1 "
-       "WHERE site_id = $1 AND id = $2 AND revision = $6"},
-      {"patient", std::string("SELECT ") + kPatientCols + " FROM patients WHERE site_id = $1 AND id = $2"},
-      {"patients", std::string("SELECT ") + kPatientCols + " FROM patients WHERE site_id = $1 ORDER BY id"},
+       "UPDATE patients SET alias = $3, therapist_id = $4, updated_utc_ns = $5, revision = $6 "
+       "WHERE site_id = $1 AND id = $2 AND revision = $7"},
       {"care_team",
-       "SELECT therapist_id FROM patient_care_team WHERE site_id = $1 AND patient_id = $2"},
-      {"care_teams",
-       "SELECT patient_id, therapist_id FROM patient_care_team WHERE site_id = $1"},
+       "SELECT patient_id, therapist_id, added_utc_ns FROM patient_care_team WHERE site_id = $1 AND patient_id = $2"},
+      {"care_teams", "SELECT patient_id, therapist_id, added_utc_ns FROM patient_care_team WHERE site_id = $1"},
       {"care_team_clear", "DELETE FROM patient_care_team WHERE site_id = $1 AND patient_id = $2"},
       {"care_team_insert",
        "INSERT INTO patient_care_team (site_id, patient_id, therapist_id, added_utc_ns) VALUES ($1,$2,$3,$4)"},
+      {"identity",
+       "SELECT full_name, birth_date, record_number, contact, updated_utc_ns FROM patient_identity "
+       "WHERE site_id = $1 AND patient_id = $2"},
       {"identity_upsert",
        "INSERT INTO patient_identity (site_id, patient_id, full_name, birth_date, record_number, contact, "
        "updated_utc_ns) VALUES ($1,$2,$3,$4,$5,$6,$7) ON CONFLICT (site_id, patient_id) DO UPDATE SET "
        "full_name = excluded.full_name, birth_date = excluded.birth_date, record_number = excluded.record_number, "
        "contact = excluded.contact, updated_utc_ns = excluded.updated_utc_ns"},
-      {"identity",
-       "SELECT full_name, birth_date, record_number, contact, updated_utc_ns FROM patient_identity "
-       "WHERE site_id = $1 AND patient_id = $2"},
       // devices
-      {"device_register",
-       "INSERT INTO devices (site_id, id, model, serial, created_utc_ns, updated_utc_ns, revision) "
-       "VALUES ($1,$2,$3,$4,$5,$5,1)"},
-      {"device_discover",
+      {"device", std::string(kDeviceSelect) + "AND id = $2"},
+      {"devices", std::string(kDeviceSelect) + "ORDER BY id"},
+      {"device_insert",
        "INSERT INTO devices (site_id, id, model, serial, report_json, report_utc_ns, last_seen_utc_ns, "
-       "created_utc_ns, updated_utc_ns, revision) VALUES ($1,$2,$3,$4,$5,$6,$6,$7,$7,1)"},
-      {"device_refresh",
-       "UPDATE devices SET report_utc_ns = $3, last_seen_utc_ns = GREATEST(last_seen_utc_ns, $3) "
-       "WHERE site_id = $1 AND id = $2"},
-      {"device_info",
+       "assigned_patient_id, created_utc_ns, updated_utc_ns, revision) VALUES ($1,$2,$3,$4,$5,$6,$7,$8,$9,$10,$11)"},
+      {"device_update",
        "UPDATE devices SET model = $3, serial = $4, report_json = $5, report_utc_ns = $6, "
-       "last_seen_utc_ns = GREATEST(last_seen_utc_ns, $6), updated_utc_ns = $7, revision = revision + 1 "
-       "WHERE site_id = $1 AND id = $2"},
+       "last_seen_utc_ns = GREATEST(last_seen_utc_ns, $7), assigned_patient_id = $8, updated_utc_ns = $9, "
+       "revision = $10 WHERE site_id = $1 AND id = $2 AND revision = $11"},
       {"device_seen",
        "UPDATE devices SET last_seen_utc_ns = $3 WHERE site_id = $1 AND id = $2 AND last_seen_utc_ns < $3"},
-      {"device_assign",
-       "UPDATE devices SET assigned_patient_id = $3, updated_utc_ns = $4, revision = revision + 1 "
-       "WHERE site_id = $1 AND id = $2"},
-      {"device", std::string("SELECT ") + kDeviceCols + " FROM devices WHERE site_id = $1 AND id = $2"},
-      {"devices", std::string("SELECT ") + kDeviceCols + " FROM devices WHERE site_id = $1 ORDER BY id"},
       // prescriptions
-      {"in_force",
-       "SELECT p.id, p.patient_id, p.latest_version FROM prescriptions p JOIN prescription_versions v "
-       "ON v.site_id = p.site_id AND v.prescription_id = p.id AND v.version = p.latest_version "
-       "WHERE p.site_id = $1 AND p.device_id = $2 AND v.active ORDER BY v.issue_seq DESC LIMIT 1"},
-      {"next_issue_seq", "SELECT COALESCE(MAX(issue_seq), 0) + 1 FROM prescription_versions WHERE site_id = $1"},
+      {"prescription",
+       "SELECT id, patient_id, device_id, latest_version, created_utc_ns FROM prescriptions "
+       "WHERE site_id = $1 AND id = $2"},
       {"prescription_insert",
        "INSERT INTO prescriptions (site_id, id, patient_id, device_id, latest_version, created_utc_ns) "
-       "VALUES ($1,$2,$3,$4,1,$5)"},
+       "VALUES ($1,$2,$3,$4,$5,$6)"},
       {"prescription_bump",
        "UPDATE prescriptions SET latest_version = $3 WHERE site_id = $1 AND id = $2 AND latest_version = $4"},
+      {"max_issue_seq", "SELECT COALESCE(MAX(issue_seq), 0) FROM prescription_versions WHERE site_id = $1"},
       {"version_insert",
        "INSERT INTO prescription_versions (site_id, prescription_id, version, issue_seq, therapist_id, issued_utc_ns, "
        "active, revoke_reason, plan_json, source_format, source_text) VALUES ($1,$2,$3,$4,$5,$6,$7,$8,$9,$10,$11)"},
+      {"delivery",
+       "SELECT prescription_id, version, state, reason, published_utc_ns, acked_utc_ns, updated_utc_ns FROM delivery "
+       "WHERE site_id = $1 AND prescription_id = $2 AND version = $3"},
       {"delivery_insert",
-       "INSERT INTO delivery (site_id, prescription_id, version, state, updated_utc_ns) VALUES ($1,$2,$3,'pending',$4)"},
+       "INSERT INTO delivery (site_id, prescription_id, version, state, reason, published_utc_ns, acked_utc_ns, "
+       "updated_utc_ns) VALUES ($1,$2,$3,$4,$5,$6,$7,$8)"},
+      {"delivery_update",
+       "UPDATE delivery SET state = $4, reason = $5, published_utc_ns = $6, acked_utc_ns = $7, updated_utc_ns = $8 "
+       "WHERE site_id = $1 AND prescription_id = $2 AND version = $3"},
       {"version_at", std::string(kVersionSelect) + "AND v.prescription_id = $2 AND v.version = $3"},
       {"version_latest", std::string(kVersionSelect) + "AND v.prescription_id = $2 AND v.version = p.latest_version"},
       {"history", std::string(kVersionSelect) + "AND v.prescription_id = $2 ORDER BY v.version"},
-      {"prescriptions",
-       std::string(kVersionSelect) +
-           "AND v.version = p.latest_version AND ($2::text IS NULL OR p.patient_id = $2) "
-           "AND ($3::text IS NULL OR p.device_id = $3) ORDER BY v.issue_seq DESC"},
+      {"prescriptions", std::string(kVersionSelect) +
+                            "AND v.version = p.latest_version AND ($2::text IS NULL OR p.patient_id = $2) "
+                            "AND ($3::text IS NULL OR p.device_id = $3) ORDER BY v.issue_seq DESC"},
       {"device_versions", std::string(kVersionSelect) + "AND p.device_id = $2 ORDER BY v.issue_seq"},
-      {"delivery",
-       "SELECT state, reason FROM delivery WHERE site_id = $1 AND prescription_id = $2 AND version = $3"},
-      {"delivery_update",
-       "UPDATE delivery SET state = $4, reason = $5, "
-       "published_utc_ns = CASE WHEN $6::bigint = 0 THEN published_utc_ns ELSE $6::bigint END, "
-       "acked_utc_ns = CASE WHEN $7::bigint = 0 THEN acked_utc_ns ELSE $7::bigint END, updated_utc_ns = $8 "
-       "WHERE site_id = $1 AND prescription_id = $2 AND version = $3"},
       // login sessions
-      {"auth_insert",
-       "INSERT INTO auth_sessions (site_id, token_hash, therapist_id, created_utc_ns, expires_utc_ns, "
-       "last_used_utc_ns, idle_timeout_ns) VALUES ($1,$2,$3,$4,$5,$6,$7)"},
       {"auth",
        "SELECT token_hash, therapist_id, created_utc_ns, expires_utc_ns, last_used_utc_ns, idle_timeout_ns "
        "FROM auth_sessions WHERE site_id = $1 AND token_hash = $2"},
+      {"auth_insert",
+       "INSERT INTO auth_sessions (site_id, token_hash, therapist_id, created_utc_ns, expires_utc_ns, "
+       "last_used_utc_ns, idle_timeout_ns) VALUES ($1,$2,$3,$4,$5,$6,$7)"},
       {"auth_touch",
        "UPDATE auth_sessions SET last_used_utc_ns = $3 WHERE site_id = $1 AND token_hash = $2 "
        "AND last_used_utc_ns < $3"},
       {"auth_delete", "DELETE FROM auth_sessions WHERE site_id = $1 AND token_hash = $2"},
+      {"auth_delete_of", "DELETE FROM auth_sessions WHERE site_id = $1 AND therapist_id = $2"},
       {"auth_purge",
        "DELETE FROM auth_sessions WHERE site_id = $1 AND (expires_utc_ns <= $2 OR "
        "last_used_utc_ns + idle_timeout_ns <= $2)"},
@@ -350,6 +325,9 @@ const std::vector<Statement>& statements() {
        "WHERE site_id = $1 AND patient_id = $2 AND started_utc_ns >= $3 AND started_utc_ns < $4 "
        "ORDER BY started_utc_ns"},
       // audit
+      {"audit_insert",
+       "INSERT INTO audit_log (site_id, t_utc_ns, actor, action, entity_type, entity_id, detail) "
+       "VALUES ($1,$2,$3,$4,$5,$6,$7)"},
       {"audit",
        "SELECT seq, t_utc_ns, actor, action, entity_type, entity_id, detail FROM audit_log WHERE site_id = $1 "
        "AND seq > $2 AND ($3::text IS NULL OR entity_type = $3) AND ($4::text IS NULL OR entity_id = $4) "
@@ -360,7 +338,7 @@ const std::vector<Statement>& statements() {
   return s;
 }
 
-// ------------------------------------------------------------ helpers
+// ------------------------------------------------------------ rows
 
 // A failure of libpqxx as a typed error naming what was being done.
 tl::unexpected<Error> db_fail(const std::exception& e, const std::string& what) {
@@ -377,182 +355,342 @@ tl::unexpected<Error> db_fail(const std::exception& e, const std::string& what) 
 
 Opt null_if_empty(const std::string& v) { return v.empty() ? Opt() : Opt(v); }
 std::string txt(const pqxx::field& f) { return f.is_null() ? std::string() : f.as<std::string>(); }
+Opt opt_txt(const pqxx::field& f) { return f.is_null() ? Opt() : Opt(f.as<std::string>()); }
 std::int64_t i64(const pqxx::field& f) { return f.is_null() ? 0 : f.as<std::int64_t>(); }
-
-void audit_row(Tx& t, const std::string& site, const ChangeContext& ctx, const std::string& action,
-               const std::string& type, const std::string& id, const json& detail) {
-  t.exec_prepared("audit_insert", site, ctx.t_utc_ns, ctx.actor, action, type, id, detail.dump());
-}
-
-std::string last_change(Tx& t, const std::string& site, const std::string& type, const std::string& id) {
-  const auto r = t.exec_prepared("last_change", site, type, id);
-  if (r.empty()) return "someone else";
-  return txt(r[0][0]) + " at " + format_utc(i64(r[0][1]));
-}
-
-bool exists(Tx& t, const char* stmt, const std::string& site, const std::string& id) {
-  return !t.exec_prepared(stmt, site, id).empty();
-}
-
-json change(const std::string& from, const std::string& to) { return {{"from", from}, {"to", to}}; }
+std::uint32_t u32(const pqxx::field& f) { return static_cast<std::uint32_t>(i64(f)); }
+std::int64_t num(std::uint32_t v) { return static_cast<std::int64_t>(v); }
 
 Therapist read_therapist(const pqxx::row& r) {
-  Therapist t;
-  t.id = txt(r[0]);
-  t.name = txt(r[1]);
-  t.role = parse_role(txt(r[2])).value_or(Role::kTherapist);
-  t.active = r[3].as<bool>();
-  t.created_utc_ns = i64(r[4]);
-  t.updated_utc_ns = i64(r[5]);
-  t.revision = i64(r[6]);
-  return t;
+  return {txt(r[0]), txt(r[1]), parse_role(txt(r[2])).value_or(Role::kTherapist), r[3].as<bool>(), i64(r[4]),
+          i64(r[5]), i64(r[6])};
 }
 
 Patient read_patient(const pqxx::row& r) {
-  Patient p;
-  p.id = txt(r[0]);
-  p.alias = txt(r[1]);
-  p.therapist_id = txt(r[2]);
-  p.created_utc_ns = i64(r[3]);
-  p.updated_utc_ns = i64(r[4]);
-  p.revision = i64(r[5]);
-  return p;
+  return {txt(r[0]), txt(r[1]), txt(r[2]), i64(r[3]), i64(r[4]), i64(r[5]), {}};
 }
 
-Result<Device> read_device(const pqxx::row& r) {
-  Device d;
-  d.id = txt(r[0]);
-  d.model = static_cast<DeviceModel>(i64(r[1]));
-  d.serial = txt(r[2]);
-  if (!r[3].is_null()) {
-    json j = json::parse(txt(r[3]), nullptr, false);
-    if (j.is_discarded()) return fail(Errc::kStorage, "device " + d.id + ": stored report is not JSON");
-    auto rep = device_report_from_json(j);
-    if (!rep) return fail(Errc::kStorage, "device " + d.id + ": " + rep.error().message);
-    d.report = *rep;
-  }
-  d.report_utc_ns = i64(r[4]);
-  d.last_seen_utc_ns = i64(r[5]);
-  d.assigned_patient_id = txt(r[6]);
-  d.created_utc_ns = i64(r[7]);
-  d.updated_utc_ns = i64(r[8]);
-  d.revision = i64(r[9]);
-  return d;
+DeviceRow read_device(const pqxx::row& r) {
+  return {txt(r[0]), static_cast<DeviceModel>(i64(r[1])),
+          txt(r[2]), opt_txt(r[3]),
+          i64(r[4]), i64(r[5]),
+          txt(r[6]), i64(r[7]),
+          i64(r[8]), i64(r[9])};
 }
 
-Result<PrescriptionVersion> read_version(const pqxx::row& r) {
-  PrescriptionVersion v;
-  v.id = txt(r[0]);
-  v.version = static_cast<std::uint32_t>(i64(r[1]));
-  v.issue_seq = i64(r[2]);
-  v.patient_id = txt(r[3]);
-  v.device_id = txt(r[4]);
-  v.therapist_id = txt(r[5]);
-  v.issued_utc_ns = i64(r[6]);
-  v.active = r[7].as<bool>();
-  v.revoke_reason = txt(r[8]);
-  json pj = json::parse(txt(r[9]), nullptr, false);
-  if (pj.is_discarded())
-    return fail(Errc::kStorage, "prescription " + v.id + " v" + std::to_string(v.version) + ": stored plan is not JSON");
-  auto plan = plan_from_storage(pj);
-  if (!plan)
-    return fail(Errc::kStorage, "prescription " + v.id + " v" + std::to_string(v.version) + ": " + plan.error().message);
-  v.plan = std::move(*plan);
-  v.source_format = txt(r[10]);
-  v.source_text = txt(r[11]);
-  v.delivery = parse_delivery(txt(r[12])).value_or(Delivery::kPending);
-  v.delivery_reason = txt(r[13]);
-  v.published_utc_ns = i64(r[14]);
-  v.acked_utc_ns = i64(r[15]);
-  return v;
+DeliveryRow read_delivery(const pqxx::row& r, int at) {
+  return {txt(r[at]), u32(r[at + 1]), txt(r[at + 2]), txt(r[at + 3]), i64(r[at + 4]), i64(r[at + 5]), i64(r[at + 6])};
 }
 
-Result<std::vector<PrescriptionVersion>> read_versions(const pqxx::result& rows) {
-  std::vector<PrescriptionVersion> out;
-  for (const auto& row : rows) {
-    auto v = read_version(row);
-    if (!v) return tl::unexpected(v.error());
-    out.push_back(std::move(*v));
-  }
+IssuedRow read_issued(const pqxx::row& r) {
+  IssuedRow out;
+  out.version = {txt(r[0]),       u32(r[1]), i64(r[2]), txt(r[3]), i64(r[4]),
+                 r[5].as<bool>(), txt(r[6]), txt(r[7]), txt(r[8]), txt(r[9])};
+  out.patient_id = txt(r[10]);
+  out.device_id = txt(r[11]);
+  out.delivery = {
+      out.version.prescription_id, out.version.version, txt(r[12]), txt(r[13]), i64(r[14]), i64(r[15]), i64(r[16])};
   return out;
 }
 
-Result<Therapist> get_therapist(Tx& t, const std::string& site, const std::string& id) {
-  const auto r = t.exec_prepared("therapist", site, id);
-  if (r.empty()) return fail(Errc::kNotFound, "therapist " + id + " does not exist");
-  return read_therapist(r[0]);
-}
+template <class Read>
+using RowOf = std::invoke_result_t<Read&, const pqxx::row&>;
 
-Result<Patient> get_patient(Tx& t, const std::string& site, const std::string& id) {
-  const auto r = t.exec_prepared("patient", site, id);
-  if (r.empty()) return fail(Errc::kNotFound, "patient " + id + " does not exist");
-  Patient p = read_patient(r[0]);
-  for (const auto& row : t.exec_prepared("care_team", site, id)) p.care_team.push_back(txt(row[0]));
-  std::sort(p.care_team.begin(), p.care_team.end());  // byte order, whatever the collation
-  return p;
-}
+// One connection's rows of one site (ClinicRows, rows.hpp). Writers of a
+// site are serialised (Access::kExclusive) by a transaction-scoped advisory
+// lock taken first. Every statement is a prepared one ($1: the site).
+class PgRows final : public ClinicRows {
+ public:
+  PgRows(std::unique_ptr<pqxx::connection> conn, std::string site, std::string shown, int schema_version)
+      : conn_(std::move(conn)), site_(std::move(site)), shown_(std::move(shown)), schema_version_(schema_version) {}
 
-// A care team as given: sorted, without duplicates.
-std::vector<std::string> normalised(std::vector<std::string> team) {
-  std::sort(team.begin(), team.end());
-  team.erase(std::unique(team.begin(), team.end()), team.end());
-  return team;
-}
+  int schema_version() const override { return schema_version_; }
 
-// Replaces a patient's care team (inside the caller's transaction).
-Status store_care_team(Tx& t, const std::string& site, const std::string& patient_id,
-                       const std::vector<std::string>& team, std::int64_t t_utc_ns) {
-  t.exec_prepared("care_team_clear", site, patient_id);
-  for (const auto& th : team) {
-    if (!exists(t, "therapist_exists", site, th))
-      return fail(Errc::kInvalid, "care team of patient " + patient_id + ": therapist " + th + " does not exist");
-    t.exec_prepared("care_team_insert", site, patient_id, th, t_utc_ns);
+  Status begin(Access a) override {
+    if (tx_) return fail(Errc::kStorage, where() + "a transaction is already open");
+    return guard("cannot start a transaction", [&]() -> Status {
+      if (a == Access::kRead) {
+        tx_ = std::make_unique<pqxx::read_transaction>(*conn_);
+      } else {
+        tx_ = std::make_unique<pqxx::work>(*conn_);
+      }
+      if (a == Access::kExclusive) tx_->exec_prepared("lock", site_);
+      return {};
+    });
   }
-  return {};
-}
-
-Result<Device> get_device(Tx& t, const std::string& site, const std::string& id) {
-  const auto r = t.exec_prepared("device", site, id);
-  if (r.empty()) return fail(Errc::kNotFound, "device " + id + " does not exist");
-  return read_device(r[0]);
-}
-
-Result<PrescriptionVersion> get_version(Tx& t, const std::string& site, const std::string& id,
-                                        std::optional<std::uint32_t> version) {
-  const auto r = version ? t.exec_prepared("version_at", site, id, static_cast<std::int64_t>(*version))
-                         : t.exec_prepared("version_latest", site, id);
-  if (r.empty()) {
-    if (version && exists(t, "prescription_exists", site, id))
-      return fail(Errc::kNotFound, "prescription " + id + " has no version " + std::to_string(*version));
-    return fail(Errc::kNotFound, "prescription " + id + " does not exist");
+  Status commit() override {
+    auto out = guard("commit failed", [&]() -> Status {
+      tx().commit();
+      return {};
+    });
+    tx_.reset();
+    return out;
   }
-  return read_version(r[0]);
-}
+  void rollback() noexcept override { tx_.reset(); }  // the destructor aborts
 
-struct InForce {
-  std::string id;
-  std::string patient_id;
-  std::uint32_t version;
+  Result<std::optional<Therapist>> therapist(const std::string& id) override {
+    return first("cannot read therapist " + id, read_therapist, "therapist", id);
+  }
+  Result<std::vector<Therapist>> therapists() override {
+    return all("cannot read therapists", read_therapist, "therapists");
+  }
+  Result<std::size_t> therapist_count() override {
+    auto n = first(
+        "cannot count therapists", [](const pqxx::row& r) { return r[0].as<std::size_t>(); }, "therapist_count");
+    if (!n) return tl::unexpected(n.error());
+    return n->value_or(0);
+  }
+  Result<std::optional<std::string>> password_hash(const std::string& therapist_id) override {
+    return first(
+        "cannot read therapist " + therapist_id, [](const pqxx::row& r) { return txt(r[0]); }, "password_hash",
+        therapist_id);
+  }
+  Status insert_therapist(const Therapist& t, const std::string& password_hash) override {
+    return run("cannot add therapist " + t.id, "therapist_insert", t.id, t.name, std::string(to_string(t.role)),
+               password_hash, t.active, t.created_utc_ns, t.updated_utc_ns, t.revision);
+  }
+  Status update_therapist(const Therapist& t, const std::optional<std::string>& password_hash,
+                          std::int64_t expected_revision) override {
+    return guarded("cannot update therapist " + t.id, "therapist_update", t.id, t.name, std::string(to_string(t.role)),
+                   t.active, password_hash, t.updated_utc_ns, t.revision, expected_revision);
+  }
+
+  Result<std::optional<Patient>> patient(const std::string& id) override {
+    return first("cannot read patient " + id, read_patient, "patient", id);
+  }
+  Result<std::vector<Patient>> patients() override { return all("cannot read patients", read_patient, "patients"); }
+  Status insert_patient(const Patient& p) override {
+    return run("cannot add patient " + p.id, "patient_insert", p.id, p.alias, null_if_empty(p.therapist_id),
+               p.created_utc_ns, p.updated_utc_ns, p.revision);
+  }
+  Status update_patient(const Patient& p, std::int64_t expected_revision) override {
+    return guarded("cannot update patient " + p.id, "patient_update", p.id, p.alias, null_if_empty(p.therapist_id),
+                   p.updated_utc_ns, p.revision, expected_revision);
+  }
+  Result<std::vector<CareTeamRow>> care_team(const std::optional<std::string>& patient_id) override {
+    const auto read = [](const pqxx::row& r) { return CareTeamRow{txt(r[0]), txt(r[1]), i64(r[2])}; };
+    if (patient_id) return all("cannot read the care team of patient " + *patient_id, read, "care_team", *patient_id);
+    return all("cannot read care teams", read, "care_teams");
+  }
+  Status delete_care_team(const std::string& patient_id) override {
+    return run("cannot change the care team of patient " + patient_id, "care_team_clear", patient_id);
+  }
+  Status insert_care_team(const CareTeamRow& m) override {
+    return run("cannot change the care team of patient " + m.patient_id, "care_team_insert", m.patient_id,
+               m.therapist_id, m.added_utc_ns);
+  }
+  Result<std::optional<PatientIdentity>> identity(const std::string& patient_id) override {
+    return first(
+        "cannot read identifying details",
+        [](const pqxx::row& r) {
+          return PatientIdentity{txt(r[0]), txt(r[1]), txt(r[2]), txt(r[3]), i64(r[4])};
+        },
+        "identity", patient_id);
+  }
+  Status upsert_identity(const std::string& patient_id, const PatientIdentity& i) override {
+    return run("cannot store identifying details", "identity_upsert", patient_id, i.full_name, i.birth_date,
+               i.record_number, i.contact, i.updated_utc_ns);
+  }
+
+  Result<std::optional<DeviceRow>> device(const std::string& id) override {
+    return first("cannot read device " + id, read_device, "device", id);
+  }
+  Result<std::vector<DeviceRow>> devices() override { return all("cannot read devices", read_device, "devices"); }
+  Status insert_device(const DeviceRow& d) override {
+    return run("cannot add device " + d.id, "device_insert", d.id, static_cast<std::int32_t>(d.model), d.serial,
+               d.report_json, d.report_utc_ns, d.last_seen_utc_ns, null_if_empty(d.assigned_patient_id),
+               d.created_utc_ns, d.updated_utc_ns, d.revision);
+  }
+  Status update_device(const DeviceRow& d, std::int64_t expected_revision) override {
+    return guarded("cannot update device " + d.id, "device_update", d.id, static_cast<std::int32_t>(d.model), d.serial,
+                   d.report_json, d.report_utc_ns, d.last_seen_utc_ns, null_if_empty(d.assigned_patient_id),
+                   d.updated_utc_ns, d.revision, expected_revision);
+  }
+  Status raise_last_seen(const std::string& device_id, std::int64_t t_utc_ns) override {
+    return run("cannot record when device " + device_id + " was seen", "device_seen", device_id, t_utc_ns);
+  }
+
+  Result<std::optional<PrescriptionRow>> prescription(const std::string& id) override {
+    return first(
+        "cannot read prescription " + id,
+        [](const pqxx::row& r) {
+          return PrescriptionRow{txt(r[0]), txt(r[1]), txt(r[2]), u32(r[3]), i64(r[4])};
+        },
+        "prescription", id);
+  }
+  Status insert_prescription(const PrescriptionRow& p) override {
+    return run("cannot create prescription " + p.id, "prescription_insert", p.id, p.patient_id, p.device_id,
+               num(p.latest_version), p.created_utc_ns);
+  }
+  Status update_latest_version(const std::string& id, std::uint32_t latest, std::uint32_t expected) override {
+    return guarded("cannot update prescription " + id, "prescription_bump", id, num(latest), num(expected));
+  }
+  Result<std::int64_t> max_issue_seq() override {
+    auto n = first(
+        "cannot number the prescription version", [](const pqxx::row& r) { return i64(r[0]); }, "max_issue_seq");
+    if (!n) return tl::unexpected(n.error());
+    return n->value_or(0);
+  }
+  Status insert_version(const VersionRow& v) override {
+    return run("cannot store prescription " + v.prescription_id + " version " + std::to_string(v.version),
+               "version_insert", v.prescription_id, num(v.version), v.issue_seq, v.therapist_id, v.issued_utc_ns,
+               v.active, v.revoke_reason, v.plan_json, v.source_format, v.source_text);
+  }
+  Result<std::optional<DeliveryRow>> delivery(const std::string& id, std::uint32_t version) override {
+    return first(
+        "cannot read the delivery state", [](const pqxx::row& r) { return read_delivery(r, 0); }, "delivery", id,
+        num(version));
+  }
+  Status insert_delivery(const DeliveryRow& d) override {
+    return run("cannot store the delivery state", "delivery_insert", d.prescription_id, num(d.version), d.state,
+               d.reason, d.published_utc_ns, d.acked_utc_ns, d.updated_utc_ns);
+  }
+  Status update_delivery(const DeliveryRow& d) override {
+    return run("cannot store the delivery state", "delivery_update", d.prescription_id, num(d.version), d.state,
+               d.reason, d.published_utc_ns, d.acked_utc_ns, d.updated_utc_ns);
+  }
+  Result<std::optional<IssuedRow>> version(const std::string& id, std::optional<std::uint32_t> version) override {
+    if (version) return first("cannot read prescription " + id, read_issued, "version_at", id, num(*version));
+    return first("cannot read prescription " + id, read_issued, "version_latest", id);
+  }
+  Result<std::vector<IssuedRow>> history(const std::string& id) override {
+    return all("cannot read prescription " + id, read_issued, "history", id);
+  }
+  Result<std::vector<IssuedRow>> latest_versions(const std::optional<std::string>& patient_id,
+                                                 const std::optional<std::string>& device_id) override {
+    return all("cannot read prescriptions", read_issued, "prescriptions", patient_id, device_id);
+  }
+  Result<std::vector<IssuedRow>> device_versions(const std::string& device_id) override {
+    return all("cannot read prescriptions of device " + device_id, read_issued, "device_versions", device_id);
+  }
+
+  Result<std::optional<AuthSession>> auth_session(const std::string& token_hash) override {
+    return first(
+        "cannot read login sessions",
+        [](const pqxx::row& r) {
+          return AuthSession{txt(r[0]), txt(r[1]), i64(r[2]), i64(r[3]), i64(r[4]), i64(r[5])};
+        },
+        "auth", token_hash);
+  }
+  Status insert_auth_session(const AuthSession& a) override {
+    return run("cannot store the login session", "auth_insert", a.token_hash, a.therapist_id, a.created_utc_ns,
+               a.expires_utc_ns, a.last_used_utc_ns, a.idle_timeout_ns);
+  }
+  Status touch_auth_session(const std::string& token_hash, std::int64_t t_utc_ns) override {
+    return run("cannot update the login session", "auth_touch", token_hash, t_utc_ns);
+  }
+  Status delete_auth_session(const std::string& token_hash) override {
+    return run("cannot end the login session", "auth_delete", token_hash);
+  }
+  Status delete_auth_sessions_of(const std::string& therapist_id) override {
+    return run("cannot end the therapist's sessions", "auth_delete_of", therapist_id);
+  }
+  Result<std::size_t> delete_expired_auth_sessions(std::int64_t t_utc_ns) override {
+    auto n = affected("cannot purge login sessions", "auth_purge", t_utc_ns);
+    if (!n) return tl::unexpected(n.error());
+    return *n;
+  }
+
+  Result<bool> upsert_session(const SessionRecord& s) override {
+    auto n = affected("cannot record session " + s.session_id, "session_upsert", s.device_id, s.session_id,
+                      s.patient_id, s.prescription_id, num(s.prescription_version), s.started_utc_ns, s.ended_utc_ns,
+                      s.completed, num(s.blocks_completed), num(s.blocks_prescribed), s.received_utc_ns);
+    if (!n) return tl::unexpected(n.error());
+    return *n > 0;
+  }
+  Result<std::vector<SessionRecord>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+                                              std::int64_t to_utc_ns) override {
+    const auto read = [](const pqxx::row& q) {
+      return SessionRecord{txt(q[0]), txt(q[1]),       txt(q[2]), txt(q[3]), u32(q[4]), i64(q[5]),
+                           i64(q[6]), q[7].as<bool>(), u32(q[8]), u32(q[9]), i64(q[10])};
+    };
+    return all("cannot read sessions", read, "sessions", patient_id, from_utc_ns, to_utc_ns);
+  }
+
+  Status insert_audit(const AuditEntry& e) override {
+    return run("cannot write the audit log", "audit_insert", e.t_utc_ns, e.actor, e.action, e.entity_type, e.entity_id,
+               e.detail);
+  }
+  Result<std::vector<AuditEntry>> audit(const AuditFilter& f) override {
+    Opt actors, entities;
+    if (f.scope) std::tie(actors, entities) = audit_scope_arrays(*f.scope);
+    const auto read = [](const pqxx::row& q) {
+      return AuditEntry{i64(q[0]), i64(q[1]), txt(q[2]), txt(q[3]), txt(q[4]), txt(q[5]), txt(q[6])};
+    };
+    return all("cannot read the audit log", read, "audit", f.after_seq, f.entity_type, f.entity_id, f.actor,
+               static_cast<std::int64_t>(f.limit), actors, entities);
+  }
+
+ private:
+  std::string where() const { return "clinic database " + shown_ + " site " + site_ + ": "; }
+  pqxx::transaction_base& tx() {
+    if (!tx_) throw std::logic_error("no transaction is open");
+    return *tx_;
+  }
+
+  // Runs f; a libpqxx exception becomes a typed error naming the database, the site and what.
+  template <class F>
+  auto guard(const std::string& what, F&& f) -> decltype(f()) {
+    try {
+      return f();
+    } catch (const std::exception& e) {
+      return db_fail(e, where() + what);
+    }
+  }
+  template <class... A>
+  Status run(const std::string& what, const char* stmt, const A&... a) {
+    return guard(what, [&]() -> Status {
+      tx().exec_prepared(stmt, site_, a...);
+      return {};
+    });
+  }
+  // How many rows the statement wrote.
+  template <class... A>
+  Result<std::size_t> affected(const std::string& what, const char* stmt, const A&... a) {
+    return guard(what, [&]() -> Result<std::size_t> {
+      return static_cast<std::size_t>(tx().exec_prepared(stmt, site_, a...).affected_rows());
+    });
+  }
+  // An update guarded by the row's revision: kConflict when no row was at it.
+  template <class... A>
+  Status guarded(const std::string& what, const char* stmt, const A&... a) {
+    auto n = affected(what, stmt, a...);
+    if (!n) return tl::unexpected(n.error());
+    if (*n == 0) return fail(Errc::kConflict, where() + what + ": the row changed meanwhile");
+    return {};
+  }
+  template <class Read, class... A>
+  Result<std::vector<RowOf<Read>>> all(const std::string& what, const Read& read, const char* stmt, const A&... a) {
+    return guard(what, [&]() -> Result<std::vector<RowOf<Read>>> {
+      const auto rows = tx().exec_prepared(stmt, site_, a...);
+      std::vector<RowOf<Read>> out;
+      out.reserve(static_cast<std::size_t>(rows.size()));
+      for (const auto& r : rows) out.push_back(read(r));
+      return out;
+    });
+  }
+  template <class Read, class... A>
+  Result<std::optional<RowOf<Read>>> first(const std::string& what, const Read& read, const char* stmt, const A&... a) {
+    return guard(what, [&]() -> Result<std::optional<RowOf<Read>>> {
+      const auto rows = tx().exec_prepared(stmt, site_, a...);
+      if (rows.empty()) return std::optional<RowOf<Read>>();
+      return std::optional<RowOf<Read>>(read(rows[0]));
+    });
+  }
+
+  std::unique_ptr<pqxx::connection> conn_;
+  std::unique_ptr<pqxx::transaction_base> tx_;  // declared after conn_: destroyed (aborted) first
+  std::string site_;
+  std::string shown_;
+  int schema_version_;
 };
-std::optional<InForce> in_force(Tx& t, const std::string& site, const std::string& device_id) {
-  const auto r = t.exec_prepared("in_force", site, device_id);
-  if (r.empty()) return std::nullopt;
-  return InForce{txt(r[0][0]), txt(r[0][1]), static_cast<std::uint32_t>(i64(r[0][2]))};
-}
-
-std::int64_t next_issue_seq(Tx& t, const std::string& site) {
-  return t.exec_prepared1("next_issue_seq", site)[0].as<std::int64_t>();
-}
 
 }  // namespace
 
 // ------------------------------------------------------------ open
 
-struct PgClinicStore::Impl {
-  std::unique_ptr<pqxx::connection> conn;
-};
+PgClinicStore::PgClinicStore(std::unique_ptr<ClinicRows> rows, std::string site, std::string shown)
+    : ClinicRules(std::move(rows)), site_(std::move(site)), shown_(std::move(shown)) {}
 
-PgClinicStore::PgClinicStore() : impl_(std::make_unique<Impl>()) {}
 PgClinicStore::~PgClinicStore() = default;
 
 Result<std::unique_ptr<PgClinicStore>> PgClinicStore::open(const std::string& uri, const PgClinicOptions& options) {
@@ -560,644 +698,18 @@ Result<std::unique_ptr<PgClinicStore>> PgClinicStore::open(const std::string& ur
   if (!target) return fail(Errc::kInvalid, target.error().message);
   auto conn = pgsql::connect(*target, "rehab-clinic", kSchema);
   if (!conn) return fail(Errc::kUnavailable, conn.error().message);
-  std::unique_ptr<PgClinicStore> st(new PgClinicStore());
-  st->impl_->conn = std::move(*conn);
-  st->site_ = target->site;
-  st->shown_ = target->shown;
-  auto v = pgsql::migrate(*st->impl_->conn, kSchema, kMigrations, options.migrate_to.value_or(kPgClinicSchemaVersion),
-                          st->shown_);
+  auto v =
+      pgsql::migrate(**conn, kSchema, kMigrations, options.migrate_to.value_or(kPgClinicSchemaVersion), target->shown);
   if (!v) return fail(Errc::kStorage, "clinic database " + v.error().message);
-  st->schema_version_ = *v;
   // Registered here, prepared by the server on first use (so a schema stopped
   // at an old version for tests still serves the statements it has tables for).
   try {
-    for (const auto& s : statements()) st->impl_->conn->prepare(s.name, s.sql);
+    for (const auto& s : statements()) (*conn)->prepare(s.name, s.sql);
   } catch (const std::exception& e) {
-    return db_fail(e, "clinic database " + st->shown_ + ": cannot prepare statements");
+    return db_fail(e, "clinic database " + target->shown + ": cannot prepare statements");
   }
-  return st;
-}
-
-// Every call: its own transaction; libpqxx exceptions become typed errors
-// naming the database and site. A write transaction takes the site's lock first.
-#define REHAB_PG_CALL(what, ...)                                                         \
-  try {                                                                                  \
-    __VA_ARGS__                                                                          \
-  } catch (const std::exception& rehab_pg_e) {                                                    \
-    return db_fail(rehab_pg_e, std::string("clinic database ") + shown_ + " site " + site_ + ": " + (what)); \
-  }
-
-#define REHAB_PG_WRITE pqxx::work tx(*impl_->conn); tx.exec_prepared("lock", site_)
-#define REHAB_PG_READ pqxx::read_transaction tx(*impl_->conn)
-
-#define REHAB_TRY(expr)                                            \
-  do {                                                             \
-    if (auto rehab_try_ = (expr); !rehab_try_)                     \
-      return tl::unexpected<Error>(std::move(rehab_try_).error()); \
-  } while (false)
-
-// ------------------------------------------------------------ therapists
-
-Result<Therapist> PgClinicStore::add_therapist(const NewTherapist& t, const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot add therapist " + t.id, {
-    REHAB_PG_WRITE;
-    if (exists(tx, "therapist_exists", site_, t.id)) return fail(Errc::kConflict, "therapist " + t.id + " already exists");
-    tx.exec_prepared("therapist_insert", site_, t.id, t.name, std::string(to_string(t.role)), t.password_hash,
-                     ctx.t_utc_ns);
-    audit_row(tx, site_, ctx, "therapist.create", "therapist", t.id,
-              {{"name", t.name}, {"role", std::string(to_string(t.role))}});
-    auto out = get_therapist(tx, site_, t.id);
-    tx.commit();
-    return out;
-  })
-}
-
-Result<Therapist> PgClinicStore::update_therapist(const TherapistUpdate& u, std::int64_t expected_revision,
-                                                  const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot update therapist " + u.id, {
-    REHAB_PG_WRITE;
-    auto cur = get_therapist(tx, site_, u.id);
-    if (!cur) return cur;
-    if (cur->revision != expected_revision)
-      return fail(Errc::kConflict, "therapist " + u.id + " was changed by " + last_change(tx, site_, "therapist", u.id) +
-                                       " (now revision " + std::to_string(cur->revision) +
-                                       "); your change was based on revision " + std::to_string(expected_revision));
-    json changed = json::object();
-    Therapist next = *cur;
-    if (u.name && *u.name != cur->name) {
-      changed["name"] = change(cur->name, *u.name);
-      next.name = *u.name;
-    }
-    if (u.role && *u.role != cur->role) {
-      changed["role"] = change(std::string(to_string(cur->role)), std::string(to_string(*u.role)));
-      next.role = *u.role;
-    }
-    if (u.active && *u.active != cur->active) {
-      changed["active"] = {{"from", cur->active}, {"to", *u.active}};
-      next.active = *u.active;
-    }
-    if (u.password_hash) changed["password"] = "changed";
-    if (changed.empty()) return cur;
-    tx.exec_prepared("therapist_update", site_, u.id, next.name, std::string(to_string(next.role)), next.active,
-                     u.password_hash, ctx.t_utc_ns, expected_revision);
-    // A deactivated therapist or a new password ends every login session.
-    if (!next.active || u.password_hash) tx.exec_prepared("therapist_end_sessions", site_, u.id);
-    audit_row(tx, site_, ctx, "therapist.update", "therapist", u.id, {{"changed", changed}});
-    auto out = get_therapist(tx, site_, u.id);
-    tx.commit();
-    return out;
-  })
-}
-
-Result<Therapist> PgClinicStore::therapist(const std::string& id) {
-  REHAB_PG_CALL("cannot read therapist " + id, {
-    REHAB_PG_READ;
-    return get_therapist(tx, site_, id);
-  })
-}
-
-Result<std::string> PgClinicStore::password_hash(const std::string& therapist_id) {
-  REHAB_PG_CALL("cannot read therapist " + therapist_id, {
-    REHAB_PG_READ;
-    const auto r = tx.exec_prepared("password_hash", site_, therapist_id);
-    if (r.empty()) return fail(Errc::kNotFound, "therapist " + therapist_id + " does not exist");
-    return txt(r[0][0]);
-  })
-}
-
-Result<std::vector<Therapist>> PgClinicStore::therapists() {
-  REHAB_PG_CALL("cannot read therapists", {
-    REHAB_PG_READ;
-    std::vector<Therapist> out;
-    for (const auto& r : tx.exec_prepared("therapists", site_)) out.push_back(read_therapist(r));
-    return out;
-  })
-}
-
-Result<std::size_t> PgClinicStore::therapist_count() {
-  REHAB_PG_CALL("cannot count therapists", {
-    REHAB_PG_READ;
-    return static_cast<std::size_t>(tx.exec_prepared1("therapist_count", site_)[0].as<std::int64_t>());
-  })
-}
-
-// ------------------------------------------------------------ patients
-
-Result<Patient> PgClinicStore::add_patient(const Patient& p, const std::optional<PatientIdentity>& identity,
-                                           const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot add patient " + p.id, {
-    REHAB_PG_WRITE;
-    if (exists(tx, "patient_exists", site_, p.id)) return fail(Errc::kConflict, "patient " + p.id + " already exists");
-    if (!p.therapist_id.empty() && !exists(tx, "therapist_exists", site_, p.therapist_id))
-      return fail(Errc::kInvalid, "therapist " + p.therapist_id + " does not exist");
-    tx.exec_prepared("patient_insert", site_, p.id, p.alias, null_if_empty(p.therapist_id), ctx.t_utc_ns);
-    const auto team = normalised(p.care_team);
-    REHAB_TRY(store_care_team(tx, site_, p.id, team, ctx.t_utc_ns));
-    if (identity) {
-      tx.exec_prepared("identity_upsert", site_, p.id, identity->full_name, identity->birth_date,
-                       identity->record_number, identity->contact, ctx.t_utc_ns);
-    }
-    audit_row(tx, site_, ctx, "patient.create", "patient", p.id,
-              {{"alias", p.alias},
-               {"therapist_id", p.therapist_id},
-               {"care_team", team},
-               {"identity", identity.has_value()}});
-    auto out = get_patient(tx, site_, p.id);
-    tx.commit();
-    return out;
-  })
-}
-
-Result<Patient> PgClinicStore::update_patient(const PatientUpdate& u, std::int64_t expected_revision,
-                                              const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot update patient " + u.id, {
-    REHAB_PG_WRITE;
-    auto cur = get_patient(tx, site_, u.id);
-    if (!cur) return cur;
-    if (cur->revision != expected_revision)
-      return fail(Errc::kConflict, "patient " + u.id + " was changed by " + last_change(tx, site_, "patient", u.id) +
-                                       " (now revision " + std::to_string(cur->revision) +
-                                       "); your change was based on revision " + std::to_string(expected_revision) +
-                                       ": reload and apply it again");
-    json changed = json::object();
-    Patient next = *cur;
-    if (u.alias && *u.alias != cur->alias) {
-      changed["alias"] = change(cur->alias, *u.alias);
-      next.alias = *u.alias;
-    }
-    if (u.therapist_id && *u.therapist_id != cur->therapist_id) {
-      if (!u.therapist_id->empty() && !exists(tx, "therapist_exists", site_, *u.therapist_id))
-        return fail(Errc::kInvalid, "therapist " + *u.therapist_id + " does not exist");
-      changed["therapist_id"] = change(cur->therapist_id, *u.therapist_id);
-      next.therapist_id = *u.therapist_id;
-    }
-    std::optional<std::vector<std::string>> team;
-    if (u.care_team && normalised(*u.care_team) != cur->care_team) {
-      team = normalised(*u.care_team);
-      changed["care_team"] = {{"from", cur->care_team}, {"to", *team}};
-    }
-    if (changed.empty()) return cur;
-    tx.exec_prepared("patient_update", site_, u.id, next.alias, null_if_empty(next.therapist_id), ctx.t_utc_ns,
-                     expected_revision);
-    if (team) REHAB_TRY(store_care_team(tx, site_, u.id, *team, ctx.t_utc_ns));
-    audit_row(tx, site_, ctx, "patient.update", "patient", u.id, {{"changed", changed}});
-    auto out = get_patient(tx, site_, u.id);
-    tx.commit();
-    return out;
-  })
-}
-
-Result<Patient> PgClinicStore::patient(const std::string& id) {
-  REHAB_PG_CALL("cannot read patient " + id, {
-    REHAB_PG_READ;
-    return get_patient(tx, site_, id);
-  })
-}
-
-Result<std::vector<Patient>> PgClinicStore::patients() {
-  REHAB_PG_CALL("cannot read patients", {
-    REHAB_PG_READ;
-    std::vector<Patient> out;
-    for (const auto& r : tx.exec_prepared("patients", site_)) out.push_back(read_patient(r));
-    // Care teams in one query.
-    std::unordered_map<std::string, std::size_t> at;
-    for (std::size_t i = 0; i < out.size(); ++i) at.emplace(out[i].id, i);
-    for (const auto& r : tx.exec_prepared("care_teams", site_))
-      if (auto it = at.find(txt(r[0])); it != at.end()) out[it->second].care_team.push_back(txt(r[1]));
-    for (auto& p : out) std::sort(p.care_team.begin(), p.care_team.end());  // byte order, whatever the collation
-    return out;
-  })
-}
-
-Result<std::optional<PatientIdentity>> PgClinicStore::read_identity(const std::string& patient_id,
-                                                                    const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot read identifying details", {
-    REHAB_PG_WRITE;  // the read is audited: a write
-    if (!exists(tx, "patient_exists", site_, patient_id))
-      return fail(Errc::kNotFound, "patient " + patient_id + " does not exist");
-    const auto r = tx.exec_prepared("identity", site_, patient_id);
-    std::optional<PatientIdentity> out;
-    if (!r.empty()) out = PatientIdentity{txt(r[0][0]), txt(r[0][1]), txt(r[0][2]), txt(r[0][3]), i64(r[0][4])};
-    audit_row(tx, site_, ctx, "patient.identity.read", "patient", patient_id, {{"present", out.has_value()}});
-    tx.commit();
-    return out;
-  })
-}
-
-Status PgClinicStore::set_identity(const std::string& patient_id, const PatientIdentity& identity,
-                                   const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot store identifying details", {
-    REHAB_PG_WRITE;
-    if (!exists(tx, "patient_exists", site_, patient_id))
-      return fail(Errc::kNotFound, "patient " + patient_id + " does not exist");
-    tx.exec_prepared("identity_upsert", site_, patient_id, identity.full_name, identity.birth_date,
-                     identity.record_number, identity.contact, ctx.t_utc_ns);
-    // The audit names which fields are set, never their values.
-    json fields = json::array();
-    if (!identity.full_name.empty()) fields.push_back("full_name");
-    if (!identity.birth_date.empty()) fields.push_back("birth_date");
-    if (!identity.record_number.empty()) fields.push_back("record_number");
-    if (!identity.contact.empty()) fields.push_back("contact");
-    audit_row(tx, site_, ctx, "patient.identity.set", "patient", patient_id, {{"fields", fields}});
-    tx.commit();
-    return {};
-  })
-}
-
-// ------------------------------------------------------------ devices
-
-Result<Device> PgClinicStore::register_device(const DeviceRegistration& r, const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot register device " + r.id, {
-    REHAB_PG_WRITE;
-    if (exists(tx, "device_exists", site_, r.id)) return fail(Errc::kConflict, "device " + r.id + " already exists");
-    tx.exec_prepared("device_register", site_, r.id, static_cast<std::int32_t>(r.model), r.serial, ctx.t_utc_ns);
-    audit_row(tx, site_, ctx, "device.register", "device", r.id,
-              {{"model", std::string(to_string(r.model))}, {"serial", r.serial}});
-    auto out = get_device(tx, site_, r.id);
-    tx.commit();
-    return out;
-  })
-}
-
-Result<Device> PgClinicStore::apply_device_info(const DeviceInfoUpdate& u, const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot update device " + u.id, {
-    REHAB_PG_WRITE;
-    const std::string report = to_json(u.report).dump();
-    auto cur = get_device(tx, site_, u.id);
-    if (!cur && kind(cur.error()) != Errc::kNotFound) return cur;
-    if (!cur) {
-      tx.exec_prepared("device_discover", site_, u.id, static_cast<std::int32_t>(u.model), u.serial, report,
-                       u.received_utc_ns, ctx.t_utc_ns);
-      audit_row(tx, site_, ctx, "device.discover", "device", u.id,
-                {{"model", std::string(to_string(u.model))},
-                 {"serial", u.serial},
-                 {"calibration_version", u.report.calibration_version}});
-    } else {
-      json changed = json::object();
-      if (cur->model != u.model)
-        changed["model"] = change(std::string(to_string(cur->model)), std::string(to_string(u.model)));
-      if (cur->serial != u.serial) changed["serial"] = change(cur->serial, u.serial);
-      const std::string old_report = cur->report ? to_json(*cur->report).dump() : "";
-      if (old_report != report) {
-        json rc = json::object();
-        if (!cur->report || cur->report->calibration_version != u.report.calibration_version)
-          rc["calibration_version"] = {{"from", cur->report ? cur->report->calibration_version : 0},
-                                       {"to", u.report.calibration_version}};
-        if (!cur->report || cur->report->software_version != u.report.software_version)
-          rc["software_version"] = change(cur->report ? cur->report->software_version : "", u.report.software_version);
-        changed["report"] = rc.empty() ? json("limits or geometry changed") : rc;
-      }
-      if (changed.empty()) {
-        tx.exec_prepared("device_refresh", site_, u.id, u.received_utc_ns);
-      } else {
-        tx.exec_prepared("device_info", site_, u.id, static_cast<std::int32_t>(u.model), u.serial, report,
-                         u.received_utc_ns, ctx.t_utc_ns);
-        audit_row(tx, site_, ctx, "device.info", "device", u.id, {{"changed", changed}});
-      }
-    }
-    auto out = get_device(tx, site_, u.id);
-    tx.commit();
-    return out;
-  })
-}
-
-Status PgClinicStore::record_device_seen(const std::string& device_id, std::int64_t t_utc_ns) {
-  REHAB_PG_CALL("cannot record when device " + device_id + " was seen", {
-    pqxx::work tx(*impl_->conn);  // one statement, no lock: liveliness is high-rate
-    tx.exec_prepared("device_seen", site_, device_id, t_utc_ns);
-    tx.commit();
-    return {};
-  })
-}
-
-Result<Device> PgClinicStore::assign_device(const std::string& device_id, const std::string& patient_id,
-                                            std::optional<std::int64_t> expected_revision, const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot assign device " + device_id, {
-    REHAB_PG_WRITE;
-    auto cur = get_device(tx, site_, device_id);
-    if (!cur) return cur;
-    if (!patient_id.empty() && !exists(tx, "patient_exists", site_, patient_id))
-      return fail(Errc::kNotFound, "patient " + patient_id + " does not exist");
-    if (expected_revision && *expected_revision != cur->revision)
-      return fail(Errc::kConflict, "device " + device_id + " was changed by " +
-                                       last_change(tx, site_, "device", device_id) + " (now revision " +
-                                       std::to_string(cur->revision) + "); your change was based on revision " +
-                                       std::to_string(*expected_revision));
-    if (cur->assigned_patient_id == patient_id) return cur;
-    const auto force = in_force(tx, site_, device_id);
-    if (force && force->patient_id != patient_id)
-      return fail(Errc::kConflict, "device " + device_id + " runs prescription " + force->id + " (version " +
-                                       std::to_string(force->version) + ") of patient " + force->patient_id +
-                                       ": revoke it before assigning the device to " +
-                                       (patient_id.empty() ? std::string("nobody") : "patient " + patient_id));
-    tx.exec_prepared("device_assign", site_, device_id, null_if_empty(patient_id), ctx.t_utc_ns);
-    audit_row(tx, site_, ctx, patient_id.empty() ? "device.unassign" : "device.assign", "device", device_id,
-              {{"patient_id", change(cur->assigned_patient_id, patient_id)}});
-    auto out = get_device(tx, site_, device_id);
-    tx.commit();
-    return out;
-  })
-}
-
-Result<Device> PgClinicStore::device(const std::string& id) {
-  REHAB_PG_CALL("cannot read device " + id, {
-    REHAB_PG_READ;
-    return get_device(tx, site_, id);
-  })
-}
-
-Result<std::vector<Device>> PgClinicStore::devices() {
-  REHAB_PG_CALL("cannot read devices", {
-    REHAB_PG_READ;
-    std::vector<Device> out;
-    for (const auto& r : tx.exec_prepared("devices", site_)) {
-      auto d = read_device(r);
-      if (!d) return tl::unexpected(d.error());
-      out.push_back(std::move(*d));
-    }
-    return out;
-  })
-}
-
-// ------------------------------------------------------------ prescriptions
-
-Result<PrescriptionVersion> PgClinicStore::issue(const NewVersion& v, const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot issue prescription " + (v.prescription_id.empty() ? v.new_id : v.prescription_id), {
-    REHAB_PG_WRITE;
-    if (!exists(tx, "patient_exists", site_, v.patient_id))
-      return fail(Errc::kNotFound, "patient " + v.patient_id + " does not exist");
-    auto dev = get_device(tx, site_, v.device_id);
-    if (!dev) return tl::unexpected(dev.error());
-    if (!dev->assigned_patient_id.empty() && dev->assigned_patient_id != v.patient_id)
-      return fail(Errc::kConflict, "device " + v.device_id + " is assigned to patient " + dev->assigned_patient_id +
-                                       ", not " + v.patient_id);
-    if (dev->model != v.plan.model)
-      return fail(Errc::kInvalid, "the plan is for a " + std::string(to_string(v.plan.model)) + " but device " +
-                                      v.device_id + " is a " + std::string(to_string(dev->model)));
-    std::string id = v.prescription_id;
-    std::uint32_t version = 1;
-    if (id.empty()) {
-      id = v.new_id;
-      if (id.empty()) return fail(Errc::kInvalid, "a new prescription needs an id");
-      if (exists(tx, "prescription_exists", site_, id))
-        return fail(Errc::kConflict, "prescription " + id + " already exists");
-      if (const auto force = in_force(tx, site_, v.device_id))
-        return fail(Errc::kConflict, "device " + v.device_id + " already runs prescription " + force->id +
-                                         " (version " + std::to_string(force->version) +
-                                         "): issue a new version of it or revoke it first");
-      tx.exec_prepared("prescription_insert", site_, id, v.patient_id, v.device_id, ctx.t_utc_ns);
-    } else {
-      auto latest = get_version(tx, site_, id, std::nullopt);
-      if (!latest) return latest;
-      if (latest->patient_id != v.patient_id || latest->device_id != v.device_id)
-        return fail(Errc::kInvalid, "prescription " + id + " belongs to patient " + latest->patient_id +
-                                        " on device " + latest->device_id + ", not patient " + v.patient_id +
-                                        " on device " + v.device_id);
-      if (v.base_version && *v.base_version != latest->version)
-        return fail(Errc::kConflict, "prescription " + id + " is at version " + std::to_string(latest->version) +
-                                         " (issued by " + latest->therapist_id + " at " +
-                                         format_utc(latest->issued_utc_ns) + "); your edit was based on version " +
-                                         std::to_string(*v.base_version) + ": reload it and apply your changes again");
-      if (!latest->active)
-        return fail(Errc::kConflict, "prescription " + id + " was revoked at version " +
-                                         std::to_string(latest->version) + "; issue a new prescription instead");
-      version = latest->version + 1;
-      tx.exec_prepared("prescription_bump", site_, id, static_cast<std::int64_t>(version),
-                       static_cast<std::int64_t>(latest->version));
-    }
-    if (dev->assigned_patient_id.empty()) {
-      // A free device goes to the patient it is prescribed for.
-      tx.exec_prepared("device_assign", site_, v.device_id, Opt(v.patient_id), ctx.t_utc_ns);
-      audit_row(tx, site_, ctx, "device.assign", "device", v.device_id,
-                {{"patient_id", change("", v.patient_id)}, {"by", "prescription " + id}});
-    }
-    tx.exec_prepared("version_insert", site_, id, static_cast<std::int64_t>(version), next_issue_seq(tx, site_),
-                     v.therapist_id, ctx.t_utc_ns, true, std::string(), plan_to_storage(v.plan).dump(),
-                     v.source_format, v.source_text);
-    tx.exec_prepared("delivery_insert", site_, id, static_cast<std::int64_t>(version), ctx.t_utc_ns);
-    json detail = {{"version", version},
-                   {"patient_id", v.patient_id},
-                   {"device_id", v.device_id},
-                   {"blocks", v.plan.blocks.size()},
-                   {"source_format", v.source_format}};
-    if (v.base_version) detail["base_version"] = *v.base_version;
-    audit_row(tx, site_, ctx, "prescription.issue", "prescription", id, detail);
-    auto out = get_version(tx, site_, id, version);
-    tx.commit();
-    return out;
-  })
-}
-
-Result<PrescriptionVersion> PgClinicStore::revoke(const std::string& prescription_id,
-                                                  std::optional<std::uint32_t> base_version,
-                                                  const std::string& therapist_id, const std::string& reason,
-                                                  const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot revoke prescription " + prescription_id, {
-    REHAB_PG_WRITE;
-    auto latest = get_version(tx, site_, prescription_id, std::nullopt);
-    if (!latest) return latest;
-    if (base_version && *base_version != latest->version)
-      return fail(Errc::kConflict, "prescription " + prescription_id + " is at version " +
-                                       std::to_string(latest->version) + " (issued by " + latest->therapist_id +
-                                       " at " + format_utc(latest->issued_utc_ns) +
-                                       "); your request was based on version " + std::to_string(*base_version));
-    if (!latest->active)
-      return fail(Errc::kConflict, "prescription " + prescription_id + " is already revoked (version " +
-                                       std::to_string(latest->version) + ")");
-    const std::uint32_t version = latest->version + 1;
-    tx.exec_prepared("prescription_bump", site_, prescription_id, static_cast<std::int64_t>(version),
-                     static_cast<std::int64_t>(latest->version));
-    tx.exec_prepared("version_insert", site_, prescription_id, static_cast<std::int64_t>(version),
-                     next_issue_seq(tx, site_), therapist_id, ctx.t_utc_ns, false, reason,
-                     plan_to_storage(latest->plan).dump(), std::string(), std::string());
-    tx.exec_prepared("delivery_insert", site_, prescription_id, static_cast<std::int64_t>(version), ctx.t_utc_ns);
-    audit_row(tx, site_, ctx, "prescription.revoke", "prescription", prescription_id,
-              {{"version", version}, {"reason", reason}});
-    auto out = get_version(tx, site_, prescription_id, version);
-    tx.commit();
-    return out;
-  })
-}
-
-Result<PrescriptionVersion> PgClinicStore::prescription(const std::string& id, std::optional<std::uint32_t> version) {
-  REHAB_PG_CALL("cannot read prescription " + id, {
-    REHAB_PG_READ;
-    return get_version(tx, site_, id, version);
-  })
-}
-
-Result<std::vector<PrescriptionVersion>> PgClinicStore::history(const std::string& id) {
-  REHAB_PG_CALL("cannot read prescription " + id, {
-    REHAB_PG_READ;
-    auto rows = read_versions(tx.exec_prepared("history", site_, id));
-    if (rows && rows->empty()) return fail(Errc::kNotFound, "prescription " + id + " does not exist");
-    return rows;
-  })
-}
-
-Result<std::vector<PrescriptionVersion>> PgClinicStore::prescriptions(const PrescriptionFilter& f) {
-  REHAB_PG_CALL("cannot read prescriptions", {
-    REHAB_PG_READ;
-    return read_versions(tx.exec_prepared("prescriptions", site_, f.patient_id, f.device_id));
-  })
-}
-
-Result<std::vector<PrescriptionVersion>> PgClinicStore::device_versions(const std::string& device_id) {
-  REHAB_PG_CALL("cannot read prescriptions of device " + device_id, {
-    REHAB_PG_READ;
-    return read_versions(tx.exec_prepared("device_versions", site_, device_id));
-  })
-}
-
-Status PgClinicStore::set_delivery(const std::string& id, std::uint32_t version, Delivery state,
-                                   const std::string& reason, std::int64_t published_utc_ns, std::int64_t acked_utc_ns,
-                                   const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot store the delivery state", {
-    REHAB_PG_WRITE;
-    const auto c = tx.exec_prepared("delivery", site_, id, static_cast<std::int64_t>(version));
-    if (c.empty()) return fail(Errc::kNotFound, "prescription " + id + " has no version " + std::to_string(version));
-    const std::string from = txt(c[0][0]), from_reason = txt(c[0][1]);
-    const std::string to(to_string(state));
-    tx.exec_prepared("delivery_update", site_, id, static_cast<std::int64_t>(version), to, reason, published_utc_ns,
-                     acked_utc_ns, ctx.t_utc_ns);
-    if (from != to || from_reason != reason) {
-      json detail = {{"version", version}, {"from", from}, {"to", to}};
-      if (!reason.empty()) detail["reason"] = reason;
-      audit_row(tx, site_, ctx, "prescription.delivery", "prescription", id, detail);
-    }
-    tx.commit();
-    return {};
-  })
-}
-
-// ------------------------------------------------------------ login sessions
-
-Status PgClinicStore::create_auth_session(const AuthSession& a, const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot store the login session", {
-    REHAB_PG_WRITE;
-    tx.exec_prepared("auth_insert", site_, a.token_hash, a.therapist_id, a.created_utc_ns, a.expires_utc_ns,
-                     a.last_used_utc_ns, a.idle_timeout_ns);
-    // The token hash's prefix lets an administrator match log lines to sessions.
-    audit_row(tx, site_, ctx, "login", "therapist", a.therapist_id,
-              {{"session", a.token_hash.substr(0, 8)}, {"expires_utc", format_utc(a.expires_utc_ns)}});
-    tx.commit();
-    return {};
-  })
-}
-
-Result<std::optional<AuthSession>> PgClinicStore::auth_session(const std::string& token_hash) {
-  REHAB_PG_CALL("cannot read login sessions", {
-    REHAB_PG_READ;
-    const auto r = tx.exec_prepared("auth", site_, token_hash);
-    if (r.empty()) return std::optional<AuthSession>();
-    return std::optional<AuthSession>(
-        AuthSession{txt(r[0][0]), txt(r[0][1]), i64(r[0][2]), i64(r[0][3]), i64(r[0][4]), i64(r[0][5])});
-  })
-}
-
-Status PgClinicStore::touch_auth_session(const std::string& token_hash, std::int64_t t_utc_ns) {
-  REHAB_PG_CALL("cannot update the login session", {
-    pqxx::work tx(*impl_->conn);
-    tx.exec_prepared("auth_touch", site_, token_hash, t_utc_ns);
-    tx.commit();
-    return {};
-  })
-}
-
-Status PgClinicStore::delete_auth_session(const std::string& token_hash, const ChangeContext& ctx) {
-  REHAB_PG_CALL("cannot end the login session", {
-    REHAB_PG_WRITE;
-    const auto r = tx.exec_prepared("auth", site_, token_hash);
-    if (r.empty()) {
-      tx.commit();
-      return {};
-    }
-    tx.exec_prepared("auth_delete", site_, token_hash);
-    audit_row(tx, site_, ctx, "logout", "therapist", txt(r[0][1]), {{"session", token_hash.substr(0, 8)}});
-    tx.commit();
-    return {};
-  })
-}
-
-Result<std::size_t> PgClinicStore::purge_auth_sessions(std::int64_t t_utc_ns) {
-  REHAB_PG_CALL("cannot purge login sessions", {
-    pqxx::work tx(*impl_->conn);
-    const auto r = tx.exec_prepared("auth_purge", site_, t_utc_ns);
-    tx.commit();
-    return static_cast<std::size_t>(r.affected_rows());
-  })
-}
-
-// ------------------------------------------------------------ exercise sessions
-
-Result<bool> PgClinicStore::record_session(const SessionRecord& r) {
-  REHAB_PG_CALL("cannot record session " + r.session_id, {
-    pqxx::work tx(*impl_->conn);
-    const auto res = tx.exec_prepared("session_upsert", site_, r.device_id, r.session_id, r.patient_id,
-                                      r.prescription_id, static_cast<std::int64_t>(r.prescription_version),
-                                      r.started_utc_ns, r.ended_utc_ns, r.completed,
-                                      static_cast<std::int64_t>(r.blocks_completed),
-                                      static_cast<std::int64_t>(r.blocks_prescribed), r.received_utc_ns);
-    tx.commit();
-    return res.affected_rows() > 0;
-  })
-}
-
-Result<std::vector<SessionRecord>> PgClinicStore::sessions(const std::string& patient_id, std::int64_t from_utc_ns,
-                                                           std::int64_t to_utc_ns) {
-  REHAB_PG_CALL("cannot read sessions", {
-    REHAB_PG_READ;
-    std::vector<SessionRecord> out;
-    for (const auto& q : tx.exec_prepared("sessions", site_, patient_id, from_utc_ns, to_utc_ns)) {
-      SessionRecord r;
-      r.device_id = txt(q[0]);
-      r.session_id = txt(q[1]);
-      r.patient_id = txt(q[2]);
-      r.prescription_id = txt(q[3]);
-      r.prescription_version = static_cast<std::uint32_t>(i64(q[4]));
-      r.started_utc_ns = i64(q[5]);
-      r.ended_utc_ns = i64(q[6]);
-      r.completed = q[7].as<bool>();
-      r.blocks_completed = static_cast<std::uint32_t>(i64(q[8]));
-      r.blocks_prescribed = static_cast<std::uint32_t>(i64(q[9]));
-      r.received_utc_ns = i64(q[10]);
-      out.push_back(std::move(r));
-    }
-    return out;
-  })
-}
-
-// ------------------------------------------------------------ audit
-
-Status PgClinicStore::append_audit(const AuditEntry& e) {
-  REHAB_PG_CALL("cannot write the audit log", {
-    json detail = json::parse(e.detail.empty() ? std::string("{}") : e.detail, nullptr, false);
-    if (detail.is_discarded()) detail = {{"text", e.detail}};
-    pqxx::work tx(*impl_->conn);
-    audit_row(tx, site_, {e.actor, e.t_utc_ns}, e.action, e.entity_type, e.entity_id, detail);
-    tx.commit();
-    return {};
-  })
-}
-
-Result<std::vector<AuditEntry>> PgClinicStore::audit(const AuditFilter& f) {
-  REHAB_PG_CALL("cannot read the audit log", {
-    REHAB_PG_READ;
-    std::vector<AuditEntry> out;
-    const auto limit = static_cast<std::int64_t>(std::min<std::size_t>(f.limit, 10000));
-    Opt actors, entities;
-    if (f.scope) {
-      const auto h = json::error_handler_t::replace;
-      json keys = json::array();
-      for (const auto& [type, id] : f.scope->entities) keys.push_back(type + '\x1f' + id);
-      actors = json(f.scope->actors).dump(-1, ' ', false, h);
-      entities = keys.dump(-1, ' ', false, h);
-    }
-    for (const auto& q :
-         tx.exec_prepared("audit", site_, f.after_seq, f.entity_type, f.entity_id, f.actor, limit, actors, entities))
-      out.push_back({i64(q[0]), i64(q[1]), txt(q[2]), txt(q[3]), txt(q[4]), txt(q[5]), txt(q[6])});
-    return out;
-  })
+  auto rows = std::make_unique<PgRows>(std::move(*conn), target->site, target->shown, *v);
+  return std::unique_ptr<PgClinicStore>(new PgClinicStore(std::move(rows), target->site, target->shown));
 }
 
 }  // namespace rehab::prescription

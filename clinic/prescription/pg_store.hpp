@@ -32,7 +32,7 @@
 #include <optional>
 #include <string>
 
-#include "clinic/prescription/store.hpp"
+#include "clinic/prescription/rules.hpp"
 
 namespace rehab::prescription {
 
@@ -43,76 +43,22 @@ struct PgClinicOptions {
   std::optional<int> migrate_to;
 };
 
-class PgClinicStore final : public ClinicStore {
+// ClinicRules (rules.hpp) over the rows of one site: the rules are
+// ClinicRules', the connection, migrations and SQL this class's.
+class PgClinicStore final : public ClinicRules {
  public:
   static Result<std::unique_ptr<PgClinicStore>> open(const std::string& uri, const PgClinicOptions& options = {});
   ~PgClinicStore() override;
-  PgClinicStore(const PgClinicStore&) = delete;
-  PgClinicStore& operator=(const PgClinicStore&) = delete;
 
   const std::string& site() const { return site_; }
   // The URI without its password.
   const std::string& shown() const { return shown_; }
 
-  int schema_version() const override { return schema_version_; }
-
-  Result<Therapist> add_therapist(const NewTherapist& t, const ChangeContext& ctx) override;
-  Result<Therapist> update_therapist(const TherapistUpdate& u, std::int64_t expected_revision,
-                                     const ChangeContext& ctx) override;
-  Result<Therapist> therapist(const std::string& id) override;
-  Result<std::string> password_hash(const std::string& therapist_id) override;
-  Result<std::vector<Therapist>> therapists() override;
-  Result<std::size_t> therapist_count() override;
-
-  Result<Patient> add_patient(const Patient& p, const std::optional<PatientIdentity>& identity,
-                              const ChangeContext& ctx) override;
-  Result<Patient> update_patient(const PatientUpdate& u, std::int64_t expected_revision,
-                                 const ChangeContext& ctx) override;
-  Result<Patient> patient(const std::string& id) override;
-  Result<std::vector<Patient>> patients() override;
-  Result<std::optional<PatientIdentity>> read_identity(const std::string& patient_id, const ChangeContext& ctx) override;
-  Status set_identity(const std::string& patient_id, const PatientIdentity& identity, const ChangeContext& ctx) override;
-
-  Result<Device> register_device(const DeviceRegistration& r, const ChangeContext& ctx) override;
-  Result<Device> apply_device_info(const DeviceInfoUpdate& u, const ChangeContext& ctx) override;
-  Status record_device_seen(const std::string& device_id, std::int64_t t_utc_ns) override;
-  Result<Device> assign_device(const std::string& device_id, const std::string& patient_id,
-                               std::optional<std::int64_t> expected_revision, const ChangeContext& ctx) override;
-  Result<Device> device(const std::string& id) override;
-  Result<std::vector<Device>> devices() override;
-
-  Result<PrescriptionVersion> issue(const NewVersion& v, const ChangeContext& ctx) override;
-  Result<PrescriptionVersion> revoke(const std::string& prescription_id, std::optional<std::uint32_t> base_version,
-                                     const std::string& therapist_id, const std::string& reason,
-                                     const ChangeContext& ctx) override;
-  Result<PrescriptionVersion> prescription(const std::string& id, std::optional<std::uint32_t> version) override;
-  Result<std::vector<PrescriptionVersion>> history(const std::string& id) override;
-  Result<std::vector<PrescriptionVersion>> prescriptions(const PrescriptionFilter& f) override;
-  Result<std::vector<PrescriptionVersion>> device_versions(const std::string& device_id) override;
-  Status set_delivery(const std::string& id, std::uint32_t version, Delivery state, const std::string& reason,
-                      std::int64_t published_utc_ns, std::int64_t acked_utc_ns, const ChangeContext& ctx) override;
-
-  Status create_auth_session(const AuthSession& s, const ChangeContext& ctx) override;
-  Result<std::optional<AuthSession>> auth_session(const std::string& token_hash) override;
-  Status touch_auth_session(const std::string& token_hash, std::int64_t t_utc_ns) override;
-  Status delete_auth_session(const std::string& token_hash, const ChangeContext& ctx) override;
-  Result<std::size_t> purge_auth_sessions(std::int64_t t_utc_ns) override;
-
-  Result<bool> record_session(const SessionRecord& s) override;
-  Result<std::vector<SessionRecord>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
-                                              std::int64_t to_utc_ns) override;
-
-  Status append_audit(const AuditEntry& e) override;
-  Result<std::vector<AuditEntry>> audit(const AuditFilter& f) override;
-
  private:
-  struct Impl;  // the connection (keeps libpqxx out of this header)
-  PgClinicStore();
+  PgClinicStore(std::unique_ptr<ClinicRows> rows, std::string site, std::string shown);
 
-  std::unique_ptr<Impl> impl_;
   std::string site_;
   std::string shown_;
-  int schema_version_ = 0;
 };
 
 }  // namespace rehab::prescription
