@@ -2,8 +2,10 @@
 // ClinicStore: the prescription manager's storage interface.
 //
 // Implementations: SqliteClinicStore (sqlite_store.hpp, the default) and
-// PgClinicStore (pg_store.hpp, multi-site). Nothing here is SQL: dialect details
-// (upserts, types, locking) stay inside the implementations.
+// PgClinicStore (pg_store.hpp, multi-site). Both are ClinicRules (rules.hpp):
+// the contract below is written once there, over the row-level storage each
+// backend implements (ClinicRows, rows.hpp). Nothing here is SQL: dialect
+// details (upserts, types, locking) stay inside the rows.
 //
 // Contract every implementation keeps:
 //  - Every mutating call is one transaction: all of it or nothing, and the
