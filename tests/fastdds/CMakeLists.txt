@@ -1,0 +1,20 @@
+# Regression tests of RehabLink's Fast DDS patches (deploy/fastdds). Added
+# only with REHAB_FASTDDS_TESTS (ON by default when the patched Fast DDS is
+# used): against Debian's library they reproduce its defects and fail.
+rehab_executable(fastdds_deadlock_reader SOURCES deadlock_reader.cpp LIBS rehab::idl fastrtps)
+
+# The writer / flow-controller deadlock (patch 0001). heavy: it loads a CPU
+# on purpose and pins itself to one.
+rehab_test(test_fastdds_writer_deadlock SOURCES test_writer_deadlock.cpp LIBS rehab::idl fastrtps
+  LABELS dds heavy TIMEOUT 150)
+if(TARGET test_fastdds_writer_deadlock)
+  add_dependencies(test_fastdds_writer_deadlock fastdds_deadlock_reader)
+  target_compile_definitions(test_fastdds_writer_deadlock PRIVATE
+    REHAB_DEADLOCK_READER="$<TARGET_FILE:fastdds_deadlock_reader>"
+    REHAB_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
+  if(REHAB_FASTDDS_PATCHED)
+    target_compile_definitions(test_fastdds_writer_deadlock PRIVATE
+      REHAB_FASTDDS_EXPECTED_LIBDIR="${REHAB_FASTDDS_LIBDIR}")
+  endif()
+  set_tests_properties(test_fastdds_writer_deadlock PROPERTIES RESOURCE_LOCK heavy)
+endif()
