@@ -27,8 +27,17 @@
 // (1), REHAB_FDDS_STALL_S (5), REHAB_FDDS_BURST and REHAB_FDDS_BURST_GAP_US
 // (writes back to back, then a pause: 20 and 4000), REHAB_FDDS_SEED,
 // REHAB_FDDS_STACKS (a file for the stacks besides stderr).
-#include <fastrtps/types/TypesBase.h>
 #include <gtest/gtest.h>
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fastrtps/types/TypesBase.h>
+
 #include <link.h>
 #include <sched.h>
 #include <spawn.h>
@@ -36,6 +45,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <chrono>
@@ -44,13 +54,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <fastdds/dds/domain/DomainParticipant.hpp>
-#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
-#include <fastdds/dds/publisher/DataWriter.hpp>
-#include <fastdds/dds/publisher/DataWriterListener.hpp>
-#include <fastdds/dds/publisher/Publisher.hpp>
-#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
-#include <fastdds/dds/topic/TypeSupport.hpp>
 #include <random>
 #include <string>
 #include <thread>
