@@ -30,6 +30,13 @@ if(_rehab_fastdds_prefix STREQUAL "" AND REHAB_USE_PATCHED_FASTDDS)
   list(GET _complete 0 _rehab_fastdds_prefix)
 endif()
 
+# find_package caches where it found fastrtps: a changed choice (another
+# prefix, or back to Debian's) must search again.
+if(DEFINED _REHAB_FASTDDS_CHOSEN AND NOT "${_REHAB_FASTDDS_CHOSEN}" STREQUAL "${_rehab_fastdds_prefix}")
+  unset(fastrtps_DIR CACHE)
+endif()
+set(_REHAB_FASTDDS_CHOSEN "${_rehab_fastdds_prefix}" CACHE INTERNAL "Fast DDS prefix of the last configure (empty: Debian's)")
+
 set(REHAB_FASTDDS_PATCHED OFF)
 set(REHAB_FASTDDS_LIBDIR "")
 if(NOT _rehab_fastdds_prefix STREQUAL "")
