@@ -15,7 +15,7 @@ for ((i = 1; i <= runs; i++)); do
   log=$logs/run-$i.log
   start=$(date +%s)
   rc=0
-  REHAB_FDDS_STACKS=$logs/stacks-$i.txt timeout 300 "$netns" --fresh "$bin" --gtest_brief=1 "$@" >"$log" 2>&1 || rc=$?
+  REHAB_FDDS_STACKS=$logs/stacks-$i.txt timeout $((2 * ${REHAB_FDDS_SECONDS:-30} + 120)) "$netns" --fresh "$bin" --gtest_brief=1 "$@" >"$log" 2>&1 || rc=$?
   took=$(($(date +%s) - start))
   case $rc in
     0) passed=$((passed + 1)); what=$(grep -o 'not wedged (.*' "$log" | tr '\n' ' ' || true) ;;

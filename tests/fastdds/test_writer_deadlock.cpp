@@ -196,6 +196,7 @@ void publish_while_readers_come_and_go(bool async) {
   const std::string topic_name = "rehab/test/writer_deadlock";
   const std::string profiles = source_dir() + "/deploy/dds/rehab_profiles.xml";
 
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // a run ended from outside still shows its lines
   const std::string lib = loaded_fastrtps();
   std::printf(
       "fastdds_writer_deadlock: library %s, mode %s, %d readers, %d s, one cpu %d, bursts of %d every %d us, "
