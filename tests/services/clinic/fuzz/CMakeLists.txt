@@ -6,8 +6,10 @@ endif()
 # The router needs the names of two DDS enumerations (idl/names.cpp): the
 # generated headers only, not the generated types' code (rehab_idl_headers).
 rehab_fuzz_objects(fuzz_objects_clinic_api
-  SOURCES ${PROJECT_SOURCE_DIR}/services/clinic/auth.cpp ${PROJECT_SOURCE_DIR}/services/clinic/core.cpp
-          ${PROJECT_SOURCE_DIR}/services/clinic/api.cpp ${PROJECT_SOURCE_DIR}/clinic/prescription/sqlite_store.cpp
+  SOURCES ${PROJECT_SOURCE_DIR}/services/clinic/auth.cpp ${PROJECT_SOURCE_DIR}/services/clinic/throttle.cpp
+          ${PROJECT_SOURCE_DIR}/services/clinic/core.cpp ${PROJECT_SOURCE_DIR}/services/clinic/api.cpp
+          ${PROJECT_SOURCE_DIR}/services/http/boundary.cpp
+          ${PROJECT_SOURCE_DIR}/clinic/prescription/rules.cpp ${PROJECT_SOURCE_DIR}/clinic/prescription/sqlite_store.cpp
           ${PROJECT_SOURCE_DIR}/idl/names.cpp
   LIBS tl::expected nlohmann_json::nlohmann_json PkgConfig::SODIUM SQLite::SQLite3)
 target_include_directories(fuzz_objects_clinic_api SYSTEM PRIVATE
