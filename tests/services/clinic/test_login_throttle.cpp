@@ -157,7 +157,7 @@ TEST(LoginThrottleRule, TablesStayBoundedUnderManySources) {
   ThrottleOptions o = small();
   o.max_entries = 100;
   LoginThrottle t(o);
-  for (int i = 0; i < 20000; ++i) fail_once(t, "user" + std::to_string(i % 5000), ip4(i), kT0 + i * 1'000'000);
+  for (int i = 0; i < 20000; ++i) fail_once(t, "user" + std::to_string(i % 5000), ip4(i), kT0 + std::int64_t{i} * 1'000'000);
   EXPECT_LE(t.size(), 3u * 100u);
   // Forgotten failures are dropped first: after the memory, the tables empty as they are used.
   for (int i = 0; i < 150; ++i) {
