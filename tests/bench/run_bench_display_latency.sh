@@ -7,7 +7,7 @@
 # SPEC: 'name|page query|rehab-display options;...', run in turn (ABAB...)
 # so that the machine's drift hits every variant alike. The default compares
 # the page as it is (frames at up to 120 Hz, the 3D view at 400x250 pixels on
-# a software renderer) with the session 6 settings as the baseline (60 Hz,
+# a software renderer) with the earlier settings as the baseline (60 Hz,
 # 480x300; its 40 draw calls per ADL object are not reproduced).
 # As root (a private network namespace). Needs the build's npm packages
 # (build/npm/display, made by the build).
@@ -17,7 +17,7 @@ build=$(cd "${1:-$here/build}" && pwd)
 shift || true
 model=spindle
 repeat=1
-variants='current||;session 6 baseline: 60 Hz, 480x300|?pixels=144000|--frame-rate 60'
+variants='current||;baseline: 60 Hz, 480x300|?pixels=144000|--frame-rate 60'
 args=("$@")
 while (($#)); do
   case "$1" in
