@@ -8,6 +8,7 @@
 #                          configuration and scaling, one axis per drive
 #   rehab::canopen_config  the TOML bus configuration and the built-in copies
 #   rehab::canopen_sim     simulated CiA 402 drives behind the "virtual" interface
+#   rehab::canopen_plant   the same drives moving the simulated robot (device/sim)
 #   rehab::canopen_backend the "canopen" hardware backend; it does not link
 #                          the simulator (BusSimulation is supplied by the caller)
 find_package(tomlplusplus REQUIRED)
@@ -47,6 +48,13 @@ rehab_library(canopen_config
 rehab_library(canopen_sim
   SOURCES sim_drive.cpp sim_bus.cpp
   PUBLIC rehab::canopen_config)
+
+# The simulated drives coupled to the simulated robot (SimPlant, VirtualPatient).
+if(TARGET rehab::sim)
+  rehab_library(canopen_plant
+    SOURCES plant_bus.cpp
+    PUBLIC rehab::canopen_sim rehab::sim)
+endif()
 
 # rehab::task: the robots' home postures and the start-up assembly check.
 if(TARGET rehab::hardware AND TARGET rehab::task)

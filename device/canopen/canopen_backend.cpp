@@ -181,7 +181,8 @@ class CanopenJointSensors final : public hw::JointSensorInterface {
 
 class CanopenActuators final : public hw::ActuatorInterface {
  public:
-  explicit CanopenActuators(std::shared_ptr<CanopenBus> bus) : bus_(std::move(bus)) {
+  explicit CanopenActuators(std::shared_ptr<CanopenBus> bus)
+      : bus_(std::move(bus)), period_s_(std::chrono::duration<double>(bus_->config().sync_period).count()) {
     bool pos = true, eff = true;
     for (const auto& d : bus_->config().drives) {
       pos = pos && position_mode(d.mode);
@@ -223,7 +224,10 @@ class CanopenActuators final : public hw::ActuatorInterface {
       const Mode m = a.config().mode;
       if (command_.mode == hw::CommandMode::kPosition && position_mode(m)) {
         a.enable();
-        a.set_position_target(command_.position_si[i]);
+        // IP and CSP reach a set-point one SYNC period after it was sent (the
+        // drive interpolates towards it): send where the reference will be then.
+        const double v = std::isfinite(command_.velocity_si[i]) ? command_.velocity_si[i] : 0.0;
+        a.set_position_target(command_.position_si[i] + v * period_s_);
       } else if (command_.mode == hw::CommandMode::kEffort && m == Mode::cyclic_sync_torque) {
         a.enable();
         a.set_effort_target(command_.effort_si[i]);
@@ -238,6 +242,7 @@ class CanopenActuators final : public hw::ActuatorInterface {
         }
       }
     }
+    if (BusSimulation* sim = bus_->simulation()) sim->observe_command(command_);
     bus_->write(time.count());
     return result;
   }
@@ -347,13 +352,15 @@ class CanopenActuators final : public hw::ActuatorInterface {
   }
 
   std::shared_ptr<CanopenBus> bus_;
+  double period_s_;
   std::uint32_t modes_ = 0;
 };
 
 }  // namespace
 
 Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration period,
-                                                     const BusSimulationFactory& simulation) {
+                                                     const BusSimulationFactory& simulation,
+                                                     const hw::HardwareConfig* device) {
   const auto sync_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(cfg.sync_period);
   if (sync_ns != period) {
     return error("canopen: [bus] sync_period_ms = " + std::to_string(static_cast<double>(sync_ns.count()) * 1e-6) +
@@ -370,7 +377,7 @@ Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration
     if (!simulation) {
       return error("canopen: interface \"virtual\" needs simulated drives, and this program was built without them");
     }
-    auto sim = simulation(bus->cfg_);
+    auto sim = simulation(bus->cfg_, device);
     if (!sim) return error(sim.error().code, "canopen: " + sim.error().message);
     bus->sim_ = std::move(*sim);
     bus->ch_ = bus->sim_->open_master_channel();
@@ -417,6 +424,7 @@ void CanopenBus::keepalive_loop() {
   while (keepalive_run_.load()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
     const std::int64_t mono = mono_ns();
+    if (!keepalive_on_.load(std::memory_order_relaxed)) continue;
     if (mono - last_cycle_ns_.load(std::memory_order_relaxed) < idle) continue;
     // On the cycles' own time line (the loop's schedule may lag the clock): time never runs backwards.
     const std::int64_t now = mono + cycle_offset_ns_.load(std::memory_order_relaxed);
@@ -515,7 +523,8 @@ bool CanopenBus::run_until(P&& pred, std::chrono::milliseconds timeout) {
 }
 
 Result<hw::BackendParts> make_canopen_parts(BusConfig cfg, hw::Duration period, std::shared_ptr<CanopenBus>* bus_out,
-                                            hw::DeviceModel model, const BusSimulationFactory& simulation) {
+                                            hw::DeviceModel model, const BusSimulationFactory& simulation,
+                                            const hw::HardwareConfig* device) {
   if (model == hw::DeviceModel::kUlrr || model == hw::DeviceModel::kSpindle) {
     // Simulated drives start at the robot's home posture unless configured.
     const hw::Axes home = control::make_task_model(model)->home_joints();
@@ -523,12 +532,13 @@ Result<hw::BackendParts> make_canopen_parts(BusConfig cfg, hw::Duration period, 
       if (!std::isfinite(cfg.drives[i].sim_initial_position)) cfg.drives[i].sim_initial_position = home[i];
     }
   }
-  auto bus = CanopenBus::open(std::move(cfg), period, simulation);
+  auto bus = CanopenBus::open(std::move(cfg), period, simulation, device);
   if (!bus) return tl::unexpected(bus.error());
   if (bus_out) *bus_out = *bus;
   hw::BackendParts parts;
   parts.joint_sensors = std::make_unique<CanopenJointSensors>(*bus, model);
   parts.actuators = std::make_unique<CanopenActuators>(*bus);
+  if (BusSimulation* sim = (*bus)->simulation()) sim->add_sensors(parts);
   return parts;
 }
 
@@ -567,7 +577,10 @@ Status register_backend(hw::Registry& reg, BackendOptions opts) {
       return error("canopen backend: bus configuration is for '" + bus->robot + "', the device is '" + robot + "'");
     }
     if (!iface.empty()) bus->interface = iface;
-    return make_canopen_parts(std::move(*bus), cfg.period, nullptr, cfg.model, opts.simulation);
+    if (opts.torque_drives) {
+      for (auto& d : bus->drives) d.mode = Mode::cyclic_sync_torque;
+    }
+    return make_canopen_parts(std::move(*bus), cfg.period, nullptr, cfg.model, opts.simulation, &cfg);
   });
 }
 

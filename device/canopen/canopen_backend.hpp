@@ -5,12 +5,13 @@
 //
 //   hardware::Registry reg;
 //   canopen::register_backend(reg, {.interface = "virtual",                  // --can-if virtual
-//                                   .simulation = canopen::simulated_drives()});  // sim_bus.hpp
+//                                   .simulation = canopen::plant_drives()});  // plant_bus.hpp
 //   auto sys = reg.create("canopen", cfg);
 //
 // This target does not contain the simulator: the "virtual" interface is a
 // BusSimulation supplied by the caller (rehab::canopen_sim provides the
-// simulated CiA 402 drives), so a production build links no simulated node.
+// simulated CiA 402 drives, rehab::canopen_plant the same drives moving the
+// simulated robot), so a production build links no simulated node.
 //
 // Configuration: [canopen] in the device file (HardwareConfig::config):
 //   bus_config = "deploy/canopen/ulrr.toml"  # "" (default): the built-in copy for the model
@@ -28,7 +29,8 @@
 //     recover() resets drive faults (and re-configures rebooted nodes);
 //     write() turns the JointCommand into RPDO targets and runs
 //     Master::write (RPDOs, then SYNC). With a BusSimulation its nodes are
-//     stepped at the end of write().
+//     stepped at the end of write(), and its own sensors (the simulated
+//     robot's F/T sensor) are parts of the system.
 // Fault mapping: drive fault state -> kDriveFault (detail = EMCY code or
 //   statusword), EMCY -> kDriveEmcy (detail = EMCY code), heartbeat lost or
 //   missing TPDOs -> kDriveHeartbeatLost, node reboot -> kDriveFault
@@ -53,6 +55,10 @@ struct BackendOptions {
   std::string interface;   // "" = from [canopen] / the bus file; "virtual" = the simulation below
   std::string bus_config;  // "" = from [canopen] / the built-in copy for the model
   BusSimulationFactory simulation;  // what "virtual" means; unset: "virtual" is refused
+  // Every drive in cyclic synchronous torque (mode 10) instead of the bus
+  // file's mode: the controller's torques go to the drives (its effort
+  // commands), e.g. for interaction modes rendered as on the "sim" backend.
+  bool torque_drives = false;
 };
 
 Status register_backend(hardware::Registry& reg, BackendOptions opts = {});
@@ -62,8 +68,10 @@ class CanopenBus {
  public:
   // Opens the channel (set-up). `period` must equal the bus file's SYNC
   // period. Interface "virtual" needs `simulation`.
+  // `device`: passed to the simulation factory (may be null).
   [[nodiscard]] static Result<std::shared_ptr<CanopenBus>> open(BusConfig cfg, hardware::Duration period,
-                                                                const BusSimulationFactory& simulation = {});
+                                                                const BusSimulationFactory& simulation = {},
+                                                                const hardware::HardwareConfig* device = nullptr);
   ~CanopenBus();
 
   // Boot, SDO configuration and NMT start of every node (set-up, blocks).
@@ -100,6 +108,10 @@ class CanopenBus {
   // The simulation behind a virtual bus, else null (tests, demos).
   [[nodiscard]] BusSimulation* simulation() noexcept { return sim_.get(); }
   [[nodiscard]] bool brought_up() const noexcept { return up_; }
+  // Turns the keep-alive thread's stepping off (or on again): for a caller
+  // that cycles the bus on a simulated clock faster than real time (tests),
+  // so the simulation is stepped by that clock alone. Any thread.
+  void set_keepalive(bool on) noexcept { keepalive_on_.store(on, std::memory_order_relaxed); }
 
  private:
   CanopenBus() = default;
@@ -117,6 +129,7 @@ class CanopenBus {
   std::atomic<std::int64_t> last_cycle_ns_{0};    // mono_ns() of the last write()
   std::atomic<std::int64_t> cycle_offset_ns_{0};  // its now_ns - mono_ns()
   std::atomic<bool> keepalive_run_{false};
+  std::atomic<bool> keepalive_on_{true};
   std::thread keepalive_;
 };
 
@@ -126,7 +139,8 @@ class CanopenBus {
 // that is outside a drive's range or no assembly of the mechanism.
 [[nodiscard]] Result<hardware::BackendParts> make_canopen_parts(
     BusConfig cfg, hardware::Duration period, std::shared_ptr<CanopenBus>* bus_out = nullptr,
-    hardware::DeviceModel model = hardware::DeviceModel::kUnknown, const BusSimulationFactory& simulation = {});
+    hardware::DeviceModel model = hardware::DeviceModel::kUnknown, const BusSimulationFactory& simulation = {},
+    const hardware::HardwareConfig* device = nullptr);
 // Start-up plausibility (set-up): every axis inside its configured range and,
 // for SPINDLE / ULRR, the joint positions an assembly of the mechanism with a
 // defined forward kinematics. The error names the drive and the positions.

@@ -22,7 +22,7 @@ void SimulatedBus::power_on(std::int64_t now_ns) { rack_.power_on_all(now_ns); }
 void SimulatedBus::step(std::int64_t now_ns) noexcept { rack_.step(now_ns); }
 
 BusSimulationFactory simulated_drives() {
-  return [](const BusConfig& cfg) -> Result<std::unique_ptr<BusSimulation>> {
+  return [](const BusConfig& cfg, const hardware::HardwareConfig*) -> Result<std::unique_ptr<BusSimulation>> {
     return std::unique_ptr<BusSimulation>(std::make_unique<SimulatedBus>(cfg));
   };
 }

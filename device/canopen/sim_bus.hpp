@@ -2,7 +2,9 @@
 // Simulated CiA 402 drives behind the CANopen backend's "virtual" interface:
 // a VirtualCanBus with one SimDrive per [[drive]] of the bus configuration,
 // each starting where the configuration says the simulated robot is
-// (sim_initial_position, else the drive's offset), in encoder counts.
+// (sim_initial_position, else the drive's offset), in encoder counts. Each
+// drive moves its own motor model; PlantBus (plant_bus.hpp) couples the same
+// drives to the simulated robot instead.
 //
 //   canopen::BackendOptions o{.interface = "virtual", .simulation = canopen::simulated_drives()};
 //
@@ -16,7 +18,7 @@
 
 namespace rehab::canopen {
 
-class SimulatedBus final : public BusSimulation {
+class SimulatedBus : public BusSimulation {
  public:
   explicit SimulatedBus(const BusConfig& cfg);
   std::unique_ptr<can::CanChannel> open_master_channel() override;

@@ -344,13 +344,71 @@ void SimDrive::run_state_machine(std::int64_t now_ns) {
   state_ = s;
 }
 
-void SimDrive::integrate(std::int64_t now_ns) {
-  double dt_total = static_cast<double>(now_ns - last_ns_) * 1e-9;
-  last_ns_ = now_ns;
-  if (dt_total <= 0) return;
-  dt_total = std::min(dt_total, 0.05);  // a stalled simulation must not explode
+void SimDrive::track_setpoint(std::int64_t t, double dt, std::int8_t mode) noexcept {
+  if (mode == 7 || mode == 8) {
+    const double f = seg_T_s_ > 0 ? std::clamp(static_cast<double>(t - seg_start_ns_) * 1e-9 / seg_T_s_, 0.0, 1.0) : 1.0;
+    ref_ = seg_from_ + (seg_to_ - seg_from_) * f;
+    vref_ = f < 1.0 ? (seg_to_ - seg_from_) / seg_T_s_ : 0.0;
+  } else if (mode == 1 && pp_active_) {
+    const double pv = std::max<double>(1.0, od_.get<std::uint32_t>(obj::profile_velocity));
+    const double d = pp_target_ - ref_;
+    const double step = std::clamp(d, -pv * dt, pv * dt);
+    ref_ += step;
+    vref_ = dt > 0 ? step / dt : 0.0;
+  } else {
+    vref_ = 0;
+  }
+}
+
+DriveDemand SimDrive::demand(std::int64_t t_ns, double dt) noexcept {
+  DriveDemand d;
+  if (!powered_ || lost_.load()) {
+    // A node that lost its bus keeps its last set-point (it is deaf, not off).
+    if (lost_.load() && state_.load() == State::operation_enabled) {
+      d.kind = DriveDemand::Kind::position;
+      d.position_counts = ref_;
+    }
+    return d;
+  }
   const State s = state_.load();
   const std::int8_t mode = od_.get<std::int8_t>(obj::modes_of_operation);
+  if (s != State::quick_stop_active && s != State::fault_reaction_active) ramping_ = false;
+  if (s == State::operation_enabled && mode == 10) {
+    d.kind = DriveDemand::Kind::torque;
+    d.torque_permille = od_.get<std::int16_t>(obj::target_torque);
+    ref_ = x_;
+    vref_ = vel_;
+  } else if (s == State::operation_enabled) {
+    track_setpoint(t_ns, dt, mode);
+    d.kind = DriveDemand::Kind::position;
+  } else if (s == State::quick_stop_active || s == State::fault_reaction_active) {
+    // Stop ramp at the quick-stop deceleration, then hold where the motor stopped.
+    if (!ramping_) {
+      ramping_ = true;
+      ref_ = x_;
+      vref_ = vel_;
+    }
+    const double dv = p_.quick_stop_decel * dt;
+    vref_ = std::abs(vref_) <= dv ? 0.0 : vref_ - std::copysign(dv, vref_);
+    ref_ += vref_ * dt;
+    d.kind = DriveDemand::Kind::position;
+  } else {
+    ref_ = x_;
+    vref_ = 0;
+  }
+  d.position_counts = ref_;
+  d.velocity_counts = vref_;
+  return d;
+}
+
+void SimDrive::set_feedback(double position_counts, double velocity_counts, double torque_permille) noexcept {
+  x_ = position_counts;
+  vel_ = velocity_counts;
+  torque_fb_ = torque_permille;
+  pos_ = x_;
+}
+
+void SimDrive::move_own_motor(std::int64_t now_ns, double dt_total, State s, std::int8_t mode) noexcept {
   const double w = 2.0 * kPi * p_.bandwidth_hz;
   const int steps = std::max(1, static_cast<int>(std::ceil(dt_total / 1e-4)));
   const double dt = dt_total / steps;
@@ -363,19 +421,7 @@ void SimDrive::integrate(std::int64_t now_ns) {
       ref_ = x_;
       vref_ = vel_;
     } else if (s == State::operation_enabled) {
-      if (mode == 7 || mode == 8) {
-        const double f = seg_T_s_ > 0 ? std::clamp(static_cast<double>(t - seg_start_ns_) * 1e-9 / seg_T_s_, 0.0, 1.0) : 1.0;
-        ref_ = seg_from_ + (seg_to_ - seg_from_) * f;
-        vref_ = f < 1.0 ? (seg_to_ - seg_from_) / seg_T_s_ : 0.0;
-      } else if (mode == 1 && pp_active_) {
-        const double pv = std::max<double>(1.0, od_.get<std::uint32_t>(obj::profile_velocity));
-        const double d = pp_target_ - ref_;
-        const double step = std::clamp(d, -pv * dt, pv * dt);
-        ref_ += step;
-        vref_ = step / dt;
-      } else {
-        vref_ = 0;
-      }
+      track_setpoint(t, dt, mode);
       a = w * w * (ref_ - x_) + 2.0 * w * (vref_ - vel_);
     } else if (s == State::quick_stop_active || s == State::fault_reaction_active) {
       // Stop ramp, then hold where the motor stopped.
@@ -396,6 +442,16 @@ void SimDrive::integrate(std::int64_t now_ns) {
     acc_ = a;
   }
   pos_ = x_;
+}
+
+void SimDrive::integrate(std::int64_t now_ns) {
+  const double dt_total = static_cast<double>(now_ns - last_ns_) * 1e-9;
+  last_ns_ = now_ns;
+  if (dt_total <= 0) return;
+  const State s = state_.load();
+  const std::int8_t mode = od_.get<std::int8_t>(obj::modes_of_operation);
+  // Coupled, the robot's joint has already moved (demand() / set_feedback()).
+  if (!coupled_) move_own_motor(now_ns, std::min(dt_total, 0.05), s, mode);  // a stalled simulation must not explode
   // Following error supervision (position modes).
   if (s == State::operation_enabled && mode != 10) {
     const double window = od_.get<std::uint32_t>(obj::following_error_window);
@@ -426,7 +482,7 @@ void SimDrive::publish_status() {
   od_.set<std::int8_t>(obj::modes_display, 0, mode);
   od_.set<std::int32_t>(obj::position_actual, 0, static_cast<std::int32_t>(std::lround(x_)));
   od_.set<std::int32_t>(obj::velocity_actual, 0, static_cast<std::int32_t>(std::lround(vel_)));
-  const double tq = std::clamp(acc_ / p_.rated_accel * 1000.0, -32768.0, 32767.0);
+  const double tq = std::clamp(coupled_ ? torque_fb_ : acc_ / p_.rated_accel * 1000.0, -32768.0, 32767.0);
   od_.set<std::int16_t>(obj::torque_actual, 0, static_cast<std::int16_t>(std::lround(tq)));
 }
 

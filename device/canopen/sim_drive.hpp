@@ -11,7 +11,10 @@
 //     interpolation over 0x60C2), 8 (CSP) and 10 (CST),
 //   - a motor: rigid inertia with viscous damping, driven by a critically
 //     damped PD position loop (bandwidth configurable) with an acceleration
-//     (current) limit, or by the torque target in CST,
+//     (current) limit, or by the torque target in CST; or, coupled to a
+//     simulated robot (PlantBus, plant_bus.hpp), the robot's joint: the drive
+//     then only says what its power stage asks (demand()) and reports what
+//     the joint did (set_feedback()),
 //   - injectable faults: over-current (EMCY 0x2310), following error
 //     (EMCY 0x8611, also raised for real when the error exceeds 0x6065 for
 //     0x6066 ms) and node loss (the node stops sending and answering).
@@ -40,6 +43,17 @@ class VirtualCanBus;
 namespace rehab::canopen {
 
 enum class SimFault : std::uint8_t { over_current, following_error, node_loss };
+
+// What a coupled drive's power stage asks of its motor at one instant: no
+// torque (not powered), a torque (CST), or that its position loop track a
+// reference (IP, CSP, PP, holding, and the quick-stop ramp), in drive units.
+struct DriveDemand {
+  enum class Kind : std::uint8_t { off, torque, position };
+  Kind kind = Kind::off;
+  double torque_permille = 0.0;  // torque: per mille of the rated torque (0x6076)
+  double position_counts = 0.0;  // position: the loop's reference
+  double velocity_counts = 0.0;  // position: its velocity (counts/s), the loop's feed-forward
+};
 
 struct SimDriveParams {
   NodeId node = 1;
@@ -93,6 +107,16 @@ class SimDrive {
   // Test hook: the SDO server stays silent (client times out).
   void set_sdo_silent(bool on) noexcept { sdo_silent_ = on; }
 
+  // ---- coupling to a simulated robot (simulation thread, PlantBus) --------
+  // Coupled, the drive no longer moves its own motor model: before each
+  // physics step of length dt ending at t_ns the caller takes demand(), and
+  // after it reports the motor's position, velocity and torque through
+  // set_feedback() (0x6064, 0x606C, 0x6077 come from there). No allocation.
+  void set_coupled(bool on) noexcept { coupled_ = on; }
+  [[nodiscard]] bool coupled() const noexcept { return coupled_; }
+  [[nodiscard]] DriveDemand demand(std::int64_t t_ns, double dt) noexcept;
+  void set_feedback(double position_counts, double velocity_counts, double torque_permille) noexcept;
+
  private:
   struct MappedPdo {
     bool valid = false;
@@ -115,6 +139,9 @@ class SimDrive {
   void apply_rpdo(MappedPdo& p);
   void send_tpdos(bool on_sync);
   void integrate(std::int64_t now_ns);
+  void move_own_motor(std::int64_t now_ns, double dt_total, cia402::State s, std::int8_t mode) noexcept;
+  // The position reference in operation enabled (IP / CSP interpolation, PP profile, hold) at t.
+  void track_setpoint(std::int64_t t, double dt, std::int8_t mode) noexcept;
   void run_state_machine(std::int64_t now_ns);
   void update_setpoint_on_sync(std::int64_t now_ns);
   void enter_fault(std::uint16_t code, std::uint8_t reg, std::int64_t now_ns);
@@ -163,6 +190,10 @@ class SimDrive {
   std::int64_t consumer_last_ns_ = 0;
   bool sdo_wrong_toggle_ = false;
   bool sdo_silent_ = false;
+  // Coupled to a simulated robot: feedback instead of the own motor model.
+  bool coupled_ = false;
+  bool ramping_ = false;      // coupled quick stop / fault reaction: the stop ramp is running
+  double torque_fb_ = 0.0;    // per mille, from set_feedback()
 };
 
 // A set of simulated drives on one virtual bus, stepped together either by

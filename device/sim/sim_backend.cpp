@@ -172,29 +172,35 @@ Result<std::unique_ptr<hardware::HardwareSystem>> make_sim_system(const SimParam
   return std::make_unique<hardware::HardwareSystem>("sim", std::move(*parts), cfg);
 }
 
+Result<SimParams> params_for(const hardware::HardwareConfig& cfg) {
+  if (cfg.model != DeviceModel::kSpindle && cfg.model != DeviceModel::kUlrr)
+    return error("sim backend: the device model must be spindle or ulrr");
+  SimParams p;
+  if (cfg.config != nullptr) {
+    auto r = read_sim_params(cfg.model, *cfg.config);
+    if (!r) return tl::unexpected(r.error());
+    p = *r;
+  } else if (!cfg.config_file.empty()) {
+    auto f = hardware::ConfigFile::open(cfg.config_file);
+    if (!f) return tl::unexpected(f.error());
+    auto r = read_sim_params(cfg.model, **f);
+    if (!r) return tl::unexpected(r.error());
+    p = *r;
+  } else {
+    p = default_sim_params(cfg.model);
+  }
+  if (cfg.seed != 0) {
+    p.seed = cfg.seed;
+    if (cfg.config == nullptr || !cfg.config->section("patient").has("seed")) p.patient.seed = cfg.seed;
+  }
+  return p;
+}
+
 Status register_backend(hardware::Registry& reg) {
   return reg.add("sim", [](const hardware::HardwareConfig& cfg) -> Result<hardware::BackendParts> {
-    if (cfg.model != DeviceModel::kSpindle && cfg.model != DeviceModel::kUlrr)
-      return error("sim backend: the device model must be spindle or ulrr");
-    SimParams p;
-    if (cfg.config != nullptr) {
-      auto r = read_sim_params(cfg.model, *cfg.config);
-      if (!r) return tl::unexpected(r.error());
-      p = *r;
-    } else if (!cfg.config_file.empty()) {
-      auto f = hardware::ConfigFile::open(cfg.config_file);
-      if (!f) return tl::unexpected(f.error());
-      auto r = read_sim_params(cfg.model, **f);
-      if (!r) return tl::unexpected(r.error());
-      p = *r;
-    } else {
-      p = default_sim_params(cfg.model);
-    }
-    if (cfg.seed != 0) {
-      p.seed = cfg.seed;
-      if (cfg.config == nullptr || !cfg.config->section("patient").has("seed")) p.patient.seed = cfg.seed;
-    }
-    return make_sim_parts(p);
+    auto p = params_for(cfg);
+    if (!p) return tl::unexpected(p.error());
+    return make_sim_parts(*p);
   });
 }
 

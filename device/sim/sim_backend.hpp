@@ -26,6 +26,12 @@ struct SimWorld {
 
 Status register_backend(hardware::Registry& reg);
 
+// The simulation's parameters for a device, as the "sim" backend reads them:
+// [sim...] and [patient] of cfg.config (or of cfg.config_file) over the
+// model's defaults, and cfg.seed (when non-zero) for the plant and, unless
+// the file sets [patient] seed, the patient. Set-up.
+Result<SimParams> params_for(const hardware::HardwareConfig& cfg);
+
 // Builds the components directly from parameters (tests, tools).
 Result<hardware::BackendParts> make_sim_parts(const SimParams& p, std::shared_ptr<SimWorld>* world_out = nullptr);
 // A complete, unconfigured system (tests, tools).

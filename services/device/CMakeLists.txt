@@ -6,7 +6,7 @@ rehab_library(state_batcher
 rehab_library(device_service
   SOURCES device_service.cpp
   PUBLIC rehab::control rehab::sim rehab::dds
-  PRIVATE rehab::canopen_backend rehab::canopen_sim rehab::state_batcher)
+  PRIVATE rehab::canopen_backend rehab::canopen_plant rehab::state_batcher)
 # Liveness of the DDS side for systemd (WatchdogSec=) and a stalled-publisher exit.
 rehab_library(device_watchdog
   SOURCES watchdog.cpp

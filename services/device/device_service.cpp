@@ -1,7 +1,7 @@
 #include "services/device/device_service.hpp"
 
 #include "device/canopen/canopen_backend.hpp"
-#include "device/canopen/sim_bus.hpp"
+#include "device/canopen/plant_bus.hpp"
 
 #include <time.h>
 
@@ -676,7 +676,8 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   {
     canopen::BackendOptions co;
     co.interface = opt.can_interface;
-    co.simulation = canopen::simulated_drives();  // --can-if virtual
+    co.torque_drives = opt.can_torque;
+    co.simulation = canopen::plant_drives();  // --can-if virtual: the drives move the simulated robot
     if (auto r = canopen::register_backend(reg, co); !r) return tl::unexpected(r.error());
   }
   hardware::HardwareConfig hc;

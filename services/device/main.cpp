@@ -1,4 +1,4 @@
-// rehab-device --device spindle|ulrr --hardware sim --id ID [--rate-hz N]
+// rehab-device --device spindle|ulrr --hardware sim|canopen --id ID [--can-if IF] [--can-torque] [--rate-hz N]
 //   [--state-rate-hz N] [--config FILE] [--dds-profile NAME] [--state-dir DIR]
 //   [--duration-s S] [--rt require|try|none] [--rt-priority P] [--rt-cpu C] [--rt-spin-us N]
 //   [--calibration-max-change-deg D] [--calibration-max-change-mm M]
@@ -35,6 +35,10 @@ static int run_main(int argc, char** argv) {
   std::string can_if;
   app.add_option("--hardware", hardware, "hardware backend: sim or canopen")->check(CLI::IsMember({"sim", "canopen"}));
   app.add_option("--can-if", can_if, "CAN interface for --hardware canopen: virtual (simulated CiA 402 drives) or a SocketCAN name");
+  bool can_torque = false;
+  app.add_flag("--can-torque", can_torque,
+               "--hardware canopen: drive every joint in cyclic synchronous torque (mode 10) instead of the bus "
+               "file's position mode; the controller then sends torques");
   app.add_option("--id", id, "device id (1..31 characters)")->required();
   app.add_option("--rate-hz", rate, "control-loop rate (default 1000, or [control] rate_hz)")->check(CLI::Range(10.0, 10000.0));
   std::size_t state_batch = 10;
@@ -104,7 +108,12 @@ static int run_main(int argc, char** argv) {
     std::fprintf(stderr, "rehab-device: error: --can-if needs --hardware canopen\n");
     return 2;
   }
+  if (can_torque && hardware != "canopen") {
+    std::fprintf(stderr, "rehab-device: error: --can-torque needs --hardware canopen\n");
+    return 2;
+  }
   opt.can_interface = can_if;
+  opt.can_torque = can_torque;
   opt.id = id;
   opt.rate_hz = rate;
   opt.state_rate_hz = state_rate;

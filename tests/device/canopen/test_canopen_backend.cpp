@@ -38,11 +38,13 @@ struct Loop {
   }
 };
 
-std::unique_ptr<hw::HardwareSystem> make(hw::DeviceModel model, const std::string& iface = "virtual") {
+std::unique_ptr<hw::HardwareSystem> make(hw::DeviceModel model, const std::string& iface = "virtual",
+                                         bool torque_drives = false) {
   hw::Registry reg;
   BackendOptions opts;
   opts.interface = iface;
   opts.simulation = simulated_drives();
+  opts.torque_drives = torque_drives;
   EXPECT_TRUE(register_backend(reg, opts));
   hw::HardwareConfig cfg;
   cfg.model = model;
@@ -57,6 +59,18 @@ SimulatedBus& sim_of(hw::HardwareSystem& sys) { return *as_simulated(bus_of(sys)
 
 }  // namespace
 
+// rehab-device --can-torque: every drive in CST, so the system takes torques (effort) only.
+TEST(CanopenBackend, TorqueDrivesTakeEffortCommands) {
+  auto sys = make(hw::DeviceModel::kSpindle, "virtual", true);
+  ASSERT_TRUE(sys);
+  auto c = sys->configure();
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_TRUE(sys->actuators().supported_modes() & hw::mode_bit(hw::CommandMode::kEffort));
+  EXPECT_FALSE(sys->actuators().supported_modes() & hw::mode_bit(hw::CommandMode::kPosition));
+  for (const auto& a : bus_of(*sys)->axes()) EXPECT_EQ(a->config().mode, cia402::Mode::cyclic_sync_torque);
+  EXPECT_EQ(sim_of(*sys).rack().drive(0).od().get<std::int8_t>(cia402::obj::modes_of_operation), 10);
+}
+
 TEST(CanopenBackend, UlrrLifecycleAndTracking) {
   auto sys = make(hw::DeviceModel::kUlrr);
   ASSERT_TRUE(sys);
@@ -67,7 +81,7 @@ TEST(CanopenBackend, UlrrLifecycleAndTracking) {
   EXPECT_EQ(info.joints[0].kind, hw::JointKind::kRevolute);
   EXPECT_EQ(info.joints[2].kind, hw::JointKind::kPrismatic);
   EXPECT_NEAR(info.joints[0].encoder_resolution_si, 2 * M_PI / 300000.0, 1e-15);
-  EXPECT_NEAR(info.joints[2].limits.position_max_si, 0.3, 1e-12);
+  EXPECT_NEAR(info.joints[2].limits.position_max_si, 0.305, 1e-12);
   EXPECT_NE(info.serial.find("node3:"), std::string::npos) << info.serial;
   EXPECT_TRUE(sys->actuators().supported_modes() & hw::mode_bit(hw::CommandMode::kPosition));
   EXPECT_FALSE(sys->actuators().supported_modes() & hw::mode_bit(hw::CommandMode::kEffort));

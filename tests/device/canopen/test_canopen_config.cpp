@@ -54,16 +54,16 @@ TEST(CanopenConfig, UlrrFile) {
   EXPECT_EQ(d1.mode, cia402::Mode::interpolated_position);
   EXPECT_EQ(d1.counts_per_rev, 10000);
   EXPECT_EQ(d1.gear_ratio, 30);
-  EXPECT_NEAR(d1.max_velocity, M_PI / 2, 1e-12);
+  EXPECT_NEAR(d1.max_velocity, 2.0, 1e-3);  // 114.6 deg/s
   EXPECT_EQ(d1.cycle_period.count(), 1000);
   const auto& lift = c->drives[2];
   EXPECT_EQ(lift.kind, AxisKind::linear);
   EXPECT_EQ(lift.gear_ratio, 3);
-  EXPECT_NEAR(lift.lead_m, 0.010, 1e-12);
-  EXPECT_NEAR(lift.position_max, 0.300, 1e-12);
-  EXPECT_NEAR(lift.max_effort, 500, 1e-12);
+  EXPECT_NEAR(lift.lead_m, 0.020, 1e-12);
+  EXPECT_NEAR(lift.position_max, 0.305, 1e-12);
+  EXPECT_NEAR(lift.max_effort, 3000, 1e-12);
   Scaling s(lift);
-  EXPECT_NEAR(s.position(30000), 0.010, 1e-12);
+  EXPECT_NEAR(s.position(30000), 0.020, 1e-12);  // 3 motor revs = one screw rev = 20 mm
   EXPECT_LT(estimated_bus_load(*c), 0.80);
   EXPECT_EQ(c->master_node_id, 127);
   EXPECT_EQ(c->master_heartbeat.count(), 20);
@@ -77,7 +77,7 @@ TEST(CanopenConfig, SpindleFile) {
   ASSERT_EQ(c->drives.size(), 3u);
   for (const auto& d : c->drives) {
     EXPECT_EQ(d.mode, cia402::Mode::cyclic_sync_position);
-    EXPECT_EQ(d.counts_per_rev, 4096);
+    EXPECT_EQ(d.counts_per_rev, 16384);
     EXPECT_LE(d.max_effort, 7.34);
   }
 }

@@ -8,15 +8,19 @@
 
 #include <chrono>
 #include <cmath>
+#include <functional>
+#include <optional>
 #include <thread>
 
 #include "device/canopen/canopen_backend.hpp"
+#include "device/canopen/plant_bus.hpp"
 #include "device/canopen/sim_bus.hpp"
 #include "device/canopen/embedded_configs.hpp"
 #include "device/control/controller.hpp"
 #include "device/control/plan.hpp"
 #include "device/core/clock.hpp"
 #include "device/core/units.hpp"
+#include "tests/device/control/rig.hpp"
 
 using namespace rehab;
 using namespace rehab::control;
@@ -29,30 +33,40 @@ namespace {
 
 constexpr std::int64_t kPeriodNs = 1'000'000;
 
-Result<co::BusConfig> bus_config(DeviceModel m) {
+// The built-in bus file; torque = true: every drive in cyclic synchronous torque (mode 10).
+Result<co::BusConfig> bus_config(DeviceModel m, bool torque = false) {
   auto b = co::parse_bus_config(co::embedded_bus_config(m == DeviceModel::kUlrr ? "ulrr" : "spindle"), "built-in");
   if (b) b->interface = "virtual";
+  if (b && torque) {
+    for (auto& d : b->drives) d.mode = co::cia402::Mode::cyclic_sync_torque;
+  }
   return b;
 }
 
-Result<std::unique_ptr<hw::HardwareSystem>> make_system(DeviceModel m, co::BusConfig bus) {
+// The drives on their own motor models (simulated_drives) or moving the simulated robot (plant_drives).
+Result<std::unique_ptr<hw::HardwareSystem>> make_system(DeviceModel m, co::BusConfig bus,
+                                                        const co::BusSimulationFactory& drives = co::simulated_drives()) {
   hw::HardwareConfig hc;
   hc.model = m;
   hc.period = hw::Duration(kPeriodNs);
-  auto parts = co::make_canopen_parts(std::move(bus), hc.period, nullptr, m, co::simulated_drives());
+  auto parts = co::make_canopen_parts(std::move(bus), hc.period, nullptr, m, drives);
   if (!parts) return tl::unexpected(parts.error());
   return std::make_unique<hw::HardwareSystem>("canopen", std::move(*parts), hc);
 }
 
-// The controller on the CANopen robot, cycled in real time by the test thread.
+// The controller on the CANopen robot, cycled in real time by the test thread:
+// its drives move the simulated robot (plant and patient of `params`).
 struct CanRig {
-  explicit CanRig(DeviceModel m) : model(m) {
-    auto bus = bus_config(m);
+  // torque_drives: the drives in CST and the controller in effort commands (else IP / CSP, positions).
+  explicit CanRig(DeviceModel m, std::optional<sim::SimParams> params = std::nullopt,
+                  std::function<void(ControlConfig&)> tweak = {}, bool torque_drives = false)
+      : model(m) {
+    auto bus = bus_config(m, torque_drives);
     if (!bus) {
       message = bus.error().message;
       return;
     }
-    auto s = make_system(m, *bus);
+    auto s = make_system(m, *bus, co::plant_drives(params ? *params : sim::default_sim_params(m)));
     if (!s) {
       message = s.error().message;
       return;
@@ -63,8 +77,9 @@ struct CanRig {
       return;
     }
     cfg = default_control_config(m, sys->info());
-    cfg.command_mode = hw::CommandMode::kPosition;  // IP / CSP drives
+    cfg.command_mode = torque_drives ? hw::CommandMode::kEffort : hw::CommandMode::kPosition;
     cfg.safety.clinic_link = ClinicLinkPolicy::kOff;
+    if (tweak) tweak(cfg);
     ctl = std::make_unique<DeviceController>(*sys, make_task_model(m), cfg, link);
     auto st = ctl->prepare();
     ok = st.has_value();
@@ -77,18 +92,26 @@ struct CanRig {
   }
   co::CanopenBus& bus() { return *co::bus_of(*sys); }
   co::SimDrive& drive(std::size_t i) { return co::as_simulated(bus().simulation())->rack().drive(i); }
+  sim::SimPlant& plant() { return co::as_plant_bus(bus().simulation())->plant(); }
+  double max_true_speed() {
+    double v = 0.0;
+    for (double w : plant().motor_velocity()) v = std::max(v, std::abs(w));
+    return v;
+  }
 
-  // One control period, paced in real time (a late cycle is re-based, as the RT loop skips).
+  // One control period, paced in real time (a late cycle is re-based, as the RT loop skips),
+  // or on a simulated clock as fast as it goes (realtime = false).
   bool step() {
     t_ns += kPeriodNs;
     const std::int64_t wait = t_ns - mono_ns();
-    if (wait > 0) std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
+    if (!realtime) {
+    } else if (wait > 0) std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
     else if (wait < -5 * kPeriodNs) t_ns = mono_ns();
     CycleInfo ci;
     ci.cycle = cycle++;
     ci.period_ns = kPeriodNs;
     ci.scheduled_ns = t_ns;
-    ci.woke_ns = mono_ns();
+    ci.woke_ns = realtime ? mono_ns() : t_ns;
     const bool more = ctl->cycle(ci);
     drain();
     return more;
@@ -109,10 +132,11 @@ struct CanRig {
     const Plan* p;
     while (link.retired.try_pop(p)) std::erase_if(plans, [p](const auto& u) { return u.get() == p; });
   }
-  const Plan* plan(std::vector<BlockSpec> blocks) {
+  const Plan* plan(std::vector<BlockSpec> blocks, SafetyLimits lim = {}, bool prescription = true) {
     PlanRequest rq;
     rq.blocks = std::move(blocks);
-    rq.prescription = true;
+    rq.limits = lim;
+    rq.prescription = prescription;
     auto p = build_plan(rq, cfg, *planner, ++plan_id);
     if (!p) {
       message = p.error().message;
@@ -166,7 +190,11 @@ struct CanRig {
     if (!p) return false;
     prescribe(p);
     command(CommandKind::kStartSession);
-    step();
+    for (int k = 0; k < 20 && !ctl->in_session(); ++k) step();
+    if (!ctl->in_session()) {
+      message = "START_SESSION: " + std::string(last_ack() && last_ack()->accepted ? "accepted" : "refused") +
+                (faults.empty() ? std::string() : ", fault " + std::string(hw::to_string(faults.front().code)));
+    }
     return ctl->in_session();
   }
 
@@ -183,6 +211,7 @@ struct CanRig {
   std::uint64_t states = 0, cycle = 0, cmd_seq = 0, plan_id = 0;
   std::int64_t t_ns = 0;
   bool ok = false;
+  bool realtime = true;
   std::string message;
 };
 
@@ -370,4 +399,286 @@ TEST(CanopenDevice, LostDriveMidExerciseRefusesRearmWhileSilent) {
   EXPECT_EQ(r.last_ack()->reason, CommandAck::Reason::kCauseStillPresent);
   EXPECT_EQ(r.last_ack()->blocking_fault, FaultCode::kDriveHeartbeatLost);
   EXPECT_EQ(r.ctl->mode(), Mode::kProtectiveStop);
+}
+
+// The drive-related safety faults of tests/device/control/test_safety.cpp,
+// over CANopen: the drives move the simulated robot and its patient. On a
+// simulated clock (as fast as it goes).
+namespace {
+sim::SimParams with_patient(DeviceModel m, sim::PatientBehaviour b) {
+  auto p = sim::default_sim_params(m);
+  p.patient.behaviour = b;
+  return p;
+}
+int until_fault(CanRig& r, FaultCode c, int max_cycles) {
+  for (int k = 0; k < max_cycles; ++k) {
+    r.step();
+    if (r.active_fault(c)) return k;
+  }
+  return -1;
+}
+void simulated_clock(CanRig& r) {
+  r.realtime = false;
+  r.bus().set_keepalive(false);
+}
+void expect_blocked(CanRig& r) {
+  EXPECT_EQ(r.ctl->mode(), Mode::kProtectiveStop);
+  r.command(CommandKind::kResume);  // motion is refused until re-armed
+  r.step();
+  ASSERT_NE(r.last_ack(), nullptr);
+  EXPECT_FALSE(r.last_ack()->accepted);
+}
+void expect_rearm(CanRig& r) {
+  r.command(CommandKind::kRearm);
+  r.step();
+  ASSERT_NE(r.last_ack(), nullptr);
+  EXPECT_TRUE(r.last_ack()->accepted) << "blocked by " << hw::to_string(r.last_ack()->blocking_fault);
+  EXPECT_EQ(r.ctl->mode(), Mode::kHold);
+}
+void set_patient(CanRig& r, sim::PatientBehaviour b, Axes force = {}, double grip_in_s = 0.0) {
+  auto pp = r.plant().patient().params();
+  pp.behaviour = b;
+  pp.constant_force = force;
+  pp.grip_delay_s = r.plant().time_s() + grip_in_s;  // plant time ran during the bus's bring-up
+  r.plant().patient().set_params(pp);
+}
+}  // namespace
+
+TEST(CanopenDevice, JointTorqueLimitOnPositionDrivesWhenThePatientBlocksTheMotion) {
+  auto p = with_patient(DeviceModel::kSpindle, sim::PatientBehaviour::kResist);
+  p.patient.max_effort = 3.0;
+  CanRig r(DeviceModel::kSpindle, p, [](ControlConfig& c) {
+    for (auto& j : c.safety.joints) j.max_effort_si = 1.0;
+  });
+  ASSERT_TRUE(r.ok) << r.message;
+  simulated_clock(r);
+  r.run(0.6);
+  ASSERT_TRUE(r.start_passive()) << r.message;
+  const int k = until_fault(r, FaultCode::kJointTorqueLimit, 8000);
+  ASSERT_GE(k, 0) << "no torque fault";
+  expect_blocked(r);
+  r.run(0.5);
+  expect_rearm(r);
+}
+
+TEST(CanopenDevice, JointVelocityLimitOnTorqueDrives) {
+  CanRig r(DeviceModel::kSpindle, with_patient(DeviceModel::kSpindle, sim::PatientBehaviour::kAbsent), {}, true);
+  ASSERT_TRUE(r.ok) << r.message;
+  simulated_clock(r);
+  r.run(0.3);
+  r.plant().set_external_force({0.0, 0.0, 1.0});  // a hard shove in idle (torque-free)
+  const int k = until_fault(r, FaultCode::kJointVelocityLimit, 2000);
+  ASSERT_GE(k, 0) << "no velocity fault";
+  EXPECT_LT(std::abs(r.active_fault(FaultCode::kJointVelocityLimit)->measured_si),
+            1.2 * r.cfg.safety.joints[0].max_velocity_si);
+  r.plant().set_external_force({});
+  r.run(0.3);
+  EXPECT_LT(r.max_true_speed(), 0.01);
+  expect_blocked(r);
+  expect_rearm(r);
+}
+
+TEST(CanopenDevice, JointPositionLimitOnTorqueDrives) {
+  CanRig r(DeviceModel::kSpindle, with_patient(DeviceModel::kSpindle, sim::PatientBehaviour::kAbsent),
+           [](ControlConfig& c) {
+             for (auto& j : c.safety.joints) j.position_min_si = deg_to_rad(-15.0);
+           },
+           true);
+  ASSERT_TRUE(r.ok) << r.message;
+  simulated_clock(r);
+  set_patient(r, sim::PatientBehaviour::kForce, {0.0, 0.0, 0.3}, 0.4);
+  r.run(0.3);
+  BlockSpec b;
+  b.mode = Mode::kRom;
+  const Plan* pl = r.plan({b}, {}, false);
+  ASSERT_NE(pl, nullptr) << r.message;
+  {
+    ControlRequest rq;  // SET_MODE carries its plan
+    rq.kind = ControlRequest::Kind::kCommand;
+    rq.command = CommandKind::kSetMode;
+    rq.command_sequence = ++r.cmd_seq;
+    rq.plan = pl;
+    (void)r.link.requests.try_push(rq);
+  }
+  const int k = until_fault(r, FaultCode::kJointPositionLimit, 3000);
+  ASSERT_GE(k, 0) << "no position fault";
+  EXPECT_GE(r.active_fault(FaultCode::kJointPositionLimit)->measured_si, deg_to_rad(-16.0));
+  expect_blocked(r);
+  set_patient(r, sim::PatientBehaviour::kAbsent);
+  r.run(2.0);
+  expect_rearm(r);
+}
+
+namespace {
+
+// The demo plan of deploy/demo/<robot>-demo.toml, in SI (what the clinic's
+// plan conversion hands the device): a passive trajectory, a cooperative
+// spring block and an admittance block, with the plan's limits.
+struct DemoPlan {
+  std::vector<BlockSpec> blocks;
+  SafetyLimits limits;
+};
+
+DemoPlan demo_plan(DeviceModel m) {
+  DemoPlan d;
+  BlockSpec passive, spring, adm;
+  passive.mode = Mode::kPassive;
+  spring.mode = Mode::kSpring;
+  adm.mode = Mode::kAdmittance;
+  if (m == DeviceModel::kUlrr) {
+    passive.trajectory = TrajectoryKind::kCircle;
+    passive.path_speed_m_s = 0.100;
+    passive.repetitions = 1;
+    passive.rest_s = 2;
+    spring.trajectory = TrajectoryKind::kCoopCircle;
+    spring.path_size_m = 0.140;
+    spring.spring_stiffness_N_m = 20.0;  // 0.02 N/mm
+    spring.duration_s = 10;
+    spring.rest_s = 2;
+    adm.admittance_mass_kg = 2.0;
+    adm.admittance_damping_Ns_m = 20.0;    // 0.02 N s/mm
+    adm.admittance_stiffness_N_m = 10.0;   // 0.01 N/mm
+    adm.duration_s = 10;
+    d.limits.rom = {AxisRange{-0.150, 0.150}, AxisRange{0.150, 0.450}, AxisRange{0.0, 0.300}};
+    d.limits.max_linear_speed_m_s = 0.200;
+    d.limits.max_force_N = 60.0;
+  } else {
+    passive.adl_task = AdlTask::kJar;
+    passive.repetitions = 2;
+    passive.rest_s = 2;
+    spring.spring_stiffness_Nm_rad = 0.02 * 180.0 / kPi;  // 0.02 Nm/deg
+    spring.duration_s = 10;
+    spring.rest_s = 2;
+    adm.adl_task = AdlTask::kCup;
+    adm.duration_s = 10;
+    d.limits.rom = {AxisRange{deg_to_rad(-60.0), deg_to_rad(60.0)}, AxisRange{deg_to_rad(-60.0), deg_to_rad(60.0)},
+                    AxisRange{deg_to_rad(-90.0), deg_to_rad(90.0)}};
+    d.limits.max_angular_speed_rad_s = deg_to_rad(120.0);
+    d.limits.max_force_N = 40.0;
+    d.limits.max_torque_Nm = 4.0;
+  }
+  d.blocks = {passive, spring, adm};
+  return d;
+}
+
+struct BlockMetrics {
+  Axes md{}, rmsd{};
+  std::uint32_t repetitions = 0;
+};
+
+// Runs the demo plan on a rig (the "sim" backend's testing::Rig or CanRig)
+// until the session ends; the per-block MD / RMSD of the BLOCK_END events.
+template <class R>
+std::vector<BlockMetrics> run_demo(R& r, DeviceModel m, std::string& why) {
+  const DemoPlan d = demo_plan(m);
+  r.run(0.5);
+  const Plan* p = r.plan(d.blocks, d.limits);
+  if (!p) {
+    why = "plan refused: " + r.message;
+    return {};
+  }
+  r.prescribe(p);
+  r.command(CommandKind::kStartSession);
+  std::vector<BlockMetrics> out;
+  std::size_t seen = 0;
+  for (int k = 0; k < 60000 && out.size() < d.blocks.size(); ++k) {
+    r.step();
+    for (; seen < r.sessions.size(); ++seen) {
+      const auto& e = r.sessions[seen];
+      if (e.kind == SessionEventKind::kBlockEnd) {
+        BlockMetrics b;
+        b.md = e.tracking_md_si;
+        b.rmsd = e.tracking_rmsd_si;
+        b.repetitions = e.repetition;
+        out.push_back(b);
+      }
+    }
+    for (const auto& f : r.faults) {
+      if (f.active) {
+        why = "fault " + std::string(hw::to_string(f.code)) + " on axis " + std::to_string(f.axis);
+        return out;
+      }
+    }
+  }
+  if (out.size() < d.blocks.size()) why = "the session did not end";
+  return out;
+}
+
+double to_display(DeviceModel m, std::size_t axis, double v) {
+  return (m == DeviceModel::kSpindle || axis == 3) ? v * 180.0 / kPi : v * 1e3;  // deg or mm
+}
+
+void print_blocks(DeviceModel m, const char* what, const std::vector<BlockMetrics>& sim_b,
+                  const std::vector<BlockMetrics>& can_b) {
+  const char* unit = m == DeviceModel::kSpindle ? "deg" : "mm";
+  static const char* const names[] = {"passive", "spring", "admittance"};
+  for (std::size_t b = 0; b < std::max(sim_b.size(), can_b.size()) && b < 3; ++b) {
+    std::printf("  [ measured ] %s %s, %-10s", m == DeviceModel::kUlrr ? "ULRR" : "SPINDLE", what, names[b]);
+    for (const auto* v : {&sim_b, &can_b}) {
+      std::printf(v == &sim_b ? "  sim MD" : "  canopen MD");
+      if (b >= v->size()) {
+        std::printf(" (not reached)");
+        continue;
+      }
+      for (std::size_t i = 0; i < 3; ++i) std::printf(" %.3f", to_display(m, i, (*v)[b].md[i]));
+      std::printf(" RMSD");
+      for (std::size_t i = 0; i < 3; ++i) std::printf(" %.3f", to_display(m, i, (*v)[b].rmsd[i]));
+    }
+    std::printf(" (%s)\n", unit);
+  }
+}
+
+// The demo plan on the "sim" backend and over CANopen, same plant, patient
+// and seed (deploy/run-demo's 7), the CANopen robot on a simulated clock.
+// The passive block's MD / RMSD must agree within 20 % on every task axis
+// that moves; the interaction blocks are printed (the patient in the loop
+// makes them sensitive to any difference: they vary by more than that
+// from seed to seed on the sim backend alone). Returns whether the whole
+// plan ran on CANopen without a fault.
+bool compare_demo_tracking(DeviceModel m, bool torque_drives, bool within_20_percent = true) {
+  auto params = sim::default_sim_params(m);
+  params.seed = params.patient.seed = 7;
+  rehab::testing::Rig simr(m, params);
+  EXPECT_TRUE(simr.ok) << simr.message;
+  std::string why_sim, why_can;
+  const auto sim_blocks = run_demo(simr, m, why_sim);
+  CanRig canr(m, params, {}, torque_drives);
+  EXPECT_TRUE(canr.ok) << canr.message;
+  if (!canr.ok) return false;
+  canr.realtime = false;
+  canr.bus().set_keepalive(false);  // the simulated clock alone steps the drives and the robot
+  const auto can_blocks = run_demo(canr, m, why_can);
+  print_blocks(m, torque_drives ? "CST drives" : "IP/CSP drives", sim_blocks, can_blocks);
+  EXPECT_EQ(sim_blocks.size(), 3u) << why_sim;
+  EXPECT_GE(can_blocks.size(), 1u) << why_can;
+  if (sim_blocks.empty() || can_blocks.empty()) return false;
+  for (std::size_t i = 0; i < 3 && within_20_percent; ++i) {
+    const double md = sim_blocks[0].md[i], rmsd = sim_blocks[0].rmsd[i];
+    if (md < 1e-6) continue;  // an axis the passive reference does not move
+    EXPECT_NEAR(can_blocks[0].md[i], md, 0.2 * md) << "passive MD, task axis " << i;
+    EXPECT_NEAR(can_blocks[0].rmsd[i], rmsd, 0.2 * rmsd) << "passive RMSD, task axis " << i;
+  }
+  if (can_blocks.size() < 3) std::printf("  [ measured ] over CANopen the plan stopped: %s\n", why_can.c_str());
+  return can_blocks.size() == 3;
+}
+
+}  // namespace
+
+// The shipped bus files: IP (ULRR) and CSP (SPINDLE) drives, position commands.
+TEST(CanopenDevice, SpindleDemoPlanTracksLikeTheSimBackend) {
+  EXPECT_TRUE(compare_demo_tracking(DeviceModel::kSpindle, false));
+}
+TEST(CanopenDevice, UlrrDemoPlanOnPositionDrivesIsMeasured) {
+  // Position commands are a different control law from the sim backend's torques: the passive
+  // circle tracks 3-4x worse (the sim backend with command_mode = "position" 3x), and the rest after
+  // the cooperative block drifts out of the ROM (there too). Measured, not compared.
+  (void)compare_demo_tracking(DeviceModel::kUlrr, false, false);
+}
+// Torque drives (CST): the controller's torques go through; the whole plan runs.
+TEST(CanopenDevice, SpindleDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
+  EXPECT_TRUE(compare_demo_tracking(DeviceModel::kSpindle, true));
+}
+TEST(CanopenDevice, UlrrDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
+  // The rest after the cooperative block can drift to the ROM's edge (on the sim backend too): passive only.
+  (void)compare_demo_tracking(DeviceModel::kUlrr, true);
 }
