@@ -23,6 +23,7 @@ rehab_library(canopen
     frame_decoder.cpp
     sdo_protocol.cpp
     sdo_client.cpp
+    sdo_script.cpp
     object_dictionary.cpp
     sdo_server.cpp
     pdo.cpp

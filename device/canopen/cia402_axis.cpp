@@ -36,6 +36,7 @@ std::string_view to_string(ResetOutcome r) noexcept {
       return "the drive stayed in fault after the fault reset (its cause is still present)";
     case ResetOutcome::fault_reaction_timeout: return "the drive did not finish its fault reaction";
     case ResetOutcome::emcy_not_withdrawn: return "the drive's EMCY is still active (no error-reset EMCY 0x0000)";
+    case ResetOutcome::reconfigure_failed: return "re-configuring the rebooted node failed";
   }
   return "unknown";
 }
@@ -80,17 +81,40 @@ NodeConfig Cia402Axis::node_config() const {
 
 Status Cia402Axis::add_to_master() {
   if (auto ok = validate(cfg_); !ok) return ok;
-  return master_.add_node(node_config());
+  if (auto ok = master_.add_node(node_config()); !ok) return ok;
+  SdoScript s;
+  s.push_back({obj::modes_of_operation, 0, 1, static_cast<std::uint8_t>(static_cast<std::int8_t>(cfg_.mode)), false,
+               "mode of operation"});
+  if (cfg_.mode == Mode::interpolated_position || cfg_.mode == Mode::cyclic_sync_position ||
+      cfg_.mode == Mode::cyclic_sync_torque) {
+    // Period as value * 10^index s: whole milliseconds when possible, else 100 us steps.
+    const auto us = cfg_.cycle_period.count();
+    const bool ms = us % 1000 == 0 && us / 1000 <= 255;
+    const auto value = static_cast<std::uint8_t>(ms ? us / 1000 : std::min<std::int64_t>(us / 100, 255));
+    const auto index = static_cast<std::int8_t>(ms ? -3 : -4);
+    s.push_back({obj::ip_time_period, 1, 1, value, false, "interpolation period"});
+    s.push_back({obj::ip_time_period, 2, 1, static_cast<std::uint8_t>(index), false, "interpolation period"});
+  }
+  s.push_back({obj::quick_stop_option, 0, 2, static_cast<std::uint16_t>(cfg_.quick_stop_option), false,
+               "quick stop option"});
+  s.push_back({obj::rated_torque, 0, 4, static_cast<std::uint32_t>(std::lround(cfg_.rated_torque_Nm * 1000.0)), false,
+               "rated torque"});
+  if (cfg_.following_error_window_counts > 0) {
+    s.push_back({obj::following_error_window, 0, 4, cfg_.following_error_window_counts, false, "following error window"});
+  }
+  const auto pv = static_cast<std::uint32_t>(std::abs(scale_.velocity_counts(cfg_.homing_velocity)));
+  s.push_back({obj::profile_velocity, 0, 4, std::max<std::uint32_t>(pv, 1), false, "profile velocity"});
+  auto node = master_.configuration_script(cfg_.node);
+  if (!node) return tl::unexpected(node.error());
+  s.insert(s.end(), node->begin(), node->end());
+  script_ = std::move(s);
+  return {};
 }
 
 Status Cia402Axis::configure() {
   if (auto ok = validate(cfg_); !ok) return ok;
   SdoClient& sdo = master_.sdo(cfg_.node);
   const std::string who = "drive '" + cfg_.joint + "' (node " + std::to_string(cfg_.node) + "): ";
-  auto check = [&](Status s, const char* what) -> Status {
-    if (!s) return error(s.error().code, who + what + ": " + s.error().message);
-    return {};
-  };
   // Refuse a node that is not a CiA 402 drive before writing anything to it.
   auto type = sdo.read<std::uint32_t>(od::device_type, 0);
   if (!type) return error(type.error().code, who + "device type: " + type.error().message);
@@ -101,47 +125,14 @@ Status Cia402Axis::configure() {
       return std::string(b);
     }() + " is not a CiA 402 drive");
   }
-  if (auto ok = check(sdo.write<std::int8_t>(obj::modes_of_operation, 0, static_cast<std::int8_t>(cfg_.mode)),
-                      "mode of operation 0x6060");
-      !ok) {
-    return ok;
-  }
-  if (cfg_.mode == Mode::interpolated_position || cfg_.mode == Mode::cyclic_sync_position ||
-      cfg_.mode == Mode::cyclic_sync_torque) {
-    // Period as value * 10^index s: whole milliseconds when possible, else 100 us steps.
-    const auto us = cfg_.cycle_period.count();
-    const bool ms = us % 1000 == 0 && us / 1000 <= 255;
-    const auto value = static_cast<std::uint8_t>(ms ? us / 1000 : std::min<std::int64_t>(us / 100, 255));
-    const auto index = static_cast<std::int8_t>(ms ? -3 : -4);
-    if (auto ok = check(sdo.write<std::uint8_t>(obj::ip_time_period, 1, value), "interpolation period 0x60C2:01"); !ok) {
-      return ok;
-    }
-    if (auto ok = check(sdo.write<std::int8_t>(obj::ip_time_period, 2, index), "interpolation period 0x60C2:02"); !ok) {
-      return ok;
-    }
-  }
-  if (auto ok = check(sdo.write<std::int16_t>(obj::quick_stop_option, 0, cfg_.quick_stop_option), "quick stop option 0x605A");
-      !ok) {
-    return ok;
-  }
-  const auto rated_mNm = static_cast<std::uint32_t>(std::lround(cfg_.rated_torque_Nm * 1000.0));
-  if (auto ok = check(sdo.write<std::uint32_t>(obj::rated_torque, 0, rated_mNm), "rated torque 0x6076"); !ok) return ok;
-  if (cfg_.following_error_window_counts > 0) {
-    if (auto ok = check(sdo.write<std::uint32_t>(obj::following_error_window, 0, cfg_.following_error_window_counts),
-                        "following error window 0x6065");
-        !ok) {
-      return ok;
-    }
-  }
-  const auto pv = static_cast<std::uint32_t>(std::abs(scale_.velocity_counts(cfg_.homing_velocity)));
-  if (auto ok = check(sdo.write<std::uint32_t>(obj::profile_velocity, 0, std::max<std::uint32_t>(pv, 1)),
-                      "profile velocity 0x6081");
-      !ok) {
-    return ok;
-  }
-  if (auto ok = master_.configure(cfg_.node); !ok) return ok;
+  if (script_.empty()) return error(who + "not added to the master (add_to_master)");
+  runner_.cancel();  // a blocking configuration replaces one running on the cycle path
+  reconf_ = Reconf::idle;
+  resetting_ = false;
+  if (auto ok = run_script(sdo, script_); !ok) return error(ok.error().code, who + ok.error().message);
   const NodeStatus* st = master_.status(cfg_.node);
   configured_boot_count_ = st ? st->boot_count : 0;
+  seen_boot_count_ = configured_boot_count_;
   fault_ = {};
   feedback_ = false;
   last_tpdo1_count_ = master_.tpdo_count(cfg_.node, 1);
@@ -190,10 +181,17 @@ void Cia402Axis::read(std::int64_t now_ns) noexcept {
     velocity_ = scale_.velocity(static_cast<std::int32_t>(can::get_u32(&t2[0])));
     mode_display_ = static_cast<std::int8_t>(t2[4]);
   }
+  if (st->boot_count != seen_boot_count_) {
+    // A boot-up: the drive restarted in "not ready to switch on"; what it
+    // reported before (also a TPDO that arrived just before the boot-up) is void.
+    seen_boot_count_ = st->boot_count;
+    state_ = State::not_ready_to_switch_on;
+    statusword_ = 0;
+  }
 
   // A fault reset completes when the drive has left fault and withdrawn its EMCY.
   const bool drive_faulted = state_ == State::fault || state_ == State::fault_reaction_active;
-  if (resetting_) {
+  if (resetting_ && reconf_ == Reconf::idle) {
     if (!drive_faulted && !st->emcy_active) {
       fault_ = {};
       resetting_ = false;
@@ -247,13 +245,29 @@ int Cia402Axis::fault_reaction_cycles() const noexcept {
 
 void Cia402Axis::fault_reset() noexcept {
   const NodeStatus* st = master_.status(cfg_.node);
+  if (st && st->boot_count != configured_boot_count_ && master_.channel().bus_state() != can::BusState::bus_off) {
+    // The node is back (its boot-up) but lost its configuration: configure it
+    // again on the cycle path. Its heartbeat may have lapsed meanwhile (a
+    // booted node produces none until 0x1017 is written): the SDO transfers
+    // tell whether it answers.
+    if (reconf_ != Reconf::idle) return;  // already at it
+    if (script_.empty()) {
+      last_reset_ = ResetOutcome::refused_node_rebooted;
+      return;
+    }
+    runner_.start(script_);
+    reconf_ = Reconf::sdo;
+    reconf_boot_count_ = st->boot_count;
+    reconf_cycles_ = 0;
+    reset_phase_ = ResetPhase::idle;
+    resetting_ = true;
+    want_quick_stop_ = false;
+    last_reset_ = ResetOutcome::in_progress;
+    return;
+  }
   // A fault whose cause persists stays latched (e.g. the node is still silent).
   if (st && st->heartbeat_lost) {
     last_reset_ = ResetOutcome::refused_node_silent;
-    return;
-  }
-  if (st && st->boot_count != configured_boot_count_) {
-    last_reset_ = ResetOutcome::refused_node_rebooted;
     return;
   }
   if (master_.channel().bus_state() == can::BusState::bus_off) {
@@ -318,7 +332,44 @@ void Cia402Axis::set_mode(Mode m) noexcept {
   target_ = position_;
 }
 
-void Cia402Axis::write(std::int64_t /*now_ns*/) noexcept {
+void Cia402Axis::step_reconfigure(std::int64_t now_ns) noexcept {
+  const NodeStatus* st = master_.status(cfg_.node);
+  auto fail = [this] {
+    reconf_ = Reconf::idle;
+    runner_.cancel();
+    resetting_ = false;
+    last_reset_ = ResetOutcome::reconfigure_failed;  // the node_rebooted latch stays
+  };
+  if (st == nullptr || master_.channel().bus_state() == can::BusState::bus_off) return fail();
+  switch (reconf_) {
+    case Reconf::idle: return;
+    case Reconf::sdo:
+      if (runner_.step(master_.sdo(cfg_.node), now_ns)) return;
+      if (runner_.result()) return fail();
+      if (master_.send_nmt(NmtCommand::start, cfg_.node)) return fail();
+      reconf_tpdo1_ = master_.tpdo_count(cfg_.node, 1);
+      reconf_cycles_ = 0;
+      reconf_ = Reconf::wait_feedback;
+      return;
+    case Reconf::wait_feedback:
+      if (master_.tpdo_count(cfg_.node, 1) == reconf_tpdo1_) {
+        if (++reconf_cycles_ > kReconfFeedbackCycles) fail();
+        return;
+      }
+      // Configured and sending process data again: the latch clears (a
+      // further boot-up since the start latches it again in read()).
+      configured_boot_count_ = reconf_boot_count_;
+      fault_ = {};
+      reconf_ = Reconf::idle;
+      resetting_ = false;
+      last_reset_ = ResetOutcome::cleared;
+      last_tpdo1_sync_ = master_.counters().syncs_sent;
+      return;
+  }
+}
+
+void Cia402Axis::write(std::int64_t now_ns) noexcept {
+  if (reconf_ != Reconf::idle) step_reconfigure(now_ns);
   auto r1 = master_.rpdo(cfg_.node, 1);
   auto r2 = master_.rpdo(cfg_.node, 2);
   if (r1.size() < 4 || r2.empty()) return;

@@ -15,6 +15,10 @@
 // quick_stop() requests quick stop; any fault (drive fault state, EMCY,
 // heartbeat loss, missing TPDOs, node reboot, bus-off) is latched, the axis
 // stops requesting power, and only fault_reset() + enable() re-arm it.
+// A rebooted node (boot-up after configure()) has lost its configuration:
+// fault_reset() then re-configures it on the cycle path (the SDO writes of
+// configure(), one per cycle, then NMT start and its first TPDO1) before
+// the latch clears.
 // Targets are clamped to the position limits and slew-limited to
 // max_velocity; entering operation enabled starts from the actual position.
 //
@@ -26,6 +30,7 @@
 #include "device/canopen/drive_config.hpp"
 #include "device/canopen/emcy.hpp"
 #include "device/canopen/master.hpp"
+#include "device/canopen/sdo_script.hpp"
 
 namespace rehab::canopen {
 
@@ -59,6 +64,7 @@ enum class ResetOutcome : std::uint8_t {
   drive_stayed_in_fault,  // the drive saw the rising edge and stayed in fault: its cause persists
   fault_reaction_timeout, // the drive never finished its fault reaction (transition 14)
   emcy_not_withdrawn,     // no fault state (left), but no error-reset EMCY 0x0000 either
+  reconfigure_failed,     // re-configuring the rebooted node failed (reconfigure_error())
 };
 [[nodiscard]] std::string_view to_string(ResetOutcome r) noexcept;
 
@@ -72,6 +78,8 @@ class Cia402Axis {
   [[nodiscard]] Status add_to_master();          // master.add_node(node_config())
   // SDO writes (mode, 0x60C2, 0x605A, 0x6076, 0x6065, 0x6081/0x6083), then Master::configure.
   [[nodiscard]] Status configure();
+  // Those writes, in order (built by add_to_master(); empty before).
+  [[nodiscard]] const SdoScript& configuration_script() const noexcept { return script_; }
 
   // ---- cycle path ------------------------------------------------------------
   void read(std::int64_t now_ns) noexcept;
@@ -87,7 +95,14 @@ class Cia402Axis {
   // statusword that shows the fault (the EMCY is sent at once, the
   // statusword with the next SYNC): bit 7 stays low until the drive reports
   // fault, so the drive sees a rising edge in fault.
+  // A rebooted node that is heard again is re-configured instead (bounded:
+  // each SDO write by the client's timeout, the first TPDO1 by 100 cycles).
   void fault_reset() noexcept;
+  // Why the last re-configuration failed: the SDO abort (or timeout) and the write.
+  [[nodiscard]] std::error_code reconfigure_error() const noexcept { return runner_.result(); }
+  [[nodiscard]] const SdoWrite* reconfigure_failed_write() const noexcept {
+    return runner_.result() && runner_.failed_at() < script_.size() ? &script_[runner_.failed_at()] : nullptr;
+  }
   // The node rebooted since configure(): it lost its mapping and must be configured again.
   [[nodiscard]] bool needs_configuration() const noexcept;
   // Position target [rad | m] for IP / CSP (clamped, slew-limited).
@@ -124,8 +139,19 @@ class Cia402Axis {
   void latch(AxisFaultKind k, std::int64_t now_ns) noexcept;
   [[nodiscard]] bool position_mode() const noexcept;
 
+  void step_reconfigure(std::int64_t now_ns) noexcept;
+
   Master& master_;
   DriveConfig cfg_;
+  SdoScript script_;  // configure()'s writes (set-up)
+  // Re-configuration of a rebooted node on the cycle path.
+  enum class Reconf : std::uint8_t { idle, sdo, wait_feedback };
+  Reconf reconf_ = Reconf::idle;
+  SdoScriptRunner runner_;
+  std::uint32_t reconf_boot_count_ = 0;
+  std::uint64_t reconf_tpdo1_ = 0;
+  int reconf_cycles_ = 0;
+  static constexpr int kReconfFeedbackCycles = 100;
   Scaling scale_;
   // RPDO2 carries 0x607A after the mode (IP and CST configurations).
   bool rpdo2_has_target_ = false;
@@ -141,6 +167,7 @@ class Cia402Axis {
   std::uint64_t last_tpdo1_sync_ = 0;  // master SYNC count when TPDO1 last arrived
   static constexpr std::uint64_t kMaxSyncsWithoutTpdo = 10;
   std::uint32_t configured_boot_count_ = 0;
+  std::uint32_t seen_boot_count_ = 0;
 
   // Requests.
   bool want_enable_ = false;

@@ -152,16 +152,14 @@ Status Master::wait_for_boot(NodeId node, std::chrono::milliseconds timeout) {
   return {};
 }
 
-Status Master::configure(NodeId node) {
-  Node* n = find(node);
+Result<SdoScript> Master::configuration_script(NodeId node) const {
+  const Node* n = find(node);
   if (!n) return error("node " + std::to_string(node) + ": not added");
-  SdoClient& sdo = *n->sdo;
   const std::string who = "node " + std::to_string(node) + ": ";
+  SdoScript script;
   if (n->cfg.heartbeat_producer.count() > 0) {
     const auto ms = static_cast<std::uint16_t>(std::min<std::int64_t>(n->cfg.heartbeat_producer.count(), 0xFFFF));
-    if (auto ok = sdo.write<std::uint16_t>(od::producer_heartbeat, 0, ms); !ok) {
-      return error(ok.error().code, who + "heartbeat producer: " + ok.error().message);
-    }
+    script.push_back({od::producer_heartbeat, 0, 2, ms, false, "heartbeat producer"});
   }
   if (n->cfg.master_heartbeat_timeout.count() > 0) {
     if (cfg_.heartbeat_period.count() <= 0 || n->cfg.master_heartbeat_timeout <= cfg_.heartbeat_period) {
@@ -169,9 +167,7 @@ Status Master::configure(NodeId node) {
     }
     const auto ms = static_cast<std::uint32_t>(std::min<std::int64_t>(n->cfg.master_heartbeat_timeout.count(), 0xFFFF));
     const std::uint32_t entry = (static_cast<std::uint32_t>(cfg_.node_id) << 16) | ms;
-    if (auto ok = sdo.write<std::uint32_t>(od::consumer_heartbeat, 1, entry); !ok) {
-      return error(ok.error().code, who + "heartbeat consumer 0x1016:01: " + ok.error().message);
-    }
+    script.push_back({od::consumer_heartbeat, 1, 4, entry, false, "heartbeat consumer"});
   }
   for (std::uint8_t i = 0; i < 4; ++i) {
     for (const auto dir : {PdoDirection::rpdo, PdoDirection::tpdo}) {
@@ -182,13 +178,22 @@ Status Master::configure(NodeId node) {
         cfg.number = static_cast<std::uint8_t>(i + 1);
         cfg.enabled = false;
       }
-      auto ok = configure_pdo(sdo, dir, cfg, node);
-      // A node with fewer than four PDOs answers "object does not exist" for unused ones.
-      if (!ok && !(cfg.enabled == false && ok.error().code == SdoAbort::no_object)) {
-        return error(ok.error().code, who + (dir == PdoDirection::rpdo ? "RPDO " : "TPDO ") +
-                                          std::to_string(i + 1) + ": " + ok.error().message);
+      if (auto ok = append_pdo_config(script, dir, cfg, node); !ok) {
+        return error(who + (dir == PdoDirection::rpdo ? "RPDO " : "TPDO ") + std::to_string(i + 1) + ": " +
+                     ok.error().message);
       }
     }
+  }
+  return script;
+}
+
+Status Master::configure(NodeId node) {
+  Node* n = find(node);
+  if (!n) return error("node " + std::to_string(node) + ": not added");
+  auto script = configuration_script(node);
+  if (!script) return tl::unexpected(script.error());
+  if (auto ok = run_script(*n->sdo, *script); !ok) {
+    return error(ok.error().code, "node " + std::to_string(node) + ": " + ok.error().message);
   }
   return {};
 }
@@ -296,6 +301,7 @@ void Master::handle_frame(const can::CanFrame& f, std::int64_t now_ns) noexcept 
         st.state = NmtState::pre_operational;  // a node enters pre-operational after boot-up
         st.started = false;
         st.emcy_active = false;
+        for (Pdo& p : n->rpdo) p.sent_once = false;  // the node lost them: event-driven RPDOs go out again
         e.type = MasterEventType::boot_up;
         e.state = NmtState::boot_up;
         push(e);

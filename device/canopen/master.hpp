@@ -31,6 +31,7 @@
 #include "device/canopen/pdo.hpp"
 #include "device/canopen/protocol.hpp"
 #include "device/canopen/sdo_client.hpp"
+#include "device/canopen/sdo_script.hpp"
 #include "device/core/result.hpp"
 
 namespace rehab::canopen {
@@ -138,7 +139,11 @@ class Master {
   [[nodiscard]] SdoClient& sdo(NodeId node);
   // Blocks until the node has sent boot-up or a heartbeat, or fails after `timeout`.
   [[nodiscard]] Status wait_for_boot(NodeId node, std::chrono::milliseconds timeout);
-  // Writes heartbeat producer time and every PDO of the node; disables the node's other PDOs.
+  // The SDO writes configure() makes: heartbeat producer time, the node's
+  // consumer of the master's heartbeat, every PDO of the node and the
+  // invalidation of its other PDOs (optional writes: a node may have fewer).
+  [[nodiscard]] Result<SdoScript> configuration_script(NodeId node) const;
+  // Writes them (blocking).
   [[nodiscard]] Status configure(NodeId node);
   // Called while blocking helpers wait (lets a single-threaded simulation run).
   void set_idle_hook(std::function<void()> hook);

@@ -25,22 +25,31 @@ std::uint32_t pdo_cob_id(PdoDirection dir, const PdoConfig& pdo, NodeId node) no
   return dir == PdoDirection::rpdo ? cob::rpdo(pdo.number, node) : cob::tpdo(pdo.number, node);
 }
 
-Status configure_pdo(SdoClient& sdo, PdoDirection dir, const PdoConfig& pdo, NodeId node) {
+Status append_pdo_config(SdoScript& script, PdoDirection dir, const PdoConfig& pdo, NodeId node) {
   if (auto ok = validate(pdo); !ok) return ok;
+  const bool r = dir == PdoDirection::rpdo;
   const auto n = static_cast<std::uint16_t>(pdo.number - 1);
-  const std::uint16_t comm = static_cast<std::uint16_t>((dir == PdoDirection::rpdo ? od::rpdo_comm : od::tpdo_comm) + n);
-  const std::uint16_t map = static_cast<std::uint16_t>((dir == PdoDirection::rpdo ? od::rpdo_map : od::tpdo_map) + n);
+  const std::uint16_t comm = static_cast<std::uint16_t>((r ? od::rpdo_comm : od::tpdo_comm) + n);
+  const std::uint16_t map = static_cast<std::uint16_t>((r ? od::rpdo_map : od::tpdo_map) + n);
   const std::uint32_t cob = pdo_cob_id(dir, pdo, node);
-
-  if (auto ok = sdo.write<std::uint32_t>(comm, 1, cob | cob::pdo_invalid); !ok) return ok;
+  const char* comm_what = r ? "RPDO communication" : "TPDO communication";
+  const char* map_what = r ? "RPDO mapping" : "TPDO mapping";
+  script.push_back({comm, 1, 4, cob | cob::pdo_invalid, !pdo.enabled, comm_what});
   if (!pdo.enabled) return {};
-  if (auto ok = sdo.write<std::uint8_t>(comm, 2, pdo.transmission_type); !ok) return ok;
-  if (auto ok = sdo.write<std::uint8_t>(map, 0, 0); !ok) return ok;
+  script.push_back({comm, 2, 1, pdo.transmission_type, false, comm_what});
+  script.push_back({map, 0, 1, 0, false, map_what});
   for (std::uint8_t i = 0; i < pdo.count; ++i) {
-    if (auto ok = sdo.write<std::uint32_t>(map, static_cast<std::uint8_t>(i + 1), pdo.entries[i].encoded()); !ok) return ok;
+    script.push_back({map, static_cast<std::uint8_t>(i + 1), 4, pdo.entries[i].encoded(), false, map_what});
   }
-  if (auto ok = sdo.write<std::uint8_t>(map, 0, pdo.count); !ok) return ok;
-  return sdo.write<std::uint32_t>(comm, 1, cob);
+  script.push_back({map, 0, 1, pdo.count, false, map_what});
+  script.push_back({comm, 1, 4, cob, false, comm_what});
+  return {};
+}
+
+Status configure_pdo(SdoClient& sdo, PdoDirection dir, const PdoConfig& pdo, NodeId node) {
+  SdoScript s;
+  if (auto ok = append_pdo_config(s, dir, pdo, node); !ok) return ok;
+  return run_script(sdo, s);
 }
 
 }  // namespace rehab::canopen

@@ -10,6 +10,7 @@
 #include <optional>
 
 #include "device/canopen/protocol.hpp"
+#include "device/canopen/sdo_script.hpp"
 #include "device/core/result.hpp"
 
 namespace rehab::canopen {
@@ -65,9 +66,12 @@ enum class PdoDirection : std::uint8_t { rpdo, tpdo };
 // COB-ID the PDO uses on `node` (the configured one, or the predefined default).
 [[nodiscard]] std::uint32_t pdo_cob_id(PdoDirection dir, const PdoConfig& pdo, NodeId node) noexcept;
 
-// Writes the PDO to the node (CiA 301 procedure): invalidate the COB-ID,
-// set the transmission type, clear the mapping count, write the entries,
-// set the count, validate the COB-ID. A disabled config just invalidates.
+// The SDO writes that configure the PDO on the node (CiA 301 procedure):
+// invalidate the COB-ID, set the transmission type, clear the mapping
+// count, write the entries, set the count, validate the COB-ID. A disabled
+// config just invalidates (optional: a node may not have that PDO).
+[[nodiscard]] Status append_pdo_config(SdoScript& script, PdoDirection dir, const PdoConfig& pdo, NodeId node);
+// Writes them (blocking, set-up).
 [[nodiscard]] Status configure_pdo(SdoClient& sdo, PdoDirection dir, const PdoConfig& pdo, NodeId node);
 
 }  // namespace rehab::canopen

@@ -401,6 +401,69 @@ TEST(CanopenDevice, LostDriveMidExerciseRefusesRearmWhileSilent) {
   EXPECT_EQ(r.ctl->mode(), Mode::kProtectiveStop);
 }
 
+// A node reboots mid-exercise (power glitch): it comes back pre-operational
+// with its factory configuration. The boot-up latches a drive fault (detail
+// 0xB007); REARM re-configures the node on the cycle path (its SDO
+// configuration, PDO mapping, NMT start) before it is enabled again.
+TEST(CanopenDevice, NodeRebootMidExerciseIsAFaultAndRearmReconfiguresIt) {
+  CanRig r(DeviceModel::kUlrr);
+  ASSERT_TRUE(r.ok) << r.message;
+  r.run(0.1);
+  ASSERT_TRUE(r.start_passive()) << r.message;
+  r.run(1.0);
+  ASSERT_TRUE(r.faults.empty());
+  r.drive(1).restore();  // node 2 reboots
+  int cycles = -1;
+  for (int k = 0; k < 50 && cycles < 0; ++k) {
+    r.step();
+    if (r.ctl->mode() == Mode::kProtectiveStop) cycles = k + 1;
+  }
+  ASSERT_GE(cycles, 0) << "no protective stop";
+  EXPECT_LE(cycles, 3);
+  const FaultRecord* f = r.first_drive_fault();
+  ASSERT_NE(f, nullptr);
+  EXPECT_EQ(f->code, FaultCode::kDriveFault);
+  EXPECT_EQ(f->detail, 0xB007u);  // node rebooted
+  EXPECT_EQ(f->axis, 1u);
+  EXPECT_EQ(f->measured_si, 2.0);
+  EXPECT_EQ(r.bus().axes()[1]->fault().kind, co::AxisFaultKind::node_rebooted);
+  r.run(0.3);  // the rebooted node produces no heartbeat (0x1017 = 0) and has its default mapping
+  EXPECT_EQ(r.drive(1).nmt_state(), co::NmtState::pre_operational);
+  EXPECT_EQ(r.drive(1).od().get<std::uint16_t>(co::od::producer_heartbeat), 0u);
+  EXPECT_EQ(r.drive(1).od().get<std::uint8_t>(co::od::rpdo_map, 0), 1u);
+
+  const std::size_t faults_before = r.faults.size();
+  r.command(CommandKind::kRearm);
+  r.step();
+  ASSERT_NE(r.last_ack(), nullptr);
+  EXPECT_TRUE(r.last_ack()->accepted) << "blocked by " << hw::to_string(r.last_ack()->blocking_fault);
+  int enabled_after = -1;
+  for (int k = 0; k < 500 && enabled_after < 0; ++k) {
+    r.step();
+    if (r.bus().axes()[1]->operation_enabled()) enabled_after = k + 1;
+  }
+  ASSERT_GE(enabled_after, 0) << "node 2 not enabled again; reset: " << co::to_string(r.bus().axes()[1]->last_reset());
+  std::printf("  [ measured ] rebooted node re-configured (%zu SDO writes) and enabled %d cycles after REARM\n",
+              r.bus().axes()[1]->configuration_script().size(), enabled_after);
+  // Configured as at bring-up: heartbeat, mode, the IP mapping, operational.
+  EXPECT_EQ(r.drive(1).nmt_state(), co::NmtState::operational);
+  EXPECT_EQ(r.drive(1).od().get<std::uint16_t>(co::od::producer_heartbeat), 20u);
+  EXPECT_EQ(r.drive(1).od().get<std::int8_t>(co::cia402::obj::modes_of_operation), 7);
+  EXPECT_EQ(r.drive(1).od().get<std::uint32_t>(co::od::rpdo_map, 2), 0x60C10120u);
+  EXPECT_EQ(r.drive(1).od().get<std::uint32_t>(co::od::tpdo_map + 1, 1), 0x606C0020u);
+  EXPECT_EQ(r.drive(1).state(), co::cia402::State::operation_enabled);
+  EXPECT_FALSE(r.bus().axes()[1]->fault());
+  r.run(0.2);
+  EXPECT_EQ(r.ctl->safety_status(), SafetyStatus::kOk);
+  bool new_active = false;
+  for (std::size_t i = faults_before; i < r.faults.size(); ++i) new_active |= r.faults[i].active;
+  EXPECT_FALSE(new_active);
+  r.command(CommandKind::kResume);
+  r.run(0.5);
+  EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  EXPECT_EQ(r.ctl->safety_status(), SafetyStatus::kOk);
+}
+
 // The drive-related safety faults of tests/device/control/test_safety.cpp,
 // over CANopen: the drives move the simulated robot and its patient. On a
 // simulated clock (as fast as it goes).

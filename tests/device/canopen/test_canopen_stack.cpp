@@ -282,6 +282,45 @@ TEST(Stack, NodeRebootIsDetectedAndRecovered) {
   EXPECT_TRUE(s.axes[1]->operation_enabled()) << "the other drive kept running";
 }
 
+// fault_reset() on a rebooted node re-configures it on the cycle path (no blocking SDO).
+TEST(Stack, RebootedNodeIsReconfiguredByFaultReset) {
+  Stack s(2);
+  s.boot();
+  s.enable_all();
+  s.rack.drive(0).restore();  // reboot while operational
+  s.run(100);                 // it produces no heartbeat now: the master also sees it lapse
+  EXPECT_EQ(s.axes[0]->fault().kind, AxisFaultKind::node_rebooted);
+  EXPECT_FALSE(s.axes[0]->operation_enabled()) << "the statusword from before the boot-up is void";
+  s.axes[0]->fault_reset();
+  EXPECT_TRUE(s.axes[0]->resetting());
+  s.axes[0]->enable();
+  const int n = s.run_until([&] { return s.axes[0]->operation_enabled(); }, 200);
+  EXPECT_LT(n, 200);
+  EXPECT_FALSE(s.axes[0]->fault());
+  EXPECT_EQ(s.axes[0]->last_reset(), ResetOutcome::cleared);
+  EXPECT_EQ(s.rack.drive(0).nmt_state(), NmtState::operational);
+  EXPECT_EQ(s.rack.drive(0).od().get<std::uint16_t>(od::producer_heartbeat), 20u);
+  EXPECT_TRUE(s.axes[1]->operation_enabled()) << "the other drive kept running";
+}
+
+// A rebooted node that does not answer: the re-configuration ends, the fault stays, the reason names the write.
+TEST(Stack, RebootedNodeThatDoesNotAnswerStaysFaulted) {
+  Stack s(2);
+  s.boot();
+  s.enable_all();
+  s.rack.drive(0).restore();
+  s.run(5);
+  s.rack.drive(0).set_sdo_silent(true);
+  s.axes[0]->fault_reset();
+  s.run_until([&] { return !s.axes[0]->resetting(); }, 400);
+  EXPECT_FALSE(s.axes[0]->resetting());
+  EXPECT_EQ(s.axes[0]->fault().kind, AxisFaultKind::node_rebooted);
+  EXPECT_EQ(s.axes[0]->last_reset(), ResetOutcome::reconfigure_failed);
+  EXPECT_EQ(s.axes[0]->reconfigure_error(), SdoAbort::timeout);
+  ASSERT_NE(s.axes[0]->reconfigure_failed_write(), nullptr);
+  EXPECT_EQ(s.axes[0]->reconfigure_failed_write()->index, 0x6060);  // the first write
+}
+
 TEST(Stack, OverCurrentEmcyIsATypedFault) {
   Stack s;
   s.boot();

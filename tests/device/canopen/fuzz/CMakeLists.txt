@@ -20,6 +20,7 @@ add_library(canopen_fuzz_stack OBJECT
   ${_canopen}/sdo_abort.cpp
   ${_canopen}/sdo_protocol.cpp
   ${_canopen}/sdo_client.cpp
+  ${_canopen}/sdo_script.cpp
   ${_canopen}/sdo_server.cpp
   ${_canopen}/object_dictionary.cpp
   ${_canopen}/pdo.cpp
