@@ -373,11 +373,23 @@ DriveDemand SimDrive::demand(std::int64_t t_ns, double dt) noexcept {
   const State s = state_.load();
   const std::int8_t mode = od_.get<std::int8_t>(obj::modes_of_operation);
   if (s != State::quick_stop_active && s != State::fault_reaction_active) ramping_ = false;
-  if (s == State::operation_enabled && mode == 10) {
+  // Cyclic torque set-points that stopped (no SYNC for 4 interpolation
+  // periods: the master stalled or stopped cycling) are stale: hold position.
+  const bool stale = mode == 10 && last_sync_ns_ > 0 &&
+                     static_cast<double>(t_ns - last_sync_ns_) * 1e-9 > 4.0 * ip_period_s();
+  if (s == State::operation_enabled && mode == 10 && !stale) {
     d.kind = DriveDemand::Kind::torque;
     d.torque_permille = od_.get<std::int16_t>(obj::target_torque);
     ref_ = x_;
-    vref_ = vel_;
+    vref_ = 0;
+    holding_ = false;
+  } else if (s == State::operation_enabled && mode == 10) {
+    if (!holding_) {
+      holding_ = true;
+      ref_ = x_;
+    }
+    vref_ = 0;
+    d.kind = DriveDemand::Kind::position;
   } else if (s == State::operation_enabled) {
     track_setpoint(t_ns, dt, mode);
     d.kind = DriveDemand::Kind::position;

@@ -112,6 +112,8 @@ class SimDrive {
   // physics step of length dt ending at t_ns the caller takes demand(), and
   // after it reports the motor's position, velocity and torque through
   // set_feedback() (0x6064, 0x606C, 0x6077 come from there). No allocation.
+  // In CST, torque set-points without a SYNC for 4 interpolation periods are
+  // stale (the master stalled): the drive holds position until SYNCs resume.
   void set_coupled(bool on) noexcept { coupled_ = on; }
   [[nodiscard]] bool coupled() const noexcept { return coupled_; }
   [[nodiscard]] DriveDemand demand(std::int64_t t_ns, double dt) noexcept;
@@ -193,6 +195,7 @@ class SimDrive {
   // Coupled to a simulated robot: feedback instead of the own motor model.
   bool coupled_ = false;
   bool ramping_ = false;      // coupled quick stop / fault reaction: the stop ramp is running
+  bool holding_ = false;      // coupled CST without SYNC: holding position
   double torque_fb_ = 0.0;    // per mille, from set_feedback()
 };
 

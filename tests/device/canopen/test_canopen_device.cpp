@@ -464,6 +464,25 @@ TEST(CanopenDevice, NodeRebootMidExerciseIsAFaultAndRearmReconfiguresIt) {
   EXPECT_EQ(r.ctl->safety_status(), SafetyStatus::kOk);
 }
 
+// Torque drives hold position when the loop stops sending set-points (a
+// stall, or the service's start-up before its loop runs): the ULRR lift does
+// not fall with its last torque (zero, or the last gravity compensation).
+TEST(CanopenDevice, TorqueDrivesHoldWhenTheLoopStops) {
+  CanRig r(DeviceModel::kUlrr, std::nullopt, {}, true);
+  ASSERT_TRUE(r.ok) << r.message;
+  // Enabled by prepare() with no torque yet; the loop starts 0.5 s later (the service creates its DDS entities).
+  const double z0 = r.plant().output_position()[2];
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the keep-alive thread steps the bus, no SYNC
+  r.t_ns = mono_ns();
+  r.step();
+  const double z1 = r.plant().output_position()[2];
+  std::printf("  [ measured ] lift moved %.3f mm in the 0.5 s before the loop ran\n", (z1 - z0) * 1e3);
+  EXPECT_LT(std::abs(z1 - z0), 0.5e-3);
+  EXPECT_TRUE(r.faults.empty()) << hw::to_string(r.faults.front().code);
+  r.run(0.2);
+  EXPECT_TRUE(r.faults.empty()) << hw::to_string(r.faults.front().code);
+}
+
 // The drive-related safety faults of tests/device/control/test_safety.cpp,
 // over CANopen: the drives move the simulated robot and its patient. On a
 // simulated clock (as fast as it goes).
