@@ -14,8 +14,8 @@
 find_package(tomlplusplus REQUIRED)
 
 rehab_library(can_channel
-  SOURCES can_channel.cpp virtual_can.cpp socketcan_channel.cpp
-  PUBLIC rehab::core)
+  SOURCES can_channel.cpp virtual_can.cpp socketcan_channel.cpp can_capture.cpp
+  PUBLIC rehab::core Threads::Threads)
 
 rehab_library(canopen
   SOURCES

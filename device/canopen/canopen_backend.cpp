@@ -360,7 +360,7 @@ class CanopenActuators final : public hw::ActuatorInterface {
 
 Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration period,
                                                      const BusSimulationFactory& simulation,
-                                                     const hw::HardwareConfig* device) {
+                                                     const hw::HardwareConfig* device, const CaptureOptions& capture) {
   const auto sync_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(cfg.sync_period);
   if (sync_ns != period) {
     return error("canopen: [bus] sync_period_ms = " + std::to_string(static_cast<double>(sync_ns.count()) * 1e-6) +
@@ -385,6 +385,12 @@ Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration
     auto ch = can::SocketCanChannel::open(bus->cfg_.interface);
     if (!ch) return error(ch.error().code, "canopen: " + ch.error().message);
     bus->ch_ = std::move(*ch);
+  }
+  if (!capture.path.empty()) {
+    auto cap = can::CanCapture::open(capture.path, capture.format, bus->cfg_.interface);
+    if (!cap) return error("canopen: " + cap.error().message);
+    bus->capture_ = std::move(*cap);
+    bus->ch_ = std::make_unique<can::CapturingChannel>(std::move(bus->ch_), *bus->capture_);
   }
   MasterConfig mc;
   mc.sdo_timeout = bus->cfg_.sdo_timeout;
@@ -524,7 +530,7 @@ bool CanopenBus::run_until(P&& pred, std::chrono::milliseconds timeout) {
 
 Result<hw::BackendParts> make_canopen_parts(BusConfig cfg, hw::Duration period, std::shared_ptr<CanopenBus>* bus_out,
                                             hw::DeviceModel model, const BusSimulationFactory& simulation,
-                                            const hw::HardwareConfig* device) {
+                                            const hw::HardwareConfig* device, const CaptureOptions& capture) {
   if (model == hw::DeviceModel::kUlrr || model == hw::DeviceModel::kSpindle) {
     // Simulated drives start at the robot's home posture unless configured.
     const hw::Axes home = control::make_task_model(model)->home_joints();
@@ -532,7 +538,7 @@ Result<hw::BackendParts> make_canopen_parts(BusConfig cfg, hw::Duration period, 
       if (!std::isfinite(cfg.drives[i].sim_initial_position)) cfg.drives[i].sim_initial_position = home[i];
     }
   }
-  auto bus = CanopenBus::open(std::move(cfg), period, simulation, device);
+  auto bus = CanopenBus::open(std::move(cfg), period, simulation, device, capture);
   if (!bus) return tl::unexpected(bus.error());
   if (bus_out) *bus_out = *bus;
   hw::BackendParts parts;
@@ -580,7 +586,8 @@ Status register_backend(hw::Registry& reg, BackendOptions opts) {
     if (opts.torque_drives) {
       for (auto& d : bus->drives) d.mode = Mode::cyclic_sync_torque;
     }
-    return make_canopen_parts(std::move(*bus), cfg.period, nullptr, cfg.model, opts.simulation, &cfg);
+    return make_canopen_parts(std::move(*bus), cfg.period, nullptr, cfg.model, opts.simulation, &cfg,
+                              CaptureOptions{opts.capture_path, opts.capture_format});
   });
 }
 

@@ -44,6 +44,7 @@
 #include <vector>
 
 #include "device/canopen/bus_simulation.hpp"
+#include "device/canopen/can_capture.hpp"
 #include "device/canopen/cia402_axis.hpp"
 #include "device/canopen/config.hpp"
 #include "device/canopen/master.hpp"
@@ -59,6 +60,15 @@ struct BackendOptions {
   // file's mode: the controller's torques go to the drives (its effort
   // commands), e.g. for interaction modes rendered as on the "sim" backend.
   bool torque_drives = false;
+  // Every frame of the bus to this file (rehab-device --can-capture), "" = none.
+  std::string capture_path;
+  can::CaptureFormat capture_format = can::CaptureFormat::pcap;
+};
+
+// A bus capture for CanopenBus::open (empty path: none).
+struct CaptureOptions {
+  std::string path;
+  can::CaptureFormat format = can::CaptureFormat::pcap;
 };
 
 Status register_backend(hardware::Registry& reg, BackendOptions opts = {});
@@ -68,10 +78,12 @@ class CanopenBus {
  public:
   // Opens the channel (set-up). `period` must equal the bus file's SYNC
   // period. Interface "virtual" needs `simulation`.
-  // `device`: passed to the simulation factory (may be null).
+  // `device`: passed to the simulation factory (may be null). `capture`:
+  // every frame the master sends or receives goes to that file (can_capture.hpp).
   [[nodiscard]] static Result<std::shared_ptr<CanopenBus>> open(BusConfig cfg, hardware::Duration period,
                                                                 const BusSimulationFactory& simulation = {},
-                                                                const hardware::HardwareConfig* device = nullptr);
+                                                                const hardware::HardwareConfig* device = nullptr,
+                                                                const CaptureOptions& capture = {});
   ~CanopenBus();
 
   // Boot, SDO configuration and NMT start of every node (set-up, blocks).
@@ -108,6 +120,8 @@ class CanopenBus {
   // The simulation behind a virtual bus, else null (tests, demos).
   [[nodiscard]] BusSimulation* simulation() noexcept { return sim_.get(); }
   [[nodiscard]] bool brought_up() const noexcept { return up_; }
+  // The bus capture, if one was asked for (tests; its counters from any thread).
+  [[nodiscard]] can::CanCapture* capture() noexcept { return capture_.get(); }
   // Turns the keep-alive thread's stepping off (or on again): for a caller
   // that cycles the bus on a simulated clock faster than real time (tests),
   // so the simulation is stepped by that clock alone. Any thread.
@@ -117,6 +131,7 @@ class CanopenBus {
   CanopenBus() = default;
   BusConfig cfg_;
   std::unique_ptr<BusSimulation> sim_;  // declared before ch_: the channel goes first
+  std::unique_ptr<can::CanCapture> capture_;  // after the channel that records into it
   std::unique_ptr<can::CanChannel> ch_;
   std::unique_ptr<Master> master_;
   std::vector<std::unique_ptr<Cia402Axis>> axes_;
@@ -140,7 +155,7 @@ class CanopenBus {
 [[nodiscard]] Result<hardware::BackendParts> make_canopen_parts(
     BusConfig cfg, hardware::Duration period, std::shared_ptr<CanopenBus>* bus_out = nullptr,
     hardware::DeviceModel model = hardware::DeviceModel::kUnknown, const BusSimulationFactory& simulation = {},
-    const hardware::HardwareConfig* device = nullptr);
+    const hardware::HardwareConfig* device = nullptr, const CaptureOptions& capture = {});
 // Start-up plausibility (set-up): every axis inside its configured range and,
 // for SPINDLE / ULRR, the joint positions an assembly of the mechanism with a
 // defined forward kinematics. The error names the drive and the positions.

@@ -677,6 +677,8 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
     canopen::BackendOptions co;
     co.interface = opt.can_interface;
     co.torque_drives = opt.can_torque;
+    co.capture_path = opt.can_capture;
+    co.capture_format = opt.can_capture_candump ? can::CaptureFormat::candump : can::CaptureFormat::pcap;
     co.simulation = canopen::plant_drives();  // --can-if virtual: the drives move the simulated robot
     if (auto r = canopen::register_backend(reg, co); !r) return tl::unexpected(r.error());
   }
@@ -771,7 +773,7 @@ DeviceService::~DeviceService() {
   impl_->loop.stop();
   if (impl_->subscriber.joinable()) impl_->subscriber.join();
   if (impl_->publisher.joinable()) impl_->publisher.join();
-  impl_->hw->shutdown();
+  if (impl_->hw) impl_->hw->shutdown();  // null when the hardware could not be built
 }
 
 Status DeviceService::run() {

@@ -52,6 +52,8 @@ struct ServiceOptions {
   std::string hardware = "sim";
   std::string can_interface;   // --hardware canopen: "virtual", "can0", ... ("" = from the config)
   bool can_torque = false;     // --can-torque: every drive in CST (mode 10), effort commands
+  std::string can_capture;     // --can-capture FILE: every bus frame to FILE ("" = none)
+  bool can_capture_candump = false;  // --can-capture-format candump (default pcap)
   std::string id;
   double rate_hz = 0.0;        // 0: from the config file (default 1000)
   double state_rate_hz = 0.0;  // 0: from the config file (default 100)

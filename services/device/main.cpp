@@ -1,4 +1,5 @@
-// rehab-device --device spindle|ulrr --hardware sim|canopen --id ID [--can-if IF] [--can-torque] [--rate-hz N]
+// rehab-device --device spindle|ulrr --hardware sim|canopen --id ID [--can-if IF] [--can-torque]
+//   [--can-capture FILE [--can-capture-format pcap|candump]] [--rate-hz N]
 //   [--state-rate-hz N] [--config FILE] [--dds-profile NAME] [--state-dir DIR]
 //   [--duration-s S] [--rt require|try|none] [--rt-priority P] [--rt-cpu C] [--rt-spin-us N]
 //   [--calibration-max-change-deg D] [--calibration-max-change-mm M]
@@ -36,6 +37,13 @@ static int run_main(int argc, char** argv) {
   app.add_option("--hardware", hardware, "hardware backend: sim or canopen")->check(CLI::IsMember({"sim", "canopen"}));
   app.add_option("--can-if", can_if, "CAN interface for --hardware canopen: virtual (simulated CiA 402 drives) or a SocketCAN name");
   bool can_torque = false;
+  std::string can_capture, can_capture_format = "pcap";
+  app.add_option("--can-capture", can_capture,
+                 "--hardware canopen: write every frame of the bus, with its time, to FILE (written off the "
+                 "control thread)");
+  app.add_option("--can-capture-format", can_capture_format,
+                 "pcap (LINKTYPE_CAN_SOCKETCAN, for Wireshark / tshark) or candump (a log canplayer replays)")
+      ->check(CLI::IsMember({"pcap", "candump"}));
   app.add_flag("--can-torque", can_torque,
                "--hardware canopen: drive every joint in cyclic synchronous torque (mode 10) instead of the bus "
                "file's position mode; the controller then sends torques");
@@ -112,8 +120,14 @@ static int run_main(int argc, char** argv) {
     std::fprintf(stderr, "rehab-device: error: --can-torque needs --hardware canopen\n");
     return 2;
   }
+  if (!can_capture.empty() && hardware != "canopen") {
+    std::fprintf(stderr, "rehab-device: error: --can-capture needs --hardware canopen\n");
+    return 2;
+  }
   opt.can_interface = can_if;
   opt.can_torque = can_torque;
+  opt.can_capture = can_capture;
+  opt.can_capture_candump = can_capture_format == "candump";
   opt.id = id;
   opt.rate_hz = rate;
   opt.state_rate_hz = state_rate;

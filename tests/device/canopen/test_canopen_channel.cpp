@@ -4,9 +4,14 @@
 #include <linux/can.h>
 #include <linux/can/error.h>
 
+#include <unistd.h>
+
 #include <atomic>
+#include <filesystem>
+#include <fstream>
 #include <thread>
 
+#include "device/canopen/can_capture.hpp"
 #include "device/canopen/socketcan_channel.hpp"
 #include "device/canopen/virtual_can.hpp"
 
@@ -227,4 +232,88 @@ TEST(SocketCan, ErrorFrameInterpretation) {
   d[1] = 0;
   fx = interpret_error_frame(BusState::error_passive, CAN_ERR_FLAG | CAN_ERR_ACK, d);
   EXPECT_EQ(fx.state, BusState::error_passive) << "a missing ACK alone does not change the state";
+}
+
+// ---------------------------------------------------------------- bus capture (can_capture.hpp)
+
+TEST(CanCapture, PcapHeaderAndRecordLayout) {
+  const auto h = pcap_file_header();
+  EXPECT_EQ(h[0], 0x4D);  // a1b23c4d little-endian: nanosecond time stamps
+  EXPECT_EQ(h[3], 0xA1);
+  EXPECT_EQ(h[4], 2);
+  EXPECT_EQ(h[6], 4);
+  EXPECT_EQ(h[16], 16);   // snaplen
+  EXPECT_EQ(h[20], 227);  // LINKTYPE_CAN_SOCKETCAN
+  auto f = CanFrame::make(0x181, {0x37, 0x12, 0xAA});
+  const auto r = pcap_record(f, 1'700'000'000'123'456'789);
+  EXPECT_EQ(r[0] | r[1] << 8 | r[2] << 16 | r[3] << 24, 1'700'000'000);
+  EXPECT_EQ(r[4] | r[5] << 8 | r[6] << 16 | r[7] << 24, 123'456'789);
+  EXPECT_EQ(r[8], 16);
+  EXPECT_EQ(r[12], 16);
+  // can_id in network byte order
+  EXPECT_EQ(r[16], 0x00);
+  EXPECT_EQ(r[17], 0x00);
+  EXPECT_EQ(r[18], 0x01);
+  EXPECT_EQ(r[19], 0x81);
+  EXPECT_EQ(r[20], 3);  // length
+  EXPECT_EQ(r[24], 0x37);
+  EXPECT_EQ(r[26], 0xAA);
+  EXPECT_EQ(r[27], 0x00);
+  CanFrame e;
+  e.id = 0x1ABCDEF0;
+  e.extended = true;
+  e.rtr = true;
+  e.dlc = 2;
+  const auto x = pcap_record(e, 0);
+  EXPECT_EQ(x[16], 0x80 | 0x40 | 0x1A);  // EFF and RTR flags
+  EXPECT_EQ(x[19], 0xF0);
+  EXPECT_EQ(x[24], 0x00);  // an RTR frame carries no data
+}
+
+TEST(CanCapture, CandumpLines) {
+  std::array<char, kCandumpLineMax> b;
+  auto line = [&](const CanFrame& f, std::int64_t t, const std::string& ifn) {
+    return std::string(b.data(), candump_line(f, t, ifn, b));
+  };
+  EXPECT_EQ(line(CanFrame::make(0x181, {0x37, 0x12, 0x00, 0x0A}), 1'700'000'000'000'123'999, "can0"),
+            "(1700000000.000123) can0 181#3712000A\n");
+  EXPECT_EQ(line(CanFrame::make(0x080, {}), 5'000'000'000, "virtual"), "(5.000000) virtual 080#\n");
+  CanFrame r;
+  r.id = 0x1234567;
+  r.extended = true;
+  r.rtr = true;
+  EXPECT_EQ(line(r, 0, "a-very-long-interface-name"), "(0.000000) a-very-long-int 01234567#R\n");
+}
+
+TEST(CanCapture, RecordsBothDirectionsInTimeOrderAndCountsDrops) {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / ("rehab-capture-" + std::to_string(::getpid()) + ".log")).string();
+  VirtualCanBus bus;
+  auto cap = CanCapture::open(path, CaptureFormat::candump, "vcan0", 4);
+  ASSERT_TRUE(cap) << cap.error().message;
+  CapturingChannel master(bus.open("master"), **cap);
+  auto node = bus.open("node");
+  auto from_node = CanFrame::make(0x701, {0x05});
+  ASSERT_FALSE(node->send(from_node));  // on the wire first ...
+  ASSERT_FALSE(master.send(CanFrame::make(0x000, {0x01, 0x00})));
+  CanFrame got;
+  ASSERT_FALSE(master.receive(got, std::chrono::milliseconds(10)));  // ... read by the master later
+  EXPECT_EQ((*cap)->recorded(), 2u);
+  for (int i = 0; i < 10; ++i) (void)master.send(CanFrame::make(0x080, {}));  // queue of 4: some are dropped
+  EXPECT_GT((*cap)->dropped(), 0u);
+  ASSERT_TRUE((*cap)->close());
+  EXPECT_EQ((*cap)->written(), (*cap)->recorded());
+  std::ifstream in(path);
+  std::string first, second;
+  std::getline(in, first);
+  std::getline(in, second);
+  EXPECT_NE(first.find(" vcan0 701#05"), std::string::npos) << first;  // time order, not reading order
+  EXPECT_NE(second.find(" vcan0 000#0100"), std::string::npos) << second;
+  std::filesystem::remove(path);
+}
+
+TEST(CanCapture, UnwritableFileIsRefusedAtOpen) {
+  auto cap = CanCapture::open("/nonexistent-dir/bus.pcap", CaptureFormat::pcap, "can0");
+  ASSERT_FALSE(cap);
+  EXPECT_NE(cap.error().message.find("/nonexistent-dir/bus.pcap"), std::string::npos) << cap.error().message;
 }

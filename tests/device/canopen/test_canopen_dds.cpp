@@ -11,6 +11,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 #include <thread>
 #include <vector>
@@ -131,3 +134,40 @@ void run_robot(const std::string& robot) {
 
 TEST(CanopenDds, UlrrRunsAnExerciseOverCanopen) { run_robot("ulrr"); }
 TEST(CanopenDds, SpindleRunsAnExerciseOverCanopen) { run_robot("spindle"); }
+
+// --can-capture: the bus traffic of a running device in a pcap file (or a
+// candump log); a file that cannot be created ends start-up with exit code 2,
+// not a crash (the service's destructor ran without hardware).
+TEST(CanopenDds, CaptureFlagWritesTheBusTraffic) {
+  const std::string dir = "/tmp/rehab-can-capture-" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  {
+    const pid_t pid = spawn({device_binary(), "--device", "ulrr", "--hardware", "canopen", "--can-if", "virtual", "--id",
+                             "cap-bad", "--can-capture", dir + "/missing/bus.pcap"});
+    ASSERT_GT(pid, 0);
+    EXPECT_EQ(wait_exit(pid, 15s), 2);
+  }
+  for (const std::string format : {"pcap", "candump"}) {
+    const std::string file = dir + "/bus." + format;
+    const pid_t pid = spawn({device_binary(), "--device", "ulrr", "--hardware", "canopen", "--can-if", "virtual", "--id",
+                             "cap-" + format, "--duration-s", "2", "--rt", "none", "--can-capture", file,
+                             "--can-capture-format", format});
+    ASSERT_GT(pid, 0);
+    EXPECT_EQ(wait_exit(pid, 30s), 0);
+    std::ifstream in(file, std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (format == "pcap") {
+      ASSERT_GE(bytes.size(), 24u);
+      EXPECT_EQ(static_cast<unsigned char>(bytes[0]), 0x4D);  // a1b23c4d: nanosecond pcap
+      EXPECT_EQ(static_cast<unsigned char>(bytes[20]), 227);  // LINKTYPE_CAN_SOCKETCAN
+      EXPECT_EQ((bytes.size() - 24) % 32, 0u);
+      EXPECT_GT((bytes.size() - 24) / 32, 4000u) << "frames of 2 s at 1 kHz";
+    } else {
+      const auto lines = static_cast<std::size_t>(std::count(bytes.begin(), bytes.end(), '\n'));
+      EXPECT_GT(lines, 4000u);
+      EXPECT_NE(bytes.find(" virtual 080#\n"), std::string::npos) << "a SYNC line";
+      EXPECT_EQ(bytes.rfind("(", 0), 0u);
+    }
+  }
+  std::filesystem::remove_all(dir);
+}
