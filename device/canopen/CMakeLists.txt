@@ -24,6 +24,7 @@ rehab_library(canopen
     sdo_protocol.cpp
     sdo_client.cpp
     sdo_script.cpp
+    eds.cpp
     object_dictionary.cpp
     sdo_server.cpp
     pdo.cpp
@@ -37,9 +38,11 @@ rehab_library(cia402
 # The example configurations, compiled in as the backend's defaults.
 file(READ ${PROJECT_SOURCE_DIR}/deploy/canopen/ulrr.toml REHAB_CANOPEN_ULRR_TOML)
 file(READ ${PROJECT_SOURCE_DIR}/deploy/canopen/spindle.toml REHAB_CANOPEN_SPINDLE_TOML)
+file(READ ${PROJECT_SOURCE_DIR}/deploy/canopen/rehab-simdrive.eds REHAB_CANOPEN_SIMDRIVE_EDS)
 configure_file(embedded_configs.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cpp @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
-  ${PROJECT_SOURCE_DIR}/deploy/canopen/ulrr.toml ${PROJECT_SOURCE_DIR}/deploy/canopen/spindle.toml)
+  ${PROJECT_SOURCE_DIR}/deploy/canopen/ulrr.toml ${PROJECT_SOURCE_DIR}/deploy/canopen/spindle.toml
+  ${PROJECT_SOURCE_DIR}/deploy/canopen/rehab-simdrive.eds)
 
 rehab_library(canopen_config
   SOURCES config.cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.cpp

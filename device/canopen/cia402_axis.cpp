@@ -107,6 +107,23 @@ Status Cia402Axis::add_to_master() {
   auto node = master_.configuration_script(cfg_.node);
   if (!node) return tl::unexpected(node.error());
   s.insert(s.end(), node->begin(), node->end());
+  if (cfg_.eds) {
+    // Nothing is written that the drive's EDS does not have, or has read-only.
+    const Eds& eds = *cfg_.eds;
+    const std::string who = "drive '" + cfg_.joint + "' (node " + std::to_string(cfg_.node) + ")";
+    if (const EdsEntry* t = eds.find(od::device_type, 0); t && t->default_value && (*t->default_value & 0xFFFF) != 402) {
+      return error(eds.source + ":" + std::to_string(t->line) + ": " + who + ": device type " + t->default_text +
+                   " is not a CiA 402 drive");
+    }
+    const auto mode = static_cast<int>(cfg_.mode);
+    if (const EdsEntry* m = eds.find(obj::supported_modes, 0);
+        m && m->default_value && mode >= 1 && mode <= 32 && ((*m->default_value >> (mode - 1)) & 1) == 0) {
+      return error(eds.source + ":" + std::to_string(m->line) + ": " + who + ": supported drive modes 0x6502 = " +
+                   m->default_text + " do not include mode " + std::to_string(mode) + " (" +
+                   std::string(cia402::to_string(cfg_.mode)) + ") of the bus configuration");
+    }
+    if (auto ok = check_script(eds, s, cfg_.node); !ok) return error(who + ": " + ok.error().message);
+  }
   script_ = std::move(s);
   return {};
 }

@@ -4,9 +4,12 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
+#include <memory>
 #include <set>
 #include <sstream>
 
+#include "device/canopen/embedded_configs.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::canopen {
@@ -71,8 +74,33 @@ class Table {
     if (auto _s = (expr); !_s) return tl::unexpected(_s.error()); \
   } while (0)
 
+// The EDS files a configuration names, parsed once each.
+struct EdsCache {
+  std::string base_dir;  // directory of the bus file ("" = text without a file: built-in EDS only)
+  std::map<std::string, std::shared_ptr<const Eds>> parsed;
+
+  Result<std::shared_ptr<const Eds>> get(const std::string& name) {
+    if (auto it = parsed.find(name); it != parsed.end()) return it->second;
+    Result<Eds> e = error("");
+    if (!base_dir.empty() || (!name.empty() && name.front() == '/')) {
+      const std::string path = !name.empty() && name.front() == '/' ? name : base_dir + "/" + name;
+      if (std::ifstream(path).good()) e = load_eds(path);
+      else if (const auto text = embedded_eds(name); !text.empty()) e = parse_eds(text, name);
+      else return error("eds '" + name + "': cannot read " + path);
+    } else if (const auto text = embedded_eds(name); !text.empty()) {
+      e = parse_eds(text, name);
+    } else {
+      return error("eds '" + name + "': not a built-in EDS, and this configuration has no directory to look in");
+    }
+    if (!e) return error("eds '" + name + "': " + e.error().message);
+    auto p = std::make_shared<const Eds>(std::move(*e));
+    parsed.emplace(name, p);
+    return p;
+  }
+};
+
 Result<DriveConfig> parse_drive(const toml::table& t, const std::string& where_in, const std::string& file,
-                                const BusConfig& bus) {
+                                const BusConfig& bus, EdsCache& eds) {
   std::string joint;
   {
     Table probe(t, where_in);
@@ -168,6 +196,13 @@ Result<DriveConfig> parse_drive(const toml::table& t, const std::string& where_i
   d.following_error_window_counts = static_cast<std::uint32_t>(ferr);
   d.quick_stop_option = static_cast<std::int16_t>(qso);
   d.tpdo2_every_n_sync = static_cast<std::uint8_t>(n2);
+  std::string eds_name;
+  REHAB_TRY(tb.string("eds", eds_name));
+  if (tb.has("eds")) {
+    auto e = eds.get(eds_name);
+    if (!e) return error(where + e.error().message);
+    d.eds = *e;
+  }
   REHAB_TRY(tb.no_unknown_keys());
   if (auto ok = validate(d); !ok) return error(file + ok.error().message);
   return d;
@@ -188,8 +223,9 @@ double estimated_bus_load(const BusConfig& cfg) noexcept {
   return per_period / period_s / cfg.bitrate;
 }
 
-Result<BusConfig> parse_bus_config(std::string_view text, std::string_view source) {
+Result<BusConfig> parse_bus_config(std::string_view text, std::string_view source, std::string_view base_dir) {
   const std::string src(source);
+  EdsCache eds{std::string(base_dir), {}};
   toml::table root;
   try {
     root = toml::parse(text, src);
@@ -240,7 +276,7 @@ Result<BusConfig> parse_bus_config(std::string_view text, std::string_view sourc
     const std::string where = src + ": drive[" + std::to_string(i + 1) + "] ";
     const toml::table* t = (*drives)[i].as_table();
     if (!t) return error(where + "must be a table ([[drive]])");
-    auto d = parse_drive(*t, where, src + ": ", cfg);
+    auto d = parse_drive(*t, where, src + ": ", cfg, eds);
     if (!d) return tl::unexpected(d.error());
     if (!nodes.insert(d->node).second) return error(where + "node_id " + std::to_string(d->node) + " used twice");
     if (d->node == cfg.master_node_id) return error(where + "node_id " + std::to_string(d->node) + " is the master's ([bus] master_node_id)");
@@ -268,7 +304,8 @@ Result<BusConfig> load_bus_config(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   const auto slash = path.find_last_of('/');
-  return parse_bus_config(ss.str(), slash == std::string::npos ? path : path.substr(slash + 1));
+  return parse_bus_config(ss.str(), slash == std::string::npos ? path : path.substr(slash + 1),
+                          slash == std::string::npos ? std::string(".") : path.substr(0, slash));
 }
 
 }  // namespace rehab::canopen

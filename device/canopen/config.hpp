@@ -3,7 +3,9 @@
 // interface, SYNC period, timeouts and one [[drive]] table per joint.
 // Users write degrees / millimetres (keys say so: _deg, _mm, _deg_s);
 // the result is SI (rad, m). Every error names the file, the table and the
-// key, e.g. "ulrr.toml: drive[2] 'lift': gear_ratio must be > 0".
+// key, e.g. "ulrr.toml: drive[2] 'lift': gear_ratio must be > 0". A drive's
+// eds = "file.eds" names its EDS (CiA 306, eds.hpp): the TOML stays the
+// compact form, and the axis's configuration is checked against the EDS.
 // Set-up only (allocates, reads files).
 #include <chrono>
 #include <cstdint>
@@ -28,7 +30,10 @@ struct BusConfig {
   std::vector<DriveConfig> drives;
 };
 
-[[nodiscard]] Result<BusConfig> parse_bus_config(std::string_view toml_text, std::string_view source = "config");
+// `base_dir`: where the drives' eds files are (load_bus_config: the file's
+// directory); "" looks them up among the built-in ones (embedded_configs.hpp).
+[[nodiscard]] Result<BusConfig> parse_bus_config(std::string_view toml_text, std::string_view source = "config",
+                                                 std::string_view base_dir = "");
 [[nodiscard]] Result<BusConfig> load_bus_config(const std::string& path);
 
 // Nominal bus load (0..1, without bit stuffing) of the cyclic traffic the

@@ -10,9 +10,11 @@
 #include <chrono>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <string>
 
 #include "device/canopen/cia402.hpp"
+#include "device/canopen/eds.hpp"
 #include "device/canopen/protocol.hpp"
 #include "device/core/result.hpp"
 
@@ -45,6 +47,9 @@ struct DriveConfig {
   std::chrono::milliseconds master_heartbeat_timeout{100};
   std::chrono::microseconds cycle_period{1000};  // SYNC period = IP interpolation period 0x60C2
   std::uint8_t tpdo2_every_n_sync = 1;  // velocity / mode display TPDO rate (bus load)
+  // The drive's EDS (bus file: eds = "file.eds"); its configuration is checked
+  // against it before anything is written (Cia402Axis::add_to_master). Null: unchecked.
+  std::shared_ptr<const Eds> eds;
   // Virtual bus only: the simulated drive powers up at this joint position
   // [rad | m] (NaN: the robot's home posture, filled in by the backend).
   double sim_initial_position = std::numeric_limits<double>::quiet_NaN();

@@ -63,6 +63,12 @@ class ObjectDictionary {
   [[nodiscard]] const OdEntry* find(std::uint16_t index, std::uint8_t sub) const noexcept;
   [[nodiscard]] bool has_index(std::uint16_t index) const noexcept;
 
+  // Every entry in index:sub order (tests, tools).
+  template <class F>
+  void for_each(F&& f) const {
+    for (const auto& [k, e] : entries_) f(e);
+  }
+
   // SDO access with CiA 301 abort codes.
   std::error_code read(std::uint16_t index, std::uint8_t sub, std::vector<std::uint8_t>& out) const;
   std::error_code write(std::uint16_t index, std::uint8_t sub, std::span<const std::uint8_t> data);

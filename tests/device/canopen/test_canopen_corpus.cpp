@@ -1,6 +1,6 @@
 // Replays the fuzz seed corpus and a deterministic set of mutated and random
 // inputs through the fuzz entry points (frame decoder + master dispatch,
-// SDO parsers + client/server), so they run in every build and under ASan.
+// SDO parsers + client/server, EDS parser), so they run in every build and under ASan.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -60,4 +60,10 @@ TEST(FuzzCorpus, SdoParserClientServer) {
   const auto seeds = corpus("sdo");
   ASSERT_GE(seeds.size(), 5u);
   replay(seeds, rehab::canopen::fuzz::fuzz_sdo);
+}
+
+TEST(FuzzCorpus, EdsParser) {
+  const auto seeds = corpus("eds");
+  ASSERT_GE(seeds.size(), 3u);
+  replay(seeds, rehab::canopen::fuzz::fuzz_eds);
 }

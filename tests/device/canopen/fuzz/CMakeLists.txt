@@ -1,4 +1,4 @@
-# libFuzzer targets for the CANopen frame decoder and SDO parser. Built only
+# libFuzzer targets for the CANopen frame decoder, SDO parser and EDS parser. Built only
 # with -DREHAB_FUZZ=ON -DCMAKE_CXX_COMPILER=clang++; each runs 5 s under
 # ctest (label fuzz). The seed corpus is also replayed by test_canopen_corpus
 # in every build.
@@ -21,6 +21,7 @@ add_library(canopen_fuzz_stack OBJECT
   ${_canopen}/sdo_protocol.cpp
   ${_canopen}/sdo_client.cpp
   ${_canopen}/sdo_script.cpp
+  ${_canopen}/eds.cpp
   ${_canopen}/sdo_server.cpp
   ${_canopen}/object_dictionary.cpp
   ${_canopen}/pdo.cpp
@@ -29,7 +30,7 @@ target_compile_options(canopen_fuzz_stack PRIVATE ${_fuzz_flags} -fsanitize=fuzz
 target_include_directories(canopen_fuzz_stack PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(canopen_fuzz_stack PRIVATE rehab::core)
 
-foreach(_t IN ITEMS frame_decoder sdo_parser)
+foreach(_t IN ITEMS frame_decoder sdo_parser eds_parser)
   set(_name fuzz_canopen_${_t})
   add_executable(${_name} fuzz_${_t}.cpp $<TARGET_OBJECTS:canopen_fuzz_stack>)
   target_compile_options(${_name} PRIVATE ${_fuzz_flags} -fsanitize=fuzzer,address,undefined)
@@ -39,8 +40,10 @@ foreach(_t IN ITEMS frame_decoder sdo_parser)
   set_target_properties(${_name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/fuzz)
   if(_t STREQUAL "frame_decoder")
     set(_seed ${CMAKE_CURRENT_SOURCE_DIR}/corpus/frame)
-  else()
+  elseif(_t STREQUAL "sdo_parser")
     set(_seed ${CMAKE_CURRENT_SOURCE_DIR}/corpus/sdo)
+  else()
+    set(_seed ${CMAKE_CURRENT_SOURCE_DIR}/corpus/eds)
   endif()
   # New inputs go to the build tree; the seed corpus in the source tree stays read-only.
   set(_work ${PROJECT_BINARY_DIR}/fuzz/corpus_${_t})
@@ -49,6 +52,6 @@ foreach(_t IN ITEMS frame_decoder sdo_parser)
            -artifact_prefix=${PROJECT_BINARY_DIR}/fuzz/ ${_work} ${_seed})
   set_tests_properties(${_name} PROPERTIES LABELS fuzz TIMEOUT 60)
 endforeach()
-# One target that builds both (deploy/run-tests --sanitize).
+# One target that builds them all (deploy/run-tests --sanitize).
 add_custom_target(canopen_fuzz)
-add_dependencies(canopen_fuzz fuzz_canopen_frame_decoder fuzz_canopen_sdo_parser)
+add_dependencies(canopen_fuzz fuzz_canopen_frame_decoder fuzz_canopen_sdo_parser fuzz_canopen_eds_parser)

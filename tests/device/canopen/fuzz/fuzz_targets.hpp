@@ -6,6 +6,7 @@
 // Frame input: records of 14 bytes: id (4, little-endian), flags (bit 0
 // extended, bit 1 RTR), dlc (raw, may exceed 8), 8 data bytes.
 // SDO input: records of 8 bytes, each one SDO response payload.
+// EDS input: the text of a CiA 306 EDS / DCF.
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "device/canopen/can_channel.hpp"
+#include "device/canopen/eds.hpp"
 #include "device/canopen/frame_decoder.hpp"
 #include "device/canopen/master.hpp"
 #include "device/canopen/object_dictionary.hpp"
@@ -122,6 +124,29 @@ inline void fuzz_sdo(const std::uint8_t* data, std::size_t size) {
     up.poll(now);
     (void)server.poll(now);
   }
+}
+
+// The EDS parser on any text; an accepted EDS is then queried and checked
+// against a node configuration (CiA 402 parameters and a PDO mapping).
+inline void fuzz_eds(const std::uint8_t* data, std::size_t size) {
+  const std::string_view text(reinterpret_cast<const char*>(data), size);
+  auto eds = parse_eds(text, "fuzz.eds");
+  if (!eds) return;
+  std::size_t n = 0;
+  for (const auto& [index, o] : eds->objects) {
+    for (const auto& [sub, e] : o.entries) {
+      n += e.name.size() + (e.default_for(5) ? 1u : 0u);
+      (void)data_type_name(e.data_type);
+    }
+  }
+  SdoScript script = {
+      {0x6060, 0, 1, 7, false, "mode"},           {0x60C2, 1, 1, 1, false, "ip period"},
+      {0x605A, 0, 2, 6, false, "quick stop"},     {0x1017, 0, 2, 20, false, "heartbeat"},
+      {0x1600, 0, 1, 0, false, "rpdo1 count"},    {0x1600, 1, 4, 0x60400010, false, "rpdo1 entry"},
+      {0x1A00, 1, 4, 0x60640020, false, "tpdo1"}, {0x1403, 1, 4, 0x80000505, true, "rpdo4 off"},
+  };
+  (void)check_script(*eds, script, 5);
+  (void)n;
 }
 
 }  // namespace rehab::canopen::fuzz
