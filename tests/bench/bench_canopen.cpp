@@ -7,20 +7,33 @@
 //  - BM_SyncToTpdoLatency: master sends RPDOs + SYNC, the drives run in
 //    their own thread blocked on their channel; time until the master has
 //    received TPDO1 of all three drives.
-// Each reports pct_of_1ms_budget (mean cost / 1 ms) and, for the latency,
-// p50/p99/max in microseconds.
+//  - BM_CoupledCycle: the "canopen" backend as rehab-device --can-if virtual
+//    runs it for the ULRR: hardware read (master read, 3 axes, the F/T
+//    sensor) + write (3 axes, RPDOs, SYNC) with the 3 drives moving the
+//    simulated robot (PlantBus: plant and patient at 4 kHz); the
+//    simulation's share is timed apart (sim_us), so master_us is the
+//    master side alone; arg 1: with the bus captured to a pcap file.
+// Each reports pct_of_1ms_budget (mean cost / 1 ms) and, for the latency
+// and the coupled cycle, p50/p99/max in microseconds.
 //
 //   build/bench/bench_canopen --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cstdio>
+#include <utility>
 #include <cmath>
 #include <memory>
 #include <thread>
 #include <vector>
 
+#include "device/canopen/canopen_backend.hpp"
 #include "device/canopen/cia402_axis.hpp"
+#include "device/canopen/embedded_configs.hpp"
+#include "device/canopen/plant_bus.hpp"
+#include "device/control/task_space.hpp"
+#include "device/hardware/system.hpp"
 #include "device/canopen/master.hpp"
 #include "device/canopen/sim_drive.hpp"
 #include "device/canopen/virtual_can.hpp"
@@ -194,6 +207,123 @@ void BM_SyncToTpdoLatency(benchmark::State& state) {
   state.counters["pct_of_1ms_budget"] = us[us.size() / 2] / 1000.0 * 100.0;
 }
 BENCHMARK(BM_SyncToTpdoLatency)->UseManualTime()->Unit(benchmark::kMicrosecond)->Iterations(2000);
+
+// A BusSimulation that times the simulation's share of each cycle.
+class TimedSimulation final : public BusSimulation {
+ public:
+  explicit TimedSimulation(std::unique_ptr<BusSimulation> inner) : inner_(std::move(inner)) {}
+  std::unique_ptr<rehab::can::CanChannel> open_master_channel() override { return inner_->open_master_channel(); }
+  void power_on(std::int64_t now_ns) override { inner_->power_on(now_ns); }
+  void step(std::int64_t now_ns) noexcept override {
+    const std::int64_t t0 = rehab::mono_ns();
+    inner_->step(now_ns);
+    ns_ += rehab::mono_ns() - t0;
+  }
+  void add_sensors(rehab::hardware::BackendParts& parts) override { inner_->add_sensors(parts); }
+  void observe_command(const rehab::hardware::JointCommand& cmd) noexcept override { inner_->observe_command(cmd); }
+  std::int64_t take_ns() noexcept { return std::exchange(ns_, 0); }
+
+ private:
+  std::unique_ptr<BusSimulation> inner_;
+  std::int64_t ns_ = 0;
+};
+
+void BM_CoupledCycle(benchmark::State& state) {
+  namespace hw = rehab::hardware;
+  const bool capture = state.range(0) != 0;
+  auto cfg = parse_bus_config(embedded_bus_config("ulrr"), "built-in ulrr.toml");
+  if (!cfg) {
+    state.SkipWithError(cfg.error().message.c_str());
+    return;
+  }
+  cfg->interface = "virtual";
+  TimedSimulation* timed = nullptr;
+  BusSimulationFactory factory = [&timed](const BusConfig& c, const hw::HardwareConfig* d)
+      -> rehab::Result<std::unique_ptr<BusSimulation>> {
+    auto inner = plant_drives()(c, d);
+    if (!inner) return tl::unexpected(inner.error());
+    auto t = std::make_unique<TimedSimulation>(std::move(*inner));
+    timed = t.get();
+    return std::unique_ptr<BusSimulation>(std::move(t));
+  };
+  hw::HardwareConfig hc;
+  hc.model = hw::DeviceModel::kUlrr;
+  const std::string pcap = "/tmp/bench_canopen_capture.pcap";
+  CaptureOptions cap;
+  if (capture) cap = {pcap, rehab::can::CaptureFormat::pcap};
+  auto parts = make_canopen_parts(std::move(*cfg), hc.period, nullptr, hc.model, factory, &hc, cap);
+  if (!parts) {
+    state.SkipWithError(parts.error().message.c_str());
+    return;
+  }
+  hw::HardwareSystem sys("canopen", std::move(*parts), hc);
+  if (auto c = sys.configure(); !c) {
+    state.SkipWithError(c.error().message.c_str());
+    return;
+  }
+  if (auto a = sys.activate(); !a) {
+    state.SkipWithError(a.error().message.c_str());
+    return;
+  }
+  bus_of(sys)->set_keepalive(false);  // cycled on this thread's clock only
+  const hw::Axes home = rehab::control::make_task_model(hc.model)->home_joints();
+  std::int64_t now = rehab::mono_ns();
+  std::int64_t k = 0;
+  std::vector<double> total_us, sim_us;
+  total_us.reserve(static_cast<std::size_t>(state.max_iterations));
+  sim_us.reserve(static_cast<std::size_t>(state.max_iterations));
+  auto cycle = [&] {
+    auto& cmd = sys.command();
+    cmd.mode = hw::CommandMode::kPosition;
+    const double t = static_cast<double>(k++) * 1e-3;
+    for (std::size_t i = 0; i < 3; ++i) {
+      const double a = i == 2 ? 0.005 : 0.2;  // a slow sine on every joint
+      cmd.position_si[i] = home[i] + a * std::sin(2.0 * 3.141592653589793 * 0.5 * t);
+      cmd.velocity_si[i] = a * 3.141592653589793 * std::cos(2.0 * 3.141592653589793 * 0.5 * t);
+    }
+    (void)sys.read(hw::TimePoint(now), hc.period);
+    (void)sys.write(hw::TimePoint(now), hc.period);
+    now += 1'000'000;
+  };
+  for (int i = 0; i < 500; ++i) cycle();  // warm-up: approach, enable
+  (void)timed->take_ns();
+  for (auto _ : state) {
+    const std::int64_t t0 = rehab::mono_ns();
+    cycle();
+    const std::int64_t t1 = rehab::mono_ns();
+    const std::int64_t sim = timed->take_ns();
+    state.SetIterationTime(static_cast<double>(t1 - t0) * 1e-9);
+    total_us.push_back(static_cast<double>(t1 - t0) * 1e-3);
+    sim_us.push_back(static_cast<double>(sim) * 1e-3);
+  }
+  bool fault = false;
+  for (auto& a : bus_of(sys)->axes()) fault = fault || static_cast<bool>(a->fault());
+  double tot = 0, simt = 0;
+  for (std::size_t i = 0; i < total_us.size(); ++i) {
+    tot += total_us[i];
+    simt += sim_us[i];
+  }
+  const double n = static_cast<double>(total_us.size());
+  std::vector<double> master(total_us.size());
+  for (std::size_t i = 0; i < master.size(); ++i) master[i] = total_us[i] - sim_us[i];
+  std::sort(total_us.begin(), total_us.end());
+  std::sort(master.begin(), master.end());
+  state.counters["total_us"] = tot / n;
+  state.counters["sim_us"] = simt / n;
+  state.counters["master_us"] = (tot - simt) / n;
+  state.counters["master_p99_us"] = master[std::min(master.size() - 1, master.size() * 99 / 100)];
+  state.counters["master_max_us"] = master.back();
+  state.counters["total_p99_us"] = total_us[std::min(total_us.size() - 1, total_us.size() * 99 / 100)];
+  state.counters["pct_of_1ms_budget"] = (tot - simt) / n / 1000.0 * 100.0;
+  if (capture) {
+    auto* c = bus_of(sys)->capture();
+    state.counters["captured_dropped"] = c ? static_cast<double>(c->dropped()) : -1;
+  }
+  sys.shutdown();
+  if (capture) std::remove(pcap.c_str());
+  if (fault) state.SkipWithError("an axis faulted during the run");
+}
+BENCHMARK(BM_CoupledCycle)->Arg(0)->Arg(1)->UseManualTime()->Unit(benchmark::kMicrosecond)->Iterations(20000);
 
 }  // namespace
 

@@ -18,7 +18,10 @@ if(TARGET test_canopen_corpus)
 endif()
 add_subdirectory(fuzz)
 # Benchmark program (not a ctest): build/bench/bench_canopen.
-rehab_benchmark(bench_canopen SOURCES ${PROJECT_SOURCE_DIR}/tests/bench/bench_canopen.cpp LIBS rehab::canopen_sim)
+if(TARGET rehab::canopen_backend AND TARGET rehab::canopen_plant)
+  rehab_benchmark(bench_canopen SOURCES ${PROJECT_SOURCE_DIR}/tests/bench/bench_canopen.cpp
+                  LIBS rehab::canopen_backend rehab::canopen_plant)
+endif()
 if(TARGET rehab::canopen_backend)
   rehab_test(test_canopen_backend SOURCES test_canopen_backend.cpp LIBS rehab::canopen_backend rehab::canopen_sim TIMEOUT 60)
   if(TARGET test_canopen_backend)
