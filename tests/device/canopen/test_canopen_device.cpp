@@ -604,6 +604,49 @@ TEST(CanopenDevice, JointPositionLimitOnTorqueDrives) {
   expect_rearm(r);
 }
 
+// The controller's side of the bus states (docs/canopen.md, "A real bus"):
+// error-passive goes on; bus-off is a protective stop; after the restart
+// REARM resets the latches and the drives' master-heartbeat faults.
+TEST(CanopenDevice, ErrorPassiveGoesOnBusOffStopsAndRearmsAfterTheRestart) {
+  CanRig r(DeviceModel::kUlrr);
+  ASSERT_TRUE(r.ok) << r.message;
+  simulated_clock(r);
+  r.run(0.1);
+  ASSERT_TRUE(r.start_passive()) << r.message;
+  r.run(0.5);
+  auto& vbus = co::as_simulated(r.bus().simulation())->bus();
+  vbus.set_bus_state(rehab::can::BusState::error_passive);
+  r.run(0.3);
+  EXPECT_TRUE(r.faults.empty()) << "error passive still communicates";
+  EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  vbus.set_bus_state(rehab::can::BusState::bus_off);
+  int cycles = -1;
+  for (int k = 0; k < 20 && cycles < 0; ++k) {
+    r.step();
+    if (r.ctl->mode() == Mode::kProtectiveStop) cycles = k + 1;
+  }
+  ASSERT_GE(cycles, 0);
+  ASSERT_NE(r.active_fault(FaultCode::kCanBusOff), nullptr);
+  r.run(0.3);  // the drives hear no master heartbeat: they fault (EMCY 0x8130) and stop
+  EXPECT_EQ(r.drive(0).state(), co::cia402::State::fault);
+  r.command(CommandKind::kRearm);
+  r.step();
+  ASSERT_NE(r.last_ack(), nullptr);
+  EXPECT_FALSE(r.last_ack()->accepted) << "still bus-off";
+  vbus.set_bus_state(rehab::can::BusState::error_active);  // the controller restarted
+  r.run(0.1);
+  r.command(CommandKind::kRearm);
+  r.step();
+  ASSERT_NE(r.last_ack(), nullptr);
+  EXPECT_TRUE(r.last_ack()->accepted) << "blocked by " << hw::to_string(r.last_ack()->blocking_fault);
+  r.run(0.3);
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_TRUE(r.bus().axes()[i]->operation_enabled()) << "axis " << i;
+  r.command(CommandKind::kResume);
+  r.run(0.5);
+  EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  EXPECT_EQ(r.ctl->safety_status(), SafetyStatus::kOk);
+}
+
 namespace {
 
 // The demo plan of deploy/demo/<robot>-demo.toml, in SI (what the clinic's
