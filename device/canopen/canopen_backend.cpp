@@ -435,9 +435,12 @@ void CanopenBus::keepalive_loop() {
     // On the cycles' own time line (the loop's schedule may lag the clock): time never runs backwards.
     const std::int64_t now = mono + cycle_offset_ns_.load(std::memory_order_relaxed);
     if (!try_own(2, 1)) continue;
-    master_->read(now);  // drains the heartbeats, supervises; no SYNC, no PDOs
     master_->keepalive(now);
+    // Simulated nodes first, as in read(): they produce the heartbeats they owe
+    // for the time nobody stepped them (this thread may have been preempted for
+    // longer than their consumer time), so supervision does not see them as lost.
     if (sim_) sim_->step(now);
+    master_->read(now);  // drains the heartbeats, supervises; no SYNC, no PDOs
     disown();
   }
 }

@@ -496,6 +496,25 @@ TEST(CanopenDevice, TorqueDrivesHoldWhenTheLoopStops) {
   EXPECT_TRUE(r.faults.empty()) << hw::to_string(r.faults.front().code);
 }
 
+// Nobody steps the virtual bus for longer than the heartbeat consumer time
+// (here: set-up holds it; in the service: the keep-alive thread preempted on a
+// loaded machine). The keep-alive then steps the simulated drives before it
+// supervises their heartbeats, as read() does: no false "heartbeat lost".
+TEST(CanopenDevice, KeepaliveAfterALongGapDoesNotTakeTheDrivesForLost) {
+  CanRig r(DeviceModel::kSpindle);
+  ASSERT_TRUE(r.ok) << r.message;
+  r.run(0.1);
+  {
+    co::CanopenBus::Exclusive hold(r.bus());
+    std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));  // the keep-alive thread runs
+  r.t_ns = mono_ns();
+  r.run(0.1);
+  EXPECT_TRUE(r.faults.empty()) << hw::to_string(r.faults.front().code) << " axis " << r.faults.front().axis;
+  for (const auto& a : r.bus().axes()) EXPECT_FALSE(a->fault()) << co::to_string(a->fault().kind);
+}
+
 // The drive-related safety faults of tests/device/control/test_safety.cpp,
 // over CANopen: the drives move the simulated robot and its patient. On a
 // simulated clock (as fast as it goes).
