@@ -5,12 +5,13 @@
 //
 //   hardware::Registry reg;
 //   canopen::register_backend(reg, {.interface = "virtual",                  // --can-if virtual
-//                                   .simulation = canopen::simulated_drives()});  // sim_bus.hpp
+//                                   .simulation = canopen::plant_drives()});  // plant_bus.hpp
 //   auto sys = reg.create("canopen", cfg);
 //
 // This target does not contain the simulator: the "virtual" interface is a
 // BusSimulation supplied by the caller (rehab::canopen_sim provides the
-// simulated CiA 402 drives), so a production build links no simulated node.
+// simulated CiA 402 drives, rehab::canopen_plant the same drives moving the
+// simulated robot), so a production build links no simulated node.
 //
 // Configuration: [canopen] in the device file (HardwareConfig::config):
 //   bus_config = "deploy/canopen/ulrr.toml"  # "" (default): the built-in copy for the model
@@ -28,7 +29,8 @@
 //     recover() resets drive faults (and re-configures rebooted nodes);
 //     write() turns the JointCommand into RPDO targets and runs
 //     Master::write (RPDOs, then SYNC). With a BusSimulation its nodes are
-//     stepped at the end of write().
+//     stepped at the end of write(), and its own sensors (the simulated
+//     robot's F/T sensor) are parts of the system.
 // Fault mapping: drive fault state -> kDriveFault (detail = EMCY code or
 //   statusword), EMCY -> kDriveEmcy (detail = EMCY code), heartbeat lost or
 //   missing TPDOs -> kDriveHeartbeatLost, node reboot -> kDriveFault
@@ -42,6 +44,7 @@
 #include <vector>
 
 #include "device/canopen/bus_simulation.hpp"
+#include "device/canopen/can_capture.hpp"
 #include "device/canopen/cia402_axis.hpp"
 #include "device/canopen/config.hpp"
 #include "device/canopen/master.hpp"
@@ -53,6 +56,19 @@ struct BackendOptions {
   std::string interface;   // "" = from [canopen] / the bus file; "virtual" = the simulation below
   std::string bus_config;  // "" = from [canopen] / the built-in copy for the model
   BusSimulationFactory simulation;  // what "virtual" means; unset: "virtual" is refused
+  // Every drive in cyclic synchronous torque (mode 10) instead of the bus
+  // file's mode: the controller's torques go to the drives (its effort
+  // commands), e.g. for interaction modes rendered as on the "sim" backend.
+  bool torque_drives = false;
+  // Every frame of the bus to this file (rehab-device --can-capture), "" = none.
+  std::string capture_path;
+  can::CaptureFormat capture_format = can::CaptureFormat::pcap;
+};
+
+// A bus capture for CanopenBus::open (empty path: none).
+struct CaptureOptions {
+  std::string path;
+  can::CaptureFormat format = can::CaptureFormat::pcap;
 };
 
 Status register_backend(hardware::Registry& reg, BackendOptions opts = {});
@@ -62,8 +78,12 @@ class CanopenBus {
  public:
   // Opens the channel (set-up). `period` must equal the bus file's SYNC
   // period. Interface "virtual" needs `simulation`.
+  // `device`: passed to the simulation factory (may be null). `capture`:
+  // every frame the master sends or receives goes to that file (can_capture.hpp).
   [[nodiscard]] static Result<std::shared_ptr<CanopenBus>> open(BusConfig cfg, hardware::Duration period,
-                                                                const BusSimulationFactory& simulation = {});
+                                                                const BusSimulationFactory& simulation = {},
+                                                                const hardware::HardwareConfig* device = nullptr,
+                                                                const CaptureOptions& capture = {});
   ~CanopenBus();
 
   // Boot, SDO configuration and NMT start of every node (set-up, blocks).
@@ -100,11 +120,18 @@ class CanopenBus {
   // The simulation behind a virtual bus, else null (tests, demos).
   [[nodiscard]] BusSimulation* simulation() noexcept { return sim_.get(); }
   [[nodiscard]] bool brought_up() const noexcept { return up_; }
+  // The bus capture, if one was asked for (tests; its counters from any thread).
+  [[nodiscard]] can::CanCapture* capture() noexcept { return capture_.get(); }
+  // Turns the keep-alive thread's stepping off (or on again): for a caller
+  // that cycles the bus on a simulated clock faster than real time (tests),
+  // so the simulation is stepped by that clock alone. Any thread.
+  void set_keepalive(bool on) noexcept { keepalive_on_.store(on, std::memory_order_relaxed); }
 
  private:
   CanopenBus() = default;
   BusConfig cfg_;
   std::unique_ptr<BusSimulation> sim_;  // declared before ch_: the channel goes first
+  std::unique_ptr<can::CanCapture> capture_;  // after the channel that records into it
   std::unique_ptr<can::CanChannel> ch_;
   std::unique_ptr<Master> master_;
   std::vector<std::unique_ptr<Cia402Axis>> axes_;
@@ -117,6 +144,7 @@ class CanopenBus {
   std::atomic<std::int64_t> last_cycle_ns_{0};    // mono_ns() of the last write()
   std::atomic<std::int64_t> cycle_offset_ns_{0};  // its now_ns - mono_ns()
   std::atomic<bool> keepalive_run_{false};
+  std::atomic<bool> keepalive_on_{true};
   std::thread keepalive_;
 };
 
@@ -126,7 +154,8 @@ class CanopenBus {
 // that is outside a drive's range or no assembly of the mechanism.
 [[nodiscard]] Result<hardware::BackendParts> make_canopen_parts(
     BusConfig cfg, hardware::Duration period, std::shared_ptr<CanopenBus>* bus_out = nullptr,
-    hardware::DeviceModel model = hardware::DeviceModel::kUnknown, const BusSimulationFactory& simulation = {});
+    hardware::DeviceModel model = hardware::DeviceModel::kUnknown, const BusSimulationFactory& simulation = {},
+    const hardware::HardwareConfig* device = nullptr, const CaptureOptions& capture = {});
 // Start-up plausibility (set-up): every axis inside its configured range and,
 // for SPINDLE / ULRR, the joint positions an assembly of the mechanism with a
 // defined forward kinematics. The error names the drive and the positions.
