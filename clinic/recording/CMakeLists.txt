@@ -1,6 +1,10 @@
 # rehab::recording: session storage (SessionStore, SQLite), recorder core and
 # threaded recorder, per-block / per-session metrics of stored sessions.
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 rehab_library(recording
-  SOURCES sqlite_store.cpp recorder_core.cpp recorder.cpp summaries.cpp
+  SOURCES sqlite_store.cpp sample_block.cpp recorder_core.cpp recorder.cpp summaries.cpp
   PUBLIC rehab::core rehab::metrics
-  PRIVATE SQLite::SQLite3 Threads::Threads)
+  PRIVATE SQLite::SQLite3 Threads::Threads PkgConfig::ZSTD)
+# Blocks are decoded with plain IEEE operations: no fused multiply-add on
+# any platform, so every build rebuilds the same bits (sample_block.cpp).
+set_source_files_properties(sample_block.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

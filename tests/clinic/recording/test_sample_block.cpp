@@ -1,0 +1,236 @@
+// Sample blocks (clinic/recording/sample_block.hpp): exact where they must
+// be, within half a quantum where quantised, and damaged blocks refused.
+#include "clinic/recording/sample_block.hpp"
+
+#include <gtest/gtest.h>
+
+#include <bit>
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "device/sim/sim_params.hpp"
+
+using namespace rehab::recording;
+
+namespace {
+
+double& column(StateSample& s, std::size_t c) {
+  Axes* g[] = {&s.joint_position_si, &s.joint_velocity_si, &s.joint_effort_si,
+               &s.joint_reference_si, &s.task_position_si,  &s.task_velocity_si,
+               &s.task_reference_si,  &s.force_N,           &s.torque_Nm};
+  return c == kDoubleColumns - 1 ? s.condition_number : (*g[c / 3])[c % 3];
+}
+double column(const StateSample& s, std::size_t c) { return column(const_cast<StateSample&>(s), c); }
+std::uint64_t bits(double d) { return std::bit_cast<std::uint64_t>(d); }
+
+void expect_same_ints(const StateSample& a, const StateSample& e, std::size_t i) {
+  EXPECT_EQ(a.sequence, e.sequence) << i;
+  EXPECT_EQ(a.cycle, e.cycle) << i;
+  EXPECT_EQ(a.t_utc_ns, e.t_utc_ns) << i;
+  EXPECT_EQ(a.t_mono_ns, e.t_mono_ns) << i;
+  EXPECT_EQ(a.mode, e.mode) << i;
+  EXPECT_EQ(a.safety, e.safety) << i;
+  EXPECT_EQ(a.active_fault, e.active_fault) << i;
+  EXPECT_EQ(a.block_index, e.block_index) << i;
+  EXPECT_EQ(a.repetition, e.repetition) << i;
+  EXPECT_EQ(a.loop_overruns, e.loop_overruns) << i;
+}
+
+// Arbitrary bit patterns: NaNs with payloads, infinities, subnormals, -0.0,
+// extreme integers. What a lossless block must give back unchanged.
+std::vector<StateSample> arbitrary(std::size_t n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<StateSample> v(n);
+  const double specials[] = {0.0, -0.0, std::numeric_limits<double>::infinity(),
+                             -std::numeric_limits<double>::infinity(), std::numeric_limits<double>::quiet_NaN(),
+                             std::bit_cast<double>(0x7FF0000000000001ull), std::bit_cast<double>(0xFFF8DEADBEEF0000ull),
+                             std::numeric_limits<double>::denorm_min(), -1e-310, std::numeric_limits<double>::max()};
+  for (std::size_t i = 0; i < n; ++i) {
+    auto& s = v[i];
+    s.sequence = rng();
+    s.cycle = i % 7 == 0 ? std::numeric_limits<std::uint64_t>::max() : rng();
+    s.t_mono_ns = static_cast<std::int64_t>(rng());
+    s.t_utc_ns = i % 5 == 0 ? std::numeric_limits<std::int64_t>::min() : static_cast<std::int64_t>(rng());
+    s.mode = static_cast<std::int32_t>(rng());
+    s.safety = i % 3 == 0 ? std::numeric_limits<std::int32_t>::min() : static_cast<std::int32_t>(rng());
+    s.active_fault = static_cast<std::int32_t>(rng());
+    s.block_index = static_cast<std::uint32_t>(rng());
+    s.repetition = std::numeric_limits<std::uint32_t>::max();
+    s.loop_overruns = rng();
+    for (std::size_t c = 0; c < kDoubleColumns; ++c) {
+      const auto r = rng();
+      column(s, c) = r % 4 == 0 ? specials[r % std::size(specials)] : std::bit_cast<double>(rng());
+    }
+  }
+  return v;
+}
+
+// Smooth motion with sensor noise, in the ranges a device reports.
+std::vector<StateSample> realistic(std::size_t n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  std::vector<StateSample> v(n);
+  const double step = 2 * 3.141592653589793 / 16384;
+  for (std::size_t i = 0; i < n; ++i) {
+    auto& s = v[i];
+    const double t = static_cast<double>(i) * 1e-3;
+    s.sequence = 1000 + i;
+    s.cycle = 2000 + i;
+    s.t_mono_ns = 5'000'000'000 + static_cast<std::int64_t>(i) * 1'000'000;
+    s.t_utc_ns = 1'760'000'000'000'000'000 + s.t_mono_ns + static_cast<std::int64_t>(rng() % 20'000);
+    s.mode = 2;
+    s.block_index = static_cast<std::uint32_t>(i / 300);
+    s.repetition = static_cast<std::uint32_t>(i / 100);
+    for (std::size_t c = 0; c < kDoubleColumns; ++c) {
+      const double k = 1.0 + 0.1 * static_cast<double>(c);
+      column(s, c) = 0.3 * k * std::sin(1.5 * t + 0.2 * static_cast<double>(c)) + 1e-3 * noise(rng);
+    }
+    for (auto& q : s.joint_position_si) q = std::round(q / step) * step;  // encoder counts
+    s.joint_position_si[2] += 0.25;                                     // with an offset
+    s.condition_number = 1.2 + 0.1 * std::sin(t);
+  }
+  return v;
+}
+
+std::vector<StateSample> round_trip(const std::vector<StateSample>& in, const BlockPolicy& p) {
+  auto block = encode_block(in, p);
+  EXPECT_TRUE(block) << (block ? "" : block.error().message);
+  if (!block) return {};
+  EXPECT_EQ(*block_sample_count(*block), in.size());
+  std::vector<StateSample> out;
+  DeviceKey d;
+  EntityKey s;
+  d.assign("dev-1");
+  s.assign("S1");
+  auto st = decode_block(*block, d, s, out);
+  EXPECT_TRUE(st) << (st ? "" : st.error().message);
+  EXPECT_EQ(out.size(), in.size());
+  for (const auto& x : out) {
+    EXPECT_EQ(x.device_id.view(), "dev-1");
+    EXPECT_EQ(x.session_id.view(), "S1");
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(SampleBlock, LosslessBlocksGiveBackEveryBit) {
+  for (const std::size_t n : {1u, 2u, 3u, 17u, 50u, 1000u}) {
+    for (const auto& in : {arbitrary(n, n), realistic(n, n)}) {
+      const auto out = round_trip(in, lossless_policy());
+      ASSERT_EQ(out.size(), in.size());
+      for (std::size_t i = 0; i < n; ++i) {
+        expect_same_ints(out[i], in[i], i);
+        for (std::size_t c = 0; c < kDoubleColumns; ++c)
+          EXPECT_EQ(bits(column(out[i], c)), bits(column(in[i], c))) << "n " << n << " sample " << i << " column " << c;
+      }
+    }
+  }
+}
+
+TEST(SampleBlock, SensorPoliciesKeepEncoderCountsExactAndTheRestWithinHalfAQuantum) {
+  for (const auto model : {DeviceModel::kSpindle, DeviceModel::kUlrr}) {
+    const auto policy = sensor_policy(model);
+    for (std::size_t c = 0; c < 3; ++c) EXPECT_TRUE(policy.columns[c].exact);
+    for (std::size_t c = 3; c < kDoubleColumns; ++c) EXPECT_FALSE(policy.columns[c].exact) << c;
+    for (const std::size_t n : {1u, 2u, 50u, 1000u}) {
+      auto in = realistic(n, 7 * n);
+      if (n > 10) {
+        in[3].force_N = {std::nan(""), -INFINITY, -0.0};  // kept exact in a quantised column
+        in[4].torque_Nm[0] = std::ldexp(3.0, -12);           // on the torque grid: exact
+        in[5].task_velocity_si[1] = 1e300;                    // beyond the quantised range: exact
+      }
+      const auto out = round_trip(in, policy);
+      ASSERT_EQ(out.size(), in.size());
+      double worst = 0.0;
+      for (std::size_t i = 0; i < n; ++i) {
+        expect_same_ints(out[i], in[i], i);
+        for (std::size_t c = 0; c < kDoubleColumns; ++c) {
+          const double a = column(out[i], c), e = column(in[i], c);
+          if (policy.columns[c].exact || !std::isfinite(e) || (e == 0.0 && std::signbit(e)) || std::fabs(e) > 1e9) {
+            EXPECT_EQ(bits(a), bits(e)) << "sample " << i << " column " << c;
+          } else {
+            EXPECT_LE(std::fabs(a - e), max_error(policy.columns[c])) << "sample " << i << " column " << c;
+            worst = std::max(worst, std::fabs(a - e) / max_error(policy.columns[c]));
+          }
+        }
+      }
+      if (n > 10) {
+        EXPECT_EQ(out[4].torque_Nm[0], std::ldexp(3.0, -12));
+        EXPECT_GT(worst, 0.0) << "quantised columns are quantised";
+      }
+    }
+  }
+}
+
+// The quanta of sample_block.cpp against the sensors of the simulated
+// devices (device/sim/sim_params.cpp): positions and references at most the
+// finest encoder step, velocities at most one count per second, forces and
+// torques at most the F/T sensors' resolution (data sheets named there:
+// ATI Mini45 1/16 N and 1/752 Nm; SRI M3703C 1/5000 of 200 N and 10 Nm).
+TEST(SampleBlock, QuantaAreAtOrBelowTheResolutionOfTheDevicesSensors) {
+  using rehab::hardware::DeviceModel;
+  using rehab::hardware::JointKind;
+  struct Ft {
+    double force_N, torque_Nm;
+  };
+  for (const auto m : {DeviceModel::kSpindle, DeviceModel::kUlrr}) {
+    const auto sim = rehab::sim::default_sim_params(m);
+    const auto p = sensor_policy(static_cast<rehab::recording::DeviceModel>(static_cast<int>(m)));
+    const Ft ft = m == DeviceModel::kSpindle ? Ft{1.0 / 16, 1.0 / 752} : Ft{200.0 / 5000, 10.0 / 5000};
+    auto q = [&](std::size_t c) { return 2 * max_error(p.columns[c]); };
+    double finest_rad = 1e9, finest_m = 1e9;
+    for (const auto& j : sim.joints) {
+      (j.kind == JointKind::kPrismatic ? finest_m : finest_rad) =
+          std::min(j.kind == JointKind::kPrismatic ? finest_m : finest_rad, j.encoder_step_si());
+    }
+    for (std::size_t i = 0; i < 3; ++i) {
+      const double step = sim.joints[i].encoder_step_si();
+      ASSERT_GT(step, 0.0);
+      EXPECT_LE(q(3 + i), step / 1.0) << "joint velocity " << i << ": one count per second";
+      EXPECT_LE(q(9 + i), step) << "joint reference " << i;
+      const double task = m == DeviceModel::kSpindle ? finest_rad : finest_m;
+      EXPECT_LE(q(12 + i), task) << "task position " << i;
+      EXPECT_LE(q(15 + i), task) << "task velocity " << i << ": one count per second";
+      EXPECT_LE(q(18 + i), task) << "task reference " << i;
+      EXPECT_LE(q(21 + i), ft.force_N) << "force " << i;
+      EXPECT_LE(q(24 + i), ft.torque_Nm) << "torque " << i;
+    }
+  }
+}
+
+TEST(SampleBlock, DamagedBlocksAreRefusedAndLeaveTheOutputAlone) {
+  const auto in = realistic(200, 3);
+  auto block = encode_block(in, sensor_policy(DeviceModel::kUlrr));
+  ASSERT_TRUE(block);
+  const std::vector<StateSample> sentinel(1);
+  DeviceKey d;
+  EntityKey s;
+  auto refused = [&](const std::string& b, const std::string& why) {
+    std::vector<StateSample> out = sentinel;
+    auto st = decode_block(b, d, s, out);
+    EXPECT_FALSE(st) << why;
+    if (!st) {
+      EXPECT_EQ(st.error().message.rfind("sample block: ", 0), 0u) << st.error().message;
+      EXPECT_EQ(st.error().message.find('\n'), std::string::npos);
+    }
+    EXPECT_EQ(out.size(), 1u) << why;
+  };
+  for (std::size_t len = 0; len < block->size(); ++len) refused(block->substr(0, len), "truncated to " + std::to_string(len));
+  for (std::size_t i = 0; i < block->size(); ++i) {
+    for (const int bit : {0, 3, 7}) {
+      auto b = *block;
+      b[i] = static_cast<char>(b[i] ^ (1 << bit));
+      refused(b, "byte " + std::to_string(i) + " bit " + std::to_string(bit));
+    }
+  }
+  refused(*block + "x", "trailing byte");
+  auto v2 = *block;
+  v2[2] = 2;
+  std::vector<StateSample> out;
+  auto st = decode_block(v2, d, s, out);
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("version 2"), std::string::npos) << st.error().message;
+  EXPECT_FALSE(encode_block({}, lossless_policy()));
+}
