@@ -2,7 +2,7 @@
 # threaded recorder, per-block / per-session metrics of stored sessions.
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 rehab_library(recording
-  SOURCES sqlite_store.cpp sample_block.cpp recorder_core.cpp recorder.cpp summaries.cpp
+  SOURCES sqlite_store.cpp sample_block.cpp sample_stream.cpp recorder_core.cpp recorder.cpp summaries.cpp
   PUBLIC rehab::core rehab::metrics
   PRIVATE SQLite::SQLite3 Threads::Threads PkgConfig::ZSTD)
 # Blocks are decoded with plain IEEE operations: no fused multiply-add on

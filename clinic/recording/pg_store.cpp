@@ -8,6 +8,8 @@
 #include <vector>
 
 #include "clinic/pgsql/pg.hpp"
+#include "clinic/recording/sample_block.hpp"
+#include "clinic/recording/sample_stream.hpp"
 
 namespace rehab::recording {
 
@@ -203,6 +205,21 @@ CREATE TABLE recorder_runs (
   PRIMARY KEY (site_id, run_id)
 );
 )sql"},
+    // Samples in compressed blocks (sample_block.hpp), one row per commit and
+    // session; rows of state_samples written before stay and are read too.
+    {2, "sample blocks", R"sql(
+CREATE TABLE sample_blocks (
+  id BIGINT GENERATED ALWAYS AS IDENTITY PRIMARY KEY,
+  session_ref BIGINT NOT NULL REFERENCES sessions (id),
+  t_first_utc_ns BIGINT NOT NULL,
+  t_last_utc_ns BIGINT NOT NULL,
+  first_seq BIGINT NOT NULL,
+  last_seq BIGINT NOT NULL,
+  samples INTEGER NOT NULL,
+  data BYTEA NOT NULL
+);
+CREATE INDEX sample_blocks_by_session_time ON sample_blocks (session_ref, t_first_utc_ns);
+)sql"},
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kPgSchemaVersion));
 
@@ -367,6 +384,14 @@ constexpr Prepared kStatements[] = {
      "SELECT run_id, started_utc_ns, updated_utc_ns, COALESCE(stopped_utc_ns, 0), host, pid, samples_received, "
      "samples_stored, samples_dropped, records_dropped, samples_idle, duplicates FROM recorder_runs "
      "WHERE site_id = $1 ORDER BY run_id"},
+    {"insert_sample_block",
+     "INSERT INTO sample_blocks (session_ref, t_first_utc_ns, t_last_utc_ns, first_seq, last_seq, samples, data) "
+     "VALUES ($1,$2,$3,$4,$5,$6,$7)"},
+    {"device_model", "SELECT model FROM devices WHERE site_id = $1 AND device_id = $2"},
+    // Keyset pages of (t_first_utc_ns, id) of the blocks that may hold samples of [$3, $4].
+    {"sample_blocks",
+     "SELECT t_first_utc_ns, id, data FROM sample_blocks WHERE session_ref = $1 AND (t_first_utc_ns, id) > ($2, $5) "
+     "AND t_last_utc_ns >= $3 AND t_first_utc_ns <= $4 ORDER BY t_first_utc_ns, id LIMIT $6"},
     // Keyset pages of (t_utc_ns, seq): memory stays bounded for sessions of millions of samples.
     {"samples",
      "SELECT seq, cycle, t_utc_ns, t_mono_ns, block_index, repetition, mode, safety, fault, joint_position, "
@@ -376,6 +401,7 @@ constexpr Prepared kStatements[] = {
 };
 
 constexpr std::int64_t kSamplePage = 8192;
+constexpr std::int64_t kBlockPage = 256;
 
 SessionInfo read_session(const pqxx::row& q) {
   SessionInfo i;
@@ -402,9 +428,13 @@ SessionInfo read_session(const pqxx::row& q) {
 struct PgStore::Impl {
   std::unique_ptr<pqxx::connection> conn;
   std::map<SessionKey, std::int64_t> refs;  // session key -> sessions.id
+  std::map<std::string, DeviceModel, std::less<>> models;  // device id -> model, for the block policy
   std::string site;
+  SampleFormat format = SampleFormat::kBlocks;
 
   Result<std::int64_t> ref_of(pqxx::transaction_base& tx, const SessionKey& k);
+  DeviceModel model_of(pqxx::transaction_base& tx, std::string_view device_id);
+  Status write_blocks(const std::vector<StateSample>& samples, pqxx::transaction_base& tx);
   Status write_rows(const WriteBatch& b, pqxx::transaction_base& tx);
 };
 
@@ -419,6 +449,7 @@ Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgO
   std::unique_ptr<PgStore> st(new PgStore());
   st->impl_->conn = std::move(*conn);
   st->impl_->site = target->site;
+  st->impl_->format = options.sample_format;
   st->site_ = target->site;
   st->shown_ = target->shown;
   if (options.read_only) {
@@ -428,10 +459,11 @@ Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgO
         if (tx.exec_params1("SELECT to_regclass($1) IS NULL", std::string(kSchema) + ".schema_version")[0].as<bool>())
           return error("PostgreSQL " + st->shown_ + ": no RehabLink recording schema (" + kSchema + "); nothing to read");
         st->schema_version_ = tx.exec1("SELECT COALESCE(MAX(version), 0) FROM schema_version")[0].as<int>();
-        if (st->schema_version_ != kPgSchemaVersion)
+        // Older versions are read as they are (1: samples in rows only); only a writer migrates.
+        if (st->schema_version_ < 1 || st->schema_version_ > kPgSchemaVersion)
           return error("PostgreSQL " + st->shown_ + " schema " + kSchema + " has version " +
-                       std::to_string(st->schema_version_) + ", this build reads " + std::to_string(kPgSchemaVersion) +
-                       "; open it once with the recorder to migrate");
+                       std::to_string(st->schema_version_) + ", this build reads 1 to " +
+                       std::to_string(kPgSchemaVersion));
       }
       pqxx::nontransaction n(*st->impl_->conn);
       n.exec("SET default_transaction_read_only = on");
@@ -460,11 +492,64 @@ Result<std::int64_t> PgStore::Impl::ref_of(pqxx::transaction_base& tx, const Ses
   return id;
 }
 
+DeviceModel PgStore::Impl::model_of(pqxx::transaction_base& tx, std::string_view device_id) {
+  if (auto it = models.find(device_id); it != models.end()) return it->second;
+  const auto r = tx.exec_prepared("device_model", site, std::string(device_id));
+  const auto m = r.empty() ? DeviceModel::kUnknown : static_cast<DeviceModel>(i32(r[0][0]));
+  models.emplace(std::string(device_id), m);
+  return m;
+}
+
+// One block per session of the batch, in the order the samples came.
+Status PgStore::Impl::write_blocks(const std::vector<StateSample>& samples, pqxx::transaction_base& tx) {
+  struct Group {
+    std::string_view device, session;
+    std::vector<StateSample> samples;
+  };
+  std::vector<Group> groups;
+  std::size_t last = 0;
+  for (const auto& s : samples) {
+    const auto dv = s.device_id.view(), sv = s.session_id.view();
+    if (groups.empty() || groups[last].device != dv || groups[last].session != sv) {
+      last = groups.size();
+      for (std::size_t g = 0; g < groups.size(); ++g) {
+        if (groups[g].device == dv && groups[g].session == sv) {
+          last = g;
+          break;
+        }
+      }
+      if (last == groups.size()) groups.push_back({dv, sv, {}});
+    }
+    groups[last].samples.push_back(s);
+  }
+  for (const auto& g : groups) {
+    const SessionKey key{std::string(g.device), std::string(g.session)};
+    auto ref = ref_of(tx, key);
+    if (!ref) return tl::unexpected(ref.error());
+    if (*ref == 0) return error("session " + key.device_id + "/" + key.session_id + " is not in the database");
+    auto data = encode_block(g.samples, sensor_policy(model_of(tx, g.device)));
+    if (!data) return tl::unexpected(data.error());
+    std::int64_t t_first = g.samples.front().t_utc_ns, t_last = t_first;
+    std::uint64_t seq_first = g.samples.front().sequence, seq_last = seq_first;
+    for (const auto& s : g.samples) {
+      t_first = std::min(t_first, s.t_utc_ns);
+      t_last = std::max(t_last, s.t_utc_ns);
+      seq_first = std::min(seq_first, s.sequence);
+      seq_last = std::max(seq_last, s.sequence);
+    }
+    tx.exec_prepared("insert_sample_block", *ref, t_first, t_last, s64(seq_first), s64(seq_last),
+                     static_cast<std::int64_t>(g.samples.size()),
+                     pqxx::binarystring(data->data(), data->size()));
+  }
+  return {};
+}
+
 Status PgStore::Impl::write_rows(const WriteBatch& b, pqxx::transaction_base& tx) {
   for (const auto& d : b.device_infos) {
     tx.exec_prepared("upsert_device_info", site, d.device_id, static_cast<std::int32_t>(d.model), d.serial,
                      d.software_version, d.hardware_backend, real(d.control_rate_hz), real(d.state_rate_hz),
                      static_cast<std::int64_t>(d.calibration_version), d.started_utc_ns, d.detail_json);
+    models[d.device_id] = d.model;
   }
   for (const auto& p : b.device_progress) {
     tx.exec_prepared("upsert_progress", site, p.device_id, s64(p.last_sequence), p.last_seen_utc_ns);
@@ -495,7 +580,9 @@ Status PgStore::Impl::write_rows(const WriteBatch& b, pqxx::transaction_base& tx
     tx.exec_prepared("upsert_block", *ref, static_cast<std::int64_t>(blk.block_index), blk.mode,
                      blk.started_utc_ns, opt_ns(blk.ended_utc_ns), static_cast<std::int64_t>(blk.repetitions));
   }
-  if (!b.samples.empty()) {
+  if (format == SampleFormat::kBlocks) {
+    if (auto st = write_blocks(b.samples, tx); !st) return st;
+  } else if (!b.samples.empty()) {
     // COPY: one round trip for the whole batch, inside the batch's transaction.
     // Session refs are resolved first so that the COPY is not interleaved with queries.
     std::vector<std::int64_t> sample_refs(b.samples.size());
@@ -591,6 +678,7 @@ Status PgStore::write(const WriteBatch& batch) {
   }
   if (!st) {
     impl_->refs.clear();  // ids inserted in the rolled-back transaction are gone
+    impl_->models.clear();
     return error("PostgreSQL " + shown_ + " site " + site_ + ": write failed, batch not stored: " + st.error().message);
   }
   return {};
@@ -794,47 +882,106 @@ Result<std::vector<RunRecord>> PgStore::runs() {
   })
 }
 
+namespace {
+
+// Rows of state_samples (recorded before sample blocks), in keyset pages.
+class PgRows final : public detail::RowSource {
+ public:
+  PgRows(pqxx::transaction_base& tx, std::int64_t ref, const TimeRange& range)
+      : tx_(tx), ref_(ref), after_t_(range.from_utc_ns), to_(range.to_utc_ns) {}
+  Result<bool> next(StateSample& s) override {
+    if (i_ >= page_.size()) {
+      if (done_) return false;
+      page_ = tx_.exec_prepared("samples", ref_, after_t_, after_seq_, to_, kSamplePage);
+      i_ = 0;
+      done_ = static_cast<std::int64_t>(page_.size()) < kSamplePage;
+      if (page_.empty()) return false;
+    }
+    const auto q = page_[static_cast<pqxx::result::size_type>(i_++)];
+    s.sequence = u64(q[0]);
+    s.cycle = u64(q[1]);
+    s.t_utc_ns = i64(q[2]);
+    s.t_mono_ns = i64(q[3]);
+    s.block_index = u32(q[4]);
+    s.repetition = u32(q[5]);
+    s.mode = i32(q[6]);
+    s.safety = i32(q[7]);
+    s.active_fault = i32(q[8]);
+    s.joint_position_si = read_arr(q[9]);
+    s.joint_velocity_si = read_arr(q[10]);
+    s.joint_effort_si = read_arr(q[11]);
+    s.joint_reference_si = read_arr(q[12]);
+    s.task_position_si = read_arr(q[13]);
+    s.task_velocity_si = read_arr(q[14]);
+    s.task_reference_si = read_arr(q[15]);
+    s.force_N = read_arr(q[16]);
+    s.torque_Nm = read_arr(q[17]);
+    s.condition_number = rd(q[18]);
+    s.loop_overruns = u64(q[19]);
+    after_t_ = s.t_utc_ns;
+    after_seq_ = s64(s.sequence);
+    return true;
+  }
+
+ private:
+  pqxx::transaction_base& tx_;
+  std::int64_t ref_;
+  // (t, seq) strictly after the cursor: start just before the range.
+  std::int64_t after_t_, after_seq_ = std::numeric_limits<std::int64_t>::min(), to_;
+  pqxx::result page_;
+  std::size_t i_ = 0;
+  bool done_ = false;
+};
+
+class PgBlocks final : public detail::BlockSource {
+ public:
+  PgBlocks(pqxx::transaction_base& tx, std::int64_t ref, const TimeRange& range)
+      : tx_(tx), ref_(ref), range_(range), after_t_(std::numeric_limits<std::int64_t>::min()) {}
+  Result<bool> next(detail::StoredBlock& b) override {
+    if (i_ >= page_.size()) {
+      if (done_) return false;
+      page_ = tx_.exec_prepared("sample_blocks", ref_, after_t_, range_.from_utc_ns, range_.to_utc_ns, after_id_,
+                                kBlockPage);
+      i_ = 0;
+      done_ = static_cast<std::int64_t>(page_.size()) < kBlockPage;
+      if (page_.empty()) return false;
+    }
+    const auto q = page_[static_cast<pqxx::result::size_type>(i_++)];
+    b.t_first_utc_ns = i64(q[0]);
+    after_t_ = b.t_first_utc_ns;
+    after_id_ = i64(q[1]);
+    const pqxx::binarystring data(q[2]);
+    b.data.assign(data.get(), data.size());
+    return true;
+  }
+
+ private:
+  pqxx::transaction_base& tx_;
+  std::int64_t ref_;
+  TimeRange range_;
+  std::int64_t after_t_, after_id_ = std::numeric_limits<std::int64_t>::min();
+  pqxx::result page_;
+  std::size_t i_ = 0;
+  bool done_ = false;
+};
+
+}  // namespace
+
 Status PgStore::for_each_sample(const SessionKey& key, const TimeRange& range,
                                 const std::function<bool(const StateSample&)>& visit) {
   REHAB_PG_READ({
     const auto ref = tx.exec_prepared("session_ref", site_, key.device_id, key.session_id);
     if (ref.empty()) return {};
     const auto session_ref = ref[0][0].as<std::int64_t>();
-    StateSample s;
-    s.device_id.assign(key.device_id);
-    s.session_id.assign(key.session_id);
-    // (t, seq) strictly after the cursor: start just before the range.
-    std::int64_t after_t = range.from_utc_ns;
-    std::int64_t after_seq = std::numeric_limits<std::int64_t>::min();
-    for (;;) {
-      const auto page = tx.exec_prepared("samples", session_ref, after_t, after_seq, range.to_utc_ns, kSamplePage);
-      for (const auto& q : page) {
-        s.sequence = u64(q[0]);
-        s.cycle = u64(q[1]);
-        s.t_utc_ns = i64(q[2]);
-        s.t_mono_ns = i64(q[3]);
-        s.block_index = u32(q[4]);
-        s.repetition = u32(q[5]);
-        s.mode = i32(q[6]);
-        s.safety = i32(q[7]);
-        s.active_fault = i32(q[8]);
-        s.joint_position_si = read_arr(q[9]);
-        s.joint_velocity_si = read_arr(q[10]);
-        s.joint_effort_si = read_arr(q[11]);
-        s.joint_reference_si = read_arr(q[12]);
-        s.task_position_si = read_arr(q[13]);
-        s.task_velocity_si = read_arr(q[14]);
-        s.task_reference_si = read_arr(q[15]);
-        s.force_N = read_arr(q[16]);
-        s.torque_Nm = read_arr(q[17]);
-        s.condition_number = rd(q[18]);
-        s.loop_overruns = u64(q[19]);
-        if (!visit(s)) return {};
-        after_t = s.t_utc_ns;
-        after_seq = s64(s.sequence);
-      }
-      if (static_cast<std::int64_t>(page.size()) < kSamplePage) return {};
-    }
+    DeviceKey device;
+    EntityKey session;
+    device.assign(key.device_id);
+    session.assign(key.session_id);
+    PgRows rows(tx, session_ref, range);
+    PgBlocks blocks(tx, session_ref, range);
+    auto st = detail::merge_samples(&rows, schema_version_ >= 2 ? &blocks : nullptr, range, device, session, visit);
+    if (!st) return error("PostgreSQL " + shown_ + " site " + site_ + ": " + st.error().message);
+    return {};
   })
 }
 

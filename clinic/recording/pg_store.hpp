@@ -16,8 +16,12 @@
 //    left untouched.
 //  - indexes by patient, device, session id and start time (per site);
 //    samples by (session, time).
-//  - sample arrays are double precision[3], exact (NaN and infinities kept);
-//    undefined scalar metrics (NaN) are stored as NULL and read back as NaN.
+//  - samples are stored in compressed blocks (sample_block.hpp, table
+//    sample_blocks, bytea), one per commit and session, indexed by (session,
+//    first time); rows of state_samples (schema version 1, or
+//    SampleFormat::kRows) are double precision[3], exact (NaN and infinities
+//    kept), and are read together with the blocks. Undefined scalar metrics
+//    (NaN) are stored as NULL and read back as NaN.
 //
 // Target: a libpq URI, postgresql://user@host/db[?site=<id>&...] (see
 // clinic/pgsql/uri.hpp); errors name it with its password removed.
@@ -32,10 +36,11 @@
 
 namespace rehab::recording {
 
-inline constexpr int kPgSchemaVersion = 1;
+inline constexpr int kPgSchemaVersion = 2;
 
 struct PgOptions {
-  bool read_only = false;  // review: never writes, never migrates
+  bool read_only = false;  // review: never writes, never migrates (reads schema version 1 as it is)
+  SampleFormat sample_format = SampleFormat::kBlocks;  // what a writer stores (both are always read)
 };
 
 class PgStore final : public SessionStore {

@@ -16,6 +16,8 @@
 #include <utility>
 #include <vector>
 
+#include "clinic/recording/sample_block.hpp"
+#include "clinic/recording/sample_stream.hpp"
 #include "device/core/file_mode.hpp"
 
 namespace rehab::recording {
@@ -253,6 +255,21 @@ CREATE TABLE schema_migrations (
   applied_utc_ns INTEGER NOT NULL
 );
 )sql",
+    // v2: samples in compressed blocks (sample_block.hpp), one row per commit
+    // and session. Rows of state_samples written before stay and are read too.
+    R"sql(
+CREATE TABLE sample_blocks (
+  id INTEGER PRIMARY KEY,
+  session_ref INTEGER NOT NULL REFERENCES sessions(id),
+  t_first_utc_ns INTEGER NOT NULL,
+  t_last_utc_ns INTEGER NOT NULL,
+  first_seq INTEGER NOT NULL,
+  last_seq INTEGER NOT NULL,
+  samples INTEGER NOT NULL,
+  data BLOB NOT NULL
+);
+CREATE INDEX sample_blocks_by_session_time ON sample_blocks(session_ref, t_first_utc_ns);
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 static_assert(kMigrationCount == kSqliteSchemaVersion);
@@ -279,6 +296,7 @@ class Stmt {
   }
   explicit operator bool() const { return s_ != nullptr; }
   const std::string& error() const { return error_; }
+  std::string error_message() const { return sqlite_message(db_); }
 
   Stmt& reset() {
     sqlite3_reset(s_);
@@ -310,6 +328,10 @@ class Stmt {
     sqlite3_bind_blob(s_, ++i_, a.data(), static_cast<int>(sizeof(a)), SQLITE_STATIC);
     return *this;
   }
+  Stmt& bind_blob(const std::string& v) {
+    sqlite3_bind_blob(s_, ++i_, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+    return *this;
+  }
   Stmt& bind_null() { sqlite3_bind_null(s_, ++i_); return *this; }
   Stmt& bind_opt_ns(std::int64_t v) { return v ? bind(v) : bind_null(); }
 
@@ -327,6 +349,11 @@ class Stmt {
   std::string text(int c) const {
     const auto* p = sqlite3_column_text(s_, c);
     return p ? std::string(reinterpret_cast<const char*>(p), static_cast<std::size_t>(sqlite3_column_bytes(s_, c)))
+             : std::string();
+  }
+  std::string blob(int c) const {
+    const void* p = sqlite3_column_blob(s_, c);
+    return p ? std::string(static_cast<const char*>(p), static_cast<std::size_t>(sqlite3_column_bytes(s_, c)))
              : std::string();
   }
   // A damaged blob (wrong size) reads as NaNs, never as garbage numbers.
@@ -437,9 +464,12 @@ void close_db(sqlite3* db) { sqlite3_close_v2(db); }
 
 struct SqliteStore::Impl {
   sqlite3* db = nullptr;
+  SampleFormat format = SampleFormat::kBlocks;
   std::map<SessionKey, std::int64_t> refs;  // session key -> sessions.id
+  std::map<std::string, DeviceModel, std::less<>> models;  // device id -> model, for the block policy
   Stmt upsert_device_info, upsert_progress, ensure_device, upsert_session, session_ref, upsert_block, insert_sample,
-      insert_event, insert_fault, insert_command, insert_prescription, insert_gap, upsert_summary, upsert_run;
+      insert_sample_block, device_model, insert_event, insert_fault, insert_command, insert_prescription, insert_gap,
+      upsert_summary, upsert_run;
   bool prepared = false;
   std::string prepare_error;
 
@@ -494,6 +524,12 @@ struct SqliteStore::Impl {
       "safety, fault, joint_position, joint_velocity, joint_effort, joint_reference, task_position, "
       "task_velocity, task_reference, force, torque, condition_number, loop_overruns) "
       "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
+    if (format == SampleFormat::kBlocks) {
+      p(insert_sample_block,
+        "INSERT INTO sample_blocks (session_ref, t_first_utc_ns, t_last_utc_ns, first_seq, last_seq, samples, data) "
+        "VALUES (?,?,?,?,?,?,?)");
+    }
+    p(device_model, "SELECT model FROM devices WHERE device_id = ?");
     p(insert_event,
       "INSERT OR IGNORE INTO events (device_id, session_ref, event_sequence, t_utc_ns, kind, patient_id, "
       "prescription_id, prescription_version, block_index, repetition, mode, state_sequence, detail) "
@@ -545,6 +581,21 @@ struct SqliteStore::Impl {
     return std::int64_t{0};
   }
 
+  // The device's model (its stored DeviceInfo), which picks the block policy.
+  Result<DeviceModel> model_of(std::string_view device_id) {
+    if (auto it = models.find(device_id); it != models.end()) return it->second;
+    device_model.reset().bind(device_id);
+    const int rc = device_model.step();
+    DeviceModel m = DeviceModel::kUnknown;
+    if (rc == SQLITE_ROW) m = static_cast<DeviceModel>(device_model.i32(0));
+    device_model.reset();
+    if (rc != SQLITE_ROW && rc != SQLITE_DONE) return error("device model: " + sqlite_message(db));
+    models.emplace(std::string(device_id), m);
+    return m;
+  }
+
+  Status write_blocks(const std::vector<StateSample>& samples);
+
   Status step_done(Stmt& s, const char* what) {
     const int rc = s.step();
     s.reset();
@@ -570,6 +621,7 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
         .bind(d.started_utc_ns)
         .bind(d.detail_json);
     if (auto st = step_done(upsert_device_info, "device info"); !st) return st;
+    models[d.device_id] = d.model;
   }
   for (const auto& p : b.device_progress) {
     upsert_progress.reset().bind(p.device_id).bind_u64(p.last_sequence).bind(p.last_seen_utc_ns);
@@ -617,38 +669,42 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
         .bind(blk.repetitions);
     if (auto st = step_done(upsert_block, "block"); !st) return st;
   }
-  SessionKey last_key;
-  std::int64_t last_ref = 0;
-  for (const auto& s : b.samples) {
-    if (last_ref == 0 || s.device_id.view() != last_key.device_id || s.session_id.view() != last_key.session_id) {
-      last_key = {s.device_id.str(), s.session_id.str()};
-      auto ref = need_ref(last_key);
-      if (!ref) return tl::unexpected(ref.error());
-      last_ref = *ref;
+  if (format == SampleFormat::kBlocks) {
+    if (auto st = write_blocks(b.samples); !st) return st;
+  } else {
+    SessionKey last_key;
+    std::int64_t last_ref = 0;
+    for (const auto& s : b.samples) {
+      if (last_ref == 0 || s.device_id.view() != last_key.device_id || s.session_id.view() != last_key.session_id) {
+        last_key = {s.device_id.str(), s.session_id.str()};
+        auto ref = need_ref(last_key);
+        if (!ref) return tl::unexpected(ref.error());
+        last_ref = *ref;
+      }
+      insert_sample.reset()
+          .bind(last_ref)
+          .bind_u64(s.sequence)
+          .bind_u64(s.cycle)
+          .bind(s.t_utc_ns)
+          .bind(s.t_mono_ns)
+          .bind(s.block_index)
+          .bind(s.repetition)
+          .bind(s.mode)
+          .bind(s.safety)
+          .bind(s.active_fault)
+          .bind(s.joint_position_si)
+          .bind(s.joint_velocity_si)
+          .bind(s.joint_effort_si)
+          .bind(s.joint_reference_si)
+          .bind(s.task_position_si)
+          .bind(s.task_velocity_si)
+          .bind(s.task_reference_si)
+          .bind(s.force_N)
+          .bind(s.torque_Nm)
+          .bind(s.condition_number)
+          .bind_u64(s.loop_overruns);
+      if (auto st = step_done(insert_sample, "state sample"); !st) return st;
     }
-    insert_sample.reset()
-        .bind(last_ref)
-        .bind_u64(s.sequence)
-        .bind_u64(s.cycle)
-        .bind(s.t_utc_ns)
-        .bind(s.t_mono_ns)
-        .bind(s.block_index)
-        .bind(s.repetition)
-        .bind(s.mode)
-        .bind(s.safety)
-        .bind(s.active_fault)
-        .bind(s.joint_position_si)
-        .bind(s.joint_velocity_si)
-        .bind(s.joint_effort_si)
-        .bind(s.joint_reference_si)
-        .bind(s.task_position_si)
-        .bind(s.task_velocity_si)
-        .bind(s.task_reference_si)
-        .bind(s.force_N)
-        .bind(s.torque_Nm)
-        .bind(s.condition_number)
-        .bind_u64(s.loop_overruns);
-    if (auto st = step_done(insert_sample, "state sample"); !st) return st;
   }
   for (const auto& e : b.events) {
     auto ref = opt_ref(e.device_id, e.session_id);
@@ -762,6 +818,59 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
   return {};
 }
 
+// One block per session of the batch, in the order the samples came.
+Status SqliteStore::Impl::write_blocks(const std::vector<StateSample>& samples) {
+  if (samples.empty()) return {};
+  struct Group {
+    std::string_view device, session;
+    std::vector<StateSample> samples;
+  };
+  std::vector<Group> groups;
+  std::size_t last = 0;
+  for (const auto& s : samples) {
+    const auto dv = s.device_id.view(), sv = s.session_id.view();
+    if (groups.empty() || groups[last].device != dv || groups[last].session != sv) {
+      last = groups.size();
+      for (std::size_t g = 0; g < groups.size(); ++g) {
+        if (groups[g].device == dv && groups[g].session == sv) {
+          last = g;
+          break;
+        }
+      }
+      if (last == groups.size()) groups.push_back({dv, sv, {}});
+    }
+    groups[last].samples.push_back(s);
+  }
+  for (const auto& g : groups) {
+    const SessionKey key{std::string(g.device), std::string(g.session)};
+    auto ref = ref_of(key);
+    if (!ref) return tl::unexpected(ref.error());
+    if (*ref == 0) return error("session " + key.device_id + "/" + key.session_id + " is not in the database");
+    auto model = model_of(g.device);
+    if (!model) return tl::unexpected(model.error());
+    auto data = encode_block(g.samples, sensor_policy(*model));
+    if (!data) return tl::unexpected(data.error());
+    std::int64_t t_first = g.samples.front().t_utc_ns, t_last = t_first;
+    std::uint64_t seq_first = g.samples.front().sequence, seq_last = seq_first;
+    for (const auto& s : g.samples) {
+      t_first = std::min(t_first, s.t_utc_ns);
+      t_last = std::max(t_last, s.t_utc_ns);
+      seq_first = std::min(seq_first, s.sequence);
+      seq_last = std::max(seq_last, s.sequence);
+    }
+    insert_sample_block.reset()
+        .bind(*ref)
+        .bind(t_first)
+        .bind(t_last)
+        .bind_u64(seq_first)
+        .bind_u64(seq_last)
+        .bind(static_cast<std::int64_t>(g.samples.size()))
+        .bind_blob(*data);
+    if (auto st = step_done(insert_sample_block, "sample block"); !st) return st;
+  }
+  return {};
+}
+
 namespace {
 
 // "file:" URI of a path (RFC 3986 escapes of what SQLite's URI parser treats specially).
@@ -866,10 +975,9 @@ Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, 
     auto v = pragma_int(db, "PRAGMA user_version");
     if (!v) return fail_with(v.error().message);
     version = static_cast<int>(*v);
-    if (version < kSqliteSchemaVersion) {
-      return fail_with("schema version " + std::to_string(version) + " is older than this build's (" +
-                       std::to_string(kSqliteSchemaVersion) + "); open it once with the recorder to migrate");
-    }
+    // Older schemas are read as they are (version 1: samples in rows only);
+    // only a writer migrates.
+    if (version < 1) return fail_with("no RehabLink schema (version " + std::to_string(version) + "); nothing to read");
   } else {
     // WAL is persistent in the file; NORMAL sync is safe in WAL mode against process crashes.
     {
@@ -904,6 +1012,7 @@ Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, 
   }
   std::unique_ptr<SqliteStore> store(new SqliteStore(path, db, version));
   store->restricted_modes_ = std::move(restricted);
+  store->impl_->format = o.sample_format;
   return store;
 }
 
@@ -925,6 +1034,7 @@ Status SqliteStore::write(const WriteBatch& batch) {
   if (!st) {
     exec(db, "ROLLBACK");
     impl_->refs.clear();  // ids inserted in the rolled-back transaction are gone
+    impl_->models.clear();
     return error(path_ + ": write failed, batch not stored: " + st.error().message);
   }
   return {};
@@ -1214,43 +1324,87 @@ Result<std::vector<RunRecord>> SqliteStore::runs() {
   return out;
 }
 
+namespace {
+
+// Rows of state_samples (databases recorded before sample blocks).
+class SqliteRows final : public detail::RowSource {
+ public:
+  explicit SqliteRows(Stmt& q) : q_(q) {}
+  Result<bool> next(StateSample& s) override {
+    const int rc = q_.step();
+    if (rc == SQLITE_DONE) return false;
+    if (rc != SQLITE_ROW) return error("read: " + q_.error_message());
+    s.sequence = q_.u64(0);
+    s.cycle = q_.u64(1);
+    s.t_utc_ns = q_.i64(2);
+    s.t_mono_ns = q_.i64(3);
+    s.block_index = q_.u32(4);
+    s.repetition = q_.u32(5);
+    s.mode = q_.i32(6);
+    s.safety = q_.i32(7);
+    s.active_fault = q_.i32(8);
+    s.joint_position_si = q_.axes(9);
+    s.joint_velocity_si = q_.axes(10);
+    s.joint_effort_si = q_.axes(11);
+    s.joint_reference_si = q_.axes(12);
+    s.task_position_si = q_.axes(13);
+    s.task_velocity_si = q_.axes(14);
+    s.task_reference_si = q_.axes(15);
+    s.force_N = q_.axes(16);
+    s.torque_Nm = q_.axes(17);
+    s.condition_number = q_.real(18);
+    s.loop_overruns = q_.u64(19);
+    return true;
+  }
+
+ private:
+  Stmt& q_;
+};
+
+class SqliteBlocks final : public detail::BlockSource {
+ public:
+  explicit SqliteBlocks(Stmt& q) : q_(q) {}
+  Result<bool> next(detail::StoredBlock& b) override {
+    const int rc = q_.step();
+    if (rc == SQLITE_DONE) return false;
+    if (rc != SQLITE_ROW) return error("read: " + q_.error_message());
+    b.t_first_utc_ns = q_.i64(0);
+    b.data = q_.blob(1);
+    return true;
+  }
+
+ private:
+  Stmt& q_;
+};
+
+}  // namespace
+
 Status SqliteStore::for_each_sample(const SessionKey& key, const TimeRange& range,
                                     const std::function<bool(const StateSample&)>& visit) {
-  REHAB_QUERY(q, (std::string("SELECT seq, cycle, t_utc_ns, t_mono_ns, block_index, repetition, mode, safety, fault, "
-                              "joint_position, joint_velocity, joint_effort, joint_reference, task_position, "
-                              "task_velocity, task_reference, force, torque, condition_number, loop_overruns "
-                              "FROM state_samples WHERE session_ref = ") +
-                  kRefWhere + "AND t_utc_ns BETWEEN ? AND ? ORDER BY t_utc_ns, seq")
-                     .c_str());
-  q.bind(key.device_id).bind(key.session_id).bind(range.from_utc_ns).bind(range.to_utc_ns);
-  StateSample s;
-  s.device_id.assign(key.device_id);
-  s.session_id.assign(key.session_id);
-  int rc;
-  while ((rc = q.step()) == SQLITE_ROW) {
-    s.sequence = q.u64(0);
-    s.cycle = q.u64(1);
-    s.t_utc_ns = q.i64(2);
-    s.t_mono_ns = q.i64(3);
-    s.block_index = q.u32(4);
-    s.repetition = q.u32(5);
-    s.mode = q.i32(6);
-    s.safety = q.i32(7);
-    s.active_fault = q.i32(8);
-    s.joint_position_si = q.axes(9);
-    s.joint_velocity_si = q.axes(10);
-    s.joint_effort_si = q.axes(11);
-    s.joint_reference_si = q.axes(12);
-    s.task_position_si = q.axes(13);
-    s.task_velocity_si = q.axes(14);
-    s.task_reference_si = q.axes(15);
-    s.force_N = q.axes(16);
-    s.torque_Nm = q.axes(17);
-    s.condition_number = q.real(18);
-    s.loop_overruns = q.u64(19);
-    if (!visit(s)) return {};
+  REHAB_QUERY(rows, (std::string("SELECT seq, cycle, t_utc_ns, t_mono_ns, block_index, repetition, mode, safety, "
+                                 "fault, joint_position, joint_velocity, joint_effort, joint_reference, task_position, "
+                                 "task_velocity, task_reference, force, torque, condition_number, loop_overruns "
+                                 "FROM state_samples WHERE session_ref = ") +
+                     kRefWhere + "AND t_utc_ns BETWEEN ? AND ? ORDER BY t_utc_ns, seq")
+                        .c_str());
+  rows.bind(key.device_id).bind(key.session_id).bind(range.from_utc_ns).bind(range.to_utc_ns);
+  SqliteRows row_source(rows);
+  DeviceKey device;
+  EntityKey session;
+  device.assign(key.device_id);
+  session.assign(key.session_id);
+  Status st;
+  if (schema_version_ >= 2) {
+    REHAB_QUERY(blocks, (std::string("SELECT t_first_utc_ns, data FROM sample_blocks WHERE session_ref = ") +
+                         kRefWhere + "AND t_last_utc_ns >= ? AND t_first_utc_ns <= ? ORDER BY t_first_utc_ns, id")
+                            .c_str());
+    blocks.bind(key.device_id).bind(key.session_id).bind(range.from_utc_ns).bind(range.to_utc_ns);
+    SqliteBlocks block_source(blocks);
+    st = detail::merge_samples(&row_source, &block_source, range, device, session, visit);
+  } else {
+    st = detail::merge_samples(&row_source, nullptr, range, device, session, visit);
   }
-  REHAB_STEP_ERROR(rc);
+  if (!st) return error(path_ + ": " + st.error().message);
   return {};
 }
 

@@ -9,6 +9,8 @@
 //     this build), and PRAGMA quick_check (or integrity_check);
 //  3. only then is it opened read-write and migrated (one transaction per
 //     schema version). A file that failed a check is left byte-for-byte untouched.
+// A reader opens an older schema as it is and never migrates it: version 1
+// (samples in rows, before sample blocks) is read like the current one.
 // Settings: WAL journal (a killed process loses at most the uncommitted
 // batch, the file stays consistent), synchronous=NORMAL (durable against
 // process crashes; an OS crash may lose the last commits, never corrupt),
@@ -24,7 +26,7 @@ struct sqlite3;
 namespace rehab::recording {
 
 inline constexpr std::int32_t kSqliteApplicationId = 0x52484C4B;  // "RHLK"
-inline constexpr int kSqliteSchemaVersion = 1;
+inline constexpr int kSqliteSchemaVersion = 2;
 
 enum class IntegrityCheck {
   kNone,   // header and schema checks only
@@ -37,6 +39,7 @@ struct SqliteOptions {
   bool create_if_missing = true;    // ignored when read_only
   IntegrityCheck check = IntegrityCheck::kQuick;
   int busy_timeout_ms = 5000;
+  SampleFormat sample_format = SampleFormat::kBlocks;  // what a writer stores (both are always read)
 };
 
 // The default site database: $REHAB_DATA_DIR/site.db, else /var/lib/rehablink/site.db.

@@ -127,6 +127,12 @@ struct WriteBatch {
   void clear() noexcept;
 };
 
+// How a writer stores samples. Readers read both, also mixed in one session.
+enum class SampleFormat {
+  kBlocks,  // compressed blocks, one per commit and session (sample_block.hpp)
+  kRows,    // one row per sample, as before blocks (for comparison and benchmarks)
+};
+
 struct TimeRange {
   std::int64_t from_utc_ns = std::numeric_limits<std::int64_t>::min();
   std::int64_t to_utc_ns = std::numeric_limits<std::int64_t>::max();

@@ -1,7 +1,7 @@
 // rehab-recorder: stores every session of every device to the site database.
 //
 //   rehab-recorder [--db FILE] [--domain N] [--profile NAME] [--flush-ms MS]
-//                  [--queue N] [--stats-s S] [--per-sample-state]
+//                  [--queue N] [--stats-s S] [--per-sample-state] [--sample-format blocks|rows]
 //
 // Subscribes to device info, state, faults, commands, session events and
 // prescriptions of all devices (partition "device/*", each sample checked
@@ -152,6 +152,7 @@ static int run_main(int argc, char** argv) {
   std::size_t queue = std::size_t{1} << 18;
   int stats_s = 10;
   bool per_sample_state = false;
+  std::string sample_format = "blocks";
   app.add_option("--db", db,
                  "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
                  "or postgresql://user@host/db[?site=ID] (PostgreSQL)");
@@ -163,6 +164,10 @@ static int run_main(int argc, char** argv) {
   app.add_flag("--per-sample-state", per_sample_state,
                "also read rehab/device_state, for devices that publish no state batches (costs ~50 us of CPU per "
                "sample of every device)");
+  app.add_option("--sample-format", sample_format,
+                 "how samples are stored: blocks (compressed, the default) or rows (one per sample, as before "
+                 "blocks: for comparisons); both are always read")
+      ->check(CLI::IsMember({"blocks", "rows"}));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -173,13 +178,18 @@ static int run_main(int argc, char** argv) {
 
   // --db postgresql://... selects the PostgreSQL store (multi-site clinics); anything else is a SQLite file.
   const bool use_pg = rehab::pgsql::is_postgres_uri(db);
-  auto open_store = [db, use_pg]() -> Result<std::unique_ptr<recording::SessionStore>> {
+  const auto format = sample_format == "rows" ? recording::SampleFormat::kRows : recording::SampleFormat::kBlocks;
+  auto open_store = [db, use_pg, format]() -> Result<std::unique_ptr<recording::SessionStore>> {
     if (use_pg) {
-      auto s = recording::PgStore::open(db);
+      recording::PgOptions po;
+      po.sample_format = format;
+      auto s = recording::PgStore::open(db, po);
       if (!s) return tl::unexpected(s.error());
       return std::unique_ptr<recording::SessionStore>(std::move(*s));
     }
-    auto s = recording::SqliteStore::open(db);
+    recording::SqliteOptions so;
+    so.sample_format = format;
+    auto s = recording::SqliteStore::open(db, so);
     if (!s) return tl::unexpected(s.error());
     for (const auto& m : (*s)->restricted_modes()) std::cerr << "rehab-recorder: " << m << "\n";
     return std::unique_ptr<recording::SessionStore>(std::move(*s));

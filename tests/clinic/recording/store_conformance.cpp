@@ -2,12 +2,39 @@
 // every backend that instantiates them.
 #include "tests/clinic/recording/store_conformance.hpp"
 
+#include <bit>
 #include <cmath>
 #include <thread>
+
+#include "clinic/recording/sample_block.hpp"
 
 using namespace rehab::recording;
 using namespace rehab::recording::test;
 using namespace rehab::recording::conformance;
+
+namespace {
+
+// The double columns of a sample in sample_block.hpp's order.
+double column(const StateSample& s, std::size_t c) {
+  const Axes* g[] = {&s.joint_position_si, &s.joint_velocity_si, &s.joint_effort_si,
+                     &s.joint_reference_si, &s.task_position_si,  &s.task_velocity_si,
+                     &s.task_reference_si,  &s.force_N,           &s.torque_Nm};
+  return c == kDoubleColumns - 1 ? s.condition_number : (*g[c / 3])[c % 3];
+}
+
+bool same_bits(double a, double b) { return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b); }
+
+std::vector<StateSample> read_all(SessionStore& store, const SessionKey& k, const TimeRange& r = {}) {
+  std::vector<StateSample> got;
+  auto st = store.for_each_sample(k, r, [&](const StateSample& s) {
+    got.push_back(s);
+    return true;
+  });
+  EXPECT_TRUE(st) << (st ? "" : st.error().message);
+  return got;
+}
+
+}  // namespace
 
 TEST_P(Conformance, SampleRoundTripIsExact) {
   auto store = open();
@@ -318,4 +345,93 @@ TEST_P(Conformance, TwoConnectionsWriteTheSameSiteConcurrently) {
   tb.join();
   EXPECT_EQ(a->sessions({})->size(), 40u);
   EXPECT_EQ(count_samples(*b, {"d1", "A7"}), 20u);
+}
+
+// A device whose model is known is stored with its sensor policy in blocks:
+// joint positions (encoder counts, with a calibration offset on one axis)
+// exact, the other doubles within half their quantum, non-finite values and
+// -0.0 exact. Rows are exact throughout.
+TEST_P(Conformance, SamplesOfAKnownModelKeepEncoderCountsExactAndTheRestWithinTheirQuanta) {
+  auto store = open();
+  for (const auto model : {DeviceModel::kUlrr, DeviceModel::kSpindle}) {
+    const std::string dev = model == DeviceModel::kUlrr ? "ulrr-q" : "spindle-q";
+    WriteBatch info;
+    DeviceInfoRecord d;
+    d.device_id = dev;
+    d.model = model;
+    info.device_infos.push_back(d);
+    ASSERT_TRUE(store->write(info));
+    auto b = session_batch(dev, "S1", 1, 301);
+    const double step = 2 * 3.141592653589793 / 16384;  // SPINDLE's encoder
+    for (auto& x : b.samples) {
+      for (std::size_t i = 0; i < 3; ++i) x.joint_position_si[i] = std::round(x.joint_position_si[i] / step) * step;
+      x.joint_position_si[1] += 0.0123;  // a calibration offset
+    }
+    b.samples[3].force_N = {std::nan(""), INFINITY, -0.0};
+    b.samples[4].torque_Nm[1] = 1e-310;
+    b.samples[5].task_velocity_si[2] = -INFINITY;
+    b.samples[6].condition_number = std::nan("");
+    ASSERT_TRUE(store->write(b));
+    const auto got = read_all(*store, {dev, "S1"});
+    ASSERT_EQ(got.size(), b.samples.size());
+    const auto policy = GetParam().format == SampleFormat::kBlocks ? sensor_policy(model) : lossless_policy();
+    for (std::size_t i = 0; i < got.size(); ++i) {
+      EXPECT_EQ(got[i].sequence, b.samples[i].sequence);
+      EXPECT_EQ(got[i].t_utc_ns, b.samples[i].t_utc_ns);
+      EXPECT_EQ(got[i].t_mono_ns, b.samples[i].t_mono_ns);
+      for (std::size_t c = 0; c < kDoubleColumns; ++c) {
+        const double a = column(got[i], c), e = column(b.samples[i], c);
+        if (policy.columns[c].exact || !std::isfinite(e) || (e == 0.0 && std::signbit(e))) {
+          EXPECT_TRUE(same_bits(a, e)) << dev << " sample " << i << " column " << c << ": " << a << " != " << e;
+        } else {
+          EXPECT_LE(std::fabs(a - e), max_error(policy.columns[c])) << dev << " sample " << i << " column " << c;
+        }
+      }
+    }
+    for (std::size_t c = 0; c < 3; ++c) EXPECT_TRUE(policy.columns[c].exact) << "joint positions are encoder counts";
+  }
+}
+
+// A site recorded in rows before blocks, then in blocks, then in rows again:
+// one session read as one stream, in time order, exact.
+TEST_P(Conformance, RowsAndBlocksOfOneSessionAreReadTogetherInTimeOrder) {
+  { ASSERT_TRUE(open_format(SampleFormat::kRows)->write(session_batch("d1", "S1", 1, 51))); }
+  { ASSERT_TRUE(open_format(SampleFormat::kBlocks)->write(session_batch("d1", "S1", 51, 101))); }
+  { ASSERT_TRUE(open_format(SampleFormat::kRows)->write(session_batch("d1", "S1", 101, 151))); }
+  auto store = open(/*read_only=*/true);
+  const auto got = read_all(*store, {"d1", "S1"});
+  ASSERT_EQ(got.size(), 150u);
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    const auto e = sample("d1", "S1", i + 1);
+    EXPECT_EQ(got[i].sequence, e.sequence);
+    EXPECT_EQ(got[i].joint_position_si, e.joint_position_si);
+    EXPECT_EQ(got[i].force_N, e.force_N);
+  }
+  // A range across the three parts.
+  const auto part = read_all(*store, {"d1", "S1"}, {sample("", "", 40).t_utc_ns, sample("", "", 120).t_utc_ns});
+  ASSERT_EQ(part.size(), 81u);
+  EXPECT_EQ(part.front().sequence, 40u);
+  EXPECT_EQ(part.back().sequence, 120u);
+}
+
+// Two commits whose samples interleave in time (a device clock stepped
+// back): read in (time, sequence) order all the same.
+TEST_P(Conformance, InterleavedCommitsAreReadInTimeOrder) {
+  auto store = open();
+  auto a = session_batch("d1", "S1", 1, 41);
+  auto b = session_batch("d1", "S1", 41, 81);
+  for (std::size_t i = 0; i < a.samples.size(); ++i) a.samples[i].t_utc_ns = kT0 + static_cast<std::int64_t>(2 * i);
+  for (std::size_t i = 0; i < b.samples.size(); ++i) b.samples[i].t_utc_ns = kT0 + static_cast<std::int64_t>(2 * i + 1);
+  b.samples[7].t_utc_ns = kT0 + 14;  // a tie with a's 8th sample: the lower sequence first
+  ASSERT_TRUE(store->write(a));
+  ASSERT_TRUE(store->write(b));
+  const auto got = read_all(*store, {"d1", "S1"});
+  ASSERT_EQ(got.size(), 80u);
+  for (std::size_t i = 1; i < got.size(); ++i) {
+    const bool ordered = got[i - 1].t_utc_ns < got[i].t_utc_ns ||
+                         (got[i - 1].t_utc_ns == got[i].t_utc_ns && got[i - 1].sequence < got[i].sequence);
+    EXPECT_TRUE(ordered) << "at " << i << ": " << got[i - 1].t_utc_ns << "/" << got[i - 1].sequence << " then "
+                         << got[i].t_utc_ns << "/" << got[i].sequence;
+  }
+  EXPECT_EQ(read_all(*store, {"d1", "S1"}, {kT0 + 10, kT0 + 19}).size(), 10u);  // 14 twice, 15 not at all
 }

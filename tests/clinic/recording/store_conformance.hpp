@@ -22,12 +22,13 @@ namespace rehab::recording::conformance {
 class Site {
  public:
   virtual ~Site() = default;
-  virtual std::unique_ptr<SessionStore> open(bool read_only = false) = 0;
+  virtual std::unique_ptr<SessionStore> open(bool read_only, SampleFormat format) = 0;
 };
 
 struct Backend {
-  std::string name;                            // test name suffix: "sqlite", "postgresql"
+  std::string name;                            // test name suffix: "sqlite_blocks", "postgresql_rows", ...
   std::function<std::unique_ptr<Site>()> site;  // a fresh site per test
+  SampleFormat format = SampleFormat::kBlocks;  // what its writers store
 };
 inline void PrintTo(const Backend& b, std::ostream* os) { *os << b.name; }
 inline std::string name_of(const ::testing::TestParamInfo<Backend>& p) { return p.param.name; }
@@ -65,7 +66,8 @@ class Conformance : public ::testing::TestWithParam<Backend> {
  protected:
   void SetUp() override { site_ = GetParam().site(); }
   void TearDown() override { site_.reset(); }
-  std::unique_ptr<SessionStore> open(bool read_only = false) { return site_->open(read_only); }
+  std::unique_ptr<SessionStore> open(bool read_only = false) { return site_->open(read_only, GetParam().format); }
+  std::unique_ptr<SessionStore> open_format(SampleFormat f) { return site_->open(false, f); }
 
  private:
   std::unique_ptr<Site> site_;

@@ -21,9 +21,11 @@ using rehab::test::with_param;
 
 namespace {
 
-std::unique_ptr<PgStore> open_pg(const std::string& uri, bool read_only = false) {
+std::unique_ptr<PgStore> open_pg(const std::string& uri, bool read_only = false,
+                                 SampleFormat format = SampleFormat::kBlocks) {
   PgOptions o;
   o.read_only = read_only;
+  o.sample_format = format;
   auto s = PgStore::open(uri, o);
   if (!s) throw std::runtime_error(s.error().message);
   return std::move(*s);
@@ -33,7 +35,9 @@ std::unique_ptr<PgStore> open_pg(const std::string& uri, bool read_only = false)
 class PgSite final : public Site {
  public:
   PgSite() : uri_(with_param(pg_uri(), "site=" + rehab::test::unique_site("rec"))) {}
-  std::unique_ptr<SessionStore> open(bool read_only) override { return open_pg(uri_, read_only); }
+  std::unique_ptr<SessionStore> open(bool read_only, SampleFormat format) override {
+    return open_pg(uri_, read_only, format);
+  }
 
  private:
   std::string uri_;
@@ -41,9 +45,11 @@ class PgSite final : public Site {
 
 }  // namespace
 
-INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
-                         ::testing::Values(Backend{"postgresql", [] { return std::make_unique<PgSite>(); }}),
-                         name_of);
+INSTANTIATE_TEST_SUITE_P(
+    Backends, Conformance,
+    ::testing::Values(Backend{"postgresql_blocks", [] { return std::make_unique<PgSite>(); }, SampleFormat::kBlocks},
+                      Backend{"postgresql_rows", [] { return std::make_unique<PgSite>(); }, SampleFormat::kRows}),
+    name_of);
 
 // --- PostgreSQL only ---
 
@@ -55,9 +61,10 @@ TEST(PgStore, SchemaIsVersionedAndIndexedAndMigratedOnce) {
     EXPECT_EQ(s->site(), "default");
   }
   auto again = open_pg(uri);
-  EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM rehab_recording.schema_version")[0][0].as<int>(), 1);
+  EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM rehab_recording.schema_version")[0][0].as<int>(), kPgSchemaVersion);
   for (const char* idx : {"sessions_by_patient", "sessions_by_device", "sessions_by_time", "sessions_by_session_id",
-                          "state_samples_by_session_time", "events_by_session", "gaps_by_session"}) {
+                          "state_samples_by_session_time", "sample_blocks_by_session_time", "events_by_session",
+                          "gaps_by_session"}) {
     EXPECT_EQ(pg_exec(uri, std::string("SELECT count(*) FROM pg_indexes WHERE schemaname = 'rehab_recording' AND "
                                        "indexname = '") + idx + "'")[0][0].as<int>(), 1)
         << idx;
@@ -71,7 +78,7 @@ TEST(PgStore, NewerSchemaIsRefusedAndLeftUntouched) {
   auto s = PgStore::open(uri);
   ASSERT_FALSE(s);
   EXPECT_NE(s.error().message.find("newer than this build"), std::string::npos) << s.error().message;
-  EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM rehab_recording.state_samples")[0][0].as<int>(), 2);
+  EXPECT_EQ(pg_exec(uri, "SELECT sum(samples) FROM rehab_recording.sample_blocks")[0][0].as<int>(), 2);
 }
 
 TEST(PgStore, ForeignSchemaIsRefusedAndLeftUntouched) {
@@ -101,7 +108,7 @@ TEST(PgStore, SitesShareADatabaseButNotTheirRows) {
   EXPECT_EQ((*s->session({"d1", "S1"}))->record.samples_recorded, 5u);
 }
 
-TEST(PgStore, LargeBatchIsOneCopyAndAtomic) {
+TEST(PgStore, LargeBatchIsAtomic) {
   auto s = open_pg(with_param(pg_uri(), "site=" + rehab::test::unique_site("copy")));
   ASSERT_TRUE(s->write(session_batch("d1", "S1", 0, 20000)));
   EXPECT_EQ(count_samples(*s, {"d1", "S1"}), 20000u);  // several keyset pages
@@ -132,4 +139,55 @@ TEST(PgStore, ReadOnlyOfAnEmptyDatabaseIsRefused) {
   ASSERT_FALSE(s);
   EXPECT_NE(s.error().message.find("nothing to read"), std::string::npos) << s.error().message;
   EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM pg_namespace WHERE nspname = 'rehab_recording'")[0][0].as<int>(), 0);
+}
+
+// A schema of version 1 (samples in rows, before blocks) is read as it is by
+// a reader and migrated by a writer, which keeps the rows and adds blocks.
+TEST(PgStore, Version1SchemaIsReadAsItIsAndMigratedByAWriter) {
+  const auto uri = rehab::test::fresh_database("rec_v1");
+  { ASSERT_TRUE(open_pg(uri, false, SampleFormat::kRows)->write(session_batch("d1", "S1", 1, 101))); }
+  pg_exec(uri, "DROP TABLE rehab_recording.sample_blocks; DELETE FROM rehab_recording.schema_version WHERE version = 2");
+  {
+    auto r = open_pg(uri, /*read_only=*/true);
+    EXPECT_EQ(r->schema_version(), 1);
+    EXPECT_EQ(count_samples(*r, {"d1", "S1"}), 100u);
+  }
+  EXPECT_TRUE(pg_exec(uri, "SELECT to_regclass('rehab_recording.sample_blocks') IS NULL")[0][0].as<bool>())
+      << "a reader never migrates";
+  {
+    auto w = open_pg(uri);
+    EXPECT_EQ(w->schema_version(), kPgSchemaVersion);
+    ASSERT_TRUE(w->write(session_batch("d1", "S1", 101, 201)));
+  }
+  auto r = open_pg(uri, /*read_only=*/true);
+  std::uint64_t expect = 1;
+  ASSERT_TRUE(r->for_each_sample({"d1", "S1"}, {}, [&](const StateSample& s) {
+    EXPECT_EQ(s.sequence, expect);
+    EXPECT_EQ(s.joint_position_si, sample("d1", "S1", expect).joint_position_si);
+    ++expect;
+    return true;
+  }));
+  EXPECT_EQ(expect, 201u);
+  EXPECT_EQ(pg_exec(uri, "SELECT count(*) FROM rehab_recording.state_samples")[0][0].as<int>(), 100);
+}
+
+TEST(PgStore, DamagedBlockIsAnErrorNotGarbage) {
+  const auto uri = rehab::test::fresh_database("rec_damaged");
+  {
+    auto w = open_pg(uri);
+    ASSERT_TRUE(w->write(session_batch("d1", "S1", 1, 301)));
+    ASSERT_TRUE(w->write(session_batch("d1", "S2", 1, 301)));
+  }
+  pg_exec(uri, "UPDATE rehab_recording.sample_blocks SET data = substring(data from 1 for length(data) - 3) "
+               "WHERE session_ref = (SELECT id FROM rehab_recording.sessions WHERE session_id = 'S1')");
+  auto r = open_pg(uri, /*read_only=*/true);
+  std::size_t n = 0;
+  auto st = r->for_each_sample({"d1", "S1"}, {}, [&](const StateSample&) {
+    ++n;
+    return true;
+  });
+  ASSERT_FALSE(st);
+  EXPECT_EQ(n, 0u);
+  EXPECT_NE(st.error().message.find("sample block"), std::string::npos) << st.error().message;
+  EXPECT_EQ(count_samples(*r, {"d1", "S2"}), 300u);
 }

@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 
 #include <cmath>
+#include <map>
 
 #include "clinic/recording/sqlite_store.hpp"
 #include "tests/support/file_modes.hpp"
@@ -35,7 +36,9 @@ std::string pragma_text(const std::string& path, const char* sql) {
 // A database file of its own per conformance case.
 class SqliteSite final : public Site {
  public:
-  std::unique_ptr<SessionStore> open(bool read_only) override { return open_store(dir_.file("site.db"), read_only); }
+  std::unique_ptr<SessionStore> open(bool read_only, SampleFormat format) override {
+    return open_store(dir_.file("site.db"), read_only, format);
+  }
 
  private:
   TempDir dir_;
@@ -43,9 +46,11 @@ class SqliteSite final : public Site {
 
 }  // namespace
 
-INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
-                         ::testing::Values(Backend{"sqlite", [] { return std::make_unique<SqliteSite>(); }}),
-                         name_of);
+INSTANTIATE_TEST_SUITE_P(
+    Backends, Conformance,
+    ::testing::Values(Backend{"sqlite_blocks", [] { return std::make_unique<SqliteSite>(); }, SampleFormat::kBlocks},
+                      Backend{"sqlite_rows", [] { return std::make_unique<SqliteSite>(); }, SampleFormat::kRows}),
+    name_of);
 
 TEST(SqliteStore, CreatesVersionedWalDatabase) {
   TempDir dir;
@@ -57,10 +62,11 @@ TEST(SqliteStore, CreatesVersionedWalDatabase) {
   EXPECT_EQ(pragma_text(path, "PRAGMA journal_mode"), "wal");
   EXPECT_EQ(pragma_text(path, "PRAGMA application_id"), std::to_string(kSqliteApplicationId));
   EXPECT_EQ(pragma_text(path, "PRAGMA user_version"), std::to_string(kSqliteSchemaVersion));
-  EXPECT_EQ(pragma_text(path, "SELECT count(*) FROM schema_migrations"), "1");
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) FROM schema_migrations"), std::to_string(kSqliteSchemaVersion));
   // Indexes by patient, device, session and time exist.
   for (const char* idx : {"sessions_by_patient", "sessions_by_device", "sessions_by_time",
-                          "state_samples_by_session_time", "events_by_session", "gaps_by_session"}) {
+                          "state_samples_by_session_time", "sample_blocks_by_session_time", "events_by_session",
+                          "gaps_by_session"}) {
     EXPECT_EQ(pragma_text(path, (std::string("SELECT count(*) FROM sqlite_schema WHERE type='index' AND name='") +
                                  idx + "'")
                                     .c_str()),
@@ -69,7 +75,7 @@ TEST(SqliteStore, CreatesVersionedWalDatabase) {
   }
   // Reopening applies no migration twice.
   auto again = open_store(path);
-  EXPECT_EQ(pragma_text(path, "SELECT count(*) FROM schema_migrations"), "1");
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) FROM schema_migrations"), std::to_string(kSqliteSchemaVersion));
 }
 
 // --- opening what is already on disk ---
@@ -231,4 +237,148 @@ TEST(SqliteStoreModes, ReaderRefusesAnOrphanWalAndCreatesNothing) {
   ASSERT_TRUE(reader) << reader.error().message;
   auto s = (*reader)->session({"dev-1", "S1"});
   ASSERT_TRUE(s && s->has_value());
+}
+
+// --- sample storage formats ---
+
+namespace {
+
+void exec_sql(const std::string& path, const char* sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* err = nullptr;
+  const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err);
+  EXPECT_EQ(rc, SQLITE_OK) << (err ? err : "");
+  sqlite3_free(err);
+  sqlite3_close(db);
+}
+
+// Flips one byte of session 1's first block, as a bad disk sector would.
+void flip_block_byte(const std::string& path, int offset) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* q = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "SELECT id, data FROM sample_blocks WHERE session_ref = 1 ORDER BY id", -1, &q, nullptr),
+            SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(q), SQLITE_ROW);
+  const auto id = sqlite3_column_int64(q, 0);
+  std::string blob(static_cast<const char*>(sqlite3_column_blob(q, 1)), static_cast<std::size_t>(sqlite3_column_bytes(q, 1)));
+  sqlite3_finalize(q);
+  ASSERT_GT(blob.size(), static_cast<std::size_t>(offset));
+  blob[static_cast<std::size_t>(offset)] = static_cast<char>(blob[static_cast<std::size_t>(offset)] ^ 0x10);
+  ASSERT_EQ(sqlite3_prepare_v2(db, "UPDATE sample_blocks SET data = ? WHERE id = ?", -1, &q, nullptr), SQLITE_OK);
+  sqlite3_bind_blob(q, 1, blob.data(), static_cast<int>(blob.size()), SQLITE_TRANSIENT);
+  sqlite3_bind_int64(q, 2, id);
+  EXPECT_EQ(sqlite3_step(q), SQLITE_DONE);
+  sqlite3_finalize(q);
+  sqlite3_close(db);
+}
+
+std::size_t samples_of(SessionStore& s, const SessionKey& k) {
+  std::size_t n = 0;
+  auto st = s.for_each_sample(k, {}, [&](const StateSample&) {
+    ++n;
+    return true;
+  });
+  EXPECT_TRUE(st) << (st ? "" : st.error().message);
+  return n;
+}
+
+}  // namespace
+
+// A site database of schema version 1 (samples in rows, before blocks) is
+// read as it is by a reader (nothing written: the file keeps its bytes) and
+// migrated by a writer, which keeps the rows and adds blocks after them.
+TEST(SqliteSampleFormats, Version1DatabaseIsReadAsItIsAndMigratedByAWriter) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  { ASSERT_TRUE(open_store(path, false, SampleFormat::kRows)->write(conformance::session_batch("d1", "S1", 1, 101))); }
+  // What version 1 was: the same tables without sample_blocks.
+  exec_sql(path, "DROP TABLE sample_blocks; DELETE FROM schema_migrations WHERE version = 2; PRAGMA user_version = 1;");
+  ASSERT_EQ(pragma_text(path, "PRAGMA user_version"), "1");
+  const std::string before = read_all(path);
+  {
+    auto reader = open_store(path, /*read_only=*/true);
+    EXPECT_EQ(reader->schema_version(), 1);
+    EXPECT_EQ(samples_of(*reader, {"d1", "S1"}), 100u);
+  }
+  EXPECT_EQ(read_all(path), before) << "a reader never migrates";
+  {
+    auto writer = open_store(path);
+    EXPECT_EQ(writer->schema_version(), kSqliteSchemaVersion);
+    ASSERT_TRUE(writer->write(conformance::session_batch("d1", "S1", 101, 201)));
+  }
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) FROM state_samples"), "100");
+  EXPECT_EQ(pragma_text(path, "SELECT sum(samples) FROM sample_blocks"), "100");
+  auto reader = open_store(path, /*read_only=*/true);
+  std::uint64_t expect = 1;
+  ASSERT_TRUE(reader->for_each_sample({"d1", "S1"}, {}, [&](const StateSample& s) {
+    EXPECT_EQ(s.sequence, expect);
+    EXPECT_EQ(s.joint_position_si, sample("d1", "S1", expect).joint_position_si);
+    ++expect;
+    return true;
+  }));
+  EXPECT_EQ(expect, 201u);
+}
+
+// A damaged block (a flipped byte, a truncated blob) is an error naming the
+// database and the block, never garbage samples; other sessions stay readable.
+TEST(SqliteSampleFormats, DamagedBlockIsAnErrorNotGarbage) {
+  for (const bool truncate : {true, false}) {
+    TempDir dir;
+    const auto path = dir.file("site.db");
+    {
+      auto w = open_store(path);
+      ASSERT_TRUE(w->write(conformance::session_batch("d1", "S1", 1, 501)));
+      ASSERT_TRUE(w->write(conformance::session_batch("d1", "S2", 1, 501)));
+    }
+    if (truncate) {
+      exec_sql(path, "UPDATE sample_blocks SET data = substr(data, 1, length(data) - 3) WHERE session_ref = 1");
+    } else {
+      flip_block_byte(path, 40);
+    }
+    auto r = open_store(path, /*read_only=*/true);
+    std::size_t n = 0;
+    auto st = r->for_each_sample({"d1", "S1"}, {}, [&](const StateSample&) {
+      ++n;
+      return true;
+    });
+    ASSERT_FALSE(st) << (truncate ? "truncated" : "flipped byte");
+    EXPECT_EQ(n, 0u);
+    EXPECT_NE(st.error().message.find(path), std::string::npos) << st.error().message;
+    EXPECT_NE(st.error().message.find("sample block"), std::string::npos) << st.error().message;
+    EXPECT_EQ(st.error().message.find('\n'), std::string::npos);
+    EXPECT_EQ(samples_of(*r, {"d1", "S2"}), 500u);
+  }
+}
+
+// Sizes, not times: the same 10,000 ULRR samples take a fraction of the
+// rows' space in blocks (one block per commit of 50 samples, the recorder's
+// commit at 1 kHz).
+TEST(SqliteSampleFormats, BlocksTakeAFractionOfTheRowsSpace) {
+  TempDir dir;
+  std::map<SampleFormat, double> bytes;
+  for (const auto f : {SampleFormat::kRows, SampleFormat::kBlocks}) {
+    const auto path = dir.file(f == SampleFormat::kRows ? "rows.db" : "blocks.db");
+    const auto empty = [&] {
+      auto w = open_store(path, false, f);
+      WriteBatch info;
+      DeviceInfoRecord d;
+      d.device_id = "ulrr-1";
+      d.model = DeviceModel::kUlrr;
+      info.device_infos.push_back(d);
+      EXPECT_TRUE(w->write(info));
+      exec_sql(path, "PRAGMA wal_checkpoint(TRUNCATE)");
+      return std::stoll(pragma_text(path, "PRAGMA page_count"));
+    }();
+    {
+      auto w = open_store(path, false, f);
+      for (std::uint64_t i = 1; i <= 10'000; i += 50) ASSERT_TRUE(w->write(conformance::session_batch("ulrr-1", "S1", i, i + 50)));
+    }
+    exec_sql(path, "PRAGMA wal_checkpoint(TRUNCATE)");
+    bytes[f] = static_cast<double>(std::stoll(pragma_text(path, "PRAGMA page_count")) - empty) *
+               std::stod(pragma_text(path, "PRAGMA page_size")) / 10'000.0;
+  }
+  EXPECT_LT(bytes[SampleFormat::kBlocks], bytes[SampleFormat::kRows] / 4)
+      << "bytes per sample: rows " << bytes[SampleFormat::kRows] << ", blocks " << bytes[SampleFormat::kBlocks];
 }

@@ -78,9 +78,11 @@ inline SessionEventRecord event(const std::string& device, const std::string& se
   return e;
 }
 
-inline std::unique_ptr<SqliteStore> open_store(const std::string& path, bool read_only = false) {
+inline std::unique_ptr<SqliteStore> open_store(const std::string& path, bool read_only = false,
+                                               SampleFormat format = SampleFormat::kBlocks) {
   SqliteOptions o;
   o.read_only = read_only;
+  o.sample_format = format;
   auto s = SqliteStore::open(path, o);
   if (!s) throw std::runtime_error(s.error().message);
   return std::move(*s);

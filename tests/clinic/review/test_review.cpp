@@ -4,6 +4,7 @@
 #include <cstring>
 #include <sstream>
 
+#include "clinic/recording/sample_block.hpp"
 #include "clinic/review/mcap_writer.hpp"
 #include "clinic/review/review.hpp"
 #include "fixture.hpp"
@@ -14,6 +15,12 @@ using namespace rehab::review::test;
 using nlohmann::json;
 
 namespace {
+
+// The fixture's ULRR sessions are stored with the ULRR's block policy: task
+// positions and references in metres to the nearest 2^-24 m, so a tracking
+// error (reference minus position) read back differs by at most two half quanta.
+const double kTaskTolerance =
+    2 * recording::max_error(recording::sensor_policy(recording::DeviceModel::kUlrr).columns[12]);
 
 class Review : public ::testing::Test {
  protected:
@@ -103,8 +110,8 @@ TEST_F(Review, ShowReportsMetricsInSiAndTextInMillimetres) {
   EXPECT_EQ((*j)["metrics_source"], "stored");
   const auto& m = (*j)["metrics"]["session"];
   EXPECT_EQ(m["unit"], "m");
-  EXPECT_NEAR(m["tracking_md"][0].get<double>(), 0.004, 1e-12);
-  EXPECT_NEAR(m["tracking_rmsd"][0].get<double>(), 0.004, 1e-12);
+  EXPECT_NEAR(m["tracking_md"][0].get<double>(), 0.004, kTaskTolerance);
+  EXPECT_NEAR(m["tracking_rmsd"][0].get<double>(), 0.004, kTaskTolerance);
   EXPECT_NEAR(m["rom"][0].get<double>(), 0.2, 1e-3);
   EXPECT_EQ(m["repetitions"], 2u);  // one per block
   EXPECT_EQ((*j)["metrics"]["blocks"].size(), 2u);
@@ -114,7 +121,7 @@ TEST_F(Review, ShowReportsMetricsInSiAndTextInMillimetres) {
   // The last session has no stored summary: computed on the fly, same definitions.
   auto c = show_session(*store_, session("S-102"));
   EXPECT_EQ((*c)["metrics_source"], "computed");
-  EXPECT_NEAR((*c)["metrics"]["session"]["tracking_md"][0].get<double>(), 0.001, 1e-12);
+  EXPECT_NEAR((*c)["metrics"]["session"]["tracking_md"][0].get<double>(), 0.001, kTaskTolerance);
 }
 
 TEST_F(Review, ShowListsFaultsAndGaps) {
@@ -135,7 +142,7 @@ TEST_F(Review, CompareShowsDeltas) {
   bool found = false;
   for (const auto& r : (*j)["rows"]) {
     if (r["metric"] == "MD x") {
-      EXPECT_NEAR(r["delta"].get<double>(), 0.001 - 0.004, 1e-12);
+      EXPECT_NEAR(r["delta"].get<double>(), 0.001 - 0.004, 2 * kTaskTolerance);
       found = true;
     }
   }

@@ -12,6 +12,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "clinic/recording/sample_block.hpp"
 #include "fixture.hpp"
 
 using namespace rehab::review::test;
@@ -97,7 +98,8 @@ TEST_F(Cli, SessionsAsJsonAndText) {
 TEST_F(Cli, ShowCompareTrend) {
   auto s = cmd("show S-100 --json");
   ASSERT_EQ(s.code, 0) << s.err;
-  EXPECT_NEAR(json::parse(s.out)["metrics"]["session"]["tracking_md"][0].get<double>(), 0.004, 1e-12);
+  EXPECT_NEAR(json::parse(s.out)["metrics"]["session"]["tracking_md"][0].get<double>(), 0.004,
+              2 * rehab::recording::max_error(rehab::recording::sensor_policy(rehab::recording::DeviceModel::kUlrr).columns[12]));
   auto st = cmd("show S-100");
   EXPECT_NE(st.out.find("MD (mm)"), std::string::npos);
   auto c = cmd("compare S-100 S-101 --json");

@@ -17,6 +17,7 @@
 #include <random>
 #include <thread>
 
+#include "clinic/recording/sample_block.hpp"
 #include "clinic/recording/sqlite_store.hpp"
 #include "devicePubSubTypes.h"
 #include "recordingPubSubTypes.h"
@@ -238,7 +239,9 @@ TEST_P(RecorderService, StoresASessionFromDdsAndPublishesItsSummary) {
     EXPECT_EQ(summary.gaps(), 1u);
   }
   EXPECT_EQ(summary.samples_recorded() + summary.samples_lost(), static_cast<unsigned long long>(n));
-  EXPECT_NEAR(summary.session_metrics().tracking_md_si()[0], 0.002, 1e-9);
+  // Task positions and references are stored to the ULRR's quantum (sample blocks).
+  EXPECT_NEAR(summary.session_metrics().tracking_md_si()[0], 0.002,
+              2 * recording::max_error(recording::sensor_policy(recording::DeviceModel::kUlrr).columns[12]));
 
   recording::SqliteOptions o;
   o.read_only = true;
