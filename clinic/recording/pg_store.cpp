@@ -1,5 +1,6 @@
 #include "clinic/recording/pg_store.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -386,7 +387,9 @@ constexpr Prepared kStatements[] = {
      "WHERE site_id = $1 ORDER BY run_id"},
     {"insert_sample_block",
      "INSERT INTO sample_blocks (session_ref, t_first_utc_ns, t_last_utc_ns, first_seq, last_seq, samples, data) "
-     "VALUES ($1,$2,$3,$4,$5,$6,$7)"},
+     "VALUES ($1,$2,$3,$4,$5,$6,$7) RETURNING id"},
+    {"select_sample_block", "SELECT data FROM sample_blocks WHERE id = $1"},
+    {"delete_sample_block", "DELETE FROM sample_blocks WHERE id = $1"},
     {"device_model", "SELECT model FROM devices WHERE site_id = $1 AND device_id = $2"},
     // Keyset pages of (t_first_utc_ns, id) of the blocks that may hold samples of [$3, $4].
     {"sample_blocks",
@@ -431,10 +434,24 @@ struct PgStore::Impl {
   std::map<std::string, DeviceModel, std::less<>> models;  // device id -> model, for the block policy
   std::string site;
   SampleFormat format = SampleFormat::kBlocks;
+  // Per session ref: the small blocks this connection wrote since the
+  // session's last merge, merged at block_samples or at the session's end.
+  struct Run {
+    std::vector<std::int64_t> ids;
+    std::size_t samples = 0;
+    std::string device;
+  };
+  std::map<std::int64_t, Run> runs;
+  std::size_t block_samples = 2000;
+  std::vector<StateSample> merge_scratch;
 
   Result<std::int64_t> ref_of(pqxx::transaction_base& tx, const SessionKey& k);
   DeviceModel model_of(pqxx::transaction_base& tx, std::string_view device_id);
   Status write_blocks(const std::vector<StateSample>& samples, pqxx::transaction_base& tx);
+  std::int64_t insert_block(pqxx::transaction_base& tx, std::int64_t ref, std::span<const StateSample> samples,
+                            const std::string& data);
+  Status merge_run(pqxx::transaction_base& tx, std::int64_t ref);
+  Status merge_ended(pqxx::transaction_base& tx, const WriteBatch& b);
   Status write_rows(const WriteBatch& b, pqxx::transaction_base& tx);
 };
 
@@ -450,6 +467,7 @@ Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgO
   st->impl_->conn = std::move(*conn);
   st->impl_->site = target->site;
   st->impl_->format = options.sample_format;
+  st->impl_->block_samples = std::max<std::size_t>(1, options.block_samples);
   st->site_ = target->site;
   st->shown_ = target->shown;
   if (options.read_only) {
@@ -529,17 +547,57 @@ Status PgStore::Impl::write_blocks(const std::vector<StateSample>& samples, pqxx
     if (*ref == 0) return error("session " + key.device_id + "/" + key.session_id + " is not in the database");
     auto data = encode_block(g.samples, sensor_policy(model_of(tx, g.device)));
     if (!data) return tl::unexpected(data.error());
-    std::int64_t t_first = g.samples.front().t_utc_ns, t_last = t_first;
-    std::uint64_t seq_first = g.samples.front().sequence, seq_last = seq_first;
-    for (const auto& s : g.samples) {
-      t_first = std::min(t_first, s.t_utc_ns);
-      t_last = std::max(t_last, s.t_utc_ns);
-      seq_first = std::min(seq_first, s.sequence);
-      seq_last = std::max(seq_last, s.sequence);
+    auto& run = runs[*ref];
+    run.ids.push_back(insert_block(tx, *ref, g.samples, *data));
+    run.samples += g.samples.size();
+    if (run.device.empty()) run.device = std::string(g.device);
+    if (run.samples >= block_samples) {
+      if (auto st = merge_run(tx, *ref); !st) return st;
     }
-    tx.exec_prepared("insert_sample_block", *ref, t_first, t_last, s64(seq_first), s64(seq_last),
-                     static_cast<std::int64_t>(g.samples.size()),
-                     pqxx::binarystring(data->data(), data->size()));
+  }
+  return {};
+}
+
+std::int64_t PgStore::Impl::insert_block(pqxx::transaction_base& tx, std::int64_t ref,
+                                         std::span<const StateSample> samples, const std::string& data) {
+  const auto b = bounds_of(samples);
+  return tx
+      .exec_prepared1("insert_sample_block", ref, b.t_first_utc_ns, b.t_last_utc_ns, s64(b.first_sequence),
+                      s64(b.last_sequence), static_cast<std::int64_t>(samples.size()),
+                      pqxx::binarystring(data.data(), data.size()))[0]
+      .as<std::int64_t>();
+}
+
+// The run's blocks become one (inside the batch's transaction: all or nothing).
+Status PgStore::Impl::merge_run(pqxx::transaction_base& tx, std::int64_t ref) {
+  auto it = runs.find(ref);
+  if (it == runs.end()) return {};
+  Run run = std::move(it->second);
+  runs.erase(it);
+  if (run.ids.size() < 2) return {};
+  std::vector<std::string> blocks;
+  blocks.reserve(run.ids.size());
+  for (const auto id : run.ids) {
+    const auto r = tx.exec_prepared("select_sample_block", id);
+    if (r.empty()) return error("merging sample blocks: block " + std::to_string(id) + " is gone");
+    const pqxx::binarystring data(r[0][0]);
+    blocks.emplace_back(data.get(), data.size());
+  }
+  auto merged = merge_blocks(blocks, sensor_policy(model_of(tx, run.device)), merge_scratch);
+  if (!merged) return error("merging sample blocks: " + merged.error().message);
+  for (const auto id : run.ids) tx.exec_prepared("delete_sample_block", id);
+  (void)insert_block(tx, ref, merge_scratch, *merged);
+  return {};
+}
+
+Status PgStore::Impl::merge_ended(pqxx::transaction_base& tx, const WriteBatch& b) {
+  for (const auto& s : b.sessions) {
+    if (s.end_reason == EndReason::kOpen && s.ended_utc_ns == 0) continue;
+    auto ref = ref_of(tx, s.key);
+    if (!ref) return tl::unexpected(ref.error());
+    if (*ref != 0) {
+      if (auto st = merge_run(tx, *ref); !st) return st;
+    }
   }
   return {};
 }
@@ -582,6 +640,7 @@ Status PgStore::Impl::write_rows(const WriteBatch& b, pqxx::transaction_base& tx
   }
   if (format == SampleFormat::kBlocks) {
     if (auto st = write_blocks(b.samples, tx); !st) return st;
+    if (auto st = merge_ended(tx, b); !st) return st;
   } else if (!b.samples.empty()) {
     // COPY: one round trip for the whole batch, inside the batch's transaction.
     // Session refs are resolved first so that the COPY is not interleaved with queries.
@@ -679,6 +738,7 @@ Status PgStore::write(const WriteBatch& batch) {
   if (!st) {
     impl_->refs.clear();  // ids inserted in the rolled-back transaction are gone
     impl_->models.clear();
+    impl_->runs.clear();  // their blocks stay as committed (small ones are never merged then)
     return error("PostgreSQL " + shown_ + " site " + site_ + ": write failed, batch not stored: " + st.error().message);
   }
   return {};

@@ -41,6 +41,7 @@ inline constexpr int kPgSchemaVersion = 2;
 struct PgOptions {
   bool read_only = false;  // review: never writes, never migrates (reads schema version 1 as it is)
   SampleFormat sample_format = SampleFormat::kBlocks;  // what a writer stores (both are always read)
+  std::size_t block_samples = 2000;  // a session's blocks are merged at this many samples (SqliteOptions)
 };
 
 class PgStore final : public SessionStore {

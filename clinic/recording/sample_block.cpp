@@ -16,8 +16,8 @@
 //     packed residuals: width w (u8), exception count (varint), n * w bits,
 //                      then per exception: index gap, the bits above w (varints)
 //
-// Doubles are rebuilt with plain IEEE operations (ldexp, one multiply and
-// one add for grids): this file is compiled with -ffp-contract=off so that
+// Doubles are rebuilt with plain IEEE operations (a multiply by a power of
+// two; one multiply and one add for grids): this file is compiled with -ffp-contract=off so that
 // no platform fuses them and every build decodes the same bits.
 #include "clinic/recording/sample_block.hpp"
 
@@ -26,7 +26,9 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstddef>
 #include <cstring>
+#include <type_traits>
 #include <limits>
 
 namespace rehab::recording {
@@ -345,19 +347,27 @@ bool set_int_column(StateSample& s, std::size_t c, std::uint64_t v) {
   }
 }
 
-double& double_column(StateSample& s, std::size_t c) {
-  Axes* groups[] = {&s.joint_position_si, &s.joint_velocity_si, &s.joint_effort_si,
-                    &s.joint_reference_si, &s.task_position_si,  &s.task_velocity_si,
-                    &s.task_reference_si,  &s.force_N,           &s.torque_Nm};
-  if (c == kDoubleColumns - 1) return s.condition_number;
-  return (*groups[c / 3])[c % 3];
-}
+// Byte offsets of the double columns in a StateSample (standard layout).
+constexpr std::array<std::size_t, kDoubleColumns> kDoubleOffsets = [] {
+  std::array<std::size_t, kDoubleColumns> o{};
+  const std::size_t groups[] = {offsetof(StateSample, joint_position_si), offsetof(StateSample, joint_velocity_si),
+                                offsetof(StateSample, joint_effort_si),   offsetof(StateSample, joint_reference_si),
+                                offsetof(StateSample, task_position_si),  offsetof(StateSample, task_velocity_si),
+                                offsetof(StateSample, task_reference_si), offsetof(StateSample, force_N),
+                                offsetof(StateSample, torque_Nm)};
+  for (std::size_t c = 0; c + 1 < kDoubleColumns; ++c) o[c] = groups[c / 3] + sizeof(double) * (c % 3);
+  o[kDoubleColumns - 1] = offsetof(StateSample, condition_number);
+  return o;
+}();
+static_assert(std::is_standard_layout_v<StateSample>);
+
 double double_column(const StateSample& s, std::size_t c) {
-  const Axes* groups[] = {&s.joint_position_si, &s.joint_velocity_si, &s.joint_effort_si,
-                          &s.joint_reference_si, &s.task_position_si,  &s.task_velocity_si,
-                          &s.task_reference_si,  &s.force_N,           &s.torque_Nm};
-  if (c == kDoubleColumns - 1) return s.condition_number;
-  return (*groups[c / 3])[c % 3];
+  double v;
+  std::memcpy(&v, reinterpret_cast<const char*>(&s) + kDoubleOffsets[c], sizeof v);
+  return v;
+}
+void set_double_column(StateSample& s, std::size_t c, double v) {
+  std::memcpy(reinterpret_cast<char*>(&s) + kDoubleOffsets[c], &v, sizeof v);
 }
 
 // ---------------------------------------------------------------- double columns
@@ -445,9 +455,10 @@ void put_quantised(Out& o, const std::vector<double>& v, int e, std::vector<std:
   ints.clear();
   std::vector<std::size_t> odd;
   std::int64_t prev = 0;
+  const double scale = std::ldexp(1.0, e);
   for (std::size_t i = 0; i < v.size(); ++i) {
     const double x = v[i];
-    const double scaled = std::ldexp(x, e);  // exact: a power of two
+    const double scaled = x * scale;  // exact: a power of two (an overflow is infinite, kept raw below)
     if (!std::isfinite(x) || (x == 0.0 && std::signbit(x)) || !(std::fabs(scaled) < 4.5e15)) {
       odd.push_back(i);
       ints.push_back(static_cast<std::uint64_t>(prev));  // keeps the prediction smooth
@@ -500,7 +511,9 @@ bool get_double_column(In& in, std::size_t n, std::vector<double>& v, std::vecto
         raw.emplace_back(idx, x);
       }
       if (!get_ints(in, n, ints, scratch)) return false;
-      for (std::size_t i = 0; i < n; ++i) v[i] = std::ldexp(static_cast<double>(static_cast<std::int64_t>(ints[i])), -e);
+      // k * 2^-e is exact: |k| < 2^53 and e <= 52 keep it a normal double.
+      const double quantum = std::ldexp(1.0, -e);
+      for (std::size_t i = 0; i < n; ++i) v[i] = static_cast<double>(static_cast<std::int64_t>(ints[i])) * quantum;
       for (const auto& [i, x] : raw) v[i] = x;
       return true;
     }
@@ -708,11 +721,36 @@ Status decode_block(std::string_view block, const DeviceKey& device, const Entit
   for (std::size_t c = 0; c < kDoubleColumns; ++c) {
     if (!get_double_column(in, n, v, ints, ints2, scratch))
       return error("sample block: damaged value column " + std::to_string(c));
-    for (std::size_t i = 0; i < n; ++i) double_column(s[i], c) = v[i];
+    for (std::size_t i = 0; i < n; ++i) set_double_column(s[i], c, v[i]);
   }
   if (!in.ok || in.p != in.end) return error("sample block: payload longer than its columns");
   out = std::move(s);
   return {};
+}
+
+BlockBounds bounds_of(std::span<const StateSample> samples) noexcept {
+  BlockBounds b;
+  if (samples.empty()) return b;
+  b.t_first_utc_ns = b.t_last_utc_ns = samples.front().t_utc_ns;
+  b.first_sequence = b.last_sequence = samples.front().sequence;
+  for (const auto& s : samples) {
+    b.t_first_utc_ns = std::min(b.t_first_utc_ns, s.t_utc_ns);
+    b.t_last_utc_ns = std::max(b.t_last_utc_ns, s.t_utc_ns);
+    b.first_sequence = std::min(b.first_sequence, s.sequence);
+    b.last_sequence = std::max(b.last_sequence, s.sequence);
+  }
+  return b;
+}
+
+Result<std::string> merge_blocks(std::span<const std::string> blocks, const BlockPolicy& policy,
+                                 std::vector<StateSample>& samples) {
+  samples.clear();
+  std::vector<StateSample> one;
+  for (const auto& b : blocks) {
+    if (auto st = decode_block(b, {}, {}, one); !st) return tl::unexpected(st.error());
+    samples.insert(samples.end(), one.begin(), one.end());
+  }
+  return encode_block(samples, policy);
 }
 
 }  // namespace rehab::recording

@@ -78,4 +78,18 @@ Status decode_block(std::string_view block, const DeviceKey& device, const Entit
 // The number of samples of a block (reads only its header).
 Result<std::uint32_t> block_sample_count(std::string_view block);
 
+// What the stores keep beside a block: its time and sequence bounds.
+struct BlockBounds {
+  std::int64_t t_first_utc_ns = 0, t_last_utc_ns = 0;  // earliest and latest sample time
+  std::uint64_t first_sequence = 0, last_sequence = 0;  // smallest and largest sequence number
+};
+BlockBounds bounds_of(std::span<const StateSample> samples) noexcept;
+
+// The samples of several blocks (in the order given) as one block, encoded
+// with policy; `samples` receives them (scratch the caller may reuse).
+// Stores merge the small blocks of one session's commits this way: a block
+// of 2000 samples takes about a quarter less than forty of 50.
+Result<std::string> merge_blocks(std::span<const std::string> blocks, const BlockPolicy& policy,
+                                 std::vector<StateSample>& samples);
+
 }  // namespace rehab::recording

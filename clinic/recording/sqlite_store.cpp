@@ -467,6 +467,18 @@ struct SqliteStore::Impl {
   SampleFormat format = SampleFormat::kBlocks;
   std::map<SessionKey, std::int64_t> refs;  // session key -> sessions.id
   std::map<std::string, DeviceModel, std::less<>> models;  // device id -> model, for the block policy
+  // Per session ref: the small blocks this connection wrote since the
+  // session's last merge; merged into one at block_samples or at the
+  // session's end (sample_block.hpp, merge_blocks).
+  struct Run {
+    std::vector<std::int64_t> ids;
+    std::size_t samples = 0;
+    std::string device;
+  };
+  std::map<std::int64_t, Run> runs;
+  std::size_t block_samples = 2000;
+  std::vector<StateSample> merge_scratch;
+  Stmt select_block, delete_block;
   Stmt upsert_device_info, upsert_progress, ensure_device, upsert_session, session_ref, upsert_block, insert_sample,
       insert_sample_block, device_model, insert_event, insert_fault, insert_command, insert_prescription, insert_gap,
       upsert_summary, upsert_run;
@@ -528,6 +540,8 @@ struct SqliteStore::Impl {
       p(insert_sample_block,
         "INSERT INTO sample_blocks (session_ref, t_first_utc_ns, t_last_utc_ns, first_seq, last_seq, samples, data) "
         "VALUES (?,?,?,?,?,?,?)");
+      p(select_block, "SELECT data FROM sample_blocks WHERE id = ?");
+      p(delete_block, "DELETE FROM sample_blocks WHERE id = ?");
     }
     p(device_model, "SELECT model FROM devices WHERE device_id = ?");
     p(insert_event,
@@ -595,6 +609,10 @@ struct SqliteStore::Impl {
   }
 
   Status write_blocks(const std::vector<StateSample>& samples);
+  Status insert_block(std::int64_t ref, const BlockBounds& b, std::size_t n, const std::string& data);
+  Status merge_run(std::int64_t ref);
+  // Merges the runs of sessions this batch ended.
+  Status merge_ended(const WriteBatch& b);
 
   Status step_done(Stmt& s, const char* what) {
     const int rc = s.step();
@@ -671,6 +689,7 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
   }
   if (format == SampleFormat::kBlocks) {
     if (auto st = write_blocks(b.samples); !st) return st;
+    if (auto st = merge_ended(b); !st) return st;
   } else {
     SessionKey last_key;
     std::int64_t last_ref = 0;
@@ -850,23 +869,68 @@ Status SqliteStore::Impl::write_blocks(const std::vector<StateSample>& samples) 
     if (!model) return tl::unexpected(model.error());
     auto data = encode_block(g.samples, sensor_policy(*model));
     if (!data) return tl::unexpected(data.error());
-    std::int64_t t_first = g.samples.front().t_utc_ns, t_last = t_first;
-    std::uint64_t seq_first = g.samples.front().sequence, seq_last = seq_first;
-    for (const auto& s : g.samples) {
-      t_first = std::min(t_first, s.t_utc_ns);
-      t_last = std::max(t_last, s.t_utc_ns);
-      seq_first = std::min(seq_first, s.sequence);
-      seq_last = std::max(seq_last, s.sequence);
+    if (auto st = insert_block(*ref, bounds_of(g.samples), g.samples.size(), *data); !st) return st;
+    auto& run = runs[*ref];
+    run.ids.push_back(sqlite3_last_insert_rowid(db));
+    run.samples += g.samples.size();
+    if (run.device.empty()) run.device = std::string(g.device);
+    if (run.samples >= block_samples) {
+      if (auto st = merge_run(*ref); !st) return st;
     }
-    insert_sample_block.reset()
-        .bind(*ref)
-        .bind(t_first)
-        .bind(t_last)
-        .bind_u64(seq_first)
-        .bind_u64(seq_last)
-        .bind(static_cast<std::int64_t>(g.samples.size()))
-        .bind_blob(*data);
-    if (auto st = step_done(insert_sample_block, "sample block"); !st) return st;
+  }
+  return {};
+}
+
+Status SqliteStore::Impl::insert_block(std::int64_t ref, const BlockBounds& b, std::size_t n, const std::string& data) {
+  insert_sample_block.reset()
+      .bind(ref)
+      .bind(b.t_first_utc_ns)
+      .bind(b.t_last_utc_ns)
+      .bind_u64(b.first_sequence)
+      .bind_u64(b.last_sequence)
+      .bind(static_cast<std::int64_t>(n))
+      .bind_blob(data);
+  return step_done(insert_sample_block, "sample block");
+}
+
+// The run's blocks become one (inside the batch's transaction: all or nothing).
+Status SqliteStore::Impl::merge_run(std::int64_t ref) {
+  auto it = runs.find(ref);
+  if (it == runs.end()) return {};
+  Run run = std::move(it->second);
+  runs.erase(it);
+  if (run.ids.size() < 2) return {};
+  std::vector<std::string> blocks;
+  blocks.reserve(run.ids.size());
+  for (const auto id : run.ids) {
+    select_block.reset().bind(id);
+    const int rc = select_block.step();
+    if (rc != SQLITE_ROW) {
+      select_block.reset();
+      return error("merging sample blocks: block " + std::to_string(id) + " is gone");
+    }
+    blocks.push_back(select_block.blob(0));
+    select_block.reset();
+  }
+  auto model = model_of(run.device);
+  if (!model) return tl::unexpected(model.error());
+  auto merged = merge_blocks(blocks, sensor_policy(*model), merge_scratch);
+  if (!merged) return error("merging sample blocks: " + merged.error().message);
+  for (const auto id : run.ids) {
+    delete_block.reset().bind(id);
+    if (auto st = step_done(delete_block, "sample block"); !st) return st;
+  }
+  return insert_block(ref, bounds_of(merge_scratch), merge_scratch.size(), *merged);
+}
+
+Status SqliteStore::Impl::merge_ended(const WriteBatch& b) {
+  for (const auto& s : b.sessions) {
+    if (s.end_reason == EndReason::kOpen && s.ended_utc_ns == 0) continue;
+    auto ref = ref_of(s.key);
+    if (!ref) return tl::unexpected(ref.error());
+    if (*ref != 0) {
+      if (auto st = merge_run(*ref); !st) return st;
+    }
   }
   return {};
 }
@@ -1013,6 +1077,7 @@ Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, 
   std::unique_ptr<SqliteStore> store(new SqliteStore(path, db, version));
   store->restricted_modes_ = std::move(restricted);
   store->impl_->format = o.sample_format;
+  store->impl_->block_samples = std::max<std::size_t>(1, o.block_samples);
   return store;
 }
 
@@ -1035,6 +1100,7 @@ Status SqliteStore::write(const WriteBatch& batch) {
     exec(db, "ROLLBACK");
     impl_->refs.clear();  // ids inserted in the rolled-back transaction are gone
     impl_->models.clear();
+    impl_->runs.clear();  // their blocks stay as committed (small ones are never merged then)
     return error(path_ + ": write failed, batch not stored: " + st.error().message);
   }
   return {};

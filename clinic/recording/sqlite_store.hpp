@@ -40,6 +40,10 @@ struct SqliteOptions {
   IntegrityCheck check = IntegrityCheck::kQuick;
   int busy_timeout_ms = 5000;
   SampleFormat sample_format = SampleFormat::kBlocks;  // what a writer stores (both are always read)
+  // A session's blocks (one per commit) are merged into one block once they
+  // hold this many samples, and at the session's end: larger blocks compress
+  // better. The merge is part of a batch's transaction.
+  std::size_t block_samples = 2000;
 };
 
 // The default site database: $REHAB_DATA_DIR/site.db, else /var/lib/rehablink/site.db.

@@ -191,3 +191,32 @@ TEST(PgStore, DamagedBlockIsAnErrorNotGarbage) {
   EXPECT_NE(st.error().message.find("sample block"), std::string::npos) << st.error().message;
   EXPECT_EQ(count_samples(*r, {"d1", "S2"}), 300u);
 }
+
+// As in SQLite: one block per commit, merged at 2000 samples and at the
+// session's end, every sample read back in order.
+TEST(PgStore, ASessionsCommitsAreMergedIntoLargerBlocks) {
+  const auto uri = rehab::test::fresh_database("rec_merge");
+  auto w = open_pg(uri);
+  auto blocks = [&] {
+    return pg_exec(uri, "SELECT count(*) || ' ' || sum(samples) FROM rehab_recording.sample_blocks")[0][0]
+        .as<std::string>();
+  };
+  for (std::uint64_t i = 1; i <= 1951; i += 50) ASSERT_TRUE(w->write(session_batch("d1", "S1", i, i + 50)));
+  EXPECT_EQ(blocks(), "1 2000");
+  for (std::uint64_t i = 2001; i <= 2951; i += 50) ASSERT_TRUE(w->write(session_batch("d1", "S1", i, i + 50)));
+  EXPECT_EQ(blocks(), "21 3000");
+  auto end = session_batch("d1", "S1", 3001, 3051);
+  end.sessions[0].end_reason = EndReason::kStopped;
+  end.sessions[0].ended_utc_ns = kT0 + 3'100'000'000;
+  ASSERT_TRUE(w->write(end));
+  EXPECT_EQ(blocks(), "2 3050");
+  auto r = open_pg(uri, /*read_only=*/true);
+  std::uint64_t expect = 1;
+  ASSERT_TRUE(r->for_each_sample({"d1", "S1"}, {}, [&](const StateSample& s) {
+    EXPECT_EQ(s.sequence, expect);
+    EXPECT_EQ(s.task_position_si, sample("d1", "S1", expect).task_position_si);
+    ++expect;
+    return true;
+  }));
+  EXPECT_EQ(expect, 3051u);
+}

@@ -382,3 +382,36 @@ TEST(SqliteSampleFormats, BlocksTakeAFractionOfTheRowsSpace) {
   EXPECT_LT(bytes[SampleFormat::kBlocks], bytes[SampleFormat::kRows] / 4)
       << "bytes per sample: rows " << bytes[SampleFormat::kRows] << ", blocks " << bytes[SampleFormat::kBlocks];
 }
+
+// One block per commit, merged into one once a session's blocks hold
+// block_samples samples (2000), and at the session's end; every sample read
+// back in order. A failed batch leaves the committed blocks as they are.
+TEST(SqliteSampleFormats, ASessionsCommitsAreMergedIntoLargerBlocks) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  auto w = open_store(path);
+  for (std::uint64_t i = 1; i <= 1950; i += 50) ASSERT_TRUE(w->write(conformance::session_batch("d1", "S1", i, i + 50)));
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) FROM sample_blocks"), "39");
+  ASSERT_TRUE(w->write(conformance::session_batch("d1", "S1", 1951, 2001)));  // 2000 samples: merged
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) || ' ' || sum(samples) FROM sample_blocks"), "1 2000");
+  for (std::uint64_t i = 2001; i <= 2951; i += 50) ASSERT_TRUE(w->write(conformance::session_batch("d1", "S1", i, i + 50)));
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) || ' ' || sum(samples) FROM sample_blocks"), "21 3000");
+  auto end = conformance::session_batch("d1", "S1", 3001, 3051);
+  end.sessions[0].end_reason = EndReason::kStopped;
+  end.sessions[0].ended_utc_ns = kT0 + 3'100'000'000;
+  ASSERT_TRUE(w->write(end));  // the session's end: its last blocks become one
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) || ' ' || sum(samples) FROM sample_blocks"), "2 3050");
+  auto bad = conformance::session_batch("d1", "S2", 1, 51);
+  bad.samples.push_back(sample("d1", "NO-SUCH-SESSION", 1));
+  ASSERT_FALSE(w->write(bad));
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) || ' ' || sum(samples) FROM sample_blocks"), "2 3050");
+  auto r = open_store(path, /*read_only=*/true);
+  std::uint64_t expect = 1;
+  ASSERT_TRUE(r->for_each_sample({"d1", "S1"}, {}, [&](const StateSample& s) {
+    EXPECT_EQ(s.sequence, expect);
+    EXPECT_EQ(s.task_position_si, sample("d1", "S1", expect).task_position_si);
+    ++expect;
+    return true;
+  }));
+  EXPECT_EQ(expect, 3051u);
+}
