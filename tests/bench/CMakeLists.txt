@@ -4,8 +4,14 @@ rehab_benchmark(bench_ulrr SOURCES bench_ulrr.cpp LIBS rehab::kinematics)
 rehab_benchmark(bench_recorder SOURCES bench_recorder.cpp LIBS rehab::recording SQLite::SQLite3)
 rehab_benchmark(bench_device SOURCES bench_device.cpp LIBS rehab::device_service)
 rehab_benchmark(bench_calibration SOURCES bench_calibration.cpp LIBS rehab::calibration)
+# rehab-review on a long session in each storage format (a simulated device's samples).
+rehab_benchmark(bench_review SOURCES bench_review.cpp LIBS rehab::recording rehab::control rehab::sim SQLite::SQLite3)
+if(TARGET bench_review AND TARGET rehab-review)
+  add_dependencies(bench_review rehab-review)
+endif()
 # DDS ingestion into rehab-recorder (run inside deploy/netns-exec: tests/bench/run_bench_recorder_ingest.sh).
-rehab_benchmark(bench_recorder_ingest SOURCES bench_recorder_ingest.cpp LIBS rehab::recording rehab::dds rehab::state_batcher SQLite::SQLite3)
+rehab_benchmark(bench_recorder_ingest SOURCES bench_recorder_ingest.cpp
+  LIBS rehab::recording rehab::dds rehab::state_batcher rehab::control rehab::sim SQLite::SQLite3)
 if(TARGET bench_recorder_ingest AND TARGET rehab-recorder)
   add_dependencies(bench_recorder_ingest rehab-recorder)
 endif()

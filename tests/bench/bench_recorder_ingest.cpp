@@ -4,7 +4,7 @@
 //
 //   bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]
 //                         [--batch 10] [--recorder PATH] [--dir DIR] [--baseline-rows N]
-//                         [--keep] [--settle-s 3] [--require-zero-loss]
+//                         [--keep] [--settle-s 3] [--require-zero-loss] [--formats rows,blocks]
 //
 // --batch N (2..16, default 10): each device publishes DeviceStateBatch
 // messages of N samples on rehab/device_state_batch through the device
@@ -20,12 +20,17 @@
 //    synchronous=NORMAL, foreign keys on), with the same prepared INSERT, in
 //    transactions of the size the recorder commits at 100 devices (50 ms of
 //    data: 5000 rows). No DDS, no queue.
-// 2. For each N: a fresh database, one rehab-recorder process, and
+// 1b. The store alone from memory (SessionStore::write), the simulated
+//    devices' samples in commits of 50 per device, in each storage format.
+// 2. For each N and each storage format (--formats: rehab-recorder
+//    --sample-format rows, the store before blocks, and blocks, in the same
+//    run): a fresh database, one rehab-recorder process, and
 //    K = min(--publishers, N) publisher processes (this program with
 //    --publish) sharing the N devices. Each device has its own DataWriter
 //    (the device_state profile holds one instance per writer, as a real
 //    device does), starts a session with START + BLOCK_START session events
-//    and DeviceInfo, publishes DeviceState keyed by its id every 1 ms, and
+//    and DeviceInfo, publishes the samples of its controller on its
+//    simulation (sim_session.hpp: SPINDLEs and ULRRs alternately) every 1 ms, and
 //    ends with BLOCK_END + STOP. The publishers run on the same 2 cores as
 //    the recorder: their CPU is reported so the reader can see who used it.
 //    After the run the recorder is stopped with SIGTERM (drain + commit) and
@@ -61,6 +66,7 @@
 
 #include "clinic/recording/sqlite_store.hpp"
 #include "devicePubSubTypes.h"
+#include "tests/bench/sim_session.hpp"
 #include "services/dds/dds.hpp"
 #include "services/device/state_batcher.hpp"
 #include "sessionPubSubTypes.h"
@@ -118,62 +124,36 @@ std::int64_t mono_now_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
-// A SPINDLE-like state with every field set (nothing left at zero that a
-// real device would fill), so the serialized size is the real one.
-void fill_state(msg::DeviceState& s, std::uint64_t seq, int device) {
-  const double t = static_cast<double>(seq) * 1e-3, ph = 0.1 * device;
-  const double a = 0.3 * std::sin(2 * kPi * 0.25 * t + ph), da = 0.3 * 2 * kPi * 0.25 * std::cos(2 * kPi * 0.25 * t + ph);
-  s.sequence_number(seq);
-  s.cycle(seq);
-  s.timestamp().utc_ns(utc_now_ns());
-  s.timestamp().mono_ns(mono_now_ns());
-  for (std::size_t i = 0; i < 3; ++i) {
-    const double k = 1.0 + 0.1 * static_cast<double>(i);
-    s.joint_position_si()[i] = k * a;
-    s.joint_velocity_si()[i] = k * da;
-    s.joint_effort_si()[i] = 0.5 * k * a;
-    s.joint_reference_si()[i] = k * a + 1e-4;
-    s.angular_velocity_rad_s()[i] = k * da;
-    s.position_m()[i] = 0.1 * k * a;
-    s.linear_velocity_m_s()[i] = 0.1 * k * da;
-    s.reference_task_si()[i] = k * a + 2e-4;
-    s.force_N()[i] = 2.0 * k * a;
-    s.torque_Nm()[i] = 0.1 * k * a;
-    s.tracking_md_si()[i] = 1e-4 * k;
-    s.tracking_rmsd_si()[i] = 2e-4 * k;
-  }
-  s.pose_x(std::sin(a));
-  s.pose_y(std::sin(0.5 * a));
-  s.pose_phi_rad(0.2 * a);
-  s.orientation_wxyz({std::cos(a / 2), std::sin(a / 2), 0.0, 0.0});
-  s.condition_number(1.5 + 0.1 * a);
-  s.fk_residual(1e-9);
-  s.loop_period_error_ns(1000);
+// What the simulated devices publish: the device's own controller on its
+// simulation (sim_session.hpp), one trace per model computed before the run
+// and replayed from an offset per device: encoder counts, the drive's
+// velocity observer, F/T noise, a patient following ADL profiles (SPINDLE)
+// or circles and squares (ULRR). Even devices are SPINDLEs, odd ones ULRRs.
+struct Traces {
+  std::vector<control::StateSample> spindle, ulrr;
+  const std::vector<control::StateSample>& of(int device) const { return device % 2 ? ulrr : spindle; }
+};
+msg::DeviceModel model_of(int device) { return device % 2 ? msg::DEVICE_MODEL_ULRR : msg::DEVICE_MODEL_SPINDLE; }
+
+// SPINDLE's pose as the recorder stores it (services/recorder/convert.cpp).
+recording::Axes spindle_task(double x, double y, double phi) {
+  const double s = std::hypot(x, y);
+  if (s < 1e-12) return {-y, x, phi};
+  const double psi = std::asin(std::min(1.0, s));
+  return {-y * psi / s, x * psi / s, phi};
 }
 
-// The same state as the controller hands it to the publisher thread (batch mode).
-void fill_sample(control::StateSample& c, const msg::DeviceState& s) {
-  c.sequence_number = s.sequence_number();
-  c.cycle = s.cycle();
-  c.stamp_utc_ns = s.timestamp().utc_ns();
-  c.stamp_mono_ns = s.timestamp().mono_ns();
-  c.joint_position_si = s.joint_position_si();
-  c.joint_velocity_si = s.joint_velocity_si();
-  c.joint_effort_si = s.joint_effort_si();
-  c.joint_reference_si = s.joint_reference_si();
-  c.pose_x = s.pose_x();
-  c.pose_y = s.pose_y();
-  c.pose_phi_rad = s.pose_phi_rad();
-  c.angular_velocity_rad_s = s.angular_velocity_rad_s();
-  c.position_m = s.position_m();
-  c.linear_velocity_m_s = s.linear_velocity_m_s();
-  c.reference_task_si = s.reference_task_si();
-  c.force_N = s.force_N();
-  c.torque_Nm = s.torque_Nm();
-  c.mode = control::Mode::kPassive;
-  c.safety = control::SafetyStatus::kOk;
+// Sample seq of a device: the trace from the device's offset, stamped as a
+// device does (monotonic: the cycle's scheduled time; UTC: read now).
+void fill_sample(control::StateSample& c, const Traces& traces, std::uint64_t seq, int device,
+                 std::int64_t scheduled_mono_ns) {
+  const auto& t = traces.of(device);
+  c = t[(static_cast<std::size_t>(device) * 7919 + seq) % t.size()];
+  c.sequence_number = seq;
+  c.cycle = seq;
+  c.stamp_mono_ns = scheduled_mono_ns;
+  c.stamp_utc_ns = utc_now_ns();
   c.session_number = 1;
-  c.condition_number = s.condition_number();
 }
 
 msg::SessionEvent session_event(int device, msg::SessionEventKind k, std::uint64_t ev_seq, std::uint64_t state_seq) {
@@ -199,6 +179,14 @@ msg::SessionEvent session_event(int device, msg::SessionEventKind k, std::uint64
 // prints "READY" once every writer matched the recorder, waits for one byte
 // on stdin, publishes for `seconds`, prints "RESULT ..." and exits.
 int publisher_main(int first, int count, double seconds, int batch) {
+  // Before any DDS entity: the recorder's match wait does not include this.
+  Traces traces;
+  traces.spindle = bench::simulate_session(hardware::DeviceModel::kSpindle, 30.0, 11);
+  traces.ulrr = bench::simulate_session(hardware::DeviceModel::kUlrr, 30.0, 12);
+  if (traces.spindle.empty() || traces.ulrr.empty()) {
+    std::fprintf(stderr, "publisher: the simulation produced no samples\n");
+    return 5;
+  }
   rehab::dds::ParticipantOptions po;
   po.name = "bench-publisher-" + std::to_string(first);
   auto part = rehab::dds::Participant::create(po);
@@ -239,7 +227,7 @@ int publisher_main(int first, int count, double seconds, int batch) {
     }
     auto w = (*part)->writer<msg::DeviceStateBatchPubSubType>(rehab::dds::topic::kDeviceStateBatch, "device_state_batch",
                                                               own);
-    auto b = device::StateBatcher::create(device_name(first + d), msg::DEVICE_MODEL_SPINDLE,
+    auto b = device::StateBatcher::create(device_name(first + d), model_of(first + d),
                                           device::StateBatchOptions{static_cast<std::size_t>(batch), 20'000'000});
     if (!w || !b) {
       std::fprintf(stderr, "publisher: %s\n", !w ? w.error().message.c_str() : b.error().message.c_str());
@@ -278,7 +266,7 @@ int publisher_main(int first, int count, double seconds, int batch) {
   for (int d = 0; d < count; ++d) {
     msg::DeviceInfo info;
     info.device_id(device_name(first + d));
-    info.model(msg::DEVICE_MODEL_SPINDLE);
+    info.model(model_of(first + d));
     info.serial("bench");
     info.hardware_backend("sim");
     info.control_rate_hz(1000.0);
@@ -303,6 +291,7 @@ int publisher_main(int first, int count, double seconds, int batch) {
   double max_late_ms = 0;
   const double c0 = self_cpu_s();
   const auto t0 = clk::now();
+  const std::int64_t mono_t0 = mono_now_ns();
   auto next = t0;
   std::uint64_t seq = 0;
   std::uint64_t messages = 0;
@@ -338,8 +327,9 @@ int publisher_main(int first, int count, double seconds, int batch) {
     for (int d = 0; d < count; ++d) {
       const auto k = static_cast<std::size_t>(d);
       auto& s = states[k];
-      fill_state(s, seq, first + d);
+      fill_sample(sample, traces, seq, first + d, mono_t0 + static_cast<std::int64_t>(tick) * 1'000'000);
       if (batch == 1) {
+        device::to_device_state(sample, s);
         ++messages;
         if (state_w[k]->write(s)) {
           ++published;
@@ -348,7 +338,6 @@ int publisher_main(int first, int count, double seconds, int batch) {
         }
         continue;
       }
-      fill_sample(sample, s);
       emitting = k;
       batchers[k].add(sample, sessions[k], emit);
       (void)batchers[k].flush_due(mono_now_ns(), emit);
@@ -528,6 +517,89 @@ Baseline plain_sqlite(const std::string& path, int devices, std::size_t rows, st
   return b;
 }
 
+// The recorder's store alone, from memory: SessionStore::write of the
+// simulated devices' samples (the publishers' traces), one commit per 50
+// samples of each device (the recorder's 50 ms at 1 kHz), in either format.
+struct StoreBaseline {
+  double cpu_us_per_sample = 0, bytes_per_device_hour = 0;
+  std::size_t samples = 0;
+};
+
+StoreBaseline store_baseline(const std::string& path, const Traces& traces, int devices, std::size_t samples,
+                             recording::SampleFormat format) {
+  StoreBaseline b;
+  recording::SqliteOptions o;
+  o.sample_format = format;
+  auto opened = recording::SqliteStore::open(path, o);
+  if (!opened) {
+    std::fprintf(stderr, "bench: %s\n", opened.error().message.c_str());
+    return b;
+  }
+  auto& store = **opened;
+  recording::WriteBatch wb;
+  for (int d = 0; d < devices; ++d) {
+    recording::DeviceInfoRecord info;
+    info.device_id = device_name(d);
+    info.model = model_of(d) == msg::DEVICE_MODEL_ULRR ? recording::DeviceModel::kUlrr : recording::DeviceModel::kSpindle;
+    wb.device_infos.push_back(info);
+    recording::SessionRecord r;
+    r.key = {device_name(d), session_name(d)};
+    r.started_utc_ns = utc_now_ns();
+    wb.sessions.push_back(r);
+  }
+  if (!store.write(wb)) return b;
+  opened->reset();
+  const std::uint64_t empty = db_bytes_after_checkpoint(path);
+  opened = recording::SqliteStore::open(path, o);
+  if (!opened) return b;
+  auto& s2 = **opened;
+  const auto per_device = samples / static_cast<std::size_t>(devices);
+  std::vector<recording::WriteBatch> commits;
+  for (std::size_t from = 0; from < per_device; from += 50) {
+    recording::WriteBatch c;
+    for (std::size_t i = from; i < std::min(per_device, from + 50); ++i) {
+      for (int d = 0; d < devices; ++d) {
+        control::StateSample x;
+        fill_sample(x, traces, i + 1, d, static_cast<std::int64_t>(i) * 1'000'000);
+        recording::StateSample r;
+        r.device_id.assign(device_name(d));
+        r.session_id.assign(session_name(d));
+        r.sequence = x.sequence_number;
+        r.cycle = x.cycle;
+        r.t_utc_ns = x.stamp_utc_ns;
+        r.t_mono_ns = x.stamp_mono_ns;
+        r.joint_position_si = x.joint_position_si;
+        r.joint_velocity_si = x.joint_velocity_si;
+        r.joint_effort_si = x.joint_effort_si;
+        r.joint_reference_si = x.joint_reference_si;
+        const bool spindle = model_of(d) == msg::DEVICE_MODEL_SPINDLE;
+        r.task_position_si = spindle ? spindle_task(x.pose_x, x.pose_y, x.pose_phi_rad) : x.position_m;
+        r.task_velocity_si = spindle ? x.angular_velocity_rad_s : x.linear_velocity_m_s;
+        r.task_reference_si = x.reference_task_si;
+        r.force_N = x.force_N;
+        r.torque_Nm = x.torque_Nm;
+        r.mode = static_cast<std::int32_t>(x.mode);
+        r.condition_number = x.condition_number;
+        c.samples.push_back(r);
+      }
+    }
+    commits.push_back(std::move(c));
+  }
+  const double c0 = self_cpu_s();
+  for (const auto& c : commits) {
+    if (auto st = s2.write(c); !st) {
+      std::fprintf(stderr, "bench: %s\n", st.error().message.c_str());
+      return b;
+    }
+  }
+  b.samples = per_device * static_cast<std::size_t>(devices);
+  b.cpu_us_per_sample = (self_cpu_s() - c0) / static_cast<double>(b.samples) * 1e6;
+  opened->reset();
+  b.bytes_per_device_hour =
+      static_cast<double>(db_bytes_after_checkpoint(path) - empty) / static_cast<double>(b.samples) * 3.6e6;
+  return b;
+}
+
 // ---------------------------------------------------------------- one run
 
 struct Child {
@@ -591,6 +663,7 @@ double field_d(const std::string& s, const std::string& key) {
 
 struct RunResult {
   int devices = 0, publishers = 0;
+  std::string format;
   bool ok = false;
   std::string error;
   double window_s = 0;
@@ -626,16 +699,18 @@ unsigned long long queue_high_water_from_log(const std::string& log) {
 }
 
 RunResult run_point(const std::string& self, const std::string& recorder, const std::string& dir, int devices,
-                    int max_publishers, double seconds, double settle_s, std::uint64_t empty_bytes, int batch) {
+                    int max_publishers, double seconds, double settle_s, std::uint64_t empty_bytes, int batch,
+                    const std::string& format) {
   RunResult r;
   r.devices = devices;
+  r.format = format;
   r.publishers = std::min(max_publishers, devices);
-  const std::string db = dir + "/ingest-" + std::to_string(devices) + ".db";
-  const std::string log = dir + "/ingest-" + std::to_string(devices) + ".log";
+  const std::string db = dir + "/ingest-" + std::to_string(devices) + "-" + format + ".db";
+  const std::string log = dir + "/ingest-" + std::to_string(devices) + "-" + format + ".log";
   std::filesystem::remove(db);
   std::filesystem::remove(db + "-wal");
   std::filesystem::remove(db + "-shm");
-  std::vector<std::string> rec_args{recorder, "--db", db, "--stats-s", "5"};
+  std::vector<std::string> rec_args{recorder, "--db", db, "--stats-s", "5", "--sample-format", format};
   if (batch == 1) rec_args.push_back("--per-sample-state");
   std::vector<Child> rec{spawn(rec_args, log)};
   if (rec[0].pid < 0) {
@@ -756,6 +831,7 @@ void usage() {
   std::fprintf(stderr,
                "usage: bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K] [--batch 1..16]\n"
                "                             [--recorder PATH] [--dir DIR] [--baseline-rows N] [--keep]\n"
+               "                             [--formats rows,blocks]   (each device count with each storage format)\n"
                "                             [--settle-s S] [--require-zero-loss]   (exit 3 unless every published sample is stored)\n"
                "       (DDS: run inside deploy/netns-exec)\n");
 }
@@ -783,6 +859,7 @@ int main(int argc, char** argv) {
   std::string recorder = (std::filesystem::path(self).parent_path().parent_path() / "bin" / "rehab-recorder").string();
   std::string dir = (std::filesystem::temp_directory_path() / ("bench-ingest-" + std::to_string(getpid()))).string();
   std::size_t baseline_rows = 1'000'000;
+  std::string format_list = "rows,blocks";
   bool keep = false, require_zero_loss = false;
   double settle_s = 3;
   try {
@@ -799,6 +876,7 @@ int main(int argc, char** argv) {
       else if (a == "--recorder") recorder = next();
       else if (a == "--dir") dir = next();
       else if (a == "--baseline-rows") baseline_rows = std::stoull(next());
+      else if (a == "--formats") format_list = next();
       else if (a == "--keep") keep = true;
       else if (a == "--settle-s") settle_s = std::stod(next());
       else if (a == "--require-zero-loss") require_zero_loss = true;
@@ -810,6 +888,18 @@ int main(int argc, char** argv) {
     return 1;
   }
   const auto points = parse_list(device_list);
+  std::vector<std::string> formats;
+  {
+    std::stringstream in(format_list);
+    std::string f;
+    while (std::getline(in, f, ',')) {
+      if (f != "rows" && f != "blocks") {
+        std::fprintf(stderr, "bench_recorder_ingest: --formats lists rows and/or blocks, not '%s'\n", f.c_str());
+        return 1;
+      }
+      formats.push_back(f);
+    }
+  }
   if (batch < 1 || batch > static_cast<int>(device::kMaxStateBatchSamples)) {
     std::fprintf(stderr, "bench_recorder_ingest: --batch %d is outside 1..16 samples per message\n", batch);
     return 1;
@@ -845,34 +935,48 @@ int main(int argc, char** argv) {
               base.rows, base.rows_per_s, base.cpu_us_per_row, base.bytes_per_row, base.bytes_per_row * 3.6e6 / 1e9);
   std::fflush(stdout);
 
+  // The store alone, from memory, on the simulated devices' samples: each format.
+  {
+    Traces traces;
+    traces.spindle = bench::simulate_session(hardware::DeviceModel::kSpindle, 30.0, 11);
+    traces.ulrr = bench::simulate_session(hardware::DeviceModel::kUlrr, 30.0, 12);
+    for (const auto& f : formats) {
+      const auto fmt = f == "rows" ? recording::SampleFormat::kRows : recording::SampleFormat::kBlocks;
+      const auto b = store_baseline(dir + "/store-" + f + ".db", traces, 100, baseline_rows, fmt);
+      std::printf("store from memory, %s: %zu samples of 100 simulated devices, commits of 50 per device: %.2f us "
+                  "CPU/sample, %.1f MB per device-hour\n",
+                  f.c_str(), b.samples, b.cpu_us_per_sample, b.bytes_per_device_hour / 1e6);
+      std::fflush(stdout);
+    }
+  }
   std::vector<RunResult> results;
-  for (int n : points) {
-    auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch);
-    if (!r.ok) std::printf("N=%d: %s\n", n, r.error.c_str());
+  for (int n : points) for (const auto& format : formats) {
+    auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format);
+    if (!r.ok) std::printf("N=%d %s: %s\n", n, format.c_str(), r.error.c_str());
     else
-      std::printf("N=%d: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
+      std::printf("N=%d %s: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
                   "recorder dropped %llu (queue high water %llu), unaccounted %lld; %llu messages; CPU publishers "
                   "%.1f s, recorder %.1f s in %.1f s, recorder peak RSS %.0f MB\n",
-                  n, r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped,
+                  n, format.c_str(), r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped,
                   r.queue_high_water, r.unaccounted, r.messages, r.pub_cpu_s, r.rec_cpu_s, r.window_s,
                   static_cast<double>(r.rec_peak_rss_kb) / 1024.0);
     std::fflush(stdout);
     results.push_back(r);
   }
 
-  std::printf("\n| devices | batch | publishers | offered/s | published | stored | lost (gaps) | recorder dropped "
+  std::printf("\n| devices | format | batch | publishers | offered/s | published | stored | lost (gaps) | recorder dropped "
               "(queue max) | unaccounted | stored/s | %% of SQLite ceiling | CPU publishers | CPU recorder | recorder "
               "us/sample | recorder peak RSS | GB per device-hour |\n"
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& r : results) {
     if (!r.ok) {
-      std::printf("| %d | %d | failed: %s |\n", r.devices, r.publishers, r.error.c_str());
+      std::printf("| %d | %s | %d | failed: %s |\n", r.devices, r.format.c_str(), r.publishers, r.error.c_str());
       continue;
     }
     const double stored_rate = static_cast<double>(r.stored) / seconds;
-    std::printf("| %d | %d | %d | %d | %llu | %llu | %llu (%llu) | %llu (%llu) | %lld | %.0f | %.1f %% | %.0f %% of a "
-                "core | %.0f %% of a core | %.1f | %.0f MB | %.2f |\n",
-                r.devices, batch, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
+    std::printf("| %d | %s | %d | %d | %d | %llu | %llu | %llu (%llu) | %llu (%llu) | %lld | %.0f | %.1f %% | %.0f %% of a "
+                "core | %.0f %% of a core | %.1f | %.0f MB | %.3f |\n",
+                r.devices, r.format.c_str(), batch, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
                 r.queue_high_water, r.unaccounted, stored_rate, base.rows_per_s > 0 ? 100.0 * stored_rate / base.rows_per_s : 0.0,
                 100.0 * r.pub_cpu_s / seconds, 100.0 * r.rec_cpu_s / r.window_s,
                 r.stored ? r.rec_cpu_s / static_cast<double>(r.stored) * 1e6 : 0.0,
