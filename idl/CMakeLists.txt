@@ -31,3 +31,18 @@ function(rehab_idl_separate target stem)
 endfunction()
 rehab_idl_separate(rehab_idl state_batch)
 rehab_idl_separate(rehab_idl recording)
+
+# rehab::idl_text: the IDL text of the types (MCAP omgidl schemas), generated
+# from the .idl files at build time (cmake/IdlText.cmake).
+set(idl_text_cpp ${CMAKE_CURRENT_BINARY_DIR}/generated/idl_text.cpp)
+add_custom_command(
+  OUTPUT ${idl_text_cpp}
+  COMMAND ${CMAKE_COMMAND} -DIDL_DIR=${CMAKE_CURRENT_SOURCE_DIR} -DOUT=${idl_text_cpp} -DROOTS=device,session,recording
+          -P ${PROJECT_SOURCE_DIR}/cmake/IdlText.cmake
+  DEPENDS ${PROJECT_SOURCE_DIR}/cmake/IdlText.cmake
+          ${CMAKE_CURRENT_SOURCE_DIR}/common.idl ${CMAKE_CURRENT_SOURCE_DIR}/exercise.idl
+          ${CMAKE_CURRENT_SOURCE_DIR}/device.idl ${CMAKE_CURRENT_SOURCE_DIR}/session.idl
+          ${CMAKE_CURRENT_SOURCE_DIR}/recording.idl
+  COMMENT "IDL text of device.idl, session.idl and recording.idl (MCAP omgidl schemas)"
+  VERBATIM)
+rehab_library(idl_text SOURCES ${idl_text_cpp})
