@@ -1,6 +1,6 @@
 # rehab::recording: session storage (SessionStore, SQLite), recorder core and
 # threaded recorder, per-block / per-session metrics of stored sessions.
-pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET GLOBAL libzstd)
 rehab_library(recording
   SOURCES sqlite_store.cpp sample_block.cpp sample_stream.cpp recorder_core.cpp recorder.cpp summaries.cpp
   PUBLIC rehab::core rehab::metrics

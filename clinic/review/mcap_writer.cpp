@@ -1,5 +1,7 @@
 #include "clinic/review/mcap_writer.hpp"
 
+#include <zstd.h>
+
 #include <algorithm>
 #include <array>
 #include <cstdio>
@@ -113,9 +115,11 @@ McapWriter::~McapWriter() {
   }
 }
 
-Status McapWriter::open(const std::string& path, const std::string& profile, std::size_t chunk_size) {
+Status McapWriter::open(const std::string& path, const std::string& profile, std::size_t chunk_size,
+                        Compression compression) {
   path_ = path;
   chunk_size_ = std::max<std::size_t>(chunk_size, 1024);
+  compression_ = compression;
   out_.open(path + ".partial", std::ios::binary | std::ios::trunc);
   if (!out_) return error(path + ".partial: cannot create");
   ok_ = true;
@@ -179,14 +183,31 @@ void McapWriter::flush_chunk() {
   ci.end_time = chunk_end_;
   ci.offset = offset_;
   ci.size = chunk_.size();
+  std::string body;  // the records, compressed or not
+  std::string compression;
+  if (compression_ == Compression::kZstd) {
+    body.resize(ZSTD_compressBound(chunk_.size()));
+    const std::size_t n = ZSTD_compress(body.data(), body.size(), chunk_.data(), chunk_.size(), 3);
+    if (ZSTD_isError(n)) {
+      compress_failed_ = true;  // reported by close(); the chunk goes out uncompressed
+      body = chunk_;
+    } else {
+      body.resize(n);
+      compression = "zstd";
+    }
+  } else {
+    body = chunk_;
+  }
+  ci.compressed_size = body.size();
+  ci.compression = compression;
   Buf c;
   c.u64(chunk_start_);
   c.u64(chunk_end_);
   c.u64(chunk_.size());
-  c.u32(crc32(chunk_.data(), chunk_.size()));
-  c.str("");  // no compression
-  c.u64(chunk_.size());
-  c.b += chunk_;
+  c.u32(crc32(chunk_.data(), chunk_.size()));  // of the uncompressed records
+  c.str(compression);
+  c.u64(body.size());
+  c.b += body;
   const std::string rec = record(kChunk, c.b);
   ci.length = rec.size();
   emit(rec);
@@ -275,8 +296,8 @@ Status McapWriter::close() {
     c.u32(static_cast<std::uint32_t>(offs.b.size()));
     c.b += offs.b;
     c.u64(ci.index_length);
-    c.str("");
-    c.u64(ci.size);  // compressed size == uncompressed size (no compression)
+    c.str(ci.compression);
+    c.u64(ci.compressed_size);
     c.u64(ci.size);
     recs.push_back(record(kChunkIndex, c.b));
   }
@@ -307,6 +328,10 @@ Status McapWriter::close() {
   if (!good) {
     std::filesystem::remove(path_ + ".partial", ec);
     return error(path_ + ": write failed (disk full?)");
+  }
+  if (compress_failed_) {
+    std::filesystem::remove(path_ + ".partial", ec);
+    return error(path_ + ": zstd could not compress a chunk (out of memory?)");
   }
   std::filesystem::rename(path_ + ".partial", path_, ec);
   if (ec) {

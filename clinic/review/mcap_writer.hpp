@@ -1,10 +1,10 @@
 #pragma once
 // Minimal MCAP writer (https://mcap.dev spec, version 0): magic, header,
-// schema and channel records, messages in uncompressed chunks with message
-// indexes, data-end with the data-section CRC, a summary section (schemas,
-// channels, statistics, chunk indexes, summary offsets), footer with the
-// summary CRC, closing magic. Enough for Foxglove and the @mcap readers to
-// open the file indexed.
+// schema and channel records, messages in chunks (zstd-compressed, or
+// uncompressed) with message indexes, data-end with the data-section CRC, a
+// summary section (schemas, channels, statistics, chunk indexes, summary
+// offsets), footer with the summary CRC, closing magic. Enough for Foxglove
+// and the @mcap readers to open the file indexed.
 //
 // The file is written to "<path>.partial" and renamed on close(), so a
 // failed export never leaves a truncated file under the requested name.
@@ -28,7 +28,10 @@ class McapWriter {
   McapWriter(const McapWriter&) = delete;
   McapWriter& operator=(const McapWriter&) = delete;
 
-  Status open(const std::string& path, const std::string& profile = "", std::size_t chunk_size = 1 << 20);
+  enum class Compression { kNone, kZstd };
+  // chunk_size: uncompressed bytes of messages per chunk.
+  Status open(const std::string& path, const std::string& profile = "", std::size_t chunk_size = 1 << 20,
+              Compression compression = Compression::kZstd);
   std::uint16_t add_schema(const std::string& name, const std::string& encoding, const std::string& data);
   std::uint16_t add_channel(std::uint16_t schema_id, const std::string& topic, const std::string& message_encoding,
                             const std::map<std::string, std::string>& metadata = {});
@@ -48,7 +51,8 @@ class McapWriter {
     std::string name, encoding, data;
   };
   struct ChunkIndex {
-    std::uint64_t start_time, end_time, offset, length, index_length, size;
+    std::uint64_t start_time, end_time, offset, length, index_length, size, compressed_size;
+    std::string compression;
     std::map<std::uint16_t, std::uint64_t> index_offsets;
   };
   void emit(const std::string& bytes);  // to the file, through the data CRC
@@ -61,6 +65,8 @@ class McapWriter {
   std::uint64_t offset_ = 0;
   std::uint32_t data_crc_ = 0;
   std::size_t chunk_size_ = 1 << 20;
+  Compression compression_ = Compression::kZstd;
+  bool compress_failed_ = false;
   std::vector<Schema> schemas_;
   std::vector<Channel> channels_;
   // Current chunk.

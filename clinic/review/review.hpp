@@ -50,8 +50,10 @@ std::string compare_text(const nlohmann::json& j);
 std::string trend_text(const nlohmann::json& j);
 
 // Exports. CSV: one row per state sample, full double precision, header row
-// naming units. MCAP: topics /state, /events, /faults, /gaps (JSON messages
-// with jsonschema schemas), log time = sample UTC time.
+// naming units. MCAP: channels /state, /events, /faults, /gaps (the
+// platform's DDS types from idl/), /tf (foxglove::FrameTransform), /log
+// (foxglove::Log), CDR messages with OMG IDL schemas, zstd chunks; log time
+// = sample UTC time (README.md, "Exports"). Returns the messages written.
 ReviewResult<std::uint64_t> export_csv(recording::SessionStore& store, const recording::SessionInfo& s,
                                        const std::string& path);
 ReviewResult<std::uint64_t> export_mcap(recording::SessionStore& store, const recording::SessionInfo& s,

@@ -2,12 +2,16 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <map>
 #include <sstream>
 
 #include "clinic/recording/sample_block.hpp"
+#include "clinic/review/mcap_messages.hpp"
 #include "clinic/review/mcap_writer.hpp"
+#include "devicePubSubTypes.h"
 #include "clinic/review/review.hpp"
 #include "fixture.hpp"
+#include "mcap_read.hpp"
 
 using namespace rehab;
 using namespace rehab::review;
@@ -218,7 +222,11 @@ TEST(Mcap, Crc32MatchesTheStandardCheckValue) {
   EXPECT_EQ(crc32("6789", 4, crc32("12345", 5)), 0xCBF43926u);
 }
 
-// Structural check in C++ (the e2e test reads the file with @mcap/core as well).
+// Structural check in C++ (the e2e test reads the file with @mcap/core and
+// decodes every message with Foxglove's OMG IDL reader as well): zstd chunks
+// with the CRCs of their records, every message on its channel, and each
+// /state message byte for byte what the generated DeviceState type
+// serialises for the stored sample (deserialised and serialised again).
 TEST_F(Review, McapExportIsStructurallyValid) {
   const auto out = dir_.file("s200.mcap");
   auto n = export_mcap(*store_, session("S-200"), out);
@@ -240,32 +248,53 @@ TEST_F(Review, McapExportIsStructurallyValid) {
   const std::size_t data_end = summary_start - 13;
   ASSERT_EQ(static_cast<unsigned char>(b[data_end]), 0x0F);
   EXPECT_EQ(u32(b, data_end + 9), crc32(b.data(), data_end));
-  // Walk the data section: count messages inside chunks.
-  std::size_t pos = 8, messages = 0, chunks = 0;
-  while (pos < data_end) {
-    const auto op = static_cast<unsigned char>(b[pos]);
-    const std::uint64_t len = u64(b, pos + 1);
-    if (op == 0x06) {
-      ++chunks;
-      const std::size_t c = pos + 9;
-      const std::uint64_t size = u64(b, c + 16);
-      const std::uint32_t crc = u32(b, c + 24);
-      const std::uint32_t clen = u32(b, c + 28);
-      const std::size_t records = c + 32 + clen + 8;
-      EXPECT_EQ(u64(b, c + 32 + clen), size);
-      EXPECT_EQ(crc, crc32(b.data() + records, size));
-      for (std::size_t r = records; r < records + size;) {
-        if (static_cast<unsigned char>(b[r]) == 0x05) ++messages;
-        r += 9 + u64(b, r + 1);
-      }
-    }
-    pos += 9 + len;
+  const auto content = read_mcap(b, data_end);
+  auto schema_of = content.schema_of;
+  auto messages = content.messages;
+  EXPECT_GE(content.chunks, 1u);
+  for (const auto& [topic, enc] : content.encoding_of) EXPECT_EQ(enc, "cdr") << topic;
+  EXPECT_EQ(schema_of["/state"], std::make_pair(std::string("rehab::msg::DeviceState"), std::string("omgidl")));
+  EXPECT_EQ(schema_of["/events"].first, "rehab::msg::SessionEvent");
+  EXPECT_EQ(schema_of["/faults"].first, "rehab::msg::FaultEvent");
+  EXPECT_EQ(schema_of["/gaps"].first, "rehab::msg::SequenceGap");
+  EXPECT_EQ(schema_of["/tf"].first, "foxglove::FrameTransform");
+  EXPECT_EQ(schema_of["/log"].first, "foxglove::Log");
+  // 2975 samples, each with its transform; 6 events (start, block start, 2
+  // reps, block end, stop), 1 fault, 1 gap, and a log line for each of those.
+  EXPECT_EQ(messages["/state"].size(), 2975u);
+  EXPECT_EQ(messages["/tf"].size(), 2975u);
+  EXPECT_EQ(messages["/events"].size(), 6u);
+  EXPECT_EQ(messages["/faults"].size(), 1u);
+  EXPECT_EQ(messages["/gaps"].size(), 1u);
+  EXPECT_EQ(messages["/log"].size(), 8u);
+  std::size_t total = 0;
+  for (const auto& [t, v] : messages) total += v.size();
+  EXPECT_EQ(total, *n);
+  std::vector<recording::StateSample> stored;
+  ASSERT_TRUE(store_->for_each_sample(session("S-200").record.key, {}, [&](const recording::StateSample& x) {
+    stored.push_back(x);
+    return true;
+  }));
+  ASSERT_EQ(stored.size(), messages["/state"].size());
+  msg::DeviceStatePubSubType type;
+  for (std::size_t i = 0; i < stored.size(); ++i) {
+    const auto& bytes = messages["/state"][i];
+    eprosima::fastrtps::rtps::SerializedPayload_t in(static_cast<std::uint32_t>(bytes.size()));
+    std::memcpy(in.data, bytes.data(), bytes.size());
+    in.length = static_cast<std::uint32_t>(bytes.size());
+    msg::DeviceState m;
+    ASSERT_TRUE(type.deserialize(&in, &m)) << i;
+    EXPECT_EQ(m.sequence_number(), stored[i].sequence);
+    EXPECT_EQ(m.timestamp().utc_ns(), stored[i].t_utc_ns);
+    EXPECT_EQ(m.joint_position_si(), stored[i].joint_position_si);
+    EXPECT_EQ(m.force_N(), stored[i].force_N);
+    EXPECT_EQ(m.session_id().to_string(), "S-200");
+    msg::DeviceState expect;
+    to_device_state(stored[i], recording::DeviceModel::kSpindle, expect);
+    eprosima::fastrtps::rtps::SerializedPayload_t again(type.m_typeSize);
+    ASSERT_TRUE(type.serialize(&expect, &again));
+    ASSERT_EQ(std::string(reinterpret_cast<const char*>(again.data), again.length), bytes) << "sample " << i;
   }
-  EXPECT_EQ(pos, data_end);
-  EXPECT_GE(chunks, 1u);
-  EXPECT_EQ(messages, *n);
-  // 2975 samples + 6 events (start, block start, 2 reps, block end, stop) + 1 fault + 1 gap.
-  EXPECT_EQ(*n, 2975u + 6u + 1u + 1u);
 }
 
 TEST_F(Review, SessionReportIsSelfContainedWithThePlots) {

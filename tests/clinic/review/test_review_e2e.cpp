@@ -87,42 +87,72 @@ class E2e : public ::testing::Test {
 
 }  // namespace
 
-TEST_F(E2e, McapExportReadsBackWithMcapCore) {
-  auto s = resolve_session(*store_, "S-200");
-  ASSERT_TRUE(s);
-  const auto file = dir_.file("s200.mcap");
-  auto n = export_mcap(*store_, *s, file);
-  ASSERT_TRUE(n) << n.error().message;
-  const json j = node("read_mcap.cjs", quote(file));
-  ASSERT_FALSE(j.is_null());
-  EXPECT_EQ(j["messages"].get<std::uint64_t>(), *n);
-  EXPECT_EQ(j["streamed"].get<std::uint64_t>(), *n);
-  EXPECT_TRUE(j["footer"].get<bool>());
-  EXPECT_TRUE(j["done"].get<bool>());
-  EXPECT_TRUE(j["ordered"].get<bool>());
-  EXPECT_GE(j["chunks"].get<int>(), 1);
-  EXPECT_EQ(j["statistics"]["messageCount"], std::to_string(*n));
-  const auto& t = j["topics"];
-  EXPECT_EQ(t["/state"]["count"], 2975);
-  EXPECT_EQ(t["/events"]["count"], 6);
-  EXPECT_EQ(t["/faults"]["count"], 1);
-  EXPECT_EQ(t["/gaps"]["count"], 1);
-  EXPECT_EQ(t["/state"]["encoding"], "json");
-  EXPECT_EQ(t["/state"]["schemaEncoding"], "jsonschema");
-  EXPECT_EQ(t["/state"]["metadata"]["session_id"], "S-200");
-  const auto props = t["/state"]["schemaProperties"];
-  EXPECT_NE(std::find(props.begin(), props.end(), "task_position_si"), props.end());
-  // First and last state messages equal the stored samples.
-  std::vector<recording::StateSample> stored;
-  ASSERT_TRUE(store_->for_each_sample(s->record.key, {}, [&](const recording::StateSample& x) {
-    stored.push_back(x);
-    return true;
-  }));
-  EXPECT_EQ(j["first"]["logTime"], std::to_string(stored.front().t_utc_ns));
-  EXPECT_EQ(j["first"]["sequence"], stored.front().sequence);
-  EXPECT_EQ(j["first"]["task_position_si"][0].get<double>(), stored.front().task_position_si[0]);
-  EXPECT_EQ(j["last"]["force_N"][0].get<double>(), stored.back().force_N[0]);
-  EXPECT_EQ(j["last"]["sequence"], stored.back().sequence);
+// The MCAP export read with @mcap/core (zstd chunks, summary, CRCs), every
+// message decoded by Foxglove's OMG IDL / CDR reader from the schema in the
+// file, the Foxglove channels also with @foxglove/schemas' own definitions,
+// and every /state message's joint positions compared with the CSV export.
+TEST_F(E2e, McapExportDecodesWithFoxglovesReadersAndMatchesTheCsv) {
+  for (const char* id : {"S-200", "S-100"}) {  // SPINDLE (with a fault and a gap), ULRR
+    auto s = resolve_session(*store_, id);
+    ASSERT_TRUE(s);
+    const auto file = dir_.file(std::string(id) + ".mcap"), csv = dir_.file(std::string(id) + ".csv");
+    auto n = export_mcap(*store_, *s, file);
+    ASSERT_TRUE(n) << n.error().message;
+    auto rows = export_csv(*store_, *s, csv);
+    ASSERT_TRUE(rows) << rows.error().message;
+    const json j = node("read_mcap.cjs", quote(file) + " " + quote(csv));
+    ASSERT_FALSE(j.is_null());
+    EXPECT_EQ(j["messages"].get<std::uint64_t>(), *n) << id;
+    EXPECT_EQ(j["streamed"].get<std::uint64_t>(), *n);
+    EXPECT_TRUE(j["footer"].get<bool>());
+    EXPECT_TRUE(j["done"].get<bool>());
+    EXPECT_TRUE(j["ordered"].get<bool>());
+    EXPECT_GE(j["chunks"].get<int>(), 1);
+    EXPECT_EQ(j["compressions"], json::array({"zstd"}));
+    EXPECT_EQ(j["statistics"]["messageCount"], std::to_string(*n));
+    EXPECT_EQ(j["decodeErrors"], 0);
+    EXPECT_EQ(j["foxgloveMismatches"], 0) << "Foxglove's own definitions decode the same values";
+    EXPECT_EQ(j["foxgloveShapesAgree"]["foxglove::FrameTransform"], true) << j["foxgloveShapesAgree"].dump();
+    EXPECT_EQ(j["foxgloveShapesAgree"]["foxglove::Log"], true) << j["foxgloveShapesAgree"].dump();
+    EXPECT_EQ(j["csvRows"].get<std::uint64_t>(), *rows);
+    EXPECT_EQ(j["compared"].get<std::uint64_t>(), *rows) << j["firstMismatch"].dump();
+    EXPECT_EQ(j["csvMismatches"], 0) << j["firstMismatch"].dump();
+    const auto& t = j["topics"];
+    for (const char* topic : {"/state", "/events", "/tf", "/log"}) {
+      EXPECT_EQ(t[topic]["encoding"], "cdr") << topic;
+      EXPECT_EQ(t[topic]["schemaEncoding"], "omgidl") << topic;
+      EXPECT_EQ(t[topic]["metadata"]["session_id"], id) << topic;
+    }
+    EXPECT_EQ(t["/state"]["schema"], "rehab::msg::DeviceState");
+    EXPECT_EQ(t["/events"]["schema"], "rehab::msg::SessionEvent");
+    EXPECT_EQ(t["/tf"]["schema"], "foxglove::FrameTransform");
+    EXPECT_EQ(t["/log"]["schema"], "foxglove::Log");
+    EXPECT_EQ(t["/state"]["count"].get<std::uint64_t>(), *rows);
+    EXPECT_EQ(t["/tf"]["count"].get<std::uint64_t>(), *rows);
+    const auto& first = j["first"];
+    EXPECT_EQ(first["/tf"]["parent_frame_id"], "base");
+    EXPECT_EQ(first["/tf"]["child_frame_id"], "handle");
+    EXPECT_EQ(first["/events"]["kind"], 0) << "SESSION_EVENT_START";
+    EXPECT_EQ(first["/log"]["level"], 2) << "INFO";
+    if (std::string(id) == "S-200") {
+      EXPECT_EQ(t["/faults"]["schema"], "rehab::msg::FaultEvent");
+      EXPECT_EQ(t["/gaps"]["schema"], "rehab::msg::SequenceGap");
+      EXPECT_EQ(t["/faults"]["count"], 1);
+      EXPECT_EQ(t["/gaps"]["count"], 1);
+      EXPECT_EQ(t["/log"]["count"], 8) << "6 events, the fault, the gap";
+      EXPECT_EQ(first["/faults"]["message"], "handle force 42 N > 40 N");
+      EXPECT_EQ(first["/gaps"]["count"], "25");
+      // SPINDLE: a unit quaternion that moves; ULRR: the handle position.
+      const auto& q = first["/tf"]["rotation"];
+      const double norm = q["x"].get<double>() * q["x"].get<double>() + q["y"].get<double>() * q["y"].get<double>() +
+                          q["z"].get<double>() * q["z"].get<double>() + q["w"].get<double>() * q["w"].get<double>();
+      EXPECT_NEAR(norm, 1.0, 1e-12);
+      EXPECT_NE(j["last"]["/tf"]["rotation"].dump(), q.dump());
+    } else {
+      EXPECT_EQ(first["/tf"]["rotation"]["w"], 1.0);
+      EXPECT_NE(j["last"]["/tf"]["translation"].dump(), first["/tf"]["translation"].dump());
+    }
+  }
 }
 
 TEST_F(E2e, ReportsRenderInHeadlessChromium) {
