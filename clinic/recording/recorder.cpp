@@ -82,6 +82,31 @@ bool Recorder::push_record(T&& r) {
 }
 
 bool Recorder::push(const StateSample& s) noexcept { return push_record(s); }
+
+std::size_t Recorder::push(std::span<const StateSample> samples) noexcept {
+  std::size_t accepted = 0;
+  bool wake = false;
+  {
+    std::lock_guard lock(q_mu_);
+    for (const auto& s : samples) {
+      if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
+        ++samples_dropped_;
+        continue;
+      }
+      ring_[(head_ + size_) % ring_.size()] = s;
+      ++size_;
+      ++samples_queued_;
+      ++samples_accepted_;
+      ++accepted_total_;
+      ++accepted;
+      wake = wake || size_ == options_.max_batch_rows;
+    }
+    high_water_ = std::max(high_water_, size_);
+  }
+  // As for one sample: the writer wakes on its own, early for a full batch.
+  if (wake) q_cv_.notify_one();
+  return accepted;
+}
 bool Recorder::push(SessionEventRecord e) { return push_record(std::move(e)); }
 bool Recorder::push(FaultRecord f) { return push_record(std::move(f)); }
 bool Recorder::push(CommandRecord c) { return push_record(std::move(c)); }

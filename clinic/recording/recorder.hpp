@@ -30,6 +30,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <span>
 #include <thread>
 #include <variant>
 #include <vector>
@@ -91,6 +92,9 @@ class Recorder {
 
   // Producer side: thread-safe; false when the queue was full (counted).
   bool push(const StateSample& s) noexcept;
+  // Several samples (a DDS batch) under one lock: what push(s) does for each,
+  // in order. Returns how many were accepted (the others counted as dropped).
+  std::size_t push(std::span<const StateSample> samples) noexcept;
   bool push(SessionEventRecord e);
   bool push(FaultRecord f);
   bool push(CommandRecord c);

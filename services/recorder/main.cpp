@@ -286,7 +286,7 @@ static int run_main(int argc, char** argv) {
       return;
     }
     if (!per_sample_state) {
-      for (const auto& s : unpacked) r.push(s);  // refused samples are counted by the recorder and become gaps
+      r.push(std::span<const recording::StateSample>(unpacked));  // one lock per batch; refused samples become gaps
       return;
     }
     sources.batch(b.device_id().to_string(), [&](bool handover, std::uint64_t last_single) {

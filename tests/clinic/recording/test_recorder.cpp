@@ -211,6 +211,44 @@ TEST(Recorder, BackpressureDropsAndCountsAndTheGapsAccountForIt) {
   EXPECT_EQ((*store->runs())[0].samples_dropped, refused);
 }
 
+// A DDS batch pushed at once: the same as pushing its samples one by one
+// (in order, the refused ones counted and recorded as gaps), under one lock.
+TEST(Recorder, BatchPushIsThePushOfEachSample) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  RecorderOptions o;
+  o.summaries = false;
+  o.sample_capacity = 1000;
+  o.max_batch_rows = 500;
+  auto rec = Recorder::start(faulty_factory(path, 20ms, nullptr), o);  // a slow disk
+  ASSERT_TRUE(rec);
+  ASSERT_TRUE((*rec)->push(event("d", "S", EventKind::kStart, 1)));
+  const std::uint64_t n = 20000;
+  std::uint64_t accepted = 0;
+  std::vector<StateSample> batch;
+  for (std::uint64_t i = 1; i <= n; i += 10) {
+    batch.clear();
+    for (std::uint64_t k = i; k < i + 10; ++k) batch.push_back(sample("d", "S", k));
+    const auto got = (*rec)->push(std::span<const StateSample>(batch));
+    ASSERT_LE(got, batch.size());
+    accepted += got;
+  }
+  ASSERT_LT(accepted, n) << "the burst must overrun the queue";
+  auto until = std::chrono::steady_clock::now() + 10s;
+  while ((*rec)->stats().queue_depth > 0 && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(5ms);
+  const std::vector<StateSample> last{sample("d", "S", n + 1)};
+  ASSERT_EQ((*rec)->push(std::span<const StateSample>(last)), 1u);
+  ASSERT_TRUE((*rec)->flush(10s));
+  const auto st = (*rec)->stats();
+  EXPECT_EQ(st.samples_accepted, accepted + 1);
+  EXPECT_EQ(st.samples_dropped, n - accepted);
+  EXPECT_LE(st.queue_high_water, o.sample_capacity + o.record_reserve);
+  (*rec)->stop();
+  EXPECT_EQ(stored_samples(path, {"d", "S"}), accepted + 1);
+  auto store = open_store(path, true);
+  EXPECT_EQ((*store->session({"d", "S"}))->record.samples_lost, n - accepted) << "every dropped sample is a gap";
+}
+
 TEST(Recorder, RetriesAFailedBatchWithoutLosingIt) {
   TempDir dir;
   const auto path = dir.file("site.db");
