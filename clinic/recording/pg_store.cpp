@@ -540,6 +540,7 @@ Status PgStore::Impl::write_blocks(const std::vector<StateSample>& samples, pqxx
     }
     groups[last].samples.push_back(s);
   }
+  int merges = 0;
   for (const auto& g : groups) {
     const SessionKey key{std::string(g.device), std::string(g.session)};
     auto ref = ref_of(tx, key);
@@ -551,7 +552,9 @@ Status PgStore::Impl::write_blocks(const std::vector<StateSample>& samples, pqxx
     run.ids.push_back(insert_block(tx, *ref, g.samples, *data));
     run.samples += g.samples.size();
     if (run.device.empty()) run.device = std::string(g.device);
-    if (run.samples >= block_samples) {
+    // A few merges per commit (SqliteStore::Impl::write_blocks).
+    if (run.samples >= 2 * block_samples || (run.samples >= block_samples && merges < kMergesPerWrite)) {
+      ++merges;
       if (auto st = merge_run(tx, *ref); !st) return st;
     }
   }

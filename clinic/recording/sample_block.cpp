@@ -229,36 +229,18 @@ void put_ints(Out& o, const std::vector<std::uint64_t>& x, std::vector<std::uint
   std::int64_t min_s = static_cast<std::int64_t>(x[0]);
   for (auto v : x) min_s = std::min(min_s, static_cast<std::int64_t>(v));
   const auto min_v = static_cast<std::uint64_t>(min_s);
-  // One pass: the residual widths of the three orders.
-  std::array<std::array<std::uint32_t, 65>, 3> hist{};
-  std::array<int, 3> wmax{};
+  // One pass: the residuals' total width for each order (a cheap estimate
+  // of their packed size), then the exact width choice for the best one.
+  std::array<std::uint64_t, 3> bits{};
   for (std::size_t i = 0; i < n; ++i) {
-    const int b0 = bit_width64(x[i] - min_v);
-    ++hist[0][static_cast<std::size_t>(b0)];
-    wmax[0] = std::max(wmax[0], b0);
-    if (i >= 1) {
-      const int b1 = bit_width64(zigzag(x[i] - x[i - 1]));
-      ++hist[1][static_cast<std::size_t>(b1)];
-      wmax[1] = std::max(wmax[1], b1);
-    }
-    if (i >= 2) {
-      const int b2 = bit_width64(zigzag(x[i] - 2 * x[i - 1] + x[i - 2]));
-      ++hist[2][static_cast<std::size_t>(b2)];
-      wmax[2] = std::max(wmax[2], b2);
-    }
+    bits[0] += static_cast<std::uint64_t>(bit_width64(x[i] - min_v));
+    if (i >= 1) bits[1] += static_cast<std::uint64_t>(bit_width64(zigzag(x[i] - x[i - 1])));
+    if (i >= 2) bits[2] += static_cast<std::uint64_t>(bit_width64(zigzag(x[i] - 2 * x[i - 1] + x[i - 2])));
   }
-  std::uint64_t best_cost = std::numeric_limits<std::uint64_t>::max();
-  int order = 1, width = 0;
+  int order = 1;
   for (int k = 0; k <= 2; ++k) {
-    std::uint64_t cost = 0;
     const auto uk = static_cast<std::size_t>(k);
-    const int w = best_width(hist[uk], n > uk ? n - uk : 0, wmax[uk], &cost);
-    cost += 8 * uk;  // heads, roughly
-    if (cost < best_cost) {
-      best_cost = cost;
-      order = k;
-      width = w;
-    }
+    if (bits[uk] + 8 * uk < bits[static_cast<std::size_t>(order)] + 8 * static_cast<std::size_t>(order)) order = k;
   }
   o.u8(static_cast<std::uint8_t>(order));
   scratch.clear();
@@ -273,7 +255,14 @@ void put_ints(Out& o, const std::vector<std::uint64_t>& x, std::vector<std::uint
     o.varint(n > 1 ? zigzag(x[1] - x[0]) : 0);
     for (std::size_t i = 2; i < n; ++i) scratch.push_back(zigzag(x[i] - 2 * x[i - 1] + x[i - 2]));
   }
-  pack(o, scratch, width);
+  std::array<std::uint32_t, 65> hist{};
+  int wmax = 0;
+  for (auto r : scratch) {
+    const int b = bit_width64(r);
+    ++hist[static_cast<std::size_t>(b)];
+    wmax = std::max(wmax, b);
+  }
+  pack(o, scratch, best_width(hist, scratch.size(), wmax, nullptr));
 }
 
 bool get_ints(In& in, std::size_t n, std::vector<std::uint64_t>& x, std::vector<std::uint64_t>& scratch) {

@@ -92,4 +92,9 @@ BlockBounds bounds_of(std::span<const StateSample> samples) noexcept;
 Result<std::string> merge_blocks(std::span<const std::string> blocks, const BlockPolicy& policy,
                                  std::vector<StateSample>& samples);
 
+// How many sessions' blocks a store merges in one write (runs of twice the
+// merge size are merged regardless): spreads the work of sessions that
+// reach the size together over several commits.
+inline constexpr int kMergesPerWrite = 4;
+
 }  // namespace rehab::recording

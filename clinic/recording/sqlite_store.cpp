@@ -860,6 +860,7 @@ Status SqliteStore::Impl::write_blocks(const std::vector<StateSample>& samples) 
     }
     groups[last].samples.push_back(s);
   }
+  int merges = 0;
   for (const auto& g : groups) {
     const SessionKey key{std::string(g.device), std::string(g.session)};
     auto ref = ref_of(key);
@@ -874,7 +875,11 @@ Status SqliteStore::Impl::write_blocks(const std::vector<StateSample>& samples) 
     run.ids.push_back(sqlite3_last_insert_rowid(db));
     run.samples += g.samples.size();
     if (run.device.empty()) run.device = std::string(g.device);
-    if (run.samples >= block_samples) {
+    // Sessions started together reach the size together: a few merges per
+    // commit, so that one commit does not take all of them at once (a run
+    // twice the size is merged whatever).
+    if (run.samples >= 2 * block_samples || (run.samples >= block_samples && merges < kMergesPerWrite)) {
+      ++merges;
       if (auto st = merge_run(*ref); !st) return st;
     }
   }

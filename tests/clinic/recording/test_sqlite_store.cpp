@@ -8,6 +8,7 @@
 #include <cmath>
 #include <map>
 
+#include "clinic/recording/sample_block.hpp"
 #include "clinic/recording/sqlite_store.hpp"
 #include "tests/support/file_modes.hpp"
 #include "tests/clinic/recording/store_conformance.hpp"
@@ -414,4 +415,28 @@ TEST(SqliteSampleFormats, ASessionsCommitsAreMergedIntoLargerBlocks) {
     return true;
   }));
   EXPECT_EQ(expect, 3051u);
+}
+
+// Sessions that reach the merge size in the same commit are merged a few per
+// commit (kMergesPerWrite), the rest in the next ones.
+TEST(SqliteSampleFormats, SessionsReachingTheSizeTogetherAreMergedAFewPerCommit) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  auto w = open_store(path);
+  constexpr int kSessions = kMergesPerWrite + 2;
+  auto commit = [&](std::uint64_t from) {
+    WriteBatch b;
+    for (int k = 0; k < kSessions; ++k) {
+      auto one = conformance::session_batch("d" + std::to_string(k), "S1", from, from + 50);
+      b.sessions.insert(b.sessions.end(), one.sessions.begin(), one.sessions.end());
+      b.samples.insert(b.samples.end(), one.samples.begin(), one.samples.end());
+    }
+    return w->write(b);
+  };
+  for (std::uint64_t i = 1; i <= 1951; i += 50) ASSERT_TRUE(commit(i));
+  const auto merged = [&] { return pragma_text(path, "SELECT count(*) FROM sample_blocks WHERE samples >= 2000"); };
+  EXPECT_EQ(merged(), std::to_string(kMergesPerWrite));
+  ASSERT_TRUE(commit(2001));
+  EXPECT_EQ(merged(), std::to_string(kSessions));
+  EXPECT_EQ(pragma_text(path, "SELECT sum(samples) FROM sample_blocks"), std::to_string(kSessions * 2050));
 }
