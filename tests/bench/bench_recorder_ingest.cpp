@@ -43,6 +43,7 @@
 // recorder's /proc/PID/stat utime+stime over the same window (start of the
 // first publisher to the end of the last).
 #include <fcntl.h>
+#include <malloc.h>
 #include <poll.h>
 #include <signal.h>
 #include <sqlite3.h>
@@ -154,6 +155,11 @@ void fill_sample(control::StateSample& c, const Traces& traces, std::uint64_t se
   c.stamp_mono_ns = scheduled_mono_ns;
   c.stamp_utc_ns = utc_now_ns();
   c.session_number = 1;
+  // One exercise block for the whole run, as the publishers' events say
+  // (the trace's own blocks would start a new block in the recorder, and its
+  // metrics, every few seconds of the replay).
+  c.block_index = 0;
+  c.repetition = 0;
 }
 
 msg::SessionEvent session_event(int device, msg::SessionEventKind k, std::uint64_t ev_seq, std::uint64_t state_seq) {
@@ -949,6 +955,9 @@ int main(int argc, char** argv) {
       std::fflush(stdout);
     }
   }
+  // The baselines' memory back to the system: each recorder is forked from
+  // this process, and its peak RSS would count pages it inherited.
+  malloc_trim(0);
   std::vector<RunResult> results;
   for (int n : points) for (const auto& format : formats) {
     auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format);
