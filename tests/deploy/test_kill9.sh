@@ -144,7 +144,9 @@ health() { curl -fs "$REHAB_SERVER/api/health" -o /dev/null 2>/dev/null; }
 q() { sqlite3 -readonly -cmd ".timeout 5000" "$1" "$2"; }
 site() { q "$D/site.db" "$1"; }
 sref() { site "SELECT id FROM sessions WHERE device_id='$DEV' AND session_id='$1'"; }
-rows() { site "SELECT count(*) FROM state_samples WHERE session_ref=(SELECT id FROM sessions WHERE device_id='$DEV' AND session_id='$1')"; }
+# Stored samples: in blocks (sample_blocks, one per commit, merged per 2000), and rows of older databases.
+stored_in() { echo "((SELECT count(*) FROM state_samples WHERE session_ref $1) + (SELECT coalesce(sum(samples),0) FROM sample_blocks WHERE session_ref $1))"; }
+rows() { site "SELECT $(stored_in "=(SELECT id FROM sessions WHERE device_id='$DEV' AND session_id='$1')")"; }
 integrity() { q "$1" "PRAGMA integrity_check" 2>&1 | tr '\n' ' ' | sed 's/ $//'; }
 # "mode safety sequence": from the clinic's live view while it runs (no DDS participant per
 # look: each rehab-cmd wait-state is a DeviceState reader that comes and goes), else from
@@ -254,7 +256,7 @@ step "2. kill -9 rehab-recorder mid-session"
 kill9 recorder
 t_kill=$KILLED_NS
 expect_eq "site.db after the kill: integrity_check" "$(integrity "$D/site.db")" "ok"
-read -r last_seq last_t < <(site "SELECT max(seq), max(t_utc_ns) FROM state_samples WHERE session_ref=$(sref $S1)" | tr '|' ' ')
+read -r last_seq last_t < <(site "SELECT max(last_seq), max(t_last_utc_ns) FROM sample_blocks WHERE session_ref=$(sref $S1)" | tr '|' ' ')
 rows_killed=$(rows $S1)
 lost_tail_ms=$(( (t_kill - last_t) / 1000000 ))
 echo "measured: last stored sample $lost_tail_ms ms before the kill (seq $last_seq, $rows_killed rows)"
@@ -286,7 +288,8 @@ gap=$(site "SELECT first_missing, count, before_utc_ns FROM gaps WHERE session_r
 if [[ -n "$gap" ]]; then
   read -r g_first g_count g_before <<<"$gap"
   [[ "$g_before" == "$last_t" ]] || echo "note: the gap's before_utc_ns is $g_before, the last sample before it was at $last_t"
-  t_after=$(site "SELECT t_utc_ns FROM state_samples WHERE session_ref=$ref1 AND seq=$((g_first + g_count))")
+  # The restarted recorder's first block starts with the first sample after the gap.
+  t_after=$(site "SELECT min(t_first_utc_ns) FROM sample_blocks WHERE session_ref=$ref1 AND first_seq >= $((g_first + g_count))")
   outage_ms=$(( (${t_after:-0} - last_t) / 1000000 ))
   ok "the outage is a gap: $g_count samples from seq $g_first (first sample after it ${outage_ms} ms after the last before)"
   # State at a nominal 100 Hz (a loaded machine publishes a little less): the gap is the hole
@@ -360,7 +363,7 @@ sleep 1
 stopped() { [[ "$(site "SELECT end_reason FROM sessions WHERE id=$ref1")" == 1 ]]; }
 wait_for 10 stopped && ok "$S1 ends as stopped in the recorder" || fail "$S1 not stopped: end_reason $(site "SELECT end_reason FROM sessions WHERE id=$ref1")"
 sleep 1.5  # the recorder's late-sample grace
-read -r s1_rows s1_lost s1_first s1_last s1_rec < <(site "SELECT (SELECT count(*) FROM state_samples WHERE session_ref=$ref1), samples_lost, first_sequence, last_sequence, samples_recorded FROM sessions WHERE id=$ref1" | tr '|' ' ')
+read -r s1_rows s1_lost s1_first s1_last s1_rec < <(site "SELECT $(stored_in "=$ref1"), samples_lost, first_sequence, last_sequence, samples_recorded FROM sessions WHERE id=$ref1" | tr '|' ' ')
 # Gaps inside first..last (a leading gap before the first sample lies outside).
 s1_gapsum=$(site "SELECT coalesce(sum(count),0) FROM gaps WHERE session_ref=$ref1 AND first_missing > $s1_first")
 expect_eq "$S1: stored rows = samples_recorded" "$s1_rows" "$s1_rec"
@@ -419,9 +422,9 @@ wait_for 15 rows_above $S2 200 || die "the recorder stores no samples of $S2"
 ref2=$(sref $S2)
 read -r _ _ _ _ started0 _ < <(clinic_dev)
 counts() {
-  site "SELECT (SELECT count(*) FROM state_samples), (SELECT count(*) FROM sessions), (SELECT count(*) FROM events),
+  site "SELECT $(stored_in "IS NOT NULL"), (SELECT count(*) FROM sessions), (SELECT count(*) FROM events),
     (SELECT count(*) FROM faults), (SELECT count(*) FROM gaps), (SELECT count(*) FROM prescriptions),
-    (SELECT count(*) FROM commands), (SELECT count(*) FROM state_samples WHERE session_ref=$ref1)" | tr '|' ' '
+    (SELECT count(*) FROM commands), $(stored_in "=$ref1")" | tr '|' ' '
 }
 n_dev=$(loglines device)
 kill9 device

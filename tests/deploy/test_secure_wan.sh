@@ -167,8 +167,9 @@ echo "$show" | head -12 | sed 's/^/# /'
 python3 - "$D/site.db" "$sid" <<'PY' && ok "the session's state samples are stored under dev-1 only" || fail "no stored state for the session"
 import sqlite3, sys
 db = sqlite3.connect(sys.argv[1])
-rows = db.execute("select s.device_id, count(x.seq) from sessions s left join state_samples x on x.session_ref = s.id "
-                  "where s.session_id = ? group by s.device_id", (sys.argv[2],)).fetchall()
+# Samples in blocks (sample_blocks: one per commit, merged per 2000 samples).
+rows = db.execute("select s.device_id, coalesce(sum(x.samples), 0) from sessions s left join sample_blocks x "
+                  "on x.session_ref = s.id where s.session_id = ? group by s.device_id", (sys.argv[2],)).fetchall()
 devices = [r[0] for r in db.execute("select device_id from devices")]
 print(f"# session {sys.argv[2]}: {rows}; devices known to the recorder: {devices}")
 sys.exit(0 if len(rows) == 1 and rows[0][0] == "dev-1" and rows[0][1] > 100 and devices == ["dev-1"] else 1)
