@@ -1,8 +1,8 @@
 // Sample blocks (sample_block.hpp). Layout, little-endian, varints LEB128:
 //
 //   'R' 'B' version(1) n(varint) raw_size(varint) zstd frame (checksummed)
-//   raw payload = n (varint, again), integer columns, then double columns, in kIntColumns /
-//   block order, each:
+//   raw payload = n (varint, again), the integer columns, then the double
+//   columns (kIntColumns, then sample_block.hpp's order), each:
 //     integer column:  order(u8: 0 offset from the minimum, 1 first
 //                      difference, 2 second difference) heads(varints)
 //                      packed residuals
@@ -17,8 +17,9 @@
 //                      then per exception: index gap, the bits above w (varints)
 //
 // Doubles are rebuilt with plain IEEE operations (a multiply by a power of
-// two; one multiply and one add for grids): this file is compiled with -ffp-contract=off so that
-// no platform fuses them and every build decodes the same bits.
+// two; one multiply and one add for grids): this file is compiled with
+// -ffp-contract=off so that no platform fuses them and every build decodes
+// the same bits.
 #include "clinic/recording/sample_block.hpp"
 
 #include <zstd.h>
@@ -28,8 +29,8 @@
 #include <cmath>
 #include <cstddef>
 #include <cstring>
-#include <type_traits>
 #include <limits>
+#include <type_traits>
 
 namespace rehab::recording {
 
@@ -112,9 +113,9 @@ double from_ordered(std::uint64_t o) {
 
 // ---------------------------------------------------------------- packed residuals
 
-// The width that packs u in the fewest bits, an exception costing about
-// two bytes plus its bits above the width; *cost: that size in bits.
-int best_width(const std::array<std::uint32_t, 65>& hist, std::size_t n, int wmax, std::uint64_t* cost) {
+// The width that packs n values of these bit widths (hist) in the fewest
+// bits, an exception costing about two bytes plus its bits above the width.
+int best_width(const std::array<std::uint32_t, 65>& hist, std::size_t n, int wmax) {
   std::uint64_t above = 0, above_bits = 0;  // values wider than w, and the sum of their widths
   int best = wmax;
   std::uint64_t best_cost = static_cast<std::uint64_t>(n) * static_cast<std::uint64_t>(wmax);
@@ -128,7 +129,6 @@ int best_width(const std::array<std::uint32_t, 65>& hist, std::size_t n, int wma
       best = w;
     }
   }
-  if (cost) *cost = best_cost;
   return best;
 }
 
@@ -262,7 +262,7 @@ void put_ints(Out& o, const std::vector<std::uint64_t>& x, std::vector<std::uint
     ++hist[static_cast<std::size_t>(b)];
     wmax = std::max(wmax, b);
   }
-  pack(o, scratch, best_width(hist, scratch.size(), wmax, nullptr));
+  pack(o, scratch, best_width(hist, scratch.size(), wmax));
 }
 
 bool get_ints(In& in, std::size_t n, std::vector<std::uint64_t>& x, std::vector<std::uint64_t>& scratch) {

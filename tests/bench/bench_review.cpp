@@ -277,7 +277,7 @@ int main(int argc, char** argv) {
   getloadavg(load, 3);
   std::printf("bench_review: %.0f-minute sessions at 1 kHz, %s, load average %.2f %.2f %.2f, dir %s\n", minutes,
               review.c_str(), load[0], load[1], load[2], dir.c_str());
-  std::printf("\n| model | format | samples | DB MB per device-hour | write CPU us/sample | show (stored metrics) | "
+  std::printf("\n| model | format | samples | DB MB per device-hour | SessionStore::write CPU us/sample | show (stored metrics) | "
               "show (metrics from samples) | report | export --csv | export --mcap | CSV MB per session hour | "
               "MCAP MB per session hour |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   bool ok = true;
