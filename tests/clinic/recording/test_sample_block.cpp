@@ -3,6 +3,7 @@
 #include "clinic/recording/sample_block.hpp"
 
 #include <gtest/gtest.h>
+#include <zstd.h>
 
 #include <bit>
 #include <cmath>
@@ -233,4 +234,64 @@ TEST(SampleBlock, DamagedBlocksAreRefusedAndLeaveTheOutputAlone) {
   ASSERT_FALSE(st);
   EXPECT_NE(st.error().message.find("version 2"), std::string::npos) << st.error().message;
   EXPECT_FALSE(encode_block({}, lossless_policy()));
+}
+
+// A payload damaged behind a valid checksum (what only a crafted or buggy
+// writer produces; the checksum catches damage on disk): every column is
+// bounds-checked, so the block is refused with an error or decoded into
+// other values, never read out of bounds (also run under ASan/UBSan in the
+// sanitizer build); a short payload is always refused.
+TEST(SampleBlock, PayloadsDamagedBehindAValidChecksumNeverReadOutOfBounds) {
+  const auto in = realistic(300, 5);
+  auto block = encode_block(in, sensor_policy(DeviceModel::kUlrr));
+  ASSERT_TRUE(block);
+  // The payload behind the header: magic, version, n, raw size (varints < 2 bytes each here).
+  auto varint_len = [](const std::string& b, std::size_t at) {
+    std::size_t n = 0;
+    while (static_cast<unsigned char>(b[at + n]) & 0x80) ++n;
+    return n + 1;
+  };
+  std::size_t at = 3;
+  at += varint_len(*block, at);
+  const std::size_t raw_at = at;
+  at += varint_len(*block, at);
+  std::uint64_t raw_size = 0;
+  for (std::size_t i = raw_at, shift = 0; i < at; ++i, shift += 7)
+    raw_size |= static_cast<std::uint64_t>(static_cast<unsigned char>((*block)[i]) & 0x7F) << shift;
+  std::string payload(raw_size, '\0');
+  ASSERT_EQ(ZSTD_decompress(payload.data(), payload.size(), block->data() + at, block->size() - at), raw_size);
+  std::mt19937_64 rng(11);
+  std::size_t refused = 0;
+  ZSTD_CCtx* z = ZSTD_createCCtx();
+  ZSTD_CCtx_setParameter(z, ZSTD_c_checksumFlag, 1);
+  for (int trial = 0; trial < 3000; ++trial) {
+    std::string p = payload;
+    for (int k = 0; k < 1 + trial % 4; ++k) p[rng() % p.size()] = static_cast<char>(rng());
+    const bool truncated = trial % 5 == 0;
+    if (truncated) p.resize(rng() % p.size());
+    std::string b = block->substr(0, 3);
+    b.push_back(static_cast<char>((in.size() & 0x7F) | 0x80));
+    b.push_back(static_cast<char>(in.size() >> 7));
+    for (std::uint64_t v = p.size(); ; v >>= 7) {
+      if (v < 0x80) {
+        b.push_back(static_cast<char>(v));
+        break;
+      }
+      b.push_back(static_cast<char>((v & 0x7F) | 0x80));
+    }
+    std::string frame(ZSTD_compressBound(p.size()), '\0');
+    frame.resize(ZSTD_compress2(z, frame.data(), frame.size(), p.data(), p.size()));
+    b += frame;
+    std::vector<StateSample> out;
+    auto st = decode_block(b, {}, {}, out);
+    if (!st) {
+      ++refused;
+      EXPECT_TRUE(out.empty());
+    } else {
+      EXPECT_FALSE(truncated) << "trial " << trial << ": a payload " << p.size() << " bytes short was read";
+      EXPECT_EQ(out.size(), in.size());
+    }
+  }
+  ZSTD_freeCCtx(z);
+  EXPECT_GE(refused, 600u);
 }
