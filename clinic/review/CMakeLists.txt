@@ -2,8 +2,14 @@
 # the rehab-review command-line tool.
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
+# rehab::review_channels: a device's Foxglove channels (schemas, CDR, /tf,
+# /log), shared by the MCAP export and the live bridge (services/bridge).
+rehab_library(review_channels
+  SOURCES channels.cpp
+  PUBLIC rehab::idl
+  PRIVATE rehab::idl_text)
 rehab_library(review
   SOURCES review.cpp export.cpp report.cpp mcap_writer.cpp
   PUBLIC rehab::recording nlohmann_json::nlohmann_json
-  PRIVATE rehab::idl rehab::idl_text rehab::kinematics PkgConfig::ZSTD)
+  PRIVATE rehab::idl rehab::review_channels rehab::kinematics PkgConfig::ZSTD)
 rehab_executable(rehab-review SOURCES main.cpp LIBS rehab::review rehab::stores CLI11::CLI11)

@@ -11,15 +11,12 @@
 #include <bit>
 #include <map>
 
+#include "clinic/review/channels.hpp"
 #include "clinic/review/mcap_messages.hpp"
 #include "clinic/review/mcap_writer.hpp"
 #include "clinic/review/review.hpp"
 #include "device/kinematics/spindle.hpp"
-#include "devicePubSubTypes.h"
-#include "idl/idl_text.hpp"
 #include "idl/names.hpp"
-#include "recordingPubSubTypes.h"
-#include "sessionPubSubTypes.h"
 
 namespace rehab::review {
 
@@ -122,100 +119,6 @@ namespace {
 
 // ---------------------------------------------------------------- MCAP messages
 
-// Foxglove's own schemas (foxglove::FrameTransform, foxglove::Log) in OMG
-// IDL, as its schema generator writes them (@foxglove/schemas; the e2e test
-// decodes every message with the definitions generated there).
-constexpr std::string_view kFoxgloveFrameTransformIdl = R"idl(module foxglove {
-struct Time {
-  uint32 sec;
-  uint32 nsec;
-};
-struct Vector3 {
-  double x;
-  double y;
-  double z;
-};
-struct Quaternion {
-  double x;
-  double y;
-  double z;
-  @default(1.0)
-  double w;
-};
-struct FrameTransform {
-  Time timestamp;
-  string parent_frame_id;
-  string child_frame_id;
-  Vector3 translation;
-  Quaternion rotation;
-};
-};
-)idl";
-
-constexpr std::string_view kFoxgloveLogIdl = R"idl(module foxglove {
-enum LogLevel {
-  UNKNOWN,
-  DEBUG,
-  INFO,
-  WARNING,
-  ERROR,
-  FATAL
-};
-struct Time {
-  uint32 sec;
-  uint32 nsec;
-};
-struct Log {
-  Time timestamp;
-  LogLevel level;
-  string message;
-  string name;
-  string file;
-  uint32 line;
-};
-};
-)idl";
-
-enum class LogLevel : std::uint32_t { kUnknown = 0, kDebug = 1, kInfo = 2, kWarning = 3, kError = 4, kFatal = 5 };
-
-// Plain CDR, little endian, with its encapsulation header (what the
-// fastddsgen types write, for the two Foxglove types that have none here).
-class Cdr {
- public:
-  Cdr() { b_.assign("\x00\x01\x00\x00", 4); }
-  Cdr& u32(std::uint32_t v) { return put(&v, 4); }
-  Cdr& f64(double v) { return put(&v, 8); }
-  Cdr& str(std::string_view s) {
-    u32(static_cast<std::uint32_t>(s.size() + 1));
-    b_.append(s.data(), s.size());
-    b_.push_back('\0');
-    return *this;
-  }
-  Cdr& time(std::int64_t utc_ns) {
-    const std::int64_t t = std::max<std::int64_t>(utc_ns, 0);
-    return u32(static_cast<std::uint32_t>(t / 1'000'000'000)).u32(static_cast<std::uint32_t>(t % 1'000'000'000));
-  }
-  std::string take() { return std::move(b_); }
-
- private:
-  Cdr& put(const void* p, std::size_t n) {
-    static_assert(std::endian::native == std::endian::little);
-    while ((b_.size() - 4) % n) b_.push_back('\0');  // alignment counts from after the header
-    b_.append(static_cast<const char*>(p), n);
-    return *this;
-  }
-  std::string b_;
-};
-
-// What the fastddsgen type serialises (the bytes DDS puts on the wire for it).
-template <class PubSub, class Msg>
-std::string cdr_of(PubSub& type, Msg& m, eprosima::fastrtps::rtps::SerializedPayload_t& payload) {
-  payload.length = 0;
-  payload.pos = 0;
-  if (!type.serialize(&m, &payload)) return {};
-  return std::string(reinterpret_cast<const char*>(payload.data), payload.length);
-}
-
 // SPINDLE's handle pose from its stored task coordinates (a_x, a_y, phi),
 // the inverse of the recorder's conversion (services/recorder/convert.cpp):
 // Z' = (a_y sinc|a|, -a_x sinc|a|, cos|a|).
@@ -283,33 +186,29 @@ ReviewResult<std::uint64_t> export_mcap(SessionStore& store, const SessionInfo& 
   McapWriter w;
   if (auto st = w.open(path); !st) return fail(ErrorKind::kOutput, st.error().message);
 
-  // Schemas: the platform's IDL (generated from idl/ at build time) and Foxglove's.
-  const auto device_idl = std::string(idl_text::device());
-  const auto state_sid = w.add_schema("rehab::msg::DeviceState", "omgidl", device_idl);
-  const auto event_sid = w.add_schema("rehab::msg::SessionEvent", "omgidl", std::string(idl_text::session()));
-  const auto fault_sid = w.add_schema("rehab::msg::FaultEvent", "omgidl", device_idl);
-  const auto gap_sid = w.add_schema("rehab::msg::SequenceGap", "omgidl", std::string(idl_text::recording()));
-  const auto tf_sid = w.add_schema("foxglove::FrameTransform", "omgidl", std::string(kFoxgloveFrameTransformIdl));
-  const auto log_sid = w.add_schema("foxglove::Log", "omgidl", std::string(kFoxgloveLogIdl));
+  // Schemas: the platform's IDL (generated from idl/ at build time) and
+  // Foxglove's, as the live bridge advertises them (channels.hpp).
+  namespace ch = channels;
   const std::map<std::string, std::string> meta = {{"device_id", s.record.key.device_id},
                                                    {"session_id", s.record.key.session_id},
                                                    {"patient_id", s.record.patient_id},
                                                    {"device_model", std::string(msg::name(static_cast<msg::DeviceModel>(s.model)))}};
-  const auto state_ch = w.add_channel(state_sid, "/state", "cdr", meta);
-  const auto event_ch = w.add_channel(event_sid, "/events", "cdr", meta);
-  const auto fault_ch = w.add_channel(fault_sid, "/faults", "cdr", meta);
-  const auto gap_ch = w.add_channel(gap_sid, "/gaps", "cdr", meta);
-  const auto tf_ch = w.add_channel(tf_sid, "/tf", "cdr", meta);
-  const auto log_ch = w.add_channel(log_sid, "/log", "cdr", meta);
+  auto add = [&](ch::Channel c) {
+    const auto sc = ch::schema(c);
+    const auto sid = w.add_schema(std::string(sc.schema_name), std::string(ch::kSchemaEncoding), sc.schema);
+    return w.add_channel(sid, std::string(sc.topic), std::string(ch::kMessageEncoding), meta);
+  };
+  const auto state_ch = add(ch::Channel::kState);
+  const auto event_ch = add(ch::Channel::kEvents);
+  const auto fault_ch = add(ch::Channel::kFaults);
+  const auto gap_ch = add(ch::Channel::kGaps);
+  const auto tf_ch = add(ch::Channel::kTf);
+  const auto log_ch = add(ch::Channel::kLog);
 
-  eprosima::fastrtps::rtps::SerializedPayload_t payload(1 << 16);
-  msg::DeviceStatePubSubType state_type;
-  msg::SessionEventPubSubType event_type;
-  msg::FaultEventPubSubType fault_type;
-  msg::SequenceGapPubSubType gap_type;
+  ch::CdrSerializer cdr;
   const std::string& device = s.record.key.device_id;
-  auto log_message = [&](std::int64_t t, LogLevel level, const std::string& text) {
-    return Cdr().time(t).u32(static_cast<std::uint32_t>(level)).str(text).str(device).str("").u32(0).take();
+  auto log_message = [&](std::int64_t t, ch::LogLevel level, const std::string& text) {
+    return ch::log(t, level, text, device);
   };
 
   auto ns = [](std::int64_t t) { return static_cast<std::uint64_t>(std::max<std::int64_t>(t, 0)); };
@@ -322,7 +221,6 @@ ReviewResult<std::uint64_t> export_mcap(SessionStore& store, const SessionInfo& 
   };
   std::vector<Other> others;
   for (const auto& e : *events) {
-    std::string text = recording::to_string(e.kind);
     if (static_cast<int>(e.kind) < 1000) {  // recorder notes (>= 1000) have no SessionEventKind
       msg::SessionEvent m;
       m.device_id(e.device_id);
@@ -338,13 +236,14 @@ ReviewResult<std::uint64_t> export_mcap(SessionStore& store, const SessionInfo& 
       m.mode(static_cast<msg::ExerciseMode>(e.mode));
       m.state_sequence_number(e.state_sequence);
       m.detail(e.detail);
-      others.push_back({e.t_utc_ns, event_ch, cdr_of(event_type, m, payload)});
-      text += " (block " + std::to_string(e.block_index) + ", repetition " + std::to_string(e.repetition) + ", " +
-              std::string(msg::name(static_cast<msg::ExerciseMode>(e.mode))) + ")";
+      others.push_back({e.t_utc_ns, event_ch, cdr.event(m)});
+      const auto line = ch::event_log(m);
+      others.push_back({e.t_utc_ns, log_ch, log_message(e.t_utc_ns, line.level, line.text)});
+    } else {
+      std::string text = recording::to_string(e.kind);
+      if (!e.detail.empty()) text += ": " + e.detail;
+      others.push_back({e.t_utc_ns, log_ch, log_message(e.t_utc_ns, ch::LogLevel::kWarning, text)});
     }
-    if (!e.detail.empty()) text += ": " + e.detail;
-    const bool note = static_cast<int>(e.kind) >= 1000 || e.kind == recording::EventKind::kAbort;
-    others.push_back({e.t_utc_ns, log_ch, log_message(e.t_utc_ns, note ? LogLevel::kWarning : LogLevel::kInfo, text)});
   }
   for (const auto& f : *faults) {
     msg::FaultEvent m;
@@ -358,14 +257,9 @@ ReviewResult<std::uint64_t> export_mcap(SessionStore& store, const SessionInfo& 
     m.measured_si(f.measured_si);
     m.limit_si(f.limit_si);
     m.message(f.message);
-    others.push_back({f.t_utc_ns, fault_ch, cdr_of(fault_type, m, payload)});
-    static constexpr LogLevel kBySeverity[] = {LogLevel::kInfo, LogLevel::kWarning, LogLevel::kError, LogLevel::kFatal};
-    const auto level = f.severity >= 0 && f.severity < 4 ? kBySeverity[f.severity] : LogLevel::kUnknown;
-    std::string text = "fault " + std::string(msg::name(static_cast<msg::FaultCode>(f.code))) +
-                       (f.active ? " raised" : " cleared");
-    if (f.axis != 0xFFFFFFFFu) text += " on axis " + std::to_string(f.axis);
-    if (!f.message.empty()) text += ": " + f.message;
-    others.push_back({f.t_utc_ns, log_ch, log_message(f.t_utc_ns, level, text)});
+    others.push_back({f.t_utc_ns, fault_ch, cdr.fault(m)});
+    const auto line = ch::fault_log(m);
+    others.push_back({f.t_utc_ns, log_ch, log_message(f.t_utc_ns, line.level, line.text)});
   }
   for (const auto& g : *gaps) {
     msg::SequenceGap m;
@@ -375,9 +269,9 @@ ReviewResult<std::uint64_t> export_mcap(SessionStore& store, const SessionInfo& 
     m.count(g.count);
     m.before().utc_ns(g.before_utc_ns);
     m.after().utc_ns(g.after_utc_ns);
-    others.push_back({g.after_utc_ns, gap_ch, cdr_of(gap_type, m, payload)});
+    others.push_back({g.after_utc_ns, gap_ch, cdr.gap(m)});
     others.push_back({g.after_utc_ns, log_ch,
-                      log_message(g.after_utc_ns, LogLevel::kWarning,
+                      log_message(g.after_utc_ns, ch::LogLevel::kWarning,
                                   std::to_string(g.count) + " state sample(s) lost from sequence " +
                                       std::to_string(g.first_missing))});
   }
@@ -392,31 +286,22 @@ ReviewResult<std::uint64_t> export_mcap(SessionStore& store, const SessionInfo& 
       ++n;
     }
   };
-  // The handle's pose for the 3D panel: SPINDLE's platform rotation about
-  // the sphere centre, the ULRR's handle position.
-  const bool spindle = s.model == recording::DeviceModel::kSpindle;
+  // The handle's pose for the 3D panel (SPINDLE: the platform's rotation
+  // about the sphere centre; ULRR: the handle's position), from the
+  // DeviceState as the bridge makes it from the live one.
   msg::DeviceState m;
   bool serialised = true;
   std::uint32_t state_seq = 0, tf_seq = 0;
   auto st = store.for_each_sample(s.record.key, {}, [&](const StateSample& x) {
     emit_others_until(x.t_utc_ns);
     to_device_state(x, s.model, m);
-    const auto bytes = cdr_of(state_type, m, payload);
+    const auto bytes = cdr.state(m);
     if (bytes.empty()) {
       serialised = false;
       return false;
     }
     w.write_message(state_ch, state_seq++, ns(x.t_utc_ns), ns(x.t_utc_ns), bytes);
-    const auto& o = m.orientation_wxyz();
-    Cdr tf;
-    tf.time(x.t_utc_ns).str("base").str("handle");
-    if (spindle) {
-      tf.f64(0.0).f64(0.0).f64(0.0).f64(o[1]).f64(o[2]).f64(o[3]).f64(o[0]);
-    } else {
-      tf.f64(x.task_position_si[0]).f64(x.task_position_si[1]).f64(x.task_position_si[2]);
-      tf.f64(0.0).f64(0.0).f64(0.0).f64(1.0);
-    }
-    w.write_message(tf_ch, tf_seq++, ns(x.t_utc_ns), ns(x.t_utc_ns), tf.take());
+    w.write_message(tf_ch, tf_seq++, ns(x.t_utc_ns), ns(x.t_utc_ns), ch::frame_transform(m));
     n += 2;
     return true;
   });

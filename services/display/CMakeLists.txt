@@ -6,10 +6,17 @@ find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 # A prefix of our own: other directories may import cpp-httplib under HTTPLIB.
 pkg_check_modules(REHAB_DISPLAY_HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 
+# rehab::websocket: the RFC 6455 server of rehab-display and rehab-bridge
+# (websocket.hpp, ws_server.hpp), without DDS or HTTP.
+rehab_library(websocket
+  SOURCES websocket.cpp ws_server.cpp
+  PUBLIC rehab::core
+  PRIVATE OpenSSL::Crypto)
+
 rehab_library(display
-  SOURCES websocket.cpp ws_server.cpp path.cpp model.cpp commands.cpp latency.cpp bridge.cpp
-  PUBLIC rehab::dds rehab::kinematics
-  PRIVATE OpenSSL::Crypto PkgConfig::REHAB_DISPLAY_HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary
+  SOURCES path.cpp model.cpp commands.cpp latency.cpp bridge.cpp
+  PUBLIC rehab::dds rehab::kinematics rehab::websocket
+  PRIVATE PkgConfig::REHAB_DISPLAY_HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary
           rehab::http_server)
 
 # ---- the page ----

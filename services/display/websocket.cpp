@@ -125,6 +125,17 @@ Expected<UpgradeRequest, HandshakeError> parse_upgrade_request(std::string_view 
     else if (name == "upgrade") upgrade = lower(value);
     else if (name == "connection") connection = std::string(value);
     else if (name == "sec-websocket-version") ws_version = std::string(value);
+    else if (name == "sec-websocket-protocol") {
+      // A comma-separated list; the header may also be repeated.
+      std::string_view list = value;
+      while (!list.empty()) {
+        const auto comma = list.find(',');
+        const auto item = trim(list.substr(0, comma));
+        if (!item.empty() && req.protocols.size() < 16) req.protocols.emplace_back(item);
+        if (comma == std::string_view::npos) break;
+        list.remove_prefix(comma + 1);
+      }
+    }
     else if (name == "sec-websocket-key") {
       req.key = std::string(value);
       have_key = true;
@@ -141,14 +152,20 @@ Expected<UpgradeRequest, HandshakeError> parse_upgrade_request(std::string_view 
   return req;
 }
 
-std::string handshake_response(const UpgradeRequest& req) {
+std::string handshake_response(const UpgradeRequest& req, std::string_view protocol) {
   std::string out =
       "HTTP/1.1 101 Switching Protocols\r\n"
       "Upgrade: websocket\r\n"
       "Connection: Upgrade\r\n"
       "Sec-WebSocket-Accept: ";
   out += accept_key(req.key);
-  out += "\r\n\r\n";
+  out += "\r\n";
+  if (!protocol.empty()) {
+    out += "Sec-WebSocket-Protocol: ";
+    out += protocol;
+    out += "\r\n";
+  }
+  out += "\r\n";
   return out;
 }
 

@@ -3,8 +3,9 @@
 // handshake (request validation, Sec-WebSocket-Accept), frame encoding and
 // an incremental frame parser. No I/O here: ws_server.hpp does the sockets.
 //
-// Scope (what the display needs, nothing more): version 13, no extensions
-// and no subprotocols; text and binary messages, fragmented messages are
+// Scope (what the display and the Foxglove bridge need, nothing more):
+// version 13, no extensions, at most one subprotocol chosen by the server
+// (Sec-WebSocket-Protocol); text and binary messages, fragmented messages are
 // reassembled; ping / pong / close. Client frames must be masked (RFC 6455
 // 5.1), server frames are never masked. Text messages must be valid UTF-8.
 //
@@ -52,6 +53,7 @@ struct UpgradeRequest {
   std::string host;    // Host header
   std::string origin;  // Origin header; empty when absent (non-browser client)
   std::string key;     // Sec-WebSocket-Key
+  std::vector<std::string> protocols;  // Sec-WebSocket-Protocol tokens offered, in order
 };
 
 // What the server answers to a request it refuses.
@@ -65,8 +67,9 @@ struct HandshakeError {
 // token "upgrade", Sec-WebSocket-Version: 13, a key that is base64 of 16 bytes.
 Expected<UpgradeRequest, HandshakeError> parse_upgrade_request(std::string_view head);
 
-// "HTTP/1.1 101 Switching Protocols" with the accept key.
-std::string handshake_response(const UpgradeRequest& req);
+// "HTTP/1.1 101 Switching Protocols" with the accept key and, when
+// `protocol` is not empty, the selected subprotocol (one the client offered).
+std::string handshake_response(const UpgradeRequest& req, std::string_view protocol = {});
 // An HTTP error response that closes the connection.
 std::string handshake_refusal(const HandshakeError& e);
 

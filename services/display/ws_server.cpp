@@ -53,16 +53,22 @@ struct WsServer::Client {
   std::deque<std::shared_ptr<const std::string>> reliable;
   std::size_t reliable_bytes = 0;
   std::shared_ptr<const std::string> latest;
+  struct Streamed {
+    std::uint64_t tag;
+    std::shared_ptr<const std::string> frame;
+  };
+  std::deque<Streamed> streamed;
+  std::size_t streamed_bytes = 0;
   std::shared_ptr<const std::string> current;
   std::size_t offset = 0;
-  bool current_is_frame = false;
+  enum class Kind { kReliable, kStream, kFrame } current_kind = Kind::kReliable;
   bool close_after_flush = false;
   Clock::time_point created;
   Clock::time_point last_rx;
   Clock::time_point last_ping;
   Clock::time_point close_deadline;
 
-  bool has_output() const { return current || !reliable.empty() || latest; }
+  bool has_output() const { return current || !reliable.empty() || !streamed.empty() || latest; }
 };
 
 WsServer::WsServer(Options opt, Handlers handlers) : opt_(std::move(opt)), handlers_(std::move(handlers)) {}
@@ -132,18 +138,28 @@ void WsServer::post(Op op) {
 }
 
 void WsServer::send(ClientId id, std::string text) {
-  post(Op{Op::Kind::kSend, id, shared(ws::encode_frame(ws::Opcode::kText, text))});
+  post(Op{Op::Kind::kSend, id, 0, shared(ws::encode_frame(ws::Opcode::kText, text))});
 }
 void WsServer::broadcast(std::string text) {
-  post(Op{Op::Kind::kBroadcast, 0, shared(ws::encode_frame(ws::Opcode::kText, text))});
+  post(Op{Op::Kind::kBroadcast, 0, 0, shared(ws::encode_frame(ws::Opcode::kText, text))});
 }
 void WsServer::publish_latest(std::string text) {
-  post(Op{Op::Kind::kLatest, 0, shared(ws::encode_frame(ws::Opcode::kText, text))});
+  post(Op{Op::Kind::kLatest, 0, 0, shared(ws::encode_frame(ws::Opcode::kText, text))});
 }
+void WsServer::stream(ClientId id, std::uint64_t tag, std::string binary) {
+  post(Op{Op::Kind::kStream, id, tag, shared(ws::encode_frame(ws::Opcode::kBinary, binary))});
+}
+void WsServer::drop_stream(ClientId id, std::uint64_t tag) { post(Op{Op::Kind::kDropStream, id, tag, nullptr}); }
 
 WsServer::Stats WsServer::stats() const {
   std::lock_guard<std::mutex> lock(stats_mutex_);
   return stats_;
+}
+
+WsServer::ClientStats WsServer::client_stats(ClientId id) const {
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  auto it = client_stats_.find(id);
+  return it == client_stats_.end() ? ClientStats{} : it->second;
 }
 
 void WsServer::run() {
@@ -232,6 +248,8 @@ void WsServer::accept_clients() {
     const int one = 1;
     // Small frames must leave at once (Nagle would hold them for the ACK).
     ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    if (opt_.socket_send_buffer_bytes > 0)
+      ::setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &opt_.socket_send_buffer_bytes, sizeof opt_.socket_send_buffer_bytes);
     auto c = std::make_unique<Client>();
     c->id = next_id_++;
     c->fd = fd;
@@ -280,7 +298,7 @@ void WsServer::handle_head(Client& c) {
     }
     c.current = shared(ws::handshake_refusal({status, std::move(reason)}));
     c.offset = 0;
-    c.current_is_frame = false;
+    c.current_kind = Client::Kind::kReliable;
     c.close_after_flush = true;
     c.close_deadline = Clock::now() + std::chrono::seconds(1);
     write_client(c);
@@ -295,19 +313,23 @@ void WsServer::handle_head(Client& c) {
   if (opt_.admit) {
     if (auto why = opt_.admit(req->host, req->origin, port_); !why.empty()) return refuse(403, why);
   }
-  if (open_clients_.load() >= opt_.max_clients) return refuse(403, "too many display clients");
+  if (!opt_.subprotocol.empty() &&
+      std::find(req->protocols.begin(), req->protocols.end(), opt_.subprotocol) == req->protocols.end())
+    return refuse(400, "subprotocol " + opt_.subprotocol + " required (Sec-WebSocket-Protocol)");
+  if (open_clients_.load() >= opt_.max_clients) return refuse(403, "too many clients");
 
   const std::string rest = c.head.substr(end);
   c.head.clear();
   c.head.shrink_to_fit();
-  c.current = shared(ws::handshake_response(*req));
+  c.current = shared(ws::handshake_response(*req, opt_.subprotocol));
   c.offset = 0;
-  c.current_is_frame = false;
+  c.current_kind = Client::Kind::kReliable;
   c.state = Client::State::kOpen;
   ++open_clients_;
   {
     std::lock_guard<std::mutex> lock(stats_mutex_);
     ++stats_.accepted;
+    client_stats_[c.id] = {};
   }
   if (!rest.empty()) c.parser.feed(rest);
   write_client(c);
@@ -370,6 +392,8 @@ void WsServer::close_client(Client& c, std::uint16_t code, std::string_view reas
   const bool was_open = c.state == Client::State::kOpen;
   c.state = Client::State::kClosing;
   c.latest.reset();
+  c.streamed.clear();
+  c.streamed_bytes = 0;
   auto frame = shared(ws::encode_close(static_cast<ws::CloseCode>(code), reason));
   c.reliable_bytes += frame->size();
   c.reliable.push_back(std::move(frame));
@@ -377,6 +401,10 @@ void WsServer::close_client(Client& c, std::uint16_t code, std::string_view reas
   c.close_deadline = Clock::now() + std::chrono::seconds(1);
   if (was_open) {
     --open_clients_;
+    {
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      client_stats_.erase(c.id);
+    }
     if (handlers_.on_close && !guarded("close", [&] { handlers_.on_close(c.id); })) count_handler_error();
   }
   write_client(c);
@@ -393,6 +421,10 @@ void WsServer::drop_client(Client& c) {
   c.fd = -1;
   if (c.state == Client::State::kOpen) {
     --open_clients_;
+    {
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      client_stats_.erase(c.id);
+    }
     if (handlers_.on_close && !guarded("close", [&] { handlers_.on_close(c.id); })) count_handler_error();
   }
   c.state = Client::State::kClosing;
@@ -405,11 +437,16 @@ void WsServer::write_client(Client& c) {
         c.current = std::move(c.reliable.front());
         c.reliable.pop_front();
         c.reliable_bytes -= c.current->size();
-        c.current_is_frame = false;
+        c.current_kind = Client::Kind::kReliable;
+      } else if (!c.streamed.empty()) {
+        c.current = std::move(c.streamed.front().frame);
+        c.streamed.pop_front();
+        c.streamed_bytes -= c.current->size();
+        c.current_kind = Client::Kind::kStream;
       } else if (c.latest) {
         c.current = std::move(c.latest);
         c.latest.reset();
-        c.current_is_frame = true;
+        c.current_kind = Client::Kind::kFrame;
       } else {
         break;
       }
@@ -427,8 +464,14 @@ void WsServer::write_client(Client& c) {
     if (c.offset < c.current->size()) return;  // the socket is full; POLLOUT resumes
     {
       std::lock_guard<std::mutex> lock(stats_mutex_);
-      if (c.current_is_frame) ++stats_.frames_sent;
-      else ++stats_.reliable_sent;
+      switch (c.current_kind) {
+        case Client::Kind::kFrame: ++stats_.frames_sent; break;
+        case Client::Kind::kReliable: ++stats_.reliable_sent; break;
+        case Client::Kind::kStream:
+          ++stats_.stream_sent;
+          if (auto it = client_stats_.find(c.id); it != client_stats_.end()) ++it->second.stream_sent;
+          break;
+      }
     }
     c.current.reset();
   }
@@ -448,7 +491,37 @@ void WsServer::apply_ops() {
   for (auto& op : ops) {
     for (auto& c : clients_) {
       if (c->fd < 0 || c->state != Client::State::kOpen) continue;
-      if (op.kind == Op::Kind::kSend && c->id != op.id) continue;
+      if ((op.kind == Op::Kind::kSend || op.kind == Op::Kind::kStream || op.kind == Op::Kind::kDropStream) &&
+          c->id != op.id)
+        continue;
+      if (op.kind == Op::Kind::kStream) {
+        c->streamed_bytes += op.frame->size();
+        c->streamed.push_back({op.tag, op.frame});
+        std::uint64_t dropped = 0;
+        while (c->streamed.size() > 1 && (c->streamed.size() > opt_.max_stream_messages ||
+                                          c->streamed_bytes > opt_.max_stream_bytes)) {
+          c->streamed_bytes -= c->streamed.front().frame->size();
+          c->streamed.pop_front();
+          ++dropped;
+        }
+        if (dropped > 0) {
+          std::lock_guard<std::mutex> lock(stats_mutex_);
+          stats_.stream_dropped += dropped;
+          if (auto it = client_stats_.find(c->id); it != client_stats_.end()) it->second.stream_dropped += dropped;
+        }
+        continue;
+      }
+      if (op.kind == Op::Kind::kDropStream) {
+        for (auto it = c->streamed.begin(); it != c->streamed.end();) {
+          if (it->tag == op.tag) {
+            c->streamed_bytes -= it->frame->size();
+            it = c->streamed.erase(it);
+          } else {
+            ++it;
+          }
+        }
+        continue;
+      }
       if (op.kind == Op::Kind::kLatest) {
         if (c->latest) {
           std::lock_guard<std::mutex> lock(stats_mutex_);

@@ -1,15 +1,22 @@
 #pragma once
-// A small WebSocket server (RFC 6455, websocket.hpp) for the patient display.
+// A small WebSocket server (RFC 6455, websocket.hpp) for the patient display
+// and the Foxglove bridge (services/bridge).
 //
-// One thread runs a poll() loop over non-blocking sockets. Two kinds of
+// One thread runs a poll() loop over non-blocking sockets. Three kinds of
 // outgoing messages:
 //  - reliable ones (send / broadcast): queued in order, never dropped; a
 //    client whose queue passes max_queued_bytes is too slow and is closed;
 //  - the latest frame (publish_latest): one slot per client. A new frame
 //    replaces a frame that has not started to go out, so a slow client gets
 //    the freshest state and never a backlog of stale frames. A frame already
-//    partly written is finished first (frames cannot be cut).
-// Reliable messages go before a waiting frame.
+//    partly written is finished first (frames cannot be cut);
+//  - stream messages (stream): binary messages in order in a bounded queue
+//    per client (max_stream_messages, max_stream_bytes). When it is full the
+//    oldest message not yet started is dropped and counted, so a slow client
+//    gets a recent tail of the stream and never slows the others or the
+//    thread that posts. Each carries a tag; drop_stream removes the queued
+//    messages of a tag (an unsubscribed channel).
+// Reliable messages go before stream messages, and those before a waiting frame.
 //
 // Security: binds to the given address (127.0.0.1 by default); the admit
 // callback refuses requests by Host (DNS rebinding) and Origin (cross-site
@@ -24,6 +31,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -53,6 +61,15 @@ class WsServer {
     std::size_t max_message_bytes = 1U << 16;
     std::chrono::milliseconds handshake_timeout{5000};
     std::chrono::milliseconds ping_interval{2000};  // a client silent for 3 intervals is closed
+    // Non-empty: the WebSocket subprotocol every client must offer in
+    // Sec-WebSocket-Protocol (else 400); it is selected in the answer.
+    std::string subprotocol;
+    std::size_t max_stream_messages = 1024;   // per client
+    std::size_t max_stream_bytes = 4U << 20;  // per client
+    // SO_SNDBUF of client sockets (0: the kernel's autotuning, up to
+    // megabytes). Bounded, the kernel holds little beyond the stream queue,
+    // so what a slow client misses is dropped here and counted.
+    int socket_send_buffer_bytes = 0;
   };
 
   struct Handlers {
@@ -70,6 +87,14 @@ class WsServer {
     std::uint64_t dropped_slow = 0;      // clients closed for a full queue
     std::uint64_t protocol_errors = 0;
     std::uint64_t handler_errors = 0;    // a handler threw: that client was closed (1011)
+    std::uint64_t stream_sent = 0;       // stream messages fully written
+    std::uint64_t stream_dropped = 0;    // stream messages dropped from a full queue
+  };
+
+  // One open client's stream counters.
+  struct ClientStats {
+    std::uint64_t stream_sent = 0;
+    std::uint64_t stream_dropped = 0;
   };
 
   // Binds and listens, then starts the server thread.
@@ -83,14 +108,21 @@ class WsServer {
   void send(ClientId id, std::string text);
   void broadcast(std::string text);
   void publish_latest(std::string text);
+  // A binary stream message (see above) for one client.
+  void stream(ClientId id, std::uint64_t tag, std::string binary);
+  // Removes the queued stream messages of `tag` (one partly written is finished).
+  void drop_stream(ClientId id, std::uint64_t tag);
   std::size_t clients() const { return open_clients_.load(); }
   Stats stats() const;
+  // Counters of a client (zero for an unknown one; kept until it closes).
+  ClientStats client_stats(ClientId id) const;
 
  private:
   struct Client;
   struct Op {
-    enum class Kind { kSend, kBroadcast, kLatest } kind;
+    enum class Kind { kSend, kBroadcast, kLatest, kStream, kDropStream } kind;
     ClientId id = 0;
+    std::uint64_t tag = 0;  // kStream, kDropStream
     std::shared_ptr<const std::string> frame;  // encoded WebSocket frame
   };
 
@@ -121,6 +153,7 @@ class WsServer {
 
   mutable std::mutex stats_mutex_;
   Stats stats_;
+  std::map<ClientId, ClientStats> client_stats_;  // open clients
 
   // Server thread only.
   std::vector<std::unique_ptr<Client>> clients_;

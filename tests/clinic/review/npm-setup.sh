@@ -3,14 +3,17 @@
 # (@mcap/core and fzstd to read exported MCAP files with their zstd chunks,
 # @foxglove/omgidl-parser and @foxglove/omgidl-serialization to decode their
 # OMG IDL / CDR messages, @foxglove/schemas for Foxglove's own definitions,
-# playwright-core to drive the system Chromium) into DIR/node_modules, unless
-# they are there already.
+# playwright-core to drive the system Chromium), and those of the live
+# bridge's test (@foxglove/ws-protocol, Foxglove's WebSocket protocol client,
+# over ws, a WebSocket for node) into DIR/node_modules, unless they are
+# there already.
 # --soft (used at build time): never fails the build, only warns; the e2e test
 # then fails with this script's message.
 set -uo pipefail
 dir=${1:?usage: npm-setup.sh DIR [--soft]}
 soft=${2:-}
-packages=(@mcap/core fzstd @foxglove/omgidl-parser @foxglove/omgidl-serialization @foxglove/schemas playwright-core)
+packages=(@mcap/core fzstd @foxglove/omgidl-parser @foxglove/omgidl-serialization @foxglove/schemas playwright-core
+          @foxglove/ws-protocol ws)
 present() {
   for p in "${packages[@]}"; do [[ -f "$dir/node_modules/$p/package.json" ]] || return 1; done
 }
