@@ -1,6 +1,7 @@
 add_subdirectory(dds)
 add_subdirectory(kin)
 add_subdirectory(display)
+add_subdirectory(bridge)
 add_subdirectory(clinic)
 add_subdirectory(recorder)
 add_subdirectory(device)
