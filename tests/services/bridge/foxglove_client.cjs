@@ -54,9 +54,10 @@ client.on("advertise", (channels) => {
     for (const s of Object.keys(subs)) client.unsubscribe(Number(s));
     unsubscribedAt = Date.now();
     setTimeout(() => {
-      process.stdout.write(JSON.stringify(out, (k, v) => (typeof v === "bigint" ? v.toString() : v)) + "\n");
       ws.close();
-      process.exit(0);
+      // Exit once the pipe took it all (an exit right away truncates a large document).
+      process.stdout.write(JSON.stringify(out, (k, v) => (typeof v === "bigint" ? v.toString() : v)) + "\n",
+                           () => process.exit(0));
     }, plan.after_ms || 1500);
   }, plan.run_ms || 3000);
 });

@@ -161,7 +161,7 @@ TEST(BridgeFoxglove, NodeClientSubscribesDecodesAndUnsubscribes) {
   const auto text = node_client((*b)->port(), plan);
   dev.stop();
   const auto out = json::parse(text, nullptr, false);
-  ASSERT_FALSE(out.is_discarded()) << text;
+  ASSERT_FALSE(out.is_discarded()) << text.substr(0, 4000);
 
   EXPECT_EQ(out["protocol"], "foxglove.websocket.v1");
   EXPECT_EQ(out["serverInfo"]["name"], "rehab-bridge");
@@ -453,7 +453,7 @@ TEST(BridgeFoxglove, ProcessBridgesASimulatedDevice) {
   rehab::testing::wait_exit(device, 10s);
   children.pids.clear();
   const auto out = json::parse(text, nullptr, false);
-  ASSERT_FALSE(out.is_discarded()) << text;
+  ASSERT_FALSE(out.is_discarded()) << text.substr(0, 4000);
   const auto& states = out["messages"]["/state"];
   ASSERT_GT(states.size(), 20u) << text.substr(0, 2000);
   std::size_t matched = 0;
