@@ -107,6 +107,10 @@ Status Bridge::setup_ws() {
   o.max_clients = opt_.max_clients;
   o.subprotocol = std::string(foxglove::kSubprotocol);
   o.max_stream_messages = opt_.max_queue_messages;
+  // Reliable messages are mostly advertisements, each carrying the OMG IDL
+  // of its channel (about 15 kB; 5 channels per device): room for a few
+  // hundred devices before a client that does not read them is closed.
+  o.max_queued_bytes = 16U << 20;
   o.socket_send_buffer_bytes = opt_.socket_send_buffer_bytes;
   o.ping_interval = opt_.ping_interval;
   display::WsServer::Handlers h;
