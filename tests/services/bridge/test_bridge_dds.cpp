@@ -118,6 +118,7 @@ struct FakeDevice {
 };
 
 std::string node_client(int port, const json& plan) {
+  if (std::string(REHAB_TEST_NODE).empty()) return "exit: node was not found when CMake ran (install nodejs)";
   const std::string cmd = std::string(REHAB_TEST_NODE) + " " + REHAB_TEST_SOURCE_DIR +
                           "/tests/services/bridge/foxglove_client.cjs " + REHAB_TEST_NODE_MODULES + " ws://127.0.0.1:" +
                           std::to_string(port) + "/ '" + plan.dump() + "'";
