@@ -7,13 +7,16 @@ rehab_executable(rehab-cal-request SOURCES cal_request.cpp LIBS rehab::dds CLI11
 # The test PKI, generated at test time into the build tree (never committed).
 set(REHAB_TEST_PKI ${CMAKE_CURRENT_BINARY_DIR}/pki)
 set(deploy_env "PROBE=$<TARGET_FILE:rehab-dds-probe>;PKI=${REHAB_TEST_PKI}")
+if(TARGET rehab-bridge)
+  list(APPEND deploy_env "BRIDGE=$<TARGET_FILE:rehab-bridge>")
+endif()
 if(REHAB_BUILD_TESTS)
   add_test(NAME deploy_test_pki COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/make_test_pki.sh ${REHAB_TEST_PKI})
   set_tests_properties(deploy_test_pki PROPERTIES FIXTURES_SETUP deploy_pki LABELS "security" TIMEOUT 120)
 
   add_test(NAME test_deploy_security COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_security.sh)
   set(refuse_args)
-  foreach(svc rehab-recorder rehab-clinic rehab-device rehab-display)
+  foreach(svc rehab-recorder rehab-clinic rehab-device rehab-display rehab-bridge)
     if(TARGET ${svc})
       list(APPEND refuse_args "${svc}=$<TARGET_FILE:${svc}>")
     endif()

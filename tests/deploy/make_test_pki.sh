@@ -29,7 +29,7 @@ mkdir -p "$out/bad"
 m="$out/main" f="$out/foreign"
 "$pki" init --pki "$m" >/dev/null
 "$pki" governance --pki "$m" >/dev/null
-for r in clinic recorder calibrate discovery; do "$pki" identity --pki "$m" --role $r >/dev/null; done
+for r in clinic recorder calibrate discovery bridge; do "$pki" identity --pki "$m" --role $r >/dev/null; done
 "$pki" identity --pki "$m" --role device --id dev-1 >/dev/null
 "$pki" identity --pki "$m" --role device --id dev-2 >/dev/null
 "$pki" identity --pki "$m" --role device --id dev-3 --not-before "now - 10 days" --not-after "now - 1 day" --cert-days 30 >/dev/null

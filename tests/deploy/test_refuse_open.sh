@@ -46,6 +46,7 @@ for spec in "$@"; do
     rehab-recorder) args=(--db "$tmp/recorder.db") ;;
     rehab-clinic) args=(--db "$tmp/clinic.db" --port 0) ;;
     rehab-display) args=(--device-id dev-1 --port 0 --ws-port 0) ;;
+    rehab-bridge) args=(--device-id dev-1 --port 0) ;;
     rehab-device) args=(--device spindle --id dev-1 --state-dir "$tmp" --rt none --duration-s 10) ;;
     *) args=() ;;  # a service without a case here starts with no arguments
   esac

@@ -63,6 +63,22 @@ refused "the recorder publishes state" $M/recorder --pub rehab/device_state@devi
 refused "the recorder publishes a prescription" $M/recorder --pub rehab/prescription@device/dev-1
 refused "the recorder publishes a command" $M/recorder --pub rehab/command@device/dev-1
 refused "the recorder publishes a heartbeat" $M/recorder --pub rehab/heartbeat@clinic
+allowed "the Foxglove bridge reads every device's state" $M/bridge --sub 'rehab/device_state@device/*'
+if [[ -n "${BRIDGE:-}" ]]; then  # rehab-bridge itself: its three readers in device/* (it exits only on a signal)
+  out=$(REHAB_DDS_SECURITY_DIR=$M/bridge timeout 5 "$BRIDGE" --port 0 --dds-profile rehab_local_secure 2>&1) || true
+  [[ "$out" == *'"ready":true'* ]] && ok "rehab-bridge starts with the bridge identity (state, faults, events of device/*)" ||
+    fail "rehab-bridge did not start with the bridge identity: $(tail -c 300 <<<"$out")"
+  out=$(REHAB_DDS_SECURITY_DIR=$M/recorder timeout 5 "$BRIDGE" --port 0 --dds-profile rehab_local_secure 2>&1) || true
+  [[ "$out" == *'"ready":true'* ]] && ok "rehab-bridge starts with the recorder identity too (it reads everything)" ||
+    fail "rehab-bridge did not start with the recorder identity: $(tail -c 300 <<<"$out")"
+  out=$(REHAB_DDS_SECURITY_DIR=$M/device-dev-1 timeout 5 "$BRIDGE" --port 0 --dds-profile rehab_local_secure 2>&1) && rc=0 || rc=$?
+  [[ $rc -eq 1 && "$out" == *"permissions"* ]] && ok "rehab-bridge with a device identity: refused (exit 1)" ||
+    fail "rehab-bridge with a device identity: expected a refusal, got exit $rc: $(tail -c 300 <<<"$out")"
+fi
+allowed "the Foxglove bridge reads one device (--device-id)" $M/bridge --sub rehab/device_state@device/dev-1
+refused "the Foxglove bridge publishes a command" $M/bridge --pub rehab/command@device/dev-1
+refused "the Foxglove bridge publishes state" $M/bridge --pub rehab/device_state@device/dev-1
+refused "the Foxglove bridge reads prescriptions" $M/bridge --sub 'rehab/prescription@device/*'
 allowed "the calibration service commands a device" $M/calibrate --pub rehab/command@device/dev-1
 refused "the calibration service publishes a prescription" $M/calibrate --pub rehab/prescription@device/dev-1
 allowed "the clinic publishes prescriptions and commands" $M/clinic --pub rehab/prescription@device/dev-2 --pub rehab/command@device/dev-2
