@@ -247,6 +247,19 @@ TEST(BridgeCli, RefusesBadValuesNamingTheOption) {
     EXPECT_NE(r.output.find(name), std::string::npos) << args << ": " << r.output;
     EXPECT_EQ(r.output.find("ready"), std::string::npos) << args;
   }
+  // A port in use: exit 1 with the reason, before any DDS participant exists.
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  ASSERT_EQ(::listen(fd, 1), 0);
+  socklen_t len = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  const auto busy = run("--port " + std::to_string(ntohs(a.sin_port)));
+  ::close(fd);
+  EXPECT_EQ(busy.code, 1) << busy.output;
+  EXPECT_NE(busy.output.find("Address already in use"), std::string::npos) << busy.output;
   const auto help = run("--help");
   EXPECT_EQ(help.code, 0);
   EXPECT_NE(help.output.find("foxglove.websocket.v1"), std::string::npos);
