@@ -428,6 +428,14 @@ TEST(BridgeFoxglove, ProcessBridgesASimulatedDevice) {
   ASSERT_GT(device, 0);
   ASSERT_GT(bridge, 0);
   ASSERT_TRUE((*reader)->wait_matched(1, 15s));
+  // A client that subscribes to /state and never reads, all along.
+  std::unique_ptr<Reader> slow;
+  for (int attempt = 0; attempt < 40; ++attempt) {  // until the bridge listens
+    slow = std::make_unique<Reader>();
+    if (slow->subscribe(8765, 2048)) break;
+    std::this_thread::sleep_for(250ms);
+  }
+  ASSERT_NE(slow->state_channel, 0u) << "no /state channel from rehab-bridge";
   std::map<std::uint64_t, std::array<double, 3>> published;
   std::atomic<bool> observe{true};
   std::mutex mu;
@@ -469,6 +477,10 @@ TEST(BridgeFoxglove, ProcessBridgesASimulatedDevice) {
       EXPECT_EQ(m["joints"][i].get<double>(), it->second[static_cast<std::size_t>(i)]) << "sequence " << seq;
   }
   EXPECT_GT(matched, states.size() * 9 / 10);
+  // The device's publication, seen by the test's own reader: every sequence
+  // number while the slow client was connected.
+  ASSERT_GT(published.size(), 500u);
+  EXPECT_EQ(published.rbegin()->first - published.begin()->first + 1, published.size());
   // 50 Hz of the device's 500 Hz.
   const auto t0 = std::stoull(states.front()["t"].get<std::string>());
   const auto t1 = std::stoull(states.back()["t"].get<std::string>());
