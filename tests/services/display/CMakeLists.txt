@@ -1,7 +1,7 @@
 # Patient display (services/display): unit tests, a DDS test of the bridge,
 # a scripted fake device and the headless-Chromium end-to-end test.
 rehab_test(test_display
-  SOURCES test_websocket.cpp test_ws_server.cpp test_logic.cpp test_model.cpp
+  SOURCES test_websocket.cpp test_ws_server.cpp test_ws_streams.cpp test_logic.cpp test_model.cpp
   LIBS rehab::display nlohmann_json::nlohmann_json
   LABELS unit TIMEOUT 60)
 

@@ -21,9 +21,12 @@ class WsTestClient {
     if (fd_ >= 0) ::close(fd_);
   }
   // Connects and sends the request head; returns the server's response head.
+  // protocol: a Sec-WebSocket-Protocol header; rcvbuf > 0: a small receive
+  // buffer (a client that stops reading fills up fast).
   std::string open(int port, const std::string& path = "/ws", const std::string& host_header = "",
-                   const std::string& origin = "") {
+                   const std::string& origin = "", const std::string& protocol = "", int rcvbuf = 0) {
     fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    if (rcvbuf > 0) ::setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof rcvbuf);
     sockaddr_in a{};
     a.sin_family = AF_INET;
     a.sin_port = htons(static_cast<std::uint16_t>(port));
@@ -36,6 +39,7 @@ class WsTestClient {
                       "\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                       "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n";
     if (!origin.empty()) req += "Origin: " + origin + "\r\n";
+    if (!protocol.empty()) req += "Sec-WebSocket-Protocol: " + protocol + "\r\n";
     req += "\r\n";
     send_raw(req);
     std::string head;
