@@ -22,9 +22,11 @@
 // callback refuses requests by Host (DNS rebinding) and Origin (cross-site
 // WebSocket hijacking by another page in the same browser).
 //
-// Thread safety: send, broadcast, publish_latest, clients and stats may be
-// called from any thread. Handlers run on the server thread; they may call
-// the methods above (the effect is applied on the next loop turn). A
+// Thread safety: send, broadcast, publish_latest, stream, drop_stream,
+// clients, stats and client_stats may be called from any thread; operations
+// posted from threads take effect in the order they were posted. Handlers
+// run on the server thread; they may call the methods above (the effect is
+// applied on the next loop turn). A
 // handler that throws closes its client with 1011 (internal error), logged
 // on stderr; the server goes on. Not real-time code.
 #include <atomic>
