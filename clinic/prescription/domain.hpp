@@ -151,7 +151,7 @@ struct Therapist {
 // A patient is known to the platform by a pseudonymous id; nothing in this
 // record should identify the person (alias: e.g. "left hemiparesis, ward 3").
 // Who treats the patient: the responsible therapist and the care team
-// (services/clinic/core.hpp has the access rule built on them).
+// (clinic/service/core.hpp has the access rule built on them).
 struct Patient {
   std::string id;
   std::string alias;

@@ -26,7 +26,7 @@
 // clinic/pgsql/uri.hpp).
 //
 // Thread safety: one instance is one connection and is not thread-safe (the
-// service serialises calls, services/clinic/core.hpp). Several instances and
+// service serialises calls, clinic/service/core.hpp). Several instances and
 // processes may share one database and one site.
 #include <memory>
 #include <optional>

@@ -18,7 +18,7 @@
 // SqliteClinicStore and PgClinicStore are ClinicRules over their rows.
 //
 // Thread safety: as its rows (one connection): not thread-safe; the service
-// serialises calls (services/clinic/core.hpp).
+// serialises calls (clinic/service/core.hpp).
 #include <memory>
 
 #include "clinic/prescription/rows.hpp"

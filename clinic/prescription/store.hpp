@@ -23,7 +23,7 @@
 //    (e.g. a foreign key to nothing), kStorage (the database failed).
 //
 // Thread safety: one instance is one connection and is not thread-safe;
-// the service serialises calls (services/clinic/core.hpp). Several
+// the service serialises calls (clinic/service/core.hpp). Several
 // instances (processes) may share one database.
 #include <cstdint>
 #include <optional>

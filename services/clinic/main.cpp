@@ -30,10 +30,10 @@
 #include "clinic/prescription/sqlite_store.hpp"
 #include "device/core/file_mode.hpp"
 #include "device/core/document_limits.hpp"
-#include "services/clinic/api.hpp"
-#include "services/clinic/core.hpp"
-#include "services/clinic/dds_link.hpp"
-#include "services/clinic/http_server.hpp"
+#include "clinic/api/api.hpp"
+#include "clinic/service/core.hpp"
+#include "clinic/dds/dds_link.hpp"
+#include "clinic/web/http_server.hpp"
 #include "services/http/boundary.hpp"
 #include "device/core/main_guard.hpp"
 
@@ -259,7 +259,7 @@ static int run_main(int argc, char** argv) {
     } else {
       die(6, "--bootstrap-admin needs a password: set REHAB_BOOTSTRAP_PASSWORD or --bootstrap-password-file");
     }
-    auto made = core.bootstrap_admin(c.bootstrap_admin, c.bootstrap_admin, pw);
+    auto made = core.auth().bootstrap_admin(c.bootstrap_admin, c.bootstrap_admin, pw);
     if (!made) die(6, "cannot create admin " + c.bootstrap_admin + ": " + made.error().message);
     if (*made) std::fprintf(stderr, "rehab-clinic: created admin therapist %s\n", c.bootstrap_admin.c_str());
   }
@@ -276,7 +276,7 @@ static int run_main(int argc, char** argv) {
     if (!l) die(5, "DDS: " + l.error().message);
     link = std::move(*l);
   } else {
-    core.set_link_state(false, "disabled (--dds off)");
+    core.fleet().set_link_state(false, "disabled (--dds off)");
   }
 
   ApiRouter router(core);

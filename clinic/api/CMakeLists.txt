@@ -1,0 +1,7 @@
+# rehab::clinic_api: the HTTP-agnostic JSON API (ApiRouter's route table)
+# over ClinicCore; served by clinic/web's HTTP server and called in-process
+# by rehab-console --db.
+rehab_library(clinic_api
+  SOURCES router.cpp
+  PUBLIC rehab::clinic_service
+  PRIVATE rehab::idl rehab::http_boundary rehab::document_limits)

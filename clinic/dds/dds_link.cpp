@@ -1,0 +1,267 @@
+#include "clinic/dds/dds_link.hpp"
+
+#include <cstdio>
+#include <tuple>
+#include <vector>
+
+#include "device/core/clock.hpp"
+#include "device/core/document_limits.hpp"
+#include "clinic/dds/idl_convert.hpp"
+
+namespace rehab::clinic {
+
+struct DdsLink::Impl {
+  ClinicCore& core;
+  DdsLinkOptions options;
+  std::unique_ptr<dds::Participant> participant;
+  // One prescription writer per device, in that device's partition
+  // (docs/deployment.md section 2: a writer in several device partitions
+  // would deliver one patient's prescription to every listed device).
+  // Created by the link thread when the device's DeviceInfo first arrives
+  // (poll) or at its first prescription (reconcile), never in a callback.
+  std::map<std::string, std::unique_ptr<dds::Writer<msg::PrescriptionPubSubType>>> prescriptions;
+  mutable std::mutex writers_mutex;  // guards adding to `prescriptions` against matched_devices()
+  std::unique_ptr<dds::Writer<msg::HeartbeatPubSubType>> heartbeat;
+  std::unique_ptr<dds::Reader<msg::PrescriptionAckPubSubType>> acks;
+  std::unique_ptr<dds::Reader<msg::DeviceInfoPubSubType>> infos;
+  std::unique_ptr<dds::Reader<msg::DeviceStatePubSubType>> states;
+  std::unique_ptr<dds::Reader<msg::SessionSummaryPubSubType>> summaries;
+  std::unique_ptr<dds::Reader<msg::RecordingProgressPubSubType>> progress;
+  // What the topic carries per device: (id, version, active).
+  std::map<std::string, std::tuple<std::string, std::uint32_t, bool>> written;
+  std::uint64_t heartbeat_seq = 0;
+  mutable std::mutex stats_mutex;
+  DdsLinkStats stats;
+
+  explicit Impl(ClinicCore& c, DdsLinkOptions o) : core(c), options(std::move(o)) {}
+
+  void log(const std::string& line) const { std::fprintf(stderr, "rehab-clinic dds: %s\n", line.c_str()); }
+
+  // Every device's target (the full scan, every reconcile_period).
+  void reconcile() {
+    for (const rx::PrescriptionVersion& v : core.deliveries().publication_targets()) publish(v);
+  }
+
+  // Only the targets that changed since the last call (a new version, a
+  // revocation, a refusal), handed over by the core: no scan of the devices.
+  void publish_changes() {
+    for (const rx::PrescriptionVersion& v : core.deliveries().take_changes()) publish(v);
+  }
+
+  // Writes v to its device's instance unless the topic carries it already.
+  void publish(const rx::PrescriptionVersion& v) {
+    const auto key = std::make_tuple(v.id, v.version, v.active);
+    auto it = written.find(v.device_id);
+    if (it != written.end() && it->second == key) return;
+    auto* writer = prescription_writer(v.device_id);
+    if (writer == nullptr) {
+      std::lock_guard<std::mutex> lock(stats_mutex);
+      ++stats.write_failures;
+      return;
+    }
+    const msg::Prescription sample = to_idl(v);
+    if (writer->write(sample)) {
+      written[v.device_id] = key;
+      core.deliveries().mark_published(v, utc_ns());
+      std::lock_guard<std::mutex> lock(stats_mutex);
+      ++stats.prescriptions_written;
+    } else {
+      log("cannot write prescription " + v.id + " v" + std::to_string(v.version) + " for " + v.device_id +
+          " (will retry)");
+      std::lock_guard<std::mutex> lock(stats_mutex);
+      ++stats.write_failures;
+    }
+  }
+
+  // The writer of one device's partition, made on first use; null (logged)
+  // when the id cannot name a partition or DDS refuses the writer.
+  dds::Writer<msg::PrescriptionPubSubType>* prescription_writer(const std::string& device_id) {
+    if (auto it = prescriptions.find(device_id); it != prescriptions.end()) return it->second.get();
+    if (auto ok = dds::partition::check_device_id(device_id); !ok) {
+      log("cannot publish to device: " + ok.error().message);
+      return nullptr;
+    }
+    auto w = participant->writer<msg::PrescriptionPubSubType>(
+        dds::topic::kPrescription, "prescription", {.partitions = {dds::partition::device(device_id)}});
+    if (!w) {
+      log("cannot create the prescription writer of " + device_id + ": " + w.error().message + " (will retry)");
+      return nullptr;
+    }
+    std::lock_guard<std::mutex> lock(writers_mutex);
+    return prescriptions.emplace(device_id, std::move(*w)).first->second.get();
+  }
+
+  // Samples read through device/* whose key is not their writer's device
+  // are dropped by take_from_devices; say so once per new batch of drops.
+  void report_foreign(const char* topic, std::uint64_t now, std::uint64_t& seen) const {
+    if (now == seen) return;
+    log(std::string("dropped ") + std::to_string(now - seen) + " " + topic +
+        " sample(s) whose device id is not their writer's partition");
+    seen = now;
+  }
+  std::uint64_t foreign_infos = 0, foreign_acks = 0, foreign_states = 0;
+
+  void poll() {
+    std::size_t n_acks = 0, n_infos = 0, n_states = 0, n_summaries = 0, n_progress = 0;
+    std::vector<std::string> announced;
+    n_infos = infos->take_from_devices([](const msg::DeviceInfo& m) { return m.device_id().to_string(); },
+                                       [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&,
+                                           const std::string& device) {
+                                         core.fleet().on_device_info(from_idl(m, utc_ns()));
+                                         if (prescriptions.find(device) == prescriptions.end())
+                                           announced.push_back(device);
+                                       });
+    // A device's prescription writer is made when the device first appears,
+    // not at its first prescription: with DDS-Security over TCP a new
+    // endpoint takes seconds to match, which the first prescription of every
+    // device waited for (50-device load bench: 14 of 98 delivered in 120 s).
+    // Made here, on the link thread, after the take: never in a callback.
+    for (const std::string& device : announced) (void)prescription_writer(device);
+    n_acks = acks->take_from_devices([](const msg::PrescriptionAck& m) { return m.device_id().to_string(); },
+                                     [&](const msg::PrescriptionAck& m, const dds::fdds::SampleInfo&,
+                                         const std::string&) { core.deliveries().on_ack(from_idl(m)); });
+    // Keep only the latest state per device of this batch (up to the loop rate).
+    std::map<std::string, LiveState> latest;
+    n_states = states->take_from_devices([](const msg::DeviceState& m) { return m.device_id().to_string(); },
+                                         [&](const msg::DeviceState& m, const dds::fdds::SampleInfo&,
+                                             const std::string& device) { latest[device] = from_idl(m, utc_ns()); });
+    report_foreign("device_info", infos->dropped_foreign(), foreign_infos);
+    report_foreign("prescription_ack", acks->dropped_foreign(), foreign_acks);
+    report_foreign("device_state", states->dropped_foreign(), foreign_states);
+    for (const auto& [id, s] : latest) core.fleet().on_device_state(id, s);
+    n_summaries = summaries->take([&](const msg::SessionSummary& m, const dds::fdds::SampleInfo&) {
+      core.prescriptions().on_session(from_idl(m, utc_ns()));
+    });
+    n_progress = progress->take([&](const msg::RecordingProgress& m, const dds::fdds::SampleInfo&) {
+      core.fleet().on_recording_progress(m.device_id().to_string(), from_idl(m));
+    });
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    stats.acks += n_acks;
+    stats.device_infos += n_infos;
+    stats.device_states += n_states;
+    stats.session_summaries += n_summaries;
+    stats.recording_progress += n_progress;
+  }
+
+  void beat() {
+    msg::Heartbeat h;
+    h.participant_id(options.participant_id);
+    h.role("clinic");
+    h.heartbeat_sequence(++heartbeat_seq);
+    msg::Stamp s;
+    s.utc_ns(utc_ns());
+    s.mono_ns(mono_ns());
+    h.timestamp(s);
+    heartbeat->write(h);
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    ++stats.heartbeats;
+  }
+};
+
+Result<std::unique_ptr<DdsLink>> DdsLink::start(ClinicCore& core, const DdsLinkOptions& options) {
+  if (options.participant_id.empty() || options.participant_id.size() > 32)
+    return error("DDS participant id must have 1..32 characters, got '" + options.participant_id + "'");
+  if (options.heartbeat_period.count() <= 0 || options.reconcile_period.count() <= 0 || options.poll_period.count() <= 0)
+    return error("DDS heartbeat, reconcile and poll periods must be positive");
+  auto impl = std::make_unique<Impl>(core, options);
+  auto p = dds::Participant::create(options.participant);
+  if (!p) return tl::unexpected(p.error());
+  impl->participant = std::move(*p);
+  auto& part = *impl->participant;
+  // Partitions of the permissions model (docs/deployment.md section 2), in
+  // every profile: prescriptions per device (prescription_writer), device
+  // data read through device/*, the heartbeat in "clinic", the recorder's
+  // summaries and progress in "recorder".
+  const dds::EndpointOptions devices{.partitions = {dds::partition::kAllDevices}};
+  auto hw = part.writer<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat",
+                                                  {.partitions = {dds::partition::kClinic}});
+  if (!hw) return tl::unexpected(hw.error());
+  impl->heartbeat = std::move(*hw);
+  auto ar = part.reader<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", devices);
+  if (!ar) return tl::unexpected(ar.error());
+  impl->acks = std::move(*ar);
+  auto ir = part.reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", devices);
+  if (!ir) return tl::unexpected(ir.error());
+  impl->infos = std::move(*ir);
+  auto sr = part.reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", devices);
+  if (!sr) return tl::unexpected(sr.error());
+  impl->states = std::move(*sr);
+  auto mr = part.reader<msg::SessionSummaryPubSubType>(dds::topic::kSessionSummary, "session_summary",
+                                                       {.partitions = {dds::partition::kRecorder}});
+  if (!mr) return tl::unexpected(mr.error());
+  impl->summaries = std::move(*mr);
+  auto pr = part.reader<msg::RecordingProgressPubSubType>(dds::topic::kRecordingProgress, "recording_progress",
+                                                          {.partitions = {dds::partition::kRecorder}});
+  if (!pr) return tl::unexpected(pr.error());
+  impl->progress = std::move(*pr);
+  std::unique_ptr<DdsLink> link(new DdsLink(std::move(impl)));
+  core.fleet().set_link_state(true, "domain " + std::to_string(options.participant.domain_id) + ", profile " +
+                                options.participant.profile);
+  link->thread_ = std::thread([l = link.get()] { l->run(); });
+  return link;
+}
+
+DdsLink::DdsLink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+DdsLink::~DdsLink() {
+  stop_ = true;
+  if (thread_.joinable()) thread_.join();
+  impl_->core.fleet().set_link_state(false, "stopped");
+  // Endpoints before their participant.
+  impl_->progress.reset();
+  impl_->summaries.reset();
+  impl_->states.reset();
+  impl_->infos.reset();
+  impl_->acks.reset();
+  impl_->heartbeat.reset();
+  impl_->prescriptions.clear();
+  impl_->participant.reset();
+}
+
+DdsLinkStats DdsLink::stats() const {
+  std::lock_guard<std::mutex> lock(impl_->stats_mutex);
+  return impl_->stats;
+}
+
+int DdsLink::matched_devices() const {
+  // Called from other threads (the HTTP API) while the link thread may add
+  // writers: read under the same lock reconcile() holds when adding.
+  std::lock_guard<std::mutex> lock(impl_->writers_mutex);
+  int n = 0;
+  for (const auto& [id, w] : impl_->prescriptions) n += w->matched();
+  return n;
+}
+
+void DdsLink::run() {
+  using clock = std::chrono::steady_clock;
+  Impl& s = *impl_;
+  auto next_beat = clock::now();
+  auto next_reconcile = clock::now();  // the first pass reconciles every device
+  while (!stop_) {
+    try {
+      s.poll();
+    } catch (const std::exception& e) {
+      // A sample that breaks a conversion or the store must not end the
+      // clinic's link to every device: it is dropped, and said.
+      s.log(std::string("a received sample could not be handled and was dropped: ") + doc::utf8_safe(e.what()));
+    }
+    const auto now = clock::now();
+    if (now >= next_beat) {
+      s.beat();
+      next_beat += s.options.heartbeat_period;
+      if (next_beat < now) next_beat = now + s.options.heartbeat_period;  // after a stall: no burst
+    }
+    if (now >= next_reconcile) {
+      s.reconcile();
+      next_reconcile = now + s.options.reconcile_period;
+    }
+    // After the full scan: a change handed over meanwhile is newer than what
+    // the scan read, so it is written last.
+    s.publish_changes();
+    s.core.fleet().flush_last_seen();
+    // Wake early when a prescription changed (it goes out at once).
+    s.core.deliveries().wait_changes(s.options.poll_period);
+  }
+}
+
+}  // namespace rehab::clinic

@@ -1,0 +1,671 @@
+// rehab-console: the therapists' command line for rehab-clinic.
+//
+// It talks to the same HTTP JSON API as the web console (--server, default
+// http://127.0.0.1:8470), or with --db directly to a clinic database
+// in-process (same API code; file access to the database acts as admin).
+// Every command has --help; --json prints the API's JSON. Exit codes:
+//   0 ok                 5 not found (404)
+//   1 internal error     6 prescription validation failed (422)
+//   2 usage error        7 conflict: stale version, assignment (409)
+//   3 server unreachable 8 bad input: unreadable or malformed request (400/413/415)
+//   4 not logged in, not allowed or locked out (401/403/429)
+//   9 server error (5xx)
+// A plan file is checked before it is sent (clinic/console/plan_file.hpp):
+// unreadable or too large exits 8, malformed (not UTF-8, too deep, a number
+// beyond double range, a syntax error) exits 6, naming line and column.
+// Credentials: --user or $REHAB_USER; password from $REHAB_PASSWORD,
+// --password-file or --password-stdin (never on the command line). The
+// session token is cached in $REHAB_CONSOLE_TOKEN_FILE (default
+// ~/.local/state/rehablink/console-token, mode 0600) or given as $REHAB_TOKEN.
+#include <sys/stat.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <sstream>
+#include <string>
+
+#include <CLI/CLI.hpp>
+#include <httplib.h>
+#include <nlohmann/json.hpp>
+
+#include "clinic/console/plan_file.hpp"
+#include "clinic/prescription/plan.hpp"
+#include "clinic/stores/open.hpp"
+#include "clinic/api/api.hpp"
+#include "clinic/service/core.hpp"
+
+namespace {
+
+using nlohmann::json;
+using namespace rehab;
+
+enum Exit { kOk = 0, kInternal = 1, kUsage = 2, kUnreachable = 3, kAuth = 4, kNotFound = 5, kValidation = 6,
+            kConflict = 7, kBadInput = 8, kServer = 9 };
+
+struct Reply {
+  int status = 0;  // 0: no reply (unreachable)
+  json body;
+  std::string transport_error;
+};
+
+class Transport {
+ public:
+  virtual ~Transport() = default;
+  virtual Reply call(const std::string& method, const std::string& path, const json* body,
+                     const std::string& token) = 0;
+};
+
+class HttpTransport final : public Transport {
+ public:
+  explicit HttpTransport(std::string url) : url_(std::move(url)), client_(url_) {
+    client_.set_connection_timeout(5, 0);
+    client_.set_read_timeout(60, 0);
+  }
+  Reply call(const std::string& method, const std::string& path, const json* body, const std::string& token) override {
+    httplib::Headers h;
+    if (!token.empty()) h.emplace("Authorization", "Bearer " + token);
+    httplib::Result r{nullptr, httplib::Error::Unknown};
+    const std::string payload = body ? body->dump() : "";
+    if (method == "GET") {
+      r = client_.Get(path, h);
+    } else if (method == "POST") {
+      r = client_.Post(path, h, payload, "application/json");
+    } else if (method == "PATCH") {
+      r = client_.Patch(path, h, payload, "application/json");
+    } else if (method == "PUT") {
+      r = client_.Put(path, h, payload, "application/json");
+    }
+    Reply out;
+    if (!r) {
+      out.transport_error = "cannot reach rehab-clinic at " + url_ + " (" + httplib::to_string(r.error()) +
+                            "); is it running? (--server URL)";
+      return out;
+    }
+    out.status = r->status;
+    out.body = json::parse(r->body, nullptr, false);
+    if (out.body.is_discarded()) out.body = json{{"error", {{"message", "the server sent no JSON (HTTP " +
+                                                                           std::to_string(r->status) + ")"}}}};
+    return out;
+  }
+
+ private:
+  std::string url_;
+  httplib::Client client_;
+};
+
+// --db: the API in-process on a local database.
+class LocalTransport final : public Transport {
+ public:
+  explicit LocalTransport(std::unique_ptr<clinic::ClinicCore> core, clinic::Principal who)
+      : core_(std::move(core)), router_(*core_, who) {}
+  Reply call(const std::string& method, const std::string& path, const json* body, const std::string&) override {
+    clinic::HttpRequest r;
+    r.method = method;
+    const auto q = path.find('?');
+    r.path = path.substr(0, q);
+    if (q != std::string::npos) {
+      std::stringstream ss(path.substr(q + 1));
+      std::string kv;
+      while (std::getline(ss, kv, '&')) {
+        const auto e = kv.find('=');
+        r.query.emplace(kv.substr(0, e), e == std::string::npos ? "" : kv.substr(e + 1));
+      }
+    }
+    if (body) {
+      r.body = body->dump();
+      r.content_type = "application/json";
+    }
+    r.remote = "local";
+    const clinic::HttpResponse resp = router_.handle(r);
+    return Reply{resp.status, json::parse(resp.body, nullptr, false), {}};
+  }
+
+ private:
+  std::unique_ptr<clinic::ClinicCore> core_;
+  clinic::ApiRouter router_;
+};
+
+struct Globals {
+  std::string server = "http://127.0.0.1:8470";
+  std::string db;
+  bool json_out = false;
+  std::string user;
+  std::string password_file;
+  bool password_stdin = false;
+};
+
+Globals g;
+std::unique_ptr<Transport> transport;
+std::string token;
+
+std::string token_file() {
+  if (const char* f = std::getenv("REHAB_CONSOLE_TOKEN_FILE"); f && *f) return f;
+  const char* home = std::getenv("HOME");
+  return std::string(home ? home : ".") + "/.local/state/rehablink/console-token";
+}
+
+// The cache holds "server token" on one line.
+std::string cached_token() {
+  std::ifstream f(token_file());
+  std::string server, tok;
+  if (f >> server >> tok && server == g.server) return tok;
+  return {};
+}
+void cache_token(const std::string& tok) {
+  const std::filesystem::path p(token_file());
+  std::error_code ec;
+  std::filesystem::create_directories(p.parent_path(), ec);
+  const mode_t old = umask(077);
+  {
+    std::ofstream f(p, std::ios::trunc);
+    f << g.server << " " << tok << "\n";
+  }
+  umask(old);
+  ::chmod(p.c_str(), 0600);
+}
+
+[[noreturn]] void fail(int code, const std::string& m) {
+  std::fprintf(stderr, "rehab-console: error: %s\n", m.c_str());
+  std::exit(code);
+}
+
+int exit_for(int status) {
+  if (status == 0) return kUnreachable;
+  if (status == 401 || status == 403 || status == 429) return kAuth;
+  if (status == 404) return kNotFound;
+  if (status == 422) return kValidation;
+  if (status == 409) return kConflict;
+  if (status == 400 || status == 405 || status == 413 || status == 415) return kBadInput;
+  if (status >= 500) return kServer;
+  return kInternal;
+}
+
+std::string read_password() {
+  if (const char* p = std::getenv("REHAB_PASSWORD"); p && *p) return p;
+  std::string pw;
+  if (!g.password_file.empty()) {
+    std::ifstream f(g.password_file);
+    if (!f) fail(kBadInput, "cannot read password file " + g.password_file);
+    std::getline(f, pw);
+    return pw;
+  }
+  if (g.password_stdin || !isatty(STDIN_FILENO)) {
+    std::getline(std::cin, pw);
+    return pw;
+  }
+  std::fprintf(stderr, "password for %s: ", g.user.c_str());
+  termios t{};
+  tcgetattr(STDIN_FILENO, &t);
+  termios quiet = t;
+  quiet.c_lflag &= ~static_cast<tcflag_t>(ECHO);
+  tcsetattr(STDIN_FILENO, TCSANOW, &quiet);
+  std::getline(std::cin, pw);
+  tcsetattr(STDIN_FILENO, TCSANOW, &t);
+  std::fprintf(stderr, "\n");
+  return pw;
+}
+
+bool login() {
+  if (g.user.empty()) return false;
+  const json body = {{"user", g.user}, {"password", read_password()}};
+  Reply r = transport->call("POST", "/api/login", &body, "");
+  if (r.status == 0) fail(kUnreachable, r.transport_error);
+  if (r.status != 200) fail(exit_for(r.status), r.body["error"].value("message", "login failed"));
+  token = r.body["token"].get<std::string>();
+  cache_token(token);
+  return true;
+}
+
+// Calls the API; logs in when needed and possible; exits on failure
+// (printing every validation message).
+json api(const std::string& method, const std::string& path, const json* body = nullptr) {
+  if (!g.db.empty()) {
+    Reply r = transport->call(method, path, body, "");
+    if (r.status >= 200 && r.status < 300) return r.body;
+    token.clear();
+    // fall through to the error report below
+    const json& e = r.body.contains("error") ? r.body["error"] : json::object();
+    if (g.json_out) std::cout << r.body.dump(2) << "\n";
+    std::fprintf(stderr, "rehab-console: error: %s\n", e.value("message", std::string("request failed")).c_str());
+    if (e.contains("fields"))
+      for (const auto& f : e["fields"])
+        std::fprintf(stderr, "  %s: %s%s\n", f.value("path", "").c_str(), f.value("message", "").c_str(),
+                     f.value("allowed", "").empty() ? "" : (" (allowed: " + f.value("allowed", "") + ")").c_str());
+    std::exit(exit_for(r.status));
+  }
+  if (token.empty()) {
+    if (const char* t = std::getenv("REHAB_TOKEN"); t && *t) token = t;
+  }
+  if (token.empty()) token = cached_token();
+  if (token.empty()) login();
+  Reply r = transport->call(method, path, body, token);
+  if (r.status == 401 && !g.user.empty()) {
+    login();
+    r = transport->call(method, path, body, token);
+  }
+  if (r.status == 0) fail(kUnreachable, r.transport_error);
+  if (r.status >= 200 && r.status < 300) return r.body;
+  const json& e = r.body.contains("error") ? r.body["error"] : json::object();
+  if (g.json_out) std::cout << r.body.dump(2) << "\n";
+  std::string msg = e.value("message", std::string("request failed (HTTP ") + std::to_string(r.status) + ")");
+  if (r.status == 401 && g.user.empty()) msg += " (log in: rehab-console login --user NAME)";
+  std::fprintf(stderr, "rehab-console: error: %s\n", msg.c_str());
+  if (e.contains("fields"))
+    for (const auto& f : e["fields"]) {
+      std::string allowed = f.value("allowed", "");
+      std::fprintf(stderr, "  %s: %s%s\n", f.value("path", "").c_str(), f.value("message", "").c_str(),
+                   allowed.empty() ? "" : (" (allowed: " + allowed + ")").c_str());
+    }
+  std::exit(exit_for(r.status));
+}
+
+void print(const json& j, const std::function<void(const json&)>& human) {
+  if (g.json_out) {
+    std::cout << j.dump(2) << "\n";
+  } else {
+    human(j);
+  }
+}
+
+std::string s(const json& j, const char* k) {
+  if (!j.contains(k) || j[k].is_null()) return "-";
+  if (j[k].is_string()) return j[k].get<std::string>().empty() ? "-" : j[k].get<std::string>();
+  return j[k].dump();
+}
+
+void print_rx_line(const json& v) {
+  std::printf("%-16s v%-3s %-8s %-12s %-10s %-12s %s%s\n", s(v, "id").c_str(), s(v, "version").c_str(),
+              v.value("active", true) ? "active" : "revoked", s(v, "device_id").c_str(), s(v, "patient_id").c_str(),
+              s(v, "delivery").c_str(), s(v, "issued_utc").c_str(),
+              v.value("delivery_reason", "").empty() ? "" : ("  reason: " + v.value("delivery_reason", "")).c_str());
+}
+
+std::string url_escape(const std::string& in) {
+  std::string out;
+  for (unsigned char c : in) {
+    if (std::isalnum(c) || c == '-' || c == '_' || c == '.') {
+      out.push_back(static_cast<char>(c));
+    } else {
+      char buf[4];
+      std::snprintf(buf, sizeof buf, "%%%02X", c);
+      out += buf;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+namespace {
+int run(int argc, char** argv) {
+  CLI::App app{
+      "rehab-console: manage patients, therapists, devices and prescriptions of a RehabLink clinic.\n"
+      "Exit codes: 0 ok, 1 internal, 2 usage, 3 server unreachable, 4 not logged in/not allowed, 5 not found,\n"
+      "6 validation failed, 7 conflict, 8 bad input, 9 server error."};
+  app.require_subcommand(1);
+  app.option_defaults()->always_capture_default();
+  if (const char* u = std::getenv("REHAB_USER")) g.user = u;
+  if (const char* sv = std::getenv("REHAB_SERVER")) g.server = sv;
+  app.add_option("--server", g.server, "rehab-clinic URL ($REHAB_SERVER)");
+  app.add_option("--db", g.db,
+                 "work on this clinic database directly instead of a server (acts as admin): a SQLite file "
+                 "or postgresql://user@host/db[?site=ID]");
+  app.add_flag("--json", g.json_out, "print the API's JSON");
+  app.add_option("--user", g.user, "therapist login ($REHAB_USER)");
+  app.add_option("--password-file", g.password_file, "read the password from this file's first line");
+  app.add_flag("--password-stdin", g.password_stdin, "read the password from standard input");
+
+  // ---- session
+  auto* c_login = app.add_subcommand("login", "log in and cache the session token");
+  auto* c_logout = app.add_subcommand("logout", "end the session");
+  auto* c_whoami = app.add_subcommand("whoami", "show the logged-in therapist");
+
+  // ---- patients
+  auto* c_pat = app.add_subcommand("patients", "patients (pseudonymous)")->require_subcommand(1);
+  std::string p_id, p_alias, p_therapist, p_name, p_birth, p_record, p_contact;
+  bool p_identity = false;
+  int days = 7;
+  auto* p_add = c_pat->add_subcommand("add", "add a patient (a pseudonymous id is generated unless --id)");
+  p_add->add_option("--id", p_id, "patient id");
+  p_add->add_option("--alias", p_alias, "non-identifying label");
+  p_add->add_option("--therapist", p_therapist, "responsible therapist id");
+  p_add->add_option("--full-name", p_name, "identifying detail, stored apart");
+  p_add->add_option("--birth-date", p_birth, "identifying detail (YYYY-MM-DD), stored apart");
+  p_add->add_option("--record-number", p_record, "identifying detail, stored apart");
+  p_add->add_option("--contact", p_contact, "identifying detail, stored apart");
+  auto* p_list = c_pat->add_subcommand("list", "list patients");
+  auto* p_show = c_pat->add_subcommand("show", "show a patient, its prescriptions and devices");
+  p_show->add_option("id", p_id, "patient id")->required();
+  p_show->add_flag("--identity", p_identity, "also show identifying details (audited)");
+  auto* p_adh = c_pat->add_subcommand("adherence", "sessions done against sessions prescribed");
+  p_adh->add_option("id", p_id, "patient id")->required();
+  p_adh->add_option("--days", days, "window in days")->check(CLI::Range(1, 366));
+
+  // ---- therapists
+  auto* c_ther = app.add_subcommand("therapists", "therapist accounts")->require_subcommand(1);
+  std::string t_id, t_name, t_newpw_file;
+  bool t_admin = false;
+  auto* t_add = c_ther->add_subcommand("add", "add a therapist (admin only); password from $REHAB_NEW_PASSWORD or --new-password-file");
+  t_add->add_option("--id", t_id, "login name")->required();
+  t_add->add_option("--name", t_name, "display name");
+  t_add->add_flag("--admin", t_admin, "may manage therapists");
+  t_add->add_option("--new-password-file", t_newpw_file, "file whose first line is the new password");
+  auto* t_list = c_ther->add_subcommand("list", "list therapists");
+  auto* t_show = c_ther->add_subcommand("show", "show a therapist");
+  t_show->add_option("id", t_id, "login name")->required();
+
+  // ---- devices
+  auto* c_dev = app.add_subcommand("devices", "devices (filled from their DeviceInfo, or registered here)")->require_subcommand(1);
+  std::string d_id, d_model, d_serial, d_patient;
+  auto* d_add = c_dev->add_subcommand("add", "register a device");
+  d_add->add_option("--id", d_id, "device id (<= 32 characters)")->required();
+  d_add->add_option("--model", d_model, "spindle or ulrr")->required()->check(CLI::IsMember({"spindle", "ulrr"}));
+  d_add->add_option("--serial", d_serial, "serial number");
+  auto* d_list = c_dev->add_subcommand("list", "list devices with their live status");
+  auto* d_show = c_dev->add_subcommand("show", "show a device");
+  d_show->add_option("id", d_id, "device id")->required();
+
+  // ---- prescriptions
+  std::string rx_patient, rx_device, rx_file, rx_format, rx_id, reason;
+  std::optional<unsigned> base_version, version;
+  bool dry_run = false;
+  auto add_prescribe_opts = [&](CLI::App* c) {
+    c->add_option("--patient", rx_patient, "patient id")->required();
+    c->add_option("--device", rx_device, "device id")->required();
+    c->add_option("--file", rx_file, "plan file (.toml or .json)")->required()->check(CLI::ExistingFile);
+    c->add_option("--format", rx_format, "toml or json (default: from the file name)")->check(CLI::IsMember({"toml", "json"}));
+    c->add_option("--prescription", rx_id, "the prescription to give a new version (default: the one in force)");
+    c->add_option("--base-version", base_version, "the version your plan is based on (refused if it moved on)");
+  };
+  auto* c_prescribe = app.add_subcommand("prescribe", "validate a plan file and issue it to a device");
+  add_prescribe_opts(c_prescribe);
+  c_prescribe->add_flag("--dry-run", dry_run, "validate only, store nothing");
+  auto* c_validate = app.add_subcommand("validate", "validate a plan file against a patient and device (stores nothing)");
+  add_prescribe_opts(c_validate);
+  auto* c_assign = app.add_subcommand("assign", "assign a device to a patient (--patient '' unassigns)");
+  c_assign->add_option("--device", d_id, "device id")->required();
+  c_assign->add_option("--patient", d_patient, "patient id")->required();
+  auto* c_revoke = app.add_subcommand("revoke", "revoke a prescription (the device must stop using it)");
+  c_revoke->add_option("id", rx_id, "prescription id")->required();
+  c_revoke->add_option("--reason", reason, "why")->required();
+  c_revoke->add_option("--base-version", base_version, "the version you are revoking");
+  auto* c_history = app.add_subcommand("history", "every version of a prescription with its delivery state");
+  c_history->add_option("id", rx_id, "prescription id")->required();
+  auto* c_adh = app.add_subcommand("adherence", "sessions done against sessions prescribed");
+  c_adh->add_option("--patient", p_id, "patient id")->required();
+  c_adh->add_option("--days", days, "window in days")->check(CLI::Range(1, 366));
+  auto* c_rx = app.add_subcommand("prescriptions", "list and show prescriptions")->require_subcommand(1);
+  auto* rx_list = c_rx->add_subcommand("list", "latest version of each prescription");
+  rx_list->add_option("--patient", rx_patient, "only this patient's");
+  rx_list->add_option("--device", rx_device, "only this device's");
+  auto* rx_show = c_rx->add_subcommand("show", "a prescription's plan (human units)");
+  rx_show->add_option("id", rx_id, "prescription id")->required();
+  rx_show->add_option("--version", version, "version (default: latest)");
+  auto* c_audit = app.add_subcommand("audit", "who changed what and when");
+  std::string a_type, a_id;
+  int a_limit = 50;
+  c_audit->add_option("--entity-type", a_type, "patient, therapist, device, prescription");
+  c_audit->add_option("--entity-id", a_id, "id");
+  c_audit->add_option("--limit", a_limit, "entries")->check(CLI::Range(1, 10000));
+
+  // Global options are accepted after the command too (rehab-console login --user x).
+  std::function<void(CLI::App*)> fall = [&](CLI::App* a) {
+    for (CLI::App* sub : a->get_subcommands([](CLI::App*) { return true; })) {
+      sub->fallthrough();
+      fall(sub);
+    }
+  };
+  fall(&app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? kOk : kUsage;
+  }
+
+  if (!g.db.empty()) {
+    auto store = stores::open_clinic_store(g.db);  // a SQLite file or a postgresql:// URI
+    if (!store) fail(kBadInput, store.error().message);
+    clinic::Principal local;
+    const char* who = std::getenv("USER");
+    local.local_user = who && *who ? who : "console";
+    transport = std::make_unique<LocalTransport>(
+        std::make_unique<clinic::ClinicCore>(std::move(*store), clinic::CoreOptions{}), local);
+  } else {
+    if (g.server.rfind("http://", 0) != 0 && g.server.rfind("https://", 0) != 0)
+      fail(kUsage, "--server must be an http:// or https:// URL, got " + g.server);
+    transport = std::make_unique<HttpTransport>(g.server);
+  }
+
+  if (*c_login) {
+    if (!g.db.empty()) fail(kUsage, "a local --db console needs no login");
+    if (g.user.empty()) fail(kUsage, "login needs --user or $REHAB_USER");
+    login();
+    std::printf("logged in as %s at %s\n", g.user.c_str(), g.server.c_str());
+    return kOk;
+  }
+  if (*c_logout) {
+    token = cached_token();
+    if (token.empty()) {
+      std::printf("not logged in\n");
+      return kOk;
+    }
+    Reply r = transport->call("POST", "/api/logout", nullptr, token);
+    std::error_code ec;
+    std::filesystem::remove(token_file(), ec);
+    if (r.status == 0) fail(kUnreachable, r.transport_error);
+    std::printf("logged out\n");
+    return kOk;
+  }
+  if (*c_whoami) {
+    print(api("GET", "/api/me"), [](const json& j) { std::printf("%s (%s)\n", s(j, "id").c_str(), s(j, "role").c_str()); });
+    return kOk;
+  }
+
+  if (*p_add) {
+    json b = {{"alias", p_alias}};
+    if (!p_id.empty()) b["id"] = p_id;
+    if (!p_therapist.empty()) b["therapist_id"] = p_therapist;
+    if (!p_name.empty() || !p_birth.empty() || !p_record.empty() || !p_contact.empty())
+      b["identity"] = {{"full_name", p_name}, {"birth_date", p_birth}, {"record_number", p_record}, {"contact", p_contact}};
+    print(api("POST", "/api/patients", &b), [](const json& j) { std::printf("%s\n", s(j, "id").c_str()); });
+    return kOk;
+  }
+  if (*p_list) {
+    print(api("GET", "/api/patients"), [](const json& j) {
+      for (const auto& p : j["patients"])
+        std::printf("%-16s %-12s %s\n", s(p, "id").c_str(), s(p, "therapist_id").c_str(), s(p, "alias").c_str());
+    });
+    return kOk;
+  }
+  if (*p_show) {
+    json j = api("GET", "/api/patients/" + url_escape(p_id));
+    if (p_identity) j["identity"] = api("GET", "/api/patients/" + url_escape(p_id) + "/identity")["identity"];
+    print(j, [](const json& p) {
+      std::printf("patient %s  alias: %s  therapist: %s  revision %s\n", s(p, "id").c_str(), s(p, "alias").c_str(),
+                  s(p, "therapist_id").c_str(), s(p, "revision").c_str());
+      if (p.contains("identity") && p["identity"].is_object())
+        std::printf("identity: %s, born %s, record %s\n", s(p["identity"], "full_name").c_str(),
+                    s(p["identity"], "birth_date").c_str(), s(p["identity"], "record_number").c_str());
+      std::printf("devices: %s\nprescriptions:\n", p["devices"].dump().c_str());
+      for (const auto& v : p["prescriptions"]) print_rx_line(v);
+    });
+    return kOk;
+  }
+  if (*p_adh || *c_adh) {
+    print(api("GET", "/api/patients/" + url_escape(p_id) + "/adherence?days=" + std::to_string(days)), [](const json& a) {
+      std::printf("patient %s, %s .. %s: %s of %s expected sessions completed (%s %%), %s partial\n",
+                  s(a, "patient_id").c_str(), s(a, "from_date").c_str(), s(a, "to_date").c_str(),
+                  s(a, "completed_sessions").c_str(), s(a, "expected_sessions").c_str(),
+                  s(a, "adherence_percent").c_str(), s(a, "partial_sessions").c_str());
+      for (const auto& d : a["per_day"])
+        std::printf("  %s  completed %s  partial %s%s\n", s(d, "date").c_str(), s(d, "completed").c_str(),
+                    s(d, "partial").c_str(), d.value("over_daily_limit", false) ? "  (above sessions_per_day)" : "");
+    });
+    return kOk;
+  }
+
+  if (*t_add) {
+    std::string pw;
+    if (!t_newpw_file.empty()) {
+      std::ifstream f(t_newpw_file);
+      if (!f) fail(kBadInput, "cannot read " + t_newpw_file);
+      std::getline(f, pw);
+    } else if (const char* e = std::getenv("REHAB_NEW_PASSWORD")) {
+      pw = e;
+    } else {
+      fail(kUsage, "the new therapist's password comes from $REHAB_NEW_PASSWORD or --new-password-file");
+    }
+    json b = {{"id", t_id}, {"name", t_name.empty() ? t_id : t_name}, {"role", t_admin ? "admin" : "therapist"},
+              {"password", pw}};
+    print(api("POST", "/api/therapists", &b), [](const json& j) { std::printf("%s\n", s(j, "id").c_str()); });
+    return kOk;
+  }
+  if (*t_list) {
+    print(api("GET", "/api/therapists"), [](const json& j) {
+      for (const auto& t : j["therapists"])
+        std::printf("%-16s %-10s %-8s %s\n", s(t, "id").c_str(), s(t, "role").c_str(),
+                    t.value("active", false) ? "active" : "disabled", s(t, "name").c_str());
+    });
+    return kOk;
+  }
+  if (*t_show) {
+    print(api("GET", "/api/therapists/" + url_escape(t_id)), [](const json& t) {
+      std::printf("%s (%s) %s, revision %s\n", s(t, "id").c_str(), s(t, "role").c_str(), s(t, "name").c_str(),
+                  s(t, "revision").c_str());
+    });
+    return kOk;
+  }
+
+  if (*d_add) {
+    json b = {{"id", d_id}, {"model", d_model}, {"serial", d_serial}};
+    print(api("POST", "/api/devices", &b), [](const json& j) { std::printf("%s\n", s(j, "id").c_str()); });
+    return kOk;
+  }
+  auto device_line = [](const json& d) {
+    const json& rxj = d["prescription"];
+    // A session that does not reach the site database is said on the line.
+    const std::string rec = d["recording"].is_object() ? s(d["recording"], "state") : "";
+    std::printf("%-12s %-8s %-8s patient %-12s %s  %s%s\n", s(d, "id").c_str(), s(d, "model").c_str(),
+                d.value("online", false) ? "online" : "offline", s(d, "assigned_patient_id").c_str(),
+                rxj.is_object() ? (s(rxj, "id") + " v" + s(rxj, "version") + " " + s(rxj, "delivery")).c_str() : "no prescription",
+                d["live"].is_object() ? ("mode " + s(d["live"], "mode") + ", safety " + s(d["live"], "safety")).c_str() : "",
+                rec == "recorded" ? ", recorded" : rec == "not_recorded" ? ", NOT RECORDED" : "");
+  };
+  if (*d_list) {
+    print(api("GET", "/api/devices"), [&](const json& j) {
+      for (const auto& d : j["devices"]) device_line(d);
+    });
+    return kOk;
+  }
+  if (*d_show) {
+    print(api("GET", "/api/devices/" + url_escape(d_id)), [&](const json& d) {
+      device_line(d);
+      std::printf("serial %s, calibration version %s, last seen %s\n", s(d, "serial").c_str(),
+                  s(d, "calibration_version").c_str(), s(d, "last_seen_utc").c_str());
+    });
+    return kOk;
+  }
+  if (*c_assign) {
+    json b = {{"patient_id", d_patient}};
+    print(api("POST", "/api/devices/" + url_escape(d_id) + "/assign", &b), [](const json& d) {
+      std::printf("%s assigned to %s\n", s(d, "id").c_str(), s(d, "assigned_patient_id").c_str());
+    });
+    return kOk;
+  }
+
+  if (*c_prescribe || *c_validate) {
+    auto fmt = rx_format.empty() ? prescription::plan_format_from_path(rx_file) : prescription::parse_plan_format(rx_format);
+    if (!fmt) fail(kUsage, "cannot tell the format of " + rx_file + " from its name: use --format toml|json");
+    // Checked here first: a file the clinic would refuse (too large, not
+    // UTF-8, too deep, 1e400, a syntax error) is named with its line here.
+    auto plan = console::read_plan_file(rx_file, *fmt);
+    if (!plan)
+      fail(plan.error().kind == console::PlanFileError::Kind::kMalformed ? kValidation : kBadInput, plan.error().message);
+    json b = {{"patient_id", rx_patient}, {"device_id", rx_device}, {"plan_text", std::move(plan->text)},
+              {"plan_format", std::string(prescription::to_string(*fmt))}};
+    if (!rx_id.empty()) b["prescription_id"] = rx_id;
+    if (base_version) b["base_version"] = *base_version;
+    if (*c_validate || dry_run) {
+      print(api("POST", "/api/prescriptions/validate", &b), [&](const json& j) {
+        std::printf("%s is valid for device %s (limits: %s)\n", rx_file.c_str(), rx_device.c_str(),
+                    s(j, "limits_source").c_str());
+      });
+      return kOk;
+    }
+    print(api("POST", "/api/prescriptions", &b), [](const json& j) {
+      const json& v = j["prescription"];
+      std::printf("issued %s version %s to device %s for patient %s (delivery: %s)\n", s(v, "id").c_str(),
+                  s(v, "version").c_str(), s(v, "device_id").c_str(), s(v, "patient_id").c_str(),
+                  s(v, "delivery").c_str());
+    });
+    return kOk;
+  }
+  if (*c_revoke) {
+    json b = {{"reason", reason}};
+    if (base_version) b["base_version"] = *base_version;
+    print(api("POST", "/api/prescriptions/" + url_escape(rx_id) + "/revoke", &b), [](const json& j) {
+      std::printf("revoked %s (version %s)\n", s(j["prescription"], "id").c_str(), s(j["prescription"], "version").c_str());
+    });
+    return kOk;
+  }
+  if (*c_history) {
+    print(api("GET", "/api/prescriptions/" + url_escape(rx_id) + "/versions"), [](const json& j) {
+      std::printf("%-16s %-4s %-8s %-12s %-10s %-12s %s\n", "prescription", "ver", "status", "device", "patient",
+                  "delivery", "issued");
+      for (const auto& v : j["versions"]) print_rx_line(v);
+    });
+    return kOk;
+  }
+  if (*rx_list) {
+    std::string q;
+    if (!rx_patient.empty()) q += "patient_id=" + url_escape(rx_patient);
+    if (!rx_device.empty()) q += (q.empty() ? "" : "&") + std::string("device_id=") + url_escape(rx_device);
+    print(api("GET", "/api/prescriptions" + (q.empty() ? "" : "?" + q)), [](const json& j) {
+      for (const auto& v : j["prescriptions"]) print_rx_line(v);
+    });
+    return kOk;
+  }
+  if (*rx_show) {
+    const std::string path = "/api/prescriptions/" + url_escape(rx_id) +
+                             (version ? "/versions/" + std::to_string(*version) : std::string());
+    print(api("GET", path), [](const json& v) {
+      print_rx_line(v);
+      std::printf("%s\n", v["plan"].dump(2).c_str());
+    });
+    return kOk;
+  }
+  if (*c_audit) {
+    std::string q = "limit=" + std::to_string(a_limit);
+    if (!a_type.empty()) q += "&entity_type=" + url_escape(a_type);
+    if (!a_id.empty()) q += "&entity_id=" + url_escape(a_id);
+    print(api("GET", "/api/audit?" + q), [](const json& j) {
+      for (const auto& e : j["entries"])
+        std::printf("%s  %-22s %-24s %s %s  %s\n", s(e, "t_utc").c_str(), s(e, "actor").c_str(), s(e, "action").c_str(),
+                    s(e, "entity_type").c_str(), s(e, "entity_id").c_str(), e["detail"].dump().c_str());
+    });
+    return kOk;
+  }
+  return kUsage;
+}
+}  // namespace
+
+// Nothing may end the console with an uncaught exception (an abort and a
+// core dump): one line and the internal-error exit code instead.
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "rehab-console: internal error: %s\n", e.what());
+  } catch (...) {
+    std::fprintf(stderr, "rehab-console: internal error (unknown exception)\n");
+  }
+  return kInternal;
+}

@@ -1,0 +1,23 @@
+# The clinic's JSON API (ApiRouter over ClinicCore on a SQLite store).
+rehab_test(test_clinic_api SOURCES test_clinic_api.cpp LIBS rehab::clinic_api LABELS unit TIMEOUT 60)
+if(TARGET test_clinic_api)
+  target_compile_definitions(test_clinic_api PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
+# Hostile plan texts through the API (device/core/document_limits.hpp).
+rehab_test(test_clinic_limits SOURCES test_clinic_limits.cpp LIBS rehab::clinic_api LABELS unit TIMEOUT 60)
+if(TARGET test_clinic_limits)
+  target_compile_definitions(test_clinic_limits PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                             REHAB_CLINIC_BIN="$<TARGET_FILE:rehab-clinic>")
+  add_dependencies(test_clinic_limits rehab-clinic)
+endif()
+# The router's fuzz corpus replayed in every build (fuzz/: the libFuzzer target).
+rehab_test(test_clinic_api_corpus SOURCES test_clinic_api_corpus.cpp LIBS rehab::clinic_api LABELS unit TIMEOUT 120)
+if(TARGET test_clinic_api_corpus)
+  target_compile_definitions(test_clinic_api_corpus PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_include_directories(test_clinic_api_corpus PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endif()
+add_subdirectory(fuzz)
+rehab_test(test_clinic_access SOURCES test_clinic_access.cpp LIBS rehab::clinic_api LABELS unit TIMEOUT 60)
+if(TARGET test_clinic_access)
+  target_compile_definitions(test_clinic_access PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

@@ -1,0 +1,24 @@
+# libFuzzer target of the clinic's HTTP API router (cmake/RehabFuzz.cmake);
+# its corpus is replayed by test_clinic_api_corpus in every build.
+if(NOT REHAB_FUZZ_ENABLED)
+  return()
+endif()
+# The router needs the names of two DDS enumerations (idl/names.cpp): the
+# generated headers only, not the generated types' code (rehab_idl_headers).
+set(_svc ${PROJECT_SOURCE_DIR}/clinic/service)
+rehab_fuzz_objects(fuzz_objects_clinic_api
+  SOURCES ${_svc}/auth.cpp ${_svc}/throttle.cpp ${_svc}/checks.cpp ${_svc}/context.cpp ${_svc}/authentication.cpp
+          ${_svc}/directory.cpp ${_svc}/deliveries.cpp ${_svc}/prescriptions.cpp ${_svc}/fleet.cpp ${_svc}/core.cpp
+          ${PROJECT_SOURCE_DIR}/clinic/api/router.cpp
+          ${PROJECT_SOURCE_DIR}/services/http/boundary.cpp
+          ${PROJECT_SOURCE_DIR}/clinic/prescription/rules.cpp ${PROJECT_SOURCE_DIR}/clinic/prescription/sqlite_store.cpp
+          ${PROJECT_SOURCE_DIR}/idl/names.cpp
+  LIBS tl::expected nlohmann_json::nlohmann_json PkgConfig::SODIUM SQLite::SQLite3)
+target_include_directories(fuzz_objects_clinic_api SYSTEM PRIVATE
+  ${PROJECT_BINARY_DIR}/idl/generated ${PROJECT_BINARY_DIR}/idl/generated/rehab/msg
+  $<TARGET_PROPERTY:fastcdr,INTERFACE_INCLUDE_DIRECTORIES>)
+add_dependencies(fuzz_objects_clinic_api rehab_idl_headers)
+rehab_fuzz_target(fuzz_clinic_api SOURCE fuzz_clinic_api.cpp CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus
+  OBJECTS fuzz_objects_clinic_api fuzz_objects_plan fuzz_objects_doc
+  LIBS tl::expected nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus PkgConfig::SODIUM SQLite::SQLite3
+       fastcdr)

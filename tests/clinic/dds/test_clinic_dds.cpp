@@ -1,0 +1,323 @@
+// rehab-clinic over DDS (run inside deploy/netns-exec): late-joining devices
+// receive and acknowledge the active prescription; a rejected version leaves
+// the previous one in force (and on the topic); a restart loses nothing;
+// heartbeats flow; session summaries feed adherence.
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "clinic/prescription/sqlite_store.hpp"
+#include "device/core/clock.hpp"
+#include "clinic/api/api.hpp"
+#include "clinic/dds/dds_link.hpp"
+#include "clinic/dds/idl_convert.hpp"
+#include "sessionPubSubTypes.h"
+#include "tests/clinic/dds/fake_device.hpp"
+
+namespace rehab::clinic {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::FakeDevice;
+using namespace std::chrono_literals;
+
+std::string source_dir() {
+  if (const char* s = std::getenv("REHAB_SOURCE_DIR")) return s;
+  return REHAB_TEST_SOURCE_DIR;
+}
+std::string read(const std::string& rel) {
+  std::ifstream f(source_dir() + "/" + rel);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+bool eventually(const std::function<bool()>& pred, std::chrono::milliseconds timeout = 15s) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(20ms);
+  }
+  return pred();
+}
+
+class ClinicDds : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("rehab-clinic-dds-" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    db_ = (dir_ / "clinic.db").string();
+    start_clinic();
+    local_.local_user = "test";
+    ASSERT_TRUE(core_->directory().add_patient(local_, {"P-1", "test patient", "", std::nullopt}));
+    ASSERT_TRUE(core_->directory().register_device(local_, "ulrr-t1", rx::DeviceModel::kUlrr, "SN"));
+  }
+  void TearDown() override {
+    link_.reset();
+    core_.reset();
+    fs::remove_all(dir_);
+  }
+  void start_clinic(std::chrono::milliseconds reconcile_period = 200ms) {
+    auto store = rx::SqliteClinicStore::open(db_);
+    ASSERT_TRUE(store) << store.error().message;
+    CoreOptions o;
+    o.hash_cost = HashCost::kMinimum;
+    core_ = std::make_unique<ClinicCore>(std::move(*store), o);
+    DdsLinkOptions lo;
+    lo.reconcile_period = reconcile_period;
+    auto l = DdsLink::start(*core_, lo);
+    ASSERT_TRUE(l) << l.error().message;
+    link_ = std::move(*l);
+  }
+  void stop_clinic() {
+    link_.reset();
+    core_.reset();
+  }
+  rx::PrescriptionVersion prescribe(const std::string& notes = "", std::optional<std::uint32_t> base = std::nullopt) {
+    PrescribeRequest r;
+    r.patient_id = "P-1";
+    r.device_id = "ulrr-t1";
+    r.base_version = base;
+    std::string text = read("deploy/clinic/plans/ulrr-short.json");
+    auto doc = nlohmann::json::parse(text);
+    if (!notes.empty()) doc["notes"] = notes;
+    r.plan = doc;
+    auto v = core_->prescriptions().prescribe(local_, r);
+    EXPECT_TRUE(v) << (v ? "" : v.error().error.message);
+    return v ? *v : rx::PrescriptionVersion{};
+  }
+  rx::Delivery delivery(const std::string& id, std::uint32_t v) {
+    auto p = core_->prescriptions().prescription(local_, id, v);
+    return p ? p->delivery : rx::Delivery::kPending;
+  }
+
+  fs::path dir_;
+  std::string db_;
+  std::unique_ptr<ClinicCore> core_;
+  std::unique_ptr<DdsLink> link_;
+  Principal local_;
+};
+
+TEST_F(ClinicDds, DeviceStartingAfterIssueReceivesAndAcknowledges) {
+  const auto v1 = prescribe();
+  ASSERT_EQ(v1.version, 1u);
+  // Published before any device exists (transient-local keeps it).
+  ASSERT_TRUE(eventually([&] { return delivery(v1.id, 1) == rx::Delivery::kPublished; }, 5s));
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(dev) << dev.error().message;
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force().has_value(); })) << "the late device never got it";
+  EXPECT_EQ((*dev)->in_force()->id, v1.id);
+  EXPECT_EQ((*dev)->in_force()->version, 1u);
+  ASSERT_TRUE(eventually([&] { return delivery(v1.id, 1) == rx::Delivery::kAccepted; }));
+  // Its DeviceInfo refreshed the record and it is online.
+  ASSERT_TRUE(eventually([&] {
+    auto d = core_->fleet().device(local_, "ulrr-t1");
+    return d && d->online && d->device.report.has_value();
+  }));
+  auto d = core_->fleet().device(local_, "ulrr-t1");
+  EXPECT_EQ(d->device.report->calibration_version, 1u);
+  ASSERT_TRUE(d->in_force);
+  EXPECT_EQ(d->in_force->version, 1u);
+  EXPECT_GT(link_->stats().heartbeats, 0u);
+}
+
+// The device's prescription writer exists (and matches) once the device has
+// announced itself, before any prescription: the first one is then not held
+// up by endpoint matching (seconds per endpoint with DDS-Security over TCP).
+TEST_F(ClinicDds, AnnouncedDeviceIsMatchedBeforeItsFirstPrescription) {
+  EXPECT_EQ(link_->matched_devices(), 0);
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(dev) << dev.error().message;
+  ASSERT_TRUE(eventually([&] { return link_->matched_devices() == 1; }))
+      << "no prescription writer matched the announced device";
+  EXPECT_EQ(link_->stats().prescriptions_written, 0u);
+  EXPECT_FALSE((*dev)->in_force().has_value());
+  const auto v1 = prescribe();
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force().has_value(); }));
+  EXPECT_EQ((*dev)->in_force()->version, v1.version);
+}
+
+// A new version goes out because the core hands it to the link, not
+// because the link rescans every device: with the periodic scan an hour
+// away, both versions reach the device.
+TEST_F(ClinicDds, ChangedPrescriptionIsPublishedWithoutARescan) {
+  stop_clinic();
+  start_clinic(std::chrono::hours(1));
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(dev) << dev.error().message;
+  ASSERT_TRUE(eventually([&] { return link_->matched_devices() == 1; }));
+  const auto v1 = prescribe();
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force().has_value(); })) << "the first version never arrived";
+  EXPECT_EQ((*dev)->in_force()->version, v1.version);
+  const auto v2 = prescribe("second", v1.version);
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force() && (*dev)->in_force()->version == v2.version; }))
+      << "the second version never arrived";
+  ASSERT_TRUE(eventually([&] { return delivery(v2.id, v2.version) == rx::Delivery::kAccepted; }));
+}
+
+// A peer's strings are not trusted to be UTF-8: a DeviceInfo with bytes
+// that are not made the store's JSON dump throw on the link thread, which
+// ended rehab-clinic. They arrive replaced ('?', doc::utf8_safe), and the
+// device is listed.
+TEST_F(ClinicDds, DeviceInfoWithBytesThatAreNotUtf8IsStoredReplaced) {
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR, {}, "SN-\xff\xfe", "v1\xc3");
+  ASSERT_TRUE(dev) << dev.error().message;
+  ASSERT_TRUE(eventually([&] {
+    auto d = core_->fleet().device(local_, "ulrr-t1");
+    return d && d->device.report.has_value();
+  })) << "the DeviceInfo never reached the store";
+  auto d = core_->fleet().device(local_, "ulrr-t1");
+  EXPECT_EQ(d->device.report->software_version, "v1?");
+  // The API's answer (a JSON dump of the device) holds.
+  ApiRouter api(*core_, local_);
+  HttpRequest r;
+  r.method = "GET";
+  r.path = "/api/devices/ulrr-t1";
+  const HttpResponse out = api.handle(r);
+  EXPECT_EQ(out.status, 200) << out.body;
+  EXPECT_NE(out.body.find("\"serial\":\"SN-??\""), std::string::npos) << out.body;
+  // The link still works: a prescription reaches the device.
+  const auto v1 = prescribe();
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force().has_value(); }));
+  EXPECT_EQ((*dev)->in_force()->version, v1.version);
+}
+
+TEST_F(ClinicDds, RejectedVersionLeavesThePreviousOneInForce) {
+  auto policy = [](const msg::Prescription& p) -> std::optional<std::string> {
+    if (p.notes().to_string().find("REJECT") != std::string::npos) return std::string("block 0 speed above the device's limit");
+    return std::nullopt;
+  };
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR, policy);
+  ASSERT_TRUE(dev) << dev.error().message;
+  const auto v1 = prescribe();
+  ASSERT_TRUE(eventually([&] { return delivery(v1.id, 1) == rx::Delivery::kAccepted; }));
+  const auto v2 = prescribe("REJECT this one", 1);
+  ASSERT_EQ(v2.version, 2u);
+  ASSERT_TRUE(eventually([&] { return delivery(v1.id, 2) == rx::Delivery::kRejected; }));
+  auto rejected = core_->prescriptions().prescription(local_, v1.id, 2);
+  EXPECT_EQ(rejected->delivery_reason, "block 0 speed above the device's limit");
+  // Version 1 stays accepted and in force, on the device and in the clinic.
+  EXPECT_EQ(delivery(v1.id, 1), rx::Delivery::kAccepted);
+  EXPECT_EQ((*dev)->in_force()->version, 1u);
+  auto d = core_->fleet().device(local_, "ulrr-t1");
+  ASSERT_TRUE(d->in_force);
+  EXPECT_EQ(d->in_force->version, 1u);
+  ASSERT_TRUE(d->target);
+  EXPECT_EQ(d->target->version, 1u) << "the topic must carry the version in force";
+  // A device (re)connecting now gets version 1, not the rejected version 2.
+  dev->reset();
+  auto again = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(again);
+  ASSERT_TRUE(eventually([&] { return (*again)->in_force().has_value(); }));
+  EXPECT_EQ((*again)->in_force()->version, 1u);
+  for (const auto& r : (*again)->received()) EXPECT_NE(r.version, 2u);
+  // A corrected version 3 is accepted and supersedes version 1.
+  const auto v3 = prescribe("", 2);
+  ASSERT_TRUE(eventually([&] { return delivery(v1.id, 3) == rx::Delivery::kAccepted; }));
+  EXPECT_EQ(delivery(v1.id, 1), rx::Delivery::kSuperseded);
+  EXPECT_EQ(delivery(v1.id, 2), rx::Delivery::kRejected);
+}
+
+TEST_F(ClinicDds, RestartLosesNothing) {
+  const auto v1 = prescribe();
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(dev);
+  ASSERT_TRUE(eventually([&] { return delivery(v1.id, 1) == rx::Delivery::kAccepted; }));
+  ASSERT_TRUE(core_->auth().bootstrap_admin("admin", "Admin", "a long enough password"));
+  auto login = core_->auth().login("admin", "a long enough password", "test");
+  ASSERT_TRUE(login);
+  dev->reset();
+  stop_clinic();
+
+  start_clinic();
+  // The login session, patients, versions and their delivery state survived.
+  auto who = core_->auth().authenticate(login->token);
+  ASSERT_TRUE(who) << who.error().message;
+  EXPECT_EQ(who->therapist_id, "admin");
+  EXPECT_EQ(core_->directory().patient(local_, "P-1")->alias, "test patient");
+  EXPECT_EQ(delivery(v1.id, 1), rx::Delivery::kAccepted);
+  auto h = core_->prescriptions().history(local_, v1.id);
+  ASSERT_TRUE(h);
+  EXPECT_EQ(h->size(), 1u);
+  // The restarted clinic republishes: a device connecting now gets version 1.
+  auto late = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(late);
+  ASSERT_TRUE(eventually([&] { return (*late)->in_force().has_value(); }));
+  EXPECT_EQ((*late)->in_force()->id, v1.id);
+  EXPECT_EQ(delivery(v1.id, 1), rx::Delivery::kAccepted);
+}
+
+TEST_F(ClinicDds, HeartbeatsAndSessionSummariesFlow) {
+  auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "probe"});
+  ASSERT_TRUE(p);
+  // The clinic's heartbeat is in "clinic", the recorder's summaries in "recorder".
+  auto hb = (*p)->reader<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat",
+                                                   {.partitions = {dds::partition::kClinic}});
+  auto sw = (*p)->writer<msg::SessionSummaryPubSubType>(dds::topic::kSessionSummary, "session_summary",
+                                                        {.partitions = {dds::partition::kRecorder}});
+  ASSERT_TRUE(hb && sw);
+  std::string role;
+  ASSERT_TRUE(eventually([&] {
+    (*hb)->take([&](const msg::Heartbeat& h, const dds::fdds::SampleInfo&) { role = h.role().to_string(); });
+    return role == "clinic";
+  }));
+  const auto v1 = prescribe();
+  msg::SessionSummary s;
+  s.session_id("S-1");
+  s.device_id("ulrr-t1");
+  s.patient_id("P-1");
+  s.prescription_id(v1.id);
+  s.prescription_version(1);
+  s.started().utc_ns(utc_ns());
+  s.ended().utc_ns(utc_ns() + 1'000'000'000);
+  s.completed(true);
+  s.blocks_completed(3);
+  s.blocks_prescribed(3);
+  ASSERT_TRUE((*sw)->wait_matched(1, 5s));
+  ASSERT_TRUE((*sw)->write(s));
+  ASSERT_TRUE(eventually([&] {
+    auto a = core_->prescriptions().adherence(local_, "P-1", 7);
+    return a && (*a)["completed_sessions"] == 1;
+  }));
+  sw->reset();
+  hb->reset();
+}
+
+// The recorder's progress reports (partition "recorder") reach the device
+// list: a session in progress reads "recorded" while they advance.
+TEST_F(ClinicDds, RecordingProgressReachesTheDeviceList) {
+  auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "probe"});
+  ASSERT_TRUE(p);
+  auto pw = (*p)->writer<msg::RecordingProgressPubSubType>(dds::topic::kRecordingProgress, "recording_progress",
+                                                           {.partitions = {dds::partition::kRecorder}});
+  ASSERT_TRUE(pw);
+  ASSERT_TRUE((*pw)->wait_matched(1, 10s));
+  LiveState live;
+  live.received_utc_ns = utc_ns();
+  live.sequence = 42;
+  live.session_id = "S-1";
+  core_->fleet().on_device_state("ulrr-t1", live);
+  msg::RecordingProgress m;
+  m.device_id("ulrr-t1");
+  m.recorder_id("site/7");
+  m.last_sequence(42);
+  m.last_sample().utc_ns(live.received_utc_ns);
+  m.stored().utc_ns(live.received_utc_ns);
+  ASSERT_TRUE((*pw)->write(m));
+  ASSERT_TRUE(eventually([&] {
+    auto d = core_->fleet().device(local_, "ulrr-t1");
+    return d && d->recording && d->recording->last_sequence == 42;
+  }));
+  auto d = core_->fleet().device(local_, "ulrr-t1");
+  EXPECT_EQ(d->recording->recorder_id, "site/7");
+  EXPECT_EQ(d->recording_state, RecordingState::kRecorded);
+  EXPECT_GE(link_->stats().recording_progress, 1u);
+  pw->reset();
+}
+
+}  // namespace
+}  // namespace rehab::clinic
