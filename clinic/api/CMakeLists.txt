@@ -2,6 +2,6 @@
 # over ClinicCore; served by clinic/web's HTTP server and called in-process
 # by rehab-console --db.
 rehab_library(clinic_api
-  SOURCES router.cpp
+  SOURCES router.cpp route_helpers.cpp routes_session.cpp routes_directory.cpp routes_devices.cpp routes_prescriptions.cpp
   PUBLIC rehab::clinic_service
   PRIVATE rehab::idl rehab::http_boundary rehab::document_limits)

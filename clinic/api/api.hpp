@@ -55,6 +55,8 @@ HttpResponse error_response(rx::Errc e, const std::string& message, const rx::Fi
 HttpResponse error_response(int status, const std::string& code, const std::string& message,
                             const rx::FieldErrors& fields = {});
 
+// The API's routes are a table (clinic/api/routes.hpp); handle() parses and
+// bounds the body, finds the route, checks the session and the method.
 class ApiRouter {
  public:
   // local: every request acts as this principal without a token (a local
@@ -66,6 +68,8 @@ class ApiRouter {
 
  private:
   HttpResponse route(const HttpRequest& request);
+  // The route table (routes.hpp): authentication, method, handler.
+  HttpResponse dispatch(const HttpRequest& request, const std::vector<std::string>& seg, const nlohmann::json& body);
 
   ClinicCore& core_;
   std::optional<Principal> local_;
