@@ -21,3 +21,5 @@ rehab_test(test_clinic_access SOURCES test_clinic_access.cpp LIBS rehab::clinic_
 if(TARGET test_clinic_access)
   target_compile_definitions(test_clinic_access PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+# The route table's own invariants (reachable routes, one handler per method and pattern).
+rehab_test(test_clinic_routes SOURCES test_clinic_routes.cpp LIBS rehab::clinic_api LABELS unit TIMEOUT 30)
