@@ -1,7 +1,7 @@
 cmake_minimum_required(VERSION 3.22)
 # RelWithDebInfo (the default) carries line tables only (-g1): backtraces,
 # perf and sanitizer reports need no more, and full -g cost about 30 % of the
-# build's compile time (measured on clinic/console/main.cpp: 26 s against 18 s).
+# build's compile time (measured on services/console/main.cpp: 26 s against 18 s).
 # Set before project() so it seeds the cache; pass -DCMAKE_CXX_FLAGS_RELWITHDEBINFO
 # (or use Debug) for variable-level debug information.
 if(NOT DEFINED CMAKE_CXX_FLAGS_RELWITHDEBINFO)
