@@ -8,11 +8,11 @@
 
 #include "clinic/prescription/domain.hpp"
 #include "clinic/prescription/store.hpp"
+#include "clinic/service/types.hpp"
 #include "device/core/result.hpp"
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "recordingPubSubTypes.h"
-#include "clinic/service/core.hpp"
 #include "sessionPubSubTypes.h"
 
 namespace rehab::clinic {

@@ -1,7 +1,7 @@
 # rehab-console: the therapists' CLI. Talks to rehab-clinic's HTTP API
 # (--server), or in-process to a clinic database (--db) through the same API
-# code (clinic/api); its plan files are read by clinic/console.
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+# code (clinic/console/transport.hpp); its plan files are read by
+# clinic/console/plan_file.hpp.
 rehab_executable(rehab-console
   SOURCES main.cpp
-  LIBS rehab::console_plan_file rehab::clinic_api rehab::stores CLI11::CLI11 PkgConfig::HTTPLIB)
+  LIBS rehab::console_plan_file rehab::console_transport rehab::stores CLI11::CLI11)
