@@ -37,8 +37,12 @@ struct DdsLink::Impl {
 
   void log(const std::string& line) const { std::fprintf(stderr, "rehab-clinic dds: %s\n", line.c_str()); }
 
-  // Every device's target (the full scan, every reconcile_period).
+  // Every device's target (the full scan, every reconcile_period). Changes
+  // handed over before it are in what it reads (they are handed after their
+  // commit): dropped, so an older handed version never follows a newer one
+  // that another process wrote to the same database.
   void reconcile() {
+    (void)core.deliveries().take_changes();
     for (const rx::PrescriptionVersion& v : core.deliveries().publication_targets()) publish(v);
   }
 
@@ -255,8 +259,8 @@ void DdsLink::run() {
       s.reconcile();
       next_reconcile = now + s.options.reconcile_period;
     }
-    // After the full scan: a change handed over meanwhile is newer than what
-    // the scan read, so it is written last.
+    // After the full scan: a change handed over during it is at least as new
+    // as what the scan read, so it is written last.
     s.publish_changes();
     s.core.fleet().flush_last_seen();
     // Wake early when a prescription changed (it goes out at once).
