@@ -2,7 +2,7 @@
 # parts: authentication, directory, prescriptions, deliveries, fleet) over a
 # ClinicStore. Used by rehab-clinic and in-process by rehab-console --db.
 rehab_library(clinic_service
-  SOURCES auth.cpp throttle.cpp checks.cpp context.cpp authentication.cpp directory.cpp deliveries.cpp
+  SOURCES passwords.cpp throttle.cpp checks.cpp context.cpp authentication.cpp directory.cpp deliveries.cpp
           prescriptions.cpp fleet.cpp core.cpp
   PUBLIC rehab::prescription
   PRIVATE PkgConfig::SODIUM)

@@ -1,5 +1,5 @@
 #pragma once
-// Authentication: therapist login (Argon2id, clinic/service/auth.hpp),
+// Authentication: therapist login (Argon2id, clinic/service/passwords.hpp),
 // session tokens that expire (idle and absolute), password changes, and the
 // throttling of password guesses (LoginThrottle, clinic/service/throttle.hpp:
 // by account and source, capped back-off). Every failed or refused guess is

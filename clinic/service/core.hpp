@@ -2,7 +2,7 @@
 // ClinicCore: the prescription manager's logic between its callers (the
 // HTTP API, clinic/api; a local console; the DDS link, clinic/dds) and its
 // ClinicStore, in five parts over one ServiceContext (store, lock, clock):
-//   auth()          Authentication (authentication.hpp)
+//   auth()          Authentication (authentication.hpp; password hashing: passwords.hpp)
 //   directory()     Directory: therapists, patients, care teams, devices, audit (directory.hpp)
 //   prescriptions() Prescriptions: validation, versions, adherence (prescriptions.hpp)
 //   deliveries()    Deliveries: topic targets, acknowledgements, changes for the link (deliveries.hpp)

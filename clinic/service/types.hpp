@@ -15,7 +15,7 @@
 #include "clinic/prescription/capabilities.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/prescription/store.hpp"
-#include "clinic/service/auth.hpp"
+#include "clinic/service/passwords.hpp"
 #include "clinic/service/throttle.hpp"
 
 namespace rehab::clinic {

@@ -8,7 +8,7 @@ endif()
 set(_svc ${PROJECT_SOURCE_DIR}/clinic/service)
 set(_api ${PROJECT_SOURCE_DIR}/clinic/api)
 rehab_fuzz_objects(fuzz_objects_clinic_api
-  SOURCES ${_svc}/auth.cpp ${_svc}/throttle.cpp ${_svc}/checks.cpp ${_svc}/context.cpp ${_svc}/authentication.cpp
+  SOURCES ${_svc}/passwords.cpp ${_svc}/throttle.cpp ${_svc}/checks.cpp ${_svc}/context.cpp ${_svc}/authentication.cpp
           ${_svc}/directory.cpp ${_svc}/deliveries.cpp ${_svc}/prescriptions.cpp ${_svc}/fleet.cpp ${_svc}/core.cpp
           ${_api}/router.cpp ${_api}/route_helpers.cpp ${_api}/routes_session.cpp ${_api}/routes_directory.cpp
           ${_api}/routes_devices.cpp ${_api}/routes_prescriptions.cpp

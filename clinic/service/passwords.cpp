@@ -1,4 +1,4 @@
-#include "clinic/service/auth.hpp"
+#include "clinic/service/passwords.hpp"
 
 #include <array>
 
