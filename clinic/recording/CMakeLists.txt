@@ -2,9 +2,10 @@
 # threaded recorder, per-block / per-session metrics of stored sessions.
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET GLOBAL libzstd)
 rehab_library(recording
-  SOURCES sqlite_store.cpp sample_block.cpp sample_stream.cpp recorder_core.cpp recorder.cpp summaries.cpp
+  SOURCES store.cpp sqlite_store.cpp sqlite_write.cpp sqlite_read.cpp block_writer.cpp sample_block.cpp
+          sample_stream.cpp recorder_core.cpp recorder.cpp summaries.cpp
   PUBLIC rehab::core rehab::metrics
-  PRIVATE SQLite::SQLite3 Threads::Threads PkgConfig::ZSTD)
+  PRIVATE rehab::sqlite SQLite::SQLite3 Threads::Threads PkgConfig::ZSTD)
 # Blocks are decoded with plain IEEE operations: no fused multiply-add on
 # any platform, so every build rebuilds the same bits (sample_block.cpp).
 set_source_files_properties(sample_block.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

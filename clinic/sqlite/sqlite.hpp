@@ -84,6 +84,8 @@ class Stmt {
   }
   Stmt& bind(std::int32_t v) { return bind(static_cast<std::int64_t>(v)); }
   Stmt& bind(std::uint32_t v) { return bind(static_cast<std::int64_t>(v)); }
+  // Unsigned 64-bit counters are stored bit-cast to INTEGER (u64() reads them back).
+  Stmt& bind(std::uint64_t v) { return bind(static_cast<std::int64_t>(v)); }
   Stmt& bind(bool v) { return bind(static_cast<std::int64_t>(v ? 1 : 0)); }
   // NaN is stored as NULL (and real() reads NULL as NaN).
   Stmt& bind(double v) {
@@ -247,15 +249,19 @@ class Transaction {
 
 // Checks, without SQLite, that `path` is an SQLite database or an empty file
 // (which SQLite treats as an empty database). The error says what is wrong
-// in a few words ("cannot read", "is not a SQLite database") for the caller
-// to put after the file's name.
+// in a few words ("cannot read", "is not a SQLite database (...)") for the
+// caller to put after the file's name.
 inline Status check_header(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) return error("cannot read");
-  char h[16] = {};
+  // A database starts with its 100-byte header; anything shorter is not one.
+  char h[100] = {};
   f.read(h, sizeof h);
-  if (f.gcount() == 0) return {};
-  if (f.gcount() < 16 || std::memcmp(h, "SQLite format 3\0", 16) != 0) return error("is not a SQLite database");
+  const auto n = f.gcount();
+  if (n == 0) return {};
+  if (n < static_cast<std::streamsize>(sizeof h))
+    return error("is not a SQLite database (file of " + std::to_string(n) + " bytes)");
+  if (std::memcmp(h, "SQLite format 3\0", 16) != 0) return error("is not a SQLite database (bad header)");
   return {};
 }
 
