@@ -12,6 +12,7 @@ rehab_library(prescription_pg
   PRIVATE PkgConfig::PQXX nlohmann_json::nlohmann_json)
 
 rehab_library(recording_pg
-  SOURCES ${PROJECT_SOURCE_DIR}/clinic/recording/pg_store.cpp
+  SOURCES ${PROJECT_SOURCE_DIR}/clinic/recording/pg_store.cpp ${PROJECT_SOURCE_DIR}/clinic/recording/pg_write.cpp
+          ${PROJECT_SOURCE_DIR}/clinic/recording/pg_read.cpp
   PUBLIC rehab::recording rehab::pgsql
   PRIVATE PkgConfig::PQXX)

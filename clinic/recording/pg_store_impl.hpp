@@ -1,0 +1,105 @@
+#pragma once
+// Internal to PgStore: its connection and caches, and the value conversions
+// its statements use, shared by the files that implement it: pg_store.cpp
+// (schema, prepared statements, opening), pg_write.cpp (writing a batch),
+// pg_read.cpp (queries). Connection, migrations and number formatting are
+// rehab::pgsql's (clinic/pgsql/pg.hpp).
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <limits>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "clinic/pgsql/pg.hpp"
+#include "clinic/recording/block_writer.hpp"
+#include "clinic/recording/pg_store.hpp"
+
+namespace rehab::recording::pg {
+
+using Opt = std::optional<std::string>;
+
+inline constexpr const char* kSchema = "rehab_recording";
+inline constexpr std::int64_t kSamplePage = 8192;  // rows of state_samples per keyset page
+inline constexpr std::int64_t kBlockPage = 256;    // sample blocks per keyset page
+
+// Unsigned counters are stored as BIGINT, bit-cast like SqliteStore does.
+inline std::int64_t s64(std::uint64_t v) { return static_cast<std::int64_t>(v); }
+// NaN (an undefined value) is NULL; everything else exact text.
+inline Opt real(double v) { return std::isnan(v) ? Opt() : Opt(pgsql::num(v)); }
+// 0 (not set: an open session's end, a running recorder) is NULL.
+inline Opt opt_ns(std::int64_t v) { return v ? Opt(std::to_string(v)) : Opt(); }
+// {a,b,c}: a double precision[] literal (array elements may be NaN).
+inline std::string arr(const Axes& a) {
+  return "{" + pgsql::num(a[0]) + "," + pgsql::num(a[1]) + "," + pgsql::num(a[2]) + "}";
+}
+
+inline Axes read_arr(const pqxx::field& f) {
+  Axes a;
+  a.fill(std::numeric_limits<double>::quiet_NaN());
+  if (f.is_null()) return a;
+  const char* p = f.c_str();
+  if (*p == '{') ++p;
+  for (double& v : a) {
+    char* end = nullptr;
+    v = std::strtod(p, &end);
+    if (end == p) {
+      a.fill(std::numeric_limits<double>::quiet_NaN());  // damaged: NaNs, never garbage
+      return a;
+    }
+    p = end;
+    if (*p == ',') ++p;
+  }
+  return a;
+}
+
+inline std::int64_t i64(const pqxx::field& f) { return f.is_null() ? 0 : f.as<std::int64_t>(); }
+
+// A column cursor over one result row (record_columns.hpp).
+class PgCols {
+ public:
+  explicit PgCols(const pqxx::row& r) : r_(r) {}
+  std::string text() {
+    const auto f = next();
+    return f.is_null() ? std::string() : f.as<std::string>();
+  }
+  std::int64_t i64() { return pg::i64(next()); }
+  std::uint64_t u64() { return static_cast<std::uint64_t>(i64()); }
+  std::uint32_t u32() { return static_cast<std::uint32_t>(i64()); }
+  std::int32_t i32() { return static_cast<std::int32_t>(i64()); }
+  bool boolean() { return next().as<bool>(); }
+  double real() {
+    const auto f = next();
+    return f.is_null() ? std::numeric_limits<double>::quiet_NaN() : pgsql::parse_num(f.c_str());
+  }
+  Axes metric_axes() { return read_arr(next()); }
+  Axes sample_axes() { return read_arr(next()); }
+
+ private:
+  pqxx::field next() { return r_[c_++]; }
+  const pqxx::row& r_;
+  pqxx::row::size_type c_ = 0;
+};
+
+}  // namespace rehab::recording::pg
+
+namespace rehab::recording {
+
+struct PgStore::Impl {
+  std::unique_ptr<pqxx::connection> conn;
+  std::map<SessionKey, std::int64_t> refs;                 // session key -> sessions.id
+  std::map<std::string, DeviceModel, std::less<>> models;  // device id -> model, for the block policy
+  std::string site;
+  SampleFormat format = SampleFormat::kBlocks;
+  detail::BlockWriter blocks;
+  class BlockRows;  // BlockWriter's row operations in one transaction (pg_write.cpp)
+
+  // sessions.id of a key, 0 when the session is not stored.
+  Result<std::int64_t> ref_of(pqxx::transaction_base& tx, const SessionKey& k);
+  DeviceModel model_of(pqxx::transaction_base& tx, std::string_view device_id);
+  Status write_rows(const WriteBatch& b, pqxx::transaction_base& tx);
+};
+
+}  // namespace rehab::recording
