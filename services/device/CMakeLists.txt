@@ -4,7 +4,7 @@ rehab_library(state_batcher
   SOURCES state_batcher.cpp
   PUBLIC rehab::control rehab::idl)
 rehab_library(device_service
-  SOURCES device_service.cpp
+  SOURCES device_service.cpp device_messages.cpp calibration_store.cpp
   PUBLIC rehab::control rehab::sim rehab::dds
   PRIVATE rehab::canopen_backend rehab::canopen_plant rehab::state_batcher)
 # Liveness of the DDS side for systemd (WatchdogSec=) and a stalled-publisher exit.

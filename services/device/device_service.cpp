@@ -1,3 +1,7 @@
+// The device service: its DDS link (readers, writers, the state and
+// telemetry publishers), the real-time controller it hands plans and
+// commands to, and its run loop. Message conversions are in
+// device_messages.cpp, the calibration history in calibration_store.cpp.
 #include "services/device/device_service.hpp"
 
 #include "device/canopen/canopen_backend.hpp"
@@ -23,26 +27,13 @@
 #include "rehab/msg/sessionPubSubTypes.h"
 #include "rehab/msg/state_batchPubSubTypes.h"
 #include "services/dds/dds.hpp"
+#include "services/device/device_messages.hpp"
 #include "services/device/state_batcher.hpp"
 
 namespace rehab::device {
 
 namespace msg = rehab::msg;
 using hardware::FaultCode;
-
-// The C++ mirrors of the idl enums map value for value.
-static_assert(static_cast<int>(FaultCode::kHardwareFault) == msg::FAULT_HARDWARE_FAULT);
-static_assert(static_cast<int>(FaultCode::kJointVelocityLimit) == msg::FAULT_JOINT_VELOCITY_LIMIT);
-static_assert(static_cast<int>(FaultCode::kEmergencyStop) == msg::FAULT_EMERGENCY_STOP);
-static_assert(static_cast<int>(control::Mode::kProtectiveStop) == msg::EXERCISE_MODE_PROTECTIVE_STOP);
-static_assert(static_cast<int>(control::Mode::kRom) == msg::EXERCISE_MODE_ROM_ASSESSMENT);
-static_assert(static_cast<int>(control::SafetyStatus::kFault) == msg::SAFETY_FAULT);
-static_assert(static_cast<int>(control::FaultSeverity::kEmergencyStop) == msg::FAULT_SEVERITY_EMERGENCY_STOP);
-static_assert(static_cast<int>(control::TrajectoryKind::kAdlProfile) == msg::TRAJECTORY_ADL_PROFILE);
-static_assert(static_cast<int>(control::AdlTask::kScrewdriver) == msg::ADL_SCREWDRIVER);
-static_assert(static_cast<int>(control::CommandKind::kHeartbeat) == msg::COMMAND_HEARTBEAT);
-static_assert(static_cast<int>(control::SessionEventKind::kAbort) == msg::SESSION_EVENT_ABORT);
-static_assert(static_cast<int>(hardware::DeviceModel::kUlrr) == msg::DEVICE_MODEL_ULRR);
 
 std::optional<hardware::DeviceModel> parse_model(const std::string& s) {
   if (s == "spindle") return hardware::DeviceModel::kSpindle;
@@ -60,137 +51,7 @@ std::string default_session_id(const std::string& device_id, std::uint64_t sessi
   return id.substr(0, 63);
 }
 
-// ---------------------------------------------------------------- calibration store
-
-Status CalibrationStore::load() {
-  history_.clear();
-  if (path_.empty()) return {};
-  std::ifstream in(path_);
-  if (!in) return {};  // none yet
-  std::string line;
-  int n = 0;
-  while (std::getline(in, line)) {
-    ++n;
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream ls(line);
-    Calibration c;
-    if (!(ls >> c.version >> c.offsets[0] >> c.offsets[1] >> c.offsets[2]))
-      return error(path_ + ":" + std::to_string(n) + ": expected 'version offset0 offset1 offset2'");
-    history_.push_back(c);
-  }
-  return {};
-}
-
-Status CalibrationStore::save() const {
-  if (path_.empty()) return {};
-  const std::string tmp = path_ + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    if (!out) return error("cannot write " + tmp);
-    out << "# version offset0 offset1 offset2 (rad, or m for the ULRR lift); last line applied\n";
-    out.precision(17);
-    for (const auto& c : history_) out << c.version << ' ' << c.offsets[0] << ' ' << c.offsets[1] << ' ' << c.offsets[2] << '\n';
-    if (!out) return error("cannot write " + tmp);
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path_, ec);
-  if (ec) return error("cannot replace " + path_ + ": " + ec.message());
-  return {};
-}
-
-Status CalibrationStore::push(const Calibration& c) {
-  history_.push_back(c);
-  return save();
-}
-
-Result<Calibration> CalibrationStore::rollback() {
-  if (history_.empty()) return error("no calibration to roll back");
-  history_.pop_back();
-  if (auto s = save(); !s) return tl::unexpected(s.error());
-  return current();
-}
-
-Result<Calibration> CalibrationStore::previous() const {
-  if (history_.empty()) return error("no calibration to roll back");
-  return history_.size() >= 2 ? history_[history_.size() - 2] : Calibration{};
-}
-
-std::string calibration_refusal(hardware::DeviceModel model, const Calibration& current,
-                                const hardware::Axes& offsets, const hardware::Axes& stddev,
-                                const CalibrationLimits& limits) {
-  auto fmt = [](double v) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.3f", v);
-    return std::string(b);
-  };
-  for (std::size_t k = 0; k < 3; ++k) {
-    const bool lift = model == hardware::DeviceModel::kUlrr && k == 2;
-    const double scale = lift ? 1e3 : 180.0 / 3.14159265358979323846;  // to mm or deg
-    const char* unit = lift ? " mm" : " deg";
-    const std::string name = std::string(lift ? "lift offset" : "offset ") + (lift ? "" : std::to_string(k + 1));
-    if (!std::isfinite(offsets[k]) || !std::isfinite(stddev[k]))
-      return name + " or its standard deviation is not a finite number";
-    const double change = std::abs(offsets[k] - current.offsets[k]);
-    const double max_change = lift ? limits.max_change_m : limits.max_change_rad;
-    if (max_change > 0.0 && change > max_change)
-      return name + " would change by " + fmt(change * scale) + unit + " (from " + fmt(current.offsets[k] * scale) +
-             " to " + fmt(offsets[k] * scale) + "), more than the " + fmt(max_change * scale) + unit +
-             " the device accepts";
-    const double max_sd = lift ? limits.max_stddev_m : limits.max_stddev_rad;
-    if (max_sd > 0.0 && stddev[k] > max_sd)
-      return name + " has a standard deviation of " + fmt(stddev[k] * scale) + unit + ", more than the " +
-             fmt(max_sd * scale) + unit + " the device accepts";
-  }
-  return {};
-}
-
 // ---------------------------------------------------------------- service
-
-namespace {
-
-msg::Stamp stamp(std::int64_t utc, std::int64_t mono) {
-  msg::Stamp s;
-  s.utc_ns(utc);
-  s.mono_ns(mono);
-  return s;
-}
-
-control::BlockSpec to_block(const msg::ExerciseBlock& b) {
-  control::BlockSpec s;
-  s.mode = static_cast<control::Mode>(b.mode());
-  s.trajectory = static_cast<control::TrajectoryKind>(b.trajectory());
-  s.adl_task = static_cast<control::AdlTask>(b.adl_task());
-  s.path_size_m = b.path_size_m();
-  s.path_speed_m_s = b.path_speed_m_s();
-  s.rotation_amplitude_rad = b.rotation_amplitude_rad();
-  s.rotation_speed_rad_s = b.rotation_speed_rad_s();
-  s.spring_stiffness_N_m = b.spring_stiffness_N_m();
-  s.spring_stiffness_Nm_rad = b.spring_stiffness_Nm_rad();
-  s.admittance_mass_kg = b.admittance_mass_kg();
-  s.admittance_damping_Ns_m = b.admittance_damping_Ns_m();
-  s.admittance_stiffness_N_m = b.admittance_stiffness_N_m();
-  s.admittance_inertia_kgm2 = b.admittance_inertia_kgm2();
-  s.admittance_damping_Nms_rad = b.admittance_damping_Nms_rad();
-  s.admittance_stiffness_Nm_rad = b.admittance_stiffness_Nm_rad();
-  s.assist_gain = b.assist_gain();
-  s.assist_deadband_si = b.assist_deadband_si();
-  s.repetitions = b.repetitions();
-  s.duration_s = b.duration_s();
-  s.rest_s = b.rest_s();
-  return s;
-}
-
-control::SafetyLimits to_limits(const msg::SafetyLimits& l) {
-  control::SafetyLimits s;
-  for (std::size_t i = 0; i < 3; ++i) s.rom[i] = control::AxisRange{l.rom_si()[i].lower_si(), l.rom_si()[i].upper_si()};
-  s.max_angular_speed_rad_s = l.max_angular_speed_rad_s();
-  s.max_linear_speed_m_s = l.max_linear_speed_m_s();
-  s.max_force_N = l.max_force_N();
-  s.max_torque_Nm = l.max_torque_Nm();
-  return s;
-}
-
-}  // namespace
 
 struct DeviceService::Impl {
   ServiceOptions opt;
