@@ -20,8 +20,6 @@ if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   return()
 endif()
 set(REHAB_FUZZ_ENABLED ON)
-find_package(tomlplusplus REQUIRED)
-find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 
 # -gline-tables-only: sanitizer reports need line tables, nothing more.
 # -fno-sanitize-recover: undefined behaviour is a crash (saved, failing the

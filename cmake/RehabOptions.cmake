@@ -50,12 +50,27 @@ function(rehab_library name)
   rehab_target_defaults(rehab_${name})
 endfunction()
 
-# rehab_executable(<name> SOURCES ... [LIBS ...]): an executable in build/bin.
+# rehab_executable(<name> SOURCES ... [LIBS ...]): an executable in build/bin,
+# installed to <prefix>/bin (except the test programs under tests/).
 function(rehab_executable name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS})
   rehab_target_defaults(${name})
+  file(RELATIVE_PATH _rel ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
+  if(NOT _rel MATCHES "^tests(/|$)")
+    install(TARGETS ${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  endif()
+endfunction()
+
+# rehab_data_file(<file>): read-only data the executables look up in
+# <prefix>/share/rehablink, relative to themselves (device/core/data_dir.hpp):
+# installed there, and copied to build/share/rehablink (at configure time, again
+# whenever it changes) so that the build tree has the same layout.
+function(rehab_data_file file)
+  get_filename_component(_name ${file} NAME)
+  configure_file(${file} ${PROJECT_BINARY_DIR}/share/rehablink/${_name} COPYONLY)
+  install(FILES ${file} DESTINATION ${CMAKE_INSTALL_DATADIR}/rehablink)
 endfunction()
 
 # The GoogleTest headers, precompiled once and reused by every test target:

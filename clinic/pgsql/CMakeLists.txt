@@ -2,8 +2,6 @@
 # rehab::prescription_pg (ClinicStore) and rehab::recording_pg (SessionStore).
 # libpqxx is a private dependency: the stores' headers do not include it.
 # rehab::pgsql (URI helpers, no libpq) is what the services use to choose a store.
-pkg_check_modules(PQXX REQUIRED IMPORTED_TARGET GLOBAL libpqxx)
-
 rehab_library(pgsql SOURCES uri.cpp PUBLIC rehab::core)
 
 rehab_library(prescription_pg

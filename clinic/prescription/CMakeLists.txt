@@ -2,7 +2,6 @@
 # units) with validation against device capabilities, the ClinicStore
 # storage interface, its rules over row-level storage (ClinicRules over
 # ClinicRows) and the SQLite rows.
-find_package(tomlplusplus REQUIRED)
 rehab_library(prescription
   SOURCES errors.cpp domain.cpp timefmt.cpp capabilities.cpp plan.cpp plan_check.cpp plan_convert.cpp plan_schema.cpp
           json_codec.cpp rules.cpp sqlite_store.cpp

@@ -1,6 +1,5 @@
 # rehab::recording: session storage (SessionStore, SQLite), recorder core and
 # threaded recorder, per-block / per-session metrics of stored sessions.
-pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET GLOBAL libzstd)
 rehab_library(recording
   SOURCES store.cpp sqlite_store.cpp sqlite_write.cpp sqlite_read.cpp block_writer.cpp sample_block.cpp
           sample_stream.cpp recorder_core.cpp recorder.cpp summaries.cpp

@@ -1,7 +1,5 @@
 # rehab::review: session review (queries, CSV/MCAP export, HTML reports) and
 # the rehab-review command-line tool.
-find_package(nlohmann_json 3.10 REQUIRED)
-find_package(CLI11 REQUIRED)
 rehab_library(review
   SOURCES review.cpp export.cpp report.cpp mcap_writer.cpp
   PUBLIC rehab::recording nlohmann_json::nlohmann_json

@@ -1,5 +1,4 @@
 # rehab::config: strict TOML reading for device configuration files.
-find_package(tomlplusplus REQUIRED)
 rehab_library(config
   SOURCES config_reader.cpp
   PUBLIC rehab::core

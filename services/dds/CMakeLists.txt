@@ -2,10 +2,11 @@
 # topic names; QoS from deploy/dds/rehab_profiles.xml.
 # OpenSSL (libcrypto): why a secure participant was refused (the CRL in the
 # identity CA file lapsed or revokes its certificate).
-find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 rehab_library(dds
   SOURCES dds.cpp fastdds_log.cpp
   PUBLIC rehab::core rehab::idl fastrtps fastcdr
   PRIVATE OpenSSL::Crypto)
-target_compile_definitions(rehab_dds PRIVATE
-  REHAB_SOURCE_PROFILES="${PROJECT_SOURCE_DIR}/deploy/dds/rehab_profiles.xml")
+# The profiles are data installed beside the executables (share/rehablink,
+# found from the executable: device/core/data_dir.hpp); the build tree gets
+# the same layout, so build/bin, build/tests and build/bench find them too.
+rehab_data_file(${PROJECT_SOURCE_DIR}/deploy/dds/rehab_profiles.xml)

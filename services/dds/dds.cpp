@@ -22,11 +22,8 @@
 #include <openssl/pem.h>
 #include <openssl/x509.h>
 
+#include "device/core/data_dir.hpp"
 #include "services/dds/fastdds_log.hpp"
-
-#ifndef REHAB_SOURCE_PROFILES
-#define REHAB_SOURCE_PROFILES ""
-#endif
 
 namespace rehab::dds {
 
@@ -36,8 +33,9 @@ using RC = eprosima::fastrtps::types::ReturnCode_t;
 
 std::string default_profiles_file() {
   if (const char* env = std::getenv("REHAB_DDS_PROFILES"); env != nullptr && *env != '\0') return env;
-  const std::string source = REHAB_SOURCE_PROFILES;
-  if (!source.empty() && std::filesystem::exists(source)) return source;
+  // The profiles installed with the executable (<prefix>/share/rehablink;
+  // in the build tree build/share/rehablink, a copy of deploy/dds/).
+  if (std::string installed = installed_data_file("rehab_profiles.xml"); !installed.empty()) return installed;
   return "/etc/rehablink/rehab_profiles.xml";
 }
 

@@ -112,8 +112,9 @@ struct SecurityFiles {
 
 struct ParticipantOptions {
   int domain_id = 0;
-  // XML profiles file; empty: $REHAB_DDS_PROFILES, else the repository's
-  // deploy/dds/rehab_profiles.xml, else /etc/rehablink/rehab_profiles.xml.
+  // XML profiles file; empty: $REHAB_DDS_PROFILES, else the one installed
+  // with the executable (<dir of the executable>/../share/rehablink/, in the
+  // build tree a copy of deploy/dds/), else /etc/rehablink/rehab_profiles.xml.
   std::string profiles_file;
   // Participant profile: "rehab_local" (loopback + SHM only, the default),
   // "rehab_default" (built-in transports), or one from a deployment file.

@@ -2,14 +2,11 @@
 # DDS topics to a page served on the device host, live over a WebSocket.
 # The page (web/) is bundled at build time with esbuild and three.js from
 # npm (installed into the build tree) and embedded into the binary.
-find_package(OpenSSL REQUIRED COMPONENTS Crypto)
-# A prefix of our own: other directories may import cpp-httplib under HTTPLIB.
-pkg_check_modules(REHAB_DISPLAY_HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 
 rehab_library(display
   SOURCES websocket.cpp ws_server.cpp path.cpp model.cpp commands.cpp latency.cpp bridge.cpp
   PUBLIC rehab::dds rehab::kinematics
-  PRIVATE OpenSSL::Crypto PkgConfig::REHAB_DISPLAY_HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary
+  PRIVATE OpenSSL::Crypto PkgConfig::HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary
           rehab::http_server)
 
 # ---- the page ----

@@ -6,8 +6,6 @@ rehab_library(http_boundary
   PUBLIC nlohmann_json::nlohmann_json)
 
 # rehab::http_server: cpp-httplib with bounded connections (bounded_server.hpp).
-# A prefix of our own: other directories import cpp-httplib under other names.
-pkg_check_modules(REHAB_HTTP_HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 rehab_library(http_server
   SOURCES bounded_server.cpp
-  PUBLIC PkgConfig::REHAB_HTTP_HTTPLIB)
+  PUBLIC PkgConfig::HTTPLIB)

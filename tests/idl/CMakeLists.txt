@@ -16,7 +16,6 @@ else()
 endif()
 
 # RTPS interop with Cyclone DDS: its publisher built from our IDL by idlc.
-find_package(CycloneDDS QUIET)
 if(CycloneDDS_FOUND AND CYCLONE_IDLC)
   set(cyc_out ${CMAKE_CURRENT_BINARY_DIR}/cyclone)
   file(MAKE_DIRECTORY ${cyc_out})

@@ -8,3 +8,5 @@ set_tests_properties(dds_default_profile_loopback_only PROPERTIES LABELS "dds" T
 
 # The bounded Fast DDS log and the teardown deadline (no participants).
 rehab_test(test_fastdds_log SOURCES test_fastdds_log.cpp LIBS rehab::dds)
+# Where the default profiles come from (no participant: unit).
+rehab_test(test_dds_profiles SOURCES test_dds_profiles.cpp LIBS rehab::dds)

@@ -15,7 +15,7 @@ add_subdirectory(fuzz)
 
 rehab_test(test_display_bridge
   SOURCES test_bridge.cpp
-  LIBS rehab::display nlohmann_json::nlohmann_json PkgConfig::REHAB_DISPLAY_HTTPLIB
+  LIBS rehab::display nlohmann_json::nlohmann_json PkgConfig::HTTPLIB
   LABELS dds TIMEOUT 90)
 
 # Stand-in for rehab-device, driven by the e2e test through stdin.
