@@ -1,5 +1,7 @@
 #include "device/core/document_limits.hpp"
 
+#include "device/core/utf8.hpp"
+
 #include <charconv>
 #include <cstdint>
 #include <cstdio>
@@ -31,45 +33,10 @@ std::string too_many(bool object, std::size_t max_items) {
 
 namespace {
 
-constexpr std::size_t npos = static_cast<std::size_t>(-1);
+constexpr std::size_t npos = utf8::npos;
 
 // Offset of the first byte that is not part of valid UTF-8, or npos.
-std::size_t first_invalid_utf8(std::string_view s) {
-  std::size_t i = 0;
-  while (i < s.size()) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    if (c < 0x80) {
-      ++i;
-      continue;
-    }
-    std::size_t n = 0;
-    std::uint32_t cp = 0;
-    if ((c & 0xE0U) == 0xC0U) {
-      n = 1;
-      cp = c & 0x1FU;
-    } else if ((c & 0xF0U) == 0xE0U) {
-      n = 2;
-      cp = c & 0x0FU;
-    } else if ((c & 0xF8U) == 0xF0U) {
-      n = 3;
-      cp = c & 0x07U;
-    } else {
-      return i;
-    }
-    if (i + n >= s.size()) return i;  // truncated sequence
-    for (std::size_t k = 1; k <= n; ++k) {
-      const auto cc = static_cast<unsigned char>(s[i + k]);
-      if ((cc & 0xC0U) != 0x80U) return i;
-      cp = (cp << 6) | (cc & 0x3FU);
-    }
-    // Overlong forms, surrogates and values beyond U+10FFFF.
-    if ((n == 1 && cp < 0x80) || (n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) || cp > 0x10FFFF ||
-        (cp >= 0xD800 && cp <= 0xDFFF))
-      return i;
-    i += n + 1;
-  }
-  return npos;
-}
+std::size_t first_invalid_utf8(std::string_view s) { return utf8::first_invalid(s); }
 
 // A Problem at a byte offset: line and column counted up to it.
 Problem at(std::string_view text, std::size_t offset, std::string path, std::string message) {
@@ -617,21 +584,7 @@ Check check_toml(std::string_view text, const Limits& limits) {
   return TomlScan(text, limits).run();
 }
 
-std::string utf8_safe(std::string_view text) {
-  std::string out;
-  out.reserve(text.size());
-  while (!text.empty()) {
-    const std::size_t bad = first_invalid_utf8(text);
-    if (bad == npos) {
-      out.append(text);
-      break;
-    }
-    out.append(text.substr(0, bad));
-    out.push_back('?');
-    text.remove_prefix(bad + 1);
-  }
-  return out;
-}
+std::string utf8_safe(std::string_view text) { return utf8::sanitize(text, "?"); }
 
 Result<std::string> read_file(const std::string& path, std::size_t max_bytes, std::string_view what) {
   std::ifstream in(path, std::ios::binary);

@@ -79,9 +79,10 @@ Check check_json(std::string_view text, const Limits& limits);
 // Numbers out of range are left to toml++, which reports them with their line.
 Check check_toml(std::string_view text, const Limits& limits);
 
-// The text with every byte that is not part of valid UTF-8 replaced by '?':
-// for messages that quote input (a parser's "last read: ..." may cut a
-// character in two), which must stay valid in a JSON response.
+// The text with every ill-formed UTF-8 subpart replaced by '?'
+// (utf8::sanitize, device/core/utf8.hpp): for messages that quote input (a
+// parser's "last read: ..." may cut a character in two), which must stay
+// valid in a JSON response.
 std::string utf8_safe(std::string_view text);
 
 // Reads a whole file, refusing one larger than max_bytes before reading it

@@ -405,7 +405,7 @@ std::string Bridge::status_json() const {
                         {"protocol_errors", s.protocol_errors}};
   j["frames_published"] = frames_published_.load();
   j["command_readers"] = command_writer_->matched();
-  return j.dump(-1, ' ', false, json::error_handler_t::replace);
+  return http::json_text(j);
 }
 
 }  // namespace rehab::display

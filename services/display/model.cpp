@@ -8,6 +8,7 @@
 
 #include "device/kinematics/spindle.hpp"
 #include "services/display/names.hpp"
+#include "services/http/boundary.hpp"
 
 namespace rehab::display {
 
@@ -137,7 +138,7 @@ std::string encode_frame(const Frame& f) {
                           {"message", a.message}});
   j["faults"] = std::move(faults);
   // Invalid UTF-8 from a peer's strings is replaced, never thrown on.
-  return j.dump(-1, ' ', false, json::error_handler_t::replace);
+  return http::json_text(j);
 }
 
 DisplayModel::DisplayModel(ModelOptions opt) : opt_(std::move(opt)) {}
@@ -257,12 +258,11 @@ bool DisplayModel::on_session_event(const msg::SessionEvent& e) {
     default:
       break;
   }
-  push_event(json{{"t", "event"},
-                  {"kind", name(e.kind())},
-                  {"block", e.block_index()},
-                  {"rep", e.repetition()},
-                  {"detail", e.detail().to_string()}}
-                 .dump(-1, ' ', false, json::error_handler_t::replace));
+  push_event(http::json_text(json{{"t", "event"},
+                                  {"kind", name(e.kind())},
+                                  {"block", e.block_index()},
+                                  {"rep", e.repetition()},
+                                  {"detail", e.detail().to_string()}}));
   return true;
 }
 
@@ -283,12 +283,11 @@ bool DisplayModel::on_fault(const msg::FaultEvent& e) {
   } else if (it != faults_.end()) {
     faults_.erase(it);
   }
-  push_event(json{{"t", "fault"},
-                  {"code", name(e.code())},
-                  {"severity", name(e.severity())},
-                  {"active", e.active()},
-                  {"message", e.message().to_string()}}
-                 .dump(-1, ' ', false, json::error_handler_t::replace));
+  push_event(http::json_text(json{{"t", "fault"},
+                                  {"code", name(e.code())},
+                                  {"severity", name(e.severity())},
+                                  {"active", e.active()},
+                                  {"message", e.message().to_string()}}));
   return true;
 }
 
@@ -446,7 +445,7 @@ std::string DisplayModel::hello_json() const {
           {{"tolerance_m", r6(opt_.tolerance_m)},
            {"tolerance_rad", r6(opt_.tolerance_rad)},
            {"stale_ms", static_cast<double>(opt_.stale_after_ns) * 1e-6}}}};
-  return j.dump(-1, ' ', false, json::error_handler_t::replace);
+  return http::json_text(j);
 }
 
 }  // namespace rehab::display

@@ -1,5 +1,7 @@
 #include "services/display/websocket.hpp"
 
+#include "device/core/utf8.hpp"
+
 #include <algorithm>
 #include <array>
 #include <cctype>
@@ -189,34 +191,7 @@ std::string encode_close(CloseCode code, std::string_view reason, std::optional<
   return encode_frame(Opcode::kClose, payload, mask);
 }
 
-bool valid_utf8(std::string_view s) {
-  std::size_t i = 0;
-  while (i < s.size()) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    if (c < 0x80) {
-      ++i;
-      continue;
-    }
-    std::size_t n = 0;
-    std::uint32_t cp = 0;
-    if ((c & 0xE0U) == 0xC0U) { n = 1; cp = c & 0x1FU; }
-    else if ((c & 0xF0U) == 0xE0U) { n = 2; cp = c & 0x0FU; }
-    else if ((c & 0xF8U) == 0xF0U) { n = 3; cp = c & 0x07U; }
-    else return false;
-    if (i + n >= s.size()) return false;  // truncated sequence
-    for (std::size_t k = 1; k <= n; ++k) {
-      const auto cc = static_cast<unsigned char>(s[i + k]);
-      if ((cc & 0xC0U) != 0x80U) return false;
-      cp = (cp << 6) | (cc & 0x3FU);
-    }
-    // Overlong forms, surrogates and values beyond U+10FFFF are invalid.
-    if ((n == 1 && cp < 0x80) || (n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) || cp > 0x10FFFF ||
-        (cp >= 0xD800 && cp <= 0xDFFF))
-      return false;
-    i += n + 1;
-  }
-  return true;
-}
+bool valid_utf8(std::string_view s) { return utf8::valid(s); }
 
 Expected<std::optional<Message>, ProtocolError> FrameParser::next() {
   auto fail_with = [this](CloseCode code, std::string reason) {

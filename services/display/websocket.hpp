@@ -81,6 +81,7 @@ std::string encode_frame(Opcode op, std::string_view payload,
 std::string encode_close(CloseCode code, std::string_view reason = {},
                          std::optional<std::uint32_t> mask = std::nullopt);
 
+// RFC 6455 8.1: text payloads and close reasons are UTF-8 (utf8::valid).
 bool valid_utf8(std::string_view s);
 
 // A complete message (reassembled data message or a control frame).

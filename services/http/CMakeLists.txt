@@ -3,7 +3,8 @@
 # rehab::http_boundary: response text safe for any request bytes (no HTTP library).
 rehab_library(http_boundary
   SOURCES boundary.cpp
-  PUBLIC nlohmann_json::nlohmann_json)
+  PUBLIC nlohmann_json::nlohmann_json
+  PRIVATE rehab::core)
 
 # rehab::http_server: cpp-httplib with bounded connections (bounded_server.hpp).
 rehab_library(http_server

@@ -1,5 +1,7 @@
 #include "services/http/boundary.hpp"
 
+#include "device/core/utf8.hpp"
+
 #include <algorithm>
 #include <cctype>
 #include <charconv>
@@ -74,8 +76,46 @@ std::string with_port(const std::string& host, int port) {
 
 }  // namespace
 
+namespace {
+
+using nlohmann::json;
+
+// Whether every string and key of j is UTF-8 (the common case: dump as is).
+// Recursion as deep as dump()'s own.
+bool all_utf8(const json& j) {
+  if (j.is_string()) return utf8::valid(j.get_ref<const std::string&>());
+  if (j.is_object()) {
+    for (auto it = j.begin(); it != j.end(); ++it)
+      if (!utf8::valid(it.key()) || !all_utf8(it.value())) return false;
+  } else if (j.is_array()) {
+    for (const auto& e : j)
+      if (!all_utf8(e)) return false;
+  }
+  return true;
+}
+
+// j with every string and key sanitised (U+FFFD for each ill-formed subpart).
+json sanitized(const json& j) {
+  if (j.is_string()) return utf8::sanitize(j.get_ref<const std::string&>(), utf8::kReplacementCharacter);
+  if (j.is_object()) {
+    json o = json::object();
+    for (auto it = j.begin(); it != j.end(); ++it)
+      o[utf8::sanitize(it.key(), utf8::kReplacementCharacter)] = sanitized(it.value());
+    return o;
+  }
+  if (j.is_array()) {
+    json a = json::array();
+    for (const auto& e : j) a.push_back(sanitized(e));
+    return a;
+  }
+  return j;
+}
+
+}  // namespace
+
 std::string json_text(const nlohmann::json& j) {
-  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  if (all_utf8(j)) return j.dump();
+  return sanitized(j).dump();
 }
 
 bool is_json_media_type(std::string_view content_type) {

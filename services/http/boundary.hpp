@@ -17,8 +17,9 @@
 namespace rehab::http {
 
 // The JSON text of `j`, never throwing on bytes that are not UTF-8 (a path,
-// query or header echoed into a message): such bytes become U+FFFD. Every
-// response body built from request data goes through this.
+// query or header echoed into a message): each ill-formed subpart becomes
+// U+FFFD (utf8::sanitize, device/core/utf8.hpp). Every response body built
+// from request data goes through this.
 std::string json_text(const nlohmann::json& j);
 
 // True for "application/json", optionally with "; charset=utf-8" (any case,

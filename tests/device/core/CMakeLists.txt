@@ -4,3 +4,4 @@ rehab_test(test_document_limits SOURCES test_document_limits.cpp LIBS rehab::doc
 if(TARGET test_document_limits)
   target_compile_definitions(test_document_limits PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+rehab_test(test_utf8 SOURCES test_utf8.cpp LIBS rehab::core nlohmann_json::nlohmann_json)

@@ -155,10 +155,12 @@ TEST(CheckToml, RefusesInvalidUtf8LongStringsAndBigInlineValues) {
   EXPECT_TRUE(check_toml("a = [1,2,3,4,5]\n", kSmall));
 }
 
-TEST(Utf8Safe, ReplacesEveryByteThatIsNotUtf8) {
+TEST(Utf8Safe, ReplacesEveryIllFormedSubpart) {
   EXPECT_EQ(utf8_safe("caf\xC3\xA9 ok"), "caf\xC3\xA9 ok");
   EXPECT_EQ(utf8_safe("cut \xC3"), "cut ?");
   EXPECT_EQ(utf8_safe("\xFF\xFEx\xED\xA0\x80"), "??x???");
+  // A cut character is one ill-formed subpart: one '?' (utf8::sanitize), as JSON responses get one U+FFFD.
+  EXPECT_EQ(utf8_safe("\xE2\x82" "A"), "?A");
   EXPECT_EQ(utf8_safe(""), "");
 }
 
