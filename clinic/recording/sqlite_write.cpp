@@ -219,9 +219,12 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
     if (*r == 0) return tl::unexpected(detail::session_not_stored(k));
     return r;
   };
-  auto opt_ref = [&](const std::string& device, const std::string& session) -> Result<std::int64_t> {
-    if (session.empty()) return std::int64_t{0};
-    return session_ref({device, session});
+  // The session's ref for a row that may belong to none (NULL: no session, or one not stored).
+  auto opt_ref = [&](const std::string& device, const std::string& session) -> Result<std::optional<std::int64_t>> {
+    if (session.empty()) return std::optional<std::int64_t>();
+    auto r = session_ref({device, session});
+    if (!r) return tl::unexpected(r.error());
+    return *r != 0 ? std::optional<std::int64_t>(*r) : std::nullopt;
   };
   for (const auto& blk : b.blocks) {
     auto ref = need_ref(blk.key);
@@ -271,9 +274,10 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
   for (const auto& e : b.events) {
     auto ref = opt_ref(e.device_id, e.session_id);
     if (!ref) return tl::unexpected(ref.error());
-    insert_event.reset().bind(e.device_id);
-    if (*ref) insert_event.bind(*ref); else insert_event.bind_null();
-    insert_event.bind(e.event_sequence)
+    insert_event.reset()
+        .bind(e.device_id)
+        .bind(*ref)
+        .bind(e.event_sequence)
         .bind(e.t_utc_ns)
         .bind(static_cast<std::int32_t>(e.kind))
         .bind(e.patient_id)
@@ -289,9 +293,10 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
   for (const auto& f : b.faults) {
     auto ref = opt_ref(f.device_id, f.session_id);
     if (!ref) return tl::unexpected(ref.error());
-    insert_fault.reset().bind(f.device_id);
-    if (*ref) insert_fault.bind(*ref); else insert_fault.bind_null();
-    insert_fault.bind(f.fault_sequence)
+    insert_fault.reset()
+        .bind(f.device_id)
+        .bind(*ref)
+        .bind(f.fault_sequence)
         .bind(f.t_utc_ns)
         .bind(f.code)
         .bind(f.severity)
@@ -330,9 +335,10 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
   for (const auto& g : b.gaps) {
     auto ref = opt_ref(g.device_id, g.session_id);
     if (!ref) return tl::unexpected(ref.error());
-    insert_gap.reset().bind(g.device_id);
-    if (*ref) insert_gap.bind(*ref); else insert_gap.bind_null();
-    insert_gap.bind(g.first_missing).bind(g.count).bind(g.before_utc_ns).bind(g.after_utc_ns);
+    insert_gap.reset()
+        .bind(g.device_id)
+        .bind(*ref)
+        .bind(g.first_missing).bind(g.count).bind(g.before_utc_ns).bind(g.after_utc_ns);
     if (auto st = step_done(insert_gap, "gap"); !st) return st;
   }
   for (const auto& s : b.summaries) {
