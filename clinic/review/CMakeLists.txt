@@ -1,6 +1,5 @@
 # rehab::review: session review (queries, CSV/MCAP export, HTML reports);
 # the rehab-review command-line tool is services/review.
-find_package(nlohmann_json 3.10 REQUIRED)
 # rehab::review_channels: a device's Foxglove channels (schemas, CDR, /tf,
 # /log), shared by the MCAP export and the live bridge (services/bridge).
 rehab_library(review_channels

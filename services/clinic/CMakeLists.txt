@@ -1,6 +1,5 @@
 # rehab-clinic: the clinic-side prescription manager (DDS + HTTP API + web
 # console). Its logic is in clinic/ (service, api, web, dds).
-find_package(tomlplusplus REQUIRED)
 rehab_executable(rehab-clinic
   SOURCES main.cpp
   LIBS rehab::clinic_http rehab::clinic_dds rehab::prescription_pg rehab::http_boundary CLI11::CLI11
