@@ -346,9 +346,13 @@ void SimDrive::run_state_machine(std::int64_t now_ns) {
 
 void SimDrive::track_setpoint(std::int64_t t, double dt, std::int8_t mode) noexcept {
   if (mode == 7 || mode == 8) {
-    const double f = seg_T_s_ > 0 ? std::clamp(static_cast<double>(t - seg_start_ns_) * 1e-9 / seg_T_s_, 0.0, 1.0) : 1.0;
+    const double into = static_cast<double>(t - seg_start_ns_) * 1e-9;
+    const double f = seg_T_s_ > 0 ? std::clamp(into / seg_T_s_, 0.0, 1.0) : 1.0;
     ref_ = seg_from_ + (seg_to_ - seg_from_) * f;
-    vref_ = f < 1.0 ? (seg_to_ - seg_from_) / seg_T_s_ : 0.0;
+    // The velocity over the step that ends at t: the segment's slope while its
+    // middle lies inside the segment (the step that ends exactly on the
+    // segment's end, where the next SYNC starts the next one, included).
+    vref_ = seg_T_s_ > 0 && into - 0.5 * dt < seg_T_s_ ? (seg_to_ - seg_from_) / seg_T_s_ : 0.0;
   } else if (mode == 1 && pp_active_) {
     const double pv = std::max<double>(1.0, od_.get<std::uint32_t>(obj::profile_velocity));
     const double d = pp_target_ - ref_;

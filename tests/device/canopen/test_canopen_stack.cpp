@@ -146,6 +146,47 @@ TEST(Stack, InterpolatedPositionTracksATrajectory) {
   EXPECT_FALSE(s.axes[0]->fault());
 }
 
+// A drive coupled to a plant (PlantBus) is asked for its loop's reference
+// several times per SYNC period. Its velocity feed-forward is the slope of
+// the interpolation on every step of the period, also the last one, which
+// ends exactly where the next SYNC starts the next segment (it was 0 there:
+// a quarter of the periods' feed-forward lost, the ULRR's circle over IP
+// tracked 3x worse than on the sim backend).
+TEST(Stack, CoupledDriveFeedsTheSlopeForwardOnEveryStep) {
+  for (const c4::Mode mode : {c4::Mode::interpolated_position, c4::Mode::cyclic_sync_position}) {
+    Stack s(1, mode);
+    SimDrive& d = s.rack.drive(0);
+    d.set_coupled(true);
+    d.set_feedback(0.0, 0.0, 0.0);
+    s.boot();
+    s.enable_all();
+    const double v = 0.5;  // rad/s at the joint: 0.5 * 300000 / 2 pi counts/s
+    const double slope = v * 300000.0 / (2.0 * M_PI);
+    const double p0 = s.axes[0]->position();
+    double x = d.position_counts();
+    int checked = 0, zero = 0;
+    for (int k = 1; k <= 200; ++k) {
+      s.cycle([&] {
+        // The plant's four steps of the period that just ended, a perfect motor on the reference.
+        for (int j = 1; j <= 4 && k > 1; ++j) {
+          const DriveDemand dd = d.demand(s.now - 1'000'000 + j * 250'000, 250e-6);
+          ASSERT_EQ(dd.kind, DriveDemand::Kind::position);
+          if (k > 20) {
+            ++checked;
+            zero += std::abs(dd.velocity_counts) < 0.5 * slope;
+            EXPECT_NEAR(dd.velocity_counts, slope, 0.05 * slope) << "cycle " << k << " step " << j;
+          }
+          x = dd.position_counts;
+        }
+        d.set_feedback(x, slope, 0.0);
+        s.axes[0]->set_position_target(p0 + v * k * 1e-3);
+      });
+    }
+    EXPECT_EQ(checked, 180 * 4);
+    EXPECT_EQ(zero, 0) << "steps without the velocity feed-forward, mode " << static_cast<int>(mode);
+  }
+}
+
 TEST(Stack, TargetsAreClampedAndSlewLimited) {
   Stack s(1);
   s.boot();
