@@ -30,7 +30,8 @@ if(TARGET rehab::canopen_backend)
 endif()
 # The device controller on the canopen backend (virtual bus, real time, ~10 s): exercises and drive faults.
 if(TARGET rehab::canopen_backend AND TARGET rehab::canopen_plant AND TARGET rehab::control)
-  rehab_test(test_canopen_device SOURCES test_canopen_device.cpp
+  rehab_test(test_canopen_device SOURCES test_canopen_device.cpp test_canopen_device_faults.cpp
+             test_canopen_device_tracking.cpp test_canopen_device_capture.cpp
              LIBS rehab::canopen_backend rehab::canopen_plant rehab::control rehab::test_alloc_counter TIMEOUT 120)
 endif()
 # rehab-device --hardware canopen --can-if virtual as a process, over DDS (in deploy/netns-exec).

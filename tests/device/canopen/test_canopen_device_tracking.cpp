@@ -1,0 +1,93 @@
+// The demo plan (deploy/demo) over CANopen against the "sim" backend on the
+// same plant, patient and seed: the passive blocks' MD / RMSD within 20 %.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+
+#include "tests/device/canopen/canopen_device_rig.hpp"
+
+using namespace rehab;
+using namespace rehab::control;
+using namespace rehab::canopen_device_test;
+
+namespace {
+
+double to_display(DeviceModel m, std::size_t axis, double v) {
+  return (m == DeviceModel::kSpindle || axis == 3) ? v * 180.0 / kPi : v * 1e3;  // deg or mm
+}
+
+void print_blocks(DeviceModel m, const char* what, const std::vector<DemoBlock>& sim_b,
+                  const std::vector<DemoBlock>& can_b) {
+  const char* unit = m == DeviceModel::kSpindle ? "deg" : "mm";
+  static const char* const names[] = {"passive", "spring", "admittance"};
+  for (std::size_t b = 0; b < std::max(sim_b.size(), can_b.size()) && b < 3; ++b) {
+    std::printf("  [ measured ] %s %s, %-10s", m == DeviceModel::kUlrr ? "ULRR" : "SPINDLE", what, names[b]);
+    for (const auto* v : {&sim_b, &can_b}) {
+      std::printf(v == &sim_b ? "  sim MD" : "  canopen MD");
+      if (b >= v->size()) {
+        std::printf(" (not reached)");
+        continue;
+      }
+      for (std::size_t i = 0; i < 3; ++i) std::printf(" %.3f", to_display(m, i, (*v)[b].md[i]));
+      std::printf(" RMSD");
+      for (std::size_t i = 0; i < 3; ++i) std::printf(" %.3f", to_display(m, i, (*v)[b].rmsd[i]));
+    }
+    std::printf(" (%s)\n", unit);
+  }
+}
+
+// The demo plan on the "sim" backend and over CANopen, same plant, patient
+// and seed (deploy/run-demo's 7), the CANopen robot on a simulated clock.
+// The passive block's MD / RMSD must agree within 20 % on every task axis
+// that moves; the interaction blocks are printed (the patient in the loop
+// makes them sensitive to any difference: they vary by more than that
+// from seed to seed on the sim backend alone). Returns whether the whole
+// plan ran on CANopen without a fault.
+bool compare_demo_tracking(DeviceModel m, bool torque_drives, bool within_20_percent = true) {
+  auto params = sim::default_sim_params(m);
+  params.seed = params.patient.seed = 7;
+  rehab::testing::Rig simr(m, params);
+  EXPECT_TRUE(simr.ok) << simr.message;
+  std::string why_sim, why_can;
+  const auto sim_blocks = run_demo(simr, m, why_sim);
+  CanRig canr(m, params, {}, torque_drives);
+  EXPECT_TRUE(canr.ok) << canr.message;
+  if (!canr.ok) return false;
+  canr.realtime = false;
+  canr.bus().set_keepalive(false);  // the simulated clock alone steps the drives and the robot
+  const auto can_blocks = run_demo(canr, m, why_can);
+  print_blocks(m, torque_drives ? "CST drives" : "IP/CSP drives", sim_blocks, can_blocks);
+  EXPECT_EQ(sim_blocks.size(), 3u) << why_sim;
+  EXPECT_GE(can_blocks.size(), 1u) << why_can;
+  if (sim_blocks.empty() || can_blocks.empty()) return false;
+  for (std::size_t i = 0; i < 3 && within_20_percent; ++i) {
+    const double md = sim_blocks[0].md[i], rmsd = sim_blocks[0].rmsd[i];
+    if (md < 1e-6) continue;  // an axis the passive reference does not move
+    EXPECT_NEAR(can_blocks[0].md[i], md, 0.2 * md) << "passive MD, task axis " << i;
+    EXPECT_NEAR(can_blocks[0].rmsd[i], rmsd, 0.2 * rmsd) << "passive RMSD, task axis " << i;
+  }
+  if (can_blocks.size() < 3) std::printf("  [ measured ] over CANopen the plan stopped: %s\n", why_can.c_str());
+  return can_blocks.size() == 3;
+}
+
+}  // namespace
+
+// The shipped bus files: IP (ULRR) and CSP (SPINDLE) drives, position commands.
+TEST(CanopenDevice, SpindleDemoPlanTracksLikeTheSimBackend) {
+  EXPECT_TRUE(compare_demo_tracking(DeviceModel::kSpindle, false));
+}
+TEST(CanopenDevice, UlrrDemoPlanOnPositionDrivesIsMeasured) {
+  // Position commands are a different control law from the sim backend's torques: the passive
+  // circle tracks 3-4x worse (the sim backend with command_mode = "position" 3x), and the rest after
+  // the cooperative block drifts out of the ROM (there too). Measured, not compared.
+  (void)compare_demo_tracking(DeviceModel::kUlrr, false, false);
+}
+// Torque drives (CST): the controller's torques go through; the whole plan runs.
+TEST(CanopenDevice, SpindleDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
+  EXPECT_TRUE(compare_demo_tracking(DeviceModel::kSpindle, true));
+}
+TEST(CanopenDevice, UlrrDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
+  // The rest after the cooperative block can drift to the ROM's edge (on the sim backend too): passive only.
+  (void)compare_demo_tracking(DeviceModel::kUlrr, true);
+}
