@@ -127,7 +127,10 @@ class CanopenJointSensors final : public hw::JointSensorInterface {
     hw::HwResult result{};
     for (std::size_t i = 0; i < axes.size() && i < hw::kAxes; ++i) {
       const Cia402Axis& a = *axes[i];
-      state_buf_.position_si[i] = a.position();
+      // Position drives close their loop themselves: report where the joint is
+      // now (the sample is one SYNC old), as the sim backend does. Torque
+      // drives' samples are the controller's loop feedback: reported as sampled.
+      state_buf_.position_si[i] = position_mode(a.mode()) ? a.position_at(time.count()) : a.position();
       state_buf_.velocity_si[i] = a.velocity();
       state_buf_.effort_si[i] = a.effort();
       // A fault being reset (re-arm) is not reported; if the reset fails the latch stays and shows again.

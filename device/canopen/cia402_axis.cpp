@@ -192,6 +192,7 @@ void Cia402Axis::read(std::int64_t now_ns) noexcept {
     effort_ = scale_.effort(static_cast<std::int16_t>(can::get_u16(&t1[6])));
     position_ = scale_.position(position_counts_);
     state_ = decode_statusword(statusword_);
+    sample_ns_ = sync_ns_;
   }
   const auto t2 = master_.tpdo(cfg_.node, 2);
   if (t2.size() >= 5 && master_.tpdo_count(cfg_.node, 2) > 0) {
@@ -234,6 +235,13 @@ void Cia402Axis::read(std::int64_t now_ns) noexcept {
   if (st->started && feedback_ && syncs - last_tpdo1_sync_ > kMaxSyncsWithoutTpdo) {
     latch(AxisFaultKind::pdo_timeout, now_ns);
   }
+}
+
+double Cia402Axis::position_at(std::int64_t now_ns) const noexcept {
+  if (sample_ns_ < 0 || now_ns <= sample_ns_) return position_;
+  const double period_s = static_cast<double>(cfg_.cycle_period.count()) * 1e-6;
+  const double dt = std::min(static_cast<double>(now_ns - sample_ns_) * 1e-9, 4.0 * period_s);
+  return position_ + velocity_ * dt;
 }
 
 void Cia402Axis::enable() noexcept {
@@ -386,6 +394,7 @@ void Cia402Axis::step_reconfigure(std::int64_t now_ns) noexcept {
 }
 
 void Cia402Axis::write(std::int64_t now_ns) noexcept {
+  sync_ns_ = now_ns;  // Master::write() sends the SYNC right after the axes' write()
   if (reconf_ != Reconf::idle) step_reconfigure(now_ns);
   auto r1 = master_.rpdo(cfg_.node, 1);
   auto r2 = master_.rpdo(cfg_.node, 2);

@@ -120,7 +120,12 @@ class Cia402Axis {
   [[nodiscard]] std::uint16_t controlword() const noexcept { return controlword_; }
   [[nodiscard]] cia402::Mode mode() const noexcept { return mode_; }
   [[nodiscard]] std::int8_t mode_display() const noexcept { return mode_display_; }
-  [[nodiscard]] double position() const noexcept { return position_; }  // rad | m
+  [[nodiscard]] double position() const noexcept { return position_; }  // rad | m, sampled at a SYNC
+  // Position [rad | m] at `now_ns`, predicted from the last TPDO1 sample and
+  // the drive's velocity actual. A synchronous TPDO1 is sampled at the SYNC
+  // that triggers it (the previous write()), and read one cycle later: the
+  // prediction covers the time since that SYNC (at most 4 SYNC periods).
+  [[nodiscard]] double position_at(std::int64_t now_ns) const noexcept;
   [[nodiscard]] double velocity() const noexcept { return velocity_; }  // rad/s | m/s
   [[nodiscard]] double effort() const noexcept { return effort_; }      // Nm | N
   [[nodiscard]] std::int32_t position_counts() const noexcept { return position_counts_; }
@@ -165,6 +170,8 @@ class Cia402Axis {
   bool feedback_ = false;
   std::uint64_t last_tpdo1_count_ = 0;
   std::uint64_t last_tpdo1_sync_ = 0;  // master SYNC count when TPDO1 last arrived
+  std::int64_t sync_ns_ = -1;          // time of the last SYNC (the write() before it)
+  std::int64_t sample_ns_ = -1;        // when the last decoded TPDO1 was sampled (its SYNC)
   static constexpr std::uint64_t kMaxSyncsWithoutTpdo = 10;
   std::uint32_t configured_boot_count_ = 0;
   std::uint32_t seen_boot_count_ = 0;

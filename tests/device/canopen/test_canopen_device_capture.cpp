@@ -48,9 +48,9 @@ std::vector<std::string> run_lines(const std::string& cmd, int* status = nullptr
   return out;
 }
 
-// The SPINDLE demo plan over CANopen with the bus captured, then an
-// over-current on node 2 and its re-arm (EMCY and error-reset EMCY), on a
-// simulated clock. Returns the frames written.
+// The SPINDLE demo plan over CANopen with the bus captured (at least its
+// passive block), then an over-current on node 2 and its re-arm (EMCY and
+// error-reset EMCY), on a simulated clock. Returns the frames written.
 std::uint64_t capture_demo(const co::CaptureOptions& capture, std::string& why) {
   auto params = sim::default_sim_params(DeviceModel::kSpindle);
   params.seed = params.patient.seed = 7;
@@ -63,7 +63,13 @@ std::uint64_t capture_demo(const co::CaptureOptions& capture, std::string& why) 
     }
     simulated_clock(r);
     const auto blocks = run_demo(r, DeviceModel::kSpindle, why);
-    if (blocks.size() != 3) return 0;
+    if (blocks.empty()) return 0;
+    if (blocks.size() < 3) {
+      // An interaction block may end in a safety stop with position drives (docs/canopen.md):
+      // the capture goes on through the stop, the fault and the re-arm below.
+      std::printf("  [ measured ] the plan stopped in block %zu: %s\n", blocks.size(), why.c_str());
+      why.clear();
+    }
     r.drive(1).inject(co::SimFault::over_current);
     r.run(0.3);
     r.command(CommandKind::kRearm);

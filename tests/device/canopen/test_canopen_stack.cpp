@@ -187,6 +187,24 @@ TEST(Stack, CoupledDriveFeedsTheSlopeForwardOnEveryStep) {
   }
 }
 
+// A synchronous TPDO1 is sampled at the SYNC that triggered it and read one
+// cycle later: position_at() predicts where the joint is at the read, from
+// that sample and the drive's velocity, over at most 4 SYNC periods.
+TEST(Stack, PositionAtPredictsFromTheSyncSample) {
+  Stack s(1);
+  s.boot();
+  s.enable_all();
+  auto& a = *s.axes[0];
+  const double p0 = a.position();
+  for (int k = 1; k <= 300; ++k) s.cycle([&] { a.set_position_target(p0 + 0.5 * k * 1e-3); });
+  s.master.read(s.now);
+  a.read(s.now);  // the TPDO1 of the last SYNC, sampled 1 ms before s.now
+  ASSERT_NEAR(a.velocity(), 0.5, 0.05);
+  EXPECT_NEAR(a.position_at(s.now) - a.position(), a.velocity() * 1e-3, 1e-9);
+  EXPECT_NEAR(a.position_at(s.now + 10'000'000) - a.position(), a.velocity() * 4e-3, 1e-9);  // bounded
+  EXPECT_EQ(a.position_at(s.now - 5'000'000), a.position());  // before the sample: as sampled
+}
+
 TEST(Stack, TargetsAreClampedAndSlewLimited) {
   Stack s(1);
   s.boot();
