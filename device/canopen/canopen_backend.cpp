@@ -142,6 +142,30 @@ class CanopenJointSensors final : public hw::JointSensorInterface {
     return result;
   }
 
+  hw::LinkNotice link_notice() const override {
+    hw::LinkNotice n;
+    n.sequence = bus_->bus_state_changes();
+    const can::BusState st = bus_->bus_state();
+    n.present = st != can::BusState::error_active;
+    switch (st) {
+      case can::BusState::error_active: n.text = "CAN bus error-active again: the bus works normally"; break;
+      case can::BusState::error_warning:
+        n.text = "CAN bus error-warning (an error counter above 96): frames may be delayed by retransmissions; "
+                 "the drives still communicate and motion goes on";
+        break;
+      case can::BusState::error_passive:
+        n.text = "CAN bus error-passive (an error counter above 127): frames are delayed by retransmissions; "
+                 "the drives still communicate and motion goes on (lost process data or heartbeats stop it); "
+                 "check wiring and termination";
+        break;
+      case can::BusState::bus_off:
+        n.text = "CAN bus-off: our controller left the bus (protective stop, fault can_bus_off)";
+        break;
+    }
+    n.text = "interface " + bus_->config().interface + ": " + n.text;
+    return n;
+  }
+
   void describe(hw::HardwareInfo& info) const override {
     info.backend = "canopen";
     const auto& axes = bus_->axes();
@@ -444,6 +468,7 @@ void CanopenBus::keepalive_loop() {
     // longer than their consumer time), so supervision does not see them as lost.
     if (sim_) sim_->step(now);
     master_->read(now);  // drains the heartbeats, supervises; no SYNC, no PDOs
+    note_bus_state();
     disown();
   }
 }
@@ -503,7 +528,15 @@ void CanopenBus::read(std::int64_t now_ns) noexcept {
   }
   master_->read(now_ns);
   for (auto& a : axes_) a->read(now_ns);
+  note_bus_state();
   if (!mine) disown();
+}
+
+void CanopenBus::note_bus_state() noexcept {
+  const can::BusState st = master_->channel().bus_state();
+  if (st == bus_state_.load(std::memory_order_relaxed)) return;
+  bus_state_.store(st, std::memory_order_relaxed);
+  bus_state_changes_.fetch_add(1, std::memory_order_release);
 }
 
 void CanopenBus::write(std::int64_t now_ns) noexcept {

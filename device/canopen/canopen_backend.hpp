@@ -126,6 +126,13 @@ class CanopenBus {
   // that cycles the bus on a simulated clock faster than real time (tests),
   // so the simulation is stepped by that clock alone. Any thread.
   void set_keepalive(bool on) noexcept { keepalive_on_.store(on, std::memory_order_relaxed); }
+  // Our CAN controller's state as the last cycle (or keep-alive) saw it, and
+  // how often it changed (error-warning and error-passive stop nothing: the
+  // joint sensors' link_notice() reports them). Any thread.
+  [[nodiscard]] can::BusState bus_state() const noexcept { return bus_state_.load(std::memory_order_relaxed); }
+  [[nodiscard]] std::uint64_t bus_state_changes() const noexcept {
+    return bus_state_changes_.load(std::memory_order_acquire);
+  }
 
  private:
   CanopenBus() = default;
@@ -140,6 +147,9 @@ class CanopenBus {
   bool try_own(int who, int spins) noexcept;
   void disown() noexcept { owner_.store(0, std::memory_order_release); }
   void keepalive_loop();
+  void note_bus_state() noexcept;
+  std::atomic<can::BusState> bus_state_{can::BusState::error_active};
+  std::atomic<std::uint64_t> bus_state_changes_{0};
   std::atomic<int> owner_{0};
   std::atomic<std::int64_t> last_cycle_ns_{0};    // mono_ns() of the last write()
   std::atomic<std::int64_t> cycle_offset_ns_{0};  // its now_ns - mono_ns()

@@ -145,12 +145,23 @@ class ActuatorInterface : public Component {
 };
 
 // Encoders and drive current. read() refreshes joint_state().
+// A condition of the sensors' link that does not stop motion but that an
+// operator should see, e.g. a CAN bus in error-passive.
+struct LinkNotice {
+  std::uint64_t sequence = 0;  // increases whenever the condition changes; 0: none so far
+  bool present = false;        // the condition holds (false: back to normal)
+  std::string text;            // what it is and what it means
+};
+
 class JointSensorInterface : public Component {
  public:
   const JointState& joint_state() const noexcept { return state_buf_; }
   // Stamp of the sample in joint_state() (CLOCK_MONOTONIC ns).
   std::int64_t stamp_mono_ns() const noexcept { return stamp_mono_ns_; }
   HwResult write(TimePoint, Duration) noexcept override { return {}; }
+  // The link's latest notice. Any thread, not real-time (may allocate);
+  // a new sequence means a new condition. Default: none.
+  virtual LinkNotice link_notice() const { return {}; }
 
  protected:
   JointState state_buf_{};

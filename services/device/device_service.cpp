@@ -459,7 +459,10 @@ struct DeviceService::Impl {
   // controller fault transition), so the operator's display and the
   // recorder see the reason. Called with `mu` held or not; takes no lock.
   void calibration_notice(std::uint32_t version, const std::string& why) {
-    const std::string m = "calibration version " + std::to_string(version) + " refused: " + why;
+    publish_notice("calibration version " + std::to_string(version) + " refused: " + why, false);
+  }
+  // The same notice form for a hardware link condition (active: it holds).
+  void publish_notice(const std::string& m, bool active) {
     log(m);
     msg::FaultEvent ev;
     ev.device_id(opt.id);
@@ -467,7 +470,7 @@ struct DeviceService::Impl {
     ev.timestamp(stamp(utc_ns(), mono_ns()));
     ev.code(msg::FAULT_NONE);
     ev.severity(msg::FAULT_SEVERITY_WARNING);
-    ev.active(false);
+    ev.active(active);
     ev.axis(0xFFFFFFFFu);
     ev.message(m.substr(0, 255));
     if (w_fault) (void)w_fault->write(ev);
@@ -571,7 +574,12 @@ struct DeviceService::Impl {
     const bool batching = opt.dds_publish_state && w_batch && batcher;
     const std::int64_t info_period_ns = static_cast<std::int64_t>(opt.info_period_s * 1e9);
     std::int64_t next_info_ns = mono_ns() + info_period_ns;
+    std::uint64_t link_notice_seen = 0;
     while (true) {
+      if (auto n = hw->joint_sensors().link_notice(); n.sequence != link_notice_seen) {
+        link_notice_seen = n.sequence;
+        publish_notice(n.text, n.present);  // e.g. the CAN bus went error-passive
+      }
       if (info_period_ns > 0 && mono_ns() >= next_info_ns) {
         std::lock_guard<std::mutex> g(mu);  // the calibration store
         publish_info();

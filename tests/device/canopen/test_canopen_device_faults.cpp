@@ -273,8 +273,9 @@ TEST(CanopenDevice, JointPositionLimitOnTorqueDrives) {
 }
 
 // The controller's side of the bus states (docs/canopen.md, "A real bus"):
-// error-passive goes on; bus-off is a protective stop; after the restart
-// REARM resets the latches and the drives' master-heartbeat faults.
+// error-passive goes on and is reported as a link notice; bus-off is a
+// protective stop; after the restart REARM resets the latches and the
+// drives' master-heartbeat faults.
 TEST(CanopenDevice, ErrorPassiveGoesOnBusOffStopsAndRearmsAfterTheRestart) {
   CanRig r(DeviceModel::kUlrr);
   ASSERT_TRUE(r.ok) << r.message;
@@ -283,10 +284,23 @@ TEST(CanopenDevice, ErrorPassiveGoesOnBusOffStopsAndRearmsAfterTheRestart) {
   ASSERT_TRUE(r.start_passive()) << r.message;
   r.run(0.5);
   auto& vbus = co::as_simulated(r.bus().simulation())->bus();
+  const hw::LinkNotice before = r.sys->joint_sensors().link_notice();
+  EXPECT_FALSE(before.present);
   vbus.set_bus_state(rehab::can::BusState::error_passive);
   r.run(0.3);
   EXPECT_TRUE(r.faults.empty()) << "error passive still communicates";
   EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  // ... and is reported as a notice (the device service publishes it as a FaultEvent, severity WARNING).
+  const hw::LinkNotice passive = r.sys->joint_sensors().link_notice();
+  EXPECT_GT(passive.sequence, before.sequence);
+  EXPECT_TRUE(passive.present);
+  EXPECT_NE(passive.text.find("interface virtual: CAN bus error-passive"), std::string::npos) << passive.text;
+  vbus.set_bus_state(rehab::can::BusState::error_active);
+  r.step();
+  const hw::LinkNotice active = r.sys->joint_sensors().link_notice();
+  EXPECT_GT(active.sequence, passive.sequence);
+  EXPECT_FALSE(active.present);
+  EXPECT_NE(active.text.find("error-active again"), std::string::npos) << active.text;
   vbus.set_bus_state(rehab::can::BusState::bus_off);
   int cycles = -1;
   for (int k = 0; k < 20 && cycles < 0; ++k) {
