@@ -12,9 +12,13 @@
 //    sensor) + write (3 axes, RPDOs, SYNC) with the 3 drives moving the
 //    simulated robot (PlantBus: plant and patient at 4 kHz); the
 //    simulation's share is timed apart (sim_us), so master_us is the
-//    master side alone; arg 1: with the bus captured to a pcap file.
+//    master side alone (SYNC, PDO exchange, 3 axes, F/T read) and total_us
+//    master + simulation (PlantBus step); arg 1: with the bus captured to a
+//    pcap file;
+//  - BM_SimBackendCycle: the "sim" backend's hardware read + write for the
+//    same robot and the same commands, in the same run, for comparison.
 // Each reports pct_of_1ms_budget (mean cost / 1 ms) and, for the latency
-// and the coupled cycle, p50/p99/max in microseconds.
+// and the cycles, p50/p99/max in microseconds.
 //
 //   build/bench/bench_canopen --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
@@ -25,6 +29,7 @@
 #include <utility>
 #include <cmath>
 #include <memory>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -38,6 +43,7 @@
 #include "device/canopen/sim_drive.hpp"
 #include "device/canopen/virtual_can.hpp"
 #include "device/core/clock.hpp"
+#include "device/sim/sim_backend.hpp"
 
 using namespace rehab::canopen;
 
@@ -228,6 +234,26 @@ class TimedSimulation final : public BusSimulation {
   std::int64_t ns_ = 0;
 };
 
+// p50 / p99 / max of `us` as <prefix>_p50_us ... (sorts it).
+void report_percentiles(benchmark::State& state, const std::string& prefix, std::vector<double>& us) {
+  if (us.empty()) return;
+  std::sort(us.begin(), us.end());
+  state.counters[prefix + "_p50_us"] = us[us.size() / 2];
+  state.counters[prefix + "_p99_us"] = us[std::min(us.size() - 1, us.size() * 99 / 100)];
+  state.counters[prefix + "_max_us"] = us.back();
+}
+
+// The commands of both cycle benchmarks: a slow sine on every joint of the ULRR, position mode.
+void sine_command(rehab::hardware::JointCommand& cmd, const rehab::hardware::Axes& home, std::int64_t k) {
+  cmd.mode = rehab::hardware::CommandMode::kPosition;
+  const double t = static_cast<double>(k) * 1e-3;
+  for (std::size_t i = 0; i < 3; ++i) {
+    const double a = i == 2 ? 0.005 : 0.2;
+    cmd.position_si[i] = home[i] + a * std::sin(2.0 * 3.141592653589793 * 0.5 * t);
+    cmd.velocity_si[i] = a * 3.141592653589793 * std::cos(2.0 * 3.141592653589793 * 0.5 * t);
+  }
+}
+
 void BM_CoupledCycle(benchmark::State& state) {
   namespace hw = rehab::hardware;
   const bool capture = state.range(0) != 0;
@@ -273,14 +299,7 @@ void BM_CoupledCycle(benchmark::State& state) {
   total_us.reserve(static_cast<std::size_t>(state.max_iterations));
   sim_us.reserve(static_cast<std::size_t>(state.max_iterations));
   auto cycle = [&] {
-    auto& cmd = sys.command();
-    cmd.mode = hw::CommandMode::kPosition;
-    const double t = static_cast<double>(k++) * 1e-3;
-    for (std::size_t i = 0; i < 3; ++i) {
-      const double a = i == 2 ? 0.005 : 0.2;  // a slow sine on every joint
-      cmd.position_si[i] = home[i] + a * std::sin(2.0 * 3.141592653589793 * 0.5 * t);
-      cmd.velocity_si[i] = a * 3.141592653589793 * std::cos(2.0 * 3.141592653589793 * 0.5 * t);
-    }
+    sine_command(sys.command(), home, k++);
     (void)sys.read(hw::TimePoint(now), hc.period);
     (void)sys.write(hw::TimePoint(now), hc.period);
     now += 1'000'000;
@@ -306,14 +325,11 @@ void BM_CoupledCycle(benchmark::State& state) {
   const double n = static_cast<double>(total_us.size());
   std::vector<double> master(total_us.size());
   for (std::size_t i = 0; i < master.size(); ++i) master[i] = total_us[i] - sim_us[i];
-  std::sort(total_us.begin(), total_us.end());
-  std::sort(master.begin(), master.end());
+  report_percentiles(state, "total", total_us);
+  report_percentiles(state, "master", master);
   state.counters["total_us"] = tot / n;
   state.counters["sim_us"] = simt / n;
   state.counters["master_us"] = (tot - simt) / n;
-  state.counters["master_p99_us"] = master[std::min(master.size() - 1, master.size() * 99 / 100)];
-  state.counters["master_max_us"] = master.back();
-  state.counters["total_p99_us"] = total_us[std::min(total_us.size() - 1, total_us.size() * 99 / 100)];
   state.counters["pct_of_1ms_budget"] = (tot - simt) / n / 1000.0 * 100.0;
   if (capture) {
     auto* c = bus_of(sys)->capture();
@@ -324,6 +340,53 @@ void BM_CoupledCycle(benchmark::State& state) {
   if (fault) state.SkipWithError("an axis faulted during the run");
 }
 BENCHMARK(BM_CoupledCycle)->Arg(0)->Arg(1)->UseManualTime()->Unit(benchmark::kMicrosecond)->Iterations(20000);
+
+// The "sim" backend's cycle for the same robot and commands: hardware read
+// (joint sensors, F/T) + write (the plant and patient step, 4 substeps).
+void BM_SimBackendCycle(benchmark::State& state) {
+  namespace hw = rehab::hardware;
+  hw::HardwareConfig hc;
+  hc.model = hw::DeviceModel::kUlrr;
+  auto sys = rehab::sim::make_sim_system(rehab::sim::default_sim_params(hc.model), hc);
+  if (!sys) {
+    state.SkipWithError(sys.error().message.c_str());
+    return;
+  }
+  if (auto c = (*sys)->configure(); !c) {
+    state.SkipWithError(c.error().message.c_str());
+    return;
+  }
+  if (auto a = (*sys)->activate(); !a) {
+    state.SkipWithError(a.error().message.c_str());
+    return;
+  }
+  const hw::Axes home = rehab::control::make_task_model(hc.model)->home_joints();
+  std::int64_t now = rehab::mono_ns();
+  std::int64_t k = 0;
+  auto cycle = [&] {
+    sine_command((*sys)->command(), home, k++);
+    (void)(*sys)->read(hw::TimePoint(now), hc.period);
+    (void)(*sys)->write(hw::TimePoint(now), hc.period);
+    now += 1'000'000;
+  };
+  for (int i = 0; i < 500; ++i) cycle();
+  std::vector<double> us;
+  us.reserve(static_cast<std::size_t>(state.max_iterations));
+  double tot = 0;
+  for (auto _ : state) {
+    const std::int64_t t0 = rehab::mono_ns();
+    cycle();
+    const std::int64_t t1 = rehab::mono_ns();
+    state.SetIterationTime(static_cast<double>(t1 - t0) * 1e-9);
+    us.push_back(static_cast<double>(t1 - t0) * 1e-3);
+    tot += us.back();
+  }
+  state.counters["total_us"] = tot / static_cast<double>(us.size());
+  state.counters["pct_of_1ms_budget"] = tot / static_cast<double>(us.size()) / 10.0;
+  report_percentiles(state, "total", us);
+  (*sys)->shutdown();
+}
+BENCHMARK(BM_SimBackendCycle)->UseManualTime()->Unit(benchmark::kMicrosecond)->Iterations(20000);
 
 }  // namespace
 

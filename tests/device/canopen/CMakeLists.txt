@@ -20,7 +20,7 @@ add_subdirectory(fuzz)
 # Benchmark program (not a ctest): build/bench/bench_canopen.
 if(TARGET rehab::canopen_backend AND TARGET rehab::canopen_plant)
   rehab_benchmark(bench_canopen SOURCES ${PROJECT_SOURCE_DIR}/tests/bench/bench_canopen.cpp
-                  LIBS rehab::canopen_backend rehab::canopen_plant)
+                  LIBS rehab::canopen_backend rehab::canopen_plant rehab::sim)
 endif()
 if(TARGET rehab::canopen_backend)
   rehab_test(test_canopen_backend SOURCES test_canopen_backend.cpp LIBS rehab::canopen_backend rehab::canopen_sim TIMEOUT 60)
