@@ -23,7 +23,9 @@
 //   joint sensors: configure() boots the nodes, writes their configuration
 //     through SDO and starts them (NMT); read() runs Master::read, decodes
 //     the TPDOs (position, velocity, effort) and reports the first latched
-//     drive fault as a HardwareFault;
+//     drive fault as a HardwareFault; IP / CSP drives' positions are
+//     reported at the read (Cia402Axis::position_at), CST drives' as sampled
+//     at the previous SYNC; link_notice() reports error-warning / -passive;
 //   actuators: activate() enables the drives (CiA 402 path to operation
 //     enabled), deactivate() disables them, error() quick-stops them,
 //     recover() resets drive faults (and re-configures rebooted nodes);
