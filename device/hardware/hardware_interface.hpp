@@ -144,7 +144,6 @@ class ActuatorInterface : public Component {
   JointCommand command_{};
 };
 
-// Encoders and drive current. read() refreshes joint_state().
 // A condition of the sensors' link that does not stop motion but that an
 // operator should see, e.g. a CAN bus in error-passive.
 struct LinkNotice {
@@ -153,6 +152,7 @@ struct LinkNotice {
   std::string text;            // what it is and what it means
 };
 
+// Encoders and drive current. read() refreshes joint_state().
 class JointSensorInterface : public Component {
  public:
   const JointState& joint_state() const noexcept { return state_buf_; }
