@@ -23,7 +23,9 @@
 //   joint sensors: configure() boots the nodes, writes their configuration
 //     through SDO and starts them (NMT); read() runs Master::read, decodes
 //     the TPDOs (position, velocity, effort) and reports the first latched
-//     drive fault as a HardwareFault;
+//     drive fault as a HardwareFault; IP / CSP drives' positions are
+//     reported at the read (Cia402Axis::position_at), CST drives' as sampled
+//     at the previous SYNC; link_notice() reports error-warning / -passive;
 //   actuators: activate() enables the drives (CiA 402 path to operation
 //     enabled), deactivate() disables them, error() quick-stops them,
 //     recover() resets drive faults (and re-configures rebooted nodes);
@@ -126,6 +128,13 @@ class CanopenBus {
   // that cycles the bus on a simulated clock faster than real time (tests),
   // so the simulation is stepped by that clock alone. Any thread.
   void set_keepalive(bool on) noexcept { keepalive_on_.store(on, std::memory_order_relaxed); }
+  // Our CAN controller's state as the last cycle (or keep-alive) saw it, and
+  // how often it changed (error-warning and error-passive stop nothing: the
+  // joint sensors' link_notice() reports them). Any thread.
+  [[nodiscard]] can::BusState bus_state() const noexcept { return bus_state_.load(std::memory_order_relaxed); }
+  [[nodiscard]] std::uint64_t bus_state_changes() const noexcept {
+    return bus_state_changes_.load(std::memory_order_acquire);
+  }
 
  private:
   CanopenBus() = default;
@@ -140,6 +149,9 @@ class CanopenBus {
   bool try_own(int who, int spins) noexcept;
   void disown() noexcept { owner_.store(0, std::memory_order_release); }
   void keepalive_loop();
+  void note_bus_state() noexcept;
+  std::atomic<can::BusState> bus_state_{can::BusState::error_active};
+  std::atomic<std::uint64_t> bus_state_changes_{0};
   std::atomic<int> owner_{0};
   std::atomic<std::int64_t> last_cycle_ns_{0};    // mono_ns() of the last write()
   std::atomic<std::int64_t> cycle_offset_ns_{0};  // its now_ns - mono_ns()

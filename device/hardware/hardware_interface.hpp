@@ -144,6 +144,14 @@ class ActuatorInterface : public Component {
   JointCommand command_{};
 };
 
+// A condition of the sensors' link that does not stop motion but that an
+// operator should see, e.g. a CAN bus in error-passive.
+struct LinkNotice {
+  std::uint64_t sequence = 0;  // increases whenever the condition changes; 0: none so far
+  bool present = false;        // the condition holds (false: back to normal)
+  std::string text;            // what it is and what it means
+};
+
 // Encoders and drive current. read() refreshes joint_state().
 class JointSensorInterface : public Component {
  public:
@@ -151,6 +159,9 @@ class JointSensorInterface : public Component {
   // Stamp of the sample in joint_state() (CLOCK_MONOTONIC ns).
   std::int64_t stamp_mono_ns() const noexcept { return stamp_mono_ns_; }
   HwResult write(TimePoint, Duration) noexcept override { return {}; }
+  // The link's latest notice. Any thread, not real-time (may allocate);
+  // a new sequence means a new condition. Default: none.
+  virtual LinkNotice link_notice() const { return {}; }
 
  protected:
   JointState state_buf_{};
