@@ -11,7 +11,6 @@
 #   rehab::canopen_plant   the same drives moving the simulated robot (device/sim)
 #   rehab::canopen_backend the "canopen" hardware backend; it does not link
 #                          the simulator (BusSimulation is supplied by the caller)
-find_package(tomlplusplus REQUIRED)
 
 rehab_library(can_channel
   SOURCES can_channel.cpp virtual_can.cpp socketcan_channel.cpp can_capture.cpp
