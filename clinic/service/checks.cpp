@@ -3,39 +3,13 @@
 #include <algorithm>
 
 #include "clinic/prescription/errors.hpp"
+#include "device/core/utf8.hpp"
 
 namespace rehab::clinic {
 
 namespace rx = rehab::prescription;
 using rx::Errc;
 
-namespace {
-
-bool valid_utf8(const std::string& s) {
-  std::size_t i = 0;
-  while (i < s.size()) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    std::size_t n = 0;
-    if (c < 0x80) {
-      n = 0;
-    } else if ((c & 0xE0) == 0xC0 && c >= 0xC2) {
-      n = 1;
-    } else if ((c & 0xF0) == 0xE0) {
-      n = 2;
-    } else if ((c & 0xF8) == 0xF0 && c <= 0xF4) {
-      n = 3;
-    } else {
-      return false;
-    }
-    if (n > 0 && i + n >= s.size()) return false;  // truncated sequence
-    for (std::size_t k = 1; k <= n; ++k)
-      if ((static_cast<unsigned char>(s[i + k]) & 0xC0) != 0x80) return false;
-    i += n + 1;
-  }
-  return true;
-}
-
-}  // namespace
 
 Status check_id(const std::string& id, std::size_t max, const std::string& what) {
   if (id.empty()) return rx::fail(Errc::kInvalid, what + " is required");
@@ -58,7 +32,7 @@ Status check_text(const std::string& s, std::size_t max, const std::string& what
   if (s.size() > max)
     return rx::fail(Errc::kInvalid, what + " is " + std::to_string(s.size()) + " bytes long (at most " +
                                         std::to_string(max) + ")");
-  if (!valid_utf8(s)) return rx::fail(Errc::kInvalid, what + " is not valid UTF-8");
+  if (!utf8::valid(s)) return rx::fail(Errc::kInvalid, what + " is not valid UTF-8");
   for (char c : s) {
     const auto u = static_cast<unsigned char>(c);
     if ((u < 0x20 && !(multiline && (c == '\n' || c == '\t'))) || u == 0x7F)

@@ -186,7 +186,7 @@ static int run_main(int argc, char** argv) {
       ->capture_default_str();
   app2.add_option("--dds-domain", c.dds_domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
   app2.add_option("--dds-profile", c.dds_profile, "DDS participant profile")->capture_default_str();
-  app2.add_option("--dds-profiles-file", c.dds_profiles_file, "Fast DDS XML profiles (default: $REHAB_DDS_PROFILES or deploy/dds)");
+  app2.add_option("--dds-profiles-file", c.dds_profiles_file, "Fast DDS XML profiles (default: $REHAB_DDS_PROFILES, else <executable dir>/../share/rehablink/rehab_profiles.xml, else /etc/rehablink/rehab_profiles.xml)");
   app2.add_option("--participant-id", c.participant_id, "Heartbeat participant id (<= 32 characters)")->capture_default_str();
   app2.add_option("--heartbeat-ms", c.heartbeat_ms, "Heartbeat period in ms")->check(CLI::Range(10, 10000))->capture_default_str();
   app2.add_option("--session-idle-min", c.session_idle_min, "login sessions expire after this many idle minutes")
