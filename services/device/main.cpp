@@ -57,9 +57,9 @@ static int run_main(int argc, char** argv) {
       ->default_val(30.0)
       ->check(CLI::Range(0.0, 3600.0));
   app.add_option("--state-batch", state_batch,
-                 "state samples per DeviceStateBatch message for the recorder (1..16; a partial batch goes out "
+                 "state samples per DeviceStateBatch message for the recorder (1..64; a partial batch goes out "
                  "20 ms after its first sample)")
-      ->capture_default_str()->check(CLI::Range(1, 16));
+      ->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--state-rate-hz", state_rate, "DeviceState rate, up to the loop rate (default 100)")
       ->check(CLI::Range(0.1, 10000.0));
   app.add_option("--config", config, "TOML configuration file")->check(CLI::ExistingFile);

@@ -39,11 +39,11 @@
 namespace rehab::device {
 
 // The IDL bound of DeviceStateBatch.samples.
-inline constexpr std::size_t kMaxStateBatchSamples = 16;
+inline constexpr std::size_t kMaxStateBatchSamples = msg::STATE_BATCH_MAX_SAMPLES;
 
 struct StateBatchOptions {
   std::size_t max_samples = 10;           // 1..16; 10 at 1 kHz = 100 messages/s per device
-  std::int64_t max_age_ns = 20'000'000;   // 1 ms..100 ms: oldest sample's age at which a partial batch goes out
+  std::int64_t max_age_ns = 60'000'000;   // 1 ms..100 ms: oldest sample's age at which a partial batch goes out
 };
 
 // Refuses values outside the bounds above, naming the option and the bound.

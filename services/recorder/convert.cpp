@@ -99,7 +99,8 @@ std::optional<recording::StateSample> to_record(const msg::DeviceState& s, recor
 bool to_records(const msg::DeviceStateBatch& b, recording::DeviceModel fallback,
                 std::vector<recording::StateSample>& out) {
   out.clear();
-  if (b.samples().size() > 16) return false;  // the IDL bound (a conforming writer cannot exceed it)
+  // The IDL bound (a conforming writer cannot exceed it).
+  if (b.samples().size() > msg::STATE_BATCH_MAX_SAMPLES) return false;
   recording::StateSample r;  // the fields shared by every sample of the batch
   if (!r.device_id.assign(b.device_id().to_string()) || !r.session_id.assign(b.session_id().to_string())) return false;
   auto model = static_cast<recording::DeviceModel>(static_cast<std::int32_t>(b.model()));

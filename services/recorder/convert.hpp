@@ -26,7 +26,8 @@ recording::Axes spindle_task_from_pose(double x, double y, double phi_rad);
 std::optional<recording::StateSample> to_record(const msg::DeviceState& s, recording::DeviceModel model);
 // The samples of a DeviceStateBatch as records, in the batch's order,
 // appended to `out` (cleared first; a vector reused across calls keeps its
-// capacity, so unpacking allocates nothing once it has held 16 samples).
+// capacity, so unpacking allocates nothing once it has held a full batch,
+// msg::STATE_BATCH_MAX_SAMPLES samples).
 // The task layout follows the batch's model, else `fallback` (the
 // DeviceInfo's); with neither known the ULRR fields (position_m) are stored.
 // false (nothing appended): an id or the sample count beyond its IDL bound;

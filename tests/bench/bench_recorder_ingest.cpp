@@ -6,7 +6,7 @@
 //                         [--batch 10] [--recorder PATH] [--dir DIR] [--baseline-rows N]
 //                         [--keep] [--settle-s 3] [--require-zero-loss] [--formats rows,blocks]
 //
-// --batch N (2..16, default 10): each device publishes DeviceStateBatch
+// --batch N (2..64, default 10): each device publishes DeviceStateBatch
 // messages of N samples on rehab/device_state_batch through the device
 // service's own StateBatcher (services/device/state_batcher.hpp), as
 // rehab-device does; the recorder reads that topic. --batch 1: the old
@@ -234,7 +234,7 @@ int publisher_main(int first, int count, double seconds, int batch) {
     auto w = (*part)->writer<msg::DeviceStateBatchPubSubType>(rehab::dds::topic::kDeviceStateBatch, "device_state_batch",
                                                               own);
     auto b = device::StateBatcher::create(device_name(first + d), model_of(first + d),
-                                          device::StateBatchOptions{static_cast<std::size_t>(batch), 20'000'000});
+                                          device::StateBatchOptions{static_cast<std::size_t>(batch)});  // rehab-device's age limit
     if (!w || !b) {
       std::fprintf(stderr, "publisher: %s\n", !w ? w.error().message.c_str() : b.error().message.c_str());
       return 5;
@@ -835,7 +835,7 @@ std::vector<int> parse_list(const std::string& s) {
 
 void usage() {
   std::fprintf(stderr,
-               "usage: bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K] [--batch 1..16]\n"
+               "usage: bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K] [--batch 1..64]\n"
                "                             [--recorder PATH] [--dir DIR] [--baseline-rows N] [--keep]\n"
                "                             [--formats rows,blocks]   (each device count with each storage format)\n"
                "                             [--settle-s S] [--require-zero-loss]   (exit 3 unless every published sample is stored)\n"
@@ -907,7 +907,7 @@ int main(int argc, char** argv) {
     }
   }
   if (batch < 1 || batch > static_cast<int>(device::kMaxStateBatchSamples)) {
-    std::fprintf(stderr, "bench_recorder_ingest: --batch %d is outside 1..16 samples per message\n", batch);
+    std::fprintf(stderr, "bench_recorder_ingest: --batch %d is outside 1..64 samples per message\n", batch);
     return 1;
   }
   if (points.empty() || seconds <= 0 || publishers < 1 ||

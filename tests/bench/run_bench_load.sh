@@ -64,7 +64,7 @@ while (($#)); do
 done
 [[ "$devices" =~ ^[0-9]+$ ]] && ((devices >= 1 && devices <= 500)) || { echo "--devices must be 1..500" >&2; exit 1; }
 [[ "$seconds" =~ ^[0-9]+$ ]] && ((seconds >= 10)) || { echo "--seconds must be a whole number >= 10" >&2; exit 1; }
-[[ "$batch" =~ ^[0-9]+$ ]] && ((batch <= 16)) || { echo "--batch must be 0..16 samples" >&2; exit 1; }
+[[ "$batch" =~ ^[0-9]+$ ]] && ((batch <= 64)) || { echo "--batch must be 0..64 samples" >&2; exit 1; }
 [[ "${REHAB_IN_NETNS:-}" == 1 ]] || { echo "run inside deploy/netns-exec (as root)" >&2; exit 1; }
 bin=$build/bin fleet_bin=$build/bench/bench_fleet
 for b in "$bin/rehab-clinic" "$bin/rehab-recorder" "$bin/rehab-calibrate" "$bin/rehab-console" "$fleet_bin"; do

@@ -203,17 +203,17 @@ TEST(StateBatcher, OneSamplePerBatchWhenAskedFor) {
 }
 
 TEST(StateBatcher, RefusesOptionsOutsideTheirBounds) {
-  for (std::size_t n : {std::size_t{0}, std::size_t{17}, std::size_t{1000}}) {
+  for (std::size_t n : {std::size_t{0}, std::size_t{65}, std::size_t{1000}}) {
     auto b = StateBatcher::create("d", msg::DEVICE_MODEL_ULRR, StateBatchOptions{n, 20 * kMs});
     ASSERT_FALSE(b) << n;
     EXPECT_NE(b.error().message.find("--state-batch " + std::to_string(n)), std::string::npos) << b.error().message;
-    EXPECT_NE(b.error().message.find("1..16"), std::string::npos) << b.error().message;
+    EXPECT_NE(b.error().message.find("1..64"), std::string::npos) << b.error().message;
   }
   EXPECT_FALSE(StateBatcher::create("d", msg::DEVICE_MODEL_ULRR, StateBatchOptions{10, 0}));
   EXPECT_FALSE(StateBatcher::create("d", msg::DEVICE_MODEL_ULRR, StateBatchOptions{10, 101 * kMs}));
   EXPECT_FALSE(StateBatcher::create("", msg::DEVICE_MODEL_ULRR, StateBatchOptions{}));
   EXPECT_FALSE(StateBatcher::create(std::string(32, 'x'), msg::DEVICE_MODEL_ULRR, StateBatchOptions{}));
-  EXPECT_TRUE(StateBatcher::create(std::string(31, 'x'), msg::DEVICE_MODEL_ULRR, StateBatchOptions{16, kMs}));
+  EXPECT_TRUE(StateBatcher::create(std::string(31, 'x'), msg::DEVICE_MODEL_ULRR, StateBatchOptions{64, kMs}));
 }
 
 // The publisher thread batches 1000 samples a second: after create(),

@@ -287,7 +287,12 @@ TEST(RecorderConvert, BatchBeyondItsBoundIsRefusedWhole) {
   b.samples().push_back(batch_sample(3));
   ASSERT_TRUE(to_records(b, recording::DeviceModel::kUnknown, out));
   EXPECT_EQ(out.size(), 3u);
-  for (std::uint64_t q = 4; q <= 17; ++q) b.samples().push_back(batch_sample(q));  // 17: beyond the IDL bound
+  // A full batch (the IDL bound) is taken whole, one sample more is refused.
+  for (std::uint64_t q = 4; q <= msg::STATE_BATCH_MAX_SAMPLES; ++q) b.samples().push_back(batch_sample(q));
+  ASSERT_TRUE(to_records(b, recording::DeviceModel::kUnknown, out));
+  ASSERT_EQ(out.size(), std::size_t{msg::STATE_BATCH_MAX_SAMPLES});
+  EXPECT_EQ(out.back().sequence, msg::STATE_BATCH_MAX_SAMPLES);
+  b.samples().push_back(batch_sample(msg::STATE_BATCH_MAX_SAMPLES + 1));
   EXPECT_FALSE(to_records(b, recording::DeviceModel::kUnknown, out));
   EXPECT_TRUE(out.empty());
 }
