@@ -302,13 +302,16 @@
     </data_reader>
 
     <!-- device_state_batch (idl/state_batch.idl): a device's state samples,
-         up to 16 per message (rehab-device sends 10 by default, at most
-         20 ms old), for the recorder. Why: a DDS message costs the receiver
+         up to 64 per message (rehab-device sends 50 by default, at most
+         60 ms old), for the recorder. Why: a DDS message costs the receiver
          ~50 us of CPU, so 100 devices x 1 kHz cannot be received one sample
-         per message on 2 cores. The writer keeps ~1 s (100 batches of 10 at
-         1 kHz) and announces it every 250 ms, as device_state, so a dropped
-         batch is still there when its NACK arrives. History and payloads are
-         preallocated (16 samples of ~330 bytes per message). -->
+         per message on 2 cores. The writer keeps 100 batches (5 s of 50
+         samples at 1 kHz, 1 s of 10) and announces them every 250 ms, as
+         device_state, so a dropped batch is still there when its NACK
+         arrives. History and payloads are preallocated (64 samples of ~330
+         bytes, ~21 KB per message: 2.1 MB per device). One message is one
+         UDP datagram (below Fast DDS's 64000-byte limit: no DDS
+         fragmentation; IP fragments on a 1500-byte MTU LAN). -->
     <data_writer profile_name="device_state_batch">
       <qos>
         <reliability><kind>RELIABLE</kind><max_blocking_time><sec>0</sec><nanosec>0</nanosec></max_blocking_time></reliability>
@@ -325,9 +328,11 @@
     </data_writer>
     <!-- The recorder's reader of every device's batches. Shallow per device
          for the reason of device_state_recorder (Fast DDS 2.9's linear
-         history search): 32 batches = 320 ms of one device at 1 kHz, while
-         the recorder takes every 5 ms. 256 devices x 32 batches at most;
-         1024 payloads preallocated (~5.5 MB), the rest on demand. -->
+         history search): 32 batches = 1.6 s of one device at 1 kHz in the
+         default batches of 50 (320 ms in batches of 10), while the
+         recorder takes every 5 ms. 256 devices x 32 batches
+         at most; 256 payloads of ~21 KB preallocated (~5.5 MB), the rest on
+         demand. -->
     <data_reader profile_name="device_state_batch_recorder">
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
@@ -336,7 +341,7 @@
       </qos>
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>32</depth></historyQos>
-        <resourceLimitsQos><max_samples>8192</max_samples><max_instances>256</max_instances><max_samples_per_instance>32</max_samples_per_instance><allocated_samples>1024</allocated_samples></resourceLimitsQos>
+        <resourceLimitsQos><max_samples>8192</max_samples><max_instances>256</max_instances><max_samples_per_instance>32</max_samples_per_instance><allocated_samples>256</allocated_samples></resourceLimitsQos>
       </topic>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>

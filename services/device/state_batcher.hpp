@@ -4,7 +4,8 @@
 //
 // Why: receiving a DDS message costs about 50 us of CPU on the reference
 // machine, so the recorder cannot take 100 devices x 1 kHz one sample per
-// message; ~10 samples per message divide that cost by ~10. The per-sample
+// message; N samples per message divide that cost by N (50 by default:
+// clinic/recording/README.md, "The batched state stream"). The per-sample
 // DeviceState stream is published as before (display, clinic, calibration).
 //
 // Runs on the device service's DDS publisher thread, which drains the
@@ -17,8 +18,9 @@
 //   * the next sample belongs to another session (a batch carries one
 //     session id; idle state is the empty session), or
 //   * flush_due(now) finds its oldest sample read max_age_ns or more before
-//     now (bounds what a device-side batch holds back: 20 ms by default,
-//     well inside the 200 ms a kill -9 may lose), or
+//     now (bounds what a device-side batch holds back: 60 ms by default,
+//     so a full batch of 50 at 1 kHz (50 ms) is not cut short, and the
+//     200 ms a kill -9 of the recorder may lose still hold), or
 //   * flush() (shutdown).
 // emit(const msg::DeviceStateBatch&) is called synchronously; the batch is
 // cleared after it returns, whether or not it was written (a sample that
@@ -42,7 +44,7 @@ namespace rehab::device {
 inline constexpr std::size_t kMaxStateBatchSamples = msg::STATE_BATCH_MAX_SAMPLES;
 
 struct StateBatchOptions {
-  std::size_t max_samples = 10;           // 1..16; 10 at 1 kHz = 100 messages/s per device
+  std::size_t max_samples = 50;           // 1..64 (the IDL bound); 50 at 1 kHz = 20 messages/s per device
   std::int64_t max_age_ns = 60'000'000;   // 1 ms..100 ms: oldest sample's age at which a partial batch goes out
 };
 

@@ -101,7 +101,7 @@ TEST(IdlRoundTrip, DeviceStateKeyedByDevice) {
   EXPECT_NE(key_of<DeviceStatePubSubType>(in), key_of<DeviceStatePubSubType>(other));
 }
 
-// A full batch (the IDL bound, 16 samples) with a distinct value in every
+// A full batch (the IDL bound, STATE_BATCH_MAX_SAMPLES) with a distinct value in every
 // field of every sample, so a field the serializer dropped, swapped or
 // shifted between samples shows; keyed by the device like DeviceState.
 TEST(IdlRoundTrip, DeviceStateBatchFullAndKeyedByDevice) {
@@ -110,7 +110,8 @@ TEST(IdlRoundTrip, DeviceStateBatchFullAndKeyedByDevice) {
   in.model(DEVICE_MODEL_SPINDLE);
   in.session_id("spindle-007-20261214T001500Z-3");
   in.batch_sequence(1ull << 33);
-  for (int k = 0; k < 16; ++k) {
+  const int full = static_cast<int>(STATE_BATCH_MAX_SAMPLES);
+  for (int k = 0; k < full; ++k) {
     const double v = 0.001 * k;
     StateBatchSample s;
     s.sequence_number(1000 + static_cast<unsigned long long>(k));
@@ -140,9 +141,9 @@ TEST(IdlRoundTrip, DeviceStateBatchFullAndKeyedByDevice) {
   }
   const DeviceStateBatch out = round_trip<DeviceStateBatchPubSubType>(in);
   EXPECT_EQ(out, in);
-  ASSERT_EQ(out.samples().size(), 16u);
-  EXPECT_EQ(out.samples()[15].sequence_number(), 1015u);
-  EXPECT_EQ(out.samples()[15].torque_Nm()[2], 9.3 + 0.015);
+  ASSERT_EQ(out.samples().size(), std::size_t{STATE_BATCH_MAX_SAMPLES});
+  EXPECT_EQ(out.samples()[63].sequence_number(), 1063u);
+  EXPECT_EQ(out.samples()[63].torque_Nm()[2], 9.3 + 0.001 * 63);
   EXPECT_EQ(out.samples()[7].loop_overruns(), 7ull << 34);
 
   DeviceStateBatch other;
@@ -155,7 +156,9 @@ TEST(IdlRoundTrip, DeviceStateBatchFullAndKeyedByDevice) {
   DeviceStateBatchPubSubType bt;
   DeviceStatePubSubType st;
   DeviceState one;
-  EXPECT_LT(bt.getSerializedSizeProvider(&in)(), 16 * st.getSerializedSizeProvider(&one)());
+  EXPECT_LT(bt.getSerializedSizeProvider(&in)(), static_cast<std::uint32_t>(full) * st.getSerializedSizeProvider(&one)());
+  // One UDP datagram: below Fast DDS's 64000-byte message limit, so never fragmented by DDS.
+  EXPECT_LT(bt.getSerializedSizeProvider(&in)(), 64000u);
 }
 
 TEST(IdlRoundTrip, FaultEventAndCommandAndHeartbeat) {

@@ -17,6 +17,7 @@ using rehab::testing::allocations;  // every operator new of this binary (tests/
 using namespace rehab;
 using rehab::device::StateBatcher;
 using rehab::device::StateBatchOptions;
+using rehab::device::kMaxStateBatchSamples;
 
 namespace {
 
@@ -153,7 +154,7 @@ TEST(StateBatcher, PartialBatchGoesOutOnceItsOldestSampleReachesTheAgeLimit) {
 }
 
 TEST(StateBatcher, SequenceIsContinuousAcrossBatchesAndFlushes) {
-  auto b = make(16);
+  auto b = make(kMaxStateBatchSamples);
   Sink sink;
   std::uint64_t q = 1;
   for (; q <= 1000; ++q) {
@@ -167,9 +168,39 @@ TEST(StateBatcher, SequenceIsContinuousAcrossBatchesAndFlushes) {
   for (std::size_t i = 0; i < sink.batches.size(); ++i) {
     EXPECT_EQ(sink.batches[i].batch_sequence(), i + 1);
     EXPECT_GE(sink.batches[i].samples().size(), 1u);
-    EXPECT_LE(sink.batches[i].samples().size(), 16u);
+    EXPECT_LE(sink.batches[i].samples().size(), kMaxStateBatchSamples);
   }
   EXPECT_EQ(b.samples_sent(), 1000u);
+}
+
+// rehab-device's defaults at 1 kHz, its publisher thread checking the age
+// every millisecond: every batch goes out full (the age limit does not cut
+// the default batch short, or the recorder would receive more messages than
+// the batch size says), and no sample waits longer than the age limit.
+TEST(StateBatcher, DefaultBatchFillsAt1kHzBeforeItsAgeLimit) {
+  const StateBatchOptions d;
+  ASSERT_TRUE(device::validate(d));
+  auto b = StateBatcher::create("spindle-1", msg::DEVICE_MODEL_SPINDLE, d);
+  ASSERT_TRUE(b);
+  Sink sink;
+  const std::uint64_t n = 20 * d.max_samples;
+  for (std::uint64_t q = 1; q <= n; ++q) {
+    b->add(state(q), "S-1", sink);
+    (void)b->flush_due(state(q).stamp_mono_ns, sink);
+  }
+  ASSERT_EQ(sink.batches.size(), 20u);
+  for (const auto& batch : sink.batches) EXPECT_EQ(batch.samples().size(), d.max_samples);
+  EXPECT_LE(static_cast<std::int64_t>(d.max_samples) * kMs, d.max_age_ns);
+}
+
+// The IDL bound is a valid batch: 64 samples in one message.
+TEST(StateBatcher, ABatchOfTheIdlBoundGoesOutWhole) {
+  auto b = make(kMaxStateBatchSamples, 100 * kMs);
+  Sink sink;
+  for (std::uint64_t q = 1; q <= kMaxStateBatchSamples; ++q) b.add(state(q), "S-1", sink);
+  ASSERT_EQ(sink.batches.size(), 1u);
+  ASSERT_EQ(sink.batches[0].samples().size(), kMaxStateBatchSamples);
+  EXPECT_EQ(sink.batches[0].samples().back().sequence_number(), kMaxStateBatchSamples);
 }
 
 TEST(StateBatcher, ABatchNeverSpansTwoSessions) {
