@@ -302,10 +302,10 @@
     </data_reader>
 
     <!-- device_state_batch (idl/state_batch.idl): a device's state samples,
-         up to 64 per message (rehab-device sends 50 by default, at most
-         60 ms old), for the recorder. Why: a DDS message costs the receiver
+         up to 64 per message (rehab-device sends 40 by default, at most
+         40 ms old), for the recorder. Why: a DDS message costs the receiver
          ~50 us of CPU, so 100 devices x 1 kHz cannot be received one sample
-         per message on 2 cores. The writer keeps 100 batches (5 s of 50
+         per message on 2 cores. The writer keeps 100 batches (4 s of 40
          samples at 1 kHz, 1 s of 10) and announces them every 250 ms, as
          device_state, so a dropped batch is still there when its NACK
          arrives. History and payloads are preallocated (64 samples of ~330
@@ -328,8 +328,8 @@
     </data_writer>
     <!-- The recorder's reader of every device's batches. Shallow per device
          for the reason of device_state_recorder (Fast DDS 2.9's linear
-         history search): 32 batches = 1.6 s of one device at 1 kHz in the
-         default batches of 50 (320 ms in batches of 10), while the
+         history search): 32 batches = 1.3 s of one device at 1 kHz in the
+         default batches of 40 (320 ms in batches of 10), while the
          recorder takes every 5 ms. 256 devices x 32 batches
          at most; 256 payloads of ~21 KB preallocated (~5.5 MB), the rest on
          demand. -->

@@ -7,7 +7,7 @@
 //              writes DeviceState / FaultEvent / SessionEvent (non-RT), and
 //              the recorder's DeviceStateBatch of the same samples
 //              (StateBatcher: full at --state-batch samples, or at most
-//              60 ms after its oldest sample);
+//              40 ms after its oldest sample);
 //   subscriber waits on the readers (ExerciseCommand, Prescription,
 //              Heartbeat, CalibrationResult), validates, builds plans and
 //              pushes requests to the controller (non-RT).
@@ -67,7 +67,7 @@ struct ServiceOptions {
   std::int64_t rt_spin_ns = 0;  // hybrid wait margin (control::RtOptions::spin_ns)
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
   // Samples per DeviceStateBatch for the recorder (1..64; services/device/state_batcher.hpp).
-  std::size_t state_batch = 50;
+  std::size_t state_batch = 40;
   // DeviceInfo is written at start, on a calibration change and again every
   // info_period_s (0: never again). Transient-local durability gives it to a
   // late reader; the repeat covers one that lost it (seen in the 50-device

@@ -49,7 +49,7 @@ static int run_main(int argc, char** argv) {
                "file's position mode; the controller then sends torques");
   app.add_option("--id", id, "device id (1..31 characters)")->required();
   app.add_option("--rate-hz", rate, "control-loop rate (default 1000, or [control] rate_hz)")->check(CLI::Range(10.0, 10000.0));
-  std::size_t state_batch = 50;
+  std::size_t state_batch = 40;
   double info_period = 30.0;
   app.add_option("--info-period-s", info_period,
                  "DeviceInfo again every this many seconds, for a clinic or recorder that lost it (0: at start and "
@@ -58,7 +58,7 @@ static int run_main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 3600.0));
   app.add_option("--state-batch", state_batch,
                  "state samples per DeviceStateBatch message for the recorder (1..64; a partial batch goes out "
-                 "60 ms after its first sample; fewer samples per message cost the recorder more CPU)")
+                 "40 ms after its first sample; fewer samples per message cost the recorder more CPU)")
       ->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--state-rate-hz", state_rate, "DeviceState rate, up to the loop rate (default 100)")
       ->check(CLI::Range(0.1, 10000.0));

@@ -4,7 +4,7 @@
 //
 // Why: receiving a DDS message costs about 50 us of CPU on the reference
 // machine, so the recorder cannot take 100 devices x 1 kHz one sample per
-// message; N samples per message divide that cost by N (50 by default:
+// message; N samples per message divide that cost by N (40 by default:
 // clinic/recording/README.md, "The batched state stream"). The per-sample
 // DeviceState stream is published as before (display, clinic, calibration).
 //
@@ -18,8 +18,8 @@
 //   * the next sample belongs to another session (a batch carries one
 //     session id; idle state is the empty session), or
 //   * flush_due(now) finds its oldest sample read max_age_ns or more before
-//     now (bounds what a device-side batch holds back: 60 ms by default,
-//     so a full batch of 50 at 1 kHz (50 ms) is not cut short, and the
+//     now (bounds what a device-side batch holds back: 40 ms by default,
+//     so a full batch of 40 at 1 kHz (40 ms) is not cut short, and the
 //     200 ms a kill -9 of the recorder may lose still hold), or
 //   * flush() (shutdown).
 // emit(const msg::DeviceStateBatch&) is called synchronously; the batch is
@@ -44,8 +44,8 @@ namespace rehab::device {
 inline constexpr std::size_t kMaxStateBatchSamples = msg::STATE_BATCH_MAX_SAMPLES;
 
 struct StateBatchOptions {
-  std::size_t max_samples = 50;           // 1..64 (the IDL bound); 50 at 1 kHz = 20 messages/s per device
-  std::int64_t max_age_ns = 60'000'000;   // 1 ms..100 ms: oldest sample's age at which a partial batch goes out
+  std::size_t max_samples = 40;           // 1..64 (the IDL bound); 40 at 1 kHz = 25 messages/s per device
+  std::int64_t max_age_ns = 40'000'000;   // 1 ms..100 ms: oldest sample's age at which a partial batch goes out
 };
 
 // Refuses values outside the bounds above, naming the option and the bound.

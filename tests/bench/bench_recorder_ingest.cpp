@@ -3,10 +3,10 @@
 // DDS code: run only inside deploy/netns-exec (tests/bench/run_bench_recorder_ingest.sh).
 //
 //   bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]
-//                         [--batch 50] [--recorder PATH] [--dir DIR] [--baseline-rows N]
+//                         [--batch 40] [--recorder PATH] [--dir DIR] [--baseline-rows N]
 //                         [--keep] [--settle-s 3] [--require-zero-loss] [--formats rows,blocks]
 //
-// --batch N (2..64, default rehab-device's: 50): each device publishes DeviceStateBatch
+// --batch N (2..64, default rehab-device's: 40): each device publishes DeviceStateBatch
 // messages of N samples on rehab/device_state_batch through the device
 // service's own StateBatcher (services/device/state_batcher.hpp), as
 // rehab-device does; the recorder reads that topic. --batch 1: the old
