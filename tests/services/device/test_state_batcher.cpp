@@ -176,7 +176,7 @@ TEST(StateBatcher, SequenceIsContinuousAcrossBatchesAndFlushes) {
 // rehab-device's defaults at 1 kHz, its publisher thread checking the age
 // every millisecond: every batch goes out full (the age limit does not cut
 // the default batch short, or the recorder would receive more messages than
-// the batch size says), and no sample waits longer than the age limit.
+// the batch size says): the age limit spans a full default batch.
 TEST(StateBatcher, DefaultBatchFillsAt1kHzBeforeItsAgeLimit) {
   const StateBatchOptions d;
   ASSERT_TRUE(device::validate(d));
