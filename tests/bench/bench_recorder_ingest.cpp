@@ -3,10 +3,10 @@
 // DDS code: run only inside deploy/netns-exec (tests/bench/run_bench_recorder_ingest.sh).
 //
 //   bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]
-//                         [--batch 10] [--recorder PATH] [--dir DIR] [--baseline-rows N]
+//                         [--batch 40] [--recorder PATH] [--dir DIR] [--baseline-rows N]
 //                         [--keep] [--settle-s 3] [--require-zero-loss] [--formats rows,blocks]
 //
-// --batch N (2..16, default 10): each device publishes DeviceStateBatch
+// --batch N (2..64, default rehab-device's: 40): each device publishes DeviceStateBatch
 // messages of N samples on rehab/device_state_batch through the device
 // service's own StateBatcher (services/device/state_batcher.hpp), as
 // rehab-device does; the recorder reads that topic. --batch 1: the old
@@ -309,7 +309,7 @@ std::vector<int> parse_list(const std::string& s) {
 
 void usage() {
   std::fprintf(stderr,
-               "usage: bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K] [--batch 1..16]\n"
+               "usage: bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K] [--batch 1..64]\n"
                "                             [--recorder PATH] [--dir DIR] [--baseline-rows N] [--keep]\n"
                "                             [--formats rows,blocks]   (each device count with each storage format)\n"
                "                             [--settle-s S] [--require-zero-loss]   (exit 3 unless every published sample is stored)\n"
@@ -334,7 +334,7 @@ int main(int argc, char** argv) {
   std::string device_list = "1,10,25,50,100";
   double seconds = 60;
   int publishers = 2;
-  int batch = 10;
+  int batch = static_cast<int>(device::StateBatchOptions{}.max_samples);  // rehab-device's --state-batch
   std::string self = std::filesystem::canonical("/proc/self/exe").string();
   std::string recorder = (std::filesystem::path(self).parent_path().parent_path() / "bin" / "rehab-recorder").string();
   std::string dir = (std::filesystem::temp_directory_path() / ("bench-ingest-" + std::to_string(getpid()))).string();
@@ -381,7 +381,7 @@ int main(int argc, char** argv) {
     }
   }
   if (batch < 1 || batch > static_cast<int>(device::kMaxStateBatchSamples)) {
-    std::fprintf(stderr, "bench_recorder_ingest: --batch %d is outside 1..16 samples per message\n", batch);
+    std::fprintf(stderr, "bench_recorder_ingest: --batch %d is outside 1..64 samples per message\n", batch);
     return 1;
   }
   if (points.empty() || seconds <= 0 || publishers < 1 ||

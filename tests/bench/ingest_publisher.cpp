@@ -70,7 +70,7 @@ int publisher_main(int first, int count, double seconds, int batch) {
     auto w = (*part)->writer<msg::DeviceStateBatchPubSubType>(rehab::dds::topic::kDeviceStateBatch, "device_state_batch",
                                                               own);
     auto b = device::StateBatcher::create(device_name(first + d), model_of(first + d),
-                                          device::StateBatchOptions{static_cast<std::size_t>(batch), 20'000'000});
+                                          device::StateBatchOptions{static_cast<std::size_t>(batch)});  // rehab-device's age limit
     if (!w || !b) {
       std::fprintf(stderr, "publisher: %s\n", !w ? w.error().message.c_str() : b.error().message.c_str());
       return 5;
