@@ -7,6 +7,7 @@
 // demo plan of deploy/demo on it or on the "sim" backend's testing::Rig.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -288,10 +289,14 @@ inline DemoPlan demo_plan(DeviceModel m) {
 struct DemoBlock {
   Axes md{}, rmsd{};
   std::uint32_t repetitions = 0;
+  // The handle's task pose during the rest after the block (min, max per axis; rested: the rest began).
+  Axes rest_min{}, rest_max{};
+  bool rested = false;
 };
 
 // Runs the demo plan on a rig (the "sim" backend's testing::Rig or CanRig)
-// until the session ends; the per-block MD / RMSD of the BLOCK_END events.
+// until the session ends; the per-block MD / RMSD of the BLOCK_END events
+// and the handle's range during the rest after each block.
 template <class R>
 std::vector<DemoBlock> run_demo(R& r, DeviceModel m, std::string& why) {
   const DemoPlan d = demo_plan(m);
@@ -316,6 +321,16 @@ std::vector<DemoBlock> run_demo(R& r, DeviceModel m, std::string& why) {
         b.repetitions = e.repetition;
         out.push_back(b);
       }
+    }
+    // After the events: the rest belongs to the block whose BLOCK_END came this cycle.
+    if (r.ctl->resting() && !out.empty()) {
+      DemoBlock& b = out.back();
+      const Axes& q = r.ctl->task_state().q;
+      for (std::size_t i = 0; i < 3; ++i) {
+        b.rest_min[i] = b.rested ? std::min(b.rest_min[i], q[i]) : q[i];
+        b.rest_max[i] = b.rested ? std::max(b.rest_max[i], q[i]) : q[i];
+      }
+      b.rested = true;
     }
     for (const auto& f : r.faults) {
       if (f.active) {

@@ -1,5 +1,6 @@
 // The demo plan (deploy/demo) over CANopen against the "sim" backend on the
-// same plant, patient and seed: the passive blocks' MD / RMSD within 20 %.
+// same plant, patient and seed: the passive blocks' MD / RMSD within 20 %,
+// the rests inside the plan's ROM, the ULRR's whole plan on both.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -35,6 +36,35 @@ void print_blocks(DeviceModel m, const char* what, const std::vector<DemoBlock>&
     }
     std::printf(" (%s)\n", unit);
   }
+  // The handle during each rest (the hold), against the plan's ROM.
+  const SafetyLimits lim = demo_plan(m).limits;
+  for (const auto* v : {&sim_b, &can_b}) {
+    for (std::size_t b = 0; b < v->size(); ++b) {
+      const DemoBlock& d = (*v)[b];
+      if (!d.rested) continue;
+      std::printf("  [ measured ] %s %s, rest after %-10s on %-7s", m == DeviceModel::kUlrr ? "ULRR" : "SPINDLE", what,
+                  b < 3 ? names[b] : "?", v == &sim_b ? "sim" : "canopen");
+      for (std::size_t i = 0; i < 3; ++i)
+        std::printf(" [%.2f, %.2f]", to_display(m, i, d.rest_min[i]), to_display(m, i, d.rest_max[i]));
+      std::printf(" ROM");
+      for (std::size_t i = 0; i < 3; ++i)
+        std::printf(" [%.0f, %.0f]", to_display(m, i, lim.rom[i].lower_si), to_display(m, i, lim.rom[i].upper_si));
+      std::printf(" (%s)\n", unit);
+    }
+  }
+}
+
+// Every rest reached stayed inside the plan's ROM.
+void expect_rests_inside_rom(DeviceModel m, const std::vector<DemoBlock>& blocks, const char* backend) {
+  const SafetyLimits lim = demo_plan(m).limits;
+  for (std::size_t b = 0; b < blocks.size(); ++b) {
+    if (!blocks[b].rested) continue;
+    for (std::size_t i = 0; i < 3; ++i) {
+      if (!lim.rom[i].set()) continue;
+      EXPECT_GE(blocks[b].rest_min[i], lim.rom[i].lower_si) << backend << ", rest after block " << b << ", axis " << i;
+      EXPECT_LE(blocks[b].rest_max[i], lim.rom[i].upper_si) << backend << ", rest after block " << b << ", axis " << i;
+    }
+  }
 }
 
 // The demo plan on the "sim" backend and over CANopen, same plant, patient
@@ -42,8 +72,9 @@ void print_blocks(DeviceModel m, const char* what, const std::vector<DemoBlock>&
 // The passive block's MD / RMSD must agree within 20 % on every task axis
 // that moves; the interaction blocks are printed (the patient in the loop
 // makes them sensitive to any difference: they vary by more than that
-// from seed to seed on the sim backend alone). Returns whether the whole
-// plan ran on CANopen without a fault.
+// from seed to seed on the sim backend alone). Every rest reached stays
+// inside the plan's ROM on both backends. Returns whether the whole plan ran
+// on CANopen without a fault.
 bool compare_demo_tracking(DeviceModel m, bool torque_drives) {
   auto params = sim::default_sim_params(m);
   params.seed = params.patient.seed = 7;
@@ -60,6 +91,8 @@ bool compare_demo_tracking(DeviceModel m, bool torque_drives) {
   print_blocks(m, torque_drives ? "CST drives" : "IP/CSP drives", sim_blocks, can_blocks);
   EXPECT_EQ(sim_blocks.size(), 3u) << why_sim;
   EXPECT_GE(can_blocks.size(), 1u) << why_can;
+  expect_rests_inside_rom(m, sim_blocks, "sim");
+  expect_rests_inside_rom(m, can_blocks, "canopen");
   if (sim_blocks.empty() || can_blocks.empty()) return false;
   for (std::size_t i = 0; i < 3; ++i) {
     const double md = sim_blocks[0].md[i], rmsd = sim_blocks[0].rmsd[i];
@@ -74,15 +107,15 @@ bool compare_demo_tracking(DeviceModel m, bool torque_drives) {
 }  // namespace
 
 // The shipped bus files: IP (ULRR) and CSP (SPINDLE) drives, position
-// commands: the drives close the position loop. The interaction blocks
-// are printed only: with position drives the SPINDLE's admittance block
-// can end in a speed_limit fault and the ULRR's rest after its cooperative
-// block drifts out of the ROM (docs/canopen.md).
+// commands: the drives close the position loop. The interaction blocks'
+// MD is printed only. With position drives the SPINDLE's admittance block
+// can end in a speed_limit fault (docs/canopen.md); the ULRR's whole plan
+// runs (its rests stop inside the ROM).
 TEST(CanopenDevice, SpindleDemoPlanTracksLikeTheSimBackend) {
   (void)compare_demo_tracking(DeviceModel::kSpindle, false);
 }
 TEST(CanopenDevice, UlrrDemoPlanTracksLikeTheSimBackend) {
-  (void)compare_demo_tracking(DeviceModel::kUlrr, false);
+  EXPECT_TRUE(compare_demo_tracking(DeviceModel::kUlrr, false)) << "the ULRR's demo plan did not run whole over IP drives";
 }
 // Torque drives (CST): the controller's torques go through. Whether the
 // SPINDLE's admittance block ends without a speed_limit fault is printed,
@@ -92,6 +125,5 @@ TEST(CanopenDevice, SpindleDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
   (void)compare_demo_tracking(DeviceModel::kSpindle, true);
 }
 TEST(CanopenDevice, UlrrDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
-  // The rest after the cooperative block can drift to the ROM's edge (on the sim backend too): passive only.
-  (void)compare_demo_tracking(DeviceModel::kUlrr, true);
+  EXPECT_TRUE(compare_demo_tracking(DeviceModel::kUlrr, true)) << "the ULRR's demo plan did not run whole over CST drives";
 }

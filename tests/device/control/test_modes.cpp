@@ -1,7 +1,9 @@
 // Exercise modes against the simulation.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "device/core/units.hpp"
 #include "tests/device/control/rig.hpp"
@@ -91,6 +93,74 @@ TEST(Modes, UlrrPassiveCircleTrackingWithinBounds) {
   EXPECT_LT(md[1], 1e-3);
   EXPECT_TRUE(r.faults.empty()) << static_cast<int>(r.faults.empty() ? 0 : static_cast<int>(r.faults[0].code));
   EXPECT_EQ(r.count_events(SessionEventKind::kBlockEnd), 1u);
+  EXPECT_EQ(r.count_events(SessionEventKind::kStop), 1u);
+}
+
+// The rest after a block that ends while the handle moves (a passive circle
+// cut short by its duration while heading for its lowest point, the
+// prescribed ROM's lower y edge 6 mm below that): the hold decelerates, but
+// not out of the ROM. It coasted 0.5 T qd (T = 2 |theta_dot|max / hold_decel)
+// in task space, tens of mm on the ULRR, as after the demo plan's
+// cooperative circle (a limp patient here: the robot alone moves the arm).
+TEST(Modes, UlrrRestAfterABlockEndingInMotionStaysInsideTheRom) {
+  BlockSpec b;
+  b.mode = Mode::kPassive;
+  b.trajectory = TrajectoryKind::kCircle;
+  b.path_speed_m_s = 0.1;
+  b.repetitions = 1;
+  // The circle's y over time from START (the run below is the same cycle for cycle until its block ends).
+  std::vector<double> ys;
+  {
+    Rig r(DeviceModel::kUlrr, passive_patient(DeviceModel::kUlrr));
+    ASSERT_TRUE(r.ok) << r.message;
+    r.run(0.3);
+    const Plan* p = r.plan({b});
+    ASSERT_NE(p, nullptr) << r.message;
+    r.prescribe(p);
+    r.command(CommandKind::kStartSession);
+    r.step();
+    while (r.ctl->in_session() && r.cycle < 40000) {
+      r.step();
+      ys.push_back(r.ctl->task_state().q[1]);
+    }
+    ASSERT_FALSE(ys.empty());
+  }
+  const std::size_t i_min = static_cast<std::size_t>(std::min_element(ys.begin(), ys.end()) - ys.begin());
+  const double y_min = ys[i_min];
+  std::size_t i_end = i_min;
+  while (i_end > 0 && ys[i_end] < y_min + 0.010) --i_end;  // 10 mm above the lowest point, going down
+  ASSERT_GT(i_end, 0u);
+  ASSERT_GT(ys[i_end - 1], ys[i_end]);
+
+  Rig r(DeviceModel::kUlrr, passive_patient(DeviceModel::kUlrr));
+  ASSERT_TRUE(r.ok) << r.message;
+  r.run(0.3);
+  SafetyLimits lim;
+  const double lo = y_min - 0.006;
+  lim.rom = {AxisRange{-0.30, 0.30}, AxisRange{lo, 0.60}, AxisRange{0.0, 0.30}};
+  b.repetitions = 0;
+  b.duration_s = static_cast<double>(i_end + 1) * 1e-3;
+  b.rest_s = 2.0;
+  const Plan* p = r.plan({b}, lim);
+  ASSERT_NE(p, nullptr) << r.message;
+  r.prescribe(p);
+  r.command(CommandKind::kStartSession);
+  r.step();
+  double rest_y_min = 1e9, end_vy = 0.0;
+  bool rested = false;
+  while (r.ctl->in_session() && r.cycle < 40000) {
+    r.step();
+    if (!r.ctl->resting()) continue;
+    if (!rested) end_vy = r.ctl->task_state().qd[1];
+    rested = true;
+    rest_y_min = std::min(rest_y_min, r.ctl->task_state().q[1]);
+  }
+  ASSERT_TRUE(rested);
+  EXPECT_LT(end_vy, -0.02);  // the block ended heading for the edge
+  EXPECT_GE(rest_y_min, lo) << "the rest left the ROM: y " << rest_y_min * 1e3 << " mm, ROM from " << lo * 1e3
+                            << " mm";
+  EXPECT_FALSE(r.has_fault(FaultCode::kRangeOfMotion));
+  EXPECT_EQ(r.count_events(SessionEventKind::kRestEnd), 1u);
   EXPECT_EQ(r.count_events(SessionEventKind::kStop), 1u);
 }
 
