@@ -1,33 +1,43 @@
 # Which Fast DDS the build uses.
-#   default                        Debian's libfastrtps-dev (what CI builds)
-#   -DREHAB_FASTDDS_PREFIX=DIR     RehabLink's patched build in DIR
-#                                  (deploy/fastdds/build-fastdds installs it)
-#   -DREHAB_USE_PATCHED_FASTDDS=ON the newest /opt/rehablink/fastdds-* there is
+#   default                         RehabLink's patched build of Debian's 2.9.1,
+#                                   ${REHAB_FASTDDS_ROOT}/fastdds-2.9.1+rehab.N with N
+#                                   from deploy/fastdds/VERSION (deploy/install-deps
+#                                   builds it with deploy/fastdds/build-fastdds)
+#   -DREHAB_FASTDDS_PREFIX=DIR      another prefix build-fastdds installed
+#   -DREHAB_USE_PATCHED_FASTDDS=OFF Debian's libfastrtps-dev (unpatched: the
+#                                   regression tests of tests/fastdds fail there)
 # With a patched prefix, binaries get an RPATH to its lib/: Debian's library
 # has the same SONAME and would be loaded otherwise. fastcdr and fastddsgen
-# stay Debian's. Sets REHAB_FASTDDS_PATCHED, REHAB_FASTDDS_LIBDIR and
-# REHAB_FASTDDS_TESTS_ENABLED.
-set(REHAB_FASTDDS_PREFIX "" CACHE PATH "Fast DDS built by deploy/fastdds/build-fastdds (empty: Debian's)")
-option(REHAB_USE_PATCHED_FASTDDS "Use the newest /opt/rehablink/fastdds-* when REHAB_FASTDDS_PREFIX is empty" OFF)
-set(REHAB_FASTDDS_ROOT "/opt/rehablink" CACHE PATH "Where REHAB_USE_PATCHED_FASTDDS looks for fastdds-* prefixes")
+# stay Debian's. Sets REHAB_FASTDDS_PATCHED, REHAB_FASTDDS_LIBDIR,
+# REHAB_FASTDDS_BINDIR and REHAB_FASTDDS_TESTS_ENABLED.
+set(REHAB_FASTDDS_PREFIX "" CACHE PATH "Fast DDS built by deploy/fastdds/build-fastdds (empty: this tree's version in REHAB_FASTDDS_ROOT)")
+option(REHAB_USE_PATCHED_FASTDDS "Use RehabLink's patched Fast DDS (OFF: Debian's libfastrtps-dev)" ON)
+set(REHAB_FASTDDS_ROOT "/opt/rehablink" CACHE PATH "Where build-fastdds installs fastdds-* prefixes")
 
 set(_rehab_fastdds_prefix "${REHAB_FASTDDS_PREFIX}")
+set(_rehab_build_fastdds "${PROJECT_SOURCE_DIR}/deploy/fastdds/build-fastdds")
 if(_rehab_fastdds_prefix STREQUAL "" AND REHAB_USE_PATCHED_FASTDDS)
-  # A prefix counts once build-fastdds finished it (its build record is written last).
-  file(GLOB _candidates LIST_DIRECTORIES true "${REHAB_FASTDDS_ROOT}/fastdds-*")
-  set(_complete)
-  foreach(_c IN LISTS _candidates)
-    if(EXISTS "${_c}/share/rehablink/fastdds-build.txt" AND EXISTS "${_c}/lib/cmake/fastrtps/fastrtps-config.cmake")
-      list(APPEND _complete "${_c}")
-    endif()
-  endforeach()
-  if(NOT _complete)
-    message(FATAL_ERROR "REHAB_USE_PATCHED_FASTDDS=ON, but ${REHAB_FASTDDS_ROOT} has no complete fastdds-* prefix: "
-      "run deploy/fastdds/build-fastdds, or give -DREHAB_FASTDDS_PREFIX=DIR")
+  # The prefix of this tree's patch series; build-fastdds --check compares
+  # its build record with the series (a hash of VERSION, options, diffs).
+  execute_process(COMMAND bash "${_rehab_build_fastdds}" --root "${REHAB_FASTDDS_ROOT}" --print-prefix
+    OUTPUT_VARIABLE _rehab_fastdds_prefix OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE _rc)
+  if(NOT _rc EQUAL 0 OR _rehab_fastdds_prefix STREQUAL "")
+    message(FATAL_ERROR "deploy/fastdds/build-fastdds --print-prefix failed")
   endif()
-  # Natural order: fastdds-2.9.1+rehab.10 is newer than fastdds-2.9.1+rehab.9.
-  list(SORT _complete COMPARE NATURAL ORDER DESCENDING)
-  list(GET _complete 0 _rehab_fastdds_prefix)
+  execute_process(COMMAND bash "${_rehab_build_fastdds}" --root "${REHAB_FASTDDS_ROOT}" --check
+    OUTPUT_QUIET ERROR_QUIET RESULT_VARIABLE _rc)
+  if(NOT _rc EQUAL 0)
+    message(FATAL_ERROR "RehabLink's patched Fast DDS ${_rehab_fastdds_prefix} is missing or was built from "
+      "another patch series: run deploy/install-deps (or deploy/fastdds/build-fastdds) as root; "
+      "-DREHAB_USE_PATCHED_FASTDDS=OFF builds against Debian's unpatched libfastrtps-dev")
+  endif()
+endif()
+
+# A new patch series (VERSION, series) or a rebuilt prefix configures again.
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+  "${PROJECT_SOURCE_DIR}/deploy/fastdds/VERSION" "${PROJECT_SOURCE_DIR}/deploy/fastdds/patches/series")
+if(NOT _rehab_fastdds_prefix STREQUAL "" AND EXISTS "${_rehab_fastdds_prefix}/share/rehablink/fastdds-build.txt")
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${_rehab_fastdds_prefix}/share/rehablink/fastdds-build.txt")
 endif()
 
 # find_package caches where it found fastrtps: a changed choice (another
@@ -39,6 +49,7 @@ set(_REHAB_FASTDDS_CHOSEN "${_rehab_fastdds_prefix}" CACHE INTERNAL "Fast DDS pr
 
 set(REHAB_FASTDDS_PATCHED OFF)
 set(REHAB_FASTDDS_LIBDIR "")
+set(REHAB_FASTDDS_BINDIR "")
 if(NOT _rehab_fastdds_prefix STREQUAL "")
   if(NOT EXISTS "${_rehab_fastdds_prefix}/lib/cmake/fastrtps/fastrtps-config.cmake")
     message(FATAL_ERROR "REHAB_FASTDDS_PREFIX=${_rehab_fastdds_prefix} holds no Fast DDS "
@@ -47,6 +58,9 @@ if(NOT _rehab_fastdds_prefix STREQUAL "")
   find_package(fastrtps 2.9 REQUIRED CONFIG PATHS "${_rehab_fastdds_prefix}" NO_DEFAULT_PATH)
   set(REHAB_FASTDDS_PATCHED ON)
   get_filename_component(REHAB_FASTDDS_LIBDIR "${_rehab_fastdds_prefix}/lib" REALPATH)
+  if(EXISTS "${_rehab_fastdds_prefix}/bin/fast-discovery-server")
+    get_filename_component(REHAB_FASTDDS_BINDIR "${_rehab_fastdds_prefix}/bin" REALPATH)
+  endif()
   list(APPEND CMAKE_BUILD_RPATH "${REHAB_FASTDDS_LIBDIR}")
   list(APPEND CMAKE_INSTALL_RPATH "${REHAB_FASTDDS_LIBDIR}")
   set(_record "")
@@ -58,7 +72,7 @@ if(NOT _rehab_fastdds_prefix STREQUAL "")
     "binaries load ${REHAB_FASTDDS_LIBDIR}")
 else()
   find_package(fastrtps 2.9 REQUIRED)
-  message(STATUS "Fast DDS: Debian's libfastrtps ${fastrtps_VERSION} (${fastrtps_DIR})")
+  message(STATUS "Fast DDS: Debian's libfastrtps ${fastrtps_VERSION} (${fastrtps_DIR}), unpatched")
 endif()
 
 # The regression tests of the patches (tests/fastdds) fail against Debian's

@@ -18,3 +18,15 @@ if(TARGET test_fastdds_writer_deadlock)
   endif()
   set_tests_properties(test_fastdds_writer_deadlock PROPERTIES RESOURCE_LOCK heavy)
 endif()
+
+# Every binary of the build (services, tests, benchmarks) and the patched
+# Discovery Server load the patched library, not Debian's (same SONAME).
+if(REHAB_FASTDDS_PATCHED)
+  set(_linkage_extra)
+  if(REHAB_FASTDDS_BINDIR)
+    list(APPEND _linkage_extra "${REHAB_FASTDDS_BINDIR}/fast-discovery-server")
+  endif()
+  add_test(NAME test_fastdds_linkage COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_linkage.sh
+    ${CMAKE_BINARY_DIR} ${REHAB_FASTDDS_LIBDIR} ${_linkage_extra})
+  set_tests_properties(test_fastdds_linkage PROPERTIES LABELS unit TIMEOUT 120)
+endif()
