@@ -19,6 +19,11 @@ if(TARGET test_fastdds_writer_deadlock)
   set_tests_properties(test_fastdds_writer_deadlock PROPERTIES RESOURCE_LOCK heavy)
 endif()
 
+# TCP participants without a listening port announce a port of their own, not
+# the process id (patch 0002): several in one process each get their data.
+rehab_test(test_fastdds_tcp_identity SOURCES test_tcp_identity.cpp LIBS rehab::idl fastrtps
+  LABELS dds TIMEOUT 90)
+
 # Every binary of the build (services, tests, benchmarks) and the patched
 # Discovery Server load the patched library, not Debian's (same SONAME).
 if(REHAB_FASTDDS_PATCHED)
