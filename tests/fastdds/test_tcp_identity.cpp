@@ -25,6 +25,7 @@
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
+#include <fastdds/dds/log/Log.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
@@ -39,6 +40,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdio>
+#include <cstdlib>
 #include <chrono>
 #include <cstdint>
 #include <map>
@@ -60,7 +63,11 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 constexpr int kDomain = 43;
-constexpr int kClients = 4;
+// REHAB_FDDS_CLIENTS overrides (1: no two clients share a process id, to compare).
+const int kClients = [] {
+  const char* v = std::getenv("REHAB_FDDS_CLIENTS");
+  return (v != nullptr && std::atoi(v) > 0) ? std::atoi(v) : 4;
+}();
 constexpr uint16_t kClinicPort = 17411;
 const char* const kTopic = "rehab/test/tcp_identity";
 
@@ -127,6 +134,9 @@ struct Client {
 };
 
 TEST(FastddsTcpIdentity, ClientsOfOneProcessEachAnnounceTheirOwnPortAndEachReceive) {
+  // REHAB_FDDS_LOG=1: Fast DDS's warnings too (on stdout), to diagnose a failure.
+  if (const char* v = std::getenv("REHAB_FDDS_LOG"); v != nullptr && *v == '1')
+    fdds::Log::SetVerbosity(fdds::Log::Warning);
   auto* factory = fdds::DomainParticipantFactory::get_instance();
   AnnouncedPorts announced;
   fdds::DomainParticipant* clinic = factory->create_participant(kDomain, tcp_qos("clinic", kClinicPort), &announced);
@@ -143,40 +153,80 @@ TEST(FastddsTcpIdentity, ClientsOfOneProcessEachAnnounceTheirOwnPortAndEachRecei
   fdds::DataWriter* writer = pub->create_datawriter(topic, wq);
   ASSERT_NE(writer, nullptr);
 
-  std::vector<std::unique_ptr<Client>> clients;
-  for (int i = 0; i < kClients; ++i) {
+  auto make_client = [&](int i) -> std::unique_ptr<Client> {
     auto c = std::make_unique<Client>();
     c->participant = factory->create_participant(kDomain, tcp_qos("client-" + std::to_string(i), 0));
-    ASSERT_NE(c->participant, nullptr) << "client " << i;
-    ASSERT_EQ(type.register_type(c->participant), ReturnCode_t::RETCODE_OK);
+    if (c->participant == nullptr || type.register_type(c->participant) != ReturnCode_t::RETCODE_OK) return nullptr;
     fdds::Topic* t = c->participant->create_topic(kTopic, type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
     fdds::Subscriber* sub = c->participant->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
     fdds::DataReaderQos rq = fdds::DATAREADER_QOS_DEFAULT;
     rq.reliability().kind = fdds::RELIABLE_RELIABILITY_QOS;
     c->reader = sub->create_datareader(t, rq, &c->counter);
-    ASSERT_NE(c->reader, nullptr) << "client " << i;
-    clients.push_back(std::move(c));
+    if (c->reader == nullptr) return nullptr;
+    return c;
+  };
+  auto drop_client = [&](std::unique_ptr<Client>& c) {
+    c->participant->delete_contained_entities();
+    factory->delete_participant(c->participant);
+    c.reset();
+  };
+  std::vector<std::unique_ptr<Client>> clients;
+  for (int i = 0; i < kClients; ++i) {
+    clients.push_back(make_client(i));
+    ASSERT_NE(clients.back(), nullptr) << "cannot create client " << i;
   }
 
-  // Heartbeats until every client has some, or 30 s.
+  // Heartbeats until every client has some, or 40 s. A separate 2.9.1 defect, not this
+  // patch's: now and then the listener never discovers a TCP client at all, with one client per
+  // process too (Debian's library and ours alike, about 1 run in 8; deploy/fastdds/README.md).
+  // A client the clinic has not discovered after 8 s is therefore created again (twice at most),
+  // and counted; the announced ports and the deliveries are what this test asserts.
   rehab::msg::Heartbeat hb;
   hb.participant_id("clinic");
   hb.role("clinic");
-  const auto deadline = Clock::now() + std::chrono::seconds(30);
+  const auto start = Clock::now();
+  const auto deadline = start + std::chrono::seconds(40);
   auto all_received = [&] {
     for (const auto& c : clients)
       if (c->counter.received.load() < 3) return false;
     return true;
   };
+  std::vector<int> recreated(static_cast<std::size_t>(kClients), 0);
+  std::vector<Clock::time_point> created(static_cast<std::size_t>(kClients), start);
   uint64_t seq = 0;
   while (Clock::now() < deadline && !all_received()) {
     hb.heartbeat_sequence(++seq);
     writer->write(&hb);
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const auto known = announced.snapshot();
+    for (int i = 0; i < kClients; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      if (known.count("client-" + std::to_string(i)) != 0 || recreated[k] >= 2 ||
+          Clock::now() - created[k] < std::chrono::seconds(8))
+        continue;
+      drop_client(clients[k]);
+      clients[k] = make_client(i);
+      ASSERT_NE(clients[k], nullptr) << "cannot create client " << i << " again";
+      ++recreated[k];
+      created[k] = Clock::now();
+    }
   }
+  for (int i = 0; i < kClients; ++i)
+    if (recreated[static_cast<std::size_t>(i)] > 0)
+      std::printf("client-%d: not discovered within 8 s, created again %d time(s) (the separate start-up defect)\n", i,
+                  recreated[static_cast<std::size_t>(i)]);
 
   const auto ports = announced.snapshot();
   const auto pid16 = static_cast<uint16_t>(getpid());
+  for (int i = 0; i < kClients; ++i) {
+    const std::string name = "client-" + std::to_string(i);
+    std::string list;
+    if (const auto it = ports.find(name); it != ports.end())
+      for (uint16_t p : it->second) list += " " + std::to_string(p);
+    std::printf("%s: announced TCP port(s)%s, received %d of %llu heartbeats\n", name.c_str(),
+                list.empty() ? " (not discovered)" : list.c_str(),
+                clients[static_cast<std::size_t>(i)]->counter.received.load(), static_cast<unsigned long long>(seq));
+  }
   std::set<uint16_t> distinct;
   for (int i = 0; i < kClients; ++i) {
     const std::string name = "client-" + std::to_string(i);
@@ -196,10 +246,7 @@ TEST(FastddsTcpIdentity, ClientsOfOneProcessEachAnnounceTheirOwnPortAndEachRecei
         << " of " << seq << " heartbeats";
   }
 
-  for (auto& c : clients) {
-    c->participant->delete_contained_entities();
-    factory->delete_participant(c->participant);
-  }
+  for (auto& c : clients) drop_client(c);
   clinic->delete_contained_entities();
   factory->delete_participant(clinic);
 }
