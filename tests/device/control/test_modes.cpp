@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "device/core/units.hpp"
+#include "tests/device/control/cut_short_circle.hpp"
 #include "tests/device/control/rig.hpp"
 
 using namespace rehab;
@@ -103,45 +104,16 @@ TEST(Modes, UlrrPassiveCircleTrackingWithinBounds) {
 // in task space, tens of mm on the ULRR, as after the demo plan's
 // cooperative circle (a limp patient here: the robot alone moves the arm).
 TEST(Modes, UlrrRestAfterABlockEndingInMotionStaysInsideTheRom) {
-  BlockSpec b;
-  b.mode = Mode::kPassive;
-  b.trajectory = TrajectoryKind::kCircle;
-  b.path_speed_m_s = 0.1;
-  b.repetitions = 1;
-  // The circle's y over time from START (the run below is the same cycle for cycle until its block ends).
-  std::vector<double> ys;
-  {
-    Rig r(DeviceModel::kUlrr, passive_patient(DeviceModel::kUlrr));
-    ASSERT_TRUE(r.ok) << r.message;
-    r.run(0.3);
-    const Plan* p = r.plan({b});
-    ASSERT_NE(p, nullptr) << r.message;
-    r.prescribe(p);
-    r.command(CommandKind::kStartSession);
-    r.step();
-    while (r.ctl->in_session() && r.cycle < 40000) {
-      r.step();
-      ys.push_back(r.ctl->task_state().q[1]);
-    }
-    ASSERT_FALSE(ys.empty());
-  }
-  const std::size_t i_min = static_cast<std::size_t>(std::min_element(ys.begin(), ys.end()) - ys.begin());
-  const double y_min = ys[i_min];
-  std::size_t i_end = i_min;
-  while (i_end > 0 && ys[i_end] < y_min + 0.010) --i_end;  // 10 mm above the lowest point, going down
-  ASSERT_GT(i_end, 0u);
-  ASSERT_GT(ys[i_end - 1], ys[i_end]);
+  const auto s = rehab::testing::cut_short_circle(passive_patient(DeviceModel::kUlrr));
+  ASSERT_TRUE(s.message.empty()) << s.message;
+  ASSERT_GT(s.end_cycle, 0u);
+  ASSERT_TRUE(s.ends_going_down);
 
   Rig r(DeviceModel::kUlrr, passive_patient(DeviceModel::kUlrr));
   ASSERT_TRUE(r.ok) << r.message;
   r.run(0.3);
-  SafetyLimits lim;
-  const double lo = y_min - 0.006;
-  lim.rom = {AxisRange{-0.30, 0.30}, AxisRange{lo, 0.60}, AxisRange{0.0, 0.30}};
-  b.repetitions = 0;
-  b.duration_s = static_cast<double>(i_end + 1) * 1e-3;
-  b.rest_s = 2.0;
-  const Plan* p = r.plan({b}, lim);
+  const double lo = s.rom_y_lo_m;
+  const Plan* p = r.plan({s.block}, s.limits);
   ASSERT_NE(p, nullptr) << r.message;
   r.prescribe(p);
   r.command(CommandKind::kStartSession);

@@ -15,6 +15,7 @@
 
 #include "tests/support/alloc_counter.hpp"
 #include "device/core/clock.hpp"
+#include "tests/device/control/cut_short_circle.hpp"
 #include "tests/device/control/rig.hpp"
 
 using rehab::testing::allocations;  // every operator new of this binary (tests/support/alloc_counter.hpp)
@@ -103,46 +104,20 @@ TEST(Realtime, NoAllocationInSteadyStateOfEveryMode) {
 
 // The hold that stops short of the ROM's edge (the IK of where it stops)
 // allocates nothing either: a passive circle cut short heading for its
-// lowest point, the prescribed ROM 6 mm below it (as in test_modes).
+// lowest point, the prescribed ROM 6 mm below it (cut_short_circle.hpp).
 TEST(Realtime, NoAllocationWhenTheHoldStopsShortOfTheRom) {
   auto p = sim::default_sim_params(DeviceModel::kUlrr);
   p.patient.behaviour = sim::PatientBehaviour::kPassive;
-  BlockSpec b;
-  b.mode = Mode::kPassive;
-  b.trajectory = TrajectoryKind::kCircle;
-  b.path_speed_m_s = 0.1;
-  b.repetitions = 1;
-  std::vector<double> ys;
-  {
-    Rig r(DeviceModel::kUlrr, p);
-    ASSERT_TRUE(r.ok) << r.message;
-    r.run(0.3);
-    const Plan* plan = r.plan({b});
-    ASSERT_NE(plan, nullptr) << r.message;
-    r.prescribe(plan);
-    r.command(CommandKind::kStartSession);
-    r.step();
-    while (r.ctl->in_session() && r.cycle < 40000) {
-      r.step();
-      ys.push_back(r.ctl->task_state().q[1]);
-    }
-  }
-  ASSERT_FALSE(ys.empty());
-  const auto i_min = static_cast<std::size_t>(std::min_element(ys.begin(), ys.end()) - ys.begin());
-  std::size_t i_end = i_min;
-  while (i_end > 0 && ys[i_end] < ys[i_min] + 0.010) --i_end;
+  const auto s = rehab::testing::cut_short_circle(p);
+  ASSERT_TRUE(s.message.empty()) << s.message;
+  const std::size_t i_end = s.end_cycle;
   ASSERT_GT(i_end, 600u);
 
   Rig r(DeviceModel::kUlrr, p);
   ASSERT_TRUE(r.ok) << r.message;
   r.run(0.3);
-  SafetyLimits lim;
-  const double lo = ys[i_min] - 0.006;
-  lim.rom = {AxisRange{-0.30, 0.30}, AxisRange{lo, 0.60}, AxisRange{0.0, 0.30}};
-  b.repetitions = 0;
-  b.duration_s = static_cast<double>(i_end + 1) * 1e-3;
-  b.rest_s = 2.0;
-  const Plan* plan = r.plan({b}, lim);
+  const double lo = s.rom_y_lo_m;
+  const Plan* plan = r.plan({s.block}, s.limits);
   ASSERT_NE(plan, nullptr) << r.message;
   r.prescribe(plan);
   r.command(CommandKind::kStartSession);
