@@ -359,7 +359,7 @@ TEST(BridgeFoxglove, AdmitsByHostAndOriginAndRefusesWithoutTheSubprotocol) {
   EXPECT_NE((*b)->admit(hp("127.0.0.1"), "https://evil.example", port).find("Origin not allowed"), std::string::npos);
   test::FoxTestClient none, evil, good;
   EXPECT_NE(none.open(port, "").find("400"), std::string::npos);
-  EXPECT_NE(evil.open(port, "foxglove.websocket.v1", 0, "Origin: https://evil.example\r\n").find("403"),
+  EXPECT_NE(evil.open(port, "foxglove.websocket.v1", 0, "https://evil.example").find("403"),
             std::string::npos);
   EXPECT_NE(good.open(port, "foxglove.websocket.v1").find("101"), std::string::npos);
   // Every device mode, none seen yet: serverInfo, then an empty advertise.

@@ -1,5 +1,5 @@
 #pragma once
-// A blocking WebSocket client for the display tests (loopback only).
+// A blocking WebSocket client for the display and bridge tests (loopback only).
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -67,13 +67,20 @@ class WsTestClient {
     }
   }
   void send_text(const std::string& text) { send_raw(ws::encode_frame(ws::Opcode::kText, text, 0x12345678U)); }
-  // The next message within timeout, or nullopt (timeout, close of the TCP connection).
+  // The next message within timeout, or nullopt (timeout, close of the TCP
+  // connection); pings are answered and skipped, as a browser does.
   std::optional<ws::Message> next(std::chrono::milliseconds timeout) {
     const auto end = std::chrono::steady_clock::now() + timeout;
     for (;;) {
       auto m = parser_.next();
       if (!m) return std::nullopt;
-      if (m->has_value()) return std::move(**m);
+      if (m->has_value()) {
+        if ((*m)->opcode == ws::Opcode::kPing) {
+          send_raw(ws::encode_frame(ws::Opcode::kPong, (*m)->payload, 0x01020304U));
+          continue;
+        }
+        return std::move(**m);
+      }
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now());
       if (left.count() <= 0 || closed_) return std::nullopt;
       if (read_some(static_cast<int>(left.count())) && !buf_.empty()) {
