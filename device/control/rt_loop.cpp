@@ -224,6 +224,7 @@ void RtLoop::run(std::int64_t period_ns) {
       overruns_.fetch_add(1, std::memory_order_relaxed);
       stats_.overruns = overruns_.load(std::memory_order_relaxed);
       ++streak;
+      if (streak > stats_.longest_streak) stats_.longest_streak = streak;
       last_overran = true;
       while (next < done) {
         next += period_ns;

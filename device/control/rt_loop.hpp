@@ -105,6 +105,7 @@ struct LoopStats {
   std::uint64_t cycles = 0;
   std::uint64_t overruns = 0;
   std::uint64_t skipped_periods = 0;
+  std::uint32_t longest_streak = 0;    // most consecutive overrunning cycles
   std::int64_t max_cycle_ns = 0;       // longest callback execution
   std::int64_t max_period_error_ns = 0;
   LatencyHistogram wake_error;         // woke - scheduled

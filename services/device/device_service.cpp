@@ -691,7 +691,10 @@ Status DeviceService::run() {
   im.publisher.join();
   const auto ls = im.loop.stats();
   im.log("stopped after " + std::to_string(ls.cycles) + " cycles, " + std::to_string(ls.overruns) +
-         " overruns, state samples written " + std::to_string(states_written_.load()) + ", dropped " +
+         " overruns (longest run " + std::to_string(ls.longest_streak) + "; wake-up late p99 " +
+         std::to_string(ls.wake_error.quantile_ns(0.99) / 1000) + " us, max " + std::to_string(ls.max_period_error_ns / 1000) +
+         " us; cycle p99 " + std::to_string(ls.exec_time.quantile_ns(0.99) / 1000) + " us, max " +
+         std::to_string(ls.max_cycle_ns / 1000) + " us), state samples written " + std::to_string(states_written_.load()) + ", dropped " +
          std::to_string(im.link.state.dropped()) + "; state batches " + std::to_string(im.batcher->batches()) +
          " (" + std::to_string(im.batch_write_failures) + " not written)");
   (void)im.hw->deactivate();

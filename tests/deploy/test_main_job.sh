@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The README's main job, end to end, with the loopback check: runs
-# `deploy/run-demo --no-build` for MODEL (spindle | ulrr) under strace with an
-# extra interface present (tests/services/dds/check_loopback_only.sh), then
+# `deploy/run-demo --no-build` for MODEL (spindle | ulrr) with its packets
+# counted by destination and an extra interface present (tests/services/dds/check_loopback_only.sh), then
 # checks what a user is promised: the session is stored with its three
 # blocks and no lost samples, the report exists, every service shut down.
 #   test_main_job.sh BUILD_DIR MODEL
@@ -19,6 +19,8 @@ fail() { echo "FAIL - $*" >&2; echo "logs: $work" >&2; exit 1; }
   "$here/deploy/run-demo" --no-build --build-dir "$build" --data-dir "$data" --port 18470 "${flag[@]}" \
   >"$work/run-demo.out" 2>&1 || { tail -40 "$work/run-demo.out" >&2; fail "run-demo or the loopback check failed"; }
 grep -a "check_loopback_only\|PASS" "$work/run-demo.out"
+# The device's loop figures (overruns, how late it woke) say how loaded the machine was.
+grep -h "stopped after" "$data/logs/device.log" || true
 
 json=$("$build/bin/rehab-review" sessions --db "$data/site.db" --json --device "$model-demo")
 read -r n sid status < <(python3 -c 'import json,sys
