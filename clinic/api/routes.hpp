@@ -61,6 +61,7 @@ std::vector<Route> session();        // health, login, logout, me (routes_sessio
 std::vector<Route> directory();      // therapists, patients (routes_directory.cpp)
 std::vector<Route> devices();        // devices, device models (routes_devices.cpp)
 std::vector<Route> prescriptions();  // prescriptions, plan files, audit (routes_prescriptions.cpp)
+std::vector<Route> sessions();       // recorded sessions, reports, trends (routes_sessions.cpp)
 }  // namespace routes
 
 }  // namespace rehab::clinic

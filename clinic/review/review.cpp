@@ -99,6 +99,17 @@ std::string format_utc(std::int64_t utc_ns) {
   return b;
 }
 
+std::string format_day(std::int64_t utc_ns) {
+  // kShownTimeZone is UTC: the day is the UTC day.
+  const std::chrono::year_month_day ymd{utc_day_of(utc_ns)};
+  char b[16];
+  std::snprintf(b, sizeof b, "%04d-%02u-%02u", static_cast<int>(ymd.year()), static_cast<unsigned>(ymd.month()),
+                static_cast<unsigned>(ymd.day()));
+  return b;
+}
+
+const char* software_version() noexcept { return REHAB_SOFTWARE_VERSION; }
+
 json metrics_json(const metrics::MovementMetrics& m, DeviceModel model) {
   const auto u = units_for(model);
   json j;
@@ -240,16 +251,51 @@ ReviewResult<json> compare_sessions(SessionStore& store, const SessionInfo& a, c
   return j;
 }
 
-ReviewResult<json> patient_trend(SessionStore& store, const std::string& patient_id) {
+ReviewResult<json> session_page(SessionStore& store, const recording::SessionFilter& filter, const Page& page) {
+  if (page.limit < 1 || page.limit > kMaxPageLimit)
+    return fail(ErrorKind::kUsage, "limit must lie in 1.." + std::to_string(kMaxPageLimit));
+  auto all = store.sessions(filter);
+  if (!all) return fail(ErrorKind::kDatabase, all.error().message);
+  json j = json::array();
+  // The store lists oldest first; a page is counted from the newest.
+  const std::size_t n = all->size();
+  for (std::size_t i = page.offset; i < n && i < page.offset + page.limit; ++i) {
+    const SessionInfo& s = (*all)[n - 1 - i];
+    auto m = recording::session_metrics(store, s);
+    if (!m) return fail(ErrorKind::kDatabase, m.error().message);
+    json e = session_json(s);
+    e["metrics_source"] = m->computed_now ? "computed" : "stored";
+    e["metrics"] = metrics_json(m->session, s.model);
+    j.push_back(std::move(e));
+  }
+  return json{{"sessions", j}, {"total", n}, {"offset", page.offset}, {"limit", page.limit}};
+}
+
+ReviewResult<TrendSelection> select_trend(SessionStore& store, const std::string& patient_id,
+                                          const TrendOptions& options) {
   recording::SessionFilter f;
   f.patient_id = patient_id;
+  f.from_utc_ns = options.from_utc_ns;
+  f.to_utc_ns = options.to_utc_ns;
   auto all = store.sessions(f);
   if (!all) return fail(ErrorKind::kDatabase, all.error().message);
   if (all->empty()) return fail(ErrorKind::kNotFound, "no sessions for patient " + patient_id);
+  TrendSelection out;
+  out.total = all->size();
+  const std::size_t skip =
+      options.max_sessions > 0 && all->size() > options.max_sessions ? all->size() - options.max_sessions : 0;
+  out.sessions.assign(all->begin() + static_cast<std::ptrdiff_t>(skip), all->end());
+  return out;
+}
+
+ReviewResult<json> patient_trend(SessionStore& store, const std::string& patient_id, const TrendOptions& options) {
+  auto sel = select_trend(store, patient_id, options);
+  if (!sel) return tl::unexpected(sel.error());
   json j;
   j["patient_id"] = patient_id;
+  j["total"] = sel->total;
   j["sessions"] = json::array();
-  for (const auto& s : *all) {
+  for (const auto& s : sel->sessions) {
     auto m = recording::session_metrics(store, s);
     if (!m) return fail(ErrorKind::kDatabase, m.error().message);
     json e = session_json(s);

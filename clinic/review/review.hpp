@@ -5,8 +5,10 @@
 // (rehab-review prints it as text in mm / deg, or as-is with --json). Exports
 // and reports write to "<file>.partial" and rename on success, so a failed
 // export never leaves a truncated file. The store is only read.
+#include <cstddef>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -33,15 +35,54 @@ ReviewResult<recording::SessionInfo> resolve_session(recording::SessionStore& st
 ReviewResult<std::int64_t> parse_date(const std::string& text, bool end_of_day);
 std::string format_utc(std::int64_t utc_ns);  // ISO 8601, seconds
 
+// The time zone of the dates shown to people (trend axes, report tables):
+// this is its one place. UTC until the clinic has a configured time zone.
+inline constexpr const char* kShownTimeZone = "UTC";
+// The day of utc_ns in kShownTimeZone, "YYYY-MM-DD".
+std::string format_day(std::int64_t utc_ns);
+
+// The software's version (the project's version from CMake), as a report
+// footer names it.
+const char* software_version() noexcept;
+
 // JSON of the metrics with units for the device model.
 nlohmann::json metrics_json(const metrics::MovementMetrics& m, recording::DeviceModel model);
 nlohmann::json session_json(const recording::SessionInfo& s);
 
 ReviewResult<nlohmann::json> list_sessions(recording::SessionStore& store, const recording::SessionFilter& filter);
+
+// One page of the sessions a filter selects, newest first, each with its
+// session-level metrics (metrics_json, from the stored summaries or
+// computed as show_session does): {"sessions": [session_json + "metrics",
+// "metrics_source"], "total", "offset", "limit"}. limit 1..kMaxPageLimit.
+inline constexpr std::size_t kMaxPageLimit = 200;
+struct Page {
+  std::size_t offset = 0;
+  std::size_t limit = 50;
+};
+ReviewResult<nlohmann::json> session_page(recording::SessionStore& store, const recording::SessionFilter& filter,
+                                          const Page& page);
+
+// Which of a patient's sessions a trend covers: those started in [from, to)
+// and of them the most recent max_sessions (0: all), oldest first.
+struct TrendOptions {
+  std::optional<std::int64_t> from_utc_ns;
+  std::optional<std::int64_t> to_utc_ns;
+  std::size_t max_sessions = 0;
+};
+struct TrendSelection {
+  std::vector<recording::SessionInfo> sessions;  // oldest first
+  std::size_t total = 0;                         // matching before max_sessions
+};
+// kNotFound when the patient has no session in the range.
+ReviewResult<TrendSelection> select_trend(recording::SessionStore& store, const std::string& patient_id,
+                                          const TrendOptions& options);
 ReviewResult<nlohmann::json> show_session(recording::SessionStore& store, const recording::SessionInfo& s);
 ReviewResult<nlohmann::json> compare_sessions(recording::SessionStore& store, const recording::SessionInfo& a,
                                               const recording::SessionInfo& b);
-ReviewResult<nlohmann::json> patient_trend(recording::SessionStore& store, const std::string& patient_id);
+// {"patient_id", "sessions": [...], "total": sessions matching before max_sessions}.
+ReviewResult<nlohmann::json> patient_trend(recording::SessionStore& store, const std::string& patient_id,
+                                           const TrendOptions& options = {});
 
 // Text renderings of the JSON above (what rehab-review prints without --json).
 std::string sessions_text(const nlohmann::json& j);
@@ -59,7 +100,17 @@ ReviewResult<std::uint64_t> export_csv(recording::SessionStore& store, const rec
 ReviewResult<std::uint64_t> export_mcap(recording::SessionStore& store, const recording::SessionInfo& s,
                                         const std::string& path);
 
-// Self-contained HTML reports (inline SVG, no scripts, no network).
+// Self-contained HTML reports (inline SVG and CSS, no scripts, no network;
+// a print stylesheet for A4; the footer names software_version()). The
+// plots are in the device's display units: ULRR the top view of the handle
+// path (mm), joint angles (deg) and the linear joint (mm) on separate axes,
+// the interaction force (N); SPINDLE the handle's orientation (rotations
+// about base X and Y, deg), joint angles (deg), the handle torques (N m).
+// Trend axes are dates in kShownTimeZone. The *_html functions return the
+// document (the clinic's API serves it), report_* write it to a file.
+ReviewResult<std::string> session_report_html(recording::SessionStore& store, const recording::SessionInfo& s);
+ReviewResult<std::string> patient_report_html(recording::SessionStore& store, const std::string& patient_id,
+                                              const TrendOptions& options = {});
 ReviewResult<void> report_session(recording::SessionStore& store, const recording::SessionInfo& s,
                                   const std::string& path);
 ReviewResult<void> report_patient(recording::SessionStore& store, const std::string& patient_id,

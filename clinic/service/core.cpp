@@ -12,7 +12,8 @@ ClinicCore::ClinicCore(std::unique_ptr<rx::ClinicStore> store, CoreOptions optio
       directory_(context_),
       deliveries_(context_),
       prescriptions_(context_, deliveries_),
-      fleet_(context_) {}
+      fleet_(context_),
+      sessions_(context_) {}
 
 ClinicCore::~ClinicCore() = default;
 

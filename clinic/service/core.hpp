@@ -7,6 +7,7 @@
 //   prescriptions() Prescriptions: validation, versions, adherence (prescriptions.hpp)
 //   deliveries()    Deliveries: topic targets, acknowledgements, changes for the link (deliveries.hpp)
 //   fleet()         Fleet: live device status, recording state, health (fleet.hpp)
+//   sessions()      Sessions: recorded sessions, results, reports, trends from the site database (sessions.hpp)
 //
 //  - Authentication: therapist login (Argon2id), session tokens that expire
 //    (idle and absolute), throttling of password guesses (LoginThrottle,
@@ -29,6 +30,9 @@
 //  - Devices: a therapist sees, assigns and prescribes on unassigned devices
 //    and devices assigned to patients they treat; a visible unassigned
 //    device's last prescription is shown only if it is for such a patient.
+//  - Sessions (the site database): a session is its recorded patient's; a
+//    therapist lists, reads and gets the reports and trends of the sessions
+//    of the patients they treat only (sessions.hpp).
 //  - Audit log: a therapist reads entries of their own actions, of their own
 //    account, and of the patients they treat and those patients'
 //    prescriptions; device entries (which name former patients) are admins'.
@@ -53,6 +57,7 @@
 #include "clinic/service/directory.hpp"
 #include "clinic/service/fleet.hpp"
 #include "clinic/service/prescriptions.hpp"
+#include "clinic/service/sessions.hpp"
 #include "clinic/service/types.hpp"
 
 namespace rehab::clinic {
@@ -75,6 +80,7 @@ class ClinicCore {
   Prescriptions& prescriptions() { return prescriptions_; }
   Deliveries& deliveries() { return deliveries_; }
   Fleet& fleet() { return fleet_; }
+  Sessions& sessions() { return sessions_; }
 
  private:
   mutable ServiceContext context_;
@@ -83,6 +89,7 @@ class ClinicCore {
   Deliveries deliveries_;
   Prescriptions prescriptions_;
   Fleet fleet_;
+  Sessions sessions_;
 };
 
 }  // namespace rehab::clinic

@@ -20,7 +20,7 @@ Result<std::unique_ptr<recording::SessionStore>> open_session_store(const std::s
   recording::SqliteOptions so;
   so.read_only = o.read_only;
   // A reader checks the file before trusting it; a corrupt file is refused, never repaired.
-  so.check = recording::IntegrityCheck::kQuick;
+  so.check = o.quick_check ? recording::IntegrityCheck::kQuick : recording::IntegrityCheck::kNone;
   auto s = recording::SqliteStore::open(db, so);
   if (!s) return tl::unexpected(s.error());
   return std::unique_ptr<recording::SessionStore>(std::move(*s));

@@ -15,6 +15,10 @@ namespace rehab::stores {
 
 struct SessionStoreOptions {
   bool read_only = false;  // review: never writes, never creates, never migrates
+  // SQLite: PRAGMA quick_check before trusting the file (O(its size)). A
+  // service that opens the file for every request checks it once at start
+  // and opens it without the check afterwards.
+  bool quick_check = true;
 };
 
 // Errors name the file, or the URI with its password hidden.

@@ -1,6 +1,6 @@
 // rehab-clinic: the clinic-side prescription manager.
 //
-//   rehab-clinic [--config FILE] [--db PATH] [--host H] [--port N] [--web-dir DIR]
+//   rehab-clinic [--config FILE] [--db PATH] [--site-db PATH] [--host H] [--port N] [--web-dir DIR]
 //                [--allowed-host NAME]... [--dds on|off] [--dds-domain N] [--dds-profile NAME] ...
 //
 // Serves the HTTP JSON API and the web console (127.0.0.1:8470 by default),
@@ -28,6 +28,7 @@
 #include "clinic/pgsql/uri.hpp"
 #include "clinic/prescription/pg_store.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
+#include "clinic/stores/open.hpp"
 #include "device/core/file_mode.hpp"
 #include "device/core/document_limits.hpp"
 #include "clinic/api/api.hpp"
@@ -44,6 +45,7 @@ using namespace rehab::clinic;
 
 struct Config {
   std::string db = prescription::default_clinic_database();
+  std::string site_db;  // the recorder's site database (sessions, results); empty: none
   std::string host = "127.0.0.1";
   int port = 8470;
   bool allow_remote = false;
@@ -100,7 +102,7 @@ void load_config(const std::string& path, Config& c) {
     out = *n.value<bool>();
   };
   const std::map<std::string, std::set<std::string>> known = {
-      {"database", {"path"}},
+      {"database", {"path", "site"}},
       {"http", {"host", "port", "allow_remote", "web_dir", "threads", "allowed_hosts"}},
       {"dds", {"enabled", "domain", "profile", "profiles_file", "participant_id", "heartbeat_ms"}},
       {"sessions", {"idle_minutes", "lifetime_hours"}},
@@ -114,6 +116,7 @@ void load_config(const std::string& path, Config& c) {
         bad(std::string(k.str()) + "." + std::string(k2.str()), "is not a known key");
   }
   str(t["database"]["path"], "database.path", c.db);
+  str(t["database"]["site"], "database.site", c.site_db);
   str(t["http"]["host"], "http.host", c.host);
   integer(t["http"]["port"], "http.port", c.port, 0, 65535);
   boolean(t["http"]["allow_remote"], "http.allow_remote", c.allow_remote);
@@ -167,6 +170,9 @@ static int run_main(int argc, char** argv) {
   app2.set_version_flag("--version", "rehab-clinic 0.1.0");
   app2.add_option("--config", config_file, "TOML configuration file; options given here override it");
   app2.add_option("--db", c.db, "clinic database: a SQLite file, or postgresql://user@host/db[?site=ID] (PostgreSQL)")->capture_default_str();
+  app2.add_option("--site-db", c.site_db,
+                  "the site database the recorder writes, read-only, for the sessions and results of /api/sessions "
+                  "and the console: a SQLite file or postgresql://user@host/db[?site=ID] (default: none)");
   app2.add_option("--host", c.host, "address to listen on (loopback unless --allow-remote)")->capture_default_str();
   app2.add_option("--port", c.port, "HTTP port (0: any free port)")->check(CLI::Range(0, 65535))->capture_default_str();
   app2.add_flag("--allow-remote", c.allow_remote, "allow a non-loopback listen address (plain HTTP!)");
@@ -250,6 +256,17 @@ static int run_main(int argc, char** argv) {
   co.session_lifetime = std::chrono::hours(c.session_hours);
   ClinicCore core(std::move(clinic_store), co);
 
+  if (!c.site_db.empty()) {
+    // Checked once here (a corrupt or foreign file is refused at start);
+    // each request then opens its own read-only connection.
+    auto site = stores::open_session_store(c.site_db, {.read_only = true});
+    if (!site) die(3, "site database: " + site.error().message);
+    site->reset();
+    core.sessions().attach([db = c.site_db] {
+      return stores::open_session_store(db, {.read_only = true, .quick_check = false});
+    });
+  }
+
   if (!c.bootstrap_admin.empty()) {
     std::string pw;
     if (!c.bootstrap_password_file.empty()) {
@@ -289,8 +306,9 @@ static int run_main(int argc, char** argv) {
   ho.threads = c.http_threads;
   auto http = HttpServer::start(router, ho);
   if (!http) die(4, http.error().message);
-  std::printf("rehab-clinic: listening on http://%s:%d (database %s, schema v%d, DDS %s)\n", c.host.c_str(),
-              (*http)->port(), db_shown.c_str(), core.schema_version(),
+  std::printf("rehab-clinic: listening on http://%s:%d (database %s, schema v%d, site database %s, DDS %s)\n",
+              c.host.c_str(), (*http)->port(), db_shown.c_str(), core.schema_version(),
+              c.site_db.empty() ? "none" : stores::shown(c.site_db).c_str(),
               c.dds ? ("domain " + std::to_string(c.dds_domain) + " profile " + c.dds_profile).c_str() : "off");
   std::fprintf(stderr, "rehab-clinic: answering HTTP requests for Host %s\n", (*http)->allowed_hosts().c_str());
   std::fflush(stdout);

@@ -1,0 +1,170 @@
+#include "clinic/service/sessions.hpp"
+
+#include <utility>
+
+#include "clinic/review/review.hpp"
+
+namespace rehab::clinic {
+
+using nlohmann::json;
+using rx::Errc;
+
+namespace {
+
+// The review library's error kinds as the service's.
+Error from_review(const review::ReviewError& e) {
+  Errc code = Errc::kStorage;
+  switch (e.kind) {
+    case review::ErrorKind::kUsage: code = Errc::kInvalid; break;
+    case review::ErrorKind::kNotFound: code = Errc::kNotFound; break;
+    case review::ErrorKind::kDatabase: code = Errc::kStorage; break;
+    case review::ErrorKind::kOutput: code = Errc::kStorage; break;
+  }
+  return Error{rx::make_error_code(code), e.message};
+}
+
+// Ids as the recorder stores them (idl EntityId): 1..64 bytes, no control
+// characters and no '/', which would make the path ambiguous.
+Status check_entity_id(const std::string& id, const std::string& what) {
+  if (id.empty() || id.size() > 64)
+    return rx::fail(Errc::kInvalid, what + " must have 1..64 characters, got " + std::to_string(id.size()));
+  for (char ch : id)
+    if (static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f || ch == '/')
+      return rx::fail(Errc::kInvalid, what + " must not contain control characters or '/'");
+  return {};
+}
+
+}  // namespace
+
+void Sessions::attach(SiteStoreOpener open) {
+  std::lock_guard<std::mutex> lock(m_);
+  open_ = std::move(open);
+}
+
+bool Sessions::attached() const {
+  std::lock_guard<std::mutex> lock(m_);
+  return static_cast<bool>(open_);
+}
+
+Result<std::unique_ptr<recording::SessionStore>> Sessions::open() const {
+  SiteStoreOpener open;
+  {
+    std::lock_guard<std::mutex> lock(m_);
+    open = open_;
+  }
+  if (!open)
+    return rx::fail(Errc::kUnavailable,
+                    "no site database: rehab-clinic was started without --site-db (the database the recorder writes)");
+  auto s = open();
+  if (!s) return rx::fail(Errc::kUnavailable, "the site database cannot be read: " + s.error().message);
+  return s;
+}
+
+Status Sessions::patient(const Principal& p, const std::string& patient_id, const std::string& action) {
+  auto lock = c_.lock();
+  auto pt = access::patient(c_, p, patient_id, action);
+  if (!pt) return tl::unexpected(pt.error());
+  return {};
+}
+
+Result<recording::SessionInfo> Sessions::session(const Principal& p, recording::SessionStore& store,
+                                                 const std::string& device_id, const std::string& session_id,
+                                                 const std::string& action) {
+  if (auto ok = check_entity_id(device_id, "device id"); !ok) return tl::unexpected(ok.error());
+  if (auto ok = check_entity_id(session_id, "session id"); !ok) return tl::unexpected(ok.error());
+  const std::string message =
+      "session " + device_id + "/" + session_id + " does not exist or is not of a patient in your care";
+  auto s = store.session({device_id, session_id});
+  if (!s) return rx::fail(Errc::kStorage, "cannot read the site database: " + s.error().message);
+  if (p.is_admin()) {
+    if (!*s) return rx::fail(Errc::kNotFound, message);
+    return **s;
+  }
+  auto lock = c_.lock();
+  if (*s && !(*s)->record.patient_id.empty()) {
+    auto pt = c_.store().patient((*s)->record.patient_id);
+    if (!pt && rx::kind(pt.error()) != Errc::kNotFound) return tl::unexpected(pt.error());
+    if (pt && access::treats(p, *pt)) return **s;
+  }
+  // Missing, of no patient, or of another's: one answer, audited alike.
+  return tl::unexpected(
+      access::deny(c_, p, "session", device_id + "/" + session_id, action, Errc::kNotFound, message));
+}
+
+Result<json> Sessions::list(const Principal& p, const SessionQuery& q) {
+  if (q.limit < 1 || q.limit > kMaxSessionPage)
+    return rx::fail(Errc::kInvalid, "limit must lie in 1.." + std::to_string(kMaxSessionPage));
+  if (q.device_id)
+    if (auto ok = check_entity_id(*q.device_id, "device id"); !ok) return tl::unexpected(ok.error());
+  if (auto ok = patient(p, q.patient_id, "sessions.list"); !ok) return tl::unexpected(ok.error());
+  auto store = open();
+  if (!store) return tl::unexpected(store.error());
+  recording::SessionFilter f;
+  f.patient_id = q.patient_id;
+  f.device_id = q.device_id;
+  f.from_utc_ns = q.from_utc_ns;
+  f.to_utc_ns = q.to_utc_ns;
+  auto j = review::session_page(**store, f, {q.offset, q.limit});
+  if (!j) return tl::unexpected(from_review(j.error()));
+  (*j)["patient_id"] = q.patient_id;
+  return std::move(*j);
+}
+
+Result<json> Sessions::show(const Principal& p, const std::string& device_id, const std::string& session_id) {
+  auto store = open();
+  if (!store) return tl::unexpected(store.error());
+  auto s = session(p, **store, device_id, session_id, "session.read");
+  if (!s) return tl::unexpected(s.error());
+  auto j = review::show_session(**store, *s);
+  if (!j) return tl::unexpected(from_review(j.error()));
+  return std::move(*j);
+}
+
+Result<std::string> Sessions::report(const Principal& p, const std::string& device_id, const std::string& session_id) {
+  auto store = open();
+  if (!store) return tl::unexpected(store.error());
+  auto s = session(p, **store, device_id, session_id, "session.report");
+  if (!s) return tl::unexpected(s.error());
+  auto html = review::session_report_html(**store, *s);
+  if (!html) return tl::unexpected(from_review(html.error()));
+  return std::move(*html);
+}
+
+namespace {
+review::TrendOptions trend_options(const TrendQuery& q) {
+  review::TrendOptions o;
+  o.from_utc_ns = q.from_utc_ns;
+  o.to_utc_ns = q.to_utc_ns;
+  o.max_sessions = q.limit;
+  return o;
+}
+Status check_trend(const TrendQuery& q) {
+  if (q.limit < 1 || q.limit > kMaxTrendSessions)
+    return rx::fail(Errc::kInvalid, "limit must lie in 1.." + std::to_string(kMaxTrendSessions));
+  return {};
+}
+}  // namespace
+
+Result<json> Sessions::trend(const Principal& p, const std::string& patient_id, const TrendQuery& q) {
+  if (auto ok = check_trend(q); !ok) return tl::unexpected(ok.error());
+  if (auto ok = patient(p, patient_id, "patient.trend"); !ok) return tl::unexpected(ok.error());
+  auto store = open();
+  if (!store) return tl::unexpected(store.error());
+  auto j = review::patient_trend(**store, patient_id, trend_options(q));
+  if (!j && j.error().kind == review::ErrorKind::kNotFound)
+    return json{{"patient_id", patient_id}, {"total", 0}, {"sessions", json::array()}};
+  if (!j) return tl::unexpected(from_review(j.error()));
+  return std::move(*j);
+}
+
+Result<std::string> Sessions::trend_report(const Principal& p, const std::string& patient_id, const TrendQuery& q) {
+  if (auto ok = check_trend(q); !ok) return tl::unexpected(ok.error());
+  if (auto ok = patient(p, patient_id, "patient.trend"); !ok) return tl::unexpected(ok.error());
+  auto store = open();
+  if (!store) return tl::unexpected(store.error());
+  auto html = review::patient_report_html(**store, patient_id, trend_options(q));
+  if (!html) return tl::unexpected(from_review(html.error()));
+  return std::move(*html);
+}
+
+}  // namespace rehab::clinic

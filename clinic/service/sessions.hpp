@@ -1,0 +1,91 @@
+#pragma once
+// Sessions: the recorded sessions and their results, read from the site
+// database the recorder writes (SQLite file or PostgreSQL, clinic/recording)
+// through the review library (clinic/review), so the API shows what
+// `rehab-review` shows, made by the same code:
+//   list()          sessions of a patient with their headline metrics (review::session_page)
+//   show()          one session's blocks, metrics, events, faults, gaps (review::show_session)
+//   report()        its self-contained HTML report (review::session_report_html)
+//   trend(), trend_report()   a patient's metrics across sessions (review::patient_trend / patient_report_html)
+//
+// Access rule (clinic/service/core.hpp): a session is its patient's (the
+// patient id the device recorded with it). A therapist sees the sessions of
+// the patients they treat; another patient's session, and a session without
+// a patient, is answered kNotFound with the message of a missing one and
+// audited ("access.denied", entity "session"). Admins and a local console
+// see every session.
+//
+// The site database is opened read-only for each call (a SQLite reader
+// opened without a running recorder reads the file as immutable, so a
+// connection kept open would not see later sessions); it is checked once
+// when attached. Nothing here writes it.
+//
+// Thread safety: every public member is thread-safe; each call has its own
+// connection, the clinic's store lock is held only for the access check.
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "clinic/recording/store.hpp"
+#include "clinic/service/context.hpp"
+
+namespace rehab::clinic {
+
+// Opens a connection to the site database (read-only).
+using SiteStoreOpener = std::function<Result<std::unique_ptr<recording::SessionStore>>()>;
+
+struct SessionQuery {
+  std::string patient_id;
+  std::optional<std::string> device_id;
+  std::optional<std::int64_t> from_utc_ns;  // started >= from
+  std::optional<std::int64_t> to_utc_ns;    // started < to
+  std::size_t offset = 0;
+  std::size_t limit = 50;  // 1..kMaxSessionPage
+};
+inline constexpr std::size_t kMaxSessionPage = 200;
+
+struct TrendQuery {
+  std::optional<std::int64_t> from_utc_ns;
+  std::optional<std::int64_t> to_utc_ns;
+  std::size_t limit = 200;  // the most recent sessions, 1..kMaxTrendSessions
+};
+inline constexpr std::size_t kMaxTrendSessions = 1000;
+
+class Sessions {
+ public:
+  explicit Sessions(ServiceContext& c) : c_(c) {}
+  Sessions(const Sessions&) = delete;
+  Sessions& operator=(const Sessions&) = delete;
+
+  // Set-up: where the site database is. Without it every call is kUnavailable.
+  void attach(SiteStoreOpener open);
+  bool attached() const;
+
+  Result<nlohmann::json> list(const Principal& p, const SessionQuery& q);
+  Result<nlohmann::json> show(const Principal& p, const std::string& device_id, const std::string& session_id);
+  Result<std::string> report(const Principal& p, const std::string& device_id, const std::string& session_id);
+  // A patient without sessions in the range: {"sessions": [], "total": 0}.
+  Result<nlohmann::json> trend(const Principal& p, const std::string& patient_id, const TrendQuery& q);
+  // kNotFound when the patient has no session in the range.
+  Result<std::string> trend_report(const Principal& p, const std::string& patient_id, const TrendQuery& q);
+
+ private:
+  Result<std::unique_ptr<recording::SessionStore>> open() const;
+  // The session when p may see it (the access rule above).
+  Result<recording::SessionInfo> session(const Principal& p, recording::SessionStore& store,
+                                         const std::string& device_id, const std::string& session_id,
+                                         const std::string& action);
+  Status patient(const Principal& p, const std::string& patient_id, const std::string& action);
+
+  ServiceContext& c_;
+  mutable std::mutex m_;
+  SiteStoreOpener open_;
+};
+
+}  // namespace rehab::clinic
