@@ -23,3 +23,10 @@ if(TARGET test_clinic_access)
 endif()
 # The route table's own invariants (reachable routes, one handler per method and pattern).
 rehab_test(test_clinic_routes SOURCES test_clinic_routes.cpp LIBS rehab::clinic_api LABELS unit TIMEOUT 30)
+# Recorded sessions through the API, over the review tests' site database;
+# compared with the rehab-review executable's output.
+rehab_test(test_clinic_sessions SOURCES test_clinic_sessions.cpp LIBS rehab::clinic_api rehab::stores rehab::review
+  LABELS unit TIMEOUT 120)
+if(TARGET test_clinic_sessions)
+  add_dependencies(test_clinic_sessions rehab-review)
+endif()

@@ -1,0 +1,326 @@
+// Recorded sessions through the clinic's API (/api/sessions, a session, its
+// report, a patient's trend and its report) over the review fixture's site
+// database: the routes, who sees which session (the patients' access rule),
+// the errors for bad query values, and the content: a session and a trend
+// are what `rehab-review show --json` / `trend --json` print for them.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <set>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "clinic/api/api.hpp"
+#include "clinic/prescription/sqlite_store.hpp"
+#include "clinic/stores/open.hpp"
+#include "tests/clinic/review/fixture.hpp"
+
+namespace rehab::clinic {
+namespace {
+
+using nlohmann::json;
+using ::testing::HasSubstr;
+using review::test::TempDir;
+
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// rehab-review's stdout (the built executable) and its exit code.
+std::pair<int, std::string> rehab_review(const std::string& args) {
+  const char* bin = std::getenv("REHAB_BINARY_DIR");
+  const std::string cmd = std::string(bin ? bin : ".") + "/bin/rehab-review " + args;
+  std::string out;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return {-1, ""};
+  std::array<char, 4096> buf{};
+  std::size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+class Sessions : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    site_dir_ = new TempDir();
+    review::test::build_fixture(site_dir_->file("site.db"));
+  }
+  static void TearDownTestSuite() {
+    delete site_dir_;
+    site_dir_ = nullptr;
+  }
+  void SetUp() override {
+    site_ = site_dir_->file("site.db");
+    auto store = rx::SqliteClinicStore::open(dir_.file("clinic.db"));
+    ASSERT_TRUE(store) << store.error().message;
+    CoreOptions o;
+    o.hash_cost = HashCost::kMinimum;
+    core_ = std::make_unique<ClinicCore>(std::move(*store), o, [] { return 1'765'000'000'000'000'000; });
+    core_->sessions().attach(
+        [db = site_] { return stores::open_session_store(db, {.read_only = true, .quick_check = false}); });
+    router_ = std::make_unique<ApiRouter>(*core_);
+    ASSERT_TRUE(*core_->auth().bootstrap_admin("admin", "Admin", "admin password 1"));
+    admin_ = login("admin", "admin password 1");
+    for (const char* t : {"alice", "bob", "carol"})
+      ASSERT_EQ(call("POST", "/api/therapists", {{"id", t}, {"password", std::string(t) + " password 1"}}, admin_).status,
+                201);
+    alice_ = login("alice", "alice password 1");
+    bob_ = login("bob", "bob password 1");
+    carol_ = login("carol", "carol password 1");
+    // The fixture's patients: P-001 (three ULRR sessions) is Alice's, P-002
+    // (a SPINDLE session) Bob's; P-003 (S-dup on two devices) is not registered.
+    ASSERT_EQ(call("POST", "/api/patients", {{"id", "P-001"}}, alice_).status, 201);
+    ASSERT_EQ(call("POST", "/api/patients", {{"id", "P-002"}}, bob_).status, 201);
+  }
+
+  HttpResponse call(const std::string& method, const std::string& path, const json& b = nullptr,
+                    const std::string& token = "") {
+    HttpRequest r;
+    r.method = method;
+    const auto q = path.find('?');
+    r.path = path.substr(0, q);
+    if (q != std::string::npos) {
+      std::string rest = path.substr(q + 1);
+      while (!rest.empty()) {
+        const auto amp = rest.find('&');
+        const std::string kv = rest.substr(0, amp);
+        r.query.emplace(kv.substr(0, kv.find('=')), kv.find('=') == std::string::npos ? "" : kv.substr(kv.find('=') + 1));
+        rest = amp == std::string::npos ? "" : rest.substr(amp + 1);
+      }
+    }
+    if (!b.is_null()) {
+      r.body = b.dump();
+      r.content_type = "application/json";
+    }
+    if (!token.empty()) r.authorization = "Bearer " + token;
+    return router_->handle(r);
+  }
+  HttpResponse get(const std::string& path, const std::string& token) { return call("GET", path, nullptr, token); }
+  static json body(const HttpResponse& r) { return json::parse(r.body); }
+  std::string login(const std::string& u, const std::string& p) {
+    auto r = call("POST", "/api/login", {{"user", u}, {"password", p}});
+    return r.status == 200 ? body(r)["token"].get<std::string>() : "";
+  }
+  static std::vector<std::string> ids(const HttpResponse& r) {
+    std::vector<std::string> out;
+    const json b = body(r);
+    for (const auto& s : b["sessions"]) out.push_back(s["device_id"].get<std::string>() + "/" + s["session_id"].get<std::string>());
+    return out;
+  }
+  // The error's field (path) and its status.
+  static void expect_field_error(const HttpResponse& r, int status, const std::string& field) {
+    ASSERT_EQ(r.status, status) << r.body;
+    const json e = body(r)["error"];
+    ASSERT_TRUE(e.contains("fields")) << r.body;
+    EXPECT_EQ(e["fields"][0]["path"], field) << r.body;
+    EXPECT_THAT(e["message"].get<std::string>(), HasSubstr(field));
+  }
+  static std::string header(const HttpResponse& r, const std::string& name) {
+    for (const auto& [k, v] : r.headers)
+      if (k == name) return v;
+    return "";
+  }
+
+  static inline TempDir* site_dir_ = nullptr;
+  TempDir dir_;
+  std::string site_;
+  std::unique_ptr<ClinicCore> core_;
+  std::unique_ptr<ApiRouter> router_;
+  std::string admin_, alice_, bob_, carol_;
+};
+
+TEST_F(Sessions, APatientsSessionsNewestFirstWithHeadlineMetricsInPages) {
+  auto r = get("/api/sessions?patient=P-001", alice_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(ids(r), (std::vector<std::string>{"ulrr-1/S-102", "ulrr-1/S-101", "ulrr-1/S-100"}));
+  const json b = body(r);
+  EXPECT_EQ(b["total"], 3);
+  EXPECT_EQ(b["limit"], 50);
+  // The fixture's constant x offsets: 1, 2, 4 mm (metres inside).
+  EXPECT_NEAR(b["sessions"][2]["metrics"]["tracking_md"][0].get<double>(), 0.004, 1e-6);
+  EXPECT_NEAR(b["sessions"][0]["metrics"]["tracking_md"][0].get<double>(), 0.001, 1e-6);
+  EXPECT_EQ(b["sessions"][2]["metrics_source"], "stored");
+  EXPECT_EQ(b["sessions"][0]["metrics_source"], "computed");  // S-102 has no stored summary
+  EXPECT_EQ(b["sessions"][0]["status"], "stopped");
+
+  r = get("/api/sessions?patient=P-001&limit=2", alice_);
+  EXPECT_EQ(ids(r), (std::vector<std::string>{"ulrr-1/S-102", "ulrr-1/S-101"}));
+  EXPECT_EQ(body(r)["total"], 3);
+  r = get("/api/sessions?patient=P-001&limit=2&offset=2", alice_);
+  EXPECT_EQ(ids(r), (std::vector<std::string>{"ulrr-1/S-100"}));
+  r = get("/api/sessions?patient=P-001&offset=3", alice_);
+  EXPECT_TRUE(ids(r).empty());
+  // Filters as rehab-review's: from a day on, to a day inclusive, a device.
+  EXPECT_EQ(ids(get("/api/sessions?patient=P-001&from=2025-10-10", alice_)),
+            (std::vector<std::string>{"ulrr-1/S-102", "ulrr-1/S-101"}));
+  EXPECT_EQ(ids(get("/api/sessions?patient=P-001&to=2025-10-10", alice_)),
+            (std::vector<std::string>{"ulrr-1/S-101", "ulrr-1/S-100"}));
+  EXPECT_EQ(ids(get("/api/sessions?patient=P-001&from=2025-10-10&to=2025-10-10", alice_)),
+            (std::vector<std::string>{"ulrr-1/S-101"}));
+  EXPECT_TRUE(ids(get("/api/sessions?patient=P-001&device=ulrr-2", alice_)).empty());
+  EXPECT_EQ(ids(get("/api/sessions?patient=P-001&device=ulrr-1&from=2025-10-11T00:00:00Z", alice_)),
+            (std::vector<std::string>{"ulrr-1/S-102"}));
+}
+
+TEST_F(Sessions, ASessionIsWhatRehabReviewShowJsonPrints) {
+  for (const auto& [who, spec] : {std::pair{alice_, "ulrr-1/S-100"}, std::pair{alice_, "ulrr-1/S-102"},
+                                  std::pair{bob_, "spindle-1/S-200"}, std::pair{admin_, "ulrr-2/S-dup"}}) {
+    auto r = get(std::string("/api/sessions/") + spec, who);
+    ASSERT_EQ(r.status, 200) << spec << ": " << r.body;
+    auto [code, out] = rehab_review("show " + std::string(spec) + " --json --db " + quote(site_));
+    ASSERT_EQ(code, 0) << spec;
+    EXPECT_EQ(body(r), json::parse(out)) << spec;
+  }
+  // The fault and the gap of S-200 are in it.
+  const json j = body(get("/api/sessions/spindle-1/S-200", bob_));
+  EXPECT_EQ(j["faults"].size(), 1u);
+  EXPECT_EQ(j["gaps"].size(), 1u);
+  EXPECT_EQ(j["session"]["patient_id"], "P-002");
+}
+
+TEST_F(Sessions, TheTrendIsWhatRehabReviewTrendJsonPrints) {
+  auto r = get("/api/patients/P-001/trend", alice_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  auto [code, out] = rehab_review("trend --patient P-001 --json --db " + quote(site_));
+  ASSERT_EQ(code, 0);
+  EXPECT_EQ(body(r), json::parse(out));
+  EXPECT_EQ(body(r)["sessions"].size(), 3u);
+  // The most recent N, oldest first; a range.
+  r = get("/api/patients/P-001/trend?limit=2", alice_);
+  ASSERT_EQ(r.status, 200);
+  EXPECT_EQ(body(r)["total"], 3);
+  ASSERT_EQ(body(r)["sessions"].size(), 2u);
+  EXPECT_EQ(body(r)["sessions"][0]["session_id"], "S-101");
+  EXPECT_EQ(body(r)["sessions"][1]["session_id"], "S-102");
+  r = get("/api/patients/P-001/trend?to=2025-10-09", alice_);
+  ASSERT_EQ(body(r)["sessions"].size(), 1u);
+  EXPECT_EQ(body(r)["sessions"][0]["session_id"], "S-100");
+  // A patient without sessions has an empty trend, and no trend report.
+  ASSERT_EQ(call("POST", "/api/patients", {{"id", "P-NEW"}}, alice_).status, 201);
+  r = get("/api/patients/P-NEW/trend", alice_);
+  ASSERT_EQ(r.status, 200);
+  EXPECT_TRUE(body(r)["sessions"].empty());
+  EXPECT_EQ(get("/api/patients/P-NEW/trend/report", alice_).status, 404);
+}
+
+TEST_F(Sessions, ReportsAreTheReviewLibrarysSelfContainedHtml) {
+  auto r = get("/api/sessions/spindle-1/S-200/report", bob_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(r.content_type, "text/html; charset=utf-8");
+  EXPECT_EQ(r.body.rfind("<!DOCTYPE html>", 0), 0u);
+  EXPECT_THAT(r.body, HasSubstr("id=\"handle-orientation\""));
+  EXPECT_EQ(r.body.find("<script"), std::string::npos);
+  EXPECT_THAT(header(r, "Content-Security-Policy"), HasSubstr("default-src 'none'"));
+  EXPECT_EQ(header(r, "Content-Disposition"), "inline; filename=\"session-spindle-1-S-200.html\"");
+  // The same document rehab-review report writes.
+  const std::string file = dir_.file("s200.html");
+  ASSERT_EQ(rehab_review("report spindle-1/S-200 --out " + quote(file) + " --db " + quote(site_)).first, 0);
+  EXPECT_EQ(r.body, review::test::read_all(file));
+
+  r = get("/api/patients/P-001/trend/report", alice_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(r.content_type, "text/html; charset=utf-8");
+  EXPECT_THAT(r.body, HasSubstr("id=\"trend-tracking\""));
+  const std::string pfile = dir_.file("p001.html");
+  ASSERT_EQ(rehab_review("report --patient P-001 --out " + quote(pfile) + " --db " + quote(site_)).first, 0);
+  EXPECT_EQ(r.body, review::test::read_all(pfile));
+}
+
+TEST_F(Sessions, ATherapistSeesOnlyTheSessionsOfThePatientsTheyTreat) {
+  // Bob: not Alice's patient's sessions, list, session, report, trend; the
+  // same answer as for what does not exist.
+  auto list = get("/api/sessions?patient=P-001", bob_);
+  EXPECT_EQ(list.status, 404);
+  EXPECT_EQ(get("/api/sessions?patient=P-NOPE", bob_).status, 404);
+  EXPECT_EQ(body(list)["error"]["message"], "patient P-001 does not exist or is not in your care");
+  auto mine = get("/api/sessions/ulrr-1/S-100", bob_);
+  auto missing = get("/api/sessions/ulrr-1/S-999", bob_);
+  EXPECT_EQ(mine.status, 404);
+  EXPECT_EQ(missing.status, 404);
+  EXPECT_EQ(body(mine)["error"]["message"],
+            "session ulrr-1/S-100 does not exist or is not of a patient in your care");
+  EXPECT_EQ(get("/api/sessions/ulrr-1/S-100/report", bob_).status, 404);
+  EXPECT_EQ(get("/api/patients/P-001/trend", bob_).status, 404);
+  EXPECT_EQ(get("/api/patients/P-001/trend/report", bob_).status, 404);
+  // Alice not Bob's.
+  EXPECT_EQ(get("/api/sessions/spindle-1/S-200", alice_).status, 404);
+  // A session of a patient nobody registered: the admin's only.
+  EXPECT_EQ(get("/api/sessions/ulrr-1/S-dup", alice_).status, 404);
+  EXPECT_EQ(get("/api/sessions/ulrr-1/S-dup", admin_).status, 200);
+  EXPECT_EQ(get("/api/sessions/ulrr-1/S-999", admin_).status, 404);
+  // The care team sees them: Carol once on P-001's team.
+  EXPECT_EQ(get("/api/sessions/ulrr-1/S-100", carol_).status, 404);
+  const std::int64_t rev = body(get("/api/patients/P-001", alice_))["revision"];
+  ASSERT_EQ(call("PATCH", "/api/patients/P-001", {{"revision", rev}, {"care_team", {"carol"}}}, alice_).status, 200);
+  EXPECT_EQ(get("/api/sessions/ulrr-1/S-100", carol_).status, 200);
+  EXPECT_EQ(get("/api/sessions?patient=P-001", carol_).status, 200);
+  EXPECT_EQ(get("/api/patients/P-001/trend", carol_).status, 200);
+  // Refusals are audited, an existing and a missing session alike.
+  std::map<std::string, std::string> detail;
+  const json entries = body(get("/api/audit?actor=therapist:bob", admin_))["entries"];
+  for (const auto& e : entries)
+    if (e["action"] == "access.denied" && e["entity_type"] == "session") detail[e["entity_id"]] = e["detail"].dump();
+  ASSERT_EQ(detail.count("ulrr-1/S-100"), 1u);
+  ASSERT_EQ(detail.count("ulrr-1/S-999"), 1u);
+  EXPECT_EQ(detail["ulrr-1/S-100"], detail["ulrr-1/S-999"]);
+  // Without a session: 401 on every route.
+  for (const char* path : {"/api/sessions?patient=P-001", "/api/sessions/ulrr-1/S-100",
+                           "/api/sessions/ulrr-1/S-100/report", "/api/patients/P-001/trend",
+                           "/api/patients/P-001/trend/report"})
+    EXPECT_EQ(get(path, "").status, 401) << path;
+}
+
+TEST_F(Sessions, BadQueryValuesAreRefusedNamingTheField) {
+  expect_field_error(get("/api/sessions", alice_), 400, "patient");
+  expect_field_error(get("/api/sessions?patient=P-001&from=2025-13-01", alice_), 400, "from");
+  expect_field_error(get("/api/sessions?patient=P-001&from=yesterday", alice_), 400, "from");
+  expect_field_error(get("/api/sessions?patient=P-001&to=2025-02-30", alice_), 400, "to");
+  expect_field_error(get("/api/sessions?patient=P-001&from=2025-10-11&to=2025-10-10", alice_), 400, "to");
+  expect_field_error(get("/api/sessions?patient=P-001&limit=0", alice_), 400, "limit");
+  expect_field_error(get("/api/sessions?patient=P-001&limit=201", alice_), 400, "limit");
+  expect_field_error(get("/api/sessions?patient=P-001&limit=ten", alice_), 400, "limit");
+  expect_field_error(get("/api/sessions?patient=P-001&offset=-1", alice_), 400, "offset");
+  expect_field_error(get("/api/sessions?patient=P-001&sort=asc", alice_), 400, "sort");
+  expect_field_error(get("/api/patients/P-001/trend?limit=1001", alice_), 400, "limit");
+  expect_field_error(get("/api/patients/P-001/trend?from=2025-1-1", alice_), 400, "from");
+  expect_field_error(get("/api/patients/P-001/trend/report?device=ulrr-1", alice_), 400, "device");
+  expect_field_error(get("/api/sessions/ulrr-1/S-100?x=1", alice_), 400, "x");
+  // Ids: a device id longer than any stored one; an unknown patient.
+  auto r = get("/api/sessions?patient=P-001&device=" + std::string(65, 'd'), alice_);
+  EXPECT_EQ(r.status, 400);
+  EXPECT_THAT(body(r)["error"]["message"].get<std::string>(), HasSubstr("device id"));
+  r = get("/api/sessions/" + std::string(65, 'd') + "/S-100", admin_);
+  EXPECT_EQ(r.status, 400);
+  EXPECT_THAT(body(r)["error"]["message"].get<std::string>(), HasSubstr("device id"));
+  r = get("/api/sessions?patient=P-404", admin_);
+  EXPECT_EQ(r.status, 404);
+  EXPECT_THAT(body(r)["error"]["message"].get<std::string>(), HasSubstr("P-404"));
+  EXPECT_EQ(get("/api/patients/P-404/trend", admin_).status, 404);
+  // Only GET.
+  EXPECT_EQ(call("POST", "/api/sessions/ulrr-1/S-100", json::object(), alice_).status, 405);
+}
+
+TEST_F(Sessions, WithoutASiteDatabaseTheyAreUnavailable) {
+  auto store = rx::SqliteClinicStore::open(dir_.file("other.db"));
+  ASSERT_TRUE(store);
+  CoreOptions o;
+  o.hash_cost = HashCost::kMinimum;
+  ClinicCore core(std::move(*store), o);
+  ApiRouter local(core, Principal{"", rx::Role::kAdmin, "tester"});
+  HttpRequest r;
+  r.method = "GET";
+  r.path = "/api/sessions/ulrr-1/S-100";
+  const HttpResponse out = local.handle(r);
+  EXPECT_EQ(out.status, 503);
+  EXPECT_THAT(out.body, HasSubstr("--site-db"));
+}
+
+}  // namespace
+}  // namespace rehab::clinic
