@@ -148,13 +148,12 @@ std::string plot(const std::string& id, const std::string& title, const std::str
   }
   if (x1 - x0 < 1e-12) { x0 -= 0.5; x1 += 0.5; }
   if (y1 - y0 < 1e-12) { y0 -= 0.5; y1 += 0.5; }
-  if (dates && x1 - x0 < 1) {  // at least one whole day in view: a date tick
-    const double c = (x0 + x1) / 2;
-    x0 = c - 0.5;
-    x1 = c + 0.5;
-  }
   const double padx = (x1 - x0) * 0.03, pady = (y1 - y0) * 0.06;
   x0 -= padx; x1 += padx; y0 -= pady; y1 += pady;
+  if (dates) {  // whole days: each session lies right of its day's tick
+    x0 = std::floor(x0);
+    x1 = std::max(std::ceil(x1), x0 + 1);
+  }
   const double pw = W - L - R, ph = H - T - B;
   if (equal) {  // same data units per pixel on both axes
     const double sx = (x1 - x0) / pw, sy = (y1 - y0) / ph;

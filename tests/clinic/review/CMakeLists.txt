@@ -1,4 +1,7 @@
 rehab_test(test_review SOURCES test_review.cpp LIBS rehab::review rehab::idl PkgConfig::ZSTD LABELS unit TIMEOUT 180)
+if(TARGET test_review)
+  target_compile_definitions(test_review PRIVATE REHAB_TEST_PROJECT_VERSION="${PROJECT_VERSION}")
+endif()
 rehab_test(test_review_dates SOURCES test_review_dates.cpp LIBS rehab::review LABELS unit TIMEOUT 30)
 rehab_test(test_review_cli SOURCES test_review_cli.cpp LIBS rehab::review LABELS unit TIMEOUT 180)
 if(TARGET test_review_cli)
