@@ -169,9 +169,11 @@ std::string plot(const std::string& id, const std::string& title, const std::str
   auto Y = [&](double v) { return T + ph - (v - y0) / (y1 - y0) * ph; };
   o << "<rect x=\"" << L << "\" y=\"" << T << "\" width=\"" << pw << "\" height=\"" << ph << "\" class=\"frame\"/>";
   for (double t : dates ? day_ticks(x0, x1) : ticks(x0, x1)) {
+    // A date (~60 px) at the plot's right end would be cut by the figure's edge.
+    const char* anchor = dates && X(t) + 32 > W ? "end" : "middle";
     o << "<line x1=\"" << num_attr(X(t)) << "\" y1=\"" << T << "\" x2=\"" << num_attr(X(t)) << "\" y2=\"" << T + ph
       << "\" class=\"grid\"/><text x=\"" << num_attr(X(t)) << "\" y=\"" << T + ph + 16
-      << "\" text-anchor=\"middle\" class=\"tick" << (dates ? " date" : "") << "\">"
+      << "\" text-anchor=\"" << anchor << "\" class=\"tick" << (dates ? " date" : "") << "\">"
       << (dates ? format_day(static_cast<std::int64_t>(std::llround(t * kNsPerDay))) : tick_label(t, x1 - x0))
       << "</text>";
   }

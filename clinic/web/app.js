@@ -67,8 +67,7 @@ $('logout').addEventListener('click', async () => { await api('POST', '/api/logo
 
 for (const b of document.querySelectorAll('nav button')) {
   b.addEventListener('click', () => {
-    for (const o of document.querySelectorAll('nav button')) o.classList.toggle('active', o === b);
-    for (const t of document.querySelectorAll('.tab')) t.hidden = t.id !== 'tab-' + b.dataset.tab;
+    showTab(b.dataset.tab);
     if (b.dataset.tab === 'prescribe') loadEditorChoices();
   });
 }
@@ -113,6 +112,8 @@ async function showPatient(id) {
       el('td', { text: v.delivery + (v.delivery_reason ? ': ' + v.delivery_reason : ''), class: 'delivery-' + v.delivery }),
       el('td', { text: v.issued_utc })));
   }
+  showPatientSessions(id);
+  showPatientTrend(id);
   const a = await api('GET', '/api/patients/' + encodeURIComponent(id) + '/adherence?days=7');
   if (!a.ok) { $('adherence-summary').textContent = errorText(a); return; }
   const pct = a.data.adherence_percent === null ? 'n/a' : a.data.adherence_percent + ' %';
@@ -124,6 +125,115 @@ async function showPatient(id) {
     days.append(el('tr', {}, el('td', { text: d.date }), el('td', { text: String(d.completed) }),
       el('td', { text: String(d.partial) }), el('td', { text: String(d.sessions_per_day) + (d.over_daily_limit ? ' (exceeded)' : '') })));
   }
+}
+
+// ------------------------------------------------------------ sessions and results
+// From the site database the recorder writes (GET /api/sessions...): the
+// same content and reports as rehab-review. Metrics are SI in the API; shown
+// in mm (ULRR) or degrees (SPINDLE) as the reports do.
+const PAGE = 20;
+function display(unit) { return unit === 'rad' ? { scale: 180 / Math.PI, text: 'deg' } : { scale: 1000, text: 'mm' }; }
+function shown(v, unit, digits) {
+  if (v === null || v === undefined) return '-';
+  const d = display(unit);
+  return (v * d.scale).toFixed(digits) + ' ' + d.text;
+}
+
+// A report (self-contained HTML from the API) shown inside the page: its
+// body's elements are taken over (scripts never run: the page's policy and
+// DOMParser), its inline styles are replaced by style.css's .report rules.
+function showReport(box, html) {
+  const doc = new DOMParser().parseFromString(html, 'text/html');
+  box.replaceChildren(...[...doc.body.childNodes].map((n) => document.importNode(n, true)));
+}
+// A report as a file download (prints on A4 from any browser).
+function download(html, name) {
+  const url = URL.createObjectURL(new Blob([html], { type: 'text/html' }));
+  const a = el('a', { href: url, download: name });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 10000);
+}
+async function fetchReport(path) {
+  const headers = state.token ? { Authorization: 'Bearer ' + state.token } : {};
+  const res = await fetch(path, { headers });
+  if (res.ok) return { ok: true, html: await res.text() };
+  let message = 'HTTP ' + res.status;
+  try { const j = await res.json(); message = (j.error && j.error.message) || message; } catch (e) { /* not JSON */ }
+  return { ok: false, status: res.status, message };
+}
+
+async function showPatientSessions(id, offset = 0) {
+  const body = $('patient-sessions').querySelector('tbody');
+  if (offset === 0) body.replaceChildren();
+  const r = await api('GET', '/api/sessions?patient=' + encodeURIComponent(id) + '&limit=' + PAGE + '&offset=' + offset);
+  if (!r.ok) { $('patient-sessions-note').textContent = errorText(r); $('patient-sessions-more').hidden = true; return; }
+  for (const s of r.data.sessions) {
+    const m = s.metrics || {};
+    const open = el('button', { type: 'button', text: 'Open' });
+    open.addEventListener('click', () => showSession(id, s.device_id, s.session_id));
+    body.append(el('tr', { 'data-session-id': s.session_id, 'data-device-id': s.device_id },
+      el('td', { text: s.started_utc }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
+      el('td', { text: s.status, class: 'session-' + s.status }), el('td', { text: String(s.blocks_completed) }),
+      el('td', { text: String(m.repetitions ?? '-') }),
+      el('td', { text: shown(m.tracking_md && m.tracking_md[0], m.unit, 1) }),
+      el('td', { text: shown(m.rom && m.rom[0], m.unit, 0) }),
+      el('td', { text: String(s.samples_lost) }), el('td', {}, open)));
+  }
+  const seen = offset + r.data.sessions.length;
+  $('patient-sessions-note').textContent = r.data.total === 0 ? 'No recorded sessions yet.'
+    : 'Showing the ' + seen + ' most recent of ' + r.data.total + ' recorded sessions.';
+  const more = $('patient-sessions-more');
+  more.hidden = seen >= r.data.total;
+  more.onclick = () => showPatientSessions(id, seen);
+}
+
+async function showPatientTrend(id) {
+  const box = $('patient-trend');
+  box.replaceChildren();
+  $('patient-trend-download').hidden = true;
+  const r = await fetchReport('/api/patients/' + encodeURIComponent(id) + '/trend/report');
+  if (!r.ok) { box.append(el('p', { class: 'note', text: r.status === 404 ? 'No trend yet: no recorded sessions.' : r.message })); return; }
+  showReport(box, r.html);
+  $('patient-trend-download').hidden = false;
+  $('patient-trend-download').onclick = () => download(r.html, 'patient-' + id + '.html');
+}
+
+function showTab(name) {
+  for (const o of document.querySelectorAll('nav button')) o.classList.toggle('active', o.dataset.tab === name);
+  for (const t of document.querySelectorAll('.tab')) t.hidden = t.id !== 'tab-' + name;
+}
+
+async function showSession(patientId, device, session) {
+  const path = '/api/sessions/' + encodeURIComponent(device) + '/' + encodeURIComponent(session);
+  const r = await api('GET', path);
+  if (!r.ok) { $('app-error').textContent = errorText(r); return; }
+  showTab('session');
+  $('session-back').onclick = () => showTab('patients');
+  const j = r.data, s = j.session;
+  $('session-title').textContent = device + '/' + session;
+  $('session-summary').textContent = 'Patient ' + s.patient_id + ', prescription ' + s.prescription_id + ' v' +
+    s.prescription_version + '; started ' + s.started_utc + ', ' + (s.ended_utc ? 'ended ' + s.ended_utc : 'not ended') +
+    ' (' + s.status + '); ' + s.samples_recorded + ' samples, ' + s.samples_lost + ' lost in ' + s.gaps + ' gap(s); metrics ' +
+    j.metrics_source + '.';
+  const blocks = $('session-blocks').querySelector('tbody');
+  blocks.replaceChildren(...j.blocks.map((b) => el('tr', {}, el('td', { text: String(b.block_index + 1) }),
+    el('td', { text: b.mode }), el('td', { text: b.started_utc }), el('td', { text: b.ended_utc || '' }),
+    el('td', { text: String(b.repetitions) }))));
+  const events = $('session-events').querySelector('tbody');
+  events.replaceChildren(
+    ...j.faults.map((f) => el('tr', { class: 'fault' }, el('td', { text: f.utc }),
+      el('td', { text: 'fault ' + f.code + (f.active ? ' raised: ' : ' cleared: ') + f.message }))),
+    ...j.gaps.map((g) => el('tr', { class: 'gap' }, el('td', { text: g.after_utc }),
+      el('td', { text: g.count + ' sample(s) lost from sequence ' + g.first_missing }))));
+  $('session-events').hidden = j.faults.length + j.gaps.length === 0;
+  const box = $('session-report');
+  box.replaceChildren(el('p', { class: 'note', text: 'loading the report...' }));
+  const rep = await fetchReport(path + '/report');
+  if (!rep.ok) { box.replaceChildren(el('p', { class: 'error', text: rep.message })); return; }
+  showReport(box, rep.html);
+  $('session-download').onclick = () => download(rep.html, 'session-' + device + '-' + session + '.html');
 }
 
 // ------------------------------------------------------------ devices (live)

@@ -168,7 +168,7 @@ TEST_F(E2e, ReportsRenderInHeadlessChromium) {
   EXPECT_TRUE(a["errors"].empty()) << a["errors"].dump();
   std::map<std::string, json> plots;
   for (const auto& p : a["plots"]) plots[p["id"].get<std::string>()] = p;
-  for (const char* id : {"path-xy", "joint-angles", "interaction-force", "rom"}) {
+  for (const char* id : {"path-xy", "joint-angles", "joint-linear", "interaction-force", "rom"}) {
     ASSERT_TRUE(plots.count(id)) << id;
     EXPECT_GT(plots[id]["width"].get<double>(), 300) << id;
     EXPECT_GT(plots[id]["height"].get<double>(), 150) << id;
@@ -177,7 +177,8 @@ TEST_F(E2e, ReportsRenderInHeadlessChromium) {
   // Reference and actual paths drawn with visible length; ~ a circle of 100 mm radius.
   ASSERT_EQ(plots["path-xy"]["series"].size(), 2u);
   for (const auto& sr : plots["path-xy"]["series"]) EXPECT_GT(sr["length"].get<double>(), 500) << sr.dump();
-  EXPECT_EQ(plots["joint-angles"]["series"].size(), 3u);
+  EXPECT_EQ(plots["joint-angles"]["series"].size(), 2u);  // the ULRR's two revolute joints (deg)
+  EXPECT_EQ(plots["joint-linear"]["series"].size(), 1u);  // and its linear one (mm), on an axis of its own
   EXPECT_EQ(plots["interaction-force"]["series"].size(), 4u);
   ASSERT_EQ(plots["rom"]["bars"].size(), 3u);
   EXPECT_GT(plots["rom"]["bars"][0].get<double>(), 50);  // x ROM 200 mm, the tallest bar

@@ -1,6 +1,7 @@
 # rehab-clinic as a whole: the browser test (e2e: headless Chromium +
-# playwright-core from npm) against the binary and rehab-fake-device
-# (tests/clinic/dds). The libraries' tests: tests/clinic/{service,api,web,dds}.
+# playwright-core from npm) against the binary, rehab-fake-device
+# (tests/clinic/dds), and a session of the simulated rehab-device stored by
+# rehab-recorder; screenshots under <build>/tests/screenshots/clinic. The libraries' tests: tests/clinic/{service,api,web,dds}.
 # A fixture installs playwright-core into <build>/npm (npm at
 # test time; without network, e.g. inside deploy/netns-exec, build the
 # clinic_e2e_deps target first). Missing node, npm or chromium fails the test.
@@ -13,6 +14,6 @@ if(REHAB_BUILD_TESTS)
   set_tests_properties(clinic_e2e_npm_setup PROPERTIES FIXTURES_SETUP clinic_npm LABELS e2e TIMEOUT 300)
   add_test(NAME clinic_e2e_browser COMMAND ${REHAB_NETNS_FRESH} node ${CMAKE_CURRENT_SOURCE_DIR}/e2e/console.e2e.mjs)
   set_tests_properties(clinic_e2e_browser PROPERTIES
-    FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 120
-    ENVIRONMENT "REHAB_CLINIC=$<TARGET_FILE:rehab-clinic>;REHAB_FAKE_DEVICE=$<TARGET_FILE:rehab-fake-device>;REHAB_NPM_DIR=${REHAB_NPM_DIR};REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+    FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 240
+    ENVIRONMENT "REHAB_CLINIC=$<TARGET_FILE:rehab-clinic>;REHAB_FAKE_DEVICE=$<TARGET_FILE:rehab-fake-device>;REHAB_DEVICE=$<TARGET_FILE:rehab-device>;REHAB_RECORDER=$<TARGET_FILE:rehab-recorder>;REHAB_CMD=$<TARGET_FILE:rehab-cmd>;REHAB_NPM_DIR=${REHAB_NPM_DIR};REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR};REHAB_E2E_OUTPUT_DIR=${PROJECT_BINARY_DIR}/tests/screenshots/clinic")
 endif()

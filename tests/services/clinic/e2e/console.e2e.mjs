@@ -1,11 +1,16 @@
 // Browser test of the web console (headless Debian chromium via playwright-core):
 // log in, create a patient, prescribe from the editor (first with a value the
 // patient's limits forbid: the message must appear at the field), and see the
-// device acknowledge. Starts rehab-clinic and a fake device itself.
-// Environment: REHAB_CLINIC, REHAB_FAKE_DEVICE (binaries), REHAB_NPM_DIR,
-// REHAB_SOURCE_DIR. Fails (exit 1) on any problem, never skips.
+// device acknowledge; then a session recorded from the simulated device
+// (rehab-device --hardware sim, stored by rehab-recorder) appears in the
+// patient's sessions, opens with its report, and the trend plots show.
+// Starts rehab-clinic, rehab-recorder, rehab-device and a fake device itself.
+// Screenshots of the new screens go to REHAB_E2E_OUTPUT_DIR.
+// Environment: REHAB_CLINIC, REHAB_FAKE_DEVICE, REHAB_DEVICE, REHAB_RECORDER,
+// REHAB_CMD (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
+// Fails (exit 1) on any problem, never skips.
 import { spawn } from 'node:child_process';
-import { mkdtempSync, readFileSync, rmSync, existsSync } from 'node:fs';
+import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from 'node:fs';
 import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
@@ -13,6 +18,11 @@ import path from 'node:path';
 const need = (k) => { const v = process.env[k]; if (!v) { console.error(`e2e: ${k} is not set`); process.exit(1); } return v; };
 const clinicBin = need('REHAB_CLINIC');
 const deviceBin = need('REHAB_FAKE_DEVICE');
+const simBin = need('REHAB_DEVICE');
+const recorderBin = need('REHAB_RECORDER');
+const cmdBin = need('REHAB_CMD');
+const outDir = need('REHAB_E2E_OUTPUT_DIR');
+mkdirSync(outDir, { recursive: true });
 const npmDir = need('REHAB_NPM_DIR');
 const srcDir = need('REHAB_SOURCE_DIR');
 const chromium = process.env.REHAB_CHROMIUM || '/usr/bin/chromium';
@@ -39,6 +49,31 @@ function start(cmd, args, env, readyRe) {
     p.on('exit', (code) => { clearTimeout(timer); if (code !== 0 && code !== null) reject(new Error(`${cmd} exited ${code}: ${out}`)); });
   });
 }
+// A process whose readiness is seen elsewhere (the clinic's device list).
+function spawnLogged(cmd, args) {
+  const p = spawn(cmd, args, { stdio: ['ignore', 'pipe', 'pipe'] });
+  procs.push(p);
+  const tag = `[${path.basename(cmd)}] `;
+  p.stdout.on('data', (d) => process.stderr.write(tag + d));
+  p.stderr.on('data', (d) => process.stderr.write(tag + d));
+  return p;
+}
+function run(cmd, args) {
+  return new Promise((resolve, reject) => {
+    const p = spawnLogged(cmd, args);
+    p.on('exit', (code) => (code === 0 ? resolve() : reject(new Error(`${path.basename(cmd)} ${args.join(' ')} exited ${code}`))));
+  });
+}
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+async function until(what, seconds, probe) {
+  const end = Date.now() + seconds * 1000;
+  for (;;) {
+    const v = await probe();
+    if (v) return v;
+    if (Date.now() > end) throw new Error(`timed out after ${seconds} s waiting for ${what}`);
+    await sleep(250);
+  }
+}
 function cleanup() {
   for (const p of procs) { try { p.kill('SIGTERM'); } catch (e) { /* gone */ } }
 }
@@ -47,10 +82,18 @@ let browser;
 let failed = false;
 try {
   const password = 'e2e admin password';
-  const m = await start(clinicBin, ['--db', path.join(work, 'clinic.db'), '--port', '0', '--bootstrap-admin', 'admin',
-    '--heartbeat-ms', '100'], { REHAB_BOOTSTRAP_PASSWORD: password }, /listening on (http:\/\/127\.0\.0\.1:\d+)/);
+  // The recorder creates the site database the clinic reads sessions from.
+  const siteDb = path.join(work, 'site.db');
+  spawnLogged(recorderBin, ['--db', siteDb]);
+  await until('the recorder to create ' + siteDb, 20, () => existsSync(siteDb));
+  const m = await start(clinicBin, ['--db', path.join(work, 'clinic.db'), '--site-db', siteDb, '--port', '0',
+    '--bootstrap-admin', 'admin', '--heartbeat-ms', '100'], { REHAB_BOOTSTRAP_PASSWORD: password },
+    /listening on (http:\/\/127\.0\.0\.1:\d+)/);
   const base = m[1];
   await start(deviceBin, ['ulrr-e2e', 'ulrr'], {}, /ready/);
+  mkdirSync(path.join(work, 'sim-state'));
+  spawnLogged(simBin, ['--device', 'ulrr', '--hardware', 'sim', '--id', 'ulrr-sim', '--state-dir',
+    path.join(work, 'sim-state'), '--rt', 'try', '--seed', '7']);
 
   // A new, empty profile directory (Playwright passes it as --user-data-dir).
   browser = await playwright.chromium.launchPersistentContext(path.join(work, 'profile'), {
@@ -128,6 +171,78 @@ try {
   await page.click(`#patients-table tr[data-patient-id="${patientId}"] button`);
   await page.waitForSelector('#patient-prescriptions td.delivery-accepted');
   await page.waitForSelector('#adherence-summary:has-text("prescribed sessions")');
+  await page.waitForSelector('#patient-sessions-note:has-text("No recorded sessions yet")');
+
+  // A session on the simulated device, recorded into the site database: a
+  // short plan issued through the API, started as a therapist would.
+  const login = await (await fetch(base + '/api/login', { method: 'POST', headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify({ user: 'admin', password }) })).json();
+  const call = async (method, p, body) => {
+    const res = await fetch(base + p, { method, headers: { Authorization: 'Bearer ' + login.token,
+      ...(body ? { 'Content-Type': 'application/json' } : {}) }, body: body ? JSON.stringify(body) : undefined });
+    return { status: res.status, data: await res.json() };
+  };
+  await until('the simulated device online in the clinic', 40, async () =>
+    (await call('GET', '/api/devices')).data.devices.some((d) => d.id === 'ulrr-sim' && d.online));
+  const shortPlan = { plan_format: 1, model: 'ulrr', notes: 'e2e: one passive circle',
+    limits: { rom_x_mm: [-150, 150], rom_y_mm: [150, 450], rom_z_mm: [0, 300], max_speed_mm_s: 200, max_force_n: 60 },
+    schedule: { sessions_per_day: 2, sessions_per_week: 10 },
+    blocks: [{ mode: 'passive_trajectory', trajectory: 'circle', speed_mm_s: 150, repetitions: 1 }] };
+  const issued2 = await call('POST', '/api/prescriptions', { patient_id: patientId, device_id: 'ulrr-sim', plan: shortPlan });
+  if (issued2.status !== 201) throw new Error('prescribing on ulrr-sim: ' + JSON.stringify(issued2.data));
+  await until('ulrr-sim to accept the prescription', 30, async () => {
+    const d = (await call('GET', '/api/devices/ulrr-sim')).data;
+    return d.prescription && d.prescription.delivery === 'accepted';
+  });
+  await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'start']);
+  const recorded = await until('the session recorded and stopped', 90, async () => {
+    const r = await call('GET', '/api/sessions?patient=' + encodeURIComponent(patientId));
+    const s = r.status === 200 && r.data.sessions.find((x) => x.device_id === 'ulrr-sim');
+    return s && s.status === 'stopped' && s.metrics_source === 'stored' && s.metrics.samples > 0 ? s : null;
+  });
+  console.log('recorded session:', recorded.device_id + '/' + recorded.session_id, recorded.samples_recorded, 'samples');
+  // The recorder's SessionSummary reaches the clinic over DDS: adherence counts the session.
+  await until('the session counted in the adherence', 20, async () =>
+    (await call('GET', '/api/patients/' + encodeURIComponent(patientId) + '/adherence?days=7')).data.completed_sessions >= 1);
+
+  // The console: the patient's sessions with the headline metrics, the trend plots.
+  await page.click('nav button[data-tab="patients"]');
+  await page.click(`#patients-table tr[data-patient-id="${patientId}"] button`);
+  const sessionRow = `#patient-sessions tr[data-session-id="${recorded.session_id}"][data-device-id="ulrr-sim"]`;
+  await page.waitForSelector(sessionRow);
+  await page.waitForSelector('#adherence-summary:has-text("1 of")');
+  const rowText = await page.textContent(sessionRow);
+  if (!rowText.includes('stopped') || !/\d+\.\d mm/.test(rowText)) throw new Error(`session row: ${rowText}`);
+  await page.waitForSelector('#patient-trend svg#trend-tracking');
+  const trendPoints = await page.getAttribute('#patient-trend svg#trend-tracking', 'data-points');
+  if (!(Number(trendPoints) > 0)) throw new Error(`trend plot without points: ${trendPoints}`);
+  const trendDate = await page.textContent('#patient-trend svg#trend-tracking text.tick.date');
+  if (!/^\d{4}-\d{2}-\d{2}$/.test(trendDate)) throw new Error(`trend axis tick is not a date: ${trendDate}`);
+  await page.screenshot({ path: path.join(outDir, 'console-patient-sessions.png'), fullPage: true });
+
+  // The session's page: its blocks and its report, every plot drawn.
+  await page.click(`${sessionRow} button`);
+  await page.waitForSelector('#tab-session:not([hidden]) #session-report svg#path-xy');
+  await page.waitForSelector('#session-title:has-text("ulrr-sim/' + recorded.session_id + '")');
+  const blocks = await page.$$('#session-blocks tbody tr');
+  if (blocks.length !== 1) throw new Error(`expected the plan's one block, got ${blocks.length}`);
+  const plots = await page.evaluate(() => [...document.querySelectorAll('#session-report svg.plot-svg')].map((svg) => ({
+    id: svg.id, points: Number(svg.dataset.points), height: svg.getBoundingClientRect().height,
+    drawn: [...svg.querySelectorAll('path.series')].reduce((a, p) => a + p.getTotalLength(), 0) })));
+  for (const id of ['path-xy', 'joint-angles', 'joint-linear', 'interaction-force', 'rom']) {
+    const p = plots.find((x) => x.id === id);
+    if (!p || !(p.points > 0) || !(p.height > 100)) throw new Error(`report plot ${id}: ${JSON.stringify(p)}`);
+    if (id !== 'rom' && !(p.drawn > 100)) throw new Error(`report plot ${id} drawn too short: ${JSON.stringify(p)}`);
+  }
+  // The frame is unfilled: the page's stylesheet applies to the report.
+  const frameFill = await page.evaluate(() => getComputedStyle(document.querySelector('#session-report svg .frame')).fill);
+  if (frameFill !== 'none') throw new Error(`report frame filled (${frameFill}): the report styles are missing`);
+  console.log('report plots:', plots.map((p) => p.id + ':' + p.points).join(' '));
+  await page.screenshot({ path: path.join(outDir, 'console-session-report.png'), fullPage: true });
+  await page.click('#session-back');
+  await page.waitForSelector('#tab-patients:not([hidden]) #patient-trend svg#trend-rom');
+  await page.locator('#patient-trend').screenshot({ path: path.join(outDir, 'console-patient-trend.png') });
+  console.log('screenshots in', outDir);
   console.log('e2e: ok');
 } catch (e) {
   console.error('e2e: FAILED:', e.message);
