@@ -43,7 +43,8 @@ endif()
 
 # rehab-review and rehab-console on a PostgreSQL site.
 rehab_pg_test(test_pg_tools SOURCES test_pg_tools.cpp
-  LIBS rehab::recording_pg rehab::prescription_pg rehab::review nlohmann_json::nlohmann_json TIMEOUT 120)
+  LIBS rehab::recording_pg rehab::prescription_pg rehab::review rehab::clinic_api rehab::stores nlohmann_json::nlohmann_json
+  TIMEOUT 120)
 if(TARGET test_pg_tools)
   add_dependencies(test_pg_tools rehab-review rehab-console)
 endif()

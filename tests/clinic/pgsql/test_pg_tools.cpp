@@ -1,7 +1,8 @@
 // rehab-review and rehab-console with --db postgresql://...: the same
 // commands on the same data give the same answers as on a SQLite file, and
 // a server that cannot be reached is a one-line error with the password
-// hidden (exit 3 for review, as for an unreadable file).
+// hidden (exit 3 for review, as for an unreadable file); the clinic's
+// session routes on a PostgreSQL site database.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -11,7 +12,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include "clinic/api/api.hpp"
 #include "clinic/prescription/pg_store.hpp"
+#include "clinic/prescription/sqlite_store.hpp"
+#include "clinic/stores/open.hpp"
 #include "clinic/recording/pg_store.hpp"
 #include "tests/clinic/pgsql/pg_test_server.hpp"
 #include "tests/clinic/pgsql/service_process.hpp"
@@ -129,4 +133,51 @@ TEST_F(PgTools, ConsoleWorksOnAPostgresClinicDatabase) {
   const ToolRun bad = run("rehab-console", {"--db", kUnreachable, "patients", "list"});
   EXPECT_NE(bad.code, 0);
   EXPECT_EQ(bad.out.find("s3cret"), std::string::npos) << bad.out;
+}
+
+// The clinic's session routes with the site database in PostgreSQL: the same
+// answers as rehab-review on the same data in a SQLite file.
+TEST_F(PgTools, ClinicSessionRoutesGiveTheSameAnswersOnPostgres) {
+  rehab::review::test::TempDir clinic_dir;
+  auto store = rehab::prescription::SqliteClinicStore::open(clinic_dir.file("clinic.db"));
+  ASSERT_TRUE(store) << store.error().message;
+  rehab::clinic::CoreOptions o;
+  o.hash_cost = rehab::clinic::HashCost::kMinimum;
+  rehab::clinic::ClinicCore core(std::move(*store), o);
+  core.sessions().attach(
+      [uri = *uri_] { return rehab::stores::open_session_store(uri, {.read_only = true, .quick_check = false}); });
+  rehab::clinic::ApiRouter router(core, rehab::clinic::Principal{"", rehab::prescription::Role::kAdmin, "tester"});
+  ASSERT_TRUE(core.directory().add_patient(rehab::clinic::Principal{"", rehab::prescription::Role::kAdmin, "tester"},
+                                           {"P-001", "", "", std::nullopt}));
+  auto get = [&](const std::string& path, std::multimap<std::string, std::string> query = {}) {
+    rehab::clinic::HttpRequest r;
+    r.method = "GET";
+    r.path = path;
+    r.query = std::move(query);
+    return router.handle(r);
+  };
+  const std::string sqlite = dir_->file("site.db");
+  const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
+      {"/api/sessions/ulrr-1/S-100", {"show", "ulrr-1/S-100", "--json"}},
+      {"/api/sessions/spindle-1/S-200", {"show", "spindle-1/S-200", "--json"}},
+      {"/api/patients/P-001/trend", {"trend", "--patient", "P-001", "--json"}},
+  };
+  for (const auto& [path, args] : cases) {
+    auto a = args;
+    a.insert(a.end(), {"--db", sqlite});
+    const ToolRun cli = run("rehab-review", a);
+    ASSERT_EQ(cli.code, 0) << cli.out;
+    const auto r = get(path);
+    ASSERT_EQ(r.status, 200) << path << ": " << r.body;
+    EXPECT_EQ(json::parse(r.body), parsed(cli)) << path;
+  }
+  const auto list = get("/api/sessions", {{"patient", "P-001"}, {"limit", "2"}});
+  ASSERT_EQ(list.status, 200) << list.body;
+  const json l = json::parse(list.body);
+  EXPECT_EQ(l["total"], 3);
+  ASSERT_EQ(l["sessions"].size(), 2u);
+  EXPECT_EQ(l["sessions"][0]["session_id"], "S-102");
+  const auto report = get("/api/sessions/spindle-1/S-200/report");
+  ASSERT_EQ(report.status, 200);
+  EXPECT_NE(report.body.find("id=\"handle-orientation\""), std::string::npos);
 }
