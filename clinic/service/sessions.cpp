@@ -54,7 +54,7 @@ Result<std::unique_ptr<recording::SessionStore>> Sessions::open() const {
   }
   if (!open)
     return rx::fail(Errc::kUnavailable,
-                    "no site database: rehab-clinic was started without --site-db (the database the recorder writes)");
+                    "no site database is configured (rehab-clinic --site-db: the database the recorder writes)");
   auto s = open();
   if (!s) return rx::fail(Errc::kUnavailable, "the site database cannot be read: " + s.error().message);
   return s;

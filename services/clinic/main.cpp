@@ -13,6 +13,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -258,10 +259,17 @@ static int run_main(int argc, char** argv) {
 
   if (!c.site_db.empty()) {
     // Checked once here (a corrupt or foreign file is refused at start);
-    // each request then opens its own read-only connection.
-    auto site = stores::open_session_store(c.site_db, {.read_only = true});
-    if (!site) die(3, "site database: " + site.error().message);
-    site->reset();
+    // each request then opens its own read-only connection. A SQLite file
+    // the recorder has not created yet is only a warning: the session
+    // routes answer 503 until it exists.
+    std::error_code ec;
+    if (!pgsql::is_postgres_uri(c.site_db) && !std::filesystem::exists(c.site_db, ec)) {
+      std::fprintf(stderr, "rehab-clinic: warning: site database %s does not exist yet (the recorder creates it)\n",
+                   c.site_db.c_str());
+    } else {
+      auto site = stores::open_session_store(c.site_db, {.read_only = true});
+      if (!site) die(3, "site database: " + site.error().message);
+    }
     core.sessions().attach([db = c.site_db] {
       return stores::open_session_store(db, {.read_only = true, .quick_check = false});
     });
