@@ -194,3 +194,24 @@ TEST_F(E2e, ReportsRenderInHeadlessChromium) {
     for (const auto& sr : trends[id]["series"]) EXPECT_GT(sr["length"].get<double>(), 10) << id << sr.dump();
   }
 }
+
+TEST_F(E2e, SpindleReportRendersTheOrientationAndTorques) {
+  auto s = resolve_session(*store_, "S-200");
+  ASSERT_TRUE(s);
+  const auto html = dir_.file("s200.html");
+  ASSERT_TRUE(report_session(*store_, *s, html));
+  const json a = node("render_report.cjs", quote(html) + " " + quote(env("REHAB_BINARY_DIR") + "/tests/report-spindle.png"));
+  ASSERT_FALSE(a.is_null());
+  EXPECT_TRUE(a["errors"].empty()) << a["errors"].dump();
+  std::map<std::string, json> plots;
+  for (const auto& p : a["plots"]) plots[p["id"].get<std::string>()] = p;
+  for (const char* id : {"handle-orientation", "joint-angles", "interaction-torque", "rom"}) {
+    ASSERT_TRUE(plots.count(id)) << id;
+    EXPECT_GT(plots[id]["points"].get<int>(), 0) << id;
+    for (const auto& sr : plots[id]["series"]) EXPECT_GT(sr["length"].get<double>(), 10) << id << sr.dump();
+  }
+  EXPECT_EQ(plots["interaction-torque"]["series"].size(), 4u);
+  EXPECT_EQ(plots["joint-angles"]["series"].size(), 3u);
+  EXPECT_FALSE(plots.count("path-xy"));
+  EXPECT_FALSE(plots.count("interaction-force"));
+}
