@@ -269,7 +269,7 @@ body{max-width:none;margin:0;padding:0;font-size:9pt;color:#000}
 h1{font-size:14pt} h2{font-size:11pt;margin:10pt 0 4pt;break-after:avoid;page-break-after:avoid}
 .plots{display:block} figure.plot{border:none;margin:0 0 4mm;break-inside:avoid;page-break-inside:avoid}
 figure.plot svg{width:100%;max-width:186mm;height:auto}
-table{font-size:6.5pt;width:100%} th,td{padding:1px 2px} tr{break-inside:avoid;page-break-inside:avoid} th{background:none}
+table{font-size:6pt;width:100%;table-layout:fixed} th,td{padding:1px;overflow-wrap:anywhere} tr{break-inside:avoid;page-break-inside:avoid} th{background:none}
 }
 )css";
 

@@ -1,5 +1,6 @@
 // render_report.cjs NODE_MODULES HTML PNG: opens a report in headless Chromium
-// (the Debian package), checks every plot rendered, and prints a JSON digest.
+// (the Debian package), checks every plot rendered, measures it printed on
+// A4 (and writes a PDF and a PNG of the print layout beside PNG), and prints a JSON digest.
 const { createRequire } = require("module");
 const path = require("path");
 const [nodeModules, html, png] = process.argv.slice(2);
@@ -27,7 +28,17 @@ async function main() {
       return { id: svg.id, width: box.width, height: box.height, points: Number(svg.dataset.points), series, bars };
     }));
     await page.screenshot({ path: png, fullPage: true });
-    console.log(JSON.stringify({ title: await page.title(), plots, external, errors }));
+    // Printed on A4 (210 mm less the 12 mm margins: 186 mm = 703 CSS px):
+    // how wide the page's content is, and a PDF beside the screenshot.
+    await page.emulateMedia({ media: "print" });
+    await page.setViewportSize({ width: 703, height: 1000 });
+    const print = await page.evaluate(() => ({
+      scrollWidth: document.documentElement.scrollWidth,
+      widest: Math.max(...Array.from(document.querySelectorAll("svg.plot-svg, table")).map((e) => e.getBoundingClientRect().right)),
+    }));
+    await page.pdf({ path: png.replace(/\.png$/, ".pdf"), format: "A4" });
+    await page.screenshot({ path: png.replace(/\.png$/, "-print.png"), fullPage: true });
+    console.log(JSON.stringify({ title: await page.title(), plots, external, errors, print }));
   } finally {
     await browser.close();
   }

@@ -180,6 +180,8 @@ TEST_F(E2e, ReportsRenderInHeadlessChromium) {
   EXPECT_EQ(plots["joint-angles"]["series"].size(), 2u);  // the ULRR's two revolute joints (deg)
   EXPECT_EQ(plots["joint-linear"]["series"].size(), 1u);  // and its linear one (mm), on an axis of its own
   EXPECT_EQ(plots["interaction-force"]["series"].size(), 4u);
+  EXPECT_LE(a["print"]["widest"].get<double>(), 703.5) << "printed on A4: " << a["print"].dump();
+  EXPECT_LE(a["print"]["scrollWidth"].get<double>(), 703) << "printed on A4: " << a["print"].dump();
   ASSERT_EQ(plots["rom"]["bars"].size(), 3u);
   EXPECT_GT(plots["rom"]["bars"][0].get<double>(), 50);  // x ROM 200 mm, the tallest bar
 
@@ -214,4 +216,7 @@ TEST_F(E2e, SpindleReportRendersTheOrientationAndTorques) {
   EXPECT_EQ(plots["joint-angles"]["series"].size(), 3u);
   EXPECT_FALSE(plots.count("path-xy"));
   EXPECT_FALSE(plots.count("interaction-force"));
+  // Printed on A4 every plot and table fits the page's width (703 CSS px).
+  EXPECT_LE(a["print"]["widest"].get<double>(), 703.5) << a["print"].dump();
+  EXPECT_LE(a["print"]["scrollWidth"].get<double>(), 703) << a["print"].dump();
 }
