@@ -71,7 +71,7 @@ HttpResponse html(const std::string& body, const std::string& name) {
   r.content_type = "text/html; charset=utf-8";
   r.body = body;
   r.headers.emplace_back("Content-Security-Policy",
-                         "default-src 'none'; style-src 'unsafe-inline'; img-src data:; frame-ancestors 'self'; "
+                         "default-src 'none'; style-src 'unsafe-inline'; img-src data:; frame-ancestors 'none'; "
                          "base-uri 'none'; form-action 'none'");
   std::string file;
   for (char ch : name) {
