@@ -17,8 +17,9 @@
 //
 // The site database is opened read-only for each call (a SQLite reader
 // opened without a running recorder reads the file as immutable, so a
-// connection kept open would not see later sessions); it is checked once
-// when attached. Nothing here writes it.
+// connection kept open would not see later sessions); the opener decides
+// which checks an open makes (rehab-clinic: all of them until one passed).
+// A failed open is kUnavailable with its reason. Nothing here writes it.
 //
 // Thread safety: every public member is thread-safe; each call has its own
 // connection, the clinic's store lock is held only for the access check.

@@ -13,8 +13,9 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
+#include <atomic>
 #include <fstream>
+#include <memory>
 #include <iostream>
 #include <map>
 #include <set>
@@ -258,21 +259,21 @@ static int run_main(int argc, char** argv) {
   ClinicCore core(std::move(clinic_store), co);
 
   if (!c.site_db.empty()) {
-    // Checked once here (a corrupt or foreign file is refused at start);
-    // each request then opens its own read-only connection. A SQLite file
-    // the recorder has not created yet is only a warning: the session
-    // routes answer 503 until it exists.
-    std::error_code ec;
-    if (!pgsql::is_postgres_uri(c.site_db) && !std::filesystem::exists(c.site_db, ec)) {
-      std::fprintf(stderr, "rehab-clinic: warning: site database %s does not exist yet (the recorder creates it)\n",
-                   c.site_db.c_str());
-    } else {
-      auto site = stores::open_session_store(c.site_db, {.read_only = true});
-      if (!site) die(3, "site database: " + site.error().message);
-    }
-    core.sessions().attach([db = c.site_db] {
-      return stores::open_session_store(db, {.read_only = true, .quick_check = false});
-    });
+    // Each request opens its own read-only connection. Until one open has
+    // passed the file's checks (quick_check included) every open makes
+    // them, afterwards they are skipped (O(file size)). A file the recorder
+    // has not created or filled yet, or one that fails a check, is a
+    // warning here and a 503 naming the reason on the session routes.
+    auto checked = std::make_shared<std::atomic<bool>>(false);
+    auto open_site = [db = c.site_db, checked] {
+      auto s = stores::open_session_store(db, {.read_only = true, .quick_check = !checked->load()});
+      if (s) checked->store(true);
+      return s;
+    };
+    if (auto s = open_site(); !s)
+      std::fprintf(stderr, "rehab-clinic: warning: site database: %s (the session routes answer 503 until it can be read)\n",
+                   s.error().message.c_str());
+    core.sessions().attach(open_site);
   }
 
   if (!c.bootstrap_admin.empty()) {

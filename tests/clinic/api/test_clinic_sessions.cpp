@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <set>
 
 #include <gmock/gmock.h>
@@ -320,6 +321,14 @@ TEST_F(Sessions, WithoutASiteDatabaseTheyAreUnavailable) {
   const HttpResponse out = local.handle(r);
   EXPECT_EQ(out.status, 503);
   EXPECT_THAT(out.body, HasSubstr("--site-db"));
+  // A file that is not a site database (yet): 503 with the reason, the file untouched.
+  const std::string bad = dir_.file("bad.db");
+  { std::ofstream(bad) << "not a database"; }
+  core.sessions().attach([bad] { return stores::open_session_store(bad, {.read_only = true}); });
+  const HttpResponse refused = local.handle(r);
+  EXPECT_EQ(refused.status, 503);
+  EXPECT_THAT(refused.body, HasSubstr("is not a SQLite database"));
+  EXPECT_EQ(review::test::read_all(bad), "not a database");
 }
 
 }  // namespace
