@@ -177,7 +177,7 @@ async function showPatientSessions(id, offset = 0) {
       el('td', { text: s.started_utc }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
       el('td', { text: s.status, class: 'session-' + s.status }), el('td', { text: String(s.blocks_completed) }),
       el('td', { text: String(m.repetitions ?? '-') }),
-      el('td', { text: shown(m.tracking_md && m.tracking_md[0], m.unit, 1) }),
+      el('td', { text: shown(m.tracking_md && m.tracking_md[0], m.unit, 2) }),
       el('td', { text: shown(m.rom && m.rom[0], m.unit, 0) }),
       el('td', { text: String(s.samples_lost) }), el('td', {}, open)));
   }

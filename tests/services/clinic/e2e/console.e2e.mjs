@@ -212,7 +212,9 @@ try {
   await page.waitForSelector(sessionRow);
   await page.waitForSelector('#adherence-summary:has-text("1 of")');
   const rowText = await page.textContent(sessionRow);
-  if (!rowText.includes('stopped') || !/\d+\.\d mm/.test(rowText)) throw new Error(`session row: ${rowText}`);
+  // The headline metric as the API gives it (SI), shown in mm.
+  const md = (recorded.metrics.tracking_md[0] * 1000).toFixed(2) + ' mm';
+  if (!rowText.includes('stopped') || !rowText.includes(md)) throw new Error(`session row without 'stopped' and ${md}: ${rowText}`);
   await page.waitForSelector('#patient-trend svg#trend-tracking');
   const trendPoints = await page.getAttribute('#patient-trend svg#trend-tracking', 'data-points');
   if (!(Number(trendPoints) > 0)) throw new Error(`trend plot without points: ${trendPoints}`);
