@@ -1,7 +1,7 @@
 #pragma once
 // ClinicCore: the prescription manager's logic between its callers (the
 // HTTP API, clinic/api; a local console; the DDS link, clinic/dds) and its
-// ClinicStore, in five parts over one ServiceContext (store, lock, clock):
+// ClinicStore, in six parts over one ServiceContext (store, lock, clock):
 //   auth()          Authentication (authentication.hpp; password hashing: passwords.hpp)
 //   directory()     Directory: therapists, patients, care teams, devices, audit (directory.hpp)
 //   prescriptions() Prescriptions: validation, versions, adherence (prescriptions.hpp)
