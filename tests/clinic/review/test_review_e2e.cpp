@@ -168,7 +168,7 @@ TEST_F(E2e, ReportsRenderInHeadlessChromium) {
   EXPECT_TRUE(a["errors"].empty()) << a["errors"].dump();
   std::map<std::string, json> plots;
   for (const auto& p : a["plots"]) plots[p["id"].get<std::string>()] = p;
-  for (const char* id : {"path-xy", "joint-angles", "interaction-force", "rom"}) {
+  for (const char* id : {"path-xy", "joint-angles", "joint-linear", "interaction-force", "rom"}) {
     ASSERT_TRUE(plots.count(id)) << id;
     EXPECT_GT(plots[id]["width"].get<double>(), 300) << id;
     EXPECT_GT(plots[id]["height"].get<double>(), 150) << id;
@@ -177,8 +177,11 @@ TEST_F(E2e, ReportsRenderInHeadlessChromium) {
   // Reference and actual paths drawn with visible length; ~ a circle of 100 mm radius.
   ASSERT_EQ(plots["path-xy"]["series"].size(), 2u);
   for (const auto& sr : plots["path-xy"]["series"]) EXPECT_GT(sr["length"].get<double>(), 500) << sr.dump();
-  EXPECT_EQ(plots["joint-angles"]["series"].size(), 3u);
+  EXPECT_EQ(plots["joint-angles"]["series"].size(), 2u);  // the ULRR's two revolute joints (deg)
+  EXPECT_EQ(plots["joint-linear"]["series"].size(), 1u);  // and its linear one (mm), on an axis of its own
   EXPECT_EQ(plots["interaction-force"]["series"].size(), 4u);
+  EXPECT_LE(a["print"]["widest"].get<double>(), 703.5) << "printed on A4: " << a["print"].dump();
+  EXPECT_LE(a["print"]["scrollWidth"].get<double>(), 703) << "printed on A4: " << a["print"].dump();
   ASSERT_EQ(plots["rom"]["bars"].size(), 3u);
   EXPECT_GT(plots["rom"]["bars"][0].get<double>(), 50);  // x ROM 200 mm, the tallest bar
 
@@ -192,4 +195,28 @@ TEST_F(E2e, ReportsRenderInHeadlessChromium) {
     EXPECT_GT(trends[id]["points"].get<int>(), 0) << id;
     for (const auto& sr : trends[id]["series"]) EXPECT_GT(sr["length"].get<double>(), 10) << id << sr.dump();
   }
+}
+
+TEST_F(E2e, SpindleReportRendersTheOrientationAndTorques) {
+  auto s = resolve_session(*store_, "S-200");
+  ASSERT_TRUE(s);
+  const auto html = dir_.file("s200.html");
+  ASSERT_TRUE(report_session(*store_, *s, html));
+  const json a = node("render_report.cjs", quote(html) + " " + quote(env("REHAB_BINARY_DIR") + "/tests/report-spindle.png"));
+  ASSERT_FALSE(a.is_null());
+  EXPECT_TRUE(a["errors"].empty()) << a["errors"].dump();
+  std::map<std::string, json> plots;
+  for (const auto& p : a["plots"]) plots[p["id"].get<std::string>()] = p;
+  for (const char* id : {"handle-orientation", "joint-angles", "interaction-torque", "rom"}) {
+    ASSERT_TRUE(plots.count(id)) << id;
+    EXPECT_GT(plots[id]["points"].get<int>(), 0) << id;
+    for (const auto& sr : plots[id]["series"]) EXPECT_GT(sr["length"].get<double>(), 10) << id << sr.dump();
+  }
+  EXPECT_EQ(plots["interaction-torque"]["series"].size(), 4u);
+  EXPECT_EQ(plots["joint-angles"]["series"].size(), 3u);
+  EXPECT_FALSE(plots.count("path-xy"));
+  EXPECT_FALSE(plots.count("interaction-force"));
+  // Printed on A4 every plot and table fits the page's width (703 CSS px).
+  EXPECT_LE(a["print"]["widest"].get<double>(), 703.5) << a["print"].dump();
+  EXPECT_LE(a["print"]["scrollWidth"].get<double>(), 703) << a["print"].dump();
 }
