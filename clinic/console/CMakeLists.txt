@@ -5,4 +5,4 @@ rehab_library(console_plan_file SOURCES plan_file.cpp PUBLIC rehab::prescription
 # API in-process on a clinic database).
 rehab_library(console_transport SOURCES transport.cpp
   PUBLIC rehab::clinic_service nlohmann_json::nlohmann_json
-  PRIVATE rehab::clinic_api PkgConfig::HTTPLIB)
+  PRIVATE rehab::clinic_api PkgConfig::HTTPLIB OpenSSL::SSL OpenSSL::Crypto)

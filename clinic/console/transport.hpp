@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "clinic/prescription/store.hpp"
+#include "device/core/result.hpp"
 #include "clinic/service/types.hpp"
 
 namespace rehab::console {
@@ -29,7 +30,12 @@ class Transport {
 };
 
 // --server URL (http:// or https://): 5 s to connect, 60 s per reply.
-std::unique_ptr<Transport> http_transport(const std::string& url);
+// https:// verifies the server's certificate (chain and host name) against
+// `ca_file` (PEM CA certificates, e.g. the clinic's web CA from rehab-pki),
+// or the system's CA store when it is empty; a call to a server whose
+// certificate does not verify fails with a message saying why. Errors here:
+// `ca_file` unreadable or holding no certificate, or given for http://.
+Result<std::unique_ptr<Transport>> http_transport(const std::string& url, const std::string& ca_file = "");
 // --db: a ClinicCore on `store`, every call acting as `who` (a local principal).
 std::unique_ptr<Transport> local_transport(std::unique_ptr<prescription::ClinicStore> store, clinic::Principal who);
 

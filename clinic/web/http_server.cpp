@@ -1,10 +1,13 @@
 #include "clinic/web/http_server.hpp"
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <optional>
 #include <sstream>
+#include <string_view>
 #include <thread>
 
 #include <httplib.h>
@@ -66,10 +69,30 @@ void set_error(httplib::Response& res, int status, const std::string& message) n
   }
 }
 
+bool is_set_cookie(const std::string& name) {
+  static constexpr std::string_view kName = "set-cookie";
+  return name.size() == kName.size() && std::equal(name.begin(), name.end(), kName.begin(), [](char a, char b) {
+           return std::tolower(static_cast<unsigned char>(a)) == b;
+         });
+}
+
 }  // namespace
 
 bool is_loopback(const std::string& host) {
   return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
+std::string check_listen_policy(const HttpServerOptions& o) {
+  if (is_loopback(o.host)) return {};
+  if (!o.allow_remote)
+    return "refusing to listen on " + o.host + " without --allow-remote (the default, 127.0.0.1, is reachable from this "
+           "machine only)";
+  const bool tls = !o.tls_cert_file.empty() || !o.tls_key_file.empty();
+  if (!tls && !o.insecure_http)
+    return "refusing --allow-remote on " + o.host + " without TLS: patient data would cross the network in plain "
+           "HTTP; give --tls-cert FILE and --tls-key FILE (HTTPS), or --insecure-http if a TLS proxy in front or "
+           "a trusted network protects it";
+  return {};
 }
 
 struct HttpServer::Impl {
@@ -81,10 +104,13 @@ struct HttpServer::Impl {
 
 Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const HttpServerOptions& o) {
   if (o.port < 0 || o.port > 65535) return error("HTTP port must lie in 0..65535, got " + std::to_string(o.port));
-  if (!is_loopback(o.host) && !o.allow_remote)
-    return error("refusing to listen on " + o.host +
-                 ": the API is plain HTTP; bind to 127.0.0.1 (the default) behind a TLS proxy, or pass "
-                 "--allow-remote if this network is trusted");
+  if (auto why = check_listen_policy(o); !why.empty()) return error(why);
+  std::shared_ptr<http::TlsContext> tls;
+  if (!o.tls_cert_file.empty() || !o.tls_key_file.empty()) {
+    auto t = http::TlsContext::load(o.tls_cert_file, o.tls_key_file);
+    if (!t) return tl::unexpected(t.error());
+    tls = std::move(*t);
+  }
   if (o.threads < 1 || o.threads > 1024) return error("HTTP connections (threads) must lie in 1..1024");
   for (const auto& h : o.allowed_hosts)
     if (auto why = http::check_host_name(h); !why.empty()) return error("allowed host " + why);
@@ -104,6 +130,12 @@ Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const H
   Impl& impl = *s->impl_;
   http::BoundedServer& svr = impl.server;
   svr.set_payload_max_length(kMaxRequestBytes + 1);
+  s->tls_ = tls != nullptr;
+  if (tls) {
+    svr.set_tls(tls);
+    // On every response, errors included: browsers use HTTPS only for a year.
+    svr.set_default_headers({{"Strict-Transport-Security", "max-age=31536000"}});
+  }
   {
     const HttpResponse busy = error_response(503, "unavailable", "the server is busy (too many connections): try again");
     svr.set_busy_response(busy.content_type, busy.body);
@@ -124,7 +156,7 @@ Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const H
     }
     return httplib::Server::HandlerResponse::Unhandled;
   });
-  auto api = [&router](const httplib::Request& req, httplib::Response& res) {
+  auto api = [&router, on_tls = s->tls_](const httplib::Request& req, httplib::Response& res) {
     HttpRequest r;
     r.method = req.method;
     r.path = req.path;
@@ -135,7 +167,8 @@ Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const H
     r.remote = req.remote_addr;
     HttpResponse out = router.handle(r);
     res.status = out.status;
-    for (const auto& [k, v] : out.headers) res.set_header(k, v);
+    for (const auto& [k, v] : out.headers)
+      res.set_header(k, is_set_cookie(k) ? http::session_cookie(v, on_tls) : v);
     common_headers(res);
     res.set_header("Cache-Control", "no-store");
     res.set_content(out.body, out.content_type);

@@ -6,8 +6,11 @@
 // allows only this origin.
 //
 // Binds to 127.0.0.1 by default; another address must be asked for
-// explicitly (allow_remote), since the API is plain HTTP: put a TLS reverse
-// proxy in front of it for remote use.
+// explicitly (allow_remote), and then needs TLS (tls_cert_file and
+// tls_key_file: HTTPS, http::TlsContext) unless insecure_http says plain
+// HTTP is wanted there (a trusted network, or a TLS proxy in front). With
+// TLS every response carries Strict-Transport-Security, and a cookie a
+// route sets is Secure, HttpOnly, SameSite=Strict (http::session_cookie).
 //
 // Hostile input: a request whose Host is not allowed is answered 421 (DNS
 // rebinding), one without Host 400; page paths stay inside web_dir
@@ -34,7 +37,16 @@ struct HttpServerOptions {
   // names when it is loopback or a wildcard): "name" (any port) or "name:port".
   std::vector<std::string> allowed_hosts;
   int threads = 64;  // connections served at once, one thread each (1..1024)
+  // HTTPS: the certificate (chain, PEM) and its key (PEM, mode 0600).
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  bool insecure_http = false;  // allow_remote without TLS
 };
+
+// Why `o` may not listen where it asks (empty: it may): a non-loopback
+// address without allow_remote, or without TLS and insecure_http. The
+// messages name the options of rehab-clinic.
+std::string check_listen_policy(const HttpServerOptions& o);
 
 class HttpServer {
  public:
@@ -44,6 +56,7 @@ class HttpServer {
   HttpServer& operator=(const HttpServer&) = delete;
   int port() const { return port_; }
   const std::string& host() const { return host_; }
+  bool tls() const { return tls_; }
   // The Host header values answered, e.g. "127.0.0.1:8470, localhost:8470, ...".
   std::string allowed_hosts() const;
 
@@ -53,6 +66,7 @@ class HttpServer {
   std::unique_ptr<Impl> impl_;
   int port_ = 0;
   std::string host_;
+  bool tls_ = false;
 };
 
 // True for 127.0.0.0/8, ::1 and "localhost".

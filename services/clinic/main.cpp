@@ -1,9 +1,12 @@
 // rehab-clinic: the clinic-side prescription manager.
 //
 //   rehab-clinic [--config FILE] [--db PATH] [--host H] [--port N] [--web-dir DIR]
+//                [--tls-cert FILE --tls-key FILE] [--allow-remote [--insecure-http]]
 //                [--allowed-host NAME]... [--dds on|off] [--dds-domain N] [--dds-profile NAME] ...
 //
-// Serves the HTTP JSON API and the web console (127.0.0.1:8470 by default),
+// Serves the HTTP JSON API and the web console (127.0.0.1:8470 by default;
+// HTTPS with --tls-cert/--tls-key, required with --allow-remote unless
+// --insecure-http),
 // publishes active prescriptions over DDS and follows acknowledgements,
 // device info and state, and session summaries. Stops cleanly on SIGINT or
 // SIGTERM. Exit codes: 0 stopped normally, 2 bad option or configuration,
@@ -35,6 +38,7 @@
 #include "clinic/dds/dds_link.hpp"
 #include "clinic/web/http_server.hpp"
 #include "services/http/boundary.hpp"
+#include "services/http/bounded_server.hpp"
 #include "device/core/main_guard.hpp"
 
 namespace {
@@ -47,6 +51,9 @@ struct Config {
   std::string host = "127.0.0.1";
   int port = 8470;
   bool allow_remote = false;
+  bool insecure_http = false;
+  std::string tls_cert;
+  std::string tls_key;
   std::string web_dir;
   std::vector<std::string> allowed_hosts;
   int http_threads = 64;
@@ -101,7 +108,8 @@ void load_config(const std::string& path, Config& c) {
   };
   const std::map<std::string, std::set<std::string>> known = {
       {"database", {"path"}},
-      {"http", {"host", "port", "allow_remote", "web_dir", "threads", "allowed_hosts"}},
+      {"http", {"host", "port", "allow_remote", "insecure_http", "tls_cert", "tls_key", "web_dir", "threads",
+                "allowed_hosts"}},
       {"dds", {"enabled", "domain", "profile", "profiles_file", "participant_id", "heartbeat_ms"}},
       {"sessions", {"idle_minutes", "lifetime_hours"}},
       {"security", {"password_cost"}}};
@@ -117,6 +125,9 @@ void load_config(const std::string& path, Config& c) {
   str(t["http"]["host"], "http.host", c.host);
   integer(t["http"]["port"], "http.port", c.port, 0, 65535);
   boolean(t["http"]["allow_remote"], "http.allow_remote", c.allow_remote);
+  boolean(t["http"]["insecure_http"], "http.insecure_http", c.insecure_http);
+  str(t["http"]["tls_cert"], "http.tls_cert", c.tls_cert);
+  str(t["http"]["tls_key"], "http.tls_key", c.tls_key);
   str(t["http"]["web_dir"], "http.web_dir", c.web_dir);
   integer(t["http"]["threads"], "http.threads", c.http_threads, 1, 1024);
   if (auto n = t["http"]["allowed_hosts"]; n) {
@@ -169,7 +180,14 @@ static int run_main(int argc, char** argv) {
   app2.add_option("--db", c.db, "clinic database: a SQLite file, or postgresql://user@host/db[?site=ID] (PostgreSQL)")->capture_default_str();
   app2.add_option("--host", c.host, "address to listen on (loopback unless --allow-remote)")->capture_default_str();
   app2.add_option("--port", c.port, "HTTP port (0: any free port)")->check(CLI::Range(0, 65535))->capture_default_str();
-  app2.add_flag("--allow-remote", c.allow_remote, "allow a non-loopback listen address (plain HTTP!)");
+  app2.add_flag("--allow-remote", c.allow_remote,
+                "allow a non-loopback listen address (needs --tls-cert/--tls-key, or --insecure-http)");
+  app2.add_option("--tls-cert", c.tls_cert,
+                  "serve HTTPS with this certificate (PEM, the server's first, then its CA chain; rehab-pki web)");
+  app2.add_option("--tls-key", c.tls_key,
+                  "the certificate's private key (PEM, unencrypted, mode 0600: a key others may read is refused)");
+  app2.add_flag("--insecure-http", c.insecure_http,
+                "with --allow-remote: serve plain HTTP all the same (a TLS proxy in front, or a trusted network)");
   app2.add_option("--web-dir", c.web_dir, "serve the web console from this directory instead of the embedded copy");
   app2.add_option("--http-threads", c.http_threads,
                   "HTTP connections served at once, one thread each (more are answered 503)")
@@ -218,8 +236,22 @@ static int run_main(int argc, char** argv) {
   if (c.password_cost == "sensitive") cost = HashCost::kSensitive;
   if (c.password_cost != "interactive" && c.password_cost != "moderate" && c.password_cost != "sensitive")
     die(2, "password cost must be interactive, moderate or sensitive, got " + c.password_cost);
-  if (!is_loopback(c.host) && !c.allow_remote)
-    die(2, "refusing to listen on " + c.host + " without --allow-remote (the API is plain HTTP)");
+  if (c.tls_cert.empty() != c.tls_key.empty())
+    die(2, c.tls_cert.empty() ? "--tls-key needs --tls-cert FILE" : "--tls-cert needs --tls-key FILE");
+  HttpServerOptions ho;
+  ho.host = c.host;
+  ho.port = c.port;
+  ho.allow_remote = c.allow_remote;
+  ho.insecure_http = c.insecure_http;
+  ho.tls_cert_file = c.tls_cert;
+  ho.tls_key_file = c.tls_key;
+  ho.web_dir = c.web_dir;
+  ho.allowed_hosts = c.allowed_hosts;
+  ho.threads = c.http_threads;
+  if (auto why = check_listen_policy(ho); !why.empty()) die(2, why);
+  // The certificate and key are checked before the database is touched (the server loads them again).
+  if (!c.tls_cert.empty())
+    if (auto tls = http::TlsContext::load(c.tls_cert, c.tls_key); !tls) die(2, tls.error().message);
 
   // SIGINT/SIGTERM are taken by sigwait below; block them in every thread.
   sigset_t stop_signals;
@@ -280,17 +312,10 @@ static int run_main(int argc, char** argv) {
   }
 
   ApiRouter router(core);
-  HttpServerOptions ho;
-  ho.host = c.host;
-  ho.port = c.port;
-  ho.allow_remote = c.allow_remote;
-  ho.web_dir = c.web_dir;
-  ho.allowed_hosts = c.allowed_hosts;
-  ho.threads = c.http_threads;
   auto http = HttpServer::start(router, ho);
   if (!http) die(4, http.error().message);
-  std::printf("rehab-clinic: listening on http://%s:%d (database %s, schema v%d, DDS %s)\n", c.host.c_str(),
-              (*http)->port(), db_shown.c_str(), core.schema_version(),
+  std::printf("rehab-clinic: listening on %s://%s:%d (database %s, schema v%d, DDS %s)\n",
+              (*http)->tls() ? "https" : "http", c.host.c_str(), (*http)->port(), db_shown.c_str(), core.schema_version(),
               c.dds ? ("domain " + std::to_string(c.dds_domain) + " profile " + c.dds_profile).c_str() : "off");
   std::fprintf(stderr, "rehab-clinic: answering HTTP requests for Host %s\n", (*http)->allowed_hosts().c_str());
   std::fflush(stdout);

@@ -50,6 +50,7 @@ enum Exit { kOk = 0, kInternal = 1, kUsage = 2, kUnreachable = 3, kAuth = 4, kNo
 
 struct Globals {
   std::string server = "http://127.0.0.1:8470";
+  std::string ca_file;
   std::string db;
   bool json_out = false;
   std::string user;
@@ -229,7 +230,11 @@ int run(int argc, char** argv) {
   app.option_defaults()->always_capture_default();
   if (const char* u = std::getenv("REHAB_USER")) g.user = u;
   if (const char* sv = std::getenv("REHAB_SERVER")) g.server = sv;
-  app.add_option("--server", g.server, "rehab-clinic URL ($REHAB_SERVER)");
+  app.add_option("--server", g.server, "rehab-clinic URL ($REHAB_SERVER); https:// verifies its certificate");
+  if (const char* ca = std::getenv("REHAB_CA_FILE")) g.ca_file = ca;
+  app.add_option("--ca-file", g.ca_file,
+                 "CA certificate(s), PEM, that an https:// --server's certificate must chain to (the clinic's web "
+                 "CA, rehab-pki web); default: the system's CA store ($REHAB_CA_FILE)");
   app.add_option("--db", g.db,
                  "work on this clinic database directly instead of a server (acts as admin): a SQLite file "
                  "or postgresql://user@host/db[?site=ID]");
@@ -356,7 +361,9 @@ int run(int argc, char** argv) {
   } else {
     if (g.server.rfind("http://", 0) != 0 && g.server.rfind("https://", 0) != 0)
       fail(kUsage, "--server must be an http:// or https:// URL, got " + g.server);
-    transport = console::http_transport(g.server);
+    auto t = console::http_transport(g.server, g.ca_file);
+    if (!t) fail(kUsage, t.error().message);
+    transport = std::move(*t);
   }
 
   if (*c_login) {

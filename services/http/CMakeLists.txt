@@ -6,7 +6,8 @@ rehab_library(http_boundary
   PUBLIC nlohmann_json::nlohmann_json
   PRIVATE rehab::core)
 
-# rehab::http_server: cpp-httplib with bounded connections (bounded_server.hpp).
+# rehab::http_server: cpp-httplib with bounded connections, plain or TLS
+# (bounded_server.hpp; OpenSSL for TLS, as Debian's cpp-httplib is built).
 rehab_library(http_server
   SOURCES bounded_server.cpp
-  PUBLIC PkgConfig::HTTPLIB)
+  PUBLIC PkgConfig::HTTPLIB OpenSSL::SSL rehab::core)

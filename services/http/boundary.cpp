@@ -206,4 +206,20 @@ StaticFile resolve_static_file(const std::filesystem::path& root, std::string_vi
   return out;
 }
 
+std::string session_cookie(std::string_view set_cookie, bool tls) {
+  std::string out(trim(set_cookie));
+  // The attribute names present, compared without case ("; secure", "; SameSite=Lax").
+  std::vector<std::string> names;
+  for (std::size_t i = out.find(';'); i != std::string::npos; i = out.find(';', i + 1)) {
+    const std::size_t end = std::min(out.find(';', i + 1), out.size());
+    const std::string_view attr = trim(std::string_view(out).substr(i + 1, end - i - 1));
+    names.push_back(lower(trim(attr.substr(0, attr.find('=')))));
+  }
+  auto has = [&](const char* n) { return std::find(names.begin(), names.end(), std::string(n)) != names.end(); };
+  if (tls && !has("secure")) out += "; Secure";
+  if (!has("httponly")) out += "; HttpOnly";
+  if (!has("samesite")) out += "; SameSite=Strict";
+  return out;
+}
+
 }  // namespace rehab::http

@@ -72,4 +72,12 @@ struct StaticFile {
 // and be a regular file, else 404. "/" is root/index.html. Nothing is read.
 StaticFile resolve_static_file(const std::filesystem::path& root, std::string_view target, std::string_view path);
 
+// A Set-Cookie value with the attributes a session cookie must carry:
+// HttpOnly and SameSite=Strict always, Secure when the connection is TLS
+// (on plain loopback HTTP a browser would drop a Secure cookie). Attributes
+// already there are kept, none is repeated. The clinic issues no cookie
+// today (its token travels as Authorization: Bearer); every Set-Cookie a
+// route might add passes through this.
+std::string session_cookie(std::string_view set_cookie, bool tls);
+
 }  // namespace rehab::http

@@ -1,16 +1,24 @@
 #include "services/http/bounded_server.hpp"
 
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <netdb.h>
 #include <poll.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <array>
 #include <cerrno>
+#include <climits>
 #include <cstring>
+#include <fstream>
 #include <optional>
+#include <vector>
+
+#include <openssl/err.h>
+#include <openssl/x509.h>
 
 namespace rehab::http {
 
@@ -24,6 +32,14 @@ constexpr std::chrono::milliseconds kSlice{100};
 constexpr std::size_t kRefusingThreads = 2;
 // How long a refused connection is read (and discarded) before it is closed.
 constexpr std::chrono::milliseconds kRefuseDrain{100};
+// How long a refused TLS connection may take for its handshake (a few
+// milliseconds on a LAN; the refusing threads must not be held longer).
+constexpr std::chrono::milliseconds kRefuseHandshake{500};
+// TLS 1.2: forward-secret key exchange and AEAD ciphers only (TLS 1.3's
+// suites are all of that kind and left at OpenSSL's defaults).
+constexpr const char* kTls12Ciphers =
+    "ECDHE-ECDSA-AES128-GCM-SHA256:ECDHE-RSA-AES128-GCM-SHA256:ECDHE-ECDSA-AES256-GCM-SHA384:"
+    "ECDHE-RSA-AES256-GCM-SHA384:ECDHE-ECDSA-CHACHA20-POLY1305:ECDHE-RSA-CHACHA20-POLY1305";
 
 void peer_or_local(socket_t sock, bool peer, std::string& ip, int& port) {
   sockaddr_storage a{};
@@ -42,20 +58,35 @@ void peer_or_local(socket_t sock, bool peer, std::string& ip, int& port) {
 
 // A connection's byte stream with deadlines (cpp-httplib's SocketStream has
 // per-read timeouts only). Reads are buffered: cpp-httplib reads a request
-// line and headers one byte at a time.
+// line and headers one byte at a time. With `ssl` (a non-blocking socket),
+// the bytes go through OpenSSL under the same deadlines.
 class DeadlineStream final : public httplib::Stream {
  public:
-  DeadlineStream(socket_t sock, const ServerLimits& limits, const std::atomic<socket_t>& listener)
-      : sock_(sock), limits_(limits), listener_(listener) {}
+  DeadlineStream(socket_t sock, const ServerLimits& limits, const std::atomic<socket_t>& listener, SSL* ssl = nullptr)
+      : sock_(sock), limits_(limits), listener_(listener), ssl_(ssl) {}
+
+  // The TLS handshake, until `end`. False: failed, timed out or stopping.
+  bool handshake(Clock::time_point end) {
+    for (;;) {
+      ERR_clear_error();
+      const int r = SSL_accept(ssl_);
+      if (r == 1) return true;
+      const short want = tls_want(r);
+      if (want == 0 || !wait(want, end)) return false;
+    }
+  }
+  // Ends TLS politely (close_notify) unless it failed; the caller closes the socket.
+  void end_tls() {
+    if (ssl_ != nullptr && !tls_failed_ && SSL_is_init_finished(ssl_) == 1) {
+      ERR_clear_error();
+      SSL_shutdown(ssl_);  // once, without waiting for the peer's
+    }
+  }
 
   // Waits for the first byte of the next request (idle_timeout); then the
   // request's deadlines start. False: closed, timed out, stopping, or error.
   bool next_request() {
-    if (off_ == len_) {
-      const auto end = Clock::now() + limits_.idle_timeout;
-      if (!wait(POLLIN, end)) return false;
-      if (!fill()) return false;
-    }
+    if (off_ == len_ && !fill(Clock::now() + limits_.idle_timeout)) return false;
     const auto now = Clock::now();
     request_end_ = now + limits_.request_timeout;
     last_read_ = now;
@@ -64,14 +95,13 @@ class DeadlineStream final : public httplib::Stream {
     return true;
   }
 
-  bool is_readable() const override { return off_ < len_ || poll_now(POLLIN); }
+  bool is_readable() const override {
+    return off_ < len_ || (ssl_ != nullptr && SSL_pending(ssl_) > 0) || poll_now(POLLIN);
+  }
   bool is_writable() const override { return poll_now(POLLOUT); }
 
   ssize_t read(char* ptr, std::size_t size) override {
-    if (off_ == len_) {
-      const auto end = std::min(request_end_, last_read_ + limits_.read_timeout);
-      if (!wait(POLLIN, end) || !fill()) return -1;
-    }
+    if (off_ == len_ && !fill(std::min(request_end_, last_read_ + limits_.read_timeout))) return -1;
     const std::size_t n = std::min(size, len_ - off_);
     if (request_bytes_ + n > limits_.max_request_bytes) return -1;
     std::memcpy(ptr, buf_.data() + off_, n);
@@ -83,6 +113,17 @@ class DeadlineStream final : public httplib::Stream {
   ssize_t write(const char* ptr, std::size_t size) override {
     if (!write_end_) write_end_ = Clock::now() + limits_.write_timeout;
     std::size_t done = 0;
+    while (ssl_ != nullptr && done < size) {
+      ERR_clear_error();
+      const int n = SSL_write(ssl_, ptr + done, static_cast<int>(std::min<std::size_t>(size - done, INT_MAX)));
+      if (n > 0) {
+        done += static_cast<std::size_t>(n);
+        continue;
+      }
+      // Retried with the same bytes, as OpenSSL requires.
+      const short want = tls_want(n);
+      if (want == 0 || !wait(want, *write_end_)) return done > 0 ? static_cast<ssize_t>(done) : -1;
+    }
     while (done < size) {
       if (!wait(POLLOUT, *write_end_)) return done > 0 ? static_cast<ssize_t>(done) : -1;
       const ssize_t n = ::send(sock_, ptr + done, size - done, MSG_NOSIGNAL | MSG_DONTWAIT);
@@ -117,23 +158,47 @@ class DeadlineStream final : public httplib::Stream {
       if (n < 0 && errno != EINTR) return false;
     }
   }
-  bool fill() {
-    for (;;) {
-      const ssize_t n = ::recv(sock_, buf_.data(), buf_.size(), MSG_DONTWAIT);
-      if (n > 0) {
-        off_ = 0;
-        len_ = static_cast<std::size_t>(n);
-        last_read_ = Clock::now();
-        return true;
-      }
-      if (n < 0 && errno == EINTR) continue;
-      return false;  // closed (0), nothing after all (EAGAIN: the caller's deadline logic retries no more), error
+  // What OpenSSL waits for after a call returned `r` (0: it failed, or the peer ended TLS).
+  short tls_want(int r) {
+    switch (SSL_get_error(ssl_, r)) {
+      case SSL_ERROR_WANT_READ: return POLLIN;
+      case SSL_ERROR_WANT_WRITE: return POLLOUT;
+      case SSL_ERROR_ZERO_RETURN: return 0;
+      default: tls_failed_ = true; return 0;
     }
+  }
+  // Reads what has come (a whole TLS record's bytes with TLS) into the
+  // buffer, waiting until `end`. False: closed, timed out, stopping, error.
+  bool fill(Clock::time_point end) {
+    for (;;) {
+      short want = POLLIN;
+      if (ssl_ != nullptr) {
+        ERR_clear_error();
+        const int n = SSL_read(ssl_, buf_.data(), static_cast<int>(buf_.size()));
+        if (n > 0) return filled(static_cast<std::size_t>(n));
+        want = tls_want(n);
+        if (want == 0) return false;
+      } else {
+        const ssize_t n = ::recv(sock_, buf_.data(), buf_.size(), MSG_DONTWAIT);
+        if (n > 0) return filled(static_cast<std::size_t>(n));
+        if (n < 0 && errno == EINTR) continue;
+        if (n == 0 || (errno != EAGAIN && errno != EWOULDBLOCK)) return false;  // closed or error
+      }
+      if (!wait(want, end)) return false;
+    }
+  }
+  bool filled(std::size_t n) {
+    off_ = 0;
+    len_ = n;
+    last_read_ = Clock::now();
+    return true;
   }
 
   socket_t sock_;
   const ServerLimits& limits_;
   const std::atomic<socket_t>& listener_;
+  SSL* ssl_;
+  bool tls_failed_ = false;
   std::array<char, 4096> buf_{};
   std::size_t off_ = 0;
   std::size_t len_ = 0;
@@ -143,7 +208,81 @@ class DeadlineStream final : public httplib::Stream {
   std::optional<Clock::time_point> write_end_;
 };
 
+using SslPtr = std::unique_ptr<SSL, void (*)(SSL*)>;
+
+// A TLS session on an accepted socket, which becomes non-blocking (the
+// stream's deadlines poll); nullptr when OpenSSL cannot make one.
+SslPtr new_session(SSL_CTX* ctx, socket_t sock) {
+  SslPtr ssl(nullptr, SSL_free);
+  const int flags = ::fcntl(sock, F_GETFL, 0);
+  if (flags < 0 || ::fcntl(sock, F_SETFL, flags | O_NONBLOCK) != 0) return ssl;
+  ssl.reset(SSL_new(ctx));
+  if (ssl && SSL_set_fd(ssl.get(), sock) != 1) ssl.reset();
+  return ssl;
+}
+
+// OpenSSL's reasons for the last failure, oldest first ("no start line"), and clears them.
+std::string openssl_reasons() {
+  std::string out;
+  while (const unsigned long e = ERR_get_error()) {
+    const char* r = ERR_reason_error_string(e);
+    std::string reason = r != nullptr ? r : "error " + std::to_string(ERR_GET_REASON(e));
+    if (out.find(reason) == std::string::npos) out += (out.empty() ? "" : "; ") + reason;
+  }
+  return out.empty() ? "unknown OpenSSL error" : out;
+}
+
+// Empty when `path` is a regular file this process can read, else why not.
+std::string unreadable(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) return std::strerror(errno);
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) return "not a regular file";
+  return {};
+}
+
 }  // namespace
+
+Result<std::shared_ptr<TlsContext>> TlsContext::load(const std::string& cert_file, const std::string& key_file) {
+  if (cert_file.empty() || key_file.empty()) return error("TLS needs both a certificate file and a key file");
+  if (auto why = unreadable(cert_file); !why.empty()) return error("cannot read TLS certificate " + cert_file + ": " + why);
+  if (auto why = unreadable(key_file); !why.empty()) return error("cannot read TLS key " + key_file + ": " + why);
+  struct stat st {};
+  if (::stat(key_file.c_str(), &st) == 0 && (st.st_mode & (S_IRWXG | S_IRWXO)) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    return error("refusing TLS key " + key_file + ": its group or other users may access it (mode " + mode +
+                 "); make it readable by its owner only: chmod 0600 " + key_file);
+  }
+  std::shared_ptr<TlsContext> t(new TlsContext());
+  t->cert_file_ = cert_file;
+  ERR_clear_error();
+  t->ctx_ = SSL_CTX_new(TLS_server_method());
+  if (t->ctx_ == nullptr) return error("cannot set up TLS: " + openssl_reasons());
+  SSL_CTX* ctx = t->ctx_;
+  SSL_CTX_set_min_proto_version(ctx, TLS1_2_VERSION);
+  SSL_CTX_set_options(ctx, SSL_OP_NO_COMPRESSION | SSL_OP_NO_RENEGOTIATION | SSL_OP_CIPHER_SERVER_PREFERENCE);
+  SSL_CTX_set_mode(ctx, SSL_MODE_ENABLE_PARTIAL_WRITE | SSL_MODE_ACCEPT_MOVING_WRITE_BUFFER);
+  if (SSL_CTX_set_cipher_list(ctx, kTls12Ciphers) != 1) return error("cannot set the TLS ciphers: " + openssl_reasons());
+  // An encrypted key would make OpenSSL ask on the terminal: fail instead.
+  SSL_CTX_set_default_passwd_cb(ctx, [](char*, int, int, void*) { return 0; });
+  if (SSL_CTX_use_certificate_chain_file(ctx, cert_file.c_str()) != 1)
+    return error("TLS certificate " + cert_file + ": " + openssl_reasons() + " (a PEM certificate is expected)");
+  if (SSL_CTX_use_PrivateKey_file(ctx, key_file.c_str(), SSL_FILETYPE_PEM) != 1) {
+    const unsigned long e = ERR_peek_last_error();
+    if (ERR_GET_LIB(e) == ERR_LIB_X509 && ERR_GET_REASON(e) == X509_R_KEY_VALUES_MISMATCH)
+      return error("TLS key " + key_file + " does not belong to the certificate " + cert_file + " (" +
+                   openssl_reasons() + ")");
+    return error("TLS key " + key_file + ": " + openssl_reasons() + " (an unencrypted PEM private key is expected)");
+  }
+  if (SSL_CTX_check_private_key(ctx) != 1)
+    return error("TLS key " + key_file + " does not belong to the certificate " + cert_file + ": " + openssl_reasons());
+  if (X509* cert = SSL_CTX_get0_certificate(ctx); cert != nullptr && X509_cmp_current_time(X509_get0_notAfter(cert)) <= 0)
+    return error("TLS certificate " + cert_file + " has expired: issue a new one (rehab-pki web)");
+  return t;
+}
+
+TlsContext::~TlsContext() { SSL_CTX_free(ctx_); }
 
 BoundedServer::BoundedServer(ServerLimits limits) : limits_(limits) {
   limits_.max_connections = std::max<std::size_t>(1, limits_.max_connections);
@@ -180,8 +319,20 @@ void BoundedServer::refuse_busy(socket_t sock) {
   const std::string r = "HTTP/1.1 503 Service Unavailable\r\nContent-Type: " + busy_content_type_ +
                         "\r\nContent-Length: " + std::to_string(busy_body_.size()) +
                         "\r\nRetry-After: 1\r\nConnection: close\r\n\r\n" + busy_body_;
-  // Best effort and without waiting: a fresh socket's buffer takes this.
-  [[maybe_unused]] const ssize_t n = ::send(sock, r.data(), r.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+  if (tls_) {
+    // The answer needs a TLS session; a handshake that takes long is cut off.
+    SslPtr ssl = new_session(tls_->native(), sock);
+    if (ssl) {
+      DeadlineStream strm(sock, limits_, svr_sock_, ssl.get());
+      if (strm.handshake(Clock::now() + kRefuseHandshake)) {
+        [[maybe_unused]] const ssize_t n = strm.write(r.data(), r.size());
+        strm.end_tls();
+      }
+    }
+  } else {
+    // Best effort and without waiting: a fresh socket's buffer takes this.
+    [[maybe_unused]] const ssize_t n = ::send(sock, r.data(), r.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+  }
   // Closing with the client's request unread would reset the connection,
   // and the client might never see the answer: end our side, then read
   // what comes for a moment (bounded: this thread serves other refusals).
@@ -206,13 +357,19 @@ bool BoundedServer::process_and_close_socket(socket_t sock) {
     }
   } else {
     try {
-      DeadlineStream strm(sock, limits_, svr_sock_);
-      for (std::size_t left = limits_.keep_alive_max_requests; left > 0; --left) {
-        if (!strm.next_request()) break;
-        bool closed = false;
-        ok = process_request(strm, left == 1, closed, nullptr);
-        if (!ok || closed) break;
+      SslPtr ssl(nullptr, SSL_free);
+      if (tls_) ssl = new_session(tls_->native(), sock);
+      DeadlineStream strm(sock, limits_, svr_sock_, ssl.get());
+      // The same request loop with TLS or without: only the stream differs.
+      if (!tls_ || (ssl && strm.handshake(Clock::now() + limits_.idle_timeout))) {
+        for (std::size_t left = limits_.keep_alive_max_requests; left > 0; --left) {
+          if (!strm.next_request()) break;
+          bool closed = false;
+          ok = process_request(strm, left == 1, closed, nullptr);
+          if (!ok || closed) break;
+        }
       }
+      strm.end_tls();
     } catch (...) {
       ok = false;  // the connection ends; the server goes on
     }

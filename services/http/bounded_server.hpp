@@ -19,7 +19,13 @@
 //    the process;
 //  - bind() listens with a backlog of `backlog` (cpp-httplib's is 5: a
 //    burst of connections on a busy machine waited for SYN retransmission,
-//    a second or more each).
+//    a second or more each);
+//  - with set_tls(), every connection is TLS (a TlsContext): the same
+//    limits, deadlines and handlers apply, the bytes are only read and
+//    written through OpenSSL; the handshake must end within idle_timeout
+//    of the connection (a refused one's within a fraction of a second).
+//    cpp-httplib's own SSLServer is not used: its connection loop is the
+//    unbounded one described above.
 // The server's own handlers, error and exception handlers are set as with
 // httplib::Server.
 //
@@ -28,11 +34,41 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
+#include <utility>
 
 #include <httplib.h>
+#include <openssl/ssl.h>
+
+#include "device/core/result.hpp"
 
 namespace rehab::http {
+
+// A server's TLS setup: its certificate (chain, PEM), its private key (PEM,
+// not encrypted) and the protocol policy: TLS 1.2 or 1.3 only, and for TLS
+// 1.2 only ECDHE key exchange with AEAD ciphers (AES-GCM, ChaCha20-Poly1305);
+// no compression, no renegotiation. Immutable once loaded; shared by every
+// connection (OpenSSL's SSL_CTX is thread-safe for that).
+class TlsContext {
+ public:
+  // Reads and checks both files. Refused, with a message naming the file:
+  // a file that cannot be read, a key file that its group or other users
+  // may access (it must be 0600 or 0400, owned by the service's user), a
+  // file OpenSSL cannot parse (its reason is given), a key that does not
+  // belong to the certificate, an encrypted key, an expired certificate.
+  static Result<std::shared_ptr<TlsContext>> load(const std::string& cert_file, const std::string& key_file);
+  ~TlsContext();
+  TlsContext(const TlsContext&) = delete;
+  TlsContext& operator=(const TlsContext&) = delete;
+  SSL_CTX* native() const { return ctx_; }
+  const std::string& cert_file() const { return cert_file_; }
+
+ private:
+  TlsContext() = default;
+  SSL_CTX* ctx_ = nullptr;
+  std::string cert_file_;
+};
 
 struct ServerLimits {
   std::size_t max_connections = 64;
@@ -54,6 +90,9 @@ class BoundedServer : public httplib::Server {
   // backlog; returns the port, or -1. Use this, not bind_to_port().
   int bind(const std::string& host, int port);
   const ServerLimits& limits() const { return limits_; }
+  // Serves TLS (before listen). nullptr: plain HTTP (the default).
+  void set_tls(std::shared_ptr<const TlsContext> tls) { tls_ = std::move(tls); }
+  bool tls() const { return tls_ != nullptr; }
   // The answer to a connection over max_connections (then closed).
   void set_busy_response(std::string content_type, std::string body);
   std::size_t connections() const { return active_.load(); }
@@ -64,6 +103,7 @@ class BoundedServer : public httplib::Server {
   void refuse_busy(socket_t sock);
 
   ServerLimits limits_;
+  std::shared_ptr<const TlsContext> tls_;
   std::string busy_content_type_ = "text/plain; charset=utf-8";
   std::string busy_body_ = "too many connections: try again\n";
   std::atomic<std::size_t> active_{0};
