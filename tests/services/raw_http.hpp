@@ -3,7 +3,7 @@
 // it is given (malformed requests, half-sent requests, bytes that are not
 // UTF-8) over a loopback TCP connection and reads what comes back, with a
 // deadline. No HTTP library in between, so nothing is normalised or
-// percent-encoded on the way.
+// percent-encoded on the way. raw_tls.hpp has the same over TLS.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -19,7 +19,9 @@
 
 namespace rehab::testing {
 
-// One TCP connection to 127.0.0.1:port (closed by the destructor).
+// One TCP connection to 127.0.0.1:port (closed by the destructor). The
+// byte transport is virtual: RawTlsConnection (raw_tls.hpp) sends the same
+// bytes through TLS.
 class RawConnection {
  public:
   explicit RawConnection(int port) {
@@ -37,7 +39,7 @@ class RawConnection {
       ::setsockopt(fd_, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
     }
   }
-  ~RawConnection() {
+  virtual ~RawConnection() {
     if (fd_ >= 0) ::close(fd_);
   }
   RawConnection(const RawConnection&) = delete;
@@ -47,7 +49,7 @@ class RawConnection {
   bool send(const std::string& bytes) {
     std::size_t off = 0;
     while (fd_ >= 0 && off < bytes.size()) {
-      const ssize_t n = ::send(fd_, bytes.data() + off, bytes.size() - off, MSG_NOSIGNAL);
+      const ssize_t n = write_some(bytes.data() + off, bytes.size() - off);
       if (n <= 0) return false;
       off += static_cast<std::size_t>(n);
     }
@@ -55,7 +57,7 @@ class RawConnection {
   }
   // No more bytes from this side: the server sees the end of the request.
   void finish_sending() {
-    if (fd_ >= 0) ::shutdown(fd_, SHUT_WR);
+    if (fd_ >= 0) end_sending();
   }
   // Reads until the server closes, a whole response (by Content-Length) has
   // arrived, or the timeout passes; returns what was read.
@@ -67,9 +69,10 @@ class RawConnection {
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now());
       if (left.count() <= 0) break;
       pollfd p{fd_, POLLIN, 0};
-      if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) break;
+      if (!has_buffered() && ::poll(&p, 1, static_cast<int>(left.count())) <= 0) break;
       char buf[8192];
-      const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
+      const ssize_t n = read_some(buf, sizeof buf);
+      if (n == kNothingYet) continue;
       if (n <= 0) break;
       out.append(buf, static_cast<std::size_t>(n));
     }
@@ -89,7 +92,13 @@ class RawConnection {
     return r.size() >= head_end + 4 + length;
   }
 
- private:
+ protected:
+  // read_some(): bytes came, but none for the caller yet (TLS: a record not whole, a session ticket).
+  static constexpr ssize_t kNothingYet = -2;
+  virtual ssize_t write_some(const char* p, std::size_t n) { return ::send(fd_, p, n, MSG_NOSIGNAL); }
+  virtual ssize_t read_some(char* p, std::size_t n) { return ::recv(fd_, p, n, 0); }
+  virtual bool has_buffered() const { return false; }  // bytes read but not yet returned
+  virtual void end_sending() { ::shutdown(fd_, SHUT_WR); }
   int fd_ = -1;
 };
 

@@ -3,7 +3,9 @@
 // UTF-8 in the path, the query and a body; a handler that throws; paths
 // that try to leave the web directory; foreign Host headers; bodies that
 // are not JSON; idle and half-sent connections; a stream of malformed
-// requests. After each, the server must still answer.
+// requests. After each, the server must still answer. Every test of the
+// HttpBoundary fixture runs twice: over plain HTTP and over TLS (HTTPS,
+// the same BoundedServer); the Https tests are about TLS itself.
 #include <unistd.h>
 
 #include <atomic>
@@ -30,6 +32,7 @@
 #include "services/http/boundary.hpp"
 #include "services/http/bounded_server.hpp"
 #include "tests/services/raw_http.hpp"
+#include "tests/services/raw_tls.hpp"
 
 namespace rehab::clinic {
 namespace {
@@ -52,12 +55,17 @@ json error_of(const std::string& body) {
   return j["error"];
 }
 
-class HttpBoundary : public ::testing::Test {
+class HttpBoundaryBase : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = fs::temp_directory_path() / ("rehab-http-boundary-" + std::to_string(::getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_ / "web");
+    if (tls_) {
+      ASSERT_TRUE(rehab::testing::make_test_pki(dir_.string()));
+      client_ = rehab::testing::client_tls((dir_ / "ca.pem").string());
+      ASSERT_TRUE(client_);
+    }
     std::ofstream(dir_ / "web" / "index.html") << "<!doctype html><title>console</title>";
     std::ofstream(dir_ / "secret.txt") << "outside the web directory";
     auto store = rx::SqliteClinicStore::open((dir_ / "clinic.db").string());
@@ -79,6 +87,10 @@ class HttpBoundary : public ::testing::Test {
   }
   void start(HttpServerOptions o = {}) {
     o.port = 0;
+    if (tls_) {
+      o.tls_cert_file = (dir_ / "cert.pem").string();
+      o.tls_key_file = (dir_ / "key.pem").string();
+    }
     server_.reset();
     auto s = HttpServer::start(*router_, o);
     ASSERT_TRUE(s) << s.error().message;
@@ -96,7 +108,14 @@ class HttpBoundary : public ::testing::Test {
     }
     return r + "\r\n" + body;
   }
-  RawResponse send(const std::string& raw) { return exchange(port_, raw); }
+  RawResponse send(const std::string& raw) {
+    return tls_ ? rehab::testing::exchange_tls(port_, client_.get(), raw) : exchange(port_, raw);
+  }
+  // A new connection to the server (handshaken with TLS).
+  std::unique_ptr<RawConnection> connect() {
+    if (tls_) return std::make_unique<rehab::testing::RawTlsConnection>(port_, client_.get());
+    return std::make_unique<RawConnection>(port_);
+  }
   bool healthy() {
     const auto r = send(request("GET /api/health"));
     return r.status == 200 && json::parse(r.body, nullptr, false).is_object();
@@ -108,6 +127,8 @@ class HttpBoundary : public ::testing::Test {
     return r.status == 200 && j.contains("token") ? j["token"].get<std::string>() : "";
   }
 
+  bool tls_ = false;
+  std::shared_ptr<SSL_CTX> client_;  // trusts the test CA
   fs::path dir_;
   std::atomic<bool> clock_throws_{false};
   std::unique_ptr<ClinicCore> core_;
@@ -116,9 +137,20 @@ class HttpBoundary : public ::testing::Test {
   int port_ = 0;
 };
 
+// The boundary tests, over HTTP and over HTTPS.
+class HttpBoundary : public HttpBoundaryBase, public ::testing::WithParamInterface<bool> {
+ protected:
+  void SetUp() override {
+    tls_ = GetParam();
+    HttpBoundaryBase::SetUp();
+  }
+};
+INSTANTIATE_TEST_SUITE_P(Transport, HttpBoundary, ::testing::Values(false, true),
+                         [](const ::testing::TestParamInfo<bool>& i) { return i.param ? "Tls" : "Plain"; });
+
 // ---- bytes that are not UTF-8
 
-TEST_F(HttpBoundary, InvalidUtf8InThePathIsAJsonErrorAndTheServerStaysUp) {
+TEST_P(HttpBoundary, InvalidUtf8InThePathIsAJsonErrorAndTheServerStaysUp) {
   start();
   // %FF decodes to the byte 0xFF, which no UTF-8 text holds; 0xC3 alone is a cut sequence.
   for (const std::string target : {"/%FF", "/api/%FF", "/api/models/%FF%C3/schema", "/api/devices/%C3"}) {
@@ -135,7 +167,7 @@ TEST_F(HttpBoundary, InvalidUtf8InThePathIsAJsonErrorAndTheServerStaysUp) {
   EXPECT_TRUE(healthy());
 }
 
-TEST_F(HttpBoundary, InvalidUtf8InAQueryOrABodyIsAJsonError) {
+TEST_P(HttpBoundary, InvalidUtf8InAQueryOrABodyIsAJsonError) {
   start();
   const std::string token = login_token();
   ASSERT_FALSE(token.empty());
@@ -157,7 +189,7 @@ TEST_F(HttpBoundary, InvalidUtf8InAQueryOrABodyIsAJsonError) {
 }
 
 // The router alone (rehab-console --db calls it in-process): it never throws.
-TEST_F(HttpBoundary, RouterAnswersInvalidUtf8WithAJsonError) {
+TEST_P(HttpBoundary, RouterAnswersInvalidUtf8WithAJsonError) {
   EXPECT_TRUE(noexcept(std::declval<ApiRouter&>().handle(std::declval<const HttpRequest&>())));
   Principal local;
   local.local_user = "tester";
@@ -186,7 +218,7 @@ TEST_F(HttpBoundary, RouterAnswersInvalidUtf8WithAJsonError) {
 
 // ---- a handler that throws
 
-TEST_F(HttpBoundary, AHandlerThatThrowsIsAnswered500) {
+TEST_P(HttpBoundary, AHandlerThatThrowsIsAnswered500) {
   start();
   const std::string token = login_token();
   ASSERT_FALSE(token.empty());
@@ -213,7 +245,7 @@ TEST_F(HttpBoundary, AHandlerThatThrowsIsAnswered500) {
 
 // ---- static files (--web-dir)
 
-TEST_F(HttpBoundary, PagePathsCannotLeaveTheWebDirectory) {
+TEST_P(HttpBoundary, PagePathsCannotLeaveTheWebDirectory) {
   fs::create_directory_symlink(dir_, dir_ / "web" / "link");  // a link out of the directory
   HttpServerOptions o;
   o.web_dir = (dir_ / "web").string();
@@ -262,7 +294,7 @@ TEST(StaticFiles, ResolveRefusesWhatCouldEscapeAndFindsWhatIsInside) {
 
 // ---- Host (DNS rebinding)
 
-TEST_F(HttpBoundary, ForeignHostIsAnswered421) {
+TEST_P(HttpBoundary, ForeignHostIsAnswered421) {
   HttpServerOptions o;
   o.allowed_hosts = {"clinic.example", "proxy.example:8443"};
   start(o);
@@ -321,7 +353,7 @@ TEST(HostAllowList, ListenAddressLoopbackNamesAndConfiguredNames) {
 
 // ---- bodies that are not JSON
 
-TEST_F(HttpBoundary, OnlyJsonBodiesAreAccepted) {
+TEST_P(HttpBoundary, OnlyJsonBodiesAreAccepted) {
   start();
   const std::string creds = R"({"user":"admin","password":"admin password 1"})";
   auto login_as = [&](const std::string& type, const std::string& body) {
@@ -364,17 +396,17 @@ TEST_F(HttpBoundary, OnlyJsonBodiesAreAccepted) {
 
 // ---- idle and slow connections
 
-TEST_F(HttpBoundary, HealthAnswersWhileManyConnectionsAreIdleOrHalfSent) {
+TEST_P(HttpBoundary, HealthAnswersWhileManyConnectionsAreIdleOrHalfSent) {
   start();
   const auto c0 = std::chrono::steady_clock::now();
   std::vector<std::unique_ptr<RawConnection>> idle;
   for (int i = 0; i < 24; ++i) {
-    idle.push_back(std::make_unique<RawConnection>(port_));
+    idle.push_back(connect());
     ASSERT_TRUE(idle.back()->ok());
   }
   std::vector<std::unique_ptr<RawConnection>> half;
   for (int i = 0; i < 8; ++i) {
-    half.push_back(std::make_unique<RawConnection>(port_));
+    half.push_back(connect());
     // Half of them stop in the headers, half in the body.
     const std::string part = i % 2 == 0 ? "GET /api/health HTTP/1.1\r\nHost: " + host() + "\r\nX-Slow: "
                                         : request("POST /api/login", std::string(200, ' ')).substr(0, 120);
@@ -383,27 +415,27 @@ TEST_F(HttpBoundary, HealthAnswersWhileManyConnectionsAreIdleOrHalfSent) {
   std::printf("connected in %.1f ms\n", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count());
   std::this_thread::sleep_for(std::chrono::milliseconds(200));  // all of them accepted and waiting
   const auto t0 = std::chrono::steady_clock::now();
-  RawConnection c(port_);
-  ASSERT_TRUE(c.send(request("GET /api/health")));
-  const auto r = rehab::testing::parse_response(c.receive(std::chrono::milliseconds(3000)));
+  auto c = connect();
+  ASSERT_TRUE(c->send(request("GET /api/health")));
+  const auto r = rehab::testing::parse_response(c->receive(std::chrono::milliseconds(3000)));
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   std::printf("health check with 24 idle and 8 half-sent connections open: HTTP %d after %.1f ms\n", r.status, ms);
   EXPECT_EQ(r.status, 200) << "no answer within 3 s";
 }
 
-TEST_F(HttpBoundary, ATricklingRequestIsCutOffAtItsDeadline) {
+TEST_P(HttpBoundary, ATricklingRequestIsCutOffAtItsDeadline) {
   start();
-  RawConnection c(port_);
-  ASSERT_TRUE(c.send("GET /api/health HTTP/1.1\r\nHost: " + host() + "\r\n"));
+  auto c = connect();
+  ASSERT_TRUE(c->send("GET /api/health HTTP/1.1\r\nHost: " + host() + "\r\n"));
   // One header byte a second: each read comes in time, the request never ends.
   const auto t0 = std::chrono::steady_clock::now();
   bool closed = false;
   while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(16)) {
-    if (!c.send("X")) {
+    if (!c->send("X")) {
       closed = true;
       break;
     }
-    const std::string got = c.receive(std::chrono::milliseconds(1000));
+    const std::string got = c->receive(std::chrono::milliseconds(1000));
     if (!got.empty()) {
       closed = true;  // a refusal (408/400) is as good as a close
       break;
@@ -414,16 +446,16 @@ TEST_F(HttpBoundary, ATricklingRequestIsCutOffAtItsDeadline) {
   EXPECT_TRUE(closed) << "the server still waited for the request after 16 s";
 }
 
-TEST_F(HttpBoundary, ConnectionsOverTheCapAreAnswered503AtOnce) {
+TEST_P(HttpBoundary, ConnectionsOverTheCapAreAnswered503AtOnce) {
   HttpServerOptions o;
   o.threads = 4;
   start(o);
   std::vector<std::unique_ptr<RawConnection>> idle;
-  for (int i = 0; i < 4; ++i) idle.push_back(std::make_unique<RawConnection>(port_));
+  for (int i = 0; i < 4; ++i) idle.push_back(connect());
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  RawConnection c(port_);
-  ASSERT_TRUE(c.send(request("GET /api/health")));
-  const auto r = rehab::testing::parse_response(c.receive(std::chrono::milliseconds(3000)));
+  auto c = connect();
+  ASSERT_TRUE(c->send(request("GET /api/health")));
+  const auto r = rehab::testing::parse_response(c->receive(std::chrono::milliseconds(3000)));
   EXPECT_EQ(r.status, 503) << r.raw;
   EXPECT_FALSE(error_of(r.body).is_discarded()) << r.raw;
   idle.clear();  // the slots free up as those connections end
@@ -460,7 +492,7 @@ TEST(BoundedServer, AnExceptionOutOfAnyHandlerEndsOnlyItsConnection) {
 
 // ---- a stream of malformed requests
 
-TEST_F(HttpBoundary, ThousandsOfMalformedRequestsLeaveTheServerUp) {
+TEST_P(HttpBoundary, ThousandsOfMalformedRequestsLeaveTheServerUp) {
   start();
   const std::string token = login_token();
   ASSERT_FALSE(token.empty());
@@ -515,7 +547,8 @@ TEST_F(HttpBoundary, ThousandsOfMalformedRequestsLeaveTheServerUp) {
       }
       if (pick(8) == 0) req += templates[0];  // a second (pipelined) request
     }
-    const auto r = exchange(port_, req, std::chrono::milliseconds(3000), true);
+    const auto r = tls_ ? rehab::testing::exchange_tls(port_, client_.get(), req, std::chrono::milliseconds(3000), true)
+                        : exchange(port_, req, std::chrono::milliseconds(3000), true);
     ++by_status[r.status];
   }
   std::printf("%d malformed requests, answers by HTTP status (0: none, connection closed):", kRequests);
@@ -523,6 +556,163 @@ TEST_F(HttpBoundary, ThousandsOfMalformedRequestsLeaveTheServerUp) {
   std::printf("\n");
   for (const auto& [status, n] : by_status) EXPECT_TRUE(status < 500 || status == 503) << n << " answers " << status;
   EXPECT_TRUE(healthy());
+}
+
+// ---- TLS itself
+
+class Https : public HttpBoundaryBase {
+ protected:
+  void SetUp() override {
+    tls_ = true;
+    HttpBoundaryBase::SetUp();
+  }
+  // A client that trusts the test CA, limited to the given protocols and TLS 1.2 ciphers.
+  std::shared_ptr<SSL_CTX> client(int min_version, int max_version, const char* tls12_ciphers = nullptr) {
+    auto c = rehab::testing::client_tls((dir_ / "ca.pem").string());
+    SSL_CTX_set_min_proto_version(c.get(), min_version);
+    SSL_CTX_set_max_proto_version(c.get(), max_version);
+    // OpenSSL 3 offers nothing older than TLS 1.2 at its default security level.
+    if (tls12_ciphers != nullptr) SSL_CTX_set_cipher_list(c.get(), tls12_ciphers);
+    return c;
+  }
+  static bool has_header(const RawResponse& r, const std::string& line) { return r.head.find("\r\n" + line) != std::string::npos; }
+};
+
+TEST_F(Https, HstsOnEveryTlsResponseAndNoneOverPlainHttp) {
+  start();
+  const std::string hsts = "Strict-Transport-Security: max-age=31536000";
+  const std::string foreign = "GET /api/health HTTP/1.1\r\nHost: evil.example\r\nConnection: close\r\n\r\n";
+  for (const auto& r : {send(request("GET /api/health")), send(request("GET /")), send(request("GET /api/nothing")),
+                        send(foreign), send(request("POST /api/login", "{", "application/json"))}) {
+    EXPECT_GT(r.status, 0) << r.raw;
+    EXPECT_TRUE(has_header(r, hsts)) << r.raw;
+  }
+  // The same server without TLS (loopback): no HSTS (a browser ignores it over HTTP, and it would pin nothing).
+  tls_ = false;
+  start();
+  const auto plain = send(request("GET /api/health"));
+  EXPECT_EQ(plain.status, 200) << plain.raw;
+  EXPECT_THAT(plain.head, Not(HasSubstr("Strict-Transport-Security")));
+}
+
+TEST_F(Https, LoginCarriesItsTokenInTheBodyAndSetsNoCookie) {
+  start();
+  const auto r = send(request("POST /api/login", R"({"user":"admin","password":"admin password 1"})"));
+  ASSERT_EQ(r.status, 200) << r.raw;
+  EXPECT_TRUE(json::parse(r.body, nullptr, false).contains("token"));
+  for (auto& h : std::string(r.head)) h = static_cast<char>(std::tolower(static_cast<unsigned char>(h)));
+  EXPECT_THAT(r.head, Not(HasSubstr("set-cookie"))) << "a cookie would be sent by any page that posts here (CSRF)";
+}
+
+TEST(SessionCookie, SecureOnlyWithTlsHttpOnlyAndSameSiteStrictAlways) {
+  EXPECT_EQ(http::session_cookie("rehab=abc", true), "rehab=abc; Secure; HttpOnly; SameSite=Strict");
+  EXPECT_EQ(http::session_cookie("rehab=abc; Path=/", false), "rehab=abc; Path=/; HttpOnly; SameSite=Strict");
+  // Attributes already there (any case, spaces) are not repeated or changed.
+  EXPECT_EQ(http::session_cookie("rehab=abc; secure; SameSite = Lax; httponly", true), "rehab=abc; secure; SameSite = Lax; httponly");
+  EXPECT_EQ(http::session_cookie("a=b;Secure", true), "a=b;Secure; HttpOnly; SameSite=Strict");
+}
+
+TEST_F(Https, OnlyTls12AndNewerWithForwardSecretAeadCiphers) {
+  start();
+  const std::string get = request("GET /api/health");
+  struct Case {
+    const char* what;
+    std::shared_ptr<SSL_CTX> ctx;
+    bool accepted;
+  };
+  const std::vector<Case> cases = {
+      {"TLS 1.0", client(TLS1_VERSION, TLS1_VERSION, "DEFAULT:@SECLEVEL=0"), false},
+      {"TLS 1.1", client(TLS1_1_VERSION, TLS1_1_VERSION, "DEFAULT:@SECLEVEL=0"), false},
+      {"TLS 1.2 RSA key exchange, CBC", client(TLS1_2_VERSION, TLS1_2_VERSION, "AES128-SHA:AES256-SHA256:@SECLEVEL=0"), false},
+      {"TLS 1.2 ECDHE, CBC", client(TLS1_2_VERSION, TLS1_2_VERSION, "ECDHE-ECDSA-AES128-SHA:ECDHE-ECDSA-AES256-SHA384"), false},
+      {"TLS 1.2 ECDHE, 3DES/RC4", client(TLS1_2_VERSION, TLS1_2_VERSION, "DES-CBC3-SHA:RC4-SHA:@SECLEVEL=0"), false},
+      {"TLS 1.2 default", client(TLS1_2_VERSION, TLS1_2_VERSION), true},
+      {"TLS 1.2 ChaCha20", client(TLS1_2_VERSION, TLS1_2_VERSION, "ECDHE-ECDSA-CHACHA20-POLY1305"), true},
+      {"TLS 1.3", client(TLS1_3_VERSION, TLS1_3_VERSION), true},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.what);
+    rehab::testing::RawTlsConnection conn(port_, c.ctx.get());
+    EXPECT_EQ(conn.ok(), c.accepted) << conn.handshake_error();
+    if (!conn.ok()) continue;
+    EXPECT_THAT(conn.cipher(), ::testing::AnyOf(HasSubstr("GCM"), HasSubstr("CHACHA20"))) << conn.cipher();
+    ASSERT_TRUE(conn.send(get));
+    EXPECT_EQ(rehab::testing::parse_response(conn.receive(std::chrono::milliseconds(3000))).status, 200);
+  }
+}
+
+TEST_F(Https, AClientThatDoesNotTrustTheCaIsRefusedAndPlainHttpGetsNoAnswer) {
+  start();
+  {
+    auto untrusting = rehab::testing::client_tls("");  // verifies, with no CA
+    rehab::testing::RawTlsConnection c(port_, untrusting.get());
+    EXPECT_FALSE(c.ok());
+    EXPECT_THAT(c.handshake_error(), HasSubstr("certificate verify failed"));
+  }
+  {
+    // The certificate names localhost and 127.0.0.1, not another host.
+    rehab::testing::RawTlsConnection c(port_, client_.get(), "clinic.example");
+    EXPECT_FALSE(c.ok());
+  }
+  // Plain HTTP on the HTTPS port: no HTTP answer (a TLS alert at most), and the server goes on.
+  const auto plain = exchange(port_, request("GET /api/health"), std::chrono::milliseconds(3000), true);
+  EXPECT_EQ(plain.status, 0) << plain.raw;
+  EXPECT_TRUE(healthy());
+}
+
+TEST(TlsContext, BadFilesAreRefusedNamingTheFileAndTheReason) {
+  const fs::path dir = fs::temp_directory_path() / ("rehab-tls-files-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "other");
+  ASSERT_TRUE(rehab::testing::make_test_pki(dir.string()));
+  ASSERT_TRUE(rehab::testing::make_test_pki((dir / "other").string()));
+  const std::string cert = (dir / "cert.pem").string(), key = (dir / "key.pem").string();
+  ASSERT_TRUE(http::TlsContext::load(cert, key)) << http::TlsContext::load(cert, key).error().message;
+
+  auto refused = [](const std::string& c, const std::string& k) {
+    auto t = http::TlsContext::load(c, k);
+    return t ? std::string("(accepted)") : t.error().message;
+  };
+  const std::string missing = (dir / "missing.pem").string();
+  EXPECT_THAT(refused(missing, key), ::testing::AllOf(HasSubstr(missing), HasSubstr("No such file")));
+  EXPECT_THAT(refused(cert, missing), ::testing::AllOf(HasSubstr(missing), HasSubstr("No such file")));
+  const std::string garbage = (dir / "garbage.pem").string();
+  std::ofstream(garbage) << "not a certificate\n";
+  fs::permissions(garbage, fs::perms::owner_read | fs::perms::owner_write);
+  EXPECT_THAT(refused(garbage, key), ::testing::AllOf(HasSubstr(garbage), HasSubstr("no start line")));
+  EXPECT_THAT(refused(cert, garbage), ::testing::AllOf(HasSubstr("TLS key " + garbage), HasSubstr("PEM")));
+  // Another certificate's key.
+  const std::string other_key = (dir / "other" / "key.pem").string();
+  EXPECT_THAT(refused(cert, other_key), ::testing::AllOf(HasSubstr(other_key), HasSubstr("does not belong to the certificate " + cert)));
+  // A key its group or everybody may read.
+  for (const fs::perms extra : {fs::perms::others_read, fs::perms::group_read}) {
+    fs::permissions(key, fs::perms::owner_read | fs::perms::owner_write | extra);
+    EXPECT_THAT(refused(cert, key), ::testing::AllOf(HasSubstr(key), HasSubstr("chmod 0600")));
+  }
+  fs::permissions(key, fs::perms::owner_read);
+  EXPECT_TRUE(http::TlsContext::load(cert, key));  // 0400 is fine
+  // An expired certificate.
+  fs::create_directories(dir / "expired");
+  ASSERT_TRUE(rehab::testing::make_test_pki((dir / "expired").string(), true));
+  const std::string expired = (dir / "expired" / "cert.pem").string();
+  EXPECT_THAT(refused(expired, (dir / "expired" / "key.pem").string()), ::testing::AllOf(HasSubstr(expired), HasSubstr("expired")));
+  fs::remove_all(dir);
+}
+
+TEST(ListenPolicy, RemoteNeedsTlsOrInsecureHttp) {
+  HttpServerOptions o;
+  EXPECT_EQ(check_listen_policy(o), "");  // 127.0.0.1
+  o.host = "0.0.0.0";
+  EXPECT_THAT(check_listen_policy(o), HasSubstr("--allow-remote"));
+  o.allow_remote = true;
+  const std::string why = check_listen_policy(o);
+  EXPECT_THAT(why, ::testing::AllOf(HasSubstr("--tls-cert"), HasSubstr("--tls-key"), HasSubstr("--insecure-http")));
+  o.insecure_http = true;
+  EXPECT_EQ(check_listen_policy(o), "");
+  o.insecure_http = false;
+  o.tls_cert_file = "cert.pem";
+  o.tls_key_file = "key.pem";
+  EXPECT_EQ(check_listen_policy(o), "");
 }
 
 }  // namespace
