@@ -16,3 +16,11 @@ if(REHAB_BUILD_TESTS)
     FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 120
     ENVIRONMENT "REHAB_CLINIC=$<TARGET_FILE:rehab-clinic>;REHAB_FAKE_DEVICE=$<TARGET_FILE:rehab-fake-device>;REHAB_NPM_DIR=${REHAB_NPM_DIR};REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endif()
+
+# rehab-clinic over HTTPS with a certificate from deploy/security/rehab-pki,
+# rehab-console against it, and the start-up refusals. Not a DDS test (DDS
+# off), but it listens on 0.0.0.0: it runs in a network namespace of its own.
+rehab_test(test_clinic_https SOURCES test_clinic_https.cpp LIBS PkgConfig::HTTPLIB LABELS dds TIMEOUT 120)
+if(TARGET test_clinic_https)
+  add_dependencies(test_clinic_https rehab-clinic rehab-console)
+endif()
