@@ -184,6 +184,14 @@ TEST_F(ClinicHttps, AnswersHealthOverVerifiedHttpsAndTheConsoleLogsIn) {
   EXPECT_THAT(r.out, HasSubstr((dir_ / "none.pem").string()));
 }
 
+TEST_F(ClinicHttps, TheConfigurationFileNamesTheCertificateAndKey) {
+  const fs::path config = dir_ / "clinic.toml";
+  std::ofstream(config) << "[http]\ntls_cert = \"" << web("cert.pem").string() << "\"\ntls_key = \""
+                        << web("key.pem").string() << "\"\n";
+  const std::string url = start("--config " + quote(config.string()));
+  EXPECT_EQ(url.rfind("https://127.0.0.1:", 0), 0u) << url;
+}
+
 TEST_F(ClinicHttps, PlainLoopbackHttpHasNoHsts) {
   const std::string url = start("");
   ASSERT_EQ(url.rfind("http://127.0.0.1:", 0), 0u) << url;
