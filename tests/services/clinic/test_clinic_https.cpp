@@ -192,6 +192,40 @@ TEST_F(ClinicHttps, TheConfigurationFileNamesTheCertificateAndKey) {
   EXPECT_EQ(url.rfind("https://127.0.0.1:", 0), 0u) << url;
 }
 
+TEST_F(ClinicHttps, RehabPkiWebNeedsNamesAndGivesAnOlderPkiItsWebCa) {
+  const char* src = std::getenv("REHAB_SOURCE_DIR");
+  const std::string tool = quote(std::string(src ? src : ".") + "/deploy/security/rehab-pki");
+  const std::string pki = quote((dir_ / "pki").string());
+  ASSERT_EQ(run(tool + " init --pki " + pki).code, 0);
+  Outcome r = run(tool + " web --pki " + pki);
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_THAT(r.out, AllOf(HasSubstr("--dns"), HasSubstr("--ip")));
+  r = run(tool + " web --pki " + pki + " --dns 'clinic example'");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("'clinic example' is not a host name"));
+  r = run(tool + " web --pki " + pki + " --ip 300.1");
+  EXPECT_EQ(r.code, 1) << r.out;
+  // A PKI made before the web CA existed gets one on first use; the certificate chains to it, with the key 0600.
+  fs::remove(dir_ / "pki" / "ca" / "web_ca.pem");
+  fs::remove(dir_ / "pki" / "ca" / "web_ca.key");
+  r = run(tool + " web --pki " + pki + " --dns clinic.example --ip 192.0.2.10 --days 30");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("web CA"));
+  const fs::path out = dir_ / "pki" / "web" / "clinic.example";
+  struct stat st {};
+  ASSERT_EQ(::stat((out / "key.pem").c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+  r = run("openssl verify -purpose sslserver -CAfile " + quote((out / "ca.pem").string()) + " " +
+          quote((out / "cert.pem").string()));
+  EXPECT_EQ(r.code, 0) << r.out;
+  r = run("openssl x509 -noout -ext subjectAltName -in " + quote((out / "cert.pem").string()));
+  EXPECT_THAT(r.out, AllOf(HasSubstr("DNS:clinic.example"), HasSubstr("IP Address:192.0.2.10")));
+  // Not a DDS identity: the identity CA did not sign it.
+  r = run("openssl verify -CAfile " + quote((dir_ / "pki" / "ca" / "identity_ca.pem").string()) + " " +
+          quote((out / "cert.pem").string()));
+  EXPECT_NE(r.code, 0) << r.out;
+}
+
 TEST_F(ClinicHttps, PlainLoopbackHttpHasNoHsts) {
   const std::string url = start("");
   ASSERT_EQ(url.rfind("http://127.0.0.1:", 0), 0u) << url;
