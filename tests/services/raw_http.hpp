@@ -46,6 +46,7 @@ class RawConnection {
   RawConnection& operator=(const RawConnection&) = delete;
 
   bool ok() const { return fd_ >= 0; }
+  int fd() const { return fd_; }
   bool send(const std::string& bytes) {
     std::size_t off = 0;
     while (fd_ >= 0 && off < bytes.size()) {

@@ -660,6 +660,26 @@ TEST_F(Https, AClientThatDoesNotTrustTheCaIsRefusedAndPlainHttpGetsNoAnswer) {
   EXPECT_TRUE(healthy());
 }
 
+// A client that starts a handshake and never finishes it holds its connection no longer than an idle one.
+TEST_F(Https, AStalledHandshakeIsCutOffAtTheIdleTimeout) {
+  start();
+  RawConnection c(port_);  // TCP only: the first bytes of a ClientHello, then nothing
+  ASSERT_TRUE(c.send(std::string("\x16\x03\x01\x02\x00\x01", 6)));
+  const auto t0 = std::chrono::steady_clock::now();
+  bool closed = false;
+  while (!closed && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(15)) {
+    pollfd p{c.fd(), POLLIN, 0};
+    if (::poll(&p, 1, 200) > 0) {
+      char b[512];
+      closed = ::recv(c.fd(), b, sizeof b, 0) <= 0;  // the server's close (or reset)
+    }
+  }
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::printf("stalled TLS handshake closed by the server after %.1f s\n", s);
+  EXPECT_TRUE(closed) << "the server still waited for the handshake after 15 s (idle timeout: 5 s)";
+  EXPECT_TRUE(healthy());
+}
+
 TEST(TlsContext, BadFilesAreRefusedNamingTheFileAndTheReason) {
   const fs::path dir = fs::temp_directory_path() / ("rehab-tls-files-" + std::to_string(::getpid()));
   fs::remove_all(dir);

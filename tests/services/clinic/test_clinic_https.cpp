@@ -178,6 +178,10 @@ TEST_F(ClinicHttps, AnswersHealthOverVerifiedHttpsAndTheConsoleLogsIn) {
   r = console("--server " + url + " --ca-file " + quote((pki_ / "ca" / "identity_ca.pem").string()) + " patients list");
   EXPECT_EQ(r.code, 3) << r.out;
   EXPECT_THAT(r.out, AllOf(HasSubstr("does not verify"), HasSubstr("identity_ca.pem")));
+  // --ca-file is for https:// only.
+  r = console("--server http://127.0.0.1:1" + ca + " patients list");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("is for an https:// --server"));
   // A CA file that is not there is named before anything is sent.
   r = console("--server " + url + " --ca-file " + quote((dir_ / "none.pem").string()) + " patients list");
   EXPECT_EQ(r.code, 2) << r.out;
