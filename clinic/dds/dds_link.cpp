@@ -24,7 +24,7 @@ struct DdsLink::Impl {
   std::unique_ptr<dds::Writer<msg::HeartbeatPubSubType>> heartbeat;
   std::unique_ptr<dds::Reader<msg::PrescriptionAckPubSubType>> acks;
   std::unique_ptr<dds::Reader<msg::DeviceInfoPubSubType>> infos;
-  std::unique_ptr<dds::Reader<msg::DeviceStatePubSubType>> states;
+  std::unique_ptr<dds::Reader<msg::DeviceStatusPubSubType>> statuses;
   std::unique_ptr<dds::Reader<msg::SessionSummaryPubSubType>> summaries;
   std::unique_ptr<dds::Reader<msg::RecordingProgressPubSubType>> progress;
   // What the topic carries per device: (id, version, active).
@@ -103,10 +103,10 @@ struct DdsLink::Impl {
         " sample(s) whose device id is not their writer's partition");
     seen = now;
   }
-  std::uint64_t foreign_infos = 0, foreign_acks = 0, foreign_states = 0;
+  std::uint64_t foreign_infos = 0, foreign_acks = 0, foreign_statuses = 0;
 
   void poll() {
-    std::size_t n_acks = 0, n_infos = 0, n_states = 0, n_summaries = 0, n_progress = 0;
+    std::size_t n_acks = 0, n_infos = 0, n_statuses = 0, n_summaries = 0, n_progress = 0;
     std::vector<std::string> announced;
     n_infos = infos->take_from_devices([](const msg::DeviceInfo& m) { return m.device_id().to_string(); },
                                        [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&,
@@ -124,14 +124,14 @@ struct DdsLink::Impl {
     n_acks = acks->take_from_devices([](const msg::PrescriptionAck& m) { return m.device_id().to_string(); },
                                      [&](const msg::PrescriptionAck& m, const dds::fdds::SampleInfo&,
                                          const std::string&) { core.deliveries().on_ack(from_idl(m)); });
-    // Keep only the latest state per device of this batch (up to the loop rate).
+    // Keep-last 1 per device: at most one status per device per poll.
     std::map<std::string, LiveState> latest;
-    n_states = states->take_from_devices([](const msg::DeviceState& m) { return m.device_id().to_string(); },
-                                         [&](const msg::DeviceState& m, const dds::fdds::SampleInfo&,
-                                             const std::string& device) { latest[device] = from_idl(m, utc_ns()); });
+    n_statuses = statuses->take_from_devices([](const msg::DeviceStatus& m) { return m.device_id().to_string(); },
+                                             [&](const msg::DeviceStatus& m, const dds::fdds::SampleInfo&,
+                                                 const std::string& device) { latest[device] = from_idl(m, utc_ns()); });
     report_foreign("device_info", infos->dropped_foreign(), foreign_infos);
     report_foreign("prescription_ack", acks->dropped_foreign(), foreign_acks);
-    report_foreign("device_state", states->dropped_foreign(), foreign_states);
+    report_foreign("device_status", statuses->dropped_foreign(), foreign_statuses);
     for (const auto& [id, s] : latest) core.fleet().on_device_state(id, s);
     n_summaries = summaries->take([&](const msg::SessionSummary& m, const dds::fdds::SampleInfo&) {
       core.prescriptions().on_session(from_idl(m, utc_ns()));
@@ -142,7 +142,7 @@ struct DdsLink::Impl {
     std::lock_guard<std::mutex> lock(stats_mutex);
     stats.acks += n_acks;
     stats.device_infos += n_infos;
-    stats.device_states += n_states;
+    stats.device_statuses += n_statuses;
     stats.session_summaries += n_summaries;
     stats.recording_progress += n_progress;
   }
@@ -187,9 +187,9 @@ Result<std::unique_ptr<DdsLink>> DdsLink::start(ClinicCore& core, const DdsLinkO
   auto ir = part.reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", devices);
   if (!ir) return tl::unexpected(ir.error());
   impl->infos = std::move(*ir);
-  auto sr = part.reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", devices);
+  auto sr = part.reader<msg::DeviceStatusPubSubType>(dds::topic::kDeviceStatus, "device_status", devices);
   if (!sr) return tl::unexpected(sr.error());
-  impl->states = std::move(*sr);
+  impl->statuses = std::move(*sr);
   auto mr = part.reader<msg::SessionSummaryPubSubType>(dds::topic::kSessionSummary, "session_summary",
                                                        {.partitions = {dds::partition::kRecorder}});
   if (!mr) return tl::unexpected(mr.error());
@@ -214,7 +214,7 @@ DdsLink::~DdsLink() {
   // Endpoints before their participant.
   impl_->progress.reset();
   impl_->summaries.reset();
-  impl_->states.reset();
+  impl_->statuses.reset();
   impl_->infos.reset();
   impl_->acks.reset();
   impl_->heartbeat.reset();

@@ -12,8 +12,10 @@
 //    one writer per device in its partition "device/<id>" (least privilege,
 //    docs/deployment.md section 2), made when the device first has a target;
 //  - consumes PrescriptionAck (accepted / rejected with reason), DeviceInfo
-//    (model, limits, calibration: the device record), DeviceState (live
-//    status, last seen) through partition "device/*", dropping samples whose
+//    (model, limits, calibration: the device record), DeviceStatus (live
+//    status, last seen: the device's low-rate summary of its state, at 2 Hz
+//    and on a change; the clinic reads no full-rate DeviceState or
+//    DeviceStateBatch) through partition "device/*", dropping samples whose
 //    device id is not their writer's partition, and SessionSummary
 //    (adherence) and RecordingProgress (what the site database holds of
 //    each device: ClinicCore flags a running session that is not recorded)
@@ -50,7 +52,7 @@ struct DdsLinkStats {
   std::uint64_t write_failures = 0;
   std::uint64_t acks = 0;
   std::uint64_t device_infos = 0;
-  std::uint64_t device_states = 0;
+  std::uint64_t device_statuses = 0;
   std::uint64_t session_summaries = 0;
   std::uint64_t recording_progress = 0;
 };

@@ -162,10 +162,10 @@ rx::DeviceInfoUpdate from_idl(const msg::DeviceInfo& m, std::int64_t received_ut
   return u;
 }
 
-LiveState from_idl(const msg::DeviceState& m, std::int64_t received_utc_ns) {
+LiveState from_idl(const msg::DeviceStatus& m, std::int64_t received_utc_ns) {
   LiveState s;
   s.received_utc_ns = received_utc_ns;
-  s.sequence = m.sequence_number();
+  s.sequence = m.state_sequence_number();
   s.mode = static_cast<std::int32_t>(m.mode());
   s.safety = static_cast<std::int32_t>(m.safety());
   s.fault = static_cast<std::int32_t>(m.active_fault());

@@ -11,6 +11,7 @@
 #include "clinic/service/types.hpp"
 #include "device/core/result.hpp"
 #include "devicePubSubTypes.h"
+#include "device_statusPubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "recordingPubSubTypes.h"
 #include "sessionPubSubTypes.h"
@@ -23,7 +24,7 @@ msg::Prescription to_idl(const rx::PrescriptionVersion& v);
 Result<rx::Plan> plan_from_idl(const msg::Prescription& p, rx::DeviceModel model);
 
 rx::DeviceInfoUpdate from_idl(const msg::DeviceInfo& m, std::int64_t received_utc_ns);
-LiveState from_idl(const msg::DeviceState& m, std::int64_t received_utc_ns);
+LiveState from_idl(const msg::DeviceStatus& m, std::int64_t received_utc_ns);
 Ack from_idl(const msg::PrescriptionAck& m);
 rx::SessionRecord from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns);
 // advanced_utc_ns is left 0: ClinicCore sets it.

@@ -1,6 +1,6 @@
 #pragma once
 // Fleet: what this clinic knows of its devices right now. The latest
-// DeviceState and DeviceInfo of each device (online, mode, safety, session),
+// DeviceStatus and DeviceInfo of each device (online, mode, safety, session),
 // what the recorder reports stored of it (RecordingProgress: whether a
 // running session reaches the site database), the last-seen times it
 // persists, the DDS link's state, and the health document built from them.

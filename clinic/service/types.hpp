@@ -49,7 +49,7 @@ struct CoreOptions {
   std::chrono::seconds session_idle{30 * 60};       // a session unused this long expires
   std::chrono::seconds session_lifetime{12 * 3600};  // and every session after this long
   ThrottleOptions throttle;  // back-off for password guesses (clinic/service/throttle.hpp)
-  std::chrono::milliseconds offline_after{3000};  // no DeviceState for this long: offline
+  std::chrono::milliseconds offline_after{3000};  // no DeviceStatus for this long: offline
   // An online device in a session whose stored samples (the recorder's
   // RecordingProgress) have not advanced for this long is "not recorded".
   std::chrono::milliseconds recording_stale_after{10000};
@@ -88,10 +88,10 @@ struct ValidatedPlan {
   rx::DeviceCaps caps;
 };
 
-// The latest DeviceState of a device, as received.
+// The latest DeviceStatus of a device (idl/device_status.idl), as received.
 struct LiveState {
   std::int64_t received_utc_ns = 0;
-  std::uint64_t sequence = 0;
+  std::uint64_t sequence = 0;  // DeviceState sequence number of the newest state sample
   std::int32_t mode = 0;    // msg::ExerciseMode
   std::int32_t safety = 0;  // msg::SafetyStatus
   std::int32_t fault = 0;   // msg::FaultCode

@@ -346,6 +346,34 @@
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
 
+    <!-- device_status (idl/device_status.idl): what the clinic shows of a
+         device, at 2 Hz and at once on a change of mode, safety, fault,
+         session or block, instead of the full-rate state. Transient-local
+         keep-last 1: a clinic that starts later gets every running device's
+         current status at once (from the device's writer: a device whose
+         process is gone replays nothing). The clinic calls a device offline
+         when no status arrived for its offline_after (3 s by default) on its
+         own clock: no deadline QoS (Fast DDS only reports a missed deadline
+         to a listener, and the clinic polls). The liveliness lease of 3 s
+         drops a gone writer from the clinic's reader within that time. -->
+    <data_writer profile_name="device_status">
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>TRANSIENT_LOCAL</kind></durability>
+        <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>3</sec></lease_duration><announcement_period><sec>1</sec></announcement_period></liveliness>
+      </qos>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos><resourceLimitsQos><max_samples>1</max_samples><max_instances>1</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>1</allocated_samples></resourceLimitsQos></topic>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_writer>
+    <data_reader profile_name="device_status">
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>TRANSIENT_LOCAL</kind></durability>
+        <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>3</sec></lease_duration><announcement_period><sec>1</sec></announcement_period></liveliness>
+      </qos>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos><resourceLimitsQos><max_samples>1024</max_samples><max_instances>1024</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>1</allocated_samples></resourceLimitsQos></topic>
+    </data_reader>
+
     <data_writer profile_name="fault">
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>

@@ -65,6 +65,7 @@ namespace topic {
 inline constexpr const char* kDeviceInfo = "rehab/device_info";             // msg::DeviceInfo
 inline constexpr const char* kDeviceState = "rehab/device_state";           // msg::DeviceState
 inline constexpr const char* kDeviceStateBatch = "rehab/device_state_batch";  // msg::DeviceStateBatch (recorder)
+inline constexpr const char* kDeviceStatus = "rehab/device_status";         // msg::DeviceStatus (clinic)
 inline constexpr const char* kFault = "rehab/fault";                        // msg::FaultEvent
 inline constexpr const char* kCommand = "rehab/command";                    // msg::ExerciseCommand
 inline constexpr const char* kHeartbeat = "rehab/heartbeat";                // msg::Heartbeat

@@ -1,7 +1,8 @@
 # rehab-device: the device service (RT controller + DDS interface).
-# The recorder's batches of state samples (no DDS entities: unit-tested alone).
+# The recorder's batches of state samples and the clinic's low-rate status
+# (no DDS entities: unit-tested alone).
 rehab_library(state_batcher
-  SOURCES state_batcher.cpp
+  SOURCES state_batcher.cpp status_tracker.cpp
   PUBLIC rehab::control rehab::idl)
 rehab_library(device_service
   SOURCES device_service.cpp device_messages.cpp calibration_store.cpp

@@ -23,12 +23,14 @@
 #include "device/sim/sim_backend.hpp"
 #include "rehab/msg/calibrationPubSubTypes.h"
 #include "rehab/msg/devicePubSubTypes.h"
+#include "rehab/msg/device_statusPubSubTypes.h"
 #include "rehab/msg/prescriptionPubSubTypes.h"
 #include "rehab/msg/sessionPubSubTypes.h"
 #include "rehab/msg/state_batchPubSubTypes.h"
 #include "services/dds/dds.hpp"
 #include "services/device/device_messages.hpp"
 #include "services/device/state_batcher.hpp"
+#include "services/device/status_tracker.hpp"
 
 namespace rehab::device {
 
@@ -71,6 +73,8 @@ struct DeviceService::Impl {
   std::unique_ptr<dds::Writer<msg::DeviceStateBatchPubSubType>> w_batch;  // the recorder's state stream
   std::optional<StateBatcher> batcher;                                     // publisher thread only
   std::uint64_t batch_write_failures = 0;                                  // publisher thread only
+  std::unique_ptr<dds::Writer<msg::DeviceStatusPubSubType>> w_status;     // the clinic's low-rate view
+  std::optional<StatusTracker> status;                                      // publisher thread only
   std::unique_ptr<dds::Writer<msg::FaultEventPubSubType>> w_fault;
   std::unique_ptr<dds::Writer<msg::SessionEventPubSubType>> w_session;
   std::unique_ptr<dds::Writer<msg::PrescriptionAckPubSubType>> w_ack;
@@ -403,13 +407,18 @@ struct DeviceService::Impl {
     }
   }
 
-  void write_state(const control::StateSample& s, msg::DeviceState& m, std::string& sid, std::uint64_t& sid_num) {
+  // sid: the id of s.session_number, looked up when the number changes.
+  void session_of(const control::StateSample& s, std::string& sid, std::uint64_t& sid_num) {
     if (s.session_number != sid_num) {
       std::lock_guard<std::mutex> g(mu);
       auto it = session_ids.find(s.session_number);
       sid = it == session_ids.end() ? "" : it->second;
       sid_num = s.session_number;
     }
+  }
+
+  void write_state(const control::StateSample& s, msg::DeviceState& m, std::string& sid, std::uint64_t& sid_num) {
+    session_of(s, sid, sid_num);
     device::to_device_state(s, m);
     m.session_id(sid);
   }
@@ -451,6 +460,11 @@ struct DeviceService::Impl {
           write_state(s, m, sid, sid_num);
           (void)w_state->write(m);
           if (batching) batcher->add(s, sid, write_batch);
+        }
+        session_of(s, sid, sid_num);
+        if (w_status && status->update(s, sid)) {
+          status->status().published(stamp(utc_ns(), mono_ns()));
+          (void)w_status->write(status->status());
         }
         written.fetch_add(1, std::memory_order_relaxed);
       }
@@ -595,6 +609,9 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
     auto b = StateBatcher::create(opt.id, static_cast<msg::DeviceModel>(opt.model), StateBatchOptions{opt.state_batch});
     if (!b) return tl::unexpected(b.error());
     im.batcher.emplace(std::move(*b));
+    auto t = StatusTracker::create(opt.id, StatusOptions{opt.status_period_ms * 1'000'000});
+    if (!t) return tl::unexpected(t.error());
+    im.status.emplace(std::move(*t));
   }
   im.started_utc = utc_ns();
   im.started_mono = mono_ns();
@@ -624,6 +641,7 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   REHAB_MAKE(w_info, P.writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own));
   REHAB_MAKE(w_state, P.writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own));
   REHAB_MAKE(w_batch, P.writer<msg::DeviceStateBatchPubSubType>(dds::topic::kDeviceStateBatch, "device_state_batch", own));
+  REHAB_MAKE(w_status, P.writer<msg::DeviceStatusPubSubType>(dds::topic::kDeviceStatus, "device_status", own));
   REHAB_MAKE(w_fault, P.writer<msg::FaultEventPubSubType>(dds::topic::kFault, "fault", own));
   REHAB_MAKE(w_session, P.writer<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event", own));
   REHAB_MAKE(w_ack, P.writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", own));

@@ -7,7 +7,10 @@
 //              writes DeviceState / FaultEvent / SessionEvent (non-RT), and
 //              the recorder's DeviceStateBatch of the same samples
 //              (StateBatcher: full at --state-batch samples, or at most
-//              40 ms after its oldest sample);
+//              40 ms after its oldest sample), and the clinic's low-rate
+//              DeviceStatus (StatusTracker: every --status-period-ms, and
+//              with the first sample that changes mode, safety, fault,
+//              session or block);
 //   subscriber waits on the readers (ExerciseCommand, Prescription,
 //              Heartbeat, CalibrationResult), validates, builds plans and
 //              pushes requests to the controller (non-RT).
@@ -73,6 +76,10 @@ struct ServiceOptions {
   // late reader; the repeat covers one that lost it (seen in the 50-device
   // open-mode run: a clinic that never listed a device).
   double info_period_s = 30.0;
+  // DeviceStatus (the clinic's view) at least this often while the loop
+  // runs, and at once on a change (services/device/status_tracker.hpp);
+  // 10..60000 ms. Written whether or not dds_publish_state is set.
+  std::int64_t status_period_ms = 500;
   CalibrationLimits calibration_limits;
   std::uint64_t seed = 1;
   bool quiet = false;

@@ -56,6 +56,11 @@ static int run_main(int argc, char** argv) {
                  "on a change only)")
       ->default_val(30.0)
       ->check(CLI::Range(0.0, 3600.0));
+  std::int64_t status_period_ms = 500;
+  app.add_option("--status-period-ms", status_period_ms,
+                 "DeviceStatus (the clinic's view) at least this often while the loop runs; it also goes out "
+                 "at once when mode, safety, fault, session or block change")
+      ->capture_default_str()->check(CLI::Range(10, 60000));
   app.add_option("--state-batch", state_batch,
                  "state samples per DeviceStateBatch message for the recorder (1..64; a partial batch goes out "
                  "40 ms after its first sample; fewer samples per message cost the recorder more CPU)")
@@ -133,6 +138,7 @@ static int run_main(int argc, char** argv) {
   opt.state_rate_hz = state_rate;
   opt.state_batch = state_batch;
   opt.info_period_s = info_period;
+  opt.status_period_ms = status_period_ms;
   opt.config_file = config;
   opt.dds_profile = profile;
   opt.state_dir = state_dir;

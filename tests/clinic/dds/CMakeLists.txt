@@ -14,4 +14,5 @@ rehab_test(test_clinic_dds SOURCES test_clinic_dds.cpp
   LIBS rehab::clinic_dds rehab::clinic_api rehab_clinic_fake_device LABELS dds TIMEOUT 120)
 if(TARGET test_clinic_dds)
   target_compile_definitions(test_clinic_dds PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(test_clinic_dds rehab-device)  # a real device's status reaches the fleet view
 endif()

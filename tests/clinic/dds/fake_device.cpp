@@ -16,7 +16,7 @@ Result<std::unique_ptr<FakeDevice>> FakeDevice::start(const std::string& id, msg
   // In the device's partition, as rehab-device (docs/deployment.md section 2).
   const dds::EndpointOptions own{.partitions = {dds::partition::device(id)}};
   auto iw = d->participant_->writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own);
-  auto sw = d->participant_->writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own);
+  auto sw = d->participant_->writer<msg::DeviceStatusPubSubType>(dds::topic::kDeviceStatus, "device_status", own);
   auto aw = d->participant_->writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", own);
   auto rr = d->participant_->reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription", own);
   if (!iw) return tl::unexpected(iw.error());
@@ -24,7 +24,7 @@ Result<std::unique_ptr<FakeDevice>> FakeDevice::start(const std::string& id, msg
   if (!aw) return tl::unexpected(aw.error());
   if (!rr) return tl::unexpected(rr.error());
   d->info_ = std::move(*iw);
-  d->state_ = std::move(*sw);
+  d->status_ = std::move(*sw);
   d->ack_ = std::move(*aw);
   d->rx_ = std::move(*rr);
   msg::DeviceInfo info;
@@ -55,7 +55,7 @@ FakeDevice::~FakeDevice() {
   if (thread_.joinable()) thread_.join();
   rx_.reset();
   ack_.reset();
-  state_.reset();
+  status_.reset();
   info_.reset();
   participant_.reset();
 }
@@ -95,14 +95,17 @@ void FakeDevice::run() {
       if (r.accepted) in_force_ = r;
     });
     if (std::chrono::steady_clock::now() >= next_state) {
-      msg::DeviceState s;
+      msg::DeviceStatus s;
       s.device_id(id_);
-      s.sequence_number(++seq);
-      s.timestamp().utc_ns(utc_ns());
+      s.status_sequence(seq + 1);
+      s.trigger(seq == 0 ? msg::STATUS_TRIGGER_FIRST : msg::STATUS_TRIGGER_PERIODIC);
+      s.state_sequence_number(++seq * 50);  // as if at 100 Hz
+      s.published().utc_ns(utc_ns());
+      s.last_sample().utc_ns(utc_ns());
       s.mode(msg::EXERCISE_MODE_IDLE);
       s.safety(msg::SAFETY_OK);
-      state_->write(s);
-      next_state += std::chrono::milliseconds(50);
+      status_->write(s);
+      next_state += std::chrono::milliseconds(500);
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }

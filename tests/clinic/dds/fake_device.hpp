@@ -1,6 +1,7 @@
 #pragma once
 // A small fake device participant for the clinic's tests: publishes its
-// DeviceInfo (transient-local) and DeviceState (20 Hz), takes prescriptions
+// DeviceInfo (transient-local) and DeviceStatus (every 500 ms, as
+// rehab-device's default status period), takes prescriptions
 // and acknowledges each one: accepted, or rejected when the policy says so
 // (a rejected one leaves the previously accepted prescription in force).
 #include <atomic>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "devicePubSubTypes.h"
+#include "device_statusPubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "services/dds/dds.hpp"
 
@@ -47,7 +49,7 @@ class FakeDevice {
   Policy policy_;
   std::unique_ptr<dds::Participant> participant_;
   std::unique_ptr<dds::Writer<msg::DeviceInfoPubSubType>> info_;
-  std::unique_ptr<dds::Writer<msg::DeviceStatePubSubType>> state_;
+  std::unique_ptr<dds::Writer<msg::DeviceStatusPubSubType>> status_;
   std::unique_ptr<dds::Writer<msg::PrescriptionAckPubSubType>> ack_;
   std::unique_ptr<dds::Reader<msg::PrescriptionPubSubType>> rx_;
   mutable std::mutex m_;

@@ -1,7 +1,9 @@
 // rehab-clinic over DDS (run inside deploy/netns-exec): late-joining devices
 // receive and acknowledge the active prescription; a rejected version leaves
 // the previous one in force (and on the topic); a restart loses nothing;
-// heartbeats flow; session summaries feed adherence.
+// heartbeats flow; session summaries feed adherence; a device's live status
+// comes from its low-rate DeviceStatus, a fault with the sample that
+// changed it, and the clinic reads no full-rate state.
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -14,8 +16,10 @@
 #include "clinic/api/api.hpp"
 #include "clinic/dds/dds_link.hpp"
 #include "clinic/dds/idl_convert.hpp"
+#include "rehab/msg/state_batchPubSubTypes.h"
 #include "sessionPubSubTypes.h"
 #include "tests/clinic/dds/fake_device.hpp"
+#include "tests/services/process.hpp"
 
 namespace rehab::clinic {
 namespace {
@@ -317,6 +321,78 @@ TEST_F(ClinicDds, RecordingProgressReachesTheDeviceList) {
   EXPECT_EQ(d->recording_state, RecordingState::kRecorded);
   EXPECT_GE(link_->stats().recording_progress, 1u);
   pw->reset();
+}
+
+// rehab-device's status reaches the fleet view, and a fault comes with the
+// sample that changed it: the device's status period is 60 s, so every
+// status the clinic receives within the test (well under 60 s after the
+// first) was written because something changed, none because a period
+// passed. The state runs at 100 Hz meanwhile; the clinic receives a handful
+// of statuses, not the state samples.
+TEST_F(ClinicDds, DeviceStatusReachesTheFleetAndAFaultComesWithItsChange) {
+  ASSERT_TRUE(core_->directory().register_device(local_, "dev-st", rx::DeviceModel::kSpindle, "SN-ST"));
+  auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "probe"});
+  ASSERT_TRUE(p);
+  auto cmd = (*p)->writer<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command",
+                                                          {.partitions = {dds::partition::device("dev-st")}});
+  ASSERT_TRUE(cmd);
+  const pid_t pid = rehab::testing::spawn({rehab::testing::binary("rehab-device"), "--device", "spindle", "--hardware",
+                                           "sim", "--id", "dev-st", "--state-rate-hz", "100", "--status-period-ms",
+                                           "60000", "--duration-s", "40", "--rt", "none"});
+  ASSERT_GT(pid, 0);
+  auto live = [&]() -> std::optional<LiveState> {
+    auto d = core_->fleet().device(local_, "dev-st");
+    if (!d || !d->online) return std::nullopt;
+    return d->live;
+  };
+  ASSERT_TRUE(eventually([&] { return live() && live()->sequence > 0; }, 10s)) << "no status from rehab-device";
+  EXPECT_EQ(live()->fault, static_cast<std::int32_t>(msg::FAULT_NONE));
+  EXPECT_EQ(live()->safety, static_cast<std::int32_t>(msg::SAFETY_OK));
+  ASSERT_TRUE((*cmd)->wait_matched(1, 10s));
+  msg::ExerciseCommand c;
+  c.device_id("dev-st");
+  c.command_sequence(1);
+  c.kind(msg::COMMAND_EMERGENCY_STOP);
+  c.issuer("test");
+  ASSERT_TRUE((*cmd)->write(c));
+  EXPECT_TRUE(eventually([&] {
+    auto l = live();
+    return l && l->safety == static_cast<std::int32_t>(msg::SAFETY_EMERGENCY_STOP) &&
+           l->fault == static_cast<std::int32_t>(msg::FAULT_EMERGENCY_STOP);
+  }, 10s)) << "safety " << (live() ? live()->safety : -1) << ", fault " << (live() ? live()->fault : -1);
+  // A status per change (start-up, the stop), not one per state sample.
+  EXPECT_LT(link_->stats().device_statuses, 20u);
+  kill(pid, SIGTERM);
+  EXPECT_EQ(rehab::testing::wait_exit(pid, 15s), 0);
+  cmd->reset();
+}
+
+// rehab-clinic's participant has no reader on the full-rate state topics.
+// Proof by discovery: a device-side writer of DeviceState and one of
+// DeviceStateBatch in a device partition would match any reader of the
+// clinic on them. The clinic announces its readers over the reliable,
+// ordered discovery stream in the order it makes them, the recorder's
+// RecordingProgress reader last (DdsLink::start); once that one matched
+// this probe's writer, every reader the clinic has was discovered, and the
+// state writers matched none of them.
+TEST_F(ClinicDds, ClinicHasNoReaderOnTheStateTopics) {
+  auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "probe"});
+  ASSERT_TRUE(p);
+  const dds::EndpointOptions own{.partitions = {dds::partition::device("ulrr-t1")}};
+  auto state = (*p)->writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own);
+  auto batch = (*p)->writer<msg::DeviceStateBatchPubSubType>(dds::topic::kDeviceStateBatch, "device_state_batch", own);
+  auto status = (*p)->writer<msg::DeviceStatusPubSubType>(dds::topic::kDeviceStatus, "device_status", own);
+  auto progress = (*p)->writer<msg::RecordingProgressPubSubType>(dds::topic::kRecordingProgress, "recording_progress",
+                                                                 {.partitions = {dds::partition::kRecorder}});
+  ASSERT_TRUE(state && batch && status && progress);
+  ASSERT_TRUE((*progress)->wait_matched(1, 10s));
+  ASSERT_TRUE((*status)->wait_matched(1, 10s));
+  EXPECT_EQ((*state)->matched(), 0);
+  EXPECT_EQ((*batch)->matched(), 0);
+  progress->reset();
+  status->reset();
+  batch->reset();
+  state->reset();
 }
 
 }  // namespace
