@@ -17,11 +17,11 @@ Result<StatusTracker> StatusTracker::create(std::string_view device_id, StatusOp
   if (auto ok = validate(opt); !ok) return tl::unexpected(ok.error());
   StatusTracker t;
   t.opt_ = opt;
-  t.status_.device_id().assign(device_id.data(), device_id.size());
+  t.status_.device_id() = std::string(device_id);
   return t;
 }
 
-bool StatusTracker::update(const control::StateSample& s, std::string_view session_id) noexcept {
+bool StatusTracker::update(const control::StateSample& s, const std::string& session_id) noexcept {
   const auto mode = static_cast<msg::ExerciseMode>(s.mode);
   const auto safety = static_cast<msg::SafetyStatus>(s.safety);
   const auto fault = static_cast<msg::FaultCode>(s.active_fault);
@@ -39,10 +39,12 @@ bool StatusTracker::update(const control::StateSample& s, std::string_view sessi
   }
   last_mono_ns_ = s.stamp_mono_ns;
   if (trigger == msg::STATUS_TRIGGER_PERIODIC) ++periodic_;
-  else ++changes_;
+  if (trigger == msg::STATUS_TRIGGER_CHANGE) ++changes_;
   if (s.session_number != session_number_ || !started_) {
     session_number_ = s.session_number;
-    status_.session_id().assign(session_id.data(), session_id.size());  // bounded string: no allocation
+    // From a NUL-terminated string: Fast DDS 2.9's fixed_string::assign(ptr,
+    // n) does not terminate, and the sample is serialised through c_str().
+    status_.session_id() = session_id;  // bounded string: no allocation
   }
   status_.status_sequence(status_.status_sequence() + 1);
   status_.trigger(trigger);

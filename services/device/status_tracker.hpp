@@ -17,6 +17,7 @@
 // status for a while" means what "no state for a while" meant.
 // Not thread-safe: one publisher thread owns it.
 #include <cstdint>
+#include <string>
 #include <string_view>
 
 #include "device/control/types.hpp"
@@ -43,11 +44,11 @@ class StatusTracker {
   // session or block (trigger CHANGE), or period_ns of sample time since
   // the last status (PERIODIC). Each true advances status_sequence; the
   // caller sets status().published when it writes.
-  bool update(const control::StateSample& s, std::string_view session_id) noexcept;
+  bool update(const control::StateSample& s, const std::string& session_id) noexcept;
 
   msg::DeviceStatus& status() noexcept { return status_; }
   const msg::DeviceStatus& status() const noexcept { return status_; }
-  // Statuses update() asked for, per trigger.
+  // Statuses update() asked for by trigger (the first one in neither).
   std::uint64_t periodic() const noexcept { return periodic_; }
   std::uint64_t changes() const noexcept { return changes_; }
   const StatusOptions& options() const noexcept { return opt_; }

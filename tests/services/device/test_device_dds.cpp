@@ -7,10 +7,13 @@
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
+#include <optional>
 #include <string>
+#include <vector>
 #include <thread>
 
 #include "rehab/msg/devicePubSubTypes.h"
+#include "rehab/msg/device_statusPubSubTypes.h"
 #include "rehab/msg/prescriptionPubSubTypes.h"
 #include "rehab/msg/sessionPubSubTypes.h"
 #include "services/dds/dds.hpp"
@@ -397,6 +400,85 @@ TEST(DeviceDds, HeartbeatsFromTheDevicePartitionDoNotKeepTheClinicLinkUp) {
   EXPECT_TRUE(link_lost(5s)) << "the display's heartbeats kept the clinic link up";
   EXPECT_TRUE(state_until([](const msg::DeviceState& s) { return s.safety() != msg::SAFETY_OK; }, 3s))
       << "safety " << static_cast<int>(last.safety());
+
+  kill(pid, SIGTERM);
+  EXPECT_EQ(wait_exit(pid, 10s), 0);
+}
+
+// The clinic's DeviceStatus: with a status period of 60 s, every status in
+// this test after the first is there because something changed, and the
+// one that carries the emergency stop describes exactly the first state
+// sample that had it (not a later one: no period to wait for). A reader
+// that joins later gets the current status at once (transient-local), not
+// at the next period.
+TEST(DeviceDds, StatusComesWithTheFirstSampleOfAChangeAndReachesALateReader) {
+  rdds::ParticipantOptions po;
+  po.profile = "rehab_local";
+  po.name = "test-device-dds-status";
+  auto p = rdds::Participant::create(po);
+  ASSERT_TRUE(p) << p.error().message;
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-stat")}};
+  auto cmd_w = (*p)->writer<msg::ExerciseCommandPubSubType>(rdds::topic::kCommand, "command", own);
+  auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", own);
+  auto ss_r = (*p)->reader<msg::DeviceStatusPubSubType>(rdds::topic::kDeviceStatus, "device_status", own);
+  ASSERT_TRUE(cmd_w && st_r && ss_r);
+  const pid_t pid = spawn({device_binary(), "--device", "spindle", "--hardware", "sim", "--id", "dev-stat",
+                           "--state-rate-hz", "100", "--status-period-ms", "60000", "--duration-s", "40", "--rt",
+                           "none"});
+  ASSERT_GT(pid, 0);
+  std::vector<msg::DeviceStatus> statuses;
+  std::uint64_t first_fault_seq = 0;  // DeviceState sequence of the first sample with the stop's fault
+  auto drain = [&] {
+    (*ss_r)->take([&](const msg::DeviceStatus& m, const auto&) { statuses.push_back(m); });
+    (*st_r)->take([&](const msg::DeviceState& m, const auto&) {
+      if (first_fault_seq == 0 && m.active_fault() == msg::FAULT_EMERGENCY_STOP) first_fault_seq = m.sequence_number();
+    });
+  };
+  auto until = [&](auto pred, std::chrono::seconds timeout) {
+    for (auto end = std::chrono::steady_clock::now() + timeout; std::chrono::steady_clock::now() < end;) {
+      (*ss_r)->wait(50ms);
+      drain();
+      if (pred()) return true;
+    }
+    return false;
+  };
+  ASSERT_TRUE(until([&] { return !statuses.empty(); }, 10s)) << "no DeviceStatus";
+  EXPECT_EQ(statuses.front().trigger(), msg::STATUS_TRIGGER_FIRST);
+  EXPECT_EQ(statuses.front().device_id().to_string(), "dev-stat");
+  ASSERT_TRUE((*cmd_w)->wait_matched(1, 10s));
+  msg::ExerciseCommand c;
+  c.device_id("dev-stat");
+  c.command_sequence(1);
+  c.kind(msg::COMMAND_EMERGENCY_STOP);
+  c.issuer("test");
+  ASSERT_TRUE((*cmd_w)->write(c));
+  auto stopped = [&] {
+    for (const auto& m : statuses)
+      if (m.active_fault() == msg::FAULT_EMERGENCY_STOP) return &m;
+    return static_cast<const msg::DeviceStatus*>(nullptr);
+  };
+  ASSERT_TRUE(until([&] { return stopped() != nullptr && first_fault_seq != 0; }, 10s)) << "no status with the stop";
+  const msg::DeviceStatus stop = *stopped();
+  EXPECT_EQ(stop.trigger(), msg::STATUS_TRIGGER_CHANGE);
+  EXPECT_EQ(stop.state_sequence_number(), first_fault_seq);
+  EXPECT_EQ(stop.safety(), msg::SAFETY_EMERGENCY_STOP);
+  for (std::size_t i = 0; i < statuses.size(); ++i) {
+    EXPECT_EQ(statuses[i].status_sequence(), statuses.front().status_sequence() + i) << "status " << i;
+    if (i > 0) EXPECT_EQ(statuses[i].trigger(), msg::STATUS_TRIGGER_CHANGE) << "status " << i;
+  }
+
+  // A reader made now still gets the current status (nothing changes, and
+  // the next periodic one is a minute away).
+  auto late = (*p)->reader<msg::DeviceStatusPubSubType>(rdds::topic::kDeviceStatus, "device_status", own);
+  ASSERT_TRUE(late);
+  std::optional<msg::DeviceStatus> got;
+  for (auto end = std::chrono::steady_clock::now() + 10s; !got && std::chrono::steady_clock::now() < end;) {
+    (*late)->wait(100ms);
+    (*late)->take([&](const msg::DeviceStatus& m, const auto&) { got = m; });
+  }
+  ASSERT_TRUE(got) << "a late reader got no status";
+  EXPECT_EQ(got->active_fault(), msg::FAULT_EMERGENCY_STOP);
+  EXPECT_GE(got->status_sequence(), stop.status_sequence());
 
   kill(pid, SIGTERM);
   EXPECT_EQ(wait_exit(pid, 10s), 0);
