@@ -18,11 +18,13 @@
 // PrescriptionAck; it reads the clinic's Heartbeat (partition "clinic") and
 // reports the longest silence (rehab-device trips clinic_link_lost after
 // 1 s). Like rehab-device, each sample goes out twice: as DeviceState (the
-// clinic's live view) and, through the device's own StateBatcher
+// display's live view) and, through the device's own StateBatcher
 // (services/device/state_batcher.hpp, --batch samples, 40 ms age limit), in a
 // DeviceStateBatch on rehab/device_state_batch, which the recorder stores.
 // --batch 0: per-sample DeviceState only (for a recorder run with
-// --per-sample-state).
+// --per-sample-state). And like rehab-device, the device's own
+// StatusTracker (services/device/status_tracker.hpp, 500 ms) writes the
+// clinic's DeviceStatus on rehab/device_status.
 // DDS transport, discovery and security come from the profile and the usual
 // environment (REHAB_DDS_PEERS, REHAB_DISCOVERY_SERVER; docs/deployment.md).
 //
@@ -64,6 +66,8 @@
 #include "prescriptionPubSubTypes.h"
 #include "services/dds/dds.hpp"
 #include "services/device/state_batcher.hpp"
+#include "services/device/status_tracker.hpp"
+#include "device_statusPubSubTypes.h"
 #include "sessionPubSubTypes.h"
 #include "state_batchPubSubTypes.h"
 
@@ -109,6 +113,7 @@ struct Connection {
   std::unique_ptr<rdds::Writer<msg::DeviceInfoPubSubType>> info;
   std::unique_ptr<rdds::Writer<msg::DeviceStatePubSubType>> state;
   std::unique_ptr<rdds::Writer<msg::DeviceStateBatchPubSubType>> batch;  // null with --batch 0
+  std::unique_ptr<rdds::Writer<msg::DeviceStatusPubSubType>> status;
   std::unique_ptr<rdds::Writer<msg::SessionEventPubSubType>> events;
   std::unique_ptr<rdds::Writer<msg::PrescriptionAckPubSubType>> acks;
   std::unique_ptr<rdds::Reader<msg::PrescriptionPubSubType>> prescriptions;
@@ -122,6 +127,7 @@ struct Connection {
     info = std::move(o.info);
     state = std::move(o.state);
     batch = std::move(o.batch);
+    status = std::move(o.status);
     events = std::move(o.events);
     acks = std::move(o.acks);
     prescriptions = std::move(o.prescriptions);
@@ -135,6 +141,7 @@ struct Connection {
     prescriptions.reset();
     acks.reset();
     events.reset();
+    status.reset();
     batch.reset();
     state.reset();
     info.reset();
@@ -153,6 +160,7 @@ struct SimDevice {
   msg::DeviceState message{};
   std::optional<device::StateBatcher> batcher;
   std::uint64_t batch_failed = 0;
+  std::optional<device::StatusTracker> status;
   // As if kFirstSequence - 1 idle samples had gone before (0 would mean
   // "no sequence" in a START event).
   static constexpr std::uint64_t kFirstSequence = 1001;
@@ -182,15 +190,18 @@ Result<Connection> connect(const std::string& id, const std::string& profile, co
   const rdds::EndpointOptions clinic{.partitions = {rdds::partition::device(id), rdds::partition::kClinic}};
   auto iw = P.writer<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", own);
   auto sw = P.writer<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", own);
+  auto tw = P.writer<msg::DeviceStatusPubSubType>(rdds::topic::kDeviceStatus, "device_status", own);
   auto ew = P.writer<msg::SessionEventPubSubType>(rdds::topic::kSessionEvent, "session_event", own);
   auto aw = P.writer<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack", own);
   auto rr = P.reader<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription", own);
   auto hr = P.reader<msg::HeartbeatPubSubType>(rdds::topic::kHeartbeat, "heartbeat", clinic);
-  for (const Error* e : {iw ? nullptr : &iw.error(), sw ? nullptr : &sw.error(), ew ? nullptr : &ew.error(),
+  for (const Error* e : {iw ? nullptr : &iw.error(), sw ? nullptr : &sw.error(), tw ? nullptr : &tw.error(),
+                         ew ? nullptr : &ew.error(),
                          aw ? nullptr : &aw.error(), rr ? nullptr : &rr.error(), hr ? nullptr : &hr.error()})
     if (e) return error(id + ": " + e->message);
   c.info = std::move(*iw);
   c.state = std::move(*sw);
+  c.status = std::move(*tw);
   c.events = std::move(*ew);
   c.acks = std::move(*aw);
   c.prescriptions = std::move(*rr);
@@ -228,6 +239,9 @@ Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std:
     if (!b) return error(id + ": " + b.error().message);
     d->batcher.emplace(std::move(*b));
   }
+  auto t = device::StatusTracker::create(id, {});
+  if (!t) return error(id + ": " + t.error().message);
+  d->status.emplace(std::move(*t));
   auto c = connect(id, profile, pki, rate_hz, batch > 0);
   if (!c) return tl::unexpected(c.error());
   d->dds = std::move(*c);
@@ -288,6 +302,10 @@ void publish(SimDevice& d) {
     ++d.failed;
   }
   if (d.batcher) d.batcher->add(d.sample, d.session, batch_writer(d));
+  if (d.status->update(d.sample, d.session)) {
+    d.status->status().published(now_stamp());
+    (void)d.dds.status->write(d.status->status());
+  }
 }
 void flush_due(SimDevice& d, bool all) {
   if (!d.batcher) return;
@@ -407,18 +425,19 @@ int main(int argc, char** argv) {
     }
     fleet.push_back(std::move(*d));
   }
-  // Ready when the clinic side reads every device: state by the clinic (and
-  // by the recorder with --batch 0), batches by the recorder, acks by the
+  // Ready when the clinic side reads every device: the status by the clinic,
+  // state by the recorder with --batch 0, batches by the recorder, acks by the
   // clinic, and the clinic's prescription writer of the device (made when
   // the clinic reads its DeviceInfo).
   const auto deadline = clk::now() + std::chrono::duration_cast<clk::duration>(std::chrono::duration<double>(match_timeout_s));
   auto last_report = clk::now();
   for (auto& d : fleet) {
     // Polled in slices so a slow start is visible (secure matching over TCP takes seconds per peer).
-    const int state_readers = d->dds.batch ? 1 : 2;
+    const int state_readers = d->dds.batch ? 0 : 1;
     auto batch_readers = [&] { return d->dds.batch ? d->dds.batch->matched() : 1; };
     auto matched = [&] {
-      return d->dds.state->matched() >= state_readers && batch_readers() >= 1 && d->dds.acks->matched() >= 1 &&
+      return d->dds.state->matched() >= state_readers && d->dds.status->matched() >= 1 && batch_readers() >= 1 &&
+             d->dds.acks->matched() >= 1 &&
              d->dds.events->matched() >= 1 && d->dds.prescriptions->matched() >= 1;
     };
     while (!matched() && clk::now() < deadline && !g_stop.load()) {

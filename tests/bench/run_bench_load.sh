@@ -26,9 +26,10 @@
 # participant when the clinic's heartbeat writer is matched but not alive and
 # silent for S seconds (bench_fleet --rejoin-after-s; rehab-device has no
 # such recovery yet).
-# State: like rehab-device, every sample goes out as DeviceState (the clinic's
-# live view, --rate-hz) and, --batch samples per message (20 ms age limit), as
-# DeviceStateBatch, the stream the recorder stores. --batch 0: per-sample
+# State: like rehab-device, every sample goes out as DeviceState (--rate-hz)
+# and, --batch samples per message (20 ms age limit), as DeviceStateBatch,
+# the stream the recorder stores; the clinic reads the devices' low-rate
+# DeviceStatus. --batch 0: per-sample
 # only, and the recorder runs with --per-sample-state.
 # Schedule: patients are added while the fleet starts; the fleet runs a
 # session per device for --seconds; every device is prescribed twice
