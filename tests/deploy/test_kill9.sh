@@ -102,7 +102,7 @@ others_alive() {
   # 2.9.1 deadlock can leave rehab-device running with its DDS threads stuck).
   if [[ " $* " != *" device "* ]] && running "${PID[device]:-0}"; then
     local q1 q2
-    read -r _ _ q1 < <(state); sleep 0.4; read -r _ _ q2 < <(state)
+    read -r _ _ q1 < <(state); q2=$(seq_after "$q1")
     [[ "$q1" =~ ^[0-9]+$ && "$q2" =~ ^[0-9]+$ ]] && (( q2 > q1 )) && ok "rehab-device still publishes state ($q1 -> $q2)" ||
       fail "rehab-device runs but publishes no state ($q1 -> $q2): DDS stack stuck? (logs in $LOGS)"
   fi
@@ -161,6 +161,19 @@ state() {
   "$bin/rehab-cmd" --device-id $DEV wait-state --timeout-s 5 2>/dev/null |
     python3 -c 'import json,sys; s=json.loads(sys.stdin.read()); print(s["mode"], s["safety"], s["sequence_number"])' 2>/dev/null ||
     echo "- - -"
+}
+# The sequence number state() shows once it passes $1, polled for up to 3 s
+# (the clinic's view advances with the device's DeviceStatus, every 500 ms),
+# else the last one read.
+seq_after() {
+  local q end=$(( $(date +%s) + 3 ))
+  while :; do
+    read -r _ _ q < <(state)
+    [[ "$q" =~ ^[0-9]+$ && "$1" =~ ^[0-9]+$ ]] && (( q > $1 )) && break
+    (( $(date +%s) < end )) || break
+    sleep 0.2
+  done
+  echo "$q"
 }
 # The clinic's view of whether the device's session reaches the site
 # database ("recorded", "not_recorded", "pending", "idle", "offline").
@@ -263,7 +276,7 @@ echo "measured: last stored sample $lost_tail_ms ms before the kill (seq $last_s
 (( lost_tail_ms <= 200 )) && ok "at most 200 ms of samples not yet committed at the kill ($lost_tail_ms ms)" ||
   fail "the last committed sample is $lost_tail_ms ms older than the kill (limit 200 ms)"
 others_alive recorder
-read -r m1 _ q1 < <(state); sleep 0.3; read -r m2 _ q2 < <(state)
+read -r m1 _ q1 < <(state); q2=$(seq_after "$q1"); read -r m2 _ _ < <(state)
 [[ "$m2" == 2 && "$q2" =~ ^[0-9]+$ && "$q1" =~ ^[0-9]+$ ]] && (( q2 > q1 )) &&
   ok "the device keeps publishing state and moving (seq $q1 -> $q2, mode $m2)" || fail "device state: $m1/$q1 then $m2/$q2"
 curl -fsS "$REHAB_SERVER/api/health" -o /dev/null && ok "the clinic API answers" || fail "the clinic API does not answer"
