@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "devicePubSubTypes.h"
+#include "device_statusPubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "services/dds/dds.hpp"
 
@@ -62,6 +63,10 @@ void fill(rehab::msg::DeviceState& s, const std::string& id, const std::string&,
   s.device_id(id);
   s.sequence_number(n);
 }
+void fill(rehab::msg::DeviceStatus& s, const std::string& id, const std::string&, unsigned long long n) {
+  s.device_id(id);
+  s.status_sequence(n);
+}
 void fill(rehab::msg::Prescription& s, const std::string& id, const std::string& marker, unsigned long long n) {
   s.device_id(id);
   s.prescription_id("rx-probe");
@@ -80,6 +85,7 @@ void fill(rehab::msg::ExerciseCommand& s, const std::string& id, const std::stri
   s.issuer(marker.substr(0, 32));
 }
 std::string key_of(const rehab::msg::DeviceState& s) { return s.device_id().to_string(); }
+std::string key_of(const rehab::msg::DeviceStatus& s) { return s.device_id().to_string(); }
 std::string key_of(const rehab::msg::Prescription& s) { return s.device_id().to_string(); }
 std::string key_of(const rehab::msg::Heartbeat& s) { return s.participant_id().to_string(); }
 std::string key_of(const rehab::msg::ExerciseCommand& s) { return s.device_id().to_string(); }
@@ -181,6 +187,8 @@ int main(int argc, char** argv) {
     auto& p = **participant;
     if (topic == topic::kDeviceState)
       e = make_endpoint<rehab::msg::DeviceStatePubSubType>(p, kind, topic, partitions, where, id, marker, print_keys);
+    else if (topic == topic::kDeviceStatus)
+      e = make_endpoint<rehab::msg::DeviceStatusPubSubType>(p, kind, topic, partitions, where, id, marker, print_keys);
     else if (topic == topic::kPrescription)
       e = make_endpoint<rehab::msg::PrescriptionPubSubType>(p, kind, topic, partitions, where, id, marker, print_keys);
     else if (topic == topic::kHeartbeat)

@@ -79,10 +79,11 @@ done
 ((acked)) && ok "the prescription reached dev-1 and was acknowledged (accepted)" || fail "no acknowledgement of the prescription"
 grep -q "prescription" $LOGS/device.log && ok "the device logged the prescription" || fail "the device log names no prescription"
 
-# Key spoofing from a real device identity (dev-2), both ways. The spoofer
+# Key spoofing from a real device identity (dev-2), both ways. One spoofer
 # writes per-sample rehab/device_state; the recorder reads it because of
 # --per-sample-state above (by default it reads only device_state_batch,
-# through the same take_from_devices check).
+# through the same take_from_devices check), and rehab-calibrate. Another
+# writes rehab/device_status, the clinic's view of a device.
 if home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name spoof-w \
   --pub rehab/device_state@device/dev-1 --duration 1 >$LOGS/spoof-other-partition.log 2>&1; then
   fail "dev-2 could create a writer in partition device/dev-1"
@@ -91,34 +92,47 @@ else
     ok "dev-2 cannot create a writer in device/dev-1 (refused by its permissions)" ||
     fail "dev-2's writer in device/dev-1 failed for another reason: $(tail -2 $LOGS/spoof-other-partition.log)"
 fi
-# Every clinic-side reader (clinic, recorder, calibrate) must match it while
-# it publishes: at least 15 s, and on until all three matched, at most 25 s.
+# Every clinic-side reader (recorder and calibrate of the state, the clinic
+# of the status) must match its spoofer while it publishes: at least 15 s, and on until all three matched, at most 25 s.
 # A fixed 8 s, then 15 s, left one of them unmatched in CI runs, and 45 s did
 # not help once: Fast DDS 2.9.1's secure TCP handshake between two
 # participants sometimes never completes (docs/deployment.md section 7). A
 # spoofer that did not match all three is started again as a new
 # participant (new handshakes), up to three times.
-spoof_attempt() {
-  home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name "spoof-k$1" \
-    --pub rehab/device_state@device/dev-2 --id dev-1 --rate 20 --duration 15 --matched-at-least 3 --timeout 25 \
-    >"$LOGS/spoof-key-$1.log" 2>&1
+spoof_attempt() {  # spoof_attempt N TOPIC READERS (log spoof-key-N, or spoof-status-N for the status)
+  local log=spoof-key-$1
+  [[ $2 == device_status ]] && log=spoof-status-$1
+  home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name "$log" \
+    --pub rehab/$2@device/dev-2 --id dev-1 --rate 20 --duration 15 --matched-at-least $3 --timeout 25 \
+    >"$LOGS/$log.log" 2>&1
 }
-spoof_attempt 1 & spoof=$!; pids+=($spoof)
+spoof_attempt 1 device_state 2 & spoof=$!; pids+=($spoof)
+spoof_attempt 1 device_status 1 & spoof_st=$!; pids+=($spoof_st)
 
 cmd start >/dev/null && ok "session started from the clinic (rehab-cmd, clinic identity)" || fail "start not delivered"
 sleep 6
 cmd stop >/dev/null || fail "stop not delivered"
 wait $spoof 2>/dev/null || true
+wait $spoof_st 2>/dev/null || true
 spoof_n=1
 spoofed_matched=$(max_matched spoof-key-1 pub rehab/device_state)
-while ((${spoofed_matched:-0} < 3 && spoof_n < 3)); do
-  echo "note: the spoofer matched ${spoofed_matched:-0} of 3 clinic-side readers; again as a new participant"
+while ((${spoofed_matched:-0} < 2 && spoof_n < 3)); do
+  echo "note: the state spoofer matched ${spoofed_matched:-0} of 2 clinic-side readers; again as a new participant"
   spoof_n=$((spoof_n + 1))
-  spoof_attempt $spoof_n || true
+  spoof_attempt $spoof_n device_state 2 || true
   m=$(max_matched spoof-key-$spoof_n pub rehab/device_state)
   ((${m:-0} > ${spoofed_matched:-0})) && spoofed_matched=$m
 done
-expect_gt "the dev-2 spoofer matched clinic-side readers (so its samples did arrive)" "${spoofed_matched:-0}" 0
+expect_gt "the dev-2 state spoofer matched clinic-side readers (so its samples did arrive)" "${spoofed_matched:-0}" 0
+spoof_n=1
+status_matched=$(max_matched spoof-status-1 pub rehab/device_status)
+while ((${status_matched:-0} < 1 && spoof_n < 3)); do
+  echo "note: the status spoofer did not match the clinic; again as a new participant"
+  spoof_n=$((spoof_n + 1))
+  spoof_attempt $spoof_n device_status 1 || true
+  status_matched=$(max_matched spoof-status-$spoof_n pub rehab/device_status)
+done
+expect_gt "the dev-2 status spoofer matched the clinic (so its samples did arrive)" "${status_matched:-0}" 0
 sleep 2
 if grep -qE "dropped [0-9]+ device_state sample\(s\) whose device id is not their writer's partition" $LOGS/recorder.log; then
   ok "the recorder dropped dev-2's samples claiming dev-1"
@@ -132,7 +146,7 @@ elif ((${spoofed_matched:-0} < 2)) && grep -qm1 "RTCP" $LOGS/recorder.log; then
 else
   fail "the recorder did not report dropping the spoofed samples"
 fi
-grep -qE "dropped [0-9]+ device_(state|info) sample\(s\)" $LOGS/clinic.log &&
+grep -qE "dropped [0-9]+ device_(status|info) sample\(s\)" $LOGS/clinic.log &&
   ok "the clinic dropped dev-2's samples claiming dev-1" || fail "the clinic did not report dropping the spoofed samples"
 
 # Stop the services cleanly (SIGTERM; nsenter execs them), then read what the recorder stored.
