@@ -13,8 +13,9 @@ endif()
 project(RehabLink VERSION 0.1.0 LANGUAGES C CXX)
 
 # RehabLink: robot-assisted upper-limb rehabilitation (SPINDLE and ULRR).
-# Layout: idl/ (DDS types), device/ (kinematics, control, hardware),
-# services/ (rehab-* executables), clinic/ (console, review), tests/, deploy/.
+# Layout (docs/architecture.md): idl/ (DDS types), device/ (the device-side
+# libraries and the transports both sides use), clinic/ (the clinic-side
+# libraries), services/ (one main.cpp per rehab-* executable), tests/, deploy/.
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -70,8 +71,8 @@ include(RehabIdl)
 
 add_subdirectory(idl)
 add_subdirectory(device)
-add_subdirectory(services)
 add_subdirectory(clinic)
+add_subdirectory(services)
 if(REHAB_BUILD_TESTS OR REHAB_BUILD_BENCHMARKS)
   add_subdirectory(tests)
 endif()

@@ -1,5 +1,5 @@
-add_subdirectory(dds)
-add_subdirectory(http)
+# One folder per executable, each holding its main.cpp (README.md); the
+# libraries are under device/ and clinic/.
 add_subdirectory(kin)
 add_subdirectory(device)
 add_subdirectory(clinic)

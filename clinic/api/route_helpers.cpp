@@ -5,7 +5,7 @@
 #include "clinic/prescription/json_codec.hpp"
 #include "clinic/prescription/timefmt.hpp"
 #include "idl/names.hpp"
-#include "services/http/boundary.hpp"
+#include "device/http/boundary.hpp"
 
 namespace rehab::clinic::api {
 

@@ -11,7 +11,7 @@
 #include "clinic/api/routes.hpp"
 #include "clinic/prescription/json_codec.hpp"
 #include "device/core/document_limits.hpp"
-#include "services/http/boundary.hpp"
+#include "device/http/boundary.hpp"
 
 namespace rehab::clinic {
 

@@ -1,13 +1,13 @@
-#include "services/bridge/bridge.hpp"
+#include "clinic/bridge/bridge.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 
 #include "device/core/clock.hpp"
-#include "services/bridge/protocol.hpp"
-#include "services/display/ws_server.hpp"
-#include "services/http/boundary.hpp"
+#include "clinic/bridge/protocol.hpp"
+#include "device/websocket/ws_server.hpp"
+#include "device/http/boundary.hpp"
 
 namespace rehab::bridge {
 

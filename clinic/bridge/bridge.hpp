@@ -16,7 +16,7 @@
 //                its channel: /state and /tf at most max_rate_hz per
 //                subscription (on a fixed grid: 1 kHz at 100 Hz is every tenth
 //                sample), events, faults and log lines all.
-//   WebSocket:   its own thread (services/display/ws_server.hpp): handshakes
+//   WebSocket:   its own thread (device/websocket/ws_server.hpp): handshakes
 //                (subprotocol foxglove.websocket.v1, Host allow-list, Origin
 //                allow-list), serverInfo and advertise on open, subscribe and
 //                unsubscribe. Message data goes into a bounded queue per
@@ -39,8 +39,8 @@
 #include "clinic/review/channels.hpp"
 #include "device/core/result.hpp"
 #include "devicePubSubTypes.h"
-#include "services/dds/dds.hpp"
-#include "services/display/decimator.hpp"
+#include "device/dds/dds.hpp"
+#include "device/websocket/decimator.hpp"
 #include "sessionPubSubTypes.h"
 
 namespace rehab::display {

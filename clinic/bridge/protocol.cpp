@@ -1,8 +1,8 @@
-#include "services/bridge/protocol.hpp"
+#include "clinic/bridge/protocol.hpp"
 
 #include <nlohmann/json.hpp>
 
-#include "services/http/boundary.hpp"
+#include "device/http/boundary.hpp"
 
 namespace rehab::bridge::foxglove {
 

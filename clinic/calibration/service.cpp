@@ -1,4 +1,4 @@
-#include "services/calibrate/service.hpp"
+#include "clinic/calibration/service.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -22,7 +22,7 @@
 #include "device/kinematics/ulrr.hpp"
 #include "rehab/msg/calibrationPubSubTypes.h"
 #include "rehab/msg/devicePubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 namespace rehab::calibsvc {
 

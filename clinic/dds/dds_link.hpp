@@ -32,7 +32,7 @@
 #include <thread>
 
 #include "clinic/service/core.hpp"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 namespace rehab::clinic {
 

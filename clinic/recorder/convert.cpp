@@ -1,4 +1,4 @@
-#include "services/recorder/convert.hpp"
+#include "clinic/recorder/convert.hpp"
 
 #include <cmath>
 

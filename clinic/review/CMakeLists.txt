@@ -1,7 +1,7 @@
 # rehab::review: session review (queries, CSV/MCAP export, HTML reports);
 # the rehab-review command-line tool is services/review.
 # rehab::review_channels: a device's Foxglove channels (schemas, CDR, /tf,
-# /log), shared by the MCAP export and the live bridge (services/bridge).
+# /log), shared by the MCAP export and the live bridge (clinic/bridge).
 rehab_library(review_channels
   SOURCES channels.cpp
   PUBLIC rehab::idl

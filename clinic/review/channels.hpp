@@ -1,6 +1,6 @@
 #pragma once
 // A device's channels as Foxglove reads them, shared by rehab-review's MCAP
-// export (export.cpp) and the live bridge rehab-bridge (services/bridge), so
+// export (export.cpp) and the live bridge rehab-bridge (clinic/bridge), so
 // a recorded session and a live device look the same in Foxglove:
 //   /state   rehab::msg::DeviceState    the bytes the device puts on the bus
 //   /events  rehab::msg::SessionEvent   (fastddsgen's CDR of the type)

@@ -120,7 +120,7 @@ namespace {
 // ---------------------------------------------------------------- MCAP messages
 
 // SPINDLE's handle pose from its stored task coordinates (a_x, a_y, phi),
-// the inverse of the recorder's conversion (services/recorder/convert.cpp):
+// the inverse of the recorder's conversion (clinic/recorder/convert.cpp):
 // Z' = (a_y sinc|a|, -a_x sinc|a|, cos|a|).
 kin::SpindlePose spindle_pose(const recording::Axes& q) {
   const double psi = std::hypot(q[0], q[1]);

@@ -10,8 +10,8 @@
 #include <httplib.h>
 
 #include "clinic/web/assets.hpp"
-#include "services/http/boundary.hpp"
-#include "services/http/bounded_server.hpp"
+#include "device/http/boundary.hpp"
+#include "device/http/bounded_server.hpp"
 
 namespace rehab::clinic {
 

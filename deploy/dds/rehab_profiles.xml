@@ -3,7 +3,7 @@
   RehabLink Fast DDS profiles (Fast DDS 2.9).
 
   Participant profiles (choose with the services' dds-profile option, see
-  services/dds/participant.hpp):
+  device/dds/dds.hpp):
     rehab_local    one machine: shared memory + UDP on 127.0.0.1 only, unicast
                    discovery to 127.0.0.1 (no multicast): nothing leaves the host.
                    The default of every service and of the demo.

@@ -1,4 +1,4 @@
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 #include <unistd.h>
 
@@ -23,7 +23,7 @@
 #include <openssl/x509.h>
 
 #include "device/core/data_dir.hpp"
-#include "services/dds/fastdds_log.hpp"
+#include "device/dds/fastdds_log.hpp"
 
 namespace rehab::dds {
 

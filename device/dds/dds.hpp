@@ -54,7 +54,7 @@
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
 #include "device/core/result.hpp"
-#include "services/dds/fastdds_log.hpp"
+#include "device/dds/fastdds_log.hpp"
 
 namespace rehab::dds {
 

@@ -1,4 +1,4 @@
-#include "services/dds/fastdds_log.hpp"
+#include "device/dds/fastdds_log.hpp"
 
 #include <signal.h>
 #include <unistd.h>

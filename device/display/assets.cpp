@@ -1,6 +1,6 @@
 // The page files, pulled into the binary by the assembler (.incbin): fast
 // to build, no generated C++ source. Paths come from CMake (REHAB_DISPLAY_*).
-#include "services/display/assets.hpp"
+#include "device/display/assets.hpp"
 
 #include <cstddef>
 

@@ -1,4 +1,4 @@
-#include "services/display/bridge.hpp"
+#include "device/display/bridge.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -8,10 +8,10 @@
 #include <nlohmann/json.hpp>
 
 #include "device/core/clock.hpp"
-#include "services/display/names.hpp"
-#include "services/display/ws_server.hpp"
-#include "services/http/boundary.hpp"
-#include "services/http/bounded_server.hpp"
+#include "device/display/names.hpp"
+#include "device/websocket/ws_server.hpp"
+#include "device/http/boundary.hpp"
+#include "device/http/bounded_server.hpp"
 
 namespace rehab::display {
 

@@ -25,12 +25,12 @@
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "sessionPubSubTypes.h"
-#include "services/dds/dds.hpp"
-#include "services/display/assets.hpp"
-#include "services/display/commands.hpp"
-#include "services/display/decimator.hpp"
-#include "services/display/latency.hpp"
-#include "services/display/model.hpp"
+#include "device/dds/dds.hpp"
+#include "device/display/assets.hpp"
+#include "device/display/commands.hpp"
+#include "device/websocket/decimator.hpp"
+#include "device/display/latency.hpp"
+#include "device/display/model.hpp"
 
 namespace httplib {
 class Server;

@@ -1,11 +1,11 @@
-#include "services/display/commands.hpp"
+#include "device/display/commands.hpp"
 
 #include <cmath>
 
 #include <nlohmann/json.hpp>
 
-#include "services/display/names.hpp"
-#include "services/http/boundary.hpp"
+#include "device/display/names.hpp"
+#include "device/http/boundary.hpp"
 
 namespace rehab::display {
 

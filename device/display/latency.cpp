@@ -1,4 +1,4 @@
-#include "services/display/latency.hpp"
+#include "device/display/latency.hpp"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "services/display/model.hpp"
+#include "device/display/model.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -7,8 +7,8 @@
 #include <nlohmann/json.hpp>
 
 #include "device/kinematics/spindle.hpp"
-#include "services/display/names.hpp"
-#include "services/http/boundary.hpp"
+#include "device/display/names.hpp"
+#include "device/http/boundary.hpp"
 
 namespace rehab::display {
 

@@ -33,7 +33,7 @@
 
 #include "device.h"
 #include "prescription.h"
-#include "services/display/path.hpp"
+#include "device/display/path.hpp"
 #include "session.h"
 
 namespace rehab::display {

@@ -1,4 +1,4 @@
-#include "services/display/path.hpp"
+#include "device/display/path.hpp"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "services/http/boundary.hpp"
+#include "device/http/boundary.hpp"
 
 #include "device/core/utf8.hpp"
 

@@ -1,4 +1,4 @@
-#include "services/http/bounded_server.hpp"
+#include "device/http/bounded_server.hpp"
 
 #include <arpa/inet.h>
 #include <netdb.h>

@@ -1,5 +1,5 @@
 // rehab-kin shared helpers: number lists, CSV formatting, the batch driver.
-#include "services/kin/cli.hpp"
+#include "device/kin_cli/cli.hpp"
 
 #include <algorithm>
 #include <charconv>

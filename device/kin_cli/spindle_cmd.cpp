@@ -10,7 +10,7 @@
 #include "device/core/units.hpp"
 #include "device/kinematics/spindle.hpp"
 #include "device/kinematics/workspace.hpp"
-#include "services/kin/cli.hpp"
+#include "device/kin_cli/cli.hpp"
 
 namespace rehab::kincli {
 

@@ -7,7 +7,7 @@
 
 #include "device/core/units.hpp"
 #include "device/kinematics/ulrr.hpp"
-#include "services/kin/cli.hpp"
+#include "device/kin_cli/cli.hpp"
 
 namespace rehab::kincli {
 

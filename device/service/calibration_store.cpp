@@ -7,7 +7,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "services/device/device_service.hpp"
+#include "device/service/device_service.hpp"
 
 namespace rehab::device {
 

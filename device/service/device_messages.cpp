@@ -1,12 +1,12 @@
 // DDS messages <-> controller values for the device service
 // (device_messages.hpp), and the compile-time check that the C++ mirrors of
 // the idl enums map value for value.
-#include "services/device/device_messages.hpp"
+#include "device/service/device_messages.hpp"
 
 #include "rehab/msg/calibrationPubSubTypes.h"
 #include "rehab/msg/devicePubSubTypes.h"
 #include "rehab/msg/sessionPubSubTypes.h"
-#include "services/device/device_service.hpp"
+#include "device/service/device_service.hpp"
 
 namespace rehab::device {
 

@@ -2,7 +2,7 @@
 // telemetry publishers), the real-time controller it hands plans and
 // commands to, and its run loop. Message conversions are in
 // device_messages.cpp, the calibration history in calibration_store.cpp.
-#include "services/device/device_service.hpp"
+#include "device/service/device_service.hpp"
 
 #include "device/canopen/canopen_backend.hpp"
 #include "device/canopen/plant_bus.hpp"
@@ -26,9 +26,9 @@
 #include "rehab/msg/prescriptionPubSubTypes.h"
 #include "rehab/msg/sessionPubSubTypes.h"
 #include "rehab/msg/state_batchPubSubTypes.h"
-#include "services/dds/dds.hpp"
-#include "services/device/device_messages.hpp"
-#include "services/device/state_batcher.hpp"
+#include "device/dds/dds.hpp"
+#include "device/service/device_messages.hpp"
+#include "device/service/state_batcher.hpp"
 
 namespace rehab::device {
 

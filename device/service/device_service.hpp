@@ -66,7 +66,7 @@ struct ServiceOptions {
   int rt_cpu = -1;
   std::int64_t rt_spin_ns = 0;  // hybrid wait margin (control::RtOptions::spin_ns)
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
-  // Samples per DeviceStateBatch for the recorder (1..64; services/device/state_batcher.hpp).
+  // Samples per DeviceStateBatch for the recorder (1..64; device/service/state_batcher.hpp).
   std::size_t state_batch = 40;
   // DeviceInfo is written at start, on a calibration change and again every
   // info_period_s (0: never again). Transient-local durability gives it to a

@@ -1,4 +1,4 @@
-#include "services/device/state_batcher.hpp"
+#include "device/service/state_batcher.hpp"
 
 #include <algorithm>
 #include <cstdint>

@@ -1,4 +1,4 @@
-#include "services/device/watchdog.hpp"
+#include "device/service/watchdog.hpp"
 
 #include <sys/socket.h>
 #include <sys/un.h>

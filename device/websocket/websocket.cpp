@@ -1,4 +1,4 @@
-#include "services/display/websocket.hpp"
+#include "device/websocket/websocket.hpp"
 
 #include "device/core/utf8.hpp"
 

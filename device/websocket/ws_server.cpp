@@ -1,4 +1,4 @@
-#include "services/display/ws_server.hpp"
+#include "device/websocket/ws_server.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -15,7 +15,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
-#include "services/display/websocket.hpp"
+#include "device/websocket/websocket.hpp"
 
 namespace rehab::display {
 

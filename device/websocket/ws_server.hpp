@@ -1,6 +1,6 @@
 #pragma once
 // A small WebSocket server (RFC 6455, websocket.hpp) for the patient display
-// and the Foxglove bridge (services/bridge).
+// and the Foxglove bridge (clinic/bridge).
 //
 // One thread runs a poll() loop over non-blocking sockets. Three kinds of
 // outgoing messages:

@@ -1,4 +1,4 @@
-// rehab-bridge: live device data for Foxglove (services/bridge/README.md).
+// rehab-bridge: live device data for Foxglove (clinic/bridge/README.md).
 //   rehab-bridge [--device-id ID] [--port 8765] [--bind 127.0.0.1] [--max-rate-hz 100] ...
 // Exit codes: 0 stopped by a signal, 1 start-up failed (port in use, DDS),
 // 2 bad option, 70 internal error (an exception, one line on stderr).
@@ -13,8 +13,8 @@
 #include <CLI/CLI.hpp>
 
 #include "device/core/main_guard.hpp"
-#include "services/bridge/bridge.hpp"
-#include "services/http/boundary.hpp"
+#include "clinic/bridge/bridge.hpp"
+#include "device/http/boundary.hpp"
 
 namespace {
 

@@ -1,4 +1,5 @@
 # rehab-calibrate: fit, simulate (pose- or marker-level CSV), serve (the DDS
-# calibration service) and mocap-sim (simulated motion capture); docs/calibration.md.
-rehab_executable(rehab-calibrate SOURCES main.cpp service.cpp
-  LIBS rehab::calibration rehab::dds CLI11::CLI11 nlohmann_json::nlohmann_json)
+# calibration service, clinic/calibration) and mocap-sim (simulated motion
+# capture); docs/calibration.md.
+rehab_executable(rehab-calibrate SOURCES main.cpp
+  LIBS rehab::calibration_service rehab::calibration rehab::dds CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -23,7 +23,7 @@
 #include "device/calibration/recording.hpp"
 #include "device/calibration/simulate.hpp"
 #include "device/core/units.hpp"
-#include "services/calibrate/service.hpp"
+#include "clinic/calibration/service.hpp"
 #include "device/core/main_guard.hpp"
 
 namespace {

@@ -34,7 +34,7 @@
 #include "clinic/service/core.hpp"
 #include "clinic/dds/dds_link.hpp"
 #include "clinic/web/http_server.hpp"
-#include "services/http/boundary.hpp"
+#include "device/http/boundary.hpp"
 #include "device/core/main_guard.hpp"
 
 namespace {

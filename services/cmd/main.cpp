@@ -29,7 +29,7 @@
 
 #include "device/core/clock.hpp"
 #include "devicePubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 #include "device/core/main_guard.hpp"
 
 namespace {

@@ -15,8 +15,8 @@
 
 #include <CLI/CLI.hpp>
 
-#include "services/device/device_service.hpp"
-#include "services/device/watchdog.hpp"
+#include "device/service/device_service.hpp"
+#include "device/service/watchdog.hpp"
 #include "device/core/main_guard.hpp"
 
 namespace {

@@ -10,8 +10,8 @@
 
 #include <CLI/CLI.hpp>
 
-#include "services/display/assets.hpp"
-#include "services/display/bridge.hpp"
+#include "device/display/assets.hpp"
+#include "device/display/bridge.hpp"
 #include "device/core/main_guard.hpp"
 
 static int run_main(int argc, char** argv) {

@@ -1,4 +1,2 @@
-# rehab-kin: command-line kinematics of SPINDLE and the ULRR.
-rehab_executable(rehab-kin
-  SOURCES main.cpp cli.cpp spindle_cmd.cpp ulrr_cmd.cpp trajectory_cmd.cpp
-  LIBS rehab::kinematics CLI11::CLI11 nlohmann_json::nlohmann_json)
+# rehab-kin: command-line kinematics of SPINDLE and the ULRR (device/kin_cli).
+rehab_executable(rehab-kin SOURCES main.cpp LIBS rehab::kin_cli CLI11::CLI11)

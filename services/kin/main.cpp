@@ -7,7 +7,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "services/kin/cli.hpp"
+#include "device/kin_cli/cli.hpp"
 #include "device/core/main_guard.hpp"
 
 namespace {

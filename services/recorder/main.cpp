@@ -24,7 +24,7 @@
 // costs that per-message price for every device's every sample, batching or
 // not (the reader receives them all), which is what the batch topic removes.
 // --per-sample-state reads it too and records a device from it until its
-// first batch arrives (services/recorder/state_sources.hpp): for a few such
+// first batch arrives (clinic/recorder/state_sources.hpp): for a few such
 // devices, or to compare with the old path (bench_recorder_ingest --batch 1).
 // A kill -9 loses at most the last ~100 ms; a restart continues open sessions.
 // Exit codes: 0 stopped cleanly, 1 bad usage, 3 database cannot be opened, 5 DDS set-up failed,
@@ -48,9 +48,9 @@
 #include "clinic/recording/pg_store.hpp"
 #include "clinic/recording/sqlite_store.hpp"
 #include "device/core/clock.hpp"
-#include "services/dds/dds.hpp"
-#include "services/recorder/convert.hpp"
-#include "services/recorder/state_sources.hpp"
+#include "device/dds/dds.hpp"
+#include "clinic/recorder/convert.hpp"
+#include "clinic/recorder/state_sources.hpp"
 #include "device/core/main_guard.hpp"
 
 using namespace rehab;

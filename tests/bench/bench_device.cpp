@@ -18,8 +18,8 @@
 
 #include "device/core/clock.hpp"
 #include "rehab/msg/devicePubSubTypes.h"
-#include "services/dds/dds.hpp"
-#include "services/device/device_service.hpp"
+#include "device/dds/dds.hpp"
+#include "device/service/device_service.hpp"
 
 namespace {
 

@@ -19,7 +19,7 @@
 // reports the longest silence (rehab-device trips clinic_link_lost after
 // 1 s). Like rehab-device, each sample goes out twice: as DeviceState (the
 // clinic's live view) and, through the device's own StateBatcher
-// (services/device/state_batcher.hpp, --batch samples, 40 ms age limit), in a
+// (device/service/state_batcher.hpp, --batch samples, 40 ms age limit), in a
 // DeviceStateBatch on rehab/device_state_batch, which the recorder stores.
 // --batch 0: per-sample DeviceState only (for a recorder run with
 // --per-sample-state).
@@ -62,8 +62,8 @@
 
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
-#include "services/dds/dds.hpp"
-#include "services/device/state_batcher.hpp"
+#include "device/dds/dds.hpp"
+#include "device/service/state_batcher.hpp"
 #include "sessionPubSubTypes.h"
 #include "state_batchPubSubTypes.h"
 

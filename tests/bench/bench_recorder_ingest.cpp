@@ -8,7 +8,7 @@
 //
 // --batch N (2..64, default rehab-device's: 40): each device publishes DeviceStateBatch
 // messages of N samples on rehab/device_state_batch through the device
-// service's own StateBatcher (services/device/state_batcher.hpp), as
+// service's own StateBatcher (device/service/state_batcher.hpp), as
 // rehab-device does; the recorder reads that topic. --batch 1: the old
 // per-sample path, one DeviceState per sample on rehab/device_state, and the
 // recorder runs with --per-sample-state. (A real device publishes both
@@ -68,8 +68,8 @@
 #include "clinic/recording/sqlite_store.hpp"
 #include "devicePubSubTypes.h"
 #include "tests/bench/sim_session.hpp"
-#include "services/dds/dds.hpp"
-#include "services/device/state_batcher.hpp"
+#include "device/dds/dds.hpp"
+#include "device/service/state_batcher.hpp"
 #include "sessionPubSubTypes.h"
 #include "state_batchPubSubTypes.h"
 #include "tests/bench/ingest_common.hpp"

@@ -53,7 +53,7 @@ std::vector<std::string> split(const std::string& s) {
   return v;
 }
 
-// The controller's sample as the recorder stores it (services/recorder/convert.cpp).
+// The controller's sample as the recorder stores it (clinic/recorder/convert.cpp).
 StateSample to_record(const control::StateSample& c, bool spindle, const std::string& device, const std::string& session) {
   StateSample r;
   r.device_id.assign(device);

@@ -80,7 +80,7 @@ struct Traces {
 };
 inline msg::DeviceModel model_of(int device) { return device % 2 ? msg::DEVICE_MODEL_ULRR : msg::DEVICE_MODEL_SPINDLE; }
 
-// SPINDLE's pose as the recorder stores it (services/recorder/convert.cpp).
+// SPINDLE's pose as the recorder stores it (clinic/recorder/convert.cpp).
 inline recording::Axes spindle_task(double x, double y, double phi) {
   const double s = std::hypot(x, y);
   if (s < 1e-12) return {-y, x, phi};

@@ -11,8 +11,8 @@
 #include <thread>
 #include <vector>
 
-#include "services/dds/dds.hpp"
-#include "services/device/state_batcher.hpp"
+#include "device/dds/dds.hpp"
+#include "device/service/state_batcher.hpp"
 #include "state_batchPubSubTypes.h"
 #include "tests/bench/ingest_common.hpp"
 

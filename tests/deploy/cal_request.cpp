@@ -21,7 +21,7 @@
 
 #include "device/core/clock.hpp"
 #include "rehab/msg/calibrationPubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 namespace {
 namespace msg = rehab::msg;

@@ -70,7 +70,7 @@ stop_services() {
     stopped_rc[$name]=$rc
   done
 }
-# Logs stay bounded (Fast DDS's log is rate limited, services/dds/fastdds_log.hpp):
+# Logs stay bounded (Fast DDS's log is rate limited, device/dds/fastdds_log.hpp):
 # expect_small_logs MAX_BYTES NAME...
 expect_small_logs() {
   local max=$1 n size; shift

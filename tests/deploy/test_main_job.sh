@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The README's main job, end to end, with the loopback check: runs
 # `deploy/run-demo --no-build` for MODEL (spindle | ulrr) under strace with an
-# extra interface present (tests/services/dds/check_loopback_only.sh), then
+# extra interface present (tests/device/dds/check_loopback_only.sh), then
 # checks what a user is promised: the session is stored with its three
 # blocks and no lost samples, the report exists, every service shut down.
 #   test_main_job.sh BUILD_DIR MODEL
@@ -15,7 +15,7 @@ flag=()
 [[ "$model" == ulrr ]] && flag=(--ulrr)
 fail() { echo "FAIL - $*" >&2; echo "logs: $work" >&2; exit 1; }
 
-"$here/tests/services/dds/check_loopback_only.sh" \
+"$here/tests/device/dds/check_loopback_only.sh" \
   "$here/deploy/run-demo" --no-build --build-dir "$build" --data-dir "$data" --port 18470 "${flag[@]}" \
   >"$work/run-demo.out" 2>&1 || { tail -40 "$work/run-demo.out" >&2; fail "run-demo or the loopback check failed"; }
 grep -a "check_loopback_only\|PASS" "$work/run-demo.out"

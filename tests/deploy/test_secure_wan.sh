@@ -137,7 +137,7 @@ grep -qE "dropped [0-9]+ device_(state|info) sample\(s\)" $LOGS/clinic.log &&
 
 # Stop the services cleanly (SIGTERM; nsenter execs them), then read what the recorder stored.
 # Each must be gone within 20 s: a participant's teardown is bounded (10 s)
-# even when Fast DDS's TCP transport wedged (services/dds/fastdds_log.hpp).
+# even when Fast DDS's TCP transport wedged (device/dds/fastdds_log.hpp).
 stop_services 20 clinic=$P_clinic recorder=$P_recorder calibrate=$P_calibrate device=$P_device
 for n in clinic recorder calibrate device; do
   rc=${stopped_rc[$n]}

@@ -1,7 +1,7 @@
-add_subdirectory(dds)
+# Tests that run an executable as a whole (tests/services/<tool>); the
+# libraries' tests are under tests/device and tests/clinic.
 add_subdirectory(kin)
 add_subdirectory(display)
-add_subdirectory(bridge)
 add_subdirectory(clinic)
 add_subdirectory(console)
 add_subdirectory(recorder)

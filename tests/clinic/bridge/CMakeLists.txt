@@ -1,4 +1,4 @@
-# rehab-bridge (services/bridge): protocol, WebSocket streams and command line
+# rehab-bridge (clinic/bridge, services/bridge): protocol, WebSocket streams and command line
 # without DDS; end to end with Foxglove's client (@foxglove/ws-protocol from
 # the review tests' npm set-up, tests/clinic/review/npm-setup.sh) in private
 # network namespaces.

@@ -1,11 +1,11 @@
 #pragma once
-// The WebSocket test client (tests/services/display/ws_test_client.hpp)
+// The WebSocket test client (tests/device/websocket/ws_test_client.hpp)
 // opened as a Foxglove client: path "/", Sec-WebSocket-Protocol
 // foxglove.websocket.v1 unless told otherwise. A small receive buffer
 // (rcvbuf) makes a client that stops reading fill up fast.
 #include <string>
 
-#include "tests/services/display/ws_test_client.hpp"
+#include "tests/device/websocket/ws_test_client.hpp"
 
 namespace rehab::bridge::test {
 

@@ -2,7 +2,7 @@
 // Foxglove's own client (@foxglove/ws-protocol, node) against the bridge
 // fed by a DDS writer of the test and by a simulated rehab-device; a slow
 // client beside a fast one.
-#include "services/bridge/bridge.hpp"
+#include "clinic/bridge/bridge.hpp"
 
 #include <gtest/gtest.h>
 
@@ -21,7 +21,7 @@
 
 #include "clinic/review/channels.hpp"
 #include "device/core/clock.hpp"
-#include "tests/services/bridge/fox_test_client.hpp"
+#include "tests/clinic/bridge/fox_test_client.hpp"
 #include "tests/services/process.hpp"
 
 namespace rehab::bridge {
@@ -120,7 +120,7 @@ struct FakeDevice {
 std::string node_client(int port, const json& plan) {
   if (std::string(REHAB_TEST_NODE).empty()) return "exit: node was not found when CMake ran (install nodejs)";
   const std::string cmd = std::string(REHAB_TEST_NODE) + " " + REHAB_TEST_SOURCE_DIR +
-                          "/tests/services/bridge/foxglove_client.cjs " + REHAB_TEST_NODE_MODULES + " ws://127.0.0.1:" +
+                          "/tests/clinic/bridge/foxglove_client.cjs " + REHAB_TEST_NODE_MODULES + " ws://127.0.0.1:" +
                           std::to_string(port) + "/ '" + plan.dump() + "'";
   std::string out;
   FILE* p = ::popen(cmd.c_str(), "r");

@@ -1,5 +1,5 @@
 // rehab-bridge without DDS: the Foxglove protocol pieces and the command
-// line's refusals (the WebSocket server's streams: tests/services/display/test_ws_streams.cpp).
+// line's refusals (the WebSocket server's streams: tests/device/websocket/test_ws_streams.cpp).
 #include <gtest/gtest.h>
 
 #include <arpa/inet.h>
@@ -17,7 +17,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "services/bridge/protocol.hpp"
+#include "clinic/bridge/protocol.hpp"
 
 namespace rehab::bridge {
 namespace {

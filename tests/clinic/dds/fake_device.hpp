@@ -14,7 +14,7 @@
 
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 namespace rehab::clinic::testing {
 

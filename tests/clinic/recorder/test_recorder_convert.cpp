@@ -7,8 +7,8 @@
 #include <nlohmann/json.hpp>
 
 #include "clinic/recording/recorder_core.hpp"
-#include "services/recorder/convert.hpp"
-#include "services/recorder/state_sources.hpp"
+#include "clinic/recorder/convert.hpp"
+#include "clinic/recorder/state_sources.hpp"
 #include "tests/clinic/recording/test_util.hpp"
 
 using namespace rehab;
@@ -336,7 +336,7 @@ TEST(RecorderConvert, GapsInsideAndBetweenBatchesAreRecorded) {
   EXPECT_EQ(core.counters().duplicates, 1u);
 }
 
-// ---- StateSources (services/recorder/state_sources.hpp, --per-sample-state) ----
+// ---- StateSources (clinic/recorder/state_sources.hpp, --per-sample-state) ----
 
 TEST(RecorderStateSources, PerSampleUntilTheFirstBatchThenOnlyBatchesWithoutStoringTwice) {
   StateSources src;

@@ -17,8 +17,8 @@
 #include "devicePubSubTypes.h"
 #include "fixture.hpp"
 #include "mcap_read.hpp"
-#include "services/device/state_batcher.hpp"
-#include "services/recorder/convert.hpp"
+#include "device/service/state_batcher.hpp"
+#include "clinic/recorder/convert.hpp"
 #include "tests/bench/sim_session.hpp"
 
 using namespace rehab;

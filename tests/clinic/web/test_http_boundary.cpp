@@ -27,8 +27,8 @@
 #include "clinic/prescription/sqlite_store.hpp"
 #include "clinic/api/api.hpp"
 #include "clinic/web/http_server.hpp"
-#include "services/http/boundary.hpp"
-#include "services/http/bounded_server.hpp"
+#include "device/http/boundary.hpp"
+#include "device/http/bounded_server.hpp"
 #include "tests/services/raw_http.hpp"
 
 namespace rehab::clinic {

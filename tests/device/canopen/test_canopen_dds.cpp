@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "rehab/msg/devicePubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 #include "tests/services/process.hpp"
 
 namespace rdds = rehab::dds;

@@ -1,5 +1,5 @@
 // DDS wrapper: runs inside a private network namespace (deploy/netns-exec).
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 #include <fastrtps/attributes/PublisherAttributes.h>
 #include <fastrtps/attributes/SubscriberAttributes.h>
 #include <fastrtps/xmlparser/XMLProfileManager.h>

@@ -11,7 +11,7 @@
 #include <string>
 
 #include "device/core/data_dir.hpp"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 namespace {
 

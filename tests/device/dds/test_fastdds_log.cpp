@@ -1,4 +1,4 @@
-#include "services/dds/fastdds_log.hpp"
+#include "device/dds/fastdds_log.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,6 +1,6 @@
 // The bridge end to end without a browser: DDS in, WebSocket and HTTP out,
 // buttons back to DDS. Runs inside a private network namespace (dds label).
-#include "services/display/bridge.hpp"
+#include "device/display/bridge.hpp"
 
 #include <gtest/gtest.h>
 
@@ -18,7 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include "device/core/clock.hpp"
-#include "tests/services/display/ws_test_client.hpp"
+#include "tests/device/websocket/ws_test_client.hpp"
 #include "tests/services/raw_http.hpp"
 
 namespace rehab::display {

@@ -6,10 +6,10 @@
 
 #include <nlohmann/json.hpp>
 
-#include "services/display/commands.hpp"
-#include "services/display/decimator.hpp"
-#include "services/display/latency.hpp"
-#include "services/display/path.hpp"
+#include "device/display/commands.hpp"
+#include "device/websocket/decimator.hpp"
+#include "device/display/latency.hpp"
+#include "device/display/path.hpp"
 
 namespace rehab::display {
 namespace {

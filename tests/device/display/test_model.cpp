@@ -1,5 +1,5 @@
 // DisplayModel and the JSON of frames and hello messages (no DDS traffic).
-#include "services/display/model.hpp"
+#include "device/display/model.hpp"
 
 #include <gtest/gtest.h>
 

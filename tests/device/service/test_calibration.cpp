@@ -6,7 +6,7 @@
 #include <filesystem>
 #include <string>
 
-#include "services/device/device_service.hpp"
+#include "device/service/device_service.hpp"
 #include "tests/device/control/rig.hpp"
 
 using namespace rehab;

@@ -1,4 +1,4 @@
-// StateBatcher (services/device/state_batcher.hpp): full batches, partial
+// StateBatcher (device/service/state_batcher.hpp): full batches, partial
 // batches on age, one session per batch, sequence continuity, option bounds,
 // and no allocation while batching. No DDS: emit is a plain callback.
 #include <gtest/gtest.h>
@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "tests/support/alloc_counter.hpp"
-#include "services/device/state_batcher.hpp"
+#include "device/service/state_batcher.hpp"
 
 using rehab::testing::allocations;  // every operator new of this binary (tests/support/alloc_counter.hpp)
 

@@ -13,7 +13,7 @@
 #include <thread>
 #include <vector>
 
-#include "services/device/watchdog.hpp"
+#include "device/service/watchdog.hpp"
 
 using namespace std::chrono_literals;
 using rehab::device::PublishWatchdog;

@@ -1,5 +1,5 @@
 // RFC 6455 pieces: handshake, framing, parser (no sockets).
-#include "services/display/websocket.hpp"
+#include "device/websocket/websocket.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,5 +1,5 @@
 // The WebSocket server over real loopback sockets (no DDS).
-#include "services/display/ws_server.hpp"
+#include "device/websocket/ws_server.hpp"
 
 #include <gtest/gtest.h>
 
@@ -8,7 +8,7 @@
 #include <thread>
 #include <vector>
 
-#include "tests/services/display/ws_test_client.hpp"
+#include "tests/device/websocket/ws_test_client.hpp"
 
 namespace rehab::display {
 namespace {

@@ -10,8 +10,8 @@
 #include <thread>
 #include <vector>
 
-#include "services/display/ws_server.hpp"
-#include "tests/services/display/ws_test_client.hpp"
+#include "device/websocket/ws_server.hpp"
+#include "tests/device/websocket/ws_test_client.hpp"
 
 namespace rehab::display {
 namespace {

@@ -11,7 +11,7 @@
 #include <optional>
 #include <string>
 
-#include "services/display/websocket.hpp"
+#include "device/websocket/websocket.hpp"
 
 namespace rehab::display::test {
 

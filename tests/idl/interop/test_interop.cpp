@@ -8,7 +8,7 @@
 #include <thread>
 
 #include "devicePubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 #ifndef REHAB_CYCLONE_PUBLISHER
 #error "REHAB_CYCLONE_PUBLISHER must name the Cyclone publisher binary"

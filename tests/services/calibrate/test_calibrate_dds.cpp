@@ -24,7 +24,7 @@
 
 #include "rehab/msg/calibrationPubSubTypes.h"
 #include "rehab/msg/devicePubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 #include "tests/services/process.hpp"
 
 namespace rdds = rehab::dds;

@@ -2,6 +2,3 @@ rehab_test(test_device_dds SOURCES test_device_dds.cpp LIBS rehab::dds LABELS dd
 if(TARGET test_device_dds)
   add_dependencies(test_device_dds rehab-device)
 endif()
-rehab_test(test_device_calibration SOURCES test_calibration.cpp LIBS rehab::device_service)
-rehab_test(test_state_batcher SOURCES test_state_batcher.cpp LIBS rehab::state_batcher rehab::test_alloc_counter)
-rehab_test(test_device_watchdog SOURCES test_watchdog.cpp LIBS rehab::device_watchdog TIMEOUT 60)

@@ -13,7 +13,7 @@
 #include "rehab/msg/devicePubSubTypes.h"
 #include "rehab/msg/prescriptionPubSubTypes.h"
 #include "rehab/msg/sessionPubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 #include "tests/services/process.hpp"
 
 namespace rdds = rehab::dds;

@@ -1,22 +1,5 @@
-# Patient display (services/display): unit tests, a DDS test of the bridge,
-# a scripted fake device and the headless-Chromium end-to-end test.
-rehab_test(test_display
-  SOURCES test_websocket.cpp test_ws_server.cpp test_ws_streams.cpp test_logic.cpp test_model.cpp
-  LIBS rehab::display nlohmann_json::nlohmann_json
-  LABELS unit TIMEOUT 60)
-
-# The WebSocket fuzz corpus replayed in every build (fuzz/: the libFuzzer target).
-rehab_test(test_websocket_corpus SOURCES test_websocket_corpus.cpp LIBS rehab::display LABELS unit TIMEOUT 60)
-if(TARGET test_websocket_corpus)
-  target_compile_definitions(test_websocket_corpus PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  target_include_directories(test_websocket_corpus PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-endif()
-add_subdirectory(fuzz)
-
-rehab_test(test_display_bridge
-  SOURCES test_bridge.cpp
-  LIBS rehab::display nlohmann_json::nlohmann_json PkgConfig::HTTPLIB
-  LABELS dds TIMEOUT 90)
+# rehab-display (services/display) as a whole: a scripted fake device and
+# the headless-Chromium end-to-end test. The library's tests: tests/device/display.
 
 # Stand-in for rehab-device, driven by the e2e test through stdin.
 add_executable(display_fake_device fake_device.cpp)

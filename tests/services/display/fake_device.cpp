@@ -2,7 +2,7 @@
 // display's tests. Publishes DeviceInfo, Prescription, DeviceState (500 Hz),
 // SessionEvent and FaultEvent for one device and obeys the display's
 // ExerciseCommands (PAUSE, RESUME, PROTECTIVE_STOP). It knows nothing of
-// rehab-device's internals: only the DDS contract (idl/, services/dds/).
+// rehab-device's internals: only the DDS contract (idl/, device/dds/).
 //
 //   display_fake_device --device-id ID [--model ulrr|spindle] [--rate 500] [--time-scale 3]
 //
@@ -39,7 +39,7 @@
 #include "device/kinematics/trajectory.hpp"
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 #include "sessionPubSubTypes.h"
 
 namespace {

@@ -1,5 +1,3 @@
-rehab_test(test_recorder_convert SOURCES test_recorder_convert.cpp
-  LIBS rehab::recorder_convert nlohmann_json::nlohmann_json SQLite::SQLite3 LABELS unit TIMEOUT 60)
 rehab_test(test_recorder_service SOURCES test_recorder_service.cpp
   LIBS rehab::recording rehab::dds rehab::state_batcher LABELS dds TIMEOUT 120)
 if(TARGET test_recorder_service)

@@ -21,8 +21,8 @@
 #include "clinic/recording/sqlite_store.hpp"
 #include "devicePubSubTypes.h"
 #include "recordingPubSubTypes.h"
-#include "services/dds/dds.hpp"
-#include "services/device/state_batcher.hpp"
+#include "device/dds/dds.hpp"
+#include "device/service/state_batcher.hpp"
 #include "sessionPubSubTypes.h"
 #include "state_batchPubSubTypes.h"
 

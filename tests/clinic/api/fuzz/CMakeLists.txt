@@ -12,7 +12,7 @@ rehab_fuzz_objects(fuzz_objects_clinic_api
           ${_svc}/directory.cpp ${_svc}/deliveries.cpp ${_svc}/prescriptions.cpp ${_svc}/fleet.cpp ${_svc}/core.cpp
           ${_api}/router.cpp ${_api}/route_helpers.cpp ${_api}/routes_session.cpp ${_api}/routes_directory.cpp
           ${_api}/routes_devices.cpp ${_api}/routes_prescriptions.cpp
-          ${PROJECT_SOURCE_DIR}/services/http/boundary.cpp
+          ${PROJECT_SOURCE_DIR}/device/http/boundary.cpp
           ${PROJECT_SOURCE_DIR}/clinic/prescription/rules.cpp ${PROJECT_SOURCE_DIR}/clinic/prescription/sqlite_store.cpp
           ${PROJECT_SOURCE_DIR}/idl/names.cpp
   LIBS tl::expected nlohmann_json::nlohmann_json PkgConfig::SODIUM SQLite::SQLite3)

@@ -4,7 +4,7 @@ if(NOT REHAB_FUZZ_ENABLED)
   return()
 endif()
 rehab_fuzz_objects(fuzz_objects_websocket
-  SOURCES ${PROJECT_SOURCE_DIR}/services/display/websocket.cpp
+  SOURCES ${PROJECT_SOURCE_DIR}/device/websocket/websocket.cpp
   LIBS tl::expected OpenSSL::Crypto)
 rehab_fuzz_target(fuzz_websocket SOURCE fuzz_websocket.cpp CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus
   OBJECTS fuzz_objects_websocket LIBS tl::expected OpenSSL::Crypto)

@@ -18,7 +18,7 @@
 #include <string>
 #include <string_view>
 
-#include "services/display/websocket.hpp"
+#include "device/websocket/websocket.hpp"
 #include "tests/support/fuzz_check.hpp"
 
 namespace rehab::display::ws::fuzz {
