@@ -19,7 +19,7 @@ set(REHAB_DISPLAY_NPM_DIR ${PROJECT_BINARY_DIR}/npm/display CACHE INTERNAL "node
 set(web_sources
   ${web_src}/src/main.js ${web_src}/src/connection.js ${web_src}/src/store.js ${web_src}/src/ui.js
   ${web_src}/src/text.js ${web_src}/src/ulrr_view.js ${web_src}/src/spindle_view.js
-  ${web_src}/src/adl_objects.js ${web_src}/src/latency.js ${web_src}/src/style.css)
+  ${web_src}/src/adl_objects.js ${web_src}/src/latency.js ${web_src}/src/drawing.js ${web_src}/src/style.css)
 
 if(REHAB_NODE AND REHAB_NPM)
   set(npm_dir ${REHAB_DISPLAY_NPM_DIR})
