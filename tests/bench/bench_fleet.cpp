@@ -18,12 +18,12 @@
 // PrescriptionAck; it reads the clinic's Heartbeat (partition "clinic") and
 // reports the longest silence (rehab-device trips clinic_link_lost after
 // 1 s). Like rehab-device, each sample goes out twice: as DeviceState (the
-// display's live view) and, through the device's own StateBatcher
-// (services/device/state_batcher.hpp, --batch samples, 40 ms age limit), in a
+// clinic's live view) and, through the device's own StateBatcher
+// (device/service/state_batcher.hpp, --batch samples, 40 ms age limit), in a
 // DeviceStateBatch on rehab/device_state_batch, which the recorder stores.
 // --batch 0: per-sample DeviceState only (for a recorder run with
 // --per-sample-state). And like rehab-device, the device's own
-// StatusTracker (services/device/status_tracker.hpp, 500 ms) writes the
+// StatusTracker (device/service/status_tracker.hpp, 500 ms) writes the
 // clinic's DeviceStatus on rehab/device_status.
 // DDS transport, discovery and security come from the profile and the usual
 // environment (REHAB_DDS_PEERS, REHAB_DISCOVERY_SERVER; docs/deployment.md).
@@ -64,9 +64,9 @@
 
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
-#include "services/dds/dds.hpp"
-#include "services/device/state_batcher.hpp"
-#include "services/device/status_tracker.hpp"
+#include "device/dds/dds.hpp"
+#include "device/service/state_batcher.hpp"
+#include "device/service/status_tracker.hpp"
 #include "device_statusPubSubTypes.h"
 #include "sessionPubSubTypes.h"
 #include "state_batchPubSubTypes.h"

@@ -25,7 +25,7 @@
 #include "devicePubSubTypes.h"
 #include "device_statusPubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 namespace {
 

@@ -16,7 +16,7 @@
 #include "devicePubSubTypes.h"
 #include "device_statusPubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
-#include "services/dds/dds.hpp"
+#include "device/dds/dds.hpp"
 
 namespace rehab::clinic::testing {
 
