@@ -1,5 +1,6 @@
 #include "device/canopen/canopen_backend.hpp"
 
+#include <algorithm>
 #include <cstdio>
 #include <thread>
 
@@ -254,7 +255,7 @@ class CanopenActuators final : public hw::ActuatorInterface {
         // IP and CSP reach a set-point one SYNC period after it was sent (the
         // drive interpolates towards it): send where the reference will be then.
         const double v = std::isfinite(command_.velocity_si[i]) ? command_.velocity_si[i] : 0.0;
-        a.set_position_target(command_.position_si[i] + v * period_s_);
+        a.set_position_target(command_.position_si[i] + v * period_s_, v);
       } else if (command_.mode == hw::CommandMode::kEffort && m == Mode::cyclic_sync_torque) {
         a.enable();
         a.set_effort_target(command_.effort_si[i]);
@@ -315,8 +316,7 @@ class CanopenActuators final : public hw::ActuatorInterface {
     // Ramp every drive to standstill now (quick stop option 6 then holds it:
     // the lift is not dropped); write() leaves the request alone in Error.
     for (auto& a : bus_->axes()) a->quick_stop();
-    const std::int64_t now = mono_ns();
-    bus_->write(now);
+    bus_->write(bus_->set_up_now());
     return {};
   }
 
@@ -355,7 +355,7 @@ class CanopenActuators final : public hw::ActuatorInterface {
   void on_shutdown() noexcept override {
     if (!bus_->brought_up()) return;
     for (auto& a : bus_->axes()) a->disable();
-    bus_->write(mono_ns());
+    bus_->write(bus_->set_up_now());
   }
 
  private:
@@ -430,7 +430,8 @@ Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration
   }
   if (bus->sim_) {
     BusSimulation* sim = bus->sim_.get();
-    bus->master_->set_idle_hook([sim] { sim->step(mono_ns()); });
+    CanopenBus* b = bus.get();
+    bus->master_->set_idle_hook([sim, b] { sim->step(b->set_up_now()); });
   }
   return bus;
 }
@@ -516,9 +517,18 @@ Status CanopenBus::bring_up() {
 // ~100 us of spinning at most: the keep-alive thread holds the bus for one short poll.
 constexpr int kCycleSpins = 20000;
 
+std::int64_t CanopenBus::set_up_now() const noexcept { return simulated_clock() ? clock_ns() : mono_ns(); }
+
+std::int64_t CanopenBus::advance_clock(std::int64_t now_ns) noexcept {
+  if (simulated_clock()) now_ns = std::max(now_ns, clock_ns_.load(std::memory_order_relaxed));
+  clock_ns_.store(now_ns, std::memory_order_relaxed);
+  return now_ns;
+}
+
 void CanopenBus::read(std::int64_t now_ns) noexcept {
   const bool mine = owner_.load(std::memory_order_relaxed) == 3;  // inside Exclusive (set-up)
   if (!mine && !try_own(1, kCycleSpins)) return;
+  now_ns = advance_clock(now_ns);
   if (sim_) {
     // Virtual bus: the simulated drives run on this thread, so a stalled
     // loop would stall them too and look like node loss. Real drives keep
@@ -542,6 +552,7 @@ void CanopenBus::note_bus_state() noexcept {
 void CanopenBus::write(std::int64_t now_ns) noexcept {
   const bool mine = owner_.load(std::memory_order_relaxed) == 3;
   if (!mine && !try_own(1, kCycleSpins)) return;
+  now_ns = advance_clock(now_ns);
   for (auto& a : axes_) a->write(now_ns);
   master_->write(now_ns);
   if (sim_) sim_->step(now_ns);
@@ -554,6 +565,18 @@ void CanopenBus::write(std::int64_t now_ns) noexcept {
 template <class P>
 bool CanopenBus::run_until(P&& pred, std::chrono::milliseconds timeout) {
   const std::int64_t period = std::chrono::nanoseconds(cfg_.sync_period).count();
+  if (simulated_clock()) {
+    // The same cycles on the caller's clock: what happens does not depend on this machine's speed.
+    const std::int64_t cycles = std::max<std::int64_t>(1, std::chrono::nanoseconds(timeout).count() / period);
+    std::int64_t t = clock_ns();
+    for (std::int64_t k = 0; k < cycles; ++k) {
+      t += period;
+      read(t);
+      if (pred()) return true;
+      write(t);
+    }
+    return false;
+  }
   const std::int64_t deadline = mono_ns() + std::chrono::nanoseconds(timeout).count();
   std::int64_t next = mono_ns();
   while (mono_ns() < deadline) {

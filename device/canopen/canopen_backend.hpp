@@ -112,6 +112,8 @@ class CanopenBus {
     CanopenBus& b_;
   };
   // Runs read/write cycles in real time until pred() or `timeout` (set-up only).
+  // On a simulated clock (set_simulated_clock) the cycles continue that clock
+  // from the last cycle by whole SYNC periods, without waiting (timeout / period cycles at most).
   template <class P>
   bool run_until(P&& pred, std::chrono::milliseconds timeout);
 
@@ -128,6 +130,24 @@ class CanopenBus {
   // that cycles the bus on a simulated clock faster than real time (tests),
   // so the simulation is stepped by that clock alone. Any thread.
   void set_keepalive(bool on) noexcept { keepalive_on_.store(on, std::memory_order_relaxed); }
+  // The caller cycles the bus on a simulated clock (tests that run faster
+  // than real time): the keep-alive thread stops stepping it, the set-up
+  // loops (run_until: activate, deactivate, recover; on_error's stop, the
+  // simulation's steps while a blocking SDO transfer waits) run on that
+  // clock instead of the real one, and read() / write() never take the bus
+  // back in time. The caller continues its clock from clock_ns() after a
+  // lifecycle call. Without it, a set-up loop in real time moves the
+  // simulated world by however long it took on this machine: a run would
+  // depend on the machine's speed. Set-up, before the cycles.
+  void set_simulated_clock(bool on) noexcept {
+    simulated_clock_.store(on, std::memory_order_relaxed);
+    set_keepalive(!on);
+  }
+  [[nodiscard]] bool simulated_clock() const noexcept { return simulated_clock_.load(std::memory_order_relaxed); }
+  // The time of the last cycle (read(), write() or a set-up loop's), ns on the cycles' clock. Any thread.
+  [[nodiscard]] std::int64_t clock_ns() const noexcept { return clock_ns_.load(std::memory_order_relaxed); }
+  // Now for a set-up step outside the cycles: the simulated clock's (clock_ns()), else mono_ns().
+  [[nodiscard]] std::int64_t set_up_now() const noexcept;
   // Our CAN controller's state as the last cycle (or keep-alive) saw it, and
   // how often it changed (error-warning and error-passive stop nothing: the
   // joint sensors' link_notice() reports them). Any thread.
@@ -157,6 +177,10 @@ class CanopenBus {
   std::atomic<std::int64_t> cycle_offset_ns_{0};  // its now_ns - mono_ns()
   std::atomic<bool> keepalive_run_{false};
   std::atomic<bool> keepalive_on_{true};
+  std::atomic<bool> simulated_clock_{false};
+  std::atomic<std::int64_t> clock_ns_{0};  // now_ns of the last cycle
+  // The cycles' now: on a simulated clock never before the last cycle's.
+  std::int64_t advance_clock(std::int64_t now_ns) noexcept;
   std::thread keepalive_;
 };
 

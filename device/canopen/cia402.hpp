@@ -30,6 +30,7 @@ inline constexpr std::uint16_t torque_actual = 0x6077;
 inline constexpr std::uint16_t target_position = 0x607A;
 inline constexpr std::uint16_t profile_velocity = 0x6081;
 inline constexpr std::uint16_t profile_acceleration = 0x6083;
+inline constexpr std::uint16_t velocity_offset = 0x60B1;   // CSP: velocity feed-forward, velocity units (counts/s)
 inline constexpr std::uint16_t ip_data_record = 0x60C1;    // :01 next position set-point
 inline constexpr std::uint16_t ip_time_period = 0x60C2;    // :01 value, :02 index (10^index s)
 inline constexpr std::uint16_t supported_modes = 0x6502;

@@ -44,6 +44,7 @@ std::string_view to_string(ResetOutcome r) noexcept {
 Cia402Axis::Cia402Axis(Master& master, DriveConfig cfg)
     : master_(master), cfg_(std::move(cfg)), scale_(cfg_), mode_(cfg_.mode) {
   rpdo2_has_target_ = cfg_.mode == Mode::interpolated_position || cfg_.mode == Mode::cyclic_sync_torque;
+  csp_layout_ = cfg_.mode == Mode::cyclic_sync_position;
 }
 
 NodeConfig Cia402Axis::node_config() const {
@@ -55,15 +56,22 @@ NodeConfig Cia402Axis::node_config() const {
   PdoConfig r1;
   r1.number = 1;
   r1.transmission_type = kPdoSyncEvery;
-  r1.map(obj::controlword, 0, 16);
-  switch (cfg_.mode) {
-    case Mode::interpolated_position: r1.map(obj::ip_data_record, 1, 32); break;
-    case Mode::cyclic_sync_torque: r1.map(obj::target_torque, 0, 16); break;
-    default: r1.map(obj::target_position, 0, 32); break;
-  }
   PdoConfig r2;
   r2.number = 2;
   r2.transmission_type = kPdoEventDriven;
+  if (csp_layout_) {
+    // Position and velocity fill the 8 bytes of the cyclic frame; the
+    // controlword changes only on state changes and goes when it does.
+    r1.map(obj::target_position, 0, 32).map(obj::velocity_offset, 0, 32);
+    r2.map(obj::controlword, 0, 16);
+  } else {
+    r1.map(obj::controlword, 0, 16);
+    switch (cfg_.mode) {
+      case Mode::interpolated_position: r1.map(obj::ip_data_record, 1, 32); break;
+      case Mode::cyclic_sync_torque: r1.map(obj::target_torque, 0, 16); break;
+      default: r1.map(obj::target_position, 0, 32); break;
+    }
+  }
   r2.map(obj::modes_of_operation, 0, 8);
   if (rpdo2_has_target_) r2.map(obj::target_position, 0, 32);
   PdoConfig t1;
@@ -318,7 +326,7 @@ void Cia402Axis::fault_reset() noexcept {
   last_reset_ = ResetOutcome::in_progress;
 }
 
-void Cia402Axis::set_position_target(double joint) noexcept {
+void Cia402Axis::set_position_target(double joint, double velocity) noexcept {
   if (!std::isfinite(joint)) {
     ++limited_;
     return;
@@ -326,6 +334,9 @@ void Cia402Axis::set_position_target(double joint) noexcept {
   const double c = std::clamp(joint, cfg_.position_min, cfg_.position_max);
   if (c != joint) ++limited_;
   target_ = c;
+  // At a position limit the set-point stands still: no velocity beyond it.
+  const double v = std::isfinite(velocity) && c == joint ? velocity : 0.0;
+  velocity_target_ = std::clamp(v, -cfg_.max_velocity, cfg_.max_velocity);
 }
 
 void Cia402Axis::set_effort_target(double e) noexcept {
@@ -398,7 +409,7 @@ void Cia402Axis::write(std::int64_t now_ns) noexcept {
   if (reconf_ != Reconf::idle) step_reconfigure(now_ns);
   auto r1 = master_.rpdo(cfg_.node, 1);
   auto r2 = master_.rpdo(cfg_.node, 2);
-  if (r1.size() < 4 || r2.empty()) return;
+  if (r1.size() < (csp_layout_ ? 8u : 4u) || r2.size() < (csp_layout_ ? 3u : 1u)) return;
 
   // Power command.
   Command cmd = Command::none;
@@ -450,14 +461,21 @@ void Cia402Axis::write(std::int64_t now_ns) noexcept {
   }
 
   const bool running = state_ == State::operation_enabled && cmd == Command::enable_operation;
+  double velocity_ff = 0.0;  // CSP: the velocity offset sent with the set-point
   if (!running) {
     // Track the actual position so that enabling never causes a jump.
     commanded_ = position_;
     if (!position_mode() || state_ != State::operation_enabled) target_ = std::clamp(position_, cfg_.position_min, cfg_.position_max);
   } else if (position_mode()) {
-    const double max_step = cfg_.max_velocity * (static_cast<double>(cfg_.cycle_period.count()) * 1e-6);
+    const double period_s = static_cast<double>(cfg_.cycle_period.count()) * 1e-6;
+    const double max_step = cfg_.max_velocity * period_s;
     const double step = std::clamp(target_ - commanded_, -max_step, max_step);
-    if (step != target_ - commanded_) ++limited_;
+    if (step != target_ - commanded_) {
+      ++limited_;
+      velocity_ff = step / period_s;  // the set-point moves at the slew limit
+    } else {
+      velocity_ff = velocity_target_;
+    }
     commanded_ += step;
   }
   if (running) {
@@ -477,6 +495,16 @@ void Cia402Axis::write(std::int64_t now_ns) noexcept {
   }
   controlword_ = word;
 
+  if (csp_layout_) {
+    // RPDO1: set-point + velocity feed-forward (none during a profile move); RPDO2: controlword + mode.
+    const bool csp = running && mode_ == Mode::cyclic_sync_position;
+    can::put_u32(&r1[0], static_cast<std::uint32_t>(
+                             scale_.position_counts(mode_ == Mode::profile_position ? pp_target_ : commanded_)));
+    can::put_u32(&r1[4], static_cast<std::uint32_t>(csp ? scale_.velocity_counts(velocity_ff) : 0));
+    can::put_u16(&r2[0], word);
+    r2[2] = static_cast<std::uint8_t>(static_cast<std::int8_t>(mode_));
+    return;
+  }
   // RPDO1: controlword + cyclic target of the configured mode.
   can::put_u16(&r1[0], word);
   switch (cfg_.mode) {

@@ -5,8 +5,13 @@
 //
 // PDO layout (fixed per configured mode; see docs/canopen.md):
 //   RPDO1 (every SYNC): 0x6040 controlword + cyclic target
-//         (IP 0x60C1:01 | CSP/PP 0x607A | CST 0x6071)
+//         (IP 0x60C1:01 | PP 0x607A | CST 0x6071)
 //   RPDO2 (on change):  0x6060 mode of operation [+ 0x607A for IP/CST, for PP moves]
+// CSP, whose set-point needs a velocity beside it:
+//   RPDO1 (every SYNC): 0x607A target position + 0x60B1 velocity offset (the
+//         drive's velocity feed-forward: the controller's velocity, not the
+//         slope of the integer set-points, which jumps by a count per period)
+//   RPDO2 (on change):  0x6040 controlword + 0x6060 mode of operation
 //   TPDO1 (every SYNC): 0x6041 statusword + 0x6064 position + 0x6077 torque
 //   TPDO2 (every n-th): 0x606C velocity + 0x6061 mode display
 //
@@ -105,8 +110,10 @@ class Cia402Axis {
   }
   // The node rebooted since configure(): it lost its mapping and must be configured again.
   [[nodiscard]] bool needs_configuration() const noexcept;
-  // Position target [rad | m] for IP / CSP (clamped, slew-limited).
-  void set_position_target(double joint) noexcept;
+  // Position target [rad | m] for IP / CSP (clamped, slew-limited) and the
+  // velocity there [rad/s | m/s] (CSP: the velocity offset 0x60B1, clamped
+  // to max_velocity; the slew-limited step's velocity while the position is limited).
+  void set_position_target(double joint, double velocity = 0.0) noexcept;
   // Effort target [Nm | N] for CST (clamped to max_effort).
   void set_effort_target(double effort) noexcept;
   // Profile-position move (e.g. homing) at homing_velocity; switches to mode 1.
@@ -160,6 +167,8 @@ class Cia402Axis {
   Scaling scale_;
   // RPDO2 carries 0x607A after the mode (IP and CST configurations).
   bool rpdo2_has_target_ = false;
+  // CSP configuration: RPDO1 = target position + velocity offset, RPDO2 = controlword + mode.
+  bool csp_layout_ = false;
 
   // Feedback.
   cia402::State state_ = cia402::State::not_ready_to_switch_on;
@@ -197,6 +206,7 @@ class Cia402Axis {
   ResetOutcome last_reset_ = ResetOutcome::none;
   cia402::Mode mode_;
   double target_ = 0;           // requested position [joint units]
+  double velocity_target_ = 0;  // the velocity there [joint units / s]
   double commanded_ = 0;        // slew-limited position actually sent
   double effort_target_ = 0;
   double pp_target_ = 0;

@@ -216,7 +216,8 @@ double estimated_bus_load(const BusConfig& cfg) noexcept {
   auto bits = [](double bytes) { return 47.0 + 8.0 * bytes; };
   double per_period = bits(0);  // SYNC
   for (const auto& d : cfg.drives) {
-    per_period += bits(d.mode == cia402::Mode::cyclic_sync_torque ? 4 : 6);  // RPDO1
+    // RPDO1: controlword + torque (CST) / + position (IP, PP); CSP: position + velocity offset.
+    per_period += bits(d.mode == cia402::Mode::cyclic_sync_torque ? 4 : d.mode == cia402::Mode::cyclic_sync_position ? 8 : 6);
     per_period += bits(8);                                                    // TPDO1
     per_period += bits(5) / d.tpdo2_every_n_sync;                             // TPDO2
   }

@@ -160,6 +160,7 @@ void SimDrive::build_od() {
   od_.add<std::uint32_t>(obj::rated_torque, 0, Access::rw, 1000);
   od_.add<std::int16_t>(obj::torque_actual, 0, Access::ro, 0, true);
   od_.add<std::int32_t>(obj::target_position, 0, Access::rw, 0, true);
+  od_.add<std::int32_t>(obj::velocity_offset, 0, Access::rw, 0, true);
   od_.add<std::uint32_t>(obj::profile_velocity, 0, Access::rw, 10000, true);
   od_.add<std::uint32_t>(obj::profile_acceleration, 0, Access::rw, 100000, true);
   od_.add<std::uint8_t>(obj::ip_data_record, 0, Access::const_, 1);
@@ -238,6 +239,12 @@ void SimDrive::compile_pdos() {
       p.sent = false;
     }
   }
+  // The master sends the velocity offset (0x60B1) in an RPDO: it is the CSP feed-forward.
+  const OdEntry* voff = od_.find(obj::velocity_offset, 0);
+  velocity_offset_mapped_ = false;
+  for (const MappedPdo& p : rpdo_) {
+    if (p.valid && std::find(p.entries.begin(), p.entries.end(), voff) != p.entries.end()) velocity_offset_mapped_ = true;
+  }
   pdo_dirty_ = false;
 }
 
@@ -310,6 +317,7 @@ void SimDrive::update_setpoint_on_sync(std::int64_t now_ns) {
     seg_start_ns_ = now_ns;
     seg_T_s_ = mode == 7 ? ip_period_s()
                          : std::clamp(static_cast<double>(now_ns - last_sync_ns_) * 1e-9, 1e-4, 0.1);
+    seg_velocity_ = take && mode == 8 ? static_cast<double>(od_.get<std::int32_t>(obj::velocity_offset)) : 0.0;
   }
 }
 
@@ -352,7 +360,11 @@ void SimDrive::track_setpoint(std::int64_t t, double dt, std::int8_t mode) noexc
     // The velocity over the step that ends at t: the segment's slope while its
     // middle lies inside the segment (the step that ends exactly on the
     // segment's end, where the next SYNC starts the next one, included).
-    vref_ = seg_T_s_ > 0 && into - 0.5 * dt < seg_T_s_ ? (seg_to_ - seg_from_) / seg_T_s_ : 0.0;
+    // CSP with a velocity offset in the process data: that velocity instead
+    // (the slope of integer set-points is quantised: 1 count per period).
+    const bool inside = seg_T_s_ > 0 && into - 0.5 * dt < seg_T_s_;
+    if (mode == 8 && velocity_offset_mapped_) vref_ = inside ? seg_velocity_ : 0.0;
+    else vref_ = inside ? (seg_to_ - seg_from_) / seg_T_s_ : 0.0;
   } else if (mode == 1 && pp_active_) {
     const double pv = std::max<double>(1.0, od_.get<std::uint32_t>(obj::profile_velocity));
     const double d = pp_target_ - ref_;

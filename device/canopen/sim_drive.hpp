@@ -8,7 +8,9 @@
 //   - SDO server (expedited + segmented), four RPDOs and four TPDOs with
 //     mapping rules checked as a real device does,
 //   - the CiA 402 power state machine, modes 1 (PP), 7 (IP, linear
-//     interpolation over 0x60C2), 8 (CSP) and 10 (CST),
+//     interpolation over 0x60C2), 8 (CSP; velocity feed-forward: the
+//     velocity offset 0x60B1 when an RPDO maps it, else the set-points'
+//     slope) and 10 (CST),
 //   - a motor: rigid inertia with viscous damping, driven by a critically
 //     damped PD position loop (bandwidth configurable) with an acceleration
 //     (current) limit, or by the torque target in CST; or, coupled to a
@@ -180,6 +182,8 @@ class SimDrive {
   double seg_from_ = 0, seg_to_ = 0;
   std::int64_t seg_start_ns_ = 0;
   double seg_T_s_ = 0.001;
+  double seg_velocity_ = 0;              // CSP: the velocity offset (0x60B1) taken with the set-point
+  bool velocity_offset_mapped_ = false;  // 0x60B1 is in a valid RPDO: the CSP velocity feed-forward
   // profile position
   double pp_target_ = 0;
   bool pp_active_ = false;

@@ -110,6 +110,8 @@ struct CanRig {
   // One control period, paced in real time (a late cycle is re-based, as the RT loop skips),
   // or on a simulated clock as fast as it goes (realtime = false).
   bool step() {
+    // On a simulated clock a lifecycle call's set-up cycles (activate, recover) moved the bus's clock on.
+    if (!realtime) t_ns = std::max(t_ns, bus().clock_ns());
     t_ns += kPeriodNs;
     const std::int64_t wait = t_ns - mono_ns();
     if (!realtime) {
@@ -233,7 +235,7 @@ inline double distance(const Axes& a, const Axes& b) {
 // On a simulated clock, as fast as it goes: the test's clock alone steps the drives and the robot.
 inline void simulated_clock(CanRig& r) {
   r.realtime = false;
-  r.bus().set_keepalive(false);
+  r.bus().set_simulated_clock(true);
 }
 
 // The demo plan of deploy/demo/<robot>-demo.toml, in SI (what the clinic's

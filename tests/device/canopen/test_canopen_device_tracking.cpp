@@ -1,6 +1,6 @@
 // The demo plan (deploy/demo) over CANopen against the "sim" backend on the
 // same plant, patient and seed: the passive blocks' MD / RMSD within 20 %,
-// the rests inside the plan's ROM, the ULRR's whole plan on both.
+// the rests inside the plan's ROM, both robots' whole plans on both drive kinds.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -74,7 +74,9 @@ void expect_rests_inside_rom(DeviceModel m, const std::vector<DemoBlock>& blocks
 // makes them sensitive to any difference: they vary by more than that
 // from seed to seed on the sim backend alone). Every rest reached stays
 // inside the plan's ROM on both backends. Returns whether the whole plan ran
-// on CANopen without a fault.
+// on CANopen without a fault. The CANopen robot runs on a simulated clock
+// (CanopenBus::set_simulated_clock): the drives' enabling at START_SESSION
+// takes the same simulated time on every machine.
 bool compare_demo_tracking(DeviceModel m, bool torque_drives) {
   auto params = sim::default_sim_params(m);
   params.seed = params.patient.seed = 7;
@@ -85,8 +87,7 @@ bool compare_demo_tracking(DeviceModel m, bool torque_drives) {
   CanRig canr(m, params, {}, torque_drives);
   EXPECT_TRUE(canr.ok) << canr.message;
   if (!canr.ok) return false;
-  canr.realtime = false;
-  canr.bus().set_keepalive(false);  // the simulated clock alone steps the drives and the robot
+  simulated_clock(canr);  // the simulated clock alone steps the drives and the robot
   const auto can_blocks = run_demo(canr, m, why_can);
   print_blocks(m, torque_drives ? "CST drives" : "IP/CSP drives", sim_blocks, can_blocks);
   EXPECT_EQ(sim_blocks.size(), 3u) << why_sim;
@@ -107,22 +108,18 @@ bool compare_demo_tracking(DeviceModel m, bool torque_drives) {
 }  // namespace
 
 // The shipped bus files: IP (ULRR) and CSP (SPINDLE) drives, position
-// commands: the drives close the position loop. The interaction blocks'
-// MD is printed only. With position drives the SPINDLE's admittance block
-// can end in a speed_limit fault (docs/canopen.md); the ULRR's whole plan
-// runs (its rests stop inside the ROM).
+// commands: the drives close the position loop (CSP with the controller's
+// velocity as the velocity offset 0x60B1). The interaction blocks' MD is
+// printed only; both robots' whole plans run (the rests stop inside the ROM).
 TEST(CanopenDevice, SpindleDemoPlanTracksLikeTheSimBackend) {
-  (void)compare_demo_tracking(DeviceModel::kSpindle, false);
+  EXPECT_TRUE(compare_demo_tracking(DeviceModel::kSpindle, false)) << "the SPINDLE's demo plan did not run whole over CSP drives";
 }
 TEST(CanopenDevice, UlrrDemoPlanTracksLikeTheSimBackend) {
   EXPECT_TRUE(compare_demo_tracking(DeviceModel::kUlrr, false)) << "the ULRR's demo plan did not run whole over IP drives";
 }
-// Torque drives (CST): the controller's torques go through. Whether the
-// SPINDLE's admittance block ends without a speed_limit fault is printed,
-// not asserted: with the patient in the loop it changes with the build's
-// floating-point code (an ASan + UBSan run ended it with speed_limit).
+// Torque drives (CST): the controller's torques go through.
 TEST(CanopenDevice, SpindleDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
-  (void)compare_demo_tracking(DeviceModel::kSpindle, true);
+  EXPECT_TRUE(compare_demo_tracking(DeviceModel::kSpindle, true)) << "the SPINDLE's demo plan did not run whole over CST drives";
 }
 TEST(CanopenDevice, UlrrDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
   EXPECT_TRUE(compare_demo_tracking(DeviceModel::kUlrr, true)) << "the ULRR's demo plan did not run whole over CST drives";

@@ -147,8 +147,8 @@ TEST(Stack, InterpolatedPositionTracksATrajectory) {
 }
 
 // A drive coupled to a plant (PlantBus) is asked for its loop's reference
-// several times per SYNC period. Its velocity feed-forward is the slope of
-// the interpolation on every step of the period, also the last one, which
+// several times per SYNC period. Its velocity feed-forward (IP: the slope of
+// the interpolation; CSP: the velocity offset) holds on every step of the period, also the last one, which
 // ends exactly where the next SYNC starts the next segment (it was 0 there:
 // a quarter of the periods' feed-forward lost, the ULRR's circle over IP
 // tracked 3x worse than on the sim backend).
@@ -175,11 +175,16 @@ TEST(Stack, CoupledDriveFeedsTheSlopeForwardOnEveryStep) {
             ++checked;
             zero += std::abs(dd.velocity_counts) < 0.5 * slope;
             EXPECT_NEAR(dd.velocity_counts, slope, 0.05 * slope) << "cycle " << k << " step " << j;
+            // CSP: the velocity offset (0x60B1) the master sends, not the
+            // slope of the integer set-points (which is off by up to 1 count per period).
+            if (mode == c4::Mode::cyclic_sync_position) {
+              EXPECT_NEAR(dd.velocity_counts, slope, 1.0) << "cycle " << k;
+            }
           }
           x = dd.position_counts;
         }
         d.set_feedback(x, slope, 0.0);
-        s.axes[0]->set_position_target(p0 + v * k * 1e-3);
+        s.axes[0]->set_position_target(p0 + v * k * 1e-3, v);
       });
     }
     EXPECT_EQ(checked, 180 * 4);
