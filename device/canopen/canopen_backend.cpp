@@ -645,9 +645,7 @@ Status register_backend(hw::Registry& reg, BackendOptions opts) {
       return error("canopen backend: bus configuration is for '" + bus->robot + "', the device is '" + robot + "'");
     }
     if (!iface.empty()) bus->interface = iface;
-    if (opts.torque_drives) {
-      for (auto& d : bus->drives) d.mode = Mode::cyclic_sync_torque;
-    }
+    if (opts.torque_drives) use_torque_drives(*bus);
     return make_canopen_parts(std::move(*bus), cfg.period, nullptr, cfg.model, opts.simulation, &cfg,
                               CaptureOptions{opts.capture_path, opts.capture_format});
   });

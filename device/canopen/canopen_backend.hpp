@@ -60,7 +60,8 @@ struct BackendOptions {
   BusSimulationFactory simulation;  // what "virtual" means; unset: "virtual" is refused
   // Every drive in cyclic synchronous torque (mode 10) instead of the bus
   // file's mode: the controller's torques go to the drives (its effort
-  // commands), e.g. for interaction modes rendered as on the "sim" backend.
+  // commands), e.g. for interaction modes rendered as on the "sim" backend;
+  // their velocity (TPDO2) at least every 2nd SYNC (use_torque_drives, config.hpp).
   bool torque_drives = false;
   // Every frame of the bus to this file (rehab-device --can-capture), "" = none.
   std::string capture_path;

@@ -2,6 +2,7 @@
 
 #include <toml++/toml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -223,6 +224,13 @@ double estimated_bus_load(const BusConfig& cfg) noexcept {
   }
   const double period_s = static_cast<double>(cfg.sync_period.count()) * 1e-6;
   return per_period / period_s / cfg.bitrate;
+}
+
+void use_torque_drives(BusConfig& cfg) noexcept {
+  for (auto& d : cfg.drives) {
+    d.mode = cia402::Mode::cyclic_sync_torque;
+    d.tpdo2_every_n_sync = std::min(d.tpdo2_every_n_sync, kMaxCstTpdo2EveryNSync);
+  }
 }
 
 Result<BusConfig> parse_bus_config(std::string_view text, std::string_view source, std::string_view base_dir) {

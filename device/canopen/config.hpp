@@ -40,4 +40,14 @@ struct BusConfig {
 // CiA 402 axes generate: SYNC + RPDO1 + TPDO1 every period, TPDO2 every n-th.
 [[nodiscard]] double estimated_bus_load(const BusConfig& cfg) noexcept;
 
+// Every drive in cyclic synchronous torque (the backend's torque_drives,
+// rehab-device --can-torque). A CST drive's velocity actual (TPDO2) is the
+// controller's damping feedback, so it comes at least every 2nd SYNC
+// (kMaxCstTpdo2EveryNSync): with every 4th, one run in about 14 of the
+// SPINDLE's admittance block ran away into a speed_limit fault (a velocity up
+// to 5 ms old in the D term), none in 100 with every 2nd. At 1 ms with 3
+// drives that is 75 % of 1 Mbit/s (CST's RPDO1 is the shortest).
+inline constexpr std::uint8_t kMaxCstTpdo2EveryNSync = 2;
+void use_torque_drives(BusConfig& cfg) noexcept;
+
 }  // namespace rehab::canopen

@@ -26,16 +26,23 @@ void OutputStage::shape(const Setpoint& sp, const SensedState& s, double dt) noe
     const Vec3 t = s.task.J_task.transpose() * sp.force.vec();
     for (std::size_t i = 0; i < 3; ++i) tau[i] += t[static_cast<int>(i)];
   }
+  const bool position = cfg_.command_mode == hardware::CommandMode::kPosition && sp.servo;
   if (blend_pending_) {
     blend_offset_ = command_ - tau;
+    position_blend_offset_ = position && position_sent_ ? position_command_ - sp.theta_ref : JointPositions{};
     blend_t_ = 0.0;
     blend_pending_ = false;
   }
+  position_command_ = sp.theta_ref;
   if (blend_t_ < cfg_.blend_s) {
     const double w = 1.0 - smoothstep5(blend_t_ / cfg_.blend_s);
     for (std::size_t i = 0; i < 3; ++i) tau[i] += w * blend_offset_[i];
+    if (position) {
+      for (std::size_t i = 0; i < 3; ++i) position_command_[i] += w * position_blend_offset_[i];
+    }
     blend_t_ += dt;
   }
+  position_sent_ = position;
   demand_ = tau;
   for (std::size_t i = 0; i < 3; ++i) {
     const double lim = max_effort_[i];
@@ -49,7 +56,7 @@ void OutputStage::fill(hardware::JointCommand& cmd, const Setpoint& sp, const Se
                        const JointPositions& offsets) const noexcept {
   if (cfg_.command_mode == hardware::CommandMode::kPosition && sp.servo) {
     cmd.mode = hardware::CommandMode::kPosition;
-    cmd.position_si = (sp.theta_ref - offsets).axes();
+    cmd.position_si = (position_command_ - offsets).axes();
     cmd.velocity_si = sp.theta_dot_ref.axes();
     cmd.effort_si = cfg_.gravity_ff.axes();
   } else {

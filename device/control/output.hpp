@@ -6,7 +6,12 @@
 //            axes held, gravity feed-forward, the task force through
 //            J_task^T; the bumpless blend after a switch (the difference to
 //            the previous command decays with a quintic smoothstep over
-//            blend_s); saturation at the drives' effort limits.
+//            blend_s); saturation at the drives' effort limits. With
+//            position commands the same blend applies to the position sent
+//            (from the last position command into the new mode's reference):
+//            a drive that closes the position loop itself would otherwise
+//            see the reference jump, e.g. by the deflection a patient pushed
+//            into a hold, and drop the torque that held it at once.
 //   fill()   the hardware command: position (with velocity and gravity
 //            feed-forward) when configured and the setpoint servoes, effort
 //            otherwise; and the displayed target.
@@ -73,6 +78,9 @@ class OutputStage {
   JointEfforts demand_, command_;
   JointEfforts max_effort_{kInf, kInf, kInf};
   JointEfforts blend_offset_;
+  JointPositions position_blend_offset_;  // position commands: the last one minus the new reference
+  JointPositions position_command_;       // the position of this cycle's command (reference + blend)
+  bool position_sent_ = false;            // the last command was a position command
   double blend_t_ = 1e9;
   bool blend_pending_ = false;
 };

@@ -42,9 +42,7 @@ constexpr std::int64_t kPeriodNs = 1'000'000;
 inline Result<co::BusConfig> bus_config(DeviceModel m, bool torque = false) {
   auto b = co::parse_bus_config(co::embedded_bus_config(m == DeviceModel::kUlrr ? "ulrr" : "spindle"), "built-in");
   if (b) b->interface = "virtual";
-  if (b && torque) {
-    for (auto& d : b->drives) d.mode = co::cia402::Mode::cyclic_sync_torque;
-  }
+  if (b && torque) co::use_torque_drives(*b);
   return b;
 }
 
@@ -294,6 +292,8 @@ struct DemoBlock {
   // The handle's task pose during the rest after the block (min, max per axis; rested: the rest began).
   Axes rest_min{}, rest_max{};
   bool rested = false;
+  // The highest task speed the safety supervisor saw during the block (rad/s SPINDLE, m/s ULRR).
+  double peak_speed = 0.0;
 };
 
 // Runs the demo plan on a rig (the "sim" backend's testing::Rig or CanRig)
@@ -312,12 +312,19 @@ std::vector<DemoBlock> run_demo(R& r, DeviceModel m, std::string& why) {
   r.command(CommandKind::kStartSession);
   std::vector<DemoBlock> out;
   std::size_t seen = 0;
+  double peak = 0.0;
   for (int k = 0; k < 60000 && out.size() < d.blocks.size(); ++k) {
     r.step();
+    if (r.ctl->in_session() && !r.ctl->resting()) {
+      const auto& ts = r.ctl->task_state();
+      peak = std::max(peak, m == DeviceModel::kSpindle ? ts.omega.norm() : ts.velocity_m_s.norm());
+    }
     for (; seen < r.sessions.size(); ++seen) {
       const auto& e = r.sessions[seen];
       if (e.kind == SessionEventKind::kBlockEnd) {
         DemoBlock b;
+        b.peak_speed = peak;
+        peak = 0.0;
         b.md = e.tracking_md_si;
         b.rmsd = e.tracking_rmsd_si;
         b.repetitions = e.repetition;
@@ -336,6 +343,13 @@ std::vector<DemoBlock> run_demo(R& r, DeviceModel m, std::string& why) {
     }
     for (const auto& f : r.faults) {
       if (f.active) {
+        if (out.size() < d.blocks.size()) {
+          std::printf("  [ measured ] peak task speed in block %zu before the fault: %.3f\n", out.size(), peak);
+          if constexpr (requires { r.max_true_speed(); }) {
+            std::printf("  [ measured ] at the fault: the plant's fastest joint %.3f rad/s, the joint velocities the controller read %.3f %.3f %.3f\n",
+                        r.max_true_speed(), r.ctl->theta_dot()[0], r.ctl->theta_dot()[1], r.ctl->theta_dot()[2]);
+          }
+        }
         why = "fault " + std::string(hw::to_string(f.code)) + " on axis " + std::to_string(f.axis) + " measured " + std::to_string(f.measured_si) + " limit " + std::to_string(f.limit_si) + " block " + std::to_string(out.size());
         return out;
       }

@@ -34,7 +34,12 @@ void print_blocks(DeviceModel m, const char* what, const std::vector<DemoBlock>&
       std::printf(" RMSD");
       for (std::size_t i = 0; i < 3; ++i) std::printf(" %.3f", to_display(m, i, (*v)[b].rmsd[i]));
     }
-    std::printf(" (%s)\n", unit);
+    std::printf(" (%s)", unit);
+    // The safety supervisor's peak task speed in the block, against the plan's speed limit.
+    const SafetyLimits lim = demo_plan(m).limits;
+    const double vmax = m == DeviceModel::kSpindle ? lim.max_angular_speed_rad_s : lim.max_linear_speed_m_s;
+    std::printf(", peak speed sim %.3f canopen %.3f limit %.3f %s\n", b < sim_b.size() ? sim_b[b].peak_speed : 0.0,
+                b < can_b.size() ? can_b[b].peak_speed : 0.0, vmax, m == DeviceModel::kSpindle ? "rad/s" : "m/s");
   }
   // The handle during each rest (the hold), against the plan's ROM.
   const SafetyLimits lim = demo_plan(m).limits;
