@@ -2,6 +2,7 @@
 
 #include <toml++/toml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -216,12 +217,20 @@ double estimated_bus_load(const BusConfig& cfg) noexcept {
   auto bits = [](double bytes) { return 47.0 + 8.0 * bytes; };
   double per_period = bits(0);  // SYNC
   for (const auto& d : cfg.drives) {
-    per_period += bits(d.mode == cia402::Mode::cyclic_sync_torque ? 4 : 6);  // RPDO1
+    // RPDO1: controlword + torque (CST) / + position (IP, PP); CSP: position + velocity offset.
+    per_period += bits(d.mode == cia402::Mode::cyclic_sync_torque ? 4 : d.mode == cia402::Mode::cyclic_sync_position ? 8 : 6);
     per_period += bits(8);                                                    // TPDO1
     per_period += bits(5) / d.tpdo2_every_n_sync;                             // TPDO2
   }
   const double period_s = static_cast<double>(cfg.sync_period.count()) * 1e-6;
   return per_period / period_s / cfg.bitrate;
+}
+
+void use_torque_drives(BusConfig& cfg) noexcept {
+  for (auto& d : cfg.drives) {
+    d.mode = cia402::Mode::cyclic_sync_torque;
+    d.tpdo2_every_n_sync = std::min(d.tpdo2_every_n_sync, kMaxCstTpdo2EveryNSync);
+  }
 }
 
 Result<BusConfig> parse_bus_config(std::string_view text, std::string_view source, std::string_view base_dir) {
