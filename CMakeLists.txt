@@ -13,7 +13,7 @@ endif()
 project(RehabLink VERSION 0.1.0 LANGUAGES C CXX)
 
 # RehabLink: robot-assisted upper-limb rehabilitation (SPINDLE and ULRR).
-# Layout: idl/ (DDS types), device/ (kinematics, control, hardware),
+# Layout: contract/ (the DDS-free vocabulary), idl/ (DDS types), device/ (kinematics, control, hardware),
 # services/ (rehab-* executables), clinic/ (console, review), tests/, deploy/.
 
 set(CMAKE_CXX_STANDARD 20)
@@ -68,6 +68,7 @@ endif()
 
 include(RehabIdl)
 
+add_subdirectory(contract)
 add_subdirectory(idl)
 add_subdirectory(device)
 add_subdirectory(services)

@@ -14,21 +14,9 @@ std::string text(const S& s) {
 }
 }  // namespace
 
-// The domain enumerations are the IDL's, value for value.
-static_assert(static_cast<int>(rx::DeviceModel::kSpindle) == msg::DEVICE_MODEL_SPINDLE);
-static_assert(static_cast<int>(rx::DeviceModel::kUlrr) == msg::DEVICE_MODEL_ULRR);
-static_assert(static_cast<int>(rx::Mode::kPassiveTrajectory) == msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-static_assert(static_cast<int>(rx::Mode::kCooperativeSpring) == msg::EXERCISE_MODE_COOPERATIVE_SPRING);
-static_assert(static_cast<int>(rx::Mode::kAdmittance) == msg::EXERCISE_MODE_ADMITTANCE);
-static_assert(static_cast<int>(rx::Mode::kAssistAsNeeded) == msg::EXERCISE_MODE_ASSIST_AS_NEEDED);
-static_assert(static_cast<int>(rx::Mode::kRomAssessment) == msg::EXERCISE_MODE_ROM_ASSESSMENT);
-static_assert(static_cast<int>(rx::Mode::kProtectiveStop) == msg::EXERCISE_MODE_PROTECTIVE_STOP);
-static_assert(static_cast<int>(rx::Trajectory::kSquare) == msg::TRAJECTORY_SQUARE);
-static_assert(static_cast<int>(rx::Trajectory::kEight) == msg::TRAJECTORY_EIGHT);
-static_assert(static_cast<int>(rx::Trajectory::kCooperativeCircle) == msg::TRAJECTORY_COOPERATIVE_CIRCLE);
-static_assert(static_cast<int>(rx::Trajectory::kAdlProfile) == msg::TRAJECTORY_ADL_PROFILE);
-static_assert(static_cast<int>(rx::AdlTask::kJar) == msg::ADL_JAR);
-static_assert(static_cast<int>(rx::AdlTask::kScrewdriver) == msg::ADL_SCREWDRIVER);
+// The domain enumerations are the contract's mirror of the IDL's
+// (rx::Mode is contract::ExerciseMode, ...): value for value, checked against
+// the generated types in idl/contract_check.cpp, so a cast converts them.
 
 namespace {
 msg::Stamp stamp(std::int64_t utc_ns) {
@@ -186,10 +174,9 @@ Ack from_idl(const msg::PrescriptionAck& m) {
   return a;
 }
 
-rx::SessionRecord from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns) {
-  rx::SessionRecord r;
-  r.device_id = text(m.device_id());
-  r.session_id = text(m.session_id());
+rx::SessionReport from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns) {
+  rx::SessionReport r;
+  r.session = {text(m.device_id()), text(m.session_id())};
   r.patient_id = text(m.patient_id());
   r.prescription_id = text(m.prescription_id());
   r.prescription_version = m.prescription_version();

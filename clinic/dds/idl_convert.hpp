@@ -25,7 +25,7 @@ Result<rx::Plan> plan_from_idl(const msg::Prescription& p, rx::DeviceModel model
 rx::DeviceInfoUpdate from_idl(const msg::DeviceInfo& m, std::int64_t received_utc_ns);
 LiveState from_idl(const msg::DeviceState& m, std::int64_t received_utc_ns);
 Ack from_idl(const msg::PrescriptionAck& m);
-rx::SessionRecord from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns);
+rx::SessionReport from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns);
 // advanced_utc_ns is left 0: ClinicCore sets it.
 RecordingView from_idl(const msg::RecordingProgress& m);
 

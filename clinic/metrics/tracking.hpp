@@ -18,10 +18,12 @@
 #include <cstdint>
 #include <limits>
 
+#include "contract/device.hpp"
+
 namespace rehab::metrics {
 
-inline constexpr std::size_t kAxes = 3;
-using Axes = std::array<double, kAxes>;
+using contract::Axes;
+using contract::kAxes;
 
 namespace detail {
 // Neumaier-compensated sum: a 10-minute block at 1 kHz adds 6e5 terms of very

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "contract/catalogue.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::prescription {
@@ -19,9 +20,19 @@ void common_dose(DeviceCaps& c) {
   c.rest_s = {0, 600};
   c.sessions_per_day = {1, 6};
   c.sessions_per_week = {1, 42};
-  c.modes = {Mode::kPassiveTrajectory, Mode::kCooperativeSpring, Mode::kAdmittance, Mode::kAssistAsNeeded,
-             Mode::kRomAssessment};
+  const auto modes = contract::prescribable_modes();
+  c.modes.assign(modes.begin(), modes.end());
   c.assist_gain = {0.0, 1.0};
+}
+
+// What the model runs: the exercise catalogue's lists.
+void exercises(DeviceCaps& c) {
+  const auto refs = contract::reference_trajectories(c.model);
+  const auto springs = contract::spring_trajectories(c.model);
+  const auto adl = contract::adl_tasks(c.model);
+  c.passive_trajectories.assign(refs.begin(), refs.end());
+  c.spring_trajectories.assign(springs.begin(), springs.end());
+  c.adl_tasks.assign(adl.begin(), adl.end());
 }
 
 DeviceCaps ulrr_defaults() {
@@ -36,8 +47,7 @@ DeviceCaps ulrr_defaults() {
   // stretched-out singularity and 50 mm off the folded one.
   c.reach_m = {0.07 + 0.05, 0.95 * 0.70};
   common_dose(c);
-  c.passive_trajectories = {Trajectory::kSquare, Trajectory::kCircle, Trajectory::kArc, Trajectory::kEight};
-  c.spring_trajectories = {Trajectory::kNone, Trajectory::kCooperativeCircle};
+  exercises(c);
   c.path_size_m = {50 * kMm, 300 * kMm};
   c.path_speed_m_s = {10 * kMm, 250 * kMm};
   c.spring_stiffness = {0.005 / kMm, 0.5 / kMm};  // 0.005 .. 0.5 N/mm (paper: 0.02)
@@ -58,10 +68,7 @@ DeviceCaps spindle_defaults() {
   c.max_force_N = 40.0;
   c.max_torque_Nm = 7.0;  // below the weakest motor's 7.34 Nm
   common_dose(c);
-  c.passive_trajectories = {Trajectory::kAdlProfile};
-  c.spring_trajectories = {Trajectory::kNone};
-  c.adl_tasks = {AdlTask::kJar, AdlTask::kLadle, AdlTask::kPitcher, AdlTask::kBook, AdlTask::kCup,
-                 AdlTask::kScrewdriver};
+  exercises(c);
   c.amplitude_rad = {5 * kDeg, 90 * kDeg};
   c.rotation_speed_rad_s = {5 * kDeg, 120 * kDeg};
   c.spring_stiffness = {0.001 / kDeg, 0.2 / kDeg};  // Nm/deg
@@ -118,58 +125,24 @@ DeviceCaps device_caps(const Device& device) {
   return c;
 }
 
-double ulrr_paper_size_m(Trajectory t) noexcept {
-  switch (t) {
-    case Trajectory::kSquare:
-    case Trajectory::kCircle:
-    case Trajectory::kEight:
-    case Trajectory::kCooperativeCircle: return 0.2;
-    case Trajectory::kArc: return 0.1;
-    default: return 0.0;
-  }
-}
-
-std::optional<PathBox> ulrr_path_box(Trajectory t, double size_m) noexcept {
-  // Boxes at the paper's size, relative to S = (0, 0.22) m.
-  PathBox rel;
-  switch (t) {
-    case Trajectory::kSquare: rel = {-0.1, 0.1, 0.0, 0.2}; break;
-    case Trajectory::kCircle: rel = {-0.1, 0.1, -0.04, 0.16}; break;  // x^2 + (y - 0.28)^2 = 0.1^2
-    case Trajectory::kArc: {
-      const double h = 0.1 * std::cos(45 * kDeg);
-      rel = {-h, h, 0.0, 0.1};
-      break;
-    }
-    case Trajectory::kEight: rel = {-0.05, 0.05, 0.0, 0.2}; break;  // Gerono, 200 mm long
-    case Trajectory::kCooperativeCircle: rel = {-0.1, 0.1, -0.1, 0.1}; break;
-    default: return std::nullopt;
-  }
-  const double k = size_m / ulrr_paper_size_m(t);
-  constexpr double sy = 0.22;
-  return PathBox{k * rel.x_min, k * rel.x_max, sy + k * rel.y_min, sy + k * rel.y_max};
-}
-
 std::optional<AdlPreset> adl_preset(AdlTask task) noexcept {
-  // The device's profiles (device/control/adl_profiles.cpp, docs/adl-profiles.md):
-  // axes, main amplitude and peak speed must be the same numbers, since the
-  // clinic sends them in every prescription (test_adl_presets_match holds
-  // the two tables together). Peak speed: out-and-back A pi / T, circular
-  // A 2 pi / T, alternating A (2 / c) 2 pi / T with c = 3 sqrt(3) / 4.
-  // Then the virtual object's inertia, damping and stiffness (platform defaults).
-  constexpr double kAlt = 2.0 / 1.299038105676658;
+  // The device's profile (contract::adl_motion): the clinic sends its main
+  // amplitude and peak speed in every prescription and checks the axes it
+  // turns against the patient's range of motion. Then the virtual object's
+  // inertia, damping and stiffness: the clinic's defaults for a block that
+  // gives none (platform values, deploy/clinic/README.md).
+  const contract::AdlMotion m = contract::adl_motion(task);
+  const auto preset = [&](double inertia, double damping, double stiffness) {
+    return AdlPreset{task,    contract::moved_axes(m), contract::main_amplitude_rad(m), contract::peak_speed_rad_s(m),
+                     inertia, damping,                 stiffness};
+  };
   switch (task) {
-    case AdlTask::kJar:
-      return AdlPreset{task, {false, false, true}, 35 * kDeg, 35 * kDeg * kAlt * 2 * kPi / 4.0, 0.002, 0.05, 0.0};
-    case AdlTask::kLadle:
-      return AdlPreset{task, {true, true, false}, 15 * kDeg, 15 * kDeg * 2 * kPi / 3.0, 0.005, 0.30, 0.0};
-    case AdlTask::kPitcher:
-      return AdlPreset{task, {true, false, false}, 35 * kDeg, 35 * kDeg * kPi / 6.0, 0.020, 0.10, 0.5};
-    case AdlTask::kBook:
-      return AdlPreset{task, {false, true, true}, 40 * kDeg, 40 * kDeg * kPi / 3.0, 0.003, 0.02, 0.3};
-    case AdlTask::kCup:
-      return AdlPreset{task, {false, true, false}, 40 * kDeg, 40 * kDeg * kPi / 4.0, 0.004, 0.03, 0.2};
-    case AdlTask::kScrewdriver:
-      return AdlPreset{task, {false, false, true}, 60 * kDeg, 60 * kDeg * kAlt * 2 * kPi / 5.0, 0.001, 0.10, 0.0};
+    case AdlTask::kJar: return preset(0.002, 0.05, 0.0);
+    case AdlTask::kLadle: return preset(0.005, 0.30, 0.0);
+    case AdlTask::kPitcher: return preset(0.020, 0.10, 0.5);
+    case AdlTask::kBook: return preset(0.003, 0.02, 0.3);
+    case AdlTask::kCup: return preset(0.004, 0.03, 0.2);
+    case AdlTask::kScrewdriver: return preset(0.001, 0.10, 0.0);
     case AdlTask::kNone: break;
   }
   return std::nullopt;

@@ -8,16 +8,13 @@
 // platform values, not measured device limits: deploy/clinic/README.md lists
 // them; a device's risk analysis should supply the real ones via DeviceInfo.
 //
-// ULRR trajectory geometry (for the range-of-motion check) follows
-// device/kinematics/trajectory.hpp: every exercise starts at S = (0, 0.22) m;
-// a block's path_size_m scales the paper's path about S (square side 200 mm,
-// circle and cooperative circle diameter 200 mm, eight length 200 mm, arc
-// radius 100 mm).
-//
-// SPINDLE ADL profiles: the clinic assumes each task's rotation is about the
-// axes in AdlPreset::axes (below) when it checks the amplitude against the
-// patient's range of motion; the device supervisor enforces the per-axis
-// range in any case.
+// What each model runs, the ULRR exercise geometry (for the range-of-motion
+// check) and the SPINDLE ADL profiles are the exercise catalogue's
+// (contract/catalogue.hpp), the same numbers the device builds its
+// references from. The clinic assumes each ADL task's rotation is about the
+// axes the profile turns (AdlPreset::axes) when it checks the amplitude
+// against the patient's range of motion; the device supervisor enforces the
+// per-axis range in any case.
 //
 // Units SI. Thread safety: plain values; the preset tables are constant.
 #include <array>
@@ -27,6 +24,8 @@
 #include <vector>
 
 #include "clinic/prescription/domain.hpp"
+#include "contract/catalogue.hpp"
+#include "contract/ids.hpp"
 
 namespace rehab::prescription {
 
@@ -66,7 +65,7 @@ struct DeviceCaps {
   Range repetitions;
   Range duration_s;
   Range rest_s;
-  std::uint32_t max_blocks = 32;  // msg::Prescription::blocks bound
+  std::uint32_t max_blocks = static_cast<std::uint32_t>(contract::kMaxPlanBlocks);  // msg::Prescription::blocks bound
   Range sessions_per_day;
   Range sessions_per_week;
 
@@ -80,14 +79,10 @@ DeviceCaps default_caps(DeviceModel model);
 // its DeviceInfo reported (positive, finite values only).
 DeviceCaps device_caps(const Device& device);
 
-// Paper size of a ULRR exercise (the size path_size_m scales), 0 when the
-// trajectory is not a ULRR path.
-double ulrr_paper_size_m(Trajectory t) noexcept;
-// Axis-aligned box of a ULRR exercise path of the given size (m, base frame).
-struct PathBox {
-  double x_min = 0.0, x_max = 0.0, y_min = 0.0, y_max = 0.0;
-};
-std::optional<PathBox> ulrr_path_box(Trajectory t, double size_m) noexcept;
+// The ULRR exercise geometry (contract/catalogue.hpp).
+using contract::PathBox;
+using contract::ulrr_paper_size_m;
+using contract::ulrr_path_box;
 
 // SPINDLE ADL task presets: the profile's rotation axes and nominal
 // amplitude and speed, and the virtual object's admittance.

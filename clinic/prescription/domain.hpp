@@ -9,8 +9,9 @@
 // about base X, base Y and the handle axis Z' (rad); ULRR task axes are the
 // handle position x, y (horizontal plane) and the lift height z (m).
 //
-// Enumerations carry the numeric values of the IDL enums (rehab::msg) so the
-// DDS conversion is a cast checked by static_assert (idl_convert.cpp).
+// The device model, the exercise modes, trajectories and ADL tasks are the
+// contract's (contract/device.hpp, contract/enums.hpp): the values of the IDL
+// enums, so the DDS conversion is a cast (checked in idl/contract_check.cpp).
 // Thread safety: plain values.
 #include <array>
 #include <cstdint>
@@ -19,44 +20,16 @@
 #include <string_view>
 #include <vector>
 
+#include "contract/device.hpp"
+#include "contract/enums.hpp"
+#include "contract/ids.hpp"
+
 namespace rehab::prescription {
 
-enum class DeviceModel : std::int32_t { kUnknown = 0, kSpindle = 1, kUlrr = 2 };
-
-// msg::ExerciseMode. Prescriptions use the five exercise modes; idle, hold
-// and protective stop are device states, never prescribed.
-enum class Mode : std::int32_t {
-  kIdle = 0,
-  kHold = 1,
-  kPassiveTrajectory = 2,
-  kCooperativeSpring = 3,
-  kAdmittance = 4,
-  kAssistAsNeeded = 5,
-  kRomAssessment = 6,
-  kProtectiveStop = 7,
-};
-
-// msg::TrajectoryKind.
-enum class Trajectory : std::int32_t {
-  kNone = 0,
-  kSquare = 1,
-  kCircle = 2,
-  kArc = 3,
-  kEight = 4,
-  kCooperativeCircle = 5,
-  kAdlProfile = 6,
-};
-
-// msg::AdlTask: the six ADL tasks of the SPINDLE paper.
-enum class AdlTask : std::int32_t {
-  kNone = 0,
-  kJar = 1,
-  kLadle = 2,
-  kPitcher = 3,
-  kBook = 4,
-  kCup = 5,
-  kScrewdriver = 6,
-};
+using contract::AdlTask;
+using contract::DeviceModel;
+using Mode = contract::ExerciseMode;
+using Trajectory = contract::TrajectoryKind;
 
 // Names used in plan files, the API and the consoles ("spindle", "ulrr";
 // "passive_trajectory", ...; "square", ..., "coop_circle", "adl_profile";
@@ -244,10 +217,10 @@ struct PrescriptionVersion {
 
 // ----------------------------------------------------------- sessions, audit
 
-// One exercise session as the recorder summarised it (msg::SessionSummary).
-struct SessionRecord {
-  std::string device_id;
-  std::string session_id;
+// One exercise session as the recorder reported it to the clinic
+// (msg::SessionSummary): what adherence counts.
+struct SessionReport {
+  contract::SessionIdentity session;
   std::string patient_id;
   std::string prescription_id;
   std::uint32_t prescription_version = 0;
@@ -257,7 +230,7 @@ struct SessionRecord {
   std::uint32_t blocks_completed = 0;
   std::uint32_t blocks_prescribed = 0;
   std::int64_t received_utc_ns = 0;
-  friend bool operator==(const SessionRecord&, const SessionRecord&) = default;
+  friend bool operator==(const SessionReport&, const SessionReport&) = default;
 };
 
 struct AuditEntry {

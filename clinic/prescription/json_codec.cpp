@@ -130,9 +130,9 @@ json to_json(const PrescriptionVersion& v, bool with_plan) {
   return j;
 }
 
-json to_json(const SessionRecord& s) {
-  json j = {{"device_id", s.device_id},
-            {"session_id", s.session_id},
+json to_json(const SessionReport& s) {
+  json j = {{"device_id", s.session.device_id},
+            {"session_id", s.session.session_id},
             {"patient_id", s.patient_id},
             {"prescription_id", s.prescription_id},
             {"prescription_version", s.prescription_version},

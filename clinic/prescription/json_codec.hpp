@@ -18,7 +18,7 @@ Result<DeviceReport> device_report_from_json(const nlohmann::json& j);
 nlohmann::json to_json(const Device& d);
 // with_plan: include the plan document (human units) and the source text.
 nlohmann::json to_json(const PrescriptionVersion& v, bool with_plan);
-nlohmann::json to_json(const SessionRecord& s);
+nlohmann::json to_json(const SessionReport& s);
 nlohmann::json to_json(const AuditEntry& e);
 
 }  // namespace rehab::prescription

@@ -19,6 +19,10 @@ constexpr const char* kSchema = "rehab_clinic";
 
 // ------------------------------------------------------------ schema
 
+// The id CHECKs below are the contract's bounds (released migrations are
+// never edited, so the numbers are written out and held here).
+static_assert(contract::kDeviceIdMaxLength == 32 && contract::kEntityIdMaxLength == 64);
+
 // The SQLite schema's versions, in PostgreSQL, with a site id in every key.
 // Never edit a released migration: add a new one.
 constexpr pgsql::Migration kMigrations[] = {
@@ -590,17 +594,17 @@ class PgRows final : public ClinicRows {
     return *n;
   }
 
-  Result<bool> upsert_session(const SessionRecord& s) override {
-    auto n = affected("cannot record session " + s.session_id, "session_upsert", s.device_id, s.session_id,
+  Result<bool> upsert_session(const SessionReport& s) override {
+    auto n = affected("cannot record session " + s.session.session_id, "session_upsert", s.session.device_id, s.session.session_id,
                       s.patient_id, s.prescription_id, num(s.prescription_version), s.started_utc_ns, s.ended_utc_ns,
                       s.completed, num(s.blocks_completed), num(s.blocks_prescribed), s.received_utc_ns);
     if (!n) return tl::unexpected(n.error());
     return *n > 0;
   }
-  Result<std::vector<SessionRecord>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+  Result<std::vector<SessionReport>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
                                               std::int64_t to_utc_ns) override {
     const auto read = [](const pqxx::row& q) {
-      return SessionRecord{txt(q[0]), txt(q[1]),       txt(q[2]), txt(q[3]), u32(q[4]), i64(q[5]),
+      return SessionReport{{txt(q[0]), txt(q[1])}, txt(q[2]), txt(q[3]), u32(q[4]), i64(q[5]),
                            i64(q[6]), q[7].as<bool>(), u32(q[8]), u32(q[9]), i64(q[10])};
     };
     return all("cannot read sessions", read, "sessions", patient_id, from_utc_ns, to_utc_ns);

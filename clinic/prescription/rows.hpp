@@ -184,9 +184,9 @@ class ClinicRows {
   // --- exercise sessions
   // Inserts or overwrites the (device_id, session_id) row; a row that differs
   // only in received_utc_ns is left alone. True when something was written.
-  virtual Result<bool> upsert_session(const SessionRecord& s) = 0;
+  virtual Result<bool> upsert_session(const SessionReport& s) = 0;
   // Sessions of a patient that started in [from, to), by start.
-  virtual Result<std::vector<SessionRecord>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+  virtual Result<std::vector<SessionReport>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
                                                       std::int64_t to_utc_ns) = 0;
 
   // --- audit log (append-only)

@@ -737,11 +737,11 @@ Result<std::size_t> ClinicRules::purge_auth_sessions(std::int64_t t_utc_ns) {
 
 // ------------------------------------------------------------ exercise sessions
 
-Result<bool> ClinicRules::record_session(const SessionRecord& s) {
+Result<bool> ClinicRules::record_session(const SessionReport& s) {
   return transaction(Access::kWrite, [&] { return rows_->upsert_session(s); });
 }
 
-Result<std::vector<SessionRecord>> ClinicRules::sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+Result<std::vector<SessionReport>> ClinicRules::sessions(const std::string& patient_id, std::int64_t from_utc_ns,
                                                          std::int64_t to_utc_ns) {
   return transaction(Access::kRead, [&] { return rows_->sessions(patient_id, from_utc_ns, to_utc_ns); });
 }

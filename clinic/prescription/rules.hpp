@@ -79,8 +79,8 @@ class ClinicRules : public ClinicStore {
   Status delete_auth_session(const std::string& token_hash, const ChangeContext& ctx) override;
   Result<std::size_t> purge_auth_sessions(std::int64_t t_utc_ns) override;
 
-  Result<bool> record_session(const SessionRecord& s) override;
-  Result<std::vector<SessionRecord>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+  Result<bool> record_session(const SessionReport& s) override;
+  Result<std::vector<SessionReport>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
                                               std::int64_t to_utc_ns) override;
 
   Status append_audit(const AuditEntry& e) override;

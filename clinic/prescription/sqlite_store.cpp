@@ -19,6 +19,10 @@ using Access = ClinicRows::Access;
 
 // ------------------------------------------------------------ schema
 
+// The id CHECKs below are the contract's bounds (released migrations are
+// never edited, so the numbers are written out and held here).
+static_assert(contract::kDeviceIdMaxLength == 32 && contract::kEntityIdMaxLength == 64);
+
 // Each migration moves the schema from version - 1 to version. Never edit a
 // released migration: add a new one (tests keep a frozen copy of v1).
 struct Migration {
@@ -243,8 +247,8 @@ IssuedRow read_issued(const Stmt& s) {
 constexpr const char* kSessionSelect =
     "SELECT device_id, session_id, patient_id, prescription_id, prescription_version, started_utc_ns, "
     "ended_utc_ns, completed, blocks_completed, blocks_prescribed, received_utc_ns FROM exercise_sessions ";
-SessionRecord read_session(const Stmt& s) {
-  return {s.text(0), s.text(1),    s.text(2), s.text(3), s.u32(4), s.i64(5),
+SessionReport read_session(const Stmt& s) {
+  return {{s.text(0), s.text(1)}, s.text(2), s.text(3), s.u32(4), s.i64(5),
           s.i64(6),  s.boolean(7), s.u32(8),  s.u32(9),  s.i64(10)};
 }
 
@@ -497,9 +501,9 @@ class SqliteRows final : public ClinicRows {
                    t_utc_ns);
   }
 
-  Result<bool> upsert_session(const SessionRecord& r) override {
+  Result<bool> upsert_session(const SessionReport& r) override {
     auto n =
-        changes("cannot record session " + r.session_id,
+        changes("cannot record session " + r.session.session_id,
                 "INSERT INTO exercise_sessions (device_id, session_id, patient_id, prescription_id, "
                 "prescription_version, started_utc_ns, ended_utc_ns, completed, blocks_completed, "
                 "blocks_prescribed, received_utc_ns) VALUES (?1,?2,?3,?4,?5,?6,?7,?8,?9,?10,?11) "
@@ -509,12 +513,12 @@ class SqliteRows final : public ClinicRows {
                 "WHERE patient_id IS NOT ?3 OR prescription_id IS NOT ?4 OR prescription_version IS NOT ?5 OR "
                 "started_utc_ns IS NOT ?6 OR ended_utc_ns IS NOT ?7 OR completed IS NOT ?8 OR "
                 "blocks_completed IS NOT ?9 OR blocks_prescribed IS NOT ?10",
-                r.device_id, r.session_id, r.patient_id, r.prescription_id, r.prescription_version, r.started_utc_ns,
+                r.session.device_id, r.session.session_id, r.patient_id, r.prescription_id, r.prescription_version, r.started_utc_ns,
                 r.ended_utc_ns, r.completed, r.blocks_completed, r.blocks_prescribed, r.received_utc_ns);
     if (!n) return tl::unexpected(n.error());
     return *n > 0;
   }
-  Result<std::vector<SessionRecord>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+  Result<std::vector<SessionReport>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
                                               std::int64_t to_utc_ns) override {
     return all("cannot read sessions", read_session,
                std::string(kSessionSelect) +

@@ -193,9 +193,9 @@ class ClinicStore {
 
   // --- exercise sessions (adherence)
   // Upsert keyed by (device_id, session_id); true when new or changed.
-  virtual Result<bool> record_session(const SessionRecord& s) = 0;
+  virtual Result<bool> record_session(const SessionReport& s) = 0;
   // Sessions of a patient that started in [from, to).
-  virtual Result<std::vector<SessionRecord>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+  virtual Result<std::vector<SessionReport>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
                                                       std::int64_t to_utc_ns) = 0;
 
   // --- audit

@@ -3,7 +3,7 @@
 rehab_library(recording
   SOURCES store.cpp sqlite_store.cpp sqlite_write.cpp sqlite_read.cpp block_writer.cpp sample_block.cpp
           sample_stream.cpp recorder_core.cpp recorder.cpp summaries.cpp
-  PUBLIC rehab::core rehab::metrics
+  PUBLIC rehab::core rehab::contract rehab::metrics
   PRIVATE rehab::sqlite SQLite::SQLite3 Threads::Threads PkgConfig::ZSTD)
 # Blocks are decoded with plain IEEE operations: no fused multiply-add on
 # any platform, so every build rebuilds the same bits (sample_block.cpp).

@@ -7,7 +7,7 @@
 
 namespace rehab::recording::detail {
 
-Error session_not_stored(const SessionKey& key) {
+Error session_not_stored(const SessionIdentity& key) {
   return Error::msg("session " + key.device_id + "/" + key.session_id + " is not in the database");
 }
 
@@ -41,7 +41,7 @@ Status BlockWriter::write(const std::vector<StateSample>& samples, BlockRows& ro
   }
   int merges = 0;
   for (const auto& g : groups) {
-    const SessionKey key{std::string(g.device), std::string(g.session)};
+    const SessionIdentity key{std::string(g.device), std::string(g.session)};
     auto ref = rows.session_ref(key);
     if (!ref) return tl::unexpected(ref.error());
     if (*ref == 0) return tl::unexpected(session_not_stored(key));

@@ -20,7 +20,7 @@
 namespace rehab::recording::detail {
 
 // The error of a row that names a session the database does not hold.
-Error session_not_stored(const SessionKey& key);
+Error session_not_stored(const SessionIdentity& key);
 
 // What a store does with its sample_blocks rows, and the lookups the policy
 // needs. Calls happen inside the batch's transaction; a store whose client
@@ -29,7 +29,7 @@ class BlockRows {
  public:
   virtual ~BlockRows() = default;
   // sessions.id of a key; 0 when the session is not stored.
-  virtual Result<std::int64_t> session_ref(const SessionKey& key) = 0;
+  virtual Result<std::int64_t> session_ref(const SessionIdentity& key) = 0;
   // The device's stored model (kUnknown when none), which picks the block policy.
   virtual Result<DeviceModel> model(std::string_view device_id) = 0;
   // Inserts a block of `samples` samples; returns its id.

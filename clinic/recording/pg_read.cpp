@@ -52,7 +52,7 @@ Result<std::vector<SessionInfo>> PgStore::sessions(const SessionFilter& f) {
   })
 }
 
-Result<std::optional<SessionInfo>> PgStore::session(const SessionKey& key) {
+Result<std::optional<SessionInfo>> PgStore::session(const SessionIdentity& key) {
   REHAB_PG_READ({
     return first(tx.exec_prepared("sessions", site_, Opt(), key.device_id, Opt(), Opt(), key.session_id),
                  detail::session_info<PgCols>);
@@ -66,35 +66,35 @@ Result<std::vector<SessionInfo>> PgStore::sessions_with_id(const std::string& se
   })
 }
 
-Result<std::vector<BlockRecord>> PgStore::blocks(const SessionKey& key) {
+Result<std::vector<BlockRecord>> PgStore::blocks(const SessionIdentity& key) {
   REHAB_PG_READ({
     return all(tx.exec_prepared("blocks", site_, key.device_id, key.session_id),
                [&](PgCols c) { return detail::block_record(c, key); });
   })
 }
 
-Result<std::vector<SessionEventRecord>> PgStore::events(const SessionKey& key) {
+Result<std::vector<SessionEventRecord>> PgStore::events(const SessionIdentity& key) {
   REHAB_PG_READ({
     return all(tx.exec_prepared("events", site_, key.device_id, key.session_id),
                [&](PgCols c) { return detail::event_record(c, key); });
   })
 }
 
-Result<std::vector<FaultRecord>> PgStore::faults(const SessionKey& key) {
+Result<std::vector<FaultRecord>> PgStore::faults(const SessionIdentity& key) {
   REHAB_PG_READ({
     return all(tx.exec_prepared("faults", site_, key.device_id, key.session_id),
                [&](PgCols c) { return detail::fault_record(c, key); });
   })
 }
 
-Result<std::vector<GapRecord>> PgStore::gaps(const SessionKey& key) {
+Result<std::vector<GapRecord>> PgStore::gaps(const SessionIdentity& key) {
   REHAB_PG_READ({
     return all(tx.exec_prepared("gaps", site_, key.device_id, key.session_id),
                [&](PgCols c) { return detail::gap_record(c, key); });
   })
 }
 
-Result<std::vector<SummaryRecord>> PgStore::summaries(const SessionKey& key) {
+Result<std::vector<SummaryRecord>> PgStore::summaries(const SessionIdentity& key) {
   REHAB_PG_READ({
     return all(tx.exec_prepared("summaries", site_, key.device_id, key.session_id),
                [&](PgCols c) { return detail::summary_record(c, key); });
@@ -185,7 +185,7 @@ class PgBlocks final : public detail::BlockSource {
 
 }  // namespace
 
-Status PgStore::for_each_sample(const SessionKey& key, const TimeRange& range,
+Status PgStore::for_each_sample(const SessionIdentity& key, const TimeRange& range,
                                 const std::function<bool(const StateSample&)>& visit) {
   REHAB_PG_READ({
     const auto ref = tx.exec_prepared("session_ref", site_, key.device_id, key.session_id);

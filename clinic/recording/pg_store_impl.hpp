@@ -89,7 +89,7 @@ namespace rehab::recording {
 
 struct PgStore::Impl {
   std::unique_ptr<pqxx::connection> conn;
-  std::map<SessionKey, std::int64_t> refs;                 // session key -> sessions.id
+  std::map<SessionIdentity, std::int64_t> refs;                 // session key -> sessions.id
   std::map<std::string, DeviceModel, std::less<>> models;  // device id -> model, for the block policy
   std::string site;
   SampleFormat format = SampleFormat::kBlocks;
@@ -97,7 +97,7 @@ struct PgStore::Impl {
   class BlockRows;  // BlockWriter's row operations in one transaction (pg_write.cpp)
 
   // sessions.id of a key, 0 when the session is not stored.
-  Result<std::int64_t> ref_of(pqxx::transaction_base& tx, const SessionKey& k);
+  Result<std::int64_t> ref_of(pqxx::transaction_base& tx, const SessionIdentity& k);
   DeviceModel model_of(pqxx::transaction_base& tx, std::string_view device_id);
   Status write_rows(const WriteBatch& b, pqxx::transaction_base& tx);
 };

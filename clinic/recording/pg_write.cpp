@@ -16,7 +16,7 @@ using pg::opt_ns;
 using pg::real;
 using pg::s64;
 
-Result<std::int64_t> PgStore::Impl::ref_of(pqxx::transaction_base& tx, const SessionKey& k) {
+Result<std::int64_t> PgStore::Impl::ref_of(pqxx::transaction_base& tx, const SessionIdentity& k) {
   if (auto it = refs.find(k); it != refs.end()) return it->second;
   const auto r = tx.exec_prepared("session_ref", site, k.device_id, k.session_id);
   if (r.empty()) return std::int64_t{0};
@@ -38,7 +38,7 @@ DeviceModel PgStore::Impl::model_of(pqxx::transaction_base& tx, std::string_view
 class PgStore::Impl::BlockRows final : public detail::BlockRows {
  public:
   BlockRows(Impl& impl, pqxx::transaction_base& tx) : impl_(impl), tx_(tx) {}
-  Result<std::int64_t> session_ref(const SessionKey& key) override { return impl_.ref_of(tx_, key); }
+  Result<std::int64_t> session_ref(const SessionIdentity& key) override { return impl_.ref_of(tx_, key); }
   Result<DeviceModel> model(std::string_view device_id) override { return impl_.model_of(tx_, device_id); }
   Result<std::int64_t> insert(std::int64_t ref, const BlockBounds& b, std::size_t n,
                               const std::string& data) override {
@@ -82,7 +82,7 @@ Status PgStore::Impl::write_rows(const WriteBatch& b, pqxx::transaction_base& tx
                      s64(s.samples_recorded), s64(s.samples_lost), static_cast<std::int64_t>(s.gaps),
                      s64(s.first_sequence), s64(s.last_sequence));
   }
-  auto need_ref = [&](const SessionKey& k) -> Result<std::int64_t> {
+  auto need_ref = [&](const SessionIdentity& k) -> Result<std::int64_t> {
     auto r = ref_of(tx, k);
     if (!r) return r;
     if (*r == 0) return tl::unexpected(detail::session_not_stored(k));
@@ -108,7 +108,7 @@ Status PgStore::Impl::write_rows(const WriteBatch& b, pqxx::transaction_base& tx
     // COPY: one round trip for the whole batch, inside the batch's transaction.
     // Session refs are resolved first so that the COPY is not interleaved with queries.
     std::vector<std::int64_t> sample_refs(b.samples.size());
-    SessionKey last_key;
+    SessionIdentity last_key;
     std::int64_t last_ref = 0;
     for (std::size_t i = 0; i < b.samples.size(); ++i) {
       const auto& s = b.samples[i];

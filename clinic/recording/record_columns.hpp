@@ -39,7 +39,7 @@ SessionInfo session_info(Cols c) {
 
 // block_index, mode, started_utc_ns, ended_utc_ns, repetitions
 template <class Cols>
-BlockRecord block_record(Cols c, const SessionKey& key) {
+BlockRecord block_record(Cols c, const SessionIdentity& key) {
   BlockRecord b;
   b.key = key;
   b.block_index = c.u32();
@@ -53,7 +53,7 @@ BlockRecord block_record(Cols c, const SessionKey& key) {
 // device_id, event_sequence, t_utc_ns, kind, patient_id, prescription_id, prescription_version,
 // block_index, repetition, mode, state_sequence, detail
 template <class Cols>
-SessionEventRecord event_record(Cols c, const SessionKey& key) {
+SessionEventRecord event_record(Cols c, const SessionIdentity& key) {
   SessionEventRecord e;
   e.device_id = c.text();
   e.session_id = key.session_id;
@@ -73,7 +73,7 @@ SessionEventRecord event_record(Cols c, const SessionKey& key) {
 
 // device_id, fault_sequence, t_utc_ns, code, severity, active, axis, measured_si, limit_si, message
 template <class Cols>
-FaultRecord fault_record(Cols c, const SessionKey& key) {
+FaultRecord fault_record(Cols c, const SessionIdentity& key) {
   FaultRecord f;
   f.device_id = c.text();
   f.session_id = key.session_id;
@@ -91,7 +91,7 @@ FaultRecord fault_record(Cols c, const SessionKey& key) {
 
 // device_id, first_missing, count, before_utc_ns, after_utc_ns
 template <class Cols>
-GapRecord gap_record(Cols c, const SessionKey& key) {
+GapRecord gap_record(Cols c, const SessionIdentity& key) {
   GapRecord g;
   g.device_id = c.text();
   g.session_id = key.session_id;
@@ -106,7 +106,7 @@ GapRecord gap_record(Cols c, const SessionKey& key) {
 // path_length_si, mean_speed_si, peak_speed_si, sparc, ldlj, velocity_peaks, force_mean_n, force_peak_n,
 // force_rms_n, torque_mean_nm, torque_peak_nm, repetitions
 template <class Cols>
-SummaryRecord summary_record(Cols c, const SessionKey& key) {
+SummaryRecord summary_record(Cols c, const SessionIdentity& key) {
   SummaryRecord s;
   s.key = key;
   auto& m = s.metrics;

@@ -23,7 +23,7 @@ RecorderCore::Device& RecorderCore::device(const std::string& id) {
   return d;
 }
 
-RecorderCore::Session* RecorderCore::session(const SessionKey& key, std::int64_t t_utc_ns, bool create) {
+RecorderCore::Session* RecorderCore::session(const SessionIdentity& key, std::int64_t t_utc_ns, bool create) {
   if (auto it = sessions_.find(key); it != sessions_.end()) return &it->second;
   if (closed_.count(key)) return nullptr;
   auto stored = store_.session(key);
@@ -72,7 +72,7 @@ BlockRecord& RecorderCore::block(Session& s, std::uint32_t index, std::int64_t t
   return it->second;
 }
 
-void RecorderCore::note(const SessionKey& key, EventKind kind, std::int64_t t_utc_ns, std::uint64_t seq,
+void RecorderCore::note(const SessionIdentity& key, EventKind kind, std::int64_t t_utc_ns, std::uint64_t seq,
                         std::string detail) {
   SessionEventRecord e;
   e.device_id = key.device_id;
@@ -104,7 +104,7 @@ void RecorderCore::record_gap(const std::string& device_id, Session* ss, const s
   }
 }
 
-void RecorderCore::leading_gap(Session& s, const SessionKey& key) {
+void RecorderCore::leading_gap(Session& s, const SessionIdentity& key) {
   s.first_unanchored = false;
   const std::uint64_t first = s.record.first_sequence;
   if (first <= s.start_sequence + 1) return;
@@ -122,7 +122,7 @@ bool RecorderCore::needs_trailing_gap(const Session& s, const std::string& devic
 
 // Counted from the device's last received number (the START anchor when the
 // whole session was lost) to the session's last published one.
-void RecorderCore::trailing_gap(Session& s, const SessionKey& key) {
+void RecorderCore::trailing_gap(Session& s, const SessionIdentity& key) {
   s.trailed = true;
   if (!needs_trailing_gap(s, key.device_id)) return;
   Device& dev = device(key.device_id);
@@ -152,7 +152,7 @@ void RecorderCore::on_sample(const StateSample& s) {
     return;
   }
   Session* ss = nullptr;
-  SessionKey key{device_id, ""};
+  SessionIdentity key{device_id, ""};
   if (!s.session_id.empty()) {
     key.session_id = s.session_id.str();
     ss = session(key, s.t_utc_ns, true);
@@ -178,7 +178,7 @@ void RecorderCore::on_sample(const StateSample& s) {
       // Its end is the old numbering's: no trailing gap against the new one.
       if (auto it = sessions_.find({device_id, e.session_id}); it != sessions_.end()) it->second.end_sequence = 0;
     }
-    note(ss ? key : SessionKey{device_id, ""}, EventKind::kRecorderSequenceReset, s.t_utc_ns, s.sequence,
+    note(ss ? key : SessionIdentity{device_id, ""}, EventKind::kRecorderSequenceReset, s.t_utc_ns, s.sequence,
          "device sequence number went back from " + std::to_string(previous) + " to " + std::to_string(s.sequence));
   }
   dev.last_t_utc_ns = s.t_utc_ns;
@@ -214,7 +214,7 @@ void RecorderCore::on_event(const SessionEventRecord& e) {
   batch_.events.push_back(e);
   if (e.session_id.empty()) return;
   Device& dev = device(e.device_id);
-  const SessionKey key{e.device_id, e.session_id};
+  const SessionIdentity key{e.device_id, e.session_id};
   Session* s = session(key, e.t_utc_ns, true);
   if (!s) return;  // a late event of a session already closed: stored, nothing to update
   auto& r = s->record;

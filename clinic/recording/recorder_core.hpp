@@ -48,7 +48,7 @@ struct CoreCounters {
 
 // What became complete in the last batch: summaries to compute once it is stored.
 struct SummaryJob {
-  SessionKey key;
+  SessionIdentity key;
   bool session_ended = false;  // true: the whole session (all blocks), else only blocks changed
 };
 
@@ -89,7 +89,7 @@ class RecorderCore {
 
  private:
   struct Session {
-    SessionRecord record;
+    RecordedSession record;
     std::map<std::uint32_t, BlockRecord> blocks;  // open or changed since the last batch
     std::set<std::uint32_t> known_blocks;        // every block index seen (also closed ones)
     bool dirty = false;
@@ -122,20 +122,20 @@ class RecorderCore {
   };
 
   Device& device(const std::string& id);
-  Session* session(const SessionKey& key, std::int64_t t_utc_ns, bool create);
+  Session* session(const SessionIdentity& key, std::int64_t t_utc_ns, bool create);
   BlockRecord& block(Session& s, std::uint32_t index, std::int64_t t_utc_ns, std::int32_t mode);
-  void note(const SessionKey& key, EventKind kind, std::int64_t t_utc_ns, std::uint64_t seq, std::string detail);
+  void note(const SessionIdentity& key, EventKind kind, std::int64_t t_utc_ns, std::uint64_t seq, std::string detail);
   void record_gap(const std::string& device_id, Session* ss, const std::string& session_id, std::uint64_t first_missing,
                   std::uint64_t count, std::int64_t before_utc_ns, std::int64_t after_utc_ns);
-  void leading_gap(Session& s, const SessionKey& key);
+  void leading_gap(Session& s, const SessionIdentity& key);
   bool needs_trailing_gap(const Session& s, const std::string& device_id) const;
-  void trailing_gap(Session& s, const SessionKey& key);
+  void trailing_gap(Session& s, const SessionIdentity& key);
 
   SessionStore& store_;
   std::int64_t grace_ns_ = 0;
   std::map<std::string, Device> devices_;
-  std::map<SessionKey, Session> sessions_;
-  std::set<SessionKey> closed_;  // cache of sessions known to be closed (not state)
+  std::map<SessionIdentity, Session> sessions_;
+  std::set<SessionIdentity> closed_;  // cache of sessions known to be closed (not state)
   WriteBatch batch_;
   CoreCounters counters_;
 };

@@ -3,8 +3,8 @@
 // so the DDS subscriber process (services/recorder) only converts and pushes.
 //
 // StateSample is trivially copyable with fixed-size ids (DeviceId is
-// string<32>, EntityId string<64> in idl/common.idl), so pushing one from a
-// DDS listener thread never allocates. The other records are low-rate and use
+// string<32>, EntityId string<64> in idl/common.idl: contract/ids.hpp), so
+// pushing one from a DDS listener thread never allocates. The other records are low-rate and use
 // std::string.
 // Units: SI as in the IDL; arrays follow the device's axes (idl/common.idl):
 //   SPINDLE joints: 3 motors (rad); task: pose_x, pose_y (unit-vector
@@ -19,9 +19,13 @@
 #include <string_view>
 #include <type_traits>
 
+#include "contract/device.hpp"
+#include "contract/enums.hpp"
+#include "contract/ids.hpp"
+
 namespace rehab::recording {
 
-using Axes = std::array<double, 3>;
+using contract::Axes;
 
 // Fixed-capacity, NUL-padded id. assign() refuses (returns false) rather than
 // truncates: a truncated id could merge two sessions.
@@ -41,11 +45,10 @@ struct FixedId {
   friend bool operator==(const FixedId& a, const FixedId& b) noexcept { return a.view() == b.view(); }
 };
 
-using DeviceKey = FixedId<32>;
-using EntityKey = FixedId<64>;
+using DeviceKey = FixedId<contract::kDeviceIdMaxLength>;
+using EntityKey = FixedId<contract::kEntityIdMaxLength>;
 
-// rehab::msg::DeviceModel values.
-enum class DeviceModel : std::int32_t { kUnknown = 0, kSpindle = 1, kUlrr = 2 };
+using contract::DeviceModel;
 
 // rehab::msg::SessionEventKind values, plus recorder notes (>= 1000) that the
 // recorder itself writes to the event log (never sent by devices).
@@ -65,6 +68,10 @@ enum class EventKind : std::int32_t {
 };
 
 const char* to_string(EventKind k) noexcept;
+// The device's kinds are the contract's (contract::SessionEventKind, 0..9).
+static_assert(static_cast<int>(EventKind::kStart) == static_cast<int>(contract::SessionEventKind::kStart) &&
+              static_cast<int>(EventKind::kAbort) == static_cast<int>(contract::SessionEventKind::kAbort) &&
+              contract::kSessionEventKindCount == 10);
 
 // DeviceState (idl/device.idl), the fields the platform stores.
 struct StateSample {

@@ -63,7 +63,7 @@ Result<std::vector<SessionInfo>> SqliteStore::sessions(const SessionFilter& f) {
   return r.all(q, detail::session_info<SqliteCols>);
 }
 
-Result<std::optional<SessionInfo>> SqliteStore::session(const SessionKey& key) {
+Result<std::optional<SessionInfo>> SqliteStore::session(const SessionIdentity& key) {
   const Reader r(impl_->db, path_);
   auto q = r.query(std::string("SELECT ") + kSessionColumns + kSessionFrom +
                    "WHERE s.device_id = ? AND s.session_id = ?");
@@ -79,7 +79,7 @@ Result<std::vector<SessionInfo>> SqliteStore::sessions_with_id(const std::string
   return r.all(q, detail::session_info<SqliteCols>);
 }
 
-Result<std::vector<BlockRecord>> SqliteStore::blocks(const SessionKey& key) {
+Result<std::vector<BlockRecord>> SqliteStore::blocks(const SessionIdentity& key) {
   const Reader r(impl_->db, path_);
   auto q = r.query(std::string("SELECT block_index, mode, started_utc_ns, ended_utc_ns, repetitions FROM blocks "
                                "WHERE session_ref = ") +
@@ -88,7 +88,7 @@ Result<std::vector<BlockRecord>> SqliteStore::blocks(const SessionKey& key) {
   return r.all(q, [&](SqliteCols c) { return detail::block_record(c, key); });
 }
 
-Result<std::vector<SessionEventRecord>> SqliteStore::events(const SessionKey& key) {
+Result<std::vector<SessionEventRecord>> SqliteStore::events(const SessionIdentity& key) {
   const Reader r(impl_->db, path_);
   auto q = r.query(std::string("SELECT device_id, event_sequence, t_utc_ns, kind, patient_id, prescription_id, "
                                "prescription_version, block_index, repetition, mode, state_sequence, detail "
@@ -98,7 +98,7 @@ Result<std::vector<SessionEventRecord>> SqliteStore::events(const SessionKey& ke
   return r.all(q, [&](SqliteCols c) { return detail::event_record(c, key); });
 }
 
-Result<std::vector<FaultRecord>> SqliteStore::faults(const SessionKey& key) {
+Result<std::vector<FaultRecord>> SqliteStore::faults(const SessionIdentity& key) {
   const Reader r(impl_->db, path_);
   auto q = r.query(std::string("SELECT device_id, fault_sequence, t_utc_ns, code, severity, active, axis, "
                                "measured_si, limit_si, message FROM faults WHERE session_ref = ") +
@@ -107,7 +107,7 @@ Result<std::vector<FaultRecord>> SqliteStore::faults(const SessionKey& key) {
   return r.all(q, [&](SqliteCols c) { return detail::fault_record(c, key); });
 }
 
-Result<std::vector<GapRecord>> SqliteStore::gaps(const SessionKey& key) {
+Result<std::vector<GapRecord>> SqliteStore::gaps(const SessionIdentity& key) {
   const Reader r(impl_->db, path_);
   auto q = r.query(std::string("SELECT device_id, first_missing, count, before_utc_ns, after_utc_ns FROM gaps "
                                "WHERE session_ref = ") +
@@ -116,7 +116,7 @@ Result<std::vector<GapRecord>> SqliteStore::gaps(const SessionKey& key) {
   return r.all(q, [&](SqliteCols c) { return detail::gap_record(c, key); });
 }
 
-Result<std::vector<SummaryRecord>> SqliteStore::summaries(const SessionKey& key) {
+Result<std::vector<SummaryRecord>> SqliteStore::summaries(const SessionIdentity& key) {
   const Reader r(impl_->db, path_);
   auto q = r.query(std::string("SELECT block_index, computed_utc_ns, mode, samples, movement_time_s, md_0, md_1, "
                                "md_2, rmsd_0, rmsd_1, rmsd_2, min_0, min_1, min_2, max_0, max_1, max_2, rom_0, rom_1, "
@@ -201,7 +201,7 @@ class SqliteBlocks final : public detail::BlockSource {
 
 }  // namespace
 
-Status SqliteStore::for_each_sample(const SessionKey& key, const TimeRange& range,
+Status SqliteStore::for_each_sample(const SessionIdentity& key, const TimeRange& range,
                                     const std::function<bool(const StateSample&)>& visit) {
   Stmt rows(impl_->db, std::string("SELECT seq, cycle, t_utc_ns, t_mono_ns, block_index, repetition, mode, safety, "
                                    "fault, joint_position, joint_velocity, joint_effort, joint_reference, "

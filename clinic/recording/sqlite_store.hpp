@@ -58,17 +58,17 @@ class SqliteStore final : public SessionStore {
 
   Status write(const WriteBatch& batch) override;
   Result<std::vector<SessionInfo>> sessions(const SessionFilter& filter) override;
-  Result<std::optional<SessionInfo>> session(const SessionKey& key) override;
+  Result<std::optional<SessionInfo>> session(const SessionIdentity& key) override;
   Result<std::vector<SessionInfo>> sessions_with_id(const std::string& session_id) override;
-  Result<std::vector<BlockRecord>> blocks(const SessionKey& key) override;
-  Result<std::vector<SessionEventRecord>> events(const SessionKey& key) override;
-  Result<std::vector<FaultRecord>> faults(const SessionKey& key) override;
-  Result<std::vector<GapRecord>> gaps(const SessionKey& key) override;
-  Result<std::vector<SummaryRecord>> summaries(const SessionKey& key) override;
+  Result<std::vector<BlockRecord>> blocks(const SessionIdentity& key) override;
+  Result<std::vector<SessionEventRecord>> events(const SessionIdentity& key) override;
+  Result<std::vector<FaultRecord>> faults(const SessionIdentity& key) override;
+  Result<std::vector<GapRecord>> gaps(const SessionIdentity& key) override;
+  Result<std::vector<SummaryRecord>> summaries(const SessionIdentity& key) override;
   Result<std::optional<DeviceInfoRecord>> device(const std::string& device_id) override;
   Result<std::optional<DeviceProgress>> progress(const std::string& device_id) override;
   Result<std::vector<RunRecord>> runs() override;
-  Status for_each_sample(const SessionKey& key, const TimeRange& range,
+  Status for_each_sample(const SessionIdentity& key, const TimeRange& range,
                          const std::function<bool(const StateSample&)>& visit) override;
 
   int schema_version() const noexcept { return schema_version_; }

@@ -67,7 +67,7 @@ class SqliteCols {
 struct SqliteStore::Impl final : detail::BlockRows {
   sqlite3* db = nullptr;
   SampleFormat format = SampleFormat::kBlocks;
-  std::map<SessionKey, std::int64_t> refs;                 // session key -> sessions.id
+  std::map<SessionIdentity, std::int64_t> refs;                 // session key -> sessions.id
   std::map<std::string, DeviceModel, std::less<>> models;  // device id -> model, for the block policy
   detail::BlockWriter blocks;
   Stmt select_block, delete_block;
@@ -85,7 +85,7 @@ struct SqliteStore::Impl final : detail::BlockRows {
   Status step_done(Stmt& s, const char* what);
 
   // detail::BlockRows
-  Result<std::int64_t> session_ref(const SessionKey& k) override;
+  Result<std::int64_t> session_ref(const SessionIdentity& k) override;
   Result<DeviceModel> model(std::string_view device_id) override;
   Result<std::int64_t> insert(std::int64_t ref, const BlockBounds& b, std::size_t n, const std::string& data) override;
   Result<std::optional<std::string>> data(std::int64_t id) override;

@@ -112,7 +112,7 @@ Status SqliteStore::Impl::step_done(Stmt& s, const char* what) {
 }
 
 // sessions.id of a key, or 0 when the session is not stored.
-Result<std::int64_t> SqliteStore::Impl::session_ref(const SessionKey& k) {
+Result<std::int64_t> SqliteStore::Impl::session_ref(const SessionIdentity& k) {
   if (auto it = refs.find(k); it != refs.end()) return it->second;
   session_ref_q.reset().bind(k.device_id).bind(k.session_id);
   const int rc = session_ref_q.step();
@@ -213,7 +213,7 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
         .bind(s.last_sequence);
     if (auto st = step_done(upsert_session, "session"); !st) return st;
   }
-  auto need_ref = [&](const SessionKey& k) -> Result<std::int64_t> {
+  auto need_ref = [&](const SessionIdentity& k) -> Result<std::int64_t> {
     auto r = session_ref(k);
     if (!r) return r;
     if (*r == 0) return tl::unexpected(detail::session_not_stored(k));
@@ -242,7 +242,7 @@ Status SqliteStore::Impl::write(const WriteBatch& b) {
     if (auto st = blocks.write(b.samples, *this); !st) return st;
     if (auto st = blocks.merge_ended(b, *this); !st) return st;
   } else {
-    SessionKey last_key;
+    SessionIdentity last_key;
     std::int64_t last_ref = 0;
     for (const auto& s : b.samples) {
       if (last_ref == 0 || s.device_id.view() != last_key.device_id || s.session_id.view() != last_key.session_id) {

@@ -18,16 +18,13 @@
 
 #include "clinic/metrics/movement.hpp"
 #include "clinic/recording/records.hpp"
+#include "contract/ids.hpp"
 #include "device/core/result.hpp"
 
 namespace rehab::recording {
 
-struct SessionKey {
-  std::string device_id;
-  std::string session_id;
-  friend bool operator==(const SessionKey&, const SessionKey&) = default;
-  friend auto operator<=>(const SessionKey&, const SessionKey&) = default;
-};
+// (device_id, session_id): contract/ids.hpp.
+using contract::SessionIdentity;
 
 enum class EndReason : std::int32_t {
   kOpen = 0,       // still running (or the recorder never saw its end)
@@ -36,9 +33,10 @@ enum class EndReason : std::int32_t {
 };
 const char* to_string(EndReason r) noexcept;
 
-// The recorder's view of a session; the store keeps the latest snapshot.
-struct SessionRecord {
-  SessionKey key;
+// A session as the recorder recorded it (its samples, gaps, end); the store
+// keeps the latest snapshot.
+struct RecordedSession {
+  SessionIdentity key;
   std::string patient_id;
   std::string prescription_id;
   std::uint32_t prescription_version = 0;
@@ -54,12 +52,12 @@ struct SessionRecord {
 };
 
 struct SessionInfo {
-  SessionRecord record;
+  RecordedSession record;
   DeviceModel model = DeviceModel::kUnknown;  // from the device's DeviceInfo, if seen
 };
 
 struct BlockRecord {
-  SessionKey key;
+  SessionIdentity key;
   std::uint32_t block_index = 0;
   std::int32_t mode = 0;
   std::int64_t started_utc_ns = 0;
@@ -77,7 +75,7 @@ struct GapRecord {
 };
 
 struct SummaryRecord {
-  SessionKey key;
+  SessionIdentity key;
   metrics::MovementMetrics metrics;  // block_index kWholeSession: session level
   std::int64_t computed_utc_ns = 0;
 };
@@ -107,7 +105,7 @@ struct RunRecord {
 struct WriteBatch {
   std::vector<DeviceInfoRecord> device_infos;
   std::vector<DeviceProgress> device_progress;
-  std::vector<SessionRecord> sessions;  // upserts, applied before the rows below
+  std::vector<RecordedSession> sessions;  // upserts, applied before the rows below
   std::vector<BlockRecord> blocks;      // upserts
   std::vector<StateSample> samples;
   std::vector<SessionEventRecord> events;
@@ -154,14 +152,14 @@ class SessionStore {
 
   // --- reading ---
   virtual Result<std::vector<SessionInfo>> sessions(const SessionFilter& filter) = 0;
-  virtual Result<std::optional<SessionInfo>> session(const SessionKey& key) = 0;
+  virtual Result<std::optional<SessionInfo>> session(const SessionIdentity& key) = 0;
   // Every session with this id, on any device (ids are unique per device only).
   virtual Result<std::vector<SessionInfo>> sessions_with_id(const std::string& session_id) = 0;
-  virtual Result<std::vector<BlockRecord>> blocks(const SessionKey& key) = 0;
-  virtual Result<std::vector<SessionEventRecord>> events(const SessionKey& key) = 0;
-  virtual Result<std::vector<FaultRecord>> faults(const SessionKey& key) = 0;
-  virtual Result<std::vector<GapRecord>> gaps(const SessionKey& key) = 0;
-  virtual Result<std::vector<SummaryRecord>> summaries(const SessionKey& key) = 0;
+  virtual Result<std::vector<BlockRecord>> blocks(const SessionIdentity& key) = 0;
+  virtual Result<std::vector<SessionEventRecord>> events(const SessionIdentity& key) = 0;
+  virtual Result<std::vector<FaultRecord>> faults(const SessionIdentity& key) = 0;
+  virtual Result<std::vector<GapRecord>> gaps(const SessionIdentity& key) = 0;
+  virtual Result<std::vector<SummaryRecord>> summaries(const SessionIdentity& key) = 0;
   virtual Result<std::optional<DeviceInfoRecord>> device(const std::string& device_id) = 0;
   // The device's last stored sequence number and its sample time (what a
   // restarted recorder continues from); none before its first sample.
@@ -169,7 +167,7 @@ class SessionStore {
   virtual Result<std::vector<RunRecord>> runs() = 0;
   // Samples of a session with from <= t_utc_ns <= to, in time order, streamed
   // (sessions hold millions). visit returns false to stop early.
-  virtual Status for_each_sample(const SessionKey& key, const TimeRange& range,
+  virtual Status for_each_sample(const SessionIdentity& key, const TimeRange& range,
                                  const std::function<bool(const StateSample&)>& visit) = 0;
 };
 

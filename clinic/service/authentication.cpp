@@ -28,7 +28,7 @@ const std::string& Authentication::dummy_hash() {
 }
 
 Result<bool> Authentication::bootstrap_admin(const std::string& id, const std::string& name, const std::string& password) {
-  if (auto ok = check_id(id, 64, "therapist id"); !ok) return tl::unexpected(ok.error());
+  if (auto ok = check_id(id, contract::kEntityIdMaxLength, "therapist id"); !ok) return tl::unexpected(ok.error());
   {
     auto lock = c_.lock();
     auto n = c_.store().therapist_count();

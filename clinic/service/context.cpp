@@ -46,7 +46,7 @@ Result<rx::Patient> patient(ServiceContext& c, const Principal& p, const std::st
   if (pt && treats(p, *pt)) return pt;
   const std::string message = "patient " + id + " does not exist or is not in your care";
   // Nothing can exist under a malformed id: not worth an audit entry.
-  if (!check_id(id, 64, "patient id")) return rx::fail(Errc::kNotFound, message);
+  if (!check_id(id, contract::kEntityIdMaxLength, "patient id")) return rx::fail(Errc::kNotFound, message);
   return tl::unexpected(deny(c, p, "patient", id, action, Errc::kNotFound, message));
 }
 
@@ -61,7 +61,7 @@ Result<rx::Device> device(ServiceContext& c, const Principal& p, const std::stri
     if (pt && treats(p, *pt)) return d;
   }
   const std::string message = "device " + id + " does not exist or is assigned to a patient not in your care";
-  if (!check_id(id, 32, "device id")) return rx::fail(Errc::kNotFound, message);
+  if (!check_id(id, contract::kDeviceIdMaxLength, "device id")) return rx::fail(Errc::kNotFound, message);
   return tl::unexpected(deny(c, p, "device", id, action, Errc::kNotFound, message));
 }
 
@@ -77,7 +77,7 @@ Result<rx::PrescriptionVersion> prescription(ServiceContext& c, const Principal&
     if (!pt && rx::kind(pt.error()) != Errc::kNotFound) return tl::unexpected(pt.error());
     if (pt && treats(p, *pt)) return version ? c.store().prescription(id, version) : latest;
   }
-  if (!check_id(id, 64, "prescription id")) return rx::fail(Errc::kNotFound, message);
+  if (!check_id(id, contract::kEntityIdMaxLength, "prescription id")) return rx::fail(Errc::kNotFound, message);
   return tl::unexpected(deny(c, p, "prescription", id, action, Errc::kNotFound, message));
 }
 
@@ -93,8 +93,8 @@ Result<std::optional<std::set<std::string>>> treated(ServiceContext& c, const Pr
 
 Status prescribe(ServiceContext& c, const Principal& p, const PrescribeRequest& r, const std::string& action) {
   if (p.is_admin()) return {};
-  if (auto ok = check_id(r.patient_id, 64, "patient id"); !ok) return ok;
-  if (auto ok = check_id(r.device_id, 32, "device id"); !ok) return ok;
+  if (auto ok = check_id(r.patient_id, contract::kEntityIdMaxLength, "patient id"); !ok) return ok;
+  if (auto ok = check_id(r.device_id, contract::kDeviceIdMaxLength, "device id"); !ok) return ok;
   if (auto pt = patient(c, p, r.patient_id, action); !pt) return tl::unexpected(pt.error());
   if (auto d = device(c, p, r.device_id, action); !d) return tl::unexpected(d.error());
   if (!r.prescription_id.empty())

@@ -20,7 +20,7 @@ constexpr std::size_t kMaxCareTeam = 32;
 Result<rx::Therapist> Directory::add_therapist(const Principal& p, const std::string& id, const std::string& name,
                                                 rx::Role role, const std::string& password) {
   if (auto ok = require_admin(p); !ok) return tl::unexpected(ok.error());
-  if (auto ok = check_id(id, 64, "therapist id"); !ok) return tl::unexpected(ok.error());
+  if (auto ok = check_id(id, contract::kEntityIdMaxLength, "therapist id"); !ok) return tl::unexpected(ok.error());
   if (auto ok = check_text(name, 128, "name"); !ok) return tl::unexpected(ok.error());
   if (auto ok = check_password_rules(password); !ok) return rx::fail(Errc::kInvalid, ok.error().message);
   auto h = hash_password(password, c_.options().hash_cost);
@@ -67,10 +67,10 @@ Result<rx::Therapist> Directory::update_therapist(const Principal& p, const rx::
 
 Result<rx::Patient> Directory::add_patient(const Principal& p, const NewPatientRequest& r) {
   if (!r.id.empty())
-    if (auto ok = check_id(r.id, 64, "patient id"); !ok) return tl::unexpected(ok.error());
+    if (auto ok = check_id(r.id, contract::kEntityIdMaxLength, "patient id"); !ok) return tl::unexpected(ok.error());
   if (auto ok = check_text(r.alias, 128, "alias"); !ok) return tl::unexpected(ok.error());
   if (!r.therapist_id.empty())
-    if (auto ok = check_id(r.therapist_id, 64, "therapist id"); !ok) return tl::unexpected(ok.error());
+    if (auto ok = check_id(r.therapist_id, contract::kEntityIdMaxLength, "therapist id"); !ok) return tl::unexpected(ok.error());
   if (r.identity) {
     const auto& i = *r.identity;
     for (const auto& [v, what] : {std::pair{&i.full_name, "full_name"}, std::pair{&i.record_number, "record_number"},
@@ -117,13 +117,13 @@ Result<rx::Patient> Directory::update_patient(const Principal& p, const rx::Pati
   if (u.alias)
     if (auto ok = check_text(*u.alias, 128, "alias"); !ok) return tl::unexpected(ok.error());
   if (u.therapist_id && !u.therapist_id->empty())
-    if (auto ok = check_id(*u.therapist_id, 64, "therapist id"); !ok) return tl::unexpected(ok.error());
+    if (auto ok = check_id(*u.therapist_id, contract::kEntityIdMaxLength, "therapist id"); !ok) return tl::unexpected(ok.error());
   std::optional<std::vector<std::string>> team;
   if (u.care_team) {
     if (u.care_team->size() > kMaxCareTeam)
       return rx::fail(Errc::kInvalid, "a care team has at most " + std::to_string(kMaxCareTeam) + " therapists");
     for (const auto& t : *u.care_team)
-      if (auto ok = check_id(t, 64, "care_team therapist id"); !ok) return tl::unexpected(ok.error());
+      if (auto ok = check_id(t, contract::kEntityIdMaxLength, "care_team therapist id"); !ok) return tl::unexpected(ok.error());
     team = *u.care_team;
     std::sort(team->begin(), team->end());
     team->erase(std::unique(team->begin(), team->end()), team->end());
@@ -164,7 +164,7 @@ Status Directory::set_identity(const Principal& p, const std::string& patient_id
 
 Result<rx::Device> Directory::register_device(const Principal& p, const std::string& id, rx::DeviceModel model,
                                                const std::string& serial) {
-  if (auto ok = check_id(id, 32, "device id"); !ok) return tl::unexpected(ok.error());
+  if (auto ok = check_id(id, contract::kDeviceIdMaxLength, "device id"); !ok) return tl::unexpected(ok.error());
   if (model == rx::DeviceModel::kUnknown) return rx::fail(Errc::kInvalid, "device model is required (spindle or ulrr)");
   if (auto ok = check_text(serial, 64, "serial"); !ok) return tl::unexpected(ok.error());
   auto lock = c_.lock();

@@ -29,8 +29,8 @@ struct Validation {
 
 // With the store lock held.
 Outcome<Validation> validate_locked(rx::ClinicStore& store, const PrescribeRequest& r, std::int64_t now) {
-  if (auto ok = check_id(r.patient_id, 64, "patient id"); !ok) return tl::unexpected(failure(ok.error()));
-  if (auto ok = check_id(r.device_id, 32, "device id"); !ok) return tl::unexpected(failure(ok.error()));
+  if (auto ok = check_id(r.patient_id, contract::kEntityIdMaxLength, "patient id"); !ok) return tl::unexpected(failure(ok.error()));
+  if (auto ok = check_id(r.device_id, contract::kDeviceIdMaxLength, "device id"); !ok) return tl::unexpected(failure(ok.error()));
   auto patient = store.patient(r.patient_id);
   if (!patient) return tl::unexpected(failure(patient.error()));
   auto device = store.device(r.device_id);
@@ -78,7 +78,7 @@ Outcome<ValidatedPlan> Prescriptions::validate(const Principal& p, const Prescri
 
 Outcome<rx::PrescriptionVersion> Prescriptions::prescribe(const Principal& p, const PrescribeRequest& r) {
   if (!r.prescription_id.empty())
-    if (auto ok = check_id(r.prescription_id, 64, "prescription id"); !ok) return tl::unexpected(failure(ok.error()));
+    if (auto ok = check_id(r.prescription_id, contract::kEntityIdMaxLength, "prescription id"); !ok) return tl::unexpected(failure(ok.error()));
   if (r.plan_text.size() > rx::kMaxPlanBytes)
     return fail_outcome(Errc::kInvalid, "the plan file is larger than " + std::to_string(rx::kMaxPlanBytes) + " bytes");
   auto lock = c_.lock();
@@ -154,7 +154,7 @@ Result<std::vector<rx::PrescriptionVersion>> Prescriptions::prescriptions(const 
   if (*mine && f.patient_id && (*mine)->count(*f.patient_id) == 0) {
     // Listing another therapist's patient's prescriptions: nothing, as for a
     // patient that does not exist, and the attempt is audited.
-    if (check_id(*f.patient_id, 64, "patient id"))
+    if (check_id(*f.patient_id, contract::kEntityIdMaxLength, "patient id"))
       (void)access::deny(c_, p, "patient", *f.patient_id, "prescription.list", Errc::kNotFound, "");
     return std::vector<rx::PrescriptionVersion>{};
   }
@@ -172,7 +172,7 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
   const std::int64_t to = rx::day_start(now) + rx::kNsPerDay;
   const std::int64_t from = to - static_cast<std::int64_t>(days) * rx::kNsPerDay;
   std::vector<rx::PrescriptionVersion> in_force;
-  std::vector<rx::SessionRecord> sessions;
+  std::vector<rx::SessionReport> sessions;
   {
     auto lock = c_.lock();
     auto pt = access::patient(c_, p, patient_id, "patient.adherence");
@@ -242,10 +242,10 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
 }
 
 
-void Prescriptions::on_session(const rx::SessionRecord& s) {
+void Prescriptions::on_session(const rx::SessionReport& s) {
   auto lock = c_.lock();
   auto r = c_.store().record_session(s);
-  if (!r) c_.log("cannot store session " + s.session_id + " of " + s.device_id + ": " + r.error().message);
+  if (!r) c_.log("cannot store session " + s.session.session_id + " of " + s.session.device_id + ": " + r.error().message);
 }
 
 

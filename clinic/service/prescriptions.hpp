@@ -40,7 +40,7 @@ class Prescriptions {
   // Sessions done against sessions prescribed over the last `days` days (1..366).
   Result<nlohmann::json> adherence(const Principal& p, const std::string& patient_id, int days);
   // A session summary from the recorder (stored; adherence reads it).
-  void on_session(const rx::SessionRecord& s);
+  void on_session(const rx::SessionReport& s);
 
  private:
   ServiceContext& c_;

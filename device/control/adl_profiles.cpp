@@ -58,61 +58,21 @@ std::optional<AdlTask> parse_adl_task(std::string_view name) noexcept {
 }
 
 AdlProfile adl_preset(AdlTask t) noexcept {
+  const contract::AdlMotion m = contract::adl_motion(t);
   AdlProfile p;
   p.task = t;
-  switch (t) {
-    case AdlTask::kNone:
-      p.period_s = 4.0;
-      break;
-    case AdlTask::kJar:  // turn the lid about the handle axis, both ways
-      p.shape = AdlShape::kAlternating;
-      p.amplitude_rad = {0.0, 0.0, deg_to_rad(35.0)};
-      p.period_s = 4.0;
-      break;
-    case AdlTask::kLadle:  // stir counter-clockwise: the handle axis on a cone
-      p.shape = AdlShape::kCircular;
-      p.amplitude_rad = {deg_to_rad(15.0), 0.0, 0.0};
-      p.period_s = 3.0;
-      break;
-    case AdlTask::kPitcher:  // tip about base X and return
-      p.shape = AdlShape::kOutAndBack;
-      p.amplitude_rad = {deg_to_rad(35.0), 0.0, 0.0};
-      p.period_s = 6.0;
-      break;
-    case AdlTask::kBook:  // flip a page: tip about base Y with some turn about Z'
-      p.shape = AdlShape::kOutAndBack;
-      p.amplitude_rad = {0.0, deg_to_rad(-40.0), deg_to_rad(15.0)};
-      p.period_s = 3.0;
-      break;
-    case AdlTask::kCup:  // tip about base Y and return
-      p.shape = AdlShape::kOutAndBack;
-      p.amplitude_rad = {0.0, deg_to_rad(40.0), 0.0};
-      p.period_s = 4.0;
-      break;
-    case AdlTask::kScrewdriver:  // tighten and loosen: large turns about Z'
-      p.shape = AdlShape::kAlternating;
-      p.amplitude_rad = {0.0, 0.0, deg_to_rad(60.0)};
-      p.period_s = 5.0;
-      break;
-  }
+  p.shape = m.shape;
+  p.amplitude_rad = m.amplitude_rad;
+  p.period_s = m.period_s;
   return p;
 }
 
 double AdlProfile::main_amplitude_rad() const noexcept {
-  double m = 0.0;
-  for (double a : amplitude_rad) m = std::max(m, std::abs(a));
-  return m;
+  return contract::main_amplitude_rad({shape, amplitude_rad, period_s});
 }
 
 double AdlProfile::peak_speed_rad_s() const noexcept {
-  const double A = main_amplitude_rad();
-  if (period_s <= 0.0) return 0.0;
-  switch (shape) {
-    case AdlShape::kOutAndBack: return A * kPi / period_s;            // A/2 * 2pi/T
-    case AdlShape::kAlternating: return A * 2.0 / kAltNorm * kTwoPi / period_s;  // |f'| max 2 / c at x = pi
-    case AdlShape::kCircular: return A * kTwoPi / period_s;           // steady circle
-  }
-  return 0.0;
+  return contract::peak_speed_rad_s({shape, amplitude_rad, period_s});
 }
 
 AdlProfile adl_scaled(AdlTask t, double amplitude_rad, double peak_speed_rad_s,
@@ -197,63 +157,12 @@ ReferenceSample sample(const AdlProfile& p, double t_s) noexcept {
 }
 
 AdmittanceParams adl_object_preset(AdlTask t) noexcept {
-  // Axes not used by the object hold it near neutral like a firm grip
-  // on a real object would (constraint values).
-  constexpr double kIc = 0.01, kBc = 0.5, kKc = 5.0;
+  const contract::AdlObject o = contract::adl_object(t);
   AdmittanceParams a;
-  a.inertia = {kIc, kIc, kIc};
-  a.damping = {kBc, kBc, kBc};
-  a.stiffness = {kKc, kKc, kKc};
-  a.object_axis = {false, false, false};
-  switch (t) {
-    case AdlTask::kNone:
-      a.inertia = {0.01, 0.01, 0.01};
-      a.damping = {0.2, 0.2, 0.2};
-      a.stiffness = {0.0, 0.0, 0.0};
-      a.object_axis = {true, true, true};
-      break;
-    case AdlTask::kJar:  // lid turning in its thread: damped, no spring
-      a.inertia[2] = 0.005;
-      a.damping[2] = 0.3;
-      a.stiffness[2] = 0.0;
-      a.object_axis[2] = true;
-      break;
-    case AdlTask::kLadle:  // spoon in a thick soup: viscous in both tilts
-      for (std::size_t i = 0; i < 2; ++i) {
-        a.inertia[i] = 0.01;
-        a.damping[i] = 0.6;
-        a.stiffness[i] = 0.0;
-        a.object_axis[i] = true;
-      }
-      break;
-    case AdlTask::kPitcher:  // 1 kg of water 0.1 m from the wrist: inertia, gravity's restoring torque
-      a.inertia[0] = 0.03;
-      a.damping[0] = 0.2;
-      a.stiffness[0] = 1.0;
-      a.object_axis[0] = true;
-      break;
-    case AdlTask::kBook:  // a page: light and springy
-      a.inertia[1] = 0.002;
-      a.damping[1] = 0.05;
-      a.stiffness[1] = 0.3;
-      a.inertia[2] = 0.002;
-      a.damping[2] = 0.05;
-      a.stiffness[2] = 0.3;
-      a.object_axis[1] = a.object_axis[2] = true;
-      break;
-    case AdlTask::kCup:  // a light pitcher
-      a.inertia[1] = 0.008;
-      a.damping[1] = 0.1;
-      a.stiffness[1] = 0.4;
-      a.object_axis[1] = true;
-      break;
-    case AdlTask::kScrewdriver:  // screw friction: damped turning
-      a.inertia[2] = 0.003;
-      a.damping[2] = 0.4;
-      a.stiffness[2] = 0.0;
-      a.object_axis[2] = true;
-      break;
-  }
+  a.inertia = o.inertia_kgm2;
+  a.damping = o.damping_Nms_rad;
+  a.stiffness = o.stiffness_Nm_rad;
+  a.object_axis = o.object_axis;
   return a;
 }
 

@@ -22,19 +22,20 @@
 #include <optional>
 #include <string_view>
 
+#include "contract/catalogue.hpp"
 #include "device/hardware/types.hpp"
 
 namespace rehab::control {
 
 using hardware::Axes;
 
-enum class AdlTask : std::uint8_t { kNone = 0, kJar, kLadle, kPitcher, kBook, kCup, kScrewdriver };  // = msg::AdlTask
-inline constexpr std::size_t kAdlTaskCount = 7;
+using contract::AdlTask;  // = msg::AdlTask
+using contract::kAdlTaskCount;
 
 std::string_view to_string(AdlTask t) noexcept;
 std::optional<AdlTask> parse_adl_task(std::string_view name) noexcept;
 
-enum class AdlShape : std::uint8_t { kOutAndBack, kAlternating, kCircular };
+using contract::AdlShape;
 
 struct AdlProfile {
   AdlTask task = AdlTask::kNone;
@@ -50,7 +51,8 @@ struct AdlProfile {
   double duration_s() const noexcept { return period_s * repetitions; }
 };
 
-// The preset of a task (docs/adl-profiles.md); kNone gives a zero profile.
+// The preset of a task (contract::adl_motion, docs/adl-profiles.md); kNone
+// gives a zero profile.
 AdlProfile adl_preset(AdlTask t) noexcept;
 // The preset scaled: amplitude_rad > 0 sets the main amplitude; speed > 0
 // sets the peak angular speed by changing the period. Zero keeps the preset.
@@ -76,7 +78,8 @@ struct AdmittanceParams {
   // values apply to these); the others hold the handle near neutral.
   std::array<bool, 3> object_axis{true, true, true};
 };
-// Presets of the six ADL objects (SPINDLE task axes), docs/adl-profiles.md.
+// Presets of the six ADL objects (contract::adl_object, SPINDLE task axes),
+// docs/adl-profiles.md.
 AdmittanceParams adl_object_preset(AdlTask t) noexcept;
 
 // Quintic rest-to-rest-capable move: from (q0, v0, a0) to (q1, 0, 0) in T.

@@ -97,7 +97,7 @@ void DeviceController::emit(const FaultRecord& r) noexcept { (void)link_.faults.
 
 void DeviceController::retire_plan(const Plan* p) noexcept { (void)link_.retired.try_push(p); }
 
-void DeviceController::emit_session_event(SessionRecord& e) noexcept {
+void DeviceController::emit_session_event(SessionEventRecord& e) noexcept {
   e.event_sequence = ++session_seq_;
   e.stamp_mono_ns = now_ns_;
   e.stamp_utc_ns = utc_ns();

@@ -69,7 +69,7 @@ struct ControllerLink {
   SpscQueue<ControlRequest> requests{64};
   SpscQueue<StateSample> state{8192};
   SpscQueue<FaultRecord> faults{512};
-  SpscQueue<SessionRecord> sessions{512};
+  SpscQueue<SessionEventRecord> sessions{512};
   SpscQueue<CommandAck> acks{128};
   SpscQueue<const Plan*> retired{128};
   std::atomic<std::int64_t> last_heartbeat_ns{0};  // CLOCK_MONOTONIC of the last clinic Heartbeat
@@ -143,7 +143,7 @@ class DeviceController final : private FaultSink, private SessionHost {
   void emit(const FaultRecord& r) noexcept override;
   // SessionHost: mode switches of the sequencer are ignored while a stop is latched.
   void enter_mode(Mode m, const PreparedBlock* block) noexcept override;
-  void emit_session_event(SessionRecord& r) noexcept override;
+  void emit_session_event(SessionEventRecord& r) noexcept override;
   void retire_plan(const Plan* p) noexcept override;
 
   void handle_request(const ControlRequest& r) noexcept;

@@ -5,6 +5,8 @@
 
 #include <Eigen/LU>
 
+#include "contract/catalogue.hpp"
+#include "contract/ids.hpp"
 #include "device/control/modes/registry.hpp"
 #include "device/core/units.hpp"
 
@@ -25,13 +27,10 @@ std::optional<kin::UlrrExercise> exercise_of(TrajectoryKind k) {
     case TrajectoryKind::kCircle: return kin::UlrrExercise::kCircle;
     case TrajectoryKind::kArc: return kin::UlrrExercise::kArc;
     case TrajectoryKind::kEight: return kin::UlrrExercise::kEight;
-    case TrajectoryKind::kCoopCircle: return kin::UlrrExercise::kCooperativeCircle;
+    case TrajectoryKind::kCooperativeCircle: return kin::UlrrExercise::kCooperativeCircle;
     default: return std::nullopt;
   }
 }
-
-// The paper's size of each exercise (square side / circle diameter / ...).
-double paper_size_m(kin::UlrrExercise) { return 0.2; }
 
 kin::TrajVec2 scale_about(const kin::TrajVec2& p, const kin::TrajVec2& c, double k) { return c + k * (p - c); }
 
@@ -42,7 +41,9 @@ Result<kin::Trajectory> ulrr_block_path(const BlockSpec& b) {
   if (!ex) return error("no ULRR trajectory");
   auto path = kin::ulrr_exercise_path(*ex, 1);
   if (b.path_size_m > 0.0) {
-    const double k = b.path_size_m / paper_size_m(*ex);
+    // The paper's size of the exercise (square side, circle diameter, eight
+    // length, arc radius), the same the clinic validates against.
+    const double k = b.path_size_m / contract::ulrr_paper_size_m(b.trajectory);
     const kin::TrajVec2 S = kin::ulrr_exercise_start_m();
     for (auto& seg : path) {
       std::visit(
@@ -86,7 +87,8 @@ Result<std::unique_ptr<Plan>> build_plan(const PlanRequest& req, const ControlCo
       !finite_nonneg(L.max_force_N) || !finite_nonneg(L.max_torque_Nm))
     return error("limits: speeds, force and torque must be finite and >= 0");
   if (req.blocks.empty()) return error("the plan has no blocks");
-  if (req.blocks.size() > 32) return error("the plan has more than 32 blocks");
+  if (req.blocks.size() > contract::kMaxPlanBlocks)
+    return error("the plan has more than " + std::to_string(contract::kMaxPlanBlocks) + " blocks");
 
   // The effective ROM the supervisor will enforce.
   SafetySupervisor sup;

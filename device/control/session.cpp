@@ -10,7 +10,7 @@ namespace rehab::control {
 // ---------------------------------------------------------------- sequencer
 
 void SessionSequencer::event(SessionEventKind kind, FaultCode cause) noexcept {
-  SessionRecord e;
+  SessionEventRecord e;
   e.kind = kind;
   e.session_number = session_;
   e.plan_id = running_ ? running_->id : 0;

@@ -37,7 +37,7 @@ class SessionHost {
   virtual void enter_mode(Mode m, const PreparedBlock* block) noexcept = 0;
   // Publish an event; the host fills event_sequence, the stamps, the mode
   // and the state sequence number.
-  virtual void emit_session_event(SessionRecord& r) noexcept = 0;
+  virtual void emit_session_event(SessionEventRecord& r) noexcept = 0;
   // A plan no longer used, back to its owner (the non-RT side).
   virtual void retire_plan(const Plan* p) noexcept = 0;
 

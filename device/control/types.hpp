@@ -1,14 +1,15 @@
 #pragma once
 // Values exchanged between the real-time controller and the non-real-time
-// (DDS) side of the device service. Plain C++ mirrors of the idl enums
-// (same order, same values: the service static_asserts it), so the RT code
-// never includes DDS headers. Everything crossing a queue is trivially
+// (DDS) side of the device service. The enums are the contract's C++ mirror
+// of the IDL enums (contract/enums.hpp, checked by idl/contract_check.cpp),
+// so the RT code never includes DDS headers. Everything crossing a queue is trivially
 // copyable; a Plan is built and freed off the RT thread and only read there.
 #include <array>
 #include <cstdint>
 #include <memory>
 #include <vector>
 
+#include "contract/enums.hpp"
 #include "device/control/adl_profiles.hpp"
 #include "device/hardware/types.hpp"
 #include "device/kinematics/trajectory.hpp"
@@ -17,55 +18,14 @@ namespace rehab::control {
 
 using hardware::FaultCode;
 
-enum class Mode : std::uint8_t {  // = msg::ExerciseMode
-  kIdle = 0,
-  kHold,
-  kPassive,
-  kSpring,
-  kAdmittance,
-  kAssist,
-  kRom,
-  kProtectiveStop,
-};
+using Mode = contract::ExerciseMode;
 std::string_view to_string(Mode m) noexcept;
 
-enum class SafetyStatus : std::uint8_t { kOk = 0, kWarning, kProtectiveStop, kEmergencyStop, kFault };  // = msg
-enum class FaultSeverity : std::uint8_t { kInfo = 0, kWarning, kProtectiveStop, kEmergencyStop };       // = msg
-enum class TrajectoryKind : std::uint8_t {  // = msg::TrajectoryKind
-  kNone = 0,
-  kSquare,
-  kCircle,
-  kArc,
-  kEight,
-  kCoopCircle,
-  kAdlProfile,
-};
-enum class CommandKind : std::uint8_t {  // = msg::CommandKind
-  kNone = 0,
-  kStartSession,
-  kPause,
-  kResume,
-  kStopSession,
-  kSetMode,
-  kProtectiveStop,
-  kEmergencyStop,
-  kRearm,
-  kAcceptCalibration,
-  kRollbackCalibration,
-  kHeartbeat,
-};
-enum class SessionEventKind : std::uint8_t {  // = msg::SessionEventKind
-  kStart = 0,
-  kBlockStart,
-  kRepetition,
-  kBlockEnd,
-  kRestStart,
-  kRestEnd,
-  kPause,
-  kResume,
-  kStop,
-  kAbort,
-};
+using contract::CommandKind;
+using contract::FaultSeverity;
+using contract::SafetyStatus;
+using contract::SessionEventKind;
+using contract::TrajectoryKind;
 
 struct AxisRange {
   double lower_si = 0.0;
@@ -192,8 +152,9 @@ struct FaultRecord {
   std::uint32_t detail = 0;
 };
 
-// RT -> non-RT: session events.
-struct SessionRecord {
+// RT -> non-RT: one session event (msg::SessionEvent without its ids: the
+// service names the session from its device id and session_number).
+struct SessionEventRecord {
   std::uint64_t event_sequence = 0;
   std::int64_t stamp_mono_ns = 0;
   std::int64_t stamp_utc_ns = 0;

@@ -8,4 +8,4 @@ rehab_library(config
 # read/write, typed joint/wrench values, named faults, backend registry).
 rehab_library(hardware
   SOURCES hardware_interface.cpp system.cpp
-  PUBLIC rehab::core rehab::config)
+  PUBLIC rehab::core rehab::config rehab::contract)

@@ -11,21 +11,23 @@
 //   ULRR:    joint 0 = drive unit 1 (rad), joint 1 = drive unit 2 (rad),
 //            joint 2 = the vertical lift (m, prismatic).
 //
-// FaultCode mirrors rehab::msg::FaultCode (idl/common.idl) value for value so
-// that the real-time code never includes DDS headers; the DDS side converts
-// with a static_cast and static_asserts the correspondence.
+// Axes, DeviceModel and FaultCode are the contract's (contract/device.hpp,
+// contract/enums.hpp): the mirrors of the IDL types, so that the real-time
+// code never includes DDS headers; the DDS side converts with a static_cast.
 #include <array>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
 #include <string_view>
 
+#include "contract/device.hpp"
+#include "contract/enums.hpp"
+
 namespace rehab::hardware {
 
-inline constexpr std::size_t kAxes = 3;
-using Axes = std::array<double, kAxes>;
-
-enum class DeviceModel : std::uint8_t { kUnknown = 0, kSpindle = 1, kUlrr = 2 };  // = msg::DeviceModel
+using contract::Axes;
+using contract::DeviceModel;
+using contract::kAxes;
 
 enum class JointKind : std::uint8_t { kRevolute, kPrismatic };
 
@@ -70,30 +72,8 @@ struct JointCommand {
   bool displayed_target_valid = false;
 };
 
-// Named faults, 1:1 with rehab::msg::FaultCode (same order, same values).
-enum class FaultCode : std::uint8_t {
-  kNone = 0,
-  kJointPositionLimit,       // device range of a joint
-  kRangeOfMotion,            // patient range of motion from the prescription
-  kJointVelocityLimit,
-  kJointTorqueLimit,
-  kHandleForceLimit,         // force or torque at the handle
-  kSpeedLimit,               // task-space speed from the prescription
-  kSingularity,              // condition number beyond the margin
-  kKinematicInconsistency,   // encoders disagree with the model (FK residual / failure)
-  kClinicLinkLost,           // clinic heartbeat past its deadline
-  kCommandDeadlineMissed,    // command stream past its deadline
-  kLoopOverrunStreak,        // consecutive control-loop overruns
-  kEmergencyStop,            // commanded emergency stop
-  kProtectiveStopCommanded,  // commanded protective stop (patient's Stop button)
-  kDriveFault,               // CiA 402 drive reports fault
-  kDriveHeartbeatLost,       // CiA 301 heartbeat consumer timeout
-  kDriveEmcy,                // CiA 301 emergency message
-  kCanBusOff,
-  kSensorFault,              // force/torque sensor or encoder failure
-  kHardwareFault,            // any other backend failure
-};
-inline constexpr std::size_t kFaultCodeCount = static_cast<std::size_t>(FaultCode::kHardwareFault) + 1;
+using contract::FaultCode;
+using contract::kFaultCodeCount;
 
 // Stable lower-case name ("joint_velocity_limit"), for logs and messages.
 std::string_view to_string(FaultCode c) noexcept;

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <string>
 
+#include "contract/catalogue.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::kin {
@@ -466,7 +467,7 @@ std::optional<UlrrExercise> parse_ulrr_exercise(std::string_view name) {
   return std::nullopt;
 }
 
-TrajVec2 ulrr_exercise_start_m() { return TrajVec2(0.0, 0.22); }
+TrajVec2 ulrr_exercise_start_m() { return TrajVec2(contract::kUlrrExerciseStart.x_m, contract::kUlrrExerciseStart.y_m); }
 
 std::vector<PathSegment> ulrr_exercise_path(UlrrExercise e, int laps) {
   laps = std::max(1, laps);
@@ -475,7 +476,8 @@ std::vector<PathSegment> ulrr_exercise_path(UlrrExercise e, int laps) {
   const auto line = [&](const Vec2& a, const Vec2& b) { path.push_back(PathLine{a, b}); };
   switch (e) {
     case UlrrExercise::kSquare: {
-      const Vec2 c1(0.1, 0.22), c2(0.1, 0.42), c3(-0.1, 0.42), c4(-0.1, 0.22);
+      const auto& far = contract::kUlrrSquareFarCorner;
+      const Vec2 c1(far.x_m, s.y()), c2(far.x_m, far.y_m), c3(-far.x_m, far.y_m), c4(-far.x_m, s.y());
       for (int k = 0; k < laps; ++k) {
         line(s, c1);
         line(c1, c2);
@@ -489,8 +491,9 @@ std::vector<PathSegment> ulrr_exercise_path(UlrrExercise e, int laps) {
     case UlrrExercise::kCooperativeCircle: {
       // Passive: x^2 + (y - 280)^2 = 100^2 from (0, 380); cooperative:
       // x^2 + (y - 220)^2 = 100^2 from (0, 320); both entered from S.
-      const Vec2 centre = e == UlrrExercise::kCircle ? Vec2(0.0, 0.28) : Vec2(0.0, 0.22);
-      const double r = 0.1;
+      const auto& pc = contract::kUlrrPassiveCircleCentre;
+      const Vec2 centre = e == UlrrExercise::kCircle ? Vec2(pc.x_m, pc.y_m) : s;
+      const double r = contract::kUlrrCircleRadius_m;
       const Vec2 top(0.0, centre.y() + r);
       line(s, top);
       path.push_back(PathArc{centre, r, 0.5 * kPi, kTwoPi * laps});
@@ -499,18 +502,19 @@ std::vector<PathSegment> ulrr_exercise_path(UlrrExercise e, int laps) {
     }
     case UlrrExercise::kArc: {
       // Equation (14) about S: from 45 to 135 deg, radius 100 mm.
-      const double r = 0.1;
-      const double h = 0.05 * std::sqrt(2.0);  // 50 sqrt2 mm
-      const Vec2 right(h, s.y() + h), left(-h, s.y() + h);
+      const double r = contract::kUlrrArcRadius_m;
+      const double h = 0.5 * r * std::sqrt(2.0);  // 50 sqrt2 mm
+      const Vec2 right(s.x() + h, s.y() + h), left(s.x() - h, s.y() + h);
       for (int k = 0; k < laps; ++k) {
         line(s, right);
-        path.push_back(PathArc{s, r, 0.25 * kPi, 0.5 * kPi});
+        path.push_back(PathArc{s, r, contract::kUlrrArcStart_rad, contract::kUlrrArcSweep_rad});
         line(left, s);
       }
       break;
     }
     case UlrrExercise::kEight:
-      path.push_back(PathLemniscate{Vec2(0.0, 0.32), 0.1, Vec2(0.0, 1.0), static_cast<double>(laps)});
+      path.push_back(PathLemniscate{Vec2(contract::kUlrrEightCentre.x_m, contract::kUlrrEightCentre.y_m),
+                                    contract::kUlrrEightHalfLength_m, Vec2(0.0, 1.0), static_cast<double>(laps)});
       break;
   }
   return path;

@@ -4,7 +4,9 @@
 // ../shared/docs/kinematics-conventions.md, and a general path timer.
 //
 // Frame and units: the ULRR base frame (ulrr.hpp), X-Y horizontal, metres,
-// seconds. The exercise geometry below is in millimetres as in the paper.
+// seconds. The exercise geometry below is in millimetres as in the paper; its
+// numbers are the exercise catalogue's (contract/catalogue.hpp), which the
+// clinic validates prescriptions against.
 // Every exercise starts at S = (0, 220) mm and runs counter-clockwise:
 //  - kSquare: S -> (100, 220) -> (100, 420) -> (-100, 420) -> (-100, 220) -> S
 //    (side 200 mm, corners exact);

@@ -27,6 +27,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "contract/ids.hpp"
 #include "device/core/clock.hpp"
 #include "devicePubSubTypes.h"
 #include "services/dds/dds.hpp"
@@ -67,7 +68,9 @@ static int run_main(int argc, char** argv) {
   double timeout_s = 10.0;
   unsigned version = 0;
   app.add_option("--device-id", device_id, "device to command")->required()->check([](const std::string& s) {
-    return s.empty() || s.size() > 31 ? std::string("device id must have 1..31 characters") : std::string();
+    return contract::id_length_ok(s, contract::kDeviceIdMaxLength)
+               ? std::string()
+               : "device id must have 1.." + std::to_string(contract::kDeviceIdMaxLength) + " characters";
   });
   app.add_option("--dds-profile", profile, "DDS participant profile")->capture_default_str();
   app.add_option("--domain", domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();

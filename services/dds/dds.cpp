@@ -22,6 +22,7 @@
 #include <openssl/pem.h>
 #include <openssl/x509.h>
 
+#include "contract/ids.hpp"
 #include "device/core/data_dir.hpp"
 #include "services/dds/fastdds_log.hpp"
 
@@ -53,7 +54,7 @@ std::string partition::device_of(const std::vector<std::string>& partitions) {
 }
 
 Status partition::check_device_id(const std::string& device_id) {
-  const bool ok = !device_id.empty() && device_id.size() <= 32 &&
+  const bool ok = contract::id_length_ok(device_id, contract::kDeviceIdMaxLength) &&
                   std::all_of(device_id.begin(), device_id.end(), [](unsigned char c) {
                     return std::isalnum(c) != 0 || c == '.' || c == '_' || c == '-';
                   });

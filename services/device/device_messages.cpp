@@ -18,7 +18,7 @@ static_assert(static_cast<int>(FaultCode::kHardwareFault) == msg::FAULT_HARDWARE
 static_assert(static_cast<int>(FaultCode::kJointVelocityLimit) == msg::FAULT_JOINT_VELOCITY_LIMIT);
 static_assert(static_cast<int>(FaultCode::kEmergencyStop) == msg::FAULT_EMERGENCY_STOP);
 static_assert(static_cast<int>(control::Mode::kProtectiveStop) == msg::EXERCISE_MODE_PROTECTIVE_STOP);
-static_assert(static_cast<int>(control::Mode::kRom) == msg::EXERCISE_MODE_ROM_ASSESSMENT);
+static_assert(static_cast<int>(control::Mode::kRomAssessment) == msg::EXERCISE_MODE_ROM_ASSESSMENT);
 static_assert(static_cast<int>(control::SafetyStatus::kFault) == msg::SAFETY_FAULT);
 static_assert(static_cast<int>(control::FaultSeverity::kEmergencyStop) == msg::FAULT_SEVERITY_EMERGENCY_STOP);
 static_assert(static_cast<int>(control::TrajectoryKind::kAdlProfile) == msg::TRAJECTORY_ADL_PROFILE);

@@ -17,6 +17,7 @@
 #include <optional>
 #include <sstream>
 
+#include "contract/ids.hpp"
 #include "device/control/plan.hpp"
 #include "device/core/clock.hpp"
 #include "device/kinematics/spindle.hpp"
@@ -421,7 +422,7 @@ struct DeviceService::Impl {
     std::uint64_t sid_num = 0;
     control::StateSample s;
     control::FaultRecord f;
-    control::SessionRecord e;
+    control::SessionEventRecord e;
     control::CommandAck a;
     const control::Plan* retired;
     timespec next{};
@@ -531,7 +532,8 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   s->impl_ = std::make_unique<Impl>();
   Impl& im = *s->impl_;
   im.opt = opt;
-  if (opt.id.empty() || opt.id.size() > 31) return error("--id must be 1..31 characters");
+  if (!contract::id_length_ok(opt.id, contract::kDeviceIdMaxLength))
+    return error("--id must be 1.." + std::to_string(contract::kDeviceIdMaxLength) + " characters");
   if (!(opt.info_period_s >= 0.0 && opt.info_period_s <= 3600.0))
     return error("--info-period-s must lie in 0..3600 s, got " + std::to_string(opt.info_period_s));
   if (auto ok = dds::partition::check_device_id(opt.id); !ok) return error("--id: " + ok.error().message);

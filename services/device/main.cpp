@@ -47,7 +47,7 @@ static int run_main(int argc, char** argv) {
   app.add_flag("--can-torque", can_torque,
                "--hardware canopen: drive every joint in cyclic synchronous torque (mode 10) instead of the bus "
                "file's position mode; the controller then sends torques");
-  app.add_option("--id", id, "device id (1..31 characters)")->required();
+  app.add_option("--id", id, "device id (1..32 characters)")->required();
   app.add_option("--rate-hz", rate, "control-loop rate (default 1000, or [control] rate_hz)")->check(CLI::Range(10.0, 10000.0));
   std::size_t state_batch = 40;
   double info_period = 30.0;

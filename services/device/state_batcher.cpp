@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cstdint>
 
+#include "contract/ids.hpp"
+
 namespace rehab::device {
 
 Status validate(const StateBatchOptions& o) {
@@ -62,8 +64,9 @@ void to_device_state(const control::StateSample& s, msg::DeviceState& m) noexcep
 
 Result<StateBatcher> StateBatcher::create(std::string_view device_id, msg::DeviceModel model, StateBatchOptions opt) {
   if (auto v = validate(opt); !v) return tl::unexpected(v.error());
-  if (device_id.empty() || device_id.size() > 31)
-    return error("state batcher: device id '" + std::string(device_id) + "' must be 1..31 characters");
+  if (!contract::id_length_ok(device_id, contract::kDeviceIdMaxLength))
+    return error("state batcher: device id '" + std::string(device_id) + "' must be 1.." +
+                 std::to_string(contract::kDeviceIdMaxLength) + " characters");
   StateBatcher b;
   b.opt_ = opt;
   b.batch_.device_id(std::string(device_id));

@@ -61,7 +61,7 @@ void to_device_state(const control::StateSample& s, msg::DeviceState& out) noexc
 
 class StateBatcher {
  public:
-  // device_id: 1..31 characters (DeviceId bound); model: its task-space layout.
+  // device_id: 1..32 characters (DeviceId bound, contract::kDeviceIdMaxLength); model: its task-space layout.
   static Result<StateBatcher> create(std::string_view device_id, msg::DeviceModel model, StateBatchOptions opt);
 
   // Appends s. session_id is the id of s.session_number ("" outside a session).

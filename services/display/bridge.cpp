@@ -7,6 +7,7 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
+#include "contract/ids.hpp"
 #include "device/core/clock.hpp"
 #include "services/display/names.hpp"
 #include "services/display/ws_server.hpp"
@@ -57,8 +58,9 @@ Bridge::Bridge(BridgeOptions opt) : opt_(std::move(opt)), model_([this] {
 }
 
 Result<std::unique_ptr<Bridge>> Bridge::start(BridgeOptions opt) {
-  if (opt.device_id.empty() || opt.device_id.size() > 32)
-    return error("device id must have 1..32 characters, got \"" + opt.device_id + "\"");
+  if (!contract::id_length_ok(opt.device_id, contract::kDeviceIdMaxLength))
+    return error("device id must have 1.." + std::to_string(contract::kDeviceIdMaxLength) + " characters, got \"" +
+                 opt.device_id + "\"");
   if (!(opt.frame_rate_hz >= 1.0 && opt.frame_rate_hz <= 240.0))
     return error("frame rate must lie in 1..240 Hz, got " + std::to_string(opt.frame_rate_hz));
   std::unique_ptr<Bridge> b(new Bridge(std::move(opt)));

@@ -10,6 +10,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "contract/ids.hpp"
 #include "services/display/assets.hpp"
 #include "services/display/bridge.hpp"
 #include "device/core/main_guard.hpp"
@@ -53,8 +54,8 @@ static int run_main(int argc, char** argv) {
   app.add_option("--dds-domain", opt.dds.domain_id, "DDS domain id")->default_val(0)->check(CLI::Range(0, 232));
   CLI11_PARSE(app, argc, argv);
 
-  if (opt.device_id.size() > 32) {
-    std::fprintf(stderr, "rehab-display: --device-id has more than 32 characters\n");
+  if (opt.device_id.size() > contract::kDeviceIdMaxLength) {
+    std::fprintf(stderr, "rehab-display: --device-id has more than %zu characters\n", contract::kDeviceIdMaxLength);
     return 2;
   }
   opt.ws_port = ws_port >= 0 ? ws_port : (opt.http_port == 0 ? 0 : opt.http_port + 1);

@@ -234,7 +234,7 @@ Result<std::unique_ptr<SimDevice>> make_device(const std::string& id, const std:
   d->message.device_id(id);
   d->message.session_id(d->session);
   auto& s = d->sample;
-  s.mode = control::Mode::kPassive;  // = EXERCISE_MODE_PASSIVE_TRAJECTORY
+  s.mode = control::Mode::kPassiveTrajectory;  // = EXERCISE_MODE_PASSIVE_TRAJECTORY
   s.session_number = 1;
   return d;
 }

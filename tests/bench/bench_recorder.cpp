@@ -169,7 +169,7 @@ void store_write(const std::string& path, const std::vector<StateSample>& rows, 
   }
   WriteBatch b;
   for (int d = 0; d < devices; ++d) {
-    SessionRecord r;
+    RecordedSession r;
     r.key = {"dev-" + std::to_string(d), "bench-" + std::to_string(d)};
     r.started_utc_ns = kT0;
     b.sessions.push_back(r);

@@ -58,7 +58,7 @@ Baseline plain_sqlite(const std::string& path, int devices, std::size_t rows, st
     }
     recording::WriteBatch wb;
     for (int d = 0; d < devices; ++d) {
-      recording::SessionRecord r;
+      recording::RecordedSession r;
       r.key = {device_name(d), session_name(d)};
       r.started_utc_ns = utc_now_ns();
       wb.sessions.push_back(r);
@@ -167,7 +167,7 @@ StoreBaseline store_baseline(const std::string& path, const Traces& traces, int 
     info.device_id = device_name(d);
     info.model = model_of(d) == msg::DEVICE_MODEL_ULRR ? recording::DeviceModel::kUlrr : recording::DeviceModel::kSpindle;
     wb.device_infos.push_back(info);
-    recording::SessionRecord r;
+    recording::RecordedSession r;
     r.key = {device_name(d), session_name(d)};
     r.started_utc_ns = utc_now_ns();
     wb.sessions.push_back(r);

@@ -65,7 +65,7 @@ inline std::vector<control::StateSample> simulate_session(hardware::DeviceModel 
     control::FaultRecord f;
     while (link.faults.try_pop(f)) {
     }
-    control::SessionRecord s;
+    control::SessionEventRecord s;
     while (link.sessions.try_pop(s)) {
     }
     control::CommandAck a;
@@ -79,7 +79,7 @@ inline std::vector<control::StateSample> simulate_session(hardware::DeviceModel 
     if (m == hardware::DeviceModel::kSpindle) {
       for (auto task : {control::AdlTask::kJar, control::AdlTask::kLadle, control::AdlTask::kPitcher}) {
         control::BlockSpec b;
-        b.mode = control::Mode::kPassive;
+        b.mode = control::Mode::kPassiveTrajectory;
         b.trajectory = control::TrajectoryKind::kAdlProfile;
         b.adl_task = task;
         b.repetitions = 2;
@@ -88,7 +88,7 @@ inline std::vector<control::StateSample> simulate_session(hardware::DeviceModel 
     } else {
       for (auto kind : {control::TrajectoryKind::kCircle, control::TrajectoryKind::kSquare}) {
         control::BlockSpec b;
-        b.mode = control::Mode::kPassive;
+        b.mode = control::Mode::kPassiveTrajectory;
         b.trajectory = kind;
         b.repetitions = 2;
         blocks.push_back(b);

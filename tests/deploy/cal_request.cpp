@@ -19,6 +19,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "contract/ids.hpp"
 #include "device/core/clock.hpp"
 #include "rehab/msg/calibrationPubSubTypes.h"
 #include "services/dds/dds.hpp"
@@ -43,7 +44,9 @@ int main(int argc, char** argv) {
   double capture_s = 10.0, timeout_s = 60.0;
   bool excitation = false, no_wait = false;
   app.add_option("--device-id", device_id, "device to calibrate")->required()->check([](const std::string& s) {
-    return s.empty() || s.size() > 31 ? std::string("device id must have 1..31 characters") : std::string();
+    return contract::id_length_ok(s, contract::kDeviceIdMaxLength)
+               ? std::string()
+               : "device id must have 1.." + std::to_string(contract::kDeviceIdMaxLength) + " characters";
   });
   app.add_option("--request-id", request_id, "request id (matches the result)")->required()->check(
       [](const std::string& s) {

@@ -19,7 +19,7 @@ class AssistMode final : public ExerciseMode {
       : follow_({s.config.approach_speed_si, s.config.approach_accel_si}),
         kp_(s.config.assist_kp),
         kd_(s.config.assist_kd) {}
-  Mode id() const noexcept override { return Mode::kAssist; }
+  Mode id() const noexcept override { return Mode::kAssistAsNeeded; }
   void enter(const ModeContext& ctx, const PreparedBlock* b, Setpoint&) noexcept override {
     block_ = b;
     follow_.enter(ctx, b);

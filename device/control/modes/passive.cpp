@@ -13,7 +13,7 @@ class PassiveMode final : public ExerciseMode {
  public:
   explicit PassiveMode(const ModeSetup& s)
       : follow_({s.config.approach_speed_si, s.config.approach_accel_si}) {}
-  Mode id() const noexcept override { return Mode::kPassive; }
+  Mode id() const noexcept override { return Mode::kPassiveTrajectory; }
   void enter(const ModeContext& ctx, const PreparedBlock* b, Setpoint&) noexcept override { follow_.enter(ctx, b); }
   ModeEvents update(const ModeContext& ctx, Setpoint& sp) noexcept override {
     return follow_.update(ctx, sp, /*servo_reference=*/true);

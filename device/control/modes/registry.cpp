@@ -19,11 +19,11 @@ namespace {
 constexpr ModeTraits kModes[] = {
     {Mode::kIdle,           "idle",            false, false, &modes::make_idle_mode},
     {Mode::kHold,           "hold",            false, false, &modes::make_hold_mode},
-    {Mode::kPassive,        "passive",         true,  true,  &modes::make_passive_mode},
-    {Mode::kSpring,         "spring",          true,  false, &modes::make_spring_mode},
+    {Mode::kPassiveTrajectory,        "passive",         true,  true,  &modes::make_passive_mode},
+    {Mode::kCooperativeSpring,         "spring",          true,  false, &modes::make_spring_mode},
     {Mode::kAdmittance,     "admittance",      true,  false, &modes::make_admittance_mode},
-    {Mode::kAssist,         "assist",          true,  true,  &modes::make_assist_mode},
-    {Mode::kRom,            "rom",             true,  false, &modes::make_rom_mode},
+    {Mode::kAssistAsNeeded,         "assist",          true,  true,  &modes::make_assist_mode},
+    {Mode::kRomAssessment,            "rom",             true,  false, &modes::make_rom_mode},
     {Mode::kProtectiveStop, "protective_stop", false, false, nullptr},
 };
 

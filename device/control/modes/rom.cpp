@@ -11,7 +11,7 @@ namespace {
 class RomMode final : public ExerciseMode {
  public:
   explicit RomMode(const ModeSetup& s) : brake_(s.config.brake) {}
-  Mode id() const noexcept override { return Mode::kRom; }
+  Mode id() const noexcept override { return Mode::kRomAssessment; }
   void enter(const ModeContext& ctx, const PreparedBlock* b, Setpoint& sp) noexcept override {
     sp.servo = false;
     sp.servo_axis = brake_;  // braked axes held where the mode began

@@ -21,10 +21,10 @@ class SpringMode final : public ExerciseMode {
         lag_s_(s.config.spring_lag_s),
         max_speed_si_(s.config.spring_max_speed_si),
         max_accel_si_(s.config.spring_max_accel_si) {}
-  Mode id() const noexcept override { return Mode::kSpring; }
+  Mode id() const noexcept override { return Mode::kCooperativeSpring; }
   void enter(const ModeContext& ctx, const PreparedBlock* b, Setpoint&) noexcept override {
     block_ = b;
-    laps_ = b != nullptr && b->spec.trajectory == TrajectoryKind::kCoopCircle;
+    laps_ = b != nullptr && b->spec.trajectory == TrajectoryKind::kCooperativeCircle;
     for (std::size_t i = 0; i < 3; ++i) {
       double k = default_k_[i];
       if (b) {

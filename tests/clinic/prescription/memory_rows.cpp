@@ -350,25 +350,25 @@ Result<std::size_t> MemoryRows::delete_expired_auth_sessions(std::int64_t t_utc_
 
 // ------------------------------------------------------------ exercise sessions
 
-Result<bool> MemoryRows::upsert_session(const SessionRecord& s) {
+Result<bool> MemoryRows::upsert_session(const SessionReport& s) {
   MEMORY_ENTER("upsert_session");
-  auto [it, inserted] = t().sessions.try_emplace(std::make_pair(s.device_id, s.session_id), s);
+  auto [it, inserted] = t().sessions.try_emplace(std::make_pair(s.session.device_id, s.session.session_id), s);
   if (inserted) return true;
-  SessionRecord stored = it->second;
+  SessionReport stored = it->second;
   stored.received_utc_ns = s.received_utc_ns;
   if (stored == s) return false;
   it->second = s;
   return true;
 }
 
-Result<std::vector<SessionRecord>> MemoryRows::sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+Result<std::vector<SessionReport>> MemoryRows::sessions(const std::string& patient_id, std::int64_t from_utc_ns,
                                                         std::int64_t to_utc_ns) {
   MEMORY_ENTER("sessions");
-  std::vector<SessionRecord> out;
+  std::vector<SessionReport> out;
   for (const auto& [key, s] : t().sessions)
     if (s.patient_id == patient_id && s.started_utc_ns >= from_utc_ns && s.started_utc_ns < to_utc_ns) out.push_back(s);
   std::stable_sort(out.begin(), out.end(),
-                   [](const SessionRecord& a, const SessionRecord& b) { return a.started_utc_ns < b.started_utc_ns; });
+                   [](const SessionReport& a, const SessionReport& b) { return a.started_utc_ns < b.started_utc_ns; });
   return out;
 }
 

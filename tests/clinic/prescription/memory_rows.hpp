@@ -33,7 +33,7 @@ struct MemoryTables {
   std::map<std::pair<std::string, std::uint32_t>, VersionRow> versions;
   std::map<std::pair<std::string, std::uint32_t>, DeliveryRow> delivery;
   std::map<std::string, AuthSession> auth;
-  std::map<std::pair<std::string, std::string>, SessionRecord> sessions;
+  std::map<std::pair<std::string, std::string>, SessionReport> sessions;
   std::vector<AuditEntry> audit;
 };
 
@@ -106,8 +106,8 @@ class MemoryRows final : public ClinicRows {
   Status delete_auth_sessions_of(const std::string& therapist_id) override;
   Result<std::size_t> delete_expired_auth_sessions(std::int64_t t_utc_ns) override;
 
-  Result<bool> upsert_session(const SessionRecord& s) override;
-  Result<std::vector<SessionRecord>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
+  Result<bool> upsert_session(const SessionReport& s) override;
+  Result<std::vector<SessionReport>> sessions(const std::string& patient_id, std::int64_t from_utc_ns,
                                               std::int64_t to_utc_ns) override;
 
   Status insert_audit(const AuditEntry& e) override;

@@ -202,7 +202,7 @@ TEST_P(Conformance, DeviceInfoCreatesAndRefreshesDevices) {
 
 TEST_P(Conformance, SessionsAreIdempotentUpserts) {
   auto s = seeded();
-  SessionRecord r{"ulrr-1", "s-1", "p-001", "rx-1", 1, 100, 200, true, 3, 3, 300};
+  SessionReport r{{"ulrr-1", "s-1"}, "p-001", "rx-1", 1, 100, 200, true, 3, 3, 300};
   EXPECT_TRUE(*s->record_session(r));
   EXPECT_FALSE(*s->record_session(r));  // the recorder re-delivers after a restart
   r.blocks_completed = 2;

@@ -24,7 +24,7 @@ double column(const StateSample& s, std::size_t c) {
 
 bool same_bits(double a, double b) { return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b); }
 
-std::vector<StateSample> read_all(SessionStore& store, const SessionKey& k, const TimeRange& r = {}) {
+std::vector<StateSample> read_all(SessionStore& store, const SessionIdentity& k, const TimeRange& r = {}) {
   std::vector<StateSample> got;
   auto st = store.for_each_sample(k, r, [&](const StateSample& s) {
     got.push_back(s);
@@ -120,7 +120,7 @@ TEST_P(Conformance, FailedBatchStoresNothing) {
 TEST_P(Conformance, SessionUpsertNeverErasesWhatIsStored) {
   auto store = open();
   WriteBatch b;
-  SessionRecord r;
+  RecordedSession r;
   r.key = {"d1", "S1"};
   r.patient_id = "P-9";
   r.prescription_id = "RX";
@@ -132,7 +132,7 @@ TEST_P(Conformance, SessionUpsertNeverErasesWhatIsStored) {
   r.end_reason = EndReason::kStopped;
   b.sessions.push_back(r);
   ASSERT_TRUE(store->write(b));
-  SessionRecord stale;
+  RecordedSession stale;
   stale.key = r.key;
   stale.started_utc_ns = kT0 + 50;
   stale.samples_recorded = 10;
@@ -156,7 +156,7 @@ TEST_P(Conformance, FiltersSessionsByPatientDeviceAndTime) {
   WriteBatch b;
   const std::int64_t day = 86'400'000'000'000;
   for (int i = 0; i < 6; ++i) {
-    SessionRecord r;
+    RecordedSession r;
     r.key = {i % 2 ? "spindle-1" : "ulrr-1", "S" + std::to_string(i)};
     r.patient_id = i < 3 ? "P-A" : "P-B";
     r.started_utc_ns = kT0 + i * day;

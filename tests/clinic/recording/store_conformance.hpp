@@ -37,7 +37,7 @@ inline std::string name_of(const ::testing::TestParamInfo<Backend>& p) { return 
 inline WriteBatch session_batch(const std::string& device, const std::string& session, std::uint64_t from,
                                 std::uint64_t to) {
   WriteBatch b;
-  SessionRecord r;
+  RecordedSession r;
   r.key = {device, session};
   r.patient_id = "P-001";
   r.started_utc_ns = test::kT0 + static_cast<std::int64_t>(from) * 1'000'000;
@@ -52,7 +52,7 @@ inline WriteBatch session_batch(const std::string& device, const std::string& se
   return b;
 }
 
-inline std::size_t count_samples(SessionStore& s, const SessionKey& k) {
+inline std::size_t count_samples(SessionStore& s, const SessionIdentity& k) {
   std::size_t n = 0;
   auto st = s.for_each_sample(k, {}, [&](const StateSample&) {
     ++n;

@@ -31,19 +31,19 @@ class FaultyStore final : public SessionStore {
     return inner_->write(b);
   }
   rehab::Result<std::vector<SessionInfo>> sessions(const SessionFilter& f) override { return inner_->sessions(f); }
-  rehab::Result<std::optional<SessionInfo>> session(const SessionKey& k) override { return inner_->session(k); }
+  rehab::Result<std::optional<SessionInfo>> session(const SessionIdentity& k) override { return inner_->session(k); }
   rehab::Result<std::vector<SessionInfo>> sessions_with_id(const std::string& s) override {
     return inner_->sessions_with_id(s);
   }
-  rehab::Result<std::vector<BlockRecord>> blocks(const SessionKey& k) override { return inner_->blocks(k); }
-  rehab::Result<std::vector<SessionEventRecord>> events(const SessionKey& k) override { return inner_->events(k); }
-  rehab::Result<std::vector<FaultRecord>> faults(const SessionKey& k) override { return inner_->faults(k); }
-  rehab::Result<std::vector<GapRecord>> gaps(const SessionKey& k) override { return inner_->gaps(k); }
-  rehab::Result<std::vector<SummaryRecord>> summaries(const SessionKey& k) override { return inner_->summaries(k); }
+  rehab::Result<std::vector<BlockRecord>> blocks(const SessionIdentity& k) override { return inner_->blocks(k); }
+  rehab::Result<std::vector<SessionEventRecord>> events(const SessionIdentity& k) override { return inner_->events(k); }
+  rehab::Result<std::vector<FaultRecord>> faults(const SessionIdentity& k) override { return inner_->faults(k); }
+  rehab::Result<std::vector<GapRecord>> gaps(const SessionIdentity& k) override { return inner_->gaps(k); }
+  rehab::Result<std::vector<SummaryRecord>> summaries(const SessionIdentity& k) override { return inner_->summaries(k); }
   rehab::Result<std::optional<DeviceInfoRecord>> device(const std::string& d) override { return inner_->device(d); }
   rehab::Result<std::optional<DeviceProgress>> progress(const std::string& d) override { return inner_->progress(d); }
   rehab::Result<std::vector<RunRecord>> runs() override { return inner_->runs(); }
-  rehab::Status for_each_sample(const SessionKey& k, const TimeRange& r,
+  rehab::Status for_each_sample(const SessionIdentity& k, const TimeRange& r,
                                 const std::function<bool(const StateSample&)>& v) override {
     return inner_->for_each_sample(k, r, v);
   }
@@ -80,7 +80,7 @@ rehab::Result<std::unique_ptr<Recorder>> start_failing(const std::string& path, 
   return Recorder::start(faulty_factory(path, 0ms, fail), o);
 }
 
-std::uint64_t stored_samples(const std::string& path, const SessionKey& k) {
+std::uint64_t stored_samples(const std::string& path, const SessionIdentity& k) {
   auto s = open_store(path, true);
   std::uint64_t n = 0;
   EXPECT_TRUE(s->for_each_sample(k, {}, [&](const StateSample&) {

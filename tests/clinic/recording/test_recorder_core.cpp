@@ -70,7 +70,7 @@ TEST(RecorderCore, GroupsSamplesIntoSessionsAndBlocksFromEvents) {
   auto jobs = core.batch_written();
   ASSERT_EQ(jobs.size(), 1u);
   EXPECT_TRUE(jobs[0].session_ended);
-  EXPECT_EQ(jobs[0].key, (SessionKey{"ulrr-1", "S1"}));
+  EXPECT_EQ(jobs[0].key, (SessionIdentity{"ulrr-1", "S1"}));
 
   auto s = store->session({"ulrr-1", "S1"});
   ASSERT_TRUE(s && *s);

@@ -182,7 +182,7 @@ TEST(SqliteStoreModes, NewDatabaseAndItsWalAndShmAre0600UnderAPermissiveUmask) {
   rehab::testing::ScopedUmask mask(0);
   auto store = open_store(path);
   WriteBatch w;
-  SessionRecord r;
+  RecordedSession r;
   r.key = {"dev-1", "S1"};
   r.started_utc_ns = kT0;
   w.sessions.push_back(r);
@@ -219,7 +219,7 @@ TEST(SqliteStoreModes, ReaderRefusesAnOrphanWalAndCreatesNothing) {
   const auto copy = dir.file("copy.db");
   auto writer = open_store(live);
   WriteBatch w;
-  SessionRecord r;
+  RecordedSession r;
   r.key = {"dev-1", "S1"};
   r.started_utc_ns = kT0;
   w.sessions.push_back(r);
@@ -275,7 +275,7 @@ void flip_block_byte(const std::string& path, int offset) {
   sqlite3_close(db);
 }
 
-std::size_t samples_of(SessionStore& s, const SessionKey& k) {
+std::size_t samples_of(SessionStore& s, const SessionIdentity& k) {
   std::size_t n = 0;
   auto st = s.for_each_sample(k, {}, [&](const StateSample&) {
     ++n;

@@ -61,7 +61,7 @@ Recorded record_and_export(hardware::DeviceModel m, recording::DeviceModel recor
   auto batcher = device::StateBatcher::create(device, wire_model, device::StateBatchOptions{});
   EXPECT_TRUE(batcher);
   recording::WriteBatch batch;
-  recording::SessionRecord session;
+  recording::RecordedSession session;
   session.key = {device, "S-BUS"};
   session.started_utc_ns = trace.front().stamp_utc_ns;
   session.patient_id = "P-BUS";

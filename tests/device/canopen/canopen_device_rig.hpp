@@ -131,7 +131,7 @@ struct CanRig {
   void drain() {
     FaultRecord f;
     while (link.faults.try_pop(f)) faults.push_back(f);
-    SessionRecord s;
+    SessionEventRecord s;
     while (link.sessions.try_pop(s)) sessions.push_back(s);
     CommandAck a;
     while (link.acks.try_pop(a)) acks.push_back(a);
@@ -190,7 +190,7 @@ struct CanRig {
   // A passive exercise: the ULRR circle, the SPINDLE screwdriver profile.
   bool start_passive() {
     BlockSpec b;
-    b.mode = Mode::kPassive;
+    b.mode = Mode::kPassiveTrajectory;
     if (model == DeviceModel::kUlrr) b.trajectory = TrajectoryKind::kCircle;
     else b.adl_task = AdlTask::kScrewdriver;
     b.repetitions = 5;
@@ -214,7 +214,7 @@ struct CanRig {
   std::unique_ptr<TaskModel> planner;
   std::vector<std::unique_ptr<Plan>> plans;
   std::vector<FaultRecord> faults;
-  std::vector<SessionRecord> sessions;
+  std::vector<SessionEventRecord> sessions;
   std::vector<CommandAck> acks;
   std::uint64_t states = 0, cycle = 0, cmd_seq = 0, plan_id = 0;
   std::int64_t t_ns = 0;
@@ -247,15 +247,15 @@ struct DemoPlan {
 inline DemoPlan demo_plan(DeviceModel m) {
   DemoPlan d;
   BlockSpec passive, spring, adm;
-  passive.mode = Mode::kPassive;
-  spring.mode = Mode::kSpring;
+  passive.mode = Mode::kPassiveTrajectory;
+  spring.mode = Mode::kCooperativeSpring;
   adm.mode = Mode::kAdmittance;
   if (m == DeviceModel::kUlrr) {
     passive.trajectory = TrajectoryKind::kCircle;
     passive.path_speed_m_s = 0.100;
     passive.repetitions = 1;
     passive.rest_s = 2;
-    spring.trajectory = TrajectoryKind::kCoopCircle;
+    spring.trajectory = TrajectoryKind::kCooperativeCircle;
     spring.path_size_m = 0.140;
     spring.spring_stiffness_N_m = 20.0;  // 0.02 N/mm
     spring.duration_s = 10;

@@ -188,7 +188,7 @@ TEST(CanopenCapture, CycleWithCaptureAllocatesNothing) {
   std::this_thread::sleep_for(std::chrono::milliseconds(20));
   const std::uint64_t written0 = r.bus().capture()->written();
   FaultRecord f;
-  SessionRecord s;
+  SessionEventRecord s;
   CommandAck a;
   StateSample x;
   const Plan* p;

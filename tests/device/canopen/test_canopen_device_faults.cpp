@@ -18,7 +18,7 @@ TEST(CanopenDevice, DriveFaultMidExerciseIsProtectiveStopThenRearm) {
   ASSERT_TRUE(r.start_passive()) << r.message;
   r.run(1.5);
   ASSERT_TRUE(r.faults.empty());
-  ASSERT_EQ(r.ctl->mode(), Mode::kPassive);
+  ASSERT_EQ(r.ctl->mode(), Mode::kPassiveTrajectory);
 
   // Drive unit 2 (joint 1, node 2) trips on over-current: EMCY 0x2310, fault reaction, fault.
   r.drive(1).inject(co::SimFault::over_current);
@@ -72,7 +72,7 @@ TEST(CanopenDevice, DriveFaultMidExerciseIsProtectiveStopThenRearm) {
   // ... and the paused session continues.
   r.command(CommandKind::kResume);
   r.run(0.5);
-  EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  EXPECT_EQ(r.ctl->mode(), Mode::kPassiveTrajectory);
   EXPECT_EQ(r.ctl->safety_status(), SafetyStatus::kOk);
 }
 
@@ -164,7 +164,7 @@ TEST(CanopenDevice, NodeRebootMidExerciseIsAFaultAndRearmReconfiguresIt) {
   EXPECT_FALSE(new_active);
   r.command(CommandKind::kResume);
   r.run(0.5);
-  EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  EXPECT_EQ(r.ctl->mode(), Mode::kPassiveTrajectory);
   EXPECT_EQ(r.ctl->safety_status(), SafetyStatus::kOk);
 }
 
@@ -252,7 +252,7 @@ TEST(CanopenDevice, JointPositionLimitOnTorqueDrives) {
   set_patient(r, sim::PatientBehaviour::kForce, {0.0, 0.0, 0.3}, 0.4);
   r.run(0.3);
   BlockSpec b;
-  b.mode = Mode::kRom;
+  b.mode = Mode::kRomAssessment;
   const Plan* pl = r.plan({b}, {}, false);
   ASSERT_NE(pl, nullptr) << r.message;
   {
@@ -289,7 +289,7 @@ TEST(CanopenDevice, ErrorPassiveGoesOnBusOffStopsAndRearmsAfterTheRestart) {
   vbus.set_bus_state(rehab::can::BusState::error_passive);
   r.run(0.3);
   EXPECT_TRUE(r.faults.empty()) << "error passive still communicates";
-  EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  EXPECT_EQ(r.ctl->mode(), Mode::kPassiveTrajectory);
   // ... and is reported as a notice (the device service publishes it as a FaultEvent, severity WARNING).
   const hw::LinkNotice passive = r.sys->joint_sensors().link_notice();
   EXPECT_GT(passive.sequence, before.sequence);
@@ -325,6 +325,6 @@ TEST(CanopenDevice, ErrorPassiveGoesOnBusOffStopsAndRearmsAfterTheRestart) {
   for (std::size_t i = 0; i < 3; ++i) EXPECT_TRUE(r.bus().axes()[i]->operation_enabled()) << "axis " << i;
   r.command(CommandKind::kResume);
   r.run(0.5);
-  EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  EXPECT_EQ(r.ctl->mode(), Mode::kPassiveTrajectory);
   EXPECT_EQ(r.ctl->safety_status(), SafetyStatus::kOk);
 }

@@ -25,7 +25,7 @@ struct CutShortCircle {
 // above its lowest point (the cut run is the same cycle for cycle until then).
 inline CutShortCircle cut_short_circle(const sim::SimParams& p) {
   CutShortCircle s;
-  s.block.mode = control::Mode::kPassive;
+  s.block.mode = control::Mode::kPassiveTrajectory;
   s.block.trajectory = control::TrajectoryKind::kCircle;
   s.block.path_speed_m_s = 0.1;
   s.block.repetitions = 1;

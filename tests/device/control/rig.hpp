@@ -60,7 +60,7 @@ struct Rig {
   void drain() {
     control::FaultRecord f;
     while (link.faults.try_pop(f)) faults.push_back(f);
-    control::SessionRecord s;
+    control::SessionEventRecord s;
     while (link.sessions.try_pop(s)) sessions.push_back(s);
     control::CommandAck a;
     while (link.acks.try_pop(a)) acks.push_back(a);
@@ -127,7 +127,7 @@ struct Rig {
   std::unique_ptr<control::TaskModel> planner;
   std::vector<std::unique_ptr<control::Plan>> plans;
   std::vector<control::FaultRecord> faults;
-  std::vector<control::SessionRecord> sessions;
+  std::vector<control::SessionEventRecord> sessions;
   std::vector<control::CommandAck> acks;
   std::uint64_t states = 0;
   std::uint64_t cycle = 0;

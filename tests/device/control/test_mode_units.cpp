@@ -22,9 +22,9 @@ TEST(ModeRegistry, EveryModeIsRegisteredOnceWithItsTraits) {
   };
   const Expect expected[] = {
       {Mode::kIdle, "idle", false, false, true},          {Mode::kHold, "hold", false, false, true},
-      {Mode::kPassive, "passive", true, true, true},      {Mode::kSpring, "spring", true, false, true},
-      {Mode::kAdmittance, "admittance", true, false, true}, {Mode::kAssist, "assist", true, true, true},
-      {Mode::kRom, "rom", true, false, true},             {Mode::kProtectiveStop, "protective_stop", false, false, false},
+      {Mode::kPassiveTrajectory, "passive", true, true, true},      {Mode::kCooperativeSpring, "spring", true, false, true},
+      {Mode::kAdmittance, "admittance", true, false, true}, {Mode::kAssistAsNeeded, "assist", true, true, true},
+      {Mode::kRomAssessment, "rom", true, false, true},             {Mode::kProtectiveStop, "protective_stop", false, false, false},
   };
   EXPECT_EQ(registered_modes().size(), std::size(expected));
   const auto cfg = rehab::testing::device_config(DeviceModel::kSpindle);
@@ -107,10 +107,10 @@ TEST(HoldMode, DeceleratesSmoothlyToTheReachedPoseAndFollowsNewOffsets) {
 
 TEST(SpringMode, ReferenceSettlesAtAnchorPlusForceOverStiffnessWithoutAJump) {
   for (double block_k : {0.0, 40.0}) {
-    ModeBench b(DeviceModel::kUlrr, Mode::kSpring);
+    ModeBench b(DeviceModel::kUlrr, Mode::kCooperativeSpring);
     const TaskPose q0 = b.sensed.q;
     BlockSpec s;
-    s.mode = Mode::kSpring;
+    s.mode = Mode::kCooperativeSpring;
     s.spring_stiffness_N_m = block_k;
     b.enter(block_k > 0.0 ? b.block(s) : nullptr);
     b.sensed.force_filtered = TaskForce(2.0, -1.0, 0.0);  // N
@@ -170,9 +170,9 @@ TEST(AdmittanceMode, RangeOfMotionIsAVirtualWall) {
 }
 
 TEST(PassiveMode, ApproachesThenTracksThePathOneRepetitionPerPeriod) {
-  ModeBench b(DeviceModel::kUlrr, Mode::kPassive);
+  ModeBench b(DeviceModel::kUlrr, Mode::kPassiveTrajectory);
   BlockSpec s;
-  s.mode = Mode::kPassive;
+  s.mode = Mode::kPassiveTrajectory;
   s.trajectory = TrajectoryKind::kCircle;
   s.repetitions = 2;
   const PreparedBlock* blk = b.block(s);
@@ -214,9 +214,9 @@ TEST(PassiveMode, ApproachesThenTracksThePathOneRepetitionPerPeriod) {
 namespace {
 // The ULRR assist on the circle, run into its reference phase.
 struct AssistRun {
-  explicit AssistRun(double gain) : b(DeviceModel::kUlrr, Mode::kAssist) {
+  explicit AssistRun(double gain) : b(DeviceModel::kUlrr, Mode::kAssistAsNeeded) {
     BlockSpec s;
-    s.mode = Mode::kAssist;
+    s.mode = Mode::kAssistAsNeeded;
     s.trajectory = TrajectoryKind::kCircle;
     s.repetitions = 1;
     s.assist_gain = gain;
@@ -265,9 +265,9 @@ TEST(AssistMode, ForceOnlyBeyondTheDeadbandScaledByTheGainNeverPullingBack) {
 }
 
 TEST(RomMode, TransparentAndCountsAnExcursionOutAndBack) {
-  ModeBench b(DeviceModel::kSpindle, Mode::kRom);
+  ModeBench b(DeviceModel::kSpindle, Mode::kRomAssessment);
   BlockSpec s;
-  s.mode = Mode::kRom;
+  s.mode = Mode::kRomAssessment;
   s.duration_s = 10.0;
   const PreparedBlock* blk = b.block(s);
   const double E = blk->expected_excursion_si;

@@ -43,7 +43,7 @@ TEST(Modes, SpindlePassiveAdlTrackingWithinBounds) {
   r.run(0.3);
   for (AdlTask task : {AdlTask::kJar, AdlTask::kLadle, AdlTask::kPitcher}) {
     BlockSpec b;
-    b.mode = Mode::kPassive;
+    b.mode = Mode::kPassiveTrajectory;
     b.trajectory = TrajectoryKind::kAdlProfile;
     b.adl_task = task;
     b.repetitions = 1;
@@ -52,11 +52,11 @@ TEST(Modes, SpindlePassiveAdlTrackingWithinBounds) {
     r.prescribe(p);
     r.command(CommandKind::kStartSession);
     r.run(1.0);
-    EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+    EXPECT_EQ(r.ctl->mode(), Mode::kPassiveTrajectory);
     double worst = 0.0;
     for (int k = 0; k < 12000 && r.ctl->in_session(); ++k) {
       r.step();
-      if (r.ctl->mode() == Mode::kPassive && r.ctl->has_task_reference())
+      if (r.ctl->mode() == Mode::kPassiveTrajectory && r.ctl->has_task_reference())
         for (std::size_t i = 0; i < 3; ++i)
           worst = std::max(worst, std::abs(r.ctl->task_reference()[i] - r.ctl->task_state().q[i]));
     }
@@ -77,7 +77,7 @@ TEST(Modes, UlrrPassiveCircleTrackingWithinBounds) {
   ASSERT_TRUE(r.ok) << r.message;
   r.run(0.3);
   BlockSpec b;
-  b.mode = Mode::kPassive;
+  b.mode = Mode::kPassiveTrajectory;
   b.trajectory = TrajectoryKind::kCircle;
   b.repetitions = 1;
   const Plan* p = r.plan({b});
@@ -154,7 +154,7 @@ TEST(Modes, SpringDisplacementIsForceOverStiffness) {
     ASSERT_TRUE(r.ok) << r.message;
     r.run(0.5);
     BlockSpec b;
-    b.mode = Mode::kSpring;
+    b.mode = Mode::kCooperativeSpring;
     r.set_mode(b);
     r.run(0.3);
     const Axes q0 = r.ctl->task_state().q;
@@ -171,7 +171,7 @@ TEST(Modes, SpringDisplacementIsForceOverStiffness) {
     ASSERT_TRUE(r.ok) << r.message;
     r.run(0.5);
     BlockSpec b;
-    b.mode = Mode::kSpring;
+    b.mode = Mode::kCooperativeSpring;
     b.spring_stiffness_Nm_rad = 1.5;
     r.set_mode(b);
     r.run(0.3);
@@ -288,7 +288,7 @@ TEST(Modes, AssistOnlyWhenBehindBeyondDeadband) {
     r.feed_display = true;
     r.run(0.3);
     BlockSpec b;
-    b.mode = Mode::kAssist;
+    b.mode = Mode::kAssistAsNeeded;
     b.adl_task = AdlTask::kPitcher;
     b.assist_gain = gain;
     b.assist_deadband_si = deg_to_rad(3.0);
@@ -303,7 +303,7 @@ TEST(Modes, AssistOnlyWhenBehindBeyondDeadband) {
     std::uint64_t n = 0;
     while (r.ctl->in_session() && r.cycle < 20000) {
       r.step();
-      if (r.ctl->mode() != Mode::kAssist || !r.ctl->has_task_reference()) continue;
+      if (r.ctl->mode() != Mode::kAssistAsNeeded || !r.ctl->has_task_reference()) continue;
       double e = 0.0;
       for (std::size_t i = 0; i < 3; ++i) e = std::max(e, std::abs(r.ctl->task_reference()[i] - r.ctl->task_state().q[i]));
       const Axes fa = r.ctl->task_force_command();
@@ -338,14 +338,14 @@ TEST(Modes, RomAssessmentRecordsExtremes) {
   Rig r(DeviceModel::kSpindle, p);
   r.run(0.25);
   BlockSpec b;
-  b.mode = Mode::kRom;
+  b.mode = Mode::kRomAssessment;
   b.duration_s = 8.0;
   const Plan* pl = r.plan({b});
   r.prescribe(pl);
   r.command(CommandKind::kStartSession);
   r.run(8.5);
   ASSERT_EQ(r.count_events(SessionEventKind::kBlockEnd), 1u);
-  const SessionRecord* end = nullptr;
+  const SessionEventRecord* end = nullptr;
   for (const auto& s : r.sessions)
     if (s.kind == SessionEventKind::kBlockEnd) end = &s;
   ASSERT_NE(end, nullptr);
@@ -364,7 +364,7 @@ TEST(Modes, TransitionsHaveNoTorqueStep) {
   Rig r(DeviceModel::kSpindle, p);
   r.run(0.6);
   BlockSpec b;
-  b.mode = Mode::kPassive;
+  b.mode = Mode::kPassiveTrajectory;
   b.adl_task = AdlTask::kCup;
   b.duration_s = 30.0;
   r.set_mode(b);

@@ -29,7 +29,7 @@ namespace {
 // Steps the controller without the rig's bookkeeping (which allocates).
 void run_quiet(Rig& r, int cycles) {
   FaultRecord f;
-  SessionRecord s;
+  SessionEventRecord s;
   CommandAck a;
   StateSample x;
   const Plan* p;
@@ -74,7 +74,7 @@ TEST(Realtime, NoAllocationInSteadyStateOfEveryMode) {
     ASSERT_TRUE(r.ok) << r.message;
     // A session of every mode, prepared (allocated) up front.
     std::vector<BlockSpec> blocks;
-    for (Mode mode : {Mode::kPassive, Mode::kAssist, Mode::kSpring, Mode::kAdmittance, Mode::kRom, Mode::kHold}) {
+    for (Mode mode : {Mode::kPassiveTrajectory, Mode::kAssistAsNeeded, Mode::kCooperativeSpring, Mode::kAdmittance, Mode::kRomAssessment, Mode::kHold}) {
       BlockSpec b;
       b.mode = mode;
       b.duration_s = 3.5;
@@ -198,7 +198,7 @@ TEST(Realtime, ControllerOnTheRealLoopAllocatesNothing) {
   Rig r(DeviceModel::kSpindle, sim::default_sim_params(DeviceModel::kSpindle));
   ASSERT_TRUE(r.ok);
   BlockSpec b;
-  b.mode = Mode::kPassive;
+  b.mode = Mode::kPassiveTrajectory;
   b.adl_task = AdlTask::kJar;
   b.duration_s = 10.0;
   r.prescribe(r.plan({b}));

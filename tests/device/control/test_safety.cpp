@@ -34,7 +34,7 @@ void expect_blocked_then_rearm(Rig& r, FaultCode c) {
   EXPECT_NE(r.ctl->safety_status(), SafetyStatus::kOk);
   // Motion commands are refused while stopped.
   BlockSpec b;
-  b.mode = Mode::kRom;
+  b.mode = Mode::kRomAssessment;
   r.set_mode(b);
   r.step();
   ASSERT_NE(r.last_ack(), nullptr);
@@ -58,7 +58,7 @@ void rearm_ok(Rig& r) {
 // The passive screwdriver profile: the fastest SPINDLE reference.
 const Plan* fast_passive(Rig& r, SafetyLimits lim = {}) {
   BlockSpec b;
-  b.mode = Mode::kPassive;
+  b.mode = Mode::kPassiveTrajectory;
   b.adl_task = AdlTask::kScrewdriver;
   b.repetitions = 3;
   const Plan* p = r.plan({b}, lim);
@@ -112,7 +112,7 @@ TEST(Safety, ProtectiveStopReachesRestWithin50msOnSpindle) {
   EXPECT_TRUE(r.ctl->paused());
   r.command(CommandKind::kResume);
   r.run(0.5);
-  EXPECT_EQ(r.ctl->mode(), Mode::kPassive);
+  EXPECT_EQ(r.ctl->mode(), Mode::kPassiveTrajectory);
 }
 
 TEST(Safety, RangeOfMotionFromThePrescription) {
@@ -125,7 +125,7 @@ TEST(Safety, RangeOfMotionFromThePrescription) {
   SafetyLimits lim;
   lim.rom[2] = AxisRange{deg_to_rad(-20.0), deg_to_rad(20.0)};
   BlockSpec b;
-  b.mode = Mode::kRom;
+  b.mode = Mode::kRomAssessment;
   b.duration_s = 20.0;
   const Plan* pl = r.plan({b}, lim);
   ASSERT_NE(pl, nullptr) << r.message;
@@ -151,7 +151,7 @@ TEST(Safety, JointPositionLimit) {
   });
   r.run(0.3);
   BlockSpec b;
-  b.mode = Mode::kRom;
+  b.mode = Mode::kRomAssessment;
   r.set_mode(b);
   ASSERT_GE(until_fault(r, FaultCode::kJointPositionLimit, 3000), 0);
   EXPECT_GE(r.faults.back().measured_si, deg_to_rad(-16.0));
@@ -238,7 +238,7 @@ TEST(Safety, SpeedLimitFromThePrescription) {
   SafetyLimits lim;
   lim.max_angular_speed_rad_s = 0.8;
   BlockSpec b;
-  b.mode = Mode::kRom;
+  b.mode = Mode::kRomAssessment;
   b.duration_s = 10.0;
   r.prescribe(r.plan({b}, lim));
   r.command(CommandKind::kStartSession);
@@ -252,7 +252,7 @@ TEST(Safety, PrescriptionWhoseReferenceBreaksItsLimitsIsRejected) {
   SafetyLimits lim;
   lim.max_angular_speed_rad_s = 0.5;
   BlockSpec b;
-  b.mode = Mode::kPassive;
+  b.mode = Mode::kPassiveTrajectory;
   b.adl_task = AdlTask::kScrewdriver;
   b.repetitions = 1;
   EXPECT_EQ(r.plan({b}, lim), nullptr);
@@ -264,7 +264,7 @@ TEST(Safety, PrescriptionWhoseReferenceBreaksItsLimitsIsRejected) {
   b.adl_task = AdlTask::kNone;
   EXPECT_EQ(r.plan({b}), nullptr);
   BlockSpec u;
-  u.mode = Mode::kPassive;
+  u.mode = Mode::kPassiveTrajectory;
   u.trajectory = TrajectoryKind::kSquare;
   u.repetitions = 1;
   EXPECT_EQ(r.plan({u}), nullptr);
@@ -279,7 +279,7 @@ TEST(Safety, SingularityMargin) {
   Rig r(DeviceModel::kSpindle, p, [](ControlConfig& c) { c.safety.singularity_margin = 0.9; });
   r.run(0.25);
   BlockSpec b;
-  b.mode = Mode::kRom;
+  b.mode = Mode::kRomAssessment;
   r.set_mode(b);
   ASSERT_GE(until_fault(r, FaultCode::kSingularity, 8000), 0);
   EXPECT_GT(r.faults.back().measured_si, 1.0 / 0.9);  // kappa at the trip

@@ -23,7 +23,7 @@ struct RecordingHost final : SessionHost {
     block = b;
     ++switches;
   }
-  void emit_session_event(SessionRecord& r) noexcept override {
+  void emit_session_event(SessionEventRecord& r) noexcept override {
     r.mode = mode;
     events.push_back(r);
   }
@@ -44,7 +44,7 @@ struct RecordingHost final : SessionHost {
   Mode mode = Mode::kIdle;
   const PreparedBlock* block = nullptr;
   int switches = 0;
-  std::vector<SessionRecord> events;
+  std::vector<SessionEventRecord> events;
   std::map<const Plan*, int> retired;
 };
 
@@ -79,20 +79,20 @@ using K = SessionEventKind;
 TEST(SessionSequencer, RunsBlocksRepetitionsAndRestsThenEndsOnce) {
   RecordingHost h;
   SessionSequencer s(h);
-  auto plan = make_plan(11, {block(Mode::kRom, 1.0, 0.5), block(Mode::kPassive, 0.0, 0.0, 2)});
+  auto plan = make_plan(11, {block(Mode::kRomAssessment, 1.0, 0.5), block(Mode::kPassiveTrajectory, 0.0, 0.0, 2)});
   EXPECT_EQ(s.start(5), CommandAck::Reason::kNoPrescription);
   s.set_prescription(plan.get());
   ASSERT_EQ(s.start(5), CommandAck::Reason::kNone);
   EXPECT_EQ(s.start(6), CommandAck::Reason::kBadRequest);  // one session at a time
   EXPECT_TRUE(s.in_session());
-  EXPECT_EQ(h.mode, Mode::kRom);
+  EXPECT_EQ(h.mode, Mode::kRomAssessment);
   EXPECT_EQ(h.block, &plan->blocks[0]);
   run(s, 1.002);
   EXPECT_EQ(h.mode, Mode::kHold);  // the rest is held
   EXPECT_TRUE(s.resting());
   run(s, 0.502);
   EXPECT_FALSE(s.resting());
-  EXPECT_EQ(h.mode, Mode::kPassive);
+  EXPECT_EQ(h.mode, Mode::kPassiveTrajectory);
   EXPECT_EQ(s.block_index(), 1u);
   s.count_repetitions(1);
   run(s, 0.1);
@@ -120,7 +120,7 @@ TEST(SessionSequencer, PauseHoldsAndFreezesTheBlockResumeRestartsIt) {
   SessionSequencer s(h);
   EXPECT_EQ(s.pause(), CommandAck::Reason::kNoSession);
   EXPECT_EQ(s.resume(), CommandAck::Reason::kNoSession);
-  auto plan = make_plan(1, {block(Mode::kSpring, 1.0)});
+  auto plan = make_plan(1, {block(Mode::kCooperativeSpring, 1.0)});
   s.set_prescription(plan.get());
   ASSERT_EQ(s.start(1), CommandAck::Reason::kNone);
   run(s, 0.6);
@@ -130,7 +130,7 @@ TEST(SessionSequencer, PauseHoldsAndFreezesTheBlockResumeRestartsIt) {
   run(s, 5.0);  // paused: the block's time stands still
   EXPECT_TRUE(s.block_active());
   EXPECT_EQ(s.resume(), CommandAck::Reason::kNone);
-  EXPECT_EQ(h.mode, Mode::kSpring);  // from the current pose again
+  EXPECT_EQ(h.mode, Mode::kCooperativeSpring);  // from the current pose again
   run(s, 0.39);
   EXPECT_TRUE(s.block_active());
   run(s, 0.02);
@@ -143,7 +143,7 @@ TEST(SessionSequencer, PauseHoldsAndFreezesTheBlockResumeRestartsIt) {
 TEST(SessionSequencer, AProtectiveStopPausesOnceAnEmergencyStopAbortsOnce) {
   RecordingHost h;
   SessionSequencer s(h);
-  auto plan = make_plan(1, {block(Mode::kPassive, 10.0)});
+  auto plan = make_plan(1, {block(Mode::kPassiveTrajectory, 10.0)});
   s.set_prescription(plan.get());
   ASSERT_EQ(s.start(1), CommandAck::Reason::kNone);
   s.on_stop(false, FaultCode::kProtectiveStopCommanded);
@@ -173,7 +173,7 @@ TEST(SessionSequencer, EveryEndIsWrittenOnceAndEveryPlanHandedBackOnce) {
                   End::kEmergency}) {
     RecordingHost h;
     SessionSequencer s(h);
-    auto plan = make_plan(3, {block(Mode::kRom, 0.5, end == End::kLastRest ? 0.5 : 0.0)});
+    auto plan = make_plan(3, {block(Mode::kRomAssessment, 0.5, end == End::kLastRest ? 0.5 : 0.0)});
     auto hold = make_plan(4, {block(Mode::kHold, 0.0)});
     s.set_prescription(plan.get());
     ASSERT_EQ(s.start(9), CommandAck::Reason::kNone);
@@ -210,14 +210,14 @@ TEST(SessionSequencer, EveryEndIsWrittenOnceAndEveryPlanHandedBackOnce) {
 TEST(SessionSequencer, SetModeOverASetModeBlockEndsItOnceAndHandsItsPlanBackOnce) {
   RecordingHost h;
   SessionSequencer s(h);
-  auto a = make_plan(1, {block(Mode::kPassive, 0.0)});
-  auto b = make_plan(2, {block(Mode::kSpring, 0.0)});
+  auto a = make_plan(1, {block(Mode::kPassiveTrajectory, 0.0)});
+  auto b = make_plan(2, {block(Mode::kCooperativeSpring, 0.0)});
   auto idle = make_plan(3, {block(Mode::kIdle, 0.0)});
   ASSERT_EQ(s.set_mode(a.get()), CommandAck::Reason::kNone);
-  EXPECT_EQ(h.mode, Mode::kPassive);
+  EXPECT_EQ(h.mode, Mode::kPassiveTrajectory);
   EXPECT_FALSE(s.in_session());  // a single block, not a session
   ASSERT_EQ(s.set_mode(b.get()), CommandAck::Reason::kNone);
-  EXPECT_EQ(h.mode, Mode::kSpring);
+  EXPECT_EQ(h.mode, Mode::kCooperativeSpring);
   EXPECT_EQ(h.count(K::kStop), 1u);  // the passive block ended
   EXPECT_EQ(h.retired[a.get()], 1);
   EXPECT_EQ(h.retired.count(b.get()), 0u);  // still running
@@ -232,7 +232,7 @@ TEST(SessionSequencer, SetModeOverASetModeBlockEndsItOnceAndHandsItsPlanBackOnce
 TEST(SessionSequencer, AReplacedPrescriptionRunsOnAndIsHandedBackWhenTheSessionEnds) {
   RecordingHost h;
   SessionSequencer s(h);
-  auto first = make_plan(1, {block(Mode::kRom, 1.0)});
+  auto first = make_plan(1, {block(Mode::kRomAssessment, 1.0)});
   auto second = make_plan(2, {block(Mode::kHold, 1.0)});
   s.set_prescription(first.get());
   ASSERT_EQ(s.start(1), CommandAck::Reason::kNone);
@@ -249,7 +249,7 @@ TEST(SessionSequencer, AReplacedPrescriptionRunsOnAndIsHandedBackWhenTheSessionE
 TEST(SessionSequencer, BlockMetricsTrackTheReferenceOrTheGuideAndTheExtremes) {
   RecordingHost h;
   SessionSequencer s(h);
-  auto plan = make_plan(1, {block(Mode::kSpring, 10.0)});
+  auto plan = make_plan(1, {block(Mode::kCooperativeSpring, 10.0)});
   s.set_prescription(plan.get());
   ASSERT_EQ(s.start(1), CommandAck::Reason::kNone);
   SensedState m{};
@@ -301,14 +301,14 @@ TEST(SessionSequencer, TheControllerHandsEachPlanBackOnce) {
   };
   run_counting(0.3);
   BlockSpec passive;
-  passive.mode = Mode::kPassive;
+  passive.mode = Mode::kPassiveTrajectory;
   passive.adl_task = AdlTask::kCup;
   const Plan* a = r.plan({passive}, {}, false);
   ASSERT_NE(a, nullptr) << r.message;
   r.command(CommandKind::kSetMode, a);
   run_counting(0.5);
   BlockSpec spring;
-  spring.mode = Mode::kSpring;
+  spring.mode = Mode::kCooperativeSpring;
   const Plan* b = r.plan({spring}, {}, false);
   r.command(CommandKind::kSetMode, b);
   run_counting(0.5);

@@ -86,7 +86,7 @@ TEST(Calibration, ControllerAppliesOffsetsWithoutATorqueStepAndRollsBack) {
   for (std::size_t i = 0; i < 3; ++i) EXPECT_NEAR(r.ctl->theta()[i], th0[i], 1e-3);
   // Refused while an exercise runs.
   control::BlockSpec rom;
-  rom.mode = control::Mode::kRom;
+  rom.mode = control::Mode::kRomAssessment;
   r.set_mode(rom);
   r.run(0.1);
   c.command_sequence = 101;

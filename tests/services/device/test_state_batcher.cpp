@@ -243,8 +243,9 @@ TEST(StateBatcher, RefusesOptionsOutsideTheirBounds) {
   EXPECT_FALSE(StateBatcher::create("d", msg::DEVICE_MODEL_ULRR, StateBatchOptions{10, 0}));
   EXPECT_FALSE(StateBatcher::create("d", msg::DEVICE_MODEL_ULRR, StateBatchOptions{10, 101 * kMs}));
   EXPECT_FALSE(StateBatcher::create("", msg::DEVICE_MODEL_ULRR, StateBatchOptions{}));
-  EXPECT_FALSE(StateBatcher::create(std::string(32, 'x'), msg::DEVICE_MODEL_ULRR, StateBatchOptions{}));
-  EXPECT_TRUE(StateBatcher::create(std::string(31, 'x'), msg::DEVICE_MODEL_ULRR, StateBatchOptions{64, kMs}));
+  // The device id's bound is the IDL's DeviceId (string<32>), as everywhere else.
+  EXPECT_FALSE(StateBatcher::create(std::string(33, 'x'), msg::DEVICE_MODEL_ULRR, StateBatchOptions{}));
+  EXPECT_TRUE(StateBatcher::create(std::string(32, 'x'), msg::DEVICE_MODEL_ULRR, StateBatchOptions{64, kMs}));
 }
 
 // The publisher thread batches 1000 samples a second: after create(),
