@@ -1,5 +1,6 @@
 rehab_test(test_idl_roundtrip SOURCES test_roundtrip.cpp LIBS rehab::idl)
 rehab_test(test_idl_names SOURCES test_names.cpp LIBS rehab::idl rehab::hardware)
+rehab_test(test_idl_contract SOURCES test_contract.cpp LIBS rehab::idl_text rehab::contract)
 
 # The types are plain OMG IDL: Cyclone DDS's idlc compiles every file too
 # (-x final: the extensibility Fast DDS 2.9 uses for these structs).

@@ -3,3 +3,4 @@ rehab_test(test_control_safety SOURCES test_safety.cpp LIBS rehab::control rehab
 rehab_test(test_control_realtime SOURCES test_realtime.cpp LIBS rehab::control rehab::sim rehab::test_alloc_counter)
 rehab_test(test_control_mode_units SOURCES test_mode_units.cpp LIBS rehab::control rehab::sim)
 rehab_test(test_control_session SOURCES test_session.cpp LIBS rehab::control rehab::sim)
+rehab_test(test_control_plan SOURCES test_plan.cpp LIBS rehab::control)

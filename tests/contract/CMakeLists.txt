@@ -1,0 +1,1 @@
+rehab_test(test_contract_catalogue SOURCES test_catalogue.cpp LIBS rehab::contract)
