@@ -68,9 +68,9 @@ static int run_main(int argc, char** argv) {
   double timeout_s = 10.0;
   unsigned version = 0;
   app.add_option("--device-id", device_id, "device to command")->required()->check([](const std::string& s) {
-    return contract::id_length_ok(s, contract::kDeviceIdMaxLength)
+    return rehab::contract::id_length_ok(s, rehab::contract::kDeviceIdMaxLength)
                ? std::string()
-               : "device id must have 1.." + std::to_string(contract::kDeviceIdMaxLength) + " characters";
+               : "device id must have 1.." + std::to_string(rehab::contract::kDeviceIdMaxLength) + " characters";
   });
   app.add_option("--dds-profile", profile, "DDS participant profile")->capture_default_str();
   app.add_option("--domain", domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();

@@ -54,8 +54,9 @@ static int run_main(int argc, char** argv) {
   app.add_option("--dds-domain", opt.dds.domain_id, "DDS domain id")->default_val(0)->check(CLI::Range(0, 232));
   CLI11_PARSE(app, argc, argv);
 
-  if (opt.device_id.size() > contract::kDeviceIdMaxLength) {
-    std::fprintf(stderr, "rehab-display: --device-id has more than %zu characters\n", contract::kDeviceIdMaxLength);
+  if (opt.device_id.size() > rehab::contract::kDeviceIdMaxLength) {
+    std::fprintf(stderr, "rehab-display: --device-id has more than %zu characters\n",
+                 rehab::contract::kDeviceIdMaxLength);
     return 2;
   }
   opt.ws_port = ws_port >= 0 ? ws_port : (opt.http_port == 0 ? 0 : opt.http_port + 1);

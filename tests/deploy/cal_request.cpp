@@ -44,9 +44,9 @@ int main(int argc, char** argv) {
   double capture_s = 10.0, timeout_s = 60.0;
   bool excitation = false, no_wait = false;
   app.add_option("--device-id", device_id, "device to calibrate")->required()->check([](const std::string& s) {
-    return contract::id_length_ok(s, contract::kDeviceIdMaxLength)
+    return rehab::contract::id_length_ok(s, rehab::contract::kDeviceIdMaxLength)
                ? std::string()
-               : "device id must have 1.." + std::to_string(contract::kDeviceIdMaxLength) + " characters";
+               : "device id must have 1.." + std::to_string(rehab::contract::kDeviceIdMaxLength) + " characters";
   });
   app.add_option("--request-id", request_id, "request id (matches the result)")->required()->check(
       [](const std::string& s) {
