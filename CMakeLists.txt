@@ -13,7 +13,7 @@ endif()
 project(RehabLink VERSION 0.1.0 LANGUAGES C CXX)
 
 # RehabLink: robot-assisted upper-limb rehabilitation (SPINDLE and ULRR).
-# Layout (docs/architecture.md): idl/ (DDS types), device/ (the device-side
+# Layout (docs/architecture.md): idl/ (the contract: DDS types; idl/contract their DDS-free vocabulary), device/ (the device-side
 # libraries and the transports both sides use), clinic/ (the clinic-side
 # libraries), services/ (one main.cpp per rehab-* executable), tests/, deploy/.
 
@@ -69,6 +69,7 @@ endif()
 
 include(RehabIdl)
 
+add_subdirectory(contract)
 add_subdirectory(idl)
 add_subdirectory(device)
 add_subdirectory(clinic)

@@ -2,10 +2,13 @@
 rehab_idl_library(rehab_idl IDL_FILES
   common.idl exercise.idl device.idl prescription.idl session.idl calibration.idl)
 add_library(rehab::idl ALIAS rehab_idl)
-# Stable names of the enumerations (idl/names.hpp), beside the types they name.
-target_sources(rehab_idl PRIVATE names.cpp)
-set_source_files_properties(names.cpp PROPERTIES COMPILE_OPTIONS "${REHAB_WARNING_FLAGS}")
+# Stable names of the enumerations (idl/names.hpp), beside the types they name;
+# the contract's mirror of the enumerations checked against the generated
+# types (contract_check.cpp: static_asserts, a mismatch fails the build).
+target_sources(rehab_idl PRIVATE names.cpp contract_check.cpp)
+set_source_files_properties(names.cpp contract_check.cpp PROPERTIES COMPILE_OPTIONS "${REHAB_WARNING_FLAGS}")
 target_include_directories(rehab_idl PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rehab_idl PUBLIC rehab::contract)
 
 # Types added after the first set (state_batch.idl, recording.idl,
 # device_status.idl) are
