@@ -69,7 +69,6 @@ endif()
 
 include(RehabIdl)
 
-add_subdirectory(contract)
 add_subdirectory(idl)
 add_subdirectory(device)
 add_subdirectory(clinic)

@@ -1,3 +1,5 @@
+# The DDS-free vocabulary of the contract (idl/contract, rehab::contract) first: rehab::idl links it.
+add_subdirectory(contract)
 # The platform's DDS topic types, generated with fastddsgen at build time.
 rehab_idl_library(rehab_idl IDL_FILES
   common.idl exercise.idl device.idl prescription.idl session.idl calibration.idl)

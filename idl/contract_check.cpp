@@ -1,11 +1,11 @@
-// The contract's C++ mirror of the IDL enumerations (contract/enums.hpp,
-// contract/device.hpp) against the types fastddsgen generates: every
+// The contract's C++ mirror of the IDL enumerations (idl/contract/enums.hpp,
+// idl/contract/device.hpp) against the types fastddsgen generates: every
 // enumerator, value for value, so that converting with a static_cast (the
 // device service, the clinic's DDS link, the recorder) is exact. A change on
 // either side without the other fails the build here.
 #include "common.h"
-#include "contract/device.hpp"
-#include "contract/enums.hpp"
+#include "idl/contract/device.hpp"
+#include "idl/contract/enums.hpp"
 #include "device.h"
 #include "session.h"
 

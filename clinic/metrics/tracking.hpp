@@ -18,7 +18,7 @@
 #include <cstdint>
 #include <limits>
 
-#include "contract/device.hpp"
+#include "idl/contract/device.hpp"
 
 namespace rehab::metrics {
 

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "contract/catalogue.hpp"
+#include "idl/contract/catalogue.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::prescription {

@@ -10,7 +10,7 @@
 //
 // What each model runs, the ULRR exercise geometry (for the range-of-motion
 // check) and the SPINDLE ADL profiles are the exercise catalogue's
-// (contract/catalogue.hpp), the same numbers the device builds its
+// (idl/contract/catalogue.hpp), the same numbers the device builds its
 // references from. The clinic assumes each ADL task's rotation is about the
 // axes the profile turns (AdlPreset::axes) when it checks the amplitude
 // against the patient's range of motion; the device supervisor enforces the
@@ -24,8 +24,8 @@
 #include <vector>
 
 #include "clinic/prescription/domain.hpp"
-#include "contract/catalogue.hpp"
-#include "contract/ids.hpp"
+#include "idl/contract/catalogue.hpp"
+#include "idl/contract/ids.hpp"
 
 namespace rehab::prescription {
 
@@ -79,7 +79,7 @@ DeviceCaps default_caps(DeviceModel model);
 // its DeviceInfo reported (positive, finite values only).
 DeviceCaps device_caps(const Device& device);
 
-// The ULRR exercise geometry (contract/catalogue.hpp).
+// The ULRR exercise geometry (idl/contract/catalogue.hpp).
 using contract::PathBox;
 using contract::ulrr_paper_size_m;
 using contract::ulrr_path_box;

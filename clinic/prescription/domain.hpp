@@ -10,7 +10,7 @@
 // handle position x, y (horizontal plane) and the lift height z (m).
 //
 // The device model, the exercise modes, trajectories and ADL tasks are the
-// contract's (contract/device.hpp, contract/enums.hpp): the values of the IDL
+// contract's (idl/contract/device.hpp, idl/contract/enums.hpp): the values of the IDL
 // enums, so the DDS conversion is a cast (checked in idl/contract_check.cpp).
 // Thread safety: plain values.
 #include <array>
@@ -20,9 +20,9 @@
 #include <string_view>
 #include <vector>
 
-#include "contract/device.hpp"
-#include "contract/enums.hpp"
-#include "contract/ids.hpp"
+#include "idl/contract/device.hpp"
+#include "idl/contract/enums.hpp"
+#include "idl/contract/ids.hpp"
 
 namespace rehab::prescription {
 

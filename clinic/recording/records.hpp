@@ -3,7 +3,7 @@
 // so the DDS subscriber process (services/recorder) only converts and pushes.
 //
 // StateSample is trivially copyable with fixed-size ids (DeviceId is
-// string<32>, EntityId string<64> in idl/common.idl: contract/ids.hpp), so
+// string<32>, EntityId string<64> in idl/common.idl: idl/contract/ids.hpp), so
 // pushing one from a DDS listener thread never allocates. The other records are low-rate and use
 // std::string.
 // Units: SI as in the IDL; arrays follow the device's axes (idl/common.idl):
@@ -19,9 +19,9 @@
 #include <string_view>
 #include <type_traits>
 
-#include "contract/device.hpp"
-#include "contract/enums.hpp"
-#include "contract/ids.hpp"
+#include "idl/contract/device.hpp"
+#include "idl/contract/enums.hpp"
+#include "idl/contract/ids.hpp"
 
 namespace rehab::recording {
 

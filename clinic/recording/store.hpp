@@ -18,12 +18,12 @@
 
 #include "clinic/metrics/movement.hpp"
 #include "clinic/recording/records.hpp"
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/core/result.hpp"
 
 namespace rehab::recording {
 
-// (device_id, session_id): contract/ids.hpp.
+// (device_id, session_id): idl/contract/ids.hpp.
 using contract::SessionIdentity;
 
 enum class EndReason : std::int32_t {

@@ -5,13 +5,13 @@
 #include <cstddef>
 #include <string>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/core/result.hpp"
 
 namespace rehab::clinic {
 
 // Identifier rules: 1..max characters of [A-Za-z0-9._-], starting with a
-// letter or digit (max: the contract's bounds, contract/ids.hpp). what names
+// letter or digit (max: the contract's bounds, idl/contract/ids.hpp). what names
 // the field in the message.
 Status check_id(const std::string& id, std::size_t max, const std::string& what);
 // Free text: at most max bytes of valid UTF-8 without control characters

@@ -22,7 +22,7 @@
 #include <optional>
 #include <string_view>
 
-#include "contract/catalogue.hpp"
+#include "idl/contract/catalogue.hpp"
 #include "device/hardware/types.hpp"
 
 namespace rehab::control {

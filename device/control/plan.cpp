@@ -5,8 +5,8 @@
 
 #include <Eigen/LU>
 
-#include "contract/catalogue.hpp"
-#include "contract/ids.hpp"
+#include "idl/contract/catalogue.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/control/modes/registry.hpp"
 #include "device/core/units.hpp"
 

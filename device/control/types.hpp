@@ -1,7 +1,7 @@
 #pragma once
 // Values exchanged between the real-time controller and the non-real-time
 // (DDS) side of the device service. The enums are the contract's C++ mirror
-// of the IDL enums (contract/enums.hpp, checked by idl/contract_check.cpp),
+// of the IDL enums (idl/contract/enums.hpp, checked by idl/contract_check.cpp),
 // so the RT code never includes DDS headers. Everything crossing a queue is trivially
 // copyable; a Plan is built and freed off the RT thread and only read there.
 #include <array>
@@ -9,7 +9,7 @@
 #include <memory>
 #include <vector>
 
-#include "contract/enums.hpp"
+#include "idl/contract/enums.hpp"
 #include "device/control/adl_profiles.hpp"
 #include "device/hardware/types.hpp"
 #include "device/kinematics/trajectory.hpp"

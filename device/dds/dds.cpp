@@ -22,7 +22,7 @@
 #include <openssl/pem.h>
 #include <openssl/x509.h>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/core/data_dir.hpp"
 #include "device/dds/fastdds_log.hpp"
 

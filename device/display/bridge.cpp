@@ -7,7 +7,7 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/core/clock.hpp"
 #include "device/display/names.hpp"
 #include "device/websocket/ws_server.hpp"

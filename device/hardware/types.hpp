@@ -11,8 +11,8 @@
 //   ULRR:    joint 0 = drive unit 1 (rad), joint 1 = drive unit 2 (rad),
 //            joint 2 = the vertical lift (m, prismatic).
 //
-// Axes, DeviceModel and FaultCode are the contract's (contract/device.hpp,
-// contract/enums.hpp): the mirrors of the IDL types, so that the real-time
+// Axes, DeviceModel and FaultCode are the contract's (idl/contract/device.hpp,
+// idl/contract/enums.hpp): the mirrors of the IDL types, so that the real-time
 // code never includes DDS headers; the DDS side converts with a static_cast.
 #include <array>
 #include <cstddef>
@@ -20,8 +20,8 @@
 #include <limits>
 #include <string_view>
 
-#include "contract/device.hpp"
-#include "contract/enums.hpp"
+#include "idl/contract/device.hpp"
+#include "idl/contract/enums.hpp"
 
 namespace rehab::hardware {
 

@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <string>
 
-#include "contract/catalogue.hpp"
+#include "idl/contract/catalogue.hpp"
 #include "device/core/units.hpp"
 
 namespace rehab::kin {

@@ -5,7 +5,7 @@
 //
 // Frame and units: the ULRR base frame (ulrr.hpp), X-Y horizontal, metres,
 // seconds. The exercise geometry below is in millimetres as in the paper; its
-// numbers are the exercise catalogue's (contract/catalogue.hpp), which the
+// numbers are the exercise catalogue's (idl/contract/catalogue.hpp), which the
 // clinic validates prescriptions against.
 // Every exercise starts at S = (0, 220) mm and runs counter-clockwise:
 //  - kSquare: S -> (100, 220) -> (100, 420) -> (-100, 420) -> (-100, 220) -> S

@@ -17,7 +17,7 @@
 #include <optional>
 #include <sstream>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/control/plan.hpp"
 #include "device/core/clock.hpp"
 #include "device/kinematics/spindle.hpp"

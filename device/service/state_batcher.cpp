@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cstdint>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 
 namespace rehab::device {
 

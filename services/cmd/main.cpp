@@ -27,7 +27,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/core/clock.hpp"
 #include "devicePubSubTypes.h"
 #include "device/dds/dds.hpp"

@@ -10,7 +10,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/display/assets.hpp"
 #include "device/display/bridge.hpp"
 #include "device/core/main_guard.hpp"

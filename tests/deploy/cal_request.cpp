@@ -19,7 +19,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "device/core/clock.hpp"
 #include "rehab/msg/calibrationPubSubTypes.h"
 #include "device/dds/dds.hpp"

@@ -1,3 +1,4 @@
+add_subdirectory(contract)
 rehab_test(test_idl_roundtrip SOURCES test_roundtrip.cpp LIBS rehab::idl)
 rehab_test(test_idl_names SOURCES test_names.cpp LIBS rehab::idl rehab::hardware)
 rehab_test(test_idl_contract SOURCES test_contract.cpp LIBS rehab::idl_text rehab::contract)

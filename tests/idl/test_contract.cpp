@@ -1,11 +1,11 @@
-// The contract's id bounds (contract/ids.hpp) are the IDL's: the bounded
+// The contract's id bounds (idl/contract/ids.hpp) are the IDL's: the bounded
 // strings of idl/common.idl as the IDL text of the types carries them. (The
 // enumerations are checked at compile time: idl/contract_check.cpp.)
 #include <gtest/gtest.h>
 
 #include <string>
 
-#include "contract/ids.hpp"
+#include "idl/contract/ids.hpp"
 #include "idl/idl_text.hpp"
 
 using namespace rehab;

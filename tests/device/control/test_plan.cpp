@@ -1,5 +1,5 @@
 // The device's ULRR references (ulrr_block_path) are the exercise catalogue's
-// (contract/catalogue.hpp), the same geometry the clinic validates a
+// (idl/contract/catalogue.hpp), the same geometry the clinic validates a
 // prescription against: a block's path_size_m scales the exercise's paper
 // size (square side, circle diameter, eight length, arc radius) about S, and
 // the drawn path fills the box the clinic checks against the reach and the
@@ -9,7 +9,7 @@
 #include <algorithm>
 #include <limits>
 
-#include "contract/catalogue.hpp"
+#include "idl/contract/catalogue.hpp"
 #include "device/control/plan.hpp"
 
 using namespace rehab;

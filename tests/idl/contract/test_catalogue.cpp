@@ -1,4 +1,4 @@
-// The exercise catalogue (contract/catalogue.hpp): what each model runs, the
+// The exercise catalogue (idl/contract/catalogue.hpp): what each model runs, the
 // ULRR exercise boxes and the ADL presets, as the clinic and the device both
 // read them.
 #include <gtest/gtest.h>
@@ -7,8 +7,8 @@
 #include <cmath>
 #include <numbers>
 
-#include "contract/catalogue.hpp"
-#include "contract/ids.hpp"
+#include "idl/contract/catalogue.hpp"
+#include "idl/contract/ids.hpp"
 
 using namespace rehab::contract;
 

@@ -17,8 +17,8 @@
 #include <optional>
 #include <span>
 
-#include "contract/device.hpp"
-#include "contract/enums.hpp"
+#include "idl/contract/device.hpp"
+#include "idl/contract/enums.hpp"
 
 namespace rehab::contract {
 

@@ -1,4 +1,4 @@
-#include "contract/catalogue.hpp"
+#include "idl/contract/catalogue.hpp"
 
 #include <algorithm>
 #include <cmath>
