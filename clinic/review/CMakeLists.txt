@@ -9,6 +9,4 @@ rehab_library(review_channels
 rehab_library(review
   SOURCES review.cpp export.cpp report.cpp mcap_writer.cpp
   PUBLIC rehab::recording nlohmann_json::nlohmann_json
-  PRIVATE rehab::idl rehab::review_channels rehab::kinematics PkgConfig::ZSTD)
-# The version a report's footer names: the project's (CMakeLists.txt, project()).
-set_source_files_properties(review.cpp PROPERTIES COMPILE_DEFINITIONS "REHAB_SOFTWARE_VERSION=\"${PROJECT_VERSION}\"")
+  PRIVATE rehab::idl rehab::review_channels rehab::kinematics rehab::version PkgConfig::ZSTD)

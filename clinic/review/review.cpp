@@ -7,6 +7,7 @@
 #include "clinic/recording/summaries.hpp"
 #include "clinic/review/units.hpp"
 #include "device/core/civil_time.hpp"
+#include "device/core/version.hpp"
 #include "idl/names.hpp"
 
 namespace rehab::review {
@@ -108,7 +109,7 @@ std::string format_day(std::int64_t utc_ns) {
   return b;
 }
 
-const char* software_version() noexcept { return REHAB_SOFTWARE_VERSION; }
+const char* software_version() noexcept { return rehab::version::project(); }
 
 json metrics_json(const metrics::MovementMetrics& m, DeviceModel model) {
   const auto u = units_for(model);

@@ -5,4 +5,4 @@ rehab_library(bridge
   SOURCES protocol.cpp bridge.cpp
   PUBLIC rehab::dds rehab::review_channels
   PRIVATE rehab::websocket rehab::http_boundary nlohmann_json::nlohmann_json)
-rehab_executable(rehab-bridge SOURCES main.cpp LIBS rehab::bridge rehab::http_boundary CLI11::CLI11)
+rehab_executable(rehab-bridge SOURCES main.cpp LIBS rehab::bridge rehab::http_boundary rehab::version CLI11::CLI11)

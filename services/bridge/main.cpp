@@ -13,6 +13,7 @@
 #include <CLI/CLI.hpp>
 
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 #include "services/bridge/bridge.hpp"
 #include "services/http/boundary.hpp"
 
@@ -45,7 +46,7 @@ static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-bridge: live RehabLink device data for Foxglove (WebSocket protocol foxglove.websocket.v1, "
                "read-only). Channels /state, /events, /faults (CDR, omgidl schemas), /tf and /log, as the MCAP export.\n"
                "Exit codes: 0 stopped by a signal, 1 start-up failed, 2 bad option, 70 internal error."};
-  app.set_version_flag("--version", "rehab-bridge 0.1.0");
+  app.set_version_flag("--version", rehab::version::line("rehab-bridge"));
   BridgeOptions opt;
   int max_queue = 1024;
   int max_clients = 16;

@@ -1,4 +1,4 @@
 # rehab-calibrate: fit, simulate (pose- or marker-level CSV), serve (the DDS
 # calibration service) and mocap-sim (simulated motion capture); docs/calibration.md.
 rehab_executable(rehab-calibrate SOURCES main.cpp service.cpp
-  LIBS rehab::calibration rehab::dds CLI11::CLI11 nlohmann_json::nlohmann_json)
+  LIBS rehab::calibration rehab::dds rehab::version CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -25,6 +25,7 @@
 #include "device/core/units.hpp"
 #include "services/calibrate/service.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 namespace {
 
@@ -110,6 +111,7 @@ Result<std::vector<double>> parse_list(const std::string& text, std::size_t n, c
 
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-calibrate: home-posture encoder offsets from motion capture"};
+  app.set_version_flag("--version", rehab::version::line("rehab-calibrate"));
   app.require_subcommand(1);
 
   std::string device = "spindle", input, output, offsets = "0,0,0";

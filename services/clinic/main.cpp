@@ -43,6 +43,7 @@
 #include "services/http/boundary.hpp"
 #include "services/http/bounded_server.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 namespace {
 
@@ -180,7 +181,7 @@ static int run_main(int argc, char** argv) {
   CLI::App app2{"rehab-clinic: RehabLink prescription manager (HTTP API, web console, DDS)\n"
                 "Exit codes: 0 normal stop, 2 bad option/config, 3 database, 4 HTTP port, 5 DDS, 6 bootstrap, "
                 "70 internal error."};
-  app2.set_version_flag("--version", "rehab-clinic 0.1.0");
+  app2.set_version_flag("--version", rehab::version::line("rehab-clinic"));
   app2.add_option("--config", config_file, "TOML configuration file; options given here override it");
   app2.add_option("--db", c.db, "clinic database: a SQLite file, or postgresql://user@host/db[?site=ID] (PostgreSQL)")->capture_default_str();
   app2.add_option("--site-db", c.site_db,

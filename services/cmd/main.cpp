@@ -31,6 +31,7 @@
 #include "devicePubSubTypes.h"
 #include "services/dds/dds.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 namespace {
 
@@ -57,6 +58,7 @@ const std::map<std::string, msg::CommandKind>& kinds() {
 
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-cmd: send an exercise command to a RehabLink device over DDS"};
+  app.set_version_flag("--version", rehab::version::line("rehab-cmd"));
   app.require_subcommand(1);
   app.fallthrough();  // options of the tool may follow the subcommand
   std::string device_id;

@@ -38,6 +38,7 @@
 #include "clinic/console/transport.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/stores/open.hpp"
+#include "device/core/version.hpp"
 
 namespace {
 
@@ -226,6 +227,7 @@ int run(int argc, char** argv) {
       "rehab-console: manage patients, therapists, devices and prescriptions of a RehabLink clinic.\n"
       "Exit codes: 0 ok, 1 internal, 2 usage, 3 server unreachable, 4 not logged in/not allowed, 5 not found,\n"
       "6 validation failed, 7 conflict, 8 bad input, 9 server error."};
+  app.set_version_flag("--version", rehab::version::line("rehab-console"));
   app.require_subcommand(1);
   app.option_defaults()->always_capture_default();
   if (const char* u = std::getenv("REHAB_USER")) g.user = u;

@@ -11,4 +11,4 @@ rehab_library(device_service
 rehab_library(device_watchdog
   SOURCES watchdog.cpp
   PUBLIC rehab::core Threads::Threads)
-rehab_executable(rehab-device SOURCES main.cpp LIBS rehab::device_service rehab::device_watchdog CLI11::CLI11)
+rehab_executable(rehab-device SOURCES main.cpp LIBS rehab::device_service rehab::device_watchdog rehab::version CLI11::CLI11)

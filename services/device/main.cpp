@@ -18,6 +18,7 @@
 #include "services/device/device_service.hpp"
 #include "services/device/watchdog.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 namespace {
 rehab::device::DeviceService* g_service = nullptr;
@@ -28,6 +29,7 @@ extern "C" void on_signal(int) {
 
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-device: owns one rehabilitation robot (simulated or real)"};
+  app.set_version_flag("--version", rehab::version::line("rehab-device"));
   std::string device, hardware = "sim", id, config, profile = "rehab_local", state_dir, rt = "try";
   double rate = 0.0, state_rate = 0.0, duration = 0.0;
   int prio = 80, cpu = -1, spin_us = 0;
@@ -101,6 +103,8 @@ static int run_main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     std::string m = e.what();

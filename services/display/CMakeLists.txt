@@ -52,7 +52,7 @@ else()
   set(have_web FALSE)
 endif()
 
-rehab_executable(rehab-display SOURCES main.cpp assets.cpp LIBS rehab::display CLI11::CLI11)
+rehab_executable(rehab-display SOURCES main.cpp assets.cpp LIBS rehab::display rehab::version CLI11::CLI11)
 if(have_web)
   add_dependencies(rehab-display rehab_display_web)
   target_compile_definitions(rehab-display PRIVATE

@@ -13,6 +13,7 @@
 #include "services/display/assets.hpp"
 #include "services/display/bridge.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 static int run_main(int argc, char** argv) {
   using rehab::display::Bridge;
@@ -20,6 +21,7 @@ static int run_main(int argc, char** argv) {
 
   CLI::App app{"rehab-display: the patient display of one RehabLink device. Serves the page on the device host "
                "and bridges it to DDS (state, session, faults, prescription in; Pause, Resume, Stop out)."};
+  app.set_version_flag("--version", rehab::version::line("rehab-display"));
   BridgeOptions opt;
   int ws_port = -1;
   double tolerance_mm = 15.0;

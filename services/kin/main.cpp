@@ -9,6 +9,7 @@
 
 #include "services/kin/cli.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 namespace {
 
@@ -36,6 +37,7 @@ static int run_main(int argc, char** argv) {
   try {
     CLI::App app{"rehab-kin: SPINDLE and ULRR kinematics, workspace metrics and exercise trajectories",
                  "rehab-kin"};
+    app.set_version_flag("--version", rehab::version::line("rehab-kin"));
     app.footer(kFooter);
     app.require_subcommand(1);
     app.add_flag("--pretty", io.pretty, "indent JSON output");
@@ -46,6 +48,8 @@ static int run_main(int argc, char** argv) {
     try {
       app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {
+      return app.exit(e);
+    } catch (const CLI::CallForVersion& e) {
       return app.exit(e);
     } catch (const CLI::CallForAllHelp& e) {
       return app.exit(e);

@@ -52,6 +52,7 @@
 #include "services/recorder/convert.hpp"
 #include "services/recorder/state_sources.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 using namespace rehab;
 using namespace std::chrono_literals;
@@ -145,6 +146,7 @@ std::string sample_device_id(const Sample& s) {
 
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-recorder: stores every session of every device to the site database"};
+  app.set_version_flag("--version", rehab::version::line("rehab-recorder"));
   std::string db = recording::default_site_database();
   int domain = 0;
   std::string profile = "rehab_local";

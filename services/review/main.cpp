@@ -23,6 +23,7 @@
 #include "clinic/stores/open.hpp"
 #include "clinic/review/review.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 using namespace rehab;
 using namespace rehab::review;
@@ -50,6 +51,7 @@ int report_error(const ReviewError& e) {
 
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-review: review recorded rehabilitation sessions (read-only)"};
+  app.set_version_flag("--version", rehab::version::line("rehab-review"));
   app.require_subcommand(1);
   Common common;
   common.db = recording::default_site_database();
