@@ -60,6 +60,8 @@ function(rehab_executable name)
   file(RELATIVE_PATH _rel ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
   if(NOT _rel MATCHES "^tests(/|$)")
     install(TARGETS ${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+    # Every shipped executable answers --version (tests/device/core/check_version.cmake).
+    set_property(GLOBAL APPEND PROPERTY REHAB_SHIPPED_EXECUTABLES ${name})
   endif()
 endfunction()
 
