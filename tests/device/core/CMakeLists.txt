@@ -6,6 +6,8 @@ if(TARGET test_document_limits)
 endif()
 rehab_test(test_utf8 SOURCES test_utf8.cpp LIBS rehab::core nlohmann_json::nlohmann_json)
 # Every shipped executable (rehab_executable outside tests/) answers --version alike.
+# Label cli, not unit: it needs every tool built, which the full run does and the
+# sanitizer stage (rehab_unit_tests only) does not.
 if(REHAB_BUILD_TESTS)
   get_property(_tools GLOBAL PROPERTY REHAB_SHIPPED_EXECUTABLES)
   set(_pairs "")
@@ -22,5 +24,5 @@ if(REHAB_BUILD_TESTS)
   endif()
   add_test(NAME test_version COMMAND ${CMAKE_COMMAND} "-DTOOLS=${_pairs}" -DVERSION=${PROJECT_VERSION}
     -DFASTDDS=${_fastdds} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_version.cmake)
-  set_tests_properties(test_version PROPERTIES LABELS unit TIMEOUT 120)
+  set_tests_properties(test_version PROPERTIES LABELS cli TIMEOUT 120)
 endif()
