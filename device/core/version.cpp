@@ -30,26 +30,30 @@ int find_fastrtps(dl_phdr_info* info, std::size_t, void* data) {
 
 }  // namespace
 
-std::string fastdds() {
-  std::string loaded;
-  dl_iterate_phdr(find_fastrtps, &loaded);
-  if (loaded.empty()) return "not loaded";
-  std::error_code ec;
-  std::filesystem::path real = std::filesystem::canonical(loaded, ec);
-  if (ec) real = loaded;
+std::string fastdds_version_of(const std::filesystem::path& library) {
   // The patched build lives in a prefix named fastdds-<version>
   // (deploy/fastdds/build-fastdds): that name carries the patch series.
   std::string prefix;  // the innermost such directory
-  for (const auto& part : real.parent_path()) {
+  for (const auto& part : library.parent_path()) {
     const std::string s = part.string();
     if (s.starts_with("fastdds-") && s.size() > 8) prefix = s.substr(8);
   }
   if (!prefix.empty()) return prefix;
   // Otherwise the file's own version, libfastrtps.so.2.9.1.
-  const std::string file = real.filename().string();
+  const std::string file = library.filename().string();
   const std::string_view stem = "libfastrtps.so.";
   if (file.starts_with(stem) && file.size() > stem.size()) return file.substr(stem.size());
   return file;
+}
+
+std::string fastdds() {
+  std::string loaded;
+  dl_iterate_phdr(find_fastrtps, &loaded);
+  if (loaded.empty()) return "not loaded";
+  std::error_code ec;
+  std::filesystem::path real = std::filesystem::canonical(loaded, ec);  // libfastrtps.so.2.9 -> .so.2.9.1
+  if (ec) real = loaded;
+  return fastdds_version_of(real);
 }
 
 std::string line(std::string_view tool) {

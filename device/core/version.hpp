@@ -9,6 +9,7 @@
 // when the tree is no git checkout, e.g. a source tarball); Fast DDS is the
 // library this process has actually loaded, "not loaded" in tools that do
 // not use DDS. Thread-safe; not real-time safe (line() allocates).
+#include <filesystem>
 #include <string>
 #include <string_view>
 
@@ -24,6 +25,11 @@ const char* commit() noexcept;
 // patched build, named by its prefix fastdds-<version>), "2.9.1" (by the
 // library file's name, e.g. Debian's), or "not loaded".
 std::string fastdds();
+
+// fastdds()'s reading of the library's resolved path: the innermost
+// directory fastdds-<version>, else the file's suffix (libfastrtps.so.2.9.1
+// gives "2.9.1"), else the file name.
+std::string fastdds_version_of(const std::filesystem::path& library);
 
 // "<tool> <project> (git <commit>, Fast DDS <fastdds>)".
 std::string line(std::string_view tool);

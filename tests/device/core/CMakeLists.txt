@@ -5,6 +5,7 @@ if(TARGET test_document_limits)
   target_compile_definitions(test_document_limits PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 rehab_test(test_utf8 SOURCES test_utf8.cpp LIBS rehab::core nlohmann_json::nlohmann_json)
+rehab_test(test_version_text SOURCES test_version.cpp LIBS rehab::version)
 # Every shipped executable (rehab_executable outside tests/) answers --version alike.
 # Label cli, not unit: it needs every tool built, which the full run does and the
 # sanitizer stage (rehab_unit_tests only) does not.
