@@ -3,5 +3,5 @@
 # run it without a process.
 rehab_library(bridge
   SOURCES protocol.cpp bridge.cpp
-  PUBLIC rehab::dds rehab::review_channels
+  PUBLIC rehab::dds rehab::review_channels rehab::version
   PRIVATE rehab::websocket rehab::http_boundary nlohmann_json::nlohmann_json)

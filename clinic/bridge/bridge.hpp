@@ -36,6 +36,7 @@
 #include <thread>
 #include <vector>
 
+#include "device/core/version.hpp"
 #include "clinic/review/channels.hpp"
 #include "device/core/result.hpp"
 #include "devicePubSubTypes.h"
@@ -63,7 +64,7 @@ struct BridgeOptions {
   // All-devices mode: a device silent this long has its channels unadvertised.
   std::chrono::milliseconds forget_after{30000};
   dds::ParticipantOptions dds;
-  std::string version = "0.1.0";
+  std::string version = rehab::version::project();  // what the protocol advertises
 };
 
 // Counters since start.

@@ -5,7 +5,7 @@
 # into the binary by rehab::display_assets.
 rehab_library(display
   SOURCES path.cpp model.cpp commands.cpp latency.cpp bridge.cpp
-  PUBLIC rehab::dds rehab::kinematics rehab::websocket
+  PUBLIC rehab::dds rehab::kinematics rehab::websocket rehab::version
   PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary
           rehab::http_server)
 

@@ -21,6 +21,7 @@
 #include <thread>
 #include <vector>
 
+#include "device/core/version.hpp"
 #include "device/core/result.hpp"
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
@@ -54,7 +55,7 @@ struct BridgeOptions {
   dds::ParticipantOptions dds;
   ModelOptions model;     // device_id is copied from above
   std::vector<Asset> assets;
-  std::string version = "0.1.0";
+  std::string version = rehab::version::project();  // what the protocol advertises
 };
 
 class Bridge {

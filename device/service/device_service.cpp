@@ -28,6 +28,7 @@
 #include "rehab/msg/prescriptionPubSubTypes.h"
 #include "rehab/msg/sessionPubSubTypes.h"
 #include "rehab/msg/state_batchPubSubTypes.h"
+#include "device/core/version.hpp"
 #include "device/dds/dds.hpp"
 #include "device/service/device_messages.hpp"
 #include "device/service/state_batcher.hpp"
@@ -139,7 +140,7 @@ struct DeviceService::Impl {
     i.device_id(opt.id);
     i.model(static_cast<msg::DeviceModel>(opt.model));
     i.serial(hw->info().serial.substr(0, 64));
-    i.software_version("0.1.0");
+    i.software_version(rehab::version::project());
     i.hardware_backend(opt.hardware);
     const kin::SpindleGeometry g = kin::SpindleGeometry::built();
     i.spindle().alpha1_rad(g.alpha1_rad);

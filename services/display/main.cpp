@@ -14,6 +14,7 @@
 #include "device/display/assets.hpp"
 #include "device/display/bridge.hpp"
 #include "device/core/main_guard.hpp"
+#include "device/core/version.hpp"
 
 static int run_main(int argc, char** argv) {
   using rehab::display::Bridge;
@@ -21,6 +22,7 @@ static int run_main(int argc, char** argv) {
 
   CLI::App app{"rehab-display: the patient display of one RehabLink device. Serves the page on the device host "
                "and bridges it to DDS (state, session, faults, prescription in; Pause, Resume, Stop out)."};
+  app.set_version_flag("--version", rehab::version::line("rehab-display"));
   BridgeOptions opt;
   int ws_port = -1;
   double tolerance_mm = 15.0;
