@@ -50,6 +50,9 @@ find_package(CLI11 REQUIRED)
 find_package(tl-expected REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(SQLite3 REQUIRED)
+# Howard Hinnant's date/tz over the system tzdata (libhowardhinnant-date-dev):
+# libstdc++ 12 has no std::chrono::zoned_time.
+find_package(date REQUIRED CONFIG)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)

@@ -3,3 +3,7 @@ rehab_library(core PUBLIC tl::expected Threads::Threads)
 # rehab::document_limits: the limits on every parsed document (plans, request
 # bodies, configurations, calibration CSVs) and the pre-scans that enforce them.
 rehab_library(document_limits SOURCES document_limits.cpp PUBLIC rehab::core)
+# rehab::civil_zone: IANA time zones (local days, offsets) over the system
+# tzdata through Howard Hinnant's date/tz; kept out of rehab::core so the
+# device's real-time code never links it.
+rehab_library(civil_zone SOURCES civil_zone.cpp PUBLIC rehab::core PRIVATE date::date-tz)
