@@ -5,5 +5,5 @@
 rehab_library(prescription
   SOURCES errors.cpp domain.cpp timefmt.cpp capabilities.cpp plan.cpp plan_check.cpp plan_convert.cpp plan_schema.cpp
           json_codec.cpp rules.cpp sqlite_store.cpp
-  PUBLIC rehab::core rehab::document_limits nlohmann_json::nlohmann_json
+  PUBLIC rehab::core rehab::civil_zone rehab::document_limits nlohmann_json::nlohmann_json
   PRIVATE tomlplusplus::tomlplusplus rehab::sqlite)

@@ -160,6 +160,10 @@ struct Patient {
   std::int64_t updated_utc_ns = 0;
   std::int64_t revision = 0;
   std::vector<std::string> care_team;  // further treating therapists' ids, sorted, no duplicates
+  // IANA time zone of the patient's home ("Australia/Brisbane"); "" uses the
+  // clinic's. The patient's calendar days (adherence, sessions_per_day and
+  // sessions_per_week) and the dates shown about them are in this zone.
+  std::string time_zone;
 };
 
 // Identifying details, optional, stored apart from the pseudonymous record

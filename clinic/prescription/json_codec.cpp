@@ -27,6 +27,7 @@ json to_json(const Patient& p) {
             {"alias", p.alias},
             {"therapist_id", p.therapist_id},
             {"care_team", p.care_team},
+            {"time_zone", p.time_zone},
             {"revision", p.revision}};
   stamp(j, "created", p.created_utc_ns);
   stamp(j, "updated", p.updated_utc_ns);

@@ -9,6 +9,7 @@
 #include "clinic/prescription/json_codec.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/prescription/timefmt.hpp"
+#include "device/core/civil_zone.hpp"
 
 namespace rehab::prescription {
 
@@ -97,6 +98,14 @@ Result<Patient> find_patient(ClinicRows& rows, const std::string& id) {
 }
 
 // Replaces a patient's care team (inside the caller's transaction).
+// "" (the clinic's zone) or an IANA name this host's tzdata knows.
+std::optional<std::string> zone_problem(const std::string& name) {
+  if (name.empty()) return std::nullopt;
+  auto z = TimeZone::named(name, "time_zone");
+  if (z) return std::nullopt;
+  return z.error().message;
+}
+
 Status store_care_team(ClinicRows& rows, const std::string& patient_id, const std::vector<std::string>& team,
                        std::int64_t t_utc_ns) {
   REHAB_TRY(rows.delete_care_team(patient_id));
@@ -332,7 +341,8 @@ Result<Patient> ClinicRules::add_patient(const Patient& p, const std::optional<P
       REHAB_LET(treating, therapist_exists(rows, p.therapist_id));
       if (!*treating) return fail(Errc::kInvalid, "therapist " + p.therapist_id + " does not exist");
     }
-    REHAB_TRY(rows.insert_patient({p.id, p.alias, p.therapist_id, ctx.t_utc_ns, ctx.t_utc_ns, 1, {}}));
+    if (auto z = zone_problem(p.time_zone)) return fail(Errc::kInvalid, *z);
+    REHAB_TRY(rows.insert_patient({p.id, p.alias, p.therapist_id, ctx.t_utc_ns, ctx.t_utc_ns, 1, {}, p.time_zone}));
     const auto team = normalised(p.care_team);
     REHAB_TRY(store_care_team(rows, p.id, team, ctx.t_utc_ns));
     if (identity) {
@@ -344,7 +354,8 @@ Result<Patient> ClinicRules::add_patient(const Patient& p, const std::optional<P
                         {{"alias", p.alias},
                          {"therapist_id", p.therapist_id},
                          {"care_team", team},
-                         {"identity", identity.has_value()}}));
+                         {"identity", identity.has_value()},
+                         {"time_zone", p.time_zone}}));
     return find_patient(rows, p.id);
   });
 }
@@ -369,6 +380,11 @@ Result<Patient> ClinicRules::update_patient(const PatientUpdate& u, std::int64_t
       }
       changed["therapist_id"] = change(cur->therapist_id, *u.therapist_id);
       next.therapist_id = *u.therapist_id;
+    }
+    if (u.time_zone && *u.time_zone != cur->time_zone) {
+      if (auto z = zone_problem(*u.time_zone)) return fail(Errc::kInvalid, *z);
+      changed["time_zone"] = change(cur->time_zone, *u.time_zone);
+      next.time_zone = *u.time_zone;
     }
     std::optional<std::vector<std::string>> team;
     if (u.care_team && normalised(*u.care_team) != cur->care_team) {

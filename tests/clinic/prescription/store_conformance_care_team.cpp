@@ -1,6 +1,7 @@
 // ClinicStore conformance, access-rule data: care teams (stored sorted,
 // versioned and audited with the patient; only existing therapists) and
-// audit readings restricted to one reader's scope. Linked into every
+// audit readings restricted to one reader's scope; the patient's time zone
+// (stored, changed and audited; unknown names refused). Linked into every
 // backend's test binary with store_conformance.cpp.
 #include <algorithm>
 
@@ -119,6 +120,42 @@ TEST_P(Conformance, AuditReadingsCanBeLimitedToOneReadersScope) {
   none.scope = AuditScope{};
   EXPECT_TRUE(s->audit(none)->empty());
   EXPECT_EQ(s->audit({})->size(), 8u);
+}
+
+TEST_P(Conformance, PatientTimeZoneIsStoredChangedAuditedAndChecked) {
+  auto s = seeded();
+  EXPECT_EQ(s->patient("p-001")->time_zone, "");  // the clinic's zone
+  Patient q;
+  q.id = "p-002";
+  q.alias = "right hemiparesis";
+  q.time_zone = "Australia/Brisbane";
+  auto added = s->add_patient(q, std::nullopt, ctx("therapist:alice", 40));
+  ASSERT_TRUE(added) << added.error().message;
+  EXPECT_EQ(added->time_zone, "Australia/Brisbane");
+  PatientUpdate u;
+  u.id = "p-002";
+  u.time_zone = "America/Los_Angeles";
+  auto moved = s->update_patient(u, added->revision, ctx("therapist:alice", 41));
+  ASSERT_TRUE(moved) << moved.error().message;
+  EXPECT_EQ(moved->time_zone, "America/Los_Angeles");
+  EXPECT_EQ(moved->revision, added->revision + 1);
+  const auto d = nlohmann::json::parse(s->audit(by_entity("patient", "p-002"))->front().detail);
+  EXPECT_EQ(d["changed"]["time_zone"]["from"], "Australia/Brisbane");
+  EXPECT_EQ(d["changed"]["time_zone"]["to"], "America/Los_Angeles");
+  // An unknown zone: kInvalid naming the field and the value, nothing changed.
+  u.time_zone = "Mars/Olympus";
+  auto bad = s->update_patient(u, moved->revision, ctx("therapist:alice", 42));
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(kind(bad.error()), Errc::kInvalid);
+  EXPECT_THAT(bad.error().message, HasSubstr("time_zone: 'Mars/Olympus'"));
+  q.id = "p-003";
+  q.time_zone = "Europe/Rom";
+  EXPECT_FALSE(s->add_patient(q, std::nullopt, ctx("therapist:alice", 43)));
+  EXPECT_FALSE(s->patient("p-003"));
+  // What was stored survives a new connection.
+  auto again = open();
+  EXPECT_EQ(again->patient("p-002")->time_zone, "America/Los_Angeles");
+  EXPECT_EQ(again->patient("p-002")->revision, moved->revision);
 }
 
 }  // namespace

@@ -97,6 +97,7 @@ TEST(PgClinicStore, StepwiseMigrationKeepsDataAndMarksOldVersionsPending) {
   auto s = open_pg(uri);
   EXPECT_EQ(s->schema_version(), kPgClinicSchemaVersion);
   EXPECT_EQ(s->therapist("bob")->name, "Bob");
+  EXPECT_EQ(s->patient("p-001")->time_zone, "");  // v5: no zone of their own, the clinic's
   auto v = s->prescription("rx-1", std::nullopt);
   ASSERT_TRUE(v) << v.error().message;
   EXPECT_EQ(v->delivery, Delivery::kPending);

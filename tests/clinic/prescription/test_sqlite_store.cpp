@@ -183,6 +183,7 @@ TEST(SqliteStoreMigrations, UpgradesAVersion1DatabaseKeepingItsData) {
   sqlite3_close(bak);
   // Every row survived; versions issued before delivery tracking are pending.
   EXPECT_EQ((*s)->patient("p-001")->alias, "old alias");
+  EXPECT_EQ((*s)->patient("p-001")->time_zone, "");  // v5: no zone of their own, the clinic's
   EXPECT_EQ((*s)->device("ulrr-1")->assigned_patient_id, "p-001");
   auto h = (*s)->history("rx-1");
   ASSERT_TRUE(h) << h.error().message;
