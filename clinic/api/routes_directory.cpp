@@ -82,10 +82,11 @@ HttpResponse list_patients(const RouteCall& c) {
 
 HttpResponse add_patient(const RouteCall& c) {
   Body b(c.body);
-  b.only({"id", "alias", "therapist_id", "identity"});
+  b.only({"id", "alias", "therapist_id", "identity", "time_zone"});
   NewPatientRequest r;
   r.id = b.str("id").value_or("");
   r.alias = b.str("alias").value_or("");
+  r.time_zone = b.str("time_zone").value_or("");
   r.therapist_id = b.str("therapist_id").value_or(c.who.is_local() ? "" : c.who.therapist_id);
   const json* ident = b.object("identity");
   if (!b.ok()) return bad_request(b.message());
@@ -106,6 +107,8 @@ HttpResponse get_patient(const RouteCall& c) {
   auto p = c.core.directory().patient(c.who, id);
   if (!p) return from_error(p.error());
   json j = rx::to_json(*p);
+  // The zone the patient's days are counted in: their own, else the clinic's.
+  j["time_zone_in_effect"] = p->time_zone.empty() ? c.core.options().time_zone.name() : p->time_zone;
   auto rxs = c.core.prescriptions().prescriptions(c.who, {id, std::nullopt});
   if (!rxs) return from_error(rxs.error());
   json a = json::array();
@@ -122,12 +125,13 @@ HttpResponse get_patient(const RouteCall& c) {
 
 HttpResponse update_patient(const RouteCall& c) {
   Body b(c.body);
-  b.only({"revision", "alias", "therapist_id", "care_team"});
+  b.only({"revision", "alias", "therapist_id", "care_team", "time_zone"});
   auto rev = b.integer("revision", true);
   rx::PatientUpdate u;
   u.id = c.seg[2];
   u.alias = b.str("alias");
   u.therapist_id = b.str("therapist_id");
+  u.time_zone = b.str("time_zone");
   if (!b.ok()) return bad_request(b.message());
   if (auto team = c.body.find("care_team"); team != c.body.end() && !team->is_null()) {
     if (!team->is_array()) return bad_request("invalid request: care_team: must be an array of therapist ids");

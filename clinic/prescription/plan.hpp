@@ -72,7 +72,8 @@ struct PlanCheck {
 // Validates a document against a device and converts it to SI (a document
 // beyond doc::kPlanDocument's depth, string or array limits gets one error
 // naming where, checked without recursion). now_utc_ns
-// gives the default schedule start (today). Parameters the document leaves
+// gives the default schedule start: the UTC date of now_utc_ns (the clinic
+// passes 00:00 UTC of the patient's local date, so "today" is theirs). Parameters the document leaves
 // out get their documented defaults (the paper's size and speed, the ADL
 // preset), so the Plan holds exactly what the device will run.
 PlanCheck check_plan(const nlohmann::json& document, const DeviceCaps& caps, std::int64_t now_utc_ns);

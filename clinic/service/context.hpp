@@ -28,6 +28,13 @@ class ServiceContext {
 
   std::int64_t now() const { return clock_(); }
   const CoreOptions& options() const { return options_; }
+  // The patient's calendar: their own time_zone, else the clinic's (also
+  // for a stored name this host's tzdata no longer knows).
+  TimeZone zone_of(const rx::Patient& pt) const {
+    if (pt.time_zone.empty()) return options_.time_zone;
+    auto z = TimeZone::named(pt.time_zone);
+    return z ? *z : options_.time_zone;
+  }
   // One line on stderr, "rehab-clinic <time>: <line>".
   void log(const std::string& line) const;
 

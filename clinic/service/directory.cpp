@@ -82,6 +82,7 @@ Result<rx::Patient> Directory::add_patient(const Principal& p, const NewPatientR
   rx::Patient pt;
   pt.alias = r.alias;
   pt.therapist_id = r.therapist_id;
+  pt.time_zone = r.time_zone;
   auto lock = c_.lock();
   // A therapist registers patients into their own care.
   if (!p.is_admin()) {

@@ -28,7 +28,8 @@ struct Validation {
 };
 
 // With the store lock held.
-Outcome<Validation> validate_locked(rx::ClinicStore& store, const PrescribeRequest& r, std::int64_t now) {
+Outcome<Validation> validate_locked(const ServiceContext& c, rx::ClinicStore& store, const PrescribeRequest& r,
+                                    std::int64_t now) {
   if (auto ok = check_id(r.patient_id, 64, "patient id"); !ok) return tl::unexpected(failure(ok.error()));
   if (auto ok = check_id(r.device_id, 32, "device id"); !ok) return tl::unexpected(failure(ok.error()));
   auto patient = store.patient(r.patient_id);
@@ -54,7 +55,12 @@ Outcome<Validation> validate_locked(rx::ClinicStore& store, const PrescribeReque
     return fail_outcome(Errc::kInvalid, "a plan is required (plan, or plan_text with plan_format)");
   }
   rx::DeviceCaps caps = rx::device_caps(*device);
-  auto check = rx::check_plan(doc, caps, now);
+  // A plan without start_date starts on the patient's local today (in
+  // Los Angeles at 20:00 the UTC date is already tomorrow's).
+  const auto today = c.zone_of(*patient).local_day_of(now);
+  const std::int64_t today_ns =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(today.time_since_epoch()).count();
+  auto check = rx::check_plan(doc, caps, today_ns);
   if (!check.ok()) {
     const auto n = check.errors.size();
     // The message is built before the errors are moved into the failure.
@@ -71,7 +77,7 @@ Outcome<Validation> validate_locked(rx::ClinicStore& store, const PrescribeReque
 Outcome<ValidatedPlan> Prescriptions::validate(const Principal& p, const PrescribeRequest& r) {
   auto lock = c_.lock();
   if (auto ok = access::prescribe(c_, p, r, "prescription.validate"); !ok) return tl::unexpected(failure(ok.error()));
-  auto v = validate_locked(c_.store(), r, c_.now());
+  auto v = validate_locked(c_, c_.store(), r, c_.now());
   if (!v) return tl::unexpected(v.error());
   return ValidatedPlan{std::move(v->plan), std::move(v->caps)};
 }
@@ -85,7 +91,7 @@ Outcome<rx::PrescriptionVersion> Prescriptions::prescribe(const Principal& p, co
   if (auto ok = access::prescribe(c_, p, r, "prescription.issue"); !ok) return tl::unexpected(failure(ok.error()));
   // Validation and storing happen under one lock: nothing in this process
   // changes the device's capabilities in between.
-  auto v = validate_locked(c_.store(), r, c_.now());
+  auto v = validate_locked(c_, c_.store(), r, c_.now());
   if (!v) return tl::unexpected(v.error());
   rx::NewVersion nv;
   nv.prescription_id = r.prescription_id;
@@ -168,15 +174,25 @@ Result<std::vector<rx::PrescriptionVersion>> Prescriptions::prescriptions(const 
 
 Result<json> Prescriptions::adherence(const Principal& p, const std::string& patient_id, int days) {
   if (days < 1 || days > 366) return rx::fail(Errc::kInvalid, "days must lie in 1..366, got " + std::to_string(days));
+  namespace ch = std::chrono;
   const std::int64_t now = c_.now();
-  const std::int64_t to = rx::day_start(now) + rx::kNsPerDay;
-  const std::int64_t from = to - static_cast<std::int64_t>(days) * rx::kNsPerDay;
   std::vector<rx::PrescriptionVersion> in_force;
   std::vector<rx::SessionRecord> sessions;
+  TimeZone zone;
+  ch::sys_days first_day{};
+  std::int64_t from = 0, to = 0;
   {
     auto lock = c_.lock();
     auto pt = access::patient(c_, p, patient_id, "patient.adherence");
     if (!pt) return tl::unexpected(pt.error());
+    // The patient's local days (23 or 25 hours across a DST change): a
+    // morning session east of Greenwich counts on its own day, not the
+    // previous UTC one.
+    zone = c_.zone_of(*pt);
+    const ch::sys_days today = zone.local_day_of(now);
+    first_day = today - ch::days{days - 1};
+    from = zone.day_start_utc_ns(first_day);
+    to = zone.day_start_utc_ns(today + ch::days{1});
     auto rxs = c_.store().prescriptions({patient_id, std::nullopt});
     if (!rxs) return tl::unexpected(rxs.error());
     for (auto& v : *rxs)
@@ -185,21 +201,24 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
     if (!s) return tl::unexpected(s.error());
     sessions = std::move(*s);
   }
+  // A plan's start_date and end_date are calendar dates (stored as 00:00
+  // UTC of the date): compared with the patient's local days as dates.
+  const auto active_on = [](const rx::Schedule& sc, ch::sys_days d) {
+    return d >= utc_day_of(sc.start_utc_ns) && (sc.end_utc_ns == 0 || d < utc_day_of(sc.end_utc_ns));
+  };
   double expected = 0.0;
   json per_rx = json::array();
   std::vector<std::uint32_t> per_day_limit(static_cast<std::size_t>(days), 0);
   for (const auto& v : in_force) {
     const auto& sc = v.plan.schedule;
-    const std::int64_t start = std::max(from, sc.start_utc_ns);
-    const std::int64_t end = sc.end_utc_ns == 0 ? to : std::min(to, sc.end_utc_ns);
-    const double active_days = end > start ? static_cast<double>(end - start) / static_cast<double>(rx::kNsPerDay) : 0.0;
+    int active_days = 0;
+    for (int d = 0; d < days; ++d)
+      if (active_on(sc, first_day + ch::days{d})) {
+        ++active_days;
+        per_day_limit[static_cast<std::size_t>(d)] += sc.sessions_per_day;
+      }
     const double exp = sc.sessions_per_week * active_days / 7.0;
     expected += exp;
-    for (int d = 0; d < days; ++d) {
-      const std::int64_t day = from + d * rx::kNsPerDay;
-      if (day + rx::kNsPerDay > sc.start_utc_ns && (sc.end_utc_ns == 0 || day < sc.end_utc_ns))
-        per_day_limit[static_cast<std::size_t>(d)] += sc.sessions_per_day;
-    }
     per_rx.push_back({{"prescription_id", v.id},
                       {"version", v.version},
                       {"device_id", v.device_id},
@@ -211,14 +230,16 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
   int completed = 0, partial = 0;
   json day_rows = json::array();
   for (int d = 0; d < days; ++d) {
-    const std::int64_t day = from + d * rx::kNsPerDay;
+    const ch::sys_days day = first_day + ch::days{d};
+    const std::int64_t begin = zone.day_start_utc_ns(day), end = zone.day_start_utc_ns(day + ch::days{1});
     int c = 0, pa = 0;
     for (const auto& s : sessions)
-      if (s.started_utc_ns >= day && s.started_utc_ns < day + rx::kNsPerDay) (s.completed ? c : pa)++;
+      if (s.started_utc_ns >= begin && s.started_utc_ns < end) (s.completed ? c : pa)++;
     completed += c;
     partial += pa;
     const auto limit = per_day_limit[static_cast<std::size_t>(d)];
-    day_rows.push_back({{"date", rx::format_date(day)},
+    day_rows.push_back({{"date", civil_date_text(day)},
+                        {"starts", zone.format_local(begin)},
                         {"completed", c},
                         {"partial", pa},
                         {"sessions_per_day", limit},
@@ -226,8 +247,9 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
   }
   json out = {{"patient_id", patient_id},
               {"days", days},
-              {"from_date", rx::format_date(from)},
-              {"to_date", rx::format_date(to - 1)},
+              {"time_zone", zone.name()},
+              {"from_date", civil_date_text(first_day)},
+              {"to_date", civil_date_text(first_day + ch::days{days - 1})},
               {"prescriptions", per_rx},
               {"expected_sessions", std::round(expected * 10) / 10},
               {"completed_sessions", completed},
@@ -236,7 +258,14 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
   out["adherence_percent"] =
       expected > 0 ? json(std::min(100.0, std::round(1000.0 * completed / expected) / 10.0)) : json(nullptr);
   json ss = json::array();
-  for (const auto& s : sessions) ss.push_back(rx::to_json(s));
+  for (const auto& s : sessions) {
+    json j = rx::to_json(s);
+    // UTC stays the record; the local times with their offset are for people.
+    j["started_local"] = zone.format_local(s.started_utc_ns, true);
+    j["ended_local"] = zone.format_local(s.ended_utc_ns, true);
+    j["date"] = zone.format_local_date(s.started_utc_ns);
+    ss.push_back(std::move(j));
+  }
   out["sessions"] = ss;
   return out;
 }

@@ -17,6 +17,7 @@
 #include "clinic/prescription/store.hpp"
 #include "clinic/service/passwords.hpp"
 #include "clinic/service/throttle.hpp"
+#include "device/core/civil_zone.hpp"
 
 namespace rehab::clinic {
 
@@ -54,6 +55,9 @@ struct CoreOptions {
   // RecordingProgress) have not advanced for this long is "not recorded".
   std::chrono::milliseconds recording_stale_after{10000};
   std::chrono::seconds last_seen_flush{5};        // how often last-seen times are persisted
+  // The clinic's zone: the calendar days of patients without a time_zone of
+  // their own (adherence, sessions_per_day/week) and the offsets shown.
+  TimeZone time_zone;
 };
 
 struct LoginResult {
@@ -66,6 +70,7 @@ struct NewPatientRequest {
   std::string id;  // empty: a pseudonym is generated ("P-" + 8 characters)
   std::string alias;
   std::string therapist_id;
+  std::string time_zone;  // IANA name; "": the clinic's
   std::optional<rx::PatientIdentity> identity;
 };
 

@@ -1,6 +1,6 @@
 // rehab-clinic: the clinic-side prescription manager.
 //
-//   rehab-clinic [--config FILE] [--db PATH] [--site-db PATH] [--host H] [--port N] [--web-dir DIR]
+//   rehab-clinic [--config FILE] [--db PATH] [--site-db PATH] [--time-zone IANA-NAME] [--host H] [--port N] [--web-dir DIR]
 //                [--allowed-host NAME]... [--dds on|off] [--dds-domain N] [--dds-profile NAME] ...
 //
 // Serves the HTTP JSON API and the web console (127.0.0.1:8470 by default),
@@ -28,6 +28,7 @@
 #include <toml++/toml.h>
 
 #include "clinic/pgsql/uri.hpp"
+#include "device/core/civil_zone.hpp"
 #include "clinic/prescription/pg_store.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
 #include "clinic/stores/open.hpp"
@@ -65,6 +66,7 @@ struct Config {
   std::string password_cost = "interactive";
   std::string bootstrap_admin;
   std::string bootstrap_password_file;
+  std::string time_zone;  // "": the host's (/etc/localtime), else UTC
 };
 
 [[noreturn]] void die(int code, const std::string& m) {
@@ -108,10 +110,11 @@ void load_config(const std::string& path, Config& c) {
       {"http", {"host", "port", "allow_remote", "web_dir", "threads", "allowed_hosts"}},
       {"dds", {"enabled", "domain", "profile", "profiles_file", "participant_id", "heartbeat_ms"}},
       {"sessions", {"idle_minutes", "lifetime_hours"}},
-      {"security", {"password_cost"}}};
+      {"security", {"password_cost"}},
+      {"clinic", {"time_zone"}}};
   for (const auto& [k, v] : t) {
     auto it = known.find(std::string(k.str()));
-    if (it == known.end()) bad(std::string(k.str()), "is not a known section (database, http, dds, sessions, security)");
+    if (it == known.end()) bad(std::string(k.str()), "is not a known section (database, http, dds, sessions, security, clinic)");
     if (!v.is_table()) bad(std::string(k.str()), "must be a table");
     for (const auto& [k2, v2] : *v.as_table())
       if (it->second.count(std::string(k2.str())) == 0u)
@@ -141,6 +144,7 @@ void load_config(const std::string& path, Config& c) {
   integer(t["sessions"]["idle_minutes"], "sessions.idle_minutes", c.session_idle_min, 1, 24 * 60);
   integer(t["sessions"]["lifetime_hours"], "sessions.lifetime_hours", c.session_hours, 1, 24 * 7);
   str(t["security"]["password_cost"], "security.password_cost", c.password_cost);
+  str(t["clinic"]["time_zone"], "clinic.time_zone", c.time_zone);
 }
 
 std::string read_secret_file(const std::string& path) {
@@ -175,6 +179,9 @@ static int run_main(int argc, char** argv) {
   app2.add_option("--site-db", c.site_db,
                   "the site database the recorder writes, read-only, for the sessions and results of /api/sessions "
                   "and the console: a SQLite file or postgresql://user@host/db[?site=ID] (default: none)");
+  app2.add_option("--time-zone", c.time_zone,
+                  "the clinic's IANA time zone (e.g. Europe/Rome): the local day of patients without a zone of "
+                  "their own; default: the host's zone, else UTC");
   app2.add_option("--host", c.host, "address to listen on (loopback unless --allow-remote)")->capture_default_str();
   app2.add_option("--port", c.port, "HTTP port (0: any free port)")->check(CLI::Range(0, 65535))->capture_default_str();
   app2.add_flag("--allow-remote", c.allow_remote, "allow a non-loopback listen address (plain HTTP!)");
@@ -221,6 +228,13 @@ static int run_main(int argc, char** argv) {
   for (const auto& h : c.allowed_hosts)
     if (auto why = http::check_host_name(h); !why.empty()) die(2, "--allowed-host " + why);
 
+  TimeZone clinic_zone = TimeZone::host();
+  if (!c.time_zone.empty()) {
+    auto z = TimeZone::named(c.time_zone, "--time-zone (clinic.time_zone)");
+    if (!z) die(2, z.error().message);
+    clinic_zone = *z;
+  }
+
   HashCost cost = HashCost::kInteractive;
   if (c.password_cost == "moderate") cost = HashCost::kModerate;
   if (c.password_cost == "sensitive") cost = HashCost::kSensitive;
@@ -256,6 +270,7 @@ static int run_main(int argc, char** argv) {
   co.hash_cost = cost;
   co.session_idle = std::chrono::minutes(c.session_idle_min);
   co.session_lifetime = std::chrono::hours(c.session_hours);
+  co.time_zone = clinic_zone;
   ClinicCore core(std::move(clinic_store), co);
 
   if (!c.site_db.empty()) {

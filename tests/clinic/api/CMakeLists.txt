@@ -30,3 +30,16 @@ rehab_test(test_clinic_sessions SOURCES test_clinic_sessions.cpp LIBS rehab::cli
 if(TARGET test_clinic_sessions)
   add_dependencies(test_clinic_sessions rehab-review)
 endif()
+# Time zones: the clinic's and the patients' local days, offsets shown, bad names refused.
+rehab_test(test_clinic_time_zones SOURCES test_clinic_time_zones.cpp LIBS rehab::clinic_api LABELS unit TIMEOUT 60)
+if(TARGET test_clinic_time_zones)
+  target_compile_definitions(test_clinic_time_zones PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
+# rehab-clinic refuses an unknown --time-zone with exit code 2 and a message naming the option.
+if(REHAB_BUILD_TESTS AND TARGET rehab-clinic)
+  add_test(NAME clinic_bad_time_zone
+    COMMAND sh -c "\"$0\" --db \"$1\" --dds off --port 0 --time-zone Mars/Olympus 2>&1; echo rc=$?"
+            $<TARGET_FILE:rehab-clinic> ${CMAKE_CURRENT_BINARY_DIR}/bad-time-zone.db)
+  set_tests_properties(clinic_bad_time_zone PROPERTIES LABELS unit TIMEOUT 30
+    PASS_REGULAR_EXPRESSION "--time-zone \\(clinic.time_zone\\): 'Mars/Olympus' is not an IANA time zone name[^\n]*\nrc=2")
+endif()

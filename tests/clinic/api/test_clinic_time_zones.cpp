@@ -1,0 +1,209 @@
+// The clinic's and the patients' time zones through the API: adherence and
+// sessions_per_day counted on the patient's local days (UTC+10 without DST,
+// UTC-8/-7 on both DST change days), local times shown with their offset
+// beside the UTC fields, unknown zone names refused with a 400 naming the
+// field, and a plan without start_date starting on the patient's today.
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "clinic/api/api.hpp"
+#include "clinic/prescription/sqlite_store.hpp"
+
+namespace rehab::clinic {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using ::testing::HasSubstr;
+
+std::int64_t at(std::string_view utc) {
+  const auto t = parse_utc_seconds(utc);
+  EXPECT_TRUE(t.has_value()) << utc;
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(t.value_or(std::chrono::sys_seconds{}).time_since_epoch())
+      .count();
+}
+
+class TimeZones : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("rehab-clinic-tz-" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    auto store = rx::SqliteClinicStore::open((dir_ / "clinic.db").string());
+    ASSERT_TRUE(store) << store.error().message;
+    CoreOptions o;
+    o.hash_cost = HashCost::kMinimum;
+    o.time_zone = TimeZone{};  // the clinic in UTC: the patients' own zones must win
+    core_ = std::make_unique<ClinicCore>(std::move(*store), o, [this] { return now_; });
+    router_ = std::make_unique<ApiRouter>(*core_);
+    ASSERT_TRUE(*core_->auth().bootstrap_admin("admin", "Admin", "admin password 1"));
+  }
+  // The clinic's clock at t, and a login made then.
+  void start(std::string_view t) {
+    now_ = at(t);
+    admin_.clear();
+    auto r = call("POST", "/api/login", {{"user", "admin"}, {"password", "admin password 1"}});
+    ASSERT_EQ(r.status, 200);
+    admin_ = json::parse(r.body)["token"];
+  }
+  void TearDown() override {
+    router_.reset();
+    core_.reset();
+    fs::remove_all(dir_);
+  }
+  HttpResponse call(const std::string& method, const std::string& path, const json& body = nullptr) {
+    HttpRequest r;
+    r.method = method;
+    const auto q = path.find('?');
+    r.path = path.substr(0, q);
+    if (q != std::string::npos) {
+      const std::string kv = path.substr(q + 1);
+      r.query.emplace(kv.substr(0, kv.find('=')), kv.substr(kv.find('=') + 1));
+    }
+    if (!body.is_null()) {
+      r.body = body.dump();
+      r.content_type = "application/json";
+    }
+    if (!admin_.empty()) r.authorization = "Bearer " + admin_;
+    return router_->handle(r);
+  }
+  // A patient in `zone` with one ULRR and a plan of `per_day` sessions a day from 2026-01-01.
+  void patient_with_plan(const std::string& zone, int per_day) {
+    ASSERT_EQ(call("POST", "/api/patients", {{"id", "P-1"}, {"alias", "a"}, {"time_zone", zone}}).status, 201);
+    ASSERT_EQ(call("POST", "/api/devices", {{"id", "ulrr-1"}, {"model", "ulrr"}}).status, 201);
+    std::ifstream f(std::string(REHAB_TEST_SOURCE_DIR) + "/deploy/clinic/plans/ulrr-short.json");
+    std::stringstream ss;
+    ss << f.rdbuf();
+    json plan = json::parse(ss.str());
+    plan["schedule"] = {{"sessions_per_day", per_day}, {"sessions_per_week", 7 * per_day}, {"start_date", "2026-01-01"}};
+    auto r = call("POST", "/api/prescriptions", {{"patient_id", "P-1"}, {"device_id", "ulrr-1"}, {"plan", plan}});
+    ASSERT_EQ(r.status, 201) << r.body;
+  }
+  void session(const std::string& id, std::string_view started_utc) {
+    rx::SessionRecord s;
+    s.device_id = "ulrr-1";
+    s.session_id = id;
+    s.patient_id = "P-1";
+    s.prescription_id = "rx";
+    s.prescription_version = 1;
+    s.started_utc_ns = at(started_utc);
+    s.ended_utc_ns = s.started_utc_ns + 600'000'000'000;
+    s.completed = true;
+    core_->prescriptions().on_session(s);
+  }
+  json adherence(int days) {
+    auto r = call("GET", "/api/patients/P-1/adherence?days=" + std::to_string(days));
+    EXPECT_EQ(r.status, 200) << r.body;
+    return json::parse(r.body);
+  }
+  static json day(const json& a, const std::string& date) {
+    for (const auto& d : a["per_day"])
+      if (d["date"] == date) return d;
+    ADD_FAILURE() << "no row for " << date;
+    return json::object();
+  }
+
+  fs::path dir_;
+  std::int64_t now_ = 0;
+  std::unique_ptr<ClinicCore> core_;
+  std::unique_ptr<ApiRouter> router_;
+  std::string admin_;
+};
+
+TEST_F(TimeZones, BrisbaneMorningSessionCountsOnTheLocalDayNotThePreviousUtcDay) {
+  start("2026-03-10T12:00:00Z");  // 22:00 in Brisbane
+  patient_with_plan("Australia/Brisbane", 1);
+  session("s-1", "2026-03-09T22:30:00Z");  // 08:30 on 2026-03-10 in Brisbane
+  const json a = adherence(2);
+  EXPECT_EQ(a["time_zone"], "Australia/Brisbane");
+  EXPECT_EQ(a["from_date"], "2026-03-09");
+  EXPECT_EQ(a["to_date"], "2026-03-10");
+  EXPECT_EQ(day(a, "2026-03-10")["completed"], 1);
+  EXPECT_EQ(day(a, "2026-03-09")["completed"], 0);
+  EXPECT_EQ(day(a, "2026-03-10")["starts"], "2026-03-10T00:00:00+10:00");
+  ASSERT_EQ(a["sessions"].size(), 1u);
+  // UTC stays the record; the local time with its offset sits beside it.
+  EXPECT_EQ(a["sessions"][0]["started_utc"], "2026-03-09T22:30:00.000Z");
+  EXPECT_EQ(a["sessions"][0]["started_local"], "2026-03-10T08:30:00.000+10:00");
+  EXPECT_EQ(a["sessions"][0]["date"], "2026-03-10");
+  // The patient record names the zone; the clinic's is in effect for none.
+  const json p = json::parse(call("GET", "/api/patients/P-1").body);
+  EXPECT_EQ(p["time_zone"], "Australia/Brisbane");
+  EXPECT_EQ(p["time_zone_in_effect"], "Australia/Brisbane");
+}
+
+TEST_F(TimeZones, LosAngelesSessionsPerDayAreCountedRightOnBothDstChangeDays) {
+  start("2026-11-02T20:00:00Z");  // 12:00 PST on 2026-11-02
+  patient_with_plan("America/Los_Angeles", 2);
+  // 2026-03-08 (23 hours: 02:00 PST -> 03:00 PDT): 00:30 PST, 12:00 PDT, 23:30 PDT.
+  session("m-1", "2026-03-08T08:30:00Z");
+  session("m-2", "2026-03-08T19:00:00Z");
+  session("m-3", "2026-03-09T06:30:00Z");
+  // 2026-11-01 (25 hours: 02:00 PDT -> 01:00 PST): 00:30 PDT, 01:30 PST (the second 01:30), 23:30 PST.
+  session("n-1", "2026-11-01T07:30:00Z");
+  session("n-2", "2026-11-01T09:30:00Z");
+  session("n-3", "2026-11-02T07:30:00Z");
+  const json a = adherence(250);
+  EXPECT_EQ(a["time_zone"], "America/Los_Angeles");
+  for (const char* d : {"2026-03-08", "2026-11-01"}) {
+    EXPECT_EQ(day(a, d)["completed"], 3) << d;
+    EXPECT_EQ(day(a, d)["sessions_per_day"], 2) << d;
+    EXPECT_EQ(day(a, d)["over_daily_limit"], true) << d;
+  }
+  for (const char* d : {"2026-03-07", "2026-03-09", "2026-10-31", "2026-11-02"}) {
+    EXPECT_EQ(day(a, d)["completed"], 0) << d;
+    EXPECT_EQ(day(a, d)["over_daily_limit"], false) << d;
+  }
+  EXPECT_EQ(day(a, "2026-03-08")["starts"], "2026-03-08T00:00:00-08:00");
+  EXPECT_EQ(day(a, "2026-03-09")["starts"], "2026-03-09T00:00:00-07:00");
+  EXPECT_EQ(day(a, "2026-11-01")["starts"], "2026-11-01T00:00:00-07:00");
+  EXPECT_EQ(day(a, "2026-11-02")["starts"], "2026-11-02T00:00:00-08:00");
+  EXPECT_EQ(a["completed_sessions"], 6);
+  for (const auto& s : a["sessions"])
+    if (s["session_id"] == "n-2") {
+      EXPECT_EQ(s["started_local"], "2026-11-01T01:30:00.000-08:00");
+    }
+}
+
+TEST_F(TimeZones, ABadZoneNameIsA400NamingTheFieldAndNothingIsStored) {
+  start("2026-03-10T12:00:00Z");
+  auto r = call("POST", "/api/patients", {{"id", "P-9"}, {"alias", "a"}, {"time_zone", "Mars/Olympus"}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_THAT(r.body, HasSubstr("time_zone: 'Mars/Olympus' is not an IANA time zone name"));
+  EXPECT_EQ(call("GET", "/api/patients/P-9").status, 404);
+  ASSERT_EQ(call("POST", "/api/patients", {{"id", "P-1"}, {"alias", "a"}}).status, 201);
+  r = call("PATCH", "/api/patients/P-1", {{"revision", 1}, {"time_zone", "Europe/Rom"}});
+  EXPECT_EQ(r.status, 400) << r.body;
+  EXPECT_THAT(r.body, HasSubstr("time_zone: 'Europe/Rom'"));
+  const json p = json::parse(call("GET", "/api/patients/P-1").body);
+  EXPECT_EQ(p["time_zone"], "");
+  EXPECT_EQ(p["time_zone_in_effect"], "UTC");  // the clinic's
+  EXPECT_EQ(p["revision"], 1);
+  r = call("PATCH", "/api/patients/P-1", {{"revision", 1}, {"time_zone", "Europe/Rome"}});
+  EXPECT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(json::parse(r.body)["time_zone"], "Europe/Rome");
+}
+
+TEST_F(TimeZones, APlanWithoutStartDateStartsOnThePatientsToday) {
+  start("2026-06-11T04:00:00Z");  // 21:00 PDT on 2026-06-10; the UTC date is already the 11th
+  ASSERT_EQ(call("POST", "/api/patients", {{"id", "P-1"}, {"alias", "a"}, {"time_zone", "America/Los_Angeles"}}).status,
+            201);
+  ASSERT_EQ(call("POST", "/api/devices", {{"id", "ulrr-1"}, {"model", "ulrr"}}).status, 201);
+  std::ifstream f(std::string(REHAB_TEST_SOURCE_DIR) + "/deploy/clinic/plans/ulrr-short.json");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  auto r = call("POST", "/api/prescriptions", {{"patient_id", "P-1"}, {"device_id", "ulrr-1"}, {"plan", json::parse(ss.str())}});
+  ASSERT_EQ(r.status, 201) << r.body;
+  session("s-1", "2026-06-11T04:30:00Z");  // 21:30 PDT on the 10th
+  const json a = adherence(1);
+  EXPECT_EQ(a["prescriptions"][0]["start_date"], "2026-06-10");
+  EXPECT_EQ(day(a, "2026-06-10")["sessions_per_day"], 1);
+  EXPECT_EQ(day(a, "2026-06-10")["completed"], 1);
+}
+
+}  // namespace
+}  // namespace rehab::clinic
