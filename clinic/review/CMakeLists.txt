@@ -8,7 +8,7 @@ rehab_library(review_channels
   PRIVATE rehab::idl_text)
 rehab_library(review
   SOURCES review.cpp export.cpp report.cpp mcap_writer.cpp
-  PUBLIC rehab::recording nlohmann_json::nlohmann_json
+  PUBLIC rehab::recording rehab::civil_zone nlohmann_json::nlohmann_json
   PRIVATE rehab::idl rehab::review_channels rehab::kinematics PkgConfig::ZSTD)
 # The version a report's footer names: the project's (CMakeLists.txt, project()).
 set_source_files_properties(review.cpp PROPERTIES COMPILE_DEFINITIONS "REHAB_SOFTWARE_VERSION=\"${PROJECT_VERSION}\"")

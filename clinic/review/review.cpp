@@ -99,13 +99,10 @@ std::string format_utc(std::int64_t utc_ns) {
   return b;
 }
 
-std::string format_day(std::int64_t utc_ns) {
-  // kShownTimeZone is UTC: the day is the UTC day.
-  const std::chrono::year_month_day ymd{utc_day_of(utc_ns)};
-  char b[16];
-  std::snprintf(b, sizeof b, "%04d-%02u-%02u", static_cast<int>(ymd.year()), static_cast<unsigned>(ymd.month()),
-                static_cast<unsigned>(ymd.day()));
-  return b;
+std::string format_day(std::int64_t utc_ns, const TimeZone& zone) { return zone.format_local_date(utc_ns); }
+
+std::string format_shown(std::int64_t utc_ns, const TimeZone& zone) {
+  return zone == TimeZone{} ? format_utc(utc_ns) : zone.format_local(utc_ns);
 }
 
 const char* software_version() noexcept { return REHAB_SOFTWARE_VERSION; }

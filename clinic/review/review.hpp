@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "clinic/recording/store.hpp"
+#include "device/core/civil_zone.hpp"
 
 namespace rehab::review {
 
@@ -35,11 +36,13 @@ ReviewResult<recording::SessionInfo> resolve_session(recording::SessionStore& st
 ReviewResult<std::int64_t> parse_date(const std::string& text, bool end_of_day);
 std::string format_utc(std::int64_t utc_ns);  // ISO 8601, seconds
 
-// The time zone of the dates shown to people (trend axes, report tables):
-// this is its one place. UTC until the clinic has a configured time zone.
-inline constexpr const char* kShownTimeZone = "UTC";
-// The day of utc_ns in kShownTimeZone, "YYYY-MM-DD".
-std::string format_day(std::int64_t utc_ns);
+// The dates and times shown to people in reports (trend axes, tables) are
+// in the zone the caller passes: the clinic passes the patient's zone (else
+// its own), rehab-review UTC. In UTC a time reads "YYYY-MM-DDTHH:MM:SSZ",
+// elsewhere with its offset ("2026-03-29T09:30:00+02:00").
+std::string format_shown(std::int64_t utc_ns, const TimeZone& zone);
+// The day of utc_ns in zone, "YYYY-MM-DD".
+std::string format_day(std::int64_t utc_ns, const TimeZone& zone = {});
 
 // The software's version (the project's version from CMake), as a report
 // footer names it.
@@ -106,14 +109,16 @@ ReviewResult<std::uint64_t> export_mcap(recording::SessionStore& store, const re
 // path (mm), joint angles (deg) and the linear joint (mm) on separate axes,
 // the interaction force (N); SPINDLE the handle's orientation (rotations
 // about base X and Y, deg), joint angles (deg), the handle torques (N m).
-// Trend axes are dates in kShownTimeZone. The *_html functions return the
-// document (the clinic's API serves it), report_* write it to a file.
-ReviewResult<std::string> session_report_html(recording::SessionStore& store, const recording::SessionInfo& s);
+// Times and trend-axis dates are in `zone` (named in the footer). The
+// *_html functions return the document (the clinic's API serves it),
+// report_* write it to a file.
+ReviewResult<std::string> session_report_html(recording::SessionStore& store, const recording::SessionInfo& s,
+                                              const TimeZone& zone = {});
 ReviewResult<std::string> patient_report_html(recording::SessionStore& store, const std::string& patient_id,
-                                              const TrendOptions& options = {});
+                                              const TrendOptions& options = {}, const TimeZone& zone = {});
 ReviewResult<void> report_session(recording::SessionStore& store, const recording::SessionInfo& s,
-                                  const std::string& path);
+                                  const std::string& path, const TimeZone& zone = {});
 ReviewResult<void> report_patient(recording::SessionStore& store, const std::string& patient_id,
-                                  const std::string& path);
+                                  const std::string& path, const TimeZone& zone = {});
 
 }  // namespace rehab::review

@@ -1,6 +1,7 @@
 #include "clinic/service/sessions.hpp"
 
 #include <utility>
+#include <vector>
 
 #include "clinic/review/review.hpp"
 
@@ -34,6 +35,29 @@ Status check_entity_id(const std::string& id, const std::string& what) {
   return {};
 }
 
+// Beside every UTC instant the review JSON gives ("started_utc_ns", ...),
+// the local time with its offset ("started_local") for people; the UTC
+// fields stay as they are. Objects and arrays are walked iteratively.
+void add_local_times(json& root, const TimeZone& zone) {
+  std::vector<json*> todo{&root};
+  while (!todo.empty()) {
+    json* j = todo.back();
+    todo.pop_back();
+    if (j->is_object()) {
+      for (const char* name : {"started", "ended", "t"}) {
+        const auto it = j->find(std::string(name) + "_utc_ns");
+        if (it != j->end() && it->is_number_integer())
+          (*j)[std::string(name) + "_local"] = zone.format_local(it->get<std::int64_t>(), true);
+      }
+      if (auto it = j->find("started_utc_ns"); it != j->end() && it->is_number_integer())
+        (*j)["date"] = zone.format_local_date(it->get<std::int64_t>());
+    }
+    if (j->is_structured())
+      for (auto& v : *j)
+        if (v.is_structured()) todo.push_back(&v);
+  }
+}
+
 }  // namespace
 
 void Sessions::attach(SiteStoreOpener open) {
@@ -60,11 +84,17 @@ Result<std::unique_ptr<recording::SessionStore>> Sessions::open() const {
   return s;
 }
 
-Status Sessions::patient(const Principal& p, const std::string& patient_id, const std::string& action) {
+Result<TimeZone> Sessions::patient(const Principal& p, const std::string& patient_id, const std::string& action) {
   auto lock = c_.lock();
   auto pt = access::patient(c_, p, patient_id, action);
   if (!pt) return tl::unexpected(pt.error());
-  return {};
+  return c_.zone_of(*pt);
+}
+
+TimeZone Sessions::zone_of(const std::string& patient_id) {
+  auto lock = c_.lock();
+  auto pt = c_.store().patient(patient_id);
+  return pt ? c_.zone_of(*pt) : c_.options().time_zone;
 }
 
 Result<recording::SessionInfo> Sessions::session(const Principal& p, recording::SessionStore& store,
@@ -96,7 +126,8 @@ Result<json> Sessions::list(const Principal& p, const SessionQuery& q) {
     return rx::fail(Errc::kInvalid, "limit must lie in 1.." + std::to_string(kMaxSessionPage));
   if (q.device_id)
     if (auto ok = check_entity_id(*q.device_id, "device id"); !ok) return tl::unexpected(ok.error());
-  if (auto ok = patient(p, q.patient_id, "sessions.list"); !ok) return tl::unexpected(ok.error());
+  auto zone = patient(p, q.patient_id, "sessions.list");
+  if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
   recording::SessionFilter f;
@@ -107,6 +138,8 @@ Result<json> Sessions::list(const Principal& p, const SessionQuery& q) {
   auto j = review::session_page(**store, f, {q.offset, q.limit});
   if (!j) return tl::unexpected(from_review(j.error()));
   (*j)["patient_id"] = q.patient_id;
+  (*j)["time_zone"] = zone->name();
+  add_local_times(*j, *zone);
   return std::move(*j);
 }
 
@@ -117,6 +150,9 @@ Result<json> Sessions::show(const Principal& p, const std::string& device_id, co
   if (!s) return tl::unexpected(s.error());
   auto j = review::show_session(**store, *s);
   if (!j) return tl::unexpected(from_review(j.error()));
+  const TimeZone zone = zone_of(s->record.patient_id);
+  (*j)["time_zone"] = zone.name();
+  add_local_times(*j, zone);
   return std::move(*j);
 }
 
@@ -125,7 +161,7 @@ Result<std::string> Sessions::report(const Principal& p, const std::string& devi
   if (!store) return tl::unexpected(store.error());
   auto s = session(p, **store, device_id, session_id, "session.report");
   if (!s) return tl::unexpected(s.error());
-  auto html = review::session_report_html(**store, *s);
+  auto html = review::session_report_html(**store, *s, zone_of(s->record.patient_id));
   if (!html) return tl::unexpected(from_review(html.error()));
   return std::move(*html);
 }
@@ -147,22 +183,26 @@ Status check_trend(const TrendQuery& q) {
 
 Result<json> Sessions::trend(const Principal& p, const std::string& patient_id, const TrendQuery& q) {
   if (auto ok = check_trend(q); !ok) return tl::unexpected(ok.error());
-  if (auto ok = patient(p, patient_id, "patient.trend"); !ok) return tl::unexpected(ok.error());
+  auto zone = patient(p, patient_id, "patient.trend");
+  if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
   auto j = review::patient_trend(**store, patient_id, trend_options(q));
   if (!j && j.error().kind == review::ErrorKind::kNotFound)
-    return json{{"patient_id", patient_id}, {"total", 0}, {"sessions", json::array()}};
+    return json{{"patient_id", patient_id}, {"total", 0}, {"time_zone", zone->name()}, {"sessions", json::array()}};
   if (!j) return tl::unexpected(from_review(j.error()));
+  (*j)["time_zone"] = zone->name();
+  add_local_times(*j, *zone);
   return std::move(*j);
 }
 
 Result<std::string> Sessions::trend_report(const Principal& p, const std::string& patient_id, const TrendQuery& q) {
   if (auto ok = check_trend(q); !ok) return tl::unexpected(ok.error());
-  if (auto ok = patient(p, patient_id, "patient.trend"); !ok) return tl::unexpected(ok.error());
+  auto zone = patient(p, patient_id, "patient.trend");
+  if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
-  auto html = review::patient_report_html(**store, patient_id, trend_options(q));
+  auto html = review::patient_report_html(**store, patient_id, trend_options(q), *zone);
   if (!html) return tl::unexpected(from_review(html.error()));
   return std::move(*html);
 }

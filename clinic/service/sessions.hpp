@@ -82,7 +82,10 @@ class Sessions {
   Result<recording::SessionInfo> session(const Principal& p, recording::SessionStore& store,
                                          const std::string& device_id, const std::string& session_id,
                                          const std::string& action);
-  Status patient(const Principal& p, const std::string& patient_id, const std::string& action);
+  // The patient's zone (their own, else the clinic's) when p may see them.
+  Result<TimeZone> patient(const Principal& p, const std::string& patient_id, const std::string& action);
+  // The zone of a session's patient; the clinic's for an unknown patient.
+  TimeZone zone_of(const std::string& patient_id);
 
   ServiceContext& c_;
   mutable std::mutex m_;

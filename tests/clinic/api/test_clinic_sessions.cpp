@@ -170,6 +170,22 @@ TEST_F(Sessions, APatientsSessionsNewestFirstWithHeadlineMetricsInPages) {
             (std::vector<std::string>{"ulrr-1/S-102"}));
 }
 
+// The API's JSON less what it adds for people (the zone, and beside each UTC
+// instant its local time and date): then it is rehab-review's.
+json review_part(json j) {
+  std::vector<json*> todo{&j};
+  while (!todo.empty()) {
+    json* o = todo.back();
+    todo.pop_back();
+    if (o->is_object())
+      for (const char* k : {"time_zone", "started_local", "ended_local", "t_local", "date"}) o->erase(k);
+    if (o->is_structured())
+      for (auto& v : *o)
+        if (v.is_structured()) todo.push_back(&v);
+  }
+  return j;
+}
+
 TEST_F(Sessions, ASessionIsWhatRehabReviewShowJsonPrints) {
   for (const auto& [who, spec] : {std::pair{alice_, "ulrr-1/S-100"}, std::pair{alice_, "ulrr-1/S-102"},
                                   std::pair{bob_, "spindle-1/S-200"}, std::pair{admin_, "ulrr-2/S-dup"}}) {
@@ -177,7 +193,9 @@ TEST_F(Sessions, ASessionIsWhatRehabReviewShowJsonPrints) {
     ASSERT_EQ(r.status, 200) << spec << ": " << r.body;
     auto [code, out] = rehab_review("show " + std::string(spec) + " --json --db " + quote(site_));
     ASSERT_EQ(code, 0) << spec;
-    EXPECT_EQ(body(r), json::parse(out)) << spec;
+    EXPECT_EQ(review_part(body(r)), json::parse(out)) << spec;
+    EXPECT_EQ(body(r)["time_zone"], "UTC") << spec;  // the clinic's, for patients without their own
+    EXPECT_EQ(body(r)["session"]["started_local"].get<std::string>().substr(19), ".000+00:00") << spec;
   }
   // The fault and the gap of S-200 are in it.
   const json j = body(get("/api/sessions/spindle-1/S-200", bob_));
@@ -191,7 +209,7 @@ TEST_F(Sessions, TheTrendIsWhatRehabReviewTrendJsonPrints) {
   ASSERT_EQ(r.status, 200) << r.body;
   auto [code, out] = rehab_review("trend --patient P-001 --json --db " + quote(site_));
   ASSERT_EQ(code, 0);
-  EXPECT_EQ(body(r), json::parse(out));
+  EXPECT_EQ(review_part(body(r)), json::parse(out));
   EXPECT_EQ(body(r)["sessions"].size(), 3u);
   // The most recent N, oldest first; a range.
   r = get("/api/patients/P-001/trend?limit=2", alice_);

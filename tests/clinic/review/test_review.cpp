@@ -399,6 +399,32 @@ TEST_F(Review, TrendAxesShowDates) {
   EXPECT_EQ(html.find("days since"), std::string::npos);
 }
 
+TEST_F(Review, ReportsShowDatesAndTimesInTheZoneTheyAreGiven) {
+  // 08:53 UTC is 22:53 the day before in Honolulu (UTC-10, no DST).
+  const auto zone = TimeZone::named("Pacific/Honolulu");
+  ASSERT_TRUE(zone) << zone.error().message;
+  const auto out = dir_.file("p001-honolulu.html");
+  ASSERT_TRUE(report_patient(*store_, "P-001", out, *zone));
+  const std::string html = read_all(out);
+  const std::string tracking = svg(html, "trend-tracking");
+  // The first session (22:53 on the 8th locally) lies left of the 9th's
+  // tick; on a UTC axis it would lie right of it (08:53 on the 9th).
+  const auto tick = tracking.find("class=\"tick date\">2025-10-09<");
+  ASSERT_NE(tick, std::string::npos);
+  const auto tick_x = tracking.rfind("<text x=\"", tick);
+  const auto dot = tracking.find("<circle cx=\"");
+  ASSERT_NE(tick_x, std::string::npos);
+  ASSERT_NE(dot, std::string::npos);
+  EXPECT_LT(std::stod(tracking.substr(dot + 12)), std::stod(tracking.substr(tick_x + 9)));
+  EXPECT_NE(tracking.find("date (Pacific/Honolulu)"), std::string::npos);
+  EXPECT_NE(html.find("2025-10-08T22:53:20-10:00"), std::string::npos);
+  EXPECT_NE(html.find("Times in Pacific/Honolulu"), std::string::npos);
+  auto s = session("S-100");
+  auto page = session_report_html(*store_, s, *zone);
+  ASSERT_TRUE(page);
+  EXPECT_NE(page->find("started 2025-10-08T22:53:20-10:00"), std::string::npos);
+}
+
 TEST_F(Review, ReportsNameTheVersionAndPrintOnA4) {
   for (const auto& make : {std::function<bool(const std::string&)>([&](const std::string& f) {
                              return static_cast<bool>(report_session(*store_, session("S-100"), f));
