@@ -35,22 +35,36 @@ Status check_entity_id(const std::string& id, const std::string& what) {
   return {};
 }
 
-// Beside every UTC instant the review JSON gives ("started_utc_ns", ...),
-// the local time with its offset ("started_local") for people; the UTC
-// fields stay as they are. Objects and arrays are walked iteratively.
+// Beside every UTC instant the review JSON gives (`started_utc_ns`, or a
+// "YYYY-MM-DDTHH:MM:SSZ" string under `*_utc` / `utc`), the local time with
+// its offset (`started_local`, `after_local`, `local`) and, for a start,
+// its local `date`; the UTC fields stay as they are. Walked iteratively.
 void add_local_times(json& root, const TimeZone& zone) {
+  namespace ch = std::chrono;
   std::vector<json*> todo{&root};
   while (!todo.empty()) {
     json* j = todo.back();
     todo.pop_back();
     if (j->is_object()) {
-      for (const char* name : {"started", "ended", "t"}) {
-        const auto it = j->find(std::string(name) + "_utc_ns");
-        if (it != j->end() && it->is_number_integer())
-          (*j)[std::string(name) + "_local"] = zone.format_local(it->get<std::int64_t>(), true);
+      std::vector<std::pair<std::string, std::string>> add;
+      for (auto it = j->begin(); it != j->end(); ++it) {
+        const std::string& k = it.key();
+        std::optional<std::int64_t> t;
+        std::string prefix;
+        if (k.size() > 7 && k.compare(k.size() - 7, 7, "_utc_ns") == 0 && it->is_number_integer()) {
+          prefix = k.substr(0, k.size() - 7);
+          t = it->get<std::int64_t>();
+        } else if ((k == "utc" || (k.size() > 4 && k.compare(k.size() - 4, 4, "_utc") == 0)) && it->is_string() &&
+                   j->find(k + "_ns") == j->end()) {
+          prefix = k == "utc" ? "" : k.substr(0, k.size() - 4);
+          if (const auto s = parse_utc_seconds(it->get<std::string>()))
+            t = ch::duration_cast<ch::nanoseconds>(s->time_since_epoch()).count();
+        }
+        if (!t || *t == 0) continue;
+        add.emplace_back(prefix.empty() ? "local" : prefix + "_local", zone.format_local(*t, k.find("_ns") != k.npos));
+        if (prefix == "started") add.emplace_back("date", zone.format_local_date(*t));
       }
-      if (auto it = j->find("started_utc_ns"); it != j->end() && it->is_number_integer())
-        (*j)["date"] = zone.format_local_date(it->get<std::int64_t>());
+      for (auto& [k, v] : add) (*j)[k] = std::move(v);
     }
     if (j->is_structured())
       for (auto& v : *j)

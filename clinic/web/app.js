@@ -174,7 +174,7 @@ async function showPatientSessions(id, offset = 0) {
     const open = el('button', { type: 'button', text: 'Open' });
     open.addEventListener('click', () => showSession(id, s.device_id, s.session_id));
     body.append(el('tr', { 'data-session-id': s.session_id, 'data-device-id': s.device_id },
-      el('td', { text: s.started_utc }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
+      el('td', { text: s.started_local || s.started_utc }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
       el('td', { text: s.status, class: 'session-' + s.status }), el('td', { text: String(s.blocks_completed) }),
       el('td', { text: String(m.repetitions ?? '-') }),
       el('td', { text: shown(m.tracking_md && m.tracking_md[0], m.unit, 2) }),
@@ -214,18 +214,18 @@ async function showSession(patientId, device, session) {
   const j = r.data, s = j.session;
   $('session-title').textContent = device + '/' + session;
   $('session-summary').textContent = 'Patient ' + s.patient_id + ', prescription ' + s.prescription_id + ' v' +
-    s.prescription_version + '; started ' + s.started_utc + ', ' + (s.ended_utc ? 'ended ' + s.ended_utc : 'not ended') +
+    s.prescription_version + '; started ' + (s.started_local || s.started_utc) + ', ' + (s.ended_utc ? 'ended ' + (s.ended_local || s.ended_utc) : 'not ended') +
     ' (' + s.status + '); ' + s.samples_recorded + ' samples, ' + s.samples_lost + ' lost in ' + s.gaps + ' gap(s); metrics ' +
     j.metrics_source + '.';
   const blocks = $('session-blocks').querySelector('tbody');
   blocks.replaceChildren(...j.blocks.map((b) => el('tr', {}, el('td', { text: String(b.block_index + 1) }),
-    el('td', { text: b.mode }), el('td', { text: b.started_utc }), el('td', { text: b.ended_utc || '' }),
+    el('td', { text: b.mode }), el('td', { text: b.started_local || b.started_utc }), el('td', { text: b.ended_local || b.ended_utc || '' }),
     el('td', { text: String(b.repetitions) }))));
   const events = $('session-events').querySelector('tbody');
   events.replaceChildren(
-    ...j.faults.map((f) => el('tr', { class: 'fault' }, el('td', { text: f.utc }),
+    ...j.faults.map((f) => el('tr', { class: 'fault' }, el('td', { text: f.local || f.utc }),
       el('td', { text: 'fault ' + f.code + (f.active ? ' raised: ' : ' cleared: ') + f.message }))),
-    ...j.gaps.map((g) => el('tr', { class: 'gap' }, el('td', { text: g.after_utc }),
+    ...j.gaps.map((g) => el('tr', { class: 'gap' }, el('td', { text: g.after_local || g.after_utc }),
       el('td', { text: g.count + ' sample(s) lost from sequence ' + g.first_missing }))));
   $('session-events').hidden = j.faults.length + j.gaps.length === 0;
   const box = $('session-report');

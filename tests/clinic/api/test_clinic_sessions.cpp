@@ -178,7 +178,12 @@ json review_part(json j) {
     json* o = todo.back();
     todo.pop_back();
     if (o->is_object())
-      for (const char* k : {"time_zone", "started_local", "ended_local", "t_local", "date"}) o->erase(k);
+      for (auto it = o->begin(); it != o->end();) {
+        const std::string& k = it.key();
+        const bool added = k == "time_zone" || k == "date" || k == "local" ||
+                           (k.size() > 6 && k.compare(k.size() - 6, 6, "_local") == 0);
+        it = added ? o->erase(it) : std::next(it);
+      }
     if (o->is_structured())
       for (auto& v : *o)
         if (v.is_structured()) todo.push_back(&v);
@@ -196,6 +201,7 @@ TEST_F(Sessions, ASessionIsWhatRehabReviewShowJsonPrints) {
     EXPECT_EQ(review_part(body(r)), json::parse(out)) << spec;
     EXPECT_EQ(body(r)["time_zone"], "UTC") << spec;  // the clinic's, for patients without their own
     EXPECT_EQ(body(r)["session"]["started_local"].get<std::string>().substr(19), ".000+00:00") << spec;
+    EXPECT_EQ(body(r)["blocks"][0]["started_local"].get<std::string>().substr(19), "+00:00") << spec;
   }
   // The fault and the gap of S-200 are in it.
   const json j = body(get("/api/sessions/spindle-1/S-200", bob_));
