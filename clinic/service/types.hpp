@@ -70,8 +70,8 @@ struct NewPatientRequest {
   std::string id;  // empty: a pseudonym is generated ("P-" + 8 characters)
   std::string alias;
   std::string therapist_id;
-  std::string time_zone;  // IANA name; "": the clinic's
   std::optional<rx::PatientIdentity> identity;
+  std::string time_zone = {};  // IANA name; "": the clinic's
 };
 
 struct PrescribeRequest {
