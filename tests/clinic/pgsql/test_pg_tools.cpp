@@ -169,7 +169,24 @@ TEST_F(PgTools, ClinicSessionRoutesGiveTheSameAnswersOnPostgres) {
     ASSERT_EQ(cli.code, 0) << cli.out;
     const auto r = get(path);
     ASSERT_EQ(r.status, 200) << path << ": " << r.body;
-    EXPECT_EQ(json::parse(r.body), parsed(cli)) << path;
+    // Less what the API adds for people (the zone; local times and dates beside the UTC fields).
+    json api = json::parse(r.body);
+    std::vector<json*> todo{&api};
+    while (!todo.empty()) {
+      json* node = todo.back();
+      todo.pop_back();
+      if (node->is_object())
+        for (auto it = node->begin(); it != node->end();) {
+          const std::string& k = it.key();
+          const bool added = k == "time_zone" || k == "date" || k == "local" ||
+                             (k.size() > 6 && k.compare(k.size() - 6, 6, "_local") == 0);
+          it = added ? node->erase(it) : std::next(it);
+        }
+      if (node->is_structured())
+        for (auto& v : *node)
+          if (v.is_structured()) todo.push_back(&v);
+    }
+    EXPECT_EQ(api, parsed(cli)) << path;
   }
   const auto list = get("/api/sessions", {{"patient", "P-001"}, {"limit", "2"}});
   ASSERT_EQ(list.status, 200) << list.body;
