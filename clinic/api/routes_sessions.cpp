@@ -32,21 +32,24 @@ std::optional<HttpResponse> only(const HttpRequest& r, std::initializer_list<con
   return std::nullopt;
 }
 
-constexpr const char* kDateForm = "YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ (UTC)";
+constexpr const char* kDateForm = "YYYY-MM-DD (the patient's local day) or YYYY-MM-DDTHH:MM:SSZ (UTC)";
 
 // from/to as rehab-review reads them (review::parse_date: a plain `to` date
-// includes that whole day); to must lie after from.
+// includes that whole day); to must lie after from. A plain date is marked
+// so the service makes it the patient's local day.
 std::optional<HttpResponse> dates(const HttpRequest& r, std::optional<std::int64_t>& from,
-                                  std::optional<std::int64_t>& to) {
+                                  std::optional<std::int64_t>& to, bool& from_is_date, bool& to_is_date) {
   if (auto v = query(r, "from")) {
     auto t = review::parse_date(*v, false);
     if (!t) return bad_field("from", t.error().message, kDateForm);
     from = *t;
+    from_is_date = v->size() == 10;
   }
   if (auto v = query(r, "to")) {
     auto t = review::parse_date(*v, true);
     if (!t) return bad_field("to", t.error().message, kDateForm);
     to = *t;
+    to_is_date = v->size() == 10;
   }
   if (from && to && *to <= *from) return bad_field("to", "must lie after from", "a date after from");
   return std::nullopt;
@@ -90,7 +93,7 @@ HttpResponse list_sessions(const RouteCall& c) {
   if (!patient) return bad_field("patient", "required: the patient whose sessions to list");
   q.patient_id = *patient;
   q.device_id = query(c.req, "device");
-  if (auto e = dates(c.req, q.from_utc_ns, q.to_utc_ns)) return *e;
+  if (auto e = dates(c.req, q.from_utc_ns, q.to_utc_ns, q.from_is_date, q.to_is_date)) return *e;
   if (auto e = count(c.req, "offset", 0, 1'000'000, q.offset)) return *e;
   if (auto e = count(c.req, "limit", 1, kMaxSessionPage, q.limit)) return *e;
   auto j = c.core.sessions().list(c.who, q);
@@ -114,7 +117,7 @@ HttpResponse session_report(const RouteCall& c) {
 
 std::optional<HttpResponse> trend_query(const HttpRequest& r, TrendQuery& q) {
   if (auto e = only(r, {"from", "to", "limit"})) return e;
-  if (auto e = dates(r, q.from_utc_ns, q.to_utc_ns)) return e;
+  if (auto e = dates(r, q.from_utc_ns, q.to_utc_ns, q.from_is_date, q.to_is_date)) return e;
   return count(r, "limit", 1, kMaxTrendSessions, q.limit);
 }
 

@@ -39,6 +39,11 @@ Status check_entity_id(const std::string& id, const std::string& what) {
 // "YYYY-MM-DDTHH:MM:SSZ" string under `*_utc` / `utc`), the local time with
 // its offset (`started_local`, `after_local`, `local`) and, for a start,
 // its local `date`; the UTC fields stay as they are. Walked iteratively.
+// A plain date (00:00 UTC of it) as the first instant of that local day.
+void localise(std::optional<std::int64_t>& t, bool is_date, const TimeZone& zone) {
+  if (t && is_date) t = zone.day_start_utc_ns(utc_day_of(*t));
+}
+
 void add_local_times(json& root, const TimeZone& zone) {
   namespace ch = std::chrono;
   std::vector<json*> todo{&root};
@@ -149,6 +154,8 @@ Result<json> Sessions::list(const Principal& p, const SessionQuery& q) {
   f.device_id = q.device_id;
   f.from_utc_ns = q.from_utc_ns;
   f.to_utc_ns = q.to_utc_ns;
+  localise(f.from_utc_ns, q.from_is_date, *zone);
+  localise(f.to_utc_ns, q.to_is_date, *zone);
   auto j = review::session_page(**store, f, {q.offset, q.limit});
   if (!j) return tl::unexpected(from_review(j.error()));
   (*j)["patient_id"] = q.patient_id;
@@ -181,10 +188,12 @@ Result<std::string> Sessions::report(const Principal& p, const std::string& devi
 }
 
 namespace {
-review::TrendOptions trend_options(const TrendQuery& q) {
+review::TrendOptions trend_options(const TrendQuery& q, const TimeZone& zone) {
   review::TrendOptions o;
   o.from_utc_ns = q.from_utc_ns;
   o.to_utc_ns = q.to_utc_ns;
+  localise(o.from_utc_ns, q.from_is_date, zone);
+  localise(o.to_utc_ns, q.to_is_date, zone);
   o.max_sessions = q.limit;
   return o;
 }
@@ -201,7 +210,7 @@ Result<json> Sessions::trend(const Principal& p, const std::string& patient_id, 
   if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
-  auto j = review::patient_trend(**store, patient_id, trend_options(q));
+  auto j = review::patient_trend(**store, patient_id, trend_options(q, *zone));
   if (!j && j.error().kind == review::ErrorKind::kNotFound)
     return json{{"patient_id", patient_id}, {"total", 0}, {"time_zone", zone->name()}, {"sessions", json::array()}};
   if (!j) return tl::unexpected(from_review(j.error()));
@@ -216,7 +225,7 @@ Result<std::string> Sessions::trend_report(const Principal& p, const std::string
   if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
-  auto html = review::patient_report_html(**store, patient_id, trend_options(q), *zone);
+  auto html = review::patient_report_html(**store, patient_id, trend_options(q, *zone), *zone);
   if (!html) return tl::unexpected(from_review(html.error()));
   return std::move(*html);
 }

@@ -46,6 +46,9 @@ struct SessionQuery {
   std::optional<std::string> device_id;
   std::optional<std::int64_t> from_utc_ns;  // started >= from
   std::optional<std::int64_t> to_utc_ns;    // started < to
+  // from/to were plain dates (00:00 UTC of the day, and of the day after
+  // for to): they become the patient's local days.
+  bool from_is_date = false, to_is_date = false;
   std::size_t offset = 0;
   std::size_t limit = 50;  // 1..kMaxSessionPage
 };
@@ -54,6 +57,7 @@ inline constexpr std::size_t kMaxSessionPage = 200;
 struct TrendQuery {
   std::optional<std::int64_t> from_utc_ns;
   std::optional<std::int64_t> to_utc_ns;
+  bool from_is_date = false, to_is_date = false;  // as in SessionQuery
   std::size_t limit = 200;  // the most recent sessions, 1..kMaxTrendSessions
 };
 inline constexpr std::size_t kMaxTrendSessions = 1000;

@@ -170,6 +170,26 @@ TEST_F(Sessions, APatientsSessionsNewestFirstWithHeadlineMetricsInPages) {
             (std::vector<std::string>{"ulrr-1/S-102"}));
 }
 
+TEST_F(Sessions, PlainDatesAreThePatientsLocalDays) {
+  // The fixture's P-001 sessions start at 08:53 UTC on Oct 9, 10, 11: in
+  // Honolulu (UTC-10) that is 22:53 on Oct 8, 9, 10.
+  ASSERT_EQ(call("PATCH", "/api/patients/P-001", {{"revision", 1}, {"time_zone", "Pacific/Honolulu"}}, alice_).status,
+            200);
+  const auto r = get("/api/sessions?patient=P-001&from=2025-10-10&to=2025-10-10", alice_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(ids(r), (std::vector<std::string>{"ulrr-1/S-102"}));
+  EXPECT_EQ(body(r)["time_zone"], "Pacific/Honolulu");
+  EXPECT_EQ(body(r)["sessions"][0]["date"], "2025-10-10");
+  EXPECT_EQ(body(r)["sessions"][0]["started_local"], "2025-10-10T22:53:20.000-10:00");
+  // A UTC instant stays an instant.
+  EXPECT_EQ(ids(get("/api/sessions?patient=P-001&from=2025-10-11T00:00:00Z", alice_)),
+            (std::vector<std::string>{"ulrr-1/S-102"}));
+  const auto t = get("/api/patients/P-001/trend?from=2025-10-08&to=2025-10-08", alice_);
+  ASSERT_EQ(t.status, 200) << t.body;
+  ASSERT_EQ(body(t)["sessions"].size(), 1u);
+  EXPECT_EQ(body(t)["sessions"][0]["date"], "2025-10-08");
+}
+
 // The API's JSON less what it adds for people (the zone, and beside each UTC
 // instant its local time and date): then it is rehab-review's.
 json review_part(json j) {
