@@ -8,5 +8,5 @@ rehab_library(review_channels
   PRIVATE rehab::idl_text)
 rehab_library(review
   SOURCES review.cpp export.cpp report.cpp mcap_writer.cpp
-  PUBLIC rehab::recording nlohmann_json::nlohmann_json
+  PUBLIC rehab::recording rehab::civil_zone nlohmann_json::nlohmann_json
   PRIVATE rehab::idl rehab::review_channels rehab::kinematics rehab::version PkgConfig::ZSTD)

@@ -1,6 +1,7 @@
 #include "clinic/service/sessions.hpp"
 
 #include <utility>
+#include <vector>
 
 #include "clinic/review/review.hpp"
 
@@ -34,6 +35,48 @@ Status check_entity_id(const std::string& id, const std::string& what) {
   return {};
 }
 
+// Beside every UTC instant the review JSON gives (`started_utc_ns`, or a
+// "YYYY-MM-DDTHH:MM:SSZ" string under `*_utc` / `utc`), the local time with
+// its offset (`started_local`, `after_local`, `local`) and, for a start,
+// its local `date`; the UTC fields stay as they are. Walked iteratively.
+// A plain date (00:00 UTC of it) as the first instant of that local day.
+void localise(std::optional<std::int64_t>& t, bool is_date, const TimeZone& zone) {
+  if (t && is_date) t = zone.day_start_utc_ns(utc_day_of(*t));
+}
+
+void add_local_times(json& root, const TimeZone& zone) {
+  namespace ch = std::chrono;
+  std::vector<json*> todo{&root};
+  while (!todo.empty()) {
+    json* j = todo.back();
+    todo.pop_back();
+    if (j->is_object()) {
+      std::vector<std::pair<std::string, std::string>> add;
+      for (auto it = j->begin(); it != j->end(); ++it) {
+        const std::string& k = it.key();
+        std::optional<std::int64_t> t;
+        std::string prefix;
+        if (k.size() > 7 && k.compare(k.size() - 7, 7, "_utc_ns") == 0 && it->is_number_integer()) {
+          prefix = k.substr(0, k.size() - 7);
+          t = it->get<std::int64_t>();
+        } else if ((k == "utc" || (k.size() > 4 && k.compare(k.size() - 4, 4, "_utc") == 0)) && it->is_string() &&
+                   j->find(k + "_ns") == j->end()) {
+          prefix = k == "utc" ? "" : k.substr(0, k.size() - 4);
+          if (const auto s = parse_utc_seconds(it->get<std::string>()))
+            t = ch::duration_cast<ch::nanoseconds>(s->time_since_epoch()).count();
+        }
+        if (!t || *t == 0) continue;
+        add.emplace_back(prefix.empty() ? "local" : prefix + "_local", zone.format_local(*t, k.find("_ns") != k.npos));
+        if (prefix == "started") add.emplace_back("date", zone.format_local_date(*t));
+      }
+      for (auto& [k, v] : add) (*j)[k] = std::move(v);
+    }
+    if (j->is_structured())
+      for (auto& v : *j)
+        if (v.is_structured()) todo.push_back(&v);
+  }
+}
+
 }  // namespace
 
 void Sessions::attach(SiteStoreOpener open) {
@@ -60,11 +103,17 @@ Result<std::unique_ptr<recording::SessionStore>> Sessions::open() const {
   return s;
 }
 
-Status Sessions::patient(const Principal& p, const std::string& patient_id, const std::string& action) {
+Result<TimeZone> Sessions::patient(const Principal& p, const std::string& patient_id, const std::string& action) {
   auto lock = c_.lock();
   auto pt = access::patient(c_, p, patient_id, action);
   if (!pt) return tl::unexpected(pt.error());
-  return {};
+  return c_.zone_of(*pt);
+}
+
+TimeZone Sessions::zone_of(const std::string& patient_id) {
+  auto lock = c_.lock();
+  auto pt = c_.store().patient(patient_id);
+  return pt ? c_.zone_of(*pt) : c_.options().time_zone;
 }
 
 Result<recording::SessionInfo> Sessions::session(const Principal& p, recording::SessionStore& store,
@@ -96,7 +145,8 @@ Result<json> Sessions::list(const Principal& p, const SessionQuery& q) {
     return rx::fail(Errc::kInvalid, "limit must lie in 1.." + std::to_string(kMaxSessionPage));
   if (q.device_id)
     if (auto ok = check_entity_id(*q.device_id, "device id"); !ok) return tl::unexpected(ok.error());
-  if (auto ok = patient(p, q.patient_id, "sessions.list"); !ok) return tl::unexpected(ok.error());
+  auto zone = patient(p, q.patient_id, "sessions.list");
+  if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
   recording::SessionFilter f;
@@ -104,9 +154,13 @@ Result<json> Sessions::list(const Principal& p, const SessionQuery& q) {
   f.device_id = q.device_id;
   f.from_utc_ns = q.from_utc_ns;
   f.to_utc_ns = q.to_utc_ns;
+  localise(f.from_utc_ns, q.from_is_date, *zone);
+  localise(f.to_utc_ns, q.to_is_date, *zone);
   auto j = review::session_page(**store, f, {q.offset, q.limit});
   if (!j) return tl::unexpected(from_review(j.error()));
   (*j)["patient_id"] = q.patient_id;
+  (*j)["time_zone"] = zone->name();
+  add_local_times(*j, *zone);
   return std::move(*j);
 }
 
@@ -117,6 +171,9 @@ Result<json> Sessions::show(const Principal& p, const std::string& device_id, co
   if (!s) return tl::unexpected(s.error());
   auto j = review::show_session(**store, *s);
   if (!j) return tl::unexpected(from_review(j.error()));
+  const TimeZone zone = zone_of(s->record.patient_id);
+  (*j)["time_zone"] = zone.name();
+  add_local_times(*j, zone);
   return std::move(*j);
 }
 
@@ -125,16 +182,18 @@ Result<std::string> Sessions::report(const Principal& p, const std::string& devi
   if (!store) return tl::unexpected(store.error());
   auto s = session(p, **store, device_id, session_id, "session.report");
   if (!s) return tl::unexpected(s.error());
-  auto html = review::session_report_html(**store, *s);
+  auto html = review::session_report_html(**store, *s, zone_of(s->record.patient_id));
   if (!html) return tl::unexpected(from_review(html.error()));
   return std::move(*html);
 }
 
 namespace {
-review::TrendOptions trend_options(const TrendQuery& q) {
+review::TrendOptions trend_options(const TrendQuery& q, const TimeZone& zone) {
   review::TrendOptions o;
   o.from_utc_ns = q.from_utc_ns;
   o.to_utc_ns = q.to_utc_ns;
+  localise(o.from_utc_ns, q.from_is_date, zone);
+  localise(o.to_utc_ns, q.to_is_date, zone);
   o.max_sessions = q.limit;
   return o;
 }
@@ -147,22 +206,26 @@ Status check_trend(const TrendQuery& q) {
 
 Result<json> Sessions::trend(const Principal& p, const std::string& patient_id, const TrendQuery& q) {
   if (auto ok = check_trend(q); !ok) return tl::unexpected(ok.error());
-  if (auto ok = patient(p, patient_id, "patient.trend"); !ok) return tl::unexpected(ok.error());
+  auto zone = patient(p, patient_id, "patient.trend");
+  if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
-  auto j = review::patient_trend(**store, patient_id, trend_options(q));
+  auto j = review::patient_trend(**store, patient_id, trend_options(q, *zone));
   if (!j && j.error().kind == review::ErrorKind::kNotFound)
-    return json{{"patient_id", patient_id}, {"total", 0}, {"sessions", json::array()}};
+    return json{{"patient_id", patient_id}, {"total", 0}, {"time_zone", zone->name()}, {"sessions", json::array()}};
   if (!j) return tl::unexpected(from_review(j.error()));
+  (*j)["time_zone"] = zone->name();
+  add_local_times(*j, *zone);
   return std::move(*j);
 }
 
 Result<std::string> Sessions::trend_report(const Principal& p, const std::string& patient_id, const TrendQuery& q) {
   if (auto ok = check_trend(q); !ok) return tl::unexpected(ok.error());
-  if (auto ok = patient(p, patient_id, "patient.trend"); !ok) return tl::unexpected(ok.error());
+  auto zone = patient(p, patient_id, "patient.trend");
+  if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
-  auto html = review::patient_report_html(**store, patient_id, trend_options(q));
+  auto html = review::patient_report_html(**store, patient_id, trend_options(q, *zone), *zone);
   if (!html) return tl::unexpected(from_review(html.error()));
   return std::move(*html);
 }

@@ -46,6 +46,9 @@ struct SessionQuery {
   std::optional<std::string> device_id;
   std::optional<std::int64_t> from_utc_ns;  // started >= from
   std::optional<std::int64_t> to_utc_ns;    // started < to
+  // from/to were plain dates (00:00 UTC of the day, and of the day after
+  // for to): they become the patient's local days.
+  bool from_is_date = false, to_is_date = false;
   std::size_t offset = 0;
   std::size_t limit = 50;  // 1..kMaxSessionPage
 };
@@ -54,6 +57,7 @@ inline constexpr std::size_t kMaxSessionPage = 200;
 struct TrendQuery {
   std::optional<std::int64_t> from_utc_ns;
   std::optional<std::int64_t> to_utc_ns;
+  bool from_is_date = false, to_is_date = false;  // as in SessionQuery
   std::size_t limit = 200;  // the most recent sessions, 1..kMaxTrendSessions
 };
 inline constexpr std::size_t kMaxTrendSessions = 1000;
@@ -82,7 +86,10 @@ class Sessions {
   Result<recording::SessionInfo> session(const Principal& p, recording::SessionStore& store,
                                          const std::string& device_id, const std::string& session_id,
                                          const std::string& action);
-  Status patient(const Principal& p, const std::string& patient_id, const std::string& action);
+  // The patient's zone (their own, else the clinic's) when p may see them.
+  Result<TimeZone> patient(const Principal& p, const std::string& patient_id, const std::string& action);
+  // The zone of a session's patient; the clinic's for an unknown patient.
+  TimeZone zone_of(const std::string& patient_id);
 
   ServiceContext& c_;
   mutable std::mutex m_;

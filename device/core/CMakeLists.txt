@@ -6,3 +6,7 @@ rehab_library(document_limits SOURCES document_limits.cpp PUBLIC rehab::core)
 # rehab::version: the version line of every executable (version.hpp); the git
 # commit comes from a generated source in the build tree (cmake/RehabVersion.cmake).
 include(RehabVersion)
+# rehab::civil_zone: IANA time zones (local days, offsets) over the system
+# tzdata through Howard Hinnant's date/tz; kept out of rehab::core so the
+# device's real-time code never links it.
+rehab_library(civil_zone SOURCES civil_zone.cpp PUBLIC rehab::core PRIVATE date::date-tz)

@@ -170,6 +170,47 @@ TEST_F(Sessions, APatientsSessionsNewestFirstWithHeadlineMetricsInPages) {
             (std::vector<std::string>{"ulrr-1/S-102"}));
 }
 
+TEST_F(Sessions, PlainDatesAreThePatientsLocalDays) {
+  // The fixture's P-001 sessions start at 08:53 UTC on Oct 9, 10, 11: in
+  // Honolulu (UTC-10) that is 22:53 on Oct 8, 9, 10.
+  ASSERT_EQ(call("PATCH", "/api/patients/P-001", {{"revision", 1}, {"time_zone", "Pacific/Honolulu"}}, alice_).status,
+            200);
+  const auto r = get("/api/sessions?patient=P-001&from=2025-10-10&to=2025-10-10", alice_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(ids(r), (std::vector<std::string>{"ulrr-1/S-102"}));
+  EXPECT_EQ(body(r)["time_zone"], "Pacific/Honolulu");
+  EXPECT_EQ(body(r)["sessions"][0]["date"], "2025-10-10");
+  EXPECT_EQ(body(r)["sessions"][0]["started_local"], "2025-10-10T22:53:20.000-10:00");
+  // A UTC instant stays an instant.
+  EXPECT_EQ(ids(get("/api/sessions?patient=P-001&from=2025-10-11T00:00:00Z", alice_)),
+            (std::vector<std::string>{"ulrr-1/S-102"}));
+  const auto t = get("/api/patients/P-001/trend?from=2025-10-08&to=2025-10-08", alice_);
+  ASSERT_EQ(t.status, 200) << t.body;
+  ASSERT_EQ(body(t)["sessions"].size(), 1u);
+  EXPECT_EQ(body(t)["sessions"][0]["date"], "2025-10-08");
+}
+
+// The API's JSON less what it adds for people (the zone, and beside each UTC
+// instant its local time and date): then it is rehab-review's.
+json review_part(json j) {
+  std::vector<json*> todo{&j};
+  while (!todo.empty()) {
+    json* o = todo.back();
+    todo.pop_back();
+    if (o->is_object())
+      for (auto it = o->begin(); it != o->end();) {
+        const std::string& k = it.key();
+        const bool added = k == "time_zone" || k == "date" || k == "local" ||
+                           (k.size() > 6 && k.compare(k.size() - 6, 6, "_local") == 0);
+        it = added ? o->erase(it) : std::next(it);
+      }
+    if (o->is_structured())
+      for (auto& v : *o)
+        if (v.is_structured()) todo.push_back(&v);
+  }
+  return j;
+}
+
 TEST_F(Sessions, ASessionIsWhatRehabReviewShowJsonPrints) {
   for (const auto& [who, spec] : {std::pair{alice_, "ulrr-1/S-100"}, std::pair{alice_, "ulrr-1/S-102"},
                                   std::pair{bob_, "spindle-1/S-200"}, std::pair{admin_, "ulrr-2/S-dup"}}) {
@@ -177,7 +218,10 @@ TEST_F(Sessions, ASessionIsWhatRehabReviewShowJsonPrints) {
     ASSERT_EQ(r.status, 200) << spec << ": " << r.body;
     auto [code, out] = rehab_review("show " + std::string(spec) + " --json --db " + quote(site_));
     ASSERT_EQ(code, 0) << spec;
-    EXPECT_EQ(body(r), json::parse(out)) << spec;
+    EXPECT_EQ(review_part(body(r)), json::parse(out)) << spec;
+    EXPECT_EQ(body(r)["time_zone"], "UTC") << spec;  // the clinic's, for patients without their own
+    EXPECT_EQ(body(r)["session"]["started_local"].get<std::string>().substr(19), ".000+00:00") << spec;
+    EXPECT_EQ(body(r)["blocks"][0]["started_local"].get<std::string>().substr(19), "+00:00") << spec;
   }
   // The fault and the gap of S-200 are in it.
   const json j = body(get("/api/sessions/spindle-1/S-200", bob_));
@@ -191,7 +235,7 @@ TEST_F(Sessions, TheTrendIsWhatRehabReviewTrendJsonPrints) {
   ASSERT_EQ(r.status, 200) << r.body;
   auto [code, out] = rehab_review("trend --patient P-001 --json --db " + quote(site_));
   ASSERT_EQ(code, 0);
-  EXPECT_EQ(body(r), json::parse(out));
+  EXPECT_EQ(review_part(body(r)), json::parse(out));
   EXPECT_EQ(body(r)["sessions"].size(), 3u);
   // The most recent N, oldest first; a range.
   r = get("/api/patients/P-001/trend?limit=2", alice_);
