@@ -464,7 +464,9 @@ TEST(DeviceDds, StatusComesWithTheFirstSampleOfAChangeAndReachesALateReader) {
   EXPECT_EQ(stop.safety(), msg::SAFETY_EMERGENCY_STOP);
   for (std::size_t i = 0; i < statuses.size(); ++i) {
     EXPECT_EQ(statuses[i].status_sequence(), statuses.front().status_sequence() + i) << "status " << i;
-    if (i > 0) EXPECT_EQ(statuses[i].trigger(), msg::STATUS_TRIGGER_CHANGE) << "status " << i;
+    if (i > 0) {
+      EXPECT_EQ(statuses[i].trigger(), msg::STATUS_TRIGGER_CHANGE) << "status " << i;
+    }
   }
 
   // A reader made now still gets the current status (nothing changes, and
