@@ -74,4 +74,5 @@ set(_rx ${PROJECT_SOURCE_DIR}/clinic/prescription)
 rehab_fuzz_objects(fuzz_objects_plan
   SOURCES ${_rx}/errors.cpp ${_rx}/domain.cpp ${_rx}/timefmt.cpp ${_rx}/capabilities.cpp ${_rx}/plan.cpp
           ${_rx}/plan_check.cpp ${_rx}/plan_convert.cpp ${_rx}/plan_schema.cpp ${_rx}/json_codec.cpp
+          ${PROJECT_SOURCE_DIR}/idl/contract/catalogue.cpp
   LIBS tl::expected nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)

@@ -16,6 +16,7 @@
 
 #include "clinic/prescription/sqlite_store.hpp"
 #include "clinic/api/api.hpp"
+#include "tests/clinic/api/api_request.hpp"
 
 namespace rehab::clinic {
 namespace {
@@ -76,20 +77,7 @@ class Access : public ::testing::Test {
   }
   HttpResponse call(const std::string& method, const std::string& path, const json& b = nullptr,
                     const std::string& token = "", ApiRouter* router = nullptr) {
-    HttpRequest r;
-    r.method = method;
-    const auto q = path.find('?');
-    r.path = path.substr(0, q);
-    if (q != std::string::npos) {
-      const std::string kv = path.substr(q + 1);
-      r.query.emplace(kv.substr(0, kv.find('=')), kv.substr(kv.find('=') + 1));
-    }
-    if (!b.is_null()) {
-      r.body = b.dump();
-      r.content_type = "application/json";
-    }
-    if (!token.empty()) r.authorization = "Bearer " + token;
-    return (router ? router : router_.get())->handle(r);
+    return (router ? router : router_.get())->handle(rehab::clinic::testing::api_request(method, path, b, token));
   }
   static json body(const HttpResponse& r) { return json::parse(r.body); }
   static std::string message(const HttpResponse& r) { return body(r)["error"]["message"].get<std::string>(); }

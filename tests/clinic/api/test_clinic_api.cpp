@@ -10,6 +10,7 @@
 
 #include "clinic/prescription/sqlite_store.hpp"
 #include "clinic/api/api.hpp"
+#include "tests/clinic/api/api_request.hpp"
 
 namespace rehab::clinic {
 namespace {
@@ -54,20 +55,7 @@ class Api : public ::testing::Test {
   }
   HttpResponse call(const std::string& method, const std::string& path, const json& body = nullptr,
                     const std::string& token = "") {
-    HttpRequest r;
-    r.method = method;
-    const auto q = path.find('?');
-    r.path = path.substr(0, q);
-    if (q != std::string::npos) {
-      const std::string kv = path.substr(q + 1);
-      r.query.emplace(kv.substr(0, kv.find('=')), kv.substr(kv.find('=') + 1));
-    }
-    if (!body.is_null()) {
-      r.body = body.dump();
-      r.content_type = "application/json";
-    }
-    if (!token.empty()) r.authorization = "Bearer " + token;
-    return router_->handle(r);
+    return router_->handle(rehab::clinic::testing::api_request(method, path, body, token));
   }
   json body(const HttpResponse& r) { return json::parse(r.body); }
   std::string login(const std::string& u, const std::string& p) {

@@ -19,6 +19,7 @@
 #include "clinic/prescription/sqlite_store.hpp"
 #include "clinic/stores/open.hpp"
 #include "tests/clinic/review/fixture.hpp"
+#include "tests/clinic/api/api_request.hpp"
 
 namespace rehab::clinic {
 namespace {
@@ -83,25 +84,7 @@ class Sessions : public ::testing::Test {
 
   HttpResponse call(const std::string& method, const std::string& path, const json& b = nullptr,
                     const std::string& token = "") {
-    HttpRequest r;
-    r.method = method;
-    const auto q = path.find('?');
-    r.path = path.substr(0, q);
-    if (q != std::string::npos) {
-      std::string rest = path.substr(q + 1);
-      while (!rest.empty()) {
-        const auto amp = rest.find('&');
-        const std::string kv = rest.substr(0, amp);
-        r.query.emplace(kv.substr(0, kv.find('=')), kv.find('=') == std::string::npos ? "" : kv.substr(kv.find('=') + 1));
-        rest = amp == std::string::npos ? "" : rest.substr(amp + 1);
-      }
-    }
-    if (!b.is_null()) {
-      r.body = b.dump();
-      r.content_type = "application/json";
-    }
-    if (!token.empty()) r.authorization = "Bearer " + token;
-    return router_->handle(r);
+    return router_->handle(rehab::clinic::testing::api_request(method, path, b, token));
   }
   HttpResponse get(const std::string& path, const std::string& token) { return call("GET", path, nullptr, token); }
   static json body(const HttpResponse& r) { return json::parse(r.body); }

@@ -12,6 +12,7 @@
 
 #include "clinic/api/api.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
+#include "tests/clinic/api/api_request.hpp"
 
 namespace rehab::clinic {
 namespace {
@@ -56,20 +57,7 @@ class TimeZones : public ::testing::Test {
     fs::remove_all(dir_);
   }
   HttpResponse call(const std::string& method, const std::string& path, const json& body = nullptr) {
-    HttpRequest r;
-    r.method = method;
-    const auto q = path.find('?');
-    r.path = path.substr(0, q);
-    if (q != std::string::npos) {
-      const std::string kv = path.substr(q + 1);
-      r.query.emplace(kv.substr(0, kv.find('=')), kv.substr(kv.find('=') + 1));
-    }
-    if (!body.is_null()) {
-      r.body = body.dump();
-      r.content_type = "application/json";
-    }
-    if (!admin_.empty()) r.authorization = "Bearer " + admin_;
-    return router_->handle(r);
+    return router_->handle(rehab::clinic::testing::api_request(method, path, body, admin_));
   }
   // A patient in `zone` with one ULRR and a plan of `per_day` sessions a day from 2026-01-01.
   void patient_with_plan(const std::string& zone, int per_day) {
