@@ -11,21 +11,9 @@
 namespace rehab::device {
 
 namespace msg = rehab::msg;
-using hardware::FaultCode;
 
-// The C++ mirrors of the idl enums map value for value.
-static_assert(static_cast<int>(FaultCode::kHardwareFault) == msg::FAULT_HARDWARE_FAULT);
-static_assert(static_cast<int>(FaultCode::kJointVelocityLimit) == msg::FAULT_JOINT_VELOCITY_LIMIT);
-static_assert(static_cast<int>(FaultCode::kEmergencyStop) == msg::FAULT_EMERGENCY_STOP);
-static_assert(static_cast<int>(control::Mode::kProtectiveStop) == msg::EXERCISE_MODE_PROTECTIVE_STOP);
-static_assert(static_cast<int>(control::Mode::kRomAssessment) == msg::EXERCISE_MODE_ROM_ASSESSMENT);
-static_assert(static_cast<int>(control::SafetyStatus::kFault) == msg::SAFETY_FAULT);
-static_assert(static_cast<int>(control::FaultSeverity::kEmergencyStop) == msg::FAULT_SEVERITY_EMERGENCY_STOP);
-static_assert(static_cast<int>(control::TrajectoryKind::kAdlProfile) == msg::TRAJECTORY_ADL_PROFILE);
-static_assert(static_cast<int>(control::AdlTask::kScrewdriver) == msg::ADL_SCREWDRIVER);
-static_assert(static_cast<int>(control::CommandKind::kHeartbeat) == msg::COMMAND_HEARTBEAT);
-static_assert(static_cast<int>(control::SessionEventKind::kAbort) == msg::SESSION_EVENT_ABORT);
-static_assert(static_cast<int>(hardware::DeviceModel::kUlrr) == msg::DEVICE_MODEL_ULRR);
+// The C++ mirrors of the idl enums map value for value: idl/contract_check.cpp
+// checks every enumerator against the generated types.
 
 msg::Stamp stamp(std::int64_t utc, std::int64_t mono) {
   msg::Stamp s;
