@@ -3,7 +3,6 @@
 // UTC-8/-7 on both DST change days), local times shown with their offset
 // beside the UTC fields, unknown zone names refused with a 400 naming the
 // field, and a plan without start_date starting on the patient's today.
-#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -13,11 +12,11 @@
 #include "clinic/api/api.hpp"
 #include "clinic/prescription/sqlite_store.hpp"
 #include "tests/clinic/api/api_request.hpp"
+#include "tests/support/temp_dir.hpp"
 
 namespace rehab::clinic {
 namespace {
 
-namespace fs = std::filesystem;
 using nlohmann::json;
 using ::testing::HasSubstr;
 
@@ -31,10 +30,7 @@ std::int64_t at(std::string_view utc) {
 class TimeZones : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("rehab-clinic-tz-" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    auto store = rx::SqliteClinicStore::open((dir_ / "clinic.db").string());
+    auto store = rx::SqliteClinicStore::open(dir_.file("clinic.db"));
     ASSERT_TRUE(store) << store.error().message;
     CoreOptions o;
     o.hash_cost = HashCost::kMinimum;
@@ -54,7 +50,6 @@ class TimeZones : public ::testing::Test {
   void TearDown() override {
     router_.reset();
     core_.reset();
-    fs::remove_all(dir_);
   }
   HttpResponse call(const std::string& method, const std::string& path, const json& body = nullptr) {
     return router_->handle(rehab::clinic::testing::api_request(method, path, body, admin_));
@@ -94,7 +89,7 @@ class TimeZones : public ::testing::Test {
     return json::object();
   }
 
-  fs::path dir_;
+  rehab::testing::TempDir dir_{"rehab-clinic-tz"};  // removed after the core closes its database
   std::int64_t now_ = 0;
   std::unique_ptr<ClinicCore> core_;
   std::unique_ptr<ApiRouter> router_;
