@@ -15,6 +15,7 @@
 #include "clinic/review/mcap_messages.hpp"
 #include "clinic/review/mcap_writer.hpp"
 #include "clinic/review/review.hpp"
+#include "device/core/atomic_file.hpp"
 #include "device/kinematics/spindle.hpp"
 #include "idl/names.hpp"
 
@@ -55,42 +56,11 @@ const recording::Axes& group(const StateSample& s, int g) {
   }
 }
 
-// Writes through "<path>.partial" and renames; removes the partial file on failure.
-class AtomicFile {
- public:
-  explicit AtomicFile(std::string path) : path_(std::move(path)), out_(path_ + ".partial", std::ios::trunc) {}
-  ~AtomicFile() {
-    if (!done_) {
-      out_.close();
-      std::error_code ec;
-      std::filesystem::remove(path_ + ".partial", ec);
-    }
-  }
-  std::ofstream& out() { return out_; }
-  bool opened() const { return static_cast<bool>(out_); }
-  ReviewResult<void> commit() {
-    out_.flush();
-    const bool good = static_cast<bool>(out_);
-    out_.close();
-    if (!good) return fail(ErrorKind::kOutput, path_ + ": write failed (disk full?)");
-    std::error_code ec;
-    std::filesystem::rename(path_ + ".partial", path_, ec);
-    if (ec) return fail(ErrorKind::kOutput, path_ + ": " + ec.message());
-    done_ = true;
-    return {};
-  }
-
- private:
-  std::string path_;
-  std::ofstream out_;
-  bool done_ = false;
-};
-
 }  // namespace
 
 ReviewResult<std::uint64_t> export_csv(SessionStore& store, const SessionInfo& s, const std::string& path) {
-  AtomicFile f(path);
-  if (!f.opened()) return fail(ErrorKind::kOutput, path + ": cannot create");
+  files::AtomicFile f(path, files::kPrivateMode, std::ios::out);
+  if (!f.opened()) return fail(ErrorKind::kOutput, f.status().error().message);
   auto& o = f.out();
   o << "t_utc_ns,t_s,sequence,cycle,t_mono_ns,block_index,repetition,mode,safety,active_fault";
   for (const char* g : kAxesGroups) {
@@ -111,7 +81,7 @@ ReviewResult<std::uint64_t> export_csv(SessionStore& store, const SessionInfo& s
     return static_cast<bool>(o);
   });
   if (!st) return fail(ErrorKind::kDatabase, st.error().message);
-  if (auto c = f.commit(); !c) return tl::unexpected(c.error());
+  if (auto c = f.commit(); !c) return fail(ErrorKind::kOutput, c.error().message);
   return rows;
 }
 

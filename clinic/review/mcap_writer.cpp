@@ -107,22 +107,13 @@ std::uint32_t crc32(const void* data, std::size_t n, std::uint32_t crc) noexcept
   return ~crc;
 }
 
-McapWriter::~McapWriter() {
-  if (ok_ && !closed_) {
-    out_.close();
-    std::error_code ec;
-    std::filesystem::remove(path_ + ".partial", ec);
-  }
-}
-
 Status McapWriter::open(const std::string& path, const std::string& profile, std::size_t chunk_size,
                         Compression compression) {
   path_ = path;
   chunk_size_ = std::max<std::size_t>(chunk_size, 1024);
   compression_ = compression;
-  out_.open(path + ".partial", std::ios::binary | std::ios::trunc);
-  if (!out_) return error(path + ".partial: cannot create");
-  ok_ = true;
+  file_ = std::make_unique<files::AtomicFile>(path);
+  if (!file_->opened()) return file_->status();
   emit(std::string(kMagic, sizeof kMagic));
   Buf h;
   h.str(profile);
@@ -132,7 +123,7 @@ Status McapWriter::open(const std::string& path, const std::string& profile, std
 }
 
 void McapWriter::emit(const std::string& bytes) {
-  out_.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  file_->out().write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   data_crc_ = crc32(bytes.data(), bytes.size(), data_crc_);
   offset_ += bytes.size();
 }
@@ -230,7 +221,7 @@ void McapWriter::flush_chunk() {
 }
 
 Status McapWriter::close() {
-  if (!ok_) return error("mcap: not open");
+  if (!file_ || !file_->opened()) return error("mcap: not open");
   if (closed_) return {};
   flush_chunk();
   Buf de;
@@ -241,7 +232,7 @@ Status McapWriter::close() {
   const std::uint64_t summary_start = offset_;
   std::uint32_t summary_crc = 0;
   auto put = [&](const std::string& bytes) {
-    out_.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    file_->out().write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
     summary_crc = crc32(bytes.data(), bytes.size(), summary_crc);
     offset_ += bytes.size();
   };
@@ -318,27 +309,14 @@ Status McapWriter::close() {
   summary_crc = crc32(footer_prefix.b.data(), footer_prefix.b.size(), summary_crc);
   Buf footer = footer_prefix;
   footer.u32(summary_crc);
-  out_.write(footer.b.data(), static_cast<std::streamsize>(footer.b.size()));
-  out_.write(kMagic, sizeof kMagic);
-  out_.flush();
-  const bool good = static_cast<bool>(out_);
-  out_.close();
+  file_->out().write(footer.b.data(), static_cast<std::streamsize>(footer.b.size()));
+  file_->out().write(kMagic, sizeof kMagic);
   closed_ = true;
-  std::error_code ec;
-  if (!good) {
-    std::filesystem::remove(path_ + ".partial", ec);
-    return error(path_ + ": write failed (disk full?)");
-  }
   if (compress_failed_) {
-    std::filesystem::remove(path_ + ".partial", ec);
+    file_->abandon();
     return error(path_ + ": zstd could not compress a chunk (out of memory?)");
   }
-  std::filesystem::rename(path_ + ".partial", path_, ec);
-  if (ec) {
-    std::filesystem::remove(path_ + ".partial", ec);
-    return error(path_ + ": cannot create: " + ec.message());
-  }
-  return {};
+  return file_->commit();
 }
 
 }  // namespace rehab::review

@@ -6,15 +6,17 @@
 // offsets), footer with the summary CRC, closing magic. Enough for Foxglove
 // and the @mcap readers to open the file indexed.
 //
-// The file is written to "<path>.partial" and renamed on close(), so a
-// failed export never leaves a truncated file under the requested name.
+// The file is written to "<path>.partial" and renamed on close()
+// (files::AtomicFile), so a failed export never leaves a truncated file under
+// the requested name; it is created owner-only (0600) whatever the umask.
 // Not thread-safe.
 #include <cstdint>
-#include <fstream>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "device/core/atomic_file.hpp"
 #include "device/core/result.hpp"
 
 namespace rehab::review {
@@ -24,7 +26,7 @@ std::uint32_t crc32(const void* data, std::size_t n, std::uint32_t crc = 0) noex
 class McapWriter {
  public:
   McapWriter() = default;
-  ~McapWriter();  // an unclosed writer removes its partial file
+  ~McapWriter() = default;  // an unclosed writer removes its partial file (AtomicFile)
   McapWriter(const McapWriter&) = delete;
   McapWriter& operator=(const McapWriter&) = delete;
 
@@ -59,8 +61,7 @@ class McapWriter {
   void flush_chunk();
 
   std::string path_;
-  std::ofstream out_;
-  bool ok_ = false;
+  std::unique_ptr<files::AtomicFile> file_;
   bool closed_ = false;
   std::uint64_t offset_ = 0;
   std::uint32_t data_crc_ = 0;

@@ -11,6 +11,7 @@
 #include "clinic/recording/summaries.hpp"
 #include "clinic/review/review.hpp"
 #include "clinic/review/units.hpp"
+#include "device/core/atomic_file.hpp"
 
 namespace rehab::review {
 
@@ -323,21 +324,10 @@ std::string metrics_table(const std::vector<metrics::MovementMetrics>& rows, con
 }
 
 ReviewResult<void> write_file(const std::string& path, const std::string& content) {
-  {
-    std::ofstream out(path + ".partial", std::ios::trunc | std::ios::binary);
-    if (!out) return fail(ErrorKind::kOutput, path + ": cannot create");
-    out << content;
-    out.flush();
-    if (!out) {
-      out.close();
-      std::error_code ec;
-      std::filesystem::remove(path + ".partial", ec);
-      return fail(ErrorKind::kOutput, path + ": write failed (disk full?)");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(path + ".partial", path, ec);
-  if (ec) return fail(ErrorKind::kOutput, path + ": " + ec.message());
+  files::AtomicFile f(path);
+  if (!f.opened()) return fail(ErrorKind::kOutput, f.status().error().message);
+  f.out() << content;
+  if (auto c = f.commit(); !c) return fail(ErrorKind::kOutput, c.error().message);
   return {};
 }
 

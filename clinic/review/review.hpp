@@ -4,7 +4,9 @@
 // Every query returns JSON in SI units with the unit named next to the value
 // (rehab-review prints it as text in mm / deg, or as-is with --json). Exports
 // and reports write to "<file>.partial" and rename on success, so a failed
-// export never leaves a truncated file. The store is only read.
+// export never leaves a truncated file; they are created owner-only (0600)
+// whatever the umask, since they hold patient data (files::AtomicFile). The
+// store is only read.
 #include <cstddef>
 #include <optional>
 #include <string>

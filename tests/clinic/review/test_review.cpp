@@ -1,4 +1,6 @@
 // rehab::review library: queries, CSV and MCAP export, HTML report.
+#include <sys/stat.h>
+
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -297,6 +299,28 @@ TEST_F(Review, McapExportIsStructurallyValid) {
     ASSERT_EQ(std::string(reinterpret_cast<const char*>(again.data), again.length), bytes) << "sample " << i;
   }
 }
+
+// Exports and reports hold patient data: owner-only whatever the umask (a
+// login shell's 022 would make them readable by every user), and an export
+// over an existing file replaces it whole.
+TEST_F(Review, ExportsAndReportsAreOwnerOnlyWhateverTheUmask) {
+  const mode_t old = ::umask(022);
+  const auto csv = dir_.file("m.csv"), mcap = dir_.file("m.mcap"), html = dir_.file("m.html");
+  { std::ofstream(csv) << "an older export\n"; }
+  ::chmod(csv.c_str(), 0644);
+  const bool exported = export_csv(*store_, session("S-100"), csv) && export_mcap(*store_, session("S-100"), mcap) &&
+                        report_session(*store_, session("S-100"), html);
+  ::umask(old);
+  ASSERT_TRUE(exported);
+  for (const auto& f : {csv, mcap, html}) {
+    struct stat st {};
+    ASSERT_EQ(::stat(f.c_str(), &st), 0) << f;
+    EXPECT_EQ(st.st_mode & 07777, 0600u) << f;
+    EXPECT_FALSE(std::filesystem::exists(f + ".partial")) << f;
+  }
+  EXPECT_EQ(read_all(csv).rfind("t_utc_ns,", 0), 0u) << "the older export was replaced whole";
+}
+
 
 TEST_F(Review, SessionReportIsSelfContainedWithThePlots) {
   const auto out = dir_.file("s100.html");
