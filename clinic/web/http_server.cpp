@@ -132,9 +132,7 @@ Result<std::unique_ptr<HttpServer>> HttpServer::start(ApiRouter& router, const H
   svr.set_payload_max_length(kMaxRequestBytes + 1);
   s->tls_ = tls != nullptr;
   if (tls) {
-    svr.set_tls(tls);
-    // On every response, errors included: browsers use HTTPS only for a year.
-    svr.set_default_headers({{"Strict-Transport-Security", "max-age=31536000"}});
+    svr.set_tls(tls);  // with HSTS on every response
   }
   {
     const HttpResponse busy = error_response(503, "unavailable", "the server is busy (too many connections): try again");

@@ -309,6 +309,11 @@ int BoundedServer::bind(const std::string& host, int port) {
   return bound;
 }
 
+void BoundedServer::set_tls(std::shared_ptr<const TlsContext> tls) {
+  tls_ = std::move(tls);
+  if (tls_) set_default_headers({{"Strict-Transport-Security", kHstsMaxAge}});
+}
+
 void BoundedServer::set_busy_response(std::string content_type, std::string body) {
   busy_content_type_ = std::move(content_type);
   busy_body_ = std::move(body);
@@ -318,7 +323,9 @@ void BoundedServer::refuse_busy(socket_t sock) {
   ++refused_;
   const std::string r = "HTTP/1.1 503 Service Unavailable\r\nContent-Type: " + busy_content_type_ +
                         "\r\nContent-Length: " + std::to_string(busy_body_.size()) +
-                        "\r\nRetry-After: 1\r\nConnection: close\r\n\r\n" + busy_body_;
+                        "\r\nRetry-After: 1\r\nConnection: close\r\n" +
+                        (tls_ ? std::string("Strict-Transport-Security: ") + kHstsMaxAge + "\r\n" : std::string()) +
+                        "\r\n" + busy_body_;
   if (tls_) {
     // The answer needs a TLS session; a handshake that takes long is cut off.
     SslPtr ssl = new_session(tls_->native(), sock);

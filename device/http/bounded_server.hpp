@@ -90,8 +90,13 @@ class BoundedServer : public httplib::Server {
   // backlog; returns the port, or -1. Use this, not bind_to_port().
   int bind(const std::string& host, int port);
   const ServerLimits& limits() const { return limits_; }
-  // Serves TLS (before listen). nullptr: plain HTTP (the default).
-  void set_tls(std::shared_ptr<const TlsContext> tls) { tls_ = std::move(tls); }
+  // Serves TLS (before listen). nullptr: plain HTTP (the default). Over TLS
+  // every response carries HSTS (kHstsMaxAge: browsers then use HTTPS only
+  // for a year), errors and the raw 503 over max_connections included; it
+  // is set as the server's default header (a later set_default_headers
+  // must include it).
+  void set_tls(std::shared_ptr<const TlsContext> tls);
+  static constexpr const char* kHstsMaxAge = "max-age=31536000";
   bool tls() const { return tls_ != nullptr; }
   // The answer to a connection over max_connections (then closed).
   void set_busy_response(std::string content_type, std::string body);

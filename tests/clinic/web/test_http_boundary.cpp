@@ -458,6 +458,8 @@ TEST_P(HttpBoundary, ConnectionsOverTheCapAreAnswered503AtOnce) {
   const auto r = rehab::testing::parse_response(c->receive(std::chrono::milliseconds(3000)));
   EXPECT_EQ(r.status, 503) << r.raw;
   EXPECT_FALSE(error_of(r.body).is_discarded()) << r.raw;
+  // Over TLS the raw refusal carries HSTS like every other answer.
+  EXPECT_EQ(r.head.find("\r\nStrict-Transport-Security: max-age=31536000") != std::string::npos, tls_) << r.raw;
   idle.clear();  // the slots free up as those connections end
   bool served = false;
   for (int i = 0; i < 50 && !served; ++i) {
