@@ -44,7 +44,8 @@
 //    patient_id) is empty. Calls on a patient the caller does see but may not
 //    make (changing who treats it) are kForbidden (403). Both are audited as
 //    "access.denied" (actor, entity, detail {action, status}), identically for
-//    an existing and a missing id.
+//    an existing and a missing id. Successful reads of recorded sessions
+//    are "record.read" (Sessions, deduplicated per user, record and action).
 //
 // Thread safety: every public member of every part is thread-safe. Store
 // access is serialised by one mutex (ServiceContext); password hashing runs

@@ -116,6 +116,30 @@ TimeZone Sessions::zone_of(const std::string& patient_id) {
   return pt ? c_.zone_of(*pt) : c_.options().time_zone;
 }
 
+void Sessions::audit_read(const Principal& p, const std::string& type, const std::string& id,
+                          const std::string& action) {
+  const std::int64_t now = c_.now();
+  {
+    std::lock_guard<std::mutex> g(m_);
+    if (read_audited_.size() > 4096) std::erase_if(read_audited_, [&](const auto& e) { return now - e.second >= kReadAuditWindowNs; });
+    auto [it, fresh] = read_audited_.try_emplace(p.actor() + "|" + action + "|" + id, now);
+    if (!fresh && now - it->second < kReadAuditWindowNs) return;
+    it->second = now;
+  }
+  auto lock = c_.lock();
+  // An audit entry that cannot be written does not fail the read (as for denials).
+  (void)c_.store().append_audit({0, now, p.actor(), "record.read", type, id, json({{"action", action}}).dump()});
+}
+
+Result<Sessions::ReportSlot> Sessions::report_slot() {
+  if (reports_.fetch_add(1) >= kMaxConcurrentReports) {
+    reports_.fetch_sub(1);
+    return rx::fail(Errc::kUnavailable, std::to_string(kMaxConcurrentReports) +
+                                            " reports are being made: try again in a few seconds");
+  }
+  return ReportSlot(reports_);
+}
+
 Result<recording::SessionInfo> Sessions::session(const Principal& p, recording::SessionStore& store,
                                                  const std::string& device_id, const std::string& session_id,
                                                  const std::string& action) {
@@ -161,6 +185,7 @@ Result<json> Sessions::list(const Principal& p, const SessionQuery& q) {
   (*j)["patient_id"] = q.patient_id;
   (*j)["time_zone"] = zone->name();
   add_local_times(*j, *zone);
+  audit_read(p, "patient", q.patient_id, "sessions.list");
   return std::move(*j);
 }
 
@@ -174,16 +199,20 @@ Result<json> Sessions::show(const Principal& p, const std::string& device_id, co
   const TimeZone zone = zone_of(s->record.patient_id);
   (*j)["time_zone"] = zone.name();
   add_local_times(*j, zone);
+  audit_read(p, "session", device_id + "/" + session_id, "session.read");
   return std::move(*j);
 }
 
 Result<std::string> Sessions::report(const Principal& p, const std::string& device_id, const std::string& session_id) {
+  auto slot = report_slot();
+  if (!slot) return tl::unexpected(slot.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
   auto s = session(p, **store, device_id, session_id, "session.report");
   if (!s) return tl::unexpected(s.error());
   auto html = review::session_report_html(**store, *s, zone_of(s->record.patient_id));
   if (!html) return tl::unexpected(from_review(html.error()));
+  audit_read(p, "session", device_id + "/" + session_id, "session.report");
   return std::move(*html);
 }
 
@@ -216,17 +245,21 @@ Result<json> Sessions::trend(const Principal& p, const std::string& patient_id, 
   if (!j) return tl::unexpected(from_review(j.error()));
   (*j)["time_zone"] = zone->name();
   add_local_times(*j, *zone);
+  audit_read(p, "patient", patient_id, "patient.trend");
   return std::move(*j);
 }
 
 Result<std::string> Sessions::trend_report(const Principal& p, const std::string& patient_id, const TrendQuery& q) {
   if (auto ok = check_trend(q); !ok) return tl::unexpected(ok.error());
+  auto slot = report_slot();
+  if (!slot) return tl::unexpected(slot.error());
   auto zone = patient(p, patient_id, "patient.trend");
   if (!zone) return tl::unexpected(zone.error());
   auto store = open();
   if (!store) return tl::unexpected(store.error());
   auto html = review::patient_report_html(**store, patient_id, trend_options(q, *zone), *zone);
   if (!html) return tl::unexpected(from_review(html.error()));
+  audit_read(p, "patient", patient_id, "patient.trend_report");
   return std::move(*html);
 }
 

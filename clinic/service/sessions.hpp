@@ -21,15 +21,25 @@
 // which checks an open makes (rehab-clinic: all of them until one passed).
 // A failed open is kUnavailable with its reason. Nothing here writes it.
 //
+// Reads are audited ("record.read", entity "session" or "patient", the
+// action in the detail): one entry per user, record and action within
+// kReadAuditWindowNs, so a console that refreshes does not flood the log.
+// At most kMaxConcurrentReports HTML reports are made at once (each reads a
+// whole session); one more is kUnavailable (HTTP 503) at once, so reports
+// cannot take every HTTP worker from the rest of the API.
+//
 // Thread safety: every public member is thread-safe; each call has its own
 // connection, the clinic's store lock is held only for the access check.
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 
@@ -61,6 +71,8 @@ struct TrendQuery {
   std::size_t limit = 200;  // the most recent sessions, 1..kMaxTrendSessions
 };
 inline constexpr std::size_t kMaxTrendSessions = 1000;
+inline constexpr std::int64_t kReadAuditWindowNs = 10LL * 60 * 1'000'000'000;  // 10 min
+inline constexpr int kMaxConcurrentReports = 2;
 
 class Sessions {
  public:
@@ -90,10 +102,26 @@ class Sessions {
   Result<TimeZone> patient(const Principal& p, const std::string& patient_id, const std::string& action);
   // The zone of a session's patient; the clinic's for an unknown patient.
   TimeZone zone_of(const std::string& patient_id);
+  // The audit entry of a successful read (deduplicated, above).
+  void audit_read(const Principal& p, const std::string& type, const std::string& id, const std::string& action);
+  // A slot for one HTML report, or kUnavailable when kMaxConcurrentReports are being made.
+  struct ReportSlot {
+    std::atomic<int>* n = nullptr;
+    ReportSlot() = default;
+    explicit ReportSlot(std::atomic<int>& c) : n(&c) {}
+    ReportSlot(ReportSlot&& o) noexcept : n(std::exchange(o.n, nullptr)) {}
+    ReportSlot& operator=(ReportSlot&&) = delete;
+    ~ReportSlot() {
+      if (n) n->fetch_sub(1);
+    }
+  };
+  Result<ReportSlot> report_slot();
 
   ServiceContext& c_;
   mutable std::mutex m_;
   SiteStoreOpener open_;
+  std::map<std::string, std::int64_t> read_audited_;  // "actor|action|id" -> last entry (ns), under m_
+  std::atomic<int> reports_{0};
 };
 
 }  // namespace rehab::clinic

@@ -7,10 +7,15 @@
 #include <unistd.h>
 
 #include <array>
+#include <atomic>
+#include <condition_variable>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <mutex>
 #include <set>
+#include <thread>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -64,7 +69,7 @@ class Sessions : public ::testing::Test {
     ASSERT_TRUE(store) << store.error().message;
     CoreOptions o;
     o.hash_cost = HashCost::kMinimum;
-    core_ = std::make_unique<ClinicCore>(std::move(*store), o, [] { return 1'765'000'000'000'000'000; });
+    core_ = std::make_unique<ClinicCore>(std::move(*store), o, [this] { return now_.load(); });
     core_->sessions().attach(
         [db = site_] { return stores::open_session_store(db, {.read_only = true, .quick_check = false}); });
     router_ = std::make_unique<ApiRouter>(*core_);
@@ -113,6 +118,7 @@ class Sessions : public ::testing::Test {
   }
 
   static inline TempDir* site_dir_ = nullptr;
+  std::atomic<std::int64_t> now_{1'765'000'000'000'000'000};
   TempDir dir_;
   std::string site_;
   std::unique_ptr<ClinicCore> core_;
@@ -356,6 +362,78 @@ TEST_F(Sessions, WithoutASiteDatabaseTheyAreUnavailable) {
   EXPECT_EQ(refused.status, 503);
   EXPECT_THAT(refused.body, HasSubstr("is not a SQLite database"));
   EXPECT_EQ(review::test::read_all(bad), "not a database");
+}
+
+
+// Successful reads are audited: one entry per user, record and action within
+// the window, so a refreshing console does not flood the log.
+TEST_F(Sessions, ReadsAreAuditedOncePerUserRecordAndActionInAWindow) {
+  auto reads = [&] {
+    std::map<std::string, int> n;  // "entity_type entity_id action" -> entries
+    const json entries = body(get("/api/audit?actor=therapist:alice", admin_))["entries"];
+    for (const auto& e : entries)
+      if (e["action"] == "record.read")
+        n[e["entity_type"].get<std::string>() + " " + e["entity_id"].get<std::string>() + " " +
+          e["detail"]["action"].get<std::string>()]++;
+    return n;
+  };
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_EQ(get("/api/sessions/ulrr-1/S-100", alice_).status, 200);
+    ASSERT_EQ(get("/api/sessions/ulrr-1/S-100/report", alice_).status, 200);
+    ASSERT_EQ(get("/api/sessions?patient=P-001", alice_).status, 200);
+    ASSERT_EQ(get("/api/patients/P-001/trend", alice_).status, 200);
+    ASSERT_EQ(get("/api/patients/P-001/trend/report", alice_).status, 200);
+  }
+  const std::map<std::string, int> once = {{"session ulrr-1/S-100 session.read", 1},
+                                           {"session ulrr-1/S-100 session.report", 1},
+                                           {"patient P-001 sessions.list", 1},
+                                           {"patient P-001 patient.trend", 1},
+                                           {"patient P-001 patient.trend_report", 1}};
+  EXPECT_EQ(reads(), once);
+  now_ += kReadAuditWindowNs;
+  ASSERT_EQ(get("/api/sessions/ulrr-1/S-100", alice_).status, 200);
+  EXPECT_EQ(reads()["session ulrr-1/S-100 session.read"], 2) << "a read after the window is audited again";
+  // A refused read is not a read (it is audited as access.denied).
+  ASSERT_EQ(get("/api/sessions/spindle-1/S-200", alice_).status, 404);
+  EXPECT_EQ(reads().count("session spindle-1/S-200 session.read"), 0u);
+}
+
+// At most kMaxConcurrentReports reports are made at once; one more is
+// answered 503 at once, and the others complete.
+TEST_F(Sessions, ReportsBeyondTheConcurrencyLimitAreAnswered503) {
+  std::mutex m;
+  std::condition_variable cv;
+  int inside = 0;
+  bool release = false;
+  core_->sessions().attach([&, db = site_] {
+    {
+      std::unique_lock<std::mutex> l(m);
+      ++inside;
+      cv.notify_all();
+      // Bounded: without the limit the call over it would wait here (and pass as 200).
+      cv.wait_for(l, std::chrono::seconds(5), [&] { return release; });
+    }
+    return stores::open_session_store(db, {.read_only = true, .quick_check = false});
+  });
+  std::vector<std::thread> busy;
+  std::vector<int> status(static_cast<std::size_t>(kMaxConcurrentReports), 0);
+  for (int i = 0; i < kMaxConcurrentReports; ++i)
+    busy.emplace_back([&, i] { status[static_cast<std::size_t>(i)] = get("/api/sessions/ulrr-1/S-100/report", alice_).status; });
+  {
+    std::unique_lock<std::mutex> l(m);
+    ASSERT_TRUE(cv.wait_for(l, std::chrono::seconds(20), [&] { return inside == kMaxConcurrentReports; }));
+  }
+  const auto over = get("/api/patients/P-001/trend/report", alice_);
+  EXPECT_EQ(over.status, 503) << over.body;
+  EXPECT_THAT(body(over)["error"]["message"].get<std::string>(), HasSubstr("reports are being made"));
+  {
+    std::lock_guard<std::mutex> l(m);
+    release = true;
+  }
+  cv.notify_all();
+  for (auto& t : busy) t.join();
+  for (int s : status) EXPECT_EQ(s, 200);
+  EXPECT_EQ(get("/api/sessions/ulrr-1/S-100/report", alice_).status, 200) << "the slots are free again";
 }
 
 }  // namespace
