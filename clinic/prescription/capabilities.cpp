@@ -128,24 +128,22 @@ DeviceCaps device_caps(const Device& device) {
 std::optional<AdlPreset> adl_preset(AdlTask task) noexcept {
   // The device's profile (contract::adl_motion): the clinic sends its main
   // amplitude and peak speed in every prescription and checks the axes it
-  // turns against the patient's range of motion. Then the virtual object's
-  // inertia, damping and stiffness: the clinic's defaults for a block that
-  // gives none (platform values, deploy/clinic/README.md).
+  // turns against the patient's range of motion. The virtual object's
+  // inertia, damping and stiffness, for a block that gives none, are the
+  // device's object on its own axes (contract::adl_object): the values the
+  // device uses itself, from the same table.
+  if (task == AdlTask::kNone) return std::nullopt;
   const contract::AdlMotion m = contract::adl_motion(task);
-  const auto preset = [&](double inertia, double damping, double stiffness) {
-    return AdlPreset{task,    contract::moved_axes(m), contract::main_amplitude_rad(m), contract::peak_speed_rad_s(m),
-                     inertia, damping,                 stiffness};
-  };
-  switch (task) {
-    case AdlTask::kJar: return preset(0.002, 0.05, 0.0);
-    case AdlTask::kLadle: return preset(0.005, 0.30, 0.0);
-    case AdlTask::kPitcher: return preset(0.020, 0.10, 0.5);
-    case AdlTask::kBook: return preset(0.003, 0.02, 0.3);
-    case AdlTask::kCup: return preset(0.004, 0.03, 0.2);
-    case AdlTask::kScrewdriver: return preset(0.001, 0.10, 0.0);
-    case AdlTask::kNone: break;
-  }
-  return std::nullopt;
+  const contract::AdlObject o = contract::adl_object(task);
+  std::size_t own = 0;
+  while (own + 1 < o.object_axis.size() && !o.object_axis[own]) ++own;
+  return AdlPreset{task,
+                   contract::moved_axes(m),
+                   contract::main_amplitude_rad(m),
+                   contract::peak_speed_rad_s(m),
+                   o.inertia_kgm2[own],
+                   o.damping_Nms_rad[own],
+                   o.stiffness_Nm_rad[own]};
 }
 
 }  // namespace rehab::prescription

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "clinic/prescription/capabilities.hpp"
+#include "idl/contract/catalogue.hpp"
 #include "device/control/adl_profiles.hpp"
 
 TEST(AdlPresets, ClinicAndDeviceAgree) {
@@ -24,5 +25,13 @@ TEST(AdlPresets, ClinicAndDeviceAgree) {
     const bool circular = dp.shape == rehab::control::AdlShape::kCircular;
     for (std::size_t i = 0; i < 3; ++i)
       EXPECT_EQ(cp->axes[i], circular ? i < 2 : dp.amplitude_rad[i] != 0.0) << "axis " << i;
+    // The object a block without M / B / K gets is the device's own, on every axis of the object.
+    const auto o = rehab::contract::adl_object(c);
+    for (std::size_t i = 0; i < 3; ++i) {
+      if (!o.object_axis[i]) continue;
+      EXPECT_EQ(cp->inertia_kgm2, o.inertia_kgm2[i]) << "axis " << i;
+      EXPECT_EQ(cp->damping_Nms_rad, o.damping_Nms_rad[i]) << "axis " << i;
+      EXPECT_EQ(cp->stiffness_Nm_rad, o.stiffness_Nm_rad[i]) << "axis " << i;
+    }
   }
 }
