@@ -2,14 +2,14 @@
 # playwright-core from npm) against the binary, rehab-fake-device
 # (tests/clinic/dds), and a session of the simulated rehab-device stored by
 # rehab-recorder; screenshots under <build>/tests/screenshots/clinic. The libraries' tests: tests/clinic/{service,api,web,dds}.
-# A fixture installs playwright-core into <build>/npm (npm at
+# A fixture installs playwright-core and axe-core (pinned) into <build>/npm/clinic (npm at
 # test time; without network, e.g. inside deploy/netns-exec, build the
 # clinic_e2e_deps target first). Missing node, npm or chromium fails the test.
 if(REHAB_BUILD_TESTS)
-  set(REHAB_NPM_DIR ${PROJECT_BINARY_DIR}/npm)
+  set(REHAB_NPM_DIR ${PROJECT_BINARY_DIR}/npm/clinic)
   add_custom_target(clinic_e2e_deps
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/npm-setup.sh ${REHAB_NPM_DIR}
-    COMMENT "installing playwright-core into ${REHAB_NPM_DIR} (npm)")
+    COMMENT "installing playwright-core and axe-core into ${REHAB_NPM_DIR} (npm)")
   add_test(NAME clinic_e2e_npm_setup COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/npm-setup.sh ${REHAB_NPM_DIR})
   set_tests_properties(clinic_e2e_npm_setup PROPERTIES FIXTURES_SETUP clinic_npm LABELS e2e TIMEOUT 300)
   add_test(NAME clinic_e2e_browser COMMAND ${REHAB_NETNS_FRESH} node ${CMAKE_CURRENT_SOURCE_DIR}/e2e/console.e2e.mjs)

@@ -14,6 +14,7 @@ import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from 'node:f
 import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
+import { loadAxe } from './axe.mjs';
 
 const need = (k) => { const v = process.env[k]; if (!v) { console.error(`e2e: ${k} is not set`); process.exit(1); } return v; };
 const clinicBin = need('REHAB_CLINIC');
@@ -32,6 +33,13 @@ try {
   playwright = createRequire(path.join(npmDir, 'package.json'))('playwright-core');
 } catch (e) {
   console.error(`e2e: playwright-core is not installed in ${npmDir}: ${e.message}`);
+  process.exit(1);
+}
+let axe;
+try {
+  axe = loadAxe(npmDir);
+} catch (e) {
+  console.error(`e2e: axe-core is not installed in ${npmDir}: ${e.message}`);
   process.exit(1);
 }
 
@@ -106,6 +114,8 @@ try {
   page.setDefaultTimeout(20000);
   page.on('pageerror', (e) => { console.error('page error:', e.message); failed = true; });
   await page.goto(base + '/');
+  await page.waitForSelector('#login-view:not([hidden])');
+  await axe.check(page, 'login');
 
   // A wrong password is refused with a message.
   await page.fill('#login-user', 'admin');
@@ -122,10 +132,12 @@ try {
   await page.waitForSelector('#patient-add-result:has-text("added")');
   const patientId = (await page.textContent('#patient-add-result')).replace('added ', '').trim();
   await page.waitForSelector(`#patients-table tr[data-patient-id="${patientId}"]`);
+  await axe.check(page, 'patients');
 
   // The fake device registered itself through its DeviceInfo and is online.
   await page.click('nav button[data-tab="devices"]');
   await page.waitForSelector('#devices-table tr[data-device-id="ulrr-e2e"] td.online');
+  await axe.check(page, 'devices');
 
   // Prescribe: import the example plan into the editor, break one value.
   await page.click('nav button[data-tab="prescribe"]');
@@ -147,6 +159,7 @@ try {
   if (!msg.includes("patient's limits.max_speed_mm_s") || !msg.includes('[10, 150] mm/s'))
     throw new Error(`unexpected field message: ${msg}`);
   console.log('field message shown:', msg);
+  await axe.check(page, 'prescribe');
 
   // Fix it, validate, issue.
   await page.fill('[data-path="blocks[0].speed_mm_s"]', '100');
@@ -221,6 +234,7 @@ try {
   const trendDate = await page.textContent('#patient-trend svg#trend-tracking text.tick.date');
   if (!/^\d{4}-\d{2}-\d{2}$/.test(trendDate)) throw new Error(`trend axis tick is not a date: ${trendDate}`);
   await page.screenshot({ path: path.join(outDir, 'console-patient-sessions.png'), fullPage: true });
+  await axe.check(page, 'patient');
 
   // The session's page: its blocks and its report, every plot drawn.
   await page.click(`${sessionRow} button`);
@@ -241,10 +255,12 @@ try {
   if (frameFill !== 'none') throw new Error(`report frame filled (${frameFill}): the report styles are missing`);
   console.log('report plots:', plots.map((p) => p.id + ':' + p.points).join(' '));
   await page.screenshot({ path: path.join(outDir, 'console-session-report.png'), fullPage: true });
+  await axe.check(page, 'session');
   await page.click('#session-back');
   await page.waitForSelector('#tab-patients:not([hidden]) #patient-trend svg#trend-rom');
   await page.locator('#patient-trend').screenshot({ path: path.join(outDir, 'console-patient-trend.png') });
   console.log('screenshots in', outDir);
+  axe.assertClean();
   console.log('e2e: ok');
 } catch (e) {
   console.error('e2e: FAILED:', e.message);
