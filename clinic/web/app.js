@@ -10,7 +10,7 @@ function el(tag, attrs = {}, ...children) {
   for (const [k, v] of Object.entries(attrs)) {
     if (k === 'class') e.className = v;
     else if (k === 'text') e.textContent = v;
-    else if (k.startsWith('data-')) e.setAttribute(k, v);
+    else if (k.startsWith('data-') || k.startsWith('aria-') || k === 'role' || k === 'for') e.setAttribute(k, v);
     else e[k] = v;
   }
   for (const c of children) e.append(c);
@@ -35,6 +35,7 @@ function showLogin(message) {
   state.token = '';
   sessionStorage.removeItem('rehab-token');
   if (state.poll) { clearInterval(state.poll); state.poll = null; }
+  if (state.homePoll) { clearInterval(state.homePoll); state.homePoll = null; }
   $('app-view').hidden = true;
   $('whoami').hidden = true;
   $('login-view').hidden = false;
@@ -48,9 +49,12 @@ async function showApp() {
   $('whoami').hidden = false;
   $('login-view').hidden = true;
   $('app-view').hidden = false;
+  showTab('home');
   await refreshPatients();
   await refreshDevices();
+  await refreshHome();
   state.poll = setInterval(refreshDevices, 1000);
+  state.homePoll = setInterval(() => { if (state.tab === 'home') refreshHome(); }, 10000);
 }
 
 $('login-form').addEventListener('submit', async (ev) => {
@@ -65,10 +69,24 @@ $('login-form').addEventListener('submit', async (ev) => {
 });
 $('logout').addEventListener('click', async () => { await api('POST', '/api/logout', {}); showLogin('logged out'); });
 
-for (const b of document.querySelectorAll('nav button')) {
-  b.addEventListener('click', () => {
-    showTab(b.dataset.tab);
-    if (b.dataset.tab === 'prescribe') loadEditorChoices();
+// ARIA tabs (WAI-ARIA Authoring Practices): the selected tab is the one in
+// the tab order, the arrow keys, Home and End move between tabs.
+const TABS = () => [...document.querySelectorAll('[role=tablist] [role=tab]')];
+function openTab(name) {
+  showTab(name);
+  if (name === 'prescribe') loadEditorChoices();
+  if (name === 'home') refreshHome();
+}
+for (const b of TABS()) {
+  b.addEventListener('click', () => openTab(b.dataset.tab));
+  b.addEventListener('keydown', (ev) => {
+    const all = TABS(), i = all.indexOf(b);
+    const to = { ArrowRight: i + 1, ArrowLeft: i - 1, Home: 0, End: all.length - 1 }[ev.key];
+    if (to === undefined) return;
+    ev.preventDefault();
+    const t = all[(to + all.length) % all.length];
+    t.focus();
+    openTab(t.dataset.tab);
   });
 }
 
@@ -79,7 +97,7 @@ async function refreshPatients() {
   const body = $('patients-table').querySelector('tbody');
   body.replaceChildren();
   for (const p of r.data.patients) {
-    const show = el('button', { type: 'button', text: 'Details' });
+    const show = el('button', { type: 'button', class: 'btn btn-small', text: 'Details', 'aria-label': 'Details of ' + p.id });
     show.addEventListener('click', () => showPatient(p.id));
     body.append(el('tr', { 'data-patient-id': p.id }, el('td', { text: p.id }), el('td', { text: p.alias }),
       el('td', { text: p.therapist_id }), el('td', {}, show)));
@@ -171,7 +189,7 @@ async function showPatientSessions(id, offset = 0) {
   if (!r.ok) { $('patient-sessions-note').textContent = errorText(r); $('patient-sessions-more').hidden = true; return; }
   for (const s of r.data.sessions) {
     const m = s.metrics || {};
-    const open = el('button', { type: 'button', text: 'Open' });
+    const open = el('button', { type: 'button', class: 'btn btn-small', text: 'Open', 'aria-label': 'Open session ' + s.session_id });
     open.addEventListener('click', () => showSession(id, s.device_id, s.session_id));
     body.append(el('tr', { 'data-session-id': s.session_id, 'data-device-id': s.device_id },
       el('td', { text: s.started_local || s.started_utc }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
@@ -200,8 +218,18 @@ async function showPatientTrend(id) {
   $('patient-trend-download').onclick = () => download(r.html, 'patient-' + id + '.html');
 }
 
+// Shows one panel: a tab's, or a page under a tab (a session under
+// Patients, a device under Devices), whose tab stays selected.
+const PARENT_TAB = { session: 'patients', device: 'devices' };
 function showTab(name) {
-  for (const o of document.querySelectorAll('nav button')) o.classList.toggle('active', o.dataset.tab === name);
+  state.tab = name;
+  const tab = PARENT_TAB[name] || name;
+  for (const o of TABS()) {
+    const on = o.dataset.tab === tab;
+    o.classList.toggle('active', on);
+    o.setAttribute('aria-selected', on ? 'true' : 'false');
+    o.tabIndex = on ? 0 : -1;
+  }
   for (const t of document.querySelectorAll('.tab')) t.hidden = t.id !== 'tab-' + name;
 }
 
@@ -245,32 +273,115 @@ const RECORDING_TEXT = {
 };
 function recordingCell(rec) {
   const st = (rec && rec.state) || 'offline';
-  const attrs = { text: RECORDING_TEXT[st] ?? st, class: 'recording recording-' + st };
+  const attrs = { text: RECORDING_TEXT[st] ?? st, class: 'recording recording-' + st, title: '' };
   if (st === 'not_recorded') {
     attrs.title = rec.stored_utc ? 'the recorder stored nothing new of this session since ' + rec.stored_utc
       : 'no recorder reported storing this device';
   }
   return attrs;
 }
+const MODE_TEXT = {
+  passive_trajectory: 'Passive trajectory', cooperative_spring: 'Cooperative spring', admittance: 'Admittance',
+  assist_as_needed: 'Assist as needed', rom_assessment: 'Range-of-motion assessment', idle: 'Idle',
+};
+const SAFETY_TEXT = { ok: 'OK', warning: 'Warning', protective_stop: 'Protective stop', emergency_stop: 'Emergency stop', fault: 'Fault' };
+const humanWords = (s) => (s ? s.charAt(0).toUpperCase() + s.slice(1).replace(/_/g, ' ') : '');
+
+// What a therapist wants to know of a device first: online, in session,
+// offline, not recorded (a running session the site database misses), faulted.
+function deviceState(d) {
+  const live = d.live || {};
+  if (!d.online) return { key: 'offline', text: 'Offline', badge: 'muted' };
+  if ((live.fault && live.fault !== 'none') || ['fault', 'emergency_stop', 'protective_stop'].includes(live.safety)) {
+    return { key: 'faulted', text: 'Faulted: ' + humanWords(live.fault && live.fault !== 'none' ? live.fault : live.safety), badge: 'danger' };
+  }
+  if (d.recording && d.recording.state === 'not_recorded') return { key: 'not_recorded', text: 'In session, not recorded', badge: 'danger' };
+  if (live.session_id) return { key: 'in_session', text: 'In session', badge: 'info' };
+  return { key: 'online', text: 'Online', badge: 'ok' };
+}
+
+// The table is updated in place: one row per device, kept across refreshes,
+// cells rewritten only when their text changes, so focus, selection and a
+// screen reader's position are not disturbed every second.
+function setCell(td, attrs) {
+  const text = attrs.text ?? '';
+  if (td.textContent !== text) td.textContent = text;
+  const cls = attrs.class || '';
+  if (td.className !== cls) td.className = cls;
+  const title = attrs.title || '';
+  if ((td.getAttribute('title') || '') !== title) { if (title) td.setAttribute('title', title); else td.removeAttribute('title'); }
+}
+const DEVICE_COLUMNS = 10;
+function deviceRow(body, id) {
+  let tr = body.querySelector('tr[data-device-id="' + CSS.escape(id) + '"]');
+  if (tr) return tr;
+  tr = el('tr', { 'data-device-id': id });
+  for (let i = 0; i < DEVICE_COLUMNS; ++i) tr.append(el('td'));
+  const open = el('button', { type: 'button', class: 'btn btn-small', text: 'Open', 'aria-label': 'Open device ' + id });
+  open.addEventListener('click', () => showDevice(id));
+  tr.append(el('td', {}, open));
+  body.append(tr);
+  return tr;
+}
+function deviceCells(d) {
+  const rx = d.prescription;
+  const live = d.live || {};
+  return [
+    { text: d.id, class: 'who' }, { text: d.model },
+    { text: d.online ? 'online' : 'offline', class: d.online ? 'online' : 'offline' },
+    { text: MODE_TEXT[live.mode] || live.mode || '' }, { text: SAFETY_TEXT[live.safety] || live.safety || '' },
+    recordingCell(d.recording),
+    { text: d.assigned_patient_id },
+    { text: rx ? rx.id + ' v' + rx.version + (rx.active ? '' : ' (revoked)') : 'none' },
+    { text: rx ? rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') : '', class: rx ? 'delivery delivery-' + rx.delivery : 'delivery' },
+    { text: d.last_seen_utc }];
+}
 async function refreshDevices() {
   if (!state.token) return;
   const r = await api('GET', '/api/devices');
   if (!r.ok) return;
+  state.devices = r.data.devices;
   const body = $('devices-table').querySelector('tbody');
-  body.replaceChildren();
+  const seen = new Set();
   for (const d of r.data.devices) {
-    const rx = d.prescription;
-    const live = d.live || {};
-    body.append(el('tr', { 'data-device-id': d.id },
-      el('td', { text: d.id }), el('td', { text: d.model }),
-      el('td', { text: d.online ? 'online' : 'offline', class: d.online ? 'online' : 'offline' }),
-      el('td', { text: live.mode || '' }), el('td', { text: live.safety || '' }),
-      el('td', recordingCell(d.recording)),
-      el('td', { text: d.assigned_patient_id }),
-      el('td', { text: rx ? rx.id + ' v' + rx.version + (rx.active ? '' : ' (revoked)') : 'none' }),
-      el('td', { text: rx ? rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') : '', class: rx ? 'delivery delivery-' + rx.delivery : 'delivery' }),
-      el('td', { text: d.last_seen_utc })));
+    seen.add(d.id);
+    const tr = deviceRow(body, d.id);
+    deviceCells(d).forEach((c, i) => setCell(tr.children[i], c));
   }
+  for (const tr of [...body.children]) if (!seen.has(tr.dataset.deviceId)) tr.remove();
+  if (state.tab === 'device' && state.deviceId) renderDevice(r.data.devices.find((d) => d.id === state.deviceId));
+}
+
+// A device's page. Other panels of the device (calibration, calibration.js)
+// mount into #calibration-panel and listen for 'rehab:device-shown'
+// ({detail: {id, device, api}}) on document.
+async function showDevice(id) {
+  state.deviceId = id;
+  const r = await api('GET', '/api/devices/' + encodeURIComponent(id));
+  if (!r.ok) { $('app-error').textContent = errorText(r); return; }
+  showTab('device');
+  $('device-back').onclick = () => showTab('devices');
+  $('device-title').textContent = id;
+  renderDevice(r.data);
+  document.dispatchEvent(new CustomEvent('rehab:device-shown', { detail: { id, device: r.data, api } }));
+}
+function renderDevice(d) {
+  if (!d) return;
+  const st = deviceState(d);
+  const live = d.live || {};
+  const rx = d.prescription;
+  const facts = [
+    ['State', st.text], ['Model', d.model], ['Serial', d.serial || '-'], ['Patient', d.assigned_patient_id || 'not assigned'],
+    ['Mode', MODE_TEXT[live.mode] || live.mode || '-'], ['Safety', SAFETY_TEXT[live.safety] || live.safety || '-'],
+    ['Session', live.session_id ? live.session_id + ', block ' + (live.block_index + 1) + ', repetition ' + live.repetition : '-'],
+    ['Recording', RECORDING_TEXT[(d.recording || {}).state] || '-'],
+    ['Prescription', rx ? rx.id + ' v' + rx.version + ' (' + rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') + ')' : 'none'],
+    ['Last seen', d.last_seen_utc || '-']];
+  const dl = $('device-facts');
+  if (dl.children.length !== facts.length * 2) {
+    dl.replaceChildren(...facts.flatMap(([k]) => [el('dt', { text: k }), el('dd')]));
+  }
+  facts.forEach(([, v], i) => { const dd = dl.children[2 * i + 1]; if (dd.textContent !== v) dd.textContent = v; });
 }
 
 // ------------------------------------------------------------ prescription editor
@@ -295,13 +406,19 @@ async function loadSchema() {
   $('rx-limits').replaceChildren(el('legend', { text: 'Patient safety limits' }));
   $('rx-schedule').replaceChildren(el('legend', { text: 'Schedule' }));
   $('rx-blocks').replaceChildren();
+  $('rx-presets').replaceChildren();
+  $('rx-form').hidden = true;
+  $('rx-empty').hidden = false;
   if (!id) return;
   const r = await api('GET', '/api/devices/' + encodeURIComponent(id) + '/schema');
   if (!r.ok) { $('rx-message').textContent = errorText(r); return; }
   state.schema = r.data;
+  $('rx-limits').append(el('p', { class: 'note', text: 'This patient\'s limits, inside the device\'s own (from ' + r.data.source + '). Fields marked * are required.' }));
   for (const f of r.data.limits) $('rx-limits').append(fieldFor('limits', f));
   for (const f of r.data.schedule) $('rx-schedule').append(fieldFor('schedule', f));
-  $('rx-limits').append(el('p', { class: 'note', text: 'Device limits from ' + r.data.source }));
+  renderPresets();
+  $('rx-form').hidden = false;
+  $('rx-empty').hidden = true;
   await findBase();
 }
 
@@ -321,29 +438,63 @@ async function findBase() {
   }
 }
 
-function unitLabel(f) { return f.unit ? ' [' + f.unit + ']' : ''; }
+// Readable names for the plan's keys: the key without its unit suffix names
+// the quantity, the schema's unit is shown in brackets ("rom_x_mm" with unit
+// mm -> "Range of motion, X (mm)"). A key without a name here shows as words.
+const KEY_NAMES = {
+  rom_x: 'Range of motion, X', rom_y: 'Range of motion, Y', rom_z: 'Range of motion, Z',
+  max_speed: 'Maximum speed', max_force: 'Maximum force', max_torque: 'Maximum torque',
+  sessions_per_day: 'Sessions per day', sessions_per_week: 'Sessions per week', start_date: 'Start date', end_date: 'End date',
+  trajectory: 'Path', adl_task: 'Activity (ADL task)', size: 'Path size', amplitude: 'Amplitude', speed: 'Speed',
+  k: 'Spring stiffness', mass: 'Mass', inertia: 'Inertia', damping: 'Damping', gain: 'Assistance gain',
+  deadband: 'Dead band', repetitions: 'Repetitions', duration: 'Duration', rest: 'Rest after the block', mode: 'Mode',
+};
+const UNIT_SUFFIX = /_(mm_s|deg_s|n_s_mm|nm_s_deg|n_mm|nm_deg|kg_m2|mm|deg|n|nm|kg|s)$/;
+const ROM_AXES_SPINDLE = { rom_x: 'Range of motion about X', rom_y: 'Range of motion about Y', rom_z: "Range of motion about Z'" };
+function keyName(key) {
+  if (KEY_NAMES[key]) return KEY_NAMES[key];
+  const base = key.replace(UNIT_SUFFIX, '');
+  if (key.endsWith('_deg') && ROM_AXES_SPINDLE[base]) return ROM_AXES_SPINDLE[base];
+  return KEY_NAMES[base] || humanWords(base);
+}
+function fieldLabel(f) { return keyName(f.key) + (f.unit && f.unit !== '1' && f.unit !== '-' ? ' (' + f.unit + ')' : ''); }
+const CHOICE_TEXT = { adl_profile: 'ADL profile', coop_circle: 'Cooperative circle', none: 'None' };
+const choiceText = (c) => CHOICE_TEXT[c] || humanWords(c);
+let fieldSeq = 0;
 
 function fieldFor(prefix, f) {
   const path = prefix + '.' + f.key;
+  const id = 'f' + (++fieldSeq);
   const box = el('div', { class: 'field', 'data-error-for': path });
-  const label = el('label', { text: f.key + unitLabel(f) + (f.required ? ' *' : '') });
-  box.append(label);
-  const hint = f.min !== undefined ? 'device: ' + f.min + ' .. ' + f.max : '';
+  const name = fieldLabel(f) + (f.required ? ' *' : '');
+  const range = f.min !== undefined ? 'Device range ' + f.min + ' to ' + f.max + (f.unit && f.unit !== '1' ? ' ' + f.unit : '') : '';
+  const hint = range + (f.default !== undefined ? (range ? '; ' : '') + 'default ' + f.default : '') + (f.one_of ? (range ? '; ' : '') + 'repetitions or duration' : '');
+  const hintId = id + '-hint';
+  const described = hint ? { 'aria-describedby': hintId } : {};
   if (f.pair) {
-    box.append(el('input', { type: 'text', inputMode: 'decimal', 'data-path': path + '[0]', placeholder: 'lower', title: hint }));
-    box.append(el('input', { type: 'text', inputMode: 'decimal', 'data-path': path + '[1]', placeholder: 'upper', title: hint }));
-  } else if (f.choices) {
-    const s = el('select', { 'data-path': path });
-    if (!f.required) s.append(el('option', { value: '', text: f.default ? '(default: ' + f.default + ')' : '(none)' }));
-    for (const c of f.choices) s.append(el('option', { value: c, text: c }));
-    box.append(s);
-  } else if (f.date) {
-    box.append(el('input', { type: 'date', 'data-path': path }));
+    const gid = id + '-label';
+    box.append(el('span', { class: 'label', id: gid, text: name }));
+    box.setAttribute('role', 'group');
+    box.setAttribute('aria-labelledby', gid);
+    box.append(el('div', { class: 'pair' },
+      el('input', { type: 'text', inputMode: 'decimal', 'data-path': path + '[0]', placeholder: 'lower', 'aria-label': keyName(f.key) + ', lower' + (f.unit ? ' (' + f.unit + ')' : ''), ...described }),
+      el('span', { text: 'to', 'aria-hidden': 'true' }),
+      el('input', { type: 'text', inputMode: 'decimal', 'data-path': path + '[1]', placeholder: 'upper', 'aria-label': keyName(f.key) + ', upper' + (f.unit ? ' (' + f.unit + ')' : ''), ...described })));
   } else {
-    const ph = f.default !== undefined ? 'default ' + f.default : '';
-    box.append(el('input', { type: 'text', inputMode: 'decimal', 'data-path': path, placeholder: ph, title: hint }));
+    box.append(el('label', { for: id, text: name }));
+    if (f.choices) {
+      const s = el('select', { id, 'data-path': path });
+      if (!f.required) s.append(el('option', { value: '', text: f.default ? '(default: ' + choiceText(f.default) + ')' : '(none)' }));
+      for (const c of f.choices) s.append(el('option', { value: c, text: choiceText(c) }));
+      box.append(s);
+    } else if (f.date) {
+      box.append(el('input', { id, type: 'date', 'data-path': path }));
+    } else {
+      box.append(el('input', { id, type: 'text', inputMode: 'decimal', 'data-path': path, ...described }));
+    }
   }
-  box.append(el('span', { class: 'field-error' }));
+  if (hint) box.append(el('span', { class: 'hint', id: hintId, text: hint }));
+  box.append(el('span', { class: 'field-error', 'aria-live': 'polite' }));
   return box;
 }
 
@@ -352,18 +503,66 @@ function modeFields(mode) {
   return m ? m.fields : [];
 }
 
+// Presets for the common blocks, offered when the device has the mode and
+// the choice (ULRR: the papers' paths; SPINDLE: the ADL presets). They
+// fill the form only: the device's limits still validate every value.
+const PRESETS = {
+  ulrr: [
+    { name: 'Passive square', block: { mode: 'passive_trajectory', trajectory: 'square', speed_mm_s: 100, repetitions: 5, rest_s: 10 } },
+    { name: 'Passive circle', block: { mode: 'passive_trajectory', trajectory: 'circle', speed_mm_s: 100, repetitions: 5, rest_s: 10 } },
+    { name: 'Cooperative spring circle', block: { mode: 'cooperative_spring', trajectory: 'coop_circle', k_n_mm: 0.02, duration_s: 120, rest_s: 10 } },
+    { name: 'Free movement (admittance)', block: { mode: 'admittance', mass_kg: 2, damping_n_s_mm: 0.02, duration_s: 120, rest_s: 10 } },
+    { name: 'Assist as needed, eight', block: { mode: 'assist_as_needed', trajectory: 'eight', gain: 0.5, repetitions: 5, rest_s: 10 } },
+    { name: 'Range-of-motion assessment', block: { mode: 'rom_assessment', duration_s: 60 } },
+  ],
+  spindle: [
+    { name: 'Passive jar opening', block: { mode: 'passive_trajectory', adl_task: 'jar', trajectory: 'adl_profile', repetitions: 10, rest_s: 10 } },
+    { name: 'Passive pitcher pouring', block: { mode: 'passive_trajectory', adl_task: 'pitcher', trajectory: 'adl_profile', repetitions: 10, rest_s: 10 } },
+    { name: 'Cup (admittance)', block: { mode: 'admittance', adl_task: 'cup', duration_s: 120, rest_s: 10 } },
+    { name: 'Rotational spring', block: { mode: 'cooperative_spring', k_nm_deg: 0.02, duration_s: 120, rest_s: 10 } },
+    { name: 'Assist as needed, screwdriver', block: { mode: 'assist_as_needed', adl_task: 'screwdriver', trajectory: 'adl_profile', gain: 0.5, repetitions: 10, rest_s: 10 } },
+    { name: 'Range-of-motion assessment', block: { mode: 'rom_assessment', duration_s: 60 } },
+  ],
+};
+// A preset fits the device when its mode is offered and each value is one
+// of the field's choices or inside its range.
+function presetFits(block) {
+  const fields = state.schema.modes.find((m) => m.mode === block.mode);
+  if (!fields) return false;
+  return Object.entries(block).every(([k, v]) => {
+    if (k === 'mode') return true;
+    const f = fields.fields.find((x) => x.key === k);
+    if (!f) return false;
+    if (f.choices) return f.choices.includes(v);
+    return f.min === undefined || (v >= f.min && v <= f.max);
+  });
+}
+function renderPresets() {
+  const box = $('rx-presets');
+  box.replaceChildren();
+  for (const p of PRESETS[state.schema.model] || []) {
+    if (!presetFits(p.block)) continue;
+    const b = el('button', { type: 'button', class: 'btn btn-small', text: p.name, 'data-preset': p.name });
+    b.addEventListener('click', () => { addBlock(p.block); $('rx-message').textContent = 'added "' + p.name + '": adjust it, then validate'; });
+    box.append(b);
+  }
+}
+
 function addBlock(values = {}) {
   if (!state.schema) { $('rx-message').textContent = 'choose a device first'; return; }
   const i = $('rx-blocks').children.length;
-  const block = el('div', { class: 'block', 'data-block': String(i) });
-  const mode = el('select', { 'data-path': 'blocks[' + i + '].mode', class: 'mode' });
-  for (const m of state.schema.modes) mode.append(el('option', { value: m.mode, text: m.mode }));
+  const block = el('div', { class: 'block', 'data-block': String(i), role: 'group', 'aria-labelledby': 'rx-block-title-' + i });
+  const modeId = 'rx-block-mode-' + i;
+  const mode = el('select', { id: modeId, 'data-path': 'blocks[' + i + '].mode', class: 'mode' });
+  for (const m of state.schema.modes) mode.append(el('option', { value: m.mode, text: MODE_TEXT[m.mode] || humanWords(m.mode) }));
   if (values.mode) mode.value = values.mode;
-  const remove = el('button', { type: 'button', text: 'Remove' });
+  const remove = el('button', { type: 'button', class: 'btn btn-small btn-danger', text: 'Remove', 'aria-label': 'Remove block ' + (i + 1) });
   remove.addEventListener('click', () => { const all = readBlocks(); all.splice(i, 1); renderBlocks(all); });
   const fields = el('div', { class: 'fields' });
-  const modeBox = el('div', { class: 'field', 'data-error-for': 'blocks[' + i + '].mode' }, el('label', { text: 'mode' }), mode, el('span', { class: 'field-error' }));
-  block.append(el('h4', { text: 'Block ' + (i + 1) + ' ' }, remove), modeBox, fields);
+  const modeBox = el('div', { class: 'field', 'data-error-for': 'blocks[' + i + '].mode' },
+    el('label', { for: modeId, text: 'Mode' }), mode, el('span', { class: 'field-error' }));
+  block.append(el('div', { class: 'block-head' }, el('h3', { id: 'rx-block-title-' + i, text: 'Block ' + (i + 1) }),
+    el('span', { class: 'spacer' }), remove), modeBox, fields);
   const fill = (vals) => {
     fields.replaceChildren();
     for (const f of modeFields(mode.value)) fields.append(fieldFor('blocks[' + i + ']', f));
@@ -504,6 +703,102 @@ $('rx-import').addEventListener('click', async () => {
   loadPlan(r.data.plan);
   $('rx-message').textContent = 'plan loaded: check it, then validate or issue';
 });
+
+// ------------------------------------------------------------ home: who needs attention
+// One row per patient in the caller's care: the assigned device's state,
+// the last session with its headline metric, adherence over the last 7 local
+// days against the prescription, and the open alerts; patients with alerts
+// first. Alert sources are a list so other panels can add theirs
+// (state.alertSources.push((row) => [{level, text}, ...])).
+state.alertSources = [];
+const LOW_ADHERENCE_PERCENT = 50;
+function headline(s) {
+  const m = (s && s.metrics) || {};
+  if (m.tracking_md && m.tracking_md[0] !== null && m.tracking_md[0] !== undefined) return 'Tracking error ' + shown(m.tracking_md[0], m.unit, 1);
+  if (m.rom && m.rom[0] !== null && m.rom[0] !== undefined) return 'Range of motion ' + shown(m.rom[0], m.unit, 0);
+  if (m.repetitions !== undefined && m.repetitions !== null) return m.repetitions + ' repetitions';
+  return '';
+}
+function alertsOf(row) {
+  const out = [];
+  for (const d of row.devices) {
+    const st = deviceState(d);
+    if (st.key === 'faulted') out.push({ level: 'danger', text: d.id + ': ' + st.text });
+    if (st.key === 'not_recorded') out.push({ level: 'danger', text: d.id + ': session not recorded' });
+    const rx = d.prescription;
+    if (rx && rx.delivery === 'rejected' && rx.patient_id === row.patient.id) {
+      out.push({ level: 'danger', text: 'Prescription refused by ' + d.id + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') });
+    }
+  }
+  const s = row.last;
+  if (s && s.status === 'aborted') out.push({ level: 'warn', text: 'Last session aborted' });
+  if (s && s.samples_lost > 0) out.push({ level: 'warn', text: 'Last session: ' + s.samples_lost + ' samples lost' });
+  const a = row.adherence;
+  if (a && a.expected_sessions > 0 && a.adherence_percent !== null && a.adherence_percent < LOW_ADHERENCE_PERCENT) {
+    out.push({ level: 'warn', text: 'Adherence ' + a.adherence_percent + ' %' });
+  }
+  for (const src of state.alertSources) { try { out.push(...(src(row) || [])); } catch (e) { /* a panel's bug stays its own */ } }
+  return out;
+}
+const RANK = { danger: 2, warn: 1 };
+async function refreshHome() {
+  if (!state.token) return;
+  const [p, d] = await Promise.all([api('GET', '/api/patients'), api('GET', '/api/devices')]);
+  if (!p.ok || !d.ok) { $('app-error').textContent = errorText(p.ok ? d : p); return; }
+  const rows = await Promise.all(p.data.patients.map(async (patient) => {
+    const q = encodeURIComponent(patient.id);
+    const [s, a] = await Promise.all([api('GET', '/api/sessions?patient=' + q + '&limit=1'),
+      api('GET', '/api/patients/' + q + '/adherence?days=7')]);
+    const row = { patient, devices: d.data.devices.filter((x) => x.assigned_patient_id === patient.id),
+      last: s.ok ? s.data.sessions[0] : null, sessionsError: s.ok ? '' : errorText(s), adherence: a.ok ? a.data : null };
+    row.alerts = alertsOf(row);
+    row.rank = Math.max(0, ...row.alerts.map((x) => RANK[x.level] || 0));
+    return row;
+  }));
+  rows.sort((x, y) => y.rank - x.rank || y.alerts.length - x.alerts.length || x.patient.id.localeCompare(y.patient.id));
+  renderHome(rows, d.data.devices);
+}
+function badge(level, text) { return el('span', { class: 'badge badge-' + level, text }); }
+function renderHome(rows, devices) {
+  const attention = rows.filter((r) => r.alerts.length > 0).length;
+  const inSession = devices.filter((x) => ['in_session', 'not_recorded'].includes(deviceState(x).key)).length;
+  const offline = devices.filter((x) => !x.online).length;
+  const card = (cls, n, k) => el('li', { class: cls }, el('span', { class: 'n', text: String(n) }), el('span', { class: 'k', text: k }));
+  $('home-summary').replaceChildren(card(attention ? 'attention' : '', attention, attention === 1 ? 'patient needs attention' : 'patients need attention'),
+    card('', rows.length, 'patients in your care'), card('', inSession, 'devices in session'), card('', offline, 'devices offline'));
+  const body = $('attention-table').querySelector('tbody');
+  const trs = rows.map((r) => {
+    const p = r.patient;
+    const dev = r.devices.length === 0 ? [el('span', { class: 'note', text: 'no device assigned' })]
+      : r.devices.map((x) => { const st = deviceState(x); return el('div', { 'data-device-id': x.id, 'data-state': st.key }, el('span', { class: 'who', text: x.id + ' ' }), badge(st.badge, st.text)); });
+    const s = r.last;
+    const last = s ? [el('span', { text: (s.started_local || s.started_utc || '').replace('T', ' ').slice(0, 16) + ', ' + s.status }),
+      el('span', { class: 'sub', text: headline(s) })]
+      : [el('span', { class: 'note', text: r.sessionsError || 'no session yet' })];
+    const a = r.adherence;
+    let adh = [el('span', { class: 'note', text: 'no prescription' })];
+    if (a && a.expected_sessions > 0) {
+      const pct = a.adherence_percent === null ? 0 : Math.min(100, a.adherence_percent);
+      const bar = el('span', { class: 'meter ' + (pct < LOW_ADHERENCE_PERCENT ? 'low' : pct < 80 ? 'mid' : ''), 'aria-hidden': 'true' }, el('span'));
+      bar.firstChild.style.width = pct + '%';
+      adh = [el('span', { text: a.completed_sessions + ' of ' + a.expected_sessions + ' expected sessions' + (a.adherence_percent === null ? '' : ' (' + a.adherence_percent + ' %)') }), bar];
+    }
+    const alerts = r.alerts.length ? r.alerts.map((x) => badge(x.level, x.text)) : [badge('ok', 'none')];
+    const open = el('button', { type: 'button', class: 'btn btn-small', text: 'Open', 'aria-label': 'Open patient ' + p.id });
+    open.addEventListener('click', () => { showTab('patients'); showPatient(p.id); });
+    return el('tr', { 'data-patient-id': p.id, class: r.alerts.length ? 'needs-attention' : '' },
+      el('td', {}, el('span', { class: 'who', text: p.alias || p.id }), el('span', { class: 'sub', text: p.id })),
+      el('td', {}, ...dev), el('td', {}, ...last), el('td', {}, ...adh),
+      el('td', { 'data-alerts': String(r.alerts.length) }, ...alerts), el('td', {}, open));
+  });
+  // Rebuilt at most every 10 s and only when shown; the focused row's
+  // button keeps its focus across a refresh.
+  const focused = document.activeElement && body.contains(document.activeElement) ? document.activeElement.closest('tr').dataset.patientId : null;
+  body.replaceChildren(...trs);
+  if (focused) { const b = body.querySelector('tr[data-patient-id="' + CSS.escape(focused) + '"] button'); if (b) b.focus(); }
+  $('home-empty').hidden = rows.length > 0;
+  $('home-updated').textContent = 'Updated ' + new Date().toLocaleTimeString();
+}
 
 // ------------------------------------------------------------ start
 if (state.token) showApp(); else showLogin('');

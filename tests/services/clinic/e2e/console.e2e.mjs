@@ -111,11 +111,14 @@ try {
       '--disable-sync', '--no-first-run'],
   });
   const page = browser.pages()[0] || await browser.newPage();
+  // A tablet in landscape: every screen has to work at this size.
+  await page.setViewportSize({ width: 1024, height: 768 });
   page.setDefaultTimeout(20000);
   page.on('pageerror', (e) => { console.error('page error:', e.message); failed = true; });
   await page.goto(base + '/');
   await page.waitForSelector('#login-view:not([hidden])');
   await axe.check(page, 'login');
+  await page.screenshot({ path: path.join(outDir, 'console-login.png') });
 
   // A wrong password is refused with a message.
   await page.fill('#login-user', 'admin');
@@ -125,6 +128,13 @@ try {
   await page.fill('#login-password', password);
   await page.click('#login-submit');
   await page.waitForSelector('#app-view:not([hidden])');
+  // The home screen first, an ARIA tab list the arrow keys move through.
+  await page.waitForSelector('#tab-home:not([hidden]) #home-summary li');
+  await page.focus('#tabbtn-home');
+  await page.keyboard.press('ArrowRight');
+  await page.waitForSelector('#tabbtn-patients[aria-selected="true"]:focus');
+  await page.waitForSelector('#tab-patients:not([hidden])');
+  if (await page.getAttribute('#tabbtn-home', 'tabindex') !== '-1') throw new Error('the unselected tab stays in the tab order');
 
   // Create a patient.
   await page.fill('#patient-alias', 'e2e patient, left hemiparesis');
@@ -138,6 +148,14 @@ try {
   await page.click('nav button[data-tab="devices"]');
   await page.waitForSelector('#devices-table tr[data-device-id="ulrr-e2e"] td.online');
   await axe.check(page, 'devices');
+  // The live table is updated in place: the row (and a focused button in
+  // it) survives the refreshes of the next 2.5 s.
+  await page.focus('#devices-table tr[data-device-id="ulrr-e2e"] button');
+  await page.evaluate(() => { window.e2eRow = document.querySelector('#devices-table tr[data-device-id="ulrr-e2e"]'); });
+  await sleep(2500);
+  const kept = await page.evaluate(() => window.e2eRow.isConnected &&
+    window.e2eRow === document.querySelector('#devices-table tr[data-device-id="ulrr-e2e"]') && window.e2eRow.contains(document.activeElement));
+  if (!kept) throw new Error('the device table was rebuilt: its row or the focus was lost');
 
   // Prescribe: import the example plan into the editor, break one value.
   await page.click('nav button[data-tab="prescribe"]');
@@ -146,6 +164,12 @@ try {
   await page.waitForSelector('#rx-device option[value="ulrr-e2e"]', { state: 'attached' });
   await page.selectOption('#rx-device', 'ulrr-e2e');
   await page.waitForSelector('[data-path="limits.max_force_n"]');
+  // Readable labels tied to their inputs, not the plan's keys.
+  if (await page.locator('label', { hasText: 'Maximum force (N)' }).count() !== 1) throw new Error('no label "Maximum force (N)"');
+  await page.waitForSelector('[role=group][aria-labelledby] >> text="Range of motion, X (mm) *"');
+  // Presets from the device's capabilities.
+  await page.waitForSelector('#rx-presets button[data-preset="Passive circle"]');
+  await page.screenshot({ path: path.join(outDir, 'console-prescribe-empty.png'), fullPage: true });
   await page.click('#rx-import-box summary');
   await page.fill('#rx-import-text', readFileSync(path.join(srcDir, 'deploy/clinic/plans/ulrr-short.json'), 'utf8'));
   await page.selectOption('#rx-import-format', 'json');
@@ -160,6 +184,7 @@ try {
     throw new Error(`unexpected field message: ${msg}`);
   console.log('field message shown:', msg);
   await axe.check(page, 'prescribe');
+  await page.screenshot({ path: path.join(outDir, 'console-prescribe.png'), fullPage: true });
 
   // Fix it, validate, issue.
   await page.fill('[data-path="blocks[0].speed_mm_s"]', '100');
@@ -217,6 +242,29 @@ try {
   // The recorder's SessionSummary reaches the clinic over DDS: adherence counts the session.
   await until('the session counted in the adherence', 20, async () =>
     (await call('GET', '/api/patients/' + encodeURIComponent(patientId) + '/adherence?days=7')).data.completed_sessions >= 1);
+
+  // Home: the patient with the device, the last session's headline metric, adherence.
+  await page.click('nav [data-tab="home"]');
+  const homeRow = `#attention-table tr[data-patient-id="${patientId}"]`;
+  await until('the home screen to show the session', 30, async () => {
+    await page.click('nav [data-tab="home"]');
+    const t = await page.textContent(homeRow).catch(() => '');
+    return t.includes('Tracking error') && t.includes('1 of') ? t : null;
+  });
+  await page.waitForSelector(`${homeRow} [data-device-id="ulrr-sim"]`);
+  console.log('home row:', await page.textContent(homeRow));
+  await axe.check(page, 'home');
+  await page.screenshot({ path: path.join(outDir, 'console-home.png'), fullPage: true });
+
+  // A device's page, with the mount point of its calibration panel.
+  await page.click('nav [data-tab="devices"]');
+  await page.click('#devices-table tr[data-device-id="ulrr-sim"] button');
+  await page.waitForSelector('#tab-device:not([hidden]) #device-title:has-text("ulrr-sim")');
+  await page.waitForSelector('#calibration-panel', { state: 'attached' });
+  await axe.check(page, 'device');
+  await page.screenshot({ path: path.join(outDir, 'console-device.png'), fullPage: true });
+  await page.click('nav [data-tab="devices"]');
+  await page.screenshot({ path: path.join(outDir, 'console-devices.png'), fullPage: true });
 
   // The console: the patient's sessions with the headline metrics, the trend plots.
   await page.click('nav button[data-tab="patients"]');
