@@ -468,7 +468,7 @@ function fieldFor(prefix, f) {
   const box = el('div', { class: 'field', 'data-error-for': path });
   const name = fieldLabel(f) + (f.required ? ' *' : '');
   const range = f.min !== undefined ? 'Device range ' + f.min + ' to ' + f.max + (f.unit && f.unit !== '1' ? ' ' + f.unit : '') : '';
-  const hint = range + (f.default !== undefined ? (range ? '; ' : '') + 'default ' + f.default : '') + (f.one_of ? (range ? '; ' : '') + 'repetitions or duration' : '');
+  const hint = range + (f.default !== undefined && !f.choices ? (range ? '; ' : '') + 'default ' + f.default : '') + (f.one_of ? (range ? '; ' : '') + 'repetitions or duration' : '');
   const hintId = id + '-hint';
   const described = hint ? { 'aria-describedby': hintId } : {};
   if (f.pair) {
