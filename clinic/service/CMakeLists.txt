@@ -4,6 +4,6 @@
 # Used by rehab-clinic and in-process by rehab-console --db.
 rehab_library(clinic_service
   SOURCES passwords.cpp throttle.cpp checks.cpp context.cpp authentication.cpp directory.cpp deliveries.cpp
-          prescriptions.cpp fleet.cpp sessions.cpp core.cpp
+          prescriptions.cpp fleet.cpp sessions.cpp core.cpp attention.cpp
   PUBLIC rehab::prescription rehab::recording
   PRIVATE rehab::review PkgConfig::SODIUM)

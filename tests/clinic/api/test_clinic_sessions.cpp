@@ -358,5 +358,76 @@ TEST_F(Sessions, WithoutASiteDatabaseTheyAreUnavailable) {
   EXPECT_EQ(review::test::read_all(bad), "not a database");
 }
 
+// GET /api/attention: the home screen's overview in one call, under the
+// patients' access rule: each patient one treats with their assigned devices,
+// last session (headline metrics) and adherence; nobody else's.
+TEST_F(Sessions, AttentionGivesEachTreatedPatientsDevicesLastSessionAndAdherence) {
+  ASSERT_EQ(call("POST", "/api/devices", {{"id", "ulrr-1"}, {"model", "ulrr"}}, alice_).status, 201);
+  ASSERT_EQ(call("POST", "/api/devices/ulrr-1/assign", {{"patient_id", "P-001"}}, alice_).status, 200);
+  ASSERT_EQ(call("POST", "/api/devices", {{"id", "spindle-1"}, {"model", "spindle"}}, bob_).status, 201);
+  ASSERT_EQ(call("POST", "/api/devices/spindle-1/assign", {{"patient_id", "P-002"}}, bob_).status, 200);
+
+  auto r = get("/api/attention", alice_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  json b = body(r);
+  EXPECT_EQ(b["days"], 7);
+  ASSERT_EQ(b["patients"].size(), 1u) << r.body;  // P-002 is Bob's
+  const json& p = b["patients"][0];
+  EXPECT_EQ(p["patient"]["id"], "P-001");
+  ASSERT_EQ(p["devices"].size(), 1u);
+  EXPECT_EQ(p["devices"][0]["id"], "ulrr-1");
+  EXPECT_EQ(p["devices"][0]["online"], false);
+  // The newest session, as the first entry of /api/sessions?patient=P-001.
+  EXPECT_EQ(p["last_session"]["session_id"], "S-102");
+  EXPECT_EQ(p["last_session"], body(get("/api/sessions?patient=P-001&limit=1", alice_))["sessions"][0]);
+  EXPECT_NEAR(p["last_session"]["metrics"]["tracking_md"][0].get<double>(), 0.001, 1e-6);
+  EXPECT_EQ(p["sessions_error"], "");
+  // Adherence as its own route gives it (no prescription: nothing expected).
+  EXPECT_EQ(p["adherence"], body(get("/api/patients/P-001/adherence?days=7", alice_)));
+
+  r = get("/api/attention?days=14", bob_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  b = body(r);
+  EXPECT_EQ(b["days"], 14);
+  ASSERT_EQ(b["patients"].size(), 1u);
+  EXPECT_EQ(b["patients"][0]["patient"]["id"], "P-002");
+  EXPECT_EQ(b["patients"][0]["devices"][0]["id"], "spindle-1");
+  EXPECT_EQ(b["patients"][0]["adherence"]["days"], 14) << r.body;
+
+  // Carol treats nobody: an empty list, not another's patients.
+  r = get("/api/attention", carol_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_TRUE(body(r)["patients"].empty()) << r.body;
+  // Admins see every patient.
+  EXPECT_EQ(body(get("/api/attention", admin_))["patients"].size(), 2u);
+
+  EXPECT_EQ(get("/api/attention", "").status, 401);
+  EXPECT_EQ(get("/api/attention?days=0", alice_).status, 400);
+  EXPECT_EQ(get("/api/attention?days=x", alice_).status, 400);
+  EXPECT_EQ(get("/api/attention?patient=P-002", alice_).status, 400);
+}
+
+// Without a site database the overview is still given, each patient naming
+// why there is no session.
+TEST_F(Sessions, AttentionWithoutASiteDatabaseNamesWhySessionsAreMissing) {
+  auto store = rx::SqliteClinicStore::open(dir_.file("bare.db"));
+  ASSERT_TRUE(store) << store.error().message;
+  CoreOptions o;
+  o.hash_cost = HashCost::kMinimum;
+  ClinicCore core(std::move(*store), o, [] { return 1'765'000'000'000'000'000; });
+  ApiRouter router(core);
+  ASSERT_TRUE(*core.auth().bootstrap_admin("admin", "Admin", "admin password 1"));
+  auto login = router.handle(rehab::clinic::testing::api_request("POST", "/api/login",
+                                                                 {{"user", "admin"}, {"password", "admin password 1"}}));
+  const std::string token = body(login)["token"];
+  ASSERT_EQ(router.handle(rehab::clinic::testing::api_request("POST", "/api/patients", {{"id", "P-001"}}, token)).status, 201);
+  auto r = router.handle(rehab::clinic::testing::api_request("GET", "/api/attention", nullptr, token));
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json p = body(r)["patients"][0];
+  EXPECT_TRUE(p["last_session"].is_null());
+  EXPECT_THAT(p["sessions_error"].get<std::string>(), HasSubstr("--site-db"));
+  EXPECT_TRUE(p["adherence"].is_object()) << r.body;
+}
+
 }  // namespace
 }  // namespace rehab::clinic
