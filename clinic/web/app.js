@@ -741,22 +741,24 @@ function alertsOf(row) {
   return out;
 }
 const RANK = { danger: 2, warn: 1 };
+// One request (GET /api/attention): the server reads each patient's last
+// session and adherence under the same access rule as their own routes.
 async function refreshHome() {
   if (!state.token) return;
-  const [p, d] = await Promise.all([api('GET', '/api/patients'), api('GET', '/api/devices')]);
-  if (!p.ok || !d.ok) { $('app-error').textContent = errorText(p.ok ? d : p); return; }
-  const rows = await Promise.all(p.data.patients.map(async (patient) => {
-    const q = encodeURIComponent(patient.id);
-    const [s, a] = await Promise.all([api('GET', '/api/sessions?patient=' + q + '&limit=1'),
-      api('GET', '/api/patients/' + q + '/adherence?days=7')]);
-    const row = { patient, devices: d.data.devices.filter((x) => x.assigned_patient_id === patient.id),
-      last: s.ok ? s.data.sessions[0] : null, sessionsError: s.ok ? '' : errorText(s), adherence: a.ok ? a.data : null };
+  const r = await api('GET', '/api/attention?days=7');
+  if (!r.ok) { $('app-error').textContent = errorText(r); return; }
+  const devices = new Map();
+  const rows = r.data.patients.map((x) => {
+    for (const d of x.devices) devices.set(d.id, d);
+    const row = { patient: x.patient, devices: x.devices, last: x.last_session, sessionsError: x.sessions_error, adherence: x.adherence };
     row.alerts = alertsOf(row);
-    row.rank = Math.max(0, ...row.alerts.map((x) => RANK[x.level] || 0));
+    row.rank = Math.max(0, ...row.alerts.map((a) => RANK[a.level] || 0));
     return row;
-  }));
+  });
   rows.sort((x, y) => y.rank - x.rank || y.alerts.length - x.alerts.length || x.patient.id.localeCompare(y.patient.id));
-  renderHome(rows, d.data.devices);
+  // The summary counts every device one sees (unassigned ones too).
+  for (const d of state.devices || []) if (!devices.has(d.id)) devices.set(d.id, d);
+  renderHome(rows, [...devices.values()]);
 }
 function badge(level, text) { return el('span', { class: 'badge badge-' + level, text }); }
 function renderHome(rows, devices) {

@@ -3,9 +3,13 @@
 // patient's limits forbid: the message must appear at the field), and see the
 // device acknowledge; then a session recorded from the simulated device
 // (rehab-device --hardware sim, stored by rehab-recorder) appears in the
-// patient's sessions, opens with its report, and the trend plots show.
+// patient's sessions and on the home screen (who needs attention), opens with
+// its report, and the trend plots show. At 1024x768 (a tablet in landscape);
+// axe-core (axe.mjs) checks every screen and fails the test on a serious or
+// critical violation; the device table must keep its row and focus across
+// refreshes.
 // Starts rehab-clinic, rehab-recorder, rehab-device and a fake device itself.
-// Screenshots of the new screens go to REHAB_E2E_OUTPUT_DIR.
+// A screenshot of every screen goes to REHAB_E2E_OUTPUT_DIR.
 // Environment: REHAB_CLINIC, REHAB_FAKE_DEVICE, REHAB_DEVICE, REHAB_RECORDER,
 // REHAB_CMD (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
 // Fails (exit 1) on any problem, never skips.
