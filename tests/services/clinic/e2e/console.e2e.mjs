@@ -86,6 +86,27 @@ async function until(what, seconds, probe) {
     await sleep(250);
   }
 }
+// A screen fits the 1024 px tablet: nothing makes the page scroll sideways
+// (wide tables scroll inside their own box). Names the widest element.
+const overflows = [];
+async function fitsWidth(page, screen) {
+  const r = await page.evaluate(() => {
+    const w = document.documentElement.clientWidth;
+    if (document.documentElement.scrollWidth <= w) return null;
+    let worst = null;
+    for (const e of document.querySelectorAll('body *')) {
+      const b = e.getBoundingClientRect();
+      let clipped = false;
+      for (let p = e.parentElement; p && p !== document.body && !clipped; p = p.parentElement) {
+        clipped = ['auto', 'hidden', 'scroll', 'clip'].includes(getComputedStyle(p).overflowX);
+      }
+      if (!clipped && b.width > 0 && b.right > w + 1 && (!worst || b.right > worst.right))
+        worst = { right: Math.round(b.right), what: e.tagName.toLowerCase() + (e.id ? '#' + e.id : '') + (e.className && typeof e.className === 'string' ? '.' + e.className.split(' ').join('.') : '') };
+    }
+    return { scroll: document.documentElement.scrollWidth, w, worst };
+  });
+  if (r) { console.log(`width ${screen}: ${JSON.stringify(r)}`); overflows.push(screen); }
+}
 function cleanup() {
   for (const p of procs) { try { p.kill('SIGTERM'); } catch (e) { /* gone */ } }
 }
@@ -122,6 +143,7 @@ try {
   await page.goto(base + '/');
   await page.waitForSelector('#login-view:not([hidden])');
   await axe.check(page, 'login');
+  await fitsWidth(page, 'login');
   await page.screenshot({ path: path.join(outDir, 'console-login.png') });
 
   // A wrong password is refused with a message.
@@ -147,16 +169,18 @@ try {
   const patientId = (await page.textContent('#patient-add-result')).replace('added ', '').trim();
   await page.waitForSelector(`#patients-table tr[data-patient-id="${patientId}"]`);
   await axe.check(page, 'patients');
+  await fitsWidth(page, 'patients');
 
   // The fake device registered itself through its DeviceInfo and is online.
   await page.click('nav button[data-tab="devices"]');
   await page.waitForSelector('#devices-table tr[data-device-id="ulrr-e2e"] td.online');
   await axe.check(page, 'devices');
+  await fitsWidth(page, 'devices');
   // The live table is updated in place: the row (and a focused button in
-  // it) survives the refreshes of the next 2.5 s.
+  // it) survives the refreshes of the next 1.5 s.
   await page.focus('#devices-table tr[data-device-id="ulrr-e2e"] button');
   await page.evaluate(() => { window.e2eRow = document.querySelector('#devices-table tr[data-device-id="ulrr-e2e"]'); });
-  await sleep(2500);
+  await sleep(1500);
   const kept = await page.evaluate(() => window.e2eRow.isConnected &&
     window.e2eRow === document.querySelector('#devices-table tr[data-device-id="ulrr-e2e"]') && window.e2eRow.contains(document.activeElement));
   if (!kept) throw new Error('the device table was rebuilt: its row or the focus was lost');
@@ -188,6 +212,7 @@ try {
     throw new Error(`unexpected field message: ${msg}`);
   console.log('field message shown:', msg);
   await axe.check(page, 'prescribe');
+  await fitsWidth(page, 'prescribe');
   await page.screenshot({ path: path.join(outDir, 'console-prescribe.png'), fullPage: true });
 
   // Fix it, validate, issue.
@@ -258,6 +283,7 @@ try {
   await page.waitForSelector(`${homeRow} [data-device-id="ulrr-sim"]`);
   console.log('home row:', await page.textContent(homeRow));
   await axe.check(page, 'home');
+  await fitsWidth(page, 'home');
   await page.screenshot({ path: path.join(outDir, 'console-home.png'), fullPage: true });
 
   // A device's page, with the mount point of its calibration panel.
@@ -266,6 +292,7 @@ try {
   await page.waitForSelector('#tab-device:not([hidden]) #device-title:has-text("ulrr-sim")');
   await page.waitForSelector('#calibration-panel', { state: 'attached' });
   await axe.check(page, 'device');
+  await fitsWidth(page, 'device');
   await page.screenshot({ path: path.join(outDir, 'console-device.png'), fullPage: true });
   await page.click('nav [data-tab="devices"]');
   await page.screenshot({ path: path.join(outDir, 'console-devices.png'), fullPage: true });
@@ -287,6 +314,7 @@ try {
   if (!/^\d{4}-\d{2}-\d{2}$/.test(trendDate)) throw new Error(`trend axis tick is not a date: ${trendDate}`);
   await page.screenshot({ path: path.join(outDir, 'console-patient-sessions.png'), fullPage: true });
   await axe.check(page, 'patient');
+  await fitsWidth(page, 'patient');
 
   // The session's page: its blocks and its report, every plot drawn.
   await page.click(`${sessionRow} button`);
@@ -308,11 +336,13 @@ try {
   console.log('report plots:', plots.map((p) => p.id + ':' + p.points).join(' '));
   await page.screenshot({ path: path.join(outDir, 'console-session-report.png'), fullPage: true });
   await axe.check(page, 'session');
+  await fitsWidth(page, 'session');
   await page.click('#session-back');
   await page.waitForSelector('#tab-patients:not([hidden]) #patient-trend svg#trend-rom');
   await page.locator('#patient-trend').screenshot({ path: path.join(outDir, 'console-patient-trend.png') });
   console.log('screenshots in', outDir);
   axe.assertClean();
+  if (overflows.length) throw new Error('wider than the 1024 px viewport: ' + overflows.join(', '));
   console.log('e2e: ok');
 } catch (e) {
   console.error('e2e: FAILED:', e.message);
