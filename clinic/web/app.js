@@ -122,6 +122,9 @@ async function showPatient(id) {
   if (!r.ok) { $('app-error').textContent = errorText(r); return; }
   $('patient-detail').hidden = false;
   $('patient-detail-id').textContent = id;
+  // Opened from a list: the detail is where the keyboard and the eye go next.
+  $('patient-detail-title').focus({ preventScroll: true });
+  $('patient-detail').scrollIntoView({ block: 'start' });
   const rx = $('patient-prescriptions').querySelector('tbody');
   rx.replaceChildren();
   for (const v of r.data.prescriptions) {
