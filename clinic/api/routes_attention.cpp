@@ -28,8 +28,11 @@ HttpResponse attention_overview(const RouteCall& c) {
   for (const PatientAttention& r : *rows) {
     json devices = json::array();
     for (const DeviceStatus& d : r.devices) devices.push_back(status_json(d));
+    json rxs = json::array();
+    for (const rx::PrescriptionVersion& v : r.prescriptions) rxs.push_back(version_brief(v));
     a.push_back({{"patient", rx::to_json(r.patient)},
                  {"devices", devices},
+                 {"prescriptions", rxs},
                  {"last_session", r.last_session ? *r.last_session : json(nullptr)},
                  {"sessions_error", r.sessions_error},
                  {"adherence", r.adherence ? *r.adherence : json(nullptr)},

@@ -14,6 +14,9 @@ Result<std::vector<PatientAttention>> attention(ClinicCore& core, const Principa
     PatientAttention a;
     for (const DeviceStatus& d : *devices)
       if (d.device.assigned_patient_id == patient.id) a.devices.push_back(d);
+    auto rxs = core.prescriptions().prescriptions(p, {patient.id, std::nullopt});
+    if (!rxs) return tl::unexpected(rxs.error());
+    a.prescriptions = std::move(*rxs);
     if (core.sessions().attached()) {
       SessionQuery q;
       q.patient_id = patient.id;

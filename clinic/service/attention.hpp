@@ -1,7 +1,8 @@
 #pragma once
 // Attention: what the console's home screen shows in one call, instead of
 // one request per patient (who needs my attention): each patient the
-// principal treats, with the devices assigned to them, their most recent
+// principal treats, with the devices assigned to them, their prescriptions
+// (each with its delivery: a device's refusal shows there), their most recent
 // recorded session (headline metrics) and their adherence over the last
 // `days` local days. Read through the parts' own calls with the same
 // principal, so the access rule is theirs (core.hpp): a therapist gets the
@@ -25,6 +26,7 @@ namespace rehab::clinic {
 struct PatientAttention {
   rx::Patient patient;
   std::vector<DeviceStatus> devices;          // assigned to the patient
+  std::vector<rx::PrescriptionVersion> prescriptions;  // as Prescriptions::prescriptions of the patient (delivery, reason)
   std::optional<nlohmann::json> last_session;  // as an entry of Sessions::list; nullopt: none or sessions_error
   std::string sessions_error;                  // why there is no last session when it could not be read
   std::optional<nlohmann::json> adherence;     // Prescriptions::adherence(days)

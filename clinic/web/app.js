@@ -728,10 +728,10 @@ function alertsOf(row) {
     const st = deviceState(d);
     if (st.key === 'faulted') out.push({ level: 'danger', text: d.id + ': ' + st.text });
     if (st.key === 'not_recorded') out.push({ level: 'danger', text: d.id + ': session not recorded' });
-    const rx = d.prescription;
-    if (rx && rx.delivery === 'rejected' && rx.patient_id === row.patient.id) {
-      out.push({ level: 'danger', text: 'Prescription refused by ' + d.id + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') });
-    }
+  }
+  // The newest version of each prescription, as the device answered it.
+  for (const v of row.prescriptions || []) {
+    if (v.delivery === 'rejected') out.push({ level: 'danger', text: 'Prescription ' + v.id + ' v' + v.version + ' refused' + (v.delivery_reason ? ': ' + v.delivery_reason : '') });
   }
   const s = row.last;
   if (s && s.status === 'aborted') out.push({ level: 'warn', text: 'Last session aborted' });
@@ -753,7 +753,7 @@ async function refreshHome() {
   const devices = new Map();
   const rows = r.data.patients.map((x) => {
     for (const d of x.devices) devices.set(d.id, d);
-    const row = { patient: x.patient, devices: x.devices, last: x.last_session, sessionsError: x.sessions_error, adherence: x.adherence };
+    const row = { patient: x.patient, devices: x.devices, prescriptions: x.prescriptions, last: x.last_session, sessionsError: x.sessions_error, adherence: x.adherence };
     row.alerts = alertsOf(row);
     row.rank = Math.max(0, ...row.alerts.map((a) => RANK[a.level] || 0));
     return row;

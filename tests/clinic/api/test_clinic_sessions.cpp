@@ -382,6 +382,7 @@ TEST_F(Sessions, AttentionGivesEachTreatedPatientsDevicesLastSessionAndAdherence
   EXPECT_EQ(p["last_session"], body(get("/api/sessions?patient=P-001&limit=1", alice_))["sessions"][0]);
   EXPECT_NEAR(p["last_session"]["metrics"]["tracking_md"][0].get<double>(), 0.001, 1e-6);
   EXPECT_EQ(p["sessions_error"], "");
+  EXPECT_TRUE(p["prescriptions"].is_array() && p["prescriptions"].empty()) << r.body;  // none issued here
   // Adherence as its own route gives it (no prescription: nothing expected).
   EXPECT_EQ(p["adherence"], body(get("/api/patients/P-001/adherence?days=7", alice_)));
 

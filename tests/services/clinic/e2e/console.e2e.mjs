@@ -123,7 +123,8 @@ try {
     '--bootstrap-admin', 'admin', '--heartbeat-ms', '100'], { REHAB_BOOTSTRAP_PASSWORD: password },
     /listening on (http:\/\/127\.0\.0\.1:\d+)/);
   const base = m[1];
-  await start(deviceBin, ['ulrr-e2e', 'ulrr'], {}, /ready/);
+  // It refuses a prescription whose notes hold 'e2e-refuse'.
+  await start(deviceBin, ['ulrr-e2e', 'ulrr', 'e2e-refuse'], {}, /ready/);
   mkdirSync(path.join(work, 'sim-state'));
   spawnLogged(simBin, ['--device', 'ulrr', '--hardware', 'sim', '--id', 'ulrr-sim', '--state-dir',
     path.join(work, 'sim-state'), '--rt', 'try', '--seed', '7']);
@@ -272,13 +273,22 @@ try {
   await until('the session counted in the adherence', 20, async () =>
     (await call('GET', '/api/patients/' + encodeURIComponent(patientId) + '/adherence?days=7')).data.completed_sessions >= 1);
 
+  // A version ulrr-e2e refuses: an open alert on the home screen.
+  const refusedPlan = { ...JSON.parse(readFileSync(path.join(srcDir, 'deploy/clinic/plans/ulrr-short.json'), 'utf8')),
+    notes: 'e2e-refuse: the fake device refuses this one' };
+  const refused = await call('POST', '/api/prescriptions', { patient_id: patientId, device_id: 'ulrr-e2e',
+    prescription_id: rx[1], base_version: 1, plan: refusedPlan });
+  if (refused.status !== 201) throw new Error('issuing the version to refuse: ' + JSON.stringify(refused.data));
+  await until('ulrr-e2e to refuse version 2', 30, async () =>
+    (await call('GET', '/api/prescriptions/' + rx[1])).data.delivery === 'rejected');
+
   // Home: the patient with the device, the last session's headline metric, adherence.
   await page.click('nav [data-tab="home"]');
   const homeRow = `#attention-table tr[data-patient-id="${patientId}"]`;
   await until('the home screen to show the session', 30, async () => {
     await page.click('nav [data-tab="home"]');
     const t = await page.textContent(homeRow).catch(() => '');
-    return t.includes('Tracking error') && t.includes('1 of') ? t : null;
+    return t.includes('Tracking error') && t.includes('1 of') && t.includes(`Prescription ${rx[1]} v2 refused`) ? t : null;
   });
   await page.waitForSelector(`${homeRow} [data-device-id="ulrr-sim"]`);
   console.log('home row:', await page.textContent(homeRow));
