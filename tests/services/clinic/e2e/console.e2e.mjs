@@ -295,6 +295,14 @@ try {
   await axe.check(page, 'home');
   await fitsWidth(page, 'home');
   await page.screenshot({ path: path.join(outDir, 'console-home.png'), fullPage: true });
+  // An emergency stop on the simulated device: the patient's device shows faulted, an open alert.
+  await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'estop']);
+  await until('the home screen to show ulrr-sim faulted', 20, async () => {
+    await page.click('nav [data-tab="home"]');
+    return (await page.$(`${homeRow} [data-device-id="ulrr-sim"][data-state="faulted"]`)) &&
+      (await page.textContent(`${homeRow} td[data-alerts]`)).includes('ulrr-sim: Faulted');
+  });
+  await page.screenshot({ path: path.join(outDir, 'console-home-faulted.png'), fullPage: true });
 
   // A device's page, with the mount point of its calibration panel.
   await page.click('nav [data-tab="devices"]');
