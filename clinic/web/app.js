@@ -287,6 +287,7 @@ const MODE_TEXT = {
   passive_trajectory: 'Passive trajectory', cooperative_spring: 'Cooperative spring', admittance: 'Admittance',
   assist_as_needed: 'Assist as needed', rom_assessment: 'Range-of-motion assessment', idle: 'Idle',
 };
+const modeText = (m) => MODE_TEXT[m] || humanWords(m || '');
 const SAFETY_TEXT = { ok: 'OK', warning: 'Warning', protective_stop: 'Protective stop', emergency_stop: 'Emergency stop', fault: 'Fault' };
 const humanWords = (s) => (s ? s.charAt(0).toUpperCase() + s.slice(1).replace(/_/g, ' ') : '');
 
@@ -314,7 +315,9 @@ function setCell(td, attrs) {
   const title = attrs.title || '';
   if ((td.getAttribute('title') || '') !== title) { if (title) td.setAttribute('title', title); else td.removeAttribute('title'); }
 }
-const DEVICE_COLUMNS = 10;
+const DEVICE_COLUMNS = 9;
+// "2026-12-24T08:06:35.405Z" -> "08:06:35" (the full instant in the title).
+const clock = (utc) => (utc ? utc.slice(11, 19) : '');
 function deviceRow(body, id) {
   let tr = body.querySelector('tr[data-device-id="' + CSS.escape(id) + '"]');
   if (tr) return tr;
@@ -330,14 +333,14 @@ function deviceCells(d) {
   const rx = d.prescription;
   const live = d.live || {};
   return [
-    { text: d.id, class: 'who' }, { text: d.model },
+    { text: d.id, class: 'who nowrap', title: d.model },
     { text: d.online ? 'online' : 'offline', class: d.online ? 'online' : 'offline' },
-    { text: MODE_TEXT[live.mode] || live.mode || '' }, { text: SAFETY_TEXT[live.safety] || live.safety || '' },
+    { text: modeText(live.mode) }, { text: SAFETY_TEXT[live.safety] || live.safety || '' },
     recordingCell(d.recording),
-    { text: d.assigned_patient_id },
-    { text: rx ? rx.id + ' v' + rx.version + (rx.active ? '' : ' (revoked)') : 'none' },
+    { text: d.assigned_patient_id, class: 'nowrap' },
+    { text: rx ? rx.id + ' v' + rx.version + (rx.active ? '' : ' (revoked)') : 'none', class: 'nowrap' },
     { text: rx ? rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') : '', class: rx ? 'delivery delivery-' + rx.delivery : 'delivery' },
-    { text: d.last_seen_utc }];
+    { text: clock(d.last_seen_utc), title: d.last_seen_utc || '' }];
 }
 async function refreshDevices() {
   if (!state.token) return;
@@ -375,7 +378,7 @@ function renderDevice(d) {
   const rx = d.prescription;
   const facts = [
     ['State', st.text], ['Model', d.model], ['Serial', d.serial || '-'], ['Patient', d.assigned_patient_id || 'not assigned'],
-    ['Mode', MODE_TEXT[live.mode] || live.mode || '-'], ['Safety', SAFETY_TEXT[live.safety] || live.safety || '-'],
+    ['Mode', live.mode ? modeText(live.mode) : '-'], ['Safety', SAFETY_TEXT[live.safety] || live.safety || '-'],
     ['Session', live.session_id ? live.session_id + ', block ' + (live.block_index + 1) + ', repetition ' + live.repetition : '-'],
     ['Recording', RECORDING_TEXT[(d.recording || {}).state] || '-'],
     ['Prescription', rx ? rx.id + ' v' + rx.version + ' (' + rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') + ')' : 'none'],
