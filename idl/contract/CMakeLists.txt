@@ -4,4 +4,4 @@
 # the exercise catalogue. Depends on nothing but the standard library, so the
 # device's real-time code and the clinic's validation both link it; idl/
 # checks it against the generated types (idl/contract_check.cpp).
-rehab_library(contract SOURCES catalogue.cpp)
+rehab_library(contract SOURCES catalogue.cpp language.cpp)
