@@ -82,11 +82,12 @@ HttpResponse list_patients(const RouteCall& c) {
 
 HttpResponse add_patient(const RouteCall& c) {
   Body b(c.body);
-  b.only({"id", "alias", "therapist_id", "identity", "time_zone"});
+  b.only({"id", "alias", "therapist_id", "identity", "time_zone", "language"});
   NewPatientRequest r;
   r.id = b.str("id").value_or("");
   r.alias = b.str("alias").value_or("");
   r.time_zone = b.str("time_zone").value_or("");
+  r.language = b.str("language").value_or("");
   r.therapist_id = b.str("therapist_id").value_or(c.who.is_local() ? "" : c.who.therapist_id);
   const json* ident = b.object("identity");
   if (!b.ok()) return bad_request(b.message());
@@ -125,13 +126,14 @@ HttpResponse get_patient(const RouteCall& c) {
 
 HttpResponse update_patient(const RouteCall& c) {
   Body b(c.body);
-  b.only({"revision", "alias", "therapist_id", "care_team", "time_zone"});
+  b.only({"revision", "alias", "therapist_id", "care_team", "time_zone", "language"});
   auto rev = b.integer("revision", true);
   rx::PatientUpdate u;
   u.id = c.seg[2];
   u.alias = b.str("alias");
   u.therapist_id = b.str("therapist_id");
   u.time_zone = b.str("time_zone");
+  u.language = b.str("language");
   if (!b.ok()) return bad_request(b.message());
   if (auto team = c.body.find("care_team"); team != c.body.end() && !team->is_null()) {
     if (!team->is_array()) return bad_request("invalid request: care_team: must be an array of therapist ids");

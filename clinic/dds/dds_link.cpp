@@ -27,8 +27,8 @@ struct DdsLink::Impl {
   std::unique_ptr<dds::Reader<msg::DeviceStatusPubSubType>> statuses;
   std::unique_ptr<dds::Reader<msg::SessionSummaryPubSubType>> summaries;
   std::unique_ptr<dds::Reader<msg::RecordingProgressPubSubType>> progress;
-  // What the topic carries per device: (id, version, active).
-  std::map<std::string, std::tuple<std::string, std::uint32_t, bool>> written;
+  // What the topic carries per device: (id, version, active, language).
+  std::map<std::string, std::tuple<std::string, std::uint32_t, bool, std::string>> written;
   std::uint64_t heartbeat_seq = 0;
   mutable std::mutex stats_mutex;
   DdsLinkStats stats;
@@ -54,7 +54,9 @@ struct DdsLink::Impl {
 
   // Writes v to its device's instance unless the topic carries it already.
   void publish(const rx::PrescriptionVersion& v) {
-    const auto key = std::make_tuple(v.id, v.version, v.active);
+    // The patient's language is part of it: a changed language is written
+    // again with the version in force (found by the next reconcile).
+    const auto key = std::make_tuple(v.id, v.version, v.active, v.language);
     auto it = written.find(v.device_id);
     if (it != written.end() && it->second == key) return;
     auto* writer = prescription_writer(v.device_id);

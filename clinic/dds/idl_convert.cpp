@@ -77,6 +77,7 @@ msg::Prescription to_idl(const rx::PrescriptionVersion& v) {
     p.blocks().push_back(m);
   }
   p.notes(v.plan.notes);
+  p.language(v.language);  // checked (contract::language_tag_problem, <= 35) when the patient record took it
   return p;
 }
 

@@ -137,6 +137,10 @@ struct Patient {
   // clinic's. The patient's calendar days (adherence, sessions_per_day and
   // sessions_per_week) and the dates shown about them are in this zone.
   std::string time_zone;
+  // BCP 47 tag of the language the patient's page at home speaks ("ar",
+  // "zh-Hans"; contract::language_tag_problem); "" leaves it to the device's
+  // display (its --language, else English). Sent with every prescription.
+  std::string language;
 };
 
 // Identifying details, optional, stored apart from the pseudonymous record
@@ -217,6 +221,10 @@ struct PrescriptionVersion {
   std::string delivery_reason;  // the device's reject reason
   std::int64_t published_utc_ns = 0;
   std::int64_t acked_utc_ns = 0;
+  // Not stored with the version: the patient's language as the clinic hands
+  // the version to the DDS link (Deliveries fills it from the patient record,
+  // so a changed language reaches the device with the version in force).
+  std::string language;
 };
 
 // ----------------------------------------------------------- sessions, audit

@@ -28,6 +28,7 @@ json to_json(const Patient& p) {
             {"therapist_id", p.therapist_id},
             {"care_team", p.care_team},
             {"time_zone", p.time_zone},
+            {"language", p.language},
             {"revision", p.revision}};
   stamp(j, "created", p.created_utc_ns);
   stamp(j, "updated", p.updated_utc_ns);

@@ -195,6 +195,9 @@ CREATE INDEX patient_care_team_therapist ON patient_care_team (site_id, therapis
     {5, "the patient's time zone (\"\": the clinic's)", R"sql(
 ALTER TABLE patients ADD COLUMN time_zone TEXT NOT NULL DEFAULT '' CHECK (length(time_zone) <= 64);
 )sql"},
+    {6, "the patient's language (BCP 47 tag, \"\": the display's own)", R"sql(
+ALTER TABLE patients ADD COLUMN language TEXT NOT NULL DEFAULT '' CHECK (length(language) <= 35);
+)sql"},
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kPgClinicSchemaVersion));
 
@@ -203,7 +206,8 @@ static_assert(std::size(kMigrations) == static_cast<std::size_t>(kPgClinicSchema
 constexpr const char* kTherapistSelect =
     "SELECT id, name, role, active, created_utc_ns, updated_utc_ns, revision FROM therapists WHERE site_id = $1 ";
 constexpr const char* kPatientSelect =
-    "SELECT id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision, time_zone FROM patients WHERE site_id = "
+    "SELECT id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision, time_zone, language FROM patients WHERE "
+    "site_id = "
     "$1 ";
 constexpr const char* kDeviceSelect =
     "SELECT id, model, serial, report_json, report_utc_ns, last_seen_utc_ns, assigned_patient_id, created_utc_ns, "
@@ -238,10 +242,11 @@ const std::vector<Statement>& statements() {
       {"patient", std::string(kPatientSelect) + "AND id = $2"},
       {"patients", std::string(kPatientSelect) + "ORDER BY id"},
       {"patient_insert",
-       "INSERT INTO patients (site_id, id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision, time_zone) "
-       "VALUES ($1,$2,$3,$4,$5,$6,$7,$8)"},
+       "INSERT INTO patients (site_id, id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision, time_zone, "
+       "language) VALUES ($1,$2,$3,$4,$5,$6,$7,$8,$9)"},
       {"patient_update",
-       "UPDATE patients SET alias = $3, therapist_id = $4, updated_utc_ns = $5, revision = $6, time_zone = $8 "
+       "UPDATE patients SET alias = $3, therapist_id = $4, updated_utc_ns = $5, revision = $6, time_zone = $8, "
+       "language = $9 "
        "WHERE site_id = $1 AND id = $2 AND revision = $7"},
       {"care_team",
        "SELECT patient_id, therapist_id, added_utc_ns FROM patient_care_team WHERE site_id = $1 AND patient_id = $2"},
@@ -374,7 +379,7 @@ Therapist read_therapist(const pqxx::row& r) {
 }
 
 Patient read_patient(const pqxx::row& r) {
-  return {txt(r[0]), txt(r[1]), txt(r[2]), i64(r[3]), i64(r[4]), i64(r[5]), {}, txt(r[6])};
+  return {txt(r[0]), txt(r[1]), txt(r[2]), i64(r[3]), i64(r[4]), i64(r[5]), {}, txt(r[6]), txt(r[7])};
 }
 
 DeviceRow read_device(const pqxx::row& r) {
@@ -468,11 +473,11 @@ class PgRows final : public ClinicRows {
   Result<std::vector<Patient>> patients() override { return all("cannot read patients", read_patient, "patients"); }
   Status insert_patient(const Patient& p) override {
     return run("cannot add patient " + p.id, "patient_insert", p.id, p.alias, null_if_empty(p.therapist_id),
-               p.created_utc_ns, p.updated_utc_ns, p.revision, p.time_zone);
+               p.created_utc_ns, p.updated_utc_ns, p.revision, p.time_zone, p.language);
   }
   Status update_patient(const Patient& p, std::int64_t expected_revision) override {
     return guarded("cannot update patient " + p.id, "patient_update", p.id, p.alias, null_if_empty(p.therapist_id),
-                   p.updated_utc_ns, p.revision, expected_revision, p.time_zone);
+                   p.updated_utc_ns, p.revision, expected_revision, p.time_zone, p.language);
   }
   Result<std::vector<CareTeamRow>> care_team(const std::optional<std::string>& patient_id) override {
     const auto read = [](const pqxx::row& r) { return CareTeamRow{txt(r[0]), txt(r[1]), i64(r[2])}; };

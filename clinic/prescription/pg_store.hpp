@@ -36,7 +36,7 @@
 
 namespace rehab::prescription {
 
-inline constexpr int kPgClinicSchemaVersion = 5;
+inline constexpr int kPgClinicSchemaVersion = 6;
 
 struct PgClinicOptions {
   // Tests only: stop migrating at this schema version (to build old schemas).

@@ -9,6 +9,7 @@
 #include "clinic/prescription/json_codec.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/prescription/timefmt.hpp"
+#include "idl/contract/language.hpp"
 #include "device/core/civil_zone.hpp"
 
 namespace rehab::prescription {
@@ -104,6 +105,13 @@ std::optional<std::string> zone_problem(const std::string& name) {
   auto z = TimeZone::named(name, "time_zone");
   if (z) return std::nullopt;
   return z.error().message;
+}
+
+// "" (the display's own language) or a well-formed BCP 47 tag.
+std::optional<std::string> language_problem(const std::string& tag) {
+  if (tag.empty()) return std::nullopt;
+  if (auto problem = contract::language_tag_problem(tag)) return "language: " + *problem;
+  return std::nullopt;
 }
 
 Status store_care_team(ClinicRows& rows, const std::string& patient_id, const std::vector<std::string>& team,
@@ -342,7 +350,10 @@ Result<Patient> ClinicRules::add_patient(const Patient& p, const std::optional<P
       if (!*treating) return fail(Errc::kInvalid, "therapist " + p.therapist_id + " does not exist");
     }
     if (auto z = zone_problem(p.time_zone)) return fail(Errc::kInvalid, *z);
-    REHAB_TRY(rows.insert_patient({p.id, p.alias, p.therapist_id, ctx.t_utc_ns, ctx.t_utc_ns, 1, {}, p.time_zone}));
+    if (auto l = language_problem(p.language)) return fail(Errc::kInvalid, *l);
+    const std::string language = p.language.empty() ? "" : contract::canonical_language_tag(p.language);
+    REHAB_TRY(rows.insert_patient(
+        {p.id, p.alias, p.therapist_id, ctx.t_utc_ns, ctx.t_utc_ns, 1, {}, p.time_zone, language}));
     const auto team = normalised(p.care_team);
     REHAB_TRY(store_care_team(rows, p.id, team, ctx.t_utc_ns));
     if (identity) {
@@ -355,7 +366,8 @@ Result<Patient> ClinicRules::add_patient(const Patient& p, const std::optional<P
                          {"therapist_id", p.therapist_id},
                          {"care_team", team},
                          {"identity", identity.has_value()},
-                         {"time_zone", p.time_zone}}));
+                         {"time_zone", p.time_zone},
+                         {"language", language}}));
     return find_patient(rows, p.id);
   });
 }
@@ -385,6 +397,14 @@ Result<Patient> ClinicRules::update_patient(const PatientUpdate& u, std::int64_t
       if (auto z = zone_problem(*u.time_zone)) return fail(Errc::kInvalid, *z);
       changed["time_zone"] = change(cur->time_zone, *u.time_zone);
       next.time_zone = *u.time_zone;
+    }
+    if (u.language) {
+      if (auto l = language_problem(*u.language)) return fail(Errc::kInvalid, *l);
+      const std::string language = u.language->empty() ? "" : contract::canonical_language_tag(*u.language);
+      if (language != cur->language) {
+        changed["language"] = change(cur->language, language);
+        next.language = language;
+      }
     }
     std::optional<std::vector<std::string>> team;
     if (u.care_team && normalised(*u.care_team) != cur->care_team) {

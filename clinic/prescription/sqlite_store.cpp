@@ -167,6 +167,9 @@ CREATE INDEX patient_care_team_therapist ON patient_care_team(therapist_id);
     {5, "the patient's time zone (\"\": the clinic's)", R"sql(
 ALTER TABLE patients ADD COLUMN time_zone TEXT NOT NULL DEFAULT '' CHECK (length(time_zone) <= 64);
 )sql"},
+    {6, "the patient's language (BCP 47 tag, \"\": the display's own)", R"sql(
+ALTER TABLE patients ADD COLUMN language TEXT NOT NULL DEFAULT '' CHECK (length(language) <= 35);
+)sql"},
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kClinicSchemaVersion));
 
@@ -203,9 +206,9 @@ Therapist read_therapist(const Stmt& s) {
 }
 
 constexpr const char* kPatientSelect =
-    "SELECT id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision, time_zone FROM patients ";
+    "SELECT id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision, time_zone, language FROM patients ";
 Patient read_patient(const Stmt& s) {
-  return {s.text(0), s.text(1), s.text(2), s.i64(3), s.i64(4), s.i64(5), {}, s.text(6)};
+  return {s.text(0), s.text(1), s.text(2), s.i64(3), s.i64(4), s.i64(5), {}, s.text(6), s.text(7)};
 }
 
 CareTeamRow read_care_team(const Stmt& s) { return {s.text(0), s.text(1), s.i64(2)}; }
@@ -327,17 +330,17 @@ class SqliteRows final : public ClinicRows {
   }
   Status insert_patient(const Patient& p) override {
     return run("cannot add patient " + p.id,
-               "INSERT INTO patients (id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision, time_zone) "
-               "VALUES (?,?,?,?,?,?,?)",
+               "INSERT INTO patients (id, alias, therapist_id, created_utc_ns, updated_utc_ns, revision, time_zone, "
+               "language) VALUES (?,?,?,?,?,?,?,?)",
                p.id, p.alias, null_if_empty(p.therapist_id), p.created_utc_ns, p.updated_utc_ns, p.revision,
-               p.time_zone);
+               p.time_zone, p.language);
   }
   Status update_patient(const Patient& p, std::int64_t expected_revision) override {
     return guarded("cannot update patient " + p.id,
-                   "UPDATE patients SET alias = ?, therapist_id = ?, updated_utc_ns = ?, revision = ?, time_zone = ? "
-                   "WHERE id = ? AND revision = ?",
-                   p.alias, null_if_empty(p.therapist_id), p.updated_utc_ns, p.revision, p.time_zone, p.id,
-                   expected_revision);
+                   "UPDATE patients SET alias = ?, therapist_id = ?, updated_utc_ns = ?, revision = ?, time_zone = ?, "
+                   "language = ? WHERE id = ? AND revision = ?",
+                   p.alias, null_if_empty(p.therapist_id), p.updated_utc_ns, p.revision, p.time_zone, p.language,
+                   p.id, expected_revision);
   }
   Result<std::vector<CareTeamRow>> care_team(const std::optional<std::string>& patient_id) override {
     const std::string select = "SELECT patient_id, therapist_id, added_utc_ns FROM patient_care_team";

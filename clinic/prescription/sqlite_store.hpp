@@ -27,7 +27,7 @@
 namespace rehab::prescription {
 
 inline constexpr std::int32_t kClinicApplicationId = 0x5248434C;  // "RHCL"
-inline constexpr int kClinicSchemaVersion = 5;
+inline constexpr int kClinicSchemaVersion = 6;
 
 struct SqliteClinicOptions {
   int busy_timeout_ms = 5000;

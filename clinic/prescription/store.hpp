@@ -63,6 +63,7 @@ struct PatientUpdate {
   std::optional<std::string> therapist_id;             // "" clears it
   std::optional<std::vector<std::string>> care_team;  // replaces the care team (order and duplicates ignored)
   std::optional<std::string> time_zone;               // IANA name; "" uses the clinic's zone again
+  std::optional<std::string> language;                // BCP 47 tag; "" leaves it to the device's display
 };
 
 struct DeviceRegistration {

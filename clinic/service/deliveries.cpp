@@ -20,10 +20,18 @@ std::optional<rx::PrescriptionVersion> Deliveries::target_of(const std::vector<r
   return in_force_of(versions);
 }
 
+rx::PrescriptionVersion Deliveries::with_language(rx::PrescriptionVersion v) {
+  // A patient that cannot be read leaves the language to the display: the
+  // plan still goes out.
+  if (auto pt = c_.store().patient(v.patient_id)) v.language = pt->language;
+  return v;
+}
+
 void Deliveries::changed(const rx::PrescriptionVersion& target) {
+  auto v = with_language(target);
   {
     std::lock_guard<std::mutex> lock(queue_mutex_);
-    queue_[target.device_id] = target;  // a newer target of the device replaces the one not taken yet
+    queue_[v.device_id] = std::move(v);  // a newer target of the device replaces the one not taken yet
   }
   queue_cv_.notify_all();
 }
@@ -66,7 +74,7 @@ std::vector<rx::PrescriptionVersion> Deliveries::publication_targets() {
       c_.log("cannot read prescriptions of device " + d.id + ": " + versions.error().message);
       continue;
     }
-    if (auto t = target_of(*versions)) out.push_back(std::move(*t));
+    if (auto t = target_of(*versions)) out.push_back(with_language(std::move(*t)));
   }
   return out;
 }

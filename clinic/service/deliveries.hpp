@@ -45,7 +45,8 @@ class Deliveries {
   void on_ack(const Ack& a);
 
   // `target` is now its device's target: queued for the link (a newer
-  // target of the same device replaces one not taken yet).
+  // target of the same device replaces one not taken yet), with its
+  // patient's language. The caller holds the store lock.
   void changed(const rx::PrescriptionVersion& target);
   // The same, with the store lock held, for a device whose target may have changed.
   void changed_locked(const std::string& device_id);
@@ -55,6 +56,9 @@ class Deliveries {
   bool wait_changes(std::chrono::milliseconds timeout);
 
  private:
+  // v with its patient's language (PrescriptionVersion::language); the store lock held.
+  rx::PrescriptionVersion with_language(rx::PrescriptionVersion v);
+
   ServiceContext& c_;
   std::mutex queue_mutex_;
   std::condition_variable queue_cv_;

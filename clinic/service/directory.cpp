@@ -83,6 +83,7 @@ Result<rx::Patient> Directory::add_patient(const Principal& p, const NewPatientR
   pt.alias = r.alias;
   pt.therapist_id = r.therapist_id;
   pt.time_zone = r.time_zone;
+  pt.language = r.language;
   auto lock = c_.lock();
   // A therapist registers patients into their own care.
   if (!p.is_admin()) {

@@ -72,6 +72,7 @@ struct NewPatientRequest {
   std::string therapist_id;
   std::optional<rx::PatientIdentity> identity;
   std::string time_zone = {};  // IANA name; "": the clinic's
+  std::string language = {};   // BCP 47 tag of the patient's page at home; "": the display's own
 };
 
 struct PrescribeRequest {

@@ -193,6 +193,27 @@ TEST_F(Api, ConcurrentEditorsTheLoserGetsAConflictAndNothingIsLost) {
   EXPECT_EQ(body(r)["prescription"]["version"], 3);
 }
 
+// The patient's language (a BCP 47 tag for the page at home): taken by POST
+// and PATCH, stored in its canonical case, a malformed tag a 400 naming it.
+TEST_F(Api, ThePatientsLanguageIsATagOrA400) {
+  auto r = call("POST", "/api/patients", {{"id", "P-1"}, {"alias", "a"}, {"language", "arabic"}}, admin_);
+  EXPECT_EQ(r.status, 400);
+  EXPECT_THAT(r.body, HasSubstr("language: the language tag \"arabic\""));
+  EXPECT_EQ(call("GET", "/api/patients/P-1", nullptr, admin_).status, 404);
+  r = call("POST", "/api/patients", {{"id", "P-1"}, {"alias", "a"}, {"language", "zh-hans"}}, admin_);
+  ASSERT_EQ(r.status, 201) << r.body;
+  EXPECT_EQ(body(r)["language"], "zh-Hans");
+  r = call("PATCH", "/api/patients/P-1", {{"revision", 1}, {"language", "de_CH"}}, admin_);
+  EXPECT_EQ(r.status, 400);
+  EXPECT_THAT(r.body, HasSubstr("\"de_CH\""));
+  r = call("PATCH", "/api/patients/P-1", {{"revision", 1}, {"language", "ar"}}, admin_);
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(body(r)["language"], "ar");
+  EXPECT_EQ(body(call("GET", "/api/patients/P-1", nullptr, admin_))["language"], "ar");
+  r = call("PATCH", "/api/patients/P-1", {{"revision", 2}, {"language", 7}}, admin_);
+  EXPECT_EQ(r.status, 400);
+}
+
 TEST_F(Api, IdentityIsSeparateAndReadsAreAudited) {
   auto r = call("POST", "/api/patients", {{"alias", "x"}, {"identity", {{"full_name", "Jane Roe"}, {"birth_date", "1950-02-30"}}}},
                 admin_);

@@ -76,7 +76,7 @@ void FakeDevice::run() {
   while (!stop_) {
     rx_->take([&](const msg::Prescription& p, const dds::fdds::SampleInfo&) {
       if (p.device_id().to_string() != id_) return;  // another device's instance
-      Received r{p.prescription_id().to_string(), p.version(), p.active(), true, {}};
+      Received r{p.prescription_id().to_string(), p.version(), p.active(), true, {}, p.language().to_string()};
       if (policy_)
         if (auto why = policy_(p)) {
           r.accepted = false;

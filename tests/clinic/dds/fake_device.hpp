@@ -26,6 +26,7 @@ struct Received {
   bool active = true;
   bool accepted = false;
   std::string reason;
+  std::string language;  // Prescription::language: the patient's
 };
 
 class FakeDevice {

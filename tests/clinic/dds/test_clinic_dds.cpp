@@ -163,6 +163,27 @@ TEST_F(ClinicDds, ChangedPrescriptionIsPublishedWithoutARescan) {
   ASSERT_TRUE(eventually([&] { return delivery(v2.id, v2.version) == rx::Delivery::kAccepted; }));
 }
 
+// The patient's language goes out with the prescription, and a change of
+// the patient record reaches the device with the version in force (the
+// reconcile writes it again), without a new version.
+TEST_F(ClinicDds, ThePatientsLanguageComesWithThePrescription) {
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(dev) << dev.error().message;
+  rx::PatientUpdate u;
+  u.id = "P-1";
+  u.language = "ar";
+  auto pt = core_->directory().update_patient(local_, u, 1);
+  ASSERT_TRUE(pt) << pt.error().message;
+  const auto v1 = prescribe();
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force().has_value(); }));
+  EXPECT_EQ((*dev)->in_force()->language, "ar");
+  u.language = "zh-hans";
+  ASSERT_TRUE(core_->directory().update_patient(local_, u, pt->revision));
+  ASSERT_TRUE(eventually([&] { return (*dev)->in_force() && (*dev)->in_force()->language == "zh-Hans"; }))
+      << "the changed language never reached the device";
+  EXPECT_EQ((*dev)->in_force()->version, v1.version);
+}
+
 // A peer's strings are not trusted to be UTF-8: a DeviceInfo with bytes
 // that are not made the store's JSON dump throw on the link thread, which
 // ended rehab-clinic. They arrive replaced ('?', doc::utf8_safe), and the

@@ -158,5 +158,51 @@ TEST_P(Conformance, PatientTimeZoneIsStoredChangedAuditedAndChecked) {
   EXPECT_EQ(again->patient("p-002")->revision, moved->revision);
 }
 
+TEST_P(Conformance, PatientLanguageIsStoredCanonicalChangedAuditedAndChecked) {
+  auto s = seeded();
+  EXPECT_EQ(s->patient("p-001")->language, "");  // the display's own
+  Patient q;
+  q.id = "p-002";
+  q.alias = "aphasia";
+  q.language = "ZH-hans";
+  auto added = s->add_patient(q, std::nullopt, ctx("therapist:alice", 40));
+  ASSERT_TRUE(added) << added.error().message;
+  EXPECT_EQ(added->language, "zh-Hans");  // canonical case
+  PatientUpdate u;
+  u.id = "p-002";
+  u.language = "ar";
+  auto changed = s->update_patient(u, added->revision, ctx("therapist:alice", 41));
+  ASSERT_TRUE(changed) << changed.error().message;
+  EXPECT_EQ(changed->language, "ar");
+  EXPECT_EQ(changed->revision, added->revision + 1);
+  const auto d = nlohmann::json::parse(s->audit(by_entity("patient", "p-002"))->front().detail);
+  EXPECT_EQ(d["changed"]["language"]["from"], "zh-Hans");
+  EXPECT_EQ(d["changed"]["language"]["to"], "ar");
+  // Not a tag: kInvalid naming the field and the value, nothing changed.
+  const std::vector<std::string> bad_tags = {"x", "arabic language", "en-", "de-x-private", "ar-" + std::string(33, 'a')};
+  for (const auto& bad_tag : bad_tags) {
+    u.language = bad_tag;
+    auto bad = s->update_patient(u, changed->revision, ctx("therapist:alice", 42));
+    ASSERT_FALSE(bad) << bad_tag;
+    EXPECT_EQ(kind(bad.error()), Errc::kInvalid);
+    EXPECT_THAT(bad.error().message, HasSubstr("language: the language tag"));
+  }
+  EXPECT_EQ(s->patient("p-002")->language, "ar");
+  q.id = "p-003";
+  q.language = "e1";
+  EXPECT_FALSE(s->add_patient(q, std::nullopt, ctx("therapist:alice", 43)));
+  EXPECT_FALSE(s->patient("p-003"));
+  // "" gives it back to the display.
+  u.language = "";
+  auto cleared = s->update_patient(u, changed->revision, ctx("therapist:alice", 44));
+  ASSERT_TRUE(cleared) << cleared.error().message;
+  EXPECT_EQ(cleared->language, "");
+  u.language = "es-419";
+  ASSERT_TRUE(s->update_patient(u, cleared->revision, ctx("therapist:alice", 45)));
+  // What was stored survives a new connection.
+  auto again = open();
+  EXPECT_EQ(again->patient("p-002")->language, "es-419");
+}
+
 }  // namespace
 }  // namespace rehab::prescription::conformance

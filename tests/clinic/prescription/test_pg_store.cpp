@@ -98,6 +98,7 @@ TEST(PgClinicStore, StepwiseMigrationKeepsDataAndMarksOldVersionsPending) {
   EXPECT_EQ(s->schema_version(), kPgClinicSchemaVersion);
   EXPECT_EQ(s->therapist("bob")->name, "Bob");
   EXPECT_EQ(s->patient("p-001")->time_zone, "");  // v5: no zone of their own, the clinic's
+  EXPECT_EQ(s->patient("p-001")->language, "");  // v6: no language of their own, the display's
   auto v = s->prescription("rx-1", std::nullopt);
   ASSERT_TRUE(v) << v.error().message;
   EXPECT_EQ(v->delivery, Delivery::kPending);

@@ -184,6 +184,7 @@ TEST(SqliteStoreMigrations, UpgradesAVersion1DatabaseKeepingItsData) {
   // Every row survived; versions issued before delivery tracking are pending.
   EXPECT_EQ((*s)->patient("p-001")->alias, "old alias");
   EXPECT_EQ((*s)->patient("p-001")->time_zone, "");  // v5: no zone of their own, the clinic's
+  EXPECT_EQ((*s)->patient("p-001")->language, "");  // v6: no language of their own, the display's
   EXPECT_EQ((*s)->device("ulrr-1")->assigned_patient_id, "p-001");
   auto h = (*s)->history("rx-1");
   ASSERT_TRUE(h) << h.error().message;
