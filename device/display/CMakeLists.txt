@@ -6,7 +6,7 @@
 rehab_library(display
   SOURCES path.cpp model.cpp commands.cpp latency.cpp bridge.cpp
   PUBLIC rehab::dds rehab::kinematics rehab::websocket rehab::version
-  PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary
+  PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary rehab::contract
           rehab::http_server)
 
 # ---- the page ----
@@ -14,12 +14,16 @@ find_program(REHAB_NODE node)
 find_program(REHAB_NPM npm)
 set(web_src ${CMAKE_CURRENT_SOURCE_DIR}/web)
 set(web_out ${CMAKE_CURRENT_BINARY_DIR}/web)
-# npm packages of the display (three, esbuild, playwright-core for the tests).
+# npm packages of the display (three, esbuild; playwright-core and axe-core for the tests).
 set(REHAB_DISPLAY_NPM_DIR ${PROJECT_BINARY_DIR}/npm/display CACHE INTERNAL "node_modules of the patient display")
 set(web_sources
   ${web_src}/src/main.js ${web_src}/src/connection.js ${web_src}/src/store.js ${web_src}/src/ui.js
   ${web_src}/src/text.js ${web_src}/src/ulrr_view.js ${web_src}/src/spindle_view.js
-  ${web_src}/src/adl_objects.js ${web_src}/src/latency.js ${web_src}/src/drawing.js ${web_src}/src/style.css)
+  ${web_src}/src/adl_objects.js ${web_src}/src/latency.js ${web_src}/src/drawing.js ${web_src}/src/style.css
+  ${web_src}/src/i18n.js
+  # The message catalogues, bundled into app.js (one per language).
+  ${web_src}/locales/en.json ${web_src}/locales/es.json ${web_src}/locales/de.json ${web_src}/locales/it.json
+  ${web_src}/locales/zh-Hans.json ${web_src}/locales/ar.json)
 
 if(REHAB_NODE AND REHAB_NPM)
   set(npm_dir ${REHAB_DISPLAY_NPM_DIR})
@@ -30,7 +34,7 @@ if(REHAB_NODE AND REHAB_NPM)
     COMMAND ${CMAKE_COMMAND} -E touch ${npm_dir}/npm-ci.stamp
     WORKING_DIRECTORY ${npm_dir}
     DEPENDS ${web_src}/package.json ${web_src}/package-lock.json
-    COMMENT "npm ci (patient display): three, esbuild, playwright-core into ${npm_dir}"
+    COMMENT "npm ci (patient display): three, esbuild, playwright-core, axe-core into ${npm_dir}"
     VERBATIM)
   add_custom_command(OUTPUT ${web_out}/app.js ${web_out}/app.css
     COMMAND ${REHAB_NODE} ${web_src}/build.mjs ${npm_dir}/node_modules ${web_out}

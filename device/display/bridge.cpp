@@ -257,6 +257,7 @@ std::string Bridge::config_json() const {
                               {"ws_port", ws_port()},
                               {"ws_path", "/ws"},
                               {"frame_rate_hz", opt_.frame_rate_hz},
+                              {"language", opt_.model.language},
                               {"version", opt_.version}});
 }
 

@@ -9,6 +9,7 @@
 #include "device/kinematics/spindle.hpp"
 #include "device/display/names.hpp"
 #include "device/http/boundary.hpp"
+#include "idl/contract/language.hpp"
 
 namespace rehab::display {
 
@@ -437,10 +438,20 @@ std::string DisplayModel::hello_json() const {
   } else {
     plan["blocks"] = json::array();
   }
+  // The patient's language comes with the prescription (the patient
+  // record's); the display's own is the fallback. The page picks the
+  // closest catalogue it has.
+  json language{{"tag", opt_.language}, {"from", "display"}};
+  if (prescription_) {
+    const std::string tag = prescription_->language().to_string();
+    if (!tag.empty() && !contract::language_tag_problem(tag))
+      language = {{"tag", contract::canonical_language_tag(tag)}, {"from", "prescription"}};
+  }
   json j{{"t", "hello"},
          {"rev", hello_revision_},
          {"device", std::move(device)},
          {"plan", std::move(plan)},
+         {"language", std::move(language)},
          {"config",
           {{"tolerance_m", r6(opt_.tolerance_m)},
            {"tolerance_rad", r6(opt_.tolerance_rad)},

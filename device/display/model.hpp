@@ -45,6 +45,9 @@ struct ModelOptions {
   std::int64_t stale_after_ns = 300'000'000;  // no state for this long: stale
   std::int64_t finished_shown_ns = 30LL * 60 * 1'000'000'000;  // "session complete" shown this long
   std::size_t max_events = 64;         // undelivered announcements kept
+  // BCP 47 tag the page speaks when the prescription names no language (or
+  // a malformed one): the device's configuration (rehab-display --language).
+  std::string language = "en";
 };
 
 enum class Phase : std::uint8_t { kNoSession, kRunning, kPaused, kRest, kComplete, kStopped, kAborted };

@@ -11,6 +11,7 @@
 #include <CLI/CLI.hpp>
 
 #include "idl/contract/ids.hpp"
+#include "idl/contract/language.hpp"
 #include "device/display/assets.hpp"
 #include "device/display/bridge.hpp"
 #include "device/core/main_guard.hpp"
@@ -51,6 +52,11 @@ static int run_main(int argc, char** argv) {
   app.add_option("--stale-ms", stale_ms, "no device state for this long: the page shows the data as stale")
       ->default_val(300.0)
       ->check(CLI::Range(20.0, 10000.0));
+  std::string language = "en";
+  app.add_option("--language", language,
+                 "BCP 47 tag of the page's language when the prescription names none (the patient record's "
+                 "language comes with the prescription): en, es, de, it, zh-Hans, ar")
+      ->default_val("en");
   app.add_option("--dds-profile", opt.dds.profile, "DDS participant profile")->default_val("rehab_local");
   app.add_option("--dds-profiles-file", opt.dds.profiles_file, "DDS XML profiles file (default: see docs)");
   app.add_option("--dds-domain", opt.dds.domain_id, "DDS domain id")->default_val(0)->check(CLI::Range(0, 232));
@@ -66,6 +72,11 @@ static int run_main(int argc, char** argv) {
     std::fprintf(stderr, "rehab-display: --port + 1 is not a port: give --ws-port\n");
     return 2;
   }
+  if (auto problem = rehab::contract::language_tag_problem(language)) {
+    std::fprintf(stderr, "rehab-display: --language: %s\n", problem->c_str());
+    return 2;
+  }
+  opt.model.language = rehab::contract::canonical_language_tag(language);
   opt.model.tolerance_m = tolerance_mm * 1e-3;
   opt.model.tolerance_rad = tolerance_deg * 3.14159265358979323846 / 180.0;
   opt.model.stale_after_ns = static_cast<std::int64_t>(stale_ms * 1e6);

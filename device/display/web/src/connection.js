@@ -5,9 +5,10 @@ const BACKOFF_MS = [250, 500, 1000, 2000];
 const ACK_TIMEOUT_MS = 1500;
 
 export class Link {
-  constructor({ onMessage, onStatus }) {
+  constructor({ onMessage, onStatus, onConfig }) {
     this.onMessage = onMessage;
     this.onStatus = onStatus;
+    this.onConfig = onConfig ?? (() => {});
     this.ws = null;
     this.attempt = 0;
     this.nextId = 1;
@@ -25,7 +26,10 @@ export class Link {
   async loadConfig() {
     try {
       const r = await fetch('/api/config', { cache: 'no-store' });
-      if (r.ok) this.config = await r.json();
+      if (r.ok) {
+        this.config = await r.json();
+        this.onConfig(this.config);
+      }
     } catch {
       // The bridge may be restarting: connect() retries.
     }

@@ -13,6 +13,12 @@ import { store, applyMessage, deviceModel } from './store.js';
 import { Ui } from './ui.js';
 import { Drawing } from './drawing.js';
 import { softwarePixelBudget } from './spindle_view.js';
+import { setLanguage, language, t } from './i18n.js';
+import { faultReason } from './text.js';
+
+// English until the bridge says otherwise: the display's --language in
+// /api/config, then the patient's (with the prescription) in every hello.
+setLanguage('en');
 
 const params = new URLSearchParams(location.search);
 const viewBox = document.getElementById('view');
@@ -31,8 +37,15 @@ const viewSize = () => {
 
 const link = new Link({
   onMessage(m) {
+    if (m.t === 'hello' && m.language?.tag) setLanguage(m.language.tag);
     if (applyMessage(m)) return;
-    if (m.t === 'fault' && m.active && m.severity !== 'info') ui.announce(`Device stopped: ${m.code.replaceAll('_', ' ')}.`);
+    if (m.t === 'fault' && m.active && m.severity !== 'info') {
+      ui.announce(t('say.fault', { reason: faultReason(m.code) ?? m.code.replaceAll('_', ' ') }));
+    }
+  },
+  onConfig(c) {
+    // The hello's language (the prescription's) wins over the display's own.
+    if (!store.hello && c.language) setLanguage(c.language);
   },
   onStatus(s) {
     if (s === 'open') link.everOpen = true;
@@ -49,7 +62,7 @@ const drawing = new Drawing({
   onNoWebGL: () => {
     // No WebGL: say so rather than show an empty box.
     noWebGL = true;
-    spindleHost.textContent = 'This screen cannot show the 3D view (WebGL is not available).';
+    spindleHost.textContent = t('view.no_webgl');
   },
 });
 new ResizeObserver(() => drawing.resize(viewSize())).observe(viewBox);
@@ -78,6 +91,8 @@ window.__rehabDisplay = {
   get drawStats() { return drawing.view?.stats ?? null; },
   // The 3D view's WebGL renderer, the share of the CSS size it renders at, its pixels (w, h).
   get spindleRender() { return render; },
+  // The catalogue the page speaks now ("en", "ar", "zh-Hans", ...).
+  get language() { return language(); },
 };
 
 link.start();

@@ -1,148 +1,103 @@
-// Patient-facing words. Short sentences, no jargon; the technical code is
-// shown small underneath for the therapist or support.
+// Patient-facing words, from the message catalogues (i18n.js, locales/):
+// short sentences, no jargon; the technical code is shown small underneath
+// for the therapist or support. Keys are the bridge's enumeration names
+// (names.hpp: modes, trajectories, ADL tasks, fault codes), never English.
+import { t, fmtMm, fmtDeg } from './i18n.js';
 
-const PATHS = {
-  square: 'Square',
-  circle: 'Circle',
-  arc: 'Arc',
-  eight: 'Figure eight',
-  cooperative_circle: 'Circle',
-};
-
-const ADL = {
-  jar: { title: 'Open and close the jar', hint: 'Turn the lid one way, then back.' },
-  ladle: { title: 'Stir the pot', hint: 'Stir slowly in circles, anticlockwise.' },
-  pitcher: { title: 'Pour from the pitcher', hint: 'Tip the pitcher to pour, then bring it back up.' },
-  book: { title: 'Turn the page', hint: 'Turn the page over, then back.' },
-  cup: { title: 'Pour from the cup', hint: 'Tip the cup to pour, then bring it back up.' },
-  screwdriver: { title: 'Use the screwdriver', hint: 'Turn to tighten, then to loosen.' },
-};
+const ADL_TASKS = new Set(['jar', 'ladle', 'pitcher', 'book', 'cup', 'screwdriver']);
+const PATHS = new Set(['square', 'circle', 'arc', 'eight', 'cooperative_circle']);
+const FAULTS = new Set(['protective_stop_commanded', 'emergency_stop', 'range_of_motion', 'joint_position_limit',
+  'handle_force_limit', 'speed_limit', 'joint_velocity_limit', 'joint_torque_limit', 'singularity',
+  'kinematic_inconsistency', 'clinic_link_lost', 'command_deadline_missed', 'loop_overrun_streak', 'drive_fault',
+  'drive_heartbeat_lost', 'drive_emcy', 'can_bus_off', 'sensor_fault', 'hardware_fault']);
+const WARNINGS = new Set(['range_of_motion', 'joint_position_limit', 'handle_force_limit', 'speed_limit']);
 
 export function adlInfo(task) {
-  return ADL[task] ?? null;
+  return ADL_TASKS.has(task) ? { title: t(`adl.${task}`), hint: t(`adl.${task}.hint`) } : null;
 }
 
 // Title and subtitle of a block.
 export function blockText(block, model) {
-  if (!block) return { title: 'Exercise', sub: '' };
-  const shape = PATHS[block.trajectory];
+  if (!block) return { title: t('block.exercise'), sub: '' };
+  const shape = PATHS.has(block.trajectory) ? t(`path.${block.trajectory}`) : t('block.path');
+  const a = adlInfo(block.adl);
   switch (block.mode) {
     case 'passive_trajectory':
       if (model === 'spindle' || block.trajectory === 'adl_profile') {
-        const a = ADL[block.adl];
-        return { title: a ? a.title : 'Guided movement', sub: 'The device guides your hand. Relax and follow it.' };
+        return { title: a ? a.title : t('block.guided_movement'), sub: t('block.sub.guided_device') };
       }
-      return { title: `${shape ?? 'Path'}: guided`, sub: 'The robot guides your arm along the blue path. Relax and follow it.' };
+      return { title: t('block.guided', { shape }), sub: t('block.sub.guided_robot') };
     case 'cooperative_spring':
       // SPINDLE's spring is about the start orientation: no path to follow.
-      if (model === 'spindle') {
-        return { title: 'Turn the handle: you lead', sub: 'Move the handle yourself; the device pulls gently back to the start.' };
-      }
-      return { title: `${shape ?? 'Path'}: you lead`, sub: 'Move the handle along the blue path yourself.' };
+      if (model === 'spindle') return { title: t('block.spindle_spring'), sub: t('block.sub.spindle_spring') };
+      return { title: t('block.you_lead', { shape }), sub: t('block.sub.you_lead') };
     case 'assist_as_needed':
-      if (model === 'spindle') {
-        const a = ADL[block.adl];
-        return { title: a ? a.title : 'Movement', sub: 'Do the movement; the device helps if you need it.' };
-      }
-      return { title: `${shape ?? 'Path'}: with help`, sub: 'Follow the blue path; the robot helps if you need it.' };
-    case 'admittance': {
-      const a = ADL[block.adl];
-      return { title: a ? a.title : 'Free movement', sub: a ? a.hint : 'Move the handle freely.' };
-    }
+      if (model === 'spindle') return { title: a ? a.title : t('block.movement'), sub: t('block.sub.help_device') };
+      return { title: t('block.with_help', { shape }), sub: t('block.sub.help_robot') };
+    case 'admittance':
+      return { title: a ? a.title : t('block.free'), sub: a ? a.hint : t('block.sub.free') };
     case 'rom_assessment':
-      return { title: 'How far can you move?', sub: 'Move as far as is comfortable in every direction. Never force it.' };
+      return { title: t('block.rom'), sub: t('block.sub.rom') };
     case 'hold':
-      return { title: 'Hold still', sub: 'Keep your hand on the handle.' };
+      return { title: t('block.hold'), sub: t('block.sub.hold') };
     default:
-      return { title: 'Exercise', sub: '' };
+      return { title: t('block.exercise'), sub: '' };
   }
 }
 
-// Why the device stopped, in words, and what to do.
-const FAULTS = {
-  protective_stop_commanded: ['Stop was pressed.', 'The device is holding still. Relax your arm.'],
-  emergency_stop: ['The emergency stop was pressed.', 'When it is safe, release the emergency stop button and call your therapist.'],
-  range_of_motion: ['You moved beyond the range your therapist set.', 'Relax your arm and let the handle rest. The exercise needs to be restarted.'],
-  joint_position_limit: ['The device reached the end of its range.', 'Relax your arm and let the handle rest.'],
-  handle_force_limit: ['You pushed or pulled the handle too hard.', 'Relax your hand. Gentle movements are enough.'],
-  speed_limit: ['The handle moved too fast.', 'Relax your arm. Move slowly and smoothly.'],
-  joint_velocity_limit: ['The device moved too fast.', 'Relax your arm and let the handle rest.'],
-  joint_torque_limit: ['The device needed too much force.', 'Relax your arm and let the handle rest.'],
-  singularity: ['The handle reached a position the device cannot control well.', 'Relax your arm and let the handle rest.'],
-  kinematic_inconsistency: ['The device detected a problem with its sensors.', 'Let go of the handle and call your therapist or support.'],
-  clinic_link_lost: ['The connection to the clinic was lost.', 'Stay relaxed. Call your therapist if it does not come back.'],
-  command_deadline_missed: ['The device stopped receiving its instructions.', 'Stay relaxed. Call your therapist if it does not come back.'],
-  loop_overrun_streak: ['The device controller ran too slowly.', 'Let go of the handle and call your therapist or support.'],
-  drive_fault: ['A motor reported a fault.', 'Let go of the handle and call your therapist or support.'],
-  drive_heartbeat_lost: ['A motor stopped answering.', 'Let go of the handle and call your therapist or support.'],
-  drive_emcy: ['A motor reported a fault.', 'Let go of the handle and call your therapist or support.'],
-  can_bus_off: ['The device lost contact with its motors.', 'Let go of the handle and call your therapist or support.'],
-  sensor_fault: ['A sensor of the device failed.', 'Let go of the handle and call your therapist or support.'],
-  hardware_fault: ['The device has a technical fault.', 'Let go of the handle and call your therapist or support.'],
-};
-
-const SAFETY_TITLES = {
-  protective_stop: 'Stopped for your safety',
-  emergency_stop: 'Emergency stop',
-  fault: 'Stopped: technical fault',
-};
-
-const AXES = {
-  ulrr: ['left-right', 'forward-back', 'height'],
-  spindle: ['tilt left-right', 'tilt forward-back', 'turn'],
-};
+// The patient's words for a fault code (the reason line), or null.
+export function faultReason(code) {
+  return FAULTS.has(code) ? t(`fault.${code}`) : null;
+}
 
 function fmtValue(model, axis, v) {
-  if (model === 'ulrr') {
-    return axis === null || axis <= 2 ? `${(v * 1000).toFixed(0)} mm` : String(v);
-  }
-  return `${(v * 180 / Math.PI).toFixed(0)}°`;
+  if (model === 'ulrr') return axis === null || axis <= 2 ? fmtMm(v) : String(v);
+  return fmtDeg(v);
 }
 
 // {title, reason, action, tech} for the stop overlay.
 export function stopText(frame, model) {
   const code = frame.fault && frame.fault !== 'none' ? frame.fault
     : (frame.faults?.length ? frame.faults[frame.faults.length - 1].code : 'none');
-  const f = FAULTS[code];
+  const known = FAULTS.has(code);
   const detail = frame.faults?.find((x) => x.code === code);
-  let tech = `Code: ${code === 'none' ? frame.safety : code}`;
+  // The code stays as the device names it: it is for support, not translated.
+  let tech = t('stop.tech.code', { code: code === 'none' ? frame.safety : code });
   if (detail) {
-    const axisName = detail.axis !== null && AXES[model] ? ` (${AXES[model][detail.axis]})` : '';
+    const axisName = detail.axis !== null && (model === 'ulrr' || model === 'spindle') && detail.axis <= 2
+      ? ` (${t(`axis.${model}.${detail.axis}`)})` : '';
     const units = ['range_of_motion', 'joint_position_limit', 'speed_limit'].includes(code) && detail.limit
-      ? ` · ${fmtValue(model, detail.axis, detail.measured)} against a limit of ${fmtValue(model, detail.axis, detail.limit)}`
+      ? ` · ${t('stop.tech.against', { measured: fmtValue(model, detail.axis, detail.measured), limit: fmtValue(model, detail.axis, detail.limit) })}`
       : '';
     tech += `${axisName}${units}`;
+    // The device's own message is English technical text: for support.
     if (detail.message) tech += ` · ${detail.message}`;
   }
-  let title = SAFETY_TITLES[frame.safety] ?? 'Stopped for your safety';
-  if (code === 'protective_stop_commanded') title = 'Stopped';
+  let title = t('stop.title');
+  if (frame.safety === 'emergency_stop' || frame.safety === 'fault') title = t(`stop.title.${frame.safety}`);
+  if (code === 'protective_stop_commanded') title = t('stop.title.pressed');
   return {
     title,
-    reason: f ? f[0] : 'The safety system stopped the device.',
-    action: f ? f[1] : 'Relax your arm and let the handle rest. Call your therapist if you need help.',
+    reason: known ? t(`fault.${code}`) : t('stop.reason.generic'),
+    action: known ? t(`fault.${code}.action`) : t('stop.action.generic'),
     tech,
   };
 }
 
 export function warningText(frame) {
   const w = frame.faults?.find((x) => x.severity === 'warning');
-  if (w && FAULTS[w.code]) return `Careful: ${FAULTS[w.code][0].replace(/\.$/, '')} soon. Slow down.`;
-  return 'Careful: you are close to a limit. Slow down.';
-}
-
-export function fmtClock(seconds) {
-  const s = Math.max(0, Math.ceil(seconds));
-  return `${Math.floor(s / 60)}:${String(s % 60).padStart(2, '0')}`;
+  if (w && WARNINGS.has(w.code)) return t('banner.warning', { what: t(`fault.${w.code}.warning`) });
+  return t('banner.warning.generic');
 }
 
 // The exercise view's accessible description (aria-label), from the frame.
 export function describeView(model, frame) {
   if (model === 'spindle') {
-    if (!frame?.state) return '3D view of the handle. Waiting for the device.';
-    const deg = frame.score?.active ? ` You are ${Math.round((frame.score.err * 180) / Math.PI)} degrees from the target.` : '';
-    return `3D view of the handle and the object you hold; the see-through copy shows the target.${deg}`;
+    if (!frame?.state) return t('view.spindle.waiting');
+    const err = frame.score?.active ? ` ${t('view.spindle.error', { angle: fmtDeg(frame.score.err, true) })}` : '';
+    return `${t('view.spindle')}${err}`;
   }
-  if (!frame?.state) return 'Top view of the exercise. Waiting for the device.';
-  const err = frame.score?.active ? ` The handle is ${(frame.score.err * 1000).toFixed(0)} millimetres from the target.` : '';
-  return `Top view of the exercise: the blue line is the path, the round marker is your handle.${err}`;
+  if (!frame?.state) return t('view.ulrr.waiting');
+  const err = frame.score?.active ? ` ${t('view.ulrr.error', { distance: fmtMm(frame.score.err, true) })}` : '';
+  return `${t('view.ulrr')}${err}`;
 }

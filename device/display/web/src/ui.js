@@ -2,7 +2,8 @@
 // banners, the Pause and Stop buttons (mouse, touch, keyboard) and the
 // screen-reader announcements. DOM writes happen only when a value changes.
 import { store, currentBlock, deviceModel, linkStateOf } from './store.js';
-import { blockText, describeView, stopText, warningText, fmtClock } from './text.js';
+import { blockText, describeView, stopText, warningText } from './text.js';
+import { t, fmtClock, fmtInt, fmtPercent } from './i18n.js';
 
 const STOP_SAFETY = new Set(['protective_stop', 'emergency_stop', 'fault']);
 const ACTIVE_PHASES = new Set(['running', 'paused', 'rest']);
@@ -34,11 +35,12 @@ export class Ui {
       pause: $('overlay-pause'), done: $('overlay-done'), doneTitle: $('done-title'), doneText: $('done-text'),
       stop: $('overlay-stop'), stopTitle: $('stop-title'), stopReason: $('stop-reason'), stopAction: $('stop-action'),
       stopTech: $('stop-tech'),
-      btnPause: $('btn-pause'), pauseLabel: $('pause-label'), pauseIcon: $('pause-icon'), btnStop: $('btn-stop'),
+      btnPause: $('btn-pause'), pauseLabel: $('pause-label'), pauseIcon: $('pause-icon'), resumeIcon: $('resume-icon'),
+      btnStop: $('btn-stop'), doneIcon: $('done-icon'),
       feedback: $('cmd-feedback'), announce: $('announce'),
     };
     const hand = new URLSearchParams(location.search).get('hand');
-    if (hand === 'left') this.el.app.classList.replace('hand-right', 'hand-left');
+    if (hand === 'left' || hand === 'right') this.el.app.classList.replace('hand-end', `hand-${hand}`);
 
     this.lastReps = null;
     this.lastPhase = null;
@@ -73,18 +75,18 @@ export class Ui {
     this.busy[kind] = true;
     const fb = this.el.feedback;
     setClass(fb, 'cmd-feedback');
-    setText(fb, action === 'stop' ? 'Stopping…' : action === 'pause' ? 'Pausing…' : 'Resuming…');
+    setText(fb, t(action === 'stop' ? 'cmd.stopping' : action === 'pause' ? 'cmd.pausing' : 'cmd.resuming'));
     const ack = await this.link.command(action);
     this.busy[kind] = false;
     if (ack?.ok && ack.readers > 0) {
       setClass(fb, 'cmd-feedback good');
-      setText(fb, action === 'stop' ? 'Stop sent to the device.' : action === 'pause' ? 'Pause sent.' : 'Resume sent.');
+      setText(fb, t(action === 'stop' ? 'cmd.stop_sent' : action === 'pause' ? 'cmd.pause_sent' : 'cmd.resume_sent'));
     } else if (ack?.ok) {
       setClass(fb, 'cmd-feedback bad');
-      setText(fb, 'The device did not receive it. If you need to stop, use the emergency stop button on the device.');
+      setText(fb, t('cmd.not_received'));
     } else {
       setClass(fb, 'cmd-feedback bad');
-      setText(fb, 'Could not reach the device. If you need to stop, use the emergency stop button on the device.');
+      setText(fb, t('cmd.unreachable'));
     }
   }
 
@@ -100,17 +102,17 @@ export class Ui {
     const link = this.linkState(nowPerf);
 
     setClass(e.link, `link link-${link}`);
-    setText(e.linkText, link === 'up' ? 'Live' : link === 'stale' ? 'No live data' : 'Reconnecting');
+    setText(e.linkText, t(link === 'up' ? 'link.live' : link === 'stale' ? 'link.stale' : 'link.reconnecting'));
     show(e.stale, link !== 'up' && (this.link.everOpen || link === 'down'));
     if (link === 'down') {
-      setText(e.staleTitle, 'No connection to the device service.');
-      setText(e.staleText, 'Reconnecting. Do not rely on the screen; the device keeps its own safety limits.');
+      setText(e.staleTitle, t('banner.down.title'));
+      setText(e.staleText, t('banner.down.text'));
     } else if (!f?.state) {
-      setText(e.staleTitle, 'Waiting for the device.');
-      setText(e.staleText, 'Check that the device is switched on.');
+      setText(e.staleTitle, t('banner.waiting.title'));
+      setText(e.staleText, t('banner.waiting.text'));
     } else {
-      setText(e.staleTitle, 'No live data from the device.');
-      setText(e.staleText, 'What you see may be out of date. Do not rely on the screen.');
+      setText(e.staleTitle, t('banner.stale.title'));
+      setText(e.staleText, t('banner.stale.text'));
     }
 
     if (!f) return;
@@ -122,27 +124,28 @@ export class Ui {
 
     // Title.
     const bt = inSession || phase === 'complete' || phase === 'stopped' || phase === 'aborted'
-      ? blockText(block, model) : { title: f.state ? 'Ready' : 'Waiting for the device', sub: '' };
-    const blockOf = s.blocks ? ` · Exercise ${s.block + 1} of ${s.blocks}` : '';
+      ? blockText(block, model) : { title: t(f.state ? 'wait.ready' : 'wait.waiting'), sub: '' };
+    const blockOf = s.blocks ? ` · ${t('block.of', { n: fmtInt(s.block + 1), total: fmtInt(s.blocks) })}` : '';
     setText(e.title, bt.title);
     setText(e.sub, inSession ? `${bt.sub}${blockOf}` : bt.sub);
 
     // Repetitions or time.
     if (inSession && s.total > 0) {
-      setText(e.repsLabel, 'Repetitions');
-      setText(e.reps, `${s.done} / ${s.total}`);
-      setText(e.repsLeft, s.total > s.done ? `${s.total - s.done} to go` : 'all done');
+      setText(e.repsLabel, t('metric.reps'));
+      setText(e.reps, t('reps.of', { done: fmtInt(s.done), total: fmtInt(s.total) }));
+      setText(e.repsLeft, s.total > s.done ? t('reps.to_go', { n: fmtInt(s.total - s.done) }) : t('reps.all_done'));
     } else if (inSession && s.duration > 0) {
-      setText(e.repsLabel, 'Time left');
+      setText(e.repsLabel, t('metric.time_left'));
       setText(e.reps, fmtClock(s.duration - s.elapsed));
-      setText(e.repsLeft, `${s.done} done`);
+      setText(e.repsLeft, t('reps.done', { n: fmtInt(s.done) }));
     } else {
-      setText(e.repsLabel, 'Repetitions');
-      setText(e.reps, '–');
+      setText(e.repsLabel, t('metric.reps'));
+      setText(e.reps, t('metric.none'));
       setText(e.repsLeft, '');
     }
     if (inSession && this.lastReps !== null && s.block === this.lastBlock && s.done > this.lastReps) {
-      this.announce(s.total > 0 ? `Repetition ${s.done} of ${s.total} done.` : `Repetition ${s.done} done.`);
+      this.announce(s.total > 0 ? t('say.rep_of', { done: fmtInt(s.done), total: fmtInt(s.total) })
+        : t('say.rep', { done: fmtInt(s.done) }));
     }
     this.lastReps = s.done;
     this.lastBlock = s.block;
@@ -150,18 +153,19 @@ export class Ui {
     // Score: time on target in this exercise.
     const sc = f.score;
     if (sc.time_s > 0.5) {
-      setText(e.score, `${Math.round(sc.pct)}%`);
+      setText(e.score, fmtPercent(Math.round(sc.pct)));
     } else {
-      setText(e.score, '–');
+      setText(e.score, t('metric.none'));
     }
-    setText(e.scoreSub, sc.active ? (sc.on ? '✓ on target now' : '✗ off target') : '');
+    // Ticks and crosses as well as words: state never by colour alone.
+    setText(e.scoreSub, sc.active ? (sc.on ? `✓ ${t('score.on_now')}` : `✗ ${t('score.off_now')}`) : '');
 
     // Guidance line over the view.
     let guide = '';
     let cls = 'guidance';
     if (sc.active && link === 'up' && !stopped) {
-      const target = model === 'spindle' ? 'the blue shape' : 'the blue path';
-      guide = sc.on ? `✓ On ${target}` : `Move back to ${target}`;
+      const spindle = model === 'spindle';
+      guide = sc.on ? `✓ ${t(spindle ? 'guide.on_shape' : 'guide.on_path')}` : t(spindle ? 'guide.back_shape' : 'guide.back_path');
       cls = sc.on ? 'guidance on' : 'guidance off';
     }
     setText(e.guidance, guide);
@@ -187,23 +191,24 @@ export class Ui {
     const finished = phase === 'complete' || phase === 'stopped' || phase === 'aborted';
     show(e.done, !st && finished);
     if (finished) {
-      setText(e.doneTitle, phase === 'complete' ? 'Session complete. Well done!' : 'The session has ended');
-      const pct = sc.time_s > 0.5 ? ` You were on target ${Math.round(sc.pct)}% of the time in the last exercise.` : '';
-      setText(e.doneText, phase === 'complete' ? `You can let go of the handle.${pct}`
-        : `${s.detail ? `Reason: ${s.detail}. ` : ''}You can let go of the handle.`);
+      setText(e.doneTitle, t(phase === 'complete' ? 'done.title' : 'done.ended'));
+      show(e.doneIcon, phase === 'complete');
+      const pct = sc.time_s > 0.5 ? ` ${t('done.score', { percent: fmtPercent(Math.round(sc.pct)) })}` : '';
+      // The device's detail is its own (English) word: shown as it came.
+      setText(e.doneText, phase === 'complete' ? `${t('done.let_go')}${pct}`
+        : `${s.detail ? `${t('done.reason', { detail: s.detail })} ` : ''}${t('done.let_go')}`);
     }
     show(e.pause, !st && phase === 'paused');
     show(e.rest, !st && phase === 'rest');
     if (phase === 'rest') {
       setText(e.restCount, s.rest_total > 0 ? fmtClock(s.rest_left) : '');
       const next = store.hello?.plan?.blocks?.[s.block + 1];
-      setText(e.restNext, next ? `Next: ${blockText(next, model).title}` : 'Relax your arm.');
+      setText(e.restNext, next ? t('rest.next', { title: blockText(next, model).title }) : t('rest.relax'));
     }
     show(e.wait, !st && !finished && !inSession);
     if (!inSession && !finished) {
-      setText(e.waitTitle, f.state ? 'Ready' : 'Waiting for the device');
-      setText(e.waitText, f.state ? 'Your exercise starts from the device or your therapist.'
-        : 'The device is not sending data yet.');
+      setText(e.waitTitle, t(f.state ? 'wait.ready' : 'wait.waiting'));
+      setText(e.waitText, t(f.state ? 'wait.ready.text' : 'wait.waiting.text'));
     }
     const warn = f.state && !stopped && f.safety === 'warning';
     show(e.warning, warn);
@@ -213,13 +218,14 @@ export class Ui {
     const canPause = this.link.open && inSession && !stopped;
     if (e.btnPause.disabled === canPause) e.btnPause.disabled = !canPause;
     this.pauseAction = phase === 'paused' ? 'resume' : 'pause';
-    setText(e.pauseLabel, phase === 'paused' ? 'Resume' : 'Pause');
-    setText(e.pauseIcon, phase === 'paused' ? '▶' : '❚❚');
+    setText(e.pauseLabel, t(phase === 'paused' ? 'btn.resume' : 'btn.pause'));
+    show(e.pauseIcon, phase !== 'paused');
+    show(e.resumeIcon, phase === 'paused');
 
     if (phase !== this.lastPhase) {
       if (this.lastPhase !== null) {
-        const say = { paused: 'Paused.', rest: 'Rest.', complete: 'Session complete. Well done!', running: 'Exercise running.' };
-        if (say[phase]) this.announce(say[phase]);
+        const say = { paused: 'say.paused', rest: 'say.rest', complete: 'say.complete', running: 'say.running' };
+        if (say[phase]) this.announce(t(say[phase]));
       }
       this.lastPhase = phase;
     }

@@ -2,6 +2,8 @@
 // band, the robot's guide point, the live cursor and its recent trail.
 // Device base frame seen from above: +x to the right, +y away from the
 // patient (up on the screen), metres (device/kinematics/trajectory.hpp).
+// Never mirrored for a right-to-left language: it is the robot's own frame.
+import { t as tr } from './i18n.js';
 
 const COLORS = {
   grid: '#243040',
@@ -131,7 +133,7 @@ export class UlrrView {
       ctx.font = '600 20px system-ui, sans-serif';
       ctx.textAlign = 'left';
       ctx.textBaseline = 'middle';
-      ctx.fillText('Start', t.x(s[0]) + 22, t.y(s[1]) + 2);
+      ctx.fillText(tr('view.start'), t.x(s[0]) + 22, t.y(s[1]) + 2);
     }
 
     if (!frame?.state) return;
