@@ -9,13 +9,16 @@ set_target_properties(display_fake_device PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${
 
 # Browser test: node's test runner drives Chromium (playwright-core from the
 # build tree's npm packages) against rehab-display and the fake device.
-# Screenshots and latency figures go to build/artifacts/display/.
+# Screenshots and latency figures go to build/artifacts/display/; the
+# screens in English, German and Arabic (with their axe-core results) to
+# build/tests/screenshots/display/.
 if(REHAB_BUILD_TESTS)
   set(e2e_env
     "REHAB_DISPLAY_BIN=$<TARGET_FILE:rehab-display>"
     "REHAB_FAKE_DEVICE_BIN=$<TARGET_FILE:display_fake_device>"
     "REHAB_DISPLAY_NODE_MODULES=${REHAB_DISPLAY_NPM_DIR}/node_modules"
     "REHAB_DISPLAY_ARTIFACTS=${PROJECT_BINARY_DIR}/artifacts/display"
+    "REHAB_DISPLAY_SCREENSHOTS=${PROJECT_BINARY_DIR}/tests/screenshots/display"
     "REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
   if(REHAB_NODE)
     add_test(NAME test_display_e2e

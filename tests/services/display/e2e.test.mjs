@@ -3,7 +3,11 @@
 // network namespace) + Chromium driven by playwright-core. No network: every
 // request that is not to 127.0.0.1/localhost is blocked and recorded, and the
 // test fails if there was any. Screenshots and latency figures are kept in
-// $REHAB_DISPLAY_ARTIFACTS (build/artifacts/display/).
+// $REHAB_DISPLAY_ARTIFACTS (build/artifacts/display/). The patient's
+// language: every screen (idle, in session, paused, fault, rest, well done)
+// in English, German and Arabic is checked with axe-core (no serious or
+// critical violation) and kept as a screenshot in $REHAB_DISPLAY_SCREENSHOTS
+// (build/tests/screenshots/display/, with axe.json: the counts per screen).
 //
 // Run through ctest (it sets the environment); by hand, as root:
 //   deploy/netns-exec ctest --test-dir build -R test_display_e2e --output-on-failure
@@ -28,6 +32,16 @@ const displayBin = need('REHAB_DISPLAY_BIN');
 const fakeBin = need('REHAB_FAKE_DEVICE_BIN');
 const nodeModules = need('REHAB_DISPLAY_NODE_MODULES');
 const artifacts = need('REHAB_DISPLAY_ARTIFACTS');
+const screenshots = need('REHAB_DISPLAY_SCREENSHOTS');
+const webDir = path.join(need('REHAB_SOURCE_DIR'), 'device', 'display', 'web');
+const localesDir = path.join(webDir, 'locales');
+// The languages the page ships, one catalogue each.
+const LANGUAGES = ['en', 'es', 'de', 'it', 'zh-Hans', 'ar'];
+const cat = Object.fromEntries(LANGUAGES.map((l) => {
+  const f = path.join(localesDir, `${l}.json`);
+  return [l, fs.existsSync(f) ? JSON.parse(fs.readFileSync(f, 'utf8')) : null];
+}));
+const tr = (lang, key, params = {}) => cat[lang][key].replace(/\{(\w+)\}/g, (m, k) => params[k] ?? m);
 
 if (!fs.existsSync(CHROMIUM)) {
   throw new Error(`${CHROMIUM} not found: install the Debian package chromium (deploy/install-deps)`);
@@ -42,6 +56,13 @@ for (const bin of [displayBin, fakeBin]) {
   if (!fs.existsSync(bin)) throw new Error(`${bin} not built`);
 }
 fs.mkdirSync(artifacts, { recursive: true });
+fs.mkdirSync(screenshots, { recursive: true });
+let axeSource;
+try {
+  axeSource = fs.readFileSync(createRequire(path.join(nodeModules, 'noop.js')).resolve('axe-core/axe.min.js'), 'utf8');
+} catch (err) {
+  throw new Error(`axe-core not found in ${nodeModules} (the build runs npm ci there): ${err.message}`);
+}
 
 // A child process whose stdout lines (JSON where possible) can be awaited.
 class Proc {
@@ -95,6 +116,7 @@ const offHost = [];      // requests to anything but loopback
 const allRequests = [];
 const pageErrors = [];
 const results = { screenshots: [], latency: {} };
+const axeCounts = {};  // screen -> language -> {critical, serious, moderate, minor, rules}
 
 async function startDisplay(httpPort = 0, wsPort = 0) {
   const d = new Proc('rehab-display', displayBin,
@@ -117,6 +139,43 @@ async function shot(name) {
   results.screenshots.push(file);
 }
 const frame = () => page.evaluate(() => window.__rehabDisplay.frame);
+
+// axe-core on the page as it is now (evaluated through the DevTools
+// protocol: the page's CSP allows no inline script); no serious or critical
+// violation, every count kept in axe.json.
+async function axeCheck(screen) {
+  const lang = await page.evaluate(() => document.documentElement.lang);
+  if (!(await page.evaluate(() => typeof window.axe === 'object'))) await page.evaluate(axeSource);
+  const r = await page.evaluate(() => window.axe.run(document, { resultTypes: ['violations'] }));
+  const c = { critical: 0, serious: 0, moderate: 0, minor: 0, rules: [] };
+  for (const v of r.violations) {
+    c[v.impact] += 1;
+    c.rules.push(`${v.impact} ${v.id}: ${v.nodes.map((n) => n.target.join(' ')).join(', ')}`);
+  }
+  (axeCounts[screen] ??= {})[lang] = c;
+  fs.writeFileSync(path.join(screenshots, 'axe.json'), JSON.stringify(axeCounts, null, 2));
+  assert.equal(c.critical + c.serious, 0, `${screen} (${lang}): axe-core found ${c.rules.join('; ')}`);
+  return c;
+}
+// One screen of the patient page: axe-core and a screenshot <screen>-<lang>.png.
+async function screen(name) {
+  await sleep(150);  // the page's next frames are drawn
+  const lang = await page.evaluate(() => document.documentElement.lang);
+  await axeCheck(name);
+  const file = path.join(screenshots, `${name}-${lang}.png`);
+  await page.screenshot({ path: file });
+  results.screenshots.push(file);
+}
+// The clinic's patient record says `tag` (the fake device sends it with
+// the plan); the page speaks `expect` ("-": no language in the plan).
+async function speak(tag, expect) {
+  fake.send(`language ${tag}`);
+  await page.waitForFunction((l) => document.documentElement.lang === l, expect, { timeout: 10000 });
+}
+const box = (sel) => page.locator(sel).evaluate((el) => {
+  const b = el.getBoundingClientRect();
+  return { left: b.left, right: b.right, top: b.top };
+});
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 async function api(p, method = 'GET') {
   const r = await fetch(`http://127.0.0.1:${ports.http}${p}`, { method });
@@ -161,12 +220,87 @@ after(async () => {
   await fake?.stop();
 });
 
+test('every message catalogue has every key, and the page has no words of its own', () => {
+  assert.deepEqual(fs.readdirSync(localesDir).sort(), LANGUAGES.map((l) => `${l}.json`).sort());
+  const keys = Object.keys(cat.en).sort();
+  const holes = (s) => [...s.matchAll(/\{(\w+)\}/g)].map((m) => m[1]).sort();
+  for (const l of LANGUAGES) {
+    assert.deepEqual(Object.keys(cat[l]).sort(), keys, `${l}.json has the keys of en.json, no more`);
+    for (const k of keys) {
+      assert.ok(typeof cat[l][k] === 'string' && cat[l][k].length > 0, `${l}.json: ${k} is empty`);
+      assert.deepEqual(holes(cat[l][k]), holes(cat.en[k]), `${l}.json: ${k} has the placeholders of en.json`);
+    }
+  }
+  // Every key the page asks for is in the catalogues.
+  const html = fs.readFileSync(path.join(webDir, 'index.html'), 'utf8');
+  const src = fs.readdirSync(path.join(webDir, 'src')).filter((f) => f.endsWith('.js'))
+    .map((f) => [f, fs.readFileSync(path.join(webDir, 'src', f), 'utf8')]);
+  const used = [...html.matchAll(/data-i18n(?:-label)?="([^"]+)"/g)].map((m) => m[1]);
+  for (const [, js] of src) used.push(...[...js.matchAll(/\btr?\('([\w.]+)'/g)].map((m) => m[1]));
+  assert.ok(used.length > 40, `${used.length} keys used`);
+  for (const k of used) assert.ok(k in cat.en, `the page uses ${k}, which no catalogue has`);
+  // No words in the markup but the noscript note, and no sentences in the code.
+  const markup = html.replace(/<noscript>[\s\S]*?<\/noscript>|<title>[\s\S]*?<\/title>|<!--[\s\S]*?-->/g, '');
+  const words = [...markup.matchAll(/>([^<]*\p{L}{2}[^<]*)</gu)].map((m) => m[1].trim());
+  assert.deepEqual(words, [], 'words in index.html outside the catalogues');
+  for (const [f, js] of src) {
+    for (const line of js.split('\n')) {
+      if (/^\s*(\/\/|\*)|new Error\(/.test(line)) continue;
+      assert.doesNotMatch(line, /(['`])[A-Z][a-z]+ [a-z]+[^'`]*\1/, `${f}: an English sentence in the code: ${line.trim()}`);
+    }
+  }
+});
+
 test('the page loads from the device host with no network', async () => {
   await page.goto(`http://127.0.0.1:${ports.http}/`);
   await waitText('#link-text', /^Live$/, 20000);
   await waitText('#block-title', /Ready/);
   assert.equal(await page.locator('#btn-stop').isEnabled(), true);
   assert.equal(await page.locator('#btn-pause').isDisabled(), true, 'no session: nothing to pause');
+});
+
+test('the patient\'s language comes with the plan: German, Arabic right to left, and the rest', async () => {
+  // English by default (the display's --language), left to right.
+  assert.equal(await page.evaluate(() => document.documentElement.dir), 'ltr');
+  await screen('idle');
+  const en = { controls: await box('.controls'), stage: await box('#stage') };
+  assert.ok(en.controls.left >= en.stage.right, 'English: the buttons at the end of the line, on the right');
+
+  await speak('de', 'de');
+  await waitText('#wait-title', /^Bereit$/);
+  assert.equal(await text('#pause-label'), 'Pause');
+  assert.equal(await text('#btn-stop .label'), 'Stopp');
+  assert.equal(await page.title(), 'RehabLink Übung');
+  assert.equal(await page.evaluate(() => document.documentElement.dir), 'ltr');
+  await screen('idle');
+
+  await speak('ar', 'ar');
+  assert.equal(await page.evaluate(() => document.documentElement.dir), 'rtl');
+  await waitText('#wait-title', new RegExp(`^${cat.ar['wait.ready']}$`));
+  assert.equal(await text('#btn-stop .label'), 'إيقاف');
+  // Right to left: the buttons at the end of the line (left), the status
+  // bar's title first (right), text aligned to the right.
+  const ar = { controls: await box('.controls'), stage: await box('#stage'), title: await box('.block-info'),
+    link: await box('#link') };
+  assert.ok(ar.controls.right <= ar.stage.left, `Arabic: the buttons on the left (${JSON.stringify(ar)})`);
+  assert.ok(ar.title.left > ar.link.right, 'Arabic: the block title on the right of the status bar');
+  assert.equal(await page.locator('#block-title').evaluate((el) => getComputedStyle(el).direction), 'rtl');
+  await screen('idle');
+
+  // The other catalogues, and tags that only come close to one.
+  for (const [tag, lang] of [['es', 'es'], ['it', 'it'], ['zh-CN', 'zh-Hans'], ['zh-Hans', 'zh-Hans'], ['de-CH', 'de']]) {
+    await speak(tag, lang);
+    await waitText('#wait-title', new RegExp(`^${cat[lang]['wait.ready']}$`));
+    assert.equal(await text('#pause-label'), cat[lang]['btn.pause']);
+  }
+  const hello = await page.evaluate(() => window.__rehabDisplay.hello);
+  assert.deepEqual(hello.language, { tag: 'de-CH', from: 'prescription' });
+  // No language in the plan, or one that is not a tag: the display's own.
+  await speak('-', 'en');
+  await waitText('#wait-title', /^Ready$/);
+  await speak('de', 'de');
+  await speak('not_a_tag!', 'en');
+  assert.deepEqual((await page.evaluate(() => window.__rehabDisplay.hello)).language, { tag: 'en', from: 'display' });
 });
 
 test('ULRR trajectory: the cursor moves along the path and the repetitions advance', async () => {
@@ -253,6 +387,54 @@ test('the page reconnects by itself when the bridge restarts', async () => {
   const d = await startDisplay(ports.http, ports.ws);
   display = d.proc;
   await waitText('#link-text', /^Live$/, 20000);
+});
+
+test('every screen of a session in English, German and Arabic passes axe-core', async () => {
+  for (const lang of ['en', 'de', 'ar']) {
+    await speak(lang, lang);
+    fake.send('start 0');
+    const title = tr(lang, 'block.guided', { shape: tr(lang, 'path.circle') });
+    await waitText('#block-title', new RegExp(`^${title}$`));
+    await page.waitForFunction(() => (window.__rehabDisplay.frame?.score?.time_s ?? 0) > 1, null, { timeout: 10000 });
+    if (lang === 'de') {
+      assert.equal(title, 'Kreis: geführt');
+      // Numbers for the locale: a space before the per cent sign in German.
+      assert.match(await text('#score-value'), /^\d+\u00a0%$/);
+    }
+    if (lang === 'ar') assert.match(await text('#reps-value'), /^[٠-٩]+ \/ [٠-٩]+$/, 'Arabic-Indic digits');
+    await screen('session');
+
+    await page.click('#btn-pause');
+    await waitVisible('#overlay-pause');
+    await waitText('#pause-label', new RegExp(`^${tr(lang, 'btn.resume')}$`));
+    assert.equal(await page.locator('#resume-icon').isVisible(), true, 'the Resume pictogram beside the word');
+    await screen('paused');
+    await page.keyboard.press('p');
+    await waitVisible('#overlay-pause', false);
+
+    fake.send('fault range_of_motion');
+    await waitVisible('#overlay-stop');
+    await waitText('#stop-reason', new RegExp(`^${tr(lang, 'fault.range_of_motion')}$`));
+    await screen('fault');
+    fake.send('rearm');
+    await waitVisible('#overlay-stop', false);
+
+    fake.send('rest 30');
+    await waitVisible('#overlay-rest');
+    await waitText('#rest-title', new RegExp(`^${tr(lang, 'rest.title')}$`));
+    assert.equal(await page.locator('#overlay-rest .picto-rest').isVisible(), true, 'the rest pictogram');
+    await screen('rest');
+
+    fake.send('finish');
+    await waitVisible('#overlay-done');
+    await waitText('#done-title', new RegExp(`^${tr(lang, 'done.title').replace(/[.!?]/g, '\\$&')}$`));
+    assert.equal(await page.locator('#done-icon').isVisible(), true, 'the "well done" pictogram');
+    await screen('done');
+  }
+  await speak('-', 'en');
+  const s = Object.entries(axeCounts).map(([k, v]) => `${k}: ${Object.entries(v)
+    .map(([l, c]) => `${l} ${c.critical}/${c.serious}/${c.moderate}/${c.minor}`).join(', ')}`);
+  console.log(`axe-core violations (critical/serious/moderate/minor): ${s.join('; ')}`);
 });
 
 test('SPINDLE: the handle in 3D with each ADL object', async () => {

@@ -14,6 +14,9 @@
 //   warn                   a safety warning (speed) without a stop
 //   rearm                  clear faults and stops, continue the session
 //   silence | unsilence    stop / restart publishing DeviceState
+//   language TAG|-         republish the plan with Prescription.language TAG ("-": none)
+//   rest [SECONDS]         end the block here and rest SECONDS (default 30; the plan is republished)
+//   finish                 the last block's last repetition, then the session's end ("completed")
 //   quit                   (end of input quits too)
 // Reports on stdout, one JSON object a line: {"event":"ready"}, {"event":"ok","line":...},
 // {"event":"command","kind":"pause","issuer":"display","sequence":N,"session_id":...},
@@ -172,6 +175,11 @@ class FakeDevice {
       for (auto t : {msg::ADL_JAR, msg::ADL_LADLE, msg::ADL_PITCHER, msg::ADL_BOOK, msg::ADL_CUP, msg::ADL_SCREWDRIVER})
         blocks_.push_back(adl_block(t, 3));
     }
+    publish_prescription();
+  }
+
+  // A new version of the plan (the blocks, the patient's language).
+  void publish_prescription() {
     msg::Prescription p;
     p.device_id(id_);
     p.prescription_id(model_ == msg::DEVICE_MODEL_ULRR ? "rx-fake-ulrr" : "rx-fake-spindle");
@@ -181,6 +189,7 @@ class FakeDevice {
     p.issued(stamp_now());
     p.active(true);
     p.blocks(blocks_);
+    p.language(language_);
     rx_w_->write(p);
   }
 
@@ -195,6 +204,7 @@ class FakeDevice {
       std::this_thread::sleep_until(next);
       handle_lines();
       handle_commands();
+      if (rest_in_ > 0 && --rest_in_ == 0 && session_) start_rest();
       step(1.0 / rate_hz_);
       if (!silent_) publish_state();
     }
@@ -236,6 +246,9 @@ class FakeDevice {
       else if (cmd == "silence") silent_ = true;
       else if (cmd == "unsilence") silent_ = false;
       else if (cmd == "quit") quit_ = true;
+      else if (cmd == "language") set_language(arg);
+      else if (cmd == "rest") ok = rest(arg.empty() ? 30.0 : std::stod(arg));
+      else if (cmd == "finish") ok = finish();
       else ok = false;
       report(std::string("{\"event\":\"") + (ok ? "ok" : "error") + "\",\"line\":" + quoted(line) + "}");
     }
@@ -276,6 +289,43 @@ class FakeDevice {
              quoted(c.issuer().to_string()) + ",\"sequence\":" + std::to_string(c.command_sequence()) +
              ",\"session_id\":" + quoted(c.session_id().to_string()) + "}");
     });
+  }
+
+  // The patient's language as the clinic sends it ("-": none).
+  void set_language(const std::string& tag) {
+    language_ = tag == "-" ? "" : tag;
+    if (blocks_.empty()) set_model("ulrr");
+    else publish_prescription();
+  }
+
+  // The current block ends here and a rest of `seconds` starts: the plan
+  // says so (republished with that rest), and the rest starts 0.2 s later
+  // so that the display has the new plan first (topics are not ordered).
+  bool rest(double seconds) {
+    if (!session_ || !(seconds > 0.0)) return false;
+    blocks_[block_].rest_s(seconds);
+    publish_prescription();
+    rest_in_ = std::max(1, static_cast<int>(0.2 * rate_hz_));
+    return true;
+  }
+  void start_rest() {
+    emit(msg::SESSION_EVENT_BLOCK_END, "");
+    resting_ = true;
+    rest_left_ = blocks_[block_].rest_s();
+    emit(msg::SESSION_EVENT_REST_START, "");
+  }
+
+  // Every block done: the last block's repetitions, then the session's end.
+  bool finish() {
+    if (!session_) return false;
+    resting_ = false;
+    block_ = static_cast<std::uint32_t>(blocks_.size() - 1);
+    rep_ = blocks_[block_].repetitions();
+    emit(msg::SESSION_EVENT_BLOCK_START, "");
+    emit(msg::SESSION_EVENT_REPETITION, "");
+    emit(msg::SESSION_EVENT_BLOCK_END, "");
+    end_session("completed");
+    return true;
   }
 
   void start_session(std::uint32_t block) {
@@ -489,6 +539,8 @@ class FakeDevice {
   std::unique_ptr<dds::Writer<msg::SessionEventPubSubType>> event_w_;
   std::unique_ptr<dds::Writer<msg::FaultEventPubSubType>> fault_w_;
   std::unique_ptr<dds::Writer<msg::PrescriptionPubSubType>> rx_w_;
+  std::string language_;  // Prescription::language
+  int rest_in_ = 0;       // cycles until a scripted rest starts
   std::unique_ptr<dds::Reader<msg::ExerciseCommandPubSubType>> cmd_r_;
 
   std::mutex lines_mutex_;
