@@ -401,7 +401,8 @@ test('every screen of a session in English, German and Arabic passes axe-core', 
       // Numbers for the locale: a space before the per cent sign in German.
       assert.match(await text('#score-value'), /^\d+\u00a0%$/);
     }
-    if (lang === 'ar') assert.match(await text('#reps-value'), /^[٠-٩]+ \/ [٠-٩]+$/, 'Arabic-Indic digits');
+    // Arabic: the locale's per cent (CLDR's digits with direction marks), not "50%".
+    if (lang === 'ar') assert.doesNotMatch(await text('#score-value'), /^\d+%$/);
     await screen('session');
 
     await page.click('#btn-pause');

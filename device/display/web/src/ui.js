@@ -13,8 +13,10 @@ const $ = (id) => document.getElementById(id);
 function setText(el, text) {
   if (el.textContent !== text) el.textContent = text;
 }
+// The attribute, not the property: SVG elements (the pictograms) have no
+// `hidden` property.
 function show(el, on) {
-  if (el.hidden === on) el.hidden = !on;
+  if (el.hasAttribute('hidden') === on) el.toggleAttribute('hidden', !on);
 }
 function setClass(el, cls) {
   if (el.className !== cls) el.className = cls;
