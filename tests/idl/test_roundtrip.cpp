@@ -203,8 +203,10 @@ TEST(IdlRoundTrip, PrescriptionWithBlocksAndAck) {
   for (int i = 0; i < 3; ++i) p.blocks().push_back(sample_block());
   p.blocks()[1].mode(EXERCISE_MODE_PASSIVE_TRAJECTORY);
   p.notes("start gently");
+  p.language("zh-Hans");  // the patient's page at home
   const Prescription out = round_trip<PrescriptionPubSubType>(p);
   EXPECT_EQ(out, p);
+  EXPECT_EQ(out.language(), "zh-Hans");
   ASSERT_EQ(out.blocks().size(), 3u);
   EXPECT_EQ(out.blocks()[1].mode(), EXERCISE_MODE_PASSIVE_TRAJECTORY);
 

@@ -119,6 +119,29 @@ TEST(DisplayModel, HelloCarriesDeviceAndPlanWithPaths) {
   EXPECT_NEAR(h["config"]["tolerance_m"].get<double>(), 0.015, 1e-12);
 }
 
+// The page's language: the patient's, with the prescription (canonical
+// case); without one, or with one that is not a tag, the display's own.
+TEST(DisplayModel, HelloCarriesThePatientsLanguageElseTheDisplays) {
+  ModelOptions o;
+  o.device_id = "dev";
+  o.language = "de";
+  DisplayModel m(o);
+  auto h = json::parse(m.hello_json());
+  EXPECT_EQ(h["language"], json({{"tag", "de"}, {"from", "display"}}));  // no plan yet
+  auto p = plan();
+  m.on_prescription(p);
+  EXPECT_EQ(json::parse(m.hello_json())["language"]["from"], "display");  // a plan without a language
+  p.language("ZH-hans");
+  const auto rev = m.hello_revision();
+  m.on_prescription(p);
+  EXPECT_GT(m.hello_revision(), rev);  // the page is told
+  h = json::parse(m.hello_json());
+  EXPECT_EQ(h["language"], json({{"tag", "zh-Hans"}, {"from", "prescription"}}));
+  p.language("not a tag");
+  m.on_prescription(p);
+  EXPECT_EQ(json::parse(m.hello_json())["language"], json({{"tag", "de"}, {"from", "display"}}));
+}
+
 TEST(DisplayModel, FollowsASessionRepetitionsRestPauseAndEnd) {
   DisplayModel m = ulrr_model();
   m.on_session_event(event(msg::SESSION_EVENT_START, 0, 0, kT0));

@@ -48,6 +48,7 @@ export class Ui {
     this.lastPhase = null;
     this.lastBlock = null;
     this.pauseAction = 'pause';
+    this.feedbackKey = null;  // the last command's feedback (cmd.*)
     this.busy = { pause: false, stop: false };
 
     this.el.btnPause.addEventListener('click', () => this.press(this.pauseAction));
@@ -77,18 +78,18 @@ export class Ui {
     this.busy[kind] = true;
     const fb = this.el.feedback;
     setClass(fb, 'cmd-feedback');
-    setText(fb, t(action === 'stop' ? 'cmd.stopping' : action === 'pause' ? 'cmd.pausing' : 'cmd.resuming'));
+    this.feedbackKey = action === 'stop' ? 'cmd.stopping' : action === 'pause' ? 'cmd.pausing' : 'cmd.resuming';
     const ack = await this.link.command(action);
     this.busy[kind] = false;
     if (ack?.ok && ack.readers > 0) {
       setClass(fb, 'cmd-feedback good');
-      setText(fb, t(action === 'stop' ? 'cmd.stop_sent' : action === 'pause' ? 'cmd.pause_sent' : 'cmd.resume_sent'));
+      this.feedbackKey = action === 'stop' ? 'cmd.stop_sent' : action === 'pause' ? 'cmd.pause_sent' : 'cmd.resume_sent';
     } else if (ack?.ok) {
       setClass(fb, 'cmd-feedback bad');
-      setText(fb, t('cmd.not_received'));
+      this.feedbackKey = 'cmd.not_received';
     } else {
       setClass(fb, 'cmd-feedback bad');
-      setText(fb, t('cmd.unreachable'));
+      this.feedbackKey = 'cmd.unreachable';
     }
   }
 
@@ -103,6 +104,8 @@ export class Ui {
     const model = deviceModel();
     const link = this.linkState(nowPerf);
 
+    // Kept as a key: a change of language re-words it too.
+    setText(e.feedback, this.feedbackKey ? t(this.feedbackKey) : '');
     setClass(e.link, `link link-${link}`);
     setText(e.linkText, t(link === 'up' ? 'link.live' : link === 'stale' ? 'link.stale' : 'link.reconnecting'));
     show(e.stale, link !== 'up' && (this.link.everOpen || link === 'down'));
