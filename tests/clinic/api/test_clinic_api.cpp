@@ -198,14 +198,14 @@ TEST_F(Api, ConcurrentEditorsTheLoserGetsAConflictAndNothingIsLost) {
 TEST_F(Api, ThePatientsLanguageIsATagOrA400) {
   auto r = call("POST", "/api/patients", {{"id", "P-1"}, {"alias", "a"}, {"language", "arabic"}}, admin_);
   EXPECT_EQ(r.status, 400);
-  EXPECT_THAT(r.body, HasSubstr("language: the language tag \"arabic\""));
+  EXPECT_THAT(body(r)["error"]["message"].get<std::string>(), HasSubstr("language: the language tag \"arabic\""));
   EXPECT_EQ(call("GET", "/api/patients/P-1", nullptr, admin_).status, 404);
   r = call("POST", "/api/patients", {{"id", "P-1"}, {"alias", "a"}, {"language", "zh-hans"}}, admin_);
   ASSERT_EQ(r.status, 201) << r.body;
   EXPECT_EQ(body(r)["language"], "zh-Hans");
   r = call("PATCH", "/api/patients/P-1", {{"revision", 1}, {"language", "de_CH"}}, admin_);
   EXPECT_EQ(r.status, 400);
-  EXPECT_THAT(r.body, HasSubstr("\"de_CH\""));
+  EXPECT_THAT(body(r)["error"]["message"].get<std::string>(), HasSubstr("\"de_CH\""));
   r = call("PATCH", "/api/patients/P-1", {{"revision", 1}, {"language", "ar"}}, admin_);
   ASSERT_EQ(r.status, 200) << r.body;
   EXPECT_EQ(body(r)["language"], "ar");

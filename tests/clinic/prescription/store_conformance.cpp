@@ -96,17 +96,17 @@ TEST_P(Conformance, PatientRevisionConflict) {
   auto s = seeded();
   auto p = s->patient("p-001");
   ASSERT_TRUE(p);
-  PatientUpdate u{"p-001", std::string("right hemiparesis"), std::nullopt, std::nullopt, std::nullopt};
+  PatientUpdate u{"p-001", std::string("right hemiparesis"), std::nullopt, std::nullopt, std::nullopt, std::nullopt};
   auto a = s->update_patient(u, p->revision, ctx("therapist:alice", 50));
   ASSERT_TRUE(a);
   EXPECT_EQ(a->revision, p->revision + 1);
-  PatientUpdate late{"p-001", std::string("bilateral"), std::nullopt, std::nullopt, std::nullopt};
+  PatientUpdate late{"p-001", std::string("bilateral"), std::nullopt, std::nullopt, std::nullopt, std::nullopt};
   auto b = s->update_patient(late, p->revision, ctx("therapist:bob", 60));
   ASSERT_FALSE(b);
   EXPECT_EQ(kind(b.error()), Errc::kConflict);
   EXPECT_THAT(b.error().message, HasSubstr("changed by therapist:alice"));
   EXPECT_EQ(s->patient("p-001")->alias, "right hemiparesis");
-  EXPECT_EQ(kind(s->update_patient({"p-404", std::nullopt, std::nullopt, std::nullopt, std::nullopt}, 1, ctx("x")).error()), Errc::kNotFound);
+  EXPECT_EQ(kind(s->update_patient({"p-404", std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt}, 1, ctx("x")).error()), Errc::kNotFound);
 }
 
 TEST_P(Conformance, IdentityIsApartAndItsReadsAreAudited) {

@@ -131,7 +131,7 @@ TEST_F(ClinicRulesTest, ARowThatMovedOnUnderAGuardedUpdateIsAConflictAndChangesN
     return {};
   };
   const auto rev = rules.patient("p-001")->revision;
-  auto r = rules.update_patient({"p-001", std::string("bilateral"), std::nullopt, std::nullopt, std::nullopt}, rev,
+  auto r = rules.update_patient({"p-001", std::string("bilateral"), std::nullopt, std::nullopt, std::nullopt, std::nullopt}, rev,
                                 ctx("therapist:alice", 10));
   ASSERT_FALSE(r);
   EXPECT_EQ(kind(r.error()), Errc::kConflict);
