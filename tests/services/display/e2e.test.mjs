@@ -433,6 +433,16 @@ test('every screen of a session in English, German and Arabic passes axe-core', 
     await screen('done');
   }
   await speak('-', 'en');
+  // The check can fail: a Stop button without a name is a critical violation.
+  const label = await page.locator('#btn-stop .label').evaluate((el) => {
+    const was = el.textContent;
+    el.textContent = '';
+    return was;
+  });
+  const bad = await page.evaluate(() => window.axe.run(document, { resultTypes: ['violations'] }));
+  await page.locator('#btn-stop .label').evaluate((el, was) => { el.textContent = was; }, label);
+  assert.ok(bad.violations.some((v) => v.id === 'button-name' && v.impact === 'critical'), 'axe-core sees a nameless button');
+  assert.equal(await text('#btn-stop .label'), 'Stop');
   const s = Object.entries(axeCounts).map(([k, v]) => `${k}: ${Object.entries(v)
     .map(([l, c]) => `${l} ${c.critical}/${c.serious}/${c.moderate}/${c.minor}`).join(', ')}`);
   console.log(`axe-core violations (critical/serious/moderate/minor): ${s.join('; ')}`);
