@@ -6,8 +6,9 @@
 #   -DREHAB_FASTDDS_PREFIX=DIR      another prefix build-fastdds installed
 #   -DREHAB_USE_PATCHED_FASTDDS=OFF Debian's libfastrtps-dev (unpatched: the
 #                                   regression tests of tests/fastdds fail there)
-# With a patched prefix, binaries get an RPATH to its lib/: Debian's library
-# has the same SONAME and would be loaded otherwise. fastcdr and fastddsgen
+# With a patched prefix, binaries get an RPATH to its lib/ (installed ones to
+# $ORIGIN/../lib/rehablink, where the packages ship it): Debian's library has
+# the same SONAME and would be loaded otherwise. fastcdr and fastddsgen
 # stay Debian's. Sets REHAB_FASTDDS_PATCHED, REHAB_FASTDDS_LIBDIR,
 # REHAB_FASTDDS_BINDIR and REHAB_FASTDDS_TESTS_ENABLED.
 set(REHAB_FASTDDS_PREFIX "" CACHE PATH "Fast DDS built by deploy/fastdds/build-fastdds (empty: this tree's version in REHAB_FASTDDS_ROOT)")
@@ -62,7 +63,10 @@ if(NOT _rehab_fastdds_prefix STREQUAL "")
     get_filename_component(REHAB_FASTDDS_BINDIR "${_rehab_fastdds_prefix}/bin" REALPATH)
   endif()
   list(APPEND CMAKE_BUILD_RPATH "${REHAB_FASTDDS_LIBDIR}")
-  list(APPEND CMAKE_INSTALL_RPATH "${REHAB_FASTDDS_LIBDIR}")
+  # Installed binaries load the private copy the packages ship beside them
+  # (cmake/RehabPackaging.cmake), relative to themselves: <prefix>/lib/rehablink.
+  set(REHAB_FASTDDS_PRIVATE_LIBDIR "lib/rehablink")
+  list(APPEND CMAKE_INSTALL_RPATH "$ORIGIN/../${REHAB_FASTDDS_PRIVATE_LIBDIR}")
   set(_record "")
   if(EXISTS "${_rehab_fastdds_prefix}/share/rehablink/fastdds-build.txt")
     file(STRINGS "${_rehab_fastdds_prefix}/share/rehablink/fastdds-build.txt" _lines REGEX "^(debian_source|patches)=")

@@ -50,8 +50,22 @@ function(rehab_library name)
   rehab_target_defaults(rehab_${name})
 endfunction()
 
+# The Debian package (CPack component, cmake/RehabPackaging.cmake) of each
+# shipped executable: what one kind of host runs.
+set(REHAB_PACKAGE_OF_rehab-device device)
+set(REHAB_PACKAGE_OF_rehab-display device)
+set(REHAB_PACKAGE_OF_rehab-clinic clinic)
+set(REHAB_PACKAGE_OF_rehab-recorder clinic)
+set(REHAB_PACKAGE_OF_rehab-calibrate clinic)
+set(REHAB_PACKAGE_OF_rehab-bridge clinic)
+set(REHAB_PACKAGE_OF_rehab-console tools)
+set(REHAB_PACKAGE_OF_rehab-review tools)
+set(REHAB_PACKAGE_OF_rehab-cmd tools)
+set(REHAB_PACKAGE_OF_rehab-kin tools)
+
 # rehab_executable(<name> SOURCES ... [LIBS ...]): an executable in build/bin,
-# installed to <prefix>/bin (except the test programs under tests/).
+# installed to <prefix>/bin with its man page (except the test programs under
+# tests/), in the package REHAB_PACKAGE_OF_<name> names.
 function(rehab_executable name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
@@ -59,7 +73,11 @@ function(rehab_executable name)
   rehab_target_defaults(${name})
   file(RELATIVE_PATH _rel ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
   if(NOT _rel MATCHES "^tests(/|$)")
-    install(TARGETS ${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+    if(NOT DEFINED REHAB_PACKAGE_OF_${name})
+      message(FATAL_ERROR "${name} is shipped but in no package: add REHAB_PACKAGE_OF_${name} (cmake/RehabOptions.cmake)")
+    endif()
+    install(TARGETS ${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT ${REHAB_PACKAGE_OF_${name}})
+    rehab_man_page(${name} ${REHAB_PACKAGE_OF_${name}})
     # Every shipped executable answers --version (tests/device/core/check_version.cmake).
     set_property(GLOBAL APPEND PROPERTY REHAB_SHIPPED_EXECUTABLES ${name})
   endif()
@@ -72,7 +90,7 @@ endfunction()
 function(rehab_data_file file)
   get_filename_component(_name ${file} NAME)
   configure_file(${file} ${PROJECT_BINARY_DIR}/share/rehablink/${_name} COPYONLY)
-  install(FILES ${file} DESTINATION ${CMAKE_INSTALL_DATADIR}/rehablink)
+  install(FILES ${file} DESTINATION ${CMAKE_INSTALL_DATADIR}/rehablink COMPONENT common)
 endfunction()
 
 # The GoogleTest headers, precompiled once and reused by every test target:

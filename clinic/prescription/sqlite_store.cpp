@@ -9,6 +9,7 @@
 
 #include "clinic/sqlite/sqlite.hpp"
 #include "device/core/file_mode.hpp"
+#include "device/core/paths.hpp"
 
 namespace rehab::prescription {
 
@@ -648,10 +649,7 @@ std::int64_t pragma_i64(sqlite3* db, const char* sql) {
 
 }  // namespace
 
-std::string default_clinic_database() {
-  if (const char* d = std::getenv("REHAB_DATA_DIR"); d != nullptr && *d != '\0') return std::string(d) + "/clinic.db";
-  return "/var/lib/rehablink/clinic.db";
-}
+std::string default_clinic_database() { return paths::clinic_database(); }
 
 SqliteClinicStore::SqliteClinicStore(std::unique_ptr<ClinicRows> rows, std::string path, std::string backup_path,
                                      std::vector<std::string> restricted_modes)

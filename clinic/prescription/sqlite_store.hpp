@@ -1,6 +1,6 @@
 #pragma once
 // SQLite implementation of ClinicStore: one database file per clinic
-// (default $REHAB_DATA_DIR/clinic.db, else /var/lib/rehablink/clinic.db).
+// (default $REHAB_DATA_DIR/clinic.db, else /var/lib/rehablink/clinic/clinic.db).
 //
 // Opening is careful with what is on disk:
 //  1. an existing file must start with the SQLite header, else it is refused
@@ -36,7 +36,7 @@ struct SqliteClinicOptions {
   std::optional<int> migrate_to;
 };
 
-// $REHAB_DATA_DIR/clinic.db, else /var/lib/rehablink/clinic.db.
+// $REHAB_DATA_DIR/clinic.db, else /var/lib/rehablink/clinic/clinic.db (device/core/paths.hpp).
 std::string default_clinic_database();
 
 // ClinicRules (rules.hpp) over SQLite rows: the rules are ClinicRules', the

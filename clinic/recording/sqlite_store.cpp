@@ -12,14 +12,11 @@
 
 #include "clinic/recording/sqlite_store_impl.hpp"
 #include "device/core/file_mode.hpp"
+#include "device/core/paths.hpp"
 
 namespace rehab::recording {
 
-std::string default_site_database() {
-  const char* dir = std::getenv("REHAB_DATA_DIR");
-  if (dir && *dir) return (std::filesystem::path(dir) / "site.db").string();
-  return "/var/lib/rehablink/site.db";
-}
+std::string default_site_database() { return paths::site_database(); }
 
 namespace {
 

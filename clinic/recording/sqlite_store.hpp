@@ -46,7 +46,7 @@ struct SqliteOptions {
   std::size_t block_samples = 2000;
 };
 
-// The default site database: $REHAB_DATA_DIR/site.db, else /var/lib/rehablink/site.db.
+// The default site database: $REHAB_DATA_DIR/site.db, else /var/lib/rehablink/site/site.db (device/core/paths.hpp).
 std::string default_site_database();
 
 class SqliteStore final : public SessionStore {

@@ -45,6 +45,7 @@
 #include "device/http/bounded_server.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
+#include "device/service/watchdog.hpp"
 
 namespace {
 
@@ -362,6 +363,8 @@ static int run_main(int argc, char** argv) {
               c.dds ? ("domain " + std::to_string(c.dds_domain) + " profile " + c.dds_profile).c_str() : "off");
   std::fprintf(stderr, "rehab-clinic: answering HTTP requests for Host %s\n", (*http)->allowed_hosts().c_str());
   std::fflush(stdout);
+  // systemd (Type=notify): the database is open, DDS started, the API listens.
+  rehab::device::sd_notify_message("READY=1");
 
   int sig = 0;
   sigwait(&stop_signals, &sig);

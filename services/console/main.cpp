@@ -239,6 +239,7 @@ int run(int argc, char** argv) {
                  "CA, rehab-pki web); default: the system's CA store ($REHAB_CA_FILE)");
   app.add_option("--db", g.db,
                  "work on this clinic database directly instead of a server (acts as admin): a SQLite file "
+                 "(the clinic host's: /var/lib/rehablink/clinic/clinic.db, run as user rehablink) "
                  "or postgresql://user@host/db[?site=ID]");
   app.add_flag("--json", g.json_out, "print the API's JSON");
   app.add_option("--user", g.user, "therapist login ($REHAB_USER)");

@@ -53,6 +53,7 @@
 #include "clinic/recorder/state_sources.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
+#include "device/service/watchdog.hpp"
 
 using namespace rehab;
 using namespace std::chrono_literals;
@@ -156,7 +157,7 @@ static int run_main(int argc, char** argv) {
   bool per_sample_state = false;
   std::string sample_format = "blocks";
   app.add_option("--db", db,
-                 "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
+                 "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site/site.db) "
                  "or postgresql://user@host/db[?site=ID] (PostgreSQL)");
   app.add_option("--domain", domain, "DDS domain id")->check(CLI::Range(0, 232));
   app.add_option("--profile", profile, "DDS participant profile (rehab_local, rehab_default, ...)");
@@ -327,6 +328,8 @@ static int run_main(int argc, char** argv) {
   }));
   std::cerr << "rehab-recorder: recording to " << db_shown << " (DDS domain " << domain << ", profile " << profile
             << ")\n";
+  // systemd (Type=notify): the store is open and every reader is taking.
+  rehab::device::sd_notify_message("READY=1");
 
   // What the store holds of each device, once a second, for the clinic to
   // compare with the state it receives itself (idl/recording.idl). Devices

@@ -7,7 +7,7 @@
 //   rehab-review export SESSION (--csv FILE | --mcap FILE)
 //   rehab-review report (SESSION | --patient P) --out FILE.html
 // Every command takes --db FILE-or-URI (a SQLite file, default $REHAB_DATA_DIR/site.db, else
-// /var/lib/rehablink/site.db; or postgresql://...) and --json. The database is opened read-only
+// /var/lib/rehablink/site/site.db; or postgresql://...) and --json. The database is opened read-only
 // and never modified. SESSION is a session id, or DEVICE/SESSION when the
 // same id exists on several devices.
 // Exit codes: 0 ok, 1 usage, 2 not found, 3 database cannot be read, 4 output cannot be written,
@@ -37,7 +37,7 @@ struct Common {
 
 void add_common(CLI::App* cmd, Common& c) {
   cmd->add_option("--db", c.db,
-                  "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
+                  "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site/site.db) "
                   "or postgresql://user@host/db[?site=ID]");
   cmd->add_flag("--json", c.json, "print JSON (SI units) instead of text");
 }

@@ -169,7 +169,7 @@ TEST(SqliteStore, DefaultSitePathFollowsEnvironment) {
   ::setenv("REHAB_DATA_DIR", "/srv/rehab", 1);
   EXPECT_EQ(default_site_database(), "/srv/rehab/site.db");
   ::unsetenv("REHAB_DATA_DIR");
-  EXPECT_EQ(default_site_database(), "/var/lib/rehablink/site.db");
+  EXPECT_EQ(default_site_database(), "/var/lib/rehablink/site/site.db");
 }
 
 // Patient data is private whatever the umask (a recorder started from a
