@@ -83,6 +83,13 @@ if(REHAB_FASTDDS_PATCHED)
   file(REAL_PATH "${REHAB_FASTDDS_LIBDIR}/${_fastdds_soname}" _fastdds_real)
   get_filename_component(_fastdds_file "${_fastdds_real}" NAME)
   install(FILES "${_fastdds_real}" DESTINATION ${REHAB_FASTDDS_PRIVATE_LIBDIR}/${_fastdds_name} COMPONENT common)
+  # Without its line tables and local symbols: 46 MB -> 9 MB (CPACK_STRIP_FILES
+  # strips targets only).
+  if(CMAKE_STRIP)
+    install(CODE "execute_process(COMMAND \"${CMAKE_STRIP}\" --strip-unneeded
+      \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${REHAB_FASTDDS_PRIVATE_LIBDIR}/${_fastdds_name}/${_fastdds_file}\")"
+      COMPONENT common)
+  endif()
   file(MAKE_DIRECTORY ${PROJECT_BINARY_DIR}/package)
   file(CREATE_LINK "${_fastdds_name}/${_fastdds_file}" ${PROJECT_BINARY_DIR}/package/${_fastdds_soname} SYMBOLIC)
   install(FILES ${PROJECT_BINARY_DIR}/package/${_fastdds_soname} DESTINATION ${REHAB_FASTDDS_PRIVATE_LIBDIR} COMPONENT common)

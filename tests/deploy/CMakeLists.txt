@@ -65,3 +65,22 @@ if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGE
   set_tests_properties(test_deploy_secure_wan PROPERTIES LABELS "dds;security;e2e" TIMEOUT 120 RESOURCE_LOCK heavy
     FIXTURES_REQUIRED deploy_pki ENVIRONMENT "${deploy_env}")
 endif()
+
+# The Debian packages (cmake --build build --target package, which deploy/run-tests
+# builds after the normal build) installed with dpkg into a throw-away root:
+# account, directories, units, man pages, the private patched Fast DDS of every
+# installed binary, rehab-clinic over HTTPS (docs/deployment.md, "Packages").
+# Then test_deploy_secure_wan once more, on the installed binaries and profiles.
+if(REHAB_BUILD_TESTS AND REHAB_FASTDDS_PATCHED AND TARGET rehab-clinic AND TARGET rehab-device)
+  get_filename_component(_pkg_fastdds "${REHAB_FASTDDS_LIBDIR}" DIRECTORY)
+  get_filename_component(_pkg_fastdds "${_pkg_fastdds}" NAME)
+  string(REGEX REPLACE "^fastdds-" "" _pkg_fastdds "${_pkg_fastdds}")
+  add_test(NAME test_deploy_packages COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_packages.sh
+    ${CMAKE_BINARY_DIR} ${PROJECT_VERSION} ${_pkg_fastdds})
+  set_tests_properties(test_deploy_packages PROPERTIES LABELS "install;dds" TIMEOUT 120
+    FIXTURES_SETUP packages_installed)
+  add_test(NAME test_deploy_secure_wan_installed COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_secure_wan.sh
+    ${CMAKE_BINARY_DIR}/package/root/usr/bin)
+  set_tests_properties(test_deploy_secure_wan_installed PROPERTIES LABELS "install;dds;security;e2e" TIMEOUT 120
+    RESOURCE_LOCK heavy FIXTURES_REQUIRED "deploy_pki;packages_installed" ENVIRONMENT "${deploy_env}")
+endif()

@@ -13,11 +13,14 @@
 # by the recorder and the clinic. (Fast DDS 2.9.1 has no secure Discovery
 # Server, docs/deployment.md section 3: the secure WAN profile discovers by
 # TCP peers, which is what runs here.)
-#   test_secure_wan.sh BIN_DIR
+#   test_secure_wan.sh BIN_DIR   (build/bin, or an installed root's usr/bin)
 source "$(dirname "$0")/lib.sh"
 bin=$(cd "$1" && pwd)  # absolute: nsenter --mount starts in the namespace's root
 root=$(cd "$(dirname "$0")/../.." && pwd)
+# The profiles beside the binaries (a build tree's copy, or the installed
+# packages' in test_deploy_secure_wan_installed), else the source's.
 export REHAB_DDS_PROFILES="$root/deploy/dds/rehab_profiles.xml"
+[[ -f "$bin/../share/rehablink/rehab_profiles.xml" ]] && REHAB_DDS_PROFILES="$bin/../share/rehablink/rehab_profiles.xml"
 for b in rehab-clinic rehab-recorder rehab-calibrate rehab-device rehab-console rehab-cmd rehab-review; do
   [[ -x "$bin/$b" ]] || { echo "missing $bin/$b (build it)"; exit 1; }
 done

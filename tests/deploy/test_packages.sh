@@ -1,0 +1,185 @@
+#!/usr/bin/env bash
+# The Debian packages as a clinic installs them (docs/deployment.md,
+# "Packages"): the four .deb files of `cmake --build BUILD --target package`
+# are installed with dpkg into a throw-away root (BUILD/package/root, made
+# anew; maintainer scripts run chrootless with DPKG_ROOT, so the service
+# account and directories are created there), then the installed files are
+# checked and run:
+#   * dependencies: none on Debian's unpatched libfastrtps2.9, each on rehablink-common;
+#   * the service account, the therapists' group, the directories and modes of tmpfiles.d;
+#   * every unit runs a binary the packages installed; every executable has its man page;
+#   * each installed executable answers --version naming the patched Fast DDS it
+#     loaded, and every ELF file resolves libfastrtps in the root's private lib dir;
+#   * the installed rehab-clinic, started as the HTTPS docs say (--allow-remote,
+#     a certificate from the installed rehab-pki), answers /api/health over
+#     HTTPS with that certificate; --allow-remote without TLS is refused (exit 2).
+# Leaves the root in place for test_deploy_secure_wan_installed (fixture
+# packages_installed).
+#   test_packages.sh BUILD_DIR VERSION FASTDDS_VERSION   (e.g. 0.1.0 2.9.1+rehab.2)
+set -euo pipefail
+usage="usage: test_packages.sh BUILD_DIR VERSION FASTDDS_VERSION"
+build=$(cd "${1:?$usage}" && pwd)
+version=${2:?$usage}
+fastdds=${3:?$usage}
+[[ "${REHAB_IN_NETNS:-}" == 1 ]] || { echo "run inside deploy/netns-exec" >&2; exit 1; }
+failures=0
+ok() { echo "ok   - $*"; }
+fail() { echo "FAIL - $*"; failures=$((failures + 1)); }
+pids=()
+work=$(mktemp -d -t rehab-packages.XXXXXX)
+cleanup() {
+  local p
+  for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+  rm -rf "$work"
+}
+trap cleanup EXIT
+
+debs=()
+for p in common device clinic tools; do
+  f="$build/package/rehablink-${p}_${version}_amd64.deb"
+  [[ -f $f ]] || { echo "FAIL - $f missing: cmake --build $build --target package"; exit 1; }
+  debs+=("$f")
+done
+# Packages older than the binaries they hold would test an old build.
+if [[ "$build/bin/rehab-device" -nt "${debs[1]}" ]]; then
+  fail "rehablink-device is older than build/bin/rehab-device: run cmake --build $build --target package"
+fi
+
+# ---- dependencies ---------------------------------------------------------------
+for f in "${debs[@]}"; do
+  name=$(dpkg-deb -f "$f" Package) deps=$(dpkg-deb -f "$f" Depends)
+  if [[ $deps == *libfastrtps* ]]; then
+    fail "$name depends on Debian's Fast DDS ($deps)"
+  elif [[ $name != rehablink-common && $deps != *"rehablink-common (= $version)"* ]]; then
+    fail "$name does not depend on rehablink-common (= $version): $deps"
+  else
+    ok "$name: $(du -k "$f" | cut -f1) KB, installed $(dpkg-deb -f "$f" Installed-Size) KB; depends $deps"
+  fi
+done
+
+# ---- install into a throw-away root --------------------------------------------
+R="$build/package/root"
+rm -rf "$R"
+mkdir -p "$R/etc" "$R/var/lib/dpkg/info" "$R/var/lib/dpkg/updates" "$R/var/lib/dpkg/triggers"
+: >"$R/var/lib/dpkg/status"
+# --force-depends: the root's dpkg database knows none of Debian's libraries
+# (the host's are used: the checks below run the binaries with them).
+if dpkg --root="$R" --force-script-chrootless --force-depends --log=/dev/null -i "${debs[@]}" \
+    >"$work/dpkg.log" 2>&1; then
+  ok "dpkg --root installed the four packages"
+else
+  fail "dpkg --root failed:"; grep -v "depends on\|is not installed" "$work/dpkg.log" | tail -20
+  exit 1
+fi
+status=$(dpkg-query --admindir="$R/var/lib/dpkg" -W -f='${Package} ${Status}\n' | grep -vc "install ok installed" || true)
+((status == 0)) || fail "packages not configured: $(dpkg-query --admindir="$R/var/lib/dpkg" -W -f='${Package} ${Status}\n')"
+
+# ---- service account, directories ------------------------------------------------
+uid=$(awk -F: '$1 == "rehablink" {print $3}' "$R/etc/passwd" 2>/dev/null || true)
+gid=$(awk -F: '$1 == "rehablink" {print $3}' "$R/etc/group" 2>/dev/null || true)
+tgid=$(awk -F: '$1 == "rehablink-therapists" {print $3}' "$R/etc/group" 2>/dev/null || true)
+if [[ -n $uid && -n $gid && -n $tgid ]]; then
+  ok "sysusers.d: user rehablink ($uid), groups rehablink ($gid), rehablink-therapists ($tgid)"
+else
+  fail "sysusers.d did not create rehablink and rehablink-therapists (uid '$uid', gids '$gid' '$tgid')"
+fi
+check_path() {  # PATH MODE UID GID (numeric, as in the root's passwd)
+  local got
+  got=$(stat -c '%a %u %g' "$R$1" 2>/dev/null || echo missing)
+  if [[ $got == "$2 $3 $4" ]]; then ok "$1: $got"; else fail "$1: '$got', expected '$2 $3 $4'"; fi
+}
+check_path /etc/rehablink 755 0 0
+check_path /etc/rehablink/web 750 0 "$gid"
+check_path /var/lib/rehablink 755 0 0
+check_path /var/lib/rehablink/site 2750 "$uid" "$tgid"
+check_path /var/lib/rehablink/site/site.db 640 "$uid" "$tgid"
+
+# ---- files: units, man pages, profiles ---------------------------------------------
+exes=(rehab-device rehab-display rehab-clinic rehab-recorder rehab-calibrate rehab-bridge
+      rehab-console rehab-review rehab-cmd rehab-kin)
+for u in rehab-device rehab-display rehab-clinic rehab-recorder rehab-calibrate rehab-pki-check@; do
+  f="$R/usr/lib/systemd/system/$u.service"
+  [[ -f $f ]] || { fail "unit $u.service not installed"; continue; }
+  exe=$(sed -n 's/^ExecStart=\([^ ]*\).*/\1/p' "$f")
+  if [[ -x "$R$exe" ]]; then ok "$u.service runs $exe (installed)"; else fail "$u.service runs $exe: not installed"; fi
+done
+for u in rehab-clinic rehab-recorder rehab-device; do
+  grep -qx 'Type=notify' "$R/usr/lib/systemd/system/$u.service" || fail "$u.service is not Type=notify"
+done
+missing=()
+for e in "${exes[@]}"; do
+  [[ -s "$R/usr/share/man/man1/$e.1" ]] || missing+=("man1/$e.1")
+  [[ -f "$R/usr/share/bash-completion/completions/$e" ]] || missing+=("completions/$e")
+done
+for f in usr/share/rehablink/rehab_profiles.xml usr/lib/sysusers.d/rehablink.conf usr/lib/tmpfiles.d/rehablink.conf \
+         usr/bin/rehab-pki usr/share/doc/rehablink/deployment.md; do
+  [[ -e "$R/$f" ]] || missing+=("$f")
+done
+if ((${#missing[@]})); then fail "not installed: ${missing[*]}"; else ok "man pages, completions, profiles, sysusers/tmpfiles, docs installed"; fi
+
+# ---- the installed binaries load the private patched Fast DDS ----------------------
+private=$(realpath "$R/usr/lib/rehablink")
+for e in "${exes[@]}"; do
+  x="$R/usr/bin/$e"
+  [[ -x $x ]] || { fail "$e not installed"; continue; }
+  line=$("$x" --version 2>&1) || { fail "$e --version exited $?: $line"; continue; }
+  lib=$(ldd "$x" | awk '$1 ~ /^libfastrtps\.so/ {print $3}')
+  case $e in
+    rehab-console | rehab-kin) want="not loaded" ;;
+    *) want=$fastdds ;;
+  esac
+  if [[ $line != "$e $version (git "*", Fast DDS $want)" ]]; then
+    fail "$e --version: '$line' (expected '$e $version (git ..., Fast DDS $want)')"
+  elif [[ -n $lib && $(dirname "$(realpath "$lib")") != "$private"/fastdds-* ]]; then
+    fail "$e loads $lib, not the private copy in $private"
+  else
+    ok "$line${lib:+ <- $(realpath "$lib")}"
+  fi
+done
+# The dynamic loader's own account for the device (not ldd's guess).
+if LD_DEBUG=libs "$R/usr/bin/rehab-device" --version 2>&1 >/dev/null |
+    grep -E 'calling init: .*/libfastrtps\.so' | grep -q "$R/usr/bin/../lib/rehablink/"; then
+  ok "rehab-device: the loader initialised libfastrtps from the root's lib/rehablink (LD_DEBUG)"
+else
+  fail "rehab-device: LD_DEBUG shows no libfastrtps from $R/usr/lib/rehablink"
+fi
+
+# ---- rehab-clinic over HTTPS (certificate from the installed rehab-pki) ------------
+pki="$work/pki"
+if "$R/usr/bin/rehab-pki" init --pki "$pki" --org "RehabLink package test" >"$work/pki.log" 2>&1 &&
+   "$R/usr/bin/rehab-pki" web --pki "$pki" --dns clinic.test --ip 127.0.0.1 >>"$work/pki.log" 2>&1; then
+  ok "rehab-pki (installed) issued the web certificate for clinic.test"
+else
+  fail "rehab-pki init/web failed:"; tail -20 "$work/pki.log"
+fi
+web="$pki/web/clinic.test" port=18491
+cat >"$work/pw" <<<"package-test-password-1"
+chmod 600 "$work/pw"
+"$R/usr/bin/rehab-clinic" --db "$work/clinic.db" --host 0.0.0.0 --port $port --allow-remote \
+  --allowed-host clinic.test --tls-cert "$web/cert.pem" --tls-key "$web/key.pem" \
+  --bootstrap-admin admin --bootstrap-password-file "$work/pw" >"$work/clinic.log" 2>&1 &
+pids+=($!)
+health=""
+for _ in $(seq 1 100); do
+  health=$(curl -sS --max-time 2 --cacert "$web/ca.pem" --resolve "clinic.test:$port:127.0.0.1" \
+           "https://clinic.test:$port/api/health" 2>/dev/null) && break
+  health=""
+  sleep 0.2
+done
+if [[ $health == *'"schema_version"'* ]] && grep -q "listening on https://" "$work/clinic.log"; then
+  ok "installed rehab-clinic answers https://clinic.test:$port/api/health, verified with the web CA: ${health:0:120}"
+else
+  fail "no HTTPS /api/health from the installed rehab-clinic ('$health'); log:"; tail -20 "$work/clinic.log"
+fi
+if curl -s --max-time 2 "http://127.0.0.1:$port/api/health" 2>/dev/null | grep -q '{'; then
+  fail "the HTTPS port answered plain HTTP"
+fi
+rc=0
+"$R/usr/bin/rehab-clinic" --db "$work/clinic2.db" --host 0.0.0.0 --port $((port + 1)) --allow-remote --dds off \
+  >"$work/remote.log" 2>&1 || rc=$?
+if ((rc == 2)); then ok "--allow-remote without TLS refused (exit 2): $(head -c 160 "$work/remote.log")"
+else fail "--allow-remote without TLS: exit $rc, expected 2: $(head -c 300 "$work/remote.log")"; fi
+
+if ((failures)); then echo "$failures check(s) failed"; exit 1; fi
+echo "all checks passed"
