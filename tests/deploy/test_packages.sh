@@ -7,6 +7,8 @@
 # checked and run:
 #   * dependencies: none on Debian's unpatched libfastrtps2.9, each on rehablink-common;
 #   * the service account, the therapists' group, the directories and modes of tmpfiles.d;
+#     the installed recorder writes the site database as the service user and a
+#     member of rehablink-therapists reads it with rehab-review, a non-member cannot;
 #   * every unit runs a binary the packages installed; every executable has its man page;
 #   * each installed executable answers --version naming the patched Fast DDS it
 #     loaded, and every ELF file resolves libfastrtps in the root's private lib dir;
@@ -94,6 +96,29 @@ check_path /etc/rehablink/web 750 0 "$gid"
 check_path /var/lib/rehablink 755 0 0
 check_path /var/lib/rehablink/site 2750 "$uid" "$tgid"
 check_path /var/lib/rehablink/site/site.db 640 "$uid" "$tgid"
+
+# ---- the site database: written by the service user, read by a therapist -------
+# The installed recorder as the service account (umask 077, as under its unit)
+# on the database tmpfiles.d made; rehab-review as a member of
+# rehablink-therapists (and as a user outside it) while it runs.
+site="$R/var/lib/rehablink/site/site.db"
+(umask 077; exec setpriv --reuid "$uid" --regid "$gid" --clear-groups "$R/usr/bin/rehab-recorder" --db "$site") \
+  >"$work/recorder.log" 2>&1 &
+rec=$!; pids+=($rec)
+for _ in $(seq 1 50); do [[ -e "$site-wal" ]] && break; sleep 0.2; done
+got=$(stat -c '%a %u %g' "$site" "$site-wal" "$site-shm" 2>/dev/null | sort -u | tr '\n' ' ')
+if [[ $got == "640 $uid $tgid " ]]; then ok "the recorder's site.db, -wal and -shm: $got"
+else fail "site.db, -wal, -shm while the recorder writes: '$got', expected '640 $uid $tgid'"; cat "$work/recorder.log"; fi
+if out=$(setpriv --reuid 4003 --regid 4003 --groups "$tgid" "$R/usr/bin/rehab-review" sessions --db "$site" 2>&1) &&
+   [[ $out == *"session(s)"* ]]; then
+  ok "a therapist (group rehablink-therapists) reads the site database beside the running recorder"
+else
+  fail "a therapist cannot read the site database: $out"
+fi
+if setpriv --reuid 4004 --regid 4004 --clear-groups "$R/usr/bin/rehab-review" sessions --db "$site" >/dev/null 2>&1; then
+  fail "a user outside rehablink-therapists read the site database"
+fi
+kill "$rec" 2>/dev/null; wait "$rec" 2>/dev/null || true
 
 # ---- files: units, man pages, profiles ---------------------------------------------
 exes=(rehab-device rehab-display rehab-clinic rehab-recorder rehab-calibrate rehab-bridge
