@@ -132,6 +132,17 @@ done
 for u in rehab-clinic rehab-recorder rehab-device; do
   grep -qx 'Type=notify' "$R/usr/lib/systemd/system/$u.service" || fail "$u.service is not Type=notify"
 done
+# systemd's own check of the units as shipped (ExecStart moved into the root:
+# verify requires the binary to exist); any message is a defect.
+mkdir -p "$work/units"
+for u in rehab-device rehab-display rehab-clinic rehab-recorder rehab-calibrate; do
+  sed "s|^ExecStart=/usr/bin/|ExecStart=$R/usr/bin/|" "$R/usr/lib/systemd/system/$u.service" >"$work/units/$u.service"
+done
+if out=$(cd "$work/units" && SYSTEMD_LOG_LEVEL=notice systemd-analyze verify "$work"/units/*.service 2>&1) && [[ -z $out ]]; then
+  ok "systemd-analyze verify: the five service units are clean"
+else
+  fail "systemd-analyze verify: $out"
+fi
 missing=()
 for e in "${exes[@]}"; do
   [[ -s "$R/usr/share/man/man1/$e.1" ]] || missing+=("man1/$e.1")
