@@ -94,6 +94,7 @@ check_path() {  # PATH MODE UID GID (numeric, as in the root's passwd)
 check_path /etc/rehablink 755 0 0
 check_path /etc/rehablink/web 750 0 "$gid"
 check_path /var/lib/rehablink 755 0 0
+check_path /var/lib/rehablink/clinic 700 "$uid" "$gid"
 check_path /var/lib/rehablink/site 2750 "$uid" "$tgid"
 check_path /var/lib/rehablink/site/site.db 640 "$uid" "$tgid"
 
