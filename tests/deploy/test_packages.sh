@@ -9,7 +9,9 @@
 #   * the service account, the therapists' group, the directories and modes of tmpfiles.d;
 #     the installed recorder writes the site database as the service user and a
 #     member of rehablink-therapists reads it with rehab-review, a non-member cannot;
-#   * every unit runs a binary the packages installed; every executable has its man page;
+#   * every unit runs a binary the packages installed (systemd-analyze verify is clean);
+#     every executable has its man page; rehab-clinic and rehab-recorder send
+#     READY=1 to $NOTIFY_SOCKET (their units are Type=notify);
 #   * each installed executable answers --version naming the patched Fast DDS it
 #     loaded, and every ELF file resolves libfastrtps in the root's private lib dir;
 #   * the installed rehab-clinic, started as the HTTPS docs say (--allow-remote,
@@ -106,8 +108,8 @@ site="$R/var/lib/rehablink/site/site.db"
 (umask 077; exec setpriv --reuid "$uid" --regid "$gid" --clear-groups "$R/usr/bin/rehab-recorder" --db "$site") \
   >"$work/recorder.log" 2>&1 &
 rec=$!; pids+=($rec)
-for _ in $(seq 1 50); do [[ -e "$site-wal" ]] && break; sleep 0.2; done
-got=$(stat -c '%a %u %g' "$site" "$site-wal" "$site-shm" 2>/dev/null | sort -u | tr '\n' ' ')
+for _ in $(seq 1 50); do [[ -e "$site-wal" && -e "$site-shm" ]] && break; sleep 0.2; done
+got=$( (stat -c '%a %u %g' "$site" "$site-wal" "$site-shm" 2>&1 || true) | sort -u | tr '\n' ' ')
 if [[ $got == "640 $uid $tgid " ]]; then ok "the recorder's site.db, -wal and -shm: $got"
 else fail "site.db, -wal, -shm while the recorder writes: '$got', expected '640 $uid $tgid'"; cat "$work/recorder.log"; fi
 if out=$(setpriv --reuid 4003 --regid 4003 --groups "$tgid" "$R/usr/bin/rehab-review" sessions --db "$site" 2>&1) &&
@@ -119,7 +121,7 @@ fi
 if setpriv --reuid 4004 --regid 4004 --clear-groups "$R/usr/bin/rehab-review" sessions --db "$site" >/dev/null 2>&1; then
   fail "a user outside rehablink-therapists read the site database"
 fi
-kill "$rec" 2>/dev/null; wait "$rec" 2>/dev/null || true
+kill "$rec" 2>/dev/null || true; wait "$rec" 2>/dev/null || true
 
 # ---- files: units, man pages, profiles ---------------------------------------------
 exes=(rehab-device rehab-display rehab-clinic rehab-recorder rehab-calibrate rehab-bridge
@@ -181,6 +183,33 @@ if LD_DEBUG=libs "$R/usr/bin/rehab-device" --version 2>&1 >/dev/null |
 else
   fail "rehab-device: LD_DEBUG shows no libfastrtps from $R/usr/lib/rehablink"
 fi
+
+# ---- Type=notify: rehab-clinic and rehab-recorder tell systemd they are ready -----
+# A datagram socket standing in for systemd's ($NOTIFY_SOCKET); the first
+# message each sends must be READY=1, and only once it serves.
+notify_of() {  # NAME ARGS...: prints what NAME sent to $NOTIFY_SOCKET within 20 s
+  local name=$1 sock="$work/notify-$1" msg p; shift
+  python3 - "$sock" >"$work/notify-$name.txt" <<'PY' &
+import socket, sys
+s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+s.bind(sys.argv[1]); s.settimeout(20)
+try:
+    print(s.recv(4096).decode(errors="replace"))
+except socket.timeout:
+    print("(nothing)")
+PY
+  p=$!
+  for _ in $(seq 1 50); do [[ -S $sock ]] && break; sleep 0.1; done
+  NOTIFY_SOCKET=$sock "$@" >"$work/notify-$name.log" 2>&1 &
+  local svc=$!
+  wait "$p" || true
+  kill "$svc" 2>/dev/null || true; wait "$svc" 2>/dev/null || true
+  cat "$work/notify-$name.txt"
+}
+msg=$(notify_of clinic "$R/usr/bin/rehab-clinic" --db "$work/notify.db" --port 18493)
+[[ $msg == READY=1* ]] && ok "rehab-clinic notified systemd: $msg" || fail "rehab-clinic sent '$msg' to NOTIFY_SOCKET, not READY=1"
+msg=$(notify_of recorder "$R/usr/bin/rehab-recorder" --db "$work/notify-site.db")
+[[ $msg == READY=1* ]] && ok "rehab-recorder notified systemd: $msg" || fail "rehab-recorder sent '$msg' to NOTIFY_SOCKET, not READY=1"
 
 # ---- rehab-clinic over HTTPS (certificate from the installed rehab-pki) ------------
 pki="$work/pki"
