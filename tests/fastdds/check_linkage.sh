@@ -15,7 +15,11 @@ files=("$@")
 while IFS= read -r -d '' f; do
   # ELF magic; skips scripts, objects (.o are not executable) and data.
   [[ $(head -c 4 "$f" | od -An -c | tr -d ' ') == '177ELF' ]] && files+=("$f")
-done < <(find "$build" -path '*/CMakeFiles' -prune -o -type f \( -perm -u+x -o -name '*.so*' \) -print0)
+# The packages' staging and installed copies (build/_CPack_Packages,
+# build/package/root) load the private copy in their own lib/rehablink:
+# test_deploy_packages checks those.
+done < <(find "$build" \( -path '*/CMakeFiles' -o -path "$build/_CPack_Packages" -o -path "$build/package" \) -prune \
+           -o -type f \( -perm -u+x -o -name '*.so*' \) -print0)
 
 checked=0 bad=0
 for f in "${files[@]}"; do
