@@ -3,6 +3,9 @@ rehab_library(core PUBLIC tl::expected Threads::Threads)
 # rehab::document_limits: the limits on every parsed document (plans, request
 # bodies, configurations, calibration CSVs) and the pre-scans that enforce them.
 rehab_library(document_limits SOURCES document_limits.cpp PUBLIC rehab::core)
+# rehab::log: the programs' one logging facility (log.hpp): severities journald
+# shows (sd-daemon <N> prefixes under systemd), timestamps off the journal.
+rehab_library(log SOURCES log.cpp PUBLIC Threads::Threads)
 # rehab::version: the version line of every executable (version.hpp); the git
 # commit comes from a generated source in the build tree (cmake/RehabVersion.cmake).
 include(RehabVersion)

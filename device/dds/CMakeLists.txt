@@ -5,7 +5,7 @@
 rehab_library(dds
   SOURCES dds.cpp fastdds_log.cpp
   PUBLIC rehab::core rehab::idl fastrtps fastcdr
-  PRIVATE OpenSSL::Crypto)
+  PRIVATE OpenSSL::Crypto rehab::log)
 # The profiles are data installed beside the executables (share/rehablink,
 # found from the executable: device/core/data_dir.hpp); the build tree gets
 # the same layout, so build/bin, build/tests and build/bench find them too.

@@ -11,6 +11,8 @@
 
 #include <fastdds/dds/log/Log.hpp>
 
+#include "device/core/log.hpp"
+
 namespace rehab::dds {
 
 namespace fdds = eprosima::fastdds::dds;
@@ -23,25 +25,27 @@ constexpr auto kHardExitAfter = std::chrono::seconds(30);
 
 std::atomic<bool> g_wedged{false};
 
-// Async-signal-safe enough for a last word: one write(2), no allocation.
-void say(const char* text) {
-  const auto n = std::strlen(text);
-  if (::write(STDERR_FILENO, text, n) < 0) { /* nothing left to tell */ }
+// Fast DDS's severities as journald's.
+log::Level level_of(fdds::Log::Kind k) {
+  switch (k) {
+    case fdds::Log::Kind::Error: return log::Level::kError;
+    case fdds::Log::Kind::Warning: return log::Level::kWarning;
+    default: return log::Level::kInfo;
+  }
 }
 
 void on_wedged() {
   g_wedged.store(true);
-  say("rehab-dds: Fast DDS TCP transport wedged: a receive thread loops on a closed link after losing the "
-      "message framing (Fast DDS 2.9.1 bug, docs/deployment.md section 7); stopping this service (exit code 75) "
-      "for its supervisor to restart it\n");
+  log::error("rehab-dds: Fast DDS TCP transport wedged: a receive thread loops on a closed link after losing the "
+             "message framing (Fast DDS 2.9.1 bug, docs/deployment.md section 7); stopping this service (exit code "
+             "75) for its supervisor to restart it");
   // The service's own shutdown path (it flushes what it holds) ...
   ::kill(::getpid(), SIGTERM);
   // ... with a bound: the wedged thread may hold up more than the teardown.
   std::thread([] {
     std::this_thread::sleep_for(kHardExitAfter);
-    const std::string line = "rehab-dds: the service did not stop within " + std::to_string(kHardExitAfter.count()) +
-                             " s of the transport fault; exiting\n";
-    say(line.c_str());
+    log::error("rehab-dds: the service did not stop within %lld s of the transport fault; exiting",
+               static_cast<long long>(kHardExitAfter.count()));
     ::_exit(kExitTransportFault);
   }).detach();
 }
@@ -51,17 +55,18 @@ class BoundedConsumer final : public fdds::LogConsumer {
   void Consume(const fdds::Log::Entry& e) override {
     const auto d = limiter_.consider(e.context.category != nullptr ? e.context.category : "", e.message,
                                      LogLimiter::Clock::now());
-    if (!d.preface.empty() || d.print) {
+    // Through the program's log (device/core/log.hpp): the entry's severity
+    // reaches journald, and the log adds the timestamp only off the journal.
+    if (!d.preface.empty()) {
+      std::istringstream lines(d.preface);
+      for (std::string l; std::getline(lines, l);) log::write(log::Level::kWarning, l);
+    }
+    if (d.print) {
       std::ostringstream os;
-      if (!d.preface.empty()) os << d.preface << '\n';
-      if (d.print) {
-        print_timestamp(os, e, false);
-        print_header(os, e, false);
-        print_message(os, e, false);
-        print_context(os, e, false);
-        os << '\n';
-      }
-      std::cerr << os.str() << std::flush;
+      print_header(os, e, false);
+      print_message(os, e, false);
+      print_context(os, e, false);
+      log::write(level_of(e.kind), os.str());
     }
     if (d.wedged_now) on_wedged();
   }
@@ -120,10 +125,9 @@ TeardownDeadline::TeardownDeadline(std::chrono::milliseconds limit, std::string 
   thread_ = std::thread([this, limit, what = std::move(what), exit_code] {
     std::unique_lock<std::mutex> lock(m_);
     if (cv_.wait_for(lock, limit, [this] { return done_; })) return;
-    const std::string line = "rehab-dds: " + what + " did not finish within " + std::to_string(limit.count()) +
-                             " ms" + (g_wedged.load() ? " (the TCP transport is wedged)" : "") +
-                             "; exiting with code " + std::to_string(exit_code) + "\n";
-    say(line.c_str());
+    log::error("rehab-dds: %s did not finish within %lld ms%s; exiting with code %d", what.c_str(),
+               static_cast<long long>(limit.count()), g_wedged.load() ? " (the TCP transport is wedged)" : "",
+               exit_code);
     ::_exit(exit_code);
   });
 }

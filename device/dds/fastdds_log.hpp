@@ -12,8 +12,10 @@
 //
 // install_fastdds_log() (called by Participant::create) replaces Fast DDS's
 // stdout consumer with one that
-//   * prints at most LogLimiter::kBudget entries per category per window to
-//     stderr and then says how many it suppressed, and
+//   * writes at most LogLimiter::kBudget entries per category per window
+//     through the program's log (device/core/log.hpp: Fast DDS's Error and
+//     Warning as journald's error and warning, Info as info) and then says
+//     how many it suppressed, and
 //   * recognises the wedged receive thread (LogLimiter::kWedgeRate empty
 //     reads within a second: a healthy link produces none) and then stops
 //     the service the way its supervisor expects: one clear line, SIGTERM to

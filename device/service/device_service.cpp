@@ -20,6 +20,7 @@
 #include "idl/contract/ids.hpp"
 #include "device/control/plan.hpp"
 #include "device/core/clock.hpp"
+#include "device/core/log.hpp"
 #include "device/kinematics/spindle.hpp"
 #include "device/sim/sim_backend.hpp"
 #include "rehab/msg/calibrationPubSubTypes.h"
@@ -115,7 +116,8 @@ struct DeviceService::Impl {
   std::thread publisher, subscriber;
 
   void log(const std::string& s) const {
-    if (!opt.quiet) std::fprintf(stderr, "rehab-device[%s]: %s\n", opt.id.c_str(), s.c_str());
+    // Never from the control thread: its messages come here through the queues.
+    if (!opt.quiet) rehab::log::info("[%s] %s", opt.id.c_str(), s.c_str());
   }
 
   bool push(const control::ControlRequest& r) {
@@ -621,6 +623,7 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
 
   // DDS entities: all created here, before any thread runs.
   dds::ParticipantOptions po;
+  po.domain_id = opt.dds_domain;
   po.profile = opt.dds_profile;
   po.name = "rehab-device/" + opt.id;
   auto part = dds::Participant::create(po);

@@ -61,6 +61,7 @@ struct ServiceOptions {
   double rate_hz = 0.0;        // 0: from the config file (default 1000)
   double state_rate_hz = 0.0;  // 0: from the config file (default 100)
   std::string config_file;
+  int dds_domain = 0;          // --dds-domain
   std::string dds_profile = "rehab_local";
   std::string state_dir;
   double duration_s = 0.0;     // 0: until SIGINT / SIGTERM

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <stdexcept>
+#include "device/core/log.hpp"
 
 namespace rehab::device {
 
@@ -92,8 +93,8 @@ void PublishWatchdog::run() {
       if (on_stall_) on_stall_();
       l.lock();
     } else if (stalled_.load() && o_.exit_grace_s > 0.0 && now - stalled_at >= grace) {
-      std::fprintf(stderr, "rehab-device: still running %.1f s after the publishing stall: exiting (code %d)\n",
-                   o_.exit_grace_s, kStalledExitCode);
+      rehab::log::error("still running %.1f s after the publishing stall: exiting (code %d)", o_.exit_grace_s,
+                        kStalledExitCode);
       std::_Exit(kStalledExitCode);
     }
   }

@@ -30,7 +30,7 @@
 
 namespace rehab::device {
 
-inline constexpr int kStalledExitCode = 3;
+inline constexpr int kStalledExitCode = 75;  // EX_TEMPFAIL: restart me (device/cli/options.hpp)
 
 struct WatchdogOptions {
   double stall_s = 5.0;         // no progress this long: stalled (> 0)

@@ -2,5 +2,5 @@
 # console). Its logic is in clinic/ (service, api, web, dds).
 rehab_executable(rehab-clinic
   SOURCES main.cpp
-  LIBS rehab::clinic_http rehab::clinic_dds rehab::stores rehab::prescription_pg rehab::http_boundary rehab::http_server rehab::version CLI11::CLI11
+  LIBS rehab::clinic_http rehab::clinic_dds rehab::stores rehab::prescription_pg rehab::http_boundary rehab::http_server rehab::version rehab::cli CLI11::CLI11
        tomlplusplus::tomlplusplus)

@@ -1,12 +1,13 @@
-// rehab-device --device spindle|ulrr --hardware sim|canopen --id ID [--can-if IF] [--can-torque]
+// rehab-device --model spindle|ulrr --hardware sim|canopen --device-id ID [--can-if IF] [--can-torque]
 //   [--can-capture FILE [--can-capture-format pcap|candump]] [--rate-hz N]
-//   [--state-rate-hz N] [--config FILE] [--dds-profile NAME] [--state-dir DIR]
+//   [--state-rate-hz N] [--config FILE] [--dds-domain N] [--dds-profile NAME] [--state-dir DIR]
 //   [--duration-s S] [--rt require|try|none] [--rt-priority P] [--rt-cpu C] [--rt-spin-us N]
 //   [--calibration-max-change-deg D] [--calibration-max-change-mm M]
 //   [--calibration-max-stddev-deg D] [--calibration-max-stddev-mm M] [--publish-stall-s S]
-// Any bad option or configuration value: one line on stderr, exit 2.
-// A DDS side that stops publishing (watchdog.hpp): clean stop, exit 3.
-// An exception out of main: one line on stderr, exit 70.
+// Exit codes (device/cli/options.hpp): 64 a bad option or configuration value
+// (one line on stderr); 1 the service could not start or failed; 75 a DDS
+// side that stops publishing (watchdog.hpp: clean stop) or a DDS transport
+// fault; 70 an exception out of main (one line on stderr).
 #include <algorithm>
 #include <csignal>
 #include <memory>
@@ -17,6 +18,8 @@
 
 #include "device/service/device_service.hpp"
 #include "device/service/watchdog.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
 
@@ -30,11 +33,14 @@ extern "C" void on_signal(int) {
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-device: owns one rehabilitation robot (simulated or real)"};
   app.set_version_flag("--version", rehab::version::line("rehab-device"));
+  rehab::cli::Style style(app, "rehab-device", rehab::log::Style::kService,
+                          "  1   the service could not start, or failed while running\n");
   std::string device, hardware = "sim", id, config, profile = "rehab_local", state_dir, rt = "try";
   double rate = 0.0, state_rate = 0.0, duration = 0.0;
   int prio = 80, cpu = -1, spin_us = 0;
   std::uint64_t seed = 1;
-  app.add_option("--device", device, "spindle or ulrr")->required()->check(CLI::IsMember({"spindle", "ulrr"}));
+  int domain = 0;
+  style.model(app, device, true, {"--device"});
   std::string can_if;
   app.add_option("--hardware", hardware, "hardware backend: sim or canopen")->check(CLI::IsMember({"sim", "canopen"}));
   app.add_option("--can-if", can_if, "CAN interface for --hardware canopen: virtual (simulated CiA 402 drives) or a SocketCAN name");
@@ -49,7 +55,7 @@ static int run_main(int argc, char** argv) {
   app.add_flag("--can-torque", can_torque,
                "--hardware canopen: drive every joint in cyclic synchronous torque (mode 10) instead of the bus "
                "file's position mode; the controller then sends torques");
-  app.add_option("--id", id, "device id (1..32 characters)")->required();
+  style.device_id(app, id, "device id (1..32 characters)", true, {"--id"});
   app.add_option("--rate-hz", rate, "control-loop rate (default 1000, or [control] rate_hz)")->check(CLI::Range(10.0, 10000.0));
   std::size_t state_batch = 40;
   double info_period = 30.0;
@@ -70,7 +76,8 @@ static int run_main(int argc, char** argv) {
   app.add_option("--state-rate-hz", state_rate, "DeviceState rate, up to the loop rate (default 100)")
       ->check(CLI::Range(0.1, 10000.0));
   app.add_option("--config", config, "TOML configuration file")->check(CLI::ExistingFile);
-  app.add_option("--dds-profile", profile, "participant profile of the XML file (rehab_local)");
+  style.dds_domain(app, domain);
+  style.dds_profile(app, profile);
   app.add_option("--state-dir", state_dir, "directory for persistent state (calibration)");
   app.add_option("--duration-s", duration, "run this long, then shut down (0: until SIGINT/SIGTERM)")
       ->check(CLI::Range(0.0, 1e7));
@@ -85,7 +92,7 @@ static int run_main(int argc, char** argv) {
   app.add_option("--seed", seed, "simulation seed");
   double stall_s = 5.0;
   app.add_option("--publish-stall-s", stall_s,
-                 "stop (exit 3) when no DeviceState was published for this long; at least 3 state periods "
+                 "stop (exit 75) when no DeviceState was published for this long; at least 3 state periods "
                  "(0: no watchdog)")
       ->capture_default_str()->check(CLI::Range(0.0, 3600.0));
   rehab::device::CalibrationLimits cal_lim;
@@ -105,33 +112,18 @@ static int run_main(int argc, char** argv) {
   app.add_option("--calibration-max-stddev-mm", cal_sd_mm,
                  "refuse a calibration whose lift offset is less certain (0: no bound)")
       ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    std::string m = e.what();
-    for (auto& ch : m)
-      if (ch == '\n') ch = ' ';
-    std::fprintf(stderr, "rehab-device: error: %s\n", m.c_str());
-    return 2;
-  }
+  if (auto rc = style.parse(argc, argv)) return *rc;
   rehab::device::ServiceOptions opt;
   opt.model = *rehab::device::parse_model(device);
   opt.hardware = hardware;
   if (!can_if.empty() && hardware != "canopen") {
-    std::fprintf(stderr, "rehab-device: error: --can-if needs --hardware canopen\n");
-    return 2;
+    return style.usage_error("--can-if needs --hardware canopen");
   }
   if (can_torque && hardware != "canopen") {
-    std::fprintf(stderr, "rehab-device: error: --can-torque needs --hardware canopen\n");
-    return 2;
+    return style.usage_error("--can-torque needs --hardware canopen");
   }
   if (!can_capture.empty() && hardware != "canopen") {
-    std::fprintf(stderr, "rehab-device: error: --can-capture needs --hardware canopen\n");
-    return 2;
+    return style.usage_error("--can-capture needs --hardware canopen");
   }
   opt.can_interface = can_if;
   opt.can_torque = can_torque;
@@ -144,6 +136,7 @@ static int run_main(int argc, char** argv) {
   opt.info_period_s = info_period;
   opt.status_period_ms = status_period_ms;
   opt.config_file = config;
+  opt.dds_domain = domain;
   opt.dds_profile = profile;
   opt.state_dir = state_dir;
   opt.duration_s = duration;
@@ -160,14 +153,12 @@ static int run_main(int argc, char** argv) {
   if (cpu >= 0) {
     // Before any thread exists: DDS and the publisher inherit "not this CPU".
     if (auto r = rehab::control::reserve_cpu_for_control(cpu); !r) {
-      std::fprintf(stderr, "rehab-device: error: --rt-cpu %d: %s\n", cpu, r.error().message.c_str());
-      return 2;
+      return style.usage_error("--rt-cpu " + std::to_string(cpu) + ": " + r.error().message);
     }
   }
   auto svc = rehab::device::DeviceService::create(opt);
   if (!svc) {
-    std::fprintf(stderr, "rehab-device: error: %s\n", svc.error().message.c_str());
-    return 2;
+    return style.usage_error(svc.error().message);
   }
   g_service = svc->get();
   std::signal(SIGINT, on_signal);
@@ -182,8 +173,7 @@ static int run_main(int argc, char** argv) {
     watchdog = std::make_unique<rehab::device::PublishWatchdog>(
         [s] { return s->states_written(); },
         [s, t = wo.stall_s] {
-          std::fprintf(stderr,
-                       "rehab-device: error: no DeviceState published for %.1f s (DDS side stalled): stopping\n", t);
+          rehab::log::error("no DeviceState published for %.1f s (DDS side stalled): stopping", t);
           s->stop();
         },
         wo);
@@ -193,8 +183,8 @@ static int run_main(int argc, char** argv) {
   watchdog.reset();
   g_service = nullptr;
   if (!r) {
-    std::fprintf(stderr, "rehab-device: error: %s\n", r.error().message.c_str());
-    return 1;
+    rehab::log::error("%s", r.error().message.c_str());
+    return rehab::cli::kFailed;
   }
   return stalled ? rehab::device::kStalledExitCode : 0;
 }

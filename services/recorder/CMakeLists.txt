@@ -1,2 +1,2 @@
 # rehab-recorder: DDS subscriber that feeds rehab::recording::Recorder (clinic/recorder).
-rehab_executable(rehab-recorder SOURCES main.cpp LIBS rehab::recorder_convert rehab::recording_pg rehab::dds rehab::version CLI11::CLI11)
+rehab_executable(rehab-recorder SOURCES main.cpp LIBS rehab::recorder_convert rehab::recording_pg rehab::dds rehab::version rehab::cli CLI11::CLI11)

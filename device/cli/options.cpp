@@ -1,0 +1,124 @@
+#include "device/cli/options.hpp"
+
+#include <utility>
+
+#include "idl/contract/ids.hpp"
+
+namespace rehab::cli {
+
+std::string exit_footer(const std::string& own) {
+  std::string f =
+      "\nExit codes:\n"
+      "  0   ok\n";
+  f += own;
+  f +=
+      "  64  usage: a bad option, option value or configuration\n"
+      "  65  bad input data\n"
+      "  69  unavailable: database, port, server or DDS cannot be reached\n"
+      "  70  internal error\n"
+      "  75  temporary failure (DDS transport fault, stall): restart\n"
+      "Deprecated option spellings still work and print a warning.";
+  return f;
+}
+
+Style::Style(CLI::App& app, std::string tool, log::Style log_style, const std::string& own_exit_codes)
+    : app_(app), tool_(std::move(tool)) {
+  log::init(tool_, log_style);
+  app_.footer(exit_footer(own_exit_codes));
+  app_.add_option(kLogLevel, log_level_, "error, warning, notice, info or debug: the least severe message shown")
+      ->check(CLI::IsMember({"error", "warning", "notice", "info", "debug"}))
+      ->capture_default_str();
+}
+
+void Style::warn_deprecated(const std::string& old_name, const std::string& new_name) const {
+  log::warning("%s is deprecated; use %s", old_name.c_str(), new_name.c_str());
+}
+
+template <class T>
+CLI::Option* Style::add(CLI::App& on, const char* name, T& value, const std::string& help, bool required,
+                        const std::vector<std::string>& deprecated,
+                        const std::function<void(CLI::Option*)>& configure) {
+  CLI::Option* o = on.add_option(name, value, help);
+  if (configure) configure(o);
+  Required r{&on, o, {}};
+  for (const auto& old : deprecated) {
+    CLI::Option* a = on.add_option(old, value, "deprecated: use " + std::string(name))->group("");
+    if (configure) configure(a);
+    a->each([this, old, n = std::string(name)](const std::string&) { warn_deprecated(old, n); });
+    r.aliases.push_back(a);
+  }
+  if (required) required_.push_back(std::move(r));
+  return o;
+}
+
+CLI::Option* Style::dds_domain(CLI::App& on, int& domain, std::vector<std::string> deprecated) {
+  return add(on, kDdsDomain, domain, "DDS domain id", false, deprecated,
+             [](CLI::Option* o) { o->check(CLI::Range(0, 232))->capture_default_str(); });
+}
+
+CLI::Option* Style::dds_profile(CLI::App& on, std::string& profile, std::vector<std::string> deprecated) {
+  return add(on, kDdsProfile, profile, "DDS participant profile of the XML profiles file", false, deprecated,
+             [](CLI::Option* o) { o->capture_default_str(); });
+}
+
+namespace {
+std::string check_device_id(const std::string& s) {
+  return contract::id_length_ok(s, contract::kDeviceIdMaxLength)
+             ? std::string()
+             : "a device id has 1.." + std::to_string(contract::kDeviceIdMaxLength) + " characters";
+}
+}  // namespace
+
+CLI::Option* Style::device_id(CLI::App& on, std::string& id, const std::string& help, bool required,
+                              std::vector<std::string> deprecated) {
+  return add(on, kDeviceId, id, help, required, deprecated, [](CLI::Option* o) { o->check(check_device_id); });
+}
+
+CLI::Option* Style::device_id(CLI::App& on, std::optional<std::string>& id, const std::string& help,
+                              std::vector<std::string> deprecated) {
+  return add(on, kDeviceId, id, help, false, deprecated, [](CLI::Option* o) { o->check(check_device_id); });
+}
+
+CLI::Option* Style::model(CLI::App& on, std::string& model, bool required, std::vector<std::string> deprecated) {
+  return add(on, kModel, model, "robot model: spindle or ulrr", required, deprecated,
+             [](CLI::Option* o) { o->check(CLI::IsMember({"spindle", "ulrr"})); });
+}
+
+CLI::Option* Style::listen(CLI::App& on, std::string& address, const std::string& help,
+                           std::vector<std::string> deprecated) {
+  return add(on, kListen, address, help, false, deprecated, [](CLI::Option* o) { o->capture_default_str(); });
+}
+
+CLI::Option* Style::db(CLI::App& on, std::string& db, const std::string& help, std::vector<std::string> deprecated) {
+  return add(on, kDb, db, help, false, deprecated, {});
+}
+
+CLI::Option* Style::json(CLI::App& on, bool& json, const std::string& help) { return on.add_flag(kJson, json, help); }
+
+std::optional<int> Style::parse(int argc, const char* const* argv) {
+  try {
+    app_.parse(argc, argv);
+    for (const auto& r : required_) {
+      if (r.app != &app_ && !r.app->parsed()) continue;
+      bool given = r.option->count() > 0;
+      for (const auto* a : r.aliases) given = given || a->count() > 0;
+      if (!given) throw CLI::RequiredError(r.option->get_name());
+    }
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) return app_.exit(e);  // --help, --version
+    std::string m = e.what();
+    for (auto& ch : m)
+      if (ch == '\n') ch = ' ';
+    log::error("%s (see --help)", m.c_str());
+    return kUsage;
+  }
+  if (auto level = log::parse_level(log_level_)) log::set_threshold(*level);
+  return std::nullopt;
+}
+
+int Style::usage_error(const std::string& message) const {
+  log::error("%s", message.c_str());
+  return kUsage;
+}
+
+}  // namespace rehab::cli
