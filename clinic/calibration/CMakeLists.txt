@@ -4,4 +4,4 @@
 rehab_library(calibration_service
   SOURCES service.cpp
   PUBLIC rehab::core Eigen3::Eigen
-  PRIVATE rehab::calibration rehab::dds nlohmann_json::nlohmann_json)
+  PRIVATE rehab::calibration rehab::dds rehab::log nlohmann_json::nlohmann_json)

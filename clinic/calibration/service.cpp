@@ -17,6 +17,7 @@
 #include "device/calibration/markers.hpp"
 #include "device/calibration/recording.hpp"
 #include "device/core/clock.hpp"
+#include "device/core/log.hpp"
 #include "device/core/units.hpp"
 #include "device/kinematics/spindle.hpp"
 #include "device/kinematics/ulrr.hpp"
@@ -32,7 +33,7 @@ using namespace std::chrono_literals;
 namespace {
 
 void say(bool quiet, const char* who, const std::string& s) {
-  if (!quiet) std::fprintf(stderr, "rehab-calibrate %s: %s\n", who, s.c_str());
+  if (!quiet) log::info("%s: %s", who, s.c_str());
 }
 
 msg::Stamp now_stamp() {
@@ -78,6 +79,7 @@ class Server {
   int run() {
     auto po = dds::options_from_environment({});
     if (!po) return fail(po.error().message);
+    if (opt_.dds_domain >= 0) po->domain_id = opt_.dds_domain;
     po->profile = opt_.dds_profile;
     po->name = "rehab-calibrate/serve";
     auto p = dds::Participant::create(*po);
@@ -85,7 +87,7 @@ class Server {
     part_ = std::move(*p);
     // Permissions model (docs/deployment.md section 2, role calibrate), in
     // every profile: it reads every device through "device/*" (one device
-    // when --device is given) and writes results and commands through one
+    // when --device-id is given) and writes results and commands through one
     // writer per device (device_writers), so nothing addressed to one
     // device reaches another.
     const dds::EndpointOptions where{
@@ -127,7 +129,7 @@ class Server {
 
  private:
   int fail(const std::string& m) {
-    std::fprintf(stderr, "rehab-calibrate serve: %s\n", m.c_str());
+    log::error("serve: %s", m.c_str());
     return 1;
   }
 
@@ -407,18 +409,19 @@ Eigen::Vector3d true_offsets_si(const Eigen::Vector3d& u, bool ulrr) {
 int mocap_sim(const MocapSimOptions& opt, const std::atomic<bool>& stop) {
   auto po = dds::options_from_environment({});
   if (!po) {
-    std::fprintf(stderr, "rehab-calibrate mocap-sim: %s\n", po.error().message.c_str());
+    log::error("mocap-sim: %s", po.error().message.c_str());
     return 1;
   }
+  if (opt.dds_domain >= 0) po->domain_id = opt.dds_domain;
   po->profile = opt.dds_profile;
   po->name = "rehab-calibrate/mocap-sim";
   auto p = dds::Participant::create(*po);
   if (!p) {
-    std::fprintf(stderr, "rehab-calibrate mocap-sim: %s\n", p.error().message.c_str());
+    log::error("mocap-sim: %s", p.error().message.c_str());
     return 1;
   }
   if (auto ok = dds::partition::check_device_id(opt.device_id); !ok) {
-    std::fprintf(stderr, "rehab-calibrate mocap-sim: --device-id: %s\n", ok.error().message.c_str());
+    log::error("mocap-sim: --device-id: %s", ok.error().message.c_str());
     return 1;
   }
   // The simulated camera observes one device: all in that device's partition.
@@ -427,7 +430,7 @@ int mocap_sim(const MocapSimOptions& opt, const std::atomic<bool>& stop) {
   auto in = (*p)->reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own);
   auto w = (*p)->writer<msg::MocapSamplePubSubType>(dds::topic::kMocap, "mocap", own);
   if (!st || !in || !w) {
-    std::fprintf(stderr, "rehab-calibrate mocap-sim: %s\n",
+    log::error("mocap-sim: %s",
                  (!st ? st.error() : !in ? in.error() : w.error()).message.c_str());
     return 1;
   }

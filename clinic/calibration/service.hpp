@@ -29,6 +29,7 @@
 namespace rehab::calibsvc {
 
 struct ServeOptions {
+  int dds_domain = -1;  // -1: $REHAB_DDS_DOMAIN, else 0
   std::string dds_profile = "rehab_local";
   std::string device_id;           // empty: serve every device
   double default_duration_s = 20;  // when a request gives none
@@ -42,6 +43,7 @@ struct ServeOptions {
 };
 
 struct MocapSimOptions {
+  int dds_domain = -1;  // -1: $REHAB_DDS_DOMAIN, else 0
   std::string dds_profile = "rehab_local";
   std::string device_id;
   std::string source_id = "mocap-sim";

@@ -18,7 +18,8 @@
 namespace rehab::review {
 
 // Error categories, mapped to the CLI's exit codes.
-enum class ErrorKind { kUsage = 1, kNotFound = 2, kDatabase = 3, kOutput = 4 };
+// The values are rehab-review's exit codes (kUsage: EX_USAGE, device/cli/options.hpp).
+enum class ErrorKind { kUsage = 64, kNotFound = 2, kDatabase = 3, kOutput = 4 };
 
 struct ReviewError {
   ErrorKind kind;

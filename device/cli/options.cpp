@@ -98,12 +98,7 @@ CLI::Option* Style::json(CLI::App& on, bool& json, const std::string& help) { re
 std::optional<int> Style::parse(int argc, const char* const* argv) {
   try {
     app_.parse(argc, argv);
-    for (const auto& r : required_) {
-      if (r.app != &app_ && !r.app->parsed()) continue;
-      bool given = r.option->count() > 0;
-      for (const auto* a : r.aliases) given = given || a->count() > 0;
-      if (!given) throw CLI::RequiredError(r.option->get_name());
-    }
+    after_parse();
   } catch (const CLI::ParseError& e) {
     if (e.get_exit_code() == 0) return app_.exit(e);  // --help, --version
     std::string m = e.what();
@@ -112,8 +107,17 @@ std::optional<int> Style::parse(int argc, const char* const* argv) {
     log::error("%s (see --help)", m.c_str());
     return kUsage;
   }
-  if (auto level = log::parse_level(log_level_)) log::set_threshold(*level);
   return std::nullopt;
+}
+
+void Style::after_parse() {
+  for (const auto& r : required_) {
+    if (r.app != &app_ && !r.app->parsed()) continue;
+    bool given = r.option->count() > 0;
+    for (const auto* a : r.aliases) given = given || a->count() > 0;
+    if (!given) throw CLI::RequiredError(r.option->get_name());
+  }
+  if (auto level = log::parse_level(log_level_)) log::set_threshold(*level);
 }
 
 int Style::usage_error(const std::string& message) const {

@@ -96,6 +96,9 @@ class Style {
   // Parses. nullopt: go on; otherwise exit with this code (0 after --help or
   // --version, kUsage after one line naming the error on stderr).
   std::optional<int> parse(int argc, const char* const* argv);
+  // For a tool that calls app.parse() itself: then this, inside its catch of
+  // CLI::ParseError (throws CLI::RequiredError for a missing required option).
+  void after_parse();
 
   // One "<tool>: error: ..." line and kUsage, for the tool's own checks.
   int usage_error(const std::string& message) const;

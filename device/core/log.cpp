@@ -112,7 +112,7 @@ std::string format_line(Level level, std::string_view message, bool journal, Sty
     const std::time_t secs = static_cast<std::time_t>(utc_ms / 1000);
     std::tm tm{};
     gmtime_r(&secs, &tm);
-    char buf[40];
+    char buf[64];  // room for any int the compiler imagines
     std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ ", tm.tm_year + 1900, tm.tm_mon + 1,
                   tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, static_cast<int>(utc_ms % 1000));
     line += buf;

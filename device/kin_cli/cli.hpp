@@ -22,7 +22,7 @@ namespace rehab::kincli {
 enum ExitCode : int {
   kExitOk = 0,
   kExitUnreachable = 1,  // valid input without a solution (unreachable, no assembly mode, ...)
-  kExitUsage = 2,        // malformed or out-of-range input, bad options
+  kExitUsage = 64,       // malformed or out-of-range input, bad options (EX_USAGE, device/cli/options.hpp)
 };
 
 struct CliError {

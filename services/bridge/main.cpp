@@ -1,7 +1,7 @@
 // rehab-bridge: live device data for Foxglove (clinic/bridge/README.md).
-//   rehab-bridge [--device-id ID] [--port 8765] [--bind 127.0.0.1] [--max-rate-hz 100] ...
-// Exit codes: 0 stopped by a signal, 1 start-up failed (port in use, DDS),
-// 2 bad option, 70 internal error (an exception, one line on stderr).
+//   rehab-bridge [--device-id ID] [--port 8765] [--listen 127.0.0.1] [--max-rate-hz 100] ...
+// Exit codes (device/cli/options.hpp): 0 stopped by a signal, 1 start-up failed (port in
+// use, DDS), 64 bad option, 70 internal error (an exception, one line on stderr).
 #include <arpa/inet.h>
 
 #include <csignal>
@@ -12,6 +12,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "clinic/bridge/bridge.hpp"
 #include "device/core/version.hpp"
@@ -44,19 +46,21 @@ static int run_main(int argc, char** argv) {
   using rehab::bridge::BridgeOptions;
 
   CLI::App app{"rehab-bridge: live RehabLink device data for Foxglove (WebSocket protocol foxglove.websocket.v1, "
-               "read-only). Channels /state, /events, /faults (CDR, omgidl schemas), /tf and /log, as the MCAP export.\n"
-               "Exit codes: 0 stopped by a signal, 1 start-up failed, 2 bad option, 70 internal error."};
+               "read-only). Channels /state, /events, /faults (CDR, omgidl schemas), /tf and /log, as the MCAP export."};
   app.set_version_flag("--version", rehab::version::line("rehab-bridge"));
+  rehab::cli::Style style(app, "rehab-bridge", rehab::log::Style::kService,
+                          "  1   start-up failed (the port in use, DDS)\n");
   BridgeOptions opt;
   int max_queue = 1024;
   int max_clients = 16;
   int forget_s = 30;
-  app.add_option("--device-id", opt.device_id,
-                 "the device to bridge (topics /state, ...); without it every device seen (topics /<id>/state, ...)");
+  style.device_id(app, opt.device_id,
+                  "the device to bridge (topics /state, ...); without it every device seen (topics /<id>/state, ...)",
+                  false);
   app.add_option("--port", opt.port, "WebSocket port (0: any free port)")->check(CLI::Range(0, 65535))->capture_default_str();
-  app.add_option("--bind", opt.bind_address,
-                 "numeric address to listen on; keep the loopback default unless Foxglove runs on another host")
-      ->capture_default_str();
+  style.listen(app, opt.bind_address,
+               "numeric address to listen on; keep the loopback default unless Foxglove runs on another host",
+               {"--bind"});
   app.add_option("--allowed-host", opt.allowed_hosts,
                  "a Host header value to accept besides the listen address (and localhost/127.0.0.1/[::1] when it is "
                  "loopback or a wildcard): NAME or NAME:PORT; repeatable");
@@ -76,23 +80,16 @@ static int run_main(int argc, char** argv) {
                  "without --device-id: a device silent this long has its channels withdrawn (unadvertise)")
       ->check(CLI::Range(1, 86400))
       ->capture_default_str();
-  app.add_option("--dds-profile", opt.dds.profile, "DDS participant profile")->capture_default_str();
+  style.dds_profile(app, opt.dds.profile);
   app.add_option("--dds-profiles-file", opt.dds.profiles_file, "DDS XML profiles file (default: see docs)");
-  app.add_option("--dds-domain", opt.dds.domain_id, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
-  }
-  auto usage = [](const std::string& what) {
-    std::fprintf(stderr, "rehab-bridge: %s\n", what.c_str());
-    return 2;
-  };
+  style.dds_domain(app, opt.dds.domain_id);
+  if (auto rc = style.parse(argc, argv)) return *rc;
+  auto usage = [&style](const std::string& what) { return style.usage_error(what); };
   if (!opt.device_id.empty())
     if (auto ok = rehab::dds::partition::check_device_id(opt.device_id); !ok)
       return usage("--device-id: " + ok.error().message);
   if (!numeric_address(opt.bind_address))
-    return usage("--bind: \"" + opt.bind_address + "\" is not a numeric IPv4 or IPv6 address");
+    return usage("--listen: \"" + opt.bind_address + "\" is not a numeric IPv4 or IPv6 address");
   for (const auto& h : opt.allowed_hosts)
     if (auto why = rehab::http::check_host_name(h); !why.empty()) return usage("--allowed-host " + why);
   for (const auto& o : opt.allowed_origins)
@@ -111,20 +108,20 @@ static int run_main(int argc, char** argv) {
   const std::string bind = opt.bind_address;
   auto bridge = Bridge::start(std::move(opt));
   if (!bridge) {
-    std::fprintf(stderr, "rehab-bridge: %s\n", bridge.error().message.c_str());
-    return 1;
+    rehab::log::error("%s", bridge.error().message.c_str());
+    return rehab::cli::kFailed;
   }
   // One machine-readable line for scripts and tests, then a human one.
   std::printf("{\"ready\":true,\"port\":%d}\n", (*bridge)->port());
   std::fflush(stdout);
-  std::fprintf(stderr, "rehab-bridge: Foxglove WebSocket at ws://%s:%d/\n",
+  rehab::log::notice("Foxglove WebSocket at ws://%s:%d/",
                bind.find(':') != std::string::npos ? ("[" + bind + "]").c_str() : bind.c_str(), (*bridge)->port());
   int sig = 0;
   sigwait(&sigs, &sig);
   const auto st = (*bridge)->stats();
-  std::fprintf(stderr,
-               "rehab-bridge: signal %d, stopping (state %llu, events %llu, faults %llu taken; %llu messages sent, "
-               "%llu dropped from full client queues)\n",
+  rehab::log::notice(
+               "signal %d, stopping (state %llu, events %llu, faults %llu taken; %llu messages sent, "
+               "%llu dropped from full client queues)",
                sig, static_cast<unsigned long long>(st.states), static_cast<unsigned long long>(st.events),
                static_cast<unsigned long long>(st.faults), static_cast<unsigned long long>(st.messages_sent),
                static_cast<unsigned long long>(st.messages_dropped));

@@ -1,11 +1,12 @@
 // rehab-calibrate: encoder offsets from motion capture (docs/calibration.md).
-//   rehab-calibrate fit --device spindle|ulrr --input FILE [--markers [--encoders FILE]] [--json]
-//   rehab-calibrate simulate --device spindle|ulrr --offsets A,B,C --noise-deg N
+//   rehab-calibrate fit --model spindle|ulrr --input FILE [--markers [--encoders FILE]] [--json]
+//   rehab-calibrate simulate --model spindle|ulrr --offsets A,B,C --noise-deg N
 //                   --outliers P --seed S [--samples N] [--output FILE]
 //                   [--markers [--dropout P] [--encoders-output FILE]]
-//   rehab-calibrate serve [--device-id ID] [--dds-profile P]        (DDS service)
+//   rehab-calibrate serve [--device-id ID] [--dds-domain N] [--dds-profile P]        (DDS service)
 //   rehab-calibrate mocap-sim --device-id ID --offsets A,B,C --noise-deg N  (simulated motion capture)
-// Errors: one line on stderr, exit status 1 (2 for usage errors, 70 for an internal error).
+// Errors: one line on stderr, exit status 1; 3 a fit that did not succeed; 64 for usage
+// errors, 70 for an internal error (device/cli/options.hpp).
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -24,6 +25,8 @@
 #include "device/calibration/simulate.hpp"
 #include "device/core/units.hpp"
 #include "clinic/calibration/service.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
 
@@ -36,8 +39,8 @@ std::atomic<bool> g_stop{false};
 void on_signal(int) { g_stop.store(true); }
 
 int die(const std::string& msg) {
-  std::cerr << "rehab-calibrate: " << msg << "\n";
-  return 1;
+  log::error("%s", msg.c_str());
+  return cli::kFailed;
 }
 
 nlohmann::json num(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
@@ -112,25 +115,28 @@ Result<std::vector<double>> parse_list(const std::string& text, std::size_t n, c
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-calibrate: home-posture encoder offsets from motion capture"};
   app.set_version_flag("--version", rehab::version::line("rehab-calibrate"));
+  cli::Style style(app, "rehab-calibrate", log::Style::kService,
+                   "  1   the input cannot be used, or the DDS service failed\n"
+                   "  3   fit: the fit did not succeed (see its status)\n");
   app.require_subcommand(1);
 
   std::string device = "spindle", input, output, offsets = "0,0,0";
   std::string encoders, frame_deg = "0,0,0", dds_profile = "rehab_local", device_id;
   bool json = false, markers = false, markers_only = false, quiet = false;
   double noise_deg = -1.0, noise_mm = -1.0, outliers = 0.0, dropout = 0.0, duration_s = 0.0;
-  int max_requests = 0, every = 1;
+  int max_requests = 0, every = 1, dds_domain = 0;
   std::uint64_t seed = 1;
   std::size_t samples = 3000;
 
   auto* fit = app.add_subcommand("fit", "fit the offsets to a pose-level CSV recording");
-  fit->add_option("--device", device, "spindle or ulrr")->required();
+  style.model(*fit, device, true, {"--device"});
   fit->add_option("--input", input, "pose-level CSV (docs/calibration.md)")->required();
-  fit->add_flag("--json", json, "print the result as JSON");
+  style.json(*fit, json, "print the result as JSON");
   fit->add_flag("--markers", markers, "--input is a marker-level CSV (frame,t_s,marker,x_mm,y_mm,z_mm)");
   fit->add_option("--encoders", encoders, "with --markers: encoder CSV (default: <input>.encoders.csv)");
 
   auto* sim = app.add_subcommand("simulate", "write a synthetic recording from the kinematic model");
-  sim->add_option("--device", device, "spindle or ulrr")->required();
+  style.model(*sim, device, true, {"--device"});
   sim->add_option("--offsets", offsets, "true offsets A,B,C (deg; ULRR lift in mm)");
   sim->add_option("--noise-deg", noise_deg, "SPINDLE pose noise per axis [deg]");
   sim->add_option("--noise-mm", noise_mm, "ULRR position noise per coordinate [mm]");
@@ -143,14 +149,15 @@ static int run_main(int argc, char** argv) {
   sim->add_option("--encoders-output", encoders, "with --markers: encoder CSV (default: <output>.encoders.csv)");
 
   auto* srv = app.add_subcommand("serve", "DDS calibration service (CalibrationRequest -> CalibrationResult)");
-  srv->add_option("--device-id", device_id, "serve only this device (default: every device)");
-  srv->add_option("--dds-profile", dds_profile, "participant profile")->capture_default_str();
+  style.device_id(*srv, device_id, "serve only this device (default: every device)", false);
+  auto* srv_domain = style.dds_domain(*srv, dds_domain);
+  style.dds_profile(*srv, dds_profile);
   srv->add_option("--max-requests", max_requests, "exit after this many results (0: run until stopped)");
   srv->add_option("--dump-dir", output, "also write each capture as a pose-level CSV into this directory");
   srv->add_flag("--quiet", quiet, "no log on stderr");
 
   auto* mcs = app.add_subcommand("mocap-sim", "simulated motion capture of one device (publishes MocapSample)");
-  mcs->add_option("--device-id", device_id, "device to observe")->required();
+  style.device_id(*mcs, device_id, "device to observe", true);
   mcs->add_option("--offsets", offsets, "true home-posture offsets A,B,C (deg; ULRR lift in mm)");
   mcs->add_option("--noise-deg", noise_deg, "SPINDLE rotation noise per axis [deg]");
   mcs->add_option("--noise-mm", noise_mm, "ULRR position noise per coordinate [mm]");
@@ -160,16 +167,11 @@ static int run_main(int argc, char** argv) {
   mcs->add_option("--every", every, "publish every n-th device state (100 Hz state: 1 = 100 Hz)");
   mcs->add_option("--seed", seed, "random seed");
   mcs->add_option("--duration-s", duration_s, "stop after this time (0: until stopped)");
-  mcs->add_option("--dds-profile", dds_profile, "participant profile")->capture_default_str();
+  auto* mcs_domain = style.dds_domain(*mcs, dds_domain);
+  style.dds_profile(*mcs, dds_profile);
   mcs->add_flag("--quiet", quiet, "no log on stderr");
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) return app.exit(e);
-    std::cerr << "rehab-calibrate: " << e.what() << "\n";
-    return 2;
-  }
+  if (auto rc = style.parse(argc, argv)) return *rc;
 
   if (srv->parsed() || mcs->parsed()) {
     std::signal(SIGINT, on_signal);
@@ -177,6 +179,7 @@ static int run_main(int argc, char** argv) {
   }
   if (srv->parsed()) {
     rehab::calibsvc::ServeOptions so;
+    if (srv_domain->count() > 0) so.dds_domain = dds_domain;
     so.dds_profile = dds_profile;
     so.device_id = device_id;
     so.max_requests = max_requests;
@@ -186,6 +189,7 @@ static int run_main(int argc, char** argv) {
   }
   if (mcs->parsed()) {
     rehab::calibsvc::MocapSimOptions mo;
+    if (mcs_domain->count() > 0) mo.dds_domain = dds_domain;
     mo.dds_profile = dds_profile;
     mo.device_id = device_id;
     auto off = parse_list(offsets, 3);

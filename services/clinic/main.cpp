@@ -1,6 +1,6 @@
 // rehab-clinic: the clinic-side prescription manager.
 //
-//   rehab-clinic [--config FILE] [--db PATH] [--site-db PATH] [--time-zone IANA-NAME] [--host H] [--port N] [--web-dir DIR]
+//   rehab-clinic [--config FILE] [--db PATH] [--site-db PATH] [--time-zone IANA-NAME] [--listen H] [--port N] [--web-dir DIR]
 //                [--tls-cert FILE --tls-key FILE] [--allow-remote [--insecure-http]]
 //                [--allowed-host NAME]... [--dds on|off] [--dds-domain N] [--dds-profile NAME] ...
 //
@@ -9,10 +9,10 @@
 // --insecure-http),
 // publishes active prescriptions over DDS and follows acknowledgements,
 // device info and state, and session summaries. Stops cleanly on SIGINT or
-// SIGTERM. Exit codes: 0 stopped normally, 2 bad option or configuration,
-// 3 database cannot be opened or migrated, 4 HTTP port unavailable,
-// 5 DDS cannot start, 6 bootstrap failed, 70 internal error (an exception,
-// one line on stderr).
+// SIGTERM. Exit codes (device/cli/options.hpp): 0 stopped normally, 64 bad
+// option or configuration, 3 database cannot be opened or migrated, 4 HTTP
+// port unavailable, 5 DDS cannot start, 6 bootstrap failed, 70 internal
+// error (an exception, one line on stderr).
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -43,6 +43,8 @@
 #include "clinic/web/http_server.hpp"
 #include "device/http/boundary.hpp"
 #include "device/http/bounded_server.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
 
@@ -78,7 +80,7 @@ struct Config {
 };
 
 [[noreturn]] void die(int code, const std::string& m) {
-  std::fprintf(stderr, "rehab-clinic: %s\n", m.c_str());
+  log::error("%s", m.c_str());
   std::exit(code);
 }
 
@@ -87,15 +89,15 @@ void load_config(const std::string& path, Config& c) {
   // Bounded and checked before toml++ sees it (doc::kConfigFile): its tables
   // are built and destroyed by recursion.
   auto text = doc::read_file(path, doc::kConfigFile.max_bytes, "config");
-  if (!text) die(2, text.error().message);
-  if (auto lim = doc::check_toml(*text, doc::kConfigFile); !lim) die(2, "config " + path + ": " + lim.error().describe());
+  if (!text) die(cli::kUsage, text.error().message);
+  if (auto lim = doc::check_toml(*text, doc::kConfigFile); !lim) die(cli::kUsage, "config " + path + ": " + lim.error().describe());
   toml::table t;
   try {
     t = toml::parse(*text, path);
   } catch (const toml::parse_error& e) {
-    die(2, "config " + path + " line " + std::to_string(e.source().begin.line) + ": " + std::string(e.description()));
+    die(cli::kUsage, "config " + path + " line " + std::to_string(e.source().begin.line) + ": " + std::string(e.description()));
   }
-  auto bad = [&](const std::string& key, const std::string& what) { die(2, "config " + path + ": " + key + " " + what); };
+  auto bad = [&](const std::string& key, const std::string& what) { die(cli::kUsage, "config " + path + ": " + key + " " + what); };
   auto str = [&](const toml::node_view<toml::node>& n, const std::string& key, std::string& out) {
     if (!n) return;
     if (!n.is_string()) bad(key, "must be a string");
@@ -161,8 +163,8 @@ void load_config(const std::string& path, Config& c) {
 
 std::string read_secret_file(const std::string& path) {
   std::ifstream f(path);
-  if (!f) die(2, "cannot read " + path);
-  if (const auto w = files::readable_by_others(path); !w.empty()) std::fprintf(stderr, "rehab-clinic: warning: %s\n", w.c_str());
+  if (!f) die(cli::kUsage, "cannot read " + path);
+  if (const auto w = files::readable_by_others(path); !w.empty()) log::warning("%s", w.c_str());
   std::string s;
   std::getline(f, s);
   return s;
@@ -171,6 +173,7 @@ std::string read_secret_file(const std::string& path) {
 }  // namespace
 
 static int run_main(int argc, char** argv) {
+  log::init("rehab-clinic", log::Style::kService);  // the configuration's errors are logged
   Config c;
   // The configuration file is read first; options given on the command line
   // override its values (CLI11 keeps a bound variable's value as default).
@@ -182,19 +185,23 @@ static int run_main(int argc, char** argv) {
   }
   if (!config_file.empty()) load_config(config_file, c);
 
-  CLI::App app2{"rehab-clinic: RehabLink prescription manager (HTTP API, web console, DDS)\n"
-                "Exit codes: 0 normal stop, 2 bad option/config, 3 database, 4 HTTP port, 5 DDS, 6 bootstrap, "
-                "70 internal error."};
+  CLI::App app2{"rehab-clinic: RehabLink prescription manager (HTTP API, web console, DDS)"};
   app2.set_version_flag("--version", rehab::version::line("rehab-clinic"));
+  cli::Style style(app2, "rehab-clinic", log::Style::kService,
+                   "  3   the database cannot be opened or migrated\n"
+                   "  4   the HTTP port is unavailable\n"
+                   "  5   DDS cannot start\n"
+                   "  6   the bootstrap admin cannot be created\n");
   app2.add_option("--config", config_file, "TOML configuration file; options given here override it");
-  app2.add_option("--db", c.db, "clinic database: a SQLite file, or postgresql://user@host/db[?site=ID] (PostgreSQL)")->capture_default_str();
+  style.db(app2, c.db, "clinic database: a SQLite file, or postgresql://user@host/db[?site=ID] (PostgreSQL)")
+      ->capture_default_str();
   app2.add_option("--site-db", c.site_db,
                   "the site database the recorder writes, read-only, for the sessions and results of /api/sessions "
                   "and the console: a SQLite file or postgresql://user@host/db[?site=ID] (default: none)");
   app2.add_option("--time-zone", c.time_zone,
                   "the clinic's IANA time zone (e.g. Europe/Rome): the local day of patients without a zone of "
                   "their own; default: the host's zone, else UTC");
-  app2.add_option("--host", c.host, "address to listen on (loopback unless --allow-remote)")->capture_default_str();
+  style.listen(app2, c.host, "address to listen on (loopback unless --allow-remote)", {"--host"});
   app2.add_option("--port", c.port, "HTTP port (0: any free port)")->check(CLI::Range(0, 65535))->capture_default_str();
   app2.add_flag("--allow-remote", c.allow_remote,
                 "allow a non-loopback listen address (needs --tls-cert/--tls-key, or --insecure-http)");
@@ -218,8 +225,8 @@ static int run_main(int argc, char** argv) {
   app2.add_option("--dds", dds_flag, "DDS link on or off (off: API and console only)")
       ->check(CLI::IsMember({"on", "off"}))
       ->capture_default_str();
-  app2.add_option("--dds-domain", c.dds_domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
-  app2.add_option("--dds-profile", c.dds_profile, "DDS participant profile")->capture_default_str();
+  style.dds_domain(app2, c.dds_domain);
+  style.dds_profile(app2, c.dds_profile);
   app2.add_option("--dds-profiles-file", c.dds_profiles_file, "Fast DDS XML profiles (default: $REHAB_DDS_PROFILES, else <executable dir>/../share/rehablink/rehab_profiles.xml, else /etc/rehablink/rehab_profiles.xml)");
   app2.add_option("--participant-id", c.participant_id, "Heartbeat participant id (<= 32 characters)")->capture_default_str();
   app2.add_option("--heartbeat-ms", c.heartbeat_ms, "Heartbeat period in ms")->check(CLI::Range(10, 10000))->capture_default_str();
@@ -237,20 +244,16 @@ static int run_main(int argc, char** argv) {
                   "--bootstrap-password-file)");
   app2.add_option("--bootstrap-password-file", c.bootstrap_password_file, "file whose first line is the admin password")
       ->check(CLI::ExistingFile);
-  try {
-    app2.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app2.exit(e) == 0 ? 0 : 2;
-  }
+  if (auto rc = style.parse(argc, argv)) return *rc;
   c.dds = dds_flag == "on";
   c.allowed_hosts.insert(c.allowed_hosts.end(), allowed_hosts_cli.begin(), allowed_hosts_cli.end());
   for (const auto& h : c.allowed_hosts)
-    if (auto why = http::check_host_name(h); !why.empty()) die(2, "--allowed-host " + why);
+    if (auto why = http::check_host_name(h); !why.empty()) die(cli::kUsage, "--allowed-host " + why);
 
   TimeZone clinic_zone = TimeZone::host();
   if (!c.time_zone.empty()) {
     auto z = TimeZone::named(c.time_zone, "--time-zone (clinic.time_zone)");
-    if (!z) die(2, z.error().message);
+    if (!z) die(cli::kUsage, z.error().message);
     clinic_zone = *z;
   }
 
@@ -258,9 +261,9 @@ static int run_main(int argc, char** argv) {
   if (c.password_cost == "moderate") cost = HashCost::kModerate;
   if (c.password_cost == "sensitive") cost = HashCost::kSensitive;
   if (c.password_cost != "interactive" && c.password_cost != "moderate" && c.password_cost != "sensitive")
-    die(2, "password cost must be interactive, moderate or sensitive, got " + c.password_cost);
+    die(cli::kUsage, "password cost must be interactive, moderate or sensitive, got " + c.password_cost);
   if (c.tls_cert.empty() != c.tls_key.empty())
-    die(2, c.tls_cert.empty() ? "--tls-key needs --tls-cert FILE" : "--tls-cert needs --tls-key FILE");
+    die(cli::kUsage, c.tls_cert.empty() ? "--tls-key needs --tls-cert FILE" : "--tls-cert needs --tls-key FILE");
   HttpServerOptions ho;
   ho.host = c.host;
   ho.port = c.port;
@@ -271,10 +274,10 @@ static int run_main(int argc, char** argv) {
   ho.web_dir = c.web_dir;
   ho.allowed_hosts = c.allowed_hosts;
   ho.threads = c.http_threads;
-  if (auto why = check_listen_policy(ho); !why.empty()) die(2, why);
+  if (auto why = check_listen_policy(ho); !why.empty()) die(cli::kUsage, why);
   // The certificate and key are checked before the database is touched (the server loads them again).
   if (!c.tls_cert.empty())
-    if (auto tls = http::TlsContext::load(c.tls_cert, c.tls_key); !tls) die(2, tls.error().message);
+    if (auto tls = http::TlsContext::load(c.tls_cert, c.tls_key); !tls) die(cli::kUsage, tls.error().message);
 
   // SIGINT/SIGTERM are taken by sigwait below; block them in every thread.
   sigset_t stop_signals;
@@ -294,9 +297,9 @@ static int run_main(int argc, char** argv) {
     auto store = prescription::SqliteClinicStore::open(c.db);
     if (!store) die(3, store.error().message);
     if (!(*store)->backup_path().empty())
-      std::fprintf(stderr, "rehab-clinic: migrated %s to schema version %d (backup: %s)\n", c.db.c_str(),
+      log::notice("migrated %s to schema version %d (backup: %s)", c.db.c_str(),
                    (*store)->schema_version(), (*store)->backup_path().c_str());
-    for (const auto& m : (*store)->restricted_modes()) std::fprintf(stderr, "rehab-clinic: %s\n", m.c_str());
+    for (const auto& m : (*store)->restricted_modes()) log::warning("%s", m.c_str());
     clinic_store = std::move(*store);
   }
   CoreOptions co;
@@ -319,7 +322,7 @@ static int run_main(int argc, char** argv) {
       return s;
     };
     if (auto s = open_site(); !s)
-      std::fprintf(stderr, "rehab-clinic: warning: site database: %s (the session routes answer 503 until it can be read)\n",
+      log::warning("site database: %s (the session routes answer 503 until it can be read)",
                    s.error().message.c_str());
     core.sessions().attach(open_site);
   }
@@ -335,7 +338,7 @@ static int run_main(int argc, char** argv) {
     }
     auto made = core.auth().bootstrap_admin(c.bootstrap_admin, c.bootstrap_admin, pw);
     if (!made) die(6, "cannot create admin " + c.bootstrap_admin + ": " + made.error().message);
-    if (*made) std::fprintf(stderr, "rehab-clinic: created admin therapist %s\n", c.bootstrap_admin.c_str());
+    if (*made) log::notice("created admin therapist %s", c.bootstrap_admin.c_str());
   }
 
   std::unique_ptr<DdsLink> link;
@@ -360,12 +363,12 @@ static int run_main(int argc, char** argv) {
               (*http)->tls() ? "https" : "http", c.host.c_str(), (*http)->port(), db_shown.c_str(),
               core.schema_version(), c.site_db.empty() ? "none" : stores::shown(c.site_db).c_str(),
               c.dds ? ("domain " + std::to_string(c.dds_domain) + " profile " + c.dds_profile).c_str() : "off");
-  std::fprintf(stderr, "rehab-clinic: answering HTTP requests for Host %s\n", (*http)->allowed_hosts().c_str());
+  log::info("answering HTTP requests for Host %s", (*http)->allowed_hosts().c_str());
   std::fflush(stdout);
 
   int sig = 0;
   sigwait(&stop_signals, &sig);
-  std::fprintf(stderr, "rehab-clinic: %s received, stopping\n", sig == SIGINT ? "SIGINT" : "SIGTERM");
+  log::notice("%s received, stopping", sig == SIGINT ? "SIGINT" : "SIGTERM");
   http->reset();
   link.reset();
   return 0;

@@ -16,9 +16,9 @@
 // cost 2.5 s per command here (the ACKNACK waits for the writer's periodic
 // heartbeat).
 //
-// Exit codes: 0 sent after the device's reader matched; 1 no DeviceInfo or
-// no device reader within the timeout; 2 usage or DDS set-up error; 70 internal
-// error (an exception, one line on stderr).
+// Exit codes (device/cli/options.hpp): 0 sent after the device's reader
+// matched; 1 no DeviceInfo or no device reader within the timeout; 64 usage;
+// 69 DDS set-up error; 70 internal error (an exception, one line on stderr).
 #include <cstdio>
 #include <map>
 #include <string>
@@ -31,6 +31,8 @@
 #include "device/core/clock.hpp"
 #include "devicePubSubTypes.h"
 #include "device/dds/dds.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
 
@@ -60,6 +62,9 @@ const std::map<std::string, msg::CommandKind>& kinds() {
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-cmd: send an exercise command to a RehabLink device over DDS"};
   app.set_version_flag("--version", rehab::version::line("rehab-cmd"));
+  rehab::cli::Style style(app, "rehab-cmd", rehab::log::Style::kTool,
+                          "  1   no DeviceInfo, state or command reader of the device within --timeout-s\n");
+  bool json = false;
   app.require_subcommand(1);
   app.fallthrough();  // options of the tool may follow the subcommand
   std::string device_id;
@@ -69,13 +74,10 @@ static int run_main(int argc, char** argv) {
   int domain = 0;
   double timeout_s = 10.0;
   unsigned version = 0;
-  app.add_option("--device-id", device_id, "device to command")->required()->check([](const std::string& s) {
-    return rehab::contract::id_length_ok(s, rehab::contract::kDeviceIdMaxLength)
-               ? std::string()
-               : "device id must have 1.." + std::to_string(rehab::contract::kDeviceIdMaxLength) + " characters";
-  });
-  app.add_option("--dds-profile", profile, "DDS participant profile")->capture_default_str();
-  app.add_option("--domain", domain, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
+  style.device_id(app, device_id, "device to command", true);
+  style.dds_profile(app, profile);
+  style.dds_domain(app, domain, {"--domain"});
+  style.json(app, json, "print what was sent as JSON (wait-state always prints JSON)");
   app.add_option("--timeout-s", timeout_s, "how long to wait for the device to match")
       ->check(CLI::Range(0.1, 600.0))
       ->capture_default_str();
@@ -88,34 +90,30 @@ static int run_main(int argc, char** argv) {
       sc->add_option("--version", version, "calibration version to apply")->required()->check(CLI::PositiveNumber);
   }
   auto* wait_state = app.add_subcommand("wait-state", "wait for the device's first DeviceState, print its mode and safety");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;  // --help is success; every usage error exits 2
-  }
+  if (auto rc = style.parse(argc, argv)) return *rc;
 
+  // Before any DDS traffic: a usage error costs no participant.
+  if (auto ok = rehab::dds::partition::check_device_id(device_id); !ok) {
+    return style.usage_error("--device-id: " + ok.error().message);
+  }
   rehab::dds::ParticipantOptions po;
   po.profile = profile;
   po.domain_id = domain;
   po.name = "rehab-cmd";
   auto participant = rehab::dds::Participant::create(po);
   if (!participant) {
-    std::fprintf(stderr, "rehab-cmd: %s\n", participant.error().message.c_str());
-    return 2;
+    rehab::log::error("%s", participant.error().message.c_str());
+    return rehab::cli::kUnavailable;
   }
   const auto timeout = std::chrono::milliseconds(static_cast<long>(timeout_s * 1000.0));
-  if (auto ok = rehab::dds::partition::check_device_id(device_id); !ok) {
-    std::fprintf(stderr, "rehab-cmd: --device-id: %s\n", ok.error().message.c_str());
-    return 2;
-  }
   // The device's own partition (permissions model, docs/deployment.md section 2).
   const rehab::dds::EndpointOptions own{.partitions = {rehab::dds::partition::device(device_id)}};
 
   if (wait_state->parsed()) {
     auto reader = (*participant)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state", own);
     if (!reader) {
-      std::fprintf(stderr, "rehab-cmd: %s\n", reader.error().message.c_str());
-      return 2;
+      rehab::log::error("%s", reader.error().message.c_str());
+      return rehab::cli::kUnavailable;
     }
     const auto end = std::chrono::steady_clock::now() + timeout;
     while (std::chrono::steady_clock::now() < end) {
@@ -130,21 +128,21 @@ static int run_main(int argc, char** argv) {
       });
       if (found) return 0;
     }
-    std::fprintf(stderr, "rehab-cmd: no state from device %s within %.1f s\n", device_id.c_str(), timeout_s);
+    rehab::log::error("no state from device %s within %.1f s", device_id.c_str(), timeout_s);
     return 1;
   }
 
   auto writer = (*participant)->writer<msg::ExerciseCommandPubSubType>(rehab::dds::topic::kCommand, "command", own);
   if (!writer) {
-    std::fprintf(stderr, "rehab-cmd: %s\n", writer.error().message.c_str());
-    return 2;
+    rehab::log::error("%s", writer.error().message.c_str());
+    return rehab::cli::kUnavailable;
   }
   // The device's participant: the writer of its DeviceInfo. A restarted
   // device may briefly have two; the command goes to whichever matches.
   auto info = (*participant)->reader<msg::DeviceInfoPubSubType>(rehab::dds::topic::kDeviceInfo, "device_info", own);
   if (!info) {
-    std::fprintf(stderr, "rehab-cmd: %s\n", info.error().message.c_str());
-    return 2;
+    rehab::log::error("%s", info.error().message.c_str());
+    return rehab::cli::kUnavailable;
   }
   const auto end = std::chrono::steady_clock::now() + timeout;
   std::vector<eprosima::fastrtps::rtps::GuidPrefix_t> device_participants;
@@ -155,7 +153,7 @@ static int run_main(int argc, char** argv) {
     });
   }
   if (device_participants.empty()) {
-    std::fprintf(stderr, "rehab-cmd: no DeviceInfo from %s within %.1f s (is rehab-device running?)\n",
+    rehab::log::error("no DeviceInfo from %s within %.1f s (is rehab-device running?)",
                  device_id.c_str(), timeout_s);
     return 1;
   }
@@ -165,7 +163,7 @@ static int run_main(int argc, char** argv) {
     if (!device_matched) std::this_thread::sleep_for(20ms);
   }
   if (!device_matched) {
-    std::fprintf(stderr, "rehab-cmd: device %s is known but its command reader did not match within %.1f s\n",
+    rehab::log::error("device %s is known but its command reader did not match within %.1f s",
                  device_id.c_str(), timeout_s);
     return 1;
   }
@@ -197,12 +195,16 @@ static int run_main(int argc, char** argv) {
   c.session_id(session_id.substr(0, 63));
   c.calibration_version(version);
   if (!(*writer)->write(c)) {
-    std::fprintf(stderr, "rehab-cmd: the command could not be written\n");
-    return 2;
+    rehab::log::error("the command could not be written");
+    return rehab::cli::kUnavailable;
   }
   // Give reliable delivery time before the participant goes away.
   std::this_thread::sleep_for(300ms);
-  std::printf("sent %s to %s\n", app.get_subcommands().front()->get_name().c_str(), device_id.c_str());
+  const std::string sent = app.get_subcommands().front()->get_name();
+  if (json)
+    std::printf("{\"sent\":\"%s\",\"device_id\":\"%s\"}\n", sent.c_str(), device_id.c_str());  // both [a-z0-9_-]
+  else
+    std::printf("sent %s to %s\n", sent.c_str(), device_id.c_str());
   return 0;
 }
 

@@ -3,10 +3,11 @@
 // It talks to the same HTTP JSON API as the web console (--server, default
 // http://127.0.0.1:8470), or with --db directly to a clinic database
 // in-process (same API code; file access to the database acts as admin).
-// Every command has --help; --json prints the API's JSON. Exit codes:
+// Every command has --help; --json prints the API's JSON. Exit codes
+// (device/cli/options.hpp: the shared ones, 3..9 the console's own):
 //   0 ok                 5 not found (404)
-//   1 internal error     6 prescription validation failed (422)
-//   2 usage error        7 conflict: stale version, assignment (409)
+//  64 usage error        6 prescription validation failed (422)
+//  70 internal error     7 conflict: stale version, assignment (409)
 //   3 server unreachable 8 bad input: unreadable or malformed request (400/413/415)
 //   4 not logged in, not allowed or locked out (401/403/429)
 //   9 server error (5xx)
@@ -38,6 +39,8 @@
 #include "clinic/console/transport.hpp"
 #include "clinic/prescription/plan.hpp"
 #include "clinic/stores/open.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/version.hpp"
 
 namespace {
@@ -46,7 +49,7 @@ using nlohmann::json;
 using namespace rehab;
 using console::Reply;
 
-enum Exit { kOk = 0, kInternal = 1, kUsage = 2, kUnreachable = 3, kAuth = 4, kNotFound = 5, kValidation = 6,
+enum Exit { kOk = 0, kInternal = cli::kInternal, kUsage = cli::kUsage, kUnreachable = 3, kAuth = 4, kNotFound = 5, kValidation = 6,
             kConflict = 7, kBadInput = 8, kServer = 9 };
 
 struct Globals {
@@ -90,7 +93,7 @@ void cache_token(const std::string& tok) {
 }
 
 [[noreturn]] void fail(int code, const std::string& m) {
-  std::fprintf(stderr, "rehab-console: error: %s\n", m.c_str());
+  log::error("%s", m.c_str());
   std::exit(code);
 }
 
@@ -151,7 +154,7 @@ json api(const std::string& method, const std::string& path, const json* body = 
     // fall through to the error report below
     const json& e = r.body.contains("error") ? r.body["error"] : json::object();
     if (g.json_out) std::cout << r.body.dump(2) << "\n";
-    std::fprintf(stderr, "rehab-console: error: %s\n", e.value("message", std::string("request failed")).c_str());
+    log::error("%s", e.value("message", std::string("request failed")).c_str());
     if (e.contains("fields"))
       for (const auto& f : e["fields"])
         std::fprintf(stderr, "  %s: %s%s\n", f.value("path", "").c_str(), f.value("message", "").c_str(),
@@ -174,7 +177,7 @@ json api(const std::string& method, const std::string& path, const json* body = 
   if (g.json_out) std::cout << r.body.dump(2) << "\n";
   std::string msg = e.value("message", std::string("request failed (HTTP ") + std::to_string(r.status) + ")");
   if (r.status == 401 && g.user.empty()) msg += " (log in: rehab-console login --user NAME)";
-  std::fprintf(stderr, "rehab-console: error: %s\n", msg.c_str());
+  log::error("%s", msg.c_str());
   if (e.contains("fields"))
     for (const auto& f : e["fields"]) {
       std::string allowed = f.value("allowed", "");
@@ -223,11 +226,16 @@ std::string url_escape(const std::string& in) {
 
 namespace {
 int run(int argc, char** argv) {
-  CLI::App app{
-      "rehab-console: manage patients, therapists, devices and prescriptions of a RehabLink clinic.\n"
-      "Exit codes: 0 ok, 1 internal, 2 usage, 3 server unreachable, 4 not logged in/not allowed, 5 not found,\n"
-      "6 validation failed, 7 conflict, 8 bad input, 9 server error."};
+  CLI::App app{"rehab-console: manage patients, therapists, devices and prescriptions of a RehabLink clinic."};
   app.set_version_flag("--version", rehab::version::line("rehab-console"));
+  cli::Style style(app, "rehab-console", log::Style::kTool,
+                   "  3   server unreachable\n"
+                   "  4   not logged in, not allowed or locked out\n"
+                   "  5   not found\n"
+                   "  6   validation failed\n"
+                   "  7   conflict: a stale version, an assignment\n"
+                   "  8   bad input: an unreadable or malformed request\n"
+                   "  9   server error\n");
   app.require_subcommand(1);
   app.option_defaults()->always_capture_default();
   if (const char* u = std::getenv("REHAB_USER")) g.user = u;
@@ -237,10 +245,10 @@ int run(int argc, char** argv) {
   app.add_option("--ca-file", g.ca_file,
                  "CA certificate(s), PEM, that an https:// --server's certificate must chain to (the clinic's web "
                  "CA, rehab-pki web); default: the system's CA store ($REHAB_CA_FILE)");
-  app.add_option("--db", g.db,
+  style.db(app, g.db,
                  "work on this clinic database directly instead of a server (acts as admin): a SQLite file "
                  "or postgresql://user@host/db[?site=ID]");
-  app.add_flag("--json", g.json_out, "print the API's JSON");
+  style.json(app, g.json_out, "print the API's JSON");
   app.add_option("--user", g.user, "therapist login ($REHAB_USER)");
   app.add_option("--password-file", g.password_file, "read the password from this file's first line");
   app.add_flag("--password-stdin", g.password_stdin, "read the password from standard input");
@@ -288,7 +296,7 @@ int run(int argc, char** argv) {
   auto* c_dev = app.add_subcommand("devices", "devices (filled from their DeviceInfo, or registered here)")->require_subcommand(1);
   std::string d_id, d_model, d_serial, d_patient;
   auto* d_add = c_dev->add_subcommand("add", "register a device");
-  d_add->add_option("--id", d_id, "device id (<= 32 characters)")->required();
+  style.device_id(*d_add, d_id, "device id (<= 32 characters)", true, {"--id"});
   d_add->add_option("--model", d_model, "spindle or ulrr")->required()->check(CLI::IsMember({"spindle", "ulrr"}));
   d_add->add_option("--serial", d_serial, "serial number");
   auto* d_list = c_dev->add_subcommand("list", "list devices with their live status");
@@ -301,7 +309,7 @@ int run(int argc, char** argv) {
   bool dry_run = false;
   auto add_prescribe_opts = [&](CLI::App* c) {
     c->add_option("--patient", rx_patient, "patient id")->required();
-    c->add_option("--device", rx_device, "device id")->required();
+    style.device_id(*c, rx_device, "device id", true, {"--device"});
     c->add_option("--file", rx_file, "plan file (.toml or .json)")->required()->check(CLI::ExistingFile);
     c->add_option("--format", rx_format, "toml or json (default: from the file name)")->check(CLI::IsMember({"toml", "json"}));
     c->add_option("--prescription", rx_id, "the prescription to give a new version (default: the one in force)");
@@ -313,7 +321,7 @@ int run(int argc, char** argv) {
   auto* c_validate = app.add_subcommand("validate", "validate a plan file against a patient and device (stores nothing)");
   add_prescribe_opts(c_validate);
   auto* c_assign = app.add_subcommand("assign", "assign a device to a patient (--patient '' unassigns)");
-  c_assign->add_option("--device", d_id, "device id")->required();
+  style.device_id(*c_assign, d_id, "device id", true, {"--device"});
   c_assign->add_option("--patient", d_patient, "patient id")->required();
   auto* c_revoke = app.add_subcommand("revoke", "revoke a prescription (the device must stop using it)");
   c_revoke->add_option("id", rx_id, "prescription id")->required();
@@ -327,7 +335,7 @@ int run(int argc, char** argv) {
   auto* c_rx = app.add_subcommand("prescriptions", "list and show prescriptions")->require_subcommand(1);
   auto* rx_list = c_rx->add_subcommand("list", "latest version of each prescription");
   rx_list->add_option("--patient", rx_patient, "only this patient's");
-  rx_list->add_option("--device", rx_device, "only this device's");
+  style.device_id(*rx_list, rx_device, "only this device's", false, {"--device"});
   auto* rx_show = c_rx->add_subcommand("show", "a prescription's plan (human units)");
   rx_show->add_option("id", rx_id, "prescription id")->required();
   rx_show->add_option("--version", version, "version (default: latest)");
@@ -346,12 +354,7 @@ int run(int argc, char** argv) {
     }
   };
   fall(&app);
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? kOk : kUsage;
-  }
+  if (auto rc = style.parse(argc, argv)) return *rc;
 
   if (!g.db.empty()) {
     auto store = stores::open_clinic_store(g.db);  // a SQLite file or a postgresql:// URI
@@ -587,9 +590,9 @@ int main(int argc, char** argv) {
   try {
     return run(argc, argv);
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "rehab-console: internal error: %s\n", e.what());
+    log::error("internal error: %s", e.what());
   } catch (...) {
-    std::fprintf(stderr, "rehab-console: internal error (unknown exception)\n");
+    log::error("internal error (unknown exception)");
   }
   return kInternal;
 }

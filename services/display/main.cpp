@@ -1,7 +1,7 @@
 // rehab-display: the patient display of one device (docs/patient-display.md).
-//   rehab-display --device-id ulrr-01 [--port 8710] [--ws-port 8711] [--bind 127.0.0.1]
-// Exit codes: 0 stopped by a signal, 1 start-up failed, 2 usage, 70 internal error (an
-// exception, one line on stderr).
+//   rehab-display --device-id ulrr-01 [--port 8710] [--ws-port 8711] [--listen 127.0.0.1]
+// Exit codes (device/cli/options.hpp): 0 stopped by a signal, 1 start-up failed, 64 usage,
+// 70 internal error (an exception, one line on stderr).
 #include <csignal>
 #include <cstdio>
 #include <string>
@@ -13,6 +13,8 @@
 #include "idl/contract/ids.hpp"
 #include "device/display/assets.hpp"
 #include "device/display/bridge.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
 
@@ -23,20 +25,22 @@ static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-display: the patient display of one RehabLink device. Serves the page on the device host "
                "and bridges it to DDS (state, session, faults, prescription in; Pause, Resume, Stop out)."};
   app.set_version_flag("--version", rehab::version::line("rehab-display"));
+  rehab::cli::Style style(app, "rehab-display", rehab::log::Style::kService,
+                          "  1   start-up failed (a port in use, DDS)\n");
   BridgeOptions opt;
   int ws_port = -1;
   double tolerance_mm = 15.0;
   double tolerance_deg = 8.0;
   double stale_ms = 300.0;
-  app.add_option("--device-id", opt.device_id, "device whose topics are shown (DeviceInfo.device_id)")->required();
+  style.device_id(app, opt.device_id, "device whose topics are shown (DeviceInfo.device_id)", true);
   app.add_option("--port", opt.http_port, "HTTP port of the page (0: any free port)")
       ->default_val(8710)
       ->check(CLI::Range(0, 65535));
   app.add_option("--ws-port", ws_port, "WebSocket port (default: --port + 1; 0: any free port)")
       ->check(CLI::Range(0, 65535));
-  app.add_option("--bind", opt.bind_address,
-                 "address to listen on; keep the default loopback unless the screen is another host")
-      ->default_val("127.0.0.1");
+  opt.bind_address = "127.0.0.1";
+  style.listen(app, opt.bind_address, "address to listen on; keep the default loopback unless the screen is another host",
+               {"--bind"});
   app.add_option("--frame-rate", opt.frame_rate_hz,
                  "frames per second sent to the page at most (twice the screen's rate: a frame never waits for "
                  "more than half a screen frame)")
@@ -51,27 +55,27 @@ static int run_main(int argc, char** argv) {
   app.add_option("--stale-ms", stale_ms, "no device state for this long: the page shows the data as stale")
       ->default_val(300.0)
       ->check(CLI::Range(20.0, 10000.0));
-  app.add_option("--dds-profile", opt.dds.profile, "DDS participant profile")->default_val("rehab_local");
+  opt.dds.profile = "rehab_local";
+  style.dds_profile(app, opt.dds.profile);
   app.add_option("--dds-profiles-file", opt.dds.profiles_file, "DDS XML profiles file (default: see docs)");
-  app.add_option("--dds-domain", opt.dds.domain_id, "DDS domain id")->default_val(0)->check(CLI::Range(0, 232));
-  CLI11_PARSE(app, argc, argv);
+  opt.dds.domain_id = 0;
+  style.dds_domain(app, opt.dds.domain_id);
+  if (auto rc = style.parse(argc, argv)) return *rc;
 
   if (opt.device_id.size() > rehab::contract::kDeviceIdMaxLength) {
-    std::fprintf(stderr, "rehab-display: --device-id has more than %zu characters\n",
-                 rehab::contract::kDeviceIdMaxLength);
-    return 2;
+    return style.usage_error("--device-id has more than " + std::to_string(rehab::contract::kDeviceIdMaxLength) +
+                             " characters");
   }
   opt.ws_port = ws_port >= 0 ? ws_port : (opt.http_port == 0 ? 0 : opt.http_port + 1);
   if (opt.ws_port > 65535) {
-    std::fprintf(stderr, "rehab-display: --port + 1 is not a port: give --ws-port\n");
-    return 2;
+    return style.usage_error("--port + 1 is not a port: give --ws-port");
   }
   opt.model.tolerance_m = tolerance_mm * 1e-3;
   opt.model.tolerance_rad = tolerance_deg * 3.14159265358979323846 / 180.0;
   opt.model.stale_after_ns = static_cast<std::int64_t>(stale_ms * 1e6);
   opt.assets = rehab::display::embedded_assets();
   if (opt.assets.empty())
-    std::fprintf(stderr, "rehab-display: warning: built without the page (node/npm missing at build time)\n");
+    rehab::log::warning("built without the page (node/npm missing at build time)");
 
   // Signals go to the main thread only (blocked before any thread starts).
   sigset_t sigs;
@@ -82,17 +86,16 @@ static int run_main(int argc, char** argv) {
 
   auto bridge = Bridge::start(std::move(opt));
   if (!bridge) {
-    std::fprintf(stderr, "rehab-display: %s\n", bridge.error().message.c_str());
-    return 1;
+    rehab::log::error("%s", bridge.error().message.c_str());
+    return rehab::cli::kFailed;
   }
   // One machine-readable line for scripts and tests, then a human one.
   std::printf("{\"ready\":true,\"http_port\":%d,\"ws_port\":%d}\n", (*bridge)->http_port(), (*bridge)->ws_port());
   std::fflush(stdout);
-  std::fprintf(stderr, "rehab-display: page at http://127.0.0.1:%d/ (WebSocket port %d)\n", (*bridge)->http_port(),
-               (*bridge)->ws_port());
+  rehab::log::notice("page at http://127.0.0.1:%d/ (WebSocket port %d)", (*bridge)->http_port(), (*bridge)->ws_port());
   int sig = 0;
   sigwait(&sigs, &sig);
-  std::fprintf(stderr, "rehab-display: signal %d, stopping\n", sig);
+  rehab::log::notice("signal %d, stopping", sig);
   bridge->reset();
   return 0;
 }

@@ -8,23 +8,27 @@
 #include <CLI/CLI.hpp>
 
 #include "device/kin_cli/cli.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
 
 namespace {
 
+// The tool's own exit code, before the shared ones (device/cli/options.hpp);
+// 64 (usage) is also malformed or out-of-range input: a wrong count of
+// components, a non-numeric field, --rate-hz 0, a SPINDLE pose with
+// x^2 + y^2 > 1, ...
+constexpr const char* kOwnExitCodes =
+    "  1   unreachable: valid input without a solution (outside the workspace,\n"
+    "      no assembly mode, lift beyond its travel, ...)\n";
 constexpr const char* kFooter = R"(
-Exit codes:
-  0  success
-  1  unreachable: valid input without a solution (outside the workspace, no
-     assembly mode, lift beyond its travel, ...)
-  2  usage: malformed or out-of-range input (wrong count of components, a
-     non-numeric field, --rate-hz 0, a SPINDLE pose with x^2 + y^2 > 1, ...)
-  3  internal error
+64 (usage) is also malformed or out-of-range input: a wrong count of
+components, a non-numeric field, --rate-hz 0, a SPINDLE pose with x^2 + y^2 > 1.
 --batch reads one CSV line per input line on stdin and prints one CSV line
 per input line; a line that fails prints "error,<reason>" and the batch goes
 on. The exit code is then the worst of its lines (0 all solved, 1 some
-unreachable, 2 some malformed); stderr says how many lines failed.
+unreachable, 64 some malformed); stderr says how many lines failed.
 Numbers are comma-separated without spaces; a leading minus sign works
 (--pose -0.1,0,30) and so does the --pose=-0.1,0,30 form.
 Conventions: ../shared/docs/kinematics-conventions.md.)";
@@ -38,7 +42,8 @@ static int run_main(int argc, char** argv) {
     CLI::App app{"rehab-kin: SPINDLE and ULRR kinematics, workspace metrics and exercise trajectories",
                  "rehab-kin"};
     app.set_version_flag("--version", rehab::version::line("rehab-kin"));
-    app.footer(kFooter);
+    rehab::cli::Style style(app, "rehab-kin", rehab::log::Style::kTool, kOwnExitCodes);
+    app.footer(app.get_footer() + kFooter);
     app.require_subcommand(1);
     app.add_flag("--pretty", io.pretty, "indent JSON output");
     std::vector<Command> commands;
@@ -47,6 +52,7 @@ static int run_main(int argc, char** argv) {
     add_trajectory_commands(app, commands);
     try {
       app.parse(argc, argv);
+      style.after_parse();
     } catch (const CLI::CallForHelp& e) {
       return app.exit(e);
     } catch (const CLI::CallForVersion& e) {
@@ -83,10 +89,10 @@ static int run_main(int argc, char** argv) {
     return kExitUsage;
   } catch (const std::exception& e) {
     io.err << "rehab-kin: internal error: " << e.what() << '\n';
-    return 3;
+    return rehab::cli::kInternal;
   }
 }
 
 int main(int argc, char** argv) {
-  return rehab::guarded_main("rehab-kin", [&] { return run_main(argc, argv); }, 3);
+  return rehab::guarded_main("rehab-kin", [&] { return run_main(argc, argv); });
 }

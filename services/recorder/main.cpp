@@ -1,6 +1,6 @@
 // rehab-recorder: stores every session of every device to the site database.
 //
-//   rehab-recorder [--db FILE] [--domain N] [--profile NAME] [--flush-ms MS]
+//   rehab-recorder [--db FILE] [--dds-domain N] [--dds-profile NAME] [--flush-ms MS]
 //                  [--queue N] [--stats-s S] [--per-sample-state] [--sample-format blocks|rows]
 //
 // Subscribes to device info, state, faults, commands, session events and
@@ -27,8 +27,8 @@
 // first batch arrives (clinic/recorder/state_sources.hpp): for a few such
 // devices, or to compare with the old path (bench_recorder_ingest --batch 1).
 // A kill -9 loses at most the last ~100 ms; a restart continues open sessions.
-// Exit codes: 0 stopped cleanly, 1 bad usage, 3 database cannot be opened, 5 DDS set-up failed,
-// 70 internal error (an exception, one line on stderr).
+// Exit codes (device/cli/options.hpp): 0 stopped cleanly, 64 bad usage, 3 database cannot be
+// opened, 5 DDS set-up failed, 70 internal error (an exception, one line on stderr).
 #include <signal.h>
 #include <unistd.h>
 
@@ -51,6 +51,8 @@
 #include "device/dds/dds.hpp"
 #include "clinic/recorder/convert.hpp"
 #include "clinic/recorder/state_sources.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
 
@@ -111,7 +113,7 @@ std::thread device_reader_thread(std::unique_ptr<rehab::dds::Reader<PubSub>>& re
       });
       const std::uint64_t dropped = reader->dropped_foreign();
       if (dropped != reported && std::chrono::steady_clock::now() - last_report >= 1s) {
-        std::fprintf(stderr, "rehab-recorder: dropped %llu %s sample(s) whose device id is not their writer's partition\n",
+        log::warning("dropped %llu %s sample(s) whose device id is not their writer's partition",
                      static_cast<unsigned long long>(dropped - reported), topic);
         reported = dropped;
         last_report = std::chrono::steady_clock::now();
@@ -147,6 +149,9 @@ std::string sample_device_id(const Sample& s) {
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-recorder: stores every session of every device to the site database"};
   app.set_version_flag("--version", rehab::version::line("rehab-recorder"));
+  cli::Style style(app, "rehab-recorder", log::Style::kService,
+                   "  3   the database cannot be opened\n"
+                   "  5   DDS cannot be set up\n");
   std::string db = recording::default_site_database();
   int domain = 0;
   std::string profile = "rehab_local";
@@ -155,11 +160,11 @@ static int run_main(int argc, char** argv) {
   int stats_s = 10;
   bool per_sample_state = false;
   std::string sample_format = "blocks";
-  app.add_option("--db", db,
+  style.db(app, db,
                  "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
                  "or postgresql://user@host/db[?site=ID] (PostgreSQL)");
-  app.add_option("--domain", domain, "DDS domain id")->check(CLI::Range(0, 232));
-  app.add_option("--profile", profile, "DDS participant profile (rehab_local, rehab_default, ...)");
+  style.dds_domain(app, domain, {"--domain"});
+  style.dds_profile(app, profile, {"--profile"});
   app.add_option("--flush-ms", flush_ms, "commit at least this often (1..100 ms)")->check(CLI::Range(1, 100));
   app.add_option("--queue", queue, "queued state samples before dropping")->check(CLI::Range(1024, 1 << 26));
   app.add_option("--stats-s", stats_s, "print counters every S seconds (0: never)")->check(CLI::Range(0, 3600));
@@ -170,13 +175,7 @@ static int run_main(int argc, char** argv) {
                  "how samples are stored: blocks (compressed, the default) or rows (one per sample, as before "
                  "blocks: for comparisons); both are always read")
       ->check(CLI::IsMember({"blocks", "rows"}));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) return app.exit(e);
-    std::cerr << "rehab-recorder: " << e.what() << " (see --help)\n";
-    return 1;
-  }
+  if (auto rc = style.parse(argc, argv)) return *rc;
 
   // --db postgresql://... selects the PostgreSQL store (multi-site clinics); anything else is a SQLite file.
   const bool use_pg = rehab::pgsql::is_postgres_uri(db);
@@ -193,7 +192,7 @@ static int run_main(int argc, char** argv) {
     so.sample_format = format;
     auto s = recording::SqliteStore::open(db, so);
     if (!s) return tl::unexpected(s.error());
-    for (const auto& m : (*s)->restricted_modes()) std::cerr << "rehab-recorder: " << m << "\n";
+    for (const auto& m : (*s)->restricted_modes()) log::warning("%s", m.c_str());
     return std::unique_ptr<recording::SessionStore>(std::move(*s));
   };
   const std::string db_shown = use_pg ? rehab::pgsql::redact_uri(db) : db;
@@ -201,7 +200,7 @@ static int run_main(int argc, char** argv) {
   {
     auto probe = open_store();
     if (!probe) {
-      std::cerr << "rehab-recorder: " << probe.error().message << "\n";
+      log::error("%s", probe.error().message.c_str());
       return 3;
     }
   }
@@ -211,7 +210,7 @@ static int run_main(int argc, char** argv) {
   popt.name = "rehab-recorder";
   auto part = rehab::dds::Participant::create(popt);
   if (!part) {
-    std::cerr << "rehab-recorder: " << part.error().message << "\n";
+    log::error("%s", part.error().message.c_str());
     return 5;
   }
   // Permissions model (docs/deployment.md section 2), in every profile:
@@ -240,7 +239,7 @@ static int run_main(int argc, char** argv) {
                           command ? nullptr : &command.error(), event ? nullptr : &event.error(),
                           rx ? nullptr : &rx.error()}) {
     if (err) {
-      std::cerr << "rehab-recorder: " << err->message << "\n";
+      log::error("%s", err->message.c_str());
       return 5;
     }
   }
@@ -251,7 +250,7 @@ static int run_main(int argc, char** argv) {
     const auto msg = recorder::to_summary(s, rows, devices.blocks(s.record.key.device_id));
     std::lock_guard l(summary_mu);
     if (!(*summary_writer)->write(msg)) {
-      std::cerr << "rehab-recorder: could not publish the summary of " << s.record.key.session_id << "\n";
+      log::warning("could not publish the summary of %s", s.record.key.session_id.c_str());
     }
   };
   recording::RecorderOptions options;
@@ -261,7 +260,7 @@ static int run_main(int argc, char** argv) {
       open_store,
       options, on_summary);
   if (!rec) {
-    std::cerr << "rehab-recorder: " << rec.error().message << "\n";
+    log::error("%s", rec.error().message.c_str());
     return 3;
   }
   auto& r = **rec;
@@ -325,8 +324,7 @@ static int run_main(int argc, char** argv) {
     if (p.active()) devices.set_blocks(p.device_id().to_string(), static_cast<std::uint32_t>(p.blocks().size()));
     r.push(recorder::to_record(p, utc_ns()));
   }));
-  std::cerr << "rehab-recorder: recording to " << db_shown << " (DDS domain " << domain << ", profile " << profile
-            << ")\n";
+  log::notice("recording to %s (DDS domain %d, profile %s)", db_shown.c_str(), domain, profile.c_str());
 
   // What the store holds of each device, once a second, for the clinic to
   // compare with the state it receives itself (idl/recording.idl). Devices
@@ -350,9 +348,9 @@ static int run_main(int argc, char** argv) {
     if (stats_s > 0 && std::chrono::steady_clock::now() - last_stats >= std::chrono::seconds(stats_s)) {
       last_stats = std::chrono::steady_clock::now();
       const auto st = r.stats();
-      std::fprintf(stderr,
-                   "rehab-recorder: samples accepted %llu stored %llu dropped %llu lost %llu (gaps %llu) idle %llu; "
-                   "queue %zu (max %zu); state batches %llu; write failures %llu%s%s\n",
+      log::info(
+                   "samples accepted %llu stored %llu dropped %llu lost %llu (gaps %llu) idle %llu; "
+                   "queue %zu (max %zu); state batches %llu; write failures %llu%s%s",
                    static_cast<unsigned long long>(st.samples_accepted),
                    static_cast<unsigned long long>(st.core.samples_batched),
                    static_cast<unsigned long long>(st.samples_dropped),
@@ -368,9 +366,9 @@ static int run_main(int argc, char** argv) {
   r.wait_summaries(30s);
   r.stop();
   const auto st = r.stats();
-  std::fprintf(stderr,
-               "rehab-recorder: stopped; received %llu samples, stored %llu, idle %llu, duplicates %llu, dropped %llu, "
-               "lost %llu in %llu gaps, %llu invalid; %llu state batches; queue high water %zu\n",
+  log::notice(
+               "stopped; received %llu samples, stored %llu, idle %llu, duplicates %llu, dropped %llu, "
+               "lost %llu in %llu gaps, %llu invalid; %llu state batches; queue high water %zu",
                static_cast<unsigned long long>(st.samples_accepted + st.samples_dropped),
                static_cast<unsigned long long>(st.core.samples_batched),
                static_cast<unsigned long long>(st.core.samples_idle), static_cast<unsigned long long>(st.core.duplicates),

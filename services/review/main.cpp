@@ -1,6 +1,6 @@
 // rehab-review: review recorded sessions from the site database.
 //
-//   rehab-review sessions [--patient P] [--device D] [--from DATE] [--to DATE]
+//   rehab-review sessions [--patient P] [--device-id D] [--from DATE] [--to DATE]
 //   rehab-review show SESSION
 //   rehab-review compare S1 S2
 //   rehab-review trend --patient P
@@ -10,8 +10,8 @@
 // /var/lib/rehablink/site.db; or postgresql://...) and --json. The database is opened read-only
 // and never modified. SESSION is a session id, or DEVICE/SESSION when the
 // same id exists on several devices.
-// Exit codes: 0 ok, 1 usage, 2 not found, 3 database cannot be read, 4 output cannot be written,
-// 70 internal error (an exception, one line on stderr).
+// Exit codes (device/cli/options.hpp): 0 ok, 64 usage, 2 not found, 3 database cannot be read,
+// 4 output cannot be written, 70 internal error (an exception, one line on stderr).
 #include <cstdio>
 #include <iostream>
 #include <optional>
@@ -22,6 +22,8 @@
 #include "clinic/recording/sqlite_store.hpp"
 #include "clinic/stores/open.hpp"
 #include "clinic/review/review.hpp"
+#include "device/cli/options.hpp"
+#include "device/core/log.hpp"
 #include "device/core/main_guard.hpp"
 #include "device/core/version.hpp"
 
@@ -35,15 +37,15 @@ struct Common {
   bool json = false;
 };
 
-void add_common(CLI::App* cmd, Common& c) {
-  cmd->add_option("--db", c.db,
-                  "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
-                  "or postgresql://user@host/db[?site=ID]");
-  cmd->add_flag("--json", c.json, "print JSON (SI units) instead of text");
+void add_common(cli::Style& style, CLI::App* cmd, Common& c) {
+  style.db(*cmd, c.db,
+           "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site.db) "
+           "or postgresql://user@host/db[?site=ID]");
+  style.json(*cmd, c.json, "print JSON (SI units) instead of text");
 }
 
 int report_error(const ReviewError& e) {
-  std::cerr << "rehab-review: " << e.message << "\n";
+  log::error("%s", e.message.c_str());
   return static_cast<int>(e.kind);
 }
 
@@ -52,34 +54,38 @@ int report_error(const ReviewError& e) {
 static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-review: review recorded rehabilitation sessions (read-only)"};
   app.set_version_flag("--version", rehab::version::line("rehab-review"));
+  cli::Style style(app, "rehab-review", log::Style::kTool,
+                   "  2   not found: no such session or patient\n"
+                   "  3   the database cannot be read\n"
+                   "  4   the output cannot be written\n");
   app.require_subcommand(1);
   Common common;
   common.db = recording::default_site_database();
-  add_common(&app, common);
+  add_common(style, &app, common);
 
   auto* sessions = app.add_subcommand("sessions", "list sessions");
   std::optional<std::string> patient, device, from, to;
   sessions->add_option("--patient", patient, "patient id");
-  sessions->add_option("--device", device, "device id");
+  style.device_id(*sessions, device, "device id", {"--device"});
   sessions->add_option("--from", from, "started on or after DATE (YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ, UTC)");
   sessions->add_option("--to", to, "started on or before DATE (a plain date includes the whole day)");
-  add_common(sessions, common);
+  add_common(style, sessions, common);
 
   auto* show = app.add_subcommand("show", "show a session's metrics, blocks, faults and gaps");
   std::string session_a, session_b;
   show->add_option("SESSION", session_a, "session id or DEVICE/SESSION")->required();
-  show->add_option("--device", device, "device id, when the session id exists on several devices");
-  add_common(show, common);
+  style.device_id(*show, device, "device id, when the session id exists on several devices", {"--device"});
+  add_common(style, show, common);
 
   auto* compare = app.add_subcommand("compare", "compare the metrics of two sessions");
   compare->add_option("S1", session_a, "first session")->required();
   compare->add_option("S2", session_b, "second session")->required();
-  add_common(compare, common);
+  add_common(style, compare, common);
 
   auto* trend = app.add_subcommand("trend", "a patient's metrics over time");
   std::string trend_patient;
   trend->add_option("--patient", trend_patient, "patient id")->required();
-  add_common(trend, common);
+  add_common(style, trend, common);
 
   auto* exp = app.add_subcommand("export", "export a session to CSV or MCAP");
   std::string csv, mcap;
@@ -87,7 +93,7 @@ static int run_main(int argc, char** argv) {
   auto* csv_opt = exp->add_option("--csv", csv, "write the state samples as CSV");
   auto* mcap_opt = exp->add_option("--mcap", mcap, "write state, events, faults and gaps as MCAP (Foxglove)");
   csv_opt->excludes(mcap_opt);
-  add_common(exp, common);
+  add_common(style, exp, common);
 
   auto* rep = app.add_subcommand("report", "write a self-contained HTML report of a session or a patient");
   std::string out;
@@ -96,38 +102,25 @@ static int run_main(int argc, char** argv) {
   auto* rp = rep->add_option("--patient", rep_patient, "patient id (report over all sessions)");
   rs->excludes(rp);
   rep->add_option("--out", out, "output HTML file")->required();
-  add_common(rep, common);
+  add_common(style, rep, common);
 
   if (argc > 1 && argv[1][0] != '-') {
     const std::string first = argv[1];
     bool known = false;
     for (const auto* sub : app.get_subcommands({})) known |= sub->get_name() == first;
     if (!known) {
-      std::cerr << "rehab-review: unknown command '" << first
-                << "' (commands: sessions, show, compare, trend, export, report; see --help)\n";
-      return 1;
+      return style.usage_error("unknown command '" + first +
+                               "' (commands: sessions, show, compare, trend, export, report; see --help)");
     }
   }
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) return app.exit(e);  // --help
-    std::cerr << "rehab-review: " << e.what() << " (see --help)\n";
-    return 1;
-  }
-  if (exp->parsed() && csv.empty() && mcap.empty()) {
-    std::cerr << "rehab-review: export needs --csv FILE or --mcap FILE\n";
-    return 1;
-  }
-  if (rep->parsed() && !rep_session && !rep_patient) {
-    std::cerr << "rehab-review: report needs SESSION or --patient P\n";
-    return 1;
-  }
+  if (auto rc = style.parse(argc, argv)) return *rc;
+  if (exp->parsed() && csv.empty() && mcap.empty()) return style.usage_error("export needs --csv FILE or --mcap FILE");
+  if (rep->parsed() && !rep_session && !rep_patient) return style.usage_error("report needs SESSION or --patient P");
 
   // A SQLite file or a postgresql:// URI; read-only either way.
   auto opened = stores::open_session_store(common.db, {.read_only = true});
   if (!opened) {
-    std::cerr << "rehab-review: " << opened.error().message << "\n";
+    log::error("%s", opened.error().message.c_str());
     return static_cast<int>(ErrorKind::kDatabase);
   }
   auto& store = **opened;
@@ -212,7 +205,7 @@ static int run_main(int argc, char** argv) {
     }
     return 0;
   }
-  return 1;
+  return cli::kUsage;
 }
 
 int main(int argc, char** argv) {

@@ -55,7 +55,7 @@ trap cleanup EXIT
 cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; }
 
 echo "# run_bench_clinic_status: $devices devices, state ${rate} Hz each, ${seconds}s, output $out"
-"$bin/rehab-recorder" --db "$out/site.db" --profile rehab_local >"$out/recorder.log" 2>&1 & P_REC=$!; pids+=($P_REC)
+"$bin/rehab-recorder" --db "$out/site.db" --dds-profile rehab_local >"$out/recorder.log" 2>&1 & P_REC=$!; pids+=($P_REC)
 "$bin/rehab-clinic" --db "$out/new.db" --port 0 --participant-id clinic-new --dds-profile rehab_local \
   >"$out/clinic-new.log" 2>&1 & P_NEW=$!; pids+=($P_NEW)
 "$reference" --db "$out/ref.db" --port 0 --participant-id clinic-ref --dds-profile rehab_local --dds-profiles-file "$profiles" \

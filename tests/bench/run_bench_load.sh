@@ -184,7 +184,7 @@ run_mode() {
   local rec_state=()
   ((batch > 0)) || rec_state=(--per-sample-state)
   $inC env $sec_rec $ds_env REHAB_DDS_TCP_PORT=11813 REHAB_DDS_PEERS="$peers_r" "$bin/rehab-recorder" --db $d/site.db \
-    --profile $prof --stats-s 30 "${rec_state[@]}" >$L/recorder.log 2>&1 &
+    --dds-profile $prof --stats-s 30 "${rec_state[@]}" >$L/recorder.log 2>&1 &
   local P_REC=$!
   $inC env $sec_cal $ds_env REHAB_DDS_TCP_PORT=11814 REHAB_DDS_PEERS="$peers_k" "$bin/rehab-calibrate" serve \
     --dds-profile $prof --quiet >$L/calibrate.log 2>&1 &
@@ -244,7 +244,7 @@ run_mode() {
     fi
     for i in $(seq 1 "$devices"); do
       local id; id=$(printf %03d "$i")
-      console prescribe --patient "P-fleet-$id" --device "fleet-$id" --file "$here/../deploy/plans/pitcher-10.toml" >>$L/prescribe.log 2>&1 ||
+      console prescribe --patient "P-fleet-$id" --device-id "fleet-$id" --file "$here/../deploy/plans/pitcher-10.toml" >>$L/prescribe.log 2>&1 ||
         echo "prescribe fleet-$id failed" >>$L/prescribe.log
     done
     echo "# $mode: prescribed round at ${frac} %"

@@ -63,7 +63,7 @@ start_clinic() {
 start_recorder() { "$bin/rehab-recorder" --db "$D/site.db" >>"$LOGS/recorder.log" 2>&1 & PID[recorder]=$!; }
 start_calibrate() { "$bin/rehab-calibrate" serve >>"$LOGS/calibrate.log" 2>&1 & PID[calibrate]=$!; }
 start_device() {
-  "$bin/rehab-device" --device spindle --hardware sim --id $DEV --state-dir "$D/device" --rt try --seed 9 \
+  "$bin/rehab-device" --model spindle --hardware sim --device-id $DEV --state-dir "$D/device" --rt try --seed 9 \
     >>"$LOGS/device.log" 2>&1 &
   PID[device]=$!
   echo "${PID[device]}" >"$D/device.pid"
@@ -231,7 +231,7 @@ console login >/dev/null || die "login failed"
 known() { console --json devices list 2>/dev/null | grep -q "\"$DEV\""; }
 wait_for 30 known || die "the clinic did not discover $DEV"
 console patients add --id $PAT >/dev/null || die "patients add failed"
-console assign --patient $PAT --device $DEV >/dev/null || die "assign failed"
+console assign --patient $PAT --device-id $DEV >/dev/null || die "assign failed"
 cat >"$D/plan.toml" <<'PLAN'
 plan_format = 1
 model = "spindle"
@@ -252,7 +252,7 @@ adl_task = "pitcher"
 duration_s = 60
 rest_s = 0
 PLAN
-console prescribe --patient $PAT --device $DEV --file "$D/plan.toml" >/dev/null || die "prescribe failed"
+console prescribe --patient $PAT --device-id $DEV --file "$D/plan.toml" >/dev/null || die "prescribe failed"
 accepted() { console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"'; }
 wait_for 30 accepted || die "the device did not accept the prescription"
 ok "$DEV accepted the prescription"

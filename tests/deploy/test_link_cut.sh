@@ -41,15 +41,15 @@ pw=$D/pw; head -c 18 /dev/urandom | base64 >$pw; chmod 600 $pw
 export REHAB_SERVER=http://127.0.0.1:18471 REHAB_USER=lc-therapist REHAB_CONSOLE_TOKEN_FILE=$D/token
 nsenter --net=/proc/$CL/ns/net "$bin/rehab-clinic" --db $D/clinic.db --port 18471 --dds-profile rehab_lan \
   --bootstrap-admin $REHAB_USER --bootstrap-password-file $pw >$LOGS/clinic.log 2>&1 & pids+=($!)
-nsenter --net=/proc/$CL/ns/net "$bin/rehab-recorder" --db $D/site.db --profile rehab_lan >$LOGS/recorder.log 2>&1 & pids+=($!)
-nsenter --net=/proc/$HO/ns/net --mount=/proc/$HO/ns/mnt "$bin/rehab-device" --device spindle --hardware sim --id lc-dev --dds-profile rehab_lan \
+nsenter --net=/proc/$CL/ns/net "$bin/rehab-recorder" --db $D/site.db --dds-profile rehab_lan >$LOGS/recorder.log 2>&1 & pids+=($!)
+nsenter --net=/proc/$HO/ns/net --mount=/proc/$HO/ns/mnt "$bin/rehab-device" --model spindle --hardware sim --device-id lc-dev --dds-profile rehab_lan \
   --state-dir $D/device --rt try --seed 3 >$LOGS/device.log 2>&1 & DEV=$!; pids+=($DEV)
 console() { clinic "$bin/rehab-console" --password-file $pw "$@"; }
 for _ in $(seq 1 100); do clinic curl -fsS $REHAB_SERVER/api/health >/dev/null 2>&1 && break; sleep 0.2; done
 console login >/dev/null
 for _ in $(seq 1 150); do console --json devices list 2>/dev/null | grep -q '"lc-dev"' && break; sleep 0.2; done
 console patients add --id P-LC >/dev/null
-console prescribe --patient P-LC --device lc-dev --file "$root/tests/deploy/plans/pitcher-10.toml" >/dev/null
+console prescribe --patient P-LC --device-id lc-dev --file "$root/tests/deploy/plans/pitcher-10.toml" >/dev/null
 acked=0
 for _ in $(seq 1 150); do console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"' && { acked=1; break; }; sleep 0.2; done
 ((acked)) && ok "the home device accepted the prescription over the link" || { fail "no acknowledgement"; finish; }
@@ -111,7 +111,7 @@ for n in clinic recorder device; do
   elif [[ "$rc" != killed ]]; then fail "$n exited with status $rc on SIGTERM"
   fi
 done
-sid=$("$bin/rehab-review" sessions --db $D/site.db --json --device lc-dev | python3 -c 'import json,sys
+sid=$("$bin/rehab-review" sessions --db $D/site.db --json --device-id lc-dev | python3 -c 'import json,sys
 s=json.loads(sys.stdin.read()); s=s.get("sessions", s) if isinstance(s, dict) else s; print(s[-1]["session_id"] if s else "")')
 show=$("$bin/rehab-review" show "$sid" --db $D/site.db 2>&1 || true)
 gaps=$(sed -nE 's/.*lost ([0-9]+) in ([0-9]+) gap.*/\2/p' <<<"$show" | head -1)

@@ -22,7 +22,7 @@ grep -a "check_loopback_only\|PASS" "$work/run-demo.out"
 # The device's loop figures (overruns, how late it woke) say how loaded the machine was.
 grep -h "stopped after" "$data/logs/device.log" || true
 
-json=$("$build/bin/rehab-review" sessions --db "$data/site.db" --json --device "$model-demo")
+json=$("$build/bin/rehab-review" sessions --db "$data/site.db" --json --device-id "$model-demo")
 read -r n sid status < <(python3 -c 'import json,sys
 s = json.loads(sys.stdin.read()); s = s.get("sessions", s) if isinstance(s, dict) else s
 print(len(s), s[-1]["session_id"] if s else "-", s[-1].get("status", "") if s else "-")' <<<"$json")

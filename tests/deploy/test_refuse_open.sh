@@ -47,7 +47,7 @@ for spec in "$@"; do
     rehab-clinic) args=(--db "$tmp/clinic.db" --port 0) ;;
     rehab-display) args=(--device-id dev-1 --port 0 --ws-port 0) ;;
     rehab-bridge) args=(--device-id dev-1 --port 0) ;;
-    rehab-device) args=(--device spindle --id dev-1 --state-dir "$tmp" --rt none --duration-s 10) ;;
+    rehab-device) args=(--model spindle --device-id dev-1 --state-dir "$tmp" --rt none --duration-s 10) ;;
     *) args=() ;;  # a service without a case here starts with no arguments
   esac
   refuses "$name with REHAB_DDS_REQUIRE_SECURITY=1 and no bundle" "DDS-Security is required" REHAB_DDS_REQUIRE_SECURITY=1 -- "$bin" "${args[@]}"

@@ -56,8 +56,8 @@ $in_clinic $(ids $M/recorder 11813 "$C:11814") "$bin/rehab-recorder" --db $D/sit
 $in_clinic $(ids $M/calibrate 11814 "") "$bin/rehab-calibrate" serve \
   --dds-profile rehab_wan_secure >$LOGS/calibrate.log 2>&1 & pids+=($!); P_calibrate=$!
 # The device listens on no port (home connects out); 11815 is the clinic's operator tool.
-$in_home $(ids $M/device-dev-1 0 "$clinic_peers;$C:11815") "$bin/rehab-device" --device spindle --hardware sim \
-  --id dev-1 --dds-profile rehab_wan_secure --state-dir $D/device --rt none --seed 5 >$LOGS/device.log 2>&1 & pids+=($!); P_device=$!
+$in_home $(ids $M/device-dev-1 0 "$clinic_peers;$C:11815") "$bin/rehab-device" --model spindle --hardware sim \
+  --device-id dev-1 --dds-profile rehab_wan_secure --state-dir $D/device --rt none --seed 5 >$LOGS/device.log 2>&1 & pids+=($!); P_device=$!
 cmd() { $in_clinic $(ids $M/clinic 11815 "$clinic_peers") "$bin/rehab-cmd" --dds-profile rehab_wan_secure \
   --device-id dev-1 --issuer sw-test --timeout-s 15 "$@"; }
 
@@ -70,7 +70,7 @@ online=0
 for _ in $(seq 1 300); do console --json devices list 2>/dev/null | grep -q '"dev-1"' && { online=1; break; }; sleep 0.2; done
 ((online)) && ok "the clinic sees dev-1 (DeviceInfo over secure TCP)" || { fail "dev-1 never appeared at the clinic"; finish; }
 console patients add --id P-SW >/dev/null
-console prescribe --patient P-SW --device dev-1 --file "$root/tests/deploy/plans/pitcher-10.toml" >/dev/null || fail "prescribe refused"
+console prescribe --patient P-SW --device-id dev-1 --file "$root/tests/deploy/plans/pitcher-10.toml" >/dev/null || fail "prescribe refused"
 acked=0
 for _ in $(seq 1 150); do
   console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"' && { acked=1; break; }
@@ -165,7 +165,7 @@ for n in clinic recorder calibrate device; do
   fi
 done
 expect_small_logs 5000000 clinic recorder calibrate device
-sessions=$("$bin/rehab-review" sessions --db $D/site.db --json --device dev-1 2>$LOGS/review.err || true)
+sessions=$("$bin/rehab-review" sessions --db $D/site.db --json --device-id dev-1 2>$LOGS/review.err || true)
 sid=$(python3 -c 'import json,sys
 s=json.loads(sys.argv[1] or "[]"); s=s.get("sessions", s) if isinstance(s, dict) else s; print(s[-1]["session_id"] if s else "")' "$sessions")
 if [[ -z "$sid" ]] && grep -qm1 "RTCP" $LOGS/recorder.log; then

@@ -1,4 +1,5 @@
 add_subdirectory(core)
+add_subdirectory(cli)
 add_subdirectory(kinematics)
 add_subdirectory(hardware)
 add_subdirectory(sim)

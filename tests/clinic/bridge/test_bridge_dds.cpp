@@ -420,7 +420,7 @@ TEST(BridgeFoxglove, ProcessBridgesASimulatedDevice) {
         }
     }
   } children;
-  const pid_t device = spawn({binary("rehab-device"), "--device", "spindle", "--hardware", "sim", "--id", "sim-fox",
+  const pid_t device = spawn({binary("rehab-device"), "--model", "spindle", "--hardware", "sim", "--device-id", "sim-fox",
                               "--state-rate-hz", "500", "--rt", "try"});
   children.pids.push_back(device);
   const pid_t bridge = spawn({binary("rehab-bridge"), "--device-id", "sim-fox", "--port", "8765", "--max-rate-hz", "50"});

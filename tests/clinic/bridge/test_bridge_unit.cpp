@@ -124,8 +124,8 @@ TEST(BridgeCli, RefusesBadValuesNamingTheOption) {
       {"--port -1", "--port"},
       {"--max-queue 1", "--max-queue"},
       {"--max-clients 0", "--max-clients"},
-      {"--bind localhost", "--bind"},
-      {"--bind 10.0.0.300", "--bind"},
+      {"--listen localhost", "--listen"},
+      {"--listen 10.0.0.300", "--listen"},
       {"--device-id 'bad id!'", "--device-id"},
       {"--device-id 'device/*'", "--device-id"},
       {"--allowed-origin app.foxglove.dev", "--allowed-origin"},
@@ -138,7 +138,7 @@ TEST(BridgeCli, RefusesBadValuesNamingTheOption) {
   };
   for (const auto& [args, name] : cases) {
     const auto r = run(args);
-    EXPECT_EQ(r.code, 2) << args << ": " << r.output;
+    EXPECT_EQ(r.code, 64) << args << ": " << r.output;  // EX_USAGE
     EXPECT_NE(r.output.find(name), std::string::npos) << args << ": " << r.output;
     EXPECT_EQ(r.output.find("ready"), std::string::npos) << args;
   }

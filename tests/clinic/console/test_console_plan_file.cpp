@@ -116,17 +116,17 @@ ConsoleRun console(const rehab::testing::TempDir& dir, const std::string& args) 
 TEST_F(PlanFiles, TheConsoleRefusesThemWithOneLine) {
   // A patient and a device, so that the plan is what the clinic would look at.
   ASSERT_EQ(console(dir_, "patients add --id P-1").exit_code, 0);
-  ASSERT_EQ(console(dir_, "devices add --id ulrr-1 --model ulrr").exit_code, 0);
+  ASSERT_EQ(console(dir_, "devices add --device-id ulrr-1 --model ulrr").exit_code, 0);
   const std::string big = write("big.json", with_1e400());
   const std::string bad = write("bad.json", with_bad_utf8());
   for (const std::string& p : {big, bad}) {
-    const ConsoleRun r = console(dir_, "validate --patient P-1 --device ulrr-1 --file " + p);
+    const ConsoleRun r = console(dir_, "validate --patient P-1 --device-id ulrr-1 --file " + p);
     EXPECT_EQ(r.signal, 0) << p << ": " << r.err;
     EXPECT_EQ(r.exit_code, 6) << p << ": " << r.err;
     EXPECT_THAT(r.err, ::testing::StartsWith("rehab-console: error: plan file " + p + ": "));
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
-  const ConsoleRun huge = console(dir_, "prescribe --patient P-1 --device ulrr-1 --file " +
+  const ConsoleRun huge = console(dir_, "prescribe --patient P-1 --device-id ulrr-1 --file " +
                                      write("huge.json", std::string(300 * 1024, ' ')));
   EXPECT_EQ(huge.exit_code, 8) << huge.err;
   EXPECT_THAT(huge.err, HasSubstr("is larger than 262144 bytes"));

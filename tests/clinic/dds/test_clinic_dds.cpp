@@ -336,8 +336,8 @@ TEST_F(ClinicDds, DeviceStatusReachesTheFleetAndAFaultComesWithItsChange) {
   auto cmd = (*p)->writer<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command",
                                                           {.partitions = {dds::partition::device("dev-st")}});
   ASSERT_TRUE(cmd);
-  const pid_t pid = rehab::testing::spawn({rehab::testing::binary("rehab-device"), "--device", "spindle", "--hardware",
-                                           "sim", "--id", "dev-st", "--state-rate-hz", "100", "--status-period-ms",
+  const pid_t pid = rehab::testing::spawn({rehab::testing::binary("rehab-device"), "--model", "spindle", "--hardware",
+                                           "sim", "--device-id", "dev-st", "--state-rate-hz", "100", "--status-period-ms",
                                            "60000", "--duration-s", "40", "--rt", "none"});
   ASSERT_GT(pid, 0);
   auto live = [&]() -> std::optional<LiveState> {

@@ -30,7 +30,7 @@ TEST(PgServices, ClinicStoresIntoPostgres) {
   ::setenv("REHAB_BOOTSTRAP_PASSWORD", "correct horse battery staple", 1);
   const auto log = log_file("pg-clinic");
   {
-    Service clinic({service_binary("rehab-clinic"), "--db", uri, "--dds", "off", "--host", "127.0.0.1", "--port", "0",
+    Service clinic({service_binary("rehab-clinic"), "--db", uri, "--dds", "off", "--listen", "127.0.0.1", "--port", "0",
                     "--password-cost", "interactive", "--bootstrap-admin", "admin"},
                    log);
     ASSERT_TRUE(clinic.wait_for("listening on", 30s)) << clinic.output();

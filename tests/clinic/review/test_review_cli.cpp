@@ -89,7 +89,7 @@ TEST_F(Cli, SessionsAsJsonAndText) {
   ASSERT_EQ(j["sessions"].size(), 2u);
   EXPECT_EQ(j["sessions"][0]["session_id"], "S-101");
   EXPECT_EQ(j["sessions"][1]["session_id"], "S-102");
-  auto t = cmd("sessions --device spindle-1");
+  auto t = cmd("sessions --device-id spindle-1");
   ASSERT_EQ(t.code, 0);
   EXPECT_NE(t.out.find("S-200"), std::string::npos);
   EXPECT_EQ(t.out.find("S-100"), std::string::npos);
@@ -142,13 +142,13 @@ void expect_one_line_error(const Outcome& r, int code, const std::string& part) 
 
 TEST_F(Cli, ErrorPathsHaveClearMessagesAndExitCodes) {
   expect_one_line_error(cmd("show S-999"), 2, "unknown session: S-999");
-  expect_one_line_error(cmd("show S-dup"), 1, "several devices");
+  expect_one_line_error(cmd("show S-dup"), 64, "several devices");
   expect_one_line_error(cmd("trend --patient NOBODY"), 2, "no sessions for patient NOBODY");
-  expect_one_line_error(cmd("sessions --from 10/09/2025"), 1, "bad date");
-  expect_one_line_error(cmd("export S-100"), 1, "--csv FILE or --mcap FILE");
+  expect_one_line_error(cmd("sessions --from 10/09/2025"), 64, "bad date");
+  expect_one_line_error(cmd("export S-100"), 64, "--csv FILE or --mcap FILE");
   expect_one_line_error(cmd("export S-100 --csv /nonexistent-dir/x.csv"), 4, "/nonexistent-dir/x.csv");
-  expect_one_line_error(cmd("report --out x.html"), 1, "SESSION or --patient");
-  expect_one_line_error(run("frobnicate", dir_), 1, "frobnicate");
+  expect_one_line_error(cmd("report --out x.html"), 64, "SESSION or --patient");
+  expect_one_line_error(run("frobnicate", dir_), 64, "frobnicate");
   expect_one_line_error(run("sessions --db " + quote(dir_.file("absent.db")), dir_), 3, "no database");
   EXPECT_FALSE(std::filesystem::exists(dir_.file("absent.db")));
 }

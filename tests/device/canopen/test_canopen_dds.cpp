@@ -48,7 +48,7 @@ void run_robot(const std::string& robot) {
   auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", in_device);
   ASSERT_TRUE(cmd_w && st_r && info_r);
 
-  const pid_t pid = spawn({device_binary(), "--device", robot, "--hardware", "canopen", "--can-if", "virtual", "--id",
+  const pid_t pid = spawn({device_binary(), "--model", robot, "--hardware", "canopen", "--can-if", "virtual", "--device-id",
                            id, "--state-rate-hz", "100", "--duration-s", "30", "--rt", "try"});
   ASSERT_GT(pid, 0);
 
@@ -142,14 +142,14 @@ TEST(CanopenDds, CaptureFlagWritesTheBusTraffic) {
   const std::string dir = "/tmp/rehab-can-capture-" + std::to_string(::getpid());
   std::filesystem::create_directories(dir);
   {
-    const pid_t pid = spawn({device_binary(), "--device", "ulrr", "--hardware", "canopen", "--can-if", "virtual", "--id",
+    const pid_t pid = spawn({device_binary(), "--model", "ulrr", "--hardware", "canopen", "--can-if", "virtual", "--device-id",
                              "cap-bad", "--can-capture", dir + "/missing/bus.pcap"});
     ASSERT_GT(pid, 0);
-    EXPECT_EQ(wait_exit(pid, 15s), 2);
+    EXPECT_EQ(wait_exit(pid, 15s), 64);  // EX_USAGE
   }
   for (const std::string format : {"pcap", "candump"}) {
     const std::string file = dir + "/bus." + format;
-    const pid_t pid = spawn({device_binary(), "--device", "ulrr", "--hardware", "canopen", "--can-if", "virtual", "--id",
+    const pid_t pid = spawn({device_binary(), "--model", "ulrr", "--hardware", "canopen", "--can-if", "virtual", "--device-id",
                              "cap-" + format, "--duration-s", "2", "--rt", "none", "--can-capture", file,
                              "--can-capture-format", format});
     ASSERT_GT(pid, 0);

@@ -108,8 +108,8 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
 
   Procs procs;
   for (const Robot* r : {&sp, &ul})
-    procs.pids.push_back(spawn({bin("rehab-device"), "--device", r == &sp ? "spindle" : "ulrr", "--hardware", "sim",
-                                "--id", r->id, "--rt", "none", "--state-dir", dir}));
+    procs.pids.push_back(spawn({bin("rehab-device"), "--model", r == &sp ? "spindle" : "ulrr", "--hardware", "sim",
+                                "--device-id", r->id, "--rt", "none", "--state-dir", dir}));
   procs.pids.push_back(spawn({bin("rehab-calibrate"), "mocap-sim", "--device-id", sp.id, "--offsets", "1.5,-2,2.5",
                               "--noise-deg", "0.1", "--frame-deg", "2,-1,4", "--dropout", "0.02", "--seed", "3"}));
   procs.pids.push_back(spawn({bin("rehab-calibrate"), "mocap-sim", "--device-id", ul.id, "--offsets", "1.2,-0.8,3",
@@ -228,7 +228,7 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
   accept(ul);
   rollback(ul);
   // Kept on failure (or with REHAB_TEST_KEEP=1): the captures there refit offline with
-  // `rehab-calibrate fit --device spindle|ulrr --input <dir>/<device>-req-<device>.csv`.
+  // `rehab-calibrate fit --model spindle|ulrr --input <dir>/<device>-req-<device>.csv`.
   if (HasFailure() || std::getenv("REHAB_TEST_KEEP") != nullptr)
     std::printf("captures kept in %s\n", dir.c_str());
   else

@@ -180,11 +180,11 @@ TEST_F(ClinicHttps, AnswersHealthOverVerifiedHttpsAndTheConsoleLogsIn) {
   EXPECT_THAT(r.out, AllOf(HasSubstr("does not verify"), HasSubstr("identity_ca.pem")));
   // --ca-file is for https:// only.
   r = console("--server http://127.0.0.1:1" + ca + " patients list");
-  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;
   EXPECT_THAT(r.out, HasSubstr("is for an https:// --server"));
   // A CA file that is not there is named before anything is sent.
   r = console("--server " + url + " --ca-file " + quote((dir_ / "none.pem").string()) + " patients list");
-  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;
   EXPECT_THAT(r.out, HasSubstr((dir_ / "none.pem").string()));
 }
 
@@ -241,15 +241,15 @@ TEST_F(ClinicHttps, PlainLoopbackHttpHasNoHsts) {
 }
 
 TEST_F(ClinicHttps, AllowRemoteWithoutTlsIsRefusedUnlessInsecureHttp) {
-  Outcome r = run(clinic_command("--host 0.0.0.0 --allow-remote"));
-  EXPECT_EQ(r.code, 2) << r.out;
+  Outcome r = run(clinic_command("--listen 0.0.0.0 --allow-remote"));
+  EXPECT_EQ(r.code, 64) << r.out;
   EXPECT_THAT(r.out, AllOf(HasSubstr("--tls-cert"), HasSubstr("--insecure-http")));
   EXPECT_FALSE(fs::exists(dir_ / "c.db")) << "refused before the database was opened";
 
-  std::string url = start("--host 0.0.0.0 --allow-remote --insecure-http");
+  std::string url = start("--listen 0.0.0.0 --allow-remote --insecure-http");
   EXPECT_EQ(url.rfind("http://0.0.0.0:", 0), 0u) << url;
   stop();
-  url = start("--host 0.0.0.0 --allow-remote " + tls_args());
+  url = start("--listen 0.0.0.0 --allow-remote " + tls_args());
   EXPECT_EQ(url.rfind("https://0.0.0.0:", 0), 0u) << url;
 }
 
@@ -257,17 +257,17 @@ TEST_F(ClinicHttps, BadCertificateOrKeyFilesFailNamingTheFile) {
   const std::string cert = web("cert.pem").string(), key = web("key.pem").string();
   const std::string missing = (dir_ / "missing.pem").string();
   Outcome r = run(clinic_command("--tls-cert " + quote(missing) + " --tls-key " + quote(key)));
-  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;
   EXPECT_THAT(r.out, AllOf(HasSubstr(missing), HasSubstr("No such file")));
 
   const std::string garbage = (dir_ / "garbage.pem").string();
   std::ofstream(garbage) << "-----BEGIN CERTIFICATE-----\nnot base64\n-----END CERTIFICATE-----\n";
   ::chmod(garbage.c_str(), 0600);
   r = run(clinic_command("--tls-cert " + quote(garbage) + " --tls-key " + quote(key)));
-  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;
   EXPECT_THAT(r.out, HasSubstr("TLS certificate " + garbage + ": "));
   r = run(clinic_command("--tls-cert " + quote(cert) + " --tls-key " + quote(garbage)));
-  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;
   EXPECT_THAT(r.out, HasSubstr("TLS key " + garbage + ": "));
 
   // A copy of the key that everybody may read.
@@ -275,11 +275,11 @@ TEST_F(ClinicHttps, BadCertificateOrKeyFilesFailNamingTheFile) {
   fs::copy_file(key, open_key);
   ::chmod(open_key.c_str(), 0644);
   r = run(clinic_command("--tls-cert " + quote(cert) + " --tls-key " + quote(open_key)));
-  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;
   EXPECT_THAT(r.out, AllOf(HasSubstr(open_key), HasSubstr("mode 0644"), HasSubstr("chmod 0600")));
 
   r = run(clinic_command("--tls-cert " + quote(cert)));
-  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;
   EXPECT_THAT(r.out, HasSubstr("--tls-key"));
   EXPECT_FALSE(fs::exists(dir_ / "c.db")) << "refused before the database was opened";
 }

@@ -26,17 +26,17 @@ expect 4 "$c" patients list
 grep -q "log in" "$work/err" || fail "no login hint"
 REHAB_PASSWORD=wrong expect 4 "$c" login --user admin
 REHAB_PASSWORD="console test password" expect 0 "$c" login --user admin
-expect 0 "$c" devices add --id ulrr-1 --model ulrr
+expect 0 "$c" devices add --device-id ulrr-1 --model ulrr
 expect 0 "$c" patients add --id P-1 --alias "test"
 expect 5 "$c" patients show P-404
-expect 2 "$c" prescribe --patient P-1 --device ulrr-1
+expect 64 "$c" prescribe --patient P-1 --device-id ulrr-1
 sed 's/speed_mm_s": 100/speed_mm_s": 400/; s/"k_n_mm": 0.02/"k_n_mm": 5/' "$src/deploy/clinic/plans/ulrr-short.json" > "$work/bad.json"
-expect 6 "$c" prescribe --patient P-1 --device ulrr-1 --file "$work/bad.json"
+expect 6 "$c" prescribe --patient P-1 --device-id ulrr-1 --file "$work/bad.json"
 grep -q "blocks\[0\].speed_mm_s" "$work/err" || fail "speed field not named"
 grep -q "blocks\[1\].k_n_mm" "$work/err" || fail "K field not named"
-expect 0 "$c" prescribe --patient P-1 --device ulrr-1 --file "$src/deploy/clinic/plans/ulrr-short.json"
-expect 0 "$c" prescribe --patient P-1 --device ulrr-1 --file "$src/deploy/clinic/plans/ulrr-short.json" --base-version 1
-expect 7 "$c" prescribe --patient P-1 --device ulrr-1 --file "$src/deploy/clinic/plans/ulrr-short.json" --base-version 1
+expect 0 "$c" prescribe --patient P-1 --device-id ulrr-1 --file "$src/deploy/clinic/plans/ulrr-short.json"
+expect 0 "$c" prescribe --patient P-1 --device-id ulrr-1 --file "$src/deploy/clinic/plans/ulrr-short.json" --base-version 1
+expect 7 "$c" prescribe --patient P-1 --device-id ulrr-1 --file "$src/deploy/clinic/plans/ulrr-short.json" --base-version 1
 grep -q "is at version 2" "$work/err" || fail "conflict message"
 expect 0 "$c" --json prescriptions list --patient P-1
 rx=$(grep -o '"id": "RX-[A-Z0-9]*"' "$work/out" | head -1 | cut -d'"' -f4)

@@ -67,7 +67,7 @@ TEST(DeviceDds, StateAtTheConfiguredRateWithoutGapsAndPrescriptionAcked) {
   ASSERT_TRUE((*rx_w)->write(other));
 
   const double rate = 250.0;
-  const pid_t pid = spawn({device_binary(), "--device", "spindle", "--hardware", "sim", "--id", "dev-test",
+  const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-test",
                            "--state-rate-hz", "250", "--duration-s", "14", "--rt", "try"});
   ASSERT_GT(pid, 0);
 
@@ -145,7 +145,7 @@ TEST(DeviceDds, DeviceInfoIsAnnouncedAgain) {
   const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-info")}};
   auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", own);
   ASSERT_TRUE(info_r);
-  const pid_t pid = spawn({device_binary(), "--device", "ulrr", "--hardware", "sim", "--id", "dev-info",
+  const pid_t pid = spawn({device_binary(), "--model", "ulrr", "--hardware", "sim", "--device-id", "dev-info",
                            "--info-period-s", "0.5", "--duration-s", "12", "--rt", "none"});
   ASSERT_GT(pid, 0);
   int announcements = 0;
@@ -170,7 +170,7 @@ TEST(DeviceDds, DeviceInfoIsAnnouncedAgain) {
 }
 
 TEST(DeviceDds, InfoPeriodOutOfRangeIsRefused) {
-  const pid_t pid = spawn({device_binary(), "--device", "ulrr", "--hardware", "sim", "--id", "dev-bad",
+  const pid_t pid = spawn({device_binary(), "--model", "ulrr", "--hardware", "sim", "--device-id", "dev-bad",
                            "--info-period-s", "-1", "--duration-s", "1", "--rt", "none"});
   ASSERT_GT(pid, 0);
   EXPECT_NE(wait_exit(pid, 10s), 0);
@@ -209,7 +209,7 @@ TEST(DeviceDds, SessionEventsFaultEventsAndRearm) {
   rx.blocks().push_back(b);
   ASSERT_TRUE((*rx_w)->write(rx));
 
-  const pid_t pid = spawn({device_binary(), "--device", "spindle", "--hardware", "sim", "--id", "dev-ev",
+  const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-ev",
                            "--state-rate-hz", "100", "--duration-s", "40", "--rt", "try"});
   ASSERT_GT(pid, 0);
   bool acked = false;
@@ -323,7 +323,7 @@ TEST(DeviceDds, HeartbeatsFromTheDevicePartitionDoNotKeepTheClinicLinkUp) {
   rx.blocks().push_back(b);
   ASSERT_TRUE((*rx_w)->write(rx));
 
-  const pid_t pid = spawn({device_binary(), "--device", "spindle", "--hardware", "sim", "--id", "dev-hb",
+  const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-hb",
                            "--state-rate-hz", "50", "--duration-s", "40", "--rt", "try"});
   ASSERT_GT(pid, 0);
 
@@ -422,7 +422,7 @@ TEST(DeviceDds, StatusComesWithTheFirstSampleOfAChangeAndReachesALateReader) {
   auto st_r = (*p)->reader<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", own);
   auto ss_r = (*p)->reader<msg::DeviceStatusPubSubType>(rdds::topic::kDeviceStatus, "device_status", own);
   ASSERT_TRUE(cmd_w && st_r && ss_r);
-  const pid_t pid = spawn({device_binary(), "--device", "spindle", "--hardware", "sim", "--id", "dev-stat",
+  const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-stat",
                            "--state-rate-hz", "100", "--status-period-ms", "60000", "--duration-s", "40", "--rt",
                            "none"});
   ASSERT_GT(pid, 0);
@@ -487,6 +487,6 @@ TEST(DeviceDds, StatusComesWithTheFirstSampleOfAChangeAndReachesALateReader) {
 }
 
 TEST(DeviceDds, BadOptionsExitWithOneLine) {
-  const pid_t pid = spawn({device_binary(), "--device", "spindle", "--id", "x", "--rate-hz", "5"});
-  EXPECT_EQ(wait_exit(pid, 10s), 2);
+  const pid_t pid = spawn({device_binary(), "--model", "spindle", "--device-id", "x", "--rate-hz", "5"});
+  EXPECT_EQ(wait_exit(pid, 10s), 64);  // EX_USAGE
 }

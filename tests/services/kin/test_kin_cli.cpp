@@ -239,9 +239,9 @@ TEST(KinCliSpindle, IkBatchSeedsEachLineWithThePrevious) {
 }
 
 TEST(KinCliSpindle, BatchErrorLinesAndExitCode) {
-  // Malformed lines: exit 2; the batch goes on, one output line per input line.
+  // Malformed lines: exit 64; the batch goes on, one output line per input line.
   Outcome r = kin({"spindle", "ik", "--batch"}, "0,0,30\n2,0,0\nabc\n\n0,0\n0.1,0,5\r\n");
-  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.code, 64);
   auto lines = r.lines();
   ASSERT_EQ(lines.size(), 6u);
   EXPECT_NEAR(csv(lines[0])[0], -19.8702, 5e-5);
@@ -279,7 +279,7 @@ TEST(KinCliSpindle, FkBatchColdThenWarm) {
   const Outcome ik = kin({"spindle", "ik", "--batch"}, poses);
   ASSERT_EQ(ik.code, 0) << ik.err;
   const Outcome fk = kin({"spindle", "fk", "--batch"}, ik.out + "1,2\n");
-  EXPECT_EQ(fk.code, 2);  // the malformed last line
+  EXPECT_EQ(fk.code, 64);  // the malformed last line
   const auto got = fk.lines();
   ASSERT_EQ(got.size(), 32u);
   std::istringstream ps(poses);
@@ -403,7 +403,7 @@ TEST(KinCliUlrr, ForwardAndAssemblyModes) {
 
 TEST(KinCliUlrr, BatchFormats) {
   Outcome r = kin({"ulrr", "ik", "--batch"}, "0,220\n0,380,50\n0,900\n1,2,3,4\n100,420\n");
-  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.code, 64);
   auto l = r.lines();
   ASSERT_EQ(l.size(), 5u);
   EXPECT_EQ(csv(l[0]).size(), 2u);

@@ -92,7 +92,7 @@ try {
   const base = m[1];
   await start(deviceBin, ['ulrr-e2e', 'ulrr'], {}, /ready/);
   mkdirSync(path.join(work, 'sim-state'));
-  spawnLogged(simBin, ['--device', 'ulrr', '--hardware', 'sim', '--id', 'ulrr-sim', '--state-dir',
+  spawnLogged(simBin, ['--model', 'ulrr', '--hardware', 'sim', '--device-id', 'ulrr-sim', '--state-dir',
     path.join(work, 'sim-state'), '--rt', 'try', '--seed', '7']);
 
   // A new, empty profile directory (Playwright passes it as --user-data-dir).
