@@ -6,25 +6,23 @@
 
 namespace rehab::cli {
 
-std::string exit_footer(const std::string& own) {
+std::string exit_footer(const std::string& own, bool dds) {
   std::string f =
       "\nExit codes:\n"
       "  0   ok\n";
   f += own;
   f +=
       "  64  usage: a bad option, option value or configuration\n"
-      "  65  bad input data\n"
-      "  69  unavailable: database, port, server or DDS cannot be reached\n"
-      "  70  internal error\n"
-      "  75  temporary failure (DDS transport fault, stall): restart\n"
-      "Deprecated option spellings still work and print a warning.";
+      "  70  internal error\n";
+  if (dds) f += "  75  temporary failure (DDS transport fault, stall): restart\n";
+  f += "Deprecated option spellings still work and print a warning.";
   return f;
 }
 
 Style::Style(CLI::App& app, std::string tool, log::Style log_style, const std::string& own_exit_codes)
-    : app_(app), tool_(std::move(tool)) {
+    : app_(app), tool_(std::move(tool)), own_exit_codes_(own_exit_codes) {
   log::init(tool_, log_style);
-  app_.footer(exit_footer(own_exit_codes));
+  app_.footer(exit_footer(own_exit_codes_));
   app_.add_option(kLogLevel, log_level_, "error, warning, notice, info or debug: the least severe message shown")
       ->check(CLI::IsMember({"error", "warning", "notice", "info", "debug"}))
       ->capture_default_str();
@@ -52,6 +50,8 @@ CLI::Option* Style::add(CLI::App& on, const char* name, T& value, const std::str
 }
 
 CLI::Option* Style::dds_domain(CLI::App& on, int& domain, std::vector<std::string> deprecated) {
+  // A tool on the DDS bus can meet the transport fault (device/dds/fastdds_log.hpp).
+  if (app_.get_footer().find("  75  ") == std::string::npos) app_.footer(exit_footer(own_exit_codes_, true));
   return add(on, kDdsDomain, domain, "DDS domain id", false, deprecated,
              [](CLI::Option* o) { o->check(CLI::Range(0, 232))->capture_default_str(); });
 }

@@ -20,11 +20,10 @@
 //   0   ok
 //   1..9 the tool's own outcomes (e.g. rehab-review 2: not found), listed in its --help
 //   64  usage: a bad option, option value or configuration (EX_USAGE)
-//   65  bad input data: a file or document that cannot be used (EX_DATAERR)
-//   69  unavailable: a database, port, server or the DDS bus cannot be reached (EX_UNAVAILABLE)
+//   69  unavailable (EX_UNAVAILABLE): rehab-cmd when DDS cannot be set up
 //   70  internal error: a bug (EX_SOFTWARE; device/core/main_guard.hpp)
 //   75  temporary failure, restart me: DDS transport fault, publishing stalled (EX_TEMPFAIL;
-//       the units' Restart=on-failure)
+//       the units' Restart=on-failure); in the footer of the tools with DDS options
 //
 // Thread safety: set-up code of main only (before threads start).
 #include <functional>
@@ -42,15 +41,14 @@ enum Exit : int {
   kOk = 0,
   kFailed = 1,  // the tool's generic "did not succeed" (its --help says when)
   kUsage = 64,
-  kDataError = 65,
   kUnavailable = 69,
   kInternal = 70,
   kTempFail = 75,
 };
 
-// "Exit codes:" and the shared table, then `own` (the tool's codes 1..9, one
-// "  N  meaning" line each) for the --help footer.
-std::string exit_footer(const std::string& own = {});
+// "Exit codes:" and the shared table with `own` (the tool's codes, one
+// "  N   meaning" line each) for the --help footer; `dds`: with 75.
+std::string exit_footer(const std::string& own = {}, bool dds = false);
 
 // The shared option names (tests/services/cli check every tool against them).
 inline constexpr const char* kDdsDomain = "--dds-domain";
@@ -123,6 +121,7 @@ class Style {
   };
   CLI::App& app_;
   std::string tool_;
+  std::string own_exit_codes_;
   std::string log_level_ = "info";
   std::vector<Alias> aliases_;
   std::vector<Required> required_;

@@ -63,7 +63,8 @@ static int run_main(int argc, char** argv) {
   CLI::App app{"rehab-cmd: send an exercise command to a RehabLink device over DDS"};
   app.set_version_flag("--version", rehab::version::line("rehab-cmd"));
   rehab::cli::Style style(app, "rehab-cmd", rehab::log::Style::kTool,
-                          "  1   no DeviceInfo, state or command reader of the device within --timeout-s\n");
+                          "  1   no DeviceInfo, state or command reader of the device within --timeout-s\n"
+                          "  69  DDS cannot be set up\n");
   bool json = false;
   app.require_subcommand(1);
   app.fallthrough();  // options of the tool may follow the subcommand

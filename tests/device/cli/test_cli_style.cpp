@@ -184,6 +184,11 @@ TEST(CliStyle, HelpNamesTheExitCodesAndHidesOldSpellings) {
     EXPECT_NE(help.find(name), std::string::npos) << name << " not in\n" << help;
   for (const char* old : {"--domain", "--profile", "--id ", "--bind", "--host", "--device "})
     EXPECT_EQ(help.find(old), std::string::npos) << old << " shown in\n" << help;
+  // A tool without DDS never meets the transport fault: no 75 in its help.
+  CLI::App bare{"rehab-bare"};
+  rehab::cli::Style plain(bare, "rehab-bare", Style::kTool);
+  EXPECT_EQ(bare.help().find("75  "), std::string::npos) << bare.help();
+  EXPECT_NE(bare.help().find("64  usage"), std::string::npos) << bare.help();
 }
 
 }  // namespace
