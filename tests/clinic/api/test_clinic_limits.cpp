@@ -139,7 +139,7 @@ TEST_F(ApiLimits, NumberBeyondDoubleRangeIsRefusedAndTheStoredVersionKept) {
 }
 
 // rehab-clinic's own TOML configuration: over-deep (it overflowed the stack
-// in toml++ before) and not UTF-8, refused with exit 2 and one line.
+// in toml++ before) and not UTF-8, refused with exit 64 (usage) and one line.
 TEST(ClinicConfig, OverDeepAndNonUtf8ConfigurationsAreRefused) {
   rehab::testing::TempDir dir("rehab-clinic-config");
   std::string deep = "[http]\nport = 0\n";
@@ -153,9 +153,9 @@ TEST(ClinicConfig, OverDeepAndNonUtf8ConfigurationsAreRefused) {
     const std::string err = dir.file("err");
     const int st = std::system((std::string(REHAB_CLINIC_BIN) + " --config " + cfg + " --dds off 2>" + err).c_str());
     ASSERT_TRUE(WIFEXITED(st)) << want;
-    EXPECT_EQ(WEXITSTATUS(st), 2) << want;
+    EXPECT_EQ(WEXITSTATUS(st), 64) << want;
     const std::string out = rehab::testing::read_all(err);
-    EXPECT_THAT(out, ::testing::StartsWith("rehab-clinic: config " + cfg + ": " + want)) << out;
+    EXPECT_THAT(out, ::testing::HasSubstr("rehab-clinic: error: config " + cfg + ": " + want)) << out;
     EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
   }
 }
