@@ -4,4 +4,4 @@
 rehab_library(bridge
   SOURCES protocol.cpp bridge.cpp
   PUBLIC rehab::dds rehab::review_channels rehab::version
-  PRIVATE rehab::websocket rehab::http_boundary nlohmann_json::nlohmann_json)
+  PRIVATE rehab::websocket rehab::http_boundary nlohmann_json::nlohmann_json rehab::log)

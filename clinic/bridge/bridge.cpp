@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "device/core/clock.hpp"
+#include "device/core/log.hpp"
 #include "clinic/bridge/protocol.hpp"
 #include "device/websocket/ws_server.hpp"
 #include "device/http/boundary.hpp"
@@ -159,7 +160,7 @@ void Bridge::forget_silent_locked() {
       gone.push_back(c);
       channels_.erase(c);
     }
-    std::fprintf(stderr, "rehab-bridge: device %s silent for %lld s: its channels are withdrawn\n", it->first.c_str(),
+    rehab::log::notice("device %s silent for %lld s: its channels are withdrawn", it->first.c_str(),
                  static_cast<long long>(std::chrono::duration_cast<std::chrono::seconds>(opt_.forget_after).count()));
     it = devices_.erase(it);
   }

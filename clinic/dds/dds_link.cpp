@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "device/core/clock.hpp"
+#include "device/core/log.hpp"
 #include "device/core/document_limits.hpp"
 #include "clinic/dds/idl_convert.hpp"
 
@@ -35,7 +36,7 @@ struct DdsLink::Impl {
 
   explicit Impl(ClinicCore& c, DdsLinkOptions o) : core(c), options(std::move(o)) {}
 
-  void log(const std::string& line) const { std::fprintf(stderr, "rehab-clinic dds: %s\n", line.c_str()); }
+  void log(const std::string& line) const { rehab::log::info("dds: %s", line.c_str()); }
 
   // Every device's target (the full scan, every reconcile_period). Changes
   // handed over before it are in what it reads (they are handed after their

@@ -6,7 +6,7 @@
 rehab_library(display
   SOURCES path.cpp model.cpp commands.cpp latency.cpp bridge.cpp
   PUBLIC rehab::dds rehab::kinematics rehab::websocket rehab::version
-  PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary
+  PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json rehab::http_boundary rehab::log
           rehab::http_server)
 
 # ---- the page ----

@@ -7,6 +7,7 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
+#include "device/core/log.hpp"
 #include "idl/contract/ids.hpp"
 #include "device/core/clock.hpp"
 #include "device/display/names.hpp"
@@ -20,7 +21,7 @@ using nlohmann::json;
 
 namespace {
 
-void log_line(const std::string& s) { std::fprintf(stderr, "rehab-display: %s\n", s.c_str()); }
+void log_line(const std::string& s) { rehab::log::info("%s", s.c_str()); }
 
 json summary_json(const LatencySummary& s) {
   return json{{"count", s.count}, {"window", s.window}, {"p50_ms", s.p50_ms}, {"p90_ms", s.p90_ms},
