@@ -36,7 +36,8 @@ template <class T>
 CLI::Option* Style::add(CLI::App& on, const char* name, T& value, const std::string& help, bool required,
                         const std::vector<std::string>& deprecated,
                         const std::function<void(CLI::Option*)>& configure) {
-  CLI::Option* o = on.add_option(name, value, help);
+  // Not CLI11's required(): an old spelling must satisfy it too (parse() checks).
+  CLI::Option* o = on.add_option(name, value, required ? help + " (required)" : help);
   if (configure) configure(o);
   Required r{&on, o, {}};
   for (const auto& old : deprecated) {
