@@ -111,7 +111,7 @@ TEST(KinCliSmoke, MainPaths) {
   r = kin({"trajectory", "ulrr", "eight", "--rate-hz", "10"});
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(r.lines().at(0), "t_s,x_mm,y_mm,vx_mm_s,vy_mm_s");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "0"}), 2, "rate");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "0"}), 64, "rate");
 }
 
 // ---- general --------------------------------------------------------------
@@ -120,17 +120,17 @@ TEST(KinCli, HelpDocumentsExitCodes) {
   const Outcome r = kin({"--help"});
   EXPECT_EQ(r.code, 0);
   EXPECT_NE(r.out.find("Exit codes"), std::string::npos);
-  EXPECT_NE(r.out.find("2  usage"), std::string::npos);
+  EXPECT_NE(r.out.find("64  usage"), std::string::npos);
   EXPECT_EQ(kin({"spindle", "ik", "--help"}).code, 0);
   EXPECT_EQ(kin({"trajectory", "ulrr", "--help"}).code, 0);
 }
 
 TEST(KinCli, MissingOrUnknownCommands) {
-  expect_failure(kin({}), 2, "choose a command: spindle | ulrr | trajectory");
-  expect_failure(kin({"spindle"}), 2, "rehab-kin spindle: choose a command: ik | fk | workspace | sweep");
-  expect_failure(kin({"ulrr"}), 2, "ik | fk");
-  expect_failure(kin({"robot"}), 2);
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--bogus"}), 2, "--bogus");
+  expect_failure(kin({}), 64, "choose a command: spindle | ulrr | trajectory");
+  expect_failure(kin({"spindle"}), 64, "rehab-kin spindle: choose a command: ik | fk | workspace | sweep");
+  expect_failure(kin({"ulrr"}), 64, "ik | fk");
+  expect_failure(kin({"robot"}), 64);
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--bogus"}), 64, "--bogus");
 }
 
 // ---- SPINDLE ---------------------------------------------------------------
@@ -159,21 +159,21 @@ TEST(KinCliSpindle, IkSeedModeAndGeometry) {
 }
 
 TEST(KinCliSpindle, IkErrors) {
-  expect_failure(kin({"spindle", "ik", "--pose", "2,0,0"}), 2, "x^2 + y^2 > 1");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,a,30"}), 2, "field 2 'a' is not a number");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0"}), 2, "expected 3 comma-separated numbers");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0,0"}), 2, "got 4 fields");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,,0"}), 2, "is not a number");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,nan"}), 2, "not finite");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,1e999"}), 2);
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,30x"}), 2, "is not a number");
-  expect_failure(kin({"spindle", "ik"}), 2, "give --pose");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--batch"}), 2, "excludes");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--seed", "1,2"}), 2, "--seed");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--mode", "8"}), 2, "--mode");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--gamma1", "130"}), 2, "gamma1");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--alpha2", "0"}), 2, "alpha2");
-  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--gamma2", "abc"}), 2, "--gamma2");
+  expect_failure(kin({"spindle", "ik", "--pose", "2,0,0"}), 64, "x^2 + y^2 > 1");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,a,30"}), 64, "field 2 'a' is not a number");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0"}), 64, "expected 3 comma-separated numbers");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0,0"}), 64, "got 4 fields");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,,0"}), 64, "is not a number");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,nan"}), 64, "not finite");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,1e999"}), 64);
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,30x"}), 64, "is not a number");
+  expect_failure(kin({"spindle", "ik"}), 64, "give --pose");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--batch"}), 64, "excludes");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--seed", "1,2"}), 64, "--seed");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--mode", "8"}), 64, "--mode");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--gamma1", "130"}), 64, "gamma1");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--alpha2", "0"}), 64, "alpha2");
+  expect_failure(kin({"spindle", "ik", "--pose", "0,0,0", "--gamma2", "abc"}), 64, "--gamma2");
   // In the hemisphere but out of reach of a leg: unreachable.
   expect_failure(kin({"spindle", "ik", "--pose", "0.9,0,80", "--alpha1", "60", "--alpha2", "60"}), 1,
                  "cannot reach");
@@ -201,11 +201,11 @@ TEST(KinCliSpindle, FkRoundTripWithResidualAndIterations) {
 }
 
 TEST(KinCliSpindle, FkErrors) {
-  expect_failure(kin({"spindle", "fk", "--theta", "1,2"}), 2, "--theta");
-  expect_failure(kin({"spindle", "fk", "--theta", "1,b,3"}), 2, "not a number");
-  expect_failure(kin({"spindle", "fk"}), 2, "give --theta");
-  expect_failure(kin({"spindle", "fk", "--theta", "0,0,0", "--seed", "2,0,0"}), 2, "--seed");
-  expect_failure(kin({"spindle", "fk", "--theta", "0,0,0", "--seed", "0,0"}), 2, "--seed");
+  expect_failure(kin({"spindle", "fk", "--theta", "1,2"}), 64, "--theta");
+  expect_failure(kin({"spindle", "fk", "--theta", "1,b,3"}), 64, "not a number");
+  expect_failure(kin({"spindle", "fk"}), 64, "give --theta");
+  expect_failure(kin({"spindle", "fk", "--theta", "0,0,0", "--seed", "2,0,0"}), 64, "--seed");
+  expect_failure(kin({"spindle", "fk", "--theta", "0,0,0", "--seed", "0,0"}), 64, "--seed");
   expect_failure(kin({"spindle", "fk", "--theta", "0,90,-90", "--alpha1", "20", "--alpha2", "20"}), 1,
                  "no assembly mode");
 }
@@ -320,10 +320,10 @@ TEST(KinCliSpindle, WorkspaceJson) {
            "infinity-norm"});
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(r.j()["options"]["set"], "regular");
-  expect_failure(kin({"spindle", "workspace", "--step", "0"}), 2, "workspace");
-  expect_failure(kin({"spindle", "workspace", "--gamma2", "150"}), 2, "gamma2");
-  expect_failure(kin({"spindle", "workspace", "--set", "all"}), 2, "--set");
-  expect_failure(kin({"spindle", "workspace", "--step", "x"}), 2, "--step");
+  expect_failure(kin({"spindle", "workspace", "--step", "0"}), 64, "workspace");
+  expect_failure(kin({"spindle", "workspace", "--gamma2", "150"}), 64, "gamma2");
+  expect_failure(kin({"spindle", "workspace", "--set", "all"}), 64, "--set");
+  expect_failure(kin({"spindle", "workspace", "--step", "x"}), 64, "--step");
 }
 
 TEST(KinCliSpindle, SweepCsv) {
@@ -337,8 +337,8 @@ TEST(KinCliSpindle, SweepCsv) {
   EXPECT_EQ(csv(lines[1])[1], 70.0);
   EXPECT_EQ(csv(lines[6])[1], 74.0);
   EXPECT_EQ(csv(lines[1]).size(), 7u);
-  expect_failure(kin({"spindle", "sweep", "--gamma1-step", "0"}), 2, "sweep");
-  expect_failure(kin({"spindle", "sweep", "--gamma2-min", "80", "--gamma2-max", "70"}), 2, "sweep");
+  expect_failure(kin({"spindle", "sweep", "--gamma1-step", "0"}), 64, "sweep");
+  expect_failure(kin({"spindle", "sweep", "--gamma2-min", "80", "--gamma2-max", "70"}), 64, "sweep");
 }
 
 // ---- ULRR ------------------------------------------------------------------
@@ -368,12 +368,12 @@ TEST(KinCliUlrr, IkErrors) {
   expect_failure(kin({"ulrr", "ik", "--pos", "300,-200"}), 1, "mirrored assembly");
   expect_failure(kin({"ulrr", "ik", "--pos", "0,300,400"}), 1, "lift z = 400.000 mm");
   expect_failure(kin({"ulrr", "ik", "--pos", "0,300,-5"}), 1, "lift");
-  expect_failure(kin({"ulrr", "ik", "--pos", "0"}), 2, "expected 2 or 3");
-  expect_failure(kin({"ulrr", "ik", "--pos", "0,1,2,3"}), 2, "got 4 fields");
-  expect_failure(kin({"ulrr", "ik", "--pos", "x,300"}), 2, "not a number");
-  expect_failure(kin({"ulrr", "ik"}), 2, "give --pos");
-  expect_failure(kin({"ulrr", "ik", "--pos", "0,300", "--l1", "-3"}), 2, "l1");
-  expect_failure(kin({"ulrr", "ik", "--pos", "0,300", "--lift-min", "10", "--lift-max", "5"}), 2, "lift");
+  expect_failure(kin({"ulrr", "ik", "--pos", "0"}), 64, "expected 2 or 3");
+  expect_failure(kin({"ulrr", "ik", "--pos", "0,1,2,3"}), 64, "got 4 fields");
+  expect_failure(kin({"ulrr", "ik", "--pos", "x,300"}), 64, "not a number");
+  expect_failure(kin({"ulrr", "ik"}), 64, "give --pos");
+  expect_failure(kin({"ulrr", "ik", "--pos", "0,300", "--l1", "-3"}), 64, "l1");
+  expect_failure(kin({"ulrr", "ik", "--pos", "0,300", "--lift-min", "10", "--lift-max", "5"}), 64, "lift");
 }
 
 TEST(KinCliUlrr, ForwardAndAssemblyModes) {
@@ -396,9 +396,9 @@ TEST(KinCliUlrr, ForwardAndAssemblyModes) {
   expect_failure(kin({"ulrr", "fk", "--theta", "180,0", "--l1", "500", "--l2", "500"}), 1, "too far apart");
   expect_failure(kin({"ulrr", "fk", "--theta", "91,90", "--l3", "300"}), 1, "too close");
   expect_failure(kin({"ulrr", "fk", "--theta", "150,30,999"}), 1, "lift");
-  expect_failure(kin({"ulrr", "fk", "--theta", "150"}), 2, "--theta");
-  expect_failure(kin({"ulrr", "fk", "--theta", "150,30", "--assembly", "up"}), 2, "--assembly");
-  expect_failure(kin({"ulrr", "fk"}), 2, "give --theta");
+  expect_failure(kin({"ulrr", "fk", "--theta", "150"}), 64, "--theta");
+  expect_failure(kin({"ulrr", "fk", "--theta", "150,30", "--assembly", "up"}), 64, "--assembly");
+  expect_failure(kin({"ulrr", "fk"}), 64, "give --theta");
 }
 
 TEST(KinCliUlrr, BatchFormats) {
@@ -425,7 +425,7 @@ TEST(KinCliUlrr, BatchFormats) {
   EXPECT_NEAR(csv(f[2])[0], 100.0, 1e-6);
   EXPECT_EQ(f[3].rfind("error,line 4: elbows coincide", 0), 0u);
   EXPECT_EQ(kin({"ulrr", "ik", "--batch"}, "0,220\n").code, 0);
-  expect_failure(kin({"ulrr", "ik", "--batch", "--pos", "0,220"}), 2, "excludes");
+  expect_failure(kin({"ulrr", "ik", "--batch", "--pos", "0,220"}), 64, "excludes");
 }
 
 // ---- trajectories --------------------------------------------------------------
@@ -477,20 +477,20 @@ TEST(KinCliTrajectory, SpeedLapsAndJoints) {
 }
 
 TEST(KinCliTrajectory, Errors) {
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "0"}), 2, "rate");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "-10"}), 2, "rate");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "1e6"}), 2, "rate");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "fast"}), 2, "--rate-hz");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--speed-mm-s", "0"}), 2, "speed");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--speed-mm-s", "5000"}), 2, "speed");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--accel-mm-s2", "-1"}), 2, "acceleration");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--jerk-mm-s3", "0"}), 2, "jerk");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--laps", "0"}), 2, "laps");
-  expect_failure(kin({"trajectory", "ulrr", "circle", "--laps", "1000", "--rate-hz", "100000"}), 2, "samples");
-  expect_failure(kin({"trajectory", "ulrr", "triangle"}), 2, "triangle");
-  expect_failure(kin({"trajectory", "ulrr"}), 2, "exercise");
-  expect_failure(kin({"trajectory", "spindle", "circle"}), 2);
-  expect_failure(kin({"trajectory"}), 2, "choose a command: ulrr");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "0"}), 64, "rate");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "-10"}), 64, "rate");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "1e6"}), 64, "rate");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--rate-hz", "fast"}), 64, "--rate-hz");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--speed-mm-s", "0"}), 64, "speed");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--speed-mm-s", "5000"}), 64, "speed");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--accel-mm-s2", "-1"}), 64, "acceleration");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--jerk-mm-s3", "0"}), 64, "jerk");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--laps", "0"}), 64, "laps");
+  expect_failure(kin({"trajectory", "ulrr", "circle", "--laps", "1000", "--rate-hz", "100000"}), 64, "samples");
+  expect_failure(kin({"trajectory", "ulrr", "triangle"}), 64, "triangle");
+  expect_failure(kin({"trajectory", "ulrr"}), 64, "exercise");
+  expect_failure(kin({"trajectory", "spindle", "circle"}), 64);
+  expect_failure(kin({"trajectory"}), 64, "choose a command: ulrr");
 }
 
 }  // namespace
