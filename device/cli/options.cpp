@@ -1,5 +1,6 @@
 #include "device/cli/options.hpp"
 
+#include <string_view>
 #include <utility>
 
 #include "idl/contract/ids.hpp"
@@ -97,6 +98,14 @@ CLI::Option* Style::db(CLI::App& on, std::string& db, const std::string& help, s
 CLI::Option* Style::json(CLI::App& on, bool& json, const std::string& help) { return on.add_flag(kJson, json, help); }
 
 std::optional<int> Style::parse(int argc, const char* const* argv) {
+  // The threshold first: the deprecation warnings are written while parsing.
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view arg = argv[i];
+    std::optional<log::Level> level;
+    if (arg == kLogLevel && i + 1 < argc) level = log::parse_level(argv[i + 1]);
+    if (arg.rfind(std::string(kLogLevel) + "=", 0) == 0) level = log::parse_level(arg.substr(std::string_view(kLogLevel).size() + 1));
+    if (level) log::set_threshold(*level);
+  }
   try {
     app_.parse(argc, argv);
     after_parse();

@@ -153,6 +153,16 @@ TEST(CliStyle, DeprecatedSpellingsWorkAndWarnOnce) {
             "rehab-test: warning: --bind is deprecated; use --listen\n");
 }
 
+TEST(CliStyle, LogLevelAppliesToTheWarningsOfParsing) {
+  Tool t;
+  std::optional<int> rc;
+  const std::string err = capture_stderr([&] { rc = parse(t.style, {"--log-level=error", "--id", "d3"}); });
+  rehab::log::set_threshold(Level::kInfo);
+  EXPECT_FALSE(rc);
+  EXPECT_EQ(t.id, "d3");
+  EXPECT_EQ(err, "") << "--log-level error shows no deprecation warning";
+}
+
 TEST(CliStyle, OldSpellingsKeepTheChecks) {
   Tool t;
   std::optional<int> rc;
