@@ -16,7 +16,7 @@
 #     loaded, and every ELF file resolves libfastrtps in the root's private lib dir;
 #   * the installed rehab-clinic, started as the HTTPS docs say (--allow-remote,
 #     a certificate from the installed rehab-pki), answers /api/health over
-#     HTTPS with that certificate; --allow-remote without TLS is refused (exit 2).
+#     HTTPS with that certificate; --allow-remote without TLS is refused (exit 64).
 # Leaves the root in place for test_deploy_secure_wan_installed (fixture
 # packages_installed).
 #   test_packages.sh BUILD_DIR VERSION FASTDDS_VERSION   (e.g. 0.1.0 2.9.1+rehab.2)
@@ -222,7 +222,7 @@ fi
 web="$pki/web/clinic.test" port=18491
 cat >"$work/pw" <<<"package-test-password-1"
 chmod 600 "$work/pw"
-"$R/usr/bin/rehab-clinic" --db "$work/clinic.db" --host 0.0.0.0 --port $port --allow-remote \
+"$R/usr/bin/rehab-clinic" --db "$work/clinic.db" --listen 0.0.0.0 --port $port --allow-remote \
   --allowed-host clinic.test --tls-cert "$web/cert.pem" --tls-key "$web/key.pem" \
   --bootstrap-admin admin --bootstrap-password-file "$work/pw" >"$work/clinic.log" 2>&1 &
 pids+=($!)
@@ -242,10 +242,10 @@ if curl -s --max-time 2 "http://127.0.0.1:$port/api/health" 2>/dev/null | grep -
   fail "the HTTPS port answered plain HTTP"
 fi
 rc=0
-"$R/usr/bin/rehab-clinic" --db "$work/clinic2.db" --host 0.0.0.0 --port $((port + 1)) --allow-remote --dds off \
+"$R/usr/bin/rehab-clinic" --db "$work/clinic2.db" --listen 0.0.0.0 --port $((port + 1)) --allow-remote --dds off \
   >"$work/remote.log" 2>&1 || rc=$?
-if ((rc == 2)); then ok "--allow-remote without TLS refused (exit 2): $(head -c 160 "$work/remote.log")"
-else fail "--allow-remote without TLS: exit $rc, expected 2: $(head -c 300 "$work/remote.log")"; fi
+if ((rc == 64)); then ok "--allow-remote without TLS refused (exit 64): $(head -c 160 "$work/remote.log")"
+else fail "--allow-remote without TLS: exit $rc, expected 64: $(head -c 300 "$work/remote.log")"; fi
 
 if ((failures)); then echo "$failures check(s) failed"; exit 1; fi
 echo "all checks passed"

@@ -126,7 +126,7 @@ try {
   // It refuses a prescription whose notes hold 'e2e-refuse'.
   await start(deviceBin, ['ulrr-e2e', 'ulrr', 'e2e-refuse'], {}, /ready/);
   mkdirSync(path.join(work, 'sim-state'));
-  spawnLogged(simBin, ['--device', 'ulrr', '--hardware', 'sim', '--id', 'ulrr-sim', '--state-dir',
+  spawnLogged(simBin, ['--model', 'ulrr', '--hardware', 'sim', '--device-id', 'ulrr-sim', '--state-dir',
     path.join(work, 'sim-state'), '--rt', 'try', '--seed', '7']);
 
   // A new, empty profile directory (Playwright passes it as --user-data-dir).
