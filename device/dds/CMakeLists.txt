@@ -6,6 +6,10 @@ rehab_library(dds
   SOURCES dds.cpp fastdds_log.cpp
   PUBLIC rehab::core rehab::idl fastrtps fastcdr
   PRIVATE OpenSSL::Crypto)
+# The matched-but-silent recovery ladder (no DDS: unit-tested alone).
+rehab_library(silence_ladder
+  SOURCES silence_ladder.cpp
+  PUBLIC rehab::core)
 # The profiles are data installed beside the executables (share/rehablink,
 # found from the executable: device/core/data_dir.hpp); the build tree gets
 # the same layout, so build/bin, build/tests and build/bench find them too.

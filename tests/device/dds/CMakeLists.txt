@@ -10,3 +10,5 @@ set_tests_properties(dds_default_profile_loopback_only PROPERTIES LABELS "dds" T
 rehab_test(test_fastdds_log SOURCES test_fastdds_log.cpp LIBS rehab::dds)
 # Where the default profiles come from (no participant: unit).
 rehab_test(test_dds_profiles SOURCES test_dds_profiles.cpp LIBS rehab::dds)
+# The matched-but-silent recovery ladder (no participant: unit).
+rehab_test(test_silence_ladder SOURCES test_silence_ladder.cpp LIBS rehab::silence_ladder)
