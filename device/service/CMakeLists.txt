@@ -9,7 +9,7 @@ rehab_library(state_batcher
 rehab_library(device_service
   SOURCES device_service.cpp device_messages.cpp calibration_store.cpp
   PUBLIC rehab::control rehab::sim rehab::dds
-  PRIVATE rehab::canopen_backend rehab::canopen_plant rehab::state_batcher rehab::version)
+  PRIVATE rehab::canopen_backend rehab::canopen_plant rehab::state_batcher rehab::silence_ladder rehab::version)
 # Liveness of the DDS side for systemd (WatchdogSec=) and a stalled-publisher exit.
 rehab_library(device_watchdog
   SOURCES watchdog.cpp

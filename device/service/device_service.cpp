@@ -30,6 +30,7 @@
 #include "rehab/msg/state_batchPubSubTypes.h"
 #include "device/core/version.hpp"
 #include "device/dds/dds.hpp"
+#include "device/dds/silence_ladder.hpp"
 #include "device/service/device_messages.hpp"
 #include "device/service/state_batcher.hpp"
 #include "device/service/status_tracker.hpp"
@@ -57,7 +58,76 @@ std::string default_session_id(const std::string& device_id, std::uint64_t sessi
 
 // ---------------------------------------------------------------- service
 
-struct DeviceService::Impl {
+// The device's DDS entities: made together at start and again when the
+// clinic link's recovery ladder recreates the participant. Declaration
+// order is teardown order reversed: endpoints go before their participant.
+struct DeviceDds {
+  std::unique_ptr<dds::Participant> participant;
+  std::unique_ptr<dds::Writer<msg::DeviceInfoPubSubType>> w_info;
+  std::unique_ptr<dds::Writer<msg::DeviceStatePubSubType>> w_state;
+  std::unique_ptr<dds::Writer<msg::DeviceStateBatchPubSubType>> w_batch;  // the recorder's state stream
+  std::unique_ptr<dds::Writer<msg::DeviceStatusPubSubType>> w_status;     // the clinic's low-rate view
+  std::unique_ptr<dds::Writer<msg::FaultEventPubSubType>> w_fault;
+  std::unique_ptr<dds::Writer<msg::SessionEventPubSubType>> w_session;
+  std::unique_ptr<dds::Writer<msg::PrescriptionAckPubSubType>> w_ack;
+  std::unique_ptr<dds::Reader<msg::ExerciseCommandPubSubType>> r_cmd;
+  std::unique_ptr<dds::Reader<msg::PrescriptionPubSubType>> r_rx;
+  std::unique_ptr<dds::Reader<msg::HeartbeatPubSubType>> r_hb;
+  std::unique_ptr<dds::Reader<msg::CalibrationResultPubSubType>> r_cal;
+
+  // Permissions model (docs/deployment.md section 2): everything the device
+  // writes and everything addressed to it is in its own partition, in every
+  // profile, so open and secure deployments behave alike. The clinic's
+  // heartbeat is read from partition "clinic" only: the home's display may
+  // write into device/<id>, so a heartbeat from there would let it hide a
+  // lost clinic link.
+  static dds::EndpointOptions own(const std::string& id) { return {.partitions = {dds::partition::device(id)}}; }
+  static dds::EndpointOptions heartbeats() { return {.partitions = {dds::partition::kClinic}}; }
+
+  // The readers of what the clinic writes (its heartbeat, the prescription)
+  // on this participant: the endpoints the ladder's first step recreates.
+  Status make_clinic_readers(const std::string& id) {
+    auto hb = participant->reader<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat", heartbeats());
+    if (!hb) return tl::unexpected(hb.error());
+    auto rx = participant->reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription", own(id));
+    if (!rx) return tl::unexpected(rx.error());
+    r_hb = std::move(*hb);
+    r_rx = std::move(*rx);
+    return {};
+  }
+
+  static Result<DeviceDds> make(const ServiceOptions& opt) {
+    DeviceDds d;
+    dds::ParticipantOptions po;
+    po.profile = opt.dds_profile;
+    po.name = "rehab-device/" + opt.id;
+    auto part = dds::Participant::create(po);
+    if (!part) return tl::unexpected(part.error());
+    d.participant = std::move(*part);
+    auto& P = *d.participant;
+#define REHAB_MAKE(var, expr)                              \
+  {                                                        \
+    auto x = (expr);                                       \
+    if (!x) return tl::unexpected(x.error());              \
+    d.var = std::move(*x);                                 \
+  }
+    const dds::EndpointOptions mine = own(opt.id);
+    REHAB_MAKE(w_info, P.writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", mine));
+    REHAB_MAKE(w_state, P.writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", mine));
+    REHAB_MAKE(w_batch, P.writer<msg::DeviceStateBatchPubSubType>(dds::topic::kDeviceStateBatch, "device_state_batch", mine));
+    REHAB_MAKE(w_status, P.writer<msg::DeviceStatusPubSubType>(dds::topic::kDeviceStatus, "device_status", mine));
+    REHAB_MAKE(w_fault, P.writer<msg::FaultEventPubSubType>(dds::topic::kFault, "fault", mine));
+    REHAB_MAKE(w_session, P.writer<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event", mine));
+    REHAB_MAKE(w_ack, P.writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", mine));
+    REHAB_MAKE(r_cmd, P.reader<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", mine));
+    REHAB_MAKE(r_cal, P.reader<msg::CalibrationResultPubSubType>(dds::topic::kCalibrationResult, "calibration_result", mine));
+#undef REHAB_MAKE
+    if (auto r = d.make_clinic_readers(opt.id); !r) return tl::unexpected(r.error());
+    return d;
+  }
+};
+
+struct DeviceService::Impl : DeviceDds {
   ServiceOptions opt;
   std::unique_ptr<hardware::ConfigFile> config;
   std::unique_ptr<hardware::HardwareSystem> hw;
@@ -69,21 +139,16 @@ struct DeviceService::Impl {
   CalibrationStore calib{""};
   std::int64_t started_utc = 0, started_mono = 0;
 
-  std::unique_ptr<dds::Participant> participant;
-  std::unique_ptr<dds::Writer<msg::DeviceInfoPubSubType>> w_info;
-  std::unique_ptr<dds::Writer<msg::DeviceStatePubSubType>> w_state;
-  std::unique_ptr<dds::Writer<msg::DeviceStateBatchPubSubType>> w_batch;  // the recorder's state stream
   std::optional<StateBatcher> batcher;                                     // publisher thread only
   std::uint64_t batch_write_failures = 0;                                  // publisher thread only
-  std::unique_ptr<dds::Writer<msg::DeviceStatusPubSubType>> w_status;     // the clinic's low-rate view
   std::optional<StatusTracker> status;                                      // publisher thread only
-  std::unique_ptr<dds::Writer<msg::FaultEventPubSubType>> w_fault;
-  std::unique_ptr<dds::Writer<msg::SessionEventPubSubType>> w_session;
-  std::unique_ptr<dds::Writer<msg::PrescriptionAckPubSubType>> w_ack;
-  std::unique_ptr<dds::Reader<msg::ExerciseCommandPubSubType>> r_cmd;
-  std::unique_ptr<dds::Reader<msg::PrescriptionPubSubType>> r_rx;
-  std::unique_ptr<dds::Reader<msg::HeartbeatPubSubType>> r_hb;
-  std::unique_ptr<dds::Reader<msg::CalibrationResultPubSubType>> r_cal;
+  // Held by the publisher thread while it uses the writers (each pass of its
+  // loop) and by the subscriber thread while it swaps in a recreated
+  // participant: the swap is a few pointer moves, so the publisher waits
+  // microseconds; making and deleting the participants happen outside it.
+  std::mutex dds_mu;
+  // The clinic link's matched-but-silent ladder (subscriber thread only).
+  std::optional<dds::SilenceLadder> clinic_ladder;
 
   // Shared by the two non-RT threads.
   std::mutex mu;
@@ -406,7 +471,67 @@ struct DeviceService::Impl {
         });
       if (r_rx) r_rx->take([&](const msg::Prescription& p, const auto&) { on_prescription(p); });
       if (r_cmd) r_cmd->take([&](const msg::ExerciseCommand& c, const auto&) { on_command(c); });
+      if (clinic_ladder && mono_ns() >= next_link_check_ns) {
+        supervise_clinic_link();
+        next_link_check_ns = mono_ns() + 100'000'000;
+      }
     }
+  }
+
+  std::int64_t next_link_check_ns = 0;  // subscriber thread
+
+  // The clinic link's recovery ladder (dds::SilenceLadder), on the
+  // subscriber thread: never in a callback, never on the control thread. The
+  // safe behaviour does not wait for it: the control loop's clinic-link
+  // deadline (safety.clinic_deadline_s, 1 s) has already brought an
+  // exercise to a protective stop; a recovered link only lets the next one run.
+  void supervise_clinic_link() {
+    dds::SilenceLadder& l = *clinic_ladder;
+    const dds::RecoveryAction a =
+        l.poll(mono_ns(), r_hb && r_hb->matched() > 0, link.last_heartbeat_ns.load(std::memory_order_relaxed));
+    char silent[32];
+    std::snprintf(silent, sizeof silent, "%.1f s", static_cast<double>(l.silent_ns()) * 1e-9);
+    if (l.recovered_now()) {
+      publish_notice("clinic link recovered: the clinic's heartbeat is heard again (recovery " +
+                         std::to_string(l.recoveries()) + ")",
+                     false);
+      return;
+    }
+    if (a == dds::RecoveryAction::kNone) return;
+    const std::string next = " (step " + std::to_string(l.step()) + ", next in " +
+                             std::to_string(l.next_delay_ns() / 1'000'000'000) + " s while silent)";
+    if (a == dds::RecoveryAction::kRecreateEndpoints) {
+      const int matched = r_hb ? r_hb->matched() : 0;
+      if (auto r = make_clinic_readers(opt.id); !r) {
+        publish_notice("clinic link silent for " + std::string(silent) + ": cannot recreate its readers: " +
+                           r.error().message + next,
+                       true);
+        return;
+      }
+      publish_notice("clinic link silent for " + std::string(silent) + " with its heartbeat writer matched (" +
+                         std::to_string(matched) + "): heartbeat and prescription readers recreated" + next,
+                     true);
+      return;
+    }
+    // A new participant with every endpoint, made while the old one still
+    // publishes, swapped in under dds_mu; the old one is deleted after, at
+    // the end of this block (endpoints, then the participant; bounded).
+    {
+      auto fresh = DeviceDds::make(opt);
+      if (!fresh) {
+        publish_notice("clinic link silent for " + std::string(silent) + ": cannot recreate the participant: " +
+                           fresh.error().message + next,
+                       true);
+        return;
+      }
+      {
+        std::lock_guard<std::mutex> g(dds_mu);
+        std::swap(static_cast<DeviceDds&>(*this), *fresh);
+      }
+      std::lock_guard<std::mutex> g(mu);  // the calibration store
+      publish_info();
+    }
+    publish_notice("clinic link silent for " + std::string(silent) + ": participant recreated" + next, true);
   }
 
   // sid: the id of s.session_number, looked up when the number changes.
@@ -448,6 +573,7 @@ struct DeviceService::Impl {
     std::int64_t next_info_ns = mono_ns() + info_period_ns;
     std::uint64_t link_notice_seen = 0;
     while (true) {
+      std::unique_lock<std::mutex> dds_guard(dds_mu);  // the writers stay while this pass uses them
       if (auto n = hw->joint_sensors().link_notice(); n.sequence != link_notice_seen) {
         link_notice_seen = n.sequence;
         publish_notice(n.text, n.present);  // e.g. the CAN bus went error-passive
@@ -531,6 +657,7 @@ struct DeviceService::Impl {
         plans.erase(retired);
       }
       if (last) break;
+      dds_guard.unlock();
       if (threads_stop.load()) last = true;  // one more drain after the loop ended
       next.tv_nsec += 1'000'000;
       if (next.tv_nsec >= 1'000'000'000) {
@@ -620,39 +747,17 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   im.started_mono = mono_ns();
 
   // DDS entities: all created here, before any thread runs.
-  dds::ParticipantOptions po;
-  po.profile = opt.dds_profile;
-  po.name = "rehab-device/" + opt.id;
-  auto part = dds::Participant::create(po);
-  if (!part) return tl::unexpected(part.error());
-  im.participant = std::move(*part);
-  auto& P = *im.participant;
-#define REHAB_MAKE(var, expr)                              \
-  {                                                        \
-    auto x = (expr);                                       \
-    if (!x) return tl::unexpected(x.error());              \
-    im.var = std::move(*x);                                \
+  auto d = DeviceDds::make(opt);
+  if (!d) return tl::unexpected(d.error());
+  static_cast<DeviceDds&>(im) = std::move(*d);
+  if (opt.clinic_silence_s > 0.0) {
+    const dds::SilenceLadderOptions lo{.silence_ns = static_cast<std::int64_t>(opt.clinic_silence_s * 1e9),
+                                       .max_backoff_ns = static_cast<std::int64_t>(opt.clinic_recovery_max_s * 1e9),
+                                       .participant_steps = true};
+    if (auto v = dds::validate(lo); !v)
+      return error("--clinic-silence-s / --clinic-recovery-max-s: " + v.error().message);
+    im.clinic_ladder.emplace(lo);
   }
-  // Permissions model (docs/deployment.md section 2): everything the device
-  // writes and everything addressed to it is in its own partition, in every
-  // profile, so open and secure deployments behave alike. The clinic's
-  // heartbeat is read from partition "clinic" only: the home's display may
-  // write into device/<id>, so a heartbeat from there would let it hide a
-  // lost clinic link.
-  const dds::EndpointOptions own{.partitions = {dds::partition::device(opt.id)}};
-  const dds::EndpointOptions heartbeats{.partitions = {dds::partition::kClinic}};
-  REHAB_MAKE(w_info, P.writer<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", own));
-  REHAB_MAKE(w_state, P.writer<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own));
-  REHAB_MAKE(w_batch, P.writer<msg::DeviceStateBatchPubSubType>(dds::topic::kDeviceStateBatch, "device_state_batch", own));
-  REHAB_MAKE(w_status, P.writer<msg::DeviceStatusPubSubType>(dds::topic::kDeviceStatus, "device_status", own));
-  REHAB_MAKE(w_fault, P.writer<msg::FaultEventPubSubType>(dds::topic::kFault, "fault", own));
-  REHAB_MAKE(w_session, P.writer<msg::SessionEventPubSubType>(dds::topic::kSessionEvent, "session_event", own));
-  REHAB_MAKE(w_ack, P.writer<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack", own));
-  REHAB_MAKE(r_cmd, P.reader<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", own));
-  REHAB_MAKE(r_rx, P.reader<msg::PrescriptionPubSubType>(dds::topic::kPrescription, "prescription", own));
-  REHAB_MAKE(r_hb, P.reader<msg::HeartbeatPubSubType>(dds::topic::kHeartbeat, "heartbeat", heartbeats));
-  REHAB_MAKE(r_cal, P.reader<msg::CalibrationResultPubSubType>(dds::topic::kCalibrationResult, "calibration_result", own));
-#undef REHAB_MAKE
   im.publish_info();
   return s;
 }
@@ -717,7 +822,12 @@ Status DeviceService::run() {
          " us; cycle p99 " + std::to_string(ls.exec_time.quantile_ns(0.99) / 1000) + " us, max " +
          std::to_string(ls.max_cycle_ns / 1000) + " us), state samples written " + std::to_string(states_written_.load()) + ", dropped " +
          std::to_string(im.link.state.dropped()) + "; state batches " + std::to_string(im.batcher->batches()) +
-         " (" + std::to_string(im.batch_write_failures) + " not written)");
+         " (" + std::to_string(im.batch_write_failures) + " not written)" +
+         (im.clinic_ladder ? "; clinic link recovery: " + std::to_string(im.clinic_ladder->endpoint_recreations()) +
+                                 " reader and " + std::to_string(im.clinic_ladder->participant_recreations()) +
+                                 " participant recreations, " + std::to_string(im.clinic_ladder->recoveries()) +
+                                 " recovered"
+                           : std::string()));
   (void)im.hw->deactivate();
   return {};
 }

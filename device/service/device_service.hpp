@@ -13,9 +13,14 @@
 //              session or block);
 //   subscriber waits on the readers (ExerciseCommand, Prescription,
 //              Heartbeat, CalibrationResult), validates, builds plans and
-//              pushes requests to the controller (non-RT).
+//              pushes requests to the controller (non-RT); and watches the
+//              clinic link: matched but silent, it recreates the clinic's
+//              readers, then the whole participant (ServiceOptions::
+//              clinic_silence_s).
 // All DDS entities are created in create() and deleted after the threads
-// end; none is created or deleted in a callback (there are no callbacks).
+// end, except those the subscriber thread recreates for the clinic link
+// (the publisher thread waits for the swap); none is created or deleted in
+// a callback (there are no callbacks).
 //
 // Calibration: COMMAND_ACCEPT_CALIBRATION applies the offsets of the latest
 // CalibrationResult with that version (status SUCCEEDED, this device);
@@ -80,6 +85,15 @@ struct ServiceOptions {
   // runs, and at once on a change (device/service/status_tracker.hpp);
   // 10..60000 ms. Written whether or not dds_publish_state is set.
   std::int64_t status_period_ms = 500;
+  // The clinic link's recovery (device/dds/silence_ladder.hpp): the clinic's
+  // heartbeat writer matched and no heartbeat for clinic_silence_s, the
+  // subscriber thread recreates the heartbeat and prescription readers,
+  // then the participant, clinic_silence_s later, then again after 2x, 4x ...
+  // up to clinic_recovery_max_s, each step a notice (FaultEvent, FAULT_NONE).
+  // 0: off. Independent of the safety deadline (safety.clinic_deadline_s),
+  // which stops an exercise first.
+  double clinic_silence_s = 5.0;
+  double clinic_recovery_max_s = 60.0;
   CalibrationLimits calibration_limits;
   std::uint64_t seed = 1;
   bool quiet = false;

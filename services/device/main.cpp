@@ -58,6 +58,14 @@ static int run_main(int argc, char** argv) {
                  "on a change only)")
       ->default_val(30.0)
       ->check(CLI::Range(0.0, 3600.0));
+  double clinic_silence = 5.0, clinic_recovery_max = 60.0;
+  app.add_option("--clinic-silence-s", clinic_silence,
+                 "the clinic's heartbeat writer matched and no heartbeat this long: recreate the clinic's readers, "
+                 "then the participant, with doubling back-off (0: off)")
+      ->capture_default_str()->check(CLI::Range(0.0, 3600.0));
+  app.add_option("--clinic-recovery-max-s", clinic_recovery_max,
+                 "longest back-off between two recovery steps of a silent clinic link (at least --clinic-silence-s)")
+      ->capture_default_str()->check(CLI::Range(0.01, 86400.0));
   std::int64_t status_period_ms = 500;
   app.add_option("--status-period-ms", status_period_ms,
                  "DeviceStatus (the clinic's view) at least this often while the loop runs; it also goes out "
@@ -142,6 +150,8 @@ static int run_main(int argc, char** argv) {
   opt.state_rate_hz = state_rate;
   opt.state_batch = state_batch;
   opt.info_period_s = info_period;
+  opt.clinic_silence_s = clinic_silence;
+  opt.clinic_recovery_max_s = clinic_recovery_max;
   opt.status_period_ms = status_period_ms;
   opt.config_file = config;
   opt.dds_profile = profile;

@@ -405,6 +405,113 @@ TEST(DeviceDds, HeartbeatsFromTheDevicePartitionDoNotKeepTheClinicLinkUp) {
   EXPECT_EQ(wait_exit(pid, 10s), 0);
 }
 
+// A clinic that is matched but silent (its heartbeat writer stays matched
+// and writes nothing, as the deaf homes of the secure load runs saw it):
+// the device recreates the clinic's readers, then its participant, with a
+// doubling back-off, says so in a notice at each step, and ends the ladder
+// when the heartbeat is heard again. No clinic_link notice while the
+// heartbeat arrives.
+TEST(DeviceDds, AMatchedButSilentClinicIsRecoveredReadersFirstThenTheParticipant) {
+  rdds::ParticipantOptions po;
+  po.profile = "rehab_local";
+  po.name = "test-device-dds-silent";
+  auto p = rdds::Participant::create(po);
+  ASSERT_TRUE(p) << p.error().message;
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-silent")}};
+  const rdds::EndpointOptions clinic{.partitions = {rdds::partition::kClinic}};
+  auto f_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault", own);
+  auto hb_w = (*p)->writer<msg::HeartbeatPubSubType>(rdds::topic::kHeartbeat, "heartbeat", clinic);
+  ASSERT_TRUE(f_r && hb_w);
+
+  const pid_t pid = spawn({device_binary(), "--device", "spindle", "--hardware", "sim", "--id", "dev-silent",
+                           "--state-rate-hz", "20", "--duration-s", "40", "--rt", "none", "--clinic-silence-s", "1",
+                           "--clinic-recovery-max-s", "2"});
+  ASSERT_GT(pid, 0);
+  std::atomic<bool> beats{true}, beating{true};
+  std::thread beater([&] {
+    std::uint64_t n = 0;
+    while (beating.load()) {
+      if (beats.load()) {
+        msg::Heartbeat h;
+        h.heartbeat_sequence(++n);
+        h.participant_id("clinic");
+        h.role("clinic");
+        (void)(*hb_w)->write(h);
+      }
+      std::this_thread::sleep_for(100ms);
+    }
+  });
+  struct Join {
+    std::atomic<bool>& flag;
+    std::thread& t;
+    pid_t pid;
+    ~Join() {
+      flag.store(false);
+      if (t.joinable()) t.join();
+      kill(pid, SIGKILL);  // no-op once reaped below
+    }
+  } join{beating, beater, pid};
+
+  // The device's clinic-link notices, with when they arrived and from which participant.
+  struct Notice {
+    std::string text;
+    bool active;
+    std::chrono::steady_clock::time_point at;
+    eprosima::fastrtps::rtps::GuidPrefix_t from;
+  };
+  std::vector<Notice> notices;
+  auto notice_until = [&](const std::string& part, std::chrono::milliseconds timeout) -> const Notice* {
+    for (auto end = std::chrono::steady_clock::now() + timeout; std::chrono::steady_clock::now() < end;) {
+      for (const auto& n : notices)
+        if (n.text.find(part) != std::string::npos) return &n;
+      (*f_r)->wait(50ms);
+      (*f_r)->take([&](const msg::FaultEvent& f, const rdds::fdds::SampleInfo& info) {
+        if (f.code() == msg::FAULT_NONE && f.message().to_string().rfind("clinic link", 0) == 0)
+          notices.push_back({f.message().to_string(), f.active(), std::chrono::steady_clock::now(),
+                             rdds::participant_of(info)});
+      });
+    }
+    for (const auto& n : notices)
+      if (n.text.find(part) != std::string::npos) return &n;
+    return nullptr;
+  };
+  ASSERT_TRUE((*hb_w)->wait_matched(1, 10s)) << "the device's heartbeat reader never matched";
+  // Positive control: the heartbeat arrives, nothing is recovered.
+  EXPECT_EQ(notice_until("clinic link", 3s), nullptr) << notices.front().text;
+
+  const auto silent_from = std::chrono::steady_clock::now();
+  beats.store(false);  // still matched: the writer lives, it just writes nothing
+  const Notice* readers = notice_until("readers recreated", 5s);
+  ASSERT_NE(readers, nullptr) << "no reader recreation within 5 s of the silence";
+  EXPECT_TRUE(readers->active);
+  const auto readers_at = readers->at;
+  const auto first_participant = readers->from;
+  const Notice* part = notice_until("participant recreated", 5s);
+  ASSERT_NE(part, nullptr) << "no participant recreation after the readers'";
+  EXPECT_NE(part->from, first_participant) << "the notice should come from the new participant";
+  const auto part_at = part->at;
+  // The back-off doubles and is capped at 2 s: a second participant step follows.
+  ASSERT_NE(notice_until("(step 3,", 5s), nullptr) << "no third step while still silent";
+
+  const auto resumed = std::chrono::steady_clock::now();
+  beats.store(true);
+  const Notice* back = notice_until("recovered", 5s);
+  ASSERT_NE(back, nullptr) << "no recovery notice once the heartbeat came back";
+  EXPECT_FALSE(back->active);
+  const auto ms = [](auto d) { return std::chrono::duration_cast<std::chrono::milliseconds>(d).count(); };
+  std::printf("silence -> readers recreated %lld ms, -> participant recreated %lld ms; heartbeat back -> recovered "
+              "%lld ms\n",
+              static_cast<long long>(ms(readers_at - silent_from)), static_cast<long long>(ms(part_at - silent_from)),
+              static_cast<long long>(ms(back->at - resumed)));
+  // Heard again: the ladder is over, no further step.
+  const std::size_t steps = notices.size();
+  EXPECT_EQ(notice_until("(step 9", 3s), nullptr);
+  EXPECT_EQ(notices.size(), steps) << notices.back().text;
+
+  kill(pid, SIGTERM);
+  EXPECT_EQ(wait_exit(pid, 15s), 0);
+}
+
 // The clinic's DeviceStatus: with a status period of 60 s, every status in
 // this test after the first is there because something changed, and the
 // one that carries the emergency stop describes exactly the first state
