@@ -64,6 +64,7 @@ json version_brief(const rx::PrescriptionVersion& v) {
 json status_json(const DeviceStatus& s) {
   json j = rx::to_json(s.device);
   j["online"] = s.online;
+  j["link"] = s.online ? "online" : s.silent ? "silent" : "offline";
   if (s.live && s.live->sequence > 0) {
     j["live"] = {{"mode", std::string(rx::to_string(static_cast<rx::Mode>(s.live->mode)))},
                  {"safety", safety_name(s.live->safety)},

@@ -4,4 +4,4 @@
 rehab_library(clinic_dds
   SOURCES idl_convert.cpp dds_link.cpp
   PUBLIC rehab::clinic_service rehab::dds rehab::idl
-  PRIVATE rehab::document_limits)
+  PRIVATE rehab::document_limits rehab::silence_ladder)

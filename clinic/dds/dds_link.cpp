@@ -7,6 +7,7 @@
 #include "device/core/clock.hpp"
 #include "device/core/document_limits.hpp"
 #include "clinic/dds/idl_convert.hpp"
+#include "device/dds/silence_ladder.hpp"
 
 namespace rehab::clinic {
 
@@ -30,6 +31,12 @@ struct DdsLink::Impl {
   // What the topic carries per device: (id, version, active).
   std::map<std::string, std::tuple<std::string, std::uint32_t, bool>> written;
   std::uint64_t heartbeat_seq = 0;
+  // Matched-but-silent devices (link thread only): a ladder per device
+  // whose DeviceStatus writer was matched, and when its status last came.
+  std::map<std::string, dds::SilenceLadder> ladders;
+  std::map<std::string, std::int64_t> status_heard_ns;  // CLOCK_MONOTONIC
+  std::map<std::string, std::pair<std::uint64_t, std::int64_t>> last_status;  // status_sequence, published
+  std::map<std::string, std::int64_t> last_info;  // source time stamp of the last DeviceInfo taken
   mutable std::mutex stats_mutex;
   DdsLinkStats stats;
 
@@ -109,8 +116,14 @@ struct DdsLink::Impl {
     std::size_t n_acks = 0, n_infos = 0, n_statuses = 0, n_summaries = 0, n_progress = 0;
     std::vector<std::string> announced;
     n_infos = infos->take_from_devices([](const msg::DeviceInfo& m) { return m.device_id().to_string(); },
-                                       [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&,
+                                       [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo& si,
                                            const std::string& device) {
+                                         // A recreated reader gets each device's DeviceInfo
+                                         // again (transient-local): not a sign of life.
+                                         const std::int64_t written_at = si.source_timestamp.to_ns();
+                                         auto [it, fresh] = last_info.try_emplace(device, written_at);
+                                         if (!fresh && it->second == written_at) return;
+                                         it->second = written_at;
                                          core.fleet().on_device_info(from_idl(m, utc_ns()));
                                          if (prescriptions.find(device) == prescriptions.end())
                                            announced.push_back(device);
@@ -128,7 +141,17 @@ struct DdsLink::Impl {
     std::map<std::string, LiveState> latest;
     n_statuses = statuses->take_from_devices([](const msg::DeviceStatus& m) { return m.device_id().to_string(); },
                                              [&](const msg::DeviceStatus& m, const dds::fdds::SampleInfo&,
-                                                 const std::string& device) { latest[device] = from_idl(m, utc_ns()); });
+                                                 const std::string& device) {
+                                               // A recreated reader gets the newest status again
+                                               // (transient-local): a repeat is not the device heard.
+                                               const auto key = std::make_pair(m.status_sequence(),
+                                                                               m.published().utc_ns());
+                                               auto [it, fresh] = last_status.try_emplace(device, key);
+                                               if (!fresh && it->second == key) return;
+                                               it->second = key;
+                                               status_heard_ns[device] = mono_ns();
+                                               latest[device] = from_idl(m, utc_ns());
+                                             });
     report_foreign("device_info", infos->dropped_foreign(), foreign_infos);
     report_foreign("prescription_ack", acks->dropped_foreign(), foreign_acks);
     report_foreign("device_status", statuses->dropped_foreign(), foreign_statuses);
@@ -145,6 +168,70 @@ struct DdsLink::Impl {
     stats.device_statuses += n_statuses;
     stats.session_summaries += n_summaries;
     stats.recording_progress += n_progress;
+  }
+
+  // The readers of what every device writes to the clinic, in device/*.
+  template <class PubSub>
+  Result<std::unique_ptr<dds::Reader<PubSub>>> device_reader(const char* topic, const char* profile) {
+    return participant->reader<PubSub>(topic, profile, {.partitions = {dds::partition::kAllDevices}});
+  }
+  Status make_status_reader() {
+    auto r = device_reader<msg::DeviceStatusPubSubType>(dds::topic::kDeviceStatus, "device_status");
+    if (!r) return tl::unexpected(r.error());
+    statuses = std::move(*r);
+    return {};
+  }
+  Status make_device_readers() {
+    auto a = device_reader<msg::PrescriptionAckPubSubType>(dds::topic::kPrescriptionAck, "prescription_ack");
+    if (!a) return tl::unexpected(a.error());
+    auto i = device_reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info");
+    if (!i) return tl::unexpected(i.error());
+    if (auto s = make_status_reader(); !s) return s;
+    acks = std::move(*a);
+    infos = std::move(*i);
+    return {};
+  }
+
+  // Every device whose DeviceStatus writer is matched gets a ladder; each
+  // ladder's step recreates readers (once per call however many devices
+  // are due): step 1 the DeviceStatus reader, later steps every device
+  // reader. Recreated readers receive the transient-local samples of every
+  // device again, which the fleet and the deliveries take as repeats.
+  void supervise_devices() {
+    const std::int64_t now = mono_ns();
+    const std::set<std::string> matched = statuses->matched_devices();
+    const dds::SilenceLadderOptions lo{
+        .silence_ns = static_cast<std::int64_t>(options.device_silence.count()) * 1'000'000,
+        .max_backoff_ns = static_cast<std::int64_t>(options.device_recovery_max.count()) * 1'000'000,
+        .participant_steps = false,
+        .climb_unmatched = false};  // a home that went away is offline, not silent
+    for (const std::string& d : matched) ladders.try_emplace(d, lo);
+    std::uint32_t need = 0;  // 1: the status reader, 2: every device reader
+    std::vector<std::pair<std::string, dds::SilenceLadder*>> stepped;
+    for (auto& [device, l] : ladders) {
+      const auto heard = status_heard_ns.find(device);
+      const dds::RecoveryAction a =
+          l.poll(now, matched.count(device) != 0, heard == status_heard_ns.end() ? 0 : heard->second);
+      if (l.recovered_now() || l.abandoned_now()) {
+        core.fleet().on_link_heard(device, l.recovered_now());
+        if (l.recovered_now()) {
+          std::lock_guard<std::mutex> lock(stats_mutex);
+          ++stats.devices_recovered;
+        }
+      }
+      if (a == dds::RecoveryAction::kNone) continue;
+      need = std::max(need, l.step() == 1 ? 1u : 2u);
+      stepped.emplace_back(device, &l);
+    }
+    if (need == 0) return;
+    const Status made = need == 1 ? make_status_reader() : make_device_readers();
+    const std::string action = !made ? "cannot recreate the device readers: " + made.error().message
+                               : need == 1 ? "DeviceStatus reader recreated"
+                                           : "DeviceStatus, DeviceInfo and PrescriptionAck readers recreated";
+    for (const auto& [device, l] : stepped)
+      core.fleet().on_link_silent(device, l->step(), static_cast<double>(l->silent_ns()) * 1e-9, action);
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    ++stats.reader_recreations;
   }
 
   void beat() {
@@ -167,6 +254,11 @@ Result<std::unique_ptr<DdsLink>> DdsLink::start(ClinicCore& core, const DdsLinkO
     return error("DDS participant id must have 1..32 characters, got '" + options.participant_id + "'");
   if (options.heartbeat_period.count() <= 0 || options.reconcile_period.count() <= 0 || options.poll_period.count() <= 0)
     return error("DDS heartbeat, reconcile and poll periods must be positive");
+  if (options.device_silence.count() < 0 ||
+      (options.device_silence.count() > 0 && options.device_recovery_max < options.device_silence))
+    return error("the device silence deadline must be >= 0 and at most the recovery back-off's maximum, got " +
+                 std::to_string(options.device_silence.count()) + " ms and " +
+                 std::to_string(options.device_recovery_max.count()) + " ms");
   auto impl = std::make_unique<Impl>(core, options);
   auto p = dds::Participant::create(options.participant);
   if (!p) return tl::unexpected(p.error());
@@ -241,6 +333,7 @@ void DdsLink::run() {
   Impl& s = *impl_;
   auto next_beat = clock::now();
   auto next_reconcile = clock::now();  // the first pass reconciles every device
+  auto next_supervise = clock::now();
   while (!stop_) {
     try {
       s.poll();
@@ -258,6 +351,10 @@ void DdsLink::run() {
     if (now >= next_reconcile) {
       s.reconcile();
       next_reconcile = now + s.options.reconcile_period;
+    }
+    if (s.options.device_silence.count() > 0 && now >= next_supervise) {
+      s.supervise_devices();
+      next_supervise = now + std::chrono::milliseconds(100);
     }
     // After the full scan: a change handed over during it is at least as new
     // as what the scan read, so it is written last.

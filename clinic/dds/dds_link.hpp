@@ -21,7 +21,9 @@
 //    each device: ClinicCore flags a running session that is not recorded)
 //    from partition "recorder";
 //  - publishes a Heartbeat (role "clinic", partition "clinic") every
-//    heartbeat_period for the devices' clinic-link watchdog.
+//    heartbeat_period for the devices' clinic-link watchdog;
+//  - recovers a device that is matched but silent (device_silence) by
+//    recreating its readers, on this thread.
 // Nothing here runs in a listener callback: readers are polled.
 //
 // Thread safety: start() and the destructor from one thread; stats() from any.
@@ -44,6 +46,14 @@ struct DdsLinkOptions {
   std::chrono::milliseconds heartbeat_period{100};
   std::chrono::milliseconds reconcile_period{1000};
   std::chrono::milliseconds poll_period{10};
+  // A home whose DeviceStatus writer is matched but that sent no status for
+  // device_silence (dds::SilenceLadder): the link recreates its
+  // DeviceStatus reader, then every device reader (status, info,
+  // acknowledgements), again after 2x, 4x ... up to device_recovery_max,
+  // while the writer stays matched; each step is audited and the device
+  // shows "silent" (Fleet::on_link_silent). 0: off.
+  std::chrono::milliseconds device_silence{5000};
+  std::chrono::milliseconds device_recovery_max{60000};
 };
 
 struct DdsLinkStats {
@@ -55,6 +65,8 @@ struct DdsLinkStats {
   std::uint64_t device_statuses = 0;
   std::uint64_t session_summaries = 0;
   std::uint64_t recording_progress = 0;
+  std::uint64_t reader_recreations = 0;  // silent-device recovery steps (device readers recreated)
+  std::uint64_t devices_recovered = 0;   // silent devices heard again after a step
 };
 
 class DdsLink {

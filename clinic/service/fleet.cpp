@@ -49,6 +49,7 @@ Result<std::vector<DeviceStatus>> Fleet::devices(const Principal& p) {
                                      : s.device.last_seen_utc_ns;
     if (s.live) s.device.last_seen_utc_ns = seen;
     s.online = s.live && online_locked(*s.live, now);
+    s.silent = !s.online && silent_.count(s.device.id) != 0;
     if (auto r = recording_.find(s.device.id); r != recording_.end()) s.recording = r->second;
     s.recording_state = recording_state_locked(s.device.id, s.online, s.live ? &*s.live : nullptr, now);
   }
@@ -155,13 +156,38 @@ void Fleet::set_link_state(bool up, const std::string& detail) {
   link_detail_ = detail;
 }
 
+void Fleet::on_link_silent(const std::string& device_id, std::uint32_t step, double silent_s,
+                           const std::string& action) {
+  {
+    std::lock_guard<std::mutex> lock(live_mutex_);
+    silent_.insert(device_id);
+  }
+  c_.log("device " + device_id + " matched but silent for " + std::to_string(silent_s) + " s: " + action +
+         " (step " + std::to_string(step) + ")");
+  auto lock = c_.lock();
+  (void)c_.store().append_audit({0, c_.now(), "system", "device.link.recover", "device", device_id,
+                                 json{{"step", step}, {"silent_s", silent_s}, {"action", action}}.dump()});
+}
+
+void Fleet::on_link_heard(const std::string& device_id, bool recovered) {
+  {
+    std::lock_guard<std::mutex> lock(live_mutex_);
+    if (silent_.erase(device_id) == 0) return;
+  }
+  if (!recovered) return;  // its writer went away: offline, nothing recovered
+  c_.log("device " + device_id + " heard again after its link's recovery");
+  auto lock = c_.lock();
+  (void)c_.store().append_audit({0, c_.now(), "system", "device.link.recovered", "device", device_id, "{}"});
+}
+
 json Fleet::health() {
   const std::int64_t now = c_.now();
   std::lock_guard<std::mutex> lock(live_mutex_);
-  int online = 0, not_recorded = 0;
+  int online = 0, not_recorded = 0, silent = 0;
   for (const auto& [id, l] : live_) {
     const bool on = online_locked(l, now);
     if (on) ++online;
+    if (!on && silent_.count(id) != 0) ++silent;
     if (recording_state_locked(id, on, &l, now) == RecordingState::kNotRecorded) ++not_recorded;
   }
   // devices_not_recorded > 0: a session is running whose samples the site
@@ -171,7 +197,8 @@ json Fleet::health() {
           {"time_utc", rx::format_utc(now)},
           {"dds", {{"up", link_up_}, {"detail", link_detail_}}},
           {"devices_online", online},
-          {"devices_not_recorded", not_recorded}};
+          {"devices_not_recorded", not_recorded},
+          {"devices_silent", silent}};
 }
 
 

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <map>
 #include <mutex>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -40,8 +41,16 @@ class Fleet {
   // expired login sessions.
   void flush_last_seen();
   void set_link_state(bool up, const std::string& detail);
+  // The DDS link's recovery of a device that is matched but silent (its
+  // DeviceStatus writer matched, no status for the link's deadline): each
+  // step is audited ("device.link.recover", actor "system", the step, the
+  // silence and what was recreated) and the device's link shows "silent"
+  // (instead of "offline") until it is heard again (audited
+  // "device.link.recovered") or its writer goes away (no longer silent).
+  void on_link_silent(const std::string& device_id, std::uint32_t step, double silent_s, const std::string& action);
+  void on_link_heard(const std::string& device_id, bool recovered);
 
-  // {"status", "service", "time_utc", "dds", "devices_online", "devices_not_recorded"}.
+  // {"status", "service", "time_utc", "dds", "devices_online", "devices_not_recorded", "devices_silent"}.
   nlohmann::json health();
 
  private:
@@ -57,6 +66,7 @@ class Fleet {
   std::map<std::string, std::int64_t> session_since_;  // device -> when its current session id was first seen
   std::map<std::string, RecordingView> recording_;
   std::map<std::string, std::int64_t> seen_pending_;  // device -> last seen, not yet persisted
+  std::set<std::string> silent_;                      // matched but silent (on_link_silent)
   std::int64_t last_flush_utc_ns_ = 0;
   bool link_up_ = false;
   std::string link_detail_ = "not started";

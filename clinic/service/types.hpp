@@ -132,6 +132,9 @@ RecordingState recording_state(bool online, const LiveState* live, std::int64_t 
 struct DeviceStatus {
   rx::Device device;
   bool online = false;
+  // Not online, and its DeviceStatus writer matched while silent: the DDS
+  // link is recovering it (Fleet::on_link_silent). Offline otherwise.
+  bool silent = false;
   std::optional<LiveState> live;
   std::optional<RecordingView> recording;
   RecordingState recording_state = RecordingState::kOffline;

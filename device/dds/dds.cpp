@@ -115,6 +115,28 @@ std::string WriterDirectory::device_of(const eprosima::fastrtps::rtps::InstanceH
   given_up_.insert(guid);
   return {};
 }
+std::string WriterDirectory::known_device(const eprosima::fastrtps::rtps::GUID_t& writer) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = device_.find(writer);
+  return it == device_.end() ? std::string() : it->second;
+}
+
+void MatchedWriters::on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& info) {
+  eprosima::fastrtps::rtps::GUID_t writer;
+  eprosima::fastrtps::rtps::iHandle2GUID(writer, info.last_publication_handle);
+  std::lock_guard<std::mutex> lock(mu_);
+  // As MatchedReaders: a change of 0 means the counts were read meanwhile.
+  const bool matched = info.current_count_change != 0
+                           ? info.current_count_change > 0
+                           : static_cast<std::size_t>(info.current_count) > writers_.size();
+  if (matched) writers_.insert(writer);
+  else writers_.erase(writer);
+}
+
+std::vector<eprosima::fastrtps::rtps::GUID_t> MatchedWriters::writers() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return {writers_.begin(), writers_.end()};
+}
 }  // namespace detail
 
 eprosima::fastrtps::rtps::GuidPrefix_t participant_of(const fdds::SampleInfo& info) {

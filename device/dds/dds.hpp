@@ -7,9 +7,9 @@
 //
 // QoS comes from XML profiles (deploy/dds/rehab_profiles.xml): the
 // participant profile chooses transports and discovery, endpoint profiles
-// carry each topic's QoS. Entities are created at set-up on one thread and
-// never inside listener callbacks (there are no listeners: readers are
-// polled or waited on with a WaitSet). A Participant must outlive the
+// carry each topic's QoS. Entities are created on the service's own threads
+// and never inside listener callbacks (readers are polled or waited on with a
+// WaitSet; the only listeners record discovery and matches under a mutex). A Participant must outlive the
 // Writers and Readers it made; each deletes its own entity on destruction.
 //
 // Thread safety: Writer::write and Reader::take/wait may be called from one
@@ -48,6 +48,7 @@
 #include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
@@ -179,9 +180,12 @@ class WriterDirectory final : public fdds::DomainParticipantListener {
   // waited for up to `wait` (its discovery callback may still be running on
   // the discovery thread while its first sample is taken), once per writer.
   std::string device_of(const eprosima::fastrtps::rtps::InstanceHandle_t& writer, std::chrono::milliseconds wait);
+  // The same without waiting and without giving up on the writer: empty
+  // when unknown or in no single device partition.
+  std::string known_device(const eprosima::fastrtps::rtps::GUID_t& writer) const;
 
  private:
-  std::mutex mu_;
+  mutable std::mutex mu_;
   std::condition_variable learned_;
   std::map<eprosima::fastrtps::rtps::GUID_t, std::string> device_;  // writer -> device id ("" = none)
   std::set<eprosima::fastrtps::rtps::GUID_t> given_up_;
@@ -201,6 +205,19 @@ class MatchedReaders final : public fdds::DataWriterListener {
  private:
   mutable std::mutex mu_;
   std::set<eprosima::fastrtps::rtps::GUID_t> readers_;
+};
+
+// The writers a reader matched, by GUID, kept by its listener from
+// on_subscription_matched (Fast DDS 2.9 does not implement
+// DataReader::get_matched_publications). Records under a mutex only.
+class MatchedWriters final : public fdds::DataReaderListener {
+ public:
+  void on_subscription_matched(fdds::DataReader* reader, const fdds::SubscriptionMatchedStatus& info) override;
+  std::vector<eprosima::fastrtps::rtps::GUID_t> writers() const;
+
+ private:
+  mutable std::mutex mu_;
+  std::set<eprosima::fastrtps::rtps::GUID_t> writers_;
 };
 }  // namespace detail
 
@@ -309,8 +326,9 @@ class Reader {
  public:
   using Sample = typename PubSub::type;
   Reader(fdds::Subscriber* sub, fdds::DataReader* r, fdds::DomainParticipant* owner = nullptr,
-         std::shared_ptr<detail::WriterDirectory> writers = nullptr)
-      : subscriber_(sub), reader_(r), owner_(owner), writers_(std::move(writers)) {
+         std::shared_ptr<detail::WriterDirectory> writers = nullptr,
+         std::unique_ptr<detail::MatchedWriters> matched = nullptr)
+      : subscriber_(sub), reader_(r), owner_(owner), writers_(std::move(writers)), matched_(std::move(matched)) {
     reader_->get_statuscondition().set_enabled_statuses(fdds::StatusMask::data_available());
     waitset_.attach_condition(reader_->get_statuscondition());
   }
@@ -379,6 +397,17 @@ class Reader {
     return st.current_count;
   }
   bool wait_matched(int n, std::chrono::milliseconds timeout) const;
+  // The devices whose writer (in partition "device/<id>") this reader has
+  // matched now: what a clinic-side reader of device/* is connected to,
+  // whether or not it delivers. Empty for a reader made without the
+  // participant's directory.
+  std::set<std::string> matched_devices() const {
+    std::set<std::string> out;
+    if (!matched_ || !writers_) return out;
+    for (const auto& w : matched_->writers())
+      if (std::string d = writers_->known_device(w); !d.empty()) out.insert(std::move(d));
+    return out;
+  }
   // Writers currently alive (liveliness QoS).
   int alive_writers() const {
     fdds::LivelinessChangedStatus st;
@@ -392,6 +421,8 @@ class Reader {
   fdds::DataReader* reader_;
   fdds::DomainParticipant* owner_;
   std::shared_ptr<detail::WriterDirectory> writers_;
+  // Destroyed after the destructor has deleted the DataReader that calls it.
+  std::unique_ptr<detail::MatchedWriters> matched_;
   fdds::WaitSet waitset_;
   Sample scratch_{};
   std::uint64_t dropped_foreign_ = 0;
@@ -471,13 +502,16 @@ Result<std::unique_ptr<Reader<PubSub>>> Participant::reader(const std::string& t
   if (!t) return tl::unexpected(t.error());
   auto sub = subscriber_for(where);
   if (!sub) return tl::unexpected(sub.error());
-  fdds::DataReader* r = (*sub)->create_datareader_with_profile(*t, endpoint_profile);
+  auto matched = std::make_unique<detail::MatchedWriters>();
+  fdds::DataReader* r = (*sub)->create_datareader_with_profile(*t, endpoint_profile, matched.get(),
+                                                               fdds::StatusMask::subscription_matched());
   if (r == nullptr) {
     if (*sub != subscriber_) participant_->delete_subscriber(*sub);
     return error("cannot create DDS reader on " + topic_name + " with profile '" + endpoint_profile + "' (" +
                  refused_hint() + ")");
   }
-  return std::make_unique<Reader<PubSub>>(*sub, r, *sub != subscriber_ ? participant_ : nullptr, writers_);
+  return std::make_unique<Reader<PubSub>>(*sub, r, *sub != subscriber_ ? participant_ : nullptr, writers_,
+                                          std::move(matched));
 }
 
 }  // namespace rehab::dds

@@ -16,6 +16,7 @@ Status validate(const SilenceLadderOptions& o) {
 
 RecoveryAction SilenceLadder::poll(std::int64_t now_ns, bool matched, std::int64_t last_heard_ns) {
   recovered_now_ = false;
+  abandoned_now_ = false;
   if (climbing() && last_heard_ns > heard_ns_) {
     ++recoveries_;
     recovered_now_ = true;
@@ -43,6 +44,12 @@ RecoveryAction SilenceLadder::poll(std::int64_t now_ns, bool matched, std::int64
     next_ns_ = now_ns + delay_ns_;
     ++endpoints_;
     return RecoveryAction::kRecreateEndpoints;
+  }
+  if (!matched && !o_.climb_unmatched) {
+    step_ = 0;
+    in_match_ = false;
+    abandoned_now_ = true;
+    return RecoveryAction::kNone;
   }
   if (now_ns < next_ns_) return RecoveryAction::kNone;
   ++step_;

@@ -17,10 +17,11 @@
 // ladder (a recovery); the next silence starts again at step 1.
 //
 // The ladder starts only while the peer's writer is matched (a peer that
-// has gone, unmatched, is not a broken link but an absent peer), and once
-// started it keeps climbing while the peer stays silent, matched or not: a
-// recreated participant that matches nothing is the failure seen in the
-// load runs. A peer that stays away is therefore retried every max_backoff.
+// has gone, unmatched, is not a broken link but an absent peer). Once
+// started it keeps climbing while the peer stays silent, matched or not
+// (climb_unmatched, the device's choice: a recreated participant that
+// matches nothing is the failure seen in the load runs, so a clinic that
+// stays away is retried every max_backoff), or only while matched.
 //
 // Pure logic, no DDS, no clock of its own (times are CLOCK_MONOTONIC ns
 // passed in). Not thread-safe: one owner thread (the service's DDS thread;
@@ -35,6 +36,10 @@ struct SilenceLadderOptions {
   std::int64_t silence_ns = 5'000'000'000;        // matched and nothing heard this long: silent (> 0)
   std::int64_t max_backoff_ns = 60'000'000'000;   // cap of the delay between steps (>= silence_ns)
   bool participant_steps = true;                  // steps 2.. recreate the participant (else the endpoints)
+  // Once climbing, go on while the peer is unmatched too (the device: a
+  // recreated participant that matches nothing). False: an unmatched peer
+  // ends the climb, as absent (the clinic: a home that went away).
+  bool climb_unmatched = true;
 };
 
 // Options checked with a message naming the bad value.
@@ -66,6 +71,8 @@ class SilenceLadder {
   std::int64_t next_delay_ns() const noexcept { return delay_ns_; }
   // True once after the poll at which a climbing ladder heard the peer again.
   bool recovered_now() const noexcept { return recovered_now_; }
+  // True once after the poll at which a climb ended because the peer is unmatched (climb_unmatched false).
+  bool abandoned_now() const noexcept { return abandoned_now_; }
 
   // Since construction.
   std::uint64_t endpoint_recreations() const noexcept { return endpoints_; }
@@ -82,6 +89,7 @@ class SilenceLadder {
   std::int64_t silent_ns_ = 0;
   std::uint32_t step_ = 0;
   bool recovered_now_ = false;
+  bool abandoned_now_ = false;
   std::uint64_t endpoints_ = 0, participants_ = 0, recoveries_ = 0;
 };
 

@@ -104,7 +104,7 @@ void FakeDevice::run() {
       s.last_sample().utc_ns(utc_ns());
       s.mode(msg::EXERCISE_MODE_IDLE);
       s.safety(msg::SAFETY_OK);
-      status_->write(s);
+      if (!silent_) status_->write(s);
       next_state += std::chrono::milliseconds(500);
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(10));

@@ -40,6 +40,9 @@ class FakeDevice {
   // The prescription in force on this device (the last accepted one).
   std::optional<Received> in_force() const;
   std::vector<Received> received() const;
+  // Silent: no DeviceStatus is written, the writer stays (matched but
+  // silent, as a deaf home looks from the clinic).
+  void set_silent(bool silent) { silent_ = silent; }
 
  private:
   FakeDevice() = default;
@@ -56,6 +59,7 @@ class FakeDevice {
   std::optional<Received> in_force_;
   std::vector<Received> received_;
   std::atomic<bool> stop_{false};
+  std::atomic<bool> silent_{false};
   std::thread thread_;
 };
 

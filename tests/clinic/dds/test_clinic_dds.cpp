@@ -65,7 +65,8 @@ class ClinicDds : public ::testing::Test {
     core_.reset();
     fs::remove_all(dir_);
   }
-  void start_clinic(std::chrono::milliseconds reconcile_period = 200ms) {
+  void start_clinic(std::chrono::milliseconds reconcile_period = 200ms,
+                    std::chrono::milliseconds device_silence = std::chrono::milliseconds(5000)) {
     auto store = rx::SqliteClinicStore::open(db_);
     ASSERT_TRUE(store) << store.error().message;
     CoreOptions o;
@@ -73,6 +74,8 @@ class ClinicDds : public ::testing::Test {
     core_ = std::make_unique<ClinicCore>(std::move(*store), o);
     DdsLinkOptions lo;
     lo.reconcile_period = reconcile_period;
+    lo.device_silence = device_silence;
+    lo.device_recovery_max = std::max(device_silence, std::chrono::milliseconds(2000));
     auto l = DdsLink::start(*core_, lo);
     ASSERT_TRUE(l) << l.error().message;
     link_ = std::move(*l);
@@ -375,6 +378,60 @@ TEST_F(ClinicDds, DeviceStatusReachesTheFleetAndAFaultComesWithItsChange) {
 // RecordingProgress reader last (DdsLink::start); once that one matched
 // this probe's writer, every reader the clinic has was discovered, and the
 // state writers matched none of them.
+// A home that is matched but silent (its DeviceStatus writer stays, it
+// writes nothing): the link recreates its DeviceStatus reader, then every
+// device reader, audits each step, shows the device "silent" rather than
+// "offline", and ends the climb once the home is heard again. A home that
+// writes its status is never touched.
+TEST_F(ClinicDds, AMatchedButSilentHomeIsShownSilentAndItsReadersAreRecreated) {
+  stop_clinic();
+  start_clinic(200ms, 1000ms);
+  ASSERT_TRUE(core_->directory().register_device(local_, "ulrr-t2", rx::DeviceModel::kUlrr, "SN2"));
+  auto dev = FakeDevice::start("ulrr-t1", msg::DEVICE_MODEL_ULRR);
+  auto other = FakeDevice::start("ulrr-t2", msg::DEVICE_MODEL_ULRR);
+  ASSERT_TRUE(dev && other);
+  auto link_of = [&](const std::string& id) {
+    auto d = core_->fleet().device(local_, id);
+    return !d ? std::string("?") : d->online ? "online" : d->silent ? "silent" : "offline";
+  };
+  auto audited = [&](const std::string& action, const std::string& id) {
+    rx::AuditFilter f;
+    auto rows = core_->directory().audit(local_, f);
+    int n = 0;
+    if (rows)
+      for (const auto& r : *rows) n += r.action == action && r.entity_id == id;
+    return n;
+  };
+  ASSERT_TRUE(eventually([&] { return link_of("ulrr-t1") == "online" && link_of("ulrr-t2") == "online"; }, 15s));
+  // Positive control: statuses arriving, no step.
+  std::this_thread::sleep_for(2s);
+  EXPECT_EQ(link_->stats().reader_recreations, 0u);
+
+  const auto silent_from = std::chrono::steady_clock::now();
+  (*dev)->set_silent(true);
+  ASSERT_TRUE(eventually([&] { return audited("device.link.recover", "ulrr-t1") >= 1; }, 6s))
+      << "no recovery step for the silent home";
+  const auto first_step = std::chrono::steady_clock::now();
+  EXPECT_TRUE(eventually([&] { return link_of("ulrr-t1") == "silent"; }, 5s)) << link_of("ulrr-t1");
+  ASSERT_TRUE(eventually([&] { return audited("device.link.recover", "ulrr-t1") >= 2; }, 6s))
+      << "no second step (every device reader) while still silent";
+  EXPECT_EQ(audited("device.link.recover", "ulrr-t2"), 0) << "the home that writes was taken for silent";
+  EXPECT_EQ(link_of("ulrr-t2"), "online");
+  EXPECT_GE(link_->stats().reader_recreations, 2u);
+
+  const auto resumed = std::chrono::steady_clock::now();
+  (*dev)->set_silent(false);
+  ASSERT_TRUE(eventually([&] { return audited("device.link.recovered", "ulrr-t1") == 1; }, 6s))
+      << "the home's status came back but no recovery was recorded";
+  const auto recovered = std::chrono::steady_clock::now();
+  EXPECT_EQ(link_of("ulrr-t1"), "online");
+  EXPECT_EQ(link_->stats().devices_recovered, 1u);
+  EXPECT_EQ(core_->fleet().health()["devices_silent"], 0);
+  const auto ms = [](auto d) { return std::chrono::duration_cast<std::chrono::milliseconds>(d).count(); };
+  std::printf("silence -> first step %lld ms; status back -> recovered %lld ms\n",
+              static_cast<long long>(ms(first_step - silent_from)), static_cast<long long>(ms(recovered - resumed)));
+}
+
 TEST_F(ClinicDds, ClinicHasNoReaderOnTheStateTopics) {
   auto p = dds::Participant::create({.domain_id = 0, .profiles_file = {}, .profile = "rehab_local", .name = "probe"});
   ASSERT_TRUE(p);

@@ -93,6 +93,21 @@ TEST(SilenceLadder, OnceClimbingItGoesOnWhenTheRecreatedEndpointsMatchNothing) {
   EXPECT_EQ(steps[4].at_ms, 10'000);
 }
 
+TEST(SilenceLadder, WithoutClimbUnmatchedAPeerThatGoesAwayEndsTheClimb) {
+  SilenceLadder l({.silence_ns = 1 * kS, .max_backoff_ns = 2 * kS, .climb_unmatched = false});
+  ASSERT_EQ(run(l, 0.0, 1.5, true, 0).size(), 1u);
+  EXPECT_EQ(l.poll(16 * kS / 10, false, 0), RecoveryAction::kNone);
+  EXPECT_TRUE(l.abandoned_now());
+  EXPECT_FALSE(l.climbing());
+  EXPECT_TRUE(run(l, 1.7, 10.0, false, 0).empty());
+  EXPECT_EQ(l.recoveries(), 0u);
+  // Matched again: silent from the new match, step 1 again.
+  const auto steps = run(l, 20.0, 21.0, true, 0);
+  ASSERT_EQ(steps.size(), 1u);
+  EXPECT_EQ(steps[0].at_ms, 21'000);
+  EXPECT_EQ(steps[0].action, RecoveryAction::kRecreateEndpoints);
+}
+
 TEST(SilenceLadder, WithoutParticipantStepsEveryStepRecreatesTheEndpoints) {
   SilenceLadder l({.silence_ns = 1 * kS, .max_backoff_ns = 8 * kS, .participant_steps = false});
   const auto steps = run(l, 0.0, 20.0, true, 1);
