@@ -212,13 +212,11 @@ struct DdsLink::Impl {
       const auto heard = status_heard_ns.find(device);
       const dds::RecoveryAction a =
           l.poll(now, matched.count(device) != 0, heard == status_heard_ns.end() ? 0 : heard->second);
-      if (l.recovered_now() || l.abandoned_now()) {
-        core.fleet().on_link_heard(device, l.recovered_now());
-        if (l.recovered_now()) {
-          std::lock_guard<std::mutex> lock(stats_mutex);
-          ++stats.devices_recovered;
-        }
+      if (l.recovered_now()) {
+        std::lock_guard<std::mutex> lock(stats_mutex);
+        ++stats.devices_recovered;
       }
+      if (l.recovered_now() || l.abandoned_now()) core.fleet().on_link_heard(device, l.recovered_now());
       if (a == dds::RecoveryAction::kNone) continue;
       need = std::max(need, l.step() == 1 ? 1u : 2u);
       stepped.emplace_back(device, &l);
@@ -228,10 +226,12 @@ struct DdsLink::Impl {
     const std::string action = !made ? "cannot recreate the device readers: " + made.error().message
                                : need == 1 ? "DeviceStatus reader recreated"
                                            : "DeviceStatus, DeviceInfo and PrescriptionAck readers recreated";
+    {
+      std::lock_guard<std::mutex> lock(stats_mutex);
+      ++stats.reader_recreations;
+    }
     for (const auto& [device, l] : stepped)
       core.fleet().on_link_silent(device, l->step(), static_cast<double>(l->silent_ns()) * 1e-9, action);
-    std::lock_guard<std::mutex> lock(stats_mutex);
-    ++stats.reader_recreations;
   }
 
   void beat() {

@@ -19,4 +19,4 @@ endif()
 # device_state loss in clinic/recording/README.md ("DDS ingestion benchmark") is fixed.
 # Load benchmark: N simulated home devices (one participant and identity each)
 # against the clinic stack (run inside deploy/netns-exec: tests/bench/run_bench_load.sh).
-rehab_benchmark(bench_fleet SOURCES bench_fleet.cpp LIBS rehab::dds rehab::state_batcher CLI11::CLI11)
+rehab_benchmark(bench_fleet SOURCES bench_fleet.cpp LIBS rehab::dds rehab::silence_ladder rehab::state_batcher CLI11::CLI11)

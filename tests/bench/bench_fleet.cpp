@@ -65,6 +65,7 @@
 #include "devicePubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
 #include "device/dds/dds.hpp"
+#include "device/dds/silence_ladder.hpp"
 #include "device/service/state_batcher.hpp"
 #include "device/service/status_tracker.hpp"
 #include "device_statusPubSubTypes.h"
@@ -390,8 +391,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(std::size_t{0}, device::kMaxStateBatchSamples))
       ->capture_default_str();
   app.add_option("--rejoin-after-s", rejoin_after_s,
-                 "experiment: recreate a device's participant when the clinic's heartbeat writer is matched but not "
-                 "alive and silent this long (0: never, like rehab-device)")
+                 "climb rehab-device's clinic-link ladder (--clinic-silence-s) when the clinic's heartbeat writer is "
+                 "matched and silent this long: readers, then the participant (0: never)")
       ->check(CLI::Range(0.0, 3600.0))
       ->capture_default_str();
   app.add_option("--prefix", prefix, "device ids are PREFIX001, PREFIX002, ...")->capture_default_str();
@@ -465,34 +466,58 @@ int main(int argc, char** argv) {
   while (!start_file.empty() && !std::filesystem::exists(start_file) && !g_stop.load()) std::this_thread::sleep_for(20ms);
   std::atomic<bool> stop_rx{false}, measuring{true};
   std::thread rx([&] { receive_loop(fleet, stop_rx, measuring); });
-  // --rejoin-after-s (experiment; rehab-device has no such recovery yet): a
-  // device whose clinic heartbeat writer is matched but not alive, with no
-  // heartbeat heard for that long, deletes and recreates its participant
-  // and endpoints (the "deaf home" of docs/deployment.md section 7). Its
+  // --rejoin-after-s S: a device climbs rehab-device's clinic-link ladder
+  // (--clinic-silence-s S, device/dds/silence_ladder.hpp): its clinic
+  // heartbeat writer matched and no heartbeat for S, it recreates its
+  // Heartbeat and Prescription readers, then, still silent, its participant
+  // and endpoints, with the same doubling back-off (capped at 60 s). Its
   // counters, sequence and session carry over.
-  std::uint64_t rejoins = 0;
-  std::vector<std::int64_t> last_rejoin_ns(fleet.size(), mono_now_ns());
+  std::uint64_t rejoins = 0, reader_recreations = 0, recoveries = 0;
+  const auto silence_ns = static_cast<std::int64_t>(rejoin_after_s * 1e9);
+  std::vector<rdds::SilenceLadder> ladders(
+      fleet.size(), rdds::SilenceLadder({.silence_ns = std::max<std::int64_t>(silence_ns, 1),
+                                         .max_backoff_ns = std::max<std::int64_t>(silence_ns, 60'000'000'000)}));
   auto check_rejoin = [&] {
     for (std::size_t i = 0; i < fleet.size(); ++i) {
       SimDevice& d = *fleet[i];
-      const std::int64_t now = mono_now_ns(), quiet_since = std::max(d.last_hb_mono_ns, last_rejoin_ns[i]);
-      if (d.dds.heartbeats->matched() == 0 || d.dds.heartbeats->alive_writers() > 0 ||
-          static_cast<double>(now - quiet_since) * 1e-9 < rejoin_after_s)
-        continue;
+      rdds::SilenceLadder& l = ladders[i];
+      const rdds::RecoveryAction a = l.poll(mono_now_ns(), d.dds.heartbeats->matched() > 0, d.last_hb_mono_ns);
+      if (l.recovered_now()) {
+        ++recoveries;
+        std::printf("RECOVERED device=%s\n", d.id.c_str());
+        std::fflush(stdout);
+      }
+      if (a == rdds::RecoveryAction::kNone) continue;
       stop_rx = true;
       rx.join();
-      // The new participant is made before the old one goes (a failed
-      // attempt keeps the old connection, retried after rejoin_after_s).
-      auto fresh = connect(d.id, profile, pki, rate_hz, d.batcher.has_value());
-      if (!fresh) {
-        std::fprintf(stderr, "bench_fleet: %s: rejoin failed: %s\n", d.id.c_str(), fresh.error().message.c_str());
+      const double silent_s = static_cast<double>(l.silent_ns()) * 1e-9;
+      if (a == rdds::RecoveryAction::kRecreateEndpoints) {
+        auto& P = *d.dds.participant;
+        auto rr = P.reader<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription",
+                                                        {.partitions = {rdds::partition::device(d.id)}});
+        auto hr = P.reader<msg::HeartbeatPubSubType>(
+            rdds::topic::kHeartbeat, "heartbeat", {.partitions = {rdds::partition::device(d.id), rdds::partition::kClinic}});
+        if (rr && hr) {
+          d.dds.prescriptions = std::move(*rr);
+          d.dds.heartbeats = std::move(*hr);
+          ++reader_recreations;
+          std::printf("READERS device=%s silent_s=%.1f step=%u\n", d.id.c_str(), silent_s, l.step());
+        } else {
+          std::fprintf(stderr, "bench_fleet: %s: reader recreation failed\n", d.id.c_str());
+        }
       } else {
-        std::printf("REJOIN device=%s silent_s=%.1f\n", d.id.c_str(), static_cast<double>(now - quiet_since) * 1e-9);
-        std::fflush(stdout);
-        d.dds = std::move(*fresh);
-        ++rejoins;
+        // The new participant is made before the old one goes (a failed
+        // attempt keeps the old connection, retried at the next step).
+        auto fresh = connect(d.id, profile, pki, rate_hz, d.batcher.has_value());
+        if (!fresh) {
+          std::fprintf(stderr, "bench_fleet: %s: rejoin failed: %s\n", d.id.c_str(), fresh.error().message.c_str());
+        } else {
+          std::printf("REJOIN device=%s silent_s=%.1f step=%u\n", d.id.c_str(), silent_s, l.step());
+          d.dds = std::move(*fresh);
+          ++rejoins;
+        }
       }
-      last_rejoin_ns[i] = mono_now_ns();
+      std::fflush(stdout);
       stop_rx = false;
       rx = std::thread([&] { receive_loop(fleet, stop_rx, measuring); });
     }
@@ -587,10 +612,11 @@ int main(int argc, char** argv) {
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
   std::printf("FLEET published=%llu failed=%llu skipped_ticks=%llu late_ticks=%llu max_late_ms=%.1f cpu_s=%.2f "
-              "wall_s=%.2f unacked=%d maxrss_kb=%ld rejoins=%llu\n",
+              "wall_s=%.2f unacked=%d maxrss_kb=%ld rejoins=%llu reader_recreations=%llu recoveries=%llu\n",
               static_cast<unsigned long long>(published), static_cast<unsigned long long>(failed),
               static_cast<unsigned long long>(skipped), static_cast<unsigned long long>(late), max_late_ms, cpu, wall,
-              unacked, ru.ru_maxrss, static_cast<unsigned long long>(rejoins));
+              unacked, ru.ru_maxrss, static_cast<unsigned long long>(rejoins),
+              static_cast<unsigned long long>(reader_recreations), static_cast<unsigned long long>(recoveries));
   std::fflush(stdout);
   return 0;
 }

@@ -22,10 +22,10 @@
 # network each home is its own host, and 50 participants of one process must
 # not find each other through /dev/shm. BENCH_HOME_PROFILE=NAME overrides the
 # home profile of the secure mode (diagnosis: e.g. rehab_wan_secure itself).
-# BENCH_REJOIN_AFTER_S=S (experiment): each simulated device recreates its
-# participant when the clinic's heartbeat writer is matched but not alive and
-# silent for S seconds (bench_fleet --rejoin-after-s; rehab-device has no
-# such recovery yet).
+# BENCH_REJOIN_AFTER_S=S: each simulated device climbs rehab-device's
+# clinic-link ladder (--clinic-silence-s S): the clinic's heartbeat writer
+# matched and silent for S seconds, it recreates its readers, then its
+# participant, with a doubling back-off (bench_fleet --rejoin-after-s).
 # State: like rehab-device, every sample goes out as DeviceState (--rate-hz)
 # and, --batch samples per message (20 ms age limit), as DeviceStateBatch,
 # the stream the recorder stores; the clinic reads the devices' low-rate
@@ -321,6 +321,8 @@ for m in modes:
     r["fleet failed writes"] = int(fleet.get("failed", 0))
     r["fleet failed batch writes"] = sum(int(v.get("batch_failed", 0)) for v in dev.values())
     r["fleet rejoins (BENCH_REJOIN_AFTER_S)"] = sum(int(f.get("rejoins", 0)) for f in fl)
+    r["fleet reader recreations / recoveries"] = "%d / %d" % (sum(int(f.get("reader_recreations", 0)) for f in fl),
+                                                             sum(int(f.get("recoveries", 0)) for f in fl))
     r["fleet skipped ticks"] = int(fleet.get("skipped_ticks", 0))
     stored = lost = gaps = 0; silent_devices = 0; worst = 0.0
     if os.path.exists(os.path.join(d, "site.db")):
