@@ -22,6 +22,7 @@ RecoveryAction SilenceLadder::poll(std::int64_t now_ns, bool matched, std::int64
     recovered_now_ = true;
     step_ = 0;
     silent_ns_ = 0;
+    unmatched_ = false;
     in_match_ = matched;
     matched_since_ns_ = now_ns;
     return RecoveryAction::kNone;
@@ -45,11 +46,24 @@ RecoveryAction SilenceLadder::poll(std::int64_t now_ns, bool matched, std::int64
     ++endpoints_;
     return RecoveryAction::kRecreateEndpoints;
   }
-  if (!matched && !o_.climb_unmatched) {
-    step_ = 0;
-    in_match_ = false;
-    abandoned_now_ = true;
-    return RecoveryAction::kNone;
+  if (!o_.climb_unmatched) {
+    if (matched) {
+      unmatched_ = false;
+    } else {
+      // A recreated reader takes a while to match again (seconds with
+      // DDS-Security over TCP): no step meanwhile, and the climb ends only
+      // when the peer stays unmatched for a whole silence deadline.
+      if (!unmatched_) {
+        unmatched_ = true;
+        unmatched_since_ns_ = now_ns;
+      }
+      if (now_ns - unmatched_since_ns_ < o_.silence_ns) return RecoveryAction::kNone;
+      step_ = 0;
+      in_match_ = false;
+      unmatched_ = false;
+      abandoned_now_ = true;
+      return RecoveryAction::kNone;
+    }
   }
   if (now_ns < next_ns_) return RecoveryAction::kNone;
   ++step_;

@@ -37,8 +37,9 @@ struct SilenceLadderOptions {
   std::int64_t max_backoff_ns = 60'000'000'000;   // cap of the delay between steps (>= silence_ns)
   bool participant_steps = true;                  // steps 2.. recreate the participant (else the endpoints)
   // Once climbing, go on while the peer is unmatched too (the device: a
-  // recreated participant that matches nothing). False: an unmatched peer
-  // ends the climb, as absent (the clinic: a home that went away).
+  // recreated participant that matches nothing). False: no step while the
+  // peer is unmatched, and one unmatched for a whole silence deadline ends
+  // the climb, as absent (the clinic: a home that went away).
   bool climb_unmatched = true;
 };
 
@@ -90,6 +91,8 @@ class SilenceLadder {
   std::uint32_t step_ = 0;
   bool recovered_now_ = false;
   bool abandoned_now_ = false;
+  bool unmatched_ = false;               // climbing and unmatched since unmatched_since_ns_ (climb_unmatched false)
+  std::int64_t unmatched_since_ns_ = 0;
   std::uint64_t endpoints_ = 0, participants_ = 0, recoveries_ = 0;
 };
 

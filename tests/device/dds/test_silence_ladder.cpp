@@ -96,16 +96,32 @@ TEST(SilenceLadder, OnceClimbingItGoesOnWhenTheRecreatedEndpointsMatchNothing) {
 TEST(SilenceLadder, WithoutClimbUnmatchedAPeerThatGoesAwayEndsTheClimb) {
   SilenceLadder l({.silence_ns = 1 * kS, .max_backoff_ns = 2 * kS, .climb_unmatched = false});
   ASSERT_EQ(run(l, 0.0, 1.5, true, 0).size(), 1u);
-  EXPECT_EQ(l.poll(16 * kS / 10, false, 0), RecoveryAction::kNone);
+  // Unmatched (the recreated reader has not matched yet): no step, still climbing.
+  EXPECT_TRUE(run(l, 1.6, 2.5, false, 0).empty());
+  EXPECT_TRUE(l.climbing());
+  EXPECT_FALSE(l.abandoned_now());
+  // Unmatched for the whole silence deadline: absent, the climb ends.
+  EXPECT_EQ(l.poll(26 * kS / 10, false, 0), RecoveryAction::kNone);
   EXPECT_TRUE(l.abandoned_now());
   EXPECT_FALSE(l.climbing());
-  EXPECT_TRUE(run(l, 1.7, 10.0, false, 0).empty());
+  EXPECT_TRUE(run(l, 2.7, 10.0, false, 0).empty());
   EXPECT_EQ(l.recoveries(), 0u);
   // Matched again: silent from the new match, step 1 again.
   const auto steps = run(l, 20.0, 21.0, true, 0);
   ASSERT_EQ(steps.size(), 1u);
   EXPECT_EQ(steps[0].at_ms, 21'000);
   EXPECT_EQ(steps[0].action, RecoveryAction::kRecreateEndpoints);
+}
+
+TEST(SilenceLadder, WithoutClimbUnmatchedAShortUnmatchedSpellOnlyDelaysTheNextStep) {
+  SilenceLadder l({.silence_ns = 1 * kS, .max_backoff_ns = 8 * kS, .climb_unmatched = false});
+  ASSERT_EQ(run(l, 0.0, 1.0, true, 0).size(), 1u);        // step 1 at 1 s
+  EXPECT_TRUE(run(l, 1.1, 2.0, false, 0).empty());        // the new reader matches only at 2.1 s
+  EXPECT_TRUE(l.climbing());
+  const auto steps = run(l, 2.1, 2.1, true, 0);           // due since 2 s: taken once matched
+  ASSERT_EQ(steps.size(), 1u);
+  EXPECT_EQ(l.step(), 2u);
+  EXPECT_TRUE(l.climbing());
 }
 
 TEST(SilenceLadder, WithoutParticipantStepsEveryStepRecreatesTheEndpoints) {
