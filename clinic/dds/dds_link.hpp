@@ -51,7 +51,10 @@ struct DdsLinkOptions {
   // DeviceStatus reader, then every device reader (status, info,
   // acknowledgements), again after 2x, 4x ... up to device_recovery_max,
   // while the writer stays matched; each step is audited and the device
-  // shows "silent" (Fleet::on_link_silent). 0: off.
+  // shows "silent" (Fleet::on_link_silent). 0: off. Like offline_after, it
+  // assumes the devices' status period (--status-period-ms, 500 ms) is well
+  // below it: a device set to write its status less often is taken for
+  // silent between two statuses (a reader recreation, harmless).
   std::chrono::milliseconds device_silence{5000};
   std::chrono::milliseconds device_recovery_max{60000};
 };
