@@ -24,6 +24,18 @@ endif()
 rehab_test(test_fastdds_tcp_identity SOURCES test_tcp_identity.cpp LIBS rehab::idl fastrtps
   LABELS dds TIMEOUT 90)
 
+# An in-process transport and a participant on it (tests/fastdds/support):
+# the RTPS receive path without sockets, for the malformed-message tests, the
+# RTPS fuzz target and its seed capture.
+rehab_library(fastdds_test_rig SOURCES support/inject_transport.cpp support/rtps_rig.cpp PUBLIC fastrtps)
+rehab_executable(fastdds_capture_rtps_seeds SOURCES fuzz/capture_rtps_seeds.cpp LIBS rehab::fastdds_test_rig)
+
+# Crafted RTPS messages: lengths, counts, fragment numbers and GAP ranges the
+# receive path trusted (patch 0003). Each case runs in a child process.
+rehab_test(test_fastdds_malformed_rtps SOURCES test_malformed_rtps.cpp LIBS rehab::fastdds_test_rig
+  LABELS dds TIMEOUT 120)
+add_subdirectory(fuzz)
+
 # Every binary of the build (services, tests, benchmarks) and the patched
 # Discovery Server load the patched library, not Debian's (same SONAME).
 if(REHAB_FASTDDS_PATCHED)

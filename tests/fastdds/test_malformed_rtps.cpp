@@ -1,0 +1,362 @@
+// Regression tests of the RTPS receive path's bounds
+// (deploy/fastdds/patches/0003-rtps-parser-bounds.patch).
+//
+// Each case builds one malformed datagram by hand and hands it to a
+// participant's receiver through the in-process inject transport
+// (support/inject_transport.hpp): the library's whole receive path, no
+// sockets. Each case runs in a child process (2 GiB address-space limit,
+// killed after kChildTimeout) so that a crash, an abort or a hang of the
+// unpatched library fails that case only; the parent asserts that the child
+// exited 0 (the participant survived the datagram and still works), and for
+// the allocation cases that it never grew past kMaxRssKb.
+//   * DATA(p) whose PID_IDENTITY_TOKEN announces 8 million properties (a
+//     9-byte count): the unpatched reader allocates and constructs them all
+//     (about 600 MB) before reading one.
+//   * DATA(p) whose token's binary property announces a 512 MiB value: the
+//     unpatched reader allocates it before checking the message's length.
+//   * DATA_FRAG of a matched writer holding a sample's last fragment with
+//     4 of its 1024 bytes, the datagram ending at a page followed by an
+//     inaccessible one: the unpatched reader copies 1024 bytes (SIGSEGV).
+//   * GAP of a matched writer for [1, 2^40): the unpatched reader walks the
+//     range one number at a time under its mutex (a hang).
+//   * GAP for [3, 2^40), above a hole: the unpatched reader also inserts each
+//     number into a set (a hang, then out of memory).
+// Inside deploy/netns-exec (label dds), though nothing here uses a network.
+#include <gtest/gtest.h>
+
+#include <fastdds/dds/core/status/PublicationMatchedStatus.hpp>
+#include <fastdds/dds/core/status/SubscriptionMatchedStatus.hpp>
+#include <fastdds/dds/log/Log.hpp>
+
+#include <signal.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <functional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "tests/fastdds/support/inject_transport.hpp"
+#include "tests/fastdds/support/rtps_rig.hpp"
+
+namespace rf = rehab::fastdds_test;
+using namespace std::chrono_literals;
+
+namespace {
+
+constexpr auto kChildTimeout = 20s;
+constexpr long kMaxRssKb = 256 * 1024;
+constexpr rlim_t kAddressSpace = rlim_t{2} << 30;
+
+// ---- datagrams --------------------------------------------------------------
+
+// Little-endian RTPS/CDR writer.
+struct Bytes {
+  std::vector<uint8_t> b;
+  Bytes& u8(uint8_t v) {
+    b.push_back(v);
+    return *this;
+  }
+  Bytes& u16(uint16_t v) { return u8(static_cast<uint8_t>(v)).u8(static_cast<uint8_t>(v >> 8)); }
+  Bytes& u32(uint32_t v) { return u16(static_cast<uint16_t>(v)).u16(static_cast<uint16_t>(v >> 16)); }
+  Bytes& raw(const void* p, size_t n) {
+    const auto* c = static_cast<const uint8_t*>(p);
+    b.insert(b.end(), c, c + n);
+    return *this;
+  }
+  Bytes& raw(const Bytes& o) { return raw(o.b.data(), o.b.size()); }
+  Bytes& align4() {
+    while (b.size() % 4 != 0) {
+      u8(0);
+    }
+    return *this;
+  }
+  Bytes& str(const std::string& s) {  // CDR string: length with the NUL, the NUL, padding
+    u32(static_cast<uint32_t>(s.size() + 1)).raw(s.data(), s.size()).u8(0);
+    return align4();
+  }
+  Bytes& sn(uint64_t v) { return u32(static_cast<uint32_t>(v >> 32)).u32(static_cast<uint32_t>(v)); }
+};
+
+Bytes rtps_header(const std::array<uint8_t, 12>& prefix) {
+  Bytes m;
+  m.raw("RTPS", 4).u8(2).u8(3).u8(0x01).u8(0x0f).raw(prefix.data(), prefix.size());
+  return m;
+}
+
+// A submessage, little-endian flag set.
+void submessage(Bytes& m, uint8_t id, uint8_t flags, const Bytes& body) {
+  m.u8(id).u8(static_cast<uint8_t>(flags | 0x01)).u16(static_cast<uint16_t>(body.b.size())).raw(body);
+}
+
+void param(Bytes& pl, uint16_t pid, const Bytes& value) {
+  Bytes v = value;
+  v.align4();
+  pl.u16(pid).u16(static_cast<uint16_t>(v.b.size())).raw(v);
+}
+
+// An SPDP DATA(p) of a participant with this prefix whose PID_IDENTITY_TOKEN
+// holds `token` (a DataHolder's encoding).
+std::vector<uint8_t> spdp_with_token(const Bytes& token) {
+  const std::array<uint8_t, 12> prefix{0x01, 0x0f, 0x52, 0x48, 0x4c, 0x4b, 0, 0, 0, 0, 0, 0x66};
+  Bytes pl;
+  pl.u8(0).u8(3).u16(0);  // PL_CDR_LE encapsulation (big-endian id), options
+  param(pl, 0x0050, Bytes{}.raw(prefix.data(), 12).u8(0).u8(0).u8(1).u8(0xc1));  // PID_PARTICIPANT_GUID
+  param(pl, 0x0015, Bytes{}.u8(2).u8(3));                                        // PID_PROTOCOL_VERSION
+  param(pl, 0x0016, Bytes{}.u8(1).u8(15));                                       // PID_VENDORID
+  param(pl, 0x1001, token);                                                      // PID_IDENTITY_TOKEN
+  pl.u16(0x0001).u16(0);                                                         // PID_SENTINEL
+  Bytes data;
+  data.u16(0).u16(16);                             // extraFlags, octetsToInlineQos
+  data.u8(0).u8(0x01).u8(0x00).u8(0xc7);           // SPDP reader
+  data.u8(0).u8(0x01).u8(0x00).u8(0xc2);           // SPDP writer
+  data.sn(1).raw(pl);
+  Bytes m = rtps_header(prefix);
+  submessage(m, 0x15, 0x04, data);  // DATA, D flag
+  return m.b;
+}
+
+std::vector<uint8_t> entity(const eprosima::fastrtps::rtps::GUID_t& guid) {
+  return {guid.entityId.value, guid.entityId.value + 4};
+}
+
+// ---- child processes ---------------------------------------------------------
+
+struct ChildResult {
+  bool timed_out = false;
+  int status = 0;
+  long maxrss_kb = 0;
+  std::string describe() const {
+    char s[128];
+    if (timed_out) {
+      std::snprintf(s, sizeof s, "hung (killed after %lld s)", static_cast<long long>(kChildTimeout.count()));
+    } else if (WIFSIGNALED(status)) {
+      std::snprintf(s, sizeof s, "killed by signal %d (%s)", WTERMSIG(status), strsignal(WTERMSIG(status)));
+    } else {
+      std::snprintf(s, sizeof s, "exit %d", WEXITSTATUS(status));
+    }
+    return std::string(s) + ", max RSS " + std::to_string(maxrss_kb / 1024) + " MiB";
+  }
+  bool ok() const { return !timed_out && WIFEXITED(status) && WEXITSTATUS(status) == 0; }
+};
+
+ChildResult run_child(const std::function<int()>& body) {
+  std::fflush(nullptr);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    rlimit lim{kAddressSpace, kAddressSpace};
+    setrlimit(RLIMIT_AS, &lim);
+    if (std::getenv("REHAB_FDDS_LOG") == nullptr) {
+      rf::silence_fastdds_log();
+    } else {
+      eprosima::fastdds::dds::Log::SetVerbosity(eprosima::fastdds::dds::Log::Kind::Info);
+    }
+    const int rc = body();
+    std::fflush(nullptr);
+    _exit(rc);  // no teardown: the verdict is in
+  }
+  ChildResult r;
+  const auto deadline = std::chrono::steady_clock::now() + kChildTimeout;
+  rusage usage{};
+  while (true) {
+    const pid_t done = wait4(pid, &r.status, WNOHANG, &usage);
+    if (done == pid) {
+      break;
+    }
+    if (std::chrono::steady_clock::now() > deadline) {
+      r.timed_out = true;
+      kill(pid, SIGKILL);
+      wait4(pid, &r.status, 0, &usage);
+      break;
+    }
+    std::this_thread::sleep_for(20ms);
+  }
+  r.maxrss_kb = usage.ru_maxrss;
+  return r;
+}
+
+template <typename Pred>
+bool wait_for(Pred pred, std::chrono::milliseconds limit) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (!pred()) {
+    if (std::chrono::steady_clock::now() > end) {
+      return false;
+    }
+    std::this_thread::sleep_for(10ms);
+  }
+  return true;
+}
+
+// Each rig's reader and writer match their own participant's too: matched
+// with the other rig means two.
+bool matched(rf::RtpsRig& a, rf::RtpsRig& b) {
+  eprosima::fastdds::dds::SubscriptionMatchedStatus rs;
+  eprosima::fastdds::dds::PublicationMatchedStatus ws;
+  for (rf::RtpsRig* r : {&a, &b}) {
+    r->reader->get_subscription_matched_status(rs);
+    r->writer->get_publication_matched_status(ws);
+    if (rs.current_count < 2 || ws.current_count < 2) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// Child exit codes.
+constexpr int kNoMatch = 10;
+constexpr int kDeaf = 11;
+constexpr int kMute = 12;
+
+// A target and a peer, matched over the loopback; then `inject` (given both)
+// and `check` (0 when the target still works). The child exits without
+// tearing them down (leaked on purpose: the verdict is in).
+int with_matched_pair(const std::function<void(rf::RtpsRig&, rf::RtpsRig&)>& inject,
+                      const std::function<int(rf::RtpsRig&, rf::RtpsRig&)>& check) {
+  new rf::InjectLoopback();
+  auto& target = *new rf::RtpsRig(rf::kTargetPrefix, 0, "target");
+  auto& peer = *new rf::RtpsRig(rf::kPeerPrefix, 1, "peer");
+  if (!wait_for([&] { return matched(target, peer); }, 10s)) {
+    return kNoMatch;
+  }
+  std::string ports;
+  for (uint32_t p : rf::InjectHub::instance().ports()) {
+    ports += " " + std::to_string(p);
+  }
+  std::printf("matched; open ports:%s\n", ports.c_str());
+  inject(target, peer);
+  return check(target, peer);
+}
+
+// The target still receives the peer's samples.
+int target_hears(rf::RtpsRig& target, rf::RtpsRig& peer) {
+  size_t got = 0;
+  const bool ok = wait_for(
+      [&] {
+        peer.write({1, 2, 3, 4});
+        got += target.take_all();
+        return got > 0;
+      },
+      5s);
+  return ok ? 0 : kDeaf;
+}
+
+// The peer still receives the target's samples (the target's reader may
+// rightly drop the peer's after a GAP that voids its sequence numbers).
+int target_talks(rf::RtpsRig& target, rf::RtpsRig& peer) {
+  size_t got = 0;
+  const bool ok = wait_for(
+      [&] {
+        target.write({5, 6, 7, 8});
+        got += peer.take_all();
+        return got > 0;
+      },
+      5s);
+  return ok ? 0 : kMute;
+}
+
+// After a malformed DATA(p): the same target still discovers and hears a
+// peer (nothing the datagram left behind blocks it).
+int spdp_case(const std::vector<uint8_t>& datagram) {
+  auto& target = *new rf::RtpsRig(rf::kTargetPrefix, 0, "target");
+  rf::InjectHub::instance().deliver(rf::kMetatrafficMulticastPort, datagram.data(),
+                                    static_cast<uint32_t>(datagram.size()));
+  std::printf("datagram of %zu bytes delivered\n", datagram.size());
+  new rf::InjectLoopback();
+  auto& peer = *new rf::RtpsRig(rf::kPeerPrefix, 1, "peer");
+  if (!wait_for([&] { return matched(target, peer); }, 10s)) {
+    return kNoMatch;
+  }
+  return target_hears(target, peer);
+}
+
+std::vector<uint8_t> gap(rf::RtpsRig& target, rf::RtpsRig& peer, uint64_t start, uint64_t base) {
+  Bytes body;
+  body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
+  body.sn(start).sn(base).u32(0);  // gapStart, gapList: base, 0 bits
+  Bytes m = rtps_header(rf::kPeerPrefix);
+  submessage(m, 0x08, 0, body);
+  return m.b;
+}
+
+void expect_survives(const char* what, const ChildResult& r, bool check_rss) {
+  std::printf("%s: %s\n", what, r.describe().c_str());
+  EXPECT_TRUE(r.ok()) << what << ": " << r.describe();
+  if (check_rss) {
+    EXPECT_LT(r.maxrss_kb, kMaxRssKb) << what << ": " << r.describe();
+  }
+}
+
+}  // namespace
+
+TEST(FastddsMalformedRtps, PropertySequenceCountIsBoundedByTheMessage) {
+  Bytes token;
+  token.str("DDS:Auth:PKI-DH:1.0").u32(8'000'000);  // 8 million properties, none there
+  const auto datagram = spdp_with_token(token);
+  expect_survives("DATA(p) token with 8e6 properties", run_child([&] { return spdp_case(datagram); }), true);
+}
+
+TEST(FastddsMalformedRtps, OctetVectorLengthIsBoundedByTheMessage) {
+  Bytes token;
+  token.str("DDS:Auth:PKI-DH:1.0").u32(0).u32(1).str("c.id").u32(0x2000'0000);  // a 512 MiB value, none there
+  const auto datagram = spdp_with_token(token);
+  expect_survives("DATA(p) token with a 512 MiB binary value", run_child([&] { return spdp_case(datagram); }),
+                  true);
+}
+
+TEST(FastddsMalformedRtps, ShortLastDataFragIsRejected) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig& target, rf::RtpsRig& peer) {
+          Bytes body;
+          body.u16(0).u16(28);  // extraFlags, octetsToInlineQos
+          body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
+          body.sn(1000).u32(2).u16(1).u16(1024).u32(2048);  // fragment 2 of 2, 1024 bytes each
+          body.u8(0).u8(1).u8(0).u8(0);                     // ... of which 4 are here
+          Bytes m = rtps_header(rf::kPeerPrefix);
+          submessage(m, 0x16, 0, body);
+          // The datagram ends where an inaccessible page starts.
+          const size_t page = static_cast<size_t>(sysconf(_SC_PAGESIZE));
+          auto* area = static_cast<uint8_t*>(
+              mmap(nullptr, 2 * page, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0));
+          mprotect(area + page, page, PROT_NONE);
+          uint8_t* at = area + page - m.b.size();
+          std::memcpy(at, m.b.data(), m.b.size());
+          rf::InjectHub::instance().deliver(rf::kTargetUserPort, at, static_cast<uint32_t>(m.b.size()));
+        },
+        target_hears);
+  });
+  expect_survives("DATA_FRAG with a short last fragment", r, false);
+}
+
+TEST(FastddsMalformedRtps, GapFromTheLowMarkIsSettledAtOnce) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig& target, rf::RtpsRig& peer) {
+          const auto m = gap(target, peer, 1, uint64_t{1} << 40);
+          const bool d = rf::InjectHub::instance().deliver(rf::kTargetUserPort, m.data(), static_cast<uint32_t>(m.size()));
+          std::printf("GAP of %zu bytes delivered: %d\n", m.size(), d);
+        },
+        target_talks);
+  });
+  expect_survives("GAP [1, 2^40)", r, true);
+}
+
+TEST(FastddsMalformedRtps, GapAboveAHoleIsBounded) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig& target, rf::RtpsRig& peer) {
+          const auto m = gap(target, peer, 3, uint64_t{1} << 40);
+          rf::InjectHub::instance().deliver(rf::kTargetUserPort, m.data(), static_cast<uint32_t>(m.size()));
+        },
+        target_talks);
+  });
+  expect_survives("GAP [3, 2^40)", r, true);
+}
