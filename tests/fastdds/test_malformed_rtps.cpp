@@ -21,6 +21,9 @@
 //     range one number at a time under its mutex (a hang).
 //   * GAP for [3, 2^40), above a hole: the unpatched reader also inserts each
 //     number into a set (a hang, then out of memory).
+//   * an eProsima statistics submessage followed by another submessage: the
+//     unpatched receiver asserts that it ends the datagram (SIGABRT; found by
+//     the fuzz target).
 // Inside deploy/netns-exec (label dds), though nothing here uses a network.
 #include <gtest/gtest.h>
 
@@ -359,4 +362,12 @@ TEST(FastddsMalformedRtps, GapAboveAHoleIsBounded) {
         target_talks);
   });
   expect_survives("GAP [3, 2^40)", r, true);
+}
+
+TEST(FastddsMalformedRtps, StatisticsSubmessageNotLastIsIgnored) {
+  Bytes m = rtps_header(rf::kPeerPrefix);
+  submessage(m, 0x80, 0, Bytes{}.raw(std::vector<uint8_t>(56, 0).data(), 56));  // statistics, right size
+  submessage(m, 0x01, 0, Bytes{});                                              // PAD after it
+  const auto datagram = m.b;
+  expect_survives("statistics submessage before a PAD", run_child([&] { return spdp_case(datagram); }), false);
 }

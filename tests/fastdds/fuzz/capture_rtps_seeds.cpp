@@ -50,16 +50,19 @@ int main(int argc, char** argv) {
     rf::RtpsRig target(rf::kTargetPrefix, 0, "target");
     rf::RtpsRig peer(rf::kPeerPrefix, 1, "peer", 1400);
     std::this_thread::sleep_for(std::chrono::seconds(2));
+    // Taken as they come: the reader keeps the last 16 samples, its own
+    // writer's included.
+    size_t received = 0;
     for (int i = 0; i < 8; ++i) {
       peer.write(std::vector<uint8_t>(static_cast<size_t>(16 + 8 * i), static_cast<uint8_t>(i)));
       target.write(std::vector<uint8_t>(24, static_cast<uint8_t>(0x40 + i)));
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      received += target.take_all();
     }
     for (int i = 0; i < 2; ++i) {
       peer.write(std::vector<uint8_t>(4000, static_cast<uint8_t>(0x80 + i)));
       std::this_thread::sleep_for(std::chrono::milliseconds(200));
     }
-    size_t received = 0;
     for (int i = 0; i < 100 && received < 10; ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
       received += target.take_all();
