@@ -27,6 +27,13 @@
 
 namespace rf = rehab::fastdds_test;
 
+// At exit the participant factory deletes the participant, and 2.9.1's
+// StatisticsListenersImpl deletes a StatisticsAncillary subclass through a
+// base without a virtual destructor (StatisticsCommon.hpp:50): ASan's
+// new-delete-type-mismatch, in the library's teardown, on every run. Not an
+// input's doing, so that one check is off (docs/fuzzing.md).
+extern "C" const char* __asan_default_options() { return "new_delete_type_mismatch=0"; }
+
 namespace {
 
 rf::RtpsRig& rig() {

@@ -19,8 +19,10 @@ namespace frt = eprosima::fastdds::rtps;
 using frt::Locator;
 
 InjectHub& InjectHub::instance() {
-  static InjectHub hub;
-  return hub;
+  // Never destroyed: participants the factory deletes at exit close their
+  // channels here after every function-local static is gone.
+  static auto* hub = new InjectHub();
+  return *hub;
 }
 
 bool InjectHub::deliver(uint32_t port, const uint8_t* data, uint32_t size) {
