@@ -35,6 +35,9 @@ rehab_executable(fastdds_capture_rtps_seeds SOURCES fuzz/capture_rtps_seeds.cpp 
 rehab_test(test_fastdds_malformed_rtps SOURCES test_malformed_rtps.cpp LIBS rehab::fastdds_test_rig
   LABELS dds TIMEOUT 120)
 add_subdirectory(fuzz)
+# Reproduction attempt of the PDP lease-check assertion (deploy/fastdds/README.md):
+# a tool, not a test, until the defect is reproduced and patched.
+rehab_executable(fastdds_pdp_lease_race SOURCES pdp_lease_race.cpp LIBS rehab::fastdds_test_rig)
 
 # Every binary of the build (services, tests, benchmarks) and the patched
 # Discovery Server load the patched library, not Debian's (same SONAME).

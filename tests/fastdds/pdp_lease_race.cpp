@@ -1,0 +1,137 @@
+// Reproduction attempt of the assertion in PDP::check_remote_participant_liveliness
+// (PDP.cpp:1140, assert(GUID_t::unknown() != remote_participant->m_guid)),
+// seen in rehab-device at load 30+; deploy/fastdds/README.md, "Open: an
+// assertion in PDP::check_remote_participant_liveliness".
+//
+// Suspected race: the lease timer's callback (event thread) waits for the
+// PDP mutex while a receive thread removes the same remote participant
+// (cancels the timer, clears the proxy, returns it to the pool); the callback
+// then checks a cleared proxy. Here: a target participant on the inject
+// transport; remote participants announced by hand with a 1 ms lease, each
+// followed, after a random 0.3-1.7 ms (around its lease expiry, when its
+// timer fires), by its own goodbye (a disposed DATA(p)) on this thread.
+// Exits 0 when no attempt hit the assertion (which aborts the process).
+//
+//   fastdds_pdp_lease_race [ATTEMPTS] [SECONDS]
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <vector>
+
+#include "tests/fastdds/support/inject_transport.hpp"
+#include "tests/fastdds/support/rtps_bytes.hpp"
+#include "tests/fastdds/support/rtps_rig.hpp"
+
+namespace rf = rehab::fastdds_test;
+
+namespace {
+
+std::array<uint8_t, 12> prefix_of(uint32_t i) {
+  return {0x01, 0x0f, 'R', 'A', 'C', 'E', 0, 0, static_cast<uint8_t>(i >> 24), static_cast<uint8_t>(i >> 16),
+          static_cast<uint8_t>(i >> 8), static_cast<uint8_t>(i)};
+}
+
+rf::Bytes guid_of(const std::array<uint8_t, 12>& prefix) {
+  rf::Bytes g;
+  g.raw(prefix.data(), prefix.size()).u8(0).u8(0).u8(1).u8(0xc1);
+  return g;
+}
+
+rf::Bytes spdp_body(uint64_t sn) {
+  rf::Bytes d;
+  d.u16(0).u16(16);
+  d.u8(0).u8(0x01).u8(0x00).u8(0xc7);  // SPDP reader
+  d.u8(0).u8(0x01).u8(0x00).u8(0xc2);  // SPDP writer
+  d.sn(sn);
+  return d;
+}
+
+// A DATA(p) announcing the participant with a 1 ms lease.
+std::vector<uint8_t> announce(const std::array<uint8_t, 12>& prefix) {
+  rf::Bytes pl;
+  pl.u8(0).u8(3).u16(0);
+  rf::param(pl, 0x0050, guid_of(prefix));                       // PID_PARTICIPANT_GUID
+  rf::param(pl, 0x0015, rf::Bytes{}.u8(2).u8(3));               // PID_PROTOCOL_VERSION
+  rf::param(pl, 0x0016, rf::Bytes{}.u8(1).u8(15));              // PID_VENDORID
+  rf::param(pl, 0x0002, rf::Bytes{}.u32(0).u32(4'294'967));     // PID_PARTICIPANT_LEASE_DURATION, 1 ms
+  rf::Bytes locator;
+  locator.u32(1).u32(7999).u32(0).u32(0).u32(0).u8(127).u8(0).u8(0).u8(1);  // UDPv4 127.0.0.1:7999
+  rf::param(pl, 0x0032, locator);                               // PID_METATRAFFIC_UNICAST_LOCATOR
+  rf::param(pl, 0x0031, locator);                               // PID_DEFAULT_UNICAST_LOCATOR
+  rf::param(pl, 0x0058, rf::Bytes{}.u32(0x3f));                 // PID_BUILTIN_ENDPOINT_SET: SPDP, SEDP
+  pl.u16(0x0001).u16(0);
+  rf::Bytes m = rf::rtps_header(prefix);
+  rf::submessage(m, 0x15, 0x04, spdp_body(1).raw(pl));
+  return m.b;
+}
+
+// Its goodbye: DATA(p) with inline QoS, key hash and status disposed|unregistered.
+std::vector<uint8_t> goodbye(const std::array<uint8_t, 12>& prefix) {
+  rf::Bytes qos;
+  rf::param(qos, 0x0070, guid_of(prefix));                       // PID_KEY_HASH
+  rf::param(qos, 0x0071, rf::Bytes{}.u8(0).u8(0).u8(0).u8(3));   // PID_STATUS_INFO
+  qos.u16(0x0001).u16(0);
+  rf::Bytes m = rf::rtps_header(prefix);
+  rf::submessage(m, 0x15, 0x02, spdp_body(2).raw(qos));
+  return m.b;
+}
+
+// Counts what the target makes of the remote participants.
+struct Counter : eprosima::fastdds::dds::DomainParticipantListener {
+  std::atomic<uint32_t> discovered{0}, removed{0}, dropped{0};
+  void on_participant_discovery(eprosima::fastdds::dds::DomainParticipant*,
+                                eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override {
+    using S = eprosima::fastrtps::rtps::ParticipantDiscoveryInfo;
+    if (info.status == S::DISCOVERED_PARTICIPANT) {
+      ++discovered;
+    } else if (info.status == S::REMOVED_PARTICIPANT) {
+      ++removed;
+    } else if (info.status == S::DROPPED_PARTICIPANT) {
+      ++dropped;
+    }
+  }
+};
+
+void deliver(const std::vector<uint8_t>& d) {
+  rf::InjectHub::instance().deliver(rf::kMetatrafficMulticastPort, d.data(), static_cast<uint32_t>(d.size()));
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const uint32_t attempts = argc > 1 ? static_cast<uint32_t>(std::strtoul(argv[1], nullptr, 10)) : 20000;
+  const double seconds = argc > 2 ? std::strtod(argv[2], nullptr) : 30.0;
+  rf::silence_fastdds_log();
+  auto& target = *new rf::RtpsRig(rf::kTargetPrefix, 0, "target");
+  auto* counter = new Counter();
+  target.participant->set_listener(counter);
+  std::mt19937 rng(12345);
+  std::uniform_int_distribution<int> delay_us(300, 1700);
+  const auto start = std::chrono::steady_clock::now();
+  uint32_t done = 0;
+  for (; done < attempts; ++done) {
+    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() > seconds) {
+      break;
+    }
+    const auto prefix = prefix_of(done + 1);
+    deliver(announce(prefix));
+    const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(delay_us(rng));
+    while (std::chrono::steady_clock::now() < until) {
+    }
+    deliver(goodbye(prefix));
+    if ((done + 1) % 2000 == 0) {
+      std::printf("%u attempts: %u discovered, %u removed by their goodbye, %u dropped at lease expiry\n", done + 1,
+                  counter->discovered.load(), counter->removed.load(), counter->dropped.load());
+      std::fflush(stdout);
+    }
+  }
+  std::printf("%u attempts in %.1f s, no assertion: %u discovered, %u removed by their goodbye, %u dropped\n", done,
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+              counter->discovered.load(), counter->removed.load(), counter->dropped.load());
+  std::fflush(stdout);
+  std::_Exit(0);
+}
