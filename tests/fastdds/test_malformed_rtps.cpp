@@ -189,11 +189,6 @@ int with_matched_pair(const std::function<void(rf::RtpsRig&, rf::RtpsRig&)>& inj
   if (!wait_for([&] { return matched(target, peer); }, 10s)) {
     return kNoMatch;
   }
-  std::string ports;
-  for (uint32_t p : rf::InjectHub::instance().ports()) {
-    ports += " " + std::to_string(p);
-  }
-  std::printf("matched; open ports:%s\n", ports.c_str());
   inject(target, peer);
   return check(target, peer);
 }
@@ -304,8 +299,7 @@ TEST(FastddsMalformedRtps, GapFromTheLowMarkIsSettledAtOnce) {
     return with_matched_pair(
         [](rf::RtpsRig& target, rf::RtpsRig& peer) {
           const auto m = gap(target, peer, 1, uint64_t{1} << 40);
-          const bool d = rf::InjectHub::instance().deliver(rf::kTargetUserPort, m.data(), static_cast<uint32_t>(m.size()));
-          std::printf("GAP of %zu bytes delivered: %d\n", m.size(), d);
+          rf::InjectHub::instance().deliver(rf::kTargetUserPort, m.data(), static_cast<uint32_t>(m.size()));
         },
         target_talks);
   });
