@@ -24,12 +24,19 @@
 //   * an eProsima statistics submessage followed by another submessage: the
 //     unpatched receiver asserts that it ends the datagram (SIGABRT; found by
 //     the fuzz target).
+//   * the CDR readers themselves (inline in CDRMessage.hpp, so compiled from
+//     the headers of the Fast DDS this build uses, as the library's own
+//     sources are): a string size and a readData length that wrap the 32-bit
+//     bound check, a property count and an octet-vector size larger than the
+//     message. Unpatched, the wrapped size passes the check and the others
+//     allocate before checking.
 // Inside deploy/netns-exec (label dds), though nothing here uses a network.
 #include <gtest/gtest.h>
 
 #include <fastdds/dds/core/status/PublicationMatchedStatus.hpp>
 #include <fastdds/dds/core/status/SubscriptionMatchedStatus.hpp>
 #include <fastdds/dds/log/Log.hpp>
+#include <fastdds/rtps/messages/CDRMessage.h>
 
 #include <signal.h>
 #include <sys/mman.h>
@@ -43,6 +50,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <functional>
+#include <new>
 #include <string>
 #include <thread>
 #include <vector>
@@ -324,4 +332,62 @@ TEST(FastddsMalformedRtps, StatisticsSubmessageNotLastIsIgnored) {
   submessage(m, 0x01, 0, Bytes{});                                              // PAD after it
   const auto datagram = m.b;
   expect_survives("statistics submessage before a PAD", run_child([&] { return spdp_case(datagram); }), false);
+}
+
+TEST(FastddsMalformedRtps, CdrReadersCheckLengthsBeforeUse) {
+  namespace fr = eprosima::fastrtps::rtps;
+  const auto r = run_child([] {
+    std::setvbuf(stdout, nullptr, _IONBF, 0);  // a crash must not eat what was printed
+    int failed = 0;
+    auto message = [](std::initializer_list<uint32_t> words) {
+      fr::CDRMessage_t m(64);
+      m.msg_endian = fr::LITTLEEND;
+      for (uint32_t w : words) {
+        std::memcpy(m.buffer + m.length, &w, 4);
+        m.length += 4;
+      }
+      return m;
+    };
+    try {
+      auto m = message({0, 0xFFFF'FFF8u, 0, 0});  // a string at 4 whose size wraps pos + size
+      m.pos = 4;
+      std::string str;
+      if (fr::CDRMessage::readString(&m, &str)) {
+        std::puts("readString accepted a size of 0xFFFFFFF8");
+        failed |= 1;
+      }
+    } catch (const std::bad_alloc&) {
+      std::puts("readString: the wrapped size passed its check (bad_alloc)");
+      failed |= 1;
+    }
+    {
+      auto m = message({0, 0, 0, 0, 0, 0, 0, 0});
+      m.pos = 16;
+      fr::octet out[16];
+      if (fr::CDRMessage::readData(&m, out, 0xFFFF'FFF8u)) {  // would copy 4 GiB
+        std::puts("readData accepted a length of 0xFFFFFFF8");
+        failed |= 2;
+      }
+    }
+    {
+      auto m = message({8'000'000});
+      fr::PropertySeq seq;
+      const bool ok = fr::CDRMessage::readPropertySeq(&m, seq);
+      if (ok || seq.size() > 0) {
+        std::printf("readPropertySeq made %zu properties of a 4-byte message\n", seq.size());
+        failed |= 4;
+      }
+    }
+    {
+      auto m = message({0x2000'0000});
+      std::vector<fr::octet> v;
+      fr::CDRMessage::readOctetVector(&m, &v);
+      if (v.capacity() > 0) {
+        std::printf("readOctetVector allocated %zu bytes for a 4-byte message\n", v.capacity());
+        failed |= 8;
+      }
+    }
+    return failed;
+  });
+  expect_survives("CDR readers", r, false);
 }
