@@ -35,9 +35,13 @@ rehab_executable(fastdds_capture_rtps_seeds SOURCES fuzz/capture_rtps_seeds.cpp 
 rehab_test(test_fastdds_malformed_rtps SOURCES test_malformed_rtps.cpp LIBS rehab::fastdds_test_rig
   LABELS dds TIMEOUT 120)
 add_subdirectory(fuzz)
-# Reproduction attempt of the PDP lease-check assertion (deploy/fastdds/README.md):
-# a tool, not a test, until the defect is reproduced and patched.
+# The PDP lease-check race (patch 0004): remote participants removed by their
+# goodbye while their lease callback runs. heavy: 40 s of one core.
 rehab_executable(fastdds_pdp_lease_race SOURCES pdp_lease_race.cpp LIBS rehab::fastdds_test_rig)
+if(REHAB_BUILD_TESTS)
+  add_test(NAME test_fastdds_pdp_lease_race COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:fastdds_pdp_lease_race>)
+  set_tests_properties(test_fastdds_pdp_lease_race PROPERTIES LABELS "dds;heavy" TIMEOUT 120 RESOURCE_LOCK heavy)
+endif()
 
 # Every binary of the build (services, tests, benchmarks) and the patched
 # Discovery Server load the patched library, not Debian's (same SONAME).

@@ -1,24 +1,28 @@
-// Reproduction attempt of the assertion in PDP::check_remote_participant_liveliness
-// (PDP.cpp:1140, assert(GUID_t::unknown() != remote_participant->m_guid)),
-// seen in rehab-device at load 30+; deploy/fastdds/README.md, "Open: an
-// assertion in PDP::check_remote_participant_liveliness".
+// Regression test of the PDP lease-check race
+// (deploy/fastdds/patches/0004-pdp-lease-check-after-removal.patch): the
+// assertion in PDP::check_remote_participant_liveliness (PDP.cpp:1140,
+// assert(GUID_t::unknown() != remote_participant->m_guid)), seen in
+// rehab-device at load 30+.
 //
-// Suspected race: the lease timer's callback (event thread) waits for the
+// The race: the lease timer's callback (event thread) waits for the
 // PDP mutex while a receive thread removes the same remote participant
 // (cancels the timer, clears the proxy, returns it to the pool); the callback
 // then checks a cleared proxy. Here: a target participant on the inject
 // transport; remote participants announced by hand with a 1 ms lease, each
 // followed, after a random 0.3-1.7 ms (around its lease expiry, when its
-// timer fires), by its own goodbye (a disposed DATA(p)) on this thread.
-// Exits 0 when no attempt hit the assertion (which aborts the process).
+// timer fires), by its own goodbye (a disposed DATA(p)) on this thread, in
+// batches (many timers due at once keep the event thread busy). Exits 0 when
+// no attempt hit the assertion (which aborts the process: SIGABRT), 1 when
+// the target discovered none of them (the test would prove nothing).
 //
-//   fastdds_pdp_lease_race [ATTEMPTS] [SECONDS]
+//   fastdds_pdp_lease_race [ATTEMPTS] [SECONDS] [BATCH]   (1000000 40 50)
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
 
 #include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <algorithm>
 #include <random>
 #include <vector>
 
@@ -103,8 +107,9 @@ void deliver(const std::vector<uint8_t>& d) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const uint32_t attempts = argc > 1 ? static_cast<uint32_t>(std::strtoul(argv[1], nullptr, 10)) : 20000;
-  const double seconds = argc > 2 ? std::strtod(argv[2], nullptr) : 30.0;
+  const uint32_t attempts = argc > 1 ? static_cast<uint32_t>(std::strtoul(argv[1], nullptr, 10)) : 1000000;
+  const double seconds = argc > 2 ? std::strtod(argv[2], nullptr) : 40.0;
+  const uint32_t batch = argc > 3 ? static_cast<uint32_t>(std::strtoul(argv[3], nullptr, 10)) : 50;
   rf::silence_fastdds_log();
   auto& target = *new rf::RtpsRig(rf::kTargetPrefix, 0, "target");
   auto* counter = new Counter();
@@ -113,18 +118,26 @@ int main(int argc, char** argv) {
   std::uniform_int_distribution<int> delay_us(300, 1700);
   const auto start = std::chrono::steady_clock::now();
   uint32_t done = 0;
-  for (; done < attempts; ++done) {
+  // In batches: many lease timers due at once keep the event thread busy,
+  // which is what widens the window on a loaded machine.
+  while (done < attempts) {
     if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() > seconds) {
       break;
     }
-    const auto prefix = prefix_of(done + 1);
-    deliver(announce(prefix));
+    const uint32_t n = std::min<uint32_t>(batch, attempts - done);
+    for (uint32_t k = 0; k < n; ++k) {
+      deliver(announce(prefix_of(done + k + 1)));
+    }
     const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(delay_us(rng));
     while (std::chrono::steady_clock::now() < until) {
     }
-    deliver(goodbye(prefix));
-    if ((done + 1) % 2000 == 0) {
-      std::printf("%u attempts: %u discovered, %u removed by their goodbye, %u dropped at lease expiry\n", done + 1,
+    for (uint32_t k = 0; k < n; ++k) {
+      deliver(goodbye(prefix_of(done + k + 1)));
+    }
+    const uint32_t before = done;
+    done += n;
+    if (done / 2000 != before / 2000) {
+      std::printf("%u attempts: %u discovered, %u removed by their goodbye, %u dropped at lease expiry\n", done,
                   counter->discovered.load(), counter->removed.load(), counter->dropped.load());
       std::fflush(stdout);
     }
@@ -133,5 +146,5 @@ int main(int argc, char** argv) {
               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
               counter->discovered.load(), counter->removed.load(), counter->dropped.load());
   std::fflush(stdout);
-  std::_Exit(0);
+  std::_Exit(counter->discovered.load() > 0 ? 0 : 1);
 }
