@@ -1,6 +1,7 @@
 // Calibration CSV limits: an oversized file is refused before it is read, a
 // line longer than the limit before it is held whole, and a malformed row is
 // named by its line with the offending cell shown as text.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <unistd.h>

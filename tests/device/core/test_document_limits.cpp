@@ -1,6 +1,7 @@
 // The document limits: what check_json / check_toml / check_tree refuse
 // (depth, numbers beyond double range, UTF-8, sizes) with line, column and
 // path, and that every plan and configuration file shipped in deploy/ passes.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cstdlib>

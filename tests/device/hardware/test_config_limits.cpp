@@ -1,6 +1,7 @@
 // TOML configurations of the device (rehab::config): over-deep, oversized and
 // non-UTF-8 files are refused with the file, line and column, before toml++
 // builds (and recursively destroys) their tables.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <unistd.h>
