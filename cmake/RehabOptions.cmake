@@ -85,6 +85,25 @@ function(rehab_data_file file)
   install(FILES ${file} DESTINATION ${CMAKE_INSTALL_DATADIR}/rehablink)
 endfunction()
 
+# The GoogleTest headers, precompiled once and reused by every test target:
+# parsing gtest.h and gmock.h cost 3-4 s in each of ~60 test sources. The
+# PCH is built by a dummy executable so that its flags are a test's flags
+# (-fPIE, -O0, the sanitizers); GCC falls back to the plain headers if a
+# target's flags ever make the PCH unusable. -DREHAB_PCH=OFF builds every test
+# source from its own #includes (which shows one that misses a header).
+option(REHAB_PCH "Precompile the GoogleTest headers of the tests" ON)
+function(rehab_test_pch)
+  if(TARGET rehab_test_pch)
+    return()
+  endif()
+  add_executable(rehab_test_pch ${PROJECT_SOURCE_DIR}/cmake/test_pch.cpp)
+  target_link_libraries(rehab_test_pch PRIVATE GTest::gtest GTest::gmock)
+  rehab_target_defaults(rehab_test_pch)  # -Wpedantic changes predefined macros: the PCH must see it too
+  target_compile_options(rehab_test_pch PRIVATE -O0)
+  target_precompile_headers(rehab_test_pch PRIVATE <gtest/gtest.h> <gmock/gmock.h>)
+  set_target_properties(rehab_test_pch PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests/pch)
+endfunction()
+
 # rehab_test(<name> SOURCES ... LIBS ... [LABELS ...] [TIMEOUT s])
 # A GoogleTest executable registered with CTest as one test per binary
 # (fast to discover; gtest filters still work when run by hand).
@@ -100,7 +119,10 @@ function(rehab_test name)
   # the libraries, built as shipped; gtest/gmock code at -O2 cost about a
   # third more compile time for nothing (test_plan.cpp: 20 s against 13.5 s).
   target_compile_options(${name} PRIVATE -O0)
-  rehab_pch_register(${name})  # GoogleTest (and json, Eigen) precompiled once: cmake/RehabPch.cmake
+  if(REHAB_PCH)
+    rehab_test_pch()
+    target_precompile_headers(${name} REUSE_FROM rehab_test_pch)
+  endif()
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   if(NOT ARG_LABELS)
     set(ARG_LABELS unit)
@@ -141,5 +163,3 @@ function(rehab_benchmark name)
   rehab_target_defaults(${name})
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 endfunction()
-
-include(RehabPch)
