@@ -11,6 +11,16 @@ if(REHAB_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# GCC builds link with GNU gold: about half ld.bfd's CPU time per executable
+# (0.24 s less a link in the normal build, 0.28 s under ASan), with bfd's
+# semantics where they matter here: archives searched in command-line order
+# (a missing target_link_libraries still fails the link) and DT_RUNPATH.
+# -DREHAB_LINKER= (empty) keeps the compiler's default linker.
+set(REHAB_LINKER gold CACHE STRING "Linker of GCC builds (-fuse-ld=<this>); empty: the default")
+if(REHAB_LINKER AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_link_options(-fuse-ld=${REHAB_LINKER})
+endif()
+
 # The prefix that runs a DDS test in a network namespace of its own.
 set(REHAB_NETNS_FRESH ${PROJECT_SOURCE_DIR}/deploy/netns-exec --fresh)
 
@@ -97,7 +107,9 @@ endfunction()
 # parsing gtest.h and gmock.h cost 3-4 s in each of ~60 test sources. The
 # PCH is built by a dummy executable so that its flags are a test's flags
 # (-fPIE, -O0, the sanitizers); GCC falls back to the plain headers if a
-# target's flags ever make the PCH unusable.
+# target's flags ever make the PCH unusable. -DREHAB_PCH=OFF builds every test
+# source from its own #includes (which shows one that misses a header).
+option(REHAB_PCH "Precompile the GoogleTest headers of the tests" ON)
 function(rehab_test_pch)
   if(TARGET rehab_test_pch)
     return()
@@ -125,8 +137,10 @@ function(rehab_test name)
   # the libraries, built as shipped; gtest/gmock code at -O2 cost about a
   # third more compile time for nothing (test_plan.cpp: 20 s against 13.5 s).
   target_compile_options(${name} PRIVATE -O0)
-  rehab_test_pch()
-  target_precompile_headers(${name} REUSE_FROM rehab_test_pch)
+  if(REHAB_PCH)
+    rehab_test_pch()
+    target_precompile_headers(${name} REUSE_FROM rehab_test_pch)
+  endif()
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   if(NOT ARG_LABELS)
     set(ARG_LABELS unit)
