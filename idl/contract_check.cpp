@@ -3,6 +3,8 @@
 // enumerator, value for value, so that converting with a static_cast (the
 // device service, the clinic's DDS link, the recorder) is exact. A change on
 // either side without the other fails the build here.
+#include "calibration.h"
+#include "calibration_progress.h"
 #include "common.h"
 #include "idl/contract/device.hpp"
 #include "idl/contract/enums.hpp"
@@ -106,6 +108,17 @@ static_assert(kSame<CommandKind::kRearm, msg::COMMAND_REARM>);
 static_assert(kSame<CommandKind::kAcceptCalibration, msg::COMMAND_ACCEPT_CALIBRATION>);
 static_assert(kSame<CommandKind::kRollbackCalibration, msg::COMMAND_ROLLBACK_CALIBRATION>);
 static_assert(kSame<CommandKind::kHeartbeat, msg::COMMAND_HEARTBEAT>);
+
+static_assert(kSame<CalibrationStatus::kSucceeded, msg::CALIBRATION_SUCCEEDED>);
+static_assert(kSame<CalibrationStatus::kFailed, msg::CALIBRATION_FAILED>);
+static_assert(kSame<CalibrationStatus::kRefused, msg::CALIBRATION_REFUSED>);
+
+static_assert(kSame<CalibrationPhase::kQueued, msg::CALIBRATION_PHASE_QUEUED>);
+static_assert(kSame<CalibrationPhase::kPreparing, msg::CALIBRATION_PHASE_PREPARING>);
+static_assert(kSame<CalibrationPhase::kCapturing, msg::CALIBRATION_PHASE_CAPTURING>);
+static_assert(kSame<CalibrationPhase::kFitting, msg::CALIBRATION_PHASE_FITTING>);
+static_assert(kSame<CalibrationPhase::kDone, msg::CALIBRATION_PHASE_DONE>);
+static_assert(kCalibrationPhaseCount == msg::CALIBRATION_PHASE_DONE + 1u);
 
 }  // namespace
 }  // namespace rehab

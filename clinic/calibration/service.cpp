@@ -21,6 +21,7 @@
 #include "device/kinematics/spindle.hpp"
 #include "device/kinematics/ulrr.hpp"
 #include "rehab/msg/calibrationPubSubTypes.h"
+#include "rehab/msg/calibration_progressPubSubTypes.h"
 #include "rehab/msg/devicePubSubTypes.h"
 #include "device/dds/dds.hpp"
 
@@ -138,6 +139,7 @@ class Server {
   struct DeviceWriters {
     std::unique_ptr<dds::Writer<msg::CalibrationResultPubSubType>> result;
     std::unique_ptr<dds::Writer<msg::ExerciseCommandPubSubType>> command;
+    std::unique_ptr<dds::Writer<msg::CalibrationProgressPubSubType>> progress;
   };
   DeviceWriters* device_writers(const std::string& dev, bool wait_for_readers = true) {
     if (auto it = writers_.find(dev); it != writers_.end()) {
@@ -151,11 +153,15 @@ class Server {
     const dds::EndpointOptions own{.partitions = {dds::partition::device(dev)}};
     auto res = part_->writer<msg::CalibrationResultPubSubType>(dds::topic::kCalibrationResult, "calibration_result", own);
     auto cmd = part_->writer<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", own);
-    if (!res || !cmd) {
-      say(opt_.quiet, "serve", "writers for " + dev + ": " + (!res ? res.error() : cmd.error()).message);
+    auto prg = part_->writer<msg::CalibrationProgressPubSubType>(dds::topic::kCalibrationProgress,
+                                                                 "calibration_progress", own);
+    if (!res || !cmd || !prg) {
+      say(opt_.quiet, "serve",
+          "writers for " + dev + ": " + (!res ? res.error() : !cmd ? cmd.error() : prg.error()).message);
       return nullptr;
     }
-    DeviceWriters* w = &writers_.emplace(dev, DeviceWriters{std::move(*res), std::move(*cmd)}).first->second;
+    DeviceWriters* w =
+        &writers_.emplace(dev, DeviceWriters{std::move(*res), std::move(*cmd), std::move(*prg)}).first->second;
     if (wait_for_readers) wait_matched(*w);
     return w;
   }
@@ -198,7 +204,9 @@ class Server {
   void take_requests() {
     r_req_->take_from_devices(key<msg::CalibrationRequest>,
                               [&](const msg::CalibrationRequest& q, const auto&, const std::string& dev) {
-                                if (ours(dev)) queue_.push_back(q);
+                                if (!ours(dev)) return;
+                                queue_.push_back(q);
+                                progress(q, msg::CALIBRATION_PHASE_QUEUED);
                               });
     report_foreign("calibration_request", r_req_, foreign_requests_);
     report_foreign("device_info", r_info_, foreign_infos_);
@@ -223,6 +231,27 @@ class Server {
     if (w == nullptr || !w->command->write(c)) say(opt_.quiet, "serve", "command to " + dev + " not written");
   }
 
+  // The request's progress (idl/calibration_progress.idl), written on this
+  // thread: on each phase change and, while capturing, every 250 ms. Best
+  // effort: a progress sample that cannot be written is not worth failing
+  // the calibration for (the result says how it ended).
+  void progress(const msg::CalibrationRequest& q, msg::CalibrationPhase phase, double captured_s = 0.0,
+                double needed_s = 0.0, bool excitation = false, std::size_t states = 0, std::size_t mocap = 0) {
+    DeviceWriters* w = device_writers(q.device_id().to_string(), false);
+    if (w == nullptr) return;
+    msg::CalibrationProgress m;
+    m.device_id(q.device_id());
+    m.request_id(q.request_id());
+    m.timestamp(now_stamp());
+    m.phase(phase);
+    m.seconds_captured(captured_s);
+    m.seconds_needed(needed_s);
+    m.excitation_running(excitation);
+    m.device_samples(static_cast<std::uint32_t>(std::min<std::size_t>(states, std::numeric_limits<std::uint32_t>::max())));
+    m.mocap_samples(static_cast<std::uint32_t>(std::min<std::size_t>(mocap, std::numeric_limits<std::uint32_t>::max())));
+    (void)w->progress->write(m);
+  }
+
   void publish(const msg::CalibrationRequest& q, msg::CalibrationResult r) {
     const std::string dev = q.device_id().to_string();
     r.device_id(dev);
@@ -233,6 +262,7 @@ class Server {
     last_version_[dev] = base + 1;
     DeviceWriters* w = device_writers(dev);
     if (w == nullptr || !w->result->write(r)) say(opt_.quiet, "serve", "result for " + dev + " not written");
+    progress(q, msg::CALIBRATION_PHASE_DONE);
     say(opt_.quiet, "serve",
         dev + ": result version " + std::to_string(r.calibration_version()) + " status " +
             std::to_string(static_cast<int>(r.status())) + ": " + r.message().to_string());
@@ -249,6 +279,7 @@ class Server {
     const std::string dev = q.device_id().to_string();
     say(opt_.quiet, "serve", "request " + q.request_id().to_string() + " for " + dev + " from " +
                                  q.requested_by().to_string());
+    progress(q, msg::CALIBRATION_PHASE_PREPARING);
     // DeviceInfo is transient-local: it normally arrived long ago; wait briefly otherwise.
     const auto info_deadline = std::chrono::steady_clock::now() + 3s;
     while (!info_.count(dev) && std::chrono::steady_clock::now() < info_deadline && !stop_.load()) {
@@ -277,6 +308,7 @@ class Server {
     // Drop what was queued before the capture started.
     r_state_->take([](const msg::DeviceState&, const auto&) {});
     r_mocap_->take([](const msg::MocapSample&, const auto&) {});
+    auto next_progress = start;
     while (!stop_.load()) {
       const auto now = std::chrono::steady_clock::now();
       if (now - start >= dur) break;
@@ -286,6 +318,11 @@ class Server {
           phase = want;
           command(dev, excitation_block(model, phase, T));
         }
+      }
+      if (now >= next_progress) {
+        progress(q, msg::CALIBRATION_PHASE_CAPTURING, std::chrono::duration<double>(now - start).count(), T,
+                 q.run_excitation(), rec.encoders.size(), rec.mocap.size());
+        next_progress = now + 250ms;
       }
       r_state_->wait(20ms);
       take_info();
@@ -344,6 +381,7 @@ class Server {
       else
         say(opt_.quiet, "serve", "capture written to " + path);
     }
+    progress(q, msg::CALIBRATION_PHASE_FITTING, T, T, false, rec.encoders.size(), rec.mocap.size());
     calib::CalibrationOptions co;
     co.fit_time_offset = q.fit_time_offset();
     co.fit_geometry = q.fit_geometry();

@@ -544,5 +544,24 @@
       </qos>
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos><resourceLimitsQos><max_samples>1024</max_samples><max_instances>1024</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>1</allocated_samples></resourceLimitsQos></topic>
     </data_reader>
+    <!-- The calibration service's progress per request: the newest phase
+         and the seconds captured, about 4 Hz while capturing. Keep-last 1
+         per device, volatile: a reader that joins late waits for the next
+         sample (a quarter second during a capture) instead of taking an old
+         one for the current state; the result itself is transient-local. -->
+    <data_writer profile_name="calibration_progress">
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos><resourceLimitsQos><max_samples>1024</max_samples><max_instances>1024</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>1</allocated_samples></resourceLimitsQos></topic>
+    </data_writer>
+    <data_reader profile_name="calibration_progress">
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos><resourceLimitsQos><max_samples>1024</max_samples><max_instances>1024</max_instances><max_samples_per_instance>1</max_samples_per_instance><allocated_samples>1</allocated_samples></resourceLimitsQos></topic>
+    </data_reader>
   </profiles>
 </dds>

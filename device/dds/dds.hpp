@@ -77,6 +77,7 @@ inline constexpr const char* kRecordingProgress = "rehab/recording_progress";  /
 inline constexpr const char* kMocap = "rehab/mocap";                        // msg::MocapSample
 inline constexpr const char* kCalibrationRequest = "rehab/calibration_request";  // msg::CalibrationRequest
 inline constexpr const char* kCalibrationResult = "rehab/calibration_result";    // msg::CalibrationResult
+inline constexpr const char* kCalibrationProgress = "rehab/calibration_progress";  // msg::CalibrationProgress
 }  // namespace topic
 
 // DDS partitions of the permissions model (deploy/security/roles/*.xml.in).

@@ -1,6 +1,6 @@
 #pragma once
 // The C++ mirror of the IDL enumerations (idl/common.idl, idl/device.idl,
-// idl/session.idl): same order, same values, so that the device's real-time
+// idl/session.idl, idl/calibration.idl, idl/calibration_progress.idl): same order, same values, so that the device's real-time
 // code and the clinic's validation never include DDS headers and a
 // conversion to or from rehab::msg is a static_cast. idl/contract_check.cpp
 // static_asserts every enumerator against the generated types.
@@ -102,5 +102,22 @@ enum class CommandKind : std::int32_t {
   kRollbackCalibration,
   kHeartbeat,
 };
+
+// msg::CalibrationStatus: the outcome of a calibration's fit.
+enum class CalibrationStatus : std::int32_t {
+  kSucceeded = 0,
+  kFailed,   // solver failure or bad data
+  kRefused,  // parameters not identifiable from the data
+};
+
+// msg::CalibrationPhase: what the calibration service is doing with a request.
+enum class CalibrationPhase : std::int32_t {
+  kQueued = 0,  // another request is served first
+  kPreparing,   // waiting for the device's DeviceInfo
+  kCapturing,   // recording device state and motion capture
+  kFitting,
+  kDone,        // the result is published
+};
+inline constexpr std::size_t kCalibrationPhaseCount = 5;
 
 }  // namespace rehab::contract

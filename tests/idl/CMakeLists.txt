@@ -7,7 +7,7 @@ rehab_test(test_idl_contract SOURCES test_contract.cpp LIBS rehab::idl_text reha
 # (-x final: the extensibility Fast DDS 2.9 uses for these structs).
 find_program(CYCLONE_IDLC idlc)
 if(CYCLONE_IDLC)
-  foreach(idl common exercise device prescription session calibration state_batch recording device_status)
+  foreach(idl common exercise device prescription session calibration state_batch recording device_status calibration_progress)
     add_test(NAME idl_cyclone_idlc_${idl}
       COMMAND ${CMAKE_COMMAND} -E chdir ${CMAKE_CURRENT_BINARY_DIR}
               ${CYCLONE_IDLC} -x final -I ${PROJECT_SOURCE_DIR}/idl ${PROJECT_SOURCE_DIR}/idl/${idl}.idl)

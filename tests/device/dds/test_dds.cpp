@@ -218,6 +218,7 @@ TEST(DdsProfiles, KeyedEndpointsHoldMoreThanTenDevices) {
   ASSERT_EQ(xp::XMLProfileManager::loadXMLFile(default_profiles_file()), xp::XMLP_ret::XML_OK) << default_profiles_file();
   for (const char* name : {"device_info", "fault", "session_event", "command", "prescription", "prescription_ack",
                            "session_summary", "recording_progress", "calibration_request", "calibration_result",
+                           "calibration_progress",
                            "heartbeat"}) {
     eprosima::fastrtps::SubscriberAttributes sub;
     ASSERT_EQ(xp::XMLProfileManager::fillSubscriberAttributes(name, sub, false), xp::XMLP_ret::XML_OK) << name;
