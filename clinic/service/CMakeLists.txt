@@ -1,9 +1,10 @@
 # rehab::clinic_service: the prescription manager's logic (ClinicCore and its
-# parts: authentication, directory, prescriptions, deliveries, fleet, sessions)
+# parts: authentication, directory, prescriptions, deliveries, fleet, sessions,
+# calibrations)
 # over a ClinicStore; sessions reads the site database through rehab::review.
 # Used by rehab-clinic and in-process by rehab-console --db.
 rehab_library(clinic_service
   SOURCES passwords.cpp throttle.cpp checks.cpp context.cpp authentication.cpp directory.cpp deliveries.cpp
-          prescriptions.cpp fleet.cpp sessions.cpp core.cpp
+          prescriptions.cpp fleet.cpp sessions.cpp calibrations.cpp core.cpp
   PUBLIC rehab::prescription rehab::recording
   PRIVATE rehab::review PkgConfig::SODIUM)

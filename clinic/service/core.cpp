@@ -13,7 +13,8 @@ ClinicCore::ClinicCore(std::unique_ptr<rx::ClinicStore> store, CoreOptions optio
       deliveries_(context_),
       prescriptions_(context_, deliveries_),
       fleet_(context_),
-      sessions_(context_) {}
+      sessions_(context_),
+      calibrations_(context_, fleet_) {}
 
 ClinicCore::~ClinicCore() = default;
 

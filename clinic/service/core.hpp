@@ -1,13 +1,14 @@
 #pragma once
 // ClinicCore: the prescription manager's logic between its callers (the
 // HTTP API, clinic/api; a local console; the DDS link, clinic/dds) and its
-// ClinicStore, in six parts over one ServiceContext (store, lock, clock):
+// ClinicStore, in seven parts over one ServiceContext (store, lock, clock):
 //   auth()          Authentication (authentication.hpp; password hashing: passwords.hpp)
 //   directory()     Directory: therapists, patients, care teams, devices, audit (directory.hpp)
 //   prescriptions() Prescriptions: validation, versions, adherence (prescriptions.hpp)
 //   deliveries()    Deliveries: topic targets, acknowledgements, changes for the link (deliveries.hpp)
 //   fleet()         Fleet: live device status, recording state, health (fleet.hpp)
 //   sessions()      Sessions: recorded sessions, results, reports, trends from the site database (sessions.hpp)
+//   calibrations()  Calibrations: a device's calibration from request to result, decision and application (calibrations.hpp)
 //
 //  - Authentication: therapist login (Argon2id), session tokens that expire
 //    (idle and absolute), throttling of password guesses (LoginThrottle,
@@ -52,6 +53,7 @@
 #include <memory>
 
 #include "clinic/service/authentication.hpp"
+#include "clinic/service/calibrations.hpp"
 #include "clinic/service/context.hpp"
 #include "clinic/service/deliveries.hpp"
 #include "clinic/service/directory.hpp"
@@ -81,6 +83,7 @@ class ClinicCore {
   Deliveries& deliveries() { return deliveries_; }
   Fleet& fleet() { return fleet_; }
   Sessions& sessions() { return sessions_; }
+  Calibrations& calibrations() { return calibrations_; }
 
  private:
   mutable ServiceContext context_;
@@ -90,6 +93,7 @@ class ClinicCore {
   Prescriptions prescriptions_;
   Fleet fleet_;
   Sessions sessions_;
+  Calibrations calibrations_;
 };
 
 }  // namespace rehab::clinic
