@@ -3,6 +3,6 @@
 # by rehab-console --db.
 rehab_library(clinic_api
   SOURCES router.cpp route_helpers.cpp routes_session.cpp routes_directory.cpp routes_devices.cpp routes_prescriptions.cpp
-          routes_sessions.cpp
+          routes_sessions.cpp routes_calibration.cpp
   PUBLIC rehab::clinic_service
   PRIVATE rehab::idl rehab::http_boundary rehab::document_limits rehab::review)

@@ -187,7 +187,8 @@ bool matches(const std::vector<std::string_view>& pattern, const std::vector<std
 const std::vector<Route>& api_routes() {
   static const std::vector<Route> table = [] {
     std::vector<Route> all;
-    for (auto part : {routes::session, routes::directory, routes::devices, routes::prescriptions, routes::sessions})
+    for (auto part : {routes::session, routes::directory, routes::devices, routes::prescriptions, routes::sessions,
+                      routes::calibration})
       for (Route& r : part()) all.push_back(std::move(r));
     return all;
   }();

@@ -62,6 +62,7 @@ std::vector<Route> directory();      // therapists, patients (routes_directory.c
 std::vector<Route> devices();        // devices, device models (routes_devices.cpp)
 std::vector<Route> prescriptions();  // prescriptions, plan files, audit (routes_prescriptions.cpp)
 std::vector<Route> sessions();       // recorded sessions, reports, trends (routes_sessions.cpp)
+std::vector<Route> calibration();    // a device's calibration: start, progress, accept, reject (routes_calibration.cpp)
 }  // namespace routes
 
 }  // namespace rehab::clinic

@@ -27,6 +27,22 @@ struct DdsLink::Impl {
   std::unique_ptr<dds::Reader<msg::DeviceStatusPubSubType>> statuses;
   std::unique_ptr<dds::Reader<msg::SessionSummaryPubSubType>> summaries;
   std::unique_ptr<dds::Reader<msg::RecordingProgressPubSubType>> progress;
+  // Calibration (Calibrations, clinic/service/calibrations.hpp): a request
+  // writer and a command writer (accept) per device, in its partition, made
+  // with its prescription writer; progress, results and the devices'
+  // notices (a refused calibration) read through device/*.
+  struct CalibrationWriters {
+    std::unique_ptr<dds::Writer<msg::CalibrationRequestPubSubType>> request;
+    std::unique_ptr<dds::Writer<msg::ExerciseCommandPubSubType>> command;
+  };
+  std::map<std::string, CalibrationWriters> calibration_writers;
+  std::unique_ptr<dds::Reader<msg::CalibrationProgressPubSubType>> cal_progress;
+  std::unique_ptr<dds::Reader<msg::CalibrationResultPubSubType>> cal_results;
+  std::unique_ptr<dds::Reader<msg::FaultEventPubSubType>> faults;
+  // Requests and accepts not written yet: until a reader has matched (a
+  // volatile sample written before would be lost), at most kDeliverWithin.
+  std::vector<std::pair<CalibrationOutgoing, std::chrono::steady_clock::time_point>> cal_pending;
+  static constexpr std::chrono::seconds kDeliverWithin{5};
   // What the topic carries per device: (id, version, active).
   std::map<std::string, std::tuple<std::string, std::uint32_t, bool>> written;
   std::uint64_t heartbeat_seq = 0;
@@ -104,6 +120,52 @@ struct DdsLink::Impl {
     seen = now;
   }
   std::uint64_t foreign_infos = 0, foreign_acks = 0, foreign_statuses = 0;
+  std::uint64_t foreign_cal_progress = 0, foreign_cal_results = 0, foreign_faults = 0;
+
+  // One device's calibration writers, made on first use on this thread;
+  // null (logged) when DDS refuses them.
+  CalibrationWriters* calibration_writer(const std::string& device_id) {
+    if (auto it = calibration_writers.find(device_id); it != calibration_writers.end()) return &it->second;
+    if (auto ok = dds::partition::check_device_id(device_id); !ok) return nullptr;
+    const dds::EndpointOptions own{.partitions = {dds::partition::device(device_id)}};
+    auto rq = participant->writer<msg::CalibrationRequestPubSubType>(dds::topic::kCalibrationRequest,
+                                                                     "calibration_request", own);
+    auto cmd = participant->writer<msg::ExerciseCommandPubSubType>(dds::topic::kCommand, "command", own);
+    if (!rq || !cmd) {
+      log("cannot create the calibration writers of " + device_id + ": " + (!rq ? rq.error() : cmd.error()).message +
+          " (will retry)");
+      return nullptr;
+    }
+    return &calibration_writers.emplace(device_id, CalibrationWriters{std::move(*rq), std::move(*cmd)}).first->second;
+  }
+
+  // Writes what Calibrations handed over once its reader is there.
+  void send_calibrations() {
+    const auto now = std::chrono::steady_clock::now();
+    for (CalibrationOutgoing& o : core.calibrations().take_outgoing()) cal_pending.emplace_back(std::move(o), now + kDeliverWithin);
+    std::vector<std::pair<CalibrationOutgoing, std::chrono::steady_clock::time_point>> keep;
+    for (auto& [o, deadline] : cal_pending) {
+      const bool request = o.kind == CalibrationOutgoing::Kind::kRequest;
+      CalibrationWriters* w = calibration_writer(o.device_id);
+      const bool matched = w != nullptr && (request ? w->request->matched() : w->command->matched()) > 0;
+      if (matched) {
+        const bool sent = request ? w->request->write(calibration_request_to_idl(o))
+                                     : w->command->write(calibration_accept_to_idl(o));
+        if (sent) {
+          core.calibrations().on_sent(o);
+          continue;
+        }
+      }
+      if (now >= deadline) {
+        core.calibrations().on_undelivered(
+            o, request ? "no calibration service is reachable for " + o.device_id + " (is rehab-calibrate serve running?)"
+                       : "device " + o.device_id + " does not read commands (is it running?)");
+        continue;
+      }
+      keep.emplace_back(std::move(o), deadline);
+    }
+    cal_pending.swap(keep);
+  }
 
   void poll() {
     std::size_t n_acks = 0, n_infos = 0, n_statuses = 0, n_summaries = 0, n_progress = 0;
@@ -112,6 +174,7 @@ struct DdsLink::Impl {
                                        [&](const msg::DeviceInfo& m, const dds::fdds::SampleInfo&,
                                            const std::string& device) {
                                          core.fleet().on_device_info(from_idl(m, utc_ns()));
+                                         core.calibrations().on_device_calibration(device, m.calibration_version());
                                          if (prescriptions.find(device) == prescriptions.end())
                                            announced.push_back(device);
                                        });
@@ -120,7 +183,10 @@ struct DdsLink::Impl {
     // endpoint takes seconds to match, which the first prescription of every
     // device waited for (50-device load bench: 14 of 98 delivered in 120 s).
     // Made here, on the link thread, after the take: never in a callback.
-    for (const std::string& device : announced) (void)prescription_writer(device);
+    for (const std::string& device : announced) {
+      (void)prescription_writer(device);
+      (void)calibration_writer(device);
+    }
     n_acks = acks->take_from_devices([](const msg::PrescriptionAck& m) { return m.device_id().to_string(); },
                                      [&](const msg::PrescriptionAck& m, const dds::fdds::SampleInfo&,
                                          const std::string&) { core.deliveries().on_ack(from_idl(m)); });
@@ -133,6 +199,25 @@ struct DdsLink::Impl {
     report_foreign("prescription_ack", acks->dropped_foreign(), foreign_acks);
     report_foreign("device_status", statuses->dropped_foreign(), foreign_statuses);
     for (const auto& [id, s] : latest) core.fleet().on_device_state(id, s);
+    (void)cal_progress->take_from_devices(
+        [](const msg::CalibrationProgress& m) { return m.device_id().to_string(); },
+        [&](const msg::CalibrationProgress& m, const dds::fdds::SampleInfo&, const std::string& device) {
+          core.calibrations().on_progress(device, from_idl(m));
+        });
+    (void)cal_results->take_from_devices(
+        [](const msg::CalibrationResult& m) { return m.device_id().to_string(); },
+        [&](const msg::CalibrationResult& m, const dds::fdds::SampleInfo&, const std::string& device) {
+          core.calibrations().on_result(device, from_idl(m));
+        });
+    // Only the notices (code NONE): a refused calibration says why there.
+    (void)faults->take_from_devices([](const msg::FaultEvent& m) { return m.device_id().to_string(); },
+                                    [&](const msg::FaultEvent& m, const dds::fdds::SampleInfo&, const std::string& device) {
+                                      if (m.code() == msg::FAULT_NONE)
+                                        core.calibrations().on_device_notice(device, m.message().to_string());
+                                    });
+    report_foreign("calibration_progress", cal_progress->dropped_foreign(), foreign_cal_progress);
+    report_foreign("calibration_result", cal_results->dropped_foreign(), foreign_cal_results);
+    report_foreign("fault", faults->dropped_foreign(), foreign_faults);
     n_summaries = summaries->take([&](const msg::SessionSummary& m, const dds::fdds::SampleInfo&) {
       core.prescriptions().on_session(from_idl(m, utc_ns()));
     });
@@ -198,9 +283,20 @@ Result<std::unique_ptr<DdsLink>> DdsLink::start(ClinicCore& core, const DdsLinkO
                                                           {.partitions = {dds::partition::kRecorder}});
   if (!pr) return tl::unexpected(pr.error());
   impl->progress = std::move(*pr);
+  auto cp = part.reader<msg::CalibrationProgressPubSubType>(dds::topic::kCalibrationProgress, "calibration_progress",
+                                                            devices);
+  if (!cp) return tl::unexpected(cp.error());
+  impl->cal_progress = std::move(*cp);
+  auto cr = part.reader<msg::CalibrationResultPubSubType>(dds::topic::kCalibrationResult, "calibration_result", devices);
+  if (!cr) return tl::unexpected(cr.error());
+  impl->cal_results = std::move(*cr);
+  auto fr = part.reader<msg::FaultEventPubSubType>(dds::topic::kFault, "fault", devices);
+  if (!fr) return tl::unexpected(fr.error());
+  impl->faults = std::move(*fr);
   std::unique_ptr<DdsLink> link(new DdsLink(std::move(impl)));
   core.fleet().set_link_state(true, "domain " + std::to_string(options.participant.domain_id) + ", profile " +
                                 options.participant.profile);
+  core.calibrations().set_link(true);
   link->thread_ = std::thread([l = link.get()] { l->run(); });
   return link;
 }
@@ -211,7 +307,12 @@ DdsLink::~DdsLink() {
   stop_ = true;
   if (thread_.joinable()) thread_.join();
   impl_->core.fleet().set_link_state(false, "stopped");
+  impl_->core.calibrations().set_link(false);
   // Endpoints before their participant.
+  impl_->faults.reset();
+  impl_->cal_results.reset();
+  impl_->cal_progress.reset();
+  impl_->calibration_writers.clear();
   impl_->progress.reset();
   impl_->summaries.reset();
   impl_->statuses.reset();
@@ -262,6 +363,7 @@ void DdsLink::run() {
     // After the full scan: a change handed over during it is at least as new
     // as what the scan read, so it is written last.
     s.publish_changes();
+    s.send_calibrations();
     s.core.fleet().flush_last_seen();
     // Wake early when a prescription changed (it goes out at once).
     s.core.deliveries().wait_changes(s.options.poll_period);

@@ -1,5 +1,6 @@
 #include "clinic/dds/idl_convert.hpp"
 
+#include "device/core/clock.hpp"
 #include "device/core/document_limits.hpp"
 
 namespace rehab::clinic {
@@ -196,6 +197,71 @@ RecordingView from_idl(const msg::RecordingProgress& m) {
   r.last_sample_utc_ns = m.last_sample().utc_ns();
   r.stored_utc_ns = m.stored().utc_ns();
   return r;
+}
+
+CalibrationProgressView from_idl(const msg::CalibrationProgress& m) {
+  CalibrationProgressView v;
+  v.request_id = text(m.request_id());
+  v.phase = static_cast<contract::CalibrationPhase>(m.phase());
+  v.seconds_captured = m.seconds_captured();
+  v.seconds_needed = m.seconds_needed();
+  v.excitation_running = m.excitation_running();
+  v.device_samples = m.device_samples();
+  v.mocap_samples = m.mocap_samples();
+  return v;
+}
+
+CalibrationResultView from_idl(const msg::CalibrationResult& m) {
+  CalibrationResultView r;
+  r.request_id = text(m.request_id());
+  r.version = m.calibration_version();
+  r.status = static_cast<contract::CalibrationStatus>(m.status());
+  r.message = text(m.message());
+  for (std::size_t k = 0; k < 3; ++k) {
+    r.offsets_si[k] = m.offsets_si()[k];
+    r.offsets_stddev_si[k] = m.offsets_stddev_si()[k];
+    r.rms_before_si[k] = m.rms_before_si()[k];
+    r.rms_after_si[k] = m.rms_after_si()[k];
+  }
+  r.samples = m.samples();
+  r.outliers = m.outliers();
+  r.iterations = m.iterations();
+  r.termination = text(m.termination());
+  return r;
+}
+
+namespace {
+msg::Stamp stamp_now() {
+  msg::Stamp s;
+  s.utc_ns(utc_ns());
+  s.mono_ns(mono_ns());
+  return s;
+}
+}  // namespace
+
+msg::CalibrationRequest calibration_request_to_idl(const CalibrationOutgoing& o) {
+  msg::CalibrationRequest q;
+  q.device_id(o.device_id);
+  q.request_id(o.request_id);
+  q.timestamp(stamp_now());
+  q.requested_by(o.requested_by.substr(0, 32));
+  q.model(static_cast<msg::DeviceModel>(o.model));
+  q.capture_duration_s(o.params.capture_duration_s);
+  q.run_excitation(o.params.run_excitation);
+  q.fit_time_offset(o.params.fit_time_offset);
+  q.fit_geometry(false);
+  return q;
+}
+
+msg::ExerciseCommand calibration_accept_to_idl(const CalibrationOutgoing& o) {
+  msg::ExerciseCommand c;
+  c.device_id(o.device_id);
+  c.command_sequence(static_cast<unsigned long long>(utc_ns()));
+  c.timestamp(stamp_now());
+  c.kind(msg::COMMAND_ACCEPT_CALIBRATION);
+  c.issuer(o.requested_by.substr(0, 32));
+  c.calibration_version(o.version);
+  return c;
 }
 
 }  // namespace rehab::clinic

@@ -8,8 +8,11 @@
 
 #include "clinic/prescription/domain.hpp"
 #include "clinic/prescription/store.hpp"
+#include "clinic/service/calibrations.hpp"
 #include "clinic/service/types.hpp"
 #include "device/core/result.hpp"
+#include "calibrationPubSubTypes.h"
+#include "calibration_progressPubSubTypes.h"
 #include "devicePubSubTypes.h"
 #include "device_statusPubSubTypes.h"
 #include "prescriptionPubSubTypes.h"
@@ -29,5 +32,11 @@ Ack from_idl(const msg::PrescriptionAck& m);
 rx::SessionReport from_idl(const msg::SessionSummary& m, std::int64_t received_utc_ns);
 // advanced_utc_ns is left 0: ClinicCore sets it.
 RecordingView from_idl(const msg::RecordingProgress& m);
+CalibrationProgressView from_idl(const msg::CalibrationProgress& m);
+CalibrationResultView from_idl(const msg::CalibrationResult& m);
+// The request a therapist started (o.kind kRequest), stamped now.
+msg::CalibrationRequest calibration_request_to_idl(const CalibrationOutgoing& o);
+// COMMAND_ACCEPT_CALIBRATION of o.version (o.kind kAccept), stamped now.
+msg::ExerciseCommand calibration_accept_to_idl(const CalibrationOutgoing& o);
 
 }  // namespace rehab::clinic
