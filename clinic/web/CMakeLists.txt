@@ -1,7 +1,8 @@
 # rehab::clinic_http: the clinic's HTTP server (the API under /api/ and the
-# web console's page). The page (index.html, app.js, style.css) is embedded
+# web console's page). The page (index.html, app.js, style.css; calibration.js and
+# calibration.css, the device calibration panel) is embedded
 # into the binary at build time.
-set(REHAB_WEB_FILES index.html app.js style.css)
+set(REHAB_WEB_FILES index.html app.js style.css calibration.js calibration.css)
 set(REHAB_WEB_SRC ${CMAKE_CURRENT_SOURCE_DIR})
 set(REHAB_WEB_DEPS)
 foreach(f ${REHAB_WEB_FILES})

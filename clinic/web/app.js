@@ -269,8 +269,16 @@ async function refreshDevices() {
       el('td', { text: d.assigned_patient_id }),
       el('td', { text: rx ? rx.id + ' v' + rx.version + (rx.active ? '' : ' (revoked)') : 'none' }),
       el('td', { text: rx ? rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') : '', class: rx ? 'delivery delivery-' + rx.delivery : 'delivery' }),
-      el('td', { text: d.last_seen_utc })));
+      el('td', { text: d.last_seen_utc }),
+      el('td', {}, calibrateButton(d.id))));
   }
+}
+// The device's calibration panel (calibration.js).
+function calibrateButton(id) {
+  const b = el('button', { type: 'button', text: 'Calibrate', 'data-calibrate': id });
+  b.setAttribute('aria-label', 'Calibration of ' + id);
+  b.addEventListener('click', () => window.RehabCalibration.show($('device-calibration'), id, api));
+  return b;
 }
 
 // ------------------------------------------------------------ prescription editor

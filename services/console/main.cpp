@@ -21,6 +21,7 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -30,6 +31,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -219,6 +221,46 @@ std::string url_escape(const std::string& in) {
   return out;
 }
 
+// A device's calibration (GET/POST /api/devices/ID/calibration) for people:
+// its state, the capture's progress, then the fitted offsets with their
+// standard deviations and the post-fit residual in deg (mm for the ULRR lift).
+std::string progress_line(const json& c) {
+  const json& p = c["progress"];
+  std::string line = "calibration " + s(c, "request_id") + " of " + s(c, "device_id") + ": " + s(c, "state");
+  if (p.is_object() && c.value("running", false)) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, ", captured %.1f of %.1f s%s", p.value("seconds_captured", 0.0),
+                  p.value("seconds_needed", 0.0), p.value("excitation_running", false) ? ", excitation running" : "");
+    line += buf;
+  }
+  if (!c.value("reason", "").empty()) line += ": " + c.value("reason", "");
+  return line;
+}
+void print_calibration(const json& c) {
+  std::printf("%s\n", progress_line(c).c_str());
+  const json& r = c["result"];
+  if (!r.is_object()) return;
+  std::printf("result version %s: %s%s\n", s(r, "version").c_str(), s(r, "status").c_str(),
+              r.value("message", "").empty() ? "" : (" (" + r.value("message", "") + ")").c_str());
+  if (r.value("status", "") != "succeeded") return;
+  std::printf("  %-8s %12s %12s %14s %14s\n", "axis", "offset", "stddev", "rms before", "rms after");
+  for (std::size_t k = 0; k < 3; ++k) {
+    const json& ax = c["axes"][k];
+    auto num = [&](const char* key) {
+      const json& v = r[key][k];
+      char buf[32];
+      if (v.is_number()) std::snprintf(buf, sizeof buf, "%.4f", v.get<double>()); else std::snprintf(buf, sizeof buf, "-");
+      return std::string(buf) + " " + ax.value("unit", "");
+    };
+    std::printf("  %-8s %12s %12s %14s %14s\n", ax.value("name", "").c_str(), num("offsets").c_str(),
+                num("offsets_stddev").c_str(), num("rms_before").c_str(), num("rms_after").c_str());
+  }
+  std::printf("  %s samples, %s outliers\n", s(r, "samples").c_str(), s(r, "outliers").c_str());
+  if (c.value("state", "") == "succeeded")
+    std::printf("accept: rehab-console calibration accept --device %s --request %s (or reject)\n",
+                s(c, "device_id").c_str(), s(c, "request_id").c_str());
+}
+
 }  // namespace
 
 namespace {
@@ -331,6 +373,32 @@ int run(int argc, char** argv) {
   auto* rx_show = c_rx->add_subcommand("show", "a prescription's plan (human units)");
   rx_show->add_option("id", rx_id, "prescription id")->required();
   rx_show->add_option("--version", version, "version (default: latest)");
+  // ---- calibration
+  std::string cal_device, cal_request, cal_reason;
+  double cal_duration = 20.0;
+  bool cal_no_excitation = false, cal_time_offset = false, cal_wait = false;
+  int cal_timeout = 0;
+  auto* c_calibrate = app.add_subcommand(
+      "calibrate", "start a calibration of a device (rehab-calibrate serve captures it, the device must be idle)");
+  c_calibrate->add_option("--device", cal_device, "device id")->required();
+  c_calibrate->add_option("--duration", cal_duration, "capture duration in s")->check(CLI::Range(1.0, 600.0));
+  c_calibrate->add_flag("--no-excitation", cal_no_excitation, "do not drive the device (someone moves it by hand)");
+  c_calibrate->add_flag("--fit-time-offset", cal_time_offset, "also fit the motion capture's time offset");
+  c_calibrate->add_flag("--wait", cal_wait, "show the progress until the result (exit 6 when the fit failed or was refused)");
+  c_calibrate->add_option("--timeout", cal_timeout, "with --wait: give up after this many s (0: the duration + 120 s)")
+      ->check(CLI::NonNegativeNumber);
+  auto* c_cal = app.add_subcommand("calibration", "a device's latest calibration: show, accept, reject")->require_subcommand(1);
+  auto* cal_show = c_cal->add_subcommand("show", "its state, progress and result");
+  cal_show->add_option("--device", cal_device, "device id")->required();
+  auto* cal_accept = c_cal->add_subcommand("accept", "tell the device to apply the result (it may refuse, saying why)");
+  auto* cal_reject = c_cal->add_subcommand("reject", "reject the result (the device keeps its calibration)");
+  for (CLI::App* sc : {cal_accept, cal_reject}) {
+    sc->add_option("--device", cal_device, "device id")->required();
+    sc->add_option("--request", cal_request, "the calibration's request id (rehab-console calibration show)")->required();
+  }
+  cal_reject->add_option("--reason", cal_reason, "why");
+  cal_accept->add_flag("--wait", cal_wait, "wait until the device applied or refused it (exit 7 when refused)");
+
   auto* c_audit = app.add_subcommand("audit", "who changed what and when");
   std::string a_type, a_id;
   int a_limit = 50;
@@ -564,6 +632,58 @@ int run(int argc, char** argv) {
       print_rx_line(v);
       std::printf("%s\n", v["plan"].dump(2).c_str());
     });
+    return kOk;
+  }
+  if (*c_calibrate) {
+    json b = {{"capture_duration_s", cal_duration}, {"run_excitation", !cal_no_excitation},
+              {"fit_time_offset", cal_time_offset}};
+    const std::string path = "/api/devices/" + url_escape(cal_device) + "/calibration";
+    json c = api("POST", path, &b);
+    if (!cal_wait) {
+      print(c, [](const json& j) {
+        std::printf("%s\nfollow it: rehab-console calibration show --device %s\n", progress_line(j).c_str(),
+                    s(j, "device_id").c_str());
+      });
+      return kOk;
+    }
+    // Polled: the clinic keeps the latest progress the service publishes.
+    const auto limit = std::chrono::steady_clock::now() +
+                       std::chrono::seconds(cal_timeout > 0 ? cal_timeout : static_cast<int>(cal_duration) + 120);
+    std::string last;
+    for (;;) {
+      if (!g.json_out) {
+        const std::string line = progress_line(c);
+        if (line != last) std::printf("%s\n", line.c_str());
+        std::fflush(stdout);
+        last = line;
+      }
+      if (!c.value("running", false)) break;
+      if (std::chrono::steady_clock::now() > limit) fail(kServer, "no calibration result within the timeout");
+      std::this_thread::sleep_for(std::chrono::milliseconds(500));
+      c = api("GET", path);
+    }
+    if (g.json_out) std::cout << c.dump(2) << "\n";
+    else print_calibration(c);
+    return c.value("state", "") == "succeeded" ? kOk : kValidation;
+  }
+  if (*cal_show) {
+    print(api("GET", "/api/devices/" + url_escape(cal_device) + "/calibration"), print_calibration);
+    return kOk;
+  }
+  if (*cal_accept || *cal_reject) {
+    const std::string base = "/api/devices/" + url_escape(cal_device) + "/calibration";
+    json b = json::object();
+    if (*cal_reject && !cal_reason.empty()) b["reason"] = cal_reason;
+    json c = api("POST", base + "/" + url_escape(cal_request) + (*cal_accept ? "/accept" : "/reject"), &b);
+    if (*cal_accept && cal_wait) {
+      const auto limit = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+      while (c.value("state", "") == "accepted" && std::chrono::steady_clock::now() < limit) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(250));
+        c = api("GET", base);
+      }
+    }
+    print(c, [](const json& j) { std::printf("%s\n", progress_line(j).c_str()); });
+    if (*cal_accept && cal_wait) return c.value("state", "") == "applied" ? kOk : kConflict;
     return kOk;
   }
   if (*c_audit) {

@@ -3,11 +3,15 @@
 // patient's limits forbid: the message must appear at the field), and see the
 // device acknowledge; then a session recorded from the simulated device
 // (rehab-device --hardware sim, stored by rehab-recorder) appears in the
-// patient's sessions, opens with its report, and the trend plots show.
-// Starts rehab-clinic, rehab-recorder, rehab-device and a fake device itself.
+// patient's sessions, opens with its report, and the trend plots show; then
+// a calibration of the simulated device started from its page (captured by
+// rehab-calibrate serve, the motion capture simulated by mocap-sim) shows its
+// progress and fitted offsets, is accepted, and the device applies it.
+// Starts rehab-clinic, rehab-recorder, rehab-device, rehab-calibrate and a
+// fake device itself.
 // Screenshots of the new screens go to REHAB_E2E_OUTPUT_DIR.
 // Environment: REHAB_CLINIC, REHAB_FAKE_DEVICE, REHAB_DEVICE, REHAB_RECORDER,
-// REHAB_CMD (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
+// REHAB_CMD, REHAB_CALIBRATE (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
 // Fails (exit 1) on any problem, never skips.
 import { spawn } from 'node:child_process';
 import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from 'node:fs';
@@ -21,6 +25,7 @@ const deviceBin = need('REHAB_FAKE_DEVICE');
 const simBin = need('REHAB_DEVICE');
 const recorderBin = need('REHAB_RECORDER');
 const cmdBin = need('REHAB_CMD');
+const calibrateBin = need('REHAB_CALIBRATE');
 const outDir = need('REHAB_E2E_OUTPUT_DIR');
 mkdirSync(outDir, { recursive: true });
 const npmDir = need('REHAB_NPM_DIR');
@@ -94,6 +99,12 @@ try {
   mkdirSync(path.join(work, 'sim-state'));
   spawnLogged(simBin, ['--device', 'ulrr', '--hardware', 'sim', '--id', 'ulrr-sim', '--state-dir',
     path.join(work, 'sim-state'), '--rt', 'try', '--seed', '7']);
+  // The calibration service and the simulated motion capture of ulrr-sim
+  // (true home-posture offsets 1.2 deg, -0.8 deg, lift 3 mm), started now so
+  // that discovery has settled when the calibration starts.
+  spawnLogged(calibrateBin, ['mocap-sim', '--device-id', 'ulrr-sim', '--offsets', '1.2,-0.8,3', '--noise-mm', '0.5',
+    '--seed', '4', '--quiet']);
+  spawnLogged(calibrateBin, ['serve', '--device-id', 'ulrr-sim']);
 
   // A new, empty profile directory (Playwright passes it as --user-data-dir).
   browser = await playwright.chromium.launchPersistentContext(path.join(work, 'profile'), {
@@ -244,6 +255,47 @@ try {
   await page.click('#session-back');
   await page.waitForSelector('#tab-patients:not([hidden]) #patient-trend svg#trend-rom');
   await page.locator('#patient-trend').screenshot({ path: path.join(outDir, 'console-patient-trend.png') });
+
+  // Calibration from the device's page, on the idle simulated device: the
+  // shortest capture that still moves the ULRR enough for a fit.
+  const calSeconds = 3;
+  await until('ulrr-sim out of its session', 20, async () => {
+    const d = (await call('GET', '/api/devices/ulrr-sim')).data;
+    return d.online && d.live && !d.live.session_id;
+  });
+  const versionBefore = (await call('GET', '/api/devices/ulrr-sim')).data.calibration_version;
+  await page.click('nav button[data-tab="devices"]');
+  await page.click('#devices-table button[data-calibrate="ulrr-sim"]');
+  await page.waitForSelector('#device-calibration:not([hidden]) #cal-form');
+  await page.fill('#cal-duration', String(calSeconds));
+  await page.click('#cal-start');
+  // The capture's progress as the service publishes it over DDS.
+  await page.waitForSelector('#device-calibration[data-state="capturing"] #cal-progress-text:has-text("excitation running")',
+    { timeout: 30000 });
+  const progressText = await page.textContent('#cal-progress-text');
+  if (!new RegExp(`of ${calSeconds}\\.0 s captured`).test(progressText)) throw new Error(`progress text: ${progressText}`);
+  console.log('calibration progress:', progressText);
+  await page.waitForSelector('#device-calibration[data-state="succeeded"] #cal-result:not([hidden])', { timeout: 60000 });
+  const fitted = await page.$$eval('#cal-result tbody tr', (rows) => rows.map((r) => [...r.cells].map((c) => c.textContent)));
+  if (fitted.length !== 3 || !fitted[2][1].endsWith(' mm') || !fitted[0][1].endsWith(' deg'))
+    throw new Error(`fitted offsets table: ${JSON.stringify(fitted)}`);
+  const job = (await call('GET', '/api/devices/ulrr-sim/calibration')).data;
+  const truth = [1.2, -0.8, 3.0];
+  job.result.offsets.forEach((v, k) => {
+    if (!(Math.abs(v - truth[k]) < 0.5)) throw new Error(`offset ${k + 1} ${v}, true ${truth[k]}: ${JSON.stringify(job.result)}`);
+  });
+  console.log('calibration result:', JSON.stringify(fitted));
+  await page.locator('#device-calibration').screenshot({ path: path.join(outDir, 'console-device-calibration.png') });
+  await page.click('#cal-accept');
+  await page.waitForSelector('#device-calibration[data-state="applied"]', { timeout: 30000 });
+  const applied = (await call('GET', '/api/devices/ulrr-sim')).data;
+  if (applied.calibration_version !== job.result.version || applied.calibration_version === versionBefore)
+    throw new Error(`the device reports calibration version ${applied.calibration_version}, not ${job.result.version}`);
+  const steps = (await call('GET', '/api/audit?entity_type=device&entity_id=ulrr-sim&limit=50')).data.entries
+    .map((e) => e.action).filter((a) => a.startsWith('calibration.')).reverse();
+  if (steps.join(' ') !== 'calibration.request calibration.result calibration.accept calibration.applied')
+    throw new Error(`calibration audit: ${steps.join(' ')}`);
+  console.log('calibration applied: version', applied.calibration_version, '; audit:', steps.join(' '));
   console.log('screenshots in', outDir);
   console.log('e2e: ok');
 } catch (e) {
