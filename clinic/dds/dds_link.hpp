@@ -20,6 +20,13 @@
 //    (adherence) and RecordingProgress (what the site database holds of
 //    each device: ClinicCore flags a running session that is not recorded)
 //    from partition "recorder";
+//  - calibration (Calibrations, clinic/service/calibrations.hpp): writes the
+//    CalibrationRequests therapists start and their accepts (an
+//    ExerciseCommand COMMAND_ACCEPT_CALIBRATION) through one request and one
+//    command writer per device, made with its prescription writer, each once
+//    a reader matched (at most 5 s, else reported undelivered); reads
+//    CalibrationProgress, CalibrationResult and the devices' FaultEvent
+//    notices (a refused calibration's reason) through "device/*";
 //  - publishes a Heartbeat (role "clinic", partition "clinic") every
 //    heartbeat_period for the devices' clinic-link watchdog.
 // Nothing here runs in a listener callback: readers are polled.

@@ -12,6 +12,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -23,6 +24,7 @@
 #include <vector>
 
 #include "rehab/msg/calibrationPubSubTypes.h"
+#include "rehab/msg/calibration_progressPubSubTypes.h"
 #include "rehab/msg/devicePubSubTypes.h"
 #include "device/dds/dds.hpp"
 #include "tests/services/process.hpp"
@@ -104,7 +106,9 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
   auto res_w = (*p)->writer<msg::CalibrationResultPubSubType>(rdds::topic::kCalibrationResult, "calibration_result", to_sp);
   auto info_r = (*p)->reader<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", all);
   auto fault_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault", all);
-  ASSERT_TRUE(req_sp && req_ul && res_r && res_w && info_r && fault_r);
+  auto prog_r = (*p)->reader<msg::CalibrationProgressPubSubType>(rdds::topic::kCalibrationProgress,
+                                                                 "calibration_progress", all);
+  ASSERT_TRUE(req_sp && req_ul && res_r && res_w && info_r && fault_r && prog_r);
 
   Procs procs;
   for (const Robot* r : {&sp, &ul})
@@ -129,9 +133,35 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
     return false;
   };
   std::map<std::string, msg::CalibrationResult> results;
+  // What serve said of each request while it ran (CalibrationProgress).
+  struct Seen {
+    int capturing = 0;
+    double captured_max = 0.0, needed = 0.0;
+    bool excitation = false, fitting = false, done = false, order_ok = true;
+    int last_phase = -1;
+  };
+  std::map<std::string, Seen> seen;
+  auto take_progress = [&] {
+    (*prog_r)->take([&](const msg::CalibrationProgress& m, const auto&) {
+      if (m.request_id().to_string() != "req-" + m.device_id().to_string()) return;
+      Seen& s = seen[m.device_id().to_string()];
+      const int ph = static_cast<int>(m.phase());
+      if (ph < s.last_phase) s.order_ok = false;  // phases only move forward
+      s.last_phase = ph;
+      if (m.phase() == msg::CALIBRATION_PHASE_CAPTURING) {
+        ++s.capturing;
+        s.captured_max = std::max(s.captured_max, m.seconds_captured());
+        s.needed = m.seconds_needed();
+        s.excitation = s.excitation || m.excitation_running();
+      }
+      s.fitting = s.fitting || m.phase() == msg::CALIBRATION_PHASE_FITTING;
+      s.done = s.done || m.phase() == msg::CALIBRATION_PHASE_DONE;
+    });
+  };
   auto wait_result = [&](const std::string& id, std::chrono::seconds timeout) {
     const auto end = std::chrono::steady_clock::now() + timeout;
     while (std::chrono::steady_clock::now() < end) {
+      take_progress();
       (*res_r)->take([&](const msg::CalibrationResult& r, const auto&) {
         if (r.request_id().to_string() == "req-" + r.device_id().to_string()) results[r.device_id().to_string()] = r;
       });
@@ -195,6 +225,21 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
   // SPINDLE (serve captures the ULRR meanwhile).
   ASSERT_TRUE(wait_result(sp.id, 40s)) << "no CalibrationResult for " << sp.id;
   check_result(sp);
+  // Its progress, published by serve while it ran: the capture's seconds of
+  // the requested duration with the excitation running, then the fit, done.
+  std::this_thread::sleep_for(200ms);
+  take_progress();
+  {
+    const Seen& s = seen[sp.id];
+    EXPECT_GE(s.capturing, 5) << "progress samples while capturing";
+    EXPECT_EQ(s.needed, sp.capture_s);
+    EXPECT_GT(s.captured_max, 0.5 * sp.capture_s);
+    EXPECT_LE(s.captured_max, sp.capture_s);
+    EXPECT_TRUE(s.excitation);
+    EXPECT_TRUE(s.fitting);
+    EXPECT_TRUE(s.done);
+    EXPECT_TRUE(s.order_ok) << "a phase went back";
+  }
   accept(sp);
 
   // A successful result that would move offset 3 by 40 deg is refused, with
