@@ -276,7 +276,7 @@ async function refreshDevices() {
 // The device's calibration panel (calibration.js).
 function calibrateButton(id) {
   const b = el('button', { type: 'button', text: 'Calibrate', 'data-calibrate': id });
-  b.setAttribute('aria-label', 'Calibration of ' + id);
+  b.setAttribute('aria-label', 'Calibrate ' + id);
   b.addEventListener('click', () => window.RehabCalibration.show($('device-calibration'), id, api));
   return b;
 }
