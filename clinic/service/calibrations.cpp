@@ -285,7 +285,12 @@ void Calibrations::on_progress(const std::string& device_id, const CalibrationPr
       it->second.state != CalibrationState::kUndelivered && v.phase == CalibrationPhase::kDone)
     return;
   CalibrationJob& j = job_for_locked(device_id, v.request_id);
-  j.progress = v;
+  // DONE carries no counts: the capture's last ones stay what is shown.
+  if (v.phase == CalibrationPhase::kDone && j.progress && j.progress->request_id == v.request_id) {
+    j.progress->phase = v.phase;
+  } else {
+    j.progress = v;
+  }
   if (v.seconds_needed > 0.0) j.params.capture_duration_s = v.seconds_needed;
   if (running(j.state) || j.state == CalibrationState::kUndelivered) j.state = from_phase(v.phase);
   j.updated_utc_ns = c_.now();

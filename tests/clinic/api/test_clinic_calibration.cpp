@@ -157,6 +157,10 @@ TEST_F(Calibration, StartedShowsProgressThenTheResultAndIsAppliedOnAccept) {
   res.offsets_si = {1.2 * kPi / 180, -0.8 * kPi / 180, 0.003};
   res.offsets_stddev_si = {0.014 * kPi / 180, 0.015 * kPi / 180, 0.000016};
   res.rms_after_si = {0.13 * kPi / 180, 0.14 * kPi / 180, 0.0005};
+  CalibrationProgressView done;
+  done.request_id = id;
+  done.phase = contract::CalibrationPhase::kDone;
+  core_->calibrations().on_progress("ulrr-1", done);
   core_->calibrations().on_result("ulrr-1", res);
   core_->calibrations().on_result("ulrr-1", res);  // transient-local again after a reconnect: once
   g = body(call("GET", "/api/devices/ulrr-1/calibration", nullptr, alice_));
@@ -169,6 +173,10 @@ TEST_F(Calibration, StartedShowsProgressThenTheResultAndIsAppliedOnAccept) {
   EXPECT_NEAR(g["result"]["offsets_stddev"][1].get<double>(), 0.015, 1e-9);
   EXPECT_NEAR(g["result"]["rms_after"][2].get<double>(), 0.5, 1e-9);
   EXPECT_EQ(g["axes"][2]["unit"], "mm");
+  // The capture's counts stay shown after the service's DONE (which has none).
+  EXPECT_EQ(g["progress"]["phase"], "done");
+  EXPECT_EQ(g["progress"]["seconds_captured"], 1.25);
+  EXPECT_EQ(g["progress"]["device_samples"], 125);
 
   // Accepted: the link is handed the accept command of that version.
   r = call("POST", "/api/devices/ulrr-1/calibration/" + id + "/accept", json::object(), alice_);
