@@ -257,7 +257,9 @@ try {
   await page.locator('#patient-trend').screenshot({ path: path.join(outDir, 'console-patient-trend.png') });
 
   // Calibration from the device's page, on the idle simulated device: the
-  // shortest capture that still moves the ULRR enough for a fit.
+  // shortest capture that still moves the ULRR enough for a fit (in 1 s and
+  // 2 s the handle has not left the excitation's start: refused as not
+  // identifiable).
   const calSeconds = 3;
   await until('ulrr-sim out of its session', 20, async () => {
     const d = (await call('GET', '/api/devices/ulrr-sim')).data;
