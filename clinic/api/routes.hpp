@@ -63,6 +63,7 @@ std::vector<Route> devices();        // devices, device models (routes_devices.c
 std::vector<Route> prescriptions();  // prescriptions, plan files, audit (routes_prescriptions.cpp)
 std::vector<Route> sessions();       // recorded sessions, reports, trends (routes_sessions.cpp)
 std::vector<Route> calibration();    // a device's calibration: start, progress, accept, reject (routes_calibration.cpp)
+std::vector<Route> attention();      // the home screen's overview (routes_attention.cpp)
 }  // namespace routes
 
 }  // namespace rehab::clinic

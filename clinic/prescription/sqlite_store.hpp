@@ -1,6 +1,6 @@
 #pragma once
 // SQLite implementation of ClinicStore: one database file per clinic
-// (default $REHAB_DATA_DIR/clinic.db, else /var/lib/rehablink/clinic.db).
+// (default $REHAB_DATA_DIR/clinic.db, else /var/lib/rehablink/clinic/clinic.db).
 //
 // Opening is careful with what is on disk:
 //  1. an existing file must start with the SQLite header, else it is refused
@@ -27,7 +27,7 @@
 namespace rehab::prescription {
 
 inline constexpr std::int32_t kClinicApplicationId = 0x5248434C;  // "RHCL"
-inline constexpr int kClinicSchemaVersion = 5;
+inline constexpr int kClinicSchemaVersion = 6;
 
 struct SqliteClinicOptions {
   int busy_timeout_ms = 5000;
@@ -36,7 +36,7 @@ struct SqliteClinicOptions {
   std::optional<int> migrate_to;
 };
 
-// $REHAB_DATA_DIR/clinic.db, else /var/lib/rehablink/clinic.db.
+// $REHAB_DATA_DIR/clinic.db, else /var/lib/rehablink/clinic/clinic.db (device/core/paths.hpp).
 std::string default_clinic_database();
 
 // ClinicRules (rules.hpp) over SQLite rows: the rules are ClinicRules', the

@@ -72,6 +72,7 @@ struct NewPatientRequest {
   std::string therapist_id;
   std::optional<rx::PatientIdentity> identity;
   std::string time_zone = {};  // IANA name; "": the clinic's
+  std::string language = {};   // BCP 47 tag of the patient's page at home; "": the display's own
 };
 
 struct PrescribeRequest {
@@ -132,6 +133,9 @@ RecordingState recording_state(bool online, const LiveState* live, std::int64_t 
 struct DeviceStatus {
   rx::Device device;
   bool online = false;
+  // Not online, and its DeviceStatus writer matched while silent: the DDS
+  // link is recovering it (Fleet::on_link_silent). Offline otherwise.
+  bool silent = false;
   std::optional<LiveState> live;
   std::optional<RecordingView> recording;
   RecordingState recording_state = RecordingState::kOffline;

@@ -4,13 +4,20 @@
 // deviations and the post-fit residual, accept or reject the result; the
 // device applies an accepted one or refuses it with its reason.
 // API: /api/devices/ID/calibration (deploy/clinic/README.md, "Calibration").
-// Mounted by app.js: RehabCalibration.show(box, deviceId, api), where `api`
-// is app.js's api(method, path, body) -> {status, ok, data}.
+// Mounted on the device's page: on app.js's 'rehab:device-shown' event
+// ({detail: {id, device, api}}) the panel fills #calibration-panel, where
+// `api` is app.js's api(method, path, body) -> {status, ok, data}. It also
+// adds the home screen's calibration alerts (a fit that failed or was
+// refused, a calibration the device refused) through state.alertSources.
 'use strict';
 
 window.RehabCalibration = (() => {
   let timer = null;
   let current = null;  // {box, device, api}
+  // The latest calibration seen per device, for the home screen's alerts:
+  // device id -> {job (the API's calibration or null), at (ms)}.
+  const seen = new Map();
+  const ALERT_STALE_MS = 10000;
 
   function make(tag, attrs = {}, ...children) {
     const e = document.createElement(tag);
@@ -36,6 +43,9 @@ window.RehabCalibration = (() => {
   function build(box, device) {
     box.replaceChildren();
     box.hidden = false;
+    box.classList.add('calibration');
+    box.setAttribute('role', 'region');
+    box.removeAttribute('aria-label');
     box.dataset.device = device;
     box.removeAttribute('data-state');
     const title = make('h3', { id: 'cal-title', text: 'Calibration of ' + device });
@@ -45,24 +55,24 @@ window.RehabCalibration = (() => {
       make('input', { id: 'cal-duration', type: 'number', min: '1', max: '600', step: '1', value: '20', required: '' }),
       make('input', { id: 'cal-excitation', type: 'checkbox', checked: '' }),
       make('label', { for: 'cal-excitation', text: 'Drive the device through the excitation' }),
-      make('button', { id: 'cal-start', type: 'submit', text: 'Start calibration' }));
+      make('button', { id: 'cal-start', class: 'btn', type: 'submit', text: 'Start calibration' }));
     form.addEventListener('submit', (ev) => { ev.preventDefault(); start(); });
     const status = make('p', { id: 'cal-state', role: 'status', 'aria-live': 'polite' });
     const progress = make('div', { id: 'cal-progress-box', hidden: '' },
       make('label', { for: 'cal-progress', text: 'Capture' }),
       make('progress', { id: 'cal-progress', max: '1', value: '0' }),
       make('span', { id: 'cal-progress-text' }));
-    const result = make('table', { id: 'cal-result', hidden: '' },
+    const result = make('table', { id: 'cal-result', class: 'data compact', hidden: '' },
       make('caption', { text: 'Fitted offsets (theta = encoder + offset)' }),
       make('thead', {}, make('tr', {}, ...['Axis', 'Offset', 'Standard deviation', 'Residual before', 'Residual after the fit']
         .map((t) => make('th', { scope: 'col', text: t })))),
       make('tbody'));
     const summary = make('p', { id: 'cal-summary', class: 'note' });
     const decide = make('div', { id: 'cal-decide', hidden: '' },
-      make('button', { id: 'cal-accept', type: 'button', text: 'Accept: apply on the device' }),
+      make('button', { id: 'cal-accept', class: 'btn', type: 'button', text: 'Accept: apply on the device' }),
       make('label', { for: 'cal-reason', text: 'Reason for a rejection' }),
       make('input', { id: 'cal-reason', type: 'text', maxlength: '256' }),
-      make('button', { id: 'cal-reject', type: 'button', text: 'Reject' }));
+      make('button', { id: 'cal-reject', class: 'btn', type: 'button', text: 'Reject' }));
     box.append(title, form, status, progress, result, summary, decide);
     box.querySelector('#cal-accept').addEventListener('click', () => decideOn('accept'));
     box.querySelector('#cal-reject').addEventListener('click', () => decideOn('reject'));
@@ -71,6 +81,7 @@ window.RehabCalibration = (() => {
   function render(c) {
     const box = current.box;
     const q = (s) => box.querySelector(s);
+    seen.set(current.device, { job: c, at: Date.now() });
     box.dataset.state = c.state;
     box.dataset.request = c.request_id;
     q('#cal-state').textContent = 'Calibration ' + c.request_id + ': ' + (STATE_TEXT[c.state] || c.state) +
@@ -105,7 +116,7 @@ window.RehabCalibration = (() => {
   async function refresh() {
     if (!current) return;
     const r = await current.api('GET', '/api/devices/' + encodeURIComponent(current.device) + '/calibration');
-    if (r.status === 404) { current.box.querySelector('#cal-state').textContent = 'No calibration of this device yet.'; return; }
+    if (r.status === 404) { seen.set(current.device, { job: null, at: Date.now() }); current.box.querySelector('#cal-state').textContent = 'No calibration of this device yet.'; return; }
     if (!r.ok) { current.box.querySelector('#cal-state').textContent = message(r); return; }
     render(r.data);
     // Followed while something may still change.
@@ -134,14 +145,48 @@ window.RehabCalibration = (() => {
     refresh();
   }
 
-  return {
+  // Home screen alerts (app.js's alertsOf calls this for each patient's
+  // row, synchronously): from what was last seen of each device's
+  // calibration; a device not seen for ALERT_STALE_MS is read again in the
+  // background, so its alert shows from the next refresh of the home screen.
+  const ALERT = {
+    failed: ['warn', 'calibration fit failed'],
+    refused: ['warn', 'calibration fit refused (offsets not identifiable)'],
+    device_refused: ['danger', 'calibration refused by the device'],
+  };
+  const reading = new Set();
+  async function reread(id) {
+    if (reading.has(id)) return;
+    reading.add(id);
+    try {
+      const r = await api('GET', '/api/devices/' + encodeURIComponent(id) + '/calibration');
+      if (r.ok || r.status === 404) seen.set(id, { job: r.ok ? r.data : null, at: Date.now() });
+    } finally { reading.delete(id); }
+  }
+  function alertsOf(row) {
+    const out = [];
+    for (const d of row.devices || []) {
+      const s = seen.get(d.id);
+      if (!s || Date.now() - s.at > ALERT_STALE_MS) reread(d.id);
+      const a = s && s.job && ALERT[s.job.state];
+      if (a) out.push({ level: a[0], text: d.id + ': ' + a[1] + (s.job.reason ? ': ' + s.job.reason : '') });
+    }
+    return out;
+  }
+  if (typeof state === 'object' && Array.isArray(state.alertSources)) state.alertSources.push(alertsOf);
+
+  const panel = {
     // Shows the calibration panel of a device in `box`.
     show(box, device, api) {
       if (timer) { clearInterval(timer); timer = null; }
       current = { box, device, api };
       build(box, device);
       refresh();
-      box.scrollIntoView({ block: 'nearest' });
     },
   };
+  document.addEventListener('rehab:device-shown', (ev) => {
+    const box = document.getElementById('calibration-panel');
+    if (box) panel.show(box, ev.detail.id, ev.detail.api);
+  });
+  return panel;
 })();

@@ -22,10 +22,10 @@
 # network each home is its own host, and 50 participants of one process must
 # not find each other through /dev/shm. BENCH_HOME_PROFILE=NAME overrides the
 # home profile of the secure mode (diagnosis: e.g. rehab_wan_secure itself).
-# BENCH_REJOIN_AFTER_S=S (experiment): each simulated device recreates its
-# participant when the clinic's heartbeat writer is matched but not alive and
-# silent for S seconds (bench_fleet --rejoin-after-s; rehab-device has no
-# such recovery yet).
+# BENCH_REJOIN_AFTER_S=S: each simulated device climbs rehab-device's
+# clinic-link ladder (--clinic-silence-s S): the clinic's heartbeat writer
+# matched and silent for S seconds, it recreates its readers, then its
+# participant, with a doubling back-off (bench_fleet --rejoin-after-s).
 # State: like rehab-device, every sample goes out as DeviceState (--rate-hz)
 # and, --batch samples per message (20 ms age limit), as DeviceStateBatch,
 # the stream the recorder stores; the clinic reads the devices' low-rate
@@ -184,7 +184,7 @@ run_mode() {
   local rec_state=()
   ((batch > 0)) || rec_state=(--per-sample-state)
   $inC env $sec_rec $ds_env REHAB_DDS_TCP_PORT=11813 REHAB_DDS_PEERS="$peers_r" "$bin/rehab-recorder" --db $d/site.db \
-    --profile $prof --stats-s 30 "${rec_state[@]}" >$L/recorder.log 2>&1 &
+    --dds-profile $prof --stats-s 30 "${rec_state[@]}" >$L/recorder.log 2>&1 &
   local P_REC=$!
   $inC env $sec_cal $ds_env REHAB_DDS_TCP_PORT=11814 REHAB_DDS_PEERS="$peers_k" "$bin/rehab-calibrate" serve \
     --dds-profile $prof --quiet >$L/calibrate.log 2>&1 &
@@ -244,7 +244,7 @@ run_mode() {
     fi
     for i in $(seq 1 "$devices"); do
       local id; id=$(printf %03d "$i")
-      console prescribe --patient "P-fleet-$id" --device "fleet-$id" --file "$here/../deploy/plans/pitcher-10.toml" >>$L/prescribe.log 2>&1 ||
+      console prescribe --patient "P-fleet-$id" --device-id "fleet-$id" --file "$here/../deploy/plans/pitcher-10.toml" >>$L/prescribe.log 2>&1 ||
         echo "prescribe fleet-$id failed" >>$L/prescribe.log
     done
     echo "# $mode: prescribed round at ${frac} %"
@@ -321,6 +321,8 @@ for m in modes:
     r["fleet failed writes"] = int(fleet.get("failed", 0))
     r["fleet failed batch writes"] = sum(int(v.get("batch_failed", 0)) for v in dev.values())
     r["fleet rejoins (BENCH_REJOIN_AFTER_S)"] = sum(int(f.get("rejoins", 0)) for f in fl)
+    r["fleet reader recreations / recoveries"] = "%d / %d" % (sum(int(f.get("reader_recreations", 0)) for f in fl),
+                                                             sum(int(f.get("recoveries", 0)) for f in fl))
     r["fleet skipped ticks"] = int(fleet.get("skipped_ticks", 0))
     stored = lost = gaps = 0; silent_devices = 0; worst = 0.0
     if os.path.exists(os.path.join(d, "site.db")):

@@ -76,7 +76,7 @@ void FakeDevice::run() {
   while (!stop_) {
     rx_->take([&](const msg::Prescription& p, const dds::fdds::SampleInfo&) {
       if (p.device_id().to_string() != id_) return;  // another device's instance
-      Received r{p.prescription_id().to_string(), p.version(), p.active(), true, {}};
+      Received r{p.prescription_id().to_string(), p.version(), p.active(), true, {}, p.language().to_string()};
       if (policy_)
         if (auto why = policy_(p)) {
           r.accepted = false;
@@ -104,7 +104,7 @@ void FakeDevice::run() {
       s.last_sample().utc_ns(utc_ns());
       s.mode(msg::EXERCISE_MODE_IDLE);
       s.safety(msg::SAFETY_OK);
-      status_->write(s);
+      if (!silent_) status_->write(s);
       next_state += std::chrono::milliseconds(500);
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(10));

@@ -3,13 +3,17 @@
 // patient's limits forbid: the message must appear at the field), and see the
 // device acknowledge; then a session recorded from the simulated device
 // (rehab-device --hardware sim, stored by rehab-recorder) appears in the
-// patient's sessions, opens with its report, and the trend plots show; then
-// a calibration of the simulated device started from its page (captured by
-// rehab-calibrate serve, the motion capture simulated by mocap-sim) shows its
-// progress and fitted offsets, is accepted, and the device applies it.
+// patient's sessions and on the home screen (who needs attention), opens with
+// its report, and the trend plots show; then a calibration of the simulated
+// device started from its page (captured by rehab-calibrate serve, the motion
+// capture simulated by mocap-sim) shows its progress and fitted offsets, is
+// accepted, and the device applies it. At 1024x768 (a tablet in landscape);
+// axe-core (axe.mjs) checks every screen (the device's calibration with a
+// result shown among them) and fails the test on a serious or critical
+// violation; the device table must keep its row and focus across refreshes.
 // Starts rehab-clinic, rehab-recorder, rehab-device, rehab-calibrate and a
 // fake device itself.
-// Screenshots of the new screens go to REHAB_E2E_OUTPUT_DIR.
+// A screenshot of every screen goes to REHAB_E2E_OUTPUT_DIR.
 // Environment: REHAB_CLINIC, REHAB_FAKE_DEVICE, REHAB_DEVICE, REHAB_RECORDER,
 // REHAB_CMD, REHAB_CALIBRATE (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
 // Fails (exit 1) on any problem, never skips.
@@ -18,6 +22,7 @@ import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from 'node:f
 import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
+import { loadAxe } from './axe.mjs';
 
 const need = (k) => { const v = process.env[k]; if (!v) { console.error(`e2e: ${k} is not set`); process.exit(1); } return v; };
 const clinicBin = need('REHAB_CLINIC');
@@ -37,6 +42,13 @@ try {
   playwright = createRequire(path.join(npmDir, 'package.json'))('playwright-core');
 } catch (e) {
   console.error(`e2e: playwright-core is not installed in ${npmDir}: ${e.message}`);
+  process.exit(1);
+}
+let axe;
+try {
+  axe = loadAxe(npmDir);
+} catch (e) {
+  console.error(`e2e: axe-core is not installed in ${npmDir}: ${e.message}`);
   process.exit(1);
 }
 
@@ -79,6 +91,27 @@ async function until(what, seconds, probe) {
     await sleep(250);
   }
 }
+// A screen fits the 1024 px tablet: nothing makes the page scroll sideways
+// (wide tables scroll inside their own box). Names the widest element.
+const overflows = [];
+async function fitsWidth(page, screen) {
+  const r = await page.evaluate(() => {
+    const w = document.documentElement.clientWidth;
+    if (document.documentElement.scrollWidth <= w) return null;
+    let worst = null;
+    for (const e of document.querySelectorAll('body *')) {
+      const b = e.getBoundingClientRect();
+      let clipped = false;
+      for (let p = e.parentElement; p && p !== document.body && !clipped; p = p.parentElement) {
+        clipped = ['auto', 'hidden', 'scroll', 'clip'].includes(getComputedStyle(p).overflowX);
+      }
+      if (!clipped && b.width > 0 && b.right > w + 1 && (!worst || b.right > worst.right))
+        worst = { right: Math.round(b.right), what: e.tagName.toLowerCase() + (e.id ? '#' + e.id : '') + (e.className && typeof e.className === 'string' ? '.' + e.className.split(' ').join('.') : '') };
+    }
+    return { scroll: document.documentElement.scrollWidth, w, worst };
+  });
+  if (r) { console.log(`width ${screen}: ${JSON.stringify(r)}`); overflows.push(screen); }
+}
 function cleanup() {
   for (const p of procs) { try { p.kill('SIGTERM'); } catch (e) { /* gone */ } }
 }
@@ -95,9 +128,10 @@ try {
     '--bootstrap-admin', 'admin', '--heartbeat-ms', '100'], { REHAB_BOOTSTRAP_PASSWORD: password },
     /listening on (http:\/\/127\.0\.0\.1:\d+)/);
   const base = m[1];
-  await start(deviceBin, ['ulrr-e2e', 'ulrr'], {}, /ready/);
+  // It refuses a prescription whose notes hold 'e2e-refuse'.
+  await start(deviceBin, ['ulrr-e2e', 'ulrr', 'e2e-refuse'], {}, /ready/);
   mkdirSync(path.join(work, 'sim-state'));
-  spawnLogged(simBin, ['--device', 'ulrr', '--hardware', 'sim', '--id', 'ulrr-sim', '--state-dir',
+  spawnLogged(simBin, ['--model', 'ulrr', '--hardware', 'sim', '--device-id', 'ulrr-sim', '--state-dir',
     path.join(work, 'sim-state'), '--rt', 'try', '--seed', '7']);
   // The calibration service and the simulated motion capture of ulrr-sim
   // (true home-posture offsets 1.2 deg, -0.8 deg, lift 3 mm), started now so
@@ -114,9 +148,15 @@ try {
       '--disable-sync', '--no-first-run'],
   });
   const page = browser.pages()[0] || await browser.newPage();
+  // A tablet in landscape: every screen has to work at this size.
+  await page.setViewportSize({ width: 1024, height: 768 });
   page.setDefaultTimeout(20000);
   page.on('pageerror', (e) => { console.error('page error:', e.message); failed = true; });
   await page.goto(base + '/');
+  await page.waitForSelector('#login-view:not([hidden])');
+  await axe.check(page, 'login');
+  await fitsWidth(page, 'login');
+  await page.screenshot({ path: path.join(outDir, 'console-login.png') });
 
   // A wrong password is refused with a message.
   await page.fill('#login-user', 'admin');
@@ -126,6 +166,13 @@ try {
   await page.fill('#login-password', password);
   await page.click('#login-submit');
   await page.waitForSelector('#app-view:not([hidden])');
+  // The home screen first, an ARIA tab list the arrow keys move through.
+  await page.waitForSelector('#tab-home:not([hidden]) #home-summary li');
+  await page.focus('#tabbtn-home');
+  await page.keyboard.press('ArrowRight');
+  await page.waitForSelector('#tabbtn-patients[aria-selected="true"]:focus');
+  await page.waitForSelector('#tab-patients:not([hidden])');
+  if (await page.getAttribute('#tabbtn-home', 'tabindex') !== '-1') throw new Error('the unselected tab stays in the tab order');
 
   // Create a patient.
   await page.fill('#patient-alias', 'e2e patient, left hemiparesis');
@@ -133,10 +180,22 @@ try {
   await page.waitForSelector('#patient-add-result:has-text("added")');
   const patientId = (await page.textContent('#patient-add-result')).replace('added ', '').trim();
   await page.waitForSelector(`#patients-table tr[data-patient-id="${patientId}"]`);
+  await axe.check(page, 'patients');
+  await fitsWidth(page, 'patients');
 
   // The fake device registered itself through its DeviceInfo and is online.
   await page.click('nav button[data-tab="devices"]');
   await page.waitForSelector('#devices-table tr[data-device-id="ulrr-e2e"] td.online');
+  await axe.check(page, 'devices');
+  await fitsWidth(page, 'devices');
+  // The live table is updated in place: the row (and a focused button in
+  // it) survives the refreshes of the next 1.5 s.
+  await page.focus('#devices-table tr[data-device-id="ulrr-e2e"] button');
+  await page.evaluate(() => { window.e2eRow = document.querySelector('#devices-table tr[data-device-id="ulrr-e2e"]'); });
+  await sleep(1500);
+  const kept = await page.evaluate(() => window.e2eRow.isConnected &&
+    window.e2eRow === document.querySelector('#devices-table tr[data-device-id="ulrr-e2e"]') && window.e2eRow.contains(document.activeElement));
+  if (!kept) throw new Error('the device table was rebuilt: its row or the focus was lost');
 
   // Prescribe: import the example plan into the editor, break one value.
   await page.click('nav button[data-tab="prescribe"]');
@@ -145,6 +204,12 @@ try {
   await page.waitForSelector('#rx-device option[value="ulrr-e2e"]', { state: 'attached' });
   await page.selectOption('#rx-device', 'ulrr-e2e');
   await page.waitForSelector('[data-path="limits.max_force_n"]');
+  // Readable labels tied to their inputs, not the plan's keys.
+  if (await page.locator('label', { hasText: 'Maximum force (N)' }).count() !== 1) throw new Error('no label "Maximum force (N)"');
+  await page.waitForSelector('[role=group][aria-labelledby] >> text="Range of motion, X (mm) *"');
+  // Presets from the device's capabilities.
+  await page.waitForSelector('#rx-presets button[data-preset="Passive circle"]');
+  await page.screenshot({ path: path.join(outDir, 'console-prescribe-empty.png'), fullPage: true });
   await page.click('#rx-import-box summary');
   await page.fill('#rx-import-text', readFileSync(path.join(srcDir, 'deploy/clinic/plans/ulrr-short.json'), 'utf8'));
   await page.selectOption('#rx-import-format', 'json');
@@ -158,6 +223,9 @@ try {
   if (!msg.includes("patient's limits.max_speed_mm_s") || !msg.includes('[10, 150] mm/s'))
     throw new Error(`unexpected field message: ${msg}`);
   console.log('field message shown:', msg);
+  await axe.check(page, 'prescribe');
+  await fitsWidth(page, 'prescribe');
+  await page.screenshot({ path: path.join(outDir, 'console-prescribe.png'), fullPage: true });
 
   // Fix it, validate, issue.
   await page.fill('[data-path="blocks[0].speed_mm_s"]', '100');
@@ -216,6 +284,48 @@ try {
   await until('the session counted in the adherence', 20, async () =>
     (await call('GET', '/api/patients/' + encodeURIComponent(patientId) + '/adherence?days=7')).data.completed_sessions >= 1);
 
+  // A version ulrr-e2e refuses: an open alert on the home screen.
+  const refusedPlan = { ...JSON.parse(readFileSync(path.join(srcDir, 'deploy/clinic/plans/ulrr-short.json'), 'utf8')),
+    notes: 'e2e-refuse: the fake device refuses this one' };
+  const refused = await call('POST', '/api/prescriptions', { patient_id: patientId, device_id: 'ulrr-e2e',
+    prescription_id: rx[1], base_version: 1, plan: refusedPlan });
+  if (refused.status !== 201) throw new Error('issuing the version to refuse: ' + JSON.stringify(refused.data));
+  await until('ulrr-e2e to refuse version 2', 30, async () =>
+    (await call('GET', '/api/prescriptions/' + rx[1])).data.delivery === 'rejected');
+
+  // Home: the patient with the device, the last session's headline metric, adherence.
+  await page.click('nav [data-tab="home"]');
+  const homeRow = `#attention-table tr[data-patient-id="${patientId}"]`;
+  await until('the home screen to show the session', 30, async () => {
+    await page.click('nav [data-tab="home"]');
+    const t = await page.textContent(homeRow).catch(() => '');
+    return t.includes('Tracking error') && t.includes('1 of') && t.includes(`Prescription ${rx[1]} v2 refused`) ? t : null;
+  });
+  await page.waitForSelector(`${homeRow} [data-device-id="ulrr-sim"]`);
+  console.log('home row:', await page.textContent(homeRow));
+  await axe.check(page, 'home');
+  await fitsWidth(page, 'home');
+  await page.screenshot({ path: path.join(outDir, 'console-home.png'), fullPage: true });
+  // An emergency stop on the simulated device: the patient's device shows faulted, an open alert.
+  await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'estop']);
+  await until('the home screen to show ulrr-sim faulted', 20, async () => {
+    await page.click('nav [data-tab="home"]');
+    return (await page.$(`${homeRow} [data-device-id="ulrr-sim"][data-state="faulted"]`)) &&
+      (await page.textContent(`${homeRow} td[data-alerts]`)).includes('ulrr-sim: Faulted');
+  });
+  await page.screenshot({ path: path.join(outDir, 'console-home-faulted.png'), fullPage: true });
+
+  // A device's page, with the mount point of its calibration panel.
+  await page.click('nav [data-tab="devices"]');
+  await page.click('#devices-table tr[data-device-id="ulrr-sim"] button');
+  await page.waitForSelector('#tab-device:not([hidden]) #device-title:has-text("ulrr-sim")');
+  await page.waitForSelector('#calibration-panel', { state: 'attached' });
+  await axe.check(page, 'device');
+  await fitsWidth(page, 'device');
+  await page.screenshot({ path: path.join(outDir, 'console-device.png'), fullPage: true });
+  await page.click('nav [data-tab="devices"]');
+  await page.screenshot({ path: path.join(outDir, 'console-devices.png'), fullPage: true });
+
   // The console: the patient's sessions with the headline metrics, the trend plots.
   await page.click('nav button[data-tab="patients"]');
   await page.click(`#patients-table tr[data-patient-id="${patientId}"] button`);
@@ -232,6 +342,8 @@ try {
   const trendDate = await page.textContent('#patient-trend svg#trend-tracking text.tick.date');
   if (!/^\d{4}-\d{2}-\d{2}$/.test(trendDate)) throw new Error(`trend axis tick is not a date: ${trendDate}`);
   await page.screenshot({ path: path.join(outDir, 'console-patient-sessions.png'), fullPage: true });
+  await axe.check(page, 'patient');
+  await fitsWidth(page, 'patient');
 
   // The session's page: its blocks and its report, every plot drawn.
   await page.click(`${sessionRow} button`);
@@ -252,6 +364,8 @@ try {
   if (frameFill !== 'none') throw new Error(`report frame filled (${frameFill}): the report styles are missing`);
   console.log('report plots:', plots.map((p) => p.id + ':' + p.points).join(' '));
   await page.screenshot({ path: path.join(outDir, 'console-session-report.png'), fullPage: true });
+  await axe.check(page, 'session');
+  await fitsWidth(page, 'session');
   await page.click('#session-back');
   await page.waitForSelector('#tab-patients:not([hidden]) #patient-trend svg#trend-rom');
   await page.locator('#patient-trend').screenshot({ path: path.join(outDir, 'console-patient-trend.png') });
@@ -266,18 +380,35 @@ try {
     return d.online && d.live && !d.live.session_id;
   });
   const versionBefore = (await call('GET', '/api/devices/ulrr-sim')).data.calibration_version;
-  await page.click('nav button[data-tab="devices"]');
-  await page.click('#devices-table button[data-calibrate="ulrr-sim"]');
-  await page.waitForSelector('#device-calibration:not([hidden]) #cal-form');
+  // The device's page (the table's Open button) holds the calibration panel.
+  const openCalibration = async () => {
+    await page.click('nav button[data-tab="devices"]');
+    await page.click('#devices-table tr[data-device-id="ulrr-sim"] button');
+    await page.waitForSelector('#tab-device:not([hidden]) #calibration-panel[data-device="ulrr-sim"] #cal-form');
+  };
+  // First a 1 s capture: too short to identify the offsets, refused; the
+  // home screen lists it among the patient's open alerts.
+  await openCalibration();
+  await page.fill('#cal-duration', '1');
+  await page.click('#cal-start');
+  await page.waitForSelector('#calibration-panel:is([data-state="refused"], [data-state="failed"])', { timeout: 60000 });
+  console.log('short calibration:', await page.textContent('#cal-state'));
+  await until('the home screen to show the refused calibration', 30, async () => {
+    await page.click('nav [data-tab="home"]');
+    const t = await page.textContent(`${homeRow} td[data-alerts]`).catch(() => '');
+    return /ulrr-sim: calibration fit (refused|failed)/.test(t) ? t : null;
+  });
+  console.log('home alerts:', await page.textContent(`${homeRow} td[data-alerts]`));
+  await openCalibration();
   await page.fill('#cal-duration', String(calSeconds));
   await page.click('#cal-start');
   // The capture's progress as the service publishes it over DDS.
-  await page.waitForSelector('#device-calibration[data-state="capturing"] #cal-progress-text:has-text("excitation running")',
+  await page.waitForSelector('#calibration-panel[data-state="capturing"] #cal-progress-text:has-text("excitation running")',
     { timeout: 30000 });
   const progressText = await page.textContent('#cal-progress-text');
   if (!new RegExp(`of ${calSeconds}\\.0 s captured`).test(progressText)) throw new Error(`progress text: ${progressText}`);
   console.log('calibration progress:', progressText);
-  await page.waitForSelector('#device-calibration[data-state="succeeded"] #cal-result:not([hidden])', { timeout: 60000 });
+  await page.waitForSelector('#calibration-panel[data-state="succeeded"] #cal-result:not([hidden])', { timeout: 60000 });
   const fitted = await page.$$eval('#cal-result tbody tr', (rows) => rows.map((r) => [...r.cells].map((c) => c.textContent)));
   if (fitted.length !== 3 || !fitted[2][1].endsWith(' mm') || !fitted[0][1].endsWith(' deg'))
     throw new Error(`fitted offsets table: ${JSON.stringify(fitted)}`);
@@ -287,18 +418,23 @@ try {
     if (!(Math.abs(v - truth[k]) < 0.5)) throw new Error(`offset ${k + 1} ${v}, true ${truth[k]}: ${JSON.stringify(job.result)}`);
   });
   console.log('calibration result:', JSON.stringify(fitted));
-  await page.locator('#device-calibration').screenshot({ path: path.join(outDir, 'console-device-calibration.png') });
+  await axe.check(page, 'device calibration');
+  await fitsWidth(page, 'device calibration');
+  await page.locator('#calibration-panel').screenshot({ path: path.join(outDir, 'console-device-calibration.png') });
   await page.click('#cal-accept');
-  await page.waitForSelector('#device-calibration[data-state="applied"]', { timeout: 30000 });
+  await page.waitForSelector('#calibration-panel[data-state="applied"]', { timeout: 30000 });
   const applied = (await call('GET', '/api/devices/ulrr-sim')).data;
   if (applied.calibration_version !== job.result.version || applied.calibration_version === versionBefore)
     throw new Error(`the device reports calibration version ${applied.calibration_version}, not ${job.result.version}`);
   const steps = (await call('GET', '/api/audit?entity_type=device&entity_id=ulrr-sim&limit=50')).data.entries
     .map((e) => e.action).filter((a) => a.startsWith('calibration.')).reverse();
-  if (steps.join(' ') !== 'calibration.request calibration.result calibration.accept calibration.applied')
+  // The refused short capture's request and result, then the accepted one.
+  if (steps.join(' ') !== 'calibration.request calibration.result calibration.request calibration.result calibration.accept calibration.applied')
     throw new Error(`calibration audit: ${steps.join(' ')}`);
   console.log('calibration applied: version', applied.calibration_version, '; audit:', steps.join(' '));
   console.log('screenshots in', outDir);
+  axe.assertClean();
+  if (overflows.length) throw new Error('wider than the 1024 px viewport: ' + overflows.join(', '));
   console.log('e2e: ok');
 } catch (e) {
   console.error('e2e: FAILED:', e.message);
