@@ -6,8 +6,10 @@
 // Every command has --help; --json prints the API's JSON. Exit codes
 // (device/cli/options.hpp: the shared ones, 3..9 the console's own):
 //   0 ok                 5 not found (404)
-//  64 usage error        6 prescription validation failed (422)
-//  70 internal error     7 conflict: stale version, assignment (409)
+//  64 usage error        6 prescription validation failed (422); calibrate
+//  70 internal error       --wait: the fit failed or was refused
+//                        7 conflict: stale version, assignment (409); calibration
+//                          accept --wait: the device refused the calibration
 //   3 server unreachable 8 bad input: unreadable or malformed request (400/413/415)
 //   4 not logged in, not allowed or locked out (401/403/429)
 //   9 server error (5xx)
@@ -260,7 +262,7 @@ void print_calibration(const json& c) {
   }
   std::printf("  %s samples, %s outliers\n", s(r, "samples").c_str(), s(r, "outliers").c_str());
   if (c.value("state", "") == "succeeded")
-    std::printf("accept: rehab-console calibration accept --device %s --request %s (or reject)\n",
+    std::printf("accept: rehab-console calibration accept --device-id %s --request %s (or reject)\n",
                 s(c, "device_id").c_str(), s(c, "request_id").c_str());
 }
 
@@ -274,8 +276,9 @@ int run(int argc, char** argv) {
                    "  3   server unreachable\n"
                    "  4   not logged in, not allowed or locked out\n"
                    "  5   not found\n"
-                   "  6   validation failed\n"
-                   "  7   conflict: a stale version, an assignment\n"
+                   "  6   validation failed; calibrate --wait: the fit failed or was refused\n"
+                   "  7   conflict: a stale version, an assignment; calibration accept --wait: the device\n"
+                   "      refused the calibration (or did not apply it within 30 s)\n"
                    "  8   bad input: an unreadable or malformed request\n"
                    "  9   server error\n");
   app.require_subcommand(1);
@@ -389,7 +392,7 @@ int run(int argc, char** argv) {
   int cal_timeout = 0;
   auto* c_calibrate = app.add_subcommand(
       "calibrate", "start a calibration of a device (rehab-calibrate serve captures it, the device must be idle)");
-  c_calibrate->add_option("--device", cal_device, "device id")->required();
+  style.device_id(*c_calibrate, cal_device, "device id", true, {"--device"});
   c_calibrate->add_option("--duration", cal_duration, "capture duration in s")->check(CLI::Range(1.0, 600.0));
   c_calibrate->add_flag("--no-excitation", cal_no_excitation, "do not drive the device (someone moves it by hand)");
   c_calibrate->add_flag("--fit-time-offset", cal_time_offset, "also fit the motion capture's time offset");
@@ -398,11 +401,12 @@ int run(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   auto* c_cal = app.add_subcommand("calibration", "a device's latest calibration: show, accept, reject")->require_subcommand(1);
   auto* cal_show = c_cal->add_subcommand("show", "its state, progress and result");
-  cal_show->add_option("--device", cal_device, "device id")->required();
+  style.device_id(*cal_show, cal_device, "device id", true, {"--device"});
+  style.json(*cal_show, g.json_out, "print the API's JSON");
   auto* cal_accept = c_cal->add_subcommand("accept", "tell the device to apply the result (it may refuse, saying why)");
   auto* cal_reject = c_cal->add_subcommand("reject", "reject the result (the device keeps its calibration)");
   for (CLI::App* sc : {cal_accept, cal_reject}) {
-    sc->add_option("--device", cal_device, "device id")->required();
+    style.device_id(*sc, cal_device, "device id", true, {"--device"});
     sc->add_option("--request", cal_request, "the calibration's request id (rehab-console calibration show)")->required();
   }
   cal_reject->add_option("--reason", cal_reason, "why");
@@ -645,7 +649,7 @@ int run(int argc, char** argv) {
     json c = api("POST", path, &b);
     if (!cal_wait) {
       print(c, [](const json& j) {
-        std::printf("%s\nfollow it: rehab-console calibration show --device %s\n", progress_line(j).c_str(),
+        std::printf("%s\nfollow it: rehab-console calibration show --device-id %s\n", progress_line(j).c_str(),
                     s(j, "device_id").c_str());
       });
       return kOk;

@@ -32,6 +32,10 @@ has_options rehab-cmd "" --dds-domain --dds-profile --device-id --json --log-lev
 has_options rehab-console "" --db --json --log-level
 has_options rehab-console prescribe --device-id
 has_options rehab-console "devices add" --device-id --model
+has_options rehab-console calibrate --device-id
+has_options rehab-console "calibration show" --device-id --json
+has_options rehab-console "calibration accept" --device-id
+has_options rehab-console "calibration reject" --device-id
 has_options rehab-review "" --db --json --log-level
 has_options rehab-review sessions --device-id --db --json
 has_options rehab-kin "" --log-level
@@ -67,6 +71,7 @@ expect 0 --device --model "" -- rehab-calibrate simulate --device spindle --samp
 expect 3 --device --device-id "absent.db" -- rehab-review sessions --device d1 --db "$work/absent.db"
 expect 0 --id --device-id "dev-9" -- rehab-console --db "$work/console.db" devices add --id dev-9 --model ulrr
 expect 0 --device --device-id "" -- rehab-console --db "$work/console.db" assign --device dev-9 --patient ''
+expect 5 --device --device-id "no calibration" -- rehab-console --db "$work/console.db" calibration show --device dev-9
 [[ -f "$work/clinic.db" ]] && fail "rehab-clinic opened its database before refusing --host 0.0.0.0"
 
 # --log-level error hides the warning, not the error.
