@@ -106,8 +106,10 @@ foreach(_unit clinic recorder calibrate)
 endforeach()
 install(FILES ${_deploy}/clinic/rehab-clinic.toml DESTINATION ${REHAB_DOCDIR}/examples COMPONENT clinic)
 # The web console's page is embedded in rehab-clinic; a copy for --web-dir.
+# The same files as clinic/web/CMakeLists.txt's REHAB_WEB_FILES.
 install(FILES ${PROJECT_SOURCE_DIR}/clinic/web/index.html ${PROJECT_SOURCE_DIR}/clinic/web/app.js
-  ${PROJECT_SOURCE_DIR}/clinic/web/style.css DESTINATION ${CMAKE_INSTALL_DATADIR}/rehablink/web COMPONENT clinic)
+  ${PROJECT_SOURCE_DIR}/clinic/web/style.css ${PROJECT_SOURCE_DIR}/clinic/web/calibration.js
+  ${PROJECT_SOURCE_DIR}/clinic/web/calibration.css DESTINATION ${CMAKE_INSTALL_DATADIR}/rehablink/web COMPONENT clinic)
 
 # ---- CPack ----------------------------------------------------------------------
 if(NOT REHAB_FASTDDS_PATCHED)

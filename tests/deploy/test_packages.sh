@@ -152,7 +152,8 @@ for e in "${exes[@]}"; do
   [[ -f "$R/usr/share/bash-completion/completions/$e" ]] || missing+=("completions/$e")
 done
 for f in usr/share/rehablink/rehab_profiles.xml usr/lib/sysusers.d/rehablink.conf usr/lib/tmpfiles.d/rehablink.conf \
-         usr/bin/rehab-pki usr/share/doc/rehablink/deployment.md; do
+         usr/bin/rehab-pki usr/share/doc/rehablink/deployment.md \
+         usr/share/rehablink/web/{index.html,app.js,style.css,calibration.js,calibration.css}; do
   [[ -e "$R/$f" ]] || missing+=("$f")
 done
 if ((${#missing[@]})); then fail "not installed: ${missing[*]}"; else ok "man pages, completions, profiles, sysusers/tmpfiles, docs installed"; fi
