@@ -14,6 +14,9 @@
 window.RehabCalibration = (() => {
   let timer = null;
   let current = null;  // {box, device, api}
+  // Bumped by a start or a decision: a GET sent before it answers with the
+  // job as it was, which must not overwrite the new one.
+  let epoch = 0;
   // The latest calibration seen per device, for the home screen's alerts:
   // device id -> {job (the API's calibration or null), at (ms)}.
   const seen = new Map();
@@ -115,7 +118,9 @@ window.RehabCalibration = (() => {
 
   async function refresh() {
     if (!current) return;
+    const asked = current, at = epoch;
     const r = await current.api('GET', '/api/devices/' + encodeURIComponent(current.device) + '/calibration');
+    if (asked !== current || at !== epoch) return;
     if (r.status === 404) { seen.set(current.device, { job: null, at: Date.now() }); current.box.querySelector('#cal-state').textContent = 'No calibration of this device yet.'; return; }
     if (!r.ok) { current.box.querySelector('#cal-state').textContent = message(r); return; }
     render(r.data);
@@ -127,6 +132,7 @@ window.RehabCalibration = (() => {
 
   async function start() {
     const box = current.box;
+    ++epoch;
     const body = { capture_duration_s: Number(box.querySelector('#cal-duration').value),
       run_excitation: box.querySelector('#cal-excitation').checked };
     const r = await current.api('POST', '/api/devices/' + encodeURIComponent(current.device) + '/calibration', body);
@@ -137,6 +143,7 @@ window.RehabCalibration = (() => {
 
   async function decideOn(what) {
     const box = current.box;
+    ++epoch;
     const body = what === 'reject' && box.querySelector('#cal-reason').value ? { reason: box.querySelector('#cal-reason').value } : {};
     const r = await current.api('POST', '/api/devices/' + encodeURIComponent(current.device) + '/calibration/' +
       encodeURIComponent(box.dataset.request) + '/' + what, body);

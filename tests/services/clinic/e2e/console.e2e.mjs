@@ -375,9 +375,12 @@ try {
   // 2 s the handle has not left the excitation's start: refused as not
   // identifiable).
   const calSeconds = 3;
-  await until('ulrr-sim out of its session', 20, async () => {
+  // The home screen's emergency stop above is cleared first: an e-stopped
+  // device does not move through the excitation.
+  await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'rearm']);
+  await until('ulrr-sim out of its session and rearmed', 20, async () => {
     const d = (await call('GET', '/api/devices/ulrr-sim')).data;
-    return d.online && d.live && !d.live.session_id;
+    return d.online && d.live && !d.live.session_id && d.live.safety === 'ok';
   });
   const versionBefore = (await call('GET', '/api/devices/ulrr-sim')).data.calibration_version;
   // The device's page (the table's Open button) holds the calibration panel.
