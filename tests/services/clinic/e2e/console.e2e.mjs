@@ -389,19 +389,6 @@ try {
     await page.click('#devices-table tr[data-device-id="ulrr-sim"] button');
     await page.waitForSelector('#tab-device:not([hidden]) #calibration-panel[data-device="ulrr-sim"] #cal-form');
   };
-  // First a 1 s capture: too short to identify the offsets, refused; the
-  // home screen lists it among the patient's open alerts.
-  await openCalibration();
-  await page.fill('#cal-duration', '1');
-  await page.click('#cal-start');
-  await page.waitForSelector('#calibration-panel:is([data-state="refused"], [data-state="failed"])', { timeout: 60000 });
-  console.log('short calibration:', await page.textContent('#cal-state'));
-  await until('the home screen to show the refused calibration', 30, async () => {
-    await page.click('nav [data-tab="home"]');
-    const t = await page.textContent(`${homeRow} td[data-alerts]`).catch(() => '');
-    return /ulrr-sim: calibration fit (refused|failed)/.test(t) ? t : null;
-  });
-  console.log('home alerts:', await page.textContent(`${homeRow} td[data-alerts]`));
   await openCalibration();
   await page.fill('#cal-duration', String(calSeconds));
   await page.click('#cal-start');
@@ -431,10 +418,25 @@ try {
     throw new Error(`the device reports calibration version ${applied.calibration_version}, not ${job.result.version}`);
   const steps = (await call('GET', '/api/audit?entity_type=device&entity_id=ulrr-sim&limit=50')).data.entries
     .map((e) => e.action).filter((a) => a.startsWith('calibration.')).reverse();
-  // The refused short capture's request and result, then the accepted one.
-  if (steps.join(' ') !== 'calibration.request calibration.result calibration.request calibration.result calibration.accept calibration.applied')
+  if (steps.join(' ') !== 'calibration.request calibration.result calibration.accept calibration.applied')
     throw new Error(`calibration audit: ${steps.join(' ')}`);
   console.log('calibration applied: version', applied.calibration_version, '; audit:', steps.join(' '));
+  // Then a 1 s capture: too short to identify the offsets, refused (it
+  // comes last: a capture right after it starts from where it stopped and
+  // moves too little); the home screen lists it among the patient's open
+  // alerts.
+  await openCalibration();
+  await page.fill('#cal-duration', '1');
+  await page.click('#cal-start');
+  await page.waitForSelector('#calibration-panel:is([data-state="refused"], [data-state="failed"])', { timeout: 60000 });
+  console.log('short calibration:', await page.textContent('#cal-state'));
+  await until('the home screen to show the refused calibration', 30, async () => {
+    await page.click('nav [data-tab="home"]');
+    const t = await page.textContent(`${homeRow} td[data-alerts]`).catch(() => '');
+    return /ulrr-sim: calibration fit (refused|failed)/.test(t) ? t : null;
+  });
+  console.log('home alerts:', await page.textContent(`${homeRow} td[data-alerts]`));
+  await page.screenshot({ path: path.join(outDir, 'console-home-calibration-refused.png'), fullPage: true });
   console.log('screenshots in', outDir);
   axe.assertClean();
   if (overflows.length) throw new Error('wider than the 1024 px viewport: ' + overflows.join(', '));
