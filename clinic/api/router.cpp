@@ -188,7 +188,7 @@ const std::vector<Route>& api_routes() {
   static const std::vector<Route> table = [] {
     std::vector<Route> all;
     for (auto part : {routes::session, routes::directory, routes::devices, routes::prescriptions, routes::sessions,
-                      routes::attention})
+                      routes::calibration, routes::attention})
       for (Route& r : part()) all.push_back(std::move(r));
     return all;
   }();

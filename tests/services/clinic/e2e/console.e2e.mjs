@@ -4,14 +4,18 @@
 // device acknowledge; then a session recorded from the simulated device
 // (rehab-device --hardware sim, stored by rehab-recorder) appears in the
 // patient's sessions and on the home screen (who needs attention), opens with
-// its report, and the trend plots show. At 1024x768 (a tablet in landscape);
-// axe-core (axe.mjs) checks every screen and fails the test on a serious or
-// critical violation; the device table must keep its row and focus across
-// refreshes.
-// Starts rehab-clinic, rehab-recorder, rehab-device and a fake device itself.
+// its report, and the trend plots show; then a calibration of the simulated
+// device started from its page (captured by rehab-calibrate serve, the motion
+// capture simulated by mocap-sim) shows its progress and fitted offsets, is
+// accepted, and the device applies it. At 1024x768 (a tablet in landscape);
+// axe-core (axe.mjs) checks every screen (the device's calibration with a
+// result shown among them) and fails the test on a serious or critical
+// violation; the device table must keep its row and focus across refreshes.
+// Starts rehab-clinic, rehab-recorder, rehab-device, rehab-calibrate and a
+// fake device itself.
 // A screenshot of every screen goes to REHAB_E2E_OUTPUT_DIR.
 // Environment: REHAB_CLINIC, REHAB_FAKE_DEVICE, REHAB_DEVICE, REHAB_RECORDER,
-// REHAB_CMD (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
+// REHAB_CMD, REHAB_CALIBRATE (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
 // Fails (exit 1) on any problem, never skips.
 import { spawn } from 'node:child_process';
 import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from 'node:fs';
@@ -26,6 +30,7 @@ const deviceBin = need('REHAB_FAKE_DEVICE');
 const simBin = need('REHAB_DEVICE');
 const recorderBin = need('REHAB_RECORDER');
 const cmdBin = need('REHAB_CMD');
+const calibrateBin = need('REHAB_CALIBRATE');
 const outDir = need('REHAB_E2E_OUTPUT_DIR');
 mkdirSync(outDir, { recursive: true });
 const npmDir = need('REHAB_NPM_DIR');
@@ -128,6 +133,12 @@ try {
   mkdirSync(path.join(work, 'sim-state'));
   spawnLogged(simBin, ['--model', 'ulrr', '--hardware', 'sim', '--device-id', 'ulrr-sim', '--state-dir',
     path.join(work, 'sim-state'), '--rt', 'try', '--seed', '7']);
+  // The calibration service and the simulated motion capture of ulrr-sim
+  // (true home-posture offsets 1.2 deg, -0.8 deg, lift 3 mm), started now so
+  // that discovery has settled when the calibration starts.
+  spawnLogged(calibrateBin, ['mocap-sim', '--device-id', 'ulrr-sim', '--offsets', '1.2,-0.8,3', '--noise-mm', '0.5',
+    '--seed', '4', '--quiet']);
+  spawnLogged(calibrateBin, ['serve', '--device-id', 'ulrr-sim']);
 
   // A new, empty profile directory (Playwright passes it as --user-data-dir).
   browser = await playwright.chromium.launchPersistentContext(path.join(work, 'profile'), {
@@ -358,6 +369,74 @@ try {
   await page.click('#session-back');
   await page.waitForSelector('#tab-patients:not([hidden]) #patient-trend svg#trend-rom');
   await page.locator('#patient-trend').screenshot({ path: path.join(outDir, 'console-patient-trend.png') });
+
+  // Calibration from the device's page, on the idle simulated device: the
+  // shortest capture that still moves the ULRR enough for a fit (in 1 s and
+  // 2 s the handle has not left the excitation's start: refused as not
+  // identifiable).
+  const calSeconds = 3;
+  // The home screen's emergency stop above is cleared first: an e-stopped
+  // device does not move through the excitation.
+  await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'rearm']);
+  await until('ulrr-sim out of its session and rearmed', 20, async () => {
+    const d = (await call('GET', '/api/devices/ulrr-sim')).data;
+    return d.online && d.live && !d.live.session_id && d.live.safety === 'ok';
+  });
+  const versionBefore = (await call('GET', '/api/devices/ulrr-sim')).data.calibration_version;
+  // The device's page (the table's Open button) holds the calibration panel.
+  const openCalibration = async () => {
+    await page.click('nav button[data-tab="devices"]');
+    await page.click('#devices-table tr[data-device-id="ulrr-sim"] button');
+    await page.waitForSelector('#tab-device:not([hidden]) #calibration-panel[data-device="ulrr-sim"] #cal-form');
+  };
+  await openCalibration();
+  await page.fill('#cal-duration', String(calSeconds));
+  await page.click('#cal-start');
+  // The capture's progress as the service publishes it over DDS.
+  await page.waitForSelector('#calibration-panel[data-state="capturing"] #cal-progress-text:has-text("excitation running")',
+    { timeout: 30000 });
+  const progressText = await page.textContent('#cal-progress-text');
+  if (!new RegExp(`of ${calSeconds}\\.0 s captured`).test(progressText)) throw new Error(`progress text: ${progressText}`);
+  console.log('calibration progress:', progressText);
+  await page.waitForSelector('#calibration-panel[data-state="succeeded"] #cal-result:not([hidden])', { timeout: 60000 });
+  const fitted = await page.$$eval('#cal-result tbody tr', (rows) => rows.map((r) => [...r.cells].map((c) => c.textContent)));
+  if (fitted.length !== 3 || !fitted[2][1].endsWith(' mm') || !fitted[0][1].endsWith(' deg'))
+    throw new Error(`fitted offsets table: ${JSON.stringify(fitted)}`);
+  const job = (await call('GET', '/api/devices/ulrr-sim/calibration')).data;
+  const truth = [1.2, -0.8, 3.0];
+  job.result.offsets.forEach((v, k) => {
+    if (!(Math.abs(v - truth[k]) < 0.5)) throw new Error(`offset ${k + 1} ${v}, true ${truth[k]}: ${JSON.stringify(job.result)}`);
+  });
+  console.log('calibration result:', JSON.stringify(fitted));
+  await axe.check(page, 'device calibration');
+  await fitsWidth(page, 'device calibration');
+  await page.locator('#calibration-panel').screenshot({ path: path.join(outDir, 'console-device-calibration.png') });
+  await page.click('#cal-accept');
+  await page.waitForSelector('#calibration-panel[data-state="applied"]', { timeout: 30000 });
+  const applied = (await call('GET', '/api/devices/ulrr-sim')).data;
+  if (applied.calibration_version !== job.result.version || applied.calibration_version === versionBefore)
+    throw new Error(`the device reports calibration version ${applied.calibration_version}, not ${job.result.version}`);
+  const steps = (await call('GET', '/api/audit?entity_type=device&entity_id=ulrr-sim&limit=50')).data.entries
+    .map((e) => e.action).filter((a) => a.startsWith('calibration.')).reverse();
+  if (steps.join(' ') !== 'calibration.request calibration.result calibration.accept calibration.applied')
+    throw new Error(`calibration audit: ${steps.join(' ')}`);
+  console.log('calibration applied: version', applied.calibration_version, '; audit:', steps.join(' '));
+  // Then a 1 s capture: too short to identify the offsets, refused (it
+  // comes last: a capture right after it starts from where it stopped and
+  // moves too little); the home screen lists it among the patient's open
+  // alerts.
+  await openCalibration();
+  await page.fill('#cal-duration', '1');
+  await page.click('#cal-start');
+  await page.waitForSelector('#calibration-panel:is([data-state="refused"], [data-state="failed"])', { timeout: 60000 });
+  console.log('short calibration:', await page.textContent('#cal-state'));
+  await until('the home screen to show the refused calibration', 30, async () => {
+    await page.click('nav [data-tab="home"]');
+    const t = await page.textContent(`${homeRow} td[data-alerts]`).catch(() => '');
+    return /ulrr-sim: calibration fit (refused|failed)/.test(t) ? t : null;
+  });
+  console.log('home alerts:', await page.textContent(`${homeRow} td[data-alerts]`));
+  await page.screenshot({ path: path.join(outDir, 'console-home-calibration-refused.png'), fullPage: true });
   console.log('screenshots in', outDir);
   axe.assertClean();
   if (overflows.length) throw new Error('wider than the 1024 px viewport: ' + overflows.join(', '));
