@@ -217,7 +217,7 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
         ++active_days;
         per_day_limit[static_cast<std::size_t>(d)] += sc.sessions_per_day;
       }
-    const double exp = sc.sessions_per_week * active_days / 7.0;
+    const double exp = static_cast<double>(sc.sessions_per_week) * active_days / 7.0;
     expected += exp;
     per_rx.push_back({{"prescription_id", v.id},
                       {"version", v.version},
