@@ -83,4 +83,11 @@ if(REHAB_BUILD_TESTS AND REHAB_FASTDDS_PATCHED AND TARGET rehab-clinic AND TARGE
     ${CMAKE_BINARY_DIR}/package/root/usr/bin)
   set_tests_properties(test_deploy_secure_wan_installed PROPERTIES LABELS "install;dds;security;e2e" TIMEOUT 120
     RESOURCE_LOCK heavy FIXTURES_REQUIRED "deploy_pki;packages_installed" ENVIRONMENT "${deploy_env}")
+  # Three machines (clinic host, home, therapist's workstation), each its own
+  # dpkg --root install of only its packages; every service started from its
+  # installed unit and env file; the console over HTTPS (PKI from the installed rehab-pki).
+  add_test(NAME test_deploy_three_hosts COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_three_hosts.sh
+    ${CMAKE_BINARY_DIR} ${PROJECT_VERSION})
+  set_tests_properties(test_deploy_three_hosts PROPERTIES LABELS "install;dds;security;e2e" TIMEOUT 150
+    RESOURCE_LOCK heavy FIXTURES_REQUIRED packages_installed ENVIRONMENT "${deploy_env}")
 endif()

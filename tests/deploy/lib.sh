@@ -83,3 +83,61 @@ finish() {
   if ((failures)); then echo "$failures check(s) failed; logs in $LOGS"; exit 1; fi
   rm -rf "$LOGS"; echo "all checks passed"
 }
+
+# ---- machines: network + mount namespaces that see an installed root -----------
+# dpkg_root_install ROOT DEB...: the packages into a throw-away root, as
+# test_packages.sh does (maintainer scripts chrootless with DPKG_ROOT: the
+# account and the tmpfiles.d directories are made in ROOT). --force-depends:
+# the root's dpkg database knows none of Debian's libraries (the host's are
+# used); dependencies between our packages are checked by root_deps_ok.
+dpkg_root_install() {
+  local r=$1; shift
+  rm -rf "$r"
+  mkdir -p "$r/etc" "$r/var/lib/dpkg/info" "$r/var/lib/dpkg/updates" "$r/var/lib/dpkg/triggers"
+  : >"$r/var/lib/dpkg/status"
+  dpkg --root="$r" --force-script-chrootless --force-depends --log=/dev/null -i "$@" >"$r.dpkg.log" 2>&1
+}
+# root_deps_ok ROOT: every rehablink-* package an installed package depends on
+# is installed in ROOT too (prints the missing ones).
+root_deps_ok() {
+  local missing
+  missing=$(dpkg-query --admindir="$1/var/lib/dpkg" -W -f='${Package}: ${Depends}\n' |
+    awk -v db="$1/var/lib/dpkg/status" 'BEGIN{while((getline l < db)>0) if(l ~ /^Package: /){split(l,a," "); have[a[2]]=1}}
+      {n=split($0,d,/[,|]/); for(i=1;i<=n;i++) if(match(d[i],/rehablink-[a-z]+/)){p=substr(d[i],RSTART,RLENGTH); if(!(p in have)) print $1, "needs", p}}')
+  [[ -z $missing ]] || { echo "$missing"; return 1; }
+}
+# start_machine PID_VAR ROOT HOSTS_LINES: a machine of its own (network and
+# mount namespace, own /dev/shm) in which ROOT's installed files are at their
+# real paths: ROOT/usr over /usr (read-only overlay), ROOT/etc/rehablink and
+# ROOT/var/lib/rehablink bound to /etc/rehablink and /var/lib/rehablink, an
+# /etc/hosts with HOSTS_LINES; everything else is this machine's. The anchor's
+# pid goes into PID_VAR, pids and ns_anchors.
+start_machine() {
+  local -n _pid=$1
+  local r=$2 layer
+  layer=$(mktemp -d "$LOGS/layer.XXXX")
+  mkdir -p "$layer/etc/rehablink" "$layer/varlib/rehablink"
+  { cat /etc/hosts; printf '%s\n' "$3"; } >"$layer/etc/hosts"
+  chmod -R a+rX "$layer"
+  unshare --net --mount --propagation private sh -c '
+    mount -t overlay rehab-usr -o "lowerdir=$1/usr:/usr" /usr &&
+    mount -t overlay rehab-etc -o "lowerdir=$2/etc:/etc" /etc &&
+    mount --bind "$1/etc/rehablink" /etc/rehablink &&
+    mount -t overlay rehab-varlib -o "lowerdir=$2/varlib:/var/lib" /var/lib &&
+    mount --bind "$1/var/lib/rehablink" /var/lib/rehablink &&
+    mount -t tmpfs -o mode=1777 rehab-shm /dev/shm && exec sleep 600' sh "$r" "$layer" &
+  _pid=$!; pids+=($!); ns_anchors+=($!)
+}
+# on PID CMD...: CMD inside machine PID (exec'd, so $! of `on ... &` is CMD's pid).
+on() { local p=$1; shift; nsenter --net=/proc/$p/ns/net --mount=/proc/$p/ns/mnt -- "$@"; }
+# plug PID IFNAME ADDR/LEN: a veth from machine PID to the bridge rehab-br
+# (made on first use in this namespace), the LAN the machines share.
+plug() {
+  ip link show rehab-br >/dev/null 2>&1 || { ip link add rehab-br type bridge; ip link set rehab-br up; }
+  ip link add "$2" type veth peer name "$2-b"
+  ip link set "$2" netns "$1"
+  ip link set "$2-b" master rehab-br up
+  on "$1" ip link set lo up
+  on "$1" ip addr add "$3" dev "$2"
+  on "$1" ip link set "$2" up
+}
