@@ -132,10 +132,12 @@ PY
   for k in "${!env[@]}"; do envs+=("$k=${env[$k]}"); done
   local limits=()
   v=$(unit_key "$f" LimitRTPRIO)
-  # A container without CAP_SYS_RESOURCE cannot raise RLIMIT_RTPRIO (systemd could).
+  # A container without CAP_SYS_RESOURCE cannot raise these hard limits (systemd could).
   if [[ -n $v ]] && prlimit --rtprio="$v" true 2>/dev/null; then limits+=(--rtprio="$v")
   elif [[ -n $v ]]; then echo "note: $unit: LimitRTPRIO=$v cannot be granted on this machine (not emulated)"; fi
-  v=$(unit_key "$f" LimitMEMLOCK); [[ -n $v ]] && limits+=(--memlock="${v/infinity/unlimited}")
+  v=$(unit_key "$f" LimitMEMLOCK); v=${v/infinity/unlimited}
+  if [[ -n $v ]] && prlimit --memlock="$v" true 2>/dev/null; then limits+=(--memlock="$v")
+  elif [[ -n $v ]]; then echo "note: $unit: LimitMEMLOCK=$v cannot be granted on this machine (not emulated)"; fi
   ((${#limits[@]})) && limits=(prlimit "${limits[@]}" --)
   umask_=$(unit_key "$f" UMask) wd=$(unit_key "$f" WorkingDirectory)
   unit_stop_timeout[$name]=$(unit_key "$f" TimeoutStopSec | grep . || echo 90)
