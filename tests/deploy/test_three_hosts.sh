@@ -142,7 +142,9 @@ PY
   umask_=$(unit_key "$f" UMask) wd=$(unit_key "$f" WorkingDirectory)
   unit_stop_timeout[$name]=$(unit_key "$f" TimeoutStopSec | grep . || echo 90)
   echo "# $unit: ${argv[*]}  (uid $uid, umask ${umask_:-0022})" >"$log"
-  on "$m" sh -c 'umask "$1"; cd "$2" && shift 2 && exec "$@"' sh "${umask_:-0022}" "${wd:-/}" \
+  # nsenter itself (not the function on, whose background subshell would get
+  # the SIGTERM), exec'ing down to the service: $! is the service's pid.
+  nsenter --net=/proc/$m/ns/net --mount=/proc/$m/ns/mnt -- sh -c 'umask "$1"; cd "$2" && shift 2 && exec "$@"' sh "${umask_:-0022}" "${wd:-/}" \
     env -i "${envs[@]}" "${limits[@]}" setpriv --reuid "$uid" --regid "$gid" --clear-groups -- "${argv[@]}" \
     >>"$log" 2>&1 &
   unit_pid=$!; pids+=($!)
