@@ -281,7 +281,10 @@ s=json.loads(sys.argv[1] or "[]"); s=s.get("sessions", s) if isinstance(s, dict)
 [[ -n $sid ]] && ok "rehab-review (default site database) lists dev-1's session $sid" ||
   fail "rehab-review finds no session of dev-1: $(head -c 300 $LOGS/review.err)"
 if [[ -n $sid ]]; then
-  show=$(review show "$sid" 2>&1) && ok "rehab-review show $sid" || fail "rehab-review show: $show"
-  echo "$show" | head -8 | sed 's/^/# /'
+  show=$(review show "$sid" 2>&1) || fail "rehab-review show: $show"
+  echo "$show" | head -6 | sed 's/^/# /'
+  n=$(sed -n 's/^samples recorded \([0-9]*\),.*/\1/p' <<<"$show")
+  expect_gt "rehab-review show: state samples the recorder stored" "${n:-0}" 100
+  grep -q "patient P-3H" <<<"$show" && ok "the session is P-3H's (the prescription's patient)" || fail "the session names no P-3H"
 fi
 finish
