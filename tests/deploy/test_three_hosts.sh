@@ -273,6 +273,9 @@ for n in "${!P[@]}"; do
   [[ ${stopped_rc[$n]} == 0 ]] && ok "$n stopped on SIGTERM with exit 0 (within $limit s)" ||
     fail "$n: exit ${stopped_rc[$n]} on SIGTERM (log: $(tail -2 $LOGS/$n.log | tr '\n' ' '))"
 done
+# The shipped units and env examples use the current option names only.
+dep=$(grep -h "deprecated" $LOGS/{calibrate,recorder,clinic,device,display}.log || true)
+[[ -z $dep ]] && ok "no deprecated option in the shipped units and env files" || fail "deprecated options: $dep"
 # A therapist (group rehablink-therapists) on the clinic host, default --db.
 review() { on $CL setpriv --reuid 4003 --regid 4003 --groups $tgid rehab-review "$@"; }
 sessions=$(review sessions --device-id dev-1 --json 2>$LOGS/review.err || true)
