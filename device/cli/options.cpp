@@ -1,5 +1,7 @@
 #include "device/cli/options.hpp"
 
+#include <charconv>
+#include <cstdlib>
 #include <string_view>
 #include <utility>
 
@@ -51,16 +53,36 @@ CLI::Option* Style::add(CLI::App& on, const char* name, T& value, const std::str
   return o;
 }
 
+namespace {
+// The deployment's environment (deploy/systemd/*.env) gives the defaults of
+// the DDS options; the command line overrides them.
+const char* env_value(const char* name) {
+  const char* v = std::getenv(name);
+  return v != nullptr && *v != '\0' ? v : nullptr;
+}
+}  // namespace
+
 CLI::Option* Style::dds_domain(CLI::App& on, int& domain, std::vector<std::string> deprecated) {
   // A tool on the DDS bus can meet the transport fault (device/dds/fastdds_log.hpp).
   if (app_.get_footer().find("  75  ") == std::string::npos) app_.footer(exit_footer(own_exit_codes_, true));
-  return add(on, kDdsDomain, domain, "DDS domain id", false, deprecated,
-             [](CLI::Option* o) { o->check(CLI::Range(0, 232))->capture_default_str(); });
+  if (const char* e = env_value(kDomainEnv)) {
+    const std::string_view v(e);
+    int d = -1;
+    const auto [end, ec] = std::from_chars(v.data(), v.data() + v.size(), d);
+    if (ec != std::errc() || end != v.data() + v.size() || d < 0 || d > 232)
+      env_errors_.push_back(std::string(kDomainEnv) + "=" + std::string(v) + ": a DDS domain id is a whole number in 0..232");
+    else
+      domain = d;
+  }
+  return add(on, kDdsDomain, domain, std::string("DDS domain id (default: $") + kDomainEnv + " when set)", false,
+             deprecated, [](CLI::Option* o) { o->check(CLI::Range(0, 232))->capture_default_str(); });
 }
 
 CLI::Option* Style::dds_profile(CLI::App& on, std::string& profile, std::vector<std::string> deprecated) {
-  return add(on, kDdsProfile, profile, "DDS participant profile of the XML profiles file", false, deprecated,
-             [](CLI::Option* o) { o->capture_default_str(); });
+  if (const char* e = env_value(kProfileEnv)) profile = e;
+  return add(on, kDdsProfile, profile,
+             std::string("DDS participant profile of the XML profiles file (default: $") + kProfileEnv + " when set)",
+             false, deprecated, [](CLI::Option* o) { o->capture_default_str(); });
 }
 
 namespace {
@@ -121,6 +143,7 @@ std::optional<int> Style::parse(int argc, const char* const* argv) {
 }
 
 void Style::after_parse() {
+  if (!env_errors_.empty()) throw CLI::ValidationError(env_errors_.front());
   for (const auto& r : required_) {
     if (r.app != &app_ && !r.app->parsed()) continue;
     bool given = r.option->count() > 0;

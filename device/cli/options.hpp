@@ -70,6 +70,10 @@ class Style {
   // Each adds the shared option to `on` (a subcommand, or the app itself),
   // with `deprecated` spellings hidden beside it. `required`: the option or
   // one of its old spellings must be given (checked in parse()).
+  // The DDS domain and profile default to $REHAB_DDS_DOMAIN / $REHAB_DDS_PROFILE
+  // when set (the units' env files); a malformed domain there is a usage error.
+  static constexpr const char* kDomainEnv = "REHAB_DDS_DOMAIN";
+  static constexpr const char* kProfileEnv = "REHAB_DDS_PROFILE";
   CLI::Option* dds_domain(CLI::App& on, int& domain, std::vector<std::string> deprecated = {});
   CLI::Option* dds_profile(CLI::App& on, std::string& profile, std::vector<std::string> deprecated = {});
   CLI::Option* device_id(CLI::App& on, std::string& id, const std::string& help, bool required,
@@ -124,6 +128,7 @@ class Style {
   std::string own_exit_codes_;
   std::string log_level_ = "info";
   std::vector<Alias> aliases_;
+  std::vector<std::string> env_errors_;  // malformed environment defaults, raised by after_parse()
   std::vector<Required> required_;
 };
 

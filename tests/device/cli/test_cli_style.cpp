@@ -136,6 +136,39 @@ TEST(CliStyle, SharedNamesParse) {
   rehab::log::set_threshold(Level::kInfo);
 }
 
+// The units' env files set REHAB_DDS_PROFILE / REHAB_DDS_DOMAIN: they are the
+// defaults, the command line overrides them, a malformed domain is a usage error.
+TEST(CliStyle, TheDdsOptionsDefaultToTheDeploymentsEnvironment) {
+  ::setenv("REHAB_DDS_PROFILE", "rehab_wan_secure", 1);
+  ::setenv("REHAB_DDS_DOMAIN", "12", 1);
+  {
+    Tool t;
+    EXPECT_FALSE(parse(t.style, {"--device-id", "d1"}));
+    EXPECT_EQ(t.profile, "rehab_wan_secure");
+    EXPECT_EQ(t.domain, 12);
+  }
+  {
+    Tool t;
+    EXPECT_FALSE(parse(t.style, {"--device-id", "d1", "--dds-profile", "p", "--dds-domain", "3"}));
+    EXPECT_EQ(t.profile, "p");
+    EXPECT_EQ(t.domain, 3);
+  }
+  ::setenv("REHAB_DDS_DOMAIN", "12x", 1);
+  {
+    Tool t;
+    std::optional<int> rc;
+    const std::string err = capture_stderr([&] { rc = parse(t.style, {"--device-id", "d1"}); });
+    EXPECT_EQ(rc, 64);
+    EXPECT_NE(err.find("REHAB_DDS_DOMAIN=12x"), std::string::npos) << err;
+  }
+  ::unsetenv("REHAB_DDS_PROFILE");
+  ::unsetenv("REHAB_DDS_DOMAIN");
+  Tool t;
+  EXPECT_FALSE(parse(t.style, {"--device-id", "d1"}));
+  EXPECT_EQ(t.profile, "rehab_local");
+  EXPECT_EQ(t.domain, 0);
+}
+
 TEST(CliStyle, DeprecatedSpellingsWorkAndWarnOnce) {
   Tool t;
   std::optional<int> rc;
