@@ -41,7 +41,7 @@ if(REHAB_BUILD_TESTS AND TARGET rehab-clinic)
     COMMAND sh -c "\"$0\" --db \"$1\" --dds off --port 0 --time-zone Mars/Olympus 2>&1; echo rc=$?"
             $<TARGET_FILE:rehab-clinic> ${CMAKE_CURRENT_BINARY_DIR}/bad-time-zone.db)
   set_tests_properties(clinic_bad_time_zone PROPERTIES LABELS unit TIMEOUT 30
-    PASS_REGULAR_EXPRESSION "--time-zone \\(clinic.time_zone\\): 'Mars/Olympus' is not an IANA time zone name[^\n]*\nrc=2")
+    PASS_REGULAR_EXPRESSION "--time-zone \\(clinic.time_zone\\): 'Mars/Olympus' is not an IANA time zone name[^\n]*\nrc=64")
 endif()
 # A device's calibration through the API, the DDS link played by the test.
 rehab_test(test_clinic_calibration SOURCES test_clinic_calibration.cpp LIBS rehab::clinic_api LABELS unit TIMEOUT 60)
