@@ -159,18 +159,24 @@ Result<CalibrationJob> Calibrations::latest(const Principal& p, const std::strin
   return it->second;
 }
 
+Result<CalibrationJob*> Calibrations::latest_locked(const std::string& device_id, const std::string& request_id) {
+  auto it = jobs_.find(device_id);
+  if (it == jobs_.end() || it->second.request_id != request_id)
+    return rx::fail(Errc::kNotFound, "calibration " + request_id + " is not device " + device_id +
+                                         "'s latest calibration" +
+                                         (it == jobs_.end() ? std::string() : " (that is " + it->second.request_id + ")"));
+  return &it->second;
+}
+
 Result<CalibrationJob> Calibrations::accept(const Principal& p, const std::string& device_id,
                                             const std::string& request_id) {
   auto d = visible(p, device_id, "calibration.accept");
   if (!d) return tl::unexpected(d.error());
   auto store_lock = c_.lock();
   std::lock_guard<std::mutex> lock(jobs_mutex_);
-  auto it = jobs_.find(device_id);
-  if (it == jobs_.end() || it->second.request_id != request_id)
-    return rx::fail(Errc::kNotFound, "calibration " + request_id + " is not device " + device_id +
-                                         "'s latest calibration" +
-                                         (it == jobs_.end() ? std::string() : " (that is " + it->second.request_id + ")"));
-  CalibrationJob& j = it->second;
+  auto latest = latest_locked(device_id, request_id);
+  if (!latest) return tl::unexpected(latest.error());
+  CalibrationJob& j = **latest;
   if (!j.result || (j.state != CalibrationState::kSucceeded && j.state != CalibrationState::kDeviceRefused))
     return rx::fail(Errc::kConflict, "calibration " + request_id + " is " + std::string(to_string(j.state)) +
                                          ": only a succeeded result (or one the device refused, to retry) can be accepted");
@@ -202,12 +208,9 @@ Result<CalibrationJob> Calibrations::reject(const Principal& p, const std::strin
   if (!d) return tl::unexpected(d.error());
   auto store_lock = c_.lock();
   std::lock_guard<std::mutex> lock(jobs_mutex_);
-  auto it = jobs_.find(device_id);
-  if (it == jobs_.end() || it->second.request_id != request_id)
-    return rx::fail(Errc::kNotFound, "calibration " + request_id + " is not device " + device_id +
-                                         "'s latest calibration" +
-                                         (it == jobs_.end() ? std::string() : " (that is " + it->second.request_id + ")"));
-  CalibrationJob& j = it->second;
+  auto latest = latest_locked(device_id, request_id);
+  if (!latest) return tl::unexpected(latest.error());
+  CalibrationJob& j = **latest;
   if (j.state != CalibrationState::kSucceeded && j.state != CalibrationState::kDeviceRefused)
     return rx::fail(Errc::kConflict, "calibration " + request_id + " is " + std::string(to_string(j.state)) +
                                          ": only a succeeded result waiting for a decision can be rejected");

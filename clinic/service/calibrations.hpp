@@ -155,6 +155,8 @@ class Calibrations {
              const nlohmann::json& detail);
   // The job of a request the link reports, made when it came from elsewhere; jobs_mutex_ held.
   CalibrationJob& job_for_locked(const std::string& device_id, const std::string& request_id);
+  // The device's latest job when it is request_id's (a decision names it), else kNotFound; jobs_mutex_ held.
+  Result<CalibrationJob*> latest_locked(const std::string& device_id, const std::string& request_id);
 
   ServiceContext& c_;
   Fleet& fleet_;
