@@ -207,18 +207,23 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
     return d >= utc_day_of(sc.start_utc_ns) && (sc.end_utc_ns == 0 || d < utc_day_of(sc.end_utc_ns));
   };
   double expected = 0.0;
+  // Expected on the window's days that have ended (all but today): today's
+  // sessions may still come, so a plan on its first day is not behind.
+  double expected_ended = 0.0;
   json per_rx = json::array();
   std::vector<std::uint32_t> per_day_limit(static_cast<std::size_t>(days), 0);
   for (const auto& v : in_force) {
     const auto& sc = v.plan.schedule;
-    int active_days = 0;
+    int active_days = 0, active_ended = 0;
     for (int d = 0; d < days; ++d)
       if (active_on(sc, first_day + ch::days{d})) {
         ++active_days;
+        if (d < days - 1) ++active_ended;
         per_day_limit[static_cast<std::size_t>(d)] += sc.sessions_per_day;
       }
     const double exp = static_cast<double>(sc.sessions_per_week) * active_days / 7.0;
     expected += exp;
+    expected_ended += static_cast<double>(sc.sessions_per_week) * active_ended / 7.0;
     per_rx.push_back({{"prescription_id", v.id},
                       {"version", v.version},
                       {"device_id", v.device_id},
@@ -227,7 +232,7 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
                       {"start_date", rx::format_date(sc.start_utc_ns)},
                       {"expected_sessions", std::round(exp * 10) / 10}});
   }
-  int completed = 0, partial = 0;
+  int completed = 0, partial = 0, completed_ended = 0;
   json day_rows = json::array();
   for (int d = 0; d < days; ++d) {
     const ch::sys_days day = first_day + ch::days{d};
@@ -236,6 +241,7 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
     for (const auto& s : sessions)
       if (s.started_utc_ns >= begin && s.started_utc_ns < end) (s.completed ? c : pa)++;
     completed += c;
+    if (d < days - 1) completed_ended += c;
     partial += pa;
     const auto limit = per_day_limit[static_cast<std::size_t>(d)];
     day_rows.push_back({{"date", civil_date_text(day)},
@@ -255,8 +261,13 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
               {"completed_sessions", completed},
               {"partial_sessions", partial},
               {"per_day", day_rows}};
-  out["adherence_percent"] =
-      expected > 0 ? json(std::min(100.0, std::round(1000.0 * completed / expected) / 10.0)) : json(nullptr);
+  const auto percent = [](int done, double exp) {
+    return exp > 0 ? json(std::min(100.0, std::round(1000.0 * done / exp) / 10.0)) : json(nullptr);
+  };
+  out["adherence_percent"] = percent(completed, expected);
+  out["ended_days"] = {{"expected_sessions", std::round(expected_ended * 10) / 10},
+                       {"completed_sessions", completed_ended},
+                       {"adherence_percent", percent(completed_ended, expected_ended)}};
   json ss = json::array();
   for (const auto& s : sessions) {
     json j = rx::to_json(s);

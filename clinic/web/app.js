@@ -739,9 +739,11 @@ function alertsOf(row) {
   const s = row.last;
   if (s && s.status === 'aborted') out.push({ level: 'warn', text: 'Last session aborted' });
   if (s && s.samples_lost > 0) out.push({ level: 'warn', text: 'Last session: ' + s.samples_lost + ' samples lost' });
-  const a = row.adherence;
-  if (a && a.expected_sessions > 0 && a.adherence_percent !== null && a.adherence_percent < LOW_ADHERENCE_PERCENT) {
-    out.push({ level: 'warn', text: 'Adherence ' + a.adherence_percent + ' %' });
+  // Behind only on days that have ended, and only once a whole session was
+  // due: a plan on its first day, or one session a week, is not "behind".
+  const e = row.adherence && row.adherence.ended_days;
+  if (e && e.expected_sessions >= 1 && e.adherence_percent !== null && e.adherence_percent < LOW_ADHERENCE_PERCENT) {
+    out.push({ level: 'warn', text: 'Adherence ' + e.adherence_percent + ' % (days before today)' });
   }
   for (const src of state.alertSources) { try { out.push(...(src(row) || [])); } catch (e) { /* a panel's bug stays its own */ } }
   return out;

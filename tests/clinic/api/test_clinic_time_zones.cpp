@@ -187,5 +187,26 @@ TEST_F(TimeZones, APlanWithoutStartDateStartsOnThePatientsToday) {
   EXPECT_EQ(day(a, "2026-06-10")["completed"], 1);
 }
 
+// Today's sessions may still come: a plan on its first day is not behind on
+// the days that have ended, however many sessions today still expects.
+TEST_F(TimeZones, AdherenceOnEndedDaysLeavesTodayOutSoAFirstDayIsNotBehind) {
+  start("2026-01-01T09:00:00Z");
+  patient_with_plan("Europe/Rome", 1);  // 7 a week from 2026-01-01
+  json a = adherence(7);
+  EXPECT_EQ(a["expected_sessions"], 1.0);
+  EXPECT_EQ(a["adherence_percent"], 0.0);
+  EXPECT_EQ(a["ended_days"]["expected_sessions"], 0.0);
+  EXPECT_TRUE(a["ended_days"]["adherence_percent"].is_null()) << a.dump();
+  // Three days later, one session on the first day, one today (local days).
+  start("2026-01-04T09:00:00Z");
+  session("d-1", "2026-01-01T10:00:00Z");
+  session("d-4", "2026-01-04T08:00:00Z");
+  a = adherence(7);
+  EXPECT_EQ(a["completed_sessions"], 2);
+  EXPECT_EQ(a["ended_days"]["expected_sessions"], 3.0);
+  EXPECT_EQ(a["ended_days"]["completed_sessions"], 1);
+  EXPECT_EQ(a["ended_days"]["adherence_percent"], 33.3);
+}
+
 }  // namespace
 }  // namespace rehab::clinic
