@@ -11,6 +11,6 @@ rehab_library(prescription_pg
 
 rehab_library(recording_pg
   SOURCES ${PROJECT_SOURCE_DIR}/clinic/recording/pg_store.cpp ${PROJECT_SOURCE_DIR}/clinic/recording/pg_write.cpp
-          ${PROJECT_SOURCE_DIR}/clinic/recording/pg_read.cpp
+          ${PROJECT_SOURCE_DIR}/clinic/recording/pg_read.cpp ${PROJECT_SOURCE_DIR}/clinic/recording/pg_group.cpp
   PUBLIC rehab::recording rehab::pgsql
   PRIVATE PkgConfig::PQXX)

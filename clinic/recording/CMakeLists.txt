@@ -2,7 +2,7 @@
 # threaded recorder, per-block / per-session metrics of stored sessions.
 rehab_library(recording
   SOURCES store.cpp sqlite_store.cpp sqlite_write.cpp sqlite_read.cpp block_writer.cpp sample_block.cpp
-          sample_stream.cpp recorder_core.cpp recorder.cpp summaries.cpp
+          sample_stream.cpp shard.cpp recorder_core.cpp recorder.cpp summaries.cpp
   PUBLIC rehab::core rehab::contract rehab::metrics
   PRIVATE rehab::sqlite SQLite::SQLite3 Threads::Threads PkgConfig::ZSTD)
 # Blocks are decoded with plain IEEE operations: no fused multiply-add on

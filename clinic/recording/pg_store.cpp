@@ -212,6 +212,22 @@ CREATE TABLE sample_blocks (
 );
 CREATE INDEX sample_blocks_by_session_time ON sample_blocks (session_ref, t_first_utc_ns);
 )sql"},
+    // Several recorders of one site (PgOptions::group): their leases. A
+    // member is live while its heartbeat is within its lease and the
+    // session advisory lock lock_key is held (by its connection).
+    {3, "recorder members", R"sql(
+CREATE TABLE recorder_members (
+  site_id TEXT NOT NULL,
+  member_id TEXT NOT NULL,
+  lock_key BIGINT NOT NULL,
+  host TEXT NOT NULL DEFAULT '',
+  pid BIGINT NOT NULL DEFAULT 0,
+  lease_ms BIGINT NOT NULL,
+  joined TIMESTAMPTZ NOT NULL,
+  heartbeat TIMESTAMPTZ NOT NULL,
+  PRIMARY KEY (site_id, member_id)
+);
+)sql"},
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kPgSchemaVersion));
 
@@ -363,6 +379,7 @@ constexpr Prepared kStatements[] = {
 }  // namespace
 
 PgStore::PgStore() : impl_(std::make_unique<Impl>()) {}
+WriterGroup* PgStore::group() noexcept { return impl_->group.get(); }
 PgStore::~PgStore() = default;
 
 Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgOptions& options) {
@@ -404,6 +421,12 @@ Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgO
     for (const auto& p : kStatements) st->impl_->conn->prepare(p.name, p.sql);
   } catch (const std::exception& e) {
     return error("PostgreSQL " + st->shown_ + ": cannot prepare statements: " + pgsql::describe(e).message);
+  }
+  if (options.group) {
+    if (options.read_only) return error("PostgreSQL " + st->shown_ + ": a reader cannot join a group of writers");
+    auto g = Impl::Group::join(*st->impl_, *options.group, st->shown_);
+    if (!g) return tl::unexpected(g.error());
+    st->impl_->group = std::move(*g);
   }
   return st;
 }

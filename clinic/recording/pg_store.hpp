@@ -29,19 +29,34 @@
 // Thread safety: one instance is one connection and is not thread-safe; use
 // one per thread (the recorder's writer and its summariser open their own).
 // Several instances and processes may share one database and one site.
+#include <chrono>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "clinic/recording/store.hpp"
 
 namespace rehab::recording {
 
-inline constexpr int kPgSchemaVersion = 2;
+inline constexpr int kPgSchemaVersion = 3;
+
+// One of several recorders writing one site (rehab-recorder --share-devices).
+// Joining takes a session advisory lock named by site and member id (a
+// second process with the same id is refused) and registers a lease in
+// rehab_recording.recorder_members. Devices are claimed one by one
+// (group()->claim: a session advisory lock per site and device); write()
+// refuses a batch with rows of a device this connection does not hold, and
+// takes no site-wide lock (writers of different devices commit in parallel).
+struct PgGroupOptions {
+  std::string member_id;                  // unique per site; what rendezvous hashing ranks
+  std::chrono::milliseconds lease{3000};  // a member that has not renewed for this long is gone
+};
 
 struct PgOptions {
   bool read_only = false;  // review: never writes, never migrates (reads schema version 1 as it is)
   SampleFormat sample_format = SampleFormat::kBlocks;  // what a writer stores (both are always read)
   std::size_t block_samples = 2000;  // a session's blocks are merged at this many samples (SqliteOptions)
+  std::optional<PgGroupOptions> group;  // set: one writer of a group (WriterGroup)
 };
 
 class PgStore final : public SessionStore {
@@ -51,6 +66,7 @@ class PgStore final : public SessionStore {
   PgStore(const PgStore&) = delete;
   PgStore& operator=(const PgStore&) = delete;
 
+  WriterGroup* group() noexcept override;
   Status write(const WriteBatch& batch) override;
   Result<std::vector<SessionInfo>> sessions(const SessionFilter& filter) override;
   Result<std::optional<SessionInfo>> session(const SessionIdentity& key) override;

@@ -11,7 +11,9 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
+#include <vector>
 
 #include "clinic/pgsql/pg.hpp"
 #include "clinic/recording/block_writer.hpp"
@@ -95,11 +97,36 @@ struct PgStore::Impl {
   SampleFormat format = SampleFormat::kBlocks;
   detail::BlockWriter blocks;
   class BlockRows;  // BlockWriter's row operations in one transaction (pg_write.cpp)
+  class Group;      // WriterGroup of this connection (pg_group.cpp)
+  std::unique_ptr<Group> group;
 
   // sessions.id of a key, 0 when the session is not stored.
   Result<std::int64_t> ref_of(pqxx::transaction_base& tx, const SessionIdentity& k);
   DeviceModel model_of(pqxx::transaction_base& tx, std::string_view device_id);
   Status write_rows(const WriteBatch& b, pqxx::transaction_base& tx);
+};
+
+class PgStore::Impl::Group final : public WriterGroup {
+ public:
+  static Result<std::unique_ptr<Group>> join(Impl& impl, const PgGroupOptions& options, const std::string& shown);
+  ~Group() override = default;
+  const std::string& member_id() const noexcept override { return options_.member_id; }
+  Result<std::vector<std::string>> heartbeat() override;
+  Result<bool> claim(const std::string& device_id) override;
+  Status release(const std::string& device_id) override;
+  bool holds(std::string_view device_id) const noexcept override { return held_.count(device_id) != 0; }
+  Status leave() override;
+  // The first device of the batch that this connection does not hold, if any.
+  std::optional<std::string> foreign_device(const WriteBatch& b) const;
+
+ private:
+  Group(Impl& impl, PgGroupOptions options, std::string shown)
+      : impl_(impl), options_(std::move(options)), shown_(std::move(shown)) {}
+  Impl& impl_;
+  PgGroupOptions options_;
+  std::string shown_;
+  std::set<std::string, std::less<>> held_;
+  bool left_ = false;
 };
 
 }  // namespace rehab::recording

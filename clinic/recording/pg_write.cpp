@@ -189,10 +189,17 @@ Status PgStore::Impl::write_rows(const WriteBatch& b, pqxx::transaction_base& tx
 
 Status PgStore::write(const WriteBatch& batch) {
   if (batch.empty()) return {};
+  if (impl_->group) {
+    // One of several writers: only devices this connection holds; no site
+    // lock (no two writers share a row, so their commits run in parallel).
+    if (auto d = impl_->group->foreign_device(batch))
+      return error("PostgreSQL " + shown_ + " site " + site_ + ": write refused, batch not stored: device " + *d +
+                   " is not held by recorder " + impl_->group->member_id() + " (another recorder records it)");
+  }
   Status st;
   try {
     pqxx::work tx(*impl_->conn);
-    tx.exec_prepared("lock_site", site_);
+    if (!impl_->group) tx.exec_prepared("lock_site", site_);
     st = impl_->write_rows(batch, tx);
     if (st) tx.commit();  // else the destructor rolls back
   } catch (const std::exception& e) {

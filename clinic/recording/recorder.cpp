@@ -6,6 +6,7 @@
 #include <limits>
 #include <map>
 
+#include "clinic/recording/shard.hpp"
 #include "clinic/recording/summaries.hpp"
 #include "device/core/clock.hpp"
 
@@ -42,6 +43,7 @@ Recorder::Recorder(std::unique_ptr<SessionStore> store, StoreFactory factory, Re
       store_(std::move(store)),
       core_(*store_, std::chrono::duration_cast<std::chrono::nanoseconds>(options.late_sample_grace).count()),
       ring_(options.sample_capacity + options.record_reserve) {
+  group_ = store_->group();
   run_.run_id = utc_ns();
   run_.started_utc_ns = run_.run_id;
   run_.updated_utc_ns = run_.run_id;
@@ -51,10 +53,26 @@ Recorder::Recorder(std::unique_ptr<SessionStore> store, StoreFactory factory, Re
 
 Recorder::~Recorder() { stop(); }
 
+bool Recorder::owned_locked(std::string_view device_id, bool sample) noexcept {
+  if (!group_ || owned_.find(device_id) != owned_.end()) return true;
+  try {
+    if (seen_.find(device_id) == seen_.end()) seen_.emplace(device_id);  // once per device
+  } catch (...) {
+    // Out of memory: the device is not claimed yet, nothing else is harmed.
+  }
+  ++(sample ? samples_not_owned_ : records_not_owned_);
+  return false;
+}
+
 template <class T>
 bool Recorder::push_record(T&& r) {
   constexpr bool is_sample = std::is_same_v<std::decay_t<T>, StateSample>;
   std::lock_guard lock(q_mu_);
+  if constexpr (is_sample) {
+    if (!owned_locked(r.device_id.view(), true)) return true;  // another recorder's: not ours to store
+  } else {
+    if (!owned_locked(r.device_id, false)) return true;
+  }
   if constexpr (is_sample) {
     if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
       ++samples_dropped_;
@@ -89,6 +107,7 @@ std::size_t Recorder::push(std::span<const StateSample> samples) noexcept {
   {
     std::lock_guard lock(q_mu_);
     for (const auto& s : samples) {
+      if (!owned_locked(s.device_id.view(), true)) continue;  // another recorder's
       if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
         ++samples_dropped_;
         continue;
@@ -123,8 +142,14 @@ void Recorder::publish_stats() {
     s.records_dropped = records_dropped_;
     s.queue_depth = size_;
     s.queue_high_water = high_water_;
+    s.samples_not_owned = samples_not_owned_;
+    s.records_not_owned = records_not_owned_;
+    s.devices_held = owned_.size();
   }
   std::lock_guard lock(stats_mu_);
+  s.members = members_.size();
+  s.devices_claimed = claimed_;
+  s.devices_released = released_;
   s.batches_written = stats_.batches_written;
   s.write_failures = stats_.write_failures;
   s.summaries_written = stats_.summaries_written;
@@ -155,6 +180,9 @@ RecorderStats Recorder::stats() const {
   s.records_dropped = records_dropped_;
   s.queue_depth = size_;
   s.queue_high_water = high_water_;
+  s.samples_not_owned = samples_not_owned_;
+  s.records_not_owned = records_not_owned_;
+  s.devices_held = owned_.size();
   return s;
 }
 
@@ -208,6 +236,7 @@ void Recorder::writer_loop() {
   std::uint64_t popped_uncommitted = 0;
   std::optional<clock::time_point> oldest;  // of the uncommitted records
   auto last_heartbeat = clock::now();
+  auto last_membership = clock::now() - options_.membership_interval;  // the first step at once
   auto retry_at = clock::time_point::min();
   std::optional<clock::time_point> stop_deadline;
   for (;;) {
@@ -268,13 +297,28 @@ void Recorder::writer_loop() {
         oldest.reset();
         last_heartbeat = now;
         retry_at = clock::time_point::min();
+        if (group_) finish_releases();
       } else {
         retry_at = now + options_.retry_backoff;
       }
     }
+    if (group_ && !stopping && now - last_membership >= options_.membership_interval) {
+      last_membership = now;
+      membership_step();
+    }
     if (stopping && queue_empty && !oldest) {
       // Final run record (stopped time) even when there was nothing left to write.
       if (!run_.stopped_utc_ns) write_batch(true);
+      if (group_) {
+        // Everything is committed: hand every device on at once.
+        if (auto st = group_->leave(); !st) {
+          std::lock_guard lock(stats_mu_);
+          stats_.last_error = st.error().message;
+        }
+        std::lock_guard lock(q_mu_);
+        released_ += owned_.size();
+        owned_.clear();
+      }
       publish_stats();
       return;
     }
@@ -286,6 +330,94 @@ void Recorder::writer_loop() {
                           " rows not stored: " + stats_.last_error;
       return;
     }
+  }
+}
+
+// Writer thread. Members and claims go through the writer's own connection
+// (the device locks must be held by the connection that writes).
+void Recorder::membership_step() {
+  auto members = group_->heartbeat();
+  if (!members) {
+    std::lock_guard lock(stats_mu_);
+    stats_.last_error = members.error().message;
+    return;  // keep what is held: the locks are still ours while the connection lives
+  }
+  std::vector<std::string> seen;
+  std::vector<std::string> to_release;
+  {
+    std::lock_guard lock(q_mu_);
+    seen.assign(seen_.begin(), seen_.end());
+  }
+  const std::string& me = group_->member_id();
+  std::vector<std::string> to_claim;
+  for (const auto& d : seen) {
+    const bool mine = rendezvous_owner(d, *members) == me;
+    const bool held = group_->holds(d);
+    if (mine && !held) to_claim.push_back(d);
+    if (!mine && held && !releasing_.count(d)) to_release.push_back(d);
+    if (mine && releasing_.count(d)) {  // assigned back before it was handed on: still held, take it again
+      releasing_.erase(d);
+      std::lock_guard lock(q_mu_);
+      owned_.insert(d);
+    }
+  }
+  if (!to_release.empty()) {
+    // Stop taking their records now; the lock goes once what was queued is committed.
+    std::lock_guard lock(q_mu_);
+    for (const auto& d : to_release) {
+      owned_.erase(d);
+      releasing_.insert(d);
+    }
+    release_after_ = accepted_total_;
+  }
+  for (const auto& d : to_claim) {
+    auto got = group_->claim(d);
+    if (!got) {
+      std::lock_guard lock(stats_mu_);
+      stats_.last_error = got.error().message;
+      continue;
+    }
+    if (!*got) continue;  // its previous writer still holds it: again at the next step
+    core_.adopt_device(d, "taken over by recorder " + me);
+    ++claimed_;
+    std::lock_guard lock(q_mu_);
+    owned_.insert(d);
+  }
+  {
+    std::lock_guard lock(stats_mu_);
+    members_ = std::move(*members);
+  }
+}
+
+// Writer thread, after a committed batch: hands on the devices whose last
+// queued records are now stored.
+void Recorder::finish_releases() {
+  if (releasing_.empty()) return;
+  {
+    std::lock_guard lock(done_mu_);
+    if (committed_total_ < release_after_) return;
+  }
+  for (auto it = releasing_.begin(); it != releasing_.end();) {
+    {
+      std::lock_guard lock(q_mu_);
+      if (owned_.count(*it)) {  // claimed back meanwhile: still ours
+        it = releasing_.erase(it);
+        continue;
+      }
+    }
+    if (auto st = group_->release(*it); !st) {
+      std::lock_guard lock(stats_mu_);
+      stats_.last_error = st.error().message;
+      ++it;
+      continue;
+    }
+    core_.release_device(*it);
+    ++released_;
+    {
+      std::lock_guard lock(stats_mu_);
+      stored_.erase(*it);  // its progress is the next owner's to report
+    }
+    it = releasing_.erase(it);
   }
 }
 

@@ -14,6 +14,18 @@
 // A summariser thread, with its own store connection, computes block and
 // session metrics after they end and reports them through the callback.
 //
+// Several recorders, one database: when the store is one of a group of
+// writers (SessionStore::group(), PgStore with PgOptions::group), each
+// recorder records only the devices that rendezvous hashing over the live
+// members gives it; push() drops (and counts) the others' records without
+// queueing them. Every membership_interval the writer thread refreshes its
+// lease, takes the devices newly its own (claim: the device's lock; then the
+// core reloads its last committed sequence and open session, so the samples
+// nobody stored during the hand-over are a gap of the same session row) and
+// hands on the ones that are no longer (after the batch with their last
+// queued rows is committed). stop() leaves the group: its devices move at
+// the others' next membership refresh.
+//
 // Backpressure: the queue holds at most sample_capacity samples plus
 // record_reserve other records (events, faults: rarer and more valuable, so
 // they have room of their own). When full, push() refuses and counts; what is
@@ -29,6 +41,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <span>
 #include <thread>
@@ -53,6 +66,10 @@ struct RecorderOptions {
   // (state and events travel on different topics); then their summary is made.
   std::chrono::milliseconds late_sample_grace{1000};
   metrics::MetricOptions metric_options;
+  // With a store of several writers (SessionStore::group()): how often the
+  // membership is refreshed and the devices re-assigned (rendezvous hashing
+  // of the device id over the live members, shard.hpp).
+  std::chrono::milliseconds membership_interval{500};
 };
 
 struct RecorderStats {
@@ -67,6 +84,15 @@ struct RecorderStats {
   std::uint64_t summaries_written = 0;
   std::uint64_t summary_failures = 0;
   CoreCounters core;  // samples stored (samples_batched), gaps, lost, idle, duplicates ...
+  // Several writers (SessionStore::group()): records of devices another
+  // recorder records (not queued, not lost), the devices held, the live
+  // members last seen, and hand-overs (devices taken over / handed on).
+  std::uint64_t samples_not_owned = 0;
+  std::uint64_t records_not_owned = 0;
+  std::size_t devices_held = 0;
+  std::size_t members = 0;
+  std::uint64_t devices_claimed = 0;
+  std::uint64_t devices_released = 0;
   std::string last_error;
 };
 
@@ -124,6 +150,10 @@ class Recorder {
   void summariser_loop();
   bool write_batch(bool final);
   void publish_stats();
+  // Group mode: whether a record of this device is taken (under q_mu_).
+  bool owned_locked(std::string_view device_id, bool sample) noexcept;
+  void membership_step();
+  void finish_releases();
 
   RecorderOptions options_;
   StoreFactory factory_;
@@ -155,6 +185,16 @@ class Recorder {
   mutable std::mutex stats_mu_;
   RecorderStats stats_;
   std::map<std::string, StoredProgress> stored_;  // under stats_mu_
+
+  // Group mode (store_->group() != nullptr).
+  WriterGroup* group_ = nullptr;
+  std::set<std::string, std::less<>> owned_;  // under q_mu_: devices whose records push() takes
+  std::set<std::string, std::less<>> seen_;   // under q_mu_: every device pushed (candidates to claim)
+  std::uint64_t samples_not_owned_ = 0, records_not_owned_ = 0;  // under q_mu_
+  std::set<std::string> releasing_;            // writer thread: no longer taken, lock still held
+  std::uint64_t release_after_ = 0;            // ... until committed_total_ reaches this
+  std::vector<std::string> members_;           // writer thread
+  std::uint64_t claimed_ = 0, released_ = 0;   // writer thread (copied into stats_)
 
   std::atomic<bool> stopping_{false};
   bool stopped_ = false;

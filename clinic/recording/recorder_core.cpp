@@ -18,6 +18,9 @@ RecorderCore::Device& RecorderCore::device(const std::string& id) {
     } else if (*last) {
       d.gaps.resume_after((*last)->last_sequence);
       d.last_t_utc_ns = (*last)->last_seen_utc_ns;  // the outage's gap starts at the last stored sample
+      d.resumed = true;
+      d.stored_sequence = (*last)->last_sequence;
+      d.stored_t_utc_ns = (*last)->last_seen_utc_ns;
     }
   }
   return d;
@@ -47,8 +50,13 @@ RecorderCore::Session* RecorderCore::session(const SessionIdentity& key, std::in
     s.dirty = true;
     ++counters_.sessions_resumed;
     auto& ref = sessions_.emplace(key, std::move(s)).first->second;
+    std::string why = "recorder restarted";
+    if (auto a = adopted_.find(key.device_id); a != adopted_.end()) {
+      why = std::move(a->second);
+      adopted_.erase(a);
+    }
     note(key, EventKind::kRecorderResumed, t_utc_ns, ref.record.last_sequence,
-         "recorder restarted; session continued after sequence " + std::to_string(ref.record.last_sequence));
+         why + "; session continued after sequence " + std::to_string(ref.record.last_sequence));
     return &ref;
   }
   if (!create) return nullptr;
@@ -145,6 +153,13 @@ void RecorderCore::on_sample(const StateSample& s) {
   ++counters_.samples_in;
   const std::string device_id = s.device_id.str();
   Device& dev = device(device_id);
+  if (dev.resumed) {
+    if (s.sequence <= dev.stored_sequence && s.t_utc_ns <= dev.stored_t_utc_ns) {
+      ++counters_.duplicates;  // stored already (by the previous owner of the device)
+      return;
+    }
+    dev.resumed = false;
+  }
   const std::uint64_t previous = dev.gaps.last();
   const auto obs = dev.gaps.observe(s.sequence);
   if (obs.kind == GapDetector::Kind::kDuplicate) {
@@ -276,6 +291,19 @@ void RecorderCore::on_event(const SessionEventRecord& e) {
     default:
       break;  // pause, resume, rest: kept in the event log, used by the metrics
   }
+}
+
+void RecorderCore::release_device(const std::string& device_id) {
+  devices_.erase(device_id);
+  adopted_.erase(device_id);
+  for (auto it = sessions_.begin(); it != sessions_.end();)
+    it = it->first.device_id == device_id ? sessions_.erase(it) : std::next(it);
+  // Closed-session cache entries of the device stay true (an end is never undone).
+}
+
+void RecorderCore::adopt_device(const std::string& device_id, std::string why) {
+  release_device(device_id);
+  adopted_[device_id] = std::move(why);
 }
 
 void RecorderCore::on_fault(FaultRecord f) {

@@ -82,6 +82,17 @@ class RecorderCore {
   // now_mono_ns: the caller's monotonic clock (for the late-sample grace).
   std::vector<SummaryJob> batch_written(std::int64_t now_mono_ns = 0);
 
+  // Hand-over between recorders sharing one database (WriterGroup):
+  // release_device forgets everything held in memory of the device (its open
+  // sessions stay open in the store, for the next owner to continue); call it
+  // after the batch holding its last rows was written. adopt_device does the
+  // same before this core takes a device over, so that its last committed
+  // sequence and open session are reloaded from the store, whoever wrote
+  // them: the samples not stored in between become one gap, and the resumed
+  // session's note says `why` (e.g. "taken over by recorder B").
+  void release_device(const std::string& device_id);
+  void adopt_device(const std::string& device_id, std::string why);
+
   const CoreCounters& counters() const noexcept { return counters_; }
   std::size_t open_sessions() const noexcept { return sessions_.size(); }
   // Sessions waiting for one more batch to carry their trailing gap.
@@ -116,6 +127,13 @@ class RecorderCore {
   struct Device {
     GapDetector gaps;
     bool loaded = false;  // last sequence fetched from the store
+    // Until the first sample after what the store held: a sample at or
+    // before the stored one (number and device time) is a late delivery of
+    // what another writer (or this one before a restart) already stored: a
+    // duplicate, not a counter reset.
+    bool resumed = false;
+    std::uint64_t stored_sequence = 0;
+    std::int64_t stored_t_utc_ns = 0;
     std::string session_id;  // current session ("" outside)
     std::int64_t last_t_utc_ns = 0;
     bool progress_dirty = false;
@@ -136,6 +154,7 @@ class RecorderCore {
   std::map<std::string, Device> devices_;
   std::map<SessionIdentity, Session> sessions_;
   std::set<SessionIdentity> closed_;  // cache of sessions known to be closed (not state)
+  std::map<std::string, std::string> adopted_;  // device -> why, for the next resumed session's note
   WriteBatch batch_;
   CoreCounters counters_;
 };

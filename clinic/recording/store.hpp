@@ -14,6 +14,7 @@
 #include <limits>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "clinic/metrics/movement.hpp"
@@ -143,9 +144,36 @@ struct SessionFilter {
   std::optional<std::int64_t> to_utc_ns;    // started < to
 };
 
+// Several recorders writing one database (PgStore opened with
+// PgOptions::group): who is alive, and which devices this connection holds.
+// A device is written by the one connection that holds its lock; the store
+// refuses a batch with rows of a device it does not hold, so two recorders
+// never both write one device, whatever their member lists say. Locks die
+// with the connection (a killed recorder's are free at once). Same thread
+// rules as the store it belongs to.
+class WriterGroup {
+ public:
+  virtual ~WriterGroup() = default;
+  virtual const std::string& member_id() const noexcept = 0;
+  // Refreshes this member's lease; returns the live members (this one
+  // included), sorted: those whose lease has not expired and whose
+  // connection is still open.
+  virtual Result<std::vector<std::string>> heartbeat() = 0;
+  // Takes the device's lock: true when held now, false while another
+  // connection holds it.
+  virtual Result<bool> claim(const std::string& device_id) = 0;
+  virtual Status release(const std::string& device_id) = 0;
+  virtual bool holds(std::string_view device_id) const noexcept = 0;
+  // Releases every device and ends the membership at once (a clean stop;
+  // without it the others notice within the lease).
+  virtual Status leave() = 0;
+};
+
 class SessionStore {
  public:
   virtual ~SessionStore() = default;
+  // Non-null when this store is one of several writers (see WriterGroup).
+  virtual WriterGroup* group() noexcept { return nullptr; }
 
   // Atomic. On failure nothing of the batch is stored and the error names the cause.
   virtual Status write(const WriteBatch& batch) = 0;

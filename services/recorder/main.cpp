@@ -2,6 +2,7 @@
 //
 //   rehab-recorder [--db FILE] [--dds-domain N] [--dds-profile NAME] [--flush-ms MS]
 //                  [--queue N] [--stats-s S] [--per-sample-state] [--sample-format blocks|rows]
+//                  [--share-devices [--recorder-id ID] [--lease-ms MS]]
 //
 // Subscribes to device info, state, faults, commands, session events and
 // prescriptions of all devices (partition "device/*", each sample checked
@@ -27,6 +28,12 @@
 // first batch arrives (clinic/recorder/state_sources.hpp): for a few such
 // devices, or to compare with the old path (bench_recorder_ingest --batch 1).
 // A kill -9 loses at most the last ~100 ms; a restart continues open sessions.
+// --share-devices (PostgreSQL only): several recorders of one site divide the
+// devices between them (rendezvous hashing of the device id over the live
+// recorders, clinic/recording/shard.hpp); each records only its own, holding
+// a lock per device in the database, and a recorder that stops or dies hands
+// its devices to the others within its lease (kill -9: the next membership
+// refresh, 0.5 s) plus one commit, the samples in between recorded as a gap.
 // Exit codes (device/cli/options.hpp): 0 stopped cleanly, 64 bad usage, 3 database cannot be
 // opened, 5 DDS set-up failed, 70 internal error (an exception, one line on stderr).
 #include <signal.h>
@@ -37,7 +44,9 @@
 #include <cstdio>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
 #include <vector>
 
@@ -161,6 +170,9 @@ static int run_main(int argc, char** argv) {
   int stats_s = 10;
   bool per_sample_state = false;
   std::string sample_format = "blocks";
+  bool share = false;
+  std::string recorder_id;
+  int lease_ms = 3000;
   style.db(app, db,
                  "site database: a SQLite file (default: $REHAB_DATA_DIR/site.db or /var/lib/rehablink/site/site.db) "
                  "or postgresql://user@host/db[?site=ID] (PostgreSQL)");
@@ -176,17 +188,51 @@ static int run_main(int argc, char** argv) {
                  "how samples are stored: blocks (compressed, the default) or rows (one per sample, as before "
                  "blocks: for comparisons); both are always read")
       ->check(CLI::IsMember({"blocks", "rows"}));
+  app.add_flag("--share-devices", share,
+               "one of several recorders of this site: record only the devices rendezvous hashing gives this "
+               "recorder among the live ones, and take over those of a recorder that stops (needs --db "
+               "postgresql://...; every recorder of the site must use it)");
+  app.add_option("--recorder-id", recorder_id,
+                 "with --share-devices: this recorder's id, unique per site and stable across restarts, so that "
+                 "it gets the same devices back (default: the host name)");
+  app.add_option("--lease-ms", lease_ms,
+                 "with --share-devices: a recorder that has not renewed its membership for this long is gone "
+                 "and its devices move (a killed process's at once: its connection closes)")
+      ->check(CLI::Range(500, 600000));
   if (auto rc = style.parse(argc, argv)) return *rc;
 
   // --db postgresql://... selects the PostgreSQL store (multi-site clinics); anything else is a SQLite file.
   const bool use_pg = rehab::pgsql::is_postgres_uri(db);
   const auto format = sample_format == "rows" ? recording::SampleFormat::kRows : recording::SampleFormat::kBlocks;
-  auto open_store = [db, use_pg, format]() -> Result<std::unique_ptr<recording::SessionStore>> {
+  if (share && !use_pg) {
+    log::error("--share-devices needs a PostgreSQL site database (--db postgresql://...): a SQLite file has one writer");
+    return cli::kUsage;
+  }
+  if (!share && (!recorder_id.empty() || app.count("--lease-ms") > 0)) {
+    log::error("--recorder-id and --lease-ms are options of --share-devices");
+    return cli::kUsage;
+  }
+  if (share && recorder_id.empty()) {
+    char host[256] = {};
+    if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') {
+      log::error("--share-devices: no host name; give --recorder-id");
+      return cli::kUsage;
+    }
+    recorder_id = host;
+  }
+  // The writer's connection (the first the Recorder opens) is the group
+  // member holding the device locks; the summariser's is a plain one.
+  auto writer_opened = std::make_shared<bool>(false);
+  std::optional<recording::PgGroupOptions> group;
+  if (share) group = recording::PgGroupOptions{recorder_id, std::chrono::milliseconds(lease_ms)};
+  auto open_store = [db, use_pg, format, group, writer_opened]() -> Result<std::unique_ptr<recording::SessionStore>> {
     if (use_pg) {
       recording::PgOptions po;
       po.sample_format = format;
+      if (group && !*writer_opened) po.group = group;
       auto s = recording::PgStore::open(db, po);
       if (!s) return tl::unexpected(s.error());
+      if (po.group) *writer_opened = true;
       return std::unique_ptr<recording::SessionStore>(std::move(*s));
     }
     recording::SqliteOptions so;
@@ -199,7 +245,15 @@ static int run_main(int argc, char** argv) {
   const std::string db_shown = use_pg ? rehab::pgsql::redact_uri(db) : db;
   // Open once here so a bad file or an unreachable server is reported before any DDS traffic.
   {
-    auto probe = open_store();
+    auto probe_store = [&]() -> Result<std::unique_ptr<recording::SessionStore>> {
+      if (!use_pg) return open_store();
+      recording::PgOptions po;  // not a member: the Recorder's writer joins
+      po.sample_format = format;
+      auto s = recording::PgStore::open(db, po);
+      if (!s) return tl::unexpected(s.error());
+      return std::unique_ptr<recording::SessionStore>(std::move(*s));
+    };
+    auto probe = probe_store();
     if (!probe) {
       log::error("%s", probe.error().message.c_str());
       return 3;
@@ -325,19 +379,24 @@ static int run_main(int argc, char** argv) {
     if (p.active()) devices.set_blocks(p.device_id().to_string(), static_cast<std::uint32_t>(p.blocks().size()));
     r.push(recorder::to_record(p, utc_ns()));
   }));
-  log::notice("recording to %s (DDS domain %d, profile %s)", db_shown.c_str(), domain, profile.c_str());
+  if (share)
+    log::notice("recording to %s (DDS domain %d, profile %s) as recorder '%s', sharing the devices with the site's "
+                "other recorders (lease %d ms)",
+                db_shown.c_str(), domain, profile.c_str(), recorder_id.c_str(), lease_ms);
+  else
+    log::notice("recording to %s (DDS domain %d, profile %s)", db_shown.c_str(), domain, profile.c_str());
   // systemd (Type=notify): the store is open and every reader is taking.
   rehab::device::sd_notify_message("READY=1");
 
   // What the store holds of each device, once a second, for the clinic to
   // compare with the state it receives itself (idl/recording.idl). Devices
   // not stored for five minutes are no longer reported.
-  const std::string recorder_id = recorder_identity();
+  const std::string progress_id = recorder_identity();
   auto publish_progress = [&] {
     const std::int64_t now = utc_ns();
     for (const auto& p : r.stored_progress()) {
       if (now - p.stored_utc_ns > 300 * 1'000'000'000LL) continue;
-      (void)(*progress_writer)->write(recorder::to_progress(p, recorder_id, now, mono_ns()));
+      (void)(*progress_writer)->write(recorder::to_progress(p, progress_id, now, mono_ns()));
     }
   };
   auto last_stats = std::chrono::steady_clock::now();
@@ -353,7 +412,7 @@ static int run_main(int argc, char** argv) {
       const auto st = r.stats();
       log::info(
                    "samples accepted %llu stored %llu dropped %llu lost %llu (gaps %llu) idle %llu; "
-                   "queue %zu (max %zu); state batches %llu; write failures %llu%s%s",
+                   "queue %zu (max %zu); state batches %llu; write failures %llu%s%s%s",
                    static_cast<unsigned long long>(st.samples_accepted),
                    static_cast<unsigned long long>(st.core.samples_batched),
                    static_cast<unsigned long long>(st.samples_dropped),
@@ -361,6 +420,12 @@ static int run_main(int argc, char** argv) {
                    static_cast<unsigned long long>(st.core.gaps), static_cast<unsigned long long>(st.core.samples_idle),
                    st.queue_depth, st.queue_high_water, static_cast<unsigned long long>(batches.load()),
                    static_cast<unsigned long long>(st.write_failures),
+                   share ? ("; devices held " + std::to_string(st.devices_held) + " of " +
+                            std::to_string(st.members) + " recorders, taken over " +
+                            std::to_string(st.devices_claimed) + ", handed on " + std::to_string(st.devices_released) +
+                            ", samples of others " + std::to_string(st.samples_not_owned))
+                               .c_str()
+                         : "",
                    st.last_error.empty() ? "" : "; last error: ", st.last_error.c_str());
     }
   }
