@@ -121,7 +121,7 @@ Status PgStore::Impl::Group::leave() {
     pqxx::nontransaction n(*impl_.conn);
     n.exec_params0("DELETE FROM recorder_members WHERE site_id = $1 AND member_id = $2", impl_.site,
                    options_.member_id);
-    n.exec0("SELECT pg_advisory_unlock_all()");
+    n.exec("SELECT pg_advisory_unlock_all()");
     held_.clear();
     left_ = true;
     return {};

@@ -4,8 +4,10 @@
 // Needs the pg_server CTest fixture (deploy/postgres/test-server).
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <memory>
+#include <thread>
 
 #include "clinic/recording/pg_store.hpp"
 #include "tests/clinic/pgsql/pg_test_server.hpp"
@@ -146,7 +148,8 @@ TEST(PgStore, ReadOnlyOfAnEmptyDatabaseIsRefused) {
 TEST(PgStore, Version1SchemaIsReadAsItIsAndMigratedByAWriter) {
   const auto uri = rehab::test::fresh_database("rec_v1");
   { ASSERT_TRUE(open_pg(uri, false, SampleFormat::kRows)->write(session_batch("d1", "S1", 1, 101))); }
-  pg_exec(uri, "DROP TABLE rehab_recording.sample_blocks; DELETE FROM rehab_recording.schema_version WHERE version = 2");
+  pg_exec(uri, "DROP TABLE rehab_recording.sample_blocks; DROP TABLE rehab_recording.recorder_members; "
+               "DELETE FROM rehab_recording.schema_version WHERE version >= 2");
   {
     auto r = open_pg(uri, /*read_only=*/true);
     EXPECT_EQ(r->schema_version(), 1);
@@ -219,4 +222,147 @@ TEST(PgStore, ASessionsCommitsAreMergedIntoLargerBlocks) {
     return true;
   }));
   EXPECT_EQ(expect, 3051u);
+}
+
+// --- several writers of one site (PgOptions::group) ---
+
+namespace {
+
+std::uint64_t stored_count(SessionStore& s, const SessionIdentity& key) {
+  std::uint64_t n = 0;
+  auto st = s.for_each_sample(key, {}, [&](const StateSample&) {
+    ++n;
+    return true;
+  });
+  EXPECT_TRUE(st) << st.error().message;
+  return n;
+}
+
+std::unique_ptr<PgStore> open_member(const std::string& uri, const std::string& id,
+                                     std::chrono::milliseconds lease = std::chrono::milliseconds(3000)) {
+  PgOptions o;
+  o.group = PgGroupOptions{id, lease};
+  auto s = PgStore::open(uri, o);
+  if (!s) throw std::runtime_error(s.error().message);
+  return std::move(*s);
+}
+
+}  // namespace
+
+TEST(PgGroup, MembersSeeEachOtherAndAClosedConnectionLeavesAtOnce) {
+  const auto uri = with_param(pg_uri(), "site=" + rehab::test::unique_site("grp"));
+  auto a = open_member(uri, "rec-a");
+  auto b = open_member(uri, "rec-b");
+  auto m = a->group()->heartbeat();
+  ASSERT_TRUE(m) << m.error().message;
+  EXPECT_EQ(*m, (std::vector<std::string>{"rec-a", "rec-b"}));
+  // The same id twice is refused (each recorder of a site needs its own).
+  PgOptions dup;
+  dup.group = PgGroupOptions{"rec-a", std::chrono::milliseconds(3000)};
+  auto again = PgStore::open(uri, dup);
+  ASSERT_FALSE(again);
+  EXPECT_NE(again.error().message.find("'rec-a' is already running"), std::string::npos) << again.error().message;
+  // kill -9 of b: its connection closes; a sees it gone at its next
+  // heartbeat, before b's lease (3 s) has run out.
+  b.reset();
+  std::vector<std::string> left;
+  for (int i = 0; i < 50; ++i) {  // the server ends b's backend asynchronously
+    left = *a->group()->heartbeat();
+    if (left.size() == 1) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(left, std::vector<std::string>{"rec-a"});
+  // Another site's members are not this site's.
+  auto other = open_member(with_param(pg_uri(), "site=" + rehab::test::unique_site("grp")), "rec-b");
+  EXPECT_EQ(*a->group()->heartbeat(), std::vector<std::string>{"rec-a"});
+}
+
+TEST(PgGroup, ADeviceIsWrittenByOneWriterOnlyAndMovesWhenItsHolderGoes) {
+  const auto uri = with_param(pg_uri(), "site=" + rehab::test::unique_site("grp"));
+  auto a = open_member(uri, "rec-a");
+  auto b = open_member(uri, "rec-b");
+  ASSERT_TRUE(*a->group()->claim("d1"));
+  EXPECT_FALSE(*b->group()->claim("d1")) << "held by a";
+  EXPECT_TRUE(a->group()->holds("d1"));
+  EXPECT_FALSE(b->group()->holds("d1"));
+  ASSERT_TRUE(a->write(session_batch("d1", "S1", 1, 101)));
+  // b cannot write d1, whatever its member list says: refused, nothing stored.
+  auto refused = b->write(session_batch("d1", "S1", 101, 201));
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message.find("device d1 is not held by recorder rec-b"), std::string::npos)
+      << refused.error().message;
+  EXPECT_EQ(stored_count(*a, {"d1", "S1"}), 100u);
+  // a dies (connection closed without leaving): b takes d1 at once and
+  // continues the same session row.
+  a.reset();
+  bool got = false;
+  for (int i = 0; i < 50 && !got; ++i) {
+    got = *b->group()->claim("d1");
+    if (!got) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(got);
+  ASSERT_TRUE(b->write(session_batch("d1", "S1", 101, 201)));
+  auto s = b->session({"d1", "S1"});
+  ASSERT_TRUE(s && *s);
+  EXPECT_EQ(stored_count(*b, {"d1", "S1"}), 200u);
+  auto all = b->sessions({});
+  ASSERT_TRUE(all);
+  EXPECT_EQ(all->size(), 1u);
+  // A clean release and leave free it for the next at once.
+  auto c = open_member(uri, "rec-c");
+  EXPECT_FALSE(*c->group()->claim("d1"));
+  ASSERT_TRUE(b->group()->release("d1"));
+  EXPECT_TRUE(*c->group()->claim("d1"));
+  ASSERT_TRUE(b->group()->leave());
+  EXPECT_EQ(*c->group()->heartbeat(), std::vector<std::string>{"rec-c"});
+}
+
+// Two writers of different devices commit in parallel (no site lock) and
+// each device's rows are exactly what its writer wrote.
+TEST(PgGroup, TwoWritersOfDifferentDevicesWriteConcurrently) {
+  const auto uri = with_param(pg_uri(), "site=" + rehab::test::unique_site("grp"));
+  auto a = open_member(uri, "rec-a");
+  auto b = open_member(uri, "rec-b");
+  auto run = [](PgStore& s, const std::string& prefix, std::string* failure) {
+    for (int d = 0; d < 3; ++d) {
+      auto c = s.group()->claim(prefix + std::to_string(d));
+      if (!c || !*c) {
+        *failure = "claim failed";
+        return;
+      }
+    }
+    for (std::uint64_t k = 0; k < 40; ++k) {
+      WriteBatch batch;
+      for (int d = 0; d < 3; ++d) {
+        auto part = session_batch(prefix + std::to_string(d), "S1", 1 + k * 50, 1 + (k + 1) * 50);
+        part.sessions[0].samples_recorded = (k + 1) * 50;
+        part.sessions[0].last_sequence = (k + 1) * 50;
+        for (auto& x : part.sessions) batch.sessions.push_back(x);
+        for (auto& x : part.blocks) batch.blocks.push_back(x);
+        for (auto& x : part.samples) batch.samples.push_back(x);
+        batch.device_progress.push_back({prefix + std::to_string(d), (k + 1) * 50, part.samples.back().t_utc_ns});
+      }
+      if (auto st = s.write(batch); !st) {
+        *failure = st.error().message;
+        return;
+      }
+    }
+  };
+  std::string fa, fb;
+  std::thread ta([&] { run(*a, "a-", &fa); });
+  std::thread tb([&] { run(*b, "b-", &fb); });
+  ta.join();
+  tb.join();
+  EXPECT_EQ(fa, "");
+  EXPECT_EQ(fb, "");
+  auto reader = open_pg(uri, true);
+  for (const char* p : {"a-", "b-"}) {
+    for (int d = 0; d < 3; ++d) {
+      const std::string dev = p + std::to_string(d);
+      EXPECT_EQ(stored_count(*reader, {dev, "S1"}), 2000u) << dev;
+      auto pr = reader->progress(dev);
+      ASSERT_TRUE(pr && *pr) << dev;
+      EXPECT_EQ((*pr)->last_sequence, 2000u) << dev;
+    }
+  }
 }
