@@ -9,7 +9,8 @@
 // tests/clinic/recording/test_pg_store.cpp hold both to it):
 //  - write() is one transaction: all of the batch or nothing; samples go in
 //    with COPY inside that transaction. Writers of one site are serialised by
-//    a transaction-scoped advisory lock (SQLite's BEGIN IMMEDIATE).
+//    a transaction-scoped advisory lock (SQLite's BEGIN IMMEDIATE), except
+//    the writers of a group (PgGroupOptions), which hold per-device locks.
 //  - the schema is created or migrated on open, one transaction per version
 //    (table rehab_recording.schema_version); a schema newer than this build,
 //    or a rehab_recording schema with tables but no version, is refused and

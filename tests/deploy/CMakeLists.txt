@@ -57,6 +57,14 @@ if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGE
   set_tests_properties(test_deploy_kill9 PROPERTIES LABELS "dds;e2e" TIMEOUT 240 RESOURCE_LOCK heavy ENVIRONMENT "${deploy_env}")
 endif()
 
+# Two recorders --share-devices on one PostgreSQL site, kill -9 of one
+# mid-session: the other takes its devices over, the hand-over is a gap.
+if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device)
+  add_test(NAME test_deploy_recorders_shared COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_recorders_shared.sh ${CMAKE_BINARY_DIR}/bin)
+  set_tests_properties(test_deploy_recorders_shared PROPERTIES LABELS "dds;e2e;pg" TIMEOUT 240 RESOURCE_LOCK heavy
+    ENVIRONMENT "${deploy_env}")
+endif()
+
 # The real services over rehab_wan_secure (TCP peers, DDS-Security, test PKI)
 # between a clinic and a home namespace: prescription delivered and acked,
 # session stored by the recorder, a device identity kept out of another's partition.
