@@ -11,7 +11,7 @@ if(TARGET bench_review AND TARGET rehab-review)
 endif()
 # DDS ingestion into rehab-recorder (run inside deploy/netns-exec: tests/bench/run_bench_recorder_ingest.sh).
 rehab_benchmark(bench_recorder_ingest SOURCES bench_recorder_ingest.cpp ingest_publisher.cpp ingest_baselines.cpp
-  LIBS rehab::recording rehab::dds rehab::state_batcher rehab::control rehab::sim SQLite::SQLite3)
+  LIBS rehab::recording rehab::recording_pg PkgConfig::PQXX rehab::dds rehab::state_batcher rehab::control rehab::sim SQLite::SQLite3)
 if(TARGET bench_recorder_ingest AND TARGET rehab-recorder)
   add_dependencies(bench_recorder_ingest rehab-recorder)
 endif()

@@ -5,6 +5,7 @@
 //   bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]
 //                         [--batch 40] [--recorder PATH] [--dir DIR] [--baseline-rows N]
 //                         [--keep] [--settle-s 3] [--require-zero-loss] [--formats rows,blocks]
+//                         [--pg URI [--recorders R]]
 //
 // --batch N (2..64, default rehab-device's: 40): each device publishes DeviceStateBatch
 // messages of N samples on rehab/device_state_batch through the device
@@ -37,6 +38,11 @@
 //    the database is read: samples stored, lost (sequence gaps the recorder
 //    recorded), dropped by the recorder's queue, and samples published but
 //    neither stored nor recorded as lost (would be a silent loss).
+// 3. --pg URI: also the PostgreSQL insert ceiling (PgStore::write from
+//    memory, commits of 50 per device, by 1 and by 2 group writers in
+//    parallel), and the points record into PostgreSQL (a site of their own
+//    per point); --recorders R > 1 starts R rehab-recorder --share-devices,
+//    which divide the devices (each receives them all over DDS).
 // Counters: published = written by the publishers (DataWriter::write true);
 // received = recorder_runs.samples_received; stored = sessions.samples_recorded.
 // CPU: publisher processes' own getrusage over the publishing window; the
@@ -65,6 +71,9 @@
 #include <thread>
 #include <vector>
 
+#include <pqxx/pqxx>
+
+#include "clinic/recording/pg_store.hpp"
 #include "clinic/recording/sqlite_store.hpp"
 #include "devicePubSubTypes.h"
 #include "tests/bench/sim_session.hpp"
@@ -155,6 +164,7 @@ struct RunResult {
   long rec_peak_rss_kb = 0;              // getrusage ru_maxrss of the recorder process
   unsigned long long queue_high_water = 0;  // the recorder's queue, from its last log line
   double bytes_per_device_hour = 0;
+  int recorders = 1;
 };
 
 long long query_int(sqlite3* db, const char* sql) {
@@ -178,24 +188,112 @@ unsigned long long queue_high_water_from_log(const std::string& log) {
   return v;
 }
 
+std::string with_site(const std::string& uri, const std::string& site) {
+  return uri + (uri.find('?') == std::string::npos ? "?" : "&") + "site=" + site;
+}
+
+// The PostgreSQL insert ceiling: PgStore::write of the simulated devices'
+// samples from memory, commits of 50 per device, by `writers` group members
+// in parallel (each its share of the devices, as --share-devices recorders
+// write), on a fresh site. Wall-clock samples/s and this process's CPU.
+struct PgCeiling {
+  double samples_per_s = 0, cpu_us_per_sample = 0;
+  std::size_t samples = 0;
+  std::string error;
+};
+PgCeiling pg_ceiling(const std::string& uri, const Traces& traces, int devices, std::size_t samples, int writers,
+                     recording::SampleFormat format) {
+  PgCeiling out;
+  const std::string site = "bench-ceiling-" + std::to_string(getpid()) + "-" + std::to_string(writers) + "-" +
+                           (format == recording::SampleFormat::kRows ? "rows" : "blocks");
+  const auto per_device = samples / static_cast<std::size_t>(devices);
+  std::vector<std::unique_ptr<recording::PgStore>> stores;
+  std::vector<std::vector<recording::WriteBatch>> commits;
+  for (int w = 0; w < writers; ++w) {
+    recording::PgOptions o;
+    o.sample_format = format;
+    o.group = recording::PgGroupOptions{"bench-writer-" + std::to_string(w), std::chrono::milliseconds(10000)};
+    auto st = recording::PgStore::open(with_site(uri, site), o);
+    if (!st) {
+      out.error = st.error().message;
+      return out;
+    }
+    const int first = devices * w / writers, count = devices * (w + 1) / writers - first;
+    recording::WriteBatch wb;
+    for (int d = first; d < first + count; ++d) {
+      if (auto c = (*st)->group()->claim(device_name(d)); !c || !*c) {
+        out.error = "cannot claim " + device_name(d);
+        return out;
+      }
+      recording::DeviceInfoRecord info;
+      info.device_id = device_name(d);
+      info.model = model_of(d) == msg::DEVICE_MODEL_ULRR ? recording::DeviceModel::kUlrr : recording::DeviceModel::kSpindle;
+      wb.device_infos.push_back(info);
+      recording::RecordedSession rs;
+      rs.key = {device_name(d), session_name(d)};
+      rs.started_utc_ns = utc_now_ns();
+      wb.sessions.push_back(rs);
+    }
+    if (auto w_st = (*st)->write(wb); !w_st) {
+      out.error = w_st.error().message;
+      return out;
+    }
+    stores.push_back(std::move(*st));
+    commits.push_back(sample_commits(traces, first, count, per_device));
+  }
+  std::vector<std::string> errors(static_cast<std::size_t>(writers));
+  const double c0 = self_cpu_s();
+  const auto t0 = clk::now();
+  std::vector<std::thread> threads;
+  for (int w = 0; w < writers; ++w) {
+    threads.emplace_back([&, w] {
+      for (const auto& c : commits[static_cast<std::size_t>(w)]) {
+        if (auto st = stores[static_cast<std::size_t>(w)]->write(c); !st) {
+          errors[static_cast<std::size_t>(w)] = st.error().message;
+          return;
+        }
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  const double wall = seconds_since(t0);
+  for (const auto& e : errors)
+    if (!e.empty()) out.error = e;
+  out.samples = per_device * static_cast<std::size_t>(devices);
+  out.samples_per_s = static_cast<double>(out.samples) / wall;
+  out.cpu_us_per_sample = (self_cpu_s() - c0) / static_cast<double>(out.samples) * 1e6;
+  return out;
+}
+
 RunResult run_point(const std::string& self, const std::string& recorder, const std::string& dir, int devices,
                     int max_publishers, double seconds, double settle_s, std::uint64_t empty_bytes, int batch,
-                    const std::string& format) {
+                    const std::string& format, const std::string& pg, int recorders) {
   RunResult r;
   r.devices = devices;
   r.format = format;
+  r.recorders = recorders;
   r.publishers = std::min(max_publishers, devices);
-  const std::string db = dir + "/ingest-" + std::to_string(devices) + "-" + format + ".db";
+  const std::string db = pg.empty() ? dir + "/ingest-" + std::to_string(devices) + "-" + format + ".db"
+                                    : with_site(pg, "bench-" + std::to_string(getpid()) + "-" + std::to_string(devices) +
+                                                        "-" + format + "-" + std::to_string(recorders));
   const std::string log = dir + "/ingest-" + std::to_string(devices) + "-" + format + ".log";
-  std::filesystem::remove(db);
-  std::filesystem::remove(db + "-wal");
-  std::filesystem::remove(db + "-shm");
-  std::vector<std::string> rec_args{recorder, "--db", db, "--stats-s", "5", "--sample-format", format};
-  if (batch == 1) rec_args.push_back("--per-sample-state");
-  std::vector<Child> rec{spawn(rec_args, log)};
-  if (rec[0].pid < 0) {
-    r.error = "cannot start " + recorder;
-    return r;
+  if (pg.empty()) {
+    std::filesystem::remove(db);
+    std::filesystem::remove(db + "-wal");
+    std::filesystem::remove(db + "-shm");
+  }
+  std::vector<Child> rec;
+  for (int k = 0; k < recorders; ++k) {
+    std::vector<std::string> rec_args{recorder, "--db", db, "--stats-s", "5", "--sample-format", format};
+    if (batch == 1) rec_args.push_back("--per-sample-state");
+    if (recorders > 1) {
+      rec_args.insert(rec_args.end(), {"--share-devices", "--recorder-id", "bench-rec-" + std::to_string(k)});
+    }
+    rec.push_back(spawn(rec_args, log));
+    if (rec.back().pid < 0) {
+      r.error = "cannot start " + recorder;
+      return r;
+    }
   }
   std::vector<Child> pubs;
   for (int k = 0; k < r.publishers; ++k) {
@@ -208,9 +306,14 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   }
   auto kill_all = [&] {
     for (auto& c : pubs) kill(c.pid, SIGKILL);
-    kill(rec[0].pid, SIGTERM);
+    for (auto& c : rec) kill(c.pid, SIGTERM);
     for (auto& c : pubs) waitpid(c.pid, nullptr, 0);
-    waitpid(rec[0].pid, nullptr, 0);
+    for (auto& c : rec) waitpid(c.pid, nullptr, 0);
+  };
+  auto rec_cpu = [&] {
+    double t = 0;
+    for (auto& c : rec) t += proc_cpu_s(c.pid);
+    return t;
   };
   if (!wait_for(pubs, "READY", 120s)) {
     r.error = "publishers did not match the recorder (see " + log + ")";
@@ -222,7 +325,7 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   // the recorder cannot count them: the session's sequence starts at its
   // first sample). Give the reader side time to match before publishing.
   std::this_thread::sleep_for(std::chrono::duration<double>(settle_s));
-  const double rec_c0 = proc_cpu_s(rec[0].pid);
+  const double rec_c0 = rec_cpu();
   const auto t0 = clk::now();
   for (auto& c : pubs) {
     if (write(c.to_child, "g", 1) != 1) r.error = "cannot start a publisher";
@@ -231,7 +334,7 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   r.window_s = seconds_since(t0);
   // The window ends when the last publisher has its tail acknowledged: the
   // recorder has received everything by then (and queued it).
-  r.rec_cpu_s = proc_cpu_s(rec[0].pid) - rec_c0;
+  r.rec_cpu_s = rec_cpu() - rec_c0;
   for (auto& c : pubs) {
     const auto line = c.out.substr(c.out.find("RESULT") == std::string::npos ? c.out.size() : c.out.find("RESULT"));
     r.published += field(line, "published");
@@ -250,29 +353,57 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   }
   if (!done) {
     r.error = "a publisher did not finish (see " + log + ")";
-    kill(rec[0].pid, SIGTERM);
-    waitpid(rec[0].pid, nullptr, 0);
+    for (auto& c : rec) kill(c.pid, SIGTERM);
+    for (auto& c : rec) waitpid(c.pid, nullptr, 0);
     return r;
   }
-  // Let the recorder commit what it has queued, then stop it cleanly.
+  // Let the recorders commit what they have queued, then stop them cleanly.
   std::this_thread::sleep_for(1s);
-  kill(rec[0].pid, SIGTERM);
-  int st = 0;
-  rusage ru{};
-  wait4(rec[0].pid, &st, 0, &ru);
-  close(rec[0].to_child);
-  close(rec[0].from_child);
-  r.rec_total_cpu_s = static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
-                      1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
-  r.rec_peak_rss_kb = ru.ru_maxrss;
-  r.queue_high_water = queue_high_water_from_log(log);
-  if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) {
-    r.error = "rehab-recorder exited with status " + std::to_string(st) + " (see " + log + ")";
-    return r;
+  for (auto& c : rec) kill(c.pid, SIGTERM);
+  for (auto& c : rec) {
+    int st = 0;
+    rusage ru{};
+    wait4(c.pid, &st, 0, &ru);
+    close(c.to_child);
+    close(c.from_child);
+    r.rec_total_cpu_s += static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+                         1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+    r.rec_peak_rss_kb = std::max(r.rec_peak_rss_kb, ru.ru_maxrss);
+    if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) {
+      r.error = "rehab-recorder exited with status " + std::to_string(st) + " (see " + log + ")";
+      return r;
+    }
   }
+  r.queue_high_water = queue_high_water_from_log(log);
   r.offered = 0;
   const auto per_device_ticks = static_cast<unsigned long long>(std::llround(seconds * 1000.0));
   r.offered = per_device_ticks * static_cast<unsigned long long>(devices);
+  if (!pg.empty()) {
+    try {
+      pqxx::connection c(pg);
+      pqxx::nontransaction n(c);
+      const std::string site = db.substr(db.rfind("site=") + 5);
+      auto q = [&](const std::string& sql) {
+        return static_cast<unsigned long long>(
+            n.exec_params1("SELECT (" + sql + ")::bigint", site)[0].as<long long>(0));
+      };
+      const std::string s_ = "SELECT ", w = " FROM rehab_recording.";
+      r.sessions = q(s_ + "count(*)" + w + "sessions WHERE site_id = $1");
+      r.stored = q(s_ + "coalesce(sum(samples_recorded),0)" + w + "sessions WHERE site_id = $1");
+      r.lost = q(s_ + "coalesce(sum(samples_lost),0)" + w + "sessions WHERE site_id = $1");
+      r.gaps = q(s_ + "count(*)" + w + "gaps WHERE site_id = $1");
+      r.received = q(s_ + "coalesce(sum(samples_received),0)" + w + "recorder_runs WHERE site_id = $1");
+      r.dropped = q(s_ + "coalesce(sum(samples_dropped),0)" + w + "recorder_runs WHERE site_id = $1");
+      r.idle = q(s_ + "coalesce(sum(samples_idle),0)" + w + "recorder_runs WHERE site_id = $1");
+    } catch (const std::exception& e) {
+      r.error = std::string("cannot read the results from PostgreSQL: ") + e.what();
+      return r;
+    }
+    r.unaccounted =
+        static_cast<long long>(r.published) - static_cast<long long>(r.stored) - static_cast<long long>(r.lost);
+    r.ok = true;
+    return r;
+  }
   sqlite3* h = nullptr;
   if (sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
     r.error = "cannot open " + db;
@@ -313,6 +444,8 @@ void usage() {
                "                             [--recorder PATH] [--dir DIR] [--baseline-rows N] [--keep]\n"
                "                             [--formats rows,blocks]   (each device count with each storage format)\n"
                "                             [--settle-s S] [--require-zero-loss]   (exit 3 unless every published sample is stored)\n"
+               "                             [--pg URI [--recorders R]]   (PostgreSQL: its insert ceiling, and R recorders\n"
+               "                              --share-devices on one site)\n"
                "       (DDS: run inside deploy/netns-exec)\n");
 }
 
@@ -342,6 +475,8 @@ int main(int argc, char** argv) {
   std::string format_list = "rows,blocks";
   bool keep = false, require_zero_loss = false;
   double settle_s = 3;
+  std::string pg;
+  int recorders = 1;
   try {
     for (std::size_t i = 0; i < args.size(); ++i) {
       const auto& a = args[i];
@@ -360,6 +495,8 @@ int main(int argc, char** argv) {
       else if (a == "--keep") keep = true;
       else if (a == "--settle-s") settle_s = std::stod(next());
       else if (a == "--require-zero-loss") require_zero_loss = true;
+      else if (a == "--pg") pg = next();
+      else if (a == "--recorders") recorders = std::stoi(next());
       else throw std::invalid_argument("unknown option " + a);
     }
   } catch (const std::exception& e) {
@@ -388,6 +525,10 @@ int main(int argc, char** argv) {
       std::any_of(points.begin(), points.end(), [](int n) { return n < 1 || n > 250; })) {
     std::fprintf(stderr, "bench_recorder_ingest: --devices must list 1..250 (reader resource limit 256 instances), "
                          "--seconds > 0, --publishers >= 1\n");
+    return 1;
+  }
+  if (recorders < 1 || recorders > 8 || (recorders > 1 && pg.empty())) {
+    std::fprintf(stderr, "bench_recorder_ingest: --recorders is 1..8; more than one needs --pg URI (--share-devices)\n");
     return 1;
   }
   if (!std::filesystem::exists(recorder)) {
@@ -427,6 +568,18 @@ int main(int argc, char** argv) {
                   "CPU/sample, %.1f MB per device-hour\n",
                   f.c_str(), b.samples, b.cpu_us_per_sample, b.bytes_per_device_hour / 1e6);
       std::fflush(stdout);
+      if (!pg.empty()) {
+        for (int w : {1, 2}) {
+          const auto c = pg_ceiling(pg, traces, 100, baseline_rows, w, fmt);
+          if (!c.error.empty())
+            std::printf("PostgreSQL ceiling, %s, %d writer(s): failed: %s\n", f.c_str(), w, c.error.c_str());
+          else
+            std::printf("PostgreSQL ceiling, %s, %d writer(s) in parallel (group members, no site lock): %zu samples "
+                        "of 100 simulated devices, commits of 50 per device: %.0f samples/s, %.2f us client CPU/sample\n",
+                        f.c_str(), w, c.samples, c.samples_per_s, c.cpu_us_per_sample);
+          std::fflush(stdout);
+        }
+      }
     }
   }
   // The baselines' memory back to the system: each recorder is forked from
@@ -434,8 +587,11 @@ int main(int argc, char** argv) {
   malloc_trim(0);
   std::vector<RunResult> results;
   for (int n : points) for (const auto& format : formats) {
-    auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format);
+    auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format, pg, recorders);
     if (!r.ok) std::printf("N=%d %s: %s\n", n, format.c_str(), r.error.c_str());
+    else if (recorders > 1)
+      std::printf("N=%d %s: %d recorders --share-devices on PostgreSQL: %.1f devices per recorder\n", n, format.c_str(),
+                  recorders, static_cast<double>(n) / recorders);
     else
       std::printf("N=%d %s: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
                   "recorder dropped %llu (queue high water %llu), unaccounted %lld; %llu messages; CPU publishers "

@@ -150,6 +150,41 @@ Baseline plain_sqlite(const std::string& path, int devices, std::size_t rows, st
   return b;
 }
 
+std::vector<recording::WriteBatch> sample_commits(const Traces& traces, int first, int count, std::size_t per_device) {
+  std::vector<recording::WriteBatch> commits;
+  for (std::size_t from = 0; from < per_device; from += 50) {
+    recording::WriteBatch c;
+    for (std::size_t i = from; i < std::min(per_device, from + 50); ++i) {
+      for (int d = first; d < first + count; ++d) {
+        control::StateSample x;
+        fill_sample(x, traces, i + 1, d, static_cast<std::int64_t>(i) * 1'000'000);
+        recording::StateSample r;
+        r.device_id.assign(device_name(d));
+        r.session_id.assign(session_name(d));
+        r.sequence = x.sequence_number;
+        r.cycle = x.cycle;
+        r.t_utc_ns = x.stamp_utc_ns;
+        r.t_mono_ns = x.stamp_mono_ns;
+        r.joint_position_si = x.joint_position_si;
+        r.joint_velocity_si = x.joint_velocity_si;
+        r.joint_effort_si = x.joint_effort_si;
+        r.joint_reference_si = x.joint_reference_si;
+        const bool spindle = model_of(d) == msg::DEVICE_MODEL_SPINDLE;
+        r.task_position_si = spindle ? spindle_task(x.pose_x, x.pose_y, x.pose_phi_rad) : x.position_m;
+        r.task_velocity_si = spindle ? x.angular_velocity_rad_s : x.linear_velocity_m_s;
+        r.task_reference_si = x.reference_task_si;
+        r.force_N = x.force_N;
+        r.torque_Nm = x.torque_Nm;
+        r.mode = static_cast<std::int32_t>(x.mode);
+        r.condition_number = x.condition_number;
+        c.samples.push_back(r);
+      }
+    }
+    commits.push_back(std::move(c));
+  }
+  return commits;
+}
+
 StoreBaseline store_baseline(const std::string& path, const Traces& traces, int devices, std::size_t samples,
                              recording::SampleFormat format) {
   StoreBaseline b;
@@ -179,37 +214,7 @@ StoreBaseline store_baseline(const std::string& path, const Traces& traces, int 
   if (!opened) return b;
   auto& s2 = **opened;
   const auto per_device = samples / static_cast<std::size_t>(devices);
-  std::vector<recording::WriteBatch> commits;
-  for (std::size_t from = 0; from < per_device; from += 50) {
-    recording::WriteBatch c;
-    for (std::size_t i = from; i < std::min(per_device, from + 50); ++i) {
-      for (int d = 0; d < devices; ++d) {
-        control::StateSample x;
-        fill_sample(x, traces, i + 1, d, static_cast<std::int64_t>(i) * 1'000'000);
-        recording::StateSample r;
-        r.device_id.assign(device_name(d));
-        r.session_id.assign(session_name(d));
-        r.sequence = x.sequence_number;
-        r.cycle = x.cycle;
-        r.t_utc_ns = x.stamp_utc_ns;
-        r.t_mono_ns = x.stamp_mono_ns;
-        r.joint_position_si = x.joint_position_si;
-        r.joint_velocity_si = x.joint_velocity_si;
-        r.joint_effort_si = x.joint_effort_si;
-        r.joint_reference_si = x.joint_reference_si;
-        const bool spindle = model_of(d) == msg::DEVICE_MODEL_SPINDLE;
-        r.task_position_si = spindle ? spindle_task(x.pose_x, x.pose_y, x.pose_phi_rad) : x.position_m;
-        r.task_velocity_si = spindle ? x.angular_velocity_rad_s : x.linear_velocity_m_s;
-        r.task_reference_si = x.reference_task_si;
-        r.force_N = x.force_N;
-        r.torque_Nm = x.torque_Nm;
-        r.mode = static_cast<std::int32_t>(x.mode);
-        r.condition_number = x.condition_number;
-        c.samples.push_back(r);
-      }
-    }
-    commits.push_back(std::move(c));
-  }
+  const auto commits = sample_commits(traces, 0, devices, per_device);
   const double c0 = self_cpu_s();
   for (const auto& c : commits) {
     if (auto st = s2.write(c); !st) {

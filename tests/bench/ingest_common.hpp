@@ -152,5 +152,8 @@ struct StoreBaseline {
 };
 StoreBaseline store_baseline(const std::string& path, const Traces& traces, int devices, std::size_t samples,
                              recording::SampleFormat format);
+// The samples of devices first..first+count-1, per_device each, in commits
+// of 50 per device (the recorder's 50 ms at 1 kHz); sessions not included.
+std::vector<recording::WriteBatch> sample_commits(const Traces& traces, int first, int count, std::size_t per_device);
 
 }  // namespace rehab::bench::ingest

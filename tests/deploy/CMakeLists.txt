@@ -61,7 +61,7 @@ endif()
 # mid-session: the other takes its devices over, the hand-over is a gap.
 if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device)
   add_test(NAME test_deploy_recorders_shared COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_recorders_shared.sh ${CMAKE_BINARY_DIR}/bin)
-  set_tests_properties(test_deploy_recorders_shared PROPERTIES LABELS "dds;e2e;pg" TIMEOUT 240 RESOURCE_LOCK heavy
+  set_tests_properties(test_deploy_recorders_shared PROPERTIES LABELS "dds;e2e;pg" TIMEOUT 400 RESOURCE_LOCK heavy
     ENVIRONMENT "${deploy_env}")
 endif()
 

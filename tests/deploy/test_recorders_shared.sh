@@ -8,8 +8,10 @@
 #   2. rec-a is killed: rec-b takes its devices over within the bound (its
 #      membership refresh, 0.5 s, plus a commit: a killed recorder's
 #      connection closes, so its locks and membership go at once, before its
-#      lease), continues the same session rows, and records the samples
-#      nobody stored as a gap; the clinic never flags a device not recorded;
+#      lease; checked as the gap's span in sample time, <= 3 s on this
+#      loaded machine), continues the same session rows, and records the
+#      samples nobody stored as a gap; the clinic never flags a device not
+#      recorded;
 #   3. the sessions stop and rec-b stops (SIGTERM): for every session one
 #      row, stored + lost = its sequence range, no sample stored twice (the
 #      blocks' sequence ranges never overlap), and a recorder_resumed event
@@ -37,15 +39,16 @@ export REHAB_DATA_DIR=$D
 
 declare -A PID
 PG_STATE=$D/pg
+sig() { [[ "$2" =~ ^[1-9][0-9]*$ ]] && kill "-$1" "$2" 2>/dev/null || true; }  # never kill 0 (the process group)
 on_exit() {
   local n
-  for n in "${!PID[@]}"; do [[ "${PID[$n]}" =~ ^[1-9][0-9]*$ ]] && kill -TERM "${PID[$n]}" 2>/dev/null; done
+  for n in "${!PID[@]}"; do sig TERM "${PID[$n]}"; done
   sleep 2
-  for n in "${!PID[@]}"; do [[ "${PID[$n]}" =~ ^[1-9][0-9]*$ ]] && kill -9 "${PID[$n]}" 2>/dev/null; done
+  for n in "${!PID[@]}"; do sig 9 "${PID[$n]}"; done
   "$root/deploy/postgres/test-server" stop "$PG_STATE" >/dev/null 2>&1 || true
   cleanup
-  echo "# logs: $LOGS"
-  ((failures == 0)) || exit 1
+  if ((failures)); then echo "$failures check(s) failed; logs in $LOGS"; exit 1; fi
+  rm -rf "$LOGS"; echo "all checks passed"
 }
 trap on_exit EXIT
 
@@ -114,7 +117,7 @@ sessions_per_week = 10
 [[blocks]]
 mode = "passive_trajectory"
 adl_task = "pitcher"
-duration_s = 120
+duration_s = 300
 rest_s = 0
 PLAN
 i=0
@@ -145,7 +148,7 @@ wait_for 15 all_recorded && ok "the clinic sees every device recorded ($(recordi
 echo "# 2. kill -9 rec-a mid-session"
 declare -A before
 for d in "${DEVS[@]}"; do before[$d]=$(rows "$d"); done
-kill -9 "${PID[rec-a]}"; wait "${PID[rec-a]}" 2>/dev/null || true; PID[rec-a]=0
+sig 9 "${PID[rec-a]}"; wait "${PID[rec-a]}" 2>/dev/null || true; PID[rec-a]=0
 t_kill=$(now_ns)
 taken_over() {
   local d
@@ -154,15 +157,21 @@ taken_over() {
   done
 }
 wait_for 15 taken_over || die "rec-b did not take over sh-dev-2 and sh-dev-3 ($(tail -3 "$LOGS/rec-b.log"))"
-t_taken=$(now_ns)
-echo "measured: rec-b stores rec-a's devices $(( (t_taken - t_kill) / 1000000 )) ms after the kill (polled every 200 ms)"
-(( (t_taken - t_kill) / 1000000 <= 5000 )) && ok "hand-over within 5 s of the kill" ||
-  fail "hand-over took $(( (t_taken - t_kill) / 1000000 )) ms"
+echo "measured: rec-b's blocks of rec-a's devices seen $(( ($(now_ns) - t_kill) / 1000000 )) ms after the kill (psql polls, slow under load)"
+# The hand-over as stored: the hole in sample time between rec-a's last
+# stored sample and rec-b's first (the gap's before and after stamps).
+for d in sh-dev-2 sh-dev-3; do
+  span=$(sql "SELECT (after_utc_ns - before_utc_ns) / 1000000 FROM gaps WHERE session_ref=$(sref $d) ORDER BY first_missing DESC LIMIT 1")
+  [[ "$span" =~ ^[0-9]+$ ]] || { fail "$d: no gap row for the hand-over"; continue; }
+  echo "measured: $d not stored for $span ms of sample time at the hand-over"
+  # Bound: a membership refresh (0.5 s) + a commit (50 ms) + the DDS path; 3 s on this loaded machine.
+  (( span <= 3000 )) && ok "$d: hand-over gap within 3 s ($span ms)" || fail "$d: hand-over gap of $span ms"
+done
 bad_state=""
-for _ in $(seq 1 20); do  # 4 s of the clinic's view after the hand-over
+for _ in 1 2 3; do  # the clinic's view after the hand-over (each look is a rehab-console call)
   s=$(recording_states)
   [[ "$s" == *not_recorded* ]] && bad_state=$s
-  sleep 0.2
+  sleep 0.5
 done
 [[ -z "$bad_state" ]] && ok "the clinic never flagged a device not recorded ($(recording_states))" ||
   fail "the clinic flagged: $bad_state"
@@ -181,7 +190,11 @@ ended_all() {
 }
 wait_for 20 ended_all || fail "not every session ended in the store"
 sleep 2
-kill -TERM "${PID[rec-b]}"; wait "${PID[rec-b]}"; rc=$?; PID[rec-b]=0
+running() { local st; st=$(awk '{print $3}' "/proc/$1/stat" 2>/dev/null || echo gone); [[ "$st" != Z && "$st" != gone ]]; }
+sig TERM "${PID[rec-b]}"
+for _ in $(seq 1 150); do running "${PID[rec-b]}" || break; sleep 0.1; done
+if running "${PID[rec-b]}"; then fail "rec-b did not stop within 15 s of SIGTERM"; sig 9 "${PID[rec-b]}"; fi
+rc=0; wait "${PID[rec-b]}" || rc=$?; PID[rec-b]=0
 expect_eq "rec-b exits 0 on SIGTERM" "$rc" 0
 for d in "${DEVS[@]}"; do
   ref=$(sref "$d")

@@ -321,5 +321,59 @@ TEST_F(Api, ARunningSessionWhoseSamplesAreNotStoredIsFlagged) {
   EXPECT_EQ(recording_of()["state"], "pending");
 }
 
+// Several recorders sharing the site (rehab-recorder --share-devices): the
+// device is recorded while any of them stores it. rec-a stores it, is
+// killed (its reports stop), rec-b takes it over after a gap: the newer
+// stored sample of rec-b counts, the device never shows not_recorded, and a
+// late report of rec-a (older) is not progress.
+TEST_F(Api, ADeviceHandedOverBetweenRecordersStaysRecorded) {
+  setup_device();
+  constexpr std::int64_t s = 1'000'000'000;
+  auto state = [&](std::uint64_t seq) {
+    LiveState l;
+    l.received_utc_ns = now_;
+    l.sequence = seq;
+    l.session_id = "S-1";
+    core_->fleet().on_device_state("ulrr-1", l);
+  };
+  auto recording_of = [&] { return body(call("GET", "/api/devices/ulrr-1", nullptr, admin_))["recording"]; };
+  auto report = [&](const std::string& recorder, std::uint64_t seq, std::int64_t sample_utc_ns) {
+    RecordingView r;
+    r.recorder_id = recorder;
+    r.last_sequence = seq;
+    r.last_sample_utc_ns = sample_utc_ns;
+    r.stored_utc_ns = now_;
+    core_->fleet().on_recording_progress("ulrr-1", r);
+  };
+  state(1);
+  report("rec-a/10", 100, now_);
+  EXPECT_EQ(recording_of()["state"], "recorded");
+  const std::int64_t a_last = now_;
+  // rec-a dies; 3 s later rec-b stores the device from sequence 400 on.
+  for (int i = 0; i < 3; ++i) {
+    now_ += s;
+    state(100 + 100 * static_cast<std::uint64_t>(i));
+    EXPECT_EQ(recording_of()["state"], "recorded") << "within the stale window";
+  }
+  report("rec-b/20", 400, now_);
+  EXPECT_EQ(recording_of()["recorder_id"], "rec-b/20");
+  for (int i = 0; i < 12; ++i) {
+    now_ += s;
+    state(400 + 100 * static_cast<std::uint64_t>(i));
+    report("rec-b/20", 400 + 100 * static_cast<std::uint64_t>(i), now_);
+    report("rec-a/10", 100, a_last);  // a late copy of the dead one's report
+    EXPECT_EQ(recording_of()["state"], "recorded") << i;
+  }
+  EXPECT_EQ(recording_of()["recorder_id"], "rec-b/20");
+  EXPECT_EQ(core_->fleet().health()["devices_not_recorded"].get<int>(), 0);
+  // Nobody stores it any more: flagged after the stale window.
+  for (int i = 0; i < 11; ++i) {
+    now_ += s;
+    state(2000 + static_cast<std::uint64_t>(i));
+    report("rec-a/10", 100, a_last);
+  }
+  EXPECT_EQ(recording_of()["state"], "not_recorded");
+}
+
 }  // namespace
 }  // namespace rehab::clinic
