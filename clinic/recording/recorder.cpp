@@ -53,25 +53,69 @@ Recorder::Recorder(std::unique_ptr<SessionStore> store, StoreFactory factory, Re
 
 Recorder::~Recorder() { stop(); }
 
-bool Recorder::owned_locked(std::string_view device_id, bool sample) noexcept {
+namespace {
+template <class T>
+std::string_view device_of(const T& r) noexcept {
+  if constexpr (std::is_same_v<T, StateSample>) return r.device_id.view();
+  else return r.device_id;
+}
+constexpr std::size_t kWaitingPerDevice = 4096;  // ~4 s of a 1 kHz device; the rest is a gap once claimed
+}  // namespace
+
+bool Recorder::owned_locked(std::string_view device_id, bool sample, const Record* keep) noexcept {
   if (!group_ || owned_.find(device_id) != owned_.end()) return true;
   try {
-    if (seen_.find(device_id) == seen_.end()) seen_.emplace(device_id);  // once per device
+    if (seen_.find(device_id) == seen_.end()) {
+      seen_.emplace(device_id);  // once per device
+      if (keep) {
+        waiting_[std::string(device_id)].push_back(*keep);
+        membership_due_ = true;
+        q_cv_.notify_one();
+        return false;
+      }
+    } else if (auto w = waiting_.find(device_id); w != waiting_.end() && keep) {
+      if (w->second.size() < kWaitingPerDevice) {
+        w->second.push_back(*keep);
+        return false;
+      }
+    }
   } catch (...) {
-    // Out of memory: the device is not claimed yet, nothing else is harmed.
+    // Out of memory: the record is not held back; a gap shows it once claimed.
   }
   ++(sample ? samples_not_owned_ : records_not_owned_);
   return false;
+}
+
+void Recorder::admit_waiting_locked(const std::string& device_id) {
+  auto w = waiting_.find(device_id);
+  if (w == waiting_.end()) return;
+  for (auto& r : w->second) {
+    const bool is_sample = std::holds_alternative<StateSample>(r);
+    if (size_ >= ring_.size() || (is_sample && samples_queued_ >= options_.sample_capacity)) {
+      ++(is_sample ? samples_dropped_ : records_dropped_);
+      continue;
+    }
+    ring_[(head_ + size_) % ring_.size()] = std::move(r);
+    ++size_;
+    ++accepted_total_;
+    if (is_sample) {
+      ++samples_queued_;
+      ++samples_accepted_;
+    } else {
+      ++records_accepted_;
+    }
+  }
+  high_water_ = std::max(high_water_, size_);
+  waiting_.erase(w);
 }
 
 template <class T>
 bool Recorder::push_record(T&& r) {
   constexpr bool is_sample = std::is_same_v<std::decay_t<T>, StateSample>;
   std::lock_guard lock(q_mu_);
-  if constexpr (is_sample) {
-    if (!owned_locked(r.device_id.view(), true)) return true;  // another recorder's: not ours to store
-  } else {
-    if (!owned_locked(r.device_id, false)) return true;
+  if (group_ && owned_.find(device_of<std::decay_t<T>>(r)) == owned_.end()) {
+    const Record keep(r);
+    if (!owned_locked(device_of<std::decay_t<T>>(r), is_sample, &keep)) return true;  // another's, or held back
   }
   if constexpr (is_sample) {
     if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
@@ -107,7 +151,10 @@ std::size_t Recorder::push(std::span<const StateSample> samples) noexcept {
   {
     std::lock_guard lock(q_mu_);
     for (const auto& s : samples) {
-      if (!owned_locked(s.device_id.view(), true)) continue;  // another recorder's
+      if (group_ && owned_.find(s.device_id.view()) == owned_.end()) {
+        const Record keep(s);
+        if (!owned_locked(s.device_id.view(), true, &keep)) continue;  // another recorder's, or held back
+      }
       if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
         ++samples_dropped_;
         continue;
@@ -248,7 +295,8 @@ void Recorder::writer_loop() {
     } else {
       std::unique_lock lock(q_mu_);
       if (size_ == 0 && !stopping) {
-        q_cv_.wait_for(lock, options_.flush_interval / 4, [&] { return size_ > 0 || stopping_.load(); });
+        q_cv_.wait_for(lock, options_.flush_interval / 4,
+                       [&] { return size_ > 0 || stopping_.load() || membership_due_.load(); });
       }
       const std::size_t n = std::min(size_, options_.max_batch_rows);
       for (std::size_t i = 0; i < n; ++i) {
@@ -302,7 +350,7 @@ void Recorder::writer_loop() {
         retry_at = now + options_.retry_backoff;
       }
     }
-    if (group_ && !stopping && now - last_membership >= options_.membership_interval) {
+    if (group_ && !stopping && (now - last_membership >= options_.membership_interval || membership_due_.exchange(false))) {
       last_membership = now;
       membership_step();
     }
@@ -382,6 +430,19 @@ void Recorder::membership_step() {
     ++claimed_;
     std::lock_guard lock(q_mu_);
     owned_.insert(d);
+    admit_waiting_locked(d);  // a new device's first records, in order, before any taken from now on
+  }
+  {
+    // New devices that are another recorder's: their held-back records are not ours.
+    std::lock_guard lock(q_mu_);
+    for (auto w = waiting_.begin(); w != waiting_.end();) {
+      if (rendezvous_owner(w->first, *members) == me) {
+        ++w;  // ours, but its previous writer still holds it: again at the next step
+        continue;
+      }
+      for (const auto& r : w->second) ++(std::holds_alternative<StateSample>(r) ? samples_not_owned_ : records_not_owned_);
+      w = waiting_.erase(w);
+    }
   }
   {
     std::lock_guard lock(stats_mu_);

@@ -150,8 +150,11 @@ class Recorder {
   void summariser_loop();
   bool write_batch(bool final);
   void publish_stats();
-  // Group mode: whether a record of this device is taken (under q_mu_).
-  bool owned_locked(std::string_view device_id, bool sample) noexcept;
+  // Group mode: whether a record of this device is queued (under q_mu_);
+  // false: not this recorder's, or held back in waiting_ (keep: the record).
+  bool owned_locked(std::string_view device_id, bool sample, const Record* keep) noexcept;
+  // Moves a claimed device's held-back records into the queue (under q_mu_).
+  void admit_waiting_locked(const std::string& device_id);
   void membership_step();
   void finish_releases();
 
@@ -190,6 +193,12 @@ class Recorder {
   WriterGroup* group_ = nullptr;
   std::set<std::string, std::less<>> owned_;  // under q_mu_: devices whose records push() takes
   std::set<std::string, std::less<>> seen_;   // under q_mu_: every device pushed (candidates to claim)
+  // Under q_mu_: the first records of devices seen for the first time, held
+  // until the next membership step decides whose they are (a session's
+  // START and first samples arrive before any recorder has claimed a new
+  // device; dropping them would lose them without a gap). Bounded per device.
+  std::map<std::string, std::vector<Record>, std::less<>> waiting_;
+  std::atomic<bool> membership_due_{false};  // a new device: step now, not at the interval
   std::uint64_t samples_not_owned_ = 0, records_not_owned_ = 0;  // under q_mu_
   std::set<std::string> releasing_;            // writer thread: no longer taken, lock still held
   std::uint64_t release_after_ = 0;            // ... until committed_total_ reaches this

@@ -588,10 +588,10 @@ int main(int argc, char** argv) {
   std::vector<RunResult> results;
   for (int n : points) for (const auto& format : formats) {
     auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format, pg, recorders);
-    if (!r.ok) std::printf("N=%d %s: %s\n", n, format.c_str(), r.error.c_str());
-    else if (recorders > 1)
+    if (r.ok && recorders > 1)
       std::printf("N=%d %s: %d recorders --share-devices on PostgreSQL: %.1f devices per recorder\n", n, format.c_str(),
                   recorders, static_cast<double>(n) / recorders);
+    if (!r.ok) std::printf("N=%d %s: %s\n", n, format.c_str(), r.error.c_str());
     else
       std::printf("N=%d %s: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
                   "recorder dropped %llu (queue high water %llu), unaccounted %lld; %llu messages; CPU publishers "

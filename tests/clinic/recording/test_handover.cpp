@@ -516,3 +516,42 @@ TEST(GroupRecorder, AStoppedMemberHandsItsDevicesOnAndGetsThemBack) {
     EXPECT_EQ(r.samples_recorded + r.samples_lost, r.last_sequence - r.first_sequence + 1) << d;
   }
 }
+
+// A device seen for the first time: its START and first samples arrive
+// before any recorder has claimed it. They are held back until the
+// membership step decides, then stored by the one that claims it: nothing
+// of the session's start is lost (it would be lost without a gap: nothing
+// before the first stored sample to show a jump).
+TEST(GroupRecorder, ANewDevicesFirstRecordsAreKeptUntilItIsClaimed) {
+  TempDir dir;
+  const std::string path = dir.file("site.db");
+  (void)open_store(path);
+  FakeServer server;
+  auto a = start_member(path, server, "rec-a");
+  auto b = start_member(path, server, "rec-b");
+  ASSERT_TRUE(eventually([&] { return a->stats().members == 2 && b->stats().members == 2; }));
+  const auto devices = device_ids(6);
+  for (const auto& d : devices) {
+    for (auto* r : {a.get(), b.get()}) {
+      r->push(event(d, "S-" + d, EventKind::kStart, 0));
+      for (std::uint64_t i = 1; i <= 200; ++i) r->push(sample(d, "S-" + d, i));
+    }
+  }
+  ASSERT_TRUE(eventually([&] { return a->stats().devices_held + b->stats().devices_held == devices.size(); }));
+  ASSERT_TRUE(a->flush(5s));
+  ASSERT_TRUE(b->flush(5s));
+  const auto sa = a->stats(), sb = b->stats();
+  EXPECT_EQ(sa.samples_not_owned + sb.samples_not_owned, 200u * devices.size()) << "each sample kept by one";
+  a->stop();
+  b->stop();
+  auto check = open_store(path, true);
+  for (const auto& d : devices) {
+    auto s = check->session({d, "S-" + d});
+    ASSERT_TRUE(s && *s) << d;
+    const auto& r = (*s)->record;
+    EXPECT_EQ(r.first_sequence, 1u) << d;
+    EXPECT_EQ(r.samples_recorded, 200u) << d;
+    EXPECT_EQ(r.samples_lost, 0u) << d;
+    EXPECT_EQ(r.patient_id, "P-001") << d << ": the START event was stored";
+  }
+}
