@@ -62,22 +62,20 @@ std::string_view device_of(const T& r) noexcept {
 constexpr std::size_t kWaitingPerDevice = 4096;  // ~4 s of a 1 kHz device; the rest is a gap once claimed
 }  // namespace
 
-bool Recorder::owned_locked(std::string_view device_id, bool sample, const Record* keep) noexcept {
+template <class Make>
+bool Recorder::owned_locked(std::string_view device_id, bool sample, const Make& keep) noexcept {
   if (!group_ || owned_.find(device_id) != owned_.end()) return true;
   try {
     if (seen_.find(device_id) == seen_.end()) {
       seen_.emplace(device_id);  // once per device
-      if (keep) {
-        waiting_[std::string(device_id)].push_back(*keep);
-        membership_due_ = true;
-        q_cv_.notify_one();
-        return false;
-      }
-    } else if (auto w = waiting_.find(device_id); w != waiting_.end() && keep) {
-      if (w->second.size() < kWaitingPerDevice) {
-        w->second.push_back(*keep);
-        return false;
-      }
+      waiting_[std::string(device_id)].push_back(keep());
+      membership_due_ = true;
+      q_cv_.notify_one();
+      return false;
+    }
+    if (auto w = waiting_.find(device_id); w != waiting_.end() && w->second.size() < kWaitingPerDevice) {
+      w->second.push_back(keep());
+      return false;
     }
   } catch (...) {
     // Out of memory: the record is not held back; a gap shows it once claimed.
@@ -113,10 +111,8 @@ template <class T>
 bool Recorder::push_record(T&& r) {
   constexpr bool is_sample = std::is_same_v<std::decay_t<T>, StateSample>;
   std::lock_guard lock(q_mu_);
-  if (group_ && owned_.find(device_of<std::decay_t<T>>(r)) == owned_.end()) {
-    const Record keep(r);
-    if (!owned_locked(device_of<std::decay_t<T>>(r), is_sample, &keep)) return true;  // another's, or held back
-  }
+  if (!owned_locked(device_of<std::decay_t<T>>(r), is_sample, [&] { return Record(r); }))
+    return true;  // another recorder's, or held back until it is claimed
   if constexpr (is_sample) {
     if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
       ++samples_dropped_;
@@ -151,10 +147,7 @@ std::size_t Recorder::push(std::span<const StateSample> samples) noexcept {
   {
     std::lock_guard lock(q_mu_);
     for (const auto& s : samples) {
-      if (group_ && owned_.find(s.device_id.view()) == owned_.end()) {
-        const Record keep(s);
-        if (!owned_locked(s.device_id.view(), true, &keep)) continue;  // another recorder's, or held back
-      }
+      if (!owned_locked(s.device_id.view(), true, [&] { return Record(s); })) continue;  // another's, or held back
       if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
         ++samples_dropped_;
         continue;

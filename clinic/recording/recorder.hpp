@@ -151,8 +151,10 @@ class Recorder {
   bool write_batch(bool final);
   void publish_stats();
   // Group mode: whether a record of this device is queued (under q_mu_);
-  // false: not this recorder's, or held back in waiting_ (keep: the record).
-  bool owned_locked(std::string_view device_id, bool sample, const Record* keep) noexcept;
+  // false: not this recorder's, or held back in waiting_ (keep() makes the
+  // record to hold back: copied only for a device still waiting).
+  template <class Make>
+  bool owned_locked(std::string_view device_id, bool sample, const Make& keep) noexcept;
   // Moves a claimed device's held-back records into the queue (under q_mu_).
   void admit_waiting_locked(const std::string& device_id);
   void membership_step();
