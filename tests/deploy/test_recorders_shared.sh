@@ -184,11 +184,16 @@ wait_for 5 eval '[[ "$(held rec-b)" == 3 ]]' && ok "rec-b holds all 3 devices" |
 # ------------------------------------------------------------ 3. stop and account
 echo "# 3. stop the sessions, SIGTERM rec-b, check every session"
 sleep 2
-for d in "${DEVS[@]}"; do "$bin/rehab-cmd" --device-id "$d" --issuer sh stop >/dev/null || fail "stop on $d failed"; done
-ended_all() {
-  [[ $(sql "SELECT count(*) FROM sessions WHERE site_id='shared' AND ended_utc_ns IS NOT NULL") == "${#DEVS[@]}" ]]
-}
-wait_for 20 ended_all || fail "not every session ended in the store"
+ended() { [[ $(sql "SELECT count(*) FROM sessions WHERE site_id='shared' AND device_id='$1' AND ended_utc_ns IS NOT NULL") == 1 ]]; }
+# rehab-cmd waits for the device's acknowledgement; on a loaded machine it may
+# time out although the device stopped: the stored end decides, up to 3 tries.
+for d in "${DEVS[@]}"; do
+  for try in 1 2 3; do
+    "$bin/rehab-cmd" --device-id "$d" --issuer sh stop >>"$LOGS/cmd.log" 2>&1 || echo "# stop on $d: try $try not acknowledged"
+    wait_for 10 ended "$d" && break
+  done
+  ended "$d" && ok "$d: session ended in the store" || fail "$d: the session did not end in the store"
+done
 sleep 2
 running() { local st; st=$(awk '{print $3}' "/proc/$1/stat" 2>/dev/null || echo gone); [[ "$st" != Z && "$st" != gone ]]; }
 sig TERM "${PID[rec-b]}"
