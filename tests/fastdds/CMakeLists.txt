@@ -43,6 +43,22 @@ if(REHAB_BUILD_TESTS)
   set_tests_properties(test_fastdds_pdp_lease_race PROPERTIES LABELS "dds;heavy" TIMEOUT 120 RESOURCE_LOCK heavy)
 endif()
 
+# Rediscovery through a restarted Discovery Server: a TCP client without a
+# listening port and a listening one, the server (on the library under test)
+# killed and started 12 times. heavy: about 45 s.
+rehab_executable(fastdds_ds_server SOURCES ds_server.cpp LIBS fastrtps)
+rehab_executable(fastdds_ds_client SOURCES ds_client.cpp LIBS rehab::idl fastrtps)
+rehab_test(test_fastdds_ds_rediscovery SOURCES test_ds_rediscovery.cpp LIBS rehab::idl fastrtps
+  LABELS dds heavy TIMEOUT 600)
+if(TARGET test_fastdds_ds_rediscovery)
+  add_dependencies(test_fastdds_ds_rediscovery fastdds_ds_server fastdds_ds_client)
+  target_compile_definitions(test_fastdds_ds_rediscovery PRIVATE
+    REHAB_DS_SERVER="$<TARGET_FILE:fastdds_ds_server>"
+    REHAB_DS_CLIENT="$<TARGET_FILE:fastdds_ds_client>"
+    REHAB_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
+  set_tests_properties(test_fastdds_ds_rediscovery PROPERTIES RESOURCE_LOCK heavy)
+endif()
+
 # Every binary of the build (services, tests, benchmarks) and the patched
 # Discovery Server load the patched library, not Debian's (same SONAME).
 if(REHAB_FASTDDS_PATCHED)
