@@ -6,7 +6,8 @@
 #      out; both discover each other through the server and exchange data.
 #   2. the server is killed (SIGKILL) and restarted 3 times: a participant
 #      joining after each restart must discover both existing participants
-#      through the new server (time printed); existing data keeps flowing.
+#      through the new server within 5 s (time printed); existing data keeps
+#      flowing.
 #   3. rehab_wan_secure over the same link: authenticated, encrypted, and a
 #      home participant from a foreign CA is not admitted.
 # Fast DDS 2.9.1's TCP transport fails now and then in 2 and 3; each such
@@ -110,25 +111,31 @@ for i in 1 2 3; do
   t0=$(now_ms)
   start_ds $i
   wait_listen 11811 || fail "restart $i: the Discovery Server never listened on TCP 11811"
-  # What is checked is that rediscovery happens; how fast is measured and
-  # printed, not asserted (timings belong to benchmarks). It grows with
-  # each restart: the home device (a TCP client without a listening port)
-  # reconnects to the server later every time (2.2 s after the 1st, 22 s
-  # after the 12th restart in a 12-restart run; the clinic side stays at
-  # about 1.5 s). About one run in six has no rediscovery within 40 s after
-  # restart 3: a second new participant then tells whether the
+  # Each rediscovery (restart to a new participant matching both existing
+  # ones, its own start included) must take less than 5 s. Fast DDS 2.9.1
+  # took longer after every restart the server came back from within its
+  # 4 s lease (the clients kept the old server's endpoint state: 2.2 s after
+  # the 1st, 22.5 s after the 12th restart in one run); patch 0007 of
+  # deploy/fastdds fixes that (test_fastdds_ds_rediscovery). A new
+  # participant that never matches is a separate defect, a TCP client
+  # without a listening port that is not discovered at its start
+  # (deploy/fastdds/README.md): a second one then tells whether the
   # existing participants are missing from the server or only the first
-  # newcomer failed to hear of them (printed as the defect it is).
+  # newcomer failed (printed as the defect it is; its time is not bound).
+  second=0
   dt=$(late_rediscovery late-$i $t0) || {
     echo "note: Fast DDS 2.9.1 defect - restart $i: the new participant did not match both existing ones within 40 s ($(log late-$i | awk '$2=="stats"' | tail -1 | cut -d' ' -f3-)); a second one tries"
+    second=1
     dt=$(late_rediscovery late-$i-b $t0) || true
   }
   if [[ -n "$dt" ]]; then
-    ((dt > worst)) && worst=$dt
-    ok "restart $i: a new participant discovers both existing ones via the restarted server (in $dt ms)"
+    ((second == 0 && dt > worst)) && worst=$dt
+    if ((second)) || ((dt < 5000)); then
+      ok "restart $i: a new participant discovers both existing ones via the restarted server (in $dt ms)"
+    else fail "restart $i: rediscovery took $dt ms (bound 5000 ms)"; fi
   else fail "restart $i: no rediscovery within 40 s by two new participants"; fi
 done
-echo "measured: worst rediscovery after a Discovery Server restart: $worst ms"
+echo "measured: worst rediscovery after a Discovery Server restart (first new participants): $worst ms"
 for p in "${stage[@]}"; do kill $p 2>/dev/null || true; done
 for p in "${stage[@]}"; do wait $p 2>/dev/null || true; done
 

@@ -1,21 +1,29 @@
 // Rediscovery through a restarted Discovery Server (the open WAN,
-// docs/deployment.md section 3).
+// docs/deployment.md section 3; patch 0007 of deploy/fastdds).
 //
 // The Discovery Server (tests/fastdds/ds_server.cpp: a SERVER participant
 // from deploy/dds/discovery_server.xml.in, on the library under test) runs
 // as a child process on 127.0.0.1; two clients of this process use the
-// rehab_wan profile of deploy/dds/rehab_profiles.xml: "clinic", listening on
-// TCP, and "home", a TCP client without a listening port that also names
-// the clinic as a peer (as rehab-device does). The server is killed with
-// SIGKILL, left down as test_deploy_discovery_server leaves it (2.3 s), and
-// started again, kRestarts times. After each start the test waits for the
-// new server to discover both clients again (its discovery callback, printed
-// by the child) and asserts that it does so within kBound of the start.
-// Each restart's times are printed.
+// rehab_wan profile of deploy/dds/rehab_profiles.xml, each with a writer:
+// "clinic", listening on TCP, and "home", a TCP client without a listening
+// port that also names the clinic as a peer (as rehab-device does). The
+// server is killed with SIGKILL, left down as test_deploy_discovery_server
+// leaves it (2.3 s: less than its 4 s lease, so the clients may not drop it)
+// and started again, kRestarts times. After each start, once the server
+// listens, a new client (tests/fastdds/ds_client.cpp, a process of its own,
+// TCP without a listening port, reading both writers' topics) joins. The
+// test asserts, for every restart, that within kBound of the start the
+// server discovered both clients again (its discovery callback, printed by
+// the child) and the new client discovered both through it (DS v2 relays a
+// participant only to clients it shares a topic with, so this needs the
+// clients' endpoints at the server). Each restart's times are printed.
+// Unpatched, the server gets the clients' endpoints later after every
+// restart it comes back from within its lease, and the new client with it.
 //
 // REHAB_DS_RESTARTS, REHAB_DS_DOWN_MS and REHAB_DS_WAIT_S change the counts
-// (to measure), REHAB_FDDS_LOG=1 prints Fast DDS's warnings (both processes).
-// Inside deploy/netns-exec (ctest labels dds;heavy).
+// (to measure); REHAB_DS_TRACE=1 prints the children's discovery lines;
+// REHAB_FDDS_LOG=1 prints Fast DDS's warnings (all processes).
+// Inside deploy/netns-exec (ctest labels dds;heavy, about 55 s).
 #include <gtest/gtest.h>
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
@@ -383,23 +391,6 @@ TEST_F(DiscoveryServer, EveryRestartedServerRediscoversBothClientsWithinTheBound
     EXPECT_TRUE(within(late_ms[k])) << "restart " << i + 1 << ": a new client found both existing ones in "
                                     << late_ms[k] << " ms (-1: not within " << kWaitS << " s)";
   }
-}
-
-// New TCP clients without a listening port, one after another, through a server that stays up.
-TEST_F(DiscoveryServer, EveryNewClientFindsTheExistingOnesWithinTheBound) {
-  const int joiners = env_int("REHAB_DS_JOINERS", 12);
-  int late = 0;
-  for (int i = 1; i <= joiners; ++i) {
-    ChildProcess joiner;
-    const auto t0 = Clock::now();
-    ASSERT_TRUE(start_joiner(joiner, "joiner-" + std::to_string(i)));
-    const long long ms = found_both(joiner, t0, t0 + std::chrono::seconds(kWaitS));
-    std::printf("joiner %2d: found both existing clients in %lld ms\n", i, ms);
-    std::fflush(stdout);
-    if (!within(ms)) ++late;
-  }
-  EXPECT_EQ(late, 0) << late << " of " << joiners << " new clients did not find both existing ones within "
-                     << kBoundMs << " ms";
 }
 
 }  // namespace
