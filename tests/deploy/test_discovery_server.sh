@@ -117,9 +117,9 @@ for i in 1 2 3; do
   # 4 s lease (the clients kept the old server's endpoint state: 2.2 s after
   # the 1st, 22.5 s after the 12th restart in one run); patch 0007 of
   # deploy/fastdds fixes that (test_fastdds_ds_rediscovery). A new
-  # participant that never matches is a separate defect, a TCP client
-  # without a listening port that is not discovered at its start
-  # (deploy/fastdds/README.md): a second one then tells whether the
+  # participant that never matches (once in 12 restarts; it looks like the
+  # TCP client that is not discovered at its start, open in
+  # deploy/fastdds/README.md) is another defect: a second one then tells whether the
   # existing participants are missing from the server or only the first
   # newcomer failed (printed as the defect it is; its time is not bound).
   second=0
