@@ -4,10 +4,10 @@
 #   1. rehab_wan: the Discovery Server (fastdds discovery, TCP) on the clinic;
 #      a clinic-side participant listening on TCP, a home device connecting
 #      out; both discover each other through the server and exchange data.
-#   2. the server is killed (SIGKILL) and restarted 3 times: a participant
-#      joining after each restart must discover both existing participants
-#      through the new server within 5 s (time printed); existing data keeps
-#      flowing.
+#   2. the server is killed (SIGKILL) and restarted 3 times (REHAB_DS_RESTARTS
+#      to measure more): a participant joining after each restart must
+#      discover both existing participants through the new server within
+#      5 s (time printed); existing data keeps flowing.
 #   3. rehab_wan_secure over the same link: authenticated, encrypted, and a
 #      home participant from a foreign CA is not admitted.
 # Fast DDS 2.9.1's TCP transport fails now and then in 2 and 3; each such
@@ -90,7 +90,7 @@ late_rediscovery() {
   [[ -n "$t" ]] && echo $((t - $2))
 }
 worst=0
-for i in 1 2 3; do
+for i in $(seq 1 "${REHAB_DS_RESTARTS:-3}"); do
   # SIGKILL the server itself: $DS is only the launcher's subshell, and
   # `fastdds discovery` runs fast-discovery-server as a child.
   cl_ns=$(readlink /proc/$CL/ns/net)
