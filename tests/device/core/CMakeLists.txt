@@ -1,4 +1,4 @@
-rehab_test(test_core SOURCES test_spsc_queue.cpp test_main_guard.cpp test_paths.cpp LIBS rehab::core)
+rehab_test(test_core SOURCES test_spsc_queue.cpp test_wake_signal.cpp test_main_guard.cpp test_paths.cpp LIBS rehab::core)
 rehab_test(test_file_mode SOURCES test_file_mode.cpp LIBS rehab::core LABELS unit TIMEOUT 30)
 rehab_test(test_document_limits SOURCES test_document_limits.cpp LIBS rehab::document_limits nlohmann_json::nlohmann_json)
 if(TARGET test_document_limits)
