@@ -332,7 +332,8 @@ void DeviceController::publish(const CycleInfo& ci, std::int64_t utc) noexcept {
   s.loop_period_error_ns = last_period_error_ns_;
   s.in_rest = seq_.resting();
   s.paused = seq_.paused();
-  (void)link_.state.try_push(s);
+  s.pushed_mono_ns = mono_ns();
+  if (link_.state.try_push(s)) link_.state_ready.notify();
 }
 
 // Shutdown: stop the session, hold, come to rest, then torque-free.

@@ -17,8 +17,11 @@
 //              through J_task^T, bumpless blending after a switch, the stop
 //              generator (stop_generator.hpp), saturation; the supervisor on
 //              the command (torque limit), then write();
-//   publish    state sample / fault / session records to the non-RT side (SPSC).
-// No allocation, lock, log or blocking call anywhere in cycle().
+//   publish    state sample / fault / session records to the non-RT side (SPSC);
+//              a state sample also wakes the publisher thread (WakeSignal).
+// No allocation, lock, log or blocking call anywhere in cycle(); the only
+// system call is that wake-up (a non-blocking futex wake, made only while
+// the publisher thread sleeps).
 //
 // Modes (ExerciseMode):
 //   idle        torque-free (axes with a holding brake, e.g. the ULRR lift, held)
@@ -59,6 +62,7 @@
 #include "device/control/types.hpp"
 #include "device/control/values.hpp"
 #include "device/core/spsc_queue.hpp"
+#include "device/core/wake_signal.hpp"
 #include "device/hardware/config_reader.hpp"
 #include "device/hardware/system.hpp"
 
@@ -76,6 +80,9 @@ struct ControllerLink {
   std::atomic<std::int64_t> last_command_ns{0};    // of the last ExerciseCommand for this device
   std::atomic<bool> shutdown_requested{false};
   std::atomic<bool> publish_state{true};           // benchmarks: state samples off
+  // Notified after each state sample pushed (RT-safe): the publisher thread
+  // writes it at once instead of at its next polling pass.
+  WakeSignal state_ready;
 };
 
 class DeviceController final : private FaultSink, private SessionHost {

@@ -134,6 +134,7 @@ struct StateSample {
   double fk_residual = 0.0;
   std::uint64_t loop_overruns = 0;
   std::int64_t loop_period_error_ns = 0;
+  std::int64_t pushed_mono_ns = 0;  // CLOCK_MONOTONIC when the control thread queued it (not on the wire)
   bool in_rest = false;
   bool paused = false;
 };

@@ -7,9 +7,13 @@
 #include "device/canopen/canopen_backend.hpp"
 #include "device/canopen/plant_bus.hpp"
 
+#include <pthread.h>
+#include <sched.h>
 #include <time.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <ctime>
 #include <cstdio>
 #include <filesystem>
@@ -144,6 +148,7 @@ struct DeviceService::Impl : DeviceDds {
   std::optional<StateBatcher> batcher;                                     // publisher thread only
   std::uint64_t batch_write_failures = 0;                                  // publisher thread only
   std::optional<StatusTracker> status;                                      // publisher thread only
+  StateLatency state_latency;                                               // publisher thread only
   // Held by the publisher thread while it uses the writers (each pass of its
   // loop) and by the subscriber thread while it swaps in a recreated
   // participant: the swap is a few pointer moves, so the publisher waits
@@ -553,6 +558,19 @@ struct DeviceService::Impl : DeviceDds {
     m.session_id(sid);
   }
 
+  // The publisher thread's scheduling (ServiceOptions::publisher_priority),
+  // set from the thread itself when it starts.
+  void publisher_priority() {
+    const int prio = effective_publisher_priority(opt);
+    if (prio <= 0) return;
+    sched_param sp{};
+    sp.sched_priority = prio;
+    if (const int e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp); e != 0)
+      rehab::log::warning("[%s] publisher thread: SCHED_FIFO priority %d refused (%s): normal scheduling, state "
+                          "samples may wait behind other processes",
+                          opt.id.c_str(), prio, std::strerror(e));
+  }
+
   void publisher_loop(std::atomic<std::uint64_t>& written) {
     msg::DeviceState m;
     m.device_id(opt.id);
@@ -563,9 +581,13 @@ struct DeviceService::Impl : DeviceDds {
     control::SessionEventRecord e;
     control::CommandAck a;
     const control::Plan* retired;
-    timespec next{};
-    clock_gettime(CLOCK_MONOTONIC, &next);
     bool last = false;
+    // The tick of the next state sample (its DeviceState timestamp), for the spin.
+    const std::int64_t spin_ns = opt.publisher_spin_ns;
+    const std::int64_t loop_period_ns = static_cast<std::int64_t>(std::llround(1e9 / ccfg.rate_hz));
+    const std::int64_t state_period_ns =
+        loop_period_ns * static_cast<std::int64_t>(std::max(1.0, std::round(ccfg.rate_hz / ccfg.state_rate_hz)));
+    std::int64_t next_state_tick = 0;
     // A batch that could not be written is lost to the recorder; it records
     // the missing sequence numbers as a gap.
     auto write_batch = [this](const msg::DeviceStateBatch& b) {
@@ -576,6 +598,8 @@ struct DeviceService::Impl : DeviceDds {
     std::int64_t next_info_ns = mono_ns() + info_period_ns;
     std::uint64_t link_notice_seen = 0;
     while (true) {
+      // Read before draining: a sample pushed after this wakes the wait below.
+      const std::uint32_t pushed = link.state_ready.generation();
       std::unique_lock<std::mutex> dds_guard(dds_mu);  // the writers stay while this pass uses them
       if (auto n = hw->joint_sensors().link_notice(); n.sequence != link_notice_seen) {
         link_notice_seen = n.sequence;
@@ -587,6 +611,10 @@ struct DeviceService::Impl : DeviceDds {
         next_info_ns += info_period_ns;
       }
       while (link.state.try_pop(s)) {
+        // The loop's wake-up (tick + wake-up error) -> queued -> this pass.
+        state_latency.build.add(s.pushed_mono_ns - s.stamp_mono_ns - s.loop_period_error_ns);
+        state_latency.handoff.add(mono_ns() - s.pushed_mono_ns);
+        next_state_tick = s.stamp_mono_ns + state_period_ns;
         if (opt.dds_publish_state && w_state) {
           write_state(s, m, sid, sid_num);
           (void)w_state->write(m);
@@ -662,15 +690,29 @@ struct DeviceService::Impl : DeviceDds {
       if (last) break;
       dds_guard.unlock();
       if (threads_stop.load()) last = true;  // one more drain after the loop ended
-      next.tv_nsec += 1'000'000;
-      if (next.tv_nsec >= 1'000'000'000) {
-        next.tv_nsec -= 1'000'000'000;
-        ++next.tv_sec;
+      // Woken by the control thread's next state sample; at the latest 1 ms
+      // after this pass for the other queues (faults, session events, acks,
+      // retired plans), the batch and status deadlines and the shutdown.
+      // (Polling alone, every 1 ms, made a sample wait up to a whole period
+      // for the pass: tests/bench/bench_dds_latency.cpp.) With a spin, the
+      // thread also wakes at the next sample's tick, when the control thread
+      // wakes, and polls for the sample: its own wake-up (tens of us on a
+      // VM) then runs beside the control thread's instead of after it.
+      const std::int64_t now = mono_ns(), poll = now + 1'000'000;
+      bool ready = false;
+      if (spin_ns > 0 && next_state_tick > 0 && next_state_tick < poll && now < next_state_tick + spin_ns) {
+        ready = next_state_tick > now && link.state_ready.wait_until(pushed, next_state_tick);
+        if (!ready) ready = link.state_ready.spin_until(pushed, next_state_tick + spin_ns);
       }
-      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
+      if (!ready) (void)link.state_ready.wait_until(pushed, poll);
     }
   }
 };
+
+int effective_publisher_priority(const ServiceOptions& opt) {
+  if (opt.rt_policy == control::RtPolicy::kNone) return 0;
+  return opt.publisher_priority < 0 ? std::max(opt.rt_priority - 10, 0) : opt.publisher_priority;
+}
 
 Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOptions& opt) {
   std::unique_ptr<DeviceService> s(new DeviceService());
@@ -682,6 +724,14 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
   if (!(opt.info_period_s >= 0.0 && opt.info_period_s <= 3600.0))
     return error("--info-period-s must lie in 0..3600 s, got " + std::to_string(opt.info_period_s));
   if (auto ok = dds::partition::check_device_id(opt.id); !ok) return error("--id: " + ok.error().message);
+  if (opt.publisher_priority < -1 || opt.publisher_priority > 98)
+    return error("--publisher-priority must lie in 0..98 (or -1: --rt-priority - 10), got " +
+                 std::to_string(opt.publisher_priority));
+  if (opt.publisher_spin_ns < 0 || opt.publisher_spin_ns > 900'000)
+    return error("--publisher-spin-us must lie in 0..900, got " + std::to_string(opt.publisher_spin_ns / 1000));
+  if (opt.publisher_priority > 0 && opt.publisher_priority >= opt.rt_priority)
+    return error("--publisher-priority (" + std::to_string(opt.publisher_priority) + ") must lie below --rt-priority (" +
+                 std::to_string(opt.rt_priority) + "): the control loop must preempt the publisher");
   auto cf = hardware::ConfigFile::open(opt.config_file);
   if (!cf) return tl::unexpected(cf.error());
   im.config = std::move(*cf);
@@ -782,7 +832,10 @@ Status DeviceService::run() {
   ro.cpu = im.opt.rt_cpu;
   ro.spin_ns = im.opt.rt_spin_ns;
   im.link.publish_state.store(true);
-  im.publisher = std::thread([&] { im.publisher_loop(states_written_); });
+  im.publisher = std::thread([&] {
+    im.publisher_priority();
+    im.publisher_loop(states_written_);
+  });
   im.subscriber = std::thread([&] { im.subscriber_loop(); });
   const auto period = static_cast<std::int64_t>(std::llround(1e9 / im.ccfg.rate_hz));
   auto st = im.loop.start(period, ro, [this, &im](const control::CycleInfo& ci) {
@@ -823,7 +876,8 @@ Status DeviceService::run() {
          " overruns (longest run " + std::to_string(ls.longest_streak) + "; wake-up late p99 " +
          std::to_string(ls.wake_error.quantile_ns(0.99) / 1000) + " us, max " + std::to_string(ls.max_period_error_ns / 1000) +
          " us; cycle p99 " + std::to_string(ls.exec_time.quantile_ns(0.99) / 1000) + " us, max " +
-         std::to_string(ls.max_cycle_ns / 1000) + " us), state samples written " + std::to_string(states_written_.load()) + ", dropped " +
+         std::to_string(ls.max_cycle_ns / 1000) + " us), state samples written " + std::to_string(states_written_.load()) +
+         " (queued to written p99 " + std::to_string(im.state_latency.handoff.quantile_ns(0.99) / 1000) + " us), dropped " +
          std::to_string(im.link.state.dropped()) + "; state batches " + std::to_string(im.batcher->batches()) +
          " (" + std::to_string(im.batch_write_failures) + " not written)" +
          (im.clinic_ladder ? "; clinic link recovery: " + std::to_string(im.clinic_ladder->endpoint_recreations()) +
@@ -838,5 +892,6 @@ Status DeviceService::run() {
 control::LoopStats DeviceService::loop_stats() const { return impl_->loop.stats(); }
 const control::RtSetupReport& DeviceService::rt_report() const { return impl_->loop.setup_report(); }
 std::uint64_t DeviceService::states_dropped() const noexcept { return impl_->link.state.dropped(); }
+StateLatency DeviceService::state_latency() const { return impl_->state_latency; }
 
 }  // namespace rehab::device

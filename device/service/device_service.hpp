@@ -3,7 +3,9 @@
 //
 // Threads:
 //   control    RtLoop at rate_hz running DeviceController::cycle (RT);
-//   publisher  drains the controller's SPSC queues every millisecond and
+//   publisher  drains the controller's SPSC queues when the control thread
+//              signals a state sample (ControllerLink::state_ready), at the
+//              latest every millisecond, and
 //              writes DeviceState / FaultEvent / SessionEvent (non-RT), and
 //              the recorder's DeviceStateBatch of the same samples
 //              (StateBatcher: full at --state-batch samples, or at most
@@ -74,6 +76,22 @@ struct ServiceOptions {
   int rt_priority = 80;
   int rt_cpu = -1;
   std::int64_t rt_spin_ns = 0;  // hybrid wait margin (control::RtOptions::spin_ns)
+  // SCHED_FIFO priority of the publisher thread, below rt_priority so the
+  // control loop always preempts it: -1 = rt_priority - 10, 0 = normal
+  // scheduling. Why: the control thread wakes it for every state sample; at
+  // normal priority that wake-up waited behind whatever else ran (compilers
+  // on a loaded 2-core host: tens of us at the median, milliseconds in the
+  // tail). Not with rt_policy kNone; refused (no RLIMIT_RTPRIO): one warning,
+  // normal scheduling, whatever the policy (the control loop is what kRequire
+  // guarantees).
+  int publisher_priority = -1;
+  // The publisher thread also wakes at each state sample's tick and polls
+  // for the sample, for at most this long after the tick (0: it sleeps until
+  // the control thread wakes it). Why: on a VM a sleeping thread wakes tens
+  // of us late; woken by the same tick as the control thread, that delay is
+  // paid once, not twice. Costs about (wake-up error + cycle) / state period
+  // of a CPU (1-2 % at 1 kHz here), more when the loop is late.
+  std::int64_t publisher_spin_ns = 200'000;
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
   // Samples per DeviceStateBatch for the recorder (1..64; device/service/state_batcher.hpp).
   std::size_t state_batch = 40;
@@ -135,6 +153,15 @@ class CalibrationStore {
   std::vector<Calibration> history_;
 };
 
+// Per state sample, measured by the publisher thread: `build`, from the
+// control loop's wake-up to the sample queued (the cycle's own work: read,
+// control, write); `handoff`, from queued to the publisher thread's pass that
+// writes it (its wake-up).
+struct StateLatency {
+  control::LatencyHistogram build;
+  control::LatencyHistogram handoff;
+};
+
 class DeviceService {
  public:
   static Result<std::unique_ptr<DeviceService>> create(const ServiceOptions& opt);
@@ -149,6 +176,8 @@ class DeviceService {
   std::uint64_t states_written() const noexcept { return states_written_.load(); }
   std::uint64_t states_dropped() const noexcept;
   double control_thread_cpu_s() const noexcept { return rt_cpu_s_.load(); }
+  // Where a state sample's time goes before DDS has it. Read after run() returns.
+  StateLatency state_latency() const;
 
   struct Impl;
 
@@ -162,6 +191,9 @@ class DeviceService {
 
 // "spindle" / "ulrr".
 std::optional<hardware::DeviceModel> parse_model(const std::string& s);
+
+// The publisher thread's SCHED_FIFO priority these options give (0: normal scheduling).
+int effective_publisher_priority(const ServiceOptions& opt);
 
 /// Session id the device gives a START_SESSION that names none:
 /// "<device id>-<UTC yyyymmddThhmmssZ>-<n>" (n = the device's session counter),

@@ -258,3 +258,19 @@ TEST(Realtime, ReservingTheControlCpuMovesLaterThreadsOffIt) {
   EXPECT_TRUE(ok);
   EXPECT_TRUE(child_off) << "a thread created afterwards still runs on CPU " << first;
 }
+
+// Each queued state sample wakes the publisher thread (ControllerLink::
+// state_ready): without it the publisher found a sample only at its next
+// 1 ms poll, up to a whole period late (tests/bench/bench_dds_latency.cpp).
+TEST(Realtime, EveryQueuedStateSampleWakesThePublisher) {
+  for (double rate : {1000.0, 100.0}) {
+    Rig r(DeviceModel::kSpindle, Rig::params(DeviceModel::kSpindle), [&](ControlConfig& c) { c.state_rate_hz = rate; });
+    ASSERT_TRUE(r.ok) << r.message;
+    const std::uint32_t before = r.link.state_ready.generation();
+    const std::uint64_t seq0 = r.ctl->state_sequence();
+    r.run(1.0);
+    const std::uint64_t samples = r.ctl->state_sequence() - seq0;
+    EXPECT_EQ(samples, static_cast<std::uint64_t>(rate));
+    EXPECT_EQ(static_cast<std::uint64_t>(r.link.state_ready.generation() - before), samples) << rate << " Hz";
+  }
+}

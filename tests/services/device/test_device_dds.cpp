@@ -597,3 +597,11 @@ TEST(DeviceDds, BadOptionsExitWithOneLine) {
   const pid_t pid = spawn({device_binary(), "--model", "spindle", "--device-id", "x", "--rate-hz", "5"});
   EXPECT_EQ(wait_exit(pid, 10s), 64);  // EX_USAGE
 }
+
+// The publisher thread runs below the control loop, never above it.
+TEST(DeviceDds, PublisherPriorityAtOrAboveTheControlLoopIsRefused) {
+  const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-prio",
+                           "--rt-priority", "50", "--publisher-priority", "60", "--duration-s", "1", "--rt", "none"});
+  ASSERT_GT(pid, 0);
+  EXPECT_EQ(wait_exit(pid, 10s), 64);  // EX_USAGE
+}
