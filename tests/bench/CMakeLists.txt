@@ -20,3 +20,6 @@ endif()
 # Load benchmark: N simulated home devices (one participant and identity each)
 # against the clinic stack (run inside deploy/netns-exec: tests/bench/run_bench_load.sh).
 rehab_benchmark(bench_fleet SOURCES bench_fleet.cpp LIBS rehab::dds rehab::silence_ladder rehab::state_batcher CLI11::CLI11)
+# State-sample latency, device path vs raw Fast DDS, per transport and library
+# (run inside deploy/netns-exec: tests/bench/run_bench_dds_latency.sh).
+rehab_benchmark(bench_dds_latency SOURCES bench_dds_latency.cpp LIBS rehab::device_service rehab::dds)

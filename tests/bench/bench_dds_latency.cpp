@@ -1,0 +1,604 @@
+// Latency of the device's state sample, from the control loop to a
+// subscriber in another process, against raw Fast DDS publishing a sample of
+// the same serialized size with the same QoS (the device_state profiles of
+// rehab_profiles.xml), on one transport at a time.
+//
+//   bench_dds_latency --side platform|raw --profile P [--profiles-extra XML] [--samples N] [--warmup-s W]
+//                     [--out FILE] [--publisher-priority P] [--publisher-spin-us N]
+//   bench_dds_latency --summarize FILE...        (the run files of run_bench_dds_latency.sh)
+//   bench_dds_latency --role subscriber ...      (forked by the above)
+//
+// platform: DeviceService as rehab-device runs it (simulated SPINDLE, 1 kHz
+//   loop, DeviceState at 1 kHz): the control thread stamps the sample with
+//   its tick (DeviceState.timestamp.mono_ns, the scheduled wake-up; the
+//   sample also carries that cycle's wake-up error), pushes it into the SPSC
+//   queue, the publisher thread converts and writes it with the device's
+//   writer; the subscriber reads it with rehab::dds::Reader (profile
+//   device_state, partition device/*).
+// raw: a DataWriter made directly with the Fast DDS API from the same
+//   participant and endpoint profiles, a keyless type of the same serialized
+//   size, a 1 kHz clock_nanosleep loop stamping CLOCK_MONOTONIC just before
+//   write(); a raw DataReader waited on with a WaitSet, as rehab::dds::Reader
+//   does.
+// Latency = CLOCK_MONOTONIC on arrival (after take) - stamp; one host, so
+// the clock is shared. Platform rows give it from the tick and from the
+// loop's actual wake-up (tick + wake-up error), the one to compare with raw.
+// Each run prints one RESULT line: which libfastrtps the processes mapped,
+// and the UDP datagrams and shared-memory segments of the network namespace
+// during the measurement (which transport really carried the samples).
+// Run inside deploy/netns-exec (tests/bench/run_bench_dds_latency.sh).
+#include <dirent.h>
+#include <pthread.h>
+#include <sched.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fastdds/dds/core/condition/WaitSet.hpp>
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/TopicDataType.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+
+#include "device/core/clock.hpp"
+#include "device/dds/dds.hpp"
+#include "device/service/device_service.hpp"
+#include "rehab/msg/devicePubSubTypes.h"
+
+namespace {
+
+namespace fdds = eprosima::fastdds::dds;
+using RC = eprosima::fastrtps::types::ReturnCode_t;
+
+constexpr const char* kPlatformId = "bench-lat-plat";  // same length as kRawId: same serialized size
+constexpr const char* kRawId = "bench-lat-raw0";
+constexpr const char* kRawTopic = "bench/raw_state";
+
+// ---------------------------------------------------------------- raw type
+
+// A keyless sample of a chosen serialized size: CDR encapsulation, then the
+// stamp, the sequence number and filler. The least a DataWriter can do.
+struct RawSample {
+  static constexpr std::size_t kMax = 4096;
+  std::uint32_t size = 16;  // serialized bytes after the encapsulation (>= 16)
+  std::int64_t stamp_mono_ns = 0;
+  std::uint64_t seq = 0;
+  unsigned char filler[kMax]{};
+};
+
+class RawType final : public fdds::TopicDataType {
+ public:
+  RawType() {
+    setName("bench::RawSample");
+    m_typeSize = 4 + RawSample::kMax;
+    m_isGetKeyDefined = false;
+  }
+  bool serialize(void* data, eprosima::fastrtps::rtps::SerializedPayload_t* p) override {
+    const auto* s = static_cast<const RawSample*>(data);
+    if (p->max_size < 4 + s->size) return false;
+    const unsigned char encap[4] = {0x00, 0x01, 0x00, 0x00};  // CDR little endian
+    std::memcpy(p->data, encap, 4);
+    std::memcpy(p->data + 4, &s->stamp_mono_ns, 8);
+    std::memcpy(p->data + 12, &s->seq, 8);
+    std::memcpy(p->data + 20, s->filler, s->size - 16);
+    p->length = 4 + s->size;
+    p->encapsulation = CDR_LE;
+    return true;
+  }
+  bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* p, void* data) override {
+    auto* s = static_cast<RawSample*>(data);
+    if (p->length < 20 || p->length - 4 > RawSample::kMax) return false;
+    s->size = p->length - 4;
+    std::memcpy(&s->stamp_mono_ns, p->data + 4, 8);
+    std::memcpy(&s->seq, p->data + 12, 8);
+    std::memcpy(s->filler, p->data + 20, s->size - 16);
+    return true;
+  }
+  std::function<uint32_t()> getSerializedSizeProvider(void* data) override {
+    return [data] { return 4 + static_cast<const RawSample*>(data)->size; };
+  }
+  void* createData() override { return new RawSample(); }
+  void deleteData(void* data) override { delete static_cast<RawSample*>(data); }
+  bool getKey(void*, eprosima::fastrtps::rtps::InstanceHandle_t*, bool) override { return false; }
+};
+
+// The serialized size of the device's DeviceState as the platform run writes it.
+std::uint32_t device_state_size() {
+  rehab::msg::DeviceState m;
+  m.device_id(kPlatformId);
+  rehab::msg::DeviceStatePubSubType t;
+  return t.getSerializedSizeProvider(&m)();
+}
+
+// ---------------------------------------------------------------- probes
+
+// The libfastrtps this process mapped (the build's RPATH, or what the loader found).
+std::string mapped_fastrtps() {
+  std::ifstream maps("/proc/self/maps");
+  std::string line;
+  while (std::getline(maps, line)) {
+    const auto at = line.find('/');
+    if (at != std::string::npos && line.find("libfastrtps.so", at) != std::string::npos) return line.substr(at);
+  }
+  return "?";
+}
+
+// UDP datagrams received in this network namespace (/proc/net/snmp).
+long long udp_in_datagrams() {
+  std::ifstream f("/proc/net/snmp");
+  std::string header, values;
+  while (std::getline(f, header)) {
+    if (header.rfind("Udp:", 0) != 0) continue;
+    std::getline(f, values);
+    std::istringstream h(header), v(values);
+    std::string name, val;
+    while (h >> name && v >> val)
+      if (name == "InDatagrams") return std::atoll(val.c_str());
+  }
+  return -1;
+}
+
+// Fast DDS shared-memory files in /dev/shm (netns-exec gives each run a private one).
+int shm_segments() {
+  int n = 0;
+  if (DIR* d = opendir("/dev/shm")) {
+    while (dirent* e = readdir(d))
+      if (std::strncmp(e->d_name, "fastrtps_", 9) == 0 || std::strncmp(e->d_name, "fast_datasharing", 16) == 0) ++n;
+    closedir(d);
+  }
+  return n;
+}
+
+// ---------------------------------------------------------------- subscriber
+
+struct Collected {
+  std::vector<std::int64_t> from_tick;  // arrival - stamp
+  std::vector<std::int64_t> from_wake;  // platform: arrival - (stamp + wake-up error); raw: = from_tick
+  std::uint64_t gaps = 0;
+  long long udp = 0;
+  int shm = 0;
+  std::uint32_t size = 0;
+};
+
+class Collector {
+ public:
+  Collector(std::size_t samples, double warmup_s) : samples_(samples), warmup_ns_(static_cast<std::int64_t>(warmup_s * 1e9)) {
+    c_.from_tick.reserve(samples);
+    c_.from_wake.reserve(samples);
+  }
+  // Returns false when enough samples were collected.
+  bool add(std::int64_t now, std::int64_t stamp, std::int64_t wake_error, std::uint64_t seq, std::uint32_t size) {
+    if (first_ == 0) first_ = now;
+    if (now - first_ < warmup_ns_) {
+      last_seq_ = seq;
+      return true;
+    }
+    if (c_.from_tick.empty()) {
+      udp0_ = udp_in_datagrams();
+      c_.size = size;
+    } else if (seq != last_seq_ + 1) {
+      ++c_.gaps;
+    }
+    last_seq_ = seq;
+    c_.from_tick.push_back(now - stamp);
+    c_.from_wake.push_back(now - stamp - wake_error);
+    if (c_.from_tick.size() == samples_ / 2) c_.shm = shm_segments();
+    if (c_.from_tick.size() < samples_) return true;
+    c_.udp = udp_in_datagrams() - udp0_;
+    return false;
+  }
+  Collected& result() { return c_; }
+
+ private:
+  std::size_t samples_;
+  std::int64_t warmup_ns_;
+  std::int64_t first_ = 0;
+  std::uint64_t last_seq_ = 0;
+  long long udp0_ = 0;
+  Collected c_;
+};
+
+int subscriber(const std::string& side, const std::string& profile, std::size_t samples, double warmup_s,
+               double timeout_s, const std::string& out) {
+  Collector col(samples, warmup_s);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  bool more = true;
+  if (side == "platform") {
+    rehab::dds::ParticipantOptions po;
+    po.name = "bench-lat-subscriber";
+    po.profile = profile;
+    auto p = rehab::dds::Participant::create(po);
+    if (!p) {
+      std::fprintf(stderr, "subscriber: %s\n", p.error().message.c_str());
+      return 1;
+    }
+    auto r = (*p)->reader<rehab::msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state",
+                                                             {.partitions = {rehab::dds::partition::kAllDevices}});
+    if (!r) {
+      std::fprintf(stderr, "subscriber: %s\n", r.error().message.c_str());
+      return 1;
+    }
+    rehab::msg::DeviceStatePubSubType type;
+    while (more && std::chrono::steady_clock::now() < deadline) {
+      (*r)->wait(std::chrono::milliseconds(100));
+      (*r)->take([&](const rehab::msg::DeviceState& s, const auto&) {
+        const std::int64_t now = rehab::mono_ns();
+        if (more)
+          more = col.add(now, s.timestamp().mono_ns(), s.loop_period_error_ns(), s.sequence_number(),
+                         type.getSerializedSizeProvider(const_cast<rehab::msg::DeviceState*>(&s))());
+      });
+    }
+  } else {
+    // Raw Fast DDS: the participant and reader QoS from the same profiles.
+    auto* factory = fdds::DomainParticipantFactory::get_instance();
+    if (factory->load_XML_profiles_file(rehab::dds::default_profiles_file()) != RC::RETCODE_OK) return 1;
+    fdds::DomainParticipantQos pq;
+    if (factory->get_participant_qos_from_profile(profile, pq) != RC::RETCODE_OK) return 1;
+    pq.name("bench-lat-raw-subscriber");
+    fdds::DomainParticipant* part = factory->create_participant(0, pq);
+    if (part == nullptr) return 1;
+    fdds::TypeSupport ts(new RawType());
+    ts.register_type(part);
+    fdds::Topic* topic = part->create_topic(kRawTopic, ts.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+    fdds::SubscriberQos sq = fdds::SUBSCRIBER_QOS_DEFAULT;
+    sq.partition().push_back(rehab::dds::partition::kAllDevices);
+    fdds::Subscriber* sub = part->create_subscriber(sq);
+    fdds::DataReader* reader = sub->create_datareader_with_profile(topic, "device_state");
+    if (reader == nullptr) return 1;
+    fdds::WaitSet ws;
+    reader->get_statuscondition().set_enabled_statuses(fdds::StatusMask::data_available());
+    ws.attach_condition(reader->get_statuscondition());
+    RawSample s;
+    fdds::SampleInfo info;
+    fdds::ConditionSeq active;
+    while (more && std::chrono::steady_clock::now() < deadline) {
+      ws.wait(active, eprosima::fastrtps::Duration_t(0, 100'000'000));
+      while (reader->take_next_sample(&s, &info) == RC::RETCODE_OK) {
+        const std::int64_t now = rehab::mono_ns();
+        if (info.valid_data && more) more = col.add(now, s.stamp_mono_ns, 0, s.seq, 4 + s.size);
+      }
+    }
+    ws.detach_condition(reader->get_statuscondition());
+    part->delete_contained_entities();
+    factory->delete_participant(part);
+  }
+  Collected& c = col.result();
+  std::FILE* f = std::fopen(out.c_str(), "w");
+  if (f == nullptr) return 1;
+  std::fprintf(f, "# gaps %llu udp %lld shm %d size %u lib %s\n", static_cast<unsigned long long>(c.gaps), c.udp,
+               c.shm, c.size, mapped_fastrtps().c_str());
+  for (std::size_t i = 0; i < c.from_tick.size(); ++i)
+    std::fprintf(f, "%lld %lld\n", static_cast<long long>(c.from_tick[i]), static_cast<long long>(c.from_wake[i]));
+  std::fclose(f);
+  return c.from_tick.size() == samples ? 0 : 2;
+}
+
+// ---------------------------------------------------------------- publishers
+
+int run_platform(const std::string& profile, double seconds, const std::string& out, int publisher_priority,
+                 int publisher_spin_us) {
+  rehab::device::ServiceOptions o;
+  o.model = rehab::hardware::DeviceModel::kSpindle;
+  o.id = kPlatformId;
+  o.rate_hz = 1000.0;
+  o.state_rate_hz = 1000.0;
+  o.duration_s = seconds;
+  o.dds_profile = profile;
+  o.clinic_silence_s = 0.0;
+  o.publisher_priority = publisher_priority;
+  if (publisher_spin_us >= 0) o.publisher_spin_ns = static_cast<std::int64_t>(publisher_spin_us) * 1000;
+  o.quiet = true;
+  auto s = rehab::device::DeviceService::create(o);
+  if (!s) {
+    std::fprintf(stderr, "bench_dds_latency: %s\n", s.error().message.c_str());
+    return 1;
+  }
+  if (auto r = (*s)->run(); !r) {
+    std::fprintf(stderr, "bench_dds_latency: %s\n", r.error().message.c_str());
+    return 1;
+  }
+  // Where the time goes before the DDS write (the service's own histograms,
+  // 1 us bins): loop wake-up error, wake-up -> queued (the cycle's work),
+  // queued -> publisher pass. The summary prints their medians over the runs.
+  const auto lat = (*s)->state_latency();
+  const auto wake = (*s)->loop_stats().wake_error;
+  const auto us = [](const rehab::control::LatencyHistogram& h, double q) {
+    return 1e-3 * static_cast<double>(q < 0 ? h.max_ns() : h.quantile_ns(q));
+  };
+  char line[256];
+  std::snprintf(line, sizeof line, "wake %.0f %.0f build %.0f %.0f handoff %.0f %.0f %.0f", us(wake, 0.5),
+                us(wake, 0.99), us(lat.build, 0.5), us(lat.build, 0.99), us(lat.handoff, 0.5), us(lat.handoff, 0.99),
+                us(lat.handoff, -1));
+  std::printf("platform stages (us, p50 p99 [max]): %s\n", line);
+  if (std::FILE* f = out == "/dev/null" ? nullptr : std::fopen((out + ".stages").c_str(), "w")) {
+    std::fprintf(f, "%s\n", line);
+    std::fclose(f);
+  }
+  return 0;
+}
+
+int run_raw(const std::string& profile, double seconds, int priority) {
+  if (priority > 0) {
+    // As the device's publisher thread (ServiceOptions::publisher_priority).
+    sched_param sp{};
+    sp.sched_priority = priority;
+    if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) != 0) std::fprintf(stderr, "raw: SCHED_FIFO refused\n");
+  }
+  auto* factory = fdds::DomainParticipantFactory::get_instance();
+  if (factory->load_XML_profiles_file(rehab::dds::default_profiles_file()) != RC::RETCODE_OK) return 1;
+  fdds::DomainParticipantQos pq;
+  if (factory->get_participant_qos_from_profile(profile, pq) != RC::RETCODE_OK) {
+    std::fprintf(stderr, "bench_dds_latency: no participant profile %s\n", profile.c_str());
+    return 1;
+  }
+  pq.name("bench-lat-raw");
+  fdds::DomainParticipant* part = factory->create_participant(0, pq);
+  if (part == nullptr) return 1;
+  fdds::TypeSupport ts(new RawType());
+  ts.register_type(part);
+  fdds::Topic* topic = part->create_topic(kRawTopic, ts.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+  // The device's placement: its own partition, the device_state writer profile.
+  fdds::PublisherQos pubq = fdds::PUBLISHER_QOS_DEFAULT;
+  pubq.partition().push_back(rehab::dds::partition::device(kRawId).c_str());
+  fdds::Publisher* pub = part->create_publisher(pubq);
+  fdds::DataWriter* w = pub->create_datawriter_with_profile(topic, "device_state");
+  if (w == nullptr) return 1;
+  RawSample s;
+  s.size = device_state_size() - 4;
+  timespec next{};
+  clock_gettime(CLOCK_MONOTONIC, &next);
+  const std::int64_t end = rehab::mono_ns() + static_cast<std::int64_t>(seconds * 1e9);
+  while (rehab::mono_ns() < end) {
+    next.tv_nsec += 1'000'000;
+    if (next.tv_nsec >= 1'000'000'000) {
+      next.tv_nsec -= 1'000'000'000;
+      ++next.tv_sec;
+    }
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
+    ++s.seq;
+    s.stamp_mono_ns = rehab::mono_ns();
+    (void)w->write(&s);
+  }
+  part->delete_contained_entities();
+  factory->delete_participant(part);
+  return 0;
+}
+
+// ---------------------------------------------------------------- summary
+
+double quantile(std::vector<std::int64_t>& v, double q) {
+  if (v.empty()) return 0.0;
+  const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return static_cast<double>(v[k]) * 1e-3;
+}
+
+struct Stats {
+  double p50 = 0, p99 = 0, max = 0;
+  std::size_t n = 0;
+};
+
+Stats stats(std::vector<std::int64_t> v) {
+  Stats s;
+  s.n = v.size();
+  if (v.empty()) return s;
+  s.max = static_cast<double>(*std::max_element(v.begin(), v.end())) * 1e-3;
+  s.p99 = quantile(v, 0.99);
+  s.p50 = quantile(v, 0.50);
+  return s;
+}
+
+// Run files are named <lib>_<transport>_<side>_<rep>.txt by the script.
+int summarize(const std::vector<std::string>& files) {
+  struct Group {
+    std::vector<std::int64_t> tick, wake;
+    std::vector<double> run_p50, run_p99;
+    unsigned long long gaps = 0;
+    long long udp = 0;
+    int shm_max = 0;
+    std::size_t runs = 0;
+    std::uint32_t size = 0;
+    std::string lib;
+    std::vector<std::vector<double>> stages;  // platform: wake p50 p99, build p50 p99, handoff p50 p99 max
+  };
+  std::map<std::string, Group> g;  // "<lib>_<transport>_<side>"
+  std::vector<std::string> libs, transports;
+  for (const auto& path : files) {
+    std::string base = path.substr(path.find_last_of('/') + 1);
+    base = base.substr(0, base.rfind('_'));
+    const auto a = base.find('_'), b = base.find('_', a + 1);
+    if (a == std::string::npos || b == std::string::npos) continue;
+    const std::string lib = base.substr(0, a), tr = base.substr(a + 1, b - a - 1);
+    if (std::find(libs.begin(), libs.end(), lib) == libs.end()) libs.push_back(lib);
+    if (std::find(transports.begin(), transports.end(), tr) == transports.end()) transports.push_back(tr);
+    Group& gr = g[base];
+    std::ifstream f(path);
+    std::string line;
+    std::getline(f, line);
+    unsigned long long gaps = 0;
+    long long udp = 0;
+    int shm = 0;
+    unsigned size = 0;
+    char libpath[512] = {0};
+    if (std::sscanf(line.c_str(), "# gaps %llu udp %lld shm %d size %u lib %511s", &gaps, &udp, &shm, &size, libpath) < 4)
+      continue;
+    std::vector<std::int64_t> tick, wake;
+    long long t = 0, w = 0;
+    while (f >> t >> w) {
+      tick.push_back(t);
+      wake.push_back(w);
+    }
+    const Stats rs = stats(wake);
+    gr.run_p50.push_back(rs.p50);
+    gr.run_p99.push_back(rs.p99);
+    gr.tick.insert(gr.tick.end(), tick.begin(), tick.end());
+    gr.wake.insert(gr.wake.end(), wake.begin(), wake.end());
+    gr.gaps += gaps;
+    gr.udp += udp;
+    gr.shm_max = std::max(gr.shm_max, shm);
+    gr.size = size;
+    gr.lib = libpath;
+    ++gr.runs;
+    std::ifstream st(path + ".stages");
+    std::vector<double> v(7, 0.0);
+    if (st && std::getline(st, line) &&
+        std::sscanf(line.c_str(), "wake %lf %lf build %lf %lf handoff %lf %lf %lf", &v[0], &v[1], &v[2], &v[3], &v[4],
+                    &v[5], &v[6]) == 7)
+      gr.stages.push_back(v);
+  }
+  std::printf("\nsamples pooled over the runs of each row; latency in us (p50 / p99 / max)\n");
+  std::printf("platform: from the loop's wake-up (tick + wake-up error); [from the tick] in brackets\n\n");
+  std::printf("%-10s %-10s %-9s %5s %7s %24s %24s %6s %8s %4s %s\n", "library", "transport", "side", "runs", "samples",
+              "p50 / p99 / max", "[tick p50 / p99]", "gaps", "udp/smp", "shm", "bytes");
+  for (const auto& lib : libs)
+    for (const auto& tr : transports)
+      for (const char* side : {"platform", "raw"}) {
+        auto it = g.find(lib + "_" + tr + "_" + side);
+        if (it == g.end()) continue;
+        Group& gr = it->second;
+        const Stats w = stats(gr.wake), t = stats(gr.tick);
+        char a[64], b[64];
+        std::snprintf(a, sizeof a, "%.0f / %.0f / %.0f", w.p50, w.p99, w.max);
+        std::snprintf(b, sizeof b, "[%.0f / %.0f]", t.p50, t.p99);
+        std::printf("%-10s %-10s %-9s %5zu %7zu %24s %24s %6llu %8.3f %4d %u\n", lib.c_str(), tr.c_str(), side, gr.runs,
+                    w.n, a, std::strcmp(side, "platform") == 0 ? b : "", gr.gaps,
+                    w.n ? static_cast<double>(gr.udp) / static_cast<double>(w.n) : 0.0, gr.shm_max, gr.size);
+      }
+  std::printf("\nlibraries mapped:\n");
+  for (const auto& lib : libs)
+    for (const auto& [k, gr] : g)
+      if (k.rfind(lib + "_", 0) == 0) {
+        std::printf("  %-10s %s\n", lib.c_str(), gr.lib.c_str());
+        break;
+      }
+  std::printf("\nplatform / raw (p50, p99; 1.2 is the target), each run's p50 in parentheses:\n");
+  for (const auto& lib : libs)
+    for (const auto& tr : transports) {
+      auto p = g.find(lib + "_" + tr + "_platform"), r = g.find(lib + "_" + tr + "_raw");
+      if (p == g.end() || r == g.end()) continue;
+      const Stats ps = stats(p->second.wake), rs = stats(r->second.wake);
+      std::printf("  %-10s %-10s p50 %.2f  p99 %.2f   (", lib.c_str(), tr.c_str(), ps.p50 / rs.p50, ps.p99 / rs.p99);
+      for (double x : p->second.run_p50) std::printf(" %.0f", x);
+      std::printf(" vs");
+      for (double x : r->second.run_p50) std::printf(" %.0f", x);
+      std::printf(" )\n");
+    }
+  std::printf("\nplatform, before the write (median over the runs of each run's p50 / p99, us): loop wake-up error;"
+              "\nwake-up -> queued (the control cycle's own work); queued -> publisher thread's pass (its wake-up)\n");
+  for (const auto& lib : libs)
+    for (const auto& tr : transports) {
+      auto p = g.find(lib + "_" + tr + "_platform");
+      if (p == g.end() || p->second.stages.empty()) continue;
+      auto med = [&](std::size_t k) {
+        std::vector<double> x;
+        for (const auto& v : p->second.stages) x.push_back(v[k]);
+        std::sort(x.begin(), x.end());
+        return x[x.size() / 2];
+      };
+      std::printf("  %-10s %-10s wake-up error %.0f / %.0f   cycle to queued %.0f / %.0f   queued to pass %.0f / %.0f\n",
+                  lib.c_str(), tr.c_str(), med(0), med(1), med(2), med(3), med(4), med(5));
+    }
+  if (libs.size() >= 2) {
+    std::printf("\n%s / %s (p50, p99):\n", libs[0].c_str(), libs[1].c_str());
+    for (const auto& tr : transports)
+      for (const char* side : {"platform", "raw"}) {
+        auto a = g.find(libs[0] + "_" + tr + "_" + side), b = g.find(libs[1] + "_" + tr + "_" + side);
+        if (a == g.end() || b == g.end()) continue;
+        const Stats as = stats(a->second.wake), bs = stats(b->second.wake);
+        std::printf("  %-10s %-9s p50 %.2f  p99 %.2f\n", tr.c_str(), side, as.p50 / bs.p50, as.p99 / bs.p99);
+      }
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string role = "main", side = "platform", profile = "rehab_local", out = "/dev/null", extra;
+  std::size_t samples = 10000;
+  int publisher_priority = -1, publisher_spin_us = -1;  // -1: the device's defaults
+  int raw_priority = 0;                                 // the raw writer's SCHED_FIFO priority (0: normal)
+  double warmup_s = 2.0, timeout_s = 60.0;
+  std::vector<std::string> files;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const char* v = i + 1 < argc ? argv[i + 1] : "";
+    if (a == "--summarize") {
+      for (++i; i < argc; ++i) files.emplace_back(argv[i]);
+      return summarize(files);
+    }
+    if (a == "--role") role = v;
+    else if (a == "--side") side = v;
+    else if (a == "--profile") profile = v;
+    else if (a == "--profiles-extra") extra = v;
+    else if (a == "--samples") samples = static_cast<std::size_t>(std::atoll(v));
+    else if (a == "--warmup-s") warmup_s = std::atof(v);
+    else if (a == "--timeout-s") timeout_s = std::atof(v);
+    else if (a == "--out") out = v;
+    else if (a == "--publisher-priority") publisher_priority = std::atoi(v);
+    else if (a == "--publisher-spin-us") publisher_spin_us = std::atoi(v);
+    else if (a == "--raw-priority") raw_priority = std::atoi(v);
+    else {
+      std::fprintf(stderr, "bench_dds_latency: unknown option %s\n", a.c_str());
+      return 64;
+    }
+    ++i;
+  }
+  if (side != "platform" && side != "raw") {
+    std::fprintf(stderr, "bench_dds_latency: --side platform|raw\n");
+    return 64;
+  }
+  // The benchmark's transport profiles (one transport each) beside rehab_profiles.xml.
+  if (!extra.empty() &&
+      fdds::DomainParticipantFactory::get_instance()->load_XML_profiles_file(extra) != RC::RETCODE_OK) {
+    std::fprintf(stderr, "bench_dds_latency: cannot load %s\n", extra.c_str());
+    return 1;
+  }
+  if (role == "subscriber") return subscriber(side, profile, samples, warmup_s, timeout_s, out);
+
+  // Publisher: long enough for discovery, the warm-up and the samples; the
+  // subscriber process ends once it has them.
+  const double seconds = 3.0 + warmup_s + static_cast<double>(samples) / 1000.0 + 1.0;
+  const std::string n = std::to_string(samples), w = std::to_string(warmup_s), t = std::to_string(seconds + 10.0);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    std::vector<const char*> args = {argv[0], "--role", "subscriber", "--side", side.c_str(), "--profile",
+                                     profile.c_str(), "--samples", n.c_str(), "--warmup-s", w.c_str(),
+                                     "--timeout-s", t.c_str(), "--out", out.c_str()};
+    if (!extra.empty()) {
+      args.push_back("--profiles-extra");
+      args.push_back(extra.c_str());
+    }
+    args.push_back(nullptr);
+    execv("/proc/self/exe", const_cast<char* const*>(args.data()));
+    _exit(127);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const int rc = side == "platform" ? run_platform(profile, seconds, out, publisher_priority, publisher_spin_us) : run_raw(profile, seconds, raw_priority);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  const int sub_rc = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+  std::printf("RESULT side=%s profile=%s publisher_rc=%d subscriber_rc=%d serialized_bytes=%u lib=%s\n", side.c_str(),
+              profile.c_str(), rc, sub_rc, device_state_size(), mapped_fastrtps().c_str());
+  return rc != 0 ? rc : sub_rc;
+}

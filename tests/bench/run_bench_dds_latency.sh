@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+# State-sample latency side by side: the device's publishing path against raw
+# Fast DDS (same sample size, same QoS), per transport, with RehabLink's
+# patched Fast DDS and with Debian's unpatched one, runs interleaved
+# (ABAB: each repetition alternates library and side order) so that the
+# machine's load hits every column alike. Inside a private network
+# namespace (deploy/netns-exec).
+#   tests/bench/run_bench_dds_latency.sh [PATCHED_BUILD] [UNPATCHED_BUILD|-] [REPS] [SAMPLES] [TRANSPORTS]
+# PATCHED_BUILD: configured with -DREHAB_USE_PATCHED_FASTDDS=ON (default: build),
+# UNPATCHED_BUILD: with -DREHAB_USE_PATCHED_FASTDDS=OFF (default: build-unpatched;
+# "-": the patched library only). Both need: cmake --build DIR --target bench_dds_latency
+# REPS (3) repetitions of SAMPLES (10000) samples at 1 kHz after a 2 s warm-up;
+# TRANSPORTS (shm,udp): shm = bench_shm, udp = bench_udp
+# (tests/bench/dds_latency_profiles.xml), local = rehab_local (both; the
+# device's default). Run files stay in $REHAB_BENCH_OUT (default: a new
+# directory under /tmp).
+set -euo pipefail
+here=$(cd "$(dirname "$0")/../.." && pwd)
+if [[ "${REHAB_IN_NETNS:-}" != 1 ]]; then
+  exec "$here/deploy/netns-exec" "$0" "$@"
+fi
+patched=${1:-$here/build}
+unpatched=${2:-$here/build-unpatched}
+reps=${3:-3}
+samples=${4:-10000}
+transports=${5:-shm,udp}
+out=${REHAB_BENCH_OUT:-$(mktemp -d /tmp/bench_dds_latency.XXXXXX)}
+mkdir -p "$out"
+extra=$here/tests/bench/dds_latency_profiles.xml
+
+declare -A bin
+bin[patched]=$patched/bench/bench_dds_latency
+libs=(patched)
+if [[ "$unpatched" != - ]]; then
+  bin[unpatched]=$unpatched/bench/bench_dds_latency
+  libs+=(unpatched)
+fi
+for lib in "${libs[@]}"; do
+  if [[ ! -x "${bin[$lib]}" ]]; then
+    echo "run_bench_dds_latency: ${bin[$lib]} missing: cmake --build $(dirname "$(dirname "${bin[$lib]}")") --target bench_dds_latency" >&2
+    exit 1
+  fi
+done
+
+echo "bench_dds_latency: $(date -u +%FT%TZ), $(nproc) CPUs, load average $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "runs: $reps x ${#libs[@]} libraries x {platform, raw} x {$transports}, $samples samples each at 1 kHz; files in $out"
+for lib in "${libs[@]}"; do
+  echo "$lib: ${bin[$lib]}"
+  echo "  ldd: $(ldd "${bin[$lib]}" | grep -o 'libfastrtps[^ ]* => [^ ]*' | head -1)"
+  echo "  $(readelf -d "${bin[$lib]}" | grep -oE '(RUNPATH|RPATH).*' | head -1)"
+done
+
+profile_of() {
+  case $1 in
+    shm) echo bench_shm ;;
+    udp) echo bench_udp ;;
+    local) echo rehab_local ;;
+    *) echo "run_bench_dds_latency: unknown transport $1 (shm, udp, local)" >&2; exit 64 ;;
+  esac
+}
+
+IFS=, read -r -a trs <<<"$transports"
+for ((rep = 1; rep <= reps; ++rep)); do
+  # ABAB: odd repetitions start with the first library and the platform,
+  # even ones with the last library and raw Fast DDS.
+  order=("${libs[@]}")
+  sides=(platform raw)
+  if ((rep % 2 == 0)); then
+    order=()
+    for ((i = ${#libs[@]} - 1; i >= 0; --i)); do order+=("${libs[$i]}"); done
+    sides=(raw platform)
+  fi
+  for tr in "${trs[@]}"; do
+    profile=$(profile_of "$tr")
+    for lib in "${order[@]}"; do
+      for side in "${sides[@]}"; do
+        f=$out/${lib}_${tr}_${side}_${rep}.txt
+        printf 'rep %d %-9s %-4s %-8s load %s: ' "$rep" "$lib" "$tr" "$side" "$(cut -d' ' -f1 /proc/loadavg)"
+        if ! "${bin[$lib]}" --side "$side" --profile "$profile" --profiles-extra "$extra" --samples "$samples" \
+          --warmup-s 2 --out "$f" >"$f.log" 2>&1; then
+          echo "FAILED (see $f.log)"
+          cat "$f.log" >&2
+          exit 1
+        fi
+        grep -h 'platform stages' "$f.log" || echo
+      done
+    done
+  done
+done
+"${bin[patched]}" --summarize "$out"/*_*_*_*.txt
+echo
+echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)"
