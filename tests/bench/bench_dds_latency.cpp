@@ -80,9 +80,10 @@ constexpr const char* kRawTopic = "bench/raw_state";
 // stamp, the sequence number and filler. The least a DataWriter can do.
 struct RawSample {
   static constexpr std::size_t kMax = 4096;
-  std::uint32_t size = 16;  // serialized bytes after the encapsulation (>= 16)
-  std::int64_t stamp_mono_ns = 0;
+  std::uint32_t size = 24;  // serialized bytes after the encapsulation (>= 24)
+  std::int64_t stamp_mono_ns = 0;  // just before write()
   std::uint64_t seq = 0;
+  std::int64_t tick_mono_ns = 0;  // the writer loop's scheduled wake-up
   unsigned char filler[kMax]{};
 };
 
@@ -100,18 +101,20 @@ class RawType final : public fdds::TopicDataType {
     std::memcpy(p->data, encap, 4);
     std::memcpy(p->data + 4, &s->stamp_mono_ns, 8);
     std::memcpy(p->data + 12, &s->seq, 8);
-    std::memcpy(p->data + 20, s->filler, s->size - 16);
+    std::memcpy(p->data + 20, &s->tick_mono_ns, 8);
+    std::memcpy(p->data + 28, s->filler, s->size - 24);
     p->length = 4 + s->size;
     p->encapsulation = CDR_LE;
     return true;
   }
   bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* p, void* data) override {
     auto* s = static_cast<RawSample*>(data);
-    if (p->length < 20 || p->length - 4 > RawSample::kMax) return false;
+    if (p->length < 28 || p->length - 4 > RawSample::kMax) return false;
     s->size = p->length - 4;
     std::memcpy(&s->stamp_mono_ns, p->data + 4, 8);
     std::memcpy(&s->seq, p->data + 12, 8);
-    std::memcpy(s->filler, p->data + 20, s->size - 16);
+    std::memcpy(&s->tick_mono_ns, p->data + 20, 8);
+    std::memcpy(s->filler, p->data + 28, s->size - 24);
     return true;
   }
   std::function<uint32_t()> getSerializedSizeProvider(void* data) override {
@@ -187,7 +190,9 @@ class Collector {
     c_.from_wake.reserve(samples);
   }
   // Returns false when enough samples were collected.
-  bool add(std::int64_t now, std::int64_t stamp, std::int64_t wake_error, std::uint64_t seq, std::uint32_t size) {
+  // tick: the writer loop's scheduled wake-up; start: when the sample's
+  // latency counts from (platform: the loop's actual wake-up; raw: before write()).
+  bool add(std::int64_t now, std::int64_t tick, std::int64_t start, std::uint64_t seq, std::uint32_t size) {
     if (first_ == 0) first_ = now;
     if (now - first_ < warmup_ns_) {
       last_seq_ = seq;
@@ -200,8 +205,8 @@ class Collector {
       ++c_.gaps;
     }
     last_seq_ = seq;
-    c_.from_tick.push_back(now - stamp);
-    c_.from_wake.push_back(now - stamp - wake_error);
+    c_.from_tick.push_back(now - tick);
+    c_.from_wake.push_back(now - start);
     if (c_.from_tick.size() == samples_ / 2) c_.shm = shm_segments();
     if (c_.from_tick.size() < samples_) return true;
     c_.udp = udp_in_datagrams() - udp0_;
@@ -244,7 +249,8 @@ int subscriber(const std::string& side, const std::string& profile, std::size_t 
       (*r)->take([&](const rehab::msg::DeviceState& s, const auto&) {
         const std::int64_t now = rehab::mono_ns();
         if (more)
-          more = col.add(now, s.timestamp().mono_ns(), s.loop_period_error_ns(), s.sequence_number(),
+          more = col.add(now, s.timestamp().mono_ns(), s.timestamp().mono_ns() + s.loop_period_error_ns(),
+                         s.sequence_number(),
                          type.getSerializedSizeProvider(const_cast<rehab::msg::DeviceState*>(&s))());
       });
     }
@@ -275,7 +281,7 @@ int subscriber(const std::string& side, const std::string& profile, std::size_t 
       ws.wait(active, eprosima::fastrtps::Duration_t(0, 100'000'000));
       while (reader->take_next_sample(&s, &info) == RC::RETCODE_OK) {
         const std::int64_t now = rehab::mono_ns();
-        if (info.valid_data && more) more = col.add(now, s.stamp_mono_ns, 0, s.seq, 4 + s.size);
+        if (info.valid_data && more) more = col.add(now, s.tick_mono_ns, s.stamp_mono_ns, s.seq, 4 + s.size);
       }
     }
     ws.detach_condition(reader->get_statuscondition());
@@ -376,6 +382,7 @@ int run_raw(const std::string& profile, double seconds, int priority) {
     }
     clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
     ++s.seq;
+    s.tick_mono_ns = static_cast<std::int64_t>(next.tv_sec) * 1'000'000'000 + next.tv_nsec;
     s.stamp_mono_ns = rehab::mono_ns();
     (void)w->write(&s);
   }
@@ -467,7 +474,9 @@ int summarize(const std::vector<std::string>& files) {
       gr.stages.push_back(v);
   }
   std::printf("\nsamples pooled over the runs of each row; latency in us (p50 / p99 / max)\n");
-  std::printf("platform: from the loop's wake-up (tick + wake-up error); [from the tick] in brackets\n\n");
+  std::printf("from the start of the sample: platform, the control loop's actual wake-up (tick + wake-up error);\n"
+              "raw, just before write(). In brackets from the writer loop's scheduled tick (both sides: a sample\n"
+              "ages while its writer thread is stopped; the start stamp of raw does not see that)\n\n");
   std::printf("%-10s %-10s %-9s %5s %7s %24s %24s %6s %8s %4s %s\n", "library", "transport", "side", "runs", "samples",
               "p50 / p99 / max", "[tick p50 / p99]", "gaps", "udp/smp", "shm", "bytes");
   for (const auto& lib : libs)
@@ -481,7 +490,7 @@ int summarize(const std::vector<std::string>& files) {
         std::snprintf(a, sizeof a, "%.0f / %.0f / %.0f", w.p50, w.p99, w.max);
         std::snprintf(b, sizeof b, "[%.0f / %.0f]", t.p50, t.p99);
         std::printf("%-10s %-10s %-9s %5zu %7zu %24s %24s %6llu %8.3f %4d %u\n", lib.c_str(), tr.c_str(), side, gr.runs,
-                    w.n, a, std::strcmp(side, "platform") == 0 ? b : "", gr.gaps,
+                    w.n, a, b, gr.gaps,
                     w.n ? static_cast<double>(gr.udp) / static_cast<double>(w.n) : 0.0, gr.shm_max, gr.size);
       }
   std::printf("\nlibraries mapped:\n");
@@ -491,17 +500,25 @@ int summarize(const std::vector<std::string>& files) {
         std::printf("  %-10s %s\n", lib.c_str(), gr.lib.c_str());
         break;
       }
-  std::printf("\nplatform / raw (p50, p99; 1.2 is the target), each run's p50 in parentheses:\n");
+  std::printf("\nplatform / raw (p50, p99; 1.2 is the target), each run's p50 (from the start) in parentheses:\n");
   for (const auto& lib : libs)
     for (const auto& tr : transports) {
       auto p = g.find(lib + "_" + tr + "_platform"), r = g.find(lib + "_" + tr + "_raw");
       if (p == g.end() || r == g.end()) continue;
       const Stats ps = stats(p->second.wake), rs = stats(r->second.wake);
-      std::printf("  %-10s %-10s p50 %.2f  p99 %.2f   (", lib.c_str(), tr.c_str(), ps.p50 / rs.p50, ps.p99 / rs.p99);
+      const Stats pt = stats(p->second.tick), rt = stats(r->second.tick);
+      std::printf("  %-10s %-10s p50 %.2f  p99 %.2f   [from the tick: p50 %.2f  p99 %.2f]   (", lib.c_str(), tr.c_str(),
+                  ps.p50 / rs.p50, ps.p99 / rs.p99, pt.p50 / rt.p50, pt.p99 / rt.p99);
       for (double x : p->second.run_p50) std::printf(" %.0f", x);
       std::printf(" vs");
       for (double x : r->second.run_p50) std::printf(" %.0f", x);
-      std::printf(" )\n");
+      // The median run is less at the mercy of one run under a load burst than the pooled samples.
+      auto median = [](std::vector<double> v) {
+        std::sort(v.begin(), v.end());
+        return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+      };
+      std::printf(" )  median run: p50 %.2f  p99 %.2f\n", median(p->second.run_p50) / median(r->second.run_p50),
+                  median(p->second.run_p99) / median(r->second.run_p99));
     }
   std::printf("\nplatform, before the write (median over the runs of each run's p50 / p99, us): loop wake-up error;"
               "\nwake-up -> queued (the control cycle's own work); queued -> publisher thread's pass (its wake-up)\n");

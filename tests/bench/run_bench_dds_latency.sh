@@ -13,7 +13,10 @@
 # TRANSPORTS (shm,udp): shm = bench_shm, udp = bench_udp
 # (tests/bench/dds_latency_profiles.xml), local = rehab_local (both; the
 # device's default). Run files stay in $REHAB_BENCH_OUT (default: a new
-# directory under /tmp).
+# directory under /tmp). The raw writer runs at SCHED_FIFO
+# $REHAB_BENCH_RAW_PRIORITY (default 70, the device publisher thread's
+# default; 0: normal scheduling); $REHAB_BENCH_PLATFORM_ARGS go to the
+# platform runs (e.g. "--publisher-spin-us 0", "--publisher-priority 0").
 set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 if [[ "${REHAB_IN_NETNS:-}" != 1 ]]; then
@@ -27,6 +30,8 @@ transports=${5:-shm,udp}
 out=${REHAB_BENCH_OUT:-$(mktemp -d /tmp/bench_dds_latency.XXXXXX)}
 mkdir -p "$out"
 extra=$here/tests/bench/dds_latency_profiles.xml
+raw_priority=${REHAB_BENCH_RAW_PRIORITY:-70}
+read -r -a platform_args <<<"${REHAB_BENCH_PLATFORM_ARGS:-}"
 
 declare -A bin
 bin[patched]=$patched/bench/bench_dds_latency
@@ -44,10 +49,11 @@ done
 
 echo "bench_dds_latency: $(date -u +%FT%TZ), $(nproc) CPUs, load average $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "runs: $reps x ${#libs[@]} libraries x {platform, raw} x {$transports}, $samples samples each at 1 kHz; files in $out"
+echo "raw writer SCHED_FIFO priority $raw_priority; platform options: ${platform_args[*]:-(the defaults of the device)}"
 for lib in "${libs[@]}"; do
   echo "$lib: ${bin[$lib]}"
   echo "  ldd: $(ldd "${bin[$lib]}" | grep -o 'libfastrtps[^ ]* => [^ ]*' | head -1)"
-  echo "  $(readelf -d "${bin[$lib]}" | grep -oE '(RUNPATH|RPATH).*' | head -1)"
+  echo "  runpath: $(readelf -d "${bin[$lib]}" | sed -n 's/.*(\(RUNPATH\|RPATH\)).*\[\(.*\)\]/\2/p' | head -1)"
 done
 
 profile_of() {
@@ -75,9 +81,10 @@ for ((rep = 1; rep <= reps; ++rep)); do
     for lib in "${order[@]}"; do
       for side in "${sides[@]}"; do
         f=$out/${lib}_${tr}_${side}_${rep}.txt
+        if [[ $side == raw ]]; then args=(--raw-priority "$raw_priority"); else args=("${platform_args[@]}"); fi
         printf 'rep %d %-9s %-4s %-8s load %s: ' "$rep" "$lib" "$tr" "$side" "$(cut -d' ' -f1 /proc/loadavg)"
         if ! "${bin[$lib]}" --side "$side" --profile "$profile" --profiles-extra "$extra" --samples "$samples" \
-          --warmup-s 2 --out "$f" >"$f.log" 2>&1; then
+          --warmup-s 2 --out "$f" "${args[@]}" >"$f.log" 2>&1; then
           echo "FAILED (see $f.log)"
           cat "$f.log" >&2
           exit 1
