@@ -89,8 +89,9 @@ struct ServiceOptions {
   // for the sample, for at most this long after the tick (0: it sleeps until
   // the control thread wakes it). Why: on a VM a sleeping thread wakes tens
   // of us late; woken by the same tick as the control thread, that delay is
-  // paid once, not twice. Costs about (wake-up error + cycle) / state period
-  // of a CPU (1-2 % at 1 kHz here), more when the loop is late.
+  // paid once, not twice. Costs the poll from the publisher's wake-up to the
+  // sample (a few us a period; more when the loop is late): the publisher
+  // thread took 7 % of a core with it, 8 % without (1 kHz, docs/device-service.md).
   std::int64_t publisher_spin_ns = 200'000;
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
   // Samples per DeviceStateBatch for the recorder (1..64; device/service/state_batcher.hpp).
