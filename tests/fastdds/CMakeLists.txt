@@ -24,6 +24,12 @@ endif()
 rehab_test(test_fastdds_tcp_identity SOURCES test_tcp_identity.cpp LIBS rehab::idl fastrtps
   LABELS dds TIMEOUT 90)
 
+# Listening TCP participants that name each other as peers dial each other at
+# once (patch 0005): every link keeps its framing and its data, no receive
+# thread spins, every participant is deleted. Four rounds of three processes.
+rehab_test(test_fastdds_tcp_mutual_dial SOURCES test_tcp_mutual_dial.cpp LIBS rehab::idl fastrtps
+  LABELS dds heavy TIMEOUT 300)
+
 # An in-process transport and a participant on it (tests/fastdds/support):
 # the RTPS receive path without sockets, for the malformed-message tests, the
 # RTPS fuzz target and its seed capture.
