@@ -221,6 +221,12 @@ fdds::DomainParticipantQos peer_qos(int round, int self) {
       say("framing " + std::to_string(ErrorCounter::framing.load()));
       say("bad_body " + std::to_string(ErrorCounter::bad_body.load()));
       say("teardown_wedged 1");
+      // REHAB_FDDS_STACKS=1: every thread's stack (gdb, on stderr), for the diagnosis.
+      if (std::getenv("REHAB_FDDS_STACKS") != nullptr) {
+        const std::string cmd = "gdb -p " + std::to_string(getpid()) +
+                                " -batch -ex 'thread apply all bt' 1>&2 2>/dev/null";
+        (void)!std::system(cmd.c_str());
+      }
       ::_exit(3);
     }
   });
