@@ -15,7 +15,9 @@
 // The test asserts, for every process of every round:
 //   * it heard every other process, and still heard each of them in the last
 //     seconds of the round (no link went deaf after the start),
-//   * Fast DDS logged no framing error and no failed body read,
+//   * Fast DDS logged no framing error, no failed body read while running and at most a
+//     few in all (deleting the participants closes links mid-read; a spinning thread logs
+//     thousands a second),
 //   * its participant was deleted within 10 s, and the process exited 0.
 // Inside deploy/netns-exec (ctest label dds).
 #include <gtest/gtest.h>
@@ -40,6 +42,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <csignal>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -78,6 +81,8 @@ constexpr auto kDiscoverWithin = std::chrono::seconds(20);
 constexpr auto kFinalWindow = std::chrono::seconds(4);
 constexpr auto kTeardownLimit = std::chrono::seconds(10);
 constexpr auto kChildLimit = std::chrono::seconds(60);
+// Failed body reads tolerated in all (teardown closes links mid-read); a spinning thread logs thousands a second.
+constexpr int kTeardownBadBodyReads = 8;
 
 uint16_t port_of(int round, int peer) { return static_cast<uint16_t>(kBasePort + round * 20 + peer); }
 
@@ -144,11 +149,27 @@ fdds::DomainParticipantQos peer_qos(int round, int self) {
 }
 
 // One process of a round: writes "key value" lines to `out`, exits 0 after a clean teardown.
+// REHAB_FDDS_STACKS=1: every thread's stack (gdb, on stderr) when a process wedges or crashes.
+void print_stacks() {
+  const std::string cmd = "gdb -p " + std::to_string(getpid()) + " -batch -ex 'thread apply all bt' 1>&2 2>/dev/null";
+  (void)!std::system(cmd.c_str());
+}
+void stacks_on_crash(int sig) {
+  print_stacks();  // not async-signal-safe: a diagnosis aid only, off by default
+  std::signal(sig, SIG_DFL);
+  std::raise(sig);
+}
+
 [[noreturn]] void run_peer(int round, int self, int out) {
   auto say = [out](const std::string& line) {
     const std::string l = line + "\n";
     (void)!::write(out, l.data(), l.size());
   };
+  const bool stacks = std::getenv("REHAB_FDDS_STACKS") != nullptr;
+  if (stacks) {
+    std::signal(SIGABRT, stacks_on_crash);
+    std::signal(SIGSEGV, stacks_on_crash);
+  }
   ErrorCounter::verbose = std::getenv("REHAB_FDDS_LOG") != nullptr;
   fdds::Log::ClearConsumers();
   fdds::Log::RegisterConsumer(std::make_unique<ErrorCounter>());
@@ -211,6 +232,9 @@ fdds::DomainParticipantQos peer_qos(int round, int self) {
     say("heard " + name + " " + std::to_string(a) + " " + std::to_string(a - b));
   }
 
+  // Before the teardown: deleting a participant closes links mid-read, which may log a failed read once.
+  say("bad_body_running " + std::to_string(ErrorCounter::bad_body.load()));
+
   // Teardown, bounded: a wedged receive thread kept the participant's destructor from returning.
   std::mutex m;
   std::condition_variable cv;
@@ -221,12 +245,7 @@ fdds::DomainParticipantQos peer_qos(int round, int self) {
       say("framing " + std::to_string(ErrorCounter::framing.load()));
       say("bad_body " + std::to_string(ErrorCounter::bad_body.load()));
       say("teardown_wedged 1");
-      // REHAB_FDDS_STACKS=1: every thread's stack (gdb, on stderr), for the diagnosis.
-      if (std::getenv("REHAB_FDDS_STACKS") != nullptr) {
-        const std::string cmd = "gdb -p " + std::to_string(getpid()) +
-                                " -batch -ex 'thread apply all bt' 1>&2 2>/dev/null";
-        (void)!std::system(cmd.c_str());
-      }
+      if (stacks) print_stacks();
       ::_exit(3);
     }
   });
@@ -346,8 +365,10 @@ TEST(FastddsTcpMutualDial, ListeningPeersThatDialEachOtherKeepTheirFramingAndDat
       }
       if (kv.count("framing") != 0 && kv.at("framing") != "0")
         fail(kv.at("framing") + " TCP framing error(s) (\"Size of incoming TCP message is bigger than buffer capacity\")");
-      if (kv.count("bad_body") != 0 && kv.at("bad_body") != "0")
-        fail(kv.at("bad_body") + " failed TCP body read(s) (\"Bad RTCP body size\")");
+      if (kv.count("bad_body_running") != 0 && kv.at("bad_body_running") != "0")
+        fail(kv.at("bad_body_running") + " failed TCP body read(s) (\"Bad RTCP body size\") while running");
+      if (kv.count("bad_body") != 0 && std::atoi(kv.at("bad_body").c_str()) > kTeardownBadBodyReads)
+        fail(kv.at("bad_body") + " failed TCP body reads (\"Bad RTCP body size\"): a receive thread spun on a closed socket");
       if (kv.count("teardown_wedged") != 0 && kv.at("teardown_wedged") != "0")
         fail("deleting the participant did not return within " + std::to_string(kTeardownLimit.count()) + " s");
       if (kv.count("error") != 0) fail(kv.at("error"));
