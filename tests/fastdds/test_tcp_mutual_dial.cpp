@@ -11,7 +11,8 @@
 //
 // Each round forks kPeers processes (one listening participant each, TCP only,
 // no UDP or shared memory), all started at once, each naming every other as an
-// initial peer. Each writes a Heartbeat every 20 ms and counts the others'.
+// initial peer. Each writes a Heartbeat every 20 ms for 14 s and counts the
+// others'.
 // The test asserts, for every process of every round:
 //   * it heard every other process, and still heard each of them in the last
 //     seconds of the round (no link went deaf after the start),
@@ -77,8 +78,10 @@ const int kPeers = env_int("REHAB_FDDS_PEERS", 3);
 const int kRounds = env_int("REHAB_FDDS_ROUNDS", 4);
 constexpr uint16_t kBasePort = 17511;
 const char* const kTopic = "rehab/test/tcp_mutual_dial";
-constexpr auto kDiscoverWithin = std::chrono::seconds(20);
-constexpr auto kFinalWindow = std::chrono::seconds(4);
+// Every process runs kRunFor (so none leaves while the others still count it) and must have heard
+// each other process in its last kFinalWindow.
+constexpr auto kRunFor = std::chrono::seconds(14);
+constexpr auto kFinalWindow = std::chrono::seconds(5);
 constexpr auto kTeardownLimit = std::chrono::seconds(10);
 constexpr auto kChildLimit = std::chrono::seconds(60);
 // Failed body reads tolerated in all (teardown closes links mid-read); a spinning thread logs thousands a second.
@@ -217,12 +220,18 @@ void stacks_on_crash(int sig) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   };
   const auto start = Clock::now();
-  while (Clock::now() - start < kDiscoverWithin && !heard_all(listener.snapshot(), 5)) tick();
-  say("heard_all_after_ms " +
-      std::to_string(std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - start).count()));
+  bool all = false;
+  while (Clock::now() - start < kRunFor - kFinalWindow) {
+    tick();
+    if (!all && heard_all(listener.snapshot(), 5)) {
+      all = true;
+      say("heard_all_after_ms " +
+          std::to_string(std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - start).count()));
+    }
+  }
+  if (!all && stacks) print_stacks();
   const auto before = listener.snapshot();
-  const auto window_end = Clock::now() + kFinalWindow;
-  while (Clock::now() < window_end) tick();
+  while (Clock::now() - start < kRunFor) tick();
   const auto after = listener.snapshot();
   for (int j = 0; j < kPeers; ++j) {
     if (j == self) continue;
