@@ -136,33 +136,19 @@ while ((${status_matched:-0} < 1 && spoof_n < 3)); do
 done
 expect_gt "the dev-2 status spoofer matched the clinic (so its samples did arrive)" "${status_matched:-0}" 0
 sleep 2
-if grep -qE "dropped [0-9]+ device_state sample\(s\) whose device id is not their writer's partition" $LOGS/recorder.log; then
-  ok "the recorder dropped dev-2's samples claiming dev-1"
-elif ((${spoofed_matched:-0} < 2)) && grep -qm1 "RTCP" $LOGS/recorder.log; then
-  # Fast DDS 2.9.1's TCP transport lost its framing on the recorder's link to
-  # the spoofer ("RTCP" errors: it read the "RTCP" magic as a length, then
-  # empty bodies; millions of log lines): the spoofer never
-  # reached the recorder, so there was nothing to drop. It happens in about
-  # half the runs; docs/deployment.md section 7.
-  echo "note: Fast DDS 2.9.1 defect - the recorder's TCP link to the spoofer broke (Fast DDS TCP framing error); recorder drop check not applicable in this run"
-else
-  fail "the recorder did not report dropping the spoofed samples"
-fi
+grep -qE "dropped [0-9]+ device_state sample\(s\) whose device id is not their writer's partition" $LOGS/recorder.log &&
+  ok "the recorder dropped dev-2's samples claiming dev-1" || fail "the recorder did not report dropping the spoofed samples"
 grep -qE "dropped [0-9]+ device_(status|info) sample\(s\)" $LOGS/clinic.log &&
   ok "the clinic dropped dev-2's samples claiming dev-1" || fail "the clinic did not report dropping the spoofed samples"
 
 # Stop the services cleanly (SIGTERM; nsenter execs them), then read what the recorder stored.
-# Each must be gone within 20 s: a participant's teardown is bounded (10 s)
-# even when Fast DDS's TCP transport wedged (device/dds/fastdds_log.hpp).
+# Each must be gone within 20 s and exit 0: a participant's teardown is
+# bounded (10 s) even if a TCP transport wedged (device/dds/fastdds_log.hpp),
+# but since patch 0005 none should (a wedge exits 75, which fails here).
 stop_services 20 clinic=$P_clinic recorder=$P_recorder calibrate=$P_calibrate device=$P_device
 for n in clinic recorder calibrate device; do
   rc=${stopped_rc[$n]}
   if [[ "$rc" == 0 ]]; then ok "$n stopped cleanly on SIGTERM"
-  elif [[ "$rc" == 75 ]] && grep -q "Fast DDS TCP transport wedged\|DDS [a-z]* teardown did not finish" $LOGS/$n.log; then
-    # The Fast DDS 2.9.1 TCP bug (docs/deployment.md section 7) hit this
-    # service's links; it took the transport-fault exit its supervisor
-    # restarts on, as designed.
-    echo "note: Fast DDS 2.9.1 defect - $n's Fast DDS TCP transport wedged; it exited with code 75 (transport fault) as designed"
   elif [[ "$rc" != killed ]]; then fail "$n exited with status $rc on SIGTERM"
   fi
 done
@@ -170,13 +156,6 @@ expect_small_logs 5000000 clinic recorder calibrate device
 sessions=$("$bin/rehab-review" sessions --db $D/site.db --json --device-id dev-1 2>$LOGS/review.err || true)
 sid=$(python3 -c 'import json,sys
 s=json.loads(sys.argv[1] or "[]"); s=s.get("sessions", s) if isinstance(s, dict) else s; print(s[-1]["session_id"] if s else "")' "$sessions")
-if [[ -z "$sid" ]] && grep -qm1 "RTCP" $LOGS/recorder.log; then
-  # Fast DDS 2.9.1's TCP transport lost its framing on the recorder's links
-  # (RTCP errors, see above): nothing reached it. A Fast DDS bug, not ours;
-  # docs/deployment.md section 7. Said loudly, not passed silently.
-  echo "note: Fast DDS 2.9.1 defect - the recorder's secure TCP links broke (Fast DDS TCP framing error); recorder storage checks not applicable in this run"
-  finish
-fi
 [[ -n "$sid" ]] && ok "the recorder stored dev-1's session $sid" || { fail "no session of dev-1 in the recorder's database"; finish; }
 show=$("$bin/rehab-review" show "$sid" --db $D/site.db 2>&1 || true)
 echo "$show" | head -12 | sed 's/^/# /'
