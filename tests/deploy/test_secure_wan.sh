@@ -40,10 +40,9 @@ ok "veth link home (10.77.3.2) - clinic (10.77.3.1)"
 
 C=10.77.3.1
 clinic_peers="$C:11812;$C:11813;$C:11814"
-# Listening participants name only those after them (clinic -> recorder ->
-# calibrate), never each other both ways: two that dial each other at once
-# made Fast DDS 2.9.1's TCP transport lose its framing in 7 of 8 runs here,
-# none in 6 with this order (docs/deployment.md section 3).
+# The listening participants name each other both ways: each pair dials each
+# other at once, which lost Fast DDS 2.9.1's TCP framing in 7 of 8 runs here
+# before patch 0005 (deploy/fastdds/; docs/deployment.md section 3).
 # ids BUNDLE TCP_PORT PEERS: a service's DDS environment (as env(1) arguments,
 # so that nsenter execs the service itself and $! is its pid).
 ids() { echo "REHAB_DDS_SECURITY_DIR=$1 REHAB_DDS_TCP_PORT=${2#0} REHAB_DDS_PEERS=$3"; }  # port 0: none (connects out)
@@ -54,9 +53,9 @@ pw=$D/pw; head -c 18 /dev/urandom | base64 >$pw; chmod 600 $pw
 export REHAB_SERVER=http://127.0.0.1:18472 REHAB_USER=sw-therapist REHAB_CONSOLE_TOKEN_FILE=$D/token
 $in_clinic $(ids $M/clinic 11812 "$C:11813;$C:11814") "$bin/rehab-clinic" --db $D/clinic.db --port 18472 \
   --dds-profile rehab_wan_secure --bootstrap-admin $REHAB_USER --bootstrap-password-file $pw >$LOGS/clinic.log 2>&1 & pids+=($!); P_clinic=$!
-$in_clinic $(ids $M/recorder 11813 "$C:11814") "$bin/rehab-recorder" --db $D/site.db \
+$in_clinic $(ids $M/recorder 11813 "$C:11812;$C:11814") "$bin/rehab-recorder" --db $D/site.db \
   --dds-profile rehab_wan_secure --stats-s 0 --per-sample-state >$LOGS/recorder.log 2>&1 & pids+=($!); P_recorder=$!
-$in_clinic $(ids $M/calibrate 11814 "") "$bin/rehab-calibrate" serve \
+$in_clinic $(ids $M/calibrate 11814 "$C:11812;$C:11813") "$bin/rehab-calibrate" serve \
   --dds-profile rehab_wan_secure >$LOGS/calibrate.log 2>&1 & pids+=($!); P_calibrate=$!
 # The device listens on no port (home connects out); 11815 is the clinic's operator tool.
 $in_home $(ids $M/device-dev-1 0 "$clinic_peers;$C:11815") "$bin/rehab-device" --model spindle --hardware sim \
@@ -137,33 +136,19 @@ while ((${status_matched:-0} < 1 && spoof_n < 3)); do
 done
 expect_gt "the dev-2 status spoofer matched the clinic (so its samples did arrive)" "${status_matched:-0}" 0
 sleep 2
-if grep -qE "dropped [0-9]+ device_state sample\(s\) whose device id is not their writer's partition" $LOGS/recorder.log; then
-  ok "the recorder dropped dev-2's samples claiming dev-1"
-elif ((${spoofed_matched:-0} < 2)) && grep -qm1 "RTCP" $LOGS/recorder.log; then
-  # Fast DDS 2.9.1's TCP transport lost its framing on the recorder's link to
-  # the spoofer ("RTCP" errors: it read the "RTCP" magic as a length, then
-  # empty bodies; millions of log lines): the spoofer never
-  # reached the recorder, so there was nothing to drop. It happens in about
-  # half the runs; docs/deployment.md section 7.
-  echo "note: Fast DDS 2.9.1 defect - the recorder's TCP link to the spoofer broke (Fast DDS TCP framing error); recorder drop check not applicable in this run"
-else
-  fail "the recorder did not report dropping the spoofed samples"
-fi
+grep -qE "dropped [0-9]+ device_state sample\(s\) whose device id is not their writer's partition" $LOGS/recorder.log &&
+  ok "the recorder dropped dev-2's samples claiming dev-1" || fail "the recorder did not report dropping the spoofed samples"
 grep -qE "dropped [0-9]+ device_(status|info) sample\(s\)" $LOGS/clinic.log &&
   ok "the clinic dropped dev-2's samples claiming dev-1" || fail "the clinic did not report dropping the spoofed samples"
 
 # Stop the services cleanly (SIGTERM; nsenter execs them), then read what the recorder stored.
-# Each must be gone within 20 s: a participant's teardown is bounded (10 s)
-# even when Fast DDS's TCP transport wedged (device/dds/fastdds_log.hpp).
+# Each must be gone within 20 s and exit 0: a participant's teardown is
+# bounded (10 s) even if a TCP transport wedged (device/dds/fastdds_log.hpp),
+# but since patch 0005 none should (a wedge exits 75, which fails here).
 stop_services 20 clinic=$P_clinic recorder=$P_recorder calibrate=$P_calibrate device=$P_device
 for n in clinic recorder calibrate device; do
   rc=${stopped_rc[$n]}
   if [[ "$rc" == 0 ]]; then ok "$n stopped cleanly on SIGTERM"
-  elif [[ "$rc" == 75 ]] && grep -q "Fast DDS TCP transport wedged\|DDS [a-z]* teardown did not finish" $LOGS/$n.log; then
-    # The Fast DDS 2.9.1 TCP bug (docs/deployment.md section 7) hit this
-    # service's links; it took the transport-fault exit its supervisor
-    # restarts on, as designed.
-    echo "note: Fast DDS 2.9.1 defect - $n's Fast DDS TCP transport wedged; it exited with code 75 (transport fault) as designed"
   elif [[ "$rc" != killed ]]; then fail "$n exited with status $rc on SIGTERM"
   fi
 done
@@ -171,13 +156,6 @@ expect_small_logs 5000000 clinic recorder calibrate device
 sessions=$("$bin/rehab-review" sessions --db $D/site.db --json --device-id dev-1 2>$LOGS/review.err || true)
 sid=$(python3 -c 'import json,sys
 s=json.loads(sys.argv[1] or "[]"); s=s.get("sessions", s) if isinstance(s, dict) else s; print(s[-1]["session_id"] if s else "")' "$sessions")
-if [[ -z "$sid" ]] && grep -qm1 "RTCP" $LOGS/recorder.log; then
-  # Fast DDS 2.9.1's TCP transport lost its framing on the recorder's links
-  # (RTCP errors, see above): nothing reached it. A Fast DDS bug, not ours;
-  # docs/deployment.md section 7. Said loudly, not passed silently.
-  echo "note: Fast DDS 2.9.1 defect - the recorder's secure TCP links broke (Fast DDS TCP framing error); recorder storage checks not applicable in this run"
-  finish
-fi
 [[ -n "$sid" ]] && ok "the recorder stored dev-1's session $sid" || { fail "no session of dev-1 in the recorder's database"; finish; }
 show=$("$bin/rehab-review" show "$sid" --db $D/site.db 2>&1 || true)
 echo "$show" | head -12 | sed 's/^/# /'
