@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <zstd.h>
 
+#include <array>
 #include <bit>
 #include <cmath>
 #include <limits>
@@ -294,4 +295,101 @@ TEST(SampleBlock, PayloadsDamagedBehindAValidChecksumNeverReadOutOfBounds) {
   }
   ZSTD_freeCCtx(z);
   EXPECT_GE(refused, 600u);
+}
+
+namespace {
+
+// Motion built with integer arithmetic and single IEEE operations only (no
+// libm, no distribution of the standard library), so that every platform
+// builds the same doubles: second-order integer random walks scaled by a
+// power of two, joint positions on encoder grids (with and without an
+// offset), a few odd values in quantised columns.
+std::vector<StateSample> integer_motion(std::size_t n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<StateSample> v(n);
+  std::array<std::int64_t, kDoubleColumns> x{}, dx{};
+  for (std::size_t c = 0; c < kDoubleColumns; ++c) x[c] = static_cast<std::int64_t>(rng() % 4'000'000) - 2'000'000;
+  const double step[3] = {6.283185307179586 / 16384, 6.283185307179586 / 300000, 0.02 / 30000};
+  for (std::size_t i = 0; i < n; ++i) {
+    auto& s = v[i];
+    s.sequence = 7'000 + i + (i > n / 2 ? 3 : 0);  // a gap inside the block
+    s.cycle = 9'000 + i;
+    s.t_mono_ns = 42'000'000'000 + static_cast<std::int64_t>(i) * 1'000'000 + static_cast<std::int64_t>(rng() % 3'000);
+    s.t_utc_ns = 1'766'000'000'000'000'000 + s.t_mono_ns + static_cast<std::int64_t>(rng() % 20'000);
+    s.mode = i < n / 3 ? 2 : 3;
+    s.safety = i % 97 == 5 ? 1 : 0;
+    s.block_index = static_cast<std::uint32_t>(i / 700);
+    s.repetition = static_cast<std::uint32_t>(i / 90);
+    s.loop_overruns = i / 400;
+    for (std::size_t c = 0; c < kDoubleColumns; ++c) {
+      dx[c] += static_cast<std::int64_t>(rng() % 201) - 100;
+      x[c] += dx[c] / 16 + static_cast<std::int64_t>(rng() % 9) - 4;
+      column(s, c) = std::ldexp(static_cast<double>(x[c]), -22 + static_cast<int>(c % 5));
+    }
+    for (std::size_t j = 0; j < 3; ++j) {
+      const double k = static_cast<double>(x[j] / 1024);
+      s.joint_position_si[j] = j == 2 ? 0.25 + k * step[j] : k * step[j];
+    }
+    if (i % 251 == 17) s.force_N = {std::bit_cast<double>(0x7FF8000000000123ull), -INFINITY, -0.0};
+    if (i % 333 == 100) s.task_velocity_si[1] = 1e300;
+  }
+  return v;
+}
+
+// The payload inside a block's zstd frame (zstd's own bytes may differ
+// between its versions; the payload is this project's format).
+std::string payload_of(const std::string& block) {
+  std::size_t at = 3;
+  for (int field = 0; field < 2; ++field)
+    while (static_cast<unsigned char>(block[at++]) & 0x80) {
+    }
+  const auto size = ZSTD_getFrameContentSize(block.data() + at, block.size() - at);
+  std::string p(static_cast<std::size_t>(size), '\0');
+  EXPECT_EQ(ZSTD_decompress(p.data(), p.size(), block.data() + at, block.size() - at), p.size());
+  return p;
+}
+
+std::uint64_t fnv1a(std::string_view s) {
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  for (const char c : s) h = (h ^ static_cast<unsigned char>(c)) * 0x100000001b3ull;
+  return h;
+}
+
+}  // namespace
+
+// The encoder writes exactly the payload it wrote when these hashes were
+// taken: any change of its choices (prediction order, bit width, grid or
+// ordered, exceptions) changes stored bytes and fails here. A faster encoder
+// must write the same bytes; a deliberate format change needs a new version.
+TEST(SampleBlock, EncodingIsByteForByteTheFormat) {
+  struct Case {
+    const char* what;
+    std::vector<StateSample> samples;
+    BlockPolicy policy;
+    std::uint64_t hash;
+  };
+  const Case cases[] = {
+      {"arbitrary 1, lossless", arbitrary(1, 1), lossless_policy(), 0x17faf93eb9dbfafdull},
+      {"arbitrary 3, lossless", arbitrary(3, 3), lossless_policy(), 0x441a333e1696e166ull},
+      {"arbitrary 50, lossless", arbitrary(50, 50), lossless_policy(), 0x7068117ca0d67b9cull},
+      {"arbitrary 700, lossless", arbitrary(700, 700), lossless_policy(), 0x8934c812fc829747ull},
+      {"motion 2, SPINDLE", integer_motion(2, 2), sensor_policy(DeviceModel::kSpindle), 0xccf84fb20aeddb7aull},
+      {"motion 40, lossless", integer_motion(40, 40), lossless_policy(), 0x21347d32f8802191ull},
+      {"motion 50, SPINDLE", integer_motion(50, 51), sensor_policy(DeviceModel::kSpindle), 0x8095b431bef12307ull},
+      {"motion 50, ULRR", integer_motion(50, 52), sensor_policy(DeviceModel::kUlrr), 0xd422789d86907975ull},
+      {"motion 2000, SPINDLE", integer_motion(2000, 53), sensor_policy(DeviceModel::kSpindle), 0xc8536aa95ec97159ull},
+      {"motion 2000, ULRR", integer_motion(2000, 54), sensor_policy(DeviceModel::kUlrr), 0x66eb78a2d092394eull},
+      {"motion 2000, lossless", integer_motion(2000, 55), lossless_policy(), 0x4e0cdb3db1760080ull},
+  };
+  for (const auto& c : cases) {
+    auto block = encode_block(c.samples, c.policy);
+    ASSERT_TRUE(block) << c.what;
+    const auto h = fnv1a(payload_of(*block));
+    EXPECT_EQ(h, c.hash) << c.what << ": 0x" << std::hex << h;
+    // And it is a block: it decodes to what was encoded (within the quanta).
+    std::vector<StateSample> out;
+    ASSERT_TRUE(decode_block(*block, {}, {}, out)) << c.what;
+    ASSERT_EQ(out.size(), c.samples.size()) << c.what;
+    for (std::size_t i = 0; i < out.size(); ++i) expect_same_ints(out[i], c.samples[i], i);
+  }
 }
