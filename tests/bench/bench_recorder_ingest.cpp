@@ -5,6 +5,7 @@
 //   bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]
 //                         [--batch 40] [--recorder PATH] [--dir DIR] [--baseline-rows N]
 //                         [--keep] [--settle-s 3] [--require-zero-loss] [--formats rows,blocks]
+//                         [--recorders LABEL=PATH,...]
 //
 // --batch N (2..64, default rehab-device's: 40): each device publishes DeviceStateBatch
 // messages of N samples on rehab/device_state_batch through the device
@@ -144,6 +145,8 @@ double field_d(const std::string& s, const std::string& key) {
 struct RunResult {
   int devices = 0, publishers = 0;
   std::string format;
+  std::string recorder;  // its label (--recorders)
+  double load_avg = 0;   // 1-minute load average at the end of the point
   bool ok = false;
   std::string error;
   double window_s = 0;
@@ -178,15 +181,17 @@ unsigned long long queue_high_water_from_log(const std::string& log) {
   return v;
 }
 
-RunResult run_point(const std::string& self, const std::string& recorder, const std::string& dir, int devices,
-                    int max_publishers, double seconds, double settle_s, std::uint64_t empty_bytes, int batch,
-                    const std::string& format) {
+RunResult run_point(const std::string& self, const std::string& recorder, const std::string& label,
+                    const std::string& dir, int devices, int max_publishers, double seconds, double settle_s,
+                    std::uint64_t empty_bytes, int batch, const std::string& format) {
   RunResult r;
   r.devices = devices;
   r.format = format;
+  r.recorder = label;
   r.publishers = std::min(max_publishers, devices);
-  const std::string db = dir + "/ingest-" + std::to_string(devices) + "-" + format + ".db";
-  const std::string log = dir + "/ingest-" + std::to_string(devices) + "-" + format + ".log";
+  const std::string name = "ingest-" + std::to_string(devices) + "-" + format + (label.empty() ? "" : "-" + label);
+  const std::string db = dir + "/" + name + ".db";
+  const std::string log = dir + "/" + name + ".log";
   std::filesystem::remove(db);
   std::filesystem::remove(db + "-wal");
   std::filesystem::remove(db + "-shm");
@@ -232,6 +237,11 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   // The window ends when the last publisher has its tail acknowledged: the
   // recorder has received everything by then (and queued it).
   r.rec_cpu_s = proc_cpu_s(rec[0].pid) - rec_c0;
+  {
+    double load[3] = {0, 0, 0};
+    getloadavg(load, 3);
+    r.load_avg = load[0];
+  }
   for (auto& c : pubs) {
     const auto line = c.out.substr(c.out.find("RESULT") == std::string::npos ? c.out.size() : c.out.find("RESULT"));
     r.published += field(line, "published");
@@ -312,6 +322,8 @@ void usage() {
                "usage: bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K] [--batch 1..64]\n"
                "                             [--recorder PATH] [--dir DIR] [--baseline-rows N] [--keep]\n"
                "                             [--formats rows,blocks]   (each device count with each storage format)\n"
+               "                             [--recorders LABEL=PATH,...]   (each point with each rehab-recorder, e.g. a\n"
+               "                              baseline build beside this one; default: --recorder, unlabelled)\n"
                "                             [--settle-s S] [--require-zero-loss]   (exit 3 unless every published sample is stored)\n"
                "       (DDS: run inside deploy/netns-exec)\n");
 }
@@ -340,6 +352,7 @@ int main(int argc, char** argv) {
   std::string dir = (std::filesystem::temp_directory_path() / ("bench-ingest-" + std::to_string(getpid()))).string();
   std::size_t baseline_rows = 1'000'000;
   std::string format_list = "rows,blocks";
+  std::string recorder_list;
   bool keep = false, require_zero_loss = false;
   double settle_s = 3;
   try {
@@ -357,6 +370,7 @@ int main(int argc, char** argv) {
       else if (a == "--dir") dir = next();
       else if (a == "--baseline-rows") baseline_rows = std::stoull(next());
       else if (a == "--formats") format_list = next();
+      else if (a == "--recorders") recorder_list = next();
       else if (a == "--keep") keep = true;
       else if (a == "--settle-s") settle_s = std::stod(next());
       else if (a == "--require-zero-loss") require_zero_loss = true;
@@ -390,9 +404,26 @@ int main(int argc, char** argv) {
                          "--seconds > 0, --publishers >= 1\n");
     return 1;
   }
-  if (!std::filesystem::exists(recorder)) {
-    std::fprintf(stderr, "bench_recorder_ingest: %s not found (--recorder PATH)\n", recorder.c_str());
-    return 1;
+  // (label, path): each point runs once per recorder, in this order.
+  std::vector<std::pair<std::string, std::string>> recorders;
+  if (recorder_list.empty()) recorders.emplace_back("", recorder);
+  {
+    std::stringstream in(recorder_list);
+    std::string item;
+    while (std::getline(in, item, ',')) {
+      const auto eq = item.find('=');
+      if (eq == std::string::npos || eq == 0 || item.find_first_of("/ ") < eq) {
+        std::fprintf(stderr, "bench_recorder_ingest: --recorders lists LABEL=PATH items, not '%s'\n", item.c_str());
+        return 1;
+      }
+      recorders.emplace_back(item.substr(0, eq), item.substr(eq + 1));
+    }
+  }
+  for (const auto& [label, path] : recorders) {
+    if (!std::filesystem::exists(path)) {
+      std::fprintf(stderr, "bench_recorder_ingest: %s not found (--recorder / --recorders)\n", path.c_str());
+      return 1;
+    }
   }
   if (std::getenv("REHAB_IN_NETNS") == nullptr) {
     std::fprintf(stderr, "bench_recorder_ingest: run inside deploy/netns-exec (DDS traffic must stay private)\n");
@@ -433,33 +464,35 @@ int main(int argc, char** argv) {
   // this process, and its peak RSS would count pages it inherited.
   malloc_trim(0);
   std::vector<RunResult> results;
-  for (int n : points) for (const auto& format : formats) {
-    auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format);
-    if (!r.ok) std::printf("N=%d %s: %s\n", n, format.c_str(), r.error.c_str());
+  for (int n : points) for (const auto& format : formats) for (const auto& [label, path] : recorders) {
+    auto r = run_point(self, path, label, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format);
+    const std::string what = format + (label.empty() ? "" : " " + label);
+    if (!r.ok) std::printf("N=%d %s: %s\n", n, what.c_str(), r.error.c_str());
     else
       std::printf("N=%d %s: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
                   "recorder dropped %llu (queue high water %llu), unaccounted %lld; %llu messages; CPU publishers "
-                  "%.1f s, recorder %.1f s in %.1f s, recorder peak RSS %.0f MB\n",
-                  n, format.c_str(), r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped,
+                  "%.1f s, recorder %.1f s in %.1f s, recorder peak RSS %.0f MB; load average %.1f\n",
+                  n, what.c_str(), r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped,
                   r.queue_high_water, r.unaccounted, r.messages, r.pub_cpu_s, r.rec_cpu_s, r.window_s,
-                  static_cast<double>(r.rec_peak_rss_kb) / 1024.0);
+                  static_cast<double>(r.rec_peak_rss_kb) / 1024.0, r.load_avg);
     std::fflush(stdout);
     results.push_back(r);
   }
 
-  std::printf("\n| devices | format | batch | publishers | offered/s | published | stored | lost (gaps) | recorder dropped "
+  std::printf("\n| devices | format | recorder | load average | batch | publishers | offered/s | published | stored | lost (gaps) | recorder dropped "
               "(queue max) | unaccounted | stored/s | %% of SQLite ceiling | CPU publishers | CPU recorder | recorder "
               "us/sample | recorder peak RSS | GB per device-hour |\n"
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& r : results) {
     if (!r.ok) {
-      std::printf("| %d | %s | %d | failed: %s |\n", r.devices, r.format.c_str(), r.publishers, r.error.c_str());
+      std::printf("| %d | %s | %s | | %d | failed: %s |\n", r.devices, r.format.c_str(), r.recorder.c_str(), r.publishers,
+                  r.error.c_str());
       continue;
     }
     const double stored_rate = static_cast<double>(r.stored) / seconds;
-    std::printf("| %d | %s | %d | %d | %d | %llu | %llu | %llu (%llu) | %llu (%llu) | %lld | %.0f | %.1f %% | %.0f %% of a "
+    std::printf("| %d | %s | %s | %.1f | %d | %d | %d | %llu | %llu | %llu (%llu) | %llu (%llu) | %lld | %.0f | %.1f %% | %.0f %% of a "
                 "core | %.0f %% of a core | %.1f | %.0f MB | %.3f |\n",
-                r.devices, r.format.c_str(), batch, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
+                r.devices, r.format.c_str(), r.recorder.c_str(), r.load_avg, batch, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
                 r.queue_high_water, r.unaccounted, stored_rate, base.rows_per_s > 0 ? 100.0 * stored_rate / base.rows_per_s : 0.0,
                 100.0 * r.pub_cpu_s / seconds, 100.0 * r.rec_cpu_s / r.window_s,
                 r.stored ? r.rec_cpu_s / static_cast<double>(r.stored) * 1e6 : 0.0,
