@@ -132,27 +132,6 @@ int best_width(const std::array<std::uint32_t, 65>& hist, std::size_t n, int wma
   return best;
 }
 
-// Bits, least significant first, at most 32 per call.
-struct BitWriter {
-  std::string& b;
-  std::uint64_t acc = 0;
-  int bits = 0;
-  void put(std::uint64_t v, int w) {
-    acc |= v << bits;
-    bits += w;
-    while (bits >= 8) {
-      b.push_back(static_cast<char>(acc & 0xFF));
-      acc >>= 8;
-      bits -= 8;
-    }
-  }
-  void flush() {
-    if (bits > 0) b.push_back(static_cast<char>(acc & 0xFF));
-    acc = 0;
-    bits = 0;
-  }
-};
-
 struct BitReader {
   const unsigned char* p;
   std::uint64_t acc = 0;
@@ -169,20 +148,59 @@ struct BitReader {
   }
 };
 
-void pack(Out& o, const std::vector<std::uint64_t>& u, int w) {
+// The values' low w bits, least significant first, n * w bits rounded up to
+// bytes: what BitWriter writes, four bytes at a time into the sized buffer
+// (the encoder's inner loop).
+void put_bits(Out& o, const std::uint64_t* u, std::size_t n, int w) {
+  const std::size_t nbytes = (n * static_cast<std::size_t>(w) + 7) / 8;
+  const std::size_t at = o.b.size();
+  o.b.resize(at + nbytes + 8);  // slack for the last whole-word store
+  auto* p = reinterpret_cast<unsigned char*>(o.b.data() + at);
+  std::uint64_t acc = 0;
+  int bits = 0;
+  auto store32 = [&] {
+    p[0] = static_cast<unsigned char>(acc);
+    p[1] = static_cast<unsigned char>(acc >> 8);
+    p[2] = static_cast<unsigned char>(acc >> 16);
+    p[3] = static_cast<unsigned char>(acc >> 24);
+    p += 4;
+    acc >>= 32;
+    bits -= 32;
+  };
+  if (w <= 32) {
+    const std::uint64_t mask = (1ull << w) - 1;
+    for (std::size_t i = 0; i < n; ++i) {
+      acc |= (u[i] & mask) << bits;
+      bits += w;
+      if (bits >= 32) store32();
+    }
+  } else {
+    const int hi = w - 32;
+    const std::uint64_t hi_mask = hi >= 32 ? 0xFFFFFFFFull : ((1ull << hi) - 1);
+    for (std::size_t i = 0; i < n; ++i) {
+      acc |= (u[i] & 0xFFFFFFFFull) << bits;
+      bits += 32;
+      if (bits >= 32) store32();
+      acc |= ((u[i] >> 32) & hi_mask) << bits;
+      bits += hi;
+      if (bits >= 32) store32();
+    }
+  }
+  while (bits > 0) {
+    *p++ = static_cast<unsigned char>(acc);
+    acc >>= 8;
+    bits -= 8;
+  }
+  o.b.resize(at + nbytes);
+}
+
+// hist: the values' bit widths (the exceptions are the values wider than w).
+void pack(Out& o, const std::vector<std::uint64_t>& u, int w, const std::array<std::uint32_t, 65>& hist) {
   o.u8(static_cast<std::uint8_t>(w));
   std::uint64_t exceptions = 0;
-  if (w < 64)
-    for (auto v : u) exceptions += (v >> w) != 0 ? 1 : 0;
+  for (int b = w + 1; b <= 64; ++b) exceptions += hist[static_cast<std::size_t>(b)];
   o.varint(exceptions);
-  BitWriter bw{o.b};
-  const int lo = std::min(w, 32), hi = w - lo;
-  const std::uint64_t lo_mask = (1ull << lo) - 1, hi_mask = hi >= 32 ? 0xFFFFFFFFull : ((1ull << hi) - 1);
-  for (auto v : u) {
-    bw.put(v & lo_mask, lo);
-    if (hi > 0) bw.put((v >> 32) & hi_mask, hi);
-  }
-  bw.flush();
+  put_bits(o, u.data(), u.size(), w);
   if (exceptions == 0) return;
   std::size_t last = 0;
   for (std::size_t i = 0; i < u.size(); ++i) {
@@ -224,18 +242,33 @@ bool unpack(In& in, std::size_t n, std::vector<std::uint64_t>& u) {
 // ---------------------------------------------------------------- integer columns
 
 // Picks the prediction order with the smallest packed size and writes the column.
-void put_ints(Out& o, const std::vector<std::uint64_t>& x, std::vector<std::uint64_t>& scratch) {
+void put_ints(Out& o, std::span<const std::uint64_t> x, std::vector<std::uint64_t>& scratch) {
   const std::size_t n = x.size();
   std::int64_t min_s = static_cast<std::int64_t>(x[0]);
   for (auto v : x) min_s = std::min(min_s, static_cast<std::int64_t>(v));
   const auto min_v = static_cast<std::uint64_t>(min_s);
-  // One pass: the residuals' total width for each order (a cheap estimate
-  // of their packed size), then the exact width choice for the best one.
+  // One pass: the residuals' bit widths for each order, as histograms; their
+  // total (a cheap estimate of the packed size) picks the order, the
+  // histogram of that order the exact width.
+  std::array<std::array<std::uint32_t, 65>, 3> hists{};
   std::array<std::uint64_t, 3> bits{};
-  for (std::size_t i = 0; i < n; ++i) {
-    bits[0] += static_cast<std::uint64_t>(bit_width64(x[i] - min_v));
-    if (i >= 1) bits[1] += static_cast<std::uint64_t>(bit_width64(zigzag(x[i] - x[i - 1])));
-    if (i >= 2) bits[2] += static_cast<std::uint64_t>(bit_width64(zigzag(x[i] - 2 * x[i - 1] + x[i - 2])));
+  {
+    const std::uint64_t* p = x.data();
+    auto count = [&](std::size_t k, std::uint64_t r) {
+      const int w = bit_width64(r);
+      ++hists[k][static_cast<std::size_t>(w)];
+      bits[k] += static_cast<std::uint64_t>(w);
+    };
+    count(0, p[0] - min_v);
+    if (n >= 2) {
+      count(0, p[1] - min_v);
+      count(1, zigzag(p[1] - p[0]));
+    }
+    for (std::size_t i = 2; i < n; ++i) {
+      count(0, p[i] - min_v);
+      count(1, zigzag(p[i] - p[i - 1]));
+      count(2, zigzag(p[i] - 2 * p[i - 1] + p[i - 2]));
+    }
   }
   int order = 1;
   for (int k = 0; k <= 2; ++k) {
@@ -243,26 +276,24 @@ void put_ints(Out& o, const std::vector<std::uint64_t>& x, std::vector<std::uint
     if (bits[uk] + 8 * uk < bits[static_cast<std::size_t>(order)] + 8 * static_cast<std::size_t>(order)) order = k;
   }
   o.u8(static_cast<std::uint8_t>(order));
-  scratch.clear();
+  const std::size_t m = n - std::min<std::size_t>(n, static_cast<std::size_t>(order));  // residuals
+  scratch.resize(m);
+  std::uint64_t* r = scratch.data();
   if (order == 0) {
     o.varint(zigzag(min_v));
-    for (auto v : x) scratch.push_back(v - min_v);
+    for (std::size_t i = 0; i < n; ++i) r[i] = x[i] - min_v;
   } else if (order == 1) {
     o.varint(zigzag(x[0]));
-    for (std::size_t i = 1; i < n; ++i) scratch.push_back(zigzag(x[i] - x[i - 1]));
+    for (std::size_t i = 1; i < n; ++i) r[i - 1] = zigzag(x[i] - x[i - 1]);
   } else {
     o.varint(zigzag(x[0]));
     o.varint(n > 1 ? zigzag(x[1] - x[0]) : 0);
-    for (std::size_t i = 2; i < n; ++i) scratch.push_back(zigzag(x[i] - 2 * x[i - 1] + x[i - 2]));
+    for (std::size_t i = 2; i < n; ++i) r[i - 2] = zigzag(x[i] - 2 * x[i - 1] + x[i - 2]);
   }
-  std::array<std::uint32_t, 65> hist{};
-  int wmax = 0;
-  for (auto r : scratch) {
-    const int b = bit_width64(r);
-    ++hist[static_cast<std::size_t>(b)];
-    wmax = std::max(wmax, b);
-  }
-  pack(o, scratch, best_width(hist, scratch.size(), wmax));
+  const auto& hist = hists[static_cast<std::size_t>(order)];
+  int wmax = 64;
+  while (wmax > 0 && hist[static_cast<std::size_t>(wmax)] == 0) --wmax;
+  pack(o, scratch, best_width(hist, m, wmax), hist);
 }
 
 bool get_ints(In& in, std::size_t n, std::vector<std::uint64_t>& x, std::vector<std::uint64_t>& scratch) {
@@ -363,9 +394,28 @@ void set_double_column(StateSample& s, std::size_t c, double v) {
 
 enum Method : std::uint8_t { kOrdered = 0, kGrid = 1, kQuantised = 2 };
 
+// std::nearbyint for |x| < 2^52 without a library call: adding 2^52 (of
+// x's sign) leaves no fraction bits, so the sum is rounded to an integer by
+// the current rounding mode, as nearbyint rounds; the subtraction is exact.
+// (This file is compiled without fast-math: the two are not folded.)
+inline double round_to_integer(double x) noexcept {
+  const double big = std::copysign(4503599627370496.0, x);  // 2^52
+  return (x + big) - big;
+}
+
+// std::round (halves away from zero, -0.0 kept) without a library call,
+// whatever the rounding mode: the truncation is exact for |x| < 2^52, and so
+// is x minus it; larger values, infinities and NaN are their own rounding.
+inline double round_half_away(double x) noexcept {
+  if (!(std::fabs(x) < 4503599627370496.0)) return x;
+  double t = static_cast<double>(static_cast<std::int64_t>(x));
+  if (std::fabs(x - t) >= 0.5) t += std::copysign(1.0, x);
+  return std::copysign(t, x);
+}
+
 // Grid fit of exact values: v ~ origin + k * step (encoder counts with or
 // without an offset). False when the values do not sit on one grid.
-bool find_grid(const std::vector<double>& v, double& step, double& origin) {
+bool find_grid(std::span<const double> v, double& step, double& origin) {
   double dmin = std::numeric_limits<double>::infinity(), dmax = 0.0, vmax = 0.0;
   std::size_t distinct = 0;
   for (std::size_t i = 0; i < v.size(); ++i) {
@@ -381,13 +431,13 @@ bool find_grid(const std::vector<double>& v, double& step, double& origin) {
   if (distinct < 2 || !(dmin > 0.0) || dmin < vmax * 1e-12) return false;
   for (int j = 1; j <= 4; ++j) {
     const double q0 = dmin / j;
-    const double steps_max = std::round(dmax / q0);
+    const double steps_max = round_half_away(dmax / q0);
     if (steps_max > 1e9) return false;
     const double q = dmax / steps_max;  // the largest difference divides best
     bool fits = true;
     for (std::size_t i = 1; i < v.size() && fits; ++i) {
       const double r = std::fabs(v[i] - v[i - 1]) / q;
-      fits = std::fabs(r - std::round(r)) <= 1e-6 * std::max(1.0, r);
+      fits = std::fabs(r - round_half_away(r)) <= 1e-6 * std::max(1.0, r);
     }
     if (!fits) continue;
     // Absolute grid (origin 0, an encoder reading k * step): the step taken
@@ -395,12 +445,12 @@ bool find_grid(const std::vector<double>& v, double& step, double& origin) {
     std::size_t far = 0;
     for (std::size_t i = 1; i < v.size(); ++i)
       if (std::fabs(v[i]) > std::fabs(v[far])) far = i;
-    const double kf = std::round(v[far] / q);
+    const double kf = round_half_away(v[far] / q);
     if (kf != 0.0 && std::fabs(kf) < 4.5e15) {
       step = v[far] / kf;
       origin = 0.0;
       std::size_t exact = 0;
-      for (double x : v) exact += (std::round(x / step) * step == x) ? 1 : 0;
+      for (double x : v) exact += (round_half_away(x / step) * step == x) ? 1 : 0;
       if (exact * 4 >= v.size() * 3) return true;
     }
     step = q;
@@ -410,38 +460,38 @@ bool find_grid(const std::vector<double>& v, double& step, double& origin) {
   return false;
 }
 
-void put_ordered(Out& o, const std::vector<double>& v, std::vector<std::uint64_t>& ints,
+void put_ordered(Out& o, std::span<const double> v, std::vector<std::uint64_t>& ints,
                  std::vector<std::uint64_t>& scratch) {
   o.u8(kOrdered);
-  ints.clear();
-  for (double x : v) ints.push_back(ordered(x));
+  ints.resize(v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) ints[i] = ordered(v[i]);
   put_ints(o, ints, scratch);
 }
 
-void put_grid(Out& o, const std::vector<double>& v, double step, double origin, std::vector<std::uint64_t>& ints,
+void put_grid(Out& o, std::span<const double> v, double step, double origin, std::vector<std::uint64_t>& ints,
               std::vector<std::uint64_t>& scratch) {
   o.u8(kGrid);
   o.raw64(std::bit_cast<std::uint64_t>(step));
   o.raw64(std::bit_cast<std::uint64_t>(origin));
-  ints.clear();
-  std::vector<std::uint64_t> fix;
-  fix.reserve(v.size());
-  for (double x : v) {
-    const double k = std::round((x - origin) / step);
+  ints.resize(v.size());
+  std::vector<std::uint64_t> fix(v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    const double x = v[i];
+    const double k = round_half_away((x - origin) / step);
     const std::int64_t ki = std::fabs(k) < 4.5e15 ? static_cast<std::int64_t>(k) : 0;
     const double rebuilt = origin + static_cast<double>(ki) * step;
-    ints.push_back(static_cast<std::uint64_t>(ki));
-    fix.push_back(ordered(x) - ordered(rebuilt));
+    ints[i] = static_cast<std::uint64_t>(ki);
+    fix[i] = ordered(x) - ordered(rebuilt);
   }
   put_ints(o, ints, scratch);
   put_ints(o, fix, scratch);
 }
 
-void put_quantised(Out& o, const std::vector<double>& v, int e, std::vector<std::uint64_t>& ints,
+void put_quantised(Out& o, std::span<const double> v, int e, std::vector<std::uint64_t>& ints,
                    std::vector<std::uint64_t>& scratch) {
   o.u8(kQuantised);
   o.u8(static_cast<std::uint8_t>(e));
-  ints.clear();
+  ints.resize(v.size());
   std::vector<std::size_t> odd;
   std::int64_t prev = 0;
   const double scale = std::ldexp(1.0, e);
@@ -450,11 +500,11 @@ void put_quantised(Out& o, const std::vector<double>& v, int e, std::vector<std:
     const double scaled = x * scale;  // exact: a power of two (an overflow is infinite, kept raw below)
     if (!std::isfinite(x) || (x == 0.0 && std::signbit(x)) || !(std::fabs(scaled) < 4.5e15)) {
       odd.push_back(i);
-      ints.push_back(static_cast<std::uint64_t>(prev));  // keeps the prediction smooth
+      ints[i] = static_cast<std::uint64_t>(prev);  // keeps the prediction smooth
       continue;
     }
-    prev = static_cast<std::int64_t>(std::nearbyint(scaled));
-    ints.push_back(static_cast<std::uint64_t>(prev));
+    prev = static_cast<std::int64_t>(round_to_integer(scaled));
+    ints[i] = static_cast<std::uint64_t>(prev);
   }
   o.varint(odd.size());
   std::size_t last = 0;
@@ -597,16 +647,21 @@ Result<std::string> encode_block(std::span<const StateSample> samples, const Blo
   Out raw;
   raw.b.reserve(n * 40 + 256);
   raw.varint(n);  // again inside the checksum: a damaged header cannot pass
+  // The columns, gathered in one pass over the samples (reading each sample
+  // once, in order, instead of once per column).
+  std::vector<std::uint64_t> icols(kIntColumns * n);
+  std::vector<double> dcols(kDoubleColumns * n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const StateSample& s = samples[i];
+    for (std::size_t c = 0; c < kIntColumns; ++c) icols[c * n + i] = int_column(s, c);
+    for (std::size_t c = 0; c < kDoubleColumns; ++c) dcols[c * n + i] = double_column(s, c);
+  }
   std::vector<std::uint64_t> ints(n), scratch;
   scratch.reserve(n);
-  for (std::size_t c = 0; c < kIntColumns; ++c) {
-    for (std::size_t i = 0; i < n; ++i) ints[i] = int_column(samples[i], c);
-    put_ints(raw, ints, scratch);
-  }
-  std::vector<double> v(n);
+  for (std::size_t c = 0; c < kIntColumns; ++c) put_ints(raw, std::span<const std::uint64_t>(icols).subspan(c * n, n), scratch);
   Out trial;
   for (std::size_t c = 0; c < kDoubleColumns; ++c) {
-    for (std::size_t i = 0; i < n; ++i) v[i] = double_column(samples[i], c);
+    const auto v = std::span<const double>(dcols).subspan(c * n, n);
     const auto& cp = policy.columns[c];
     if (!cp.exact && cp.quantum_exponent >= 0 && cp.quantum_exponent <= 52) {
       put_quantised(raw, v, cp.quantum_exponent, ints, scratch);
