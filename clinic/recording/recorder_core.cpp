@@ -143,8 +143,19 @@ bool RecorderCore::closing_pending() const noexcept {
 
 void RecorderCore::on_sample(const StateSample& s) {
   ++counters_.samples_in;
-  const std::string device_id = s.device_id.str();
-  Device& dev = device(device_id);
+  const bool same = last_.dev != nullptr && last_.device == s.device_id && last_.session == s.session_id;
+  if (!same) {
+    last_.dev = nullptr;
+    last_.ss = nullptr;
+    last_.device = s.device_id;
+    last_.session = s.session_id;
+    last_.key.device_id = s.device_id.str();
+    last_.key.session_id = s.session_id.str();  // "" outside a session
+  }
+  const SessionIdentity& key = last_.key;
+  const std::string& device_id = key.device_id;
+  Device& dev = same ? *last_.dev : device(device_id);
+  last_.dev = &dev;
   const std::uint64_t previous = dev.gaps.last();
   const auto obs = dev.gaps.observe(s.sequence);
   if (obs.kind == GapDetector::Kind::kDuplicate) {
@@ -152,10 +163,9 @@ void RecorderCore::on_sample(const StateSample& s) {
     return;
   }
   Session* ss = nullptr;
-  SessionIdentity key{device_id, ""};
   if (!s.session_id.empty()) {
-    key.session_id = s.session_id.str();
-    ss = session(key, s.t_utc_ns, true);
+    ss = last_.ss != nullptr ? last_.ss : session(key, s.t_utc_ns, true);
+    last_.ss = ss;
   }
   if (obs.kind == GapDetector::Kind::kGap) {
     record_gap(device_id, ss, ss ? key.session_id : "", obs.first_missing, obs.count, dev.last_t_utc_ns, s.t_utc_ns);
@@ -313,6 +323,7 @@ const WriteBatch& RecorderCore::prepare_batch() {
 
 std::vector<SummaryJob> RecorderCore::batch_written(std::int64_t now_mono_ns) {
   std::vector<SummaryJob> jobs;
+  last_ = {};  // sessions_ may lose entries below
   counters_.samples_batched += batch_.samples.size();
   for (auto it = sessions_.begin(); it != sessions_.end();) {
     Session& s = it->second;

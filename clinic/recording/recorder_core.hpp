@@ -131,8 +131,21 @@ class RecorderCore {
   bool needs_trailing_gap(const Session& s, const std::string& device_id) const;
   void trailing_gap(Session& s, const SessionIdentity& key);
 
+  // The previous sample's device and session: the next sample of the same
+  // pair (a DDS batch is a run of one device's samples) finds them without
+  // building their ids or searching the maps. Cleared when sessions_ loses an
+  // entry (batch_written); devices_ never does.
+  struct LastSample {
+    DeviceKey device;
+    EntityKey session;
+    SessionIdentity key;
+    Device* dev = nullptr;
+    Session* ss = nullptr;  // what session() returned for it (nullptr: look up again)
+  };
+
   SessionStore& store_;
   std::int64_t grace_ns_ = 0;
+  LastSample last_;
   std::map<std::string, Device> devices_;
   std::map<SessionIdentity, Session> sessions_;
   std::set<SessionIdentity> closed_;  // cache of sessions known to be closed (not state)

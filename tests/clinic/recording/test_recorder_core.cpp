@@ -92,6 +92,9 @@ TEST(RecorderCore, GroupsSamplesIntoSessionsAndBlocksFromEvents) {
   EXPECT_EQ((*blocks)[0].ended_utc_ns, sample("", "", 1050).t_utc_ns);
   EXPECT_EQ((*blocks)[1].started_utc_ns, sample("", "", 1100).t_utc_ns);  // event time, not the first sample's
   EXPECT_EQ((*blocks)[1].ended_utc_ns, sample("", "", 2050).t_utc_ns);
+  const auto c9 = store->session({"c", "S9"});
+  ASSERT_TRUE(c9 && *c9);
+  EXPECT_EQ((*c9)->record.samples_recorded, 0u);
   EXPECT_EQ(core.counters().samples_idle, 50u);
   // START, BLOCK_START x2, 4 x REPETITION, BLOCK_END, STOP.
   EXPECT_EQ(store->events({"ulrr-1", "S1"})->size(), 9u);
@@ -451,4 +454,50 @@ TEST(RecorderCore, NoTrailingGapWhenTheStreamWentPastTheEnd) {
   EXPECT_TRUE(jobs[0].session_ended);
   EXPECT_EQ(core.counters().gaps, 0u);
   EXPECT_EQ((*store->session({"d1", "S1"}))->record.samples_lost, 0u);
+}
+
+// Samples arrive in runs of one device and session (a DDS batch), runs of
+// several devices interleaved; the core finds a run's device and session
+// once (RecorderCore::LastSample). Each sample still goes where its own ids
+// say: a gap inside a run, the same session id on two devices, a session
+// forgotten after its end (its late samples idle, also in the run that
+// follows), and a new session starting inside a device's run.
+TEST(RecorderCore, InterleavedRunsOfDevicesGoToTheirOwnSessions) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  core.on_event(event("a", "S1", EventKind::kStart, 1));
+  core.on_event(event("b", "S1", EventKind::kStart, 1));
+  for (std::uint64_t run = 0; run < 5; ++run) {
+    for (std::uint64_t i = 40 * run + 1; i <= 40 * run + 40; ++i) core.on_sample(sample("b", "S1", i));
+    for (std::uint64_t i = 40 * run + 1; i <= 40 * run + 40; ++i)
+      if (i < 95 || i > 97) core.on_sample(sample("a", "S1", i));
+  }
+  core.on_event(event("a", "S1", EventKind::kStop, 200));
+  commit(core, *store);  // a/S1 ended with nothing missing: forgotten now, right after a run of it
+  EXPECT_EQ(core.open_sessions(), 1u);
+  core.on_event(event("c", "S9", EventKind::kStart, 300));  // a new session (where a/S1's memory was)
+  for (std::uint64_t i = 201; i <= 240; ++i) core.on_sample(sample("a", "S1", i));  // after its end: idle
+  for (std::uint64_t i = 201; i <= 240; ++i) core.on_sample(sample("b", "S1", i));
+  for (std::uint64_t i = 241; i <= 250; ++i) core.on_sample(sample("a", "S1", i));
+  for (std::uint64_t i = 251; i <= 290; ++i) core.on_sample(sample("a", "S2", i));  // a new session, same run
+  commit(core, *store);
+  const auto a1 = (*store->session({"a", "S1"}))->record;
+  EXPECT_EQ(a1.samples_recorded, 197u);
+  EXPECT_EQ(a1.samples_lost, 3u);
+  EXPECT_EQ(a1.gaps, 1u);
+  EXPECT_EQ(a1.first_sequence, 1u);
+  EXPECT_EQ(a1.last_sequence, 200u);
+  const auto b1 = (*store->session({"b", "S1"}))->record;
+  EXPECT_EQ(b1.samples_recorded, 240u);
+  EXPECT_EQ(b1.samples_lost, 0u);
+  const auto a2 = store->session({"a", "S2"});
+  ASSERT_TRUE(a2 && *a2);
+  EXPECT_EQ((*a2)->record.samples_recorded, 40u);
+  EXPECT_EQ((*a2)->record.first_sequence, 251u);
+  const auto c9 = store->session({"c", "S9"});
+  ASSERT_TRUE(c9 && *c9);
+  EXPECT_EQ((*c9)->record.samples_recorded, 0u);
+  EXPECT_EQ(core.counters().samples_idle, 50u);
+  EXPECT_EQ(core.counters().gaps, 1u);
 }
