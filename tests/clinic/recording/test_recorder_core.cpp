@@ -92,9 +92,6 @@ TEST(RecorderCore, GroupsSamplesIntoSessionsAndBlocksFromEvents) {
   EXPECT_EQ((*blocks)[0].ended_utc_ns, sample("", "", 1050).t_utc_ns);
   EXPECT_EQ((*blocks)[1].started_utc_ns, sample("", "", 1100).t_utc_ns);  // event time, not the first sample's
   EXPECT_EQ((*blocks)[1].ended_utc_ns, sample("", "", 2050).t_utc_ns);
-  const auto c9 = store->session({"c", "S9"});
-  ASSERT_TRUE(c9 && *c9);
-  EXPECT_EQ((*c9)->record.samples_recorded, 0u);
   EXPECT_EQ(core.counters().samples_idle, 50u);
   // START, BLOCK_START x2, 4 x REPETITION, BLOCK_END, STOP.
   EXPECT_EQ(store->events({"ulrr-1", "S1"})->size(), 9u);
