@@ -203,8 +203,6 @@ bool Recorder::write_batch(bool final) {
 
 void Recorder::writer_loop() {
   using clock = std::chrono::steady_clock;
-  std::vector<Record> local;
-  local.reserve(std::min<std::size_t>(options_.max_batch_rows, ring_.size()));
   std::uint64_t popped_uncommitted = 0;
   std::optional<clock::time_point> oldest;  // of the uncommitted records
   auto last_heartbeat = clock::now();
@@ -213,7 +211,11 @@ void Recorder::writer_loop() {
   for (;;) {
     const bool stopping = stopping_.load();
     const bool backlog = core_.pending_rows() >= options_.max_pending_rows;
-    local.clear();
+    // The records are used where they are in the ring: the lock is held only
+    // to see how many there are and, after, to free their slots (producers
+    // never touch slots still counted in size_), so pushes do not wait for
+    // the writer's work and no record is copied out first.
+    std::size_t first = 0, n = 0;
     if (backlog) {
       std::this_thread::sleep_for(std::min<std::chrono::milliseconds>(options_.retry_backoff, options_.flush_interval));
     } else {
@@ -221,30 +223,33 @@ void Recorder::writer_loop() {
       if (size_ == 0 && !stopping) {
         q_cv_.wait_for(lock, options_.flush_interval / 4, [&] { return size_ > 0 || stopping_.load(); });
       }
-      const std::size_t n = std::min(size_, options_.max_batch_rows);
-      for (std::size_t i = 0; i < n; ++i) {
-        Record& slot = ring_[head_];
-        if (std::holds_alternative<StateSample>(slot)) --samples_queued_;
-        local.push_back(std::move(slot));
-        head_ = (head_ + 1) % ring_.size();
-      }
-      size_ -= n;
+      n = std::min(size_, options_.max_batch_rows);
+      first = head_;
     }
-    if (!local.empty() && !oldest) oldest = clock::now();
-    for (auto& r : local) {
+    if (n > 0 && !oldest) oldest = clock::now();
+    std::size_t samples = 0;
+    for (std::size_t i = 0, at = first; i < n; ++i, at = at + 1 == ring_.size() ? 0 : at + 1) {
       std::visit(
           [&](auto& v) {
             using T = std::decay_t<decltype(v)>;
-            if constexpr (std::is_same_v<T, StateSample>) core_.on_sample(v);
-            else if constexpr (std::is_same_v<T, SessionEventRecord>) core_.on_event(v);
+            if constexpr (std::is_same_v<T, StateSample>) {
+              core_.on_sample(v);
+              ++samples;
+            } else if constexpr (std::is_same_v<T, SessionEventRecord>) core_.on_event(v);
             else if constexpr (std::is_same_v<T, FaultRecord>) core_.on_fault(std::move(v));
             else if constexpr (std::is_same_v<T, CommandRecord>) core_.on_command(std::move(v));
             else if constexpr (std::is_same_v<T, PrescriptionRecord>) core_.on_prescription(std::move(v));
             else core_.on_device_info(std::move(v));
           },
-          r);
+          ring_[at]);
     }
-    popped_uncommitted += local.size();
+    if (n > 0) {
+      std::lock_guard lock(q_mu_);
+      head_ = (first + n) % ring_.size();
+      size_ -= n;
+      samples_queued_ -= samples;
+    }
+    popped_uncommitted += n;
 
     const auto now = clock::now();
     bool queue_empty;
