@@ -47,7 +47,13 @@ Status BlockWriter::write(const std::vector<StateSample>& samples, BlockRows& ro
     if (*ref == 0) return tl::unexpected(session_not_stored(key));
     auto model = rows.model(g.device);
     if (!model) return tl::unexpected(model.error());
-    auto data = encode_block(g.samples, sensor_policy(*model));
+    // Staging blocks (sample_block.hpp): each is merged into its run's block
+    // (merge_run, which encodes with the model's policy), so the search for
+    // the smallest encoding, half the writer's CPU, is done once per sample.
+    auto policy = sensor_policy(*model);
+    policy.staging = true;
+    policy.zstd_level = kStagingZstdLevel;
+    auto data = encode_block(g.samples, policy);
     if (!data) return tl::unexpected(data.error());
     auto id = rows.insert(*ref, bounds_of(g.samples), g.samples.size(), *data);
     if (!id) return tl::unexpected(id.error());
@@ -72,7 +78,8 @@ Status BlockWriter::merge_run(std::int64_t ref, BlockRows& rows) {
   if (it == runs_.end()) return {};
   Run run = std::move(it->second);
   runs_.erase(it);
-  if (run.ids.size() < 2) return {};
+  // Also a run of one block: re-encoded, so that no staging block stays.
+  if (run.ids.empty()) return {};
   std::vector<std::string> blocks;
   blocks.reserve(run.ids.size());
   for (const auto id : run.ids) {

@@ -40,6 +40,10 @@ class BlockRows {
   virtual Status remove(std::int64_t id) = 0;
 };
 
+// zstd's level for staging blocks: one of its fast levels (they are
+// decoded again within seconds).
+inline constexpr int kStagingZstdLevel = -5;
+
 class BlockWriter {
  public:
   // A session's blocks are merged into one once they hold block_samples

@@ -241,8 +241,27 @@ bool unpack(In& in, std::size_t n, std::vector<std::uint64_t>& u) {
 
 // ---------------------------------------------------------------- integer columns
 
+// A staging column (BlockPolicy::staging): first differences at the width of
+// the widest, no search. Valid for any reader; bigger than put_ints's.
+void put_ints_staging(Out& o, std::span<const std::uint64_t> x, std::vector<std::uint64_t>& scratch) {
+  const std::size_t n = x.size();
+  o.u8(1);
+  o.varint(zigzag(x[0]));
+  scratch.resize(n - 1);
+  std::uint64_t any = 0;
+  for (std::size_t i = 1; i < n; ++i) {
+    scratch[i - 1] = zigzag(x[i] - x[i - 1]);
+    any |= scratch[i - 1];
+  }
+  const int w = bit_width64(any);
+  o.u8(static_cast<std::uint8_t>(w));
+  o.varint(0);  // no exceptions
+  put_bits(o, scratch.data(), scratch.size(), w);
+}
+
 // Picks the prediction order with the smallest packed size and writes the column.
-void put_ints(Out& o, std::span<const std::uint64_t> x, std::vector<std::uint64_t>& scratch) {
+void put_ints(Out& o, std::span<const std::uint64_t> x, std::vector<std::uint64_t>& scratch, bool staging = false) {
+  if (staging) return put_ints_staging(o, x, scratch);
   const std::size_t n = x.size();
   std::int64_t min_s = static_cast<std::int64_t>(x[0]);
   for (auto v : x) min_s = std::min(min_s, static_cast<std::int64_t>(v));
@@ -461,11 +480,11 @@ bool find_grid(std::span<const double> v, double& step, double& origin) {
 }
 
 void put_ordered(Out& o, std::span<const double> v, std::vector<std::uint64_t>& ints,
-                 std::vector<std::uint64_t>& scratch) {
+                 std::vector<std::uint64_t>& scratch, bool staging = false) {
   o.u8(kOrdered);
   ints.resize(v.size());
   for (std::size_t i = 0; i < v.size(); ++i) ints[i] = ordered(v[i]);
-  put_ints(o, ints, scratch);
+  put_ints(o, ints, scratch, staging);
 }
 
 void put_grid(Out& o, std::span<const double> v, double step, double origin, std::vector<std::uint64_t>& ints,
@@ -488,7 +507,7 @@ void put_grid(Out& o, std::span<const double> v, double step, double origin, std
 }
 
 void put_quantised(Out& o, std::span<const double> v, int e, std::vector<std::uint64_t>& ints,
-                   std::vector<std::uint64_t>& scratch) {
+                   std::vector<std::uint64_t>& scratch, bool staging = false) {
   o.u8(kQuantised);
   o.u8(static_cast<std::uint8_t>(e));
   ints.resize(v.size());
@@ -513,7 +532,7 @@ void put_quantised(Out& o, std::span<const double> v, int e, std::vector<std::ui
     o.raw64(std::bit_cast<std::uint64_t>(v[i]));
     last = i;
   }
-  put_ints(o, ints, scratch);
+  put_ints(o, ints, scratch, staging);
 }
 
 bool get_double_column(In& in, std::size_t n, std::vector<double>& v, std::vector<std::uint64_t>& ints,
@@ -658,17 +677,19 @@ Result<std::string> encode_block(std::span<const StateSample> samples, const Blo
   }
   std::vector<std::uint64_t> ints(n), scratch;
   scratch.reserve(n);
-  for (std::size_t c = 0; c < kIntColumns; ++c) put_ints(raw, std::span<const std::uint64_t>(icols).subspan(c * n, n), scratch);
+  const bool staging = policy.staging;
+  for (std::size_t c = 0; c < kIntColumns; ++c)
+    put_ints(raw, std::span<const std::uint64_t>(icols).subspan(c * n, n), scratch, staging);
   Out trial;
   for (std::size_t c = 0; c < kDoubleColumns; ++c) {
     const auto v = std::span<const double>(dcols).subspan(c * n, n);
     const auto& cp = policy.columns[c];
     if (!cp.exact && cp.quantum_exponent >= 0 && cp.quantum_exponent <= 52) {
-      put_quantised(raw, v, cp.quantum_exponent, ints, scratch);
+      put_quantised(raw, v, cp.quantum_exponent, ints, scratch, staging);
       continue;
     }
     double step = 0.0, origin = 0.0;
-    if (n >= 3 && find_grid(v, step, origin)) {
+    if (!staging && n >= 3 && find_grid(v, step, origin)) {
       trial.b.clear();
       put_grid(trial, v, step, origin, ints, scratch);
       Out ord;
@@ -676,7 +697,7 @@ Result<std::string> encode_block(std::span<const StateSample> samples, const Blo
       raw.b += trial.b.size() < ord.b.size() ? trial.b : ord.b;
       continue;
     }
-    put_ordered(raw, v, ints, scratch);
+    put_ordered(raw, v, ints, scratch, staging);
   }
   auto& z = zstd();
   if (z.c == nullptr) return error("sample block: out of memory (zstd context)");

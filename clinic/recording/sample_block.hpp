@@ -50,6 +50,12 @@ struct ColumnPolicy {
 struct BlockPolicy {
   std::array<ColumnPolicy, kDoubleColumns> columns{};
   int zstd_level = 1;
+  // A staging block: one that is decoded and merged into a bigger block
+  // soon (a store's per-commit block). The same values as with staging
+  // false (the same quantisation, exact columns exact), so its merge writes
+  // the same bytes; encoded without searching for the smallest form (first
+  // differences, one width per column, no grids): cheaper, bigger.
+  bool staging = false;
 };
 
 // Every double exact (a device of unknown model, and what the tests of

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <span>
 
 #include "device/sim/sim_params.hpp"
 
@@ -391,5 +392,41 @@ TEST(SampleBlock, EncodingIsByteForByteTheFormat) {
     ASSERT_TRUE(decode_block(*block, {}, {}, out)) << c.what;
     ASSERT_EQ(out.size(), c.samples.size()) << c.what;
     for (std::size_t i = 0; i < out.size(); ++i) expect_same_ints(out[i], c.samples[i], i);
+  }
+}
+
+// Staging blocks (a store's per-commit blocks, merged soon): the same values
+// as the block of the model's policy, bit for bit, so that merging staging
+// blocks writes exactly the bytes merging ordinary ones writes.
+TEST(SampleBlock, StagingBlocksHoldTheSameValuesAndMergeToTheSameBytes) {
+  for (const auto& policy : {lossless_policy(), sensor_policy(DeviceModel::kSpindle), sensor_policy(DeviceModel::kUlrr)}) {
+    for (const auto& in : {integer_motion(2000, 61), arbitrary(300, 62), realistic(1000, 63)}) {
+      auto staging = policy;
+      staging.staging = true;
+      staging.zstd_level = -5;
+      std::vector<std::string> plain_parts, staging_parts;
+      for (std::size_t at = 0; at < in.size(); at += 50) {
+        const auto part = std::span<const StateSample>(in).subspan(at, std::min<std::size_t>(50, in.size() - at));
+        auto a = encode_block(part, policy);
+        auto b = encode_block(part, staging);
+        ASSERT_TRUE(a && b);
+        std::vector<StateSample> da, db;
+        ASSERT_TRUE(decode_block(*a, {}, {}, da));
+        ASSERT_TRUE(decode_block(*b, {}, {}, db));
+        ASSERT_EQ(da.size(), db.size());
+        for (std::size_t i = 0; i < da.size(); ++i) {
+          expect_same_ints(db[i], da[i], i);
+          for (std::size_t c = 0; c < kDoubleColumns; ++c)
+            ASSERT_EQ(bits(column(db[i], c)), bits(column(da[i], c))) << "sample " << at + i << " column " << c;
+        }
+        plain_parts.push_back(std::move(*a));
+        staging_parts.push_back(std::move(*b));
+      }
+      std::vector<StateSample> scratch;
+      auto merged_plain = merge_blocks(plain_parts, policy, scratch);
+      auto merged_staging = merge_blocks(staging_parts, policy, scratch);
+      ASSERT_TRUE(merged_plain && merged_staging);
+      EXPECT_EQ(payload_of(*merged_staging), payload_of(*merged_plain));
+    }
   }
 }

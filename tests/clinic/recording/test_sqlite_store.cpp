@@ -417,6 +417,28 @@ TEST(SqliteSampleFormats, ASessionsCommitsAreMergedIntoLargerBlocks) {
   EXPECT_EQ(expect, 3051u);
 }
 
+// A session of one commit ends with its one block re-encoded: the
+// per-commit blocks are staging blocks (sample_block.hpp), bigger than the
+// model's encoding, and none is left once its session has ended.
+TEST(SqliteSampleFormats, AShortSessionsOneBlockIsReencodedAtItsEnd) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  auto w = open_store(path);
+  auto one = conformance::session_batch("d1", "S1", 1, 41);
+  const auto plain = encode_block(one.samples, sensor_policy(DeviceModel::kUnknown));
+  ASSERT_TRUE(plain);
+  ASSERT_TRUE(w->write(one));
+  const auto staged = std::stoll(pragma_text(path, "SELECT length(data) FROM sample_blocks"));
+  EXPECT_GT(staged, static_cast<long long>(plain->size())) << "the commit's block is a staging block";
+  auto end = conformance::session_batch("d1", "S1", 41, 41);
+  end.samples.clear();
+  end.sessions[0].end_reason = EndReason::kStopped;
+  end.sessions[0].ended_utc_ns = kT0 + 100'000'000;
+  ASSERT_TRUE(w->write(end));
+  EXPECT_EQ(pragma_text(path, "SELECT count(*) || ' ' || sum(samples) FROM sample_blocks"), "1 40");
+  EXPECT_EQ(pragma_text(path, "SELECT length(data) FROM sample_blocks"), std::to_string(plain->size()));
+}
+
 // Sessions that reach the merge size in the same commit are merged a few per
 // commit (kMergesPerWrite), the rest in the next ones.
 TEST(SqliteSampleFormats, SessionsReachingTheSizeTogetherAreMergedAFewPerCommit) {
