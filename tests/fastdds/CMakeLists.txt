@@ -24,6 +24,11 @@ endif()
 rehab_test(test_fastdds_tcp_identity SOURCES test_tcp_identity.cpp LIBS rehab::idl fastrtps
   LABELS dds TIMEOUT 90)
 
+# No gettid system call per sample received or taken (patch 0006): the test
+# counts Fast DDS's syscall(SYS_gettid) calls through its own syscall().
+rehab_test(test_fastdds_writerproxy_gettid SOURCES test_writerproxy_gettid.cpp LIBS rehab::idl fastrtps ${CMAKE_DL_LIBS}
+  LABELS dds TIMEOUT 60)
+
 # An in-process transport and a participant on it (tests/fastdds/support):
 # the RTPS receive path without sockets, for the malformed-message tests, the
 # RTPS fuzz target and its seed capture.
