@@ -9,7 +9,7 @@
 // defines syscall(), which the library's calls resolve to) while one
 // reliable writer sends kSamples samples to a reader of another participant
 // of this process, which takes them all. Unpatched: at least one call per
-// sample (twelve with Debian's build of 2.9.1 and with ours before the patch); patched: none.
+// sample (twelve with our build before the patch, rehab.3); patched: none.
 // Inside deploy/netns-exec (ctest label dds).
 #include <dlfcn.h>
 #include <gtest/gtest.h>
