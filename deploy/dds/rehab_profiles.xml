@@ -332,12 +332,17 @@
          default batches of 40 (320 ms in batches of 10), while the
          recorder takes every 5 ms. 256 devices x 32 batches
          at most; 256 payloads of ~21 KB preallocated (~5.5 MB), the rest on
-         demand. -->
+         demand. No liveliness lease (infinite; compatible with the writers'
+         1 s): with a finite one Fast DDS 2.9 asserts the liveliness of every
+         automatic writer the participant tracks, under a lock each, for every
+         message received (LivelinessManager::assert_liveliness), and rearms a
+         timer of the event thread; the recorder does not use the writers'
+         liveliness (a device's end is its STOP event, a silent one a gap). -->
     <data_reader profile_name="device_state_batch_recorder">
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
-        <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration><announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
+        <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>DURATION_INFINITY</sec></lease_duration></liveliness>
       </qos>
       <topic>
         <historyQos><kind>KEEP_LAST</kind><depth>32</depth></historyQos>
