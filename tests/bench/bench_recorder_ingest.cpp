@@ -5,7 +5,7 @@
 //   bench_recorder_ingest [--devices 1,10,25,50,100] [--seconds 60] [--publishers K]
 //                         [--batch 40] [--recorder PATH] [--dir DIR] [--baseline-rows N]
 //                         [--keep] [--settle-s 3] [--require-zero-loss] [--formats rows,blocks]
-//                         [--pg URI [--recorders R]]
+//                         [--pg URI [--recorders R]] [--builds LABEL=PATH,...]
 //
 // --batch N (2..64, default rehab-device's: 40): each device publishes DeviceStateBatch
 // messages of N samples on rehab/device_state_batch through the device
@@ -153,6 +153,8 @@ double field_d(const std::string& s, const std::string& key) {
 struct RunResult {
   int devices = 0, publishers = 0;
   std::string format;
+  std::string build;    // the rehab-recorder's label (--builds)
+  double load_avg = 0;  // 1-minute load average at the end of the point
   bool ok = false;
   std::string error;
   double window_s = 0;
@@ -265,18 +267,21 @@ PgCeiling pg_ceiling(const std::string& uri, const Traces& traces, int devices, 
   return out;
 }
 
-RunResult run_point(const std::string& self, const std::string& recorder, const std::string& dir, int devices,
-                    int max_publishers, double seconds, double settle_s, std::uint64_t empty_bytes, int batch,
-                    const std::string& format, const std::string& pg, int recorders) {
+RunResult run_point(const std::string& self, const std::string& recorder, const std::string& label,
+                    const std::string& dir, int devices, int max_publishers, double seconds, double settle_s,
+                    std::uint64_t empty_bytes, int batch, const std::string& format, const std::string& pg,
+                    int recorders) {
   RunResult r;
   r.devices = devices;
   r.format = format;
+  r.build = label;
   r.recorders = recorders;
   r.publishers = std::min(max_publishers, devices);
-  const std::string db = pg.empty() ? dir + "/ingest-" + std::to_string(devices) + "-" + format + ".db"
-                                    : with_site(pg, "bench-" + std::to_string(getpid()) + "-" + std::to_string(devices) +
-                                                        "-" + format + "-" + std::to_string(recorders));
-  const std::string log = dir + "/ingest-" + std::to_string(devices) + "-" + format + ".log";
+  const std::string name = std::to_string(devices) + "-" + format + (label.empty() ? "" : "-" + label);
+  const std::string db = pg.empty() ? dir + "/ingest-" + name + ".db"
+                                    : with_site(pg, "bench-" + std::to_string(getpid()) + "-" + name + "-" +
+                                                        std::to_string(recorders));
+  const std::string log = dir + "/ingest-" + name + ".log";
   if (pg.empty()) {
     std::filesystem::remove(db);
     std::filesystem::remove(db + "-wal");
@@ -335,6 +340,11 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   // The window ends when the last publisher has its tail acknowledged: the
   // recorder has received everything by then (and queued it).
   r.rec_cpu_s = rec_cpu() - rec_c0;
+  {
+    double la[3] = {0, 0, 0};
+    getloadavg(la, 3);
+    r.load_avg = la[0];
+  }
   for (auto& c : pubs) {
     const auto line = c.out.substr(c.out.find("RESULT") == std::string::npos ? c.out.size() : c.out.find("RESULT"));
     r.published += field(line, "published");
@@ -446,6 +456,8 @@ void usage() {
                "                             [--settle-s S] [--require-zero-loss]   (exit 3 unless every published sample is stored)\n"
                "                             [--pg URI [--recorders R]]   (PostgreSQL: its insert ceiling, and R recorders\n"
                "                              --share-devices on one site)\n"
+               "                             [--builds LABEL=PATH,...]   (each point with each rehab-recorder, e.g. a\n"
+               "                              baseline build beside this one; default: --recorder, unlabelled)\n"
                "       (DDS: run inside deploy/netns-exec)\n");
 }
 
@@ -477,6 +489,7 @@ int main(int argc, char** argv) {
   double settle_s = 3;
   std::string pg;
   int recorders = 1;
+  std::string build_list;
   try {
     for (std::size_t i = 0; i < args.size(); ++i) {
       const auto& a = args[i];
@@ -497,6 +510,7 @@ int main(int argc, char** argv) {
       else if (a == "--require-zero-loss") require_zero_loss = true;
       else if (a == "--pg") pg = next();
       else if (a == "--recorders") recorders = std::stoi(next());
+      else if (a == "--builds") build_list = next();
       else throw std::invalid_argument("unknown option " + a);
     }
   } catch (const std::exception& e) {
@@ -531,9 +545,26 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "bench_recorder_ingest: --recorders is 1..8; more than one needs --pg URI (--share-devices)\n");
     return 1;
   }
-  if (!std::filesystem::exists(recorder)) {
-    std::fprintf(stderr, "bench_recorder_ingest: %s not found (--recorder PATH)\n", recorder.c_str());
-    return 1;
+  // (label, path): each point runs once per recorder build, in this order.
+  std::vector<std::pair<std::string, std::string>> builds;
+  if (build_list.empty()) builds.emplace_back("", recorder);
+  {
+    std::stringstream in(build_list);
+    std::string item;
+    while (std::getline(in, item, ',')) {
+      const auto eq = item.find('=');
+      if (eq == std::string::npos || eq == 0 || item.find_first_of("/ ") < eq) {
+        std::fprintf(stderr, "bench_recorder_ingest: --builds lists LABEL=PATH items, not '%s'\n", item.c_str());
+        return 1;
+      }
+      builds.emplace_back(item.substr(0, eq), item.substr(eq + 1));
+    }
+  }
+  for (const auto& b : builds) {
+    if (!std::filesystem::exists(b.second)) {
+      std::fprintf(stderr, "bench_recorder_ingest: %s not found (--recorder / --builds)\n", b.second.c_str());
+      return 1;
+    }
   }
   if (std::getenv("REHAB_IN_NETNS") == nullptr) {
     std::fprintf(stderr, "bench_recorder_ingest: run inside deploy/netns-exec (DDS traffic must stay private)\n");
@@ -586,36 +617,39 @@ int main(int argc, char** argv) {
   // this process, and its peak RSS would count pages it inherited.
   malloc_trim(0);
   std::vector<RunResult> results;
-  for (int n : points) for (const auto& format : formats) {
-    auto r = run_point(self, recorder, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format, pg, recorders);
+  for (int n : points) for (const auto& format : formats) for (const auto& [label, path] : builds) {
+    auto r = run_point(self, path, label, dir, n, publishers, seconds, settle_s, empty_bytes, batch, format, pg,
+                       recorders);
+    const std::string what = format + (label.empty() ? "" : " " + label);
     if (r.ok && recorders > 1)
-      std::printf("N=%d %s: %d recorders --share-devices on PostgreSQL: %.1f devices per recorder\n", n, format.c_str(),
+      std::printf("N=%d %s: %d recorders --share-devices on PostgreSQL: %.1f devices per recorder\n", n, what.c_str(),
                   recorders, static_cast<double>(n) / recorders);
-    if (!r.ok) std::printf("N=%d %s: %s\n", n, format.c_str(), r.error.c_str());
+    if (!r.ok) std::printf("N=%d %s: %s\n", n, what.c_str(), r.error.c_str());
     else
       std::printf("N=%d %s: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
                   "recorder dropped %llu (queue high water %llu), unaccounted %lld; %llu messages; CPU publishers "
-                  "%.1f s, recorder %.1f s in %.1f s, recorder peak RSS %.0f MB\n",
-                  n, format.c_str(), r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped,
+                  "%.1f s, recorder %.1f s in %.1f s, recorder peak RSS %.0f MB; load average %.1f\n",
+                  n, what.c_str(), r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped,
                   r.queue_high_water, r.unaccounted, r.messages, r.pub_cpu_s, r.rec_cpu_s, r.window_s,
-                  static_cast<double>(r.rec_peak_rss_kb) / 1024.0);
+                  static_cast<double>(r.rec_peak_rss_kb) / 1024.0, r.load_avg);
     std::fflush(stdout);
     results.push_back(r);
   }
 
-  std::printf("\n| devices | format | batch | publishers | offered/s | published | stored | lost (gaps) | recorder dropped "
+  std::printf("\n| devices | format | recorder | load average | batch | publishers | offered/s | published | stored | lost (gaps) | recorder dropped "
               "(queue max) | unaccounted | stored/s | %% of SQLite ceiling | CPU publishers | CPU recorder | recorder "
               "us/sample | recorder peak RSS | GB per device-hour |\n"
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& r : results) {
     if (!r.ok) {
-      std::printf("| %d | %s | %d | failed: %s |\n", r.devices, r.format.c_str(), r.publishers, r.error.c_str());
+      std::printf("| %d | %s | %s | | %d | failed: %s |\n", r.devices, r.format.c_str(), r.build.c_str(), r.publishers,
+                  r.error.c_str());
       continue;
     }
     const double stored_rate = static_cast<double>(r.stored) / seconds;
-    std::printf("| %d | %s | %d | %d | %d | %llu | %llu | %llu (%llu) | %llu (%llu) | %lld | %.0f | %.1f %% | %.0f %% of a "
+    std::printf("| %d | %s | %s | %.1f | %d | %d | %d | %llu | %llu | %llu (%llu) | %llu (%llu) | %lld | %.0f | %.1f %% | %.0f %% of a "
                 "core | %.0f %% of a core | %.1f | %.0f MB | %.3f |\n",
-                r.devices, r.format.c_str(), batch, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
+                r.devices, r.format.c_str(), r.build.c_str(), r.load_avg, batch, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
                 r.queue_high_water, r.unaccounted, stored_rate, base.rows_per_s > 0 ? 100.0 * stored_rate / base.rows_per_s : 0.0,
                 100.0 * r.pub_cpu_s / seconds, 100.0 * r.rec_cpu_s / r.window_s,
                 r.stored ? r.rec_cpu_s / static_cast<double>(r.stored) * 1e6 : 0.0,
