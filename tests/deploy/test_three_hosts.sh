@@ -243,13 +243,19 @@ console() { on $WS env REHAB_CONSOLE_TOKEN_FILE=$LOGS/token rehab-console --serv
 console login >$LOGS/console.log 2>&1 && ok "rehab-console on the workstation logged in over HTTPS (web CA)" ||
   { fail "console login: $(tail -3 $LOGS/console.log)"; finish; }
 online=0
-for _ in $(seq 1 300); do console --json devices list 2>/dev/null | grep -q '"dev-1"' && { online=1; break; }; sleep 0.2; done
-((online)) && ok "the clinic sees dev-1 (secure TCP from home)" || { fail "dev-1 never appeared at the clinic"; finish; }
+# Bounded in seconds, not polls: a loaded machine makes each console call slower,
+# and the test must fail with its logs before CTest's timeout kills it.
+t_on=$SECONDS
+while ((SECONDS - t_on < 60)); do console --json devices list 2>/dev/null | grep -q '"dev-1"' && { online=1; break; }; sleep 0.2; done
+((online)) && ok "the clinic sees dev-1 (secure TCP from home, $((SECONDS - t_on)) s)" || {
+  fail "dev-1 did not appear at the clinic within $((SECONDS - t_on)) s (device: $(tail -3 $LOGS/device.log | tr '\n' ' '); clinic: $(tail -3 $LOGS/clinic.log | tr '\n' ' '))"
+  finish; }
 console patients add --id P-3H >>$LOGS/console.log 2>&1 && ok "patient P-3H registered" || fail "patients add: $(tail -2 $LOGS/console.log)"
 console prescribe --patient P-3H --device-id dev-1 --file $src/tests/deploy/plans/pitcher-10.toml >>$LOGS/console.log 2>&1 ||
   fail "prescribe refused: $(tail -2 $LOGS/console.log)"
 acked=0
-for _ in $(seq 1 150); do
+t_ack=$SECONDS
+while ((SECONDS - t_ack < 30)); do
   console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"' && { acked=1; break; }; sleep 0.2
 done
 ((acked)) && ok "dev-1 acknowledged the prescription (accepted)" || fail "no acknowledgement of the prescription"
@@ -260,7 +266,19 @@ cmd() { on $CL env REHAB_DDS_PROFILES=/usr/share/rehablink/rehab_profiles.xml RE
   REHAB_DDS_REQUIRE_SECURITY=1 REHAB_DDS_TCP_PORT=11815 "REHAB_DDS_PEERS=127.0.0.1:11812;127.0.0.1:11813;127.0.0.1:11814" \
   rehab-cmd --dds-profile rehab_wan_secure --device-id dev-1 --issuer three-host-test --timeout-s 15 "$@"; }
 cmd start >$LOGS/cmd.log 2>&1 && ok "session started (rehab-cmd on the clinic host)" || fail "start: $(tail -2 $LOGS/cmd.log)"
-sleep 5
+# The clinic's own check says when the session reaches the site database
+# ("recording": "recorded", from the recorder's reports); the recorder's secure
+# link to the home can come up seconds after the clinic's. Then 3 s more.
+recording="" t_rec=$SECONDS
+while ((SECONDS - t_rec < 30)); do
+  recording=$(console --json devices list 2>/dev/null | python3 -c 'import json,sys
+d=json.load(sys.stdin); d=d.get("devices", d) if isinstance(d, dict) else d
+print(next((x["recording"]["state"] for x in d if x.get("device_id", x.get("id")) == "dev-1"), ""))' 2>/dev/null || true)
+  [[ $recording == recorded ]] && break; sleep 0.2
+done
+[[ $recording == recorded ]] && ok "the clinic sees dev-1's session recorded" ||
+  fail "dev-1's session is '$recording' at the clinic after $((SECONDS - t_rec)) s, not recorded (recorder: $(grep -v '^$' $LOGS/recorder.log | tail -3 | tr '\n' ' '))"
+sleep 3
 cmd stop >>$LOGS/cmd.log 2>&1 || fail "stop: $(tail -2 $LOGS/cmd.log)"
 sleep 1
 
