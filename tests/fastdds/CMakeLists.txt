@@ -24,6 +24,12 @@ endif()
 rehab_test(test_fastdds_tcp_identity SOURCES test_tcp_identity.cpp LIBS rehab::idl fastrtps
   LABELS dds TIMEOUT 90)
 
+# A listener's open-logical-port request on an accepted connection records its
+# transaction before the response can arrive (patch 0008): every client is
+# served. Pinned to one CPU; 12 rounds of 4 clients.
+rehab_test(test_fastdds_tcp_logical_port SOURCES test_tcp_logical_port.cpp LIBS rehab::idl fastrtps
+  LABELS dds heavy TIMEOUT 240)
+
 # An in-process transport and a participant on it (tests/fastdds/support):
 # the RTPS receive path without sockets, for the malformed-message tests, the
 # RTPS fuzz target and its seed capture.
