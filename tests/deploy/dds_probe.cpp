@@ -27,6 +27,8 @@
 #include "prescriptionPubSubTypes.h"
 #include "device/dds/dds.hpp"
 
+#include <fastdds/dds/log/Log.hpp>
+
 namespace {
 
 using namespace rehab::dds;
@@ -138,6 +140,7 @@ int main(int argc, char** argv) {
   std::string id = "dev-1", marker = "rehab-probe";
   double rate_hz = 20, duration_s = 0, timeout_s = 0;
   bool until_matched = false, print_keys = false;
+  std::string fastdds_log = "error";
   int matched_at_least = 0;
   unsigned long long until_samples = 0;
   app.add_option("--profile", opt.profile, "participant profile")->capture_default_str();
@@ -162,11 +165,20 @@ int main(int argc, char** argv) {
                  "to reach the last), within --timeout");
   app.add_option("--timeout", timeout_s, "exit 1 when the --until condition is not met in time (s)");
   app.add_flag("--print-keys", print_keys, "print the key of every sample received");
+  app.add_option("--fastdds-log", fastdds_log,
+                 "Fast DDS log verbosity: error (the services' level), warning or info (a transport or discovery "
+                 "diagnosis: e.g. TCP logical ports that never open are only warnings)")
+      ->check(CLI::IsMember({"error", "warning", "info"}))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
   std::signal(SIGTERM, on_signal);
   std::signal(SIGINT, on_signal);
 
+  namespace fl = eprosima::fastdds::dds;
+  fl::Log::SetVerbosity(fastdds_log == "info" ? fl::Log::Kind::Info
+                        : fastdds_log == "warning" ? fl::Log::Kind::Warning
+                                                   : fl::Log::Kind::Error);
   auto participant = Participant::create(opt);
   if (!participant) {
     emit("error " + participant.error().message);
