@@ -182,11 +182,11 @@ TEST(FastddsTcpLogicalPort, EveryClientOfTheListenerIsServedOverItsOwnConnection
       factory->delete_participant(c->participant);
     }
   }
-  std::printf("%d of %d clients served; %d logical-port responses dropped as unknown\n", served,
-              kRounds * kClients, g_unknown_responses.load());
   clinic->delete_contained_entities();
   factory->delete_participant(clinic);
-  fdds::Log::Flush();
+  fdds::Log::Flush();  // the log is consumed on its own thread
+  std::printf("%d of %d clients served; %d logical-port responses dropped as unknown\n", served,
+              kRounds * kClients, g_unknown_responses.load());
   EXPECT_EQ(stranded, 0) << "clients of the listener that never heard it (a logical port pending for ever)";
   EXPECT_EQ(g_unknown_responses.load(), 0)
       << "Fast DDS dropped open-logical-port responses whose transaction it had not recorded yet";
