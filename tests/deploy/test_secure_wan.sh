@@ -40,9 +40,11 @@ ok "veth link home (10.77.3.2) - clinic (10.77.3.1)"
 
 C=10.77.3.1
 clinic_peers="$C:11812;$C:11813;$C:11814"
-# The listening participants name each other both ways: each pair dials each
-# other at once, which lost Fast DDS 2.9.1's TCP framing in 7 of 8 runs here
-# before patch 0005 (deploy/fastdds/; docs/deployment.md section 3).
+# Listening participants name only those after them (clinic -> recorder ->
+# calibrate), as docs/deployment.md section 3 says: two that dial each other
+# at once lost Fast DDS 2.9.1's TCP framing in 7 of 8 runs here (fixed by
+# patch 0005), and with 0005 a pair still stays deaf in about 1 round in 40
+# (test_fastdds_tcp_mutual_dial; deploy/fastdds/README.md, "0005: status").
 # ids BUNDLE TCP_PORT PEERS: a service's DDS environment (as env(1) arguments,
 # so that nsenter execs the service itself and $! is its pid).
 ids() { echo "REHAB_DDS_SECURITY_DIR=$1 REHAB_DDS_TCP_PORT=${2#0} REHAB_DDS_PEERS=$3"; }  # port 0: none (connects out)
@@ -53,9 +55,9 @@ pw=$D/pw; head -c 18 /dev/urandom | base64 >$pw; chmod 600 $pw
 export REHAB_SERVER=http://127.0.0.1:18472 REHAB_USER=sw-therapist REHAB_CONSOLE_TOKEN_FILE=$D/token
 $in_clinic $(ids $M/clinic 11812 "$C:11813;$C:11814") "$bin/rehab-clinic" --db $D/clinic.db --port 18472 \
   --dds-profile rehab_wan_secure --bootstrap-admin $REHAB_USER --bootstrap-password-file $pw >$LOGS/clinic.log 2>&1 & pids+=($!); P_clinic=$!
-$in_clinic $(ids $M/recorder 11813 "$C:11812;$C:11814") "$bin/rehab-recorder" --db $D/site.db \
+$in_clinic $(ids $M/recorder 11813 "$C:11814") "$bin/rehab-recorder" --db $D/site.db \
   --dds-profile rehab_wan_secure --stats-s 0 --per-sample-state >$LOGS/recorder.log 2>&1 & pids+=($!); P_recorder=$!
-$in_clinic $(ids $M/calibrate 11814 "$C:11812;$C:11813") "$bin/rehab-calibrate" serve \
+$in_clinic $(ids $M/calibrate 11814 "") "$bin/rehab-calibrate" serve \
   --dds-profile rehab_wan_secure >$LOGS/calibrate.log 2>&1 & pids+=($!); P_calibrate=$!
 # The device listens on no port (home connects out); 11815 is the clinic's operator tool.
 $in_home $(ids $M/device-dev-1 0 "$clinic_peers;$C:11815") "$bin/rehab-device" --model spindle --hardware sim \
