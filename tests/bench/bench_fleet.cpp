@@ -188,7 +188,9 @@ Result<Connection> connect(const std::string& id, const std::string& profile, co
   c.participant = std::move(*p);
   auto& P = *c.participant;
   const rdds::EndpointOptions own{.partitions = {rdds::partition::device(id)}};
-  const rdds::EndpointOptions clinic{.partitions = {rdds::partition::device(id), rdds::partition::kClinic}};
+  // The clinic link is the clinic's heartbeat from partition "clinic" only, as
+  // rehab-device reads it (the device role's permissions allow no other).
+  const rdds::EndpointOptions clinic{.partitions = {rdds::partition::kClinic}};
   auto iw = P.writer<msg::DeviceInfoPubSubType>(rdds::topic::kDeviceInfo, "device_info", own);
   auto sw = P.writer<msg::DeviceStatePubSubType>(rdds::topic::kDeviceState, "device_state", own);
   auto tw = P.writer<msg::DeviceStatusPubSubType>(rdds::topic::kDeviceStatus, "device_status", own);
@@ -496,7 +498,7 @@ int main(int argc, char** argv) {
         auto rr = P.reader<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription",
                                                         {.partitions = {rdds::partition::device(d.id)}});
         auto hr = P.reader<msg::HeartbeatPubSubType>(
-            rdds::topic::kHeartbeat, "heartbeat", {.partitions = {rdds::partition::device(d.id), rdds::partition::kClinic}});
+            rdds::topic::kHeartbeat, "heartbeat", {.partitions = {rdds::partition::kClinic}});
         if (rr && hr) {
           d.dds.prescriptions = std::move(*rr);
           d.dds.heartbeats = std::move(*hr);
