@@ -54,3 +54,14 @@ if(REHAB_FASTDDS_PATCHED)
     ${CMAKE_BINARY_DIR} ${REHAB_FASTDDS_LIBDIR} ${_linkage_extra})
   set_tests_properties(test_fastdds_linkage PROPERTIES LABELS unit TIMEOUT 120)
 endif()
+# Concurrent DDS-Security handshakes and the secure teardown (patch 0006):
+# 16 secure homes (one process each) authenticate with one clinic at once,
+# then everything is deleted; 3 rounds. heavy: 17 secure participants.
+rehab_executable(fastdds_secure_handshake_storm SOURCES secure_handshake_storm.cpp LIBS rehab::dds rehab::idl)
+if(TARGET fastdds_secure_handshake_storm)
+  target_compile_definitions(fastdds_secure_handshake_storm PRIVATE REHAB_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
+endif()
+if(REHAB_BUILD_TESTS)
+  add_test(NAME test_fastdds_secure_handshake_storm COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:fastdds_secure_handshake_storm>)
+  set_tests_properties(test_fastdds_secure_handshake_storm PROPERTIES LABELS "dds;heavy" TIMEOUT 400 RESOURCE_LOCK heavy)
+endif()
