@@ -4,18 +4,20 @@
 // participant at the same time, then its teardown.
 //
 // Topology as in the load benchmark (tests/bench/run_bench_load.sh, secure
-// mode, no stagger): one participant per process. Each round forks HOMES
-// child processes before the parent touches Fast DDS; the parent then makes
+// mode, no stagger): one participant per process. Each round runs in a
+// process of its own, which forks HOMES child processes before it touches
+// Fast DDS; it then makes
 // the "clinic" (rehab_wan_secure without shared memory, TCP listening on
 // 127.0.0.1, its own identity) with a heartbeat writer (partition "clinic")
 // and a device_info reader (device/*), and releases the homes at once. Each
 // home (the same device identity, no listening port, the clinic as its TCP
 // peer) writes a DeviceInfo and reads the heartbeat. The round passes when,
 // within MATCH_S, every home heard a heartbeat and the clinic received every
-// home's DeviceInfo; then the homes and the clinic are deleted (the homes
-// first, as SIGTERM stops them at a real roll-out's end) and every process
-// must have exited 0. A heap corruption at teardown aborts the parent (or a
-// child): the test fails by that signal.
+// home's DeviceInfo; then the clinic is deleted while the homes still send
+// (a clinic service stopped with its homes online), then the homes, and
+// every process must have exited 0. A heap corruption at teardown aborts the
+// parent (glibc's checks, at the latest in the allocations that follow the
+// teardown) or a child: the test fails by that signal (exit 128 + signal).
 //
 //   fastdds_secure_handshake_storm [HOMES] [ROUNDS] [MATCH_S]   (16 3 60)
 //
@@ -29,6 +31,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -124,7 +127,15 @@ int home_main(int index, const std::string& profiles, const std::string& pki, in
   say((heard > 0 ? "OK home " : "FAIL home ") + std::to_string(index) + " heartbeat_writers=" +
       std::to_string((*hr)->matched()) + " alive=" + std::to_string((*hr)->alive_writers()) +
       " info_readers=" + std::to_string((*iw)->matched()));
-  while (read(stop, &b, 1) > 0) {
+  // Until told to stop, keep the clinic's channel to this home busy (as a
+  // home's state stream does): its teardown then meets channel threads
+  // inside the receiver.
+  fcntl(stop, F_SETFL, fcntl(stop, F_GETFL) | O_NONBLOCK);
+  for (;;) {
+    const ssize_t n = read(stop, &b, 1);
+    if (n == 0 || (n < 0 && errno != EAGAIN)) break;
+    (*iw)->write(info);
+    std::this_thread::sleep_for(5ms);
   }
   hr->reset();
   iw->reset();
@@ -218,7 +229,18 @@ int round_main(int round, int homes, const std::string& profiles, const std::str
   const int hb_readers = (*hw)->matched();
   beating = false;
   beat.join();
-  // Teardown: the homes first, then the clinic (with every handshake done).
+  // Teardown: the clinic first, while every home still sends (a clinic
+  // service stopped with its homes online), then the homes.
+  ir->reset();
+  hw->reset();
+  clinic->reset();
+  // Allocations of the size of what the teardown freed: a freed block that a
+  // thread wrote to afterwards trips glibc's heap checks here (abort).
+  {
+    std::vector<void*> blocks;
+    for (int i = 0; i < 256; ++i) blocks.push_back(std::malloc(56));
+    for (void* b : blocks) std::free(b);
+  }
   close(stop[1]);
   int bad_exit = 0;
   for (pid_t k : kids) {
@@ -230,9 +252,6 @@ int round_main(int round, int homes, const std::string& profiles, const std::str
                   WIFSIGNALED(st) ? "killed by signal" : "exited", WIFSIGNALED(st) ? WTERMSIG(st) : WEXITSTATUS(st));
     }
   }
-  ir->reset();
-  hw->reset();
-  clinic->reset();
   std::printf("round %d: %d homes, %d heard the clinic, clinic heard %zu, clinic heartbeat readers %d, %.1f s; "
               "homes exited non-zero: %d\n",
               round, homes, ok, infos.size(), hb_readers, match_time, bad_exit);
@@ -265,7 +284,24 @@ int main(int argc, char** argv) {
   }
   signal(SIGPIPE, SIG_IGN);
   int rc = 0;
-  for (int r = 1; r <= rounds && rc == 0; ++r) rc = round_main(r, homes, profiles, pki, match_s);
+  for (int r = 1; r <= rounds && rc == 0; ++r) {
+    // Each round's clinic in a process of its own, as a restarted service:
+    // a second TCP-listening participant on the same port in one process
+    // matched 1 of 16 homes (a separate matter, not this test's).
+    const pid_t k = fork();
+    if (k == 0) {
+      std::fflush(stdout);
+      std::_Exit(round_main(r, homes, profiles, pki, match_s));
+    }
+    int st = 0;
+    waitpid(k, &st, 0);
+    if (WIFSIGNALED(st)) {
+      std::printf("round %d: the clinic's process was killed by signal %d\n", r, WTERMSIG(st));
+      rc = 128 + WTERMSIG(st);
+    } else {
+      rc = WEXITSTATUS(st);
+    }
+  }
   fs::remove_all(dir);
   std::printf("%s\n", rc == 0 ? "every round passed" : "FAILED");
   return rc;
