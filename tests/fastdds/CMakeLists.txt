@@ -26,7 +26,7 @@ rehab_test(test_fastdds_tcp_identity SOURCES test_tcp_identity.cpp LIBS rehab::i
 
 # Listening TCP participants that name each other as peers dial each other at
 # once (patch 0005): every link keeps its framing and its data, no receive
-# thread spins, every participant is deleted. Four rounds of three processes.
+# thread spins, every participant is deleted. Two rounds of three processes (REHAB_FDDS_ROUNDS).
 rehab_test(test_fastdds_tcp_mutual_dial SOURCES test_tcp_mutual_dial.cpp LIBS rehab::idl fastrtps
   LABELS dds heavy TIMEOUT 300)
 

@@ -78,7 +78,7 @@ int env_int(const char* name, int fallback) {
 
 // REHAB_FDDS_PEERS / REHAB_FDDS_ROUNDS override (to measure).
 const int kPeers = env_int("REHAB_FDDS_PEERS", 3);
-const int kRounds = env_int("REHAB_FDDS_ROUNDS", 4);
+const int kRounds = env_int("REHAB_FDDS_ROUNDS", 2);  // Debian's library fails every round; measurements use 4
 constexpr uint16_t kBasePort = 17511;
 const char* const kTopic = "rehab/test/tcp_mutual_dial";
 // Every process runs kRunFor (so none leaves while the others still count it) and must have heard
