@@ -36,10 +36,14 @@ rehab_test(test_fastdds_writerproxy_gettid SOURCES test_writerproxy_gettid.cpp L
   LABELS dds TIMEOUT 60)
 
 # A listener's open-logical-port request on an accepted connection records its
-# transaction before the response can arrive (patch 0005): every client is
-# served. Pinned to one CPU; 12 rounds of 4 clients.
+# transaction before the response can arrive (patch 0005): no response is
+# dropped as unknown. Pinned to one CPU (so alone: RESOURCE_LOCK heavy); 12
+# rounds of 4 clients.
 rehab_test(test_fastdds_tcp_logical_port SOURCES test_tcp_logical_port.cpp LIBS rehab::idl fastrtps
   LABELS dds heavy TIMEOUT 240)
+if(TARGET test_fastdds_tcp_logical_port)
+  set_tests_properties(test_fastdds_tcp_logical_port PROPERTIES RESOURCE_LOCK heavy)
+endif()
 
 # An in-process transport and a participant on it (tests/fastdds/support):
 # the RTPS receive path without sockets, for the malformed-message tests, the
