@@ -19,7 +19,7 @@
 // parent (glibc's checks, at the latest in the allocations that follow the
 // teardown) or a child: the test fails by that signal (exit 128 + signal).
 //
-//   fastdds_secure_handshake_storm [HOMES] [ROUNDS] [MATCH_S]   (16 3 60)
+//   fastdds_secure_handshake_storm [HOMES] [ROUNDS] [MATCH_S]   (16 3 30)
 //
 // Needs deploy/security/rehab-pki (REHAB_SOURCE_DIR, else the source dir this
 // was built from) and runs inside deploy/netns-exec. Exit 0: every round
@@ -284,7 +284,7 @@ int round_main(int round, int homes, const std::string& profiles, const std::str
 int main(int argc, char** argv) {
   const int homes = argc > 1 ? std::atoi(argv[1]) : 16;
   const int rounds = argc > 2 ? std::atoi(argv[2]) : 3;
-  const int match_s = argc > 3 ? std::atoi(argv[3]) : 60;
+  const int match_s = argc > 3 ? std::atoi(argv[3]) : 30;  // matched in 1.6-14 s at load 10-30
   const char* env_src = std::getenv("REHAB_SOURCE_DIR");
   const std::string src = env_src ? env_src : REHAB_SOURCE_DIR_DEFAULT;
   char tmpl[] = "/tmp/rehab-handshake-storm.XXXXXX";
