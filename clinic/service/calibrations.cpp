@@ -323,14 +323,20 @@ void Calibrations::on_result(const std::string& device_id, const CalibrationResu
          {"rms_after_si", triple(r.rms_after_si)}});
 }
 
-void Calibrations::on_device_calibration(const std::string& device_id, std::uint32_t version) {
-  auto store_lock = c_.lock();
-  std::lock_guard<std::mutex> lock(jobs_mutex_);
+CalibrationJob* Calibrations::awaiting_device_locked(const std::string& device_id, std::uint32_t version) {
   auto it = jobs_.find(device_id);
   if (it == jobs_.end() || it->second.state != CalibrationState::kAccepted || !it->second.result ||
       it->second.result->version != version)
-    return;
-  CalibrationJob& j = it->second;
+    return nullptr;
+  return &it->second;
+}
+
+void Calibrations::on_device_calibration(const std::string& device_id, std::uint32_t version) {
+  auto store_lock = c_.lock();
+  std::lock_guard<std::mutex> lock(jobs_mutex_);
+  CalibrationJob* found = awaiting_device_locked(device_id, version);
+  if (found == nullptr) return;
+  CalibrationJob& j = *found;
   j.state = CalibrationState::kApplied;
   j.updated_utc_ns = c_.now();
   audit("device:" + device_id, "calibration.applied", device_id,
@@ -353,11 +359,9 @@ void Calibrations::on_device_notice(const std::string& device_id, const std::str
   const std::string why = message.substr(at + kRefused.size());
   auto store_lock = c_.lock();
   std::lock_guard<std::mutex> lock(jobs_mutex_);
-  auto it = jobs_.find(device_id);
-  if (it == jobs_.end() || it->second.state != CalibrationState::kAccepted || !it->second.result ||
-      it->second.result->version != version)
-    return;
-  CalibrationJob& j = it->second;
+  CalibrationJob* found = awaiting_device_locked(device_id, version);
+  if (found == nullptr) return;
+  CalibrationJob& j = *found;
   j.state = CalibrationState::kDeviceRefused;
   j.reason = why;
   j.updated_utc_ns = c_.now();

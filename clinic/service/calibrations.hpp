@@ -157,6 +157,9 @@ class Calibrations {
   CalibrationJob& job_for_locked(const std::string& device_id, const std::string& request_id);
   // The device's latest job when it is request_id's (a decision names it), else kNotFound; jobs_mutex_ held.
   Result<CalibrationJob*> latest_locked(const std::string& device_id, const std::string& request_id);
+  // The device's accepted job whose result is calibration `version` (what the
+  // device's apply or refusal answers), else nullptr. Caller holds jobs_mutex_.
+  CalibrationJob* awaiting_device_locked(const std::string& device_id, std::uint32_t version);
 
   ServiceContext& c_;
   Fleet& fleet_;
