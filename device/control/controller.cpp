@@ -409,4 +409,17 @@ bool DeviceController::cycle(const CycleInfo& ci) noexcept {
   return !shutdown_done_;
 }
 
+std::string_view to_string(CommandAck::Reason r) noexcept {
+  switch (r) {
+    case CommandAck::Reason::kNone: return "no reason";
+    case CommandAck::Reason::kNotArmed: return "a stop is active: re-arm first";
+    case CommandAck::Reason::kCauseStillPresent: return "the fault's cause has not cleared";
+    case CommandAck::Reason::kNoPrescription: return "no accepted prescription";
+    case CommandAck::Reason::kNoSession: return "no session";
+    case CommandAck::Reason::kBusy: return "the device is moving";
+    case CommandAck::Reason::kBadRequest: return "bad request";
+  }
+  return "unknown reason";
+}
+
 }  // namespace rehab::control

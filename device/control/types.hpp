@@ -191,4 +191,8 @@ struct CommandAck {
   FaultCode blocking_fault = FaultCode::kNone;
 };
 
+// A refusal's reason in words ("a stop is active: re-arm first"), for the
+// device's notice and logs. Static strings; thread-safe.
+std::string_view to_string(CommandAck::Reason r) noexcept;
+
 }  // namespace rehab::control

@@ -22,6 +22,7 @@
 #include <sstream>
 
 #include "idl/contract/ids.hpp"
+#include "idl/names.hpp"
 #include "device/control/plan.hpp"
 #include "device/core/clock.hpp"
 #include "device/core/log.hpp"
@@ -453,10 +454,16 @@ struct DeviceService::Impl : DeviceDds {
       publish_info();
       return;
     }
-    if (!a.accepted)
-      log("command " + std::to_string(static_cast<int>(a.command)) + " (#" + std::to_string(a.command_sequence) +
-          ") refused, reason " + std::to_string(static_cast<int>(a.reason)) + " fault " +
-          std::string(hardware::to_string(a.blocking_fault)));
+    // Any other refused command: a notice (same form as a refused
+    // calibration), so whoever sent it sees why; rehab-cmd --wait matches its
+    // own by the "(#sequence)" in the text.
+    if (!a.accepted) {
+      std::string m = "command " + std::string(msg::name(static_cast<msg::CommandKind>(a.command))) + " (#" +
+                      std::to_string(a.command_sequence) + ") refused: " + std::string(control::to_string(a.reason));
+      if (a.blocking_fault != hardware::FaultCode::kNone)
+        m += " (fault " + std::string(hardware::to_string(a.blocking_fault)) + ")";
+      publish_notice(m, false);
+    }
   }
 
   void subscriber_loop() {

@@ -5,6 +5,8 @@
 //   rehab-cmd --device-id ID accept-calibration --version N
 //   rehab-cmd --device-id ID rollback-calibration
 //   rehab-cmd --device-id ID wait-state --timeout-s S        (first DeviceState)
+//   --wait (start, stop, rearm, estop, protective-stop): until the device
+//   shows the command's effect in its DeviceState, or refuses it
 //
 // Commands are volatile: one written before the device's reader matched is
 // lost. The recorder also reads commands and its reader may match first (a
@@ -17,8 +19,14 @@
 // heartbeat).
 //
 // Exit codes (device/cli/options.hpp): 0 sent after the device's reader
-// matched; 1 no DeviceInfo or no device reader within the timeout; 64 usage;
-// 69 DDS set-up error; 70 internal error (an exception, one line on stderr).
+// matched (with --wait: and its effect seen); 1 no DeviceInfo or no device
+// reader within the timeout (with --wait: or no effect); 3 the device refused
+// the command (--wait; its reason on stderr); 64 usage; 69 DDS set-up error;
+// 70 internal error (an exception, one line on stderr).
+//
+// A refusal is the device's FaultEvent notice "command <kind> (#<sequence>)
+// refused: <reason>" (device_service.cpp), matched by this command's
+// sequence number.
 #include <cstdio>
 #include <map>
 #include <string>
@@ -40,6 +48,8 @@ namespace {
 
 using namespace std::chrono_literals;
 namespace msg = rehab::msg;
+
+constexpr int kRefused = 3;  // the device refused the command (--wait)
 
 const std::map<std::string, msg::CommandKind>& kinds() {
   static const std::map<std::string, msg::CommandKind> k{
@@ -64,8 +74,11 @@ static int run_main(int argc, char** argv) {
   app.set_version_flag("--version", rehab::version::line("rehab-cmd"));
   rehab::cli::Style style(app, "rehab-cmd", rehab::log::Style::kTool,
                           "  1   no DeviceInfo, state or command reader of the device within --timeout-s\n"
+                          "      (--wait: or the command's effect not seen within it)\n"
+                          "  3   --wait: the device refused the command (its reason on stderr)\n"
                           "  69  DDS cannot be set up\n");
   bool json = false;
+  bool wait_effect = false;
   app.require_subcommand(1);
   app.fallthrough();  // options of the tool may follow the subcommand
   std::string device_id;
@@ -83,6 +96,9 @@ static int run_main(int argc, char** argv) {
       ->check(CLI::Range(0.1, 600.0))
       ->capture_default_str();
   app.add_option("--issuer", issuer, "who sends the command")->capture_default_str();
+  app.add_flag("--wait", wait_effect,
+               "start, stop, rearm, estop, protective-stop: wait (within --timeout-s) until the device's state shows "
+               "the command's effect, or the device refuses it (exit 3)");
 
   for (const auto& [name, kind] : kinds()) {
     auto* sc = app.add_subcommand(name, "send COMMAND " + name);
@@ -92,6 +108,15 @@ static int run_main(int argc, char** argv) {
   }
   auto* wait_state = app.add_subcommand("wait-state", "wait for the device's first DeviceState, print its mode and safety");
   if (auto rc = style.parse(argc, argv)) return *rc;
+  msg::CommandKind kind = msg::COMMAND_NONE;
+  for (const auto& [name, k] : kinds())
+    if (app.got_subcommand(name)) kind = k;
+  const bool waitable = kind == msg::COMMAND_START_SESSION || kind == msg::COMMAND_STOP_SESSION ||
+                        kind == msg::COMMAND_REARM || kind == msg::COMMAND_EMERGENCY_STOP ||
+                        kind == msg::COMMAND_PROTECTIVE_STOP;
+  if (wait_effect && !waitable)
+    return style.usage_error("--wait: only for start, stop, rearm, estop and protective-stop (the state shows "
+                             "no effect of " + app.get_subcommands().front()->get_name() + ")");
 
   // Before any DDS traffic: a usage error costs no participant.
   if (auto ok = rehab::dds::partition::check_device_id(device_id); !ok) {
@@ -158,6 +183,20 @@ static int run_main(int argc, char** argv) {
                  device_id.c_str(), timeout_s);
     return 1;
   }
+  // --wait: the device's state and its notices, read from before the send
+  // (the notice is volatile to a reader that matches late).
+  std::unique_ptr<rehab::dds::Reader<msg::DeviceStatePubSubType>> state;
+  std::unique_ptr<rehab::dds::Reader<msg::FaultEventPubSubType>> notices;
+  if (wait_effect) {
+    auto st = (*participant)->reader<msg::DeviceStatePubSubType>(rehab::dds::topic::kDeviceState, "device_state", own);
+    auto no = (*participant)->reader<msg::FaultEventPubSubType>(rehab::dds::topic::kFault, "fault", own);
+    if (!st || !no) {
+      rehab::log::error("%s", (!st ? st.error() : no.error()).message.c_str());
+      return rehab::cli::kUnavailable;
+    }
+    state = std::move(*st);
+    notices = std::move(*no);
+  }
   bool device_matched = false;
   while (!device_matched && std::chrono::steady_clock::now() < end) {
     for (const auto& p : device_participants) device_matched = device_matched || (*writer)->wait_matched_participant(p, 0ms);
@@ -183,11 +222,20 @@ static int run_main(int argc, char** argv) {
       }
     }
   }
-  msg::ExerciseCommand c;
-  for (const auto& [name, kind] : kinds()) {
-    if (!app.got_subcommand(name)) continue;
-    c.kind(kind);
+  std::string session_before;  // --wait on start: the session the state showed before the send
+  if (wait_effect) {
+    while ((notices->matched() == 0 || state->matched() == 0) && std::chrono::steady_clock::now() < end)
+      std::this_thread::sleep_for(20ms);
+    if (notices->matched() == 0 || state->matched() == 0) {
+      rehab::log::error("device %s: its state or notice writer did not match within %.1f s", device_id.c_str(), timeout_s);
+      return 1;
+    }
+    state->take([&](const msg::DeviceState& s, const auto&) {
+      if (s.device_id().to_string() == device_id) session_before = s.session_id().to_string();
+    });
   }
+  msg::ExerciseCommand c;
+  c.kind(kind);
   c.device_id(device_id);
   c.command_sequence(static_cast<unsigned long long>(rehab::utc_ns()));  // monotonic enough across invocations
   c.timestamp().utc_ns(rehab::utc_ns());
@@ -199,9 +247,61 @@ static int run_main(int argc, char** argv) {
     rehab::log::error("the command could not be written");
     return rehab::cli::kUnavailable;
   }
+  const std::string sent = app.get_subcommands().front()->get_name();
+  if (wait_effect) {
+    const std::string mine = "(#" + std::to_string(c.command_sequence()) + ") refused";
+    auto effect = [&](const msg::DeviceState& s) {
+      const std::string sid = s.session_id().to_string();
+      switch (kind) {
+        case msg::COMMAND_START_SESSION:
+          return !sid.empty() && (session_id.empty() ? sid != session_before : sid == session_id);
+        case msg::COMMAND_STOP_SESSION: return sid.empty();
+        case msg::COMMAND_REARM: return s.safety() == msg::SAFETY_OK || s.safety() == msg::SAFETY_WARNING;
+        case msg::COMMAND_EMERGENCY_STOP: return s.safety() == msg::SAFETY_EMERGENCY_STOP;
+        case msg::COMMAND_PROTECTIVE_STOP:
+          return s.safety() == msg::SAFETY_PROTECTIVE_STOP || s.safety() == msg::SAFETY_EMERGENCY_STOP;
+        default: return false;
+      }
+    };
+    std::string refusal;
+    std::string seen_session;
+    bool done = false;
+    while (!done && refusal.empty() && std::chrono::steady_clock::now() < end) {
+      (void)notices->wait(20ms);
+      notices->take([&](const msg::FaultEvent& f, const auto&) {
+        const std::string m = f.message().to_string();
+        if (f.code() == msg::FAULT_NONE && m.find(mine) != std::string::npos) refusal = m;
+      });
+      state->take([&](const msg::DeviceState& s, const auto&) {
+        if (done || s.device_id().to_string() != device_id || !effect(s)) return;
+        done = true;
+        seen_session = s.session_id().to_string();
+      });
+    }
+    if (!refusal.empty()) {
+      rehab::log::error("device %s refused %s: %s", device_id.c_str(), sent.c_str(), refusal.c_str());
+      return kRefused;
+    }
+    if (!done) {
+      rehab::log::error("device %s: no effect of %s in its state within %.1f s", device_id.c_str(), sent.c_str(),
+                        timeout_s);
+      return 1;
+    }
+    if (json) {
+      std::string sid;  // a session id is any string a sender chose: escaped
+      for (const unsigned char ch : seen_session) {
+        if (ch == '"' || ch == '\\') sid += '\\';
+        if (ch >= 0x20) sid += static_cast<char>(ch);
+      }
+      std::printf("{\"sent\":\"%s\",\"device_id\":\"%s\",\"effect\":true,\"session_id\":\"%s\"}\n", sent.c_str(),
+                  device_id.c_str(), sid.c_str());
+    } else
+      std::printf("%s on %s%s\n", sent.c_str(), device_id.c_str(),
+                  seen_session.empty() ? ": done" : (": session " + seen_session).c_str());
+    return 0;
+  }
   // Give reliable delivery time before the participant goes away.
   std::this_thread::sleep_for(300ms);
-  const std::string sent = app.get_subcommands().front()->get_name();
   if (json)
     std::printf("{\"sent\":\"%s\",\"device_id\":\"%s\"}\n", sent.c_str(), device_id.c_str());  // both [a-z0-9_-]
   else

@@ -44,6 +44,25 @@ max_matched() { log "$1" | awk -v k="$2" -v t="$3" 'BEGIN{m=0}$2=="matched"&&$3=
 first_time() { log "$1" | awk -v e="$2" '$2==e{print $1; exit}'; }
 expect_eq() { if [[ "$2" == "$3" ]]; then ok "$1 ($2)"; else fail "$1: expected $3, got $2"; fi; }
 expect_gt() { if (( $2 > $3 )); then ok "$1 ($2)"; else fail "$1: expected > $3, got $2"; fi; }
+# Start a session and wait until the device's state shows it:
+# start_session RUNNER [start options]; RUNNER runs rehab-cmd with the
+# device's options (a function or a command). A start the device refused
+# because its control loop ran late ten cycles in a row (loop_overrun_streak:
+# this machine is not real-time, and a loaded VM stalls for tens of ms) is
+# re-armed and sent again, once, and said; any other refusal or no effect
+# fails. rehab-cmd's output lands on stderr.
+start_session() {
+  local runner=$1 out rc=0
+  shift
+  out=$("$runner" start --wait "$@" 2>&1) || rc=$?
+  if ((rc == 3)) && [[ "$out" == *loop_overrun_streak* ]]; then
+    echo "# start refused after a late-cycle streak of the device's loop (not a real-time machine); re-armed, sent again: $out" >&2
+    rc=0
+    "$runner" rearm --wait >/dev/null 2>&1 && out=$("$runner" start --wait "$@" 2>&1) || rc=$?
+  fi
+  ((rc == 0)) || echo "$out" >&2
+  return $rc
+}
 # Bounded stop of services started in the background (SIGTERM to all at
 # once, then up to LIMIT_S for each): stop_services LIMIT_S NAME=PID...
 # A service still running then is killed and fails the test; each exit

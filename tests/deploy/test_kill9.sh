@@ -256,7 +256,8 @@ console prescribe --patient $PAT --device-id $DEV --file "$D/plan.toml" >/dev/nu
 accepted() { console --json prescriptions list 2>/dev/null | grep -qE '"delivery": ?"accepted"'; }
 wait_for 30 accepted || die "the device did not accept the prescription"
 ok "$DEV accepted the prescription"
-"$bin/rehab-cmd" --device-id $DEV --issuer k9 start --session-id $S1 >/dev/null || die "start failed"
+k9cmd() { "$bin/rehab-cmd" --device-id $DEV --issuer k9 "$@"; }
+start_session k9cmd --session-id $S1 >/dev/null || die "start failed"
 wait_for 15 rows_above $S1 200 || die "the recorder stores no samples of $S1"
 read -r mode safety _ < <(state)
 expect_eq "session $S1 runs (mode passive_trajectory=2, safety ok=0)" "$mode $safety" "2 0"
@@ -430,7 +431,7 @@ others_alive
 # ------------------------------------------------------------ 5. device
 step "5. kill -9 rehab-device mid-session"
 # The capture ends in HOLD; start the second session.
-"$bin/rehab-cmd" --device-id $DEV --issuer k9 start --session-id $S2 >/dev/null || fail "start $S2 not sent"
+start_session k9cmd --session-id $S2 >/dev/null || fail "start $S2 not started"
 wait_for 15 rows_above $S2 200 || die "the recorder stores no samples of $S2"
 ref2=$(sref $S2)
 read -r _ _ _ _ started0 _ < <(clinic_dev)

@@ -55,7 +55,8 @@ for _ in $(seq 1 150); do console --json prescriptions list 2>/dev/null | grep -
 ((acked)) && ok "the home device accepted the prescription over the link" || { fail "no acknowledgement"; finish; }
 
 state() { home "$bin/rehab-cmd" --device-id lc-dev wait-state --timeout-s 5 2>/dev/null | python3 -c 'import json,sys; s=json.loads(sys.stdin.read()); print(s["mode"], s["safety"])'; }
-clinic "$bin/rehab-cmd" --dds-profile rehab_lan --device-id lc-dev --issuer clinic start >/dev/null
+lccmd() { clinic "$bin/rehab-cmd" --dds-profile rehab_lan --device-id lc-dev --issuer clinic "$@"; }
+start_session lccmd >/dev/null || fail "start not started"
 sleep 3
 read -r mode safety < <(state)
 expect_eq "the session runs (mode passive_trajectory=2, safety ok=0)" "$mode $safety" "2 0"

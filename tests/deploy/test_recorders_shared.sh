@@ -132,7 +132,8 @@ done
 accepted_all() { [[ $(console --json prescriptions list 2>/dev/null | grep -cE '"delivery": ?"accepted"') -ge ${#DEVS[@]} ]]; }
 wait_for 40 accepted_all || die "the devices did not all accept their prescriptions"
 for d in "${DEVS[@]}"; do
-  "$bin/rehab-cmd" --device-id "$d" --issuer sh start --session-id "S-$d" >/dev/null || die "start on $d failed"
+  shcmd() { "$bin/rehab-cmd" --device-id "$d" --issuer sh "$@"; }
+  start_session shcmd --session-id "S-$d" >/dev/null || die "start on $d failed"
 done
 for d in "${DEVS[@]}"; do
   wait_for 30 rows_above "$d" 200 || die "no samples of $d stored ($(rows "$d"))"

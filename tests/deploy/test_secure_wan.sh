@@ -113,7 +113,7 @@ spoof_attempt() {  # spoof_attempt N TOPIC READERS (log spoof-key-N, or spoof-st
 spoof_attempt 1 device_state 2 & spoof=$!; pids+=($spoof)
 spoof_attempt 1 device_status 1 & spoof_st=$!; pids+=($spoof_st)
 
-cmd start >/dev/null && ok "session started from the clinic (rehab-cmd, clinic identity)" || fail "start not delivered"
+start_session cmd >/dev/null && ok "session started from the clinic (rehab-cmd, clinic identity)" || fail "start not started"
 sleep 6
 cmd stop >/dev/null || fail "stop not delivered"
 wait $spoof 2>/dev/null || true

@@ -265,7 +265,7 @@ done
 cmd() { on $CL env REHAB_DDS_PROFILES=/usr/share/rehablink/rehab_profiles.xml REHAB_DDS_SECURITY_DIR=/etc/rehablink/security/clinic \
   REHAB_DDS_REQUIRE_SECURITY=1 REHAB_DDS_TCP_PORT=11815 "REHAB_DDS_PEERS=127.0.0.1:11812;127.0.0.1:11813;127.0.0.1:11814" \
   rehab-cmd --dds-profile rehab_wan_secure --device-id dev-1 --issuer three-host-test --timeout-s 15 "$@"; }
-cmd start >$LOGS/cmd.log 2>&1 && ok "session started (rehab-cmd on the clinic host)" || fail "start: $(tail -2 $LOGS/cmd.log)"
+start_session cmd >$LOGS/cmd.log 2>&1 && ok "session started (rehab-cmd on the clinic host)" || fail "start: $(tail -2 $LOGS/cmd.log)"
 # The clinic's own check says when the session reaches the site database
 # ("recording": "recorded", from the recorder's reports); the recorder's secure
 # link to the home can come up seconds after the clinic's. Then 3 s more.

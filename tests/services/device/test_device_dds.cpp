@@ -7,7 +7,9 @@
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
+#include <cstdio>
 #include <optional>
+#include <tuple>
 #include <string>
 #include <vector>
 #include <thread>
@@ -604,4 +606,68 @@ TEST(DeviceDds, PublisherPriorityAtOrAboveTheControlLoopIsRefused) {
                            "--rt-priority", "50", "--publisher-priority", "60", "--duration-s", "1", "--rt", "none"});
   ASSERT_GT(pid, 0);
   EXPECT_EQ(wait_exit(pid, 10s), 64);  // EX_USAGE
+}
+
+// rehab-cmd --wait: a refused start exits 3 with the device's reason (its
+// notice names the command's sequence); an accepted one exits 0 once the
+// state shows the session, and stop once it shows none.
+TEST(DeviceDds, RehabCmdWaitReportsTheRefusalOrTheEffect) {
+  auto cmd = [](const std::string& args) {
+    std::string out;
+    FILE* f = popen((rehab::testing::binary("rehab-cmd") + " --device-id dev-cw --timeout-s 15 " + args + " 2>&1").c_str(), "r");
+    if (f == nullptr) return std::pair<int, std::string>{-1, out};
+    char buf[512];
+    while (fgets(buf, sizeof buf, f) != nullptr) out += buf;
+    const int st = pclose(f);
+    return std::pair<int, std::string>{WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+  };
+  const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-cw",
+                           "--state-rate-hz", "100", "--duration-s", "60", "--rt", "try"});
+  ASSERT_GT(pid, 0);
+
+  // No prescription yet: refused, and the reason is the device's.
+  auto [rc, out] = cmd("start --wait");
+  EXPECT_EQ(rc, 3) << out;
+  EXPECT_NE(out.find("refused: no accepted prescription"), std::string::npos) << out;
+
+  // --wait is refused where the state shows no effect, before any DDS traffic.
+  std::tie(rc, out) = cmd("pause --wait");
+  EXPECT_EQ(rc, 64) << out;
+
+  rdds::ParticipantOptions po;
+  po.profile = "rehab_local";
+  po.name = "test-device-cmd-wait";
+  auto p = rdds::Participant::create(po);
+  ASSERT_TRUE(p) << p.error().message;
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-cw")}};
+  auto rx_w = (*p)->writer<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription", own);
+  auto ack_r = (*p)->reader<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack", own);
+  ASSERT_TRUE(rx_w && ack_r);
+  msg::Prescription rx;
+  rx.device_id("dev-cw");
+  rx.prescription_id("rx-cw");
+  rx.version(1);
+  rx.patient_id("patient-cw");
+  rx.active(true);
+  msg::ExerciseBlock b;
+  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
+  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
+  b.adl_task(msg::ADL_CUP);
+  b.repetitions(20);
+  rx.blocks().push_back(b);
+  ASSERT_TRUE((*rx_w)->write(rx));
+  bool acked = false;
+  for (auto end = std::chrono::steady_clock::now() + 10s; !acked && std::chrono::steady_clock::now() < end;) {
+    (*ack_r)->wait(100ms);
+    (*ack_r)->take([&](const msg::PrescriptionAck& a, const auto&) { acked = a.status() == msg::ACK_ACCEPTED; });
+  }
+  ASSERT_TRUE(acked);
+
+  std::tie(rc, out) = cmd("--json start --session-id S-cw --wait");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("\"session_id\":\"S-cw\""), std::string::npos) << out;
+  std::tie(rc, out) = cmd("stop --wait");
+  EXPECT_EQ(rc, 0) << out;
+  kill(pid, SIGTERM);
+  EXPECT_EQ(wait_exit(pid, 20s), 0);
 }
