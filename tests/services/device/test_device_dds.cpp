@@ -33,6 +33,24 @@ using rehab::testing::spawn;
 
 using rehab::testing::wait_exit;
 
+// An active prescription of one passive ADL block.
+msg::Prescription passive_prescription(const std::string& device, const std::string& rx_id, std::uint32_t version,
+                                       const std::string& patient, msg::AdlTask task, std::uint32_t repetitions) {
+  msg::Prescription rx;
+  rx.device_id(device);
+  rx.prescription_id(rx_id);
+  rx.version(version);
+  rx.patient_id(patient);
+  rx.active(true);
+  msg::ExerciseBlock b;
+  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
+  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
+  b.adl_task(task);
+  b.repetitions(repetitions);
+  rx.blocks().push_back(b);
+  return rx;
+}
+
 }  // namespace
 
 TEST(DeviceDds, StateAtTheConfiguredRateWithoutGapsAndPrescriptionAcked) {
@@ -50,18 +68,7 @@ TEST(DeviceDds, StateAtTheConfiguredRateWithoutGapsAndPrescriptionAcked) {
   ASSERT_TRUE(rx_w && ack_r && st_r && info_r);
 
   // A prescription published before the device exists (transient local).
-  msg::Prescription rx;
-  rx.device_id("dev-test");
-  rx.prescription_id("rx-1");
-  rx.version(3);
-  rx.patient_id("patient-1");
-  rx.active(true);
-  msg::ExerciseBlock b;
-  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
-  b.adl_task(msg::ADL_CUP);
-  b.repetitions(2);
-  rx.blocks().push_back(b);
+  const msg::Prescription rx = passive_prescription("dev-test", "rx-1", 3, "patient-1", msg::ADL_CUP, 2);
   ASSERT_TRUE((*rx_w)->write(rx));
   // Another device's prescription must be ignored.
   msg::Prescription other = rx;
@@ -197,18 +204,7 @@ TEST(DeviceDds, SessionEventsFaultEventsAndRearm) {
   auto f_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault", own);
   ASSERT_TRUE(rx_w && cmd_w && ack_r && st_r && ev_r && f_r);
 
-  msg::Prescription rx;
-  rx.device_id("dev-ev");
-  rx.prescription_id("rx-ev");
-  rx.version(1);
-  rx.patient_id("patient-ev");
-  rx.active(true);
-  msg::ExerciseBlock b;
-  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
-  b.adl_task(msg::ADL_PITCHER);
-  b.repetitions(3);
-  rx.blocks().push_back(b);
+  const msg::Prescription rx = passive_prescription("dev-ev", "rx-ev", 1, "patient-ev", msg::ADL_PITCHER, 3);
   ASSERT_TRUE((*rx_w)->write(rx));
 
   const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-ev",
@@ -311,18 +307,7 @@ TEST(DeviceDds, HeartbeatsFromTheDevicePartitionDoNotKeepTheClinicLinkUp) {
   auto hb_display = (*p)->writer<msg::HeartbeatPubSubType>(rdds::topic::kHeartbeat, "heartbeat", own);
   ASSERT_TRUE(rx_w && cmd_w && ack_r && st_r && f_r && hb_clinic && hb_display);
 
-  msg::Prescription rx;
-  rx.device_id("dev-hb");
-  rx.prescription_id("rx-hb");
-  rx.version(1);
-  rx.patient_id("patient-hb");
-  rx.active(true);
-  msg::ExerciseBlock b;
-  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
-  b.adl_task(msg::ADL_PITCHER);
-  b.repetitions(20);
-  rx.blocks().push_back(b);
+  const msg::Prescription rx = passive_prescription("dev-hb", "rx-hb", 1, "patient-hb", msg::ADL_PITCHER, 20);
   ASSERT_TRUE((*rx_w)->write(rx));
 
   const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-hb",
@@ -643,18 +628,7 @@ TEST(DeviceDds, RehabCmdWaitReportsTheRefusalOrTheEffect) {
   auto rx_w = (*p)->writer<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription", own);
   auto ack_r = (*p)->reader<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack", own);
   ASSERT_TRUE(rx_w && ack_r);
-  msg::Prescription rx;
-  rx.device_id("dev-cw");
-  rx.prescription_id("rx-cw");
-  rx.version(1);
-  rx.patient_id("patient-cw");
-  rx.active(true);
-  msg::ExerciseBlock b;
-  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
-  b.adl_task(msg::ADL_CUP);
-  b.repetitions(20);
-  rx.blocks().push_back(b);
+  const msg::Prescription rx = passive_prescription("dev-cw", "rx-cw", 1, "patient-cw", msg::ADL_CUP, 20);
   ASSERT_TRUE((*rx_w)->write(rx));
   bool acked = false;
   for (auto end = std::chrono::steady_clock::now() + 10s; !acked && std::chrono::steady_clock::now() < end;) {
