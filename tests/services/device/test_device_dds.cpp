@@ -7,7 +7,9 @@
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
+#include <cstdio>
 #include <optional>
+#include <tuple>
 #include <string>
 #include <vector>
 #include <thread>
@@ -31,6 +33,24 @@ using rehab::testing::spawn;
 
 using rehab::testing::wait_exit;
 
+// An active prescription of one passive ADL block.
+msg::Prescription passive_prescription(const std::string& device, const std::string& rx_id, std::uint32_t version,
+                                       const std::string& patient, msg::AdlTask task, std::uint32_t repetitions) {
+  msg::Prescription rx;
+  rx.device_id(device);
+  rx.prescription_id(rx_id);
+  rx.version(version);
+  rx.patient_id(patient);
+  rx.active(true);
+  msg::ExerciseBlock b;
+  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
+  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
+  b.adl_task(task);
+  b.repetitions(repetitions);
+  rx.blocks().push_back(b);
+  return rx;
+}
+
 }  // namespace
 
 TEST(DeviceDds, StateAtTheConfiguredRateWithoutGapsAndPrescriptionAcked) {
@@ -48,18 +68,7 @@ TEST(DeviceDds, StateAtTheConfiguredRateWithoutGapsAndPrescriptionAcked) {
   ASSERT_TRUE(rx_w && ack_r && st_r && info_r);
 
   // A prescription published before the device exists (transient local).
-  msg::Prescription rx;
-  rx.device_id("dev-test");
-  rx.prescription_id("rx-1");
-  rx.version(3);
-  rx.patient_id("patient-1");
-  rx.active(true);
-  msg::ExerciseBlock b;
-  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
-  b.adl_task(msg::ADL_CUP);
-  b.repetitions(2);
-  rx.blocks().push_back(b);
+  const msg::Prescription rx = passive_prescription("dev-test", "rx-1", 3, "patient-1", msg::ADL_CUP, 2);
   ASSERT_TRUE((*rx_w)->write(rx));
   // Another device's prescription must be ignored.
   msg::Prescription other = rx;
@@ -195,18 +204,7 @@ TEST(DeviceDds, SessionEventsFaultEventsAndRearm) {
   auto f_r = (*p)->reader<msg::FaultEventPubSubType>(rdds::topic::kFault, "fault", own);
   ASSERT_TRUE(rx_w && cmd_w && ack_r && st_r && ev_r && f_r);
 
-  msg::Prescription rx;
-  rx.device_id("dev-ev");
-  rx.prescription_id("rx-ev");
-  rx.version(1);
-  rx.patient_id("patient-ev");
-  rx.active(true);
-  msg::ExerciseBlock b;
-  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
-  b.adl_task(msg::ADL_PITCHER);
-  b.repetitions(3);
-  rx.blocks().push_back(b);
+  const msg::Prescription rx = passive_prescription("dev-ev", "rx-ev", 1, "patient-ev", msg::ADL_PITCHER, 3);
   ASSERT_TRUE((*rx_w)->write(rx));
 
   const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-ev",
@@ -309,18 +307,7 @@ TEST(DeviceDds, HeartbeatsFromTheDevicePartitionDoNotKeepTheClinicLinkUp) {
   auto hb_display = (*p)->writer<msg::HeartbeatPubSubType>(rdds::topic::kHeartbeat, "heartbeat", own);
   ASSERT_TRUE(rx_w && cmd_w && ack_r && st_r && f_r && hb_clinic && hb_display);
 
-  msg::Prescription rx;
-  rx.device_id("dev-hb");
-  rx.prescription_id("rx-hb");
-  rx.version(1);
-  rx.patient_id("patient-hb");
-  rx.active(true);
-  msg::ExerciseBlock b;
-  b.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
-  b.trajectory(msg::TRAJECTORY_ADL_PROFILE);
-  b.adl_task(msg::ADL_PITCHER);
-  b.repetitions(20);
-  rx.blocks().push_back(b);
+  const msg::Prescription rx = passive_prescription("dev-hb", "rx-hb", 1, "patient-hb", msg::ADL_PITCHER, 20);
   ASSERT_TRUE((*rx_w)->write(rx));
 
   const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-hb",
@@ -604,4 +591,57 @@ TEST(DeviceDds, PublisherPriorityAtOrAboveTheControlLoopIsRefused) {
                            "--rt-priority", "50", "--publisher-priority", "60", "--duration-s", "1", "--rt", "none"});
   ASSERT_GT(pid, 0);
   EXPECT_EQ(wait_exit(pid, 10s), 64);  // EX_USAGE
+}
+
+// rehab-cmd --wait: a refused start exits 3 with the device's reason (its
+// notice names the command's sequence); an accepted one exits 0 once the
+// state shows the session, and stop once it shows none.
+TEST(DeviceDds, RehabCmdWaitReportsTheRefusalOrTheEffect) {
+  auto cmd = [](const std::string& args) {
+    std::string out;
+    FILE* f = popen((rehab::testing::binary("rehab-cmd") + " --device-id dev-cw --timeout-s 15 " + args + " 2>&1").c_str(), "r");
+    if (f == nullptr) return std::pair<int, std::string>{-1, out};
+    char buf[512];
+    while (fgets(buf, sizeof buf, f) != nullptr) out += buf;
+    const int st = pclose(f);
+    return std::pair<int, std::string>{WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+  };
+  const pid_t pid = spawn({device_binary(), "--model", "spindle", "--hardware", "sim", "--device-id", "dev-cw",
+                           "--state-rate-hz", "100", "--duration-s", "60", "--rt", "try"});
+  ASSERT_GT(pid, 0);
+
+  // No prescription yet: refused, and the reason is the device's.
+  auto [rc, out] = cmd("start --wait");
+  EXPECT_EQ(rc, 3) << out;
+  EXPECT_NE(out.find("refused: no accepted prescription"), std::string::npos) << out;
+
+  // --wait is refused where the state shows no effect, before any DDS traffic.
+  std::tie(rc, out) = cmd("pause --wait");
+  EXPECT_EQ(rc, 64) << out;
+
+  rdds::ParticipantOptions po;
+  po.profile = "rehab_local";
+  po.name = "test-device-cmd-wait";
+  auto p = rdds::Participant::create(po);
+  ASSERT_TRUE(p) << p.error().message;
+  const rdds::EndpointOptions own{.partitions = {rdds::partition::device("dev-cw")}};
+  auto rx_w = (*p)->writer<msg::PrescriptionPubSubType>(rdds::topic::kPrescription, "prescription", own);
+  auto ack_r = (*p)->reader<msg::PrescriptionAckPubSubType>(rdds::topic::kPrescriptionAck, "prescription_ack", own);
+  ASSERT_TRUE(rx_w && ack_r);
+  const msg::Prescription rx = passive_prescription("dev-cw", "rx-cw", 1, "patient-cw", msg::ADL_CUP, 20);
+  ASSERT_TRUE((*rx_w)->write(rx));
+  bool acked = false;
+  for (auto end = std::chrono::steady_clock::now() + 10s; !acked && std::chrono::steady_clock::now() < end;) {
+    (*ack_r)->wait(100ms);
+    (*ack_r)->take([&](const msg::PrescriptionAck& a, const auto&) { acked = a.status() == msg::ACK_ACCEPTED; });
+  }
+  ASSERT_TRUE(acked);
+
+  std::tie(rc, out) = cmd("--json start --session-id S-cw --wait");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("\"session_id\":\"S-cw\""), std::string::npos) << out;
+  std::tie(rc, out) = cmd("stop --wait");
+  EXPECT_EQ(rc, 0) << out;
+  kill(pid, SIGTERM);
+  EXPECT_EQ(wait_exit(pid, 20s), 0);
 }
