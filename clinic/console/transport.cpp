@@ -61,6 +61,8 @@ class HttpTransport final : public Transport {
       return out;
     }
     out.status = r->status;
+    out.text = r->body;
+    out.content_type = r->get_header_value("Content-Type");
     out.body = json::parse(r->body, nullptr, false);
     if (out.body.is_discarded()) out.body = json{{"error", {{"message", "the server sent no JSON (HTTP " +
                                                                            std::to_string(r->status) + ")"}}}};
@@ -97,7 +99,10 @@ class LocalTransport final : public Transport {
     }
     r.remote = "local";
     const clinic::HttpResponse resp = router_.handle(r);
-    return Reply{resp.status, json::parse(resp.body, nullptr, false), {}};
+    Reply out{resp.status, json::parse(resp.body, nullptr, false), resp.body, resp.content_type, {}};
+    if (out.body.is_discarded())
+      out.body = json{{"error", {{"message", "the server sent no JSON (HTTP " + std::to_string(resp.status) + ")"}}}};
+    return out;
   }
 
  private:

@@ -18,7 +18,9 @@ namespace rehab::console {
 
 struct Reply {
   int status = 0;  // 0: no reply (unreachable)
-  nlohmann::json body;
+  nlohmann::json body;  // the reply parsed as JSON (an error object when it is not JSON)
+  std::string text;     // the reply as sent (an HTML report)
+  std::string content_type;
   std::string transport_error;
 };
 

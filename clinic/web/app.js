@@ -91,6 +91,37 @@ for (const b of TABS()) {
 }
 
 // ------------------------------------------------------------ patients
+// The languages the patient's page at home ships (rehab-display), each
+// named in English and in itself; '' leaves it to the device's display.
+const LANGUAGES = [
+  ['', "The device's own (English unless configured)"], ['en', 'English'], ['es', 'Spanish (Español)'],
+  ['de', 'German (Deutsch)'], ['it', 'Italian (Italiano)'], ['zh-Hans', 'Chinese, Simplified (简体中文)'], ['ar', 'Arabic (العربية)'],
+];
+const languageName = (tag) => (LANGUAGES.find(([t]) => t === tag) || [tag, tag || 'the device\'s own'])[1];
+for (const s of document.querySelectorAll('select.language')) {
+  s.replaceChildren(...LANGUAGES.map(([v, t]) => el('option', { value: v, text: t })));
+}
+// Time-zone names offered as suggestions (any IANA name is accepted; the
+// server checks it against its tzdata).
+try {
+  $('zone-list').replaceChildren(...Intl.supportedValuesOf('timeZone').map((z) => el('option', { value: z })));
+} catch (e) { /* an older browser: no suggestions */ }
+
+// An instant (UTC, ISO 8601) as people read it in an IANA zone: the local
+// date and time with its offset ("2026-12-24 18:06 +10:00"); the UTC text
+// when the browser does not know the zone.
+function localTime(utc, zone) {
+  if (!utc) return '';
+  const t = new Date(utc);
+  if (!zone || Number.isNaN(t.getTime())) return utc;
+  try {
+    const parts = Object.fromEntries(new Intl.DateTimeFormat('en-CA', { timeZone: zone, year: 'numeric', month: '2-digit', day: '2-digit',
+      hour: '2-digit', minute: '2-digit', hourCycle: 'h23', timeZoneName: 'longOffset' }).formatToParts(t).map((p) => [p.type, p.value]));
+    const off = parts.timeZoneName === 'GMT' ? '+00:00' : parts.timeZoneName.replace('GMT', '');
+    return parts.year + '-' + parts.month + '-' + parts.day + ' ' + parts.hour + ':' + parts.minute + ' ' + off;
+  } catch (e) { return utc; }
+}
+
 async function refreshPatients() {
   const r = await api('GET', '/api/patients');
   if (!r.ok) { $('app-error').textContent = errorText(r); return; }
@@ -100,7 +131,8 @@ async function refreshPatients() {
     const show = el('button', { type: 'button', class: 'btn btn-small', text: 'Details', 'aria-label': 'Details of ' + p.id });
     show.addEventListener('click', () => showPatient(p.id));
     body.append(el('tr', { 'data-patient-id': p.id }, el('td', { text: p.id }), el('td', { text: p.alias }),
-      el('td', { text: p.therapist_id }), el('td', {}, show)));
+      el('td', { text: p.therapist_id }), el('td', { text: p.time_zone || "the clinic's", class: 'zone' }),
+      el('td', { text: languageName(p.language || ''), class: 'language' }), el('td', {}, show)));
   }
 }
 
@@ -108,13 +140,30 @@ $('patient-add').addEventListener('submit', async (ev) => {
   ev.preventDefault();
   const body = { alias: $('patient-alias').value };
   if ($('patient-id').value) body.id = $('patient-id').value;
+  if ($('patient-zone').value.trim()) body.time_zone = $('patient-zone').value.trim();
+  if ($('patient-language').value) body.language = $('patient-language').value;
   const r = await api('POST', '/api/patients', body);
   if (!r.ok) { $('patient-add-result').textContent = errorText(r); $('patient-add-result').className = 'error'; return; }
   $('patient-add-result').textContent = 'added ' + r.data.id;
   $('patient-add-result').className = 'ok';
-  $('patient-alias').value = '';
-  $('patient-id').value = '';
+  for (const id of ['patient-alias', 'patient-id', 'patient-zone', 'patient-language']) $(id).value = '';
   await refreshPatients();
+});
+
+// The shown patient's time zone and language (PATCH with the revision
+// read: a concurrent change is a conflict, said, nothing overwritten).
+$('patient-settings').addEventListener('submit', async (ev) => {
+  ev.preventDefault();
+  const p = state.patient;
+  if (!p) return;
+  const out = $('patient-settings-result');
+  const r = await api('PATCH', '/api/patients/' + encodeURIComponent(p.id),
+    { revision: p.revision, time_zone: $('patient-edit-zone').value.trim(), language: $('patient-edit-language').value });
+  if (!r.ok) { out.textContent = errorText(r); out.className = 'error'; return; }
+  await refreshPatients();
+  await showPatient(p.id);
+  $('patient-settings-result').textContent = 'saved: time zone ' + (r.data.time_zone || "the clinic's") + ', language ' + languageName(r.data.language || '');
+  $('patient-settings-result').className = 'ok';
 });
 
 async function showPatient(id) {
@@ -122,6 +171,13 @@ async function showPatient(id) {
   if (!r.ok) { $('app-error').textContent = errorText(r); return; }
   $('patient-detail').hidden = false;
   $('patient-detail-id').textContent = id;
+  state.patient = r.data;
+  const zone = r.data.time_zone_in_effect;
+  $('patient-edit-zone').value = r.data.time_zone || '';
+  $('patient-edit-zone').placeholder = "the clinic's (" + zone + ')';
+  $('patient-edit-zone-hint').textContent = 'In effect: ' + zone + (r.data.time_zone ? '' : ", the clinic's") + '; empty: the clinic\'s';
+  $('patient-edit-language').value = r.data.language || '';
+  $('patient-settings-result').textContent = '';
   // Opened from a list: the detail is where the keyboard and the eye go next.
   $('patient-detail-title').focus({ preventScroll: true });
   $('patient-detail').scrollIntoView({ block: 'start' });
@@ -131,7 +187,7 @@ async function showPatient(id) {
     rx.append(el('tr', {}, el('td', { text: v.id }), el('td', { text: String(v.version) }), el('td', { text: v.device_id }),
       el('td', { text: v.active ? 'active' : 'revoked' }),
       el('td', { text: v.delivery + (v.delivery_reason ? ': ' + v.delivery_reason : ''), class: 'delivery-' + v.delivery }),
-      el('td', { text: v.issued_utc })));
+      el('td', { text: localTime(v.issued_utc, zone), title: v.issued_utc })));
   }
   showPatientSessions(id);
   showPatientTrend(id);

@@ -4,4 +4,4 @@
 # clinic/console/plan_file.hpp.
 rehab_executable(rehab-console
   SOURCES main.cpp
-  LIBS rehab::console_plan_file rehab::console_transport rehab::stores rehab::version rehab::cli CLI11::CLI11)
+  LIBS rehab::console_plan_file rehab::console_transport rehab::review rehab::stores rehab::version rehab::cli CLI11::CLI11)

@@ -42,6 +42,8 @@
 #include "clinic/console/plan_file.hpp"
 #include "clinic/console/transport.hpp"
 #include "clinic/prescription/plan.hpp"
+#include "clinic/review/review.hpp"
+#include "clinic/review/units.hpp"
 #include "clinic/stores/open.hpp"
 #include "device/cli/options.hpp"
 #include "device/core/log.hpp"
@@ -148,22 +150,30 @@ bool login() {
   return true;
 }
 
+// Reports a failed call (every validation message) and exits with its code.
+[[noreturn]] void fail_reply(const Reply& r) {
+  const json& e = r.body.is_object() && r.body.contains("error") ? r.body["error"] : json::object();
+  if (g.json_out) std::cout << r.body.dump(2) << "\n";
+  std::string msg = e.value("message", std::string("request failed (HTTP ") + std::to_string(r.status) + ")");
+  if (g.db.empty() && r.status == 401 && g.user.empty()) msg += " (log in: rehab-console login --user NAME)";
+  log::error("%s", msg.c_str());
+  if (e.contains("fields"))
+    for (const auto& f : e["fields"]) {
+      std::string allowed = f.value("allowed", "");
+      std::fprintf(stderr, "  %s: %s%s\n", f.value("path", "").c_str(), f.value("message", "").c_str(),
+                   allowed.empty() ? "" : (" (allowed: " + allowed + ")").c_str());
+    }
+  std::exit(exit_for(r.status));
+}
+
 // Calls the API; logs in when needed and possible; exits on failure
-// (printing every validation message).
-json api(const std::string& method, const std::string& path, const json* body = nullptr) {
+// (printing every validation message). The whole reply: an HTML report is
+// its `text`.
+Reply call_api(const std::string& method, const std::string& path, const json* body = nullptr) {
   if (!g.db.empty()) {
     Reply r = transport->call(method, path, body, "");
-    if (r.status >= 200 && r.status < 300) return r.body;
-    token.clear();
-    // fall through to the error report below
-    const json& e = r.body.contains("error") ? r.body["error"] : json::object();
-    if (g.json_out) std::cout << r.body.dump(2) << "\n";
-    log::error("%s", e.value("message", std::string("request failed")).c_str());
-    if (e.contains("fields"))
-      for (const auto& f : e["fields"])
-        std::fprintf(stderr, "  %s: %s%s\n", f.value("path", "").c_str(), f.value("message", "").c_str(),
-                     f.value("allowed", "").empty() ? "" : (" (allowed: " + f.value("allowed", "") + ")").c_str());
-    std::exit(exit_for(r.status));
+    if (r.status >= 200 && r.status < 300) return r;
+    fail_reply(r);
   }
   if (token.empty()) {
     if (const char* t = std::getenv("REHAB_TOKEN"); t && *t) token = t;
@@ -176,19 +186,11 @@ json api(const std::string& method, const std::string& path, const json* body = 
     r = transport->call(method, path, body, token);
   }
   if (r.status == 0) fail(kUnreachable, r.transport_error);
-  if (r.status >= 200 && r.status < 300) return r.body;
-  const json& e = r.body.contains("error") ? r.body["error"] : json::object();
-  if (g.json_out) std::cout << r.body.dump(2) << "\n";
-  std::string msg = e.value("message", std::string("request failed (HTTP ") + std::to_string(r.status) + ")");
-  if (r.status == 401 && g.user.empty()) msg += " (log in: rehab-console login --user NAME)";
-  log::error("%s", msg.c_str());
-  if (e.contains("fields"))
-    for (const auto& f : e["fields"]) {
-      std::string allowed = f.value("allowed", "");
-      std::fprintf(stderr, "  %s: %s%s\n", f.value("path", "").c_str(), f.value("message", "").c_str(),
-                   allowed.empty() ? "" : (" (allowed: " + allowed + ")").c_str());
-    }
-  std::exit(exit_for(r.status));
+  if (r.status >= 200 && r.status < 300) return r;
+  fail_reply(r);
+}
+json api(const std::string& method, const std::string& path, const json* body = nullptr) {
+  return call_api(method, path, body).body;
 }
 
 void print(const json& j, const std::function<void(const json&)>& human) {
@@ -266,6 +268,79 @@ void print_calibration(const json& c) {
                 s(c, "device_id").c_str(), s(c, "request_id").c_str());
 }
 
+
+// An instant as people read it: the API's local time with its offset (the
+// patient's zone, else the clinic's), else the UTC field.
+std::string shown_time(const json& j, const std::string& key) {
+  if (j.contains(key + "_local") && j[key + "_local"].is_string()) return j[key + "_local"].get<std::string>();
+  if (j.contains(key + "_utc") && j[key + "_utc"].is_string()) return j[key + "_utc"].get<std::string>();
+  return "-";
+}
+// A length or angle of the metrics (SI in the API) in the reports' units:
+// mm for the ULRR, degrees for SPINDLE.
+std::string metric(const json& m, const char* key, std::size_t axis, int digits) {
+  if (!m.is_object() || !m.contains(key) || !m[key].is_array() || m[key].size() <= axis || !m[key][axis].is_number())
+    return "-";
+  const auto u = review::units_for_name(m.value("unit", "m"));
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%.*f %s", digits, m[key][axis].get<double>() * u.scale, u.display);
+  return buf;
+}
+void print_sessions(const json& j) {
+  std::printf("%zu of %s recorded session(s) of %s; times in %s\n", j["sessions"].size(), s(j, "total").c_str(),
+              s(j, "patient_id").c_str(), s(j, "time_zone").c_str());
+  std::printf("%-26s %-12s %-18s %-9s %6s %5s %12s %12s %6s\n", "STARTED", "DEVICE", "SESSION", "STATUS", "BLOCKS",
+              "REPS", "MD x", "ROM x", "LOST");
+  for (const auto& x : j["sessions"]) {
+    const json& m = x.contains("metrics") ? x["metrics"] : json::object();
+    std::printf("%-26s %-12s %-18s %-9s %6s %5s %12s %12s %6s\n", shown_time(x, "started").c_str(),
+                s(x, "device_id").c_str(), s(x, "session_id").c_str(), s(x, "status").c_str(),
+                s(x, "blocks_completed").c_str(), m.is_object() ? s(m, "repetitions").c_str() : "-",
+                metric(m, "tracking_md", 0, 2).c_str(), metric(m, "rom", 0, 1).c_str(), s(x, "samples_lost").c_str());
+  }
+}
+// rehab-review's text of a session, with the times in the patient's zone.
+void print_session(json j) {
+  auto local = [](json& o, const char* utc, const char* loc) {
+    if (o.is_object() && o.contains(loc) && o[loc].is_string()) o[utc] = o[loc];
+  };
+  local(j["session"], "started_utc", "started_local");
+  local(j["session"], "ended_utc", "ended_local");
+  for (auto& f : j["faults"]) local(f, "utc", "local");
+  for (auto& g : j["gaps"]) local(g, "after_utc", "after_local");
+  std::printf("%s", review::show_text(j).c_str());
+  std::printf("times in %s\n", s(j, "time_zone").c_str());
+}
+void print_trend(const json& j) {
+  std::printf("patient %s: %zu session(s); dates in %s\n", s(j, "patient_id").c_str(), j["sessions"].size(),
+              s(j, "time_zone").c_str());
+  std::printf("%-26s %-18s %-12s %12s %12s %12s %9s %5s\n", "STARTED", "SESSION", "DEVICE", "MD x", "RMSD x", "ROM x",
+              "SPARC", "REPS");
+  for (const auto& x : j["sessions"]) {
+    const json& m = x["metrics"];
+    char sparc[24] = "-";
+    if (m.contains("sparc") && m["sparc"].is_number()) std::snprintf(sparc, sizeof sparc, "%.2f", m["sparc"].get<double>());
+    std::printf("%-26s %-18s %-12s %12s %12s %12s %9s %5s\n", shown_time(x, "started").c_str(), s(x, "session_id").c_str(),
+                s(x, "device_id").c_str(), metric(m, "tracking_md", 0, 2).c_str(), metric(m, "tracking_rmsd", 0, 2).c_str(),
+                metric(m, "rom", 0, 1).c_str(), sparc, s(m, "repetitions").c_str());
+  }
+}
+// An HTML report (GET .../report) into `file` ("-": standard output).
+void write_report(const std::string& path, const std::string& file) {
+  const Reply r = call_api("GET", path);
+  if (file == "-") {
+    std::cout << r.text;
+    return;
+  }
+  std::ofstream f(file, std::ios::binary | std::ios::trunc);
+  if (!(f << r.text) || !f.flush()) fail(kBadInput, "cannot write the report to " + file);
+  std::printf("wrote %s (%zu bytes)\n", file.c_str(), r.text.size());
+}
+std::string with_dates(std::string q, const std::string& from, const std::string& to) {
+  if (!from.empty()) q += (q.empty() ? "" : "&") + std::string("from=") + url_escape(from);
+  if (!to.empty()) q += (q.empty() ? "" : "&") + std::string("to=") + url_escape(to);
+  return q.empty() ? q : "?" + q;
+}
 }  // namespace
 
 namespace {
@@ -317,6 +392,14 @@ int run(int argc, char** argv) {
   p_add->add_option("--birth-date", p_birth, "identifying detail (YYYY-MM-DD), stored apart");
   p_add->add_option("--record-number", p_record, "identifying detail, stored apart");
   p_add->add_option("--contact", p_contact, "identifying detail, stored apart");
+  std::optional<std::string> p_zone, p_language, p_new_alias;
+  p_add->add_option("--time-zone", p_zone, "IANA time zone the patient's days are counted in (default: the clinic's)");
+  p_add->add_option("--language", p_language, "BCP 47 tag of the patient's page at home: en, es, de, it, zh-Hans, ar");
+  auto* p_update = c_pat->add_subcommand("update", "change a patient's alias, time zone or language (audited)");
+  p_update->add_option("id", p_id, "patient id")->required();
+  p_update->add_option("--alias", p_new_alias, "non-identifying label");
+  p_update->add_option("--time-zone", p_zone, "IANA time zone ('' : the clinic's)");
+  p_update->add_option("--language", p_language, "BCP 47 language tag ('' : the display's own)");
   auto* p_list = c_pat->add_subcommand("list", "list patients");
   auto* p_show = c_pat->add_subcommand("show", "show a patient, its prescriptions and devices");
   p_show->add_option("id", p_id, "patient id")->required();
@@ -324,6 +407,30 @@ int run(int argc, char** argv) {
   auto* p_adh = c_pat->add_subcommand("adherence", "sessions done against sessions prescribed");
   p_adh->add_option("id", p_id, "patient id")->required();
   p_adh->add_option("--days", days, "window in days")->check(CLI::Range(1, 366));
+  std::string from_date, to_date, report_file;
+  auto* p_trend = c_pat->add_subcommand("trend", "a patient's metrics across sessions (dates in the patient's zone)");
+  p_trend->add_option("id", p_id, "patient id")->required();
+  p_trend->add_option("--from", from_date, "first day: YYYY-MM-DD (the patient's local day) or an instant ...Z");
+  p_trend->add_option("--to", to_date, "last day (included), as --from");
+  p_trend->add_option("--report", report_file, "write the HTML trend report to this file ('-': standard output)");
+
+  // ---- sessions (the site database the recorder writes)
+  auto* c_ses = app.add_subcommand("sessions", "recorded sessions and their results")->require_subcommand(1);
+  std::string ses_device, ses_id;
+  int ses_limit = 50;
+  auto* ses_list = c_ses->add_subcommand("list", "a patient's sessions with their headline metrics, newest first");
+  ses_list->add_option("--patient", p_id, "patient id")->required();
+  ses_list->add_option("--device", ses_device, "only this device's");
+  ses_list->add_option("--from", from_date, "from this day: YYYY-MM-DD (the patient's local day) or an instant ...Z");
+  ses_list->add_option("--to", to_date, "to this day (included), as --from");
+  ses_list->add_option("--limit", ses_limit, "at most this many")->check(CLI::Range(1, 500));
+  auto* ses_show = c_ses->add_subcommand("show", "one session: blocks, metrics, faults and gaps");
+  auto* ses_report = c_ses->add_subcommand("report", "write one session's HTML report (prints on A4)");
+  for (CLI::App* sc : {ses_show, ses_report}) {
+    sc->add_option("device", ses_device, "device id")->required();
+    sc->add_option("session", ses_id, "session id")->required();
+  }
+  ses_report->add_option("--output,-o", report_file, "file to write ('-': standard output; default session-DEVICE-SESSION.html)");
 
   // ---- therapists
   auto* c_ther = app.add_subcommand("therapists", "therapist accounts")->require_subcommand(1);
@@ -473,6 +580,8 @@ int run(int argc, char** argv) {
     json b = {{"alias", p_alias}};
     if (!p_id.empty()) b["id"] = p_id;
     if (!p_therapist.empty()) b["therapist_id"] = p_therapist;
+    if (p_zone) b["time_zone"] = *p_zone;
+    if (p_language) b["language"] = *p_language;
     if (!p_name.empty() || !p_birth.empty() || !p_record.empty() || !p_contact.empty())
       b["identity"] = {{"full_name", p_name}, {"birth_date", p_birth}, {"record_number", p_record}, {"contact", p_contact}};
     print(api("POST", "/api/patients", &b), [](const json& j) { std::printf("%s\n", s(j, "id").c_str()); });
@@ -494,9 +603,51 @@ int run(int argc, char** argv) {
       if (p.contains("identity") && p["identity"].is_object())
         std::printf("identity: %s, born %s, record %s\n", s(p["identity"], "full_name").c_str(),
                     s(p["identity"], "birth_date").c_str(), s(p["identity"], "record_number").c_str());
+      std::printf("time zone: %s%s, language: %s\n", s(p, "time_zone_in_effect").c_str(),
+                  p.value("time_zone", "").empty() ? " (the clinic's)" : "",
+                  p.value("language", "").empty() ? "the display's own" : s(p, "language").c_str());
       std::printf("devices: %s\nprescriptions:\n", p["devices"].dump().c_str());
       for (const auto& v : p["prescriptions"]) print_rx_line(v);
     });
+    return kOk;
+  }
+  if (*p_update) {
+    const json cur = api("GET", "/api/patients/" + url_escape(p_id));
+    json b = {{"revision", cur["revision"]}};
+    if (p_new_alias) b["alias"] = *p_new_alias;
+    if (p_zone) b["time_zone"] = *p_zone;
+    if (p_language) b["language"] = *p_language;
+    if (b.size() == 1) fail(kUsage, "patients update: give --alias, --time-zone or --language");
+    print(api("PATCH", "/api/patients/" + url_escape(p_id), &b), [](const json& p) {
+      std::printf("patient %s revision %s: alias %s, time zone %s, language %s\n", s(p, "id").c_str(),
+                  s(p, "revision").c_str(), s(p, "alias").c_str(),
+                  p.value("time_zone", "").empty() ? "the clinic's" : s(p, "time_zone").c_str(),
+                  p.value("language", "").empty() ? "the display's own" : s(p, "language").c_str());
+    });
+    return kOk;
+  }
+  if (*p_trend) {
+    const std::string path = "/api/patients/" + url_escape(p_id) + "/trend";
+    if (!report_file.empty()) {
+      write_report(path + "/report" + with_dates("", from_date, to_date), report_file);
+      return kOk;
+    }
+    print(api("GET", path + with_dates("", from_date, to_date)), print_trend);
+    return kOk;
+  }
+  if (*ses_list) {
+    std::string q = "patient=" + url_escape(p_id) + "&limit=" + std::to_string(ses_limit);
+    if (!ses_device.empty()) q += "&device=" + url_escape(ses_device);
+    print(api("GET", "/api/sessions" + with_dates(q, from_date, to_date)), print_sessions);
+    return kOk;
+  }
+  if (*ses_show) {
+    print(api("GET", "/api/sessions/" + url_escape(ses_device) + "/" + url_escape(ses_id)), print_session);
+    return kOk;
+  }
+  if (*ses_report) {
+    write_report("/api/sessions/" + url_escape(ses_device) + "/" + url_escape(ses_id) + "/report",
+                 report_file.empty() ? "session-" + ses_device + "-" + ses_id + ".html" : report_file);
     return kOk;
   }
   if (*p_adh || *c_adh) {

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # rehab-console against a real rehab-clinic (DDS off): login, add, prescribe,
 # and the documented exit codes: 3 unreachable, 4 not logged in, 5 not found,
-# 6 validation failed (every field printed), 7 conflict; --db local mode.
+# 6 validation failed (every field printed), 7 conflict; --db local mode; a
+# patient's time zone and language; sessions without a site database (the
+# sessions with one: tests/services/clinic/e2e/console.e2e.mjs).
 set -uo pipefail
 clinic="$1"; console="$2"; src="$3"
 work=$(mktemp -d)
@@ -29,6 +31,24 @@ REHAB_PASSWORD="console test password" expect 0 "$c" login --user admin
 expect 0 "$c" devices add --device-id ulrr-1 --model ulrr
 expect 0 "$c" patients add --id P-1 --alias "test"
 expect 5 "$c" patients show P-404
+expect 8 "$c" patients add --id P-2 --alias "zone" --time-zone Mars/Olympus
+grep -q "Mars/Olympus" "$work/err" || fail "the unknown zone is not named"
+expect 5 "$c" patients show P-2
+expect 0 "$c" patients add --id P-3 --alias "zone" --time-zone America/Los_Angeles --language es
+expect 0 "$c" patients show P-3
+grep -q "time zone: America/Los_Angeles, language: es" "$work/out" || fail "zone and language not shown: $(cat "$work/out")"
+expect 64 "$c" patients update P-1
+expect 0 "$c" patients update P-1 --time-zone Australia/Brisbane --language ar
+grep -q "time zone Australia/Brisbane, language ar" "$work/out" || fail "update not shown: $(cat "$work/out")"
+expect 8 "$c" patients update P-1 --language "not a tag"
+expect 0 "$c" patients show P-1
+grep -q "time zone: Australia/Brisbane, language: ar" "$work/out" || fail "a refused update changed the patient: $(cat "$work/out")"
+expect 0 "$c" patients update P-1 --time-zone ""
+expect 0 "$c" patients show P-1
+grep -q "(the clinic's), language: ar" "$work/out" || fail "'' is not the clinic's zone: $(cat "$work/out")"
+expect 9 "$c" sessions list --patient P-1
+grep -q "no site database" "$work/err" || fail "sessions without a site database: $(cat "$work/err")"
+expect 64 "$c" sessions show ulrr-1
 expect 64 "$c" prescribe --patient P-1 --device-id ulrr-1
 sed 's/speed_mm_s": 100/speed_mm_s": 400/; s/"k_n_mm": 0.02/"k_n_mm": 5/' "$src/deploy/clinic/plans/ulrr-short.json" > "$work/bad.json"
 expect 6 "$c" prescribe --patient P-1 --device-id ulrr-1 --file "$work/bad.json"

@@ -4,20 +4,20 @@
 // violation. Reusable by any browser test: give it the npm prefix that holds
 // axe-core.
 //
-//   const axe = loadAxe(npmDir);
+//   const axe = loadAxe(npmDir, 'out/axe.json');  // the counts per screen also kept in that file (optional)
 //   await axe.check(page, 'home');          // prints "axe home: critical 0, serious 0, ..."
 //   axe.assertClean();                        // throws naming every screen and rule at fault
 //
 // The script is evaluated through the DevTools protocol (page.evaluate), so
 // the page's Content-Security-Policy (script-src 'self') does not block it.
 import { createRequire } from 'node:module';
-import { readFileSync } from 'node:fs';
+import { readFileSync, writeFileSync } from 'node:fs';
 import path from 'node:path';
 
 const IMPACTS = ['critical', 'serious', 'moderate', 'minor'];
 const FAILING = new Set(['critical', 'serious']);
 
-export function loadAxe(npmDir) {
+export function loadAxe(npmDir, jsonFile) {
   const req = createRequire(path.join(npmDir, 'package.json'));
   const file = req.resolve('axe-core/axe.min.js');
   const source = readFileSync(file, 'utf8');
@@ -37,6 +37,7 @@ export function loadAxe(npmDir) {
     const counts = Object.fromEntries(IMPACTS.map((i) => [i, 0]));
     for (const v of violations) counts[v.impact] = (counts[v.impact] || 0) + v.count;
     screens.push({ screen, counts, violations });
+    if (jsonFile) writeFileSync(jsonFile, JSON.stringify({ axe_core: version, screens }, null, 2));
     console.log(`axe ${screen}: ` + IMPACTS.map((i) => `${i} ${counts[i]}`).join(', '));
     for (const v of violations) {
       console.log(`  ${v.impact} ${v.id} (${v.count}): ${v.help} -- ${v.nodes.join(', ')}`);

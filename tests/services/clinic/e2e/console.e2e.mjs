@@ -15,7 +15,13 @@
 // fake device itself.
 // A screenshot of every screen goes to REHAB_E2E_OUTPUT_DIR.
 // Environment: REHAB_CLINIC, REHAB_FAKE_DEVICE, REHAB_DEVICE, REHAB_RECORDER,
-// REHAB_CMD, REHAB_CALIBRATE (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
+// REHAB_CMD, REHAB_CALIBRATE, REHAB_CONSOLE (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
+// The patient is in Brisbane (UTC+10 all year) and speaks German, both set
+// in the console: the session's times carry +10:00. rehab-console (the CLI)
+// lists, shows and writes the report of the same session and runs a
+// calibration with --wait, printing the progress the service publishes over
+// DDS and the fit. axe-core's counts per screen go to axe.json beside the
+// screenshots.
 // Fails (exit 1) on any problem, never skips.
 import { spawn } from 'node:child_process';
 import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from 'node:fs';
@@ -31,6 +37,7 @@ const simBin = need('REHAB_DEVICE');
 const recorderBin = need('REHAB_RECORDER');
 const cmdBin = need('REHAB_CMD');
 const calibrateBin = need('REHAB_CALIBRATE');
+const consoleBin = need('REHAB_CONSOLE');
 const outDir = need('REHAB_E2E_OUTPUT_DIR');
 mkdirSync(outDir, { recursive: true });
 const npmDir = need('REHAB_NPM_DIR');
@@ -46,7 +53,7 @@ try {
 }
 let axe;
 try {
-  axe = loadAxe(npmDir);
+  axe = loadAxe(npmDir, path.join(outDir, 'axe.json'));
 } catch (e) {
   console.error(`e2e: axe-core is not installed in ${npmDir}: ${e.message}`);
   process.exit(1);
@@ -79,6 +86,17 @@ function run(cmd, args) {
   return new Promise((resolve, reject) => {
     const p = spawnLogged(cmd, args);
     p.on('exit', (code) => (code === 0 ? resolve() : reject(new Error(`${path.basename(cmd)} ${args.join(' ')} exited ${code}`))));
+  });
+}
+// A command whose output the test reads: its exit code, stdout and stderr.
+function runOut(cmd, args, env = {}) {
+  return new Promise((resolve) => {
+    const p = spawn(cmd, args, { env: { ...process.env, ...env }, stdio: ['ignore', 'pipe', 'pipe'] });
+    procs.push(p);
+    let out = '', err = '';
+    p.stdout.on('data', (d) => { out += d; });
+    p.stderr.on('data', (d) => { err += d; });
+    p.on('exit', (code) => resolve({ code, out, err }));
   });
 }
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
@@ -130,6 +148,7 @@ try {
   const base = m[1];
   // It refuses a prescription whose notes hold 'e2e-refuse'.
   await start(deviceBin, ['ulrr-e2e', 'ulrr', 'e2e-refuse'], {}, /ready/);
+  const fakeDevice = procs[procs.length - 1];
   mkdirSync(path.join(work, 'sim-state'));
   spawnLogged(simBin, ['--model', 'ulrr', '--hardware', 'sim', '--device-id', 'ulrr-sim', '--state-dir',
     path.join(work, 'sim-state'), '--rt', 'try', '--seed', '7']);
@@ -163,6 +182,7 @@ try {
   await page.fill('#login-password', 'not the password');
   await page.click('#login-submit');
   await page.waitForSelector('#login-error:has-text("invalid user name or password")');
+  await axe.check(page, 'login refused');
   await page.fill('#login-password', password);
   await page.click('#login-submit');
   await page.waitForSelector('#app-view:not([hidden])');
@@ -175,13 +195,26 @@ try {
   if (await page.getAttribute('#tabbtn-home', 'tabindex') !== '-1') throw new Error('the unselected tab stays in the tab order');
 
   // Create a patient.
+  // An unknown time zone is refused at the form, nothing stored.
   await page.fill('#patient-alias', 'e2e patient, left hemiparesis');
+  await page.fill('#patient-zone', 'Mars/Olympus');
+  await page.click('#patient-add-submit');
+  await page.waitForSelector('#patient-add-result.error:has-text("Mars/Olympus")');
+  // Brisbane (UTC+10, no DST) and German, chosen in the form.
+  await page.fill('#patient-zone', 'Australia/Brisbane');
+  await page.selectOption('#patient-language', 'de');
   await page.click('#patient-add-submit');
   await page.waitForSelector('#patient-add-result:has-text("added")');
   const patientId = (await page.textContent('#patient-add-result')).replace('added ', '').trim();
-  await page.waitForSelector(`#patients-table tr[data-patient-id="${patientId}"]`);
+  const patientRow = `#patients-table tr[data-patient-id="${patientId}"]`;
+  await page.waitForSelector(patientRow);
+  const patientText = await page.textContent(patientRow);
+  if (!patientText.includes('Australia/Brisbane') || !patientText.includes('German'))
+    throw new Error(`the patients table does not show the zone and language: ${patientText}`);
+  if (await page.locator('#patients-table tbody tr').count() !== 1) throw new Error('the refused patient was stored');
   await axe.check(page, 'patients');
   await fitsWidth(page, 'patients');
+  await page.screenshot({ path: path.join(outDir, 'console-patients.png'), fullPage: true });
 
   // The fake device registered itself through its DeviceInfo and is online.
   await page.click('nav button[data-tab="devices"]');
@@ -209,6 +242,8 @@ try {
   await page.waitForSelector('[role=group][aria-labelledby] >> text="Range of motion, X (mm) *"');
   // Presets from the device's capabilities.
   await page.waitForSelector('#rx-presets button[data-preset="Passive circle"]');
+  await axe.check(page, 'prescribe (device chosen)');
+  await fitsWidth(page, 'prescribe (device chosen)');
   await page.screenshot({ path: path.join(outDir, 'console-prescribe-empty.png'), fullPage: true });
   await page.click('#rx-import-box summary');
   await page.fill('#rx-import-text', readFileSync(path.join(srcDir, 'deploy/clinic/plans/ulrr-short.json'), 'utf8'));
@@ -251,6 +286,12 @@ try {
   await page.waitForSelector('#patient-prescriptions td.delivery-accepted');
   await page.waitForSelector('#adherence-summary:has-text("prescribed sessions")');
   await page.waitForSelector('#patient-sessions-note:has-text("No recorded sessions yet")');
+  // The patient's zone and language, as stored, in the detail's form; the
+  // prescription's issue time in the patient's time (+10:00).
+  if (await page.inputValue('#patient-edit-zone') !== 'Australia/Brisbane' || await page.inputValue('#patient-edit-language') !== 'de')
+    throw new Error('the patient detail does not show the stored zone and language');
+  const issuedText = await page.textContent('#patient-prescriptions tbody tr td:last-child');
+  if (!/^\d{4}-\d{2}-\d{2} \d{2}:\d{2} \+10:00$/.test(issuedText)) throw new Error(`issue time not in the patient's zone: ${issuedText}`);
 
   // A session on the simulated device, recorded into the site database: a
   // short plan issued through the API, started as a therapist would.
@@ -274,12 +315,43 @@ try {
     return d.prescription && d.prescription.delivery === 'accepted';
   });
   await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'start']);
+  // While it runs, home shows the device in session.
+  await until('the home screen to show ulrr-sim in session', 20, async () => {
+    await page.click('nav [data-tab="home"]');
+    return page.$(`#attention-table tr[data-patient-id="${patientId}"] [data-device-id="ulrr-sim"][data-state="in_session"]`);
+  });
+  await page.screenshot({ path: path.join(outDir, 'console-home-in-session.png'), fullPage: true });
   const recorded = await until('the session recorded and stopped', 90, async () => {
     const r = await call('GET', '/api/sessions?patient=' + encodeURIComponent(patientId));
     const s = r.status === 200 && r.data.sessions.find((x) => x.device_id === 'ulrr-sim');
     return s && s.status === 'stopped' && s.metrics_source === 'stored' && s.metrics.samples > 0 ? s : null;
   });
   console.log('recorded session:', recorded.device_id + '/' + recorded.session_id, recorded.samples_recorded, 'samples');
+  const record = (await call('GET', '/api/patients/' + encodeURIComponent(patientId))).data;
+  if (record.time_zone !== 'Australia/Brisbane' || record.language !== 'de') throw new Error('patient record: ' + JSON.stringify(record));
+  if (!recorded.started_local.endsWith('+10:00')) throw new Error(`the session's local start is not at +10:00: ${recorded.started_local}`);
+
+  // The CLI reviews the same session: list, show, report, trend.
+  const cli = (...args) => runOut(consoleBin, ['--server', base, '--user', 'admin', ...args],
+    { REHAB_PASSWORD: password, REHAB_CONSOLE_TOKEN_FILE: path.join(work, 'console-token') });
+  const sid = recorded.session_id;
+  let c = await cli('sessions', 'list', '--patient', patientId);
+  if (c.code !== 0 || !c.out.includes(sid) || !c.out.includes(recorded.started_local) || !c.out.includes('Australia/Brisbane'))
+    throw new Error(`rehab-console sessions list (exit ${c.code}): ${c.out} ${c.err}`);
+  console.log('rehab-console sessions list:\n' + c.out);
+  c = await cli('sessions', 'show', 'ulrr-sim', sid);
+  if (c.code !== 0 || !c.out.includes(`session ulrr-sim/${sid}`) || !c.out.includes('started ' + recorded.started_local))
+    throw new Error(`rehab-console sessions show (exit ${c.code}): ${c.out} ${c.err}`);
+  const reportFile = path.join(work, 'report.html');
+  c = await cli('sessions', 'report', 'ulrr-sim', sid, '--output', reportFile);
+  const reportHtml = existsSync(reportFile) ? readFileSync(reportFile, 'utf8') : '';
+  if (c.code !== 0 || !/^<!doctype html>/i.test(reportHtml) || !reportHtml.includes('id="path-xy"'))
+    throw new Error(`rehab-console sessions report (exit ${c.code}): ${c.out} ${c.err} ${reportHtml.slice(0, 200)}`);
+  c = await cli('patients', 'trend', patientId);
+  if (c.code !== 0 || !c.out.includes(sid)) throw new Error(`rehab-console patients trend (exit ${c.code}): ${c.out} ${c.err}`);
+  c = await cli('sessions', 'show', 'ulrr-sim', 'no-such-session');
+  if (c.code !== 5) throw new Error(`rehab-console sessions show of an unknown session: exit ${c.code}, expected 5`);
+  console.log('rehab-console: sessions list, show, report and patients trend ok');
   // The recorder's SessionSummary reaches the clinic over DDS: adherence counts the session.
   await until('the session counted in the adherence', 20, async () =>
     (await call('GET', '/api/patients/' + encodeURIComponent(patientId) + '/adherence?days=7')).data.completed_sessions >= 1);
@@ -313,6 +385,7 @@ try {
     return (await page.$(`${homeRow} [data-device-id="ulrr-sim"][data-state="faulted"]`)) &&
       (await page.textContent(`${homeRow} td[data-alerts]`)).includes('ulrr-sim: Faulted');
   });
+  await axe.check(page, 'home (device faulted)');
   await page.screenshot({ path: path.join(outDir, 'console-home-faulted.png'), fullPage: true });
 
   // A device's page, with the mount point of its calibration panel.
@@ -344,6 +417,14 @@ try {
   await page.screenshot({ path: path.join(outDir, 'console-patient-sessions.png'), fullPage: true });
   await axe.check(page, 'patient');
   await fitsWidth(page, 'patient');
+  // A time zone the server does not know is refused at the detail; the
+  // stored one stays.
+  await page.fill('#patient-edit-zone', 'Mars/Olympus');
+  await page.click('#patient-settings-save');
+  await page.waitForSelector('#patient-settings-result.error:has-text("Mars/Olympus")');
+  if ((await call('GET', '/api/patients/' + encodeURIComponent(patientId))).data.time_zone !== 'Australia/Brisbane')
+    throw new Error('a refused time zone changed the patient record');
+  await page.fill('#patient-edit-zone', 'Australia/Brisbane');
 
   // The session's page: its blocks and its report, every plot drawn.
   await page.click(`${sessionRow} button`);
@@ -398,6 +479,8 @@ try {
   const progressText = await page.textContent('#cal-progress-text');
   if (!new RegExp(`of ${calSeconds}\\.0 s captured`).test(progressText)) throw new Error(`progress text: ${progressText}`);
   console.log('calibration progress:', progressText);
+  await axe.check(page, 'device calibration (capturing)');
+  await page.locator('#calibration-panel').screenshot({ path: path.join(outDir, 'console-device-calibration-capturing.png') });
   await page.waitForSelector('#calibration-panel[data-state="succeeded"] #cal-result:not([hidden])', { timeout: 60000 });
   const fitted = await page.$$eval('#cal-result tbody tr', (rows) => rows.map((r) => [...r.cells].map((c) => c.textContent)));
   if (fitted.length !== 3 || !fitted[2][1].endsWith(' mm') || !fitted[0][1].endsWith(' deg'))
@@ -421,6 +504,29 @@ try {
   if (steps.join(' ') !== 'calibration.request calibration.result calibration.accept calibration.applied')
     throw new Error(`calibration audit: ${steps.join(' ')}`);
   console.log('calibration applied: version', applied.calibration_version, '; audit:', steps.join(' '));
+  await axe.check(page, 'device calibration (applied)');
+
+  // The same from the CLI: `calibrate --wait` prints the capture's progress
+  // as the service publishes it, then the fit (offsets, standard
+  // deviations, residuals) or why it was refused; a fitted one is rejected.
+  c = await cli('calibrate', '--device-id', 'ulrr-sim', '--duration', String(calSeconds), '--wait');
+  console.log(`rehab-console calibrate --wait (exit ${c.code}):\n${c.out}${c.err}`);
+  if (!new RegExp(`captured \\d+\\.\\d of ${calSeconds}\\.0 s, excitation running`).test(c.out))
+    throw new Error('rehab-console calibrate --wait printed no progress');
+  if (c.code === 0) {
+    if (!/^\s+axis\s+offset\s+stddev\s+rms before\s+rms after$/m.test(c.out) || !/^\s+lift\s+-?\d+\.\d{4} mm\s+\d+\.\d{4} mm/m.test(c.out))
+      throw new Error('rehab-console calibrate --wait: no table of offsets and standard deviations');
+    const req = c.out.match(/--request (\S+)/);
+    if (!req) throw new Error('rehab-console calibrate --wait: no request id to accept or reject');
+    const rj = await cli('calibration', 'reject', '--device-id', 'ulrr-sim', '--request', req[1], '--reason', 'e2e: checked from the CLI');
+    if (rj.code !== 0 || !rj.out.includes('rejected')) throw new Error(`rehab-console calibration reject (exit ${rj.code}): ${rj.out} ${rj.err}`);
+  } else if (c.code !== 6 || !/result version \S+: (refused|failed)/.test(c.out)) {
+    throw new Error(`rehab-console calibrate --wait: exit ${c.code}`);
+  }
+  const cliSteps = (await call('GET', '/api/audit?entity_type=device&entity_id=ulrr-sim&limit=50')).data.entries
+    .map((e) => e.action).filter((a) => a.startsWith('calibration.')).reverse().slice(4);
+  const wantSteps = c.code === 0 ? 'calibration.request calibration.result calibration.reject' : 'calibration.request calibration.result';
+  if (cliSteps.join(' ') !== wantSteps) throw new Error(`CLI calibration audit: ${cliSteps.join(' ')}, expected ${wantSteps}`);
   // Then a 1 s capture: too short to identify the offsets, refused (it
   // comes last: a capture right after it starts from where it stopped and
   // moves too little); the home screen lists it among the patient's open
@@ -430,6 +536,8 @@ try {
   await page.click('#cal-start');
   await page.waitForSelector('#calibration-panel:is([data-state="refused"], [data-state="failed"])', { timeout: 60000 });
   console.log('short calibration:', await page.textContent('#cal-state'));
+  await axe.check(page, 'device calibration (refused)');
+  await page.locator('#calibration-panel').screenshot({ path: path.join(outDir, 'console-device-calibration-refused.png') });
   await until('the home screen to show the refused calibration', 30, async () => {
     await page.click('nav [data-tab="home"]');
     const t = await page.textContent(`${homeRow} td[data-alerts]`).catch(() => '');
@@ -437,6 +545,14 @@ try {
   });
   console.log('home alerts:', await page.textContent(`${homeRow} td[data-alerts]`));
   await page.screenshot({ path: path.join(outDir, 'console-home-calibration-refused.png'), fullPage: true });
+  // The fake device goes away: home shows it offline.
+  fakeDevice.kill('SIGTERM');
+  await until('the home screen to show ulrr-e2e offline', 30, async () => {
+    await page.click('nav [data-tab="home"]');
+    return page.$(`${homeRow} [data-device-id="ulrr-e2e"][data-state="offline"]`);
+  });
+  await axe.check(page, 'home (device offline)');
+  await page.screenshot({ path: path.join(outDir, 'console-home-offline.png'), fullPage: true });
   console.log('screenshots in', outDir);
   axe.assertClean();
   if (overflows.length) throw new Error('wider than the 1024 px viewport: ' + overflows.join(', '));
