@@ -7,7 +7,9 @@
 // language: every screen (idle, in session, paused, fault, rest, well done)
 // in English, German and Arabic is checked with axe-core (no serious or
 // critical violation) and kept as a screenshot in $REHAB_DISPLAY_SCREENSHOTS
-// (build/tests/screenshots/display/, with axe.json: the counts per screen).
+// (build/tests/screenshots/display/, with axe.json: the counts per screen),
+// and so are the stale-data, reconnecting and SPINDLE screens (in English);
+// the pictograms beside Pause, Stop, rest and "well done" are shown.
 //
 // Run through ctest (it sets the environment); by hand, as root:
 //   deploy/netns-exec ctest --test-dir build -R test_display_e2e --output-on-failure
@@ -376,6 +378,7 @@ test('stale data is flagged when the state stops, and clears when it returns', a
   await waitVisible('#banner-stale', true, 5000);
   await waitText('#link-text', /No live data/);
   await shot('stale');
+  await screen('stale');
   fake.send('unsilence');
   await waitVisible('#banner-stale', false, 5000);
   await waitText('#link-text', /^Live$/);
@@ -384,6 +387,7 @@ test('stale data is flagged when the state stops, and clears when it returns', a
 test('the page reconnects by itself when the bridge restarts', async () => {
   await display.stop();
   await waitText('#link-text', /Reconnecting/, 10000);
+  await screen('reconnecting');
   const d = await startDisplay(ports.http, ports.ws);
   display = d.proc;
   await waitText('#link-text', /^Live$/, 20000);
@@ -403,12 +407,16 @@ test('every screen of a session in English, German and Arabic passes axe-core', 
     }
     // Arabic: the locale's per cent (CLDR's digits with direction marks), not "50%".
     if (lang === 'ar') assert.doesNotMatch(await text('#score-value'), /^\d+%$/);
+    // Pictograms beside the words of Pause and Stop (for aphasia).
+    assert.equal(await page.locator('#pause-icon').isVisible(), true, 'the Pause pictogram beside the word');
+    assert.equal(await page.locator('#btn-stop .icon .picto').isVisible(), true, 'the Stop pictogram beside the word');
     await screen('session');
 
     await page.click('#btn-pause');
     await waitVisible('#overlay-pause');
     await waitText('#pause-label', new RegExp(`^${tr(lang, 'btn.resume')}$`));
     assert.equal(await page.locator('#resume-icon').isVisible(), true, 'the Resume pictogram beside the word');
+    assert.equal(await page.locator('#overlay-pause .picto-pause').isVisible(), true, 'the paused pictogram');
     await screen('paused');
     await page.keyboard.press('p');
     await waitVisible('#overlay-pause', false);
@@ -416,6 +424,7 @@ test('every screen of a session in English, German and Arabic passes axe-core', 
     fake.send('fault range_of_motion');
     await waitVisible('#overlay-stop');
     await waitText('#stop-reason', new RegExp(`^${tr(lang, 'fault.range_of_motion')}$`));
+    assert.equal(await page.locator('#overlay-stop .picto-stop').isVisible(), true, 'the stopped pictogram');
     await screen('fault');
     fake.send('rearm');
     await waitVisible('#overlay-stop', false);
@@ -458,6 +467,7 @@ test('SPINDLE: the handle in 3D with each ADL object', async () => {
   assert.equal(f.model, 'spindle');
   assert.ok(Math.abs(Math.hypot(...f.q) - 1) < 1e-3, 'a unit quaternion');
   await shot('spindle-jar');
+  await screen('spindle');
   results.latency.spindle = await measureLatency('spindle', 3000);
   const titles = [/Stir the pot/, /Pour from the pitcher/, /Turn the page/, /Pour from the cup/, /Use the screwdriver/];
   const names = ['ladle', 'pitcher', 'book', 'cup', 'screwdriver'];
