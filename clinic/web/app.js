@@ -292,6 +292,7 @@ function showTab(name) {
   for (const t of document.querySelectorAll('.tab')) t.hidden = t.id !== 'tab-' + name;
 }
 
+const METRICS_SOURCE_TEXT = { stored: 'metrics as the recorder stored them', computed: 'metrics computed from the samples' };
 async function showSession(patientId, device, session) {
   const path = '/api/sessions/' + encodeURIComponent(device) + '/' + encodeURIComponent(session);
   const r = await api('GET', path);
@@ -302,11 +303,11 @@ async function showSession(patientId, device, session) {
   $('session-title').textContent = device + '/' + session;
   $('session-summary').textContent = 'Patient ' + s.patient_id + ', prescription ' + s.prescription_id + ' v' +
     s.prescription_version + '; started ' + (s.started_local || s.started_utc) + ', ' + (s.ended_utc ? 'ended ' + (s.ended_local || s.ended_utc) : 'not ended') +
-    ' (' + s.status + '); ' + s.samples_recorded + ' samples, ' + s.samples_lost + ' lost in ' + s.gaps + ' gap(s); metrics ' +
-    j.metrics_source + '.';
+    ' (' + s.status + '); ' + s.samples_recorded + ' samples, ' + s.samples_lost + ' lost in ' + s.gaps + ' gap(s); ' +
+    (METRICS_SOURCE_TEXT[j.metrics_source] || 'metrics ' + j.metrics_source) + '; times in ' + j.time_zone + '.';
   const blocks = $('session-blocks').querySelector('tbody');
   blocks.replaceChildren(...j.blocks.map((b) => el('tr', {}, el('td', { text: String(b.block_index + 1) }),
-    el('td', { text: b.mode }), el('td', { text: b.started_local || b.started_utc }), el('td', { text: b.ended_local || b.ended_utc || '' }),
+    el('td', { text: modeText(b.mode) }), el('td', { text: b.started_local || b.started_utc }), el('td', { text: b.ended_local || b.ended_utc || '' }),
     el('td', { text: String(b.repetitions) }))));
   const events = $('session-events').querySelector('tbody');
   events.replaceChildren(

@@ -289,11 +289,11 @@ std::string metric(const json& m, const char* key, std::size_t axis, int digits)
 void print_sessions(const json& j) {
   std::printf("%zu of %s recorded session(s) of %s; times in %s\n", j["sessions"].size(), s(j, "total").c_str(),
               s(j, "patient_id").c_str(), s(j, "time_zone").c_str());
-  std::printf("%-26s %-12s %-18s %-9s %6s %5s %12s %12s %6s\n", "STARTED", "DEVICE", "SESSION", "STATUS", "BLOCKS",
+  std::printf("%-29s %-12s %-28s %-9s %6s %5s %12s %12s %6s\n", "STARTED", "DEVICE", "SESSION", "STATUS", "BLOCKS",
               "REPS", "MD x", "ROM x", "LOST");
   for (const auto& x : j["sessions"]) {
     const json& m = x.contains("metrics") ? x["metrics"] : json::object();
-    std::printf("%-26s %-12s %-18s %-9s %6s %5s %12s %12s %6s\n", shown_time(x, "started").c_str(),
+    std::printf("%-29s %-12s %-28s %-9s %6s %5s %12s %12s %6s\n", shown_time(x, "started").c_str(),
                 s(x, "device_id").c_str(), s(x, "session_id").c_str(), s(x, "status").c_str(),
                 s(x, "blocks_completed").c_str(), m.is_object() ? s(m, "repetitions").c_str() : "-",
                 metric(m, "tracking_md", 0, 2).c_str(), metric(m, "rom", 0, 1).c_str(), s(x, "samples_lost").c_str());
@@ -307,20 +307,20 @@ void print_session(json j) {
   local(j["session"], "started_utc", "started_local");
   local(j["session"], "ended_utc", "ended_local");
   for (auto& f : j["faults"]) local(f, "utc", "local");
-  for (auto& g : j["gaps"]) local(g, "after_utc", "after_local");
+  for (auto& gap : j["gaps"]) local(gap, "after_utc", "after_local");
   std::printf("%s", review::show_text(j).c_str());
   std::printf("times in %s\n", s(j, "time_zone").c_str());
 }
 void print_trend(const json& j) {
   std::printf("patient %s: %zu session(s); dates in %s\n", s(j, "patient_id").c_str(), j["sessions"].size(),
               s(j, "time_zone").c_str());
-  std::printf("%-26s %-18s %-12s %12s %12s %12s %9s %5s\n", "STARTED", "SESSION", "DEVICE", "MD x", "RMSD x", "ROM x",
+  std::printf("%-29s %-28s %-12s %12s %12s %12s %9s %5s\n", "STARTED", "SESSION", "DEVICE", "MD x", "RMSD x", "ROM x",
               "SPARC", "REPS");
   for (const auto& x : j["sessions"]) {
     const json& m = x["metrics"];
     char sparc[24] = "-";
     if (m.contains("sparc") && m["sparc"].is_number()) std::snprintf(sparc, sizeof sparc, "%.2f", m["sparc"].get<double>());
-    std::printf("%-26s %-18s %-12s %12s %12s %12s %9s %5s\n", shown_time(x, "started").c_str(), s(x, "session_id").c_str(),
+    std::printf("%-29s %-28s %-12s %12s %12s %12s %9s %5s\n", shown_time(x, "started").c_str(), s(x, "session_id").c_str(),
                 s(x, "device_id").c_str(), metric(m, "tracking_md", 0, 2).c_str(), metric(m, "tracking_rmsd", 0, 2).c_str(),
                 metric(m, "rom", 0, 1).c_str(), sparc, s(m, "repetitions").c_str());
   }
@@ -809,14 +809,14 @@ int run(int argc, char** argv) {
     const auto limit = std::chrono::steady_clock::now() +
                        std::chrono::seconds(cal_timeout > 0 ? cal_timeout : static_cast<int>(cal_duration) + 120);
     std::string last;
-    for (;;) {
+    // Each new progress line while it runs; the last state once, with the result.
+    while (c.value("running", false)) {
       if (!g.json_out) {
         const std::string line = progress_line(c);
         if (line != last) std::printf("%s\n", line.c_str());
         std::fflush(stdout);
         last = line;
       }
-      if (!c.value("running", false)) break;
       if (std::chrono::steady_clock::now() > limit) fail(kServer, "no calibration result within the timeout");
       std::this_thread::sleep_for(std::chrono::milliseconds(500));
       c = api("GET", path);

@@ -11,6 +11,9 @@
 // axe-core (axe.mjs) checks every screen (the device's calibration with a
 // result shown among them) and fails the test on a serious or critical
 // violation; the device table must keep its row and focus across refreshes.
+// Home shows each state of a patient's device: online, in session, faulted,
+// offline (the fake device ends) and in session but not recorded (the
+// recorder ends).
 // Starts rehab-clinic, rehab-recorder, rehab-device, rehab-calibrate and a
 // fake device itself.
 // A screenshot of every screen goes to REHAB_E2E_OUTPUT_DIR.
@@ -140,7 +143,7 @@ try {
   const password = 'e2e admin password';
   // The recorder creates the site database the clinic reads sessions from.
   const siteDb = path.join(work, 'site.db');
-  spawnLogged(recorderBin, ['--db', siteDb]);
+  const recorder = spawnLogged(recorderBin, ['--db', siteDb]);
   await until('the recorder to create ' + siteDb, 20, () => existsSync(siteDb));
   const m = await start(clinicBin, ['--db', path.join(work, 'clinic.db'), '--site-db', siteDb, '--port', '0',
     '--bootstrap-admin', 'admin', '--heartbeat-ms', '100'], { REHAB_BOOTSTRAP_PASSWORD: password },
@@ -432,6 +435,10 @@ try {
   await page.waitForSelector('#session-title:has-text("ulrr-sim/' + recorded.session_id + '")');
   const blocks = await page.$$('#session-blocks tbody tr');
   if (blocks.length !== 1) throw new Error(`expected the plan's one block, got ${blocks.length}`);
+  // Readable words, not the plan's keys; the times' zone named.
+  const blockText = await blocks[0].textContent();
+  if (!blockText.includes('Passive trajectory') || blockText.includes('passive_trajectory')) throw new Error(`block row: ${blockText}`);
+  if (!(await page.textContent('#session-summary')).includes('times in Australia/Brisbane')) throw new Error('the session summary does not name the zone');
   const plots = await page.evaluate(() => [...document.querySelectorAll('#session-report svg.plot-svg')].map((svg) => ({
     id: svg.id, points: Number(svg.dataset.points), height: svg.getBoundingClientRect().height,
     drawn: [...svg.querySelectorAll('path.series')].reduce((a, p) => a + p.getTotalLength(), 0) })));
@@ -513,6 +520,7 @@ try {
   console.log(`rehab-console calibrate --wait (exit ${c.code}):\n${c.out}${c.err}`);
   if (!new RegExp(`captured \\d+\\.\\d of ${calSeconds}\\.0 s, excitation running`).test(c.out))
     throw new Error('rehab-console calibrate --wait printed no progress');
+  if ((c.out.match(/: (succeeded|refused|failed)$/gm) || []).length !== 1) throw new Error('rehab-console calibrate --wait: the final state not printed once');
   if (c.code === 0) {
     if (!/^\s+axis\s+offset\s+stddev\s+rms before\s+rms after$/m.test(c.out) || !/^\s+lift\s+-?\d+\.\d{4} mm\s+\d+\.\d{4} mm/m.test(c.out))
       throw new Error('rehab-console calibrate --wait: no table of offsets and standard deviations');
@@ -553,6 +561,28 @@ try {
   });
   await axe.check(page, 'home (device offline)');
   await page.screenshot({ path: path.join(outDir, 'console-home-offline.png'), fullPage: true });
+  // A session the site database does not get: the recorder stops, a longer
+  // session starts, and once the clinic's recording_stale_after (10 s) has
+  // passed home shows the device in session but not recorded, an open alert.
+  recorder.kill('SIGTERM');
+  const rxSim = issued2.data.prescription;
+  const longPlan = { ...shortPlan, notes: 'e2e: four passive circles', blocks: [{ ...shortPlan.blocks[0], repetitions: 4 }] };
+  const issued3 = await call('POST', '/api/prescriptions', { patient_id: patientId, device_id: 'ulrr-sim',
+    prescription_id: rxSim.id, base_version: rxSim.version, plan: longPlan });
+  if (issued3.status !== 201) throw new Error('prescribing the longer plan on ulrr-sim: ' + JSON.stringify(issued3.data));
+  await until('ulrr-sim to accept the longer plan', 30, async () => {
+    const d = (await call('GET', '/api/devices/ulrr-sim')).data;
+    return d.prescription && d.prescription.version === rxSim.version + 1 && d.prescription.delivery === 'accepted';
+  });
+  await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'start']);
+  await until('the home screen to show ulrr-sim in session, not recorded', 45, async () => {
+    await page.click('nav [data-tab="home"]');
+    return (await page.$(`${homeRow} [data-device-id="ulrr-sim"][data-state="not_recorded"]`)) &&
+      (await page.textContent(`${homeRow} td[data-alerts]`)).includes('ulrr-sim: session not recorded');
+  });
+  await axe.check(page, 'home (session not recorded)');
+  await page.screenshot({ path: path.join(outDir, 'console-home-not-recorded.png'), fullPage: true });
+  await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'stop']);
   console.log('screenshots in', outDir);
   axe.assertClean();
   if (overflows.length) throw new Error('wider than the 1024 px viewport: ' + overflows.join(', '));
