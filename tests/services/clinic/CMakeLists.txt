@@ -1,6 +1,6 @@
 # rehab-clinic as a whole: the browser test (e2e: headless Chromium +
 # playwright-core from npm) against the binary, rehab-fake-device
-# (tests/clinic/dds), rehab-console, and a session of the simulated rehab-device stored by
+# (tests/clinic/dds), rehab-console, rehab-display (the patient page at home), and a session of the simulated rehab-device stored by
 # rehab-recorder, and a calibration of that device (rehab-calibrate serve and
 # mocap-sim); screenshots under <build>/tests/screenshots/clinic. The libraries' tests: tests/clinic/{service,api,web,dds}.
 # A fixture installs playwright-core and axe-core (pinned) into <build>/npm/clinic (npm at
@@ -13,10 +13,11 @@ if(REHAB_BUILD_TESTS)
     COMMENT "installing playwright-core and axe-core into ${REHAB_NPM_DIR} (npm)")
   add_test(NAME clinic_e2e_npm_setup COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/npm-setup.sh ${REHAB_NPM_DIR})
   set_tests_properties(clinic_e2e_npm_setup PROPERTIES FIXTURES_SETUP clinic_npm LABELS e2e TIMEOUT 300)
+  # 480 s: about 2 min on an idle machine, over 4 min at a load of 12 on 2 cores.
   add_test(NAME clinic_e2e_browser COMMAND ${REHAB_NETNS_FRESH} node ${CMAKE_CURRENT_SOURCE_DIR}/e2e/console.e2e.mjs)
   set_tests_properties(clinic_e2e_browser PROPERTIES
-    FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 240
-    ENVIRONMENT "REHAB_CLINIC=$<TARGET_FILE:rehab-clinic>;REHAB_FAKE_DEVICE=$<TARGET_FILE:rehab-fake-device>;REHAB_DEVICE=$<TARGET_FILE:rehab-device>;REHAB_RECORDER=$<TARGET_FILE:rehab-recorder>;REHAB_CMD=$<TARGET_FILE:rehab-cmd>;REHAB_CALIBRATE=$<TARGET_FILE:rehab-calibrate>;REHAB_CONSOLE=$<TARGET_FILE:rehab-console>;REHAB_NPM_DIR=${REHAB_NPM_DIR};REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR};REHAB_E2E_OUTPUT_DIR=${PROJECT_BINARY_DIR}/tests/screenshots/clinic")
+    FIXTURES_REQUIRED clinic_npm LABELS "e2e;dds" RESOURCE_LOCK heavy TIMEOUT 480
+    ENVIRONMENT "REHAB_CLINIC=$<TARGET_FILE:rehab-clinic>;REHAB_FAKE_DEVICE=$<TARGET_FILE:rehab-fake-device>;REHAB_DEVICE=$<TARGET_FILE:rehab-device>;REHAB_RECORDER=$<TARGET_FILE:rehab-recorder>;REHAB_CMD=$<TARGET_FILE:rehab-cmd>;REHAB_CALIBRATE=$<TARGET_FILE:rehab-calibrate>;REHAB_CONSOLE=$<TARGET_FILE:rehab-console>;REHAB_DISPLAY=$<TARGET_FILE:rehab-display>;REHAB_NPM_DIR=${REHAB_NPM_DIR};REHAB_SOURCE_DIR=${PROJECT_SOURCE_DIR};REHAB_E2E_OUTPUT_DIR=${PROJECT_BINARY_DIR}/tests/screenshots/clinic")
 endif()
 
 # rehab-clinic over HTTPS with a certificate from deploy/security/rehab-pki,

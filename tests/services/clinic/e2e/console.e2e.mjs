@@ -18,13 +18,16 @@
 // fake device itself.
 // A screenshot of every screen goes to REHAB_E2E_OUTPUT_DIR.
 // Environment: REHAB_CLINIC, REHAB_FAKE_DEVICE, REHAB_DEVICE, REHAB_RECORDER,
-// REHAB_CMD, REHAB_CALIBRATE, REHAB_CONSOLE (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
+// REHAB_CMD, REHAB_CALIBRATE, REHAB_CONSOLE, REHAB_DISPLAY (binaries), REHAB_NPM_DIR, REHAB_SOURCE_DIR, REHAB_E2E_OUTPUT_DIR.
 // The patient is in Brisbane (UTC+10 all year) and speaks German, both set
 // in the console: the session's times carry +10:00. rehab-console (the CLI)
 // lists, shows and writes the report of the same session and runs a
 // calibration with --wait, printing the progress the service publishes over
-// DDS and the fit. axe-core's counts per screen go to axe.json beside the
-// screenshots.
+// DDS and the fit. The patient's page at home (rehab-display of the
+// simulated device, no language set there) speaks the patient record's
+// language as the clinic delivers it with the prescription: German, then
+// Arabic (right to left) once changed in the console. axe-core's counts per
+// screen go to axe.json beside the screenshots.
 // Fails (exit 1) on any problem, never skips.
 import { spawn } from 'node:child_process';
 import { mkdtempSync, mkdirSync, readFileSync, rmSync, existsSync } from 'node:fs';
@@ -41,6 +44,7 @@ const recorderBin = need('REHAB_RECORDER');
 const cmdBin = need('REHAB_CMD');
 const calibrateBin = need('REHAB_CALIBRATE');
 const consoleBin = need('REHAB_CONSOLE');
+const displayBin = need('REHAB_DISPLAY');
 const outDir = need('REHAB_E2E_OUTPUT_DIR');
 mkdirSync(outDir, { recursive: true });
 const npmDir = need('REHAB_NPM_DIR');
@@ -161,6 +165,10 @@ try {
   spawnLogged(calibrateBin, ['mocap-sim', '--device-id', 'ulrr-sim', '--offsets', '1.2,-0.8,3', '--noise-mm', '0.5',
     '--seed', '4', '--quiet']);
   spawnLogged(calibrateBin, ['serve', '--device-id', 'ulrr-sim']);
+  // The patient's page at home, with no --language of its own.
+  const displayPort = (await start(displayBin, ['--device-id', 'ulrr-sim', '--port', '0', '--ws-port', '0'], {},
+    /"http_port":(\d+)/))[1];
+  const catalogue = (lang) => JSON.parse(readFileSync(path.join(srcDir, `device/display/web/locales/${lang}.json`), 'utf8'));
 
   // A new, empty profile directory (Playwright passes it as --user-data-dir).
   browser = await playwright.chromium.launchPersistentContext(path.join(work, 'profile'), {
@@ -355,6 +363,21 @@ try {
   c = await cli('sessions', 'show', 'ulrr-sim', 'no-such-session');
   if (c.code !== 5) throw new Error(`rehab-console sessions show of an unknown session: exit ${c.code}, expected 5`);
   console.log('rehab-console: sessions list, show, report and patients trend ok');
+
+  // The page at home speaks German: the patient record's language, sent
+  // with the prescription.
+  const home = await browser.newPage();
+  await home.setViewportSize({ width: 1024, height: 768 });
+  home.on('pageerror', (e) => { console.error('patient page error:', e.message); failed = true; });
+  await home.goto(`http://127.0.0.1:${displayPort}/`);
+  await home.waitForFunction(() => document.documentElement.lang === 'de', null, { timeout: 20000 });
+  const de = catalogue('de');
+  await home.waitForFunction((t) => document.querySelector('#pause-label')?.textContent === t, de['btn.pause']);
+  if (await home.evaluate(() => document.documentElement.dir) !== 'ltr') throw new Error('the German page is not left to right');
+  const hello = await home.evaluate(() => window.__rehabDisplay.hello.language);
+  if (hello.tag !== 'de' || hello.from !== 'prescription') throw new Error('the page at home: ' + JSON.stringify(hello));
+  await axe.check(home, 'patient page at home (German, from the clinic)');
+  await home.screenshot({ path: path.join(outDir, 'patient-page-de.png') });
   // The recorder's SessionSummary reaches the clinic over DDS: adherence counts the session.
   await until('the session counted in the adherence', 20, async () =>
     (await call('GET', '/api/patients/' + encodeURIComponent(patientId) + '/adherence?days=7')).data.completed_sessions >= 1);
@@ -428,6 +451,18 @@ try {
   if ((await call('GET', '/api/patients/' + encodeURIComponent(patientId))).data.time_zone !== 'Australia/Brisbane')
     throw new Error('a refused time zone changed the patient record');
   await page.fill('#patient-edit-zone', 'Australia/Brisbane');
+  // Arabic from the console: the page at home turns right to left.
+  await page.selectOption('#patient-edit-language', 'ar');
+  await page.click('#patient-settings-save');
+  await page.waitForSelector('#patient-settings-result.ok:has-text("Arabic")');
+  await axe.check(page, 'patient (settings saved)');
+  await home.waitForFunction(() => document.documentElement.lang === 'ar' && document.documentElement.dir === 'rtl', null, { timeout: 20000 });
+  const ar = catalogue('ar');
+  await home.waitForFunction((t) => document.querySelector('#pause-label')?.textContent === t, ar['btn.pause']);
+  const stop = await home.locator('#btn-stop').boundingBox(), pause = await home.locator('#btn-pause').boundingBox();
+  console.log('patient page at home in Arabic: Pause at x', Math.round(pause.x), ', Stop at x', Math.round(stop.x));
+  await axe.check(home, 'patient page at home (Arabic, from the clinic)');
+  await home.screenshot({ path: path.join(outDir, 'patient-page-ar.png') });
 
   // The session's page: its blocks and its report, every plot drawn.
   await page.click(`${sessionRow} button`);
