@@ -94,7 +94,7 @@ for (const b of TABS()) {
 // The languages the patient's page at home ships (rehab-display), each
 // named in English and in itself; '' leaves it to the device's display.
 const LANGUAGES = [
-  ['', "The device's own (English unless configured)"], ['en', 'English'], ['es', 'Spanish (Español)'],
+  ['', "The device's own"], ['en', 'English'], ['es', 'Spanish (Español)'],
   ['de', 'German (Deutsch)'], ['it', 'Italian (Italiano)'], ['zh-Hans', 'Chinese, Simplified (简体中文)'], ['ar', 'Arabic (العربية)'],
 ];
 const languageName = (tag) => (LANGUAGES.find(([t]) => t === tag) || [tag, tag || 'the device\'s own'])[1];
@@ -120,6 +120,13 @@ function localTime(utc, zone) {
     const off = parts.timeZoneName === 'GMT' ? '+00:00' : parts.timeZoneName.replace('GMT', '');
     return parts.year + '-' + parts.month + '-' + parts.day + ' ' + parts.hour + ':' + parts.minute + ' ' + off;
   } catch (e) { return utc; }
+}
+
+// A local time from the API ("2026-12-25T00:13:33.333+10:00") as people
+// read it: "2026-12-25 00:13 +10:00" (date, minutes, the offset kept).
+function localText(t) {
+  const m = /^(\d{4}-\d{2}-\d{2})T(\d{2}:\d{2})(?::\d{2}(?:\.\d+)?)?(Z|[+-]\d{2}:\d{2})$/.exec(t || '');
+  return m ? m[1] + ' ' + m[2] + ' ' + (m[3] === 'Z' ? 'UTC' : m[3]) : (t || '');
 }
 
 async function refreshPatients() {
@@ -251,7 +258,7 @@ async function showPatientSessions(id, offset = 0) {
     const open = el('button', { type: 'button', class: 'btn btn-small', text: 'Open', 'aria-label': 'Open session ' + s.session_id });
     open.addEventListener('click', () => showSession(id, s.device_id, s.session_id));
     body.append(el('tr', { 'data-session-id': s.session_id, 'data-device-id': s.device_id },
-      el('td', { text: s.started_local || s.started_utc }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
+      el('td', { text: localText(s.started_local || s.started_utc), class: 'nowrap' }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
       el('td', { text: s.status, class: 'session-' + s.status }), el('td', { text: String(s.blocks_completed) }),
       el('td', { text: String(m.repetitions ?? '-') }),
       el('td', { text: shown(m.tracking_md && m.tracking_md[0], m.unit, 2) }),
@@ -302,18 +309,18 @@ async function showSession(patientId, device, session) {
   const j = r.data, s = j.session;
   $('session-title').textContent = device + '/' + session;
   $('session-summary').textContent = 'Patient ' + s.patient_id + ', prescription ' + s.prescription_id + ' v' +
-    s.prescription_version + '; started ' + (s.started_local || s.started_utc) + ', ' + (s.ended_utc ? 'ended ' + (s.ended_local || s.ended_utc) : 'not ended') +
+    s.prescription_version + '; started ' + localText(s.started_local || s.started_utc) + ', ' + (s.ended_utc ? 'ended ' + localText(s.ended_local || s.ended_utc) : 'not ended') +
     ' (' + s.status + '); ' + s.samples_recorded + ' samples, ' + s.samples_lost + ' lost in ' + s.gaps + ' gap(s); ' +
     (METRICS_SOURCE_TEXT[j.metrics_source] || 'metrics ' + j.metrics_source) + '; times in ' + j.time_zone + '.';
   const blocks = $('session-blocks').querySelector('tbody');
   blocks.replaceChildren(...j.blocks.map((b) => el('tr', {}, el('td', { text: String(b.block_index + 1) }),
-    el('td', { text: modeText(b.mode) }), el('td', { text: b.started_local || b.started_utc }), el('td', { text: b.ended_local || b.ended_utc || '' }),
+    el('td', { text: modeText(b.mode) }), el('td', { text: localText(b.started_local || b.started_utc) }), el('td', { text: localText(b.ended_local || b.ended_utc || '') }),
     el('td', { text: String(b.repetitions) }))));
   const events = $('session-events').querySelector('tbody');
   events.replaceChildren(
-    ...j.faults.map((f) => el('tr', { class: 'fault' }, el('td', { text: f.local || f.utc }),
+    ...j.faults.map((f) => el('tr', { class: 'fault' }, el('td', { text: localText(f.local || f.utc) }),
       el('td', { text: 'fault ' + f.code + (f.active ? ' raised: ' : ' cleared: ') + f.message }))),
-    ...j.gaps.map((g) => el('tr', { class: 'gap' }, el('td', { text: g.after_local || g.after_utc }),
+    ...j.gaps.map((g) => el('tr', { class: 'gap' }, el('td', { text: localText(g.after_local || g.after_utc) }),
       el('td', { text: g.count + ' sample(s) lost from sequence ' + g.first_missing }))));
   $('session-events').hidden = j.faults.length + j.gaps.length === 0;
   const box = $('session-report');
@@ -839,7 +846,7 @@ function renderHome(rows, devices) {
     const dev = r.devices.length === 0 ? [el('span', { class: 'note', text: 'no device assigned' })]
       : r.devices.map((x) => { const st = deviceState(x); return el('div', { 'data-device-id': x.id, 'data-state': st.key }, el('span', { class: 'who', text: x.id + ' ' }), badge(st.badge, st.text)); });
     const s = r.last;
-    const last = s ? [el('span', { text: (s.started_local || s.started_utc || '').replace('T', ' ').slice(0, 16) + ', ' + s.status }),
+    const last = s ? [el('span', { text: localText(s.started_local || s.started_utc) + ', ' + s.status }),
       el('span', { class: 'sub', text: headline(s) })]
       : [el('span', { class: 'note', text: r.sessionsError || 'no session yet' })];
     const a = r.adherence;

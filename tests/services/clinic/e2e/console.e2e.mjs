@@ -435,6 +435,9 @@ try {
   // The headline metric as the API gives it (SI), shown in mm.
   const md = (recorded.metrics.tracking_md[0] * 1000).toFixed(2) + ' mm';
   if (!rowText.includes('stopped') || !rowText.includes(md)) throw new Error(`session row without 'stopped' and ${md}: ${rowText}`);
+  // Its start in the patient's time, as a person reads it.
+  const startedShown = recorded.started_local.replace(/T(\d{2}:\d{2}).*([+-]\d{2}:\d{2})$/, ' $1 $2');
+  if (!startedShown.endsWith(' +10:00') || !rowText.includes(startedShown)) throw new Error(`session row without ${startedShown}: ${rowText}`);
   await page.waitForSelector('#patient-trend svg#trend-tracking');
   const trendPoints = await page.getAttribute('#patient-trend svg#trend-tracking', 'data-points');
   if (!(Number(trendPoints) > 0)) throw new Error(`trend plot without points: ${trendPoints}`);
