@@ -23,7 +23,8 @@
 // in the console: the session's times carry +10:00. rehab-console (the CLI)
 // lists, shows and writes the report of the same session and runs a
 // calibration with --wait, printing the progress the service publishes over
-// DDS and the fit. The patient's page at home (rehab-display of the
+// DDS and the fit, which the device refuses during a session and applies
+// after it. The patient's page at home (rehab-display of the
 // simulated device, no language set there) speaks the patient record's
 // language as the clinic delivers it with the prescription: German, then
 // Arabic (right to left) once changed in the console. axe-core's counts per
@@ -553,7 +554,8 @@ try {
 
   // The same from the CLI: `calibrate --wait` prints the capture's progress
   // as the service publishes it, then the fit (offsets, standard
-  // deviations, residuals) or why it was refused; a fitted one is rejected.
+  // deviations, residuals) or why it was refused; a fitted one is accepted
+  // during a session (the device refuses it) and again after it (applied).
   c = await cli('calibrate', '--device-id', 'ulrr-sim', '--duration', String(calSeconds), '--wait');
   console.log(`rehab-console calibrate --wait (exit ${c.code}):\n${c.out}${c.err}`);
   if (!new RegExp(`captured \\d+\\.\\d of ${calSeconds}\\.0 s, excitation running`).test(c.out))
@@ -564,14 +566,33 @@ try {
       throw new Error('rehab-console calibrate --wait: no table of offsets and standard deviations');
     const req = c.out.match(/--request (\S+)/);
     if (!req) throw new Error('rehab-console calibrate --wait: no request id to accept or reject');
-    const rj = await cli('calibration', 'reject', '--device-id', 'ulrr-sim', '--request', req[1], '--reason', 'e2e: checked from the CLI');
-    if (rj.code !== 0 || !rj.out.includes('rejected')) throw new Error(`rehab-console calibration reject (exit ${rj.code}): ${rj.out} ${rj.err}`);
+    // Accepted while a session runs, the device refuses it, saying why
+    // (exit 7); accepted again once the session has ended, it applies it.
+    await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'start']);
+    await until('ulrr-sim in a session block', 20, async () => {
+      const l = (await call('GET', '/api/devices/ulrr-sim')).data.live;
+      return l && l.session_id && l.mode === 'passive_trajectory';
+    });
+    const busy = await cli('calibration', 'accept', '--device-id', 'ulrr-sim', '--request', req[1], '--wait');
+    console.log(`rehab-console calibration accept --wait in a session (exit ${busy.code}): ${busy.out}${busy.err}`);
+    if (busy.code !== 7 || !/: device_refused: .+/.test(busy.out)) throw new Error('the device did not refuse a calibration during a session');
+    await until('ulrr-sim out of its session', 60, async () => {
+      const l = (await call('GET', '/api/devices/ulrr-sim')).data.live;
+      return l && !l.session_id;
+    });
+    const retry = await cli('calibration', 'accept', '--device-id', 'ulrr-sim', '--request', req[1], '--wait');
+    console.log(`rehab-console calibration accept --wait after it (exit ${retry.code}): ${retry.out}${retry.err}`);
+    if (retry.code !== 0 || !retry.out.includes(': applied')) throw new Error('the retried calibration was not applied');
+    await until('ulrr-sim to report the retried calibration', 20, async () =>
+      (await call('GET', '/api/devices/ulrr-sim')).data.calibration_version !== applied.calibration_version);
   } else if (c.code !== 6 || !/result version \S+: (refused|failed)/.test(c.out)) {
     throw new Error(`rehab-console calibrate --wait: exit ${c.code}`);
   }
   const cliSteps = (await call('GET', '/api/audit?entity_type=device&entity_id=ulrr-sim&limit=50')).data.entries
     .map((e) => e.action).filter((a) => a.startsWith('calibration.')).reverse().slice(4);
-  const wantSteps = c.code === 0 ? 'calibration.request calibration.result calibration.reject' : 'calibration.request calibration.result';
+  const wantSteps = c.code === 0
+    ? 'calibration.request calibration.result calibration.accept calibration.refused calibration.accept calibration.applied'
+    : 'calibration.request calibration.result';
   if (cliSteps.join(' ') !== wantSteps) throw new Error(`CLI calibration audit: ${cliSteps.join(' ')}, expected ${wantSteps}`);
   // Then a 1 s capture: too short to identify the offsets, refused (it
   // comes last: a capture right after it starts from where it stopped and
