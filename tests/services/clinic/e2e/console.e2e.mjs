@@ -497,11 +497,12 @@ try {
   await page.waitForSelector('#tab-patients:not([hidden]) #patient-trend svg#trend-rom');
   await page.locator('#patient-trend').screenshot({ path: path.join(outDir, 'console-patient-trend.png') });
 
-  // Calibration from the device's page, on the idle simulated device: the
-  // shortest capture that still moves the ULRR enough for a fit (in 1 s and
-  // 2 s the handle has not left the excitation's start: refused as not
-  // identifiable).
-  const calSeconds = 3;
+  // Calibration from the device's page, on the idle simulated device: 3 s
+  // is the shortest capture that still moves the ULRR enough for a fit (in
+  // 1 s and 2 s the handle has not left the excitation's start: refused as
+  // not identifiable); 8 s leaves time to check and photograph the page
+  // while it captures, on a loaded machine too.
+  const calSeconds = 8;
   // The home screen's emergency stop above is cleared first: an e-stopped
   // device does not move through the excitation.
   await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'rearm']);
@@ -525,8 +526,10 @@ try {
   const progressText = await page.textContent('#cal-progress-text');
   if (!new RegExp(`of ${calSeconds}\\.0 s captured`).test(progressText)) throw new Error(`progress text: ${progressText}`);
   console.log('calibration progress:', progressText);
-  await axe.check(page, 'device calibration (capturing)');
   await page.locator('#calibration-panel').screenshot({ path: path.join(outDir, 'console-device-calibration-capturing.png') });
+  await axe.check(page, 'device calibration (capturing)');
+  if (await page.getAttribute('#calibration-panel', 'data-state') !== 'capturing')
+    throw new Error('the capture ended before axe-core and the screenshot saw it: lengthen calSeconds');
   await page.waitForSelector('#calibration-panel[data-state="succeeded"] #cal-result:not([hidden])', { timeout: 60000 });
   const fitted = await page.$$eval('#cal-result tbody tr', (rows) => rows.map((r) => [...r.cells].map((c) => c.textContent)));
   if (fitted.length !== 3 || !fitted[2][1].endsWith(' mm') || !fitted[0][1].endsWith(' deg'))
