@@ -91,6 +91,44 @@ for (const b of TABS()) {
 }
 
 // ------------------------------------------------------------ patients
+// The languages the patient's page at home ships (rehab-display), each
+// named in English and in itself; '' leaves it to the device's display.
+const LANGUAGES = [
+  ['', "The device's own"], ['en', 'English'], ['es', 'Spanish (Español)'],
+  ['de', 'German (Deutsch)'], ['it', 'Italian (Italiano)'], ['zh-Hans', 'Chinese, Simplified (简体中文)'], ['ar', 'Arabic (العربية)'],
+];
+const languageName = (tag) => (LANGUAGES.find(([t]) => t === tag) || [tag, tag || 'the device\'s own'])[1];
+for (const s of document.querySelectorAll('select.language')) {
+  s.replaceChildren(...LANGUAGES.map(([v, t]) => el('option', { value: v, text: t })));
+}
+// Time-zone names offered as suggestions (any IANA name is accepted; the
+// server checks it against its tzdata).
+try {
+  $('zone-list').replaceChildren(...Intl.supportedValuesOf('timeZone').map((z) => el('option', { value: z })));
+} catch (e) { /* an older browser: no suggestions */ }
+
+// An instant (UTC, ISO 8601) as people read it in an IANA zone: the local
+// date and time with its offset ("2026-12-24 18:06 +10:00"); the UTC text
+// when the browser does not know the zone.
+function localTime(utc, zone) {
+  if (!utc) return '';
+  const t = new Date(utc);
+  if (!zone || Number.isNaN(t.getTime())) return utc;
+  try {
+    const parts = Object.fromEntries(new Intl.DateTimeFormat('en-CA', { timeZone: zone, year: 'numeric', month: '2-digit', day: '2-digit',
+      hour: '2-digit', minute: '2-digit', hourCycle: 'h23', timeZoneName: 'longOffset' }).formatToParts(t).map((p) => [p.type, p.value]));
+    const off = parts.timeZoneName === 'GMT' ? '+00:00' : parts.timeZoneName.replace('GMT', '');
+    return parts.year + '-' + parts.month + '-' + parts.day + ' ' + parts.hour + ':' + parts.minute + ' ' + off;
+  } catch (e) { return utc; }
+}
+
+// A local time from the API ("2026-12-25T00:13:33.333+10:00") as people
+// read it: "2026-12-25 00:13 +10:00" (date, minutes, the offset kept).
+function localText(t) {
+  const m = /^(\d{4}-\d{2}-\d{2})T(\d{2}:\d{2})(?::\d{2}(?:\.\d+)?)?(Z|[+-]\d{2}:\d{2})$/.exec(t || '');
+  return m ? m[1] + ' ' + m[2] + ' ' + (m[3] === 'Z' ? 'UTC' : m[3]) : (t || '');
+}
+
 async function refreshPatients() {
   const r = await api('GET', '/api/patients');
   if (!r.ok) { $('app-error').textContent = errorText(r); return; }
@@ -100,7 +138,8 @@ async function refreshPatients() {
     const show = el('button', { type: 'button', class: 'btn btn-small', text: 'Details', 'aria-label': 'Details of ' + p.id });
     show.addEventListener('click', () => showPatient(p.id));
     body.append(el('tr', { 'data-patient-id': p.id }, el('td', { text: p.id }), el('td', { text: p.alias }),
-      el('td', { text: p.therapist_id }), el('td', {}, show)));
+      el('td', { text: p.therapist_id }), el('td', { text: p.time_zone || "the clinic's", class: 'zone' }),
+      el('td', { text: languageName(p.language || ''), class: 'language' }), el('td', {}, show)));
   }
 }
 
@@ -108,13 +147,30 @@ $('patient-add').addEventListener('submit', async (ev) => {
   ev.preventDefault();
   const body = { alias: $('patient-alias').value };
   if ($('patient-id').value) body.id = $('patient-id').value;
+  if ($('patient-zone').value.trim()) body.time_zone = $('patient-zone').value.trim();
+  if ($('patient-language').value) body.language = $('patient-language').value;
   const r = await api('POST', '/api/patients', body);
   if (!r.ok) { $('patient-add-result').textContent = errorText(r); $('patient-add-result').className = 'error'; return; }
   $('patient-add-result').textContent = 'added ' + r.data.id;
   $('patient-add-result').className = 'ok';
-  $('patient-alias').value = '';
-  $('patient-id').value = '';
+  for (const id of ['patient-alias', 'patient-id', 'patient-zone', 'patient-language']) $(id).value = '';
   await refreshPatients();
+});
+
+// The shown patient's time zone and language (PATCH with the revision
+// read: a concurrent change is a conflict, said, nothing overwritten).
+$('patient-settings').addEventListener('submit', async (ev) => {
+  ev.preventDefault();
+  const p = state.patient;
+  if (!p) return;
+  const out = $('patient-settings-result');
+  const r = await api('PATCH', '/api/patients/' + encodeURIComponent(p.id),
+    { revision: p.revision, time_zone: $('patient-edit-zone').value.trim(), language: $('patient-edit-language').value });
+  if (!r.ok) { out.textContent = errorText(r); out.className = 'error'; return; }
+  await refreshPatients();
+  await showPatient(p.id);
+  $('patient-settings-result').textContent = 'saved: time zone ' + (r.data.time_zone || "the clinic's") + ', language ' + languageName(r.data.language || '');
+  $('patient-settings-result').className = 'ok';
 });
 
 async function showPatient(id) {
@@ -122,6 +178,13 @@ async function showPatient(id) {
   if (!r.ok) { $('app-error').textContent = errorText(r); return; }
   $('patient-detail').hidden = false;
   $('patient-detail-id').textContent = id;
+  state.patient = r.data;
+  const zone = r.data.time_zone_in_effect;
+  $('patient-edit-zone').value = r.data.time_zone || '';
+  $('patient-edit-zone').placeholder = "the clinic's (" + zone + ')';
+  $('patient-edit-zone-hint').textContent = 'In effect: ' + zone + (r.data.time_zone ? '' : ", the clinic's") + '; empty: the clinic\'s';
+  $('patient-edit-language').value = r.data.language || '';
+  $('patient-settings-result').textContent = '';
   // Opened from a list: the detail is where the keyboard and the eye go next.
   $('patient-detail-title').focus({ preventScroll: true });
   $('patient-detail').scrollIntoView({ block: 'start' });
@@ -131,7 +194,7 @@ async function showPatient(id) {
     rx.append(el('tr', {}, el('td', { text: v.id }), el('td', { text: String(v.version) }), el('td', { text: v.device_id }),
       el('td', { text: v.active ? 'active' : 'revoked' }),
       el('td', { text: v.delivery + (v.delivery_reason ? ': ' + v.delivery_reason : ''), class: 'delivery-' + v.delivery }),
-      el('td', { text: v.issued_utc })));
+      el('td', { text: localTime(v.issued_utc, zone), title: v.issued_utc })));
   }
   showPatientSessions(id);
   showPatientTrend(id);
@@ -195,7 +258,7 @@ async function showPatientSessions(id, offset = 0) {
     const open = el('button', { type: 'button', class: 'btn btn-small', text: 'Open', 'aria-label': 'Open session ' + s.session_id });
     open.addEventListener('click', () => showSession(id, s.device_id, s.session_id));
     body.append(el('tr', { 'data-session-id': s.session_id, 'data-device-id': s.device_id },
-      el('td', { text: s.started_local || s.started_utc }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
+      el('td', { text: localText(s.started_local || s.started_utc), class: 'nowrap' }), el('td', { text: s.device_id }), el('td', { text: s.session_id }),
       el('td', { text: s.status, class: 'session-' + s.status }), el('td', { text: String(s.blocks_completed) }),
       el('td', { text: String(m.repetitions ?? '-') }),
       el('td', { text: shown(m.tracking_md && m.tracking_md[0], m.unit, 2) }),
@@ -236,6 +299,7 @@ function showTab(name) {
   for (const t of document.querySelectorAll('.tab')) t.hidden = t.id !== 'tab-' + name;
 }
 
+const METRICS_SOURCE_TEXT = { stored: 'metrics as the recorder stored them', computed: 'metrics computed from the samples' };
 async function showSession(patientId, device, session) {
   const path = '/api/sessions/' + encodeURIComponent(device) + '/' + encodeURIComponent(session);
   const r = await api('GET', path);
@@ -245,18 +309,18 @@ async function showSession(patientId, device, session) {
   const j = r.data, s = j.session;
   $('session-title').textContent = device + '/' + session;
   $('session-summary').textContent = 'Patient ' + s.patient_id + ', prescription ' + s.prescription_id + ' v' +
-    s.prescription_version + '; started ' + (s.started_local || s.started_utc) + ', ' + (s.ended_utc ? 'ended ' + (s.ended_local || s.ended_utc) : 'not ended') +
-    ' (' + s.status + '); ' + s.samples_recorded + ' samples, ' + s.samples_lost + ' lost in ' + s.gaps + ' gap(s); metrics ' +
-    j.metrics_source + '.';
+    s.prescription_version + '; started ' + localText(s.started_local || s.started_utc) + ', ' + (s.ended_utc ? 'ended ' + localText(s.ended_local || s.ended_utc) : 'not ended') +
+    ' (' + s.status + '); ' + s.samples_recorded + ' samples, ' + s.samples_lost + ' lost in ' + s.gaps + ' gap(s); ' +
+    (METRICS_SOURCE_TEXT[j.metrics_source] || 'metrics ' + j.metrics_source) + '; times in ' + j.time_zone + '.';
   const blocks = $('session-blocks').querySelector('tbody');
   blocks.replaceChildren(...j.blocks.map((b) => el('tr', {}, el('td', { text: String(b.block_index + 1) }),
-    el('td', { text: b.mode }), el('td', { text: b.started_local || b.started_utc }), el('td', { text: b.ended_local || b.ended_utc || '' }),
+    el('td', { text: modeText(b.mode) }), el('td', { text: localText(b.started_local || b.started_utc) }), el('td', { text: localText(b.ended_local || b.ended_utc || '') }),
     el('td', { text: String(b.repetitions) }))));
   const events = $('session-events').querySelector('tbody');
   events.replaceChildren(
-    ...j.faults.map((f) => el('tr', { class: 'fault' }, el('td', { text: f.local || f.utc }),
+    ...j.faults.map((f) => el('tr', { class: 'fault' }, el('td', { text: localText(f.local || f.utc) }),
       el('td', { text: 'fault ' + f.code + (f.active ? ' raised: ' : ' cleared: ') + f.message }))),
-    ...j.gaps.map((g) => el('tr', { class: 'gap' }, el('td', { text: g.after_local || g.after_utc }),
+    ...j.gaps.map((g) => el('tr', { class: 'gap' }, el('td', { text: localText(g.after_local || g.after_utc) }),
       el('td', { text: g.count + ' sample(s) lost from sequence ' + g.first_missing }))));
   $('session-events').hidden = j.faults.length + j.gaps.length === 0;
   const box = $('session-report');
@@ -782,7 +846,7 @@ function renderHome(rows, devices) {
     const dev = r.devices.length === 0 ? [el('span', { class: 'note', text: 'no device assigned' })]
       : r.devices.map((x) => { const st = deviceState(x); return el('div', { 'data-device-id': x.id, 'data-state': st.key }, el('span', { class: 'who', text: x.id + ' ' }), badge(st.badge, st.text)); });
     const s = r.last;
-    const last = s ? [el('span', { text: (s.started_local || s.started_utc || '').replace('T', ' ').slice(0, 16) + ', ' + s.status }),
+    const last = s ? [el('span', { text: localText(s.started_local || s.started_utc) + ', ' + s.status }),
       el('span', { class: 'sub', text: headline(s) })]
       : [el('span', { class: 'note', text: r.sessionsError || 'no session yet' })];
     const a = r.adherence;
