@@ -35,6 +35,12 @@ rehab_test(test_fastdds_tcp_mutual_dial SOURCES test_tcp_mutual_dial.cpp LIBS re
 rehab_test(test_fastdds_writerproxy_gettid SOURCES test_writerproxy_gettid.cpp LIBS rehab::idl fastrtps ${CMAKE_DL_LIBS}
   LABELS dds TIMEOUT 60)
 
+# A TCP client whose bind response came back before its first logical port
+# was added is never discovered by the listener (patch 0009): the test delays
+# the library's connect() (interposed) to make that happen every time.
+rehab_test(test_fastdds_tcp_bind_response SOURCES test_tcp_bind_response.cpp LIBS fastrtps ${CMAKE_DL_LIBS}
+  LABELS dds TIMEOUT 120)
+
 # A listener's open-logical-port request on an accepted connection records its
 # transaction before the response can arrive (patch 0005): no response is
 # dropped as unknown. Pinned to one CPU (so alone: RESOURCE_LOCK heavy); 12
