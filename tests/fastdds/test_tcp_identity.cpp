@@ -176,45 +176,23 @@ TEST(FastddsTcpIdentity, ClientsOfOneProcessEachAnnounceTheirOwnPortAndEachRecei
     ASSERT_NE(clients.back(), nullptr) << "cannot create client " << i;
   }
 
-  // Heartbeats until every client has some, or 40 s. A separate 2.9.1 defect, not this
-  // patch's: now and then the listener never discovers a TCP client at all, with one client per
-  // process too (Debian's library and ours alike, about 1 run in 8; deploy/fastdds/README.md).
-  // A client the clinic has not discovered after 8 s is therefore created again (twice at most),
-  // and counted; the announced ports and the deliveries are what this test asserts.
+  // Heartbeats until every client has some, or 40 s (a client whose bind response came back
+  // before its first logical port was added was never discovered: patch 0009).
   rehab::msg::Heartbeat hb;
   hb.participant_id("clinic");
   hb.role("clinic");
-  const auto start = Clock::now();
-  const auto deadline = start + std::chrono::seconds(40);
+  const auto deadline = Clock::now() + std::chrono::seconds(40);
   auto all_received = [&] {
     for (const auto& c : clients)
       if (c->counter.received.load() < 3) return false;
     return true;
   };
-  std::vector<int> recreated(static_cast<std::size_t>(kClients), 0);
-  std::vector<Clock::time_point> created(static_cast<std::size_t>(kClients), start);
   uint64_t seq = 0;
   while (Clock::now() < deadline && !all_received()) {
     hb.heartbeat_sequence(++seq);
     writer->write(&hb);
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    const auto known = announced.snapshot();
-    for (int i = 0; i < kClients; ++i) {
-      const auto k = static_cast<std::size_t>(i);
-      if (known.count("client-" + std::to_string(i)) != 0 || recreated[k] >= 2 ||
-          Clock::now() - created[k] < std::chrono::seconds(8))
-        continue;
-      drop_client(clients[k]);
-      clients[k] = make_client(i);
-      ASSERT_NE(clients[k], nullptr) << "cannot create client " << i << " again";
-      ++recreated[k];
-      created[k] = Clock::now();
-    }
   }
-  for (int i = 0; i < kClients; ++i)
-    if (recreated[static_cast<std::size_t>(i)] > 0)
-      std::printf("client-%d: not discovered within 8 s, created again %d time(s) (the separate start-up defect)\n", i,
-                  recreated[static_cast<std::size_t>(i)]);
 
   const auto ports = announced.snapshot();
   const auto pid16 = static_cast<uint16_t>(getpid());

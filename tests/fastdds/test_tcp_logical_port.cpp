@@ -17,9 +17,9 @@
 // listening port connect to the clinic, which writes a Heartbeat every 20 ms;
 // each client should receive one within kServedWithin. The test asserts that
 // Fast DDS never dropped a logical-port response as unknown (its warning "the
-// transaction id wasn't registered", counted by a log consumer); clients never
-// served without such a drop are the open "never discovered" defect, reported. Inside deploy/netns-exec (ctest
-// labels dds;heavy).
+// transaction id wasn't registered", counted by a log consumer) and that every
+// client was served (a client whose bind response was ignored, patch 0009, was
+// never served either). Inside deploy/netns-exec (ctest labels dds;heavy).
 #include <gtest/gtest.h>
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
@@ -187,14 +187,9 @@ TEST(FastddsTcpLogicalPort, EveryClientOfTheListenerIsServedOverItsOwnConnection
   fdds::Log::Flush();  // the log is consumed on its own thread
   std::printf("%d of %d clients served; %d logical-port responses dropped as unknown\n", served,
               kRounds * kClients, g_unknown_responses.load());
-  // A client that heard nothing with no response dropped is the open "TCP
-  // client never discovered" defect (deploy/fastdds/README.md; 1 to 6 of 48
-  // here with every library, load-dependent): reported, not failed. The race
-  // this test is for leaves its trace in Fast DDS's log, counted below.
-  if (stranded > 0)
-    std::printf("%d client(s) never served with no response dropped: the open never-discovered defect\n", stranded);
   EXPECT_EQ(g_unknown_responses.load(), 0)
       << "Fast DDS dropped open-logical-port responses whose transaction it had not recorded yet";
+  EXPECT_EQ(stranded, 0) << "clients never heard the listener";
 }
 
 }  // namespace
