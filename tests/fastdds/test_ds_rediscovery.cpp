@@ -308,23 +308,13 @@ class DiscoveryServer : public ::testing::Test {
     const auto clinic_qos = wan_qos("clinic", kClinicPort, 0);
     const auto home_qos = wan_qos("home", 0, kClinicPort);
     ASSERT_TRUE(clinic_qos && home_qos) << "profile rehab_wan not found";
-    // A TCP client the server never discovers at start-up is a separate open
-    // defect (deploy/fastdds/README.md, "a TCP client that is never
-    // discovered"), not this test's: such a client is made again, once.
+    // Every client is discovered at start-up (one whose bind response was ignored never was:
+    // patch 0009).
     auto make = [&](fdds::DomainParticipant*& p, const fdds::DomainParticipantQos& q,
                     fdds::DomainParticipantListener* events, const char* name, const char* topic) {
-      for (int attempt = 0; attempt < 2; ++attempt) {
-        if (p != nullptr) {
-          std::printf("the server never discovered the %s client in 20 s (the open never-discovered defect): "
-                      "made again\n", name);
-          p->delete_contained_entities();
-          factory->delete_participant(p);
-        }
-        p = factory->create_participant(0, q, events);
-        if (p == nullptr || !add_endpoint(p, topic, true)) return false;
-        if (server.wait_discovered(name, Clock::now() + 20s)) return true;
-      }
-      return false;
+      p = factory->create_participant(0, q, events);
+      if (p == nullptr || !add_endpoint(p, topic, true)) return false;
+      return server.wait_discovered(name, Clock::now() + 20s).has_value();
     };
     ASSERT_TRUE(make(clinic, *clinic_qos, &clinic_events, "clinic", "rehab/test/ds_clinic"))
         << "the server never discovered the clinic client";

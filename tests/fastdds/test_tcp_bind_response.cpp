@@ -20,12 +20,11 @@
 // hands the connect's completion to asio's thread), and pthread_mutex_lock():
 // the creating thread's next lock after that registration (at the latest
 // add_logical_port's) waits kConnectDelay first, by which the bind exchange
-// on loopback has long finished. In
-// kRounds rounds, kClients TCP participants without a listening port are made
-// with the listener as initial peer; the listener must discover every one of
-// them, and each of them the listener, within kDiscoveredWithin. Unpatched
-// (rehab.9) nearly every client is never discovered. Inside deploy/netns-exec
-// (ctest label dds).
+// on loopback has long finished. In kRounds rounds, kClients TCP participants
+// without a listening port are made with the listener as initial peer; the
+// listener must discover every one of them, and each of them the listener,
+// within kDiscoveredWithin. Unpatched (rehab.9) no client is discovered.
+// Inside deploy/netns-exec (ctest label dds).
 #include <gtest/gtest.h>
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
