@@ -23,8 +23,7 @@
 //
 // Needs deploy/security/rehab-pki (REHAB_SOURCE_DIR, else the source dir this
 // was built from) and runs inside deploy/netns-exec. Exit 0: every round
-// passed (at most two homes of a round may stay unmatched: an open defect,
-// reported); 2: more did not match in time, after the two re-runs the test
+// passed (at most two homes of a round may stay unmatched, reported); 2: more did not match in time, after the two re-runs the test
 // allows in all (it names the homes); 3: set-up failed; 4: a home crashed or
 // exited non-zero otherwise; 128 + signal: a process crashed.
 #include <fcntl.h>
@@ -252,7 +251,7 @@ int round_main(int round, int homes, const std::string& profiles, const std::str
   for (pid_t k : kids) {
     int st = 0;
     waitpid(k, &st, 0);
-    // Exit 2: a home that heard nothing (the open defect below), not a teardown failure.
+    // Exit 2: a home that heard nothing (see below), not a teardown failure.
     if (!WIFEXITED(st) || (WEXITSTATUS(st) != 0 && WEXITSTATUS(st) != 2)) {
       ++bad_exit;
       std::printf("  round %d: home pid %d %s %d\n", round, static_cast<int>(k),
@@ -267,14 +266,15 @@ int round_main(int round, int homes, const std::string& profiles, const std::str
   close(go[1]);
   close(report[0]);
   if (bad_exit != 0) return 4;
-  // Homes that never matched are the open "TCP client never discovered"
-  // defect (deploy/fastdds/README.md), 1-2 of 16 in some rounds with every
-  // library: up to kUnmatchedAllowed of them leave the teardown this test is
-  // for with enough connected homes, so the round counts, said aloud.
+  // Homes that never matched, 1-2 of 16 in some rounds with every library
+  // before patch 0009 (a TCP client never discovered; whether 0009 is their
+  // cure is not shown: deploy/fastdds/README.md, "0009: the reproduction"):
+  // up to kUnmatchedAllowed of them leave the teardown this test is for with
+  // enough connected homes, so the round counts, said aloud.
   const int unmatched = homes - std::min(ok, static_cast<int>(infos.size()));
   if (unmatched > kUnmatchedAllowed) return 2;
   if (unmatched > 0)
-    std::printf("round %d: %d home(s) never matched (the open never-discovered defect); the teardown was tested with "
+    std::printf("round %d: %d home(s) never matched (a TCP client never discovered); the teardown was tested with "
                 "the other %d\n", round, unmatched, homes - unmatched);
   return 0;
 }
@@ -318,9 +318,9 @@ int main(int argc, char** argv) {
     } else {
       rc = WEXITSTATUS(st);
     }
-    // A home that never matched is a separate open defect (a TCP client the
-    // listener never discovers, deploy/fastdds/README.md); such a round is
-    // run again, twice at most. A crash is never retried.
+    // A home that never matched is not this test's defect (a TCP client the
+    // listener never discovered, see above); such a round is run again, twice
+    // at most. A crash is never retried.
     if (rc == 2 && retries < 2) {
       ++retries;
       std::printf("round %d: not every home matched; run again (%d of 2)\n", r, retries);
