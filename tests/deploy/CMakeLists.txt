@@ -54,7 +54,7 @@ endif()
 if(REHAB_BUILD_TESTS AND TARGET rehab-clinic AND TARGET rehab-recorder AND TARGET rehab-device AND TARGET rehab-calibrate)
   add_test(NAME test_deploy_kill9 COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_kill9.sh ${CMAKE_BINARY_DIR}/bin)
   # heavy: five services; beside the main jobs it made their control loops overrun (loop_overrun_streak).
-  set_tests_properties(test_deploy_kill9 PROPERTIES LABELS "dds;e2e" TIMEOUT 240 RESOURCE_LOCK heavy ENVIRONMENT "${deploy_env}")
+  set_tests_properties(test_deploy_kill9 PROPERTIES LABELS "dds;e2e" TIMEOUT 300 RESOURCE_LOCK heavy ENVIRONMENT "${deploy_env}")
 endif()
 
 # Two recorders --share-devices on one PostgreSQL site, kill -9 of one

@@ -411,12 +411,15 @@ wait_for 10 serving && ok "serve restarted (it persists nothing: results, versio
   fail "serve did not come back: $(log_since calibrate $n_cal | tail -3)"
 if [[ -x "$calreq" ]]; then
   # The killed serve's excitation block runs on to its end (the device keeps
-  # its last command); a capture started on top of it begins from wherever
-  # that left the handle, and its first phase may not move enough (seen at
-  # load 10: 1.07 deg about base X, refused). So wait until it has ended.
+  # its last command): wait until it has. The new capture then starts from
+  # wherever that block left the handle; killed in its second phase (the
+  # screwdriver's turns, +-60 deg about Z'), the ladle's approach back takes
+  # 2-3 s of the first phase, and 10 s (5 per phase) left too little cone
+  # (1.1 and 3.7 deg about base X, refused, in 2 runs at load 10), so the
+  # capture is rehab-console calibrate's default 20 s.
   not_moving() { read -r mode _ < <(state); [[ "$mode" != 2 ]]; }
   wait_for 15 not_moving || fail "the killed serve's excitation still runs 15 s later: $(state)"
-  res=$("$calreq" --device-id $DEV --request-id k9-cal-2 --capture-s 10 --excitation --timeout-s 45 2>&1) || true
+  res=$("$calreq" --device-id $DEV --request-id k9-cal-2 --capture-s 20 --excitation --timeout-s 45 2>&1) || true
   echo "result: $res"
   read -r st ver < <(python3 -c 'import json,sys
 try:
