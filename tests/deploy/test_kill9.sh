@@ -410,7 +410,16 @@ serving() { log_since calibrate $n_cal | grep -q "waiting for calibration reques
 wait_for 10 serving && ok "serve restarted (it persists nothing: results, versions and applied offsets are the device's)" ||
   fail "serve did not come back: $(log_since calibrate $n_cal | tail -3)"
 if [[ -x "$calreq" ]]; then
-  res=$("$calreq" --device-id $DEV --request-id k9-cal-2 --capture-s 10 --excitation --timeout-s 45 2>&1) || true
+  # The killed serve's excitation block runs on to its end (the device keeps
+  # its last command): wait until it has. The new capture then starts from
+  # wherever that block left the handle; killed in its second phase (the
+  # screwdriver's turns, +-60 deg about Z'), the ladle's approach back takes
+  # 2-3 s of the first phase, and 10 s (5 per phase) left too little cone
+  # (1.1 and 3.7 deg about base X, refused, in 2 runs at load 10), so the
+  # capture is rehab-console calibrate's default 20 s.
+  not_moving() { read -r mode _ < <(state); [[ "$mode" != 2 ]]; }
+  wait_for 15 not_moving || fail "the killed serve's excitation still runs 15 s later: $(state)"
+  res=$("$calreq" --device-id $DEV --request-id k9-cal-2 --capture-s 20 --excitation --timeout-s 45 2>&1) || true
   echo "result: $res"
   read -r st ver < <(python3 -c 'import json,sys
 try:
