@@ -56,6 +56,16 @@ if(NOT _rehab_fastdds_prefix STREQUAL "")
     message(FATAL_ERROR "REHAB_FASTDDS_PREFIX=${_rehab_fastdds_prefix} holds no Fast DDS "
       "(no lib/cmake/fastrtps/fastrtps-config.cmake): run deploy/fastdds/build-fastdds")
   endif()
+  # A cached fastrtps_DIR wins over PATHS: one outside the prefix (a cache
+  # made for Debian's library before the choice was recorded) is searched again.
+  if(fastrtps_DIR)
+    get_filename_component(_dir "${fastrtps_DIR}" REALPATH)
+    get_filename_component(_pre "${_rehab_fastdds_prefix}" REALPATH)
+    string(FIND "${_dir}/" "${_pre}/" _at)
+    if(NOT _at EQUAL 0)
+      unset(fastrtps_DIR CACHE)
+    endif()
+  endif()
   find_package(fastrtps 2.9 REQUIRED CONFIG PATHS "${_rehab_fastdds_prefix}" NO_DEFAULT_PATH)
   set(REHAB_FASTDDS_PATCHED ON)
   get_filename_component(REHAB_FASTDDS_LIBDIR "${_rehab_fastdds_prefix}/lib" REALPATH)
