@@ -11,6 +11,7 @@
 #include "clinic/api/routes.hpp"
 #include "clinic/prescription/json_codec.hpp"
 #include "device/core/document_limits.hpp"
+#include "device/core/log.hpp"
 #include "device/http/boundary.hpp"
 
 namespace rehab::clinic {
@@ -82,9 +83,13 @@ void log_internal_error(const HttpRequest& req, const char* what) noexcept {
     if (where.size() > 200) where.resize(200);
     for (auto& ch : where)
       if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) >= 0x7f) ch = '?';
-    std::fprintf(stderr, "rehab-clinic: internal error while handling %s: %s\n", where.c_str(), what);
+    log::error("internal error while handling %s: %s", where.c_str(), what);
   } catch (...) {
-    std::fprintf(stderr, "rehab-clinic: internal error while handling a request: %s\n", what);
+    // Formatting failed (no memory): the bare message, still one line.
+    try {
+      log::error("internal error while handling a request: %s", what);
+    } catch (...) {
+    }
   }
 }
 

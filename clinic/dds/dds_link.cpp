@@ -59,7 +59,9 @@ struct DdsLink::Impl {
 
   explicit Impl(ClinicCore& c, DdsLinkOptions o) : core(c), options(std::move(o)) {}
 
-  void log(const std::string& line) const { rehab::log::info("dds: %s", line.c_str()); }
+  // Every line here is a problem the link works around (it retries, drops a
+  // sample): a warning in the journal.
+  void log(const std::string& line) const { rehab::log::warning("dds: %s", line.c_str()); }
 
   // Every device's target (the full scan, every reconcile_period). Changes
   // handed over before it are in what it reads (they are handed after their

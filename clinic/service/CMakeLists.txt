@@ -6,5 +6,5 @@
 rehab_library(clinic_service
   SOURCES passwords.cpp throttle.cpp checks.cpp context.cpp authentication.cpp directory.cpp deliveries.cpp
           prescriptions.cpp fleet.cpp sessions.cpp calibrations.cpp core.cpp attention.cpp
-  PUBLIC rehab::prescription rehab::recording
+  PUBLIC rehab::prescription rehab::recording rehab::log
   PRIVATE rehab::review PkgConfig::SODIUM)

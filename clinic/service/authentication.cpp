@@ -15,7 +15,7 @@ constexpr std::int64_t kNsPerS = 1'000'000'000;
 }  // namespace
 
 Authentication::Authentication(ServiceContext& c) : c_(c), throttle_(c.options().throttle) {
-  if (!init_crypto()) c_.log("libsodium failed to initialise: logins will fail");
+  if (!init_crypto()) c_.log("libsodium failed to initialise: logins will fail", rehab::log::Level::kError);
 }
 
 const std::string& Authentication::dummy_hash() {

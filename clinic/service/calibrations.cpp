@@ -367,7 +367,7 @@ void Calibrations::on_device_notice(const std::string& device_id, const std::str
   j.updated_utc_ns = c_.now();
   audit("device:" + device_id, "calibration.refused", device_id,
         {{"request_id", j.request_id}, {"version", version}, {"reason", why}});
-  c_.log("device " + device_id + " refused calibration version " + std::to_string(version) + ": " + why);
+  c_.log("device " + device_id + " refused calibration version " + std::to_string(version) + ": " + why, rehab::log::Level::kWarning);
 }
 
 }  // namespace rehab::clinic

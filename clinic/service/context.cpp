@@ -14,9 +14,7 @@ using rx::Errc;
 ServiceContext::ServiceContext(std::unique_ptr<rx::ClinicStore> store, CoreOptions options, Clock clock)
     : store_(std::move(store)), options_(options), clock_(std::move(clock)) {}
 
-void ServiceContext::log(const std::string& line) const {
-  std::fprintf(stderr, "rehab-clinic %s: %s\n", rx::format_utc(clock_()).c_str(), line.c_str());
-}
+void ServiceContext::log(const std::string& line, rehab::log::Level level) const { rehab::log::write(level, line); }
 
 Status require_admin(const Principal& p) {
   if (!p.is_admin()) return rx::fail(Errc::kForbidden, "only an admin may do this (you are " + p.actor() + ")");

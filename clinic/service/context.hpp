@@ -15,6 +15,7 @@
 #include <string>
 
 #include "clinic/prescription/store.hpp"
+#include "device/core/log.hpp"
 #include "clinic/service/types.hpp"
 
 namespace rehab::clinic {
@@ -35,8 +36,10 @@ class ServiceContext {
     auto z = TimeZone::named(pt.time_zone);
     return z ? *z : options_.time_zone;
   }
-  // One line on stderr, "rehab-clinic <time>: <line>".
-  void log(const std::string& line) const;
+  // One line through the program's log (device/core/log.hpp): its severity
+  // reaches journald, and the time is stamped once (by the journal under
+  // systemd, by the log otherwise).
+  void log(const std::string& line, rehab::log::Level level = rehab::log::Level::kInfo) const;
 
   [[nodiscard]] std::unique_lock<std::mutex> lock() const { return std::unique_lock<std::mutex>(mutex_); }
   // Only with lock() held.

@@ -40,7 +40,7 @@ void Deliveries::changed_locked(const std::string& device_id) {
   auto versions = c_.store().device_versions(device_id);
   if (!versions) {
     // The periodic full reconcile of the link publishes it later.
-    c_.log("cannot read prescriptions of device " + device_id + ": " + versions.error().message);
+    c_.log("cannot read prescriptions of device " + device_id + ": " + versions.error().message, rehab::log::Level::kError);
     return;
   }
   if (auto t = target_of(*versions)) changed(*t);
@@ -65,13 +65,13 @@ std::vector<rx::PrescriptionVersion> Deliveries::publication_targets() {
   auto lock = c_.lock();
   auto ds = c_.store().devices();
   if (!ds) {
-    c_.log("cannot read devices: " + ds.error().message);
+    c_.log("cannot read devices: " + ds.error().message, rehab::log::Level::kError);
     return out;
   }
   for (const auto& d : *ds) {
     auto versions = c_.store().device_versions(d.id);
     if (!versions) {
-      c_.log("cannot read prescriptions of device " + d.id + ": " + versions.error().message);
+      c_.log("cannot read prescriptions of device " + d.id + ": " + versions.error().message, rehab::log::Level::kError);
       continue;
     }
     if (auto t = target_of(*versions)) out.push_back(with_language(std::move(*t)));
@@ -88,7 +88,7 @@ void Deliveries::mark_published(const rx::PrescriptionVersion& v, std::int64_t t
     if (auto ok = c_.store().set_delivery(v.id, v.version, state, cur->delivery_reason, t_utc_ns, 0,
                                        c_.system_ctx("system:dds"));
         !ok)
-      c_.log("cannot record the publication of " + v.id + " v" + std::to_string(v.version) + ": " + ok.error().message);
+      c_.log("cannot record the publication of " + v.id + " v" + std::to_string(v.version) + ": " + ok.error().message, rehab::log::Level::kError);
   }
 }
 
@@ -99,14 +99,14 @@ void Deliveries::on_ack(const Ack& a) {
     auto v = c_.store().prescription(a.prescription_id, a.version);
     if (!v) {
       c_.log("acknowledgement from " + a.device_id + " for unknown prescription " + a.prescription_id + " v" +
-          std::to_string(a.version) + " ignored");
+          std::to_string(a.version) + " ignored", rehab::log::Level::kWarning);
       (void)c_.store().append_audit({0, c_.now(), actor, "prescription.ack.unknown", "prescription", a.prescription_id,
                                   json({{"version", a.version}, {"accepted", a.accepted}}).dump()});
       return;
     }
     if (v->device_id != a.device_id) {
       c_.log("acknowledgement from " + a.device_id + " for " + a.prescription_id + " (a prescription of device " +
-          v->device_id + ") ignored");
+          v->device_id + ") ignored", rehab::log::Level::kWarning);
       (void)c_.store().append_audit({0, c_.now(), actor, "prescription.ack.mismatch", "prescription", a.prescription_id,
                                   json({{"version", a.version}, {"device_id", v->device_id}}).dump()});
       return;
@@ -129,7 +129,7 @@ void Deliveries::on_ack(const Ack& a) {
       const std::string reason = a.reason.empty() ? "rejected without a reason" : a.reason;
       if (v->delivery != rx::Delivery::kRejected || v->delivery_reason != reason)
         (void)c_.store().set_delivery(v->id, v->version, rx::Delivery::kRejected, reason, 0, a.t_utc_ns, c);
-      c_.log("device " + a.device_id + " rejected " + v->id + " v" + std::to_string(v->version) + ": " + reason);
+      c_.log("device " + a.device_id + " rejected " + v->id + " v" + std::to_string(v->version) + ": " + reason, rehab::log::Level::kWarning);
     }
     // A refusal puts the version in force back on the topic.
     changed_locked(a.device_id);

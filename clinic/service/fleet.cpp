@@ -71,7 +71,7 @@ void Fleet::on_device_info(const rx::DeviceInfoUpdate& u) {
     auto lock = c_.lock();
     auto d = c_.store().apply_device_info(u, c_.system_ctx("device:" + u.id));
     if (!d) {
-      c_.log("cannot store DeviceInfo of " + u.id + ": " + d.error().message);
+      c_.log("cannot store DeviceInfo of " + u.id + ": " + d.error().message, rehab::log::Level::kError);
       return;
     }
   }
@@ -163,7 +163,7 @@ void Fleet::on_link_silent(const std::string& device_id, std::uint32_t step, dou
     silent_.insert(device_id);
   }
   c_.log("device " + device_id + " matched but silent for " + std::to_string(silent_s) + " s: " + action +
-         " (step " + std::to_string(step) + ")");
+         " (step " + std::to_string(step) + ")", rehab::log::Level::kWarning);
   auto lock = c_.lock();
   (void)c_.store().append_audit({0, c_.now(), "system", "device.link.recover", "device", device_id,
                                  json{{"step", step}, {"silent_s", silent_s}, {"action", action}}.dump()});

@@ -285,7 +285,7 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
 void Prescriptions::on_session(const rx::SessionReport& s) {
   auto lock = c_.lock();
   auto r = c_.store().record_session(s);
-  if (!r) c_.log("cannot store session " + s.session.session_id + " of " + s.session.device_id + ": " + r.error().message);
+  if (!r) c_.log("cannot store session " + s.session.session_id + " of " + s.session.device_id + ": " + r.error().message, rehab::log::Level::kError);
 }
 
 

@@ -14,6 +14,7 @@ rehab_library(control
           modes/idle.cpp modes/hold.cpp modes/passive.cpp modes/spring.cpp modes/admittance.cpp
           modes/assist.cpp modes/rom.cpp
           controller.cpp plan.cpp
-  PUBLIC rehab::task rehab::hardware rehab::config Threads::Threads)
+  PUBLIC rehab::task rehab::hardware rehab::config Threads::Threads
+  PRIVATE rehab::log)
 rehab_hot_path(rehab_control)
 rehab_hot_path(rehab_task)

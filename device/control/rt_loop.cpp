@@ -11,6 +11,7 @@
 #include <future>
 
 #include "device/core/clock.hpp"
+#include "device/core/log.hpp"
 
 namespace rehab::control {
 
@@ -167,7 +168,8 @@ Status RtLoop::start(std::int64_t period_ns, const RtOptions& opt, Callback cb) 
     return tl::unexpected(r.error());
   }
   report_ = *r;
-  if (!report_.warning.empty()) std::fprintf(stderr, "rehab-device: warning: %s\n", report_.warning.c_str());
+  // Here, on the starting thread: the control thread never logs.
+  if (!report_.warning.empty()) log::warning("%s", report_.warning.c_str());
   return {};
 }
 

@@ -4,4 +4,4 @@
 rehab_library(websocket
   SOURCES websocket.cpp ws_server.cpp
   PUBLIC rehab::core
-  PRIVATE OpenSSL::Crypto)
+  PRIVATE rehab::log OpenSSL::Crypto)

@@ -15,6 +15,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include "device/core/log.hpp"
 #include "device/websocket/websocket.hpp"
 
 namespace rehab::display {
@@ -35,9 +36,9 @@ bool guarded(const char* which, F&& f) noexcept {
     f();
     return true;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "rehab-display: WebSocket %s handler failed: %s\n", which, e.what());
+    log::error("WebSocket %s handler failed: %s", which, e.what());
   } catch (...) {
-    std::fprintf(stderr, "rehab-display: WebSocket %s handler failed (unknown exception)\n", which);
+    log::error("WebSocket %s handler failed (unknown exception)", which);
   }
   return false;
 }

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <regex>
 #include <sstream>
 #include <string>
 
@@ -130,6 +132,18 @@ TEST_F(DeliveriesTest, AnAcknowledgementFromTheWrongDeviceChangesNothing) {
   (void)deliveries().take_changes();
   deliveries().on_ack({"ulrr-b", v.id, v.version, false, "not mine", 1});
   EXPECT_TRUE(deliveries().take_changes().empty());
+}
+
+// The service's log lines go through device/core/log.hpp: a problem is a
+// warning (journald's priority under systemd), stamped once, by the log.
+TEST_F(DeliveriesTest, AnAcknowledgementOfAnUnknownPrescriptionIsAWarningStampedOnce) {
+  testing::internal::CaptureStderr();
+  deliveries().on_ack({"ulrr-a", "rx-none", 1, true, "", 1});
+  const std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_NE(err.find("warning: acknowledgement from ulrr-a for unknown prescription rx-none"), std::string::npos)
+      << err;
+  const std::regex stamp("[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}");
+  EXPECT_EQ(std::distance(std::sregex_iterator(err.begin(), err.end(), stamp), std::sregex_iterator()), 1) << err;
 }
 
 }  // namespace
