@@ -116,6 +116,11 @@ void install_fastdds_log() {
   std::call_once(once, [] {
     fdds::Log::ClearConsumers();
     fdds::Log::RegisterConsumer(std::make_unique<BoundedConsumer>());
+    // Fast DDS drops entries below its own verbosity before any consumer
+    // sees them, and its default (Error) hides its warnings: --log-level
+    // debug shows them too (bounded like the rest). Only ever raised, so a
+    // program that chose a verbosity itself keeps it.
+    if (log::enabled(log::Level::kDebug)) fdds::Log::SetVerbosity(fdds::Log::Kind::Warning);
   });
 }
 

@@ -15,7 +15,8 @@
 //   * writes at most LogLimiter::kBudget entries per category per window
 //     through the program's log (device/core/log.hpp: Fast DDS's Error and
 //     Warning as journald's error and warning, Info as info) and then says
-//     how many it suppressed, and
+//     how many it suppressed (Fast DDS's own verbosity stays Error, its
+//     default, unless the program's log shows debug: then Warning), and
 //   * recognises the wedged receive thread (LogLimiter::kWedgeRate empty
 //     reads within a second: a healthy link produces none) and then stops
 //     the service the way its supervisor expects: one clear line, SIGTERM to

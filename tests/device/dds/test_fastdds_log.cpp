@@ -2,13 +2,36 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
 #include <thread>
+
+#include <fastdds/dds/log/Log.hpp>
+
+#include "device/core/log.hpp"
 
 namespace rehab::dds {
 namespace {
 
 using namespace std::chrono_literals;
 using Clock = LogLimiter::Clock;
+
+// --log-level debug lets Fast DDS's warnings through its own filter (its
+// default verbosity, Error, drops them before any consumer), into the log.
+TEST(FastDdsLog, DebugThresholdShowsFastDdsWarnings) {
+  namespace fdds = eprosima::fastdds::dds;
+  ASSERT_EQ(fdds::Log::GetVerbosity(), fdds::Log::Kind::Error);
+  log::set_threshold(log::Level::kDebug);
+  install_fastdds_log();
+  EXPECT_EQ(fdds::Log::GetVerbosity(), fdds::Log::Kind::Warning);
+  testing::internal::CaptureStderr();
+  EPROSIMA_LOG_WARNING(REHAB_TEST, "a warning of Fast DDS");
+  fdds::Log::Flush();
+  const std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_NE(err.find("warning: "), std::string::npos) << err;
+  EXPECT_NE(err.find("a warning of Fast DDS"), std::string::npos) << err;
+  log::set_threshold(log::Level::kInfo);
+  fdds::Log::SetVerbosity(fdds::Log::Kind::Error);
+}
 
 TEST(LogLimiter, PrintsABudgetPerCategoryThenCounts) {
   LogLimiter l;
