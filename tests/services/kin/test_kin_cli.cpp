@@ -125,6 +125,31 @@ TEST(KinCli, HelpDocumentsExitCodes) {
   EXPECT_EQ(kin({"trajectory", "ulrr", "--help"}).code, 0);
 }
 
+// --json: the CSV outputs as one JSON array, JSON unchanged, the exit codes kept.
+TEST(KinCli, JsonEverywhere) {
+  Outcome r = kin({"trajectory", "ulrr", "eight", "--rate-hz", "10", "--json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  json j = r.j();
+  ASSERT_TRUE(j.is_array());
+  ASSERT_GT(j.size(), 2u);
+  EXPECT_EQ(j[0].at("t_s").get<double>(), 0.0);
+  EXPECT_EQ(j[0].at("y_mm").get<double>(), 220.0);
+  EXPECT_NEAR(j[1].at("t_s").get<double>(), 0.1, 1e-12);
+  r = kin({"--json", "ulrr", "ik", "--batch"}, "0,220\n0,900\n");
+  EXPECT_EQ(r.code, 1);
+  j = r.j();
+  ASSERT_EQ(j.size(), 2u);
+  EXPECT_EQ(j[0].size(), 2u);
+  EXPECT_TRUE(j[0][0].is_number());
+  EXPECT_EQ(j[1].at("error").get<std::string>().rfind("line 2: ", 0), 0u) << j[1];
+  r = kin({"spindle", "ik", "--pose", "0,0,30", "--json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NEAR(r.j().at("theta_deg")[0].get<double>(), -19.8702, 5e-5);
+  r = kin({"spindle", "ik", "--batch", "--json"}, "");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_EQ(r.j(), json::array());
+}
+
 TEST(KinCli, MissingOrUnknownCommands) {
   expect_failure(kin({}), 64, "choose a command: spindle | ulrr | trajectory");
   expect_failure(kin({"spindle"}), 64, "rehab-kin spindle: choose a command: ik | fk | workspace | sweep");
