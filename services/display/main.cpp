@@ -77,8 +77,7 @@ static int run_main(int argc, char** argv) {
     return style.usage_error("--port + 1 is not a port: give --ws-port");
   }
   if (auto problem = rehab::contract::language_tag_problem(language)) {
-    std::fprintf(stderr, "rehab-display: --language: %s\n", problem->c_str());
-    return 2;
+    return style.usage_error("--language: " + *problem);
   }
   opt.model.language = rehab::contract::canonical_language_tag(language);
   opt.model.tolerance_m = tolerance_mm * 1e-3;
