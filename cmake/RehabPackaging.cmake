@@ -27,11 +27,20 @@ set(REHAB_SUMMARY_rehab-console "RehabLink therapist command line over the clini
 set(REHAB_SUMMARY_rehab-review "RehabLink session review: metrics, trends, CSV/MCAP export, HTML reports")
 set(REHAB_SUMMARY_rehab-cmd "RehabLink operator tool: send one exercise command to a device")
 set(REHAB_SUMMARY_rehab-kin "RehabLink kinematics of SPINDLE and the ULRR")
+set(REHAB_SUMMARY_rehab-pki "RehabLink DDS-Security and web PKI of a clinic (openssl)")
 
-# rehab_man_page(<executable> <component>): <exe>.1 from its --help and
-# --version (help2man), rebuilt when the executable is, installed with it;
-# and its bash completion (long options read from --help by bash-completion).
+# rehab_man_page(<executable> <component> [<program file> <target making it>]):
+# <exe>.1 from its --help and --version (help2man), rebuilt when the
+# executable is, installed with it; and its bash completion (long options
+# read from --help by bash-completion). The file and target default to the
+# executable target's.
 function(rehab_man_page name component)
+  set(_program $<TARGET_FILE:${name}>)
+  set(_depends ${name})
+  if(ARGC GREATER 3)
+    set(_program ${ARGV2})
+    set(_depends ${ARGV2} ${ARGV3})
+  endif()
   install(FILES ${PROJECT_SOURCE_DIR}/deploy/package/bash-completion
     DESTINATION ${CMAKE_INSTALL_DATADIR}/bash-completion/completions RENAME ${name} COMPONENT ${component})
   if(NOT REHAB_HELP2MAN)
@@ -45,8 +54,8 @@ function(rehab_man_page name component)
   add_custom_command(OUTPUT ${_out}
     COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/man
     COMMAND ${REHAB_HELP2MAN} --no-info --no-discard-stderr --section=1 --source=RehabLink
-            "--name=${_summary}" --output=${_out} $<TARGET_FILE:${name}>
-    DEPENDS ${name}
+            "--name=${_summary}" --output=${_out} ${_program}
+    DEPENDS ${_depends}
     COMMENT "man page of ${name} (help2man)"
     VERBATIM)
   add_custom_target(${name}_man ALL DEPENDS ${_out})
@@ -62,7 +71,19 @@ set(REHAB_UNITDIR lib/systemd/system)
 # ---- rehablink-common ---------------------------------------------------------
 install(FILES ${_deploy}/systemd/rehablink.sysusers DESTINATION lib/sysusers.d RENAME rehablink.conf COMPONENT common)
 install(FILES ${_deploy}/systemd/rehablink.tmpfiles DESTINATION lib/tmpfiles.d RENAME rehablink.conf COMPONENT common)
-install(PROGRAMS ${_deploy}/security/rehab-pki DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT common)
+# rehab-pki with its --version line (release and commit) filled in.
+set(_pki ${PROJECT_BINARY_DIR}/package/bin/rehab-pki)
+set(_git_cpp ${PROJECT_BINARY_DIR}/generated/rehab_git_commit.cpp)
+add_custom_command(OUTPUT ${_pki}
+  COMMAND ${CMAKE_COMMAND} -DINPUT=${_deploy}/security/rehab-pki -DOUTPUT=${_pki} -DVERSION=${PROJECT_VERSION}
+          -DGIT_CPP=${_git_cpp} -P ${PROJECT_SOURCE_DIR}/cmake/RehabPkiVersion.cmake
+  DEPENDS ${_deploy}/security/rehab-pki ${_git_cpp} ${PROJECT_SOURCE_DIR}/cmake/RehabPkiVersion.cmake
+  COMMENT "rehab-pki with its version line"
+  VERBATIM)
+add_custom_target(rehab_pki_installed ALL DEPENDS ${_pki})
+add_dependencies(rehab_pki_installed rehab_version_git)
+install(PROGRAMS ${_pki} DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT common)
+rehab_man_page(rehab-pki common ${_pki} rehab_pki_installed)
 install(FILES ${_deploy}/systemd/rehab-pki-check@.service ${_deploy}/systemd/rehab-pki-check@.timer
   DESTINATION ${REHAB_UNITDIR} COMPONENT common)
 # rehab-pki's templates (it finds them beside itself or in <prefix>/share/rehablink/security).

@@ -30,13 +30,13 @@ m="$out/main" f="$out/foreign"
 "$pki" init --pki "$m" >/dev/null
 "$pki" governance --pki "$m" >/dev/null
 for r in clinic recorder calibrate discovery bridge; do "$pki" identity --pki "$m" --role $r >/dev/null; done
-"$pki" identity --pki "$m" --role device --id dev-1 >/dev/null
-"$pki" identity --pki "$m" --role device --id dev-2 >/dev/null
-"$pki" identity --pki "$m" --role device --id dev-3 --not-before "now - 10 days" --not-after "now - 1 day" --cert-days 30 >/dev/null
-"$pki" identity --pki "$m" --role device --id dev-4 --not-before "now + 2 days" --not-after "now + 30 days" >/dev/null
-"$pki" identity --pki "$m" --role device --id dev-5 --cert-not-after "now - 1 day" >/dev/null
-"$pki" identity --pki "$m" --role display --id dev-1 >/dev/null
-"$pki" identity --pki "$m" --role device --id dev-6 >/dev/null
+"$pki" identity --pki "$m" --role device --device-id dev-1 >/dev/null
+"$pki" identity --pki "$m" --role device --device-id dev-2 >/dev/null
+"$pki" identity --pki "$m" --role device --device-id dev-3 --not-before "now - 10 days" --not-after "now - 1 day" --cert-days 30 >/dev/null
+"$pki" identity --pki "$m" --role device --device-id dev-4 --not-before "now + 2 days" --not-after "now + 30 days" >/dev/null
+"$pki" identity --pki "$m" --role device --device-id dev-5 --cert-not-after "now - 1 day" >/dev/null
+"$pki" identity --pki "$m" --role display --device-id dev-1 >/dev/null
+"$pki" identity --pki "$m" --role device --device-id dev-6 >/dev/null
 cp -r "$m/identities/device-dev-6" "$out/bad/stolen-dev-6"
 cp -r "$m/identities/clinic" "$out/bad/clinic-before-revocation"
 "$pki" revoke --pki "$m" device-dev-6 >/dev/null
@@ -47,7 +47,7 @@ openssl crl -in "$out/lapsed/ca/identity_ca.crl.pem" -noout -nextupdate >/dev/nu
 "$pki" init --pki "$f" --org "RehabLink Clinic" >/dev/null
 "$pki" governance --pki "$f" >/dev/null
 "$pki" identity --pki "$f" --role clinic >/dev/null
-"$pki" identity --pki "$f" --role device --id dev-1 >/dev/null
+"$pki" identity --pki "$f" --role device --device-id dev-1 >/dev/null
 
 d1="$m/identities/device-dev-1"
 t="$out/bad/tampered-permissions"

@@ -192,8 +192,8 @@ pki=$LOGS/pki
   $RC/usr/bin/rehab-pki init --pki $pki --org "RehabLink three-host test" &&
   $RC/usr/bin/rehab-pki governance --pki $pki &&
   for r in clinic recorder calibrate; do $RC/usr/bin/rehab-pki identity --pki $pki --role $r || exit 1; done &&
-  $RC/usr/bin/rehab-pki identity --pki $pki --role device --id dev-1 &&
-  $RC/usr/bin/rehab-pki identity --pki $pki --role display --id dev-1 &&
+  $RC/usr/bin/rehab-pki identity --pki $pki --role device --device-id dev-1 &&
+  $RC/usr/bin/rehab-pki identity --pki $pki --role display --device-id dev-1 &&
   $RC/usr/bin/rehab-pki web --pki $pki --dns clinic.test --ip 10.77.4.1
 } >$LOGS/pki.log 2>&1 && ok "rehab-pki: bundles and the web certificate" || { fail "rehab-pki: $(tail -5 $LOGS/pki.log)"; finish; }
 bundle() {  # bundle ROOT SERVICE NAME: /etc/rehablink/security/SERVICE, key root-only

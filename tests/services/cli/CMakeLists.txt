@@ -9,6 +9,8 @@ if(REHAB_BUILD_TESTS)
       list(APPEND _pairs "${_t}=$<TARGET_FILE:${_t}>")
     endif()
   endforeach()
+  # rehab-pki is a script: its source (the installed copy differs in the version line only).
+  list(APPEND _pairs "rehab-pki=${PROJECT_SOURCE_DIR}/deploy/security/rehab-pki")
   add_test(NAME test_shared_options COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_shared_options.sh ${_pairs})
   set_tests_properties(test_shared_options PROPERTIES LABELS cli TIMEOUT 60)
 endif()

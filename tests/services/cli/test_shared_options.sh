@@ -38,7 +38,8 @@ has_options rehab-console "calibration accept" --device-id
 has_options rehab-console "calibration reject" --device-id
 has_options rehab-review "" --db --json --log-level
 has_options rehab-review sessions --device-id --db --json
-has_options rehab-kin "" --log-level
+has_options rehab-kin "" --json --log-level
+has_options rehab-pki "" --dds-domain --device-id --json --log-level
 
 # Every tool: the exit codes in --help, and 64 with one line for a usage error.
 for tool in "${!bin[@]}"; do
@@ -72,7 +73,12 @@ expect 3 --device --device-id "absent.db" -- rehab-review sessions --device d1 -
 expect 0 --id --device-id "dev-9" -- rehab-console --db "$work/console.db" devices add --id dev-9 --model ulrr
 expect 0 --device --device-id "" -- rehab-console --db "$work/console.db" assign --device dev-9 --patient ''
 expect 5 --device --device-id "no calibration" -- rehab-console --db "$work/console.db" calibration show --device dev-9
+expect 1 --id --device-id "no identity CA" -- rehab-pki identity --pki "$work/none" --role device --id dev-1
+expect 1 --domain --dds-domain "no identity CA" -- rehab-pki identity --pki "$work/none" --role clinic --domain 3
 [[ -f "$work/clinic.db" ]] && fail "rehab-clinic opened its database before refusing --host 0.0.0.0"
+# A tool's own option checks are usage errors too (64, one line).
+"${bin[rehab-display]}" --device-id x --language 'no such tag!' >/dev/null 2>"$work/err"; rc=$?
+((rc == 64)) && [[ $(wc -l <"$work/err") == 1 ]] || fail "rehab-display --language 'no such tag!': exit $rc, not 64 with one line: $(cat "$work/err")"
 
 # --log-level error hides the warning, not the error.
 "${bin[rehab-review]}" --log-level error sessions --device d1 --db "$work/absent.db" 2>"$work/err"
@@ -84,6 +90,10 @@ grep -q "^rehab-review: error: " "$work/err" || fail "--log-level error hides th
 JOURNAL_STREAM=$(stat -c '%d:%i' "$work/journal") "${bin[rehab-recorder]}" --domain 1 --db "$work/none/site.db" 2>>"$work/journal"
 grep -q '^<4>rehab-recorder: warning: --domain is deprecated' "$work/journal" || fail "no <4> warning in the journal: $(cat "$work/journal")"
 grep -q '^<3>rehab-recorder: error: ' "$work/journal" || fail "no <3> error in the journal: $(cat "$work/journal")"
+: >"$work/journal"
+JOURNAL_STREAM=$(stat -c '%d:%i' "$work/journal") "${bin[rehab-pki]}" identity --pki "$work/none" --role clinic --domain 1 2>>"$work/journal"
+grep -q '^<4>rehab-pki: warning: --domain is deprecated' "$work/journal" && grep -q '^<3>rehab-pki: error: ' "$work/journal" ||
+  fail "rehab-pki: no <4> warning and <3> error in the journal: $(cat "$work/journal")"
 # On a terminal or a file: a service stamps its lines, a tool does not.
 "${bin[rehab-recorder]}" --db "$work/none/site.db" 2>"$work/err"
 grep -qE '^20[0-9]{2}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}\.[0-9]{3}Z rehab-recorder: error: ' "$work/err" ||
