@@ -13,7 +13,8 @@
 #     every executable has its man page; rehab-clinic and rehab-recorder send
 #     READY=1 to $NOTIFY_SOCKET (their units are Type=notify);
 #   * each installed executable answers --version naming the patched Fast DDS it
-#     loaded, and every ELF file resolves libfastrtps in the root's private lib dir;
+#     loaded (rehab-pki: its release and commit), and every ELF file resolves
+#     libfastrtps in the root's private lib dir;
 #   * the installed rehab-clinic, started as the HTTPS docs say (--allow-remote,
 #     a certificate from the installed rehab-pki), answers /api/health over
 #     HTTPS with that certificate; --allow-remote without TLS is refused (exit 64).
@@ -147,7 +148,7 @@ else
   fail "systemd-analyze verify: $out"
 fi
 missing=()
-for e in "${exes[@]}"; do
+for e in "${exes[@]}" rehab-pki; do
   [[ -s "$R/usr/share/man/man1/$e.1" ]] || missing+=("man1/$e.1")
   [[ -f "$R/usr/share/bash-completion/completions/$e" ]] || missing+=("completions/$e")
 done
@@ -157,6 +158,14 @@ for f in usr/share/rehablink/rehab_profiles.xml usr/lib/sysusers.d/rehablink.con
   [[ -e "$R/$f" ]] || missing+=("$f")
 done
 if ((${#missing[@]})); then fail "not installed: ${missing[*]}"; else ok "man pages, completions, profiles, sysusers/tmpfiles, docs installed"; fi
+# The bash completion as bash-completion loads it: subcommands and options from --help.
+comp=$(PATH="$R/usr/bin:$PATH" bash -c 'source "$1"
+  COMP_WORDS=(rehab-review s); COMP_CWORD=1; _rehablink; echo "${COMPREPLY[*]}"
+  COMP_WORDS=(rehab-review sessions --dev); COMP_CWORD=2; _rehablink; echo "${COMPREPLY[*]}"
+  COMP_WORDS=(rehab-pki ide); COMP_CWORD=1; _rehablink; echo "${COMPREPLY[*]}"' _ \
+  "$R/usr/share/bash-completion/completions/rehab-review" 2>&1 || true)
+if [[ $comp == $'sessions show\n--device-id\nidentity' ]]; then ok "bash completion: subcommands and options of the installed tools"
+else fail "bash completion of rehab-review / rehab-pki: '$comp'"; fi
 
 # ---- the installed binaries load the private patched Fast DDS ----------------------
 private=$(realpath "$R/usr/lib/rehablink")
@@ -177,6 +186,10 @@ for e in "${exes[@]}"; do
     ok "$line${lib:+ <- $(realpath "$lib")}"
   fi
 done
+# rehab-pki (a script): the same version line, filled in at packaging.
+line=$("$R/usr/bin/rehab-pki" --version 2>&1) || fail "rehab-pki --version exited $?: $line"
+[[ $line == "rehab-pki $version (git "*", Fast DDS not loaded)" ]] && ok "$line" ||
+  fail "rehab-pki --version: '$line' (expected 'rehab-pki $version (git ..., Fast DDS not loaded)')"
 # The dynamic loader's own account for the device (not ldd's guess).
 if LD_DEBUG=libs "$R/usr/bin/rehab-device" --version 2>&1 >/dev/null |
     grep -E 'calling init: .*/libfastrtps\.so' | grep -q "$R/usr/bin/../lib/rehablink/"; then
