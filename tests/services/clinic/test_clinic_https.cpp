@@ -202,13 +202,13 @@ TEST_F(ClinicHttps, RehabPkiWebNeedsNamesAndGivesAnOlderPkiItsWebCa) {
   const std::string pki = quote((dir_ / "pki").string());
   ASSERT_EQ(run(tool + " init --pki " + pki).code, 0);
   Outcome r = run(tool + " web --pki " + pki);
-  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;  // usage (the shared exit codes)
   EXPECT_THAT(r.out, AllOf(HasSubstr("--dns"), HasSubstr("--ip")));
   r = run(tool + " web --pki " + pki + " --dns 'clinic example'");
-  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;  // usage (the shared exit codes)
   EXPECT_THAT(r.out, HasSubstr("'clinic example' is not a host name"));
   r = run(tool + " web --pki " + pki + " --ip 300.1");
-  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_EQ(r.code, 64) << r.out;  // usage (the shared exit codes)
   // A PKI made before the web CA existed gets one on first use; the certificate chains to it, with the key 0600.
   fs::remove(dir_ / "pki" / "ca" / "web_ca.pem");
   fs::remove(dir_ / "pki" / "ca" / "web_ca.key");
