@@ -277,7 +277,7 @@ print(next((x["recording"]["state"] for x in d if x.get("device_id", x.get("id")
   [[ $recording == recorded ]] && break; sleep 0.2
 done
 [[ $recording == recorded ]] && ok "the clinic sees dev-1's session recorded" ||
-  fail "dev-1's session is '$recording' at the clinic after $((SECONDS - t_rec)) s, not recorded (recorder: $(grep -v '^$' $LOGS/recorder.log | tail -3 | tr '\n' ' '))"
+  fail "dev-1's session is '$recording' at the clinic after $((SECONDS - t_rec)) s, not recorded (device: $(grep -m2 -E 'refused|fault .* raised' $LOGS/device.log | tr '\n' ' ')recorder: $(grep -v '^$' $LOGS/recorder.log | tail -1))"
 sleep 3
 cmd stop >>$LOGS/cmd.log 2>&1 || fail "stop: $(tail -2 $LOGS/cmd.log)"
 sleep 1
