@@ -94,8 +94,10 @@ if(REHAB_BUILD_TESTS AND REHAB_FASTDDS_PATCHED AND TARGET rehab-clinic AND TARGE
   # Three machines (clinic host, home, therapist's workstation), each its own
   # dpkg --root install of only its packages; every service started from its
   # installed unit and env file; the console over HTTPS (PKI from the installed rehab-pki).
+  # 59 s at load 10, 121-145 s at load 20-35 (its waits are bounded in seconds):
+  # the timeout leaves room for its own diagnostics.
   add_test(NAME test_deploy_three_hosts COMMAND ${REHAB_NETNS_FRESH} ${CMAKE_CURRENT_SOURCE_DIR}/test_three_hosts.sh
     ${CMAKE_BINARY_DIR} ${PROJECT_VERSION})
-  set_tests_properties(test_deploy_three_hosts PROPERTIES LABELS "install;dds;security;e2e" TIMEOUT 150
+  set_tests_properties(test_deploy_three_hosts PROPERTIES LABELS "install;dds;security;e2e" TIMEOUT 240
     RESOURCE_LOCK heavy FIXTURES_REQUIRED packages_installed ENVIRONMENT "${deploy_env}")
 endif()
