@@ -94,6 +94,10 @@ grep -q '^<3>rehab-recorder: error: ' "$work/journal" || fail "no <3> error in t
 JOURNAL_STREAM=$(stat -c '%d:%i' "$work/journal") "${bin[rehab-pki]}" identity --pki "$work/none" --role clinic --domain 1 2>>"$work/journal"
 grep -q '^<4>rehab-pki: warning: --domain is deprecated' "$work/journal" && grep -q '^<3>rehab-pki: error: ' "$work/journal" ||
   fail "rehab-pki: no <4> warning and <3> error in the journal: $(cat "$work/journal")"
+# rehab-pki: a command that fails unexpectedly (here openssl, exit 3) is an internal error (70).
+mkdir -p "$work/fakebin" && printf '#!/bin/sh\nexit 3\n' >"$work/fakebin/openssl" && chmod +x "$work/fakebin/openssl"
+PATH="$work/fakebin:$PATH" "${bin[rehab-pki]}" init --pki "$work/pki70" >/dev/null 2>"$work/err"; rc=$?
+((rc == 70)) && grep -q "rehab-pki: error: internal error" "$work/err" || fail "rehab-pki with a failing openssl: exit $rc, not 70: $(cat "$work/err")"
 # On a terminal or a file: a service stamps its lines, a tool does not.
 "${bin[rehab-recorder]}" --db "$work/none/site.db" 2>"$work/err"
 grep -qE '^20[0-9]{2}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}\.[0-9]{3}Z rehab-recorder: error: ' "$work/err" ||
