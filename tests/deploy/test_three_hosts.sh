@@ -192,8 +192,8 @@ pki=$LOGS/pki
   $RC/usr/bin/rehab-pki init --pki $pki --org "RehabLink three-host test" &&
   $RC/usr/bin/rehab-pki governance --pki $pki &&
   for r in clinic recorder calibrate; do $RC/usr/bin/rehab-pki identity --pki $pki --role $r || exit 1; done &&
-  $RC/usr/bin/rehab-pki identity --pki $pki --role device --id dev-1 &&
-  $RC/usr/bin/rehab-pki identity --pki $pki --role display --id dev-1 &&
+  $RC/usr/bin/rehab-pki identity --pki $pki --role device --device-id dev-1 &&
+  $RC/usr/bin/rehab-pki identity --pki $pki --role display --device-id dev-1 &&
   $RC/usr/bin/rehab-pki web --pki $pki --dns clinic.test --ip 10.77.4.1
 } >$LOGS/pki.log 2>&1 && ok "rehab-pki: bundles and the web certificate" || { fail "rehab-pki: $(tail -5 $LOGS/pki.log)"; finish; }
 bundle() {  # bundle ROOT SERVICE NAME: /etc/rehablink/security/SERVICE, key root-only
@@ -277,7 +277,7 @@ print(next((x["recording"]["state"] for x in d if x.get("device_id", x.get("id")
   [[ $recording == recorded ]] && break; sleep 0.2
 done
 [[ $recording == recorded ]] && ok "the clinic sees dev-1's session recorded" ||
-  fail "dev-1's session is '$recording' at the clinic after $((SECONDS - t_rec)) s, not recorded (recorder: $(grep -v '^$' $LOGS/recorder.log | tail -3 | tr '\n' ' '))"
+  fail "dev-1's session is '$recording' at the clinic after $((SECONDS - t_rec)) s, not recorded (device: $(grep -m2 -E 'refused|fault .* raised' $LOGS/device.log | tr '\n' ' ')recorder: $(grep -v '^$' $LOGS/recorder.log | tail -1))"
 sleep 3
 cmd stop >>$LOGS/cmd.log 2>&1 || fail "stop: $(tail -2 $LOGS/cmd.log)"
 sleep 1
