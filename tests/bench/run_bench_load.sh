@@ -88,7 +88,7 @@ if [[ ! -d "$pki/identities/device-fleet-$(printf %03d "$devices")" ]]; then
   "$root/deploy/security/rehab-pki" governance --pki "$pki" >/dev/null
   for r in clinic recorder calibrate; do "$root/deploy/security/rehab-pki" identity --pki "$pki" --role $r >/dev/null; done
   for i in $(seq 1 "$devices"); do
-    "$root/deploy/security/rehab-pki" identity --pki "$pki" --role device --id "fleet-$(printf %03d "$i")" >/dev/null
+    "$root/deploy/security/rehab-pki" identity --pki "$pki" --role device --device-id "fleet-$(printf %03d "$i")" >/dev/null
   done
   echo "# PKI: $((devices + 3)) identities in $(( $(date +%s) - t0 )) s"
 fi

@@ -294,7 +294,7 @@ int main(int argc, char** argv) {
   const std::string q = " --pki '" + pki + "' >/dev/null";
   if (run(tool + " init" + q) != 0 || run(tool + " governance" + q) != 0 ||
       run(tool + " identity --role clinic" + q) != 0 ||
-      run(tool + " identity --role device --id " + kDeviceId + q) != 0 || !write_profiles(src, profiles)) {
+      run(tool + " identity --role device --device-id " + kDeviceId + q) != 0 || !write_profiles(src, profiles)) {
     std::fprintf(stderr, "set-up failed (rehab-pki, profiles from %s)\n", src.c_str());
     return 3;
   }
