@@ -55,6 +55,9 @@ Result<std::unique_ptr<PgStore::Impl::Group>> PgStore::Impl::Group::join(Impl& i
              .as<bool>())
       return error("PostgreSQL " + shown + " site " + impl.site + ": a recorder with the id '" + options.member_id +
                    "' is already running (each recorder of a site needs its own id)");
+    // Shared with the site's other members; refused while a recorder that
+    // does not share its devices holds it exclusively (and the reverse).
+    if (auto st = impl.take_recorder_lock(true, options.member_id); !st) return tl::unexpected(st.error());
     // Rows of members gone for a day are only history.
     n.exec_params0("DELETE FROM recorder_members WHERE site_id = $1 AND heartbeat < now() - interval '1 day'",
                    impl.site);
@@ -66,8 +69,53 @@ Result<std::unique_ptr<PgStore::Impl::Group>> PgStore::Impl::Group::join(Impl& i
   return g;
 }
 
+Status PgStore::Impl::Group::rejoin() {
+  if (left_) return {};
+  try {
+    pqxx::nontransaction n(*impl_.conn);
+    if (!n.exec_params1("SELECT pg_try_advisory_lock(hashtextextended($1, 0))",
+                        member_lock(impl_.site, options_.member_id))[0]
+             .as<bool>())
+      return error("the member lock of recorder '" + options_.member_id +
+                   "' is still held (by this recorder's lost connection until the server notices it is gone, "
+                   "or by another process with the same id)");
+  } catch (const std::exception& e) {
+    return error("cannot rejoin the recorders of site " + impl_.site + ": " + pgsql::describe(e).message);
+  }
+  if (auto st = impl_.take_recorder_lock(true, options_.member_id); !st) return st;
+  try {
+    pqxx::nontransaction n(*impl_.conn);
+    n.exec_params0(kHeartbeatSql, impl_.site, options_.member_id, member_lock(impl_.site, options_.member_id),
+                   host_name(), static_cast<std::int64_t>(getpid()), static_cast<std::int64_t>(options_.lease.count()));
+    // The devices held before: taken back if still free, lost otherwise (another member took them).
+    const auto before = std::move(held_);
+    held_.clear();
+    for (const auto& d : before) {
+      if (n.exec_params1("SELECT pg_try_advisory_lock(hashtextextended($1, 0))", device_lock(impl_.site, d))[0]
+              .as<bool>()) {
+        held_.insert(d);
+      } else {
+        impl_.committed.erase(d);
+        impl_.lost.push_back(d);
+      }
+    }
+  } catch (const std::exception& e) {
+    return error("cannot rejoin the recorders of site " + impl_.site + ": " + pgsql::describe(e).message);
+  }
+  // Taken back, but written by another member meanwhile (it took the device and handed it back).
+  auto others = impl_.written_by_others({held_.begin(), held_.end()});
+  if (!others) return tl::unexpected(others.error());
+  for (const auto& d : *others) {
+    if (auto st = release(d); !st) return st;
+    impl_.committed.erase(d);
+    impl_.lost.push_back(d);
+  }
+  return {};
+}
+
 Result<std::vector<std::string>> PgStore::Impl::Group::heartbeat() {
   if (left_) return error("PostgreSQL " + shown_ + ": this recorder has left the group");
+  if (auto st = impl_.ensure(); !st) return tl::unexpected(st.error());
   try {
     pqxx::nontransaction n(*impl_.conn);
     n.exec_params0(kHeartbeatSql, impl_.site, options_.member_id, member_lock(impl_.site, options_.member_id),
@@ -77,13 +125,16 @@ Result<std::vector<std::string>> PgStore::Impl::Group::heartbeat() {
     std::sort(out.begin(), out.end());
     return out;
   } catch (const std::exception& e) {
-    return error("PostgreSQL " + shown_ + ": recorder heartbeat failed: " + pgsql::describe(e).message);
+    const auto f = pgsql::describe(e);
+    impl_.lost_connection(f);
+    return error("PostgreSQL " + shown_ + ": recorder heartbeat failed: " + f.message);
   }
 }
 
 Result<bool> PgStore::Impl::Group::claim(const std::string& device_id) {
   if (left_) return error("PostgreSQL " + shown_ + ": this recorder has left the group");
   if (held_.count(device_id)) return true;
+  if (auto st = impl_.ensure(); !st) return tl::unexpected(st.error());
   try {
     pqxx::nontransaction n(*impl_.conn);
     const bool got = n.exec_params1("SELECT pg_try_advisory_lock(hashtextextended($1, 0))",
@@ -97,13 +148,20 @@ Result<bool> PgStore::Impl::Group::claim(const std::string& device_id) {
     }
     return got;
   } catch (const std::exception& e) {
-    return error("PostgreSQL " + shown_ + ": cannot claim device " + device_id + ": " + pgsql::describe(e).message);
+    const auto f = pgsql::describe(e);
+    impl_.lost_connection(f);
+    return error("PostgreSQL " + shown_ + ": cannot claim device " + device_id + ": " + f.message);
   }
 }
 
 Status PgStore::Impl::Group::release(const std::string& device_id) {
   auto it = held_.find(device_id);
   if (it == held_.end()) return {};
+  impl_.committed.erase(device_id);
+  if (impl_.broken || !impl_.conn || !impl_.conn->is_open()) {
+    held_.erase(it);  // its lock went with the lost connection: not taken back at the reconnect
+    return {};
+  }
   try {
     pqxx::nontransaction n(*impl_.conn);
     n.exec_params1("SELECT pg_advisory_unlock(hashtextextended($1, 0))", device_lock(impl_.site, device_id));
@@ -111,12 +169,23 @@ Status PgStore::Impl::Group::release(const std::string& device_id) {
     impl_.blocks.forget();  // its unmerged blocks are the next writer's to leave or merge
     return {};
   } catch (const std::exception& e) {
-    return error("PostgreSQL " + shown_ + ": cannot release device " + device_id + ": " + pgsql::describe(e).message);
+    const auto f = pgsql::describe(e);
+    if (impl_.lost_connection(f)) {
+      held_.erase(it);  // as above: gone with the connection
+      return {};
+    }
+    return error("PostgreSQL " + shown_ + ": cannot release device " + device_id + ": " + f.message);
   }
 }
 
 Status PgStore::Impl::Group::leave() {
   if (left_) return {};
+  if (impl_.broken || !impl_.conn || !impl_.conn->is_open()) {
+    // Every lock went with the lost connection; the lease runs out on its own.
+    held_.clear();
+    left_ = true;
+    return {};
+  }
   try {
     pqxx::nontransaction n(*impl_.conn);
     n.exec_params0("DELETE FROM recorder_members WHERE site_id = $1 AND member_id = $2", impl_.site,
@@ -126,8 +195,13 @@ Status PgStore::Impl::Group::leave() {
     left_ = true;
     return {};
   } catch (const std::exception& e) {
-    return error("PostgreSQL " + shown_ + ": cannot leave the recorders of site " + impl_.site + ": " +
-                 pgsql::describe(e).message);
+    const auto f = pgsql::describe(e);
+    if (impl_.lost_connection(f)) {
+      held_.clear();
+      left_ = true;
+      return {};
+    }
+    return error("PostgreSQL " + shown_ + ": cannot leave the recorders of site " + impl_.site + ": " + f.message);
   }
 }
 

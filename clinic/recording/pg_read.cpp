@@ -36,13 +36,17 @@ auto first(const pqxx::result& r, Read&& read) {
 
 }  // namespace
 
-// Runs a read in its own read-only transaction; exceptions become errors naming the store.
-#define REHAB_PG_READ(body)                                                         \
-  try {                                                                             \
-    pqxx::read_transaction tx(*impl_->conn);                                              \
-    body                                                                            \
-  } catch (const std::exception& e) {                                               \
-    return error("PostgreSQL " + shown_ + " site " + site_ + ": read: " + pgsql::describe(e).message); \
+// Runs a read in its own read-only transaction (reconnecting first after a
+// lost connection); exceptions become errors naming the store.
+#define REHAB_PG_READ(body)                                                                   \
+  if (auto c = impl_->ensure(); !c) return tl::unexpected(c.error());                         \
+  try {                                                                                       \
+    pqxx::read_transaction tx(*impl_->conn);                                                  \
+    body                                                                                      \
+  } catch (const std::exception& e) {                                                         \
+    const auto failure = pgsql::describe(e);                                                  \
+    impl_->lost_connection(failure);                                                          \
+    return error("PostgreSQL " + shown_ + " site " + site_ + ": read: " + failure.message);   \
   }
 
 Result<std::vector<SessionInfo>> PgStore::sessions(const SessionFilter& f) {

@@ -1,6 +1,8 @@
 // PgStore, opening: the schema and its migrations, the prepared statements
 // (written and read), and open() itself. Writing is in pg_write.cpp, reading
 // in pg_read.cpp.
+#include <unistd.h>
+
 #include <algorithm>
 #include <utility>
 
@@ -376,11 +378,209 @@ constexpr Prepared kStatements[] = {
      "AND (t_utc_ns, seq) > ($2, $3) AND t_utc_ns <= $4 ORDER BY t_utc_ns, seq LIMIT $5"},
 };
 
+// The site's recorder lock (PgOptions::exclusive, PgGroupOptions) and who
+// holds it: the backends holding the advisory lock, named by the
+// application_name each holder set when it took the lock.
+constexpr const char* kRecorderLockHoldersSql =
+    "SELECT l.mode, COALESCE(a.application_name, ''), l.pid, COALESCE(to_char(a.backend_start, "
+    "'YYYY-MM-DD HH24:MI:SS TZ'), ''), COALESCE(host(a.client_addr), 'local socket') FROM pg_locks l "
+    "LEFT JOIN pg_stat_activity a ON a.pid = l.pid WHERE l.locktype = 'advisory' AND l.granted AND l.objsubid = 1 "
+    "AND l.database = (SELECT oid FROM pg_database WHERE datname = current_database()) "
+    "AND l.classid = ((hashtextextended($1, 0) >> 32) & 4294967295)::oid "
+    "AND l.objid = (hashtextextended($1, 0) & 4294967295)::oid AND l.pid <> pg_backend_pid() ORDER BY l.pid";
+
+std::string recorder_lock(const std::string& site) { return "rehablink-recorder-site:" + site; }
+
+std::string this_host() {
+  char buf[256] = {};
+  if (gethostname(buf, sizeof buf - 1) != 0) return "unknown host";
+  return buf;
+}
+
+// libpqxx 6 reconnects a broken connection on its own at the next
+// transaction, silently without the session's state (search path, advisory
+// locks): a group member would write devices whose locks it lost. This store
+// reconnects itself (Impl::ensure), re-establishing that state first.
+void no_silent_reconnect(pqxx::connection& c) {
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
+  c.inhibit_reactivation(true);
+#pragma GCC diagnostic pop
+}
+
+Status prepare_all(pqxx::connection& c, const std::string& shown) {
+  try {
+    for (const auto& p : kStatements) c.prepare(p.name, p.sql);
+    return {};
+  } catch (const std::exception& e) {
+    return error("PostgreSQL " + shown + ": cannot prepare statements: " + pgsql::describe(e).message);
+  }
+}
+
 }  // namespace
 
 PgStore::PgStore() : impl_(std::make_unique<Impl>()) {}
 WriterGroup* PgStore::group() noexcept { return impl_->group.get(); }
 PgStore::~PgStore() = default;
+std::uint64_t PgStore::reconnects() const noexcept { return impl_->reconnects; }
+int PgStore::backend_pid() const noexcept {
+  return impl_->conn && !impl_->broken && impl_->conn->is_open() ? impl_->conn->backendpid() : 0;
+}
+
+std::vector<std::string> PgStore::take_lost_devices() {
+  std::vector<std::string> out;
+  out.swap(impl_->lost);
+  return out;
+}
+
+bool PgStore::Impl::lost_connection(const pgsql::Failure& f) {
+  if (!f.connection && conn && conn->is_open()) return false;
+  if (!broken) {
+    broken = true;
+    last_failure = f.message;
+    backoff = std::chrono::milliseconds(0);
+    next_attempt = std::chrono::steady_clock::now();  // the first attempt at the next call
+  }
+  return true;
+}
+
+Status PgStore::Impl::ensure() {
+  if (!broken && conn && conn->is_open()) return {};
+  if (!broken) {
+    broken = true;
+    last_failure = "the connection is closed";
+    next_attempt = std::chrono::steady_clock::now();
+  }
+  const auto now = std::chrono::steady_clock::now();
+  const std::string where = "PostgreSQL " + shown + " site " + site + ": connection lost (" + last_failure + ")";
+  if (now < next_attempt) {
+    const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(next_attempt - now).count();
+    return error(where + "; reconnecting in " + std::to_string(ms) + " ms");
+  }
+  auto st = connect_again();
+  if (!st) {
+    conn.reset();  // whatever it took (locks) goes with it: all or nothing
+    backoff = backoff.count() == 0 ? options.reconnect_min : std::min(backoff * 2, options.reconnect_max);
+    next_attempt = now + backoff;
+    return error(where + "; reconnecting failed: " + st.error().message + "; next attempt in " +
+                 std::to_string(backoff.count()) + " ms");
+  }
+  broken = false;
+  backoff = std::chrono::milliseconds(0);
+  ++reconnects;
+  return {};
+}
+
+Status PgStore::Impl::connect_again() {
+  conn.reset();  // its locks went with its backend (or go once the server notices it is gone)
+  auto c = pgsql::connect(target, "rehab-recording", kSchema);
+  if (!c) return tl::unexpected(c.error());
+  conn = std::move(*c);
+  no_silent_reconnect(*conn);
+  if (auto st = prepare_all(*conn, shown); !st) return st;
+  refs.clear();
+  models.clear();
+  blocks.forget();
+  try {
+    if (options.read_only) {
+      pqxx::nontransaction n(*conn);
+      n.exec("SET default_transaction_read_only = on");
+    }
+    if (doubt_xid) {
+      // Did the write whose COMMIT went unanswered commit? (NULL: too old to know; never here.)
+      pqxx::nontransaction n(*conn);
+      const auto r = n.exec_params1("SELECT txid_status($1)", *doubt_xid)[0];
+      const std::string status = r.is_null() ? "" : r.as<std::string>();
+      if (status == "in progress") return error("a write of the lost connection is still being committed");
+      doubt_xid.reset();
+      if (status == "committed") {
+        dedupe_next = true;
+        for (const auto& [d, p] : doubt_progress) committed[d] = p;
+      } else {
+        doubt_progress.clear();
+        doubt_gaps.clear();
+      }
+    }
+  } catch (const std::exception& e) {
+    return error("cannot resolve the last write: " + pgsql::describe(e).message);
+  }
+  if (options.exclusive) {
+    if (auto st = take_recorder_lock(false); !st) return st;
+    std::vector<std::string> devices;
+    for (const auto& [d, p] : committed) devices.push_back(d);
+    auto others = written_by_others(devices);
+    if (!others) return tl::unexpected(others.error());
+    for (const auto& d : *others) {
+      committed.erase(d);
+      lost.push_back(d);
+    }
+  }
+  if (group) {
+    if (auto st = group->rejoin(); !st) return st;
+  }
+  return {};
+}
+
+Status PgStore::Impl::take_recorder_lock(bool shared, const std::string& member_id) {
+  const std::string key = recorder_lock(site);
+  try {
+    pqxx::nontransaction n(*conn);
+    const bool got = n.exec_params1(shared ? "SELECT pg_try_advisory_lock_shared(hashtextextended($1, 0))"
+                                           : "SELECT pg_try_advisory_lock(hashtextextended($1, 0))",
+                                    key)[0]
+                         .as<bool>();
+    if (got) {
+      // What another recorder's refusal names (pg_stat_activity).
+      std::string name = "rehab-recorder";
+      if (!member_id.empty()) name += " '" + member_id + "'";
+      name += " on " + this_host() + " pid " + std::to_string(getpid());
+      n.exec_params("SELECT set_config('application_name', $1, false)", name.substr(0, 63));
+      return {};
+    }
+    std::string holders;
+    bool exclusive_holder = false;
+    for (const auto& row : n.exec_params(kRecorderLockHoldersSql, key)) {
+      if (row[0].as<std::string>() == "ExclusiveLock") exclusive_holder = true;
+      if (!holders.empty()) holders += ", ";
+      holders += "'" + row[1].as<std::string>() + "' (server process " + row[2].as<std::string>() +
+                 ", connected since " + row[3].as<std::string>() + " from " + row[4].as<std::string>() + ")";
+    }
+    if (holders.empty()) holders = "a connection that has just closed; try again";
+    const std::string where = "PostgreSQL " + shown + " site " + site + ": ";
+    if (!shared && exclusive_holder)
+      return error(where + "another recorder already records this site: " + holders +
+                   "; two recorders of one site would store every device twice (stop that one first, or run every "
+                   "recorder of the site with --share-devices)");
+    if (!shared)
+      return error(where + "recorders sharing its devices (--share-devices) record this site: " + holders +
+                   "; a recorder without --share-devices would store their devices a second time (start it with "
+                   "--share-devices too)");
+    return error(where + "a recorder without --share-devices records this site: " + holders +
+                 "; a recorder sharing the devices would store them a second time (stop that one, or restart it "
+                 "with --share-devices)");
+  } catch (const std::exception& e) {
+    return error("PostgreSQL " + shown + " site " + site + ": cannot take the site's recorder lock: " +
+                 pgsql::describe(e).message);
+  }
+}
+
+Result<std::vector<std::string>> PgStore::Impl::written_by_others(const std::vector<std::string>& devices) {
+  std::vector<std::string> out;
+  try {
+    pqxx::read_transaction tx(*conn);
+    for (const auto& d : devices) {
+      auto it = committed.find(d);
+      if (it == committed.end()) continue;
+      const auto r = tx.exec_prepared("last_sequence", site, d);
+      if (r.empty() || static_cast<std::uint64_t>(pg::i64(r[0][0])) != it->second.last_sequence ||
+          pg::i64(r[0][1]) != it->second.last_seen_utc_ns)
+        out.push_back(d);
+    }
+  } catch (const std::exception& e) {
+    return error("cannot read the devices' progress: " + pgsql::describe(e).message);
+  }
+  return out;
+}
 
 Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgOptions& options) {
   auto target = pgsql::parse_target(uri);
@@ -389,11 +589,17 @@ Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgO
   if (!conn) return tl::unexpected(conn.error());
   std::unique_ptr<PgStore> st(new PgStore());
   st->impl_->conn = std::move(*conn);
+  no_silent_reconnect(*st->impl_->conn);
   st->impl_->site = target->site;
+  st->impl_->shown = target->shown;
+  st->impl_->target = *target;
+  st->impl_->options = options;
   st->impl_->format = options.sample_format;
   st->impl_->blocks.set_block_samples(options.block_samples);
   st->site_ = target->site;
   st->shown_ = target->shown;
+  if (options.exclusive && (options.read_only || options.group))
+    return error("PostgreSQL " + st->shown_ + ": only a writer outside a group can be the site's exclusive recorder");
   if (options.read_only) {
     try {
       {
@@ -417,10 +623,9 @@ Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgO
     if (!v) return tl::unexpected(v.error());
     st->schema_version_ = *v;
   }
-  try {
-    for (const auto& p : kStatements) st->impl_->conn->prepare(p.name, p.sql);
-  } catch (const std::exception& e) {
-    return error("PostgreSQL " + st->shown_ + ": cannot prepare statements: " + pgsql::describe(e).message);
+  if (auto p = prepare_all(*st->impl_->conn, st->shown_); !p) return tl::unexpected(p.error());
+  if (options.exclusive) {
+    if (auto l = st->impl_->take_recorder_lock(false); !l) return tl::unexpected(l.error());
   }
   if (options.group) {
     if (options.read_only) return error("PostgreSQL " + st->shown_ + ": a reader cannot join a group of writers");

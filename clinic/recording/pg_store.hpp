@@ -34,6 +34,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "clinic/recording/store.hpp"
 
@@ -58,7 +59,30 @@ struct PgOptions {
   SampleFormat sample_format = SampleFormat::kBlocks;  // what a writer stores (both are always read)
   std::size_t block_samples = 2000;  // a session's blocks are merged at this many samples (SqliteOptions)
   std::optional<PgGroupOptions> group;  // set: one writer of a group (WriterGroup)
+  // The one recorder of its site (rehab-recorder without --share-devices):
+  // holds the site's recorder lock exclusively (a session advisory lock;
+  // group members hold it shared), so a second recorder of the site, or a
+  // group member, is refused with a message naming the holder. Not with group.
+  bool exclusive = false;
+  // After a lost connection, reconnection attempts back off from
+  // reconnect_min to reconnect_max (doubling); a call in between fails at
+  // once ("reconnecting") without touching the network.
+  std::chrono::milliseconds reconnect_min{200};
+  std::chrono::milliseconds reconnect_max{5000};
 };
+
+// Reconnection (PgStore, writers and readers alike): when the connection
+// breaks (server restart, network cut, pg_terminate_backend), the call fails
+// naming the cause and nothing of its batch is stored; later calls reconnect
+// (with backoff), prepare the statements again and re-establish what the
+// connection held: the exclusive site lock, or the group membership and the
+// device locks (a device whose lock another writer took meanwhile, or whose
+// stored progress is no longer what this connection committed, is reported
+// by take_lost_devices()). A write whose COMMIT was sent but whose outcome
+// was lost with the connection is resolved on reconnection
+// (txid_status): if it committed, the next write skips its samples and gaps
+// (the caller repeats the batch with new rows appended), so nothing is stored
+// twice.
 
 class PgStore final : public SessionStore {
  public:
@@ -82,6 +106,14 @@ class PgStore final : public SessionStore {
   Result<std::vector<RunRecord>> runs() override;
   Status for_each_sample(const SessionIdentity& key, const TimeRange& range,
                          const std::function<bool(const StateSample&)>& visit) override;
+
+  std::vector<std::string> take_lost_devices() override;
+
+  // Connections made again after a loss (0: the first one still).
+  std::uint64_t reconnects() const noexcept;
+  // The backend process id of this connection on the server (for tests and
+  // logs: pg_terminate_backend); 0 while disconnected.
+  int backend_pid() const noexcept;
 
   int schema_version() const noexcept { return schema_version_; }
   const std::string& site() const noexcept { return site_; }

@@ -4,6 +4,7 @@
 // (schema, prepared statements, opening), pg_write.cpp (writing a batch),
 // pg_read.cpp (queries). Connection, migrations and number formatting are
 // rehab::pgsql's (clinic/pgsql/pg.hpp).
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -94,11 +95,45 @@ struct PgStore::Impl {
   std::map<SessionIdentity, std::int64_t> refs;                 // session key -> sessions.id
   std::map<std::string, DeviceModel, std::less<>> models;  // device id -> model, for the block policy
   std::string site;
+  std::string shown;
+  pgsql::Target target;
+  PgOptions options;
   SampleFormat format = SampleFormat::kBlocks;
   detail::BlockWriter blocks;
   class BlockRows;  // BlockWriter's row operations in one transaction (pg_write.cpp)
   class Group;      // WriterGroup of this connection (pg_group.cpp)
   std::unique_ptr<Group> group;
+
+  // --- reconnection (pg_store.cpp)
+  bool broken = false;  // the connection was lost: the next call reconnects
+  std::chrono::steady_clock::time_point next_attempt{};
+  std::chrono::milliseconds backoff{0};
+  std::uint64_t reconnects = 0;
+  std::string last_failure;  // why the connection was lost, for the "reconnecting" errors
+  // A write whose COMMIT outcome was lost with the connection: its
+  // transaction id, and what it wrote that is not idempotent (samples: each
+  // device's last one; gaps), so that a retry after it committed skips them.
+  std::optional<std::int64_t> doubt_xid;
+  std::map<std::string, DeviceProgress, std::less<>> doubt_progress;
+  std::vector<GapRecord> doubt_gaps;
+  bool dedupe_next = false;  // the doubtful commit happened: the next write skips its samples and gaps
+  // Each device's progress as this connection last committed it (exclusive
+  // writers and group members): after a reconnect, a device whose stored
+  // progress differs was written by another writer meanwhile (lost).
+  std::map<std::string, DeviceProgress, std::less<>> committed;
+  std::vector<std::string> lost;  // for take_lost_devices
+
+  // Ok when connected (reconnecting first if the connection was lost and
+  // the backoff allows); an error naming the cause otherwise.
+  Status ensure();
+  // After an exception: whether the connection is gone (then marked broken).
+  bool lost_connection(const pgsql::Failure& f);
+  Status connect_again();
+  // The site's recorder lock (exclusive writers exclusively, group members
+  // shared); an error naming the holders when another mode holds it.
+  Status take_recorder_lock(bool shared, const std::string& member_id = {});
+  // Devices this connection committed whose stored progress is not that any more.
+  Result<std::vector<std::string>> written_by_others(const std::vector<std::string>& devices);
 
   // sessions.id of a key, 0 when the session is not stored.
   Result<std::int64_t> ref_of(pqxx::transaction_base& tx, const SessionIdentity& k);
@@ -118,6 +153,9 @@ class PgStore::Impl::Group final : public WriterGroup {
   Status leave() override;
   // The first device of the batch that this connection does not hold, if any.
   std::optional<std::string> foreign_device(const WriteBatch& b) const;
+  // On a new connection: the member lock, the shared recorder lock, the
+  // lease and every device held before (those not taken back are lost).
+  Status rejoin();
 
  private:
   Group(Impl& impl, PgGroupOptions options, std::string shown)

@@ -1,6 +1,7 @@
 // PgStore, writing: a batch in one transaction under the site's advisory
 // lock; samples as blocks (through detail::BlockWriter, whose row operations
 // are here) or as rows with COPY.
+#include <algorithm>
 #include <span>
 #include <tuple>
 #include <utility>
@@ -187,30 +188,99 @@ Status PgStore::Impl::write_rows(const WriteBatch& b, pqxx::transaction_base& tx
   return {};
 }
 
+namespace {
+
+bool same_gap(const GapRecord& a, const GapRecord& b) {
+  return a.device_id == b.device_id && a.session_id == b.session_id && a.first_missing == b.first_missing &&
+         a.count == b.count && a.before_utc_ns == b.before_utc_ns && a.after_utc_ns == b.after_utc_ns;
+}
+
+// The batch without what a write that committed unanswered stored of it:
+// each device's samples up to that write's last one (the caller repeats a
+// failed batch with new rows appended) and its gaps. Everything else in a
+// batch is an upsert or ON CONFLICT DO NOTHING: stored again, it changes nothing.
+WriteBatch without_committed(const WriteBatch& b, const std::map<std::string, DeviceProgress, std::less<>>& progress,
+                             const std::vector<GapRecord>& gaps) {
+  WriteBatch out = b;
+  out.samples.clear();
+  std::map<std::string, std::size_t, std::less<>> skip;  // device -> index after its committed last sample
+  for (std::size_t i = 0; i < b.samples.size(); ++i) {
+    const auto& s = b.samples[i];
+    auto p = progress.find(s.device_id.view());
+    if (p != progress.end() && s.sequence == p->second.last_sequence && s.t_utc_ns == p->second.last_seen_utc_ns)
+      skip[std::string(s.device_id.view())] = i + 1;
+  }
+  for (std::size_t i = 0; i < b.samples.size(); ++i) {
+    auto k = skip.find(b.samples[i].device_id.view());
+    if (k == skip.end() || i >= k->second) out.samples.push_back(b.samples[i]);
+  }
+  out.gaps.clear();
+  for (const auto& g : b.gaps) {
+    if (std::none_of(gaps.begin(), gaps.end(), [&](const GapRecord& x) { return same_gap(x, g); }))
+      out.gaps.push_back(g);
+  }
+  return out;
+}
+
+}  // namespace
+
 Status PgStore::write(const WriteBatch& batch) {
   if (batch.empty()) return {};
-  if (impl_->group) {
+  auto& m = *impl_;
+  if (auto c = m.ensure(); !c) return error(c.error().message + "; batch not stored");
+  if (m.group) {
     // One of several writers: only devices this connection holds; no site
     // lock (no two writers share a row, so their commits run in parallel).
-    if (auto d = impl_->group->foreign_device(batch))
+    if (auto d = m.group->foreign_device(batch))
       return error("PostgreSQL " + shown_ + " site " + site_ + ": write refused, batch not stored: device " + *d +
-                   " is not held by recorder " + impl_->group->member_id() + " (another recorder records it)");
+                   " is not held by recorder " + m.group->member_id() + " (another recorder records it)");
   }
+  std::optional<WriteBatch> deduped;
+  if (m.dedupe_next) deduped = without_committed(batch, m.doubt_progress, m.doubt_gaps);
+  const WriteBatch& b = deduped ? *deduped : batch;
   Status st;
+  std::optional<std::int64_t> xid;
+  bool committing = false;
   try {
-    pqxx::work tx(*impl_->conn);
-    if (!impl_->group) tx.exec_prepared("lock_site", site_);
-    st = impl_->write_rows(batch, tx);
-    if (st) tx.commit();  // else the destructor rolls back
-  } catch (const std::exception& e) {
+    pqxx::work tx(*m.conn);
+    if (!m.group) tx.exec_prepared("lock_site", site_);
+    // Known before COMMIT: if its answer is lost, the reconnect asks the server what became of it.
+    xid = tx.exec1("SELECT txid_current()")[0].as<std::int64_t>();
+    st = m.write_rows(b, tx);
+    if (st) {
+      committing = true;
+      tx.commit();  // else the destructor rolls back
+    }
+  } catch (const pqxx::in_doubt_error& e) {
     st = error(pgsql::describe(e).message);
+    m.lost_connection({"", st.error().message, true});
+    if (xid) m.doubt_xid = xid;
+  } catch (const std::exception& e) {
+    const auto f = pgsql::describe(e);
+    st = error(f.message);
+    // A connection lost while committing: the outcome is unknown, as above.
+    if (m.lost_connection(f) && committing && xid) m.doubt_xid = xid;
   }
   if (!st) {
-    impl_->refs.clear();  // ids inserted in the rolled-back transaction are gone
-    impl_->models.clear();
-    impl_->blocks.forget();  // their blocks stay as committed (small ones are never merged then)
+    m.refs.clear();  // ids inserted in the rolled-back transaction are gone
+    m.models.clear();
+    m.blocks.forget();  // their blocks stay as committed (small ones are never merged then)
+    if (m.doubt_xid) {
+      // What the retry skips if that write committed after all.
+      if (!m.dedupe_next) {
+        m.doubt_progress.clear();
+        m.doubt_gaps.clear();
+      }
+      for (const auto& p : b.device_progress) m.doubt_progress[p.device_id] = p;
+      m.doubt_gaps.insert(m.doubt_gaps.end(), b.gaps.begin(), b.gaps.end());
+    }
     return error("PostgreSQL " + shown_ + " site " + site_ + ": write failed, batch not stored: " + st.error().message);
   }
+  m.dedupe_next = false;
+  m.doubt_progress.clear();
+  m.doubt_gaps.clear();
+  if (m.options.exclusive || m.group)
+    for (const auto& p : batch.device_progress) m.committed[p.device_id] = p;
   return {};
 }
 

@@ -190,6 +190,9 @@ void Recorder::publish_stats() {
   s.members = members_.size();
   s.devices_claimed = claimed_;
   s.devices_released = released_;
+  s.devices_lost = stats_.devices_lost;
+  s.samples_discarded = stats_.samples_discarded;
+  s.records_discarded = stats_.records_discarded;
   s.batches_written = stats_.batches_written;
   s.write_failures = stats_.write_failures;
   s.summaries_written = stats_.summaries_written;
@@ -243,6 +246,7 @@ bool Recorder::write_batch(bool final) {
   b.run = run_;
   const auto& batch = core_.prepare_batch();
   auto st = store_->write(batch);
+  handle_lost_devices();
   if (!st) {
     std::lock_guard lock(stats_mu_);
     ++stats_.write_failures;
@@ -298,13 +302,33 @@ void Recorder::writer_loop() {
     }
     if (n > 0 && !oldest) oldest = clock::now();
     std::size_t samples = 0;
+    // Group mode: a record of a device this connection no longer holds (its
+    // lock was lost with a connection and another writer took it) cannot be
+    // written: it is another recorder's now. Looked up once per run of one
+    // device's samples.
+    std::uint64_t foreign_samples = 0, foreign_records = 0;
+    DeviceKey run_device;
+    bool run_held = true, run_known = false;
     for (std::size_t i = 0, at = first; i < n; ++i, at = at + 1 == ring_.size() ? 0 : at + 1) {
       std::visit(
           [&](auto& v) {
             using T = std::decay_t<decltype(v)>;
             if constexpr (std::is_same_v<T, StateSample>) {
-              core_.on_sample(v);
               ++samples;
+              if (group_) {
+                if (!run_known || !(run_device == v.device_id)) {
+                  run_device = v.device_id;
+                  run_known = true;
+                  run_held = group_->holds(v.device_id.view());
+                }
+                if (!run_held) {
+                  ++foreign_samples;
+                  return;
+                }
+              }
+              core_.on_sample(v);
+            } else if (group_ && !group_->holds(v.device_id)) {
+              ++foreign_records;
             } else if constexpr (std::is_same_v<T, SessionEventRecord>) core_.on_event(v);
             else if constexpr (std::is_same_v<T, FaultRecord>) core_.on_fault(std::move(v));
             else if constexpr (std::is_same_v<T, CommandRecord>) core_.on_command(std::move(v));
@@ -318,6 +342,8 @@ void Recorder::writer_loop() {
       head_ = (first + n) % ring_.size();
       size_ -= n;
       samples_queued_ -= samples;
+      samples_not_owned_ += foreign_samples;
+      records_not_owned_ += foreign_records;
     }
     popped_uncommitted += n;
 
@@ -381,8 +407,28 @@ void Recorder::writer_loop() {
 
 // Writer thread. Members and claims go through the writer's own connection
 // (the device locks must be held by the connection that writes).
+void Recorder::handle_lost_devices() {
+  for (const auto& d : store_->take_lost_devices()) {
+    const auto dropped = core_.discard_device(
+        d, "the database connection was lost and another writer stored the device meanwhile; continued by recorder " +
+               (group_ ? group_->member_id() : run_.host + "/" + std::to_string(run_.pid)));
+    releasing_.erase(d);
+    if (group_) {
+      std::lock_guard lock(q_mu_);
+      owned_.erase(d);  // taken again at a membership step if it is still this recorder's
+      membership_due_ = true;
+    }
+    std::lock_guard lock(stats_mu_);
+    stored_.erase(d);
+    ++stats_.devices_lost;
+    stats_.samples_discarded += dropped.samples;
+    stats_.records_discarded += dropped.records;
+  }
+}
+
 void Recorder::membership_step() {
   auto members = group_->heartbeat();
+  handle_lost_devices();
   if (!members) {
     std::lock_guard lock(stats_mu_);
     stats_.last_error = members.error().message;
@@ -423,6 +469,7 @@ void Recorder::membership_step() {
       stats_.last_error = got.error().message;
       continue;
     }
+    handle_lost_devices();  // a claim may have reconnected the store
     if (!*got) continue;  // its previous writer still holds it: again at the next step
     core_.adopt_device(d, "taken over by recorder " + me);
     ++claimed_;

@@ -26,6 +26,13 @@
 // queued rows is committed). stop() leaves the group: its devices move at
 // the others' next membership refresh.
 //
+// A lost database connection (PgStore reconnects on its own, with backoff)
+// is a store refusing batches, as below: nothing committed is lost, the
+// batch and the queue keep what arrives within their bounds, and what they
+// cannot hold is dropped at push() and stored as gaps once writing resumes.
+// A device another writer stored meanwhile is forgotten and reloaded
+// (handle_lost_devices), so nothing is stored twice.
+//
 // Backpressure: the queue holds at most sample_capacity samples plus
 // record_reserve other records (events, faults: rarer and more valuable, so
 // they have room of their own). When full, push() refuses and counts; what is
@@ -93,6 +100,12 @@ struct RecorderStats {
   std::size_t members = 0;
   std::uint64_t devices_claimed = 0;
   std::uint64_t devices_released = 0;
+  // After the store reconnected (SessionStore::take_lost_devices): devices
+  // another writer stored meanwhile, and the rows of them this recorder held
+  // uncommitted and dropped (the samples are in the device's next gap).
+  std::uint64_t devices_lost = 0;
+  std::uint64_t samples_discarded = 0;
+  std::uint64_t records_discarded = 0;
   std::string last_error;
 };
 
@@ -159,6 +172,9 @@ class Recorder {
   void admit_waiting_locked(const std::string& device_id);
   void membership_step();
   void finish_releases();
+  // Writer thread: forgets (and drops the uncommitted rows of) the devices
+  // the store reports lost after a reconnect.
+  void handle_lost_devices();
 
   RecorderOptions options_;
   StoreFactory factory_;

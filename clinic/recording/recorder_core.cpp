@@ -317,6 +317,28 @@ void RecorderCore::adopt_device(const std::string& device_id, std::string why) {
   adopted_[device_id] = std::move(why);
 }
 
+RecorderCore::Discarded RecorderCore::discard_device(const std::string& device_id, std::string why) {
+  Discarded out;
+  auto drop = [&](auto& rows, auto device_of, std::size_t& count) {
+    const auto before = rows.size();
+    rows.erase(std::remove_if(rows.begin(), rows.end(), [&](const auto& r) { return device_of(r) == device_id; }),
+               rows.end());
+    count += before - rows.size();
+  };
+  auto id = [](const auto& r) -> std::string_view { return r.device_id; };
+  drop(batch_.samples, [](const StateSample& s) { return s.device_id.view(); }, out.samples);
+  drop(batch_.device_infos, id, out.records);
+  drop(batch_.events, id, out.records);
+  drop(batch_.faults, id, out.records);
+  drop(batch_.commands, id, out.records);
+  drop(batch_.prescriptions, id, out.records);
+  drop(batch_.gaps, id, out.records);
+  drop(batch_.summaries, [](const SummaryRecord& r) -> std::string_view { return r.key.device_id; }, out.records);
+  // Its session and progress snapshots are rebuilt by prepare_batch from what adopt_device leaves: nothing.
+  adopt_device(device_id, std::move(why));
+  return out;
+}
+
 void RecorderCore::on_fault(FaultRecord f) {
   if (f.session_id.empty()) f.session_id = device(f.device_id).session_id;
   batch_.faults.push_back(std::move(f));

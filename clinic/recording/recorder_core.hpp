@@ -92,6 +92,16 @@ class RecorderCore {
   // session's note says `why` (e.g. "taken over by recorder B").
   void release_device(const std::string& device_id);
   void adopt_device(const std::string& device_id, std::string why);
+  // A device the store can no longer write as this core thought
+  // (SessionStore::take_lost_devices: another writer stored it meanwhile):
+  // drops its rows from the pending batch (nobody stored them: once the
+  // device is reloaded they are part of the next gap, never stored twice),
+  // then adopt_device(why). Returns the samples and other rows dropped.
+  struct Discarded {
+    std::size_t samples = 0;
+    std::size_t records = 0;
+  };
+  Discarded discard_device(const std::string& device_id, std::string why);
 
   const CoreCounters& counters() const noexcept { return counters_; }
   std::size_t open_sessions() const noexcept { return sessions_.size(); }

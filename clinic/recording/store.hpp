@@ -174,6 +174,14 @@ class SessionStore {
   virtual ~SessionStore() = default;
   // Non-null when this store is one of several writers (see WriterGroup).
   virtual WriterGroup* group() noexcept { return nullptr; }
+  // Devices whose rows this connection may no longer write as it thought
+  // (PgStore after a reconnect: another writer stored samples of them
+  // meanwhile, or, in a group, their lock went with the old connection and
+  // was not taken back). Returned once each. The writer must forget what
+  // it holds of them in memory, uncommitted rows included, and reload them
+  // from the store (RecorderCore::discard_device): their samples nobody
+  // stored become the next gap, never a second copy.
+  virtual std::vector<std::string> take_lost_devices() { return {}; }
 
   // Atomic. On failure nothing of the batch is stored and the error names the cause.
   virtual Status write(const WriteBatch& batch) = 0;
