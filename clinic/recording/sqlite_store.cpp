@@ -2,8 +2,15 @@
 // before anything is written (header, application id, schema version,
 // integrity), the read-only URI of a reader, and open() itself. Writing is in
 // sqlite_write.cpp, reading in sqlite_read.cpp.
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
+#include <ctime>
 #include <cstdlib>
 #include <filesystem>
 #include <system_error>
@@ -323,6 +330,41 @@ Result<std::string> read_only_uri(const std::string& path) {
   return file_uri(path) + "?immutable=1";
 }
 
+// SqliteOptions::exclusive: an flock on <path>-recorder.lock, naming its
+// holder inside. Returns the descriptor (kept open while the store lives).
+Result<int> lock_recorder_file(const std::string& path) {
+  const std::string lock_path = path + "-recorder.lock";
+  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (fd < 0) return error(lock_path + ": cannot open the recorder lock: " + std::strerror(errno));
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    std::string holder;
+    char buf[512] = {};
+    const ssize_t n = ::pread(fd, buf, sizeof buf - 1, 0);
+    if (n > 0) holder.assign(buf, static_cast<std::size_t>(n));
+    while (!holder.empty() && (holder.back() == '\n' || holder.back() == ' ')) holder.pop_back();
+    ::close(fd);
+    if (err != EWOULDBLOCK) return error(lock_path + ": cannot take the recorder lock: " + std::strerror(err));
+    return error(path + ": another recorder already records this database (" +
+                 (holder.empty() ? std::string("its holder is starting") : holder) + "; lock " + lock_path +
+                 "); two recorders of one file would store every device twice: stop that one first");
+  }
+  char host[256] = {};
+  if (gethostname(host, sizeof host - 1) != 0) std::snprintf(host, sizeof host, "unknown host");
+  const auto now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  char when[64] = {};
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  std::strftime(when, sizeof when, "%Y-%m-%d %H:%M:%S UTC", &tm);
+  const std::string me =
+      "rehab-recorder on " + std::string(host) + " pid " + std::to_string(getpid()) + " since " + when + "\n";
+  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, me.data(), me.size(), 0) != static_cast<ssize_t>(me.size())) {
+    ::close(fd);
+    return error(lock_path + ": cannot write the recorder lock: " + std::strerror(errno));
+  }
+  return fd;
+}
+
 }  // namespace
 
 Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, const SqliteOptions& o) {
@@ -330,6 +372,20 @@ Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, 
   const bool exists = std::filesystem::exists(path, ec);
   if (ec) return error(ec, path + ": " + ec.message());
   if (!exists && (o.read_only || !o.create_if_missing)) return error(path + ": no database at this path");
+  if (o.exclusive && o.read_only) return error(path + ": a reader cannot be the file's exclusive recorder");
+  // Before anything is opened or migrated: a second recorder leaves the file alone.
+  int lock_fd = -1;
+  if (o.exclusive) {
+    auto fd = lock_recorder_file(path);
+    if (!fd) return tl::unexpected(fd.error());
+    lock_fd = *fd;
+  }
+  struct LockGuard {
+    int& fd;
+    ~LockGuard() {
+      if (fd >= 0) ::close(fd);
+    }
+  } lock_guard{lock_fd};
   std::vector<std::string> restricted;
   // A reader opens a URI that creates nothing (read_only_uri); a writer a plain path.
   std::string target = path;
@@ -426,6 +482,7 @@ Result<std::unique_ptr<SqliteStore>> SqliteStore::open(const std::string& path, 
   }
   std::unique_ptr<SqliteStore> store(new SqliteStore(path, db, version));
   store->restricted_modes_ = std::move(restricted);
+  store->recorder_lock_fd_ = std::exchange(lock_fd, -1);
   store->impl_->format = o.sample_format;
   store->impl_->blocks.set_block_samples(o.block_samples);
   return store;
@@ -436,6 +493,9 @@ SqliteStore::SqliteStore(std::string path, sqlite3* db, int schema_version)
   impl_->db = db;
 }
 
-SqliteStore::~SqliteStore() = default;
+SqliteStore::~SqliteStore() {
+  impl_.reset();  // the database closes before the lock is dropped
+  if (recorder_lock_fd_ >= 0) ::close(recorder_lock_fd_);
+}
 
 }  // namespace rehab::recording

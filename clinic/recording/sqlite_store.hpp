@@ -44,6 +44,11 @@ struct SqliteOptions {
   // hold this many samples, and at the session's end: larger blocks compress
   // better. The merge is part of a batch's transaction.
   std::size_t block_samples = 2000;
+  // The one recorder of this file (rehab-recorder): holds an exclusive
+  // flock on <path>-recorder.lock for the store's life (the kernel drops it
+  // when the process ends, also on kill -9), with its holder written in it;
+  // a second exclusive writer is refused naming that holder. Not with read_only.
+  bool exclusive = false;
 };
 
 // The default site database: $REHAB_DATA_DIR/site.db, else /var/lib/rehablink/site/site.db (device/core/paths.hpp).
@@ -84,6 +89,7 @@ class SqliteStore final : public SessionStore {
   std::vector<std::string> restricted_modes_;
   std::unique_ptr<Impl> impl_;
   int schema_version_ = 0;
+  int recorder_lock_fd_ = -1;  // SqliteOptions::exclusive
 };
 
 }  // namespace rehab::recording

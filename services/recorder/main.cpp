@@ -34,8 +34,16 @@
 // a lock per device in the database, and a recorder that stops or dies hands
 // its devices to the others within its lease (kill -9: the next membership
 // refresh, 0.5 s) plus one commit, the samples in between recorded as a gap.
+// One site database has one recorder unless every recorder of it shares the
+// devices: without --share-devices the writer holds the site's recorder lock
+// exclusively (PostgreSQL: a session advisory lock; SQLite: an flock on
+// <file>-recorder.lock), so a second recorder, or one with --share-devices,
+// refuses to start (exit 3) naming the one that records it.
+// A lost PostgreSQL connection is reconnected with backoff (PgStore): the
+// samples meanwhile are held within the queue's and the pending batch's
+// bounds, and what does not fit is stored as gaps.
 // Exit codes (device/cli/options.hpp): 0 stopped cleanly, 64 bad usage, 3 database cannot be
-// opened, 5 DDS set-up failed, 70 internal error (an exception, one line on stderr).
+// opened (or another recorder records it), 5 DDS set-up failed, 70 internal error (an exception, one line on stderr).
 #include <signal.h>
 #include <unistd.h>
 
@@ -220,45 +228,48 @@ static int run_main(int argc, char** argv) {
     }
     recorder_id = host;
   }
-  // The writer's connection (the first the Recorder opens) is the group
-  // member holding the device locks; the summariser's is a plain one.
-  auto writer_opened = std::make_shared<bool>(false);
+  // The writer's store is opened first, before any DDS traffic, so that a bad
+  // file, an unreachable server or another recorder of the same site is
+  // reported at once; the Recorder takes it as its writer's (the group
+  // member holding the device locks, or the site's one recorder holding the
+  // exclusive lock). The summariser's connection is a plain one.
   std::optional<recording::PgGroupOptions> group;
   if (share) group = recording::PgGroupOptions{recorder_id, std::chrono::milliseconds(lease_ms)};
-  auto open_store = [db, use_pg, format, group, writer_opened]() -> Result<std::unique_ptr<recording::SessionStore>> {
+  auto open_store = [db, use_pg, format](bool writer, const std::optional<recording::PgGroupOptions>& member)
+      -> Result<std::unique_ptr<recording::SessionStore>> {
     if (use_pg) {
       recording::PgOptions po;
       po.sample_format = format;
-      if (group && !*writer_opened) po.group = group;
+      if (writer) {
+        po.group = member;
+        po.exclusive = !member;  // without --share-devices: the site's only recorder
+      }
       auto s = recording::PgStore::open(db, po);
       if (!s) return tl::unexpected(s.error());
-      if (po.group) *writer_opened = true;
       return std::unique_ptr<recording::SessionStore>(std::move(*s));
     }
     recording::SqliteOptions so;
     so.sample_format = format;
+    so.exclusive = writer;  // one recorder per file
     auto s = recording::SqliteStore::open(db, so);
     if (!s) return tl::unexpected(s.error());
     for (const auto& m : (*s)->restricted_modes()) log::warning("%s", m.c_str());
     return std::unique_ptr<recording::SessionStore>(std::move(*s));
   };
   const std::string db_shown = use_pg ? rehab::pgsql::redact_uri(db) : db;
-  // Open once here so a bad file or an unreachable server is reported before any DDS traffic.
+  auto writer_store = std::make_shared<std::unique_ptr<recording::SessionStore>>();
   {
-    auto probe_store = [&]() -> Result<std::unique_ptr<recording::SessionStore>> {
-      if (!use_pg) return open_store();
-      recording::PgOptions po;  // not a member: the Recorder's writer joins
-      po.sample_format = format;
-      auto s = recording::PgStore::open(db, po);
-      if (!s) return tl::unexpected(s.error());
-      return std::unique_ptr<recording::SessionStore>(std::move(*s));
-    };
-    auto probe = probe_store();
-    if (!probe) {
-      log::error("%s", probe.error().message.c_str());
+    auto w = open_store(true, group);
+    if (!w) {
+      log::error("%s", w.error().message.c_str());
       return 3;
     }
+    *writer_store = std::move(*w);
   }
+  auto store_factory = [writer_store, open_store]() -> Result<std::unique_ptr<recording::SessionStore>> {
+    if (*writer_store) return std::move(*writer_store);  // the Recorder's first call: its writer
+    return open_store(false, std::nullopt);
+  };
   rehab::dds::ParticipantOptions popt;
   popt.domain_id = domain;
   popt.profile = profile;
@@ -311,9 +322,7 @@ static int run_main(int argc, char** argv) {
   recording::RecorderOptions options;
   options.flush_interval = std::chrono::milliseconds(flush_ms);
   options.sample_capacity = queue;
-  auto rec = recording::Recorder::start(
-      open_store,
-      options, on_summary);
+  auto rec = recording::Recorder::start(store_factory, options, on_summary);
   if (!rec) {
     log::error("%s", rec.error().message.c_str());
     return 3;
