@@ -55,9 +55,6 @@ Result<std::unique_ptr<PgStore::Impl::Group>> PgStore::Impl::Group::join(Impl& i
              .as<bool>())
       return error("PostgreSQL " + shown + " site " + impl.site + ": a recorder with the id '" + options.member_id +
                    "' is already running (each recorder of a site needs its own id)");
-    // Shared with the site's other members; refused while a recorder that
-    // does not share its devices holds it exclusively (and the reverse).
-    if (auto st = impl.take_recorder_lock(true, options.member_id); !st) return tl::unexpected(st.error());
     // Rows of members gone for a day are only history.
     n.exec_params0("DELETE FROM recorder_members WHERE site_id = $1 AND heartbeat < now() - interval '1 day'",
                    impl.site);
@@ -65,6 +62,9 @@ Result<std::unique_ptr<PgStore::Impl::Group>> PgStore::Impl::Group::join(Impl& i
     return error("PostgreSQL " + shown + ": cannot join the recorders of site " + impl.site + ": " +
                  pgsql::describe(e).message);
   }
+  // Shared with the site's other members; refused while a recorder that
+  // does not share its devices holds it exclusively (and the reverse).
+  if (auto st = impl.take_recorder_lock(true, options.member_id); !st) return tl::unexpected(st.error());
   if (auto m = g->heartbeat(); !m) return tl::unexpected(m.error());
   return g;
 }

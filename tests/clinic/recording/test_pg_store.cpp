@@ -4,6 +4,7 @@
 // Needs the pg_server CTest fixture (deploy/postgres/test-server).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -20,6 +21,9 @@ using namespace rehab::recording::conformance;
 using rehab::test::pg_exec;
 using rehab::test::pg_uri;
 using rehab::test::with_param;
+using rehab::error;
+using rehab::Result;
+using rehab::Status;
 
 namespace {
 
@@ -365,4 +369,200 @@ TEST(PgGroup, TwoWritersOfDifferentDevicesWriteConcurrently) {
       EXPECT_EQ((*pr)->last_sequence, 2000u) << dev;
     }
   }
+}
+
+// --- a lost connection (server restart, network cut, pg_terminate_backend) ---
+
+namespace {
+
+// Ends the server process of a connection as an administrator would
+// (pg_terminate_backend) and waits until it is gone.
+void terminate_backend(const std::string& uri, int pid) {
+  ASSERT_GT(pid, 0);
+  pg_exec(uri, "SELECT pg_terminate_backend(" + std::to_string(pid) + ")");
+  for (int i = 0; i < 200; ++i) {
+    if (pg_exec(uri, "SELECT count(*) FROM pg_stat_activity WHERE pid = " + std::to_string(pid))[0][0].as<int>() == 0)
+      return;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  FAIL() << "backend " << pid << " still running";
+}
+
+// write() until it succeeds (the store reconnects with backoff), at most ~5 s.
+Status write_until_stored(SessionStore& s, const WriteBatch& b, int* failures = nullptr) {
+  Status st;
+  for (int i = 0; i < 100; ++i) {
+    st = s.write(b);
+    if (st) return st;
+    if (failures) ++*failures;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return st;
+}
+
+WriteBatch with_progress(WriteBatch b) {
+  const auto& last = b.samples.back();
+  b.device_progress.push_back({last.device_id.str(), last.sequence, last.t_utc_ns});
+  return b;
+}
+
+std::vector<std::uint64_t> stored_sequences(SessionStore& s, const SessionIdentity& key) {
+  std::vector<std::uint64_t> out;
+  auto st = s.for_each_sample(key, {}, [&](const StateSample& x) {
+    out.push_back(x.sequence);
+    return true;
+  });
+  EXPECT_TRUE(st) << st.error().message;
+  return out;
+}
+
+}  // namespace
+
+TEST(PgStore, AWriterReconnectsAfterItsBackendIsTerminatedAndStoresNothingTwice) {
+  const auto uri = with_param(pg_uri(), "site=" + rehab::test::unique_site("rc"));
+  PgOptions o;
+  o.reconnect_min = std::chrono::milliseconds(20);
+  auto opened = PgStore::open(uri, o);
+  ASSERT_TRUE(opened) << opened.error().message;
+  auto& s = **opened;
+  ASSERT_TRUE(s.write(with_progress(session_batch("d1", "S1", 1, 101))));
+  const int first_pid = s.backend_pid();
+  terminate_backend(uri, first_pid);
+  // The batch after the loss: refused while the connection is down (nothing
+  // of it stored), stored once the store has reconnected by itself.
+  int failures = 0;
+  auto st = write_until_stored(s, with_progress(session_batch("d1", "S1", 101, 201)), &failures);
+  ASSERT_TRUE(st) << st.error().message;
+  EXPECT_GE(failures, 1) << "the write on the terminated connection failed first";
+  EXPECT_EQ(s.reconnects(), 1u);
+  EXPECT_NE(s.backend_pid(), first_pid);
+  // Reads reconnect too, and the session row continues.
+  terminate_backend(uri, s.backend_pid());
+  Result<std::optional<SessionInfo>> info = error("not read");
+  for (int i = 0; i < 100 && !(info && *info); ++i) {
+    info = s.session({"d1", "S1"});
+    if (!(info && *info)) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(info && *info);
+  EXPECT_EQ(s.reconnects(), 2u);
+  auto reader = open_pg(uri, true);
+  auto all = reader->sessions({});
+  ASSERT_TRUE(all);
+  EXPECT_EQ(all->size(), 1u);
+  const auto seqs = stored_sequences(*reader, {"d1", "S1"});
+  ASSERT_EQ(seqs.size(), 200u);
+  for (std::size_t i = 0; i < seqs.size(); ++i) EXPECT_EQ(seqs[i], i + 1);
+}
+
+TEST(PgStore, TheSitesOneRecorderRefusesASecondAndAGroupMemberNamingTheHolder) {
+  const auto uri = with_param(pg_uri(), "site=" + rehab::test::unique_site("ex"));
+  PgOptions ex;
+  ex.exclusive = true;
+  {
+    auto first = PgStore::open(uri, ex);
+    ASSERT_TRUE(first) << first.error().message;
+    auto second = PgStore::open(uri, ex);
+    ASSERT_FALSE(second);
+    EXPECT_NE(second.error().message.find("another recorder already records this site"), std::string::npos)
+        << second.error().message;
+    const std::string holder = "rehab-recorder on ";
+    EXPECT_NE(second.error().message.find(holder), std::string::npos) << second.error().message;
+    EXPECT_NE(second.error().message.find("pid " + std::to_string(getpid())), std::string::npos)
+        << second.error().message;
+    PgOptions member;
+    member.group = PgGroupOptions{"rec-a", std::chrono::milliseconds(3000)};
+    auto m = PgStore::open(uri, member);
+    ASSERT_FALSE(m);
+    EXPECT_NE(m.error().message.find("a recorder without --share-devices records this site"), std::string::npos)
+        << m.error().message;
+    // Readers and plain writers (the summariser, rehab-review) are not recorders.
+    EXPECT_TRUE(PgStore::open(uri));
+    PgOptions reader;
+    reader.read_only = true;
+    EXPECT_TRUE(PgStore::open(uri, reader));
+    // Another site of the same database has its own recorder.
+    EXPECT_TRUE(PgStore::open(with_param(pg_uri(), "site=" + rehab::test::unique_site("ex")), ex));
+  }
+  // The holder gone (its connection closed), the next one starts.
+  std::unique_ptr<PgStore> next;
+  for (int i = 0; i < 100 && !next; ++i) {
+    auto n = PgStore::open(uri, ex);
+    if (n) next = std::move(*n);
+    else std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(next);
+  next.reset();
+  // Members sharing the devices: a recorder without sharing is refused.
+  std::unique_ptr<PgStore> a;
+  for (int i = 0; i < 100 && !a; ++i) {
+    PgOptions member;
+    member.group = PgGroupOptions{"rec-a", std::chrono::milliseconds(3000)};
+    auto n = PgStore::open(uri, member);
+    if (n) a = std::move(*n);
+    else std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(a);
+  auto b = open_member(uri, "rec-b");  // members share the lock
+  auto refused = PgStore::open(uri, ex);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message.find("recorders sharing its devices (--share-devices) record this site"),
+            std::string::npos)
+      << refused.error().message;
+  EXPECT_NE(refused.error().message.find("rehab-recorder 'rec-a' on "), std::string::npos) << refused.error().message;
+  EXPECT_NE(refused.error().message.find("rehab-recorder 'rec-b' on "), std::string::npos) << refused.error().message;
+}
+
+TEST(PgGroup, AMemberReconnectsTakesItsFreeDevicesBackAndLosesTheOnesTakenMeanwhile) {
+  const auto uri = with_param(pg_uri(), "site=" + rehab::test::unique_site("grc"));
+  PgOptions o;
+  o.group = PgGroupOptions{"rec-a", std::chrono::milliseconds(3000)};
+  o.reconnect_min = std::chrono::milliseconds(20);
+  auto opened = PgStore::open(uri, o);
+  ASSERT_TRUE(opened) << opened.error().message;
+  auto& a = **opened;
+  auto b = open_member(uri, "rec-b");
+  for (const char* d : {"d1", "d2", "d3"}) ASSERT_TRUE(*a.group()->claim(d));
+  WriteBatch first;
+  for (const char* d : {"d1", "d2", "d3"}) {
+    auto part = with_progress(session_batch(d, "S1", 1, 51));
+    for (auto& x : part.sessions) first.sessions.push_back(x);
+    for (auto& x : part.blocks) first.blocks.push_back(x);
+    for (auto& x : part.samples) first.samples.push_back(x);
+    for (auto& x : part.device_progress) first.device_progress.push_back(x);
+  }
+  ASSERT_TRUE(a.write(first));
+  terminate_backend(uri, a.backend_pid());
+  // a's locks went with its backend: b takes d2 and stores more of it; it
+  // takes d3 too, writes it and hands it back (released).
+  ASSERT_TRUE(*b->group()->claim("d2"));
+  ASSERT_TRUE(*b->group()->claim("d3"));
+  ASSERT_TRUE(b->write(with_progress(session_batch("d3", "S1", 60, 71))));
+  ASSERT_TRUE(b->group()->release("d3"));
+  // a's next call reconnects: d1 is its own again; d2 (held by b) and d3
+  // (free, but written by b meanwhile) are lost, each reported once.
+  Result<std::vector<std::string>> members = error("not yet");
+  for (int i = 0; i < 100 && !members; ++i) {
+    members = a.group()->heartbeat();
+    if (!members) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(members) << members.error().message;
+  EXPECT_EQ(*members, (std::vector<std::string>{"rec-a", "rec-b"}));
+  EXPECT_EQ(a.reconnects(), 1u);
+  auto lost = a.take_lost_devices();
+  std::sort(lost.begin(), lost.end());
+  EXPECT_EQ(lost, (std::vector<std::string>{"d2", "d3"}));
+  EXPECT_TRUE(a.take_lost_devices().empty());
+  EXPECT_TRUE(a.group()->holds("d1"));
+  EXPECT_FALSE(a.group()->holds("d2"));
+  EXPECT_FALSE(a.group()->holds("d3"));
+  // Its buffered rows of d2 are refused (b records it), d1's stored.
+  auto refused = a.write(with_progress(session_batch("d2", "S1", 51, 101)));
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message.find("device d2 is not held by recorder rec-a"), std::string::npos)
+      << refused.error().message;
+  ASSERT_TRUE(a.write(with_progress(session_batch("d1", "S1", 51, 101))));
+  EXPECT_EQ(stored_count(*b, {"d1", "S1"}), 100u);
+  EXPECT_EQ(stored_count(*b, {"d2", "S1"}), 50u);
+  // Nobody else can take d1 from a now.
+  EXPECT_FALSE(*b->group()->claim("d1"));
 }
