@@ -41,6 +41,14 @@ if(TARGET test_pg_recorder_service)
   add_dependencies(test_pg_recorder_service rehab-recorder)
 endif()
 
+# The recorder through a terminated backend and a server restart: its own
+# server (the restart would cut the shared one's other tests), label pg.
+rehab_test(test_pg_recorder_reconnect SOURCES test_pg_recorder_reconnect.cpp
+  LIBS rehab::recording_pg PkgConfig::PQXX LABELS pg TIMEOUT 180)
+if(TARGET test_pg_recorder_reconnect)
+  set_property(TEST test_pg_recorder_reconnect APPEND PROPERTY ENVIRONMENT "REHAB_PG_SERVER=${REHAB_PG_SERVER}")
+endif()
+
 # rehab-review and rehab-console on a PostgreSQL site.
 rehab_pg_test(test_pg_tools SOURCES test_pg_tools.cpp
   LIBS rehab::recording_pg rehab::prescription_pg rehab::review rehab::clinic_api rehab::stores nlohmann_json::nlohmann_json
