@@ -16,6 +16,16 @@ void commit(RecorderCore& core, SessionStore& store) {
   core.batch_written();
 }
 
+std::size_t count_samples(SessionStore& s, const SessionIdentity& k) {
+  std::size_t n = 0;
+  auto st = s.for_each_sample(k, {}, [&](const StateSample&) {
+    ++n;
+    return true;
+  });
+  EXPECT_TRUE(st);
+  return n;
+}
+
 std::uint64_t gap_total(const std::vector<GapRecord>& gaps) {
   std::uint64_t n = 0;
   for (const auto& g : gaps) n += g.count;
@@ -497,4 +507,51 @@ TEST(RecorderCore, InterleavedRunsOfDevicesGoToTheirOwnSessions) {
   EXPECT_EQ((*c9)->record.samples_recorded, 0u);
   EXPECT_EQ(core.counters().samples_idle, 50u);
   EXPECT_EQ(core.counters().gaps, 1u);
+}
+
+// A device another writer stored while this core's batch could not be
+// committed (SessionStore::take_lost_devices after a reconnect): its
+// uncommitted rows are dropped and it is reloaded from the store, so the
+// other writer's samples are never stored again and what nobody stored is
+// one gap of the same session row.
+TEST(RecorderCore, ADiscardedDeviceIsReloadedAndItsUnstoredSamplesAreOneGap) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  for (const char* d : {"d1", "d2"}) core.on_event(event(d, "S1", EventKind::kStart, 0));
+  for (std::uint64_t i = 1; i <= 100; ++i) {
+    core.on_sample(sample("d1", "S1", i));
+    core.on_sample(sample("d2", "S1", i));
+  }
+  commit(core, *store);
+  // Buffered, not committed (the store was unreachable).
+  for (std::uint64_t i = 101; i <= 150; ++i) {
+    core.on_sample(sample("d1", "S1", i));
+    core.on_sample(sample("d2", "S1", i));
+  }
+  // Meanwhile another writer stored d1 up to 180.
+  {
+    RecorderCore other(*store);
+    for (std::uint64_t i = 170; i <= 180; ++i) other.on_sample(sample("d1", "S1", i));
+    commit(other, *store);
+  }
+  const auto dropped = core.discard_device("d1", "another writer stored it");
+  EXPECT_EQ(dropped.samples, 50u);
+  const auto& pending = core.prepare_batch();
+  for (const auto& s : pending.samples) EXPECT_EQ(s.device_id.str(), "d2");
+  EXPECT_EQ(pending.samples.size(), 50u);
+  // The samples still queued for d1: those the other stored are duplicates,
+  // the rest continue after them.
+  for (std::uint64_t i = 151; i <= 200; ++i) core.on_sample(sample("d1", "S1", i));
+  commit(core, *store);
+  auto s = store->session({"d1", "S1"});
+  ASSERT_TRUE(s && *s);
+  EXPECT_EQ(count_samples(*store, {"d1", "S1"}), 100u + 11u + 20u);  // 1..100, 170..180, 181..200
+  auto gaps = store->gaps({"d1", "S1"});
+  ASSERT_TRUE(gaps);
+  EXPECT_EQ(gap_total(*gaps), 69u);  // 101..169: nobody stored them
+  auto all = store->sessions({});
+  ASSERT_TRUE(all);
+  EXPECT_EQ(all->size(), 2u);  // one row per device, continued
+  EXPECT_EQ(count_samples(*store, {"d2", "S1"}), 150u);
 }

@@ -462,3 +462,32 @@ TEST(SqliteSampleFormats, SessionsReachingTheSizeTogetherAreMergedAFewPerCommit)
   EXPECT_EQ(merged(), std::to_string(kSessions));
   EXPECT_EQ(pragma_text(path, "SELECT sum(samples) FROM sample_blocks"), std::to_string(kSessions * 2050));
 }
+
+// rehab-recorder's store (SqliteOptions::exclusive): one recorder per file.
+TEST(SqliteStore, ASecondRecorderOfTheFileIsRefusedNamingTheHolder) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  SqliteOptions ex;
+  ex.exclusive = true;
+  {
+    auto first = SqliteStore::open(path, ex);
+    ASSERT_TRUE(first) << first.error().message;
+    ASSERT_TRUE((*first)->write(session_batch("d1", "S1", 1, 11)));
+    auto second = SqliteStore::open(path, ex);
+    ASSERT_FALSE(second);
+    const auto& m = second.error().message;
+    EXPECT_NE(m.find("another recorder already records this database"), std::string::npos) << m;
+    EXPECT_NE(m.find("rehab-recorder on "), std::string::npos) << m;
+    EXPECT_NE(m.find("pid " + std::to_string(getpid()) + " since "), std::string::npos) << m;
+    EXPECT_NE(m.find(path + "-recorder.lock"), std::string::npos) << m;
+    // Readers and the recorder's own summariser (not exclusive) still open it.
+    EXPECT_TRUE(SqliteStore::open(path));
+    SqliteOptions reader;
+    reader.read_only = true;
+    EXPECT_TRUE(SqliteStore::open(path, reader));
+  }
+  // Closed (or the process gone: the kernel drops an flock), the next one starts.
+  auto next = SqliteStore::open(path, ex);
+  ASSERT_TRUE(next) << next.error().message;
+  EXPECT_EQ(count_samples(**next, {"d1", "S1"}), 10u);
+}
