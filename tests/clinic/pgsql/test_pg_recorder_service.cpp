@@ -33,3 +33,40 @@ TEST(PgServices, RecorderStoresIntoPostgres) {
   EXPECT_GE((*runs)[0].stopped_utc_ns, (*runs)[0].started_utc_ns) << "the clean stop was recorded";
   EXPECT_NE((*runs)[0].stopped_utc_ns, 0);
 }
+
+// One recorder per site database unless every one shares the devices: a
+// second rehab-recorder of the site, or one with --share-devices beside one
+// without, exits 3 before any DDS traffic, naming the recorder that holds it.
+TEST(PgServices, ASecondRecorderOfASiteIsRefusedNamingTheFirst) {
+  const auto uri = rehab::test::with_param(rehab::test::pg_uri(), "site=" + rehab::test::unique_site("rec-two"));
+  const auto tmp = std::filesystem::temp_directory_path() / ("pg-recorder-two-" + std::to_string(getpid()));
+  std::filesystem::create_directories(tmp);
+  auto refused = [&](const std::vector<std::string>& args, const std::string& name) {
+    Service second(args, (tmp / name).string());
+    EXPECT_EQ(second.wait_exit(30s), 3) << second.output();
+    return second.output();
+  };
+  {
+    Service first({service_binary("rehab-recorder"), "--db", uri, "--stats-s", "0"}, (tmp / "first.log").string());
+    ASSERT_TRUE(first.wait_for("recording to postgresql://", 30s)) << first.output();
+    auto out = refused({service_binary("rehab-recorder"), "--db", uri, "--stats-s", "0"}, "second.log");
+    EXPECT_NE(out.find("another recorder already records this site: 'rehab-recorder on "), std::string::npos) << out;
+    out = refused({service_binary("rehab-recorder"), "--db", uri, "--share-devices", "--recorder-id", "rec-s"},
+                  "shared.log");
+    EXPECT_NE(out.find("a recorder without --share-devices records this site"), std::string::npos) << out;
+    first.stop();
+    EXPECT_EQ(first.wait_exit(30s), 0) << first.output();
+  }
+  {
+    // The same for one SQLite file.
+    const auto file = (tmp / "site.db").string();
+    Service first({service_binary("rehab-recorder"), "--db", file, "--stats-s", "0"}, (tmp / "first-sqlite.log").string());
+    ASSERT_TRUE(first.wait_for("recording to ", 30s)) << first.output();
+    auto out = refused({service_binary("rehab-recorder"), "--db", file, "--stats-s", "0"}, "second-sqlite.log");
+    EXPECT_NE(out.find("another recorder already records this database (rehab-recorder on "), std::string::npos)
+        << out;
+    first.stop();
+    EXPECT_EQ(first.wait_exit(30s), 0) << first.output();
+  }
+  std::filesystem::remove_all(tmp);
+}
