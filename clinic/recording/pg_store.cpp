@@ -408,6 +408,35 @@ void no_silent_reconnect(pqxx::connection& c) {
 #pragma GCC diagnostic pop
 }
 
+// A cut network must not leave the recorder waiting on a dead TCP
+// connection for the kernel's default (minutes: retransmissions; two hours:
+// keepalive), nor the server holding a dead recorder's backend and locks as
+// long: both sides give up after ~10-25 s. Parameters the URI sets win;
+// libpq and the server ignore them on a Unix socket.
+std::string with_timeouts(std::string conninfo) {
+  for (const char* kv : {"keepalives_idle=10", "keepalives_interval=5", "keepalives_count=3",
+                         "tcp_user_timeout=20000"}) {
+    const std::string key = std::string(kv).substr(0, std::string(kv).find('=') + 1);
+    const auto q = conninfo.find('?');
+    if (q != std::string::npos && (conninfo.find("?" + key, q) != std::string::npos ||
+                                   conninfo.find("&" + key, q) != std::string::npos))
+      continue;
+    conninfo += (q == std::string::npos ? "?" : "&");
+    conninfo += kv;
+  }
+  return conninfo;
+}
+
+Status session_timeouts(pqxx::connection& c) {
+  try {
+    pqxx::nontransaction n(c);
+    n.exec("SET tcp_keepalives_idle = 10; SET tcp_keepalives_interval = 5; SET tcp_keepalives_count = 3");
+    return {};
+  } catch (const std::exception& e) {
+    return error("cannot set the connection's keepalives: " + pgsql::describe(e).message);
+  }
+}
+
 Status prepare_all(pqxx::connection& c, const std::string& shown) {
   try {
     for (const auto& p : kStatements) c.prepare(p.name, p.sql);
@@ -477,6 +506,7 @@ Status PgStore::Impl::connect_again() {
   if (!c) return tl::unexpected(c.error());
   conn = std::move(*c);
   no_silent_reconnect(*conn);
+  if (auto st = session_timeouts(*conn); !st) return st;
   if (auto st = prepare_all(*conn, shown); !st) return st;
   refs.clear();
   models.clear();
@@ -585,11 +615,14 @@ Result<std::vector<std::string>> PgStore::Impl::written_by_others(const std::vec
 Result<std::unique_ptr<PgStore>> PgStore::open(const std::string& uri, const PgOptions& options) {
   auto target = pgsql::parse_target(uri);
   if (!target) return tl::unexpected(target.error());
+  target->conninfo = with_timeouts(target->conninfo);
   auto conn = pgsql::connect(*target, "rehab-recording", kSchema);
   if (!conn) return tl::unexpected(conn.error());
   std::unique_ptr<PgStore> st(new PgStore());
   st->impl_->conn = std::move(*conn);
   no_silent_reconnect(*st->impl_->conn);
+  if (auto k = session_timeouts(*st->impl_->conn); !k)
+    return error("PostgreSQL " + target->shown + ": " + k.error().message);
   st->impl_->site = target->site;
   st->impl_->shown = target->shown;
   st->impl_->target = *target;
