@@ -3,8 +3,16 @@
 // or newer schemas, sites, COPY batches, errors).
 // Needs the pg_server CTest fixture (deploy/postgres/test-server).
 #include <gtest/gtest.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <filesystem>
+#include <string_view>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -565,4 +573,132 @@ TEST(PgGroup, AMemberReconnectsTakesItsFreeDevicesBackAndLosesTheOnesTakenMeanwh
   EXPECT_EQ(stored_count(*b, {"d2", "S1"}), 50u);
   // Nobody else can take d1 from a now.
   EXPECT_FALSE(*b->group()->claim("d1"));
+}
+
+// --- a COMMIT whose answer is lost ---
+
+namespace {
+
+// A Unix-socket proxy in front of the test server that, once armed, lets
+// the next COMMIT through, waits for the server's answer (the transaction
+// is committed then) and closes the client's connection instead of passing
+// the answer on: the client cannot know whether its write was stored.
+class CommitEatingProxy {
+ public:
+  explicit CommitEatingProxy(const std::string& server_uri) {
+    const auto h = server_uri.find("host=") + 5;
+    server_path_ = server_uri.substr(h, server_uri.find('&', h) - h) + "/.s.PGSQL.5432";
+    dir_ = std::filesystem::temp_directory_path() / ("rehab-pg-proxy-" + std::to_string(getpid()));
+    std::filesystem::create_directories(dir_);
+    listen_fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_un a{};
+    a.sun_family = AF_UNIX;
+    const std::string p = (dir_ / ".s.PGSQL.5432").string();
+    std::snprintf(a.sun_path, sizeof a.sun_path, "%s", p.c_str());
+    if (::bind(listen_fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 || ::listen(listen_fd_, 16) != 0)
+      throw std::runtime_error("proxy: cannot listen on " + p);
+    uri_ = server_uri.substr(0, h) + dir_.string() + server_uri.substr(server_uri.find('&', h));
+    accept_ = std::thread([this] { accept_loop(); });
+  }
+  ~CommitEatingProxy() {
+    stop_ = true;
+    ::shutdown(listen_fd_, SHUT_RDWR);
+    ::close(listen_fd_);
+    accept_.join();
+    for (auto& t : conns_) t.join();
+    std::filesystem::remove_all(dir_);
+  }
+  const std::string& uri() const { return uri_; }
+  void arm() { armed_ = true; }
+  bool ate() const { return ate_; }
+
+ private:
+  void accept_loop() {
+    while (!stop_) {
+      const int c = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
+      if (c < 0) return;
+      conns_.emplace_back([this, c] { pump(c); });
+    }
+  }
+  void pump(int client) {
+    const int server = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_un a{};
+    a.sun_family = AF_UNIX;
+    std::snprintf(a.sun_path, sizeof a.sun_path, "%s", server_path_.c_str());
+    if (::connect(server, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+      ::close(client);
+      ::close(server);
+      return;
+    }
+    bool eating = false;
+    char buf[65536];
+    while (!stop_) {
+      pollfd fds[2] = {{client, POLLIN, 0}, {server, POLLIN, 0}};
+      if (::poll(fds, 2, 100) <= 0) continue;
+      if (fds[0].revents & (POLLIN | POLLHUP)) {
+        const ssize_t n = ::read(client, buf, sizeof buf);
+        if (n <= 0) break;
+        if (armed_ && std::string_view(buf, static_cast<std::size_t>(n)).find("COMMIT") != std::string_view::npos) {
+          armed_ = false;
+          eating = true;
+        }
+        if (::write(server, buf, static_cast<std::size_t>(n)) != n) break;
+      }
+      if (fds[1].revents & (POLLIN | POLLHUP)) {
+        const ssize_t n = ::read(server, buf, sizeof buf);
+        if (n <= 0) break;
+        if (eating) {  // the server answered the COMMIT: committed; the client never hears it
+          ate_ = true;
+          break;
+        }
+        if (::write(client, buf, static_cast<std::size_t>(n)) != n) break;
+      }
+    }
+    ::close(client);
+    ::close(server);
+  }
+  std::filesystem::path dir_;
+  std::string server_path_, uri_;
+  int listen_fd_ = -1;
+  std::atomic<bool> stop_{false}, armed_{false}, ate_{false};
+  std::thread accept_;
+  std::vector<std::thread> conns_;
+};
+
+}  // namespace
+
+TEST(PgStore, AWriteWhoseCommitAnswerIsLostIsNotStoredTwice) {
+  CommitEatingProxy proxy(pg_uri());
+  const auto uri = with_param(proxy.uri(), "site=" + rehab::test::unique_site("doubt"));
+  PgOptions o;
+  o.exclusive = true;
+  o.reconnect_min = std::chrono::milliseconds(20);
+  auto opened = PgStore::open(uri, o);
+  ASSERT_TRUE(opened) << opened.error().message;
+  auto& s = **opened;
+  auto b1 = with_progress(session_batch("d1", "S1", 1, 101));
+  b1.gaps.push_back({"d1", "S1", 50, 1, rehab::recording::test::kT0, rehab::recording::test::kT0});  // a gap row too
+  ASSERT_TRUE(s.write(b1));
+  // The second batch commits, but its answer is lost with the connection.
+  auto b2 = with_progress(session_batch("d1", "S1", 101, 201));
+  b2.gaps.push_back({"d1", "S1", 150, 1, rehab::recording::test::kT0, rehab::recording::test::kT0 + 1});
+  proxy.arm();
+  auto doubtful = s.write(b2);
+  ASSERT_FALSE(doubtful) << "the write's answer was eaten";
+  ASSERT_TRUE(proxy.ate());
+  // The caller repeats it with new rows appended (as RecorderCore does).
+  WriteBatch b3 = b2;
+  auto more = session_batch("d1", "S1", 201, 251);
+  for (auto& x : more.samples) b3.samples.push_back(x);
+  b3.device_progress = {{"d1", 250, more.samples.back().t_utc_ns}};
+  auto st = write_until_stored(s, b3);
+  ASSERT_TRUE(st) << st.error().message;
+  EXPECT_EQ(s.reconnects(), 1u);
+  auto reader = open_pg(with_param(pg_uri(), uri.substr(uri.find("site="))), true);
+  const auto seqs = stored_sequences(*reader, {"d1", "S1"});
+  ASSERT_EQ(seqs.size(), 250u) << "each sample once";
+  for (std::size_t i = 0; i < seqs.size(); ++i) EXPECT_EQ(seqs[i], i + 1);
+  auto gaps = reader->gaps({"d1", "S1"});
+  ASSERT_TRUE(gaps);
+  EXPECT_EQ(gaps->size(), 1u + 1u) << "each gap row once";
 }
