@@ -467,8 +467,10 @@ bool PgStore::Impl::lost_connection(const pgsql::Failure& f) {
   if (!broken) {
     broken = true;
     last_failure = f.message;
-    backoff = std::chrono::milliseconds(0);
-    next_attempt = std::chrono::steady_clock::now();  // the first attempt at the next call
+    // The first attempt after reconnect_min too: a restarting server is not
+    // asked again at once by every call.
+    backoff = options.reconnect_min;
+    next_attempt = std::chrono::steady_clock::now() + backoff;
   }
   return true;
 }
@@ -490,6 +492,7 @@ Status PgStore::Impl::ensure() {
   if (!st) {
     conn.reset();  // whatever it took (locks) goes with it: all or nothing
     backoff = backoff.count() == 0 ? options.reconnect_min : std::min(backoff * 2, options.reconnect_max);
+    if (backoff < options.reconnect_min) backoff = options.reconnect_min;
     next_attempt = now + backoff;
     return error(where + "; reconnecting failed: " + st.error().message + "; next attempt in " +
                  std::to_string(backoff.count()) + " ms");

@@ -168,3 +168,117 @@ TEST(PgRecorder, ContinuesThroughATerminatedBackendAndAServerRestart) {
   ASSERT_EQ(runs->size(), 1u);
   EXPECT_NE((*runs)[0].stopped_utc_ns, 0);
 }
+
+// Two recorders sharing six devices (--share-devices); rec-a's backend is
+// terminated and it stays disconnected for 1.5 s (its reconnection backoff):
+// rec-b takes its devices, then rec-a reconnects, finds them held or
+// written by rec-b (lost: its buffered rows dropped), and gets them back
+// through the assignment. Checked for every device: one session row, no
+// sequence stored twice (two recorders never wrote one device at once),
+// stored + lost = the sequence range, nothing stored inside a gap.
+TEST(PgRecorder, AGroupMemberThatLostItsConnectionHandsOverAndTakesBackCleanly) {
+  OwnServer server;
+  const auto uri = rehab::test::with_param(server.uri(), "site=grp");
+  struct Member {
+    std::string id;
+    PgStore* writer = nullptr;
+    bool first = true;
+    std::unique_ptr<Recorder> rec;
+  };
+  Member a{"rec-a", nullptr, true, nullptr}, b{"rec-b", nullptr, true, nullptr};
+  auto start = [&](Member& m, std::chrono::milliseconds reconnect_min) {
+    auto factory = [&m, &uri, reconnect_min]() -> rehab::Result<std::unique_ptr<SessionStore>> {
+      PgOptions o;
+      if (m.first) o.group = PgGroupOptions{m.id, 1000ms};
+      o.reconnect_min = reconnect_min;
+      o.reconnect_max = reconnect_min;
+      auto s = PgStore::open(uri, o);
+      if (!s) return tl::unexpected(s.error());
+      if (m.first) m.writer = s->get();
+      m.first = false;
+      return std::unique_ptr<SessionStore>(std::move(*s));
+    };
+    RecorderOptions ro;
+    ro.summaries = false;
+    ro.late_sample_grace = 0ms;
+    ro.retry_backoff = 50ms;
+    auto r = Recorder::start(factory, ro);
+    if (!r) throw std::runtime_error(r.error().message);
+    m.rec = std::move(*r);
+  };
+  start(a, 1500ms);
+  start(b, 50ms);
+  const std::vector<std::string> devices = {"d1", "d2", "d3", "d4", "d5", "d6"};
+  for (const auto& d : devices)
+    for (auto* m : {&a, &b}) m->rec->push(event(d, "S1", EventKind::kStart, 0));
+  std::atomic<bool> stop{false};
+  std::atomic<std::uint64_t> last{0};
+  std::thread feeder([&] {
+    for (std::uint64_t seq = 1; !stop.load(); ++seq) {
+      for (const auto& d : devices)
+        for (auto* m : {&a, &b}) m->rec->push(sample(d, "S1", seq));  // each receives every device, as over DDS
+      last = seq;
+      std::this_thread::sleep_for(1ms);
+    }
+  });
+  std::this_thread::sleep_for(2s);
+  int pid = 0;
+  for (int i = 0; i < 100 && pid == 0; ++i) {
+    auto r = rehab::test::pg_exec(uri, "SELECT pid FROM pg_stat_activity WHERE application_name LIKE 'rehab-recorder ''rec-a'' on %'");
+    if (!r.empty()) pid = r[0][0].as<int>();
+    else std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_GT(pid, 0);
+  rehab::test::pg_exec(uri, "SELECT pg_terminate_backend(" + std::to_string(pid) + ")");
+  std::this_thread::sleep_for(5s);
+  stop = true;
+  feeder.join();
+  const std::uint64_t n = last.load();
+  for (const auto& d : devices)
+    for (auto* m : {&a, &b}) m->rec->push(event(d, "S1", EventKind::kStop, n));
+  EXPECT_TRUE(a.rec->flush(20s));
+  EXPECT_TRUE(b.rec->flush(20s));
+  std::this_thread::sleep_for(1s);  // a last membership step of both
+  a.rec->stop();
+  b.rec->stop();
+  const auto sa = a.rec->stats(), sb = b.rec->stats();
+  std::cout << "measured: " << n << " samples per device; rec-a reconnects " << a.writer->reconnects()
+            << ", devices lost " << sa.devices_lost << " (rows dropped: " << sa.samples_discarded << " samples), "
+            << "claimed " << sa.devices_claimed << "; rec-b claimed " << sb.devices_claimed << ", released "
+            << sb.devices_released << "\n";
+  EXPECT_GE(a.writer->reconnects(), 1u);
+  EXPECT_GT(sa.devices_lost, 0u) << "rec-b took rec-a's devices while it was disconnected";
+  EXPECT_GT(sb.devices_claimed, 0u);
+
+  PgOptions ro_opts;
+  ro_opts.read_only = true;
+  auto reader = PgStore::open(uri, ro_opts);
+  ASSERT_TRUE(reader) << reader.error().message;
+  for (const auto& d : devices) {
+    SCOPED_TRACE(d);
+    SessionFilter f;
+    f.device_id = d;
+    auto all = (*reader)->sessions(f);
+    ASSERT_TRUE(all);
+    ASSERT_EQ(all->size(), 1u);
+    const auto& s = (*all)[0].record;
+    EXPECT_EQ(s.end_reason, EndReason::kStopped);
+    std::vector<std::uint64_t> seqs;
+    ASSERT_TRUE((*reader)->for_each_sample({d, "S1"}, {}, [&](const StateSample& x) {
+      seqs.push_back(x.sequence);
+      return true;
+    }));
+    for (std::size_t i = 1; i < seqs.size(); ++i) ASSERT_LT(seqs[i - 1], seqs[i]) << "no sample stored twice";
+    EXPECT_EQ(seqs.size(), s.samples_recorded);
+    EXPECT_EQ(s.samples_recorded + s.samples_lost, n);
+    auto gaps = (*reader)->gaps({d, "S1"});
+    ASSERT_TRUE(gaps);
+    std::uint64_t in_gaps = 0;
+    for (const auto& g : *gaps) {
+      in_gaps += g.count;
+      const auto lo = std::lower_bound(seqs.begin(), seqs.end(), g.first_missing);
+      EXPECT_TRUE(lo == seqs.end() || *lo >= g.first_missing + g.count) << "gap " << g.first_missing;
+    }
+    EXPECT_EQ(in_gaps, s.samples_lost);
+  }
+}
