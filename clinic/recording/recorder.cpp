@@ -60,6 +60,7 @@ std::string_view device_of(const T& r) noexcept {
   else return r.device_id;
 }
 constexpr std::size_t kWaitingPerDevice = 4096;  // ~4 s of a 1 kHz device; the rest is a gap once claimed
+constexpr std::size_t kHeldBackPerDevice = 4096;  // events and faults of a lost device (rare records)
 }  // namespace
 
 template <class Make>
@@ -409,20 +410,38 @@ void Recorder::writer_loop() {
 // (the device locks must be held by the connection that writes).
 void Recorder::handle_lost_devices() {
   for (const auto& d : store_->take_lost_devices()) {
-    const auto dropped = core_.discard_device(
+    auto dropped = core_.discard_device(
         d, "the database connection was lost and another writer stored the device meanwhile; continued by recorder " +
                (group_ ? group_->member_id() : run_.host + "/" + std::to_string(run_.pid)));
     releasing_.erase(d);
+    std::size_t records_dropped = 0;
     if (group_) {
+      // Its events and faults wait for the device to be this recorder's
+      // again (another recorder dropped them as not its own yet).
+      auto& held = held_back_[d];
+      if (held.size() + dropped.records.size() <= kHeldBackPerDevice) {
+        auto move_into = [](auto& to, auto& from) {
+          for (auto& x : from) to.push_back(std::move(x));
+        };
+        move_into(held.device_infos, dropped.records.device_infos);
+        move_into(held.events, dropped.records.events);
+        move_into(held.faults, dropped.records.faults);
+        move_into(held.commands, dropped.records.commands);
+        move_into(held.prescriptions, dropped.records.prescriptions);
+      } else {
+        records_dropped = dropped.records.size();
+      }
       std::lock_guard lock(q_mu_);
       owned_.erase(d);  // taken again at a membership step if it is still this recorder's
       membership_due_ = true;
+    } else {
+      core_.replay(std::move(dropped.records));  // reloaded, and the site is this recorder's
     }
     std::lock_guard lock(stats_mu_);
     stored_.erase(d);
     ++stats_.devices_lost;
     stats_.samples_discarded += dropped.samples;
-    stats_.records_discarded += dropped.records;
+    stats_.records_discarded += records_dropped;
   }
 }
 
@@ -445,6 +464,13 @@ void Recorder::membership_step() {
   for (const auto& d : seen) {
     const bool mine = rendezvous_owner(d, *members) == me;
     const bool held = group_->holds(d);
+    if (!mine) {
+      if (auto h = held_back_.find(d); h != held_back_.end()) {  // another recorder's now: not ours to store
+        std::lock_guard lock(stats_mu_);
+        stats_.records_discarded += h->second.size();
+        held_back_.erase(h);
+      }
+    }
     if (mine && !held) to_claim.push_back(d);
     if (!mine && held && !releasing_.count(d)) to_release.push_back(d);
     if (mine && releasing_.count(d)) {  // assigned back before it was handed on: still held, take it again
@@ -472,6 +498,10 @@ void Recorder::membership_step() {
     handle_lost_devices();  // a claim may have reconnected the store
     if (!*got) continue;  // its previous writer still holds it: again at the next step
     core_.adopt_device(d, "taken over by recorder " + me);
+    if (auto h = held_back_.find(d); h != held_back_.end()) {
+      core_.replay(std::move(h->second));  // what it held of the device when its connection was lost
+      held_back_.erase(h);
+    }
     ++claimed_;
     std::lock_guard lock(q_mu_);
     owned_.insert(d);

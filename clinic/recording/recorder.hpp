@@ -102,7 +102,9 @@ struct RecorderStats {
   std::uint64_t devices_released = 0;
   // After the store reconnected (SessionStore::take_lost_devices): devices
   // another writer stored meanwhile, and the rows of them this recorder held
-  // uncommitted and dropped (the samples are in the device's next gap).
+  // uncommitted and dropped: samples (in the device's next gap), and events
+  // and faults only when the device went to another recorder for good
+  // (otherwise stored once it is claimed back).
   std::uint64_t devices_lost = 0;
   std::uint64_t samples_discarded = 0;
   std::uint64_t records_discarded = 0;
@@ -222,6 +224,9 @@ class Recorder {
   std::uint64_t release_after_ = 0;            // ... until committed_total_ reaches this
   std::vector<std::string> members_;           // writer thread
   std::uint64_t claimed_ = 0, released_ = 0;   // writer thread (copied into stats_)
+  // Writer thread: the events, faults, ... of devices lost after a
+  // reconnect, replayed once this recorder claims the device again.
+  std::map<std::string, RecorderCore::Records> held_back_;
 
   std::atomic<bool> stopping_{false};
   bool stopped_ = false;

@@ -325,18 +325,36 @@ RecorderCore::Discarded RecorderCore::discard_device(const std::string& device_i
                rows.end());
     count += before - rows.size();
   };
-  auto id = [](const auto& r) -> std::string_view { return r.device_id; };
+  // Moved out in order, the others kept in order.
+  auto take = [&](auto& rows, auto& into) {
+    auto keep = rows.begin();
+    for (auto it = rows.begin(); it != rows.end(); ++it) {
+      if (it->device_id == device_id) into.push_back(std::move(*it));
+      else if (keep != it) *keep++ = std::move(*it);
+      else ++keep;
+    }
+    rows.erase(keep, rows.end());
+  };
   drop(batch_.samples, [](const StateSample& s) { return s.device_id.view(); }, out.samples);
-  drop(batch_.device_infos, id, out.records);
-  drop(batch_.events, id, out.records);
-  drop(batch_.faults, id, out.records);
-  drop(batch_.commands, id, out.records);
-  drop(batch_.prescriptions, id, out.records);
-  drop(batch_.gaps, id, out.records);
-  drop(batch_.summaries, [](const SummaryRecord& r) -> std::string_view { return r.key.device_id; }, out.records);
+  drop(batch_.gaps, [](const GapRecord& g) -> std::string_view { return g.device_id; }, out.gaps);
+  std::size_t summaries = 0;  // recomputed from the store by the summariser's next job
+  drop(batch_.summaries, [](const SummaryRecord& r) -> std::string_view { return r.key.device_id; }, summaries);
+  take(batch_.device_infos, out.records.device_infos);
+  take(batch_.events, out.records.events);
+  take(batch_.faults, out.records.faults);
+  take(batch_.commands, out.records.commands);
+  take(batch_.prescriptions, out.records.prescriptions);
   // Its session and progress snapshots are rebuilt by prepare_batch from what adopt_device leaves: nothing.
   adopt_device(device_id, std::move(why));
   return out;
+}
+
+void RecorderCore::replay(Records r) {
+  for (auto& d : r.device_infos) on_device_info(std::move(d));
+  for (const auto& e : r.events) on_event(e);
+  for (auto& f : r.faults) on_fault(std::move(f));
+  for (auto& c : r.commands) on_command(std::move(c));
+  for (auto& p : r.prescriptions) on_prescription(std::move(p));
 }
 
 void RecorderCore::on_fault(FaultRecord f) {

@@ -94,14 +94,31 @@ class RecorderCore {
   void adopt_device(const std::string& device_id, std::string why);
   // A device the store can no longer write as this core thought
   // (SessionStore::take_lost_devices: another writer stored it meanwhile):
-  // drops its rows from the pending batch (nobody stored them: once the
-  // device is reloaded they are part of the next gap, never stored twice),
-  // then adopt_device(why). Returns the samples and other rows dropped.
+  // takes its rows out of the pending batch, then adopt_device(why). Its
+  // samples and gaps are dropped (nobody stored them: once the device is
+  // reloaded they are part of the next gap, never stored twice); its
+  // events, faults, commands, prescriptions and device infos are returned,
+  // for replay() once the device is this core's to write again (storing
+  // them twice changes nothing: they are deduplicated).
+  struct Records {
+    std::vector<DeviceInfoRecord> device_infos;
+    std::vector<SessionEventRecord> events;
+    std::vector<FaultRecord> faults;
+    std::vector<CommandRecord> commands;
+    std::vector<PrescriptionRecord> prescriptions;
+    std::size_t size() const noexcept {
+      return device_infos.size() + events.size() + faults.size() + commands.size() + prescriptions.size();
+    }
+  };
   struct Discarded {
-    std::size_t samples = 0;
-    std::size_t records = 0;
+    std::size_t samples = 0;  // samples and gap rows dropped
+    std::size_t gaps = 0;
+    Records records;          // to replay
   };
   Discarded discard_device(const std::string& device_id, std::string why);
+  // Feeds records taken out by discard_device again (as on_event() etc., in
+  // that order: device infos, events, faults, commands, prescriptions).
+  void replay(Records records);
 
   const CoreCounters& counters() const noexcept { return counters_; }
   std::size_t open_sessions() const noexcept { return sessions_.size(); }

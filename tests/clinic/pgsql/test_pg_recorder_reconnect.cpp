@@ -9,6 +9,7 @@
 // restart would break the other tests' connections to the shared one.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
@@ -230,6 +231,12 @@ TEST(PgRecorder, AGroupMemberThatLostItsConnectionHandsOverAndTakesBackCleanly) 
   }
   ASSERT_GT(pid, 0);
   rehab::test::pg_exec(uri, "SELECT pg_terminate_backend(" + std::to_string(pid) + ")");
+  // An event of every device while rec-a is cut off and before rec-b has
+  // noticed: rec-b drops those of rec-a's devices (not its own yet), rec-a
+  // holds them; they must be stored once all the same.
+  const std::uint64_t mark = last.load();
+  for (const auto& d : devices)
+    for (auto* m : {&a, &b}) m->rec->push(event(d, "S1", EventKind::kRepetition, mark, 0, 1));
   std::this_thread::sleep_for(5s);
   stop = true;
   feeder.join();
@@ -280,5 +287,14 @@ TEST(PgRecorder, AGroupMemberThatLostItsConnectionHandsOverAndTakesBackCleanly) 
       EXPECT_TRUE(lo == seqs.end() || *lo >= g.first_missing + g.count) << "gap " << g.first_missing;
     }
     EXPECT_EQ(in_gaps, s.samples_lost);
+    auto events = (*reader)->events({d, "S1"});
+    ASSERT_TRUE(events);
+    EXPECT_EQ(std::count_if(events->begin(), events->end(),
+                            [&](const SessionEventRecord& e) {
+                              return e.kind == EventKind::kRepetition && e.state_sequence == mark;
+                            }),
+              1)
+        << "the event sent while rec-a was cut off, stored once";
   }
+  EXPECT_EQ(sa.records_discarded, 0u);
 }

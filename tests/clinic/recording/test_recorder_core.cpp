@@ -1,6 +1,8 @@
 // RecorderCore: grouping by session and block, gaps, restarts.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "clinic/recording/gap_detector.hpp"
 #include "clinic/recording/recorder_core.hpp"
 #include "test_util.hpp"
@@ -529,14 +531,19 @@ TEST(RecorderCore, ADiscardedDeviceIsReloadedAndItsUnstoredSamplesAreOneGap) {
     core.on_sample(sample("d1", "S1", i));
     core.on_sample(sample("d2", "S1", i));
   }
+  core.on_event(event("d1", "S1", EventKind::kRepetition, 120, 0, 1));
   // Meanwhile another writer stored d1 up to 180.
   {
     RecorderCore other(*store);
     for (std::uint64_t i = 170; i <= 180; ++i) other.on_sample(sample("d1", "S1", i));
     commit(other, *store);
   }
-  const auto dropped = core.discard_device("d1", "another writer stored it");
+  auto dropped = core.discard_device("d1", "another writer stored it");
   EXPECT_EQ(dropped.samples, 50u);
+  ASSERT_EQ(dropped.records.events.size(), 1u);  // kept for replay, not dropped
+  EXPECT_EQ(dropped.records.events[0].kind, EventKind::kRepetition);
+  for (const auto& e : core.prepare_batch().events) EXPECT_NE(e.device_id, "d1");
+  core.replay(std::move(dropped.records));  // the device is this core's again
   const auto& pending = core.prepare_batch();
   for (const auto& s : pending.samples) EXPECT_EQ(s.device_id.str(), "d2");
   EXPECT_EQ(pending.samples.size(), 50u);
@@ -554,4 +561,9 @@ TEST(RecorderCore, ADiscardedDeviceIsReloadedAndItsUnstoredSamplesAreOneGap) {
   ASSERT_TRUE(all);
   EXPECT_EQ(all->size(), 2u);  // one row per device, continued
   EXPECT_EQ(count_samples(*store, {"d2", "S1"}), 150u);
+  auto events = store->events({"d1", "S1"});
+  ASSERT_TRUE(events);
+  EXPECT_EQ(std::count_if(events->begin(), events->end(),
+                          [](const SessionEventRecord& e) { return e.kind == EventKind::kRepetition; }),
+            1);
 }
