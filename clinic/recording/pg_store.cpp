@@ -528,11 +528,14 @@ Status PgStore::Impl::connect_again() {
       doubt_xid.reset();
       if (status == "committed") {
         dedupe_next = true;
-        for (const auto& [d, p] : doubt_progress) committed[d] = p;
-      } else {
-        doubt_progress.clear();
-        doubt_gaps.clear();
+        for (const auto& [d, p] : doubt_progress) {
+          committed[d] = p;
+          skip_progress[d] = p;
+        }
+        skip_gaps.insert(skip_gaps.end(), doubt_gaps.begin(), doubt_gaps.end());
       }
+      doubt_progress.clear();
+      doubt_gaps.clear();
     }
   } catch (const std::exception& e) {
     return error("cannot resolve the last write: " + pgsql::describe(e).message);

@@ -116,7 +116,11 @@ struct PgStore::Impl {
   std::optional<std::int64_t> doubt_xid;
   std::map<std::string, DeviceProgress, std::less<>> doubt_progress;
   std::vector<GapRecord> doubt_gaps;
-  bool dedupe_next = false;  // the doubtful commit happened: the next write skips its samples and gaps
+  // What doubtful writes that did commit stored (several if the retries
+  // were in doubt too): the next write skips these samples and gaps.
+  bool dedupe_next = false;
+  std::map<std::string, DeviceProgress, std::less<>> skip_progress;
+  std::vector<GapRecord> skip_gaps;
   // Each device's progress as this connection last committed it (exclusive
   // writers and group members): after a reconnect, a device whose stored
   // progress differs was written by another writer meanwhile (lost).

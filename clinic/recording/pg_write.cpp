@@ -236,7 +236,7 @@ Status PgStore::write(const WriteBatch& batch) {
                    " is not held by recorder " + m.group->member_id() + " (another recorder records it)");
   }
   std::optional<WriteBatch> deduped;
-  if (m.dedupe_next) deduped = without_committed(batch, m.doubt_progress, m.doubt_gaps);
+  if (m.dedupe_next) deduped = without_committed(batch, m.skip_progress, m.skip_gaps);
   const WriteBatch& b = deduped ? *deduped : batch;
   Status st;
   std::optional<std::int64_t> xid;
@@ -267,18 +267,15 @@ Status PgStore::write(const WriteBatch& batch) {
     m.blocks.forget();  // their blocks stay as committed (small ones are never merged then)
     if (m.doubt_xid) {
       // What the retry skips if that write committed after all.
-      if (!m.dedupe_next) {
-        m.doubt_progress.clear();
-        m.doubt_gaps.clear();
-      }
+      m.doubt_progress.clear();
       for (const auto& p : b.device_progress) m.doubt_progress[p.device_id] = p;
-      m.doubt_gaps.insert(m.doubt_gaps.end(), b.gaps.begin(), b.gaps.end());
+      m.doubt_gaps = b.gaps;
     }
     return error("PostgreSQL " + shown_ + " site " + site_ + ": write failed, batch not stored: " + st.error().message);
   }
   m.dedupe_next = false;
-  m.doubt_progress.clear();
-  m.doubt_gaps.clear();
+  m.skip_progress.clear();
+  m.skip_gaps.clear();
   if (m.options.exclusive || m.group)
     for (const auto& p : batch.device_progress) m.committed[p.device_id] = p;
   return {};

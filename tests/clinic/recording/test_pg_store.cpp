@@ -609,8 +609,14 @@ class CommitEatingProxy {
     std::filesystem::remove_all(dir_);
   }
   const std::string& uri() const { return uri_; }
-  void arm() { armed_ = true; }
-  bool ate() const { return ate_; }
+  // forward: the server gets the COMMIT (commits) and its answer is eaten;
+  // otherwise the COMMIT itself is dropped with the connection (the server
+  // rolls back). The client cannot tell the two apart.
+  void arm(bool forward = true) {
+    forward_ = forward;
+    armed_ = true;
+  }
+  int ate() const { return ate_; }
 
  private:
   void accept_loop() {
@@ -641,6 +647,10 @@ class CommitEatingProxy {
         if (armed_ && std::string_view(buf, static_cast<std::size_t>(n)).find("COMMIT") != std::string_view::npos) {
           armed_ = false;
           eating = true;
+          if (!forward_) {
+            ++ate_;
+            break;
+          }
         }
         if (::write(server, buf, static_cast<std::size_t>(n)) != n) break;
       }
@@ -648,7 +658,7 @@ class CommitEatingProxy {
         const ssize_t n = ::read(server, buf, sizeof buf);
         if (n <= 0) break;
         if (eating) {  // the server answered the COMMIT: committed; the client never hears it
-          ate_ = true;
+          ++ate_;
           break;
         }
         if (::write(client, buf, static_cast<std::size_t>(n)) != n) break;
@@ -660,7 +670,8 @@ class CommitEatingProxy {
   std::filesystem::path dir_;
   std::string server_path_, uri_;
   int listen_fd_ = -1;
-  std::atomic<bool> stop_{false}, armed_{false}, ate_{false};
+  std::atomic<bool> stop_{false}, armed_{false}, forward_{true};
+  std::atomic<int> ate_{0};
   std::thread accept_;
   std::vector<std::thread> conns_;
 };
@@ -685,20 +696,27 @@ TEST(PgStore, AWriteWhoseCommitAnswerIsLostIsNotStoredTwice) {
   proxy.arm();
   auto doubtful = s.write(b2);
   ASSERT_FALSE(doubtful) << "the write's answer was eaten";
-  ASSERT_TRUE(proxy.ate());
-  // The caller repeats it with new rows appended (as RecorderCore does).
+  ASSERT_EQ(proxy.ate(), 1);
+  // The caller repeats it with new rows appended (as RecorderCore does);
+  // the first repeat's COMMIT is lost with its connection (rolled back).
   WriteBatch b3 = b2;
   auto more = session_batch("d1", "S1", 201, 251);
   for (auto& x : more.samples) b3.samples.push_back(x);
   b3.device_progress = {{"d1", 250, more.samples.back().t_utc_ns}};
+  b3.gaps.push_back({"d1", "S1", 220, 1, rehab::recording::test::kT0 + 2, rehab::recording::test::kT0 + 3});
+  proxy.arm(false);
   auto st = write_until_stored(s, b3);
   ASSERT_TRUE(st) << st.error().message;
-  EXPECT_EQ(s.reconnects(), 1u);
+  EXPECT_EQ(proxy.ate(), 2);
+  EXPECT_EQ(s.reconnects(), 2u);
+  // And on: the next batch is written whole.
+  auto b4 = with_progress(session_batch("d1", "S1", 251, 261));
+  ASSERT_TRUE(s.write(b4));
   auto reader = open_pg(with_param(pg_uri(), uri.substr(uri.find("site="))), true);
   const auto seqs = stored_sequences(*reader, {"d1", "S1"});
-  ASSERT_EQ(seqs.size(), 250u) << "each sample once";
+  ASSERT_EQ(seqs.size(), 260u) << "each sample once";
   for (std::size_t i = 0; i < seqs.size(); ++i) EXPECT_EQ(seqs[i], i + 1);
   auto gaps = reader->gaps({"d1", "S1"});
   ASSERT_TRUE(gaps);
-  EXPECT_EQ(gaps->size(), 1u + 1u) << "each gap row once";
+  EXPECT_EQ(gaps->size(), 3u) << "each gap row once";
 }
