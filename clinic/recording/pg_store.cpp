@@ -380,10 +380,12 @@ constexpr Prepared kStatements[] = {
 
 // The site's recorder lock (PgOptions::exclusive, PgGroupOptions) and who
 // holds it: the backends holding the advisory lock, named by the
-// application_name each holder set when it took the lock.
+// application_name each holder set when it took the lock (visible to every
+// role; its start and address only to the same role or pg_read_all_stats:
+// NULL otherwise, and then not shown).
 constexpr const char* kRecorderLockHoldersSql =
     "SELECT l.mode, COALESCE(a.application_name, ''), l.pid, COALESCE(to_char(a.backend_start, "
-    "'YYYY-MM-DD HH24:MI:SS TZ'), ''), COALESCE(host(a.client_addr), 'local socket') FROM pg_locks l "
+    "'YYYY-MM-DD HH24:MI:SS TZ'), ''), COALESCE(host(a.client_addr), 'a local socket') FROM pg_locks l "
     "LEFT JOIN pg_stat_activity a ON a.pid = l.pid WHERE l.locktype = 'advisory' AND l.granted AND l.objsubid = 1 "
     "AND l.database = (SELECT oid FROM pg_database WHERE datname = current_database()) "
     "AND l.classid = ((hashtextextended($1, 0) >> 32) & 4294967295)::oid "
@@ -578,8 +580,10 @@ Status PgStore::Impl::take_recorder_lock(bool shared, const std::string& member_
     for (const auto& row : n.exec_params(kRecorderLockHoldersSql, key)) {
       if (row[0].as<std::string>() == "ExclusiveLock") exclusive_holder = true;
       if (!holders.empty()) holders += ", ";
-      holders += "'" + row[1].as<std::string>() + "' (server process " + row[2].as<std::string>() +
-                 ", connected since " + row[3].as<std::string>() + " from " + row[4].as<std::string>() + ")";
+      holders += "'" + row[1].as<std::string>() + "' (server process " + row[2].as<std::string>();
+      if (const auto since = row[3].as<std::string>(); !since.empty())
+        holders += ", connected since " + since + " from " + row[4].as<std::string>();
+      holders += ")";
     }
     if (holders.empty()) holders = "a connection that has just closed; try again";
     const std::string where = "PostgreSQL " + shown + " site " + site + ": ";
