@@ -26,6 +26,13 @@
 // queued rows is committed). stop() leaves the group: its devices move at
 // the others' next membership refresh.
 //
+// A lost database connection (PgStore reconnects on its own, with backoff)
+// is a store refusing batches, as below: nothing committed is lost, the
+// batch and the queue keep what arrives within their bounds, and what they
+// cannot hold is dropped at push() and stored as gaps once writing resumes.
+// A device another writer stored meanwhile is forgotten and reloaded
+// (handle_lost_devices), so nothing is stored twice.
+//
 // Backpressure: the queue holds at most sample_capacity samples plus
 // record_reserve other records (events, faults: rarer and more valuable, so
 // they have room of their own). When full, push() refuses and counts; what is
@@ -93,6 +100,14 @@ struct RecorderStats {
   std::size_t members = 0;
   std::uint64_t devices_claimed = 0;
   std::uint64_t devices_released = 0;
+  // After the store reconnected (SessionStore::take_lost_devices): devices
+  // another writer stored meanwhile, and the rows of them this recorder held
+  // uncommitted and dropped: samples (in the device's next gap), and events
+  // and faults only when the device went to another recorder for good
+  // (otherwise stored once it is claimed back).
+  std::uint64_t devices_lost = 0;
+  std::uint64_t samples_discarded = 0;
+  std::uint64_t records_discarded = 0;
   std::string last_error;
 };
 
@@ -159,6 +174,9 @@ class Recorder {
   void admit_waiting_locked(const std::string& device_id);
   void membership_step();
   void finish_releases();
+  // Writer thread: forgets (and drops the uncommitted rows of) the devices
+  // the store reports lost after a reconnect.
+  void handle_lost_devices();
 
   RecorderOptions options_;
   StoreFactory factory_;
@@ -206,6 +224,9 @@ class Recorder {
   std::uint64_t release_after_ = 0;            // ... until committed_total_ reaches this
   std::vector<std::string> members_;           // writer thread
   std::uint64_t claimed_ = 0, released_ = 0;   // writer thread (copied into stats_)
+  // Writer thread: the events, faults, ... of devices lost after a
+  // reconnect, replayed once this recorder claims the device again.
+  std::map<std::string, RecorderCore::Records> held_back_;
 
   std::atomic<bool> stopping_{false};
   bool stopped_ = false;

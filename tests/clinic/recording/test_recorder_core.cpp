@@ -1,6 +1,8 @@
 // RecorderCore: grouping by session and block, gaps, restarts.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "clinic/recording/gap_detector.hpp"
 #include "clinic/recording/recorder_core.hpp"
 #include "test_util.hpp"
@@ -14,6 +16,16 @@ void commit(RecorderCore& core, SessionStore& store) {
   auto st = store.write(core.prepare_batch());
   ASSERT_TRUE(st) << st.error().message;
   core.batch_written();
+}
+
+std::size_t count_samples(SessionStore& s, const SessionIdentity& k) {
+  std::size_t n = 0;
+  auto st = s.for_each_sample(k, {}, [&](const StateSample&) {
+    ++n;
+    return true;
+  });
+  EXPECT_TRUE(st);
+  return n;
 }
 
 std::uint64_t gap_total(const std::vector<GapRecord>& gaps) {
@@ -497,4 +509,61 @@ TEST(RecorderCore, InterleavedRunsOfDevicesGoToTheirOwnSessions) {
   EXPECT_EQ((*c9)->record.samples_recorded, 0u);
   EXPECT_EQ(core.counters().samples_idle, 50u);
   EXPECT_EQ(core.counters().gaps, 1u);
+}
+
+// A device another writer stored while this core's batch could not be
+// committed (SessionStore::take_lost_devices after a reconnect): its
+// uncommitted rows are dropped and it is reloaded from the store, so the
+// other writer's samples are never stored again and what nobody stored is
+// one gap of the same session row.
+TEST(RecorderCore, ADiscardedDeviceIsReloadedAndItsUnstoredSamplesAreOneGap) {
+  TempDir dir;
+  auto store = open_store(dir.file("site.db"));
+  RecorderCore core(*store);
+  for (const char* d : {"d1", "d2"}) core.on_event(event(d, "S1", EventKind::kStart, 0));
+  for (std::uint64_t i = 1; i <= 100; ++i) {
+    core.on_sample(sample("d1", "S1", i));
+    core.on_sample(sample("d2", "S1", i));
+  }
+  commit(core, *store);
+  // Buffered, not committed (the store was unreachable).
+  for (std::uint64_t i = 101; i <= 150; ++i) {
+    core.on_sample(sample("d1", "S1", i));
+    core.on_sample(sample("d2", "S1", i));
+  }
+  core.on_event(event("d1", "S1", EventKind::kRepetition, 120, 0, 1));
+  // Meanwhile another writer stored d1 up to 180.
+  {
+    RecorderCore other(*store);
+    for (std::uint64_t i = 170; i <= 180; ++i) other.on_sample(sample("d1", "S1", i));
+    commit(other, *store);
+  }
+  auto dropped = core.discard_device("d1", "another writer stored it");
+  EXPECT_EQ(dropped.samples, 50u);
+  ASSERT_EQ(dropped.records.events.size(), 1u);  // kept for replay, not dropped
+  EXPECT_EQ(dropped.records.events[0].kind, EventKind::kRepetition);
+  for (const auto& e : core.prepare_batch().events) EXPECT_NE(e.device_id, "d1");
+  core.replay(std::move(dropped.records));  // the device is this core's again
+  const auto& pending = core.prepare_batch();
+  for (const auto& s : pending.samples) EXPECT_EQ(s.device_id.str(), "d2");
+  EXPECT_EQ(pending.samples.size(), 50u);
+  // The samples still queued for d1: those the other stored are duplicates,
+  // the rest continue after them.
+  for (std::uint64_t i = 151; i <= 200; ++i) core.on_sample(sample("d1", "S1", i));
+  commit(core, *store);
+  auto s = store->session({"d1", "S1"});
+  ASSERT_TRUE(s && *s);
+  EXPECT_EQ(count_samples(*store, {"d1", "S1"}), 100u + 11u + 20u);  // 1..100, 170..180, 181..200
+  auto gaps = store->gaps({"d1", "S1"});
+  ASSERT_TRUE(gaps);
+  EXPECT_EQ(gap_total(*gaps), 69u);  // 101..169: nobody stored them
+  auto all = store->sessions({});
+  ASSERT_TRUE(all);
+  EXPECT_EQ(all->size(), 2u);  // one row per device, continued
+  EXPECT_EQ(count_samples(*store, {"d2", "S1"}), 150u);
+  auto events = store->events({"d1", "S1"});
+  ASSERT_TRUE(events);
+  EXPECT_EQ(std::count_if(events->begin(), events->end(),
+                          [](const SessionEventRecord& e) { return e.kind == EventKind::kRepetition; }),
+            1);
 }
