@@ -15,6 +15,10 @@ using rx::Errc;
 
 namespace {
 Failure failure(Error e) { return Failure{std::move(e), {}}; }
+// Sevenths of a session (sessions_per_week x days) as the whole sessions a
+// therapist counts: the nearest (2.14 -> 2, 2.86 -> 3; sevenths are never
+// halfway between two whole numbers).
+std::int64_t whole_sessions(std::int64_t sevenths) { return (2 * sevenths + 7) / 14; }
 tl::unexpected<Failure> fail_outcome(Errc c, std::string m, rx::FieldErrors f = {}) {
   return tl::unexpected<Failure>(Failure{Error{rx::make_error_code(c), std::move(m)}, std::move(f)});
 }
@@ -179,7 +183,7 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
   std::vector<rx::PrescriptionVersion> in_force;
   std::vector<rx::SessionReport> sessions;
   TimeZone zone;
-  ch::sys_days first_day{};
+  ch::sys_days today{}, first_day{}, monday{};
   std::int64_t from = 0, to = 0;
   {
     auto lock = c_.lock();
@@ -189,9 +193,11 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
     // morning session east of Greenwich counts on its own day, not the
     // previous UTC one.
     zone = c_.zone_of(*pt);
-    const ch::sys_days today = zone.local_day_of(now);
+    today = zone.local_day_of(now);
     first_day = today - ch::days{days - 1};
-    from = zone.day_start_utc_ns(first_day);
+    // The current week (Monday to today) may begin before a short window.
+    monday = today - (ch::weekday{today} - ch::Monday);
+    from = zone.day_start_utc_ns(std::min(first_day, monday));
     to = zone.day_start_utc_ns(today + ch::days{1});
     auto rxs = c_.store().prescriptions({patient_id, std::nullopt});
     if (!rxs) return tl::unexpected(rxs.error());
@@ -206,10 +212,15 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
   const auto active_on = [](const rx::Schedule& sc, ch::sys_days d) {
     return d >= utc_day_of(sc.start_utc_ns) && (sc.end_utc_ns == 0 || d < utc_day_of(sc.end_utc_ns));
   };
-  double expected = 0.0;
+  // Expected sessions are kept in sevenths (sessions_per_week x active
+  // days), exact integers, so a whole count is rounded once from the sum.
+  std::int64_t expected7 = 0;
   // Expected on the window's days that have ended (all but today): today's
   // sessions may still come, so a plan on its first day is not behind.
-  double expected_ended = 0.0;
+  std::int64_t expected_ended7 = 0;
+  // The current week: Monday to today (so far) and Monday to Sunday (all).
+  std::int64_t week_so_far7 = 0, week_all7 = 0;
+  const int week_days_so_far = static_cast<int>((today - monday).count()) + 1;
   json per_rx = json::array();
   std::vector<std::uint32_t> per_day_limit(static_cast<std::size_t>(days), 0);
   for (const auto& v : in_force) {
@@ -221,9 +232,18 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
         if (d < days - 1) ++active_ended;
         per_day_limit[static_cast<std::size_t>(d)] += sc.sessions_per_day;
       }
-    const double exp = static_cast<double>(sc.sessions_per_week) * active_days / 7.0;
-    expected += exp;
-    expected_ended += static_cast<double>(sc.sessions_per_week) * active_ended / 7.0;
+    int week_active = 0, week_active_so_far = 0;
+    for (int d = 0; d < 7; ++d)
+      if (active_on(sc, monday + ch::days{d})) {
+        ++week_active;
+        if (d < week_days_so_far) ++week_active_so_far;
+      }
+    const std::int64_t per_week = sc.sessions_per_week;
+    expected7 += per_week * active_days;
+    expected_ended7 += per_week * active_ended;
+    week_so_far7 += per_week * week_active_so_far;
+    week_all7 += per_week * week_active;
+    const double exp = static_cast<double>(per_week * active_days) / 7.0;
     per_rx.push_back({{"prescription_id", v.id},
                       {"version", v.version},
                       {"device_id", v.device_id},
@@ -232,6 +252,8 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
                       {"start_date", rx::format_date(sc.start_utc_ns)},
                       {"expected_sessions", std::round(exp * 10) / 10}});
   }
+  const double expected = static_cast<double>(expected7) / 7.0;
+  const double expected_ended = static_cast<double>(expected_ended7) / 7.0;
   int completed = 0, partial = 0, completed_ended = 0;
   json day_rows = json::array();
   for (int d = 0; d < days; ++d) {
@@ -265,11 +287,36 @@ Result<json> Prescriptions::adherence(const Principal& p, const std::string& pat
     return exp > 0 ? json(std::min(100.0, std::round(1000.0 * done / exp) / 10.0)) : json(nullptr);
   };
   out["adherence_percent"] = percent(completed, expected);
+  out["expected_whole_sessions"] = whole_sessions(expected7);
   out["ended_days"] = {{"expected_sessions", std::round(expected_ended * 10) / 10},
                        {"completed_sessions", completed_ended},
                        {"adherence_percent", percent(completed_ended, expected_ended)}};
+  // This week as a therapist counts it: whole sessions due from Monday to
+  // today (today included: its sessions count once done) against those
+  // completed; the percent is of the whole count shown, null while none is
+  // due yet (one session a week is not behind on a Monday).
+  {
+    const std::int64_t week_begin = zone.day_start_utc_ns(monday);
+    const std::int64_t week_end = zone.day_start_utc_ns(today + ch::days{1});
+    int wc = 0, wp = 0;
+    for (const auto& s : sessions)
+      if (s.started_utc_ns >= week_begin && s.started_utc_ns < week_end) (s.completed ? wc : wp)++;
+    const std::int64_t due = whole_sessions(week_so_far7);
+    out["week"] = {{"start_date", civil_date_text(monday)},
+                   {"end_date", civil_date_text(monday + ch::days{6})},
+                   {"to_date", civil_date_text(today)},
+                   {"days_so_far", week_days_so_far},
+                   {"expected_sessions", std::round(static_cast<double>(week_so_far7) / 7.0 * 10) / 10},
+                   {"expected_whole_sessions", due},
+                   {"week_whole_sessions", whole_sessions(week_all7)},
+                   {"completed_sessions", wc},
+                   {"partial_sessions", wp},
+                   {"adherence_percent", percent(wc, static_cast<double>(due))}};
+  }
   json ss = json::array();
+  const std::int64_t window_begin = zone.day_start_utc_ns(first_day);
   for (const auto& s : sessions) {
+    if (s.started_utc_ns < window_begin) continue;  // read for the week only
     json j = rx::to_json(s);
     // UTC stays the record; the local times with their offset are for people.
     j["started_local"] = zone.format_local(s.started_utc_ns, true);

@@ -37,7 +37,13 @@ class Prescriptions {
                                                std::optional<std::uint32_t> version);
   Result<std::vector<rx::PrescriptionVersion>> history(const Principal& p, const std::string& id);
   Result<std::vector<rx::PrescriptionVersion>> prescriptions(const Principal& p, const rx::PrescriptionFilter& f);
-  // Sessions done against sessions prescribed over the last `days` days (1..366).
+  // Sessions done against sessions prescribed over the patient's last `days`
+  // local days (1..366), over those days before today (`ended_days`, what
+  // the console's low-adherence alert judges) and over the patient's
+  // current week, Monday to today (`week`, what the home screen shows).
+  // Expected counts are exact (`expected_sessions`, sessions_per_week / 7
+  // per active day, to 0.1) and whole (`expected_whole_sessions`, the
+  // nearest whole number).
   Result<nlohmann::json> adherence(const Principal& p, const std::string& patient_id, int days);
   // A session summary from the recorder (stored; adherence reads it).
   void on_session(const rx::SessionReport& s);

@@ -54,19 +54,23 @@ class TimeZones : public ::testing::Test {
   HttpResponse call(const std::string& method, const std::string& path, const json& body = nullptr) {
     return router_->handle(rehab::clinic::testing::api_request(method, path, body, admin_));
   }
-  // A patient in `zone` with one ULRR and a plan of `per_day` sessions a day from 2026-01-01.
-  void patient_with_plan(const std::string& zone, int per_day) {
+  // A patient in `zone` with one ULRR and a plan of `per_day` sessions a day
+  // (`per_week` a week, default 7 x per_day) from `start_date`.
+  void patient_with_plan(const std::string& zone, int per_day, int per_week = 0,
+                         const std::string& start_date = "2026-01-01") {
     ASSERT_EQ(call("POST", "/api/patients", {{"id", "P-1"}, {"alias", "a"}, {"time_zone", zone}}).status, 201);
     ASSERT_EQ(call("POST", "/api/devices", {{"id", "ulrr-1"}, {"model", "ulrr"}}).status, 201);
     std::ifstream f(std::string(REHAB_TEST_SOURCE_DIR) + "/deploy/clinic/plans/ulrr-short.json");
     std::stringstream ss;
     ss << f.rdbuf();
     json plan = json::parse(ss.str());
-    plan["schedule"] = {{"sessions_per_day", per_day}, {"sessions_per_week", 7 * per_day}, {"start_date", "2026-01-01"}};
+    plan["schedule"] = {{"sessions_per_day", per_day},
+                        {"sessions_per_week", per_week > 0 ? per_week : 7 * per_day},
+                        {"start_date", start_date}};
     auto r = call("POST", "/api/prescriptions", {{"patient_id", "P-1"}, {"device_id", "ulrr-1"}, {"plan", plan}});
     ASSERT_EQ(r.status, 201) << r.body;
   }
-  void session(const std::string& id, std::string_view started_utc) {
+  void session(const std::string& id, std::string_view started_utc, bool completed = true) {
     rx::SessionReport s;
     s.session = {"ulrr-1", id};
     s.patient_id = "P-1";
@@ -74,7 +78,7 @@ class TimeZones : public ::testing::Test {
     s.prescription_version = 1;
     s.started_utc_ns = at(started_utc);
     s.ended_utc_ns = s.started_utc_ns + 600'000'000'000;
-    s.completed = true;
+    s.completed = completed;
     core_->prescriptions().on_session(s);
   }
   json adherence(int days) {
@@ -206,6 +210,122 @@ TEST_F(TimeZones, AdherenceOnEndedDaysLeavesTodayOutSoAFirstDayIsNotBehind) {
   EXPECT_EQ(a["ended_days"]["expected_sessions"], 3.0);
   EXPECT_EQ(a["ended_days"]["completed_sessions"], 1);
   EXPECT_EQ(a["ended_days"]["adherence_percent"], 33.3);
+}
+
+// The home screen's "this week": the patient's local Monday to today. At
+// UTC+10 a Monday morning is still Sunday in UTC, so a UTC week would be the
+// one before; the Sunday before 00:00 local belongs to the previous week.
+TEST_F(TimeZones, ThisWeekInBrisbaneStartsOnTheLocalMondayWhileUtcIsStillSunday) {
+  start("2026-03-08T22:00:00Z");  // Monday 2026-03-09 08:00 in Brisbane; Sunday in UTC
+  patient_with_plan("Australia/Brisbane", 1, 5);
+  session("sun", "2026-03-08T13:00:00Z");  // Sunday 23:00 in Brisbane: the week before
+  session("mon", "2026-03-08T21:30:00Z");  // Monday 07:30
+  json w = adherence(7)["week"];
+  EXPECT_EQ(w["start_date"], "2026-03-09");
+  EXPECT_EQ(w["end_date"], "2026-03-15");
+  EXPECT_EQ(w["to_date"], "2026-03-09");
+  EXPECT_EQ(w["days_so_far"], 1);
+  EXPECT_EQ(w["expected_sessions"], 0.7);  // 5 / 7
+  EXPECT_EQ(w["expected_whole_sessions"], 1);
+  EXPECT_EQ(w["week_whole_sessions"], 5);
+  EXPECT_EQ(w["completed_sessions"], 1);
+  EXPECT_EQ(w["adherence_percent"], 100.0);
+
+  // Sunday 20:00 in Brisbane: the whole week so far, a partial session kept
+  // apart; a one-day window still counts the week from Monday.
+  start("2026-03-15T10:00:00Z");
+  session("wed", "2026-03-11T00:00:00Z");                // Wednesday 10:00
+  session("sun-partial", "2026-03-15T08:00:00Z", false);  // Sunday 18:00, not completed
+  session("next-mon", "2026-03-15T14:30:00Z");           // Monday 2026-03-16 00:30: the next week
+  const json a = adherence(1);
+  w = a["week"];
+  EXPECT_EQ(w["start_date"], "2026-03-09");
+  EXPECT_EQ(w["to_date"], "2026-03-15");
+  EXPECT_EQ(w["days_so_far"], 7);
+  EXPECT_EQ(w["expected_sessions"], 5.0);
+  EXPECT_EQ(w["expected_whole_sessions"], 5);
+  EXPECT_EQ(w["completed_sessions"], 2);
+  EXPECT_EQ(w["partial_sessions"], 1);
+  EXPECT_EQ(w["adherence_percent"], 40.0);
+  // The window's own figures and sessions stay those of its one day.
+  EXPECT_EQ(a["completed_sessions"], 0);
+  EXPECT_EQ(a["partial_sessions"], 1);
+  ASSERT_EQ(a["sessions"].size(), 1u) << a.dump();
+  EXPECT_EQ(a["sessions"][0]["session_id"], "sun-partial");
+}
+
+// A week across the spring DST change (Los Angeles, Sunday 2026-03-08, 23
+// hours): it begins at Monday 00:00 PST and ends at the next Monday 00:00
+// PDT, so each boundary has its own offset.
+TEST_F(TimeZones, ThisWeekAcrossTheDstChangeInLosAngelesHasEachBoundaryInItsOwnOffset) {
+  start("2026-03-09T06:45:00Z");  // Sunday 2026-03-08 23:45 PDT
+  patient_with_plan("America/Los_Angeles", 2, 10);
+  session("sun-before", "2026-03-02T07:30:00Z");  // Sunday 2026-03-01 23:30 PST: the week before
+  session("mon", "2026-03-02T08:30:00Z");         // Monday 2026-03-02 00:30 PST
+  session("dst-day", "2026-03-08T19:00:00Z");     // Sunday 12:00 PDT
+  session("sun-late", "2026-03-09T06:30:00Z");    // Sunday 23:30 PDT
+  json w = adherence(7)["week"];
+  EXPECT_EQ(w["start_date"], "2026-03-02");
+  EXPECT_EQ(w["to_date"], "2026-03-08");
+  EXPECT_EQ(w["days_so_far"], 7);
+  EXPECT_EQ(w["expected_whole_sessions"], 10);
+  EXPECT_EQ(w["completed_sessions"], 3);
+  EXPECT_EQ(w["adherence_percent"], 30.0);
+  // Monday 00:15 PDT: a new week, Sunday's late session is last week's.
+  start("2026-03-09T07:15:00Z");
+  w = adherence(7)["week"];
+  EXPECT_EQ(w["start_date"], "2026-03-09");
+  EXPECT_EQ(w["days_so_far"], 1);
+  EXPECT_EQ(w["expected_sessions"], 1.4);  // 10 / 7
+  EXPECT_EQ(w["expected_whole_sessions"], 1);
+  EXPECT_EQ(w["completed_sessions"], 0);
+  EXPECT_EQ(w["adherence_percent"], 0.0);
+}
+
+// Whole sessions as a therapist counts them: the nearest whole number of
+// the exact expectation (kept beside it), the week's percent of the whole
+// count shown, none due yet for a weekly session on a Monday.
+TEST_F(TimeZones, ExpectedSessionsAreGivenAsWholeSessionsBesideTheExactFigure) {
+  start("2026-03-11T12:00:00Z");  // Wednesday in Rome
+  patient_with_plan("Europe/Rome", 1, 5);
+  session("mon", "2026-03-09T09:00:00Z");
+  session("tue", "2026-03-10T09:00:00Z");
+  json a = adherence(7);
+  EXPECT_EQ(a["expected_sessions"], 5.0);
+  EXPECT_EQ(a["expected_whole_sessions"], 5);
+  EXPECT_EQ(a["week"]["expected_sessions"], 2.1);  // 15 / 7
+  EXPECT_EQ(a["week"]["expected_whole_sessions"], 2);
+  EXPECT_EQ(a["week"]["adherence_percent"], 100.0);  // 2 of 2, not 2 of 2.14
+  start("2026-03-12T12:00:00Z");  // Thursday: 20 / 7 = 2.86
+  a = adherence(3);
+  EXPECT_EQ(a["expected_sessions"], 2.1);
+  EXPECT_EQ(a["expected_whole_sessions"], 2);
+  EXPECT_EQ(a["week"]["expected_whole_sessions"], 3);
+  EXPECT_EQ(a["week"]["adherence_percent"], 66.7);
+}
+
+TEST_F(TimeZones, AWeeklySessionIsNotDueOnMondayAndAPlanFromWednesdayExpectsPartOfTheWeek) {
+  start("2026-03-09T12:00:00Z");  // Monday in Rome
+  patient_with_plan("Europe/Rome", 1, 1);
+  json w = adherence(7)["week"];
+  EXPECT_EQ(w["expected_sessions"], 0.1);  // 1 / 7
+  EXPECT_EQ(w["expected_whole_sessions"], 0);
+  EXPECT_EQ(w["week_whole_sessions"], 1);
+  EXPECT_TRUE(w["adherence_percent"].is_null()) << w.dump();
+  start("2026-03-12T12:00:00Z");  // Thursday: 4 / 7 of a session, due
+  w = adherence(7)["week"];
+  EXPECT_EQ(w["expected_whole_sessions"], 1);
+  EXPECT_EQ(w["adherence_percent"], 0.0);
+}
+
+TEST_F(TimeZones, APlanStartingMidweekExpectsOnlyItsDaysOfTheWeek) {
+  start("2026-03-13T12:00:00Z");  // Friday in Rome
+  patient_with_plan("Europe/Rome", 1, 5, "2026-03-11");  // from Wednesday
+  const json w = adherence(7)["week"];
+  EXPECT_EQ(w["start_date"], "2026-03-09");
+  EXPECT_EQ(w["expected_sessions"], 2.1);  // Wednesday to Friday: 15 / 7
+  EXPECT_EQ(w["expected_whole_sessions"], 2);
+  EXPECT_EQ(w["week_whole_sessions"], 4);  // Wednesday to Sunday: 25 / 7 = 3.57
 }
 
 }  // namespace
