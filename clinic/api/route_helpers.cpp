@@ -61,8 +61,12 @@ json version_brief(const rx::PrescriptionVersion& v) {
   return j;
 }
 
-json status_json(const DeviceStatus& s) {
+json status_json(const DeviceStatus& s, const TimeZone& zone) {
   json j = rx::to_json(s.device);
+  // A device belongs to no patient and moves between them: its link times
+  // are the clinic's, in one zone for every row of the fleet.
+  j["last_seen_local"] = zone.format_local(s.device.last_seen_utc_ns, true);
+  j["time_zone"] = zone.name();
   j["online"] = s.online;
   j["link"] = s.online ? "online" : s.silent ? "silent" : "offline";
   if (s.live && s.live->sequence > 0) {

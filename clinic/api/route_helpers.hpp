@@ -98,8 +98,10 @@ class Body {
 
 // A prescription version in brief (device lists, patient pages).
 json version_brief(const rx::PrescriptionVersion& v);
-// A device with its live status, targets and recording state.
-json status_json(const DeviceStatus& s);
+// A device with its live status, targets and recording state; its
+// last-seen time also as people read it in `zone` (the clinic's:
+// last_seen_local with its offset, and time_zone naming the zone).
+json status_json(const DeviceStatus& s, const TimeZone& zone);
 // Reads {"full_name", "birth_date", "record_number", "contact"} into out;
 // every other key or non-string value is a problem.
 json identity_from(const json& j, rx::PatientIdentity& out, std::vector<std::string>& problems);

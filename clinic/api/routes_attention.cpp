@@ -27,7 +27,7 @@ HttpResponse attention_overview(const RouteCall& c) {
   json a = json::array();
   for (const PatientAttention& r : *rows) {
     json devices = json::array();
-    for (const DeviceStatus& d : r.devices) devices.push_back(status_json(d));
+    for (const DeviceStatus& d : r.devices) devices.push_back(status_json(d, c.core.options().time_zone));
     json rxs = json::array();
     for (const rx::PrescriptionVersion& v : r.prescriptions) rxs.push_back(version_brief(v));
     a.push_back({{"patient", rx::to_json(r.patient)},

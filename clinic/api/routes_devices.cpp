@@ -15,7 +15,7 @@ HttpResponse list_devices(const RouteCall& c) {
   auto ds = c.core.fleet().devices(c.who);
   if (!ds) return from_error(ds.error());
   json a = json::array();
-  for (const auto& d : *ds) a.push_back(status_json(d));
+  for (const auto& d : *ds) a.push_back(status_json(d, c.core.options().time_zone));
   return ok({{"devices", a}});
 }
 
@@ -36,7 +36,7 @@ HttpResponse register_device(const RouteCall& c) {
 HttpResponse get_device(const RouteCall& c) {
   auto d = c.core.fleet().device(c.who, c.seg[2]);
   if (!d) return from_error(d.error());
-  return ok(status_json(*d));
+  return ok(status_json(*d, c.core.options().time_zone));
 }
 
 HttpResponse assign_device(const RouteCall& c) {
