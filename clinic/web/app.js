@@ -129,6 +129,17 @@ function localText(t) {
   return m ? m[1] + ' ' + m[2] + ' ' + (m[3] === 'Z' ? 'UTC' : m[3]) : (t || '');
 }
 
+// The patient's week (Monday to today, in their zone) in whole sessions, as
+// a therapist counts them: "This week (from Monday 2026-03-09): 2 of 3
+// sessions due so far (67 %), 5 prescribed this week".
+function weekText(w) {
+  if (!w) return '';
+  const pct = w.adherence_percent === null ? '' : ' (' + Math.round(w.adherence_percent) + ' %)';
+  const due = w.expected_whole_sessions === 0 ? w.completed_sessions + ' done, none due yet'
+    : w.completed_sessions + ' of ' + w.expected_whole_sessions + (w.expected_whole_sessions === 1 ? ' session' : ' sessions') + ' due so far' + pct;
+  return 'This week (from Monday ' + w.start_date + '): ' + due + ', ' + w.week_whole_sessions + ' prescribed this week';
+}
+
 async function refreshPatients() {
   const r = await api('GET', '/api/patients');
   if (!r.ok) { $('app-error').textContent = errorText(r); return; }
@@ -199,10 +210,11 @@ async function showPatient(id) {
   showPatientSessions(id);
   showPatientTrend(id);
   const a = await api('GET', '/api/patients/' + encodeURIComponent(id) + '/adherence?days=7');
-  if (!a.ok) { $('adherence-summary').textContent = errorText(a); return; }
-  const pct = a.data.adherence_percent === null ? 'n/a' : a.data.adherence_percent + ' %';
-  $('adherence-summary').textContent = a.data.completed_sessions + ' of ' + a.data.expected_sessions +
-    ' prescribed sessions completed (' + pct + '), ' + a.data.partial_sessions + ' partial';
+  if (!a.ok) { $('adherence-summary').textContent = errorText(a); $('adherence-week').textContent = ''; return; }
+  $('adherence-week').textContent = weekText(a.data.week) + (a.data.week.partial_sessions ? ', ' + a.data.week.partial_sessions + ' partial' : '');
+  $('adherence-summary').textContent = 'Last 7 days (' + a.data.from_date + ' to ' + a.data.to_date + '): ' +
+    a.data.completed_sessions + ' of ' + a.data.expected_whole_sessions + ' prescribed sessions completed, ' +
+    a.data.partial_sessions + ' partial';
   const days = $('adherence-days').querySelector('tbody');
   days.replaceChildren();
   for (const d of a.data.per_day) {
@@ -380,8 +392,6 @@ function setCell(td, attrs) {
   if ((td.getAttribute('title') || '') !== title) { if (title) td.setAttribute('title', title); else td.removeAttribute('title'); }
 }
 const DEVICE_COLUMNS = 9;
-// "2026-12-24T08:06:35.405Z" -> "08:06:35" (the full instant in the title).
-const clock = (utc) => (utc ? utc.slice(11, 19) : '');
 function deviceRow(body, id) {
   let tr = body.querySelector('tr[data-device-id="' + CSS.escape(id) + '"]');
   if (tr) return tr;
@@ -404,13 +414,16 @@ function deviceCells(d) {
     { text: d.assigned_patient_id, class: 'nowrap' },
     { text: rx ? rx.id + ' v' + rx.version + (rx.active ? '' : ' (revoked)') : 'none', class: 'nowrap' },
     { text: rx ? rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') : '', class: rx ? 'delivery delivery-' + rx.delivery : 'delivery' },
-    { text: clock(d.last_seen_utc), title: d.last_seen_utc || '' }];
+    { text: localText(d.last_seen_local), title: d.last_seen_utc || '' }];
 }
 async function refreshDevices() {
   if (!state.token) return;
   const r = await api('GET', '/api/devices');
   if (!r.ok) return;
   state.devices = r.data.devices;
+  // Last-seen times are the clinic's (a device belongs to no patient).
+  const zone = r.data.devices.length ? r.data.devices[0].time_zone : '';
+  for (const z of document.querySelectorAll('.devices-zone')) if (zone && z.textContent !== zone) z.textContent = zone;
   const body = $('devices-table').querySelector('tbody');
   const seen = new Set();
   for (const d of r.data.devices) {
@@ -446,7 +459,7 @@ function renderDevice(d) {
     ['Session', live.session_id ? live.session_id + ', block ' + (live.block_index + 1) + ', repetition ' + live.repetition : '-'],
     ['Recording', RECORDING_TEXT[(d.recording || {}).state] || '-'],
     ['Prescription', rx ? rx.id + ' v' + rx.version + ' (' + rx.delivery + (rx.delivery_reason ? ': ' + rx.delivery_reason : '') + ')' : 'none'],
-    ['Last seen', d.last_seen_utc || '-']];
+    ['Last seen', d.last_seen_local ? localText(d.last_seen_local) + ' (' + d.time_zone + ')' : '-']];
   const dl = $('device-facts');
   if (dl.children.length !== facts.length * 2) {
     dl.replaceChildren(...facts.flatMap(([k]) => [el('dt', { text: k }), el('dd')]));
@@ -776,8 +789,9 @@ $('rx-import').addEventListener('click', async () => {
 
 // ------------------------------------------------------------ home: who needs attention
 // One row per patient in the caller's care: the assigned device's state,
-// the last session with its headline metric, adherence over the last 7 local
-// days against the prescription, and the open alerts; patients with alerts
+// the last session with its headline metric, adherence this week (the
+// patient's Monday to today) against the prescription, and the open alerts
+// (low adherence judged on the 6 days before today); patients with alerts
 // first. Alert sources are a list so other panels can add theirs
 // (state.alertSources.push((row) => [{level, text}, ...])).
 state.alertSources = [];
@@ -807,7 +821,7 @@ function alertsOf(row) {
   // due: a plan on its first day, or one session a week, is not "behind".
   const e = row.adherence && row.adherence.ended_days;
   if (e && e.expected_sessions >= 1 && e.adherence_percent !== null && e.adherence_percent < LOW_ADHERENCE_PERCENT) {
-    out.push({ level: 'warn', text: 'Adherence ' + e.adherence_percent + ' % (days before today)' });
+    out.push({ level: 'warn', text: 'Adherence ' + Math.round(e.adherence_percent) + ' % over the 6 days before today' });
   }
   for (const src of state.alertSources) { try { out.push(...(src(row) || [])); } catch (e) { /* a panel's bug stays its own */ } }
   return out;
@@ -850,12 +864,22 @@ function renderHome(rows, devices) {
       el('span', { class: 'sub', text: headline(s) })]
       : [el('span', { class: 'note', text: r.sessionsError || 'no session yet' })];
     const a = r.adherence;
+    const w = a && a.week;
     let adh = [el('span', { class: 'note', text: 'no prescription' })];
-    if (a && a.expected_sessions > 0) {
-      const pct = a.adherence_percent === null ? 0 : Math.min(100, a.adherence_percent);
-      const bar = el('span', { class: 'meter ' + (pct < LOW_ADHERENCE_PERCENT ? 'low' : pct < 80 ? 'mid' : ''), 'aria-hidden': 'true' }, el('span'));
-      bar.firstChild.style.width = pct + '%';
-      adh = [el('span', { text: a.completed_sessions + ' of ' + a.expected_sessions + ' expected sessions' + (a.adherence_percent === null ? '' : ' (' + a.adherence_percent + ' %)') }), bar];
+    if (w && w.week_whole_sessions > 0) {
+      // Whole sessions due from the patient's Monday to today.
+      const due = w.expected_whole_sessions;
+      adh = [el('span', { text: due === 0 ? w.completed_sessions + ' done, none due yet'
+        : w.completed_sessions + ' of ' + due + ' due so far' + (w.adherence_percent === null ? '' : ' (' + Math.round(w.adherence_percent) + ' %)') }),
+      el('span', { class: 'sub', text: w.week_whole_sessions + ' this week, from Monday ' + w.start_date })];
+      if (due > 0) {
+        const pct = Math.min(100, w.adherence_percent);
+        const bar = el('span', { class: 'meter ' + (pct < LOW_ADHERENCE_PERCENT ? 'low' : pct < 80 ? 'mid' : ''), 'aria-hidden': 'true' }, el('span'));
+        bar.firstChild.style.width = pct + '%';
+        adh.splice(1, 0, bar);
+      }
+    } else if (a && a.prescriptions && a.prescriptions.length > 0) {
+      adh = [el('span', { class: 'note', text: 'nothing prescribed this week' })];
     }
     const alerts = r.alerts.length ? r.alerts.map((x) => badge(x.level, x.text)) : [badge('ok', 'none')];
     const open = el('button', { type: 'button', class: 'btn btn-small', text: 'Open', 'aria-label': 'Open patient ' + p.id });

@@ -81,6 +81,14 @@ function start(cmd, args, env, readyRe) {
     p.on('exit', (code) => { clearTimeout(timer); if (code !== 0 && code !== null) reject(new Error(`${cmd} exited ${code}: ${out}`)); });
   });
 }
+// The patient's (Brisbane, UTC+10 all year) Monday of the current week, YYYY-MM-DD.
+function brisbaneMonday() {
+  const today = new Intl.DateTimeFormat('en-CA', { timeZone: 'Australia/Brisbane' }).format(new Date());
+  const d = new Date(today + 'T00:00:00Z');
+  d.setUTCDate(d.getUTCDate() - (d.getUTCDay() + 6) % 7);
+  return d.toISOString().slice(0, 10);
+}
+
 // A process whose readiness is seen elsewhere (the clinic's device list).
 function spawnLogged(cmd, args) {
   const p = spawn(cmd, args, { stdio: ['ignore', 'pipe', 'pipe'] });
@@ -151,7 +159,7 @@ try {
   const recorder = spawnLogged(recorderBin, ['--db', siteDb]);
   await until('the recorder to create ' + siteDb, 20, () => existsSync(siteDb));
   const m = await start(clinicBin, ['--db', path.join(work, 'clinic.db'), '--site-db', siteDb, '--port', '0',
-    '--bootstrap-admin', 'admin', '--heartbeat-ms', '100'], { REHAB_BOOTSTRAP_PASSWORD: password },
+    '--bootstrap-admin', 'admin', '--heartbeat-ms', '100', '--time-zone', 'America/Los_Angeles'], { REHAB_BOOTSTRAP_PASSWORD: password },
     /listening on (http:\/\/127\.0\.0\.1:\d+)/);
   const base = m[1];
   // It refuses a prescription whose notes hold 'e2e-refuse'.
@@ -241,6 +249,16 @@ try {
   const kept = await page.evaluate(() => window.e2eRow.isConnected &&
     window.e2eRow === document.querySelector('#devices-table tr[data-device-id="ulrr-e2e"]') && window.e2eRow.contains(document.activeElement));
   if (!kept) throw new Error('the device table was rebuilt: its row or the focus was lost');
+  // Last seen in the clinic's zone (Los Angeles, UTC-8 or -7), not UTC nor the patient's (Brisbane).
+  const seenHead = await page.textContent('#devices-table thead');
+  if (!seenHead.includes('Last seen (America/Los_Angeles)')) throw new Error(`the device table's last-seen column names no zone: ${seenHead}`);
+  const seen = await page.textContent('#devices-table tr[data-device-id="ulrr-e2e"] td:nth-child(9)');
+  if (!/^\d{4}-\d{2}-\d{2} \d{2}:\d{2} -0[78]:00$/.test(seen)) throw new Error(`last seen not in the clinic's zone: ${seen}`);
+  if (!(await page.textContent('#tab-devices .page-head')).includes("last seen in the clinic's time, America/Los_Angeles"))
+    throw new Error('the devices page does not name the clinic zone of its last-seen times');
+  // Every column shows at 1024 px: the table does not scroll sideways.
+  const scrolls = await page.evaluate(() => { const w = document.querySelector('#devices-table').parentElement; return w.scrollWidth - w.clientWidth; });
+  if (scrolls > 0) throw new Error(`the device table is ${scrolls} px wider than its box at 1024 px`);
 
   // Prescribe: import the example plan into the editor, break one value.
   await page.click('nav button[data-tab="prescribe"]');
@@ -297,6 +315,12 @@ try {
   await page.click(`#patients-table tr[data-patient-id="${patientId}"] button`);
   await page.waitForSelector('#patient-prescriptions td.delivery-accepted');
   await page.waitForSelector('#adherence-summary:has-text("prescribed sessions")');
+  // This week is the patient's (Brisbane) Monday to today, in whole sessions.
+  await page.waitForSelector(`#adherence-week:has-text("This week (from Monday ${brisbaneMonday()})")`);
+  for (const id of ['#adherence-week', '#adherence-summary']) {
+    const t = await page.textContent(id);
+    if (/\d\.\d/.test(t.replace(/\d{4}-\d{2}-\d{2}/g, ''))) throw new Error(`a fraction of a session shown: ${t}`);
+  }
   await page.waitForSelector('#patient-sessions-note:has-text("No recorded sessions yet")');
   // The patient's zone and language, as stored, in the detail's form; the
   // prescription's issue time in the patient's time (+10:00).
@@ -398,8 +422,13 @@ try {
   await until('the home screen to show the session', 30, async () => {
     await page.click('nav [data-tab="home"]');
     const t = await page.textContent(homeRow).catch(() => '');
-    return t.includes('Tracking error') && t.includes('1 of') && t.includes(`Prescription ${rx[1]} v2 refused`) ? t : null;
+    return t.includes('Tracking error') && /1 of \d+ due so far/.test(t) && t.includes(`Prescription ${rx[1]} v2 refused`) ? t : null;
   });
+  // Adherence this week (from the patient's Monday), whole sessions, no fraction.
+  const adhCell = await page.textContent(`${homeRow} td:nth-child(4)`);
+  if (!adhCell.includes(`this week, from Monday ${brisbaneMonday()}`) || /\d\.\d/.test(adhCell.replace(/\d{4}-\d{2}-\d{2}/g, '')))
+    throw new Error(`home adherence not this week in whole sessions: ${adhCell}`);
+  if (!(await page.textContent('#attention-table thead')).includes('Adherence this week')) throw new Error('home adherence column not "this week"');
   await page.waitForSelector(`${homeRow} [data-device-id="ulrr-sim"]`);
   console.log('home row:', await page.textContent(homeRow));
   await axe.check(page, 'home');
@@ -420,6 +449,9 @@ try {
   await page.click('#devices-table tr[data-device-id="ulrr-sim"] button');
   await page.waitForSelector('#tab-device:not([hidden]) #device-title:has-text("ulrr-sim")');
   await page.waitForSelector('#calibration-panel', { state: 'attached' });
+  const facts = await page.textContent('#device-facts');
+  if (!/Last seen\d{4}-\d{2}-\d{2} \d{2}:\d{2} -0[78]:00 \(America\/Los_Angeles\)/.test(facts))
+    throw new Error(`the device page's last seen is not in the clinic's zone: ${facts}`);
   await axe.check(page, 'device');
   await fitsWidth(page, 'device');
   await page.screenshot({ path: path.join(outDir, 'console-device.png'), fullPage: true });
