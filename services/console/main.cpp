@@ -652,10 +652,17 @@ int run(int argc, char** argv) {
   }
   if (*p_adh || *c_adh) {
     print(api("GET", "/api/patients/" + url_escape(p_id) + "/adherence?days=" + std::to_string(days)), [](const json& a) {
-      std::printf("patient %s, %s .. %s: %s of %s expected sessions completed (%s %%), %s partial\n",
+      // Whole sessions, as a therapist counts them (the exact figure stays in --json).
+      std::printf("patient %s, %s .. %s: %s of %s expected sessions completed, %s partial\n",
                   s(a, "patient_id").c_str(), s(a, "from_date").c_str(), s(a, "to_date").c_str(),
-                  s(a, "completed_sessions").c_str(), s(a, "expected_sessions").c_str(),
-                  s(a, "adherence_percent").c_str(), s(a, "partial_sessions").c_str());
+                  s(a, "completed_sessions").c_str(), s(a, "expected_whole_sessions").c_str(),
+                  s(a, "partial_sessions").c_str());
+      if (a.contains("week")) {
+        const json& w = a["week"];
+        std::printf("this week (from Monday %s): %s of %s sessions due so far completed, %s prescribed this week\n",
+                    s(w, "start_date").c_str(), s(w, "completed_sessions").c_str(),
+                    s(w, "expected_whole_sessions").c_str(), s(w, "week_whole_sessions").c_str());
+      }
       for (const auto& d : a["per_day"])
         std::printf("  %s  completed %s  partial %s%s\n", s(d, "date").c_str(), s(d, "completed").c_str(),
                     s(d, "partial").c_str(), d.value("over_daily_limit", false) ? "  (above sessions_per_day)" : "");

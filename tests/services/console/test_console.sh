@@ -65,6 +65,10 @@ expect 0 "$c" history "$rx"
 [[ $(grep -c "$rx" "$work/out") == 2 ]] || fail "history should list 2 versions"
 expect 0 "$c" revoke "$rx" --reason "test done" --base-version 2
 expect 0 "$c" adherence --patient P-1
+# Whole sessions, and the patient's week from Monday.
+grep -Eq "this week \(from Monday [0-9]{4}-[0-9]{2}-[0-9]{2}\): [0-9]+ of [0-9]+ sessions due so far" "$work/out" ||
+  fail "adherence does not give this week in whole sessions"
+! grep -Eq "of [0-9]+\.[0-9]" "$work/out" || fail "adherence shows a fraction of a session"
 expect 0 "$c" --db "$work/c.db" audit --limit 5
 grep -q "prescription.revoke" "$work/out" || fail "the audit misses the revocation"
 expect 0 "$c" logout
