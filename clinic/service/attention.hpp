@@ -4,7 +4,7 @@
 // principal treats, with the devices assigned to them, their prescriptions
 // (each with its delivery: a device's refusal shows there), their most recent
 // recorded session (headline metrics) and their adherence over the last
-// `days` local days. Read through the parts' own calls with the same
+// `days` local days and this week (Prescriptions::adherence). Read through the parts' own calls with the same
 // principal, so the access rule is theirs (core.hpp): a therapist gets the
 // patients they treat and the devices they may see, nothing else.
 //
