@@ -45,6 +45,24 @@ function(rehab_target_defaults target)
   endif()
 endfunction()
 
+# Unity builds of the libraries: the sources of one library compiled a batch at a
+# time, so the headers and the inline code they share (nlohmann::json, Eigen,
+# Fast DDS) are parsed and generated once a batch instead of once a file.
+# Off by default: a developer's build compiles each file alone, which shows a
+# file that misses an #include; deploy/run-tests turns it on.
+option(REHAB_UNITY_BUILD "Compile each library's sources in unity batches" OFF)
+set(REHAB_UNITY_BATCH 8 CACHE STRING "Sources per unity batch (REHAB_UNITY_BUILD)")
+# Sources compiled alone even then: each defines, in an anonymous namespace,
+# a name that another file of its library defines too (a constant, a helper,
+# a struct of another layout), which one batch would see twice. A clash
+# fails the unity build (redefinition, ambiguous call): add the file here.
+set(REHAB_UNITY_SKIP
+  device/calibration/calibrate.cpp device/calibration/markers.cpp device/calibration/ulrr_fit.cpp
+  device/kin_cli/trajectory_cmd.cpp device/kin_cli/ulrr_cmd.cpp
+  device/kinematics/trajectory.cpp
+  clinic/service/calibrations.cpp
+  clinic/review/export.cpp clinic/review/report.cpp)
+
 # rehab_library(<name> SOURCES ... [PUBLIC ...] [PRIVATE ...])
 # Adds library rehab_<name> with alias rehab::<name>.
 function(rehab_library name)
@@ -52,6 +70,16 @@ function(rehab_library name)
   if(ARG_SOURCES)
     add_library(rehab_${name} STATIC ${ARG_SOURCES})
     target_link_libraries(rehab_${name} PUBLIC ${ARG_PUBLIC} PRIVATE ${ARG_PRIVATE})
+    if(REHAB_UNITY_BUILD)
+      set_target_properties(rehab_${name} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${REHAB_UNITY_BATCH})
+      foreach(_src IN LISTS ARG_SOURCES)
+        get_filename_component(_abs ${_src} ABSOLUTE BASE_DIR ${CMAKE_CURRENT_SOURCE_DIR})
+        file(RELATIVE_PATH _rel ${PROJECT_SOURCE_DIR} ${_abs})
+        if(_rel IN_LIST REHAB_UNITY_SKIP)
+          set_source_files_properties(${_src} PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+        endif()
+      endforeach()
+    endif()
   else()
     add_library(rehab_${name} INTERFACE)
     target_link_libraries(rehab_${name} INTERFACE ${ARG_PUBLIC})
