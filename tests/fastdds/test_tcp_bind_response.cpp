@@ -54,6 +54,8 @@
 #include <thread>
 #include <vector>
 
+#include "tests/fastdds/support/tcp_qos.hpp"
+
 namespace {
 
 constexpr uint16_t kClinicPort = 17461;
@@ -131,23 +133,7 @@ const int kRounds = [] {
 constexpr auto kDiscoveredWithin = std::chrono::seconds(10);
 
 fdds::DomainParticipantQos tcp_qos(const std::string& name, uint16_t listening_port) {
-  fdds::DomainParticipantQos q;
-  q.name(name);
-  q.transport().use_builtin_transports = false;
-  auto tcp = std::make_shared<eprosima::fastdds::rtps::TCPv4TransportDescriptor>();
-  tcp->interfaceWhiteList.push_back("127.0.0.1");
-  if (listening_port != 0) tcp->add_listener_port(listening_port);
-  q.transport().user_transports.push_back(tcp);
-  if (listening_port == 0) {
-    Locator_t peer;
-    peer.kind = LOCATOR_KIND_TCPv4;
-    IPLocator::setIPv4(peer, "127.0.0.1");
-    IPLocator::setPhysicalPort(peer, kClinicPort);  // logical ports: Fast DDS fills the range
-    q.wire_protocol().builtin.initialPeersList.push_back(peer);
-  }
-  q.wire_protocol().builtin.discovery_config.leaseDuration = {10, 0};
-  q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod = {1, 0};
-  return q;
+  return rehab::fastdds_test::loopback_tcp_qos(name, listening_port, kClinicPort);
 }
 
 // The names of the participants this one discovered (on_participant_discovery, Fast DDS's threads).

@@ -52,6 +52,7 @@
 #include <thread>
 #include <vector>
 
+#include "tests/fastdds/support/tcp_qos.hpp"
 #include "rehab/msg/devicePubSubTypes.h"
 
 namespace fdds = eprosima::fastdds::dds;
@@ -71,25 +72,8 @@ const int kClients = [] {
 constexpr uint16_t kClinicPort = 17411;
 const char* const kTopic = "rehab/test/tcp_identity";
 
-// TCPv4 only (no UDP, no shared memory: in one process SHM would carry the data past TCP).
 fdds::DomainParticipantQos tcp_qos(const std::string& name, uint16_t listening_port) {
-  fdds::DomainParticipantQos q;
-  q.name(name);
-  q.transport().use_builtin_transports = false;
-  auto tcp = std::make_shared<eprosima::fastdds::rtps::TCPv4TransportDescriptor>();
-  tcp->interfaceWhiteList.push_back("127.0.0.1");
-  if (listening_port != 0) tcp->add_listener_port(listening_port);
-  q.transport().user_transports.push_back(tcp);
-  if (listening_port == 0) {
-    Locator_t peer;
-    peer.kind = LOCATOR_KIND_TCPv4;
-    IPLocator::setIPv4(peer, "127.0.0.1");
-    IPLocator::setPhysicalPort(peer, kClinicPort);  // logical port: Fast DDS fills the range
-    q.wire_protocol().builtin.initialPeersList.push_back(peer);
-  }
-  q.wire_protocol().builtin.discovery_config.leaseDuration = {10, 0};
-  q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod = {1, 0};
-  return q;
+  return rehab::fastdds_test::loopback_tcp_qos(name, listening_port, kClinicPort);
 }
 
 // The physical ports of the TCP metatraffic locators each remote participant announced.

@@ -47,6 +47,7 @@
 #include <thread>
 #include <vector>
 
+#include "tests/fastdds/support/tcp_qos.hpp"
 #include "rehab/msg/devicePubSubTypes.h"
 
 namespace fdds = eprosima::fastdds::dds;
@@ -80,23 +81,7 @@ class DroppedResponseCounter : public fdds::LogConsumer {
 };
 
 fdds::DomainParticipantQos tcp_qos(const std::string& name, uint16_t listening_port) {
-  fdds::DomainParticipantQos q;
-  q.name(name);
-  q.transport().use_builtin_transports = false;
-  auto tcp = std::make_shared<eprosima::fastdds::rtps::TCPv4TransportDescriptor>();
-  tcp->interfaceWhiteList.push_back("127.0.0.1");
-  if (listening_port != 0) tcp->add_listener_port(listening_port);
-  q.transport().user_transports.push_back(tcp);
-  if (listening_port == 0) {
-    Locator_t peer;
-    peer.kind = LOCATOR_KIND_TCPv4;
-    IPLocator::setIPv4(peer, "127.0.0.1");
-    IPLocator::setPhysicalPort(peer, kClinicPort);
-    q.wire_protocol().builtin.initialPeersList.push_back(peer);
-  }
-  q.wire_protocol().builtin.discovery_config.leaseDuration = {10, 0};
-  q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod = {1, 0};
-  return q;
+  return rehab::fastdds_test::loopback_tcp_qos(name, listening_port, kClinicPort);
 }
 
 class Counter : public fdds::DataReaderListener {
