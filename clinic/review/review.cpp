@@ -225,7 +225,7 @@ const std::vector<Row>& compare_rows() {
       {"force peak N", "force_peak_N", -1}, {"force RMS N", "force_rms_N", -1}, {"repetitions", "repetitions", -1}};
   return rows;
 }
-double pick(const json& m, const Row& r) { return r.axis < 0 ? jnum(m[r.key]) : jnum(m[r.key][r.axis]); }
+double pick(const json& m, const Row& r) { return r.axis < 0 ? jnum(m[r.key]) : jnum(m[r.key][static_cast<std::size_t>(r.axis)]); }
 }  // namespace
 
 ReviewResult<json> compare_sessions(SessionStore& store, const SessionInfo& a, const SessionInfo& b) {
@@ -242,7 +242,7 @@ ReviewResult<json> compare_sessions(SessionStore& store, const SessionInfo& a, c
   json rows = json::array();
   for (const auto& r : compare_rows()) {
     const double va = pick(ja, r), vb = pick(jb, r);
-    std::string name = r.name + (r.axis >= 0 ? " " + ja["axes"][r.axis].get<std::string>() : "");
+    std::string name = r.name + (r.axis >= 0 ? " " + ja["axes"][static_cast<std::size_t>(r.axis)].get<std::string>() : "");
     rows.push_back({{"metric", name}, {"a", num(va)}, {"b", num(vb)}, {"delta", num(vb - va)}});
   }
   j["rows"] = rows;
@@ -324,7 +324,7 @@ void metrics_lines(std::ostringstream& o, const json& m) {
   const auto u = units_for_name(m["unit"].get<std::string>());
   auto axes3 = [&](const char* label, const char* key) {
     o << "  " << pad(std::string(label) + " (" + u.display + ")", 22);
-    for (int i = 0; i < 3; ++i) {
+    for (std::size_t i = 0; i < 3; ++i) {
       o << pad(m["axes"][i].get<std::string>() + " " + fmt(jnum(m[key][i]) * u.scale, u.precision), 18);
     }
     o << "\n";
