@@ -14,7 +14,7 @@ rehab_fuzz_objects(fuzz_objects_clinic_api
           ${_api}/routes_devices.cpp ${_api}/routes_prescriptions.cpp ${_api}/routes_sessions.cpp ${_api}/routes_calibration.cpp ${_api}/routes_attention.cpp
           ${PROJECT_SOURCE_DIR}/device/http/boundary.cpp
           ${PROJECT_SOURCE_DIR}/clinic/prescription/rules.cpp ${PROJECT_SOURCE_DIR}/clinic/prescription/sqlite_store.cpp
-          ${PROJECT_SOURCE_DIR}/idl/names.cpp ${PROJECT_SOURCE_DIR}/device/core/civil_zone.cpp
+          ${PROJECT_SOURCE_DIR}/idl/names.cpp ${PROJECT_SOURCE_DIR}/device/core/civil_zone.cpp ${PROJECT_SOURCE_DIR}/device/core/log.cpp
   LIBS tl::expected nlohmann_json::nlohmann_json PkgConfig::SODIUM SQLite::SQLite3 date::date-tz)
 target_include_directories(fuzz_objects_clinic_api SYSTEM PRIVATE
   ${PROJECT_BINARY_DIR}/idl/generated ${PROJECT_BINARY_DIR}/idl/generated/rehab/msg
