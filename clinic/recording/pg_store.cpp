@@ -410,14 +410,16 @@ void no_silent_reconnect(pqxx::connection& c) {
 #pragma GCC diagnostic pop
 }
 
-// A cut network must not leave the recorder waiting on a dead TCP
-// connection for the kernel's default (minutes: retransmissions; two hours:
-// keepalive), nor the server holding a dead recorder's backend and locks as
-// long: both sides give up after ~10-25 s. Parameters the URI sets win;
-// libpq and the server ignore them on a Unix socket.
+// A cut network (packets dropped, no RST) must not leave the recorder
+// waiting on a dead TCP connection for the kernel's default (~15 min of
+// retransmissions; two hours before keepalives), nor the server holding a
+// dead recorder's backend and locks as long: both sides give up after 20 s
+// with data unanswered (tcp_user_timeout: keepalives do not run then) or
+// 10 + 3 x 5 s idle (keepalives), and a connection attempt after 10 s.
+// Parameters the URI sets win; libpq and the server ignore them on a Unix socket.
 std::string with_timeouts(std::string conninfo) {
   for (const char* kv : {"keepalives_idle=10", "keepalives_interval=5", "keepalives_count=3",
-                         "tcp_user_timeout=20000"}) {
+                         "tcp_user_timeout=20000", "connect_timeout=10"}) {
     const std::string key = std::string(kv).substr(0, std::string(kv).find('=') + 1);
     const auto q = conninfo.find('?');
     if (q != std::string::npos && (conninfo.find("?" + key, q) != std::string::npos ||
@@ -433,6 +435,12 @@ Status session_timeouts(pqxx::connection& c) {
   try {
     pqxx::nontransaction n(c);
     n.exec("SET tcp_keepalives_idle = 10; SET tcp_keepalives_interval = 5; SET tcp_keepalives_count = 3");
+    // The server's side of an answer the recorder never acknowledges (its
+    // COMMIT's, when the link died under a write): without it the backend,
+    // and the site's and devices' locks with it, outlive the cut by up to
+    // the server's next retransmission (2 min) or ~15 min. PostgreSQL 12+.
+    n.exec("SELECT set_config('tcp_user_timeout', '20000', false) "
+           "WHERE current_setting('server_version_num')::int >= 120000");
     return {};
   } catch (const std::exception& e) {
     return error("cannot set the connection's keepalives: " + pgsql::describe(e).message);

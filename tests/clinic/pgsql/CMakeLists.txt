@@ -49,6 +49,12 @@ if(TARGET test_pg_recorder_reconnect)
   set_property(TEST test_pg_recorder_reconnect APPEND PROPERTY ENVIRONMENT "REHAB_PG_SERVER=${REHAB_PG_SERVER}")
 endif()
 
+# The recorder through a cut network (packets dropped, no RST): its own
+# server behind a veth pair in a network namespace (tests/deploy/pg-over-veth,
+# as root); ~80 s, most of it the cut and the timeouts it waits for.
+rehab_test(test_pg_link_cut SOURCES test_pg_link_cut.cpp
+  LIBS rehab::recording_pg PkgConfig::PQXX LABELS pg TIMEOUT 240)
+
 # rehab-review and rehab-console on a PostgreSQL site.
 rehab_pg_test(test_pg_tools SOURCES test_pg_tools.cpp
   LIBS rehab::recording_pg rehab::prescription_pg rehab::review rehab::clinic_api rehab::stores nlohmann_json::nlohmann_json
