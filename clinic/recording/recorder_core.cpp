@@ -15,6 +15,7 @@ RecorderCore::Device& RecorderCore::device(const std::string& id) {
     // while the recorder was down show up as a gap.
     if (auto last = store_.progress(id); !last) {
       ++counters_.store_errors;
+      held_.try_emplace(id);  // its records wait for the store (prepare_batch)
     } else if (*last) {
       d.gaps.resume_after((*last)->last_sequence);
       d.last_t_utc_ns = (*last)->last_seen_utc_ns;  // the outage's gap starts at the last stored sample
@@ -164,6 +165,8 @@ void RecorderCore::on_sample(const StateSample& s) {
   const std::string& device_id = key.device_id;
   Device& dev = same ? *last_.dev : device(device_id);
   last_.dev = &dev;
+  if (!held_.empty() && hold(s, device_id)) [[unlikely]]
+    return;
   if (dev.resumed) {
     if (s.sequence <= dev.stored_sequence && s.t_utc_ns <= dev.stored_t_utc_ns) {
       ++counters_.duplicates;  // stored already (by the previous owner of the device)
@@ -236,6 +239,10 @@ void RecorderCore::on_sample(const StateSample& s) {
 }
 
 void RecorderCore::on_event(const SessionEventRecord& e) {
+  if (!e.session_id.empty()) {
+    device(e.device_id);  // looked up first: it may have to wait for the store
+    if (!held_.empty() && hold(e, e.device_id)) return;
+  }
   batch_.events.push_back(e);
   if (e.session_id.empty()) return;
   Device& dev = device(e.device_id);
@@ -306,6 +313,10 @@ void RecorderCore::on_event(const SessionEventRecord& e) {
 void RecorderCore::release_device(const std::string& device_id) {
   last_ = {};  // it may point at the device and its sessions erased below
   devices_.erase(device_id);
+  if (auto h = held_.find(device_id); h != held_.end()) {
+    held_rows_ -= h->second.size();
+    held_.erase(h);
+  }
   adopted_.erase(device_id);
   for (auto it = sessions_.begin(); it != sessions_.end();)
     it = it->first.device_id == device_id ? sessions_.erase(it) : std::next(it);
@@ -344,6 +355,13 @@ RecorderCore::Discarded RecorderCore::discard_device(const std::string& device_i
   take(batch_.faults, out.records.faults);
   take(batch_.commands, out.records.commands);
   take(batch_.prescriptions, out.records.prescriptions);
+  if (auto h = held_.find(device_id); h != held_.end()) {
+    for (auto& r : h->second) {
+      if (auto* e = std::get_if<SessionEventRecord>(&r)) out.records.events.push_back(std::move(*e));
+      else if (auto* f = std::get_if<FaultRecord>(&r)) out.records.faults.push_back(std::move(*f));
+      else ++out.samples;
+    }
+  }
   // Its session and progress snapshots are rebuilt by prepare_batch from what adopt_device leaves: nothing.
   adopt_device(device_id, std::move(why));
   return out;
@@ -358,8 +376,52 @@ void RecorderCore::replay(Records r) {
 }
 
 void RecorderCore::on_fault(FaultRecord f) {
-  if (f.session_id.empty()) f.session_id = device(f.device_id).session_id;
+  if (f.session_id.empty()) {
+    const std::string& current = device(f.device_id).session_id;
+    if (!held_.empty() && hold(f, f.device_id)) return;  // its session is known once the device is taken
+    f.session_id = current;
+  }
   batch_.faults.push_back(std::move(f));
+}
+
+template <class R>
+bool RecorderCore::hold(const R& r, std::string_view device_id) {
+  auto h = held_.find(device_id);
+  if (h == held_.end()) return false;
+  h->second.emplace_back(r);
+  ++held_rows_;
+  return true;
+}
+
+void RecorderCore::take_held() {
+  for (auto it = held_.begin(); it != held_.end();) {
+    if (!store_.progress(it->first)) {
+      ++it;  // still unreachable: at the next batch
+      continue;
+    }
+    const std::string id = it->first;
+    std::vector<Held> records = std::move(it->second);
+    held_rows_ -= records.size();
+    it = held_.erase(it);
+    // Looked up again by the first record (the store answers now), as if it had answered at once.
+    last_ = {};
+    devices_.erase(id);
+    for (auto& r : records) {
+      std::visit(
+          [&](auto& v) {
+            using T = std::decay_t<decltype(v)>;
+            if constexpr (std::is_same_v<T, StateSample>) {
+              --counters_.samples_in;  // counted when it arrived
+              on_sample(v);
+            } else if constexpr (std::is_same_v<T, SessionEventRecord>) {
+              on_event(v);
+            } else {
+              on_fault(std::move(v));
+            }
+          },
+          r);
+    }
+  }
 }
 
 void RecorderCore::on_command(CommandRecord c) { batch_.commands.push_back(std::move(c)); }
@@ -369,6 +431,7 @@ void RecorderCore::on_prescription(PrescriptionRecord p) { batch_.prescriptions.
 void RecorderCore::on_device_info(DeviceInfoRecord d) { batch_.device_infos.push_back(std::move(d)); }
 
 const WriteBatch& RecorderCore::prepare_batch() {
+  if (!held_.empty()) take_held();
   // Snapshots are rebuilt each time, so a batch the store refused can be
   // retried without duplicating them.
   batch_.sessions.clear();

@@ -26,6 +26,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <variant>
 #include <vector>
 
 #include "clinic/recording/gap_detector.hpp"
@@ -69,11 +70,18 @@ class RecorderCore {
   void on_prescription(PrescriptionRecord p);
   void on_device_info(DeviceInfoRecord d);
 
-  // Rows collected so far (samples, events, ...), for the flush decision.
-  std::size_t pending_rows() const noexcept { return batch_.rows(); }
+  // Rows collected so far (samples, events, ...), held ones included (below),
+  // for the flush decision and the pending bound.
+  std::size_t pending_rows() const noexcept { return batch_.rows() + held_rows_; }
   // The batch to write now: collected rows plus snapshots of the sessions,
   // blocks and device sequence numbers they changed. Safe to call again after
   // a failed write (snapshots are rebuilt, not appended).
+  // A device first seen while the store could not be asked for its stored
+  // progress (unreachable) has its samples, session events and faults held,
+  // not taken: taken without it, the samples missed since its last stored
+  // one would be no gap, its open session a second start, and late copies
+  // of stored samples stored again. Each call asks the store again first and
+  // takes what is held of every device it now answers for, in arrival order.
   const WriteBatch& prepare_batch();
   // Lets the owner add rows of its own (e.g. the recorder-run counters).
   WriteBatch& mutable_batch() noexcept { return batch_; }
@@ -188,8 +196,16 @@ class RecorderCore {
     Session* ss = nullptr;  // what session() returned for it (nullptr: look up again)
   };
 
+  // Holds r when its device waits for its stored progress (prepare_batch).
+  template <class R>
+  bool hold(const R& r, std::string_view device_id);
+  void take_held();
+
   SessionStore& store_;
   std::int64_t grace_ns_ = 0;
+  using Held = std::variant<StateSample, SessionEventRecord, FaultRecord>;
+  std::map<std::string, std::vector<Held>, std::less<>> held_;  // device -> records in arrival order
+  std::size_t held_rows_ = 0;
   LastSample last_;
   std::map<std::string, Device> devices_;
   std::map<SessionIdentity, Session> sessions_;

@@ -567,3 +567,172 @@ TEST(RecorderCore, ADiscardedDeviceIsReloadedAndItsUnstoredSamplesAreOneGap) {
                           [](const SessionEventRecord& e) { return e.kind == EventKind::kRepetition; }),
             1);
 }
+
+namespace {
+
+// A store that can be unreachable (as a lost database connection): every
+// call fails while down, and works on the real store again after.
+class UnreachableStore final : public SessionStore {
+  template <class T>
+  using Result = rehab::Result<T>;
+  using Status = rehab::Status;
+
+ public:
+  explicit UnreachableStore(SessionStore& s) : s_(s) {}
+  bool down = false;
+  Status write(const WriteBatch& b) override { return down ? fail() : s_.write(b); }
+  Result<std::vector<SessionInfo>> sessions(const SessionFilter& f) override {
+    if (down) return fail();
+    return s_.sessions(f);
+  }
+  Result<std::optional<SessionInfo>> session(const SessionIdentity& k) override {
+    if (down) return fail();
+    return s_.session(k);
+  }
+  Result<std::vector<SessionInfo>> sessions_with_id(const std::string& id) override {
+    if (down) return fail();
+    return s_.sessions_with_id(id);
+  }
+  Result<std::vector<BlockRecord>> blocks(const SessionIdentity& k) override {
+    if (down) return fail();
+    return s_.blocks(k);
+  }
+  Result<std::vector<SessionEventRecord>> events(const SessionIdentity& k) override {
+    if (down) return fail();
+    return s_.events(k);
+  }
+  Result<std::vector<FaultRecord>> faults(const SessionIdentity& k) override {
+    if (down) return fail();
+    return s_.faults(k);
+  }
+  Result<std::vector<GapRecord>> gaps(const SessionIdentity& k) override {
+    if (down) return fail();
+    return s_.gaps(k);
+  }
+  Result<std::vector<SummaryRecord>> summaries(const SessionIdentity& k) override {
+    if (down) return fail();
+    return s_.summaries(k);
+  }
+  Result<std::optional<DeviceInfoRecord>> device(const std::string& d) override {
+    if (down) return fail();
+    return s_.device(d);
+  }
+  Result<std::optional<DeviceProgress>> progress(const std::string& d) override {
+    if (down) return fail();
+    return s_.progress(d);
+  }
+  Result<std::vector<RunRecord>> runs() override {
+    if (down) return fail();
+    return s_.runs();
+  }
+  Status for_each_sample(const SessionIdentity& k, const TimeRange& r,
+                         const std::function<bool(const StateSample&)>& fn) override {
+    if (down) return fail();
+    return s_.for_each_sample(k, r, fn);
+  }
+
+ private:
+  static tl::unexpected<rehab::Error> fail() { return rehab::error("connection lost; reconnecting in 200 ms"); }
+  SessionStore& s_;
+};
+
+}  // namespace
+
+// The recorder restarts while the database is unreachable: the device's
+// first samples (and events) arrive before its stored progress and open
+// session can be looked up. They are held until the store answers, then
+// taken as if it had answered at once: the same session row continued, the
+// samples missed while down one gap from the last stored sample, the late
+// copies of stored samples not stored again.
+TEST(RecorderCore, ADeviceFirstSeenWhileTheStoreIsUnreachableContinuesWithItsGap) {
+  TempDir dir;
+  auto sqlite = open_store(dir.file("site.db"));
+  {
+    RecorderCore core(*sqlite);
+    core.on_event(event("d1", "S1", EventKind::kStart, 1));
+    for (std::uint64_t i = 1; i <= 400; ++i) core.on_sample(sample("d1", "S1", i));
+    core.on_event(event("d3", "S1", EventKind::kStart, 1));
+    for (std::uint64_t i = 1; i <= 100; ++i) core.on_sample(sample("d3", "S1", i));
+    commit(core, *sqlite);
+  }
+  UnreachableStore store(*sqlite);
+  store.down = true;
+  RecorderCore core(store);
+  // Late copies of stored samples (a reconnecting reader), then the stream after the restart.
+  for (std::uint64_t i = 395; i <= 400; ++i) core.on_sample(sample("d1", "S1", i));
+  for (std::uint64_t i = 450; i <= 500; ++i) core.on_sample(sample("d1", "S1", i));
+  core.on_event(event("d1", "S1", EventKind::kRepetition, 480, 0, 1));
+  for (std::uint64_t i = 150; i <= 160; ++i) core.on_sample(sample("d3", "S1", i));
+  EXPECT_EQ(core.pending_rows(), 6u + 51u + 1u + 11u) << "held rows count against the pending bound";
+  EXPECT_FALSE(store.write(core.prepare_batch()));  // the writer's attempt while down
+  for (std::uint64_t i = 501; i <= 520; ++i) core.on_sample(sample("d1", "S1", i));
+  store.down = false;
+  commit(core, store);
+  core.on_event(event("d1", "S1", EventKind::kStop, 520));
+  commit(core, store);
+
+  SessionFilter f;
+  f.device_id = "d1";
+  auto all = sqlite->sessions(f);
+  ASSERT_TRUE(all);
+  ASSERT_EQ(all->size(), 1u) << "the same session, not a new one";
+  const auto& r = (*all)[0].record;
+  EXPECT_EQ(r.started_utc_ns, sample("", "", 1).t_utc_ns);
+  EXPECT_EQ(r.first_sequence, 1u);
+  EXPECT_EQ(r.samples_recorded, 400u + 71u);
+  EXPECT_EQ(r.samples_lost, 49u);  // 401..449
+  EXPECT_EQ(count_samples(*sqlite, {"d1", "S1"}), 400u + 71u) << "nothing stored twice";
+  auto gaps = sqlite->gaps({"d1", "S1"});
+  ASSERT_TRUE(gaps);
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ((*gaps)[0].first_missing, 401u);
+  EXPECT_EQ((*gaps)[0].count, 49u);
+  EXPECT_EQ((*gaps)[0].before_utc_ns, sample("", "", 400).t_utc_ns);
+  EXPECT_EQ((*gaps)[0].after_utc_ns, sample("", "", 450).t_utc_ns);
+  EXPECT_EQ(core.counters().duplicates, 6u);
+  EXPECT_EQ(core.counters().sessions_resumed, 2u);
+  // d3: only the stream after the restart arrived.
+  auto s3 = sqlite->session({"d3", "S1"});
+  ASSERT_TRUE(s3 && *s3);
+  EXPECT_EQ((*s3)->record.samples_recorded, 111u);
+  EXPECT_EQ((*s3)->record.samples_lost, 49u);  // 101..149
+  auto gaps3 = sqlite->gaps({"d3", "S1"});
+  ASSERT_TRUE(gaps3);
+  ASSERT_EQ(gaps3->size(), 1u);
+  EXPECT_EQ((*gaps3)[0].first_missing, 101u);
+  EXPECT_EQ((*gaps3)[0].before_utc_ns, sample("", "", 100).t_utc_ns);
+  auto p = sqlite->progress("d1");
+  ASSERT_TRUE(p && *p);
+  EXPECT_EQ((*p)->last_sequence, 520u);
+  auto events = sqlite->events({"d1", "S1"});
+  ASSERT_TRUE(events);
+  EXPECT_EQ(std::count_if(events->begin(), events->end(),
+                          [](const SessionEventRecord& e) { return e.kind == EventKind::kRecorderResumed; }),
+            1);
+  EXPECT_EQ(std::count_if(events->begin(), events->end(),
+                          [](const SessionEventRecord& e) { return e.kind == EventKind::kRepetition; }),
+            1);
+}
+
+// A device never stored before, first seen while the store is unreachable:
+// its START's sequence still anchors the loss before its first sample.
+TEST(RecorderCore, ANewDeviceFirstSeenWhileTheStoreIsUnreachableKeepsItsLeadingGap) {
+  TempDir dir;
+  auto sqlite = open_store(dir.file("site.db"));
+  UnreachableStore store(*sqlite);
+  store.down = true;
+  RecorderCore core(store);
+  core.on_event(event("d2", "S1", EventKind::kStart, 10));
+  for (std::uint64_t i = 21; i <= 60; ++i) core.on_sample(sample("d2", "S1", i));
+  EXPECT_FALSE(store.write(core.prepare_batch()));
+  store.down = false;
+  commit(core, store);
+  auto s = sqlite->session({"d2", "S1"});
+  ASSERT_TRUE(s && *s);
+  EXPECT_EQ((*s)->record.samples_recorded, 40u);
+  EXPECT_EQ((*s)->record.samples_lost, 10u);  // 11..20
+  auto gaps = sqlite->gaps({"d2", "S1"});
+  ASSERT_TRUE(gaps);
+  ASSERT_EQ(gaps->size(), 1u);
+  EXPECT_EQ((*gaps)[0].first_missing, 11u);
+}
