@@ -2,6 +2,8 @@
 rehab_benchmark(bench_kinematics SOURCES bench_kinematics.cpp LIBS rehab::kinematics)
 rehab_benchmark(bench_ulrr SOURCES bench_ulrr.cpp LIBS rehab::kinematics)
 rehab_benchmark(bench_recorder SOURCES bench_recorder.cpp LIBS rehab::recording SQLite::SQLite3)
+# What a kill -9 of the recorder would lose (the newest committed sample's age), quiet or under load.
+rehab_benchmark(bench_commit_age SOURCES bench_commit_age.cpp LIBS rehab::recording)
 rehab_benchmark(bench_device SOURCES bench_device.cpp LIBS rehab::device_service)
 rehab_benchmark(bench_calibration SOURCES bench_calibration.cpp LIBS rehab::calibration)
 # rehab-review on a long session in each storage format (a simulated device's samples).
