@@ -94,6 +94,7 @@ void Recorder::admit_waiting_locked(const std::string& device_id) {
       ++(is_sample ? samples_dropped_ : records_dropped_);
       continue;
     }
+    if (size_ == 0) first_queued_ = std::chrono::steady_clock::now();
     ring_[(head_ + size_) % ring_.size()] = std::move(r);
     ++size_;
     ++accepted_total_;
@@ -125,6 +126,7 @@ bool Recorder::push_record(T&& r) {
       return false;
     }
   }
+  if (size_ == 0) first_queued_ = std::chrono::steady_clock::now();
   ring_[(head_ + size_) % ring_.size()] = std::forward<T>(r);
   ++size_;
   high_water_ = std::max(high_water_, size_);
@@ -153,6 +155,7 @@ std::size_t Recorder::push(std::span<const StateSample> samples) noexcept {
         ++samples_dropped_;
         continue;
       }
+      if (size_ == 0) first_queued_ = std::chrono::steady_clock::now();  // once per batch at most
       ring_[(head_ + size_) % ring_.size()] = s;
       ++size_;
       ++samples_queued_;
@@ -290,18 +293,27 @@ void Recorder::writer_loop() {
     // never touch slots still counted in size_), so pushes do not wait for
     // the writer's work and no record is copied out first.
     std::size_t first = 0, n = 0;
+    clock::time_point arrived{};
     if (backlog) {
       std::this_thread::sleep_for(std::min<std::chrono::milliseconds>(options_.retry_backoff, options_.flush_interval));
     } else {
       std::unique_lock lock(q_mu_);
       if (size_ == 0 && !stopping) {
-        q_cv_.wait_for(lock, options_.flush_interval / 4,
-                       [&] { return size_ > 0 || stopping_.load() || membership_due_.load(); });
+        // Samples do not wake the writer: it looks every quarter interval,
+        // and wakes at the commit deadline of what it holds uncommitted
+        // (or its retry after a refused batch).
+        auto wait = std::chrono::duration_cast<clock::duration>(options_.flush_interval / 4);
+        if (oldest) {
+          const auto deadline = std::max(*oldest + options_.flush_interval, retry_at);
+          wait = std::clamp(deadline - clock::now(), clock::duration::zero(), wait);
+        }
+        q_cv_.wait_for(lock, wait, [&] { return size_ > 0 || stopping_.load() || membership_due_.load(); });
       }
       n = std::min(size_, options_.max_batch_rows);
       first = head_;
+      arrived = first_queued_;
     }
-    if (n > 0 && !oldest) oldest = clock::now();
+    if (n > 0 && !oldest) oldest = std::min(arrived, clock::now());
     std::size_t samples = 0;
     // Group mode: a record of a device this connection no longer holds (its
     // lock was lost with a connection and another writer took it) cannot be

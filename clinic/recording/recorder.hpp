@@ -9,8 +9,10 @@
 // allocates for a StateSample (the ring is preallocated). One writer thread
 // drains the queue into RecorderCore and commits a batch (one transaction)
 // whenever max_batch_rows are collected or flush_interval has passed since the
-// oldest uncommitted record: with the default 50 ms a kill -9 loses at most
-// the queue plus one batch interval (well under 200 ms at the target load).
+// oldest uncommitted record arrived (push(), not when the writer took it:
+// the writer's wake-ups, late under CPU load, do not add to the interval):
+// with the default 50 ms a kill -9 loses at most the queue plus one batch
+// interval (well under 200 ms at the target load).
 // A summariser thread, with its own store connection, computes block and
 // session metrics after they end and reports them through the callback.
 //
@@ -193,6 +195,9 @@ class Recorder {
   std::size_t high_water_ = 0;
   std::uint64_t samples_accepted_ = 0, samples_dropped_ = 0, records_accepted_ = 0, records_dropped_ = 0;
   std::uint64_t accepted_total_ = 0;  // records + samples accepted, for flush()
+  // When the queue last went from empty to not empty: the arrival of its
+  // oldest record (at most that old), from which the commit interval counts.
+  std::chrono::steady_clock::time_point first_queued_{};
 
   // Commit progress.
   std::mutex done_mu_;
