@@ -407,8 +407,11 @@ void Recorder::writer_loop() {
       publish_stats();
       return;
     }
-    if (stopping && !stop_deadline) stop_deadline = now + options_.stop_timeout;
-    if (stopping && oldest && now >= *stop_deadline) {
+    // Counted from stop(), and checked on the clock after this pass: a write
+    // blocked on a cut network (up to the store's timeouts) is not followed
+    // by more attempts once the time is up.
+    if (stopping && !stop_deadline) stop_deadline = stop_requested_ + options_.stop_timeout;
+    if (stopping && oldest && clock::now() >= *stop_deadline) {
       // The store keeps refusing at shutdown: give up (counted in write_failures).
       std::lock_guard lock(stats_mu_);
       stats_.last_error = "stopped with " + std::to_string(core_.pending_rows()) +
@@ -665,6 +668,7 @@ bool Recorder::wait_summaries(std::chrono::milliseconds timeout) {
 void Recorder::stop() {
   if (stopped_) return;
   stopped_ = true;
+  stop_requested_ = std::chrono::steady_clock::now();  // before stopping_: the writer reads it after
   stopping_ = true;
   q_cv_.notify_all();
   if (writer_.joinable()) writer_.join();

@@ -69,7 +69,10 @@ struct RecorderOptions {
   std::size_t max_batch_rows = 20000;
   std::size_t max_pending_rows = 200000;
   std::chrono::milliseconds retry_backoff{200};
-  std::chrono::milliseconds stop_timeout{5000};  // stop() gives up on a store that keeps refusing
+  // stop() gives up on a store that keeps refusing this long after it was
+  // called (a write already blocked on a cut network first runs into the
+  // store's own timeouts: PgStore's 20 s).
+  std::chrono::milliseconds stop_timeout{5000};
   bool summaries = true;
   // Ended sessions still take samples stamped before their end for this long
   // (state and events travel on different topics); then their summary is made.
@@ -233,6 +236,7 @@ class Recorder {
   // reconnect, replayed once this recorder claims the device again.
   std::map<std::string, RecorderCore::Records> held_back_;
 
+  std::chrono::steady_clock::time_point stop_requested_{};  // written before stopping_ is set
   std::atomic<bool> stopping_{false};
   bool stopped_ = false;
   std::thread writer_, summariser_;

@@ -51,7 +51,7 @@ endif()
 
 # The recorder through a cut network (packets dropped, no RST): its own
 # server behind a veth pair in a network namespace (tests/deploy/pg-over-veth,
-# as root); ~80 s, most of it the cut and the timeouts it waits for.
+# as root); ~70 s, most of it the cuts and the timeouts they wait for.
 rehab_test(test_pg_link_cut SOURCES test_pg_link_cut.cpp
   LIBS rehab::recording_pg PkgConfig::PQXX LABELS pg TIMEOUT 240)
 

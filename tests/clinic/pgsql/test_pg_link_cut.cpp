@@ -238,3 +238,59 @@ TEST(PgLinkCut, TheRecorderNoticesACutLinkKeepsBufferingAndStoresEverySampleOnce
   }
   EXPECT_EQ(lost_total, stats.samples_dropped) << "the gaps are exactly what the recorder dropped";
 }
+
+// The recorder stopped while the link is cut (SIGTERM during a WAN outage):
+// stop() returns once the write under way fails (20 s user timeout) or
+// stop_timeout (5 s) after it was called, whichever is later, with no
+// further connection attempt (10 s each) after that; not after the kernel's
+// ~15 min. What it held uncommitted is reported, and what it had committed
+// is intact once the link returns.
+TEST(PgLinkCut, ARecorderStoppedDuringACutReturnsWithinTheStoresBounds) {
+  ServerOverLink server;
+  const auto uri = rehab::test::with_param(server.uri(), "site=cutstop");
+  bool first = true;
+  auto factory = [&]() -> rehab::Result<std::unique_ptr<SessionStore>> {
+    PgOptions o;
+    o.exclusive = first;
+    first = false;
+    auto s = PgStore::open(uri, o);
+    if (!s) return tl::unexpected(s.error());
+    return std::unique_ptr<SessionStore>(std::move(*s));
+  };
+  RecorderOptions ro;
+  ro.summaries = false;
+  auto started = Recorder::start(factory, ro);
+  ASSERT_TRUE(started) << started.error().message;
+  auto& rec = **started;
+  ASSERT_TRUE(rec.push(event("d1", "S1", EventKind::kStart, 0)));
+  std::uint64_t seq = 0;
+  auto feed = [&](std::chrono::milliseconds for_how_long) {
+    const auto until = Clock::now() + for_how_long;
+    while (Clock::now() < until) {
+      rec.push(sample("d1", "S1", ++seq));
+      std::this_thread::sleep_for(1ms);
+    }
+  };
+  feed(2s);
+  ASSERT_TRUE(rec.flush(5s));
+  ASSERT_TRUE(server.cut());
+  feed(2s);
+  const auto stop_at = Clock::now();
+  rec.stop();
+  const double stop_s = seconds_since(stop_at);
+  const auto stats = rec.stats();
+  ASSERT_TRUE(server.restore());
+  std::cout << "measured: stop() took " << stop_s << " s during the cut; last error: " << stats.last_error << "\n";
+  EXPECT_LT(stop_s, 20 + 5);  // the cut 2 s before stop(): the blocked write ends ~18 s after it
+  EXPECT_NE(stats.last_error.find("rows not stored"), std::string::npos) << stats.last_error;
+  PgOptions ro_opts;
+  ro_opts.read_only = true;
+  auto reader = PgStore::open(uri, ro_opts);
+  ASSERT_TRUE(reader) << reader.error().message;
+  auto s = (*reader)->session({"d1", "S1"});
+  ASSERT_TRUE(s && *s);
+  const auto seqs = stored_sequences(**reader, "d1");
+  EXPECT_EQ(seqs.size(), (*s)->record.samples_recorded);
+  EXPECT_GE(seqs.size(), 1000u) << "what was committed before the cut";
+  for (std::size_t i = 1; i < seqs.size(); ++i) ASSERT_EQ(seqs[i - 1] + 1, seqs[i]) << "committed before the cut, in order";
+}
