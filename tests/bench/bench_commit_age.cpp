@@ -7,7 +7,10 @@
 // beside a CPU load to see what scheduling adds.
 //
 //   bench_commit_age [--seconds S] [--rate HZ] [--batch-ms MS] [--dir DIR]
+#include <unistd.h>
+
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
