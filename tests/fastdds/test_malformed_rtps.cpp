@@ -21,6 +21,10 @@
 //     range one number at a time under its mutex (a hang).
 //   * GAP for [3, 2^40), above a hole: the unpatched reader also inserts each
 //     number into a set (a hang, then out of memory).
+//   * HEARTBEAT of a matched writer whose first available number is 2^40
+//     (CVE-2025-65016): the low mark jumps there at once, then the unpatched
+//     reader walks its notification mark up to it one number at a time under
+//     its mutex (a hang).
 //   * an eProsima statistics submessage followed by another submessage: the
 //     unpatched receiver asserts that it ends the datagram (SIGABRT; found by
 //     the fuzz target).
@@ -252,6 +256,15 @@ std::vector<uint8_t> gap(rf::RtpsRig& target, rf::RtpsRig& peer, uint64_t start,
   return m.b;
 }
 
+std::vector<uint8_t> heartbeat(rf::RtpsRig& target, rf::RtpsRig& peer, uint64_t first, uint64_t last) {
+  Bytes body;
+  body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
+  body.sn(first).sn(last).u32(0x7000'0000);  // a count above any the peer's writer has sent
+  Bytes m = rtps_header(rf::kPeerPrefix);
+  submessage(m, 0x07, 0x02, body);  // HEARTBEAT, final: no answer asked
+  return m.b;
+}
+
 void expect_survives(const char* what, const ChildResult& r, bool check_rss) {
   std::printf("%s: %s\n", what, r.describe().c_str());
   EXPECT_TRUE(r.ok()) << what << ": " << r.describe();
@@ -324,6 +337,19 @@ TEST(FastddsMalformedRtps, GapAboveAHoleIsBounded) {
         target_talks);
   });
   expect_survives("GAP [3, 2^40)", r, true);
+}
+
+TEST(FastddsMalformedRtps, HeartbeatFarAheadIsSettledAtOnce) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig& target, rf::RtpsRig& peer) {
+          const uint64_t far = uint64_t{1} << 40;
+          const auto m = heartbeat(target, peer, far, far);
+          rf::InjectHub::instance().deliver(rf::kTargetUserPort, m.data(), static_cast<uint32_t>(m.size()));
+        },
+        target_talks);
+  });
+  expect_survives("HEARTBEAT first = last = 2^40", r, true);
 }
 
 TEST(FastddsMalformedRtps, StatisticsSubmessageNotLastIsIgnored) {
