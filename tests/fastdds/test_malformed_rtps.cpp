@@ -12,6 +12,8 @@
 //   * DATA(p) whose PID_IDENTITY_TOKEN announces 8 million properties (a
 //     9-byte count): the unpatched reader allocates and constructs them all
 //     (about 600 MB) before reading one.
+//   * the same with 8 million binary properties (CVE-2024-30258's fix bounds
+//     both sequences; about 500 MB unpatched).
 //   * DATA(p) whose token's binary property announces a 512 MiB value: the
 //     unpatched reader allocates it before checking the message's length.
 //   * DATA_FRAG of a matched writer holding a sample's last fragment with
@@ -31,9 +33,9 @@
 //   * the CDR readers themselves (inline in CDRMessage.hpp, so compiled from
 //     the headers of the Fast DDS this build uses, as the library's own
 //     sources are): a string size and a readData length that wrap the 32-bit
-//     bound check, a property count and an octet-vector size larger than the
-//     message. Unpatched, the wrapped size passes the check and the others
-//     allocate before checking.
+//     bound check, property, binary-property and data-holder counts and an
+//     octet-vector size larger than the message. Unpatched, the wrapped size
+//     passes the check and the others allocate before checking.
 // Inside deploy/netns-exec (label dds), though nothing here uses a network.
 #include <gtest/gtest.h>
 
@@ -282,6 +284,14 @@ TEST(FastddsMalformedRtps, PropertySequenceCountIsBoundedByTheMessage) {
   expect_survives("DATA(p) token with 8e6 properties", run_child([&] { return spdp_case(datagram); }), true);
 }
 
+TEST(FastddsMalformedRtps, BinaryPropertySequenceCountIsBoundedByTheMessage) {
+  Bytes token;
+  token.str("DDS:Auth:PKI-DH:1.0").u32(0).u32(8'000'000);  // no properties, 8 million binary ones, none there
+  const auto datagram = spdp_with_token(token);
+  expect_survives("DATA(p) token with 8e6 binary properties", run_child([&] { return spdp_case(datagram); }),
+                  true);
+}
+
 TEST(FastddsMalformedRtps, OctetVectorLengthIsBoundedByTheMessage) {
   Bytes token;
   token.str("DDS:Auth:PKI-DH:1.0").u32(0).u32(1).str("c.id").u32(0x2000'0000);  // a 512 MiB value, none there
@@ -402,6 +412,24 @@ TEST(FastddsMalformedRtps, CdrReadersCheckLengthsBeforeUse) {
       if (ok || seq.size() > 0) {
         std::printf("readPropertySeq made %zu properties of a 4-byte message\n", seq.size());
         failed |= 4;
+      }
+    }
+    {
+      auto m = message({8'000'000});
+      fr::BinaryPropertySeq seq;
+      const bool ok = fr::CDRMessage::readBinaryPropertySeq(&m, seq);
+      if (ok || seq.size() > 0) {
+        std::printf("readBinaryPropertySeq made %zu binary properties of a 4-byte message\n", seq.size());
+        failed |= 16;
+      }
+    }
+    {
+      auto m = message({8'000'000});  // a ParticipantGenericMessage's data holders (secure participants)
+      fr::DataHolderSeq seq;
+      const bool ok = fr::CDRMessage::readDataHolderSeq(&m, seq);
+      if (ok || seq.size() > 0) {
+        std::printf("readDataHolderSeq made %zu data holders of a 4-byte message\n", seq.size());
+        failed |= 32;
       }
     }
     {
