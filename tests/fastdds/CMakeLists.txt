@@ -108,3 +108,13 @@ if(REHAB_BUILD_TESTS)
   add_test(NAME test_fastdds_secure_handshake_storm COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:fastdds_secure_handshake_storm>)
   set_tests_properties(test_fastdds_secure_handshake_storm PROPERTIES LABELS "dds;heavy" TIMEOUT 400 RESOURCE_LOCK heavy)
 endif()
+
+# Which permissions CA the access-control plugin trusts (the CVE table:
+# CVE-2025-24807): a PKI made with rehab-pki, documents signed by a foreign,
+# an expired, a not yet valid and an intermediate permissions CA, and a peer
+# with foreign-signed permissions, each through rehab-dds-probe (tests/deploy).
+if(REHAB_BUILD_TESTS AND TARGET rehab-dds-probe)
+  add_test(NAME test_fastdds_permissions_ca COMMAND ${REHAB_NETNS_FRESH}
+    ${CMAKE_CURRENT_SOURCE_DIR}/test_permissions_ca.sh $<TARGET_FILE:rehab-dds-probe>)
+  set_tests_properties(test_fastdds_permissions_ca PROPERTIES LABELS "dds;security" TIMEOUT 90)
+endif()

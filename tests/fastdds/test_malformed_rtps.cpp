@@ -384,27 +384,7 @@ TEST(FastddsMalformedRtps, CdrReadersCheckLengthsBeforeUse) {
       }
       return m;
     };
-    try {
-      auto m = message({0, 0xFFFF'FFF8u, 0, 0});  // a string at 4 whose size wraps pos + size
-      m.pos = 4;
-      std::string str;
-      if (fr::CDRMessage::readString(&m, &str)) {
-        std::puts("readString accepted a size of 0xFFFFFFF8");
-        failed |= 1;
-      }
-    } catch (const std::bad_alloc&) {
-      std::puts("readString: the wrapped size passed its check (bad_alloc)");
-      failed |= 1;
-    }
-    {
-      auto m = message({0, 0, 0, 0, 0, 0, 0, 0});
-      m.pos = 16;
-      fr::octet out[16];
-      if (fr::CDRMessage::readData(&m, out, 0xFFFF'FFF8u)) {  // would copy 4 GiB
-        std::puts("readData accepted a length of 0xFFFFFFF8");
-        failed |= 2;
-      }
-    }
+    // The allocations first, the copy that crashes an unpatched reader last.
     {
       auto m = message({8'000'000});
       fr::PropertySeq seq;
@@ -439,6 +419,27 @@ TEST(FastddsMalformedRtps, CdrReadersCheckLengthsBeforeUse) {
       if (v.capacity() > 0) {
         std::printf("readOctetVector allocated %zu bytes for a 4-byte message\n", v.capacity());
         failed |= 8;
+      }
+    }
+    try {
+      auto m = message({0, 0xFFFF'FFF8u, 0, 0});  // a string at 4 whose size wraps pos + size
+      m.pos = 4;
+      std::string str;
+      if (fr::CDRMessage::readString(&m, &str)) {
+        std::puts("readString accepted a size of 0xFFFFFFF8");
+        failed |= 1;
+      }
+    } catch (const std::bad_alloc&) {
+      std::puts("readString: the wrapped size passed its check (bad_alloc)");
+      failed |= 1;
+    }
+    {
+      auto m = message({0, 0, 0, 0, 0, 0, 0, 0});
+      m.pos = 16;
+      fr::octet out[16];
+      if (fr::CDRMessage::readData(&m, out, 0xFFFF'FFF8u)) {  // would copy 4 GiB
+        std::puts("readData accepted a length of 0xFFFFFFF8");
+        failed |= 2;
       }
     }
     return failed;
