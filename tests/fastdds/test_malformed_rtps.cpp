@@ -19,6 +19,9 @@
 //   * DATA_FRAG of a matched writer holding a sample's last fragment with
 //     4 of its 1024 bytes, the datagram ending at a page followed by an
 //     inaccessible one: the unpatched reader copies 1024 bytes (SIGSEGV).
+//   * the same with fragments 1 to 64 of a 64 KiB sample, the last included
+//     (CVE-2026-22590: a large sample size, a few bytes): the unpatched
+//     reader copies 64 KiB.
 //   * GAP of a matched writer for [1, 2^40): the unpatched reader walks the
 //     range one number at a time under its mutex (a hang).
 //   * GAP for [3, 2^40), above a hole: the unpatched reader also inserts each
@@ -267,6 +270,28 @@ std::vector<uint8_t> heartbeat(rf::RtpsRig& target, rf::RtpsRig& peer, uint64_t 
   return m.b;
 }
 
+// A DATA_FRAG of the peer's writer to the target's reader announcing
+// fragments [first, first + count) of `fragment` bytes of a `sample`-byte
+// sample, of which it holds 4 bytes; the datagram ends where an inaccessible
+// page starts, so that a reader copying what the fragments imply crashes.
+void deliver_data_frag_at_page_end(rf::RtpsRig& target, rf::RtpsRig& peer, uint32_t first, uint16_t count,
+                                   uint16_t fragment, uint32_t sample) {
+  Bytes body;
+  body.u16(0).u16(28);  // extraFlags, octetsToInlineQos
+  body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
+  body.sn(1000).u32(first).u16(count).u16(fragment).u32(sample);
+  body.u8(0).u8(1).u8(0).u8(0);  // the 4 bytes that are here
+  Bytes m = rtps_header(rf::kPeerPrefix);
+  submessage(m, 0x16, 0, body);
+  const size_t page = static_cast<size_t>(sysconf(_SC_PAGESIZE));
+  auto* area =
+      static_cast<uint8_t*>(mmap(nullptr, 2 * page, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0));
+  mprotect(area + page, page, PROT_NONE);
+  uint8_t* at = area + page - m.b.size();
+  std::memcpy(at, m.b.data(), m.b.size());
+  rf::InjectHub::instance().deliver(rf::kTargetUserPort, at, static_cast<uint32_t>(m.b.size()));
+}
+
 void expect_survives(const char* what, const ChildResult& r, bool check_rss) {
   std::printf("%s: %s\n", what, r.describe().c_str());
   EXPECT_TRUE(r.ok()) << what << ": " << r.describe();
@@ -304,25 +329,22 @@ TEST(FastddsMalformedRtps, ShortLastDataFragIsRejected) {
   const auto r = run_child([] {
     return with_matched_pair(
         [](rf::RtpsRig& target, rf::RtpsRig& peer) {
-          Bytes body;
-          body.u16(0).u16(28);  // extraFlags, octetsToInlineQos
-          body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
-          body.sn(1000).u32(2).u16(1).u16(1024).u32(2048);  // fragment 2 of 2, 1024 bytes each
-          body.u8(0).u8(1).u8(0).u8(0);                     // ... of which 4 are here
-          Bytes m = rtps_header(rf::kPeerPrefix);
-          submessage(m, 0x16, 0, body);
-          // The datagram ends where an inaccessible page starts.
-          const size_t page = static_cast<size_t>(sysconf(_SC_PAGESIZE));
-          auto* area = static_cast<uint8_t*>(
-              mmap(nullptr, 2 * page, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0));
-          mprotect(area + page, page, PROT_NONE);
-          uint8_t* at = area + page - m.b.size();
-          std::memcpy(at, m.b.data(), m.b.size());
-          rf::InjectHub::instance().deliver(rf::kTargetUserPort, at, static_cast<uint32_t>(m.b.size()));
+          deliver_data_frag_at_page_end(target, peer, 2, 1, 1024, 2048);  // fragment 2 of 2
         },
         target_hears);
   });
   expect_survives("DATA_FRAG with a short last fragment", r, false);
+}
+
+TEST(FastddsMalformedRtps, WholeSampleDataFragOfAFewBytesIsRejected) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig& target, rf::RtpsRig& peer) {
+          deliver_data_frag_at_page_end(target, peer, 1, 64, 1024, 65536);  // fragments 1-64 of 64
+        },
+        target_hears);
+  });
+  expect_survives("DATA_FRAG of fragments 1-64 (the last) with 4 bytes", r, false);
 }
 
 TEST(FastddsMalformedRtps, GapFromTheLowMarkIsSettledAtOnce) {
