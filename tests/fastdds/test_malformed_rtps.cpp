@@ -30,6 +30,10 @@
 //     (CVE-2025-65016): the low mark jumps there at once, then the unpatched
 //     reader walks its notification mark up to it one number at a time under
 //     its mutex (a hang).
+//   * DATA(w) numbered 2^40 to the SEDP publications reader, then a HEARTBEAT
+//     of the peer's SEDP writer making it available (patch 0011): the
+//     builtin history stores it and the unpatched reader walks 2^40 numbers
+//     to notify it (a hang; 0003 does not cover this walk).
 //   * an eProsima statistics submessage followed by another submessage: the
 //     unpatched receiver asserts that it ends the datagram (SIGABRT; found by
 //     the fuzz target).
@@ -382,6 +386,29 @@ TEST(FastddsMalformedRtps, HeartbeatFarAheadIsSettledAtOnce) {
         target_talks);
   });
   expect_survives("HEARTBEAT first = last = 2^40", r, true);
+}
+
+TEST(FastddsMalformedRtps, DataFarAheadOfAnSedpReaderIsSettledAtOnce) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig&, rf::RtpsRig&) {
+          // The SEDP publications reader and writer (builtin entity ids).
+          const std::array<uint8_t, 4> reader{0, 0, 3, 0xc7};
+          const std::array<uint8_t, 4> writer{0, 0, 3, 0xc2};
+          const uint64_t far = uint64_t{1} << 40;
+          Bytes data;
+          data.u16(0).u16(16).raw(reader.data(), 4).raw(writer.data(), 4);
+          data.sn(far).u8(0).u8(3).u8(0).u8(0).u16(0x0001).u16(0);  // PL_CDR_LE, PID_SENTINEL
+          Bytes hb;
+          hb.raw(reader.data(), 4).raw(writer.data(), 4).sn(far + 1).sn(far + 1).u32(0x7000'0000);
+          Bytes m = rtps_header(rf::kPeerPrefix);
+          submessage(m, 0x15, 0x04, data);  // DATA(w), D flag
+          submessage(m, 0x07, 0x02, hb);    // HEARTBEAT, final
+          rf::InjectHub::instance().deliver(rf::kTargetMetatrafficPort, m.b.data(), static_cast<uint32_t>(m.b.size()));
+        },
+        target_talks);
+  });
+  expect_survives("SEDP DATA(w) 2^40, then HEARTBEAT first = 2^40 + 1", r, true);
 }
 
 TEST(FastddsMalformedRtps, StatisticsSubmessageNotLastIsIgnored) {
