@@ -12,24 +12,37 @@
 //   * DATA(p) whose PID_IDENTITY_TOKEN announces 8 million properties (a
 //     9-byte count): the unpatched reader allocates and constructs them all
 //     (about 600 MB) before reading one.
+//   * the same with 8 million binary properties (CVE-2024-30258's fix bounds
+//     both sequences; about 500 MB unpatched).
 //   * DATA(p) whose token's binary property announces a 512 MiB value: the
 //     unpatched reader allocates it before checking the message's length.
 //   * DATA_FRAG of a matched writer holding a sample's last fragment with
 //     4 of its 1024 bytes, the datagram ending at a page followed by an
 //     inaccessible one: the unpatched reader copies 1024 bytes (SIGSEGV).
+//   * the same with fragments 1 to 64 of a 64 KiB sample, the last included
+//     (CVE-2026-22590: a large sample size, a few bytes): the unpatched
+//     reader copies 64 KiB.
 //   * GAP of a matched writer for [1, 2^40): the unpatched reader walks the
 //     range one number at a time under its mutex (a hang).
 //   * GAP for [3, 2^40), above a hole: the unpatched reader also inserts each
 //     number into a set (a hang, then out of memory).
+//   * HEARTBEAT of a matched writer whose first available number is 2^40
+//     (CVE-2025-65016): the low mark jumps there at once, then the unpatched
+//     reader walks its notification mark up to it one number at a time under
+//     its mutex (a hang).
+//   * DATA(w) numbered 2^40 to the SEDP publications reader, then a HEARTBEAT
+//     of the peer's SEDP writer making it available (patch 0011): the
+//     builtin history stores it and the unpatched reader walks 2^40 numbers
+//     to notify it (a hang; 0003 does not cover this walk).
 //   * an eProsima statistics submessage followed by another submessage: the
 //     unpatched receiver asserts that it ends the datagram (SIGABRT; found by
 //     the fuzz target).
 //   * the CDR readers themselves (inline in CDRMessage.hpp, so compiled from
 //     the headers of the Fast DDS this build uses, as the library's own
 //     sources are): a string size and a readData length that wrap the 32-bit
-//     bound check, a property count and an octet-vector size larger than the
-//     message. Unpatched, the wrapped size passes the check and the others
-//     allocate before checking.
+//     bound check, property, binary-property and data-holder counts and an
+//     octet-vector size larger than the message. Unpatched, the wrapped size
+//     passes the check and the others allocate before checking.
 // Inside deploy/netns-exec (label dds), though nothing here uses a network.
 #include <gtest/gtest.h>
 
@@ -252,6 +265,37 @@ std::vector<uint8_t> gap(rf::RtpsRig& target, rf::RtpsRig& peer, uint64_t start,
   return m.b;
 }
 
+std::vector<uint8_t> heartbeat(rf::RtpsRig& target, rf::RtpsRig& peer, uint64_t first, uint64_t last) {
+  Bytes body;
+  body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
+  body.sn(first).sn(last).u32(0x7000'0000);  // a count above any the peer's writer has sent
+  Bytes m = rtps_header(rf::kPeerPrefix);
+  submessage(m, 0x07, 0x02, body);  // HEARTBEAT, final: no answer asked
+  return m.b;
+}
+
+// A DATA_FRAG of the peer's writer to the target's reader announcing
+// fragments [first, first + count) of `fragment` bytes of a `sample`-byte
+// sample, of which it holds 4 bytes; the datagram ends where an inaccessible
+// page starts, so that a reader copying what the fragments imply crashes.
+void deliver_data_frag_at_page_end(rf::RtpsRig& target, rf::RtpsRig& peer, uint32_t first, uint16_t count,
+                                   uint16_t fragment, uint32_t sample) {
+  Bytes body;
+  body.u16(0).u16(28);  // extraFlags, octetsToInlineQos
+  body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
+  body.sn(1000).u32(first).u16(count).u16(fragment).u32(sample);
+  body.u8(0).u8(1).u8(0).u8(0);  // the 4 bytes that are here
+  Bytes m = rtps_header(rf::kPeerPrefix);
+  submessage(m, 0x16, 0, body);
+  const size_t page = static_cast<size_t>(sysconf(_SC_PAGESIZE));
+  auto* area =
+      static_cast<uint8_t*>(mmap(nullptr, 2 * page, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0));
+  mprotect(area + page, page, PROT_NONE);
+  uint8_t* at = area + page - m.b.size();
+  std::memcpy(at, m.b.data(), m.b.size());
+  rf::InjectHub::instance().deliver(rf::kTargetUserPort, at, static_cast<uint32_t>(m.b.size()));
+}
+
 void expect_survives(const char* what, const ChildResult& r, bool check_rss) {
   std::printf("%s: %s\n", what, r.describe().c_str());
   EXPECT_TRUE(r.ok()) << what << ": " << r.describe();
@@ -269,6 +313,14 @@ TEST(FastddsMalformedRtps, PropertySequenceCountIsBoundedByTheMessage) {
   expect_survives("DATA(p) token with 8e6 properties", run_child([&] { return spdp_case(datagram); }), true);
 }
 
+TEST(FastddsMalformedRtps, BinaryPropertySequenceCountIsBoundedByTheMessage) {
+  Bytes token;
+  token.str("DDS:Auth:PKI-DH:1.0").u32(0).u32(8'000'000);  // no properties, 8 million binary ones, none there
+  const auto datagram = spdp_with_token(token);
+  expect_survives("DATA(p) token with 8e6 binary properties", run_child([&] { return spdp_case(datagram); }),
+                  true);
+}
+
 TEST(FastddsMalformedRtps, OctetVectorLengthIsBoundedByTheMessage) {
   Bytes token;
   token.str("DDS:Auth:PKI-DH:1.0").u32(0).u32(1).str("c.id").u32(0x2000'0000);  // a 512 MiB value, none there
@@ -281,25 +333,22 @@ TEST(FastddsMalformedRtps, ShortLastDataFragIsRejected) {
   const auto r = run_child([] {
     return with_matched_pair(
         [](rf::RtpsRig& target, rf::RtpsRig& peer) {
-          Bytes body;
-          body.u16(0).u16(28);  // extraFlags, octetsToInlineQos
-          body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
-          body.sn(1000).u32(2).u16(1).u16(1024).u32(2048);  // fragment 2 of 2, 1024 bytes each
-          body.u8(0).u8(1).u8(0).u8(0);                     // ... of which 4 are here
-          Bytes m = rtps_header(rf::kPeerPrefix);
-          submessage(m, 0x16, 0, body);
-          // The datagram ends where an inaccessible page starts.
-          const size_t page = static_cast<size_t>(sysconf(_SC_PAGESIZE));
-          auto* area = static_cast<uint8_t*>(
-              mmap(nullptr, 2 * page, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0));
-          mprotect(area + page, page, PROT_NONE);
-          uint8_t* at = area + page - m.b.size();
-          std::memcpy(at, m.b.data(), m.b.size());
-          rf::InjectHub::instance().deliver(rf::kTargetUserPort, at, static_cast<uint32_t>(m.b.size()));
+          deliver_data_frag_at_page_end(target, peer, 2, 1, 1024, 2048);  // fragment 2 of 2
         },
         target_hears);
   });
   expect_survives("DATA_FRAG with a short last fragment", r, false);
+}
+
+TEST(FastddsMalformedRtps, WholeSampleDataFragOfAFewBytesIsRejected) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig& target, rf::RtpsRig& peer) {
+          deliver_data_frag_at_page_end(target, peer, 1, 64, 1024, 65536);  // fragments 1-64 of 64
+        },
+        target_hears);
+  });
+  expect_survives("DATA_FRAG of fragments 1-64 (the last) with 4 bytes", r, false);
 }
 
 TEST(FastddsMalformedRtps, GapFromTheLowMarkIsSettledAtOnce) {
@@ -326,6 +375,42 @@ TEST(FastddsMalformedRtps, GapAboveAHoleIsBounded) {
   expect_survives("GAP [3, 2^40)", r, true);
 }
 
+TEST(FastddsMalformedRtps, HeartbeatFarAheadIsSettledAtOnce) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig& target, rf::RtpsRig& peer) {
+          const uint64_t far = uint64_t{1} << 40;
+          const auto m = heartbeat(target, peer, far, far);
+          rf::InjectHub::instance().deliver(rf::kTargetUserPort, m.data(), static_cast<uint32_t>(m.size()));
+        },
+        target_talks);
+  });
+  expect_survives("HEARTBEAT first = last = 2^40", r, true);
+}
+
+TEST(FastddsMalformedRtps, DataFarAheadOfAnSedpReaderIsSettledAtOnce) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig&, rf::RtpsRig&) {
+          // The SEDP publications reader and writer (builtin entity ids).
+          const std::array<uint8_t, 4> reader{0, 0, 3, 0xc7};
+          const std::array<uint8_t, 4> writer{0, 0, 3, 0xc2};
+          const uint64_t far = uint64_t{1} << 40;
+          Bytes data;
+          data.u16(0).u16(16).raw(reader.data(), 4).raw(writer.data(), 4);
+          data.sn(far).u8(0).u8(3).u8(0).u8(0).u16(0x0001).u16(0);  // PL_CDR_LE, PID_SENTINEL
+          Bytes hb;
+          hb.raw(reader.data(), 4).raw(writer.data(), 4).sn(far + 1).sn(far + 1).u32(0x7000'0000);
+          Bytes m = rtps_header(rf::kPeerPrefix);
+          submessage(m, 0x15, 0x04, data);  // DATA(w), D flag
+          submessage(m, 0x07, 0x02, hb);    // HEARTBEAT, final
+          rf::InjectHub::instance().deliver(rf::kTargetMetatrafficPort, m.b.data(), static_cast<uint32_t>(m.b.size()));
+        },
+        target_talks);
+  });
+  expect_survives("SEDP DATA(w) 2^40, then HEARTBEAT first = 2^40 + 1", r, true);
+}
+
 TEST(FastddsMalformedRtps, StatisticsSubmessageNotLastIsIgnored) {
   Bytes m = rtps_header(rf::kPeerPrefix);
   submessage(m, 0x80, 0, Bytes{}.raw(std::vector<uint8_t>(56, 0).data(), 56));  // statistics, right size
@@ -348,6 +433,43 @@ TEST(FastddsMalformedRtps, CdrReadersCheckLengthsBeforeUse) {
       }
       return m;
     };
+    // The allocations first, the copy that crashes an unpatched reader last.
+    {
+      auto m = message({8'000'000});
+      fr::PropertySeq seq;
+      const bool ok = fr::CDRMessage::readPropertySeq(&m, seq);
+      if (ok || seq.size() > 0) {
+        std::printf("readPropertySeq made %zu properties of a 4-byte message\n", seq.size());
+        failed |= 4;
+      }
+    }
+    {
+      auto m = message({8'000'000});
+      fr::BinaryPropertySeq seq;
+      const bool ok = fr::CDRMessage::readBinaryPropertySeq(&m, seq);
+      if (ok || seq.size() > 0) {
+        std::printf("readBinaryPropertySeq made %zu binary properties of a 4-byte message\n", seq.size());
+        failed |= 16;
+      }
+    }
+    {
+      auto m = message({8'000'000});  // a ParticipantGenericMessage's data holders (secure participants)
+      fr::DataHolderSeq seq;
+      const bool ok = fr::CDRMessage::readDataHolderSeq(&m, seq);
+      if (ok || seq.size() > 0) {
+        std::printf("readDataHolderSeq made %zu data holders of a 4-byte message\n", seq.size());
+        failed |= 32;
+      }
+    }
+    {
+      auto m = message({0x2000'0000});
+      std::vector<fr::octet> v;
+      fr::CDRMessage::readOctetVector(&m, &v);
+      if (v.capacity() > 0) {
+        std::printf("readOctetVector allocated %zu bytes for a 4-byte message\n", v.capacity());
+        failed |= 8;
+      }
+    }
     try {
       auto m = message({0, 0xFFFF'FFF8u, 0, 0});  // a string at 4 whose size wraps pos + size
       m.pos = 4;
@@ -367,24 +489,6 @@ TEST(FastddsMalformedRtps, CdrReadersCheckLengthsBeforeUse) {
       if (fr::CDRMessage::readData(&m, out, 0xFFFF'FFF8u)) {  // would copy 4 GiB
         std::puts("readData accepted a length of 0xFFFFFFF8");
         failed |= 2;
-      }
-    }
-    {
-      auto m = message({8'000'000});
-      fr::PropertySeq seq;
-      const bool ok = fr::CDRMessage::readPropertySeq(&m, seq);
-      if (ok || seq.size() > 0) {
-        std::printf("readPropertySeq made %zu properties of a 4-byte message\n", seq.size());
-        failed |= 4;
-      }
-    }
-    {
-      auto m = message({0x2000'0000});
-      std::vector<fr::octet> v;
-      fr::CDRMessage::readOctetVector(&m, &v);
-      if (v.capacity() > 0) {
-        std::printf("readOctetVector allocated %zu bytes for a 4-byte message\n", v.capacity());
-        failed |= 8;
       }
     }
     return failed;
