@@ -1,5 +1,6 @@
 #include "clinic/recording/recorder.hpp"
 
+#include <pthread.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -275,6 +276,8 @@ bool Recorder::write_batch(bool final) {
 }
 
 void Recorder::writer_loop() {
+  // Named, so that top -H and perf show the storing apart from the summaries and DDS.
+  pthread_setname_np(pthread_self(), "rec-writer");
   using clock = std::chrono::steady_clock;
   std::uint64_t popped_uncommitted = 0;
   std::optional<clock::time_point> oldest;  // of the uncommitted records
@@ -558,6 +561,7 @@ void Recorder::finish_releases() {
 }
 
 void Recorder::summariser_loop() {
+  pthread_setname_np(pthread_self(), "rec-summaries");
   std::unique_ptr<SessionStore> store;
   for (;;) {
     SummaryJob job;

@@ -44,6 +44,7 @@
 // bounds, and what does not fit is stored as gaps.
 // Exit codes (device/cli/options.hpp): 0 stopped cleanly, 64 bad usage, 3 database cannot be
 // opened (or another recorder records it), 5 DDS set-up failed, 70 internal error (an exception, one line on stderr).
+#include <pthread.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -123,6 +124,14 @@ template <class PubSub, class KeyOf, class F>
 std::thread device_reader_thread(std::unique_ptr<rehab::dds::Reader<PubSub>>& reader, const char* topic, KeyOf key_of,
                                  F on_sample, std::chrono::milliseconds batch = 0ms) {
   return std::thread([&reader, topic, key_of, on_sample, batch]() mutable {
+    {
+      // "rd-<topic without device_>", at most 15 characters: what top -H and perf show.
+      std::string_view t(topic);
+      if (t.starts_with("device_")) t.remove_prefix(7);
+      char name[16];
+      std::snprintf(name, sizeof name, "rd-%.*s", static_cast<int>(t.size()), t.data());
+      pthread_setname_np(pthread_self(), name);
+    }
     std::uint64_t reported = 0;
     auto last_report = std::chrono::steady_clock::now() - 1s;
     auto take = [&] {
