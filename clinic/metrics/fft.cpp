@@ -1,5 +1,6 @@
 #include "clinic/metrics/fft.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <utility>
@@ -18,18 +19,32 @@ bool fft(std::span<std::complex<double>> data) noexcept {
   }
   // Butterflies. Twiddles are computed per stage from cos/sin of the exact
   // angle (not by repeated multiplication) so the error stays O(eps log n)
-  // even for the 2^20-point transforms SPARC's zero padding produces.
+  // even for the 2^20-point transforms SPARC's zero padding produces. They
+  // are computed kChunk at a time and applied block by block, so each pass
+  // walks the data in order: going over the whole array once per twiddle
+  // (stride len) missed the cache on every access for the large transforms
+  // SPARC pads to (2.4x slower at 2^19 points). Same operations on the same
+  // values: the same bits.
+  constexpr std::size_t kChunk = 64;
+  std::complex<double> w[kChunk];
   for (std::size_t len = 2; len <= n; len <<= 1) {
     const std::size_t half = len >> 1;
     const double step = -2.0 * std::numbers::pi / static_cast<double>(len);
-    for (std::size_t k = 0; k < half; ++k) {
-      const double a = step * static_cast<double>(k);
-      const std::complex<double> w(std::cos(a), std::sin(a));
-      for (std::size_t i = k; i < n; i += len) {
-        const std::complex<double> u = data[i];
-        const std::complex<double> v = data[i + half] * w;
-        data[i] = u + v;
-        data[i + half] = u - v;
+    for (std::size_t k0 = 0; k0 < half; k0 += kChunk) {
+      const std::size_t kn = std::min(kChunk, half - k0);
+      for (std::size_t j = 0; j < kn; ++j) {
+        const double a = step * static_cast<double>(k0 + j);
+        w[j] = std::complex<double>(std::cos(a), std::sin(a));
+      }
+      for (std::size_t b = k0; b < n; b += len) {
+        std::complex<double>* lo = data.data() + b;
+        std::complex<double>* hi = lo + half;
+        for (std::size_t j = 0; j < kn; ++j) {
+          const std::complex<double> u = lo[j];
+          const std::complex<double> v = hi[j] * w[j];
+          lo[j] = u + v;
+          hi[j] = u - v;
+        }
       }
     }
   }

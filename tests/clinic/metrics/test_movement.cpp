@@ -1,6 +1,7 @@
 // Batch movement metrics against signals with known values.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <cstdio>
@@ -90,6 +91,25 @@ TEST(Fft, MatchesDirectDftAndRejectsNonPowerOfTwo) {
   std::vector<std::complex<double>> bad(48, 1.0);
   EXPECT_FALSE(rm::fft(bad));
   EXPECT_EQ(bad[0], std::complex<double>(1.0));
+}
+
+// 4096 points: stages whose twiddles span several of fft()'s chunks of 64.
+TEST(Fft, MatchesDirectDftOverSeveralTwiddleChunks) {
+  constexpr std::size_t n = 4096;
+  std::vector<std::complex<double>> x(n);
+  std::mt19937 rng(2);
+  std::normal_distribution<double> g;
+  for (auto& c : x) c = {g(rng), g(rng)};
+  auto y = x;
+  ASSERT_TRUE(rm::fft(y));
+  double worst = 0;
+  for (std::size_t k = 0; k < n; k += 7) {
+    std::complex<double> acc = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      acc += x[i] * std::polar(1.0, -2 * pi * static_cast<double>(k * i % n) / static_cast<double>(n));
+    worst = std::max(worst, std::abs(acc - y[k]));
+  }
+  EXPECT_LT(worst, 1e-9);
 }
 
 // Closed form: for a minimum-jerk speed profile, T^3/v_peak^2 * int (d2v/dt2)^2 dt
