@@ -163,6 +163,10 @@ struct RunResult {
   unsigned long long received = 0, stored = 0, lost = 0, gaps = 0, dropped = 0, idle = 0, sessions = 0;
   long long unaccounted = 0;  // published - stored - lost: neither stored nor recorded as a gap
   double pub_cpu_s = 0, rec_cpu_s = 0, rec_total_cpu_s = 0;
+  // Of rec_cpu_s, the summariser thread's (rec-summaries: the metrics of the
+  // blocks and sessions that ended, which here all end at the window's end);
+  // negative when the recorder does not name its threads.
+  double rec_summaries_cpu_s = -1;
   long rec_peak_rss_kb = 0;              // getrusage ru_maxrss of the recorder process
   unsigned long long queue_high_water = 0;  // the recorder's queue, from its last log line
   double bytes_per_device_hour = 0;
@@ -330,7 +334,14 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   // the recorder cannot count them: the session's sequence starts at its
   // first sample). Give the reader side time to match before publishing.
   std::this_thread::sleep_for(std::chrono::duration<double>(settle_s));
+  auto rec_summaries_cpu = [&] {
+    double t = -1;
+    for (auto& c : rec)
+      if (const double s = proc_threads_cpu_s(c.pid, "rec-summaries"); s >= 0) t = std::max(t, 0.0) + s;
+    return t;
+  };
   const double rec_c0 = rec_cpu();
+  const double rec_s0 = rec_summaries_cpu();
   const auto t0 = clk::now();
   for (auto& c : pubs) {
     if (write(c.to_child, "g", 1) != 1) r.error = "cannot start a publisher";
@@ -340,6 +351,7 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   // The window ends when the last publisher has its tail acknowledged: the
   // recorder has received everything by then (and queued it).
   r.rec_cpu_s = rec_cpu() - rec_c0;
+  if (const double s1 = rec_summaries_cpu(); s1 >= 0 && rec_s0 >= 0) r.rec_summaries_cpu_s = s1 - rec_s0;
   {
     double la[3] = {0, 0, 0};
     getloadavg(la, 3);
@@ -624,13 +636,16 @@ int main(int argc, char** argv) {
     if (r.ok && recorders > 1)
       std::printf("N=%d %s: %d recorders --share-devices on PostgreSQL: %.1f devices per recorder\n", n, what.c_str(),
                   recorders, static_cast<double>(n) / recorders);
+    char summaries[32] = "not named";
+    if (r.rec_summaries_cpu_s >= 0) std::snprintf(summaries, sizeof summaries, "%.1f s", r.rec_summaries_cpu_s);
     if (!r.ok) std::printf("N=%d %s: %s\n", n, what.c_str(), r.error.c_str());
     else
       std::printf("N=%d %s: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
                   "recorder dropped %llu (queue high water %llu), unaccounted %lld; %llu messages; CPU publishers "
-                  "%.1f s, recorder %.1f s in %.1f s, recorder peak RSS %.0f MB; load average %.1f\n",
+                  "%.1f s, recorder %.1f s in %.1f s (summaries %s), recorder peak RSS %.0f MB; load average %.1f\n",
                   n, what.c_str(), r.published, r.offered, r.failed, r.skipped, r.stored, r.lost, r.gaps, r.dropped,
                   r.queue_high_water, r.unaccounted, r.messages, r.pub_cpu_s, r.rec_cpu_s, r.window_s,
+                  summaries,
                   static_cast<double>(r.rec_peak_rss_kb) / 1024.0, r.load_avg);
     std::fflush(stdout);
     results.push_back(r);
@@ -638,8 +653,8 @@ int main(int argc, char** argv) {
 
   std::printf("\n| devices | format | recorder | load average | batch | publishers | offered/s | published | stored | lost (gaps) | recorder dropped "
               "(queue max) | unaccounted | stored/s | %% of SQLite ceiling | CPU publishers | CPU recorder | recorder "
-              "us/sample | recorder peak RSS | GB per device-hour |\n"
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+              "us/sample | of which summaries | without summaries: CPU, us/sample | recorder peak RSS | GB per device-hour |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& r : results) {
     if (!r.ok) {
       std::printf("| %d | %s | %s | | %d | failed: %s |\n", r.devices, r.format.c_str(), r.build.c_str(), r.publishers,
@@ -647,12 +662,22 @@ int main(int argc, char** argv) {
       continue;
     }
     const double stored_rate = static_cast<double>(r.stored) / seconds;
+    // The summaries' share apart: all sessions end at the window's end here,
+    // so how much of their metrics falls inside the window is a matter of
+    // timing, and their cost per sample grows as the blocks get shorter.
+    const double per_sample = r.stored ? 1e6 / static_cast<double>(r.stored) : 0.0;
+    char summaries[64] = "n/a", rest[64] = "n/a";
+    if (r.rec_summaries_cpu_s >= 0) {
+      std::snprintf(summaries, sizeof summaries, "%.1f us/sample", r.rec_summaries_cpu_s * per_sample);
+      std::snprintf(rest, sizeof rest, "%.0f %% of a core, %.1f", 100.0 * (r.rec_cpu_s - r.rec_summaries_cpu_s) / r.window_s,
+                    (r.rec_cpu_s - r.rec_summaries_cpu_s) * per_sample);
+    }
     std::printf("| %d | %s | %s | %.1f | %d | %d | %d | %llu | %llu | %llu (%llu) | %llu (%llu) | %lld | %.0f | %.1f %% | %.0f %% of a "
-                "core | %.0f %% of a core | %.1f | %.0f MB | %.3f |\n",
+                "core | %.0f %% of a core | %.1f | %s | %s | %.0f MB | %.3f |\n",
                 r.devices, r.format.c_str(), r.build.c_str(), r.load_avg, batch, r.publishers, r.devices * 1000, r.published, r.stored, r.lost, r.gaps, r.dropped,
                 r.queue_high_water, r.unaccounted, stored_rate, base.rows_per_s > 0 ? 100.0 * stored_rate / base.rows_per_s : 0.0,
                 100.0 * r.pub_cpu_s / seconds, 100.0 * r.rec_cpu_s / r.window_s,
-                r.stored ? r.rec_cpu_s / static_cast<double>(r.stored) * 1e6 : 0.0,
+                r.stored ? r.rec_cpu_s / static_cast<double>(r.stored) * 1e6 : 0.0, summaries, rest,
                 static_cast<double>(r.rec_peak_rss_kb) / 1024.0, r.bytes_per_device_hour / 1e9);
   }
   std::printf("baseline (plain SQLite, same rows and schema, from memory): %.0f rows/s, %.2f us CPU/row\n",

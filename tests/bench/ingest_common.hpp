@@ -6,7 +6,9 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -49,6 +51,33 @@ inline double proc_cpu_s(pid_t pid) {
     if (i == 15) st = std::stoull(field);
   }
   return static_cast<double>(ut + st) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+// utime + stime of the threads of a process whose name (comm) is `name`, from
+// /proc/PID/task/*/stat; a negative value when it has no such thread (a build
+// that does not name its threads).
+inline double proc_threads_cpu_s(pid_t pid, const std::string& name) {
+  double total = -1;
+  std::error_code ec;
+  for (const auto& t : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
+    std::ifstream c(t.path() / "comm");
+    std::string comm;
+    if (!std::getline(c, comm) || comm != name) continue;
+    std::ifstream f(t.path() / "stat");
+    std::string line;
+    if (!std::getline(f, line)) continue;
+    const auto rp = line.rfind(')');
+    if (rp == std::string::npos) continue;
+    std::istringstream in(line.substr(rp + 2));
+    std::string field;
+    unsigned long long ut = 0, st = 0;
+    for (int i = 3; i <= 15 && in >> field; ++i) {
+      if (i == 14) ut = std::stoull(field);
+      if (i == 15) st = std::stoull(field);
+    }
+    total = std::max(total, 0.0) + static_cast<double>(ut + st) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  }
+  return total;
 }
 
 inline std::string device_name(int i) {
