@@ -35,7 +35,8 @@ class BlockRows {
   // Inserts a block of `samples` samples; returns its id.
   virtual Result<std::int64_t> insert(std::int64_t ref, const BlockBounds& bounds, std::size_t samples,
                                       const std::string& data) = 0;
-  // A block's data; nullopt when no block has this id.
+  // A block's data; nullopt when no block has this id. (Not called by the
+  // merge any more: it encodes the samples it kept, see Run.)
   virtual Result<std::optional<std::string>> data(std::int64_t id) = 0;
   virtual Status remove(std::int64_t id) = 0;
 };
@@ -61,17 +62,18 @@ class BlockWriter {
   void forget() noexcept { runs_.clear(); }
 
  private:
-  // The small blocks this connection wrote for one session since its last merge.
+  // The small blocks this connection wrote for one session since its last
+  // merge, and their samples (what the merge encodes: at most twice
+  // block_samples per session, ~0.4 KB each).
   struct Run {
     std::vector<std::int64_t> ids;
-    std::size_t samples = 0;
+    std::vector<StateSample> samples;
     std::string device;
   };
   Status merge_run(std::int64_t ref, BlockRows& rows);
 
   std::map<std::int64_t, Run> runs_;  // by session ref
   std::size_t block_samples_;
-  std::vector<StateSample> merge_scratch_;
 };
 
 }  // namespace rehab::recording::detail

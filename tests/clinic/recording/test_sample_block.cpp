@@ -427,6 +427,11 @@ TEST(SampleBlock, StagingBlocksHoldTheSameValuesAndMergeToTheSameBytes) {
       auto merged_staging = merge_blocks(staging_parts, policy, scratch);
       ASSERT_TRUE(merged_plain && merged_staging);
       EXPECT_EQ(payload_of(*merged_staging), payload_of(*merged_plain));
+      // What BlockWriter merges from memory (the samples it encoded into the
+      // staging blocks, not the blocks read back and decoded): the same block.
+      auto direct = encode_block(in, policy);
+      ASSERT_TRUE(direct);
+      EXPECT_EQ(*direct, *merged_staging);
     }
   }
 }

@@ -417,6 +417,29 @@ TEST(SqliteSampleFormats, ASessionsCommitsAreMergedIntoLargerBlocks) {
   EXPECT_EQ(expect, 3051u);
 }
 
+// The merge encodes the samples the writer kept for the run: a batch that
+// failed in the middle of a run (its transaction rolled back) must not leave
+// its samples there, or its retry would store them twice in the merged block.
+TEST(SqliteSampleFormats, AFailedBatchInsideARunIsNotInTheMergedBlock) {
+  TempDir dir;
+  const auto path = dir.file("site.db");
+  auto w = open_store(path);
+  for (std::uint64_t i = 1; i <= 951; i += 50) ASSERT_TRUE(w->write(conformance::session_batch("d1", "S1", i, i + 50)));
+  auto bad = conformance::session_batch("d1", "S1", 1001, 1051);
+  bad.samples.push_back(sample("d1", "NO-SUCH-SESSION", 1));
+  ASSERT_FALSE(w->write(bad));
+  for (std::uint64_t i = 1001; i <= 2001; i += 50) ASSERT_TRUE(w->write(conformance::session_batch("d1", "S1", i, i + 50)));
+  EXPECT_EQ(pragma_text(path, "SELECT sum(samples) FROM sample_blocks"), "2050");
+  auto r = open_store(path, /*read_only=*/true);
+  std::uint64_t expect = 1;
+  ASSERT_TRUE(r->for_each_sample({"d1", "S1"}, {}, [&](const StateSample& s) {
+    EXPECT_EQ(s.sequence, expect);
+    ++expect;
+    return true;
+  }));
+  EXPECT_EQ(expect, 2051u);
+}
+
 // A session of one commit ends with its one block re-encoded: the
 // per-commit blocks are staging blocks (sample_block.hpp), bigger than the
 // model's encoding, and none is left once its session has ended.
