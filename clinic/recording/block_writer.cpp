@@ -49,7 +49,10 @@ Status BlockWriter::write(const std::vector<StateSample>& samples, BlockRows& ro
         auto model = rows.model(dv);
         if (!model) return tl::unexpected(model.error());
         auto& run = runs_[*ref];
-        if (run.device.empty()) run.device = std::string(dv);
+        if (run.device.empty()) {
+          run.device = std::string(dv);
+          run.samples = take_buffer();
+        }
         // A run that ends a failed write's samples is forgotten (forget()), so
         // what a run holds is exactly what its committed staging blocks hold.
         groups.push_back({dv, sv, *ref, *model, &run, run.samples.size()});
@@ -104,7 +107,28 @@ Status BlockWriter::merge_run(std::int64_t ref, BlockRows& rows) {
   }
   auto id = rows.insert(ref, bounds_of(run.samples), run.samples.size(), *merged);
   if (!id) return tl::unexpected(id.error());
+  give_back(std::move(run.samples));
   return {};
+}
+
+// A run's buffer holds block_samples samples and a few commits more (0.8 MB at
+// 2000): allocated once and reused, since growing one and freeing it at every
+// merge cost the writer more than encoding (page faults of fresh mappings).
+std::vector<StateSample> BlockWriter::take_buffer() {
+  std::vector<StateSample> v;
+  if (!spare_.empty()) {
+    v = std::move(spare_.back());
+    spare_.pop_back();
+  }
+  v.clear();
+  v.reserve(block_samples_ + block_samples_ / 16);
+  return v;
+}
+
+void BlockWriter::give_back(std::vector<StateSample>&& v) {
+  if (spare_.size() >= kSpareBuffers) return;
+  v.clear();
+  spare_.push_back(std::move(v));
 }
 
 Status BlockWriter::merge_ended(const WriteBatch& batch, BlockRows& rows) {

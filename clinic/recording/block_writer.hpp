@@ -71,9 +71,15 @@ class BlockWriter {
     std::string device;
   };
   Status merge_run(std::int64_t ref, BlockRows& rows);
+  std::vector<StateSample> take_buffer();
+  void give_back(std::vector<StateSample>&& v);
+  // Merged runs' buffers kept for new runs (sessions that start while others
+  // end); beyond this many they are freed.
+  static constexpr std::size_t kSpareBuffers = 8;
 
   std::map<std::int64_t, Run> runs_;  // by session ref
   std::size_t block_samples_;
+  std::vector<std::vector<StateSample>> spare_;
 };
 
 }  // namespace rehab::recording::detail
