@@ -35,8 +35,7 @@ class BlockRows {
   // Inserts a block of `samples` samples; returns its id.
   virtual Result<std::int64_t> insert(std::int64_t ref, const BlockBounds& bounds, std::size_t samples,
                                       const std::string& data) = 0;
-  // A block's data; nullopt when no block has this id. (Not called by the
-  // merge any more: it encodes the samples it kept, see Run.)
+  // A block's data; nullopt when no block has this id.
   virtual Result<std::optional<std::string>> data(std::int64_t id) = 0;
   virtual Status remove(std::int64_t id) = 0;
 };
@@ -62,24 +61,17 @@ class BlockWriter {
   void forget() noexcept { runs_.clear(); }
 
  private:
-  // The small blocks this connection wrote for one session since its last
-  // merge, and their samples (what the merge encodes: at most twice
-  // block_samples per session, ~0.4 KB each).
+  // The small blocks this connection wrote for one session since its last merge.
   struct Run {
     std::vector<std::int64_t> ids;
-    std::vector<StateSample> samples;
+    std::size_t samples = 0;
     std::string device;
   };
   Status merge_run(std::int64_t ref, BlockRows& rows);
-  std::vector<StateSample> take_buffer();
-  void give_back(std::vector<StateSample>&& v);
-  // Merged runs' buffers kept for new runs (sessions that start while others
-  // end); beyond this many they are freed.
-  static constexpr std::size_t kSpareBuffers = 8;
 
   std::map<std::int64_t, Run> runs_;  // by session ref
   std::size_t block_samples_;
-  std::vector<std::vector<StateSample>> spare_;
+  std::vector<StateSample> merge_scratch_;
 };
 
 }  // namespace rehab::recording::detail
