@@ -167,6 +167,7 @@ struct RunResult {
   // blocks and sessions that ended, which here all end at the window's end);
   // negative when the recorder does not name its threads.
   double rec_summaries_cpu_s = -1;
+  double rec_summaries_total_cpu_s = -1;  // the summaries of every session of the point, window or not
   long rec_peak_rss_kb = 0;              // getrusage ru_maxrss of the recorder process
   unsigned long long queue_high_water = 0;  // the recorder's queue, from its last log line
   double bytes_per_device_hour = 0;
@@ -381,6 +382,18 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   }
   // Let the recorders commit what they have queued, then stop them cleanly.
   std::this_thread::sleep_for(1s);
+  // All of the summaries of the sessions that ended (not only what fell into
+  // the window): once their thread has been idle for a second (at most 60 s).
+  if (r.rec_summaries_cpu_s >= 0) {
+    double before = rec_summaries_cpu();
+    for (int i = 0; i < 60; ++i) {
+      std::this_thread::sleep_for(1s);
+      const double now = rec_summaries_cpu();
+      if (now - before < 0.02) break;
+      before = now;
+    }
+    r.rec_summaries_total_cpu_s = before - rec_s0;
+  }
   for (auto& c : rec) kill(c.pid, SIGTERM);
   for (auto& c : rec) {
     int st = 0;
@@ -636,8 +649,10 @@ int main(int argc, char** argv) {
     if (r.ok && recorders > 1)
       std::printf("N=%d %s: %d recorders --share-devices on PostgreSQL: %.1f devices per recorder\n", n, what.c_str(),
                   recorders, static_cast<double>(n) / recorders);
-    char summaries[32] = "not named";
-    if (r.rec_summaries_cpu_s >= 0) std::snprintf(summaries, sizeof summaries, "%.1f s", r.rec_summaries_cpu_s);
+    char summaries[64] = "not named";
+    if (r.rec_summaries_cpu_s >= 0)
+      std::snprintf(summaries, sizeof summaries, "%.1f s, all of them %.1f s", r.rec_summaries_cpu_s,
+                    r.rec_summaries_total_cpu_s);
     if (!r.ok) std::printf("N=%d %s: %s\n", n, what.c_str(), r.error.c_str());
     else
       std::printf("N=%d %s: published %llu of %llu (failed %llu, skipped %llu ticks), stored %llu, lost %llu in %llu gaps, "
@@ -668,7 +683,8 @@ int main(int argc, char** argv) {
     const double per_sample = r.stored ? 1e6 / static_cast<double>(r.stored) : 0.0;
     char summaries[64] = "n/a", rest[64] = "n/a";
     if (r.rec_summaries_cpu_s >= 0) {
-      std::snprintf(summaries, sizeof summaries, "%.1f us/sample", r.rec_summaries_cpu_s * per_sample);
+      std::snprintf(summaries, sizeof summaries, "%.1f us/sample (all: %.1f)", r.rec_summaries_cpu_s * per_sample,
+                    r.rec_summaries_total_cpu_s * per_sample);
       std::snprintf(rest, sizeof rest, "%.0f %% of a core, %.1f", 100.0 * (r.rec_cpu_s - r.rec_summaries_cpu_s) / r.window_s,
                     (r.rec_cpu_s - r.rec_summaries_cpu_s) * per_sample);
     }
