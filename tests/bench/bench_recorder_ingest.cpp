@@ -383,13 +383,17 @@ RunResult run_point(const std::string& self, const std::string& recorder, const 
   // Let the recorders commit what they have queued, then stop them cleanly.
   std::this_thread::sleep_for(1s);
   // All of the summaries of the sessions that ended (not only what fell into
-  // the window): once their thread has been idle for a second (at most 60 s).
+  // the window): once their thread has used no CPU for a second and sleeps
+  // (on a loaded machine a runnable thread can get no CPU for a second; at
+  // most 120 s).
   if (r.rec_summaries_cpu_s >= 0) {
     double before = rec_summaries_cpu();
-    for (int i = 0; i < 60; ++i) {
+    for (int i = 0; i < 120; ++i) {
       std::this_thread::sleep_for(1s);
       const double now = rec_summaries_cpu();
-      if (now - before < 0.02) break;
+      bool asleep = true;
+      for (auto& c : rec) asleep = asleep && proc_threads_asleep(c.pid, "rec-summaries");
+      if (now - before < 0.02 && asleep) break;
       before = now;
     }
     r.rec_summaries_total_cpu_s = before - rec_s0;

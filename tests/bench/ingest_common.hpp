@@ -56,6 +56,24 @@ inline double proc_cpu_s(pid_t pid) {
 // utime + stime of the threads of a process whose name (comm) is `name`, from
 // /proc/PID/task/*/stat; a negative value when it has no such thread (a build
 // that does not name its threads).
+// Whether every thread of a process named `name` is asleep (state S or D in
+// /proc/PID/task/*/stat): waiting for work, not runnable and starved.
+inline bool proc_threads_asleep(pid_t pid, const std::string& name) {
+  std::error_code ec;
+  for (const auto& t : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
+    std::ifstream c(t.path() / "comm");
+    std::string comm;
+    if (!std::getline(c, comm) || comm != name) continue;
+    std::ifstream f(t.path() / "stat");
+    std::string line;
+    if (!std::getline(f, line)) continue;
+    const auto rp = line.rfind(')');
+    if (rp == std::string::npos || rp + 2 >= line.size()) continue;
+    if (line[rp + 2] != 'S' && line[rp + 2] != 'D') return false;
+  }
+  return true;
+}
+
 inline double proc_threads_cpu_s(pid_t pid, const std::string& name) {
   double total = -1;
   std::error_code ec;
