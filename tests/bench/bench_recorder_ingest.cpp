@@ -47,7 +47,9 @@
 // received = recorder_runs.samples_received; stored = sessions.samples_recorded.
 // CPU: publisher processes' own getrusage over the publishing window; the
 // recorder's /proc/PID/stat utime+stime over the same window (start of the
-// first publisher to the end of the last).
+// first publisher to the end of the last), and of that its summariser thread
+// (rec-summaries: the metrics of the sessions, which all end at the window's
+// end), both inside the window and to its end (until it sleeps again).
 #include <fcntl.h>
 #include <malloc.h>
 #include <poll.h>
