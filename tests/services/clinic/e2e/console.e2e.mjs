@@ -532,9 +532,11 @@ try {
   // Calibration from the device's page, on the idle simulated device: 3 s
   // is the shortest capture that still moves the ULRR enough for a fit (in
   // 1 s and 2 s the handle has not left the excitation's start: refused as
-  // not identifiable); 8 s leaves time to check and photograph the page
-  // while it captures, on a loaded machine too.
-  const calSeconds = 8;
+  // not identifiable). The browser's capture is the console's default, 20 s:
+  // axe-core and the screenshot run while it captures, and at load 13-19 on
+  // 2 cores 8 s ended before they did. The CLI's capture stays short.
+  const calSeconds = 20;
+  const cliCalSeconds = 8;
   // The home screen's emergency stop above is cleared first: an e-stopped
   // device does not move through the excitation.
   await run(cmdBin, ['--device-id', 'ulrr-sim', '--issuer', 'e2e', 'rearm']);
@@ -591,9 +593,9 @@ try {
   // as the service publishes it, then the fit (offsets, standard
   // deviations, residuals) or why it was refused; a fitted one is accepted
   // during a session (the device refuses it) and again after it (applied).
-  c = await cli('calibrate', '--device-id', 'ulrr-sim', '--duration', String(calSeconds), '--wait');
+  c = await cli('calibrate', '--device-id', 'ulrr-sim', '--duration', String(cliCalSeconds), '--wait');
   console.log(`rehab-console calibrate --wait (exit ${c.code}):\n${c.out}${c.err}`);
-  if (!new RegExp(`captured \\d+\\.\\d of ${calSeconds}\\.0 s, excitation running`).test(c.out))
+  if (!new RegExp(`captured \\d+\\.\\d of ${cliCalSeconds}\\.0 s, excitation running`).test(c.out))
     throw new Error('rehab-console calibrate --wait printed no progress');
   if ((c.out.match(/: (succeeded|refused|failed)$/gm) || []).length !== 1) throw new Error('rehab-console calibrate --wait: the final state not printed once');
   if (c.code === 0) {
