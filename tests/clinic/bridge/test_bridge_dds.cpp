@@ -67,13 +67,17 @@ struct FakeDevice {
     thread = std::thread([this, samples] {
       std::uint64_t seq = 0;
       auto next = std::chrono::steady_clock::now();
+      // Stamped on the loop's 2 ms grid, as a device stamps its ticks: a
+      // late wake-up on a loaded machine sends a burst, but the samples'
+      // own clock (which the bridge's rate limit runs on) stays 500 Hz.
+      const std::int64_t utc0 = utc_ns();
       while (run && (samples == 0 || seq < samples)) {
         next += 2ms;
         std::this_thread::sleep_until(next);
         msg::DeviceState s;
         s.device_id(kDevice);
         s.sequence_number(++seq);
-        s.timestamp().utc_ns(utc_ns());
+        s.timestamp().utc_ns(utc0 + static_cast<std::int64_t>(seq) * 2'000'000);
         s.timestamp().mono_ns(mono_ns());
         s.joint_position_si(joints_of(seq));
         s.orientation_wxyz({1.0, 0.0, 0.0, 0.0});
@@ -299,7 +303,7 @@ struct Reader {
 
 TEST(BridgeFoxglove, SlowClientSlowsNeitherTheDeviceNorAnotherClient) {
   auto o = options(kDevice);
-  o.max_rate_hz = 1000;  // the 500 Hz samples go out (but for those the device's jitter brings closer than 1 ms)
+  o.max_rate_hz = 1000;  // every 500 Hz sample goes out (they are stamped 2 ms apart)
   o.max_queue_messages = 64;
   o.socket_send_buffer_bytes = 8192;
   o.ping_interval = 60s;  // the slow client never answers pings: keep it connected
@@ -329,9 +333,9 @@ TEST(BridgeFoxglove, SlowClientSlowsNeitherTheDeviceNorAnotherClient) {
   ASSERT_EQ(clients.size(), 2u);
   const auto& slow_c = clients.begin()->second;  // accepted first
   const auto& fast_c = std::next(clients.begin())->second;
-  // Both were offered the same messages (nearly all: the rate limit) ...
+  // Both were offered every message (the rate limit is above the samples' rate) ...
   EXPECT_EQ(slow_c.queued, fast_c.queued);
-  EXPECT_GT(fast_c.queued, kSamples * 3 / 4);
+  EXPECT_EQ(fast_c.queued, kSamples);
   // ... the other client got every one of them, in order ...
   EXPECT_EQ(fast.states.load(), fast_c.queued);
   EXPECT_EQ(fast.backwards.load(), 0u);

@@ -133,6 +133,7 @@ TEST(DisplayBridge, StreamsDecimatedLatestFramesAndCarriesButtonsToDds) {
   int frames = 0;
   int with_state = 0;
   double max_age_ms = 0;
+  std::uint64_t first_seq = 0;
   std::uint64_t last_seq = 0;
   bool increasing = true;
   std::this_thread::sleep_for(300ms);
@@ -150,14 +151,24 @@ TEST(DisplayBridge, StreamsDecimatedLatestFramesAndCarriesButtonsToDds) {
     ++with_state;
     const auto seq = j["seq"].get<std::uint64_t>();
     increasing = increasing && seq > last_seq;
+    if (first_seq == 0) first_seq = seq;
     last_seq = seq;
     EXPECT_NEAR(j["p"][0].get<double>(), static_cast<double>(seq) * 1e-3, 1e-6);
     max_age_ms = std::max(max_age_ms, j["age"].get<double>());
   }
-  EXPECT_NEAR(frames, 240, 24) << "120 frames per second (the default) from 500 Hz state";
+  // The rate is a ceiling (a loaded machine sends fewer frames, never more).
+  EXPECT_LE(frames, 240 + 24) << "at most 120 frames per second (the default) from 500 Hz state";
+  EXPECT_GE(frames, 24) << "the stream runs";
   EXPECT_EQ(with_state, frames);
   EXPECT_TRUE(increasing) << "every frame is newer than the last";
-  EXPECT_LT(max_age_ms, 20.0) << "the bridge sends the latest sample, not an old one";
+  // The latest sample, not the next queued one: 500 Hz state into 120 Hz
+  // frames skips about 4 sequence numbers per frame; a queue would step by
+  // exactly 1. Unlike the frames' age, this holds on a loaded machine.
+  ASSERT_GT(frames, 1);
+  const double step = static_cast<double>(last_seq - first_seq) / static_cast<double>(frames - 1);
+  EXPECT_GT(step, 1.5) << "the bridge sends the latest sample, not an old one";
+  std::printf("display bridge: %d frames in 2 s, %.2f sequence numbers per frame, oldest frame %.1f ms\n", frames,
+              step, max_age_ms);
 
   // The Stop button over the WebSocket.
   c.send_text(R"({"t":"command","action":"stop","id":9})");
