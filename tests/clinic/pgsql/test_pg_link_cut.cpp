@@ -37,6 +37,7 @@ using namespace std::chrono_literals;
 using namespace rehab::recording;
 using rehab::recording::test::event;
 using rehab::recording::test::sample;
+using rehab::recording::test::stored_sequences;
 
 namespace {
 
@@ -73,15 +74,6 @@ class ServerOverLink {
   }
   std::string script_, state_, uri_;
 };
-
-std::vector<std::uint64_t> stored_sequences(PgStore& store, const std::string& d) {
-  std::vector<std::uint64_t> seqs;
-  EXPECT_TRUE(store.for_each_sample({d, "S1"}, {}, [&](const StateSample& x) {
-    seqs.push_back(x.sequence);
-    return true;
-  }));
-  return seqs;
-}
 
 }  // namespace
 
@@ -206,7 +198,7 @@ TEST(PgLinkCut, TheRecorderNoticesACutLinkKeepsBufferingAndStoresEverySampleOnce
     ASSERT_EQ(all->size(), 1u) << "one session row, continued";
     const auto& s = (*all)[0].record;
     EXPECT_EQ(s.end_reason, EndReason::kStopped);
-    const std::vector<std::uint64_t> seqs = stored_sequences(**reader, d);
+    const std::vector<std::uint64_t> seqs = stored_sequences(**reader, {d, "S1"});
     for (std::size_t i = 1; i < seqs.size(); ++i) ASSERT_LT(seqs[i - 1], seqs[i]) << "no sample stored twice";
     EXPECT_EQ(seqs.size(), s.samples_recorded);
     EXPECT_EQ(s.samples_recorded + s.samples_lost, n) << "stored + lost = the sequence range 1.." << n;
@@ -289,7 +281,7 @@ TEST(PgLinkCut, ARecorderStoppedDuringACutReturnsWithinTheStoresBounds) {
   ASSERT_TRUE(reader) << reader.error().message;
   auto s = (*reader)->session({"d1", "S1"});
   ASSERT_TRUE(s && *s);
-  const auto seqs = stored_sequences(**reader, "d1");
+  const auto seqs = stored_sequences(**reader, {"d1", "S1"});
   EXPECT_EQ(seqs.size(), (*s)->record.samples_recorded);
   EXPECT_GE(seqs.size(), 1000u) << "what was committed before the cut";
   for (std::size_t i = 1; i < seqs.size(); ++i) ASSERT_EQ(seqs[i - 1] + 1, seqs[i]) << "committed before the cut, in order";

@@ -26,6 +26,7 @@ using namespace std::chrono_literals;
 using namespace rehab::recording;
 using rehab::recording::test::event;
 using rehab::recording::test::sample;
+using rehab::recording::test::stored_sequences;
 
 namespace {
 
@@ -53,16 +54,6 @@ class OwnServer {
  private:
   std::string script_, state_, uri_;
 };
-
-// The sequence numbers of device d's session S1 as stored, in the store's order.
-std::vector<std::uint64_t> stored_sequences(PgStore& store, const std::string& d) {
-  std::vector<std::uint64_t> seqs;
-  EXPECT_TRUE(store.for_each_sample({d, "S1"}, {}, [&](const StateSample& x) {
-    seqs.push_back(x.sequence);
-    return true;
-  }));
-  return seqs;
-}
 
 }  // namespace
 
@@ -152,7 +143,7 @@ TEST(PgRecorder, ContinuesThroughATerminatedBackendAndAServerRestart) {
     const auto& s = (*all)[0].record;
     EXPECT_EQ(s.started_utc_ns, rehab::recording::test::kT0);
     EXPECT_EQ(s.end_reason, EndReason::kStopped);
-    const std::vector<std::uint64_t> seqs = stored_sequences(**reader, d);
+    const std::vector<std::uint64_t> seqs = stored_sequences(**reader, {d, "S1"});
     for (std::size_t i = 1; i < seqs.size(); ++i) ASSERT_LT(seqs[i - 1], seqs[i]) << "no sample stored twice";
     EXPECT_EQ(seqs.size(), s.samples_recorded);
     EXPECT_EQ(s.samples_recorded + s.samples_lost, n) << "stored + lost = the sequence range 1.." << n;
@@ -276,7 +267,7 @@ TEST(PgRecorder, AGroupMemberThatLostItsConnectionHandsOverAndTakesBackCleanly) 
     ASSERT_EQ(all->size(), 1u);
     const auto& s = (*all)[0].record;
     EXPECT_EQ(s.end_reason, EndReason::kStopped);
-    const std::vector<std::uint64_t> seqs = stored_sequences(**reader, d);
+    const std::vector<std::uint64_t> seqs = stored_sequences(**reader, {d, "S1"});
     for (std::size_t i = 1; i < seqs.size(); ++i) ASSERT_LT(seqs[i - 1], seqs[i]) << "no sample stored twice";
     EXPECT_EQ(seqs.size(), s.samples_recorded);
     EXPECT_EQ(s.samples_recorded + s.samples_lost, n);

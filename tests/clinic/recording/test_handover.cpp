@@ -40,16 +40,6 @@ void commit(RecorderCore& core, SessionStore& store) {
   core.batch_written();
 }
 
-std::vector<std::uint64_t> stored_sequences(SessionStore& store, const SessionIdentity& key) {
-  std::vector<std::uint64_t> out;
-  auto st = store.for_each_sample(key, {}, [&](const StateSample& s) {
-    out.push_back(s.sequence);
-    return true;
-  });
-  EXPECT_TRUE(st) << st.error().message;
-  return out;
-}
-
 }  // namespace
 
 // --- assignment ---

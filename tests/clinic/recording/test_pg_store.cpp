@@ -414,16 +414,6 @@ WriteBatch with_progress(WriteBatch b) {
   return b;
 }
 
-std::vector<std::uint64_t> stored_sequences(SessionStore& s, const SessionIdentity& key) {
-  std::vector<std::uint64_t> out;
-  auto st = s.for_each_sample(key, {}, [&](const StateSample& x) {
-    out.push_back(x.sequence);
-    return true;
-  });
-  EXPECT_TRUE(st) << st.error().message;
-  return out;
-}
-
 }  // namespace
 
 TEST(PgStore, AWriterReconnectsAfterItsBackendIsTerminatedAndStoresNothingTwice) {

@@ -10,6 +10,9 @@
 #include <iterator>
 #include <random>
 #include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
 
 #include "clinic/recording/records.hpp"
 #include "clinic/recording/sqlite_store.hpp"
@@ -23,6 +26,18 @@ struct TempDir : rehab::testing::TempDir {
   TempDir() : rehab::testing::TempDir("rehab-rec") {}
 };
 using rehab::testing::read_all;
+
+// The sequence numbers of a session as stored, in the store's order (a
+// failed read fails the test, naming why, and returns what was read).
+inline std::vector<std::uint64_t> stored_sequences(SessionStore& store, const SessionIdentity& key) {
+  std::vector<std::uint64_t> out;
+  auto st = store.for_each_sample(key, {}, [&](const StateSample& x) {
+    out.push_back(x.sequence);
+    return true;
+  });
+  EXPECT_TRUE(st) << st.error().message;
+  return out;
+}
 
 inline void write_all(const std::string& path, const std::string& data) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
