@@ -53,12 +53,11 @@ inline double proc_cpu_s(pid_t pid) {
   return static_cast<double>(ut + st) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
-// utime + stime of the threads of a process whose name (comm) is `name`, from
-// /proc/PID/task/*/stat; a negative value when it has no such thread (a build
-// that does not name its threads).
-// Whether every thread of a process named `name` is asleep (state S or D in
-// /proc/PID/task/*/stat): waiting for work, not runnable and starved.
-inline bool proc_threads_asleep(pid_t pid, const std::string& name) {
+// Calls visit(fields) for each thread of process pid whose name (comm) is
+// `name`, with its /proc/PID/task/TID/stat fields after the command's ')'
+// (the state first).
+template <class Visit>
+void for_each_named_thread(pid_t pid, const std::string& name, Visit&& visit) {
   std::error_code ec;
   for (const auto& t : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
     std::ifstream c(t.path() / "comm");
@@ -69,24 +68,27 @@ inline bool proc_threads_asleep(pid_t pid, const std::string& name) {
     if (!std::getline(f, line)) continue;
     const auto rp = line.rfind(')');
     if (rp == std::string::npos || rp + 2 >= line.size()) continue;
-    if (line[rp + 2] != 'S' && line[rp + 2] != 'D') return false;
+    visit(line.substr(rp + 2));
   }
-  return true;
 }
 
+// Whether every thread of a process named `name` is asleep (state S or D):
+// waiting for work, not runnable and starved.
+inline bool proc_threads_asleep(pid_t pid, const std::string& name) {
+  bool asleep = true;
+  for_each_named_thread(pid, name, [&](const std::string& fields) {
+    if (fields[0] != 'S' && fields[0] != 'D') asleep = false;
+  });
+  return asleep;
+}
+
+// utime + stime of the threads of a process named `name`, in seconds; a
+// negative value when it has no such thread (a build that does not name its
+// threads).
 inline double proc_threads_cpu_s(pid_t pid, const std::string& name) {
   double total = -1;
-  std::error_code ec;
-  for (const auto& t : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
-    std::ifstream c(t.path() / "comm");
-    std::string comm;
-    if (!std::getline(c, comm) || comm != name) continue;
-    std::ifstream f(t.path() / "stat");
-    std::string line;
-    if (!std::getline(f, line)) continue;
-    const auto rp = line.rfind(')');
-    if (rp == std::string::npos) continue;
-    std::istringstream in(line.substr(rp + 2));
+  for_each_named_thread(pid, name, [&](const std::string& fields) {
+    std::istringstream in(fields);
     std::string field;
     unsigned long long ut = 0, st = 0;
     for (int i = 3; i <= 15 && in >> field; ++i) {
@@ -94,7 +96,7 @@ inline double proc_threads_cpu_s(pid_t pid, const std::string& name) {
       if (i == 15) st = std::stoull(field);
     }
     total = std::max(total, 0.0) + static_cast<double>(ut + st) / static_cast<double>(sysconf(_SC_CLK_TCK));
-  }
+  });
   return total;
 }
 
