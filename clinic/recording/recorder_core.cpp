@@ -239,13 +239,14 @@ void RecorderCore::on_sample(const StateSample& s) {
 }
 
 void RecorderCore::on_event(const SessionEventRecord& e) {
-  if (!e.session_id.empty()) {
-    device(e.device_id);  // looked up first: it may have to wait for the store
-    if (!held_.empty() && hold(e, e.device_id)) return;
+  if (e.session_id.empty()) {
+    batch_.events.push_back(e);
+    return;
   }
-  batch_.events.push_back(e);
-  if (e.session_id.empty()) return;
+  // Looked up first: a device first seen while the store is unreachable holds the event.
   Device& dev = device(e.device_id);
+  if (!held_.empty() && hold(e, e.device_id)) return;
+  batch_.events.push_back(e);
   const SessionIdentity key{e.device_id, e.session_id};
   Session* s = session(key, e.t_utc_ns, true);
   if (!s) return;  // a late event of a session already closed: stored, nothing to update
