@@ -26,6 +26,7 @@ using namespace std::chrono_literals;
 using namespace rehab::recording;
 using rehab::recording::test::event;
 using rehab::recording::test::sample;
+using rehab::recording::test::expect_stored_once;
 using rehab::recording::test::stored_sequences;
 
 namespace {
@@ -135,29 +136,10 @@ TEST(PgRecorder, ContinuesThroughATerminatedBackendAndAServerRestart) {
   std::uint64_t lost_total = 0;
   for (const auto& d : devices) {
     SCOPED_TRACE(d);
-    SessionFilter f;
-    f.device_id = d;
-    auto all = (*reader)->sessions(f);
-    ASSERT_TRUE(all);
-    ASSERT_EQ(all->size(), 1u) << "one session row, continued";
-    const auto& s = (*all)[0].record;
+    RecordedSession s;
+    std::vector<std::uint64_t> seqs;
+    ASSERT_NO_FATAL_FAILURE(expect_stored_once(**reader, d, n, &s, &seqs));
     EXPECT_EQ(s.started_utc_ns, rehab::recording::test::kT0);
-    EXPECT_EQ(s.end_reason, EndReason::kStopped);
-    const std::vector<std::uint64_t> seqs = stored_sequences(**reader, {d, "S1"});
-    for (std::size_t i = 1; i < seqs.size(); ++i) ASSERT_LT(seqs[i - 1], seqs[i]) << "no sample stored twice";
-    EXPECT_EQ(seqs.size(), s.samples_recorded);
-    EXPECT_EQ(s.samples_recorded + s.samples_lost, n) << "stored + lost = the sequence range 1.." << n;
-    auto gaps = (*reader)->gaps({d, "S1"});
-    ASSERT_TRUE(gaps);
-    std::uint64_t in_gaps = 0;
-    for (const auto& g : *gaps) {
-      in_gaps += g.count;
-      // Nothing stored inside a gap.
-      const auto lo = std::lower_bound(seqs.begin(), seqs.end(), g.first_missing);
-      EXPECT_TRUE(lo == seqs.end() || *lo >= g.first_missing + g.count)
-          << "gap " << g.first_missing << "+" << g.count << " holds stored sample " << *lo;
-    }
-    EXPECT_EQ(in_gaps, s.samples_lost);
     lost_total += s.samples_lost;
   }
   EXPECT_EQ(lost_total, stats.samples_dropped) << "the gaps are exactly what the recorder dropped";

@@ -3,6 +3,7 @@
 // samples and events, file hashes.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -37,6 +38,37 @@ inline std::vector<std::uint64_t> stored_sequences(SessionStore& store, const Se
   });
   EXPECT_TRUE(st) << st.error().message;
   return out;
+}
+
+// After a run of samples 1..n of a device's session S1 ended by a stop:
+// one session row (continued, never a second), no sample stored twice,
+// stored + lost = the range, nothing stored inside a gap and the gaps' count
+// = the lost count. Sets *record and *seqs for the caller's own checks (on
+// a fatal failure they may be incomplete: wrap in ASSERT_NO_FATAL_FAILURE).
+inline void expect_stored_once(SessionStore& reader, const std::string& device, std::uint64_t n,
+                               RecordedSession* record, std::vector<std::uint64_t>* seqs) {
+  SessionFilter f;
+  f.device_id = device;
+  auto all = reader.sessions(f);
+  ASSERT_TRUE(all);
+  ASSERT_EQ(all->size(), 1u) << "one session row, continued";
+  const auto& s = (*all)[0].record;
+  *record = s;
+  EXPECT_EQ(s.end_reason, EndReason::kStopped);
+  *seqs = stored_sequences(reader, {device, "S1"});
+  for (std::size_t i = 1; i < seqs->size(); ++i) ASSERT_LT((*seqs)[i - 1], (*seqs)[i]) << "no sample stored twice";
+  EXPECT_EQ(seqs->size(), s.samples_recorded);
+  EXPECT_EQ(s.samples_recorded + s.samples_lost, n) << "stored + lost = the sequence range 1.." << n;
+  auto gaps = reader.gaps({device, "S1"});
+  ASSERT_TRUE(gaps);
+  std::uint64_t in_gaps = 0;
+  for (const auto& g : *gaps) {
+    in_gaps += g.count;
+    const auto lo = std::lower_bound(seqs->begin(), seqs->end(), g.first_missing);
+    EXPECT_TRUE(lo == seqs->end() || *lo >= g.first_missing + g.count)
+        << "gap " << g.first_missing << "+" << g.count << " holds stored sample " << *lo;
+  }
+  EXPECT_EQ(in_gaps, s.samples_lost);
 }
 
 inline void write_all(const std::string& path, const std::string& data) {
