@@ -35,7 +35,7 @@
 # session per device for --seconds; every device is prescribed twice
 # through the clinic's HTTP API (rehab-console), at 25 % and 65 % of the run.
 # Measured over the fleet's publishing window:
-#   recorder: published (fleet) vs stored (state_samples of the session) vs
+#   recorder: published (fleet) vs stored (the session's state_samples rows and sample_blocks) vs
 #     lost (the gaps the recorder recorded); silent = published - stored - lost
 #   prescription: issued (clinic.db) -> received by the device (fleet, same
 #     clock) and -> acknowledgement stored by the clinic (delivery.updated_utc_ns)
@@ -332,7 +332,10 @@ for m in modes:
                              (did, "S-" + did)).fetchone()
             if row is None:
                 silent_devices += 1; worst = max(worst, 100.0); continue
+            # Rows (the row format) plus the samples of the session's compressed blocks (the default).
             st = db.execute("select count(*) from state_samples where session_ref=?", (row[0],)).fetchone()[0]
+            st += db.execute("select coalesce(sum(samples),0) from sample_blocks where session_ref=?",
+                             (row[0],)).fetchone()[0]
             stored += st; lost += row[1]; gaps += row[2]
             p = int(v["published"])
             worst = max(worst, 100.0 * (p - st) / p if p else 0.0)
