@@ -24,7 +24,8 @@
 // --batch 0: per-sample DeviceState only (for a recorder run with
 // --per-sample-state). And like rehab-device, the device's own
 // StatusTracker (device/service/status_tracker.hpp, 500 ms) writes the
-// clinic's DeviceStatus on rehab/device_status.
+// clinic's DeviceStatus on rehab/device_status (idle, every 500 ms, while the
+// fleet waits to match and to start, as a device does before its session).
 // DDS transport, discovery and security come from the profile and the usual
 // environment (REHAB_DDS_PEERS, REHAB_DISCOVERY_SERVER; docs/deployment.md).
 //
@@ -310,6 +311,17 @@ void publish(SimDevice& d) {
     (void)d.dds.status->write(d.status->status());
   }
 }
+// Before its session, as rehab-device does from its start: the status
+// (idle, no session) every 500 ms, so the clinic hears a device that is
+// waiting (its matched-but-silent check would otherwise recreate the
+// readers of every device still waiting for the others to match).
+void publish_idle_status(std::vector<std::unique_ptr<SimDevice>>& fleet) {
+  for (auto& d : fleet) {
+    d->status->status().published(now_stamp());
+    (void)d->dds.status->write(d->status->status());
+  }
+}
+
 void flush_due(SimDevice& d, bool all) {
   if (!d.batcher) return;
   const auto emit = batch_writer(d);
@@ -433,7 +445,7 @@ int main(int argc, char** argv) {
   // clinic, and the clinic's prescription writer of the device (made when
   // the clinic reads its DeviceInfo).
   const auto deadline = clk::now() + std::chrono::duration_cast<clk::duration>(std::chrono::duration<double>(match_timeout_s));
-  auto last_report = clk::now();
+  auto last_report = clk::now(), last_status = clk::now() - 1s;
   for (auto& d : fleet) {
     // Polled in slices so a slow start is visible (secure matching over TCP takes seconds per peer).
     const int state_readers = d->dds.batch ? 0 : 1;
@@ -444,6 +456,10 @@ int main(int argc, char** argv) {
              d->dds.events->matched() >= 1 && d->dds.prescriptions->matched() >= 1;
     };
     while (!matched() && clk::now() < deadline && !g_stop.load()) {
+      if (clk::now() - last_status >= 500ms) {
+        last_status = clk::now();
+        publish_idle_status(fleet);
+      }
       std::this_thread::sleep_for(100ms);
       if (clk::now() - last_report >= 10s) {
         last_report = clk::now();
@@ -465,7 +481,13 @@ int main(int argc, char** argv) {
   std::printf("READY devices=%d setup_s=%.1f\n", devices, std::chrono::duration<double>(clk::now() - t_setup).count());
   std::fflush(stdout);
 
-  while (!start_file.empty() && !std::filesystem::exists(start_file) && !g_stop.load()) std::this_thread::sleep_for(20ms);
+  while (!start_file.empty() && !std::filesystem::exists(start_file) && !g_stop.load()) {
+    if (clk::now() - last_status >= 500ms) {
+      last_status = clk::now();
+      publish_idle_status(fleet);
+    }
+    std::this_thread::sleep_for(20ms);
+  }
   std::atomic<bool> stop_rx{false}, measuring{true};
   std::thread rx([&] { receive_loop(fleet, stop_rx, measuring); });
   // --rejoin-after-s S: a device climbs rehab-device's clinic-link ladder
