@@ -86,27 +86,34 @@ bool Recorder::owned_locked(std::string_view device_id, bool sample, const Make&
   return false;
 }
 
+template <class R>
+bool Recorder::enqueue_locked(R&& r, bool is_sample) {
+  if (size_ >= ring_.size() || (is_sample && samples_queued_ >= options_.sample_capacity)) {
+    ++(is_sample ? samples_dropped_ : records_dropped_);
+    return false;
+  }
+  // The commit interval runs from the oldest queued record's arrival.
+  if (size_ == 0) first_queued_ = std::chrono::steady_clock::now();
+  ring_[(head_ + size_) % ring_.size()] = std::forward<R>(r);
+  ++size_;
+  high_water_ = std::max(high_water_, size_);
+  ++accepted_total_;
+  if (is_sample) {
+    ++samples_queued_;
+    ++samples_accepted_;
+  } else {
+    ++records_accepted_;
+  }
+  return true;
+}
+
 void Recorder::admit_waiting_locked(const std::string& device_id) {
   auto w = waiting_.find(device_id);
   if (w == waiting_.end()) return;
   for (auto& r : w->second) {
     const bool is_sample = std::holds_alternative<StateSample>(r);
-    if (size_ >= ring_.size() || (is_sample && samples_queued_ >= options_.sample_capacity)) {
-      ++(is_sample ? samples_dropped_ : records_dropped_);
-      continue;
-    }
-    if (size_ == 0) first_queued_ = std::chrono::steady_clock::now();
-    ring_[(head_ + size_) % ring_.size()] = std::move(r);
-    ++size_;
-    ++accepted_total_;
-    if (is_sample) {
-      ++samples_queued_;
-      ++samples_accepted_;
-    } else {
-      ++records_accepted_;
-    }
+    (void)enqueue_locked(std::move(r), is_sample);
   }
-  high_water_ = std::max(high_water_, size_);
   waiting_.erase(w);
 }
 
@@ -116,28 +123,7 @@ bool Recorder::push_record(T&& r) {
   std::lock_guard lock(q_mu_);
   if (!owned_locked(device_of<std::decay_t<T>>(r), is_sample, [&] { return Record(r); }))
     return true;  // another recorder's, or held back until it is claimed
-  if constexpr (is_sample) {
-    if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
-      ++samples_dropped_;
-      return false;
-    }
-  } else {
-    if (size_ >= ring_.size()) {
-      ++records_dropped_;
-      return false;
-    }
-  }
-  if (size_ == 0) first_queued_ = std::chrono::steady_clock::now();
-  ring_[(head_ + size_) % ring_.size()] = std::forward<T>(r);
-  ++size_;
-  high_water_ = std::max(high_water_, size_);
-  ++accepted_total_;
-  if constexpr (is_sample) {
-    ++samples_queued_;
-    ++samples_accepted_;
-  } else {
-    ++records_accepted_;
-  }
+  if (!enqueue_locked(std::forward<T>(r), is_sample)) return false;
   // Samples rely on the writer's periodic wake-up; a full batch wakes it early.
   if (!is_sample || size_ == options_.max_batch_rows) q_cv_.notify_one();
   return true;
@@ -152,20 +138,10 @@ std::size_t Recorder::push(std::span<const StateSample> samples) noexcept {
     std::lock_guard lock(q_mu_);
     for (const auto& s : samples) {
       if (!owned_locked(s.device_id.view(), true, [&] { return Record(s); })) continue;  // another's, or held back
-      if (samples_queued_ >= options_.sample_capacity || size_ >= ring_.size()) {
-        ++samples_dropped_;
-        continue;
-      }
-      if (size_ == 0) first_queued_ = std::chrono::steady_clock::now();  // once per batch at most
-      ring_[(head_ + size_) % ring_.size()] = s;
-      ++size_;
-      ++samples_queued_;
-      ++samples_accepted_;
-      ++accepted_total_;
+      if (!enqueue_locked(s, true)) continue;
       ++accepted;
       wake = wake || size_ == options_.max_batch_rows;
     }
-    high_water_ = std::max(high_water_, size_);
   }
   // As for one sample: the writer wakes on its own, early for a full batch.
   if (wake) q_cv_.notify_one();

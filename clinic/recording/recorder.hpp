@@ -175,6 +175,11 @@ class Recorder {
   // record to hold back: copied only for a device still waiting).
   template <class Make>
   bool owned_locked(std::string_view device_id, bool sample, const Make& keep) noexcept;
+  // Under q_mu_: one record into the ring (stamping the oldest record's
+  // arrival when it was empty), or counted as dropped when the ring or the
+  // sample budget is full.
+  template <class R>
+  bool enqueue_locked(R&& r, bool is_sample);
   // Moves a claimed device's held-back records into the queue (under q_mu_).
   void admit_waiting_locked(const std::string& device_id);
   void membership_step();
