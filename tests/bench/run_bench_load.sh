@@ -213,11 +213,13 @@ run_mode() {
   for i in $(seq 1 "$devices"); do console patients add --id "P-fleet-$(printf %03d "$i")" >/dev/null; done
   local ready=0 waited=0 unmatched=0
   while ((ready + unmatched < devices)); do
+    # The live processes first, then those that said they timed out: one that
+    # says so and exits in between is counted twice, never missed.
+    local alive=0; for p in "${fleet_pids[@]}"; do kill -0 $p 2>/dev/null && alive=$((alive + 1)); done
     ready=$(cat $L/fleet-*.out 2>/dev/null | grep -c '^READY' || true)
     # A device whose clinic-side endpoints did not all match in time exits 6 and is counted.
     unmatched=$(grep -l "did not match within" $L/fleet-*.err 2>/dev/null | wc -l)
-    local alive=0; for p in "${fleet_pids[@]}"; do kill -0 $p 2>/dev/null && alive=$((alive + 1)); done
-    ((alive + unmatched == devices)) || { echo "# $mode: $((devices - alive)) fleet process(es) exited before READY: $(cat $L/fleet-*.err | grep -v '^$' | tail -2)"; kill_ns $CL; kill_ns $HO; return 1; }
+    ((alive + unmatched >= devices)) || { echo "# $mode: $((devices - alive)) fleet process(es) exited before READY: $(cat $L/fleet-*.err | grep -v '^$' | tail -2)"; kill_ns $CL; kill_ns $HO; return 1; }
     (( ++waited % 15 == 0 )) && echo "# $mode: $ready of $devices devices matched after $waited s"
     sleep 1
   done
