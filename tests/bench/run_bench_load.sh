@@ -35,7 +35,7 @@
 # session per device for --seconds; every device is prescribed twice
 # through the clinic's HTTP API (rehab-console), at 25 % and 65 % of the run.
 # Measured over the fleet's publishing window:
-#   recorder: published (fleet) vs stored (state_samples of the session) vs
+#   recorder: published (fleet) vs stored (the session's state_samples rows and sample_blocks) vs
 #     lost (the gaps the recorder recorded); silent = published - stored - lost
 #   prescription: issued (clinic.db) -> received by the device (fleet, same
 #     clock) and -> acknowledgement stored by the clinic (delivery.updated_utc_ns)
@@ -213,11 +213,13 @@ run_mode() {
   for i in $(seq 1 "$devices"); do console patients add --id "P-fleet-$(printf %03d "$i")" >/dev/null; done
   local ready=0 waited=0 unmatched=0
   while ((ready + unmatched < devices)); do
+    # The live processes first, then those that said they timed out: one that
+    # says so and exits in between is counted twice, never missed.
+    local alive=0; for p in "${fleet_pids[@]}"; do kill -0 $p 2>/dev/null && alive=$((alive + 1)); done
     ready=$(cat $L/fleet-*.out 2>/dev/null | grep -c '^READY' || true)
     # A device whose clinic-side endpoints did not all match in time exits 6 and is counted.
     unmatched=$(grep -l "did not match within" $L/fleet-*.err 2>/dev/null | wc -l)
-    local alive=0; for p in "${fleet_pids[@]}"; do kill -0 $p 2>/dev/null && alive=$((alive + 1)); done
-    ((alive + unmatched == devices)) || { echo "# $mode: $((devices - alive)) fleet process(es) exited before READY: $(cat $L/fleet-*.err | grep -v '^$' | tail -2)"; kill_ns $CL; kill_ns $HO; return 1; }
+    ((alive + unmatched >= devices)) || { echo "# $mode: $((devices - alive)) fleet process(es) exited before READY: $(cat $L/fleet-*.err | grep -v '^$' | tail -2)"; kill_ns $CL; kill_ns $HO; return 1; }
     (( ++waited % 15 == 0 )) && echo "# $mode: $ready of $devices devices matched after $waited s"
     sleep 1
   done
@@ -332,7 +334,10 @@ for m in modes:
                              (did, "S-" + did)).fetchone()
             if row is None:
                 silent_devices += 1; worst = max(worst, 100.0); continue
+            # Rows (the row format) plus the samples of the session's compressed blocks (the default).
             st = db.execute("select count(*) from state_samples where session_ref=?", (row[0],)).fetchone()[0]
+            st += db.execute("select coalesce(sum(samples),0) from sample_blocks where session_ref=?",
+                             (row[0],)).fetchone()[0]
             stored += st; lost += row[1]; gaps += row[2]
             p = int(v["published"])
             worst = max(worst, 100.0 * (p - st) / p if p else 0.0)
