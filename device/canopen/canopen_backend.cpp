@@ -431,7 +431,9 @@ Result<std::shared_ptr<CanopenBus>> CanopenBus::open(BusConfig cfg, hw::Duration
   if (bus->sim_) {
     BusSimulation* sim = bus->sim_.get();
     CanopenBus* b = bus.get();
-    bus->master_->set_idle_hook([sim, b] { sim->step(b->set_up_now()); });
+    // The blocking helpers' time is the bus's: a simulated clock is advanced by their wait steps.
+    bus->master_->set_clock([b] { return b->set_up_now(); });
+    bus->master_->set_idle_hook([sim, b] { sim->step(b->set_up_step()); });
   }
   return bus;
 }
@@ -476,7 +478,7 @@ void CanopenBus::keepalive_loop() {
 
 Status CanopenBus::bring_up() {
   if (up_) return {};
-  if (sim_) sim_->power_on(mono_ns());
+  if (sim_) sim_->power_on(set_up_now());
   // Nodes that booted before we listened: a communication reset makes every
   // node send its boot-up message again (heartbeats may still be off).
   if (auto ec = master_->send_nmt(NmtCommand::reset_communication, 0)) {
@@ -517,7 +519,27 @@ Status CanopenBus::bring_up() {
 // ~100 us of spinning at most: the keep-alive thread holds the bus for one short poll.
 constexpr int kCycleSpins = 20000;
 
+bool CanopenBus::own_for_cycle() noexcept {
+  // On a simulated clock nothing real-time waits for this cycle, and a skip
+  // would change the simulated world's course: wait for the bus.
+  if (try_own(1, simulated_clock() ? -1 : kCycleSpins)) return true;
+  skipped_cycles_.fetch_add(1, std::memory_order_relaxed);
+  return false;
+}
+
 std::int64_t CanopenBus::set_up_now() const noexcept { return simulated_clock() ? clock_ns() : mono_ns(); }
+
+std::int64_t CanopenBus::set_up_step() noexcept {
+  if (!simulated_clock()) return mono_ns();
+  return clock_ns_.fetch_add(kSetUpStepNs, std::memory_order_relaxed) + kSetUpStepNs;
+}
+
+void CanopenBus::set_simulated_clock(bool on) noexcept {
+  if (on && !sim_) return;  // only simulated nodes can follow a simulated clock
+  if (on && clock_ns_.load(std::memory_order_relaxed) == 0) clock_ns_.store(kSimulatedEpochNs, std::memory_order_relaxed);
+  simulated_clock_.store(on, std::memory_order_relaxed);
+  set_keepalive(!on);
+}
 
 std::int64_t CanopenBus::advance_clock(std::int64_t now_ns) noexcept {
   if (simulated_clock()) now_ns = std::max(now_ns, clock_ns_.load(std::memory_order_relaxed));
@@ -527,7 +549,7 @@ std::int64_t CanopenBus::advance_clock(std::int64_t now_ns) noexcept {
 
 void CanopenBus::read(std::int64_t now_ns) noexcept {
   const bool mine = owner_.load(std::memory_order_relaxed) == 3;  // inside Exclusive (set-up)
-  if (!mine && !try_own(1, kCycleSpins)) return;
+  if (!mine && !own_for_cycle()) return;
   now_ns = advance_clock(now_ns);
   if (sim_) {
     // Virtual bus: the simulated drives run on this thread, so a stalled
@@ -551,7 +573,7 @@ void CanopenBus::note_bus_state() noexcept {
 
 void CanopenBus::write(std::int64_t now_ns) noexcept {
   const bool mine = owner_.load(std::memory_order_relaxed) == 3;
-  if (!mine && !try_own(1, kCycleSpins)) return;
+  if (!mine && !own_for_cycle()) return;
   now_ns = advance_clock(now_ns);
   for (auto& a : axes_) a->write(now_ns);
   master_->write(now_ns);

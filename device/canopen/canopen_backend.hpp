@@ -98,7 +98,8 @@ class CanopenBus {
   [[nodiscard]] Status bring_up();
   // Cycle path. Each call owns the bus for its duration (an atomic flag
   // shared with the keep-alive thread, which holds it for microseconds; a
-  // cycle that cannot get it within ~100 us is skipped, never blocked).
+  // cycle that cannot get it within ~100 us is skipped, never blocked, and
+  // counted in skipped_cycles(); on a simulated clock it waits instead).
   void read(std::int64_t now_ns) noexcept;
   void write(std::int64_t now_ns) noexcept;
   // Set-up: exclusive use of the bus for blocking SDO / NMT (waits for the keep-alive thread).
@@ -132,18 +133,28 @@ class CanopenBus {
   // so the simulation is stepped by that clock alone. Any thread.
   void set_keepalive(bool on) noexcept { keepalive_on_.store(on, std::memory_order_relaxed); }
   // The caller cycles the bus on a simulated clock (tests that run faster
-  // than real time): the keep-alive thread stops stepping it, the set-up
-  // loops (run_until: activate, deactivate, recover; on_error's stop, the
-  // simulation's steps while a blocking SDO transfer waits) run on that
-  // clock instead of the real one, and read() / write() never take the bus
-  // back in time. The caller continues its clock from clock_ns() after a
-  // lifecycle call. Without it, a set-up loop in real time moves the
-  // simulated world by however long it took on this machine: a run would
-  // depend on the machine's speed. Set-up, before the cycles.
-  void set_simulated_clock(bool on) noexcept {
-    simulated_clock_.store(on, std::memory_order_relaxed);
-    set_keepalive(!on);
-  }
+  // than real time; a virtual bus only, ignored on a real one). Set it
+  // before bring_up() (the joint sensors' configure()) and the bus's whole
+  // life is on that clock, so the same calls give the same simulated world
+  // on every run and machine, whatever the load:
+  //   - the clock starts at kSimulatedEpochNs, far ahead of CLOCK_MONOTONIC,
+  //     so a call stamped with mono_ns() (the controller's start-up read) is
+  //     in its past and moves nothing (read() / write() never take the bus
+  //     back in time);
+  //   - the blocking set-up helpers (power-on, wait for boot-up, SDO
+  //     transfers, NMT) advance it by kSetUpStepNs per wait step, and the
+  //     simulation runs at that time (their timeouts are simulated time too);
+  //   - the set-up loops (run_until: activate, deactivate, recover; on_error's
+  //     stop) run whole SYNC periods on it instead of in real time;
+  //   - the keep-alive thread never steps the bus, and a cycle waits for the
+  //     bus instead of being skipped (no thread but the caller's cycles it).
+  // The caller continues its clock from clock_ns() after a lifecycle call.
+  // Set after bring_up(), the clock continues from the last real-time cycle
+  // and the world is wherever that real-time bring-up left it, which
+  // depends on this machine's speed. Set-up, before the cycles; one way.
+  void set_simulated_clock(bool on) noexcept;
+  static constexpr std::int64_t kSimulatedEpochNs = 1'000'000'000'000'000'000;  // ~31.7 years
+  static constexpr std::int64_t kSetUpStepNs = 50'000;  // a blocking helper's wait step (its real-time wait)
   [[nodiscard]] bool simulated_clock() const noexcept { return simulated_clock_.load(std::memory_order_relaxed); }
   // The time of the last cycle (read(), write() or a set-up loop's), ns on the cycles' clock. Any thread.
   [[nodiscard]] std::int64_t clock_ns() const noexcept { return clock_ns_.load(std::memory_order_relaxed); }
@@ -153,6 +164,8 @@ class CanopenBus {
   // how often it changed (error-warning and error-passive stop nothing: the
   // joint sensors' link_notice() reports them). Any thread.
   [[nodiscard]] can::BusState bus_state() const noexcept { return bus_state_.load(std::memory_order_relaxed); }
+  // read() / write() calls skipped because the bus was not free (see read()). Any thread.
+  [[nodiscard]] std::uint64_t skipped_cycles() const noexcept { return skipped_cycles_.load(std::memory_order_relaxed); }
   [[nodiscard]] std::uint64_t bus_state_changes() const noexcept {
     return bus_state_changes_.load(std::memory_order_acquire);
   }
@@ -168,6 +181,8 @@ class CanopenBus {
   bool up_ = false;
   // Bus ownership: 0 free, 1 cycle (read/write), 2 keep-alive, 3 set-up (Exclusive).
   bool try_own(int who, int spins) noexcept;
+  bool own_for_cycle() noexcept;  // read() / write(): try_own(1, ...), counting a skip
+  std::atomic<std::uint64_t> skipped_cycles_{0};
   void disown() noexcept { owner_.store(0, std::memory_order_release); }
   void keepalive_loop();
   void note_bus_state() noexcept;
@@ -182,6 +197,8 @@ class CanopenBus {
   std::atomic<std::int64_t> clock_ns_{0};  // now_ns of the last cycle
   // The cycles' now: on a simulated clock never before the last cycle's.
   std::int64_t advance_clock(std::int64_t now_ns) noexcept;
+  // The time of a blocking helper's wait step (the idle hook): on a simulated clock, kSetUpStepNs on.
+  std::int64_t set_up_step() noexcept;
   std::thread keepalive_;
 };
 

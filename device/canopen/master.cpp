@@ -91,9 +91,10 @@ Status Master::add_node(NodeConfig node) {
   auto n = std::make_unique<Node>();
   n->status.id = node.id;
   n->sdo = std::make_unique<SdoClient>(ch_, node.id, cfg_.sdo_timeout);
-  n->sdo->set_frame_sink([this](const can::CanFrame& f) { handle_frame(f, mono_ns()); });
+  n->sdo->set_frame_sink([this](const can::CanFrame& f) { handle_frame(f, now()); });
+  n->sdo->set_clock([this] { return now(); });
   n->sdo->set_idle_hook([this] {
-    keepalive(mono_ns());
+    keepalive(now());
     if (idle_) idle_();
   });
   n->sdo->set_idle_wait(idle_ ? std::chrono::microseconds(50) : std::chrono::microseconds(1000));
@@ -126,6 +127,10 @@ SdoClient& Master::sdo(NodeId node) {
   return *n->sdo;
 }
 
+void Master::set_clock(std::function<std::int64_t()> clock) { clock_ = std::move(clock); }
+
+std::int64_t Master::now() const noexcept { return clock_ ? clock_() : mono_ns(); }
+
 void Master::set_idle_hook(std::function<void()> hook) {
   idle_ = std::move(hook);
   for (auto& n : nodes_) n->sdo->set_idle_wait(idle_ ? std::chrono::microseconds(50) : std::chrono::microseconds(1000));
@@ -134,9 +139,9 @@ void Master::set_idle_hook(std::function<void()> hook) {
 Status Master::wait_for_boot(NodeId node, std::chrono::milliseconds timeout) {
   Node* n = find(node);
   if (!n) return error("node " + std::to_string(node) + ": not added");
-  const std::int64_t deadline = mono_ns() + std::chrono::nanoseconds(timeout).count();
+  const std::int64_t deadline = this->now() + std::chrono::nanoseconds(timeout).count();
   while (!n->status.heard) {
-    const std::int64_t now = mono_ns();
+    const std::int64_t now = this->now();
     if (now >= deadline) {
       return error(make_error_code(SdoAbort::timeout),
                    "node " + std::to_string(node) + ": no boot-up or heartbeat within " +
@@ -146,7 +151,7 @@ Status Master::wait_for_boot(NodeId node, std::chrono::milliseconds timeout) {
     if (idle_) idle_();
     can::CanFrame f;
     if (!ch_.receive(f, idle_ ? std::chrono::nanoseconds(50'000) : std::chrono::nanoseconds(1'000'000))) {
-      handle_frame(f, mono_ns());
+      handle_frame(f, this->now());
     }
   }
   return {};
@@ -201,7 +206,7 @@ Status Master::configure(NodeId node) {
 std::error_code Master::send_nmt(NmtCommand cmd, NodeId target) noexcept {
   const auto f = can::CanFrame::make(cob::nmt, {static_cast<std::uint8_t>(cmd), target});
   const std::error_code ec = ch_.send(f);
-  note_tx(ec, target, cob::nmt, mono_ns());
+  note_tx(ec, target, cob::nmt, now());
   if (ec) return ec;
   for (auto& n : nodes_) {
     if (target != 0 && n->cfg.id != target) continue;

@@ -147,6 +147,13 @@ class Master {
   [[nodiscard]] Status configure(NodeId node);
   // Called while blocking helpers wait (lets a single-threaded simulation run).
   void set_idle_hook(std::function<void()> hook);
+  // The clock (ns) of the blocking helpers (wait_for_boot, the SDO clients'
+  // transfers: timeouts, the keep-alive heartbeat, frame times) and of
+  // send_nmt: CLOCK_MONOTONIC unless set, e.g. to a simulated clock that the
+  // idle hook advances, so a single-threaded simulation's set-up does not
+  // depend on this machine's speed. The cycle path (read, write, keepalive)
+  // takes its `now` from the caller. Set-up; the clock must not throw.
+  void set_clock(std::function<std::int64_t()> clock);
 
   // ---- cycle path -------------------------------------------------------------
   std::error_code send_nmt(NmtCommand cmd, NodeId target /* 0 = all nodes */) noexcept;
@@ -215,6 +222,8 @@ class Master {
   bool tx_failing_ = false;
   std::int64_t last_own_heartbeat_ns_ = 0;
   std::function<void()> idle_;
+  std::function<std::int64_t()> clock_;  // empty: mono_ns()
+  [[nodiscard]] std::int64_t now() const noexcept;
 };
 
 }  // namespace rehab::canopen

@@ -168,6 +168,8 @@ void SdoClient::poll(std::int64_t now_ns) noexcept {
   if (busy() && now_ns >= deadline_) fail_and_abort(SdoAbort::timeout);
 }
 
+std::int64_t SdoClient::now() const noexcept { return clock_ ? clock_() : mono_ns(); }
+
 std::error_code SdoClient::run_blocking() {
   using namespace std::chrono;
   const nanoseconds wait = idle_wait_ns_ > 0 ? nanoseconds(idle_wait_ns_)
@@ -177,9 +179,9 @@ std::error_code SdoClient::run_blocking() {
     if (idle_) idle_();
     can::CanFrame f;
     if (!ch_.receive(f, wait)) {
-      if (!on_frame(f, mono_ns()) && sink_) sink_(f);
+      if (!on_frame(f, now()) && sink_) sink_(f);
     }
-    poll(mono_ns());
+    poll(now());
   }
   return result_;
 }
@@ -192,7 +194,7 @@ std::string SdoClient::describe(const char* what, std::uint16_t index, std::uint
 
 Result<std::vector<std::uint8_t>> SdoClient::upload(std::uint16_t index, std::uint8_t sub, std::size_t max_size) {
   std::vector<std::uint8_t> buf(max_size);
-  std::error_code ec = start_upload(index, sub, buf, mono_ns());
+  std::error_code ec = start_upload(index, sub, buf, now());
   if (!ec) ec = run_blocking();
   if (ec) return error(ec, describe("upload", index, sub) + ": " + ec.message());
   buf.resize(done_);
@@ -200,7 +202,7 @@ Result<std::vector<std::uint8_t>> SdoClient::upload(std::uint16_t index, std::ui
 }
 
 Status SdoClient::download(std::uint16_t index, std::uint8_t sub, std::span<const std::uint8_t> data) {
-  std::error_code ec = start_download(index, sub, data, mono_ns());
+  std::error_code ec = start_download(index, sub, data, now());
   if (!ec) ec = run_blocking();
   if (ec) return error(ec, describe("download", index, sub) + ": " + ec.message());
   return {};

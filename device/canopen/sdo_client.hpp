@@ -91,6 +91,9 @@ class SdoClient {
   void set_timeout(std::chrono::nanoseconds t) noexcept { timeout_ns_ = t.count(); }
   // Longest wait for a response between idle-hook calls (default: 50 us with a hook, else 1 ms).
   void set_idle_wait(std::chrono::nanoseconds w) noexcept { idle_wait_ns_ = w.count(); }
+  // The blocking helpers' clock (ns; timeouts, frame times): CLOCK_MONOTONIC
+  // unless set (Master::set_clock). It must not throw.
+  void set_clock(std::function<std::int64_t()> clock) { clock_ = std::move(clock); }
 
  private:
   enum class State : std::uint8_t { idle, upload_init, upload_segment, download_init, download_segment };
@@ -120,6 +123,8 @@ class SdoClient {
   std::function<void()> idle_;
   std::int64_t idle_wait_ns_ = 0;  // 0: default
   std::function<void(const can::CanFrame&)> sink_;
+  std::function<std::int64_t()> clock_;  // empty: mono_ns()
+  [[nodiscard]] std::int64_t now() const noexcept;
 };
 
 }  // namespace rehab::canopen

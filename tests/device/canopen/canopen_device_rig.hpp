@@ -3,7 +3,7 @@
 // simulated CiA 402 drives moving the simulated robot (PlantBus), no DDS:
 // the rig shared by test_canopen_device*.cpp. CanRig cycles the controller
 // in real time (1 ms, paced like the RT loop) or on a simulated clock
-// (realtime = false, simulated_clock()); demo_plan() / run_demo() run the
+// (CanRig(on_simulated_clock, ...)); demo_plan() / run_demo() run the
 // demo plan of deploy/demo on it or on the "sim" backend's testing::Rig.
 #include <gtest/gtest.h>
 
@@ -58,15 +58,32 @@ inline Result<std::unique_ptr<hw::HardwareSystem>> make_system(DeviceModel m, co
   return std::make_unique<hw::HardwareSystem>("canopen", std::move(*parts), hc);
 }
 
-// The controller on the CANopen robot, cycled in real time by the test thread:
-// its drives move the simulated robot (plant and patient of `params`).
+// CanRig's tag for a rig on a simulated clock from the bus's power-on.
+struct OnSimulatedClock {};
+inline constexpr OnSimulatedClock on_simulated_clock{};
+
+// The controller on the CANopen robot, cycled by the test thread in real time
+// or, constructed with on_simulated_clock, on a simulated clock as fast as it
+// goes: its drives move the simulated robot (plant and patient of `params`).
 struct CanRig {
   // torque_drives: the drives in CST and the controller in effort commands (else IP / CSP, positions).
   // capture: the bus traffic to a file (--can-capture).
   explicit CanRig(DeviceModel m, std::optional<sim::SimParams> params = std::nullopt,
                   std::function<void(ControlConfig&)> tweak = {}, bool torque_drives = false,
                   const co::CaptureOptions& capture = {})
-      : model(m) {
+      : CanRig(m, std::move(params), std::move(tweak), torque_drives, capture, false) {}
+  // On a simulated clock (CanopenBus::set_simulated_clock before the bring-up):
+  // bring-up, activation and every cycle on the test's clock alone, so a run
+  // is the same on every machine and under any load.
+  CanRig(OnSimulatedClock, DeviceModel m, std::optional<sim::SimParams> params = std::nullopt,
+         std::function<void(ControlConfig&)> tweak = {}, bool torque_drives = false,
+         const co::CaptureOptions& capture = {})
+      : CanRig(m, std::move(params), std::move(tweak), torque_drives, capture, true) {}
+
+ private:
+  CanRig(DeviceModel m, std::optional<sim::SimParams> params, std::function<void(ControlConfig&)> tweak,
+         bool torque_drives, const co::CaptureOptions& capture, bool simulated)
+      : model(m), realtime(!simulated) {
     auto bus = bus_config(m, torque_drives);
     if (!bus) {
       message = bus.error().message;
@@ -78,6 +95,7 @@ struct CanRig {
       return;
     }
     sys = std::move(*s);
+    if (simulated) this->bus().set_simulated_clock(true);
     if (auto c = sys->configure(); !c) {
       message = c.error().message;
       return;
@@ -91,8 +109,10 @@ struct CanRig {
     ok = st.has_value();
     if (!ok) message = st.error().message;
     planner = make_task_model(m);
-    t_ns = mono_ns();
+    t_ns = realtime ? mono_ns() : this->bus().clock_ns();
   }
+
+ public:
   ~CanRig() {
     if (sys) sys->shutdown();
   }
@@ -230,12 +250,6 @@ inline double distance(const Axes& a, const Axes& b) {
 }
 
 
-// On a simulated clock, as fast as it goes: the test's clock alone steps the drives and the robot.
-inline void simulated_clock(CanRig& r) {
-  r.realtime = false;
-  r.bus().set_simulated_clock(true);
-}
-
 // The demo plan of deploy/demo/<robot>-demo.toml, in SI (what the clinic's
 // plan conversion hands the device): a passive trajectory, a cooperative
 // spring block and an admittance block, with the plan's limits.
@@ -298,9 +312,10 @@ struct DemoBlock {
 
 // Runs the demo plan on a rig (the "sim" backend's testing::Rig or CanRig)
 // until the session ends; the per-block MD / RMSD of the BLOCK_END events
-// and the handle's range during the rest after each block.
+// and the handle's range during the rest after each block. after_step: called
+// after every cycle of the plan (e.g. to record a trace).
 template <class R>
-std::vector<DemoBlock> run_demo(R& r, DeviceModel m, std::string& why) {
+std::vector<DemoBlock> run_demo(R& r, DeviceModel m, std::string& why, const std::function<void()>& after_step = {}) {
   const DemoPlan d = demo_plan(m);
   r.run(0.5);
   const Plan* p = r.plan(d.blocks, d.limits);
@@ -315,6 +330,7 @@ std::vector<DemoBlock> run_demo(R& r, DeviceModel m, std::string& why) {
   double peak = 0.0;
   for (int k = 0; k < 60000 && out.size() < d.blocks.size(); ++k) {
     r.step();
+    if (after_step) after_step();
     if (r.ctl->in_session() && !r.ctl->resting()) {
       const auto& ts = r.ctl->task_state();
       peak = std::max(peak, m == DeviceModel::kSpindle ? ts.omega.norm() : ts.velocity_m_s.norm());

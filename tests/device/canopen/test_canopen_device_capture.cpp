@@ -56,12 +56,11 @@ std::uint64_t capture_demo(const co::CaptureOptions& capture, std::string& why) 
   params.seed = params.patient.seed = 7;
   std::uint64_t written = 0;
   {
-    CanRig r(DeviceModel::kSpindle, params, {}, false, capture);
+    CanRig r(on_simulated_clock, DeviceModel::kSpindle, params, {}, false, capture);
     if (!r.ok) {
       why = r.message;
       return 0;
     }
-    simulated_clock(r);
     const auto blocks = run_demo(r, DeviceModel::kSpindle, why);
     if (blocks.empty()) return 0;
     if (blocks.size() < 3) {
@@ -180,9 +179,8 @@ TEST(CanopenCapture, DemoExerciseCandumpLogIsReadByCanUtils) {
 // which allocates nothing per frame either (the counter is process-wide).
 TEST(CanopenCapture, CycleWithCaptureAllocatesNothing) {
   const std::string pcap = temp_path("alloc.pcap");
-  CanRig r(DeviceModel::kUlrr, std::nullopt, {}, false, {pcap, rehab::can::CaptureFormat::pcap});
+  CanRig r(on_simulated_clock, DeviceModel::kUlrr, std::nullopt, {}, false, {pcap, rehab::can::CaptureFormat::pcap});
   ASSERT_TRUE(r.ok) << r.message;
-  simulated_clock(r);
   ASSERT_TRUE(r.start_passive()) << r.message;
   r.run(1.0);  // warm-up: queues, stdio buffer, the writer's heap
   std::this_thread::sleep_for(std::chrono::milliseconds(20));

@@ -210,11 +210,10 @@ void set_patient(CanRig& r, sim::PatientBehaviour b, Axes force = {}, double gri
 TEST(CanopenDevice, JointTorqueLimitOnPositionDrivesWhenThePatientBlocksTheMotion) {
   auto p = with_patient(DeviceModel::kSpindle, sim::PatientBehaviour::kResist);
   p.patient.max_effort = 3.0;
-  CanRig r(DeviceModel::kSpindle, p, [](ControlConfig& c) {
+  CanRig r(on_simulated_clock, DeviceModel::kSpindle, p, [](ControlConfig& c) {
     for (auto& j : c.safety.joints) j.max_effort_si = 1.0;
   });
   ASSERT_TRUE(r.ok) << r.message;
-  simulated_clock(r);
   r.run(0.6);
   ASSERT_TRUE(r.start_passive()) << r.message;
   const int k = until_fault(r, FaultCode::kJointTorqueLimit, 8000);
@@ -225,9 +224,8 @@ TEST(CanopenDevice, JointTorqueLimitOnPositionDrivesWhenThePatientBlocksTheMotio
 }
 
 TEST(CanopenDevice, JointVelocityLimitOnTorqueDrives) {
-  CanRig r(DeviceModel::kSpindle, with_patient(DeviceModel::kSpindle, sim::PatientBehaviour::kAbsent), {}, true);
+  CanRig r(on_simulated_clock, DeviceModel::kSpindle, with_patient(DeviceModel::kSpindle, sim::PatientBehaviour::kAbsent), {}, true);
   ASSERT_TRUE(r.ok) << r.message;
-  simulated_clock(r);
   r.run(0.3);
   r.plant().set_external_force({0.0, 0.0, 1.0});  // a hard shove in idle (torque-free)
   const int k = until_fault(r, FaultCode::kJointVelocityLimit, 2000);
@@ -242,13 +240,12 @@ TEST(CanopenDevice, JointVelocityLimitOnTorqueDrives) {
 }
 
 TEST(CanopenDevice, JointPositionLimitOnTorqueDrives) {
-  CanRig r(DeviceModel::kSpindle, with_patient(DeviceModel::kSpindle, sim::PatientBehaviour::kAbsent),
+  CanRig r(on_simulated_clock, DeviceModel::kSpindle, with_patient(DeviceModel::kSpindle, sim::PatientBehaviour::kAbsent),
            [](ControlConfig& c) {
              for (auto& j : c.safety.joints) j.position_min_si = deg_to_rad(-15.0);
            },
            true);
   ASSERT_TRUE(r.ok) << r.message;
-  simulated_clock(r);
   set_patient(r, sim::PatientBehaviour::kForce, {0.0, 0.0, 0.3}, 0.4);
   r.run(0.3);
   BlockSpec b;
@@ -277,9 +274,8 @@ TEST(CanopenDevice, JointPositionLimitOnTorqueDrives) {
 // protective stop; after the restart REARM resets the latches and the
 // drives' master-heartbeat faults.
 TEST(CanopenDevice, ErrorPassiveGoesOnBusOffStopsAndRearmsAfterTheRestart) {
-  CanRig r(DeviceModel::kUlrr);
+  CanRig r(on_simulated_clock, DeviceModel::kUlrr);
   ASSERT_TRUE(r.ok) << r.message;
-  simulated_clock(r);
   r.run(0.1);
   ASSERT_TRUE(r.start_passive()) << r.message;
   r.run(0.5);

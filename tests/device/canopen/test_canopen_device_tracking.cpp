@@ -1,10 +1,15 @@
 // The demo plan (deploy/demo) over CANopen against the "sim" backend on the
 // same plant, patient and seed: the passive blocks' MD / RMSD within 20 %,
-// the rests inside the plan's ROM, both robots' whole plans on both drive kinds.
+// the rests inside the plan's ROM, both robots' whole plans on both drive kinds;
+// and the same run twice on the simulated clock is the same bit for bit.
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
+#include <string>
+#include <thread>
+#include <vector>
 
 #include "tests/device/canopen/canopen_device_rig.hpp"
 
@@ -80,8 +85,8 @@ void expect_rests_inside_rom(DeviceModel m, const std::vector<DemoBlock>& blocks
 // from seed to seed on the sim backend alone). Every rest reached stays
 // inside the plan's ROM on both backends. Returns whether the whole plan ran
 // on CANopen without a fault. The CANopen robot runs on a simulated clock
-// (CanopenBus::set_simulated_clock): the drives' enabling at START_SESSION
-// takes the same simulated time on every machine.
+// from its power-on (CanopenBus::set_simulated_clock before the bring-up):
+// the same run, cycle for cycle, on every machine and under any load.
 bool compare_demo_tracking(DeviceModel m, bool torque_drives) {
   auto params = sim::default_sim_params(m);
   params.seed = params.patient.seed = 7;
@@ -89,10 +94,9 @@ bool compare_demo_tracking(DeviceModel m, bool torque_drives) {
   EXPECT_TRUE(simr.ok) << simr.message;
   std::string why_sim, why_can;
   const auto sim_blocks = run_demo(simr, m, why_sim);
-  CanRig canr(m, params, {}, torque_drives);
+  CanRig canr(on_simulated_clock, m, params, {}, torque_drives);
   EXPECT_TRUE(canr.ok) << canr.message;
   if (!canr.ok) return false;
-  simulated_clock(canr);  // the simulated clock alone steps the drives and the robot
   const auto can_blocks = run_demo(canr, m, why_can);
   print_blocks(m, torque_drives ? "CST drives" : "IP/CSP drives", sim_blocks, can_blocks);
   EXPECT_EQ(sim_blocks.size(), 3u) << why_sim;
@@ -128,4 +132,78 @@ TEST(CanopenDevice, SpindleDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
 }
 TEST(CanopenDevice, UlrrDemoPlanOnTorqueDrivesTracksLikeTheSimBackend) {
   EXPECT_TRUE(compare_demo_tracking(DeviceModel::kUlrr, true)) << "the ULRR's demo plan did not run whole over CST drives";
+}
+
+namespace {
+
+// One cycle of a CANopen demo run: what the control loop read (joint
+// positions and velocities) and where the simulated robot really was.
+struct TraceRow {
+  Axes theta{}, theta_dot{}, motor{};
+  std::int64_t clock_ns = 0;  // the bus's clock, from the first cycle of the plan
+  bool operator==(const TraceRow&) const = default;
+};
+
+struct DemoRun {
+  std::vector<DemoBlock> blocks;
+  std::vector<TraceRow> trace;
+  std::string why;
+  std::uint64_t skipped = 0;
+};
+
+// The SPINDLE's demo plan over CST drives on a simulated clock; pause_ms: a
+// pause in real time (the machine busy elsewhere) between the bus's bring-up
+// and the drives' activation, while the keep-alive thread is running.
+DemoRun spindle_torque_demo(int pause_ms) {
+  auto params = sim::default_sim_params(DeviceModel::kSpindle);
+  params.seed = params.patient.seed = 7;
+  DemoRun run;
+  CanRig r(on_simulated_clock, DeviceModel::kSpindle, params,
+           [pause_ms](ControlConfig&) { std::this_thread::sleep_for(std::chrono::milliseconds(pause_ms)); }, true);
+  EXPECT_TRUE(r.ok) << r.message;
+  if (!r.ok) return run;
+  std::int64_t t0 = -1;
+  run.blocks = run_demo(r, DeviceModel::kSpindle, run.why, [&] {
+    if (t0 < 0) t0 = r.bus().clock_ns();
+    run.trace.push_back({r.ctl->theta(), r.ctl->theta_dot(), r.plant().motor_position(), r.bus().clock_ns() - t0});
+  });
+  run.skipped = r.bus().skipped_cycles();
+  return run;
+}
+
+}  // namespace
+
+// On a simulated clock the CANopen rig is exactly reproducible: the same
+// plan gives the same cycles, bit for bit, whatever this machine's timing,
+// here a 40 ms real-time pause after the bring-up in the second run. The
+// interaction blocks are sensitive to the smallest difference (the world
+// 68 us ahead at the start, or one F/T noise sample more, moves the
+// admittance block's peak speed from 1.50 to 1.05 rad/s), so any state
+// that real time leaks into shows here.
+TEST(CanopenDevice, DemoPlanOnASimulatedClockIsTheSameOnEveryRun) {
+  const DemoRun a = spindle_torque_demo(0);
+  const DemoRun b = spindle_torque_demo(40);
+  ASSERT_EQ(a.blocks.size(), 3u) << a.why;
+  ASSERT_EQ(b.blocks.size(), 3u) << b.why;
+  EXPECT_EQ(a.skipped, 0u);
+  EXPECT_EQ(b.skipped, 0u);
+  ASSERT_FALSE(a.trace.empty());
+  std::printf("  [ measured ] SPINDLE CST drives, admittance block: MD %.6f %.6f %.6f deg, peak speed %.6f rad/s, %zu cycles\n",
+              a.blocks[2].md[0] * 180.0 / kPi, a.blocks[2].md[1] * 180.0 / kPi, a.blocks[2].md[2] * 180.0 / kPi,
+              a.blocks[2].peak_speed, a.trace.size());
+  for (std::size_t k = 0; k < std::min(a.trace.size(), b.trace.size()); ++k) {
+    if (a.trace[k] == b.trace[k]) continue;
+    ADD_FAILURE() << "the runs differ from cycle " << k << " of the plan on: joint 0 read " << a.trace[k].theta[0]
+                  << " / " << b.trace[k].theta[0] << " rad, the motor at " << a.trace[k].motor[0] << " / "
+                  << b.trace[k].motor[0] << " rad";
+    break;
+  }
+  EXPECT_EQ(a.trace.size(), b.trace.size());
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(a.blocks[i].peak_speed, b.blocks[i].peak_speed) << "block " << i;
+    for (std::size_t j = 0; j < 3; ++j) {
+      EXPECT_EQ(a.blocks[i].md[j], b.blocks[i].md[j]) << "block " << i << ", MD axis " << j;
+      EXPECT_EQ(a.blocks[i].rmsd[j], b.blocks[i].rmsd[j]) << "block " << i << ", RMSD axis " << j;
+    }
+  }
 }
