@@ -28,11 +28,12 @@ if(TARGET rehab::canopen_backend)
     target_compile_definitions(test_canopen_backend PRIVATE REHAB_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   endif()
 endif()
-# The device controller on the canopen backend (virtual bus, real time, ~10 s): exercises and drive faults.
+# The device controller on the canopen backend (virtual bus; real time and simulated clock, ~25 s, ~70 s
+# under ASan + UBSan): exercises, drive faults, the demo plan.
 if(TARGET rehab::canopen_backend AND TARGET rehab::canopen_plant AND TARGET rehab::control)
   rehab_test(test_canopen_device SOURCES test_canopen_device.cpp test_canopen_device_faults.cpp
              test_canopen_device_tracking.cpp test_canopen_device_capture.cpp
-             LIBS rehab::canopen_backend rehab::canopen_plant rehab::control rehab::test_alloc_counter TIMEOUT 120)
+             LIBS rehab::canopen_backend rehab::canopen_plant rehab::control rehab::test_alloc_counter TIMEOUT 180)
 endif()
 # rehab-device --hardware canopen --can-if virtual as a process, over DDS (in deploy/netns-exec).
 if(TARGET rehab::dds AND TARGET rehab-device)

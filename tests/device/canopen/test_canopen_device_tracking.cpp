@@ -193,9 +193,11 @@ TEST(CanopenDevice, DemoPlanOnASimulatedClockIsTheSameOnEveryRun) {
               a.blocks[2].peak_speed, a.trace.size());
   for (std::size_t k = 0; k < std::min(a.trace.size(), b.trace.size()); ++k) {
     if (a.trace[k] == b.trace[k]) continue;
-    ADD_FAILURE() << "the runs differ from cycle " << k << " of the plan on: joint 0 read " << a.trace[k].theta[0]
-                  << " / " << b.trace[k].theta[0] << " rad, the motor at " << a.trace[k].motor[0] << " / "
-                  << b.trace[k].motor[0] << " rad";
+    ADD_FAILURE() << "the runs differ from cycle " << k << " of the plan on (largest differences: joint positions read "
+                  << distance(a.trace[k].theta, b.trace[k].theta) << " rad, velocities read "
+                  << distance(a.trace[k].theta_dot, b.trace[k].theta_dot) << " rad/s, the motors "
+                  << distance(a.trace[k].motor, b.trace[k].motor) << " rad; clock " << a.trace[k].clock_ns << " / "
+                  << b.trace[k].clock_ns << " ns)";
     break;
   }
   EXPECT_EQ(a.trace.size(), b.trace.size());
