@@ -1,10 +1,13 @@
 // The "canopen" hardware backend on the virtual bus with simulated drives:
 // lifecycle, position tracking, and each drive problem surfacing as the
-// right typed HardwareFault. Runs in real time (1 ms cycles), ~2 s total.
+// right typed HardwareFault. Runs in real time (1 ms cycles), ~2 s total;
+// the bring-up on a simulated clock.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <thread>
+#include <vector>
 
 #include "device/canopen/canopen_backend.hpp"
 #include "device/canopen/sim_bus.hpp"
@@ -235,6 +238,95 @@ TEST(CanopenBackend, UnsupportedCommandModeIsAFault) {
   EXPECT_EQ(f.code, hw::FaultCode::kHardwareFault);
   EXPECT_EQ(f.detail, static_cast<std::uint32_t>(hw::CommandMode::kVelocity));
   EXPECT_EQ(k, 0);
+}
+
+namespace {
+
+// What a bus brought up and activated on a simulated clock ends in: its time
+// since the clock's epoch, the master's counters and each drive's state.
+struct SimulatedBringUp {
+  std::int64_t configured_ns = 0, activated_ns = 0;
+  MasterCounters master;
+  std::vector<std::uint64_t> syncs;
+  std::vector<double> positions;
+  std::uint64_t heartbeats_in_200_cycles = 0;  // the master's, cycling on from the activation
+  bool ok = false;
+};
+
+SimulatedBringUp bring_up_on_simulated_clock(int pause_ms) {
+  SimulatedBringUp out;
+  auto sys = make(hw::DeviceModel::kUlrr);
+  if (!sys) return out;
+  CanopenBus& bus = *bus_of(*sys);
+  bus.set_simulated_clock(true);
+  auto c = sys->configure();
+  EXPECT_TRUE(c) << c.error().message;
+  out.configured_ns = bus.clock_ns() - CanopenBus::kSimulatedEpochNs;
+  // Real time passing between lifecycle calls (a busy machine) changes nothing on this clock.
+  std::this_thread::sleep_for(std::chrono::milliseconds(pause_ms));
+  auto a = sys->activate();
+  EXPECT_TRUE(a) << a.error().message;
+  out.activated_ns = bus.clock_ns() - CanopenBus::kSimulatedEpochNs;
+  out.master = bus.master().counters();
+  for (std::size_t i = 0; i < 3; ++i) {
+    out.syncs.push_back(sim_of(*sys).rack().drive(i).syncs());
+    out.positions.push_back(sim_of(*sys).rack().drive(i).position_counts());
+  }
+  // The cycles go on on the same time line as the set-up: the master's heartbeat (20 ms) keeps coming.
+  std::int64_t t = bus.clock_ns();
+  bool cycles_ok = true;
+  for (int k = 0; k < 200; ++k) {
+    t += 1'000'000;
+    cycles_ok = sys->read(hw::TimePoint(t), hw::Duration(1'000'000)) && cycles_ok;
+    cycles_ok = sys->write(hw::TimePoint(t), hw::Duration(1'000'000)) && cycles_ok;
+  }
+  EXPECT_TRUE(cycles_ok);
+  out.heartbeats_in_200_cycles = bus.master().counters().heartbeats_sent - out.master.heartbeats_sent;
+  out.ok = c && a;
+  return out;
+}
+
+}  // namespace
+
+// CanopenBus::set_simulated_clock before the bring-up: boot-up, SDO
+// configuration, NMT and activation run on the simulated clock (the SDO
+// transfers' wait steps advance it), so the same set-up takes the same
+// simulated time and leaves the same bus, whatever real time does meanwhile,
+// and the cycles after it continue the same time line.
+TEST(CanopenBackend, BringUpOnASimulatedClockIsTheSameWhateverRealTimeDoes) {
+  const SimulatedBringUp a = bring_up_on_simulated_clock(0);
+  const SimulatedBringUp b = bring_up_on_simulated_clock(30);
+  ASSERT_TRUE(a.ok && b.ok);
+  EXPECT_GT(a.configured_ns, 0);
+  EXPECT_LT(a.configured_ns, 1'000'000'000) << "simulated set-up time";
+  EXPECT_EQ(a.configured_ns, b.configured_ns);
+  EXPECT_EQ(a.activated_ns, b.activated_ns);
+  EXPECT_EQ(a.master.syncs_sent, b.master.syncs_sent);
+  EXPECT_EQ(a.master.heartbeats_sent, b.master.heartbeats_sent);
+  EXPECT_EQ(a.master.pdos_sent, b.master.pdos_sent);
+  EXPECT_EQ(a.master.pdos_received, b.master.pdos_received);
+  EXPECT_EQ(a.syncs, b.syncs);
+  EXPECT_EQ(a.positions, b.positions);
+  EXPECT_EQ(a.heartbeats_in_200_cycles, 10u);
+  EXPECT_EQ(b.heartbeats_in_200_cycles, 10u);
+}
+
+// On a simulated clock an SDO timeout is simulated time too: a drive whose
+// SDO server stays silent fails the bring-up after the bus file's SDO
+// timeout (100 ms) of that clock, naming the drive.
+TEST(CanopenBackend, SdoTimeoutOnASimulatedClockIsSimulatedTime) {
+  auto sys = make(hw::DeviceModel::kSpindle);
+  ASSERT_TRUE(sys);
+  CanopenBus& bus = *bus_of(*sys);
+  bus.set_simulated_clock(true);
+  sim_of(*sys).rack().drive(1).set_sdo_silent(true);
+  auto c = sys->configure();
+  ASSERT_FALSE(c);
+  EXPECT_NE(c.error().message.find("drive 'theta2' (node 2)"), std::string::npos) << c.error().message;
+  EXPECT_NE(c.error().message.find("0x05040000: SDO protocol timed out"), std::string::npos) << c.error().message;
+  const std::int64_t t = bus.clock_ns() - CanopenBus::kSimulatedEpochNs;
+  EXPECT_GE(t, 100'000'000);
+  EXPECT_LT(t, 200'000'000);
 }
 
 TEST(CanopenBackend, ConfigurationErrors) {
