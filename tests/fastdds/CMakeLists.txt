@@ -118,3 +118,8 @@ if(REHAB_BUILD_TESTS AND TARGET rehab-dds-probe)
     ${CMAKE_CURRENT_SOURCE_DIR}/test_permissions_ca.sh $<TARGET_FILE:rehab-dds-probe>)
   set_tests_properties(test_fastdds_permissions_ca PROPERTIES LABELS "dds;security" TIMEOUT 90)
 endif()
+
+# DDS-Security key exchange between a home and a clinic participant of one
+# process over UDP, with datagrams of chosen kinds dropped or delayed by a
+# chaining transport (secure_token_probe.cpp).
+rehab_executable(fastdds_secure_token_probe SOURCES secure_token_probe.cpp LIBS rehab::idl fastrtps)

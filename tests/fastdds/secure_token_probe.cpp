@@ -1,0 +1,381 @@
+// Probe of DDS-Security's key exchange between two secure participants of one
+// process over UDP on 127.0.0.1, with a chaining transport in front of each
+// that can drop or delay datagrams by what they carry (handshake, volatile
+// secure channel, RTPS-protected traffic). A "home" (device identity) writes a
+// TRANSIENT_LOCAL DeviceInfo and reads the "clinic"'s Heartbeat; the clinic
+// (clinic identity) reads the DeviceInfo and writes a Heartbeat every 100 ms.
+// Prints the match counts and deliveries of both pairs every 500 ms.
+//
+//   fastdds_secure_token_probe PKI_DIR SECONDS [RULE...]
+//
+// RULE: drop-vol-data:FROM:N   drop the first N volatile-secure datagrams
+//                              carrying a DATA (> 200 bytes) sent by FROM
+//       delay-rx:AT:MS         hold every datagram received by AT for MS ms
+//       drop-rtps:FROM:MS      drop every RTPS-protected datagram FROM sends
+//                              during its first MS ms
+// FROM / AT: home or clinic. Exit 0: both pairs matched and delivered; 1: a
+// pair matched and did not deliver; 2: a pair did not match; 3: set-up.
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/log/Log.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+#include <fastdds/rtps/transport/ChainingTransport.h>
+#include <fastdds/rtps/transport/ChainingTransportDescriptor.h>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastrtps/attributes/LibrarySettingsAttributes.h>
+#include <fastrtps/utils/IPLocator.h>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "devicePubSubTypes.h"
+
+namespace fdds = eprosima::fastdds::dds;
+namespace frtps = eprosima::fastrtps::rtps;
+using clk = std::chrono::steady_clock;
+using namespace std::chrono_literals;
+
+namespace {
+
+enum class Kind { kSpdp, kHandshake, kVolatile, kVolatileData, kRtpsProtected, kOther };
+
+const char* kind_name(Kind k) {
+  switch (k) {
+    case Kind::kSpdp: return "spdp";
+    case Kind::kHandshake: return "handshake";
+    case Kind::kVolatile: return "volatile";
+    case Kind::kVolatileData: return "volatile-data";
+    case Kind::kRtpsProtected: return "rtps-protected";
+    default: return "other";
+  }
+}
+
+// What a datagram carries, from its submessage ids (the volatile secure
+// endpoints do not use RTPS protection: their submessages are SEC_PREFIX ...
+// SEC_POSTFIX in a message of their own).
+Kind classify(const uint8_t* d, uint32_t n) {
+  if (n < 24 || std::memcmp(d, "RTPS", 4) != 0) return Kind::kOther;
+  if (d[20] == 0x33) return Kind::kRtpsProtected;  // SRTPS_PREFIX
+  uint32_t pos = 20;
+  bool sec = false;
+  uint32_t sec_body = 0;
+  while (pos + 4 <= n) {
+    const uint8_t id = d[pos];
+    const bool le = (d[pos + 1] & 1) != 0;
+    const uint16_t len = le ? static_cast<uint16_t>(d[pos + 2] | (d[pos + 3] << 8))
+                            : static_cast<uint16_t>((d[pos + 2] << 8) | d[pos + 3]);
+    if (id == 0x31) sec = true;
+    if (id == 0x30 && len > sec_body) sec_body = len;
+    if (id == 0x15 && pos + 16 <= n) {  // DATA: writer id at +12
+      const uint8_t* w = d + pos + 12;
+      if (w[0] == 0x00 && w[1] == 0x01 && w[2] == 0x00 && w[3] == 0xc2) return Kind::kSpdp;
+      if (w[0] == 0x00 && w[1] == 0x02 && w[2] == 0x01 && w[3] == 0xc3) return Kind::kHandshake;
+    }
+    if (len == 0) break;
+    pos += 4 + len;
+  }
+  if (sec) return sec_body > 200 ? Kind::kVolatileData : Kind::kVolatile;
+  return Kind::kOther;
+}
+
+struct Rules {
+  int drop_vol_data[2] = {0, 0};  // per sender (0 home, 1 clinic)
+  int delay_rx_ms[2] = {0, 0};
+  int delay_rx_until_ms[2] = {1 << 30, 1 << 30};
+  int drop_rtps_ms[2] = {0, 0};
+  int drop_all_from_ms[2] = {-1, -1};
+  int drop_all_until_ms[2] = {-1, -1};
+  clk::time_point start = clk::now();
+  std::mutex mutex;
+  int dropped[2] = {0, 0};
+};
+Rules g_rules;
+int g_lease_s = 5;
+
+struct FilterDescriptor;
+
+class FilterTransport : public eprosima::fastdds::rtps::ChainingTransport {
+ public:
+  FilterTransport(const FilterDescriptor& d, int who);
+  eprosima::fastdds::rtps::TransportDescriptorInterface* get_configuration() override;
+
+  bool send(frtps::SenderResource* low, const frtps::octet* buf, uint32_t size, frtps::LocatorsIterator* b,
+            frtps::LocatorsIterator* e, const clk::time_point& timeout) override {
+    const Kind k = classify(buf, size);
+    if (std::getenv("PROBE_TRACE") != nullptr) {
+      std::string ids;
+      for (uint32_t pos = 20; pos + 4 <= size;) {
+        const bool le = (buf[pos + 1] & 1) != 0;
+        const uint16_t len = le ? static_cast<uint16_t>(buf[pos + 2] | (buf[pos + 3] << 8))
+                                : static_cast<uint16_t>((buf[pos + 2] << 8) | buf[pos + 3]);
+        char t[24];
+        std::snprintf(t, sizeof t, " %02x/%u", buf[pos], len);
+        ids += t;
+        if (len == 0) break;
+        pos += 4 + len;
+      }
+      std::printf("  send %s %s %u:%s\n", who_ == 0 ? "home" : "clinic", kind_name(k), size, ids.c_str());
+    }
+    {
+      std::lock_guard<std::mutex> g(g_rules.mutex);
+      const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(clk::now() - g_rules.start).count();
+      bool drop = false;
+      if (k == Kind::kVolatileData && g_rules.drop_vol_data[who_] > 0) {
+        --g_rules.drop_vol_data[who_];
+        drop = true;
+      }
+      if (k == Kind::kRtpsProtected && ms < g_rules.drop_rtps_ms[who_]) drop = true;
+      if (ms >= g_rules.drop_all_from_ms[who_] && ms < g_rules.drop_all_until_ms[who_]) {
+        ++g_rules.dropped[who_];
+        return true;  // an outage: not printed
+      }
+      if (drop) {
+        ++g_rules.dropped[who_];
+        std::printf("  [%5lld ms] dropped %s datagram of %u bytes from %s\n", static_cast<long long>(ms),
+                    kind_name(k), size, who_ == 0 ? "home" : "clinic");
+        return true;
+      }
+    }
+    return low->send(buf, size, b, e, timeout);
+  }
+
+  void receive(eprosima::fastdds::rtps::TransportReceiverInterface* next, const frtps::octet* buf, uint32_t size,
+               const frtps::Locator_t& local, const frtps::Locator_t& remote) override {
+    const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(clk::now() - g_rules.start).count();
+    if (g_rules.delay_rx_ms[who_] > 0 && ms < g_rules.delay_rx_until_ms[who_]) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(g_rules.delay_rx_ms[who_]));
+    }
+    next->OnDataReceived(buf, size, local, remote);
+  }
+
+ private:
+  int who_;
+  std::shared_ptr<FilterDescriptor> descriptor_;
+};
+
+struct FilterDescriptor : eprosima::fastdds::rtps::ChainingTransportDescriptor {
+  FilterDescriptor(std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> low, int who_)
+      : ChainingTransportDescriptor(low), who(who_) {}
+  eprosima::fastdds::rtps::TransportInterface* create_transport() const override {
+    return new FilterTransport(*this, who);
+  }
+  int who;
+};
+
+FilterTransport::FilterTransport(const FilterDescriptor& d, int who)
+    : ChainingTransport(d), who_(who), descriptor_(std::make_shared<FilterDescriptor>(d)) {}
+eprosima::fastdds::rtps::TransportDescriptorInterface* FilterTransport::get_configuration() {
+  return descriptor_.get();
+}
+
+void set_property(fdds::DomainParticipantQos& q, const std::string& n, const std::string& v) {
+  q.properties().properties().emplace_back(n, v);
+}
+
+fdds::DomainParticipant* make_participant(const std::string& bundle, int who) {
+  fdds::DomainParticipantQos q;
+  q.name(who == 0 ? "probe-home" : "probe-clinic");
+  q.wire_protocol().participant_id = who;
+  q.transport().use_builtin_transports = false;
+  auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
+  udp->interfaceWhiteList.emplace_back("127.0.0.1");
+  q.transport().user_transports.push_back(std::make_shared<FilterDescriptor>(udp, who));
+  for (int id = 0; id < 2; ++id) {
+    frtps::Locator_t peer;
+    frtps::IPLocator::setIPv4(peer, "127.0.0.1");
+    peer.port = static_cast<uint32_t>(7410 + 2 * id);
+    q.wire_protocol().builtin.initialPeersList.push_back(peer);
+  }
+  // The leases of rehab_wan_secure (deploy/dds/rehab_profiles.xml).
+  q.wire_protocol().builtin.discovery_config.leaseDuration = {g_lease_s, 0};
+  q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod = {1, 0};
+  const std::string a = "dds.sec.auth.builtin.PKI-DH.", c = "dds.sec.access.builtin.Access-Permissions.";
+  set_property(q, "dds.sec.auth.plugin", "builtin.PKI-DH");
+  set_property(q, "dds.sec.access.plugin", "builtin.Access-Permissions");
+  set_property(q, "dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
+  set_property(q, a + "identity_ca", "file://" + bundle + "/identity_ca.pem");
+  set_property(q, a + "identity_certificate", "file://" + bundle + "/cert.pem");
+  set_property(q, a + "private_key", "file://" + bundle + "/key.pem");
+  set_property(q, c + "permissions_ca", "file://" + bundle + "/permissions_ca.pem");
+  set_property(q, c + "governance", "file://" + bundle + "/governance.p7s");
+  set_property(q, c + "permissions", "file://" + bundle + "/permissions.p7s");
+  return fdds::DomainParticipantFactory::get_instance()->create_participant(0, q);
+}
+
+struct Side {
+  fdds::DomainParticipant* p = nullptr;
+  fdds::Publisher* pub = nullptr;
+  fdds::Subscriber* sub = nullptr;
+  fdds::DataWriter* w = nullptr;
+  fdds::DataReader* r = nullptr;
+};
+
+bool setup(Side& s, bool home, const std::string& pki) {
+  s.p = make_participant(pki + (home ? "/identities/device-probe-1" : "/identities/clinic"), home ? 0 : 1);
+  if (s.p == nullptr) return false;
+  fdds::TypeSupport info(new rehab::msg::DeviceInfoPubSubType());
+  fdds::TypeSupport hb(new rehab::msg::HeartbeatPubSubType());
+  info.register_type(s.p);
+  hb.register_type(s.p);
+  auto* ti = s.p->create_topic("rehab/device_info", info.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+  auto* th = s.p->create_topic("rehab/heartbeat", hb.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+  fdds::PublisherQos pq;
+  fdds::SubscriberQos sq;
+  pq.partition().push_back(home ? "device/probe-1" : "clinic");
+  sq.partition().push_back(home ? "clinic" : "device/probe-1");
+  s.pub = s.p->create_publisher(pq);
+  s.sub = s.p->create_subscriber(sq);
+  fdds::DataWriterQos wq;
+  fdds::DataReaderQos rq;
+  wq.reliability().kind = fdds::RELIABLE_RELIABILITY_QOS;
+  rq.reliability().kind = fdds::RELIABLE_RELIABILITY_QOS;
+  if (home) {
+    wq.durability().kind = fdds::TRANSIENT_LOCAL_DURABILITY_QOS;
+    s.w = s.pub->create_datawriter(ti, wq);
+    s.r = s.sub->create_datareader(th, rq);
+  } else {
+    rq.durability().kind = fdds::TRANSIENT_LOCAL_DURABILITY_QOS;
+    s.w = s.pub->create_datawriter(th, wq);
+    s.r = s.sub->create_datareader(ti, rq);
+  }
+  return s.w != nullptr && s.r != nullptr;
+}
+
+int take_count(fdds::DataReader* r, bool info) {
+  int n = 0;
+  fdds::SampleInfo si;
+  if (info) {
+    rehab::msg::DeviceInfo d;
+    while (r->take_next_sample(&d, &si) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) n += si.valid_data ? 1 : 0;
+  } else {
+    rehab::msg::Heartbeat h;
+    while (r->take_next_sample(&h, &si) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) n += si.valid_data ? 1 : 0;
+  }
+  return n;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 3) {
+    std::fprintf(stderr, "usage: %s PKI_DIR SECONDS [RULE...]\n", argv[0]);
+    return 3;
+  }
+  const std::string pki = argv[1];
+  const int seconds = std::atoi(argv[2]);
+  for (int i = 3; i < argc; ++i) {
+    std::string r = argv[i];
+    const auto c1 = r.find(':'), c2 = r.rfind(':');
+    if (c1 == std::string::npos || c2 == c1) return 3;
+    const std::string what = r.substr(0, c1), side = r.substr(c1 + 1, c2 - c1 - 1);
+    const int v = std::atoi(r.c_str() + c2 + 1);
+    const int who = side == "home" ? 0 : 1;
+    if (what == "drop-vol-data") g_rules.drop_vol_data[who] = v;
+    else if (what == "delay-rx") {
+      g_rules.delay_rx_ms[who] = v;
+      if (const auto at = r.find('@', c2); at != std::string::npos) g_rules.delay_rx_until_ms[who] = std::atoi(r.c_str() + at + 1);
+    }
+    else if (what == "drop-rtps") g_rules.drop_rtps_ms[who] = v;
+    else if (what == "drop-all") {
+      g_rules.drop_all_from_ms[who] = v;
+      const auto at = r.find('@', c2);
+      if (at == std::string::npos) return 3;
+      g_rules.drop_all_until_ms[who] = std::atoi(r.c_str() + at + 1);
+    }
+    else return 3;
+  }
+  if (const char* l = std::getenv("PROBE_LEASE_S")) g_lease_s = std::atoi(l);
+  if (std::getenv("PROBE_LOG") != nullptr) {
+    fdds::Log::SetVerbosity(fdds::Log::Kind::Info);
+  } else {
+    fdds::Log::SetVerbosity(fdds::Log::Kind::Warning);
+  }
+  // Two participants of one process must talk through the transport (and
+  // the crypto plugin), not the intraprocess shortcut.
+  eprosima::fastrtps::LibrarySettingsAttributes lib;
+  lib.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
+  eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings(lib);
+
+  g_rules.start = clk::now();
+  Side home, clinic;
+  if (!setup(clinic, false, pki) || !setup(home, true, pki)) {
+    std::fprintf(stderr, "set-up failed\n");
+    return 3;
+  }
+  rehab::msg::DeviceInfo info;
+  info.device_id("probe-1");
+  info.serial("PROBE");
+  home.w->write(&info);
+
+  // Deliveries are counted from the end of the last outage (drop-all), if
+  // any: the pairs must deliver again after it.
+  const int outage_end_ms = std::max(g_rules.drop_all_until_ms[0], g_rules.drop_all_until_ms[1]);
+  int info_rx = 0, hb_rx = 0;
+  uint64_t seq = 0;
+  const auto t0 = clk::now();
+  const auto deadline = t0 + std::chrono::seconds(seconds);
+  auto next_print = t0;
+  auto next_info = t0;
+  fdds::PublicationMatchedStatus iw, hw;
+  fdds::SubscriptionMatchedStatus ir, hr;
+  while (clk::now() < deadline) {
+    const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(clk::now() - g_rules.start).count();
+    rehab::msg::Heartbeat h;
+    h.participant_id("probe-clinic");
+    h.role("clinic");
+    h.heartbeat_sequence(++seq);
+    clinic.w->write(&h);
+    if (clk::now() >= next_info) {
+      next_info += 500ms;
+      home.w->write(&info);
+    }
+    std::this_thread::sleep_for(100ms);
+    const int i = take_count(clinic.r, true), b = take_count(home.r, false);
+    if (ms >= outage_end_ms) {
+      info_rx += i;
+      hb_rx += b;
+    }
+    home.w->get_publication_matched_status(iw);
+    clinic.r->get_subscription_matched_status(ir);
+    clinic.w->get_publication_matched_status(hw);
+    home.r->get_subscription_matched_status(hr);
+    if (clk::now() >= next_print) {
+      next_print += 500ms;
+      std::printf("[%5lld ms] info: writer matched %d reader matched %d received %d | heartbeat: writer matched %d "
+                  "reader matched %d received %d\n",
+                  static_cast<long long>(ms), iw.current_count, ir.current_count, info_rx, hw.current_count,
+                  hr.current_count, hb_rx);
+      std::fflush(stdout);
+    }
+    if (info_rx > 0 && hb_rx > 0) break;
+  }
+  std::printf("result: info writer matched %d, reader matched %d, received %d; heartbeat writer matched %d, reader "
+              "matched %d, received %d (after %d ms)\n",
+              iw.current_count, ir.current_count, info_rx, hw.current_count, hr.current_count, hb_rx,
+              std::max(outage_end_ms, 0));
+  int rc = 0;
+  if (info_rx == 0 || hb_rx == 0) {
+    rc = (iw.current_count > 0 || ir.current_count > 0 || hw.current_count > 0 || hr.current_count > 0) ? 1 : 2;
+  }
+  std::fflush(stdout);
+  for (Side* s : {&home, &clinic}) {
+    s->p->delete_contained_entities();
+    fdds::DomainParticipantFactory::get_instance()->delete_participant(s->p);
+  }
+  return rc;
+}
