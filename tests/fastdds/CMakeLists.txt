@@ -119,7 +119,16 @@ if(REHAB_BUILD_TESTS AND TARGET rehab-dds-probe)
   set_tests_properties(test_fastdds_permissions_ca PROPERTIES LABELS "dds;security" TIMEOUT 90)
 endif()
 
-# DDS-Security key exchange between a home and a clinic participant of one
-# process over UDP, with datagrams of chosen kinds dropped or delayed by a
-# chaining transport (secure_token_probe.cpp).
-rehab_executable(fastdds_secure_token_probe SOURCES secure_token_probe.cpp LIBS rehab::idl fastrtps)
+# A secure pair one side of which dropped the other (patch 0012): a home and a
+# clinic participant of one process over UDP behind a filtering chaining
+# transport; one side silent for 8 s so that its lease expires at the other
+# only, then both pairs must deliver again. Also a probe of the key exchange
+# (`fastdds_secure_rediscovery probe ...`, see the source).
+rehab_executable(fastdds_secure_rediscovery SOURCES secure_rediscovery.cpp LIBS rehab::idl fastrtps)
+if(TARGET fastdds_secure_rediscovery)
+  target_compile_definitions(fastdds_secure_rediscovery PRIVATE REHAB_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
+endif()
+if(REHAB_BUILD_TESTS)
+  add_test(NAME test_fastdds_secure_rediscovery COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:fastdds_secure_rediscovery>)
+  set_tests_properties(test_fastdds_secure_rediscovery PROPERTIES LABELS "dds;security" TIMEOUT 150)
+endif()

@@ -1,20 +1,46 @@
-// Probe of DDS-Security's key exchange between two secure participants of one
-// process over UDP on 127.0.0.1, with a chaining transport in front of each
-// that can drop or delay datagrams by what they carry (handshake, volatile
-// secure channel, RTPS-protected traffic). A "home" (device identity) writes a
-// TRANSIENT_LOCAL DeviceInfo and reads the "clinic"'s Heartbeat; the clinic
-// (clinic identity) reads the DeviceInfo and writes a Heartbeat every 100 ms.
-// Prints the match counts and deliveries of both pairs every 500 ms.
+// Regression test of a secure pair that one side dropped
+// (deploy/fastdds/patches/0012-security-reauthenticate-dropped-participant.patch),
+// and a probe of DDS-Security's discovery and key exchange.
 //
-//   fastdds_secure_token_probe PKI_DIR SECONDS [RULE...]
+// Two secure participants of one process over UDP on 127.0.0.1, each behind a
+// chaining transport that can drop or delay datagrams by what they carry
+// (handshake, volatile secure channel, RTPS-protected traffic): a "home"
+// (device identity of a rehab-pki PKI) writes a TRANSIENT_LOCAL DeviceInfo
+// every 500 ms and reads the "clinic"'s Heartbeat; the clinic (clinic
+// identity) reads the DeviceInfo and writes a Heartbeat every 100 ms. Leases
+// of rehab_wan_secure: 5 s, announced every second.
 //
-// RULE: drop-vol-data:FROM:N   drop the first N volatile-secure datagrams
-//                              carrying a DATA (> 200 bytes) sent by FROM
-//       delay-rx:AT:MS         hold every datagram received by AT for MS ms
-//       drop-rtps:FROM:MS      drop every RTPS-protected datagram FROM sends
-//                              during its first MS ms
-// FROM / AT: home or clinic. Exit 0: both pairs matched and delivered; 1: a
-// pair matched and did not deliver; 2: a pair did not match; 3: set-up.
+//   fastdds_secure_rediscovery
+//       The test, two scenarios, each in a child process: both pairs deliver;
+//       then one side (the home, then the clinic) sends nothing for 8 s, so
+//       that the other removes it (its lease expires there only); then both
+//       pairs must deliver again within 20 s. Fast DDS 2.9.1 never does: the
+//       side that removed its peer starts a new handshake that the peer,
+//       still holding it as authenticated, ignores (or, as the replier, waits
+//       for a request that never comes), while the peer keeps its matches.
+//       Both scenarios run; the exit is the first failure's. Exit 0: both
+//       passed; 1: a scenario's pairs did not deliver
+//       again (matched on one side only); 2: the pairs never delivered before
+//       the outage; 4: no lease expired during the outage (the test proved
+//       nothing); 3: set-up. Needs deploy/security/rehab-pki (REHAB_SOURCE_DIR,
+//       else the source dir this was built from); runs inside deploy/netns-exec.
+//
+//   fastdds_secure_rediscovery probe PKI_DIR SECONDS [RULE...]
+//       Prints the match counts and deliveries every 500 ms until both pairs
+//       delivered (after the last drop-all window, if any).
+//       RULE: drop-vol-data:FROM:N   drop the first N volatile-secure
+//                                    datagrams carrying a DATA sent by FROM
+//             delay-rx:AT:MS[@UNTIL] hold each datagram received by AT for MS
+//                                    ms (until UNTIL ms after the start)
+//             drop-rtps:FROM:MS      drop the RTPS-protected datagrams FROM
+//                                    sends during its first MS ms
+//             drop-all:FROM:START@END drop everything FROM sends between START
+//                                    and END ms
+//       FROM / AT: home or clinic. PKI_DIR holds identities/clinic and
+//       identities/device-probe-1. PROBE_LOG=1: Fast DDS's log at Info
+//       (compiled in only with HAVE_LOG_NO_INFO 0), PROBE_TRACE=1: every
+//       datagram sent, PROBE_LEASE_S: the lease. Exit 0: both pairs
+//       delivered; 1: a pair matched and did not deliver; 2: none matched.
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/log/Log.hpp>
@@ -37,8 +63,12 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <memory>
 #include <mutex>
+#include <sys/wait.h>
+#include <signal.h>
+#include <unistd.h>
 #include <string>
 #include <thread>
 #include <vector>
@@ -269,11 +299,120 @@ int take_count(fdds::DataReader* r, bool info) {
   return n;
 }
 
+// Two participants of one process must talk through the transport (and the
+// crypto plugin), not the intraprocess shortcut.
+void no_intraprocess() {
+  eprosima::fastrtps::LibrarySettingsAttributes lib;
+  lib.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
+  eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings(lib);
+}
+
+void teardown(Side& home, Side& clinic) {
+  for (Side* s : {&home, &clinic}) {
+    s->p->delete_contained_entities();
+    fdds::DomainParticipantFactory::get_instance()->delete_participant(s->p);
+  }
+}
+
+struct Counts {
+  fdds::PublicationMatchedStatus iw, hw;
+  fdds::SubscriptionMatchedStatus ir, hr;
+  int info = 0, hb = 0;
+};
+
+// One period of the exchange: the clinic's heartbeat (and, every fifth, the
+// home's DeviceInfo), 100 ms, then what each reader took and the matches.
+void step(Side& home, Side& clinic, uint64_t& seq, Counts& c) {
+  rehab::msg::Heartbeat h;
+  h.participant_id("probe-clinic");
+  h.role("clinic");
+  h.heartbeat_sequence(++seq);
+  clinic.w->write(&h);
+  if (seq % 5 == 0) {
+    rehab::msg::DeviceInfo info;
+    info.device_id("probe-1");
+    info.serial("PROBE");
+    home.w->write(&info);
+  }
+  std::this_thread::sleep_for(100ms);
+  c.info += take_count(clinic.r, true);
+  c.hb += take_count(home.r, false);
+  home.w->get_publication_matched_status(c.iw);
+  clinic.r->get_subscription_matched_status(c.ir);
+  clinic.w->get_publication_matched_status(c.hw);
+  home.r->get_subscription_matched_status(c.hr);
+}
+
+void print(const char* what, const Counts& c) {
+  std::printf("  %s: info writer matched %d reader matched %d received %d; heartbeat writer matched %d reader "
+              "matched %d received %d\n",
+              what, c.iw.current_count, c.ir.current_count, c.info, c.hw.current_count, c.hr.current_count, c.hb);
+  std::fflush(stdout);
+}
+
+// The test's scenario, in a child process: `silent` (0 home, 1 clinic) sends
+// nothing for 8 s once both pairs delivered.
+int scenario(const std::string& pki, int silent) {
+  fdds::Log::SetVerbosity(fdds::Log::Kind::Error);
+  no_intraprocess();
+  g_rules.start = clk::now();
+  Side home, clinic;
+  if (!setup(clinic, false, pki) || !setup(home, true, pki)) return 3;
+  uint64_t seq = 0;
+  Counts c;
+  auto deadline = clk::now() + 30s;
+  while ((c.info == 0 || c.hb == 0) && clk::now() < deadline) step(home, clinic, seq, c);
+  print("before the outage", c);
+  if (c.info == 0 || c.hb == 0) {
+    teardown(home, clinic);
+    return 2;
+  }
+  {
+    std::lock_guard<std::mutex> g(g_rules.mutex);
+    const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(clk::now() - g_rules.start).count();
+    g_rules.drop_all_from_ms[silent] = static_cast<int>(ms);
+    g_rules.drop_all_until_ms[silent] = static_cast<int>(ms) + 8000;
+  }
+  // The side that hears nothing removes its peer when its lease (5 s)
+  // expires: its matches with the peer's endpoints go.
+  const auto outage_end = clk::now() + 8000ms;
+  bool removed = false;
+  while (clk::now() < outage_end) {
+    step(home, clinic, seq, c);
+    const bool gone = silent == 0 ? (c.ir.current_count == 0 && c.hw.current_count == 0)
+                                  : (c.iw.current_count == 0 && c.hr.current_count == 0);
+    removed = removed || gone;
+  }
+  print("end of the outage", c);
+  if (!removed) {
+    std::printf("  the %s's lease never expired at its peer during the outage\n", silent == 0 ? "home" : "clinic");
+    std::fflush(stdout);
+    teardown(home, clinic);
+    return 4;
+  }
+  c.info = c.hb = 0;
+  deadline = clk::now() + 20s;
+  const auto again = clk::now();
+  while ((c.info == 0 || c.hb == 0) && clk::now() < deadline) step(home, clinic, seq, c);
+  print("after the outage", c);
+  std::printf("  delivering again %s %.1f s after the outage\n", c.info > 0 && c.hb > 0 ? "within" : "not within",
+              std::chrono::duration<double>(clk::now() - again).count());
+  std::fflush(stdout);
+  const int rc = c.info > 0 && c.hb > 0 ? 0 : 1;
+  teardown(home, clinic);
+  return rc;
+}
+
+int run(const std::string& cmd) {
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
+}
+
 }  // namespace
 
-int main(int argc, char** argv) {
+int probe_main(int argc, char** argv) {
   if (argc < 3) {
-    std::fprintf(stderr, "usage: %s PKI_DIR SECONDS [RULE...]\n", argv[0]);
+    std::fprintf(stderr, "usage: fastdds_secure_rediscovery probe PKI_DIR SECONDS [RULE...]\n");
     return 3;
   }
   const std::string pki = argv[1];
@@ -305,11 +444,7 @@ int main(int argc, char** argv) {
   } else {
     fdds::Log::SetVerbosity(fdds::Log::Kind::Warning);
   }
-  // Two participants of one process must talk through the transport (and
-  // the crypto plugin), not the intraprocess shortcut.
-  eprosima::fastrtps::LibrarySettingsAttributes lib;
-  lib.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
-  eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings(lib);
+  no_intraprocess();
 
   g_rules.start = clk::now();
   Side home, clinic;
@@ -377,5 +512,39 @@ int main(int argc, char** argv) {
     s->p->delete_contained_entities();
     fdds::DomainParticipantFactory::get_instance()->delete_participant(s->p);
   }
+  return rc;
+}
+
+int main(int argc, char** argv) {
+  if (argc > 1 && std::string(argv[1]) == "probe") return probe_main(argc - 1, argv + 1);
+  const char* env_src = std::getenv("REHAB_SOURCE_DIR");
+  const std::string src = env_src ? env_src : REHAB_SOURCE_DIR_DEFAULT;
+  char tmpl[] = "/tmp/rehab-secure-rediscovery.XXXXXX";
+  if (mkdtemp(tmpl) == nullptr) return 3;
+  const std::string dir = tmpl, pki = dir + "/pki";
+  const std::string tool = "'" + src + "/deploy/security/rehab-pki'";
+  const std::string q = " --pki '" + pki + "' >/dev/null";
+  if (run(tool + " init" + q) != 0 || run(tool + " governance" + q) != 0 ||
+      run(tool + " identity --role clinic" + q) != 0 ||
+      run(tool + " identity --role device --device-id probe-1" + q) != 0) {
+    std::fprintf(stderr, "set-up failed (rehab-pki from %s)\n", src.c_str());
+    return 3;
+  }
+  int rc = 0;
+  for (int silent = 0; silent < 2; ++silent) {
+    std::printf("scenario: the %s silent for 8 s\n", silent == 0 ? "home" : "clinic");
+    std::fflush(stdout);
+    const pid_t k = fork();
+    if (k == 0) {
+      alarm(90);  // a wedged child fails the test by SIGALRM
+      std::_Exit(scenario(pki, silent));
+    }
+    int st = 0;
+    waitpid(k, &st, 0);
+    const int one = WIFSIGNALED(st) ? 128 + WTERMSIG(st) : WEXITSTATUS(st);
+    std::printf("scenario: %s (exit %d)\n", one == 0 ? "passed" : "FAILED", one);
+    if (rc == 0) rc = one;
+  }
+  std::filesystem::remove_all(dir);
   return rc;
 }
