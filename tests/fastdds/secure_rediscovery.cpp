@@ -30,8 +30,9 @@
 //       delivered (after the last drop-all window, if any).
 //       RULE: drop-vol-data:FROM:N   drop the first N volatile-secure
 //                                    datagrams carrying a DATA sent by FROM
-//             delay-rx:AT:MS[@UNTIL] hold each datagram received by AT for MS
-//                                    ms (until UNTIL ms after the start)
+//             delay-rx:AT:MS[@[FROM-]UNTIL] hold each datagram received by
+//                                    AT for MS ms (from FROM until UNTIL ms
+//                                    after the start)
 //             drop-rtps:FROM:MS      drop the RTPS-protected datagrams FROM
 //                                    sends during its first MS ms
 //             drop-all:FROM:START@END drop everything FROM sends between START
@@ -126,6 +127,7 @@ Kind classify(const uint8_t* d, uint32_t n) {
 struct Rules {
   int drop_vol_data[2] = {0, 0};  // per sender (0 home, 1 clinic)
   int delay_rx_ms[2] = {0, 0};
+  int delay_rx_from_ms[2] = {0, 0};
   int delay_rx_until_ms[2] = {1 << 30, 1 << 30};
   int drop_rtps_ms[2] = {0, 0};
   int drop_all_from_ms[2] = {-1, -1};
@@ -187,7 +189,7 @@ class FilterTransport : public eprosima::fastdds::rtps::ChainingTransport {
   void receive(eprosima::fastdds::rtps::TransportReceiverInterface* next, const frtps::octet* buf, uint32_t size,
                const frtps::Locator_t& local, const frtps::Locator_t& remote) override {
     const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(clk::now() - g_rules.start).count();
-    if (g_rules.delay_rx_ms[who_] > 0 && ms < g_rules.delay_rx_until_ms[who_]) {
+    if (g_rules.delay_rx_ms[who_] > 0 && ms >= g_rules.delay_rx_from_ms[who_] && ms < g_rules.delay_rx_until_ms[who_]) {
       std::this_thread::sleep_for(std::chrono::milliseconds(g_rules.delay_rx_ms[who_]));
     }
     next->OnDataReceived(buf, size, local, remote);
@@ -427,7 +429,16 @@ int probe_main(int argc, char** argv) {
     if (what == "drop-vol-data") g_rules.drop_vol_data[who] = v;
     else if (what == "delay-rx") {
       g_rules.delay_rx_ms[who] = v;
-      if (const auto at = r.find('@', c2); at != std::string::npos) g_rules.delay_rx_until_ms[who] = std::atoi(r.c_str() + at + 1);
+      // @UNTIL or @FROM-UNTIL (ms after the start)
+      if (const auto at = r.find('@', c2); at != std::string::npos) {
+        const auto dash = r.find('-', at);
+        if (dash != std::string::npos) {
+          g_rules.delay_rx_from_ms[who] = std::atoi(r.c_str() + at + 1);
+          g_rules.delay_rx_until_ms[who] = std::atoi(r.c_str() + dash + 1);
+        } else {
+          g_rules.delay_rx_until_ms[who] = std::atoi(r.c_str() + at + 1);
+        }
+      }
     }
     else if (what == "drop-rtps") g_rules.drop_rtps_ms[who] = v;
     else if (what == "drop-all") {
@@ -459,7 +470,10 @@ int probe_main(int argc, char** argv) {
 
   // Deliveries are counted from the end of the last outage (drop-all), if
   // any: the pairs must deliver again after it.
-  const int outage_end_ms = std::max(g_rules.drop_all_until_ms[0], g_rules.drop_all_until_ms[1]);
+  int outage_end_ms = std::max(g_rules.drop_all_until_ms[0], g_rules.drop_all_until_ms[1]);
+  for (int w = 0; w < 2; ++w) {
+    if (g_rules.delay_rx_from_ms[w] > 0) outage_end_ms = std::max(outage_end_ms, g_rules.delay_rx_until_ms[w]);
+  }
   int info_rx = 0, hb_rx = 0;
   uint64_t seq = 0;
   const auto t0 = clk::now();
