@@ -236,7 +236,9 @@ TEST(CalibrateDds, BothRobotsRequestFitAcceptRefuseRollback) {
     EXPECT_GT(s.captured_max, 0.5 * sp.capture_s);
     EXPECT_LE(s.captured_max, sp.capture_s);
     EXPECT_TRUE(s.excitation);
-    EXPECT_TRUE(s.fitting);
+    // Not s.fitting: the fit takes ~15 ms and progress is keep-last 1 on
+    // both sides, so "done" may replace it before this reader takes it (a
+    // loaded machine showed that); the phases seen must still be in order.
     EXPECT_TRUE(s.done);
     EXPECT_TRUE(s.order_ok) << "a phase went back";
   }
