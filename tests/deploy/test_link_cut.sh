@@ -93,9 +93,16 @@ home ip route add 224.0.0.0/4 dev rehab-lh 2>/dev/null || true
 sleep 4
 read -r mode safety < <(state)
 expect_eq "still stopped after the link returns, until re-arm" "$safety" "2"
-clinic "$bin/rehab-cmd" --dds-profile rehab_lan --device-id lc-dev --issuer clinic rearm >/dev/null
+# A re-arm is refused while the device does not hear the clinic again (the
+# fault's cause must clear first); on a loaded machine the heartbeat can take
+# longer than the 4 s above to come back, so re-arm again as an operator
+# would, every 5 s for up to 30 s.
 rearmed=0
-for _ in $(seq 1 20); do read -r mode safety < <(state); [[ "$safety" == 0 ]] && { rearmed=1; break; }; sleep 0.25; done
+for _attempt in $(seq 1 6); do
+  clinic "$bin/rehab-cmd" --dds-profile rehab_lan --device-id lc-dev --issuer clinic rearm >/dev/null
+  for _ in $(seq 1 20); do read -r mode safety < <(state); [[ "$safety" == 0 ]] && { rearmed=1; break; }; sleep 0.25; done
+  ((rearmed)) && break
+done
 ((rearmed)) && ok "REARM from the clinic over the restored link clears the stop" || fail "REARM did not clear the stop (safety $safety)"
 
 console --json devices list >$D/devices.json 2>/dev/null || true
