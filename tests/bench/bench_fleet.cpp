@@ -446,6 +446,11 @@ int main(int argc, char** argv) {
   // the clinic reads its DeviceInfo).
   const auto deadline = clk::now() + std::chrono::duration_cast<clk::duration>(std::chrono::duration<double>(match_timeout_s));
   auto last_report = clk::now(), last_status = clk::now() - 1s;
+  auto idle_status_when_due = [&] {
+    if (clk::now() - last_status < 500ms) return;
+    last_status = clk::now();
+    publish_idle_status(fleet);
+  };
   for (auto& d : fleet) {
     // Polled in slices so a slow start is visible (secure matching over TCP takes seconds per peer).
     const int state_readers = d->dds.batch ? 0 : 1;
@@ -456,10 +461,7 @@ int main(int argc, char** argv) {
              d->dds.events->matched() >= 1 && d->dds.prescriptions->matched() >= 1;
     };
     while (!matched() && clk::now() < deadline && !g_stop.load()) {
-      if (clk::now() - last_status >= 500ms) {
-        last_status = clk::now();
-        publish_idle_status(fleet);
-      }
+      idle_status_when_due();
       std::this_thread::sleep_for(100ms);
       if (clk::now() - last_report >= 10s) {
         last_report = clk::now();
@@ -482,10 +484,7 @@ int main(int argc, char** argv) {
   std::fflush(stdout);
 
   while (!start_file.empty() && !std::filesystem::exists(start_file) && !g_stop.load()) {
-    if (clk::now() - last_status >= 500ms) {
-      last_status = clk::now();
-      publish_idle_status(fleet);
-    }
+    idle_status_when_due();
     std::this_thread::sleep_for(20ms);
   }
   std::atomic<bool> stop_rx{false}, measuring{true};
