@@ -132,3 +132,16 @@ if(REHAB_BUILD_TESTS)
   add_test(NAME test_fastdds_secure_rediscovery COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:fastdds_secure_rediscovery>)
   set_tests_properties(test_fastdds_secure_rediscovery PROPERTIES LABELS "dds;security" TIMEOUT 150)
 endif()
+
+# Handshake messages to their destination only (patch 0014): a clinic and three
+# homes of one process over UDP, each counting the handshake messages it
+# receives that are meant for another participant.
+rehab_executable(fastdds_secure_handshake_destination SOURCES secure_handshake_destination.cpp LIBS rehab::idl fastrtps)
+if(TARGET fastdds_secure_handshake_destination)
+  target_compile_definitions(fastdds_secure_handshake_destination PRIVATE REHAB_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
+endif()
+if(REHAB_BUILD_TESTS)
+  add_test(NAME test_fastdds_secure_handshake_destination
+    COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:fastdds_secure_handshake_destination>)
+  set_tests_properties(test_fastdds_secure_handshake_destination PROPERTIES LABELS "dds;security" TIMEOUT 90)
+endif()

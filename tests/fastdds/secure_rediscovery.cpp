@@ -75,6 +75,7 @@
 #include <vector>
 
 #include "devicePubSubTypes.h"
+#include "tests/fastdds/support/secure_pki.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
 namespace frtps = eprosima::fastrtps::rtps;
@@ -215,10 +216,6 @@ eprosima::fastdds::rtps::TransportDescriptorInterface* FilterTransport::get_conf
   return descriptor_.get();
 }
 
-void set_property(fdds::DomainParticipantQos& q, const std::string& n, const std::string& v) {
-  q.properties().properties().emplace_back(n, v);
-}
-
 fdds::DomainParticipant* make_participant(const std::string& bundle, int who) {
   fdds::DomainParticipantQos q;
   q.name(who == 0 ? "probe-home" : "probe-clinic");
@@ -236,16 +233,7 @@ fdds::DomainParticipant* make_participant(const std::string& bundle, int who) {
   // The leases of rehab_wan_secure (deploy/dds/rehab_profiles.xml).
   q.wire_protocol().builtin.discovery_config.leaseDuration = {g_lease_s, 0};
   q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod = {1, 0};
-  const std::string a = "dds.sec.auth.builtin.PKI-DH.", c = "dds.sec.access.builtin.Access-Permissions.";
-  set_property(q, "dds.sec.auth.plugin", "builtin.PKI-DH");
-  set_property(q, "dds.sec.access.plugin", "builtin.Access-Permissions");
-  set_property(q, "dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
-  set_property(q, a + "identity_ca", "file://" + bundle + "/identity_ca.pem");
-  set_property(q, a + "identity_certificate", "file://" + bundle + "/cert.pem");
-  set_property(q, a + "private_key", "file://" + bundle + "/key.pem");
-  set_property(q, c + "permissions_ca", "file://" + bundle + "/permissions_ca.pem");
-  set_property(q, c + "governance", "file://" + bundle + "/governance.p7s");
-  set_property(q, c + "permissions", "file://" + bundle + "/permissions.p7s");
+  rehab::fastdds_test::add_builtin_security(q, bundle);
   return fdds::DomainParticipantFactory::get_instance()->create_participant(0, q);
 }
 
@@ -405,11 +393,6 @@ int scenario(const std::string& pki, int silent) {
   return rc;
 }
 
-int run(const std::string& cmd) {
-  const int rc = std::system(cmd.c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
-}
-
 }  // namespace
 
 int probe_main(int argc, char** argv) {
@@ -536,11 +519,7 @@ int main(int argc, char** argv) {
   char tmpl[] = "/tmp/rehab-secure-rediscovery.XXXXXX";
   if (mkdtemp(tmpl) == nullptr) return 3;
   const std::string dir = tmpl, pki = dir + "/pki";
-  const std::string tool = "'" + src + "/deploy/security/rehab-pki'";
-  const std::string q = " --pki '" + pki + "' >/dev/null";
-  if (run(tool + " init" + q) != 0 || run(tool + " governance" + q) != 0 ||
-      run(tool + " identity --role clinic" + q) != 0 ||
-      run(tool + " identity --role device --device-id probe-1" + q) != 0) {
+  if (!rehab::fastdds_test::make_pki(src, pki, {"probe-1"})) {
     std::fprintf(stderr, "set-up failed (rehab-pki from %s)\n", src.c_str());
     return 3;
   }
