@@ -61,6 +61,14 @@ rehab_executable(fastdds_capture_rtps_seeds SOURCES fuzz/capture_rtps_seeds.cpp 
 # receive path trusted (patch 0003). Each case runs in a child process.
 rehab_test(test_fastdds_malformed_rtps SOURCES test_malformed_rtps.cpp LIBS rehab::fastdds_test_rig
   LABELS dds TIMEOUT 120)
+
+# A change removed from a writer's history while another thread removes
+# another (patch 0015): the lookup and the erase under one hold of the
+# writer's mutex, else the change stays in the history after its release and
+# deleting the writer aborts. The library's pthread_mutex_lock is interposed
+# to open the window every time; on the inject transport (no sockets).
+rehab_test(test_fastdds_writer_history_reuse SOURCES test_writer_history_reuse.cpp LIBS rehab::fastdds_test_rig
+  LABELS dds TIMEOUT 60)
 add_subdirectory(fuzz)
 # The PDP lease-check race (patch 0004): remote participants removed by their
 # goodbye while their lease callback runs. heavy: 40 s of one core.
