@@ -1,5 +1,5 @@
 // Regression tests of the RTPS receive path's bounds
-// (deploy/fastdds/patches/0003-rtps-parser-bounds.patch).
+// (deploy/fastdds/patches/0003-rtps-parser-bounds.patch, 0011, 0016-0018).
 //
 // Each case builds one malformed datagram by hand and hands it to a
 // participant's receiver through the in-process inject transport
@@ -34,6 +34,22 @@
 //     of the peer's SEDP writer making it available (patch 0011): the
 //     builtin history stores it and the unpatched reader walks 2^40 numbers
 //     to notify it (a hang; 0003 does not cover this walk).
+//   * HEARTBEAT of a matched writer, not final, first = last =
+//     (INT32_MAX, 0xFFFFFFFE) (patch 0017, GHSA-6m2p-wjv5-386v): the
+//     unpatched reader's answer adds 255 to it and SequenceNumber_t's
+//     operator+ asserts (SIGABRT).
+//   * DATA(w) of the peer's SEDP writer whose PID_DATA_REPRESENTATION, or
+//     PID_DATASHARING, announces 2^32 - 1 elements in a 4-byte parameter
+//     (patch 0018, CVE-2026-49861): the unpatched reader pushes one element
+//     per announced one, reads failing, until std::bad_alloc (gigabytes).
+//   * DATA(w) whose PID_PARTITION holds a name of size 0xFFFFFFF8 (patch
+//     0018, CVE-2026-102681): the unpatched reader's position moves 8 bytes
+//     back, and it stores the same two names in turn 2^32 - 1 times.
+//   * a TCP control message (logical port 0) of 4 bytes, shorter than its
+//     16-byte header, whose header length says 4 (patch 0016): the unpatched
+//     listener wraps the payload size to 2^64 - 12, sizes a 4 GiB payload
+//     (std::bad_alloc under the child's limit, std::terminate: SIGABRT) and
+//     copies into it. On a real TCPv4 listener on 127.0.0.1.
 //   * an eProsima statistics submessage followed by another submessage: the
 //     unpatched receiver asserts that it ends the datagram (SIGABRT; found by
 //     the fuzz target).
@@ -48,10 +64,15 @@
 
 #include <fastdds/dds/core/status/PublicationMatchedStatus.hpp>
 #include <fastdds/dds/core/status/SubscriptionMatchedStatus.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/log/Log.hpp>
 #include <fastdds/rtps/messages/CDRMessage.h>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/mman.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -63,7 +84,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <functional>
+#include <mutex>
 #include <new>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -71,6 +94,7 @@
 #include "tests/fastdds/support/inject_transport.hpp"
 #include "tests/fastdds/support/rtps_bytes.hpp"
 #include "tests/fastdds/support/rtps_rig.hpp"
+#include "tests/fastdds/support/tcp_qos.hpp"
 
 namespace rf = rehab::fastdds_test;
 using rf::Bytes;
@@ -296,6 +320,54 @@ void deliver_data_frag_at_page_end(rf::RtpsRig& target, rf::RtpsRig& peer, uint3
   rf::InjectHub::instance().deliver(rf::kTargetUserPort, at, static_cast<uint32_t>(m.b.size()));
 }
 
+// A DATA(w) of the peer's SEDP publications writer to the target's SEDP
+// publications reader whose parameter list is PID_ENDPOINT_GUID (a writer of
+// the peer: the listener keys the change by it, and drops a change without
+// one before parsing the rest), `params`, then PID_SENTINEL, numbered 1000,
+// and a HEARTBEAT of that writer with first = last = 1000: the reader takes
+// it at once, whatever the peer's writer sent before, and its listener parses
+// it (WriterProxyData::readFromCDRMessage).
+void deliver_sedp_writer_data(const Bytes& params) {
+  const std::array<uint8_t, 4> reader{0, 0, 3, 0xc7};
+  const std::array<uint8_t, 4> writer{0, 0, 3, 0xc2};
+  const uint64_t sn = 1000;
+  Bytes guid;
+  guid.raw(rf::kPeerPrefix.data(), 12).u8(0).u8(0).u8(0x10).u8(0x03);
+  Bytes data;
+  data.u16(0).u16(16).raw(reader.data(), 4).raw(writer.data(), 4).sn(sn);
+  data.u8(0).u8(3).u16(0);  // PL_CDR_LE
+  param(data, 0x005a, guid);  // PID_ENDPOINT_GUID
+  data.raw(params).u16(0x0001).u16(0);  // the parameters, PID_SENTINEL
+  Bytes hb;
+  hb.raw(reader.data(), 4).raw(writer.data(), 4).sn(sn).sn(sn).u32(0x7000'0000);
+  Bytes m = rtps_header(rf::kPeerPrefix);
+  submessage(m, 0x15, 0x04, data);  // DATA(w), D flag
+  submessage(m, 0x07, 0x02, hb);    // HEARTBEAT, final
+  rf::InjectHub::instance().deliver(rf::kTargetMetatrafficPort, m.b.data(), static_cast<uint32_t>(m.b.size()));
+}
+
+// A TCP listener's port for the TCP case (inside the test's own namespace).
+constexpr uint16_t kTcpListenerPort = 17651;
+
+// The names of the participants one discovered (Fast DDS's threads).
+class DiscoveredNames : public eprosima::fastdds::dds::DomainParticipantListener {
+ public:
+  void on_participant_discovery(eprosima::fastdds::dds::DomainParticipant*,
+                                eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override {
+    if (info.status != eprosima::fastrtps::rtps::ParticipantDiscoveryInfo::DISCOVERED_PARTICIPANT) return;
+    std::lock_guard<std::mutex> lock(mutex_);
+    names_.insert(info.info.m_participantName.to_string());
+  }
+  bool has(const std::string& name) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return names_.count(name) != 0;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::set<std::string> names_;
+};
+
 void expect_survives(const char* what, const ChildResult& r, bool check_rss) {
   std::printf("%s: %s\n", what, r.describe().c_str());
   EXPECT_TRUE(r.ok()) << what << ": " << r.describe();
@@ -409,6 +481,103 @@ TEST(FastddsMalformedRtps, DataFarAheadOfAnSedpReaderIsSettledAtOnce) {
         target_talks);
   });
   expect_survives("SEDP DATA(w) 2^40, then HEARTBEAT first = 2^40 + 1", r, true);
+}
+
+TEST(FastddsMalformedRtps, HeartbeatAtTheTopOfTheSequenceNumbersIsIgnored) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig& target, rf::RtpsRig& peer) {
+          const uint64_t top = 0x7FFF'FFFF'FFFF'FFFEull;  // (INT32_MAX, 0xFFFFFFFE)
+          Bytes body;
+          body.raw(entity(target.reader->guid()).data(), 4).raw(entity(peer.writer->guid()).data(), 4);
+          body.sn(top).sn(top).u32(0x7000'0000);
+          Bytes m = rtps_header(rf::kPeerPrefix);
+          submessage(m, 0x07, 0, body);  // HEARTBEAT, not final: the reader answers it
+          rf::InjectHub::instance().deliver(rf::kTargetUserPort, m.b.data(), static_cast<uint32_t>(m.b.size()));
+        },
+        target_talks);
+  });
+  expect_survives("HEARTBEAT first = last = (INT32_MAX, 0xFFFFFFFE), not final", r, false);
+}
+
+TEST(FastddsMalformedRtps, SedpDataRepresentationCountIsBoundedByTheParameter) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig&, rf::RtpsRig&) {
+          Bytes params;
+          param(params, 0x0073, Bytes{}.u32(0xFFFF'FFFFu));  // PID_DATA_REPRESENTATION, 2^32 - 1 ids, none there
+          deliver_sedp_writer_data(params);
+        },
+        target_talks);
+  });
+  expect_survives("SEDP DATA(w), PID_DATA_REPRESENTATION of 2^32 - 1 ids", r, true);
+}
+
+TEST(FastddsMalformedRtps, SedpDataSharingDomainCountIsBoundedByTheParameter) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig&, rf::RtpsRig&) {
+          Bytes params;
+          param(params, 0x8006, Bytes{}.u32(0xFFFF'FFFFu));  // PID_DATASHARING, 2^32 - 1 domains, none there
+          deliver_sedp_writer_data(params);
+        },
+        target_talks);
+  });
+  expect_survives("SEDP DATA(w), PID_DATASHARING of 2^32 - 1 domains", r, true);
+}
+
+TEST(FastddsMalformedRtps, SedpPartitionSizeCannotMoveThePositionBack) {
+  const auto r = run_child([] {
+    return with_matched_pair(
+        [](rf::RtpsRig&, rf::RtpsRig&) {
+          Bytes names;
+          // 2^32 - 1 names; the first of size 0xFFFFFFF8 (+ 0 padding: the position moves 8 bytes
+          // back, onto the count, read next as a size of 0xFFFFFFFF, + 1 padding: it stays), then "AAA".
+          names.u32(0xFFFF'FFFFu).u32(0xFFFF'FFF8u).raw("AAA", 4);
+          Bytes params;
+          param(params, 0x0029, names);  // PID_PARTITION
+          deliver_sedp_writer_data(params);
+        },
+        target_talks);
+  });
+  expect_survives("SEDP DATA(w), PID_PARTITION name of size 0xFFFFFFF8", r, true);
+}
+
+TEST(FastddsMalformedRtps, TcpControlMessageShorterThanItsHeaderIsRefused) {
+  namespace fdds = eprosima::fastdds::dds;
+  const auto r = run_child([] {
+    auto* factory = fdds::DomainParticipantFactory::get_instance();
+    auto* seen = new DiscoveredNames();
+    fdds::DomainParticipant* listener =
+        factory->create_participant(0, rf::loopback_tcp_qos("listener", kTcpListenerPort, 0), seen);
+    if (listener == nullptr) {
+      return kNoMatch;
+    }
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(kTcpListenerPort);
+    inet_pton(AF_INET, "127.0.0.1", &to.sin_addr);
+    if (fd < 0 || connect(fd, reinterpret_cast<const sockaddr*>(&to), sizeof to) != 0) {
+      std::puts("cannot connect to the listener");
+      return kNoMatch;
+    }
+    Bytes frame;
+    frame.raw("RTCP", 4).u32(14 + 4).u32(0).u16(0);  // TCP header: length, CRC, logical port 0 (control)
+    frame.u8(0xD1).u8(0x02).u16(4);                  // BIND_CONNECTION_REQUEST whose length is 4
+    if (send(fd, frame.b.data(), frame.b.size(), 0) != static_cast<ssize_t>(frame.b.size())) {
+      return kNoMatch;
+    }
+    std::this_thread::sleep_for(500ms);  // the listener's receive thread has the message by then
+    close(fd);
+    fdds::DomainParticipant* client =
+        factory->create_participant(0, rf::loopback_tcp_qos("client", 0, kTcpListenerPort), nullptr);
+    if (client == nullptr) {
+      return kNoMatch;
+    }
+    return wait_for([&] { return seen->has("client"); }, 10s) ? 0 : kDeaf;
+  });
+  expect_survives("TCP control message of 4 bytes", r, false);
 }
 
 TEST(FastddsMalformedRtps, StatisticsSubmessageNotLastIsIgnored) {
