@@ -145,3 +145,15 @@ if(REHAB_BUILD_TESTS)
     COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:fastdds_secure_handshake_destination>)
   set_tests_properties(test_fastdds_secure_handshake_destination PROPERTIES LABELS "dds;security" TIMEOUT 90)
 endif()
+
+# A protected RTPS message announcing more protected bytes than it holds
+# (patch 0019): a clinic and a home of one process over UDP; the clinic's
+# transport hands its receiver such a message with the home's prefix.
+rehab_executable(fastdds_secure_body_bounds SOURCES secure_body_bounds.cpp LIBS rehab::idl fastrtps)
+if(TARGET fastdds_secure_body_bounds)
+  target_compile_definitions(fastdds_secure_body_bounds PRIVATE REHAB_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
+endif()
+if(REHAB_BUILD_TESTS)
+  add_test(NAME test_fastdds_secure_body_bounds COMMAND ${REHAB_NETNS_FRESH} $<TARGET_FILE:fastdds_secure_body_bounds>)
+  set_tests_properties(test_fastdds_secure_body_bounds PROPERTIES LABELS "dds;security" TIMEOUT 90)
+endif()
