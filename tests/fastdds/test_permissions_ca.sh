@@ -21,6 +21,11 @@
 #     permissions_ca.pem (CVE-2025-24807: such a file crashed upstream's
 #     fixed versions' predecessors): accepted, no crash; only the
 #     intermediate in the file: refused, no crash.
+#   * documents signed by our own permissions CA that the access-control
+#     parsers must refuse without crashing (patch 0020, CVE-2026-45094/5/6):
+#     permissions whose root has no child (<dds/>), a grant whose
+#     <not_after/> is empty, a governance topic rule whose
+#     <topic_expression/> is empty: refused (unpatched: SIGSEGV).
 # Inside deploy/netns-exec (label dds).
 set -euo pipefail
 PROBE=${1:?usage: test_permissions_ca.sh PROBE}
@@ -131,6 +136,20 @@ openssl smime -sign -text -in "$m/governance.xml" -out "$b/governance.p7s" \
   -signer "$f/ca/permissions_ca.pem" -inkey "$f/ca/permissions_ca.key" -md sha256
 cp "$f/ca/permissions_ca.pem" "$b/permissions_ca.pem"
 
+# Documents our permissions CA signs that the parsers must refuse (0020).
+malformed() {  # malformed NAME FILE.p7s XML: dev-1's bundle with FILE replaced by XML, signed by our CA
+  local b="$w/bundle-$1"
+  cp -r "$d1" "$b"
+  printf '%s\n' "$3" >"$b/doc.xml"
+  "$pki_tool" sign --pki "$m" "$b/doc.xml" "$b/$2" >/dev/null
+}
+malformed empty-root permissions.p7s '<?xml version="1.0" encoding="UTF-8"?><dds/>'
+malformed empty-not-after permissions.p7s "$(sed -e 's#<not_after>[^<]*</not_after>#<not_after/>#' "$d1/permissions.xml")"
+malformed empty-topic-expression governance.p7s \
+  "$(sed -e '0,/<topic_expression>[^<]*<\/topic_expression>/s##<topic_expression/>#' "$m/governance.xml")"
+grep -q '<not_after/>' "$w/bundle-empty-not-after/doc.xml" || fail "set-up: no <not_after> in dev-1's permissions"
+grep -q '<topic_expression/>' "$w/bundle-empty-topic-expression/doc.xml" || fail "set-up: no <topic_expression> in the governance"
+
 # ---- local validation
 S="--profile rehab_local_secure"
 run() {  # run DIR: the probe's exit code and output in $rc and $out
@@ -154,6 +173,9 @@ refused "documents signed by a permissions CA not yet valid" "$w/bundle-future"
 accepted "an intermediate permissions CA, the chain in permissions_ca.pem" "$w/bundle-chain"
 refused "an intermediate permissions CA alone in permissions_ca.pem (no root)" "$w/bundle-inter-only"
 accepted "the forged bundle trusting its own (foreign) CA starts" "$w/bundle-forged"
+refused "permissions whose root element is empty (<dds/>)" "$w/bundle-empty-root"
+refused "permissions with an empty <not_after/>" "$w/bundle-empty-not-after"
+refused "governance with an empty <topic_expression/>" "$w/bundle-empty-topic-expression"
 
 # ---- remote validation: our clinic against a legitimate and a forged dev-1
 bg() { local n=$1; shift; "$PROBE" "$@" >"$w/$n.log" 2>&1 & pids+=($!); }
