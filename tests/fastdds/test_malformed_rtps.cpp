@@ -494,6 +494,9 @@ TEST(FastddsMalformedRtps, HeartbeatAtTheTopOfTheSequenceNumbersIsIgnored) {
           Bytes m = rtps_header(rf::kPeerPrefix);
           submessage(m, 0x07, 0, body);  // HEARTBEAT, not final: the reader answers it
           rf::InjectHub::instance().deliver(rf::kTargetUserPort, m.b.data(), static_cast<uint32_t>(m.b.size()));
+          // The answer (an ACKNACK, where the sums are made) leaves from the event thread after the
+          // reader's heartbeat response delay (5 ms by default): the check alone can end the child first.
+          std::this_thread::sleep_for(200ms);
         },
         target_talks);
   });
