@@ -45,6 +45,12 @@ rehab_test(test_fastdds_tcp_bind_response SOURCES test_tcp_bind_response.cpp LIB
 # transaction before the response can arrive (patch 0005): no response is
 # dropped as unknown. Pinned to one CPU (so alone: RESOURCE_LOCK heavy); 12
 # rounds of 4 clients.
+# A TCP reader whose receive thread stops (a slow listener) does not stop the
+# writer's other readers (patch 0021): the writer's sends to it are dropped
+# while its socket is full, as UDP datagrams would be, never cut. About 25 s.
+rehab_test(test_fastdds_tcp_stalled_reader SOURCES test_tcp_stalled_reader.cpp LIBS rehab::idl fastrtps
+  LABELS dds TIMEOUT 120)
+
 rehab_test(test_fastdds_tcp_logical_port SOURCES test_tcp_logical_port.cpp LIBS rehab::idl fastrtps
   LABELS dds heavy TIMEOUT 240)
 if(TARGET test_fastdds_tcp_logical_port)
