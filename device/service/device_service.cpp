@@ -595,6 +595,7 @@ struct DeviceService::Impl : DeviceDds {
     const std::int64_t state_period_ns =
         loop_period_ns * static_cast<std::int64_t>(std::max(1.0, std::round(ccfg.rate_hz / ccfg.state_rate_hz)));
     std::int64_t next_state_tick = 0;
+    std::int64_t last_write_end_ns = 0;  // this pass's last state write returned (0: none)
     // A batch that could not be written is lost to the recorder; it records
     // the missing sequence numbers as a gap.
     auto write_batch = [this](const msg::DeviceStateBatch& b) {
@@ -608,23 +609,22 @@ struct DeviceService::Impl : DeviceDds {
       // Read before draining: a sample pushed after this wakes the wait below.
       const std::uint32_t pushed = link.state_ready.generation();
       std::unique_lock<std::mutex> dds_guard(dds_mu);  // the writers stay while this pass uses them
-      if (auto n = hw->joint_sensors().link_notice(); n.sequence != link_notice_seen) {
-        link_notice_seen = n.sequence;
-        publish_notice(n.text, n.present);  // e.g. the CAN bus went error-passive
-      }
-      if (info_period_ns > 0 && mono_ns() >= next_info_ns) {
-        std::lock_guard<std::mutex> g(mu);  // the calibration store
-        publish_info();
-        next_info_ns += info_period_ns;
-      }
+      // The state samples first: the rest of the pass (notices, DeviceInfo,
+      // batches, status, faults, ...) does not stand between a sample and
+      // its write.
       while (link.state.try_pop(s)) {
         // The loop's wake-up (tick + wake-up error) -> queued -> this pass.
         state_latency.build.add(s.pushed_mono_ns - s.stamp_mono_ns - s.loop_period_error_ns);
-        state_latency.handoff.add(mono_ns() - s.pushed_mono_ns);
+        const std::int64_t pass_ns = mono_ns();
+        state_latency.handoff.add(pass_ns - s.pushed_mono_ns);
         next_state_tick = s.stamp_mono_ns + state_period_ns;
         if (opt.dds_publish_state && w_state) {
           write_state(s, m, sid, sid_num);
+          const std::int64_t write_ns = mono_ns();
           (void)w_state->write(m);
+          last_write_end_ns = mono_ns();
+          state_latency.convert.add(write_ns - pass_ns);
+          state_latency.write.add(last_write_end_ns - write_ns);
           if (batching) batcher->add(s, sid, write_batch);
         }
         session_of(s, sid, sid_num);
@@ -633,6 +633,15 @@ struct DeviceService::Impl : DeviceDds {
           (void)w_status->write(status->status());
         }
         written.fetch_add(1, std::memory_order_relaxed);
+      }
+      if (auto n = hw->joint_sensors().link_notice(); n.sequence != link_notice_seen) {
+        link_notice_seen = n.sequence;
+        publish_notice(n.text, n.present);  // e.g. the CAN bus went error-passive
+      }
+      if (info_period_ns > 0 && mono_ns() >= next_info_ns) {
+        std::lock_guard<std::mutex> g(mu);  // the calibration store
+        publish_info();
+        next_info_ns += info_period_ns;
       }
       if (batching) {
         if (last) batcher->flush(write_batch);  // shutdown: the partial batch too
@@ -706,6 +715,10 @@ struct DeviceService::Impl : DeviceDds {
       // wakes, and polls for the sample: its own wake-up (tens of us on a
       // VM) then runs beside the control thread's instead of after it.
       const std::int64_t now = mono_ns(), poll = now + 1'000'000;
+      if (last_write_end_ns != 0) {
+        state_latency.after_write.add(now - last_write_end_ns);
+        last_write_end_ns = 0;
+      }
       bool ready = false;
       if (spin_ns > 0 && next_state_tick > 0 && next_state_tick < poll && now < next_state_tick + spin_ns) {
         ready = next_state_tick > now && link.state_ready.wait_until(pushed, next_state_tick);

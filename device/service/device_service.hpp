@@ -161,6 +161,14 @@ class CalibrationStore {
 struct StateLatency {
   control::LatencyHistogram build;
   control::LatencyHistogram handoff;
+  // After the hand-off: the DeviceState conversion (pass -> write() called),
+  // the DDS write itself (key, serialization, the send with SYNCHRONOUS
+  // publishing), and the rest of the pass after the last write of the pass
+  // until the thread sleeps again (the CPU it holds while the subscriber's
+  // threads may be waiting for one).
+  control::LatencyHistogram convert;
+  control::LatencyHistogram write;
+  control::LatencyHistogram after_write;
 };
 
 class DeviceService {
