@@ -344,10 +344,10 @@ class Reader {
 
   // Blocks until data may be available or the timeout passes.
   bool wait(std::chrono::nanoseconds timeout) {
-    fdds::ConditionSeq active;
+    active_.clear();  // keeps its capacity: no allocation once it held the condition
     const auto s = std::chrono::duration_cast<std::chrono::seconds>(timeout);
     const auto ns = std::chrono::duration_cast<std::chrono::nanoseconds>(timeout - s);
-    return waitset_.wait(active, eprosima::fastrtps::Duration_t(static_cast<int32_t>(s.count()),
+    return waitset_.wait(active_, eprosima::fastrtps::Duration_t(static_cast<int32_t>(s.count()),
                                                                static_cast<uint32_t>(ns.count()))) ==
            eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK;
   }
@@ -425,6 +425,7 @@ class Reader {
   // Destroyed after the destructor has deleted the DataReader that calls it.
   std::unique_ptr<detail::MatchedWriters> matched_;
   fdds::WaitSet waitset_;
+  fdds::ConditionSeq active_;  // wait()'s triggered conditions, reused
   Sample scratch_{};
   std::uint64_t dropped_foreign_ = 0;
 };
