@@ -19,7 +19,8 @@
 //   participant and endpoint profiles, a keyless type of the same serialized
 //   size, a 1 kHz clock_nanosleep loop stamping CLOCK_MONOTONIC just before
 //   write(); a raw DataReader waited on with a WaitSet, as rehab::dds::Reader
-//   does.
+//   does. The writer thread gets its priority after the entities exist, as
+//   the device's publisher thread does (Fast DDS's threads stay normal).
 // Latency = CLOCK_MONOTONIC on arrival (after take) - stamp; one host, so
 // the clock is shared. Platform rows give it from the tick and from the
 // loop's actual wake-up (tick + wake-up error), the one to compare with raw.
@@ -344,12 +345,6 @@ int run_platform(const std::string& profile, double seconds, const std::string& 
 }
 
 int run_raw(const std::string& profile, double seconds, int priority) {
-  if (priority > 0) {
-    // As the device's publisher thread (ServiceOptions::publisher_priority).
-    sched_param sp{};
-    sp.sched_priority = priority;
-    if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) != 0) std::fprintf(stderr, "raw: SCHED_FIFO refused\n");
-  }
   auto* factory = fdds::DomainParticipantFactory::get_instance();
   if (factory->load_XML_profiles_file(rehab::dds::default_profiles_file()) != RC::RETCODE_OK) return 1;
   fdds::DomainParticipantQos pq;
@@ -369,6 +364,17 @@ int run_raw(const std::string& profile, double seconds, int priority) {
   fdds::Publisher* pub = part->create_publisher(pubq);
   fdds::DataWriter* w = pub->create_datawriter_with_profile(topic, "device_state");
   if (w == nullptr) return 1;
+  if (priority > 0) {
+    // As the device's publisher thread (ServiceOptions::publisher_priority),
+    // and only this thread: the entities above were created at normal
+    // priority, as DeviceService creates the device's, so Fast DDS's own
+    // threads of this participant (event, receive) run at normal priority
+    // too. (Raised before the participant, they all ran at SCHED_FIFO, unlike
+    // the platform's.)
+    sched_param sp{};
+    sp.sched_priority = priority;
+    if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) != 0) std::fprintf(stderr, "raw: SCHED_FIFO refused\n");
+  }
   RawSample s;
   s.size = device_state_size() - 4;
   timespec next{};
