@@ -3,8 +3,9 @@
 // the same serialized size with the same QoS (the device_state profiles of
 // rehab_profiles.xml), on one transport at a time.
 //
-//   bench_dds_latency --side platform|raw --profile P [--profiles-extra XML] [--samples N] [--warmup-s W]
-//                     [--out FILE] [--publisher-priority P] [--publisher-spin-us N]
+//   bench_dds_latency --side platform|raw|raw-state --profile P [--profiles-extra XML] [--samples N]
+//                     [--warmup-s W] [--out FILE] [--publisher-priority P] [--publisher-spin-us N]
+//                     [--raw-priority P] [--subscriber-priority P]
 //   bench_dds_latency --summarize FILE...        (the run files of run_bench_dds_latency.sh)
 //   bench_dds_latency --role subscriber ...      (forked by the above)
 //
@@ -21,9 +22,17 @@
 //   write(); a raw DataReader waited on with a WaitSet, as rehab::dds::Reader
 //   does. The writer thread gets its priority after the entities exist, as
 //   the device's publisher thread does (Fast DDS's threads stay normal).
+// raw-state: raw again, with the device's keyed DeviceState type instead of
+//   the keyless one: what the type itself costs, apart from the platform.
 // Latency = CLOCK_MONOTONIC on arrival (after take) - stamp; one host, so
 // the clock is shared. Platform rows give it from the tick and from the
 // loop's actual wake-up (tick + wake-up error), the one to compare with raw.
+// Each sample is also split at Fast DDS's own stamps (SampleInfo
+// source_timestamp: into the writer's history; reception_timestamp: into the
+// reader's) and at the reading thread's wake-up: where the time goes after
+// the platform's hand-off, on both sides alike.
+// --subscriber-priority P (diagnostic) runs the subscriber process at
+// SCHED_FIFO P, out of the reach of other processes' load.
 // Each run prints one RESULT line: which libfastrtps the processes mapped,
 // and the UDP datagrams and shared-memory segments of the network namespace
 // during the measurement (which transport really carried the samples).
@@ -74,6 +83,7 @@ using RC = eprosima::fastrtps::types::ReturnCode_t;
 constexpr const char* kPlatformId = "bench-lat-plat";  // same length as kRawId: same serialized size
 constexpr const char* kRawId = "bench-lat-raw0";
 constexpr const char* kRawTopic = "bench/raw_state";
+constexpr const char* kRawStateTopic = "bench/raw_device_state";  // raw-state: the device's own type
 
 // ---------------------------------------------------------------- raw type
 
@@ -175,9 +185,21 @@ int shm_segments() {
 
 // ---------------------------------------------------------------- subscriber
 
+// Where one sample's time went, from Fast DDS's own stamps in SampleInfo
+// (CLOCK_REALTIME, host-wide): source_timestamp is taken when write() adds
+// the serialized change to the writer's history, reception_timestamp when
+// the reader's receive thread has added it to the reader's history.
+struct Stages {
+  std::int64_t to_source = 0;       // start of the sample -> into the writer history (key, serialize)
+  std::int64_t source_to_rx = 0;    // -> into the reader history (send, receive thread, key, insert)
+  std::int64_t rx_to_wake = 0;      // -> the WaitSet's wait() returned in the reading thread
+  std::int64_t wake_to_taken = 0;   // -> take returned the sample (deserialized)
+};
+
 struct Collected {
   std::vector<std::int64_t> from_tick;  // arrival - stamp
   std::vector<std::int64_t> from_wake;  // platform: arrival - (stamp + wake-up error); raw: = from_tick
+  std::vector<Stages> stages;
   std::uint64_t gaps = 0;
   long long udp = 0;
   int shm = 0;
@@ -189,11 +211,13 @@ class Collector {
   Collector(std::size_t samples, double warmup_s) : samples_(samples), warmup_ns_(static_cast<std::int64_t>(warmup_s * 1e9)) {
     c_.from_tick.reserve(samples);
     c_.from_wake.reserve(samples);
+    c_.stages.reserve(samples);
   }
   // Returns false when enough samples were collected.
   // tick: the writer loop's scheduled wake-up; start: when the sample's
   // latency counts from (platform: the loop's actual wake-up; raw: before write()).
-  bool add(std::int64_t now, std::int64_t tick, std::int64_t start, std::uint64_t seq, std::uint32_t size) {
+  bool add(std::int64_t now, std::int64_t tick, std::int64_t start, std::uint64_t seq, std::uint32_t size,
+           const Stages& st) {
     if (first_ == 0) first_ = now;
     if (now - first_ < warmup_ns_) {
       last_seq_ = seq;
@@ -208,6 +232,7 @@ class Collector {
     last_seq_ = seq;
     c_.from_tick.push_back(now - tick);
     c_.from_wake.push_back(now - start);
+    c_.stages.push_back(st);
     if (c_.from_tick.size() == samples_ / 2) c_.shm = shm_segments();
     if (c_.from_tick.size() < samples_) return true;
     c_.udp = udp_in_datagrams() - udp0_;
@@ -224,8 +249,34 @@ class Collector {
   Collected c_;
 };
 
+// The stages of a sample taken now (mono, realtime: read together after
+// take), whose latency counts from start_mono, the wait having returned at
+// woke_mono.
+Stages stages_of(const fdds::SampleInfo& info, std::int64_t start_mono, std::int64_t woke_mono, std::int64_t now_mono,
+                 std::int64_t now_rt) {
+  const std::int64_t rt_minus_mono = now_rt - now_mono;
+  const std::int64_t source = info.source_timestamp.to_ns() - rt_minus_mono;
+  const std::int64_t rx = info.reception_timestamp.to_ns() - rt_minus_mono;
+  return {source - start_mono, rx - source, woke_mono - rx, now_mono - woke_mono};
+}
+
+std::int64_t realtime_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
 int subscriber(const std::string& side, const std::string& profile, std::size_t samples, double warmup_s,
-               double timeout_s, const std::string& out) {
+               double timeout_s, const std::string& out, int priority) {
+  if (priority > 0) {
+    // Diagnostic: the reading thread and Fast DDS's threads of this
+    // participant (created below, they inherit it) at SCHED_FIFO, out of
+    // the reach of other processes' normal-priority load.
+    sched_param sp{};
+    sp.sched_priority = priority;
+    if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) != 0)
+      std::fprintf(stderr, "subscriber: SCHED_FIFO refused\n");
+  }
   Collector col(samples, warmup_s);
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
   bool more = true;
@@ -247,15 +298,18 @@ int subscriber(const std::string& side, const std::string& profile, std::size_t 
     rehab::msg::DeviceStatePubSubType type;
     while (more && std::chrono::steady_clock::now() < deadline) {
       (*r)->wait(std::chrono::milliseconds(100));
-      (*r)->take([&](const rehab::msg::DeviceState& s, const auto&) {
-        const std::int64_t now = rehab::mono_ns();
+      const std::int64_t woke = rehab::mono_ns();
+      (*r)->take([&](const rehab::msg::DeviceState& s, const fdds::SampleInfo& info) {
+        const std::int64_t now = rehab::mono_ns(), now_rt = realtime_ns();
+        const std::int64_t start = s.timestamp().mono_ns() + s.loop_period_error_ns();
         if (more)
-          more = col.add(now, s.timestamp().mono_ns(), s.timestamp().mono_ns() + s.loop_period_error_ns(),
-                         s.sequence_number(),
-                         type.getSerializedSizeProvider(const_cast<rehab::msg::DeviceState*>(&s))());
+          more = col.add(now, s.timestamp().mono_ns(), start, s.sequence_number(),
+                         type.getSerializedSizeProvider(const_cast<rehab::msg::DeviceState*>(&s))(),
+                         stages_of(info, start, woke, now, now_rt));
       });
     }
   } else {
+    const bool device_type = side == "raw-state";
     // Raw Fast DDS: the participant and reader QoS from the same profiles.
     auto* factory = fdds::DomainParticipantFactory::get_instance();
     if (factory->load_XML_profiles_file(rehab::dds::default_profiles_file()) != RC::RETCODE_OK) return 1;
@@ -264,9 +318,11 @@ int subscriber(const std::string& side, const std::string& profile, std::size_t 
     pq.name("bench-lat-raw-subscriber");
     fdds::DomainParticipant* part = factory->create_participant(0, pq);
     if (part == nullptr) return 1;
-    fdds::TypeSupport ts(new RawType());
+    fdds::TypeSupport ts(device_type ? static_cast<fdds::TopicDataType*>(new rehab::msg::DeviceStatePubSubType())
+                                     : new RawType());
     ts.register_type(part);
-    fdds::Topic* topic = part->create_topic(kRawTopic, ts.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+    fdds::Topic* topic =
+        part->create_topic(device_type ? kRawStateTopic : kRawTopic, ts.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
     fdds::SubscriberQos sq = fdds::SUBSCRIBER_QOS_DEFAULT;
     sq.partition().push_back(rehab::dds::partition::kAllDevices);
     fdds::Subscriber* sub = part->create_subscriber(sq);
@@ -276,13 +332,25 @@ int subscriber(const std::string& side, const std::string& profile, std::size_t 
     reader->get_statuscondition().set_enabled_statuses(fdds::StatusMask::data_available());
     ws.attach_condition(reader->get_statuscondition());
     RawSample s;
+    rehab::msg::DeviceState m;
+    rehab::msg::DeviceStatePubSubType type;
+    void* const data = device_type ? static_cast<void*>(&m) : static_cast<void*>(&s);
     fdds::SampleInfo info;
     fdds::ConditionSeq active;
     while (more && std::chrono::steady_clock::now() < deadline) {
       ws.wait(active, eprosima::fastrtps::Duration_t(0, 100'000'000));
-      while (reader->take_next_sample(&s, &info) == RC::RETCODE_OK) {
-        const std::int64_t now = rehab::mono_ns();
-        if (info.valid_data && more) more = col.add(now, s.tick_mono_ns, s.stamp_mono_ns, s.seq, 4 + s.size);
+      const std::int64_t woke = rehab::mono_ns();
+      while (reader->take_next_sample(data, &info) == RC::RETCODE_OK) {
+        const std::int64_t now = rehab::mono_ns(), now_rt = realtime_ns();
+        if (!info.valid_data || !more) continue;
+        if (device_type) {
+          const std::int64_t start = m.timestamp().mono_ns() + m.loop_period_error_ns();
+          more = col.add(now, m.timestamp().mono_ns(), start, m.sequence_number(), type.getSerializedSizeProvider(&m)(),
+                         stages_of(info, start, woke, now, now_rt));
+        } else {
+          more = col.add(now, s.tick_mono_ns, s.stamp_mono_ns, s.seq, 4 + s.size,
+                         stages_of(info, s.stamp_mono_ns, woke, now, now_rt));
+        }
       }
     }
     ws.detach_condition(reader->get_statuscondition());
@@ -294,8 +362,13 @@ int subscriber(const std::string& side, const std::string& profile, std::size_t 
   if (f == nullptr) return 1;
   std::fprintf(f, "# gaps %llu udp %lld shm %d size %u lib %s\n", static_cast<unsigned long long>(c.gaps), c.udp,
                c.shm, c.size, mapped_fastrtps().c_str());
-  for (std::size_t i = 0; i < c.from_tick.size(); ++i)
-    std::fprintf(f, "%lld %lld\n", static_cast<long long>(c.from_tick[i]), static_cast<long long>(c.from_wake[i]));
+  for (std::size_t i = 0; i < c.from_tick.size(); ++i) {
+    const Stages& st = c.stages[i];
+    std::fprintf(f, "%lld %lld %lld %lld %lld %lld\n", static_cast<long long>(c.from_tick[i]),
+                 static_cast<long long>(c.from_wake[i]), static_cast<long long>(st.to_source),
+                 static_cast<long long>(st.source_to_rx), static_cast<long long>(st.rx_to_wake),
+                 static_cast<long long>(st.wake_to_taken));
+  }
   std::fclose(f);
   return c.from_tick.size() == samples ? 0 : 2;
 }
@@ -332,10 +405,12 @@ int run_platform(const std::string& profile, double seconds, const std::string& 
   const auto us = [](const rehab::control::LatencyHistogram& h, double q) {
     return 1e-3 * static_cast<double>(q < 0 ? h.max_ns() : h.quantile_ns(q));
   };
-  char line[256];
-  std::snprintf(line, sizeof line, "wake %.0f %.0f build %.0f %.0f handoff %.0f %.0f %.0f", us(wake, 0.5),
-                us(wake, 0.99), us(lat.build, 0.5), us(lat.build, 0.99), us(lat.handoff, 0.5), us(lat.handoff, 0.99),
-                us(lat.handoff, -1));
+  char line[384];
+  std::snprintf(line, sizeof line,
+                "wake %.0f %.0f build %.0f %.0f handoff %.0f %.0f %.0f convert %.0f %.0f write %.0f %.0f after %.0f %.0f",
+                us(wake, 0.5), us(wake, 0.99), us(lat.build, 0.5), us(lat.build, 0.99), us(lat.handoff, 0.5),
+                us(lat.handoff, 0.99), us(lat.handoff, -1), us(lat.convert, 0.5), us(lat.convert, 0.99),
+                us(lat.write, 0.5), us(lat.write, 0.99), us(lat.after_write, 0.5), us(lat.after_write, 0.99));
   std::printf("platform stages (us, p50 p99 [max]): %s\n", line);
   if (std::FILE* f = out == "/dev/null" ? nullptr : std::fopen((out + ".stages").c_str(), "w")) {
     std::fprintf(f, "%s\n", line);
@@ -344,7 +419,7 @@ int run_platform(const std::string& profile, double seconds, const std::string& 
   return 0;
 }
 
-int run_raw(const std::string& profile, double seconds, int priority) {
+int run_raw(const std::string& profile, double seconds, int priority, bool device_type) {
   auto* factory = fdds::DomainParticipantFactory::get_instance();
   if (factory->load_XML_profiles_file(rehab::dds::default_profiles_file()) != RC::RETCODE_OK) return 1;
   fdds::DomainParticipantQos pq;
@@ -355,9 +430,11 @@ int run_raw(const std::string& profile, double seconds, int priority) {
   pq.name("bench-lat-raw");
   fdds::DomainParticipant* part = factory->create_participant(0, pq);
   if (part == nullptr) return 1;
-  fdds::TypeSupport ts(new RawType());
+  fdds::TypeSupport ts(device_type ? static_cast<fdds::TopicDataType*>(new rehab::msg::DeviceStatePubSubType())
+                                   : new RawType());
   ts.register_type(part);
-  fdds::Topic* topic = part->create_topic(kRawTopic, ts.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+  fdds::Topic* topic =
+      part->create_topic(device_type ? kRawStateTopic : kRawTopic, ts.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
   // The device's placement: its own partition, the device_state writer profile.
   fdds::PublisherQos pubq = fdds::PUBLISHER_QOS_DEFAULT;
   pubq.partition().push_back(rehab::dds::partition::device(kRawId).c_str());
@@ -375,8 +452,11 @@ int run_raw(const std::string& profile, double seconds, int priority) {
     sp.sched_priority = priority;
     if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) != 0) std::fprintf(stderr, "raw: SCHED_FIFO refused\n");
   }
+  rehab::control::LatencyHistogram write_ns;
   RawSample s;
   s.size = device_state_size() - 4;
+  rehab::msg::DeviceState m;
+  m.device_id(kRawId);
   timespec next{};
   clock_gettime(CLOCK_MONOTONIC, &next);
   const std::int64_t end = rehab::mono_ns() + static_cast<std::int64_t>(seconds * 1e9);
@@ -390,8 +470,21 @@ int run_raw(const std::string& profile, double seconds, int priority) {
     ++s.seq;
     s.tick_mono_ns = static_cast<std::int64_t>(next.tv_sec) * 1'000'000'000 + next.tv_nsec;
     s.stamp_mono_ns = rehab::mono_ns();
-    (void)w->write(&s);
+    if (device_type) {
+      // The platform's encoding: the tick, and the start as its offset.
+      m.sequence_number(s.seq);
+      m.timestamp().mono_ns(s.tick_mono_ns);
+      m.loop_period_error_ns(static_cast<std::int32_t>(s.stamp_mono_ns - s.tick_mono_ns));
+      (void)w->write(&m);
+    } else {
+      (void)w->write(&s);
+    }
+    write_ns.add(rehab::mono_ns() - s.stamp_mono_ns);
   }
+  // The writer's own time in write() (key, serialization, the synchronous
+  // send), as the platform's stage line reports it.
+  std::printf("raw stages (us, p50 p99): write %.0f %.0f\n", 1e-3 * static_cast<double>(write_ns.quantile_ns(0.5)),
+              1e-3 * static_cast<double>(write_ns.quantile_ns(0.99)));
   part->delete_contained_entities();
   factory->delete_participant(part);
   return 0;
@@ -433,6 +526,8 @@ int summarize(const std::vector<std::string>& files) {
     std::uint32_t size = 0;
     std::string lib;
     std::vector<std::vector<double>> stages;  // platform: wake p50 p99, build p50 p99, handoff p50 p99 max
+    std::vector<std::int64_t> dds[4];         // Stages, pooled
+    std::vector<double> dds_run_p50[4];       // each run's p50 of each
   };
   std::map<std::string, Group> g;  // "<lib>_<transport>_<side>"
   std::vector<std::string> libs, transports;
@@ -455,12 +550,21 @@ int summarize(const std::vector<std::string>& files) {
     char libpath[512] = {0};
     if (std::sscanf(line.c_str(), "# gaps %llu udp %lld shm %d size %u lib %511s", &gaps, &udp, &shm, &size, libpath) < 4)
       continue;
-    std::vector<std::int64_t> tick, wake;
-    long long t = 0, w = 0;
-    while (f >> t >> w) {
+    std::vector<std::int64_t> tick, wake, dds[4];
+    while (std::getline(f, line)) {
+      long long t = 0, w = 0, d[4] = {0, 0, 0, 0};
+      const int n = std::sscanf(line.c_str(), "%lld %lld %lld %lld %lld %lld", &t, &w, &d[0], &d[1], &d[2], &d[3]);
+      if (n < 2) continue;
       tick.push_back(t);
       wake.push_back(w);
+      if (n == 6)
+        for (int k = 0; k < 4; ++k) dds[k].push_back(d[k]);
     }
+    for (int k = 0; k < 4; ++k)
+      if (!dds[k].empty()) {
+        gr.dds_run_p50[k].push_back(stats(dds[k]).p50);
+        gr.dds[k].insert(gr.dds[k].end(), dds[k].begin(), dds[k].end());
+      }
     const Stats rs = stats(wake);
     gr.run_p50.push_back(rs.p50);
     gr.run_p99.push_back(rs.p99);
@@ -473,11 +577,15 @@ int summarize(const std::vector<std::string>& files) {
     gr.lib = libpath;
     ++gr.runs;
     std::ifstream st(path + ".stages");
-    std::vector<double> v(7, 0.0);
+    std::vector<double> v(13, 0.0);
     if (st && std::getline(st, line) &&
         std::sscanf(line.c_str(), "wake %lf %lf build %lf %lf handoff %lf %lf %lf", &v[0], &v[1], &v[2], &v[3], &v[4],
-                    &v[5], &v[6]) == 7)
+                    &v[5], &v[6]) == 7) {
+      if (const auto at = line.find("convert"); at != std::string::npos)
+        (void)std::sscanf(line.c_str() + at, "convert %lf %lf write %lf %lf after %lf %lf", &v[7], &v[8], &v[9],
+                          &v[10], &v[11], &v[12]);
       gr.stages.push_back(v);
+    }
   }
   std::printf("\nsamples pooled over the runs of each row; latency in us (p50 / p99 / max)\n");
   std::printf("from the start of the sample: platform, the control loop's actual wake-up (tick + wake-up error);\n"
@@ -487,7 +595,7 @@ int summarize(const std::vector<std::string>& files) {
               "p50 / p99 / max", "[tick p50 / p99]", "gaps", "udp/smp", "shm", "bytes");
   for (const auto& lib : libs)
     for (const auto& tr : transports)
-      for (const char* side : {"platform", "raw"}) {
+      for (const char* side : {"platform", "raw", "raw-state"}) {
         auto it = g.find(lib + "_" + tr + "_" + side);
         if (it == g.end()) continue;
         Group& gr = it->second;
@@ -526,6 +634,14 @@ int summarize(const std::vector<std::string>& files) {
       std::printf(" )  median run: p50 %.2f  p99 %.2f\n", median(p->second.run_p50) / median(r->second.run_p50),
                   median(p->second.run_p99) / median(r->second.run_p99));
     }
+  for (const auto& lib : libs)
+    for (const auto& tr : transports) {
+      auto p = g.find(lib + "_" + tr + "_raw-state"), r = g.find(lib + "_" + tr + "_raw");
+      if (p == g.end() || r == g.end()) continue;
+      const Stats ps = stats(p->second.wake), rs = stats(r->second.wake);
+      std::printf("  %-10s %-10s raw-state / raw (the device's keyed type, no platform): p50 %.2f  p99 %.2f\n", lib.c_str(),
+                  tr.c_str(), ps.p50 / rs.p50, ps.p99 / rs.p99);
+    }
   std::printf("\nplatform, before the write (median over the runs of each run's p50 / p99, us): loop wake-up error;"
               "\nwake-up -> queued (the control cycle's own work); queued -> publisher thread's pass (its wake-up)\n");
   for (const auto& lib : libs)
@@ -540,7 +656,28 @@ int summarize(const std::vector<std::string>& files) {
       };
       std::printf("  %-10s %-10s wake-up error %.0f / %.0f   cycle to queued %.0f / %.0f   queued to pass %.0f / %.0f\n",
                   lib.c_str(), tr.c_str(), med(0), med(1), med(2), med(3), med(4), med(5));
+      std::printf("  %-10s %-10s conversion %.0f / %.0f   write() %.0f / %.0f   rest of the pass after it %.0f / %.0f\n",
+                  "", "", med(7), med(8), med(9), med(10), med(11), med(12));
     }
+  std::printf("\nafter the start, from Fast DDS's stamps (SampleInfo source_timestamp: the change entered the writer's"
+              "\nhistory; reception_timestamp: the reader's); us, p50 pooled [median of the runs' p50] / p99 pooled:"
+              "\n  start->writer history (platform: the cycle, the hand-off, conversion; both: key, serialization)"
+              "\n  ->reader history (send, receive thread, key, insert)  ->wait() returned  ->taken (deserialized)\n");
+  for (const auto& lib : libs)
+    for (const auto& tr : transports)
+      for (const char* side : {"platform", "raw", "raw-state"}) {
+        auto it = g.find(lib + "_" + tr + "_" + side);
+        if (it == g.end() || it->second.dds[0].empty()) continue;
+        Group& gr = it->second;
+        std::printf("  %-10s %-10s %-9s", lib.c_str(), tr.c_str(), side);
+        for (int k = 0; k < 4; ++k) {
+          std::vector<double> r = gr.dds_run_p50[k];
+          std::sort(r.begin(), r.end());
+          const Stats st = stats(gr.dds[k]);
+          std::printf("  %6.1f [%5.1f] / %5.0f", st.p50, r[r.size() / 2], st.p99);
+        }
+        std::printf("\n");
+      }
   if (libs.size() >= 2) {
     std::printf("\n%s / %s (p50, p99):\n", libs[0].c_str(), libs[1].c_str());
     for (const auto& tr : transports)
@@ -561,6 +698,7 @@ int main(int argc, char** argv) {
   std::size_t samples = 10000;
   int publisher_priority = -1, publisher_spin_us = -1;  // -1: the device's defaults
   int raw_priority = 0;                                 // the raw writer's SCHED_FIFO priority (0: normal)
+  int subscriber_priority = 0;                          // the subscriber process's SCHED_FIFO priority (0: normal)
   double warmup_s = 2.0, timeout_s = 60.0;
   std::vector<std::string> files;
   for (int i = 1; i < argc; ++i) {
@@ -581,14 +719,15 @@ int main(int argc, char** argv) {
     else if (a == "--publisher-priority") publisher_priority = std::atoi(v);
     else if (a == "--publisher-spin-us") publisher_spin_us = std::atoi(v);
     else if (a == "--raw-priority") raw_priority = std::atoi(v);
+    else if (a == "--subscriber-priority") subscriber_priority = std::atoi(v);
     else {
       std::fprintf(stderr, "bench_dds_latency: unknown option %s\n", a.c_str());
       return 64;
     }
     ++i;
   }
-  if (side != "platform" && side != "raw") {
-    std::fprintf(stderr, "bench_dds_latency: --side platform|raw\n");
+  if (side != "platform" && side != "raw" && side != "raw-state") {
+    std::fprintf(stderr, "bench_dds_latency: --side platform|raw|raw-state\n");
     return 64;
   }
   // The benchmark's transport profiles (one transport each) beside rehab_profiles.xml.
@@ -597,17 +736,19 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "bench_dds_latency: cannot load %s\n", extra.c_str());
     return 1;
   }
-  if (role == "subscriber") return subscriber(side, profile, samples, warmup_s, timeout_s, out);
+  if (role == "subscriber") return subscriber(side, profile, samples, warmup_s, timeout_s, out, subscriber_priority);
 
   // Publisher: long enough for discovery, the warm-up and the samples; the
   // subscriber process ends once it has them.
   const double seconds = 3.0 + warmup_s + static_cast<double>(samples) / 1000.0 + 1.0;
-  const std::string n = std::to_string(samples), w = std::to_string(warmup_s), t = std::to_string(seconds + 10.0);
+  const std::string n = std::to_string(samples), w = std::to_string(warmup_s), t = std::to_string(seconds + 10.0),
+                    sp = std::to_string(subscriber_priority);
   const pid_t pid = fork();
   if (pid == 0) {
     std::vector<const char*> args = {argv[0], "--role", "subscriber", "--side", side.c_str(), "--profile",
                                      profile.c_str(), "--samples", n.c_str(), "--warmup-s", w.c_str(),
-                                     "--timeout-s", t.c_str(), "--out", out.c_str()};
+                                     "--timeout-s", t.c_str(), "--out", out.c_str(), "--subscriber-priority",
+                                     sp.c_str()};
     if (!extra.empty()) {
       args.push_back("--profiles-extra");
       args.push_back(extra.c_str());
@@ -617,7 +758,7 @@ int main(int argc, char** argv) {
     _exit(127);
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  const int rc = side == "platform" ? run_platform(profile, seconds, out, publisher_priority, publisher_spin_us) : run_raw(profile, seconds, raw_priority);
+  const int rc = side == "platform" ? run_platform(profile, seconds, out, publisher_priority, publisher_spin_us) : run_raw(profile, seconds, raw_priority, side == "raw-state");
   int status = 0;
   waitpid(pid, &status, 0);
   const int sub_rc = WIFEXITED(status) ? WEXITSTATUS(status) : 128;

@@ -15,8 +15,14 @@
 # device's default). Run files stay in $REHAB_BENCH_OUT (default: a new
 # directory under /tmp). The raw writer runs at SCHED_FIFO
 # $REHAB_BENCH_RAW_PRIORITY (default 70, the device publisher thread's
-# default; 0: normal scheduling); $REHAB_BENCH_PLATFORM_ARGS go to the
+# default; 0: normal scheduling), the subscriber process at SCHED_FIFO
+# $REHAB_BENCH_SUBSCRIBER_PRIORITY (default 0: normal scheduling, as a
+# clinic-side reader; a priority is a diagnostic that keeps other
+# processes' load off the reading side); $REHAB_BENCH_PLATFORM_ARGS go to the
 # platform runs (e.g. "--publisher-spin-us 0", "--publisher-priority 0").
+# $REHAB_BENCH_SIDES (default "platform raw") may add raw-state: raw Fast
+# DDS again, with the device's own keyed DeviceState type instead of the
+# keyless one (what the type itself costs, apart from the platform).
 set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 if [[ "${REHAB_IN_NETNS:-}" != 1 ]]; then
@@ -31,7 +37,9 @@ out=${REHAB_BENCH_OUT:-$(mktemp -d /tmp/bench_dds_latency.XXXXXX)}
 mkdir -p "$out"
 extra=$here/tests/bench/dds_latency_profiles.xml
 raw_priority=${REHAB_BENCH_RAW_PRIORITY:-70}
+sub_priority=${REHAB_BENCH_SUBSCRIBER_PRIORITY:-0}
 read -r -a platform_args <<<"${REHAB_BENCH_PLATFORM_ARGS:-}"
+read -r -a all_sides <<<"${REHAB_BENCH_SIDES:-platform raw}"
 
 declare -A bin
 bin[patched]=$patched/bench/bench_dds_latency
@@ -48,7 +56,7 @@ for lib in "${libs[@]}"; do
 done
 
 echo "bench_dds_latency: $(date -u +%FT%TZ), $(nproc) CPUs, load average $(cut -d' ' -f1-3 /proc/loadavg)"
-echo "runs: $reps x ${#libs[@]} libraries x {platform, raw} x {$transports}, $samples samples each at 1 kHz; files in $out"
+echo "runs: $reps x ${#libs[@]} libraries x {${all_sides[*]}} x {$transports}, $samples samples each at 1 kHz; files in $out"
 echo "raw writer SCHED_FIFO priority $raw_priority; platform options: ${platform_args[*]:-(the defaults of the device)}"
 for lib in "${libs[@]}"; do
   echo "$lib: ${bin[$lib]}"
@@ -70,26 +78,28 @@ for ((rep = 1; rep <= reps; ++rep)); do
   # ABAB: odd repetitions start with the first library and the platform,
   # even ones with the last library and raw Fast DDS.
   order=("${libs[@]}")
-  sides=(platform raw)
+  sides=("${all_sides[@]}")
   if ((rep % 2 == 0)); then
     order=()
     for ((i = ${#libs[@]} - 1; i >= 0; --i)); do order+=("${libs[$i]}"); done
-    sides=(raw platform)
+    sides=()
+    for ((i = ${#all_sides[@]} - 1; i >= 0; --i)); do sides+=("${all_sides[$i]}"); done
   fi
   for tr in "${trs[@]}"; do
     profile=$(profile_of "$tr")
     for lib in "${order[@]}"; do
       for side in "${sides[@]}"; do
         f=$out/${lib}_${tr}_${side}_${rep}.txt
-        if [[ $side == raw ]]; then args=(--raw-priority "$raw_priority"); else args=("${platform_args[@]}"); fi
+        if [[ $side == raw* ]]; then args=(--raw-priority "$raw_priority"); else args=("${platform_args[@]}"); fi
         printf 'rep %d %-9s %-4s %-8s load %s: ' "$rep" "$lib" "$tr" "$side" "$(cut -d' ' -f1 /proc/loadavg)"
+        args+=(--subscriber-priority "$sub_priority")
         if ! "${bin[$lib]}" --side "$side" --profile "$profile" --profiles-extra "$extra" --samples "$samples" \
           --warmup-s 2 --out "$f" "${args[@]}" >"$f.log" 2>&1; then
           echo "FAILED (see $f.log)"
           cat "$f.log" >&2
           exit 1
         fi
-        grep -h 'platform stages' "$f.log" || echo
+        grep -h 'platform stages\|raw stages' "$f.log" || echo
       done
     done
   done
