@@ -591,6 +591,7 @@ struct DeviceService::Impl : DeviceDds {
     bool last = false;
     // The tick of the next state sample (its DeviceState timestamp), for the spin.
     const std::int64_t spin_ns = opt.publisher_spin_ns;
+    const std::int64_t lead_ns = spin_ns > 0 ? opt.publisher_lead_ns : 0;
     const std::int64_t loop_period_ns = static_cast<std::int64_t>(std::llround(1e9 / ccfg.rate_hz));
     const std::int64_t state_period_ns =
         loop_period_ns * static_cast<std::int64_t>(std::max(1.0, std::round(ccfg.rate_hz / ccfg.state_rate_hz)));
@@ -721,7 +722,7 @@ struct DeviceService::Impl : DeviceDds {
       }
       bool ready = false;
       if (spin_ns > 0 && next_state_tick > 0 && next_state_tick < poll && now < next_state_tick + spin_ns) {
-        ready = next_state_tick > now && link.state_ready.wait_until(pushed, next_state_tick);
+        ready = next_state_tick - lead_ns > now && link.state_ready.wait_until(pushed, next_state_tick - lead_ns);
         if (!ready) ready = link.state_ready.spin_until(pushed, next_state_tick + spin_ns);
       }
       if (!ready) (void)link.state_ready.wait_until(pushed, poll);
@@ -749,6 +750,8 @@ Result<std::unique_ptr<DeviceService>> DeviceService::create(const ServiceOption
                  std::to_string(opt.publisher_priority));
   if (opt.publisher_spin_ns < 0 || opt.publisher_spin_ns > 900'000)
     return error("--publisher-spin-us must lie in 0..900, got " + std::to_string(opt.publisher_spin_ns / 1000));
+  if (opt.publisher_lead_ns < 0 || opt.publisher_lead_ns > 500'000)
+    return error("--publisher-lead-us must lie in 0..500, got " + std::to_string(opt.publisher_lead_ns / 1000));
   if (opt.publisher_priority > 0 && opt.publisher_priority >= opt.rt_priority)
     return error("--publisher-priority (" + std::to_string(opt.publisher_priority) + ") must lie below --rt-priority (" +
                  std::to_string(opt.rt_priority) + "): the control loop must preempt the publisher");

@@ -93,6 +93,12 @@ struct ServiceOptions {
   // sample (a few us a period; more when the loop is late): the publisher
   // thread took 7 % of a core with it, 8 % without (1 kHz, docs/device-service.md).
   std::int64_t publisher_spin_ns = 200'000;
+  // With the poll: the publisher thread wakes this long before the tick
+  // (0: at the tick). Why: both threads wake late from their timers, each
+  // by its own error; when the publisher's is the larger by more than the
+  // cycle's work, the sample waits for its wake-up (the hand-off's tail).
+  // Costs the same time polled per state sample.
+  std::int64_t publisher_lead_ns = 0;
   bool dds_publish_state = true;  // false: state samples drained, not written (benchmark baseline)
   // Samples per DeviceStateBatch for the recorder (1..64; device/service/state_batcher.hpp).
   std::size_t state_batch = 40;

@@ -2,7 +2,7 @@
 //   [--can-capture FILE [--can-capture-format pcap|candump]] [--rate-hz N]
 //   [--state-rate-hz N] [--config FILE] [--dds-domain N] [--dds-profile NAME] [--state-dir DIR]
 //   [--duration-s S] [--rt require|try|none] [--rt-priority P] [--rt-cpu C] [--rt-spin-us N]
-//   [--publisher-priority P] [--publisher-spin-us N]
+//   [--publisher-priority P] [--publisher-spin-us N] [--publisher-lead-us N]
 //   [--calibration-max-change-deg D] [--calibration-max-change-mm M]
 //   [--calibration-max-stddev-deg D] [--calibration-max-stddev-mm M] [--publish-stall-s S]
 // Exit codes (device/cli/options.hpp): 64 a bad option or configuration value
@@ -108,6 +108,11 @@ static int run_main(int argc, char** argv) {
                  "the DDS publisher thread wakes with each state sample's tick and polls for it for up to N us "
                  "(0: it waits to be woken by the control thread)")
       ->capture_default_str()->check(CLI::Range(0, 900));
+  int publisher_lead_us = 0;
+  app.add_option("--publisher-lead-us", publisher_lead_us,
+                 "with --publisher-spin-us: the publisher thread wakes N us before each state sample's tick "
+                 "(shortens the hand-off's tail; costs N us of polling per sample)")
+      ->capture_default_str()->check(CLI::Range(0, 500));
   app.add_option("--seed", seed, "simulation seed");
   double stall_s = 5.0;
   app.add_option("--publish-stall-s", stall_s,
@@ -168,6 +173,7 @@ static int run_main(int argc, char** argv) {
   opt.rt_spin_ns = static_cast<std::int64_t>(spin_us) * 1000;
   opt.publisher_priority = publisher_prio;
   opt.publisher_spin_ns = static_cast<std::int64_t>(publisher_spin_us) * 1000;
+  opt.publisher_lead_ns = static_cast<std::int64_t>(publisher_lead_us) * 1000;
   opt.seed = seed;
   opt.calibration_limits.max_change_rad = cal_change_deg * 3.14159265358979323846 / 180.0;
   opt.calibration_limits.max_change_m = cal_change_mm * 1e-3;

@@ -5,7 +5,7 @@
 //
 //   bench_dds_latency --side platform|raw|raw-state --profile P [--profiles-extra XML] [--samples N]
 //                     [--warmup-s W] [--out FILE] [--publisher-priority P] [--publisher-spin-us N]
-//                     [--raw-priority P] [--subscriber-priority P]
+//                     [--publisher-lead-us N] [--raw-priority P] [--subscriber-priority P]
 //   bench_dds_latency --summarize FILE...        (the run files of run_bench_dds_latency.sh)
 //   bench_dds_latency --role subscriber ...      (forked by the above)
 //
@@ -376,7 +376,7 @@ int subscriber(const std::string& side, const std::string& profile, std::size_t 
 // ---------------------------------------------------------------- publishers
 
 int run_platform(const std::string& profile, double seconds, const std::string& out, int publisher_priority,
-                 int publisher_spin_us) {
+                 int publisher_spin_us, int publisher_lead_us) {
   rehab::device::ServiceOptions o;
   o.model = rehab::hardware::DeviceModel::kSpindle;
   o.id = kPlatformId;
@@ -387,6 +387,7 @@ int run_platform(const std::string& profile, double seconds, const std::string& 
   o.clinic_silence_s = 0.0;
   o.publisher_priority = publisher_priority;
   if (publisher_spin_us >= 0) o.publisher_spin_ns = static_cast<std::int64_t>(publisher_spin_us) * 1000;
+  if (publisher_lead_us >= 0) o.publisher_lead_ns = static_cast<std::int64_t>(publisher_lead_us) * 1000;
   o.quiet = true;
   auto s = rehab::device::DeviceService::create(o);
   if (!s) {
@@ -696,7 +697,7 @@ int summarize(const std::vector<std::string>& files) {
 int main(int argc, char** argv) {
   std::string role = "main", side = "platform", profile = "rehab_local", out = "/dev/null", extra;
   std::size_t samples = 10000;
-  int publisher_priority = -1, publisher_spin_us = -1;  // -1: the device's defaults
+  int publisher_priority = -1, publisher_spin_us = -1, publisher_lead_us = -1;  // -1: the device's defaults
   int raw_priority = 0;                                 // the raw writer's SCHED_FIFO priority (0: normal)
   int subscriber_priority = 0;                          // the subscriber process's SCHED_FIFO priority (0: normal)
   double warmup_s = 2.0, timeout_s = 60.0;
@@ -718,6 +719,7 @@ int main(int argc, char** argv) {
     else if (a == "--out") out = v;
     else if (a == "--publisher-priority") publisher_priority = std::atoi(v);
     else if (a == "--publisher-spin-us") publisher_spin_us = std::atoi(v);
+    else if (a == "--publisher-lead-us") publisher_lead_us = std::atoi(v);
     else if (a == "--raw-priority") raw_priority = std::atoi(v);
     else if (a == "--subscriber-priority") subscriber_priority = std::atoi(v);
     else {
@@ -758,7 +760,7 @@ int main(int argc, char** argv) {
     _exit(127);
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  const int rc = side == "platform" ? run_platform(profile, seconds, out, publisher_priority, publisher_spin_us) : run_raw(profile, seconds, raw_priority, side == "raw-state");
+  const int rc = side == "platform" ? run_platform(profile, seconds, out, publisher_priority, publisher_spin_us, publisher_lead_us) : run_raw(profile, seconds, raw_priority, side == "raw-state");
   int status = 0;
   waitpid(pid, &status, 0);
   const int sub_rc = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
