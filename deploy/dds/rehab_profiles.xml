@@ -254,12 +254,7 @@
          3 s heartbeat, a drop was overwritten before it could be repaired,
          and a reader whose first samples were dropped never saw them as
          missing). Faster heartbeats made an overloaded reader worse (more
-         repair rounds). Samples older than 1 s are lost and recorded as gaps.
-         The state readers expect inline QoS: DeviceState is keyed, and
-         without the key hash beside the sample (20 bytes) the reader's
-         receive thread deserializes every sample an extra time and hashes
-         its key (MD5) to find its instance, before the sample is in the
-         history (docs/device-service.md, State latency). -->
+         repair rounds). Samples older than 1 s are lost and recorded as gaps. -->
     <data_writer profile_name="device_state">
       <qos>
         <reliability><kind>RELIABLE</kind><max_blocking_time><sec>0</sec><nanosec>0</nanosec></max_blocking_time></reliability>
@@ -275,7 +270,6 @@
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="device_state">
-      <expectsInlineQos>true</expectsInlineQos>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
@@ -295,7 +289,6 @@
          a burst beyond 32 samples per device is lost and recorded as a gap
          (never silent). clinic/recording/README.md. -->
     <data_reader profile_name="device_state_recorder">
-      <expectsInlineQos>true</expectsInlineQos>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>

@@ -6,7 +6,6 @@
 
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <fstream>
 #include <iterator>
 #include <regex>
@@ -62,59 +61,6 @@ TEST(Dds, StateFlowsBetweenParticipantsInOrder) {
     });
   }
   EXPECT_EQ(expect, 201u) << "reliable keep-last 256: no sample lost";
-}
-
-// DeviceState as its readers see it, counting deserializations.
-std::atomic<int> g_state_deserializations{0};
-struct CountingDeviceState : msg::DeviceStatePubSubType {
-  bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t* payload, void* data) override {
-    ++g_state_deserializations;
-    return msg::DeviceStatePubSubType::deserialize(payload, data);
-  }
-};
-
-// DeviceState is keyed. A reader that does not expect inline QoS gets no
-// key hash with the sample, and its receive thread deserializes every
-// sample once more (and hashes the key) to find its instance, in the
-// latency path of every state sample (docs/device-service.md, State
-// latency). With the state profiles a sample is deserialized once: by take.
-// The two participants talk over the transport as two processes do (Fast
-// DDS's intraprocess delivery would hand the writer's change, key and all,
-// to the reader).
-TEST(Dds, StateReaderDeserializesEachSampleOnce) {
-  namespace xp = eprosima::fastrtps::xmlparser;
-  struct Intraprocess {
-    eprosima::fastrtps::LibrarySettingsAttributes saved = xp::XMLProfileManager::library_settings();
-    Intraprocess() {
-      auto off = saved;
-      off.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
-      xp::XMLProfileManager::library_settings(off);
-    }
-    ~Intraprocess() { xp::XMLProfileManager::library_settings(saved); }
-  } intraprocess_off;
-  auto pub = make("pub");
-  auto sub = make("sub");
-  ASSERT_TRUE(pub && sub);
-  auto w = pub->writer<msg::DeviceStatePubSubType>(topic::kDeviceState, "device_state");
-  auto r = sub->reader<CountingDeviceState>(topic::kDeviceState, "device_state");
-  ASSERT_TRUE(w && r);
-  ASSERT_TRUE((*w)->wait_matched(1, 10s));
-  ASSERT_TRUE((*r)->wait_matched(1, 10s));
-  g_state_deserializations = 0;
-  msg::DeviceState s;
-  s.device_id("dev-1");
-  for (unsigned long long i = 1; i <= 50; ++i) {
-    s.sequence_number(i);
-    ASSERT_TRUE((*w)->write(s));
-  }
-  int taken = 0;
-  const auto end = std::chrono::steady_clock::now() + 10s;
-  while (taken < 50 && std::chrono::steady_clock::now() < end) {
-    (*r)->wait(100ms);
-    taken += static_cast<int>((*r)->take([](const msg::DeviceState&, const auto&) {}));
-  }
-  EXPECT_EQ(taken, 50);
-  EXPECT_EQ(g_state_deserializations.load(), taken) << "the reader computed keys itself: no inline key hash";
 }
 
 TEST(Dds, TransientLocalReachesLateJoiner) {
@@ -298,18 +244,6 @@ TEST(DdsProfiles, KeyedEndpointsHoldMoreThanTenDevices) {
     ++readers;
   }
   EXPECT_GE(readers, 14) << "reader profiles found in " << default_profiles_file();
-}
-
-// The state readers ask for inline QoS (the key hash beside the sample):
-// see StateReaderDeserializesEachSampleOnce.
-TEST(DdsProfiles, StateReadersExpectInlineQos) {
-  namespace xp = eprosima::fastrtps::xmlparser;
-  ASSERT_EQ(xp::XMLProfileManager::loadXMLFile(default_profiles_file()), xp::XMLP_ret::XML_OK) << default_profiles_file();
-  for (const char* name : {"device_state", "device_state_recorder"}) {
-    eprosima::fastrtps::SubscriberAttributes sub;
-    ASSERT_EQ(xp::XMLProfileManager::fillSubscriberAttributes(name, sub, false), xp::XMLP_ret::XML_OK) << name;
-    EXPECT_TRUE(sub.expectsInlineQos) << "reader profile " << name;
-  }
 }
 
 }  // namespace
