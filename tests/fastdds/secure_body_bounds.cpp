@@ -32,8 +32,6 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
-#include <fastdds/rtps/transport/ChainingTransport.h>
-#include <fastdds/rtps/transport/ChainingTransportDescriptor.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/attributes/LibrarySettingsAttributes.h>
 #include <fastrtps/utils/IPLocator.h>
@@ -48,7 +46,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <filesystem>
+#include <functional>
 #include <memory>
 #include <regex>
 #include <string>
@@ -56,6 +54,7 @@
 #include <vector>
 
 #include "devicePubSubTypes.h"
+#include "tests/fastdds/support/hook_transport.hpp"
 #include "tests/fastdds/support/secure_pki.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
@@ -100,20 +99,12 @@ const uint8_t* datagram_at_page_end(uint32_t& size) {
   return at;
 }
 
-struct InjectingDescriptor;
-
-class InjectingTransport : public eprosima::fastdds::rtps::ChainingTransport {
- public:
-  explicit InjectingTransport(const InjectingDescriptor& d);
-  eprosima::fastdds::rtps::TransportDescriptorInterface* get_configuration() override;
-
-  bool send(frtps::SenderResource* low, const frtps::octet* buf, uint32_t size, frtps::LocatorsIterator* b,
-            frtps::LocatorsIterator* e, const clk::time_point& timeout) override {
-    return low->send(buf, size, b, e, timeout);
-  }
-
-  void receive(eprosima::fastdds::rtps::TransportReceiverInterface* next, const frtps::octet* buf, uint32_t size,
-               const frtps::Locator_t& local, const frtps::Locator_t& remote) override {
+// The clinic's hooks: before the first datagram it receives once armed, the
+// crafted protected message.
+rehab::fastdds_test::TransportHooks injecting_hooks() {
+  rehab::fastdds_test::TransportHooks hooks;
+  hooks.receive = [](const frtps::octet* buf, uint32_t size,
+                     const std::function<void(const frtps::octet*, uint32_t)>& deliver) {
     if (g_armed.load() && !g_delivered.exchange(true)) {
       uint32_t n = 0;
       const uint8_t* d = datagram_at_page_end(n);
@@ -121,30 +112,14 @@ class InjectingTransport : public eprosima::fastdds::rtps::ChainingTransport {
         std::printf("delivering a protected message of %u bytes announcing %u protected bytes\n", n,
                     kAnnouncedProtectedBytes);
         std::fflush(stdout);
-        next->OnDataReceived(d, n, local, remote);
+        deliver(d, n);
         std::printf("the clinic's receiver returned\n");
         std::fflush(stdout);
       }
     }
-    next->OnDataReceived(buf, size, local, remote);
-  }
-
- private:
-  std::shared_ptr<InjectingDescriptor> descriptor_;
-};
-
-struct InjectingDescriptor : eprosima::fastdds::rtps::ChainingTransportDescriptor {
-  explicit InjectingDescriptor(std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> low)
-      : ChainingTransportDescriptor(low) {}
-  eprosima::fastdds::rtps::TransportInterface* create_transport() const override {
-    return new InjectingTransport(*this);
-  }
-};
-
-InjectingTransport::InjectingTransport(const InjectingDescriptor& d)
-    : ChainingTransport(d), descriptor_(std::make_shared<InjectingDescriptor>(d)) {}
-eprosima::fastdds::rtps::TransportDescriptorInterface* InjectingTransport::get_configuration() {
-  return descriptor_.get();
+    deliver(buf, size);
+  };
+  return hooks;
 }
 
 struct Side {
@@ -161,7 +136,8 @@ bool setup(Side& s, bool clinic, const std::string& pki) {
   auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
   udp->interfaceWhiteList.emplace_back("127.0.0.1");
   if (clinic) {
-    q.transport().user_transports.push_back(std::make_shared<InjectingDescriptor>(udp));
+    q.transport().user_transports.push_back(
+        std::make_shared<rehab::fastdds_test::HookTransportDescriptor>(udp, injecting_hooks()));
   } else {
     q.transport().user_transports.push_back(udp);
   }
@@ -263,18 +239,5 @@ int check(const std::string& pki) {
 }  // namespace
 
 int main() {
-  const char* env_src = std::getenv("REHAB_SOURCE_DIR");
-  const std::string src = env_src ? env_src : REHAB_SOURCE_DIR_DEFAULT;
-  char tmpl[] = "/tmp/rehab-secure-body.XXXXXX";
-  if (mkdtemp(tmpl) == nullptr) return 3;
-  const std::string dir = tmpl, pki = dir + "/pki";
-  int rc = 3;
-  if (rehab::fastdds_test::make_pki(src, pki, {"body-1"})) {
-    rc = check(pki);
-  } else {
-    std::fprintf(stderr, "set-up failed (rehab-pki from %s)\n", src.c_str());
-  }
-  std::filesystem::remove_all(dir);
-  std::printf("%s (exit %d)\n", rc == 0 ? "passed" : "FAILED", rc);
-  return rc;
+  return rehab::fastdds_test::with_throwaway_pki("secure-body", {"body-1"}, REHAB_SOURCE_DIR_DEFAULT, check);
 }

@@ -36,13 +36,10 @@
 #include <fastdds/dds/subscriber/DataReader.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
-#include <fastdds/rtps/transport/ChainingTransport.h>
-#include <fastdds/rtps/transport/ChainingTransportDescriptor.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/attributes/LibrarySettingsAttributes.h>
 #include <fastrtps/utils/IPLocator.h>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
-#include <unistd.h>
 
 #include <array>
 #include <atomic>
@@ -51,12 +48,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
 
 #include "devicePubSubTypes.h"
+#include "tests/fastdds/support/hook_transport.hpp"
 #include "tests/fastdds/support/secure_pki.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
@@ -112,44 +110,6 @@ void inspect(Seen& seen, const uint8_t* d, uint32_t n) {
   }
 }
 
-struct CountingDescriptor;
-
-class CountingTransport : public eprosima::fastdds::rtps::ChainingTransport {
- public:
-  CountingTransport(const CountingDescriptor& d, int who);
-  eprosima::fastdds::rtps::TransportDescriptorInterface* get_configuration() override;
-
-  bool send(frtps::SenderResource* low, const frtps::octet* buf, uint32_t size, frtps::LocatorsIterator* b,
-            frtps::LocatorsIterator* e, const clk::time_point& timeout) override {
-    return low->send(buf, size, b, e, timeout);
-  }
-
-  void receive(eprosima::fastdds::rtps::TransportReceiverInterface* next, const frtps::octet* buf, uint32_t size,
-               const frtps::Locator_t& local, const frtps::Locator_t& remote) override {
-    inspect(g_seen[static_cast<size_t>(who_)], buf, size);
-    next->OnDataReceived(buf, size, local, remote);
-  }
-
- private:
-  int who_;
-  std::shared_ptr<CountingDescriptor> descriptor_;
-};
-
-struct CountingDescriptor : eprosima::fastdds::rtps::ChainingTransportDescriptor {
-  CountingDescriptor(std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> low, int who_)
-      : ChainingTransportDescriptor(low), who(who_) {}
-  eprosima::fastdds::rtps::TransportInterface* create_transport() const override {
-    return new CountingTransport(*this, who);
-  }
-  int who;
-};
-
-CountingTransport::CountingTransport(const CountingDescriptor& d, int who)
-    : ChainingTransport(d), who_(who), descriptor_(std::make_shared<CountingDescriptor>(d)) {}
-eprosima::fastdds::rtps::TransportDescriptorInterface* CountingTransport::get_configuration() {
-  return descriptor_.get();
-}
-
 struct Side {
   fdds::DomainParticipant* p = nullptr;
   fdds::DataWriter* w = nullptr;
@@ -164,7 +124,13 @@ bool setup(Side& s, int who, const std::string& pki) {
   q.transport().use_builtin_transports = false;
   auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
   udp->interfaceWhiteList.emplace_back("127.0.0.1");
-  q.transport().user_transports.push_back(std::make_shared<CountingDescriptor>(udp, who));
+  rehab::fastdds_test::TransportHooks hooks;
+  hooks.receive = [who](const frtps::octet* buf, uint32_t size,
+                        const std::function<void(const frtps::octet*, uint32_t)>& deliver) {
+    inspect(g_seen[static_cast<size_t>(who)], buf, size);
+    deliver(buf, size);
+  };
+  q.transport().user_transports.push_back(std::make_shared<rehab::fastdds_test::HookTransportDescriptor>(udp, hooks));
   for (int id = 0; id < kParticipants; ++id) {
     frtps::Locator_t peer;
     frtps::IPLocator::setIPv4(peer, "127.0.0.1");
@@ -261,18 +227,5 @@ int check(const std::string& pki) {
 }  // namespace
 
 int main() {
-  const char* env_src = std::getenv("REHAB_SOURCE_DIR");
-  const std::string src = env_src ? env_src : REHAB_SOURCE_DIR_DEFAULT;
-  char tmpl[] = "/tmp/rehab-secure-destination.XXXXXX";
-  if (mkdtemp(tmpl) == nullptr) return 3;
-  const std::string dir = tmpl, pki = dir + "/pki";
-  int rc = 3;
-  if (rehab::fastdds_test::make_pki(src, pki, {"dest-1"})) {
-    rc = check(pki);
-  } else {
-    std::fprintf(stderr, "set-up failed (rehab-pki from %s)\n", src.c_str());
-  }
-  std::filesystem::remove_all(dir);
-  std::printf("%s (exit %d)\n", rc == 0 ? "passed" : "FAILED", rc);
-  return rc;
+  return rehab::fastdds_test::with_throwaway_pki("secure-destination", {"dest-1"}, REHAB_SOURCE_DIR_DEFAULT, check);
 }

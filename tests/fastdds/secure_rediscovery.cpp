@@ -51,8 +51,6 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
-#include <fastdds/rtps/transport/ChainingTransport.h>
-#include <fastdds/rtps/transport/ChainingTransportDescriptor.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/attributes/LibrarySettingsAttributes.h>
 #include <fastrtps/utils/IPLocator.h>
@@ -65,6 +63,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <sys/wait.h>
@@ -75,6 +74,7 @@
 #include <vector>
 
 #include "devicePubSubTypes.h"
+#include "tests/fastdds/support/hook_transport.hpp"
 #include "tests/fastdds/support/secure_pki.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
@@ -140,15 +140,10 @@ struct Rules {
 Rules g_rules;
 int g_lease_s = 5;
 
-struct FilterDescriptor;
-
-class FilterTransport : public eprosima::fastdds::rtps::ChainingTransport {
- public:
-  FilterTransport(const FilterDescriptor& d, int who);
-  eprosima::fastdds::rtps::TransportDescriptorInterface* get_configuration() override;
-
-  bool send(frtps::SenderResource* low, const frtps::octet* buf, uint32_t size, frtps::LocatorsIterator* b,
-            frtps::LocatorsIterator* e, const clk::time_point& timeout) override {
+// Datagrams through the rules of g_rules; `who` 0: the home, 1: the clinic.
+rehab::fastdds_test::TransportHooks filter_hooks(int who) {
+  rehab::fastdds_test::TransportHooks hooks;
+  hooks.send = [who](const frtps::octet* buf, uint32_t size) {
     const Kind k = classify(buf, size);
     if (std::getenv("PROBE_TRACE") != nullptr) {
       std::string ids;
@@ -162,58 +157,39 @@ class FilterTransport : public eprosima::fastdds::rtps::ChainingTransport {
         if (len == 0) break;
         pos += 4 + len;
       }
-      std::printf("  send %s %s %u:%s\n", who_ == 0 ? "home" : "clinic", kind_name(k), size, ids.c_str());
+      std::printf("  send %s %s %u:%s\n", who == 0 ? "home" : "clinic", kind_name(k), size, ids.c_str());
     }
     {
       std::lock_guard<std::mutex> g(g_rules.mutex);
       const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(clk::now() - g_rules.start).count();
       bool drop = false;
-      if (k == Kind::kVolatileData && g_rules.drop_vol_data[who_] > 0) {
-        --g_rules.drop_vol_data[who_];
+      if (k == Kind::kVolatileData && g_rules.drop_vol_data[who] > 0) {
+        --g_rules.drop_vol_data[who];
         drop = true;
       }
-      if (k == Kind::kRtpsProtected && ms < g_rules.drop_rtps_ms[who_]) drop = true;
-      if (ms >= g_rules.drop_all_from_ms[who_] && ms < g_rules.drop_all_until_ms[who_]) {
-        ++g_rules.dropped[who_];
-        return true;  // an outage: not printed
+      if (k == Kind::kRtpsProtected && ms < g_rules.drop_rtps_ms[who]) drop = true;
+      if (ms >= g_rules.drop_all_from_ms[who] && ms < g_rules.drop_all_until_ms[who]) {
+        ++g_rules.dropped[who];
+        return false;  // an outage: not printed
       }
       if (drop) {
-        ++g_rules.dropped[who_];
+        ++g_rules.dropped[who];
         std::printf("  [%5lld ms] dropped %s datagram of %u bytes from %s\n", static_cast<long long>(ms),
-                    kind_name(k), size, who_ == 0 ? "home" : "clinic");
-        return true;
+                    kind_name(k), size, who == 0 ? "home" : "clinic");
+        return false;
       }
     }
-    return low->send(buf, size, b, e, timeout);
-  }
-
-  void receive(eprosima::fastdds::rtps::TransportReceiverInterface* next, const frtps::octet* buf, uint32_t size,
-               const frtps::Locator_t& local, const frtps::Locator_t& remote) override {
+    return true;
+  };
+  hooks.receive = [who](const frtps::octet* buf, uint32_t size,
+                        const std::function<void(const frtps::octet*, uint32_t)>& deliver) {
     const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(clk::now() - g_rules.start).count();
-    if (g_rules.delay_rx_ms[who_] > 0 && ms >= g_rules.delay_rx_from_ms[who_] && ms < g_rules.delay_rx_until_ms[who_]) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(g_rules.delay_rx_ms[who_]));
+    if (g_rules.delay_rx_ms[who] > 0 && ms >= g_rules.delay_rx_from_ms[who] && ms < g_rules.delay_rx_until_ms[who]) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(g_rules.delay_rx_ms[who]));
     }
-    next->OnDataReceived(buf, size, local, remote);
-  }
-
- private:
-  int who_;
-  std::shared_ptr<FilterDescriptor> descriptor_;
-};
-
-struct FilterDescriptor : eprosima::fastdds::rtps::ChainingTransportDescriptor {
-  FilterDescriptor(std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> low, int who_)
-      : ChainingTransportDescriptor(low), who(who_) {}
-  eprosima::fastdds::rtps::TransportInterface* create_transport() const override {
-    return new FilterTransport(*this, who);
-  }
-  int who;
-};
-
-FilterTransport::FilterTransport(const FilterDescriptor& d, int who)
-    : ChainingTransport(d), who_(who), descriptor_(std::make_shared<FilterDescriptor>(d)) {}
-eprosima::fastdds::rtps::TransportDescriptorInterface* FilterTransport::get_configuration() {
-  return descriptor_.get();
+    deliver(buf, size);
+  };
+  return hooks;
 }
 
 fdds::DomainParticipant* make_participant(const std::string& bundle, int who) {
@@ -223,7 +199,8 @@ fdds::DomainParticipant* make_participant(const std::string& bundle, int who) {
   q.transport().use_builtin_transports = false;
   auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
   udp->interfaceWhiteList.emplace_back("127.0.0.1");
-  q.transport().user_transports.push_back(std::make_shared<FilterDescriptor>(udp, who));
+  q.transport().user_transports.push_back(
+      std::make_shared<rehab::fastdds_test::HookTransportDescriptor>(udp, filter_hooks(who)));
   for (int id = 0; id < 2; ++id) {
     frtps::Locator_t peer;
     frtps::IPLocator::setIPv4(peer, "127.0.0.1");

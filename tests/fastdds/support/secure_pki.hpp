@@ -5,9 +5,13 @@
 
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 
+#include <stdlib.h>
 #include <sys/wait.h>
 
+#include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -46,6 +50,29 @@ inline void add_builtin_security(eprosima::fastdds::dds::DomainParticipantQos& q
   set(c + "permissions_ca", "file://" + bundle + "/permissions_ca.pem");
   set(c + "governance", "file://" + bundle + "/governance.p7s");
   set(c + "permissions", "file://" + bundle + "/permissions.p7s");
+}
+
+// A test's whole run: a throwaway PKI (the clinic and device_ids) in a
+// temporary directory named after `name`, made with the rehab-pki of
+// REHAB_SOURCE_DIR (else source_dir), then check(pki dir), then the
+// directory removed. Returns check's exit code, 3 if the set-up failed, and
+// prints the verdict.
+inline int with_throwaway_pki(const std::string& name, const std::vector<std::string>& device_ids,
+                              const char* source_dir, const std::function<int(const std::string&)>& check) {
+  const char* env_src = std::getenv("REHAB_SOURCE_DIR");
+  const std::string src = env_src ? env_src : source_dir;
+  std::string tmpl = "/tmp/rehab-" + name + ".XXXXXX";
+  if (mkdtemp(tmpl.data()) == nullptr) return 3;
+  const std::string pki = tmpl + "/pki";
+  int rc = 3;
+  if (make_pki(src, pki, device_ids)) {
+    rc = check(pki);
+  } else {
+    std::fprintf(stderr, "set-up failed (rehab-pki from %s)\n", src.c_str());
+  }
+  std::filesystem::remove_all(tmpl);
+  std::printf("%s (exit %d)\n", rc == 0 ? "passed" : "FAILED", rc);
+  return rc;
 }
 
 }  // namespace rehab::fastdds_test
