@@ -5,6 +5,9 @@ if(NOT REHAB_FUZZ_ENABLED)
 endif()
 # The router needs the names of two DDS enumerations (idl/names.cpp): the
 # generated headers only, not the generated types' code (rehab_idl_headers).
+# They include Fast DDS's header-only fixed_size_string.hpp: the include
+# directories of fastcdr and of the Fast DDS the build uses (on a machine
+# without Debian's libfastrtps-dev nothing else provides it).
 set(_svc ${PROJECT_SOURCE_DIR}/clinic/service)
 set(_api ${PROJECT_SOURCE_DIR}/clinic/api)
 rehab_fuzz_objects(fuzz_objects_clinic_api
@@ -18,7 +21,7 @@ rehab_fuzz_objects(fuzz_objects_clinic_api
   LIBS tl::expected nlohmann_json::nlohmann_json PkgConfig::SODIUM SQLite::SQLite3 date::date-tz)
 target_include_directories(fuzz_objects_clinic_api SYSTEM PRIVATE
   ${PROJECT_BINARY_DIR}/idl/generated ${PROJECT_BINARY_DIR}/idl/generated/rehab/msg
-  $<TARGET_PROPERTY:fastcdr,INTERFACE_INCLUDE_DIRECTORIES>)
+  $<TARGET_PROPERTY:fastcdr,INTERFACE_INCLUDE_DIRECTORIES> $<TARGET_PROPERTY:fastrtps,INTERFACE_INCLUDE_DIRECTORIES>)
 add_dependencies(fuzz_objects_clinic_api rehab_idl_headers)
 rehab_fuzz_target(fuzz_clinic_api SOURCE fuzz_clinic_api.cpp CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus
   OBJECTS fuzz_objects_clinic_api fuzz_objects_plan fuzz_objects_doc
