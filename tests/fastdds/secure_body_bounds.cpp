@@ -32,9 +32,7 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
-#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/attributes/LibrarySettingsAttributes.h>
-#include <fastrtps/utils/IPLocator.h>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <sys/mman.h>
 #include <unistd.h>
@@ -129,24 +127,9 @@ struct Side {
 };
 
 bool setup(Side& s, bool clinic, const std::string& pki) {
-  fdds::DomainParticipantQos q;
-  q.name(clinic ? "body-clinic" : "body-home");
-  q.wire_protocol().participant_id = clinic ? 0 : 1;
-  q.transport().use_builtin_transports = false;
-  auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
-  udp->interfaceWhiteList.emplace_back("127.0.0.1");
-  if (clinic) {
-    q.transport().user_transports.push_back(
-        std::make_shared<rehab::fastdds_test::HookTransportDescriptor>(udp, injecting_hooks()));
-  } else {
-    q.transport().user_transports.push_back(udp);
-  }
-  for (int id = 0; id < 2; ++id) {
-    frtps::Locator_t peer;
-    frtps::IPLocator::setIPv4(peer, "127.0.0.1");
-    peer.port = static_cast<uint32_t>(7410 + 2 * id);
-    q.wire_protocol().builtin.initialPeersList.push_back(peer);
-  }
+  const rehab::fastdds_test::TransportHooks hooks = injecting_hooks();
+  fdds::DomainParticipantQos q =
+      rehab::fastdds_test::loopback_udp_qos(clinic ? "body-clinic" : "body-home", clinic ? 0 : 1, 2, clinic ? &hooks : nullptr);
   rehab::fastdds_test::add_builtin_security(q, pki + (clinic ? "/identities/clinic" : "/identities/device-body-1"));
   s.p = fdds::DomainParticipantFactory::get_instance()->create_participant(0, q);
   if (s.p == nullptr) return false;

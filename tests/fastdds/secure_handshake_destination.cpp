@@ -36,9 +36,7 @@
 #include <fastdds/dds/subscriber/DataReader.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
-#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/attributes/LibrarySettingsAttributes.h>
-#include <fastrtps/utils/IPLocator.h>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 
 #include <array>
@@ -118,25 +116,14 @@ struct Side {
 
 bool setup(Side& s, int who, const std::string& pki) {
   const bool clinic = who == 0;
-  fdds::DomainParticipantQos q;
-  q.name(clinic ? "destination-clinic" : "destination-home-" + std::to_string(who));
-  q.wire_protocol().participant_id = who;
-  q.transport().use_builtin_transports = false;
-  auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
-  udp->interfaceWhiteList.emplace_back("127.0.0.1");
   rehab::fastdds_test::TransportHooks hooks;
   hooks.receive = [who](const frtps::octet* buf, uint32_t size,
                         const std::function<void(const frtps::octet*, uint32_t)>& deliver) {
     inspect(g_seen[static_cast<size_t>(who)], buf, size);
     deliver(buf, size);
   };
-  q.transport().user_transports.push_back(std::make_shared<rehab::fastdds_test::HookTransportDescriptor>(udp, hooks));
-  for (int id = 0; id < kParticipants; ++id) {
-    frtps::Locator_t peer;
-    frtps::IPLocator::setIPv4(peer, "127.0.0.1");
-    peer.port = static_cast<uint32_t>(7410 + 2 * id);
-    q.wire_protocol().builtin.initialPeersList.push_back(peer);
-  }
+  fdds::DomainParticipantQos q = rehab::fastdds_test::loopback_udp_qos(
+      clinic ? "destination-clinic" : "destination-home-" + std::to_string(who), who, kParticipants, &hooks);
   rehab::fastdds_test::add_builtin_security(q, pki + (clinic ? "/identities/clinic" : "/identities/device-dest-1"));
   s.p = fdds::DomainParticipantFactory::get_instance()->create_participant(0, q);
   if (s.p == nullptr) return false;

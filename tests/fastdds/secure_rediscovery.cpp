@@ -51,9 +51,7 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
-#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/attributes/LibrarySettingsAttributes.h>
-#include <fastrtps/utils/IPLocator.h>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 
 #include <algorithm>
@@ -193,20 +191,9 @@ rehab::fastdds_test::TransportHooks filter_hooks(int who) {
 }
 
 fdds::DomainParticipant* make_participant(const std::string& bundle, int who) {
-  fdds::DomainParticipantQos q;
-  q.name(who == 0 ? "probe-home" : "probe-clinic");
-  q.wire_protocol().participant_id = who;
-  q.transport().use_builtin_transports = false;
-  auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
-  udp->interfaceWhiteList.emplace_back("127.0.0.1");
-  q.transport().user_transports.push_back(
-      std::make_shared<rehab::fastdds_test::HookTransportDescriptor>(udp, filter_hooks(who)));
-  for (int id = 0; id < 2; ++id) {
-    frtps::Locator_t peer;
-    frtps::IPLocator::setIPv4(peer, "127.0.0.1");
-    peer.port = static_cast<uint32_t>(7410 + 2 * id);
-    q.wire_protocol().builtin.initialPeersList.push_back(peer);
-  }
+  const rehab::fastdds_test::TransportHooks hooks = filter_hooks(who);
+  fdds::DomainParticipantQos q =
+      rehab::fastdds_test::loopback_udp_qos(who == 0 ? "probe-home" : "probe-clinic", who, 2, &hooks);
   // The leases of rehab_wan_secure (deploy/dds/rehab_profiles.xml).
   q.wire_protocol().builtin.discovery_config.leaseDuration = {g_lease_s, 0};
   q.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod = {1, 0};
