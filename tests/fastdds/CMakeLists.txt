@@ -75,6 +75,13 @@ rehab_test(test_fastdds_malformed_rtps SOURCES test_malformed_rtps.cpp LIBS reha
 # to open the window every time; on the inject transport (no sockets).
 rehab_test(test_fastdds_writer_history_reuse SOURCES test_writer_history_reuse.cpp LIBS rehab::fastdds_test_rig
   LABELS dds TIMEOUT 60)
+
+# A remote participant dropped (its lease expiring) while the receive thread
+# is still discovering it (patch 0023): the removal waits for the discovery,
+# nothing stays matched with the dropped participant. The user's listener
+# holds the discovery open; on the inject transport (no sockets).
+rehab_test(test_fastdds_pdp_removal_during_discovery SOURCES test_pdp_removal_during_discovery.cpp
+  LIBS rehab::fastdds_test_rig LABELS dds TIMEOUT 60)
 add_subdirectory(fuzz)
 # The PDP lease-check race (patch 0004): remote participants removed by their
 # goodbye while their lease callback runs. heavy: 40 s of one core.

@@ -39,51 +39,6 @@ std::array<uint8_t, 12> prefix_of(uint32_t i) {
           static_cast<uint8_t>(i >> 8), static_cast<uint8_t>(i)};
 }
 
-rf::Bytes guid_of(const std::array<uint8_t, 12>& prefix) {
-  rf::Bytes g;
-  g.raw(prefix.data(), prefix.size()).u8(0).u8(0).u8(1).u8(0xc1);
-  return g;
-}
-
-rf::Bytes spdp_body(uint64_t sn) {
-  rf::Bytes d;
-  d.u16(0).u16(16);
-  d.u8(0).u8(0x01).u8(0x00).u8(0xc7);  // SPDP reader
-  d.u8(0).u8(0x01).u8(0x00).u8(0xc2);  // SPDP writer
-  d.sn(sn);
-  return d;
-}
-
-// A DATA(p) announcing the participant with a 1 ms lease.
-std::vector<uint8_t> announce(const std::array<uint8_t, 12>& prefix) {
-  rf::Bytes pl;
-  pl.u8(0).u8(3).u16(0);
-  rf::param(pl, 0x0050, guid_of(prefix));                       // PID_PARTICIPANT_GUID
-  rf::param(pl, 0x0015, rf::Bytes{}.u8(2).u8(3));               // PID_PROTOCOL_VERSION
-  rf::param(pl, 0x0016, rf::Bytes{}.u8(1).u8(15));              // PID_VENDORID
-  rf::param(pl, 0x0002, rf::Bytes{}.u32(0).u32(4'294'967));     // PID_PARTICIPANT_LEASE_DURATION, 1 ms
-  rf::Bytes locator;
-  locator.u32(1).u32(7999).u32(0).u32(0).u32(0).u8(127).u8(0).u8(0).u8(1);  // UDPv4 127.0.0.1:7999
-  rf::param(pl, 0x0032, locator);                               // PID_METATRAFFIC_UNICAST_LOCATOR
-  rf::param(pl, 0x0031, locator);                               // PID_DEFAULT_UNICAST_LOCATOR
-  rf::param(pl, 0x0058, rf::Bytes{}.u32(0x3f));                 // PID_BUILTIN_ENDPOINT_SET: SPDP, SEDP
-  pl.u16(0x0001).u16(0);
-  rf::Bytes m = rf::rtps_header(prefix);
-  rf::submessage(m, 0x15, 0x04, spdp_body(1).raw(pl));
-  return m.b;
-}
-
-// Its goodbye: DATA(p) with inline QoS, key hash and status disposed|unregistered.
-std::vector<uint8_t> goodbye(const std::array<uint8_t, 12>& prefix) {
-  rf::Bytes qos;
-  rf::param(qos, 0x0070, guid_of(prefix));                       // PID_KEY_HASH
-  rf::param(qos, 0x0071, rf::Bytes{}.u8(0).u8(0).u8(0).u8(3));   // PID_STATUS_INFO
-  qos.u16(0x0001).u16(0);
-  rf::Bytes m = rf::rtps_header(prefix);
-  rf::submessage(m, 0x15, 0x02, spdp_body(2).raw(qos));
-  return m.b;
-}
-
 // Counts what the target makes of the remote participants.
 struct Counter : eprosima::fastdds::dds::DomainParticipantListener {
   std::atomic<uint32_t> discovered{0}, removed{0}, dropped{0};
@@ -126,13 +81,13 @@ int main(int argc, char** argv) {
     }
     const uint32_t n = std::min<uint32_t>(batch, attempts - done);
     for (uint32_t k = 0; k < n; ++k) {
-      deliver(announce(prefix_of(done + k + 1)));
+      deliver(rf::spdp_announcement(prefix_of(done + k + 1), 0, 4'294'967, 7999));  // 1 ms lease
     }
     const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(delay_us(rng));
     while (std::chrono::steady_clock::now() < until) {
     }
     for (uint32_t k = 0; k < n; ++k) {
-      deliver(goodbye(prefix_of(done + k + 1)));
+      deliver(rf::spdp_goodbye(prefix_of(done + k + 1)));
     }
     const uint32_t before = done;
     done += n;

@@ -591,6 +591,60 @@ TEST(FastddsMalformedRtps, StatisticsSubmessageNotLastIsIgnored) {
   expect_survives("statistics submessage before a PAD", run_child([&] { return spdp_case(datagram); }), false);
 }
 
+// A DATA(p) named `name` whose PID_PROPERTY_LIST holds one property, its
+// value "v" sized 1 (with_nul: 2, the NUL included).
+std::vector<uint8_t> spdp_with_property(uint8_t last, const std::string& name, bool with_nul) {
+  const std::array<uint8_t, 12> prefix{0x01, 0x0f, 0x52, 0x48, 0x4c, 0x4b, 0, 0, 0, 0, 0, last};
+  Bytes properties;
+  properties.u32(1).str("rehab.key");
+  if (with_nul) {
+    properties.str("v");
+  } else {
+    properties.u32(1).u8('v').align4();
+  }
+  Bytes pl;
+  pl.u8(0).u8(3).u16(0);
+  param(pl, 0x0050, rf::participant_guid(prefix));  // PID_PARTICIPANT_GUID
+  param(pl, 0x0015, Bytes{}.u8(2).u8(3));           // PID_PROTOCOL_VERSION
+  param(pl, 0x0016, Bytes{}.u8(1).u8(15));          // PID_VENDORID
+  param(pl, 0x0002, Bytes{}.u32(100).u32(0));       // PID_PARTICIPANT_LEASE_DURATION
+  Bytes locator;
+  locator.u32(1).u32(7998).u32(0).u32(0).u32(0).u8(127).u8(0).u8(0).u8(1);
+  param(pl, 0x0032, locator);                       // PID_METATRAFFIC_UNICAST_LOCATOR
+  param(pl, 0x0062, Bytes{}.str(name));             // PID_ENTITY_NAME
+  param(pl, 0x0059, properties);                    // PID_PROPERTY_LIST
+  pl.u16(0x0001).u16(0);
+  Bytes m = rtps_header(prefix);
+  submessage(m, 0x15, 0x04, rf::spdp_data_body(1).raw(pl));
+  return m.b;
+}
+
+// Patch 0022: a property string holds its NUL within its size, else the
+// DATA(p) is refused (ParameterProperty_t reads the strings with strlen, past
+// the list when the NUL is missing). The same DATA(p) with the NUL is
+// discovered: the case proves the refusal is the string's doing.
+TEST(FastddsMalformedRtps, PropertyStringWithoutItsNulIsRefused) {
+  const auto r = run_child([] {
+    auto& target = *new rf::RtpsRig(rf::kTargetPrefix, 0, "target");
+    auto* names = new DiscoveredNames();
+    target.participant->set_listener(names);
+    for (const auto& d : {spdp_with_property(0x71, "with-nul", true), spdp_with_property(0x72, "no-nul", false)}) {
+      rf::InjectHub::instance().deliver(rf::kMetatrafficMulticastPort, d.data(), static_cast<uint32_t>(d.size()));
+    }
+    if (!wait_for([&] { return names->has("with-nul"); }, 5s)) {
+      std::printf("the DATA(p) with its NUL was not discovered\n");
+      return 3;
+    }
+    if (names->has("no-nul")) {
+      std::printf("the DATA(p) whose property value lacks its NUL was discovered\n");
+      return 4;
+    }
+    return 0;
+  });
+  std::printf("property string without its NUL: %s\n", r.describe().c_str());
+  EXPECT_TRUE(r.ok()) << r.describe() << " (3: control case not discovered; 4: the malformed one was)";
+}
+
 TEST(FastddsMalformedRtps, CdrReadersCheckLengthsBeforeUse) {
   namespace fr = eprosima::fastrtps::rtps;
   const auto r = run_child([] {
