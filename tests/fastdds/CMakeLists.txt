@@ -51,6 +51,13 @@ rehab_test(test_fastdds_tcp_bind_response SOURCES test_tcp_bind_response.cpp LIB
 rehab_test(test_fastdds_tcp_stalled_reader SOURCES test_tcp_stalled_reader.cpp LIBS rehab::idl fastrtps
   LABELS dds TIMEOUT 120)
 
+# A message whose processing blocks on one TCP connection (a listener
+# sleeping 6 s) does not stop the messages of another connection to the same
+# listening port (patch 0023): the port's receiver processes its connections
+# concurrently. About 12 s.
+rehab_test(test_fastdds_tcp_receive_concurrent SOURCES test_tcp_receive_concurrent.cpp LIBS rehab::idl fastrtps
+  LABELS dds TIMEOUT 90)
+
 rehab_test(test_fastdds_tcp_logical_port SOURCES test_tcp_logical_port.cpp LIBS rehab::idl fastrtps
   LABELS dds heavy TIMEOUT 240)
 if(TARGET test_fastdds_tcp_logical_port)
