@@ -53,8 +53,8 @@ rehab_test(test_fastdds_tcp_stalled_reader SOURCES test_tcp_stalled_reader.cpp L
 
 # A message whose processing blocks on one TCP connection (a listener
 # sleeping 6 s) does not stop the messages of another connection to the same
-# listening port (patch 0023): the port's receiver processes its connections
-# concurrently. About 12 s.
+# listening port (patch 0024): the port's receiver processes its connections
+# concurrently. About 8 s.
 rehab_test(test_fastdds_tcp_receive_concurrent SOURCES test_tcp_receive_concurrent.cpp LIBS rehab::idl fastrtps
   LABELS dds TIMEOUT 90)
 

@@ -1,4 +1,4 @@
-// Regression test of deploy/fastdds/patches/0023-tcp-receive-connections-concurrently.patch:
+// Regression test of deploy/fastdds/patches/0024-tcp-receive-connections-concurrently.patch:
 // a message whose processing blocks on one TCP connection does not stop the
 // messages arriving on another connection to the same listening port.
 //
