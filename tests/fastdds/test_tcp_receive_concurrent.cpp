@@ -40,6 +40,7 @@
 #include <thread>
 
 #include "rehab/msg/state_batchPubSubTypes.h"
+#include "tests/fastdds/support/batch_listener.hpp"
 #include "tests/fastdds/support/tcp_qos.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
@@ -61,41 +62,8 @@ constexpr auto kBound = 2s;
 constexpr const char* kTopicA = "rehab/test_tcp_receive_concurrent/a";
 constexpr const char* kTopicB = "rehab/test_tcp_receive_concurrent/b";
 
-class Listener : public fdds::DataReaderListener {
- public:
-  explicit Listener(bool blocks) : blocks_(blocks) {}
-
-  void on_data_available(fdds::DataReader* reader) override {
-    rehab::msg::DeviceStateBatch b;
-    fdds::SampleInfo info;
-    while (reader->take_next_sample(&b, &info) == ReturnCode_t::RETCODE_OK) {
-      if (!info.valid_data) continue;
-      received.fetch_add(1);
-      if (blocks_ && armed.exchange(false)) {
-        // The receive thread of A's connection at L, inside the processing
-        // of A's message.
-        blocking.store(true);
-        std::this_thread::sleep_for(kBlock);
-        blocking.store(false);
-        block_ended.store(true);
-      }
-    }
-  }
-
-  std::atomic<int> received{0};
-  std::atomic<bool> armed{false};
-  std::atomic<bool> blocking{false};
-  std::atomic<bool> block_ended{false};
-
- private:
-  bool blocks_;
-};
-
-fdds::Topic* make_topic(fdds::DomainParticipant* p, const char* name) {
-  fdds::TypeSupport type(new rehab::msg::DeviceStateBatchPubSubType());
-  type.register_type(p);
-  return p->create_topic(name, type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
-}
+using Listener = rehab::fastdds_test::BlockOnceListener;
+using rehab::fastdds_test::make_batch_topic;
 
 fdds::DataReaderQos reader_qos() {
   fdds::DataReaderQos q;
@@ -126,7 +94,7 @@ Client make_client(const char* name, const char* topic) {
       0, rehab::fastdds_test::loopback_tcp_qos(name, 0, kPort));
   if (c.participant == nullptr) return c;
   c.writer = c.participant->create_publisher(fdds::PUBLISHER_QOS_DEFAULT)
-                 ->create_datawriter(make_topic(c.participant, topic), writer_qos());
+                 ->create_datawriter(make_batch_topic(c.participant, topic), writer_qos());
   return c;
 }
 
@@ -164,10 +132,11 @@ TEST(FastddsTcpReceiveConcurrent, ABlockedConnectionDoesNotStopAnother) {
   fdds::DomainParticipant* l = fdds::DomainParticipantFactory::get_instance()->create_participant(
       0, rehab::fastdds_test::loopback_tcp_qos("receive-concurrent-l", kPort, 0));
   ASSERT_NE(l, nullptr);
-  Listener listener_a(true), listener_b(false);
+  Listener listener_a(std::chrono::duration_cast<std::chrono::milliseconds>(kBlock)),
+      listener_b(std::chrono::milliseconds(0));
   fdds::Subscriber* sub = l->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
-  fdds::DataReader* reader_a = sub->create_datareader(make_topic(l, kTopicA), reader_qos(), &listener_a);
-  fdds::DataReader* reader_b = sub->create_datareader(make_topic(l, kTopicB), reader_qos(), &listener_b);
+  fdds::DataReader* reader_a = sub->create_datareader(make_batch_topic(l, kTopicA), reader_qos(), &listener_a);
+  fdds::DataReader* reader_b = sub->create_datareader(make_batch_topic(l, kTopicB), reader_qos(), &listener_b);
   ASSERT_NE(reader_a, nullptr);
   ASSERT_NE(reader_b, nullptr);
 

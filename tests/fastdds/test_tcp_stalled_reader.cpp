@@ -42,6 +42,7 @@
 #include <thread>
 
 #include "rehab/msg/state_batchPubSubTypes.h"
+#include "tests/fastdds/support/batch_listener.hpp"
 #include "tests/fastdds/support/tcp_qos.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
@@ -59,32 +60,7 @@ constexpr int kBurst = 600;
 constexpr auto kPace = 5ms;
 constexpr auto kBurstLimit = 6s;
 
-class CountingListener : public fdds::DataReaderListener {
- public:
-  explicit CountingListener(bool stall) : stall_(stall) {}
-
-  void on_data_available(fdds::DataReader* reader) override {
-    rehab::msg::DeviceStateBatch b;
-    fdds::SampleInfo info;
-    while (reader->take_next_sample(&b, &info) == ReturnCode_t::RETCODE_OK) {
-      if (!info.valid_data) continue;
-      received.fetch_add(1);
-      if (stall_ && armed.exchange(false)) {
-        // This is the participant's TCP receive thread: it reads nothing
-        // from its socket until the callback returns.
-        std::this_thread::sleep_for(kStall);
-        stalled.store(true);
-      }
-    }
-  }
-
-  std::atomic<int> received{0};
-  std::atomic<bool> armed{false};
-  std::atomic<bool> stalled{false};
-
- private:
-  bool stall_;
-};
+using Listener = rehab::fastdds_test::BlockOnceListener;
 
 struct Peer {
   fdds::DomainParticipant* participant = nullptr;
@@ -93,12 +69,10 @@ struct Peer {
 };
 
 fdds::Topic* make_topic(fdds::DomainParticipant* p) {
-  fdds::TypeSupport type(new rehab::msg::DeviceStateBatchPubSubType());
-  type.register_type(p);
-  return p->create_topic("rehab/test_tcp_stalled_reader", type.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
+  return rehab::fastdds_test::make_batch_topic(p, "rehab/test_tcp_stalled_reader");
 }
 
-Peer make_reader(const char* name, CountingListener* listener) {
+Peer make_reader(const char* name, Listener* listener) {
   Peer peer;
   peer.participant = fdds::DomainParticipantFactory::get_instance()->create_participant(
       0, rehab::fastdds_test::loopback_tcp_qos(name, 0, kPort));
@@ -158,7 +132,8 @@ TEST(FastddsTcpStalledReader, AReaderThatStopsReadingDoesNotStopTheWriter) {
                  ->create_datawriter(make_topic(w.participant), wq);
   ASSERT_NE(w.writer, nullptr);
 
-  CountingListener stalled_listener(true), healthy_listener(false);
+  Listener stalled_listener(std::chrono::duration_cast<std::chrono::milliseconds>(kStall)),
+      healthy_listener(std::chrono::milliseconds(0));
   Peer s = make_reader("stalled-reader-s", &stalled_listener);
   Peer h = make_reader("stalled-reader-h", &healthy_listener);
   ASSERT_NE(s.reader, nullptr);
@@ -194,7 +169,7 @@ TEST(FastddsTcpStalledReader, AReaderThatStopsReadingDoesNotStopTheWriter) {
   // Let the healthy reader drain what it was sent.
   std::this_thread::sleep_for(500ms);
   const int healthy_during = healthy_listener.received.load() - healthy_before;
-  const bool still_stalled = !stalled_listener.stalled.load();
+  const bool still_stalled = !stalled_listener.block_ended.load();
   std::printf("burst of %d written in %.2f s, the healthy reader received %d of it, the stalled reader %s\n", kBurst,
               std::chrono::duration<double>(burst).count(), healthy_during,
               still_stalled ? "still stalled" : "no longer stalled");
@@ -204,7 +179,7 @@ TEST(FastddsTcpStalledReader, AReaderThatStopsReadingDoesNotStopTheWriter) {
 
   // After the stall, the stalled reader's connection still carries whole
   // messages.
-  ASSERT_TRUE(wait_until([&] { return stalled_listener.stalled.load(); }, kStall + 10s));
+  ASSERT_TRUE(wait_until([&] { return stalled_listener.block_ended.load(); }, kStall + 10s));
   const int stalled_after = stalled_listener.received.load();
   EXPECT_TRUE(wait_until(
       [&] {
