@@ -645,6 +645,24 @@ TEST(FastddsMalformedRtps, PropertyStringWithoutItsNulIsRefused) {
   EXPECT_TRUE(r.ok()) << r.describe() << " (3: control case not discovered; 4: the malformed one was)";
 }
 
+// Patch 0024: a participant without security leases no decode buffers; a
+// SEC_PREFIX submessage (or an SRTPS_PREFIX message), which its security
+// manager answers with "decoded" (no crypto plugin), must be dropped, not
+// read from a buffer that is not there (the first version of 0024: SIGSEGV
+// in readSubmessageHeader, found by the fuzz smoke).
+TEST(FastddsMalformedRtps, SecurePrefixToAnOpenParticipantIsDropped) {
+  Bytes sec = rtps_header(rf::kPeerPrefix);
+  submessage(sec, 0x31, 0, Bytes{}.u32(0).u32(0));  // SEC_PREFIX, 8 bytes
+  submessage(sec, 0x01, 0, Bytes{});                // PAD
+  const auto submessage_level = sec.b;
+  expect_survives("SEC_PREFIX to an open participant", run_child([&] { return spdp_case(submessage_level); }),
+                  false);
+  Bytes srtps = rtps_header(rf::kPeerPrefix);
+  submessage(srtps, 0x33, 0, Bytes{}.u32(0).u32(0));  // SRTPS_PREFIX
+  const auto message_level = srtps.b;
+  expect_survives("SRTPS_PREFIX to an open participant", run_child([&] { return spdp_case(message_level); }), false);
+}
+
 TEST(FastddsMalformedRtps, CdrReadersCheckLengthsBeforeUse) {
   namespace fr = eprosima::fastrtps::rtps;
   const auto r = run_child([] {
