@@ -117,18 +117,13 @@ std::vector<uint8_t> spdp_with_token(const Bytes& token) {
   const std::array<uint8_t, 12> prefix{0x01, 0x0f, 0x52, 0x48, 0x4c, 0x4b, 0, 0, 0, 0, 0, 0x66};
   Bytes pl;
   pl.u8(0).u8(3).u16(0);  // PL_CDR_LE encapsulation (big-endian id), options
-  param(pl, 0x0050, Bytes{}.raw(prefix.data(), 12).u8(0).u8(0).u8(1).u8(0xc1));  // PID_PARTICIPANT_GUID
+  param(pl, 0x0050, rf::participant_guid(prefix));                               // PID_PARTICIPANT_GUID
   param(pl, 0x0015, Bytes{}.u8(2).u8(3));                                        // PID_PROTOCOL_VERSION
   param(pl, 0x0016, Bytes{}.u8(1).u8(15));                                       // PID_VENDORID
   param(pl, 0x1001, token);                                                      // PID_IDENTITY_TOKEN
   pl.u16(0x0001).u16(0);                                                         // PID_SENTINEL
-  Bytes data;
-  data.u16(0).u16(16);                             // extraFlags, octetsToInlineQos
-  data.u8(0).u8(0x01).u8(0x00).u8(0xc7);           // SPDP reader
-  data.u8(0).u8(0x01).u8(0x00).u8(0xc2);           // SPDP writer
-  data.sn(1).raw(pl);
   Bytes m = rtps_header(prefix);
-  submessage(m, 0x15, 0x04, data);  // DATA, D flag
+  submessage(m, 0x15, 0x04, rf::spdp_data_body(1).raw(pl));  // DATA, D flag
   return m.b;
 }
 
