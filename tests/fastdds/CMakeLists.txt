@@ -58,6 +58,12 @@ rehab_test(test_fastdds_tcp_stalled_reader SOURCES test_tcp_stalled_reader.cpp L
 rehab_test(test_fastdds_tcp_receive_concurrent SOURCES test_tcp_receive_concurrent.cpp LIBS rehab::idl fastrtps
   LABELS dds TIMEOUT 90)
 
+# A keyed topic's samples carry the writer's key hash (patch 0025): the
+# reader deserializes each sample once, not once more to compute its key.
+# About 2 s.
+rehab_test(test_fastdds_key_hash SOURCES test_key_hash.cpp LIBS rehab::idl fastrtps
+  LABELS dds TIMEOUT 60)
+
 rehab_test(test_fastdds_tcp_logical_port SOURCES test_tcp_logical_port.cpp LIBS rehab::idl fastrtps
   LABELS dds heavy TIMEOUT 240)
 if(TARGET test_fastdds_tcp_logical_port)

@@ -1,8 +1,9 @@
-// RTPS interoperability: a Cyclone DDS publisher (built from the same IDL
-// with idlc) and a Fast DDS subscriber meet on domain 0 with default
+// RTPS interoperability with Cyclone DDS (its publisher and subscriber built
+// from the same IDL with idlc), both directions, on domain 0 with default
 // discovery. Runs inside a private network namespace (label dds).
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <string>
 #include <thread>
@@ -10,8 +11,8 @@
 #include "devicePubSubTypes.h"
 #include "device/dds/dds.hpp"
 
-#ifndef REHAB_CYCLONE_PUBLISHER
-#error "REHAB_CYCLONE_PUBLISHER must name the Cyclone publisher binary"
+#if !defined(REHAB_CYCLONE_PUBLISHER) || !defined(REHAB_CYCLONE_SUBSCRIBER)
+#error "REHAB_CYCLONE_PUBLISHER and REHAB_CYCLONE_SUBSCRIBER must name the Cyclone binaries"
 #endif
 
 namespace rehab::dds {
@@ -49,6 +50,43 @@ TEST(Interop, FastDdsReceivesCycloneDeviceState) {
   pub.join();
   EXPECT_EQ(last, static_cast<unsigned long long>(kCount));
   EXPECT_GT(received, kCount / 2);
+}
+
+// The other direction: the platform's device_state writer, whose DATA
+// submessages carry the key hash in their inline QoS (patch 0025), and a
+// Cyclone DDS reader, which must take every sample in order, fields intact.
+TEST(Interop, CycloneReceivesFastDdsDeviceState) {
+  ParticipantOptions o;
+  o.profile = "rehab_default";
+  auto p = Participant::create(o);
+  ASSERT_TRUE(p) << p.error().message;
+  auto w = (*p)->writer<msg::DeviceStatePubSubType>(topic::kDeviceState, "device_state");
+  ASSERT_TRUE(w) << w.error().message;
+
+  constexpr int kCount = 50;
+  const std::string cmd = std::string(REHAB_CYCLONE_SUBSCRIBER) + " fastdds-dev " + std::to_string(kCount) + " 20";
+  FILE* sub = ::popen(cmd.c_str(), "r");
+  ASSERT_NE(sub, nullptr);
+  ASSERT_TRUE((*w)->wait_matched(1, 10s)) << "the Cyclone reader did not match";
+  // Write once the Cyclone reader has matched the writer too: its first line.
+  std::string out;
+  char line[256];
+  while (out.find("matched") == std::string::npos && std::fgets(line, sizeof line, sub) != nullptr) out += line;
+  ASSERT_NE(out.find("cyclone_subscriber: matched"), std::string::npos) << out;
+  msg::DeviceState s;
+  s.device_id() = "fastdds-dev";
+  s.mode(msg::EXERCISE_MODE_PASSIVE_TRAJECTORY);
+  s.force_N()[2] = -2.5;
+  for (int i = 1; i <= kCount; ++i) {
+    s.sequence_number(static_cast<unsigned long long>(i));
+    s.joint_position_si()[0] = 0.001 * i;
+    ASSERT_TRUE((*w)->write(s));
+    std::this_thread::sleep_for(2ms);
+  }
+  while (std::fgets(line, sizeof line, sub) != nullptr) out += line;
+  const int status = ::pclose(sub);
+  EXPECT_EQ(status, 0) << out;
+  EXPECT_NE(out.find("received 50, last sequence 50, out of order 0, wrong fields 0"), std::string::npos) << out;
 }
 
 }  // namespace
