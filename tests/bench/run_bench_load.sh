@@ -34,11 +34,14 @@
 # Schedule: patients are added while the fleet starts; the fleet runs a
 # session per device for --seconds; every device is prescribed twice
 # through the clinic's HTTP API (rehab-console), at 25 % and 65 % of the run.
+# A start-up still waiting after $BENCH_STACKS_AFTER_S s (default 60) leaves
+# gdb's stacks of the clinic-side processes, the Discovery Server and one
+# waiting home in OUT/MODE/logs/stacks-*.txt (kept with --keep).
 # Measured over the fleet's publishing window:
 #   recorder: published (fleet) vs stored (the session's state_samples rows and sample_blocks) vs
 #     lost (the gaps the recorder recorded); silent = published - stored - lost
 #   prescription: issued (clinic.db) -> received by the device (fleet, same
-#     clock) and -> acknowledgement stored by the clinic (delivery.updated_utc_ns)
+#     clock) and -> acknowledgement stored by the clinic (delivery.acked_utc_ns)
 #   CPU: utime+stime from /proc/PID/stat over the window (% of one core);
 #     peak RSS: VmHWM; the fleet reports its own (getrusage)
 #   the longest silence of the clinic's heartbeat at any device (rehab-device
@@ -47,6 +50,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
 devices=50 seconds=300 rate=100 batch=10 modes=secure,open build=$root/build out="" keep=0 stagger_ms=1000 match_timeout=120
+stacks_after=${BENCH_STACKS_AFTER_S:-60}
 while (($#)); do
   case "$1" in
     --devices) devices=$2; shift 2 ;;
@@ -146,6 +150,25 @@ ns_pid_of() {  # ns_pid_of ANCHOR COMM: the first process named COMM in the anch
   return 1
 }
 
+# dump_stacks DIR PID...: every thread's stack of each PID (gdb), in DIR/stacks-COMM-PID.txt.
+dump_stacks() {
+  local dir=$1 p; shift
+  command -v gdb >/dev/null || { echo "# start-up stalled; no gdb for stacks"; return 0; }
+  for p in "$@"; do
+    [[ -n $p && -d /proc/$p ]] || continue
+    gdb -p "$p" -batch -ex "thread apply all bt" >"$dir/stacks-$(cat /proc/$p/comm)-$p.txt" 2>&1 || true
+  done
+  echo "# start-up stalled: stacks in $dir/stacks-*.txt"
+}
+# first_waiting_fleet DIR PID...: the first fleet process not READY yet.
+first_waiting_fleet() {
+  local dir=$1 i=0 p; shift
+  for p in "$@"; do
+    i=$((i + 1))
+    grep -q '^READY' "$dir/fleet-$i.out" 2>/dev/null || { echo "$p"; return 0; }
+  done
+}
+
 run_mode() {
   local mode=$1
   local d=$out/$mode
@@ -221,6 +244,10 @@ run_mode() {
     unmatched=$(grep -l "did not match within" $L/fleet-*.err 2>/dev/null | wc -l)
     ((alive + unmatched >= devices)) || { echo "# $mode: $((devices - alive)) fleet process(es) exited before READY: $(cat $L/fleet-*.err | grep -v '^$' | tail -2)"; kill_ns $CL; kill_ns $HO; return 1; }
     (( ++waited % 15 == 0 )) && echo "# $mode: $ready of $devices devices matched after $waited s"
+    # A start-up that stalls leaves the evidence: the stacks of every
+    # clinic-side process and of one home still waiting, once.
+    ((waited == stacks_after && ready + unmatched < devices)) && dump_stacks "$L" $P_CLINIC $P_REC $P_CAL \
+      "$( [[ $mode == open ]] && ns_pid_of $CL fast-discovery || true)" "$(first_waiting_fleet "$L" "${fleet_pids[@]}")"
     sleep 1
   done
   touch $go
@@ -367,16 +394,17 @@ for m in modes:
     cdb = os.path.join(d, "clinic.db")
     if os.path.exists(cdb):
         db = sqlite3.connect(cdb)
-        for pid, ver, issued, state, upd in db.execute(
-                "select v.prescription_id, v.version, v.issued_utc_ns, d.state, d.updated_utc_ns from prescription_versions v "
+        # acked_utc_ns stays when a later version supersedes an accepted one.
+        for pid, ver, issued, state, acked in db.execute(
+                "select v.prescription_id, v.version, v.issued_utc_ns, d.state, d.acked_utc_ns from prescription_versions v "
                 "join delivery d on d.prescription_id=v.prescription_id and d.version=v.version"):
             issued_n += 1
             if (pid, ver) in rx: lat_rx.append((rx[(pid, ver)][1] - issued) / 1e6)
-            if state == "accepted":
-                acked_n += 1; lat_ack.append((upd - issued) / 1e6)
+            if acked > 0 and state != "rejected":
+                acked_n += 1; lat_ack.append((acked - issued) / 1e6)
     r["prescriptions issued"] = issued_n
     r["received by the device"] = len(lat_rx)
-    r["accepted at the clinic"] = acked_n
+    r["acknowledged (accepted, some later superseded)"] = acked_n
     for name, v in (("issue->device ms", lat_rx), ("issue->ack stored ms", lat_ack)):
         r[name + " p50/p99/max"] = "/".join("-" if x is None else f"{x:.0f}" for x in (pct(v, 50), pct(v, 99), max(v) if v else None))
     hb = [float(v["hb_max_gap_ms"]) for v in dev.values()]

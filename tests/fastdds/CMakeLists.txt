@@ -64,6 +64,12 @@ rehab_test(test_fastdds_tcp_receive_concurrent SOURCES test_tcp_receive_concurre
 rehab_test(test_fastdds_key_hash SOURCES test_key_hash.cpp LIBS rehab::idl fastrtps
   LABELS dds TIMEOUT 60)
 
+# The discovery code's pool of temporary proxies (patch 0026) makes a proxy
+# when all are in use instead of waiting: a Discovery Server wedged with 50
+# TCP clients starting at once. A fraction of a second.
+rehab_test(test_fastdds_proxy_pool SOURCES test_proxy_pool.cpp LIBS fastrtps
+  LABELS dds TIMEOUT 30)
+
 rehab_test(test_fastdds_tcp_logical_port SOURCES test_tcp_logical_port.cpp LIBS rehab::idl fastrtps
   LABELS dds heavy TIMEOUT 240)
 if(TARGET test_fastdds_tcp_logical_port)
