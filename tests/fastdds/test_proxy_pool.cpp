@@ -17,11 +17,12 @@
 // mutex's holder (EDPServerPUBListener -> add_writer_from_change) waiting in
 // ProxyPool::get. The pool is the header's template, instantiated inside the
 // library from the same header; this test holds all of a pool's proxies and
-// asks for one more.
+// asks for one more, and destroys a pool with an extra proxy still out.
 #include <gtest/gtest.h>
 
 #include <fastrtps/utils/ProxyPool.hpp>
 
+#include <atomic>
 #include <chrono>
 #include <future>
 #include <thread>
@@ -69,6 +70,33 @@ TEST(ProxyPool, AProxyBeyondThePoolIsMadeInsteadOfWaitedFor) {
   for (int i = 0; i < 4; ++i) held.push_back(pool.get());
   EXPECT_EQ(pool.available(), 0u);
   held.clear();
+}
+
+// The pool's destructor waited for its own proxies to come back (their
+// deleter is the pool's); it must wait for an extra one too, else giving that
+// back touches a destroyed pool.
+TEST(ProxyPool, ItsDestructionWaitsForAnExtraProxyToComeBack) {
+  auto* pool = new eprosima::ProxyPool<Proxy, 4>(Proxy{7});
+  std::vector<decltype(pool->get())> held;
+  for (int i = 0; i < 4; ++i) held.push_back(pool->get());
+  std::promise<void> taken;
+  std::atomic<bool> given_back{false};
+  std::thread taker([&] {
+    auto p = pool->get();
+    taken.set_value();
+    std::this_thread::sleep_for(300ms);
+    given_back.store(true);
+  });  // p is given back here, after the flag
+  if (taken.get_future().wait_for(2s) != std::future_status::ready) {
+    held.clear();
+    taker.join();
+    delete pool;
+    FAIL() << "ProxyPool::get() waited with all 4 proxies in use";
+  }
+  held.clear();
+  delete pool;  // must not return before the extra proxy is back
+  EXPECT_TRUE(given_back.load()) << "the pool was destroyed with a proxy of it still out";
+  taker.join();
 }
 
 }  // namespace
