@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <string>
 #include <thread>
 
@@ -65,8 +66,11 @@ TEST(Interop, CycloneReceivesFastDdsDeviceState) {
 
   constexpr int kCount = 50;
   const std::string cmd = std::string(REHAB_CYCLONE_SUBSCRIBER) + " fastdds-dev " + std::to_string(kCount) + " 20";
-  FILE* sub = ::popen(cmd.c_str(), "r");
-  ASSERT_NE(sub, nullptr);
+  // Closed (and waited for) however the test ends; the subscriber exits by
+  // itself within its 20 s.
+  std::unique_ptr<FILE, int (*)(FILE*)> pipe(::popen(cmd.c_str(), "r"), ::pclose);
+  ASSERT_NE(pipe, nullptr);
+  FILE* sub = pipe.get();
   ASSERT_TRUE((*w)->wait_matched(1, 10s)) << "the Cyclone reader did not match";
   // Write once the Cyclone reader has matched the writer too: its first line.
   std::string out;
@@ -84,7 +88,7 @@ TEST(Interop, CycloneReceivesFastDdsDeviceState) {
     std::this_thread::sleep_for(2ms);
   }
   while (std::fgets(line, sizeof line, sub) != nullptr) out += line;
-  const int status = ::pclose(sub);
+  const int status = ::pclose(pipe.release());
   EXPECT_EQ(status, 0) << out;
   EXPECT_NE(out.find("received 50, last sequence 50, out of order 0, wrong fields 0"), std::string::npos) << out;
 }
