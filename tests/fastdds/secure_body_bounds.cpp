@@ -54,6 +54,7 @@
 #include "devicePubSubTypes.h"
 #include "tests/fastdds/support/hook_transport.hpp"
 #include "tests/fastdds/support/secure_pki.hpp"
+#include "tests/fastdds/support/wait.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
 namespace frtps = eprosima::fastrtps::rtps;
@@ -180,13 +181,7 @@ int check(const std::string& pki) {
   // The GUID prefix a secure participant has once enabled (derived from its identity).
   std::memcpy(g_home_prefix.data(), home.p->guid().guidPrefix.value, g_home_prefix.size());
 
-  auto matched = [&] {
-    fdds::PublicationMatchedStatus pm;
-    fdds::SubscriptionMatchedStatus sm;
-    home.w->get_publication_matched_status(pm);
-    clinic.r->get_subscription_matched_status(sm);
-    return pm.current_count == 1 && sm.current_count == 1;
-  };
+  auto matched = [&] { return rehab::fastdds_test::pair_matched(home.w, clinic.r); };
   const auto t0 = clk::now();
   while (!matched() && clk::now() - t0 < 30s) std::this_thread::sleep_for(100ms);
   if (!matched()) {

@@ -54,6 +54,7 @@
 #include "devicePubSubTypes.h"
 #include "tests/fastdds/support/hook_transport.hpp"
 #include "tests/fastdds/support/secure_pki.hpp"
+#include "tests/fastdds/support/wait.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
 namespace frtps = eprosima::fastrtps::rtps;
@@ -175,14 +176,9 @@ int check(const std::string& pki) {
   }
 
   auto matched = [&sides] {
-    fdds::PublicationMatchedStatus pm;
-    fdds::SubscriptionMatchedStatus sm;
     for (int who = 0; who < kParticipants; ++who) {
       const Side& s = sides[static_cast<size_t>(who)];
-      const int want = who == 0 ? kParticipants - 1 : 1;
-      s.w->get_publication_matched_status(pm);
-      s.r->get_subscription_matched_status(sm);
-      if (pm.current_count != want || sm.current_count != want) return false;
+      if (!rehab::fastdds_test::pair_matched(s.w, s.r, who == 0 ? kParticipants - 1 : 1)) return false;
     }
     return true;
   };

@@ -41,6 +41,7 @@
 
 #include "rehab/msg/devicePubSubTypes.h"
 #include "tests/fastdds/support/hook_transport.hpp"
+#include "tests/fastdds/support/wait.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
 using ReturnCode_t = eprosima::fastrtps::types::ReturnCode_t;
@@ -115,19 +116,6 @@ class KeyHash : public ::testing::Test {
     }
   }
 
-  bool matched(std::chrono::seconds limit) {
-    const auto end = clk::now() + limit;
-    while (clk::now() < end) {
-      fdds::PublicationMatchedStatus pm;
-      fdds::SubscriptionMatchedStatus sm;
-      writer_->get_publication_matched_status(pm);
-      reader_->get_subscription_matched_status(sm);
-      if (pm.current_count == 1 && sm.current_count == 1) return true;
-      std::this_thread::sleep_for(50ms);
-    }
-    return false;
-  }
-
   fdds::DomainParticipant* reader_p_ = nullptr;
   fdds::DomainParticipant* writer_p_ = nullptr;
   fdds::DataReader* reader_ = nullptr;
@@ -136,7 +124,9 @@ class KeyHash : public ::testing::Test {
 };
 
 TEST_F(KeyHash, EachSampleOfAKeyedTopicIsDeserializedOnceByTheReader) {
-  ASSERT_TRUE(matched(15s)) << "writer and reader did not match over UDP on 127.0.0.1";
+  ASSERT_TRUE(rehab::fastdds_test::wait_until(
+      [&] { return rehab::fastdds_test::pair_matched(writer_, reader_); }, 15s, 50ms))
+      << "writer and reader did not match over UDP on 127.0.0.1";
 
   // The writer's instance handles: what the reader must file each sample under.
   std::map<std::string, fdds::InstanceHandle_t> writer_handle;

@@ -42,6 +42,7 @@
 #include "rehab/msg/state_batchPubSubTypes.h"
 #include "tests/fastdds/support/batch_listener.hpp"
 #include "tests/fastdds/support/tcp_qos.hpp"
+#include "tests/fastdds/support/wait.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
 using ReturnCode_t = eprosima::fastrtps::types::ReturnCode_t;
@@ -112,15 +113,7 @@ void write(fdds::DataWriter* w, const char* device, std::uint64_t n) {
   w->write(&b);
 }
 
-template <typename Done>
-bool wait_until(Done done, std::chrono::milliseconds limit, std::chrono::milliseconds step = 20ms) {
-  const auto end = clk::now() + limit;
-  while (!done()) {
-    if (clk::now() > end) return false;
-    std::this_thread::sleep_for(step);
-  }
-  return true;
-}
+using rehab::fastdds_test::wait_until;
 
 TEST(FastddsTcpReceiveConcurrent, ABlockedConnectionDoesNotStopAnother) {
   fdds::Log::SetVerbosity(fdds::Log::Kind::Error);

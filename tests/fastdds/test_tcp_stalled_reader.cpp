@@ -44,6 +44,7 @@
 #include "rehab/msg/state_batchPubSubTypes.h"
 #include "tests/fastdds/support/batch_listener.hpp"
 #include "tests/fastdds/support/tcp_qos.hpp"
+#include "tests/fastdds/support/wait.hpp"
 
 namespace fdds = eprosima::fastdds::dds;
 using ReturnCode_t = eprosima::fastrtps::types::ReturnCode_t;
@@ -103,15 +104,7 @@ rehab::msg::DeviceStateBatch full_batch(std::uint64_t n) {
   return b;
 }
 
-template <typename Done>
-bool wait_until(Done done, std::chrono::milliseconds limit) {
-  const auto end = clk::now() + limit;
-  while (!done()) {
-    if (clk::now() > end) return false;
-    std::this_thread::sleep_for(20ms);
-  }
-  return true;
-}
+using rehab::fastdds_test::wait_until;
 
 TEST(FastddsTcpStalledReader, AReaderThatStopsReadingDoesNotStopTheWriter) {
   fdds::Log::SetVerbosity(fdds::Log::Kind::Error);
