@@ -2,12 +2,9 @@
  * from types idlc generated out of the platform's own IDL: the other half of
  * the RTPS interoperability test (Fast DDS subscribes in test_interop.cpp).
  * usage: cyclone_publisher DEVICE_ID COUNT */
-#include <stdio.h>
 #include <stdlib.h>
-#include <string.h>
 
-#include "dds/dds.h"
-#include "device.h"
+#include "cyclone_device_state.h"
 
 int main(int argc, char** argv) {
   if (argc != 3) {
@@ -15,12 +12,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   const int count = atoi(argv[2]);
-  dds_entity_t participant = dds_create_participant(0, NULL, NULL);
-  if (participant < 0) {
-    fprintf(stderr, "cyclone_publisher: cannot create participant: %s\n", dds_strretcode(-participant));
-    return 1;
-  }
-  dds_entity_t topic = dds_create_topic(participant, &rehab_msg_DeviceState_desc, "rehab/device_state", NULL, NULL);
+  dds_entity_t participant;
+  const dds_entity_t topic = device_state_topic("cyclone_publisher", &participant);
+  if (topic < 0) return 1;
   dds_qos_t* qos = dds_create_qos();
   dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
   dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, 256);
@@ -41,13 +35,8 @@ int main(int argc, char** argv) {
     dds_sleepfor(DDS_MSECS(10));
   }
   rehab_msg_DeviceState s;
-  memset(&s, 0, sizeof s);
-  strncpy(s.device_id, argv[1], sizeof s.device_id - 1);
-  s.mode = rehab_msg_EXERCISE_MODE_PASSIVE_TRAJECTORY;
   for (int i = 1; i <= count; ++i) {
-    s.sequence_number = (uint64_t)i;
-    s.joint_position_si[0] = 0.001 * i;
-    s.force_N[2] = -2.5;
+    fill_device_state(&s, argv[1], (uint64_t)i);
     dds_write(writer, &s);
     dds_sleepfor(DDS_MSECS(2));
   }

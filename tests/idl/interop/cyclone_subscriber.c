@@ -6,12 +6,9 @@
  * each sample's fields; prints what it received.
  * usage: cyclone_subscriber DEVICE_ID COUNT TIMEOUT_S
  * exit: 0 all of 1..COUNT in order with the expected fields, 1 otherwise. */
-#include <stdio.h>
 #include <stdlib.h>
-#include <string.h>
 
-#include "dds/dds.h"
-#include "device.h"
+#include "cyclone_device_state.h"
 
 #define BATCH 16
 
@@ -22,12 +19,9 @@ int main(int argc, char** argv) {
   }
   const int count = atoi(argv[2]);
   const dds_time_t end = dds_time() + DDS_SECS(atoi(argv[3]));
-  dds_entity_t participant = dds_create_participant(0, NULL, NULL);
-  if (participant < 0) {
-    fprintf(stderr, "cyclone_subscriber: cannot create participant: %s\n", dds_strretcode(-participant));
-    return 1;
-  }
-  dds_entity_t topic = dds_create_topic(participant, &rehab_msg_DeviceState_desc, "rehab/device_state", NULL, NULL);
+  dds_entity_t participant;
+  const dds_entity_t topic = device_state_topic("cyclone_subscriber", &participant);
+  if (topic < 0) return 1;
   dds_qos_t* qos = dds_create_qos();
   dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
   dds_qset_history(qos, DDS_HISTORY_KEEP_ALL, 0);
@@ -69,9 +63,7 @@ int main(int argc, char** argv) {
       const rehab_msg_DeviceState* s = samples[i];
       ++received;
       if (s->sequence_number != last + 1) ++out_of_order;
-      if (strcmp(s->device_id, argv[1]) != 0 || s->mode != rehab_msg_EXERCISE_MODE_PASSIVE_TRAJECTORY ||
-          s->force_N[2] != -2.5 || s->joint_position_si[0] != 0.001 * (double)s->sequence_number)
-        ++wrong;
+      if (!device_state_as_filled(s, argv[1])) ++wrong;
       last = s->sequence_number;
     }
     dds_return_loan(reader, samples, n);
