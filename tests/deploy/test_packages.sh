@@ -36,6 +36,11 @@ cleanup() {
   local p
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
   wait 2>/dev/null || true
+  # The bind mount first: rm -rf would go through it into the installed root.
+  if [[ -n ${RU:-} && $RU != "${R:-}" ]] && mountpoint -q "$RU" && ! umount "$RU"; then
+    echo "FAIL - cannot unmount $RU; $work left in place" >&2
+    return
+  fi
   rm -rf "$work"
 }
 trap cleanup EXIT
@@ -105,21 +110,34 @@ check_path /var/lib/rehablink/site/site.db 640 "$uid" "$tgid"
 # The installed recorder as the service account (umask 077, as under its unit)
 # on the database tmpfiles.d made; rehab-review as a member of
 # rehablink-therapists (and as a user outside it) while it runs.
-site="$R/var/lib/rehablink/site/site.db"
-(umask 077; exec setpriv --reuid "$uid" --regid "$gid" --clear-groups "$R/usr/bin/rehab-recorder" --db "$site") \
+# Those users must reach the root: in a checkout below a directory only root
+# may enter (mktemp -d makes 0700) they cannot, so the same tree is then
+# bind-mounted where they can, in this test's private mount namespace
+# (deploy/netns-exec; never in the host's).
+RU=$R
+if ! setpriv --reuid 4003 --regid 4003 --clear-groups test -x "$R/usr/bin"; then
+  if [[ $(readlink /proc/self/ns/mnt) == "$(readlink /proc/1/ns/mnt)" ]]; then
+    echo "FAIL - other users cannot reach $R, and this is not a private mount namespace: run it with deploy/netns-exec"
+    exit 1
+  fi
+  RU=$work/root
+  mkdir "$RU" && chmod 0711 "$work" && chmod 0755 "$RU" && mount --bind "$R" "$RU"
+fi
+site="$RU/var/lib/rehablink/site/site.db"
+(umask 077; exec setpriv --reuid "$uid" --regid "$gid" --clear-groups "$RU/usr/bin/rehab-recorder" --db "$site") \
   >"$work/recorder.log" 2>&1 &
 rec=$!; pids+=($rec)
 for _ in $(seq 1 50); do [[ -e "$site-wal" && -e "$site-shm" ]] && break; sleep 0.2; done
 got=$( (stat -c '%a %u %g' "$site" "$site-wal" "$site-shm" 2>&1 || true) | sort -u | tr '\n' ' ')
 if [[ $got == "640 $uid $tgid " ]]; then ok "the recorder's site.db, -wal and -shm: $got"
 else fail "site.db, -wal, -shm while the recorder writes: '$got', expected '640 $uid $tgid'"; cat "$work/recorder.log"; fi
-if out=$(setpriv --reuid 4003 --regid 4003 --groups "$tgid" "$R/usr/bin/rehab-review" sessions --db "$site" 2>&1) &&
+if out=$(setpriv --reuid 4003 --regid 4003 --groups "$tgid" "$RU/usr/bin/rehab-review" sessions --db "$site" 2>&1) &&
    [[ $out == *"session(s)"* ]]; then
   ok "a therapist (group rehablink-therapists) reads the site database beside the running recorder"
 else
   fail "a therapist cannot read the site database: $out"
 fi
-if setpriv --reuid 4004 --regid 4004 --clear-groups "$R/usr/bin/rehab-review" sessions --db "$site" >/dev/null 2>&1; then
+if setpriv --reuid 4004 --regid 4004 --clear-groups "$RU/usr/bin/rehab-review" sessions --db "$site" >/dev/null 2>&1; then
   fail "a user outside rehablink-therapists read the site database"
 fi
 kill "$rec" 2>/dev/null || true; wait "$rec" 2>/dev/null || true
