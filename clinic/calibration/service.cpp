@@ -87,10 +87,11 @@ class Server {
     if (!p) return fail(p.error().message);
     part_ = std::move(*p);
     // Permissions model (docs/deployment.md section 2, role calibrate), in
-    // every profile: it reads every device through "device/*" (one device
-    // when --device-id is given) and writes results and commands through one
-    // writer per device (device_writers), so nothing addressed to one
-    // device reaches another.
+    // every profile: it reads every device's requests and info through
+    // "device/*" (one device when --device-id is given), a capture's
+    // streams through that device's partition (capture()), and writes
+    // results and commands through one writer per device (device_writers),
+    // so nothing addressed to one device reaches another.
     const dds::EndpointOptions where{
         .partitions = {opt_.device_id.empty() ? std::string(dds::partition::kAllDevices)
                                               : dds::partition::device(opt_.device_id)}};
@@ -98,22 +99,18 @@ class Server {
       if (auto ok = dds::partition::check_device_id(opt_.device_id); !ok) return fail("--device-id: " + ok.error().message);
     auto rq = part_->reader<msg::CalibrationRequestPubSubType>(dds::topic::kCalibrationRequest, "calibration_request",
                                                                where);
-    auto st = part_->reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", where);
     auto in = part_->reader<msg::DeviceInfoPubSubType>(dds::topic::kDeviceInfo, "device_info", where);
-    auto mc = part_->reader<msg::MocapSamplePubSubType>(dds::topic::kMocap, "mocap", where);
-    for (const Error* e : {rq ? nullptr : &rq.error(), st ? nullptr : &st.error(), in ? nullptr : &in.error(),
-                           mc ? nullptr : &mc.error()})
+    for (const Error* e : {rq ? nullptr : &rq.error(), in ? nullptr : &in.error()})
       if (e) return fail(e->message);
     r_req_ = std::move(*rq);
-    r_state_ = std::move(*st);
     r_info_ = std::move(*in);
-    r_mocap_ = std::move(*mc);
     say(opt_.quiet, "serve", "waiting for calibration requests" +
                                  (opt_.device_id.empty() ? std::string() : " for " + opt_.device_id));
     int done = 0;
     while (!stop_.load()) {
       r_req_->wait(50ms);
-      poll_idle();
+      take_info();
+      take_requests();
       while (!queue_.empty() && !stop_.load()) {
         const msg::CalibrationRequest q = queue_.front();
         queue_.pop_front();
@@ -213,14 +210,6 @@ class Server {
     report_foreign("calibration_request", r_req_, foreign_requests_);
     report_foreign("device_info", r_info_, foreign_infos_);
   }
-  // Outside a capture the streams are drained and dropped.
-  void poll_idle() {
-    take_info();
-    take_requests();
-    r_state_->take([](const msg::DeviceState&, const auto&) {});
-    r_mocap_->take([](const msg::MocapSample&, const auto&) {});
-  }
-
   void command(const std::string& dev, const msg::ExerciseBlock& b) {
     msg::ExerciseCommand c;
     c.device_id(dev);
@@ -277,6 +266,15 @@ class Server {
     publish(q, r);
   }
 
+  static constexpr std::chrono::seconds kCaptureMatch{10};
+  template <class R>
+  bool wait_capture_matched(const R& reader) const {
+    const auto deadline = std::chrono::steady_clock::now() + kCaptureMatch;
+    while (!stop_.load() && std::chrono::steady_clock::now() < deadline)
+      if (reader.wait_matched(1, 100ms)) return true;
+    return false;
+  }
+
   void handle(const msg::CalibrationRequest& q) {
     const std::string dev = q.device_id().to_string();
     say(opt_.quiet, "serve", "request " + q.request_id().to_string() + " for " + dev + " from " +
@@ -299,6 +297,24 @@ class Server {
     if (!(std::isfinite(T) && T >= 1.0 && T <= opt_.max_duration_s))
       return publish_failure(q, "capture_duration_s must lie in [1, " + std::to_string(opt_.max_duration_s) + "] s");
 
+    // The capture's streams: this device's only, read only while it lasts.
+    // A reader of every device's state kept between requests made every
+    // home send its 100 Hz DeviceState to this service all day, to be
+    // dropped here (50 homes: 5,000 samples a second over the WAN, each
+    // encrypted, and a quarter of a core in this process).
+    const dds::EndpointOptions own{.partitions = {dds::partition::device(dev)}};
+    auto state = part_->reader<msg::DeviceStatePubSubType>(dds::topic::kDeviceState, "device_state", own);
+    auto mocap = part_->reader<msg::MocapSamplePubSubType>(dds::topic::kMocap, "mocap", own);
+    if (!state || !mocap)
+      return publish_failure(q, "capture readers for " + dev + ": " + (!state ? state.error() : mocap.error()).message);
+    // Matched before the capture's clock starts (a secure match over a WAN
+    // takes about a second). A missing motion-capture source is not waited
+    // for beyond that: the fit then says it had too few samples.
+    if (!wait_capture_matched(**state))
+      return publish_failure(q, "device " + dev + " publishes no DeviceState (no match in " +
+                                    std::to_string(kCaptureMatch.count()) + " s)");
+    (void)wait_capture_matched(**mocap);
+
     calib::Recording rec;
     rec.device = model == msg::DEVICE_MODEL_SPINDLE ? calib::DeviceKind::kSpindle : calib::DeviceKind::kUlrr;
     const std::int64_t t0 = utc_ns();
@@ -307,9 +323,9 @@ class Server {
     const auto start = std::chrono::steady_clock::now();
     const auto dur = std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(T));
     int phase = -1;
-    // Drop what was queued before the capture started.
-    r_state_->take([](const msg::DeviceState&, const auto&) {});
-    r_mocap_->take([](const msg::MocapSample&, const auto&) {});
+    // Drop what arrived while matching, before the capture started.
+    (*state)->take([](const msg::DeviceState&, const auto&) {});
+    (*mocap)->take([](const msg::MocapSample&, const auto&) {});
     auto next_progress = start;
     while (!stop_.load()) {
       const auto now = std::chrono::steady_clock::now();
@@ -326,10 +342,10 @@ class Server {
                  q.run_excitation(), rec.encoders.size(), rec.mocap.size());
         next_progress = now + 250ms;
       }
-      r_state_->wait(20ms);
+      (*state)->wait(20ms);
       take_info();
       take_requests();
-      r_state_->take_from_devices(key<msg::DeviceState>, [&](const msg::DeviceState& s, const auto&, const std::string& from) {
+      (*state)->take_from_devices(key<msg::DeviceState>, [&](const msg::DeviceState& s, const auto&, const std::string& from) {
         if (from != dev) return;
         const double t = rel(s.timestamp());
         if (!rec.encoders.empty() && !(t > rec.encoders.back().t_s)) return;
@@ -338,7 +354,7 @@ class Server {
           raw[k] = s.joint_position_si()[static_cast<std::size_t>(k)] - info.offsets[k];
         rec.encoders.push_back({t, raw, 0});
       });
-      r_mocap_->take_from_devices(key<msg::MocapSample>, [&](const msg::MocapSample& m, const auto&, const std::string& from) {
+      (*mocap)->take_from_devices(key<msg::MocapSample>, [&](const msg::MocapSample& m, const auto&, const std::string& from) {
         if (from != dev) return;
         const double t = rel(m.timestamp());
         if (!rec.mocap.empty() && !(t > rec.mocap.back().t_s)) return;
@@ -416,9 +432,7 @@ class Server {
   const std::atomic<bool>& stop_;
   std::unique_ptr<dds::Participant> part_;
   std::unique_ptr<dds::Reader<msg::CalibrationRequestPubSubType>> r_req_;
-  std::unique_ptr<dds::Reader<msg::DeviceStatePubSubType>> r_state_;
   std::unique_ptr<dds::Reader<msg::DeviceInfoPubSubType>> r_info_;
-  std::unique_ptr<dds::Reader<msg::MocapSamplePubSubType>> r_mocap_;
   std::map<std::string, DeviceWriters> writers_;  // per device, see device_writers()
   std::uint64_t foreign_requests_ = 0, foreign_infos_ = 0;
   std::map<std::string, InfoSnapshot> info_;

@@ -86,7 +86,8 @@ grep -q "prescription" $LOGS/device.log && ok "the device logged the prescriptio
 # Key spoofing from a real device identity (dev-2), both ways. One spoofer
 # writes per-sample rehab/device_state; the recorder reads it because of
 # --per-sample-state above (by default it reads only device_state_batch,
-# through the same take_from_devices check), and rehab-calibrate. Another
+# through the same take_from_devices check); rehab-calibrate reads it only
+# from the device it captures, in that device's partition. Another
 # writes rehab/device_status, the clinic's view of a device.
 if home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name spoof-w \
   --pub rehab/device_state@device/dev-1 --duration 1 >$LOGS/spoof-other-partition.log 2>&1; then
@@ -96,8 +97,8 @@ else
     ok "dev-2 cannot create a writer in device/dev-1 (refused by its permissions)" ||
     fail "dev-2's writer in device/dev-1 failed for another reason: $(tail -2 $LOGS/spoof-other-partition.log)"
 fi
-# Every clinic-side reader (recorder and calibrate of the state, the clinic
-# of the status) must match its spoofer while it publishes: at least 15 s, and on until all three matched, at most 25 s.
+# Every clinic-side reader (the recorder of the state, the clinic of the
+# status) must match its spoofer while it publishes: at least 15 s, and on until both matched, at most 25 s.
 # A fixed 8 s, then 15 s, left one of them unmatched in CI runs, and 45 s did
 # not help once: Fast DDS 2.9.1's secure TCP handshake between two
 # participants sometimes never completes (docs/deployment.md section 7). A
@@ -110,7 +111,7 @@ spoof_attempt() {  # spoof_attempt N TOPIC READERS (log spoof-key-N, or spoof-st
     --pub rehab/$2@device/dev-2 --id dev-1 --rate 20 --duration 15 --matched-at-least $3 --timeout 25 \
     >"$LOGS/$log.log" 2>&1
 }
-spoof_attempt 1 device_state 2 & spoof=$!; pids+=($spoof)
+spoof_attempt 1 device_state 1 & spoof=$!; pids+=($spoof)
 spoof_attempt 1 device_status 1 & spoof_st=$!; pids+=($spoof_st)
 
 start_session cmd >/dev/null && ok "session started from the clinic (rehab-cmd, clinic identity)" || fail "start not started"
@@ -120,14 +121,14 @@ wait $spoof 2>/dev/null || true
 wait $spoof_st 2>/dev/null || true
 spoof_n=1
 spoofed_matched=$(max_matched spoof-key-1 pub rehab/device_state)
-while ((${spoofed_matched:-0} < 2 && spoof_n < 3)); do
-  echo "note: the state spoofer matched ${spoofed_matched:-0} of 2 clinic-side readers; again as a new participant"
+while ((${spoofed_matched:-0} < 1 && spoof_n < 3)); do
+  echo "note: the state spoofer did not match the recorder; again as a new participant"
   spoof_n=$((spoof_n + 1))
-  spoof_attempt $spoof_n device_state 2 || true
+  spoof_attempt $spoof_n device_state 1 || true
   m=$(max_matched spoof-key-$spoof_n pub rehab/device_state)
   ((${m:-0} > ${spoofed_matched:-0})) && spoofed_matched=$m
 done
-expect_gt "the dev-2 state spoofer matched clinic-side readers (so its samples did arrive)" "${spoofed_matched:-0}" 0
+expect_gt "the dev-2 state spoofer matched the recorder (so its samples did arrive)" "${spoofed_matched:-0}" 0
 spoof_n=1
 status_matched=$(max_matched spoof-status-1 pub rehab/device_status)
 while ((${status_matched:-0} < 1 && spoof_n < 3)); do
