@@ -160,10 +160,17 @@ taken_over() {
 wait_for 15 taken_over || die "rec-b did not take over sh-dev-2 and sh-dev-3 ($(tail -3 "$LOGS/rec-b.log"))"
 echo "measured: rec-b's blocks of rec-a's devices seen $(( ($(now_ns) - t_kill) / 1000000 )) ms after the kill (psql polls, slow under load)"
 # The hand-over as stored: the hole in sample time between rec-a's last
-# stored sample and rec-b's first (the gap's before and after stamps).
+# stored sample and rec-b's first (the gap's before and after stamps). No
+# hole at all is the best case, not a failure: rec-a was killed just after
+# a commit and rec-b claimed the device before its next batch arrived (seen
+# under --repeat); step 3 then checks that nothing is missing.
 for d in sh-dev-2 sh-dev-3; do
   span=$(sql "SELECT (after_utc_ns - before_utc_ns) / 1000000 FROM gaps WHERE session_ref=$(sref $d) ORDER BY first_missing DESC LIMIT 1")
-  [[ "$span" =~ ^[0-9]+$ ]] || { fail "$d: no gap row for the hand-over"; continue; }
+  if [[ -z "$span" ]]; then
+    echo "measured: $d: no gap at the hand-over (nothing lost; accounted in step 3)"
+    continue
+  fi
+  [[ "$span" =~ ^[0-9]+$ ]] || { fail "$d: the hand-over gap's span is not a number: $span"; continue; }
   echo "measured: $d not stored for $span ms of sample time at the hand-over"
   # Bound: a membership refresh (0.5 s) + a commit (50 ms) + the DDS path; 3 s on this loaded machine.
   (( span <= 3000 )) && ok "$d: hand-over gap within 3 s ($span ms)" || fail "$d: hand-over gap of $span ms"
@@ -212,7 +219,11 @@ for d in "${DEVS[@]}"; do
   overlaps=$(sql "SELECT count(*) FROM (SELECT first_seq, lag(last_seq) OVER (ORDER BY first_seq) AS prev FROM sample_blocks WHERE session_ref=$ref) x WHERE first_seq <= prev")
   expect_eq "$d: no sample stored twice (overlapping blocks)" "$overlaps" 0
   if [[ ${OWNER[$d]} == rec-a ]]; then
-    expect_gt "$d: the hand-over is a gap" "$(sql "SELECT count(*) FROM gaps WHERE session_ref=$ref")" 0
+    # A hand-over loses what arrived between rec-a's last commit and rec-b's
+    # claim, or nothing; either way the loss is a gap and no gap is silent.
+    expect_eq "$d: the hand-over's loss is all in gaps (lost $lost, gaps $gaps)" \
+      "$(sql "SELECT coalesce(sum(count), 0) FROM gaps WHERE session_ref=$ref")" "$lost"
+    (( lost > 0 )) || echo "measured: $d: nothing lost at the hand-over"
     expect_gt "$d: a recorder_resumed event naming rec-b" \
       "$(sql "SELECT count(*) FROM events WHERE session_ref=$ref AND kind=1001 AND detail LIKE '%taken over by recorder rec-b%'")" 0
     echo "measured: $d lost $lost samples in $gaps gap(s) at the hand-over ($(sql "SELECT string_agg(count::text || ' from ' || first_missing, ', ') FROM gaps WHERE session_ref=$ref"))"

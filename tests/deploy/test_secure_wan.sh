@@ -98,46 +98,29 @@ else
     fail "dev-2's writer in device/dev-1 failed for another reason: $(tail -2 $LOGS/spoof-other-partition.log)"
 fi
 # Every clinic-side reader (the recorder of the state, the clinic of the
-# status) must match its spoofer while it publishes: at least 15 s, and on until both matched, at most 25 s.
-# A fixed 8 s, then 15 s, left one of them unmatched in CI runs, and 45 s did
-# not help once: Fast DDS 2.9.1's secure TCP handshake between two
-# participants sometimes never completes (docs/deployment.md section 7). A
-# spoofer that did not match all three is started again as a new
-# participant (new handshakes), up to three times.
-spoof_attempt() {  # spoof_attempt N TOPIC READERS (log spoof-key-N, or spoof-status-N for the status)
-  local log=spoof-key-$1
-  [[ $2 == device_status ]] && log=spoof-status-$1
-  home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name "$log" \
-    --pub rehab/$2@device/dev-2 --id dev-1 --rate 20 --duration 15 --matched-at-least $3 --timeout 25 \
-    >"$LOGS/$log.log" 2>&1
+# status) must match its spoofer while it publishes: at least 15 s, and on
+# until it matched, at most 25 s. Once, each. Debian's 2.9.1 sometimes never
+# completed a secure TCP handshake, and the spoofers were started again as
+# new participants up to three times; on the patched library (0012-0014,
+# 0024) no retry was taken in 20 runs (10 of this test, 10 of its installed
+# variant, 25 Dec 2026), so there is none.
+spoofer() {  # spoofer TOPIC LOG
+  home "$PROBE" --profile rehab_wan_secure --security-dir $M/device-dev-2 --peers "$clinic_peers" --name "$2" \
+    --pub rehab/$1@device/dev-2 --id dev-1 --rate 20 --duration 15 --matched-at-least 1 --timeout 25 \
+    >"$LOGS/$2.log" 2>&1
 }
-spoof_attempt 1 device_state 1 & spoof=$!; pids+=($spoof)
-spoof_attempt 1 device_status 1 & spoof_st=$!; pids+=($spoof_st)
+spoofer device_state spoof-key & spoof=$!; pids+=($spoof)
+spoofer device_status spoof-status & spoof_st=$!; pids+=($spoof_st)
 
 start_session cmd >/dev/null && ok "session started from the clinic (rehab-cmd, clinic identity)" || fail "start not started"
 sleep 6
 cmd stop >/dev/null || fail "stop not delivered"
 wait $spoof 2>/dev/null || true
 wait $spoof_st 2>/dev/null || true
-spoof_n=1
-spoofed_matched=$(max_matched spoof-key-1 pub rehab/device_state)
-while ((${spoofed_matched:-0} < 1 && spoof_n < 3)); do
-  echo "note: the state spoofer did not match the recorder; again as a new participant"
-  spoof_n=$((spoof_n + 1))
-  spoof_attempt $spoof_n device_state 1 || true
-  m=$(max_matched spoof-key-$spoof_n pub rehab/device_state)
-  ((${m:-0} > ${spoofed_matched:-0})) && spoofed_matched=$m
-done
-expect_gt "the dev-2 state spoofer matched the recorder (so its samples did arrive)" "${spoofed_matched:-0}" 0
-spoof_n=1
-status_matched=$(max_matched spoof-status-1 pub rehab/device_status)
-while ((${status_matched:-0} < 1 && spoof_n < 3)); do
-  echo "note: the status spoofer did not match the clinic; again as a new participant"
-  spoof_n=$((spoof_n + 1))
-  spoof_attempt $spoof_n device_status 1 || true
-  status_matched=$(max_matched spoof-status-$spoof_n pub rehab/device_status)
-done
-expect_gt "the dev-2 status spoofer matched the clinic (so its samples did arrive)" "${status_matched:-0}" 0
+expect_gt "the dev-2 state spoofer matched the recorder (so its samples did arrive)" \
+  "$(max_matched spoof-key pub rehab/device_state)" 0
+expect_gt "the dev-2 status spoofer matched the clinic (so its samples did arrive)" \
+  "$(max_matched spoof-status pub rehab/device_status)" 0
 sleep 2
 grep -qE "dropped [0-9]+ device_state sample\(s\) whose device id is not their writer's partition" $LOGS/recorder.log &&
   ok "the recorder dropped dev-2's samples claiming dev-1" || fail "the recorder did not report dropping the spoofed samples"
