@@ -116,26 +116,19 @@ for i in $(seq 1 "${REHAB_DS_RESTARTS:-3}"); do
   # took longer after every restart the server came back from within its
   # 4 s lease (the clients kept the old server's endpoint state: 2.2 s after
   # the 1st, 22.5 s after the 12th restart in one run); patch 0007 of
-  # deploy/fastdds fixes that (test_fastdds_ds_rediscovery). A new
-  # participant that never matches (once in 12 restarts; it looks like the
-  # TCP client that is not discovered at its start, open in
-  # deploy/fastdds/README.md) is another defect: a second one then tells whether the
-  # existing participants are missing from the server or only the first
-  # newcomer failed (printed as the defect it is; its time is not bound).
-  second=0
-  dt=$(late_rediscovery late-$i $t0) || {
-    echo "note: Fast DDS 2.9.1 defect - restart $i: the new participant did not match both existing ones within 40 s ($(log late-$i | awk '$2=="stats"' | tail -1 | cut -d' ' -f3-)); a second one tries"
-    second=1
-    dt=$(late_rediscovery late-$i-b $t0) || true
-  }
-  if [[ -n "$dt" ]]; then
-    ((second == 0 && dt > worst)) && worst=$dt
-    if ((second)) || ((dt < 5000)); then
-      ok "restart $i: a new participant discovers both existing ones via the restarted server (in $dt ms)"
-    else fail "restart $i: rediscovery took $dt ms (bound 5000 ms)"; fi
-  else fail "restart $i: no rediscovery within 40 s by two new participants"; fi
+  # deploy/fastdds fixes that (test_fastdds_ds_rediscovery). A newcomer
+  # that never matched (once in 12 restarts, before 0009) had a second one
+  # try; on rehab.22 that was never needed in 60 restarts (20 runs, 25 Dec
+  # 2026), so there is one newcomer per restart.
+  if dt=$(late_rediscovery late-$i $t0); then
+    ((dt > worst)) && worst=$dt
+    ((dt < 5000)) && ok "restart $i: a new participant discovers both existing ones via the restarted server (in $dt ms)" ||
+      fail "restart $i: rediscovery took $dt ms (bound 5000 ms)"
+  else
+    fail "restart $i: the new participant did not match both existing ones within 40 s ($(log late-$i | awk '$2=="stats"' | tail -1 | cut -d' ' -f3-))"
+  fi
 done
-echo "measured: worst rediscovery after a Discovery Server restart (first new participants): $worst ms"
+echo "measured: worst rediscovery after a Discovery Server restart: $worst ms"
 for p in "${stage[@]}"; do kill $p 2>/dev/null || true; done
 for p in "${stage[@]}"; do wait $p 2>/dev/null || true; done
 
