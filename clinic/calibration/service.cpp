@@ -89,7 +89,7 @@ class Server {
     // Permissions model (docs/deployment.md section 2, role calibrate), in
     // every profile: it reads every device's requests and info through
     // "device/*" (one device when --device-id is given), a capture's
-    // streams through that device's partition (capture()), and writes
+    // streams through that device's partition (handle()), and writes
     // results and commands through one writer per device (device_writers),
     // so nothing addressed to one device reaches another.
     const dds::EndpointOptions where{
